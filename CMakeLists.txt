@@ -1,0 +1,109 @@
+cmake_minimum_required(VERSION 3.20)
+project(turb VERSION 0.1.0 LANGUAGES C CXX)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+option(TURB_BUILD_TESTS "Build the C tests" ON)
+option(TURB_BUILD_BENCH "Build the C benchmarks" ON)
+option(TURB_BUILD_PYTHON "Build the pybind11 module" OFF)
+if(SKBUILD)
+  set(TURB_BUILD_PYTHON ON)
+  set(TURB_BUILD_TESTS OFF)
+  set(TURB_BUILD_BENCH OFF)
+endif()
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+# Sanitizer build type: cmake -DCMAKE_BUILD_TYPE=Asan
+set(CMAKE_C_FLAGS_ASAN "-O1 -g -fsanitize=address,undefined -fno-omit-frame-pointer" CACHE STRING "")
+set(CMAKE_CXX_FLAGS_ASAN "${CMAKE_C_FLAGS_ASAN}" CACHE STRING "")
+set(CMAKE_SHARED_LINKER_FLAGS_ASAN "-fsanitize=address,undefined" CACHE STRING "")
+set(CMAKE_EXE_LINKER_FLAGS_ASAN "-fsanitize=address,undefined" CACHE STRING "")
+
+find_package(OpenCL REQUIRED)
+find_package(Threads REQUIRED)
+find_library(CLFFT_LIBRARY NAMES clFFT REQUIRED)
+find_path(CLFFT_INCLUDE_DIR clFFT.h REQUIRED)
+
+# ---- kernels/*.cl embedded into the library --------------------------------
+file(GLOB TURB_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cl)
+set(TURB_EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/kernels_embedded.c)
+add_custom_command(
+  OUTPUT ${TURB_EMBEDDED}
+  COMMAND ${CMAKE_COMMAND} "-DOUT=${TURB_EMBEDDED}" "-DSOURCES=${TURB_KERNEL_SOURCES}"
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${TURB_KERNEL_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernels")
+
+# ---- the C library -------------------------------------------------------
+file(GLOB TURB_C_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/*.c)
+add_library(turb SHARED ${TURB_C_SOURCES} ${TURB_EMBEDDED})
+target_include_directories(turb
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libturb/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
+target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120)
+target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
+target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} Threads::Threads m)
+set_target_properties(turb PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+
+# ---- tests and benchmarks --------------------------------------------------
+if(TURB_BUILD_TESTS)
+  enable_testing()
+  file(GLOB TURB_C_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/c/test_*.c)
+  foreach(src IN LISTS TURB_C_TESTS)
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src)
+    target_compile_definitions(${name} PRIVATE "TURB_SOURCE_DIR=\"${CMAKE_CURRENT_SOURCE_DIR}\"")
+    target_link_libraries(${name} PRIVATE turb OpenCL::OpenCL m)
+    add_test(NAME ${name} COMMAND ${name})
+    set_tests_properties(${name} PROPERTIES TIMEOUT 600)
+  endforeach()
+endif()
+if(TURB_BUILD_BENCH)
+  file(GLOB TURB_C_BENCH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_*.c)
+  foreach(src IN LISTS TURB_C_BENCH)
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src)
+    target_link_libraries(${name} PRIVATE turb OpenCL::OpenCL m)
+  endforeach()
+endif()
+
+# ---- Python module (pip install . through scikit-build-core) ---------------
+if(TURB_BUILD_PYTHON)
+  find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_turb python/src/module.cpp)
+  target_link_libraries(_turb PRIVATE turb)
+  set_target_properties(_turb PROPERTIES INSTALL_RPATH "$ORIGIN")
+  install(TARGETS _turb LIBRARY DESTINATION turb COMPONENT python)
+  install(TARGETS turb LIBRARY DESTINATION turb NAMELINK_SKIP COMPONENT python)
+endif()
+
+# ---- install: library, header, CMake package config, pkg-config ------------
+if(NOT SKBUILD)
+  install(TARGETS turb EXPORT turbTargets
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  install(FILES libturb/include/turb.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT turbTargets NAMESPACE turb:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/turb)
+  configure_package_config_file(cmake/turbConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/turbConfig.cmake
+    INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/turb)
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/turbConfigVersion.cmake
+    COMPATIBILITY SameMajorVersion)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/turbConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/turbConfigVersion.cmake
+    DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/turb)
+  configure_file(cmake/turb.pc.in ${CMAKE_CURRENT_BINARY_DIR}/turb.pc @ONLY)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/turb.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+endif()

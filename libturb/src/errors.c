@@ -1,0 +1,68 @@
+/* Status codes, the thread-local last-error message and argument checks. */
+#include "internal.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+
+static _Thread_local char last_error[2048];
+
+const char *turb_strerror(turb_status status)
+{
+    switch (status) {
+    case TURB_OK: return "success";
+    case TURB_ERR_INVALID_ARG: return "invalid argument";
+    case TURB_ERR_NO_MEMORY: return "out of host memory";
+    case TURB_ERR_NO_DEVICE: return "no matching OpenCL device";
+    case TURB_ERR_OPENCL: return "OpenCL error";
+    case TURB_ERR_BUILD: return "OpenCL program build failed";
+    case TURB_ERR_FFT: return "clFFT error";
+    case TURB_ERR_NUMERIC: return "numerical method did not converge";
+    case TURB_ERR_IO: return "file input/output error";
+    case TURB_ERR_TOO_LARGE: return "request exceeds device or host limits";
+    case TURB_ERR_UNSUPPORTED: return "unsupported request";
+    case TURB_ERR_INTERNAL: return "internal error";
+    }
+    return "unknown status code";
+}
+
+const char *turb_last_error(void) { return last_error; }
+
+void turb__clear_error(void) { last_error[0] = '\0'; }
+
+turb_status turb__fail(turb_status status, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(last_error, sizeof last_error, fmt, ap);
+    va_end(ap);
+    return status;
+}
+
+turb_status turb__check_ptr(const void *p, const char *name)
+{
+    if (!p) return turb__fail(TURB_ERR_INVALID_ARG, "%s: must not be NULL", name);
+    return TURB_OK;
+}
+
+turb_status turb__check_finite(double x, const char *name)
+{
+    if (!isfinite(x)) return turb__fail(TURB_ERR_INVALID_ARG, "%s = %g: must be finite", name, x);
+    return TURB_OK;
+}
+
+turb_status turb__check_positive(double x, const char *name)
+{
+    if (!isfinite(x) || !(x > 0))
+        return turb__fail(TURB_ERR_INVALID_ARG, "%s = %g: must be finite and > 0", name, x);
+    return TURB_OK;
+}
+
+turb_status turb__check_nonnegative(double x, const char *name)
+{
+    if (!isfinite(x) || !(x >= 0))
+        return turb__fail(TURB_ERR_INVALID_ARG, "%s = %g: must be finite and >= 0", name, x);
+    return TURB_OK;
+}
+
+const char *turb_version_string(void) { return TURB_VERSION_STRING; }
+int turb_version_number(void) { return TURB_VERSION_NUMBER; }

@@ -1,0 +1,80 @@
+/* Internal declarations shared by libturb's source files. Not installed. */
+#ifndef TURB_INTERNAL_H
+#define TURB_INTERNAL_H
+
+#include "turb.h"
+
+#include <math.h>
+#include <stddef.h>
+
+/* Record a message for turb_last_error() and return status (printf-style). */
+turb_status turb__fail(turb_status status, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+/* Clear the thread's last-error message. */
+void turb__clear_error(void);
+
+/* Argument checks: each returns TURB_OK or records a message naming `name`. */
+turb_status turb__check_ptr(const void *p, const char *name);
+turb_status turb__check_finite(double x, const char *name);
+turb_status turb__check_positive(double x, const char *name);     /* finite and > 0 */
+turb_status turb__check_nonnegative(double x, const char *name);  /* finite and >= 0 */
+
+/* ---- Angle-of-arrival variance (aa_variance.c) ---- */
+/* gamma(q) of Eq. (3), corrected reading; q >= 0 finite (caller validates). */
+double turb__gamma_q(double q);
+/* X(q) = zeta^(1/6) 2F1(1/6,17/6;23/6;1-zeta), zeta = j pi (beta q)^2/2 (Eq. 3). */
+void turb__gamma_X(double q, double *re, double *im);
+
+/* ---- Correlation functions and spectrum (correlation.c) ----
+ * The weight w(xi) of Eq. (13) is Cn^2(L xi) Q(xi), Q = (1-xi)^(5/3) (Eq. 12).
+ * G(s) = \int_0^1 w(xi) H(s/m) / m dxi, m(xi) = 2 xi (1-xi), is the xi-integrated
+ * H of Eq. (14): swapping the order of the integrals of Eq. (13) and
+ * substituting s = m kappa gives
+ *   numerator of b_par,perp(eta) = \int_0^inf G(s) [J0(eta s) -/+ J2(eta s)] ds. */
+typedef struct turb__corr_model turb__corr_model;
+
+/* profile == NULL: constant Cn^2. Otherwise n_profile samples, linear interpolation. */
+turb_status turb__corr_model_create(double rho, const double *profile, int n_profile,
+                                    turb__corr_model **out);
+void turb__corr_model_destroy(turb__corr_model *m);
+/* N0 = \int_0^inf G(s) ds (the denominator of Eq. 13). */
+double turb__corr_norm(const turb__corr_model *m);
+/* G(s) for s >= 0. */
+double turb__corr_G(const turb__corr_model *m, double s);
+/* c_inf: b_perp(eta) -> c_inf/eta as eta -> inf; c_inf = 2 G(0) / N0. */
+double turb__corr_c_inf(const turb__corr_model *m);
+/* b_par, b_perp at one eta >= 0, absolute error <= 1e-8. */
+turb_status turb__corr_eval(const turb__corr_model *m, double eta, double *b_par, double *b_perp);
+/* Scalar spectrum S(k) (k in rad/px) for this model, see turb_spectrum(). */
+double turb__corr_spectrum(const turb__corr_model *m, double f_theta_d_px, double k);
+
+/* ---- OpenCL context (context.c) ---- */
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+
+struct turb_context {
+    cl_platform_id platform;
+    cl_device_id device;
+    cl_context context;
+    cl_command_queue queue;
+    char name[512];
+    cl_ulong max_alloc;     /* CL_DEVICE_MAX_MEM_ALLOC_SIZE */
+    cl_ulong global_mem;    /* CL_DEVICE_GLOBAL_MEM_SIZE */
+    struct turb__program_cache *cache;  /* guarded by its own mutex */
+};
+
+/* Record an OpenCL failure ("what: CL error name (code)"), return TURB_ERR_OPENCL. */
+turb_status turb__cl_fail(cl_int err, const char *what);
+/* Build (or fetch from the cache) the program made from the embedded source
+ * kernels/<source_name> with the given extra options (may be NULL). The build
+ * options always include -cl-denorms-are-zero. The cache owns the program. */
+turb_status turb__program_get(turb_context *ctx, const char *source_name, const char *options,
+                              cl_program *out);
+/* A new kernel object from a cached program; the caller releases it. */
+turb_status turb__kernel_create(turb_context *ctx, const char *source_name, const char *kernel_name,
+                                const char *options, cl_kernel *out);
+
+#endif

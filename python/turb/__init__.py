@@ -1,0 +1,21 @@
+"""turb — physically consistent turbulence-induced image distortion on OpenCL.
+
+Implements Schwartzman, Alterman, Zamir, Schechner, "Turbulence-Induced 2D Correlated
+Image Distortion", ICCP 2017.
+"""
+
+from . import _turb
+from ._errors import (InvalidArgumentError, NoDeviceError, NumericalError, OpenCLError,
+                      TooLargeError, TurbError, TurbIOError)
+from .device import Context, devices
+from .params import PRESETS, Params, preset
+from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
+
+__version__ = _turb.version_string()
+version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
+
+__all__ = [
+    "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
+    "CorrelationTable", "spectrum", "Context", "devices", "TurbError", "InvalidArgumentError",
+    "NoDeviceError", "OpenCLError", "NumericalError", "TurbIOError", "TooLargeError",
+]

@@ -1,0 +1,139 @@
+"""Closed-form physics of the paper: γ(q) (Eq. 3), b∥ and b⊥ (Eqs. 13–15), the spectrum."""
+
+import numbers
+
+import numpy as np
+
+from . import _turb
+from .params import Params
+
+
+def _real_array(name, x):
+    a = np.asarray(x)
+    if a.dtype.kind not in "biuf" or a.dtype.kind == "b":
+        raise TypeError(f"{name} must be real numbers, got dtype {a.dtype}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _real(name, x):
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {type(x).__name__}")
+    return float(x)
+
+
+def _unwrap(a, scalar):
+    return float(a) if scalar else a
+
+
+def gamma(q):
+    """AA variance coefficient γ(q) of Eq. (3), corrected reading (see README).
+
+    Parameters
+    ----------
+    q : float or array_like
+        Fresnel number (Eq. 2), >= 0.
+
+    Returns
+    -------
+    float or ndarray
+    """
+    a = _real_array("q", q)
+    return _unwrap(_turb.gamma(a), a.ndim == 0)
+
+
+def fresnel_number(aperture, wavelength, distance):
+    """Fresnel number q = D / sqrt(λ L) (Eq. 2); all inputs in metres, > 0."""
+    return _turb.fresnel_number(_real("aperture", aperture), _real("wavelength", wavelength),
+                                _real("distance", distance))
+
+
+def correlation(eta, rho):
+    """Correlation functions b∥(η), b⊥(η) of Eq. (15) (constant Cn²).
+
+    Parameters
+    ----------
+    eta : float or array_like
+        Normalised separation η = θ/θ_D >= 0 (Eq. 10).
+    rho : float
+        Normalised outer scale ρ = L0/D > 0 (Eq. 11).
+
+    Returns
+    -------
+    (b_par, b_perp) : tuple of float or ndarray
+        Absolute error <= 1e-8.
+    """
+    a = _real_array("eta", eta)
+    bp, bq = _turb.correlation(a, _real("rho", rho))
+    s = a.ndim == 0
+    return _unwrap(bp, s), _unwrap(bq, s)
+
+
+class CorrelationTable:
+    """b∥, b⊥ tabulated on [0, eta_max] with a measured interpolation error.
+
+    Parameters
+    ----------
+    rho : float
+        Normalised outer scale ρ > 0.
+    eta_max : float
+        Largest η the table covers, > 0.
+    tolerance : float, optional
+        Requested absolute interpolation error, default 1e-7.
+    profile : array_like, optional
+        Cn² samples along the path (Eq. 13), ξ from the camera; None for constant Cn².
+
+    Attributes
+    ----------
+    max_error : float
+        Measured max |interpolant − direct evaluation| over the table.
+    c_inf : float
+        b⊥(η) → c_inf/η for large η.
+    n_nodes : int
+        Table size.
+    """
+
+    def __init__(self, rho, eta_max, tolerance=1e-7, profile=None):
+        prof = None if profile is None else _real_array("profile", profile).ravel().tolist()
+        self._t = _turb.CorrelationTable(_real("rho", rho), _real("eta_max", eta_max),
+                                         _real("tolerance", tolerance), prof)
+
+    def eval(self, eta):
+        """(b_par, b_perp) at eta (float or array) within [0, eta_max]."""
+        a = _real_array("eta", eta)
+        bp, bq = self._t.eval(a)
+        s = a.ndim == 0
+        return _unwrap(bp, s), _unwrap(bq, s)
+
+    rho = property(lambda self: self._t.rho)
+    eta_max = property(lambda self: self._t.eta_max)
+    n_nodes = property(lambda self: self._t.n_nodes)
+    max_error = property(lambda self: self._t.max_error)
+    c_inf = property(lambda self: self._t.c_inf)
+
+
+def correlation_table(rho, eta_max, tolerance=1e-7, profile=None):
+    """Build a :class:`CorrelationTable` (see there)."""
+    return CorrelationTable(rho, eta_max, tolerance, profile)
+
+
+def spectrum(k, params):
+    """Scalar spectrum S(k) of the curl-free distortion field, unit variance per component.
+
+    The 2×2 spectral matrix is S(|k|) k̂k̂ᵀ in the convention
+    C(v) = (2π)⁻² ∫ S(k) k̂k̂ᵀ e^{ik·v} d²k.
+
+    Parameters
+    ----------
+    k : float or array_like
+        Spatial frequency [rad/px], > 0.
+    params : Params
+        Scene (uses ``rho`` and ``f_theta_d_px``).
+
+    Returns
+    -------
+    float or ndarray
+    """
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
+    a = _real_array("k", k)
+    return _unwrap(_turb.spectrum(a, params.rho, params.f_theta_d_px), a.ndim == 0)

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# Installs everything libturb needs and builds/installs it. Idempotent: each
+# step is skipped when its result is already there. Used by demo.sh and test.sh.
+#   PYTHON   the Python to install into (default: python3)
+#   PREFIX   where the C library, header, CMake config and turb.pc go (default /usr/local)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PYTHON=${PYTHON:-python3}
+PREFIX=${PREFIX:-/usr/local}
+say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
+
+# 1. System packages (Debian 12): OpenCL on the CPU (PoCL), its ICD loader and
+#    headers, clFFT, OpenEXR, pybind11, the build tools.
+DEB_PKGS="pocl-opencl-icd ocl-icd-opencl-dev opencl-headers libclfft-dev libopenexr-dev pybind11-dev clinfo cmake ninja-build pkg-config g++ gcc"
+missing=""
+for p in $DEB_PKGS; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+done
+if [ -n "$missing" ]; then
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  say "installing Debian packages:$missing"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends $missing >/dev/null
+else
+  say "Debian packages present"
+fi
+
+# 2. Python packages: build requirements and the test/plot dependencies.
+PY_PKGS="numpy scipy mpmath pytest matplotlib scikit-build-core pybind11 pyopencl openexr"
+if ! "$PYTHON" - <<'PY' 2>/dev/null
+import importlib
+for m in ("numpy", "scipy", "mpmath", "pytest", "matplotlib", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR"):
+    importlib.import_module(m)
+PY
+then
+  say "installing Python packages: $PY_PKGS"
+  "$PYTHON" -m pip install -q --disable-pip-version-check $PY_PKGS
+else
+  say "Python packages present"
+fi
+
+# 3. The C library: build, then install with its CMake package config and turb.pc.
+say "building the C library (build/c)"
+cmake -S . -B build/c -G Ninja -DCMAKE_BUILD_TYPE=Release -DCMAKE_INSTALL_PREFIX="$PREFIX" >/dev/null
+cmake --build build/c
+say "installing the C library into $PREFIX"
+cmake --install build/c >/dev/null
+[ "$(id -u)" -eq 0 ] && ldconfig || true
+
+# 4. The Python package (pybind11 module through scikit-build-core).
+say "installing the Python package turb into $("$PYTHON" -c 'import sys; print(sys.prefix)')"
+"$PYTHON" -m pip install -q --disable-pip-version-check --no-build-isolation . 
+say "done"
