@@ -33,6 +33,9 @@ find_package(OpenCL REQUIRED)
 find_package(Threads REQUIRED)
 find_library(CLFFT_LIBRARY NAMES clFFT REQUIRED)
 find_path(CLFFT_INCLUDE_DIR clFFT.h REQUIRED)
+# OpenEXR >= 3.1 for its C API (OpenEXRCore, <openexr.h>); Debian: libopenexr-dev.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OPENEXR REQUIRED IMPORTED_TARGET OpenEXR>=3.1)
 
 # ---- kernels/*.cl embedded into the library --------------------------------
 file(GLOB TURB_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cl)
@@ -42,7 +45,8 @@ add_custom_command(
   COMMAND ${CMAKE_COMMAND} "-DOUT=${TURB_EMBEDDED}" "-DSOURCES=${TURB_KERNEL_SOURCES}"
           -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
   DEPENDS ${TURB_KERNEL_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
-  COMMENT "Embedding OpenCL kernels")
+  COMMENT "Embedding OpenCL kernels"
+  VERBATIM)
 
 # ---- the C library -------------------------------------------------------
 file(GLOB TURB_C_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/*.c)
@@ -52,7 +56,7 @@ target_include_directories(turb
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
 target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120)
 target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
-target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} Threads::Threads m)
+target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m)
 set_target_properties(turb PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 
 # ---- tests and benchmarks --------------------------------------------------

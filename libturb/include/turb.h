@@ -197,6 +197,194 @@ TURB_API turb_status turb_list_devices(char *buf, size_t buf_size);
 TURB_API turb_status turb_gaussian_noise(turb_context *ctx, uint64_t seed, uint64_t stream, size_t n,
                                          float *out);
 
+
+/* ------------------------------------------------------------------------
+ * Plans: distortion fields for one scene (FINUFFT-style plan / execute / destroy)
+ * ---------------------------------------------------------------------- */
+typedef enum turb_method {
+    /* Drawn from the closed-form spectrum S(|k|) khat khat^T of the curl-free
+     * field, with the lowest frequencies refined into sub-cells synthesised
+     * directly on the image and aliasing folded in when f theta_D is small. */
+    TURB_METHOD_EXACT = 0,
+    /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
+     * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
+     * det <= 0), normalised to unit variance (step 7). The baseline. */
+    TURB_METHOD_PAPER = 1
+} turb_method;
+
+typedef struct turb_opts {
+    turb_method method;     /* default TURB_METHOD_EXACT */
+    double tolerance;       /* target largest covariance error over the image's lags,
+                               in units of sigma^2 (default 1e-3); reported, see info */
+    int grid_factor;        /* FFT grid side / image side, 0 = default (2) */
+    int refine_cells;       /* exact: refine cells with |j| <= refine_cells (default 1; -1 = none) */
+    int refine_sub;         /* exact: sub-cells per axis of a refined cell (default 3) */
+    int measure_error;      /* compute the realised covariance at plan creation (default 1) */
+} turb_opts;
+
+TURB_API void turb_opts_default(turb_opts *opts);
+
+typedef struct turb_plan turb_plan;
+
+/* Precomputes everything frames need: spectra on the FFT grid, clFFT plans,
+ * device buffers, kernels. height, width in 1..16384 (any size: grids are
+ * padded to 2-3-5-7-smooth sizes). params must have been derived. opts may be
+ * NULL (defaults). */
+TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
+                                      const turb_opts *opts, turb_plan **out);
+TURB_API void turb_plan_destroy(turb_plan *plan);
+
+/* Field of frame `index` (>= 0) under `seed`: out[(y*width + x)*2 + 0] is the
+ * displacement along x (columns, right positive), [..+1] along y (rows, down
+ * positive), in pixels. A pure function of (seed, index): frames 2m and 2m+1
+ * share one transform, so drawing them in order costs one synthesis per pair.
+ * A plan is not thread-safe: use one plan per thread. */
+TURB_API turb_status turb_plan_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
+
+typedef struct turb_plan_info {
+    int height, width;           /* image */
+    int grid_height, grid_width; /* FFT grid */
+    turb_method method;
+    double sigma_px;             /* target std per component [px] */
+    double f_theta_d_px, rho;
+    double covariance_error;     /* max |C_realised/sigma^2 - b| over lags inside the image
+                                    (NaN if measure_error was 0) */
+    double variance_error;       /* max |C_aa(0)/sigma^2 - 1| over the two components */
+    double clipped_fraction;     /* paper: share of cells whose det C~ < 0 was clipped */
+    int n_waves;                 /* exact: directly synthesised low-frequency waves */
+    int alias_terms;             /* exact: aliases folded per grid cell (0 = none needed) */
+    double create_seconds;       /* wall time of turb_plan_create */
+} turb_plan_info;
+TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
+
+/* Realised covariance (exact, from the spectra the generator uses) at n integer
+ * lags v = (lag_x[i], lag_y[i]), |lag_x| < width, |lag_y| < height, as the
+ * parallel and perpendicular correlations in units of sigma^2 (Eqs. 24-25).
+ * At v = 0 both are the mean of the two components' variances. */
+TURB_API turb_status turb_plan_realized_correlation(const turb_plan *plan, size_t n, const int *lag_x,
+                                                    const int *lag_y, double *c_par, double *c_perp);
+
+
+/* ------------------------------------------------------------------------
+ * OpenEXR output (single-part scanline files, through OpenEXRCore)
+ * ---------------------------------------------------------------------- */
+#define TURB_HAVE_EXR 1
+
+/* Pixel type of the channels in the file; data in memory is always float32. */
+typedef enum turb_exr_pixel { TURB_EXR_FLOAT = 0, TURB_EXR_HALF = 1 } turb_exr_pixel;
+/* Lossless compression methods (scanlines per chunk: NONE, RLE, ZIPS 1; ZIP 16; PIZ 32). */
+typedef enum turb_exr_compression {
+    TURB_EXR_NONE = 0,
+    TURB_EXR_ZIP = 1,
+    TURB_EXR_PIZ = 2,
+    TURB_EXR_ZIPS = 3,
+    TURB_EXR_RLE = 4
+} turb_exr_compression;
+
+/* Write a height x width image with n_channels interleaved float32 channels,
+ * data[(y*width + x)*n_channels + c], row y = 0 at the top, to path as a
+ * single-part scanline OpenEXR file (data window = display window =
+ * (0,0)-(width-1,height-1), INCREASING_Y).
+ *   height, width: 1..65536;  n_channels: 1..64.
+ *   channel_names: n_channels distinct, non-empty names of at most 63 bytes
+ *     (e.g. {"R","G","B"} or {"dx","dy"}); NULL = "Y" for 1 channel,
+ *     "R","G","B" for 3, "R","G","B","A" for 4 (other counts need names).
+ *     Names longer than 31 bytes switch on the EXR "long names" flag.
+ *   pixel_type: TURB_EXR_FLOAT stores the values bit-exactly;
+ *     TURB_EXR_HALF rounds each value to the nearest half (ties to even):
+ *     |x| >= 65520 becomes +-Inf, tiny values round on the subnormal grid
+ *     (steps of 2^-24, |x| <= 2^-25 gives +-0), NaN stays NaN.
+ *   NaN and +-Inf in data are allowed and stored as they are.
+ * The file is written to a uniquely named temporary file in the folder of
+ * path (".<name>.turbtmp.XXXXXXXXXXXX"), flushed to disk (fsync) and renamed
+ * onto path only when complete, so readers never see a partial file and an
+ * existing file at path is replaced atomically (a symlink at path is
+ * replaced, not followed; the new file gets mode 0666 & ~umask). On any
+ * failure (bad argument, unwritable folder, full disk, ...) path is left as
+ * it was -- no file is created, an existing one is untouched -- and no
+ * temporary file is left behind.
+ * Errors: TURB_ERR_INVALID_ARG (message names the parameter and its range),
+ * TURB_ERR_IO (message has the path and the system / OpenEXR error; also
+ * when path is a folder or ends in '/'), TURB_ERR_NO_MEMORY. Reentrant:
+ * concurrent calls (also to the same path; the last rename wins) are safe. */
+TURB_API turb_status turb_write_exr(const char *path, int height, int width, int n_channels,
+                                    const float *data, const char *const *channel_names,
+                                    turb_exr_pixel pixel_type, turb_exr_compression compression);
+
+/* Read a single-part scanline OpenEXR file whose channels are all HALF or
+ * FLOAT with 1x1 sampling (any compression OpenEXR supports; files from
+ * turb_write_exr or other writers). The data window is returned (its origin
+ * is dropped): *height x *width pixels (each 1..65536), *n_channels (1..64)
+ * interleaved float32 channels in *data, laid out as for turb_write_exr;
+ * half values are converted exactly. *data is allocated by libturb: free it
+ * with turb_free().
+ * Channel order: the order of the file's channel list, which EXR sorts by
+ * name (byte-wise: "A" < "B" < "G" < "R" < "dx" < "dy"), EXCEPT that a file
+ * whose channels are exactly {R,G,B} or {R,G,B,A} is returned as R,G,B(,A),
+ * so turb_write_exr's default names round-trip in their order. Files with
+ * other names written in another order come back sorted: match by name.
+ * names_out: if not NULL, names_out[i] receives the NUL-terminated name of
+ * returned channel i for i < min(*n_channels, max_channels) (max_channels
+ * >= 0; names are at most 63 bytes); compare *n_channels with max_channels
+ * to detect a truncated list. NULL: names are not returned.
+ * On failure *data = NULL and *height = *width = *n_channels = 0.
+ * Errors: TURB_ERR_INVALID_ARG, TURB_ERR_IO (cannot open, not a regular
+ * file, not an EXR, truncated or corrupt), TURB_ERR_UNSUPPORTED (multi-part,
+ * tiled, deep, UINT or subsampled channels, names > 63 bytes, > 64 channels,
+ * a compression this OpenEXR cannot decode: DWAA/DWAB with OpenEXR 3.1),
+ * TURB_ERR_TOO_LARGE (data window larger than 65536 in a dimension),
+ * TURB_ERR_NO_MEMORY. Reentrant. */
+TURB_API turb_status turb_read_exr(const char *path, int *height, int *width, int *n_channels,
+                                   float **data, char (*names_out)[64], int max_channels);
+
+/* Free memory allocated by libturb (e.g. turb_read_exr's *data); NULL is a no-op. */
+TURB_API void turb_free(void *p);
+
+/* ------------------------------------------------------------------------
+ * Image warp (paper Sec. 7, Eq. 40)
+ * ---------------------------------------------------------------------- */
+typedef enum turb_warp_method {
+    /* Eq. 40: every source pixel p carries its value to p + e(p) and splats it
+     * with bilinear weights; out = sum(w v) / sum(w). Evaluated without atomics
+     * in a fixed order: bit-reproducible. Output pixels whose total weight is
+     * below 1e-3 (holes) are filled by a radius-2 tent over the same sources,
+     * else by the gather value (clamped coordinates). */
+    TURB_WARP_SCATTER = 0,
+    /* Backward map: out(p) = bilinear image sample at p - e(p - e(p)) (one
+     * fixed-point step of the inverse map), coordinates clamped to the frame. */
+    TURB_WARP_GATHER = 1
+} turb_warp_method;
+
+/* Warp one image by one distortion field on the context's device.
+ * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
+ * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
+ * right positive; [..1] along y, down positive; pixels); out: like image (must
+ * not overlap it). height, width in 1..16384; channels in 1..16; image and field
+ * finite. The result is a pure function of (image, field, method) on a given
+ * device and build. */
+TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
+                               const float *field, turb_warp_method method, float *out);
+
+/* Frame `index` of the plan's field applied to image (height x width x
+ * channels of the plan, float32 interleaved, finite) with the given warp; out
+ * like image. The field stays on the device. The image is uploaded once and
+ * kept while the same contents are passed. */
+TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                      const float *image, turb_warp_method method, float *out);
+
+/* Receives frame `index` (height x width x channels float32, valid only during
+ * the call). Return 0 to go on; non-zero stops the stream (a turb_status value
+ * 1..11 is returned as is, anything else as TURB_ERR_IO). */
+typedef int (*turb_frame_sink)(void *user, int64_t index, const float *frame, int height, int width,
+                               int channels);
+
+/* Frames start .. start+count-1 of the plan applied to image, delivered in order
+ * to sink with two frames in flight (the device computes frame i+1 while the
+ * sink consumes frame i). Frame i is bit-identical to turb_plan_render(.., i, ..). */
+TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t start, int64_t count,
+                                      int channels, const float *image, turb_warp_method method,
+                                      turb_frame_sink sink, void *user);
+
 #ifdef __cplusplus
 }
 #endif

@@ -279,7 +279,52 @@ int turb_context_programs_built(const turb_context *ctx)
 
 /* The source of kernels/<name>: from $TURB_KERNEL_DIR when set (development:
  * edit a .cl file without rebuilding the library), else the embedded copy. */
-static turb_status load_source(const char *name, char **out)
+static turb_status load_one_source(const char *name, char **out);
+
+/* A program may be made of several kernels/ files joined in order, named
+ * "a.cl+b.cl" (OpenCL 1.2 has no #include of embedded sources). */
+static turb_status load_source(const char *names, char **out)
+{
+    char *all = NULL;
+    size_t len = 0;
+    const char *p = names;
+    while (*p) {
+        const char *plus = strchr(p, '+');
+        size_t n = plus ? (size_t)(plus - p) : strlen(p);
+        char one[256];
+        if (n == 0 || n >= sizeof one) {
+            free(all);
+            return turb__fail(TURB_ERR_INTERNAL, "bad kernel source list \"%s\"", names);
+        }
+        memcpy(one, p, n);
+        one[n] = '\0';
+        char *text;
+        turb_status st = load_one_source(one, &text);
+        if (st != TURB_OK) {
+            free(all);
+            return st;
+        }
+        size_t tl = strlen(text);
+        char *grown = realloc(all, len + tl + 2);
+        if (!grown) {
+            free(text);
+            free(all);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
+        }
+        all = grown;
+        memcpy(all + len, text, tl);
+        all[len + tl] = '\n';
+        all[len + tl + 1] = '\0';
+        len += tl + 1;
+        free(text);
+        p += n;
+        if (*p == '+') ++p;
+    }
+    *out = all;
+    return all ? TURB_OK : turb__fail(TURB_ERR_INTERNAL, "empty kernel source list");
+}
+
+static turb_status load_one_source(const char *name, char **out)
 {
     const char *dir = getenv("TURB_KERNEL_DIR");
     if (dir && *dir) {

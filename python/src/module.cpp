@@ -6,6 +6,8 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <climits>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -187,6 +189,151 @@ class Context {
     turb_context *ctx_ = nullptr;
 };
 
+
+class Plan {
+  public:
+    Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
+         int refine_cells, int refine_sub, bool measure_error)
+        : ctx_ref_(py::cast(&ctx))
+    {
+        std::vector<double> storage;
+        turb_params p = params_from_dict(params, storage);
+        check(turb_params_derive(&p));
+        turb_opts o;
+        turb_opts_default(&o);
+        o.method = (turb_method)method;
+        o.tolerance = tolerance;
+        o.grid_factor = grid_factor;
+        o.refine_cells = refine_cells;
+        o.refine_sub = refine_sub;
+        o.measure_error = measure_error ? 1 : 0;
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_create(ctx.get(), &p, height, width, &o, &plan_);
+        }
+        check(st);
+        check(turb_plan_info_get(plan_, &info_));
+    }
+    ~Plan() { turb_plan_destroy(plan_); }
+    Plan(const Plan &) = delete;
+    Plan &operator=(const Plan &) = delete;
+
+    py::array_t<float> field(uint64_t seed, int64_t index)
+    {
+        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_field(plan_, seed, index, o);
+        }
+        check(st);
+        return out;
+    }
+    py::array_t<float> render(uint64_t seed, int64_t index,
+                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
+    {
+        if (image.ndim() != 3 || image.shape(0) != info_.height || image.shape(1) != info_.width)
+            throw py::value_error("image must have shape (height, width, channels) of the plan");
+        int c = (int)image.shape(2);
+        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)c});
+        const float *in = image.data();
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_render(plan_, seed, index, c, in, (turb_warp_method)method, o);
+        }
+        check(st);
+        return out;
+    }
+    py::tuple realized(py::array_t<int, py::array::c_style | py::array::forcecast> lx,
+                       py::array_t<int, py::array::c_style | py::array::forcecast> ly)
+    {
+        darray cp(lx.request().shape), cq(lx.request().shape);
+        check(turb_plan_realized_correlation(plan_, (size_t)lx.size(), lx.data(), ly.data(), cp.mutable_data(),
+                                             cq.mutable_data()));
+        return py::make_tuple(cp, cq);
+    }
+    py::dict info() const
+    {
+        py::dict d;
+        d["height"] = info_.height;
+        d["width"] = info_.width;
+        d["grid_height"] = info_.grid_height;
+        d["grid_width"] = info_.grid_width;
+        d["method"] = (int)info_.method;
+        d["sigma_px"] = info_.sigma_px;
+        d["f_theta_d_px"] = info_.f_theta_d_px;
+        d["rho"] = info_.rho;
+        d["covariance_error"] = info_.covariance_error;
+        d["variance_error"] = info_.variance_error;
+        d["clipped_fraction"] = info_.clipped_fraction;
+        d["n_waves"] = info_.n_waves;
+        d["alias_terms"] = info_.alias_terms;
+        d["create_seconds"] = info_.create_seconds;
+        return d;
+    }
+
+  private:
+    py::object ctx_ref_; // keeps the context alive as long as the plan
+    turb_plan *plan_ = nullptr;
+    turb_plan_info info_{};
+};
+
+// ---- OpenEXR (exr.c) --------------------------------------------------------
+// array: C-contiguous float32, H x W or H x W x C (the Python layer converts and
+// validates; the C library re-validates every value).
+using farray = py::array_t<float, py::array::c_style>;
+
+int clamp_int(py::ssize_t v) { return v > INT_MAX ? INT_MAX : (int)v; } // C reports out-of-range
+
+void write_exr_v(const std::string &path, farray a, py::object channels, bool half, int compression)
+{
+    if (a.ndim() != 2 && a.ndim() != 3) throw py::value_error("array must have shape (H, W) or (H, W, C)");
+    int h = clamp_int(a.shape(0)), w = clamp_int(a.shape(1)), c = a.ndim() == 3 ? clamp_int(a.shape(2)) : 1;
+    std::vector<std::string> names;
+    std::vector<const char *> ptrs;
+    if (!channels.is_none()) {
+        names = channels.cast<std::vector<std::string>>();
+        if (names.size() != (size_t)c)
+            throw py::value_error("channels: " + std::to_string(names.size()) + " names for " +
+                                  std::to_string(c) + " channels");
+        for (const auto &s : names) ptrs.push_back(s.c_str());
+    }
+    const float *data = a.data();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_write_exr(path.c_str(), h, w, c, data, ptrs.empty() ? nullptr : ptrs.data(),
+                            half ? TURB_EXR_HALF : TURB_EXR_FLOAT, (turb_exr_compression)compression);
+    }
+    check(st);
+}
+
+py::tuple read_exr_v(const std::string &path)
+{
+    int h = 0, w = 0, c = 0;
+    float *data = nullptr;
+    char names[64][64];
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_read_exr(path.c_str(), &h, &w, &c, &data, names, 64);
+    }
+    check(st);
+    py::capsule owner(data, [](void *p) { turb_free(p); }); // numpy array owns the C buffer
+    py::array_t<float> arr({(py::ssize_t)h, (py::ssize_t)w, (py::ssize_t)c}, data, owner);
+    py::list nm;
+    for (int i = 0; i < c; ++i) {
+        PyObject *s = PyUnicode_DecodeUTF8(names[i], (Py_ssize_t)strlen(names[i]), "replace");
+        if (!s) throw py::error_already_set();
+        nm.append(py::reinterpret_steal<py::str>(s));
+    }
+    return py::make_tuple(arr, nm);
+}
+
 } // namespace
 
 PYBIND11_MODULE(_turb, m)
@@ -245,6 +392,19 @@ PYBIND11_MODULE(_turb, m)
         .def_property_readonly("device_name", &Context::device_name)
         .def_property_readonly("programs_built", &Context::programs_built)
         .def("gaussian_noise", &Context::gaussian_noise, py::arg("seed"), py::arg("stream"), py::arg("n"));
+
+    py::class_<Plan>(m, "Plan")
+        .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool>(), py::arg("ctx"),
+             py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"), py::arg("tolerance"),
+             py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"), py::arg("measure_error"))
+        .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
+        .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
+        .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
+        .def_property_readonly("info", &Plan::info);
+
+    m.def("write_exr", &write_exr_v, py::arg("path"), py::arg("array"), py::arg("channels"), py::arg("half"),
+          py::arg("compression"));
+    m.def("read_exr", &read_exr_v, py::arg("path"));
 
     m.def("list_devices", []() {
         char buf[16384];

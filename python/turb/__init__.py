@@ -6,16 +6,18 @@ Image Distortion", ICCP 2017.
 
 from . import _turb
 from ._errors import (InvalidArgumentError, NoDeviceError, NumericalError, OpenCLError,
-                      TooLargeError, TurbError, TurbIOError)
+                      TooLargeError, TurbError, TurbIOError, UnsupportedError)
 from .device import Context, devices
+from .exr import read_exr, write_exr
 from .params import PRESETS, Params, preset
+from .simulator import Simulator
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
 
 __version__ = _turb.version_string()
 version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
 
 __all__ = [
-    "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
+    "Simulator", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
     "CorrelationTable", "spectrum", "Context", "devices", "TurbError", "InvalidArgumentError",
-    "NoDeviceError", "OpenCLError", "NumericalError", "TurbIOError", "TooLargeError",
+    "NoDeviceError", "OpenCLError", "NumericalError", "TurbIOError", "TooLargeError", "UnsupportedError",
 ]

@@ -48,6 +48,12 @@ class TooLargeError(TurbError, MemoryError):
     status = 9
 
 
+class UnsupportedError(TurbError):
+    """A valid request this build cannot serve (TURB_ERR_UNSUPPORTED)."""
+
+    status = 10
+
+
 _BY_STATUS = {
     1: InvalidArgumentError,
     2: TooLargeError,
@@ -58,6 +64,7 @@ _BY_STATUS = {
     7: NumericalError,
     8: TurbIOError,
     9: TooLargeError,
+    10: UnsupportedError,
 }
 
 

@@ -1,20 +1,50 @@
-"""The ``turb`` command line."""
+"""The ``turb`` command line: render, video, validate, info, devices, demo."""
 
 import argparse
 import json
 import os
+import signal
 import sys
+import time
 
 from . import _errors
 
+_PHYS = [  # (option, Params name, help)
+    ("--cn2", "cn2", "Cn^2 [m^-2/3]"),
+    ("--distance", "distance", "path length L [m]"),
+    ("--focal-length", "focal_length", "focal length f [m]"),
+    ("--f-number", "f_number", "f-number N (aperture D = f/N)"),
+    ("--aperture", "aperture", "aperture diameter D [m]"),
+    ("--wavelength", "wavelength", "wavelength [m]"),
+    ("--pixel-pitch", "pixel_pitch", "pixel pitch [m]"),
+    ("--height", "height", "height above ground h [m] (L0 = 0.4 h)"),
+    ("--outer-scale", "outer_scale", "outer scale L0 [m]"),
+]
 
-def _params_from_args(args):
+
+def _add_scene_args(p):
+    g = p.add_argument_group("scene (SI units; start from --preset, override any value)")
+    g.add_argument("--preset", default="fig10", help="fig10 (paper Sec. 4.3, default), fig11, fig12 (Table 1)")
+    for opt, _, h in _PHYS:
+        g.add_argument(opt, type=float, default=None, help=h)
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--method", default="exact", choices=["exact", "paper"], help="field synthesis method")
+    p.add_argument("--warp", default="scatter", choices=["scatter", "gather"], help="warp method")
+    p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
+
+
+def _params(args):
     from .params import preset
-    return preset(args.preset)
+    p = preset(args.preset)
+    changes = {name: getattr(args, name) for _, name, _ in _PHYS if getattr(args, name) is not None}
+    return p.replace(**changes) if changes else p
 
 
 def cmd_info(args):
-    p = _params_from_args(args)
+    p = _params(args)
+    if args.json:
+        print(json.dumps(p.as_dict(), indent=2))
+        return 0
     rows = [
         ("Fresnel number q (Eq. 2)", p.fresnel_number, ""),
         ("gamma(q) (Eq. 3, corrected)", p.gamma, ""),
@@ -26,10 +56,7 @@ def cmd_info(args):
         ("aperture D", p.aperture_m, "m"),
         ("outer scale L0", p.outer_scale_m, "m"),
     ]
-    if args.json:
-        print(json.dumps(p.as_dict(), indent=2))
-        return 0
-    print(f"preset {args.preset}: {p!r}")
+    print(f"scene: {p!r}")
     for name, value, unit in rows:
         print(f"  {name:<30} {value:.6g} {unit}")
     return 0
@@ -47,8 +74,7 @@ def plot_correlation(path, rhos=(4, 10), eta_max=60.0):
     eta = np.linspace(0, eta_max, 601)
     fig, ax = plt.subplots(figsize=(6, 4), dpi=120)
     for rho, color in zip(rhos, ("C0", "C1", "C2", "C3")):
-        t = correlation_table(rho, eta_max)
-        bp, bq = t.eval(eta)
+        bp, bq = correlation_table(rho, eta_max).eval(eta)
         ax.plot(eta, bp, color=color, label=f"b∥, ρ = {rho:g}")
         ax.plot(eta, bq, color=color, ls="--", label=f"b⊥, ρ = {rho:g}")
     ax.axhline(0, color="k", lw=0.5)
@@ -57,16 +83,20 @@ def plot_correlation(path, rhos=(4, 10), eta_max=60.0):
     ax.set_title("Eq. (15): AA correlation functions (paper Fig. 4)")
     ax.legend()
     fig.tight_layout()
+    _save_fig(fig, path)
+    return path
+
+
+def _save_fig(fig, path):
+    import matplotlib.pyplot as plt
     tmp = path + ".tmp.png"
     fig.savefig(tmp)
     plt.close(fig)
     os.replace(tmp, path)
-    return path
 
 
 def cmd_plot_correlation(args):
-    rhos = [float(r) for r in args.rho.split(",")]
-    print(plot_correlation(args.output, rhos, args.eta_max))
+    print(plot_correlation(args.output, [float(r) for r in args.rho.split(",")], args.eta_max))
     return 0
 
 
@@ -77,22 +107,245 @@ def cmd_devices(args):
     return 0
 
 
+def _load_input(path):
+    from .chart import test_chart
+    from .imageio import read_image
+    if path == "chart":
+        return test_chart(512, 512)
+    return read_image(path)
+
+
+def _check_out_dir(d):
+    os.makedirs(d, exist_ok=True)
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise PermissionError(f"output folder {d!r} is not writable")
+
+
+def cmd_render(args):
+    from .imageio import write_image
+    from .simulator import Simulator
+    from .exr import write_exr
+    img = _load_input(args.input)
+    p = _params(args)
+    d = os.path.dirname(os.path.abspath(args.output))
+    _check_out_dir(d)
+    sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device)
+    out = sim.render(img, args.index, method=args.warp)
+    write_image(args.output, out)
+    if args.save_field:
+        write_exr(args.save_field, sim.field(args.index), channels=("dx", "dy"))
+    print(f"wrote {args.output} ({img.shape[1]}x{img.shape[0]}, sigma = {sim.sigma_px:.3f} px, "
+          f"covariance error {sim.covariance_error:.3g})")
+    return 0
+
+
+class _Progress:
+    def __init__(self, total, stream=sys.stderr):
+        self.total, self.stream, self.t0, self.done = total, stream, time.perf_counter(), 0
+
+    def step(self):
+        self.done += 1
+        el = time.perf_counter() - self.t0
+        fps = self.done / el if el > 0 else 0.0
+        n = int(30 * self.done / self.total)
+        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] {self.done}/{self.total} frames, {fps:.1f} frames/s")
+        self.stream.flush()
+
+    def close(self):
+        self.stream.write("\n")
+
+
+def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
+              half=False, compression="zip", save_fields=False, device=None, progress=True):
+    """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns the paths.
+
+    Each file is complete or absent (temporary name, then rename); an interrupted run
+    resumes with ``start``.
+    """
+    from .exr import write_exr
+    from .imageio import write_image
+    from .simulator import Simulator
+    if frames < 1:
+        raise ValueError(f"frames = {frames}: must be >= 1")
+    if start < 0:
+        raise ValueError(f"start = {start}: must be >= 0")
+    if fmt not in ("exr", "png"):
+        raise ValueError(f"format = {fmt!r}: must be exr or png")
+    _check_out_dir(out_dir)
+    sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device)
+    bar = _Progress(frames) if progress else None
+    paths = []
+    try:
+        for i, frame in sim.frames(img, frames, start=start, method=warp):
+            path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
+            if fmt == "exr":
+                write_image(path, frame, half=half, compression=compression)
+            else:
+                write_image(path, frame)
+            if save_fields:
+                write_exr(os.path.join(out_dir, f"field_{i:06d}.exr"), sim.field(i), channels=("dx", "dy"))
+            paths.append(path)
+            if bar:
+                bar.step()
+    finally:
+        if bar:
+            bar.close()
+    return sim, paths
+
+
+def cmd_video(args):
+    img = _load_input(args.input)
+    p = _params(args)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    done = []
+    try:
+        sim, paths = run_video(img, p, args.output, args.frames, start=args.start, seed=args.seed,
+                               method=args.method, warp=args.warp, fmt=args.format, half=args.half,
+                               compression=args.compression, save_fields=args.save_fields, device=args.device)
+        done = paths
+    except KeyboardInterrupt:
+        existing = sorted(f for f in os.listdir(args.output) if f.startswith("frame_"))
+        last = existing[-1] if existing else None
+        print(f"\ninterrupted; complete files are in {args.output} (last: {last}); resume with --start",
+              file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    print(f"wrote {len(done)} frames to {args.output}")
+    return 0
+
+
+def validate(params, shape=(256, 256), frames=400, seed=0, out_dir=".", device=None, methods=("exact", "paper")):
+    """Paper Fig. 13: the estimator of Eq. 41 over many fields against theory (Eq. 15)
+    and the realised covariance, for each method. Writes validate.png and validate.json."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .device import Context
+    from .physics import correlation
+    from .simulator import Simulator
+
+    ctx = Context(device)
+    H, W = shape
+    lags = np.unique(np.round(np.geomspace(1, W - 1, 24)).astype(int))
+    eta = lags / params.f_theta_d_px
+    bp, bq = correlation(eta, params.rho)
+    result = {"params": params.as_dict(), "shape": list(shape), "frames": frames, "eta": eta.tolist(),
+              "b_par": bp.tolist(), "b_perp": bq.tolist(), "methods": {}}
+    fig, axes = plt.subplots(1, len(methods), figsize=(6 * len(methods), 4.2), dpi=110, squeeze=False)
+    for ax, m in zip(axes[0], methods):
+        sim = Simulator(params, shape, method=m, seed=seed, context=ctx)
+        acc_p = np.zeros(len(lags))
+        acc_q = np.zeros(len(lags))
+        for i in range(frames):
+            f = sim.field(i).astype(np.float64)
+            for j, l in enumerate(lags):
+                acc_p[j] += np.mean(f[:, : W - l, 0] * f[:, l:, 0])
+                acc_q[j] += np.mean(f[:, : W - l, 1] * f[:, l:, 1])
+        s2 = sim.sigma_px ** 2 if sim.sigma_px > 0 else 1.0
+        ep, eq = acc_p / frames / s2, acc_q / frames / s2
+        rp, rq = sim.realized_correlation(lags, "x")
+        result["methods"][m] = {"empirical_par": ep.tolist(), "empirical_perp": eq.tolist(),
+                                "realized_par": rp.tolist(), "realized_perp": rq.tolist(),
+                                "covariance_error": sim.covariance_error,
+                                "variance_error": sim.variance_error}
+        ax.plot(eta, bp, "k-", label="b∥ theory (Eq. 15)")
+        ax.plot(eta, bq, "k--", label="b⊥ theory")
+        ax.plot(eta, rp, "C0-", lw=1, label="b∥ realised (exact)")
+        ax.plot(eta, rq, "C1-", lw=1, label="b⊥ realised")
+        ax.plot(eta, ep, "C0o", ms=4, label=f"b∥ empirical, {frames} fields (Eq. 41)")
+        ax.plot(eta, eq, "C1s", ms=4, label="b⊥ empirical")
+        ax.set_xscale("log")
+        ax.set_xlabel("η = |v| / (f θ_D)")
+        ax.set_title(f"{m}: covariance error {sim.covariance_error:.3g}")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Paper Fig. 13 check, {H}x{W}, σ = {params.sigma_px:.2f} px")
+    fig.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    png = os.path.join(out_dir, "validate.png")
+    _save_fig(fig, png)
+    js = os.path.join(out_dir, "validate.json")
+    with open(js + ".tmp", "w") as fh:
+        json.dump(result, fh, indent=1)
+    os.replace(js + ".tmp", js)
+    return png, js, result
+
+
+def cmd_validate(args):
+    p = _params(args)
+    png, js, res = validate(p, (args.size, args.size), args.frames, args.seed, args.output, args.device)
+    for m, r in res["methods"].items():
+        print(f"{m}: realised covariance error {r['covariance_error']:.4g}, variance error {r['variance_error']:.3g}")
+    print(f"wrote {png} and {js}")
+    return 0
+
+
 def cmd_demo(args):
-    os.makedirs(args.output, exist_ok=True)
+    """The built-in example: the test chart through the fig10 preset."""
+    import numpy as np
+
+    from .chart import test_chart
+    from .imageio import write_gif, write_image
+    out = args.output
+    _check_out_dir(out)
     args.json = False
     cmd_info(args)
-    path = plot_correlation(os.path.join(args.output, "fig4_correlation.png"))
-    print(f"wrote {path}")
+    img = test_chart(512, 512)
+    p = _params(args)
+    frames_dir = os.path.join(out, "frames")
+    sim, paths = run_video(img, p, frames_dir, args.frames, seed=args.seed, fmt=args.format)
+    print(f"wrote {len(paths)} frames to {frames_dir}/ (sigma = {sim.sigma_px:.2f} px, "
+          f"f theta_D = {p.f_theta_d_px:.2f} px, realised covariance error {sim.covariance_error:.3g})")
+    first = sim.render(img, 0)
+    side = np.concatenate([img, np.ones((img.shape[0], 8, 3), np.float32), first], axis=1)
+    print("wrote", write_image(os.path.join(out, "before_after.png"), side))
+    preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
+    print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
+    print("wrote", plot_correlation(os.path.join(out, "fig4_correlation.png")))
     return 0
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="turb", description=(
-        "Turbulence-induced image distortion (Schwartzman et al., ICCP 2017) on OpenCL."))
+        "Turbulence-induced image distortion (Schwartzman et al., ICCP 2017) on OpenCL. "
+        "Scenes are given in SI units, starting from a preset of the paper."))
     sub = ap.add_subparsers(dest="command", required=True)
 
+    p = sub.add_parser("render", help="distort one image (frame --index of the scene)")
+    p.add_argument("input", help='image (EXR, PNG, TIFF, JPEG) or "chart" for the built-in test chart')
+    p.add_argument("-o", "--output", required=True, help="output image (.exr, .png, .tif, .jpg)")
+    p.add_argument("--index", type=int, default=0, help="frame index (default 0)")
+    p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
+    _add_scene_args(p)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("video", help="stream N independent distorted frames to a folder")
+    p.add_argument("input", help='image or "chart"')
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--frames", type=int, required=True, help="number of frames (>= 1)")
+    p.add_argument("--start", type=int, default=0, help="first frame index (resume an interrupted run)")
+    p.add_argument("--format", default="exr", choices=["exr", "png"])
+    p.add_argument("--half", action="store_true", help="EXR: 16-bit half floats")
+    p.add_argument("--compression", default="zip", choices=["none", "zip", "zips", "piz", "rle"])
+    p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
+    _add_scene_args(p)
+    p.set_defaults(func=cmd_video)
+
+    p = sub.add_parser("validate", help="paper Fig. 13: empirical vs theoretical correlation")
+    p.add_argument("--frames", type=int, default=400)
+    p.add_argument("--size", type=int, default=256)
+    p.add_argument("-o", "--output", default="validate-out", help="output folder")
+    _add_scene_args(p)
+    p.set_defaults(func=cmd_validate)
+
     p = sub.add_parser("info", help="print the physics of a scene (q, gamma, sigma, theta_D, rho)")
-    p.add_argument("--preset", default="fig10", help="fig10 (Sec. 4.3), fig11 or fig12 (Table 1)")
+    _add_scene_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cmd_info)
 
@@ -105,9 +358,11 @@ def main(argv=None):
     p = sub.add_parser("devices", help="list OpenCL devices")
     p.set_defaults(func=cmd_devices)
 
-    p = sub.add_parser("demo", help="the built-in example: physics of a preset and the Fig. 4 plot")
+    p = sub.add_parser("demo", help="the built-in example: test chart, fig10, frames + before/after + preview")
     p.add_argument("-o", "--output", default="demo-out", help="output folder")
-    p.add_argument("--preset", default="fig10")
+    p.add_argument("--frames", type=int, default=50)
+    p.add_argument("--format", default="exr", choices=["exr", "png"], help="frame files (default exr)")
+    _add_scene_args(p)
     p.set_defaults(func=cmd_demo)
 
     args = ap.parse_args(argv)

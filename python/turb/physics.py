@@ -12,7 +12,7 @@ def _real_array(name, x):
     a = np.asarray(x)
     if a.dtype.kind not in "biuf" or a.dtype.kind == "b":
         raise TypeError(f"{name} must be real numbers, got dtype {a.dtype}")
-    return np.ascontiguousarray(a, dtype=np.float64)
+    return np.asarray(a, dtype=np.float64, order="C")  # keeps 0-d (ascontiguousarray would not)
 
 
 def _real(name, x):

@@ -1,0 +1,68 @@
+/* Field synthesis stages (paper Sec. 5, steps 4-8, drawn directly in the
+ * Fourier domain).
+ *
+ * A plan stores, for every cell k of the periodic FFT grid, the real symmetric
+ * 2x2 filter F(k) = P(k)^(1/2), where P(k) is the power the cell carries
+ * (pixels^2). The field is e(p) = sum_k F(k) z(k) exp(i k.p) with z(k) two
+ * independent complex normals (E|z|^2 = 2). Re e and Im e are two independent
+ * real fields with covariance sum_k P(k) cos(k.v): one transform gives frames
+ * 2m (real part) and 2m+1 (imaginary part). Drawing z in the Fourier domain
+ * is the same distribution as the paper's FFT of real white noise (step 5).
+ *
+ * Low-frequency "waves" (plane waves at off-grid frequencies, not periodic on
+ * the grid) are added directly on the image crop. */
+
+/* noise.cl is prepended by the host. */
+
+/* filt: (Fxx, Fxy, Fyy) per cell; out: x-component grid then y-component grid,
+ * interleaved complex. Noise block of cell c is c (stream = frame pair). */
+__kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
+                           __global float2 *ex, __global float2 *ey)
+{
+    uint c = get_global_id(0);
+    if (c >= n_cells) return;
+    float4 f = filt[c];
+    float4 g = turb_gauss4(seed, pair, (ulong)c);
+    float2 z1 = (float2)(g.x, g.y), z2 = (float2)(g.z, g.w);
+    ex[c] = f.x * z1 + f.y * z2;
+    ey[c] = f.y * z1 + f.z * z2;
+}
+
+/* Complex coefficients of the waves: coef[2w] = x component, coef[2w+1] = y.
+ * wave = (kx, ky, unused, unused), wfilt = (Fxx, Fxy, Fyy, unused). Noise blocks
+ * continue after the grid's cells so they never collide with them. */
+__kernel void wave_coefficients(ulong seed, ulong pair, uint first_block, uint n_waves,
+                                __global const float4 *wfilt, __global float2 *coef)
+{
+    uint w = get_global_id(0);
+    if (w >= n_waves) return;
+    float4 f = wfilt[w];
+    float4 g = turb_gauss4(seed, pair, (ulong)first_block + w);
+    float2 z1 = (float2)(g.x, g.y), z2 = (float2)(g.z, g.w);
+    coef[2 * w] = f.x * z1 + f.y * z2;
+    coef[2 * w + 1] = f.y * z1 + f.z * z2;
+}
+
+/* Crop the top-left H x W of the grid, take the real (parity 0) or imaginary
+ * (parity 1) part, add the waves, write (dx, dy) interleaved. */
+__kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
+                         __global const float2 *ex, __global const float2 *ey, uint n_waves,
+                         __global const float4 *waves, __global const float2 *coef,
+                         __global float2 *out)
+{
+    uint x = get_global_id(0), y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    size_t g = (size_t)y * grid_width + x;
+    float2 a = ex[g], b = ey[g];
+    float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
+    for (uint w = 0; w < n_waves; ++w) {
+        float4 k = waves[w];
+        float c;
+        float s = sincos(k.x * (float)x + k.y * (float)y, &c);
+        float2 cx = coef[2 * w], cy = coef[2 * w + 1];
+        /* (cx.x + i cx.y)(c + i s) */
+        dx += parity ? (cx.x * s + cx.y * c) : (cx.x * c - cx.y * s);
+        dy += parity ? (cy.x * s + cy.y * c) : (cy.x * c - cy.y * s);
+    }
+    out[(size_t)y * width + x] = (float2)(dx, dy);
+}

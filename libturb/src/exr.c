@@ -1,0 +1,706 @@
+/* OpenEXR input/output of float images and fields through OpenEXR 3.1's C API
+ * (OpenEXRCore, <openexr.h>).
+ *
+ * The public API and its contract are declared in turb.h.
+ *
+ * Implementation notes
+ *   - All file access goes through our own read/write callbacks on a file
+ *     descriptor we open, so that (a) the temporary file is ours: created
+ *     with O_EXCL under a unique name next to the target, fsync'ed, renamed
+ *     into place on success and unlinked on any failure, and (b) errno of a
+ *     failed read/write is kept for the message.
+ *   - OpenEXRCore reports messages through a callback on the calling thread,
+ *     sometimes while holding the context's lock, so the callback only copies
+ *     the message into a thread-local buffer (no library calls, no globals).
+ *   - Float -> half conversion is done here (round to nearest, ties to even,
+ *     overflow to Inf, subnormals, NaN kept), independent of the library's
+ *     converter; half -> float on read is exact and left to the library.
+ */
+#define _POSIX_C_SOURCE 200809L
+#define _FILE_OFFSET_BITS 64
+#include "internal.h"
+
+#include <openexr.h>
+
+#include <errno.h>
+#include <fcntl.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#define EXR_MAX_DIM 65536
+#define EXR_MAX_CHANNELS 64
+#define EXR_MAX_NAME 63      /* bytes, without the NUL */
+#define EXR_SHORT_NAME 31    /* longer names need the "long names" flag */
+
+/* ---------------------------------------------------------------------------
+ * OpenEXR message capture and I/O callbacks
+ * ------------------------------------------------------------------------- */
+
+/* First OpenEXR message of the current operation on this thread. */
+static _Thread_local char exr_msg[512];
+
+static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char *msg)
+{
+    (void)ctxt;
+    if (exr_msg[0] == '\0')
+        snprintf(exr_msg, sizeof exr_msg, "%s", msg && msg[0] ? msg : exr_get_error_code_as_string(code));
+}
+
+typedef struct exr_stream {
+    int fd;
+    int err; /* errno of the first failed read / write / stat, 0 if none */
+} exr_stream;
+
+static int64_t stream_write(exr_const_context_t ctxt, void *userdata, const void *buffer, uint64_t sz,
+                            uint64_t offset, exr_stream_error_func_ptr_t error_cb)
+{
+    (void)ctxt;
+    (void)error_cb;
+    exr_stream *s = userdata;
+    const unsigned char *p = buffer;
+    if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset) {
+        if (!s->err) s->err = EFBIG;
+        return -1;
+    }
+    uint64_t done = 0;
+    while (done < sz) {
+        uint64_t left = sz - done;
+        size_t n = left > ((uint64_t)1 << 30) ? ((size_t)1 << 30) : (size_t)left;
+        ssize_t w = pwrite(s->fd, p + done, n, (off_t)(offset + done));
+        if (w < 0) {
+            if (errno == EINTR) continue;
+            if (!s->err) s->err = errno;
+            return -1;
+        }
+        if (w == 0) {
+            if (!s->err) s->err = ENOSPC;
+            return -1;
+        }
+        done += (uint64_t)w;
+    }
+    return (int64_t)sz;
+}
+
+static int64_t stream_read(exr_const_context_t ctxt, void *userdata, void *buffer, uint64_t sz,
+                           uint64_t offset, exr_stream_error_func_ptr_t error_cb)
+{
+    (void)ctxt;
+    (void)error_cb;
+    exr_stream *s = userdata;
+    unsigned char *p = buffer;
+    if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset) return -1;
+    uint64_t done = 0;
+    while (done < sz) {
+        uint64_t left = sz - done;
+        size_t n = left > ((uint64_t)1 << 30) ? ((size_t)1 << 30) : (size_t)left;
+        ssize_t r = pread(s->fd, p + done, n, (off_t)(offset + done));
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            if (!s->err) s->err = errno;
+            return -1;
+        }
+        if (r == 0) break; /* end of file: a short read, the library decides */
+        done += (uint64_t)r;
+    }
+    return (int64_t)done;
+}
+
+static int64_t stream_size(exr_const_context_t ctxt, void *userdata)
+{
+    (void)ctxt;
+    exr_stream *s = userdata;
+    struct stat st;
+    if (fstat(s->fd, &st) != 0) {
+        if (!s->err) s->err = errno;
+        return -1;
+    }
+    return (int64_t)st.st_size;
+}
+
+/* The detail of an I/O failure: errno of our callbacks first, else the
+ * OpenEXR message, else the OpenEXR code name. */
+static const char *io_detail(const exr_stream *s, exr_result_t rv)
+{
+    if (s && s->err) return strerror(s->err);
+    if (exr_msg[0]) return exr_msg;
+    return exr_get_error_code_as_string(rv);
+}
+
+/* libturb status for a failed OpenEXR call: I/O unless it is plainly memory or
+ * a feature this OpenEXR build lacks (e.g. DWAA/DWAB decoding in 3.1). */
+static turb_status status_of(exr_result_t rv)
+{
+    if (rv == EXR_ERR_OUT_OF_MEMORY) return TURB_ERR_NO_MEMORY;
+    if (rv == EXR_ERR_FEATURE_NOT_IMPLEMENTED) return TURB_ERR_UNSUPPORTED;
+    return TURB_ERR_IO;
+}
+
+/* ---------------------------------------------------------------------------
+ * float <-> half
+ * ------------------------------------------------------------------------- */
+
+/* IEEE binary32 -> binary16, round to nearest, ties to even. */
+static uint16_t float_to_half(float f)
+{
+    uint32_t x;
+    memcpy(&x, &f, sizeof x);
+    uint16_t sign = (uint16_t)((x >> 16) & 0x8000u);
+    uint32_t ax = x & 0x7fffffffu;
+    if (ax >= 0x7f800000u) {                       /* Inf or NaN */
+        if (ax == 0x7f800000u) return sign | 0x7c00u;
+        return (uint16_t)(sign | 0x7e00u | ((ax >> 13) & 0x3ffu)); /* quiet NaN, top payload bits */
+    }
+    if (ax >= 0x477ff000u) return sign | 0x7c00u;  /* >= 65520 = 65504 + half ulp: Inf */
+    if (ax >= 0x38800000u) {                       /* >= 2^-14: normal half */
+        uint32_t r = ax - 0x38000000u;             /* rebias exponent 127 -> 15 */
+        r += 0x0fffu + ((r >> 13) & 1u);           /* round to nearest even at bit 13 */
+        return (uint16_t)(sign | (r >> 13));       /* a carry may reach the next binade: correct */
+    }
+    uint32_t e = ax >> 23;                         /* biased float exponent */
+    if (e < 102) return sign;                      /* < 2^-25: rounds to 0 */
+    uint32_t m = (ax & 0x7fffffu) | 0x800000u;     /* value = m 2^(e-150) = (m >> (126-e)) 2^-24 */
+    uint32_t shift = 126 - e;                      /* 14..24 */
+    uint32_t q = m >> shift, rem = m & ((1u << shift) - 1u), halfway = 1u << (shift - 1);
+    if (rem > halfway || (rem == halfway && (q & 1u))) ++q; /* may become 0x400 = 2^-14: correct */
+    return (uint16_t)(sign | q);
+}
+
+/* ---------------------------------------------------------------------------
+ * Argument validation
+ * ------------------------------------------------------------------------- */
+
+static const char *const default_names_1[] = {"Y"};
+static const char *const default_names_3[] = {"R", "G", "B"};
+static const char *const default_names_4[] = {"R", "G", "B", "A"};
+
+static turb_status check_dim(int v, const char *name)
+{
+    if (v < 1 || v > EXR_MAX_DIM)
+        return turb__fail(TURB_ERR_INVALID_ARG, "%s = %d: must be in 1..%d", name, v, EXR_MAX_DIM);
+    return TURB_OK;
+}
+
+static turb_status exr_compression_of(turb_exr_compression c, exr_compression_t *out)
+{
+    switch (c) {
+    case TURB_EXR_NONE: *out = EXR_COMPRESSION_NONE; return TURB_OK;
+    case TURB_EXR_ZIP: *out = EXR_COMPRESSION_ZIP; return TURB_OK;
+    case TURB_EXR_PIZ: *out = EXR_COMPRESSION_PIZ; return TURB_OK;
+    case TURB_EXR_ZIPS: *out = EXR_COMPRESSION_ZIPS; return TURB_OK;
+    case TURB_EXR_RLE: *out = EXR_COMPRESSION_RLE; return TURB_OK;
+    }
+    return turb__fail(TURB_ERR_INVALID_ARG,
+                      "compression = %d: must be TURB_EXR_NONE (0), TURB_EXR_ZIP (1), TURB_EXR_PIZ (2), "
+                      "TURB_EXR_ZIPS (3) or TURB_EXR_RLE (4)",
+                      (int)c);
+}
+
+/* ---------------------------------------------------------------------------
+ * Temporary file next to the target
+ * ------------------------------------------------------------------------- */
+
+static uint64_t splitmix64(uint64_t *s)
+{
+    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+/* Create "<dir>/.<base>.turbtmp.<12 hex>" with O_EXCL; *tmp_out is malloc'ed. */
+static turb_status create_temp(const char *path, char **tmp_out, int *fd_out)
+{
+    *tmp_out = NULL;
+    *fd_out = -1;
+    const char *slash = strrchr(path, '/');
+    size_t dir_len = slash ? (size_t)(slash - path) + 1 : 0;
+    const char *base = path + dir_len;
+    size_t base_len = strlen(base);
+    if (base_len > 200) base_len = 200; /* keep the temporary name within NAME_MAX */
+    size_t cap = dir_len + 1 + base_len + 9 + 12 + 1;
+    char *tmp = malloc(cap);
+    if (!tmp) return turb__fail(TURB_ERR_NO_MEMORY, "turb_write_exr: out of host memory");
+
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    uint64_t seed = (uint64_t)ts.tv_nsec ^ ((uint64_t)ts.tv_sec << 30) ^ ((uint64_t)getpid() << 48) ^
+                    (uint64_t)(uintptr_t)&ts ^ (uint64_t)(uintptr_t)path;
+    int err = 0;
+    for (int attempt = 0; attempt < 64; ++attempt) {
+        uint64_t r = splitmix64(&seed) & 0xffffffffffffull;
+        snprintf(tmp, cap, "%.*s.%.*s.turbtmp.%012llx", (int)dir_len, path, (int)base_len, base,
+                 (unsigned long long)r);
+        int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        if (fd >= 0) {
+            *tmp_out = tmp;
+            *fd_out = fd;
+            return TURB_OK;
+        }
+        err = errno;
+        if (err != EEXIST && err != EINTR) break;
+    }
+    free(tmp);
+    return turb__fail(TURB_ERR_IO, "turb_write_exr: cannot create a temporary file next to \"%s\": %s", path,
+                      strerror(err));
+}
+
+/* Best-effort fsync of the folder holding path (makes the rename durable). */
+static void sync_parent_dir(const char *path)
+{
+    const char *slash = strrchr(path, '/');
+    char *dir;
+    if (!slash) {
+        dir = strdup(".");
+    } else {
+        size_t n = slash == path ? 1 : (size_t)(slash - path);
+        dir = malloc(n + 1);
+        if (dir) memcpy(dir, path, n), dir[n] = '\0';
+    }
+    if (!dir) return;
+    int fd = open(dir, O_RDONLY | O_CLOEXEC);
+    if (fd >= 0) {
+        (void)fsync(fd);
+        close(fd);
+    }
+    free(dir);
+}
+
+/* ---------------------------------------------------------------------------
+ * Write
+ * ------------------------------------------------------------------------- */
+
+/* EXR marks a chunk as stored uncompressed by its packed size being equal to
+ * the unpacked size. OpenEXRCore 3.1 (measured with 3.1.5) keeps a compressed
+ * chunk that came out exactly as large as the raw data, which every reader then
+ * takes for raw data: a silently corrupted scanline (seen with ZIPS on smooth
+ * float data). This wrapper around the library's compressor stores the raw
+ * chunk whenever compression does not make it strictly smaller. */
+typedef struct exr_encode_hook {
+    exr_result_t (*compress)(exr_encode_pipeline_t *encode);
+} exr_encode_hook;
+
+static exr_result_t compress_or_store(exr_encode_pipeline_t *e)
+{
+    const exr_encode_hook *hook = e->encoding_user_data;
+    exr_result_t rv = hook->compress(e);
+    if (rv != EXR_ERR_SUCCESS || e->compressed_bytes < e->packed_bytes) return rv;
+    if (e->compressed_buffer != e->packed_buffer) {
+        if (!e->compressed_buffer || e->compressed_alloc_size < e->packed_bytes) {
+            snprintf(exr_msg, sizeof exr_msg, "compressed chunk buffer too small to store %llu raw bytes",
+                     (unsigned long long)e->packed_bytes);
+            return EXR_ERR_UNKNOWN;
+        }
+        memcpy(e->compressed_buffer, e->packed_buffer, e->packed_bytes);
+    }
+    e->compressed_bytes = e->packed_bytes;
+    return EXR_ERR_SUCCESS;
+}
+
+turb_status turb_write_exr(const char *path, int height, int width, int n_channels, const float *data,
+                           const char *const *channel_names, turb_exr_pixel pixel_type,
+                           turb_exr_compression compression)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(path, "path")) != TURB_OK) return st;
+    if (path[0] == '\0') return turb__fail(TURB_ERR_INVALID_ARG, "path = \"\": must be a file name");
+    if ((st = check_dim(height, "height")) != TURB_OK) return st;
+    if ((st = check_dim(width, "width")) != TURB_OK) return st;
+    if (n_channels < 1 || n_channels > EXR_MAX_CHANNELS)
+        return turb__fail(TURB_ERR_INVALID_ARG, "n_channels = %d: must be in 1..%d", n_channels,
+                          EXR_MAX_CHANNELS);
+    if ((st = turb__check_ptr(data, "data")) != TURB_OK) return st;
+    if (pixel_type != TURB_EXR_FLOAT && pixel_type != TURB_EXR_HALF)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "pixel_type = %d: must be TURB_EXR_FLOAT (0) or TURB_EXR_HALF (1)", (int)pixel_type);
+    exr_compression_t ctype = EXR_COMPRESSION_NONE;
+    if ((st = exr_compression_of(compression, &ctype)) != TURB_OK) return st;
+
+    const char *const *names = channel_names;
+    if (!names) {
+        if (n_channels == 1) names = default_names_1;
+        else if (n_channels == 3) names = default_names_3;
+        else if (n_channels == 4) names = default_names_4;
+        else
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "channel_names = NULL with n_channels = %d: default names exist only for 1 "
+                              "(\"Y\"), 3 (\"R\",\"G\",\"B\") and 4 (\"R\",\"G\",\"B\",\"A\") channels",
+                              n_channels);
+    }
+    int long_names = 0;
+    for (int c = 0; c < n_channels; ++c) {
+        if (!names[c])
+            return turb__fail(TURB_ERR_INVALID_ARG, "channel_names[%d]: must not be NULL", c);
+        size_t len = strlen(names[c]);
+        if (len == 0)
+            return turb__fail(TURB_ERR_INVALID_ARG, "channel_names[%d] = \"\": must be 1..%d bytes", c,
+                              EXR_MAX_NAME);
+        if (len > EXR_MAX_NAME)
+            return turb__fail(TURB_ERR_INVALID_ARG, "channel_names[%d] (%zu bytes): must be 1..%d bytes", c,
+                              len, EXR_MAX_NAME);
+        if (len > EXR_SHORT_NAME) long_names = 1;
+        for (int d = 0; d < c; ++d)
+            if (strcmp(names[c], names[d]) == 0)
+                return turb__fail(TURB_ERR_INVALID_ARG,
+                                  "channel_names[%d] = \"%s\": duplicate of channel_names[%d]; names must be "
+                                  "distinct",
+                                  c, names[c], d);
+    }
+
+    size_t path_len = strlen(path);
+    struct stat target;
+    if (path[path_len - 1] == '/' || (lstat(path, &target) == 0 && S_ISDIR(target.st_mode)))
+        return turb__fail(TURB_ERR_IO, "turb_write_exr: \"%s\" is a folder: path must name a file", path);
+
+    const size_t nc = (size_t)n_channels, W = (size_t)width;
+    const int half = pixel_type == TURB_EXR_HALF;
+    const exr_pixel_type_t ptype = half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT;
+
+    char *tmp = NULL;
+    exr_stream stream = {-1, 0};
+    if ((st = create_temp(path, &tmp, &stream.fd)) != TURB_OK) return st;
+
+    exr_msg[0] = '\0';
+    exr_context_t ctx = NULL;
+    exr_encode_pipeline_t enc;
+    memset(&enc, 0, sizeof enc);
+    int enc_ready = 0;
+    exr_encode_hook hook = {NULL};
+    uint16_t *hbuf = NULL;
+    const char *stage = "creating the OpenEXR context";
+
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    init.user_data = &stream;
+    init.write_fn = stream_write;
+    exr_result_t rv = exr_start_write(&ctx, path, EXR_WRITE_FILE_DIRECTLY, &init);
+
+    int part = 0;
+    if (rv == EXR_ERR_SUCCESS) {
+        stage = "defining the image";
+        rv = exr_add_part(ctx, "", EXR_STORAGE_SCANLINE, &part);
+    }
+    if (rv == EXR_ERR_SUCCESS) rv = exr_initialize_required_attr_simple(ctx, part, width, height, ctype);
+    if (rv == EXR_ERR_SUCCESS && long_names) rv = exr_set_longname_support(ctx, 1);
+    for (int c = 0; rv == EXR_ERR_SUCCESS && c < n_channels; ++c)
+        rv = exr_add_channel(ctx, part, names[c], ptype, EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+    if (rv == EXR_ERR_SUCCESS) {
+        stage = "writing the header";
+        rv = exr_write_header(ctx);
+    }
+
+    int lines = 1;
+    if (rv == EXR_ERR_SUCCESS) rv = exr_get_scanlines_per_chunk(ctx, part, &lines);
+    if (rv == EXR_ERR_SUCCESS && lines < 1) rv = EXR_ERR_INVALID_ATTR;
+    if (rv == EXR_ERR_SUCCESS && half) {
+        size_t rows = (size_t)(lines < height ? lines : height);
+        hbuf = malloc(rows * W * nc * sizeof *hbuf);
+        if (!hbuf) {
+            st = turb__fail(TURB_ERR_NO_MEMORY, "turb_write_exr: out of host memory (%zu bytes for a chunk)",
+                            rows * W * nc * sizeof *hbuf);
+            goto fail;
+        }
+    }
+
+    stage = "writing pixels";
+    for (int y = 0; rv == EXR_ERR_SUCCESS && y < height; y += lines) {
+        exr_chunk_info_t ci;
+        rv = exr_write_scanline_chunk_info(ctx, part, y, &ci);
+        if (rv != EXR_ERR_SUCCESS) break;
+        if (ci.start_y != y || ci.height < 1 || ci.height > lines || y + ci.height > height) {
+            rv = EXR_ERR_INCORRECT_CHUNK;
+            break;
+        }
+        if (!enc_ready) {
+            rv = exr_encoding_initialize(ctx, part, &ci, &enc);
+            if (rv != EXR_ERR_SUCCESS) break;
+            enc_ready = 1;
+        } else {
+            rv = exr_encoding_update(ctx, part, &ci, &enc);
+            if (rv != EXR_ERR_SUCCESS) break;
+        }
+        const float *rows = data + (size_t)y * W * nc;
+        size_t count = (size_t)ci.height * W * nc;
+        if (half)
+            for (size_t i = 0; i < count; ++i) hbuf[i] = float_to_half(rows[i]);
+        for (int j = 0; j < enc.channel_count; ++j) {
+            exr_coding_channel_info_t *ch = &enc.channels[j];
+            int u = -1;
+            for (int c = 0; c < n_channels; ++c)
+                if (strcmp(ch->channel_name, names[c]) == 0) u = c;
+            if (u < 0) {
+                st = turb__fail(TURB_ERR_INTERNAL, "turb_write_exr: OpenEXR returned unknown channel \"%s\"",
+                                ch->channel_name);
+                goto fail;
+            }
+            if (half) {
+                ch->user_bytes_per_element = 2;
+                ch->user_data_type = EXR_PIXEL_HALF;
+                ch->encode_from_ptr = (const uint8_t *)(hbuf + u);
+            } else {
+                ch->user_bytes_per_element = 4;
+                ch->user_data_type = EXR_PIXEL_FLOAT;
+                ch->encode_from_ptr = (const uint8_t *)(rows + u);
+            }
+            ch->user_pixel_stride = (int32_t)(nc * (size_t)ch->user_bytes_per_element);
+            ch->user_line_stride = (int32_t)(W * nc * (size_t)ch->user_bytes_per_element);
+        }
+        if (y == 0) {
+            rv = exr_encoding_choose_default_routines(ctx, part, &enc);
+            if (rv == EXR_ERR_SUCCESS && enc.compress_fn) {
+                hook.compress = enc.compress_fn;
+                enc.encoding_user_data = &hook;
+                enc.compress_fn = compress_or_store;
+            }
+        }
+        if (rv == EXR_ERR_SUCCESS) rv = exr_encoding_run(ctx, part, &enc);
+    }
+    if (enc_ready) {
+        exr_encoding_destroy(ctx, &enc);
+        enc_ready = 0;
+    }
+    if (rv != EXR_ERR_SUCCESS) {
+        st = turb__fail(stream.err ? TURB_ERR_IO : status_of(rv), "turb_write_exr: \"%s\": %s failed: %s", path,
+                        stage, io_detail(&stream, rv));
+        goto fail;
+    }
+
+    stage = "finishing the file";
+    rv = exr_finish(&ctx); /* writes the chunk offset table */
+    if (rv != EXR_ERR_SUCCESS || stream.err) {
+        st = turb__fail(TURB_ERR_IO, "turb_write_exr: \"%s\": %s failed: %s", path, stage,
+                        io_detail(&stream, rv));
+        goto fail;
+    }
+    if (fsync(stream.fd) != 0) {
+        st = turb__fail(TURB_ERR_IO, "turb_write_exr: \"%s\": flushing to disk failed: %s", path,
+                        strerror(errno));
+        goto fail;
+    }
+    int fd = stream.fd;
+    stream.fd = -1;
+    if (close(fd) != 0) {
+        st = turb__fail(TURB_ERR_IO, "turb_write_exr: \"%s\": closing failed: %s", path, strerror(errno));
+        goto fail;
+    }
+    if (rename(tmp, path) != 0) {
+        st = turb__fail(TURB_ERR_IO, "turb_write_exr: cannot rename the temporary file onto \"%s\": %s", path,
+                        strerror(errno));
+        goto fail;
+    }
+    sync_parent_dir(path);
+    free(hbuf);
+    free(tmp);
+    return TURB_OK;
+
+fail:
+    if (enc_ready) exr_encoding_destroy(ctx, &enc);
+    if (ctx) exr_finish(&ctx);
+    if (stream.fd >= 0) close(stream.fd);
+    unlink(tmp);
+    free(hbuf);
+    free(tmp);
+    return st;
+}
+
+/* ---------------------------------------------------------------------------
+ * Read
+ * ------------------------------------------------------------------------- */
+
+turb_status turb_read_exr(const char *path, int *height, int *width, int *n_channels, float **data,
+                          char (*names_out)[64], int max_channels)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(height, "height")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(width, "width")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(n_channels, "n_channels")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(data, "data")) != TURB_OK) return st;
+    *height = *width = *n_channels = 0;
+    *data = NULL;
+    if ((st = turb__check_ptr(path, "path")) != TURB_OK) return st;
+    if (path[0] == '\0') return turb__fail(TURB_ERR_INVALID_ARG, "path = \"\": must be a file name");
+    if (names_out && max_channels < 0)
+        return turb__fail(TURB_ERR_INVALID_ARG, "max_channels = %d: must be >= 0", max_channels);
+
+    exr_stream stream = {-1, 0};
+    /* O_NONBLOCK: opening a FIFO must not hang; it is rejected below. No effect on regular files. */
+    stream.fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+    if (stream.fd < 0)
+        return turb__fail(TURB_ERR_IO, "turb_read_exr: cannot open \"%s\": %s", path, strerror(errno));
+    struct stat sb;
+    if (fstat(stream.fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
+        close(stream.fd);
+        return turb__fail(TURB_ERR_IO, "turb_read_exr: \"%s\" is not a regular file", path);
+    }
+
+    exr_msg[0] = '\0';
+    exr_context_t ctx = NULL;
+    exr_decode_pipeline_t dec;
+    memset(&dec, 0, sizeof dec);
+    int dec_ready = 0;
+    float *out = NULL;
+    st = TURB_OK;
+
+    exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+    init.error_handler_fn = on_exr_error;
+    init.user_data = &stream;
+    init.read_fn = stream_read;
+    init.size_fn = stream_size;
+    init.flags = EXR_CONTEXT_FLAG_DISABLE_CHUNK_RECONSTRUCTION;
+    exr_result_t rv = exr_start_read(&ctx, path, &init);
+    if (rv != EXR_ERR_SUCCESS) {
+        st = turb__fail(TURB_ERR_IO, "turb_read_exr: \"%s\": not a readable OpenEXR file: %s", path,
+                        io_detail(&stream, rv));
+        goto done;
+    }
+
+    int parts = 0;
+    exr_storage_t storage;
+    const exr_attr_chlist_t *chl = NULL;
+    exr_attr_box2i_t dw;
+    int lines = 0;
+    if ((rv = exr_get_count(ctx, &parts)) != EXR_ERR_SUCCESS) goto exr_fail;
+    if (parts != 1) {
+        st = turb__fail(TURB_ERR_UNSUPPORTED, "turb_read_exr: \"%s\" has %d parts: only single-part files "
+                        "are supported", path, parts);
+        goto done;
+    }
+    if ((rv = exr_get_storage(ctx, 0, &storage)) != EXR_ERR_SUCCESS) goto exr_fail;
+    if (storage != EXR_STORAGE_SCANLINE) {
+        st = turb__fail(TURB_ERR_UNSUPPORTED, "turb_read_exr: \"%s\" is a %s file: only scanline files are "
+                        "supported", path, storage == EXR_STORAGE_TILED ? "tiled" : "deep");
+        goto done;
+    }
+    if ((rv = exr_get_channels(ctx, 0, &chl)) != EXR_ERR_SUCCESS) goto exr_fail;
+    if ((rv = exr_get_data_window(ctx, 0, &dw)) != EXR_ERR_SUCCESS) goto exr_fail;
+    if ((rv = exr_get_scanlines_per_chunk(ctx, 0, &lines)) != EXR_ERR_SUCCESS) goto exr_fail;
+
+    int64_t H = (int64_t)dw.max.y - dw.min.y + 1, Wd = (int64_t)dw.max.x - dw.min.x + 1;
+    if (H < 1 || Wd < 1) {
+        st = turb__fail(TURB_ERR_IO, "turb_read_exr: \"%s\": empty data window", path);
+        goto done;
+    }
+    if (H > EXR_MAX_DIM || Wd > EXR_MAX_DIM) {
+        st = turb__fail(TURB_ERR_TOO_LARGE, "turb_read_exr: \"%s\" is %lld x %lld pixels: at most %d x %d are "
+                        "supported", path, (long long)H, (long long)Wd, EXR_MAX_DIM, EXR_MAX_DIM);
+        goto done;
+    }
+    int nch = chl ? chl->num_channels : 0;
+    if (nch < 1 || nch > EXR_MAX_CHANNELS) {
+        st = turb__fail(nch < 1 ? TURB_ERR_IO : TURB_ERR_UNSUPPORTED,
+                        "turb_read_exr: \"%s\" has %d channels: 1..%d are supported", path, nch,
+                        EXR_MAX_CHANNELS);
+        goto done;
+    }
+    for (int i = 0; i < nch; ++i) {
+        const exr_attr_chlist_entry_t *e = &chl->entries[i];
+        if (e->pixel_type != EXR_PIXEL_HALF && e->pixel_type != EXR_PIXEL_FLOAT) {
+            st = turb__fail(TURB_ERR_UNSUPPORTED, "turb_read_exr: \"%s\": channel \"%s\" is not HALF or FLOAT",
+                            path, e->name.str);
+            goto done;
+        }
+        if (e->x_sampling != 1 || e->y_sampling != 1) {
+            st = turb__fail(TURB_ERR_UNSUPPORTED, "turb_read_exr: \"%s\": channel \"%s\" is subsampled "
+                            "(%d x %d)", path, e->name.str, e->x_sampling, e->y_sampling);
+            goto done;
+        }
+        if (e->name.length < 1 || e->name.length > EXR_MAX_NAME) {
+            st = turb__fail(TURB_ERR_UNSUPPORTED, "turb_read_exr: \"%s\": channel %d has a name of %d bytes: "
+                            "1..%d are supported", path, i, (int)e->name.length, EXR_MAX_NAME);
+            goto done;
+        }
+    }
+
+    /* Output position of each file channel: file (sorted) order, except R,G,B(,A). */
+    int pos[EXR_MAX_CHANNELS];
+    for (int i = 0; i < nch; ++i) pos[i] = i;
+    if (nch == 3 || nch == 4) {
+        static const char *const rgba[] = {"R", "G", "B", "A"};
+        int found = 0;
+        for (int i = 0; i < nch; ++i)
+            for (int k = 0; k < nch; ++k)
+                if (strcmp(chl->entries[i].name.str, rgba[k]) == 0) pos[i] = k, ++found;
+        if (found != nch)
+            for (int i = 0; i < nch; ++i) pos[i] = i;
+    }
+
+    const size_t nc = (size_t)nch, W = (size_t)Wd;
+    if ((uint64_t)H * W * nc > SIZE_MAX / sizeof *out) {
+        st = turb__fail(TURB_ERR_TOO_LARGE, "turb_read_exr: \"%s\": %lld x %lld x %d floats exceed the address "
+                        "space", path, (long long)H, (long long)Wd, nch);
+        goto done;
+    }
+    size_t total = (size_t)H * W * nc;
+    out = malloc(total * sizeof *out);
+    if (!out) {
+        st = turb__fail(TURB_ERR_NO_MEMORY, "turb_read_exr: out of host memory (%zu bytes for \"%s\")",
+                        total * sizeof *out, path);
+        goto done;
+    }
+
+    for (int64_t y = dw.min.y; y <= dw.max.y;) {
+        exr_chunk_info_t ci;
+        if ((rv = exr_read_scanline_chunk_info(ctx, 0, (int)y, &ci)) != EXR_ERR_SUCCESS) goto exr_fail;
+        if (ci.height < 1 || ci.start_y > y || (int64_t)ci.start_y + ci.height <= y ||
+            ci.start_y < dw.min.y || (int64_t)ci.start_y + ci.height - 1 > dw.max.y) {
+            rv = EXR_ERR_INCORRECT_CHUNK;
+            goto exr_fail;
+        }
+        if (!dec_ready) {
+            if ((rv = exr_decoding_initialize(ctx, 0, &ci, &dec)) != EXR_ERR_SUCCESS) goto exr_fail;
+            dec_ready = 1;
+        } else if ((rv = exr_decoding_update(ctx, 0, &ci, &dec)) != EXR_ERR_SUCCESS) {
+            goto exr_fail;
+        }
+        float *rows = out + (size_t)(ci.start_y - dw.min.y) * W * nc;
+        for (int j = 0; j < dec.channel_count; ++j) {
+            exr_coding_channel_info_t *ch = &dec.channels[j];
+            int k = -1;
+            for (int i = 0; i < nch; ++i)
+                if (strcmp(ch->channel_name, chl->entries[i].name.str) == 0) k = pos[i];
+            if (k < 0) {
+                st = turb__fail(TURB_ERR_INTERNAL, "turb_read_exr: OpenEXR returned unknown channel \"%s\"",
+                                ch->channel_name);
+                goto done;
+            }
+            ch->user_bytes_per_element = 4;
+            ch->user_data_type = EXR_PIXEL_FLOAT;
+            ch->user_pixel_stride = (int32_t)(nc * 4);
+            ch->user_line_stride = (int32_t)(W * nc * 4);
+            ch->decode_to_ptr = (uint8_t *)(rows + k);
+        }
+        if (y == dw.min.y && (rv = exr_decoding_choose_default_routines(ctx, 0, &dec)) != EXR_ERR_SUCCESS)
+            goto exr_fail;
+        if ((rv = exr_decoding_run(ctx, 0, &dec)) != EXR_ERR_SUCCESS) goto exr_fail;
+        y = (int64_t)ci.start_y + ci.height;
+    }
+
+    if (names_out) {
+        for (int i = 0; i < nch; ++i)
+            if (pos[i] < max_channels) snprintf(names_out[pos[i]], 64, "%s", chl->entries[i].name.str);
+    }
+    *height = (int)H;
+    *width = (int)Wd;
+    *n_channels = nch;
+    *data = out;
+    out = NULL;
+    goto done;
+
+exr_fail:
+    st = status_of(rv);
+    st = turb__fail(st, "turb_read_exr: \"%s\": %s: %s", path,
+                    st == TURB_ERR_UNSUPPORTED ? "not supported by this OpenEXR build" : "reading failed",
+                    io_detail(&stream, rv));
+done:
+    if (dec_ready) exr_decoding_destroy(ctx, &dec);
+    if (ctx) exr_finish(&ctx);
+    close(stream.fd);
+    free(out);
+    return st;
+}
+
+void turb_free(void *p) { free(p); }

@@ -1,0 +1,48 @@
+/* The plan's internals, shared by plan.c (synthesis) and render.c (warp). */
+#ifndef TURB_PLAN_INTERNAL_H
+#define TURB_PLAN_INTERNAL_H
+
+#include "internal.h"
+
+#include <clFFT.h>
+
+struct turb__warp;
+
+struct turb_plan {
+    turb_context *ctx;
+    turb_params params;
+    double *profile; /* owned copy of params.cn2_profile */
+    turb_opts opts;
+    int H, W, Mx, My;
+    double sigma; /* px */
+
+    /* realised covariance (unit variance) on lags |vx| < W, 0 <= vy < H:
+     * index (vy * (2W-1) + vx + W-1) * 3 + {xx, xy, yy} */
+    float *cov;
+    turb_plan_info info;
+
+    /* device */
+    cl_mem filt, ex, ey, waves, wfilt, coef, out, fft_tmp;
+    cl_kernel k_filter, k_coef, k_crop;
+    clfftPlanHandle fft;
+    int have_fft;
+    int n_waves;
+    int64_t cached_pair;
+    uint64_t cached_seed;
+
+    struct {
+        struct turb__warp *warp;
+        int channels;
+        cl_mem dev_image, dev_out[2];
+        float *host_image; /* what dev_image holds */
+        int have_image;
+    } render;
+};
+
+/* Enqueue the synthesis (when the pair is not cached) and the crop of frame
+ * `index` into plan->out; no wait. */
+turb_status turb__plan_enqueue_field(turb_plan *plan, uint64_t seed, int64_t index);
+/* Free the render state (render.c). */
+void turb__plan_render_release(turb_plan *plan);
+
+#endif

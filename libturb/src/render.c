@@ -1,0 +1,158 @@
+/* Rendering: a plan's field applied to an image on the device (Sec. 7), one
+ * frame at a time or streamed with several frames in flight. The field never
+ * leaves the device. */
+#define _POSIX_C_SOURCE 200809L
+#include "plan_internal.h"
+#include "warp_internal.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+/* The image stays on the device between frames: re-uploaded only when the
+ * caller passes a different pointer or contents (compared on the host). */
+static turb_status prepare(turb_plan *pl, int channels, const float *image)
+{
+    turb_context *ctx = pl->ctx;
+    size_t n = (size_t)pl->H * pl->W * channels;
+    cl_int err;
+    if (!pl->render.warp || pl->render.channels != channels) {
+        turb__warp_destroy(pl->render.warp);
+        pl->render.warp = NULL;
+        for (int i = 0; i < 2; ++i) {
+            if (pl->render.dev_out[i]) clReleaseMemObject(pl->render.dev_out[i]);
+            pl->render.dev_out[i] = NULL;
+        }
+        if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
+        pl->render.dev_image = NULL;
+        free(pl->render.host_image);
+        pl->render.host_image = NULL;
+        turb_status st = turb__warp_create(ctx, pl->H, pl->W, channels, &pl->render.warp);
+        if (st != TURB_OK) return st;
+        pl->render.channels = channels;
+        pl->render.dev_image = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY, n * sizeof(float), NULL, &err);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (image)");
+        for (int i = 0; i < 2; ++i) {
+            pl->render.dev_out[i] = clCreateBuffer(ctx->context, CL_MEM_WRITE_ONLY, n * sizeof(float), NULL, &err);
+            if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (frame)");
+        }
+        pl->render.host_image = malloc(n * sizeof(float));
+        if (!pl->render.host_image) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (image copy)");
+        pl->render.have_image = 0;
+    }
+    if (!pl->render.have_image || memcmp(pl->render.host_image, image, n * sizeof(float)) != 0) {
+        for (size_t i = 0; i < n; ++i)
+            if (!isfinite(image[i]))
+                return turb__fail(TURB_ERR_INVALID_ARG, "image[%zu] = %g: must be finite", i, image[i]);
+        err = clEnqueueWriteBuffer(ctx->queue, pl->render.dev_image, CL_TRUE, 0, n * sizeof(float), image, 0, NULL,
+                                   NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (image)");
+        memcpy(pl->render.host_image, image, n * sizeof(float));
+        pl->render.have_image = 1;
+    }
+    return TURB_OK;
+}
+
+static turb_status check_render_args(const turb_plan *pl, int channels, const float *image, turb_warp_method method)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(image, "image")) != TURB_OK) return st;
+    if (channels < 1 || channels > 16)
+        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
+    if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
+        return turb__fail(TURB_ERR_INVALID_ARG, "method = %d: must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER (1)",
+                          (int)method);
+    return TURB_OK;
+}
+
+/* Enqueue field + warp of frame `index` into dev_out[slot]; no wait. */
+static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, int slot)
+{
+    turb_status st = turb__plan_enqueue_field(pl, seed, index);
+    if (st != TURB_OK) return st;
+    return turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, pl->render.dev_out[slot]);
+}
+
+turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
+                             turb_warp_method method, float *out)
+{
+    turb_status st;
+    if ((st = check_render_args(pl, channels, image, method)) != TURB_OK) return st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    if ((st = prepare(pl, channels, image)) != TURB_OK) return st;
+    if ((st = enqueue_frame(pl, seed, index, method, 0)) != TURB_OK) return st;
+    size_t n = (size_t)pl->H * pl->W * channels;
+    cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[0], CL_TRUE, 0, n * sizeof(float), out, 0, NULL,
+                                     NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueReadBuffer (frame)");
+    return TURB_OK;
+}
+
+/* Frames start .. start+count-1 to `sink`, two in flight: while the sink
+ * consumes frame i (e.g. writes a file), the device computes frame i+1. Frame
+ * i is bit-identical to turb_plan_render(.., i, ..). A non-zero return from the
+ * sink stops the stream (TURB_ERR_IO unless the sink set another status). */
+turb_status turb_plan_stream(turb_plan *pl, uint64_t seed, int64_t start, int64_t count, int channels,
+                             const float *image, turb_warp_method method, turb_frame_sink sink, void *user)
+{
+    turb_status st;
+    if ((st = check_render_args(pl, channels, image, method)) != TURB_OK) return st;
+    if ((st = turb__check_ptr((const void *)sink, "sink")) != TURB_OK) return st;
+    if (start < 0) return turb__fail(TURB_ERR_INVALID_ARG, "start = %lld: must be >= 0", (long long)start);
+    if (count < 1) return turb__fail(TURB_ERR_INVALID_ARG, "count = %lld: must be >= 1", (long long)count);
+    if ((st = prepare(pl, channels, image)) != TURB_OK) return st;
+    size_t n = (size_t)pl->H * pl->W * channels;
+    float *host[2] = {malloc(n * sizeof(float)), malloc(n * sizeof(float))};
+    cl_event ready[2] = {NULL, NULL};
+    if (!host[0] || !host[1]) {
+        free(host[0]), free(host[1]);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (stream buffers)");
+    }
+    for (int64_t i = 0; i <= count && st == TURB_OK; ++i) {
+        int slot = (int)(i & 1);
+        if (i < count) {
+            st = enqueue_frame(pl, seed, start + i, method, slot);
+            if (st != TURB_OK) break;
+            cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[slot], CL_FALSE, 0, n * sizeof(float),
+                                             host[slot], 0, NULL, &ready[slot]);
+            if (err != CL_SUCCESS) {
+                st = turb__cl_fail(err, "clEnqueueReadBuffer (stream)");
+                break;
+            }
+            clFlush(pl->ctx->queue);
+        }
+        if (i > 0) {
+            int prev = slot ^ 1;
+            cl_int err = clWaitForEvents(1, &ready[prev]);
+            clReleaseEvent(ready[prev]);
+            ready[prev] = NULL;
+            if (err != CL_SUCCESS) {
+                st = turb__cl_fail(err, "waiting for a frame");
+                break;
+            }
+            turb__clear_error();
+            int rc = sink(user, start + i - 1, host[prev], pl->H, pl->W, channels);
+            if (rc != 0) {
+                st = turb_last_error()[0] ? TURB_ERR_IO : turb__fail(TURB_ERR_IO, "sink stopped the stream at frame %lld (returned %d)",
+                                                                    (long long)(start + i - 1), rc);
+                if (rc > 0 && rc <= TURB_ERR_INTERNAL) st = (turb_status)rc;
+            }
+        }
+    }
+    clFinish(pl->ctx->queue);
+    for (int s = 0; s < 2; ++s)
+        if (ready[s]) clReleaseEvent(ready[s]);
+    free(host[0]), free(host[1]);
+    return st;
+}
+
+void turb__plan_render_release(turb_plan *pl)
+{
+    turb__warp_destroy(pl->render.warp);
+    for (int i = 0; i < 2; ++i)
+        if (pl->render.dev_out[i]) clReleaseMemObject(pl->render.dev_out[i]);
+    if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
+    free(pl->render.host_image);
+    memset(&pl->render, 0, sizeof pl->render);
+}

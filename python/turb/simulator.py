@@ -1,0 +1,263 @@
+"""Distortion fields for one scene: the Python face of a libturb plan."""
+
+import numbers
+
+import numpy as np
+
+from . import _turb
+from .device import Context
+from .params import Params
+
+METHODS = {"exact": 0, "paper": 1}
+_DIRECTIONS = ("x", "y", "diag")
+
+
+def _int(name, v, lo=None):
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
+        raise TypeError(f"{name} must be an int, got {type(v).__name__}")
+    v = int(v)
+    if lo is not None and v < lo:
+        raise ValueError(f"{name} = {v}: must be >= {lo}")
+    return v
+
+
+WARP_METHODS = {"scatter": 0, "gather": 1}
+
+
+def _image_in(image, shape):
+    """Validate an image for a plan of `shape`; returns (float32 HxWxC array, restore)."""
+    a = np.asarray(image)
+    if a.dtype not in (np.float32, np.float64, np.uint8, np.uint16):
+        raise TypeError(f"image dtype must be float32, float64, uint8 or uint16, got {a.dtype}")
+    if a.ndim not in (2, 3) or tuple(a.shape[:2]) != tuple(shape):
+        raise ValueError(f"image shape {a.shape}: must be {tuple(shape)} or {tuple(shape)} + (channels,)")
+    if a.ndim == 3 and not 1 <= a.shape[2] <= 16:
+        raise ValueError(f"image has {a.shape[2]} channels: must be 1..16")
+    dtype, squeeze = a.dtype, a.ndim == 2
+    f = np.ascontiguousarray(a if a.ndim == 3 else a[:, :, None], dtype=np.float32)
+    if dtype.kind == "f" and not np.all(np.isfinite(f)):
+        raise ValueError("image contains NaN or Inf")
+
+    def restore(out):
+        if squeeze:
+            out = out[:, :, 0]
+        if dtype.kind == "u":
+            info = np.iinfo(dtype)
+            return np.clip(np.rint(out), info.min, info.max).astype(dtype)
+        return out.astype(dtype, copy=False)
+
+    return f, restore
+
+
+class Simulator:
+    """Draws turbulence distortion fields for a scene (plan once, frames cheaply).
+
+    Parameters
+    ----------
+    params : Params
+        The scene's physics.
+    shape : tuple of int
+        Image size (H, W), each in 1..16384.
+    tolerance : float, optional
+        Target largest covariance error over the image's lags, in units of σ² (default 1e-3).
+        The error reached is measured and reported by :attr:`covariance_error`.
+    method : {"exact", "paper"}, optional
+        ``"exact"`` (default) draws from the closed-form spectrum of the curl-free field;
+        ``"paper"`` is the paper's recipe (Secs. 5–6), the baseline.
+    seed : int, optional
+        Seed of the counter-based noise; frame ``i`` is a pure function of (seed, i).
+    device : str, optional
+        OpenCL device (see :class:`turb.Context`); ignored when ``context`` is given.
+    context : Context, optional
+        Share one device context (and its compiled programs) between simulators.
+    grid_factor, refine_cells, refine_sub : int, optional
+        Expert controls of the FFT grid size and the low-frequency refinement (0 = default).
+    measure_error : bool, optional
+        Compute the realised covariance at creation (default True).
+
+    Attributes
+    ----------
+    sigma_px : float
+        Target standard deviation of each displacement component [px] (Eq. 1).
+    covariance_error : float
+        Largest |realised correlation − b| over all lags inside the image.
+    variance_error : float
+        Largest |realised variance/σ² − 1| over the two components.
+    info : dict
+        Grid sizes, number of waves, alias terms, creation time, ...
+    """
+
+    def __init__(self, params, shape, *, tolerance=1e-3, method="exact", seed=0, device=None,
+                 context=None, grid_factor=0, refine_cells=1, refine_sub=3, measure_error=True):
+        if not isinstance(params, Params):
+            raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
+        if not isinstance(shape, (tuple, list)) or len(shape) != 2:
+            raise TypeError(f"shape must be a (height, width) tuple, got {shape!r}")
+        h, w = (_int("shape[0] (height)", shape[0], 1), _int("shape[1] (width)", shape[1], 1))
+        if method not in METHODS:
+            raise ValueError(f"method = {method!r}: must be one of {sorted(METHODS)}")
+        if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
+            raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
+        self._seed = _int("seed", seed, 0)
+        if self._seed >= 2**64:
+            raise ValueError(f"seed = {seed}: must be < 2**64")
+        if context is None:
+            context = Context(device)
+        elif not isinstance(context, Context):
+            raise TypeError(f"context must be turb.Context, got {type(context).__name__}")
+        self.context = context
+        self.params = params
+        self.shape = (h, w)
+        self.method = method
+        d = dict(params._inputs)
+        d["cn2_profile"] = None if params.cn2_profile is None else params.cn2_profile.tolist()
+        self._plan = _turb.Plan(context._ctx, d, h, w, METHODS[method], float(tolerance),
+                                _int("grid_factor", grid_factor, 0),
+                                _int("refine_cells", refine_cells, -1),
+                                _int("refine_sub", refine_sub, 0), bool(measure_error))
+        self.info = self._plan.info
+
+    @property
+    def sigma_px(self):
+        return self.info["sigma_px"]
+
+    @property
+    def covariance_error(self):
+        return self.info["covariance_error"]
+
+    @property
+    def variance_error(self):
+        return self.info["variance_error"]
+
+    @property
+    def seed(self):
+        return self._seed
+
+    def field(self, index, seed=None):
+        """Distortion field of frame ``index``.
+
+        Parameters
+        ----------
+        index : int
+            Frame index, >= 0.
+        seed : int, optional
+            Overrides the simulator's seed.
+
+        Returns
+        -------
+        ndarray, float32, shape (H, W, 2)
+            ``[..., 0]``: displacement along x (columns, right positive) in pixels;
+            ``[..., 1]``: along y (rows, down positive).
+        """
+        index = _int("index", index, 0)
+        s = self._seed if seed is None else _int("seed", seed, 0)
+        return self._plan.field(s, index)
+
+    def realized_correlation(self, lags, direction="x"):
+        """Correlations the generator realises (exact, from its spectra), in units of σ².
+
+        Parameters
+        ----------
+        lags : array_like of int
+            Steps along ``direction``: lag vectors (l, 0), (0, l) or (l, l).
+        direction : {"x", "y", "diag"}
+
+        Returns
+        -------
+        (c_par, c_perp) : ndarrays
+            Parallel and perpendicular correlation at separations r = |v| (Eqs. 24–25);
+            compare with ``turb.correlation(r / params.f_theta_d_px, params.rho)``.
+        """
+        if direction not in _DIRECTIONS:
+            raise ValueError(f"direction = {direction!r}: must be one of {_DIRECTIONS}")
+        lags = np.asarray(lags)
+        if lags.dtype.kind not in "iu":
+            raise TypeError(f"lags must be integers, got dtype {lags.dtype}")
+        lags = lags.astype(np.int64)
+        h, w = self.shape
+        lx = lags if direction in ("x", "diag") else np.zeros_like(lags)
+        ly = lags if direction in ("y", "diag") else np.zeros_like(lags)
+        if np.any(np.abs(lx) >= w) or np.any(np.abs(ly) >= h):
+            raise ValueError(f"lags must lie inside the image: |lag_x| < {w}, |lag_y| < {h}")
+        return self._plan.realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
+
+    def render(self, image, index, method="scatter", seed=None):
+        """Frame ``index``: the field of that frame applied to ``image`` (Eq. 40).
+
+        Parameters
+        ----------
+        image : ndarray, shape (H, W) or (H, W, C)
+            float32, float64, uint8 or uint16; one field moves all channels (Sec. 7).
+        index : int
+            Frame index, >= 0.
+        method : {"scatter", "gather"}, optional
+            ``"scatter"`` (default) is the paper's forward splat; ``"gather"`` a faster
+            backward map.
+        seed : int, optional
+            Overrides the simulator's seed.
+
+        Returns
+        -------
+        ndarray
+            Same shape and dtype as ``image`` (integers rounded and clipped).
+        """
+        if method not in WARP_METHODS:
+            raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
+        index = _int("index", index, 0)
+        s = self._seed if seed is None else _int("seed", seed, 0)
+        f, restore = _image_in(image, self.shape)
+        return restore(self._plan.render(s, index, f, WARP_METHODS[method]))
+
+    def frames(self, image, count, start=0, method="scatter"):
+        """Iterate over frames ``start .. start+count-1`` of ``image``.
+
+        The next frame is computed on the device (in a worker thread, GIL released)
+        while the caller consumes the current one. Frame ``i`` equals
+        ``render(image, i)``.
+
+        Yields
+        ------
+        (index, frame) : tuple of int and ndarray
+        """
+        import queue
+        import threading
+
+        count = _int("count", count, 1)
+        start = _int("start", start, 0)
+        if method not in WARP_METHODS:
+            raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
+        f, restore = _image_in(image, self.shape)
+        q = queue.Queue(maxsize=2)
+        stop = threading.Event()
+
+        def work():
+            try:
+                for i in range(start, start + count):
+                    if stop.is_set():
+                        return
+                    q.put((i, self._plan.render(self._seed, i, f, WARP_METHODS[method])))
+                q.put(None)
+            except BaseException as e:  # delivered to the consumer
+                q.put(e)
+
+        t = threading.Thread(target=work, daemon=True)
+        t.start()
+        try:
+            while True:
+                item = q.get()
+                if item is None:
+                    return
+                if isinstance(item, BaseException):
+                    raise item
+                yield item[0], restore(item[1])
+        finally:
+            stop.set()
+            while t.is_alive():
+                try:
+                    q.get_nowait()
+                except queue.Empty:
+                    t.join(0.01)
+
+    def __repr__(self):
+        return (f"Simulator({self.method}, shape={self.shape}, sigma_px={self.sigma_px:.4g}, "
+                f"covariance_error={self.covariance_error:.3g})")
