@@ -43,26 +43,40 @@ __kernel void wave_coefficients(ulong seed, ulong pair, uint first_block, uint n
     coef[2 * w + 1] = f.y * z1 + f.z * z2;
 }
 
+/* Per frame, per wave w and row y: rc[y][w] = coef_w e^{i ky_w y} for both
+ * components (x: rc[2(y nw + w)], y: rc[2(y nw + w) + 1]); ty[y][w] = e^{i ky_w y}
+ * is a plan-time table. Splitting e^{i k.p} = e^{i kx x} e^{i ky y} leaves one
+ * complex multiply per wave and pixel in crop_field, no transcendental. */
+__kernel void wave_rows(uint n_waves, uint height, __global const float2 *coef, __global const float2 *ty,
+                        __global float2 *rc)
+{
+    uint w = get_global_id(0), y = get_global_id(1);
+    if (w >= n_waves || y >= height) return;
+    float2 e = ty[(size_t)y * n_waves + w];
+    float2 cx = coef[2 * w], cy = coef[2 * w + 1];
+    size_t o = 2 * ((size_t)y * n_waves + w);
+    rc[o] = (float2)(cx.x * e.x - cx.y * e.y, cx.x * e.y + cx.y * e.x);
+    rc[o + 1] = (float2)(cy.x * e.x - cy.y * e.y, cy.x * e.y + cy.y * e.x);
+}
+
 /* Crop the top-left H x W of the grid, take the real (parity 0) or imaginary
- * (parity 1) part, add the waves, write (dx, dy) interleaved. */
+ * (parity 1) part, add the waves (tx[w][x] = e^{i kx_w x}), write (dx, dy). */
 __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
                          __global const float2 *ex, __global const float2 *ey, uint n_waves,
-                         __global const float4 *waves, __global const float2 *coef,
-                         __global float2 *out)
+                         __global const float2 *tx, __global const float2 *rc, __global float2 *out)
 {
     uint x = get_global_id(0), y = get_global_id(1);
     if (x >= width || y >= height) return;
     size_t g = (size_t)y * grid_width + x;
     float2 a = ex[g], b = ey[g];
     float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
+    __global const float2 *r = rc + 2 * (size_t)y * n_waves;
     for (uint w = 0; w < n_waves; ++w) {
-        float4 k = waves[w];
-        float c;
-        float s = sincos(k.x * (float)x + k.y * (float)y, &c);
-        float2 cx = coef[2 * w], cy = coef[2 * w + 1];
-        /* (cx.x + i cx.y)(c + i s) */
-        dx += parity ? (cx.x * s + cx.y * c) : (cx.x * c - cx.y * s);
-        dy += parity ? (cy.x * s + cy.y * c) : (cy.x * c - cy.y * s);
+        float2 e = tx[(size_t)w * width + x];
+        float2 cx = r[2 * w], cy = r[2 * w + 1];
+        /* real or imaginary part of (c)(e) */
+        dx += parity ? (cx.x * e.y + cx.y * e.x) : (cx.x * e.x - cx.y * e.y);
+        dy += parity ? (cy.x * e.y + cy.y * e.x) : (cy.x * e.x - cy.y * e.y);
     }
     out[(size_t)y * width + x] = (float2)(dx, dy);
 }

@@ -84,8 +84,8 @@ TURB_API turb_status turb_gamma(double q, double *gamma);
 
 /* Correlation functions b_par(eta), b_perp(eta) of Eq. (15) (constant Cn^2)
  * for normalised separation eta >= 0 and normalised outer scale rho > 0.
- * Absolute error <= 1e-8. This call evaluates from scratch (~ms); to evaluate
- * many points use a turb_correlation_table. */
+ * Absolute error <= 1e-8. This call builds the model from scratch (~25 ms); to
+ * evaluate many points use turb_correlation_n or a turb_correlation_table. */
 TURB_API turb_status turb_correlation(double eta, double rho, double *b_par, double *b_perp);
 
 /* The same for n points eta[i] sharing one rho (the model is built once). */

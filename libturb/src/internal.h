@@ -48,6 +48,12 @@ double turb__corr_G(const turb__corr_model *m, double s);
 double turb__corr_c_inf(const turb__corr_model *m);
 /* b_par, b_perp at one eta >= 0, absolute error <= 1e-8. */
 turb_status turb__corr_eval(const turb__corr_model *m, double eta, double *b_par, double *b_perp);
+/* b_par, b_par', b_perp, b_perp' at eta > 0 through a plan that shares the
+ * Bessel values of the transform between all eta <= eta_max (tables). */
+typedef struct turb__corr_plan turb__corr_plan;
+turb_status turb__corr_plan_create(const turb__corr_model *m, double eta_max, turb__corr_plan **out);
+void turb__corr_plan_destroy(turb__corr_plan *pl);
+void turb__corr_eval4_plan(const turb__corr_model *m, const turb__corr_plan *pl, double eta, double out[4]);
 /* Scalar spectrum S(k) (k in rad/px) for this model, see turb_spectrum(). */
 double turb__corr_spectrum(const turb__corr_model *m, double f_theta_d_px, double k);
 

@@ -546,26 +546,44 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     int nw = sm->n_waves;
     pl->n_waves = nw;
     size_t nwb = nw > 0 ? (size_t)nw : 1;
-    float *wv = calloc(nwb * 8, sizeof(float));
-    if (!wv) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (waves)");
+    int W = pl->W, H = pl->H;
+    float *wf = calloc(nwb * 4, sizeof(float));
+    float *tx = calloc(nwb * W * 2, sizeof(float)), *ty = calloc(nwb * H * 2, sizeof(float));
+    if (!wf || !tx || !ty) {
+        free(wf), free(tx), free(ty);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (waves)");
+    }
     for (int w = 0; w < nw; ++w) {
         double F[3];
         sqrt2x2(sm->wP + 3 * w, F, NULL);
-        wv[4 * w] = (float)sm->wk[2 * w], wv[4 * w + 1] = (float)sm->wk[2 * w + 1];
-        for (int a = 0; a < 3; ++a) wv[4 * nwb + 4 * w + a] = (float)(s * F[a]);
+        for (int a = 0; a < 3; ++a) wf[4 * w + a] = (float)(s * F[a]);
+        for (int x = 0; x < W; ++x) {
+            double ph = sm->wk[2 * w] * x;
+            tx[2 * ((size_t)w * W + x)] = (float)cos(ph), tx[2 * ((size_t)w * W + x) + 1] = (float)sin(ph);
+        }
+        for (int y = 0; y < H; ++y) {
+            double ph = sm->wk[2 * w + 1] * y;
+            ty[2 * ((size_t)y * nw + w)] = (float)cos(ph), ty[2 * ((size_t)y * nw + w) + 1] = (float)sin(ph);
+        }
     }
-    pl->waves = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * 4 * sizeof(float), wv, &err);
+    pl->wfilt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * 4 * sizeof(float), wf, &err);
     if (err == CL_SUCCESS)
-        pl->wfilt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * 4 * sizeof(float),
-                                   wv + 4 * nwb, &err);
-    free(wv);
+        pl->tx = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * W * 2 * sizeof(float), tx,
+                                &err);
+    if (err == CL_SUCCESS)
+        pl->ty = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * H * 2 * sizeof(float), ty,
+                                &err);
+    free(wf), free(tx), free(ty);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (waves)");
     pl->coef = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, nwb * 4 * sizeof(float), NULL, &err);
+    if (err == CL_SUCCESS)
+        pl->rc = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, nwb * H * 4 * sizeof(float), NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (wave coefficients)");
 
     turb_status st;
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "apply_filter", NULL, &pl->k_filter)) != TURB_OK) return st;
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_coefficients", NULL, &pl->k_coef)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_rows", NULL, &pl->k_rows)) != TURB_OK) return st;
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "crop_field", NULL, &pl->k_crop)) != TURB_OK) return st;
 
     pthread_once(&clfft_once, clfft_setup);
@@ -700,11 +718,12 @@ void turb_plan_destroy(turb_plan *pl)
     if (!pl) return;
     turb__plan_render_release(pl);
     if (pl->have_fft) clfftDestroyPlan(&pl->fft);
-    cl_mem bufs[] = {pl->filt, pl->ex, pl->ey, pl->waves, pl->wfilt, pl->coef, pl->out, pl->fft_tmp};
+    cl_mem bufs[] = {pl->filt, pl->ex, pl->ey, pl->wfilt, pl->coef, pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
     for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i)
         if (bufs[i]) clReleaseMemObject(bufs[i]);
     if (pl->k_filter) clReleaseKernel(pl->k_filter);
     if (pl->k_coef) clReleaseKernel(pl->k_coef);
+    if (pl->k_rows) clReleaseKernel(pl->k_rows);
     if (pl->k_crop) clReleaseKernel(pl->k_crop);
     free(pl->cov);
     free(pl->profile);
@@ -748,6 +767,15 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
         size_t gw = nw;
         err = clEnqueueNDRangeKernel(ctx->queue, pl->k_coef, 1, NULL, &gw, NULL, 0, NULL, NULL);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "wave_coefficients");
+        cl_uint H = (cl_uint)pl->H;
+        clSetKernelArg(pl->k_rows, 0, sizeof nw, &nw);
+        clSetKernelArg(pl->k_rows, 1, sizeof H, &H);
+        clSetKernelArg(pl->k_rows, 2, sizeof pl->coef, &pl->coef);
+        clSetKernelArg(pl->k_rows, 3, sizeof pl->ty, &pl->ty);
+        clSetKernelArg(pl->k_rows, 4, sizeof pl->rc, &pl->rc);
+        size_t g2[2] = {nw, H};
+        err = clEnqueueNDRangeKernel(ctx->queue, pl->k_rows, 2, NULL, g2, NULL, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "wave_rows");
     }
     cl_mem bufs[2] = {pl->ex, pl->ey};
     for (int c = 0; c < 2; ++c) {
@@ -778,8 +806,8 @@ turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index
     clSetKernelArg(k, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(k, 5, sizeof pl->ey, &pl->ey);
     clSetKernelArg(k, 6, sizeof nw, &nw);
-    clSetKernelArg(k, 7, sizeof pl->waves, &pl->waves);
-    clSetKernelArg(k, 8, sizeof pl->coef, &pl->coef);
+    clSetKernelArg(k, 7, sizeof pl->tx, &pl->tx);
+    clSetKernelArg(k, 8, sizeof pl->rc, &pl->rc);
     clSetKernelArg(k, 9, sizeof pl->out, &pl->out);
     size_t g2[2] = {W, H};
     cl_int err = clEnqueueNDRangeKernel(pl->ctx->queue, k, 2, NULL, g2, NULL, 0, NULL, NULL);

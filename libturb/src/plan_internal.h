@@ -22,8 +22,8 @@ struct turb_plan {
     turb_plan_info info;
 
     /* device */
-    cl_mem filt, ex, ey, waves, wfilt, coef, out, fft_tmp;
-    cl_kernel k_filter, k_coef, k_crop;
+    cl_mem filt, ex, ey, wfilt, coef, tx, ty, rc, out, fft_tmp;
+    cl_kernel k_filter, k_coef, k_rows, k_crop;
     clfftPlanHandle fft;
     int have_fft;
     int n_waves;

@@ -1,0 +1,876 @@
+/* Correlation functions b_par, b_perp of Eqs. (13)-(15) through the
+ * xi-integrated kernel G(s).
+ *
+ * Swapping the integrals of Eq. (13) and substituting s = m(xi) kappa gives
+ *   N0 b_par,perp(eta) = \int_0^inf G(s) [J0(eta s) -/+ J2(eta s)] ds,
+ *   G(s) = \int_0^1 w(xi) H(s/m(xi)) / m(xi) dxi,   N0 = \int G = (\int w)(\int H),
+ * with w = Cn^2 Q (Eq. 12) and H of Eq. (14). G does not depend on eta, so it is
+ * tabulated once per model (piecewise Chebyshev) and every eta then costs one
+ * Hankel-type transform. With J0 + J2 = 2 J1(x)/x and J0 - J2 = 2 J1'(x):
+ *   b_perp = (2/N0) \int G J1(eta s)/(eta s) ds,   b_par = (2/N0) \int G J1'(eta s) ds,
+ * so b_par = d(eta b_perp)/d eta holds by construction (the field is curl-free),
+ * and b_perp -> (2 G(0)/N0)/eta because \int_0^inf J1(x)/x dx = 1.
+ *
+ * Error budget (measured: |b - reference| <= 1.2e-10 for rho in [1, 1e4], eta <= 2000):
+ *   - H is dropped above kappa_max = 64 pi / min(rho, 1) + 2 (\int_K^inf H / \int H ~ K^(-14/3):
+ *     8e-11 at rho = 1). N0 uses the same truncated H, so b(0+) = 1 continuously.
+ *     Hence G(s) = 0 exactly for s >= kappa_max/2 (kappa >= 2 s at every xi).
+ *   - H is interpolated (Chebyshev, 20 points per panel) to < 2e-14 of \int H, G to
+ *     2e-14 N0 + 1e-13 |G|; the quadratures in t and s are good to ~1e-13.
+ *   - For eta >= 16 the transform stops where a bound on its tail drops below 1e-9
+ *     (trunc_end; measured tails <= 6e-11).
+ */
+/* j0, j1 are XSI extensions of <math.h>, hidden by -std=c11 without this. */
+#define _DEFAULT_SOURCE 1
+#include "internal.h"
+
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define PI 3.14159265358979323846
+
+#define HCHEB 20   /* Chebyshev points per H panel: error < 2e-14 of \int H (measured) */
+#define GCHEB 20   /* Chebyshev points per G piece */
+#define GL_G 10    /* Gauss-Legendre points per t panel of the G integral (most orders) */
+#define GL_T 12    /* Gauss-Legendre points per transform sub-panel (exact to degree 23 > G's 19) */
+#define SUB_X (3.0 * PI) /* transform sub-panel width in x = eta s: 12 GL points per 1.5 periods */
+
+#define RHO_MIN 0.1
+#define RHO_MAX 1e6
+
+struct turb__corr_model {
+    double rho;
+    /* weight w(xi) = Cn^2(xi) Q(xi); prof == NULL for constant Cn^2 */
+    int n_prof;
+    double *prof;     /* samples normalised to unit Q-weighted mean */
+    double w_int;     /* \int_0^1 w dxi */
+    /* H(kappa) interpolant: n_geo panels [kl 2^i, kl 2^(i+1)] up to 2, then n_uni of width pi */
+    double kap_lo, kap_max;
+    int n_geo, n_uni;
+    double *hcoef;    /* (n_geo + n_uni) * HCHEB */
+    double *hmap;     /* per panel: u = hmap[2p] kappa + hmap[2p+1] maps it to [-1, 1] */
+    int lo_exp;       /* binary exponent of kap_lo */
+    double *kbp;      /* n_geo + n_uni + 1 panel boundaries */
+    double IH, IHk;   /* \int H, \int H / kappa over [kap_lo, kap_max] */
+    double N0, G0, c_inf;
+    /* G(s) on [0, s_max]: n_piece Chebyshev pieces */
+    int n_piece;
+    double *pa;       /* n_piece + 1 boundaries */
+    double *pc;       /* n_piece * GCHEB coefficients */
+    double *gsup;     /* gsup[p] >= max |G| on [pa[p], s_max] */
+    double s_max;
+    unsigned char *kord; /* per H panel: index into the G rules below */
+    int gl_n[3];
+    double gl_x[3][GL_G], gl_w[3][GL_G], glt_x[GL_T], glt_w[GL_T];
+};
+
+/* ------------------------------------------------------------------------
+ * Path geometry, Eq. (12): M_eta = eta m(xi). Everything that depends on the
+ * form of m lives in this block. NOTES.md questions whether xi/(1-xi) is meant;
+ * changing m means changing these functions together:
+ *   - geom_m: m(xi) itself.
+ *   - the parametrisation xi(t) with dxi/dt = m(xi), which turns
+ *     G(s) = \int w H(s/m)/m dxi into \int w(xi(t)) H(s/m(xi(t))) dt with no
+ *     Jacobian. For m = 2 xi (1-xi): xi(t) = 1/(1 + e^(-2t)), and m(xi(t)) =
+ *     m(xi(-t)) = 2e/(1+e)^2 with e = e^(-2|t|), so the two branches xi+-
+ *     (one each side of the maximum m = 1/2) share the same kappa = s/m.
+ *   - the s -> 0 limit G(0) = sum over zeros z of m of w(z)/|m'(z)| \int H/kappa.
+ * ---------------------------------------------------------------------- */
+/* m(xi) = 2 xi (1 - xi); 1 - xi passed separately to keep precision near xi = 1. */
+static double geom_m(double xi, double one_minus_xi) { return 2.0 * xi * one_minus_xi; }
+
+/* For t >= 0: kappa/s = 1/m(xi(t)) and the two branches xi_hi = xi(t), xi_lo = xi(-t),
+ * given with their complements to avoid cancellation near xi = 1. */
+static void geom_branch(double t, double *kappa_over_s, double *xi_lo, double *one_minus_xi_lo,
+                        double *xi_hi, double *one_minus_xi_hi)
+{
+    double e = exp(-2.0 * t), q = 1.0 / (1.0 + e);
+    *xi_lo = e * q;
+    *one_minus_xi_lo = q;
+    *xi_hi = q;
+    *one_minus_xi_hi = e * q;
+    *kappa_over_s = 1.0 / geom_m(q, e * q);
+}
+
+/* Inverse of the above: t >= 0 at which kappa = s / m(xi(t)) (kappa >= s / m_max = 2 s). */
+static double geom_t_of_kappa(double kappa_over_s) { return acosh(sqrt(0.5 * kappa_over_s)); }
+
+/* t >= 0 of the branch that passes through xi (xi_hi if xi >= 1/2, else xi_lo). */
+static double geom_t_of_xi(double xi) { return 0.5 * fabs(log(xi / (1.0 - xi))); }
+
+/* kappa / s at the fold t = 0: 1/m_max. */
+static double geom_fold(void) { return 2.0; }
+
+/* G(0) / \int H/kappa: zeros of m at xi = 0 and 1, |m'| = 2 at both. */
+static double geom_g0_factor(double w_at_0, double w_at_1) { return 0.5 * (w_at_0 + w_at_1); }
+
+/* ------------------------------------------------------------------------
+ * Small numerical tools
+ * ---------------------------------------------------------------------- */
+static void gauss_legendre(int n, double *x, double *w)
+{
+    /* Newton on P_n; nodes returned on [-1, 1]. */
+    for (int i = 0; i < (n + 1) / 2; i++) {
+        double z = cos(PI * (i + 0.75) / (n + 0.5)), dp = 1;
+        for (int it = 0; it < 100; it++) {
+            double p0 = 1, p1 = z;
+            for (int k = 2; k <= n; k++) {
+                double p2 = ((2 * k - 1) * z * p1 - (k - 1) * p0) / k;
+                p0 = p1;
+                p1 = p2;
+            }
+            dp = n * (z * p1 - p0) / (z * z - 1);
+            double dz = p1 / dp;
+            z -= dz;
+            if (fabs(dz) < 1e-16) break;
+        }
+        x[i] = -z;
+        x[n - 1 - i] = z;
+        w[i] = w[n - 1 - i] = 2.0 / ((1 - z * z) * dp * dp);
+    }
+}
+
+/* Chebyshev coefficients of f sampled at x_j = cos(pi (j + 1/2)/n), j = 0..n-1. */
+static void cheb_coefs(int n, const double *f, double *c)
+{
+    for (int k = 0; k < n; k++) {
+        double s = 0;
+        for (int j = 0; j < n; j++) s += f[j] * cos(PI * k * (j + 0.5) / n);
+        c[k] = (k == 0 ? 1.0 : 2.0) * s / n;
+    }
+}
+
+static inline double cheb_eval(int n, const double *c, double u)
+{
+    double b1 = 0, b2 = 0, u2 = 2 * u;
+    for (int k = n - 1; k >= 1; k--) {
+        double b0 = c[k] + u2 * b1 - b2;
+        b2 = b1;
+        b1 = b0;
+    }
+    return c[0] + u * b1 - b2;
+}
+
+/* J2(x): power series below 2 (2 J1/x - J0 cancels for small x). */
+static double bessel_j2(double x)
+{
+    if (x < 2.0) {
+        double y = -0.25 * x * x, term = 0.125 * x * x, sum = term;
+        for (int k = 1; k < 30; k++) {
+            term *= y / (k * (k + 2.0));
+            sum += term;
+            if (fabs(term) < 1e-18 * fabs(sum)) break;
+        }
+        return sum;
+    }
+    return 2.0 * j1(x) / x - j0(x);
+}
+
+/* H(kappa) of Eq. (14), directly. */
+static double H_direct(double rho, double k)
+{
+    double a = 2.0 * rho * k, j2 = bessel_j2(k);
+    return pow(a * a + 1.0, -11.0 / 6.0) * j2 * j2 / k;
+}
+
+/* Panel of the H interpolant holding kappa in [kap_lo, kap_max). The geometric
+ * panels are [2^j, 2^(j+1)), so the index is read off the binary exponent. */
+static inline int H_panel(const turb__corr_model *m, double k)
+{
+    int p;
+    if (k < 2.0) {
+        uint64_t bits;
+        memcpy(&bits, &k, sizeof bits);
+        p = (int)((bits >> 52) & 0x7ff) - 1023 - m->lo_exp;
+        if (p >= m->n_geo) p = m->n_geo - 1;
+    } else {
+        p = (int)((k - 2.0) * (1.0 / PI));
+        if (p >= m->n_uni) p = m->n_uni - 1;
+        p += m->n_geo;
+    }
+    return p;
+}
+
+static inline double H_interp(const turb__corr_model *m, double k)
+{
+    if (k < m->kap_lo || k >= m->kap_max) return k < m->kap_lo ? H_direct(m->rho, k) : 0.0;
+    int p = H_panel(m, k);
+    return cheb_eval(HCHEB, m->hcoef + (size_t)p * HCHEB, m->hmap[2 * p] * k + m->hmap[2 * p + 1]);
+}
+
+/* Two interpolations at once: the Clenshaw recurrences are serial chains of FMAs,
+ * and interleaving two independent chains nearly doubles the throughput. */
+static inline void H_interp2(const turb__corr_model *m, double k1, double k2, double *h1, double *h2)
+{
+    int ok1 = k1 >= m->kap_lo && k1 < m->kap_max, ok2 = k2 >= m->kap_lo && k2 < m->kap_max;
+    if (!ok1 || !ok2) {
+        *h1 = H_interp(m, k1);
+        *h2 = H_interp(m, k2);
+        return;
+    }
+    int p1 = H_panel(m, k1), p2 = H_panel(m, k2);
+    const double *c1 = m->hcoef + (size_t)p1 * HCHEB, *c2 = m->hcoef + (size_t)p2 * HCHEB;
+    double u1 = m->hmap[2 * p1] * k1 + m->hmap[2 * p1 + 1], u2 = m->hmap[2 * p2] * k2 + m->hmap[2 * p2 + 1];
+    double a1 = 0, b1 = 0, a2 = 0, b2 = 0, v1 = 2 * u1, v2 = 2 * u2;
+    for (int k = HCHEB - 1; k >= 1; k--) {
+        double n1 = c1[k] + v1 * a1 - b1, n2 = c2[k] + v2 * a2 - b2;
+        b1 = a1, a1 = n1;
+        b2 = a2, a2 = n2;
+    }
+    *h1 = c1[0] + u1 * a1 - b1;
+    *h2 = c2[0] + u2 * a2 - b2;
+}
+
+/* Cn^2 profile, linear interpolation at xi_i = i/(n-1). */
+static inline double prof_eval(const turb__corr_model *m, double xi)
+{
+    double u = xi * (m->n_prof - 1);
+    int i = (int)u;
+    if (i >= m->n_prof - 1) i = m->n_prof - 2;
+    if (i < 0) i = 0;
+    double f = u - i;
+    return m->prof[i] + f * (m->prof[i + 1] - m->prof[i]);
+}
+
+/* w(xi_lo) + w(xi_hi) at parameter t. */
+static inline double wsum_at(const turb__corr_model *m, double t, double *kappa_over_s)
+{
+    double xl, oxl, xh, oxh;
+    geom_branch(t, kappa_over_s, &xl, &oxl, &xh, &oxh);
+    if (!m->prof) {
+        /* Q = (1-xi)^(5/3) (Eq. 12) on both branches: oxl = q, oxh = e q with e = e^(-2t),
+         * so Q_lo + Q_hi = q^(5/3) (1 + e^(5/3)); one cbrt and one exp instead of two cbrt */
+        double cq = cbrt(oxl), e53 = exp(-10.0 / 3.0 * t);
+        return oxl * cq * cq * (1.0 + e53);
+    }
+    double ql = oxl * cbrt(oxl * oxl), qh = oxh * cbrt(oxh * oxh);
+    return prof_eval(m, xl) * ql + prof_eval(m, xh) * qh;
+}
+
+/* ------------------------------------------------------------------------
+ * G(s) by quadrature in t: G(s) = \int_0^inf [w(xi_lo) + w(xi_hi)] H(kappa(t)) dt.
+ * Panels follow the H panels mapped to t (so each holds at most one period of
+ * J2^2) and the profile knots (w has kinks there).
+ * ---------------------------------------------------------------------- */
+typedef struct { double *t; int cap; } gscratch;
+
+static double G_direct(const turb__corr_model *m, double s, gscratch *sc)
+{
+    if (s <= 0) return m->G0;
+    double kfold = geom_fold() * s;
+    if (kfold >= m->kap_max) return 0.0;
+    int nb = 0, cap = sc->cap / 3;
+    double *t = sc->t, *kt = sc->t + cap;
+    unsigned char *ord = (unsigned char *)(sc->t + 2 * cap); /* rule of [t[j], t[j+1]] */
+    double tmax = geom_t_of_kappa(m->kap_max / s);
+    t[nb++] = 0.0;
+    /* below kappa_lo (H ~ kappa^3/64) continue the geometric panels down to the fold */
+    if (kfold < m->kap_lo) {
+        double kb = m->kap_lo;
+        int j = 0;
+        while (kb > 2.0 * kfold && j < 60) kb *= 0.5, j++;
+        for (; j > 0; j--, kb *= 2.0) ord[nb - 1] = 2, t[nb++] = geom_t_of_kappa(kb / s);
+    }
+    int nkt = 0, ik = 0;
+    if (m->prof) {
+        /* knots of w: each xi_i lies on one branch */
+        for (int i = 1; i < m->n_prof - 1; i++) kt[nkt++] = geom_t_of_xi((double)i / (m->n_prof - 1));
+        for (int i = 1; i < nkt; i++) {
+            double v = kt[i];
+            int j = i - 1;
+            while (j >= 0 && kt[j] > v) kt[j + 1] = kt[j], j--;
+            kt[j + 1] = v;
+        }
+    }
+    int nk = m->n_geo + m->n_uni + 1;
+    for (int i = 0; i < nk && nb < cap - 2; i++) {
+        double kb = m->kbp[i];
+        if (kb <= kfold) continue;
+        unsigned char o = i == 0 ? 2 : m->kord[i - 1];
+        double tb = i == nk - 1 ? tmax : geom_t_of_kappa(kb / s);
+        while (ik < nkt && kt[ik] < tb && nb < cap - 2) {
+            if (kt[ik] > t[nb - 1]) ord[nb - 1] = o, t[nb++] = kt[ik];
+            ik++;
+        }
+        if (tb > t[nb - 1]) ord[nb - 1] = o, t[nb++] = tb;
+    }
+    double sum = 0;
+    for (int i = 0; i + 1 < nb; i++) {
+        /* a kappa panel near the fold maps to a wide t interval; keep t panels <= 0.4 */
+        double a0 = t[i], b0 = t[i + 1];
+        int nsub = (int)ceil((b0 - a0) / 0.4), r = ord[i], ng = m->gl_n[r];
+        const double *gx = m->gl_x[r], *gw = m->gl_w[r];
+        double hs = (b0 - a0) / nsub;
+        for (int q = 0; q < nsub; q++) {
+            double a = a0 + q * hs, hm = 0.5 * hs, c = a + hm, ps = 0;
+            for (int j = 0; j < ng; j += 2) { /* ng is even */
+                double k1, k2, h1, h2;
+                double w1 = wsum_at(m, c + hm * gx[j], &k1), w2 = wsum_at(m, c + hm * gx[j + 1], &k2);
+                H_interp2(m, k1 * s, k2 * s, &h1, &h2);
+                ps += gw[j] * w1 * h1 + gw[j + 1] * w2 * h2;
+            }
+            sum += hm * ps;
+        }
+    }
+    return sum;
+}
+
+static turb_status build_H(turb__corr_model *m)
+{
+    double kl_target = ldexp(fmin(1e-3, 1.0 / (2.0 * m->rho)), -10);
+    int n_geo = 1;
+    while (ldexp(2.0, -n_geo) > kl_target) n_geo++;
+    m->n_geo = n_geo;
+    m->kap_lo = ldexp(2.0, -n_geo);
+    m->lo_exp = 1 - n_geo;
+    /* kappa_max ~ 64 pi beyond the outer-scale knee (see header comment). */
+    m->n_uni = (int)ceil(64.0 / fmin(m->rho, 1.0));
+    m->kap_max = 2.0 + m->n_uni * PI;
+    int np = m->n_geo + m->n_uni;
+    m->hcoef = malloc(sizeof(double) * (size_t)np * HCHEB);
+    m->kbp = malloc(sizeof(double) * (size_t)(np + 1));
+    m->kord = malloc((size_t)np);
+    m->hmap = malloc(sizeof(double) * 2 * (size_t)np);
+    if (!m->hcoef || !m->kbp || !m->kord || !m->hmap) return turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+    double f[HCHEB], xg[16], wg[16];
+    gauss_legendre(16, xg, wg);
+    double IH = 0, IHk = 0;
+    for (int p = 0; p < np; p++) {
+        double a, b;
+        if (p < n_geo) {
+            a = m->kap_lo * ldexp(1.0, p);
+            b = 2 * a;
+        } else {
+            a = 2.0 + (p - n_geo) * PI;
+            b = a + PI;
+        }
+        m->kbp[p] = a;
+        m->kbp[p + 1] = p == np - 1 ? m->kap_max : b;
+        m->hmap[2 * p] = 2.0 / (b - a);
+        m->hmap[2 * p + 1] = -(a + b) / (b - a);
+        for (int j = 0; j < HCHEB; j++) {
+            double u = cos(PI * (j + 0.5) / HCHEB);
+            f[j] = H_direct(m->rho, 0.5 * (a + b) + 0.5 * (b - a) * u);
+        }
+        double *c = m->hcoef + (size_t)p * HCHEB;
+        cheb_coefs(HCHEB, f, c);
+        /* integrals from direct values (independent of the interpolant) */
+        double s0 = 0, s1 = 0;
+        for (int j = 0; j < 16; j++) {
+            double k = 0.5 * (a + b) + 0.5 * (b - a) * xg[j], h = H_direct(m->rho, k);
+            s0 += wg[j] * h;
+            s1 += wg[j] * h / k;
+        }
+        IH += 0.5 * (b - a) * s0;
+        IHk += 0.5 * (b - a) * s1;
+    }
+    /* below kappa_lo, H ~ kappa^3/64: 40 halvings leave < 2^-120 of that piece */
+    for (int p = 0; p < 40; p++) {
+        double b = ldexp(m->kap_lo, -p), a = 0.5 * b, s0 = 0, s1 = 0;
+        for (int j = 0; j < 16; j++) {
+            double k = 0.5 * (a + b) + 0.5 * (b - a) * xg[j], h = H_direct(m->rho, k);
+            s0 += wg[j] * h;
+            s1 += wg[j] * h / k;
+        }
+        IH += 0.5 * (b - a) * s0;
+        IHk += 0.5 * (b - a) * s1;
+    }
+    m->IH = IH;
+    m->IHk = IHk;
+    /* GL order per H panel from its share of \int H: 10 points on a width-pi panel are
+     * good to ~1e-14 of the panel's mass, 6 to ~2e-6 and 4 to ~4e-3 (J2^2 has
+     * frequency 2), so panels holding < 1e-9 (1e-12) of \int H get 6 (4) points. */
+    for (int p = 0; p < np; p++) {
+        const double *c = m->hcoef + (size_t)p * HCHEB;
+        double hmax = 0;
+        for (int k = 0; k < HCHEB; k++) hmax += fabs(c[k]);
+        double mass = hmax * (m->kbp[p + 1] - m->kbp[p]) / IH;
+        m->kord[p] = mass > 1e-9 ? 2 : mass > 1e-12 ? 1 : 0;
+    }
+    return TURB_OK;
+}
+
+/* \int_0^1 (alpha + beta xi) (1 - xi)^(5/3) dxi over [x0, x1], exactly. */
+static double lin_q_integral(double alpha, double beta, double x0, double x1)
+{
+    double u0 = 1 - x0, u1 = 1 - x1;
+    double F0 = (alpha + beta) * pow(u0, 8.0 / 3) * 3.0 / 8 - beta * pow(u0, 11.0 / 3) * 3.0 / 11;
+    double F1 = (alpha + beta) * pow(u1, 8.0 / 3) * 3.0 / 8 - beta * pow(u1, 11.0 / 3) * 3.0 / 11;
+    return F0 - F1;
+}
+
+static turb_status build_G(turb__corr_model *m)
+{
+    /* Initial pieces: [0, s0], geometric (ratio 2) up to 1 (the outer-scale knee sits
+     * near s ~ 1/(4 rho), where G changes on the scale of s itself), then widths 2-4
+     * (G oscillates with period ~pi/2 there); then adaptive bisection until the
+     * trailing Chebyshev coefficients are below tol. */
+    double s0 = ldexp(fmin(0.25, 1.0 / (4.0 * m->rho)), -4);
+    m->s_max = 0.5 * m->kap_max;
+    int cap = 64, n = 0;
+    double *stack_a = malloc(sizeof(double) * 4096), *stack_b = malloc(sizeof(double) * 4096);
+    int *stack_d = malloc(sizeof(int) * 4096);
+    int ns = 0;
+    m->pa = malloc(sizeof(double) * (size_t)(cap + 1));
+    m->pc = malloc(sizeof(double) * (size_t)cap * GCHEB);
+    gscratch sc;
+    sc.cap = 3 * (m->n_geo + m->n_uni + 80 + (m->prof ? 2 * m->n_prof : 0));
+    sc.t = malloc(sizeof(double) * (size_t)sc.cap);
+    if (!stack_a || !stack_b || !stack_d || !m->pa || !m->pc || !sc.t) {
+        free(stack_a), free(stack_b), free(stack_d), free(sc.t);
+        return turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+    }
+    /* initial breakpoints, pushed in reverse so they pop in increasing order */
+    double bp[512];
+    int nbp = 0;
+    bp[nbp++] = 0;
+    double s = s0;
+    while (s < 1.0) bp[nbp++] = s, s *= 2;
+    /* then 1, 1.5, 2, 3 and steps of 2 up to 23, 4 beyond: the widths that the
+     * bisection below settles on for rho in [1, 1e4], so few pieces are wasted */
+    bp[nbp++] = 1.0, bp[nbp++] = 1.5, bp[nbp++] = 2.0;
+    s = 3.0;
+    while (s < m->s_max && nbp < 500) bp[nbp++] = s, s += s < 23.0 ? 2.0 : 4.0;
+    bp[nbp++] = m->s_max;
+    for (int i = nbp - 2; i >= 0; i--) {
+        stack_a[ns] = bp[i], stack_b[ns] = bp[i + 1], stack_d[ns] = 0, ns++;
+    }
+    double tol_abs = 2e-14 * m->N0;
+    double f[GCHEB], c[GCHEB];
+    turb_status st = TURB_OK;
+    while (ns > 0) {
+        ns--;
+        double a = stack_a[ns], b = stack_b[ns];
+        int d = stack_d[ns];
+        double fmax = 0;
+        for (int j = 0; j < GCHEB; j++) {
+            double u = cos(PI * (j + 0.5) / GCHEB);
+            f[j] = G_direct(m, 0.5 * (a + b) + 0.5 * (b - a) * u, &sc);
+            fmax = fmax > fabs(f[j]) ? fmax : fabs(f[j]);
+        }
+        cheb_coefs(GCHEB, f, c);
+        double est = fabs(c[GCHEB - 1]) + fabs(c[GCHEB - 2]) + fabs(c[GCHEB - 3]);
+        if (est > tol_abs + 1e-13 * fmax && d < 40 && ns + 2 < 4096) {
+            double mid = 0.5 * (a + b);
+            stack_a[ns] = mid, stack_b[ns] = b, stack_d[ns] = d + 1, ns++;
+            stack_a[ns] = a, stack_b[ns] = mid, stack_d[ns] = d + 1, ns++;
+            continue;
+        }
+        if (n == cap) {
+            cap *= 2;
+            double *na = realloc(m->pa, sizeof(double) * (size_t)(cap + 1));
+            if (na) m->pa = na;
+            double *nc = realloc(m->pc, sizeof(double) * (size_t)cap * GCHEB);
+            if (nc) m->pc = nc;
+            if (!na || !nc) {
+                st = turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+                break;
+            }
+        }
+        m->pa[n] = a;
+        m->pa[n + 1] = b;
+        memcpy(m->pc + (size_t)n * GCHEB, c, sizeof c);
+        n++;
+    }
+    free(stack_a), free(stack_b), free(stack_d), free(sc.t);
+    m->n_piece = n;
+    if (st != TURB_OK) return st;
+    m->gsup = malloc(sizeof(double) * (size_t)(n + 1));
+    if (!m->gsup) return turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+    m->gsup[n] = 0;
+    for (int p = n - 1; p >= 0; p--) {
+        double b = 0;
+        for (int k = 0; k < GCHEB; k++) b += fabs(m->pc[(size_t)p * GCHEB + k]);
+        m->gsup[p] = b > m->gsup[p + 1] ? b : m->gsup[p + 1];
+    }
+    return TURB_OK;
+}
+
+turb_status turb__corr_model_create(double rho, const double *profile, int n_profile,
+                                    turb__corr_model **out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out"))) return st;
+    *out = NULL;
+    if (!isfinite(rho) || !(rho >= RHO_MIN && rho <= RHO_MAX))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "rho = %g: the normalised outer scale L0/D (Eq. 11) must be in [%g, %g]",
+                          rho, RHO_MIN, RHO_MAX);
+    turb__corr_model *m = calloc(1, sizeof *m);
+    if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+    m->rho = rho;
+    if (profile) {
+        if (n_profile < 2) {
+            free(m);
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "n_profile = %d: a Cn^2 profile needs at least 2 samples", n_profile);
+        }
+        for (int i = 0; i < n_profile; i++) {
+            if (!isfinite(profile[i]) || !(profile[i] >= 0)) {
+                free(m);
+                return turb__fail(TURB_ERR_INVALID_ARG,
+                                  "profile[%d] = %g: Cn^2 samples must be finite and >= 0", i,
+                                  profile[i]);
+            }
+        }
+        double wi = 0;
+        for (int i = 0; i + 1 < n_profile; i++) {
+            double x0 = (double)i / (n_profile - 1), x1 = (double)(i + 1) / (n_profile - 1);
+            double beta = (profile[i + 1] - profile[i]) / (x1 - x0), alpha = profile[i] - beta * x0;
+            wi += lin_q_integral(alpha, beta, x0, x1);
+        }
+        if (!(wi > 0) || !isfinite(wi)) {
+            free(m);
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "profile: the Q-weighted mean of the Cn^2 samples (Eq. 13) must be > 0");
+        }
+        double mean = wi / (3.0 / 8.0); /* Q-weighted mean; \int Q = 3/8 */
+        m->prof = malloc(sizeof(double) * (size_t)n_profile);
+        if (!m->prof) {
+            free(m);
+            return turb__fail(TURB_ERR_NO_MEMORY, "correlation model: out of memory");
+        }
+        for (int i = 0; i < n_profile; i++) m->prof[i] = profile[i] / mean;
+        m->n_prof = n_profile;
+        m->w_int = 3.0 / 8.0;
+    } else {
+        m->w_int = 3.0 / 8.0;
+    }
+    m->gl_n[0] = 4, m->gl_n[1] = 6, m->gl_n[2] = GL_G;
+    for (int r = 0; r < 3; r++) gauss_legendre(m->gl_n[r], m->gl_x[r], m->gl_w[r]);
+    gauss_legendre(GL_T, m->glt_x, m->glt_w);
+    if ((st = build_H(m)) != TURB_OK) {
+        turb__corr_model_destroy(m);
+        return st;
+    }
+    m->N0 = m->w_int * m->IH;
+    double w0 = m->prof ? m->prof[0] : 1.0, w1 = 0.0; /* Q(1) = 0 */
+    m->G0 = geom_g0_factor(w0, w1) * m->IHk;
+    m->c_inf = 2.0 * m->G0 / m->N0;
+    if ((st = build_G(m)) != TURB_OK) {
+        turb__corr_model_destroy(m);
+        return st;
+    }
+    *out = m;
+    return TURB_OK;
+}
+
+void turb__corr_model_destroy(turb__corr_model *m)
+{
+    if (!m) return;
+    free(m->prof);
+    free(m->hcoef);
+    free(m->kbp);
+    free(m->kord);
+    free(m->hmap);
+    free(m->pa);
+    free(m->pc);
+    free(m->gsup);
+    free(m);
+}
+
+double turb__corr_norm(const turb__corr_model *m) { return m->N0; }
+double turb__corr_c_inf(const turb__corr_model *m) { return m->c_inf; }
+
+static inline double G_piece(const turb__corr_model *m, int p, double s)
+{
+    double a = m->pa[p], b = m->pa[p + 1];
+    return cheb_eval(GCHEB, m->pc + (size_t)p * GCHEB, (2 * s - a - b) / (b - a));
+}
+
+double turb__corr_G(const turb__corr_model *m, double s)
+{
+    if (!(s >= 0)) return NAN;
+    if (s == 0) return m->G0;
+    if (s >= m->s_max) return 0.0;
+    int lo = 0, hi = m->n_piece; /* pa[lo] <= s < pa[hi] */
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (m->pa[mid] <= s) lo = mid;
+        else hi = mid;
+    }
+    double g = G_piece(m, lo, s);
+    return g > 0 ? g : 0.0; /* G >= 0: w >= 0, H >= 0 */
+}
+
+/* ------------------------------------------------------------------------
+ * Transforms
+ * ---------------------------------------------------------------------- */
+
+/* Kernels at x = eta s: J1(x)/x, J1'(x), -J2(x)/x = d/dx[J1/x], J1''(x).
+ * Power series below x = 2, where J2 = 2J1/x - J0 and J1'' cancel. */
+static inline void kernels(double x, double *k_perp, double *k_par, double *k_dperp, double *k_dpar)
+{
+    if (x < 2.0) {
+        /* J1 = sum a_k x^(2k+1), a_k = (-1)^k / (2^(2k+1) k! (k+1)!) */
+        double y = -0.25 * x * x;
+        double t = 0.5;           /* a_k x^(2k): J1/x */
+        double s_j1x = 0, s_j1p = 0, s_j1pp = 0, s_j2x = 0;
+        double t2 = 0.125 * x;    /* term of J2/x = (x/4) sum (-y)^k/(k!(k+2)!) * ... */
+        for (int k = 0; k < 16; k++) {
+            s_j1x += t;
+            s_j1p += (2 * k + 1) * t;
+            if (k > 0) s_j1pp += (2 * k + 1) * (2 * k) * t / x;
+            s_j2x += t2;
+            t *= y / ((k + 1.0) * (k + 2.0));
+            t2 *= y / ((k + 1.0) * (k + 3.0));
+        }
+        *k_perp = s_j1x;
+        *k_par = s_j1p;
+        *k_dperp = -s_j2x;
+        *k_dpar = s_j1pp;
+        return;
+    }
+    double J0 = j0(x), J1 = j1(x), ix = 1.0 / x;
+    double j1x = J1 * ix, j1p = J0 - j1x;
+    *k_perp = j1x;
+    *k_par = j1p;
+    *k_dperp = -(2.0 * j1x - J0) * ix;
+    *k_dpar = -j1p * ix - (1.0 - ix * ix) * J1;
+}
+
+/* Index of the first G piece beyond which the transform is truncated at this eta.
+ * Beyond S = pa[p] the tail \int_S^inf G(s) K(eta s) ds is bounded by integration by
+ * parts against the Bessel asymptote sqrt(2/(pi x)) cos(x - phi):
+ *   |tail| <~ sup|G| sqrt(2/(pi eta S)) (3 + S) / eta  (x (1 + S) for the s-weighted
+ * derivative kernels), from |G'/G| <~ 4 + 6/s (period ~pi/2, s^-5.5 decay). This
+ * needs eta well above G's frequency 4. Measured, the bound is 100-1000x pessimistic:
+ * at the 1e-9 threshold the tails were <= 6e-11 for rho in [1, 1e4], eta in [16, 2000]. */
+static int trunc_end(const turb__corr_model *m, double eta)
+{
+    if (eta < 16.0) return m->n_piece;
+    for (int p = 0; p < m->n_piece; p++) {
+        double S = m->pa[p];
+        if (S * eta < 20.0 || S < 1.0) continue;
+        double bound =
+            2.0 / m->N0 * m->gsup[p] * sqrt(2.0 / (PI * eta * S)) * (3.0 + S) / eta * (1.0 + S);
+        if (bound < 1e-9) return p;
+    }
+    return m->n_piece;
+}
+
+/* acc += \int over [0, s_hi] of pieces < p_end of G(s) {J1/x, J1', s (J1/x)', s J1''}(eta s) ds.
+ * Sub-panels of at most 1.5 periods of the Bessel functions, 12 GL points each (exact
+ * for the degree-19 G pieces times a smooth kernel). */
+static void transform_pieces(const turb__corr_model *m, double eta, double s_hi, int p_end,
+                             double acc[4])
+{
+    for (int p = 0; p < p_end; p++) {
+        double a = m->pa[p], b = m->pa[p + 1];
+        if (a >= s_hi) break;
+        double ipw = 1.0 / (b - a), cen = a + b;
+        if (b > s_hi) b = s_hi;
+        const double *c = m->pc + (size_t)p * GCHEB;
+        double width = b - a;
+        int nsub = (int)ceil(width * eta / SUB_X);
+        if (nsub < 1) nsub = 1;
+        double h = width / nsub, hm = 0.5 * h;
+        for (int q = 0; q < nsub; q++) {
+            double sc = a + q * h + hm;
+            double s_perp = 0, s_par = 0, s_dperp = 0, s_dpar = 0;
+            for (int j = 0; j < GL_T; j++) {
+                double s = sc + hm * m->glt_x[j];
+                double g = m->glt_w[j] * cheb_eval(GCHEB, c, (2 * s - cen) * ipw);
+                double kp, kq, kdp, kdq;
+                kernels(eta * s, &kp, &kq, &kdp, &kdq);
+                s_perp += g * kp;
+                s_par += g * kq;
+                s_dperp += g * s * kdp;
+                s_dpar += g * s * kdq;
+            }
+            acc[0] += hm * s_par;
+            acc[1] += hm * s_dpar;
+            acc[2] += hm * s_perp;
+            acc[3] += hm * s_dperp;
+        }
+    }
+}
+
+/* b_par, b_par', b_perp, b_perp' at eta > 0. */
+void turb__corr_eval4(const turb__corr_model *m, double eta, double out[4]);
+void turb__corr_eval4(const turb__corr_model *m, double eta, double out[4])
+{
+    double acc[4] = {0, 0, 0, 0};
+    transform_pieces(m, eta, INFINITY, trunc_end(m, eta), acc);
+    double sc = 2.0 / m->N0;
+    for (int i = 0; i < 4; i++) out[i] = sc * acc[i];
+}
+
+/* ------------------------------------------------------------------------
+ * Plan for many eta (tables): beyond x = eta s >= X0 the transform runs over a
+ * fixed grid in x whose Bessel values are computed once, so each eta costs only
+ * G evaluations there: \int G(s) K(eta s) ds = (1/eta) \int G(x/eta) K(x) dx.
+ * Below X0 (and for eta < 16, where G's own period pi/2 is not long against the
+ * grid's 3 pi / eta) the direct path is used.
+ * ---------------------------------------------------------------------- */
+#define PLAN_X0 (6.0 * PI)
+
+typedef struct turb__corr_plan {
+    size_t n;        /* x nodes */
+    double x_max;
+    double *x, *w;   /* nodes and weights */
+    double *k;       /* 4 per node: J1/x, J1', x (J1/x)', x J1'' */
+} turb__corr_plan;
+
+
+void turb__corr_plan_destroy(turb__corr_plan *pl)
+{
+    if (!pl) return;
+    free(pl->x);
+    free(pl->w);
+    free(pl->k);
+    free(pl);
+}
+
+
+turb_status turb__corr_plan_create(const turb__corr_model *m, double eta_max, turb__corr_plan **out)
+{
+    *out = NULL;
+    if (eta_max < 16.0) return TURB_OK; /* no plan: every eta takes the direct path */
+    int pe = trunc_end(m, eta_max);
+    double S = pe < m->n_piece ? m->pa[pe] : m->s_max;
+    double x_max = 1.25 * eta_max * S;
+    size_t np = (size_t)ceil((x_max - PLAN_X0) / SUB_X);
+    if (np > (size_t)1 << 18) return TURB_OK; /* > 150 MB: keep the direct path */
+    turb__corr_plan *pl = calloc(1, sizeof *pl);
+    if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "correlation plan: out of memory");
+    pl->n = np * GL_T;
+    pl->x_max = PLAN_X0 + (double)np * SUB_X;
+    pl->x = malloc(sizeof(double) * pl->n);
+    pl->w = malloc(sizeof(double) * pl->n);
+    pl->k = malloc(sizeof(double) * 4 * pl->n);
+    if (!pl->x || !pl->w || !pl->k) {
+        turb__corr_plan_destroy(pl);
+        return turb__fail(TURB_ERR_NO_MEMORY, "correlation plan: out of memory");
+    }
+    for (size_t p = 0; p < np; p++) {
+        double c = PLAN_X0 + ((double)p + 0.5) * SUB_X, hm = 0.5 * SUB_X;
+        for (int j = 0; j < GL_T; j++) {
+            size_t i = p * GL_T + j;
+            double x = c + hm * m->glt_x[j];
+            pl->x[i] = x;
+            pl->w[i] = hm * m->glt_w[j];
+            double kp, kq, kdp, kdq;
+            kernels(x, &kp, &kq, &kdp, &kdq);
+            pl->k[4 * i] = kq;
+            pl->k[4 * i + 1] = x * kdq;
+            pl->k[4 * i + 2] = kp;
+            pl->k[4 * i + 3] = x * kdp;
+        }
+    }
+    *out = pl;
+    return TURB_OK;
+}
+
+void turb__corr_eval4_plan(const turb__corr_model *m, const turb__corr_plan *pl, double eta,
+                           double out[4]);
+void turb__corr_eval4_plan(const turb__corr_model *m, const turb__corr_plan *pl, double eta,
+                           double out[4])
+{
+    int pe = trunc_end(m, eta);
+    double S = pe < m->n_piece ? m->pa[pe] : m->s_max;
+    if (!pl || eta < 16.0 || eta * S > pl->x_max) {
+        turb__corr_eval4(m, eta, out);
+        return;
+    }
+    double acc[4] = {0, 0, 0, 0};
+    double s0 = PLAN_X0 / eta;
+    transform_pieces(m, eta, s0, pe, acc);
+    /* x grid: nodes up to the panel holding eta S */
+    size_t n = (size_t)ceil((eta * S - PLAN_X0) / SUB_X) * GL_T;
+    if (n > pl->n) n = pl->n;
+    double ie = 1.0 / eta, b[4] = {0, 0, 0, 0};
+    int p = 0;
+    while (p + 1 < m->n_piece && m->pa[p + 1] <= s0) p++;
+    for (size_t i = 0; i < n; i++) {
+        double s = pl->x[i] * ie;
+        if (s >= m->s_max) break;
+        while (m->pa[p + 1] <= s) p++;
+        double a = m->pa[p], bb = m->pa[p + 1];
+        double g = pl->w[i] * cheb_eval(GCHEB, m->pc + (size_t)p * GCHEB, (2 * s - a - bb) / (bb - a));
+        const double *k = pl->k + 4 * i;
+        b[0] += g * k[0];
+        b[1] += g * k[1];
+        b[2] += g * k[2];
+        b[3] += g * k[3];
+    }
+    /* ds = dx/eta; the derivative kernels carry s = x/eta */
+    acc[0] += b[0] * ie;
+    acc[1] += b[1] * ie * ie;
+    acc[2] += b[2] * ie;
+    acc[3] += b[3] * ie * ie;
+    double sc = 2.0 / m->N0;
+    for (int i = 0; i < 4; i++) out[i] = sc * acc[i];
+}
+
+turb_status turb__corr_eval(const turb__corr_model *m, double eta, double *b_par, double *b_perp)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(m, "model")) || (st = turb__check_ptr(b_par, "b_par")) ||
+        (st = turb__check_ptr(b_perp, "b_perp")))
+        return st;
+    if (!isfinite(eta) || !(eta >= 0))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "eta = %g: the normalised separation (Eq. 10) must be finite and >= 0", eta);
+    if (eta == 0) {
+        *b_par = *b_perp = 1.0; /* Eq. (13): the numerator equals the denominator */
+        return TURB_OK;
+    }
+    double o[4];
+    turb__corr_eval4(m, eta, o);
+    *b_par = o[0];
+    *b_perp = o[2];
+    return TURB_OK;
+}
+
+static turb_status check_eta(double eta, const char *name, size_t i, int indexed)
+{
+    if (!isfinite(eta) || !(eta >= 0)) {
+        if (indexed)
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "%s[%zu] = %g: the normalised separation (Eq. 10) must be finite and >= 0",
+                              name, i, eta);
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "%s = %g: the normalised separation (Eq. 10) must be finite and >= 0", name,
+                          eta);
+    }
+    return TURB_OK;
+}
+
+turb_status turb_correlation(double eta, double rho, double *b_par, double *b_perp)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(b_par, "b_par")) || (st = turb__check_ptr(b_perp, "b_perp"))) return st;
+    if ((st = check_eta(eta, "eta", 0, 0))) return st;
+    if (!isfinite(rho) || !(rho >= RHO_MIN && rho <= RHO_MAX))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "rho = %g: the normalised outer scale L0/D (Eq. 11) must be in [%g, %g]",
+                          rho, RHO_MIN, RHO_MAX);
+    if (eta == 0) {
+        *b_par = *b_perp = 1.0;
+        return TURB_OK;
+    }
+    turb__corr_model *m;
+    if ((st = turb__corr_model_create(rho, NULL, 0, &m))) return st;
+    st = turb__corr_eval(m, eta, b_par, b_perp);
+    turb__corr_model_destroy(m);
+    return st;
+}
+
+turb_status turb_correlation_n(double rho, size_t n, const double *eta, double *b_par,
+                               double *b_perp)
+{
+    turb_status st;
+    if (n == 0) return TURB_OK;
+    if ((st = turb__check_ptr(eta, "eta")) || (st = turb__check_ptr(b_par, "b_par")) ||
+        (st = turb__check_ptr(b_perp, "b_perp")))
+        return st;
+    for (size_t i = 0; i < n; i++)
+        if ((st = check_eta(eta[i], "eta", i, 1))) return st;
+    turb__corr_model *m;
+    if ((st = turb__corr_model_create(rho, NULL, 0, &m))) return st;
+    for (size_t i = 0; i < n && st == TURB_OK; i++) st = turb__corr_eval(m, eta[i], b_par + i, b_perp + i);
+    turb__corr_model_destroy(m);
+    return st;
+}
