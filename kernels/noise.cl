@@ -15,29 +15,40 @@
 #define TURB_PHILOX_W0 0x9E3779B9u
 #define TURB_PHILOX_W1 0xBB67AE85u
 
+/* One Philox round and key bump. Fully unrolled below: PoCL vectorises the
+ * straight-line form across work-items about twice as well as the loop. */
+#define TURB_PHILOX_ROUND(c, k)                                                       \
+    {                                                                                 \
+        uint hi0 = mul_hi(TURB_PHILOX_M0, c.x), lo0 = TURB_PHILOX_M0 * c.x;           \
+        uint hi1 = mul_hi(TURB_PHILOX_M1, c.z), lo1 = TURB_PHILOX_M1 * c.z;           \
+        c = (uint4)(hi1 ^ c.y ^ k.x, lo1, hi0 ^ c.w ^ k.y, lo0);                      \
+    }
+#define TURB_PHILOX_BUMP(k) { k.x += TURB_PHILOX_W0; k.y += TURB_PHILOX_W1; }
+
 inline uint4 turb_philox4x32_10(uint4 c, uint2 k)
 {
-    for (int r = 0; r < 10; ++r) {
-        if (r > 0) {
-            k.x += TURB_PHILOX_W0;
-            k.y += TURB_PHILOX_W1;
-        }
-        uint hi0 = mul_hi(TURB_PHILOX_M0, c.x), lo0 = TURB_PHILOX_M0 * c.x;
-        uint hi1 = mul_hi(TURB_PHILOX_M1, c.z), lo1 = TURB_PHILOX_M1 * c.z;
-        c = (uint4)(hi1 ^ c.y ^ k.x, lo1, hi0 ^ c.w ^ k.y, lo0);
-    }
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k) TURB_PHILOX_BUMP(k)
+    TURB_PHILOX_ROUND(c, k)
     return c;
 }
 
 inline float turb_u24(uint w) { return (float)(w >> 8) * 0x1p-24f + 0x1p-25f; }
 
-/* Box-Muller: (sqrt(-2 ln u1) cos 2 pi u2, sqrt(-2 ln u1) sin 2 pi u2). */
+/* Box-Muller: (sqrt(-2 ln u1) cos 2 pi u2, sqrt(-2 ln u1) sin 2 pi u2), with
+ * cospi/sinpi of 2 u2 (exact argument reduction, and cheaper than sincos here). */
 inline float2 turb_box_muller(uint w1, uint w2)
 {
     float r = sqrt(-2.0f * log(turb_u24(w1)));
-    float c;
-    float s = sincos(6.28318530717958647692f * turb_u24(w2), &c);
-    return (float2)(r * c, r * s);
+    float a = 2.0f * turb_u24(w2);
+    return (float2)(r * cospi(a), r * sinpi(a));
 }
 
 /* Four standard normals of block `block` of stream `stream` under `seed`. */
