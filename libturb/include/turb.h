@@ -358,8 +358,8 @@ typedef enum turb_warp_method {
 /* Warp one image by one distortion field on the context's device.
  * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
  * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
- * right positive; [..1] along y, down positive; pixels); out: like image (must
- * not overlap it). height, width in 1..16384; channels in 1..16; image and field
+ * right positive; [..1] along y, down positive; pixels); out: like image (may
+ * be the same array as image). height, width in 1..16384; channels in 1..16; image and field
  * finite. The result is a pure function of (image, field, method) on a given
  * device and build. */
 TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,

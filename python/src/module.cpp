@@ -334,6 +334,28 @@ py::tuple read_exr_v(const std::string &path)
     return py::make_tuple(arr, nm);
 }
 
+// Image warp (turb_warp). The Python wrapper (turb.warp) has validated dtype,
+// shape and finiteness; image arrives as (H, W, C) float32, field as (H, W, 2).
+py::array_t<float> warp_v(Context &ctx, py::array_t<float, py::array::c_style | py::array::forcecast> image,
+                          py::array_t<float, py::array::c_style | py::array::forcecast> field, int method)
+{
+    if (image.ndim() != 3 || field.ndim() != 3 || field.shape(0) != image.shape(0) ||
+        field.shape(1) != image.shape(1) || field.shape(2) != 2)
+        throw py::value_error("warp: image must be (H, W, C) and field (H, W, 2)");
+    const py::ssize_t h = image.shape(0), w = image.shape(1), c = image.shape(2);
+    if (h > 16384 || w > 16384 || c > 16) throw py::value_error("warp: H, W must be <= 16384 and C <= 16");
+    py::array_t<float> out({h, w, c});
+    const float *ip = image.data(), *fp = field.data();
+    float *op = out.mutable_data();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_warp(ctx.get(), (int)h, (int)w, (int)c, ip, fp, (turb_warp_method)method, op);
+    }
+    check(st);
+    return out;
+}
+
 } // namespace
 
 PYBIND11_MODULE(_turb, m)
@@ -405,6 +427,8 @@ PYBIND11_MODULE(_turb, m)
     m.def("write_exr", &write_exr_v, py::arg("path"), py::arg("array"), py::arg("channels"), py::arg("half"),
           py::arg("compression"));
     m.def("read_exr", &read_exr_v, py::arg("path"));
+
+    m.def("warp", &warp_v, py::arg("ctx"), py::arg("image"), py::arg("field"), py::arg("method"));
 
     m.def("list_devices", []() {
         char buf[16384];

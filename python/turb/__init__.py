@@ -11,13 +11,14 @@ from .device import Context, devices
 from .exr import read_exr, write_exr
 from .params import PRESETS, Params, preset
 from .simulator import Simulator
+from .warp import warp
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
 
 __version__ = _turb.version_string()
 version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
 
 __all__ = [
-    "Simulator", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
+    "Simulator", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
     "CorrelationTable", "spectrum", "Context", "devices", "TurbError", "InvalidArgumentError",
     "NoDeviceError", "OpenCLError", "NumericalError", "TurbIOError", "TooLargeError", "UnsupportedError",
 ]

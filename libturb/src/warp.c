@@ -1,0 +1,296 @@
+/* Image warp (paper Sec. 7, Eq. 40): scatter and gather on the OpenCL device.
+ * The scheme is described in kernels/warp.cl and docs/warp.md. */
+#include "warp_internal.h"
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define WARP_MAX_SIDE 16384
+#define WARP_MAX_CHANNELS 16
+#define WARP_CELL 4        /* CELL in kernels/warp.cl */
+#define WARP_SEG 8         /* SEG in kernels/warp.cl: output pixels per work-item */
+#define WARP_MAX_LEVELS 16 /* MAX_LEVELS in kernels/warp.cl */
+
+struct turb__warp {
+    turb_context *ctx;
+    int height, width, channels;
+    int tile;                      /* rows of an output tile = work-group size of warp_scatter */
+    int ncx, ncy, nlevels;         /* source cells per axis, quadtree levels */
+    int lvl_nx[WARP_MAX_LEVELS], lvl_ny[WARP_MAX_LEVELS], lvl_off[WARP_MAX_LEVELS];
+    cl_kernel k_cells, k_reduce, k_scatter, k_gather;
+    cl_mem erange;                 /* float4 per cell */
+    cl_mem tree;                   /* float4 per quadtree node, all levels */
+    cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
+};
+
+static turb_status check_dims(int height, int width, int channels)
+{
+    if (height < 1 || height > WARP_MAX_SIDE)
+        return turb__fail(TURB_ERR_INVALID_ARG, "height = %d: must be in 1..%d", height, WARP_MAX_SIDE);
+    if (width < 1 || width > WARP_MAX_SIDE)
+        return turb__fail(TURB_ERR_INVALID_ARG, "width = %d: must be in 1..%d", width, WARP_MAX_SIDE);
+    if (channels < 1 || channels > WARP_MAX_CHANNELS)
+        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..%d", channels,
+                          WARP_MAX_CHANNELS);
+    return TURB_OK;
+}
+
+static turb_status check_method(turb_warp_method method)
+{
+    if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "method = %d: must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER (1)", (int)method);
+    return TURB_OK;
+}
+
+void turb__warp_destroy(turb__warp *w)
+{
+    if (!w) return;
+    if (w->k_cells) clReleaseKernel(w->k_cells);
+    if (w->k_reduce) clReleaseKernel(w->k_reduce);
+    if (w->k_scatter) clReleaseKernel(w->k_scatter);
+    if (w->k_gather) clReleaseKernel(w->k_gather);
+    if (w->erange) clReleaseMemObject(w->erange);
+    if (w->tree) clReleaseMemObject(w->tree);
+    if (w->overflow) clReleaseMemObject(w->overflow);
+    free(w);
+}
+
+/* The four kernels for this channel count and tile side. */
+static turb_status build_kernels(turb__warp *w, int tile)
+{
+    char opts[96];
+    snprintf(opts, sizeof opts, "-DTURB_WARP_C=%d -DTURB_WARP_TILE=%d", w->channels, tile);
+    turb_status st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter", opts, &w->k_scatter)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_cells", opts, &w->k_cells)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce", opts, &w->k_reduce)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_gather", opts, &w->k_gather)) != TURB_OK) return st;
+    return TURB_OK;
+}
+
+static void release_kernels(turb__warp *w)
+{
+    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_scatter, &w->k_gather};
+    for (size_t i = 0; i < sizeof ks / sizeof ks[0]; ++i)
+        if (*ks[i]) clReleaseKernel(*ks[i]), *ks[i] = NULL;
+}
+
+turb_status turb__warp_create(turb_context *ctx, int height, int width, int channels, turb__warp **out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    *out = NULL;
+    if ((st = turb__check_ptr(ctx, "ctx")) != TURB_OK) return st;
+    if ((st = check_dims(height, width, channels)) != TURB_OK) return st;
+
+    turb__warp *w = calloc(1, sizeof *w);
+    if (!w) return turb__fail(TURB_ERR_NO_MEMORY, "turb__warp_create: out of host memory");
+    w->ctx = ctx;
+    w->height = height, w->width = width, w->channels = channels;
+    w->ncx = (width + WARP_CELL - 1) / WARP_CELL;
+    w->ncy = (height + WARP_CELL - 1) / WARP_CELL;
+    int nx = w->ncx, ny = w->ncy, off = 0;
+    for (w->nlevels = 0;; ++w->nlevels) {
+        w->lvl_nx[w->nlevels] = nx, w->lvl_ny[w->nlevels] = ny, w->lvl_off[w->nlevels] = off;
+        off += nx * ny;
+        if (nx == 1 && ny == 1) break;
+        nx = (nx + 1) / 2, ny = (ny + 1) / 2;
+    }
+    ++w->nlevels; /* <= 13 for 16384 px */
+
+    /* Output tiles of 8 x 16 px (16 work-items of one 8-px row each); fewer rows
+     * if the device cannot run that work-group or lacks the local memory
+     * (about 58 KB at 16 rows, 35 KB at 8). */
+    size_t item_sizes[3] = {1, 1, 1};
+    cl_ulong local_mem = 0;
+    clGetDeviceInfo(ctx->device, CL_DEVICE_MAX_WORK_ITEM_SIZES, sizeof item_sizes, item_sizes, NULL);
+    clGetDeviceInfo(ctx->device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_mem, &local_mem, NULL);
+    for (int tile = 16; tile >= 1; tile /= 2) {
+        if ((st = build_kernels(w, tile)) != TURB_OK) {
+            turb__warp_destroy(w);
+            return st;
+        }
+        size_t wg = 0;
+        cl_ulong lm = 0;
+        clGetKernelWorkGroupInfo(w->k_scatter, ctx->device, CL_KERNEL_WORK_GROUP_SIZE, sizeof wg, &wg, NULL);
+        clGetKernelWorkGroupInfo(w->k_scatter, ctx->device, CL_KERNEL_LOCAL_MEM_SIZE, sizeof lm, &lm, NULL);
+        if (wg >= (size_t)tile && item_sizes[1] >= (size_t)tile && lm <= local_mem) {
+            w->tile = tile;
+            break;
+        }
+        release_kernels(w);
+    }
+    if (!w->tile) {
+        turb__warp_destroy(w);
+        return turb__fail(TURB_ERR_UNSUPPORTED, "warp_scatter: the device cannot run a 1 x 1 work-group");
+    }
+
+    cl_int err;
+    size_t ncells = (size_t)w->ncx * w->ncy;
+    w->erange = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, ncells * 4 * sizeof(float), NULL, &err);
+    if (err == CL_SUCCESS)
+        w->tree = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, (size_t)off * 4 * sizeof(float), NULL, &err);
+    if (err == CL_SUCCESS)
+        w->overflow = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, 2 * sizeof(cl_int), NULL, &err);
+    if (err != CL_SUCCESS) {
+        st = turb__cl_fail(err, "clCreateBuffer (warp scratch)");
+        turb__warp_destroy(w);
+        return st;
+    }
+    *out = w;
+    return TURB_OK;
+}
+
+#define SETARG(k, i, v)                                                                   \
+    do {                                                                                  \
+        if (err == CL_SUCCESS) err = clSetKernelArg((k), (i), sizeof(v), &(v));           \
+    } while (0)
+
+turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(w, "w")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(image, "image")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(field, "field")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if ((st = check_method(method)) != TURB_OK) return st;
+    cl_command_queue q = w->ctx->queue;
+    cl_int err = CL_SUCCESS;
+    cl_int W = w->width, H = w->height;
+
+    if (method == TURB_WARP_GATHER) {
+        SETARG(w->k_gather, 0, W);
+        SETARG(w->k_gather, 1, H);
+        SETARG(w->k_gather, 2, image);
+        SETARG(w->k_gather, 3, field);
+        SETARG(w->k_gather, 4, out);
+        size_t global[2] = {(size_t)W, (size_t)H};
+        if (err == CL_SUCCESS) err = clEnqueueNDRangeKernel(q, w->k_gather, 2, NULL, global, NULL, 0, NULL, NULL);
+        return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "warp_gather");
+    }
+
+    cl_int zero = 0;
+    err = clEnqueueFillBuffer(q, w->overflow, &zero, sizeof zero, 0, 2 * sizeof zero, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (warp)");
+
+    cl_int ncx = w->ncx, ncy = w->ncy, nlevels = w->nlevels;
+    SETARG(w->k_cells, 0, W);
+    SETARG(w->k_cells, 1, H);
+    SETARG(w->k_cells, 2, ncx);
+    SETARG(w->k_cells, 3, ncy);
+    SETARG(w->k_cells, 4, field);
+    SETARG(w->k_cells, 5, w->erange);
+    SETARG(w->k_cells, 6, w->tree);
+    SETARG(w->k_cells, 7, w->overflow);
+    size_t gcells[2] = {(size_t)ncx, (size_t)ncy};
+    if (err == CL_SUCCESS) err = clEnqueueNDRangeKernel(q, w->k_cells, 2, NULL, gcells, NULL, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "warp_cells");
+
+    for (int l = 1; l < w->nlevels; ++l) {
+        cl_int nxs = w->lvl_nx[l - 1], nys = w->lvl_ny[l - 1], nxd = w->lvl_nx[l], nyd = w->lvl_ny[l];
+        cl_int so = w->lvl_off[l - 1], dof = w->lvl_off[l];
+        SETARG(w->k_reduce, 0, nxs);
+        SETARG(w->k_reduce, 1, nys);
+        SETARG(w->k_reduce, 2, nxd);
+        SETARG(w->k_reduce, 3, nyd);
+        SETARG(w->k_reduce, 4, so);
+        SETARG(w->k_reduce, 5, dof);
+        SETARG(w->k_reduce, 6, w->tree);
+        size_t g[2] = {(size_t)nxd, (size_t)nyd};
+        if (err == CL_SUCCESS) err = clEnqueueNDRangeKernel(q, w->k_reduce, 2, NULL, g, NULL, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "warp_reduce");
+    }
+
+    SETARG(w->k_scatter, 0, W);
+    SETARG(w->k_scatter, 1, H);
+    SETARG(w->k_scatter, 2, ncx);
+    SETARG(w->k_scatter, 3, ncy);
+    SETARG(w->k_scatter, 4, nlevels);
+    SETARG(w->k_scatter, 5, image);
+    SETARG(w->k_scatter, 6, field);
+    SETARG(w->k_scatter, 7, w->erange);
+    SETARG(w->k_scatter, 8, w->tree);
+    SETARG(w->k_scatter, 9, out);
+    SETARG(w->k_scatter, 10, w->overflow);
+    size_t t = (size_t)w->tile;
+    size_t global[2] = {(W + WARP_SEG - 1) / WARP_SEG, (H + t - 1) / t * t}, local[2] = {1, t};
+    if (err == CL_SUCCESS) err = clEnqueueNDRangeKernel(q, w->k_scatter, 2, NULL, global, local, 0, NULL, NULL);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "warp_scatter");
+}
+
+turb_status turb__warp_incomplete(turb__warp *w, int *tiles, int *wild_cells)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(w, "w")) != TURB_OK) return st;
+    cl_int c[2] = {0, 0};
+    cl_int err = clEnqueueReadBuffer(w->ctx->queue, w->overflow, CL_TRUE, 0, sizeof c, c, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "reading the warp overflow counts");
+    if (tiles) *tiles = c[0];
+    if (wild_cells) *wild_cells = c[1];
+    return TURB_OK;
+}
+
+/* Index of the first non-finite float in a[0..n), or n. */
+static size_t first_nonfinite(const float *a, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) {
+        uint32_t u;
+        memcpy(&u, &a[i], sizeof u);
+        if ((u & 0x7f800000u) == 0x7f800000u) return i;
+    }
+    return n;
+}
+
+turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
+                      const float *field, turb_warp_method method, float *out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(ctx, "ctx")) != TURB_OK) return st;
+    if ((st = check_dims(height, width, channels)) != TURB_OK) return st;
+    if ((st = check_method(method)) != TURB_OK) return st;
+    if ((st = turb__check_ptr(image, "image")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(field, "field")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+
+    size_t npix = (size_t)height * (size_t)width, nimg = npix * (size_t)channels;
+    if (nimg * sizeof(float) > ctx->max_alloc || 2 * npix * sizeof(float) > ctx->max_alloc)
+        return turb__fail(TURB_ERR_TOO_LARGE,
+                          "height x width x channels = %d x %d x %d: needs %zu bytes per buffer, the device's "
+                          "max allocation is %llu",
+                          height, width, channels, nimg * sizeof(float), (unsigned long long)ctx->max_alloc);
+    size_t i = first_nonfinite(image, nimg);
+    if (i < nimg)
+        return turb__fail(TURB_ERR_INVALID_ARG, "image[y=%zu, x=%zu, c=%zu] = %g: must be finite",
+                          i / channels / width, i / channels % width, i % channels, (double)image[i]);
+    i = first_nonfinite(field, 2 * npix);
+    if (i < 2 * npix)
+        return turb__fail(TURB_ERR_INVALID_ARG, "field[y=%zu, x=%zu, %zu] = %g: must be finite", i / 2 / width,
+                          i / 2 % width, i % 2, (double)field[i]);
+
+    turb__warp *w = NULL;
+    if ((st = turb__warp_create(ctx, height, width, channels, &w)) != TURB_OK) return st;
+    cl_int err;
+    cl_mem bimg = NULL, bfield = NULL, bout = NULL;
+    bimg = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nimg * sizeof(float),
+                          (void *)image, &err);
+    if (err == CL_SUCCESS)
+        bfield = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, 2 * npix * sizeof(float),
+                                (void *)field, &err);
+    if (err == CL_SUCCESS) bout = clCreateBuffer(ctx->context, CL_MEM_WRITE_ONLY, nimg * sizeof(float), NULL, &err);
+    if (err != CL_SUCCESS) {
+        st = turb__cl_fail(err, "clCreateBuffer (turb_warp)");
+    } else if ((st = turb__warp_enqueue(w, bimg, bfield, method, bout)) == TURB_OK) {
+        /* out may alias image: the read happens after the kernels have run. */
+        err = clEnqueueReadBuffer(ctx->queue, bout, CL_TRUE, 0, nimg * sizeof(float), out, 0, NULL, NULL);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "reading the warped image");
+    }
+    if (st != TURB_OK) clFinish(ctx->queue);
+    if (bimg) clReleaseMemObject(bimg);
+    if (bfield) clReleaseMemObject(bfield);
+    if (bout) clReleaseMemObject(bout);
+    turb__warp_destroy(w);
+    return st;
+}
