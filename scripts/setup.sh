@@ -26,10 +26,10 @@ else
 fi
 
 # 2. Python packages: build requirements and the test/plot dependencies.
-PY_PKGS="numpy scipy mpmath pytest matplotlib scikit-build-core pybind11 pyopencl openexr"
+PY_PKGS="numpy scipy mpmath pytest matplotlib pillow scikit-build-core pybind11 pyopencl openexr"
 if ! "$PYTHON" - <<'PY' 2>/dev/null
 import importlib
-for m in ("numpy", "scipy", "mpmath", "pytest", "matplotlib", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR"):
+for m in ("numpy", "scipy", "mpmath", "pytest", "matplotlib", "PIL", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR"):
     importlib.import_module(m)
 PY
 then
