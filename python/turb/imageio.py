@@ -44,10 +44,17 @@ def read_image(path):
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
 def _atomic_pil_save(im, path, **kw):
     d = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file normal permissions
     try:
         im.save(tmp, format=kw.pop("format", None) or _pil_format(path), **kw)
         os.replace(tmp, path)
