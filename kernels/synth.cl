@@ -43,26 +43,34 @@ __kernel void wave_coefficients(ulong seed, ulong pair, uint first_block, uint n
     coef[2 * w + 1] = f.y * z1 + f.z * z2;
 }
 
-/* Per frame, per wave w and row y: rc[y][w] = coef_w e^{i ky_w y} for both
- * components (x: rc[2(y nw + w)], y: rc[2(y nw + w) + 1]); ty[y][w] = e^{i ky_w y}
- * is a plan-time table. Splitting e^{i k.p} = e^{i kx x} e^{i ky y} leaves one
- * complex multiply per wave and pixel in crop_field, no transcendental. */
-__kernel void wave_rows(uint n_waves, uint height, __global const float2 *coef, __global const float2 *ty,
+/* The waves lie on an n x n lattice of frequencies, wave w = a n + b having
+ * ky = ky_a and kx = kx_b, so sum_w c_w e^{i(kx x + ky y)} = sum_b e^{i kx_b x} r_b(y)
+ * with r_b(y) = sum_a c_{a n + b} e^{i ky_a y}: per pixel n complex multiplies
+ * instead of n^2, and no transcendental (ty[y][a] = e^{i ky_a y} is a plan-time
+ * table). Work-item (b, y) writes r_b(y) for both components: rc[2(y n + b)] (x)
+ * and rc[2(y n + b) + 1] (y). */
+__kernel void wave_rows(uint n, uint height, __global const float2 *coef, __global const float2 *ty,
                         __global float2 *rc)
 {
-    uint w = get_global_id(0), y = get_global_id(1);
-    if (w >= n_waves || y >= height) return;
-    float2 e = ty[(size_t)y * n_waves + w];
-    float2 cx = coef[2 * w], cy = coef[2 * w + 1];
-    size_t o = 2 * ((size_t)y * n_waves + w);
-    rc[o] = (float2)(cx.x * e.x - cx.y * e.y, cx.x * e.y + cx.y * e.x);
-    rc[o + 1] = (float2)(cy.x * e.x - cy.y * e.y, cy.x * e.y + cy.y * e.x);
+    uint b = get_global_id(0), y = get_global_id(1);
+    if (b >= n || y >= height) return;
+    float2 sx = (float2)(0.0f), sy = (float2)(0.0f);
+    for (uint a = 0; a < n; ++a) {
+        float2 e = ty[(size_t)y * n + a];
+        float2 cx = coef[2 * (a * n + b)], cy = coef[2 * (a * n + b) + 1];
+        sx += (float2)(cx.x * e.x - cx.y * e.y, cx.x * e.y + cx.y * e.x);
+        sy += (float2)(cy.x * e.x - cy.y * e.y, cy.x * e.y + cy.y * e.x);
+    }
+    size_t o = 2 * ((size_t)y * n + b);
+    rc[o] = sx;
+    rc[o + 1] = sy;
 }
 
 /* Crop the top-left H x W of the grid, take the real (parity 0) or imaginary
- * (parity 1) part, add the waves (tx[w][x] = e^{i kx_w x}), write (dx, dy). */
+ * (parity 1) part, add the waves (tx[b][x] = e^{i kx_b x}, n lattice columns),
+ * write (dx, dy). */
 __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
-                         __global const float2 *ex, __global const float2 *ey, uint n_waves,
+                         __global const float2 *ex, __global const float2 *ey, uint n,
                          __global const float2 *tx, __global const float2 *rc, __global float2 *out)
 {
     uint x = get_global_id(0), y = get_global_id(1);
@@ -70,10 +78,10 @@ __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
     size_t g = (size_t)y * grid_width + x;
     float2 a = ex[g], b = ey[g];
     float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
-    __global const float2 *r = rc + 2 * (size_t)y * n_waves;
-    for (uint w = 0; w < n_waves; ++w) {
-        float2 e = tx[(size_t)w * width + x];
-        float2 cx = r[2 * w], cy = r[2 * w + 1];
+    __global const float2 *r = rc + 2 * (size_t)y * n;
+    for (uint b = 0; b < n; ++b) {
+        float2 e = tx[(size_t)b * width + x];
+        float2 cx = r[2 * b], cy = r[2 * b + 1];
         /* real or imaginary part of (c)(e) */
         dx += parity ? (cx.x * e.y + cx.y * e.x) : (cx.x * e.x - cx.y * e.y);
         dy += parity ? (cy.x * e.y + cy.y * e.x) : (cy.x * e.x - cy.y * e.y);

@@ -10,6 +10,7 @@
 #include "plan_internal.h"
 
 #include <pthread.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -18,6 +19,9 @@
 #define PI 3.141592653589793238463
 
 
+
+static const char *const STAGE_NAMES[TURB_N_STAGES] = {"noise+filter", "waves", "inverse FFT", "crop",
+                                                       "warp", "readback"};
 
 /* ------------------------------------------------------------ clFFT setup */
 
@@ -218,6 +222,7 @@ static int wrap(int j, int M) { return j < (M + 1) / 2 ? j : j - M; }
 
 typedef struct {
     double *P;      /* 3 per cell, unit variance */
+    int wave_side;  /* waves lie on a wave_side^2 lattice: w = a side + b, ky from a, kx from b */
     int n_waves;
     double *wk;     /* 2 per wave */
     double *wP;     /* 3 per wave */
@@ -369,6 +374,7 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
      * at their centre frequency with their integrated power. */
     if (R >= 0 && ns > 0) {
         int per = (2 * R + 1) * ns;
+        sm->wave_side = per;
         sm->n_waves = per * per;
         sm->wk = malloc(sizeof(double) * 2 * sm->n_waves);
         sm->wP = malloc(sizeof(double) * 3 * sm->n_waves);
@@ -553,19 +559,24 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
         free(wf), free(tx), free(ty);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (waves)");
     }
+    int side = sm->wave_side;
+    pl->wave_side = side;
     for (int w = 0; w < nw; ++w) {
         double F[3];
         sqrt2x2(sm->wP + 3 * w, F, NULL);
         for (int a = 0; a < 3; ++a) wf[4 * w + a] = (float)(s * F[a]);
-        for (int x = 0; x < W; ++x) {
-            double ph = sm->wk[2 * w] * x;
-            tx[2 * ((size_t)w * W + x)] = (float)cos(ph), tx[2 * ((size_t)w * W + x) + 1] = (float)sin(ph);
-        }
-        for (int y = 0; y < H; ++y) {
-            double ph = sm->wk[2 * w + 1] * y;
-            ty[2 * ((size_t)y * nw + w)] = (float)cos(ph), ty[2 * ((size_t)y * nw + w) + 1] = (float)sin(ph);
-        }
     }
+    /* the lattice's distinct kx (columns b) and ky (rows a) */
+    for (int b = 0; b < side; ++b)
+        for (int x = 0; x < W; ++x) {
+            double ph = sm->wk[2 * b] * x;
+            tx[2 * ((size_t)b * W + x)] = (float)cos(ph), tx[2 * ((size_t)b * W + x) + 1] = (float)sin(ph);
+        }
+    for (int a = 0; a < side; ++a)
+        for (int y = 0; y < H; ++y) {
+            double ph = sm->wk[2 * (a * side) + 1] * y;
+            ty[2 * ((size_t)y * side + a)] = (float)cos(ph), ty[2 * ((size_t)y * side + a) + 1] = (float)sin(ph);
+        }
     pl->wfilt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * 4 * sizeof(float), wf, &err);
     if (err == CL_SUCCESS)
         pl->tx = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nwb * W * 2 * sizeof(float), tx,
@@ -648,6 +659,8 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     pl->opts = o;
     pl->H = height, pl->W = width;
     pl->cached_pair = -1;
+    const char *prof = getenv("TURB_PROFILE");
+    pl->profiling = prof && *prof && strcmp(prof, "0") != 0;
     if (p.cn2_profile) {
         pl->profile = malloc(sizeof(double) * p.cn2_profile_len);
         if (!pl->profile) {
@@ -716,6 +729,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
 void turb_plan_destroy(turb_plan *pl)
 {
     if (!pl) return;
+    if (pl->profiling && pl->prof_frames > 0) {
+        double total = 0;
+        for (int i = 0; i < TURB_N_STAGES; ++i) total += pl->prof[i];
+        fprintf(stderr, "libturb profile, %dx%d on a %dx%d grid, %ld frames: ms/frame", pl->H, pl->W, pl->My, pl->Mx,
+                pl->prof_frames);
+        for (int i = 0; i < TURB_N_STAGES; ++i)
+            fprintf(stderr, " %s %.2f,", STAGE_NAMES[i], 1e3 * pl->prof[i] / pl->prof_frames);
+        fprintf(stderr, " total %.2f\n", 1e3 * total / pl->prof_frames);
+    }
     turb__plan_render_release(pl);
     if (pl->have_fft) clfftDestroyPlan(&pl->fft);
     cl_mem bufs[] = {pl->filt, pl->ex, pl->ey, pl->wfilt, pl->coef, pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
@@ -741,6 +763,22 @@ turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info)
 
 /* ---------------------------------------------------------------- frames */
 
+void turb__prof_start(turb_plan *pl)
+{
+    if (!pl->profiling) return;
+    clFinish(pl->ctx->queue);
+    pl->prof_mark = now_seconds();
+}
+
+void turb__prof_stage(turb_plan *pl, int stage)
+{
+    if (!pl->profiling) return;
+    clFinish(pl->ctx->queue);
+    double t = now_seconds();
+    pl->prof[stage] += t - pl->prof_mark;
+    pl->prof_mark = t;
+}
+
 static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
 {
     turb_context *ctx = pl->ctx;
@@ -754,8 +792,10 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     clSetKernelArg(pl->k_filter, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(pl->k_filter, 5, sizeof pl->ey, &pl->ey);
     size_t g1 = cells;
+    turb__prof_start(pl);
     err = clEnqueueNDRangeKernel(ctx->queue, pl->k_filter, 1, NULL, &g1, NULL, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "apply_filter");
+    turb__prof_stage(pl, TURB_STAGE_FILTER);
     if (pl->n_waves) {
         cl_uint nw = (cl_uint)pl->n_waves;
         clSetKernelArg(pl->k_coef, 0, sizeof s, &s);
@@ -767,15 +807,16 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
         size_t gw = nw;
         err = clEnqueueNDRangeKernel(ctx->queue, pl->k_coef, 1, NULL, &gw, NULL, 0, NULL, NULL);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "wave_coefficients");
-        cl_uint H = (cl_uint)pl->H;
-        clSetKernelArg(pl->k_rows, 0, sizeof nw, &nw);
+        cl_uint H = (cl_uint)pl->H, side = (cl_uint)pl->wave_side;
+        clSetKernelArg(pl->k_rows, 0, sizeof side, &side);
         clSetKernelArg(pl->k_rows, 1, sizeof H, &H);
         clSetKernelArg(pl->k_rows, 2, sizeof pl->coef, &pl->coef);
         clSetKernelArg(pl->k_rows, 3, sizeof pl->ty, &pl->ty);
         clSetKernelArg(pl->k_rows, 4, sizeof pl->rc, &pl->rc);
-        size_t g2[2] = {nw, H};
+        size_t g2[2] = {side, H};
         err = clEnqueueNDRangeKernel(ctx->queue, pl->k_rows, 2, NULL, g2, NULL, 0, NULL, NULL);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "wave_rows");
+        turb__prof_stage(pl, TURB_STAGE_WAVES);
     }
     cl_mem bufs[2] = {pl->ex, pl->ey};
     for (int c = 0; c < 2; ++c) {
@@ -783,6 +824,7 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
                                                pl->fft_tmp);
         if (fs != CLFFT_SUCCESS) return fft_fail(fs, "clfftEnqueueTransform");
     }
+    turb__prof_stage(pl, TURB_STAGE_FFT);
     pl->cached_pair = pair;
     pl->cached_seed = seed;
     return TURB_OK;
@@ -797,7 +839,7 @@ turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index
         if ((st = synthesise_pair(pl, seed, pair)) != TURB_OK) return st;
     }
     cl_uint W = (cl_uint)pl->W, H = (cl_uint)pl->H, Mx = (cl_uint)pl->Mx, parity = (cl_uint)(index & 1);
-    cl_uint nw = (cl_uint)pl->n_waves;
+    cl_uint nw = (cl_uint)pl->wave_side;
     cl_kernel k = pl->k_crop;
     clSetKernelArg(k, 0, sizeof W, &W);
     clSetKernelArg(k, 1, sizeof H, &H);
@@ -810,11 +852,14 @@ turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index
     clSetKernelArg(k, 8, sizeof pl->rc, &pl->rc);
     clSetKernelArg(k, 9, sizeof pl->out, &pl->out);
     size_t g2[2] = {W, H};
+    turb__prof_start(pl);
     cl_int err = clEnqueueNDRangeKernel(pl->ctx->queue, k, 2, NULL, g2, NULL, 0, NULL, NULL);
     if (err != CL_SUCCESS) {
         pl->cached_pair = -1;
         return turb__cl_fail(err, "crop_field");
     }
+    turb__prof_stage(pl, TURB_STAGE_CROP);
+    pl->prof_frames++;
     return TURB_OK;
 }
 
@@ -825,8 +870,10 @@ turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *
     if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+    turb__prof_start(pl);
     cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->out, CL_TRUE, 0, (size_t)pl->W * pl->H * 2 * sizeof(float),
                                      out, 0, NULL, NULL);
+    turb__prof_stage(pl, TURB_STAGE_READ);
     if (err != CL_SUCCESS) {
         pl->cached_pair = -1;
         return turb__cl_fail(err, "reading the field");

@@ -8,6 +8,9 @@
 
 struct turb__warp;
 
+enum { TURB_STAGE_FILTER, TURB_STAGE_WAVES, TURB_STAGE_FFT, TURB_STAGE_CROP, TURB_STAGE_WARP, TURB_STAGE_READ,
+       TURB_N_STAGES };
+
 struct turb_plan {
     turb_context *ctx;
     turb_params params;
@@ -26,9 +29,15 @@ struct turb_plan {
     cl_kernel k_filter, k_coef, k_rows, k_crop;
     clfftPlanHandle fft;
     int have_fft;
-    int n_waves;
+    int n_waves, wave_side;
     int64_t cached_pair;
     uint64_t cached_seed;
+
+    /* TURB_PROFILE=1: per-stage wall time, with clFinish between stages
+     * (serialises the queue: a diagnostic, not for production runs). */
+    int profiling;
+    double prof_mark, prof[TURB_N_STAGES];
+    long prof_frames;
 
     struct {
         struct turb__warp *warp;
@@ -42,6 +51,9 @@ struct turb_plan {
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame
  * `index` into plan->out; no wait. */
 turb_status turb__plan_enqueue_field(turb_plan *plan, uint64_t seed, int64_t index);
+/* Profiling: start timing / charge the time since the last mark to a stage. */
+void turb__prof_start(turb_plan *plan);
+void turb__prof_stage(turb_plan *plan, int stage);
 /* Free the render state (render.c). */
 void turb__plan_render_release(turb_plan *plan);
 

@@ -70,7 +70,10 @@ static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, tu
 {
     turb_status st = turb__plan_enqueue_field(pl, seed, index);
     if (st != TURB_OK) return st;
-    return turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, pl->render.dev_out[slot]);
+    turb__prof_start(pl);
+    st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, pl->render.dev_out[slot]);
+    turb__prof_stage(pl, TURB_STAGE_WARP);
+    return st;
 }
 
 turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
@@ -83,8 +86,10 @@ turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int ch
     if ((st = prepare(pl, channels, image)) != TURB_OK) return st;
     if ((st = enqueue_frame(pl, seed, index, method, 0)) != TURB_OK) return st;
     size_t n = (size_t)pl->H * pl->W * channels;
+    turb__prof_start(pl);
     cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[0], CL_TRUE, 0, n * sizeof(float), out, 0, NULL,
                                      NULL);
+    turb__prof_stage(pl, TURB_STAGE_READ);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueReadBuffer (frame)");
     return TURB_OK;
 }
