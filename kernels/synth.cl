@@ -28,6 +28,42 @@ __kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const 
     ey[c] = f.y * z1 + f.z * z2;
 }
 
+/* Rank-one filter (the curl-free field without aliasing): cell c draws one
+ * complex normal u and gets (fx u, fy u), f f^T = P. Work-item j fills cells
+ * 2j and 2j+1 from noise block j. */
+__kernel void apply_filter_r1(ulong seed, ulong pair, uint n_cells, __global const float2 *filt,
+                              __global float2 *ex, __global float2 *ey)
+{
+    uint j = get_global_id(0), c = 2 * j;
+    if (c >= n_cells) return;
+    float4 g = turb_gauss4(seed, pair, (ulong)j);
+    float2 f = filt[c], u = (float2)(g.x, g.y);
+    ex[c] = f.x * u;
+    ey[c] = f.y * u;
+    if (c + 1 < n_cells) {
+        f = filt[c + 1];
+        u = (float2)(g.z, g.w);
+        ex[c + 1] = f.x * u;
+        ey[c + 1] = f.y * u;
+    }
+}
+
+/* The listed rank-two cells (after apply_filter_r1): full 2x2 filter, two
+ * complex normals from blocks first_block + i. */
+__kernel void apply_filter_list(ulong seed, ulong pair, ulong first_block, uint n_list,
+                                __global const uint *idx, __global const float4 *filt,
+                                __global float2 *ex, __global float2 *ey)
+{
+    uint i = get_global_id(0);
+    if (i >= n_list) return;
+    uint c = idx[i];
+    float4 f = filt[i];
+    float4 g = turb_gauss4(seed, pair, first_block + i);
+    float2 z1 = (float2)(g.x, g.y), z2 = (float2)(g.z, g.w);
+    ex[c] = f.x * z1 + f.y * z2;
+    ey[c] = f.y * z1 + f.z * z2;
+}
+
 /* Complex coefficients of the waves: coef[2w] = x component, coef[2w+1] = y.
  * wave = (kx, ky, unused, unused), wfilt = (Fxx, Fxy, Fyy, unused). Noise blocks
  * continue after the grid's cells so they never collide with them. */
@@ -53,6 +89,9 @@ __kernel void wave_rows(uint n, uint height, __global const float2 *coef, __glob
                         __global float2 *rc)
 {
     uint b = get_global_id(0), y = get_global_id(1);
+#ifdef TURB_WAVE_SIDE
+    n = TURB_WAVE_SIDE;
+#endif
     if (b >= n || y >= height) return;
     float2 sx = (float2)(0.0f), sy = (float2)(0.0f);
     for (uint a = 0; a < n; ++a) {
@@ -78,6 +117,9 @@ __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
     size_t g = (size_t)y * grid_width + x;
     float2 a = ex[g], b = ey[g];
     float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
+#ifdef TURB_WAVE_SIDE
+    n = TURB_WAVE_SIDE; /* a compile-time trip count lets PoCL unroll and vectorise */
+#endif
     __global const float2 *r = rc + 2 * (size_t)y * n;
     for (uint b = 0; b < n; ++b) {
         float2 e = tx[(size_t)b * width + x];

@@ -228,6 +228,12 @@ typedef struct {
     double *wP;     /* 3 per wave */
     int clipped;
     int alias_terms;
+    /* rank_one: every cell not in `list` has P = f f^T (the curl-free field
+     * without aliasing), drawn from one complex noise; `list` holds the cells
+     * whose integrated power has rank two, drawn with two. */
+    int rank_one;
+    int n_list;
+    unsigned *list;
 } spectral_model;
 
 static void spectral_model_free(spectral_model *sm)
@@ -235,6 +241,14 @@ static void spectral_model_free(spectral_model *sm)
     free(sm->P);
     free(sm->wk);
     free(sm->wP);
+    free(sm->list);
+}
+
+/* f with f f^T = P for a rank-one (PSD, det ~ 0) 2x2 P. */
+static void rank_one_factor(const double P[3], double f[2])
+{
+    f[0] = sqrt(fmax(P[0], 0));
+    f[1] = copysign(sqrt(fmax(P[2], 0)), P[1]);
 }
 
 /* Eq. 32-33 at lag v: C = b_perp I - (b_perp - b_par) vhat vhat^T. */
@@ -369,6 +383,29 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
                     }
                 }
         }
+    }
+    if (n_alias == 0) {
+        /* Without aliasing P = S khat khat^T is rank one except in the
+         * integrated cells, whose k khat^T spreads over the cell's angles. */
+        sm->rank_one = 1;
+        int r = integrate_radius;
+        int ny = My < 2 * r + 1 ? My : 2 * r + 1, nx = Mx < 2 * r + 1 ? Mx : 2 * r + 1;
+        sm->list = malloc(sizeof(unsigned) * (size_t)nx * ny);
+        if (!sm->list) {
+            free(t.ls);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (cell list)");
+        }
+        for (int iy = 0; iy < My; ++iy)
+            for (int ix = 0; ix < Mx; ++ix) {
+                size_t c = (size_t)iy * Mx + ix;
+                if (abs(wrap(iy, My)) <= r && abs(wrap(ix, Mx)) <= r) {
+                    sm->list[sm->n_list++] = (unsigned)c;
+                    continue;
+                }
+                double f[2], *P = sm->P + 3 * c;
+                rank_one_factor(P, f);
+                P[0] = f[0] * f[0], P[1] = f[0] * f[1], P[2] = f[1] * f[1]; /* what is drawn */
+            }
     }
     /* Refined cells: ns x ns sub-cells each, synthesised directly on the image
      * at their centre frequency with their integrated power. */
@@ -526,21 +563,54 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     turb_context *ctx = pl->ctx;
     size_t cells = (size_t)pl->Mx * pl->My;
     cl_int err;
-    float *f = malloc(cells * 4 * sizeof(float));
-    if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (filter)");
     double s = pl->sigma;
     double pmax = 0;
     for (size_t c = 0; c < cells; ++c) pmax = fmax(pmax, sm->P[3 * c] + sm->P[3 * c + 2]);
+    /* Keep float32 normal: filter values below 1e-12 of the largest carry
+     * < 1e-24 of the power and would only produce denormals in the FFT. */
+    double cut = 1e-12 * sqrt(pmax);
+    int per = sm->rank_one ? 2 : 4;
+    float *f = calloc(cells * per, sizeof(float));
+    if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (filter)");
     for (size_t c = 0; c < cells; ++c) {
         double F[3];
-        sqrt2x2(sm->P + 3 * c, F, NULL);
-        /* Keep float32 normal: filter values below 1e-12 of the largest carry
-         * < 1e-24 of the power and would only produce denormals in the FFT. */
-        double cut = 1e-12 * sqrt(pmax);
-        for (int a = 0; a < 3; ++a) f[4 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
-        f[4 * c + 3] = 0;
+        if (sm->rank_one) {
+            rank_one_factor(sm->P + 3 * c, F);
+            for (int a = 0; a < 2; ++a) f[2 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
+        } else {
+            sqrt2x2(sm->P + 3 * c, F, NULL);
+            for (int a = 0; a < 3; ++a) f[4 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
+        }
     }
-    pl->filt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * 4 * sizeof(float), f, &err);
+    pl->rank_one = sm->rank_one;
+    pl->n_list = sm->n_list;
+    if (sm->rank_one) {
+        /* the listed cells are written by apply_filter_list after apply_filter_r1 */
+        size_t nl = sm->n_list > 0 ? (size_t)sm->n_list : 1;
+        float *lf = calloc(nl * 4, sizeof(float));
+        if (!lf) {
+            free(f);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (filter)");
+        }
+        for (int i = 0; i < sm->n_list; ++i) {
+            size_t c = sm->list[i];
+            double F[3];
+            sqrt2x2(sm->P + 3 * c, F, NULL);
+            for (int a = 0; a < 3; ++a) lf[4 * i + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
+            f[2 * c] = f[2 * c + 1] = 0;
+        }
+        pl->list_idx = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nl * sizeof(unsigned),
+                                      sm->n_list ? sm->list : (unsigned[]){0}, &err);
+        if (err == CL_SUCCESS)
+            pl->list_filt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, nl * 4 * sizeof(float),
+                                           lf, &err);
+        free(lf);
+        if (err != CL_SUCCESS) {
+            free(f);
+            return turb__cl_fail(err, "clCreateBuffer (listed cells)");
+        }
+    }
+    pl->filt = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * per * sizeof(float), f, &err);
     free(f);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (filter)");
     pl->ex = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, cells * 2 * sizeof(float), NULL, &err);
@@ -592,10 +662,19 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (wave coefficients)");
 
     turb_status st;
-    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "apply_filter", NULL, &pl->k_filter)) != TURB_OK) return st;
+    if (pl->rank_one) {
+        if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "apply_filter_r1", NULL, &pl->k_filter)) != TURB_OK)
+            return st;
+        if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "apply_filter_list", NULL, &pl->k_list)) != TURB_OK)
+            return st;
+    } else if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "apply_filter", NULL, &pl->k_filter)) != TURB_OK) {
+        return st;
+    }
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_coefficients", NULL, &pl->k_coef)) != TURB_OK) return st;
-    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_rows", NULL, &pl->k_rows)) != TURB_OK) return st;
-    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "crop_field", NULL, &pl->k_crop)) != TURB_OK) return st;
+    char wave_opts[64];
+    snprintf(wave_opts, sizeof wave_opts, "-DTURB_WAVE_SIDE=%d", pl->wave_side);
+    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_rows", wave_opts, &pl->k_rows)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "crop_field", wave_opts, &pl->k_crop)) != TURB_OK) return st;
 
     pthread_once(&clfft_once, clfft_setup);
     if (clfft_setup_status != CLFFT_SUCCESS) return fft_fail(clfft_setup_status, "clfftSetup");
@@ -740,11 +819,13 @@ void turb_plan_destroy(turb_plan *pl)
     }
     turb__plan_render_release(pl);
     if (pl->have_fft) clfftDestroyPlan(&pl->fft);
-    cl_mem bufs[] = {pl->filt, pl->ex, pl->ey, pl->wfilt, pl->coef, pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
+    cl_mem bufs[] = {pl->filt, pl->list_idx, pl->list_filt, pl->ex, pl->ey, pl->wfilt, pl->coef,
+                     pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
     for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i)
         if (bufs[i]) clReleaseMemObject(bufs[i]);
     if (pl->k_filter) clReleaseKernel(pl->k_filter);
     if (pl->k_coef) clReleaseKernel(pl->k_coef);
+    if (pl->k_list) clReleaseKernel(pl->k_list);
     if (pl->k_rows) clReleaseKernel(pl->k_rows);
     if (pl->k_crop) clReleaseKernel(pl->k_crop);
     free(pl->cov);
@@ -791,16 +872,34 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     clSetKernelArg(pl->k_filter, 3, sizeof pl->filt, &pl->filt);
     clSetKernelArg(pl->k_filter, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(pl->k_filter, 5, sizeof pl->ey, &pl->ey);
-    size_t g1 = cells;
+    /* rank one: one work-item per two cells (one Philox block = two complex
+     * normals), then the listed rank-two cells with their own noise blocks. */
+    size_t g1 = pl->rank_one ? (cells + 1) / 2 : cells;
     turb__prof_start(pl);
     err = clEnqueueNDRangeKernel(ctx->queue, pl->k_filter, 1, NULL, &g1, NULL, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "apply_filter");
+    if (pl->rank_one && pl->n_list) {
+        cl_uint nl = (cl_uint)pl->n_list;
+        cl_ulong first = cells;
+        clSetKernelArg(pl->k_list, 0, sizeof s, &s);
+        clSetKernelArg(pl->k_list, 1, sizeof pr, &pr);
+        clSetKernelArg(pl->k_list, 2, sizeof first, &first);
+        clSetKernelArg(pl->k_list, 3, sizeof nl, &nl);
+        clSetKernelArg(pl->k_list, 4, sizeof pl->list_idx, &pl->list_idx);
+        clSetKernelArg(pl->k_list, 5, sizeof pl->list_filt, &pl->list_filt);
+        clSetKernelArg(pl->k_list, 6, sizeof pl->ex, &pl->ex);
+        clSetKernelArg(pl->k_list, 7, sizeof pl->ey, &pl->ey);
+        size_t gl = nl;
+        err = clEnqueueNDRangeKernel(ctx->queue, pl->k_list, 1, NULL, &gl, NULL, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "apply_filter_list");
+    }
     turb__prof_stage(pl, TURB_STAGE_FILTER);
     if (pl->n_waves) {
         cl_uint nw = (cl_uint)pl->n_waves;
         clSetKernelArg(pl->k_coef, 0, sizeof s, &s);
         clSetKernelArg(pl->k_coef, 1, sizeof pr, &pr);
-        clSetKernelArg(pl->k_coef, 2, sizeof cells, &cells);
+        cl_uint first_wave = cells + (cl_uint)pl->n_list;
+        clSetKernelArg(pl->k_coef, 2, sizeof first_wave, &first_wave);
         clSetKernelArg(pl->k_coef, 3, sizeof nw, &nw);
         clSetKernelArg(pl->k_coef, 4, sizeof pl->wfilt, &pl->wfilt);
         clSetKernelArg(pl->k_coef, 5, sizeof pl->coef, &pl->coef);

@@ -25,8 +25,9 @@ struct turb_plan {
     turb_plan_info info;
 
     /* device */
-    cl_mem filt, ex, ey, wfilt, coef, tx, ty, rc, out, fft_tmp;
-    cl_kernel k_filter, k_coef, k_rows, k_crop;
+    cl_mem filt, list_idx, list_filt, ex, ey, wfilt, coef, tx, ty, rc, out, fft_tmp;
+    cl_kernel k_filter, k_list, k_coef, k_rows, k_crop;
+    int rank_one, n_list;
     clfftPlanHandle fft;
     int have_fft;
     int n_waves, wave_side;

@@ -29,9 +29,11 @@ def test_field_shape_dtype_and_reproducible(ctx, fig10):
 
 
 def test_programs_are_cached_across_plans(ctx, fig10):
-    turb.Simulator(fig10, (16, 16), context=ctx)
+    for m in ("exact", "paper"):
+        turb.Simulator(fig10, (16, 16), context=ctx, method=m)
     n = ctx.programs_built
-    turb.Simulator(fig10, (20, 24), context=ctx, method="paper")
+    for m in ("exact", "paper"):
+        turb.Simulator(fig10, (20, 24), context=ctx, method=m)
     assert ctx.programs_built == n
 
 
