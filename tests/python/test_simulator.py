@@ -161,3 +161,13 @@ def test_huge_outer_scale_and_large_f_theta_d(ctx, fig10):
         sim = turb.Simulator(p, (24, 40), context=ctx)
         assert np.all(np.isfinite(sim.field(0)))
         assert np.isfinite(sim.covariance_error)
+
+
+def test_outer_scale_extremes(ctx, fig10):
+    """rho from ~1 to ~1e6 works; below the supported range a clear error names rho."""
+    for h in (0.2, 1e5):
+        p = fig10.replace(height=h)
+        sim = turb.Simulator(p, (32, 32), context=ctx)
+        assert np.all(np.isfinite(sim.field(0))) and sim.covariance_error < 0.2
+    with pytest.raises(ValueError, match="rho"):
+        turb.Simulator(fig10.replace(height=0.01), (16, 16), context=ctx)
