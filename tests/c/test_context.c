@@ -2,6 +2,7 @@
  * kernel against a host Philox4x32-10 + Box-Muller reference, error codes. */
 #define _POSIX_C_SOURCE 200809L
 #include "turb.h"
+#include "check.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -9,16 +10,6 @@
 #include <string.h>
 #include <unistd.h>
 
-static int failures = 0;
-#define CHECK(cond, ...)                                                  \
-    do {                                                                  \
-        if (!(cond)) {                                                    \
-            fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__);          \
-            fprintf(stderr, __VA_ARGS__);                                 \
-            fprintf(stderr, "\n");                                        \
-            ++failures;                                                   \
-        }                                                                 \
-    } while (0)
 
 /* Host reference of Philox4x32-10, written from the published algorithm. */
 static void philox(uint32_t c[4], uint32_t k0, uint32_t k1)

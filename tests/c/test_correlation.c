@@ -6,6 +6,7 @@
  * a missing file is a failure, not a skip. */
 #define _POSIX_C_SOURCE 200809L
 #include "turb.h"
+#include "check.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -17,29 +18,6 @@
 #endif
 
 #define PI 3.14159265358979323846
-
-static int failures = 0, checks = 0;
-
-#define CHECK(cond, ...)                                                                           \
-    do {                                                                                           \
-        checks++;                                                                                  \
-        if (!(cond)) {                                                                             \
-            failures++;                                                                            \
-            printf("FAIL %s:%d: ", __FILE__, __LINE__);                                            \
-            printf(__VA_ARGS__);                                                                   \
-            printf("\n");                                                                          \
-        }                                                                                          \
-    } while (0)
-
-/* status must be INVALID_ARG and the message must name the parameter */
-#define CHECK_INVALID(call, name)                                                                  \
-    do {                                                                                           \
-        turb_status st_ = (call);                                                                  \
-        CHECK(st_ == TURB_ERR_INVALID_ARG, "%s: status %d, expected TURB_ERR_INVALID_ARG", #call,  \
-              (int)st_);                                                                           \
-        CHECK(strstr(turb_last_error(), name) != NULL, "%s: message \"%s\" does not name %s",     \
-              #call, turb_last_error(), name);                                                     \
-    } while (0)
 
 static void test_invalid_arguments(void)
 {

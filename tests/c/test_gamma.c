@@ -8,23 +8,12 @@
  * (tests/python/reference_gamma.py holds that code and a hypergeometric-free
  * derivation that agrees to 1e-15). */
 #include "turb.h"
+#include "check.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
 
-static int failures = 0;
-
-#define CHECK(cond, ...)                                                     \
-    do {                                                                     \
-        if (!(cond)) {                                                       \
-            if (++failures <= 30) { /* the first ones tell the story */    \
-                printf("FAIL %s:%d: ", __FILE__, __LINE__);                  \
-                printf(__VA_ARGS__);                                         \
-                printf("\n");                                                \
-            }                                                                \
-        }                                                                    \
-    } while (0)
 
 static const double beta = 0.5216; /* Eq. (3) */
 

@@ -1,22 +1,13 @@
 /* Plans from C: exact status codes for bad input, reproducibility, hard sizes,
  * Cn^2 = 0, and the realised covariance against b of Eq. 15. */
 #include "turb.h"
+#include "check.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-static int failures = 0;
-#define CHECK(cond, ...)                                                  \
-    do {                                                                  \
-        if (!(cond)) {                                                    \
-            fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__);          \
-            fprintf(stderr, __VA_ARGS__);                                 \
-            fprintf(stderr, "\n");                                        \
-            ++failures;                                                   \
-        }                                                                 \
-    } while (0)
 
 static int all_finite(const float *f, size_t n)
 {

@@ -2,22 +2,13 @@
  * sub-pixel shifts against host references, tiny and odd sizes, huge
  * displacements, reproducibility. */
 #include "turb.h"
+#include "check.h"
 
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-static int failures = 0;
-#define CHECK(cond, ...)                                                  \
-    do {                                                                  \
-        if (!(cond)) {                                                    \
-            fprintf(stderr, "FAIL %s:%d: ", __FILE__, __LINE__);          \
-            fprintf(stderr, __VA_ARGS__);                                 \
-            fprintf(stderr, "\n");                                        \
-            ++failures;                                                   \
-        }                                                                 \
-    } while (0)
 
 static const turb_warp_method METHODS[2] = {TURB_WARP_SCATTER, TURB_WARP_GATHER};
 static const char *NAMES[2] = {"scatter", "gather"};
