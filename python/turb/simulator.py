@@ -7,6 +7,7 @@ import numpy as np
 from . import _turb
 from .device import Context
 from .params import Params
+from .warp import prepare_image
 
 METHODS = {"exact": 0, "paper": 1}
 _DIRECTIONS = ("x", "y", "diag")
@@ -22,31 +23,6 @@ def _int(name, v, lo=None):
 
 
 WARP_METHODS = {"scatter": 0, "gather": 1}
-
-
-def _image_in(image, shape):
-    """Validate an image for a plan of `shape`; returns (float32 HxWxC array, restore)."""
-    a = np.asarray(image)
-    if a.dtype not in (np.float32, np.float64, np.uint8, np.uint16):
-        raise TypeError(f"image dtype must be float32, float64, uint8 or uint16, got {a.dtype}")
-    if a.ndim not in (2, 3) or tuple(a.shape[:2]) != tuple(shape):
-        raise ValueError(f"image shape {a.shape}: must be {tuple(shape)} or {tuple(shape)} + (channels,)")
-    if a.ndim == 3 and not 1 <= a.shape[2] <= 16:
-        raise ValueError(f"image has {a.shape[2]} channels: must be 1..16")
-    dtype, squeeze = a.dtype, a.ndim == 2
-    f = np.ascontiguousarray(a if a.ndim == 3 else a[:, :, None], dtype=np.float32)
-    if dtype.kind == "f" and not np.all(np.isfinite(f)):
-        raise ValueError("image contains NaN or Inf")
-
-    def restore(out):
-        if squeeze:
-            out = out[:, :, 0]
-        if dtype.kind == "u":
-            info = np.iinfo(dtype)
-            return np.clip(np.rint(out), info.min, info.max).astype(dtype)
-        return out.astype(dtype, copy=False)
-
-    return f, restore
 
 
 class Simulator:
@@ -205,7 +181,7 @@ class Simulator:
             raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
         index = _int("index", index, 0)
         s = self._seed if seed is None else _int("seed", seed, 0)
-        f, restore = _image_in(image, self.shape)
+        f, restore = prepare_image(image, self.shape)
         return restore(self._plan.render(s, index, f, WARP_METHODS[method]))
 
     def frames(self, image, count, start=0, method="scatter"):
@@ -226,7 +202,7 @@ class Simulator:
         start = _int("start", start, 0)
         if method not in WARP_METHODS:
             raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
-        f, restore = _image_in(image, self.shape)
+        f, restore = prepare_image(image, self.shape)
         q = queue.Queue(maxsize=2)
         stop = threading.Event()
 

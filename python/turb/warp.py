@@ -20,6 +20,43 @@ def _default():
     return _default_context
 
 
+def prepare_image(image, shape=None):
+    """Validate an image and convert it for the device.
+
+    Returns ``(img32, restore)``: a C-contiguous float32 (H, W, C) copy and a function
+    that turns a float32 (H, W, C) result back into the input's shape and dtype
+    (integers rounded to nearest and clipped). ``shape``, if given, is the (H, W) the
+    image must have. Raises TypeError for a dtype other than float32, float64, uint8
+    or uint16 and ValueError for bad shapes or non-finite values.
+    """
+    img = np.asarray(image)
+    if (img.dtype.kind, img.dtype.itemsize) not in _DTYPES:
+        raise TypeError(f"image dtype {img.dtype}: must be float32, float64, uint8 or uint16")
+    if img.ndim not in (2, 3):
+        raise ValueError(f"image shape {img.shape}: must be (H, W) or (H, W, C)")
+    h, w = img.shape[:2]
+    c = img.shape[2] if img.ndim == 3 else 1
+    if shape is not None and (h, w) != tuple(shape):
+        raise ValueError(f"image shape {img.shape}: must be {tuple(shape)} or {tuple(shape)} + (channels,)")
+    if not (1 <= h <= MAX_SIDE and 1 <= w <= MAX_SIDE):
+        raise ValueError(f"image shape {img.shape}: H and W must be in 1..{MAX_SIDE}")
+    if not 1 <= c <= MAX_CHANNELS:
+        raise ValueError(f"image shape {img.shape}: channels must be in 1..{MAX_CHANNELS}")
+    with np.errstate(over="ignore", invalid="ignore"):  # reported below as non-finite
+        img32 = np.ascontiguousarray(img, dtype=np.float32).reshape(h, w, c)
+    if img.dtype.kind == "f" and not np.isfinite(img32).all():
+        raise ValueError("image: values must be finite, no NaN or Inf (and within the float32 range)")
+    dtype, in_shape = img.dtype, img.shape
+
+    def restore(out):
+        out = out.reshape(in_shape)
+        if dtype.kind == "u":
+            return np.clip(np.rint(out), 0, np.iinfo(dtype).max).astype(dtype)
+        return out.astype(dtype, copy=False)
+
+    return img32, restore
+
+
 def warp(image, field, method="scatter", context=None):
     """Warp an image by a distortion field on the OpenCL device.
 
@@ -70,33 +107,17 @@ def warp(image, field, method="scatter", context=None):
         raise TypeError(f"context must be turb.Context or None, got {type(context).__name__}")
     if not isinstance(method, str) or method not in METHODS:
         raise ValueError(f"method = {method!r}: must be one of {sorted(METHODS)}")
-    img = np.asarray(image)
-    if (img.dtype.kind, img.dtype.itemsize) not in _DTYPES:
-        raise TypeError(f"image dtype {img.dtype}: must be float32, float64, uint8 or uint16")
-    if img.ndim not in (2, 3):
-        raise ValueError(f"image shape {img.shape}: must be (H, W) or (H, W, C)")
-    h, w = img.shape[:2]
-    c = img.shape[2] if img.ndim == 3 else 1
-    if not (1 <= h <= MAX_SIDE and 1 <= w <= MAX_SIDE):
-        raise ValueError(f"image shape {img.shape}: H and W must be in 1..{MAX_SIDE}")
-    if not 1 <= c <= MAX_CHANNELS:
-        raise ValueError(f"image shape {img.shape}: channels must be in 1..{MAX_CHANNELS}")
+    img32, restore = prepare_image(image)
+    h, w = img32.shape[:2]
     f = np.asarray(field)
     if f.dtype.kind != "f":
         raise TypeError(f"field dtype {f.dtype}: must be floating point")
     if f.shape != (h, w, 2):
-        raise ValueError(f"field shape {f.shape}: must be {(h, w, 2)} to match image {img.shape}")
-
+        raise ValueError(f"field shape {f.shape}: must be {(h, w, 2)} to match image {np.shape(image)}")
     with np.errstate(over="ignore", invalid="ignore"):  # reported below as non-finite
-        img32 = np.ascontiguousarray(img, dtype=np.float32).reshape(h, w, c)
         f32 = np.ascontiguousarray(f, dtype=np.float32)
-    if img.dtype.kind == "f" and not np.isfinite(img32).all():
-        raise ValueError("image: values must be finite (and within the float32 range)")
     if not np.isfinite(f32).all():
         raise ValueError("field: values must be finite (and within the float32 range)")
 
     ctx = context if context is not None else _default()  # first device work
-    out = _turb.warp(ctx._ctx, img32, f32, METHODS[method]).reshape(img.shape)
-    if img.dtype.kind == "u":
-        return np.clip(np.rint(out), 0, np.iinfo(img.dtype).max).astype(img.dtype)
-    return out.astype(img.dtype, copy=False)
+    return restore(_turb.warp(ctx._ctx, img32, f32, METHODS[method]))
