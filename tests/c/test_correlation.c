@@ -2,7 +2,8 @@
  * Uses only the public API. main() returns 0 when every check passes.
  *
  * The reference table b_reference.csv is found through the environment variable
- * TURB_REFERENCE_CSV, else at TURB_SOURCE_DIR "/../shared/data/b_reference.csv";
+ * TURB_REFERENCE_CSV, else at TURB_SOURCE_DIR "/tests/data/b_reference.csv" (a copy of
+ * shared/data/b_reference.csv, computed independently of libturb);
  * a missing file is a failure, not a skip. */
 #define _POSIX_C_SOURCE 200809L
 #include "turb.h"
@@ -123,7 +124,7 @@ static FILE *open_reference(char *path, size_t n)
 {
     const char *env = getenv("TURB_REFERENCE_CSV");
     if (env && *env) snprintf(path, n, "%s", env);
-    else snprintf(path, n, "%s/../shared/data/b_reference.csv", TURB_SOURCE_DIR);
+    else snprintf(path, n, "%s/tests/data/b_reference.csv", TURB_SOURCE_DIR);
     return fopen(path, "r");
 }
 

@@ -77,7 +77,7 @@ def test_reference_reproduces_csv_sample():
     import csv
 
     path = os.environ.get("TURB_REFERENCE_CSV") or os.path.join(
-        os.path.dirname(__file__), "..", "..", "..", "shared", "data", "b_reference.csv")
+        os.path.dirname(__file__), "..", "data", "b_reference.csv")
     with open(path) as f:
         rows = list(csv.DictReader(f))
     for row in rows[5::44]:

@@ -1,0 +1,687 @@
+"""Two-scale synthesis of the curl-free distortion field, as a numpy reference.
+
+The field has the spectral matrix S(|k|) k^k^T (``turb.spectrum``, rad/px, unit
+variance per component, C(v) = (2 pi)^-2 int S k^k^T e^{ik.v} d^2k).  S ~ 1/k at
+k -> 0, so C decays like 1/r and one periodic grid of side M misrepresents the
+covariance at lags comparable to M.  Here the spectrum is split with a smooth
+low-pass w(k):
+
+    S = S (1 - w)  +  S w
+        "high"        "low"
+
+* high: a periodic pixel grid of side M_hi (per axis) with centre-sampled power
+  (aliases folded as 2x2 sums).  Its covariance decays fast (the transition of w is
+  smooth and S(1 - w) vanishes near k = 0), so the wrap error at distance
+  M_hi - U is small.
+* low: band-limited to |k| < kc, drawn on a coarse grid of spacing s px over a
+  large periodic domain N_lo * s px; the coarse cells with |j| <= R_sub are
+  replaced by ns x ns sub-cells drawn directly on the coarse crop ("waves"), cells
+  with |j| <= R_int carry cell-integrated power, the rest centre-sampled power;
+  the coarse coefficients are interpolated to pixels with a cubic B-spline whose
+  prefilter is folded into the coarse power.
+
+Everything a sampler needs is in ``build``; ``draw`` is a plain numpy sampler;
+``realized_cov`` / ``error`` compute the covariance the sampler realises exactly
+(from the spectra and the interpolation weights, no sampling).  See
+docs/two_scale.md for the derivation, the choices and the measured errors.
+
+Only numpy, scipy and turb (for S, b_par, b_perp) are used.
+"""
+
+import math
+import time
+
+import numpy as np
+import scipy.fft
+import scipy.special
+
+import turb
+
+TWO_PI = 2.0 * np.pi
+WORKERS = 2
+
+# ------------------------------------------------------------------ helpers
+
+
+def smooth_size(n):
+    """Smallest n' >= n whose prime factors are 2, 3, 5, 7 (clFFT's sizes)."""
+    m = max(int(n), 1)
+    while True:
+        r = m
+        for p in (2, 3, 5, 7):
+            while r % p == 0:
+                r //= p
+        if r == 1:
+            return m
+        m += 1
+
+
+def fft_freq(M, d=1.0):
+    """Signed angular frequencies of a periodic axis of M points, spacing d px:
+    2 pi j / (M d), j = 0, 1, ..., -1 (numpy order; the Nyquist index is negative)."""
+    return TWO_PI * np.fft.fftfreq(M) / d
+
+
+def lag_index(v, M):
+    """Index of signed lag v on a periodic axis of length M."""
+    return np.mod(v, M)
+
+
+def step(t, shape):
+    """Smooth step 0 -> 1 on t in [0, 1] (0 below, 1 above)."""
+    t = np.clip(np.asarray(t, dtype=float), 0.0, 1.0)
+    if shape == "cos":                      # raised cosine, C1
+        return 0.5 - 0.5 * np.cos(np.pi * t)
+    if shape == "quint":                    # 6t^5 - 15t^4 + 10t^3, C2
+        return t**3 * (10 - 15 * t + 6 * t * t)
+    if shape == "sept":                     # C3 smoothstep
+        return t**4 * (35 - 84 * t + 70 * t * t - 20 * t**3)
+    if shape.startswith("erf"):             # erf step rescaled to hit 0 and 1 exactly
+        a = float(shape[3:])
+        return 0.5 + 0.5 * scipy.special.erf(a * (2 * t - 1)) / scipy.special.erf(a)
+    if shape == "cinf":                     # exp(-1/t) / (exp(-1/t) + exp(-1/(1-t)))
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            f = np.where(t > 0, np.exp(-1 / np.maximum(t, 1e-300)), 0.0)
+            g = np.where(t < 1, np.exp(-1 / np.maximum(1 - t, 1e-300)), 0.0)
+        return f / (f + g)
+    raise ValueError(f"unknown step shape {shape!r}")
+
+
+def lowpass(k, d):
+    """w(k): 1 for k <= beta kc, smooth step down to 0 at kc."""
+    kc, beta = d["kc"], d["beta"]
+    return 1.0 - step((np.asarray(k) - beta * kc) / ((1 - beta) * kc), d["step"])
+
+
+def spectrum(k, params):
+    """S(k) for k >= 0 (k = 0 -> inf is never requested by the code below)."""
+    k = np.asarray(k, dtype=float)
+    out = np.zeros_like(k)
+    m = k > 0
+    if np.any(m):
+        out[m] = turb.spectrum(k[m], params)
+    return out
+
+
+def bspline3(x):
+    """Cubic B-spline beta3(x)."""
+    x = np.abs(x)
+    return np.where(x < 1, 2 / 3 - x * x + 0.5 * x**3, np.where(x < 2, (2 - x) ** 3 / 6, 0.0))
+
+
+def spline_weights(t):
+    """Cubic B-spline weights of the 4 nodes floor(t)-1 .. floor(t)+2 at coarse
+    coordinate t: returns (i0 = floor(t) - 1, w[..., 4])."""
+    t = np.asarray(t, dtype=float)
+    i = np.floor(t)
+    f = t - i
+    w = np.stack([(1 - f) ** 3 / 6, (4 - 6 * f * f + 3 * f**3) / 6,
+                  (1 + 3 * f + 3 * f * f - 3 * f**3) / 6, f**3 / 6], axis=-1)
+    return i.astype(np.int64) - 1, w
+
+
+def prefilter_gain(theta, kind):
+    """Per-axis amplitude gain g(theta) (theta = k s) divided out of the coarse
+    coefficients: 'bspline' = (2 + cos theta)/3, the interpolating prefilter (the
+    field is exact at the nodes); 'compensated' = sinc^4(theta/2), the spline's own
+    transfer (the q = 0 image of every coarse wave has exactly the wanted power)."""
+    theta = np.asarray(theta, dtype=float)
+    if kind == "bspline":
+        return (2 + np.cos(theta)) / 3
+    if kind == "compensated":
+        return np.sinc(theta / (2 * np.pi)) ** 4
+    raise ValueError(f"unknown prefilter {kind!r}")
+
+
+def sqrt2x2(Pxx, Pxy, Pyy):
+    """Symmetric square root of 2x2 PSD matrices (negative det clipped)."""
+    s = np.sqrt(np.maximum(Pxx * Pyy - Pxy * Pxy, 0))
+    t = np.sqrt(np.maximum(Pxx + Pyy + 2 * s, 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(t > 0, 1 / np.where(t > 0, t, 1), 0)
+    return (Pxx + s) * inv, Pxy * inv, (Pyy + s) * inv
+
+
+# ----------------------------------------------------- power over rectangles
+
+_GL = {}
+
+
+def _gl(n):
+    if n not in _GL:
+        _GL[n] = np.polynomial.legendre.leggauss(n)
+    return _GL[n]
+
+
+def _tensor(f_sk, kx, ky, wt):
+    """sum wt * f(k) k^k^T, f_sk(k) = S(k) w(k); arrays (..., q)."""
+    k2 = kx * kx + ky * ky
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(k2 > 0, wt * f_sk(np.sqrt(k2)) / np.where(k2 > 0, k2, 1), 0.0)
+    return np.stack([(g * kx * kx).sum(-1), (g * kx * ky).sum(-1), (g * ky * ky).sum(-1)], -1)
+
+
+def _rect_cartesian(f_sk, x0, x1, y0, y1, n, sub):
+    x, w = _gl(n)
+    u = (np.arange(sub)[:, None] + (x[None, :] + 1) / 2).ravel() / sub      # in [0, 1]
+    wu = np.tile(w / 2, sub) / sub
+    qx = x0[:, None] + (x1 - x0)[:, None] * u[None, :]
+    qy = y0[:, None] + (y1 - y0)[:, None] * u[None, :]
+    wx = (x1 - x0)[:, None] * wu[None, :]
+    wy = (y1 - y0)[:, None] * wu[None, :]
+    KX = np.repeat(qx[:, None, :], qy.shape[1], 1).reshape(len(x0), -1)
+    KY = np.repeat(qy[:, :, None], qx.shape[1], 2).reshape(len(x0), -1)
+    WT = (wy[:, :, None] * wx[:, None, :]).reshape(len(x0), -1)
+    return _tensor(f_sk, KX, KY, WT)
+
+
+def _rect_polar(f_sk, x0, x1, y0, y1, n):
+    """Signed decomposition of each rectangle into the 4 triangles (0, c_i, c_i+1);
+    in each, polar coordinates: int dphi n n^T int_0^r(phi) S w k dk.  Exact for
+    the k = 0 singularity (S k is finite)."""
+    x, w = _gl(n)
+    cx = np.stack([x0, x1, x1, x0], -1)
+    cy = np.stack([y0, y0, y1, y1], -1)
+    out = np.zeros((len(x0), 3))
+    for e in range(4):
+        px, py = cx[:, e], cy[:, e]
+        qx, qy = cx[:, (e + 1) % 4], cy[:, (e + 1) % 4]
+        cr = px * qy - py * qx
+        ok = np.abs(cr) > 1e-300
+        phi0 = np.arctan2(py, px)
+        dphi = np.arctan2(cr, px * qx + py * qy)
+        phi = phi0[:, None] + dphi[:, None] * (x[None, :] + 1) / 2          # (N, n)
+        wphi = dphi[:, None] * w[None, :] / 2
+        ux, uy = np.cos(phi), np.sin(phi)
+        den = ux * (qy - py)[:, None] - uy * (qx - px)[:, None]              # u x (Q - P)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.where(ok[:, None], cr[:, None] / np.where(ok[:, None], den, 1), 0.0)
+        kr = r[:, :, None] * (x[None, None, :] + 1) / 2                      # (N, n, n)
+        G = (f_sk(kr) * kr * w[None, None, :]).sum(-1) * r / 2               # int_0^r S w k dk
+        G = np.where(ok[:, None], G, 0.0)
+        out[:, 0] += (wphi * G * ux * ux).sum(-1)
+        out[:, 1] += (wphi * G * ux * uy).sum(-1)
+        out[:, 2] += (wphi * G * uy * uy).sum(-1)
+    return out
+
+
+def rect_power(f_sk, x0, x1, y0, y1, n=8, sub=2, n_polar=24):
+    """(2 pi)^-2 int over [x0,x1]x[y0,y1] of f(k) k^k^T d^2k, as (N, 3) = xx, xy, yy.
+    Rectangles within one side of the origin use the polar form, others Gauss-
+    Legendre n x n on sub x sub pieces."""
+    x0, x1, y0, y1 = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x0, x1, y0, y1))
+    side = np.maximum(x1 - x0, y1 - y0)
+    dx = np.maximum(0, np.maximum(x0, -x1))
+    dy = np.maximum(0, np.maximum(y0, -y1))
+    near = np.hypot(dx, dy) < 1.0 * side
+    out = np.zeros((len(x0), 3))
+    CH = 4096
+    idx = np.nonzero(~near)[0]
+    for i in range(0, len(idx), CH):
+        j = idx[i:i + CH]
+        out[j] = _rect_cartesian(f_sk, x0[j], x1[j], y0[j], y1[j], n, sub)
+    j = np.nonzero(near)[0]
+    if len(j):
+        out[j] = _rect_polar(f_sk, x0[j], x1[j], y0[j], y1[j], n_polar)
+    return out / TWO_PI**2
+
+
+# ------------------------------------------------------------------- design
+
+def cost(d, H, W):
+    """Costs of a design: FFT grid points relative to one (2H x 2W) grid, and the
+    per-frame direct synthesis / interpolation work."""
+    Mhy, Mhx = d["M_hi"]
+    Nly, Nlx = d["N_lo"]
+    ref = 4.0 * H * W
+    ny, nx = crop_shape(d, H, W)
+    per = (2 * d["R_sub"] + 1) * d["ns"] if d["R_sub"] >= 0 else 0
+    # separable wave synthesis per component (complex MACs): (per x per) -> (ny x per) -> (ny x nx)
+    waves_macs = per * per * ny + per * ny * nx
+    return {
+        "fft_points_hi": Mhy * Mhx / ref,
+        "fft_points_lo": Nly * Nlx / ref,
+        "fft_points": (Mhy * Mhx + Nly * Nlx) / ref,
+        "n_waves": per * per,
+        "wave_cmacs_per_component": waves_macs,
+        "wave_cmacs_per_pixel": 2 * waves_macs / (H * W),          # both components
+        "spline_taps_per_pixel": 16,                               # 4 + 4 separable
+        "crop": (ny, nx),
+    }
+
+
+def crop_shape(d, H, W):
+    s = d["s"]
+    return (H - 1) // s + 4, (W - 1) // s + 4
+
+
+def design(params, H, W, tolerance=1e-3, **override):
+    """Choose every parameter of the two-scale method for an H x W image.
+
+    The rules are calibrated on exact evaluations (docs/two_scale.md, "Choosing
+    the parameters"); ``error(build(...))`` measures what a design really reaches.
+    Keyword overrides replace any entry after the rules ran."""
+    U = max(H, W)
+    tol = float(tolerance)
+    # Error budget: the high grid's wrap, the low grid's quadrature near k = 0 and the
+    # spline's images share the tolerance.
+    d = {
+        "tolerance": tol,
+        "step": "cos",
+        "beta": 0.5,
+        "kc": 0.157,
+        "s": 8,
+        "prefilter": "bspline",
+        "R_sub": 10,
+        "ns": 3,
+        "R_int": 32,
+        "lo_factor": 8,
+        "hi_margin": 256,
+        "alias": None,
+        "quad": 8,
+    }
+    d.update(override)
+    _finish(d, params, H, W)
+    return d
+
+
+def _finish(d, params, H, W):
+    """Derived sizes: M_hi, N_lo from margins / factors; alias fold count."""
+    U = max(H, W)
+    s = d["s"]
+    d["M_hi"] = (smooth_size(H + d["hi_margin"]), smooth_size(W + d["hi_margin"]))
+    n_lo = int(math.ceil(d["lo_factor"] * U / s))
+    d["N_lo"] = (smooth_size(n_lo), smooth_size(n_lo))
+    if d.get("alias") is None:
+        d["alias"] = alias_terms(params, d["tolerance"])
+    return d
+
+
+def alias_terms(params, tol):
+    """Number n of alias rings folded on the pixel grid (|n_x|, |n_y| <= n): the
+    first whose outside carries < tol / 100 of the variance."""
+    for n in range(0, 64):
+        K = np.pi * (2 * n + 1)
+        k = np.geomspace(K, max(400.0 / params.f_theta_d_px, 4 * K), 4000)
+        f = spectrum(k, params) * k
+        tail = np.trapezoid(f, k) / (4 * np.pi)
+        if tail < tol * 1e-2:
+            return n
+    return 64
+
+
+# -------------------------------------------------------------------- build
+
+def build(params, H, W, d):
+    """All arrays a sampler needs (unit variance per component)."""
+    t0 = time.perf_counter()
+    out = {"H": H, "W": W, "design": dict(d), "rho": params.rho,
+           "f_theta_d_px": params.f_theta_d_px, "sigma_px": params.sigma_px}
+    f_lo = lambda k: spectrum(k, params) * lowpass(k, d)
+    f_hi = lambda k: spectrum(k, params) * (1 - lowpass(k, d))
+
+    # ---- high part: pixel grid, centre samples, 2x2 alias fold
+    Mhy, Mhx = d["M_hi"]
+    na = d["alias"]
+    ky = fft_freq(Mhy)[:, None]
+    kx = fft_freq(Mhx)[None, :]
+    P = np.zeros((Mhy, Mhx, 3))
+
+    def fold(kx, ky):
+        acc = np.zeros(np.broadcast(kx, ky).shape + (3,))
+        for ny in range(-na, na + 1):
+            for nx in range(-na, na + 1):
+                qx = kx + TWO_PI * nx
+                qy = ky + TWO_PI * ny
+                q2 = qx * qx + qy * qy
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    g = np.where(q2 > 0, f_hi(np.sqrt(q2)) / np.where(q2 > 0, q2, 1), 0.0)
+                acc[..., 0] += g * qx * qx
+                acc[..., 1] += g * qx * qy
+                acc[..., 2] += g * qy * qy
+        return acc
+
+    P[:] = fold(kx, ky)
+    # Nyquist rows/columns: average the two representatives +-pi so that the grid
+    # is symmetric under k -> -k per axis (the reflection symmetries used by
+    # realized_cov, and an unbiased fold).
+    if Mhx % 2 == 0:
+        j = Mhx // 2
+        P[:, j] = 0.5 * (fold(kx[:, j:j + 1], ky)[:, 0] + fold(-kx[:, j:j + 1], ky)[:, 0])
+    if Mhy % 2 == 0:
+        j = Mhy // 2
+        P[j, :] = 0.5 * (fold(kx, ky[j:j + 1, :])[0] + fold(kx, -ky[j:j + 1, :])[0])
+        if Mhx % 2 == 0:
+            i = Mhx // 2
+            acc = sum(fold(np.array([[sx * kx[0, i]]]), np.array([[sy * ky[j, 0]]]))[0, 0]
+                      for sx in (1, -1) for sy in (1, -1)) / 4
+            P[j, i] = acc
+    P /= Mhx * Mhy
+    out["P_hi"] = P
+
+    # ---- low part: coarse grid
+    s = d["s"]
+    Nly, Nlx = d["N_lo"]
+    dkx, dky = TWO_PI / (Nlx * s), TWO_PI / (Nly * s)
+    jx = np.round(np.fft.fftfreq(Nlx) * Nlx).astype(int)
+    jy = np.round(np.fft.fftfreq(Nly) * Nly).astype(int)
+    KX = (jx * dkx)[None, :] + 0 * jy[:, None]
+    KY = (jy * dky)[:, None] + 0 * jx[None, :]
+    JX = jx[None, :] + 0 * jy[:, None]
+    JY = jy[:, None] + 0 * jx[None, :]
+    cheb = np.maximum(np.abs(JX), np.abs(JY))
+    R, ns, Ri = d["R_sub"], d["ns"], d["R_int"]
+    PL = np.zeros((Nly, Nlx, 3))
+    # centre samples
+    k = np.hypot(KX, KY)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(k > 0, f_lo(k) / np.where(k > 0, k * k, 1), 0.0) * dkx * dky / TWO_PI**2
+    PL[..., 0] = g * KX * KX
+    PL[..., 1] = g * KX * KY
+    PL[..., 2] = g * KY * KY
+    # cell-integrated powers (only where the low pass is non-zero)
+    m_int = (cheb <= Ri) & (k < d["kc"] + 2 * max(dkx, dky))
+    if np.any(m_int):
+        cxs, cys = KX[m_int], KY[m_int]
+        PL[m_int] = rect_power(f_lo, cxs - dkx / 2, cxs + dkx / 2, cys - dky / 2, cys + dky / 2, n=d["quad"])
+    # refined cells: removed from the grid, drawn as sub-cell waves
+    if R >= 0:
+        PL[cheb <= R] = 0.0
+    gx = prefilter_gain(KX * s, d["prefilter"])
+    gy = prefilter_gain(KY * s, d["prefilter"])
+    PL /= ((gx * gy) ** 2)[..., None]
+    out["P_lo"] = PL
+
+    # ---- waves: tensor grid of sub-cell centres, symmetric about 0
+    if R >= 0 and ns > 0:
+        per = (2 * R + 1) * ns
+        hx, hy = dkx / ns, dky / ns
+        wkx = (np.arange(per) - (per - 1) / 2) * hx
+        wky = (np.arange(per) - (per - 1) / 2) * hy
+        WX = np.broadcast_to(wkx[None, :], (per, per)).ravel()
+        WY = np.broadcast_to(wky[:, None], (per, per)).ravel()
+        Pw = rect_power(f_lo, WX - hx / 2, WX + hx / 2, WY - hy / 2, WY + hy / 2, n=d["quad"])
+        Pw = Pw.reshape(per, per, 3)
+        gwx = prefilter_gain(wkx * s, d["prefilter"])
+        gwy = prefilter_gain(wky * s, d["prefilter"])
+        Pw /= ((gwy[:, None] * gwx[None, :]) ** 2)[..., None]
+    else:
+        wkx = wky = np.zeros(0)
+        Pw = np.zeros((0, 0, 3))
+    out["wave_kx"], out["wave_ky"], out["wave_P"] = wkx, wky, Pw
+
+    # ---- coarse crop geometry: pixel p sits at coarse coordinate p / s; the crop
+    # holds nodes n0 .. n0 + n - 1 with n0 = -1.
+    ny, nx = crop_shape(d, H, W)
+    out["crop"] = {"n0": -1, "ny": ny, "nx": nx, "s": s}
+    out["Wy"] = _interp_matrix(H, s, ny)
+    out["Wx"] = _interp_matrix(W, s, nx)
+    out["build_seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _interp_matrix(n_px, s, n_nodes):
+    """Dense (n_px, n_nodes) cubic B-spline weights; column c is node c - 1."""
+    i0, w = spline_weights(np.arange(n_px) / s)
+    M = np.zeros((n_px, n_nodes))
+    for t in range(4):
+        M[np.arange(n_px), i0 + t + 1] = w[:, t]
+    return M
+
+
+# --------------------------------------------------------------------- draw
+
+def _cnoise(rng, shape):
+    return rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+
+
+def draw(built, rng, n, sigma=1.0):
+    """n fields (n, H, W, 2), float64, variance sigma^2 per component.
+
+    One complex white noise pair (z1, z2) per cell / wave; one complex synthesis per
+    component gives two independent frames (real and imaginary parts)."""
+    H, W = built["H"], built["W"]
+    out = np.empty((n, H, W, 2))
+    Fh = sqrt2x2(*np.moveaxis(built["P_hi"], -1, 0))
+    Fl = sqrt2x2(*np.moveaxis(built["P_lo"], -1, 0))
+    Fw = sqrt2x2(*np.moveaxis(built["wave_P"], -1, 0)) if built["wave_P"].size else None
+    Nly, Nlx = built["P_lo"].shape[:2]
+    c = built["crop"]
+    s = c["s"]
+    iy = np.mod(c["n0"] + np.arange(c["ny"]), Nly)
+    ix = np.mod(c["n0"] + np.arange(c["nx"]), Nlx)
+    if Fw is not None:
+        Ey = np.exp(1j * np.outer((c["n0"] + np.arange(c["ny"])) * s, built["wave_ky"]))
+        Ex = np.exp(1j * np.outer((c["n0"] + np.arange(c["nx"])) * s, built["wave_kx"]))
+    Wy, Wx = built["Wy"], built["Wx"]
+    for m in range(0, n, 2):
+        z1, z2 = _cnoise(rng, Fh[0].shape), _cnoise(rng, Fh[0].shape)
+        hi = [scipy.fft.ifft2(Fa * z1 + Fb * z2, norm="forward", workers=WORKERS)[:H, :W]
+              for Fa, Fb in ((Fh[0], Fh[1]), (Fh[1], Fh[2]))]
+        z1, z2 = _cnoise(rng, Fl[0].shape), _cnoise(rng, Fl[0].shape)
+        co = [scipy.fft.ifft2(Fa * z1 + Fb * z2, norm="forward", workers=WORKERS)[np.ix_(iy, ix)]
+              for Fa, Fb in ((Fl[0], Fl[1]), (Fl[1], Fl[2]))]
+        if Fw is not None:
+            z1, z2 = _cnoise(rng, Fw[0].shape), _cnoise(rng, Fw[0].shape)
+            for a, (Fa, Fb) in enumerate(((Fw[0], Fw[1]), (Fw[1], Fw[2]))):
+                co[a] = co[a] + Ey @ (Fa * z1 + Fb * z2) @ Ex.T
+        for a in range(2):
+            f = hi[a] + Wy @ co[a] @ Wx.T
+            out[m, ..., a] = sigma * f.real
+            if m + 1 < n:
+                out[m + 1, ..., a] = sigma * f.imag
+    return out
+
+
+# ------------------------------------------------- exact realised covariance
+
+def coarse_cov(built, Ly, Lx):
+    """Covariance of the coarse coefficients c(n) at coarse lags |m_y| <= Ly,
+    |m_x| <= Lx: (2Ly+1, 2Lx+1, 3), exact (grid: inverse DFT of the power;
+    waves: sum P_w cos(k_w . m s))."""
+    P = built["P_lo"]
+    Nly, Nlx = P.shape[:2]
+    s = built["crop"]["s"]
+    my = np.arange(-Ly, Ly + 1)
+    mx = np.arange(-Lx, Lx + 1)
+    G = scipy.fft.ifft2(np.moveaxis(P, -1, 0), norm="forward", workers=WORKERS).real
+    C = np.moveaxis(G[:, lag_index(my, Nly)[:, None], lag_index(mx, Nlx)[None, :]], 0, -1).copy()
+    if built["wave_P"].size:
+        Ey = np.exp(1j * np.outer(my * s, built["wave_ky"]))
+        Ex = np.exp(1j * np.outer(mx * s, built["wave_kx"]))
+        for a in range(3):
+            C[..., a] += (Ey @ built["wave_P"][..., a] @ Ex.T).real
+    return C
+
+
+def _lag_kernel(a, v, s):
+    """7-tap kernel K[v, t] over coarse lags m = m0[v] + t, for a first point at pixel
+    phase a (coarse coordinate a/s) and a second at a + v (pixel lags v)."""
+    i1, w1 = spline_weights(np.array([a / s]))
+    i2, w2 = spline_weights((a + np.asarray(v)) / s)
+    K = np.zeros((len(v), 7))
+    for al in range(4):
+        for be in range(4):
+            K[:, be - al + 3] += w1[0, al] * w2[:, be]
+    m0 = i2 - i1[0] - 3
+    return m0, K
+
+
+def high_cov(built, vy, vx):
+    """Realised covariance of the high part at lags (vy[:,None], vx[None,:]): (ny, nx, 3)."""
+    P = built["P_hi"]
+    Mhy, Mhx = P.shape[:2]
+    G = scipy.fft.ifft2(np.moveaxis(P, -1, 0), norm="forward", workers=WORKERS).real
+    return np.moveaxis(G[:, lag_index(vy, Mhy)[:, None], lag_index(vx, Mhx)[None, :]], 0, -1)
+
+
+class _CovEngine:
+    """Shared pieces of the exact covariance: high part on the lag grid, coarse
+    coefficient covariance, and per-phase spline kernels."""
+
+    def __init__(self, built, vy, vx):
+        self.b = built
+        self.vy, self.vx = np.asarray(vy), np.asarray(vx)
+        s = built["crop"]["s"]
+        self.s = s
+        self.Ly = int(np.max(np.abs(self.vy))) // s + 5
+        self.Lx = int(np.max(np.abs(self.vx))) // s + 5
+        self.Chi = high_cov(built, self.vy, self.vx)
+        self.Cc = coarse_cov(built, self.Ly, self.Lx)
+        self._tx = {}
+
+    def x_pass(self, a):
+        if a not in self._tx:
+            m0, K = _lag_kernel(a, self.vx, self.s)
+            T = np.zeros((self.Cc.shape[0], len(self.vx), 3))
+            for t in range(7):
+                T += self.Cc[:, m0 + t + self.Lx, :] * K[None, :, t, None]
+            self._tx[a] = T
+        return self._tx[a]
+
+    def cov(self, a, b):
+        """Total realised covariance, first point at pixel phase (b: y, a: x)."""
+        T = self.x_pass(a)
+        m0, K = _lag_kernel(b, self.vy, self.s)
+        C = self.Chi.copy()
+        for t in range(7):
+            C += T[m0 + t + self.Ly, :, :] * K[:, t, None, None]
+        return C
+
+
+def realized_cov(built, phases=None, vy=None, vx=None):
+    """EXACT covariance the sampler realises, (n_phases, len(vy), len(vx), 3) =
+    (xx, xy, yy), in units of the variance.
+
+    The high part is stationary; the interpolated low part is cyclostationary with
+    period s: it depends on the pixel phase (a_y, a_x) = position mod s of the first
+    point of the pair.  ``phases`` is a list of (a_y, a_x); default: all s^2 (which
+    is every position that occurs in the image).  Default lags: the quadrant
+    0 <= vy < H, 0 <= vx < W, which with all phases covers every lag inside the
+    image (docs/two_scale.md, "Which positions and lags")."""
+    H, W = built["H"], built["W"]
+    s = built["crop"]["s"]
+    vy = np.arange(H) if vy is None else np.asarray(vy)
+    vx = np.arange(W) if vx is None else np.asarray(vx)
+    if phases is None:
+        phases = [(b, a) for b in range(s) for a in range(s)]
+    eng = _CovEngine(built, vy, vx)
+    return np.stack([eng.cov(a, b) for (b, a) in phases])
+
+
+def target_cov(params_or_built, vy, vx):
+    """b_par, b_perp (Eqs. 24-25) on the lag grid, via a correlation table."""
+    rho = params_or_built["rho"] if isinstance(params_or_built, dict) else params_or_built.rho
+    fthd = (params_or_built["f_theta_d_px"] if isinstance(params_or_built, dict)
+            else params_or_built.f_theta_d_px)
+    r = np.hypot(np.asarray(vy, float)[:, None], np.asarray(vx, float)[None, :])
+    tab = turb.correlation_table(rho, max(r.max(), 1.0) / fthd * 1.01 + 1, 1e-9)
+    bp, bq = tab.eval(r / fthd)
+    return r, bp, bq
+
+
+def _par_perp(C, vy, vx):
+    vy = np.asarray(vy, float)[:, None]
+    vx = np.asarray(vx, float)[None, :]
+    r = np.hypot(vx, vy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux = np.where(r > 0, vx / np.where(r > 0, r, 1), 1.0)
+        uy = np.where(r > 0, vy / np.where(r > 0, r, 1), 0.0)
+    cxx, cxy, cyy = C[..., 0], C[..., 1], C[..., 2]
+    par = ux * ux * cxx + 2 * ux * uy * cxy + uy * uy * cyy
+    perp = uy * uy * cxx - 2 * ux * uy * cxy + ux * ux * cyy
+    cross = (ux * uy) * (cyy - cxx) + (ux * ux - uy * uy) * cxy
+    return par, perp, cross
+
+
+def error(built, params=None, phases=None, vy=None, vx=None, keep_map=False):
+    """Max error of the realised covariance over the lags and phases.
+
+    Returns a dict: max_error (max over lags v != 0 inside the image and all phases
+    of max(|c_par - b_par|, |c_perp - b_perp|)), variance_error (max over phases of
+    |C_xx(0) - 1|, |C_yy(0) - 1|), cross_max (largest |v^T C v_perp|), worst_lag,
+    worst_phase, seconds; with keep_map, err_map = max over phases per lag."""
+    t0 = time.perf_counter()
+    H, W = built["H"], built["W"]
+    s = built["crop"]["s"]
+    vy = np.arange(H) if vy is None else np.asarray(vy)
+    vx = np.arange(W) if vx is None else np.asarray(vx)
+    if phases is None:
+        phases = [(b, a) for b in range(s) for a in range(s)]
+    src = built if params is None else params
+    r, bp, bq = target_cov(src, vy, vx)
+    zero = (r == 0)
+    eng = _CovEngine(built, vy, vx)
+    best = {"max_error": 0.0, "variance_error": 0.0, "cross_max": 0.0}
+    emap = np.zeros(r.shape) if keep_map else None
+    for (b, a) in phases:
+        C = eng.cov(a, b)
+        par, perp, cross = _par_perp(C, vy, vx)
+        e = np.maximum(np.abs(par - bp), np.abs(perp - bq))
+        e[zero] = 0
+        i = np.unravel_index(np.argmax(e), e.shape)
+        if e[i] > best["max_error"]:
+            best.update(max_error=float(e[i]), worst_lag=(int(vy[i[0]]), int(vx[i[1]])), worst_phase=(b, a))
+        cr = np.abs(cross)
+        cr[zero] = 0
+        best["cross_max"] = max(best["cross_max"], float(cr.max()))
+        if np.any(zero):
+            i0 = np.nonzero(zero)
+            ve = max(abs(C[i0][0, 0] - 1), abs(C[i0][0, 2] - 1))
+            if ve > best["variance_error"]:
+                best.update(variance_error=float(ve), variance_phase=(b, a))
+        if keep_map:
+            np.maximum(emap, e, out=emap)
+    best["seconds"] = time.perf_counter() - t0
+    if keep_map:
+        best["err_map"] = emap
+    return best
+
+
+# ------------------------------------------------------------- diagnostics
+
+def low_radial(params, d, r, n=4000):
+    """Continuous covariance of the low part S w along a lag of length r:
+    (par, perp) = (4 pi)^-1 int_0^kc S w (J0(kr) -+ J2(kr)) k dk."""
+    kc, beta = d["kc"], d["beta"]
+    x, wt = _gl(n)
+    ks, ws = [], []
+    for a, b in ((0.0, beta * kc), (beta * kc, kc)):
+        ks.append((x + 1) / 2 * (b - a) + a)
+        ws.append(wt * (b - a) / 2)
+    k = np.concatenate(ks)
+    f = spectrum(k, params) * k * lowpass(k, d) * np.concatenate(ws) / (4 * np.pi)
+    r = np.asarray(r, float)
+    par = np.empty_like(r)
+    perp = np.empty_like(r)
+    for i in range(0, len(r), 256):
+        kr = np.outer(r[i:i + 256], k)
+        j0, j2 = scipy.special.j0(kr), scipy.special.jv(2, kr)
+        par[i:i + 256] = (j0 - j2) @ f
+        perp[i:i + 256] = (j0 + j2) @ f
+    return par, perp
+
+
+def error_parts(built, params, phases=None, vy=None, vx=None):
+    """Split of the error: high part against S(1-w), low part against S w (the
+    continuous covariances), each max over lags; the low part over ``phases``."""
+    H, W = built["H"], built["W"]
+    d = built["design"]
+    vy = np.arange(H) if vy is None else np.asarray(vy)
+    vx = np.arange(W) if vx is None else np.asarray(vx)
+    r, bp, bq = target_cov(params, vy, vx)
+    rr = np.linspace(0, r.max() + 1, int(r.max() * 8) + 16)
+    lp, lq = low_radial(params, d, rr)
+    lo_par, lo_perp = np.interp(r, rr, lp), np.interp(r, rr, lq)
+    eng = _CovEngine(built, vy, vx)
+    hp, hq, _ = _par_perp(eng.Chi, vy, vx)
+    e_hi = np.maximum(np.abs(hp - (bp - lo_par)), np.abs(hq - (bq - lo_perp)))
+    s = built["crop"]["s"]
+    if phases is None:
+        phases = [(b, a) for b in range(s) for a in range(s)]
+    e_lo = 0.0
+    for (b, a) in phases:
+        C = eng.cov(a, b) - eng.Chi
+        lpar, lperp, _ = _par_perp(C, vy, vx)
+        e_lo = max(e_lo, float(np.max(np.maximum(np.abs(lpar - lo_par), np.abs(lperp - lo_perp)))))
+    return {"hi": float(e_hi.max()), "hi_worst": np.unravel_index(np.argmax(e_hi), e_hi.shape), "lo": e_lo}
