@@ -25,6 +25,10 @@ tmp=$(mktemp)
   build/c/bench_tables
   echo '```'
   echo
+  echo "## Video mode (bench/bench_video.py)"
+  echo
+  "$PYTHON" bench/bench_video.py --sizes "${SIZES##*,}" --frames 10
+  echo
   echo "## Warp (bench/bench_warp.py)"
   echo
   "$PYTHON" bench/bench_warp.py
