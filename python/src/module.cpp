@@ -216,6 +216,11 @@ class Plan {
         check(turb_plan_info_get(plan_, &info_));
     }
     ~Plan() { turb_plan_destroy(plan_); }
+    void close()
+    {
+        turb_plan_destroy(plan_);
+        plan_ = nullptr; // later calls fail with TURB_ERR_INVALID_ARG naming the plan
+    }
     Plan(const Plan &) = delete;
     Plan &operator=(const Plan &) = delete;
 
@@ -420,6 +425,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"), py::arg("tolerance"),
              py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"), py::arg("measure_error"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
+        .def("close", &Plan::close)
         .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
         .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);

@@ -93,6 +93,23 @@ class Simulator:
                                 _int("refine_sub", refine_sub, 0), bool(measure_error))
         self.info = self._plan.info
 
+    def close(self):
+        """Release the plan's device memory now; later calls raise ValueError."""
+        if self._plan is not None:
+            self._plan.close()
+            self._plan = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _live(self):
+        if self._plan is None:
+            raise ValueError("Simulator is closed")
+        return self._plan
+
     @property
     def sigma_px(self):
         return self.info["sigma_px"]
@@ -127,7 +144,7 @@ class Simulator:
         """
         index = _int("index", index, 0)
         s = self._seed if seed is None else _int("seed", seed, 0)
-        return self._plan.field(s, index)
+        return self._live().field(s, index)
 
     def realized_correlation(self, lags, direction="x"):
         """Correlations the generator realises (exact, from its spectra), in units of σ².
@@ -155,7 +172,7 @@ class Simulator:
         ly = lags if direction in ("y", "diag") else np.zeros_like(lags)
         if np.any(np.abs(lx) >= w) or np.any(np.abs(ly) >= h):
             raise ValueError(f"lags must lie inside the image: |lag_x| < {w}, |lag_y| < {h}")
-        return self._plan.realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
+        return self._live().realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
 
     def render(self, image, index, method="scatter", seed=None):
         """Frame ``index``: the field of that frame applied to ``image`` (Eq. 40).
@@ -182,7 +199,7 @@ class Simulator:
         index = _int("index", index, 0)
         s = self._seed if seed is None else _int("seed", seed, 0)
         f, restore = prepare_image(image, self.shape)
-        return restore(self._plan.render(s, index, f, WARP_METHODS[method]))
+        return restore(self._live().render(s, index, f, WARP_METHODS[method]))
 
     def frames(self, image, count, start=0, method="scatter"):
         """Iterate over frames ``start .. start+count-1`` of ``image``.
@@ -203,6 +220,7 @@ class Simulator:
         if method not in WARP_METHODS:
             raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
         f, restore = prepare_image(image, self.shape)
+        plan = self._live()
         q = queue.Queue(maxsize=2)
         stop = threading.Event()
 
@@ -211,7 +229,7 @@ class Simulator:
                 for i in range(start, start + count):
                     if stop.is_set():
                         return
-                    q.put((i, self._plan.render(self._seed, i, f, WARP_METHODS[method])))
+                    q.put((i, plan.render(self._seed, i, f, WARP_METHODS[method])))
                 q.put(None)
             except BaseException as e:  # delivered to the consumer
                 q.put(e)

@@ -171,3 +171,13 @@ def test_outer_scale_extremes(ctx, fig10):
         assert np.all(np.isfinite(sim.field(0))) and sim.covariance_error < 0.2
     with pytest.raises(ValueError, match="rho"):
         turb.Simulator(fig10.replace(height=0.01), (16, 16), context=ctx)
+
+
+def test_closed_simulator_raises(ctx, fig10):
+    with turb.Simulator(fig10, (16, 16), context=ctx) as sim:
+        sim.field(0)
+    for call in (lambda: sim.field(0), lambda: sim.realized_correlation([1]),
+                 lambda: sim.render(np.zeros((16, 16), np.float32), 0)):
+        with pytest.raises(ValueError, match="closed"):
+            call()
+    sim.close()  # idempotent

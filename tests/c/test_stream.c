@@ -1,0 +1,78 @@
+/* The C stream delivers frames start..start+count-1 in order, each bit-identical
+ * to turb_plan_render of the same index; a sink error stops it with its status. */
+#include "turb.h"
+#include "check.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+enum { H = 40, W = 56, C = 3, N = 7, START = 5 };
+
+typedef struct {
+    const float *expected; /* N frames rendered one by one, or NULL */
+    int64_t next;
+    int64_t stop_at;       /* -1: never */
+} state;
+
+static int sink(void *user, int64_t index, const float *frame, int h, int w, int c)
+{
+    state *s = user;
+    CHECK(index == s->next, "frame %lld out of order (expected %lld)", (long long)index, (long long)s->next);
+    CHECK(h == H && w == W && c == C, "frame dims %dx%dx%d", h, w, c);
+    if (s->expected)
+        CHECK(memcmp(frame, s->expected + (size_t)(index - START) * H * W * C, sizeof(float) * H * W * C) == 0,
+              "stream frame %lld differs from turb_plan_render", (long long)index);
+    s->next = index + 1;
+    return index == s->stop_at ? TURB_ERR_IO : 0;
+}
+
+int main(void)
+{
+    turb_context *ctx;
+    if (turb_context_create(NULL, &ctx) != TURB_OK) return 1;
+    turb_params p;
+    turb_params_preset("fig10", &p);
+    turb_plan *plan;
+    CHECK(turb_plan_create(ctx, &p, H, W, NULL, &plan) == TURB_OK, "plan: %s", turb_last_error());
+    float *img = malloc(sizeof(float) * H * W * C);
+    float *frames = malloc(sizeof(float) * N * H * W * C);
+    for (int i = 0; i < H * W * C; ++i) img[i] = (float)((i * 7919) % 101) / 100.0f;
+
+    /* render in reverse order: frames are addressable, so order must not matter */
+    for (int i = N - 1; i >= 0; --i)
+        CHECK(turb_plan_render(plan, 42, START + i, C, img, TURB_WARP_SCATTER, frames + (size_t)i * H * W * C) ==
+                  TURB_OK,
+              "render %d: %s", i, turb_last_error());
+    state s = {frames, START, -1};
+    CHECK(turb_plan_stream(plan, 42, START, N, C, img, TURB_WARP_SCATTER, sink, &s) == TURB_OK, "stream: %s",
+          turb_last_error());
+    CHECK(s.next == START + N, "stream delivered up to %lld", (long long)s.next);
+
+    /* a sink error stops the stream and is returned */
+    state e = {NULL, 0, 2};
+    CHECK(turb_plan_stream(plan, 42, 0, 10, C, img, TURB_WARP_SCATTER, sink, &e) == TURB_ERR_IO, "sink error");
+    CHECK(e.next == 3, "stopped after frame 2 (next %lld)", (long long)e.next);
+
+    /* bad arguments */
+    CHECK_INVALID(turb_plan_stream(plan, 42, 0, 0, C, img, TURB_WARP_SCATTER, sink, &s), "count");
+    CHECK_INVALID(turb_plan_stream(plan, 42, -1, 3, C, img, TURB_WARP_SCATTER, sink, &s), "start");
+    CHECK_INVALID(turb_plan_stream(plan, 42, 0, 3, C, img, TURB_WARP_SCATTER, NULL, &s), "sink");
+    CHECK_INVALID(turb_plan_stream(plan, 42, 0, 3, 0, img, TURB_WARP_SCATTER, sink, &s), "channels");
+    CHECK_INVALID(turb_plan_render(plan, 42, -3, C, img, TURB_WARP_SCATTER, frames), "index");
+    CHECK_INVALID(turb_plan_render(plan, 42, 0, C, NULL, TURB_WARP_SCATTER, frames), "image");
+    CHECK_INVALID(turb_plan_render(plan, 42, 0, C, img, (turb_warp_method)9, frames), "method");
+    img[17] = NAN;
+    CHECK_INVALID(turb_plan_render(plan, 42, 0, C, img, TURB_WARP_SCATTER, frames), "image");
+
+    free(img);
+    free(frames);
+    turb_plan_destroy(plan);
+    turb_context_destroy(ctx);
+    if (failures) {
+        fprintf(stderr, "%d of %d checks failed\n", failures, checks);
+        return 1;
+    }
+    printf("test_stream: %d checks passed\n", checks);
+    return 0;
+}
