@@ -188,6 +188,17 @@ TURB_API const char *turb_context_device_name(const turb_context *ctx);
 /* Number of OpenCL programs built so far (for cache tests). */
 TURB_API int turb_context_programs_built(const turb_context *ctx);
 
+/* Interop with the caller's OpenCL objects (e.g. pyopencl). Handles are
+ * passed as void* so this header does not need CL/cl.h: a cl_context, the
+ * cl_device_id to use in it, and a cl_command_queue on that device. libturb
+ * retains them (and releases them in turb_context_destroy) and enqueues all
+ * its work on that queue, in order with the caller's. */
+TURB_API turb_status turb_context_from_cl(void *cl_context, void *cl_device, void *cl_queue,
+                                          turb_context **out);
+/* The context's OpenCL handles (not retained for the caller). Any may be NULL. */
+TURB_API turb_status turb_context_get_cl(const turb_context *ctx, void **cl_context, void **cl_device,
+                                         void **cl_queue);
+
 /* List devices as "P:D platform / device (type)" lines into buf. */
 TURB_API turb_status turb_list_devices(char *buf, size_t buf_size);
 
@@ -371,6 +382,16 @@ TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int cha
  * kept while the same contents are passed. */
 TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
                                       const float *image, turb_warp_method method, float *out);
+
+/* The same into the caller's device buffers (cl_mem handles of the plan's
+ * context), without a host round trip: turb_plan_field_cl writes height x width
+ * x 2 floats to out; turb_plan_render_cl reads height x width x channels floats
+ * from image (not scanned for NaN on the host) and writes as many to out. The
+ * buffers' sizes and contexts are checked. Both return when the result is in
+ * out (the queue is finished). */
+TURB_API turb_status turb_plan_field_cl(turb_plan *plan, uint64_t seed, int64_t index, void *cl_mem_out);
+TURB_API turb_status turb_plan_render_cl(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                         void *cl_mem_image, turb_warp_method method, void *cl_mem_out);
 
 /* Receives frame `index` (height x width x channels float32, valid only during
  * the call). Return 0 to go on; non-zero stops the stream (a turb_status value

@@ -242,6 +242,65 @@ turb_status turb_context_create(const char *device, turb_context **out)
     return TURB_OK;
 }
 
+turb_status turb_context_from_cl(void *context_handle, void *device_handle, void *queue_handle, turb_context **out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    *out = NULL;
+    if ((st = turb__check_ptr(context_handle, "cl_context")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(device_handle, "cl_device")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(queue_handle, "cl_queue")) != TURB_OK) return st;
+    cl_context c = (cl_context)context_handle;
+    cl_device_id d = (cl_device_id)device_handle;
+    cl_command_queue q = (cl_command_queue)queue_handle;
+    cl_context qc = NULL;
+    cl_device_id qd = NULL;
+    cl_int err = clGetCommandQueueInfo(q, CL_QUEUE_CONTEXT, sizeof qc, &qc, NULL);
+    if (err == CL_SUCCESS) err = clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof qd, &qd, NULL);
+    if (err != CL_SUCCESS) return turb__fail(TURB_ERR_INVALID_ARG, "cl_queue: not a valid command queue (%d)", (int)err);
+    if (qc != c || qd != d)
+        return turb__fail(TURB_ERR_INVALID_ARG, "cl_queue: belongs to another context or device than the ones given");
+    cl_command_queue_properties props = 0;
+    clGetCommandQueueInfo(q, CL_QUEUE_PROPERTIES, sizeof props, &props, NULL);
+    if (props & CL_QUEUE_OUT_OF_ORDER_EXEC_MODE_ENABLE)
+        return turb__fail(TURB_ERR_INVALID_ARG, "cl_queue: must be an in-order queue");
+
+    turb_context *ctx = calloc(1, sizeof *ctx);
+    struct turb__program_cache *cache = calloc(1, sizeof *cache);
+    if (!ctx || !cache) {
+        free(ctx);
+        free(cache);
+        return turb__fail(TURB_ERR_NO_MEMORY, "turb_context_from_cl: out of host memory");
+    }
+    pthread_mutex_init(&cache->lock, NULL);
+    ctx->cache = cache;
+    ctx->device = d;
+    ctx->context = c;
+    ctx->queue = q;
+    clGetDeviceInfo(d, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
+    char pname[200] = "", dname[300] = "";
+    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof pname, pname, NULL);
+    clGetDeviceInfo(d, CL_DEVICE_NAME, sizeof dname, dname, NULL);
+    snprintf(ctx->name, sizeof ctx->name, "%s / %s", pname, dname);
+    clGetDeviceInfo(d, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
+    clGetDeviceInfo(d, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
+    clRetainContext(c);
+    clRetainCommandQueue(q);
+    *out = ctx;
+    return TURB_OK;
+}
+
+turb_status turb_context_get_cl(const turb_context *ctx, void **context_handle, void **device_handle,
+                                void **queue_handle)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(ctx, "ctx")) != TURB_OK) return st;
+    if (context_handle) *context_handle = ctx->context;
+    if (device_handle) *device_handle = ctx->device;
+    if (queue_handle) *queue_handle = ctx->queue;
+    return TURB_OK;
+}
+
 void turb_context_destroy(turb_context *ctx)
 {
     if (!ctx) return;

@@ -10,7 +10,8 @@
 
 /* The image stays on the device between frames: re-uploaded only when the
  * caller passes a different pointer or contents (compared on the host). */
-static turb_status prepare(turb_plan *pl, int channels, const float *image)
+/* Warp state and frame buffers for this channel count. */
+static turb_status ensure_warp(turb_plan *pl, int channels)
 {
     turb_context *ctx = pl->ctx;
     size_t n = (size_t)pl->H * pl->W * channels;
@@ -39,6 +40,16 @@ static turb_status prepare(turb_plan *pl, int channels, const float *image)
         if (!pl->render.host_image) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (image copy)");
         pl->render.have_image = 0;
     }
+    return TURB_OK;
+}
+
+static turb_status prepare(turb_plan *pl, int channels, const float *image)
+{
+    turb_context *ctx = pl->ctx;
+    size_t n = (size_t)pl->H * pl->W * channels;
+    cl_int err;
+    turb_status st = ensure_warp(pl, channels);
+    if (st != TURB_OK) return st;
     if (!pl->render.have_image || memcmp(pl->render.host_image, image, n * sizeof(float)) != 0) {
         for (size_t i = 0; i < n; ++i)
             if (!isfinite(image[i]))
@@ -150,6 +161,60 @@ turb_status turb_plan_stream(turb_plan *pl, uint64_t seed, int64_t start, int64_
         if (ready[s]) clReleaseEvent(ready[s]);
     free(host[0]), free(host[1]);
     return st;
+}
+
+/* A caller's buffer: a cl_mem of the plan's context holding at least `need` bytes. */
+static turb_status check_cl_buffer(const turb_plan *pl, void *mem, size_t need, const char *name)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(mem, name)) != TURB_OK) return st;
+    size_t size = 0;
+    cl_context c = NULL;
+    cl_int err = clGetMemObjectInfo((cl_mem)mem, CL_MEM_SIZE, sizeof size, &size, NULL);
+    if (err == CL_SUCCESS) err = clGetMemObjectInfo((cl_mem)mem, CL_MEM_CONTEXT, sizeof c, &c, NULL);
+    if (err != CL_SUCCESS) return turb__fail(TURB_ERR_INVALID_ARG, "%s: not a valid OpenCL buffer (%d)", name, (int)err);
+    if (c != pl->ctx->context)
+        return turb__fail(TURB_ERR_INVALID_ARG, "%s: belongs to another OpenCL context than the plan's", name);
+    if (size < need)
+        return turb__fail(TURB_ERR_INVALID_ARG, "%s: holds %zu bytes, needs %zu (%d x %d)", name, size, need, pl->H,
+                          pl->W);
+    return TURB_OK;
+}
+
+turb_status turb_plan_field_cl(turb_plan *pl, uint64_t seed, int64_t index, void *cl_mem_out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    size_t bytes = (size_t)pl->H * pl->W * 2 * sizeof(float);
+    if ((st = check_cl_buffer(pl, cl_mem_out, bytes, "out")) != TURB_OK) return st;
+    if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+    cl_int err = clEnqueueCopyBuffer(pl->ctx->queue, pl->out, (cl_mem)cl_mem_out, 0, 0, bytes, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clFinish(pl->ctx->queue);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "copying the field to the caller's buffer");
+}
+
+turb_status turb_plan_render_cl(turb_plan *pl, uint64_t seed, int64_t index, int channels, void *cl_mem_image,
+                                turb_warp_method method, void *cl_mem_out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
+    if (channels < 1 || channels > 16)
+        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
+    if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
+        return turb__fail(TURB_ERR_INVALID_ARG, "method = %d: must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER (1)",
+                          (int)method);
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    size_t bytes = (size_t)pl->H * pl->W * channels * sizeof(float);
+    if ((st = check_cl_buffer(pl, cl_mem_image, bytes, "image")) != TURB_OK) return st;
+    if ((st = check_cl_buffer(pl, cl_mem_out, bytes, "out")) != TURB_OK) return st;
+    if (cl_mem_image == cl_mem_out) return turb__fail(TURB_ERR_INVALID_ARG, "out: must not be the image buffer");
+    if ((st = ensure_warp(pl, channels)) != TURB_OK) return st;
+    if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+    st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
+    if (st != TURB_OK) return st;
+    cl_int err = clFinish(pl->ctx->queue);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "render into the caller's buffer");
 }
 
 void turb__plan_render_release(turb_plan *pl)

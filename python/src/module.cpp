@@ -164,9 +164,22 @@ class Context {
         }
         check(st);
     }
+    static Context *from_cl(uintptr_t context, uintptr_t device, uintptr_t queue)
+    {
+        turb_context *c = nullptr;
+        check(turb_context_from_cl((void *)context, (void *)device, (void *)queue, &c));
+        return new Context(c);
+    }
+    py::tuple cl_handles() const
+    {
+        void *c, *d, *q;
+        check(turb_context_get_cl(ctx_, &c, &d, &q));
+        return py::make_tuple((uintptr_t)c, (uintptr_t)d, (uintptr_t)q);
+    }
     ~Context() { turb_context_destroy(ctx_); }
     Context(const Context &) = delete;
     Context &operator=(const Context &) = delete;
+    explicit Context(turb_context *c) : ctx_(c) {}
 
     std::string device_name() const { return turb_context_device_name(ctx_); }
     int programs_built() const { return turb_context_programs_built(ctx_); }
@@ -252,6 +265,24 @@ class Plan {
         }
         check(st);
         return out;
+    }
+    void field_cl(uint64_t seed, int64_t index, uintptr_t out)
+    {
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_field_cl(plan_, seed, index, (void *)out);
+        }
+        check(st);
+    }
+    void render_cl(uint64_t seed, int64_t index, int channels, uintptr_t image, int method, uintptr_t out)
+    {
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_render_cl(plan_, seed, index, channels, (void *)image, (turb_warp_method)method, (void *)out);
+        }
+        check(st);
     }
     py::tuple realized(py::array_t<int, py::array::c_style | py::array::forcecast> lx,
                        py::array_t<int, py::array::c_style | py::array::forcecast> ly)
@@ -418,6 +449,8 @@ PYBIND11_MODULE(_turb, m)
         .def(py::init<py::object>(), py::arg("device"))
         .def_property_readonly("device_name", &Context::device_name)
         .def_property_readonly("programs_built", &Context::programs_built)
+        .def_static("from_cl", &Context::from_cl, py::arg("context"), py::arg("device"), py::arg("queue"))
+        .def_property_readonly("cl_handles", &Context::cl_handles)
         .def("gaussian_noise", &Context::gaussian_noise, py::arg("seed"), py::arg("stream"), py::arg("n"));
 
     py::class_<Plan>(m, "Plan")
@@ -426,6 +459,8 @@ PYBIND11_MODULE(_turb, m)
              py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"), py::arg("measure_error"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
         .def("close", &Plan::close)
+        .def("field_cl", &Plan::field_cl)
+        .def("render_cl", &Plan::render_cl)
         .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
         .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);

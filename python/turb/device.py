@@ -23,6 +23,32 @@ class Context:
             raise TypeError(f"device must be a str or None, got {type(device).__name__}")
         self._ctx = _turb.Context(device)
 
+    @classmethod
+    def from_pyopencl(cls, queue):
+        """A turb context on a pyopencl queue's context and device.
+
+        libturb then enqueues its work on ``queue``, in order with yours, and can
+        produce fields and frames into ``pyopencl.array.Array`` objects of that
+        context (see :meth:`turb.Simulator.field_to`).
+
+        Parameters
+        ----------
+        queue : pyopencl.CommandQueue
+            An in-order queue.
+        """
+        for attr in ("context", "device", "int_ptr"):
+            if not hasattr(queue, attr):
+                raise TypeError(f"queue must be a pyopencl.CommandQueue, got {type(queue).__name__}")
+        self = cls.__new__(cls)
+        self._ctx = _turb.Context.from_cl(queue.context.int_ptr, queue.device.int_ptr, queue.int_ptr)
+        return self
+
+    def to_pyopencl(self):
+        """(pyopencl.Context, pyopencl.CommandQueue) for this context's device and queue."""
+        import pyopencl as cl
+        c, _, q = self._ctx.cl_handles
+        return cl.Context.from_int_ptr(c), cl.CommandQueue.from_int_ptr(q)
+
     @property
     def device_name(self):
         """``"platform / device"`` of the selected device."""

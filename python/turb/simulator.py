@@ -146,6 +146,61 @@ class Simulator:
         s = self._seed if seed is None else _int("seed", seed, 0)
         return self._live().field(s, index)
 
+    def _cl_buffer(self, name, arr, shape):
+        """The cl_mem handle of a pyopencl array of float32 `shape` on our context."""
+        for attr in ("data", "dtype", "shape", "offset"):
+            if not hasattr(arr, attr):
+                raise TypeError(f"{name} must be a pyopencl.array.Array, got {type(arr).__name__}")
+        if arr.dtype != np.float32:
+            raise TypeError(f"{name}: dtype {arr.dtype}, must be float32")
+        if tuple(arr.shape) != tuple(shape):
+            raise ValueError(f"{name}: shape {tuple(arr.shape)}, must be {tuple(shape)}")
+        if arr.offset != 0 or not arr.flags.c_contiguous:
+            raise ValueError(f"{name}: must be C-contiguous with offset 0")
+        return arr.data.int_ptr
+
+    def field_to(self, out, index, seed=None):
+        """Write the field of frame ``index`` into a device array, no host round trip.
+
+        Parameters
+        ----------
+        out : pyopencl.array.Array
+            float32, shape (H, W, 2), on this simulator's context (see
+            :meth:`turb.Context.from_pyopencl`).
+        index : int
+            Frame index, >= 0.
+        """
+        index = _int("index", index, 0)
+        s = self._seed if seed is None else _int("seed", seed, 0)
+        h, w = self.shape
+        self._live().field_cl(s, index, self._cl_buffer("out", out, (h, w, 2)))
+        return out
+
+    def render_to(self, image, out, index, method="scatter", seed=None):
+        """Render frame ``index`` of a device image into a device array.
+
+        Parameters
+        ----------
+        image, out : pyopencl.array.Array
+            float32, shape (H, W, C), C in 1..16, on this simulator's context;
+            ``image`` is not scanned for NaN (device data stays on the device).
+        index : int
+            Frame index, >= 0.
+        method : {"scatter", "gather"}, optional
+        """
+        if method not in WARP_METHODS:
+            raise ValueError(f"method = {method!r}: must be one of {sorted(WARP_METHODS)}")
+        index = _int("index", index, 0)
+        s = self._seed if seed is None else _int("seed", seed, 0)
+        h, w = self.shape
+        if len(getattr(image, "shape", ())) != 3:
+            raise ValueError("image must have shape (H, W, C)")
+        c = image.shape[2]
+        src = self._cl_buffer("image", image, (h, w, c))
+        dst = self._cl_buffer("out", out, (h, w, c))
+        self._live().render_cl(s, index, c, src, WARP_METHODS[method], dst)
+        return out
+
     def realized_correlation(self, lags, direction="x"):
         """Correlations the generator realises (exact, from its spectra), in units of σ².
 

@@ -109,6 +109,20 @@ int main(void)
     CHECK(turb_gaussian_noise(ctx, 42, 7, n, b) == TURB_OK && memcmp(a, b, n * sizeof *a) == 0,
           "embedded source again after override");
 
+    /* wrapping the caller's OpenCL objects */
+    void *cc, *cd, *cq;
+    CHECK(turb_context_get_cl(ctx, &cc, &cd, &cq) == TURB_OK && cc && cd && cq, "get_cl");
+    turb_context *wrapped = NULL;
+    CHECK(turb_context_from_cl(cc, cd, cq, &wrapped) == TURB_OK, "from_cl: %s", turb_last_error());
+    CHECK(turb_gaussian_noise(wrapped, 42, 7, n, b) == TURB_OK && memcmp(a, b, n * sizeof *a) == 0,
+          "the wrapped context draws the same noise");
+    turb_context_destroy(wrapped); /* releases only its own references */
+    CHECK(turb_gaussian_noise(ctx, 42, 7, 16, b) == TURB_OK, "original context still alive");
+    CHECK_INVALID(turb_context_from_cl(NULL, cd, cq, &wrapped), "cl_context");
+    CHECK_INVALID(turb_context_from_cl(cc, NULL, cq, &wrapped), "cl_device");
+    CHECK_INVALID(turb_context_from_cl(cc, cd, NULL, &wrapped), "cl_queue");
+    CHECK_INVALID(turb_context_get_cl(NULL, &cc, &cd, &cq), "ctx");
+
     CHECK(strcmp(turb_version_string(), TURB_VERSION_STRING) == 0, "version string");
     CHECK(turb_version_number() == TURB_VERSION_NUMBER, "version number");
     CHECK(strcmp(turb_strerror(TURB_OK), "success") == 0, "strerror ok");
