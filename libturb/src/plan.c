@@ -30,8 +30,13 @@ static clfftStatus clfft_setup_status;
 static void clfft_teardown(void) { clfftTeardown(); }
 static void clfft_setup(void)
 {
+    /* What clfftInitSetupData does; that header function is a C99 inline
+     * definition with no external copy, so unoptimised builds cannot link it. */
     clfftSetupData d;
-    clfftInitSetupData(&d);
+    memset(&d, 0, sizeof d);
+    d.major = clfftVersionMajor;
+    d.minor = clfftVersionMinor;
+    d.patch = clfftVersionPatch;
     clfft_setup_status = clfftSetup(&d);
     /* clFFT keeps global state; release it at exit (it warns otherwise). */
     if (clfft_setup_status == CLFFT_SUCCESS) atexit(clfft_teardown);
