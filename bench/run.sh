@@ -25,6 +25,10 @@ tmp=$(mktemp)
   build/c/bench_tables
   echo '```'
   echo
+  echo "## Speed against error (bench/speed_vs_error.py)"
+  echo
+  "$PYTHON" bench/speed_vs_error.py --sizes "${SIZES%%,*},${SIZES##*,}"
+  echo
   echo "## Video mode (bench/bench_video.py)"
   echo
   "$PYTHON" bench/bench_video.py --sizes "${SIZES##*,}" --frames 10

@@ -15,36 +15,50 @@
 /* noise.cl is prepended by the host. */
 
 /* filt: (Fxx, Fxy, Fyy) per cell; out: x-component grid then y-component grid,
- * interleaved complex. Noise block of cell c is c (stream = frame pair). */
+ * interleaved complex. Noise block of cell c is c (stream = frame pair); one
+ * work-item per eight cells. */
 __kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
                            __global float2 *ex, __global float2 *ey)
 {
-    uint c = get_global_id(0);
-    if (c >= n_cells) return;
-    float4 f = filt[c];
-    float4 g = turb_gauss4(seed, pair, (ulong)c);
-    float2 z1 = (float2)(g.x, g.y), z2 = (float2)(g.z, g.w);
-    ex[c] = f.x * z1 + f.y * z2;
-    ey[c] = f.y * z1 + f.z * z2;
+    uint c0 = get_global_id(0) * 8;
+    if (c0 >= n_cells) return;
+    float8 x0, x1, x2, x3;
+    turb_gauss4x8(seed, pair, (ulong)c0, &x0, &x1, &x2, &x3);
+    float a[8], b[8], c[8], d[8];
+    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
+    for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {
+        uint k = c0 + l;
+        float4 f = filt[k];
+        float2 z1 = (float2)(a[l], b[l]), z2 = (float2)(c[l], d[l]);
+        ex[k] = f.x * z1 + f.y * z2;
+        ey[k] = f.y * z1 + f.z * z2;
+    }
 }
 
 /* Rank-one filter (the curl-free field without aliasing): cell c draws one
  * complex normal u and gets (fx u, fy u), f f^T = P. Work-item j fills cells
- * 2j and 2j+1 from noise block j. */
+ * 2j and 2j+1 from noise block j; one work-item per eight blocks. */
 __kernel void apply_filter_r1(ulong seed, ulong pair, uint n_cells, __global const float2 *filt,
                               __global float2 *ex, __global float2 *ey)
 {
-    uint j = get_global_id(0), c = 2 * j;
-    if (c >= n_cells) return;
-    float4 g = turb_gauss4(seed, pair, (ulong)j);
-    float2 f = filt[c], u = (float2)(g.x, g.y);
-    ex[c] = f.x * u;
-    ey[c] = f.y * u;
-    if (c + 1 < n_cells) {
-        f = filt[c + 1];
-        u = (float2)(g.z, g.w);
-        ex[c + 1] = f.x * u;
-        ey[c + 1] = f.y * u;
+    uint j0 = get_global_id(0) * 8; /* blocks j0 .. j0+7 -> cells 2 j0 .. 2 j0 + 15 */
+    if (2 * j0 >= n_cells) return;
+    float8 x0, x1, x2, x3;
+    turb_gauss4x8(seed, pair, (ulong)j0, &x0, &x1, &x2, &x3);
+    float a[8], b[8], c[8], d[8];
+    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
+    for (uint l = 0; l < 8; ++l) {
+        uint k = 2 * (j0 + l);
+        if (k >= n_cells) break;
+        float2 f = filt[k], u = (float2)(a[l], b[l]);
+        ex[k] = f.x * u;
+        ey[k] = f.y * u;
+        if (k + 1 < n_cells) {
+            f = filt[k + 1];
+            u = (float2)(c[l], d[l]);
+            ex[k + 1] = f.x * u;
+            ey[k + 1] = f.y * u;
+        }
     }
 }
 

@@ -516,7 +516,7 @@ turb_status turb_gaussian_noise(turb_context *ctx, uint64_t seed, uint64_t strea
     clSetKernelArg(k, 1, sizeof str, &str);
     clSetKernelArg(k, 2, sizeof nn, &nn);
     clSetKernelArg(k, 3, sizeof buf, &buf);
-    size_t global = (n + 3) / 4;
+    size_t global = ((n + 3) / 4 + 7) / 8; /* eight blocks of four values per work-item */
     err = clEnqueueNDRangeKernel(ctx->queue, k, 1, NULL, &global, NULL, 0, NULL, NULL);
     if (err == CL_SUCCESS)
         err = clEnqueueReadBuffer(ctx->queue, buf, CL_TRUE, 0, n * sizeof(float), out, 0, NULL, NULL);

@@ -877,9 +877,10 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     clSetKernelArg(pl->k_filter, 3, sizeof pl->filt, &pl->filt);
     clSetKernelArg(pl->k_filter, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(pl->k_filter, 5, sizeof pl->ey, &pl->ey);
-    /* rank one: one work-item per two cells (one Philox block = two complex
-     * normals), then the listed rank-two cells with their own noise blocks. */
-    size_t g1 = pl->rank_one ? (cells + 1) / 2 : cells;
+    /* rank one: one Philox block (two complex normals) per two cells, then the
+     * listed rank-two cells with their own noise blocks. */
+    size_t blocks = pl->rank_one ? ((size_t)cells + 1) / 2 : cells; /* eight per work-item */
+    size_t g1 = (blocks + 7) / 8;
     turb__prof_start(pl);
     err = clEnqueueNDRangeKernel(ctx->queue, pl->k_filter, 1, NULL, &g1, NULL, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "apply_filter");
