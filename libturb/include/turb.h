@@ -18,6 +18,10 @@
  *   - The last-error message is thread-local.
  *   - A turb_context may be shared between threads; its program cache is
  *     protected by a mutex.
+ *   - A turb_plan may be used from several threads: its per-frame calls
+ *     (field, render, stream, *_cl) take the plan's mutex and serialise.
+ *     Plans on one context run their frames concurrently only as far as the
+ *     context's single in-order queue allows.
  */
 #ifndef TURB_H
 #define TURB_H
@@ -249,7 +253,8 @@ TURB_API void turb_plan_destroy(turb_plan *plan);
  * displacement along x (columns, right positive), [..+1] along y (rows, down
  * positive), in pixels. A pure function of (seed, index): frames 2m and 2m+1
  * share one transform, so drawing them in order costs one synthesis per pair.
- * A plan is not thread-safe: use one plan per thread. */
+ * Calls on one plan from several threads are safe and serialise (a plan has
+ * one set of device buffers); for parallel frames use one plan per thread. */
 TURB_API turb_status turb_plan_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
 
 typedef struct turb_plan_info {

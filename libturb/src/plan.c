@@ -740,6 +740,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     turb_plan *pl = calloc(1, sizeof *pl);
     if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (plan)");
     pl->ctx = ctx;
+    pthread_mutex_init(&pl->lock, NULL);
     pl->opts = o;
     pl->H = height, pl->W = width;
     pl->cached_pair = -1;
@@ -823,6 +824,7 @@ void turb_plan_destroy(turb_plan *pl)
         fprintf(stderr, " total %.2f\n", 1e3 * total / pl->prof_frames);
     }
     turb__plan_render_release(pl);
+    pthread_mutex_destroy(&pl->lock);
     if (pl->have_fft) clfftDestroyPlan(&pl->fft);
     cl_mem bufs[] = {pl->filt, pl->list_idx, pl->list_filt, pl->ex, pl->ey, pl->wfilt, pl->coef,
                      pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
@@ -968,7 +970,7 @@ turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index
     return TURB_OK;
 }
 
-turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *out)
+static turb_status turb_plan_field_locked(turb_plan *pl, uint64_t seed, int64_t index, float *out)
 {
     turb_status st;
     if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
@@ -1015,4 +1017,13 @@ turb_status turb_plan_realized_correlation(const turb_plan *pl, size_t n, const 
         c_perp[i] = uy * uy * C[0] - 2 * ux * uy * C[1] + ux * ux * C[2];
     }
     return TURB_OK;
+}
+
+turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_field_locked(pl, seed, index, out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
 }

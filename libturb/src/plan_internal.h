@@ -5,6 +5,7 @@
 #include "internal.h"
 
 #include <clFFT.h>
+#include <pthread.h>
 
 struct turb__warp;
 
@@ -13,6 +14,7 @@ enum { TURB_STAGE_FILTER, TURB_STAGE_WAVES, TURB_STAGE_FFT, TURB_STAGE_CROP, TUR
 
 struct turb_plan {
     turb_context *ctx;
+    pthread_mutex_t lock; /* per-frame calls on one plan serialise on it */
     turb_params params;
     double *profile; /* owned copy of params.cn2_profile */
     turb_opts opts;

@@ -5,6 +5,7 @@
 #include "plan_internal.h"
 #include "warp_internal.h"
 
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -87,7 +88,7 @@ static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, tu
     return st;
 }
 
-turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
+static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
                              turb_warp_method method, float *out)
 {
     turb_status st;
@@ -109,7 +110,7 @@ turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int ch
  * consumes frame i (e.g. writes a file), the device computes frame i+1. Frame
  * i is bit-identical to turb_plan_render(.., i, ..). A non-zero return from the
  * sink stops the stream (TURB_ERR_IO unless the sink set another status). */
-turb_status turb_plan_stream(turb_plan *pl, uint64_t seed, int64_t start, int64_t count, int channels,
+static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t start, int64_t count, int channels,
                              const float *image, turb_warp_method method, turb_frame_sink sink, void *user)
 {
     turb_status st;
@@ -181,7 +182,7 @@ static turb_status check_cl_buffer(const turb_plan *pl, void *mem, size_t need, 
     return TURB_OK;
 }
 
-turb_status turb_plan_field_cl(turb_plan *pl, uint64_t seed, int64_t index, void *cl_mem_out)
+static turb_status turb_plan_field_cl_locked(turb_plan *pl, uint64_t seed, int64_t index, void *cl_mem_out)
 {
     turb_status st;
     if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
@@ -194,7 +195,7 @@ turb_status turb_plan_field_cl(turb_plan *pl, uint64_t seed, int64_t index, void
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "copying the field to the caller's buffer");
 }
 
-turb_status turb_plan_render_cl(turb_plan *pl, uint64_t seed, int64_t index, int channels, void *cl_mem_image,
+static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int64_t index, int channels, void *cl_mem_image,
                                 turb_warp_method method, void *cl_mem_out)
 {
     turb_status st;
@@ -225,4 +226,43 @@ void turb__plan_render_release(turb_plan *pl)
     if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
     free(pl->render.host_image);
     memset(&pl->render, 0, sizeof pl->render);
+}
+
+turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
+                             turb_warp_method method, float *out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_render_locked(pl, seed, index, channels, image, method, out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
+}
+
+turb_status turb_plan_stream(turb_plan *pl, uint64_t seed, int64_t start, int64_t count, int channels,
+                             const float *image, turb_warp_method method, turb_frame_sink sink, void *user)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_stream_locked(pl, seed, start, count, channels, image, method, sink, user);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
+}
+
+turb_status turb_plan_field_cl(turb_plan *pl, uint64_t seed, int64_t index, void *cl_mem_out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_field_cl_locked(pl, seed, index, cl_mem_out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
+}
+
+turb_status turb_plan_render_cl(turb_plan *pl, uint64_t seed, int64_t index, int channels, void *cl_mem_image,
+                                turb_warp_method method, void *cl_mem_out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_render_cl_locked(pl, seed, index, channels, cl_mem_image, method, cl_mem_out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
 }
