@@ -54,7 +54,7 @@ def main():
             print(f"| {U}x{U} | {method} field + scatter, frames() to memory | {fps:.2f} | {fps / fps_np:.1f} |")
             with tempfile.TemporaryDirectory() as d:
                 t0 = time.perf_counter()
-                run_video(img, p, d, args.frames, start=1, method=method, fmt="exr", progress=False)
+                run_video(img, p, d, args.frames, start=1, fmt="exr", progress=False, sim=sim)
                 fps = args.frames / (time.perf_counter() - t0)
             print(f"| {U}x{U} | {method} field + scatter + float EXR (zip) | {fps:.2f} | {fps / fps_np:.1f} |")
 

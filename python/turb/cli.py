@@ -156,11 +156,12 @@ class _Progress:
 
 
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
-              half=False, compression="zip", save_fields=False, device=None, progress=True):
-    """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns the paths.
+              half=False, compression="zip", save_fields=False, device=None, progress=True, sim=None):
+    """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
-    resumes with ``start``.
+    resumes with ``start``. ``sim`` reuses an existing Simulator (then params, seed,
+    method and device are its own).
     """
     from .exr import write_exr
     from .imageio import write_image
@@ -172,21 +173,38 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     if fmt not in ("exr", "png"):
         raise ValueError(f"format = {fmt!r}: must be exr or png")
     _check_out_dir(out_dir)
-    sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device)
+    if sim is None:
+        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device)
     bar = _Progress(frames) if progress else None
     paths = []
+
+    def write(i, frame):
+        path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
+        if fmt == "exr":
+            write_image(path, frame, half=half, compression=compression)
+        else:
+            write_image(path, frame)
+        if save_fields:
+            write_exr(os.path.join(out_dir, f"field_{i:06d}.exr"), sim.field(i), channels=("dx", "dy"))
+        return path
+
+    # Encoding a file (zlib for EXR/PNG) takes as long as computing a frame: two
+    # writer threads (the C writer releases the GIL) overlap it with the device
+    # work of the next frames. At most 2 frames wait, so memory stays bounded.
+    from concurrent.futures import ThreadPoolExecutor
+    pending = []
     try:
-        for i, frame in sim.frames(img, frames, start=start, method=warp):
-            path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
-            if fmt == "exr":
-                write_image(path, frame, half=half, compression=compression)
-            else:
-                write_image(path, frame)
-            if save_fields:
-                write_exr(os.path.join(out_dir, f"field_{i:06d}.exr"), sim.field(i), channels=("dx", "dy"))
-            paths.append(path)
-            if bar:
-                bar.step()
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            for i, frame in sim.frames(img, frames, start=start, method=warp):
+                pending.append(pool.submit(write, i, frame))
+                while len(pending) > 2 or (pending and pending[0].done()):
+                    paths.append(pending.pop(0).result())
+                    if bar:
+                        bar.step()
+            while pending:
+                paths.append(pending.pop(0).result())
+                if bar:
+                    bar.step()
     finally:
         if bar:
             bar.close()
