@@ -235,14 +235,18 @@ def cost(d, H, W):
     Nly, Nlx = d["N_lo"]
     ref = 4.0 * H * W
     ny, nx = crop_shape(d, H, W)
-    per = (2 * d["R_sub"] + 1) * d["ns"] if d["R_sub"] >= 0 else 0
-    # separable wave synthesis per component (complex MACs): (per x per) -> (ny x per) -> (ny x nx)
-    waves_macs = per * per * ny + per * ny * nx
+    if d.get("rule") == "levels":
+        wy, wx = 2 * d["J2"][0] + 1, 2 * d["J2"][1] + 1
+    else:
+        wy = wx = (2 * d["R_sub"] + 1) * d["ns"] if d["R_sub"] >= 0 else 0
+    # separable wave synthesis per component (complex MACs): (wy x wx) -> (ny x wx) -> (ny x nx)
+    waves_macs = wy * wx * ny + wx * ny * nx
+    per = math.sqrt(wy * wx)
     return {
         "fft_points_hi": Mhy * Mhx / ref,
         "fft_points_lo": Nly * Nlx / ref,
         "fft_points": (Mhy * Mhx + Nly * Nlx) / ref,
-        "n_waves": per * per,
+        "n_waves": int(round(per * per)),
         "wave_cmacs_per_component": waves_macs,
         "wave_cmacs_per_pixel": 2 * waves_macs / (H * W),          # both components
         "spline_taps_per_pixel": 16,                               # 4 + 4 separable
@@ -294,6 +298,15 @@ def _finish(d, params, H, W):
     d["N_lo"] = (smooth_size(n_lo), smooth_size(n_lo))
     if d.get("alias") is None:
         d["alias"] = alias_terms(params, d["tolerance"])
+    if d.get("rule") == "levels":
+        M_lo = np.array(d["N_lo"]) * s
+        if d.get("k2") is None:
+            d["k2"] = d["k2_c"] / (min(M_lo) - U)
+        d.setdefault("beta2", 0.5)
+        d.setdefault("step2", "cos")
+        m2 = int(round(d["lo2_factor"] * U))
+        d["M2"] = (m2, m2)
+        d["J2"] = tuple(int(math.ceil(d["k2"] * m / TWO_PI)) + 1 for m in d["M2"])
     return d
 
 
@@ -359,7 +372,69 @@ def build(params, H, W, d):
     P /= Mhx * Mhy
     out["P_hi"] = P
 
-    # ---- low part: coarse grid
+    # ---- low part
+    if d.get("rule", "integrated") == "levels":
+        _low_levels(out, params, d, f_lo)
+    else:
+        _low_integrated(out, params, d, f_lo)
+    s = d["s"]
+    ny, nx = crop_shape(d, H, W)
+    out["crop"] = {"n0": -1, "ny": ny, "nx": nx, "s": s}
+    out["Wy"] = _interp_matrix(H, s, ny)
+    out["Wx"] = _interp_matrix(W, s, nx)
+    out["build_seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _low_levels(out, params, d, f_lo):
+    """Low part as two uniform lattices: S w (1 - w2) centre-sampled on the coarse
+    FFT grid (smooth: vanishes near k = 0), and S w w2 (band-limited to k2, singular
+    at 0) centre-sampled on a finer lattice of period M2 px drawn as waves on the
+    coarse crop, with moment-corrected weights at the origin and its 8 neighbours."""
+    s = d["s"]
+    Nly, Nlx = d["N_lo"]
+    dkx, dky = TWO_PI / (Nlx * s), TWO_PI / (Nly * s)
+    w2d = {"kc": d["k2"], "beta": d["beta2"], "step": d["step2"]}
+    f_mid = lambda k: f_lo(k) * (1 - lowpass(k, w2d))
+    f_low = lambda k: f_lo(k) * lowpass(k, w2d)
+    KX = fft_freq(Nlx, s)[None, :] + np.zeros((Nly, 1))
+    KY = fft_freq(Nly, s)[:, None] + np.zeros((1, Nlx))
+    PL = _centre_power(f_mid, KX, KY, dkx * dky)
+    gx = prefilter_gain(KX * s, d["prefilter"])
+    gy = prefilter_gain(KY * s, d["prefilter"])
+    PL /= ((gx * gy) ** 2)[..., None]
+    out["P_lo"] = PL
+    M2y, M2x = d["M2"]
+    hx, hy = TWO_PI / M2x, TWO_PI / M2y
+    Jy, Jx = d["J2"]
+    wkx = np.arange(-Jx, Jx + 1) * hx
+    wky = np.arange(-Jy, Jy + 1) * hy
+    WX = wkx[None, :] + np.zeros((2 * Jy + 1, 1))
+    WY = wky[:, None] + np.zeros((1, 2 * Jx + 1))
+    Pw = _centre_power(f_low, WX, WY, hx * hy)
+    breaks = sorted({0.0, d["k2"]} | {x for x in (d["beta2"] * d["k2"], d["beta"] * d["kc"]) if x < d["k2"]})
+    corr = moment_correction(f_low, breaks, Pw[..., 0] + Pw[..., 2], WX, WY,
+                             hx, hy, d.get("corr_order", 1))
+    for (jx, jy), val in corr.items():
+        Pw[jy + Jy, jx + Jx] += val
+    out["wave_corrections"] = corr
+    gwx = prefilter_gain(wkx * s, d["prefilter"])
+    gwy = prefilter_gain(wky * s, d["prefilter"])
+    Pw /= ((gwy[:, None] * gwx[None, :]) ** 2)[..., None]
+    out["wave_kx"], out["wave_ky"], out["wave_P"] = wkx, wky, Pw
+
+
+def _centre_power(f_sk, KX, KY, area):
+    """Centre-sampled power f(k) k^k^T area / (2 pi)^2 (0 at k = 0)."""
+    k2 = KX * KX + KY * KY
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(k2 > 0, f_sk(np.sqrt(k2)) / np.where(k2 > 0, k2, 1), 0.0) * area / TWO_PI**2
+    return np.stack([g * KX * KX, g * KX * KY, g * KY * KY], -1)
+
+
+def _low_integrated(out, params, d, f_lo):
+    """Low part as in NOTES.md: one coarse grid, cell-integrated weights for
+    |j| <= R_int, the cells |j| <= R_sub replaced by ns x ns sub-cell waves."""
     s = d["s"]
     Nly, Nlx = d["N_lo"]
     dkx, dky = TWO_PI / (Nlx * s), TWO_PI / (Nly * s)
@@ -387,6 +462,14 @@ def build(params, H, W, d):
     # refined cells: removed from the grid, drawn as sub-cell waves
     if R >= 0:
         PL[cheb <= R] = 0.0
+    elif d.get("rule", "integrated") == "corrected":
+        # centre samples everywhere (the integrated cells undone) plus moment
+        # corrections at the origin and its neighbours
+        PL[..., 0], PL[..., 1], PL[..., 2] = g * KX * KX, g * KX * KY, g * KY * KY
+        corr = moment_correction(f_lo, [0, d["beta"] * d["kc"], d["kc"]], PL[..., 0] + PL[..., 2], KX, KY,
+                                 dkx, dky, d.get("corr_order", 1))
+        for (ix, iy), val in corr.items():
+            PL[iy % Nly, ix % Nlx] += val
     gx = prefilter_gain(KX * s, d["prefilter"])
     gy = prefilter_gain(KY * s, d["prefilter"])
     PL /= ((gx * gy) ** 2)[..., None]
@@ -410,13 +493,67 @@ def build(params, H, W, d):
         Pw = np.zeros((0, 0, 3))
     out["wave_kx"], out["wave_ky"], out["wave_P"] = wkx, wky, Pw
 
-    # ---- coarse crop geometry: pixel p sits at coarse coordinate p / s; the crop
-    # holds nodes n0 .. n0 + n - 1 with n0 = -1.
-    ny, nx = crop_shape(d, H, W)
-    out["crop"] = {"n0": -1, "ny": ny, "nx": nx, "s": s}
-    out["Wy"] = _interp_matrix(H, s, ny)
-    out["Wx"] = _interp_matrix(W, s, nx)
-    out["build_seconds"] = time.perf_counter() - t0
+
+def _sym_monomials(order):
+    """Exponents (p, q), p + q = order, both even: the D2-invariant components of a
+    fully symmetric tensor of that order."""
+    return [(p, order - p) for p in range(0, order + 1, 2) if (order - p) % 2 == 0]
+
+
+def moment_correction(f_sk, breaks, trace, KX, KY, hx, hy, order):
+    """Corrections to a centre-sampled lattice rule (spacing hx, hy) for the
+    spectrum f = f_sk(k) k^k^T, supported on [0, breaks[-1]] and smooth between the
+    breaks, so that the rule's moments sum_j W_j (k_j . v)^(2n), n <= order, equal
+    the continuous ones (the Taylor terms of its covariance error at v = 0).
+    ``trace`` holds the centre-sampled weights' traces c_j (W_j = c_j k^k^T, radial);
+    the corrections are radial too (c_j k^k^T at the stencil points: they keep W_j
+    PSD as long as c_j + delta_j >= 0) and diagonal at the origin (a random constant
+    vector).  Returns {(jx, jy): (xx, xy, yy)} to add."""
+    x, wt = _gl(1000)
+    ks, ws = [], []
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        ks.append((x + 1) / 2 * (b - a) + a)
+        ws.append(wt * (b - a) / 2)
+    kk, ww = np.concatenate(ks), np.concatenate(ws)
+    fk = f_sk(kk) * kk * ww                                   # S w k dk
+    k2 = KX * KX + KY * KY
+    c = trace
+    # stencil orbits under the reflections kx -> -kx, ky -> -ky
+    orbits = [(1, 0), (0, 1), (1, 1), (2, 0), (0, 2), (2, 1), (1, 2), (2, 2), (3, 0), (0, 3)]
+    orbits = orbits[:{0: 0, 1: 3, 2: 7, 3: 10}[order]]
+    eqs = [("M0", 2, 0), ("M0", 0, 2)]
+    for n in range(1, order + 1):
+        for (p, q) in _sym_monomials(2 * n + 2):
+            eqs.append(("M", p, q))
+    A = np.zeros((len(eqs), 2 + len(orbits)))
+    b = np.zeros(len(eqs))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rad = np.where(k2 > 0, c / np.where(k2 > 0, k2, 1), 0.0)   # c_j / |k|^2
+    for e, (kind, p, q) in enumerate(eqs):
+        # continuous: (2 pi)^-2 int S w k^(p+q-2) k dk int nx^p ny^q dphi
+        ang = 2 * scipy.special.beta((p + 1) / 2, (q + 1) / 2)      # int nx^p ny^q dphi
+        m = p + q - 2
+        cont = np.sum(fk * kk**m) * ang / TWO_PI**2
+        latt = np.sum(rad * KX**p * KY**q)
+        b[e] = cont - latt
+        if kind == "M0":
+            A[e, 0 if p == 2 else 1] = 1.0
+        for o, (ja, jb) in enumerate(orbits):
+            pts = {(sa * ja, sb * jb) for sa in (1, -1) for sb in (1, -1)}
+            for (jx, jy) in pts:
+                kx, ky = jx * hx, jy * hy
+                A[e, 2 + o] += kx**p * ky**q / (kx * kx + ky * ky)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    out = {(0, 0): np.array([sol[0], 0.0, sol[1]])}
+    for o, (ja, jb) in enumerate(orbits):
+        for sa in (1, -1):
+            for sb in (1, -1):
+                jx, jy = sa * ja, sb * jb
+                if (jx, jy) in out:
+                    continue
+                kx, ky = jx * hx, jy * hy
+                q2 = kx * kx + ky * ky
+                out[(jx, jy)] = sol[2 + o] * np.array([kx * kx, kx * ky, ky * ky]) / q2
     return out
 
 
