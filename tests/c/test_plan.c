@@ -84,6 +84,14 @@ int main(void)
           "lag 5: %g %g vs %g %g", cp[1], cq[1], bp, bq);
     int badx = W;
     CHECK(turb_plan_realized_correlation(plan, 1, &badx, ly, cp, cq) == TURB_ERR_INVALID_ARG, "lag outside");
+    CHECK_INVALID(turb_plan_realized_correlation(NULL, 1, lx, ly, cp, cq), "plan");
+    CHECK_INVALID(turb_plan_realized_correlation(plan, 1, NULL, ly, cp, cq), "lag_x");
+    CHECK_INVALID(turb_plan_realized_correlation(plan, 1, lx, ly, NULL, cq), "c_par");
+    CHECK_INVALID(turb_plan_info_get(NULL, &info), "plan");
+    CHECK_INVALID(turb_plan_info_get(plan, NULL), "info");
+    CHECK_INVALID(turb_plan_field_cl(plan, 1, 0, NULL), "out");
+    CHECK_INVALID(turb_params_preset("fig99", &pn), "fig10");
+    CHECK_INVALID(turb_params_derive(NULL), "params");
     turb_plan_destroy(plan);
 
     /* a second plan with the same seed gives the same bits */
