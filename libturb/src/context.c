@@ -200,6 +200,31 @@ static turb_status select_device(const char *spec, device_info *chosen)
     return TURB_OK;
 }
 
+/* A context for `device` with an empty program cache and the device's
+ * limits; the caller sets its cl_context and queue. */
+static turb_status context_alloc(cl_device_id device, const char *what, turb_context **out)
+{
+    turb_context *ctx = calloc(1, sizeof *ctx);
+    struct turb__program_cache *cache = calloc(1, sizeof *cache);
+    if (!ctx || !cache) {
+        free(ctx);
+        free(cache);
+        return turb__fail(TURB_ERR_NO_MEMORY, "%s: out of host memory", what);
+    }
+    pthread_mutex_init(&cache->lock, NULL);
+    ctx->cache = cache;
+    ctx->device = device;
+    clGetDeviceInfo(device, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
+    char pname[200] = "", dname[300] = "";
+    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof pname, pname, NULL);
+    clGetDeviceInfo(device, CL_DEVICE_NAME, sizeof dname, dname, NULL);
+    snprintf(ctx->name, sizeof ctx->name, "%s / %s", pname, dname);
+    clGetDeviceInfo(device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
+    clGetDeviceInfo(device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
+    *out = ctx;
+    return TURB_OK;
+}
+
 turb_status turb_context_create(const char *device, turb_context **out)
 {
     turb_status st;
@@ -209,21 +234,8 @@ turb_status turb_context_create(const char *device, turb_context **out)
     device_info di;
     if ((st = select_device(device, &di)) != TURB_OK) return st;
 
-    turb_context *ctx = calloc(1, sizeof *ctx);
-    struct turb__program_cache *cache = calloc(1, sizeof *cache);
-    if (!ctx || !cache) {
-        free(ctx);
-        free(cache);
-        return turb__fail(TURB_ERR_NO_MEMORY, "turb_context_create: out of host memory");
-    }
-    pthread_mutex_init(&cache->lock, NULL);
-    ctx->cache = cache;
-    ctx->platform = di.platform;
-    ctx->device = di.device;
-    snprintf(ctx->name, sizeof ctx->name, "%s", di.label);
-    clGetDeviceInfo(di.device, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
-    clGetDeviceInfo(di.device, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
-
+    turb_context *ctx;
+    if ((st = context_alloc(di.device, "turb_context_create", &ctx)) != TURB_OK) return st;
     cl_int err;
     cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)di.platform, 0};
     ctx->context = clCreateContext(props, 1, &di.device, NULL, NULL, &err);
@@ -265,25 +277,10 @@ turb_status turb_context_from_cl(void *context_handle, void *device_handle, void
     if (props & CL_QUEUE_OUT_OF_ORDER_EXEC_MODE_ENABLE)
         return turb__fail(TURB_ERR_INVALID_ARG, "cl_queue: must be an in-order queue");
 
-    turb_context *ctx = calloc(1, sizeof *ctx);
-    struct turb__program_cache *cache = calloc(1, sizeof *cache);
-    if (!ctx || !cache) {
-        free(ctx);
-        free(cache);
-        return turb__fail(TURB_ERR_NO_MEMORY, "turb_context_from_cl: out of host memory");
-    }
-    pthread_mutex_init(&cache->lock, NULL);
-    ctx->cache = cache;
-    ctx->device = d;
+    turb_context *ctx;
+    if ((st = context_alloc(d, "turb_context_from_cl", &ctx)) != TURB_OK) return st;
     ctx->context = c;
     ctx->queue = q;
-    clGetDeviceInfo(d, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
-    char pname[200] = "", dname[300] = "";
-    clGetPlatformInfo(ctx->platform, CL_PLATFORM_NAME, sizeof pname, pname, NULL);
-    clGetDeviceInfo(d, CL_DEVICE_NAME, sizeof dname, dname, NULL);
-    snprintf(ctx->name, sizeof ctx->name, "%s / %s", pname, dname);
-    clGetDeviceInfo(d, CL_DEVICE_MAX_MEM_ALLOC_SIZE, sizeof ctx->max_alloc, &ctx->max_alloc, NULL);
-    clGetDeviceInfo(d, CL_DEVICE_GLOBAL_MEM_SIZE, sizeof ctx->global_mem, &ctx->global_mem, NULL);
     clRetainContext(c);
     clRetainCommandQueue(q);
     *out = ctx;
