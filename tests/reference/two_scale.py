@@ -259,32 +259,77 @@ def crop_shape(d, H, W):
     return (H - 1) // s + 4, (W - 1) // s + 4
 
 
+# Calibration of the error sources (docs/two_scale.md, "Choosing the parameters"),
+# measured exactly on fig10/11/12 at 256^2 and 1024^2.  Per tolerance tier:
+#   step, beta, mc : low-pass w (step shape, flat part beta kc) and the high grid's
+#                    wrap margin M_hi - U = mc / kc; high-part error <= "hi"
+#   theta          : kc * s, the coarse spacing in units of 1/kc (cubic B-spline)
+#   F, k2c, lo2    : coarse domain F U, second split k2 = k2c / (F U - U), wave
+#                    lattice period lo2 U
+TIERS = [
+    # tol   low-pass w, high margin       coarse / second split / wave lattice   measured max error
+    (3e-3, dict(step="erf1.5", beta=0.35, mc=13.0, theta=1.8, F=3, k2c=40, lo2=8)),    # <= 1.4e-3
+    (1e-3, dict(step="erf1.5", beta=0.35, mc=16.0, theta=1.4, F=4, k2c=45, lo2=12)),   # <= 5.4e-4
+    (3e-4, dict(step="erf2", beta=0.25, mc=19.0, theta=1.25, F=4, k2c=45, lo2=14)),   # <= 1.8e-4
+    (1e-4, dict(step="erf2", beta=0.25, mc=22.0, theta=1.1, F=4, k2c=50, lo2=16)),    # <= 8.6e-5
+    (5e-5, dict(step="erf2", beta=0.25, mc=28.0, theta=0.9, F=5, k2c=55, lo2=24)),    # <= 3.4e-5
+]
+
+
 def design(params, H, W, tolerance=1e-3, **override):
     """Choose every parameter of the two-scale method for an H x W image.
 
-    The rules are calibrated on exact evaluations (docs/two_scale.md, "Choosing
-    the parameters"); ``error(build(...))`` measures what a design really reaches.
-    Keyword overrides replace any entry after the rules ran."""
+    The tier whose tolerance is the largest one <= ``tolerance`` fixes the error
+    knobs (TIERS); kc is then the value on a grid that minimises the FFT points
+    (high grid (H + m)(W + m) with m = mc/kc, plus the coarse grid (F U / s)^2 with
+    s = floor(theta / kc)).  ``error(build(...))`` measures what the design really
+    reaches.  Keyword overrides replace any entry (e.g. kc=0.157, s=8) before the
+    sizes are derived."""
     U = max(H, W)
     tol = float(tolerance)
-    # Error budget: the high grid's wrap, the low grid's quadrature near k = 0 and the
-    # spline's images share the tolerance.
+    tier = TIERS[-1]
+    for t in TIERS:
+        if t[0] <= tol:
+            tier = t
+            break
+    k = dict(tier[1])
     d = {
+        "rule": "levels",
         "tolerance": tol,
-        "step": "cos",
-        "beta": 0.5,
-        "kc": 0.157,
-        "s": 8,
-        "prefilter": "bspline",
-        "R_sub": 10,
-        "ns": 3,
-        "R_int": 32,
-        "lo_factor": 8,
-        "hi_margin": 256,
+        "tier": tier[0],
+        "step": k["step"], "beta": k["beta"],
+        "hi_mc": k["mc"],
+        "theta": k["theta"],
+        "lo_factor": k["F"],
+        "k2_c": k["k2c"], "beta2": 0.5, "step2": "cos",
+        "lo2_factor": k["lo2"],
+        "corr_order": 1,
+        "prefilter": "compensated",
+        "interp": "cubic B-spline",
         "alias": None,
         "quad": 8,
+        # for rule="integrated" (the NOTES.md layout), unused by "levels"
+        "R_sub": 10, "ns": 3, "R_int": 32,
     }
-    d.update(override)
+    d.update({kk: v for kk, v in override.items() if kk not in ("kc", "s")})
+    if "kc" in override:
+        kcs = [override["kc"]]
+    else:
+        kcs = np.round(np.arange(0.10, 0.401, 0.01), 3)
+    best = None
+    for kc in kcs:
+        s = override.get("s", int(math.floor(d["theta"] / kc + 1e-9)))
+        if s < 2:
+            continue
+        m = int(math.ceil(d["hi_mc"] / kc))
+        Mhy, Mhx = smooth_size(H + m), smooth_size(W + m)
+        n_lo = smooth_size(int(math.ceil(d["lo_factor"] * U / s)))
+        c = Mhy * Mhx + n_lo * n_lo
+        if best is None or c < best[0]:
+            best = (c, float(kc), s, m)
+    _, d["kc"], d["s"], m = best
+    if "hi_margin" not in override:
+        d["hi_margin"] = m
     _finish(d, params, H, W)
     return d
 
@@ -686,24 +731,39 @@ class _CovEngine:
         return C
 
 
-def realized_cov(built, phases=None, vy=None, vx=None):
-    """EXACT covariance the sampler realises, (n_phases, len(vy), len(vx), 3) =
-    (xx, xy, yy), in units of the variance.
+def all_offsets(built):
+    """Every sub-cell position (a_y, a_x), 0 <= a < s, of a pixel relative to the
+    coarse nodes (pixel p sits at coarse coordinate p / s)."""
+    s = built["crop"]["s"]
+    return [(b, a) for b in range(s) for a in range(s)]
+
+
+def realized_cov(built, offsets="worst", vy=None, vx=None):
+    """EXACT covariance the sampler realises, shape (len(offsets), len(vy), len(vx), 3)
+    = (xx, xy, yy) in units of the variance, computed from the spectra and the
+    interpolation weights (no sampling).
 
     The high part is stationary; the interpolated low part is cyclostationary with
-    period s: it depends on the pixel phase (a_y, a_x) = position mod s of the first
-    point of the pair.  ``phases`` is a list of (a_y, a_x); default: all s^2 (which
-    is every position that occurs in the image).  Default lags: the quadrant
-    0 <= vy < H, 0 <= vx < W, which with all phases covers every lag inside the
-    image (docs/two_scale.md, "Which positions and lags")."""
+    period s: the covariance of u(x), u(x + v) depends on the sub-cell position
+    (a_y, a_x) = x mod s of the first point.  ``offsets``: a list of (a_y, a_x);
+    "all" (all s^2, every position that occurs in the image); or "worst" (default):
+    the positions where ``error`` found the largest lag error and the largest
+    variance error.  Default lags: the quadrant 0 <= vy < H, 0 <= vx < W, which with
+    all offsets covers every lag inside the image (docs/two_scale.md, "Which
+    positions and lags"); any signed lags may be given."""
     H, W = built["H"], built["W"]
-    s = built["crop"]["s"]
     vy = np.arange(H) if vy is None else np.asarray(vy)
     vx = np.arange(W) if vx is None else np.asarray(vx)
-    if phases is None:
-        phases = [(b, a) for b in range(s) for a in range(s)]
+    if isinstance(offsets, str):
+        if offsets == "all":
+            offsets = all_offsets(built)
+        elif offsets == "worst":
+            e = built.get("error") or error(built)
+            offsets = list(dict.fromkeys([tuple(e["worst_phase"]), tuple(e["variance_phase"])]))
+        else:
+            raise ValueError(f"offsets = {offsets!r}")
     eng = _CovEngine(built, vy, vx)
-    return np.stack([eng.cov(a, b) for (b, a) in phases])
+    return np.stack([eng.cov(a, b) for (b, a) in offsets])
 
 
 def target_cov(params_or_built, vy, vx):
@@ -731,7 +791,7 @@ def _par_perp(C, vy, vx):
     return par, perp, cross
 
 
-def error(built, params=None, phases=None, vy=None, vx=None, keep_map=False):
+def error(built, params=None, offsets=None, vy=None, vx=None, keep_map=False):
     """Max error of the realised covariance over the lags and phases.
 
     Returns a dict: max_error (max over lags v != 0 inside the image and all phases
@@ -743,8 +803,7 @@ def error(built, params=None, phases=None, vy=None, vx=None, keep_map=False):
     s = built["crop"]["s"]
     vy = np.arange(H) if vy is None else np.asarray(vy)
     vx = np.arange(W) if vx is None else np.asarray(vx)
-    if phases is None:
-        phases = [(b, a) for b in range(s) for a in range(s)]
+    phases = all_offsets(built) if offsets is None else offsets
     src = built if params is None else params
     r, bp, bq = target_cov(src, vy, vx)
     zero = (r == 0)
@@ -772,6 +831,8 @@ def error(built, params=None, phases=None, vy=None, vx=None, keep_map=False):
     best["seconds"] = time.perf_counter() - t0
     if keep_map:
         best["err_map"] = emap
+    if offsets is None and vy is None and vx is None:
+        built["error"] = {k: v for k, v in best.items() if k != "err_map"}
     return best
 
 
