@@ -3,27 +3,35 @@
 The field has the spectral matrix S(|k|) k^k^T (``turb.spectrum``, rad/px, unit
 variance per component, C(v) = (2 pi)^-2 int S k^k^T e^{ik.v} d^2k).  S ~ 1/k at
 k -> 0, so C decays like 1/r and one periodic grid of side M misrepresents the
-covariance at lags comparable to M.  Here the spectrum is split with a smooth
-low-pass w(k):
+covariance at lags comparable to M.  The spectrum is split with two smooth
+low-passes w (cut kc) and w2 (cut k2 << kc) into three pieces, each drawn on a
+uniform periodic lattice whose realised covariance is the periodised continuous
+one (Poisson), and added:
 
-    S = S (1 - w)  +  S w
-        "high"        "low"
+    S (1 - w)        "high": pixel grid M_hi = (H + m, W + m), centre samples,
+                     2x2 alias fold.  Smooth and zero near k = 0, so its covariance
+                     decays fast and only the wrap at distance m matters.
+    S w (1 - w2)     "mid":  coarse FFT grid, spacing s px, N_lo cells per axis
+                     (period F U px), centre samples.  Smooth, zero near k = 0.
+    S w w2           "low":  lattice of period M2 = lo2 U px, |j| <= J2, drawn as
+                     direct waves on the coarse crop; singular at k = 0, handled by
+                     moment-corrected weights at the origin and its 8 neighbours.
 
-* high: a periodic pixel grid of side M_hi (per axis) with centre-sampled power
-  (aliases folded as 2x2 sums).  Its covariance decays fast (the transition of w is
-  smooth and S(1 - w) vanishes near k = 0), so the wrap error at distance
-  M_hi - U is small.
-* low: band-limited to |k| < kc, drawn on a coarse grid of spacing s px over a
-  large periodic domain N_lo * s px; the coarse cells with |j| <= R_sub are
-  replaced by ns x ns sub-cells drawn directly on the coarse crop ("waves"), cells
-  with |j| <= R_int carry cell-integrated power, the rest centre-sampled power;
-  the coarse coefficients are interpolated to pixels with a cubic B-spline whose
-  prefilter is folded into the coarse power.
+The mid and low pieces are synthesised as coefficients on the coarse nodes (the
+cubic B-spline prefilter is folded into their power) and interpolated to pixels
+with a cubic B-spline; the result is cyclostationary with period s.
 
-Everything a sampler needs is in ``build``; ``draw`` is a plain numpy sampler;
-``realized_cov`` / ``error`` compute the covariance the sampler realises exactly
-(from the spectra and the interpolation weights, no sampling).  See
-docs/two_scale.md for the derivation, the choices and the measured errors.
+API:
+    design(params, H, W, tolerance) -> dict of every parameter (TIERS, cost model)
+    build(params, H, W, design)     -> arrays a sampler needs
+    draw(built, rng, n)             -> n fields (n, H, W, 2), plain numpy sampler
+    realized_cov(built, offsets)    -> EXACT realised covariance (no sampling)
+    error(built)                    -> max error over lags and sub-cell positions
+    cost(design, H, W)              -> FFT points and per-pixel work
+
+``rule="integrated"`` reproduces the layout measured in NOTES.md (one coarse grid,
+cell-integrated weights, 3x3 sub-cell waves for |j| <= 10) for comparison.
+docs/two_scale.md gives the derivation, the choices and the measured errors.
 
 Only numpy, scipy and turb (for S, b_par, b_perp) are used.
 """
@@ -241,15 +249,14 @@ def cost(d, H, W):
         wy = wx = (2 * d["R_sub"] + 1) * d["ns"] if d["R_sub"] >= 0 else 0
     # separable wave synthesis per component (complex MACs): (wy x wx) -> (ny x wx) -> (ny x nx)
     waves_macs = wy * wx * ny + wx * ny * nx
-    per = math.sqrt(wy * wx)
     return {
         "fft_points_hi": Mhy * Mhx / ref,
         "fft_points_lo": Nly * Nlx / ref,
         "fft_points": (Mhy * Mhx + Nly * Nlx) / ref,
-        "n_waves": int(round(per * per)),
+        "n_waves": wy * wx,
         "wave_cmacs_per_component": waves_macs,
         "wave_cmacs_per_pixel": 2 * waves_macs / (H * W),          # both components
-        "spline_taps_per_pixel": 16,                               # 4 + 4 separable
+        "spline_taps_per_pixel": 16,                               # direct; ~4 + 4 separably
         "crop": (ny, nx),
     }
 
@@ -262,17 +269,18 @@ def crop_shape(d, H, W):
 # Calibration of the error sources (docs/two_scale.md, "Choosing the parameters"),
 # measured exactly on fig10/11/12 at 256^2 and 1024^2.  Per tolerance tier:
 #   step, beta, mc : low-pass w (step shape, flat part beta kc) and the high grid's
-#                    wrap margin M_hi - U = mc / kc; high-part error <= "hi"
+#                    wrap margin M_hi - U >= mc / kc
 #   theta          : kc * s, the coarse spacing in units of 1/kc (cubic B-spline)
 #   F, k2c, lo2    : coarse domain F U, second split k2 = k2c / (F U - U), wave
 #                    lattice period lo2 U
 TIERS = [
-    # tol   low-pass w, high margin       coarse / second split / wave lattice   measured max error
-    (3e-3, dict(step="erf1.5", beta=0.35, mc=13.0, theta=1.8, F=3, k2c=40, lo2=8)),    # <= 1.4e-3
-    (1e-3, dict(step="erf1.5", beta=0.35, mc=16.0, theta=1.4, F=4, k2c=45, lo2=12)),   # <= 5.4e-4
-    (3e-4, dict(step="erf2", beta=0.25, mc=19.0, theta=1.25, F=4, k2c=45, lo2=14)),   # <= 1.8e-4
-    (1e-4, dict(step="erf2", beta=0.25, mc=22.0, theta=1.1, F=4, k2c=50, lo2=16)),    # <= 8.6e-5
-    (5e-5, dict(step="erf2", beta=0.25, mc=28.0, theta=0.9, F=5, k2c=55, lo2=24)),    # <= 3.4e-5
+    # tol   low-pass w, high margin       coarse / second split / wave lattice   measured, fig10-12
+    #                                                                          at 256^2 and 1024^2
+    (3e-3, dict(step="erf1.5", beta=0.35, mc=13.0, theta=1.8, F=3, k2c=40, lo2=8)),    # <= 1.4e-3 (cost 0.41 / 0.32 at 256 / 1024)
+    (1e-3, dict(step="erf1.5", beta=0.35, mc=16.0, theta=1.4, F=4, k2c=45, lo2=12)),   # <= 5.3e-4 (0.51 / 0.36)
+    (3e-4, dict(step="erf2", beta=0.25, mc=20.0, theta=1.25, F=4, k2c=45, lo2=14)),   # <= 1.9e-4 (0.60 / 0.39)
+    (1e-4, dict(step="erf2", beta=0.25, mc=22.0, theta=1.1, F=4, k2c=50, lo2=16)),    # <= 8.5e-5 (0.66 / 0.40)
+    (5e-5, dict(step="erf2", beta=0.25, mc=28.0, theta=0.9, F=5, k2c=55, lo2=24)),    # <= 3.3e-5 (0.92 / 0.49)
 ]
 
 
@@ -283,8 +291,10 @@ def design(params, H, W, tolerance=1e-3, **override):
     knobs (TIERS); kc is then the value on a grid that minimises the FFT points
     (high grid (H + m)(W + m) with m = mc/kc, plus the coarse grid (F U / s)^2 with
     s = floor(theta / kc)).  ``error(build(...))`` measures what the design really
-    reaches.  Keyword overrides replace any entry (e.g. kc=0.157, s=8) before the
-    sizes are derived."""
+    reaches (measured worst over fig10/11/12 at 256^2 and 1024^2: 0.46-0.85 of the
+    tier's tolerance).  Below 5e-5 the last tier is used and is not known to meet
+    the request.  Keyword overrides replace any entry (e.g. kc=0.157, s=8,
+    hi_margin=128, lo2_factor=16, rule="integrated") before the sizes are derived."""
     U = max(H, W)
     tol = float(tolerance)
     tier = TIERS[-1]
@@ -331,6 +341,7 @@ def design(params, H, W, tolerance=1e-3, **override):
     if "hi_margin" not in override:
         d["hi_margin"] = m
     _finish(d, params, H, W)
+    d["cost"] = cost(d, H, W)
     return d
 
 
@@ -423,6 +434,8 @@ def build(params, H, W, d):
     else:
         _low_integrated(out, params, d, f_lo)
     s = d["s"]
+    wk = np.stack(np.broadcast_arrays(out["wave_kx"][None, :], out["wave_ky"][:, None]), -1).reshape(-1, 2)
+    out["waves"] = (wk, out["wave_P"].reshape(-1, 3))          # flat list: (kx, ky), (xx, xy, yy)
     ny, nx = crop_shape(d, H, W)
     out["crop"] = {"n0": -1, "ny": ny, "nx": nx, "s": s}
     out["Wy"] = _interp_matrix(H, s, ny)
@@ -800,7 +813,7 @@ def error(built, params=None, offsets=None, vy=None, vx=None, keep_map=False):
     worst_phase, seconds; with keep_map, err_map = max over phases per lag."""
     t0 = time.perf_counter()
     H, W = built["H"], built["W"]
-    s = built["crop"]["s"]
+    full = offsets is None and vy is None and vx is None
     vy = np.arange(H) if vy is None else np.asarray(vy)
     vx = np.arange(W) if vx is None else np.asarray(vx)
     phases = all_offsets(built) if offsets is None else offsets
@@ -831,7 +844,7 @@ def error(built, params=None, offsets=None, vy=None, vx=None, keep_map=False):
     best["seconds"] = time.perf_counter() - t0
     if keep_map:
         best["err_map"] = emap
-    if offsets is None and vy is None and vx is None:
+    if full:                       # cached for realized_cov(offsets="worst")
         built["error"] = {k: v for k, v in best.items() if k != "err_map"}
     return best
 
@@ -860,9 +873,10 @@ def low_radial(params, d, r, n=4000):
     return par, perp
 
 
-def error_parts(built, params, phases=None, vy=None, vx=None):
+def error_parts(built, params, offsets=None, vy=None, vx=None):
     """Split of the error: high part against S(1-w), low part against S w (the
-    continuous covariances), each max over lags; the low part over ``phases``."""
+    continuous covariances), each max over lags; the low part over ``offsets``
+    (default all)."""
     H, W = built["H"], built["W"]
     d = built["design"]
     vy = np.arange(H) if vy is None else np.asarray(vy)
@@ -875,10 +889,8 @@ def error_parts(built, params, phases=None, vy=None, vx=None):
     hp, hq, _ = _par_perp(eng.Chi, vy, vx)
     e_hi = np.maximum(np.abs(hp - (bp - lo_par)), np.abs(hq - (bq - lo_perp)))
     s = built["crop"]["s"]
-    if phases is None:
-        phases = [(b, a) for b in range(s) for a in range(s)]
     e_lo = 0.0
-    for (b, a) in phases:
+    for (b, a) in (all_offsets(built) if offsets is None else offsets):
         C = eng.cov(a, b) - eng.Chi
         lpar, lperp, _ = _par_perp(C, vy, vx)
         e_lo = max(e_lo, float(np.max(np.maximum(np.abs(lpar - lo_par), np.abs(lperp - lo_perp)))))
