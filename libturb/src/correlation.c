@@ -316,6 +316,21 @@ static double G_direct(const turb__corr_model *m, double s, gscratch *sc)
     return sum;
 }
 
+/* Adds the 16-point Gauss-Legendre integrals of H and H/kappa over [a, b]
+ * (Eq. 14, evaluated directly) to *IH and *IHk. */
+static void add_H_integrals(double rho, double a, double b, const double *xg, const double *wg, double *IH,
+                            double *IHk)
+{
+    double s0 = 0, s1 = 0;
+    for (int j = 0; j < 16; j++) {
+        double k = 0.5 * (a + b) + 0.5 * (b - a) * xg[j], h = H_direct(rho, k);
+        s0 += wg[j] * h;
+        s1 += wg[j] * h / k;
+    }
+    *IH += 0.5 * (b - a) * s0;
+    *IHk += 0.5 * (b - a) * s1;
+}
+
 static turb_status build_H(turb__corr_model *m)
 {
     double kl_target = ldexp(fmin(1e-3, 1.0 / (2.0 * m->rho)), -10);
@@ -356,25 +371,12 @@ static turb_status build_H(turb__corr_model *m)
         double *c = m->hcoef + (size_t)p * HCHEB;
         cheb_coefs(HCHEB, f, c);
         /* integrals from direct values (independent of the interpolant) */
-        double s0 = 0, s1 = 0;
-        for (int j = 0; j < 16; j++) {
-            double k = 0.5 * (a + b) + 0.5 * (b - a) * xg[j], h = H_direct(m->rho, k);
-            s0 += wg[j] * h;
-            s1 += wg[j] * h / k;
-        }
-        IH += 0.5 * (b - a) * s0;
-        IHk += 0.5 * (b - a) * s1;
+        add_H_integrals(m->rho, a, b, xg, wg, &IH, &IHk);
     }
     /* below kappa_lo, H ~ kappa^3/64: 40 halvings leave < 2^-120 of that piece */
     for (int p = 0; p < 40; p++) {
-        double b = ldexp(m->kap_lo, -p), a = 0.5 * b, s0 = 0, s1 = 0;
-        for (int j = 0; j < 16; j++) {
-            double k = 0.5 * (a + b) + 0.5 * (b - a) * xg[j], h = H_direct(m->rho, k);
-            s0 += wg[j] * h;
-            s1 += wg[j] * h / k;
-        }
-        IH += 0.5 * (b - a) * s0;
-        IHk += 0.5 * (b - a) * s1;
+        double b = ldexp(m->kap_lo, -p), a = 0.5 * b;
+        add_H_integrals(m->rho, a, b, xg, wg, &IH, &IHk);
     }
     m->IH = IH;
     m->IHk = IHk;
