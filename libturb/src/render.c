@@ -64,7 +64,8 @@ static turb_status prepare(turb_plan *pl, int channels, const float *image)
     return TURB_OK;
 }
 
-static turb_status check_render_args(const turb_plan *pl, int channels, const float *image, turb_warp_method method)
+/* image: a host pointer or a cl_mem handle; both must be non-NULL. */
+static turb_status check_render_args(const turb_plan *pl, int channels, const void *image, turb_warp_method method)
 {
     turb_status st;
     if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
@@ -199,12 +200,7 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
                                 turb_warp_method method, void *cl_mem_out)
 {
     turb_status st;
-    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
-    if (channels < 1 || channels > 16)
-        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
-    if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
-        return turb__fail(TURB_ERR_INVALID_ARG, "method = %d: must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER (1)",
-                          (int)method);
+    if ((st = check_render_args(pl, channels, cl_mem_image, method)) != TURB_OK) return st;
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     size_t bytes = (size_t)pl->H * pl->W * channels * sizeof(float);
     if ((st = check_cl_buffer(pl, cl_mem_image, bytes, "image")) != TURB_OK) return st;
