@@ -15,15 +15,16 @@
 /* noise.cl is prepended by the host. */
 
 /* filt: (Fxx, Fxy, Fyy) per cell; out: x-component grid then y-component grid,
- * interleaved complex. Noise block of cell c is c (stream = frame pair); one
+ * interleaved complex. Noise block of cell c is first_block + c (stream = frame
+ * pair); one
  * work-item per eight cells. */
 __kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
-                           __global float2 *ex, __global float2 *ey)
+                           __global float2 *ex, __global float2 *ey, ulong first_block)
 {
     uint c0 = get_global_id(0) * 8;
     if (c0 >= n_cells) return;
     float8 x0, x1, x2, x3;
-    turb_gauss4x8(seed, pair, (ulong)c0, &x0, &x1, &x2, &x3);
+    turb_gauss4x8(seed, pair, first_block + c0, &x0, &x1, &x2, &x3);
     float a[8], b[8], c[8], d[8];
     vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
     for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {
@@ -143,4 +144,64 @@ __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
         dy += parity ? (cy.x * e.y + cy.y * e.x) : (cy.x * e.x - cy.y * e.y);
     }
     out[(size_t)y * width + x] = (float2)(dx, dy);
+}
+
+/* ------------------------------------------------ two-scale synthesis
+ * (docs/two_scale.md). The field is high + interpolated low:
+ *   high: the pixel grid (apply_filter + FFT), cropped to the image;
+ *   low:  complex coefficients on coarse nodes every s px (the coarse FFT grid
+ *         plus the direct wave lattice), interpolated with the cubic B-spline.
+ * Both parts are complex: real part -> frame 2m, imaginary part -> 2m+1. */
+
+/* Coefficients of the crop's coarse nodes: node (iy, ix) is coarse point
+ * (iy - 1, ix - 1), i.e. grid cell ((iy-1) mod N, (ix-1) mod N), plus the waves
+ * sum_b e^{i kx_b (ix-1) s} r_b(iy) (wave_rows over the crop rows). Out:
+ * (x.re, x.im, y.re, y.im) per node. */
+__kernel void coarse_nodes(uint ncx, uint ncy, uint N, __global const float2 *lx, __global const float2 *ly,
+                           uint n, __global const float2 *tx, __global const float2 *rc, __global float4 *nodes)
+{
+    uint ix = get_global_id(0), iy = get_global_id(1);
+    if (ix >= ncx || iy >= ncy) return;
+#ifdef TURB_WAVE_SIDE
+    n = TURB_WAVE_SIDE;
+#endif
+    uint gx = (ix + N - 1) % N, gy = (iy + N - 1) % N;
+    float2 sx = lx[(size_t)gy * N + gx], sy = ly[(size_t)gy * N + gx];
+    __global const float2 *r = rc + 2 * (size_t)iy * n;
+    for (uint b = 0; b < n; ++b) {
+        float2 e = tx[(size_t)b * ncx + ix], cx = r[2 * b], cy = r[2 * b + 1];
+        sx += (float2)(cx.x * e.x - cx.y * e.y, cx.x * e.y + cx.y * e.x);
+        sy += (float2)(cy.x * e.x - cy.y * e.y, cy.x * e.y + cy.y * e.x);
+    }
+    nodes[(size_t)iy * ncx + ix] = (float4)(sx.x, sx.y, sy.x, sy.y);
+}
+
+/* Frame = high grid crop + cubic B-spline of the coarse nodes (the 4 x 4 nodes
+ * from crop column ix0[x], row iy0[y]; weights wx[x], wy[y], plan-time tables). */
+__kernel void two_scale_field(uint width, uint height, uint grid_width, uint parity, __global const float2 *ex,
+                              __global const float2 *ey, uint ncx, __global const float4 *nodes,
+                              __global const float4 *wx, __global const int *ix0, __global const float4 *wy,
+                              __global const int *iy0, __global float2 *out)
+{
+    uint x = get_global_id(0), y = get_global_id(1);
+    if (x >= width || y >= height) return;
+    size_t g = (size_t)y * grid_width + x;
+    float2 a = ex[g], b = ey[g];
+    float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
+    float4 u = wx[x], v = wy[y];
+    float wu[4] = {u.x, u.y, u.z, u.w}, wv[4] = {v.x, v.y, v.z, v.w};
+    __global const float4 *p = nodes + (size_t)iy0[y] * ncx + ix0[x];
+    float sx = 0.0f, sy = 0.0f;
+    for (int r = 0; r < 4; ++r) {
+        float rx = 0.0f, ry = 0.0f;
+        for (int c = 0; c < 4; ++c) {
+            float4 q = p[c];
+            rx += wu[c] * (parity ? q.y : q.x);
+            ry += wu[c] * (parity ? q.w : q.z);
+        }
+        sx += wv[r] * rx;
+        sy += wv[r] * ry;
+        p += ncx;
+    }
+    out[(size_t)y * width + x] = (float2)(dx + sx, dy + sy);
 }

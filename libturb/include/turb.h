@@ -217,23 +217,31 @@ TURB_API turb_status turb_gaussian_noise(turb_context *ctx, uint64_t seed, uint6
  * Plans: distortion fields for one scene (FINUFFT-style plan / execute / destroy)
  * ---------------------------------------------------------------------- */
 typedef enum turb_method {
-    /* Drawn from the closed-form spectrum S(|k|) khat khat^T of the curl-free
-     * field, with the lowest frequencies refined into sub-cells synthesised
-     * directly on the image and aliasing folded in when f theta_D is small. */
+    /* Two-scale synthesis from the closed-form spectrum S(|k|) khat khat^T of
+     * the curl-free field (docs/two_scale.md): high frequencies on the pixel
+     * grid (aliasing folded in), the rest on a coarse grid and a direct wave
+     * lattice over a much larger domain, interpolated with a cubic B-spline.
+     * opts.tolerance picks the configuration; the error reached is measured
+     * exactly (info.covariance_error). The default. */
     TURB_METHOD_EXACT = 0,
     /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
      * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
      * det <= 0), normalised to unit variance (step 7). The baseline. */
-    TURB_METHOD_PAPER = 1
+    TURB_METHOD_PAPER = 1,
+    /* The closed-form spectrum on one (grid_factor U) grid, the lowest cells
+     * refined into directly synthesised sub-cell waves: errors 0.008-0.015 at
+     * the default 2U grid. Kept as the simpler method the two-scale one
+     * replaced (benchmarks compare them). */
+    TURB_METHOD_SINGLE_GRID = 2
 } turb_method;
 
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
                                in units of sigma^2 (default 1e-3); reported, see info */
-    int grid_factor;        /* FFT grid side / image side, 0 = default (2) */
-    int refine_cells;       /* exact: refine cells with |j| <= refine_cells (default 1; -1 = none) */
-    int refine_sub;         /* exact: sub-cells per axis of a refined cell (default 3) */
+    int grid_factor;        /* paper, single_grid: FFT grid side / image side, 0 = default (2) */
+    int refine_cells;       /* single_grid: refine cells with |j| <= refine_cells (default 1; -1 = none) */
+    int refine_sub;         /* single_grid: sub-cells per axis of a refined cell (default 3) */
     int measure_error;      /* compute the realised covariance at plan creation (default 1) */
 } turb_opts;
 
@@ -270,8 +278,17 @@ typedef struct turb_plan_info {
     int n_waves;                 /* exact: directly synthesised low-frequency waves */
     int alias_terms;             /* exact: aliases folded per grid cell (0 = none needed) */
     double create_seconds;       /* wall time of turb_plan_create */
+    /* exact (two-scale) only, else 0: */
+    int coarse_spacing;          /* coarse node spacing s [px] */
+    int coarse_grid;             /* coarse FFT grid side */
+    double tier;                 /* the calibrated tolerance tier used (<= opts.tolerance) */
+    double cross_error;          /* max |vhat^T C vperp| (0 in the target) over lags and positions */
 } turb_plan_info;
 TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
+
+/* What the planner chose and why (grids, splits, predicted and measured
+ * error), as one NUL-terminated line of text, truncated to fit buf (size >= 1). */
+TURB_API turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size);
 
 /* Realised covariance (exact, from the spectra the generator uses) at n integer
  * lags v = (lag_x[i], lag_y[i]), |lag_x| < width, |lag_y| < height, as the

@@ -42,7 +42,7 @@ static void clfft_setup(void)
     if (clfft_setup_status == CLFFT_SUCCESS) atexit(clfft_teardown);
 }
 
-static turb_status fft_fail(clfftStatus st, const char *what)
+turb_status turb__fft_fail(clfftStatus st, const char *what)
 {
     if (st == CLFFT_NOTIMPLEMENTED)
         return turb__fail(TURB_ERR_FFT, "%s: clFFT does not implement this size (%d)", what, (int)st);
@@ -51,8 +51,14 @@ static turb_status fft_fail(clfftStatus st, const char *what)
     return turb__fail(TURB_ERR_FFT, "%s: clFFT error %d", what, (int)st);
 }
 
+turb_status turb__clfft_ready(void)
+{
+    pthread_once(&clfft_once, clfft_setup);
+    return clfft_setup_status == CLFFT_SUCCESS ? TURB_OK : turb__fft_fail(clfft_setup_status, "clfftSetup");
+}
+
 /* Smallest n' >= n whose prime factors are 2, 3, 5, 7 (what clFFT supports). */
-static int smooth_size(int n)
+int turb__smooth_size(int n)
 {
     for (int m = n < 1 ? 1 : n;; ++m) {
         int r = m;
@@ -65,7 +71,7 @@ static int smooth_size(int n)
 /* In-place 2D complex transform of `batch` grids of ny x nx on the device, in
  * double precision: used at plan time for C~ (paper) and the realised
  * covariance, where float32 would limit the error we can measure. */
-static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, clfftDirection dir)
+turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, clfftDirection dir)
 {
     cl_int err;
     size_t bytes = (size_t)ny * nx * batch * 2 * sizeof(double);
@@ -89,10 +95,10 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
         fs = clfftBakePlan(h, 1, &ctx->queue, NULL, NULL);
         if (fs == CLFFT_SUCCESS) fs = clfftEnqueueTransform(h, dir, 1, &ctx->queue, 0, NULL, NULL, &buf, NULL, NULL);
         if (fs == CLFFT_SUCCESS) fs = clFinish(ctx->queue);
-        if (fs != CLFFT_SUCCESS) st = fft_fail(fs, "plan-time double FFT");
+        if (fs != CLFFT_SUCCESS) st = turb__fft_fail(fs, "plan-time double FFT");
         clfftDestroyPlan(&h);
     } else {
-        st = fft_fail(fs, "clfftCreateDefaultPlan (double)");
+        st = turb__fft_fail(fs, "clfftCreateDefaultPlan (double)");
     }
     if (st == TURB_OK) {
         err = clEnqueueReadBuffer(ctx->queue, buf, CL_TRUE, 0, bytes, data, 0, NULL, NULL);
@@ -107,16 +113,8 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
 /* S(k) tabulated in log-log on [k_lo, k_hi] with cubic (Catmull-Rom)
  * interpolation: the grid needs S at millions of |k| values and S is smooth in
  * log k (power laws at both ends, NOTES: S ~ 2 pi c f theta_D / k at k -> 0). */
-typedef struct {
-    double lk0, dlk;
-    int n;
-    double *ls;
-    const turb__corr_model *model;
-    double fthd;
-    double max_rel_error;
-} s_table;
 
-static turb_status s_table_build(s_table *t, const turb__corr_model *m, double fthd, double k_lo, double k_hi)
+turb_status turb__s_table_build(turb__s_table *t, const turb__corr_model *m, double fthd, double k_lo, double k_hi)
 {
     t->n = 2048;
     t->lk0 = log(k_lo) - 0.01;
@@ -134,7 +132,7 @@ static turb_status s_table_build(s_table *t, const turb__corr_model *m, double f
     return TURB_OK;
 }
 
-static double s_table_eval(const s_table *t, double k)
+double turb__s_table_eval(const turb__s_table *t, double k)
 {
     double u = (log(k) - t->lk0) / t->dlk;
     int i = (int)floor(u);
@@ -156,7 +154,7 @@ static const double GL4_W[4] = {0.3478548451374538, 0.6521451548625461, 0.652145
 /* \int S(k) khat khat^T d^2k / (2 pi)^2 over the rectangle centred at (cx, cy)
  * with half-sides hx, hy (not containing the origin): 4x4 Gauss per axis, on
  * `split` x `split` sub-rectangles. */
-static void cell_power(const s_table *t, double cx, double cy, double hx, double hy, int split, double P[3])
+static void cell_power(const turb__s_table *t, double cx, double cy, double hx, double hy, int split, double P[3])
 {
     P[0] = P[1] = P[2] = 0;
     for (int a = 0; a < split; ++a)
@@ -167,7 +165,7 @@ static void cell_power(const s_table *t, double cx, double cy, double hx, double
                 for (int j = 0; j < 4; ++j) {
                     double kx = ox + sx * GL4_X[i], ky = oy + sy * GL4_X[j];
                     double k2 = kx * kx + ky * ky;
-                    double w = GL4_W[i] * GL4_W[j] * sx * sy * s_table_eval(t, sqrt(k2)) / k2;
+                    double w = GL4_W[i] * GL4_W[j] * sx * sy * turb__s_table_eval(t, sqrt(k2)) / k2;
                     P[0] += w * kx * kx;
                     P[1] += w * kx * ky;
                     P[2] += w * ky * ky;
@@ -178,7 +176,7 @@ static void cell_power(const s_table *t, double cx, double cy, double hx, double
 
 /* The same for the square [-h, h]^2 around the origin, where S ~ 1/k: in polar
  * coordinates S(k) k is finite, and by symmetry the 2x2 integral is isotropic. */
-static double origin_power(const s_table *t, double h)
+static double origin_power(const turb__s_table *t, double h)
 {
     /* 8 symmetric triangles: phi in [0, pi/4], k in [0, h / cos phi]. */
     const double X16[8] = {0.0950125098376374, 0.2816035507792589, 0.4580167776572274, 0.6178762444026438,
@@ -193,7 +191,7 @@ static double origin_power(const s_table *t, double h)
         for (int j = 0; j < 16; ++j) {
             double xj = j < 8 ? -X16[7 - j] : X16[j - 8], wj = j < 8 ? W16[7 - j] : W16[j - 8];
             double k = (xj + 1) * kmax / 2;
-            inner += wj * s_table_eval(t, k) * k;
+            inner += wj * turb__s_table_eval(t, k) * k;
         }
         total += wi * (PI / 8) * inner * kmax / 2;
     }
@@ -203,7 +201,7 @@ static double origin_power(const s_table *t, double h)
 
 /* Symmetric square root of a 2x2 PSD matrix (Eq. 39, Levinger); negative
  * determinants are clipped (counted by the caller). */
-static void sqrt2x2(const double P[3], double F[3], int *clipped)
+void turb__sqrt2x2(const double P[3], double F[3], int *clipped)
 {
     double det = P[0] * P[2] - P[1] * P[1], tr = P[0] + P[2];
     if (det < 0) {
@@ -221,7 +219,7 @@ static void sqrt2x2(const double P[3], double F[3], int *clipped)
     F[2] = (P[2] + s) / t;
 }
 
-static int wrap(int j, int M) { return j < (M + 1) / 2 ? j : j - M; }
+int turb__wrap(int j, int M) { return j < (M + 1) / 2 ? j : j - M; }
 
 /* ------------------------------------------------------------ the methods */
 
@@ -257,7 +255,7 @@ static void rank_one_factor(const double P[3], double f[2])
 }
 
 /* Eq. 32-33 at lag v: C = b_perp I - (b_perp - b_par) vhat vhat^T. */
-static void target_cov(double bpar, double bperp, double vx, double vy, double C[3])
+void turb__target_cov(double bpar, double bperp, double vx, double vy, double C[3])
 {
     double r2 = vx * vx + vy * vy;
     if (r2 == 0) {
@@ -287,25 +285,25 @@ static turb_status build_paper(turb_plan *pl, const turb_correlation_table *tab,
     /* Step 1 with the Sec. 6 feathering: C(v) times a separable Blackman window
      * spanning the lag domain (1 at v = 0, 0 at |v| = M/2). */
     for (int iy = 0; iy < My && st == TURB_OK; ++iy) {
-        int vy = wrap(iy, My);
+        int vy = turb__wrap(iy, My);
         double wy = 0.42 + 0.5 * cos(TWO_PI * vy / My) + 0.08 * cos(2 * TWO_PI * vy / My);
         for (int ix = 0; ix < Mx; ++ix) {
-            int vx = wrap(ix, Mx);
+            int vx = turb__wrap(ix, Mx);
             eta[ix] = sqrt((double)vx * vx + (double)vy * vy) / fthd;
         }
         st = turb_correlation_table_eval(tab, (size_t)Mx, eta, bp, bq);
         for (int ix = 0; ix < Mx && st == TURB_OK; ++ix) {
-            int vx = wrap(ix, Mx);
+            int vx = turb__wrap(ix, Mx);
             double wx = 0.42 + 0.5 * cos(TWO_PI * vx / Mx) + 0.08 * cos(2 * TWO_PI * vx / Mx);
             double C[3];
-            target_cov(bp[ix], bq[ix], vx, vy, C);
+            turb__target_cov(bp[ix], bq[ix], vx, vy, C);
             size_t c = (size_t)iy * Mx + ix;
             for (int a = 0; a < 3; ++a) g[(a * cells + c) * 2] = C[a] * wx * wy;
         }
     }
     free(eta), free(bp), free(bq);
     /* Step 2: C~ = DFT of C (real and even, so real). */
-    if (st == TURB_OK) st = fft2_double(pl->ctx, My, Mx, 3, g, CLFFT_FORWARD);
+    if (st == TURB_OK) st = turb__fft2_double(pl->ctx, My, Mx, 3, g, CLFFT_FORWARD);
     if (st != TURB_OK) {
         free(g);
         return st;
@@ -315,7 +313,7 @@ static turb_status build_paper(turb_plan *pl, const turb_correlation_table *tab,
     double total = 0;
     for (size_t c = 0; c < cells; ++c) {
         double Ct[3] = {g[(0 * cells + c) * 2], g[(1 * cells + c) * 2], g[(2 * cells + c) * 2]}, F[3];
-        sqrt2x2(Ct, F, &sm->clipped);
+        turb__sqrt2x2(Ct, F, &sm->clipped);
         double *P = sm->P + 3 * c;
         P[0] = F[0] * F[0] + F[1] * F[1];
         P[1] = F[1] * (F[0] + F[2]);
@@ -339,10 +337,10 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
 
     /* Aliases: the pixel grid folds S(k + 2 pi n) onto k. Fold every alias
      * whose frequencies carry more than tol/100 of the variance. */
-    s_table t;
+    turb__s_table t;
     double k_far = 200.0 / fthd > 8 * PI ? 200.0 / fthd : 8 * PI;
     double k_min = fmin(dkx, dky) / (2.0 * (ns > 0 ? ns : 1)) * 0.05;
-    turb_status st = s_table_build(&t, model, fthd, k_min, k_far * 1.5);
+    turb_status st = turb__s_table_build(&t, model, fthd, k_min, k_far * 1.5);
     if (st != TURB_OK) return st;
     /* Variance beyond radius K: (1/2pi) \int_K^inf S k dk / 2 per component. */
     int n_alias = 0;
@@ -351,7 +349,7 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
         for (int i = 0; i < 400; ++i) {
             double k0 = K * pow(k_far / K, i / 400.0), k1 = K * pow(k_far / K, (i + 1) / 400.0);
             double km = 0.5 * (k0 + k1);
-            tail += s_table_eval(&t, km) * km * (k1 - k0);
+            tail += turb__s_table_eval(&t, km) * km * (k1 - k0);
         }
         tail /= TWO_PI * 2;
         if (tail < tol * 1e-2) break;
@@ -367,9 +365,9 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
      * integrate their power instead of sampling S at their centre. */
     const int integrate_radius = 16;
     for (int iy = 0; iy < My; ++iy) {
-        int jy = wrap(iy, My);
+        int jy = turb__wrap(iy, My);
         for (int ix = 0; ix < Mx; ++ix) {
-            int jx = wrap(ix, Mx);
+            int jx = turb__wrap(ix, Mx);
             double *P = sm->P + 3 * ((size_t)iy * Mx + ix);
             int refined = R >= 0 && abs(jx) <= R && abs(jy) <= R;
             for (int ny = -n_alias; ny <= n_alias; ++ny)
@@ -383,7 +381,7 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
                         cell_power(&t, kx, ky, dkx / 2, dky / 2, 1, Pc);
                         P[0] += Pc[0], P[1] += Pc[1], P[2] += Pc[2];
                     } else {
-                        double w = s_table_eval(&t, sqrt(k2)) * dkx * dky / (TWO_PI * TWO_PI) / k2;
+                        double w = turb__s_table_eval(&t, sqrt(k2)) * dkx * dky / (TWO_PI * TWO_PI) / k2;
                         P[0] += w * kx * kx, P[1] += w * kx * ky, P[2] += w * ky * ky;
                     }
                 }
@@ -403,7 +401,7 @@ static turb_status build_exact(turb_plan *pl, const turb__corr_model *model, spe
         for (int iy = 0; iy < My; ++iy)
             for (int ix = 0; ix < Mx; ++ix) {
                 size_t c = (size_t)iy * Mx + ix;
-                if (abs(wrap(iy, My)) <= r && abs(wrap(ix, Mx)) <= r) {
+                if (abs(turb__wrap(iy, My)) <= r && abs(turb__wrap(ix, Mx)) <= r) {
                     sm->list[sm->n_list++] = (unsigned)c;
                     continue;
                 }
@@ -473,7 +471,7 @@ static turb_status measure(turb_plan *pl, const spectral_model *sm, const turb_c
     }
     for (size_t c = 0; c < cells; ++c)
         for (int a = 0; a < 3; ++a) g[(a * cells + c) * 2] = sm->P[3 * c + a];
-    turb_status st = fft2_double(pl->ctx, My, Mx, 3, g, CLFFT_BACKWARD);
+    turb_status st = turb__fft2_double(pl->ctx, My, Mx, 3, g, CLFFT_BACKWARD);
     if (st != TURB_OK) {
         free(g);
         return st;
@@ -522,7 +520,7 @@ static turb_status measure(turb_plan *pl, const spectral_model *sm, const turb_c
             float *o = pl->cov + 3 * ((size_t)vy * (2 * W - 1) + i);
             o[0] = (float)C[0], o[1] = (float)C[1], o[2] = (float)C[2];
             double Ct[3];
-            target_cov(bp[i], bq[i], vx, vy, Ct);
+            turb__target_cov(bp[i], bq[i], vx, vy, Ct);
             if (vx == 0 && vy == 0) {
                 var_err = fmax(fabs(C[0] - 1), fabs(C[2] - 1));
                 max_err = fmax(max_err, var_err);
@@ -583,7 +581,7 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
             rank_one_factor(sm->P + 3 * c, F);
             for (int a = 0; a < 2; ++a) f[2 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
         } else {
-            sqrt2x2(sm->P + 3 * c, F, NULL);
+            turb__sqrt2x2(sm->P + 3 * c, F, NULL);
             for (int a = 0; a < 3; ++a) f[4 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
         }
     }
@@ -600,7 +598,7 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
         for (int i = 0; i < sm->n_list; ++i) {
             size_t c = sm->list[i];
             double F[3];
-            sqrt2x2(sm->P + 3 * c, F, NULL);
+            turb__sqrt2x2(sm->P + 3 * c, F, NULL);
             for (int a = 0; a < 3; ++a) lf[4 * i + a] = fabs(F[a]) < cut ? 0.0f : (float)(s * F[a]);
             f[2 * c] = f[2 * c + 1] = 0;
         }
@@ -638,7 +636,7 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     pl->wave_side = side;
     for (int w = 0; w < nw; ++w) {
         double F[3];
-        sqrt2x2(sm->wP + 3 * w, F, NULL);
+        turb__sqrt2x2(sm->wP + 3 * w, F, NULL);
         for (int a = 0; a < 3; ++a) wf[4 * w + a] = (float)(s * F[a]);
     }
     /* the lattice's distinct kx (columns b) and ky (rows a) */
@@ -681,11 +679,10 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "wave_rows", wave_opts, &pl->k_rows)) != TURB_OK) return st;
     if ((st = turb__kernel_create(ctx, "noise.cl+synth.cl", "crop_field", wave_opts, &pl->k_crop)) != TURB_OK) return st;
 
-    pthread_once(&clfft_once, clfft_setup);
-    if (clfft_setup_status != CLFFT_SUCCESS) return fft_fail(clfft_setup_status, "clfftSetup");
+    if ((st = turb__clfft_ready()) != TURB_OK) return st;
     size_t len[2] = {(size_t)pl->Mx, (size_t)pl->My};
     clfftStatus fs = clfftCreateDefaultPlan(&pl->fft, ctx->context, CLFFT_2D, len);
-    if (fs != CLFFT_SUCCESS) return fft_fail(fs, "clfftCreateDefaultPlan");
+    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftCreateDefaultPlan");
     pl->have_fft = 1;
     clfftSetPlanPrecision(pl->fft, CLFFT_SINGLE);
     clfftSetLayout(pl->fft, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
@@ -693,7 +690,7 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
     /* The filter already carries sigma and the grid normalisation. */
     clfftSetPlanScale(pl->fft, CLFFT_BACKWARD, 1.0f);
     fs = clfftBakePlan(pl->fft, 1, &ctx->queue, NULL, NULL);
-    if (fs != CLFFT_SUCCESS) return fft_fail(fs, "clfftBakePlan");
+    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftBakePlan");
     size_t tmp = 0;
     clfftGetTmpBufSize(pl->fft, &tmp);
     if (tmp) {
@@ -719,8 +716,10 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     turb_opts o;
     turb_opts_default(&o);
     if (opts) o = *opts;
-    if (o.method != TURB_METHOD_EXACT && o.method != TURB_METHOD_PAPER)
-        return turb__fail(TURB_ERR_INVALID_ARG, "opts.method = %d: must be TURB_METHOD_EXACT (0) or TURB_METHOD_PAPER (1)",
+    if (o.method != TURB_METHOD_EXACT && o.method != TURB_METHOD_PAPER && o.method != TURB_METHOD_SINGLE_GRID)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
+                          "TURB_METHOD_SINGLE_GRID (2)",
                           (int)o.method);
     if (!(o.tolerance > 0) || !(o.tolerance < 1))
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.tolerance = %g: must be in (0, 1)", o.tolerance);
@@ -730,6 +729,11 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.refine_cells = %d: must be in -1..8", o.refine_cells);
     if (o.refine_sub < 0 || o.refine_sub > 9)
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.refine_sub = %d: must be in 0..9", o.refine_sub);
+    if (o.method == TURB_METHOD_EXACT && o.grid_factor)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.grid_factor = %d: must be 0 for TURB_METHOD_EXACT (the two-scale method sizes its "
+                          "grids from opts.tolerance); it applies to TURB_METHOD_SINGLE_GRID and TURB_METHOD_PAPER",
+                          o.grid_factor);
     if (o.method == TURB_METHOD_PAPER && o.grid_factor && o.grid_factor != 2)
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.grid_factor = %d: the paper method uses the 2U lag grid (0 or 2)",
                           o.grid_factor);
@@ -758,8 +762,8 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     pl->params = p;
     pl->sigma = p.sigma_px;
     int gf = o.grid_factor ? o.grid_factor : 2;
-    pl->Mx = smooth_size(gf * width);
-    pl->My = smooth_size(gf * height);
+    pl->Mx = turb__smooth_size(gf * width);
+    pl->My = turb__smooth_size(gf * height);
     /* A 1-pixel-wide image still needs a 2D grid for the 2D field statistics. */
     if (pl->Mx < 2) pl->Mx = 2;
     if (pl->My < 2) pl->My = 2;
@@ -767,7 +771,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     size_t cells = (size_t)pl->Mx * pl->My;
     size_t need = cells * 2 * 2 * sizeof(float) + cells * 4 * sizeof(float);
     size_t need_plan = cells * 3 * 2 * sizeof(double);
-    if (cells * 3 * 2 * sizeof(double) > ctx->max_alloc || need + need_plan > ctx->global_mem) {
+    if (o.method == TURB_METHOD_EXACT) {
+        int Mhy, Mhx, N;
+        turb__ts_sizes(height, width, o.tolerance, &Mhy, &Mhx, &N);
+        pl->My = Mhy, pl->Mx = Mhx;
+        cells = (size_t)Mhy * Mhx + (size_t)N * N;
+        need = cells * 2 * 2 * sizeof(float) + cells * 4 * sizeof(float);
+        need_plan = (size_t)Mhy * Mhx * 3 * 2 * sizeof(double);
+    }
+    if (need_plan > ctx->max_alloc || need + need_plan > ctx->global_mem) {
         int My = pl->My, Mx = pl->Mx;
         free(pl->profile);
         free(pl);
@@ -779,19 +791,42 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     }
 
     /* Tables over exactly the eta range this scene needs. */
-    double rmax = sqrt((double)pl->Mx * pl->Mx + (double)pl->My * pl->My) / 2 + 2;
+    double rmax = fmax(sqrt((double)pl->Mx * pl->Mx + (double)pl->My * pl->My) / 2,
+                       sqrt((double)width * width + (double)height * height)) + 2;
     turb_correlation_table *tab = NULL;
     turb__corr_model *model = NULL;
     spectral_model sm = {0};
+    turb__ts_model *ts = NULL;
     st = turb_correlation_table_create(p.rho, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px, 1e-7, &tab);
-    if (st == TURB_OK && o.method == TURB_METHOD_EXACT)
+    if (st == TURB_OK && o.method != TURB_METHOD_PAPER)
         st = turb__corr_model_create(p.rho, p.cn2_profile, p.cn2_profile_len, &model);
-    if (st == TURB_OK) st = o.method == TURB_METHOD_PAPER ? build_paper(pl, tab, &sm) : build_exact(pl, model, &sm);
-    if (st == TURB_OK && o.measure_error) st = measure(pl, &sm, tab);
-    if (st == TURB_OK) st = upload(pl, &sm);
-    pl->info.clipped_fraction = (double)sm.clipped / cells;
-    pl->info.n_waves = sm.n_waves;
-    pl->info.alias_terms = sm.alias_terms;
+    if (o.method == TURB_METHOD_EXACT) {
+        if (st == TURB_OK) st = turb__ts_build(pl, model, &ts);
+        if (st == TURB_OK) turb__ts_describe(pl, ts);
+        if (st == TURB_OK && o.measure_error) st = turb__ts_measure(pl, ts, tab);
+        if (st == TURB_OK) st = turb__ts_upload(pl, ts);
+        turb__ts_model_free(ts);
+    } else {
+        if (st == TURB_OK) st = o.method == TURB_METHOD_PAPER ? build_paper(pl, tab, &sm) : build_exact(pl, model, &sm);
+        if (st == TURB_OK && o.measure_error) st = measure(pl, &sm, tab);
+        if (st == TURB_OK) st = upload(pl, &sm);
+        pl->info.clipped_fraction = (double)sm.clipped / cells;
+        pl->info.n_waves = sm.n_waves;
+        pl->info.alias_terms = sm.alias_terms;
+        snprintf(pl->ts.report, sizeof pl->ts.report,
+                 "method %s on one %dx%d grid (%s)%s", o.method == TURB_METHOD_PAPER ? "paper" : "single_grid",
+                 pl->My, pl->Mx,
+                 o.method == TURB_METHOD_PAPER ? "C(v) of Eqs. 32-33, Blackman feathering, Eq. 39 root"
+                                               : "closed-form spectrum, refined low cells as direct waves",
+                 sm.alias_terms ? ", aliases folded" : "");
+        if (st == TURB_OK && o.measure_error) {
+            size_t len = strlen(pl->ts.report);
+            snprintf(pl->ts.report + len, sizeof pl->ts.report - len,
+                     "; measured exactly over all lags: covariance error %.3g, variance error %.3g; "
+                     "tolerance %.3g is %s", pl->info.covariance_error, pl->info.variance_error, o.tolerance,
+                     pl->info.covariance_error <= o.tolerance ? "met" : "NOT met (this method does not adapt to it)");
+        }
+    }
     spectral_model_free(&sm);
     turb_correlation_table_destroy(tab);
     turb__corr_model_destroy(model);
@@ -824,6 +859,7 @@ void turb_plan_destroy(turb_plan *pl)
         fprintf(stderr, " total %.2f\n", 1e3 * total / pl->prof_frames);
     }
     turb__plan_render_release(pl);
+    turb__ts_release(pl);
     pthread_mutex_destroy(&pl->lock);
     if (pl->have_fft) clfftDestroyPlan(&pl->fft);
     cl_mem bufs[] = {pl->filt, pl->list_idx, pl->list_filt, pl->ex, pl->ey, pl->wfilt, pl->coef,
@@ -846,6 +882,16 @@ turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info)
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
     if ((st = turb__check_ptr(info, "info")) != TURB_OK) return st;
     *info = plan->info;
+    return TURB_OK;
+}
+
+turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(buf, "buf")) != TURB_OK) return st;
+    if (size < 1) return turb__fail(TURB_ERR_INVALID_ARG, "size = 0: must be >= 1");
+    snprintf(buf, size, "%s", plan->ts.report);
     return TURB_OK;
 }
 
@@ -879,6 +925,10 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     clSetKernelArg(pl->k_filter, 3, sizeof pl->filt, &pl->filt);
     clSetKernelArg(pl->k_filter, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(pl->k_filter, 5, sizeof pl->ey, &pl->ey);
+    if (!pl->rank_one) {
+        cl_ulong first = 0;
+        clSetKernelArg(pl->k_filter, 6, sizeof first, &first);
+    }
     /* rank one: one Philox block (two complex normals) per two cells, then the
      * listed rank-two cells with their own noise blocks. */
     size_t blocks = pl->rank_one ? ((size_t)cells + 1) / 2 : cells; /* eight per work-item */
@@ -929,7 +979,7 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     for (int c = 0; c < 2; ++c) {
         clfftStatus fs = clfftEnqueueTransform(pl->fft, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &bufs[c], NULL,
                                                pl->fft_tmp);
-        if (fs != CLFFT_SUCCESS) return fft_fail(fs, "clfftEnqueueTransform");
+        if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftEnqueueTransform");
     }
     turb__prof_stage(pl, TURB_STAGE_FFT);
     pl->cached_pair = pair;
@@ -943,7 +993,20 @@ turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index
     int64_t pair = index / 2;
     if (pair != pl->cached_pair || seed != pl->cached_seed) {
         pl->cached_pair = -1;
-        if ((st = synthesise_pair(pl, seed, pair)) != TURB_OK) return st;
+        st = pl->ts.on ? turb__ts_synthesise_pair(pl, seed, pair) : synthesise_pair(pl, seed, pair);
+        if (st != TURB_OK) return st;
+        pl->cached_pair = pair;
+        pl->cached_seed = seed;
+    }
+    if (pl->ts.on) {
+        turb__prof_start(pl);
+        if ((st = turb__ts_enqueue_field(pl, (int)(index & 1))) != TURB_OK) {
+            pl->cached_pair = -1;
+            return st;
+        }
+        turb__prof_stage(pl, TURB_STAGE_CROP);
+        pl->prof_frames++;
+        return TURB_OK;
     }
     cl_uint W = (cl_uint)pl->W, H = (cl_uint)pl->H, Mx = (cl_uint)pl->Mx, parity = (cl_uint)(index & 1);
     cl_uint nw = (cl_uint)pl->wave_side;

@@ -9,6 +9,32 @@
 
 struct turb__warp;
 
+/* ------------------------------------------------ shared numerics (plan.c) */
+
+/* S(k) tabulated in log-log on [k_lo, k_hi] with cubic (Catmull-Rom)
+ * interpolation; outside the range the model is evaluated directly. */
+typedef struct {
+    double lk0, dlk;
+    int n;
+    double *ls;
+    const turb__corr_model *model;
+    double fthd;
+    double max_rel_error;
+} turb__s_table;
+turb_status turb__s_table_build(turb__s_table *t, const turb__corr_model *m, double fthd, double k_lo, double k_hi);
+double turb__s_table_eval(const turb__s_table *t, double k);
+/* Smallest n' >= n whose prime factors are 2, 3, 5, 7 (clFFT's sizes). */
+int turb__smooth_size(int n);
+/* Signed frequency index of FFT index j on an axis of M points. */
+int turb__wrap(int j, int M);
+/* Symmetric square root of a 2x2 PSD matrix (xx, xy, yy); det < 0 clipped and counted. */
+void turb__sqrt2x2(const double P[3], double F[3], int *clipped);
+/* Eq. 32-33 at lag v: C = b_perp I - (b_perp - b_par) vhat vhat^T. */
+void turb__target_cov(double bpar, double bperp, double vx, double vy, double C[3]);
+/* In-place double-precision 2D complex transforms of `batch` ny x nx grids on the device. */
+turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, clfftDirection dir);
+turb_status turb__fft_fail(clfftStatus st, const char *what);
+
 enum { TURB_STAGE_FILTER, TURB_STAGE_WAVES, TURB_STAGE_FFT, TURB_STAGE_CROP, TURB_STAGE_WARP, TURB_STAGE_READ,
        TURB_N_STAGES };
 
@@ -34,6 +60,17 @@ struct turb_plan {
     int have_fft;
     int n_waves, wave_side;
     int64_t cached_pair;
+
+    /* two-scale synthesis (method exact; two_scale.c) */
+    struct {
+        int on;
+        int s, N, ncx, ncy, side;       /* coarse spacing [px], coarse grid side, crop nodes, wave lattice side */
+        cl_mem filt, lx, ly, tx, ty, rc, coef, wfilt, nodes, wx, wy, ix, iy, fft_tmp;
+        cl_kernel k_filter, k_coef, k_rows, k_nodes, k_field;
+        clfftPlanHandle fft;
+        int have_fft;
+        char report[1024];
+    } ts;
     uint64_t cached_seed;
 
     /* TURB_PROFILE=1: per-stage wall time, with clFinish between stages
@@ -50,6 +87,22 @@ struct turb_plan {
         int have_image;
     } render;
 };
+
+/* clFFT's global setup, once per process. */
+turb_status turb__clfft_ready(void);
+
+/* Two-scale synthesis (two_scale.c). */
+typedef struct turb__ts_model turb__ts_model;
+/* Grid sizes the design will use (for the memory check before building). */
+void turb__ts_sizes(int height, int width, double tolerance, int *Mhy, int *Mhx, int *N);
+turb_status turb__ts_build(turb_plan *pl, const turb__corr_model *model, turb__ts_model **out);
+void turb__ts_describe(turb_plan *pl, const turb__ts_model *m);
+turb_status turb__ts_measure(turb_plan *pl, const turb__ts_model *m, const turb_correlation_table *tab);
+turb_status turb__ts_upload(turb_plan *pl, const turb__ts_model *m);
+void turb__ts_model_free(turb__ts_model *m);
+turb_status turb__ts_synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair);
+turb_status turb__ts_enqueue_field(turb_plan *pl, int parity);
+void turb__ts_release(turb_plan *pl);
 
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame
  * `index` into plan->out; no wait. */

@@ -309,7 +309,17 @@ class Plan {
         d["n_waves"] = info_.n_waves;
         d["alias_terms"] = info_.alias_terms;
         d["create_seconds"] = info_.create_seconds;
+        d["coarse_spacing"] = info_.coarse_spacing;
+        d["coarse_grid"] = info_.coarse_grid;
+        d["tier"] = info_.tier;
+        d["cross_error"] = info_.cross_error;
         return d;
+    }
+    std::string report() const
+    {
+        std::vector<char> buf(4096);
+        check(turb_plan_report(plan_, buf.data(), buf.size()));
+        return std::string(buf.data());
     }
 
   private:
@@ -461,6 +471,7 @@ PYBIND11_MODULE(_turb, m)
         .def("close", &Plan::close)
         .def("field_cl", &Plan::field_cl)
         .def("render_cl", &Plan::render_cl)
+        .def("report", &Plan::report)
         .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
         .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);

@@ -9,7 +9,7 @@ from .device import Context
 from .params import Params
 from .warp import prepare_image
 
-METHODS = {"exact": 0, "paper": 1}
+METHODS = {"exact": 0, "paper": 1, "single_grid": 2}
 _DIRECTIONS = ("x", "y", "diag")
 
 
@@ -35,11 +35,14 @@ class Simulator:
     shape : tuple of int
         Image size (H, W), each in 1..16384.
     tolerance : float, optional
-        Target largest covariance error over the image's lags, in units of σ² (default 1e-3).
-        The error reached is measured and reported by :attr:`covariance_error`.
-    method : {"exact", "paper"}, optional
-        ``"exact"`` (default) draws from the closed-form spectrum of the curl-free field;
-        ``"paper"`` is the paper's recipe (Secs. 5–6), the baseline.
+        Largest covariance error over the image's lags the user accepts, in units of σ²
+        (default 1e-3). For ``"exact"`` it picks the grids (see :meth:`plan_report`); the
+        error reached is measured exactly and reported by :attr:`covariance_error`.
+    method : {"exact", "paper", "single_grid"}, optional
+        ``"exact"`` (default): two-scale synthesis from the closed-form spectrum of the
+        curl-free field (docs/two_scale.md); ``"paper"``: the paper's recipe (Secs. 5–6),
+        the baseline; ``"single_grid"``: the closed-form spectrum on one 2U grid (the
+        simpler method ``"exact"`` replaced, error ~0.01).
     seed : int, optional
         Seed of the counter-based noise; frame ``i`` is a pure function of (seed, i).
     device : str, optional
@@ -47,7 +50,8 @@ class Simulator:
     context : Context, optional
         Share one device context (and its compiled programs) between simulators.
     grid_factor, refine_cells, refine_sub : int, optional
-        Expert controls of the FFT grid size and the low-frequency refinement (0 = default).
+        Expert controls of the FFT grid size and the low-frequency refinement of
+        ``"single_grid"`` (``grid_factor`` also for ``"paper"``; 0 = default).
     measure_error : bool, optional
         Compute the realised covariance at creation (default True).
 
@@ -113,6 +117,17 @@ class Simulator:
     @property
     def sigma_px(self):
         return self.info["sigma_px"]
+
+    def plan_report(self):
+        """What the planner chose and why.
+
+        Returns
+        -------
+        str
+            Grids, spectral splits, the calibrated tier, the predicted and the measured
+            error (one line).
+        """
+        return self._live().report()
 
     @property
     def covariance_error(self):

@@ -41,6 +41,10 @@ int main(void)
     CHECK(turb_plan_create(ctx, &p, 8, 8, &bad, &plan) == TURB_ERR_INVALID_ARG, "bad method");
     CHECK(strstr(turb_last_error(), "method") != NULL, "msg %s", turb_last_error());
     bad = o;
+    bad.grid_factor = 3;
+    CHECK(turb_plan_create(ctx, &p, 8, 8, &bad, &plan) == TURB_ERR_INVALID_ARG, "grid_factor with exact");
+    CHECK(strstr(turb_last_error(), "grid_factor") != NULL, "msg %s", turb_last_error());
+    bad = o;
     bad.tolerance = NAN;
     CHECK(turb_plan_create(ctx, &p, 8, 8, &bad, &plan) == TURB_ERR_INVALID_ARG, "NaN tolerance");
     turb_params pn = p;
@@ -68,10 +72,21 @@ int main(void)
     CHECK(turb_plan_field(NULL, 9, 0, c) == TURB_ERR_INVALID_ARG, "NULL plan");
     turb_plan_info info;
     CHECK(turb_plan_info_get(plan, &info) == TURB_OK, "info");
-    CHECK(info.grid_width >= 2 * W && info.grid_height >= 2 * H, "grid %dx%d", info.grid_height, info.grid_width);
+    /* two-scale: the pixel grid carries a wrap margin, the coarse grid the rest */
+    CHECK(info.grid_width > W && info.grid_height > H && info.coarse_spacing >= 2 && info.coarse_grid >= 1,
+          "grid %dx%d, coarse %d every %d px", info.grid_height, info.grid_width, info.coarse_grid,
+          info.coarse_spacing);
+    CHECK(info.tier <= o.tolerance, "tier %g for tolerance %g", info.tier, o.tolerance);
     printf("exact %dx%d: covariance error %.4g, variance error %.3g, %d waves, %.3f s\n", H, W,
            info.covariance_error, info.variance_error, info.n_waves, info.create_seconds);
-    CHECK(info.covariance_error < 0.05, "exact error %g", info.covariance_error);
+    CHECK(info.covariance_error < o.tolerance, "exact error %g", info.covariance_error);
+    char report[2048];
+    CHECK(turb_plan_report(plan, report, sizeof report) == TURB_OK && strstr(report, "two-scale") &&
+              strstr(report, "measured exactly"), "report: %s", report);
+    CHECK(turb_plan_report(plan, report, 8) == TURB_OK && strlen(report) == 7, "report truncated");
+    CHECK_INVALID(turb_plan_report(plan, NULL, 8), "buf");
+    CHECK_INVALID(turb_plan_report(plan, report, 0), "size");
+    CHECK_INVALID(turb_plan_report(NULL, report, 8), "plan");
 
     /* realised covariance API */
     int lx[3] = {0, 5, -3}, ly[3] = {0, 0, 7};
@@ -112,9 +127,9 @@ int main(void)
     /* prime and 1 x N sizes (clFFT needs 2,3,5,7-smooth grids: padded) */
     int sizes[][2] = {{1, 97}, {97, 1}, {1, 1}, {127, 131}};
     for (int s = 0; s < 4; ++s) {
-        for (int m = 0; m < 2; ++m) {
+        for (int m = 0; m < 3; ++m) {
             turb_opts om = o;
-            om.method = m ? TURB_METHOD_PAPER : TURB_METHOD_EXACT;
+            om.method = m == 0 ? TURB_METHOD_EXACT : m == 1 ? TURB_METHOD_PAPER : TURB_METHOD_SINGLE_GRID;
             int h = sizes[s][0], w = sizes[s][1];
             float *f = malloc((size_t)h * w * 2 * sizeof *f);
             turb_status st = turb_plan_create(ctx, &p, h, w, &om, &plan);
@@ -126,6 +141,15 @@ int main(void)
             free(f);
         }
     }
+
+    /* the single-grid method the two-scale one replaced: ~0.015 at U = 256 */
+    o.method = TURB_METHOD_SINGLE_GRID;
+    CHECK(turb_plan_create(ctx, &p, 256, 256, &o, &plan) == TURB_OK, "single grid 256");
+    turb_plan_info_get(plan, &info);
+    printf("single_grid 256^2: covariance error %.4g\n", info.covariance_error);
+    CHECK(info.covariance_error > 0.005 && info.covariance_error < 0.03 && info.grid_width == 512,
+          "single grid error %g, grid %d", info.covariance_error, info.grid_width);
+    turb_plan_destroy(plan);
 
     /* the paper's recipe: the bias NOTES.md measured (0.165 at U = 256) */
     o.method = TURB_METHOD_PAPER;
