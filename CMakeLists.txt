@@ -56,6 +56,8 @@ target_include_directories(turb
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
 target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120)
 target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
+# `#pragma omp simd` (vectorised max reductions in the exact error measurement); no OpenMP runtime
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/two_scale.c PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
 target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m)
 set_target_properties(turb PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
 

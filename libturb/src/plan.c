@@ -801,11 +801,17 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     if (st == TURB_OK && o.method != TURB_METHOD_PAPER)
         st = turb__corr_model_create(p.rho, p.cn2_profile, p.cn2_profile_len, &model);
     if (o.method == TURB_METHOD_EXACT) {
+        double t1 = now_seconds(), t2 = t1, t3 = t1;
         if (st == TURB_OK) st = turb__ts_build(pl, model, &ts);
         if (st == TURB_OK) turb__ts_describe(pl, ts);
+        t2 = now_seconds();
         if (st == TURB_OK && o.measure_error) st = turb__ts_measure(pl, ts, tab);
+        t3 = now_seconds();
         if (st == TURB_OK) st = turb__ts_upload(pl, ts);
         turb__ts_model_free(ts);
+        if (pl->profiling)
+            fprintf(stderr, "libturb plan %dx%d: tables %.3f s, spectra %.3f s, exact error %.3f s, device upload %.3f s\n",
+                    height, width, t1 - t0, t2 - t1, t3 - t2, now_seconds() - t3);
     } else {
         if (st == TURB_OK) st = o.method == TURB_METHOD_PAPER ? build_paper(pl, tab, &sm) : build_exact(pl, model, &sm);
         if (st == TURB_OK && o.measure_error) st = measure(pl, &sm, tab);
