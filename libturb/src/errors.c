@@ -3,6 +3,8 @@
 
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 static _Thread_local char last_error[2048];
 
@@ -66,3 +68,31 @@ turb_status turb__check_nonnegative(double x, const char *name)
 
 const char *turb_version_string(void) { return TURB_VERSION_STRING; }
 int turb_version_number(void) { return TURB_VERSION_NUMBER; }
+
+/* ---------------------------------------------------- failure injection */
+
+#undef clCreateBuffer
+static _Atomic long inject_calls[2];
+
+int turb__inject(const char *site)
+{
+    const char *spec = getenv("TURB_FAIL_INJECT");
+    if (!spec || !*spec) return 0;
+    static const char *const SITES[2] = {"buffer", "fft"};
+    for (int i = 0; i < 2; ++i) {
+        size_t n = strlen(SITES[i]);
+        if (strcmp(site, SITES[i]) != 0) continue;
+        long count = ++inject_calls[i];
+        return strncmp(spec, SITES[i], n) == 0 && spec[n] == ':' && atol(spec + n + 1) == count;
+    }
+    return 0;
+}
+
+cl_mem turb__create_buffer(cl_context context, cl_mem_flags flags, size_t size, void *host, cl_int *err)
+{
+    if (turb__inject("buffer")) {
+        if (err) *err = CL_MEM_OBJECT_ALLOCATION_FAILURE;
+        return NULL;
+    }
+    return clCreateBuffer(context, flags, size, host, err);
+}

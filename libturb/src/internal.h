@@ -61,6 +61,17 @@ double turb__corr_spectrum(const turb__corr_model *m, double f_theta_d_px, doubl
 #define CL_TARGET_OPENCL_VERSION 120
 #include <CL/cl.h>
 
+/* Failure injection, for the error-path tests only: with
+ * TURB_FAIL_INJECT="<site>:<n>" in the environment the n-th call (counted from
+ * process start) at <site> fails as the real call would. Sites: "buffer"
+ * (clCreateBuffer: CL_MEM_OBJECT_ALLOCATION_FAILURE), "fft" (clfftBakePlan:
+ * CLFFT_NOTIMPLEMENTED). Unset: one getenv per call. */
+int turb__inject(const char *site);
+cl_mem turb__create_buffer(cl_context context, cl_mem_flags flags, size_t size, void *host, cl_int *err);
+#ifndef TURB_NO_INJECT_MACROS
+#define clCreateBuffer turb__create_buffer
+#endif
+
 struct turb_context {
     cl_platform_id platform;
     cl_device_id device;

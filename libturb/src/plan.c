@@ -51,6 +51,14 @@ turb_status turb__fft_fail(clfftStatus st, const char *what)
     return turb__fail(TURB_ERR_FFT, "%s: clFFT error %d", what, (int)st);
 }
 
+#undef clfftBakePlan
+clfftStatus turb__clfft_bake(clfftPlanHandle h, cl_uint nq, cl_command_queue *q)
+{
+    if (turb__inject("fft")) return CLFFT_NOTIMPLEMENTED;
+    return clfftBakePlan(h, nq, q, NULL, NULL);
+}
+#define clfftBakePlan(h, nq, q, cb, ud) turb__clfft_bake(h, nq, q)
+
 turb_status turb__clfft_ready(void)
 {
     pthread_once(&clfft_once, clfft_setup);

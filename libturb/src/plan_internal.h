@@ -34,6 +34,11 @@ void turb__target_cov(double bpar, double bperp, double vx, double vy, double C[
 /* In-place double-precision 2D complex transforms of `batch` ny x nx grids on the device. */
 turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, clfftDirection dir);
 turb_status turb__fft_fail(clfftStatus st, const char *what);
+/* clfftBakePlan with failure injection (site "fft", see turb__inject). */
+clfftStatus turb__clfft_bake(clfftPlanHandle h, cl_uint nq, cl_command_queue *q);
+#ifndef TURB_NO_INJECT_MACROS
+#define clfftBakePlan(h, nq, q, cb, ud) turb__clfft_bake(h, nq, q)
+#endif
 
 enum { TURB_STAGE_FILTER, TURB_STAGE_WAVES, TURB_STAGE_FFT, TURB_STAGE_CROP, TURB_STAGE_WARP, TURB_STAGE_READ,
        TURB_N_STAGES };

@@ -9,38 +9,44 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* The image stays on the device between frames: re-uploaded only when the
- * caller passes a different pointer or contents (compared on the host). */
-/* Warp state and frame buffers for this channel count. */
+void turb__plan_render_release(turb_plan *pl)
+{
+    turb__warp_destroy(pl->render.warp);
+    for (int i = 0; i < 2; ++i)
+        if (pl->render.dev_out[i]) clReleaseMemObject(pl->render.dev_out[i]);
+    if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
+    free(pl->render.host_image);
+    memset(&pl->render, 0, sizeof pl->render);
+}
+
+/* Warp state and frame buffers for this channel count, all or nothing: on a
+ * failure everything made so far is released, so the next call starts over. The
+ * image stays on the device between frames, re-uploaded only when the caller
+ * passes different contents (compared on the host). */
 static turb_status ensure_warp(turb_plan *pl, int channels)
 {
+    if (pl->render.warp && pl->render.channels == channels) return TURB_OK;
     turb_context *ctx = pl->ctx;
     size_t n = (size_t)pl->H * pl->W * channels;
     cl_int err;
-    if (!pl->render.warp || pl->render.channels != channels) {
-        turb__warp_destroy(pl->render.warp);
-        pl->render.warp = NULL;
-        for (int i = 0; i < 2; ++i) {
-            if (pl->render.dev_out[i]) clReleaseMemObject(pl->render.dev_out[i]);
-            pl->render.dev_out[i] = NULL;
-        }
-        if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
-        pl->render.dev_image = NULL;
-        free(pl->render.host_image);
-        pl->render.host_image = NULL;
-        turb_status st = turb__warp_create(ctx, pl->H, pl->W, channels, &pl->render.warp);
-        if (st != TURB_OK) return st;
-        pl->render.channels = channels;
+    turb__plan_render_release(pl);
+    turb_status st = turb__warp_create(ctx, pl->H, pl->W, channels, &pl->render.warp);
+    if (st == TURB_OK) {
         pl->render.dev_image = clCreateBuffer(ctx->context, CL_MEM_READ_ONLY, n * sizeof(float), NULL, &err);
-        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (image)");
-        for (int i = 0; i < 2; ++i) {
-            pl->render.dev_out[i] = clCreateBuffer(ctx->context, CL_MEM_WRITE_ONLY, n * sizeof(float), NULL, &err);
-            if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (frame)");
-        }
-        pl->render.host_image = malloc(n * sizeof(float));
-        if (!pl->render.host_image) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (image copy)");
-        pl->render.have_image = 0;
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (image)");
     }
+    for (int i = 0; i < 2 && st == TURB_OK; ++i) {
+        pl->render.dev_out[i] = clCreateBuffer(ctx->context, CL_MEM_WRITE_ONLY, n * sizeof(float), NULL, &err);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (frame)");
+    }
+    if (st == TURB_OK && !(pl->render.host_image = malloc(n * sizeof(float))))
+        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (image copy)");
+    if (st != TURB_OK) {
+        turb__plan_render_release(pl);
+        return st;
+    }
+    pl->render.channels = channels;
+    pl->render.have_image = 0;
     return TURB_OK;
 }
 
@@ -212,16 +218,6 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
     if (st != TURB_OK) return st;
     cl_int err = clFinish(pl->ctx->queue);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "render into the caller's buffer");
-}
-
-void turb__plan_render_release(turb_plan *pl)
-{
-    turb__warp_destroy(pl->render.warp);
-    for (int i = 0; i < 2; ++i)
-        if (pl->render.dev_out[i]) clReleaseMemObject(pl->render.dev_out[i]);
-    if (pl->render.dev_image) clReleaseMemObject(pl->render.dev_image);
-    free(pl->render.host_image);
-    memset(&pl->render, 0, sizeof pl->render);
 }
 
 turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,

@@ -28,7 +28,10 @@ def _add_scene_args(p):
     for opt, _, h in _PHYS:
         g.add_argument(opt, type=float, default=None, help=h)
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--method", default="exact", choices=["exact", "paper"], help="field synthesis method")
+    p.add_argument("--method", default="exact", choices=["exact", "paper", "single_grid"],
+                   help="field synthesis method (default exact: two-scale, error within --tolerance)")
+    p.add_argument("--tolerance", type=float, default=1e-3,
+                   help="largest covariance error accepted, in units of sigma^2 (default 1e-3; picks the grids)")
     p.add_argument("--warp", default="scatter", choices=["scatter", "gather"], help="warp method")
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
@@ -129,7 +132,8 @@ def cmd_render(args):
     p = _params(args)
     d = os.path.dirname(os.path.abspath(args.output))
     _check_out_dir(d)
-    sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device)
+    sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
+                    tolerance=args.tolerance)
     out = sim.render(img, args.index, method=args.warp)
     write_image(args.output, out)
     if args.save_field:
@@ -156,7 +160,8 @@ class _Progress:
 
 
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
-              half=False, compression="zip", save_fields=False, device=None, progress=True, sim=None):
+              half=False, compression="zip", save_fields=False, device=None, progress=True, sim=None,
+              tolerance=1e-3):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -174,7 +179,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         raise ValueError(f"format = {fmt!r}: must be exr or png")
     _check_out_dir(out_dir)
     if sim is None:
-        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device)
+        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance)
     bar = _Progress(frames) if progress else None
     paths = []
 
@@ -223,7 +228,8 @@ def cmd_video(args):
     try:
         sim, paths = run_video(img, p, args.output, args.frames, start=args.start, seed=args.seed,
                                method=args.method, warp=args.warp, fmt=args.format, half=args.half,
-                               compression=args.compression, save_fields=args.save_fields, device=args.device)
+                               compression=args.compression, save_fields=args.save_fields, device=args.device,
+                               tolerance=args.tolerance)
         done = paths
     except KeyboardInterrupt:
         existing = sorted(f for f in os.listdir(args.output) if f.startswith("frame_"))
