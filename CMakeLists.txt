@@ -7,6 +7,7 @@ include(CMakePackageConfigHelpers)
 option(TURB_BUILD_TESTS "Build the C tests" ON)
 option(TURB_BUILD_BENCH "Build the C benchmarks" ON)
 option(TURB_BUILD_PYTHON "Build the pybind11 module" OFF)
+option(TURB_BUILD_FUZZ "Build the libFuzzer target (needs clang; scripts/fuzz.sh)" OFF)
 if(SKBUILD)
   set(TURB_BUILD_PYTHON ON)
   set(TURB_BUILD_TESTS OFF)
@@ -84,6 +85,18 @@ if(TURB_BUILD_BENCH)
     target_compile_definitions(${name} PRIVATE CL_TARGET_OPENCL_VERSION=120)
     target_link_libraries(${name} PRIVATE turb OpenCL::OpenCL ${CLFFT_LIBRARY} m)
   endforeach()
+endif()
+
+if(TURB_BUILD_FUZZ)
+  # The library's sources compiled into the target, instrumented for coverage.
+  set(TURB_FUZZ_FLAGS -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -g)
+  add_executable(fuzz_plan ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_plan.c ${TURB_C_SOURCES} ${TURB_EMBEDDED})
+  target_include_directories(fuzz_plan PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/include
+                             ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
+  target_compile_definitions(fuzz_plan PRIVATE CL_TARGET_OPENCL_VERSION=120)
+  target_compile_options(fuzz_plan PRIVATE ${TURB_FUZZ_FLAGS})
+  target_link_options(fuzz_plan PRIVATE ${TURB_FUZZ_FLAGS})
+  target_link_libraries(fuzz_plan PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m)
 endif()
 
 # ---- Python module (pip install . through scikit-build-core) ---------------

@@ -10,8 +10,9 @@ PREFIX=${PREFIX:-/usr/local}
 say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 
 # 1. System packages (Debian 12): OpenCL on the CPU (PoCL), its ICD loader and
-#    headers, clFFT, OpenEXR, pybind11, the build tools.
-DEB_PKGS="pocl-opencl-icd ocl-icd-opencl-dev opencl-headers libclfft-dev libopenexr-dev pybind11-dev clinfo cmake ninja-build pkg-config g++ gcc"
+#    headers, clFFT, OpenEXR, pybind11, the build tools; for the tests valgrind
+#    and clang with its libFuzzer runtime.
+DEB_PKGS="pocl-opencl-icd ocl-icd-opencl-dev opencl-headers libclfft-dev libopenexr-dev pybind11-dev clinfo cmake ninja-build pkg-config g++ gcc valgrind clang libclang-rt-14-dev"
 missing=""
 for p in $DEB_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
@@ -26,10 +27,10 @@ else
 fi
 
 # 2. Python packages: build requirements and the test/plot dependencies.
-PY_PKGS="numpy scipy mpmath pytest matplotlib pillow scikit-build-core pybind11 pyopencl openexr"
+PY_PKGS="numpy scipy mpmath pytest hypothesis matplotlib pillow scikit-build-core pybind11 pyopencl openexr"
 if ! "$PYTHON" - <<'PY' 2>/dev/null
 import importlib
-for m in ("numpy", "scipy", "mpmath", "pytest", "matplotlib", "PIL", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR"):
+for m in ("numpy", "scipy", "mpmath", "pytest", "hypothesis", "matplotlib", "PIL", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR"):
     importlib.import_module(m)
 PY
 then

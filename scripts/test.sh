@@ -1,15 +1,44 @@
 #!/usr/bin/env bash
-# Sets everything up, then runs every C test (ctest) and every Python test (pytest).
+# Sets everything up, then runs every test:
+#   1. the C tests (ctest; includes failure injection and a 2000-frame soak),
+#   2. the same under AddressSanitizer + UndefinedBehaviorSanitizer (leaks too),
+#   3. a subset under valgrind memcheck (tests/valgrind.supp: driver allocations only),
+#   4. the libFuzzer target for a bounded time, after replaying tests/fuzz/regressions,
+#   5. the Python tests (pytest; property-based tests with hypothesis).
+#
+#   scripts/test.sh            the CI run (~10 minutes on 2 cores)
+#   scripts/test.sh --long     also: 10,000-frame soak, 10 minutes of fuzzing,
+#                              2000 hypothesis examples per property
+# Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+LONG=0
+if [ "${1:-}" = "--long" ]; then LONG=1; shift; fi
 scripts/setup.sh
 PYTHON=${PYTHON:-python3}
-echo "[test] C tests (ctest)"
+say() { printf '\033[1m[test]\033[0m %s\n' "$*"; }
+
+say "C tests (ctest)"
+if [ "$LONG" = 1 ]; then export TURB_SOAK_FRAMES=10000; fi
 ctest --test-dir build/c --output-on-failure
-echo "[test] C tests under AddressSanitizer + UndefinedBehaviorSanitizer (build/asan)"
+
+say "C tests under AddressSanitizer + UndefinedBehaviorSanitizer (build/asan)"
 cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Asan -DTURB_BUILD_BENCH=OFF >/dev/null
 cmake --build build/asan
-ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+# The soak is memory-bound under ASan and says nothing new there: run it short.
+TURB_SOAK_FRAMES=2000 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
   ctest --test-dir build/asan --output-on-failure
-echo "[test] Python tests (pytest)"
+
+say "C tests under valgrind memcheck (no definite leaks, no invalid accesses)"
+for t in test_gamma test_correlation test_exr test_context; do
+  valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite \
+    --suppressions=tests/valgrind.supp "build/c/$t" >/dev/null
+  echo "  $t: clean"
+done
+
+say "fuzzing (libFuzzer + ASan + UBSan)"
+if [ "$LONG" = 1 ]; then scripts/fuzz.sh 600; else scripts/fuzz.sh 60; fi
+
+say "Python tests (pytest)"
+if [ "$LONG" = 1 ]; then export HYPOTHESIS_PROFILE=long; fi
 "$PYTHON" -m pytest -q tests/python "$@"

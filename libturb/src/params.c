@@ -100,9 +100,11 @@ turb_status turb_params_derive(turb_params *p)
     if (!isfinite(p->sigma_px) || !isfinite(p->f_theta_d_px) || !isfinite(p->rho) || !(p->rho > 0) ||
         !(p->f_theta_d_px > 0))
         return turb__fail(TURB_ERR_INVALID_ARG,
-                          "the inputs give sigma_px = %g, f_theta_d_px = %g, rho = %g: out of the "
-                          "representable range",
-                          p->sigma_px, p->f_theta_d_px, p->rho);
+                          "the inputs give sigma_px = %g (from cn2, distance, aperture, wavelength, focal_length, "
+                          "pixel_pitch), f_theta_d_px = %g (= focal_length aperture / (distance pixel_pitch)) and "
+                          "rho = %g (= outer_scale / aperture, outer_scale = 0.4 height): each must be finite and "
+                          "> 0 (distance = %g, focal_length = %g, aperture = %g, pixel_pitch = %g)",
+                          p->sigma_px, p->f_theta_d_px, p->rho, L, p->focal_length, D, p->pixel_pitch);
     return TURB_OK;
 }
 

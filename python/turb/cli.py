@@ -119,9 +119,16 @@ def _load_input(path):
 
 
 def _check_out_dir(d):
-    os.makedirs(d, exist_ok=True)
-    if not os.access(d, os.W_OK | os.X_OK):
-        raise PermissionError(f"output folder {d!r} is not writable")
+    """Create the output folder if needed and prove it writable (a probe file, so a
+    read-only file system or a full quota is caught before any frame is computed)."""
+    import tempfile
+    try:
+        os.makedirs(d, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".turb-probe-", dir=d)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OSError(e.errno, f"output folder {d!r} cannot be created or written: {e.strerror}") from None
 
 
 def cmd_render(args):

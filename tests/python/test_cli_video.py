@@ -128,3 +128,77 @@ def test_cli_help_and_devices():
     assert r.returncode == 0 and "render" in r.stdout and "video" in r.stdout
     r = _turb("devices")
     assert r.returncode == 0 and "0:0" in r.stdout
+
+
+def _complete_frames(d, shape):
+    """Every frame file in d reads back completely with the right shape; no temporary files."""
+    names = sorted(os.listdir(d))
+    assert not [n for n in names if n.startswith(".") or "turbtmp" in n], names
+    for n in names:
+        img = turb.read_exr(str(d / n))[0]
+        assert img.shape[:2] == shape, (n, img.shape)
+    return names
+
+
+def test_cli_video_sigterm_leaves_complete_files_and_resumes(tmp_path):
+    """SIGTERM mid-run: exit 130, only complete frames on disk, and --start resumes
+    with frames bit-identical to an uninterrupted run."""
+    import signal
+    import time
+    d = tmp_path / "v"
+    args = [sys.executable, "-m", "turb", "video", "chart", "-o", str(d), "--frames", "400", "--seed", "5"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        if d.exists() and len([n for n in os.listdir(d) if n.startswith("frame_")]) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "resume with --start" in err
+    names = _complete_frames(d, (512, 512))
+    assert 3 <= len(names) < 400
+    # the files are a prefix 0..n-1 (frames are written in order, two at a time)
+    idx = sorted(int(n[6:12]) for n in names)
+    n = idx[-1] + 1
+    assert idx == list(range(n)) or idx == list(range(n - 1)) + [n - 1]
+    r = _turb("video", "chart", "-o", str(d), "--frames", "2", "--start", str(n), "--seed", "5")
+    assert r.returncode == 0, r.stderr
+    ref = tmp_path / "ref"
+    r = _turb("video", "chart", "-o", str(ref), "--frames", "2", "--start", str(n), "--seed", "5")
+    for i in (n, n + 1):
+        f = f"frame_{i:06d}.exr"
+        assert np.array_equal(turb.read_exr(str(d / f))[0], turb.read_exr(str(ref / f))[0])
+
+
+def test_cli_video_full_disk_fails_clearly_and_leaves_no_partial_file(tmp_path):
+    """A disk that fills up mid-run (RLIMIT_FSIZE makes writes past 1.5 MB fail with
+    EFBIG, as ENOSPC would): a clear error, exit 2, and every file left is complete."""
+    import resource
+    import signal
+    d = tmp_path / "full"
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_500_000, 1_500_000))
+
+    # float EXR without compression: 512 x 512 x 3 x 4 B = 3 MB per frame > the limit
+    r = subprocess.run([sys.executable, "-m", "turb", "video", "chart", "-o", str(d), "--frames", "3",
+                        "--compression", "none"], capture_output=True, text=True, timeout=600,
+                       preexec_fn=limit)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "turb: error" in r.stderr and ("large" in r.stderr or "space" in r.stderr or "write" in r.stderr), r.stderr
+    _complete_frames(d, (512, 512))
+    assert [n for n in os.listdir(d) if n.startswith("frame_")] == []
+
+
+def test_cli_video_unwritable_folder(tmp_path):
+    """An output folder that cannot be created or written (here: below a regular file,
+    which even root cannot write into; and /proc): a clear error, nothing written."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    for out in (blocker / "sub", "/proc/turb-test-video"):
+        r = _turb("video", "chart", "-o", str(out), "--frames", "2")
+        assert r.returncode == 2 and "turb: error" in r.stderr and "output" in r.stderr.lower(), r.stderr
+    assert os.listdir(tmp_path) == ["file"]

@@ -1,0 +1,152 @@
+/* libFuzzer target: random physical parameters (NaN, Inf, denormal, zero, huge
+ * and ordinary values), scene sizes 1..4096, tolerances, methods and channel
+ * counts, driving turb_params_derive, turb_plan_create, one field, one render
+ * and turb_warp with a random field. The contract checked on every input:
+ *   - no crash, no sanitizer report (the target is built with ASan + UBSan);
+ *   - every failure returns a documented status with a non-empty message;
+ *   - every success gives finite output.
+ * Large scenes are rare (a byte selects them) so that the run explores the
+ * parameter space rather than waiting on big FFTs.
+ *
+ *   build: scripts/fuzz.sh (clang, -fsanitize=fuzzer,address,undefined) */
+#include "turb.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static turb_context *ctx;
+
+typedef struct {
+    const uint8_t *p;
+    size_t n;
+} input;
+
+static uint8_t byte(input *in)
+{
+    if (!in->n) return 0;
+    --in->n;
+    return *in->p++;
+}
+
+/* A value near `typical` or a special one, chosen by the input. */
+static double value(input *in, double typical)
+{
+    uint8_t k = byte(in);
+    switch (k % 16) {
+    case 0: return NAN;
+    case 1: return INFINITY;
+    case 2: return -INFINITY;
+    case 3: return 0.0;
+    case 4: return 4.9e-324; /* denormal */
+    case 5: return 1e308;
+    case 6: return -typical;
+    case 7: return typical * 1e-6;
+    case 8: return typical * 1e6;
+    default: return typical * pow(2.0, ((int)byte(in) - 128) / 16.0); /* within a factor 256 */
+    }
+}
+
+static void die(const char *what, turb_status st)
+{
+    fprintf(stderr, "contract violated: %s (status %d: %s)\n", what, (int)st, turb_last_error());
+    abort();
+}
+
+static void expect_error(turb_status st, const char *what)
+{
+    if (st < 0 || st > 11) die(what, st);
+    if (st != TURB_OK && turb_last_error()[0] == '\0') die("empty error message", st);
+}
+
+static int finite_all(const float *a, size_t n)
+{
+    for (size_t i = 0; i < n; ++i)
+        if (!isfinite(a[i])) return 0;
+    return 1;
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    if (!ctx && turb_context_create(NULL, &ctx) != TURB_OK) {
+        fprintf(stderr, "no OpenCL device: %s\n", turb_last_error());
+        abort();
+    }
+    input in = {data, size};
+    turb_params p;
+    turb_params_preset("fig10", &p);
+    p.cn2 = value(&in, p.cn2);
+    p.distance = value(&in, p.distance);
+    p.focal_length = value(&in, p.focal_length);
+    if (byte(&in) & 1) {
+        p.aperture = 0;
+        p.f_number = value(&in, 5.6);
+    } else {
+        p.aperture = value(&in, p.aperture > 0 ? p.aperture : 0.05);
+    }
+    p.wavelength = value(&in, p.wavelength);
+    p.pixel_pitch = value(&in, p.pixel_pitch);
+    p.height = value(&in, p.height);
+    if (byte(&in) & 1) p.outer_scale = value(&in, 1.0);
+    turb_status st = turb_params_derive(&p);
+    expect_error(st, "turb_params_derive");
+
+    /* sizes: mostly small, sometimes up to 4096 */
+    uint8_t big = byte(&in);
+    int lim = big > 250 ? 4096 : big > 230 ? 512 : 64;
+    int H = 1 + (int)(((unsigned)byte(&in) << 8 | byte(&in)) % lim);
+    int W = 1 + (int)(((unsigned)byte(&in) << 8 | byte(&in)) % lim);
+    if (byte(&in) == 255) H = -H; /* invalid */
+    int channels = (int)(byte(&in) % 18); /* 0 and 17 are invalid */
+    turb_opts o;
+    turb_opts_default(&o);
+    uint8_t m = byte(&in);
+    o.method = (turb_method)(m % 4); /* 3 is invalid */
+    static const double TOLS[] = {1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 5e-5, 1e-6, 0.0, -1.0, 1.0, NAN};
+    o.tolerance = TOLS[byte(&in) % (sizeof TOLS / sizeof *TOLS)];
+    o.measure_error = (size_t)(H > 0 ? H : 1) * (size_t)W <= 4096;
+
+    turb_plan *plan = NULL;
+    if (st == TURB_OK) {
+        st = turb_plan_create(ctx, &p, H, W, &o, &plan);
+        expect_error(st, "turb_plan_create");
+        if (st == TURB_OK && o.measure_error) {
+            turb_plan_info info;
+            turb_plan_info_get(plan, &info);
+            if (!(info.covariance_error >= 0) || !isfinite(info.covariance_error))
+                die("covariance_error not finite", TURB_OK);
+        }
+    }
+    if (plan) {
+        size_t npx = (size_t)H * W;
+        float *field = malloc(npx * 2 * sizeof(float));
+        st = turb_plan_field(plan, byte(&in), byte(&in), field);
+        expect_error(st, "turb_plan_field");
+        if (st == TURB_OK && !finite_all(field, npx * 2)) die("non-finite field", st);
+        if (channels >= 1 && channels <= 16 && npx * channels <= (size_t)1 << 22) {
+            float *img = malloc(npx * channels * sizeof(float)), *out = malloc(npx * channels * sizeof(float));
+            for (size_t i = 0; i < npx * channels; ++i) img[i] = (float)(i % 7);
+            st = turb_plan_render(plan, 1, 2, channels, img, (turb_warp_method)(byte(&in) % 2), out);
+            expect_error(st, "turb_plan_render");
+            if (st == TURB_OK && !finite_all(out, npx * channels)) die("non-finite frame", st);
+            free(img), free(out);
+        }
+        free(field);
+        turb_plan_destroy(plan);
+    }
+
+    /* turb_warp with a random field: huge, NaN, sub-pixel, larger than the image */
+    int h = 1 + byte(&in) % 40, w = 1 + byte(&in) % 40, c = 1 + byte(&in) % 4;
+    float *img = malloc(sizeof(float) * h * w * c), *out = malloc(sizeof(float) * h * w * c);
+    float *fld = malloc(sizeof(float) * h * w * 2);
+    for (int i = 0; i < h * w * c; ++i) img[i] = (float)((i * 37) % 11);
+    double scale = value(&in, 3.0);
+    for (int i = 0; i < h * w * 2; ++i) fld[i] = (float)(scale * (((int)byte(&in)) - 128) / 128.0);
+    st = turb_warp(ctx, h, w, c, img, fld, (turb_warp_method)(byte(&in) % 3), out);
+    expect_error(st, "turb_warp");
+    if (st == TURB_OK && !finite_all(out, (size_t)h * w * c)) die("non-finite warp", st);
+    free(img), free(out), free(fld);
+    return 0;
+}
