@@ -29,6 +29,7 @@ static int cmp_double(const void *a, const void *b)
 
 int main(int argc, char **argv)
 {
+    setvbuf(stdout, NULL, _IOLBF, 0);
     int reps = argc > 1 ? atoi(argv[1]) : 5;
     if (reps < 1) reps = 1;
     int def[] = {1024, 1120, 1176, 1200, 1225, 1250, 1260, 1280, 1296, 1344, 1350, 1400, 1440, 1458, 1500, 1536, 2048};

@@ -809,12 +809,34 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     if (st == TURB_OK && o.method != TURB_METHOD_PAPER)
         st = turb__corr_model_create(p.rho, p.cn2_profile, p.cn2_profile_len, &model);
     if (o.method == TURB_METHOD_EXACT) {
-        double t1 = now_seconds(), t2 = t1, t3 = t1;
-        if (st == TURB_OK) st = turb__ts_build(pl, model, &ts);
-        if (st == TURB_OK) turb__ts_describe(pl, ts);
-        t2 = now_seconds();
-        if (st == TURB_OK && o.measure_error) st = turb__ts_measure(pl, ts, tab);
-        t3 = now_seconds();
+        double t1 = now_seconds(), t2 = t1, t3 = t1, design_tol = o.tolerance;
+        char stepped[320] = "";
+        for (int attempt = 0;; ++attempt) {
+            if (st == TURB_OK) st = turb__ts_build(pl, model, design_tol, &ts);
+            if (st == TURB_OK) turb__ts_describe(pl, ts);
+            t2 = now_seconds();
+            if (st == TURB_OK && o.measure_error) st = turb__ts_measure(pl, ts, tab);
+            t3 = now_seconds();
+            /* The tiers are calibrated, not bounds: when the exact error misses the
+             * tolerance, step to the next finer tier (the report says so). */
+            double finer = st == TURB_OK ? turb__ts_finer_tier(pl->info.tier) : 0;
+            if (st != TURB_OK || !o.measure_error || pl->info.covariance_error <= o.tolerance || finer == 0 ||
+                attempt >= 2)
+                break;
+            size_t len = strlen(stepped);
+            snprintf(stepped + len, sizeof stepped - len, "tier %.0e reached %.3g > tolerance %.3g, stepped to %.0e; ",
+                     pl->info.tier, pl->info.covariance_error, o.tolerance, finer);
+            turb__ts_model_free(ts);
+            ts = NULL;
+            free(pl->cov);
+            pl->cov = NULL;
+            design_tol = finer;
+        }
+        if (stepped[0]) {
+            char tmp[sizeof pl->ts.report];
+            snprintf(tmp, sizeof tmp, "%s%s", stepped, pl->ts.report);
+            memcpy(pl->ts.report, tmp, sizeof tmp);
+        }
         if (st == TURB_OK) st = turb__ts_upload(pl, ts);
         turb__ts_model_free(ts);
         if (pl->profiling)

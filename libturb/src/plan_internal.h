@@ -100,7 +100,13 @@ turb_status turb__clfft_ready(void);
 typedef struct turb__ts_model turb__ts_model;
 /* Grid sizes the design will use (for the memory check before building). */
 void turb__ts_sizes(int height, int width, double tolerance, int *Mhy, int *Mhx, int *N);
-turb_status turb__ts_build(turb_plan *pl, const turb__corr_model *model, turb__ts_model **out);
+/* design_tol: the tolerance the design is made for (opts.tolerance, or a finer
+ * tier when the measured error of the first design exceeded it). */
+turb_status turb__ts_build(turb_plan *pl, const turb__corr_model *model, double design_tol, turb__ts_model **out);
+/* The next finer calibrated tier after `tier`, 0 if none. */
+double turb__ts_finer_tier(double tier);
+/* Measured relative cost per point of an n x n complex clFFT transform (fft_cost.c). */
+double turb__fft_cost(int n);
 void turb__ts_describe(turb_plan *pl, const turb__ts_model *m);
 turb_status turb__ts_measure(turb_plan *pl, const turb__ts_model *m, const turb_correlation_table *tab);
 turb_status turb__ts_upload(turb_plan *pl, const turb__ts_model *m);

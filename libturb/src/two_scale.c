@@ -121,6 +121,36 @@ static int alias_rings(const turb__s_table *t, double fthd, double tol)
     return 64;
 }
 
+/* Predicted time of one complex ny x nx transform (rows and columns), in units
+ * of the measured per-point cost table (fft_cost.c). */
+static double fft_time(int ny, int nx)
+{
+    return (double)ny * nx * 0.5 * (turb__fft_cost(ny) + turb__fft_cost(nx));
+}
+
+/* The 2-3-5-7-smooth sides in [need, 1.25 need] (up to 16), smallest first. */
+static int candidates(int need, int out[16])
+{
+    int k = 0;
+    for (int n = turb__smooth_size(need); n <= need + need / 4 + 1 && k < 16; n = turb__smooth_size(n + 1)) out[k++] = n;
+    return k;
+}
+
+/* The grid sides >= the needed ones that clFFT transforms fastest here: the
+ * per-point cost differs up to 5x between neighbouring smooth sides (1120 vs
+ * 1296 on PoCL), and a larger margin only moves the wrap further away. */
+static double best_grid(int ny, int nx, int *My, int *Mx)
+{
+    int cy[16], cx[16], ky = candidates(ny, cy), kx = candidates(nx, cx);
+    double best = -1;
+    for (int i = 0; i < ky; ++i)
+        for (int j = 0; j < kx; ++j) {
+            double t = fft_time(cy[i], cx[j]);
+            if (best < 0 || t < best) best = t, *My = cy[i], *Mx = cx[j];
+        }
+    return best;
+}
+
 static void design(ts_design *d, int H, int W, double tol)
 {
     int U = H > W ? H : W;
@@ -133,26 +163,34 @@ static void design(ts_design *d, int H, int W, double tol)
     memset(d, 0, sizeof *d);
     d->tier = *tier;
     d->tol = tol;
-    /* kc minimising the FFT points of both grids (the dominant cost). */
+    /* kc minimising the predicted FFT time of both grids (the dominant cost). */
     double best = -1;
     for (int i = 0; i <= 30; ++i) {
         double kc = (10 + i) / 100.0;
         int s = (int)floor(tier->theta / kc + 1e-9);
         if (s < 2) continue;
-        int m = (int)ceil(tier->mc / kc);
-        double Mhy = turb__smooth_size(H + m), Mhx = turb__smooth_size(W + m);
-        double n_lo = turb__smooth_size((int)ceil(tier->F * U / s));
-        double c = Mhy * Mhx + n_lo * n_lo;
-        if (best < 0 || c < best) best = c, d->kc = kc, d->s = s, d->margin = m;
+        int m = (int)ceil(tier->mc / kc), Mhy = H + m, Mhx = W + m, N = 0, cn[16];
+        double c = best_grid(H + m, W + m, &Mhy, &Mhx), cl = -1;
+        for (int k = 0, nk = candidates((int)ceil(tier->F * U / s), cn); k < nk; ++k) /* square coarse grid */
+            if (cl < 0 || fft_time(cn[k], cn[k]) < cl) cl = fft_time(cn[k], cn[k]), N = cn[k];
+        c += cl;
+        if (best < 0 || c < best) {
+            best = c, d->kc = kc, d->s = s, d->margin = m;
+            d->Mhy = Mhy, d->Mhx = Mhx, d->N = N;
+        }
     }
-    d->Mhy = turb__smooth_size(H + d->margin);
-    d->Mhx = turb__smooth_size(W + d->margin);
-    d->N = turb__smooth_size((int)ceil(tier->F * U / d->s));
     d->k2 = tier->k2c / ((double)d->N * d->s - U);
     d->M2 = (int)lround(tier->lo2 * U);
     d->J = (int)ceil(d->k2 * d->M2 / TWO_PI) + 1;
     d->ncy = (H - 1) / d->s + 4;
     d->ncx = (W - 1) / d->s + 4;
+}
+
+double turb__ts_finer_tier(double tier)
+{
+    for (int i = 0; i + 1 < N_TIERS; ++i)
+        if (TIERS[i].tol == tier) return TIERS[i + 1].tol;
+    return 0;
 }
 
 void turb__ts_sizes(int height, int width, double tolerance, int *Mhy, int *Mhx, int *N)
@@ -321,14 +359,14 @@ void turb__ts_model_free(turb__ts_model *m)
     free(m);
 }
 
-turb_status turb__ts_build(turb_plan *pl, const turb__corr_model *model, turb__ts_model **out)
+turb_status turb__ts_build(turb_plan *pl, const turb__corr_model *model, double design_tol, turb__ts_model **out)
 {
     *out = NULL;
     turb__ts_model *m = calloc(1, sizeof *m);
     if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale model)");
     ts_design *d = &m->d;
     int H = pl->H, W = pl->W;
-    design(d, H, W, pl->opts.tolerance);
+    design(d, H, W, design_tol);
     double fthd = pl->params.f_theta_d_px;
     double h = TWO_PI / d->M2;
     turb_status st = turb__s_table_build(&m->t, model, fthd, 0.5 * h, 1.5 * fmax(400.0 / fthd, 4 * PI * 3));

@@ -13,6 +13,8 @@
   Monte Carlo).
 """
 
+import re
+
 import numpy as np
 import pytest
 import scipy.fft
@@ -22,8 +24,17 @@ from reference import paper_recipe as ref
 from reference import two_scale as ts
 
 
-def _ref(p, shape, tol=1e-3):
-    d = ts.design(p, *shape, tol)
+def _ref(p, shape, tol=1e-3, sim=None):
+    """The reference design; with ``sim``, for the library plan's choices (the planner
+    picks kc, s and grid sides by measured FFT cost; the reference then builds the
+    same method with them)."""
+    if sim is None:
+        d = ts.design(p, *shape, tol)
+    else:
+        i = sim.info
+        kc = float(re.search(r"kc = ([0-9.]+)", sim.plan_report()).group(1))
+        d = ts.design(p, *shape, tol, kc=kc, s=i["coarse_spacing"], M_hi_override=(i["grid_height"], i["grid_width"]),
+                      N_lo_override=(i["coarse_grid"], i["coarse_grid"]))
     return d, ts.build(p, *shape, d)
 
 
@@ -32,7 +43,7 @@ def _ref(p, shape, tol=1e-3):
 def test_design_and_exact_error_match_the_reference(ctx, name, shape):
     p = turb.preset(name)
     sim = turb.Simulator(p, shape, context=ctx)
-    d, b = _ref(p, shape)
+    d, b = _ref(p, shape, sim=sim)
     info = sim.info
     assert (info["grid_height"], info["grid_width"]) == tuple(d["M_hi"])
     assert info["coarse_grid"] == d["N_lo"][0] and info["coarse_spacing"] == d["s"]
@@ -100,7 +111,7 @@ def _reference_pair(ctx, b, sigma, seed, pair):
 def test_device_field_equals_the_reference_sampler(ctx, name, shape):
     p = turb.preset(name)
     sim = turb.Simulator(p, shape, context=ctx, seed=5, measure_error=False)
-    _, b = _ref(p, shape)
+    _, b = _ref(p, shape, sim=sim)
     for pair in (0, 3):
         want = _reference_pair(ctx, b, sim.sigma_px, 5, pair)
         for par in range(2):

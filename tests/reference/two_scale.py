@@ -352,6 +352,11 @@ def _finish(d, params, H, W):
     d["M_hi"] = (smooth_size(H + d["hi_margin"]), smooth_size(W + d["hi_margin"]))
     n_lo = int(math.ceil(d["lo_factor"] * U / s))
     d["N_lo"] = (smooth_size(n_lo), smooth_size(n_lo))
+    # a planner may choose larger (faster to transform) sides than the smallest smooth ones
+    if d.get("M_hi_override"):
+        d["M_hi"] = tuple(d["M_hi_override"])
+    if d.get("N_lo_override"):
+        d["N_lo"] = tuple(d["N_lo_override"])
     if d.get("alias") is None:
         d["alias"] = alias_terms(params, d["tolerance"])
     if d.get("rule") == "levels":
