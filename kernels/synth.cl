@@ -176,32 +176,36 @@ __kernel void coarse_nodes(uint ncx, uint ncy, uint N, __global const float2 *lx
     nodes[(size_t)iy * ncx + ix] = (float4)(sx.x, sx.y, sy.x, sy.y);
 }
 
-/* Frame = high grid crop + cubic B-spline of the coarse nodes (the 4 x 4 nodes
- * from crop column ix0[x], row iy0[y]; weights wx[x], wy[y], plan-time tables). */
+/* The cubic B-spline of the coarse nodes, separably. Pass 1 (per frame):
+ * rows[r][x] = sum_c wx[x][c] node(r, ix0[x] + c), the real (parity 0) or
+ * imaginary (1) part, for every crop row r. */
+__kernel void spline_rows(uint width, uint ncy, uint ncx, uint parity, __global const float4 *nodes,
+                          __global const float4 *wx, __global const int *ix0, __global float2 *rows)
+{
+    uint x = get_global_id(0), r = get_global_id(1);
+    if (x >= width || r >= ncy) return;
+    float4 u = wx[x];
+    __global const float4 *p = nodes + (size_t)r * ncx + ix0[x];
+    float4 q0 = p[0], q1 = p[1], q2 = p[2], q3 = p[3];
+    float2 a = parity ? (float2)(q0.y, q0.w) : (float2)(q0.x, q0.z);
+    float2 b = parity ? (float2)(q1.y, q1.w) : (float2)(q1.x, q1.z);
+    float2 c = parity ? (float2)(q2.y, q2.w) : (float2)(q2.x, q2.z);
+    float2 d = parity ? (float2)(q3.y, q3.w) : (float2)(q3.x, q3.z);
+    rows[(size_t)r * width + x] = u.x * a + u.y * b + u.z * c + u.w * d;
+}
+
+/* Pass 2: frame = high grid crop (real or imaginary part) + sum_r wy[y][r]
+ * rows[iy0[y] + r][x]; consecutive x read consecutive memory. */
 __kernel void two_scale_field(uint width, uint height, uint grid_width, uint parity, __global const float2 *ex,
-                              __global const float2 *ey, uint ncx, __global const float4 *nodes,
-                              __global const float4 *wx, __global const int *ix0, __global const float4 *wy,
+                              __global const float2 *ey, __global const float2 *rows, __global const float4 *wy,
                               __global const int *iy0, __global float2 *out)
 {
     uint x = get_global_id(0), y = get_global_id(1);
     if (x >= width || y >= height) return;
     size_t g = (size_t)y * grid_width + x;
     float2 a = ex[g], b = ey[g];
-    float dx = parity ? a.y : a.x, dy = parity ? b.y : b.x;
-    float4 u = wx[x], v = wy[y];
-    float wu[4] = {u.x, u.y, u.z, u.w}, wv[4] = {v.x, v.y, v.z, v.w};
-    __global const float4 *p = nodes + (size_t)iy0[y] * ncx + ix0[x];
-    float sx = 0.0f, sy = 0.0f;
-    for (int r = 0; r < 4; ++r) {
-        float rx = 0.0f, ry = 0.0f;
-        for (int c = 0; c < 4; ++c) {
-            float4 q = p[c];
-            rx += wu[c] * (parity ? q.y : q.x);
-            ry += wu[c] * (parity ? q.w : q.z);
-        }
-        sx += wv[r] * rx;
-        sy += wv[r] * ry;
-        p += ncx;
-    }
-    out[(size_t)y * width + x] = (float2)(dx + sx, dy + sy);
+    float2 hi = parity ? (float2)(a.y, b.y) : (float2)(a.x, b.x);
+    float4 v = wy[y];
+    __global const float2 *p = rows + (size_t)iy0[y] * width + x;
+    out[(size_t)y * width + x] = hi + v.x * p[0] + v.y * p[width] + v.z * p[2 * width] + v.w * p[3 * width];
 }

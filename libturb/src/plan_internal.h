@@ -70,8 +70,8 @@ struct turb_plan {
     struct {
         int on;
         int s, N, ncx, ncy, side;       /* coarse spacing [px], coarse grid side, crop nodes, wave lattice side */
-        cl_mem filt, lx, ly, tx, ty, rc, coef, wfilt, nodes, wx, wy, ix, iy, fft_tmp;
-        cl_kernel k_filter, k_coef, k_rows, k_nodes, k_field;
+        cl_mem filt, lx, ly, tx, ty, rc, coef, wfilt, nodes, wx, wy, ix, iy, fft_tmp, srows;
+        cl_kernel k_filter, k_coef, k_rows, k_nodes, k_field, k_srows;
         clfftPlanHandle fft;
         int have_fft;
         char report[1024];

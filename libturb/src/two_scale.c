@@ -871,7 +871,8 @@ turb_status turb__ts_upload(turb_plan *pl, const turb__ts_model *m)
         (st = make_buffer(ctx, &pl->ts.wx, RO, sizeof(float) * 4 * W, wx, "clCreateBuffer (spline)")) ||
         (st = make_buffer(ctx, &pl->ts.wy, RO, sizeof(float) * 4 * H, wy, "clCreateBuffer (spline)")) ||
         (st = make_buffer(ctx, &pl->ts.ix, RO, sizeof(int) * W, ix, "clCreateBuffer (spline)")) ||
-        (st = make_buffer(ctx, &pl->ts.iy, RO, sizeof(int) * H, iy, "clCreateBuffer (spline)")))
+        (st = make_buffer(ctx, &pl->ts.iy, RO, sizeof(int) * H, iy, "clCreateBuffer (spline)")) ||
+        (st = make_buffer(ctx, &pl->ts.srows, RW, sizeof(float) * 2 * W * ncy, NULL, "clCreateBuffer (spline rows)")))
         goto out;
     char side_opt[64];
     snprintf(side_opt, sizeof side_opt, "-DTURB_WAVE_SIDE=%d", side);
@@ -880,6 +881,7 @@ turb_status turb__ts_upload(turb_plan *pl, const turb__ts_model *m)
         (st = turb__kernel_create(ctx, src, "wave_coefficients", NULL, &pl->ts.k_coef)) ||
         (st = turb__kernel_create(ctx, src, "wave_rows", side_opt, &pl->ts.k_rows)) ||
         (st = turb__kernel_create(ctx, src, "coarse_nodes", side_opt, &pl->ts.k_nodes)) ||
+        (st = turb__kernel_create(ctx, src, "spline_rows", NULL, &pl->ts.k_srows)) ||
         (st = turb__kernel_create(ctx, src, "two_scale_field", NULL, &pl->ts.k_field)))
         goto out;
     if ((st = turb__clfft_ready()) != TURB_OK) goto out;
@@ -971,23 +973,32 @@ turb_status turb__ts_synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
 turb_status turb__ts_enqueue_field(turb_plan *pl, int parity)
 {
     cl_uint W = (cl_uint)pl->W, H = (cl_uint)pl->H, Mx = (cl_uint)pl->Mx, par = (cl_uint)parity,
-            ncx = (cl_uint)pl->ts.ncx;
-    cl_kernel k = pl->ts.k_field;
+            ncx = (cl_uint)pl->ts.ncx, ncy = (cl_uint)pl->ts.ncy;
+    cl_kernel k = pl->ts.k_srows;
+    clSetKernelArg(k, 0, sizeof W, &W);
+    clSetKernelArg(k, 1, sizeof ncy, &ncy);
+    clSetKernelArg(k, 2, sizeof ncx, &ncx);
+    clSetKernelArg(k, 3, sizeof par, &par);
+    clSetKernelArg(k, 4, sizeof pl->ts.nodes, &pl->ts.nodes);
+    clSetKernelArg(k, 5, sizeof pl->ts.wx, &pl->ts.wx);
+    clSetKernelArg(k, 6, sizeof pl->ts.ix, &pl->ts.ix);
+    clSetKernelArg(k, 7, sizeof pl->ts.srows, &pl->ts.srows);
+    size_t g1[2] = {W, ncy};
+    cl_int err = clEnqueueNDRangeKernel(pl->ctx->queue, k, 2, NULL, g1, NULL, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "spline_rows");
+    k = pl->ts.k_field;
     clSetKernelArg(k, 0, sizeof W, &W);
     clSetKernelArg(k, 1, sizeof H, &H);
     clSetKernelArg(k, 2, sizeof Mx, &Mx);
     clSetKernelArg(k, 3, sizeof par, &par);
     clSetKernelArg(k, 4, sizeof pl->ex, &pl->ex);
     clSetKernelArg(k, 5, sizeof pl->ey, &pl->ey);
-    clSetKernelArg(k, 6, sizeof ncx, &ncx);
-    clSetKernelArg(k, 7, sizeof pl->ts.nodes, &pl->ts.nodes);
-    clSetKernelArg(k, 8, sizeof pl->ts.wx, &pl->ts.wx);
-    clSetKernelArg(k, 9, sizeof pl->ts.ix, &pl->ts.ix);
-    clSetKernelArg(k, 10, sizeof pl->ts.wy, &pl->ts.wy);
-    clSetKernelArg(k, 11, sizeof pl->ts.iy, &pl->ts.iy);
-    clSetKernelArg(k, 12, sizeof pl->out, &pl->out);
+    clSetKernelArg(k, 6, sizeof pl->ts.srows, &pl->ts.srows);
+    clSetKernelArg(k, 7, sizeof pl->ts.wy, &pl->ts.wy);
+    clSetKernelArg(k, 8, sizeof pl->ts.iy, &pl->ts.iy);
+    clSetKernelArg(k, 9, sizeof pl->out, &pl->out);
     size_t g[2] = {W, H};
-    cl_int err = clEnqueueNDRangeKernel(pl->ctx->queue, k, 2, NULL, g, NULL, 0, NULL, NULL);
+    err = clEnqueueNDRangeKernel(pl->ctx->queue, k, 2, NULL, g, NULL, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "two_scale_field");
 }
 
@@ -995,10 +1006,11 @@ void turb__ts_release(turb_plan *pl)
 {
     if (pl->ts.have_fft) clfftDestroyPlan(&pl->ts.fft);
     cl_mem b[] = {pl->ts.filt, pl->ts.lx, pl->ts.ly, pl->ts.tx, pl->ts.ty, pl->ts.rc, pl->ts.coef,
-                  pl->ts.wfilt, pl->ts.nodes, pl->ts.wx, pl->ts.wy, pl->ts.ix, pl->ts.iy, pl->ts.fft_tmp};
+                  pl->ts.wfilt, pl->ts.nodes, pl->ts.wx, pl->ts.wy, pl->ts.ix, pl->ts.iy, pl->ts.fft_tmp,
+                  pl->ts.srows};
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
-    cl_kernel k[] = {pl->ts.k_filter, pl->ts.k_coef, pl->ts.k_rows, pl->ts.k_nodes, pl->ts.k_field};
+    cl_kernel k[] = {pl->ts.k_filter, pl->ts.k_coef, pl->ts.k_rows, pl->ts.k_nodes, pl->ts.k_field, pl->ts.k_srows};
     for (size_t i = 0; i < sizeof k / sizeof *k; ++i)
         if (k[i]) clReleaseKernel(k[i]);
 }
