@@ -59,6 +59,13 @@ clfftStatus turb__clfft_bake(clfftPlanHandle h, cl_uint nq, cl_command_queue *q)
 }
 #define clfftBakePlan(h, nq, q, cb, ud) turb__clfft_bake(h, nq, q)
 
+/* clFFT's plan repository is not safe for concurrent use (two threads baking
+ * plans trip an assertion in FFTRepo::setclProgram; tests/c/test_threads.c):
+ * every clFFT call of the library holds this lock. */
+static pthread_mutex_t clfft_mutex = PTHREAD_MUTEX_INITIALIZER;
+void turb__clfft_lock(void) { pthread_mutex_lock(&clfft_mutex); }
+void turb__clfft_unlock(void) { pthread_mutex_unlock(&clfft_mutex); }
+
 turb_status turb__clfft_ready(void)
 {
     pthread_once(&clfft_once, clfft_setup);
@@ -90,6 +97,7 @@ turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, doub
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (plan FFT)");
     clfftPlanHandle h;
     size_t len[2] = {(size_t)nx, (size_t)ny};
+    turb__clfft_lock();
     clfftStatus fs = clfftCreateDefaultPlan(&h, ctx->context, CLFFT_2D, len);
     turb_status st = TURB_OK;
     if (fs == CLFFT_SUCCESS) {
@@ -108,6 +116,7 @@ turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, doub
     } else {
         st = turb__fft_fail(fs, "clfftCreateDefaultPlan (double)");
     }
+    turb__clfft_unlock();
     if (st == TURB_OK) {
         err = clEnqueueReadBuffer(ctx->queue, buf, CL_TRUE, 0, bytes, data, 0, NULL, NULL);
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "clEnqueueReadBuffer (plan FFT)");
@@ -689,18 +698,21 @@ static turb_status upload(turb_plan *pl, const spectral_model *sm)
 
     if ((st = turb__clfft_ready()) != TURB_OK) return st;
     size_t len[2] = {(size_t)pl->Mx, (size_t)pl->My};
+    turb__clfft_lock();
     clfftStatus fs = clfftCreateDefaultPlan(&pl->fft, ctx->context, CLFFT_2D, len);
-    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftCreateDefaultPlan");
-    pl->have_fft = 1;
-    clfftSetPlanPrecision(pl->fft, CLFFT_SINGLE);
-    clfftSetLayout(pl->fft, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
-    clfftSetResultLocation(pl->fft, CLFFT_INPLACE);
-    /* The filter already carries sigma and the grid normalisation. */
-    clfftSetPlanScale(pl->fft, CLFFT_BACKWARD, 1.0f);
-    fs = clfftBakePlan(pl->fft, 1, &ctx->queue, NULL, NULL);
-    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftBakePlan");
     size_t tmp = 0;
-    clfftGetTmpBufSize(pl->fft, &tmp);
+    if (fs == CLFFT_SUCCESS) {
+        pl->have_fft = 1;
+        clfftSetPlanPrecision(pl->fft, CLFFT_SINGLE);
+        clfftSetLayout(pl->fft, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
+        clfftSetResultLocation(pl->fft, CLFFT_INPLACE);
+        /* The filter already carries sigma and the grid normalisation. */
+        clfftSetPlanScale(pl->fft, CLFFT_BACKWARD, 1.0f);
+        fs = clfftBakePlan(pl->fft, 1, &ctx->queue, NULL, NULL);
+        if (fs == CLFFT_SUCCESS) clfftGetTmpBufSize(pl->fft, &tmp);
+    }
+    turb__clfft_unlock();
+    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, pl->have_fft ? "clfftBakePlan" : "clfftCreateDefaultPlan");
     if (tmp) {
         pl->fft_tmp = clCreateBuffer(ctx->context, CL_MEM_READ_WRITE, tmp, NULL, &err);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (FFT scratch)");
@@ -897,7 +909,11 @@ void turb_plan_destroy(turb_plan *pl)
     turb__plan_render_release(pl);
     turb__ts_release(pl);
     pthread_mutex_destroy(&pl->lock);
-    if (pl->have_fft) clfftDestroyPlan(&pl->fft);
+    if (pl->have_fft) {
+        turb__clfft_lock();
+        clfftDestroyPlan(&pl->fft);
+        turb__clfft_unlock();
+    }
     cl_mem bufs[] = {pl->filt, pl->list_idx, pl->list_filt, pl->ex, pl->ey, pl->wfilt, pl->coef,
                      pl->tx, pl->ty, pl->rc, pl->out, pl->fft_tmp};
     for (size_t i = 0; i < sizeof bufs / sizeof *bufs; ++i)
@@ -1013,8 +1029,10 @@ static turb_status synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     }
     cl_mem bufs[2] = {pl->ex, pl->ey};
     for (int c = 0; c < 2; ++c) {
+        turb__clfft_lock();
         clfftStatus fs = clfftEnqueueTransform(pl->fft, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &bufs[c], NULL,
                                                pl->fft_tmp);
+        turb__clfft_unlock();
         if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftEnqueueTransform");
     }
     turb__prof_stage(pl, TURB_STAGE_FFT);

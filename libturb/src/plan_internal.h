@@ -93,6 +93,9 @@ struct turb_plan {
     } render;
 };
 
+/* Every clFFT call holds this process-wide lock (clFFT is not thread-safe). */
+void turb__clfft_lock(void);
+void turb__clfft_unlock(void);
 /* clFFT's global setup, once per process. */
 turb_status turb__clfft_ready(void);
 

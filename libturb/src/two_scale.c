@@ -796,19 +796,21 @@ static float *filters(const double *P, size_t n, double sigma)
 
 static turb_status fft_plan(turb_context *ctx, int nx, int ny, clfftPlanHandle *h, int *have, cl_mem *tmp_buf)
 {
-    size_t len[2] = {(size_t)nx, (size_t)ny};
+    size_t len[2] = {(size_t)nx, (size_t)ny}, tmp = 0;
+    turb__clfft_lock();
     clfftStatus fs = clfftCreateDefaultPlan(h, ctx->context, CLFFT_2D, len);
-    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftCreateDefaultPlan");
-    *have = 1;
-    clfftSetPlanPrecision(*h, CLFFT_SINGLE);
-    clfftSetLayout(*h, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
-    clfftSetResultLocation(*h, CLFFT_INPLACE);
-    /* the filters carry sigma and the grid normalisation */
-    clfftSetPlanScale(*h, CLFFT_BACKWARD, 1.0f);
-    fs = clfftBakePlan(*h, 1, &ctx->queue, NULL, NULL);
-    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftBakePlan");
-    size_t tmp = 0;
-    clfftGetTmpBufSize(*h, &tmp);
+    if (fs == CLFFT_SUCCESS) {
+        *have = 1;
+        clfftSetPlanPrecision(*h, CLFFT_SINGLE);
+        clfftSetLayout(*h, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
+        clfftSetResultLocation(*h, CLFFT_INPLACE);
+        /* the filters carry sigma and the grid normalisation */
+        clfftSetPlanScale(*h, CLFFT_BACKWARD, 1.0f);
+        fs = clfftBakePlan(*h, 1, &ctx->queue, NULL, NULL);
+        if (fs == CLFFT_SUCCESS) clfftGetTmpBufSize(*h, &tmp);
+    }
+    turb__clfft_unlock();
+    if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, *have ? "clfftBakePlan" : "clfftCreateDefaultPlan");
     if (tmp) return make_buffer(ctx, tmp_buf, CL_MEM_READ_WRITE, tmp, NULL, "clCreateBuffer (FFT scratch)");
     return TURB_OK;
 }
@@ -923,11 +925,13 @@ turb_status turb__ts_synthesise_pair(turb_plan *pl, uint64_t seed, int64_t pair)
     turb__prof_stage(pl, TURB_STAGE_FILTER);
     cl_mem hi[2] = {pl->ex, pl->ey}, lo[2] = {pl->ts.lx, pl->ts.ly};
     for (int c = 0; c < 2; ++c) {
+        turb__clfft_lock();
         clfftStatus fs = clfftEnqueueTransform(pl->fft, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &hi[c], NULL,
                                                pl->fft_tmp);
         if (fs == CLFFT_SUCCESS)
             fs = clfftEnqueueTransform(pl->ts.fft, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &lo[c], NULL,
                                        pl->ts.fft_tmp);
+        turb__clfft_unlock();
         if (fs != CLFFT_SUCCESS) return turb__fft_fail(fs, "clfftEnqueueTransform");
     }
     turb__prof_stage(pl, TURB_STAGE_FFT);
@@ -1004,7 +1008,11 @@ turb_status turb__ts_enqueue_field(turb_plan *pl, int parity)
 
 void turb__ts_release(turb_plan *pl)
 {
-    if (pl->ts.have_fft) clfftDestroyPlan(&pl->ts.fft);
+    if (pl->ts.have_fft) {
+        turb__clfft_lock();
+        clfftDestroyPlan(&pl->ts.fft);
+        turb__clfft_unlock();
+    }
     cl_mem b[] = {pl->ts.filt, pl->ts.lx, pl->ts.ly, pl->ts.tx, pl->ts.ty, pl->ts.rc, pl->ts.coef,
                   pl->ts.wfilt, pl->ts.nodes, pl->ts.wx, pl->ts.wy, pl->ts.ix, pl->ts.iy, pl->ts.fft_tmp,
                   pl->ts.srows};
