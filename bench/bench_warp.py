@@ -11,8 +11,9 @@ synthetic field of the same amplitude and roughness if the package has none):
     when the field is already on the device);
   - the floors: clEnqueueCopyBuffer of the image's bytes on the device, and the
     host <-> device transfers turb.warp needs (write image and field, read out);
-  - numpy: the Eq. 40 splat of tests/reference (np.add.at, 4 taps x (C + 1)
-    sums, no hole filling), single-threaded.
+  - numpy: the Eq. 40 scatter of tests/reference (np.add.at splat, 4 taps x
+    (C + 1) sums, and its hole filling), single-threaded; its output is also the
+    reference the error columns compare turb.warp with.
 Errors at 256^2: a smooth test image warped by (a) a smooth invertible field
 (|e| <= 4 px), where griddata (Delaunay linear interpolation of the scattered
 samples) is Eq. 40 rendered exactly, and (b) the fig10 field, which folds the
@@ -84,12 +85,9 @@ class DeviceWarp:
 
     CELL, SEG = 4, 8
 
-    def __init__(self, cl, n, channels, tile=16):
+    def __init__(self, cl, n, channels, turb_ctx, tile=16):
         self.cl = cl
-        devices = [d for p in cl.get_platforms() for d in p.get_devices()]
-        cpus = [d for d in devices if d.type & cl.device_type.CPU]
-        self.ctx = cl.Context((cpus or devices)[:1])  # turb.Context's default choice
-        self.q = cl.CommandQueue(self.ctx)
+        self.ctx, self.q = turb_ctx.to_pyopencl()  # the device and queue turb.warp uses
         with open(os.path.join(ROOT, "kernels", "warp.cl")) as fh:
             src = fh.read()
         opts = f"-cl-std=CL1.2 -cl-denorms-are-zero -DTURB_WARP_C={channels} -DTURB_WARP_TILE={tile}"
@@ -157,7 +155,7 @@ def errors_table(ctx):
     inner = np.zeros((n, n), bool)
     inner[16:-16, 16:-16] = True
     rows = []
-    for fname, field in (("smooth |e| <= 4 px", smooth), (f"{label}", rough)):
+    for fname, field in (("smooth, max 4 px", smooth), (f"{label}", rough)):
         t0 = time.perf_counter()
         exact = ref.griddata_reference(img, field)
         t_grid = time.perf_counter() - t0
@@ -193,14 +191,22 @@ def main():
         import pyopencl as cl
     except ImportError:
         cl = None
-    print(f"# libturb warp benchmark; device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores; numpy {np.__version__}; medians of {args.repeat} (numpy: {args.numpy_repeat}); "
-          f"times are this machine's, in ms per frame")
+    print(f"Device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+          f"numpy {np.__version__}; medians of {args.repeat} (numpy: {args.numpy_repeat}); times are this "
+          f"machine's, in ms per frame.")
     if cl is None:
-        print("# pyopencl not installed: device-only times and floors are not measured")
-
+        print("pyopencl not installed: device-only times and floors are not measured.")
+    print()
+    print("Columns: *e2e* turb.warp with host arrays in and out; *kernels* kernels/warp.cl alone on the device "
+          "(what a plan pays per frame); *copy floor* a device copy of the image's bytes; *transfer floor* the "
+          "host <-> device transfers turb.warp needs; *numpy scatter* tests/reference warp_reference.scatter "
+          "(np.add.at splat + hole filling: Eq. 40 as libturb renders it); *x numpy* numpy scatter / scatter "
+          "e2e; */ copy floor* scatter kernels / copy floor; *max err vs numpy* max |turb - numpy reference| "
+          "of scatter and gather on this frame (image values in 0..1).")
+    print()
     hdr = ("size", "C", "field", "scatter e2e", "gather e2e", "scatter kernels", "gather kernel", "copy floor",
-           "transfer floor", "numpy splat", "numpy / scatter e2e")
+           "transfer floor", "numpy scatter", "x numpy", "/ copy floor", "scatter max err vs numpy",
+           "gather max err vs numpy")
     print("| " + " | ".join(hdr) + " |")
     print("|" + "---|" * len(hdr))
     for n in sizes:
@@ -209,19 +215,30 @@ def main():
             img = np.random.default_rng(c).random((n, n, c)).astype(np.float32)
             t_sc = median_time(lambda: turb.warp(img, field, "scatter", context=ctx), args.repeat)
             t_ga = median_time(lambda: turb.warp(img, field, "gather", context=ctx), args.repeat)
-            t_np = median_time(lambda: ref.splat(img, field), args.numpy_repeat)
-            dev = ["-"] * 4
+            ts, ref_sc = [], None
+            for _ in range(max(1, args.numpy_repeat)):
+                t0 = time.perf_counter()
+                ref_sc = ref.scatter(img, field)
+                ts.append(time.perf_counter() - t0)
+            t_np = float(np.median(ts))
+            e_sc = np.abs(turb.warp(img, field, "scatter", context=ctx) - ref_sc).max()
+            e_ga = np.abs(turb.warp(img, field, "gather", context=ctx) - ref.gather(img, field)).max()
+            dev, ratio = ["-"] * 4, "-"
             if cl is not None:
-                d = DeviceWarp(cl, n, c)
+                d = DeviceWarp(cl, n, c, ctx)
                 d.upload(img, field)
                 out = np.empty_like(img)
-                dev = [f"{1e3 * median_time(fn, args.repeat):.2f}"
-                       for fn in (d.scatter, d.gather, d.copy, lambda: d.transfers(img, field, out))]
+                t_dev = [median_time(fn, args.repeat)
+                         for fn in (d.scatter, d.gather, d.copy, lambda: d.transfers(img, field, out))]
+                dev = [f"{1e3 * t:.2f}" for t in t_dev]
+                ratio = f"{t_dev[0] / t_dev[2]:.0f}"
             print(f"| {n}^2 | {c} | {label.split(' (')[0]} | {1e3 * t_sc:.1f} | {1e3 * t_ga:.1f} | "
-                  + " | ".join(dev) + f" | {1e3 * t_np:.0f} | {t_np / t_sc:.0f}x |")
+                  + " | ".join(dev) + f" | {1e3 * t_np:.0f} | {t_np / t_sc:.0f} | {ratio} | {e_sc:.1e} | "
+                  f"{e_ga:.1e} |", flush=True)
 
     print()
-    print("# error against griddata (Eq. 40 rendered by Delaunay linear interpolation), 256^2, interior")
+    print("Error against griddata (Eq. 40 rendered by Delaunay linear interpolation), 256^2, interior:")
+    print()
     hdr = ("field", "holes", "method", "max error", "rms error", "griddata [s]")
     print("| " + " | ".join(hdr) + " |")
     print("|" + "---|" * len(hdr))
