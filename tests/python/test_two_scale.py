@@ -168,3 +168,26 @@ def test_more_accuracy_costs_more_points(ctx):
         pts.append(i["grid_height"] * i["grid_width"] + i["coarse_grid"] ** 2)
         assert np.isnan(sim.covariance_error)
     assert pts[0] < pts[1]
+
+
+@pytest.mark.parametrize("case", ["fthd=0.1", "fthd=50", "rho=1.01", "rho=1e4"])
+def test_hard_cases_meet_the_tolerance(ctx, case):
+    """Sub-pixel and huge correlation lengths (f theta_D 0.1 and 50 px: the alias
+    fold, and a field almost constant over the image), and extreme outer scales
+    (rho 1.01 and 1e4: the slowest 1/r tail), on a non-square grid: the exact error
+    stays within 1e-3 (the plan steps up a tier when its first design misses)."""
+    p = turb.preset("fig10")
+    key, val = case.split("=")
+    val = float(val)
+    if key == "fthd":
+        p = p.replace(pixel_pitch=p.pixel_pitch * p.f_theta_d_px / val)
+    else:
+        p = p.replace(height=p.height * val / p.rho)
+    sim = turb.Simulator(p, (64, 96), context=ctx)
+    assert sim.covariance_error < 1e-3 and sim.variance_error < 1e-3, sim.plan_report()
+    if key == "fthd" and val < 1:
+        assert sim.info["alias_terms"] > 0
+    f = sim.field(1)
+    assert np.all(np.isfinite(f))
+    rms = np.sqrt(np.mean(f.astype(np.float64) ** 2)) / sim.sigma_px
+    assert 0.02 < rms < 5   # a field of the right scale (one draw: loose), not zeros
