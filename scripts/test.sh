@@ -8,7 +8,7 @@
 #
 #   scripts/test.sh            the CI run (~10 minutes on 2 cores)
 #   scripts/test.sh --long     also: 10,000-frame soak, 10 minutes of fuzzing,
-#                              2000 hypothesis examples per property
+#                              2000 hypothesis examples per property, 8 C tests under valgrind
 # Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,7 +30,10 @@ TURB_SOAK_FRAMES=2000 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS
   ctest --test-dir build/asan --output-on-failure
 
 say "C tests under valgrind memcheck (no definite leaks, no invalid accesses)"
-for t in test_gamma test_correlation test_exr test_context; do
+VG_TESTS="test_gamma test_correlation test_exr test_context"
+# --long: every C test but the forking failure injection and the soak (hours under valgrind)
+[ "$LONG" = 1 ] && VG_TESTS="$VG_TESTS test_warp test_plan test_stream test_threads"
+for t in $VG_TESTS; do
   valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite \
     --suppressions=tests/valgrind.supp "build/c/$t" >/dev/null
   echo "  $t: clean"

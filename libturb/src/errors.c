@@ -72,6 +72,7 @@ int turb_version_number(void) { return TURB_VERSION_NUMBER; }
 /* ---------------------------------------------------- failure injection */
 
 #undef clCreateBuffer
+#undef clEnqueueNDRangeKernel
 static _Atomic long inject_calls[2];
 
 int turb__inject(const char *site)
@@ -95,4 +96,28 @@ cl_mem turb__create_buffer(cl_context context, cl_mem_flags flags, size_t size, 
         return NULL;
     }
     return clCreateBuffer(context, flags, size, host, err);
+}
+
+cl_int turb__enqueue_kernel(cl_command_queue q, cl_kernel k, cl_uint dim, const size_t *offset, const size_t *global,
+                            const size_t *local, cl_uint n_wait, const cl_event *wait, cl_event *event)
+{
+    const char *spec = local ? NULL : getenv("TURB_WORK_GROUP");
+    size_t want[3] = {1, 1, 1}, g[3], product = 1;
+    if (spec && *spec && dim <= 3) {
+        char *end;
+        want[0] = strtoul(spec, &end, 10);
+        if (*end == 'x') want[1] = strtoul(end + 1, NULL, 10);
+        cl_device_id dev;
+        size_t max_wg = 0;
+        clGetCommandQueueInfo(q, CL_QUEUE_DEVICE, sizeof dev, &dev, NULL);
+        clGetKernelWorkGroupInfo(k, dev, CL_KERNEL_WORK_GROUP_SIZE, sizeof max_wg, &max_wg, NULL);
+        for (cl_uint d = 0; d < dim; ++d) {
+            if (want[d] < 1) want[d] = 1;
+            product *= want[d];
+            g[d] = (global[d] + want[d] - 1) / want[d] * want[d];
+        }
+        if (want[0] >= 1 && product <= max_wg)
+            return clEnqueueNDRangeKernel(q, k, dim, offset, g, want, n_wait, wait, event);
+    }
+    return clEnqueueNDRangeKernel(q, k, dim, offset, global, local, n_wait, wait, event);
 }

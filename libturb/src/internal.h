@@ -68,8 +68,15 @@ double turb__corr_spectrum(const turb__corr_model *m, double f_theta_d_px, doubl
  * CLFFT_NOTIMPLEMENTED). Unset: one getenv per call. */
 int turb__inject(const char *site);
 cl_mem turb__create_buffer(cl_context context, cl_mem_flags flags, size_t size, void *host, cl_int *err);
+/* clEnqueueNDRangeKernel for the reproducibility tests: with
+ * TURB_WORK_GROUP="<x>[x<y>]" in the environment, launches that leave the
+ * work-group size to the driver get that size instead (global sizes rounded up;
+ * every kernel bounds-checks its ids). Frames must not depend on it. */
+cl_int turb__enqueue_kernel(cl_command_queue q, cl_kernel k, cl_uint dim, const size_t *offset, const size_t *global,
+                            const size_t *local, cl_uint n_wait, const cl_event *wait, cl_event *event);
 #ifndef TURB_NO_INJECT_MACROS
 #define clCreateBuffer turb__create_buffer
+#define clEnqueueNDRangeKernel turb__enqueue_kernel
 #endif
 
 struct turb_context {
