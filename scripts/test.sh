@@ -34,7 +34,7 @@ VG_TESTS="test_gamma test_correlation test_exr test_context"
 # --long: every C test but the forking failure injection and the soak (hours under valgrind)
 [ "$LONG" = 1 ] && VG_TESTS="$VG_TESTS test_warp test_plan test_stream test_threads"
 for t in $VG_TESTS; do
-  valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite \
+  valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite --show-leak-kinds=definite \
     --suppressions=tests/valgrind.supp "build/c/$t" >/dev/null
   echo "  $t: clean"
 done

@@ -251,8 +251,9 @@ typedef struct turb_plan turb_plan;
 
 /* Precomputes everything frames need: spectra on the FFT grid, clFFT plans,
  * device buffers, kernels. height, width in 1..16384 (any size: grids are
- * padded to 2-3-5-7-smooth sizes). params must have been derived. opts may be
- * NULL (defaults). */
+ * padded to 2-3-5-7-smooth sizes). params are re-derived; a plan needs
+ * sigma_px <= 1e20 px (fields are float32) and f_theta_d_px in [0.01, 1e12] px.
+ * opts may be NULL (defaults). */
 TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
                                       const turb_opts *opts, turb_plan **out);
 TURB_API void turb_plan_destroy(turb_plan *plan);

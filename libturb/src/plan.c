@@ -760,6 +760,18 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     /* Re-derive from the inputs: the derived fields are not trusted. */
     turb_params p = *params;
     if ((st = turb_params_derive(&p)) != TURB_OK) return st;
+    /* What a float32 field can carry, and what the spectra resolve (fuzzing found
+     * sigma_px = 1e56 giving NaN fields). */
+    if (!(p.sigma_px <= 1e20))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "params give sigma_px = %g px: must be <= 1e20 px (fields are float32); lower cn2 or "
+                          "distance, or raise pixel_pitch",
+                          p.sigma_px);
+    if (!(p.f_theta_d_px >= 0.01 && p.f_theta_d_px <= 1e12))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "params give f_theta_d_px = %g px (focal_length aperture / (distance pixel_pitch)): must be "
+                          "in [0.01, 1e12] px for a plan",
+                          p.f_theta_d_px);
 
     turb_plan *pl = calloc(1, sizeof *pl);
     if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (plan)");

@@ -290,23 +290,27 @@ static turb_status moment_correction(turb__ts_model *m)
         br[3] = d->k2, br[2] = d->tier.beta * d->kc, nb = 4;
         if (br[2] < br[1]) br[2] = br[1], br[1] = d->tier.beta * d->kc;
     }
-    const int ng = 1000;
-    double *x = malloc(sizeof(double) * ng), *wt = malloc(sizeof(double) * ng);
-    if (!x || !wt) {
-        free(x), free(wt);
-        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (moment correction)");
-    }
-    gauss_legendre(ng, x, wt);
-    /* continuous moments J_n = int_0^k2 S w w2 k^n dk, n = 1, 3 */
+    /* Continuous moments J_n = int_0^k2 S w w2 k^n dk, n = 1, 3. S k is finite
+     * at 0 but varies on the scale 1/(f theta_D), which can be far below k2 (a
+     * field much wider than the image): the first interval is split
+     * geometrically down to 1e-8 / (f theta_D), then Gauss-Legendre on each piece. */
+    enum { NG = 48 };
+    double x[NG], wt[NG];
+    gauss_legendre(NG, x, wt);
     double J1 = 0, J3 = 0;
-    for (int seg = 0; seg + 1 < nb; ++seg) {
-        double a = br[seg], b = br[seg + 1];
-        for (int i = 0; i < ng; ++i) {
+    double k_lo = fmin(1e-8 / m->t.fthd, 1e-3 * br[1]);
+    double a = 0, b = k_lo;
+    for (int seg = 1; seg < nb;) {
+        for (int i = 0; i < NG; ++i) {
             double k = (x[i] + 1) / 2 * (b - a) + a, f = f_low(m, k) * k * wt[i] * (b - a) / 2;
             J1 += f, J3 += f * k * k;
         }
+        a = b;
+        if (a >= br[seg]) {
+            if (++seg >= nb) break;
+        }
+        b = seg == 1 ? fmin(2 * a, br[1]) : br[seg];
     }
-    free(x), free(wt);
     /* equations: M0 (2,0), M0 (0,2), M2 (0,4), (2,2), (4,0) */
     static const int EQ[5][3] = {{0, 2, 0}, {0, 0, 2}, {1, 0, 4}, {1, 2, 2}, {1, 4, 0}};
     static const int ORB[3][2] = {{1, 0}, {0, 1}, {1, 1}};

@@ -55,6 +55,13 @@ int main(void)
           turb_last_error());
     CHECK(strstr(turb_last_error(), "MB") != NULL, "size needed in message: %s", turb_last_error());
     turb_plan_destroy(NULL);
+    /* found by fuzzing: sigma beyond float32 gave NaN fields; refused now, naming it */
+    pn = p;
+    pn.cn2 = 1e100;
+    CHECK_INVALID(turb_plan_create(ctx, &pn, 8, 8, &o, &plan), "sigma_px");
+    pn = p;
+    pn.pixel_pitch = 1e3;
+    CHECK_INVALID(turb_plan_create(ctx, &pn, 8, 8, &o, &plan), "f_theta_d_px");
 
     /* reproducibility: frame i is a pure function of (seed, i) */
     const int H = 37, W = 53;

@@ -170,10 +170,12 @@ def test_more_accuracy_costs_more_points(ctx):
     assert pts[0] < pts[1]
 
 
-@pytest.mark.parametrize("case", ["fthd=0.1", "fthd=50", "rho=1.01", "rho=1e4"])
+@pytest.mark.parametrize("case", ["fthd=0.1", "fthd=50", "fthd=1e6", "rho=1.01", "rho=1e4"])
 def test_hard_cases_meet_the_tolerance(ctx, case):
-    """Sub-pixel and huge correlation lengths (f theta_D 0.1 and 50 px: the alias
-    fold, and a field almost constant over the image), and extreme outer scales
+    """Sub-pixel and huge correlation lengths (f theta_D 0.1, 50 and 1e6 px: the
+    alias fold, and a field almost constant over the image, whose whole variance
+    sits in the wave lattice's k = 0 correction -- the moment integrals must resolve
+    S on the scale 1/(f theta_D), far below the lattice), and extreme outer scales
     (rho 1.01 and 1e4: the slowest 1/r tail), on a non-square grid: the exact error
     stays within 1e-3 (the plan steps up a tier when its first design misses)."""
     p = turb.preset("fig10")
