@@ -181,7 +181,12 @@ static void design(ts_design *d, int H, int W, double tol)
     }
     d->k2 = tier->k2c / ((double)d->N * d->s - U);
     d->M2 = (int)lround(tier->lo2 * U);
-    d->J = (int)ceil(d->k2 * d->M2 / TWO_PI) + 1;
+    /* The lattice must cover |k| <= k2: J >= ceil(k2 M2 / 2 pi) + 1. Since N s >= F U,
+     * k2 M2 / 2 pi <= k2c lo2 / ((F - 1) 2 pi), so one J per tier covers every
+     * scene: the extra waves lie beyond k2 and carry no power, and one lattice
+     * side per tier means one compiled program per tier, not one per scene size. */
+    d->J = (int)floor(tier->k2c * tier->lo2 / ((tier->F - 1) * TWO_PI)) + 2;
+    if (d->J < (int)ceil(d->k2 * d->M2 / TWO_PI) + 1) d->J = (int)ceil(d->k2 * d->M2 / TWO_PI) + 1;
     d->ncy = (H - 1) / d->s + 4;
     d->ncx = (W - 1) / d->s + 4;
 }
@@ -880,6 +885,9 @@ turb_status turb__ts_upload(turb_plan *pl, const turb__ts_model *m)
         (st = make_buffer(ctx, &pl->ts.iy, RO, sizeof(int) * H, iy, "clCreateBuffer (spline)")) ||
         (st = make_buffer(ctx, &pl->ts.srows, RW, sizeof(float) * 2 * W * ncy, NULL, "clCreateBuffer (spline rows)")))
         goto out;
+    /* The lattice side as a compile-time constant lets PoCL unroll the wave loops
+     * (coarse_nodes: 1 ms against 4 ms per 1024^2 frame with a run-time side); it
+     * is fixed per tier, so this is one program per tier. */
     char side_opt[64];
     snprintf(side_opt, sizeof side_opt, "-DTURB_WAVE_SIDE=%d", side);
     const char *src = "noise.cl+synth.cl";

@@ -368,6 +368,8 @@ def _finish(d, params, H, W):
         m2 = int(round(d["lo2_factor"] * U))
         d["M2"] = (m2, m2)
         d["J2"] = tuple(int(math.ceil(d["k2"] * m / TWO_PI)) + 1 for m in d["M2"])
+        if d.get("J2_override"):   # a larger lattice adds only waves beyond k2 (zero power)
+            d["J2"] = tuple(max(a, b) for a, b in zip(d["J2"], d["J2_override"]))
     return d
 
 
