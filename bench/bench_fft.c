@@ -14,18 +14,7 @@
 #include <string.h>
 #include <time.h>
 
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
+#include "bench_common.h"
 
 int main(int argc, char **argv)
 {
@@ -68,12 +57,12 @@ int main(int argc, char **argv)
         clFinish(ctx->queue);
         double *t = malloc(sizeof(double) * reps);
         for (int r = 0; r < reps; ++r) {
-            double t0 = now();
+            double t0 = bench_now();
             clfftEnqueueTransform(h, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &buf, NULL, tbuf);
             clFinish(ctx->queue);
-            t[r] = now() - t0;
+            t[r] = bench_now() - t0;
         }
-        qsort(t, reps, sizeof *t, cmp_double);
+        qsort(t, reps, sizeof *t, bench_cmp_double);
         double ms = 1e3 * t[reps / 2], ns = 1e6 * ms / ((double)side * side);
         if (i == 0) first = ns;
         printf("| %d | %.2f | %.2f | %.2f |\n", side, ms, ns, ns / first);

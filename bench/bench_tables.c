@@ -17,18 +17,7 @@
 #include <stdlib.h>
 #include <time.h>
 
-static double now(void)
-{
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-static int cmp_double(const void *a, const void *b)
-{
-    double x = *(const double *)a, y = *(const double *)b;
-    return x < y ? -1 : x > y;
-}
+#include "bench_common.h"
 
 int main(int argc, char **argv)
 {
@@ -45,12 +34,12 @@ int main(int argc, char **argv)
         for (int i = 0; i < reps; i++) {
             turb_correlation_table_destroy(t);
             t = NULL;
-            double t0 = now();
+            double t0 = bench_now();
             if (turb_correlation_table_create(rho, NULL, 0, eta_max, tol, &t) != TURB_OK) {
                 printf("table failed: %s\n", turb_last_error());
                 return 0;
             }
-            t_tab = fmin(t_tab, now() - t0);
+            t_tab = fmin(t_tab, bench_now() - t0);
         }
         turb_correlation_table_info info;
         turb_correlation_table_info_get(t, &info);
@@ -61,26 +50,26 @@ int main(int argc, char **argv)
             double u = rand() / (double)RAND_MAX;
             eta[i] = eta_max * u * u;
         }
-        double t0 = now();
+        double t0 = bench_now();
         turb_correlation_n(rho, NR, eta, dp, dq);
-        double t_n = (now() - t0) / NR;
+        double t_n = (bench_now() - t0) / NR;
         turb_correlation_table_eval(t, NR, eta, tp, tq);
         double err = 0;
         for (int i = 0; i < NR; i++) err = fmax(err, fmax(fabs(tp[i] - dp[i]), fabs(tq[i] - dq[i])));
         for (int i = 0; i < reps; i++) {
             double a, b;
-            t0 = now();
+            t0 = bench_now();
             turb_correlation(10.0, rho, &a, &b);
-            t_one = fmin(t_one, now() - t0);
+            t_one = fmin(t_one, bench_now() - t0);
         }
         /* table evaluation throughput */
         enum { NE = 1 << 20 };
         double *e = malloc(sizeof(double) * NE), *a = malloc(sizeof(double) * NE),
                *b = malloc(sizeof(double) * NE);
         for (int i = 0; i < NE; i++) e[i] = eta_max * (i * 0.6180339887498949 - floor(i * 0.6180339887498949));
-        t0 = now();
+        t0 = bench_now();
         turb_correlation_table_eval(t, NE, e, a, b);
-        double t_ev = (now() - t0) / NE;
+        double t_ev = (bench_now() - t0) / NE;
         free(e), free(a), free(b);
         printf("%8.2f %10.1f %7zu %10.2e %10.2e %9.4f %10.1f %10.1f %10.1f\n", rho, 1e3 * t_tab,
                info.n_nodes, info.max_error, err, info.c_inf, 1e3 * t_one, 1e6 * t_n, 1e9 * t_ev);
@@ -93,16 +82,16 @@ int main(int argc, char **argv)
         double *k2 = malloc(sizeof(double) * (size_t)(h + 1) * (h + 2) / 2);
         for (int i = 0; i <= h; i++)
             for (int j = 0; j <= i; j++) k2[n++] = (double)i * i + (double)j * j;
-        qsort(k2, n, sizeof(double), cmp_double);
+        qsort(k2, n, sizeof(double), bench_cmp_double);
         size_t u = 0;
         for (size_t i = 0; i < n; i++)
             if (u == 0 || k2[i] != k2[u - 1]) k2[u++] = k2[i];
         for (size_t i = 0; i < u; i++) k2[i] = 2 * 3.14159265358979323846 / M * sqrt(k2[i]);
         double *S = malloc(sizeof(double) * u);
-        double t0 = now();
+        double t0 = bench_now();
         turb_spectrum(0.4 * 4.0 / (0.3 / 5.6), 2.009, u, k2, S);
         printf("spectrum: %zu distinct |k| on a %d^2 grid in %.1f ms (model included)\n", u, M,
-               1e3 * (now() - t0));
+               1e3 * (bench_now() - t0));
         free(S);
         free(k2);
     }

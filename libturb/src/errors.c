@@ -1,6 +1,7 @@
 /* Status codes, the thread-local last-error message and argument checks. */
 #include "internal.h"
 
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -75,10 +76,21 @@ int turb_version_number(void) { return TURB_VERSION_NUMBER; }
 #undef clEnqueueNDRangeKernel
 static _Atomic long inject_calls[2];
 
+/* Both test hooks are read once per process: the checks sit on per-frame paths. */
+static pthread_once_t hooks_once = PTHREAD_ONCE_INIT;
+static const char *fail_inject_spec, *work_group_spec;
+static void read_hooks(void)
+{
+    const char *a = getenv("TURB_FAIL_INJECT"), *b = getenv("TURB_WORK_GROUP");
+    fail_inject_spec = a && *a ? a : NULL;
+    work_group_spec = b && *b ? b : NULL;
+}
+
 int turb__inject(const char *site)
 {
-    const char *spec = getenv("TURB_FAIL_INJECT");
-    if (!spec || !*spec) return 0;
+    pthread_once(&hooks_once, read_hooks);
+    const char *spec = fail_inject_spec;
+    if (!spec) return 0;
     static const char *const SITES[2] = {"buffer", "fft"};
     for (int i = 0; i < 2; ++i) {
         size_t n = strlen(SITES[i]);
@@ -101,9 +113,10 @@ cl_mem turb__create_buffer(cl_context context, cl_mem_flags flags, size_t size, 
 cl_int turb__enqueue_kernel(cl_command_queue q, cl_kernel k, cl_uint dim, const size_t *offset, const size_t *global,
                             const size_t *local, cl_uint n_wait, const cl_event *wait, cl_event *event)
 {
-    const char *spec = local ? NULL : getenv("TURB_WORK_GROUP");
+    pthread_once(&hooks_once, read_hooks);
+    const char *spec = local ? NULL : work_group_spec;
     size_t want[3] = {1, 1, 1}, g[3], product = 1;
-    if (spec && *spec && dim <= 3) {
+    if (spec && dim <= 3) {
         char *end;
         want[0] = strtoul(spec, &end, 10);
         if (*end == 'x') want[1] = strtoul(end + 1, NULL, 10);
