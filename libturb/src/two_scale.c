@@ -38,13 +38,14 @@
  * split k2 = k2c / (N s - U); lo2: wave lattice period lo2 U. */
 typedef struct {
     double tol, alpha, beta, mc, theta, F, k2c, lo2;
+    double worst; /* worst measured error / tol over the calibration runs */
 } ts_tier;
 static const ts_tier TIERS[] = {
-    {3e-3, 1.5, 0.35, 13.0, 1.8, 3, 40, 8},    /* measured <= 1.4e-3 */
-    {1e-3, 1.5, 0.35, 16.0, 1.4, 4, 45, 12},   /* <= 5.3e-4 */
-    {3e-4, 2.0, 0.25, 20.0, 1.25, 4, 45, 14},  /* <= 1.9e-4 */
-    {1e-4, 2.0, 0.25, 22.0, 1.1, 4, 50, 16},   /* <= 8.5e-5 */
-    {5e-5, 2.0, 0.25, 28.0, 0.9, 5, 55, 24},   /* <= 3.3e-5 */
+    {3e-3, 1.5, 0.35, 13.0, 1.8, 3, 40, 8, 0.46},    /* measured <= 1.4e-3 */
+    {1e-3, 1.5, 0.35, 16.0, 1.4, 4, 45, 12, 0.53},   /* <= 5.3e-4 */
+    {3e-4, 2.0, 0.25, 20.0, 1.25, 4, 45, 14, 0.62},  /* <= 1.9e-4 */
+    {1e-4, 2.0, 0.25, 22.0, 1.1, 4, 50, 16, 0.85},   /* <= 8.5e-5 */
+    {5e-5, 2.0, 0.25, 28.0, 0.9, 5, 55, 24, 0.66},   /* <= 3.3e-5 */
 };
 #define N_TIERS ((int)(sizeof TIERS / sizeof *TIERS))
 
@@ -461,7 +462,7 @@ void turb__ts_describe(turb_plan *pl, const turb__ts_model *m)
              "o = (%.3g, %.3g), c10 = %.3g, c01 = %.3g, c11 = %.3g; "
              "FFT points %.3f of one (2H x 2W) grid",
              pl->opts.tolerance, d->tier.tol,
-             d->tier.tol == 1e-4 ? 0.85 : d->tier.tol == 3e-4 ? 0.62 : d->tier.tol == 5e-5 ? 0.66 : d->tier.tol == 1e-3 ? 0.53 : 0.46,
+             d->tier.worst,
              d->Mhy, d->Mhx, d->margin, d->kc, d->tier.alpha, d->tier.beta, d->n_alias, d->n_alias == 1 ? "" : "s",
              d->N, d->N, d->s, d->ncy, d->ncx, d->k2, m->side, m->side, d->M2, m->corr[0], m->corr[1], m->corr[2],
              m->corr[3], m->corr[4], ((double)d->Mhy * d->Mhx + (double)d->N * d->N) / ref);
