@@ -261,6 +261,18 @@ typedef struct turb_opts {
      * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
      * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
     int geometry;
+    /* issue 12: frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
+     * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers
+     * (m/s in the scene plane, x right, y down; copied at plan creation), and frame t of a
+     * seed is the field moved by each layer's wind for t frames at frame_rate. Method exact. */
+    const double *wind;
+    int n_wind;
+    double frame_rate;      /* [Hz] (default 30) */
+    int n_layers;           /* layers moved separately, 1..16 (0 = default 4) */
+    double boiling;         /* [1/s] >= 0: each layer's screens are crossfaded into fresh ones
+                               over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
+                               0 = pure frozen flow, screens renewed only as the grids' wrap
+                               margin requires) */
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -311,6 +323,8 @@ typedef struct turb_plan_info {
     int wave_lattice_period;     /* period of the wave lattice [px] */
     int coarse_nodes_y, coarse_nodes_x; /* B-spline nodes of the coarse part over the image */
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
+    /* --- issue 12 --- */
+    int n_layers;                /* frozen-flow layers (0: independent frames) */
 } turb_plan_info;
 TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
 
@@ -553,6 +567,30 @@ TURB_API turb_status turb_space_time_correlation(const turb_params *params, turb
                                                  const double *dx, const double *dy, const double *tau,
                                                  double *B);
 
+
+/* A plan's frozen-flow layer: the layer, and the life of its screens. Screen e of
+ * a layer is weighted cos(pi (t - e T) / (2 T)) in frames |t - e T| < T, so two
+ * screens are active at any frame and the variance is exact. */
+typedef struct turb_flow_layer {
+    turb_layer layer;
+    int64_t epoch_frames; /* T [frames]; 0: one screen for ever (no shift, no boiling) */
+    int wrap_limited;     /* 1: the grids' wrap margin, not boiling, set T */
+} turb_flow_layer;
+
+/* The n_layers layers of a plan with opts.wind (n >= that; out[0 .. n_layers-1]).
+ * TURB_ERR_INVALID_ARG for a plan without wind. */
+TURB_API turb_status turb_plan_flow_layers(const turb_plan *plan, int n, turb_flow_layer *out);
+
+/* Space-time covariance of a frozen-flow plan, in units of sigma^2, at n integer lags
+ * (lag_x[i], lag_y[i]) [px] (|lag_x| < width, |lag_y| < height) and frame lags dt[i]
+ * (|dt| <= 1e9): the covariance of e(p, t) and e(p + lag, t + dt), averaged over the
+ * pixels p and over t. realised: exact, from the spectra the plan's layers use (the
+ * field is linear in the noise); theory: sum_j share_j C_j(lag - shift_j dt) E_j(dt)
+ * with the layers' b (turb_space_time_correlation) and E_j the crossfade's envelope.
+ * Either output may be NULL; 4 values per lag (xx, xy, yx, yy). */
+TURB_API turb_status turb_plan_space_time_correlation(const turb_plan *plan, size_t n, const int *lag_x,
+                                                      const int *lag_y, const int64_t *dt, double *realised,
+                                                      double *theory);
 
 /* ------------------------------------------------------------------------
  * Optics of blur: r0, theta0 and transfer functions (optics.c), and the

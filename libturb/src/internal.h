@@ -113,4 +113,20 @@ turb_status turb__program_get(turb_context *ctx, const char *source_name, const 
 turb_status turb__kernel_create(turb_context *ctx, const char *source_name, const char *kernel_name,
                                 const char *options, cl_kernel *out);
 
+/* Frozen-flow layers (layers.c): the path cut into n intervals of equal weight,
+ * each with its turb_layer description and, if keep_models, its correlation model
+ * restricted to the interval (the spectra of the layers sum to the path's). p: the
+ * derived params. */
+typedef struct {
+    int n;
+    turb_layer *L;
+    turb__corr_model **m;
+    turb_params p;
+} turb__layer_set;
+turb_status turb__layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers, const double *wind,
+                                  int n_wind, double frame_rate, int keep_models, turb__layer_set *s);
+void turb__layer_set_free(turb__layer_set *s);
+/* wind samples (xi, vx, vy) as turb_layers takes them. */
+turb_status turb__check_wind(const double *wind, int n_wind);
+
 #endif

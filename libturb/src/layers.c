@@ -18,7 +18,7 @@
 
 #define MAX_LAYERS 256
 
-static turb_status check_wind(const double *wind, int n_wind)
+turb_status turb__check_wind(const double *wind, int n_wind)
 {
     turb_status st;
     if ((st = turb__check_ptr(wind, "wind"))) return st;
@@ -55,23 +55,18 @@ static void wind_at(const double *wind, int n, double xi, double *vx, double *vy
     *vy = wind[3 * i + 2] + f * (wind[3 * (i + 1) + 2] - wind[3 * i + 2]);
 }
 
-typedef struct {
-    int n;
-    turb_layer *L;
-    turb__corr_model **m;
-    turb_params p;
-} layer_set;
+typedef turb__layer_set layer_set;
 
-static void layer_set_free(layer_set *s)
+void turb__layer_set_free(layer_set *s)
 {
+    if (!s) return;
     if (s->m)
         for (int j = 0; j < s->n; j++) turb__corr_model_destroy(s->m[j]);
     free(s->m);
     free(s->L);
 }
 
-/* Builds the layers and, if keep_models, their correlation models. */
-static turb_status layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers,
+turb_status turb__layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers,
                                    const double *wind, int n_wind, double frame_rate, int keep_models,
                                    layer_set *s)
 {
@@ -85,7 +80,7 @@ static turb_status layer_set_build(const turb_params *params, turb_geometry geom
         return turb__fail(TURB_ERR_INVALID_ARG, "n_layers = %d: must be in [1, %d]", n_layers, MAX_LAYERS);
     if (!isfinite(frame_rate) || !(frame_rate > 0 && frame_rate <= 1e9))
         return turb__fail(TURB_ERR_INVALID_ARG, "frame_rate = %g Hz: must be in (0, 1e9]", frame_rate);
-    if ((st = check_wind(wind, n_wind))) return st;
+    if ((st = turb__check_wind(wind, n_wind))) return st;
     s->p = *params;
     if ((st = turb_params_derive(&s->p))) return st;
     const turb_params *p = &s->p;
@@ -96,7 +91,7 @@ static turb_status layer_set_build(const turb_params *params, turb_geometry geom
     s->m = calloc((size_t)n_layers, sizeof *s->m);
     if (!s->L || !s->m) {
         turb__corr_model_destroy(full);
-        layer_set_free(s);
+        turb__layer_set_free(s);
         return turb__fail(TURB_ERR_NO_MEMORY, "layers: out of memory");
     }
     s->n = n_layers;
@@ -149,7 +144,7 @@ static turb_status layer_set_build(const turb_params *params, turb_geometry geom
         xa = xb;
     }
     turb__corr_model_destroy(full);
-    if (st != TURB_OK) layer_set_free(s);
+    if (st != TURB_OK) turb__layer_set_free(s);
     return st;
 }
 
@@ -159,9 +154,9 @@ turb_status turb_layers(const turb_params *params, turb_geometry geometry, int n
     turb_status st;
     if ((st = turb__check_ptr(out, "out"))) return st;
     layer_set s;
-    if ((st = layer_set_build(params, geometry, n_layers, wind, n_wind, frame_rate, 0, &s))) return st;
+    if ((st = turb__layer_set_build(params, geometry, n_layers, wind, n_wind, frame_rate, 0, &s))) return st;
     for (int j = 0; j < n_layers; j++) out[j] = s.L[j];
-    layer_set_free(&s);
+    turb__layer_set_free(&s);
     return TURB_OK;
 }
 
@@ -182,7 +177,7 @@ turb_status turb_space_time_correlation(const turb_params *params, turb_geometry
             return turb__fail(TURB_ERR_INVALID_ARG, "(dx, dy, tau)[%zu] = (%g, %g, %g): must be finite, |.| <= 1e12", i,
                               dx[i], dy[i], tau[i]);
     layer_set s;
-    if ((st = layer_set_build(params, geometry, n_layers, wind, n_wind, frame_rate, 1, &s))) return st;
+    if ((st = turb__layer_set_build(params, geometry, n_layers, wind, n_wind, frame_rate, 1, &s))) return st;
     double fthd = s.p.f_theta_d_px;
     for (size_t i = 0; i < n && st == TURB_OK; i++) {
         double b[4] = {0, 0, 0, 0}, decay = exp(-boiling * fabs(tau[i]) / frame_rate);
@@ -198,6 +193,6 @@ turb_status turb_space_time_correlation(const turb_params *params, turb_geometry
         }
         B[4 * i] = b[0], B[4 * i + 1] = b[1], B[4 * i + 2] = b[1], B[4 * i + 3] = b[3];
     }
-    layer_set_free(&s);
+    turb__layer_set_free(&s);
     return st;
 }

@@ -46,6 +46,10 @@ typedef struct turb__method_ops {
      * (H x W float2); no wait. */
     turb_status (*enqueue_field)(void *state, int parity, cl_mem out);
     void (*release)(void *state);
+    /* Frozen flow (opts.wind; NULL for methods without it). */
+    turb_status (*flow_layers)(const void *state, int n, turb_flow_layer *out);
+    turb_status (*space_time)(const void *state, size_t n, const int *lag_x, const int *lag_y, const int64_t *dt,
+                              double *realised, double *theory);
 } turb__method_ops;
 
 extern const turb__method_ops turb__method_two_scale; /* TURB_METHOD_EXACT */

@@ -17,4 +17,9 @@ void turb_opts_default(turb_opts *o)
     o->geometry = TURB_GEOMETRY_PAPER; /* the derived TURB_GEOMETRY_SPHERICAL is opt-in for now (README) */
     o->profile = 0;
     o->blur = TURB_BLUR_AUTO;
+    o->wind = NULL;
+    o->n_wind = 0;
+    o->frame_rate = 30.0;
+    o->n_layers = 0;
+    o->boiling = 0.0;
 }

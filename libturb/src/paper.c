@@ -84,4 +84,6 @@ const turb__method_ops turb__method_paper = {
     turb__one_grid_synthesise_pair,
     turb__one_grid_enqueue_field,
     turb__one_grid_release,
+    NULL, /* no frozen flow */
+    NULL,
 };

@@ -14,6 +14,7 @@
 
 #include "blur.h"
 #include "fft.h"
+#include "flow.h"
 
 
 static const turb__method_ops *method_ops(turb_method m)
@@ -55,6 +56,20 @@ static turb_status check_opts(const turb_opts *o)
                           o->grid_factor);
     if (o->profile != 0 && o->profile != 1)
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.profile = %d: must be 0 or 1", o->profile);
+    if (o->wind) {
+        turb_status st;
+        if (o->method != TURB_METHOD_EXACT)
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "opts.wind: frozen flow needs opts.method = TURB_METHOD_EXACT (0), not %d", (int)o->method);
+        if ((st = turb__check_wind(o->wind, o->n_wind)) != TURB_OK) return st;
+        if (!isfinite(o->frame_rate) || !(o->frame_rate > 0 && o->frame_rate <= 1e9))
+            return turb__fail(TURB_ERR_INVALID_ARG, "opts.frame_rate = %g Hz: must be in (0, 1e9]", o->frame_rate);
+        if (o->n_layers < 0 || o->n_layers > TURB_FLOW_MAX_LAYERS)
+            return turb__fail(TURB_ERR_INVALID_ARG, "opts.n_layers = %d: must be 0 (default 4) or 1..%d", o->n_layers,
+                              TURB_FLOW_MAX_LAYERS);
+        if (!isfinite(o->boiling) || !(o->boiling >= 0) || o->boiling > 1e12)
+            return turb__fail(TURB_ERR_INVALID_ARG, "opts.boiling = %g 1/s: must be finite, in [0, 1e12]", o->boiling);
+    }
     return turb__blur_check_opts(o);
 }
 
@@ -146,6 +161,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         memcpy(pl->profile, p.cn2_profile, sizeof(double) * p.cn2_profile_len);
         p.cn2_profile = pl->profile;
     }
+    if (o.wind) { /* owned copy */
+        pl->wind = malloc(sizeof(double) * 3 * (size_t)o.n_wind);
+        if (!pl->wind) {
+            turb_plan_destroy(pl);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (wind)");
+        }
+        memcpy(pl->wind, o.wind, sizeof(double) * 3 * (size_t)o.n_wind);
+        pl->opts.wind = pl->wind;
+    }
     pl->params = p;
     turb__method_env env = {ctx, &pl->params, &pl->opts, height, width, &pl->prof};
 
@@ -207,6 +231,7 @@ void turb_plan_destroy(turb_plan *pl)
     pthread_mutex_destroy(&pl->lock);
     free(pl->cov);
     free(pl->profile);
+    free(pl->wind);
     free(pl);
 }
 
@@ -245,6 +270,8 @@ turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info)
 turb_status turb__plan_enqueue_field(turb_plan *pl, uint64_t seed, int64_t index)
 {
     turb_status st;
+    if (pl->opts.wind && index >= TURB_FLOW_MAX_FRAME)
+        return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: frozen-flow frames must be < 2^52", (long long)index);
     int64_t pair = index / 2;
     if (pair != pl->cached_pair || seed != pl->cached_seed) {
         pl->cached_pair = -1;
@@ -317,4 +344,37 @@ turb_status turb_plan_realized_correlation(const turb_plan *pl, size_t n, const 
         c_perp[i] = uy * uy * C[0] - 2 * ux * uy * C[1] + ux * ux * C[2];
     }
     return TURB_OK;
+}
+
+turb_status turb_plan_flow_layers(const turb_plan *pl, int n, turb_flow_layer *out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if (!pl->opts.wind || !pl->ops->flow_layers)
+        return turb__fail(TURB_ERR_INVALID_ARG, "plan: created without opts.wind, it has no frozen-flow layers");
+    return pl->ops->flow_layers(pl->method, n, out);
+}
+
+turb_status turb_plan_space_time_correlation(const turb_plan *pl, size_t n, const int *lag_x, const int *lag_y,
+                                             const int64_t *dt, double *realised, double *theory)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(pl, "plan")) != TURB_OK) return st;
+    if (!pl->opts.wind || !pl->ops->space_time)
+        return turb__fail(TURB_ERR_INVALID_ARG, "plan: created without opts.wind, it has no space-time covariance");
+    if (n == 0) return TURB_OK;
+    if ((st = turb__check_ptr(lag_x, "lag_x")) || (st = turb__check_ptr(lag_y, "lag_y")) ||
+        (st = turb__check_ptr(dt, "dt")))
+        return st;
+    for (size_t i = 0; i < n; ++i) {
+        if (lag_x[i] <= -pl->W || lag_x[i] >= pl->W || lag_y[i] <= -pl->H || lag_y[i] >= pl->H)
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "lag (%d, %d): must satisfy |lag_x| < width = %d, |lag_y| < height = %d", lag_x[i],
+                              lag_y[i], pl->W, pl->H);
+        if (dt[i] < -1000000000LL || dt[i] > 1000000000LL)
+            return turb__fail(TURB_ERR_INVALID_ARG, "dt[%zu] = %lld frames: must satisfy |dt| <= 1e9", i,
+                              (long long)dt[i]);
+    }
+    return pl->ops->space_time(pl->method, n, lag_x, lag_y, dt, realised, theory);
 }

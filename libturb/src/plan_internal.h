@@ -16,6 +16,7 @@ struct turb_plan {
     pthread_mutex_t lock; /* per-frame calls on one plan serialise on it */
     turb_params params;
     double *profile; /* owned copy of params.cn2_profile */
+    double *wind;    /* owned copy of opts.wind */
     turb_opts opts;
     int H, W;
 

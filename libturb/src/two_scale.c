@@ -70,20 +70,30 @@ static double spline_gain(double theta)
 }
 
 
-/* The 2-3-5-7-smooth sides in [need, 1.25 need] (up to 16), smallest first. */
-static int candidates(int need, int out[16])
+/* The 2-3-5-7-smooth sides in [need, 1.25 need] (up to 16), smallest first; only
+ * odd ones when `odd` (frozen flow: a grid without a Nyquist row or column has
+ * every cell's mirror -k on the grid, so a shift's phase ramp keeps each frame's
+ * spectrum Hermitian; docs/frozen_flow.md). */
+static int candidates(int need, int out[16], int odd)
 {
     int k = 0;
-    for (int n = turb__smooth_size(need); n <= need + need / 4 + 1 && k < 16; n = turb__smooth_size(n + 1)) out[k++] = n;
+    for (int n = turb__smooth_size(need); n <= need + need / 4 + 1 && k < 16; n = turb__smooth_size(n + 1))
+        if (!odd || n % 2) out[k++] = n;
+    if (k == 0) /* no odd smooth side within 1.25 need: the next one */
+        for (int n = turb__smooth_size(need);; n = turb__smooth_size(n + 1))
+            if (n % 2) {
+                out[k++] = n;
+                break;
+            }
     return k;
 }
 
 /* The grid sides >= the needed ones that clFFT transforms fastest here: the
  * per-point cost differs up to 5x between neighbouring smooth sides (1120 vs
  * 1296 on PoCL), and a larger margin only moves the wrap further away. */
-static double best_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
+static double best_grid(turb_context *ctx, int ny, int nx, int odd, int *My, int *Mx)
 {
-    int cy[16], cx[16], ky = candidates(ny, cy), kx = candidates(nx, cx);
+    int cy[16], cx[16], ky = candidates(ny, cy, odd), kx = candidates(nx, cx, odd);
     double best = -1;
     for (int i = 0; i < ky; ++i)
         for (int j = 0; j < kx; ++j) {
@@ -93,8 +103,10 @@ static double best_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
     return best;
 }
 
-static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double tol)
+/* fx: frozen flow's extra wrap margins (NULL: independent frames). */
+static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double tol, const turb__flow_extra *fx)
 {
+    int ex = fx ? fx->x : 0, ey = fx ? fx->y : 0, odd = fx != NULL;
     int U = H > W ? H : W;
     const turb__ts_tier *tier = &TIERS[N_TIERS - 1];
     for (int i = 0; i < N_TIERS; ++i)
@@ -112,8 +124,9 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
         int s = (int)floor(tier->theta / kc + 1e-9);
         if (s < 2) continue;
         int m = (int)ceil(tier->mc / kc), Mhy = H + m, Mhx = W + m, N = 0, cn[16];
-        double c = best_grid(ctx, H + m, W + m, &Mhy, &Mhx), cl = -1;
-        for (int k = 0, nk = candidates((int)ceil(tier->F * U / s), cn); k < nk; ++k) /* square coarse grid */
+        double c = best_grid(ctx, H + m + ey, W + m + ex, odd, &Mhy, &Mhx), cl = -1;
+        int ecoarse = ex > ey ? ex : ey;
+        for (int k = 0, nk = candidates((int)ceil((tier->F * U + ecoarse) / s), cn, 0); k < nk; ++k) /* square */
             if (cl < 0 || turb__fft_time(ctx, cn[k], cn[k]) < cl) cl = turb__fft_time(ctx, cn[k], cn[k]), N = cn[k];
         c += cl;
         if (best < 0 || c < best) {
@@ -121,7 +134,9 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
             d->Mhy = Mhy, d->Mhx = Mhx, d->N = N;
         }
     }
-    d->k2 = tier->k2c / ((double)d->N * d->s - U);
+    /* the second split sees the coarse domain without flow's extra margin, so the
+     * mid part's covariance decays as in independent frames */
+    d->k2 = tier->k2c / ((double)d->N * d->s - U - (fx ? (ex > ey ? ex : ey) : 0));
     d->M2 = (int)lround(tier->lo2 * U);
     /* The lattice must cover |k| <= k2: J >= ceil(k2 M2 / 2 pi) + 1. Since N s >= F U,
      * k2 M2 / 2 pi <= k2c lo2 / ((F - 1) 2 pi), so one J per tier covers every
@@ -144,11 +159,17 @@ static double finer(const void *state)
 static void footprint(const turb__method_env *env, int *My, int *Mx, size_t *device_bytes, size_t *plan_bytes)
 {
     turb__ts_design d;
-    design(env->ctx, &d, env->H, env->W, env->opts->tolerance);
+    turb__flow_extra fx;
+    int flow = turb__flow_extra_of(env, &fx);
+    design(env->ctx, &d, env->H, env->W, env->opts->tolerance, flow ? &fx : NULL);
     *My = d.Mhy, *Mx = d.Mhx;
     size_t cells = (size_t)d.Mhy * d.Mhx + (size_t)d.N * d.N;
     *device_bytes = cells * 2 * 2 * sizeof(float) + cells * 4 * sizeof(float);
     *plan_bytes = (size_t)d.Mhy * d.Mhx * 3 * 2 * sizeof(double);
+    if (flow) { /* per layer: filters and three screens on the device, the spectra on the host */
+        *device_bytes += (size_t)fx.n_layers * cells * 4 * 4 * sizeof(float) + cells * 4 * sizeof(float);
+        *plan_bytes += (size_t)fx.n_layers * d.Mhy * d.Mhx * 3 * sizeof(double);
+    }
 }
 
 /* ------------------------------------------------------------- build */
@@ -299,19 +320,20 @@ static void model_free(turb__ts_model *m)
     free(m);
 }
 
-static turb_status build_model(const turb__method_env *env, const turb__corr_model *model, double design_tol,
-                               turb__ts_model **out)
+/* The S table of a correlation model over the wavenumbers the design samples. */
+static turb_status s_table(const turb__method_env *env, const turb__ts_design *d, const turb__corr_model *model,
+                           turb__s_table *t)
 {
-    *out = NULL;
-    turb__ts_model *m = calloc(1, sizeof *m);
-    if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale model)");
-    turb__ts_design *d = &m->d;
-    design(env->ctx, d, env->H, env->W, design_tol);
-    double fthd = env->params->f_theta_d_px;
+    double fthd = env->params->f_theta_d_px, h = TURB_TWO_PI / d->M2;
+    return turb__s_table_build(t, model, fthd, 0.5 * h, 1.5 * fmax(400.0 / fthd, 4 * TURB_PI * 3));
+}
+
+/* The three parts' spectra of m->t on m->d's grids (m->P_hi, P_lo, wk, wP, side, corr). */
+static turb_status spectra(turb__ts_model *m)
+{
+    const turb__ts_design *d = &m->d;
     double h = TURB_TWO_PI / d->M2;
-    turb_status st = turb__s_table_build(&m->t, model, fthd, 0.5 * h, 1.5 * fmax(400.0 / fthd, 4 * TURB_PI * 3));
-    if (st != TURB_OK) goto fail;
-    d->n_alias = turb__alias_rings(&m->t, fthd, d->tol);
+    turb_status st;
 
     /* high part: P = (Mx My)^-1 fold(S (1 - w)), Nyquist rows/columns averaged
      * over their two representatives (keeps the grid symmetric per axis) */
@@ -363,17 +385,86 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
             double *P = m->wP + 3 * ((size_t)a * side + b);
             P[0] = g * kx * kx, P[1] = g * kx * ky, P[2] = g * ky * ky;
         }
-    if ((st = moment_correction(m)) != TURB_OK) goto fail;
+    if ((st = moment_correction(m)) != TURB_OK) return st;
     for (int a = 0; a < side; ++a)
         for (int b = 0; b < side; ++b) {
             double gain = spline_gain(m->wk[b] * s) * spline_gain(m->wk[a] * s);
             double *P = m->wP + 3 * ((size_t)a * side + b);
             for (int c = 0; c < 3; ++c) P[c] /= gain * gain;
         }
-    *out = m;
     return TURB_OK;
 nomem:
-    st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale spectra)");
+    return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale spectra)");
+}
+
+/* Per frozen-flow layer j: its own S table on the same design, and its spectra. */
+static turb_status layer_spectra(const turb__method_env *env, const turb__ts_design *d, const turb__corr_model *model,
+                                 turb__ts_model **out)
+{
+    turb__ts_model *mj = calloc(1, sizeof *mj);
+    if (!mj) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (layer spectra)");
+    mj->d = *d;
+    turb_status st = s_table(env, d, model, &mj->t);
+    if (st == TURB_OK) st = spectra(mj);
+    if (st != TURB_OK) {
+        model_free(mj);
+        return st;
+    }
+    *out = mj;
+    return TURB_OK;
+}
+
+static turb_status build_model(const turb__method_env *env, const turb__corr_model *model, double design_tol,
+                               turb__flow *flow, turb__ts_model **out)
+{
+    *out = NULL;
+    turb__ts_model *m = calloc(1, sizeof *m);
+    if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale model)");
+    turb__ts_design *d = &m->d;
+    turb__flow_extra fx;
+    if (flow) turb__flow_extra_of(env, &fx);
+    design(env->ctx, d, env->H, env->W, design_tol, flow ? &fx : NULL);
+    turb_status st = s_table(env, d, model, &m->t);
+    if (st != TURB_OK) goto fail;
+    d->n_alias = turb__alias_rings(&m->t, env->params->f_theta_d_px, d->tol);
+    if (!flow) {
+        if ((st = spectra(m)) != TURB_OK) goto fail;
+        *out = m;
+        return TURB_OK;
+    }
+    /* Frozen flow: each layer's spectra on the same grids (the aliases folded as for
+     * the whole path); the plan's spectra are their sum, so the measured error is
+     * the error of what the layers realise. */
+    size_t cells = (size_t)d->Mhx * d->Mhy, nc = (size_t)d->N * d->N;
+    for (int j = 0; j < flow->n; ++j) {
+        turb__ts_model *mj = NULL;
+        if ((st = layer_spectra(env, d, flow->layers.m[j], &mj)) != TURB_OK) goto fail;
+        /* a layer's model has unit variance; its part of the path's is its share */
+        double share = flow->layers.L[j].share;
+        for (size_t c = 0; c < cells * 3; ++c) mj->P_hi[c] *= share;
+        for (size_t c = 0; c < nc * 3; ++c) mj->P_lo[c] *= share;
+        for (size_t c = 0; c < (size_t)mj->side * mj->side * 3; ++c) mj->wP[c] *= share;
+        for (int c = 0; c < 5; ++c) mj->corr[c] *= share;
+        if (j == 0) {
+            m->side = mj->side;
+            m->P_hi = calloc(cells * 3, sizeof(double)), m->P_lo = calloc(nc * 3, sizeof(double));
+            m->wk = malloc(sizeof(double) * m->side), m->wP = calloc((size_t)m->side * m->side * 3, sizeof(double));
+            if (!m->P_hi || !m->P_lo || !m->wk || !m->wP) {
+                model_free(mj);
+                st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale spectra)");
+                goto fail;
+            }
+            memcpy(m->wk, mj->wk, sizeof(double) * m->side);
+        }
+        for (size_t c = 0; c < cells * 3; ++c) m->P_hi[c] += mj->P_hi[c];
+        for (size_t c = 0; c < nc * 3; ++c) m->P_lo[c] += mj->P_lo[c];
+        for (size_t c = 0; c < (size_t)m->side * m->side * 3; ++c) m->wP[c] += mj->wP[c];
+        for (int c = 0; c < 5; ++c) m->corr[c] += mj->corr[c];
+        turb__flow_take_spectra(flow, j, &mj->P_hi, &mj->P_lo, &mj->wP);
+        model_free(mj);
+    }
+    *out = m;
+    return TURB_OK;
 fail:
     model_free(m);
     return st;
@@ -385,11 +476,14 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
     turb__two_scale *ts = calloc(1, sizeof *ts);
     if (!ts) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale state)");
     ts->env = *env;
-    turb_status st = build_model(env, model, design_tol, &ts->m);
+    turb_status st = turb__flow_create(env, &ts->flow);
+    if (st == TURB_OK) st = build_model(env, model, design_tol, ts->flow, &ts->m);
     if (st != TURB_OK) {
+        turb__flow_free(ts->flow);
         free(ts);
         return st;
     }
+    if (ts->flow) turb__flow_set_epochs(ts->flow, &ts->m->d, env->H, env->W);
     ts->d = ts->m->d;
     ts->side = ts->m->side;
     const turb__ts_design *d = &ts->d;
@@ -428,12 +522,13 @@ static void describe(const void *state, turb_plan_info *info)
     info->wave_lattice_side = ts->side;
     info->wave_lattice_period = d->M2;
     info->coarse_nodes_y = d->ncy, info->coarse_nodes_x = d->ncx;
+    info->n_layers = ts->flow ? ts->flow->n : 0;
 }
 
 static void report(const void *state, char *buf, size_t size)
 {
     const turb__two_scale *ts = state;
-    snprintf(buf, size, "%s", ts->report);
+    snprintf(buf, size, "%s%s", ts->report, ts->flow ? ts->flow->report : "");
 }
 
 static void release(void *state)
@@ -441,6 +536,7 @@ static void release(void *state)
     turb__two_scale *ts = state;
     if (!ts) return;
     turb__ts_release_device(ts);
+    turb__flow_free(ts->flow);
     model_free(ts->m);
     free(ts);
 }
@@ -449,6 +545,7 @@ static turb_status upload(void *state)
 {
     turb__two_scale *ts = state;
     turb_status st = turb__ts_upload(ts);
+    if (st == TURB_OK && ts->flow) st = turb__flow_upload(ts);
     if (st == TURB_OK) {
         /* the frames need only the device copies */
         model_free(ts->m);
@@ -459,5 +556,5 @@ static turb_status upload(void *state)
 
 const turb__method_ops turb__method_two_scale = {
     "exact", footprint, create, turb__ts_measure, describe, report, finer, upload,
-    turb__ts_synthesise_pair, turb__ts_enqueue_field, release,
+    turb__ts_synthesise_pair, turb__ts_enqueue_field, release, turb__flow_layers_get, turb__flow_space_time,
 };

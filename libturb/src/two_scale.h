@@ -5,6 +5,7 @@
 #define TURB_TWO_SCALE_H
 
 #include "fft.h"
+#include "flow.h"
 #include "method.h"
 #include "spectral.h"
 
@@ -44,14 +45,29 @@ typedef struct {
     cl_mem filt, ex, ey, lfilt, lx, ly, wfilt, coef, tx, ty, rc, nodes, wx, wy, ix, iy, srows;
     cl_kernel k_filter, k_coef, k_rows, k_nodes, k_field, k_srows;
     turb__fft *fft_hi, *fft_lo;
+    turb__flow *flow; /* frozen flow (opts.wind), NULL for independent frames */
 } turb__two_scale;
 
 
+/* B-spline taps of a lag v from phase a (two_scale_error.c): K[t] for coarse lag return + t. */
+int turb__ts_lag_kernel(int a, int v, int s, double K[7]);
 turb_status turb__ts_measure(void *state, const turb_correlation_table *tab, turb_plan_info *info, float **cov);
 /* Device copies of the model (two_scale_device.c). */
 turb_status turb__ts_upload(turb__two_scale *ts);
 turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair);
 turb_status turb__ts_enqueue_field(void *state, int parity, cl_mem out);
 void turb__ts_release_device(turb__two_scale *ts);
+/* sigma P^(1/2) per cell as float4, |values| < 1e-12 of the largest zeroed (two_scale_device.c). */
+float *turb__ts_filters(const double *P, size_t n, double sigma);
+
+/* Frozen flow (flow.c, flow_device.c, flow_error.c). */
+void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W);
+turb_status turb__flow_upload(turb__two_scale *ts);
+/* Frames 2 pair, 2 pair + 1 into ex/ey, lx/ly and the wave coefficients, packed as
+ * the independent frames' real and imaginary parts. */
+turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pair);
+turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out);
+turb_status turb__flow_space_time(const void *state, size_t n, const int *lag_x, const int *lag_y, const int64_t *dt,
+                                  double *realised, double *theory);
 
 #endif

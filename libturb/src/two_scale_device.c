@@ -22,7 +22,7 @@ static turb_status make_buffer(turb_context *ctx, cl_mem *b, cl_mem_flags fl, si
 /* 2x2 filter F = sigma P^(1/2) per cell as float4; values below 1e-12 of the
  * largest are zeroed (they carry < 1e-24 of the power and would only produce
  * float32 denormals in the FFT). */
-static float *filters(const double *P, size_t n, double sigma)
+float *turb__ts_filters(const double *P, size_t n, double sigma)
 {
     float *f = calloc(n * 4 + 4, sizeof(float));
     if (!f) return NULL;
@@ -46,7 +46,8 @@ turb_status turb__ts_upload(turb__two_scale *ts)
     size_t cells = (size_t)d->Mhx * d->Mhy, nc = (size_t)N * N, nw = (size_t)side * side;
     double sigma = ts->env.params->sigma_px;
     turb_status st;
-    float *fh = filters(m->P_hi, cells, sigma), *fl = filters(m->P_lo, nc, sigma), *fw = filters(m->wP, nw, sigma);
+    float *fh = turb__ts_filters(m->P_hi, cells, sigma), *fl = turb__ts_filters(m->P_lo, nc, sigma),
+          *fw = turb__ts_filters(m->wP, nw, sigma);
     float *tx = malloc(sizeof(float) * 2 * side * ncx), *ty = malloc(sizeof(float) * 2 * side * ncy);
     float *wx = malloc(sizeof(float) * 4 * W), *wy = malloc(sizeof(float) * 4 * H);
     int *ix = malloc(sizeof(int) * W), *iy = malloc(sizeof(int) * H);
@@ -131,10 +132,12 @@ turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair)
     cl_uint cells_hi = (cl_uint)n_hi, cells_lo = (cl_uint)n_lo;
     size_t g_hi = (n_hi + 7) / 8, g_lo = (n_lo + 7) / 8;
     turb__profile_start(prof);
-    if ((st = TURB_LAUNCH(q, ts->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi), TURB_ARG(ts->filt),
-                          TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi))) ||
-        (st = TURB_LAUNCH(q, ts->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo), TURB_ARG(ts->lfilt),
-                          TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo))))
+    if (ts->flow) {
+        if ((st = turb__flow_fill_pair(ts, seed, pair)) != TURB_OK) return st;
+    } else if ((st = TURB_LAUNCH(q, ts->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi),
+                                 TURB_ARG(ts->filt), TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi))) ||
+               (st = TURB_LAUNCH(q, ts->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo),
+                                 TURB_ARG(ts->lfilt), TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo))))
         return st;
     turb__profile_stage(prof, TURB_STAGE_FILTER);
     if ((st = turb__fft_enqueue_backward(ts->fft_hi, ts->ex)) || (st = turb__fft_enqueue_backward(ts->fft_lo, ts->lx)) ||
@@ -144,8 +147,8 @@ turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair)
     cl_uint first = (cl_uint)(n_hi + n_lo), nw = (cl_uint)(ts->side * ts->side);
     cl_uint side = (cl_uint)ts->side, ncy = (cl_uint)d->ncy, ncx = (cl_uint)d->ncx, N = (cl_uint)d->N;
     size_t gw = nw, g2[2] = {side, ncy}, g3[2] = {ncx, ncy};
-    if ((st = TURB_LAUNCH(q, ts->k_coef, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first), TURB_ARG(nw),
-                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef))) ||
+    if ((!ts->flow && (st = TURB_LAUNCH(q, ts->k_coef, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first),
+                                        TURB_ARG(nw), TURB_ARG(ts->wfilt), TURB_ARG(ts->coef)))) ||
         (st = TURB_LAUNCH(q, ts->k_rows, 2, g2, TURB_ARG(side), TURB_ARG(ncy), TURB_ARG(ts->coef), TURB_ARG(ts->ty),
                           TURB_ARG(ts->rc))) ||
         (st = TURB_LAUNCH(q, ts->k_nodes, 2, g3, TURB_ARG(ncx), TURB_ARG(ncy), TURB_ARG(N), TURB_ARG(ts->lx),

@@ -30,7 +30,7 @@ typedef struct {
 
 /* Per axis: 7-tap kernel over coarse lags m0 + t for a first point at phase a
  * and the second at a + v (docs/two_scale.md, 4). */
-static int lag_kernel(int a, int v, int s, double K[7])
+int turb__ts_lag_kernel(int a, int v, int s, double K[7])
 {
     double w1[4], w2[4];
     int i1 = turb__bspline3_weights((double)a / s, w1), i2 = turb__bspline3_weights((double)(a + v) / s, w2);
@@ -103,7 +103,7 @@ static void *meas_worker(void *arg)
             if (phase == 0) {
                 int ax = item;
                 double *T = M->T + (size_t)ax * tsz;
-                for (int vx = 0; vx < W; ++vx) m0x[vx] = lag_kernel(ax, vx, s, Kx + 7 * vx);
+                for (int vx = 0; vx < W; ++vx) m0x[vx] = turb__ts_lag_kernel(ax, vx, s, Kx + 7 * vx);
                 for (int my = 0; my < nmy; ++my)
                     for (int vx = 0; vx < W; ++vx) {
                         double a0 = 0, a1 = 0, a2 = 0;
@@ -125,7 +125,7 @@ static void *meas_worker(void *arg)
                 for (int vx = 0; vx < W; ++vx) mean[c * HW + vx] = chi[c * HW + vx];
             for (int ay = 0; ay < s; ++ay) {
                 double Ky[7];
-                int m0y = lag_kernel(ay, vy, s, Ky) + Ly;
+                int m0y = turb__ts_lag_kernel(ay, vy, s, Ky) + Ly;
                 /* mean over positions: linear, so the x-mean T and the y-mean of the taps */
                 const double *Tm = M->Tmean + (size_t)m0y * 3 * W;
                 for (int t = 0; t < 7; ++t)

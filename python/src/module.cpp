@@ -305,7 +305,8 @@ darray space_time_v(const py::dict &params, int geometry, int n_layers, darray w
 class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
-         int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry)
+         int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
+         py::object wind, double frame_rate, int n_layers, double boiling)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -322,6 +323,16 @@ class Plan {
         o.profile = profile ? 1 : 0;
         o.blur = (turb_blur)blur;
         o.geometry = geometry;
+        std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
+        if (!wind.is_none()) {
+            auto a = wind.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+            w.assign(a.data(), a.data() + a.size());
+            o.wind = w.data();
+            o.n_wind = (int)(w.size() / 3);
+            o.frame_rate = frame_rate;
+            o.n_layers = n_layers;
+            o.boiling = boiling;
+        }
         turb_status st;
         {
             py::gil_scoped_release nogil;
@@ -431,6 +442,45 @@ class Plan {
                                              cq.mutable_data()));
         return py::make_tuple(cp, cq);
     }
+    py::list flow_layers() const
+    {
+        std::vector<turb_flow_layer> L(16);
+        check(turb_plan_flow_layers(plan_, (int)L.size(), L.data()));
+        py::list out;
+        for (int j = 0; j < info_.n_layers; ++j) {
+            py::dict d;
+            const turb_layer &l = L[j].layer;
+            d["xi_a"] = l.xi_a, d["xi_b"] = l.xi_b, d["xi"] = l.xi, d["share"] = l.share;
+            d["wind"] = py::make_tuple(l.vx, l.vy);
+            d["shift_px_per_frame"] = py::make_tuple(l.shift_x, l.shift_y);
+            d["screen_life_frames"] = 2 * L[j].epoch_frames;
+            d["epoch_frames"] = L[j].epoch_frames;
+            d["wrap_limited"] = (bool)L[j].wrap_limited;
+            out.append(d);
+        }
+        return out;
+    }
+
+    // (realised, theory), each (n, 2, 2), at integer lags and frame lags dt (C checks the ranges)
+    py::tuple space_time(py::array_t<int, py::array::c_style | py::array::forcecast> lx,
+                         py::array_t<int, py::array::c_style | py::array::forcecast> ly,
+                         py::array_t<int64_t, py::array::c_style | py::array::forcecast> dt, bool realised)
+    {
+        size_t n = (size_t)lx.size();
+        if ((size_t)ly.size() != n || (size_t)dt.size() != n) throw py::value_error("lag_x, lag_y, dt: lengths differ");
+        py::array_t<double> r({(py::ssize_t)n, (py::ssize_t)2, (py::ssize_t)2});
+        py::array_t<double> t({(py::ssize_t)n, (py::ssize_t)2, (py::ssize_t)2});
+        const turb_plan *pl = plan_;
+        double *rp = realised ? r.mutable_data() : nullptr, *tp = t.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_space_time_correlation(pl, n, lx.data(), ly.data(), dt.data(), rp, tp);
+        }
+        check(st);
+        return py::make_tuple(realised ? py::object(r) : py::object(py::none()), t);
+    }
+
     py::dict info() const
     {
         py::dict d;
@@ -460,6 +510,7 @@ class Plan {
         d["wave_lattice_period"] = info_.wave_lattice_period;
         d["coarse_nodes"] = py::make_tuple(info_.coarse_nodes_y, info_.coarse_nodes_x);
         d["fft_backend"] = std::string(info_.fft_backend);
+        d["n_layers"] = info_.n_layers;
         return d;
     }
     py::dict blur_info() const
@@ -645,11 +696,16 @@ PYBIND11_MODULE(_turb, m)
         .def("gaussian_noise", &Context::gaussian_noise, py::arg("seed"), py::arg("stream"), py::arg("n"));
 
     py::class_<Plan>(m, "Plan")
-        .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int>(),
+        .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
+                      py::object, double, int, double>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
-             py::arg("geometry") = (int)TURB_GEOMETRY_PAPER)
+             py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
+             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0)
+        .def("flow_layers", &Plan::flow_layers)
+        .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
+             py::arg("realised") = true)
         .def("stream", &Plan::stream, py::arg("seed"), py::arg("start"), py::arg("count"), py::arg("image"),
              py::arg("method"), py::arg("sink"))
         .def_property_readonly("blur_info", &Plan::blur_info)

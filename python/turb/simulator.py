@@ -45,6 +45,25 @@ def _choice(name: str, v: Any, table: dict) -> int:
     return table[v]
 
 
+def _flow_options(wind, frame_rate, layers, boiling, method):
+    """(wind samples or None, frame_rate, n_layers, boiling) for the plan, validated."""
+    if wind is None:
+        return (None, 30.0, 0, 0.0)
+    from .layers import _wind_array
+    if method != "exact":
+        raise ValueError(f"wind: frozen flow needs method='exact', not {method!r}")
+    fr = _physics._real("frame_rate", frame_rate)
+    if not 0 < fr <= 1e9:
+        raise ValueError(f"frame_rate = {fr!r} Hz: must be in (0, 1e9]")
+    n = 0 if layers is None else _int("layers", layers, 1)
+    if n > 16:
+        raise ValueError(f"layers = {n}: must be in 1..16")
+    b = _physics._real("boiling", boiling)
+    if not 0 <= b <= 1e12:
+        raise ValueError(f"boiling = {b!r} 1/s: must be in [0, 1e12]")
+    return (_wind_array(wind), fr, n, b)
+
+
 class Simulator:
     """Draws turbulence distortion fields for a scene (plan once, frames cheaply).
 
@@ -90,6 +109,24 @@ class Simulator:
         ``"spherical"``: derived from first principles (M = 2 eta xi / (1 - xi)), agreeing
         with an independent real-space computation to ~1e-4 (plan creation is several times
         slower: its spectrum puts 2-3 % of the variance above the pixel Nyquist frequency).
+    wind : None, (vx, vy) or array_like of shape (n, 3), optional
+        Frozen flow (docs/frozen_flow.md). ``None`` (default): independent frames, bit for
+        bit as before. Else the crosswind in m/s in the scene plane (x to the image's
+        right, y down), constant or as samples (ξ, vx, vy) along the path (ξ = distance
+        from the camera / L, linearly interpolated). The path is cut into ``layers``
+        layers of equal ∫Cn²Q dξ; each layer's field moves with the wind at its centre,
+        v·f/(z·p) px/s at distance z, so frame t+1 is frame t moved layer by layer.
+        Method ``"exact"`` only.
+    frame_rate : float, optional
+        Frames per second of the video (default 30), for the layers' shifts per frame.
+    layers : int, optional
+        Number of layers moved separately, 1..16 (default 4).
+    boiling : float, optional
+        Eddy decorrelation rate [1/s] >= 0 (default 0: pure frozen flow). Each layer's
+        screen is crossfaded into a fresh one over 2·frame_rate/boiling frames (an
+        empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
+        With 0 the screens are renewed only as the grids' wrap margin requires, which
+        :attr:`layers` reports per layer.
 
     Attributes
     ----------
@@ -105,12 +142,16 @@ class Simulator:
         The blur the planner chose (``"none"`` or ``"mean"``).
     blur_info : dict
         Its grid, padding, the OTF's largest deviation from 1, and the scene's optics.
+    layers : list of dict
+        Frozen flow: per layer its interval and centre ξ, share of the variance, wind,
+        shift in px per frame and screen life in frames (empty without ``wind``).
     """
 
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
-                 blur: str = "auto", geometry: str = "paper"):
+                 blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
+                 layers: int | None = None, boiling: float = 0.0):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
@@ -125,6 +166,7 @@ class Simulator:
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
+        flow = _flow_options(wind, frame_rate, layers, boiling, method)
         if context is None:
             context = Context(device)
         elif not isinstance(context, Context):
@@ -139,8 +181,13 @@ class Simulator:
                                 _int("grid_factor", grid_factor, 0),
                                 _int("refine_cells", refine_cells, -1),
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
-                                _physics._geometry(geometry))
+                                _physics._geometry(geometry), *flow)
         self.info = self._plan.info
+        self.wind = None if flow[0] is None else flow[0].copy()
+        self.frame_rate = float(frame_rate)
+        self.boiling = float(boiling)
+        self.layers = self._plan.flow_layers() if flow[0] is not None else []
+        self._temporal_error = None
         self.blur_info = self._plan.blur_info
         self.blur = {v: k for k, v in BLURS.items()}[self.blur_info["blur"]]
 
@@ -262,7 +309,7 @@ class Simulator:
         self._live().render_cl(s, index, c, src, warp, dst)
         return out
 
-    def realized_correlation(self, lags, direction="x"):
+    def realized_correlation(self, lags, direction="x", dt=None):
         """Correlations the generator realises (exact, from its spectra), in units of σ².
 
         Parameters
@@ -270,12 +317,17 @@ class Simulator:
         lags : array_like of int
             Steps along ``direction``: lag vectors (l, 0), (0, l) or (l, l).
         direction : {"x", "y", "diag"}
+        dt : int, optional
+            Frozen flow only: the frame lag. The covariance of frame t at p and frame
+            t + dt at p + v, averaged over p and t (:meth:`space_time_correlation`),
+            projected on the direction's unit vector u and its normal.
 
         Returns
         -------
         (c_par, c_perp) : ndarrays
             Parallel and perpendicular correlation at separations r = |v| (Eqs. 24–25);
             compare with ``turb.correlation(r / params.f_theta_d_px, params.rho)``.
+            With ``dt``: uᵀCu and u⊥ᵀCu⊥.
         """
         if direction not in _DIRECTIONS:
             raise ValueError(f"direction = {direction!r}: must be one of {_DIRECTIONS}")
@@ -288,7 +340,75 @@ class Simulator:
         ly = lags if direction in ("y", "diag") else np.zeros_like(lags)
         if np.any(np.abs(lx) >= w) or np.any(np.abs(ly) >= h):
             raise ValueError(f"lags must lie inside the image: |lag_x| < {w}, |lag_y| < {h}")
-        return self._live().realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
+        if dt is None:
+            return self._live().realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
+        real, _ = self.space_time_correlation(lx, ly, np.full(lx.shape, _int("dt", dt, -10**9)), theory=False)
+        u = {"x": (1.0, 0.0), "y": (0.0, 1.0), "diag": (2**-0.5, 2**-0.5)}[direction]
+        u, n = np.array(u), np.array((-u[1], u[0]))
+        return np.einsum("i,nij,j->n", u, real, u), np.einsum("i,nij,j->n", n, real, n)
+
+    def space_time_correlation(self, lag_x, lag_y, dt, theory=True, realised=True):
+        """Space-time covariance of a frozen-flow simulator, in units of σ².
+
+        The covariance of the field at pixel p in frame t and at p + (lag_x, lag_y) in
+        frame t + dt, averaged over p and t, as 2x2 tensors (xx, xy; yx, yy).
+
+        Parameters
+        ----------
+        lag_x, lag_y : array_like of int
+            Pixel lags, |lag_x| < width, |lag_y| < height.
+        dt : array_like of int
+            Frame lags (|dt| <= 1e9), broadcast against the lags.
+        theory, realised : bool, optional
+            Which outputs to compute.
+
+        Returns
+        -------
+        (realised, theory) : ndarrays of shape (n, 2, 2) or None
+            realised: exact, from the spectra the layers use (the field is linear in the
+            noise); theory: Σ_j share_j C_j(v − d_j dt) E_j(dt), the layers' b (Eq. 30)
+            moved by their shifts d_j, times the crossfade envelope E_j of their screens.
+        """
+        if not self.layers:
+            raise ValueError("space_time_correlation needs a frozen-flow simulator (wind=...)")
+        lx, ly, t = np.broadcast_arrays(*(np.asarray(a) for a in (lag_x, lag_y, dt)))
+        for name, a in (("lag_x", lx), ("lag_y", ly), ("dt", t)):
+            if a.dtype.kind not in "iu":
+                raise TypeError(f"{name} must be integers, got dtype {a.dtype}")
+        h, w = self.shape
+        if np.any(np.abs(lx) >= w) or np.any(np.abs(ly) >= h):
+            raise ValueError(f"lags must lie inside the image: |lag_x| < {w}, |lag_y| < {h}")
+        if np.any(np.abs(t) > 10**9):
+            raise ValueError("dt must satisfy |dt| <= 1e9 frames")
+        r, th = self._live().space_time(lx.ravel().astype(np.int32), ly.ravel().astype(np.int32),
+                                        t.ravel().astype(np.int64), bool(realised))
+        return (r if realised else None), (th if theory else None)
+
+    @property
+    def temporal_error(self) -> float:
+        """Largest |realised − theory| of the space-time covariance (units of σ²).
+
+        Over frame lags dt = 1, 2, 4, 8 and lags on the x and y axes and the diagonal
+        (|l| <= 16, every 2 px, inside the image) plus, per layer, the lag nearest to its
+        shift d_j·dt. Computed on first use (cost grows with the grid). NaN without wind.
+        """
+        if not self.layers:
+            return float("nan")
+        if self._temporal_error is None:
+            h, w = self.shape
+            lx, ly, dts = [], [], []
+            for dt in (1, 2, 4, 8):
+                for l in range(-16, 17, 2):
+                    for vx, vy in ((l, 0), (0, l), (l, l)):
+                        if abs(vx) < w and abs(vy) < h:
+                            lx.append(vx), ly.append(vy), dts.append(dt)
+                for L in self.layers:
+                    vx, vy = (int(round(c * dt)) for c in L["shift_px_per_frame"])
+                    if abs(vx) < w and abs(vy) < h:
+                        lx.append(vx), ly.append(vy), dts.append(dt)
+            r, th = self.space_time_correlation(np.array(lx), np.array(ly), np.array(dts))
+            self._temporal_error = float(np.max(np.abs(r - th)))
+        return self._temporal_error
 
     def render(self, image, index, method="scatter", seed=None):
         """Frame ``index``: the field of that frame applied to ``image`` (Eq. 40).
