@@ -2,8 +2,9 @@
  * of the layers' screens moved by their phase ramps. noise.cl is prepended.
  *
  * A frame's spectrum must be Hermitian for its field to be real, and a shift's ramp
- * e^{-i k.d t} is Hermitian-consistent on grids where every cell's mirror -k is a
- * cell (odd sides; the wave lattice is symmetric). So a screen stores, per cell c with
+ * e^{-i k.d t} is Hermitian-consistent wherever a cell's mirror -k is another cell with
+ * the opposite frequency (everywhere but an even grid's Nyquist row and column, whose
+ * power the plan sets to 0; the wave lattice is symmetric). So a screen stores, per cell c with
  * mirror cbar, H(c) = F(c) (z(c) + conj z(cbar)) / 2: E|H|^2 = F^2 per cell (E|z|^2 = 2),
  * the power an independent frame's real part carries, and H(cbar) = conj H(c). */
 
@@ -17,6 +18,23 @@ __kernel void flow_noise(ulong seed, ulong stream, ulong first, uint n, __global
     float a[8], b[8], c[8], d[8];
     vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
     for (uint l = 0; l < 8 && c0 + l < n; ++l) z[c0 + l] = (float4)(a[l], b[l], c[l], d[l]);
+}
+
+/* z[c] for rank-one screens: one complex normal per cell, cells 2b and 2b + 1 from
+ * the two pairs of block first + b. */
+__kernel void flow_noise2(ulong seed, ulong stream, ulong first, uint n, __global float2 *z)
+{
+    uint b0 = get_global_id(0) * 8;
+    if (2 * b0 >= n) return;
+    float8 x0, x1, x2, x3;
+    turb_gauss4x8(seed, stream, first + b0, &x0, &x1, &x2, &x3);
+    float a[8], b[8], c[8], d[8];
+    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
+    for (uint l = 0; l < 8; ++l) {
+        uint k = 2 * (b0 + l);
+        if (k < n) z[k] = (float2)(a[l], b[l]);
+        if (k + 1 < n) z[k + 1] = (float2)(c[l], d[l]);
+    }
 }
 
 /* One screen on an ny x nx grid (lattice = 0: mirror index (n - i) mod n) or wave
@@ -40,27 +58,123 @@ inline float2 flow_cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * 
 
 /* Frames 0 and 1 of a pair, packed as an independent pair's parts: the x grid gets
  * X_0 + i X_1 and the y grid Y_0 + i Y_1 (both frames real, so one inverse transform
- * gives frame 0 in its real part and frame 1 in its imaginary part). Per layer j and
- * frame f: lay[2j + f] = (slot A, slot B, wA, wB), the crossfaded screens, and the
- * ramp rx[(2j + f) nx + ix] ry[(2j + f) ny + iy]. Out: ox[stride c + offx],
- * oy[stride c + offy]. */
+ * gives frame 0 in its real part and frame 1 in its imaginary part). Per layer j,
+ * lay[j] = (slot A, B, C, w0A, w0B, w1A, w1B, w1C): frame 0 weights screens A, B
+ * (epochs e, e+1) and frame 1 screens A, B, C (e .. e+2); its ramp is
+ * rx[(2j + f) nx + ix] ry[(2j + f) ny + iy]. Out: ox[stride c + offx], oy[stride c + offy]. */
 __kernel void flow_combine(uint ny, uint nx, uint n_layers, __global const float4 *scr, ulong cells,
-                           __global const float4 *lay, __global const float2 *rx, __global const float2 *ry,
+                           __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
                            __global float2 *ox, __global float2 *oy, uint stride, uint offx, uint offy)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
     size_t c = (size_t)iy * nx + ix;
-    float2 X[2] = {(float2)(0.0f), (float2)(0.0f)}, Y[2] = {(float2)(0.0f), (float2)(0.0f)};
-    for (uint j = 0; j < n_layers; ++j)
-        for (uint f = 0; f < 2; ++f) {
-            float4 L = lay[2 * j + f];
-            float4 h = L.z * scr[(size_t)L.x * cells + c];
-            if (L.w != 0.0f) h += L.w * scr[(size_t)L.y * cells + c];
-            float2 r = flow_cmul(rx[(size_t)(2 * j + f) * nx + ix], ry[(size_t)(2 * j + f) * ny + iy]);
-            X[f] += flow_cmul(r, h.xy);
-            Y[f] += flow_cmul(r, h.zw);
+    float2 X0 = (float2)(0.0f), Y0 = (float2)(0.0f), X1 = (float2)(0.0f), Y1 = (float2)(0.0f);
+    for (uint j = 0; j < n_layers; ++j) {
+        float8 L = lay[j];
+        float4 a = scr[(size_t)L.s0 * cells + c], h0 = L.s3 * a, h1 = L.s5 * a;
+        if (L.s4 != 0.0f || L.s6 != 0.0f) {
+            float4 b = scr[(size_t)L.s1 * cells + c];
+            h0 += L.s4 * b, h1 += L.s6 * b;
         }
-    ox[stride * c + offx] = (float2)(X[0].x - X[1].y, X[0].y + X[1].x);
-    oy[stride * c + offy] = (float2)(Y[0].x - Y[1].y, Y[0].y + Y[1].x);
+        if (L.s7 != 0.0f) h1 += L.s7 * scr[(size_t)L.s2 * cells + c];
+        float2 r0 = flow_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]);
+        float2 r1 = flow_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]);
+        X0 += flow_cmul(r0, h0.xy), Y0 += flow_cmul(r0, h0.zw);
+        X1 += flow_cmul(r1, h1.xy), Y1 += flow_cmul(r1, h1.zw);
+    }
+    ox[stride * c + offx] = (float2)(X0.x - X1.y, X0.y + X1.x);
+    oy[stride * c + offy] = (float2)(Y0.x - Y1.y, Y0.y + Y1.x);
+}
+
+/* Rank one (no alias folded: P = p khat khat^T): a screen is the scalar
+ * q(c) = f(c) (z(c) + conj z(cbar)) / 2, f = sigma p^(1/2), Hermitian like z; the field's
+ * direction is the even unit vector e(c) = +-khat(c) (sign fixed so that e(cbar) = e(c)),
+ * applied in flow_combine_r1, so (X, Y) = e q keeps X(cbar) = conj X(c). */
+__kernel void flow_screen_r1(uint ny, uint nx, __global const float2 *z, __global const float *filt, ulong filt_off,
+                             __global float2 *out, ulong out_off)
+{
+    uint ix = get_global_id(0), iy = get_global_id(1);
+    if (ix >= nx || iy >= ny) return;
+    uint bx = (nx - ix) % nx, by = (ny - iy) % ny;
+    size_t c = (size_t)iy * nx + ix;
+    float2 a = z[c], b = z[(size_t)by * nx + bx];
+    out[out_off + c] = filt[filt_off + c] * 0.5f * (float2)(a.x + b.x, a.y - b.y);
+}
+
+/* flow_combine for rank-one screens: W = Q_0 + i Q_1 with Q_f = sum_j ramp_f screens_f,
+ * then ox = e_x W, oy = e_y W; e from the cell's frequency (kx, ky) ~ (wrap(ix) / nx,
+ * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0). Eight cells of a row per
+ * work-item in float8 lanes (re and im apart): PoCL leaves the scalar form of this
+ * loop unvectorised. */
+inline float8 flow_re8(float16 v) { return v.even; }
+inline float8 flow_im8(float16 v) { return v.odd; }
+
+__kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
+                              __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
+                              __global float2 *ox, __global float2 *oy)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy >= ny) return;
+    size_t c0 = (size_t)iy * nx + x0;
+    if (x0 + 8 > nx) { /* the row's tail, one cell at a time */
+        for (uint ix = x0; ix < nx; ++ix) {
+            size_t c = (size_t)iy * nx + ix;
+            float2 Q0 = (float2)(0.0f), Q1 = (float2)(0.0f);
+            for (uint j = 0; j < n_layers; ++j) {
+                float8 L = lay[j];
+                float2 a = scr[(size_t)L.s0 * cells + c], h0 = L.s3 * a, h1 = L.s5 * a;
+                if (L.s4 != 0.0f || L.s6 != 0.0f) {
+                    float2 b = scr[(size_t)L.s1 * cells + c];
+                    h0 += L.s4 * b, h1 += L.s6 * b;
+                }
+                if (L.s7 != 0.0f) h1 += L.s7 * scr[(size_t)L.s2 * cells + c];
+                Q0 += flow_cmul(flow_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]), h0);
+                Q1 += flow_cmul(flow_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]), h1);
+            }
+            int mx = ix < (nx + 1) / 2 ? (int)ix : (int)ix - (int)nx, my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+            float kx = (float)mx / (float)nx, ky = (float)my / (float)ny, k = hypot(kx, ky);
+            float sgn = (my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
+            float ex = k > 0 ? sgn * kx / k : 0.0f, ey = k > 0 ? sgn * ky / k : 0.0f;
+            float2 W = (float2)(Q0.x - Q1.y, Q0.y + Q1.x);
+            ox[c] = ex * W;
+            oy[c] = ey * W;
+        }
+        return;
+    }
+    float8 q0r = 0.0f, q0i = 0.0f, q1r = 0.0f, q1i = 0.0f;
+    for (uint j = 0; j < n_layers; ++j) {
+        float8 L = lay[j];
+        float16 a = vload16(0, (__global const float *)(scr + (size_t)L.s0 * cells + c0));
+        float8 h0r = L.s3 * flow_re8(a), h0i = L.s3 * flow_im8(a), h1r = L.s5 * flow_re8(a), h1i = L.s5 * flow_im8(a);
+        if (L.s4 != 0.0f || L.s6 != 0.0f) {
+            float16 b = vload16(0, (__global const float *)(scr + (size_t)L.s1 * cells + c0));
+            h0r += L.s4 * flow_re8(b), h0i += L.s4 * flow_im8(b), h1r += L.s6 * flow_re8(b), h1i += L.s6 * flow_im8(b);
+        }
+        if (L.s7 != 0.0f) {
+            float16 cc = vload16(0, (__global const float *)(scr + (size_t)L.s2 * cells + c0));
+            h1r += L.s7 * flow_re8(cc), h1i += L.s7 * flow_im8(cc);
+        }
+        for (uint f = 0; f < 2; ++f) {
+            float16 r = vload16(0, (__global const float *)(rx + (size_t)(2 * j + f) * nx + x0));
+            float2 y = ry[(size_t)(2 * j + f) * ny + iy];
+            float8 rr = flow_re8(r) * y.x - flow_im8(r) * y.y, ri = flow_re8(r) * y.y + flow_im8(r) * y.x;
+            float8 hr = f ? h1r : h0r, hi = f ? h1i : h0i;
+            float8 pr = rr * hr - ri * hi, pi = rr * hi + ri * hr;
+            if (f) q1r += pr, q1i += pi;
+            else q0r += pr, q0i += pi;
+        }
+    }
+    int my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+    int8 mx = convert_int8((uint8)(x0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
+    mx = select(mx, mx - (int)nx, mx >= (int8)((int)(nx + 1) / 2));
+    float8 kx = convert_float8(mx) / (float)nx, ky = (float8)((float)my / (float)ny);
+    float8 k = hypot(kx, ky);
+    float8 sgn = my > 0 ? (float8)(1.0f) : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
+    float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
+    float8 ex = kx * inv, ey = ky * inv;
+    float8 wr = q0r - q1i, wi = q0i + q1r;
+    const uint16 il = (uint16)(0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15);
+    vstore16(shuffle2(ex * wr, ex * wi, il), 0, (__global float *)(ox + c0));
+    vstore16(shuffle2(ey * wr, ey * wi, il), 0, (__global float *)(oy + c0));
 }

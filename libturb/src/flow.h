@@ -15,6 +15,8 @@
 #define TURB_FLOW_MAX_FRAME ((int64_t)1 << 52)
 /* Screen life aimed at when sizing the grids' extra wrap margin [frames]. */
 #define TURB_FLOW_EPOCH_TARGET 32
+/* ... with an extra margin of at most this share of the image side (FFT cost). */
+#define TURB_FLOW_MARGIN_SHARE 0.25
 
 /* Extra wrap margins [px] the grids need for the layers' shifts. */
 typedef struct {
@@ -34,7 +36,8 @@ typedef struct turb__flow {
     cl_mem z;                  /* noise scratch */
     cl_mem lay;                /* per pair [layer][frame]: (slot A, slot B, weight A, weight B) */
     cl_mem rx_hi, ry_hi, rx_lo, ry_lo, rx_w, ry_w; /* per pair ramps [layer][frame][index] */
-    cl_kernel k_noise, k_screen, k_combine;
+    cl_kernel k_noise, k_screen, k_combine, k_screen_r1, k_combine_r1, k_noise2;
+    int r1_hi; /* the pixel grid's screens are rank one (no alias folded) */
     int64_t slot_epoch[TURB_FLOW_MAX_LAYERS][3];
     uint64_t slot_seed[TURB_FLOW_MAX_LAYERS][3];
     float *host_rx, *host_ry; /* ramp staging */

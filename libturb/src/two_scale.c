@@ -70,30 +70,20 @@ static double spline_gain(double theta)
 }
 
 
-/* The 2-3-5-7-smooth sides in [need, 1.25 need] (up to 16), smallest first; only
- * odd ones when `odd` (frozen flow: a grid without a Nyquist row or column has
- * every cell's mirror -k on the grid, so a shift's phase ramp keeps each frame's
- * spectrum Hermitian; docs/frozen_flow.md). */
-static int candidates(int need, int out[16], int odd)
+/* The 2-3-5-7-smooth sides in [need, 1.25 need] (up to 16), smallest first. */
+static int candidates(int need, int out[16])
 {
     int k = 0;
-    for (int n = turb__smooth_size(need); n <= need + need / 4 + 1 && k < 16; n = turb__smooth_size(n + 1))
-        if (!odd || n % 2) out[k++] = n;
-    if (k == 0) /* no odd smooth side within 1.25 need: the next one */
-        for (int n = turb__smooth_size(need);; n = turb__smooth_size(n + 1))
-            if (n % 2) {
-                out[k++] = n;
-                break;
-            }
+    for (int n = turb__smooth_size(need); n <= need + need / 4 + 1 && k < 16; n = turb__smooth_size(n + 1)) out[k++] = n;
     return k;
 }
 
 /* The grid sides >= the needed ones that clFFT transforms fastest here: the
  * per-point cost differs up to 5x between neighbouring smooth sides (1120 vs
  * 1296 on PoCL), and a larger margin only moves the wrap further away. */
-static double best_grid(turb_context *ctx, int ny, int nx, int odd, int *My, int *Mx)
+static double best_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
 {
-    int cy[16], cx[16], ky = candidates(ny, cy, odd), kx = candidates(nx, cx, odd);
+    int cy[16], cx[16], ky = candidates(ny, cy), kx = candidates(nx, cx);
     double best = -1;
     for (int i = 0; i < ky; ++i)
         for (int j = 0; j < kx; ++j) {
@@ -106,7 +96,7 @@ static double best_grid(turb_context *ctx, int ny, int nx, int odd, int *My, int
 /* fx: frozen flow's extra wrap margins (NULL: independent frames). */
 static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double tol, const turb__flow_extra *fx)
 {
-    int ex = fx ? fx->x : 0, ey = fx ? fx->y : 0, odd = fx != NULL;
+    int ex = fx ? fx->x : 0, ey = fx ? fx->y : 0;
     int U = H > W ? H : W;
     const turb__ts_tier *tier = &TIERS[N_TIERS - 1];
     for (int i = 0; i < N_TIERS; ++i)
@@ -124,9 +114,9 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
         int s = (int)floor(tier->theta / kc + 1e-9);
         if (s < 2) continue;
         int m = (int)ceil(tier->mc / kc), Mhy = H + m, Mhx = W + m, N = 0, cn[16];
-        double c = best_grid(ctx, H + m + ey, W + m + ex, odd, &Mhy, &Mhx), cl = -1;
+        double c = best_grid(ctx, H + m + ey, W + m + ex, &Mhy, &Mhx), cl = -1;
         int ecoarse = ex > ey ? ex : ey;
-        for (int k = 0, nk = candidates((int)ceil((tier->F * U + ecoarse) / s), cn, 0); k < nk; ++k) /* square */
+        for (int k = 0, nk = candidates((int)ceil((tier->F * U + ecoarse) / s), cn); k < nk; ++k) /* square */
             if (cl < 0 || turb__fft_time(ctx, cn[k], cn[k]) < cl) cl = turb__fft_time(ctx, cn[k], cn[k]), N = cn[k];
         c += cl;
         if (best < 0 || c < best) {
@@ -397,6 +387,18 @@ nomem:
     return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale spectra)");
 }
 
+/* Frozen flow drops the power of an even grid's Nyquist row and column: a cell there
+ * is its own mirror along that axis, where no phase ramp of a sub-pixel shift keeps
+ * the frame's spectrum Hermitian (docs/frozen_flow.md). The measured error includes
+ * what this removes (odd grids would keep it, at 3-5x the FFT cost per point). */
+static void nyquist_zero(double *P, int My, int Mx)
+{
+    if (My % 2 == 0)
+        for (int ix = 0; ix < Mx; ++ix) memset(P + 3 * ((size_t)(My / 2) * Mx + ix), 0, 3 * sizeof(double));
+    if (Mx % 2 == 0)
+        for (int iy = 0; iy < My; ++iy) memset(P + 3 * ((size_t)iy * Mx + Mx / 2), 0, 3 * sizeof(double));
+}
+
 /* Per frozen-flow layer j: its own S table on the same design, and its spectra. */
 static turb_status layer_spectra(const turb__method_env *env, const turb__ts_design *d, const turb__corr_model *model,
                                  turb__ts_model **out)
@@ -445,6 +447,8 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
         for (size_t c = 0; c < nc * 3; ++c) mj->P_lo[c] *= share;
         for (size_t c = 0; c < (size_t)mj->side * mj->side * 3; ++c) mj->wP[c] *= share;
         for (int c = 0; c < 5; ++c) mj->corr[c] *= share;
+        nyquist_zero(mj->P_hi, d->Mhy, d->Mhx);
+        nyquist_zero(mj->P_lo, d->N, d->N);
         if (j == 0) {
             m->side = mj->side;
             m->P_hi = calloc(cells * 3, sizeof(double)), m->P_lo = calloc(nc * 3, sizeof(double));
