@@ -280,3 +280,34 @@ def test_space_time_needs_wind_and_checks_lags():
         s.space_time_correlation([0], [0], [10**10])
     with pytest.raises(TypeError, match="integers"):
         s.space_time_correlation([0.5], [0], [1])
+
+
+def test_temporal_spectrum_of_the_tilt_and_its_slopes():
+    """Frozen flow maps the spatial spectrum to time: for one layer at u px/frame along x,
+    P_xx(w) = Phi_xx(w / u) / u with Phi_xx(kx) = (2 pi)^-1 int S(|k|) kx^2 / |k|^2 dky
+    (its zero-frequency limit against the space-time theory is in test_layers.py). The
+    known slopes, from quadrature of S:
+    - low frequencies: S ~ A / k (A = lim k S, the field's 1/r tail), so Phi_xx -> A / pi,
+      flat (slope 0) for the component along the wind;
+    - high frequencies (spherical geometry, G ~ s^-11/3 from the layers at the object):
+      S ~ k^-14/3, so Phi_xx ~ kx^-11/3."""
+    g = "spherical"
+
+    def phi(kx):
+        # ky = kx e^t, t in [-25, 12]: Simpson in t (the integrand is smooth in log ky,
+        # ~ e^t below kx and ~ e^{-2t} S above); the part below ky = kx e^-25 is < 1e-10
+        t = np.linspace(-25.0, 12.0, 6001)
+        ky = kx * np.exp(t)
+        f = turb.spectrum(np.hypot(kx, ky), P, geometry=g) * kx * kx / (kx * kx + ky * ky) * ky
+        h = t[1] - t[0]
+        return 2 * h / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum()) / (2 * np.pi)
+
+    fthd = P.f_theta_d_px
+    k0 = 1e-6 / fthd
+    A = k0 * float(turb.spectrum(k0, P, geometry=g))
+    lo = np.array([phi(kx) for kx in (1e-6 / fthd, 1e-5 / fthd, 1e-4 / fthd)])
+    # the plateau, approached from below as kx -> 0
+    assert np.all(np.abs(lo / (A / np.pi) - 1) < 1e-2) and lo[0] >= lo[1] >= lo[2], (lo, A / np.pi)
+    k1, k2 = 200 / fthd, 800 / fthd
+    slope = np.log(phi(k2) / phi(k1)) / np.log(k2 / k1)
+    assert abs(slope + 11 / 3) < 0.05, slope
