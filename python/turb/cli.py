@@ -39,6 +39,22 @@ def _add_scene_args(p):
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
 
+def _add_flow_args(p, fps=True):
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, issue 12; turb/flow_cli.py)."""
+    g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
+    w = g.add_mutually_exclusive_group()
+    w.add_argument("--wind", default=None, metavar="VX,VY",
+                   help="crosswind in m/s in the scene plane (x to the image's right, y down), e.g. 0.2,0")
+    w.add_argument("--wind-profile", default=None, metavar="FILE.csv",
+                   help="the wind along the path: CSV rows xi,vx,vy (xi = distance from the camera / L in [0, 1], "
+                        "increasing; m/s), linearly interpolated")
+    g.add_argument("--layers", type=int, default=None, help="layers moved separately, 1..16 (default 4)")
+    g.add_argument("--boiling", type=float, default=None,
+                   help="eddy decorrelation rate in 1/s, >= 0 (default 0: pure frozen flow)")
+    if fps:
+        g.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+
+
 def _params(args):
     from .params import preset
     p = preset(args.preset)
@@ -47,6 +63,7 @@ def _params(args):
 
 
 def cmd_info(args):
+    flow = _flow(args)
     p = _params(args)
     rows = [
         ("Fresnel number q (Eq. 2)", p.fresnel_number, ""),
@@ -75,6 +92,10 @@ def cmd_info(args):
         d.update(p._optics)
         d["blur"] = choice
         d["blur_max_deviation"] = dev
+        if flow is not None:
+            from .layers import layers
+            d["flow"] = {"wind": flow["wind"].tolist(), "fps": flow["fps"], "boiling": flow["boiling"],
+                         "layers": layers(p, flow["layers"] or 4, flow["wind"], flow["fps"])}
         print(json.dumps(d, indent=2))
         return 0
     rows += [
@@ -91,7 +112,21 @@ def cmd_info(args):
     for name, value, unit in rows:
         print(f"  {name:<30} {value:.6g} {unit}")
     print(f"  {'blur (--blur ' + blur + ')':<30} {choice}")
+    if flow is not None:
+        from .flow_cli import layer_lines
+        from .layers import layers
+        rows = layers(p, flow["layers"] or 4, flow["wind"], flow["fps"])
+        print(f"  frozen flow at {flow['fps']:g} fps, boiling {flow['boiling']:g} 1/s "
+              f"(screen lives: see the Simulator's layers):")
+        for line in layer_lines(rows):
+            print("  " + line)
     return 0
+
+
+def _flow(args):
+    """The checked frozen-flow options of ``args`` (turb.flow_cli.flow_settings), None without wind."""
+    from .flow_cli import flow_settings
+    return flow_settings(args)
 
 
 def plot_correlation(path, rhos=(4, 10), eta_max=60.0):
@@ -197,7 +232,8 @@ class _Progress:
 
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
-              tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto"):
+              tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
+              flow=None):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -206,11 +242,17 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     (VIDEO_EXR_COMPRESSION). ``writers``: frame files encoded at once (default
     VIDEO_WRITERS). When out_dir ends in .mkv or .mp4 the frames go into one video
     container instead (turb.videoio: fps, codec, crf, bit_depth) and paths is [out_dir].
+    ``flow`` (turb.flow_cli.flow_settings: wind, fps, layers, boiling) makes the frames
+    temporally correlated (frozen flow, at ``flow["fps"]``, which is then also the
+    container's rate); its settings go into the container's tags, or for a folder into
+    turb_video.json next to the frames, which a resume (``start`` > 0) must match.
     """
+    if flow is not None:
+        fps = flow["fps"]
     from .videoio import is_container
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
-                                    sim, tolerance, fps, codec, crf, bit_depth)
+                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
     if compression is None:
         compression = VIDEO_EXR_COMPRESSION
     nw = VIDEO_WRITERS if writers is None else writers
@@ -225,10 +267,26 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         raise ValueError(f"start = {start}: must be >= 0")
     if fmt not in ("exr", "png"):
         raise ValueError(f"format = {fmt!r}: must be exr or png")
+    side = None
+    if flow is None and start > 0:
+        from .flow_cli import SIDECAR
+        if os.path.exists(os.path.join(out_dir, SIDECAR)):
+            raise ValueError(f"--start {start}: the frames in {out_dir} were made with frozen flow (see {SIDECAR}); "
+                             f"resume with the same --wind/--wind-profile, --fps, --layers and --boiling")
+    if flow is not None:
+        from .flow_cli import check_sidecar, sidecar_settings
+        side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
+                                tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow)
+        old = check_sidecar(out_dir, side, start) if os.path.isdir(out_dir) else None
     _check_out_dir(out_dir)
     if sim is None:
+        from .flow_cli import simulator_kwargs
         sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur)
+                        blur=blur, **simulator_kwargs(flow))
+    if side is not None:
+        from . import __version__
+        from .flow_cli import write_sidecar
+        write_sidecar(out_dir, side, sim, start, frames, old, __version__)
     bar = _Progress(frames) if progress else None
     paths = []
 
@@ -276,7 +334,7 @@ VIDEO_WRITERS = 2
 
 
 def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,
-                         tolerance, fps, codec, crf, bit_depth):
+                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None):
     """run_video into one .mkv/.mp4 (turb.videoio.write_container)."""
     from . import __version__
     from .simulator import Simulator
@@ -290,12 +348,22 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         raise ValueError(f"output {path!r} is a folder: a .mkv/.mp4 output must name a file")
     _check_out_dir(os.path.dirname(os.path.abspath(path)))
     if sim is None:
-        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance)
+        from .flow_cli import simulator_kwargs
+        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
+                        blur=blur, **simulator_kwargs(flow))
     h, w = img.shape[:2]
     c = img.shape[2] if img.ndim == 3 else 1
+    extra = {}
+    if flow is not None:
+        from .flow_cli import flow_metadata
+        fm = flow_metadata(sim)
+        extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
+                 "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
     meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
                           tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=frames,
-                          size=f"{w}x{h}", turb_version=__version__)
+                          size=f"{w}x{h}", turb_version=__version__, **extra)
+    if flow is not None:
+        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
     bar = _Progress(frames) if progress else None
     try:
         write_container(sim.frames(img, frames, start=start, method=warp), path, h, w, c, fps=fps, codec=codec,
@@ -309,6 +377,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
 def cmd_video(args):
     from .videoio import OTHER_VIDEO_EXT, is_container
     container = is_container(args.output)
+    flow = _flow(args)
     if os.path.splitext(args.output)[1].lower() in OTHER_VIDEO_EXT:
         raise ValueError(f"output {args.output!r}: video containers supported are .mkv and .mp4")
     if container:
@@ -329,7 +398,7 @@ def cmd_video(args):
                                method=args.method, warp=args.warp, fmt=args.format, half=args.half,
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
-                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur)
+                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow)
         done = paths
     except KeyboardInterrupt:
         if container:
@@ -407,12 +476,53 @@ def validate(params, shape=(256, 256), frames=400, seed=0, out_dir=".", device=N
 
 
 def cmd_validate(args):
+    flow = _flow(args)
+    if flow is None and args.plot is not None:
+        raise ValueError("--plot is for validate --wind (the Fig. 13 check writes OUTPUT/validate.png)")
+    if flow is not None:
+        return _cmd_validate_flow(args, flow)
     p = _params(args)
-    png, js, res = validate(p, (args.size, args.size), args.frames, args.seed, args.output, args.device)
+    size = 256 if args.size is None else args.size
+    frames = 400 if args.frames is None else args.frames
+    png, js, res = validate(p, (size, size), frames, args.seed, args.output, args.device)
     for m, r in res["methods"].items():
         print(f"{m}: realised covariance error {r['covariance_error']:.4g}, variance error {r['variance_error']:.3g}")
     print(f"wrote {png} and {js}")
     return 0
+
+
+def _cmd_validate_flow(args, flow):
+    from .flow_cli import agreement_line, layer_lines, validate_flow
+    size = 128 if args.size is None else args.size
+    samples = 48 if args.frames is None else args.frames
+    if not 16 <= size <= 4096:
+        raise ValueError(f"--size {size}: must be in 16..4096 for validate --wind")
+    if not 2 <= samples <= 100000:
+        raise ValueError(f"--frames {samples}: the Monte Carlo samples must be in 2..100000")
+    if args.plot is not None and not args.plot.lower().endswith(".png"):
+        raise ValueError(f"--plot {args.plot!r}: must be a .png path")
+    p = _params(args)
+    bar = _Progress(samples)
+    try:
+        png, js, res = validate_flow(p, (size, size), flow, samples=samples, seed=args.seed, out_dir=args.output,
+                                     device=args.device, plot=args.plot, progress=lambda i, n: bar.step())
+    finally:
+        bar.close()
+    f = res["flow"]
+    print(f"frozen flow {size}x{size}, {f['n_layers']} layers at {f['frame_rate']:g} fps, "
+          f"boiling {f['boiling']:g} 1/s:")
+    for line in layer_lines(f["layers"]):
+        print(line)
+    a = res["agreement"]
+    print(f"temporal error (max |realised - theory|) {res['temporal_error']:.3g}, "
+          f"spatial covariance error {res['covariance_error']:.3g}")
+    print(agreement_line(a, samples))
+    print(f"wrote {png} and {js}")
+    return 0
+
+
+#: the demo's correlated clip: wind (m/s, x right), frame rate and length (0.9..4.8 px/frame for fig10)
+DEMO_WIND, DEMO_FPS, DEMO_WIND_FRAMES = (0.15, 0.0), 25.0, 36
 
 
 def cmd_demo(args):
@@ -437,6 +547,17 @@ def cmd_demo(args):
     print("wrote", write_image(os.path.join(out, "before_after.png"), side))
     preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
     print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
+    # frozen flow (issue 12): the same scene with a light crosswind, frames correlated in time
+    from .flow_cli import layer_lines
+    from .simulator import Simulator
+    with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
+                   frame_rate=DEMO_FPS) as fsim:
+        clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]
+        # (no temporal_error here: at 512^2 it costs ~30 s; turb validate --wind reports it)
+        print(f"frozen flow: wind {DEMO_WIND} m/s at {DEMO_FPS:g} fps, {DEMO_WIND_FRAMES} frames:")
+        for line in layer_lines(fsim.layers):
+            print(line)
+    print("wrote", write_gif(os.path.join(out, "preview_wind.gif"), clip, fps=DEMO_FPS))
     print("wrote", plot_correlation(os.path.join(out, "fig4_correlation.png")))
     return 0
 
@@ -496,23 +617,32 @@ def main(argv=None):
     g.add_argument("--codec", default=None, choices=["ffv1", "h264"],
                    help="ffv1 (lossless, .mkv only; default for .mkv) or h264 (default for .mp4)")
     g.add_argument("--crf", type=int, default=None, help="h264 quality 0..51 (default 18; 0 = lossless RGB)")
-    g.add_argument("--fps", type=float, default=25.0, help="frame rate stored in the file (default 25)")
+    g.add_argument("--fps", type=float, default=25.0,
+                   help="frame rate stored in the file (default 25); with --wind also the time between frames")
     g.add_argument("--bit-depth", type=int, default=8, choices=[8, 16],
                    help="integer depth of the stored frames (16: ffv1 only); values are clip(v, 0, 1) scaled")
     p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
+    _add_flow_args(p, fps=False)
     _add_scene_args(p)
     p.set_defaults(func=cmd_video)
 
-    p = sub.add_parser("validate", help="paper Fig. 13: empirical vs theoretical correlation")
-    p.add_argument("--frames", type=int, default=400)
-    p.add_argument("--size", type=int, default=256)
+    p = sub.add_parser("validate", help="paper Fig. 13: empirical vs theoretical correlation "
+                                        "(with --wind: the space-time correlation of frozen flow)")
+    p.add_argument("--frames", type=int, default=None,
+                   help="fields in the estimate (default 400); with --wind: Monte Carlo samples, each one seed "
+                        "and a random start frame (default 48)")
+    p.add_argument("--size", type=int, default=None, help="field size N (N x N; default 256, with --wind 128)")
     p.add_argument("-o", "--output", default="validate-out", help="output folder")
+    p.add_argument("--plot", default=None, metavar="PNG",
+                   help="with --wind: the plot's path (default OUTPUT/validate_flow.png)")
+    _add_flow_args(p)
     _add_scene_args(p)
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser("info", help="print the physics of a scene (q, gamma, sigma, theta_D, rho, r0, theta0, blur)")
     _add_scene_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
+    _add_flow_args(p)
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("plot-correlation", help="plot b_par, b_perp against eta (paper Fig. 4)")
