@@ -548,16 +548,28 @@ def cmd_demo(args):
     preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
     print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
     # frozen flow (issue 12): the same scene with a light crosswind, frames correlated in time
-    from .flow_cli import layer_lines
+    from .flow_cli import flow_metadata, layer_lines
     from .simulator import Simulator
     with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
                    frame_rate=DEMO_FPS) as fsim:
         clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]
+        fm = flow_metadata(fsim)
         # (no temporal_error here: at 512^2 it costs ~30 s; turb validate --wind reports it)
         print(f"frozen flow: wind {DEMO_WIND} m/s at {DEMO_FPS:g} fps, {DEMO_WIND_FRAMES} frames:")
         for line in layer_lines(fsim.layers):
             print(line)
     print("wrote", write_gif(os.path.join(out, "preview_wind.gif"), clip, fps=DEMO_FPS))
+    try:
+        from . import __version__
+        from .videoio import scene_metadata, write_container
+        meta = scene_metadata(p, seed=args.seed, fps=DEMO_FPS, frames=len(clip), wind=fm["wind"],
+                              n_layers=fm["n_layers"], turb_version=__version__)
+        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+        mp4 = os.path.join(out, "preview_wind.mp4")
+        write_container(enumerate(clip), mp4, img.shape[0], img.shape[1], img.shape[2], fps=DEMO_FPS, metadata=meta)
+        print("wrote", mp4)
+    except ImportError:
+        print("(preview_wind.mp4 skipped: writing .mp4 needs PyAV, pip install av)")
     print("wrote", plot_correlation(os.path.join(out, "fig4_correlation.png")))
     return 0
 
