@@ -224,6 +224,13 @@ def test_validate_wind_monte_carlo_agrees_with_realised(tmp_path, capsys):
     a = res["agreement"]
     assert a["dof"] == len(res["curves"]["same pixel"]["dt"])
     assert a["p_xx"] > 1e-4 and a["p_yy"] > 1e-4, a
+    # negative control: against the realised covariance of twice the wind, the same Monte Carlo fails
+    other = turb.Simulator(turb.preset("fig10"), (48, 48), wind=(0.3, 0.0), frame_rate=25.0)
+    same = res["curves"]["same pixel"]
+    dt = np.array(same["dt"])
+    r2, _ = other.space_time_correlation(np.zeros_like(dt), np.zeros_like(dt), dt, theory=False)
+    z2 = (np.array(same["mc"])[:, 0] - r2[:, 0, 0]) / np.array(same["se"])[:, 0]
+    assert np.abs(z2).max() > 5.0, z2
     # the exact realised covariance at dt = 0 on the same pixel is the variance, 1 to within its error
     same = res["curves"]["same pixel"]
     assert np.allclose(np.array(same["realised"])[0], 1.0, atol=2e-3)
@@ -240,3 +247,17 @@ def test_validate_bad_options(tmp_path, capsys, args, needle):
     rc, _, err = _run(capsys, "validate", "-o", tmp_path / "v", *args)
     assert rc == 2 and needle in err, err
     assert not (tmp_path / "v").exists()
+
+
+def test_demo_writes_the_correlated_clip(tmp_path, capsys):
+    av = pytest.importorskip("av")
+    from PIL import Image
+    rc, out, err = _run(capsys, "demo", "-o", tmp_path / "d", "--frames", 2, "--format", "png")
+    assert rc == 0, err
+    assert "px/frame" in out
+    with Image.open(tmp_path / "d" / "preview_wind.gif") as g:
+        assert g.n_frames == cli.DEMO_WIND_FRAMES and g.info["duration"] == int(1000 / cli.DEMO_FPS)
+    with av.open(str(tmp_path / "d" / "preview_wind.mp4")) as c:
+        assert c.streams.video[0].average_rate == cli.DEMO_FPS
+        assert sum(1 for _ in c.decode(video=0)) == cli.DEMO_WIND_FRAMES
+        assert json.loads(c.metadata["comment"])["wind"] == [[0.0, *cli.DEMO_WIND]]
