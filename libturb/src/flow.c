@@ -12,7 +12,7 @@
 static int n_layers_of(const turb_opts *o) { return o->n_layers ? o->n_layers : 4; }
 
 /* Layers' shifts -> extra margins 2 |d| T_target on each axis, at most a quarter of
- * the image side: the FFTs' cost grows with it, and a layer fast enough to need
+ * the image side (or 64 px for small images): the FFTs' cost grows with it, and a layer fast enough to need
  * more moves its fine scales out of correlation within a few frames anyway (its
  * screens then live shorter, which the report and the theory's envelope say). */
 static void extra_from(const turb__layer_set *s, int H, int W, turb__flow_extra *fx)
@@ -20,7 +20,7 @@ static void extra_from(const turb__layer_set *s, int H, int W, turb__flow_extra 
     double mx = 0, my = 0;
     for (int j = 0; j < s->n; ++j) mx = fmax(mx, fabs(s->L[j].shift_x)), my = fmax(my, fabs(s->L[j].shift_y));
     int U = H > W ? H : W;
-    double cap = ceil(TURB_FLOW_MARGIN_SHARE * U);
+    double cap = fmax(ceil(TURB_FLOW_MARGIN_SHARE * U), TURB_FLOW_MARGIN_MIN);
     fx->x = (int)fmin(ceil(2 * mx * TURB_FLOW_EPOCH_TARGET), cap);
     fx->y = (int)fmin(ceil(2 * my * TURB_FLOW_EPOCH_TARGET), cap);
     fx->n_layers = s->n;

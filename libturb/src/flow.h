@@ -17,6 +17,7 @@
 #define TURB_FLOW_EPOCH_TARGET 32
 /* ... with an extra margin of at most this share of the image side (FFT cost). */
 #define TURB_FLOW_MARGIN_SHARE 0.25
+#define TURB_FLOW_MARGIN_MIN 64
 
 /* Extra wrap margins [px] the grids need for the layers' shifts. */
 typedef struct {

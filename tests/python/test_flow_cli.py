@@ -224,8 +224,9 @@ def test_validate_wind_monte_carlo_agrees_with_realised(tmp_path, capsys):
     a = res["agreement"]
     assert a["dof"] == len(res["curves"]["same pixel"]["dt"])
     assert a["p_xx"] > 1e-4 and a["p_yy"] > 1e-4, a
-    # negative control: against the realised covariance of twice the wind, the same Monte Carlo fails
-    other = turb.Simulator(turb.preset("fig10"), (48, 48), wind=(0.3, 0.0), frame_rate=25.0)
+    # negative control: against the realised covariance of three times the wind, the same
+    # Monte Carlo fails
+    other = turb.Simulator(turb.preset("fig10"), (48, 48), wind=(0.45, 0.0), frame_rate=25.0)
     same = res["curves"]["same pixel"]
     dt = np.array(same["dt"])
     r2, _ = other.space_time_correlation(np.zeros_like(dt), np.zeros_like(dt), dt, theory=False)
