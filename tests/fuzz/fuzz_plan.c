@@ -120,6 +120,22 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     static const double TOLS[] = {1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 5e-5, 1e-6, 0.0, -1.0, 1.0, NAN};
     o.tolerance = TOLS[byte(&in) % (sizeof TOLS / sizeof *TOLS)];
     o.measure_error = (size_t)(H > 0 ? H : 1) * (size_t)W <= 4096;
+    /* frozen flow: one or two wind samples of any size, any frame rate, 0..17 layers
+     * (17 invalid), boiling of any sign */
+    double wind[6];
+    uint8_t fl = byte(&in);
+    if (fl & 1) {
+        int nw = 1 + ((fl >> 1) & 1);
+        for (int i = 0; i < nw; ++i) {
+            wind[3 * i] = nw == 1 ? 0.0 : (i ? value(&in, 1.0) : 0.0);
+            wind[3 * i + 1] = value(&in, 0.1) * (byte(&in) & 1 ? -1 : 1);
+            wind[3 * i + 2] = value(&in, 0.05) * (byte(&in) & 1 ? -1 : 1);
+        }
+        o.wind = wind, o.n_wind = nw;
+        o.frame_rate = value(&in, 30.0);
+        o.n_layers = byte(&in) % 18;
+        o.boiling = (fl & 4) ? value(&in, 1.0) * (byte(&in) & 1 ? -1 : 1) : 0.0;
+    }
 
     turb_plan *plan = NULL;
     if (st == TURB_OK) {
@@ -135,7 +151,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (plan) {
         size_t npx = (size_t)H * W;
         float *field = malloc(npx * 2 * sizeof(float));
-        st = turb_plan_field(plan, byte(&in), byte(&in), field);
+        int64_t frame = byte(&in);
+        if (o.wind && (frame & 1)) frame = (int64_t)byte(&in) << 44; /* far frames (and > 2^52: refused) */
+        st = turb_plan_field(plan, byte(&in), frame, field);
         expect_error(st, "turb_plan_field");
         if (st == TURB_OK && !finite_all(field, npx * 2)) die("non-finite field", st);
         if (channels >= 1 && channels <= 16 && npx * channels <= (size_t)1 << 22) {
