@@ -9,6 +9,7 @@ Rows (each against its baseline measured in this run, as ratios; nothing asserte
     of the same grids;
   - scatter against gather warp;
   - blur='mean' against tilt only;
+  - frozen flow (wind, 4 layers) against independent frames, with its temporal error;
   - a cold unseen size in a new process (plan + first frame);
   - the realised covariance error of every configuration.
 
@@ -156,6 +157,16 @@ def main():
     simb = turb.Simulator(p, (n, n), context=ctx, blur="mean")
     t_b = frames_rate(simb, img, max(4, a.frames // 2))
     rows.append(("frame with blur='mean'", f"{1e3 * t_b:.1f} ms", f"{t_b / t_fftw:.2f}x the tilt-only frame", f"{simb.covariance_error:.2e}"))
+    # frozen flow (issue 12) vs independent frames: 4 layers, a 1 m/s crosswind at 30 fps
+    # (fig10: the near layer moves 27 px/frame, so the grids' extra wrap margin is at its cap)
+    simf = turb.Simulator(p, (n, n), context=ctx, blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4)
+    t_f = frames_rate(simf, img, a.frames)
+    shifts = ", ".join(f"{l['shift_px_per_frame'][0]:.1f}" for l in simf.layers)
+    rows.append((f"frame with frozen flow (wind 1 m/s, 4 layers at {shifts} px/frame, grids "
+                 f"{simf.info['grid_height']}^2 + {simf.info['coarse_grid']}^2)", f"{1e3 * t_f:.1f} ms",
+                 f"{t_f / t_fftw:.2f}x the independent frame (target <= 1.3x)",
+                 f"{simf.covariance_error:.2e}; temporal {simf.temporal_error:.1e}"))
+    simf.close()
     # cold unseen size (new process; PoCL's cache holds the library's kernels from the runs above)
     pl, ff = cold_size(n - 37, n + 53)
     rows.append((f"unseen size {n - 37}x{n + 53} in a new process", f"plan {pl:.2f} s + first frame {ff:.2f} s",
