@@ -54,3 +54,46 @@ __kernel void blur_crop(uint W, uint H, uint Mx, uint C, uint c0, __global const
     img[base] = g.x;
     if (c0 + 1 < C) img[base + 1] = g.y;
 }
+
+/* blur = random (libturb/src/blur_random.c): per pixel, the PSF is the bilinear blend
+ * (weights a partition of unity) of the PSFs of the 4 nearest patch centres, the
+ * centres at (iy sy, ix sx) px; out(x) = sum_u PSF_x(u) img(x - u), u in [-M/2, M/2)^2,
+ * tap (v, u) of patch p at psf[(p M + v) M + u] for the offset (v - M/2, u - M/2); the
+ * image beyond its edges is the same half-sample mirror as blur mean's. */
+__kernel void blur_random(uint W, uint H, uint C, uint M, uint npx, uint npy, float sx, float sy,
+                          __global const float *img, __global const float *psf, __global float *out)
+{
+    int x = get_global_id(0), y = get_global_id(1);
+    if (x >= (int)W || y >= (int)H) return;
+    int ix = 0, iy = 0, jx = 0, jy = 0;
+    float fx = 0.0f, fy = 0.0f;
+    if (npx > 1) {
+        float t = (float)x / sx;
+        ix = min((int)t, (int)npx - 2), jx = ix + 1, fx = clamp(t - (float)ix, 0.0f, 1.0f);
+    }
+    if (npy > 1) {
+        float t = (float)y / sy;
+        iy = min((int)t, (int)npy - 2), jy = iy + 1, fy = clamp(t - (float)iy, 0.0f, 1.0f);
+    }
+    float w00 = (1.0f - fx) * (1.0f - fy), w01 = fx * (1.0f - fy), w10 = (1.0f - fx) * fy, w11 = fx * fy;
+    size_t MM = (size_t)M * M;
+    __global const float *p00 = psf + (iy * npx + ix) * MM, *p01 = psf + (iy * npx + jx) * MM,
+                         *p10 = psf + (jy * npx + ix) * MM, *p11 = psf + (jy * npx + jx) * MM;
+    float acc[16];
+    for (uint c = 0; c < C; ++c) acc[c] = 0.0f;
+    int h = (int)M / 2;
+    for (int v = 0; v < (int)M; ++v) {
+        int sy_ = y - (v - h);
+        if (sy_ < 0 || sy_ >= (int)H) sy_ = mirror_index(sy_, (int)H);
+        for (int u = 0; u < (int)M; ++u) {
+            int sx_ = x - (u - h);
+            if (sx_ < 0 || sx_ >= (int)W) sx_ = mirror_index(sx_, (int)W);
+            size_t t = (size_t)v * M + u;
+            float k = w00 * p00[t] + w01 * p01[t] + w10 * p10[t] + w11 * p11[t];
+            __global const float *s = img + ((size_t)sy_ * W + sx_) * C;
+            for (uint c = 0; c < C; ++c) acc[c] += k * s[c];
+        }
+    }
+    __global float *o = out + ((size_t)y * W + x) * C;
+    for (uint c = 0; c < C; ++c) o[c] = acc[c];
+}

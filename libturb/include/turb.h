@@ -241,7 +241,7 @@ typedef enum turb_method {
 typedef enum turb_blur {
     TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
     TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
-    TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs: not built (TURB_ERR_UNSUPPORTED) */
+    TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs (blur_random.c; docs/blur.md) */
     TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
 } turb_blur;
 
@@ -600,7 +600,7 @@ TURB_API turb_status turb_mtf(const turb_params *params, turb_mtf_kind kind, tur
 
 /* What a plan's blur does (turb_opts.blur resolved by the planner). */
 typedef struct turb_blur_info {
-    turb_blur blur;           /* TURB_BLUR_NONE or TURB_BLUR_MEAN */
+    turb_blur blur;           /* TURB_BLUR_NONE, MEAN or RANDOM */
     turb_blur requested;      /* opts.blur */
     int grid_height, grid_width; /* FFT grid of the blur (0 when none) */
     int pad_y, pad_x;         /* mirror padding per side [px] */
@@ -612,6 +612,38 @@ TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_in
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,
  * requested, max_deviation and optics (grid and pad fields 0). opts may be NULL. */
 TURB_API turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, turb_blur_info *info);
+
+
+/* ------------------------------------------------------------------------
+ * blur = TURB_BLUR_RANDOM (blur_random.c; docs/blur.md): per frame, random
+ * tilt-removed pupil phases per isoplanatic patch from layered Kolmogorov
+ * screens of the scene's Cn^2 path, their PSFs, and a spatially varying
+ * convolution that interpolates them bilinearly between patch centres.
+ * ---------------------------------------------------------------------- */
+typedef struct turb_blur_random_info {
+    int patches_y, patches_x;   /* patch grid; centres at (iy spacing_y, ix spacing_x) px */
+    double spacing_y, spacing_x;/* px between neighbouring patch centres */
+    int support;                /* PSF side M [px], taps u in [-M/2, M/2) per axis */
+    double support_mass;        /* the mean PSF's mass beyond the M x M support (folded back in) */
+    int pupil_grid;             /* side B of the pupil's sample box: phases and the pupil mask are B x B */
+    int fft_grid;               /* side of the pupil-field FFT grid [samples], >= B + the largest lag used */
+    double pupil_samples;       /* pupil diameter D / pupil_dx [samples] */
+    double pupil_dx;            /* pupil sample spacing [m] = lambda f / (pitch M oversample) */
+    int oversample;             /* pupil lags per image frequency step 1/M */
+    int layers;                 /* phase-screen layers shared by the patches; 0: each patch its own screen
+                                   (patches independent: the screens would not fit, theta0 << spacing) */
+    int screen_side;            /* largest screen side [samples] */
+    double correction_max;      /* max |C - 1| of the fixed correction OTF where the target SE > 1e-3 */
+} turb_blur_random_info;
+/* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
+TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);
+/* The random blur of frame `index` under `seed` (a pure function of both, the ones turb_plan_render
+ * uses): psfs (patches_y x patches_x x M x M, each summing to 1, tap (v, u) at [v M + u] is the
+ * offset (v - M/2, u - M/2)), phases (patches x B x B [rad], B = pupil_grid, 0 outside the pupil; raw = 0: piston
+ * and Z-tilt removed, what the PSFs use; raw = 1: before removal) and pupil (B x B, 1 inside, else 0).
+ * Any output may be NULL. */
+TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw,
+                                                  float *psfs, float *phases, float *pupil);
 
 #ifdef __cplusplus
 }

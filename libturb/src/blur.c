@@ -22,6 +22,7 @@
  * the conjugate and multiplies by T/N, and a second B finishes. */
 #define _POSIX_C_SOURCE 200809L
 #include "blur.h"
+#include "blur_random.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -47,16 +48,14 @@ struct turb__blur {
     cl_mem otf, grid;
     cl_kernel k_pad, k_mul, k_crop;
     turb__fft *fft;
-    char report[1024];
+    turb__blur_random *rnd; /* blur random (blur_random.c) */
+    char report[1536];
 };
 
 turb_status turb__blur_check_opts(const turb_opts *o)
 {
-    if (o->blur == TURB_BLUR_RANDOM)
-        return turb__fail(TURB_ERR_UNSUPPORTED,
-                          "opts.blur = TURB_BLUR_RANDOM (2): per-frame random, spatially varying PSFs are not built in "
-                          "this version; use TURB_BLUR_MEAN (1), TURB_BLUR_AUTO (3) or TURB_BLUR_NONE (0)");
-    if (o->blur != TURB_BLUR_NONE && o->blur != TURB_BLUR_MEAN && o->blur != TURB_BLUR_AUTO)
+    if (o->blur != TURB_BLUR_NONE && o->blur != TURB_BLUR_MEAN && o->blur != TURB_BLUR_AUTO &&
+        o->blur != TURB_BLUR_RANDOM)
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.blur = %d: must be TURB_BLUR_NONE (0), TURB_BLUR_MEAN (1), TURB_BLUR_RANDOM (2) or "
                           "TURB_BLUR_AUTO (3)",
@@ -124,6 +123,7 @@ static turb_status pad_radius(const turb_params *p, const turb_optics *o, int n_
 void turb__blur_destroy(turb__blur *b)
 {
     if (!b) return;
+    turb__blur_random_destroy(b->rnd);
     turb__fft_destroy(b->fft);
     cl_mem m[] = {b->otf, b->grid};
     for (int i = 0; i < 2; ++i)
@@ -205,7 +205,7 @@ static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_in
     }
     info->max_deviation = dev;
     info->requested = o->blur;
-    if (o->blur == TURB_BLUR_NONE || o->blur == TURB_BLUR_MEAN) {
+    if (o->blur == TURB_BLUR_NONE || o->blur == TURB_BLUR_MEAN || o->blur == TURB_BLUR_RANDOM) {
         info->blur = o->blur;
         return "requested";
     }
@@ -219,7 +219,8 @@ static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_in
     int wide = op->d_over_r0 > 1 && op->theta0_px >= 1;
     snprintf(buf, size, "auto: the PSF changes sampled frequencies by up to %.3g > tolerance %.3g%s", dev,
              o->tolerance,
-             wide ? "; theta0 spans pixels, so per-frame random PSFs would model this scene better (not built)"
+             wide ? "; theta0 spans pixels, so per-frame random PSFs (blur random, asked for explicitly) would model "
+                    "this scene better"
                   : "; theta0 < 1 px, so neighbouring pixels see independent PSFs and the mean PSF is the model");
     return buf;
 }
@@ -274,6 +275,17 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         *out = b;
         return TURB_OK;
     }
+    if (b->info.blur == TURB_BLUR_RANDOM) {
+        char rep[768];
+        if ((st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
+            free(b);
+            return st;
+        }
+        b->info.tail_mass = turb__blur_random_tail(b->rnd);
+        snprintf(b->report, sizeof b->report, "%s; blur random (%s): %s", head, why, rep);
+        *out = b;
+        return TURB_OK;
+    }
     int Px, Py;
     double tx, ty;
     if ((st = pad_radius(&p, op, width, &Px, &tx)) == TURB_OK) st = pad_radius(&p, op, height, &Py, &ty);
@@ -320,9 +332,10 @@ const turb_blur_info *turb__blur_info(const turb__blur *b) { return b ? &b->info
 
 /* ------------------------------------------------------------------ frames */
 
-turb_status turb__blur_enqueue(turb__blur *b, cl_mem frame, int channels)
+turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels)
 {
     if (!b || b->info.blur == TURB_BLUR_NONE) return TURB_OK;
+    if (b->rnd) return turb__blur_random_enqueue(b->rnd, seed, index, frame, channels);
     cl_command_queue q = b->ctx->queue;
     cl_uint W = (cl_uint)b->W, H = (cl_uint)b->H, Mx = (cl_uint)b->Mx, My = (cl_uint)b->My, C = (cl_uint)channels;
     cl_uint n = (cl_uint)((size_t)b->Mx * b->My);
@@ -349,7 +362,10 @@ turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clGetMemObjectInfo (flags)");
     if (f & (CL_MEM_WRITE_ONLY | CL_MEM_READ_ONLY))
         return turb__fail(TURB_ERR_INVALID_ARG,
-                          "%s: the plan blurs its frames in place (blur mean), so the buffer must be CL_MEM_READ_WRITE",
+                          "%s: the plan blurs its frames in place (blur mean or random), so the buffer must be "
+                          "CL_MEM_READ_WRITE",
                           name);
     return TURB_OK;
 }
+
+turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }

@@ -7,7 +7,7 @@
 
 typedef struct turb__blur turb__blur;
 
-/* opts->blur is a valid, built choice (TURB_ERR_UNSUPPORTED for RANDOM); no device work. */
+/* opts->blur is a valid choice; no device work. */
 turb_status turb__blur_check_opts(const turb_opts *o);
 /* Resolve opts->blur (auto: from the OTF's deviation against opts->tolerance), tabulate
  * the OTF on the padded grid, build kernels and the FFT plan. Always returns a state
@@ -16,8 +16,11 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
                               turb__blur **out);
 void turb__blur_destroy(turb__blur *b);
 /* Blur `frame` (height x width x channels float32 on the device) in place; enqueued,
- * no wait. A no-op for blur none (and b == NULL). */
-turb_status turb__blur_enqueue(turb__blur *b, cl_mem frame, int channels);
+ * no wait (blur random: its PSFs for (seed, index) are made on the host first). A no-op
+ * for blur none (and b == NULL). */
+turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels);
+/* The random blur's state (NULL unless the plan's blur is random). */
+struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
 /* A caller's output buffer must be readable by kernels when the plan blurs. */
 turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *name);
 /* "; optics: ...; blur ..." to append to the plan report ("" for NULL). */

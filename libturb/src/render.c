@@ -32,7 +32,7 @@ static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, tu
     turb__profile_start(&pl->prof);
     st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, pl->render.dev_out[slot]);
     turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, pl->render.dev_out[slot], pl->render.channels);
+    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, pl->render.dev_out[slot], pl->render.channels);
     turb__profile_stage(&pl->prof, TURB_STAGE_BLUR);
     return st;
 }
@@ -168,7 +168,7 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
     if ((st = turb__render_state_ensure(&pl->render, pl->ctx, pl->H, pl->W, channels)) != TURB_OK) return st;
     if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
     st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, (cl_mem)cl_mem_out, channels);
+    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, (cl_mem)cl_mem_out, channels);
     if (st != TURB_OK) return st;
     cl_int err = clFinish(pl->ctx->queue);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "render into the caller's buffer");

@@ -474,7 +474,47 @@ class Plan {
         d["max_deviation"] = blur_.max_deviation;
         d["tail_mass"] = blur_.tail_mass;
         d["optics"] = optics_dict(blur_.optics);
+        if (blur_.blur == TURB_BLUR_RANDOM) d["random"] = blur_random_info();
         return d;
+    }
+    // blur random (blur_random.c): the patch grid, support and pupil sampling
+    py::dict blur_random_info() const
+    {
+        turb_blur_random_info r;
+        check(turb_plan_blur_random_info_get(plan_, &r));
+        py::dict d;
+        d["patches"] = py::make_tuple(r.patches_y, r.patches_x);
+        d["spacing"] = py::make_tuple(r.spacing_y, r.spacing_x);
+        d["support"] = r.support;
+        d["support_mass"] = r.support_mass;
+        d["pupil_grid"] = r.pupil_grid;
+        d["fft_grid"] = r.fft_grid;
+        d["pupil_samples"] = r.pupil_samples;
+        d["pupil_dx"] = r.pupil_dx;
+        d["oversample"] = r.oversample;
+        d["layers"] = r.layers;
+        d["screen_side"] = r.screen_side;
+        d["correction_max"] = r.correction_max;
+        return d;
+    }
+    // (psfs [py, px, M, M], phases [py, px, B, B], pupil [B, B]) of frame (seed, index)
+    py::tuple blur_random_sample(uint64_t seed, int64_t index, bool raw, bool want_psfs, bool want_phases)
+    {
+        turb_blur_random_info r;
+        check(turb_plan_blur_random_info_get(plan_, &r));
+        py::ssize_t py_ = r.patches_y, px = r.patches_x, M = r.support, B = r.pupil_grid;
+        py::array_t<float> psfs(want_psfs ? std::vector<py::ssize_t>{py_, px, M, M} : std::vector<py::ssize_t>{0});
+        py::array_t<float> ph(want_phases ? std::vector<py::ssize_t>{py_, px, B, B} : std::vector<py::ssize_t>{0});
+        py::array_t<float> pupil({B, B});
+        float *a = want_psfs ? psfs.mutable_data() : nullptr, *b = want_phases ? ph.mutable_data() : nullptr,
+              *c = pupil.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_blur_random_sample(plan_, seed, index, raw ? 1 : 0, a, b, c);
+        }
+        check(st);
+        return py::make_tuple(psfs, ph, pupil);
     }
     std::string report() const
     {
@@ -653,6 +693,8 @@ PYBIND11_MODULE(_turb, m)
         .def("stream", &Plan::stream, py::arg("seed"), py::arg("start"), py::arg("count"), py::arg("image"),
              py::arg("method"), py::arg("sink"))
         .def_property_readonly("blur_info", &Plan::blur_info)
+        .def("blur_random_sample", &Plan::blur_random_sample, py::arg("seed"), py::arg("index"), py::arg("raw"),
+             py::arg("psfs"), py::arg("phases"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
         .def("close", &Plan::close)
         .def("field_cl", &Plan::field_cl)

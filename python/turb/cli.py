@@ -35,7 +35,7 @@ def _add_scene_args(p):
     p.add_argument("--warp", default="scatter", choices=["scatter", "gather"], help="warp method")
     p.add_argument("--blur", default="auto", choices=["auto", "none", "mean", "random"],
                    help="short-exposure blur after the warp (default auto: the planner decides, see turb info; "
-                        "none = tilt only, the paper's frames; random is not built)")
+                        "none = tilt only, the paper's frames; random = per-frame random, spatially varying PSFs)")
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
 
@@ -62,14 +62,11 @@ def cmd_info(args):
     from . import _turb
     from .simulator import BLURS
     blur = getattr(args, "blur", "auto")
-    if blur == "random":
-        choice, dev = "random (not built: a Simulator raises UnsupportedError)", float("nan")
-    else:
-        d = dict(p._inputs)
-        d["cn2_profile"] = None if p.cn2_profile is None else p.cn2_profile.tolist()
-        bc = _turb.blur_choice(d, float(getattr(args, "tolerance", 1e-3)), BLURS[blur])
-        choice = {v: k for k, v in BLURS.items()}[bc["blur"]]
-        dev = bc["max_deviation"]
+    d = dict(p._inputs)
+    d["cn2_profile"] = None if p.cn2_profile is None else p.cn2_profile.tolist()
+    bc = _turb.blur_choice(d, float(getattr(args, "tolerance", 1e-3)), BLURS[blur])
+    choice = {v: k for k, v in BLURS.items()}[bc["blur"]]
+    dev = bc["max_deviation"]
     if args.json:
         d = p.as_dict()
         d.update(p._optics)

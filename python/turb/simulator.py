@@ -82,8 +82,10 @@ class Simulator:
         PSF of the scene (so that blur plus tilt give the long exposure on average);
         ``"none"``: tilt only, the paper's frames bit for bit; ``"auto"`` (default): the
         planner picks none when the blur changes no sampled frequency by more than
-        ``tolerance``, else mean (:meth:`plan_report` says why). ``"random"`` is not built
-        and raises :class:`turb.UnsupportedError`.
+        ``tolerance``, else mean (:meth:`plan_report` says why). ``"random"``: per-frame
+        random, spatially varying tilt-removed PSFs from layered phase screens of the same
+        Cn^2 path, whose frame average is the mean PSF (asked for explicitly; ``auto``
+        never picks it; see :meth:`blur_psfs`).
     geometry : {"paper", "spherical"}, optional
         Two-beam path geometry of the correlation model (docs/geometry.md). ``"paper"``
         (default for now): Eq. (12) as printed, the frames of earlier versions bit for bit;
@@ -102,9 +104,11 @@ class Simulator:
     info : dict
         Grid sizes, number of waves, alias terms, creation time, ...
     blur : str
-        The blur the planner chose (``"none"`` or ``"mean"``).
+        The blur the planner chose (``"none"``, ``"mean"`` or ``"random"``).
     blur_info : dict
-        Its grid, padding, the OTF's largest deviation from 1, and the scene's optics.
+        Its grid, padding, the OTF's largest deviation from 1, and the scene's optics;
+        for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
+        support, pupil sampling, layers.
     """
 
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
@@ -118,10 +122,6 @@ class Simulator:
         h, w = (_int("shape[0] (height)", shape[0], 1), _int("shape[1] (width)", shape[1], 1))
         method_code = _choice("method", method, METHODS)
         blur_code = _choice("blur", blur, BLURS)
-        if blur == "random":
-            from ._errors import UnsupportedError
-            raise UnsupportedError("blur = 'random': per-frame random, spatially varying PSFs are not built in "
-                                   "this version; use 'mean', 'auto' or 'none'")
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -175,6 +175,36 @@ class Simulator:
             error (one line).
         """
         return self._live().report()
+
+    def blur_psfs(self, index: int, seed: int | None = None, *, raw_phase: bool = False,
+                  phases: bool = False) -> dict:
+        """The random blur's PSFs (and pupil phases) of frame ``index`` (``blur="random"`` only).
+
+        Parameters
+        ----------
+        index : int
+            Frame index, >= 0 (the PSFs :meth:`render` uses for that frame).
+        seed : int, optional
+            Overrides the simulator's seed.
+        raw_phase : bool, optional
+            Return the phases before piston and Z-tilt removal (default: after, as the PSFs use).
+        phases : bool, optional
+            Also return the phases (default False).
+
+        Returns
+        -------
+        dict
+            ``psfs`` float32 (py, px, M, M), each summing to 1, tap ``[v, u]`` at offset
+            ``(v - M//2, u - M//2)``; ``phases`` float32 (py, px, B, B) [rad], 0 outside the
+            pupil (if asked); ``pupil`` float32 (B, B) mask.
+        """
+        seed = self._seed if seed is None else _seed(seed)
+        idx = _int("index", index, 0)
+        a, b, c = self._live().blur_random_sample(seed, idx, bool(raw_phase), True, bool(phases))
+        out = {"psfs": a, "pupil": c}
+        if phases:
+            out["phases"] = b
+        return out
 
     @property
     def covariance_error(self):

@@ -45,9 +45,29 @@ int main(void)
     turb_plan *plan = NULL;
     opts.blur = (turb_blur)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur");
-    opts.blur = TURB_BLUR_RANDOM;
-    CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_ERR_UNSUPPORTED && !plan, "random: %s",
-          turb_last_error());
+    opts.blur = TURB_BLUR_RANDOM; /* built: blur_random.c (tests/python/test_blur_random.py) */
+    CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "random: %s", turb_last_error());
+    {
+        turb_blur_random_info ri;
+        turb_blur_info bi0;
+        CHECK(turb_plan_blur_info_get(plan, &bi0) == TURB_OK && bi0.blur == TURB_BLUR_RANDOM, "random info");
+        CHECK(turb_plan_blur_random_info_get(plan, &ri) == TURB_OK && ri.support >= 8 && ri.patches_x >= 1,
+              "random info: %s", turb_last_error());
+        size_t np = (size_t)ri.patches_x * ri.patches_y, mm = (size_t)ri.support * ri.support;
+        float *psf = malloc(sizeof(float) * np * mm);
+        CHECK(psf && turb_plan_blur_random_sample(plan, 1, 0, 0, psf, NULL, NULL) == TURB_OK, "sample: %s",
+              turb_last_error());
+        for (size_t k = 0; psf && k < np; ++k) {
+            double sum = 0;
+            for (size_t i = 0; i < mm; ++i) sum += psf[k * mm + i];
+            CHECK(fabs(sum - 1) < 1e-5, "random PSF %zu sums to %g", k, sum);
+        }
+        CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, -1, 0, psf, NULL, NULL), "index");
+        CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, 0, 2, psf, NULL, NULL), "raw");
+        free(psf);
+        turb_plan_destroy(plan);
+        plan = NULL;
+    }
     double nu[2] = {0.1, NAN}, out[2];
     CHECK_INVALID(turb_mtf(&p, (turb_mtf_kind)9, TURB_ATM_KOLMOGOROV, 1, nu, NULL, out), "kind");
     CHECK_INVALID(turb_mtf(&p, TURB_MTF_LONG, (turb_atmosphere)3, 1, nu, NULL, out), "model");

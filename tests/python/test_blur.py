@@ -156,8 +156,8 @@ def test_frames_stream_equals_render_with_blur(ctx, fig10):
 
 
 def test_bad_blur(ctx, fig10):
-    with pytest.raises(turb.UnsupportedError, match="random"):
-        turb.Simulator(fig10, (16, 16), context=ctx, blur="random")
+    # blur="random" is built (test_blur_random.py)
+    assert turb.Simulator(fig10, (16, 16), context=ctx, blur="random").blur == "random"
     with pytest.raises(ValueError, match="blur"):
         turb.Simulator(fig10, (16, 16), context=ctx, blur="fuzzy")
     with pytest.raises(ValueError, match="blur"):

@@ -1,0 +1,837 @@
+/* blur = TURB_BLUR_RANDOM: per-frame random, spatially varying short-exposure
+ * PSFs (issue 11; docs/blur.md, "blur = random").
+ *
+ * Phase. The point source's pupil phase is the sum of n_L layered Kolmogorov
+ * screens cut from the scene's Cn^2 path: layer j holds an equal share of
+ * r0^(-5/3) ~ \int Cn^2 (1 - xi)^(5/3) dxi (spherical-wave weight, xi from the
+ * camera), so r0_j = r0 n_L^(3/5) in pupil units (a screen at xi seen through a
+ * footprint D (1 - xi), rescaled to the pupil). The ray of image angle theta
+ * crosses the layer at theta xi L, i.e. at theta L xi / (1 - xi) in pupil units;
+ * the layer's effective t_j = xi_j / (1 - xi_j) is chosen so that
+ *   t_j^(5/3) = \int_j Cn^2 xi^(5/3) / \int_j Cn^2 (1 - xi)^(5/3),
+ * which makes the model's angular structure function of the point phase
+ * sum_j 6.88 r0_j^(-5/3) (theta t_j L)^(5/3) = 2.91 k^2 theta^(5/3) \int Cn^2 z^(5/3) dz
+ * = (theta / theta0)^(5/3) exactly, the library's theta0 (optics.c), as well as r0.
+ * Screens: FFT screens, PSD 0.023 r0^(-5/3) f^(-11/3) (f in cycles/m), plus three
+ * levels of 3x3 subharmonics (Lane et al. 1992; Johansson & Gavel 1994; Schmidt,
+ * "Numerical Simulation of Optical Wave Propagation", 2010, Listing 9.3); one
+ * complex FFT gives two independent real screens (real and imaginary parts).
+ * When the layer screens would not fit (footprints far apart: theta0 << patch
+ * spacing), every patch gets its own independent screen instead.
+ * Piston and Z-tilt (least-squares plane over the pupil samples) are removed.
+ *
+ * PSF. Pupil samples dx = lambda f / (pitch M s): the pupil-field
+ * autocorrelation at the lag s k is the OTF at nu = k / M cycles/px, the
+ * frequencies of an M x M pixel PSF. Per patch the OTF O(k) (two FFTs: |F|^2,
+ * then its transform) is multiplied by a fixed correction C(k) = T_SE(k) /
+ * T_model(k) and transformed to the M x M PSF (periodic: the mass beyond the
+ * support folds back in, so every PSF sums to C(0) = 1). T_SE is the library's
+ * consistent mean short exposure x diffraction (turb_mtf SHORT, what blur mean
+ * uses); T_model is this model's own mean OTF, exactly, for a Gaussian phase with
+ * D(r) = 6.88 (r/r0)^(5/3) and the same discrete pupil and tilt removal:
+ *   T_model(r) = (1/N_p) sum_{x, x+r in P} exp(-V(x, r) / 2),
+ *   V = D(r) + sum_m d_m (h_m(x) - h_m(x+r)) - d^T G d / 2,
+ * q_m the orthonormal tilt modes, d_m = q_m(x) - q_m(x+r), h_m = D * q_m (over
+ * the pupil), G_mn = q_m . h_n (the variance of a difference of the residual
+ * (I - Pi) phi with Cov = -D/2 on zero-sum vectors). So the frame average of the
+ * PSFs is the mean PSF of blur mean, up to the screens' own departures from
+ * Kolmogorov. C also absorbs Z against G tilt: the warp's sigma is the G-tilt's.
+ *
+ * Rendering (kernels/blur.cl, blur_random): per pixel the PSF is the bilinear
+ * (partition of unity) blend of the 4 nearest patch centres' PSFs, applied as a
+ * direct sum with the half-sample mirror at the edges (as blur mean's). */
+#define _POSIX_C_SOURCE 200809L
+#include "blur_random.h"
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "launch.h"
+#include "spectral.h"
+
+#define K_PHI 2.9143807774650979
+#define C_688 6.8838771822938116
+#define I_KOL 1.1183344003203788
+
+#define RB_LAYERS 4             /* screens shared by the patches */
+#define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
+#define RB_SUPPORT_MASS 0.99    /* the support holds this share of the mean PSF */
+#define RB_MAX_FFT 1024         /* pupil-field grid cap */
+#define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
+#define RB_MAX_PATCHES 289      /* 17 x 17 */
+#define RB_MIN_SPACING 16.0     /* px */
+#define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
+
+/* ------------------------------------------------------------ Philox (host) */
+
+/* Philox4x32-10 as kernels/noise.cl (Salmon et al., SC'11): key (seed_lo, seed_hi),
+ * counter (block_lo, block_hi, stream_lo, stream_hi). */
+static void philox(uint32_t c[4], uint64_t seed)
+{
+    uint32_t k0 = (uint32_t)seed, k1 = (uint32_t)(seed >> 32);
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
+        uint64_t p0 = (uint64_t)0xD2511F53u * c[0], p1 = (uint64_t)0xCD9E8D57u * c[2];
+        uint32_t n0 = (uint32_t)(p1 >> 32) ^ c[1] ^ k0, n1 = (uint32_t)p1, n2 = (uint32_t)(p0 >> 32) ^ c[3] ^ k1,
+                 n3 = (uint32_t)p0;
+        c[0] = n0, c[1] = n1, c[2] = n2, c[3] = n3;
+    }
+}
+
+typedef struct {
+    uint64_t seed, stream, block;
+    double v[4];
+    int pos;
+} rng;
+
+/* unit: an independent sub-stream (one screen) of frame `index`. */
+static void rng_init(rng *g, uint64_t seed, int64_t index, uint32_t unit)
+{
+    g->seed = seed, g->stream = (RB_STREAM_TAG << 32) ^ (uint64_t)index;
+    g->block = (uint64_t)unit << 40, g->pos = 4;
+}
+
+static double gauss(rng *g)
+{
+    if (g->pos == 4) {
+        uint32_t c[4] = {(uint32_t)g->block, (uint32_t)(g->block >> 32), (uint32_t)g->stream,
+                         (uint32_t)(g->stream >> 32)};
+        g->block++;
+        philox(c, g->seed);
+        double u[4];
+        for (int i = 0; i < 4; ++i) u[i] = (double)(c[i] >> 8) * 0x1p-24 + 0x1p-25; /* in (0, 1) */
+        for (int i = 0; i < 2; ++i) {
+            double rr = sqrt(-2 * log(u[2 * i])), a = 2 * TURB_PI * u[2 * i + 1];
+            g->v[2 * i] = rr * cos(a), g->v[2 * i + 1] = rr * sin(a); /* Box-Muller */
+        }
+        g->pos = 0;
+    }
+    return g->v[g->pos++];
+}
+
+/* ------------------------------------------------------------------- FFT */
+
+typedef struct {
+    int n;
+    double *tw; /* cos, sin of -2 pi k / n, k < n/2 */
+} fft_table;
+
+static int tab_init(fft_table *t, int n)
+{
+    t->n = n, t->tw = malloc(sizeof(double) * (size_t)n);
+    if (!t->tw) return 0;
+    for (int k = 0; k < n / 2; ++k) t->tw[2 * k] = cos(-2 * TURB_PI * k / n), t->tw[2 * k + 1] = sin(-2 * TURB_PI * k / n);
+    return 1;
+}
+
+/* In-place radix-2 transform of n complex points a[i*stride]; sign -1 forward (e^-i), +1 inverse (unnormalised). */
+static void fft1(double *a, int n, int stride, const fft_table *t, int sign)
+{
+    for (int i = 1, j = 0; i < n; ++i) {
+        int bit = n >> 1;
+        for (; j & bit; bit >>= 1) j ^= bit;
+        j ^= bit;
+        if (i < j) {
+            double *p = a + 2 * (size_t)i * stride, *q = a + 2 * (size_t)j * stride, t0 = p[0], t1 = p[1];
+            p[0] = q[0], p[1] = q[1], q[0] = t0, q[1] = t1;
+        }
+    }
+    for (int len = 2; len <= n; len <<= 1) {
+        int step = n / len;
+        for (int i = 0; i < n; i += len)
+            for (int k = 0; k < len / 2; ++k) {
+                double wr = t->tw[2 * k * step], wi = sign * t->tw[2 * k * step + 1];
+                double *u = a + 2 * (size_t)(i + k) * stride, *v = a + 2 * (size_t)(i + k + len / 2) * stride;
+                double xr = v[0] * wr - v[1] * wi, xi = v[0] * wi + v[1] * wr;
+                v[0] = u[0] - xr, v[1] = u[1] - xi;
+                u[0] += xr, u[1] += xi;
+            }
+    }
+}
+
+/* n x n complex, rows then columns (a column is copied out for locality). */
+static void fft2(double *a, int n, const fft_table *t, int sign, double *col)
+{
+    for (int y = 0; y < n; ++y) fft1(a + 2 * (size_t)y * n, n, 1, t, sign);
+    for (int x = 0; x < n; ++x) {
+        for (int y = 0; y < n; ++y) col[2 * y] = a[2 * ((size_t)y * n + x)], col[2 * y + 1] = a[2 * ((size_t)y * n + x) + 1];
+        fft1(col, n, 1, t, sign);
+        for (int y = 0; y < n; ++y) a[2 * ((size_t)y * n + x)] = col[2 * y], a[2 * ((size_t)y * n + x) + 1] = col[2 * y + 1];
+    }
+}
+
+static int pow2_at_least(int n)
+{
+    int m = 1;
+    while (m < n) m *= 2;
+    return m;
+}
+
+/* ------------------------------------------------------------------ state */
+
+/* Phase PSD in cycles/m: Phi(f) = KOL_PSD r0^(-5/3) f^(-11/3), KOL_PSD = 6.88 / (4 pi I) (2 pi)^(-5/3)
+ * = 0.0229 (from D(r) = 2 \int Phi (1 - J0(2 pi f r)) d^2f = 6.88 (r / r0)^(5/3); Schmidt's 0.023). */
+#define KOL_PSD (C_688 / (4 * TURB_PI * I_KOL) * 0.04674123890012138)
+
+typedef struct {
+    int side;            /* screen side (power of 2) */
+    double dx;           /* sample spacing [m] */
+    double *amp;         /* side x side: sqrt(PSD) df of each Fourier cell (0 at DC) */
+    fft_table tab;
+    double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
+    int layer[2];        /* which layer each part feeds (-1: unused) */
+} screen_spec;
+
+struct turb__blur_random {
+    turb_context *ctx;
+    turb_blur_random_info info;
+    turb_params p;
+    turb_optics op;
+    int H, W, M, N, B, s, P; /* support, fft grid, pupil box, lag step, patches */
+    int lagmax;
+    double r0, dx;
+    unsigned char *mask;     /* B x B */
+    int np;                  /* pupil samples */
+    double sx2, sy2;         /* sum X^2, sum Y^2 over the pupil (sample units) */
+    double *corr;            /* M x M correction C(k), k wrapped */
+    double tail;
+    /* screens */
+    int nl;                  /* layers (0: independent patch screens) */
+    double t[RB_LAYERS];     /* xi / (1 - xi) per layer */
+    int n_screens;
+    screen_spec scr[RB_LAYERS];
+    int *off;                /* per patch, per layer: (oy, ox) sample offsets */
+    fft_table tabN, tabM;
+    double *work, *col, *scrbuf, *phase, *tmp;
+    float *psf_host;
+    cl_mem dev_psf, scratch;
+    size_t scratch_bytes;
+    cl_kernel k_blur;
+    char report[768];
+};
+
+/* Cn^2 at xi (constant or the piecewise-linear profile). */
+static double cn2_at(const turb_params *p, double xi)
+{
+    if (!p->cn2_profile) return p->cn2;
+    int n = p->cn2_profile_len;
+    double u = xi * (n - 1);
+    int i = (int)u;
+    if (i >= n - 1) return p->cn2_profile[n - 1];
+    if (i < 0) i = 0;
+    return p->cn2_profile[i] + (u - i) * (p->cn2_profile[i + 1] - p->cn2_profile[i]);
+}
+
+/* Layer t_j = xi_j / (1 - xi_j) from equal shares of \int Cn^2 (1-xi)^(5/3) (composite 6-point
+ * Gauss-Legendre on NQ cells, cumulative, boundaries by linear interpolation of the cumulative). */
+static void layer_positions(const turb_params *p, int nl, double *t)
+{
+    enum { NQ = 4096 };
+    static const double gx[6] = {-0.9324695142031521, -0.6612093864662645, -0.2386191860831969,
+                                 0.2386191860831969,  0.6612093864662645,  0.9324695142031521};
+    static const double gw[6] = {0.1713244923791704, 0.3607615730481386, 0.4679139345726910,
+                                 0.4679139345726910, 0.3607615730481386, 0.1713244923791704};
+    double *cs = malloc(sizeof(double) * (NQ + 1)), *cc = malloc(sizeof(double) * (NQ + 1));
+    if (!cs || !cc) {
+        free(cs), free(cc);
+        for (int j = 0; j < nl; ++j) t[j] = 1;
+        return;
+    }
+    cs[0] = cc[0] = 0;
+    for (int i = 0; i < NQ; ++i) {
+        double a = (double)i / NQ, h = 0.5 / NQ, s = 0, c = 0;
+        for (int q = 0; q < 6; ++q) {
+            double x = a + h + h * gx[q], w = gw[q] * h * cn2_at(p, x);
+            s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0);
+        }
+        cs[i + 1] = cs[i] + s, cc[i + 1] = cc[i] + c;
+    }
+    double prev_s = 0, prev_c = 0;
+    int i = 0;
+    for (int j = 0; j < nl; ++j) {
+        double ts = cs[NQ] * (j + 1) / nl, tc;
+        if (j == nl - 1) tc = cc[NQ], ts = cs[NQ];
+        else {
+            while (i < NQ && cs[i + 1] < ts) ++i;
+            double f = cs[i + 1] > cs[i] ? (ts - cs[i]) / (cs[i + 1] - cs[i]) : 0;
+            tc = cc[i] + f * (cc[i + 1] - cc[i]);
+        }
+        double R = (ts - prev_s) > 0 ? (tc - prev_c) / (ts - prev_s) : 0;
+        t[j] = pow(R, 0.6);
+        prev_s = ts, prev_c = tc;
+    }
+    free(cs), free(cc);
+}
+
+void turb__blur_random_destroy(turb__blur_random *r)
+{
+    if (!r) return;
+    for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
+    free(r->tmp);
+    free(r->tabN.tw), free(r->tabM.tw);
+    free(r->mask), free(r->corr), free(r->off), free(r->work), free(r->col), free(r->scrbuf), free(r->phase);
+    free(r->psf_host);
+    if (r->dev_psf) clReleaseMemObject(r->dev_psf);
+    if (r->scratch) clReleaseMemObject(r->scratch);
+    if (r->k_blur) clReleaseKernel(r->k_blur);
+    free(r);
+}
+
+/* The mean PSF (inverse DFT of T_SE on an nb x nb pixel grid) and the smallest power-of-two
+ * support holding RB_SUPPORT_MASS of it, clamped at RB_MAX_SUPPORT; *tail: the mass beyond. */
+static turb_status choose_support(turb__blur_random *r, int *M, double *tail)
+{
+    int nb = 512;
+    fft_table t;
+    double *a = malloc(sizeof(double) * 2 * nb * nb), *col = malloc(sizeof(double) * 2 * nb);
+    if (!a || !col || !tab_init(&t, nb)) {
+        free(a), free(col);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: mean PSF)");
+    }
+    for (int y = 0; y < nb; ++y)
+        for (int x = 0; x < nb; ++x) {
+            double T;
+            turb__mtf_eval(&r->p, &r->op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, (double)turb__wrap(x, nb) / nb,
+                           (double)turb__wrap(y, nb) / nb, &T);
+            a[2 * ((size_t)y * nb + x)] = T, a[2 * ((size_t)y * nb + x) + 1] = 0;
+        }
+    fft2(a, nb, &t, +1, col);
+    *M = RB_MAX_SUPPORT;
+    *tail = 0;
+    for (int m = 8; m <= RB_MAX_SUPPORT; m *= 2) {
+        double in = 0;
+        for (int v = -m / 2; v < m / 2; ++v)
+            for (int u = -m / 2; u < m / 2; ++u) in += a[2 * ((size_t)((v + nb) % nb) * nb + (u + nb) % nb)];
+        in /= (double)nb * nb;
+        *M = m, *tail = 1 - in;
+        if (in >= RB_SUPPORT_MASS) break;
+    }
+    free(a), free(col), free(t.tw);
+    return TURB_OK;
+}
+
+/* The phase structure function of the model's own screens on the K x K lag grid (wrapped,
+ * |lag| < K/2 per axis, in samples): a screen's real part has the covariance
+ * sum_f A(f)^2 cos(2 pi f . l) (FFT cells and subharmonics alike, E|c|^2 = 2 A^2), so
+ * D(l) = 2 sum_f A(f)^2 (1 - cos(2 pi f . l)), summed over the layers a patch sees. Exact for
+ * these Gaussian screens (periodic and subharmonic terms are stationary); it replaces the ideal
+ * 6.88 (r/r0)^(5/3) so that the correction also absorbs what the screens miss (power beyond
+ * their Nyquist frequency and below their lowest subharmonic). */
+static turb_status model_structure(const turb__blur_random *r, int K, double *Dl)
+{
+    memset(Dl, 0, sizeof(double) * (size_t)K * K);
+    int nparts = r->nl ? r->nl : (r->n_screens ? 1 : 0);
+    for (int j = 0; j < nparts; ++j) {
+        const screen_spec *sc = &r->scr[r->nl ? j / 2 : 0];
+        int n = sc->side;
+        double *c = malloc(sizeof(double) * 2 * (size_t)n * n), *col = malloc(sizeof(double) * 2 * n);
+        if (!c || !col) {
+            free(c), free(col);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: structure function)");
+        }
+        for (size_t i = 0; i < (size_t)n * n; ++i) c[2 * i] = sc->amp[i] * sc->amp[i], c[2 * i + 1] = 0;
+        fft2(c, n, &sc->tab, +1, col);
+        double c00 = c[0], df = 1 / (n * sc->dx);
+        for (int y = 0; y < K; ++y)
+            for (int x = 0; x < K; ++x) {
+                int ly = turb__wrap(y, K), lx = turb__wrap(x, K);
+                size_t i = (size_t)((ly % n + n) % n) * n + (lx % n + n) % n;
+                double d = 2 * (c00 - c[2 * i]);
+                for (int lev = 1; lev <= 3; ++lev) {
+                    double dfp = df / pow(3, lev);
+                    for (int b = -1; b <= 1; ++b)
+                        for (int a = -1; a <= 1; ++a) {
+                            if (!a && !b) continue;
+                            double f = dfp * sqrt((double)(a * a + b * b));
+                            double A2 = KOL_PSD * pow(sc->r0[0], -5.0 / 3.0) * pow(f, -11.0 / 3.0) * dfp * dfp;
+                            d += 2 * A2 * (1 - cos(2 * TURB_PI * dfp * (a * lx + b * ly) * sc->dx));
+                        }
+                }
+                Dl[(size_t)y * K + x] += d;
+            }
+        free(c), free(col);
+    }
+    return TURB_OK;
+}
+
+/* The model's mean OTF on the M x M band and the correction C = T_SE / T_model (header). */
+static turb_status build_correction(turb__blur_random *r)
+{
+    int B = r->B, M = r->M, s = r->s;
+    int K = pow2_at_least(2 * B);
+    size_t KK = (size_t)K * K;
+    double *Dl = malloc(sizeof(double) * KK);
+    turb_status st0 = Dl ? model_structure(r, K, Dl) : turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
+    if (st0 != TURB_OK) {
+        free(Dl);
+        return st0;
+    }
+    double *dk = calloc(2 * KK, sizeof(double)), *g = calloc(2 * KK, sizeof(double)), *col = malloc(sizeof(double) * 2 * K);
+    double *h = malloc(sizeof(double) * 2 * (size_t)B * B);
+    fft_table t;
+    r->corr = calloc((size_t)M * M, sizeof(double));
+    if (!dk || !g || !col || !h || !r->corr || !tab_init(&t, K)) {
+        free(dk), free(g), free(col), free(h), free(Dl);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: correction)");
+    }
+    double cx = 0.5 * (B - 1), nx = sqrt(r->sx2), ny = sqrt(r->sy2);
+    /* h_m = D * (q_m P) by circular convolution on K >= 2B (lags |.| < B stay apart) */
+    for (size_t i = 0; i < KK; ++i) dk[2 * i] = Dl[i];
+    fft2(dk, K, &t, -1, col);
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x)
+            if (r->mask[y * B + x]) {
+                g[2 * ((size_t)y * K + x)] = (x - cx) / nx;     /* q_1 in the real part */
+                g[2 * ((size_t)y * K + x) + 1] = (y - cx) / ny; /* q_2 in the imaginary part (D real and even) */
+            }
+    fft2(g, K, &t, -1, col);
+    for (size_t i = 0; i < KK; ++i) {
+        double ar = g[2 * i], ai = g[2 * i + 1], br = dk[2 * i], bi = dk[2 * i + 1];
+        g[2 * i] = ar * br - ai * bi, g[2 * i + 1] = ar * bi + ai * br;
+    }
+    fft2(g, K, &t, +1, col);
+    double G11 = 0, G12 = 0, G22 = 0;
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x) {
+            double h1 = g[2 * ((size_t)y * K + x)] / KK, h2 = g[2 * ((size_t)y * K + x) + 1] / KK;
+            h[2 * (y * B + x)] = h1, h[2 * (y * B + x) + 1] = h2;
+            if (r->mask[y * B + x]) {
+                double q1 = (x - cx) / nx, q2 = (y - cx) / ny;
+                G11 += q1 * h1, G22 += q2 * h2, G12 += 0.5 * (q1 * h2 + q2 * h1);
+            }
+        }
+    double cmax = 0;
+    for (int ky = -M / 2; ky < M / 2; ++ky)
+        for (int kx = -M / 2; kx < M / 2; ++kx) {
+            int rx = s * kx, ry = s * ky;
+            double Tm = 0;
+            if (abs(rx) < B && abs(ry) < B) {
+                double d1 = -rx / nx, d2 = -ry / ny, Dr = Dl[(size_t)((ry + K) % K) * K + (rx + K) % K];
+                double quad = 0.5 * (d1 * d1 * G11 + 2 * d1 * d2 * G12 + d2 * d2 * G22), acc = 0;
+                for (int y = (ry < 0 ? -ry : 0); y < (ry > 0 ? B - ry : B); ++y)
+                    for (int x = (rx < 0 ? -rx : 0); x < (rx > 0 ? B - rx : B); ++x) {
+                        int i0 = y * B + x, i1 = (y + ry) * B + x + rx;
+                        if (!r->mask[i0] || !r->mask[i1]) continue;
+                        double V = Dr + d1 * (h[2 * i0] - h[2 * i1]) + d2 * (h[2 * i0 + 1] - h[2 * i1 + 1]) - quad;
+                        acc += exp(-0.5 * (V > 0 ? V : 0));
+                    }
+                Tm = acc / r->np;
+            }
+            double Ts;
+            turb__mtf_eval(&r->p, &r->op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, (double)kx / M, (double)ky / M, &Ts);
+            double C = Tm > 1e-12 && Ts > 0 ? Ts / Tm : 0;
+            r->corr[(size_t)((ky + M) % M) * M + (kx + M) % M] = C;
+            if (Ts > 1e-3) cmax = fmax(cmax, fabs(C - 1));
+        }
+    r->info.correction_max = cmax;
+    free(Dl);
+    free(dk), free(g), free(col), free(h), free(t.tw);
+    return TURB_OK;
+}
+
+/* Screen sides and per-patch offsets for the layered model; 0 when a screen would exceed the cap. */
+static int plan_layers(turb__blur_random *r)
+{
+    int P = r->P, nl = RB_LAYERS;
+    layer_positions(&r->p, nl, r->t);
+    double rad_per_px = r->p.pixel_pitch / r->p.focal_length, L = r->p.distance;
+    double omin[RB_LAYERS][2], omax[RB_LAYERS][2];
+    for (int j = 0; j < nl; ++j) omin[j][0] = omin[j][1] = INFINITY, omax[j][0] = omax[j][1] = -INFINITY;
+    double *o = malloc(sizeof(double) * 2 * P * nl);
+    if (!o) return 0;
+    for (int iy = 0; iy < r->info.patches_y; ++iy)
+        for (int ix = 0; ix < r->info.patches_x; ++ix) {
+            int pi = iy * r->info.patches_x + ix;
+            double ty = (iy * r->info.spacing_y - 0.5 * (r->H - 1)) * rad_per_px,
+                   tx = (ix * r->info.spacing_x - 0.5 * (r->W - 1)) * rad_per_px;
+            for (int j = 0; j < nl; ++j) {
+                double oy = ty * r->t[j] * L / r->dx, ox = tx * r->t[j] * L / r->dx;
+                o[2 * (pi * nl + j)] = oy, o[2 * (pi * nl + j) + 1] = ox;
+                omin[j][0] = fmin(omin[j][0], oy), omax[j][0] = fmax(omax[j][0], oy);
+                omin[j][1] = fmin(omin[j][1], ox), omax[j][1] = fmax(omax[j][1], ox);
+            }
+        }
+    int side[RB_LAYERS];
+    for (int j = 0; j < nl; ++j) {
+        double span = fmax(omax[j][0] - omin[j][0], omax[j][1] - omin[j][1]);
+        if (!(span < 4.0 * RB_MAX_SCREEN)) {
+            free(o);
+            return 0;
+        }
+        side[j] = pow2_at_least((int)fmax(2.0 * r->B, r->B + ceil(span) + 2));
+        if (side[j] > RB_MAX_SCREEN) {
+            free(o);
+            return 0;
+        }
+    }
+    r->off = malloc(sizeof(int) * 2 * P * nl);
+    if (!r->off) {
+        free(o);
+        return 0;
+    }
+    for (int pi = 0; pi < P; ++pi)
+        for (int j = 0; j < nl; ++j) {
+            r->off[2 * (pi * nl + j)] = (int)lround(o[2 * (pi * nl + j)] - omin[j][0]);
+            r->off[2 * (pi * nl + j) + 1] = (int)lround(o[2 * (pi * nl + j) + 1] - omin[j][1]);
+        }
+    free(o);
+    r->nl = nl;
+    r->n_screens = (nl + 1) / 2;
+    double r0j = r->r0 * pow((double)nl, 0.6);
+    for (int i = 0; i < r->n_screens; ++i) {
+        screen_spec *sc = &r->scr[i];
+        sc->layer[0] = 2 * i, sc->layer[1] = 2 * i + 1 < nl ? 2 * i + 1 : -1;
+        sc->side = side[2 * i];
+        if (sc->layer[1] >= 0 && side[2 * i + 1] > sc->side) sc->side = side[2 * i + 1];
+        sc->r0[0] = sc->r0[1] = r0j;
+    }
+    return 1;
+}
+
+turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op, int height,
+                                     int width, turb__blur_random **out, char *report, size_t report_size)
+{
+    *out = NULL;
+    turb_status st;
+    turb__blur_random *r = calloc(1, sizeof *r);
+    if (!r) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random)");
+    r->ctx = ctx, r->p = *params, r->op = *op, r->H = height, r->W = width, r->r0 = op->r0;
+    turb_blur_random_info *in = &r->info;
+    /* patch grid: spacing theta0 / 2 (the PSF changes on the scale theta0; bilinear between
+     * centres), at least RB_MIN_SPACING px, widened until at most RB_MAX_PATCHES patches */
+    double S = fmax(RB_MIN_SPACING, 0.5 * op->theta0_px);
+    int npy, npx;
+    for (;; S *= 1.05) {
+        npy = height > 1 ? (int)ceil((height - 1) / S - 1e-9) + 1 : 1;
+        npx = width > 1 ? (int)ceil((width - 1) / S - 1e-9) + 1 : 1;
+        if (!isfinite(S) || (long)npy * npx <= RB_MAX_PATCHES) break;
+    }
+    if (!isfinite(S)) npy = height > 1 ? 2 : 1, npx = width > 1 ? 2 : 1;
+    in->patches_y = npy, in->patches_x = npx, r->P = npy * npx;
+    in->spacing_y = npy > 1 ? (double)(height - 1) / (npy - 1) : 0;
+    in->spacing_x = npx > 1 ? (double)(width - 1) / (npx - 1) : 0;
+    if ((st = choose_support(r, &r->M, &r->tail)) != TURB_OK) goto fail;
+    int M = r->M;
+    /* pupil sampling: dx <= r0 / 4 and >= 32 samples across D, as a whole lag step s */
+    double need = fmax(32.0, 4.0 * (isfinite(op->d_over_r0) ? op->d_over_r0 : 0));
+    r->s = (int)ceil(need / (M * op->cutoff) - 1e-12);
+    if (r->s < 1) r->s = 1;
+    double nD = r->s * M * op->cutoff;
+    if (!(nD <= RB_MAX_FFT)) {
+        st = turb__fail(TURB_ERR_TOO_LARGE,
+                        "blur random: the pupil needs %.4g samples across D (a %d px PSF support at a diffraction "
+                        "cut-off of %.3g cycles/px, D/r0 %.3g), more than %d; use blur mean",
+                        nD, M, op->cutoff, op->d_over_r0, RB_MAX_FFT);
+        goto fail;
+    }
+    r->dx = params->wavelength * params->focal_length / (params->pixel_pitch * M * r->s);
+    /* pupil box B x B, centred samples (i - (B-1)/2) dx, mask |x| <= D/2 */
+    int B = (int)ceil(nD) + 1;
+    r->B = B;
+    r->mask = calloc((size_t)B * B, 1);
+    if (!r->mask) {
+        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: pupil)");
+        goto fail;
+    }
+    double c = 0.5 * (B - 1), rad = 0.5 * nD;
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x)
+            if ((x - c) * (x - c) + (y - c) * (y - c) <= rad * rad) {
+                r->mask[y * B + x] = 1, r->np++;
+                r->sx2 += (x - c) * (x - c), r->sy2 += (y - c) * (y - c);
+            }
+    if (r->np < 5) {
+        st = turb__fail(TURB_ERR_INTERNAL, "blur random: pupil of %d samples", r->np);
+        goto fail;
+    }
+    r->lagmax = r->s * M / 2 < B ? r->s * M / 2 : B;
+    r->N = pow2_at_least(B + r->lagmax + 1);
+    if (r->N > 2 * RB_MAX_FFT) {
+        st = turb__fail(TURB_ERR_TOO_LARGE, "blur random: pupil-field grid %d > %d", r->N, 2 * RB_MAX_FFT);
+        goto fail;
+    }
+    if (!isfinite(r->r0)) r->nl = 0, r->n_screens = 0; /* Cn^2 = 0: no phase */
+    else if (!plan_layers(r)) {
+        free(r->off), r->off = NULL;
+        r->nl = 0;
+        int side = pow2_at_least(2 * B);
+        r->n_screens = 1;
+        r->scr[0].side = side, r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
+    }
+    int maxside = 0;
+    for (int i = 0; i < r->n_screens; ++i) {
+        screen_spec *sc = &r->scr[i];
+        int n = sc->side;
+        sc->dx = r->dx;
+        sc->amp = malloc(sizeof(double) * (size_t)n * n);
+        if (!sc->amp || !tab_init(&sc->tab, n)) {
+            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: screens)");
+            goto fail;
+        }
+        double df = 1 / (n * r->dx), a0 = sqrt(KOL_PSD * pow(sc->r0[0], -5.0 / 3.0)) * df;
+        for (int y = 0; y < n; ++y)
+            for (int x = 0; x < n; ++x) {
+                double fx = turb__wrap(x, n) * df, fy = turb__wrap(y, n) * df, f2 = fx * fx + fy * fy;
+                sc->amp[(size_t)y * n + x] = f2 > 0 ? a0 * pow(f2, -11.0 / 12.0) : 0;
+            }
+        if (r->scr[i].side > maxside) maxside = r->scr[i].side;
+    }
+    r->info.screen_side = maxside;
+    if ((st = build_correction(r)) != TURB_OK) goto fail;
+    int big = maxside > r->N ? maxside : r->N;
+    size_t nscr = r->nl ? (size_t)r->n_screens : 1;
+    r->work = malloc(sizeof(double) * 2 * (size_t)r->N * r->N);
+    r->col = malloc(sizeof(double) * 2 * (size_t)big);
+    r->scrbuf = malloc(sizeof(double) * 2 * nscr * (size_t)maxside * (maxside ? maxside : 1) + 16);
+    r->phase = malloc(sizeof(double) * (size_t)B * B);
+    r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);
+    r->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
+    if (!r->tmp || !r->work || !r->col || !r->scrbuf || !r->phase || !r->psf_host || !tab_init(&r->tabN, r->N) ||
+        !tab_init(&r->tabM, M)) {
+        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
+        goto fail;
+    }
+    cl_int err;
+    r->dev_psf = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * (size_t)r->P * M * M, NULL, &err);
+    if (err != CL_SUCCESS) {
+        st = turb__cl_fail(err, "clCreateBuffer (blur random PSFs)");
+        goto fail;
+    }
+    if ((st = turb__kernel_create(ctx, "blur.cl", "blur_random", NULL, &r->k_blur)) != TURB_OK) goto fail;
+    in->support = M, in->support_mass = r->tail, in->pupil_grid = B, in->fft_grid = r->N;
+    in->pupil_samples = nD, in->pupil_dx = r->dx, in->oversample = r->s, in->layers = r->nl;
+    in->screen_side = maxside;
+    snprintf(report, report_size,
+             "per-frame random PSFs: %dx%d patches %.3g/%.3g px apart (theta0 %.3g px), PSF support %d px (mean PSF "
+             "mass beyond %.2g, folded in%s), pupil %.1f samples (dx %.3g mm, lag step %d, FFT %d), %s, "
+             "Z-tilt removed, correction to the consistent SE up to %.2g",
+             npy, npx, in->spacing_y, in->spacing_x, op->theta0_px, M, r->tail,
+             r->tail > 1 - RB_SUPPORT_MASS ? "; support clamped at 64 px" : "", nD, r->dx * 1e3, r->s, r->N,
+             !isfinite(r->r0) ? "no phase (Cn^2 = 0)"
+             : r->nl     ? "4 layered screens shared by the patches (angular correlation from the path)"
+                         : "independent screens per patch (layer screens too large: patches decorrelated)",
+             in->correction_max);
+    *out = r;
+    return TURB_OK;
+fail:
+    turb__blur_random_destroy(r);
+    return st;
+}
+
+/* One complex screen of side n into z (n x n complex): real and imaginary parts are independent
+ * Kolmogorov screens with Fried parameter r0 [m] at spacing dx [m] (header). */
+static void make_screen(double *z, int n, const screen_spec *sc, double *col, rng *g)
+{
+    const double K = KOL_PSD;
+    double dx = sc->dx, r0 = sc->r0[0], df = 1 / (n * dx);
+    for (size_t i = 0; i < (size_t)n * n; ++i) {
+        double a = sc->amp[i], g1 = gauss(g), g2 = gauss(g);
+        z[2 * i] = a * g1, z[2 * i + 1] = a * g2;
+    }
+    fft2(z, n, &sc->tab, +1, col);
+    /* subharmonics: levels p = 1..3, frequencies (a, b) df / 3^p, (a, b) in {-1, 0, 1}^2 \ (0, 0) */
+    double *ex = malloc(sizeof(double) * 4 * n);
+    if (!ex) return;
+    for (int lev = 1; lev <= 3; ++lev) {
+        double dfp = df / pow(3, lev);
+        for (int b = -1; b <= 1; ++b)
+            for (int a = -1; a <= 1; ++a) {
+                if (!a && !b) continue;
+                double f = dfp * sqrt((double)(a * a + b * b));
+                double amp = sqrt(K * pow(r0, -5.0 / 3.0) * pow(f, -11.0 / 3.0)) * dfp;
+                double cr = amp * gauss(g), ci = amp * gauss(g);
+                for (int i = 0; i < n; ++i) {
+                    double px = 2 * TURB_PI * a * dfp * i * dx, py = 2 * TURB_PI * b * dfp * i * dx;
+                    ex[2 * i] = cos(px), ex[2 * i + 1] = sin(px), ex[2 * n + 2 * i] = cos(py),
+                              ex[2 * n + 2 * i + 1] = sin(py);
+                }
+                for (int y = 0; y < n; ++y) {
+                    double yr = ex[2 * n + 2 * y], yi = ex[2 * n + 2 * y + 1];
+                    double wr = cr * yr - ci * yi, wi = cr * yi + ci * yr;
+                    double *row = z + 2 * (size_t)y * n;
+                    for (int x = 0; x < n; ++x) {
+                        double xr = ex[2 * x], xi = ex[2 * x + 1];
+                        row[2 * x] += wr * xr - wi * xi, row[2 * x + 1] += wr * xi + wi * xr;
+                    }
+                }
+            }
+    }
+    free(ex);
+}
+
+/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases. */
+static turb_status frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
+{
+    int B = r->B, N = r->N, M = r->M, s = r->s;
+    size_t NN = (size_t)N * N;
+    /* layered screens, drawn once per frame */
+    if (r->nl)
+        for (int i = 0; i < r->n_screens; ++i) {
+            rng g;
+            rng_init(&g, seed, index, (uint32_t)i);
+            int n = r->scr[i].side;
+            make_screen(r->scrbuf + 2 * (size_t)i * r->info.screen_side * r->info.screen_side, n, &r->scr[i], r->col,
+                        &g);
+        }
+    double cx = 0.5 * (B - 1);
+    for (int pi = 0; pi < r->P; ++pi) {
+        double *ph = r->phase;
+        memset(ph, 0, sizeof(double) * (size_t)B * B);
+        if (r->nl) {
+            size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
+            for (int j = 0; j < r->nl; ++j) {
+                int si = j / 2, part = j % 2, n = r->scr[si].side;
+                const double *z = r->scrbuf + 2 * si * stride;
+                int oy = r->off[2 * (pi * r->nl + j)], ox = r->off[2 * (pi * r->nl + j) + 1];
+                for (int y = 0; y < B; ++y)
+                    for (int x = 0; x < B; ++x)
+                        ph[y * B + x] += z[2 * ((size_t)((oy + y) % n) * n + (ox + x) % n) + part];
+            }
+        } else if (r->n_screens) {
+            /* independent screens: patches 2m and 2m + 1 share one complex screen */
+            int n = r->scr[0].side, part = pi % 2;
+            if (part == 0) {
+                rng g;
+                rng_init(&g, seed, index, (uint32_t)(pi / 2));
+                make_screen(r->scrbuf, n, &r->scr[0], r->col, &g);
+            }
+            for (int y = 0; y < B; ++y)
+                for (int x = 0; x < B; ++x) ph[y * B + x] = r->scrbuf[2 * ((size_t)y * n + x) + part];
+        }
+        /* piston and Z-tilt: least squares over the (symmetric) pupil, where 1, X, Y are orthogonal */
+        double s0 = 0, s1 = 0, s2 = 0;
+        for (int y = 0; y < B; ++y)
+            for (int x = 0; x < B; ++x)
+                if (r->mask[y * B + x]) {
+                    double v = ph[y * B + x];
+                    s0 += v, s1 += v * (x - cx), s2 += v * (y - cx);
+                }
+        double c0 = s0 / r->np, ax = s1 / r->sx2, ay = s2 / r->sy2;
+        if (phases) {
+            float *o = phases + (size_t)pi * B * B;
+            for (int y = 0; y < B; ++y)
+                for (int x = 0; x < B; ++x)
+                    o[y * B + x] = !r->mask[y * B + x] ? 0.0f
+                                   : raw              ? (float)ph[y * B + x]
+                                                      : (float)(ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx));
+        }
+        if (!psfs) continue;
+        /* field P exp(i phi) in the corner of the N x N grid; |F|^2; its transform: N^2 c(-j) */
+        double *w = r->work;
+        memset(w, 0, sizeof(double) * 2 * NN);
+        for (int y = 0; y < B; ++y)
+            for (int x = 0; x < B; ++x)
+                if (r->mask[y * B + x]) {
+                    double v = ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx);
+                    w[2 * ((size_t)y * N + x)] = cos(v), w[2 * ((size_t)y * N + x) + 1] = sin(v);
+                }
+        fft2(w, N, &r->tabN, -1, r->col);
+        for (size_t i = 0; i < NN; ++i) w[2 * i] = w[2 * i] * w[2 * i] + w[2 * i + 1] * w[2 * i + 1], w[2 * i + 1] = 0;
+        fft2(w, N, &r->tabN, -1, r->col);
+        double g0 = w[0];
+        /* O(k) = G(s k) / G(0), times C(k); beyond the autocorrelation's support B: 0 */
+        double *tmp = r->tmp;
+        for (int ky = 0; ky < M; ++ky)
+            for (int kx = 0; kx < M; ++kx) {
+                int ry = s * turb__wrap(ky, M), rx = s * turb__wrap(kx, M);
+                double C = r->corr[(size_t)ky * M + kx], vr = 0, vi = 0;
+                if (C != 0 && abs(rx) < B && abs(ry) < B) {
+                    size_t j = (size_t)((ry + N) % N) * N + (rx + N) % N;
+                    vr = C * w[2 * j] / g0, vi = C * w[2 * j + 1] / g0;
+                }
+                tmp[2 * ((size_t)ky * M + kx)] = vr, tmp[2 * ((size_t)ky * M + kx) + 1] = vi;
+            }
+        fft2(tmp, M, &r->tabM, +1, r->col);
+        float *o = psfs + (size_t)pi * M * M;
+        for (int v = 0; v < M; ++v)
+            for (int u = 0; u < M; ++u) {
+                int iu = (u - M / 2 + M) % M, iv = (v - M / 2 + M) % M;
+                o[v * M + u] = (float)(tmp[2 * ((size_t)iv * M + iu)] / ((double)M * M));
+            }
+    }
+    return TURB_OK;
+}
+
+turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
+                                     float *phases, float *pupil)
+{
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    if (raw != 0 && raw != 1) return turb__fail(TURB_ERR_INVALID_ARG, "raw = %d: must be 0 or 1", raw);
+    if (pupil)
+        for (int i = 0; i < r->B * r->B; ++i) pupil[i] = r->mask[i];
+    if (!psfs && !phases) return TURB_OK;
+    return frame_psfs(r, seed, index, raw, psfs, phases);
+}
+
+turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels)
+{
+    turb_status st;
+    cl_command_queue q = r->ctx->queue;
+    size_t bytes = (size_t)r->H * r->W * channels * sizeof(float), M = (size_t)r->M;
+    if (r->scratch_bytes < bytes) {
+        if (r->scratch) clReleaseMemObject(r->scratch);
+        cl_int err;
+        r->scratch = turb__create_buffer(r->ctx->context, CL_MEM_READ_WRITE, bytes, NULL, &err);
+        r->scratch_bytes = err == CL_SUCCESS ? bytes : 0;
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random scratch)");
+    }
+    if ((st = frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
+    cl_int err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
+                                      NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
+    cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, C = (cl_uint)channels, Mu = (cl_uint)M,
+            npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
+    float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y;
+    size_t g[2] = {W, H};
+    if ((st = TURB_LAUNCH(q, r->k_blur, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(Mu), TURB_ARG(npx),
+                          TURB_ARG(npy), TURB_ARG(sx), TURB_ARG(sy), TURB_ARG(frame), TURB_ARG(r->dev_psf),
+                          TURB_ARG(r->scratch))))
+        return st;
+    err = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueCopyBuffer (blur random)");
+}
+
+const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r) { return r ? &r->info : NULL; }
+
+double turb__blur_random_tail(const turb__blur_random *r) { return r ? r->tail : 0; }
+
+/* ------------------------------------------------------------- public API */
+
+#include "blur.h"
+#include "plan_internal.h"
+
+static turb_status random_of_plan(const turb_plan *plan, turb__blur_random **r)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
+    *r = turb__blur_random_of(plan->blur);
+    if (!*r)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "plan: its blur is not TURB_BLUR_RANDOM (2); random PSFs exist only for opts.blur = "
+                          "TURB_BLUR_RANDOM");
+    return TURB_OK;
+}
+
+turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = turb__check_ptr(info, "info")) != TURB_OK) return st;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    *info = r->info;
+    return TURB_OK;
+}
+
+turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw, float *psfs,
+                                         float *phases, float *pupil)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_random_sample(r, seed, index, raw, psfs, phases, pupil);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
+}
