@@ -7,7 +7,13 @@ mirror padding. Prints a table; asserts nothing.
 Times are medians of `--repeat` renders (turb_plan_render: field, warp, blur, read back;
 host image in, host frame out) after two warm-up frames; TURB_PROFILE=1 splits them by stage.
 
-Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]  (N = NxN, WxH)
+blur="random" rows (--random, default on): per-frame random PSFs at fig10 (theta0 0.04 px:
+independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m: layered
+screens), against tilt-only in the same run; the error is the device's spatially varying sum
+against the numpy reference (tests/reference/blur_random_reference.py) at 256^2.
+
+Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
+       [--random-sizes 256,1024] [--no-random]  (N = NxN, WxH)
 """
 
 import argparse
@@ -23,6 +29,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "tests"))
 
 import turb  # noqa: E402
 from reference import blur_reference as bref  # noqa: E402
+from reference import blur_random_reference as rref  # noqa: E402
 
 
 def median_time(sim, img, repeat):
@@ -40,6 +47,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="256,1024")
     ap.add_argument("--repeat", type=int, default=10)
+    ap.add_argument("--random-sizes", default="256,1024")
+    ap.add_argument("--no-random", action="store_true")
     a = ap.parse_args()
     ctx = turb.Context()
     p = turb.preset("fig10")
@@ -69,6 +78,46 @@ def main():
         print(f"| {w}x{h} | {1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.1f} | {t1 / tb:.2f} | "
               f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | {err:.2g} |")
         none.close(), mean.close()
+    if not a.no_random:
+        bench_random(ctx, a)
+
+
+def short_path():
+    """D/r0 = 5, theta0 = 12.7 px: f = 0.3 m, f/5.6, 4 um pixels, L = 20 m."""
+    b = turb.Params(cn2=1e-12, distance=20.0, focal_length=0.3, f_number=5.6, pixel_pitch=4e-6, height=4)
+    return b.replace(cn2=1e-12 * (5.0 / b.d_over_r0) ** (5 / 3))
+
+
+def bench_random(ctx, a):
+    print()
+    print("| scene | size (RGB) | tilt only [ms] | random blur [ms] | ratio | PSF generation (host) [ms] | patches | "
+          "support | mean PSF mass beyond | layers | max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for name, p, sizes in [("fig10", turb.preset("fig10"), ["256"]), ("short path", short_path(),
+                                                                     a.random_sizes.split(","))]:
+        for size in sizes:
+            w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
+            img = rng.random((h, w, 3)).astype(np.float32)
+            none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1)
+            rnd = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1)
+            t0 = median_time(none, img, a.repeat)
+            t1 = median_time(rnd, img, 3)
+            t0b = median_time(none, img, a.repeat)
+            tg = time.perf_counter()
+            psfs = rnd.blur_psfs(3)["psfs"]
+            tg = time.perf_counter() - tg
+            ri = rnd.blur_info["random"]
+            err = float("nan")
+            if max(w, h) <= 256:
+                want = rref.blur(none.render(img, 3), psfs, ri["spacing"])
+                err = float(np.max(np.abs(rnd.render(img, 3) - want)))
+            tb = min(t0, t0b)
+            print(f"| {name} (theta0 {p.isoplanatic_angle_px:.3g} px, D/r0 {p.d_over_r0:.3g}) | {w}x{h} | "
+                  f"{1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.0f} | {t1 / tb:.0f} | {1e3 * tg:.0f} | "
+                  f"{ri['patches'][0]}x{ri['patches'][1]} at {ri['spacing'][1]:.3g} px | {ri['support']} | "
+                  f"{ri['support_mass']:.2g} | {ri['layers']} | {err:.2g} |")
+            none.close(), rnd.close()
 
 
 if __name__ == "__main__":

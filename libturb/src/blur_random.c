@@ -57,7 +57,7 @@
 
 #define RB_LAYERS 4             /* screens shared by the patches */
 #define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
-#define RB_SUPPORT_MASS 0.99    /* the support holds this share of the mean PSF */
+#define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
 #define RB_MAX_FFT 1024         /* pupil-field grid cap */
 #define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
 #define RB_MAX_PATCHES 289      /* 17 x 17 */
@@ -179,6 +179,7 @@ typedef struct {
     int side;            /* screen side (power of 2) */
     double dx;           /* sample spacing [m] */
     double *amp;         /* side x side: sqrt(PSD) df of each Fourier cell (0 at DC) */
+    double sh[3][9];     /* subharmonic amplitudes, level p = 1..3, (a, b) = (i % 3 - 1, i / 3 - 1) */
     fft_table tab;
     double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
     int layer[2];        /* which layer each part feeds (-1: unused) */
@@ -312,6 +313,30 @@ static turb_status choose_support(turb__blur_random *r, int *M, double *tail)
     return TURB_OK;
 }
 
+/* Subharmonic amplitudes: sqrt of the PSD integrated over each subharmonic cell (side df / 3^p
+ * centred at (a, b) df / 3^p; 16 x 16 midpoint sub-grid), not the PSD at its centre. The centre
+ * value under-fills the steep f^(-11/3) spectrum near DC: measured on the exact structure function
+ * of a 512-sample screen (r0 = 57 samples), centre sampling gives 0.88 / 0.75 / 0.68 of
+ * Kolmogorov's D at lags 8 / 86 / 170, cell integration 0.98 / 0.95 / 0.93. */
+static void subharmonic_amplitudes(screen_spec *sc, int n)
+{
+    double df = 1 / (n * sc->dx), c = KOL_PSD * pow(sc->r0[0], -5.0 / 3.0);
+    for (int lev = 1; lev <= 3; ++lev) {
+        double dfp = df / pow(3, lev);
+        for (int i = 0; i < 9; ++i) {
+            int a = i % 3 - 1, b = i / 3 - 1;
+            double acc = 0;
+            if (a || b)
+                for (int v = 0; v < 16; ++v)
+                    for (int u = 0; u < 16; ++u) {
+                        double fx = (a + (u + 0.5) / 16 - 0.5) * dfp, fy = (b + (v + 0.5) / 16 - 0.5) * dfp;
+                        acc += c * pow(fx * fx + fy * fy, -11.0 / 6.0);
+                    }
+            sc->sh[lev - 1][i] = sqrt(acc / 256) * dfp;
+        }
+    }
+}
+
 /* The phase structure function of the model's own screens on the K x K lag grid (wrapped,
  * |lag| < K/2 per axis, in samples): a screen's real part has the covariance
  * sum_f A(f)^2 cos(2 pi f . l) (FFT cells and subharmonics alike, E|c|^2 = 2 A^2), so
@@ -344,8 +369,7 @@ static turb_status model_structure(const turb__blur_random *r, int K, double *Dl
                     for (int b = -1; b <= 1; ++b)
                         for (int a = -1; a <= 1; ++a) {
                             if (!a && !b) continue;
-                            double f = dfp * sqrt((double)(a * a + b * b));
-                            double A2 = KOL_PSD * pow(sc->r0[0], -5.0 / 3.0) * pow(f, -11.0 / 3.0) * dfp * dfp;
+                            double A = sc->sh[lev - 1][(b + 1) * 3 + a + 1], A2 = A * A;
                             d += 2 * A2 * (1 - cos(2 * TURB_PI * dfp * (a * lx + b * ly) * sc->dx));
                         }
                 }
@@ -460,7 +484,8 @@ static int plan_layers(turb__blur_random *r)
             free(o);
             return 0;
         }
-        side[j] = pow2_at_least((int)fmax(2.0 * r->B, r->B + ceil(span) + 2));
+        /* twice the footprints' extent: a periodic screen's structure function peaks at half its side */
+        side[j] = pow2_at_least((int)fmax(2.0 * r->B, 2.0 * (r->B + ceil(span) + 1)));
         if (side[j] > RB_MAX_SCREEN) {
             free(o);
             return 0;
@@ -490,6 +515,43 @@ static int plan_layers(turb__blur_random *r)
     return 1;
 }
 
+/* Pupil sampling for at least `need` samples across D: lag step s, dx, the pupil box and mask,
+ * the largest lag and the field grid. */
+static turb_status sampling(turb__blur_random *r, double need)
+{
+    const turb_optics *op = &r->op;
+    int M = r->M;
+    r->s = (int)ceil(need / (M * op->cutoff) - 1e-12);
+    if (r->s < 1) r->s = 1;
+    double nD = r->s * M * op->cutoff;
+    if (!(nD <= RB_MAX_FFT))
+        return turb__fail(TURB_ERR_TOO_LARGE,
+                          "blur random: the pupil needs %.4g samples across D (a %d px PSF support at a diffraction "
+                          "cut-off of %.3g cycles/px, D/r0 %.3g), more than %d; use blur mean",
+                          nD, M, op->cutoff, op->d_over_r0, RB_MAX_FFT);
+    r->dx = r->p.wavelength * r->p.focal_length / (r->p.pixel_pitch * M * r->s);
+    /* pupil box B x B, centred samples (i - (B-1)/2) dx, mask |x| <= D/2 */
+    int B = (int)ceil(nD) + 1;
+    free(r->mask);
+    r->B = B, r->np = 0, r->sx2 = r->sy2 = 0;
+    r->mask = calloc((size_t)B * B, 1);
+    if (!r->mask) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: pupil)");
+    double c = 0.5 * (B - 1), rad = 0.5 * nD;
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x)
+            if ((x - c) * (x - c) + (y - c) * (y - c) <= rad * rad) {
+                r->mask[y * B + x] = 1, r->np++;
+                r->sx2 += (x - c) * (x - c), r->sy2 += (y - c) * (y - c);
+            }
+    if (r->np < 5) return turb__fail(TURB_ERR_INTERNAL, "blur random: pupil of %d samples", r->np);
+    r->lagmax = r->s * M / 2 < B ? r->s * M / 2 : B;
+    r->N = pow2_at_least(B + r->lagmax + 1);
+    if (r->N > 2 * RB_MAX_FFT)
+        return turb__fail(TURB_ERR_TOO_LARGE, "blur random: pupil-field grid %d > %d", r->N, 2 * RB_MAX_FFT);
+    r->info.pupil_samples = nD;
+    return TURB_OK;
+}
+
 turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op, int height,
                                      int width, turb__blur_random **out, char *report, size_t report_size)
 {
@@ -514,52 +576,29 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     in->spacing_x = npx > 1 ? (double)(width - 1) / (npx - 1) : 0;
     if ((st = choose_support(r, &r->M, &r->tail)) != TURB_OK) goto fail;
     int M = r->M;
-    /* pupil sampling: dx <= r0 / 4 and >= 32 samples across D, as a whole lag step s */
-    double need = fmax(32.0, 4.0 * (isfinite(op->d_over_r0) ? op->d_over_r0 : 0));
-    r->s = (int)ceil(need / (M * op->cutoff) - 1e-12);
-    if (r->s < 1) r->s = 1;
-    double nD = r->s * M * op->cutoff;
-    if (!(nD <= RB_MAX_FFT)) {
-        st = turb__fail(TURB_ERR_TOO_LARGE,
-                        "blur random: the pupil needs %.4g samples across D (a %d px PSF support at a diffraction "
-                        "cut-off of %.3g cycles/px, D/r0 %.3g), more than %d; use blur mean",
-                        nD, M, op->cutoff, op->d_over_r0, RB_MAX_FFT);
-        goto fail;
-    }
-    r->dx = params->wavelength * params->focal_length / (params->pixel_pitch * M * r->s);
-    /* pupil box B x B, centred samples (i - (B-1)/2) dx, mask |x| <= D/2 */
-    int B = (int)ceil(nD) + 1;
-    r->B = B;
-    r->mask = calloc((size_t)B * B, 1);
-    if (!r->mask) {
-        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: pupil)");
-        goto fail;
-    }
-    double c = 0.5 * (B - 1), rad = 0.5 * nD;
-    for (int y = 0; y < B; ++y)
-        for (int x = 0; x < B; ++x)
-            if ((x - c) * (x - c) + (y - c) * (y - c) <= rad * rad) {
-                r->mask[y * B + x] = 1, r->np++;
-                r->sx2 += (x - c) * (x - c), r->sy2 += (y - c) * (y - c);
-            }
-    if (r->np < 5) {
-        st = turb__fail(TURB_ERR_INTERNAL, "blur random: pupil of %d samples", r->np);
-        goto fail;
-    }
-    r->lagmax = r->s * M / 2 < B ? r->s * M / 2 : B;
-    r->N = pow2_at_least(B + r->lagmax + 1);
-    if (r->N > 2 * RB_MAX_FFT) {
-        st = turb__fail(TURB_ERR_TOO_LARGE, "blur random: pupil-field grid %d > %d", r->N, 2 * RB_MAX_FFT);
-        goto fail;
-    }
-    if (!isfinite(r->r0)) r->nl = 0, r->n_screens = 0; /* Cn^2 = 0: no phase */
-    else if (!plan_layers(r)) {
+    /* Pupil sampling, as a whole lag step s. Independent patches: dx <= r0 / 4 and >= 32 samples
+     * across D. Layered screens also need the footprint offsets at theta0 (0.31 r0 in all: D(theta0)
+     * = 1 rad^2) to span several samples, since an FFT screen's structure function falls short of
+     * Kolmogorov's at lags of a few samples (at 2-3 samples by ~40 %): dx <= r0 / 20, up to 128
+     * samples across D. */
+    double dr = isfinite(op->d_over_r0) ? op->d_over_r0 : 0;
+    double basic = fmax(32.0, 4.0 * dr), fine = fmax(basic, fmin(20.0 * dr, 128.0));
+    int layered = 0;
+    if (isfinite(r->r0) && fine > basic && sampling(r, fine) == TURB_OK) layered = plan_layers(r);
+    else if (isfinite(r->r0) && fine <= basic && (st = sampling(r, basic)) == TURB_OK) layered = plan_layers(r);
+    if (!layered) {
         free(r->off), r->off = NULL;
         r->nl = 0;
-        int side = pow2_at_least(2 * B);
-        r->n_screens = 1;
-        r->scr[0].side = side, r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
+        turb__clear_error();
+        if ((st = sampling(r, basic)) != TURB_OK) goto fail;
+        if (isfinite(r->r0)) {
+            r->n_screens = 1;
+            r->scr[0].side = pow2_at_least(2 * r->B), r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
+        } else
+            r->n_screens = 0; /* Cn^2 = 0: no phase */
     }
+    int B = r->B;
+    double nD = r->info.pupil_samples;
     int maxside = 0;
     for (int i = 0; i < r->n_screens; ++i) {
         screen_spec *sc = &r->scr[i];
@@ -576,6 +615,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
                 double fx = turb__wrap(x, n) * df, fy = turb__wrap(y, n) * df, f2 = fx * fx + fy * fy;
                 sc->amp[(size_t)y * n + x] = f2 > 0 ? a0 * pow(f2, -11.0 / 12.0) : 0;
             }
+        subharmonic_amplitudes(sc, n);
         if (r->scr[i].side > maxside) maxside = r->scr[i].side;
     }
     r->info.screen_side = maxside;
@@ -624,8 +664,7 @@ fail:
  * Kolmogorov screens with Fried parameter r0 [m] at spacing dx [m] (header). */
 static void make_screen(double *z, int n, const screen_spec *sc, double *col, rng *g)
 {
-    const double K = KOL_PSD;
-    double dx = sc->dx, r0 = sc->r0[0], df = 1 / (n * dx);
+    double dx = sc->dx, df = 1 / (n * dx);
     for (size_t i = 0; i < (size_t)n * n; ++i) {
         double a = sc->amp[i], g1 = gauss(g), g2 = gauss(g);
         z[2 * i] = a * g1, z[2 * i + 1] = a * g2;
@@ -639,8 +678,7 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
         for (int b = -1; b <= 1; ++b)
             for (int a = -1; a <= 1; ++a) {
                 if (!a && !b) continue;
-                double f = dfp * sqrt((double)(a * a + b * b));
-                double amp = sqrt(K * pow(r0, -5.0 / 3.0) * pow(f, -11.0 / 3.0)) * dfp;
+                double amp = sc->sh[lev - 1][(b + 1) * 3 + a + 1];
                 double cr = amp * gauss(g), ci = amp * gauss(g);
                 for (int i = 0; i < n; ++i) {
                     double px = 2 * TURB_PI * a * dfp * i * dx, py = 2 * TURB_PI * b * dfp * i * dx;

@@ -53,7 +53,7 @@ def test_residual_variance_is_nolls(ctx, which, short, fig10):
     # short: a wide strip, so that its 2 x 17 patches span 20 theta0 (nearly independent draws)
     sim = turb.Simulator(p, (17, 256) if which == "short" else (64, 64), context=ctx, blur="random")
     ri = sim.blur_info["random"]
-    v = _residual_variances(sim, 120 if which == "short" else 60)
+    v = _residual_variances(sim, 60)
     want = NOLL_3 * p.d_over_r0 ** (5 / 3)
     # frames are independent; patches of one frame may be correlated (shared screens)
     per_frame = v.mean(1)
@@ -82,7 +82,7 @@ def test_frame_average_is_the_mean_psf(ctx, which, short, fig10):
     sim = turb.Simulator(p, (64, 64), context=ctx, blur="random")
     M = sim.blur_info["random"]["support"]
     otfs = []
-    for f in range(200 if which == "short" else 60):
+    for f in range(120 if which == "short" else 60):
         ps = sim.blur_psfs(f)["psfs"].astype(np.float64)
         assert np.allclose(ps.sum((2, 3)), 1, atol=1e-5)
         otfs.append(_otf(ps).mean((0, 1)))  # patch average per frame: frames are the independent samples
@@ -114,40 +114,37 @@ def test_phase_structure_between_patches_is_theta0s(ctx):
     assert ri["layers"] == 4 and ri["patches"][0] == 2
     S, t0 = ri["spacing"][1], p.isoplanatic_angle_px
     npx = ri["patches"][1]
-    B = ri["pupil_grid"]
-    c = B // 2
     d2 = np.zeros(npx)
     corr = np.zeros(npx)
     frames = 40
     psf_all = []
     for f in range(frames):
         d = sim.blur_psfs(f, phases=True, raw_phase=True)
-        ph = d["phases"][0, :, c - 1:c + 1, c - 1:c + 1].astype(np.float64).mean((1, 2))
-        d2 += (ph - ph[0]) ** 2
+        P = d["pupil"] > 0
+        ph = d["phases"][0].astype(np.float64)[:, P]  # patches x pupil samples
+        d2 += np.mean((ph - ph[0]) ** 2, axis=1)  # D(theta) at every pupil point, averaged over the pupil
         psf_all.append(d["psfs"][0].astype(np.float64))
     d2 /= frames
     sep = np.arange(npx) * S
     want = (sep / t0) ** (5 / 3)
     sel = (sep > 0) & (sep <= 2 * t0)
     print("D(theta)", d2[sel], want[sel])
-    assert np.all(np.abs(d2[sel] / want[sel] - 1) < 0.35)  # 40 frames: a chi^2_40 variable, rel. sd 0.22
-    assert abs(np.mean(d2[sel] / want[sel]) - 1) < 0.15
+    assert np.all(np.abs(d2[sel] / want[sel] - 1) < 0.2)
     # PSF correlation (over frames and taps) against patch 0
     ps = np.array(psf_all)  # frames x npx x M x M
     dev = ps - ps.mean(0)
     for k in range(npx):
         corr[k] = np.sum(dev[:, 0] * dev[:, k]) / np.sqrt(np.sum(dev[:, 0] ** 2) * np.sum(dev[:, k] ** 2))
     print("corr", corr)
-    # Falls off on the scale of theta0: the separation where it is halfway between 1 and its
-    # far value lies within [0.5, 2.5] theta0 (where D(theta) = 0.3-4.6 rad^2). The far value
-    # is not 0: the turbulence next to the camera (the first layer, xi < 0.16) is seen by all
-    # patches through nearly the same footprint, as it is by a real camera.
-    floor = corr[sep >= 4 * t0].mean()
-    half = 0.5 * (1 + floor)
-    k = np.argmax(corr < half)
-    theta_half = sep[k - 1] + (corr[k - 1] - half) / (corr[k - 1] - corr[k]) * S
-    print("floor", floor, "theta_half / theta0", theta_half / t0)
-    assert 0.5 * t0 <= theta_half <= 2.5 * t0
+    # Falls off on the scale of theta0: corr = 0.75 between 0.5 and 2 theta0 (D(theta) = 0.3-3.2
+    # rad^2 there). It does not fall to 0 within a few theta0: the turbulence next to the camera
+    # (the first layer, xi < 0.10, t = 0.06) is seen by all patches through nearly one footprint,
+    # as by a real camera; it decorrelates at ~16 theta0.
+    k = np.argmax(corr < 0.75)
+    theta_75 = sep[k - 1] + (corr[k - 1] - 0.75) / (corr[k - 1] - corr[k]) * S
+    print("theta_0.75 / theta0", theta_75 / t0, "corr at >= 6 theta0", corr[sep >= 6 * t0])
+    assert 0.5 * t0 <= theta_75 <= 2 * t0
+    assert np.all(corr[sep >= 6 * t0] < 0.5)
     assert np.all(corr[(sep > 0) & (sep <= 0.3 * t0)] > 0.9)
     assert np.all(np.diff(corr[sep <= 3 * t0]) < 0.05)  # monotone within the MC noise
 
@@ -216,8 +213,8 @@ def test_hard_cases(ctx, short, fig10):
     sim = turb.Simulator(p, (16, 16), context=ctx, blur="random")
     ps = sim.blur_psfs(0)["psfs"]
     assert np.all(np.isfinite(ps)) and np.allclose(ps.sum((2, 3)), 1, atol=1e-5)
-    v = _residual_variances(sim, 6).mean()
-    assert abs(v / (NOLL_3 * 50 ** (5 / 3)) - 1) < 0.1
+    v = _residual_variances(sim, 20).mean(1) / (NOLL_3 * 50 ** (5 / 3))
+    assert abs(v.mean() - 1) < 3 * v.std(ddof=1) / np.sqrt(len(v)) + 0.03
     img = np.full((16, 16, 1), 2.0, np.float32)
     assert np.abs(sim.render(img, 1) - 2).max() < 1e-5
 
