@@ -55,13 +55,27 @@ __kernel void blur_crop(uint W, uint H, uint Mx, uint C, uint c0, __global const
     if (c0 + 1 < C) img[base + 1] = g.y;
 }
 
-/* blur = random (libturb/src/blur_random.c): per pixel, the PSF is the bilinear blend
- * (weights a partition of unity) of the PSFs of the 4 nearest patch centres, the
- * centres at (iy sy, ix sx) px; out(x) = sum_u PSF_x(u) img(x - u), u in [-M/2, M/2)^2,
- * tap (v, u) of patch p at psf[(p M + v) M + u] for the offset (v - M/2, u - M/2); the
- * image beyond its edges is the same half-sample mirror as blur mean's. */
-__kernel void blur_random(uint W, uint H, uint C, uint M, uint npx, uint npy, float sx, float sy,
-                          __global const float *img, __global const float *psf, __global float *out)
+#ifdef RB_M
+/* blur = random (libturb/src/blur_random.c), built with the support M = RB_M and C = RB_C
+ * channels fixed (constant trip counts, no edge tests in the inner loop). Per pixel, the PSF is
+ * the bilinear blend (weights a partition of unity) of the PSFs of the 4 nearest patch centres,
+ * the centres at (iy sy, ix sx) px; out(x) = sum_u PSF_x(u) img(x - u), u in [-M/2, M/2)^2, tap
+ * (v, u) of patch p at psf[(p M + v) M + u] for the offset (v - M/2, u - M/2). The image beyond
+ * its edges is the half-sample mirror of blur mean, through a padded copy made first:
+ * pad[(yp * (W + M) + xp) * C + c] = img(mirror(yp - M/2), mirror(xp - M/2)), (H + M) x (W + M). */
+__kernel void blur_random_pad(uint W, uint H, __global const float *img, __global float *pad)
+{
+    int xp = get_global_id(0), yp = get_global_id(1);
+    if (xp >= (int)W + RB_M || yp >= (int)H + RB_M) return;
+    int sx_ = mirror_index(xp - RB_M / 2, (int)W), sy_ = mirror_index(yp - RB_M / 2, (int)H);
+    __global const float *s = img + ((size_t)sy_ * W + sx_) * RB_C;
+    __global float *d = pad + ((size_t)yp * (W + RB_M) + xp) * RB_C;
+    for (int c = 0; c < RB_C; ++c) d[c] = s[c];
+}
+
+/* Image index x - (u - M/2) is padded index x - u + M. */
+__kernel void blur_random_fixed(uint W, uint H, uint npx, uint npy, float sx, float sy, __global const float *pad,
+                                __global const float *psf, __global float *out)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= (int)W || y >= (int)H) return;
@@ -76,24 +90,22 @@ __kernel void blur_random(uint W, uint H, uint C, uint M, uint npx, uint npy, fl
         iy = min((int)t, (int)npy - 2), jy = iy + 1, fy = clamp(t - (float)iy, 0.0f, 1.0f);
     }
     float w00 = (1.0f - fx) * (1.0f - fy), w01 = fx * (1.0f - fy), w10 = (1.0f - fx) * fy, w11 = fx * fy;
-    size_t MM = (size_t)M * M;
+    const size_t MM = (size_t)RB_M * RB_M;
     __global const float *p00 = psf + (iy * npx + ix) * MM, *p01 = psf + (iy * npx + jx) * MM,
                          *p10 = psf + (jy * npx + ix) * MM, *p11 = psf + (jy * npx + jx) * MM;
-    float acc[16];
-    for (uint c = 0; c < C; ++c) acc[c] = 0.0f;
-    int h = (int)M / 2;
-    for (int v = 0; v < (int)M; ++v) {
-        int sy_ = y - (v - h);
-        if (sy_ < 0 || sy_ >= (int)H) sy_ = mirror_index(sy_, (int)H);
-        for (int u = 0; u < (int)M; ++u) {
-            int sx_ = x - (u - h);
-            if (sx_ < 0 || sx_ >= (int)W) sx_ = mirror_index(sx_, (int)W);
-            size_t t = (size_t)v * M + u;
-            float k = w00 * p00[t] + w01 * p01[t] + w10 * p10[t] + w11 * p11[t];
-            __global const float *s = img + ((size_t)sy_ * W + sx_) * C;
-            for (uint c = 0; c < C; ++c) acc[c] += k * s[c];
+    float acc[RB_C];
+    for (int c = 0; c < RB_C; ++c) acc[c] = 0.0f;
+    const size_t PW = (size_t)W + RB_M;
+    for (int v = 0; v < RB_M; ++v) {
+        __global const float *row = pad + ((size_t)(y - v + RB_M) * PW + x + RB_M) * RB_C;
+        int t0 = v * RB_M;
+        for (int u = 0; u < RB_M; ++u) {
+            float k = w00 * p00[t0 + u] + w01 * p01[t0 + u] + w10 * p10[t0 + u] + w11 * p11[t0 + u];
+            __global const float *s = row - u * RB_C;
+            for (int c = 0; c < RB_C; ++c) acc[c] += k * s[c];
         }
     }
-    __global float *o = out + ((size_t)y * W + x) * C;
-    for (uint c = 0; c < C; ++c) o[c] = acc[c];
+    __global float *o = out + ((size_t)y * W + x) * RB_C;
+    for (int c = 0; c < RB_C; ++c) o[c] = acc[c];
 }
+#endif

@@ -37,7 +37,7 @@
  * PSFs is the mean PSF of blur mean, up to the screens' own departures from
  * Kolmogorov. C also absorbs Z against G tilt: the warp's sigma is the G-tilt's.
  *
- * Rendering (kernels/blur.cl, blur_random): per pixel the PSF is the bilinear
+ * Rendering (kernels/blur.cl, blur_random_pad / blur_random_fixed): per pixel the PSF is the bilinear
  * (partition of unity) blend of the 4 nearest patch centres' PSFs, applied as a
  * direct sum with the half-sample mirror at the edges (as blur mean's). */
 #define _POSIX_C_SOURCE 200809L
@@ -151,15 +151,24 @@ static void fft1(double *a, int n, int stride, const fft_table *t, int sign)
     }
 }
 
-/* n x n complex, rows then columns (a column is copied out for locality). */
-static void fft2(double *a, int n, const fft_table *t, int sign, double *col)
+/* n x n complex, rows then columns (a column is copied out for locality). Only rows < rows are
+ * transformed (the rest must be 0), and, if cols is not NULL, only the ncols columns listed
+ * (the others are left half done). */
+static void fft2_part(double *a, int n, const fft_table *t, int sign, double *col, int rows, const int *cols,
+                      int ncols)
 {
-    for (int y = 0; y < n; ++y) fft1(a + 2 * (size_t)y * n, n, 1, t, sign);
-    for (int x = 0; x < n; ++x) {
+    for (int y = 0; y < rows; ++y) fft1(a + 2 * (size_t)y * n, n, 1, t, sign);
+    for (int i = 0; i < (cols ? ncols : n); ++i) {
+        int x = cols ? cols[i] : i;
         for (int y = 0; y < n; ++y) col[2 * y] = a[2 * ((size_t)y * n + x)], col[2 * y + 1] = a[2 * ((size_t)y * n + x) + 1];
         fft1(col, n, 1, t, sign);
         for (int y = 0; y < n; ++y) a[2 * ((size_t)y * n + x)] = col[2 * y], a[2 * ((size_t)y * n + x) + 1] = col[2 * y + 1];
     }
+}
+
+static void fft2(double *a, int n, const fft_table *t, int sign, double *col)
+{
+    fft2_part(a, n, t, sign, col, n, NULL, 0);
 }
 
 static int pow2_at_least(int n)
@@ -192,6 +201,7 @@ struct turb__blur_random {
     turb_optics op;
     int H, W, M, N, B, s, P; /* support, fft grid, pupil box, lag step, patches */
     int lagmax;
+    int *lagcols, nlagcols;  /* the field grid's columns holding lags s k, |s k| < B */
     double r0, dx;
     unsigned char *mask;     /* B x B */
     int np;                  /* pupil samples */
@@ -207,9 +217,10 @@ struct turb__blur_random {
     fft_table tabN, tabM;
     double *work, *col, *scrbuf, *phase, *tmp;
     float *psf_host;
-    cl_mem dev_psf, scratch;
-    size_t scratch_bytes;
-    cl_kernel k_blur;
+    cl_mem dev_psf, scratch, pad;
+    size_t scratch_bytes, pad_bytes;
+    cl_kernel k_pad_c, k_fixed_c; /* built for kc channels */
+    int kc;
     char report[768];
 };
 
@@ -270,13 +281,15 @@ void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
     for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
-    free(r->tmp);
+    free(r->tmp), free(r->lagcols);
     free(r->tabN.tw), free(r->tabM.tw);
     free(r->mask), free(r->corr), free(r->off), free(r->work), free(r->col), free(r->scrbuf), free(r->phase);
     free(r->psf_host);
     if (r->dev_psf) clReleaseMemObject(r->dev_psf);
     if (r->scratch) clReleaseMemObject(r->scratch);
-    if (r->k_blur) clReleaseKernel(r->k_blur);
+    if (r->pad) clReleaseMemObject(r->pad);
+    if (r->k_pad_c) clReleaseKernel(r->k_pad_c);
+    if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c);
     free(r);
 }
 
@@ -628,7 +641,13 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     r->phase = malloc(sizeof(double) * (size_t)B * B);
     r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);
     r->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
-    if (!r->tmp || !r->work || !r->col || !r->scrbuf || !r->phase || !r->psf_host || !tab_init(&r->tabN, r->N) ||
+    r->lagcols = malloc(sizeof(int) * (size_t)M);
+    r->nlagcols = 0;
+    for (int kx = 0; r->lagcols && kx < M; ++kx) {
+        int rx = r->s * turb__wrap(kx, M);
+        if (abs(rx) < B) r->lagcols[r->nlagcols++] = (rx + r->N) % r->N;
+    }
+    if (!r->lagcols || !r->tmp || !r->work || !r->col || !r->scrbuf || !r->phase || !r->psf_host || !tab_init(&r->tabN, r->N) ||
         !tab_init(&r->tabM, M)) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
         goto fail;
@@ -639,7 +658,6 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         st = turb__cl_fail(err, "clCreateBuffer (blur random PSFs)");
         goto fail;
     }
-    if ((st = turb__kernel_create(ctx, "blur.cl", "blur_random", NULL, &r->k_blur)) != TURB_OK) goto fail;
     in->support = M, in->support_mass = r->tail, in->pupil_grid = B, in->fft_grid = r->N;
     in->pupil_samples = nD, in->pupil_dx = r->dx, in->oversample = r->s, in->layers = r->nl;
     in->screen_side = maxside;
@@ -765,9 +783,9 @@ static turb_status frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index
                     double v = ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx);
                     w[2 * ((size_t)y * N + x)] = cos(v), w[2 * ((size_t)y * N + x) + 1] = sin(v);
                 }
-        fft2(w, N, &r->tabN, -1, r->col);
+        fft2_part(w, N, &r->tabN, -1, r->col, B, NULL, 0); /* rows >= B are 0 */
         for (size_t i = 0; i < NN; ++i) w[2 * i] = w[2 * i] * w[2 * i] + w[2 * i + 1] * w[2 * i + 1], w[2 * i + 1] = 0;
-        fft2(w, N, &r->tabN, -1, r->col);
+        fft2_part(w, N, &r->tabN, -1, r->col, N, r->lagcols, r->nlagcols); /* only the columns of lags s k */
         double g0 = w[0];
         /* O(k) = G(s k) / G(0), times C(k); beyond the autocorrelation's support B: 0 */
         double *tmp = r->tmp;
@@ -819,13 +837,32 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
     cl_int err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
                                       NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
-    cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, C = (cl_uint)channels, Mu = (cl_uint)M,
-            npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
+    cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
     float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y;
     size_t g[2] = {W, H};
-    if ((st = TURB_LAUNCH(q, r->k_blur, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(Mu), TURB_ARG(npx),
-                          TURB_ARG(npy), TURB_ARG(sx), TURB_ARG(sy), TURB_ARG(frame), TURB_ARG(r->dev_psf),
-                          TURB_ARG(r->scratch))))
+    /* the kernel built for this support and channel count (first use of a channel count) */
+    if (r->kc != channels) {
+        if (r->k_pad_c) clReleaseKernel(r->k_pad_c), r->k_pad_c = NULL;
+        if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c), r->k_fixed_c = NULL;
+        r->kc = 0;
+        char opts[64];
+        snprintf(opts, sizeof opts, "-DRB_M=%d -DRB_C=%d", r->M, channels);
+        if ((st = turb__kernel_create(r->ctx, "blur.cl", "blur_random_pad", opts, &r->k_pad_c)) != TURB_OK ||
+            (st = turb__kernel_create(r->ctx, "blur.cl", "blur_random_fixed", opts, &r->k_fixed_c)) != TURB_OK)
+            return st;
+        r->kc = channels;
+    }
+    size_t pbytes = (size_t)(r->H + M) * (r->W + M) * channels * sizeof(float);
+    if (r->pad_bytes < pbytes) {
+        if (r->pad) clReleaseMemObject(r->pad);
+        r->pad = turb__create_buffer(r->ctx->context, CL_MEM_READ_WRITE, pbytes, NULL, &err);
+        r->pad_bytes = err == CL_SUCCESS ? pbytes : 0;
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random pad)");
+    }
+    size_t gp[2] = {W + M, H + M};
+    if ((st = TURB_LAUNCH(q, r->k_pad_c, 2, gp, TURB_ARG(W), TURB_ARG(H), TURB_ARG(frame), TURB_ARG(r->pad))) ||
+        (st = TURB_LAUNCH(q, r->k_fixed_c, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(npx), TURB_ARG(npy), TURB_ARG(sx),
+                          TURB_ARG(sy), TURB_ARG(r->pad), TURB_ARG(r->dev_psf), TURB_ARG(r->scratch))))
         return st;
     err = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueCopyBuffer (blur random)");
