@@ -246,3 +246,12 @@ def test_bad_input(ctx, short):
     p = short.replace(pixel_pitch=1e-3)
     with pytest.raises(turb.TooLargeError, match="pupil"):
         turb.Simulator(p, (16, 16), context=ctx, blur="random")
+
+
+def test_cli_info_and_render_random(capsys, tmp_path):
+    from turb import cli
+    assert cli.main(["info", "--preset", "fig10", "--blur", "random"]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("random")
+    out = tmp_path / "r.exr"
+    assert cli.main(["render", "chart", "-o", str(out), "--preset", "fig10", "--blur", "random"]) == 0
+    assert "blur random" in capsys.readouterr().out and out.stat().st_size > 0
