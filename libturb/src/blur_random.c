@@ -100,11 +100,11 @@ static double gauss(rng *g)
                          (uint32_t)(g->stream >> 32)};
         g->block++;
         philox(c, g->seed);
-        double u[4];
-        for (int i = 0; i < 4; ++i) u[i] = (double)(c[i] >> 8) * 0x1p-24 + 0x1p-25; /* in (0, 1) */
+        /* u in (0, 1), exact in float; Box-Muller in float (log and sincos were half the PSF time) */
         for (int i = 0; i < 2; ++i) {
-            double rr = sqrt(-2 * log(u[2 * i])), a = 2 * TURB_PI * u[2 * i + 1];
-            g->v[2 * i] = rr * cos(a), g->v[2 * i + 1] = rr * sin(a); /* Box-Muller */
+            float u1 = (float)(c[2 * i] >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(c[2 * i + 1] >> 8) * 0x1p-24f + 0x1p-25f;
+            float rr = sqrtf(-2.0f * logf(u1)), a = 6.28318530717958648f * u2;
+            g->v[2 * i] = rr * cosf(a), g->v[2 * i + 1] = rr * sinf(a);
         }
         g->pos = 0;
     }
@@ -189,6 +189,7 @@ typedef struct {
     double dx;           /* sample spacing [m] */
     double *amp;         /* side x side: sqrt(PSD) df of each Fourier cell (0 at DC) */
     double sh[3][9];     /* subharmonic amplitudes, level p = 1..3, (a, b) = (i % 3 - 1, i / 3 - 1) */
+    int used;            /* the footprints lie in [0, used)^2: subharmonics are added there only */
     fft_table tab;
     double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
     int layer[2];        /* which layer each part feeds (-1: unused) */
@@ -517,12 +518,22 @@ static int plan_layers(turb__blur_random *r)
     free(o);
     r->nl = nl;
     r->n_screens = (nl + 1) / 2;
+    int omax_r[RB_LAYERS] = {0};
+    for (int pi = 0; pi < P; ++pi)
+        for (int j = 0; j < nl; ++j) {
+            int a = r->off[2 * (pi * nl + j)], b = r->off[2 * (pi * nl + j) + 1];
+            if (a > omax_r[j]) omax_r[j] = a;
+            if (b > omax_r[j]) omax_r[j] = b;
+        }
     double r0j = r->r0 * pow((double)nl, 0.6);
     for (int i = 0; i < r->n_screens; ++i) {
         screen_spec *sc = &r->scr[i];
         sc->layer[0] = 2 * i, sc->layer[1] = 2 * i + 1 < nl ? 2 * i + 1 : -1;
         sc->side = side[2 * i];
         if (sc->layer[1] >= 0 && side[2 * i + 1] > sc->side) sc->side = side[2 * i + 1];
+        int om = omax_r[2 * i];
+        if (sc->layer[1] >= 0 && omax_r[2 * i + 1] > om) om = omax_r[2 * i + 1];
+        sc->used = r->B + om + 1 < sc->side ? r->B + om + 1 : sc->side;
         sc->r0[0] = sc->r0[1] = r0j;
     }
     return 1;
@@ -607,6 +618,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if (isfinite(r->r0)) {
             r->n_screens = 1;
             r->scr[0].side = pow2_at_least(2 * r->B), r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
+            r->scr[0].used = r->B;
         } else
             r->n_screens = 0; /* Cn^2 = 0: no phase */
     }
@@ -703,11 +715,11 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
                     ex[2 * i] = cos(px), ex[2 * i + 1] = sin(px), ex[2 * n + 2 * i] = cos(py),
                               ex[2 * n + 2 * i + 1] = sin(py);
                 }
-                for (int y = 0; y < n; ++y) {
+                for (int y = 0; y < sc->used; ++y) {
                     double yr = ex[2 * n + 2 * y], yi = ex[2 * n + 2 * y + 1];
                     double wr = cr * yr - ci * yi, wi = cr * yi + ci * yr;
                     double *row = z + 2 * (size_t)y * n;
-                    for (int x = 0; x < n; ++x) {
+                    for (int x = 0; x < sc->used; ++x) {
                         double xr = ex[2 * x], xi = ex[2 * x + 1];
                         row[2 * x] += wr * xr - wi * xi, row[2 * x + 1] += wr * xi + wi * xr;
                     }
