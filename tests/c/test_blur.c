@@ -65,6 +65,27 @@ int main(void)
         CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, -1, 0, psf, NULL, NULL), "index");
         CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, 0, 2, psf, NULL, NULL), "raw");
         free(psf);
+        /* render_cl = render (in place on a READ_WRITE buffer); a constant image stays constant */
+        size_t n = (size_t)H * W * C, bytes = n * sizeof(float);
+        float *im = malloc(bytes), *f1 = malloc(bytes), *f2 = malloc(bytes);
+        for (size_t i = 0; im && i < n; ++i) im[i] = (float)((i * 7919) % 101) / 100.0f;
+        void *clc, *cld, *clq;
+        turb_context_get_cl(ctx, &clc, &cld, &clq);
+        cl_int e;
+        cl_mem din = clCreateBuffer((cl_context)clc, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes, im, &e);
+        cl_mem drw = clCreateBuffer((cl_context)clc, CL_MEM_READ_WRITE, bytes, NULL, &e);
+        CHECK(turb_plan_render_cl(plan, 1, 2, C, din, TURB_WARP_SCATTER, drw) == TURB_OK, "random render_cl: %s",
+              turb_last_error());
+        clEnqueueReadBuffer((cl_command_queue)clq, drw, CL_TRUE, 0, bytes, f1, 0, NULL, NULL);
+        CHECK(turb_plan_render(plan, 1, 2, C, im, TURB_WARP_SCATTER, f2) == TURB_OK, "random render");
+        CHECK(memcmp(f1, f2, bytes) == 0, "random: render_cl differs from render");
+        for (size_t i = 0; i < n; ++i) im[i] = 0.25f;
+        CHECK(turb_plan_render(plan, 1, 5, C, im, TURB_WARP_SCATTER, f2) == TURB_OK, "random render");
+        double dev = 0;
+        for (size_t i = 0; i < n; ++i) dev = fmax(dev, fabs(f2[i] - 0.25));
+        CHECK(dev < 2e-6, "random: constant image deviates by %g", dev);
+        clReleaseMemObject(din), clReleaseMemObject(drw);
+        free(im), free(f1), free(f2);
         turb_plan_destroy(plan);
         plan = NULL;
     }
