@@ -47,6 +47,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <pthread.h>
+#include <unistd.h>
 
 #include "launch.h"
 #include "spectral.h"
@@ -62,6 +64,7 @@
 #define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
 #define RB_MAX_PATCHES 289      /* 17 x 17 */
 #define RB_MIN_SPACING 16.0     /* px */
+#define RB_MAX_THREADS 8
 #define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
 
 /* ------------------------------------------------------------ Philox (host) */
@@ -195,6 +198,10 @@ typedef struct {
     int layer[2];        /* which layer each part feeds (-1: unused) */
 } screen_spec;
 
+typedef struct {
+    double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
+} rb_thread;
+
 struct turb__blur_random {
     turb_context *ctx;
     turb_blur_random_info info;
@@ -216,7 +223,9 @@ struct turb__blur_random {
     screen_spec scr[RB_LAYERS];
     int *off;                /* per patch, per layer: (oy, ox) sample offsets */
     fft_table tabN, tabM;
-    double *work, *col, *scrbuf, *phase, *tmp;
+    double *scrbuf;          /* the layered screens (mode A) */
+    int nt;                  /* threads for the patches */
+    rb_thread tb[RB_MAX_THREADS];
     float *psf_host;
     cl_mem dev_psf, scratch, pad;
     size_t scratch_bytes, pad_bytes;
@@ -282,9 +291,11 @@ void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
     for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
-    free(r->tmp), free(r->lagcols);
+    for (int k = 0; k < RB_MAX_THREADS; ++k)
+        free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr);
+    free(r->lagcols);
     free(r->tabN.tw), free(r->tabM.tw);
-    free(r->mask), free(r->corr), free(r->off), free(r->work), free(r->col), free(r->scrbuf), free(r->phase);
+    free(r->mask), free(r->corr), free(r->off), free(r->scrbuf);
     free(r->psf_host);
     if (r->dev_psf) clReleaseMemObject(r->dev_psf);
     if (r->scratch) clReleaseMemObject(r->scratch);
@@ -647,19 +658,31 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     if ((st = build_correction(r)) != TURB_OK) goto fail;
     int big = maxside > r->N ? maxside : r->N;
     size_t nscr = r->nl ? (size_t)r->n_screens : 1;
-    r->work = malloc(sizeof(double) * 2 * (size_t)r->N * r->N);
-    r->col = malloc(sizeof(double) * 2 * (size_t)big);
-    r->scrbuf = malloc(sizeof(double) * 2 * nscr * (size_t)maxside * (maxside ? maxside : 1) + 16);
-    r->phase = malloc(sizeof(double) * (size_t)B * B);
+    /* threads: the host's processors, at most RB_MAX_THREADS; TURB_BLUR_THREADS overrides (tests
+     * check that the bits do not depend on it) */
+    long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+    const char *env = getenv("TURB_BLUR_THREADS");
+    if (env && atoi(env) > 0) ncpu = atoi(env);
+    r->nt = ncpu < 1 ? 1 : ncpu > RB_MAX_THREADS ? RB_MAX_THREADS : (int)ncpu;
+    int bufs_ok = 1;
+    for (int k = 0; k < r->nt; ++k) {
+        rb_thread *t = &r->tb[k];
+        t->work = malloc(sizeof(double) * 2 * (size_t)r->N * r->N);
+        t->col = malloc(sizeof(double) * 2 * (size_t)big);
+        t->phase = malloc(sizeof(double) * (size_t)B * B);
+        t->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
+        if (!r->nl && r->n_screens) t->scr = malloc(sizeof(double) * 2 * (size_t)maxside * maxside);
+        if (!t->work || !t->col || !t->phase || !t->tmp || (!r->nl && r->n_screens && !t->scr)) bufs_ok = 0;
+    }
+    r->scrbuf = r->nl ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
     r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);
-    r->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
     r->lagcols = malloc(sizeof(int) * (size_t)M);
     r->nlagcols = 0;
     for (int kx = 0; r->lagcols && kx < M; ++kx) {
         int rx = r->s * turb__wrap(kx, M);
         if (abs(rx) < B) r->lagcols[r->nlagcols++] = (rx + r->N) % r->N;
     }
-    if (!r->lagcols || !r->tmp || !r->work || !r->col || !r->scrbuf || !r->phase || !r->psf_host || !tab_init(&r->tabN, r->N) ||
+    if (!r->lagcols || !bufs_ok || (r->nl && !r->scrbuf) || !r->psf_host || !tab_init(&r->tabN, r->N) ||
         !tab_init(&r->tabM, M)) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
         goto fail;
@@ -730,94 +753,131 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
 }
 
 /* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases. */
-static turb_status frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
+/* Patch pi's phase (and PSF) of frame (seed, index), with thread t's buffers. Mode B: patches 2m
+ * and 2m + 1 share one complex screen, drawn at 2m, so a thread takes whole pairs in order. */
+static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int raw, int pi, float *psfs,
+                      float *phases)
 {
     int B = r->B, N = r->N, M = r->M, s = r->s;
     size_t NN = (size_t)N * N;
+    double cx = 0.5 * (B - 1);
+    double *ph = t->phase;
+    memset(ph, 0, sizeof(double) * (size_t)B * B);
+    if (r->nl) {
+        size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
+        for (int j = 0; j < r->nl; ++j) {
+            int si = j / 2, part = j % 2, n = r->scr[si].side;
+            const double *z = r->scrbuf + 2 * si * stride;
+            int oy = r->off[2 * (pi * r->nl + j)], ox = r->off[2 * (pi * r->nl + j) + 1];
+            for (int y = 0; y < B; ++y)
+                for (int x = 0; x < B; ++x)
+                    ph[y * B + x] += z[2 * ((size_t)((oy + y) % n) * n + (ox + x) % n) + part];
+        }
+    } else if (r->n_screens) {
+        /* independent screens: patches 2m and 2m + 1 share one complex screen */
+        int n = r->scr[0].side, part = pi % 2;
+        if (part == 0) {
+            rng g;
+            rng_init(&g, seed, index, (uint32_t)(pi / 2));
+            make_screen(t->scr, n, &r->scr[0], t->col, &g);
+        }
+        for (int y = 0; y < B; ++y)
+            for (int x = 0; x < B; ++x) ph[y * B + x] = t->scr[2 * ((size_t)y * n + x) + part];
+    }
+    /* piston and Z-tilt: least squares over the (symmetric) pupil, where 1, X, Y are orthogonal */
+    double s0 = 0, s1 = 0, s2 = 0;
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x)
+            if (r->mask[y * B + x]) {
+                double v = ph[y * B + x];
+                s0 += v, s1 += v * (x - cx), s2 += v * (y - cx);
+            }
+    double c0 = s0 / r->np, ax = s1 / r->sx2, ay = s2 / r->sy2;
+    if (phases) {
+        float *o = phases + (size_t)pi * B * B;
+        for (int y = 0; y < B; ++y)
+            for (int x = 0; x < B; ++x)
+                o[y * B + x] = !r->mask[y * B + x] ? 0.0f
+                               : raw              ? (float)ph[y * B + x]
+                                                  : (float)(ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx));
+    }
+    if (!psfs) return;
+    /* field P exp(i phi) in the corner of the N x N grid; |F|^2; its transform: N^2 c(-j) */
+    double *w = t->work;
+    memset(w, 0, sizeof(double) * 2 * NN);
+    for (int y = 0; y < B; ++y)
+        for (int x = 0; x < B; ++x)
+            if (r->mask[y * B + x]) {
+                double v = ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx);
+                w[2 * ((size_t)y * N + x)] = cos(v), w[2 * ((size_t)y * N + x) + 1] = sin(v);
+            }
+    fft2_part(w, N, &r->tabN, -1, t->col, B, NULL, 0); /* rows >= B are 0 */
+    for (size_t i = 0; i < NN; ++i) w[2 * i] = w[2 * i] * w[2 * i] + w[2 * i + 1] * w[2 * i + 1], w[2 * i + 1] = 0;
+    fft2_part(w, N, &r->tabN, -1, t->col, N, r->lagcols, r->nlagcols); /* only the columns of lags s k */
+    double g0 = w[0];
+    /* O(k) = G(s k) / G(0), times C(k); beyond the autocorrelation's support B: 0 */
+    double *tmp = t->tmp;
+    for (int ky = 0; ky < M; ++ky)
+        for (int kx = 0; kx < M; ++kx) {
+            int ry = s * turb__wrap(ky, M), rx = s * turb__wrap(kx, M);
+            double C = r->corr[(size_t)ky * M + kx], vr = 0, vi = 0;
+            if (C != 0 && abs(rx) < B && abs(ry) < B) {
+                size_t j = (size_t)((ry + N) % N) * N + (rx + N) % N;
+                vr = C * w[2 * j] / g0, vi = C * w[2 * j + 1] / g0;
+            }
+            tmp[2 * ((size_t)ky * M + kx)] = vr, tmp[2 * ((size_t)ky * M + kx) + 1] = vi;
+        }
+    fft2(tmp, M, &r->tabM, +1, t->col);
+    float *o = psfs + (size_t)pi * M * M;
+    for (int v = 0; v < M; ++v)
+        for (int u = 0; u < M; ++u) {
+            int iu = (u - M / 2 + M) % M, iv = (v - M / 2 + M) % M;
+            o[v * M + u] = (float)(tmp[2 * ((size_t)iv * M + iu)] / ((double)M * M));
+        }
+}
+
+typedef struct {
+    turb__blur_random *r;
+    rb_thread *t;
+    uint64_t seed;
+    int64_t index;
+    int raw, p0, p1;
+    float *psfs, *phases;
+} rb_job;
+
+static void *patch_range(void *arg)
+{
+    rb_job *j = arg;
+    for (int pi = j->p0; pi < j->p1; ++pi) patch_psf(j->r, j->t, j->seed, j->index, j->raw, pi, j->psfs, j->phases);
+    return NULL;
+}
+
+/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases.
+ * The patches are split over r->nt threads (whole pairs each); the bits do not depend on it. */
+static turb_status frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
+{
     /* layered screens, drawn once per frame */
     if (r->nl)
         for (int i = 0; i < r->n_screens; ++i) {
             rng g;
             rng_init(&g, seed, index, (uint32_t)i);
             int n = r->scr[i].side;
-            make_screen(r->scrbuf + 2 * (size_t)i * r->info.screen_side * r->info.screen_side, n, &r->scr[i], r->col,
-                        &g);
+            make_screen(r->scrbuf + 2 * (size_t)i * r->info.screen_side * r->info.screen_side, n, &r->scr[i],
+                        r->tb[0].col, &g);
         }
-    double cx = 0.5 * (B - 1);
-    for (int pi = 0; pi < r->P; ++pi) {
-        double *ph = r->phase;
-        memset(ph, 0, sizeof(double) * (size_t)B * B);
-        if (r->nl) {
-            size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
-            for (int j = 0; j < r->nl; ++j) {
-                int si = j / 2, part = j % 2, n = r->scr[si].side;
-                const double *z = r->scrbuf + 2 * si * stride;
-                int oy = r->off[2 * (pi * r->nl + j)], ox = r->off[2 * (pi * r->nl + j) + 1];
-                for (int y = 0; y < B; ++y)
-                    for (int x = 0; x < B; ++x)
-                        ph[y * B + x] += z[2 * ((size_t)((oy + y) % n) * n + (ox + x) % n) + part];
-            }
-        } else if (r->n_screens) {
-            /* independent screens: patches 2m and 2m + 1 share one complex screen */
-            int n = r->scr[0].side, part = pi % 2;
-            if (part == 0) {
-                rng g;
-                rng_init(&g, seed, index, (uint32_t)(pi / 2));
-                make_screen(r->scrbuf, n, &r->scr[0], r->col, &g);
-            }
-            for (int y = 0; y < B; ++y)
-                for (int x = 0; x < B; ++x) ph[y * B + x] = r->scrbuf[2 * ((size_t)y * n + x) + part];
-        }
-        /* piston and Z-tilt: least squares over the (symmetric) pupil, where 1, X, Y are orthogonal */
-        double s0 = 0, s1 = 0, s2 = 0;
-        for (int y = 0; y < B; ++y)
-            for (int x = 0; x < B; ++x)
-                if (r->mask[y * B + x]) {
-                    double v = ph[y * B + x];
-                    s0 += v, s1 += v * (x - cx), s2 += v * (y - cx);
-                }
-        double c0 = s0 / r->np, ax = s1 / r->sx2, ay = s2 / r->sy2;
-        if (phases) {
-            float *o = phases + (size_t)pi * B * B;
-            for (int y = 0; y < B; ++y)
-                for (int x = 0; x < B; ++x)
-                    o[y * B + x] = !r->mask[y * B + x] ? 0.0f
-                                   : raw              ? (float)ph[y * B + x]
-                                                      : (float)(ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx));
-        }
-        if (!psfs) continue;
-        /* field P exp(i phi) in the corner of the N x N grid; |F|^2; its transform: N^2 c(-j) */
-        double *w = r->work;
-        memset(w, 0, sizeof(double) * 2 * NN);
-        for (int y = 0; y < B; ++y)
-            for (int x = 0; x < B; ++x)
-                if (r->mask[y * B + x]) {
-                    double v = ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx);
-                    w[2 * ((size_t)y * N + x)] = cos(v), w[2 * ((size_t)y * N + x) + 1] = sin(v);
-                }
-        fft2_part(w, N, &r->tabN, -1, r->col, B, NULL, 0); /* rows >= B are 0 */
-        for (size_t i = 0; i < NN; ++i) w[2 * i] = w[2 * i] * w[2 * i] + w[2 * i + 1] * w[2 * i + 1], w[2 * i + 1] = 0;
-        fft2_part(w, N, &r->tabN, -1, r->col, N, r->lagcols, r->nlagcols); /* only the columns of lags s k */
-        double g0 = w[0];
-        /* O(k) = G(s k) / G(0), times C(k); beyond the autocorrelation's support B: 0 */
-        double *tmp = r->tmp;
-        for (int ky = 0; ky < M; ++ky)
-            for (int kx = 0; kx < M; ++kx) {
-                int ry = s * turb__wrap(ky, M), rx = s * turb__wrap(kx, M);
-                double C = r->corr[(size_t)ky * M + kx], vr = 0, vi = 0;
-                if (C != 0 && abs(rx) < B && abs(ry) < B) {
-                    size_t j = (size_t)((ry + N) % N) * N + (rx + N) % N;
-                    vr = C * w[2 * j] / g0, vi = C * w[2 * j + 1] / g0;
-                }
-                tmp[2 * ((size_t)ky * M + kx)] = vr, tmp[2 * ((size_t)ky * M + kx) + 1] = vi;
-            }
-        fft2(tmp, M, &r->tabM, +1, r->col);
-        float *o = psfs + (size_t)pi * M * M;
-        for (int v = 0; v < M; ++v)
-            for (int u = 0; u < M; ++u) {
-                int iu = (u - M / 2 + M) % M, iv = (v - M / 2 + M) % M;
-                o[v * M + u] = (float)(tmp[2 * ((size_t)iv * M + iu)] / ((double)M * M));
-            }
+    int pairs = (r->P + 1) / 2, nt = r->nt < pairs ? r->nt : pairs;
+    rb_job jobs[RB_MAX_THREADS];
+    pthread_t th[RB_MAX_THREADS];
+    int started[RB_MAX_THREADS] = {0};
+    for (int k = 0; k < nt; ++k) {
+        int a = 2 * (pairs * k / nt), b = 2 * (pairs * (k + 1) / nt);
+        jobs[k] = (rb_job){r, &r->tb[k], seed, index, raw, a, b < r->P ? b : r->P, psfs, phases};
+        if (k > 0) started[k] = pthread_create(&th[k], NULL, patch_range, &jobs[k]) == 0;
+    }
+    if (nt > 0) patch_range(&jobs[0]);
+    for (int k = 1; k < nt; ++k) {
+        if (started[k]) pthread_join(th[k], NULL);
+        else patch_range(&jobs[k]); /* no thread: do it here */
     }
     return TURB_OK;
 }
