@@ -47,7 +47,8 @@ def _residual_variances(sim, frames):
     return np.array(v)  # frames x patches
 
 
-@pytest.mark.parametrize("which", ["short", "fig10"])
+# the layered case takes ~17 s of each of these two tests: marked slow (test.sh --quick leaves it out)
+@pytest.mark.parametrize("which", [pytest.param("short", marks=pytest.mark.slow), "fig10"])
 def test_residual_variance_is_nolls(ctx, which, short, fig10):
     p = short if which == "short" else fig10
     # short: a wide strip, so that its 2 x 17 patches span 20 theta0 (nearly independent draws)
@@ -76,7 +77,7 @@ def _band(M):
     return nx, ny
 
 
-@pytest.mark.parametrize("which", ["short", "fig10"])
+@pytest.mark.parametrize("which", [pytest.param("short", marks=pytest.mark.slow), "fig10"])
 def test_frame_average_is_the_mean_psf(ctx, which, short, fig10):
     p = short if which == "short" else fig10
     sim = turb.Simulator(p, (64, 64), context=ctx, blur="random")
