@@ -112,7 +112,7 @@ class DeviceWarp:
     16 work-items per tile), told apart by their kernel signatures, so that a
     run can time the old and the new kernels side by side."""
 
-    CELL, SEG = 4, 8
+    CELL = 4
 
     def __init__(self, cl, h, w, channels, turb_ctx, source=None, tile=16):
         self.cl = cl
@@ -120,6 +120,8 @@ class DeviceWarp:
         with open(source or os.path.join(ROOT, "kernels", "warp.cl")) as fh:
             src = fh.read()
         self.legacy = "__global uint *pos" not in src
+        # output pixels per work-item along x: 16 since the SUB-wide sub-tiles (SEG in warp.cl)
+        self.SEG = 16 if "#define SUB " in src else 8
         opts = f"-cl-std=CL1.2 -cl-denorms-are-zero -DTURB_WARP_C={channels} -DTURB_WARP_TILE={tile}"
         prg = cl.Program(self.ctx, src).build(options=opts)
         self.k = {name: cl.Kernel(prg, name) for name in ("warp_cells", "warp_reduce", "warp_scatter", "warp_gather")}

@@ -46,10 +46,13 @@
  *
  * Bounded work: cells where e varies by more than MAX_SPREAD px are not
  * splatted (see warp_cells); a tile tests at most MAX_VISIT quadtree nodes
- * and keeps at most MAX_SRC sources. A tile that hits a bound (only for
- * fields whose displacement changes by tens of pixels from pixel to pixel,
- * e.g. noise of tens of pixels) keeps what it found so far, its missing
- * splats are filled like holes, and it is counted in *overflow.
+ * and keeps at most MAX_SRC sources. These are the bounds of the earlier
+ * SUB = 8 pixel wide tiles, whose frames are kept bit for bit: a SEG = 16
+ * wide tile that would hit a bound is rendered as its two 8-wide halves,
+ * each with its own search (see warp_tile); a half that hits a bound (only for fields whose
+ * displacement changes by tens of pixels from pixel to pixel, e.g. noise of
+ * tens of pixels) keeps what it found so far, its missing splats are filled
+ * like holes, and it is counted in *overflow.
  *
  * Gather: out(o) = g(o - e(o - e(o))), the backward map with one fixed-point
  * step of the inverse (the first-order map is o - e(o)); e and g sampled
@@ -63,11 +66,15 @@
 #endif
 #define CH TURB_WARP_C
 #define TILE TURB_WARP_TILE /* rows of an output tile (<= 64) */
-#define SEG 8               /* pixels per row segment (work-item), one per vector lane */
-#define floatS float8
-#define intS int8
-#define vstoreS vstore8
-#define LANES ((int8)(0, 1, 2, 3, 4, 5, 6, 7))
+#define SEG 16 /* pixels per row segment (work-item), one per vector lane (AVX-512: one register) */
+#define SUB 8  /* width of the reference tile: the search bounds hold per SUB x TILE sub-tile */
+#define floatS float16
+#define intS int16
+#define vstoreS vstore16
+#define LANES ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+/* The channel loops: unrolled, the sums stay in registers (PoCL 3.1 left the
+ * loop rolled and the sums in memory: 1.2x slower at C = 3). Same operations. */
+#define UNROLL _Pragma("unroll")
 #define CELL 4 /* a cell row is read as one float8: CELL must be 4 */
 #ifndef TURB_WARP_MAX_SRC
 #define TURB_WARP_MAX_SRC (128 * TILE)
@@ -259,20 +266,37 @@ inline void warp_split16(float16 e, float16 *wa, float16 *wb)
     *wa = select(1.0f - f, -e, fl == -1);
 }
 
-__kernel __attribute__((reqd_work_group_size(1, 1, 1)))
-void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
-                  __global const float2 *field, __global const float4 *tree, __global const uint *pos, __global float *out,
-                  __global int *overflow)
+/* The 16 lanes of a mask as the bits of a uint. */
+inline uint warp_mask16(int16 t)
 {
-    __local short2 si[MAX_SRC];      /* kept sources: floor(q) - (tx0, ty0) */
-    __local float4 sw[MAX_SRC];      /* their weights (1 - fx, fx, 1 - fy, fy) */
-    __local int sidx[MAX_SRC];       /* their pixel index y*W + x */
-    __local ushort perm[MAX_SRC];    /* kept sources sorted by row bucket */
-    __local int bstart[NBUCKET + 1];
-    const int tx0 = (int)get_group_id(0) * SEG, ty0 = (int)get_group_id(1) * TILE;
+    const uint16 bit = as_uint16(t) & (uint16)(1u << 0, 1u << 1, 1u << 2, 1u << 3, 1u << 4, 1u << 5, 1u << 6, 1u << 7,
+                                               1u << 8, 1u << 9, 1u << 10, 1u << 11, 1u << 12, 1u << 13, 1u << 14,
+                                               1u << 15);
+    const uint8 m8 = bit.lo | bit.hi;
+    const uint4 m4 = m8.lo | m8.hi;
+    const uint2 m2 = m4.lo | m4.hi;
+    return m2.x | m2.y;
+}
 
-    /* tile pixels relative to (tx0, ty0): [0, tw) x [0, th) */
-    const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
+/* The tile of tw x th pixels at (tx0, ty0), tw <= SEG: steps 2 and 3 above.
+ * whole = 1 (a SEG-wide tile): the search is abandoned, nothing written and 1
+ * returned, as soon as it hits a bound (more than MAX_VISIT nodes tested or
+ * MAX_SRC sources kept); the caller then renders each SUB-wide half with
+ * whole = 0, where a tile that hits a bound keeps what it found before
+ * (counted in *overflow). A half tests a subset of the nodes that the whole
+ * tile tests and keeps a subset of its sources, so where the whole tile hits
+ * no bound neither would a half: every SUB x TILE sub-tile is rendered as a
+ * SUB-wide tile would render it. Where no bound is hit, a tile keeps all the
+ * sources that reach it: the kept sources of a wider tile add only terms
+ * with weight exactly 0 to a pixel's sums (x + 0 = x, and the sums start at
+ * +0), in the same tree order, so the frame is that of SUB-wide tiles bit for
+ * bit. Lanes tw .. SEG - 1 are computed and not written. */
+inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
+                     __global const float2 *field, __global const float4 *tree, __global const uint *pos,
+                     __global float *out, __global int *overflow, __local short2 *si, __local float4 *sw,
+                     __local int *sidx, __local ushort *perm, __local int *bstart, const int tx0, const int ty0,
+                     const int tw, const int th, const int whole)
+{
     {
         int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
         off[0] = 0, nx[0] = ncx, ny[0] = ncy;
@@ -296,6 +320,7 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
             uint node = stack[--sp];
             int l = (int)(node >> 27), idx = (int)(node & 0x7FFFFFFu);
             if (++visits > MAX_VISIT) {
+                if (whole) return 1;
                 full = 1;
                 break;
             }
@@ -314,20 +339,14 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
              * [-2, tw] x [-2, th] from (tx0, ty0), in the cell's row-major order. */
             const int16 pk = as_int16(vload16(idx, pos));
             const int16 rx = (pk & 0xFFFF) - (tx0 + 2), ry = as_int16(as_uint16(pk) >> 16) - (ty0 + 2);
-            const uint16 bit = as_uint16((rx >= -2) & (rx <= tw) & (ry >= -2) & (ry <= th)) &
-                               (uint16)(1u << 0, 1u << 1, 1u << 2, 1u << 3, 1u << 4, 1u << 5, 1u << 6, 1u << 7,
-                                        1u << 8, 1u << 9, 1u << 10, 1u << 11, 1u << 12, 1u << 13, 1u << 14, 1u << 15);
-            const uint8 m8 = bit.lo | bit.hi;
-            const uint4 m4 = m8.lo | m8.hi;
-            const uint2 m2 = m4.lo | m4.hi;
-            uint m = m2.x | m2.y;
+            uint m = warp_mask16((rx >= -2) & (rx <= tw) & (ry >= -2) & (ry <= th));
             if (!m) continue;
             const int cx0 = (idx % ncx) * CELL, cy0 = (idx / ncx) * CELL;
             /* the weights of the cell's 16 sources at once (a whole cell; at
              * the right and bottom edges per source) */
             float wa[CELL * CELL], wb[CELL * CELL], wc[CELL * CELL], wd[CELL * CELL];
-            const int whole = cx0 + CELL <= width && cy0 + CELL <= height;
-            if (whole) {
+            const int wholecell = cx0 + CELL <= width && cy0 + CELL <= height;
+            if (wholecell) {
                 __global const float *fr = (__global const float *)(field + cy0 * width + cx0);
                 const float8 r0 = vload8(0, fr), r1 = vload8(0, fr + 2 * width), r2 = vload8(0, fr + 4 * width),
                              r3 = vload8(0, fr + 6 * width);
@@ -339,6 +358,7 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
             __global const uint *pc = pos + CELL * CELL * idx;
             while (m) {
                 if (ns == MAX_SRC) {
+                    if (whole) return 1;
                     full = 1;
                     break;
                 }
@@ -348,7 +368,7 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
                 const int px = cx0 + (k & 3), py = cy0 + (k >> 2);
                 const int iy = (int)(p >> 16) - (ty0 + 2);
                 float4 w4;
-                if (whole) {
+                if (wholecell) {
                     w4 = (float4)(wa[k], wb[k], wc[k], wd[k]);
                 } else {
                     const float2 e = field[py * width + px];
@@ -380,7 +400,7 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
      * terms in the same order as a row-by-row pass. */
     const intS lane = LANES;
     floatS acc0[CH], acc1[CH], wsum0 = (floatS)(0.0f), wsum1;
-    for (int c = 0; c < CH; ++c) acc0[c] = (floatS)(0.0f);
+    UNROLL for (int c = 0; c < CH; ++c) acc0[c] = (floatS)(0.0f);
     for (int k = bstart[1], end = bstart[2]; k < end; ++k) { /* i.y = -1: row 0, weight fy */
         int s = perm[k];
         short2 i = si[s];
@@ -389,12 +409,12 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
         floatS w = (select((floatS)(0.0f), (floatS)(w4.x), dx == 0) + select((floatS)(0.0f), (floatS)(w4.y), dx == 1)) * w4.w;
         __global const float *g = image + (size_t)sidx[s] * CH;
         wsum0 += w;
-        for (int c = 0; c < CH; ++c) acc0[c] += w * g[c];
+        UNROLL for (int c = 0; c < CH; ++c) acc0[c] += w * g[c];
     }
     for (int j = 0; j < th; ++j) {
         const int oy = ty0 + j;
         wsum1 = (floatS)(0.0f);
-        for (int c = 0; c < CH; ++c) acc1[c] = (floatS)(0.0f);
+        UNROLL for (int c = 0; c < CH; ++c) acc1[c] = (floatS)(0.0f);
         for (int k = bstart[j + 2], end = bstart[j + 3]; k < end; ++k) { /* i.y = j */
             int s = perm[k];
             short2 i = si[s];
@@ -404,20 +424,20 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
             floatS w = wx * w4.z, wn = wx * w4.w; /* rows j (1 - fy) and j + 1 (fy) */
             __global const float *g = image + (size_t)sidx[s] * CH;
             wsum0 += w;
-            for (int c = 0; c < CH; ++c) acc0[c] += w * g[c];
+            UNROLL for (int c = 0; c < CH; ++c) acc0[c] += w * g[c];
             wsum1 += wn;
-            for (int c = 0; c < CH; ++c) acc1[c] += wn * g[c];
+            UNROLL for (int c = 0; c < CH; ++c) acc1[c] += wn * g[c];
         }
         /* row j is complete: acc0, wsum0; row j + 1 continues in acc0 */
         floatS ws = wsum0, v[CH];
-        for (int c = 0; c < CH; ++c) v[c] = acc0[c], acc0[c] = acc1[c];
+        UNROLL for (int c = 0; c < CH; ++c) v[c] = acc0[c], acc0[c] = acc1[c];
         wsum0 = wsum1;
         const intS hole = (ws >= HOLE_T) == (intS)(0);
         if (any(hole & (lane < tw))) {
             /* radius 2 for the lanes that are holes: rows i.y = j - 2 .. j + 1, buckets j .. j + 3;
              * weights (1 - f)/2, (2 - f)/2, (1 + f)/2, f/2 at offsets -1, 0, 1, 2 from i */
             floatS wsum = (floatS)(0.0f), acc[CH];
-            for (int c = 0; c < CH; ++c) acc[c] = (floatS)(0.0f);
+            UNROLL for (int c = 0; c < CH; ++c) acc[c] = (floatS)(0.0f);
             for (int k = bstart[j], end = bstart[j + 4]; k < end; ++k) {
                 int s = perm[k];
                 short2 i = si[s];
@@ -431,10 +451,10 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
                 w *= wy;
                 __global const float *g = image + (size_t)sidx[s] * CH;
                 wsum += w;
-                for (int c = 0; c < CH; ++c) acc[c] += w * g[c];
+                UNROLL for (int c = 0; c < CH; ++c) acc[c] += w * g[c];
             }
             ws = select(ws, wsum, hole);
-            for (int c = 0; c < CH; ++c) v[c] = select(v[c], acc[c], hole);
+            UNROLL for (int c = 0; c < CH; ++c) v[c] = select(v[c], acc[c], hole);
         }
         /* out = sum w g / sum w where sum w >= HOLE_T, else the gather value
          * (edge policy, clamped coordinates) */
@@ -445,24 +465,52 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
             vstoreS(v[0] / ws, 0, o);
 #else
             const floatS q0 = v[0] / ws, q1 = v[1] / ws, q2 = v[2] / ws;
-            vstore8((float8)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2), 0, o);
-            vstore8((float8)(q2.s2, q0.s3, q1.s3, q2.s3, q0.s4, q1.s4, q2.s4, q0.s5), 0, o + 8);
-            vstore8((float8)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7), 0, o + 16);
+            vstore16((float16)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2, q2.s2, q0.s3, q1.s3, q2.s3,
+                               q0.s4, q1.s4, q2.s4, q0.s5), 0, o);
+            vstore16((float16)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7, q0.s8, q1.s8, q2.s8, q0.s9,
+                               q1.s9, q2.s9, q0.sa, q1.sa), 0, o + 16);
+            vstore16((float16)(q2.sa, q0.sb, q1.sb, q2.sb, q0.sc, q1.sc, q2.sc, q0.sd, q1.sd, q2.sd, q0.se, q1.se,
+                               q2.se, q0.sf, q1.sf, q2.sf), 0, o + 32);
 #endif
             continue;
         }
 #endif
         float q[SEG * CH], wl[SEG];
-        for (int c = 0; c < CH; ++c) vstoreS(v[c] / ws, 0, q + c * SEG);
+        UNROLL for (int c = 0; c < CH; ++c) vstoreS(v[c] / ws, 0, q + c * SEG);
         vstoreS(ws, 0, wl);
         for (int i = 0; i < tw; ++i) {
             if (wl[i] >= HOLE_T) {
-                for (int c = 0; c < CH; ++c) o[i * CH + c] = q[c * SEG + i];
+                UNROLL for (int c = 0; c < CH; ++c) o[i * CH + c] = q[c * SEG + i];
             } else {
                 float gv[CH];
                 warp_gather_pixel(image, field, width, height, tx0 + i, oy, gv);
-                for (int c = 0; c < CH; ++c) o[i * CH + c] = gv[c];
+                UNROLL for (int c = 0; c < CH; ++c) o[i * CH + c] = gv[c];
             }
         }
     }
+    return 0;
+}
+
+__kernel __attribute__((reqd_work_group_size(1, 1, 1)))
+void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
+                  __global const float2 *field, __global const float4 *tree, __global const uint *pos, __global float *out,
+                  __global int *overflow)
+{
+    __local short2 si[MAX_SRC];   /* kept sources: floor(q) - (tx0, ty0) */
+    __local float4 sw[MAX_SRC];   /* their weights (1 - fx, fx, 1 - fy, fy) */
+    __local int sidx[MAX_SRC];    /* their pixel index y*W + x */
+    __local ushort perm[MAX_SRC]; /* kept sources sorted by row bucket */
+    __local int bstart[NBUCKET + 1];
+    const int tx0 = (int)get_group_id(0) * SEG, ty0 = (int)get_group_id(1) * TILE;
+    /* tile pixels relative to (tx0, ty0): [0, tw) x [0, th) */
+    const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
+    if (!warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
+                   tx0, ty0, tw, th, 1))
+        return;
+    /* a search bound: the SUB-wide halves one by one, each with its own bounds */
+    warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart, tx0,
+              ty0, min(SUB, tw), th, 0);
+    if (tw > SUB)
+        warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
+                  tx0 + SUB, ty0, tw - SUB, th, 0);
 }

@@ -11,7 +11,7 @@
 #define WARP_MAX_SIDE 16384
 #define WARP_MAX_CHANNELS 16
 #define WARP_CELL 4        /* CELL in kernels/warp.cl */
-#define WARP_SEG 8         /* SEG in kernels/warp.cl: output pixels per work-item */
+#define WARP_SEG 16        /* SEG in kernels/warp.cl: output pixels per work-item */
 #define WARP_MAX_LEVELS 16 /* MAX_LEVELS in kernels/warp.cl */
 
 struct turb__warp {
@@ -102,8 +102,9 @@ turb_status turb__warp_create(turb_context *ctx, int height, int width, int chan
     }
     ++w->nlevels; /* <= 13 for 16384 px */
 
-    /* Output tiles of 8 x 16 px (one work-item each); fewer rows if the device
-     * lacks the local memory (about 58 KB at 16 rows, 35 KB at 8). */
+    /* Output tiles of 16 x 16 px (one work-item each, rendered as two 8 x 16
+     * halves where the search hits a bound); fewer rows if the device lacks the
+     * local memory (about 58 KB at 16 rows, 35 KB at 8). */
     cl_ulong local_mem = 0;
     clGetDeviceInfo(ctx->device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_mem, &local_mem, NULL);
     for (int tile = 16; tile >= 1; tile /= 2) {
