@@ -7,8 +7,38 @@
 #include "blur.h"
 
 #include <pthread.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+
+/* Zero-copy frames. A CPU device with host-unified memory (PoCL's) runs its
+ * kernels on host memory: a CL_MEM_USE_HOST_PTR buffer over the destination
+ * lets the warp write the frame where the caller wants it, and the map that
+ * makes it visible to the host (OpenCL 1.2, 5.4.2) copies nothing, where a
+ * clEnqueueReadBuffer copies the whole frame (12 MB at 1024^2 RGB). GPUs keep
+ * the plain read (a kernel writing host memory over the bus is slower than one
+ * bulk copy). The pointer must meet CL_DEVICE_MEM_BASE_ADDR_ALIGN so that the
+ * device may assume its usual buffer alignment. TURB_ZERO_COPY=0 turns it off
+ * (to compare). The frames are the same bytes either way: the same kernels
+ * write them, only into another buffer. */
+static int zero_copy_ok(const turb_context *ctx, const void *ptr)
+{
+    const char *env = getenv("TURB_ZERO_COPY");
+    if (env && strcmp(env, "0") == 0) return 0;
+    cl_device_type t = 0;
+    cl_bool unified = CL_FALSE;
+    cl_uint align_bits = 0;
+    if (clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof t, &t, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_HOST_UNIFIED_MEMORY, sizeof unified, &unified, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL) != CL_SUCCESS)
+        return 0;
+    size_t align = align_bits >= 8 ? align_bits / 8 : 1;
+    return (t & CL_DEVICE_TYPE_CPU) && unified && (uintptr_t)ptr % align == 0;
+}
+
+/* Alignment for the stream's host frames: a page, which meets any device's
+ * CL_DEVICE_MEM_BASE_ADDR_ALIGN (at most 1024 bits on today's devices). */
+#define HOST_FRAME_ALIGN 4096
 
 /* image: a host pointer or a cl_mem handle; both must be non-NULL. */
 static turb_status check_render_args(const turb_plan *pl, int channels, const void *image, turb_warp_method method)
@@ -24,15 +54,16 @@ static turb_status check_render_args(const turb_plan *pl, int channels, const vo
     return TURB_OK;
 }
 
-/* Enqueue field + warp of frame `index` into dev_out[slot]; no wait. */
-static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, int slot)
+/* Enqueue field + warp of frame `index` into `frame` (dev_out[slot] or a
+ * zero-copy buffer); no wait. */
+static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, cl_mem frame)
 {
     turb_status st = turb__plan_enqueue_field(pl, seed, index);
     if (st != TURB_OK) return st;
     turb__profile_start(&pl->prof);
-    st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, pl->render.dev_out[slot]);
+    st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, frame);
     turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, pl->render.dev_out[slot], pl->render.channels);
+    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, frame, pl->render.channels);
     turb__profile_stage(&pl->prof, TURB_STAGE_BLUR);
     return st;
 }
@@ -45,11 +76,32 @@ static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t
     if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     if ((st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK) return st;
-    if ((st = enqueue_frame(pl, seed, index, method, 0)) != TURB_OK) return st;
     size_t n = (size_t)pl->H * pl->W * channels;
+    cl_int err;
+    if (zero_copy_ok(pl->ctx, out)) {
+        /* the frame is rendered into `out` itself (the image was copied to the
+         * device above, so `out` may alias it) */
+        cl_mem frame = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float),
+                                           out, &err);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (frame over the output)");
+        st = enqueue_frame(pl, seed, index, method, frame);
+        turb__profile_start(&pl->prof);
+        if (st == TURB_OK) {
+            void *m = clEnqueueMapBuffer(pl->ctx->queue, frame, CL_TRUE, CL_MAP_READ, 0, n * sizeof(float), 0, NULL,
+                                         NULL, &err);
+            if (err == CL_SUCCESS) err = clEnqueueUnmapMemObject(pl->ctx->queue, frame, m, 0, NULL, NULL);
+            if (err == CL_SUCCESS) err = clFinish(pl->ctx->queue);
+            if (err != CL_SUCCESS) st = turb__cl_fail(err, "mapping the frame");
+        } else {
+            clFinish(pl->ctx->queue);
+        }
+        turb__profile_stage(&pl->prof, TURB_STAGE_READ);
+        clReleaseMemObject(frame);
+        return st;
+    }
+    if ((st = enqueue_frame(pl, seed, index, method, pl->render.dev_out[0])) != TURB_OK) return st;
     turb__profile_start(&pl->prof);
-    cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[0], CL_TRUE, 0, n * sizeof(float), out, 0, NULL,
-                                     NULL);
+    err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[0], CL_TRUE, 0, n * sizeof(float), out, 0, NULL, NULL);
     turb__profile_stage(&pl->prof, TURB_STAGE_READ);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueReadBuffer (frame)");
     return TURB_OK;
@@ -72,22 +124,41 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
     if (start < 0) return turb__fail(TURB_ERR_INVALID_ARG, "start = %lld: must be >= 0", (long long)start);
     if (count < 1) return turb__fail(TURB_ERR_INVALID_ARG, "count = %lld: must be >= 1", (long long)count);
     if ((st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK) return st;
-    size_t n = (size_t)pl->H * pl->W * channels;
-    float *host[2] = {malloc(n * sizeof(float)), malloc(n * sizeof(float))};
+    size_t n = (size_t)pl->H * pl->W * channels, bytes = (n * sizeof(float) + HOST_FRAME_ALIGN - 1) / HOST_FRAME_ALIGN * HOST_FRAME_ALIGN;
+    float *host[2] = {NULL, NULL};
     cl_event ready[2] = {NULL, NULL};
+    cl_mem zc[2] = {NULL, NULL}; /* zero-copy frame buffers over host[] (CPU devices), else NULL */
+    void *mapped[2] = {NULL, NULL};
+    if (posix_memalign((void **)&host[0], HOST_FRAME_ALIGN, bytes) != 0) host[0] = NULL;
+    if (posix_memalign((void **)&host[1], HOST_FRAME_ALIGN, bytes) != 0) host[1] = NULL;
     if (!host[0] || !host[1]) {
         free(host[0]), free(host[1]);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (stream buffers)");
     }
+    if (zero_copy_ok(pl->ctx, host[0])) {
+        cl_int err = CL_SUCCESS;
+        for (int s = 0; s < 2 && err == CL_SUCCESS; ++s)
+            zc[s] = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float),
+                                        host[s], &err);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (stream frames over host memory)");
+    }
     for (int64_t i = 0; i <= count && st == TURB_OK; ++i) {
         int slot = (int)(i & 1);
         if (i < count) {
-            st = enqueue_frame(pl, seed, start + i, method, slot);
+            st = enqueue_frame(pl, seed, start + i, method, zc[slot] ? zc[slot] : pl->render.dev_out[slot]);
             if (st != TURB_OK) break;
-            cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[slot], CL_FALSE, 0, n * sizeof(float),
-                                             host[slot], 0, NULL, &ready[slot]);
+            cl_int err;
+            if (zc[slot]) {
+                /* the frame is already in host[slot]; the map makes it visible */
+                mapped[slot] = clEnqueueMapBuffer(pl->ctx->queue, zc[slot], CL_FALSE, CL_MAP_READ, 0, n * sizeof(float),
+                                                  0, NULL, &ready[slot], &err);
+            } else {
+                err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[slot], CL_FALSE, 0, n * sizeof(float),
+                                          host[slot], 0, NULL, &ready[slot]);
+            }
             if (err != CL_SUCCESS) {
-                st = turb__cl_fail(err, "clEnqueueReadBuffer (stream)");
+                mapped[slot] = NULL;
+                st = turb__cl_fail(err, zc[slot] ? "clEnqueueMapBuffer (stream)" : "clEnqueueReadBuffer (stream)");
                 break;
             }
             clFlush(pl->ctx->queue);
@@ -103,9 +174,19 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
             }
             turb__clear_error();
             unsigned long gen = pl->render.generation;
+            const float *frame = mapped[prev] ? (const float *)mapped[prev] : host[prev];
             pthread_mutex_unlock(&pl->lock);
-            int rc = sink(user, start + i - 1, host[prev], pl->H, pl->W, channels);
+            int rc = sink(user, start + i - 1, frame, pl->H, pl->W, channels);
             pthread_mutex_lock(&pl->lock);
+            if (mapped[prev]) {
+                /* before the frame after next is rendered into the same buffer (in-order queue) */
+                err = clEnqueueUnmapMemObject(pl->ctx->queue, zc[prev], mapped[prev], 0, NULL, NULL);
+                mapped[prev] = NULL;
+                if (err != CL_SUCCESS) {
+                    st = turb__cl_fail(err, "clEnqueueUnmapMemObject (stream)");
+                    break;
+                }
+            }
             if (rc == 0 && pl->render.generation != gen &&
                 (st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK)
                 break;
@@ -117,8 +198,13 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
         }
     }
     clFinish(pl->ctx->queue);
-    for (int s = 0; s < 2; ++s)
+    for (int s = 0; s < 2; ++s) {
         if (ready[s]) clReleaseEvent(ready[s]);
+        if (mapped[s]) clEnqueueUnmapMemObject(pl->ctx->queue, zc[s], mapped[s], 0, NULL, NULL);
+    }
+    clFinish(pl->ctx->queue);
+    for (int s = 0; s < 2; ++s)
+        if (zc[s]) clReleaseMemObject(zc[s]);
     free(host[0]), free(host[1]);
     return st;
 }

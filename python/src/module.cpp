@@ -7,6 +7,7 @@
 #include <pybind11/stl.h>
 
 #include <climits>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -31,6 +32,18 @@ void check(turb_status st)
 }
 
 using darray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// An (h, w, c) float32 array starting on a page: on CPU devices libturb renders
+// straight into such memory (zero copy, libturb/src/render.c) where numpy's own
+// 16-byte alignment would make it read the frame back instead.
+py::array_t<float> page_aligned(py::ssize_t h, py::ssize_t w, py::ssize_t c)
+{
+    size_t bytes = (size_t)h * (size_t)w * (size_t)c * sizeof(float);
+    void *p = std::aligned_alloc(4096, (bytes + 4095) / 4096 * 4096 + (bytes == 0 ? 4096 : 0));
+    if (!p) throw std::bad_alloc();
+    py::capsule owner(p, [](void *q) { std::free(q); });
+    return py::array_t<float>({h, w, c}, static_cast<float *>(p), owner);
+}
 
 darray gamma_v(darray q)
 {
@@ -358,7 +371,7 @@ class Plan {
         if (image.ndim() != 3 || image.shape(0) != info_.height || image.shape(1) != info_.width)
             throw py::value_error("image must have shape (height, width, channels) of the plan");
         int c = (int)image.shape(2);
-        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)c});
+        py::array_t<float> out = page_aligned(info_.height, info_.width, c);
         const float *in = image.data();
         float *o = out.mutable_data();
         turb_status st;

@@ -1,0 +1,69 @@
+"""Zero-copy frames (libturb/src/render.c): on a CPU device with host-unified memory the
+warp writes each frame straight into host memory (a CL_MEM_USE_HOST_PTR buffer over
+the caller's array, or over the stream's host frames) instead of reading it back.
+
+The frames must be the bytes of the copying path (TURB_ZERO_COPY=0, read once per
+call, so the two paths alternate in one process): single renders and streamed
+frames, scatter and gather, 1/3/4 channels, with and without blur, and an output that
+aliases nothing else. Where the device is not a CPU both runs take the copying path
+and the test only checks that they agree."""
+
+import os
+
+import numpy as np
+import pytest
+
+import turb
+
+
+@pytest.fixture
+def zero_copy_env():
+    old = os.environ.get("TURB_ZERO_COPY")
+    yield
+    if old is None:
+        os.environ.pop("TURB_ZERO_COPY", None)
+    else:
+        os.environ["TURB_ZERO_COPY"] = old
+
+
+def _runs(sim, img, method):
+    out = {}
+    for z in ("0", "1", "0", "1"):  # alternate: each path also after the other
+        os.environ["TURB_ZERO_COPY"] = z
+        r = [sim.render(img, i, method=method) for i in (0, 5)]
+        f = [fr for _, fr in sim.frames(img, 4, start=3, method=method)]
+        out.setdefault(z, []).append((r, f))
+    return out
+
+
+@pytest.mark.parametrize("blur", ["none", "mean"])
+@pytest.mark.parametrize("channels", [1, 3, 4])
+def test_zero_copy_frames_are_the_copied_frames(zero_copy_env, blur, channels):
+    shape = (70, 91)  # not a multiple of the warp's 16 x 16 tiles
+    sim = turb.Simulator(turb.preset("fig10"), shape, blur=blur, seed=3, measure_error=False)
+    rng = np.random.default_rng(channels)
+    img = rng.random(shape + (channels,), dtype=np.float32)
+    for method in ("scatter", "gather"):
+        runs = _runs(sim, img, method)
+        ref_r, ref_f = runs["0"][0]
+        assert all(np.all(np.isfinite(a)) for a in ref_r + ref_f)
+        for z in ("0", "1"):
+            for r, f in runs[z]:
+                for a, b in zip(r + f, ref_r + ref_f):
+                    assert a.shape == b.shape and a.tobytes() == b.tobytes(), (blur, channels, method, z)
+        # a stream frame is the single render of the same index
+        r3 = sim.render(img, 3, method=method)
+        assert r3.tobytes() == runs["1"][0][1][0].tobytes()
+    sim.close()
+
+
+def test_render_output_is_page_aligned():
+    """The binding allocates render()'s output on a page, so that the zero-copy path
+    applies (numpy's own allocation is 16-byte aligned, below PoCL's 128)."""
+    sim = turb.Simulator(turb.preset("fig10"), (48, 64), blur="none", measure_error=False)
+    out = sim.render(np.ones((48, 64, 3), np.float32), 0)
+    assert out.ctypes.data % 4096 == 0
+    assert out.flags.c_contiguous and out.flags.writeable and out.flags.owndata is False
+    out[...] = 2.0  # the array owns usable memory (freed with it)
+    del out
+    sim.close()
