@@ -237,7 +237,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         if fmt == "exr":
             write_image(path, frame, half=half, compression=compression)
         else:
-            write_image(path, frame)
+            write_image(path, frame, png_level=VIDEO_PNG_LEVEL)
         if save_fields:
             write_exr(os.path.join(out_dir, f"field_{i:06d}.exr"), sim.field(i), channels=("dx", "dy"))
         return path
@@ -273,6 +273,10 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
 VIDEO_EXR_COMPRESSION = "none"
 #: frame files encoded at once by `turb video`
 VIDEO_WRITERS = 2
+#: zlib level of `turb video` PNG frames: level 1 encoded a 1024^2 RGB fig10 frame in 52 ms
+#: against 139 ms at Pillow's default 6, and the file was smaller (0.93 against 1.20 MiB);
+#: the pixels are the same (bench/bench_video.py --disk, 2-core Xeon)
+VIDEO_PNG_LEVEL = 1
 
 
 def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,

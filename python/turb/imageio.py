@@ -74,11 +74,19 @@ def to_uint8(a):
     a = np.asarray(a, dtype=np.float32)
     if a.ndim == 3 and a.shape[2] == 1:
         a = a[:, :, 0]
-    return np.clip(np.rint(a * 255.0), 0, 255).astype(np.uint8)
+    # rint(255 a) clipped to 0..255, in place in one float32 temporary (the same
+    # values as np.clip(np.rint(a * 255.0), 0, 255): a * 255.0 is float32 too;
+    # half the time, which the video writer threads spend holding the GIL)
+    b = np.multiply(a, np.float32(255.0))
+    np.rint(b, out=b)
+    np.clip(b, 0, 255, out=b)
+    return b.astype(np.uint8)
 
 
-def write_image(path, a, half=False, compression="zip"):
-    """Write float image a (H, W[, C]) to path; the format follows the extension."""
+def write_image(path, a, half=False, compression="zip", png_level=None):
+    """Write float image a (H, W[, C]) to path; the format follows the extension.
+    ``png_level``: zlib level 0..9 of a PNG (None: Pillow's default, 6); the pixels
+    are the same at every level."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext == ".exr":
@@ -87,7 +95,8 @@ def write_image(path, a, half=False, compression="zip"):
     if ext not in _PIL_EXT:
         raise ValueError(f"output {path!r}: unknown image format (use .exr, .png, .tif or .jpg)")
     from PIL import Image
-    _atomic_pil_save(Image.fromarray(to_uint8(a)), path)
+    kw = {} if png_level is None or ext != ".png" else {"compress_level": int(png_level)}
+    _atomic_pil_save(Image.fromarray(to_uint8(a)), path, **kw)
     return path
 
 
