@@ -177,11 +177,25 @@ __kernel void warp_cells(int width, int height, int ncx, int ncy, __global const
     int x0 = cx * CELL, y0 = cy * CELL;
     int x1 = min(x0 + CELL, width) - 1, y1 = min(y0 + CELL, height) - 1;
     float4 r = (float4)(INFINITY, -INFINITY, INFINITY, -INFINITY);
-    for (int y = y0; y <= y1; ++y)
-        for (int x = x0; x <= x1; ++x) {
-            float2 e = field[y * width + x];
-            r = (float4)(fmin(r.x, e.x), fmax(r.y, e.x), fmin(r.z, e.y), fmax(r.w, e.y));
-        }
+    if (x1 - x0 == CELL - 1 && y1 - y0 == CELL - 1) {
+        /* a whole cell: its 4 rows as float8 (ex, ey interleaved) and a min/max
+         * tree. fmin/fmax pick one of their arguments and skip NaN, so this is
+         * the box of the loop below whatever the order (up to the sign of a
+         * zero, which x0 + r and the comparisons do not see) */
+        __global const float *f = (__global const float *)(field + y0 * width + x0);
+        const float8 a = vload8(0, f), b = vload8(0, f + 2 * width), c = vload8(0, f + 4 * width),
+                     d = vload8(0, f + 6 * width);
+        const float8 mn8 = fmin(fmin(a, b), fmin(c, d)), mx8 = fmax(fmax(a, b), fmax(c, d));
+        const float4 mn4 = fmin(mn8.lo, mn8.hi), mx4 = fmax(mx8.lo, mx8.hi);
+        const float2 mn = fmin(mn4.lo, mn4.hi), mx = fmax(mx4.lo, mx4.hi); /* (ex, ey) */
+        r = (float4)(fmin(r.x, mn.x), fmax(r.y, mx.x), fmin(r.z, mn.y), fmax(r.w, mx.y));
+    } else {
+        for (int y = y0; y <= y1; ++y)
+            for (int x = x0; x <= x1; ++x) {
+                float2 e = field[y * width + x];
+                r = (float4)(fmin(r.x, e.x), fmax(r.y, e.x), fmin(r.z, e.y), fmax(r.w, e.y));
+            }
+    }
     int c = cy * ncx + cx;
     float4 b = (float4)((float)x0 + r.x, (float)x1 + r.y, (float)y0 + r.z, (float)y1 + r.w);
     const int wild = r.y - r.x > MAX_SPREAD || r.w - r.z > MAX_SPREAD;
