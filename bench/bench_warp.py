@@ -124,7 +124,8 @@ class DeviceWarp:
         self.SEG = 16 if "#define SUB " in src else 8
         opts = f"-cl-std=CL1.2 -cl-denorms-are-zero -DTURB_WARP_C={channels} -DTURB_WARP_TILE={tile}"
         prg = cl.Program(self.ctx, src).build(options=opts)
-        self.k = {name: cl.Kernel(prg, name) for name in ("warp_cells", "warp_reduce", "warp_scatter", "warp_gather")}
+        names = ("warp_cells", "warp_reduce", "warp_scatter", "warp_gather") + (("warp_reduce2",) if "warp_reduce2" in src else ())
+        self.k = {name: cl.Kernel(prg, name) for name in names}
         self.h, self.w, self.c, self.tile = h, w, channels, tile
         self.ncx, self.ncy = -(-w // self.CELL), -(-h // self.CELL)
         self.levels, off, nx, ny = [], 0, self.ncx, self.ncy
@@ -154,9 +155,18 @@ class DeviceWarp:
         self.cl.enqueue_fill_buffer(q, self.counts, np.int32(0), 0, 8)
         bufs = (self.cellbuf, self.tree, self.counts) if self.legacy else (self.tree, self.counts, self.cellbuf)
         self.k["warp_cells"](q, (ncx, ncy), None, i32(w), i32(h), i32(ncx), i32(ncy), self.field, *bufs)
-        for (nxs, nys, so), (nxd, nyd, do) in zip(self.levels, self.levels[1:]):
-            self.k["warp_reduce"](q, (nxd, nyd), None, i32(nxs), i32(nys), i32(nxd), i32(nyd), i32(so), i32(do),
-                                  self.tree)
+        lv, l = self.levels, 1
+        while l < len(lv):  # as libturb/src/warp.c: two levels per launch where warp_reduce2 exists
+            (nxs, nys, so), (nxd, nyd, do) = lv[l - 1], lv[l]
+            if "warp_reduce2" in self.k and l + 1 < len(lv):
+                nx2, ny2, do2 = lv[l + 1]
+                self.k["warp_reduce2"](q, (nx2, ny2), None, i32(nxs), i32(nys), i32(nxd), i32(nyd), i32(nx2),
+                                       i32(ny2), i32(so), i32(do), i32(do2), self.tree)
+                l += 2
+            else:
+                self.k["warp_reduce"](q, (nxd, nyd), None, i32(nxs), i32(nys), i32(nxd), i32(nyd), i32(so), i32(do),
+                                      self.tree)
+                l += 1
         if self.legacy:
             gsize, lsize = (-(-w // self.SEG), -(-h // t) * t), (1, t)
         else:

@@ -257,6 +257,35 @@ __kernel void warp_reduce(int nxs, int nys, int nxd, int nyd, int src_off, int d
     tree[dst_off + j * nxd + i] = u;
 }
 
+/* Two quadtree levels in one launch: node (i, j) of the (nxd, nyd) level and
+ * its up to 2 x 2 children of the (nxm, nym) level, each the union of its
+ * children in warp_reduce's order, so the nodes are those of two warp_reduce
+ * launches bit for bit (half the launches: each costs tens of microseconds on
+ * PoCL, more than these nodes' work). */
+__kernel void warp_reduce2(int nxs, int nys, int nxm, int nym, int nxd, int nyd, int src_off, int mid_off,
+                           int dst_off, __global float4 *tree)
+{
+    int i = get_global_id(0), j = get_global_id(1);
+    if (i >= nxd || j >= nyd) return;
+    float4 u = (float4)(INFINITY, -INFINITY, INFINITY, -INFINITY);
+    for (int c = 0; c < 4; ++c) {
+        int mi = 2 * i + (c & 1), mj = 2 * j + (c >> 1);
+        if (mi < nxm && mj < nym) {
+            float4 v = (float4)(INFINITY, -INFINITY, INFINITY, -INFINITY);
+            for (int d = 0; d < 4; ++d) {
+                int ci = 2 * mi + (d & 1), cj = 2 * mj + (d >> 1);
+                if (ci < nxs && cj < nys) {
+                    float4 b = tree[src_off + cj * nxs + ci];
+                    v = (float4)(fmin(v.x, b.x), fmax(v.y, b.y), fmin(v.z, b.z), fmax(v.w, b.w));
+                }
+            }
+            tree[mid_off + mj * nxm + mi] = v;
+            u = (float4)(fmin(u.x, v.x), fmax(u.y, v.y), fmin(u.z, v.z), fmax(u.w, v.w));
+        }
+    }
+    tree[dst_off + j * nxd + i] = u;
+}
+
 /* floor(e) and the splat weights (1 - f, f), f = e - floor(e), of a float4 of
  * displacements (|e| < 2^31), each weight with a relative error < 1e-7. */
 inline int4 warp_split4(float4 e, float4 *wa, float4 *wb)

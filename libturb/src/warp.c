@@ -20,7 +20,7 @@ struct turb__warp {
     int tile;                      /* rows of an output tile (TILE in kernels/warp.cl) */
     int ncx, ncy, nlevels;         /* source cells per axis, quadtree levels */
     int lvl_nx[WARP_MAX_LEVELS], lvl_ny[WARP_MAX_LEVELS], lvl_off[WARP_MAX_LEVELS];
-    cl_kernel k_cells, k_reduce, k_scatter, k_gather;
+    cl_kernel k_cells, k_reduce, k_reduce2, k_scatter, k_gather;
     cl_mem pos;                    /* uint per source, cell-major: its packed splat position */
     cl_mem tree;                   /* float4 per quadtree node, all levels */
     cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
@@ -51,6 +51,7 @@ void turb__warp_destroy(turb__warp *w)
     if (!w) return;
     if (w->k_cells) clReleaseKernel(w->k_cells);
     if (w->k_reduce) clReleaseKernel(w->k_reduce);
+    if (w->k_reduce2) clReleaseKernel(w->k_reduce2);
     if (w->k_scatter) clReleaseKernel(w->k_scatter);
     if (w->k_gather) clReleaseKernel(w->k_gather);
     if (w->pos) clReleaseMemObject(w->pos);
@@ -59,7 +60,7 @@ void turb__warp_destroy(turb__warp *w)
     free(w);
 }
 
-/* The four kernels for this channel count and tile side. */
+/* The kernels for this channel count and tile side. */
 static turb_status build_kernels(turb__warp *w, int tile)
 {
     char opts[96];
@@ -68,13 +69,14 @@ static turb_status build_kernels(turb__warp *w, int tile)
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter", opts, &w->k_scatter)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_cells", opts, &w->k_cells)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce", opts, &w->k_reduce)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce2", opts, &w->k_reduce2)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_gather", opts, &w->k_gather)) != TURB_OK) return st;
     return TURB_OK;
 }
 
 static void release_kernels(turb__warp *w)
 {
-    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_scatter, &w->k_gather};
+    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_reduce2, &w->k_scatter, &w->k_gather};
     for (size_t i = 0; i < sizeof ks / sizeof ks[0]; ++i)
         if (*ks[i]) clReleaseKernel(*ks[i]), *ks[i] = NULL;
 }
@@ -171,12 +173,22 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
                      TURB_ARG(w->tree), TURB_ARG(w->overflow), TURB_ARG(w->pos));
     if (st != TURB_OK) return st;
 
-    for (int l = 1; l < w->nlevels; ++l) {
+    /* the upper levels, two per launch (warp_reduce2) while two remain */
+    for (int l = 1; l < w->nlevels;) {
         cl_int nxs = w->lvl_nx[l - 1], nys = w->lvl_ny[l - 1], nxd = w->lvl_nx[l], nyd = w->lvl_ny[l];
         cl_int so = w->lvl_off[l - 1], dof = w->lvl_off[l];
-        size_t g[2] = {(size_t)nxd, (size_t)nyd};
-        st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd), TURB_ARG(so),
-                         TURB_ARG(dof), TURB_ARG(w->tree));
+        if (l + 1 < w->nlevels) {
+            cl_int nx2 = w->lvl_nx[l + 1], ny2 = w->lvl_ny[l + 1], do2 = w->lvl_off[l + 1];
+            size_t g[2] = {(size_t)nx2, (size_t)ny2};
+            st = TURB_LAUNCH(q, w->k_reduce2, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(nx2), TURB_ARG(ny2), TURB_ARG(so), TURB_ARG(dof), TURB_ARG(do2), TURB_ARG(w->tree));
+            l += 2;
+        } else {
+            size_t g[2] = {(size_t)nxd, (size_t)nyd};
+            st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(so), TURB_ARG(dof), TURB_ARG(w->tree));
+            l += 1;
+        }
         if (st != TURB_OK) return st;
     }
 
