@@ -11,31 +11,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Zero-copy frames. A CPU device with host-unified memory (PoCL's) runs its
- * kernels on host memory: a CL_MEM_USE_HOST_PTR buffer over the destination
- * lets the warp write the frame where the caller wants it, and the map that
- * makes it visible to the host (OpenCL 1.2, 5.4.2) copies nothing, where a
- * clEnqueueReadBuffer copies the whole frame (12 MB at 1024^2 RGB). GPUs keep
- * the plain read (a kernel writing host memory over the bus is slower than one
- * bulk copy). The pointer must meet CL_DEVICE_MEM_BASE_ADDR_ALIGN so that the
- * device may assume its usual buffer alignment. TURB_ZERO_COPY=0 turns it off
- * (to compare). The frames are the same bytes either way: the same kernels
- * write them, only into another buffer. */
-static int zero_copy_ok(const turb_context *ctx, const void *ptr)
-{
-    const char *env = getenv("TURB_ZERO_COPY");
-    if (env && strcmp(env, "0") == 0) return 0;
-    cl_device_type t = 0;
-    cl_bool unified = CL_FALSE;
-    cl_uint align_bits = 0;
-    if (clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof t, &t, NULL) != CL_SUCCESS ||
-        clGetDeviceInfo(ctx->device, CL_DEVICE_HOST_UNIFIED_MEMORY, sizeof unified, &unified, NULL) != CL_SUCCESS ||
-        clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL) != CL_SUCCESS)
-        return 0;
-    size_t align = align_bits >= 8 ? align_bits / 8 : 1;
-    return (t & CL_DEVICE_TYPE_CPU) && unified && (uintptr_t)ptr % align == 0;
-}
-
 /* Alignment for the stream's host frames: a page, which meets any device's
  * CL_DEVICE_MEM_BASE_ADDR_ALIGN (at most 1024 bits on today's devices). */
 #define HOST_FRAME_ALIGN 4096
@@ -78,7 +53,7 @@ static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t
     if ((st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK) return st;
     size_t n = (size_t)pl->H * pl->W * channels;
     cl_int err;
-    if (zero_copy_ok(pl->ctx, out)) {
+    if (turb__zero_copy_ok(pl->ctx, out)) {
         /* the frame is rendered into `out` itself (the image was copied to the
          * device above, so `out` may alias it) */
         cl_mem frame = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float),
@@ -135,7 +110,7 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
         free(host[0]), free(host[1]);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (stream buffers)");
     }
-    if (zero_copy_ok(pl->ctx, host[0])) {
+    if (turb__zero_copy_ok(pl->ctx, host[0])) {
         cl_int err = CL_SUCCESS;
         for (int s = 0; s < 2 && err == CL_SUCCESS; ++s)
             zc[s] = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float),

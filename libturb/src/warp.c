@@ -26,6 +26,31 @@ struct turb__warp {
     cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
 };
 
+/* Zero-copy frames. A CPU device with host-unified memory (PoCL's) runs its
+ * kernels on host memory: a CL_MEM_USE_HOST_PTR buffer over the destination
+ * lets the warp write the frame where the caller wants it, and the map that
+ * makes it visible to the host (OpenCL 1.2, 5.4.2) copies nothing, where a
+ * clEnqueueReadBuffer copies the whole frame (12 MB at 1024^2 RGB). GPUs keep
+ * the plain read (a kernel writing host memory over the bus is slower than one
+ * bulk copy). The pointer must meet CL_DEVICE_MEM_BASE_ADDR_ALIGN so that the
+ * device may assume its usual buffer alignment. TURB_ZERO_COPY=0 turns it off
+ * (to compare). The frames are the same bytes either way: the same kernels
+ * write them, only into another buffer. */
+int turb__zero_copy_ok(const turb_context *ctx, const void *ptr)
+{
+    const char *env = getenv("TURB_ZERO_COPY");
+    if (env && strcmp(env, "0") == 0) return 0;
+    cl_device_type t = 0;
+    cl_bool unified = CL_FALSE;
+    cl_uint align_bits = 0;
+    if (clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof t, &t, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_HOST_UNIFIED_MEMORY, sizeof unified, &unified, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL) != CL_SUCCESS)
+        return 0;
+    size_t align = align_bits >= 8 ? align_bits / 8 : 1;
+    return (t & CL_DEVICE_TYPE_CPU) && unified && (uintptr_t)ptr % align == 0;
+}
+
 static turb_status check_dims(int height, int width, int channels)
 {
     if (height < 1 || height > WARP_MAX_SIDE)
@@ -258,12 +283,28 @@ turb_status turb_warp(turb_context *ctx, int height, int width, int channels, co
     if (err == CL_SUCCESS)
         bfield = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, 2 * npix * sizeof(float),
                                 (void *)field, &err);
-    if (err == CL_SUCCESS) bout = turb__create_buffer(ctx->context, CL_MEM_WRITE_ONLY, nimg * sizeof(float), NULL, &err);
+    /* Zero copy (turb__zero_copy_ok): the kernels write `out` itself, unless it
+     * overlaps an input; then (out may alias image) the frame is read back after
+     * the kernels, as on GPUs. */
+    const char *o0 = (const char *)out, *o1 = o0 + nimg * sizeof(float);
+    const char *i0 = (const char *)image, *i1 = i0 + nimg * sizeof(float);
+    const char *f0 = (const char *)field, *f1 = f0 + 2 * npix * sizeof(float);
+    int direct = turb__zero_copy_ok(ctx, out) && (o1 <= i0 || i1 <= o0) && (o1 <= f0 || f1 <= o0);
+    if (err == CL_SUCCESS)
+        bout = turb__create_buffer(ctx->context, direct ? CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR : CL_MEM_WRITE_ONLY,
+                                   nimg * sizeof(float), direct ? out : NULL, &err);
     if (err != CL_SUCCESS) {
         st = turb__cl_fail(err, "clCreateBuffer (turb_warp)");
     } else if ((st = turb__warp_enqueue(w, bimg, bfield, method, bout)) == TURB_OK) {
-        /* out may alias image: the read happens after the kernels have run. */
-        err = clEnqueueReadBuffer(ctx->queue, bout, CL_TRUE, 0, nimg * sizeof(float), out, 0, NULL, NULL);
+        if (direct) {
+            void *m = clEnqueueMapBuffer(ctx->queue, bout, CL_TRUE, CL_MAP_READ, 0, nimg * sizeof(float), 0, NULL, NULL,
+                                         &err);
+            if (err == CL_SUCCESS) err = clEnqueueUnmapMemObject(ctx->queue, bout, m, 0, NULL, NULL);
+            if (err == CL_SUCCESS) err = clFinish(ctx->queue);
+        } else {
+            /* out may alias image: the read happens after the kernels have run. */
+            err = clEnqueueReadBuffer(ctx->queue, bout, CL_TRUE, 0, nimg * sizeof(float), out, 0, NULL, NULL);
+        }
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "reading the warped image");
     }
     if (st != TURB_OK) clFinish(ctx->queue);

@@ -29,4 +29,10 @@ turb_status turb__warp_incomplete(turb__warp *w, int *tiles, int *wild_cells);
 
 void turb__warp_destroy(turb__warp *w);
 
+/* 1 if ctx's device can render straight into host memory at ptr: a CPU device
+ * with host-unified memory, ptr aligned to CL_DEVICE_MEM_BASE_ADDR_ALIGN, and
+ * TURB_ZERO_COPY not "0". The frame is then rendered into a
+ * CL_MEM_USE_HOST_PTR buffer over ptr and mapped instead of read back. */
+int turb__zero_copy_ok(const turb_context *ctx, const void *ptr);
+
 #endif

@@ -566,7 +566,7 @@ py::array_t<float> warp_v(Context &ctx, py::array_t<float, py::array::c_style | 
         throw py::value_error("warp: image must be (H, W, C) and field (H, W, 2)");
     const py::ssize_t h = image.shape(0), w = image.shape(1), c = image.shape(2);
     if (h > 16384 || w > 16384 || c > 16) throw py::value_error("warp: H, W must be <= 16384 and C <= 16");
-    py::array_t<float> out({h, w, c});
+    py::array_t<float> out = page_aligned(h, w, c);
     const float *ip = image.data(), *fp = field.data();
     float *op = out.mutable_data();
     turb_status st;

@@ -284,6 +284,20 @@ static void test_reproducible(turb_context *ctx)
     memcpy(c, img, n * 4);
     if (warp(ctx, h, w, ch, c, f, 0, c) && warp(ctx, h, w, ch, img, f, 0, a))
         CHECK(memcmp(a, c, n * 4) == 0, "in-place warp differs");
+    /* page-aligned outputs: rendered in place on CPU devices (zero copy, warp.c),
+     * also when out is the image (then read back) */
+    size_t nb = (n * 4 + 4095) / 4096 * 4096;
+    float *za = aligned_alloc(4096, nb), *zc = aligned_alloc(4096, nb);
+    for (int m = 0; m < 2 && za && zc; ++m) {
+        if (!warp(ctx, h, w, ch, img, f, m, za) || !warp(ctx, h, w, ch, img, f, m, a)) continue;
+        CHECK(memcmp(a, za, n * 4) == 0, "%s: page-aligned output differs", NAMES[m]);
+    }
+    if (za && zc) {
+        memcpy(zc, img, n * 4);
+        if (warp(ctx, h, w, ch, zc, f, 0, zc) && warp(ctx, h, w, ch, img, f, 0, a))
+            CHECK(memcmp(a, zc, n * 4) == 0, "in-place page-aligned warp differs");
+    }
+    free(za), free(zc);
     free(img), free(a), free(b), free(c), free(f);
 }
 

@@ -67,3 +67,22 @@ def test_render_output_is_page_aligned():
     out[...] = 2.0  # the array owns usable memory (freed with it)
     del out
     sim.close()
+
+
+def test_warp_zero_copy_is_the_copied_warp(zero_copy_env):
+    """turb.warp (host arrays): the output is rendered in place on CPU devices."""
+    rng = np.random.default_rng(7)
+    h, w = 53, 77
+    field = (rng.standard_normal((h, w, 2)) * 2.5).astype(np.float32)
+    for c in (1, 3):
+        img = rng.random((h, w, c), dtype=np.float32)
+        for method in ("scatter", "gather"):
+            got = {}
+            for z in ("0", "1", "0", "1"):
+                os.environ["TURB_ZERO_COPY"] = z
+                got.setdefault(z, []).append(turb.warp(img, field, method=method))
+            ref = got["0"][0]
+            assert np.all(np.isfinite(ref))
+            for a in got["0"] + got["1"]:
+                assert a.tobytes() == ref.tobytes(), (c, method)
+            assert got["1"][0].ctypes.data % 4096 == 0
