@@ -94,9 +94,11 @@
  * 1000 px). floor() and ceil() are slow library calls on PoCL (they made the
  * gather 2.5x slower): the clamped, non-negative coordinate is truncated.
  * (Some equivalent forms of the fraction clamp, e.g. clamp() or ?:, are
- * 1.5-3x slower on PoCL 3.1 than fmin(fmax()).) */
+ * 1.5-3x slower on PoCL 3.1 than fmin(fmax()).) always_inline: PoCL 3.1 called
+ * warp_sample_image out of line in warp_gather (0.86x the time inlined; the
+ * same operations). */
 
-inline float2 warp_sample_field(__global const float2 *field, int width, int height, int ox, int oy,
+inline __attribute__((always_inline)) float2 warp_sample_field(__global const float2 *field, int width, int height, int ox, int oy,
                                 float dx, float dy)
 {
     float x = fmin(fmax((float)ox + dx, 0.0f), (float)(width - 1)); /* fmax(NaN, 0) = 0 */
@@ -110,7 +112,7 @@ inline float2 warp_sample_field(__global const float2 *field, int width, int hei
     return top + fy * (bot - top);
 }
 
-inline void warp_sample_image(__global const float *image, int width, int height, int ox, int oy, float dx,
+inline __attribute__((always_inline)) void warp_sample_image(__global const float *image, int width, int height, int ox, int oy, float dx,
                               float dy, float *v)
 {
     float x = fmin(fmax((float)ox + dx, 0.0f), (float)(width - 1));
@@ -129,7 +131,7 @@ inline void warp_sample_image(__global const float *image, int width, int height
 }
 
 /* g(o - e(o - e(o))) */
-inline void warp_gather_pixel(__global const float *image, __global const float2 *field, int width,
+inline __attribute__((always_inline)) void warp_gather_pixel(__global const float *image, __global const float2 *field, int width,
                               int height, int ox, int oy, float *v)
 {
     float2 e0 = field[oy * width + ox];
