@@ -320,6 +320,7 @@ DISK_CONFIGS = [
     ("EXR float, rle", dict(fmt="exr", compression="rle"), "d"),
     ("EXR float, uncompressed", dict(fmt="exr", compression="none"), "d"),
     ("EXR half, zip", dict(fmt="exr", compression="zip", half=True), "d"),
+    ("EXR half, uncompressed (turb video --half)", dict(fmt="exr", compression="none", half=True), "d"),
     ("EXR half, zips", dict(fmt="exr", compression="zips", half=True), "d"),
     ("EXR half, piz", dict(fmt="exr", compression="piz", half=True), "d"),
     ("PNG 8-bit", dict(fmt="png"), "d"),
