@@ -478,14 +478,20 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
         UNROLL for (int c = 0; c < CH; ++c) v[c] = acc0[c], acc0[c] = acc1[c];
         wsum0 = wsum1;
         const intS hole = (ws >= HOLE_T) == (intS)(0);
-        if (any(hole & (lane < tw))) {
+        const uint holes = warp_mask16(hole & (lane < tw));
+        if (holes) {
             /* radius 2 for the lanes that are holes: rows i.y = j - 2 .. j + 1, buckets j .. j + 3;
-             * weights (1 - f)/2, (2 - f)/2, (1 + f)/2, f/2 at offsets -1, 0, 1, 2 from i */
+             * weights (1 - f)/2, (2 - f)/2, (1 + f)/2, f/2 at offsets -1, 0, 1, 2 from i.
+             * A source reaches lanes i.x - 1 .. i.x + 2 only; one that reaches no
+             * hole adds terms of weight exactly 0 to the hole lanes (and the other
+             * lanes are not used): it is skipped, the sums are the same. */
             floatS wsum = (floatS)(0.0f), acc[CH];
             UNROLL for (int c = 0; c < CH; ++c) acc[c] = (floatS)(0.0f);
             for (int k = bstart[j], end = bstart[j + 4]; k < end; ++k) {
                 int s = perm[k];
                 short2 i = si[s];
+                const int lo = (int)i.x - 1; /* in [-3, SEG - 1] */
+                if (!(holes & (lo >= 0 ? 0xFu << lo : 0xFu >> -lo))) continue;
                 float4 w4 = 0.5f * sw[s];
                 float4 h4 = 0.5f + w4; /* (1 + w)/2 */
                 int oyr = j - i.y;
