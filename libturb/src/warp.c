@@ -11,7 +11,7 @@
 #define WARP_MAX_SIDE 16384
 #define WARP_MAX_CHANNELS 16
 #define WARP_CELL 4        /* CELL in kernels/warp.cl */
-#define WARP_SEG 8         /* SEG in kernels/warp.cl: output pixels per work-item */
+#define WARP_SEG 16        /* SEG in kernels/warp.cl: output pixels per work-item */
 #define WARP_MAX_LEVELS 16 /* MAX_LEVELS in kernels/warp.cl */
 
 struct turb__warp {
@@ -20,11 +20,36 @@ struct turb__warp {
     int tile;                      /* rows of an output tile (TILE in kernels/warp.cl) */
     int ncx, ncy, nlevels;         /* source cells per axis, quadtree levels */
     int lvl_nx[WARP_MAX_LEVELS], lvl_ny[WARP_MAX_LEVELS], lvl_off[WARP_MAX_LEVELS];
-    cl_kernel k_cells, k_reduce, k_scatter, k_gather;
+    cl_kernel k_cells, k_reduce, k_reduce2, k_scatter, k_gather;
     cl_mem pos;                    /* uint per source, cell-major: its packed splat position */
     cl_mem tree;                   /* float4 per quadtree node, all levels */
     cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
 };
+
+/* Zero-copy frames. A CPU device with host-unified memory (PoCL's) runs its
+ * kernels on host memory: a CL_MEM_USE_HOST_PTR buffer over the destination
+ * lets the warp write the frame where the caller wants it, and the map that
+ * makes it visible to the host (OpenCL 1.2, 5.4.2) copies nothing, where a
+ * clEnqueueReadBuffer copies the whole frame (12 MB at 1024^2 RGB). GPUs keep
+ * the plain read (a kernel writing host memory over the bus is slower than one
+ * bulk copy). The pointer must meet CL_DEVICE_MEM_BASE_ADDR_ALIGN so that the
+ * device may assume its usual buffer alignment. TURB_ZERO_COPY=0 turns it off
+ * (to compare). The frames are the same bytes either way: the same kernels
+ * write them, only into another buffer. */
+int turb__zero_copy_ok(const turb_context *ctx, const void *ptr)
+{
+    const char *env = getenv("TURB_ZERO_COPY");
+    if (env && strcmp(env, "0") == 0) return 0;
+    cl_device_type t = 0;
+    cl_bool unified = CL_FALSE;
+    cl_uint align_bits = 0;
+    if (clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof t, &t, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_HOST_UNIFIED_MEMORY, sizeof unified, &unified, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL) != CL_SUCCESS)
+        return 0;
+    size_t align = align_bits >= 8 ? align_bits / 8 : 1;
+    return (t & CL_DEVICE_TYPE_CPU) && unified && (uintptr_t)ptr % align == 0;
+}
 
 static turb_status check_dims(int height, int width, int channels)
 {
@@ -51,6 +76,7 @@ void turb__warp_destroy(turb__warp *w)
     if (!w) return;
     if (w->k_cells) clReleaseKernel(w->k_cells);
     if (w->k_reduce) clReleaseKernel(w->k_reduce);
+    if (w->k_reduce2) clReleaseKernel(w->k_reduce2);
     if (w->k_scatter) clReleaseKernel(w->k_scatter);
     if (w->k_gather) clReleaseKernel(w->k_gather);
     if (w->pos) clReleaseMemObject(w->pos);
@@ -59,7 +85,7 @@ void turb__warp_destroy(turb__warp *w)
     free(w);
 }
 
-/* The four kernels for this channel count and tile side. */
+/* The kernels for this channel count and tile side. */
 static turb_status build_kernels(turb__warp *w, int tile)
 {
     char opts[96];
@@ -68,13 +94,14 @@ static turb_status build_kernels(turb__warp *w, int tile)
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter", opts, &w->k_scatter)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_cells", opts, &w->k_cells)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce", opts, &w->k_reduce)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce2", opts, &w->k_reduce2)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_gather", opts, &w->k_gather)) != TURB_OK) return st;
     return TURB_OK;
 }
 
 static void release_kernels(turb__warp *w)
 {
-    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_scatter, &w->k_gather};
+    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_reduce2, &w->k_scatter, &w->k_gather};
     for (size_t i = 0; i < sizeof ks / sizeof ks[0]; ++i)
         if (*ks[i]) clReleaseKernel(*ks[i]), *ks[i] = NULL;
 }
@@ -102,8 +129,9 @@ turb_status turb__warp_create(turb_context *ctx, int height, int width, int chan
     }
     ++w->nlevels; /* <= 13 for 16384 px */
 
-    /* Output tiles of 8 x 16 px (one work-item each); fewer rows if the device
-     * lacks the local memory (about 58 KB at 16 rows, 35 KB at 8). */
+    /* Output tiles of 16 x 16 px (one work-item each, rendered as two 8 x 16
+     * halves where the search hits a bound); fewer rows if the device lacks the
+     * local memory (about 58 KB at 16 rows, 35 KB at 8). */
     cl_ulong local_mem = 0;
     clGetDeviceInfo(ctx->device, CL_DEVICE_LOCAL_MEM_SIZE, sizeof local_mem, &local_mem, NULL);
     for (int tile = 16; tile >= 1; tile /= 2) {
@@ -170,12 +198,22 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
                      TURB_ARG(w->tree), TURB_ARG(w->overflow), TURB_ARG(w->pos));
     if (st != TURB_OK) return st;
 
-    for (int l = 1; l < w->nlevels; ++l) {
+    /* the upper levels, two per launch (warp_reduce2) while two remain */
+    for (int l = 1; l < w->nlevels;) {
         cl_int nxs = w->lvl_nx[l - 1], nys = w->lvl_ny[l - 1], nxd = w->lvl_nx[l], nyd = w->lvl_ny[l];
         cl_int so = w->lvl_off[l - 1], dof = w->lvl_off[l];
-        size_t g[2] = {(size_t)nxd, (size_t)nyd};
-        st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd), TURB_ARG(so),
-                         TURB_ARG(dof), TURB_ARG(w->tree));
+        if (l + 1 < w->nlevels) {
+            cl_int nx2 = w->lvl_nx[l + 1], ny2 = w->lvl_ny[l + 1], do2 = w->lvl_off[l + 1];
+            size_t g[2] = {(size_t)nx2, (size_t)ny2};
+            st = TURB_LAUNCH(q, w->k_reduce2, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(nx2), TURB_ARG(ny2), TURB_ARG(so), TURB_ARG(dof), TURB_ARG(do2), TURB_ARG(w->tree));
+            l += 2;
+        } else {
+            size_t g[2] = {(size_t)nxd, (size_t)nyd};
+            st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(so), TURB_ARG(dof), TURB_ARG(w->tree));
+            l += 1;
+        }
         if (st != TURB_OK) return st;
     }
 
@@ -245,12 +283,28 @@ turb_status turb_warp(turb_context *ctx, int height, int width, int channels, co
     if (err == CL_SUCCESS)
         bfield = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, 2 * npix * sizeof(float),
                                 (void *)field, &err);
-    if (err == CL_SUCCESS) bout = turb__create_buffer(ctx->context, CL_MEM_WRITE_ONLY, nimg * sizeof(float), NULL, &err);
+    /* Zero copy (turb__zero_copy_ok): the kernels write `out` itself, unless it
+     * overlaps an input; then (out may alias image) the frame is read back after
+     * the kernels, as on GPUs. */
+    const char *o0 = (const char *)out, *o1 = o0 + nimg * sizeof(float);
+    const char *i0 = (const char *)image, *i1 = i0 + nimg * sizeof(float);
+    const char *f0 = (const char *)field, *f1 = f0 + 2 * npix * sizeof(float);
+    int direct = turb__zero_copy_ok(ctx, out) && (o1 <= i0 || i1 <= o0) && (o1 <= f0 || f1 <= o0);
+    if (err == CL_SUCCESS)
+        bout = turb__create_buffer(ctx->context, direct ? CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR : CL_MEM_WRITE_ONLY,
+                                   nimg * sizeof(float), direct ? out : NULL, &err);
     if (err != CL_SUCCESS) {
         st = turb__cl_fail(err, "clCreateBuffer (turb_warp)");
     } else if ((st = turb__warp_enqueue(w, bimg, bfield, method, bout)) == TURB_OK) {
-        /* out may alias image: the read happens after the kernels have run. */
-        err = clEnqueueReadBuffer(ctx->queue, bout, CL_TRUE, 0, nimg * sizeof(float), out, 0, NULL, NULL);
+        if (direct) {
+            void *m = clEnqueueMapBuffer(ctx->queue, bout, CL_TRUE, CL_MAP_READ, 0, nimg * sizeof(float), 0, NULL, NULL,
+                                         &err);
+            if (err == CL_SUCCESS) err = clEnqueueUnmapMemObject(ctx->queue, bout, m, 0, NULL, NULL);
+            if (err == CL_SUCCESS) err = clFinish(ctx->queue);
+        } else {
+            /* out may alias image: the read happens after the kernels have run. */
+            err = clEnqueueReadBuffer(ctx->queue, bout, CL_TRUE, 0, nimg * sizeof(float), out, 0, NULL, NULL);
+        }
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "reading the warped image");
     }
     if (st != TURB_OK) clFinish(ctx->queue);
