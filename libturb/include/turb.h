@@ -568,13 +568,17 @@ TURB_API turb_status turb_space_time_correlation(const turb_params *params, turb
                                                  double *B);
 
 
-/* A plan's frozen-flow layer: the layer, and the life of its screens. Screen e of
- * a layer is weighted cos(pi (t - e T) / (2 T)) in frames |t - e T| < T, so two
- * screens are active at any frame and the variance is exact. */
+/* A plan's frozen-flow layer: the layer, and the lives of its screens. Screen e of a
+ * layer's part is weighted cos(pi (t - e T) / (2 T)) in frames |t - e T| < T, so two
+ * screens are active at any frame and the variance is exact. The fine part (the pixel
+ * grid: short-range covariance) and the coarse part (coarse grid and waves: the
+ * long-range tail) have their own T, each set by its own grid's wrap margin. */
 typedef struct turb_flow_layer {
     turb_layer layer;
-    int64_t epoch_frames; /* T [frames]; 0: one screen for ever (no shift, no boiling) */
-    int wrap_limited;     /* 1: the grids' wrap margin, not boiling, set T */
+    int64_t epoch_frames;        /* fine part's T [frames]; 0: one screen for ever (no shift, no boiling) */
+    int wrap_limited;            /* 1: the pixel grid's wrap margin, not boiling, set it */
+    int64_t epoch_frames_coarse; /* coarse part's T [frames] (0: for ever) */
+    int wrap_limited_coarse;     /* 1: the coarse grid's wrap margin set it */
 } turb_flow_layer;
 
 /* The n_layers layers of a plan with opts.wind (n >= that; out[0 .. n_layers-1]).
@@ -585,8 +589,10 @@ TURB_API turb_status turb_plan_flow_layers(const turb_plan *plan, int n, turb_fl
  * (lag_x[i], lag_y[i]) [px] (|lag_x| < width, |lag_y| < height) and frame lags dt[i]
  * (|dt| <= 1e9): the covariance of e(p, t) and e(p + lag, t + dt), averaged over the
  * pixels p and over t. realised: exact, from the spectra the plan's layers use (the
- * field is linear in the noise); theory: sum_j share_j C_j(lag - shift_j dt) E_j(dt)
- * with the layers' b (turb_space_time_correlation) and E_j the crossfade's envelope.
+ * field is linear in the noise); theory: sum_j share_j [E_c,j C_j + (E_f,j - E_c,j)
+ * C_f,j](lag - shift_j dt) with the layers' b (turb_space_time_correlation), C_f,j the
+ * continuous covariance of the layer's fine part (Hankel transforms of its spectrum
+ * above the split), and E_f,j, E_c,j the crossfade envelopes of the two parts.
  * Either output may be NULL; 4 values per lag (xx, xy, yx, yy). */
 TURB_API turb_status turb_plan_space_time_correlation(const turb_plan *plan, size_t n, const int *lag_x,
                                                       const int *lag_y, const int64_t *dt, double *realised,

@@ -80,7 +80,8 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = buffer(ctx, &f->s_lo, 3 * n * c_lo * 2 * sizeof(float), "clCreateBuffer (flow coarse screens)")) ||
         (st = buffer(ctx, &f->s_w, 3 * n * c_w * f4, "clCreateBuffer (flow wave screens)")) ||
         (st = buffer(ctx, &f->z, c_max * f4, "clCreateBuffer (flow noise)")) ||
-        (st = buffer(ctx, &f->lay, 2 * n * f4, "clCreateBuffer (flow weights)")) || /* n float8 */
+        (st = buffer(ctx, &f->lay[0], 2 * n * f4, "clCreateBuffer (flow weights)")) || /* n float8 */
+        (st = buffer(ctx, &f->lay[1], 2 * n * f4, "clCreateBuffer (flow weights)")) ||
         (st = buffer(ctx, &f->rx_hi, 2 * n * d->Mhx * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_hi, 2 * n * d->Mhy * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->rx_lo, 2 * n * d->N * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
@@ -105,7 +106,7 @@ turb_status turb__flow_upload(turb__two_scale *ts)
 
 void turb__flow_release_device(turb__flow *f)
 {
-    cl_mem b[] = {f->f_hi, f->f_lo, f->f_w, f->s_hi, f->s_lo, f->s_w, f->z, f->lay,
+    cl_mem b[] = {f->f_hi, f->f_lo, f->f_w, f->s_hi, f->s_lo, f->s_w, f->z, f->lay[0], f->lay[1],
                   f->rx_hi, f->ry_hi, f->rx_lo, f->ry_lo, f->rx_w, f->ry_w};
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
@@ -116,9 +117,10 @@ void turb__flow_release_device(turb__flow *f)
     f->host_rx = f->host_ry = NULL;
 }
 
-/* Screen `e` of layer j into slot s of each part: its own Philox stream (e, j), the
- * parts' blocks disjoint as in independent frames. */
-static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int j, int64_t e, int slot)
+/* Screen `e` of layer j's part into slot s: the pixel grid (fine), or the coarse grid
+ * and the waves (coarse). Philox stream (e, j); the parts' blocks are disjoint as in
+ * independent frames, so the two parts' screens of one epoch index are independent. */
+static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int fine, int j, int64_t e, int slot)
 {
     turb__flow *f = ts->flow;
     cl_command_queue q = ts->env.ctx->queue;
@@ -135,7 +137,7 @@ static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int j, int64_
                  {side, side, 1, c_hi + c_lo, c_w, f->f_w, f->s_w, 0}};
     cl_ulong sd = seed, stream = ((cl_ulong)e << 8) | (cl_ulong)j;
     turb_status st;
-    for (int p = 0; p < 3; ++p) {
+    for (int p = fine ? 0 : 1; p < (fine ? 1 : 3); ++p) {
         cl_uint n = (cl_uint)part[p].cells;
         cl_ulong foff = (cl_ulong)j * part[p].cells, ooff = (cl_ulong)(3 * j + slot) * part[p].cells;
         size_t g1 = (part[p].cells + 7) / 8, g2[2] = {part[p].nx, part[p].ny};
@@ -152,19 +154,20 @@ static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int j, int64_
                              TURB_ARG(part[p].scr), TURB_ARG(ooff));
         if (st != TURB_OK) return st;
     }
-    f->slot_epoch[j][slot] = e;
-    f->slot_seed[j][slot] = seed;
+    int pt = fine ? TURB_FLOW_FINE : TURB_FLOW_COARSE;
+    f->slot_epoch[pt][j][slot] = e;
+    f->slot_seed[pt][j][slot] = seed;
     return TURB_OK;
 }
 
-static turb_status ensure(turb__two_scale *ts, uint64_t seed, int j, int64_t e, float *slot)
+static turb_status ensure(turb__two_scale *ts, uint64_t seed, int part, int j, int64_t e, float *slot)
 {
     turb__flow *f = ts->flow;
     int s = (int)(e % 3);
     *slot = (float)(3 * j + s);
-    if (f->slot_epoch[j][s] == e && f->slot_seed[j][s] == seed) return TURB_OK;
-    f->slot_epoch[j][s] = -1;
-    return make_screen(ts, seed, j, e, s);
+    if (f->slot_epoch[part][j][s] == e && f->slot_seed[part][j][s] == seed) return TURB_OK;
+    f->slot_epoch[part][j][s] = -1;
+    return make_screen(ts, seed, part == TURB_FLOW_FINE, j, e, s);
 }
 
 /* Ramps e^{-i k d t} of every layer and both frames along one axis: k_i = k0 wrap(i)
@@ -195,30 +198,33 @@ turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pai
     const turb__ts_design *d = &ts->d;
     int n = f->n, side = ts->side, J = (side - 1) / 2;
     int64_t t[2] = {2 * pair, 2 * pair + 1};
-    /* per layer (slot A, B, C, w0A, w0B, w1A, w1B, w1C): frame 0 on epochs e, e+1,
-     * frame 1 on e .. e+2 (kernels/flow.cl) */
-    float lay[8 * TURB_FLOW_MAX_LAYERS];
+    /* per part and layer (slot A, B, C, w0A, w0B, w1A, w1B, w1C): frame 0 on epochs e,
+     * e+1, frame 1 on e .. e+2 (kernels/flow.cl) */
+    float lay[2][8 * TURB_FLOW_MAX_LAYERS];
     turb_status st;
-    for (int j = 0; j < n; ++j) {
-        int64_t e0, e1;
-        double a0, b0, a1, b1;
-        turb__flow_weights(f, j, t[0], &e0, &a0, &b0);
-        turb__flow_weights(f, j, t[1], &e1, &a1, &b1);
-        if (e1 > ((int64_t)1 << 55))
-            return turb__fail(TURB_ERR_INVALID_ARG, "frame %lld: beyond the frozen-flow screens' counter",
-                              (long long)t[1]);
-        float *L = lay + 8 * j;
-        double w1[3] = {0, 0, 0};
-        if (e1 == e0) w1[0] = a1, w1[1] = b1;
-        else w1[1] = a1, w1[2] = b1; /* e1 = e0 + 1 */
-        int need[3] = {1, b0 > 0 || w1[1] > 0, w1[2] > 0};
-        for (int k = 0; k < 3; ++k) {
-            L[k] = (float)(3 * j + (int)((e0 + k) % 3));
-            if (need[k] && (st = ensure(ts, seed, j, e0 + k, &L[k])) != TURB_OK) return st;
+    for (int pt = 0; pt < 2; ++pt) {
+        for (int j = 0; j < n; ++j) {
+            int64_t e0, e1;
+            double a0, b0, a1, b1;
+            turb__flow_weights(f, pt, j, t[0], &e0, &a0, &b0);
+            turb__flow_weights(f, pt, j, t[1], &e1, &a1, &b1);
+            if (e1 > ((int64_t)1 << 55))
+                return turb__fail(TURB_ERR_INVALID_ARG, "frame %lld: beyond the frozen-flow screens' counter",
+                                  (long long)t[1]);
+            float *L = lay[pt] + 8 * j;
+            double w1[3] = {0, 0, 0};
+            if (e1 == e0) w1[0] = a1, w1[1] = b1;
+            else w1[1] = a1, w1[2] = b1; /* e1 = e0 + 1 */
+            int need[3] = {1, b0 > 0 || w1[1] > 0, w1[2] > 0};
+            for (int k = 0; k < 3; ++k) {
+                L[k] = (float)(3 * j + (int)((e0 + k) % 3));
+                if (need[k] && (st = ensure(ts, seed, pt, j, e0 + k, &L[k])) != TURB_OK) return st;
+            }
+            L[3] = (float)a0, L[4] = (float)b0, L[5] = (float)w1[0], L[6] = (float)w1[1], L[7] = (float)w1[2];
         }
-        L[3] = (float)a0, L[4] = (float)b0, L[5] = (float)w1[0], L[6] = (float)w1[1], L[7] = (float)w1[2];
+        if ((st = write(ctx, f->lay[pt], 0, sizeof(float) * 8 * n, lay[pt], "clEnqueueWriteBuffer (flow weights)")))
+            return st;
     }
-    if ((st = write(ctx, f->lay, 0, sizeof(float) * 8 * n, lay, "clEnqueueWriteBuffer (flow weights)"))) return st;
     struct {
         cl_uint ny, nx;
         int lattice;
@@ -247,11 +253,11 @@ turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pai
         size_t g[2] = {part[p].nx, part[p].ny}, g8[2] = {(part[p].nx + 7) / 8, part[p].ny};
         if (part[p].r1)
             st = TURB_LAUNCH(q, f->k_combine_r1, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
-                             TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay), TURB_ARG(part[p].rx),
+                             TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
                              TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy));
         else
             st = TURB_LAUNCH(q, f->k_combine, 2, g, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
-                             TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay), TURB_ARG(part[p].rx),
+                             TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
                              TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy),
                              TURB_ARG(part[p].stride), TURB_ARG(part[p].offx), TURB_ARG(part[p].offy));
         if (st != TURB_OK) return st;
@@ -267,8 +273,10 @@ turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out
     if (n < f->n) return turb__fail(TURB_ERR_INVALID_ARG, "n = %d: the plan has %d layers", n, f->n);
     for (int j = 0; j < f->n; ++j) {
         out[j].layer = f->layers.L[j];
-        out[j].epoch_frames = f->T[j];
-        out[j].wrap_limited = f->wrap_limited[j];
+        out[j].epoch_frames = f->T[TURB_FLOW_FINE][j];
+        out[j].wrap_limited = f->wrap_limited[TURB_FLOW_FINE][j];
+        out[j].epoch_frames_coarse = f->T[TURB_FLOW_COARSE][j];
+        out[j].wrap_limited_coarse = f->wrap_limited[TURB_FLOW_COARSE][j];
     }
     return TURB_OK;
 }

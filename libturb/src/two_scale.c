@@ -59,6 +59,7 @@ static double lowpass(double k, double kc, double beta, double alpha)
 }
 
 static double w_hi(const turb__ts_design *d, double k) { return lowpass(k, d->kc, d->tier.beta, d->tier.alpha); }
+double turb__ts_w_hi(const turb__ts_design *d, double k) { return w_hi(d, k); }
 static double w_2(const turb__ts_design *d, double k) { return lowpass(k, d->k2, 0.5, 0); }
 
 /* Per-axis amplitude gain of the cubic B-spline, sinc^4(theta / 2). */
@@ -96,7 +97,7 @@ static double best_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
 /* fx: frozen flow's extra wrap margins (NULL: independent frames). */
 static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double tol, const turb__flow_extra *fx)
 {
-    int ex = fx ? fx->x : 0, ey = fx ? fx->y : 0;
+    int ex = fx ? fx->x : 0, ey = fx ? fx->y : 0, ecoarse = fx ? (fx->coarse_x > fx->coarse_y ? fx->coarse_x : fx->coarse_y) : 0;
     int U = H > W ? H : W;
     const turb__ts_tier *tier = &TIERS[N_TIERS - 1];
     for (int i = 0; i < N_TIERS; ++i)
@@ -115,7 +116,6 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
         if (s < 2) continue;
         int m = (int)ceil(tier->mc / kc), Mhy = H + m, Mhx = W + m, N = 0, cn[16];
         double c = best_grid(ctx, H + m + ey, W + m + ex, &Mhy, &Mhx), cl = -1;
-        int ecoarse = ex > ey ? ex : ey;
         for (int k = 0, nk = candidates((int)ceil((tier->F * U + ecoarse) / s), cn); k < nk; ++k) /* square */
             if (cl < 0 || turb__fft_time(ctx, cn[k], cn[k]) < cl) cl = turb__fft_time(ctx, cn[k], cn[k]), N = cn[k];
         c += cl;
@@ -126,7 +126,7 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
     }
     /* the second split sees the coarse domain without flow's extra margin, so the
      * mid part's covariance decays as in independent frames */
-    d->k2 = tier->k2c / ((double)d->N * d->s - U - (fx ? (ex > ey ? ex : ey) : 0));
+    d->k2 = tier->k2c / ((double)d->N * d->s - U - ecoarse);
     d->M2 = (int)lround(tier->lo2 * U);
     /* The lattice must cover |k| <= k2: J >= ceil(k2 M2 / 2 pi) + 1. Since N s >= F U,
      * k2 M2 / 2 pi <= k2c lo2 / ((F - 1) 2 pi), so one J per tier covers every
@@ -474,6 +474,8 @@ fail:
     return st;
 }
 
+static void release(void *state);
+
 static turb_status create(const turb__method_env *env, const turb__corr_model *model, const turb_correlation_table *tab,
                           double design_tol, void **state)
 {
@@ -487,7 +489,13 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
         free(ts);
         return st;
     }
-    if (ts->flow) turb__flow_set_epochs(ts->flow, &ts->m->d, env->H, env->W);
+    if (ts->flow) {
+        turb__flow_set_epochs(ts->flow, &ts->m->d, env->H, env->W);
+        if ((st = turb__flow_fine_theory(ts->flow, &ts->m->d)) != TURB_OK) {
+            release(ts);
+            return st;
+        }
+    }
     ts->d = ts->m->d;
     ts->side = ts->m->side;
     const turb__ts_design *d = &ts->d;

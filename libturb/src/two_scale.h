@@ -49,6 +49,8 @@ typedef struct {
 } turb__two_scale;
 
 
+/* The split between the pixel grid and the coarse part: 1 - w_hi(k) is the pixel grid's share. */
+double turb__ts_w_hi(const turb__ts_design *d, double k);
 /* B-spline taps of a lag v from phase a (two_scale_error.c): K[t] for coarse lag return + t. */
 int turb__ts_lag_kernel(int a, int v, int s, double K[7]);
 turb_status turb__ts_measure(void *state, const turb_correlation_table *tab, turb_plan_info *info, float **cov);

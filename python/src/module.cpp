@@ -469,6 +469,9 @@ class Plan {
             d["screen_life_frames"] = 2 * L[j].epoch_frames;
             d["epoch_frames"] = L[j].epoch_frames;
             d["wrap_limited"] = (bool)L[j].wrap_limited;
+            d["epoch_frames_coarse"] = L[j].epoch_frames_coarse;
+            d["screen_life_frames_coarse"] = 2 * L[j].epoch_frames_coarse;
+            d["wrap_limited_coarse"] = (bool)L[j].wrap_limited_coarse;
             out.append(d);
         }
         return out;

@@ -231,7 +231,8 @@ def test_validate_wind_monte_carlo_agrees_with_realised(tmp_path, capsys):
     dt = np.array(same["dt"])
     r2, _ = other.space_time_correlation(np.zeros_like(dt), np.zeros_like(dt), dt, theory=False)
     z2 = (np.array(same["mc"])[:, 0] - r2[:, 0, 0]) / np.array(same["se"])[:, 0]
-    assert np.abs(z2).max() > 5.0, z2
+    # chi^2 over the same-pixel points: > 40 has p < 1e-5 for their ~10 dof
+    assert np.sum(z2[dt > 0] ** 2) > 40, z2
     # the exact realised covariance at dt = 0 on the same pixel is the variance, 1 to within its error
     same = res["curves"]["same pixel"]
     assert np.allclose(np.array(same["realised"])[0], 1.0, atol=2e-3)

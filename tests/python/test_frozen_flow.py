@@ -93,8 +93,11 @@ def test_a_single_layer_moves_by_its_shift():
 def test_same_pixel_temporal_correlation_against_quadrature(geometry):
     """B(0, dt) of the plan (theory and exact realised) against the printed-order
     quadrature of each layer's part of Eq. (13) at eta_j = |d_j dt| / f theta_D times the
-    envelope of that layer's crossfade."""
-    sim = sim_with((40, 56), wind=(0.02, 0.0), layers=2, geometry=geometry)
+    envelope of that layer's crossfade. Boiling sets both parts' screen lives alike, so
+    one envelope per layer multiplies its whole b."""
+    sim = sim_with((40, 56), wind=(0.02, 0.0), layers=2, geometry=geometry, boiling=1.5)
+    for l in sim.layers:
+        assert l["epoch_frames"] == l["epoch_frames_coarse"] == 20 and not l["wrap_limited"]
     dts = np.array([1, 3, 6])
     real, theory = sim.space_time_correlation(np.zeros(3, int), np.zeros(3, int), dts)
     for i, dt in enumerate(dts):
@@ -118,6 +121,41 @@ def test_same_pixel_temporal_correlation_against_quadrature(geometry):
         assert sim.info["alias_rings"] > 0
         excess = real[:, 0, 0] - theory[:, 0, 0]
         assert excess[2] > 1e-3 and excess[2] > 2 * abs(excess[0]) and sim.temporal_error < 0.05, excess
+
+
+def test_fine_and_coarse_screens_live_apart_and_the_theory_follows():
+    """The pixel grid's screens (fine scales) and the coarse part's (the long-range tail)
+    have their own lives. Where the fine screens have died (dt >= 2 T_fine) only the
+    coarse part correlates: B = E_c (b - C_fine), with C_fine(0) the fine part's variance,
+    here by an independent quadrature of (4 pi)^-1 int S (1 - w_hi) k dk with the
+    plan's split w_hi (erf step, kc and beta from its report)."""
+    import re
+    from scipy import integrate, special
+    v = 6.3 / shift_per_unit_wind(1)[0]  # 6.3 px/frame
+    sim = sim_with((96, 128), wind=(v, 0.0), layers=1)
+    (L,) = sim.layers
+    Tf, Tc = L["epoch_frames"], L["epoch_frames_coarse"]
+    assert L["wrap_limited"] and L["wrap_limited_coarse"] and Tc > 4 * Tf, (Tf, Tc)
+    alpha, beta = map(float, re.search(r"erf ([0-9.]+) step from ([0-9.]+) kc", sim.plan_report()).groups())
+    kc = sim.info["kc"]
+
+    def one_minus_w(k):
+        t = np.clip((k - beta * kc) / ((1 - beta) * kc), 0, 1)
+        return 0.5 + 0.5 * special.erf(alpha * (2 * t - 1)) / special.erf(alpha)
+
+    f = lambda k: float(turb.spectrum(k, P)) * float(one_minus_w(k)) * k / (4 * np.pi)
+    c_fine = sum(integrate.quad(f, a, b, limit=400)[0] for a, b in ((beta * kc, kc), (kc, 5.0), (5.0, 300.0)))
+    assert 0.05 < c_fine < 0.95
+    d = L["shift_px_per_frame"][0]
+    assert 2 * Tf <= 20 < 2 * Tc
+    for dt in (20,):  # 6.3 px x 20 frames = 126 px: the lag sits on the layer's track exactly
+        lag = int(round(d * dt))
+        assert abs(lag - d * dt) < 1e-9
+        real, theory = sim.space_time_correlation(np.array([lag]), np.array([0]), np.array([dt]))
+        b = turb.correlation(abs(lag - d * dt) / P.f_theta_d_px, P.rho)[0]
+        ref = envelope(Tc, dt) * (b - c_fine)
+        assert abs(theory[0, 0, 0] - ref) < 2e-4 and abs(real[0, 0, 0] - ref) < 1e-3, (dt, theory, real, ref)
+    assert sim.temporal_error <= 1e-3
 
 
 def _mc(sim, lags, dts, n_seeds=48, rng=None):
