@@ -41,198 +41,7 @@
  * (partition of unity) blend of the 4 nearest patch centres' PSFs, applied as a
  * direct sum with the half-sample mirror at the edges (as blur mean's). */
 #define _POSIX_C_SOURCE 200809L
-#include "blur_random.h"
-
-#include <stdint.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <pthread.h>
-#include <unistd.h>
-
-#include "launch.h"
-#include "spectral.h"
-
-#define K_PHI 2.9143807774650979
-#define C_688 6.8838771822938116
-#define I_KOL 1.1183344003203788
-
-#define RB_LAYERS 4             /* screens shared by the patches */
-#define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
-#define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
-#define RB_MAX_FFT 1024         /* pupil-field grid cap */
-#define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
-#define RB_MAX_PATCHES 289      /* 17 x 17 */
-#define RB_MIN_SPACING 16.0     /* px */
-#define RB_MAX_THREADS 8
-#define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
-
-/* ------------------------------------------------------------ Philox (host) */
-
-/* Philox4x32-10 as kernels/noise.cl (Salmon et al., SC'11): key (seed_lo, seed_hi),
- * counter (block_lo, block_hi, stream_lo, stream_hi). */
-static void philox(uint32_t c[4], uint64_t seed)
-{
-    uint32_t k0 = (uint32_t)seed, k1 = (uint32_t)(seed >> 32);
-    for (int r = 0; r < 10; ++r) {
-        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
-        uint64_t p0 = (uint64_t)0xD2511F53u * c[0], p1 = (uint64_t)0xCD9E8D57u * c[2];
-        uint32_t n0 = (uint32_t)(p1 >> 32) ^ c[1] ^ k0, n1 = (uint32_t)p1, n2 = (uint32_t)(p0 >> 32) ^ c[3] ^ k1,
-                 n3 = (uint32_t)p0;
-        c[0] = n0, c[1] = n1, c[2] = n2, c[3] = n3;
-    }
-}
-
-typedef struct {
-    uint64_t seed, stream, block;
-    double v[4];
-    int pos;
-} rng;
-
-/* unit: an independent sub-stream (one screen) of frame `index`. */
-static void rng_init(rng *g, uint64_t seed, int64_t index, uint32_t unit)
-{
-    g->seed = seed, g->stream = (RB_STREAM_TAG << 32) ^ (uint64_t)index;
-    g->block = (uint64_t)unit << 40, g->pos = 4;
-}
-
-static double gauss(rng *g)
-{
-    if (g->pos == 4) {
-        uint32_t c[4] = {(uint32_t)g->block, (uint32_t)(g->block >> 32), (uint32_t)g->stream,
-                         (uint32_t)(g->stream >> 32)};
-        g->block++;
-        philox(c, g->seed);
-        /* u in (0, 1), exact in float; Box-Muller in float (log and sincos were half the PSF time) */
-        for (int i = 0; i < 2; ++i) {
-            float u1 = (float)(c[2 * i] >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(c[2 * i + 1] >> 8) * 0x1p-24f + 0x1p-25f;
-            float rr = sqrtf(-2.0f * logf(u1)), a = 6.28318530717958648f * u2;
-            g->v[2 * i] = rr * cosf(a), g->v[2 * i + 1] = rr * sinf(a);
-        }
-        g->pos = 0;
-    }
-    return g->v[g->pos++];
-}
-
-/* ------------------------------------------------------------------- FFT */
-
-typedef struct {
-    int n;
-    double *tw; /* cos, sin of -2 pi k / n, k < n/2 */
-} fft_table;
-
-static int tab_init(fft_table *t, int n)
-{
-    t->n = n, t->tw = malloc(sizeof(double) * (size_t)n);
-    if (!t->tw) return 0;
-    for (int k = 0; k < n / 2; ++k) t->tw[2 * k] = cos(-2 * TURB_PI * k / n), t->tw[2 * k + 1] = sin(-2 * TURB_PI * k / n);
-    return 1;
-}
-
-/* In-place radix-2 transform of n complex points a[i*stride]; sign -1 forward (e^-i), +1 inverse (unnormalised). */
-static void fft1(double *a, int n, int stride, const fft_table *t, int sign)
-{
-    for (int i = 1, j = 0; i < n; ++i) {
-        int bit = n >> 1;
-        for (; j & bit; bit >>= 1) j ^= bit;
-        j ^= bit;
-        if (i < j) {
-            double *p = a + 2 * (size_t)i * stride, *q = a + 2 * (size_t)j * stride, t0 = p[0], t1 = p[1];
-            p[0] = q[0], p[1] = q[1], q[0] = t0, q[1] = t1;
-        }
-    }
-    for (int len = 2; len <= n; len <<= 1) {
-        int step = n / len;
-        for (int i = 0; i < n; i += len)
-            for (int k = 0; k < len / 2; ++k) {
-                double wr = t->tw[2 * k * step], wi = sign * t->tw[2 * k * step + 1];
-                double *u = a + 2 * (size_t)(i + k) * stride, *v = a + 2 * (size_t)(i + k + len / 2) * stride;
-                double xr = v[0] * wr - v[1] * wi, xi = v[0] * wi + v[1] * wr;
-                v[0] = u[0] - xr, v[1] = u[1] - xi;
-                u[0] += xr, u[1] += xi;
-            }
-    }
-}
-
-/* n x n complex, rows then columns (a column is copied out for locality). Only rows < rows are
- * transformed (the rest must be 0), and, if cols is not NULL, only the ncols columns listed
- * (the others are left half done). */
-static void fft2_part(double *a, int n, const fft_table *t, int sign, double *col, int rows, const int *cols,
-                      int ncols)
-{
-    for (int y = 0; y < rows; ++y) fft1(a + 2 * (size_t)y * n, n, 1, t, sign);
-    for (int i = 0; i < (cols ? ncols : n); ++i) {
-        int x = cols ? cols[i] : i;
-        for (int y = 0; y < n; ++y) col[2 * y] = a[2 * ((size_t)y * n + x)], col[2 * y + 1] = a[2 * ((size_t)y * n + x) + 1];
-        fft1(col, n, 1, t, sign);
-        for (int y = 0; y < n; ++y) a[2 * ((size_t)y * n + x)] = col[2 * y], a[2 * ((size_t)y * n + x) + 1] = col[2 * y + 1];
-    }
-}
-
-static void fft2(double *a, int n, const fft_table *t, int sign, double *col)
-{
-    fft2_part(a, n, t, sign, col, n, NULL, 0);
-}
-
-static int pow2_at_least(int n)
-{
-    int m = 1;
-    while (m < n) m *= 2;
-    return m;
-}
-
-/* ------------------------------------------------------------------ state */
-
-/* Phase PSD in cycles/m: Phi(f) = KOL_PSD r0^(-5/3) f^(-11/3), KOL_PSD = 6.88 / (4 pi I) (2 pi)^(-5/3)
- * = 0.0229 (from D(r) = 2 \int Phi (1 - J0(2 pi f r)) d^2f = 6.88 (r / r0)^(5/3); Schmidt's 0.023). */
-#define KOL_PSD (C_688 / (4 * TURB_PI * I_KOL) * 0.04674123890012138)
-
-typedef struct {
-    int side;            /* screen side (power of 2) */
-    double dx;           /* sample spacing [m] */
-    double *amp;         /* side x side: sqrt(PSD) df of each Fourier cell (0 at DC) */
-    double sh[3][9];     /* subharmonic amplitudes, level p = 1..3, (a, b) = (i % 3 - 1, i / 3 - 1) */
-    int used;            /* the footprints lie in [0, used)^2: subharmonics are added there only */
-    fft_table tab;
-    double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
-    int layer[2];        /* which layer each part feeds (-1: unused) */
-} screen_spec;
-
-typedef struct {
-    double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
-} rb_thread;
-
-struct turb__blur_random {
-    turb_context *ctx;
-    turb_blur_random_info info;
-    turb_params p;
-    turb_optics op;
-    int H, W, M, N, B, s, P; /* support, fft grid, pupil box, lag step, patches */
-    int lagmax;
-    int *lagcols, nlagcols;  /* the field grid's columns holding lags s k, |s k| < B */
-    double r0, dx;
-    unsigned char *mask;     /* B x B */
-    int np;                  /* pupil samples */
-    double sx2, sy2;         /* sum X^2, sum Y^2 over the pupil (sample units) */
-    double *corr;            /* M x M correction C(k), k wrapped */
-    double tail;
-    /* screens */
-    int nl;                  /* layers (0: independent patch screens) */
-    double t[RB_LAYERS];     /* xi / (1 - xi) per layer */
-    int n_screens;
-    screen_spec scr[RB_LAYERS];
-    int *off;                /* per patch, per layer: (oy, ox) sample offsets */
-    fft_table tabN, tabM;
-    double *scrbuf;          /* the layered screens (mode A) */
-    int nt;                  /* threads for the patches */
-    rb_thread tb[RB_MAX_THREADS];
-    float *psf_host;
-    cl_mem dev_psf, scratch, pad;
-    size_t scratch_bytes, pad_bytes;
-    cl_kernel k_pad_c, k_fixed_c; /* built for kc channels */
-    int kc;
-    char report[768];
-};
+#include "blur_random_internal.h"
 
 /* Cn^2 at xi (constant or the piecewise-linear profile). */
 static double cn2_at(const turb_params *p, double xi)
@@ -312,7 +121,7 @@ static turb_status choose_support(turb__blur_random *r, int *M, double *tail)
     int nb = 512;
     fft_table t;
     double *a = malloc(sizeof(double) * 2 * nb * nb), *col = malloc(sizeof(double) * 2 * nb);
-    if (!a || !col || !tab_init(&t, nb)) {
+    if (!a || !col || !turb__rb_tab_init(&t, nb)) {
         free(a), free(col);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: mean PSF)");
     }
@@ -323,7 +132,7 @@ static turb_status choose_support(turb__blur_random *r, int *M, double *tail)
                            (double)turb__wrap(y, nb) / nb, &T);
             a[2 * ((size_t)y * nb + x)] = T, a[2 * ((size_t)y * nb + x) + 1] = 0;
         }
-    fft2(a, nb, &t, +1, col);
+    turb__rb_fft2(a, nb, &t, +1, col);
     *M = RB_MAX_SUPPORT;
     *tail = 0;
     for (int m = 8; m <= RB_MAX_SUPPORT; m *= 2) {
@@ -382,7 +191,7 @@ static turb_status model_structure(const turb__blur_random *r, int K, double *Dl
             return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: structure function)");
         }
         for (size_t i = 0; i < (size_t)n * n; ++i) c[2 * i] = sc->amp[i] * sc->amp[i], c[2 * i + 1] = 0;
-        fft2(c, n, &sc->tab, +1, col);
+        turb__rb_fft2(c, n, &sc->tab, +1, col);
         double c00 = c[0], df = 1 / (n * sc->dx);
         for (int y = 0; y < K; ++y)
             for (int x = 0; x < K; ++x) {
@@ -409,7 +218,7 @@ static turb_status model_structure(const turb__blur_random *r, int K, double *Dl
 static turb_status build_correction(turb__blur_random *r)
 {
     int B = r->B, M = r->M, s = r->s;
-    int K = pow2_at_least(2 * B);
+    int K = turb__rb_pow2_at_least(2 * B);
     size_t KK = (size_t)K * K;
     double *Dl = malloc(sizeof(double) * KK);
     turb_status st0 = Dl ? model_structure(r, K, Dl) : turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
@@ -421,26 +230,26 @@ static turb_status build_correction(turb__blur_random *r)
     double *h = malloc(sizeof(double) * 2 * (size_t)B * B);
     fft_table t;
     r->corr = calloc((size_t)M * M, sizeof(double));
-    if (!dk || !g || !col || !h || !r->corr || !tab_init(&t, K)) {
+    if (!dk || !g || !col || !h || !r->corr || !turb__rb_tab_init(&t, K)) {
         free(dk), free(g), free(col), free(h), free(Dl);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: correction)");
     }
     double cx = 0.5 * (B - 1), nx = sqrt(r->sx2), ny = sqrt(r->sy2);
     /* h_m = D * (q_m P) by circular convolution on K >= 2B (lags |.| < B stay apart) */
     for (size_t i = 0; i < KK; ++i) dk[2 * i] = Dl[i];
-    fft2(dk, K, &t, -1, col);
+    turb__rb_fft2(dk, K, &t, -1, col);
     for (int y = 0; y < B; ++y)
         for (int x = 0; x < B; ++x)
             if (r->mask[y * B + x]) {
                 g[2 * ((size_t)y * K + x)] = (x - cx) / nx;     /* q_1 in the real part */
                 g[2 * ((size_t)y * K + x) + 1] = (y - cx) / ny; /* q_2 in the imaginary part (D real and even) */
             }
-    fft2(g, K, &t, -1, col);
+    turb__rb_fft2(g, K, &t, -1, col);
     for (size_t i = 0; i < KK; ++i) {
         double ar = g[2 * i], ai = g[2 * i + 1], br = dk[2 * i], bi = dk[2 * i + 1];
         g[2 * i] = ar * br - ai * bi, g[2 * i + 1] = ar * bi + ai * br;
     }
-    fft2(g, K, &t, +1, col);
+    turb__rb_fft2(g, K, &t, +1, col);
     double G11 = 0, G12 = 0, G22 = 0;
     for (int y = 0; y < B; ++y)
         for (int x = 0; x < B; ++x) {
@@ -510,7 +319,7 @@ static int plan_layers(turb__blur_random *r)
             return 0;
         }
         /* twice the footprints' extent: a periodic screen's structure function peaks at half its side */
-        side[j] = pow2_at_least((int)fmax(2.0 * r->B, 2.0 * (r->B + ceil(span) + 1)));
+        side[j] = turb__rb_pow2_at_least((int)fmax(2.0 * r->B, 2.0 * (r->B + ceil(span) + 1)));
         if (side[j] > RB_MAX_SCREEN) {
             free(o);
             return 0;
@@ -580,7 +389,7 @@ static turb_status sampling(turb__blur_random *r, double need)
             }
     if (r->np < 5) return turb__fail(TURB_ERR_INTERNAL, "blur random: pupil of %d samples", r->np);
     r->lagmax = r->s * M / 2 < B ? r->s * M / 2 : B;
-    r->N = pow2_at_least(B + r->lagmax + 1);
+    r->N = turb__rb_pow2_at_least(B + r->lagmax + 1);
     if (r->N > 2 * RB_MAX_FFT)
         return turb__fail(TURB_ERR_TOO_LARGE, "blur random: pupil-field grid %d > %d", r->N, 2 * RB_MAX_FFT);
     r->info.pupil_samples = nD;
@@ -628,7 +437,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if ((st = sampling(r, basic)) != TURB_OK) goto fail;
         if (isfinite(r->r0)) {
             r->n_screens = 1;
-            r->scr[0].side = pow2_at_least(2 * r->B), r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
+            r->scr[0].side = turb__rb_pow2_at_least(2 * r->B), r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
             r->scr[0].used = r->B;
         } else
             r->n_screens = 0; /* Cn^2 = 0: no phase */
@@ -641,7 +450,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         int n = sc->side;
         sc->dx = r->dx;
         sc->amp = malloc(sizeof(double) * (size_t)n * n);
-        if (!sc->amp || !tab_init(&sc->tab, n)) {
+        if (!sc->amp || !turb__rb_tab_init(&sc->tab, n)) {
             st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: screens)");
             goto fail;
         }
@@ -686,8 +495,8 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         int rx = r->s * turb__wrap(kx, M);
         if (abs(rx) < B) r->lagcols[r->nlagcols++] = (rx + r->N) % r->N;
     }
-    if (!r->lagcols || !bufs_ok || (r->nl && !r->scrbuf) || !r->psf_host || !tab_init(&r->tabN, r->N) ||
-        !tab_init(&r->tabM, M)) {
+    if (!r->lagcols || !bufs_ok || (r->nl && !r->scrbuf) || !r->psf_host || !turb__rb_tab_init(&r->tabN, r->N) ||
+        !turb__rb_tab_init(&r->tabM, M)) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
         goto fail;
     }
@@ -717,175 +526,6 @@ fail:
     return st;
 }
 
-/* One complex screen of side n into z (n x n complex): real and imaginary parts are independent
- * Kolmogorov screens with Fried parameter r0 [m] at spacing dx [m] (header). */
-static void make_screen(double *z, int n, const screen_spec *sc, double *col, rng *g)
-{
-    double dx = sc->dx, df = 1 / (n * dx);
-    for (size_t i = 0; i < (size_t)n * n; ++i) {
-        double a = sc->amp[i], g1 = gauss(g), g2 = gauss(g);
-        z[2 * i] = a * g1, z[2 * i + 1] = a * g2;
-    }
-    fft2(z, n, &sc->tab, +1, col);
-    /* subharmonics: levels p = 1..3, frequencies (a, b) df / 3^p, (a, b) in {-1, 0, 1}^2 \ (0, 0) */
-    double *ex = malloc(sizeof(double) * 4 * n);
-    if (!ex) return;
-    for (int lev = 1; lev <= 3; ++lev) {
-        double dfp = df / pow(3, lev);
-        for (int b = -1; b <= 1; ++b)
-            for (int a = -1; a <= 1; ++a) {
-                if (!a && !b) continue;
-                double amp = sc->sh[lev - 1][(b + 1) * 3 + a + 1];
-                double cr = amp * gauss(g), ci = amp * gauss(g);
-                for (int i = 0; i < n; ++i) {
-                    double px = 2 * TURB_PI * a * dfp * i * dx, py = 2 * TURB_PI * b * dfp * i * dx;
-                    ex[2 * i] = cos(px), ex[2 * i + 1] = sin(px), ex[2 * n + 2 * i] = cos(py),
-                              ex[2 * n + 2 * i + 1] = sin(py);
-                }
-                for (int y = 0; y < sc->used; ++y) {
-                    double yr = ex[2 * n + 2 * y], yi = ex[2 * n + 2 * y + 1];
-                    double wr = cr * yr - ci * yi, wi = cr * yi + ci * yr;
-                    double *row = z + 2 * (size_t)y * n;
-                    for (int x = 0; x < sc->used; ++x) {
-                        double xr = ex[2 * x], xi = ex[2 * x + 1];
-                        row[2 * x] += wr * xr - wi * xi, row[2 * x + 1] += wr * xi + wi * xr;
-                    }
-                }
-            }
-    }
-    free(ex);
-}
-
-/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases. */
-/* Patch pi's phase (and PSF) of frame (seed, index), with thread t's buffers. Mode B: patches 2m
- * and 2m + 1 share one complex screen, drawn at 2m, so a thread takes whole pairs in order. */
-static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int raw, int pi, float *psfs,
-                      float *phases)
-{
-    int B = r->B, N = r->N, M = r->M, s = r->s;
-    size_t NN = (size_t)N * N;
-    double cx = 0.5 * (B - 1);
-    double *ph = t->phase;
-    memset(ph, 0, sizeof(double) * (size_t)B * B);
-    if (r->nl) {
-        size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
-        for (int j = 0; j < r->nl; ++j) {
-            int si = j / 2, part = j % 2, n = r->scr[si].side;
-            const double *z = r->scrbuf + 2 * si * stride;
-            int oy = r->off[2 * (pi * r->nl + j)], ox = r->off[2 * (pi * r->nl + j) + 1];
-            for (int y = 0; y < B; ++y)
-                for (int x = 0; x < B; ++x)
-                    ph[y * B + x] += z[2 * ((size_t)((oy + y) % n) * n + (ox + x) % n) + part];
-        }
-    } else if (r->n_screens) {
-        /* independent screens: patches 2m and 2m + 1 share one complex screen */
-        int n = r->scr[0].side, part = pi % 2;
-        if (part == 0) {
-            rng g;
-            rng_init(&g, seed, index, (uint32_t)(pi / 2));
-            make_screen(t->scr, n, &r->scr[0], t->col, &g);
-        }
-        for (int y = 0; y < B; ++y)
-            for (int x = 0; x < B; ++x) ph[y * B + x] = t->scr[2 * ((size_t)y * n + x) + part];
-    }
-    /* piston and Z-tilt: least squares over the (symmetric) pupil, where 1, X, Y are orthogonal */
-    double s0 = 0, s1 = 0, s2 = 0;
-    for (int y = 0; y < B; ++y)
-        for (int x = 0; x < B; ++x)
-            if (r->mask[y * B + x]) {
-                double v = ph[y * B + x];
-                s0 += v, s1 += v * (x - cx), s2 += v * (y - cx);
-            }
-    double c0 = s0 / r->np, ax = s1 / r->sx2, ay = s2 / r->sy2;
-    if (phases) {
-        float *o = phases + (size_t)pi * B * B;
-        for (int y = 0; y < B; ++y)
-            for (int x = 0; x < B; ++x)
-                o[y * B + x] = !r->mask[y * B + x] ? 0.0f
-                               : raw              ? (float)ph[y * B + x]
-                                                  : (float)(ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx));
-    }
-    if (!psfs) return;
-    /* field P exp(i phi) in the corner of the N x N grid; |F|^2; its transform: N^2 c(-j) */
-    double *w = t->work;
-    memset(w, 0, sizeof(double) * 2 * NN);
-    for (int y = 0; y < B; ++y)
-        for (int x = 0; x < B; ++x)
-            if (r->mask[y * B + x]) {
-                double v = ph[y * B + x] - c0 - ax * (x - cx) - ay * (y - cx);
-                w[2 * ((size_t)y * N + x)] = cos(v), w[2 * ((size_t)y * N + x) + 1] = sin(v);
-            }
-    fft2_part(w, N, &r->tabN, -1, t->col, B, NULL, 0); /* rows >= B are 0 */
-    for (size_t i = 0; i < NN; ++i) w[2 * i] = w[2 * i] * w[2 * i] + w[2 * i + 1] * w[2 * i + 1], w[2 * i + 1] = 0;
-    fft2_part(w, N, &r->tabN, -1, t->col, N, r->lagcols, r->nlagcols); /* only the columns of lags s k */
-    double g0 = w[0];
-    /* O(k) = G(s k) / G(0), times C(k); beyond the autocorrelation's support B: 0 */
-    double *tmp = t->tmp;
-    for (int ky = 0; ky < M; ++ky)
-        for (int kx = 0; kx < M; ++kx) {
-            int ry = s * turb__wrap(ky, M), rx = s * turb__wrap(kx, M);
-            double C = r->corr[(size_t)ky * M + kx], vr = 0, vi = 0;
-            if (C != 0 && abs(rx) < B && abs(ry) < B) {
-                size_t j = (size_t)((ry + N) % N) * N + (rx + N) % N;
-                vr = C * w[2 * j] / g0, vi = C * w[2 * j + 1] / g0;
-            }
-            tmp[2 * ((size_t)ky * M + kx)] = vr, tmp[2 * ((size_t)ky * M + kx) + 1] = vi;
-        }
-    fft2(tmp, M, &r->tabM, +1, t->col);
-    float *o = psfs + (size_t)pi * M * M;
-    for (int v = 0; v < M; ++v)
-        for (int u = 0; u < M; ++u) {
-            int iu = (u - M / 2 + M) % M, iv = (v - M / 2 + M) % M;
-            o[v * M + u] = (float)(tmp[2 * ((size_t)iv * M + iu)] / ((double)M * M));
-        }
-}
-
-typedef struct {
-    turb__blur_random *r;
-    rb_thread *t;
-    uint64_t seed;
-    int64_t index;
-    int raw, p0, p1;
-    float *psfs, *phases;
-} rb_job;
-
-static void *patch_range(void *arg)
-{
-    rb_job *j = arg;
-    for (int pi = j->p0; pi < j->p1; ++pi) patch_psf(j->r, j->t, j->seed, j->index, j->raw, pi, j->psfs, j->phases);
-    return NULL;
-}
-
-/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases.
- * The patches are split over r->nt threads (whole pairs each); the bits do not depend on it. */
-static turb_status frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
-{
-    /* layered screens, drawn once per frame */
-    if (r->nl)
-        for (int i = 0; i < r->n_screens; ++i) {
-            rng g;
-            rng_init(&g, seed, index, (uint32_t)i);
-            int n = r->scr[i].side;
-            make_screen(r->scrbuf + 2 * (size_t)i * r->info.screen_side * r->info.screen_side, n, &r->scr[i],
-                        r->tb[0].col, &g);
-        }
-    int pairs = (r->P + 1) / 2, nt = r->nt < pairs ? r->nt : pairs;
-    rb_job jobs[RB_MAX_THREADS];
-    pthread_t th[RB_MAX_THREADS];
-    int started[RB_MAX_THREADS] = {0};
-    for (int k = 0; k < nt; ++k) {
-        int a = 2 * (pairs * k / nt), b = 2 * (pairs * (k + 1) / nt);
-        jobs[k] = (rb_job){r, &r->tb[k], seed, index, raw, a, b < r->P ? b : r->P, psfs, phases};
-        if (k > 0) started[k] = pthread_create(&th[k], NULL, patch_range, &jobs[k]) == 0;
-    }
-    if (nt > 0) patch_range(&jobs[0]);
-    for (int k = 1; k < nt; ++k) {
-        if (started[k]) pthread_join(th[k], NULL);
-        else patch_range(&jobs[k]); /* no thread: do it here */
-    }
-    return TURB_OK;
-}
-
 turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                      float *phases, float *pupil)
 {
@@ -894,7 +534,7 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
     if (pupil)
         for (int i = 0; i < r->B * r->B; ++i) pupil[i] = r->mask[i];
     if (!psfs && !phases) return TURB_OK;
-    return frame_psfs(r, seed, index, raw, psfs, phases);
+    return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
 }
 
 turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels)
@@ -909,7 +549,7 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         r->scratch_bytes = err == CL_SUCCESS ? bytes : 0;
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random scratch)");
     }
-    if ((st = frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
+    if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
     cl_int err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
                                       NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
@@ -947,42 +587,3 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r) { return r ? &r->info : NULL; }
 
 double turb__blur_random_tail(const turb__blur_random *r) { return r ? r->tail : 0; }
-
-/* ------------------------------------------------------------- public API */
-
-#include "blur.h"
-#include "plan_internal.h"
-
-static turb_status random_of_plan(const turb_plan *plan, turb__blur_random **r)
-{
-    turb_status st;
-    if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
-    *r = turb__blur_random_of(plan->blur);
-    if (!*r)
-        return turb__fail(TURB_ERR_INVALID_ARG,
-                          "plan: its blur is not TURB_BLUR_RANDOM (2); random PSFs exist only for opts.blur = "
-                          "TURB_BLUR_RANDOM");
-    return TURB_OK;
-}
-
-turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info)
-{
-    turb_status st;
-    turb__blur_random *r;
-    if ((st = turb__check_ptr(info, "info")) != TURB_OK) return st;
-    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
-    *info = r->info;
-    return TURB_OK;
-}
-
-turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw, float *psfs,
-                                         float *phases, float *pupil)
-{
-    turb_status st;
-    turb__blur_random *r;
-    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
-    pthread_mutex_lock(&plan->lock);
-    st = turb__blur_random_sample(r, seed, index, raw, psfs, phases, pupil);
-    pthread_mutex_unlock(&plan->lock);
-    return st;
-}

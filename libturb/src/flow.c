@@ -157,12 +157,10 @@ double turb__flow_envelope(const turb__flow *f, int part, int j, int64_t tau)
     return (1 - 0.5 * x) * cos(c) + sin(c) / TURB_PI;
 }
 
-void turb__flow_release_device(turb__flow *f);
-
+/* Host state only: the device buffers go with turb__flow_release_device (flow_device.c). */
 void turb__flow_free(turb__flow *f)
 {
     if (!f) return;
-    turb__flow_release_device(f);
     for (int j = 0; j < TURB_FLOW_MAX_LAYERS; ++j) {
         free(f->P_hi[j]), free(f->P_lo[j]), free(f->wP[j]);
         turb__s_table_free(&f->fine_S[j]);

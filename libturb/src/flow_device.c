@@ -45,7 +45,7 @@ static turb_status upload_filters(turb_context *ctx, cl_mem f, double *const *P,
 {
     size_t per = rank_one ? sizeof(float) : 4 * sizeof(float);
     for (int j = 0; j < n; ++j) {
-        float *h = rank_one ? filters_r1(P[j], cells, sigma) : turb__ts_filters(P[j], cells, sigma);
+        float *h = rank_one ? filters_r1(P[j], cells, sigma) : turb__filters_2x2(P[j], cells, sigma);
         if (!h) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (flow filters)");
         turb_status st = write(ctx, f, (size_t)j * cells * per, cells * per, h, "clEnqueueWriteBuffer (flow filters)");
         free(h);

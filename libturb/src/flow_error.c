@@ -98,7 +98,7 @@ static void fine_cov(const turb__two_scale *ts, int j, double l, double out[2])
         if (k0 < ts->d.kc && k0 + width > ts->d.kc) width = ts->d.kc - k0;
         double k1 = fmin(k0 + width, b), h = 0.5 * (k1 - k0);
         for (int i = 0; i < NG; ++i) {
-            double k = k0 + h * (x[i] + 1), g = turb__s_table_eval(&f->fine_S[j], k) * (1 - turb__ts_w_hi(&ts->d, k)) * k;
+            double k = k0 + h * (x[i] + 1), g = turb__s_table_eval(&f->fine_S[j], k) * (1 - turb__lowpass(k, ts->d.kc, ts->d.tier.beta, ts->d.tier.alpha)) * k;
             double J0 = l > 0 ? j0(k * l) : 1, J2 = l > 0 ? jn(2, k * l) : 0;
             out[0] += w[i] * h * g * (J0 - J2), out[1] += w[i] * h * g * (J0 + J2);
         }

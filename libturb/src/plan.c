@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "blur.h"
+#include "blur_random.h"
 #include "fft.h"
 #include "flow.h"
 
@@ -377,4 +378,40 @@ turb_status turb_plan_space_time_correlation(const turb_plan *pl, size_t n, cons
                               (long long)dt[i]);
     }
     return pl->ops->space_time(pl->method, n, lag_x, lag_y, dt, realised, theory);
+}
+
+/* ---------------------------------------------------- blur = random (blur_random.c) */
+
+static turb_status random_of_plan(const turb_plan *plan, turb__blur_random **r)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
+    *r = turb__blur_random_of(plan->blur);
+    if (!*r)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "plan: its blur is not TURB_BLUR_RANDOM (2); random PSFs exist only for opts.blur = "
+                          "TURB_BLUR_RANDOM");
+    return TURB_OK;
+}
+
+turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = turb__check_ptr(info, "info")) != TURB_OK) return st;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    *info = *turb__blur_random_info(r);
+    return TURB_OK;
+}
+
+turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw, float *psfs,
+                                         float *phases, float *pupil)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_random_sample(r, seed, index, raw, psfs, phases, pupil);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
 }

@@ -152,3 +152,37 @@ int turb__bspline3_weights(double t, double w[4])
     w[3] = f * f * f / 6;
     return (int)i - 1;
 }
+
+/* 2x2 filter F = sigma P^(1/2) per cell as float4; values below 1e-12 of the
+ * largest are zeroed (they carry < 1e-24 of the power and would only produce
+ * float32 denormals in the FFT). */
+float *turb__filters_2x2(const double *P, size_t n, double sigma)
+{
+    float *f = calloc(n * 4 + 4, sizeof(float));
+    if (!f) return NULL;
+    double pmax = 0;
+    for (size_t c = 0; c < n; ++c) pmax = fmax(pmax, P[3 * c] + P[3 * c + 2]);
+    double cut = 1e-12 * sqrt(pmax);
+    for (size_t c = 0; c < n; ++c) {
+        double F[3];
+        turb__sqrt2x2(P + 3 * c, F, NULL);
+        for (int a = 0; a < 3; ++a) f[4 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(sigma * F[a]);
+    }
+    return f;
+}
+
+/* Smooth step 0 -> 1 on t in [0, 1]: alpha > 0 the rescaled erf step, 0 the
+ * raised cosine. */
+static double step(double t, double alpha)
+{
+    if (t <= 0) return 0;
+    if (t >= 1) return 1;
+    if (alpha > 0) return 0.5 + 0.5 * erf(alpha * (2 * t - 1)) / erf(alpha);
+    return 0.5 - 0.5 * cos(TURB_PI * t);
+}
+
+/* w(k): 1 below beta kc, 0 above kc. */
+double turb__lowpass(double k, double kc, double beta, double alpha)
+{
+    return 1.0 - step((k - beta * kc) / ((1 - beta) * kc), alpha);
+}

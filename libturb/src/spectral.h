@@ -46,4 +46,11 @@ int turb__wrap(int j, int M);
  * returns floor(t) - 1. */
 int turb__bspline3_weights(double t, double w[4]);
 
+/* The 2x2 filters sigma P^(1/2) of n cells (P: xx, xy, yy) as float4 (Fxx, Fxy, Fyy, 0),
+ * values below 1e-12 of the largest zeroed; malloc'd, NULL without memory. */
+float *turb__filters_2x2(const double *P, size_t n, double sigma);
+/* w(k): 1 below beta kc, a smooth step to 0 at kc (alpha > 0: the rescaled erf step,
+ * 0: the raised cosine). The two-scale method's split between its grids. */
+double turb__lowpass(double k, double kc, double beta, double alpha);
+
 #endif

@@ -42,25 +42,8 @@ static const turb__ts_tier TIERS[] = {
 };
 #define N_TIERS ((int)(sizeof TIERS / sizeof *TIERS))
 
-/* Smooth step 0 -> 1 on t in [0, 1]: alpha > 0 the rescaled erf step, 0 the
- * raised cosine. */
-static double step(double t, double alpha)
-{
-    if (t <= 0) return 0;
-    if (t >= 1) return 1;
-    if (alpha > 0) return 0.5 + 0.5 * erf(alpha * (2 * t - 1)) / erf(alpha);
-    return 0.5 - 0.5 * cos(TURB_PI * t);
-}
-
-/* w(k): 1 below beta kc, 0 above kc. */
-static double lowpass(double k, double kc, double beta, double alpha)
-{
-    return 1.0 - step((k - beta * kc) / ((1 - beta) * kc), alpha);
-}
-
-static double w_hi(const turb__ts_design *d, double k) { return lowpass(k, d->kc, d->tier.beta, d->tier.alpha); }
-double turb__ts_w_hi(const turb__ts_design *d, double k) { return w_hi(d, k); }
-static double w_2(const turb__ts_design *d, double k) { return lowpass(k, d->k2, 0.5, 0); }
+static double w_hi(const turb__ts_design *d, double k) { return turb__lowpass(k, d->kc, d->tier.beta, d->tier.alpha); }
+static double w_2(const turb__ts_design *d, double k) { return turb__lowpass(k, d->k2, 0.5, 0); }
 
 /* Per-axis amplitude gain of the cubic B-spline, sinc^4(theta / 2). */
 static double spline_gain(double theta)
@@ -548,6 +531,7 @@ static void release(void *state)
     turb__two_scale *ts = state;
     if (!ts) return;
     turb__ts_release_device(ts);
+    if (ts->flow) turb__flow_release_device(ts->flow);
     turb__flow_free(ts->flow);
     model_free(ts->m);
     free(ts);

@@ -49,8 +49,6 @@ typedef struct {
 } turb__two_scale;
 
 
-/* The split between the pixel grid and the coarse part: 1 - w_hi(k) is the pixel grid's share. */
-double turb__ts_w_hi(const turb__ts_design *d, double k);
 /* B-spline taps of a lag v from phase a (two_scale_error.c): K[t] for coarse lag return + t. */
 int turb__ts_lag_kernel(int a, int v, int s, double K[7]);
 turb_status turb__ts_measure(void *state, const turb_correlation_table *tab, turb_plan_info *info, float **cov);
@@ -59,10 +57,9 @@ turb_status turb__ts_upload(turb__two_scale *ts);
 turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair);
 turb_status turb__ts_enqueue_field(void *state, int parity, cl_mem out);
 void turb__ts_release_device(turb__two_scale *ts);
-/* sigma P^(1/2) per cell as float4, |values| < 1e-12 of the largest zeroed (two_scale_device.c). */
-float *turb__ts_filters(const double *P, size_t n, double sigma);
 
 /* Frozen flow (flow.c, flow_device.c, flow_error.c). */
+void turb__flow_release_device(turb__flow *f);
 void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W);
 turb_status turb__flow_upload(turb__two_scale *ts);
 /* Frames 2 pair, 2 pair + 1 into ex/ey, lx/ly and the wave coefficients, packed as

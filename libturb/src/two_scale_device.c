@@ -19,24 +19,6 @@ static turb_status make_buffer(turb_context *ctx, cl_mem *b, cl_mem_flags fl, si
     return TURB_OK;
 }
 
-/* 2x2 filter F = sigma P^(1/2) per cell as float4; values below 1e-12 of the
- * largest are zeroed (they carry < 1e-24 of the power and would only produce
- * float32 denormals in the FFT). */
-float *turb__ts_filters(const double *P, size_t n, double sigma)
-{
-    float *f = calloc(n * 4 + 4, sizeof(float));
-    if (!f) return NULL;
-    double pmax = 0;
-    for (size_t c = 0; c < n; ++c) pmax = fmax(pmax, P[3 * c] + P[3 * c + 2]);
-    double cut = 1e-12 * sqrt(pmax);
-    for (size_t c = 0; c < n; ++c) {
-        double F[3];
-        turb__sqrt2x2(P + 3 * c, F, NULL);
-        for (int a = 0; a < 3; ++a) f[4 * c + a] = fabs(F[a]) < cut ? 0.0f : (float)(sigma * F[a]);
-    }
-    return f;
-}
-
 turb_status turb__ts_upload(turb__two_scale *ts)
 {
     const turb__ts_model *m = ts->m;
@@ -46,8 +28,8 @@ turb_status turb__ts_upload(turb__two_scale *ts)
     size_t cells = (size_t)d->Mhx * d->Mhy, nc = (size_t)N * N, nw = (size_t)side * side;
     double sigma = ts->env.params->sigma_px;
     turb_status st;
-    float *fh = turb__ts_filters(m->P_hi, cells, sigma), *fl = turb__ts_filters(m->P_lo, nc, sigma),
-          *fw = turb__ts_filters(m->wP, nw, sigma);
+    float *fh = turb__filters_2x2(m->P_hi, cells, sigma), *fl = turb__filters_2x2(m->P_lo, nc, sigma),
+          *fw = turb__filters_2x2(m->wP, nw, sigma);
     float *tx = malloc(sizeof(float) * 2 * side * ncx), *ty = malloc(sizeof(float) * 2 * side * ncy);
     float *wx = malloc(sizeof(float) * 4 * W), *wy = malloc(sizeof(float) * 4 * H);
     int *ix = malloc(sizeof(int) * W), *iy = malloc(sizeof(int) * H);
