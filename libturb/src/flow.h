@@ -43,8 +43,10 @@ typedef struct turb__flow {
     int wrap_limited[2][TURB_FLOW_MAX_LAYERS];
     double *P_hi[TURB_FLOW_MAX_LAYERS], *P_lo[TURB_FLOW_MAX_LAYERS], *wP[TURB_FLOW_MAX_LAYERS];
     /* device (flow_device.c) */
-    cl_mem f_hi, f_lo, f_w;    /* per-layer filters sigma P^(1/2), float4 */
-    cl_mem s_hi, s_lo, s_w;    /* screens [layer][3 slots][cell], float4 (X, Y complex) */
+    cl_mem f_hi, f_lo, f_w;    /* per-layer filters sigma P^(1/2): float4 (Fxx, Fxy, Fyy), or one
+                                  float sigma p^(1/2) per cell on rank-one grids */
+    cl_mem s_hi, s_lo, s_w;    /* screens [layer][3 slots][cell]: float4 (X, Y complex), or one
+                                  complex scalar (float2) on rank-one grids */
     cl_mem z;                  /* noise scratch */
     cl_mem lay[2];             /* per part and pair [layer]: slots and weights (kernels/flow.cl) */
     cl_mem rx_hi, ry_hi, rx_lo, ry_lo, rx_w, ry_w; /* per pair ramps [layer][frame][index] */
