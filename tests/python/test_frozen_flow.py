@@ -349,3 +349,41 @@ def test_temporal_spectrum_of_the_tilt_and_its_slopes():
     k1, k2 = 200 / fthd, 800 / fthd
     slope = np.log(phi(k2) / phi(k1)) / np.log(k2 / k1)
     assert abs(slope + 11 / 3) < 0.05, slope
+
+
+def test_temporal_power_spectrum_of_rendered_frames_against_the_exact_one():
+    """The same-pixel temporal periodogram of rendered fields (256 frames from a random
+    start, averaged over the pixels, 12 seeds) against its exact expectation: the DFT of
+    the realised B(0, tau) with the periodogram's triangular window,
+    E I(w) = sum_{|tau| < N} (1 - |tau| / N) B(0, tau) e^{-i w tau}, in bands of 8 bins.
+    Negative control: the expectation for twice the wind is rejected."""
+    N, seeds = 256, 12
+    tau = np.arange(N)
+    w = 2 * np.pi * np.arange(N // 2) / N
+    win = 1 - tau / N
+
+    def expected(sim):
+        real, _ = sim.space_time_correlation(np.zeros(N, int), np.zeros(N, int), tau, theory=False)
+        return [real[0, c, c] + 2 * np.sum((win[1:] * real[1:, c, c])[None, :] * np.cos(np.outer(w, tau[1:])), axis=1)
+                for c in range(2)]
+
+    sim = sim_with((32, 32), wind=(0.05, 0.0), layers=2, seed=0)
+    rng = np.random.default_rng(3)
+    per_seed = np.zeros((seeds, N // 2, 2))
+    for s in range(seeds):
+        t0 = int(rng.integers(0, 10**6))
+        x = np.stack([sim.field(t0 + t, seed=100 + s) for t in range(N)]) / sim.sigma_px  # (N, h, w, 2)
+        X = np.fft.fft(x, axis=0)[: N // 2]
+        per_seed[s] = (np.abs(X) ** 2).mean(axis=(1, 2)) / N
+    band = slice(8, N // 2)  # the first band holds the DC bin, where the field's mean sits
+    exp1, exp2 = expected(sim), expected(sim_with((32, 32), wind=(0.1, 0.0), layers=2))
+    for c in range(2):
+        m = per_seed[:, band, c].reshape(seeds, -1, 8).mean(axis=2)
+        se = m.std(axis=0, ddof=1) / np.sqrt(seeds)
+        e = exp1[c][band].reshape(-1, 8).mean(axis=1)
+        z = (m.mean(axis=0) - e) / se
+        assert np.all(np.abs(z) < 4.5), (c, z)
+        assert e[0] / e[-1] > 30 and np.all(se < 0.35 * e), (e, se)  # the shape over 1.5 decades
+        e2 = exp2[c][band].reshape(-1, 8).mean(axis=1)
+        z2 = (m.mean(axis=0) - e2) / se
+        assert np.sum(z2**2) > 4 * z2.size, (c, z2)
