@@ -48,6 +48,9 @@ def _choice(name: str, v: Any, table: dict) -> int:
 def _flow_options(wind, frame_rate, layers, boiling, method):
     """(wind samples or None, frame_rate, n_layers, boiling) for the plan, validated."""
     if wind is None:
+        if layers is not None or boiling != 0:
+            raise ValueError("layers and boiling are frozen-flow options: they need wind=(vx, vy) or a wind profile")
+        _physics._real("frame_rate", frame_rate)
         return (None, 30.0, 0, 0.0)
     from .layers import _wind_array
     if method != "exact":

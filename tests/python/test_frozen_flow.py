@@ -301,6 +301,9 @@ def test_realized_correlation_with_dt_matches_the_spatial_one_at_dt_0():
     (dict(wind=(1.0, 0.0), layers=0), "layers"),
     (dict(wind=(1.0, 0.0), boiling=-1.0), "boiling"),
     (dict(wind=(1.0, 0.0), method="paper"), "exact"),
+    (dict(layers=3), "need wind"),
+    (dict(boiling=1.0), "need wind"),
+    (dict(frame_rate="30"), "frame_rate"),
 ])
 def test_bad_input_is_named(kw, msg):
     with pytest.raises((ValueError, TypeError, turb.TurbError), match=msg):
