@@ -130,8 +130,8 @@ class Simulator:
         Eddy decorrelation rate [1/s] >= 0 (default 0: pure frozen flow). Each layer's
         screen is crossfaded into a fresh one over 2·frame_rate/boiling frames (an
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
-        With 0 the screens are renewed only as the grids' wrap margin requires, which
-        :attr:`layers` reports per layer.
+        With 0 the screens are renewed only as the grids' wrap margins require (the fine
+        and the coarse part of a layer apart), which :attr:`layers` reports per layer.
 
     Attributes
     ----------
@@ -151,7 +151,8 @@ class Simulator:
         support, pupil sampling, layers.
     layers : list of dict
         Frozen flow: per layer its interval and centre ξ, share of the variance, wind,
-        shift in px per frame and screen life in frames (empty without ``wind``).
+        shift in px per frame, and the lives of its fine (pixel-grid) and coarse screens in
+        frames with what set them (empty without ``wind``).
     """
 
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
