@@ -29,6 +29,8 @@ static void extra_from(const turb__layer_set *s, int H, int W, turb__flow_extra 
     fx->n_layers = s->n;
 }
 
+void turb__flow_margins(const turb__flow *f, int H, int W, turb__flow_extra *fx) { extra_from(&f->layers, H, W, fx); }
+
 int turb__flow_extra_of(const turb__method_env *env, turb__flow_extra *fx)
 {
     const turb_opts *o = env->opts;

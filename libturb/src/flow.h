@@ -62,8 +62,11 @@ typedef struct turb__flow {
     char report[512];
 } turb__flow;
 
-/* 1 (and *fx) when env's options ask for frozen flow, else 0. */
+/* 1 (and *fx) when env's options ask for frozen flow, else 0 (builds the layers: for the
+ * footprint, before there is a flow state). */
 int turb__flow_extra_of(const turb__method_env *env, turb__flow_extra *fx);
+/* The extra margins of f's layers for an H x W image. */
+void turb__flow_margins(const turb__flow *f, int H, int W, turb__flow_extra *fx);
 /* The layers of env's options; *out = NULL without wind. */
 turb_status turb__flow_create(const turb__method_env *env, turb__flow **out);
 void turb__flow_take_spectra(turb__flow *f, int j, double **P_hi, double **P_lo, double **wP);

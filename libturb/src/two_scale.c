@@ -407,7 +407,7 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
     if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale model)");
     turb__ts_design *d = &m->d;
     turb__flow_extra fx;
-    if (flow) turb__flow_extra_of(env, &fx);
+    if (flow) turb__flow_margins(flow, env->H, env->W, &fx);
     design(env->ctx, d, env->H, env->W, design_tol, flow ? &fx : NULL);
     turb_status st = s_table(env, d, model, &m->t);
     if (st != TURB_OK) goto fail;
