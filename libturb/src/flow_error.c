@@ -106,7 +106,16 @@ static void fine_cov(const turb__two_scale *ts, int j, double l, double out[2])
     out[0] /= 4 * TURB_PI, out[1] /= 4 * TURB_PI;
 }
 
-static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64_t dt, double *scratch, double C[3])
+/* E[2 j + part]: each layer's two envelopes at dt, shared by the realised and the theory
+ * of one lag (each is a mean over a screen's life, O(T)). */
+static void envelopes(const turb__flow *f, int64_t dt, double *E)
+{
+    for (int j = 0; j < f->n; ++j)
+        E[2 * j] = turb__flow_envelope(f, TURB_FLOW_FINE, j, dt), E[2 * j + 1] = turb__flow_envelope(f, TURB_FLOW_COARSE, j, dt);
+}
+
+static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64_t dt, const double *E, double *scratch,
+                                double C[3])
 {
     const turb__flow *f = ts->flow;
     const turb__ts_design *d = &ts->d;
@@ -115,7 +124,7 @@ static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64
     int mx_lo = mean_taps(vx, s, kx_bar), my_lo = mean_taps(vy, s, ky_bar);
     C[0] = C[1] = C[2] = 0;
     for (int j = 0; j < f->n; ++j) {
-        double Ef = turb__flow_envelope(f, TURB_FLOW_FINE, j, dt), Ec = turb__flow_envelope(f, TURB_FLOW_COARSE, j, dt);
+        double Ef = E[2 * j], Ec = E[2 * j + 1];
         double dx = f->layers.L[j].shift_x * (double)dt, dy = f->layers.L[j].shift_y * (double)dt, c[3] = {0, 0, 0};
         double *er = scratch, *ei = scratch + (d->Mhx > N ? d->Mhx : N) + side;
         if (Ef != 0) {
@@ -154,16 +163,17 @@ turb_status turb__flow_space_time(const void *state, size_t n, const int *lag_x,
     turb_status st = TURB_OK;
     double fthd = f->layers.p.f_theta_d_px;
     for (size_t i = 0; i < n && st == TURB_OK; ++i) {
+        double E[2 * TURB_FLOW_MAX_LAYERS];
+        envelopes(f, dt[i], E);
         if (realised) {
             double C[3];
-            st = realised_one(ts, lag_x[i], lag_y[i], dt[i], scratch, C);
+            st = realised_one(ts, lag_x[i], lag_y[i], dt[i], E, scratch, C);
             realised[4 * i] = C[0], realised[4 * i + 1] = realised[4 * i + 2] = C[1], realised[4 * i + 3] = C[2];
         }
         if (theory && st == TURB_OK) {
             double b[3] = {0, 0, 0};
             for (int j = 0; j < f->n && st == TURB_OK; ++j) {
-                double Ef = turb__flow_envelope(f, TURB_FLOW_FINE, j, dt[i]);
-                double Ec = turb__flow_envelope(f, TURB_FLOW_COARSE, j, dt[i]);
+                double Ef = E[2 * j], Ec = E[2 * j + 1];
                 double vx = lag_x[i] - f->layers.L[j].shift_x * (double)dt[i];
                 double vy = lag_y[i] - f->layers.L[j].shift_y * (double)dt[i], r = hypot(vx, vy), bp = 1, bq = 1;
                 if (Ef == 0 && Ec == 0) continue;

@@ -28,12 +28,16 @@ turb_status turb__ts_upload(turb__two_scale *ts)
     size_t cells = (size_t)d->Mhx * d->Mhy, nc = (size_t)N * N, nw = (size_t)side * side;
     double sigma = ts->env.params->sigma_px;
     turb_status st;
-    float *fh = turb__filters_2x2(m->P_hi, cells, sigma), *fl = turb__filters_2x2(m->P_lo, nc, sigma),
-          *fw = turb__filters_2x2(m->wP, nw, sigma);
+    /* the whole path's filters serve independent frames only: frozen flow filters each
+     * layer apart (flow_device.c) */
+    int flow = ts->flow != NULL;
+    float *fh = flow ? NULL : turb__filters_2x2(m->P_hi, cells, sigma);
+    float *fl = flow ? NULL : turb__filters_2x2(m->P_lo, nc, sigma);
+    float *fw = flow ? NULL : turb__filters_2x2(m->wP, nw, sigma);
     float *tx = malloc(sizeof(float) * 2 * side * ncx), *ty = malloc(sizeof(float) * 2 * side * ncy);
     float *wx = malloc(sizeof(float) * 4 * W), *wy = malloc(sizeof(float) * 4 * H);
     int *ix = malloc(sizeof(int) * W), *iy = malloc(sizeof(int) * H);
-    if (!fh || !fl || !fw || !tx || !ty || !wx || !wy || !ix || !iy) {
+    if ((!flow && (!fh || !fl || !fw)) || !tx || !ty || !wx || !wy || !ix || !iy) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale upload)");
         goto out;
     }
@@ -60,13 +64,13 @@ turb_status turb__ts_upload(turb__two_scale *ts)
         for (int t = 0; t < 4; ++t) wy[4 * p + t] = (float)w[t];
     }
     const cl_mem_flags RO = CL_MEM_READ_ONLY, RW = CL_MEM_READ_WRITE;
-    if ((st = make_buffer(ctx, &ts->filt, RO, cells * 4 * sizeof(float), fh, "clCreateBuffer (high filter)")) ||
+    if ((st = make_buffer(ctx, &ts->filt, RO, flow ? 0 : cells * 4 * sizeof(float), fh, "clCreateBuffer (high filter)")) ||
         (st = make_buffer(ctx, &ts->ex, RW, cells * 2 * sizeof(float), NULL, "clCreateBuffer (field x)")) ||
         (st = make_buffer(ctx, &ts->ey, RW, cells * 2 * sizeof(float), NULL, "clCreateBuffer (field y)")) ||
-        (st = make_buffer(ctx, &ts->lfilt, RO, nc * 4 * sizeof(float), fl, "clCreateBuffer (coarse filter)")) ||
+        (st = make_buffer(ctx, &ts->lfilt, RO, flow ? 0 : nc * 4 * sizeof(float), fl, "clCreateBuffer (coarse filter)")) ||
         (st = make_buffer(ctx, &ts->lx, RW, nc * 2 * sizeof(float), NULL, "clCreateBuffer (coarse x)")) ||
         (st = make_buffer(ctx, &ts->ly, RW, nc * 2 * sizeof(float), NULL, "clCreateBuffer (coarse y)")) ||
-        (st = make_buffer(ctx, &ts->wfilt, RO, nw * 4 * sizeof(float), fw, "clCreateBuffer (wave filter)")) ||
+        (st = make_buffer(ctx, &ts->wfilt, RO, flow ? 0 : nw * 4 * sizeof(float), fw, "clCreateBuffer (wave filter)")) ||
         (st = make_buffer(ctx, &ts->coef, RW, nw * 4 * sizeof(float), NULL, "clCreateBuffer (wave coefficients)")) ||
         (st = make_buffer(ctx, &ts->tx, RO, sizeof(float) * 2 * side * ncx, tx, "clCreateBuffer (wave phases)")) ||
         (st = make_buffer(ctx, &ts->ty, RO, sizeof(float) * 2 * side * ncy, ty, "clCreateBuffer (wave phases)")) ||
