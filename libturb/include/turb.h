@@ -273,6 +273,15 @@ typedef struct turb_opts {
                                over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
                                0 = pure frozen flow, screens renewed only as the grids' wrap
                                margin requires) */
+    /* issue 20: exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
+     * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
+     * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
+     * sub-frames the planner places (turb_plan_info.exposure_subframes); the blur is
+     * applied once per frame. turb_plan_field stays the instantaneous field of frame t. */
+    double exposure;        /* [s] >= 0 (default 0) */
+    double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
+                               (from the layers' space-time correlation); 0 = default 0.5,
+                               else in [0.01, 1000] */
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -325,6 +334,13 @@ typedef struct turb_plan_info {
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
     /* --- issue 12 --- */
     int n_layers;                /* frozen-flow layers (0: independent frames) */
+    /* --- issue 20 --- */
+    int exposure_subframes;      /* sub-frames averaged per rendered frame (0: opts.exposure = 0;
+                                    1 with a still atmosphere: the instantaneous frame) */
+    double exposure_frames;      /* opts.exposure frame_rate: the exposure in frame intervals */
+    double exposure_step_px;     /* the fastest layer's motion between sub-frames [px] */
+    double exposure_change_px;   /* rms change of the displacement between sub-frames [px]
+                                    (the planner's criterion, <= opts.exposure_step unless capped) */
 } turb_plan_info;
 TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
 

@@ -130,6 +130,34 @@ void turb__flow_weights(const turb__flow *f, int part, int j, int64_t t, int64_t
     *wA = cos(0.5 * TURB_PI * u), *wB = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
 }
 
+void turb__flow_weights_at(const turb__flow *f, int part, int j, double t, int64_t *e0, double *wA, double *wB)
+{
+    int64_t T = f->T[part][j];
+    if (t == floor(t) || T == 0) {
+        turb__flow_weights(f, part, j, (int64_t)floor(t), e0, wA, wB);
+        return;
+    }
+    *e0 = (int64_t)floor(t / (double)T);
+    double u = (t - (double)(*e0 * T)) / (double)T;
+    if (u < 0) u = 0; /* rounding of t / T next to an epoch boundary */
+    if (u >= 1) u = nextafter(1.0, 0.0);
+    *wA = cos(0.5 * TURB_PI * u), *wB = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
+}
+
+int turb__flow_pairable(const turb__flow *f, const double t[2])
+{
+    if (!(t[0] <= t[1])) return 0;
+    for (int pt = 0; pt < 2; ++pt)
+        for (int j = 0; j < f->n; ++j) {
+            int64_t e0, e1;
+            double a, b;
+            turb__flow_weights_at(f, pt, j, t[0], &e0, &a, &b);
+            turb__flow_weights_at(f, pt, j, t[1], &e1, &a, &b);
+            if (e1 - e0 > 1) return 0;
+        }
+    return 1;
+}
+
 static double overlap(const turb__flow *f, int part, int j, int64_t t, int64_t tau)
 {
     int64_t a, b;

@@ -74,6 +74,12 @@ void turb__flow_free(turb__flow *f);
 /* Frame t's screens of layer j's part: screen e is weighted by cos(pi (t - e T) / (2 T))
  * for |t - e T| < T; e0 and e0 + 1 are active, weighted wA, wB. */
 void turb__flow_weights(const turb__flow *f, int part, int j, int64_t t, int64_t *e0, double *wA, double *wB);
+/* The same at a real time t >= 0 [frames] (an exposure's sub-frames); an integral t
+ * gives turb__flow_weights' values bit for bit. */
+void turb__flow_weights_at(const turb__flow *f, int part, int j, double t, int64_t *e0, double *wA, double *wB);
+/* 1 when the times t[0] <= t[1] can share one transform: every layer's part needs at
+ * most the epochs e0 .. e0 + 2 between them (the pair's three screen slots). */
+int turb__flow_pairable(const turb__flow *f, const double t[2]);
 /* The fine part's theory tables (flow_error.c), after the design. */
 turb_status turb__flow_fine_theory(turb__flow *f, const void *design);
 /* The crossfade's covariance weight sum_e w_e(t) w_e(t + tau) averaged over t. */

@@ -174,14 +174,14 @@ static turb_status ensure(turb__two_scale *ts, uint64_t seed, int part, int j, i
  * (grids) or (i - J) k0 (wave lattice); the phase 2 pi frac(...) in double so that
  * t up to 2^52 keeps it exact to float. */
 static void ramps(const turb__flow *f, int n_idx, int period, int lattice_J, double k0_over_2pi, int axis_y,
-                  const int64_t t[2], float *out)
+                  const double t[2], float *out)
 {
     for (int j = 0; j < f->n; ++j) {
         double dsh = axis_y ? f->layers.L[j].shift_y : f->layers.L[j].shift_x;
         for (int fr = 0; fr < 2; ++fr)
             for (int i = 0; i < n_idx; ++i) {
                 double m = lattice_J >= 0 ? (double)(i - lattice_J) : (double)turb__wrap(i, period);
-                double cyc = m * k0_over_2pi * dsh * (double)t[fr];
+                double cyc = m * k0_over_2pi * dsh * t[fr];
                 cyc -= floor(cyc);
                 double ph = -TURB_TWO_PI * cyc;
                 float *o = out + 2 * ((size_t)(2 * j + fr) * n_idx + i);
@@ -192,12 +192,19 @@ static void ramps(const turb__flow *f, int n_idx, int period, int lattice_J, dou
 
 turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pair)
 {
+    const double t[2] = {(double)(2 * pair), (double)(2 * pair + 1)};
+    return turb__flow_fill_times(ts, seed, t);
+}
+
+/* Frames at the times t[0] <= t[1] [frames] (turb__flow_pairable): frame t[0] in the
+ * transform's real part, t[1] in its imaginary part. */
+turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const double t[2])
+{
     turb__flow *f = ts->flow;
     turb_context *ctx = ts->env.ctx;
     cl_command_queue q = ctx->queue;
     const turb__ts_design *d = &ts->d;
     int n = f->n, side = ts->side, J = (side - 1) / 2;
-    int64_t t[2] = {2 * pair, 2 * pair + 1};
     /* per part and layer (slot A, B, C, w0A, w0B, w1A, w1B, w1C): frame 0 on epochs e,
      * e+1, frame 1 on e .. e+2 (kernels/flow.cl) */
     float lay[2][8 * TURB_FLOW_MAX_LAYERS];
@@ -206,11 +213,10 @@ turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pai
         for (int j = 0; j < n; ++j) {
             int64_t e0, e1;
             double a0, b0, a1, b1;
-            turb__flow_weights(f, pt, j, t[0], &e0, &a0, &b0);
-            turb__flow_weights(f, pt, j, t[1], &e1, &a1, &b1);
+            turb__flow_weights_at(f, pt, j, t[0], &e0, &a0, &b0);
+            turb__flow_weights_at(f, pt, j, t[1], &e1, &a1, &b1);
             if (e1 > ((int64_t)1 << 55))
-                return turb__fail(TURB_ERR_INVALID_ARG, "frame %lld: beyond the frozen-flow screens' counter",
-                                  (long long)t[1]);
+                return turb__fail(TURB_ERR_INVALID_ARG, "frame %.17g: beyond the frozen-flow screens' counter", t[1]);
             float *L = lay[pt] + 8 * j;
             double w1[3] = {0, 0, 0};
             if (e1 == e0) w1[0] = a1, w1[1] = b1;

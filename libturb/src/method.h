@@ -50,6 +50,11 @@ typedef struct turb__method_ops {
     turb_status (*flow_layers)(const void *state, int n, turb_flow_layer *out);
     turb_status (*space_time)(const void *state, size_t n, const int *lag_x, const int *lag_y, const int64_t *dt,
                               double *realised, double *theory);
+    /* Frozen flow: frames at the real times t[0] <= t[1] [frames] as one pair (an
+     * exposure's sub-frames; NULL for methods without frozen flow). *paired in: 1 to
+     * ask for both; out: 0 when only t[0] was made (parity 0: the times need more
+     * screens than a pair holds, or the caller asked for one). */
+    turb_status (*synthesise_times)(void *state, uint64_t seed, const double t[2], int *paired);
 } turb__method_ops;
 
 extern const turb__method_ops turb__method_two_scale; /* TURB_METHOD_EXACT */

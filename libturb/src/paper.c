@@ -86,4 +86,5 @@ const turb__method_ops turb__method_paper = {
     turb__one_grid_release,
     NULL, /* no frozen flow */
     NULL,
+    NULL,
 };

@@ -5,6 +5,7 @@
 #include "plan_internal.h"
 #include "warp_internal.h"
 #include "blur.h"
+#include "exposure.h"
 
 #include <pthread.h>
 #include <stdint.h>
@@ -31,16 +32,28 @@ static turb_status check_render_args(const turb_plan *pl, int channels, const vo
 
 /* Enqueue field + warp of frame `index` into `frame` (dev_out[slot] or a
  * zero-copy buffer); no wait. */
-static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, cl_mem frame)
+static turb_status enqueue_warp(turb_plan *pl, uint64_t seed, int64_t index, cl_mem image, int channels,
+                                turb_warp_method method, cl_mem frame)
 {
-    turb_status st = turb__plan_enqueue_field(pl, seed, index);
-    if (st != TURB_OK) return st;
+    turb_status st;
+    if (!turb__exposure_instant(pl->exposure)) {
+        st = turb__exposure_enqueue(pl, seed, index, image, method, channels, frame);
+    } else {
+        if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+        turb__profile_start(&pl->prof);
+        st = turb__warp_enqueue(pl->render.warp, image, pl->out, method, frame);
+        turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
+    }
     turb__profile_start(&pl->prof);
-    st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, frame);
-    turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, frame, pl->render.channels);
+    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, frame, channels);
     turb__profile_stage(&pl->prof, TURB_STAGE_BLUR);
     return st;
+}
+
+/* An exposure's sub-frames or the instantaneous frame, then the blur once. */
+static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, cl_mem frame)
+{
+    return enqueue_warp(pl, seed, index, pl->render.dev_image, pl->render.channels, method, frame);
 }
 
 static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
@@ -227,10 +240,8 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
     if (cl_mem_image == cl_mem_out) return turb__fail(TURB_ERR_INVALID_ARG, "out: must not be the image buffer");
     if ((st = turb__blur_check_buffer(pl->blur, cl_mem_out, "out")) != TURB_OK) return st;
     if ((st = turb__render_state_ensure(&pl->render, pl->ctx, pl->H, pl->W, channels)) != TURB_OK) return st;
-    if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
-    st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, (cl_mem)cl_mem_out, channels);
-    if (st != TURB_OK) return st;
+    if ((st = enqueue_warp(pl, seed, index, (cl_mem)cl_mem_image, channels, method, (cl_mem)cl_mem_out)) != TURB_OK)
+        return st;
     cl_int err = clFinish(pl->ctx->queue);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "render into the caller's buffer");
 }

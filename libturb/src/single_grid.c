@@ -149,4 +149,5 @@ const turb__method_ops turb__method_single_grid = {
     turb__one_grid_release,
     NULL, /* no frozen flow */
     NULL,
+    NULL,
 };

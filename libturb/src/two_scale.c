@@ -553,4 +553,5 @@ static turb_status upload(void *state)
 const turb__method_ops turb__method_two_scale = {
     "exact", footprint, create, turb__ts_measure, describe, report, finer, upload,
     turb__ts_synthesise_pair, turb__ts_enqueue_field, release, turb__flow_layers_get, turb__flow_space_time,
+    turb__ts_synthesise_times,
 };

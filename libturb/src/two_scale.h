@@ -55,6 +55,9 @@ turb_status turb__ts_measure(void *state, const turb_correlation_table *tab, tur
 /* Device copies of the model (two_scale_device.c). */
 turb_status turb__ts_upload(turb__two_scale *ts);
 turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair);
+/* Frozen flow: the frames at the real times t[0] <= t[1] [frames] as one pair (parity 0
+ * and 1), or t[0] alone (*paired = 0) unless asked for and turb__flow_pairable. */
+turb_status turb__ts_synthesise_times(void *state, uint64_t seed, const double t[2], int *paired);
 turb_status turb__ts_enqueue_field(void *state, int parity, cl_mem out);
 void turb__ts_release_device(turb__two_scale *ts);
 
@@ -65,6 +68,7 @@ turb_status turb__flow_upload(turb__two_scale *ts);
 /* Frames 2 pair, 2 pair + 1 into ex/ey, lx/ly and the wave coefficients, packed as
  * the independent frames' real and imaginary parts. */
 turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pair);
+turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const double t[2]);
 turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out);
 turb_status turb__flow_space_time(const void *state, size_t n, const int *lag_x, const int *lag_y, const int64_t *dt,
                                   double *realised, double *theory);

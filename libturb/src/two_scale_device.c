@@ -106,9 +106,25 @@ out:
 /* Noise blocks of a pair: high cells [0, n_hi), coarse cells [n_hi, n_hi + n_lo),
  * waves after them -- disjoint, so the three parts are independent. Eight
  * Philox blocks per work-item. */
+static turb_status synthesise(turb__two_scale *ts, uint64_t seed, int64_t pair, const double *times);
+
 turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair)
 {
+    return synthesise(state, seed, pair, NULL);
+}
+
+turb_status turb__ts_synthesise_times(void *state, uint64_t seed, const double t[2], int *paired)
+{
     turb__two_scale *ts = state;
+    if (!ts->flow) return turb__fail(TURB_ERR_INTERNAL, "sub-frames need frozen flow");
+    *paired = *paired && turb__flow_pairable(ts->flow, t);
+    const double one[2] = {t[0], t[0]};
+    return synthesise(ts, seed, 0, *paired ? t : one);
+}
+
+/* times == NULL: frames 2 pair, 2 pair + 1; else frozen flow at times[0], times[1]. */
+static turb_status synthesise(turb__two_scale *ts, uint64_t seed, int64_t pair, const double *times)
+{
     cl_command_queue q = ts->env.ctx->queue;
     turb__profile *prof = ts->env.prof;
     turb_status st;
@@ -119,7 +135,8 @@ turb_status turb__ts_synthesise_pair(void *state, uint64_t seed, int64_t pair)
     size_t g_hi = (n_hi + 7) / 8, g_lo = (n_lo + 7) / 8;
     turb__profile_start(prof);
     if (ts->flow) {
-        if ((st = turb__flow_fill_pair(ts, seed, pair)) != TURB_OK) return st;
+        if ((st = times ? turb__flow_fill_times(ts, seed, times) : turb__flow_fill_pair(ts, seed, pair)) != TURB_OK)
+            return st;
     } else if ((st = TURB_LAUNCH(q, ts->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi),
                                  TURB_ARG(ts->filt), TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi))) ||
                (st = TURB_LAUNCH(q, ts->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo),

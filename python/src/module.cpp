@@ -319,7 +319,7 @@ class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
-         py::object wind, double frame_rate, int n_layers, double boiling)
+         py::object wind, double frame_rate, int n_layers, double boiling, double exposure, double exposure_step)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -346,6 +346,8 @@ class Plan {
             o.n_layers = n_layers;
             o.boiling = boiling;
         }
+        o.exposure = exposure;
+        o.exposure_step = exposure_step;
         turb_status st;
         {
             py::gil_scoped_release nogil;
@@ -527,6 +529,10 @@ class Plan {
         d["coarse_nodes"] = py::make_tuple(info_.coarse_nodes_y, info_.coarse_nodes_x);
         d["fft_backend"] = std::string(info_.fft_backend);
         d["n_layers"] = info_.n_layers;
+        d["exposure_subframes"] = info_.exposure_subframes;
+        d["exposure_frames"] = info_.exposure_frames;
+        d["exposure_step_px"] = info_.exposure_step_px;
+        d["exposure_change_px"] = info_.exposure_change_px;
         return d;
     }
     py::dict blur_info() const
@@ -753,12 +759,13 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double>(),
+                      py::object, double, int, double, double, double>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
-             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0)
+             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
+             py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

@@ -67,6 +67,19 @@ def _flow_options(wind, frame_rate, layers, boiling, method):
     return (_wind_array(wind), fr, n, b)
 
 
+def _exposure_options(exposure, exposure_step, wind):
+    """(exposure [s], exposure_step [px]) for the plan, validated."""
+    e = _physics._real("exposure", exposure)
+    if not (np.isfinite(e) and 0 <= e <= 1e6):
+        raise ValueError(f"exposure = {e!r} s: must be finite, in [0, 1e6]")
+    st = _physics._real("exposure_step", exposure_step)
+    if not (np.isfinite(st) and (st == 0 or 0.01 <= st <= 1000)):
+        raise ValueError(f"exposure_step = {st!r} px: must be 0 (default 0.5) or in [0.01, 1000]")
+    if e > 0 and wind is None:
+        raise ValueError(f"exposure = {e!r} s: needs wind (independent frames have no time between them)")
+    return (float(e), float(st))
+
+
 class Simulator:
     """Draws turbulence distortion fields for a scene (plan once, frames cheaply).
 
@@ -132,6 +145,20 @@ class Simulator:
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
         With 0 the screens are renewed only as the grids' wrap margins require (the fine
         and the coarse part of a layer apart), which :attr:`layers` reports per layer.
+    exposure : float, optional
+        Exposure time [s] >= 0 (default 0: instantaneous frames, bit for bit as before;
+        docs/exposure.md). Needs ``wind``. Rendered frame t is the mean of the image warped
+        by the moving atmosphere over [t, t + exposure·frame_rate] frames, on sub-frames
+        the planner places so that the displacement changes by at most ``exposure_step``
+        px rms between them (from the layers' speeds through their space-time
+        correlation; each screen life is also sampled 8 times); the blur is applied once
+        per frame. An exposure longer than the frame interval is allowed: consecutive
+        frames then integrate overlapping windows. A still atmosphere (wind 0, no
+        boiling) gives the instantaneous frames at no extra cost. :meth:`field` stays the
+        instantaneous field of frame t.
+    exposure_step : float, optional
+        Largest rms change of the displacement between sub-frames [px], in [0.01, 1000]
+        (default 0.5).
 
     Attributes
     ----------
@@ -149,6 +176,9 @@ class Simulator:
         Its grid, padding, the OTF's largest deviation from 1, and the scene's optics;
         for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
         support, pupil sampling, layers.
+    exposure_subframes : int
+        Sub-frames averaged per rendered frame (0 without exposure, 1 for a still
+        atmosphere); ``info`` also has ``exposure_frames`` and ``exposure_step_px``.
     layers : list of dict
         Frozen flow: per layer its interval and centre ξ, share of the variance, wind,
         shift in px per frame, and the lives of its fine (pixel-grid) and coarse screens in
@@ -159,7 +189,8 @@ class Simulator:
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
-                 layers: int | None = None, boiling: float = 0.0):
+                 layers: int | None = None, boiling: float = 0.0, exposure: float = 0.0,
+                 exposure_step: float = 0.0):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
@@ -171,6 +202,7 @@ class Simulator:
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
         flow = _flow_options(wind, frame_rate, layers, boiling, method)
+        expo = _exposure_options(exposure, exposure_step, wind)
         if context is None:
             context = Context(device)
         elif not isinstance(context, Context):
@@ -185,11 +217,13 @@ class Simulator:
                                 _int("grid_factor", grid_factor, 0),
                                 _int("refine_cells", refine_cells, -1),
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
-                                _physics._geometry(geometry), *flow)
+                                _physics._geometry(geometry), *flow, *expo)
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
         self.boiling = float(boiling)
+        self.exposure = expo[0]
+        self.exposure_subframes = int(self.info["exposure_subframes"])
         self.layers = self._plan.flow_layers() if flow[0] is not None else []
         self._temporal_error = None
         self.blur_info = self._plan.blur_info

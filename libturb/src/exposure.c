@@ -1,0 +1,203 @@
+/* Frames with an exposure time (docs/exposure.md). A camera integrates the image over
+ * its exposure; under frozen flow the tilt moves meanwhile, so frame t is
+ *
+ *     I_t = (1/E) \int_t^{t+E} warp(I, u(., s)) ds   (s, E in frames),
+ *
+ * taken by the midpoint rule on K sub-frames s_k = t + (k + 1/2) E / K. K is the
+ * planner's: the displacement changes by at most opts.exposure_step px rms between
+ * sub-frames (from the layers' speeds through their space-time correlation), and
+ * every screen life T is sampled at T / 8 or finer (the crossfade's weights, boiling). A still atmosphere (no shift, screens for ever) keeps K = 1 at
+ * s = t: the instantaneous frame, bit for bit, at no extra cost. Sub-frames are
+ * paired into one transform as frames 2m, 2m + 1 are, so K sub-frames cost
+ * ceil(K / 2) syntheses and K warps; the blur's shift-invariant part is applied once
+ * to the frame (by the caller). */
+#define _POSIX_C_SOURCE 200809L
+#include "exposure.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "launch.h"
+#include "plan_internal.h"
+#include "warp_internal.h"
+
+struct turb__exposure {
+    int K;       /* sub-frames per frame */
+    int still;   /* the atmosphere does not change: frame t itself */
+    double E;    /* exposure [frames] */
+    double step; /* the fastest layer's motion between sub-frames reached [px] */
+    cl_kernel k_acc;
+    cl_mem scratch;
+    size_t scratch_floats;
+    char report[384];
+};
+
+turb_status turb__exposure_check_opts(const turb_opts *o)
+{
+    if (!isfinite(o->exposure) || !(o->exposure >= 0) || o->exposure > 1e6)
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.exposure = %g s: must be finite, in [0, 1e6]", o->exposure);
+    if (!isfinite(o->exposure_step) || (o->exposure_step != 0 && !(o->exposure_step >= 0.01 && o->exposure_step <= 1000)))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.exposure_step = %g px: must be 0 (default %.2g) or in [0.01, 1000]",
+                          o->exposure_step, TURB_EXPOSURE_STEP_DEFAULT);
+    if (o->exposure > 0 && !o->wind)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.exposure = %g s: needs opts.wind (independent frames have no time between them)",
+                          o->exposure);
+    return TURB_OK;
+}
+
+turb_status turb__exposure_create(turb_plan *pl, turb__exposure **out)
+{
+    *out = NULL;
+    const turb_opts *o = &pl->opts;
+    if (!(o->exposure > 0)) return TURB_OK;
+    int n = pl->info.n_layers;
+    turb_flow_layer L[16];
+    if (!pl->ops->flow_layers || !pl->ops->synthesise_times || n < 1 || n > 16)
+        return turb__fail(TURB_ERR_INTERNAL, "exposure: the plan's method has no frozen-flow layers");
+    turb_status st = pl->ops->flow_layers(pl->method, n, L);
+    if (st != TURB_OK) return st;
+    turb__exposure *x = calloc(1, sizeof *x);
+    if (!x) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (exposure)");
+    x->E = o->exposure * o->frame_rate;
+    double step = o->exposure_step > 0 ? o->exposure_step : TURB_EXPOSURE_STEP_DEFAULT;
+    double speed = 0, k_life = 0; /* fastest layer [px/frame]; sub-frames the shortest life asks */
+    for (int j = 0; j < n; ++j) {
+        speed = fmax(speed, hypot(L[j].layer.shift_x, L[j].layer.shift_y));
+        int64_t T[2] = {L[j].epoch_frames, L[j].epoch_frames_coarse};
+        for (int p = 0; p < 2; ++p)
+            if (T[p] > 0) k_life = fmax(k_life, TURB_EXPOSURE_PER_LIFE * x->E / (double)T[p]);
+    }
+    x->still = speed == 0 && k_life == 0;
+    /* The rms change of the displacement between sub-frames h frames apart,
+     * sigma (2 (2 - Bxx(0, h) - Byy(0, h)))^(1/2), from the layers' space-time
+     * correlation (turb_space_time_correlation), at h = E / K for K = 1 .. max: the
+     * smallest K whose change is <= step. It grows with the layers' speeds: a sub-frame
+     * sum then samples each image point's path over the exposure at <= step px. */
+    int kmax = TURB_EXPOSURE_MAX_SUBFRAMES, k_move = 1;
+    double *du = calloc((size_t)kmax, sizeof(double));
+    if (!du) {
+        turb__exposure_destroy(x);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (exposure)");
+    }
+    if (!x->still) {
+        double *buf = calloc((size_t)kmax * 8, sizeof(double));
+        if (!buf) {
+            free(du);
+            turb__exposure_destroy(x);
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (exposure)");
+        }
+        double *zero = buf, *tau = buf + kmax, *B = buf + 2 * (size_t)kmax;
+        for (int k = 0; k < kmax; ++k) tau[k] = x->E / (k + 1);
+        st = turb_space_time_correlation(&pl->params, (turb_geometry)o->geometry, n, o->wind, o->n_wind, o->frame_rate,
+                                         o->boiling, (size_t)kmax, zero, zero, tau, B);
+        if (st != TURB_OK) {
+            free(buf), free(du);
+            turb__exposure_destroy(x);
+            return st;
+        }
+        k_move = kmax + 1;
+        for (int k = kmax - 1; k >= 0; --k) {
+            du[k] = pl->params.sigma_px * sqrt(fmax(0.0, 2 * (2 - B[4 * k] - B[4 * k + 3])));
+            if (du[k] <= step) k_move = k + 1;
+        }
+        free(buf);
+    }
+    double k = fmax(fmax((double)k_move, ceil(k_life)), 1);
+    int capped = k > kmax;
+    x->K = capped ? kmax : (int)k;
+    x->step = speed * x->E / x->K;
+    double change = du[x->K - 1];
+    free(du);
+    if (!x->still && (st = turb__kernel_create(pl->ctx, "exposure.cl", "exposure_accumulate", NULL, &x->k_acc))) {
+        turb__exposure_destroy(x);
+        return st;
+    }
+    pl->info.exposure_subframes = x->K;
+    pl->info.exposure_frames = x->E;
+    pl->info.exposure_step_px = x->step;
+    pl->info.exposure_change_px = change;
+    if (x->still)
+        snprintf(x->report, sizeof x->report,
+                 "; exposure %.4g s (%.4g frames): still atmosphere, the instantaneous frame", o->exposure, x->E);
+    else
+        snprintf(x->report, sizeof x->report,
+                 "; exposure %.4g s (%.4g frames): %d sub-frames over [t, t + %.4g] (%s), fastest layer %.3g "
+                 "px/frame, %.3g px between sub-frames, the displacement %.3g px rms",
+                 o->exposure, x->E, x->K, x->E,
+                 capped ? "capped at the sub-frame limit"
+                        : (ceil(k_life) > k_move ? "set by the screen lives" : "set by the displacement step"),
+                 speed, x->step, change);
+    *out = x;
+    return TURB_OK;
+}
+
+void turb__exposure_destroy(turb__exposure *x)
+{
+    if (!x) return;
+    if (x->k_acc) clReleaseKernel(x->k_acc);
+    if (x->scratch) clReleaseMemObject(x->scratch);
+    free(x);
+}
+
+int turb__exposure_instant(const turb__exposure *x) { return !x || x->still; }
+
+const char *turb__exposure_report(const turb__exposure *x) { return x ? x->report : ""; }
+
+/* Field of one synthesised sub-frame (parity of the pair) warped into dst. */
+static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst)
+{
+    turb__profile_start(&pl->prof);
+    turb_status st = pl->ops->enqueue_field(pl->method, parity, pl->out);
+    turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
+    if (st != TURB_OK) return st;
+    st = turb__warp_enqueue(pl->render.warp, image, pl->out, method, dst);
+    turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
+    return st;
+}
+
+turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, cl_mem image, turb_warp_method method,
+                                   int channels, cl_mem frame)
+{
+    turb__exposure *x = pl->exposure;
+    size_t n = (size_t)pl->H * pl->W * channels;
+    turb_status st;
+    double last = (double)index + x->E;
+    if (!(last < ldexp(1.0, 52)))
+        return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: the exposure must end before frame 2^52",
+                          (long long)index);
+    if (x->K > 1 && x->scratch_floats < n) {
+        cl_int err;
+        if (x->scratch) clReleaseMemObject(x->scratch);
+        x->scratch_floats = 0;
+        x->scratch = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE, n * sizeof(float), NULL, &err);
+        if (err != CL_SUCCESS) {
+            x->scratch = NULL;
+            return turb__cl_fail(err, "clCreateBuffer (exposure sub-frame)");
+        }
+        x->scratch_floats = n;
+    }
+    /* the pair cache holds integral frames only */
+    pl->cached_pair = -1;
+    cl_uint nn = (cl_uint)n;
+    for (int k = 0; k < x->K;) {
+        double t[2];
+        t[0] = (double)index + (k + 0.5) * x->E / x->K;
+        t[1] = k + 1 < x->K ? (double)index + (k + 1.5) * x->E / x->K : t[0];
+        int two = k + 1 < x->K;
+        if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+        for (int p = 0; p < 1 + two; ++p, ++k) {
+            if ((st = warp_sub(pl, p, image, method, k == 0 ? frame : x->scratch)) != TURB_OK) return st;
+            if (k > 0) {
+                cl_float scale = k == x->K - 1 ? (cl_float)(1.0 / x->K) : 1.0f;
+                size_t g = n;
+                if ((st = TURB_LAUNCH(pl->ctx->queue, x->k_acc, 1, &g, TURB_ARG(frame), TURB_ARG(x->scratch),
+                                      TURB_ARG(nn), TURB_ARG(scale))) != TURB_OK)
+                    return st;
+            }
+        }
+    }
+    pl->prof.frames++;
+    return TURB_OK;
+}
