@@ -1,4 +1,4 @@
-/* Mean short-exposure blur of a rendered frame (libturb/src/blur.c): the frame,
+/* Mean short-exposure blur of a rendered frame (libturb/src/imaging/blur.c): the frame,
  * extended by mirror padding onto an My x Mx periodic grid, is multiplied in the
  * Fourier domain by the real, even OTF. Because the OTF is real and even, two
  * real channels ride in one complex grid (re = channel c0, im = channel c0 + 1)
@@ -56,7 +56,7 @@ __kernel void blur_crop(uint W, uint H, uint Mx, uint C, uint c0, __global const
 }
 
 #ifdef RB_M
-/* blur = random (libturb/src/blur_random.c), built with the support M = RB_M and C = RB_C
+/* blur = random (libturb/src/imaging/blur_random.c), built with the support M = RB_M and C = RB_C
  * channels fixed (constant trip counts, no edge tests in the inner loop). Per pixel, the PSF is
  * the bilinear blend (weights a partition of unity) of the PSFs of the 4 nearest patch centres,
  * the centres at (iy sy, ix sx) px; out(x) = sum_u PSF_x(u) img(x - u), u in [-M/2, M/2)^2, tap

@@ -107,8 +107,20 @@ __kernel void flow_screen_r1(uint ny, uint nx, __global const float2 *z, __globa
  * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0). Eight cells of a row per
  * work-item in float8 lanes (re and im apart): PoCL leaves the scalar form of this
  * loop unvectorised. */
-inline float8 flow_re8(float16 v) { return v.even; }
-inline float8 flow_im8(float16 v) { return v.odd; }
+/* Eight complex values as re and im lanes, read and written as float8 pairs:
+ * no call takes a 16-wide vector, which on a target without AVX-512 would
+ * pass it in another ABI than the builtins expect (clang's -Wpsabi). */
+inline void flow_load8c(__global const float2 *p, float8 *re, float8 *im)
+{
+    const float8 a = vload8(0, (__global const float *)p), b = vload8(1, (__global const float *)p);
+    *re = (float8)(a.even, b.even);
+    *im = (float8)(a.odd, b.odd);
+}
+inline void flow_store8c(float8 re, float8 im, __global float2 *p)
+{
+    vstore8((float8)(re.s0, im.s0, re.s1, im.s1, re.s2, im.s2, re.s3, im.s3), 0, (__global float *)p);
+    vstore8((float8)(re.s4, im.s4, re.s5, im.s5, re.s6, im.s6, re.s7, im.s7), 1, (__global float *)p);
+}
 
 __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
                               __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
@@ -145,20 +157,24 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     float8 q0r = 0.0f, q0i = 0.0f, q1r = 0.0f, q1i = 0.0f;
     for (uint j = 0; j < n_layers; ++j) {
         float8 L = lay[j];
-        float16 a = vload16(0, (__global const float *)(scr + (size_t)L.s0 * cells + c0));
-        float8 h0r = L.s3 * flow_re8(a), h0i = L.s3 * flow_im8(a), h1r = L.s5 * flow_re8(a), h1i = L.s5 * flow_im8(a);
+        float8 ar, ai;
+        flow_load8c(scr + (size_t)L.s0 * cells + c0, &ar, &ai);
+        float8 h0r = L.s3 * ar, h0i = L.s3 * ai, h1r = L.s5 * ar, h1i = L.s5 * ai;
         if (L.s4 != 0.0f || L.s6 != 0.0f) {
-            float16 b = vload16(0, (__global const float *)(scr + (size_t)L.s1 * cells + c0));
-            h0r += L.s4 * flow_re8(b), h0i += L.s4 * flow_im8(b), h1r += L.s6 * flow_re8(b), h1i += L.s6 * flow_im8(b);
+            float8 br, bi;
+            flow_load8c(scr + (size_t)L.s1 * cells + c0, &br, &bi);
+            h0r += L.s4 * br, h0i += L.s4 * bi, h1r += L.s6 * br, h1i += L.s6 * bi;
         }
         if (L.s7 != 0.0f) {
-            float16 cc = vload16(0, (__global const float *)(scr + (size_t)L.s2 * cells + c0));
-            h1r += L.s7 * flow_re8(cc), h1i += L.s7 * flow_im8(cc);
+            float8 cr, ci;
+            flow_load8c(scr + (size_t)L.s2 * cells + c0, &cr, &ci);
+            h1r += L.s7 * cr, h1i += L.s7 * ci;
         }
         for (uint f = 0; f < 2; ++f) {
-            float16 r = vload16(0, (__global const float *)(rx + (size_t)(2 * j + f) * nx + x0));
+            float8 r_re, r_im;
+            flow_load8c(rx + (size_t)(2 * j + f) * nx + x0, &r_re, &r_im);
             float2 y = ry[(size_t)(2 * j + f) * ny + iy];
-            float8 rr = flow_re8(r) * y.x - flow_im8(r) * y.y, ri = flow_re8(r) * y.y + flow_im8(r) * y.x;
+            float8 rr = r_re * y.x - r_im * y.y, ri = r_re * y.y + r_im * y.x;
             float8 hr = f ? h1r : h0r, hi = f ? h1i : h0i;
             float8 pr = rr * hr - ri * hi, pi = rr * hi + ri * hr;
             if (f) q1r += pr, q1i += pi;
@@ -174,7 +190,6 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
     float8 ex = kx * inv, ey = ky * inv;
     float8 wr = q0r - q1i, wi = q0i + q1r;
-    const uint16 il = (uint16)(0, 8, 1, 9, 2, 10, 3, 11, 4, 12, 5, 13, 6, 14, 7, 15);
-    vstore16(shuffle2(ex * wr, ex * wi, il), 0, (__global float *)(ox + c0));
-    vstore16(shuffle2(ey * wr, ey * wi, il), 0, (__global float *)(oy + c0));
+    flow_store8c(ex * wr, ex * wi, ox + c0);
+    flow_store8c(ey * wr, ey * wi, oy + c0);
 }

@@ -22,7 +22,7 @@
  *      cells whose box comes within FILL_R px of the tile, so the search is
  *      local whatever the size of the displacement, and keeps those cells'
  *      sources whose splat (of radius FILL_R) touches the tile: i - (tx0, ty0)
- *      in [-2, tw] x [-2, th], one 16-lane integer test per cell. Their
+ *      in [-2, tw] x [-2, th], one integer test per cell (two 8-lane halves). Their
  *      weights (1 - f, f) are stored with them, bucketed by row i.y with a
  *      stable counting sort. The order of the kept sources is the quadtree's
  *      (Z) order of the cells, then row, then column, whatever the tile: the
@@ -66,12 +66,32 @@
 #endif
 #define CH TURB_WARP_C
 #define TILE TURB_WARP_TILE /* rows of an output tile (<= 64) */
-#define SEG 16 /* pixels per row segment (work-item), one per vector lane (AVX-512: one register) */
+/* SEG: pixels per row segment (work-item), one per vector lane: 16 where the
+ * device's native float vectors are 16 wide (AVX-512: one register), else 8
+ * (the host passes -DTURB_WARP_SEG). No call then passes a vector wider than
+ * the target's registers, which clang flags on AVX2 (-Wpsabi: a 512-bit
+ * argument without AVX-512 changes the ABI). The frames are the same either
+ * way: both are those of SUB-wide tiles (see warp_tile). */
+#ifndef TURB_WARP_SEG
+#define TURB_WARP_SEG 16
+#endif
+#define SEG TURB_WARP_SEG
 #define SUB 8  /* width of the reference tile: the search bounds hold per SUB x TILE sub-tile */
+#if SEG == 16
 #define floatS float16
 #define intS int16
 #define vstoreS vstore16
+#define warp_maskS warp_mask16
 #define LANES ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#elif SEG == 8
+#define floatS float8
+#define intS int8
+#define vstoreS vstore8
+#define warp_maskS warp_mask8
+#define LANES ((int8)(0, 1, 2, 3, 4, 5, 6, 7))
+#else
+#error "TURB_WARP_SEG must be 8 or 16"
+#endif
 /* The channel loops: unrolled, the sums stay in registers (PoCL 3.1 left the
  * loop rolled and the sums in memory: 1.2x slower at C = 3). Same operations. */
 #define UNROLL _Pragma("unroll")
@@ -301,16 +321,16 @@ inline int4 warp_split4(float4 e, float4 *wa, float4 *wb)
     return fl;
 }
 
-/* warp_split4 for 16 displacements */
-inline void warp_split16(float16 e, float16 *wa, float16 *wb)
+/* The 8 lanes of a mask as the bits of a uint. */
+inline uint warp_mask8(int8 t)
 {
-    int16 t = convert_int16(e);
-    int16 fl = t + (e < convert_float16(t));
-    float16 f = e - convert_float16(fl);
-    *wb = f;
-    *wa = select(1.0f - f, -e, fl == -1);
+    const uint8 bit = as_uint8(t) & (uint8)(1u << 0, 1u << 1, 1u << 2, 1u << 3, 1u << 4, 1u << 5, 1u << 6, 1u << 7);
+    const uint4 m4 = bit.lo | bit.hi;
+    const uint2 m2 = m4.lo | m4.hi;
+    return m2.x | m2.y;
 }
 
+#if SEG == 16
 /* The 16 lanes of a mask as the bits of a uint. */
 inline uint warp_mask16(int16 t)
 {
@@ -321,6 +341,21 @@ inline uint warp_mask16(int16 t)
     const uint4 m4 = m8.lo | m8.hi;
     const uint2 m2 = m4.lo | m4.hi;
     return m2.x | m2.y;
+}
+#endif
+
+/* The sources of a cell (CELL x CELL, row-major) whose packed splat position
+ * lies in [-2, tw] x [-2, th] from (tx0, ty0), as the bits of a uint; two
+ * 8-lane halves, so that it needs no 16-wide vector. */
+inline uint warp_cell_mask(__global const uint *pc, int tx0, int ty0, int tw, int th)
+{
+    uint m = 0;
+    for (int h = 0; h < 2; ++h) {
+        const int8 pk = as_int8(vload8(h, pc));
+        const int8 rx = (pk & 0xFFFF) - (tx0 + 2), ry = as_int8(as_uint8(pk) >> 16) - (ty0 + 2);
+        m |= warp_mask8((rx >= -2) & (rx <= tw) & (ry >= -2) & (ry <= th)) << (8 * h);
+    }
+    return m;
 }
 
 /* The tile of tw x th pixels at (tx0, ty0), tw <= SEG: steps 2 and 3 above.
@@ -382,9 +417,7 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
             }
             /* a leaf: cell idx. Its sources whose splat position i lies in
              * [-2, tw] x [-2, th] from (tx0, ty0), in the cell's row-major order. */
-            const int16 pk = as_int16(vload16(idx, pos));
-            const int16 rx = (pk & 0xFFFF) - (tx0 + 2), ry = as_int16(as_uint16(pk) >> 16) - (ty0 + 2);
-            uint m = warp_mask16((rx >= -2) & (rx <= tw) & (ry >= -2) & (ry <= th));
+            uint m = warp_cell_mask(pos + CELL * CELL * idx, tx0, ty0, tw, th);
             if (!m) continue;
             const int cx0 = (idx % ncx) * CELL, cy0 = (idx / ncx) * CELL;
             /* the weights of the cell's 16 sources at once (a whole cell; at
@@ -395,10 +428,14 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
                 __global const float *fr = (__global const float *)(field + cy0 * width + cx0);
                 const float8 r0 = vload8(0, fr), r1 = vload8(0, fr + 2 * width), r2 = vload8(0, fr + 4 * width),
                              r3 = vload8(0, fr + 6 * width);
-                float16 ax, bx, ay, by;
-                warp_split16((float16)(r0.even, r1.even, r2.even, r3.even), &ax, &bx);
-                warp_split16((float16)(r0.odd, r1.odd, r2.odd, r3.odd), &ay, &by);
-                vstore16(ax, 0, wa), vstore16(bx, 0, wb), vstore16(ay, 0, wc), vstore16(by, 0, wd);
+                const float8 rows[CELL] = {r0, r1, r2, r3};
+                for (int r = 0; r < CELL; ++r) {
+                    float4 a, b;
+                    warp_split4(rows[r].even, &a, &b);
+                    vstore4(a, r, wa), vstore4(b, r, wb);
+                    warp_split4(rows[r].odd, &a, &b);
+                    vstore4(a, r, wc), vstore4(b, r, wd);
+                }
             }
             __global const uint *pc = pos + CELL * CELL * idx;
             while (m) {
@@ -478,7 +515,7 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
         UNROLL for (int c = 0; c < CH; ++c) v[c] = acc0[c], acc0[c] = acc1[c];
         wsum0 = wsum1;
         const intS hole = (ws >= HOLE_T) == (intS)(0);
-        const uint holes = warp_mask16(hole & (lane < tw));
+        const uint holes = warp_maskS(hole & (lane < tw));
         if (holes) {
             /* radius 2 for the lanes that are holes: rows i.y = j - 2 .. j + 1, buckets j .. j + 3;
              * weights (1 - f)/2, (2 - f)/2, (1 + f)/2, f/2 at offsets -1, 0, 1, 2 from i.
@@ -516,12 +553,18 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
             vstoreS(v[0] / ws, 0, o);
 #else
             const floatS q0 = v[0] / ws, q1 = v[1] / ws, q2 = v[2] / ws;
+#if SEG == 8
+            vstore8((float8)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2), 0, o);
+            vstore8((float8)(q2.s2, q0.s3, q1.s3, q2.s3, q0.s4, q1.s4, q2.s4, q0.s5), 0, o + 8);
+            vstore8((float8)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7), 0, o + 16);
+#else
             vstore16((float16)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2, q2.s2, q0.s3, q1.s3, q2.s3,
                                q0.s4, q1.s4, q2.s4, q0.s5), 0, o);
             vstore16((float16)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7, q0.s8, q1.s8, q2.s8, q0.s9,
                                q1.s9, q2.s9, q0.sa, q1.sa), 0, o + 16);
             vstore16((float16)(q2.sa, q0.sb, q1.sb, q2.sb, q0.sc, q1.sc, q2.sc, q0.sd, q1.sd, q2.sd, q0.se, q1.se,
                                q2.se, q0.sf, q1.sf, q2.sf), 0, o + 32);
+#endif
 #endif
             continue;
         }
