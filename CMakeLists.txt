@@ -61,7 +61,7 @@ add_custom_command(
 
 # ---- the C library -------------------------------------------------------
 configure_file(cmake/turb_version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/turb_version.h @ONLY)
-file(GLOB TURB_C_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/*.c)
+file(GLOB TURB_C_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/*/*.c)
 if(NOT TURB_WITH_FFTW)
   list(FILTER TURB_C_SOURCES EXCLUDE REGEX "/fft_fftw[^/]*\\.c$")
 endif()
@@ -73,7 +73,7 @@ target_include_directories(turb
 target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120)
 target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
 # `#pragma omp simd` (vectorised max reductions in the exact error measurement); no OpenMP runtime
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/two_scale_error.c PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/synthesis/two_scale_error.c PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
 target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m ${TURB_FFTW_LIBS})
 if(TURB_WITH_FFTW)
   target_compile_definitions(turb PRIVATE TURB_WITH_FFTW=1)

@@ -17,7 +17,8 @@
  * fftwf_set_timelimit). kiss: KissFFT's kiss_fftnd (one thread, out of place),
  * evaluated as a permissive host option. */
 #define _POSIX_C_SOURCE 200809L
-#include "internal.h"
+#include "core/context.h"
+#include "physics/physics.h"
 
 #include <clFFT.h>
 #include <stdio.h>
@@ -78,7 +79,7 @@ static double time_clfft(turb_context *ctx, int side, int reps, double *plan_ms)
     return ms;
 }
 
-#include "fft.h"
+#include "fft/fft.h"
 
 /* The frame path: turb__fft_create / enqueue_backward on ctx's backend. */
 static double time_layer(turb_context *ctx, int side, int reps, double *plan_ms)

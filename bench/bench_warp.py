@@ -7,7 +7,7 @@ synthetic field of the same amplitude and roughness if the package has none):
   - turb.warp end to end: host arrays in and out (validation, upload, kernels,
     read back), scatter and gather;
   - the kernels alone: kernels/warp.cl run through pyopencl on the same device
-    with the enqueue sequence of libturb/src/warp.c (what a plan pays per frame
+    with the enqueue sequence of libturb/src/imaging/warp.c (what a plan pays per frame
     when the field is already on the device);
   - the floors: clEnqueueCopyBuffer of the image's bytes on the device, and the
     host <-> device transfers turb.warp needs (write image and field, read out);
@@ -156,7 +156,7 @@ class DeviceWarp:
         bufs = (self.cellbuf, self.tree, self.counts) if self.legacy else (self.tree, self.counts, self.cellbuf)
         self.k["warp_cells"](q, (ncx, ncy), None, i32(w), i32(h), i32(ncx), i32(ncy), self.field, *bufs)
         lv, l = self.levels, 1
-        while l < len(lv):  # as libturb/src/warp.c: two levels per launch where warp_reduce2 exists
+        while l < len(lv):  # as libturb/src/imaging/warp.c: two levels per launch where warp_reduce2 exists
             (nxs, nys, so), (nxd, nyd, do) = lv[l - 1], lv[l]
             if "warp_reduce2" in self.k and l + 1 < len(lv):
                 nx2, ny2, do2 = lv[l + 1]

@@ -5,9 +5,9 @@ planner uses it to choose grid sides (fft.h turb__fft_time; docs/two_scale.md,
 bench/NOTES.md).
 
     BENCH_FFT=clfft build/c/bench_fft 5 $(sides) > a.md   # twice, or more
-    python bench/fft_cost_table.py a.md b.md > libturb/src/fft_clfft_cost.c
+    python bench/fft_cost_table.py a.md b.md > libturb/src/fft/fft_clfft_cost.c
     BENCH_FFT=fftw build/c/bench_fft 5 $(sides) > c.md    # the FFTW backend
-    python bench/fft_cost_table.py --backend fftw c.md d.md > libturb/src/fft_fftw_cost.c
+    python bench/fft_cost_table.py --backend fftw c.md d.md > libturb/src/fft/fft_fftw_cost.c
 
 Per side the minimum over runs is kept (the machine is shared: noise only adds).
 """

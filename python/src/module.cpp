@@ -13,7 +13,7 @@
 #include <vector>
 
 extern "C" {
-#include "param_names.h"
+#include "plan/param_names.h"
 #include "turb.h"
 }
 
@@ -34,7 +34,7 @@ void check(turb_status st)
 using darray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 // An (h, w, c) float32 array starting on a page: on CPU devices libturb renders
-// straight into such memory (zero copy, libturb/src/render.c) where numpy's own
+// straight into such memory (zero copy, libturb/src/plan/render.c) where numpy's own
 // 16-byte alignment would make it read the frame back instead.
 py::array_t<float> page_aligned(py::ssize_t h, py::ssize_t w, py::ssize_t c)
 {
@@ -119,7 +119,7 @@ class CorrelationTable {
     turb_correlation_table_info info_{};
 };
 
-// turb_params <-> dict through the one list of names (libturb/src/param_names.h).
+// turb_params <-> dict through the one list of names (libturb/src/plan/param_names.h).
 turb_params params_from_dict(const py::dict &d, std::vector<double> &profile_storage)
 {
     turb_params p;

@@ -328,7 +328,7 @@ def validate_config(config):
                 pp = Params(**_base_inputs({"preset": pname, **centre, k: x}))
             except (ValueError, TypeError) as e:
                 raise _err(f"scene.{k}", f"value {x:g} is invalid: {e}") from None
-            # the plan's limits (libturb/src/plan.c), checked here before any work
+            # the plan's limits (libturb/src/plan/plan.c), checked here before any work
             if not pp.sigma_px <= 1e20:
                 raise _err(f"scene.{k}", f"value {x:g} gives sigma_px = {pp.sigma_px:g} px: "
                                          f"must be <= 1e20 px")

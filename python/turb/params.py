@@ -6,7 +6,7 @@ import numpy as np
 
 from . import _turb
 
-# The one list of names lives in C (libturb/src/param_names.h); the binding hands it over.
+# The one list of names lives in C (libturb/src/plan/param_names.h); the binding hands it over.
 _INPUTS: "tuple[str, ...]" = tuple(_turb.PARAM_INPUTS)
 _DERIVED: "tuple[str, ...]" = tuple(_turb.PARAM_DERIVED)
 # Optics of blur (optics.c, issue 11): derived on demand by turb_optics_derive

@@ -2,7 +2,7 @@
 sizes, stream vs single calls, and Python vs C.
 
 The C side is tests/consumer/frames.c, built against the installed library with
-pkg-config and run as a separate process; TURB_WORK_GROUP (libturb/src/internal.h)
+pkg-config and run as a separate process; TURB_WORK_GROUP (libturb/src/core/hooks.h)
 forces the work-group size of every kernel launch that leaves it to the driver."""
 
 import os

@@ -1,4 +1,4 @@
-"""Zero-copy frames (libturb/src/render.c): on a CPU device with host-unified memory the
+"""Zero-copy frames (libturb/src/plan/render.c): on a CPU device with host-unified memory the
 warp writes each frame straight into host memory (a CL_MEM_USE_HOST_PTR buffer over
 the caller's array, or over the stream's host frames) instead of reading it back.
 

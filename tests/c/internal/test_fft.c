@@ -7,7 +7,7 @@
  * Reference: the separable 2D DFT summed directly in double with twiddles
  * exp(+-2 pi i (jk mod n)/n) -- O(N (nx + ny)), no FFT involved. */
 #define _POSIX_C_SOURCE 200809L
-#include "fft.h"
+#include "fft/fft.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -1,11 +1,11 @@
-/* The checked launch helper (libturb/src/launch.h) against a real kernel on the
+/* The checked launch helper (libturb/src/core/launch.h) against a real kernel on the
  * device: a bad argument returns TURB_ERR_OPENCL naming the kernel and the
  * argument's index, a good launch runs, and an empty range is a no-op. Built
  * from the library's sources (the helper is internal, hidden in libturb.so). */
 #include <string.h>
 
 #include "../check.h"
-#include "launch.h"
+#include "core/launch.h"
 
 int main(void)
 {

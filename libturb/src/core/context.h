@@ -1,0 +1,41 @@
+/* The OpenCL context and its program cache (context.c), OpenCL failures
+ * (errors.c). */
+#ifndef TURB_CORE_CONTEXT_H
+#define TURB_CORE_CONTEXT_H
+
+#include "core/errors.h"
+
+/* ---- OpenCL context (context.c) ---- */
+#define CL_TARGET_OPENCL_VERSION 120
+#include <CL/cl.h>
+
+#include "core/hooks.h"
+
+struct turb_context {
+    cl_platform_id platform;
+    cl_device_id device;
+    cl_context context;
+    cl_command_queue queue;
+    char name[512];
+    cl_ulong max_alloc;     /* CL_DEVICE_MAX_MEM_ALLOC_SIZE */
+    cl_ulong global_mem;    /* CL_DEVICE_GLOBAL_MEM_SIZE */
+    struct turb__program_cache *cache;  /* guarded by its own mutex */
+    /* The FFT backend serving this context's device (fft.c), chosen on first use. */
+    const struct turb__fft_backend *_Atomic fft_backend;
+};
+
+/* Record an OpenCL failure ("what: CL error name (code)"), return TURB_ERR_OPENCL
+ * (TURB_ERR_TOO_LARGE for allocation failures). errors.c. */
+turb_status turb__cl_fail(cl_int err, const char *what);
+/* The CL_* name of an OpenCL error code. */
+const char *turb__cl_error_name(cl_int err);
+/* Build (or fetch from the cache) the program made from the embedded source
+ * kernels/<source_name> with the given extra options (may be NULL). The build
+ * options always include -cl-denorms-are-zero. The cache owns the program. */
+turb_status turb__program_get(turb_context *ctx, const char *source_name, const char *options,
+                              cl_program *out);
+/* A new kernel object from a cached program; the caller releases it. */
+turb_status turb__kernel_create(turb_context *ctx, const char *source_name, const char *kernel_name,
+                                const char *options, cl_kernel *out);
+
+#endif

@@ -1,0 +1,59 @@
+/* The FFT layer: everything the synthesis methods know about FFTs.
+ *
+ * A backend (struct turb__fft_backend) implements one FFT library; fft.c picks
+ * the backend for a context's device on first use and dispatches to it. The
+ * methods see only turb__fft (a planned in-place single-precision complex 2D
+ * inverse transform of a device buffer, unnormalised), the plan-time
+ * double-precision transforms on host arrays, and the backend's cost model for
+ * the planner. Backends: clFFT (fft_clfft.c, every device) and, built with
+ * TURB_WITH_FFTW, FFTW on the host for CPU devices (fft_fftw.c); the choice and
+ * the fallback to clFFT live in fft.c. */
+#ifndef TURB_FFT_H
+#define TURB_FFT_H
+
+#include "core/context.h"
+
+typedef enum { TURB_FFT_FORWARD = -1, TURB_FFT_BACKWARD = 1 } turb__fft_direction;
+
+typedef struct turb__fft_backend {
+    const char *name;
+    /* Plan an in-place, unnormalised, single-precision complex inverse 2D
+     * transform of ny x nx (x fastest) on the context's queue. */
+    turb_status (*create)(turb_context *ctx, int ny, int nx, void **state);
+    /* Enqueue it on buf (ny * nx interleaved complex floats); no wait. */
+    turb_status (*enqueue_backward)(void *state, turb_context *ctx, cl_mem buf);
+    void (*destroy)(void *state);
+    /* In-place unnormalised 2D complex transforms of `batch` consecutive
+     * ny x nx grids of host doubles (plan time). */
+    turb_status (*fft2_double)(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir);
+    /* Relative cost per point of an n x n transform (comparable within one
+     * backend only), for the planner's choice of grid sides. */
+    double (*cost)(int n);
+} turb__fft_backend;
+
+extern const turb__fft_backend turb__fft_backend_clfft;
+
+/* The backend serving ctx's device (chosen once per context). */
+const turb__fft_backend *turb__fft_backend_of(turb_context *ctx);
+
+typedef struct turb__fft turb__fft;
+turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out);
+turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf);
+void turb__fft_destroy(turb__fft *f);
+
+turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir);
+/* A backend's measured cost table: (side, relative cost per point), sorted by side. */
+typedef struct {
+    unsigned short n;
+    float cost;
+} turb__fft_cost_entry;
+/* The table's cost of side n: the first entry below the table, 1.5 (a typical smooth
+ * side) beyond it, 2.0 for a side the table lacks (not 2-3-5-7-smooth or unmeasured). */
+double turb__fft_cost_lookup(const turb__fft_cost_entry *table, int count, int n);
+/* Predicted relative time of one ny x nx transform with ctx's backend. */
+double turb__fft_time(turb_context *ctx, int ny, int nx);
+/* Smallest n' >= n whose prime factors are 2, 3, 5, 7 (every backend's fast sizes;
+ * the only ones clFFT implements). */
+int turb__smooth_size(int n);
+
+#endif

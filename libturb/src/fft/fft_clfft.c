@@ -1,0 +1,182 @@
+/* The clFFT backend of the FFT layer (fft.h): every device.
+ *
+ * clFFT keeps process-wide state and its plan repository is not safe for
+ * concurrent use (two threads baking plans trip an assertion in
+ * FFTRepo::setclProgram; tests/c/test_threads.c), so every clFFT call holds one
+ * process-wide lock. clFFT implements only 2-3-5-7-smooth lengths. */
+#define _POSIX_C_SOURCE 200809L
+#include "fft/fft.h"
+
+#include <clFFT.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+double turb__clfft_cost(int n); /* fft_clfft_cost.c */
+
+static pthread_mutex_t clfft_mutex = PTHREAD_MUTEX_INITIALIZER;
+static pthread_once_t clfft_once = PTHREAD_ONCE_INIT;
+static clfftStatus clfft_setup_status;
+
+static void clfft_teardown(void) { clfftTeardown(); }
+static void clfft_setup(void)
+{
+    /* clFFT generates its kernels at bake time and PoCL compiles them with
+     * clang, which prints "N warnings generated." to the user's terminal for
+     * clFFT's own sources (ours compile clean). PoCL appends
+     * POCL_EXTRA_BUILD_FLAGS to every build: -w silences the warnings, not
+     * errors, which still come back as failed builds. Left alone when the user
+     * set the variable or asked for TURB_VERBOSE=1. Once per process. */
+    const char *verbose = getenv("TURB_VERBOSE");
+    if (!(verbose && *verbose && strcmp(verbose, "0") != 0)) setenv("POCL_EXTRA_BUILD_FLAGS", "-w", 0);
+    /* What clfftInitSetupData does; that header function is a C99 inline
+     * definition with no external copy, so unoptimised builds cannot link it. */
+    clfftSetupData d;
+    memset(&d, 0, sizeof d);
+    d.major = clfftVersionMajor;
+    d.minor = clfftVersionMinor;
+    d.patch = clfftVersionPatch;
+    clfft_setup_status = clfftSetup(&d);
+    /* clFFT keeps global state; release it at exit (it warns otherwise). */
+    if (clfft_setup_status == CLFFT_SUCCESS) atexit(clfft_teardown);
+}
+
+static turb_status fft_fail(clfftStatus st, const char *what)
+{
+    if (st == CLFFT_NOTIMPLEMENTED)
+        return turb__fail(TURB_ERR_FFT, "%s: clFFT does not implement this size (%d)", what, (int)st);
+    if (st == CL_MEM_OBJECT_ALLOCATION_FAILURE || st == CL_OUT_OF_RESOURCES)
+        return turb__fail(TURB_ERR_TOO_LARGE, "%s: out of device memory (%d)", what, (int)st);
+    return turb__fail(TURB_ERR_FFT, "%s: clFFT error %d", what, (int)st);
+}
+
+static turb_status clfft_ready(void)
+{
+    pthread_once(&clfft_once, clfft_setup);
+    return clfft_setup_status == CLFFT_SUCCESS ? TURB_OK : fft_fail(clfft_setup_status, "clfftSetup");
+}
+
+/* clfftBakePlan behind the "fft" failure-injection site (hooks.h). */
+static clfftStatus bake(clfftPlanHandle h, cl_command_queue *q)
+{
+    if (turb__inject("fft")) return CLFFT_NOTIMPLEMENTED;
+    return clfftBakePlan(h, 1, q, NULL, NULL);
+}
+
+/* An in-place 2D complex plan with both scales 1; the caller holds the lock. */
+static clfftStatus make_plan(turb_context *ctx, int ny, int nx, clfftPrecision precision, size_t batch,
+                             clfftPlanHandle *h, int *created)
+{
+    size_t len[2] = {(size_t)nx, (size_t)ny};
+    clfftStatus fs = clfftCreateDefaultPlan(h, ctx->context, CLFFT_2D, len);
+    *created = fs == CLFFT_SUCCESS;
+    if (fs != CLFFT_SUCCESS) return fs;
+    clfftSetPlanPrecision(*h, precision);
+    clfftSetLayout(*h, CLFFT_COMPLEX_INTERLEAVED, CLFFT_COMPLEX_INTERLEAVED);
+    clfftSetResultLocation(*h, CLFFT_INPLACE);
+    if (batch > 1) {
+        clfftSetPlanBatchSize(*h, batch);
+        clfftSetPlanDistance(*h, (size_t)nx * ny, (size_t)nx * ny);
+    }
+    /* the filters carry sigma and the grid normalisation */
+    clfftSetPlanScale(*h, CLFFT_BACKWARD, 1.0f);
+    clfftSetPlanScale(*h, CLFFT_FORWARD, 1.0f);
+    return bake(*h, &ctx->queue);
+}
+
+typedef struct {
+    clfftPlanHandle h;
+    cl_mem tmp;
+} clfft_state;
+
+static void destroy(void *state)
+{
+    clfft_state *s = state;
+    if (!s) return;
+    pthread_mutex_lock(&clfft_mutex);
+    clfftDestroyPlan(&s->h);
+    pthread_mutex_unlock(&clfft_mutex);
+    if (s->tmp) clReleaseMemObject(s->tmp);
+    free(s);
+}
+
+static turb_status create(turb_context *ctx, int ny, int nx, void **state)
+{
+    *state = NULL;
+    turb_status st = clfft_ready();
+    if (st != TURB_OK) return st;
+    clfft_state *s = calloc(1, sizeof *s);
+    if (!s) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (clFFT plan)");
+    int created = 0;
+    size_t tmp = 0;
+    pthread_mutex_lock(&clfft_mutex);
+    clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_SINGLE, 1, &s->h, &created);
+    if (fs == CLFFT_SUCCESS) clfftGetTmpBufSize(s->h, &tmp);
+    pthread_mutex_unlock(&clfft_mutex);
+    if (fs != CLFFT_SUCCESS) {
+        st = fft_fail(fs, created ? "clfftBakePlan" : "clfftCreateDefaultPlan");
+        if (!created) {
+            free(s);
+            return st;
+        }
+        destroy(s);
+        return st;
+    }
+    if (tmp) {
+        cl_int err;
+        s->tmp = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, tmp, NULL, &err);
+        if (err != CL_SUCCESS) {
+            destroy(s);
+            return turb__cl_fail(err, "clCreateBuffer (FFT scratch)");
+        }
+    }
+    *state = s;
+    return TURB_OK;
+}
+
+static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+{
+    clfft_state *s = state;
+    pthread_mutex_lock(&clfft_mutex);
+    clfftStatus fs =
+        clfftEnqueueTransform(s->h, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &buf, NULL, s->tmp);
+    pthread_mutex_unlock(&clfft_mutex);
+    return fs == CLFFT_SUCCESS ? TURB_OK : fft_fail(fs, "clfftEnqueueTransform");
+}
+
+/* Plan-time transforms on the device in double precision (float32 would limit
+ * the error the plan can measure). */
+static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir)
+{
+    turb_status st = clfft_ready();
+    if (st != TURB_OK) return st;
+    cl_int err;
+    size_t bytes = (size_t)ny * nx * batch * 2 * sizeof(double);
+    if (bytes > ctx->max_alloc)
+        return turb__fail(TURB_ERR_TOO_LARGE, "grid %dx%d x%d needs %zu bytes, device max allocation %llu", ny,
+                          nx, batch, bytes, (unsigned long long)ctx->max_alloc);
+    cl_mem buf = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR, bytes, data, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (plan FFT)");
+    clfftPlanHandle h;
+    int created = 0;
+    pthread_mutex_lock(&clfft_mutex);
+    clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_DOUBLE, (size_t)batch, &h, &created);
+    if (fs == CLFFT_SUCCESS)
+        fs = clfftEnqueueTransform(h, dir == TURB_FFT_FORWARD ? CLFFT_FORWARD : CLFFT_BACKWARD, 1, &ctx->queue, 0,
+                                   NULL, NULL, &buf, NULL, NULL);
+    if (fs == CLFFT_SUCCESS) fs = clFinish(ctx->queue);
+    if (fs != CLFFT_SUCCESS)
+        st = fft_fail(fs, created ? "plan-time double FFT" : "clfftCreateDefaultPlan (double)");
+    if (created) clfftDestroyPlan(&h);
+    pthread_mutex_unlock(&clfft_mutex);
+    if (st == TURB_OK) {
+        err = clEnqueueReadBuffer(ctx->queue, buf, CL_TRUE, 0, bytes, data, 0, NULL, NULL);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clEnqueueReadBuffer (plan FFT)");
+    }
+    clReleaseMemObject(buf);
+    return st;
+}
+
+const turb__fft_backend turb__fft_backend_clfft = {
+    "clFFT", create, enqueue_backward, destroy, fft2_double, turb__clfft_cost,
+};

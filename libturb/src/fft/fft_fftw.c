@@ -1,0 +1,290 @@
+/* The FFTW backend of the FFT layer (fft.h): host FFTs for CPU devices.
+ *
+ * Built only with -DTURB_WITH_FFTW=ON. FFTW 3 is GPL-2+, so a libturb binary
+ * built with it is covered by the GPL; without it libturb is MIT (clFFT only).
+ *
+ * A CPU OpenCL device (PoCL) keeps buffers in host memory, so the frame
+ * transform runs on the buffer itself, zero copy, in queue order:
+ *   - native: clEnqueueNativeKernel on the context's in-order queue (the
+ *     runtime replaces the cl_mem handle in the argument block by the host
+ *     address of its storage), so the FFT waits for the kernels before it and
+ *     the kernels after it wait for the FFT; nothing blocks the caller;
+ *   - map: where the device lacks CL_EXEC_NATIVE_KERNEL, or the enqueue is
+ *     refused, a blocking clEnqueueMapBuffer(READ|WRITE), the FFT on the host,
+ *     then the unmap (the caller waits for the work queued before the FFT).
+ * TURB_FFTW_MODE=map forces the second (tests).
+ *
+ * Planning: FFTW's planner is not thread-safe, so every plan creation and
+ * destruction holds one process-wide lock (execution is thread-safe); FFTW
+ * keeps its wisdom process-wide. Only FFTW_ESTIMATE plans, which take
+ * milliseconds and are the same in every run (why not FFTW_MEASURE: below and
+ * bench/NOTES.md). */
+#define _POSIX_C_SOURCE 200809L
+#include "fft/fft.h"
+
+#include <fftw3.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+_Static_assert(sizeof(fftwf_complex) == 2 * sizeof(float), "interleaved complex floats");
+
+double turb__fftw_cost(int n); /* fft_fftw_cost.c */
+
+static pthread_mutex_t planner_lock = PTHREAD_MUTEX_INITIALIZER;
+static pthread_once_t fftw_once = PTHREAD_ONCE_INIT;
+
+/* Threads: the single-precision frame transforms split rows and column blocks
+ * over their own threads (deterministic, see below); the plan-time double
+ * transforms use FFTW's threads. */
+static void fftw_setup(void)
+{
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    if (fftw_init_threads() && n > 1) fftw_plan_with_nthreads((int)n);
+}
+
+/* Frame-transform threads: online CPUs, or $TURB_FFTW_THREADS (tests: the
+ * bits must not depend on it). */
+static int frame_threads(void)
+{
+    const char *e = getenv("TURB_FFTW_THREADS");
+    long n = e && *e ? atol(e) : sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 64 ? 64 : (int)n;
+}
+
+/* The 2D transform as rows then columns, each a 1D FFTW_ESTIMATE plan: the
+ * columns in blocks of COL_BLOCK copied into contiguous scratch (one cache
+ * line of each row per block), because FFTW_ESTIMATE's own in-place 2D plan
+ * walks the columns with the row stride and, for power-of-two sides, runs
+ * ~4x slower (1024^2: 96 ms against 24 ms; bench/NOTES.md). FFTW_MEASURE
+ * finds a fast 2D plan itself, but costs 2-4 s of planning per unseen side and
+ * picks its plan by timing, so frames would change bits from run to run.
+ * Every row and every column goes through the same single-threaded 1D plan
+ * (chosen by the row's alignment only), so the result does not depend on the
+ * number of threads. */
+enum { COL_BLOCK = 8, MAX_THREADS = 64, MAX_ROW_PLANS = 8 };
+
+typedef struct {
+    int ny, nx, nthreads;
+    int n_row;                        /* distinct row alignments planned */
+    int row_align[MAX_ROW_PLANS];     /* fftwf_alignment_of of the row start */
+    fftwf_plan row[MAX_ROW_PLANS];    /* one row, in place */
+    fftwf_plan row_unaligned;         /* made on first use for a misaligned buffer */
+    fftwf_plan col, col_rest;         /* COL_BLOCK (and nx % COL_BLOCK) contiguous columns of ny */
+    fftwf_complex *scratch;           /* nthreads * COL_BLOCK * ny */
+    int native;                       /* enqueue as a native kernel (else map/unmap) */
+    cl_command_queue queue;           /* retained; destroy waits for queued transforms */
+} fftw_state;
+
+/* One FFTW planning behind the "fft" failure-injection site (hooks.h); the
+ * caller holds planner_lock. howmany 1D transforms of n, stride 1, distance n. */
+static fftwf_plan plan_1d(int n, int howmany, fftwf_complex *a, unsigned flags)
+{
+    if (turb__inject("fft")) return NULL;
+    return fftwf_plan_many_dft(1, &n, howmany, a, NULL, 1, n, a, NULL, 1, n, FFTW_BACKWARD, flags);
+}
+
+static void destroy(void *state)
+{
+    fftw_state *s = state;
+    if (!s) return;
+    if (s->queue) {
+        clFinish(s->queue); /* a queued native kernel still refers to s */
+        clReleaseCommandQueue(s->queue);
+    }
+    pthread_mutex_lock(&planner_lock);
+    for (int i = 0; i < s->n_row; ++i) fftwf_destroy_plan(s->row[i]);
+    if (s->row_unaligned) fftwf_destroy_plan(s->row_unaligned);
+    if (s->col) fftwf_destroy_plan(s->col);
+    if (s->col_rest) fftwf_destroy_plan(s->col_rest);
+    pthread_mutex_unlock(&planner_lock);
+    fftwf_free(s->scratch);
+    free(s);
+}
+
+static int native_supported(turb_context *ctx)
+{
+    const char *mode = getenv("TURB_FFTW_MODE");
+    if (mode && !strcmp(mode, "map")) return 0;
+    cl_device_exec_capabilities caps = 0;
+    if (clGetDeviceInfo(ctx->device, CL_DEVICE_EXECUTION_CAPABILITIES, sizeof caps, &caps, NULL) != CL_SUCCESS)
+        return 0;
+    return (caps & CL_EXEC_NATIVE_KERNEL) != 0;
+}
+
+static turb_status create(turb_context *ctx, int ny, int nx, void **state)
+{
+    *state = NULL;
+    pthread_once(&fftw_once, fftw_setup);
+    int nt = frame_threads();
+    fftw_state *s = calloc(1, sizeof *s);
+    /* planning storage: MAX_ROW_PLANS rows (one per possible start alignment) */
+    fftwf_complex *a = fftwf_malloc(sizeof(fftwf_complex) * (size_t)nx * (MAX_ROW_PLANS + 1));
+    if (s) s->scratch = fftwf_malloc(sizeof(fftwf_complex) * (size_t)nt * COL_BLOCK * ny);
+    if (!s || !a || !s->scratch) {
+        if (s) fftwf_free(s->scratch);
+        free(s);
+        fftwf_free(a);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (FFTW plan %dx%d)", ny, nx);
+    }
+    s->ny = ny, s->nx = nx, s->nthreads = nt;
+    int ok = 1, rest = nx % COL_BLOCK;
+    pthread_mutex_lock(&planner_lock);
+    /* PoCL aligns buffers to 128 bytes; row y starts y*nx complex floats later */
+    for (int y = 0; y < MAX_ROW_PLANS && y < ny && ok; ++y) {
+        int al = fftwf_alignment_of((float *)(a + (size_t)y * nx)), seen = 0;
+        for (int i = 0; i < s->n_row; ++i) seen |= s->row_align[i] == al;
+        if (seen) continue;
+        s->row_align[s->n_row] = al;
+        ok = (s->row[s->n_row] = plan_1d(nx, 1, a + (size_t)y * nx, FFTW_ESTIMATE)) != NULL;
+        if (ok) s->n_row++;
+    }
+    if (ok) ok = (s->col = plan_1d(ny, nx < COL_BLOCK ? nx : COL_BLOCK, s->scratch, FFTW_ESTIMATE)) != NULL;
+    if (ok && rest && nx > COL_BLOCK) ok = (s->col_rest = plan_1d(ny, rest, s->scratch, FFTW_ESTIMATE)) != NULL;
+    pthread_mutex_unlock(&planner_lock);
+    fftwf_free(a);
+    if (!ok) {
+        destroy(s);
+        return turb__fail(TURB_ERR_FFT, "FFTW planning failed for a %dx%d single-precision transform", ny, nx);
+    }
+    s->native = native_supported(ctx);
+    clRetainCommandQueue(ctx->queue);
+    s->queue = ctx->queue;
+    *state = s;
+    return TURB_OK;
+}
+
+typedef struct {
+    fftw_state *s;
+    fftwf_complex *data;
+    int part; /* this worker's share: rows, then column blocks */
+    int pass; /* 0 rows, 1 columns */
+} work;
+
+static fftwf_plan row_plan(fftw_state *s, fftwf_complex *row)
+{
+    int al = fftwf_alignment_of((float *)row);
+    for (int i = 0; i < s->n_row; ++i)
+        if (s->row_align[i] == al) return s->row[i];
+    /* a buffer less aligned than FFTW's planning storage (not PoCL) */
+    pthread_mutex_lock(&planner_lock);
+    if (!s->row_unaligned)
+        s->row_unaligned = fftwf_plan_dft_1d(s->nx, row, row, FFTW_BACKWARD, FFTW_ESTIMATE | FFTW_UNALIGNED);
+    pthread_mutex_unlock(&planner_lock);
+    return s->row_unaligned;
+}
+
+static void *run_part(void *arg)
+{
+    work *w = arg;
+    fftw_state *s = w->s;
+    int ny = s->ny, nx = s->nx, T = s->nthreads;
+    if (w->pass == 0) {
+        for (int y = (int)((long)ny * w->part / T); y < (int)((long)ny * (w->part + 1) / T); ++y) {
+            fftwf_complex *r = w->data + (size_t)y * nx;
+            fftwf_execute_dft(row_plan(s, r), r, r);
+        }
+        return NULL;
+    }
+    int nblocks = (nx + COL_BLOCK - 1) / COL_BLOCK;
+    fftwf_complex *sc = s->scratch + (size_t)w->part * COL_BLOCK * ny;
+    for (int b = (int)((long)nblocks * w->part / T); b < (int)((long)nblocks * (w->part + 1) / T); ++b) {
+        int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK;
+        for (int y = 0; y < ny; ++y) {
+            const fftwf_complex *r = w->data + (size_t)y * nx + x0;
+            for (int k = 0; k < bw; ++k) sc[(size_t)k * ny + y][0] = r[k][0], sc[(size_t)k * ny + y][1] = r[k][1];
+        }
+        fftwf_execute_dft(bw == COL_BLOCK || !s->col_rest ? s->col : s->col_rest, sc, sc);
+        for (int y = 0; y < ny; ++y) {
+            fftwf_complex *r = w->data + (size_t)y * nx + x0;
+            for (int k = 0; k < bw; ++k) r[k][0] = sc[(size_t)k * ny + y][0], r[k][1] = sc[(size_t)k * ny + y][1];
+        }
+    }
+    return NULL;
+}
+
+/* The transform on host storage p (the buffer's own memory): each pass split
+ * over nthreads (the calling thread takes part 0). */
+static void execute(fftw_state *s, void *p)
+{
+    work w[MAX_THREADS];
+    pthread_t th[MAX_THREADS];
+    int started[MAX_THREADS];
+    for (int pass = 0; pass < 2; ++pass) {
+        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, p, i, pass};
+        for (int i = 1; i < s->nthreads; ++i) started[i] = pthread_create(&th[i], NULL, run_part, &w[i]) == 0;
+        run_part(&w[0]);
+        for (int i = 1; i < s->nthreads; ++i) {
+            if (started[i]) pthread_join(th[i], NULL);
+            else run_part(&w[i]); /* no thread: do its share here */
+        }
+    }
+}
+
+typedef struct {
+    fftw_state *s;
+    void *data; /* the cl_mem, replaced by the host address before the call */
+} native_args;
+
+static void CL_CALLBACK native_fft(void *args)
+{
+    native_args *a = args;
+    execute(a->s, a->data);
+}
+
+static turb_status enqueue_map(fftw_state *s, turb_context *ctx, cl_mem buf)
+{
+    size_t bytes = sizeof(fftwf_complex) * (size_t)s->ny * s->nx;
+    cl_int err;
+    void *p = clEnqueueMapBuffer(ctx->queue, buf, CL_TRUE, CL_MAP_READ | CL_MAP_WRITE, 0, bytes, 0, NULL, NULL, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (FFTW transform)");
+    execute(s, p);
+    err = clEnqueueUnmapMemObject(ctx->queue, buf, p, 0, NULL, NULL);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW transform)");
+}
+
+static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+{
+    fftw_state *s = state;
+    if (s->native) {
+        native_args a = {s, (void *)buf};
+        const void *loc[1] = {&a.data};
+        cl_int err = clEnqueueNativeKernel(ctx->queue, native_fft, &a, sizeof a, 1, &buf, loc, 0, NULL, NULL);
+        if (err == CL_SUCCESS) return TURB_OK;
+        fprintf(stderr, "libturb: clEnqueueNativeKernel refused (%s); FFTW transforms of %dx%d go through map/unmap\n",
+                turb__cl_error_name(err), s->ny, s->nx);
+        s->native = 0;
+    }
+    return enqueue_map(s, ctx, buf);
+}
+
+/* Plan-time transforms of host doubles, in place: FFTW_ESTIMATE plans on the
+ * caller's array (it does not touch the data). */
+static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir)
+{
+    pthread_once(&fftw_once, fftw_setup);
+    int n[2] = {ny, nx};
+    int dist = ny * nx;
+    fftw_complex *c = (fftw_complex *)data;
+    pthread_mutex_lock(&planner_lock);
+    fftw_plan p = turb__inject("fft") ? NULL
+                                      : fftw_plan_many_dft(2, n, batch, c, NULL, 1, dist, c, NULL, 1, dist,
+                                                           dir == TURB_FFT_FORWARD ? FFTW_FORWARD : FFTW_BACKWARD,
+                                                           FFTW_ESTIMATE);
+    pthread_mutex_unlock(&planner_lock);
+    if (!p) return turb__fail(TURB_ERR_FFT, "FFTW planning failed for %d double-precision %dx%d transforms", batch, ny, nx);
+    fftw_execute(p);
+    pthread_mutex_lock(&planner_lock);
+    fftw_destroy_plan(p);
+    pthread_mutex_unlock(&planner_lock);
+    return TURB_OK;
+}
+
+/* "native" or "map": how create() would run a frame transform on ctx. */
+const char *turb__fftw_mode(turb_context *ctx) { return native_supported(ctx) ? "native" : "map"; }
+
+const turb__fft_backend turb__fft_backend_fftw = {
+    "FFTW", create, enqueue_backward, destroy, fft2_double, turb__fftw_cost,
+};

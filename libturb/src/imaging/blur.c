@@ -1,0 +1,371 @@
+/* Mean short-exposure blur of rendered frames (issue 11; docs/blur.md).
+ *
+ * Each frame is the tilt warp followed by the mean tilt-removed PSF, spatially
+ * invariant: frame = warp(image) * PSF_SE, with the OTF
+ *   T(nu) = min(1, LE_atm(nu) / exp(-2 pi^2 sigma^2 nu^2)) x diffraction(nu)
+ * (turb_mtf kind SHORT), so that the blur and the library's Gaussian tilt jitter
+ * of the same sigma reproduce the long exposure on average. The pixel MTF is not
+ * applied: the input image is taken as the scene already sampled by the pixels.
+ *
+ * Edges: the frame is extended by a half-sample mirror onto a periodic grid
+ * (kernels/blur.cl), padded per side by at least the radius P beyond which the
+ * PSF's marginal holds less than BLUR_WRAP_MASS; once P reaches half the image
+ * the grid holds the full mirror (side >= 2n: the periodic symmetric extension,
+ * whose only seam lies >= n/2 beyond the edges), so PSFs wider than the image
+ * work. The sides are the cheapest in [need, 1.5 need] by the FFT backend's
+ * cost model. A constant image stays constant.
+ *
+ * Only inverse transforms are needed (the FFT layer's one operation): for a
+ * real, even OTF T and z = a + i b (two channels),
+ *   F^-1[T F(z)] = (1/N) B(T conj(B(conj z))),   B the unnormalised inverse,
+ * because F(z) = conj(B(conj z)). blur_pad writes conj z, blur_multiply takes
+ * the conjugate and multiplies by T/N, and a second B finishes. */
+#define _POSIX_C_SOURCE 200809L
+#include "imaging/blur.h"
+#include "imaging/blur_random.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fft/fft.h"
+#include "core/launch.h"
+#include "synthesis/spectral.h"
+
+/* Mass of the PSF's marginal allowed beyond the padding. The scene beyond the
+ * frame is unknown and the mirror is a modelling choice; what wraps around is at
+ * most this share of the mirrored content, at the edge pixels, decaying inward.
+ * (The long-exposure halo falls like r^(-11/3), its mass beyond R like R^(-5/3):
+ * at fig10 1e-2 needs 40 px, 1e-3 about 190 px.) */
+#define BLUR_WRAP_MASS 1e-2
+/* Length of the 1D transform used to estimate the marginal's tail. */
+#define BLUR_MARGINAL_MAX 65536
+
+struct turb__blur {
+    turb_context *ctx;
+    turb_blur_info info;
+    int H, W, Mx, My;
+    cl_mem otf, grid;
+    cl_kernel k_pad, k_mul, k_crop;
+    turb__fft *fft;
+    turb__blur_random *rnd; /* blur random (blur_random.c) */
+    char report[1536];
+};
+
+turb_status turb__blur_check_opts(const turb_opts *o)
+{
+    if (o->blur != TURB_BLUR_NONE && o->blur != TURB_BLUR_MEAN && o->blur != TURB_BLUR_AUTO &&
+        o->blur != TURB_BLUR_RANDOM)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur = %d: must be TURB_BLUR_NONE (0), TURB_BLUR_MEAN (1), TURB_BLUR_RANDOM (2) or "
+                          "TURB_BLUR_AUTO (3)",
+                          (int)o->blur);
+    return TURB_OK;
+}
+
+/* In-place radix-2 complex FFT (forward, e^{-i}) of n = 2^m points, re/im interleaved. */
+static void fft_radix2(double *a, int n)
+{
+    for (int i = 1, j = 0; i < n; ++i) {
+        int bit = n >> 1;
+        for (; j & bit; bit >>= 1) j ^= bit;
+        j ^= bit;
+        if (i < j) {
+            double t0 = a[2 * i], t1 = a[2 * i + 1];
+            a[2 * i] = a[2 * j], a[2 * i + 1] = a[2 * j + 1];
+            a[2 * j] = t0, a[2 * j + 1] = t1;
+        }
+    }
+    for (int len = 2; len <= n; len <<= 1) {
+        double ang = -2 * TURB_PI / len;
+        for (int i = 0; i < n; i += len)
+            for (int k = 0; k < len / 2; ++k) {
+                double wr = cos(ang * k), wi = sin(ang * k);
+                double *u = a + 2 * (i + k), *v = a + 2 * (i + k + len / 2);
+                double xr = v[0] * wr - v[1] * wi, xi = v[0] * wi + v[1] * wr;
+                v[0] = u[0] - xr, v[1] = u[1] - xi;
+                u[0] += xr, u[1] += xi;
+            }
+    }
+}
+
+/* The smallest P with sum_{|n| > P} |m(n)| <= BLUR_WRAP_MASS, m the PSF's marginal
+ * along one axis (by the projection-slice theorem the 1D inverse DFT of T(nu, 0)),
+ * on a 1D grid of N points (the PSF as the infinite pixel grid sees it, up to
+ * N/2). *tail receives the mass beyond the P returned. */
+static turb_status pad_radius(const turb_params *p, const turb_optics *o, int n_image, int *P, double *tail)
+{
+    int N = 1024;
+    while (N < 4 * n_image && N < BLUR_MARGINAL_MAX) N *= 2;
+    double *a = malloc(sizeof(double) * 2 * N);
+    if (!a) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur marginal)");
+    for (int j = 0; j < N; ++j) {
+        double T;
+        turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, (double)turb__wrap(j, N) / N, 0, &T);
+        a[2 * j] = T, a[2 * j + 1] = 0;
+    }
+    fft_radix2(a, N); /* T is even: forward = inverse up to 1/N */
+    /* tail from the outside in */
+    double acc = 0;
+    int r = N / 2;
+    for (; r > 0; --r) {
+        double m1 = fabs(a[2 * r]) / N, m2 = r < N - r ? fabs(a[2 * (N - r)]) / N : 0;
+        if (acc + m1 + m2 > BLUR_WRAP_MASS) break;
+        acc += m1 + m2;
+    }
+    free(a);
+    *P = r, *tail = acc;
+    return TURB_OK;
+}
+
+/* ----------------------------------------------------------------- planner */
+
+void turb__blur_destroy(turb__blur *b)
+{
+    if (!b) return;
+    turb__blur_random_destroy(b->rnd);
+    turb__fft_destroy(b->fft);
+    cl_mem m[] = {b->otf, b->grid};
+    for (int i = 0; i < 2; ++i)
+        if (m[i]) clReleaseMemObject(m[i]);
+    cl_kernel k[] = {b->k_pad, b->k_mul, b->k_crop};
+    for (int i = 0; i < 3; ++i)
+        if (k[i]) clReleaseKernel(k[i]);
+    free(b);
+}
+
+/* The sides needed along each axis for an image side n and its pad radius P: at
+ * least n + 2P, or the full mirror 2n (the periodic symmetric extension) once P
+ * reaches n/2. */
+static int need_side(int n, int P)
+{
+    int m = 2 * P >= n ? 2 * n : n + 2 * P;
+    return m < 2 ? 2 : m;
+}
+
+/* The 2-3-5-7-smooth sides in [need, 3 need / 2] with the smallest predicted
+ * transform time by the backend's cost model (neighbouring sides differ several
+ * times in cost: clFFT on PoCL, 336 costs 3.2x as much per point as 400). */
+static void cheap_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
+{
+    /* smooth_size(n) <= 3 n / 2 for every n >= 1, so each range holds a side */
+    double best = -1;
+    for (int my = turb__smooth_size(ny); my <= ny + ny / 2; my = turb__smooth_size(my + 1))
+        for (int mx = turb__smooth_size(nx); mx <= nx + nx / 2; mx = turb__smooth_size(mx + 1)) {
+            double t = turb__fft_time(ctx, my, mx);
+            if (best < 0 || t < best) best = t, *My = my, *Mx = mx;
+        }
+}
+
+static turb_status blur_upload(turb__blur *b, const turb_params *p)
+{
+    turb_context *ctx = b->ctx;
+    size_t cells = (size_t)b->Mx * b->My;
+    if (cells * 8 > ctx->max_alloc)
+        return turb__fail(TURB_ERR_TOO_LARGE,
+                          "blur grid %dx%d (image %dx%d with mirror padding) needs %zu bytes, device max allocation %llu",
+                          b->My, b->Mx, b->H, b->W, cells * 8, (unsigned long long)ctx->max_alloc);
+    float *t = malloc(cells * sizeof(float));
+    if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur OTF)");
+    for (int iy = 0; iy < b->My; ++iy) {
+        double ny = (double)turb__wrap(iy, b->My) / b->My;
+        for (int ix = 0; ix < b->Mx; ++ix) {
+            double T, nx = (double)turb__wrap(ix, b->Mx) / b->Mx;
+            turb__mtf_eval(p, &b->info.optics, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
+            /* below 1e-10 the factor is invisible in float32 frames (DC = 1); zero it so that
+             * the inverse FFT meets no tiny values on its way to denormals. 1/N: the
+             * normalisation of the unnormalised inverse transforms. */
+            t[(size_t)iy * b->Mx + ix] = T < 1e-10 ? 0.0f : (float)(T / ((double)b->Mx * b->My));
+        }
+    }
+    cl_int err;
+    b->otf = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * sizeof(float), t, &err);
+    free(t);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur OTF)");
+    b->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, cells * 2 * sizeof(float), NULL, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur grid)");
+    turb_status st;
+    if ((st = turb__kernel_create(ctx, "blur.cl", "blur_pad", NULL, &b->k_pad)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, "blur.cl", "blur_multiply", NULL, &b->k_mul)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, "blur.cl", "blur_crop", NULL, &b->k_crop)) != TURB_OK) return st;
+    return turb__fft_create(ctx, b->My, b->Mx, &b->fft);
+}
+
+/* The planner's choice (info->blur) and the reason; info->optics must be filled. */
+static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_info *info, char *buf, size_t size)
+{
+    const turb_optics *op = &info->optics;
+    /* Deviation of the blur from identity over the sampled band: T is radial and, with
+     * its clamp, not always monotone, so scan |nu| up to the band's corner sqrt(2)/2. */
+    double dev = 0;
+    for (int i = 0; i <= 4096; ++i) {
+        double T, nu = (sqrt(0.5) * i) / 4096;
+        turb__mtf_eval(p, op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nu, 0, &T);
+        dev = fmax(dev, fabs(1 - T));
+    }
+    info->max_deviation = dev;
+    info->requested = o->blur;
+    if (o->blur == TURB_BLUR_NONE || o->blur == TURB_BLUR_MEAN || o->blur == TURB_BLUR_RANDOM) {
+        info->blur = o->blur;
+        return "requested";
+    }
+    if (dev <= o->tolerance) {
+        info->blur = TURB_BLUR_NONE;
+        snprintf(buf, size, "auto: the PSF changes no sampled frequency by more than %.3g <= tolerance %.3g", dev,
+                 o->tolerance);
+        return buf;
+    }
+    info->blur = TURB_BLUR_MEAN;
+    int wide = op->d_over_r0 > 1 && op->theta0_px >= 1;
+    snprintf(buf, size, "auto: the PSF changes sampled frequencies by up to %.3g > tolerance %.3g%s", dev,
+             o->tolerance,
+             wide ? "; theta0 spans pixels, so per-frame random PSFs (blur random, asked for explicitly) would model "
+                    "this scene better"
+                  : "; theta0 < 1 px, so neighbouring pixels see independent PSFs and the mean PSF is the model");
+    return buf;
+}
+
+turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, turb_blur_info *info)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(params, "params")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(info, "info")) != TURB_OK) return st;
+    turb_opts o;
+    turb_opts_default(&o);
+    if (opts) o = *opts;
+    if (!(o.tolerance > 0) || !(o.tolerance < 1))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.tolerance = %g: must be in (0, 1)", o.tolerance);
+    if ((st = turb__blur_check_opts(&o)) != TURB_OK) return st;
+    turb_params p = *params;
+    memset(info, 0, sizeof *info);
+    if ((st = turb_params_derive(&p)) != TURB_OK) return st;
+    if ((st = turb_optics_derive(&p, &info->optics)) != TURB_OK) return st;
+    char buf[256];
+    decide(&p, &o, info, buf, sizeof buf);
+    return TURB_OK;
+}
+
+turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int height, int width, const turb_opts *o,
+                              turb__blur **out)
+{
+    *out = NULL;
+    turb_status st;
+    if ((st = turb__blur_check_opts(o)) != TURB_OK) return st;
+    turb__blur *b = calloc(1, sizeof *b);
+    if (!b) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur)");
+    b->ctx = ctx, b->H = height, b->W = width;
+    b->info.requested = o->blur;
+    turb_params p = *params;
+    if ((st = turb_params_derive(&p)) == TURB_OK) st = turb_optics_derive(&p, &b->info.optics);
+    if (st != TURB_OK) {
+        free(b);
+        return st;
+    }
+    const turb_optics *op = &b->info.optics;
+    char whybuf[256];
+    const char *why = decide(&p, o, &b->info, whybuf, sizeof whybuf);
+    char head[320];
+    snprintf(head, sizeof head,
+             "; optics: r0 %.3g mm, D/r0 %.3g, lambda/r0 %.3g px, theta0 %.3g urad = %.3g px, tilt sigma %.3g px "
+             "(Fried Z-tilt %.3g px)",
+             op->r0 * 1e3, op->d_over_r0, op->lambda_over_r0_px, op->theta0 * 1e6, op->theta0_px, op->sigma_px,
+             op->sigma_fried_px);
+    if (b->info.blur == TURB_BLUR_NONE) {
+        snprintf(b->report, sizeof b->report, "%s; blur none (%s)", head, why);
+        *out = b;
+        return TURB_OK;
+    }
+    if (b->info.blur == TURB_BLUR_RANDOM) {
+        char rep[768];
+        if ((st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
+            free(b);
+            return st;
+        }
+        b->info.tail_mass = turb__blur_random_tail(b->rnd);
+        snprintf(b->report, sizeof b->report, "%s; blur random (%s): %s", head, why, rep);
+        *out = b;
+        return TURB_OK;
+    }
+    int Px, Py;
+    double tx, ty;
+    if ((st = pad_radius(&p, op, width, &Px, &tx)) == TURB_OK) st = pad_radius(&p, op, height, &Py, &ty);
+    if (st != TURB_OK) {
+        free(b);
+        return st;
+    }
+    cheap_grid(ctx, need_side(height, Py), need_side(width, Px), &b->My, &b->Mx);
+    b->info.pad_x = (b->Mx - width) / 2, b->info.pad_y = (b->My - height) / 2;
+    /* auto must not make a plan fail that works tilt-only: when the blur grid (complex
+     * grid + OTF, 12 bytes a cell) does not fit the device, it falls back to none and says so */
+    size_t need = (size_t)b->Mx * b->My * 12;
+    if (o->blur == TURB_BLUR_AUTO && ((size_t)b->Mx * b->My * 8 > ctx->max_alloc || need > ctx->global_mem / 4)) {
+        b->info.blur = TURB_BLUR_NONE;
+        snprintf(b->report, sizeof b->report,
+                 "%s; blur none (auto: the mean blur was wanted, %s, but its %dx%d grid needs %zu bytes, more than "
+                 "the device allows (max allocation %llu, a quarter of its memory %llu); TURB_BLUR_MEAN fails "
+                 "instead)",
+                 head, why, b->My, b->Mx, need, (unsigned long long)ctx->max_alloc,
+                 (unsigned long long)(ctx->global_mem / 4));
+        b->Mx = b->My = 0;
+        b->info.pad_x = b->info.pad_y = 0;
+        *out = b;
+        return TURB_OK;
+    }
+    b->info.grid_width = b->Mx, b->info.grid_height = b->My;
+    b->info.tail_mass = fmax(tx, ty);
+    if ((st = blur_upload(b, &p)) != TURB_OK) {
+        turb__blur_destroy(b);
+        return st;
+    }
+    snprintf(b->report, sizeof b->report,
+             "%s; blur mean short-exposure PSF (%s): OTF min(1, LE/tilt jitter) x diffraction on a %dx%d grid, mirror "
+             "pad %d/%d px (PSF marginal beyond %d/%d px: %.2g/%.2g%s)",
+             head, why, b->My, b->Mx, b->info.pad_y, b->info.pad_x, Py, Px, ty, tx,
+             (2 * Py >= height || 2 * Px >= width) ? "; full mirror where the PSF is wider than half the image" : "");
+    *out = b;
+    return TURB_OK;
+}
+
+const char *turb__blur_report(const turb__blur *b) { return b ? b->report : ""; }
+
+const turb_blur_info *turb__blur_info(const turb__blur *b) { return b ? &b->info : NULL; }
+
+/* ------------------------------------------------------------------ frames */
+
+turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels)
+{
+    if (!b || b->info.blur == TURB_BLUR_NONE) return TURB_OK;
+    if (b->rnd) return turb__blur_random_enqueue(b->rnd, seed, index, frame, channels);
+    cl_command_queue q = b->ctx->queue;
+    cl_uint W = (cl_uint)b->W, H = (cl_uint)b->H, Mx = (cl_uint)b->Mx, My = (cl_uint)b->My, C = (cl_uint)channels;
+    cl_uint n = (cl_uint)((size_t)b->Mx * b->My);
+    size_t gpad[2] = {Mx, My}, gimg[2] = {W, H}, gn = n;
+    turb_status st;
+    for (cl_uint c0 = 0; c0 < C; c0 += 2) {
+        if ((st = TURB_LAUNCH(q, b->k_pad, 2, gpad, TURB_ARG(W), TURB_ARG(H), TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(C),
+                              TURB_ARG(c0), TURB_ARG(frame), TURB_ARG(b->grid))) ||
+            (st = turb__fft_enqueue_backward(b->fft, b->grid)) ||
+            (st = TURB_LAUNCH(q, b->k_mul, 1, &gn, TURB_ARG(n), TURB_ARG(b->grid), TURB_ARG(b->otf))) ||
+            (st = turb__fft_enqueue_backward(b->fft, b->grid)) ||
+            (st = TURB_LAUNCH(q, b->k_crop, 2, gimg, TURB_ARG(W), TURB_ARG(H), TURB_ARG(Mx), TURB_ARG(C), TURB_ARG(c0),
+                              TURB_ARG(b->grid), TURB_ARG(frame))))
+            return st;
+    }
+    return TURB_OK;
+}
+
+turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *name)
+{
+    if (!b || b->info.blur == TURB_BLUR_NONE) return TURB_OK;
+    cl_mem_flags f = 0;
+    cl_int err = clGetMemObjectInfo((cl_mem)mem, CL_MEM_FLAGS, sizeof f, &f, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clGetMemObjectInfo (flags)");
+    if (f & (CL_MEM_WRITE_ONLY | CL_MEM_READ_ONLY))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "%s: the plan blurs its frames in place (blur mean or random), so the buffer must be "
+                          "CL_MEM_READ_WRITE",
+                          name);
+    return TURB_OK;
+}
+
+turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }

@@ -1,0 +1,24 @@
+/* blur = TURB_BLUR_RANDOM (blur_random.c): per-frame random, spatially varying
+ * short-exposure PSFs. Used by blur.c only. */
+#ifndef TURB_BLUR_RANDOM_H
+#define TURB_BLUR_RANDOM_H
+
+#include "core/context.h"
+#include "physics/physics.h"
+
+typedef struct turb__blur_random turb__blur_random;
+
+/* params derived, op their optics. Fails with nothing made. `report` receives the
+ * plan report's sentence. */
+turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op, int height,
+                                     int width, turb__blur_random **out, char *report, size_t report_size);
+void turb__blur_random_destroy(turb__blur_random *r);
+/* Blur `frame` (H x W x channels on the device) in place with frame (seed, index)'s PSFs. */
+turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels);
+turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
+                                     float *phases, float *pupil);
+const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r);
+/* The mean PSF's mass beyond the support (for turb_blur_info.tail_mass). */
+double turb__blur_random_tail(const turb__blur_random *r);
+
+#endif

@@ -1,0 +1,104 @@
+/* Internals of blur = TURB_BLUR_RANDOM shared by blur_random.c (model, plan, device)
+ * and blur_random_psf.c (host phase screens and PSFs per frame). */
+#ifndef TURB_BLUR_RANDOM_INTERNAL_H
+#define TURB_BLUR_RANDOM_INTERNAL_H
+
+#include "imaging/blur_random.h"
+
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <pthread.h>
+#include <unistd.h>
+
+#include "core/launch.h"
+#include "synthesis/spectral.h"
+
+#define K_PHI 2.9143807774650979
+#define C_688 6.8838771822938116
+#define I_KOL 1.1183344003203788
+
+#define RB_LAYERS 4             /* screens shared by the patches */
+#define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
+#define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
+#define RB_MAX_FFT 1024         /* pupil-field grid cap */
+#define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
+#define RB_MAX_PATCHES 289      /* 17 x 17 */
+#define RB_MIN_SPACING 16.0     /* px */
+#define RB_MAX_THREADS 8
+#define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
+
+typedef struct {
+    uint64_t seed, stream, block;
+    double v[4];
+    int pos;
+} rng;
+
+typedef struct {
+    int n;
+    double *tw; /* cos, sin of -2 pi k / n, k < n/2 */
+} fft_table;
+
+/* ------------------------------------------------------------------ state */
+
+/* Phase PSD in cycles/m: Phi(f) = KOL_PSD r0^(-5/3) f^(-11/3), KOL_PSD = 6.88 / (4 pi I) (2 pi)^(-5/3)
+ * = 0.0229 (from D(r) = 2 \int Phi (1 - J0(2 pi f r)) d^2f = 6.88 (r / r0)^(5/3); Schmidt's 0.023). */
+#define KOL_PSD (C_688 / (4 * TURB_PI * I_KOL) * 0.04674123890012138)
+
+typedef struct {
+    int side;            /* screen side (power of 2) */
+    double dx;           /* sample spacing [m] */
+    double *amp;         /* side x side: sqrt(PSD) df of each Fourier cell (0 at DC) */
+    double sh[3][9];     /* subharmonic amplitudes, level p = 1..3, (a, b) = (i % 3 - 1, i / 3 - 1) */
+    int used;            /* the footprints lie in [0, used)^2: subharmonics are added there only */
+    fft_table tab;
+    double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
+    int layer[2];        /* which layer each part feeds (-1: unused) */
+} screen_spec;
+
+typedef struct {
+    double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
+} rb_thread;
+
+struct turb__blur_random {
+    turb_context *ctx;
+    turb_blur_random_info info;
+    turb_params p;
+    turb_optics op;
+    int H, W, M, N, B, s, P; /* support, fft grid, pupil box, lag step, patches */
+    int lagmax;
+    int *lagcols, nlagcols;  /* the field grid's columns holding lags s k, |s k| < B */
+    double r0, dx;
+    unsigned char *mask;     /* B x B */
+    int np;                  /* pupil samples */
+    double sx2, sy2;         /* sum X^2, sum Y^2 over the pupil (sample units) */
+    double *corr;            /* M x M correction C(k), k wrapped */
+    double tail;
+    /* screens */
+    int nl;                  /* layers (0: independent patch screens) */
+    double t[RB_LAYERS];     /* xi / (1 - xi) per layer */
+    int n_screens;
+    screen_spec scr[RB_LAYERS];
+    int *off;                /* per patch, per layer: (oy, ox) sample offsets */
+    fft_table tabN, tabM;
+    double *scrbuf;          /* the layered screens (mode A) */
+    int nt;                  /* threads for the patches */
+    rb_thread tb[RB_MAX_THREADS];
+    float *psf_host;
+    cl_mem dev_psf, scratch, pad;
+    size_t scratch_bytes, pad_bytes;
+    cl_kernel k_pad_c, k_fixed_c; /* built for kc channels */
+    int kc;
+    char report[768];
+};
+
+/* blur_random_psf.c */
+int turb__rb_tab_init(fft_table *t, int n);
+void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
+int turb__rb_pow2_at_least(int n);
+/* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
+turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
+                                float *phases);
+
+#endif

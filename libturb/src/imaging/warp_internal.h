@@ -1,0 +1,38 @@
+/* Device-level image warp: works on cl_mem buffers already on the device. */
+#ifndef TURB_WARP_INTERNAL_H
+#define TURB_WARP_INTERNAL_H
+
+#include "core/context.h"
+
+/* Kernels and scratch buffers for one (height, width, channels), reusable
+ * across frames. Not thread-safe (kernel arguments): one per thread. */
+typedef struct turb__warp turb__warp;
+
+/* height, width in 1..16384, channels in 1..16. Builds (or fetches from the
+ * context's cache) the warp program for this channel count. */
+turb_status turb__warp_create(turb_context *ctx, int height, int width, int channels, turb__warp **out);
+
+/* Enqueue the warp on ctx->queue (no wait, no host transfer). image and out:
+ * height*width*channels floats; field: height*width float2 (dx, dy). out must
+ * not alias image or field. The caller keeps the buffers alive until the
+ * queue has executed the commands (e.g. clFinish or a blocking read). The
+ * scratch buffers are reused by the next enqueue: this relies on ctx->queue
+ * being in order (it is). */
+turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out);
+
+/* Diagnostics of the last scatter enqueued (blocking read; either pointer may
+ * be NULL): *tiles = output tiles whose source search hit its bound,
+ * *wild_cells = 4 x 4 source cells not splatted because their displacement
+ * varies by more than 128 px. Both are 0 for any physical distortion field;
+ * otherwise the frame is complete but those splats are filled as holes. */
+turb_status turb__warp_incomplete(turb__warp *w, int *tiles, int *wild_cells);
+
+void turb__warp_destroy(turb__warp *w);
+
+/* 1 if ctx's device can render straight into host memory at ptr: a CPU device
+ * with host-unified memory, ptr aligned to CL_DEVICE_MEM_BASE_ADDR_ALIGN, and
+ * TURB_ZERO_COPY not "0". The frame is then rendered into a
+ * CL_MEM_USE_HOST_PTR buffer over ptr and mapped instead of read back. */
+int turb__zero_copy_ok(const turb_context *ctx, const void *ptr);
+
+#endif
