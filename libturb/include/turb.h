@@ -277,7 +277,8 @@ typedef struct turb_opts {
      * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
      * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
      * sub-frames the planner places (turb_plan_info.exposure_subframes); the blur is
-     * applied once per frame. turb_plan_field stays the instantaneous field of frame t. */
+     * applied once per frame; exposed frames end before frame 2^40. turb_plan_field stays
+     * the instantaneous field of frame t. */
     double exposure;        /* [s] >= 0 (default 0) */
     double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
                                (from the layers' space-time correlation); 0 = default 0.5,
@@ -304,6 +305,13 @@ TURB_API void turb_plan_destroy(turb_plan *plan);
  * Calls on one plan from several threads are safe and serialise (a plan has
  * one set of device buffers); for parallel frames use one plan per thread. */
 TURB_API turb_status turb_plan_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
+
+/* Frozen flow (opts.wind): the field at the real time `time` [frames], 0 <= time < 2^52,
+ * as an exposure's sub-frames see it (docs/exposure.md): each layer moved by its shift
+ * times `time`, its screens crossfaded at that time. At an integral time it is
+ * turb_plan_field's frame to float rounding (one transform per call: frame t alone in
+ * the real part). TURB_ERR_INVALID_ARG for a plan without wind. */
+TURB_API turb_status turb_plan_field_at(turb_plan *plan, uint64_t seed, double time, float *out);
 
 typedef struct turb_plan_info {
     int height, width;           /* image */

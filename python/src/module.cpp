@@ -378,6 +378,18 @@ class Plan {
         check(st);
         return out;
     }
+    py::array_t<float> field_at(uint64_t seed, double time)
+    {
+        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_field_at(plan_, seed, time, o);
+        }
+        check(st);
+        return out;
+    }
     py::array_t<float> render(uint64_t seed, int64_t index,
                               py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
     {
@@ -775,6 +787,7 @@ PYBIND11_MODULE(_turb, m)
         .def("blur_random_sample", &Plan::blur_random_sample, py::arg("seed"), py::arg("index"), py::arg("raw"),
              py::arg("psfs"), py::arg("phases"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
+        .def("field_at", &Plan::field_at, py::arg("seed"), py::arg("time"))
         .def("close", &Plan::close)
         .def("field_cl", &Plan::field_cl)
         .def("render_cl", &Plan::render_cl)

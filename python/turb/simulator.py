@@ -323,6 +323,31 @@ class Simulator:
         s = self._seed if seed is None else _seed(seed)
         return self._live().field(s, index)
 
+    def field_at(self, time: float, seed: int | None = None) -> np.ndarray:
+        """Frozen flow: the distortion field at a real time (an exposure's sub-frames see these).
+
+        Parameters
+        ----------
+        time : float
+            Time in frames, in [0, 2^52): each layer moved by its shift times ``time``, its
+            screens crossfaded at that time. At an integral time it is :meth:`field` to
+            float rounding.
+        seed : int, optional
+            Overrides the simulator's seed.
+
+        Returns
+        -------
+        ndarray, float32, shape (H, W, 2)
+            As :meth:`field`.
+        """
+        if self.wind is None:
+            raise ValueError("field_at needs wind: independent frames have no time between them")
+        t = _physics._real("time", time)
+        if not (np.isfinite(t) and 0 <= t < 2.0 ** 52):
+            raise ValueError(f"time = {t!r} frames: must be finite, in [0, 2^52)")
+        s = self._seed if seed is None else _seed(seed)
+        return self._live().field_at(s, t)
+
     def _cl_buffer(self, name, arr, shape):
         """The cl_mem handle of a pyopencl array of float32 `shape` on our context."""
         for attr in ("data", "dtype", "shape", "offset"):

@@ -14,6 +14,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "plan/exposure.h"
 
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -40,6 +41,9 @@ turb_status turb__exposure_check_opts(const turb_opts *o)
     if (!isfinite(o->exposure_step) || (o->exposure_step != 0 && !(o->exposure_step >= 0.01 && o->exposure_step <= 1000)))
         return turb__fail(TURB_ERR_INVALID_ARG, "opts.exposure_step = %g px: must be 0 (default %.2g) or in [0.01, 1000]",
                           o->exposure_step, TURB_EXPOSURE_STEP_DEFAULT);
+    if (o->wind && !(o->exposure * o->frame_rate < 0.5 * (double)TURB_EXPOSURE_MAX_FRAME))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.exposure = %g s at %g Hz: must be below 2^39 frame intervals",
+                          o->exposure, o->frame_rate);
     if (o->exposure > 0 && !o->wind)
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.exposure = %g s: needs opts.wind (independent frames have no time between them)",
@@ -164,9 +168,11 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
     size_t n = (size_t)pl->H * pl->W * channels;
     turb_status st;
     double last = (double)index + x->E;
-    if (!(last < ldexp(1.0, 52)))
-        return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: the exposure must end before frame 2^52",
-                          (long long)index);
+    if (!(last < (double)TURB_EXPOSURE_MAX_FRAME))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "index = %lld: with an exposure of %g frames, frames must end before 2^40 (the sub-frame "
+                          "times keep 2^-12 frame)",
+                          (long long)index, x->E);
     if (x->K > 1 && x->scratch_floats < n) {
         cl_int err;
         if (x->scratch) clReleaseMemObject(x->scratch);
@@ -200,4 +206,31 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
     }
     pl->prof.frames++;
     return TURB_OK;
+}
+
+static turb_status field_at_locked(turb_plan *pl, uint64_t seed, double time, float *out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if (!pl->opts.wind || !pl->ops->synthesise_times)
+        return turb__fail(TURB_ERR_INVALID_ARG, "plan: created without opts.wind, its frames have no time");
+    if (!isfinite(time) || !(time >= 0) || !(time < ldexp(1.0, 52)))
+        return turb__fail(TURB_ERR_INVALID_ARG, "time = %g frames: must be finite, in [0, 2^52)", time);
+    const double t[2] = {time, time};
+    int paired = 0;
+    pl->cached_pair = -1;
+    if ((st = pl->ops->synthesise_times(pl->method, seed, t, &paired)) != TURB_OK) return st;
+    if ((st = pl->ops->enqueue_field(pl->method, 0, pl->out)) != TURB_OK) return st;
+    cl_int err = clEnqueueReadBuffer(pl->ctx->queue, pl->out, CL_TRUE, 0, (size_t)pl->W * pl->H * 2 * sizeof(float),
+                                     out, 0, NULL, NULL);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "reading the field");
+}
+
+turb_status turb_plan_field_at(turb_plan *pl, uint64_t seed, double time, float *out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = field_at_locked(pl, seed, time, out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
 }

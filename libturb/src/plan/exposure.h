@@ -10,6 +10,8 @@ struct turb_plan;
 
 /* Sub-frames per frame are capped: beyond, the report gives the step reached. */
 #define TURB_EXPOSURE_MAX_SUBFRAMES 512
+/* Exposed frames end before frame 2^40: their sub-frame times keep 2^-12 frame. */
+#define TURB_EXPOSURE_MAX_FRAME ((int64_t)1 << 40)
 /* Default largest rms change of the displacement between sub-frames [px]. */
 #define TURB_EXPOSURE_STEP_DEFAULT 0.5
 /* Sub-frames per screen life at least: the crossfade's weights cos, sin(pi u / 2)
