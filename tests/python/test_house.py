@@ -91,13 +91,36 @@ def test_sink_errors_reach_the_caller(ctx):
 
 
 @pytest.mark.slow
-def test_no_compiler_chatter_on_a_cold_kernel_cache(tmp_path):
-    """A first plan and render with an empty PoCL cache print nothing on stderr."""
-    code = ("import numpy as np, turb; s = turb.Simulator(turb.preset('fig10'), (32, 32));"
-            "s.render(np.zeros((32, 32), np.float32), 0); s.render(np.zeros((32, 32), np.float32), 0, 'gather')")
+@pytest.mark.parametrize("fft", ["fftw", "clfft"])
+def test_no_compiler_chatter_on_a_cold_kernel_cache(tmp_path, fft):
+    """A first plan and render of every preset, every warp, the frozen-flow and both blur paths with an
+    empty PoCL cache print nothing on stderr, and leave the process environment as it was. The kernels
+    build without warnings on the CPU target of this machine (16-wide vectors only where the device
+    has them: kernels/warp.cl); clFFT's generated kernels are quieted around its first bake only."""
+    code = """
+import ctypes, numpy as np, turb, sys
+libc = ctypes.CDLL(None); libc.getenv.restype = ctypes.c_char_p
+ctx = turb.Context(fft=sys.argv[1])
+for c in (1, 3):
+    img = np.zeros((37, 40, c) if c > 1 else (37, 40), np.float32)
+    for pre in ("fig10", "fig11", "fig12"):
+        with turb.Simulator(turb.preset(pre), (37, 40), context=ctx) as s:
+            s.render(img, 0); s.render(img, 0, "gather")
+    with turb.Simulator(turb.preset("fig10"), (37, 40), context=ctx, wind=(1.0, 0.0)) as s:
+        s.render(img, 3)
+    for blur in ("mean", "random"):
+        with turb.Simulator(turb.preset("fig10"), (37, 40), context=ctx, blur=blur) as s:
+            s.render(img, 0)
+assert libc.getenv(b"POCL_EXTRA_BUILD_FLAGS") is None, "the process environment changed"
+print("ok")
+"""
     env = dict(os.environ, POCL_CACHE_DIR=str(tmp_path / "pocl"))
     env.pop("TURB_VERBOSE", None)
     env.pop("POCL_EXTRA_BUILD_FLAGS", None)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    env.pop("TURB_FFT", None)
+    r = subprocess.run([sys.executable, "-c", code, fft], capture_output=True, text=True, env=env, timeout=900)
     assert r.returncode == 0, r.stderr
+    assert r.stdout == "ok\n"
     assert r.stderr == "", r.stderr
+
+

@@ -21,14 +21,6 @@ static clfftStatus clfft_setup_status;
 static void clfft_teardown(void) { clfftTeardown(); }
 static void clfft_setup(void)
 {
-    /* clFFT generates its kernels at bake time and PoCL compiles them with
-     * clang, which prints "N warnings generated." to the user's terminal for
-     * clFFT's own sources (ours compile clean). PoCL appends
-     * POCL_EXTRA_BUILD_FLAGS to every build: -w silences the warnings, not
-     * errors, which still come back as failed builds. Left alone when the user
-     * set the variable or asked for TURB_VERBOSE=1. Once per process. */
-    const char *verbose = getenv("TURB_VERBOSE");
-    if (!(verbose && *verbose && strcmp(verbose, "0") != 0)) setenv("POCL_EXTRA_BUILD_FLAGS", "-w", 0);
     /* What clfftInitSetupData does; that header function is a C99 inline
      * definition with no external copy, so unoptimised builds cannot link it. */
     clfftSetupData d;
@@ -100,6 +92,28 @@ static void destroy(void *state)
     free(s);
 }
 
+/* clFFT generates its kernels at bake time, and PoCL compiles them with clang,
+ * which prints "N warnings generated." on stderr for clFFT's own sources (4 per
+ * program with PoCL 3.1; ours build clean, which tests/python/test_house.py
+ * checks). Build options are clFFT's to choose, so the one way left is PoCL's
+ * POCL_EXTRA_BUILD_FLAGS, appended to every build: -w drops warnings, not
+ * errors. It is set around the first bake of the process only and then
+ * removed again, so the caller's environment is as it was: PoCL 3.1 keeps the
+ * first value it sees for the rest of the process (measured: a later build
+ * with the variable unset stays silent), and each setenv is a write to the
+ * environment that must not race with other threads, which this keeps to one.
+ * Left alone when the caller set the variable or TURB_VERBOSE=1. Called with
+ * clfft_mutex held. */
+static int clfft_quiet_once(void)
+{
+    static int done;
+    if (done) return 0;
+    done = 1;
+    const char *verbose = getenv("TURB_VERBOSE");
+    if ((verbose && *verbose && strcmp(verbose, "0") != 0) || getenv("POCL_EXTRA_BUILD_FLAGS")) return 0;
+    return setenv("POCL_EXTRA_BUILD_FLAGS", "-w", 0) == 0;
+}
+
 static turb_status create(turb_context *ctx, int ny, int nx, void **state)
 {
     *state = NULL;
@@ -110,7 +124,9 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
     int created = 0;
     size_t tmp = 0;
     pthread_mutex_lock(&clfft_mutex);
+    int quiet = clfft_quiet_once();
     clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_SINGLE, 1, &s->h, &created);
+    if (quiet) unsetenv("POCL_EXTRA_BUILD_FLAGS");
     if (fs == CLFFT_SUCCESS) clfftGetTmpBufSize(s->h, &tmp);
     pthread_mutex_unlock(&clfft_mutex);
     if (fs != CLFFT_SUCCESS) {
@@ -160,7 +176,9 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
     clfftPlanHandle h;
     int created = 0;
     pthread_mutex_lock(&clfft_mutex);
+    int quiet = clfft_quiet_once();
     clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_DOUBLE, (size_t)batch, &h, &created);
+    if (quiet) unsetenv("POCL_EXTRA_BUILD_FLAGS");
     if (fs == CLFFT_SUCCESS)
         fs = clfftEnqueueTransform(h, dir == TURB_FFT_FORWARD ? CLFFT_FORWARD : CLFFT_BACKWARD, 1, &ctx->queue, 0,
                                    NULL, NULL, &buf, NULL, NULL);
