@@ -54,7 +54,7 @@ typedef enum turb_status {
     TURB_ERR_NO_DEVICE = 3,       /* no OpenCL platform/device matches the request */
     TURB_ERR_OPENCL = 4,          /* an OpenCL call failed */
     TURB_ERR_BUILD = 5,           /* an OpenCL program failed to compile (log in message) */
-    TURB_ERR_FFT = 6,             /* clFFT returned an error */
+    TURB_ERR_FFT = 6,             /* the FFT backend (clFFT or FFTW) failed */
     TURB_ERR_NUMERIC = 7,         /* a numerical method did not reach its tolerance */
     TURB_ERR_IO = 8,              /* a file could not be read or written */
     TURB_ERR_TOO_LARGE = 9,       /* the request exceeds device or host limits */

@@ -18,7 +18,7 @@ const char *turb_strerror(turb_status status)
     case TURB_ERR_NO_DEVICE: return "no matching OpenCL device";
     case TURB_ERR_OPENCL: return "OpenCL error";
     case TURB_ERR_BUILD: return "OpenCL program build failed";
-    case TURB_ERR_FFT: return "clFFT error";
+    case TURB_ERR_FFT: return "FFT backend error (clFFT or FFTW)";
     case TURB_ERR_NUMERIC: return "numerical method did not converge";
     case TURB_ERR_IO: return "file input/output error";
     case TURB_ERR_TOO_LARGE: return "request exceeds device or host limits";
