@@ -39,8 +39,9 @@ def _add_scene_args(p):
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
 
-def _add_flow_args(p, fps=True):
-    """--wind/--wind-profile/--layers/--boiling (frozen flow, issue 12; turb/flow_cli.py)."""
+def _add_flow_args(p, fps=True, exposure=False):
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, issue 12; turb/flow_cli.py), and
+    --exposure (issue 20) where frames are rendered."""
     g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
     w = g.add_mutually_exclusive_group()
     w.add_argument("--wind", default=None, metavar="VX,VY",
@@ -53,6 +54,10 @@ def _add_flow_args(p, fps=True):
                    help="eddy decorrelation rate in 1/s, >= 0 (default 0: pure frozen flow)")
     if fps:
         g.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    if exposure:
+        g.add_argument("--exposure", type=float, default=None, metavar="SECONDS",
+                       help="exposure time in s, >= 0 (default 0: instantaneous frames); needs --wind: each frame "
+                            "is the mean of the image warped over [t, t + exposure] (docs/exposure.md)")
 
 
 def _params(args):
@@ -359,6 +364,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         from .flow_cli import flow_metadata
         fm = flow_metadata(sim)
         extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
+                 **({"exposure_s": fm["exposure"]} if fm.get("exposure") else {}),
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
     meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
                           tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=frames,
@@ -635,7 +641,7 @@ def main(argv=None):
     g.add_argument("--bit-depth", type=int, default=8, choices=[8, 16],
                    help="integer depth of the stored frames (16: ffv1 only); values are clip(v, 0, 1) scaled")
     p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
-    _add_flow_args(p, fps=False)
+    _add_flow_args(p, fps=False, exposure=True)
     _add_scene_args(p)
     p.set_defaults(func=cmd_video)
 

@@ -21,6 +21,7 @@ import numpy as np
 MAX_WIND = 1e6  # m/s
 MAX_LAYERS = 16
 MAX_BOILING = 1e12  # 1/s
+MAX_EXPOSURE = 1e6  # s, the library's limit
 MAX_FPS = 1000.0  # Hz, the container's limit, used for every output so one --fps means one thing
 MAX_PROFILE_ROWS = 100000
 #: sidecar of a frame folder written with --wind (settings, layers, runs)
@@ -98,19 +99,26 @@ def check_fps(fps: Any) -> float:
 def flow_settings(args) -> dict | None:
     """The frozen-flow options of a parsed command line, checked; None without wind.
 
-    Returns ``{"wind": (n, 3) samples, "fps", "layers", "boiling"}`` (``layers`` None =
-    the library's default). ``--layers`` and ``--boiling`` without a wind, or a wind with
-    a method other than exact, are errors.
+    Returns ``{"wind": (n, 3) samples, "fps", "layers", "boiling", "exposure"}``
+    (``layers`` None = the library's default; ``exposure`` in s, 0 = instantaneous).
+    ``--layers``, ``--boiling`` and ``--exposure`` without a wind, or a wind with a method
+    other than exact, are errors.
     """
     wind_s = getattr(args, "wind", None)
     prof = getattr(args, "wind_profile", None)
     layers = getattr(args, "layers", None)
     boiling = getattr(args, "boiling", None)
+    exposure = getattr(args, "exposure", None)
+    if exposure is not None and not (math.isfinite(exposure) and 0.0 <= exposure <= MAX_EXPOSURE):
+        raise ValueError(f"--exposure {exposure!r}: the exposure time must be in [0, {MAX_EXPOSURE:g}] s")
     if wind_s is not None and prof is not None:
         raise ValueError("--wind and --wind-profile both given: give one (a constant VX,VY or a CSV of xi,vx,vy)")
     if wind_s is None and prof is None:
         if layers is not None or boiling is not None:
             raise ValueError("--layers and --boiling need a wind: give --wind VX,VY or --wind-profile FILE.csv")
+        if exposure:
+            raise ValueError("--exposure needs a wind (independent frames have no time between them): give "
+                             "--wind VX,VY or --wind-profile FILE.csv")
         return None
     if wind_s is not None:
         vx, vy = parse_wind(wind_s)
@@ -126,14 +134,15 @@ def flow_settings(args) -> dict | None:
     if not (math.isfinite(b) and 0.0 <= b <= MAX_BOILING):
         raise ValueError(f"--boiling {boiling!r}: the eddy decorrelation rate must be in [0, {MAX_BOILING:g}] 1/s "
                          f"(0 = pure frozen flow)")
-    return {"wind": wind, "fps": fps, "layers": layers, "boiling": b}
+    return {"wind": wind, "fps": fps, "layers": layers, "boiling": b, "exposure": float(exposure or 0.0)}
 
 
 def simulator_kwargs(flow: dict | None) -> dict:
     """Keyword arguments of :class:`turb.Simulator` for ``flow`` ({} without wind)."""
     if flow is None:
         return {}
-    return {"wind": flow["wind"], "frame_rate": flow["fps"], "layers": flow["layers"], "boiling": flow["boiling"]}
+    return {"wind": flow["wind"], "frame_rate": flow["fps"], "layers": flow["layers"], "boiling": flow["boiling"],
+            "exposure": flow.get("exposure", 0.0)}
 
 
 def _jsonable(x):
@@ -153,8 +162,11 @@ def _jsonable(x):
 def flow_metadata(sim) -> dict:
     """What a frozen-flow run records (container tags, sidecar): the wind samples
     (xi, vx, vy) in m/s, the frame rate, the layers asked and each layer's figures."""
-    return {"wind": np.asarray(sim.wind).tolist(), "frame_rate": sim.frame_rate, "boiling": sim.boiling,
-            "n_layers": len(sim.layers), "layers": _jsonable(sim.layers)}
+    d = {"wind": np.asarray(sim.wind).tolist(), "frame_rate": sim.frame_rate, "boiling": sim.boiling,
+         "n_layers": len(sim.layers), "layers": _jsonable(sim.layers)}
+    if getattr(sim, "exposure", 0.0):  # recorded only when set: earlier sidecars stay comparable
+        d.update(exposure=sim.exposure, exposure_subframes=sim.exposure_subframes)
+    return d
 
 
 def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, compression, shape, flow) -> dict:
@@ -162,7 +174,8 @@ def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, com
     return _jsonable({"params": params.as_dict(), "seed": int(seed), "method": method, "tolerance": float(tolerance),
                       "warp": warp, "blur": blur, "format": fmt, "half": bool(half), "compression": compression,
                       "size": f"{shape[1]}x{shape[0]}", "wind": flow["wind"], "fps": flow["fps"],
-                      "layers": flow["layers"], "boiling": flow["boiling"]})
+                      "layers": flow["layers"], "boiling": flow["boiling"],
+                      **({"exposure": flow["exposure"]} if flow.get("exposure") else {})})
 
 
 def check_sidecar(out_dir: str, settings: dict, start: int) -> dict | None:
