@@ -186,8 +186,41 @@ typedef struct turb_context turb_context;
 /* device: NULL or "" = the TURB_DEVICE environment variable if set, else the
  * first CPU device (PoCL's by default), else the first device of any type;
  * "P:D" = platform index P, device index D; otherwise a case-insensitive
- * substring of "platform name / device name". */
+ * substring of "platform name / device name". The other options at their
+ * defaults (turb_context_opts_default). */
 TURB_API turb_status turb_context_create(const char *device, turb_context **out);
+
+/* Context options (turb_context_create_opts), FINUFFT-style: fill them with
+ * turb_context_opts_default, then set what you need. A field left at its
+ * default takes the environment variable named, read once per process (the
+ * one table of them: libturb/src/core/env.c), else the value given. */
+typedef struct turb_context_opts {
+    const char *device;     /* as turb_context_create's; NULL (default): $TURB_DEVICE, else the first CPU device */
+    const char *fft;        /* "auto", "clfft" or "fftw" (see turb_context_set_fft); NULL (default): $TURB_FFT,
+                               else "auto" */
+    int fftw_threads;       /* threads of each FFTW transform, 1..64; 0 (default): $TURB_FFTW_THREADS, else the
+                               online CPUs (the frames do not depend on it) */
+    int zero_copy;          /* 1: CPU devices render frames straight into the caller's memory, 0: through a
+                               read; -1 (default): $TURB_ZERO_COPY (0 turns it off), else 1. Same bytes */
+    int blur_threads;       /* host threads making blur="random" PSFs, 1..64; 0 (default): $TURB_BLUR_THREADS,
+                               else the online CPUs (the frames do not depend on it) */
+    const char *kernel_dir; /* read kernels/<name>.cl from this folder instead of the embedded copies (kernel
+                               development); NULL (default): $TURB_KERNEL_DIR, else the embedded sources */
+    /* FFTW's planner is not thread-safe: every FFTW plan creation and
+     * destruction of this context holds this lock (FINUFFT's fftw_lock_fun).
+     * NULL (default): libturb's own process-wide mutex. Set both to share one
+     * lock with the caller's own FFTW planning. */
+    void (*fftw_lock)(void *data);
+    void (*fftw_unlock)(void *data);
+    void *fftw_lock_data;
+} turb_context_opts;
+
+/* The defaults above; opts may not be NULL. */
+TURB_API void turb_context_opts_default(turb_context_opts *opts);
+/* A context with these options (NULL: the defaults). The strings are copied.
+ * Errors: TURB_ERR_INVALID_ARG naming the field and its range, and those of
+ * turb_context_create and turb_context_set_fft. */
+TURB_API turb_status turb_context_create_opts(const turb_context_opts *opts, turb_context **out);
 TURB_API void turb_context_destroy(turb_context *ctx);
 /* "platform / device" name of the selected device. */
 TURB_API const char *turb_context_device_name(const turb_context *ctx);

@@ -163,13 +163,22 @@ py::tuple param_names(bool derived)
 
 class Context {
   public:
-    explicit Context(py::object device)
+    // The options of turb_context_opts (turb.h); None/0/-1 leave a field at its default.
+    Context(py::object device, int fftw_threads, int zero_copy, int blur_threads, py::object kernel_dir)
     {
         std::string spec = device.is_none() ? "" : device.cast<std::string>();
+        std::string kdir = kernel_dir.is_none() ? "" : kernel_dir.cast<std::string>();
+        turb_context_opts o;
+        turb_context_opts_default(&o);
+        o.device = spec.c_str();
+        o.fftw_threads = fftw_threads;
+        o.zero_copy = zero_copy;
+        o.blur_threads = blur_threads;
+        o.kernel_dir = kdir.empty() ? nullptr : kdir.c_str();
         turb_status st;
         {
             py::gil_scoped_release nogil;
-            st = turb_context_create(spec.c_str(), &ctx_);
+            st = turb_context_create_opts(&o, &ctx_);
         }
         check(st);
     }
@@ -742,7 +751,8 @@ PYBIND11_MODULE(_turb, m)
     });
 
     py::class_<Context>(m, "Context")
-        .def(py::init<py::object>(), py::arg("device"))
+        .def(py::init<py::object, int, int, int, py::object>(), py::arg("device"), py::arg("fftw_threads") = 0,
+             py::arg("zero_copy") = -1, py::arg("blur_threads") = 0, py::arg("kernel_dir") = py::none())
         .def_property_readonly("device_name", &Context::device_name)
         .def("set_fft", &Context::set_fft, py::arg("backend"))
         .def_property_readonly("fft", &Context::fft)

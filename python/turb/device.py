@@ -16,6 +16,22 @@ class Context:
         (FFTW on a CPU device when libturb was built with it, clFFT otherwise; GPU
         devices always use clFFT). ``"clfft"`` reproduces the frames of a build without
         FFTW; the backends differ in their low bits.
+    fftw_threads : int, optional
+        Threads of each FFTW transform, 1..64. None: ``$TURB_FFTW_THREADS``, else the
+        online CPUs. The frames do not depend on it.
+    zero_copy : bool, optional
+        CPU devices render frames straight into the output array (True) or through a
+        device read (False); the same bytes either way. None: ``$TURB_ZERO_COPY`` (``0``
+        turns it off), else True.
+    blur_threads : int, optional
+        Host threads that make ``blur="random"`` PSFs, 1..64. None:
+        ``$TURB_BLUR_THREADS``, else the online CPUs. The frames do not depend on it.
+    kernel_dir : str, optional
+        Read the OpenCL sources from this folder instead of the built-in copies (kernel
+        development). None: ``$TURB_KERNEL_DIR``, else the built-in copies.
+
+    Every environment variable is read once per process, when the first context is made
+    (the table is in ``libturb/src/core/env.c``); an argument given here wins.
 
     Raises
     ------
@@ -25,12 +41,29 @@ class Context:
         ``fft="fftw"`` on a build without FFTW or a non-CPU device.
     """
 
-    def __init__(self, device: "str | None" = None, fft: "str | None" = None):
+    def __init__(self, device: "str | None" = None, fft: "str | None" = None, *, fftw_threads: "int | None" = None,
+                 zero_copy: "bool | None" = None, blur_threads: "int | None" = None,
+                 kernel_dir: "str | None" = None):
         if device is not None and not isinstance(device, str):
             raise TypeError(f"device must be a str or None, got {type(device).__name__}")
         if fft is not None and fft not in ("auto", "clfft", "fftw"):
             raise ValueError(f"fft = {fft!r}: must be one of 'auto', 'clfft', 'fftw' or None")
-        self._ctx = _turb.Context(device)
+        threads = {}
+        for name, v in (("fftw_threads", fftw_threads), ("blur_threads", blur_threads)):
+            if v is None:
+                threads[name] = 0
+                continue
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise TypeError(f"{name} must be an int or None, got {type(v).__name__}")
+            if not 1 <= v <= 64:
+                raise ValueError(f"{name} = {v}: must be in 1..64 (or None for the default)")
+            threads[name] = v
+        if zero_copy is not None and not isinstance(zero_copy, bool):
+            raise TypeError(f"zero_copy must be a bool or None, got {type(zero_copy).__name__}")
+        if kernel_dir is not None and not isinstance(kernel_dir, str):
+            raise TypeError(f"kernel_dir must be a str or None, got {type(kernel_dir).__name__}")
+        self._ctx = _turb.Context(device, threads["fftw_threads"], -1 if zero_copy is None else int(zero_copy),
+                                  threads["blur_threads"], kernel_dir)
         if fft is not None:
             self._ctx.set_fft(fft)
 

@@ -86,11 +86,17 @@ int main(void)
     CHECK(turb_gaussian_noise(ctx, 42, 7, 16, NULL) == TURB_ERR_INVALID_ARG, "NULL out");
     CHECK(turb_gaussian_noise(NULL, 42, 7, 16, b) == TURB_ERR_INVALID_ARG, "NULL ctx");
 
-    /* Kernel override folder: a missing folder is a clear I/O error. */
-    setenv("TURB_KERNEL_DIR", "/nonexistent-turb-kernels", 1);
-    CHECK(turb_gaussian_noise(ctx, 42, 7, 16, b) == TURB_ERR_IO, "bad TURB_KERNEL_DIR");
+    /* Kernel override folder (turb_context_opts.kernel_dir): a missing folder
+     * is a clear I/O error. */
+    turb_context_opts ko;
+    turb_context_opts_default(&ko);
+    ko.kernel_dir = "/nonexistent-turb-kernels";
+    turb_context *kctx = NULL;
+    CHECK(turb_context_create_opts(&ko, &kctx) == TURB_OK, "context with kernel_dir: %s", turb_last_error());
+    CHECK(turb_gaussian_noise(kctx, 42, 7, 16, b) == TURB_ERR_IO, "bad kernel_dir");
     CHECK(strstr(turb_last_error(), "/nonexistent-turb-kernels/noise.cl") != NULL, "msg: %s",
           turb_last_error());
+    turb_context_destroy(kctx);
     /* A kernel that does not compile: TURB_ERR_BUILD with the log. */
     char dir[] = "/tmp/turb-badkernel-XXXXXX";
     if (mkdtemp(dir)) {
@@ -99,13 +105,39 @@ int main(void)
         FILE *f = fopen(path, "w");
         fputs("__kernel void gaussian_noise(ulong s) { this is not C; }\n", f);
         fclose(f);
-        setenv("TURB_KERNEL_DIR", dir, 1);
-        CHECK(turb_gaussian_noise(ctx, 42, 7, 16, b) == TURB_ERR_BUILD, "bad kernel source builds?");
+        ko.kernel_dir = dir;
+        CHECK(turb_context_create_opts(&ko, &kctx) == TURB_OK, "context with kernel_dir: %s", turb_last_error());
+        CHECK(turb_gaussian_noise(kctx, 42, 7, 16, b) == TURB_ERR_BUILD, "bad kernel source builds?");
         CHECK(strstr(turb_last_error(), "noise.cl") != NULL, "msg: %s", turb_last_error());
+        turb_context_destroy(kctx);
         remove(path);
         rmdir(dir);
     }
-    unsetenv("TURB_KERNEL_DIR");
+    /* bad options name the field and its range */
+    turb_context_opts bad;
+    turb_context_opts_default(&bad);
+    bad.fftw_threads = 65;
+    CHECK(turb_context_create_opts(&bad, &kctx) == TURB_ERR_INVALID_ARG && kctx == NULL &&
+              strstr(turb_last_error(), "fftw_threads = 65") != NULL,
+          "fftw_threads 65: %s", turb_last_error());
+    turb_context_opts_default(&bad);
+    bad.blur_threads = -1;
+    CHECK(turb_context_create_opts(&bad, &kctx) == TURB_ERR_INVALID_ARG && strstr(turb_last_error(), "blur_threads"),
+          "blur_threads -1: %s", turb_last_error());
+    turb_context_opts_default(&bad);
+    bad.zero_copy = 2;
+    CHECK(turb_context_create_opts(&bad, &kctx) == TURB_ERR_INVALID_ARG && strstr(turb_last_error(), "zero_copy"),
+          "zero_copy 2: %s", turb_last_error());
+    turb_context_opts_default(&bad);
+    bad.fft = "cufft";
+    CHECK(turb_context_create_opts(&bad, &kctx) == TURB_ERR_INVALID_ARG && strstr(turb_last_error(), "cufft"),
+          "fft cufft: %s", turb_last_error());
+    turb_context_opts_default(&bad);
+    bad.fftw_lock = (void (*)(void *))abort;
+    CHECK(turb_context_create_opts(&bad, &kctx) == TURB_ERR_INVALID_ARG && strstr(turb_last_error(), "fftw_unlock"),
+          "lock without unlock: %s", turb_last_error());
+    CHECK(turb_context_create_opts(NULL, NULL) == TURB_ERR_INVALID_ARG, "NULL out");
+    turb_context_opts_default(NULL); /* defined: nothing */
     CHECK(turb_gaussian_noise(ctx, 42, 7, n, b) == TURB_OK && memcmp(a, b, n * sizeof *a) == 0,
           "embedded source again after override");
 

@@ -165,7 +165,7 @@ def test_device_blur_against_numpy_and_constant_images(ctx, short):
             assert np.abs(sim.render(const, 4) - 0.37).max() < 2e-6
 
 
-def test_reproducible_and_frames_differ(ctx, short, monkeypatch):
+def test_reproducible_and_frames_differ(ctx, short):
     sim = turb.Simulator(short, (32, 40), context=ctx, blur="random", seed=9)
     img = np.random.default_rng(2).random((32, 40, 3)).astype(np.float32)
     a5 = sim.render(img, 5)
@@ -185,11 +185,10 @@ def test_reproducible_and_frames_differ(ctx, short, monkeypatch):
     # here, independent per-pair screens at fig10)
     f10 = turb.preset("fig10")
     q1 = turb.Simulator(f10, (17, 70), context=ctx, blur="random", seed=9).blur_psfs(2)["psfs"]
-    for n in ("1", "3"):
-        monkeypatch.setenv("TURB_BLUR_THREADS", n)
-        assert np.array_equal(turb.Simulator(f10, (17, 70), context=ctx, blur="random", seed=9).blur_psfs(2)["psfs"], q1)
-        monkeypatch.setenv("TURB_BLUR_THREADS", n)
-        one = turb.Simulator(short, (32, 40), context=ctx, blur="random", seed=9)
+    for n in (1, 3):
+        tctx = turb.Context(blur_threads=n)
+        assert np.array_equal(turb.Simulator(f10, (17, 70), context=tctx, blur="random", seed=9).blur_psfs(2)["psfs"], q1)
+        one = turb.Simulator(short, (32, 40), context=tctx, blur="random", seed=9)
         assert np.array_equal(one.render(img, 5), a5)
         assert np.array_equal(one.blur_psfs(1)["psfs"], p1)
 

@@ -6,6 +6,8 @@ API under test:
     turb.read_exr(path) -> (float32 array of shape (H, W, C), list of channel names)
 """
 import os
+import subprocess
+import sys
 import threading
 
 import numpy as np
@@ -397,16 +399,21 @@ def test_parallel_encoding_equals_serial(tmp_path, compression, half):
         np.testing.assert_array_equal(bits(got)[~nan], bits(exp)[~nan], err_msg=name)
 
 
-def test_parallel_env_variable(tmp_path, monkeypatch):
-    """TURB_EXR_THREADS picks the default thread count (read per call); bad values fall
-    back to the number of CPUs; the file is the same either way."""
+def test_parallel_env_variable(tmp_path):
+    """TURB_EXR_THREADS picks the default thread count (read once per process, so each
+    value runs in its own process); bad values fall back to the number of CPUs; the file
+    is the same either way."""
     a = image(64, 64, 3, seed=3)
+    np.save(tmp_path / "a.npy", a)
     turb.write_exr(tmp_path / "ref.exr", a, threads=1)
     ref = (tmp_path / "ref.exr").read_bytes()
+    code = "import numpy as np, sys, turb; turb.write_exr(sys.argv[2], np.load(sys.argv[1]))"
     for v in ("1", "3", "0", "abc", "999"):
-        monkeypatch.setenv("TURB_EXR_THREADS", v)
-        turb.write_exr(tmp_path / "env.exr", a)
-        assert (tmp_path / "env.exr").read_bytes() == ref, v
+        out = tmp_path / f"env_{v}.exr"
+        r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "a.npy"), str(out)], capture_output=True,
+                           text=True, env=dict(os.environ, TURB_EXR_THREADS=v), timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert out.read_bytes() == ref, v
 
 
 @pytest.mark.parametrize("bad, exc", [(0, ValueError), (257, ValueError), (-1, ValueError),

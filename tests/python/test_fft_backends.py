@@ -11,7 +11,8 @@ against a float64 reference and against itself.
   differ from each other in their low bits and may choose other grid sides);
 * a failing FFTW planning (TURB_FAIL_INJECT=fft:1) falls back to clFFT with one
   notice on stderr and correct frames.
-The backend is chosen through TURB_FFT, read when a context first plans."""
+The backend is chosen through Context(fft=...) here, and through TURB_FFT (the option's
+default, read once per process) in the child processes."""
 
 import json
 import os
@@ -36,9 +37,11 @@ def _uses(sim):
 
 
 @pytest.fixture(params=["clfft", "fftw"])
-def backend(request, monkeypatch):
-    monkeypatch.setenv("TURB_FFT", request.param)
-    ctx = turb.Context()
+def backend(request):
+    try:
+        ctx = turb.Context(fft=request.param)
+    except turb.UnsupportedError:
+        pytest.skip("libturb built without FFTW (-DTURB_WITH_FFTW=OFF)")
     probe = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, measure_error=False)
     got = _uses(probe)
     probe.close()
@@ -136,3 +139,26 @@ def test_fftw_planning_failure_falls_back_to_clfft(backend, tmp_path):
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert float(r.stdout.split()[-1]) < 1e-3
+
+
+def test_context_options_and_thread_counts():
+    """Context options: FFTW's thread count leaves the frames' bits alone; bad values are
+    refused by name before any device work."""
+    img = np.random.default_rng(5).random((40, 52, 3)).astype(np.float32)
+    frames = []
+    for n in (1, 3):
+        try:
+            c = turb.Context(fft="fftw", fftw_threads=n)
+        except turb.UnsupportedError:
+            pytest.skip("libturb built without FFTW (-DTURB_WITH_FFTW=OFF)")
+        with turb.Simulator(turb.preset("fig10"), (40, 52), context=c, blur="none", measure_error=False) as s:
+            frames.append(s.render(img, 4))
+    assert frames[0].tobytes() == frames[1].tobytes()
+    for kw, exc in [({"fftw_threads": 0}, ValueError), ({"fftw_threads": 65}, ValueError),
+                    ({"blur_threads": 2.0}, TypeError), ({"blur_threads": True}, TypeError),
+                    ({"kernel_dir": 3}, TypeError)]:
+        with pytest.raises(exc, match=next(iter(kw))):
+            turb.Context(**kw)
+    with pytest.raises(turb._errors.TurbIOError, match="kernel_dir"):
+        c = turb.Context(kernel_dir="/nonexistent-turb-kernels")
+        turb.Simulator(turb.preset("fig10"), (16, 16), context=c, measure_error=False)

@@ -6,6 +6,7 @@
  * PoCL kernels that meet float32 denormals run ~70x slower (NOTES.md). */
 #define _POSIX_C_SOURCE 200809L
 #include "core/context.h"
+#include "core/env.h"
 #include "core/launch.h"
 
 #include <ctype.h>
@@ -13,6 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 struct turb__embedded_source {
     const char *name;
@@ -197,17 +199,81 @@ static turb_status context_alloc(cl_device_id device, const char *what, turb_con
     return TURB_OK;
 }
 
+void turb_context_opts_default(turb_context_opts *opts)
+{
+    if (!opts) return;
+    *opts = (turb_context_opts){.device = NULL, .fft = NULL, .fftw_threads = 0, .zero_copy = -1,
+                                .blur_threads = 0, .kernel_dir = NULL, .fftw_lock = NULL,
+                                .fftw_unlock = NULL, .fftw_lock_data = NULL};
+}
+
+/* The threads of a count option: given, else the environment's, else the
+ * online CPUs, at most 64. */
+static int thread_count(int given, int from_env)
+{
+    long n = given > 0 ? given : from_env > 0 ? from_env : sysconf(_SC_NPROCESSORS_ONLN);
+    return n < 1 ? 1 : n > 64 ? 64 : (int)n;
+}
+
+static turb_status check_opts(const turb_context_opts *o)
+{
+    if (o->fftw_threads < 0 || o->fftw_threads > 64)
+        return turb__fail(TURB_ERR_INVALID_ARG, "fftw_threads = %d: must be in 0..64 (0: default)", o->fftw_threads);
+    if (o->blur_threads < 0 || o->blur_threads > 64)
+        return turb__fail(TURB_ERR_INVALID_ARG, "blur_threads = %d: must be in 0..64 (0: default)", o->blur_threads);
+    if (o->zero_copy < -1 || o->zero_copy > 1)
+        return turb__fail(TURB_ERR_INVALID_ARG, "zero_copy = %d: must be -1 (default), 0 or 1", o->zero_copy);
+    if (!o->fftw_lock != !o->fftw_unlock)
+        return turb__fail(TURB_ERR_INVALID_ARG, "fftw_lock and fftw_unlock: set both or neither");
+    return TURB_OK;
+}
+
+/* ctx->opts from o and the environment (env.c). */
+static turb_status resolve_opts(const turb_context_opts *o, turb_context *ctx)
+{
+    const turb__env *env = turb__env_get();
+    ctx->opts = *o;
+    ctx->opts.device = NULL;
+    ctx->opts.fft = NULL;
+    ctx->opts.fftw_threads = thread_count(o->fftw_threads, env->fftw_threads);
+    ctx->opts.blur_threads = thread_count(o->blur_threads, env->blur_threads);
+    ctx->opts.zero_copy = o->zero_copy >= 0 ? o->zero_copy : env->zero_copy;
+    const char *dir = o->kernel_dir && *o->kernel_dir ? o->kernel_dir : env->kernel_dir;
+    ctx->opts.kernel_dir = NULL;
+    if (dir && !(ctx->opts.kernel_dir = strdup(dir)))
+        return turb__fail(TURB_ERR_NO_MEMORY, "turb_context_create: out of host memory");
+    ctx->fftw_map = env->fftw_map;
+    return TURB_OK;
+}
+
 turb_status turb_context_create(const char *device, turb_context **out)
+{
+    turb_context_opts o;
+    turb_context_opts_default(&o);
+    o.device = device;
+    return turb__context_create(&o, out);
+}
+
+turb_status turb__context_create(const turb_context_opts *opts, turb_context **out)
 {
     turb_status st;
     if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
     *out = NULL;
-    if (!device || !*device) device = getenv("TURB_DEVICE");
+    turb_context_opts defaults;
+    turb_context_opts_default(&defaults);
+    if (!opts) opts = &defaults;
+    if ((st = check_opts(opts)) != TURB_OK) return st;
+    const char *device = opts->device;
+    if (!device || !*device) device = turb__env_get()->device;
     device_info di;
     if ((st = select_device(device, &di)) != TURB_OK) return st;
 
     turb_context *ctx;
     if ((st = context_alloc(di.device, "turb_context_create", &ctx)) != TURB_OK) return st;
+    if ((st = resolve_opts(opts, ctx)) != TURB_OK) {
+        turb_context_destroy(ctx);
+        return st;
+    }
     cl_int err;
     cl_context_properties props[] = {CL_CONTEXT_PLATFORM, (cl_context_properties)di.platform, 0};
     ctx->context = clCreateContext(props, 1, &di.device, NULL, NULL, &err);
@@ -255,6 +321,12 @@ turb_status turb_context_from_cl(void *context_handle, void *device_handle, void
     ctx->queue = q;
     clRetainContext(c);
     clRetainCommandQueue(q);
+    turb_context_opts defaults;
+    turb_context_opts_default(&defaults);
+    if ((st = resolve_opts(&defaults, ctx)) != TURB_OK) {
+        turb_context_destroy(ctx);
+        return st;
+    }
     *out = ctx;
     return TURB_OK;
 }
@@ -289,6 +361,7 @@ void turb_context_destroy(turb_context *ctx)
     }
     if (ctx->queue) clReleaseCommandQueue(ctx->queue);
     if (ctx->context) clReleaseContext(ctx->context);
+    free((char *)ctx->opts.kernel_dir);
     free(ctx);
 }
 
@@ -307,11 +380,11 @@ int turb_context_programs_built(const turb_context *ctx)
 
 /* The source of kernels/<name>: from $TURB_KERNEL_DIR when set (development:
  * edit a .cl file without rebuilding the library), else the embedded copy. */
-static turb_status load_one_source(const char *name, char **out);
+static turb_status load_one_source(const char *dir, const char *name, char **out);
 
 /* A program may be made of several kernels/ files joined in order, named
  * "a.cl+b.cl" (OpenCL 1.2 has no #include of embedded sources). */
-static turb_status load_source(const char *names, char **out)
+static turb_status load_source(const char *dir, const char *names, char **out)
 {
     char *all = NULL;
     size_t len = 0;
@@ -327,7 +400,7 @@ static turb_status load_source(const char *names, char **out)
         memcpy(one, p, n);
         one[n] = '\0';
         char *text;
-        turb_status st = load_one_source(one, &text);
+        turb_status st = load_one_source(dir, one, &text);
         if (st != TURB_OK) {
             free(all);
             return st;
@@ -352,15 +425,14 @@ static turb_status load_source(const char *names, char **out)
     return all ? TURB_OK : turb__fail(TURB_ERR_INTERNAL, "empty kernel source list");
 }
 
-static turb_status load_one_source(const char *name, char **out)
+static turb_status load_one_source(const char *dir, const char *name, char **out)
 {
-    const char *dir = getenv("TURB_KERNEL_DIR");
     if (dir && *dir) {
         char path[4096];
         snprintf(path, sizeof path, "%s/%s", dir, name);
         FILE *f = fopen(path, "rb");
         if (!f)
-            return turb__fail(TURB_ERR_IO, "TURB_KERNEL_DIR: cannot read kernel source %s", path);
+            return turb__fail(TURB_ERR_IO, "kernel_dir (TURB_KERNEL_DIR): cannot read kernel source %s", path);
         fseek(f, 0, SEEK_END);
         long len = ftell(f);
         fseek(f, 0, SEEK_SET);
@@ -388,7 +460,7 @@ turb_status turb__program_get(turb_context *ctx, const char *source_name, const 
 {
     if (!options) options = "";
     char *source = NULL;
-    turb_status st = load_source(source_name, &source);
+    turb_status st = load_source(ctx->opts.kernel_dir, source_name, &source);
     if (st != TURB_OK) return st;
 
     struct turb__program_cache *cache = ctx->cache;

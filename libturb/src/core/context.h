@@ -22,7 +22,15 @@ struct turb_context {
     struct turb__program_cache *cache;  /* guarded by its own mutex */
     /* The FFT backend serving this context's device (fft.c), chosen on first use. */
     const struct turb__fft_backend *_Atomic fft_backend;
+    /* The options, resolved against the environment (env.c) at creation:
+     * device and fft NULL, kernel_dir owned (or NULL), every count >= 1. */
+    turb_context_opts opts;
+    int fftw_map; /* FFTW through map/unmap instead of native kernels (TURB_FFTW_MODE=map; tests) */
 };
+
+/* A context for opts (NULL: defaults) with every option resolved, but the FFT
+ * backend (opts->fft), which fft.c's turb_context_create_opts sets after. */
+turb_status turb__context_create(const turb_context_opts *opts, turb_context **out);
 
 /* Record an OpenCL failure ("what: CL error name (code)"), return TURB_ERR_OPENCL
  * (TURB_ERR_TOO_LARGE for allocation failures). errors.c. */

@@ -1,5 +1,6 @@
 /* Test hooks (hooks.h): failure injection and forced work-group sizes. */
 #include "core/hooks.h"
+#include "core/env.h"
 
 #include <pthread.h>
 #include <stdlib.h>
@@ -12,9 +13,8 @@ static pthread_once_t hooks_once = PTHREAD_ONCE_INIT;
 static const char *fail_inject_spec, *work_group_spec;
 static void read_hooks(void)
 {
-    const char *a = getenv("TURB_FAIL_INJECT"), *b = getenv("TURB_WORK_GROUP");
-    fail_inject_spec = a && *a ? a : NULL;
-    work_group_spec = b && *b ? b : NULL;
+    fail_inject_spec = turb__env_get()->fail_inject;
+    work_group_spec = turb__env_get()->work_group;
 }
 
 int turb__inject(const char *site)

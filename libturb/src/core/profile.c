@@ -1,6 +1,7 @@
 /* Per-stage frame timing (profile.h). */
 #define _POSIX_C_SOURCE 200809L
 #include "core/profile.h"
+#include "core/env.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,8 +21,8 @@ double turb__now_seconds(void)
 void turb__profile_init(turb__profile *p, int on, cl_command_queue queue)
 {
     memset(p, 0, sizeof *p);
-    const char *env = getenv("TURB_PROFILE");
-    p->on = env && *env ? strcmp(env, "0") != 0 : on != 0;
+    int forced = turb__env_get()->profile;
+    p->on = forced >= 0 ? forced : on != 0;
     p->queue = queue;
 }
 

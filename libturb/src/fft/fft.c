@@ -8,6 +8,7 @@
  * hands the context to clFFT with a one-line notice on stderr. */
 #define _POSIX_C_SOURCE 200809L
 #include "fft/fft.h"
+#include "core/env.h"
 
 #include <ctype.h>
 #include <stdatomic.h>
@@ -68,7 +69,7 @@ static const turb__fft_backend *auto_choice(const turb_context *ctx)
 static const turb__fft_backend *env_choice(const turb_context *ctx)
 {
     static _Atomic int warned;
-    const char *e = getenv("TURB_FFT");
+    const char *e = turb__env_get()->fft;
     if (!e || !*e || same_nocase(e, "auto")) return auto_choice(ctx);
     if (same_nocase(e, "clfft")) return &turb__fft_backend_clfft;
     if (same_nocase(e, "fftw")) {
@@ -185,6 +186,22 @@ turb_status turb_context_set_fft(turb_context *ctx, const char *backend)
                       "backend = \"%s\": this context already uses %s (fixed at its first plan or first "
                       "turb_context_set_fft); set the backend right after turb_context_create",
                       backend, none->name);
+}
+
+turb_status turb_context_create_opts(const turb_context_opts *opts, turb_context **out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    *out = NULL;
+    turb_context *ctx;
+    if ((st = turb__context_create(opts, &ctx)) != TURB_OK) return st;
+    if (st != TURB_OK) return st;
+    if (opts && opts->fft && (st = turb_context_set_fft(ctx, opts->fft)) != TURB_OK) {
+        turb_context_destroy(ctx);
+        return st;
+    }
+    *out = ctx;
+    return TURB_OK;
 }
 
 const char *turb_context_fft(const turb_context *ctx)

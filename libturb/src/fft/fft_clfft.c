@@ -6,6 +6,7 @@
  * process-wide lock. clFFT implements only 2-3-5-7-smooth lengths. */
 #define _POSIX_C_SOURCE 200809L
 #include "fft/fft.h"
+#include "core/env.h"
 
 #include <clFFT.h>
 #include <pthread.h>
@@ -109,8 +110,8 @@ static int clfft_quiet_once(void)
     static int done;
     if (done) return 0;
     done = 1;
-    const char *verbose = getenv("TURB_VERBOSE");
-    if ((verbose && *verbose && strcmp(verbose, "0") != 0) || getenv("POCL_EXTRA_BUILD_FLAGS")) return 0;
+    const turb__env *env = turb__env_get();
+    if (env->verbose || env->pocl_build_flags) return 0;
     return setenv("POCL_EXTRA_BUILD_FLAGS", "-w", 0) == 0;
 }
 

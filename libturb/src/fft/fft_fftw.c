@@ -12,10 +12,11 @@
  *   - map: where the device lacks CL_EXEC_NATIVE_KERNEL, or the enqueue is
  *     refused, a blocking clEnqueueMapBuffer(READ|WRITE), the FFT on the host,
  *     then the unmap (the caller waits for the work queued before the FFT).
- * TURB_FFTW_MODE=map forces the second (tests).
+ * TURB_FFTW_MODE=map forces the second (tests; core/env.c).
  *
  * Planning: FFTW's planner is not thread-safe, so every plan creation and
- * destruction holds one process-wide lock (execution is thread-safe); FFTW
+ * destruction holds one lock (execution is thread-safe): the context's
+ * turb_context_opts.fftw_lock if set, else one process-wide mutex; FFTW
  * keeps its wisdom process-wide. Only FFTW_ESTIMATE plans, which take
  * milliseconds and are the same in every run (why not FFTW_MEASURE: below and
  * bench/NOTES.md). */
@@ -36,23 +37,35 @@ double turb__fftw_cost(int n); /* fft_fftw_cost.c */
 static pthread_mutex_t planner_lock = PTHREAD_MUTEX_INITIALIZER;
 static pthread_once_t fftw_once = PTHREAD_ONCE_INIT;
 
-/* Threads: the single-precision frame transforms split rows and column blocks
- * over their own threads (deterministic, see below); the plan-time double
- * transforms use FFTW's threads. */
-static void fftw_setup(void)
+/* The planner lock of a context: the caller's (turb_context_opts.fftw_lock)
+ * or planner_lock. */
+typedef struct {
+    void (*lock)(void *), (*unlock)(void *);
+    void *data;
+} planner_guard;
+
+static planner_guard guard_of(const turb_context *ctx)
 {
-    long n = sysconf(_SC_NPROCESSORS_ONLN);
-    if (fftw_init_threads() && n > 1) fftw_plan_with_nthreads((int)n);
+    return (planner_guard){.lock = ctx->opts.fftw_lock, .unlock = ctx->opts.fftw_unlock,
+                           .data = ctx->opts.fftw_lock_data};
+}
+static void planner_enter(const planner_guard *g)
+{
+    if (g->lock) g->lock(g->data);
+    else pthread_mutex_lock(&planner_lock);
+}
+static void planner_leave(const planner_guard *g)
+{
+    if (g->unlock) g->unlock(g->data);
+    else pthread_mutex_unlock(&planner_lock);
 }
 
-/* Frame-transform threads: online CPUs, or $TURB_FFTW_THREADS (tests: the
- * bits must not depend on it). */
-static int frame_threads(void)
-{
-    const char *e = getenv("TURB_FFTW_THREADS");
-    long n = e && *e ? atol(e) : sysconf(_SC_NPROCESSORS_ONLN);
-    return n < 1 ? 1 : n > 64 ? 64 : (int)n;
-}
+/* Threads (turb_context_opts.fftw_threads; tests: the bits must not depend on
+ * it): the single-precision frame transforms split rows and column blocks over
+ * their own threads (deterministic, see below); the plan-time double
+ * transforms use FFTW's threads, set per plan under the planner lock. */
+static int fftw_threads_ok;
+static void fftw_setup(void) { fftw_threads_ok = fftw_init_threads(); }
 
 /* The 2D transform as rows then columns, each a 1D FFTW_ESTIMATE plan: the
  * columns in blocks of COL_BLOCK copied into contiguous scratch (one cache
@@ -76,10 +89,11 @@ typedef struct {
     fftwf_complex *scratch;           /* nthreads * COL_BLOCK * ny */
     int native;                       /* enqueue as a native kernel (else map/unmap) */
     cl_command_queue queue;           /* retained; destroy waits for queued transforms */
+    planner_guard guard;              /* the context's planner lock */
 } fftw_state;
 
 /* One FFTW planning behind the "fft" failure-injection site (hooks.h); the
- * caller holds planner_lock. howmany 1D transforms of n, stride 1, distance n. */
+ * caller holds the planner lock. howmany 1D transforms of n, stride 1, distance n. */
 static fftwf_plan plan_1d(int n, int howmany, fftwf_complex *a, unsigned flags)
 {
     if (turb__inject("fft")) return NULL;
@@ -94,20 +108,19 @@ static void destroy(void *state)
         clFinish(s->queue); /* a queued native kernel still refers to s */
         clReleaseCommandQueue(s->queue);
     }
-    pthread_mutex_lock(&planner_lock);
+    planner_enter(&s->guard);
     for (int i = 0; i < s->n_row; ++i) fftwf_destroy_plan(s->row[i]);
     if (s->row_unaligned) fftwf_destroy_plan(s->row_unaligned);
     if (s->col) fftwf_destroy_plan(s->col);
     if (s->col_rest) fftwf_destroy_plan(s->col_rest);
-    pthread_mutex_unlock(&planner_lock);
+    planner_leave(&s->guard);
     fftwf_free(s->scratch);
     free(s);
 }
 
 static int native_supported(turb_context *ctx)
 {
-    const char *mode = getenv("TURB_FFTW_MODE");
-    if (mode && !strcmp(mode, "map")) return 0;
+    if (ctx->fftw_map) return 0;
     cl_device_exec_capabilities caps = 0;
     if (clGetDeviceInfo(ctx->device, CL_DEVICE_EXECUTION_CAPABILITIES, sizeof caps, &caps, NULL) != CL_SUCCESS)
         return 0;
@@ -118,8 +131,9 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
 {
     *state = NULL;
     pthread_once(&fftw_once, fftw_setup);
-    int nt = frame_threads();
+    int nt = ctx->opts.fftw_threads;
     fftw_state *s = calloc(1, sizeof *s);
+    if (s) s->guard = guard_of(ctx);
     /* planning storage: MAX_ROW_PLANS rows (one per possible start alignment) */
     fftwf_complex *a = fftwf_malloc(sizeof(fftwf_complex) * (size_t)nx * (MAX_ROW_PLANS + 1));
     if (s) s->scratch = fftwf_malloc(sizeof(fftwf_complex) * (size_t)nt * COL_BLOCK * ny);
@@ -131,7 +145,7 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
     }
     s->ny = ny, s->nx = nx, s->nthreads = nt;
     int ok = 1, rest = nx % COL_BLOCK;
-    pthread_mutex_lock(&planner_lock);
+    planner_enter(&s->guard);
     /* PoCL aligns buffers to 128 bytes; row y starts y*nx complex floats later */
     for (int y = 0; y < MAX_ROW_PLANS && y < ny && ok; ++y) {
         int al = fftwf_alignment_of((float *)(a + (size_t)y * nx)), seen = 0;
@@ -143,7 +157,7 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
     }
     if (ok) ok = (s->col = plan_1d(ny, nx < COL_BLOCK ? nx : COL_BLOCK, s->scratch, FFTW_ESTIMATE)) != NULL;
     if (ok && rest && nx > COL_BLOCK) ok = (s->col_rest = plan_1d(ny, rest, s->scratch, FFTW_ESTIMATE)) != NULL;
-    pthread_mutex_unlock(&planner_lock);
+    planner_leave(&s->guard);
     fftwf_free(a);
     if (!ok) {
         destroy(s);
@@ -169,10 +183,10 @@ static fftwf_plan row_plan(fftw_state *s, fftwf_complex *row)
     for (int i = 0; i < s->n_row; ++i)
         if (s->row_align[i] == al) return s->row[i];
     /* a buffer less aligned than FFTW's planning storage (not PoCL) */
-    pthread_mutex_lock(&planner_lock);
+    planner_enter(&s->guard);
     if (!s->row_unaligned)
         s->row_unaligned = fftwf_plan_dft_1d(s->nx, row, row, FFTW_BACKWARD, FFTW_ESTIMATE | FFTW_UNALIGNED);
-    pthread_mutex_unlock(&planner_lock);
+    planner_leave(&s->guard);
     return s->row_unaligned;
 }
 
@@ -268,17 +282,19 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
     int n[2] = {ny, nx};
     int dist = ny * nx;
     fftw_complex *c = (fftw_complex *)data;
-    pthread_mutex_lock(&planner_lock);
+    const planner_guard g = guard_of(ctx);
+    planner_enter(&g);
+    if (fftw_threads_ok) fftw_plan_with_nthreads(ctx->opts.fftw_threads);
     fftw_plan p = turb__inject("fft") ? NULL
                                       : fftw_plan_many_dft(2, n, batch, c, NULL, 1, dist, c, NULL, 1, dist,
                                                            dir == TURB_FFT_FORWARD ? FFTW_FORWARD : FFTW_BACKWARD,
                                                            FFTW_ESTIMATE);
-    pthread_mutex_unlock(&planner_lock);
+    planner_leave(&g);
     if (!p) return turb__fail(TURB_ERR_FFT, "FFTW planning failed for %d double-precision %dx%d transforms", batch, ny, nx);
     fftw_execute(p);
-    pthread_mutex_lock(&planner_lock);
+    planner_enter(&g);
     fftw_destroy_plan(p);
-    pthread_mutex_unlock(&planner_lock);
+    planner_leave(&g);
     return TURB_OK;
 }
 

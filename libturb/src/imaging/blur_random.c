@@ -467,11 +467,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     if ((st = build_correction(r)) != TURB_OK) goto fail;
     int big = maxside > r->N ? maxside : r->N;
     size_t nscr = r->nl ? (size_t)r->n_screens : 1;
-    /* threads: the host's processors, at most RB_MAX_THREADS; TURB_BLUR_THREADS overrides (tests
-     * check that the bits do not depend on it) */
-    long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
-    const char *env = getenv("TURB_BLUR_THREADS");
-    if (env && atoi(env) > 0) ncpu = atoi(env);
+    /* threads: the context's blur_threads (the host's processors by default), at most
+     * RB_MAX_THREADS (tests check that the bits do not depend on it) */
+    long ncpu = ctx->opts.blur_threads;
     r->nt = ncpu < 1 ? 1 : ncpu > RB_MAX_THREADS ? RB_MAX_THREADS : (int)ncpu;
     /* and at most 512 MiB of per-thread buffers (a 2048^2 field grid takes 64 MiB each) */
     size_t per = sizeof(double) * (2 * (size_t)r->N * r->N + 2 * (size_t)big + (size_t)B * B + 2 * (size_t)M * M +

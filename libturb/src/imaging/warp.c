@@ -33,13 +33,12 @@ struct turb__warp {
  * clEnqueueReadBuffer copies the whole frame (12 MB at 1024^2 RGB). GPUs keep
  * the plain read (a kernel writing host memory over the bus is slower than one
  * bulk copy). The pointer must meet CL_DEVICE_MEM_BASE_ADDR_ALIGN so that the
- * device may assume its usual buffer alignment. TURB_ZERO_COPY=0 turns it off
- * (to compare). The frames are the same bytes either way: the same kernels
+ * device may assume its usual buffer alignment. turb_context_opts.zero_copy = 0
+ * (or TURB_ZERO_COPY=0) turns it off (to compare). The frames are the same bytes either way: the same kernels
  * write them, only into another buffer. */
 int turb__zero_copy_ok(const turb_context *ctx, const void *ptr)
 {
-    const char *env = getenv("TURB_ZERO_COPY");
-    if (env && strcmp(env, "0") == 0) return 0;
+    if (!ctx->opts.zero_copy) return 0;
     cl_device_type t = 0;
     cl_bool unified = CL_FALSE;
     cl_uint align_bits = 0;

@@ -1,6 +1,7 @@
 /* Writing OpenEXR files (turb_write_exr, turb_write_exr_threads): see exr_common.c. */
 #define _POSIX_C_SOURCE 200809L
 #define _FILE_OFFSET_BITS 64
+#include "core/env.h"
 #include "io/exr_internal.h"
 
 #include <errno.h>
@@ -184,11 +185,8 @@ static int exr_thread_count(int threads, int n_chunks)
 {
     long n = threads;
     if (n <= 0) {
-        const char *env = getenv("TURB_EXR_THREADS");
-        char *end = NULL;
-        long v = env && env[0] ? strtol(env, &end, 10) : 0;
-        if (env && end && *end == '\0' && v >= 1 && v <= EXR_MAX_THREADS) n = v;
-        else n = sysconf(_SC_NPROCESSORS_ONLN);
+        n = turb__env_get()->exr_threads;
+        if (n < 1) n = sysconf(_SC_NPROCESSORS_ONLN);
     }
     if (n < 1) n = 1;
     if (n > EXR_MAX_THREADS) n = EXR_MAX_THREADS;

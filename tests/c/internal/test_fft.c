@@ -9,6 +9,8 @@
 #define _POSIX_C_SOURCE 200809L
 #include "fft/fft.h"
 
+#include <pthread.h>
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -149,6 +151,24 @@ static turb_context *context_with(const char *backend)
     return ctx;
 }
 
+#ifdef TURB_WITH_FFTW
+/* A caller's FFTW planner lock (turb_context_opts.fftw_lock): counts its
+ * entries, and the depth must come back to 0. */
+static int lock_depth, lock_entries;
+static pthread_mutex_t caller_lock = PTHREAD_MUTEX_INITIALIZER;
+static void count_lock(void *d)
+{
+    pthread_mutex_lock(&caller_lock);
+    ++*(int *)d;
+    ++lock_entries;
+}
+static void count_unlock(void *d)
+{
+    --*(int *)d;
+    pthread_mutex_unlock(&caller_lock);
+}
+#endif
+
 static float **alloc_out(void)
 {
     float **o = calloc(NSIZES, sizeof *o);
@@ -209,20 +229,34 @@ int main(void)
     check_double(ctx, "clFFT");
     turb_context_destroy(ctx);
 #ifdef TURB_WITH_FFTW
-    /* native kernel, map/unmap, 1 and 3 threads: the same plans, the same bits */
-    const char *modes[][2] = {{"native", "2"}, {"native", "1"}, {"native", "3"}, {"map", "2"}};
+    /* native kernel, map/unmap, 1 and 3 threads (turb_context_opts.fftw_threads,
+     * and the planner lock given as an option): the same plans, the same bits */
+    const struct { const char *mode; int threads; int own_lock; } modes[] = {
+        {"native", 2, 0}, {"native", 1, 0}, {"native", 3, 1}, {"map", 2, 0}};
     float **first = alloc_out(), **o = alloc_out();
     for (int m = 0; m < 4; ++m) {
-        setenv("TURB_FFTW_MODE", modes[m][0], 1);
-        setenv("TURB_FFTW_THREADS", modes[m][1], 1);
         char label[64];
-        snprintf(label, sizeof label, "FFTW %s, %s threads", modes[m][0], modes[m][1]);
-        ctx = context_with("fftw");
+        snprintf(label, sizeof label, "FFTW %s, %d threads%s", modes[m].mode, modes[m].threads,
+                 modes[m].own_lock ? ", caller's lock" : "");
+        turb_context_opts co;
+        turb_context_opts_default(&co);
+        co.fft = "fftw";
+        co.fftw_threads = modes[m].threads;
+        if (modes[m].own_lock) co.fftw_lock = count_lock, co.fftw_unlock = count_unlock, co.fftw_lock_data = &lock_depth;
+        ctx = NULL;
+        CHECK(turb_context_create_opts(&co, &ctx) == TURB_OK, "%s: %s", label, turb_last_error());
+        ctx->fftw_map = !strcmp(modes[m].mode, "map");
         check_frames(ctx, label, m ? o : first);
         CHECK(!strcmp(turb_context_fft(ctx), "FFTW"), "%s: backend %s", label, turb_context_fft(ctx));
         if (m) CHECK(same_bits(first, o), "%s: bits differ from FFTW native, 2 threads", label);
-        if (m == 0) check_double(ctx, "FFTW");
+        if (m == 0 || modes[m].own_lock) check_double(ctx, "FFTW");
         turb_context_destroy(ctx);
+        if (modes[m].own_lock)
+            CHECK(lock_entries > 0 && lock_depth == 0, "%s: the caller's lock was taken %d times, depth %d", label,
+                  lock_entries, lock_depth);
+        else
+            CHECK(lock_entries == 0, "%s: the caller's lock was taken without being given", label);
+        lock_entries = 0;
     }
     CHECK(!same_bits(first, cl), "FFTW and clFFT agree to the bit on every size (expected rounding differences)");
     for (int i = 0; i < NSIZES; ++i) free(first[i]), free(o[i]);
