@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.20)
-project(turb VERSION 0.2.0 LANGUAGES C CXX)
+project(turb VERSION 0.3.0 LANGUAGES C CXX)
 # The one version source: turb_version.h (C), turb.pc, turbConfigVersion.cmake and,
 # through pyproject.toml's regex, the Python package all read it from here.
 
@@ -70,7 +70,7 @@ target_include_directories(turb
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libturb/include> $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
-target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120)
+target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120 TURB_BUILDING_LIBRARY=1)
 target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
 # `#pragma omp simd` (vectorised max reductions in the exact error measurement); no OpenMP runtime
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/synthesis/two_scale_error.c PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
@@ -78,7 +78,15 @@ target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OP
 if(TURB_WITH_FFTW)
   target_compile_definitions(turb PRIVATE TURB_WITH_FFTW=1)
 endif()
-set_target_properties(turb PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+# SOVERSION: the ABI. Before 1.0 every minor release may grow public structs
+# (turb_opts, turb_plan_info), so the soname carries major.minor (libturb.so.0.3);
+# from 1.0 on, the major version alone.
+if(PROJECT_VERSION_MAJOR EQUAL 0)
+  set(TURB_SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+else()
+  set(TURB_SOVERSION ${PROJECT_VERSION_MAJOR})
+endif()
+set_target_properties(turb PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${TURB_SOVERSION})
 
 # ---- tests and benchmarks --------------------------------------------------
 if(TURB_BUILD_TESTS)

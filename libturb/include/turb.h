@@ -35,12 +35,17 @@ extern "C" {
 
 /* TURB_VERSION_MAJOR, _MINOR, _PATCH, _STRING: generated from CMake's project()
  * version (the one version source; cmake/turb_version.h.in). 0.2.0 grew
- * turb_plan_info and turb_opts at their ends: rebuild callers. */
+ * turb_plan_info and turb_opts at their ends; 0.3.0 grows them again and adds
+ * turb_context_opts: rebuild callers (the soname, libturb.so.0.3, says so). */
 #include "turb_version.h"
 #define TURB_VERSION_NUMBER (TURB_VERSION_MAJOR * 10000 + TURB_VERSION_MINOR * 100 + TURB_VERSION_PATCH)
 
 #if defined(_WIN32)
+#if defined(TURB_BUILDING_LIBRARY) /* set by CMakeLists.txt for libturb's own sources */
 #define TURB_API __declspec(dllexport)
+#else
+#define TURB_API __declspec(dllimport)
+#endif
 #else
 #define TURB_API __attribute__((visibility("default")))
 #endif
