@@ -16,7 +16,7 @@ Per size, one table:
   - EXR write of the frame (float32, zip and uncompressed);
   - the whole frame without profiling: render() (field + warp + readback), frames()
     (the next frame is computed while the caller takes the current one) and the video
-    mode to EXR files (turb.cli.run_video: frames() + two writer threads).
+    mode to EXR files (turb.cli.video.run_video: frames() + two writer threads).
 
 Columns:
   libturb        this machine's time (ms per field / frame unless the cell says s)
@@ -44,7 +44,7 @@ memory and to disk, every row measured in this run:
     reused across frames, complex64 transforms, np.bincount splat, the same hole
     filling) and the slow reference ("np.add.at", tests/reference: NumpyRecipe field
     + warp_reference.scatter), each with its error against warp_reference.scatter;
-  - to disk: turb.cli.run_video with a warm Simulator (no plan creation), for every
+  - to disk: turb.cli.video.run_video with a warm Simulator (no plan creation), for every
     EXR compression (float and half), 8-bit PNG, and the .mkv (FFV1) / .mp4 (H.264)
     containers, with 2 and 4 writer threads where that matters; columns frames/s,
     x in-memory rate, x sensible numpy;
@@ -79,8 +79,8 @@ sys.path.insert(0, HERE)
 
 import turb  # noqa: E402
 from turb.chart import test_chart  # noqa: E402
-from turb.cli import run_video  # noqa: E402
-from turb.imageio import write_image  # noqa: E402
+from turb.cli.video import run_video  # noqa: E402
+from turb.io.images import write_image  # noqa: E402
 
 from bench_field import (Floors, NumpyRecipe, fmt_err, fmt_ms, fmt_ratio, grids_text, median_time,  # noqa: E402
                          numpy_pairs, parse_sizes, plan_grids, size_label)

@@ -11,7 +11,7 @@ import numpy as np
 
 import turb
 from turb.chart import test_chart
-from turb.imageio import write_image
+from turb.io.images import write_image
 
 
 def main():

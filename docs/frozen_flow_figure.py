@@ -16,7 +16,8 @@ import time
 import numpy as np
 
 import turb
-from turb.flow_cli import agreement, agreement_line, default_tracks, flow_monte_carlo, layer_lines, plot_flow
+from turb.cli.flow import layer_lines
+from turb.cli.flow_check import agreement, agreement_line, default_tracks, flow_monte_carlo, plot_flow
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

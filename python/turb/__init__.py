@@ -8,7 +8,7 @@ from . import _turb
 from ._errors import (BuildError, FFTError, InvalidArgumentError, NoDeviceError, NumericalError, OpenCLError,
                       OutOfMemoryError, TooLargeError, TurbError, TurbIOError, UnsupportedError)
 from .device import Context, devices
-from .exr import read_exr, write_exr
+from .io.exr import read_exr, write_exr
 from .params import PRESETS, Params, preset
 from .simulator import Simulator
 from .warp import warp

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import turb
-from turb import cli
+from turb.cli.validate import validate
 from turb.chart import test_chart as make_chart
 
 # slow (references, subprocesses, property runs): left out by scripts/test.sh --quick
@@ -116,7 +116,7 @@ def test_cli_bad_input_writes_nothing(tmp_path):
 
 
 def test_cli_validate_writes_plot_and_json(tmp_path):
-    png, js, res = cli.validate(turb.preset("fig10"), (48, 64), frames=60, out_dir=str(tmp_path))
+    png, js, res = validate(turb.preset("fig10"), (48, 64), frames=60, out_dir=str(tmp_path))
     assert os.path.getsize(png) > 1000
     import json
     data = json.load(open(js))

@@ -19,6 +19,7 @@ import pytest
 
 import turb
 import turb.dataset as td
+from turb.dataset.run import _lock
 from turb.chart import test_chart as make_chart
 
 pytest.importorskip("distributed")
@@ -499,7 +500,7 @@ def test_full_disk_and_read_only_filesystem(tmp_path):
 def test_second_run_into_a_busy_folder_is_refused(tmp_path):
     d = tmp_path / "busy"
     d.mkdir()
-    held = td._lock(str(d))
+    held = _lock(str(d))
     try:
         with pytest.raises(turb.TurbIOError, match="another turb dataset run"):
             td.generate(CFG, str(d), workers=0, progress=False)

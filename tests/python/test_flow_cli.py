@@ -11,8 +11,9 @@ import pytest
 
 import turb
 from turb import cli
+from turb.cli import demo
 from turb.chart import test_chart as make_chart
-from turb.imageio import read_image, write_image
+from turb.io.images import read_image, write_image
 
 pytestmark = pytest.mark.slow
 
@@ -258,8 +259,8 @@ def test_demo_writes_the_correlated_clip(tmp_path, capsys):
     assert rc == 0, err
     assert "px/frame" in out
     with Image.open(tmp_path / "d" / "preview_wind.gif") as g:
-        assert g.n_frames == cli.DEMO_WIND_FRAMES and g.info["duration"] == int(1000 / cli.DEMO_FPS)
+        assert g.n_frames == demo.DEMO_WIND_FRAMES and g.info["duration"] == int(1000 / demo.DEMO_FPS)
     with av.open(str(tmp_path / "d" / "preview_wind.mp4")) as c:
-        assert c.streams.video[0].average_rate == cli.DEMO_FPS
-        assert sum(1 for _ in c.decode(video=0)) == cli.DEMO_WIND_FRAMES
-        assert json.loads(c.metadata["comment"])["wind"] == [[0.0, *cli.DEMO_WIND]]
+        assert c.streams.video[0].average_rate == demo.DEMO_FPS
+        assert sum(1 for _ in c.decode(video=0)) == demo.DEMO_WIND_FRAMES
+        assert json.loads(c.metadata["comment"])["wind"] == [[0.0, *demo.DEMO_WIND]]

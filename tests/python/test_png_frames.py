@@ -1,13 +1,13 @@
 """8-bit PNG frames of `turb video`: the values are rint(255 x) clipped to 0..255 of
-the float frame, whatever the zlib level the writer uses (cli.VIDEO_PNG_LEVEL)."""
+the float frame, whatever the zlib level the writer uses (turb.cli.video.VIDEO_PNG_LEVEL)."""
 
 import numpy as np
 from PIL import Image
 
 import turb
-from turb import cli
 from turb.chart import test_chart as make_chart
-from turb.imageio import to_uint8
+from turb.cli.video import run_video
+from turb.io.images import to_uint8
 
 
 def _reference_uint8(a):
@@ -34,7 +34,7 @@ def test_video_png_frames_decode_to_the_rendered_frames(tmp_path, ctx):
     h, w = 64, 80
     img = make_chart(h, w)
     sim = turb.Simulator(turb.preset("fig10"), (h, w), seed=2, context=ctx, blur="none")
-    _, paths = cli.run_video(img, None, str(tmp_path), 3, start=4, fmt="png", progress=False, sim=sim)
+    _, paths = run_video(img, None, str(tmp_path), 3, start=4, fmt="png", progress=False, sim=sim)
     assert len(paths) == 3
     for i, path in zip(range(4, 7), paths):
         got = np.asarray(Image.open(path))

@@ -1,4 +1,4 @@
-"""Video-container output (turb.videoio, `turb video -o clip.mkv|clip.mp4`): frames
+"""Video-container output (turb.io.video, `turb video -o clip.mkv|clip.mp4`): frames
 decoded back by PyAV (FFmpeg's decoders, independent of the encoder settings
 used here) against the rendered float frames quantised in the test itself
 (round(clip(v, 0, 1) * (2^b - 1))): FFV1 and H.264 crf 0 exactly, H.264 crf 18
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import turb
-from turb import videoio
+from turb.io import video as videoio
 from turb.chart import test_chart as make_chart
 
 av = pytest.importorskip("av")

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 
-from . import _turb
+from .. import _turb
 
 _COMPRESSIONS = {"none": 0, "zip": 1, "piz": 2, "zips": 3, "rle": 4}
 _MAX_DIM = 65536

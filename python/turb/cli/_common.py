@@ -1,0 +1,110 @@
+"""What the subcommands of ``turb`` share: the scene and frozen-flow options, the scene
+and flow they describe, the input image, the output folder check, the progress bar and
+the figure writer."""
+
+import os
+import sys
+import time
+
+_PHYS = [  # (option, Params name, help)
+    ("--cn2", "cn2", "Cn^2 [m^-2/3]"),
+    ("--distance", "distance", "path length L [m]"),
+    ("--focal-length", "focal_length", "focal length f [m]"),
+    ("--f-number", "f_number", "f-number N (aperture D = f/N)"),
+    ("--aperture", "aperture", "aperture diameter D [m]"),
+    ("--wavelength", "wavelength", "wavelength [m]"),
+    ("--pixel-pitch", "pixel_pitch", "pixel pitch [m]"),
+    ("--height", "height", "height above ground h [m] (L0 = 0.4 h)"),
+    ("--outer-scale", "outer_scale", "outer scale L0 [m]"),
+]
+
+
+def add_scene_args(p):
+    g = p.add_argument_group("scene (SI units; start from --preset, override any value)")
+    g.add_argument("--preset", default="fig10", help="fig10 (paper Sec. 4.3, default), fig11, fig12 (Table 1)")
+    for opt, _, h in _PHYS:
+        g.add_argument(opt, type=float, default=None, help=h)
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--method", default="exact", choices=["exact", "paper", "single_grid"],
+                   help="field synthesis method (default exact: two-scale, error within --tolerance)")
+    p.add_argument("--tolerance", type=float, default=1e-3,
+                   help="largest covariance error accepted, in units of sigma^2 (default 1e-3; picks the grids)")
+    p.add_argument("--warp", default="scatter", choices=["scatter", "gather"], help="warp method")
+    p.add_argument("--blur", default="auto", choices=["auto", "none", "mean", "random"],
+                   help="short-exposure blur after the warp (default auto: the planner decides, see turb info; "
+                        "none = tilt only, the paper's frames; random = per-frame random, spatially varying PSFs)")
+    p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
+
+
+def add_flow_args(p, fps=True):
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, issue 12; turb/cli/flow.py)."""
+    g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
+    w = g.add_mutually_exclusive_group()
+    w.add_argument("--wind", default=None, metavar="VX,VY",
+                   help="crosswind in m/s in the scene plane (x to the image's right, y down), e.g. 0.2,0")
+    w.add_argument("--wind-profile", default=None, metavar="FILE.csv",
+                   help="the wind along the path: CSV rows xi,vx,vy (xi = distance from the camera / L in [0, 1], "
+                        "increasing; m/s), linearly interpolated")
+    g.add_argument("--layers", type=int, default=None, help="layers moved separately, 1..16 (default 4)")
+    g.add_argument("--boiling", type=float, default=None,
+                   help="eddy decorrelation rate in 1/s, >= 0 (default 0: pure frozen flow)")
+    if fps:
+        g.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+
+
+def scene_params(args):
+    from ..params import preset
+    p = preset(args.preset)
+    changes = {name: getattr(args, name) for _, name, _ in _PHYS if getattr(args, name) is not None}
+    return p.replace(**changes) if changes else p
+
+
+def flow_options(args):
+    """The checked frozen-flow options of ``args`` (turb.cli.flow.flow_settings), None without wind."""
+    from .flow import flow_settings
+    return flow_settings(args)
+
+
+def load_input(path):
+    from ..chart import test_chart
+    from ..io.images import read_image
+    if path == "chart":
+        return test_chart(512, 512)
+    return read_image(path)
+
+
+def check_out_dir(d):
+    """Create the output folder if needed and prove it writable (a probe file, so a
+    read-only file system or a full quota is caught before any frame is computed)."""
+    import tempfile
+    try:
+        os.makedirs(d, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".turb-probe-", dir=d)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise OSError(e.errno, f"output folder {d!r} cannot be created or written: {e.strerror}") from None
+
+
+class Progress:
+    def __init__(self, total, stream=sys.stderr):
+        self.total, self.stream, self.t0, self.done = total, stream, time.perf_counter(), 0
+
+    def step(self):
+        self.done += 1
+        el = time.perf_counter() - self.t0
+        fps = self.done / el if el > 0 else 0.0
+        n = int(30 * self.done / self.total)
+        self.stream.write(f"\r[{'#' * n}{'.' * (30 - n)}] {self.done}/{self.total} frames, {fps:.1f} frames/s")
+        self.stream.flush()
+
+    def close(self):
+        self.stream.write("\n")
+
+
+def save_fig(fig, path):
+    import matplotlib.pyplot as plt
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)

@@ -1,0 +1,40 @@
+"""``turb dataset``: a training set of clean/distorted/field shards and a manifest (turb.dataset)."""
+
+import signal
+import sys
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("dataset", help="training set: clean/distorted/field shards + manifest, on Dask")
+    p.add_argument("config", help="dataset config, .json or .toml (see docs/dataset.md)")
+    p.add_argument("-o", "--output", required=True, help="output folder (an unfinished one is completed)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per OpenCL device; 0: no Dask, this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS", help="join a running Dask scheduler")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args):
+    from .. import dataset
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        res = dataset.generate(args.config, args.output, workers=args.workers, scheduler=args.scheduler,
+                               progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; complete shards are kept in {args.output}; run the same command "
+              f"again to finish (complete shards are verified and skipped)", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    t = res["timing"]
+    print(f"wrote {res['samples']} samples in {res['shards']} shards to {args.output} "
+          f"({res['written']} written, {res['skipped']} already complete; {res['seconds']:.1f} s; "
+          f"plans built {t['plans_built']})")
+    return 0

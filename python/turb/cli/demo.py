@@ -1,0 +1,71 @@
+"""``turb demo``: the built-in example, the test chart through the fig10 preset."""
+
+import json
+import os
+
+from ._common import add_scene_args, check_out_dir, scene_params
+from .info import run as run_info
+from .plot_correlation import plot_correlation
+from .video import run_video
+
+#: the demo's correlated clip: wind (m/s, x right), frame rate and length (0.9..4.8 px/frame for fig10)
+DEMO_WIND, DEMO_FPS, DEMO_WIND_FRAMES = (0.15, 0.0), 25.0, 36
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("demo", help="the built-in example: test chart, fig10, frames + before/after + preview")
+    p.add_argument("-o", "--output", default="demo-out", help="output folder")
+    p.add_argument("--frames", type=int, default=50)
+    p.add_argument("--format", default="exr", choices=["exr", "png"], help="frame files (default exr)")
+    add_scene_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args):
+    """The built-in example: the test chart through the fig10 preset."""
+    import numpy as np
+
+    from ..chart import test_chart
+    from ..io.images import write_gif, write_image
+    out = args.output
+    check_out_dir(out)
+    args.json = False
+    run_info(args)
+    img = test_chart(512, 512)
+    p = scene_params(args)
+    frames_dir = os.path.join(out, "frames")
+    sim, paths = run_video(img, p, frames_dir, args.frames, seed=args.seed, fmt=args.format, compression="zip",
+                           blur=args.blur, tolerance=args.tolerance)
+    print(f"wrote {len(paths)} frames to {frames_dir}/ (sigma = {sim.sigma_px:.2f} px, "
+          f"f theta_D = {p.f_theta_d_px:.2f} px, realised covariance error {sim.covariance_error:.3g}, blur {sim.blur})")
+    first = sim.render(img, 0)
+    side = np.concatenate([img, np.ones((img.shape[0], 8, 3), np.float32), first], axis=1)
+    print("wrote", write_image(os.path.join(out, "before_after.png"), side))
+    preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
+    print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
+    # frozen flow (issue 12): the same scene with a light crosswind, frames correlated in time
+    from .flow import flow_metadata, layer_lines
+    from ..simulator import Simulator
+    with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
+                   frame_rate=DEMO_FPS) as fsim:
+        clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]
+        fm = flow_metadata(fsim)
+        # (no temporal_error here: at 512^2 it costs ~30 s; turb validate --wind reports it)
+        print(f"frozen flow: wind {DEMO_WIND} m/s at {DEMO_FPS:g} fps, {DEMO_WIND_FRAMES} frames:")
+        for line in layer_lines(fsim.layers):
+            print(line)
+    print("wrote", write_gif(os.path.join(out, "preview_wind.gif"), clip, fps=DEMO_FPS))
+    try:
+        from .. import __version__
+        from ..io.video import scene_metadata, write_container
+        meta = scene_metadata(p, seed=args.seed, fps=DEMO_FPS, frames=len(clip), wind=fm["wind"],
+                              n_layers=fm["n_layers"], turb_version=__version__)
+        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+        mp4 = os.path.join(out, "preview_wind.mp4")
+        write_container(enumerate(clip), mp4, img.shape[0], img.shape[1], img.shape[2], fps=DEMO_FPS, metadata=meta)
+        print("wrote", mp4)
+    except ImportError:
+        print("(preview_wind.mp4 skipped: writing .mp4 needs PyAV, pip install av)")
+    print("wrote", plot_correlation(os.path.join(out, "fig4_correlation.png")))
+    return 0

@@ -1,0 +1,35 @@
+"""``turb render``: frame ``--index`` of a scene, one distorted image."""
+
+import os
+
+from ._common import add_scene_args, check_out_dir, load_input, scene_params
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("render", help="distort one image (frame --index of the scene)")
+    p.add_argument("input", help='image (EXR, PNG, TIFF, JPEG) or "chart" for the built-in test chart')
+    p.add_argument("-o", "--output", required=True, help="output image (.exr, .png, .tif, .jpg)")
+    p.add_argument("--index", type=int, default=0, help="frame index (default 0)")
+    p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
+    add_scene_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args):
+    from ..io.images import write_image
+    from ..simulator import Simulator
+    from ..io.exr import write_exr
+    img = load_input(args.input)
+    p = scene_params(args)
+    d = os.path.dirname(os.path.abspath(args.output))
+    check_out_dir(d)
+    sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
+                    tolerance=args.tolerance, blur=args.blur)
+    out = sim.render(img, args.index, method=args.warp)
+    write_image(args.output, out)
+    if args.save_field:
+        write_exr(args.save_field, sim.field(args.index), channels=("dx", "dy"))
+    print(f"wrote {args.output} ({img.shape[1]}x{img.shape[0]}, sigma = {sim.sigma_px:.3f} px, "
+          f"covariance error {sim.covariance_error:.3g}, blur {sim.blur})")
+    return 0

@@ -1,0 +1,228 @@
+"""``turb video``: stream distorted frames to a folder of EXR/PNG files or to one .mkv/.mp4."""
+
+import json
+import os
+import signal
+import sys
+
+from ._common import Progress, add_flow_args, add_scene_args, check_out_dir, flow_options, load_input, scene_params
+
+#: EXR compression of `turb video` frames, chosen by measurement (bench/bench_video.py --disk,
+#: README "Writing video"): uncompressed float32 is the only lossless float output that kept up
+#: with the in-memory rate at 1024^2 (0.93x; zip 0.35x, zips 0.46x, piz 0.49x, half zip 0.44x,
+#: PNG 0.48x on the 2-core test machine), at 12 MiB per frame (zip: 2.4 MiB).
+VIDEO_EXR_COMPRESSION = "none"
+#: frame files encoded at once by `turb video`
+VIDEO_WRITERS = 2
+#: zlib level of `turb video` PNG frames: level 1 encoded a 1024^2 RGB fig10 frame in 52 ms
+#: against 139 ms at Pillow's default 6, and the file was smaller (0.93 against 1.20 MiB);
+#: the pixels are the same (bench/bench_video.py --disk, 2-core Xeon)
+VIDEO_PNG_LEVEL = 1
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("video", help="stream N independent distorted frames to a folder")
+    p.add_argument("input", help='image or "chart"')
+    p.add_argument("-o", "--output", required=True,
+                   help="output folder of frame files, or a video file ending in .mkv or .mp4")
+    p.add_argument("--frames", type=int, required=True, help="number of frames (>= 1)")
+    p.add_argument("--start", type=int, default=0, help="first frame index (resume an interrupted run)")
+    p.add_argument("--format", default="exr", choices=["exr", "png"])
+    p.add_argument("--half", action="store_true", help="EXR: 16-bit half floats")
+    p.add_argument("--compression", default=None, choices=["none", "zip", "zips", "piz", "rle"],
+                   help=f"EXR compression (default {VIDEO_EXR_COMPRESSION}: uncompressed float32, the only "
+                        "lossless float output measured to keep up with the in-memory rate; zip files are ~5x "
+                        "smaller and ~3x slower to write)")
+    p.add_argument("--writers", type=int, default=None,
+                   help=f"frame files encoded at once (default {VIDEO_WRITERS})")
+    g = p.add_argument_group("video file (-o clip.mkv | clip.mp4, through PyAV)")
+    g.add_argument("--codec", default=None, choices=["ffv1", "h264"],
+                   help="ffv1 (lossless, .mkv only; default for .mkv) or h264 (default for .mp4)")
+    g.add_argument("--crf", type=int, default=None, help="h264 quality 0..51 (default 18; 0 = lossless RGB)")
+    g.add_argument("--fps", type=float, default=25.0,
+                   help="frame rate stored in the file (default 25); with --wind also the time between frames")
+    g.add_argument("--bit-depth", type=int, default=8, choices=[8, 16],
+                   help="integer depth of the stored frames (16: ffv1 only); values are clip(v, 0, 1) scaled")
+    p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
+    add_flow_args(p, fps=False)
+    add_scene_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args):
+    from ..io.video import OTHER_VIDEO_EXT, is_container
+    container = is_container(args.output)
+    flow = flow_options(args)
+    if os.path.splitext(args.output)[1].lower() in OTHER_VIDEO_EXT:
+        raise ValueError(f"output {args.output!r}: video containers supported are .mkv and .mp4")
+    if container:
+        from ..io.video import check_container_args
+        check_container_args(args.output, args.codec, args.crf, args.bit_depth, args.fps)
+    elif args.codec is not None or args.crf is not None or args.bit_depth != 8:
+        raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
+    img = load_input(args.input)
+    p = scene_params(args)
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    done = []
+    try:
+        sim, paths = run_video(img, p, args.output, args.frames, start=args.start, seed=args.seed,
+                               method=args.method, warp=args.warp, fmt=args.format, half=args.half,
+                               compression=args.compression, save_fields=args.save_fields, device=args.device,
+                               tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
+                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow)
+        done = paths
+    except KeyboardInterrupt:
+        if container:
+            print(f"\ninterrupted; {args.output} is finalised with the frames computed so far",
+                  file=sys.stderr)
+            return 130
+        existing = sorted(f for f in os.listdir(args.output) if f.startswith("frame_"))
+        last = existing[-1] if existing else None
+        print(f"\ninterrupted; complete files are in {args.output} (last: {last}); resume with --start",
+              file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    print(f"wrote {args.frames} frames to {args.output}" if container else
+          f"wrote {len(done)} frames to {args.output}")
+    return 0
+
+
+def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
+              half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
+              tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
+              flow=None):
+    """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
+
+    Each file is complete or absent (temporary name, then rename); an interrupted run
+    resumes with ``start``. ``sim`` reuses an existing Simulator (then params, seed,
+    method and device are its own). ``compression`` None is the EXR default
+    (VIDEO_EXR_COMPRESSION). ``writers``: frame files encoded at once (default
+    VIDEO_WRITERS). When out_dir ends in .mkv or .mp4 the frames go into one video
+    container instead (turb.io.video: fps, codec, crf, bit_depth) and paths is [out_dir].
+    ``flow`` (turb.cli.flow.flow_settings: wind, fps, layers, boiling) makes the frames
+    temporally correlated (frozen flow, at ``flow["fps"]``, which is then also the
+    container's rate); its settings go into the container's tags, or for a folder into
+    turb_video.json next to the frames, which a resume (``start`` > 0) must match.
+    """
+    if flow is not None:
+        fps = flow["fps"]
+    from ..io.video import is_container
+    if is_container(out_dir):
+        return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
+                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
+    if compression is None:
+        compression = VIDEO_EXR_COMPRESSION
+    nw = VIDEO_WRITERS if writers is None else writers
+    if not isinstance(nw, int) or isinstance(nw, bool) or not 1 <= nw <= 64:
+        raise ValueError(f"writers = {writers!r}: must be an integer in 1..64")
+    from ..io.exr import write_exr
+    from ..io.images import write_image
+    from ..simulator import Simulator
+    if frames < 1:
+        raise ValueError(f"frames = {frames}: must be >= 1")
+    if start < 0:
+        raise ValueError(f"start = {start}: must be >= 0")
+    if fmt not in ("exr", "png"):
+        raise ValueError(f"format = {fmt!r}: must be exr or png")
+    side = None
+    if flow is None and start > 0:
+        from .sidecar import SIDECAR
+        if os.path.exists(os.path.join(out_dir, SIDECAR)):
+            raise ValueError(f"--start {start}: the frames in {out_dir} were made with frozen flow (see {SIDECAR}); "
+                             f"resume with the same --wind/--wind-profile, --fps, --layers and --boiling")
+    if flow is not None:
+        from .sidecar import check_sidecar, sidecar_settings
+        side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
+                                tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow)
+        old = check_sidecar(out_dir, side, start) if os.path.isdir(out_dir) else None
+    check_out_dir(out_dir)
+    if sim is None:
+        from .flow import simulator_kwargs
+        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
+                        blur=blur, **simulator_kwargs(flow))
+    if side is not None:
+        from .. import __version__
+        from .sidecar import write_sidecar
+        write_sidecar(out_dir, side, sim, start, frames, old, __version__)
+    bar = Progress(frames) if progress else None
+    paths = []
+
+    def write(i, frame):
+        path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
+        if fmt == "exr":
+            write_image(path, frame, half=half, compression=compression)
+        else:
+            write_image(path, frame, png_level=VIDEO_PNG_LEVEL)
+        if save_fields:
+            write_exr(os.path.join(out_dir, f"field_{i:06d}.exr"), sim.field(i), channels=("dx", "dy"))
+        return path
+
+    # Encoding a file (zlib for EXR/PNG) takes about as long as computing a frame:
+    # writer threads (the C writer and Pillow's encoder release the GIL) overlap it
+    # with the device work of the next frames. At most `nw` frames wait, so memory
+    # stays bounded.
+    from concurrent.futures import ThreadPoolExecutor
+    pending = []
+    try:
+        with ThreadPoolExecutor(max_workers=nw) as pool:
+            for i, frame in sim.frames(img, frames, start=start, method=warp):
+                pending.append(pool.submit(write, i, frame))
+                while len(pending) > nw or (pending and pending[0].done()):
+                    paths.append(pending.pop(0).result())
+                    if bar:
+                        bar.step()
+            while pending:
+                paths.append(pending.pop(0).result())
+                if bar:
+                    bar.step()
+    finally:
+        if bar:
+            bar.close()
+    return sim, paths
+
+
+def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,
+                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None):
+    """run_video into one .mkv/.mp4 (turb.io.video.write_container)."""
+    from .. import __version__
+    from ..simulator import Simulator
+    from ..io.video import check_container_args, scene_metadata, write_container
+    if frames < 1:
+        raise ValueError(f"frames = {frames}: must be >= 1")
+    if start < 0:
+        raise ValueError(f"start = {start}: must be >= 0")
+    check_container_args(path, codec, crf, bit_depth, fps)
+    if os.path.isdir(path):
+        raise ValueError(f"output {path!r} is a folder: a .mkv/.mp4 output must name a file")
+    check_out_dir(os.path.dirname(os.path.abspath(path)))
+    if sim is None:
+        from .flow import simulator_kwargs
+        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
+                        blur=blur, **simulator_kwargs(flow))
+    h, w = img.shape[:2]
+    c = img.shape[2] if img.ndim == 3 else 1
+    extra = {}
+    if flow is not None:
+        from .flow import flow_metadata
+        fm = flow_metadata(sim)
+        extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
+                 "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
+    meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
+                          tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=frames,
+                          size=f"{w}x{h}", turb_version=__version__, **extra)
+    if flow is not None:
+        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+    bar = Progress(frames) if progress else None
+    try:
+        write_container(sim.frames(img, frames, start=start, method=warp), path, h, w, c, fps=fps, codec=codec,
+                        crf=crf, bit_depth=bit_depth, metadata=meta, on_frame=bar.step if bar else None)
+    finally:
+        if bar:
+            bar.close()
+    return sim, [path]

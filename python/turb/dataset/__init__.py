@@ -1,0 +1,32 @@
+"""Training sets at scale: clean / distorted / field samples with their physics, on Dask.
+
+A dataset is a pure function of its config: sample ``k`` belongs to scene
+``k // frames_per_scene``; the scene's physical parameters (and, by default, its source
+image) are drawn from counter-based Philox streams keyed on ``(seed, scene)``, and the
+distortion is frame ``k`` of a :class:`turb.Simulator` with the dataset's seed. No state
+is carried from one sample to the next, so the work splits into shards that any worker
+renders in any order, and the same config gives the same bytes on one machine or many.
+
+Layout of the output folder ``DIR``::
+
+    DIR/dataset.json              config, library and dependency versions, date
+    DIR/manifest.parquet          one row per sample (see MANIFEST below)
+    DIR/shards/shard-000000.tar   WebDataset shards: KEY.clean.exr, KEY.distorted.exr,
+                                  KEY.field.exr, KEY.json  (KEY = 9-digit sample index)
+
+(``"layout": "folder"`` writes ``DIR/shards/shard-000000/KEY.*`` instead.) Every shard
+is written to a temporary name, fsynced and renamed, so it is complete or absent; a
+rerun verifies the shards present against the checksums of the manifest and renders
+only the missing ones.
+"""
+
+from .config import (DISTRIBUTIONS, FORMATS, LAYOUTS, OUTPUTS, PARAM_INPUTS,  # noqa: F401
+                     DatasetConfigError, load_config, validate_config)
+from .reader import Dataset, open, params_of, simulator_of  # noqa: F401, A004  (turb.dataset.open: the reader)
+from .run import default_workers, generate  # noqa: F401
+from .sampling import image_choice, scene_of  # noqa: F401
+from .shards import decode_exr, num_shards, shard_name, wds_decoder  # noqa: F401
+from .worker import render_shard  # noqa: F401
+
+__all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError",
+           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS"]

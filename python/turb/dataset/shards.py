@@ -1,0 +1,126 @@
+"""Shards: their names and sample ranges, the encoding of their members (EXR, npy), and
+writing, reading and verifying them."""
+
+import builtins
+import hashlib
+import io
+import os
+import tarfile
+import tempfile
+
+import numpy as np
+
+from ._files import _fsync_dir, _io_error, _remove, _tmp_name
+from .config import OUTPUTS
+
+
+def shard_name(cfg, j):
+    return f"shard-{j:06d}" + (".tar" if cfg["layout"] == "tar" else "")
+
+
+def _shard_range(cfg, j):
+    n, sps = cfg["samples"], cfg["samples_per_shard"]
+    return j * sps, min(n, (j + 1) * sps)
+
+
+def num_shards(cfg):
+    return -(-cfg["samples"] // cfg["samples_per_shard"])
+
+
+def _decode(data, ext):
+    if ext.endswith("npy"):
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    return decode_exr(data)
+
+
+def wds_decoder(key, data):
+    """A WebDataset decoder for the shards' .exr and .npy members (float32 H x W x C);
+    other members go to webdataset's own decoders (``.json`` becomes a dict).
+
+    Examples
+    --------
+    >>> ds = wds.WebDataset(urls).decode(turb.dataset.wds_decoder).to_tuple("distorted.exr", "json")
+    """
+    if key.endswith(".exr") or key == "exr":
+        return decode_exr(data)
+    if key.endswith(".npy") or key == "npy":
+        return np.load(io.BytesIO(data), allow_pickle=False)
+    return None
+
+
+def decode_exr(data):
+    """float32 (H, W, C) array of an EXR file's bytes (a WebDataset decoder helper)."""
+    from ..io.exr import read_exr
+    fd, path = tempfile.mkstemp(suffix=".exr")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return read_exr(path)[0]
+    finally:
+        os.unlink(path)
+
+
+def _write_shard(path, members, layout):
+    """Write a shard complete or not at all: temporary name, fsync, rename."""
+    tmp = _tmp_name(path)
+    try:
+        if layout == "tar":
+            with builtins.open(tmp, "wb") as fh:
+                with tarfile.open(fileobj=fh, mode="w", format=tarfile.USTAR_FORMAT) as tf:
+                    for name, data in members:
+                        ti = tarfile.TarInfo(name)  # fixed metadata: same bytes on every run
+                        ti.size, ti.mtime, ti.mode, ti.uid, ti.gid = len(data), 0, 0o644, 0, 0
+                        ti.uname = ti.gname = ""
+                        tf.addfile(ti, io.BytesIO(data))
+                fh.flush()
+                os.fsync(fh.fileno())
+        else:
+            os.mkdir(tmp)
+            for name, data in members:
+                with builtins.open(os.path.join(tmp, name), "wb") as fh:
+                    fh.write(data)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            _fsync_dir(tmp)
+        if layout == "folder" and os.path.isdir(path):
+            _remove(path)  # a corrupt shard being replaced
+        os.replace(tmp, path)
+        _fsync_dir(os.path.dirname(path))
+    except OSError as e:
+        _remove(tmp)
+        raise _io_error("shard", path, e) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def _read_members(path, layout):
+    """{name: bytes} of a shard, or None if it is missing or unreadable."""
+    try:
+        if layout == "tar":
+            out = {}
+            with tarfile.open(path, "r:") as tf:
+                for ti in tf:
+                    if ti.isfile():
+                        out[ti.name] = tf.extractfile(ti).read()
+            return out
+        return {n: builtins.open(os.path.join(path, n), "rb").read() for n in sorted(os.listdir(path))}
+    except (OSError, tarfile.TarError):
+        return None
+
+
+def _shard_ok(path, rows, layout):
+    """True if the shard holds exactly the files of its manifest rows, checksums matching."""
+    if not os.path.exists(path):
+        return False
+    got = _read_members(path, layout)
+    if got is None:
+        return False
+    want = {}
+    for r in rows:
+        for o in OUTPUTS + ("json",):
+            if r.get(f"file_{o}"):
+                want[r[f"file_{o}"]] = r[f"sha256_{o}"]
+    if set(got) != set(want):
+        return False
+    return all(hashlib.sha256(got[n]).hexdigest() == h for n, h in want.items())
