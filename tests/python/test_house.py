@@ -101,3 +101,107 @@ def test_no_compiler_chatter_on_a_cold_kernel_cache(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stderr == "", r.stderr
+
+
+# --------------------------------------------------------------------------------------
+# the Python package: no import cycle
+
+PKG = os.path.join(ROOT, "python", "turb")
+
+
+def _package_modules(pkg=PKG):
+    """{dotted name: path} of every Python module of the turb package's source tree."""
+    out = {}
+    top = os.path.dirname(pkg)
+    for d, dirs, files in os.walk(pkg):
+        dirs[:] = [x for x in dirs if x != "__pycache__"]
+        for f in files:
+            if f.endswith(".py"):
+                parts = os.path.relpath(os.path.join(d, f), top)[:-3].split(os.sep)
+                if parts[-1] == "__init__":
+                    parts = parts[:-1]
+                out[".".join(parts)] = os.path.join(d, f)
+    return out
+
+
+def _import_graph(mods):
+    """{module: the turb modules it imports}, from each module's source (ast). Every import
+    counts, those inside functions too: a lazy import is still a dependency, and modules
+    that import each other lazily still cannot be understood or moved one at a time."""
+    import ast
+    known = set(mods) | {"turb._turb"}  # the compiled binding
+    graph = {}
+    for name, path in mods.items():
+        pkg = name if path.endswith("__init__.py") else name.rpartition(".")[0]
+        deps = set()
+        with open(path, encoding="utf-8") as fh:
+            tree = ast.parse(fh.read(), path)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg.split(".")[:len(pkg.split(".")) - (node.level - 1)]
+                    base = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    base = node.module
+                # `from P import X`: the module P.X if there is one, else P (X is a name in P)
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in known else base for a in node.names]
+            else:
+                continue
+            for t in targets:
+                while t and t not in known:  # a name inside a module, or not turb at all
+                    t = t.rpartition(".")[0]
+                if t and t != name:
+                    deps.add(t)
+        graph[name] = deps
+    return graph
+
+
+def _cycles(graph):
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_cycle_finder_finds_cycles():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set(), "c": {"a", "b"}}) == []
+
+
+def test_the_turb_package_has_no_import_cycle():
+    graph = _import_graph(_package_modules())
+    # the graph sees the imports (relative, lazy, of a name or of a module) ...
+    assert "turb.cli._common" in graph["turb.cli.render"]
+    assert "turb.cli.flow" in graph["turb.cli.validate"]  # imported inside a function
+    assert "turb.io.exr" in graph["turb.io.images"]
+    assert "turb._errors" in graph["turb.cli"] and "turb.dataset.run" in graph["turb.dataset"]
+    assert "turb.cli" in graph["turb.__main__"]
+    # ... and no module reaches itself through them
+    assert _cycles(graph) == []
+

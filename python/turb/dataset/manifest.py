@@ -51,8 +51,8 @@ def _read_parquet(path):
 def _versions():
     import platform
     v = {"python": platform.python_version()}
-    from .. import __version__
-    v["turb"] = __version__
+    from .. import _turb
+    v["turb"] = _turb.version_string()  # turb.__version__, without importing the package from inside it
     for m in ("numpy", "dask", "distributed", "pyarrow", "PIL", "webdataset"):
         try:
             v[m] = __import__(m).__version__
