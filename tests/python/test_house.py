@@ -104,7 +104,7 @@ def test_no_compiler_chatter_on_a_cold_kernel_cache(tmp_path):
 
 
 # --------------------------------------------------------------------------------------
-# the Python package: no import cycle
+# the Python package: no import cycle, one atomic writer
 
 PKG = os.path.join(ROOT, "python", "turb")
 
@@ -205,3 +205,86 @@ def test_the_turb_package_has_no_import_cycle():
     # ... and no module reaches itself through them
     assert _cycles(graph) == []
 
+
+def _payload(tag):
+    """64 KiB whose every byte follows from its first line: a file made of parts of two
+    payloads, or cut short, does not check."""
+    import hashlib
+    head = f"{tag}\n".encode()
+    return head + hashlib.sha256(head).digest() * 2048
+
+
+def _check_payload(data):
+    tag = data.split(b"\n", 1)[0].decode()
+    assert data == _payload(tag), f"a mixed or partial file (first line {tag!r}, {len(data)} bytes)"
+    return tag
+
+
+_WRITER = """
+import sys
+from turb.io.atomic import write_bytes
+sys.path.insert(0, {here!r})
+from test_house import _payload
+for i in range({n}):
+    write_bytes({same!r}, _payload("proc{k}-%d" % i))
+    write_bytes({own!r}, _payload("proc{k}-own-%d" % i))
+"""
+
+
+def test_two_atomic_writers_in_one_folder_never_collide(tmp_path):
+    """Writers sharing a folder, threads of one process and two other processes, writing
+    one destination and each their own: no writer fails, a reader only ever sees complete
+    files, each destination ends as one writer's complete bytes, and no temporary file is
+    left. (With the fixed name path + ".tmp" two writers of one destination truncate each
+    other's file and the second rename fails: FileNotFoundError.)"""
+    import threading
+
+    from turb.io.atomic import write_bytes
+    same = str(tmp_path / "same.bin")
+    n = 150
+    here = os.path.dirname(os.path.abspath(__file__))
+    procs = [subprocess.Popen([sys.executable, "-c", _WRITER.format(here=here, n=n, same=same, k=k,
+                                                                    own=str(tmp_path / f"proc{k}.bin"))])
+             for k in range(2)]
+    errors, seen = [], set()
+    stop = threading.Event()
+
+    def writer(t):
+        try:
+            for i in range(n):
+                write_bytes(same, _payload(f"thread{t}-{i}"))
+                write_bytes(str(tmp_path / f"thread{t}.bin"), _payload(f"thread{t}-own-{i}"))
+        except BaseException as e:  # noqa: B902
+            errors.append(e)
+
+    def reader():
+        while not stop.is_set():
+            try:
+                with open(same, "rb") as fh:
+                    seen.add(_check_payload(fh.read()))
+            except FileNotFoundError:
+                pass
+            except BaseException as e:  # noqa: B902
+                errors.append(e)
+                return
+
+    threads = [threading.Thread(target=writer, args=(t,)) for t in range(3)]
+    rd = threading.Thread(target=reader)
+    rd.start()
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    rcs = [p.wait(timeout=120) for p in procs]
+    stop.set()
+    rd.join()
+    assert not errors, errors
+    assert rcs == [0, 0]
+    assert len(seen) > 1  # the reader did see the writers at work
+    with open(same, "rb") as fh:
+        assert _check_payload(fh.read()).split("-")[0] in {"thread0", "thread1", "thread2", "proc0", "proc1"}
+    for w in ("thread0", "thread1", "thread2", "proc0", "proc1"):
+        with open(tmp_path / f"{w}.bin", "rb") as fh:
+            assert _check_payload(fh.read()) == f"{w}-own-{n - 1}"
+    assert sorted(os.listdir(tmp_path)) == sorted(["same.bin"] + [f"{w}.bin" for w in (
+        "thread0", "thread1", "thread2", "proc0", "proc1")])

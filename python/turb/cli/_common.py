@@ -103,8 +103,12 @@ class Progress:
 
 
 def save_fig(fig, path):
+    """Write the matplotlib figure ``fig`` to ``path`` as PNG, atomically, and close it."""
     import matplotlib.pyplot as plt
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+
+    from ..io.atomic import atomic_open
+    try:
+        with atomic_open(path, "wb") as fh:
+            fig.savefig(fh, format="png")  # PNG whatever the extension, as the plots always were
+    finally:
+        plt.close(fig)

@@ -4,11 +4,11 @@ the theory."""
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 
+from ..io.atomic import write_json
 from ._common import save_fig
 from .flow import flow_metadata, jsonable, simulator_kwargs
 
@@ -194,8 +194,6 @@ def validate_flow(params, shape, flow: dict, samples: int = 64, seed: int = 0, o
     os.makedirs(d, exist_ok=True)
     plot_flow(res, sim, png)
     js = os.path.join(out_dir, "validate_flow.json")
-    with open(js + ".tmp", "w", encoding="utf-8") as fh:
-        json.dump(result, fh, indent=1)
-    os.replace(js + ".tmp", js)
+    write_json(js, result, indent=1)
     sim.close()
     return png, js, result

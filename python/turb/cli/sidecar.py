@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 
+from ..io.atomic import write_json
 from .flow import flow_metadata, jsonable
 
 #: sidecar of a frame folder written with --wind (settings, layers, runs)
@@ -53,8 +54,5 @@ def write_sidecar(out_dir: str, settings: dict, sim, start: int, frames: int, ol
     doc = {"turb_version": version, "settings": settings, "flow": flow_metadata(sim), "runs": runs,
            "files": "frame_NNNNNN.<format>, frame t at time t / fps seconds"}
     path = os.path.join(out_dir, SIDECAR)
-    tmp = path + ".tmp"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1)
-    os.replace(tmp, path)
-    return path
+    # fsynced: a resume checks its settings against this file
+    return write_json(path, doc, fsync=True, indent=1)

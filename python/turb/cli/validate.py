@@ -1,9 +1,9 @@
 """``turb validate``: the paper's Fig. 13 check of the correlation (with ``--wind``: the
 space-time correlation of frozen flow, turb.cli.flow_check)."""
 
-import json
 import os
 
+from ..io.atomic import write_json
 from ._common import Progress, add_flow_args, add_scene_args, flow_options, save_fig, scene_params
 
 
@@ -122,7 +122,5 @@ def validate(params, shape=(256, 256), frames=400, seed=0, out_dir=".", device=N
     png = os.path.join(out_dir, "validate.png")
     save_fig(fig, png)
     js = os.path.join(out_dir, "validate.json")
-    with open(js + ".tmp", "w") as fh:
-        json.dump(result, fh, indent=1)
-    os.replace(js + ".tmp", js)
+    write_json(js, result, indent=1)
     return png, js, result

@@ -10,7 +10,7 @@ import tempfile
 import time
 
 from .._errors import InvalidArgumentError, TurbError, TurbIOError, UnsupportedError
-from ._files import _atomic_write_bytes, _io_error, _remove
+from ._files import _atomic_write_bytes, _io_error, _remove, is_temporary
 from .config import DatasetConfigError, _is_int, validate_config
 from .manifest import _config_digest, _read_parquet, _versions, _write_parquet
 from .shards import _shard_ok, _shard_range, _write_shard, num_shards, shard_name
@@ -216,7 +216,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
                 known[rows[0]["shard"]] = rows
     for sub in (out, parts, os.path.join(out, "shards")):
         for f in os.listdir(sub):
-            if f.startswith(".") and f.endswith(".tmp"):  # left by a killed run
+            if is_temporary(f):  # left by a killed run
                 _remove(os.path.join(sub, f))
     done_rows, todo = {}, []
     for j in range(nsh):

@@ -10,7 +10,8 @@ import tempfile
 
 import numpy as np
 
-from ._files import _fsync_dir, _io_error, _remove, _tmp_name
+from ..io.atomic import atomic_path
+from ._files import _io_error
 from .config import OUTPUTS
 
 
@@ -61,37 +62,24 @@ def decode_exr(data):
 
 
 def _write_shard(path, members, layout):
-    """Write a shard complete or not at all: temporary name, fsync, rename."""
-    tmp = _tmp_name(path)
+    """Write a shard complete or not at all: temporary name, fsync, rename (a folder shard
+    replacing a corrupt one removes it just before the rename)."""
     try:
-        if layout == "tar":
-            with builtins.open(tmp, "wb") as fh:
-                with tarfile.open(fileobj=fh, mode="w", format=tarfile.USTAR_FORMAT) as tf:
-                    for name, data in members:
-                        ti = tarfile.TarInfo(name)  # fixed metadata: same bytes on every run
-                        ti.size, ti.mtime, ti.mode, ti.uid, ti.gid = len(data), 0, 0o644, 0, 0
-                        ti.uname = ti.gname = ""
-                        tf.addfile(ti, io.BytesIO(data))
-                fh.flush()
-                os.fsync(fh.fileno())
-        else:
-            os.mkdir(tmp)
-            for name, data in members:
-                with builtins.open(os.path.join(tmp, name), "wb") as fh:
-                    fh.write(data)
-                    fh.flush()
-                    os.fsync(fh.fileno())
-            _fsync_dir(tmp)
-        if layout == "folder" and os.path.isdir(path):
-            _remove(path)  # a corrupt shard being replaced
-        os.replace(tmp, path)
-        _fsync_dir(os.path.dirname(path))
+        with atomic_path(path, fsync=True, directory=layout != "tar") as tmp:
+            if layout == "tar":
+                with builtins.open(tmp, "wb") as fh:
+                    with tarfile.open(fileobj=fh, mode="w", format=tarfile.USTAR_FORMAT) as tf:
+                        for name, data in members:
+                            ti = tarfile.TarInfo(name)  # fixed metadata: same bytes on every run
+                            ti.size, ti.mtime, ti.mode, ti.uid, ti.gid = len(data), 0, 0o644, 0, 0
+                            ti.uname = ti.gname = ""
+                            tf.addfile(ti, io.BytesIO(data))
+            else:
+                for name, data in members:
+                    with builtins.open(os.path.join(tmp, name), "wb") as fh:
+                        fh.write(data)
     except OSError as e:
-        _remove(tmp)
         raise _io_error("shard", path, e) from None
-    except BaseException:
-        _remove(tmp)
-        raise
 
 
 def _read_members(path, layout):

@@ -3,10 +3,10 @@ PNG/TIFF/JPEG through Pillow. Every write goes to a temporary name in the target
 folder and is renamed into place only when complete."""
 
 import os
-import tempfile
 
 import numpy as np
 
+from .atomic import atomic_path
 from .exr import read_exr, write_exr
 
 _PIL_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
@@ -44,24 +44,10 @@ def read_image(path):
     return np.ascontiguousarray(a, dtype=np.float32)
 
 
-def _umask():
-    m = os.umask(0)
-    os.umask(m)
-    return m
-
-
 def _atomic_pil_save(im, path, **kw):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file normal permissions
-    try:
-        im.save(tmp, format=kw.pop("format", None) or _pil_format(path), **kw)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    fmt = kw.pop("format", None) or _pil_format(path)
+    with atomic_path(path) as tmp:
+        im.save(tmp, format=fmt, **kw)
 
 
 def _pil_format(path):

@@ -34,10 +34,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from typing import Mapping, Optional
 
 import numpy as np
+
+from .atomic import commit, discard, make_temporary
 
 CONTAINERS = {".mkv": ("ffv1", "h264"), ".mp4": ("h264",)}
 DEFAULT_CODEC = {".mkv": "ffv1", ".mp4": "h264"}
@@ -150,14 +151,8 @@ class VideoWriter:
         self.crf = 18 if (self.codec == "h264" and crf is None) else crf
         self.frames = 0
         self._closed = False
-        d = os.path.dirname(os.path.abspath(self.path))
         ext = os.path.splitext(self.path)[1].lower()
-        fd, self._tmp = tempfile.mkstemp(prefix="." + os.path.basename(self.path) + ".", suffix=".tmp" + ext,
-                                         dir=d)
-        os.close(fd)
-        m = os.umask(0)
-        os.umask(m)
-        os.chmod(self._tmp, 0o666 & ~m)
+        self._tmp = make_temporary(self.path)
         try:
             self._out = av.open(self._tmp, mode="w", format="matroska" if ext == ".mkv" else "mp4")
             for k, v in (metadata or {}).items():
@@ -228,9 +223,7 @@ class VideoWriter:
             for pkt in self._stream.encode(None):
                 self._out.mux(pkt)
             self._out.close()
-            with open(self._tmp, "rb+") as fh:
-                os.fsync(fh.fileno())
-            os.replace(self._tmp, self.path)
+            commit(self._tmp, self.path, fsync=True)
         except BaseException:
             self._cleanup()
             raise
@@ -249,8 +242,7 @@ class VideoWriter:
                 out.close()
             except Exception:
                 pass
-        if os.path.exists(self._tmp):
-            os.unlink(self._tmp)
+        discard(self._tmp)
 
     def __enter__(self):
         return self
