@@ -199,7 +199,7 @@ def test_the_turb_package_has_no_import_cycle():
     # the graph sees the imports (relative, lazy, of a name or of a module) ...
     assert "turb.cli._common" in graph["turb.cli.render"]
     assert "turb.cli.flow" in graph["turb.cli.validate"]  # imported inside a function
-    assert "turb.io.exr" in graph["turb.io.images"]
+    assert "turb.io.exr" in graph["turb.io.images"] and "turb.io.atomic" in graph["turb.io.images"]
     assert "turb._errors" in graph["turb.cli"] and "turb.dataset.run" in graph["turb.dataset"]
     assert "turb.cli" in graph["turb.__main__"]
     # ... and no module reaches itself through them
@@ -288,3 +288,15 @@ def test_two_atomic_writers_in_one_folder_never_collide(tmp_path):
             assert _check_payload(fh.read()) == f"{w}-own-{n - 1}"
     assert sorted(os.listdir(tmp_path)) == sorted(["same.bin"] + [f"{w}.bin" for w in (
         "thread0", "thread1", "thread2", "proc0", "proc1")])
+
+
+def test_cli_is_one_module_per_subcommand():
+    import argparse
+
+    from turb import cli
+    names = [m.__name__.rpartition(".")[2] for m in cli.SUBCOMMANDS]
+    assert names == ["render", "video", "validate", "info", "plot_correlation", "dataset", "devices", "demo"]
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert list(sub.choices) == [n.replace("_", "-") for n in names]
+    for m, (name, p) in zip(cli.SUBCOMMANDS, sub.choices.items()):
+        assert p.get_default("func") is m.run, name

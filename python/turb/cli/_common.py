@@ -37,7 +37,7 @@ def add_scene_args(p):
 
 
 def add_flow_args(p, fps=True):
-    """--wind/--wind-profile/--layers/--boiling (frozen flow, issue 12; turb/cli/flow.py)."""
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py)."""
     g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
     w = g.add_mutually_exclusive_group()
     w.add_argument("--wind", default=None, metavar="VX,VY",

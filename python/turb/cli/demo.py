@@ -44,7 +44,7 @@ def run(args):
     print("wrote", write_image(os.path.join(out, "before_after.png"), side))
     preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
     print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
-    # frozen flow (issue 12): the same scene with a light crosswind, frames correlated in time
+    # frozen flow (docs/frozen_flow.md): the same scene with a light crosswind, frames correlated in time
     from .flow import flow_metadata, layer_lines
     from ..simulator import Simulator
     with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
