@@ -37,6 +37,7 @@ import numpy as np
 
 import turb
 import turb.dataset as td
+from turb.dataset.worker import _state
 
 
 def config(size, samples, fps, seed=11):
@@ -55,7 +56,7 @@ def warm(size):
 
 def cold_caches():
     """Empty this process's plan and error caches (the kernels stay compiled)."""
-    st = td._state()
+    st = _state()
     st["plans"].clear()
     st["errors"].clear()
 
