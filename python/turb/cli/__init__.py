@@ -6,8 +6,11 @@ they share are in :mod:`turb.cli._common`, frozen flow's in :mod:`turb.cli.flow`
 :mod:`turb.cli.sidecar` and :mod:`turb.cli.flow_check`.
 """
 
+from __future__ import annotations
+
 import argparse
 import sys
+from typing import Sequence
 
 from .. import _errors
 from . import dataset, demo, devices, info, plot_correlation, render, validate, video
@@ -16,7 +19,7 @@ from . import dataset, demo, devices, info, plot_correlation, render, validate, 
 SUBCOMMANDS = (render, video, validate, info, plot_correlation, dataset, devices, demo)
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """The ``turb`` argument parser, one subparser per module of :data:`SUBCOMMANDS`."""
     ap = argparse.ArgumentParser(prog="turb", description=(
         "Turbulence-induced image distortion (Schwartzman et al., ICCP 2017) on OpenCL. "
@@ -27,7 +30,7 @@ def build_parser():
     return ap
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     """Run ``turb`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
     args = build_parser().parse_args(argv)
     try:

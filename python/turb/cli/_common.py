@@ -20,6 +20,8 @@ _PHYS = [  # (option, Params name, help)
 
 
 def add_scene_args(p):
+    """The scene options (--preset and the physical values), --seed, --method, --tolerance,
+    --warp, --blur and --device."""
     g = p.add_argument_group("scene (SI units; start from --preset, override any value)")
     g.add_argument("--preset", default="fig10", help="fig10 (paper Sec. 4.3, default), fig11, fig12 (Table 1)")
     for opt, _, h in _PHYS:
@@ -53,6 +55,7 @@ def add_flow_args(p, fps=True):
 
 
 def scene_params(args):
+    """The turb.Params of the parsed scene options: the preset with the values given."""
     from ..params import preset
     p = preset(args.preset)
     changes = {name: getattr(args, name) for _, name, _ in _PHYS if getattr(args, name) is not None}
@@ -66,6 +69,7 @@ def flow_options(args):
 
 
 def load_input(path):
+    """The input image as float32 (H, W, C): a file, or the 512 x 512 test chart for "chart"."""
     from ..chart import test_chart
     from ..io.images import read_image
     if path == "chart":
@@ -87,6 +91,8 @@ def check_out_dir(d):
 
 
 class Progress:
+    """A one-line progress bar on stderr: frames done and frames per second."""
+
     def __init__(self, total, stream=sys.stderr):
         self.total, self.stream, self.t0, self.done = total, stream, time.perf_counter(), 0
 

@@ -1,10 +1,14 @@
 """``turb dataset``: a training set of clean/distorted/field shards and a manifest (turb.dataset)."""
 
+from __future__ import annotations
+
+import argparse
 import signal
 import sys
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb dataset`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("dataset", help="training set: clean/distorted/field shards + manifest, on Dask")
     p.add_argument("config", help="dataset config, .json or .toml (see docs/dataset.md)")
     p.add_argument("-o", "--output", required=True, help="output folder (an unfinished one is completed)")
@@ -17,7 +21,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """Generate or complete the dataset of ``args.config`` in ``args.output``; returns the exit status."""
     from .. import dataset
 
     def on_term(signum, frame):

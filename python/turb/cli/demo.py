@@ -1,5 +1,8 @@
 """``turb demo``: the built-in example, the test chart through the fig10 preset."""
 
+from __future__ import annotations
+
+import argparse
 import json
 import os
 
@@ -12,7 +15,8 @@ from .video import run_video
 DEMO_WIND, DEMO_FPS, DEMO_WIND_FRAMES = (0.15, 0.0), 25.0, 36
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb demo`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("demo", help="the built-in example: test chart, fig10, frames + before/after + preview")
     p.add_argument("-o", "--output", default="demo-out", help="output folder")
     p.add_argument("--frames", type=int, default=50)
@@ -22,8 +26,9 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
-    """The built-in example: the test chart through the fig10 preset."""
+def run(args: argparse.Namespace) -> int:
+    """The built-in example: the test chart through the fig10 preset, frames, a before/after
+    image, GIF and MP4 previews and the Fig. 4 plot in ``args.output``; returns the exit status."""
     import numpy as np
 
     from ..chart import test_chart

@@ -1,11 +1,15 @@
 """``turb info``: the physics of a scene (q, gamma, sigma, theta_D, rho, r0, theta0, blur)."""
 
+from __future__ import annotations
+
+import argparse
 import json
 
 from ._common import add_flow_args, add_scene_args, flow_options, scene_params
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb info`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("info", help="print the physics of a scene (q, gamma, sigma, theta_D, rho, r0, theta0, blur)")
     add_scene_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -14,7 +18,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """Print the physics of the scene (``--json``: as JSON); returns the exit status."""
     flow = flow_options(args)
     p = scene_params(args)
     rows = [

@@ -1,9 +1,14 @@
 """``turb plot-correlation``: the paper's Fig. 4, b_par and b_perp against eta."""
 
+from __future__ import annotations
+
+import argparse
+
 from ._common import save_fig
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb plot-correlation`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("plot-correlation", help="plot b_par, b_perp against eta (paper Fig. 4)")
     p.add_argument("-o", "--output", default="fig4_correlation.png", help="PNG path")
     p.add_argument("--rho", default="4,10", help="comma-separated rho values")
@@ -12,7 +17,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """Write the Fig. 4 plot to ``args.output``; returns the exit status."""
     print(plot_correlation(args.output, [float(r) for r in args.rho.split(",")], args.eta_max))
     return 0
 

@@ -1,11 +1,15 @@
 """``turb render``: frame ``--index`` of a scene, one distorted image."""
 
+from __future__ import annotations
+
+import argparse
 import os
 
 from ._common import add_scene_args, check_out_dir, load_input, scene_params
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb render`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("render", help="distort one image (frame --index of the scene)")
     p.add_argument("input", help='image (EXR, PNG, TIFF, JPEG) or "chart" for the built-in test chart')
     p.add_argument("-o", "--output", required=True, help="output image (.exr, .png, .tif, .jpg)")
@@ -16,7 +20,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """Render frame ``--index`` of ``args.input`` to ``args.output``; returns the exit status."""
     from ..io.images import write_image
     from ..simulator import Simulator
     from ..io.exr import write_exr

@@ -1,13 +1,17 @@
 """``turb validate``: the paper's Fig. 13 check of the correlation (with ``--wind``: the
 space-time correlation of frozen flow, turb.cli.flow_check)."""
 
+from __future__ import annotations
+
+import argparse
 import os
 
 from ..io.atomic import write_json
 from ._common import Progress, add_flow_args, add_scene_args, flow_options, save_fig, scene_params
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb validate`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("validate", help="paper Fig. 13: empirical vs theoretical correlation "
                                                 "(with --wind: the space-time correlation of frozen flow)")
     p.add_argument("--frames", type=int, default=None,
@@ -23,7 +27,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """The Fig. 13 check, or with ``--wind`` the frozen-flow check; writes the plot and JSON; returns the exit status."""
     flow = flow_options(args)
     if flow is None and args.plot is not None:
         raise ValueError("--plot is for validate --wind (the Fig. 13 check writes OUTPUT/validate.png)")

@@ -1,5 +1,8 @@
 """``turb video``: stream distorted frames to a folder of EXR/PNG files or to one .mkv/.mp4."""
 
+from __future__ import annotations
+
+import argparse
 import json
 import os
 import signal
@@ -20,7 +23,8 @@ VIDEO_WRITERS = 2
 VIDEO_PNG_LEVEL = 1
 
 
-def add_parser(subparsers):
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``turb video`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("video", help="stream N independent distorted frames to a folder")
     p.add_argument("input", help='image or "chart"')
     p.add_argument("-o", "--output", required=True,
@@ -50,7 +54,8 @@ def add_parser(subparsers):
     return p
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
+    """Stream ``args.frames`` frames to ``args.output`` (SIGTERM stops it like Ctrl-C); returns the exit status."""
     from ..io.video import OTHER_VIDEO_EXT, is_container
     container = is_container(args.output)
     flow = flow_options(args)
