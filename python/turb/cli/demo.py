@@ -43,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     sim, paths = run_video(img, p, frames_dir, args.frames, seed=args.seed, fmt=args.format, compression="zip",
                            blur=args.blur, tolerance=args.tolerance)
     print(f"wrote {len(paths)} frames to {frames_dir}/ (sigma = {sim.sigma_px:.2f} px, "
-          f"f theta_D = {p.f_theta_d_px:.2f} px, realised covariance error {sim.covariance_error:.3g}, blur {sim.blur})")
+          f"f theta_D = {p.f_theta_d_px:.2f} px, realised covariance error {sim.covariance_error:.3g}, "
+          f"blur {sim.blur})")
     first = sim.render(img, 0)
     side = np.concatenate([img, np.ones((img.shape[0], 8, 3), np.float32), first], axis=1)
     print("wrote", write_image(os.path.join(out, "before_after.png"), side))

@@ -10,7 +10,8 @@ from ._common import add_flow_args, add_scene_args, flow_options, scene_params
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``turb info`` and its options to ``subparsers``; returns its parser."""
-    p = subparsers.add_parser("info", help="print the physics of a scene (q, gamma, sigma, theta_D, rho, r0, theta0, blur)")
+    p = subparsers.add_parser("info", help="print the physics of a scene "
+                                           "(q, gamma, sigma, theta_D, rho, r0, theta0, blur)")
     add_scene_args(p)
     p.add_argument("--json", action="store_true", help="print JSON")
     add_flow_args(p)

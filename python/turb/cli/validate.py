@@ -28,7 +28,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def run(args: argparse.Namespace) -> int:
-    """The Fig. 13 check, or with ``--wind`` the frozen-flow check; writes the plot and JSON; returns the exit status."""
+    """The Fig. 13 check, or with ``--wind`` the frozen-flow check; writes the plot and the
+    JSON file; returns the exit status."""
     flow = flow_options(args)
     if flow is None and args.plot is not None:
         raise ValueError("--plot is for validate --wind (the Fig. 13 check writes OUTPUT/validate.png)")

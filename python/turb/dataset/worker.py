@@ -27,8 +27,8 @@ _IMAGE_CACHE_SIZE = 16
 def _state():
     st = _STATE.get("st")
     if st is None:
-        st = _STATE["st"] = {"ctx": None, "plans": OrderedDict(), "images": OrderedDict(), "errors": {}, "errors_measured": 0,
-                          "plans_built": 0, "tmp": tempfile.mkdtemp(prefix="turb-dataset-")}
+        st = _STATE["st"] = {"ctx": None, "plans": OrderedDict(), "images": OrderedDict(), "errors": {},
+                             "errors_measured": 0, "plans_built": 0, "tmp": tempfile.mkdtemp(prefix="turb-dataset-")}
     return st
 
 
