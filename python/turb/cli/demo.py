@@ -51,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
     preview = [sim.render(img, i) for i in range(min(args.frames, 24))]
     print("wrote", write_gif(os.path.join(out, "preview.gif"), preview))
     # frozen flow (docs/frozen_flow.md): the same scene with a light crosswind, frames correlated in time
-    from .flow import flow_metadata, layer_lines
     from ..simulator import Simulator
+    from .flow import flow_metadata, layer_lines
     with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
                    frame_rate=DEMO_FPS) as fsim:
         clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]

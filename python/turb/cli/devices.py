@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``turb devices`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("devices", help="list OpenCL devices")

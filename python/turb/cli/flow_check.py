@@ -12,6 +12,7 @@ from ..io.atomic import write_json
 from ._common import save_fig
 from .flow import flow_metadata, jsonable, simulator_kwargs
 
+
 def _lagged_mean(a, b, lx, ly):
     """mean over pixels p with p and p + (lx, ly) inside the image of a[p] * b[p + (lx, ly)]."""
     h, w = a.shape

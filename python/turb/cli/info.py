@@ -68,8 +68,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {name:<30} {value:.6g} {unit}")
     print(f"  {'blur (--blur ' + blur + ')':<30} {choice}")
     if flow is not None:
-        from .flow import layer_lines
         from ..layers import layers
+        from .flow import layer_lines
         rows = layers(p, flow["layers"] or 4, flow["wind"], flow["fps"])
         print(f"  frozen flow at {flow['fps']:g} fps, boiling {flow['boiling']:g} 1/s "
               f"(screen lives: see the Simulator's layers):")

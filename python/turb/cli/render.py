@@ -22,9 +22,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Render frame ``--index`` of ``args.input`` to ``args.output``; returns the exit status."""
+    from ..io.exr import write_exr
     from ..io.images import write_image
     from ..simulator import Simulator
-    from ..io.exr import write_exr
     img = load_input(args.input)
     p = scene_params(args)
     d = os.path.dirname(os.path.abspath(args.output))

@@ -196,8 +196,8 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
                          tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None):
     """run_video into one .mkv/.mp4 (turb.io.video.write_container)."""
     from .. import __version__
-    from ..simulator import Simulator
     from ..io.video import check_container_args, scene_metadata, write_container
+    from ..simulator import Simulator
     if frames < 1:
         raise ValueError(f"frames = {frames}: must be >= 1")
     if start < 0:

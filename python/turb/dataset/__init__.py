@@ -20,13 +20,25 @@ rerun verifies the shards present against the checksums of the manifest and rend
 only the missing ones.
 """
 
-from .config import (DISTRIBUTIONS, FORMATS, LAYOUTS, OUTPUTS, PARAM_INPUTS,  # noqa: F401
-                     DatasetConfigError, load_config, validate_config)
-from .reader import Dataset, open, params_of, simulator_of  # noqa: F401, A004  (turb.dataset.open: the reader)
-from .run import default_workers, generate  # noqa: F401
-from .sampling import image_choice, scene_of  # noqa: F401
-from .shards import decode_exr, num_shards, shard_name, wds_decoder  # noqa: F401
-from .worker import render_shard  # noqa: F401
+from .config import (
+    DISTRIBUTIONS,
+    FORMATS,
+    LAYOUTS,
+    OUTPUTS,
+    PARAM_INPUTS,
+    DatasetConfigError,
+    load_config,
+    validate_config,
+)
+from .reader import Dataset, open, params_of, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
+from .run import default_workers, generate
+from .sampling import image_choice, scene_of
+from .shards import decode_exr, num_shards, shard_name, wds_decoder
+from .worker import render_shard
 
 __all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError",
-           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS"]
+           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS",
+           # also public: the reader's class, the config's choices, the pure functions of (seed, k)
+           # and the shard helpers (docs/dataset.md, bench/bench_dataset.py)
+           "Dataset", "DISTRIBUTIONS", "FORMATS", "LAYOUTS", "scene_of", "image_choice", "shard_name",
+           "num_shards", "render_shard", "default_workers", "wds_decoder", "decode_exr"]

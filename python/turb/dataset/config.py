@@ -15,7 +15,6 @@ import numpy as np
 from .._errors import InvalidArgumentError
 from ..params import _INPUTS
 
-
 # The optics of the scene (r0, D/r0, isoplanatic angle: docs/blur.md) recorded with every sample,
 # and the blur the plan chose.
 _OPTICS_COLUMNS = ("r0", "d_over_r0", "isoplanatic_angle")

@@ -8,7 +8,6 @@ from ..params import _DERIVED
 from ._files import _atomic_write_bytes
 from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 
-
 _SCHEMA_CACHE = {}
 
 

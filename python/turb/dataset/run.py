@@ -272,8 +272,9 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
             dashboard = _dashboard(client, own is not None and scheduler is None)
             if dashboard:
                 log(f"turb dataset: Dask dashboard at {dashboard}")
-            from distributed import as_completed
             import uuid
+
+            from distributed import as_completed
             tag = f"{digest[:12]}-{uuid.uuid4().hex[:8]}"  # this run's tasks, never another's
             futs = [client.submit(render_shard, cfg, j, key=f"turb-dataset-{tag}-{j}", pure=False,
                                   priority=-j) for j in todo]

@@ -8,7 +8,6 @@ import numpy as np
 
 from .config import _base_inputs, _is_dist
 
-
 # Philox stream tags: one stream per (purpose, unit, key), so adding a distribution to
 # the config never shifts the draws of another.
 _STREAM_PARAM, _STREAM_IMAGE = 1, 2

@@ -18,7 +18,6 @@ from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 from .sampling import _fit, _load_source, image_choice, scene_of
 from .shards import _shard_range, shard_name
 
-
 _STATE = {}  # per process: one OpenCL context per worker process, shared by its tasks
 _PLAN_CACHE_SIZE = 4
 _IMAGE_CACHE_SIZE = 16
