@@ -2,6 +2,7 @@
 one version everywhere, no compiler chatter on a cold kernel cache, and the
 plan's every choice readable as fields."""
 
+import json
 import os
 import re
 import subprocess
@@ -321,3 +322,17 @@ def test_cli_is_one_module_per_subcommand():
     assert list(sub.choices) == [n.replace("_", "-") for n in names]
     for m, (name, p) in zip(cli.SUBCOMMANDS, sub.choices.items()):
         assert p.get_default("func") is m.run, name
+
+
+def test_the_turb_command_and_python_m_turb_run_the_cli():
+    from importlib.metadata import entry_points
+
+    from turb import cli
+    eps = entry_points()
+    eps = eps.select(group="console_scripts") if hasattr(eps, "select") else eps["console_scripts"]
+    ep = next(e for e in eps if e.name == "turb")
+    assert ep.value == "turb.cli:main" and ep.load() is cli.main
+    for cmd in ([sys.executable, "-m", "turb"], [os.path.join(os.path.dirname(sys.executable), "turb")]):
+        r = subprocess.run(cmd + ["info", "--preset", "fig12", "--json"], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert json.loads(r.stdout)["sigma_px"] == turb.preset("fig12").sigma_px  # the JSON float round-trips
