@@ -11,7 +11,7 @@ import pytest
 import turb
 from turb import cli
 from turb.chart import test_chart as make_chart
-from turb.imageio import read_image, write_image
+from turb.io.images import read_image, write_image
 
 pytestmark = pytest.mark.slow
 
