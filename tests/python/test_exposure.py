@@ -83,6 +83,23 @@ def test_frame_is_the_mean_of_its_subframe_warps(method):
     assert np.array_equal(f7, s.render(img, 7, method="scatter")) or method == "gather"
 
 
+def test_one_subframe_frames_share_transforms():
+    """K = 1 (a slow wind, a short exposure): the sub-frame at t + E/2, frames 2m and
+    2m + 1 in one transform as instantaneous frames are; any order gives the same frames."""
+    s = sim_with(seed=6, wind=(0.02, 0.0), layers=2, exposure=0.004)
+    assert s.exposure_subframes == 1 and "still" not in s.plan_report()
+    img = np.random.default_rng(5).random((48, 64, 1)).astype(np.float32)
+    E = s.info["exposure_frames"]
+    later = [s.render(img, t) for t in (5, 4, 9)]
+    for t, f in zip((5, 4, 9), later):
+        ref = turb.warp(img, s.field_at(t + 0.5 * E))
+        assert np.abs(f - ref).max() < 5e-5
+    streamed = dict(s.frames(img, 3, start=3))
+    assert np.array_equal(streamed[4], later[1]) and np.array_equal(streamed[5], later[0])
+    s.field(4)  # an instantaneous pair in the buffers in between
+    assert np.array_equal(s.render(img, 5), later[0])
+
+
 def test_field_at_integral_times_is_the_frame():
     s = sim_with(seed=2, wind=(1.0, 0.0), layers=2)
     for t in (0, 1, 10):

@@ -184,6 +184,29 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
         }
         x->scratch_floats = n;
     }
+    if (x->K == 1) {
+        /* One sub-frame, at t + E/2: frames 2m and 2m + 1 share a transform as
+         * instantaneous frames do, so a frame costs what an instantaneous one does.
+         * The pair cache tags it -2 - m (instantaneous pairs are >= 0, nothing is -1). */
+        int64_t m = index / 2;
+        double t[2] = {(double)(2 * m) + 0.5 * x->E, (double)(2 * m + 1) + 0.5 * x->E};
+        int two = 1;
+        if (pl->cached_pair != -2 - m || pl->cached_seed != seed) {
+            pl->cached_pair = -1;
+            if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+            if (two) pl->cached_pair = -2 - m, pl->cached_seed = seed;
+        }
+        if (!two) { /* the two times need more screens than a pair holds: this frame alone */
+            double one[2] = {(double)index + 0.5 * x->E, (double)index + 0.5 * x->E};
+            if ((st = pl->ops->synthesise_times(pl->method, seed, one, &two)) != TURB_OK) return st;
+        }
+        if ((st = warp_sub(pl, two ? (int)(index & 1) : 0, image, method, frame)) != TURB_OK) {
+            pl->cached_pair = -1;
+            return st;
+        }
+        pl->prof.frames++;
+        return TURB_OK;
+    }
     /* the pair cache holds integral frames only */
     pl->cached_pair = -1;
     cl_uint nn = (cl_uint)n;

@@ -13,6 +13,8 @@ from .video import run_video
 
 #: the demo's correlated clip: wind (m/s, x right), frame rate and length (0.9..4.8 px/frame for fig10)
 DEMO_WIND, DEMO_FPS, DEMO_WIND_FRAMES = (0.15, 0.0), 25.0, 36
+#: the clip's exposure time [s]: 10 ms, a camera's usual daylight exposure at 25 fps (docs/exposure.md)
+DEMO_EXPOSURE = 0.01
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -54,11 +56,12 @@ def run(args: argparse.Namespace) -> int:
     from ..simulator import Simulator
     from .flow import flow_metadata, layer_lines
     with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
-                   frame_rate=DEMO_FPS) as fsim:
+                   frame_rate=DEMO_FPS, exposure=DEMO_EXPOSURE) as fsim:
         clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]
         fm = flow_metadata(fsim)
         # (no temporal_error here: at 512^2 it costs ~30 s; turb validate --wind reports it)
-        print(f"frozen flow: wind {DEMO_WIND} m/s at {DEMO_FPS:g} fps, {DEMO_WIND_FRAMES} frames:")
+        print(f"frozen flow: wind {DEMO_WIND} m/s at {DEMO_FPS:g} fps, exposure {1e3 * DEMO_EXPOSURE:g} ms "
+              f"({fsim.exposure_subframes} sub-frames), {DEMO_WIND_FRAMES} frames:")
         for line in layer_lines(fsim.layers):
             print(line)
     print("wrote", write_gif(os.path.join(out, "preview_wind.gif"), clip, fps=DEMO_FPS))
@@ -66,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         from .. import __version__
         from ..io.video import scene_metadata, write_container
         meta = scene_metadata(p, seed=args.seed, fps=DEMO_FPS, frames=len(clip), wind=fm["wind"],
+                              exposure_s=DEMO_EXPOSURE,
                               n_layers=fm["n_layers"], turb_version=__version__)
         meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
         mp4 = os.path.join(out, "preview_wind.mp4")
