@@ -79,8 +79,8 @@ def test_frame_is_the_mean_of_its_subframe_warps(method):
         got = s.render(img, t, method=method)
         assert np.abs(got - ref).max() < 5e-5
     # frames() streams the same frames
-    (_, f7), = list(s.frames(img, 1, start=7))
-    assert np.array_equal(f7, s.render(img, 7, method="scatter")) or method == "gather"
+    (_, f7), = list(s.frames(img, 1, start=7, method=method))
+    assert np.array_equal(f7, s.render(img, 7, method=method))
 
 
 def test_one_subframe_frames_share_transforms():
