@@ -262,8 +262,11 @@ typedef enum turb_method {
      * grid (aliasing folded in), the rest on a coarse grid and a direct wave
      * lattice over a much larger domain, interpolated with a cubic B-spline.
      * opts.tolerance picks the configuration; the error reached is measured
-     * exactly (info.covariance_error). The default. */
+     * exactly (info.covariance_error). The default. TURB_METHOD_TWO_SCALE
+     * names it for what it is; TURB_METHOD_EXACT is the older name of the same
+     * value (its error is measured exactly, not zero). */
     TURB_METHOD_EXACT = 0,
+    TURB_METHOD_TWO_SCALE = 0,
     /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
      * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
      * det <= 0), normalised to unit variance (step 7). The baseline. */

@@ -13,7 +13,8 @@ from .device import Context
 from .params import Params
 from .warp import prepare_image
 
-METHODS = {"exact": 0, "paper": 1, "single_grid": 2}
+# "two_scale" names the default method for what it is; "exact" is its older name (same plans, same bits).
+METHODS = {"exact": 0, "two_scale": 0, "paper": 1, "single_grid": 2}
 BLURS = {"none": 0, "mean": 1, "random": 2, "auto": 3}
 _DIRECTIONS = ("x", "y", "diag")
 
@@ -80,8 +81,8 @@ class Simulator:
         Largest covariance error over the image's lags the user accepts, in units of σ²
         (default 1e-3). For ``"exact"`` it picks the grids (see :meth:`plan_report`); the
         error reached is measured exactly and reported by :attr:`covariance_error`.
-    method : {"exact", "paper", "single_grid"}, optional
-        ``"exact"`` (default): two-scale synthesis from the closed-form spectrum of the
+    method : {"exact", "two_scale", "paper", "single_grid"}, optional
+        ``"exact"`` (default; ``"two_scale"`` is the same method by what it is): two-scale synthesis from the closed-form spectrum of the
         curl-free field (docs/two_scale.md); ``"paper"``: the paper's recipe (Secs. 5–6),
         the baseline; ``"single_grid"``: the closed-form spectrum on one 2U grid (the
         simpler method ``"exact"`` replaced, error ~0.01).
@@ -166,6 +167,8 @@ class Simulator:
             raise TypeError(f"shape must be a (height, width) tuple, got {shape!r}")
         h, w = (_int("shape[0] (height)", shape[0], 1), _int("shape[1] (width)", shape[1], 1))
         method_code = _choice("method", method, METHODS)
+        if method == "two_scale":
+            method = "exact"
         blur_code = _choice("blur", blur, BLURS)
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")

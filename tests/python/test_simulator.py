@@ -181,3 +181,14 @@ def test_closed_simulator_raises(ctx, fig10):
         with pytest.raises(ValueError, match="closed"):
             call()
     sim.close()  # idempotent
+
+
+def test_two_scale_is_the_exact_method_by_name():
+    """method="two_scale" names the default method: the same plan and the same bits as "exact"."""
+    img = np.random.default_rng(3).random((24, 30)).astype(np.float32)
+    a = turb.Simulator(turb.preset("fig10"), (24, 30), method="exact", blur="none", seed=5, measure_error=False)
+    b = turb.Simulator(turb.preset("fig10"), (24, 30), method="two_scale", blur="none", seed=5, measure_error=False)
+    assert b.method == "exact"
+    assert a.render(img, 7).tobytes() == b.render(img, 7).tobytes()
+    with pytest.raises(ValueError, match="method"):
+        turb.Simulator(turb.preset("fig10"), (24, 30), method="two-scale")

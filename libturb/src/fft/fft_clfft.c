@@ -197,5 +197,10 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
 }
 
 const turb__fft_backend turb__fft_backend_clfft = {
-    "clFFT", create, enqueue_backward, destroy, fft2_double, turb__clfft_cost,
+    .name = "clFFT",
+    .create = create,
+    .enqueue_backward = enqueue_backward,
+    .destroy = destroy,
+    .fft2_double = fft2_double,
+    .cost = turb__clfft_cost,
 };

@@ -302,5 +302,10 @@ static turb_status fft2_double(turb_context *ctx, int ny, int nx, int batch, dou
 const char *turb__fftw_mode(turb_context *ctx) { return native_supported(ctx) ? "native" : "map"; }
 
 const turb__fft_backend turb__fft_backend_fftw = {
-    "FFTW", create, enqueue_backward, destroy, fft2_double, turb__fftw_cost,
+    .name = "FFTW",
+    .create = create,
+    .enqueue_backward = enqueue_backward,
+    .destroy = destroy,
+    .fft2_double = fft2_double,
+    .cost = turb__fftw_cost,
 };

@@ -136,17 +136,17 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
 }
 
 const turb__method_ops turb__method_single_grid = {
-    "single_grid",
-    turb__one_grid_footprint,
-    create,
-    turb__one_grid_measure,
-    turb__one_grid_describe,
-    turb__one_grid_report,
-    turb__one_grid_finer,
-    turb__one_grid_upload,
-    turb__one_grid_synthesise_pair,
-    turb__one_grid_enqueue_field,
-    turb__one_grid_release,
-    NULL, /* no frozen flow */
-    NULL,
+    .name = "single_grid",
+    .footprint = turb__one_grid_footprint,
+    .create = create,
+    .measure = turb__one_grid_measure,
+    .describe = turb__one_grid_describe,
+    .report = turb__one_grid_report,
+    .finer = turb__one_grid_finer,
+    .upload = turb__one_grid_upload,
+    .synthesise_pair = turb__one_grid_synthesise_pair,
+    .enqueue_field = turb__one_grid_enqueue_field,
+    .release = turb__one_grid_release,
+    .flow_layers = NULL, /* no frozen flow */
+    .space_time = NULL,
 };

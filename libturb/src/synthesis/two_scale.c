@@ -551,6 +551,17 @@ static turb_status upload(void *state)
 }
 
 const turb__method_ops turb__method_two_scale = {
-    "exact", footprint, create, turb__ts_measure, describe, report, finer, upload,
-    turb__ts_synthesise_pair, turb__ts_enqueue_field, release, turb__flow_layers_get, turb__flow_space_time,
+    .name = "exact",
+    .footprint = footprint,
+    .create = create,
+    .measure = turb__ts_measure,
+    .describe = describe,
+    .report = report,
+    .finer = finer,
+    .upload = upload,
+    .synthesise_pair = turb__ts_synthesise_pair,
+    .enqueue_field = turb__ts_enqueue_field,
+    .release = release,
+    .flow_layers = turb__flow_layers_get,
+    .space_time = turb__flow_space_time,
 };

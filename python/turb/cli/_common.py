@@ -27,7 +27,7 @@ def add_scene_args(p):
     for opt, _, h in _PHYS:
         g.add_argument(opt, type=float, default=None, help=h)
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--method", default="exact", choices=["exact", "paper", "single_grid"],
+    p.add_argument("--method", default="exact", choices=["exact", "two_scale", "paper", "single_grid"],
                    help="field synthesis method (default exact: two-scale, error within --tolerance)")
     p.add_argument("--tolerance", type=float, default=1e-3,
                    help="largest covariance error accepted, in units of sigma^2 (default 1e-3; picks the grids)")

@@ -111,7 +111,7 @@ def flow_settings(args) -> dict | None:
         wind = np.array([[0.0, vx, vy]])
     else:
         wind = read_wind_profile(prof)
-    if getattr(args, "method", "exact") != "exact":
+    if getattr(args, "method", "exact") not in ("exact", "two_scale"):
         raise ValueError(f"--wind: frozen flow needs --method exact, not {args.method!r}")
     fps = check_fps(getattr(args, "fps", 25.0))
     if layers is not None and not 1 <= layers <= MAX_LAYERS:
