@@ -14,8 +14,9 @@ say() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 #    and clang with its libFuzzer runtime. FFTW (GPL-2+) for the host FFT backend:
 #    this build links it (-DTURB_WITH_FFTW=ON below), so the libturb it installs
 #    is GPL; drop that flag for an MIT build (clFFT only). KissFFT (BSD-3): the
-#    FFT benchmark's permissive comparison row only.
-DEB_PKGS="pocl-opencl-icd ocl-icd-opencl-dev opencl-headers libclfft-dev libopenexr-dev pybind11-dev clinfo cmake ninja-build pkg-config g++ gcc valgrind clang libclang-rt-14-dev libfftw3-dev libkissfft-dev"
+#    FFT benchmark's permissive comparison row only. Doxygen: the C API reference
+#    that scripts/docs.sh builds and the test suite checks for warnings.
+DEB_PKGS="pocl-opencl-icd ocl-icd-opencl-dev opencl-headers libclfft-dev libopenexr-dev pybind11-dev clinfo cmake ninja-build pkg-config g++ gcc valgrind clang libclang-rt-14-dev libfftw3-dev libkissfft-dev doxygen"
 missing=""
 for p in $DEB_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
@@ -29,12 +30,13 @@ else
   say "Debian packages present"
 fi
 
-# 2. Python packages: build requirements and the test/plot dependencies.
-PY_PKGS="numpy scipy mpmath pytest hypothesis matplotlib pillow scikit-build-core pybind11 pyopencl openexr av dask distributed pyarrow webdataset"
+# 2. Python packages: build requirements, the test/plot dependencies and pdoc (the
+#    Python API reference of scripts/docs.sh, checked by the test suite).
+PY_PKGS="numpy scipy mpmath pytest hypothesis matplotlib pillow scikit-build-core pybind11 pyopencl openexr av dask distributed pyarrow webdataset pdoc"
 if ! "$PYTHON" - <<'PY' 2>/dev/null
 import importlib
 for m in ("numpy", "scipy", "mpmath", "pytest", "hypothesis", "matplotlib", "PIL", "scikit_build_core", "pybind11", "pyopencl", "OpenEXR",
-          "av", "dask", "distributed", "pyarrow", "webdataset"):
+          "av", "dask", "distributed", "pyarrow", "webdataset", "pdoc"):
     importlib.import_module(m)
 PY
 then
