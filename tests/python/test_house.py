@@ -101,3 +101,158 @@ def test_no_compiler_chatter_on_a_cold_kernel_cache(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stderr == "", r.stderr
+
+
+def test_api_reference_builds_without_warnings(tmp_path):
+    """scripts/docs.sh builds the C reference (Doxygen, from the header's comments) and
+    the Python one (pdoc, from the docstrings) and fails on any warning of either."""
+    env = dict(os.environ, PYTHON=sys.executable)
+    out = tmp_path / "docs"
+    r = subprocess.run([os.path.join(ROOT, "scripts", "docs.sh"), str(out)], capture_output=True, text=True,
+                       env=env, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    c = (out / "c" / "turb_8h.html").read_text()
+    # the header's plain comments became the functions' documentation
+    assert "turb_plan_create" in c and "Precomputes everything frames need" in c
+    py = (out / "python" / "turb.html").read_text()
+    assert "Simulator" in py and "covariance_error" in py
+
+
+def test_doxygen_filter_reads_the_house_comments():
+    """The filter of scripts/docs.sh: a comment right before code documents it, a comment
+    after code documents that member, a comment followed by a blank line is a heading
+    and stays plain, and the comments' maths (\\int, @) is literal text."""
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        from doxygen_filter import filtered
+    finally:
+        sys.path.pop(0)
+    src = ("/* The file. */\n#include <x.h>\n\n/* ==== Section ==== */\n\n"
+           "/* Does f: \\int g @ 0. */\nint f(void);\n"
+           "typedef struct s {\n    int a; /* the a,\n              over two lines */\n} s;\n")
+    got = filtered(src).split("\n")
+    assert got[0] == "/** @file The file. */"
+    assert got[3] == "/* ==== Section ==== */"
+    assert got[5] == "/** Does f: \\\\int g \\@ 0. */"
+    assert got[8] == "    int a; /**< the a,"
+    assert got[9] == "              over two lines */"
+    assert filtered("int x; /* a */\n") == "int x; /**< a */\n"
+
+
+# The defaults as the README states them (its "Defaults" paragraph); every other doc
+# that names a default of one of these keys must agree.
+def _readme_defaults():
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    m = re.search(r"\*\*Defaults\*\*(.*?)\n\n", text, re.S)
+    assert m, "README.md lost its **Defaults** paragraph"
+    para = m.group(1).replace("\n", " ")
+    found = dict(re.findall(r'`(\w+)=("[^"]*"|[-+.\w]+)`', para))
+    warp = re.search(r'warp `"(\w+)"`', para)
+    assert warp, "the README's Defaults paragraph lost the warp"
+    found["warp"] = f'"{warp.group(1)}"'
+    return found
+
+
+def _c_opts_defaults(tmp_path):
+    """turb_opts_default as a separate C program sees it, in the header's enum names."""
+    src = tmp_path / "defaults.c"
+    src.write_text(r"""
+#include <stdio.h>
+#include <turb.h>
+int main(void) {
+    turb_opts o;
+    turb_opts_default(&o);
+    printf("method=%s\n", o.method == TURB_METHOD_EXACT ? "exact" : o.method == TURB_METHOD_PAPER ? "paper"
+           : o.method == TURB_METHOD_SINGLE_GRID ? "single_grid" : "?");
+    printf("blur=%s\n", o.blur == TURB_BLUR_AUTO ? "auto" : o.blur == TURB_BLUR_NONE ? "none"
+           : o.blur == TURB_BLUR_MEAN ? "mean" : o.blur == TURB_BLUR_RANDOM ? "random" : "?");
+    printf("geometry=%s\n", o.geometry == TURB_GEOMETRY_PAPER ? "paper"
+           : o.geometry == TURB_GEOMETRY_SPHERICAL ? "spherical" : "?");
+    printf("tolerance=%.17g\nframe_rate=%.17g\nboiling=%.17g\n", o.tolerance, o.frame_rate, o.boiling);
+    printf("wind=%s\nn_layers=%d\n", o.wind ? "set" : "None", o.n_layers);
+    return 0;
+}
+""")
+    flags = subprocess.run(["pkg-config", "--cflags", "--libs", "turb"], capture_output=True, text=True)
+    assert flags.returncode == 0, "turb.pc not installed: " + flags.stderr
+    exe = str(tmp_path / "defaults")
+    cc = subprocess.run(["cc", str(src), *flags.stdout.split(), "-o", exe], capture_output=True, text=True)
+    assert cc.returncode == 0, cc.stderr
+    r = subprocess.run([exe], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return dict(line.split("=", 1) for line in r.stdout.split())
+
+
+def test_documented_defaults_agree_with_the_code(tmp_path, ctx):
+    import inspect
+    doc = _readme_defaults()
+    assert set(doc) >= {"method", "tolerance", "blur", "geometry", "wind", "frame_rate", "layers", "boiling",
+                        "warp", "fft"}, doc
+    sim_sig = inspect.signature(turb.Simulator.__init__).parameters
+    def same(code_value, doc_value):
+        if isinstance(code_value, float):
+            return code_value == float(doc_value)
+        return repr(code_value).replace("'", '"') == doc_value
+
+    for key in ("method", "tolerance", "blur", "geometry", "wind", "frame_rate", "layers", "boiling"):
+        assert same(sim_sig[key].default, doc[key]), (key, doc[key], sim_sig[key].default)
+    for fn in (turb.Simulator.render, turb.Simulator.frames, turb.warp):
+        assert inspect.signature(fn).parameters["method"].default == doc["warp"].strip('"'), fn
+    for fn in (turb.correlation, turb.spectrum, turb.layers, turb.space_time_correlation, turb.correlation_table):
+        assert inspect.signature(fn).parameters["geometry"].default == doc["geometry"].strip('"'), fn
+    # the C library's own defaults, read by a separate C program
+    c = _c_opts_defaults(tmp_path)
+    for key in ("method", "blur", "geometry"):
+        assert c[key] == doc[key].strip('"'), (key, c[key], doc[key])
+    for key in ("tolerance", "frame_rate", "boiling"):
+        assert float(c[key]) == float(doc[key]), (key, c[key], doc[key])
+    assert c["wind"] == doc["wind"] == "None"
+    # layers=None is 4 layers, in C (n_layers 0) and in a plan
+    assert c["n_layers"] == "0" and doc["layers"] == "None"
+    sim = turb.Simulator(turb.preset("fig10"), (32, 32), context=ctx, wind=(0.15, 0.0))
+    assert len(sim.layers) == 4
+    assert "(4 layers)" in open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    # fft: no choice (and no TURB_FFT) is the "auto" choice
+    assert doc["fft"] == '"auto"'
+    env_fft = os.environ.pop("TURB_FFT", None)
+    try:
+        assert turb.Context().fft == turb.Context(fft="auto").fft
+    finally:
+        if env_fft is not None:
+            os.environ["TURB_FFT"] = env_fft
+    # every doc that calls a value of one of these keys the default agrees
+    claims = [re.compile(r'`(\w+)="(\w+)"`\)?,? \(?(?:the )?default\b'),
+              re.compile(r'\bdefault(?: is| =|:)? \(?`(\w+)="(\w+)"`')]
+    checked = 0
+    for name in ["README.md"] + sorted("docs/" + f for f in os.listdir(os.path.join(ROOT, "docs"))
+                                      if f.endswith(".md")):
+        text = open(os.path.join(ROOT, name), encoding="utf-8").read().replace("\n", " ")
+        for rx in claims:
+            for key, value in rx.findall(text):
+                if key in doc:
+                    assert f'"{value}"' == doc[key], (name, key, value, doc[key])
+                    checked += 1
+    assert checked >= 5, checked
+    # the geometry's own docs say which one is the default
+    geo = open(os.path.join(ROOT, "docs", "geometry.md"), encoding="utf-8").read()
+    assert re.search(r"stays the\s+default\*\* \(`geometry=\"paper\"`", geo)
+    corr = open(os.path.join(ROOT, "docs", "correlation.md"), encoding="utf-8").read()
+    assert "TURB_GEOMETRY_PAPER, the default" in corr and "the default spherical" not in corr
+
+
+def test_doc_links_resolve():
+    """Every relative link and image of the README, CONTRIBUTING.md and docs/*.md names a
+    file of the tree (a moved section must not leave a dangling link behind)."""
+    docs = ["README.md", "CONTRIBUTING.md"] + ["docs/" + f for f in os.listdir(os.path.join(ROOT, "docs"))
+                                              if f.endswith(".md")]
+    link = re.compile(r"\]\(([^)\s]+)\)")
+    seen = 0
+    for name in docs:
+        base = os.path.dirname(os.path.join(ROOT, name))
+        for target in link.findall(open(os.path.join(ROOT, name), encoding="utf-8").read()):
+            if re.match(r"[a-z]+:", target) or target.startswith("#") or not re.search(r"[./]", target):
+                continue  # a URL, an anchor, or maths such as [x](Ks)
+            path = os.path.normpath(os.path.join(base, target.split("#")[0]))
+            assert os.path.exists(path), f"{name}: link {target} -> {path} does not exist"
+            seen += 1
+    assert seen >= 20, seen
