@@ -1,4 +1,4 @@
-"""Blur benchmark (issue 11): frame time of tilt-only (blur="none") against the mean
+"""Blur benchmark (docs/blur.md): frame time of tilt-only (blur="none") against the mean
 short-exposure blur (blur="mean") for the fig10 scene, RGB, in the same run, as ratios.
 Also the blur's own error: the device blur of one warped frame against the numpy
 reference (tests/reference/blur_reference.py, float64) and the PSF mass beyond the

@@ -1,4 +1,4 @@
-"""The README's headline figures in one run (issue 13's targets): 1024^2 RGB fig10,
+"""The README's headline figures in one run (the release targets of docs/performance.md): 1024^2 RGB fig10,
 tolerance 1e-3, on this machine's OpenCL device.
 
 Rows (each against its baseline measured in this run, as ratios; nothing asserted):
@@ -157,7 +157,7 @@ def main():
     simb = turb.Simulator(p, (n, n), context=ctx, blur="mean")
     t_b = frames_rate(simb, img, max(4, a.frames // 2))
     rows.append(("frame with blur='mean'", f"{1e3 * t_b:.1f} ms", f"{t_b / t_fftw:.2f}x the tilt-only frame", f"{simb.covariance_error:.2e}"))
-    # frozen flow (issue 12) vs independent frames: 4 layers, a 1 m/s crosswind at 30 fps
+    # frozen flow (docs/frozen_flow.md) vs independent frames: 4 layers, a 1 m/s crosswind at 30 fps
     # (fig10: the near layer moves 27 px/frame, so the grids' extra wrap margin is at its cap)
     simf = turb.Simulator(p, (n, n), context=ctx, blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4)
     t_f = frames_rate(simf, img, a.frames)

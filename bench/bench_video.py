@@ -37,7 +37,7 @@ Columns:
                  reference warp| on this frame (image range 0..1; bench_warp.py
                  compares both with the griddata rendering of Eq. 40)
 
-With --disk, instead (issue 13), per size one table of the whole frame in
+With --disk, instead (the to-disk rates of docs/performance.md), per size one table of the whole frame in
 memory and to disk, every row measured in this run:
   - in memory: Simulator.frames() (the rate every other row is divided by);
   - the numpy baseline, two ways: "sensible" (bench/numpy_frame.py: the filter
@@ -49,7 +49,7 @@ memory and to disk, every row measured in this run:
     containers, with 2 and 4 writer threads where that matters; columns frames/s,
     x in-memory rate, x sensible numpy;
   - one EXR file write of the frame, zip float, serial (threads=1) against the
-    parallel chunk encoder (default threads) -- the speed-up of issue 13's pool;
+    parallel chunk encoder (default threads) -- the speed-up of the chunk-compression pool;
   - cold-size latency: a fresh process renders the first frame of a size no earlier
     process used, with a PoCL kernel cache (POCL_CACHE_DIR) that holds only what a
     render at another size compiled (libturb's own programs, and clFFT kernels of
@@ -310,7 +310,7 @@ def bench_size(p, args, h, w, ctx, floors):
 
 HEADER = ("stage", "libturb", "numpy", "x numpy", "floor (same run, same device)", "/ floor", "error reached")
 
-# ------------------------------------------------------------------ --disk (issue 13)
+# ------------------------------------------------------------------ --disk (to disk)
 # (label, run_video keyword arguments, output name); containers are one file.
 DISK_CONFIGS = [
     ("EXR float, zip", dict(fmt="exr", compression="zip"), "d"),
@@ -520,7 +520,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3, help="profiled plans per warp method; repeats of floors")
     ap.add_argument("--numpy-pairs", type=int, default=2, help="numpy recipe pairs (halved above 1.5 Mpixel)")
     ap.add_argument("--disk", action="store_true", help="in memory vs to disk per format, numpy baselines, "
-                    "cold-size latency (issue 13) instead of the stage tables")
+                    "cold-size latency instead of the stage tables")
     ap.add_argument("--quick", action="store_true", help="--disk: skip " + ", ".join(QUICK_SKIP))
     ap.add_argument("--cold-size", default="800x600", help="--disk: the unseen size of the cold-latency rows "
                     "('' skips them)")

@@ -237,7 +237,7 @@ typedef enum turb_method {
     TURB_METHOD_SINGLE_GRID = 2
 } turb_method;
 
-/* Short-exposure blur applied after the warp (issue 11; see the optics block below). */
+/* Short-exposure blur applied after the warp (docs/blur.md; the optics block below). */
 typedef enum turb_blur {
     TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
     TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
@@ -257,11 +257,11 @@ typedef struct turb_opts {
     int profile;            /* 1: per-stage frame times to stderr at turb_plan_destroy (default 0;
                                the environment variable TURB_PROFILE overrides: "0" off, else on) */
     turb_blur blur;         /* short-exposure blur after the warp (default TURB_BLUR_AUTO) */
-    /* issue 12: turb_geometry of the correlation model (docs/geometry.md). The default
+    /* turb_geometry of the correlation model (docs/geometry.md). The default
      * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
      * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
     int geometry;
-    /* issue 12: frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
+    /* Frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
      * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers
      * (m/s in the scene plane, x right, y down; copied at plan creation), and frame t of a
      * seed is the field moved by each layer's wind for t frames at frame_rate. Method exact. */
@@ -323,7 +323,7 @@ typedef struct turb_plan_info {
     int wave_lattice_period;     /* period of the wave lattice [px] */
     int coarse_nodes_y, coarse_nodes_x; /* B-spline nodes of the coarse part over the image */
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
-    /* --- issue 12 --- */
+    /* --- frozen flow (docs/frozen_flow.md) --- */
     int n_layers;                /* frozen-flow layers (0: independent frames) */
 } turb_plan_info;
 TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
@@ -473,7 +473,7 @@ TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t st
                                       turb_frame_sink sink, void *user);
 
 /* ------------------------------------------------------------------------
- * OpenEXR output with a chosen number of encoding threads (issue 13)
+ * OpenEXR output with a chosen number of encoding threads (docs/performance.md, "To disk")
  * ---------------------------------------------------------------------- */
 /* turb_write_exr with the scanline chunks (16 rows for ZIP, 32 for PIZ, 1 for
  * NONE/ZIPS/RLE) packed and compressed by `threads` threads and written in
@@ -508,7 +508,7 @@ TURB_API turb_status turb_write_exr_threads(const char *path, int height, int wi
 TURB_API turb_status turb_context_set_fft(turb_context *ctx, const char *backend);
 TURB_API const char *turb_context_fft(const turb_context *ctx);
 /* ========================================================================
- * Path geometry and frozen-flow layers (issue 12; docs/geometry.md, docs/frozen_flow.md)
+ * Path geometry and frozen-flow layers (docs/geometry.md, docs/frozen_flow.md)
  * ====================================================================== */
 /* Geometry of the two beams in Eq. (13). SPHERICAL: derived from first principles
  * (docs/geometry.md): Bessel argument M = 2 eta xi / (1 - xi), outer scale read on
@@ -600,7 +600,7 @@ TURB_API turb_status turb_plan_space_time_correlation(const turb_plan *plan, siz
 
 /* ------------------------------------------------------------------------
  * Optics of blur: r0, theta0 and transfer functions (optics.c), and the
- * short-exposure blur of rendered frames (blur.c). Issue 11; docs/blur.md.
+ * short-exposure blur of rendered frames (blur.c); docs/blur.md.
  * Frequencies nu are in cycles per pixel on the sensor; a frequency nu probes
  * the pupil at the separation r = lambda f |nu| / pixel_pitch.
  * ---------------------------------------------------------------------- */

@@ -1,4 +1,4 @@
-"""Frozen-flow layers and the theoretical space-time correlation (issue 12).
+"""Frozen-flow layers and the theoretical space-time correlation (docs/frozen_flow.md).
 
 The path is cut into layers of equal ∫Cn²Q dξ; the spectrum splits over them exactly
 (docs/frozen_flow.md). Each layer is a frozen screen carried by the crosswind at its

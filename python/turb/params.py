@@ -9,7 +9,7 @@ from . import _turb
 # The one list of names lives in C (libturb/src/plan/param_names.h); the binding hands it over.
 _INPUTS: "tuple[str, ...]" = tuple(_turb.PARAM_INPUTS)
 _DERIVED: "tuple[str, ...]" = tuple(_turb.PARAM_DERIVED)
-# Optics of blur (optics.c, issue 11): derived on demand by turb_optics_derive
+# Optics of blur (optics.c, docs/blur.md): derived on demand by turb_optics_derive
 _OPTICS = ("r0", "d_over_r0", "isoplanatic_angle", "isoplanatic_angle_px", "lambda_over_r0_px", "cutoff",
            "sigma_fried_px")
 

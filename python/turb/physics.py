@@ -26,9 +26,9 @@ def _unwrap(a, scalar):
 
 
 #: Path geometries of Eq. (13) (docs/geometry.md): "spherical" is derived from the
-#: two-beam geometry (M = 2 eta xi / (1 - xi), outer scale on the footprint), the
-#: default; "paper" is Eq. (12) as printed (M = 2 eta xi (1 - xi)), the library's
-#: behaviour before issue 12.
+#: two-beam geometry (M = 2 eta xi / (1 - xi), outer scale on the footprint), opt-in;
+#: "paper" is Eq. (12) as printed (M = 2 eta xi (1 - xi)), the default, which keeps the
+#: frames of the releases before the derived geometry bit for bit (docs/findings.md).
 GEOMETRIES = {"spherical": 0, "paper": 1}
 
 

@@ -24,7 +24,7 @@ from turb.chart import test_chart as make_chart
 pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
-# The issue's minimum config, split into 4 shards of one scene each.
+# The README's example config (docs/dataset.md), split into 4 shards of one scene each.
 ISSUE_CFG = {"images": ["chart"], "size": [64, 64], "samples": 12, "frames_per_scene": 3, "seed": 7,
              "scene": {"preset": "fig10", "cn2": {"loguniform": [1e-15, 1e-13]},
                        "distance": {"uniform": [500, 3000]}},

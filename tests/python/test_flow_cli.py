@@ -1,4 +1,4 @@
-"""Frozen flow on the command line (issue 12): ``turb video --wind``, ``turb info --wind``,
+"""Frozen flow on the command line (docs/frozen_flow.md): ``turb video --wind``, ``turb info --wind``,
 ``turb validate --wind``. Frames are checked against the Python API run independently,
 the layers' shifts against v f / (xi (1 - xi) L p F) computed here, and the Monte
 Carlo of ``validate --wind`` against the exact realised covariance."""

@@ -1,4 +1,4 @@
-"""Frozen flow (issue 12, docs/frozen_flow.md): frames moved layer by layer by the wind.
+"""Frozen flow (docs/frozen_flow.md): frames moved layer by layer by the wind.
 
 References, each independent of the code under test:
 - the frames themselves: a single layer moves by its shift (cross-correlation peak);

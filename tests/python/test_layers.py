@@ -1,4 +1,4 @@
-"""Frozen-flow layers and the theoretical space-time correlation (issue 12, docs/frozen_flow.md).
+"""Frozen-flow layers and the theoretical space-time correlation (docs/frozen_flow.md).
 
 Independent references: the whole-path correlation (an identity: the layers split the
 xi integral), the printed-order quadrature of each layer's part of Eq. (13)

@@ -46,7 +46,7 @@ def test_r0_theta0_constant_cn2(name, consts):
     assert abs(p.isoplanatic_angle / float(th) - 1) < 1e-12
     assert abs(p.d_over_r0 - p.aperture_m / p.r0) < 1e-12 * p.d_over_r0
     assert abs(p.isoplanatic_angle_px - p.isoplanatic_angle * p.focal_length / p.pixel_pitch) < 1e-12
-    # the form with an extra (1 - z/L)^(5/3) (issue 11's suggestion) is (B(8/3,8/3) / (3/8))^(-3/5)
+    # the form with an extra (1 - z/L)^(5/3) (docs/blur.md says why not) is (B(8/3,8/3) / (3/8))^(-3/5)
     # = 3.1 times larger; it is not what a point-phase difference gives (next test)
     beta = float(mp.beta(mp.mpf(8) / 3, mp.mpf(8) / 3))
     assert abs((0.375 / beta) ** 0.6 - 3.12) < 0.01

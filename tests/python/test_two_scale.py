@@ -8,7 +8,7 @@
 * the device's fields equal the reference sampler fed with the same Philox noise
   (a direct slow implementation of every stage: filters, both FFTs, waves,
   coarse nodes, spline), to float32 rounding;
-* the issue's targets: within 1e-3 at every lag and in the variance for fig10/11/12
+* the method's targets (docs/two_scale.md): within 1e-3 at every lag and in the variance for fig10/11/12
   at 256^2 and 1024^2; every tolerance tier meets its tolerance (exact metric and
   Monte Carlo).
 """

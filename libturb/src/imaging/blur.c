@@ -1,4 +1,4 @@
-/* Mean short-exposure blur of rendered frames (issue 11; docs/blur.md).
+/* Mean short-exposure blur of rendered frames (docs/blur.md).
  *
  * Each frame is the tilt warp followed by the mean tilt-removed PSF, spatially
  * invariant: frame = warp(image) * PSF_SE, with the OTF

@@ -1,5 +1,5 @@
 /* blur = TURB_BLUR_RANDOM: per-frame random, spatially varying short-exposure
- * PSFs (issue 11; docs/blur.md, "blur = random").
+ * PSFs (docs/blur.md, "blur = random").
  *
  * Phase. The point source's pupil phase is the sum of n_L layered Kolmogorov
  * screens cut from the scene's Cn^2 path: layer j holds an equal share of

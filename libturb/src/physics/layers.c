@@ -1,4 +1,4 @@
-/* Frozen-flow layers and the space-time correlation (issue 12, docs/frozen_flow.md).
+/* Frozen-flow layers and the space-time correlation (docs/frozen_flow.md).
  *
  * G(s) = \int_0^1 w(xi) H_xi(s/m) / m dxi (correlation.c) is an integral over the path, so
  * cutting [0, 1] into intervals splits G, hence the rank-one spectrum S(k) khat khat^T and

@@ -1,4 +1,4 @@
-/* Optics of blur (issue 11): the spherical-wave Fried parameter, the isoplanatic
+/* Optics of blur (docs/blur.md): the spherical-wave Fried parameter, the isoplanatic
  * angle, and the optical transfer functions of the atmosphere, the aperture and
  * the pixel, all for the scene of a turb_params.
  *

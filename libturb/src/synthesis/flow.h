@@ -1,4 +1,4 @@
-/* Frozen flow on the two-scale method (issue 12, docs/frozen_flow.md): the path cut
+/* Frozen flow on the two-scale method (docs/frozen_flow.md): the path cut
  * into layers (layers.c), each layer's spectra on the plan's grids, and per frame one
  * sum over the layers' screens in Fourier space -- each screen moved by its layer's
  * phase ramp e^{-i k.d t} and crossfaded with the next screen of its layer -- before
