@@ -62,6 +62,8 @@ fi
 
 say "Python API (pdoc) -> $OUT/python"
 "$PYTHON" - "$OUT/python" <<'PY'
+import importlib.util
+import pathlib
 import sys
 import warnings
 
@@ -70,7 +72,10 @@ with warnings.catch_warnings(record=True) as caught:
     import pdoc
     import pdoc.render
     pdoc.render.configure(docformat="numpy", show_source=False)
-    pdoc.pdoc("turb", output_directory=__import__("pathlib").Path(sys.argv[1]))
+    # turb's __all__ lists the core API; the dataset engine and the file I/O are
+    # public packages of their own (turb.io where this tree has it)
+    modules = ["turb"] + [m for m in ("turb.dataset", "turb.io") if importlib.util.find_spec(m)]
+    pdoc.pdoc(*modules, output_directory=pathlib.Path(sys.argv[1]))
 bad = [w for w in caught if not issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning))
        or "pdoc" in (w.filename or "")]
 for w in bad:

@@ -1,7 +1,7 @@
 """OpenEXR files of float images and fields, through libturb's C core (OpenEXR 3.1 C API)."""
 
 import os
-from collections.abc import Sequence
+from typing import Sequence
 
 import numpy as np
 
