@@ -9,8 +9,8 @@ header itself carries no markup.
   (``/**``); a block followed by a blank line is a section heading and stays a
   plain comment.
 - A comment after code on the same line documents that member (``/**<``).
-- Inside comments, ``\`` and ``@`` are literal text (the comments write maths such as
-  ``\int``), so they are escaped from Doxygen's command parser.
+- Inside comments, ``\ @ < > & # % $`` are literal text (the comments write maths such as
+  ``\int`` and paths such as ``<name>.cl``), so they are escaped from Doxygen's parser.
 
 Usage (by Doxygen): doxygen_filter.py FILE; writes the filtered text to stdout."""
 import re
@@ -20,7 +20,12 @@ START = re.compile(r"/\*(?![*!])")
 
 
 def literal(s):
-    return s.replace("\\", "\\\\").replace("@", "\\@")
+    # Doxygen's escapes for the characters it would read as commands, HTML tags
+    # (kernels/<name>.cl), links (#name) or link suppression (%name)
+    s = s.replace("\\", "\\\\")
+    for c in "@<>&#%$":
+        s = s.replace(c, "\\" + c)
+    return s
 
 
 def filtered(text):

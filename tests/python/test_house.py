@@ -150,12 +150,12 @@ def test_doxygen_filter_reads_the_house_comments():
     finally:
         sys.path.pop(0)
     src = ("/* The file. */\n#include <x.h>\n\n/* ==== Section ==== */\n\n"
-           "/* Does f: \\int g @ 0. */\nint f(void);\n"
+           "/* Does f: \\int g @ 0 for <name>.cl, #a, 50%. */\nint f(void);\n"
            "typedef struct s {\n    int a; /* the a,\n              over two lines */\n} s;\n")
     got = filtered(src).split("\n")
     assert got[0] == "/** @file The file. */"
     assert got[3] == "/* ==== Section ==== */"
-    assert got[5] == "/** Does f: \\\\int g \\@ 0. */"
+    assert got[5] == "/** Does f: \\\\int g \\@ 0 for \\<name\\>.cl, \\#a, 50\\%. */"
     assert got[8] == "    int a; /**< the a,"
     assert got[9] == "              over two lines */"
     assert filtered("int x; /* a */\n") == "int x; /**< a */\n"
