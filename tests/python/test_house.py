@@ -491,3 +491,22 @@ def test_the_turb_command_and_python_m_turb_run_the_cli():
         r = subprocess.run(cmd + ["info", "--preset", "fig12", "--json"], capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr
         assert json.loads(r.stdout)["sigma_px"] == turb.preset("fig12").sigma_px  # the JSON float round-trips
+
+
+def test_no_comment_or_doc_cites_an_issue_number():
+    """Comments and docs say why (the equation, the source, the doc), never which issue asked
+    for a line: an issue number means nothing to a reader of the tree."""
+    cite = re.compile(r"\bissues? #?\d+|\bissue #\d+", re.I)
+    exts = (".py", ".c", ".h", ".cl", ".cpp", ".sh", ".md", ".txt", ".cmake", ".in")
+    files = ["README.md", "CONTRIBUTING.md", "CMakeLists.txt"]
+    for top in ("python", "libturb", "kernels", "tests", "bench", "scripts", "docs", "cmake"):
+        for d, dirs, names in os.walk(os.path.join(ROOT, top)):
+            dirs[:] = [x for x in dirs if x not in ("__pycache__", "regressions")]
+            files += [os.path.relpath(os.path.join(d, n), ROOT) for n in names if n.endswith(exts)]
+    found = []
+    for name in files:
+        with open(os.path.join(ROOT, name), encoding="utf-8", errors="replace") as f:
+            for i, line in enumerate(f, 1):
+                if cite.search(line):
+                    found.append(f"{name}:{i}: {line.strip()}")
+    assert len(files) > 100 and not found, "\n".join(found)
