@@ -599,6 +599,25 @@ TURB_API turb_status turb_plan_space_time_correlation(const turb_plan *plan, siz
                                                       double *theory);
 
 /* ------------------------------------------------------------------------
+ * Scenes with depth (docs/depth.md): two image points whose scene points lie at
+ * different ranges share the layers of the path.
+ * ---------------------------------------------------------------------- */
+/* Cross-covariance [px^2] of the distortion at two image points r_px[i] pixels apart
+ * whose scene points lie at ranges range1[i], range2[i] [m] from the camera:
+ * b_par (along the separation) and b_perp (across it); at r = 0 both are the zero-lag
+ * covariance. The turbulent path is the scene's, [0, L] with L = params->distance and its
+ * Cn^2 or Cn^2 profile; beyond L the air is still. A layer at z < min(R1, R2, L) has the
+ * footprint D (1 - z/R_i) for range R_i and the spherical-wave tilt weight (1 - z/R_i); the
+ * geometry is the derived one (TURB_GEOMETRY_SPHERICAL), so R1 = R2 = L gives sigma_px^2
+ * times turb_correlation_geom(TURB_GEOMETRY_SPHERICAL, ...). Each range carries Eq. (3)'s
+ * diffraction factor gamma(q_R) / gamma(q_L), q_R = D / sqrt(lambda R). Ranges must lie in
+ * [1e-6 L, 1e6 L] and r_px in [0, 1e5 f theta_D]. A table is built per distinct range pair
+ * (about 0.5 s); consecutive points with the same pair (in either order) share it. */
+TURB_API turb_status turb_depth_covariance(const turb_params *params, size_t n, const double *r_px,
+                                           const double *range1, const double *range2, double *b_par,
+                                           double *b_perp);
+
+/* ------------------------------------------------------------------------
  * Optics of blur: r0, theta0 and transfer functions (optics.c), and the
  * short-exposure blur of rendered frames (blur.c). Issue 11; docs/blur.md.
  * Frequencies nu are in cycles per pixel on the sensor; a frequency nu probes

@@ -296,6 +296,25 @@ darray layers_v(const py::dict &params, int geometry, int n_layers, darray wind,
     return out;
 }
 
+py::tuple depth_covariance_v(const py::dict &params, darray r, darray range1, darray range2)
+{
+    std::vector<double> storage;
+    turb_params p = params_from_dict(params, storage);
+    size_t n = (size_t)r.size();
+    if ((size_t)range1.size() != n || (size_t)range2.size() != n)
+        throw py::value_error("depth_covariance: r, range1 and range2 must have the same size");
+    darray bp(r.request().shape), bq(r.request().shape);
+    double *o1 = bp.mutable_data(), *o2 = bq.mutable_data();
+    const double *rr = r.data(), *a = range1.data(), *b = range2.data();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_depth_covariance(&p, n, rr, a, b, o1, o2);
+    }
+    check(st);
+    return py::make_tuple(bp, bq);
+}
+
 darray space_time_v(const py::dict &params, int geometry, int n_layers, darray wind, double frame_rate, double boiling,
                     darray dx, darray dy, darray tau)
 {
@@ -715,6 +734,8 @@ PYBIND11_MODULE(_turb, m)
           py::arg("frame_rate"));
     m.def("space_time_correlation", &space_time_v, py::arg("params"), py::arg("geometry"), py::arg("n_layers"),
           py::arg("wind"), py::arg("frame_rate"), py::arg("boiling"), py::arg("dx"), py::arg("dy"), py::arg("tau"));
+    m.def("depth_covariance", &depth_covariance_v, py::arg("params"), py::arg("r"), py::arg("range1"),
+          py::arg("range2"));
     m.def("correlation", &correlation_v, py::arg("eta"), py::arg("rho"), py::arg("geometry") = 0,
           py::arg("profile") = py::none());
     m.def("spectrum", &spectrum_v, py::arg("k"), py::arg("rho"), py::arg("f_theta_d_px"), py::arg("geometry") = 0);
