@@ -617,6 +617,14 @@ TURB_API turb_status turb_depth_covariance(const turb_params *params, size_t n, 
                                            const double *range1, const double *range2, double *b_par,
                                            double *b_perp);
 
+/* The cross-spectrum of the same two fields [px^2 px^2], k in rad/px: the covariance is
+ * (2 pi)^-2 \int S12(|k|) khat khat^T exp(i k.v) d^2k (the convention of turb_spectrum), so
+ * b_par, b_perp of turb_depth_covariance are (1/4 pi) \int S12 k [J0 -/+ J2](k r) dk, and
+ * equal ranges at L give sigma_px^2 turb_spectrum_geom(TURB_GEOMETRY_SPHERICAL, ...).
+ * +Inf at k = 0 (the 1/k singularity of the layers at the camera). */
+TURB_API turb_status turb_depth_spectrum(const turb_params *params, size_t n, const double *k,
+                                         const double *range1, const double *range2, double *S);
+
 /* ------------------------------------------------------------------------
  * Optics of blur: r0, theta0 and transfer functions (optics.c), and the
  * short-exposure blur of rendered frames (blur.c). Issue 11; docs/blur.md.

@@ -227,6 +227,57 @@ static void pair_transform(const depth_pair *p, double e, double *par, double *p
     *perp = sq;
 }
 
+/* The scene, validated, and B(0; L, L) = sigma^2 normalisation: scale such that
+ * B = scale s(R1) s(R2) (2 R_m / L) \int G12 K dt'. */
+static turb_status depth_setup(const turb_params *params, turb_params *p, const double **prof, double *scale)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(params, "params"))) return st;
+    *p = *params;
+    if ((st = turb_params_derive(p))) return st;
+    *prof = p->cn2_profile_len > 0 ? p->cn2_profile : NULL;
+    *scale = 0;
+    if (p->sigma_px == 0) return TURB_OK;
+    depth_pair ref;
+    if ((st = pair_build(&ref, p->rho, *prof, p->cn2_profile_len, p->distance, p->distance, p->distance))) return st;
+    double I0, I0_perp;
+    pair_transform(&ref, 0.0, &I0, &I0_perp);
+    pair_destroy(&ref);
+    *scale = p->sigma_px * p->sigma_px / (2.0 * I0); /* I0 was in t' = t / 2 */
+    return TURB_OK;
+}
+
+static turb_status check_ranges(const turb_params *p, size_t n, const double *range1, const double *range2)
+{
+    double L = p->distance;
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < 2; k++) {
+            double R = k ? range2[i] : range1[i];
+            if (!(isfinite(R) && R >= 1e-6 * L && R <= 1e6 * L))
+                return turb__fail(TURB_ERR_INVALID_ARG, "range%d[%zu] = %g m: must be in [1e-6 L, 1e6 L] = [%g, %g] m "
+                                  "(L = distance)", k + 1, i, R, 1e-6 * L, 1e6 * L);
+        }
+    return TURB_OK;
+}
+
+/* Rebuilds cur for the pair (R1, R2) unless it already holds it; amp: the pair's factor
+ * scale s(R1) s(R2) (2 R_m / L). */
+static turb_status pair_use(depth_pair *cur, int *have, double *c1, double *c2, double *amp, const turb_params *p,
+                            const double *prof, double scale, double R1, double R2)
+{
+    if (*have && R1 == *c1 && R2 == *c2) return TURB_OK;
+    if (*have) pair_destroy(cur);
+    *have = 0;
+    turb_status st = pair_build(cur, p->rho, prof, p->cn2_profile_len, p->distance, R1, R2);
+    if (st) return st;
+    *have = 1, *c1 = R1, *c2 = R2;
+    double L = p->distance, gL = turb__gamma_q(p->fresnel_number);
+    double q1 = p->aperture_m / sqrt(p->wavelength * R1), q2 = p->aperture_m / sqrt(p->wavelength * R2);
+    /* t = sD/L and t' = t L / (2 R_m): dt = (2 R_m / L) dt' */
+    *amp = scale * sqrt(turb__gamma_q(q1) * turb__gamma_q(q2)) / gL * 2.0 * fmin(R1, L) / L;
+    return TURB_OK;
+}
+
 turb_status turb_depth_covariance(const turb_params *params, size_t n, const double *r_px, const double *range1,
                                   const double *range2, double *b_par, double *b_perp)
 {
@@ -239,48 +290,80 @@ turb_status turb_depth_covariance(const turb_params *params, size_t n, const dou
         (st = turb__check_ptr(b_perp, "b_perp")))
         return st;
     turb_params p = *params;
+    const double *prof;
+    double scale;
     if ((st = turb_params_derive(&p))) return st;
-    double L = p.distance;
-    for (size_t i = 0; i < n; i++) {
+    for (size_t i = 0; i < n; i++)
         if (!(isfinite(r_px[i]) && r_px[i] >= 0 && r_px[i] <= 1e5 * p.f_theta_d_px))
             return turb__fail(TURB_ERR_INVALID_ARG, "r_px[%zu] = %g: must be in [0, 1e5 f theta_D] = [0, %g] px", i,
                               r_px[i], 1e5 * p.f_theta_d_px);
-        for (int k = 0; k < 2; k++) {
-            double R = k ? range2[i] : range1[i];
-            if (!(isfinite(R) && R >= 1e-6 * L && R <= 1e6 * L))
-                return turb__fail(TURB_ERR_INVALID_ARG, "range%d[%zu] = %g m: must be in [1e-6 L, 1e6 L] = [%g, %g] m "
-                                  "(L = distance)", k + 1, i, R, 1e-6 * L, 1e6 * L);
-        }
-    }
-    if (p.sigma_px == 0) {
+    if ((st = check_ranges(&p, n, range1, range2))) return st;
+    if ((st = depth_setup(params, &p, &prof, &scale))) return st;
+    if (scale == 0) {
         for (size_t i = 0; i < n; i++) b_par[i] = b_perp[i] = 0;
         return TURB_OK;
     }
-    const double *prof = p.cn2_profile_len > 0 ? p.cn2_profile : NULL;
-    int n_prof = p.cn2_profile_len;
-    /* normalisation: B(0; L, L) = sigma^2 (Eq. 1) */
-    depth_pair ref, cur;
-    if ((st = pair_build(&ref, p.rho, prof, n_prof, L, L, L))) return st;
-    double I0, I0_perp;
-    pair_transform(&ref, 0.0, &I0, &I0_perp);
-    pair_destroy(&ref);
-    double gL = turb__gamma_q(p.fresnel_number), scale = p.sigma_px * p.sigma_px / (2.0 * I0); /* I0 was in t' = t / 2 */
-    double c1 = -1, c2 = -1, amp = 0;
+    depth_pair cur;
+    double c1 = -1, c2 = -1, amp = 0, L = p.distance;
     int have = 0;
     for (size_t i = 0; i < n; i++) {
-        double R1 = fmin(range1[i], range2[i]), R2 = fmax(range1[i], range2[i]);
-        if (!have || R1 != c1 || R2 != c2) {
-            if (have) pair_destroy(&cur);
-            if ((st = pair_build(&cur, p.rho, prof, n_prof, L, R1, R2))) return st;
-            have = 1, c1 = R1, c2 = R2;
-            double q1 = p.aperture_m / sqrt(p.wavelength * R1), q2 = p.aperture_m / sqrt(p.wavelength * R2);
-            /* t = sD/L and t' = t L / (2 R_m): dt = (2 R_m / L) dt' */
-            amp = scale * sqrt(turb__gamma_q(q1) * turb__gamma_q(q2)) / gL * 2.0 * fmin(R1, L) / L;
-        }
-        double rm = fmin(R1, L), e = r_px[i] / p.f_theta_d_px * 2.0 * rm / L, bp, bq;
+        double R1 = fmin(range1[i], range2[i]), R2 = fmax(range1[i], range2[i]), bp, bq;
+        if ((st = pair_use(&cur, &have, &c1, &c2, &amp, &p, prof, scale, R1, R2))) return st;
+        double e = r_px[i] / p.f_theta_d_px * 2.0 * fmin(R1, L) / L;
         pair_transform(&cur, e, &bp, &bq);
         b_par[i] = amp * bp;
         b_perp[i] = amp * bq;
+    }
+    if (have) pair_destroy(&cur);
+    return TURB_OK;
+}
+
+/* S12(k) = 4 pi amp G12(t') L f theta_D / (2 R_m k), t' = k L f theta_D / (2 R_m): the
+ * transform above read as (1/4 pi) \int S12 k [J0 -/+ J2](k r) dk (module comment). */
+turb_status turb_depth_spectrum(const turb_params *params, size_t n, const double *k, const double *range1,
+                                const double *range2, double *S)
+{
+    turb_status st;
+    turb__clear_error();
+    if ((st = turb__check_ptr(params, "params"))) return st;
+    if (n == 0) return TURB_OK;
+    if ((st = turb__check_ptr(k, "k")) || (st = turb__check_ptr(range1, "range1")) ||
+        (st = turb__check_ptr(range2, "range2")) || (st = turb__check_ptr(S, "S")))
+        return st;
+    for (size_t i = 0; i < n; i++)
+        if (!(isfinite(k[i]) && k[i] >= 0))
+            return turb__fail(TURB_ERR_INVALID_ARG, "k[%zu] = %g rad/px: must be finite and >= 0", i, k[i]);
+    turb_params p = *params;
+    if ((st = turb_params_derive(&p))) return st;
+    if ((st = check_ranges(&p, n, range1, range2))) return st;
+    const double *prof;
+    double scale;
+    if ((st = depth_setup(params, &p, &prof, &scale))) return st;
+    depth_pair cur;
+    double c1 = -1, c2 = -1, amp = 0, L = p.distance, ftd = p.f_theta_d_px;
+    int have = 0;
+    for (size_t i = 0; i < n; i++) {
+        if (scale == 0) {
+            S[i] = 0;
+            continue;
+        }
+        double R1 = fmin(range1[i], range2[i]), R2 = fmax(range1[i], range2[i]), rm = fmin(R1, L);
+        if ((st = pair_use(&cur, &have, &c1, &c2, &amp, &p, prof, scale, R1, R2))) return st;
+        if (k[i] == 0) {
+            S[i] = INFINITY;
+            continue;
+        }
+        double tp = k[i] * L * ftd / (2.0 * rm), G = 0;
+        if (tp < cur.pa[cur.n_piece]) {
+            int lo = 0, hi = cur.n_piece - 1;
+            while (lo < hi) { /* the piece holding tp */
+                int mid = (lo + hi + 1) / 2;
+                if (cur.pa[mid] <= tp) lo = mid;
+                else hi = mid - 1;
+            }
+            G = pair_g(&cur, lo, tp);
+        }
+        S[i] = 4.0 * TURB_PI * amp * G * L * ftd / (2.0 * rm * k[i]);
     }
     if (have) pair_destroy(&cur);
     return TURB_OK;

@@ -315,6 +315,25 @@ py::tuple depth_covariance_v(const py::dict &params, darray r, darray range1, da
     return py::make_tuple(bp, bq);
 }
 
+darray depth_spectrum_v(const py::dict &params, darray k, darray range1, darray range2)
+{
+    std::vector<double> storage;
+    turb_params p = params_from_dict(params, storage);
+    size_t n = (size_t)k.size();
+    if ((size_t)range1.size() != n || (size_t)range2.size() != n)
+        throw py::value_error("depth_spectrum: k, range1 and range2 must have the same size");
+    darray out(k.request().shape);
+    double *o = out.mutable_data();
+    const double *kk = k.data(), *a = range1.data(), *b = range2.data();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_depth_spectrum(&p, n, kk, a, b, o);
+    }
+    check(st);
+    return out;
+}
+
 darray space_time_v(const py::dict &params, int geometry, int n_layers, darray wind, double frame_rate, double boiling,
                     darray dx, darray dy, darray tau)
 {
@@ -735,6 +754,8 @@ PYBIND11_MODULE(_turb, m)
     m.def("space_time_correlation", &space_time_v, py::arg("params"), py::arg("geometry"), py::arg("n_layers"),
           py::arg("wind"), py::arg("frame_rate"), py::arg("boiling"), py::arg("dx"), py::arg("dy"), py::arg("tau"));
     m.def("depth_covariance", &depth_covariance_v, py::arg("params"), py::arg("r"), py::arg("range1"),
+          py::arg("range2"));
+    m.def("depth_spectrum", &depth_spectrum_v, py::arg("params"), py::arg("k"), py::arg("range1"),
           py::arg("range2"));
     m.def("correlation", &correlation_v, py::arg("eta"), py::arg("rho"), py::arg("geometry") = 0,
           py::arg("profile") = py::none());

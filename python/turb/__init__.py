@@ -15,7 +15,7 @@ from .warp import warp
 from .optics import mtf
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
 from .layers import layers, space_time_correlation
-from .depth import depth_covariance, ground_plane_depth, sigma_at_range
+from .depth import depth_covariance, depth_spectrum, ground_plane_depth, sigma_at_range
 from . import dataset  # noqa: E402  (turb.dataset.generate / open; Dask is imported only when used)
 
 __version__ = _turb.version_string()
@@ -23,7 +23,7 @@ version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
 
 __all__ = [
     "Simulator", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
-    "CorrelationTable", "spectrum", "mtf", "layers", "space_time_correlation", "depth_covariance", "ground_plane_depth",
+    "CorrelationTable", "spectrum", "mtf", "layers", "space_time_correlation", "depth_covariance", "depth_spectrum", "ground_plane_depth",
     "sigma_at_range", "Context", "devices", "TurbError",
     "InvalidArgumentError",
     "NoDeviceError", "OpenCLError", "BuildError", "FFTError", "OutOfMemoryError", "NumericalError", "TurbIOError",

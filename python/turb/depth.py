@@ -52,27 +52,58 @@ def depth_covariance(params: Params, r, range1, range2) -> "tuple[np.ndarray, np
     are grouped by pair before the call.
     """
     d = _params_dict(params)
-    a, b, c = np.broadcast_arrays(_real_array("r", r), _real_array("range1", range1),
-                                  _real_array("range2", range2))
-    shape = a.shape
-    L = float(params.distance)
-    r_max = 1e5 * float(params.f_theta_d_px)
-    bad = ~(np.isfinite(a) & (a >= 0) & (a <= r_max))
-    if bad.any():
-        raise _errors.InvalidArgumentError(f"r_px = {a[bad].flat[0]!r}: must be in [0, 1e5 f theta_D] = [0, {r_max:g}] px")
-    for name, x in (("range1", b), ("range2", c)):
-        bad = ~(np.isfinite(x) & (x >= 1e-6 * L) & (x <= 1e6 * L))
-        if bad.any():
-            raise _errors.InvalidArgumentError(f"{name} = {x[bad].flat[0]!r} m: must be in [1e-6 L, 1e6 L] = "
-                                               f"[{1e-6 * L:g}, {1e6 * L:g}] m (L = distance)")
-    a, b, c = (np.ascontiguousarray(x, dtype=np.float64).ravel() for x in (a, b, c))
-    lo, hi = np.minimum(b, c), np.maximum(b, c)
-    order = np.lexsort((hi, lo))  # group equal pairs so that each table is built once
-    bp, bq = _turb.depth_covariance(d, np.ascontiguousarray(a[order]), np.ascontiguousarray(lo[order]),
-                                    np.ascontiguousarray(hi[order]))
+    a, lo, hi, order, shape = _pairs(params, "r_px", r, range1, range2, 1e5 * float(params.f_theta_d_px))
+    bp, bq = _turb.depth_covariance(d, a, lo, hi)
     out_p, out_q = np.empty_like(bp), np.empty_like(bq)
     out_p[order], out_q[order] = bp, bq
     return out_p.reshape(shape), out_q.reshape(shape)
+
+
+def _pairs(params, name, x, range1, range2, x_max):
+    """Validated, broadcast, flattened (x, lo, hi) sorted by range pair, the order, the shape."""
+    a, b, c = np.broadcast_arrays(_real_array(name, x), _real_array("range1", range1), _real_array("range2", range2))
+    shape = a.shape
+    L = float(params.distance)
+    bad = ~(np.isfinite(a) & (a >= 0) & (a <= x_max))
+    if bad.any():
+        raise _errors.InvalidArgumentError(f"{name} = {a[bad].flat[0]!r}: must be in [0, {x_max:g}]")
+    for nm, v in (("range1", b), ("range2", c)):
+        bad = ~(np.isfinite(v) & (v >= 1e-6 * L) & (v <= 1e6 * L))
+        if bad.any():
+            raise _errors.InvalidArgumentError(f"{nm} = {v[bad].flat[0]!r} m: must be in [1e-6 L, 1e6 L] = "
+                                               f"[{1e-6 * L:g}, {1e6 * L:g}] m (L = distance)")
+    a, b, c = (np.ascontiguousarray(v, dtype=np.float64).ravel() for v in (a, b, c))
+    lo, hi = np.minimum(b, c), np.maximum(b, c)
+    order = np.lexsort((hi, lo))  # equal pairs together: each table is built once
+    return (np.ascontiguousarray(a[order]), np.ascontiguousarray(lo[order]), np.ascontiguousarray(hi[order]),
+            order, shape)
+
+
+def depth_spectrum(params: Params, k, range1, range2) -> np.ndarray:
+    """Cross-spectrum S12(|k|) [px² · px²] of the distortion fields at two ranges.
+
+    The covariance of :func:`depth_covariance` is (2π)⁻² ∫ S12 k̂k̂ᵀ e^{ik·v} d²k (the
+    convention of :func:`turb.spectrum`); for range1 = range2 = L it is
+    ``sigma_px**2 * turb.spectrum(k, params, geometry="spherical")``.
+
+    Parameters
+    ----------
+    params : Params
+    k : array_like
+        Wavenumbers [rad/px], finite and >= 0 (S12 = inf at 0).
+    range1, range2 : array_like
+        Ranges [m], in [1e-6 L, 1e6 L], broadcast against ``k``.
+
+    Returns
+    -------
+    ndarray
+    """
+    d = _params_dict(params)
+    a, lo, hi, order, shape = _pairs(params, "k", k, range1, range2, math.inf)
+    S = _turb.depth_spectrum(d, a, lo, hi)
+    out = np.empty_like(S)
+    out[order] = S
+    return out.reshape(shape)
 
 
 def sigma_at_range(params: Params, ranges) -> np.ndarray:

@@ -182,3 +182,38 @@ def test_ground_plane_bad_arguments(kw, match):
     args.update(kw)
     with pytest.raises((ValueError, TypeError), match=match):
         turb.ground_plane_depth(**args)
+
+
+def test_spectrum_at_the_scene_distance_is_the_spherical_spectrum():
+    p = turb.preset("fig10")
+    k = np.array([1e-3, 0.05, 0.3, 1.0, 3.0])
+    S = turb.depth_spectrum(p, k, p.distance, p.distance)
+    want = p.sigma_px ** 2 * turb.spectrum(k, p, geometry="spherical")
+    assert np.max(np.abs(S / want - 1)) < 1e-6
+    assert turb.depth_spectrum(p, 0.0, p.distance, 500.0) == math.inf
+
+
+@pytest.mark.parametrize("r1, r2", [(1.0, 0.4), (0.2, 3.0)])
+def test_spectrum_transforms_to_the_cross_covariance(r1, r2):
+    """(1/4 pi) \\int S12 k [J0 -/+ J2](k r) dk, by scipy quadrature on log-spaced panels."""
+    from scipy import integrate, special
+    p = scene()
+    L = p.distance
+    edges = np.concatenate([[0.0], np.geomspace(1e-7, 40.0, 120)])
+    for r in (3.0, 20.0):
+        want = turb.depth_covariance(p, r, r1 * L, r2 * L)
+        got = np.zeros(2)
+        for a, b in zip(edges[:-1], edges[1:]):
+            kk = np.linspace(a, b, 65)[1:] if a == 0 else np.linspace(a, b, 65)
+            S = turb.depth_spectrum(p, kk, r1 * L, r2 * L) * kk / (4 * math.pi)
+            j0, j2 = special.jv(0, kk * r), special.jv(2, kk * r)
+            got += [integrate.simpson(S * (j0 - j2), x=kk), integrate.simpson(S * (j0 + j2), x=kk)]
+        assert np.max(np.abs(got - np.array(want))) < 1e-4 * p.sigma_px ** 2, (got, want)
+
+
+@pytest.mark.parametrize("k, match", [(-1.0, "k"), (float("nan"), "k"), (float("inf"), "k")])
+def test_spectrum_bad_arguments(k, match):
+    with pytest.raises(turb.InvalidArgumentError, match=match):
+        turb.depth_spectrum(scene(), k, 1000.0, 1000.0)
+    with pytest.raises(turb.InvalidArgumentError, match="range2"):
+        turb.depth_spectrum(scene(), 1.0, 1000.0, -1.0)

@@ -1,0 +1,90 @@
+"""Range planes for depth: the error of interpolating the distortion in range (docs/depth.md).
+
+A depth renderer draws the fields alpha_p of a few range planes R_p (jointly, with their
+exact cross-covariances) and gives a pixel at range R the field
+alpha~(R) = sum_p c_p(R) alpha_p. The covariance of alpha~ is then known exactly from
+the planes' cross-covariances (turb.depth_covariance), so its error against the true
+two-range covariance is computed, not sampled:
+
+    err(r; R, R') = sum_pq c_p(R) c_q(R') B(r; R_p, R_q) - B(r; R, R'),
+
+in units of sigma(R) sigma(R'), the largest over ranges R, R' spanning 10x, separations
+r and both components. Weights: "linear" in log R between the two neighbouring planes;
+"lsq": least squares at zero lag (c = B_PP^-1 B_P(R)), which is exact at the planes and
+never adds variance; "lsq+var": lsq rescaled to the exact variance.
+
+Prints the scene, the planes, the weights and the error; run: python bench/depth_range_error.py
+"""
+import itertools
+import math
+import sys
+import time
+
+import numpy as np
+
+import turb
+
+
+def covariance_table(p, ranges, lags):
+    """B[i, j, l, c]: c = 0 par, 1 perp, for every pair of ranges and lag."""
+    n = len(ranges)
+    out = np.zeros((n, n, len(lags), 2))
+    for i, j in itertools.combinations_with_replacement(range(n), 2):
+        bp, bq = turb.depth_covariance(p, lags, ranges[i], ranges[j])
+        out[i, j, :, 0] = out[j, i, :, 0] = bp
+        out[i, j, :, 1] = out[j, i, :, 1] = bq
+    return out
+
+
+def weights(kind, planes, R, B0):
+    """c (len(R), P). B0: zero-lag covariance over [planes..., R...] (one index space)."""
+    P = len(planes)
+    c = np.zeros((len(R), P))
+    if kind == "linear":
+        lp = np.log(planes)
+        for i, r in enumerate(R):
+            k = int(np.clip(np.searchsorted(lp, math.log(r)) - 1, 0, P - 2))
+            w = (math.log(r) - lp[k]) / (lp[k + 1] - lp[k])
+            c[i, k], c[i, k + 1] = 1 - w, w
+        return c
+    Bpp = B0[:P, :P]
+    for i in range(len(R)):
+        c[i] = np.linalg.solve(Bpp, B0[:P, P + i])
+        if kind == "lsq+var":
+            c[i] *= math.sqrt(B0[P + i, P + i] / (c[i] @ Bpp @ c[i]))
+    return c
+
+
+def main():
+    name = sys.argv[1] if len(sys.argv) > 1 else "fig10"
+    p = turb.preset(name)
+    L = p.distance
+    lags = np.array([0.0, 1.0, 4.0, 16.0, 64.0])
+    R = L * np.geomspace(0.1, 1.0, 7)[1:-1] * np.array([1.07, 0.97, 1.03, 0.95, 1.01])  # off the planes
+    R = np.concatenate([[0.1 * L], R, [L]])
+    print(f"scene {name}: L = {L:g} m, f theta_D = {p.f_theta_d_px:.3g} px, sigma = {p.sigma_px:.3g} px; "
+          f"ranges {R.min():.0f}..{R.max():.0f} m (10x), lags {lags.tolist()} px")
+    t0 = time.perf_counter()
+    for P in (2, 3, 4, 6):
+        planes = L * np.geomspace(0.1, 1.0, P)
+        allr = np.concatenate([planes, R])
+        B = covariance_table(p, allr, lags)
+        n = len(planes)
+        sig = np.sqrt(B[np.arange(len(allr)), np.arange(len(allr)), 0, 0])
+        exact = B[n:, n:] / (sig[n:, None, None, None] * sig[None, n:, None, None])
+        for kind in ("linear", "lsq", "lsq+var"):
+            c = weights(kind, planes, R, B[:, :, 0, 0])
+            approx = np.einsum("ap,bq,pqlc->ablc", c, c, B[:n, :n]) / (
+                sig[n:, None, None, None] * sig[None, n:, None, None])
+            err = np.abs(approx - exact)
+            var = np.max(np.abs(np.diagonal(approx[:, :, 0, 0]) - 1))
+            worst = np.unravel_index(np.argmax(err), err.shape)
+            print(f"P = {P} planes, {kind:8s}: max |err| = {err.max():.2e} (at R = {R[worst[0]]:.0f}, "
+                  f"R' = {R[worst[1]]:.0f} m, r = {lags[worst[2]]:g} px), variance error {var:.2e}, "
+                  f"mean |err| {err.mean():.1e}")
+    print(f"(computed in {time.perf_counter() - t0:.0f} s on the host CPU, double precision; "
+          "the numbers are exact covariances, not samples)")
+
+
+if __name__ == "__main__":
+    main()
