@@ -199,15 +199,19 @@ def test_spectrum_transforms_to_the_cross_covariance(r1, r2):
     from scipy import integrate, special
     p = scene()
     L = p.distance
+    # one call for every node: each call builds the pair's table once
     edges = np.concatenate([[0.0], np.geomspace(1e-7, 40.0, 120)])
+    panels = [np.linspace(a, b, 65)[1 if a == 0 else 0:] for a, b in zip(edges[:-1], edges[1:])]
+    bounds = np.cumsum([0] + [len(q) for q in panels])
+    kk = np.concatenate(panels)
+    S = turb.depth_spectrum(p, kk, r1 * L, r2 * L) * kk / (4 * math.pi)
     for r in (3.0, 20.0):
         want = turb.depth_covariance(p, r, r1 * L, r2 * L)
+        f_par = S * (special.jv(0, kk * r) - special.jv(2, kk * r))
+        f_perp = S * (special.jv(0, kk * r) + special.jv(2, kk * r))
         got = np.zeros(2)
-        for a, b in zip(edges[:-1], edges[1:]):
-            kk = np.linspace(a, b, 65)[1:] if a == 0 else np.linspace(a, b, 65)
-            S = turb.depth_spectrum(p, kk, r1 * L, r2 * L) * kk / (4 * math.pi)
-            j0, j2 = special.jv(0, kk * r), special.jv(2, kk * r)
-            got += [integrate.simpson(S * (j0 - j2), x=kk), integrate.simpson(S * (j0 + j2), x=kk)]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            got += [integrate.simpson(f_par[a:b], x=kk[a:b]), integrate.simpson(f_perp[a:b], x=kk[a:b])]
         assert np.max(np.abs(got - np.array(want))) < 1e-4 * p.sigma_px ** 2, (got, want)
 
 

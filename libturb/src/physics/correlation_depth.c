@@ -21,16 +21,17 @@
  *
  * Numerics. In t' = y0 (t' = t L / (2 R_m)) every feature of G12 has scale O(1), so G12 is
  * tabulated once per range pair as Chebyshev pieces in t': [0, a 2^-8], geometric up to 1,
- * width 1 up to 64, doubling up to 2^14 (G12 falls like t'^(-11/3) beyond). Each G12(t') is
+ * width 1 up to 16 and 2 up to 64 (the beat cos(y1 - y2) has frequency <= 1 in t'), doubling
+ * up to 2^14 (G12 falls like t'^(-11/3) beyond). Each G12(t') is
  * a Gauss-Legendre sum over y - y0 on panels: geometric below 2 (the outer scale a),
- * width pi/2 up to 200 (the J2 oscillations), and beyond that the large-argument form
+ * width pi up to 200 (the J2 oscillations), and beyond that the large-argument form
  * j(x) j(x + d) ~ cos(d) / (pi (x (x + d))^(3/2)) without its oscillating half (whose
  * integral from 200 on is below 1e-6 of G12). The transform uses the curl-free pair
  * 2 J1(x)/x (perp) and J0 - J2 (par) on sub-panels at most 1.5 Bessel periods wide; for
  * eta' >= 1 it stops at t' = 64 (the rest is below 1e-7 of the variance). Measured
  * accuracy: docs/depth.md. */
 #define _DEFAULT_SOURCE 1 /* j0, j1 (XSI) */
-#include "correlation_internal.h"
+#include "physics/correlation_internal.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -94,7 +95,7 @@ static double g12(const depth_pair *p, double tp, double *edges, int cap)
     int n = 0;
     edges[n++] = 0.0;
     for (double x = p->a * 0x1p-8; x < 2.0; x *= 2.0) edges[n++] = x;
-    for (double x = 2.0; x < D_X_OSC; x += 0.5 * TURB_PI) edges[n++] = x;
+    for (double x = 2.0; x < D_X_OSC; x += TURB_PI) edges[n++] = x;
     edges[n++] = D_X_OSC;
     /* the profile's kinks: xi_i = t (R_m / L) / (2 y) ... in t' units xi = t' R_m/L / y */
     if (p->prof && tp > 0) {
@@ -163,11 +164,11 @@ static turb_status pair_build(depth_pair *p, double rho, const double *prof, int
     int n = 0;
     p->pa[n++] = 0.0;
     for (double t = p->a * 0x1p-8; t < 1.0; t *= 2.0) p->pa[n++] = t;
-    for (double t = 1.0; t < D_T_UNI; t += 1.0) p->pa[n++] = t;
+    for (double t = 1.0; t < D_T_UNI; t += t < 16.0 ? 1.0 : 2.0) p->pa[n++] = t;
     for (double t = D_T_UNI; t <= D_T_MAX; t *= 2.0) p->pa[n++] = t;
     p->n_piece = n - 1;
     p->pc = malloc(sizeof(double) * (size_t)p->n_piece * DCHEB);
-    int ecap = 64 + (int)(D_X_OSC / (0.5 * TURB_PI)) + 64 + (prof ? n_prof : 0);
+    int ecap = 64 + (int)(D_X_OSC / TURB_PI) + 64 + (prof ? n_prof : 0);
     double *edges = malloc(sizeof(double) * (size_t)ecap);
     if (!p->pc || !edges) {
         free(edges);
