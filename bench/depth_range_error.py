@@ -13,7 +13,8 @@ r and both components. Weights: "linear" in log R between the two neighbouring p
 "lsq": least squares at zero lag (c = B_PP^-1 B_P(R)), which is exact at the planes and
 never adds variance; "lsq+var": lsq rescaled to the exact variance.
 
-Prints the scene, the planes, the weights and the error; run: python bench/depth_range_error.py
+Prints the scene, the planes, the weights and the error; run:
+python bench/depth_range_error.py [preset] [P ...]
 """
 import itertools
 import math
@@ -28,11 +29,14 @@ import turb
 def covariance_table(p, ranges, lags):
     """B[i, j, l, c]: c = 0 par, 1 perp, for every pair of ranges and lag."""
     n = len(ranges)
+    pairs = list(itertools.combinations_with_replacement(range(n), 2))
+    i, j = (np.repeat([q[k] for q in pairs], len(lags)) for k in (0, 1))
+    bp, bq = turb.depth_covariance(p, np.tile(lags, len(pairs)), ranges[i], ranges[j])  # one call: one normalisation
     out = np.zeros((n, n, len(lags), 2))
-    for i, j in itertools.combinations_with_replacement(range(n), 2):
-        bp, bq = turb.depth_covariance(p, lags, ranges[i], ranges[j])
-        out[i, j, :, 0] = out[j, i, :, 0] = bp
-        out[i, j, :, 1] = out[j, i, :, 1] = bq
+    for c, b in ((0, bp), (1, bq)):
+        b = b.reshape(len(pairs), len(lags))
+        for m, (a, d) in enumerate(pairs):
+            out[a, d, :, c] = out[d, a, :, c] = b[m]
     return out
 
 
@@ -65,7 +69,7 @@ def main():
     print(f"scene {name}: L = {L:g} m, f theta_D = {p.f_theta_d_px:.3g} px, sigma = {p.sigma_px:.3g} px; "
           f"ranges {R.min():.0f}..{R.max():.0f} m (10x), lags {lags.tolist()} px")
     t0 = time.perf_counter()
-    for P in (2, 3, 4, 6):
+    for P in [int(a) for a in sys.argv[2:]] or (2, 3, 4, 6):
         planes = L * np.geomspace(0.1, 1.0, P)
         allr = np.concatenate([planes, R])
         B = covariance_table(p, allr, lags)
@@ -82,6 +86,22 @@ def main():
             print(f"P = {P} planes, {kind:8s}: max |err| = {err.max():.2e} (at R = {R[worst[0]]:.0f}, "
                   f"R' = {R[worst[1]]:.0f} m, r = {lags[worst[2]]:g} px), variance error {var:.2e}, "
                   f"mean |err| {err.mean():.1e}")
+    # Range modes: alpha(R) / sigma(R) ~ sum_m g_m(R) beta_m with g_m the leading eigenvectors of
+    # the zero-lag correlation over a dense range grid (Karhunen-Loeve in range); beta_m are
+    # jointly Gaussian fields with cross-spectra g_m^T S(k) g_n, one inverse FFT set each.
+    grid = L * np.geomspace(0.1, 1.0, 16)
+    B = covariance_table(p, grid, lags)
+    sig = np.sqrt(B[np.arange(16), np.arange(16), 0, 0])
+    C = B / (sig[:, None, None, None] * sig[None, :, None, None])
+    w, V = np.linalg.eigh(C[:, :, 0, 0])
+    for M in (1, 2, 3, 4):
+        G = V[:, -M:]
+        Pm = G @ G.T  # projection on the leading M range modes
+        approx = np.einsum("ap,pqlc,qb->ablc", Pm, C, Pm)
+        err = np.abs(approx - C)
+        print(f"{M} range modes (Karhunen-Loeve over 16 ranges 200..2000 m): max |err| = {err.max():.2e}, "
+              f"variance error {np.max(np.abs(np.diagonal(approx[:, :, 0, 0]) - 1)):.2e}, mean |err| {err.mean():.1e}, "
+              f"eigenvalue share left {w[:-M].sum() / w.sum():.1e}")
     print(f"(computed in {time.perf_counter() - t0:.0f} s on the host CPU, double precision; "
           "the numbers are exact covariances, not samples)")
 

@@ -221,3 +221,20 @@ def test_spectrum_bad_arguments(k, match):
         turb.depth_spectrum(scene(), k, 1000.0, 1000.0)
     with pytest.raises(turb.InvalidArgumentError, match="range2"):
         turb.depth_spectrum(scene(), 1.0, 1000.0, -1.0)
+
+
+def test_cross_spectral_matrix_over_range_planes_is_positive_semidefinite():
+    """Range planes drawn jointly need S_pq(k) >= 0 at every k (it is the covariance of
+    the planes' Fourier coefficients). Four planes over 10x, k from 1e-3 to pi rad/px."""
+    p = turb.preset("fig10")
+    R = p.distance * np.geomspace(0.1, 1.0, 4)
+    k = np.geomspace(1e-3, math.pi, 40)
+    S = np.zeros((k.size, 4, 4))
+    for i in range(4):
+        for j in range(i, 4):
+            S[:, i, j] = S[:, j, i] = turb.depth_spectrum(p, k, R[i], R[j])
+    ev = np.linalg.eigvalsh(S)
+    assert np.all(ev[:, 0] >= -1e-9 * ev[:, -1])
+    # the near plane's field is the weakest, and the planes are not all alike
+    assert np.all(S[:, 0, 0] < S[:, 3, 3])
+    assert np.all(ev[:, -2] > 1e-6 * ev[:, -1])
