@@ -85,7 +85,7 @@ def main():
             worst = np.unravel_index(np.argmax(err), err.shape)
             print(f"P = {P} planes, {kind:8s}: max |err| = {err.max():.2e} (at R = {R[worst[0]]:.0f}, "
                   f"R' = {R[worst[1]]:.0f} m, r = {lags[worst[2]]:g} px), variance error {var:.2e}, "
-                  f"mean |err| {err.mean():.1e}")
+                  f"mean |err| {err.mean():.1e}; over r >= 4 px: max {err[:, :, lags >= 4].max():.2e}")
     # Range modes: alpha(R) / sigma(R) ~ sum_m g_m(R) beta_m with g_m the leading eigenvectors of
     # the zero-lag correlation over a dense range grid (Karhunen-Loeve in range); beta_m are
     # jointly Gaussian fields with cross-spectra g_m^T S(k) g_n, one inverse FFT set each.

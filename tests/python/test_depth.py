@@ -99,6 +99,14 @@ def test_first_principles_reference_converges():
     assert np.max(np.abs(a - b)) < 3e-4
 
 
+def test_sigma_at_range_is_eq1_of_the_scene_at_that_range():
+    p = scene()
+    R = np.array([0.25, 0.5, 1.0]) * p.distance
+    want = [scene(L=r).sigma_px for r in R]
+    assert np.max(np.abs(turb.sigma_at_range(p, R) / want - 1)) < 1e-6
+    assert turb.sigma_at_range(p, 3 * p.distance) > p.sigma_px  # larger footprints, the same layers
+
+
 def test_near_range_limit_has_no_distortion():
     """R -> 0: the variance vanishes like R (Eq. 1 at distance R), and so does the cross term."""
     p = scene()
