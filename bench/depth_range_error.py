@@ -9,7 +9,7 @@ two-range covariance is computed, not sampled:
     err(r; R, R') = sum_pq c_p(R) c_q(R') B(r; R_p, R_q) - B(r; R, R'),
 
 in units of sigma(R) sigma(R'), the largest over ranges R, R' spanning 10x, separations
-r and both components. Weights: "linear" in log R between the two neighbouring planes;
+r and both components. P = 1 is one flat field at L scaled per pixel to sigma(R). Weights: "linear" in log R between the two neighbouring planes;
 "lsq": least squares at zero lag (c = B_PP^-1 B_P(R)), which is exact at the planes and
 never adds variance; "lsq+var": lsq rescaled to the exact variance.
 
@@ -70,13 +70,15 @@ def main():
           f"ranges {R.min():.0f}..{R.max():.0f} m (10x), lags {lags.tolist()} px")
     t0 = time.perf_counter()
     for P in [int(a) for a in sys.argv[2:]] or (2, 3, 4, 6):
-        planes = L * np.geomspace(0.1, 1.0, P)
+        # P = 1: one flat field at L scaled per pixel to sigma(R) (what per-pixel scaling of a
+        # flat simulation, as in DAATSim, amounts to)
+        planes = np.array([L]) if P == 1 else L * np.geomspace(0.1, 1.0, P)
         allr = np.concatenate([planes, R])
         B = covariance_table(p, allr, lags)
         n = len(planes)
         sig = np.sqrt(B[np.arange(len(allr)), np.arange(len(allr)), 0, 0])
         exact = B[n:, n:] / (sig[n:, None, None, None] * sig[None, n:, None, None])
-        for kind in ("linear", "lsq", "lsq+var"):
+        for kind in ("lsq+var",) if P == 1 else ("linear", "lsq", "lsq+var"):
             c = weights(kind, planes, R, B[:, :, 0, 0])
             approx = np.einsum("ap,bq,pqlc->ablc", c, c, B[:n, :n]) / (
                 sig[n:, None, None, None] * sig[None, n:, None, None])
