@@ -612,7 +612,7 @@ TURB_API turb_status turb_plan_space_time_correlation(const turb_plan *plan, siz
  * times turb_correlation_geom(TURB_GEOMETRY_SPHERICAL, ...). Each range carries Eq. (3)'s
  * diffraction factor gamma(q_R) / gamma(q_L), q_R = D / sqrt(lambda R). Ranges must lie in
  * [1e-6 L, 1e6 L] and r_px in [0, 1e5 f theta_D]. A table is built per distinct range pair
- * (about 0.5 s); consecutive points with the same pair (in either order) share it. */
+ * (0.1-0.5 s on a 2-core CPU); consecutive points with the same pair (in either order) share it. */
 TURB_API turb_status turb_depth_covariance(const turb_params *params, size_t n, const double *r_px,
                                            const double *range1, const double *range2, double *b_par,
                                            double *b_perp);

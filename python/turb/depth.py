@@ -41,14 +41,14 @@ def depth_covariance(params: Params, r, range1, range2) -> "tuple[np.ndarray, np
 
     Returns
     -------
-    (b_par, b_perp) : ndarrays
+    (b_par, b_perp) : ndarrays (floats for scalar inputs)
         The covariance [px²] of the displacement components along the separation and
         across it (at r = 0 both are the zero-lag covariance). For range1 = range2 = L
         it is ``sigma_px**2 * turb.correlation(r / f_theta_d_px, rho, geometry="spherical")``.
 
     Notes
     -----
-    One table is built per distinct range pair (about 0.5 s on a 2-core CPU); the points
+    One table is built per distinct range pair (0.1-0.5 s on the 2-core EPYC); the points
     are grouped by pair before the call.
     """
     d = _params_dict(params)
@@ -56,6 +56,8 @@ def depth_covariance(params: Params, r, range1, range2) -> "tuple[np.ndarray, np
     bp, bq = _turb.depth_covariance(d, a, lo, hi)
     out_p, out_q = np.empty_like(bp), np.empty_like(bq)
     out_p[order], out_q[order] = bp, bq
+    if shape == ():
+        return float(out_p[0]), float(out_q[0])
     return out_p.reshape(shape), out_q.reshape(shape)
 
 
@@ -96,14 +98,14 @@ def depth_spectrum(params: Params, k, range1, range2) -> np.ndarray:
 
     Returns
     -------
-    ndarray
+    ndarray (a float for scalar inputs)
     """
     d = _params_dict(params)
     a, lo, hi, order, shape = _pairs(params, "k", k, range1, range2, math.inf)
     S = _turb.depth_spectrum(d, a, lo, hi)
     out = np.empty_like(S)
     out[order] = S
-    return out.reshape(shape)
+    return float(out[0]) if shape == () else out.reshape(shape)
 
 
 def sigma_at_range(params: Params, ranges) -> np.ndarray:
