@@ -1,10 +1,11 @@
 """OpenEXR files of float images and fields, through libturb's C core (OpenEXR 3.1 C API)."""
 
 import os
+from typing import Sequence
 
 import numpy as np
 
-from . import _turb
+from .. import _turb
 
 _COMPRESSIONS = {"none": 0, "zip": 1, "piz": 2, "zips": 3, "rle": 4}
 _MAX_DIM = 65536
