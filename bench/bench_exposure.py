@@ -1,11 +1,11 @@
-"""Frames with an exposure time (issue 20, docs/exposure.md) against the instantaneous
+"""Frames with an exposure time (docs/exposure.md) against the instantaneous
 frozen-flow frame, in one run: fig10 RGB test chart, 4 layers, wind 1 m/s at 30 frames/s,
 tilt only, on this machine's OpenCL device.
 
 Per exposure it prints the sub-frames the planner placed, the rms change of the
 displacement between them (its tolerance criterion), the time per frame of frames()
 (the C stream), the time per sub-frame, the ratio to the instantaneous frame measured
-in the same run (the issue's target at 10 ms: <= 3x), and the error reached: the rms
+in the same run (the target at 10 ms: <= 3x), and the error reached: the rms
 difference of one frame against the same frame on a converged sub-frame sum
 (exposure_step 0.05 px), over the rms difference between the instantaneous frame and
 that reference (the size of the exposure's effect). Nothing is asserted.

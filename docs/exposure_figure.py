@@ -1,4 +1,4 @@
-"""docs/exposure.png: one scene at exposures 0, 5, 20 and 40 ms (issue 20).
+"""docs/exposure.png: one scene at exposures 0, 5, 20 and 40 ms.
 
 fig10, the test chart at 256^2, wind 1 m/s across the path (4 layers, 26.5 to 5.1 px per
 frame at 30 frames/s), tilt only, the same seed and frame: the longer the exposure, the

@@ -314,7 +314,7 @@ typedef struct turb_opts {
                                over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
                                0 = pure frozen flow, screens renewed only as the grids' wrap
                                margin requires) */
-    /* issue 20: exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
+    /* Exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
      * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
      * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
      * sub-frames the planner places (turb_plan_info.exposure_subframes); the blur is
@@ -383,7 +383,7 @@ typedef struct turb_plan_info {
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
     /* --- frozen flow (docs/frozen_flow.md) --- */
     int n_layers;                /* frozen-flow layers (0: independent frames) */
-    /* --- issue 20 --- */
+    /* --- exposure time --- */
     int exposure_subframes;      /* sub-frames averaged per rendered frame (0: opts.exposure = 0;
                                     1 with a still atmosphere: the instantaneous frame) */
     double exposure_frames;      /* opts.exposure frame_rate: the exposure in frame intervals */

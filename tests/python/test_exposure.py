@@ -1,4 +1,4 @@
-"""Frames with an exposure time (issue 20, docs/exposure.md).
+"""Frames with an exposure time (docs/exposure.md).
 
 References, each independent of the code under test:
 - limits: exposure 0 and a still atmosphere give the instantaneous frames bit for bit;

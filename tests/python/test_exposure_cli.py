@@ -1,4 +1,4 @@
-"""Exposure time on the command line (issue 20): ``turb video --wind ... --exposure``.
+"""Exposure time on the command line : ``turb video --wind ... --exposure``.
 Frames are checked against the Python API run independently; the sidecar and the
 container tags record the exposure; bad options fail before any output."""
 

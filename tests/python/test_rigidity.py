@@ -1,11 +1,11 @@
-"""Rigid frozen flow (issue 20, second part): under boiling = 0 one layer must translate
-rigidly. Measured here as the issue describes: the interior rms residual of frame t + 1
+"""Rigid frozen flow (docs/exposure.md, last section): under boiling = 0 one layer must translate
+rigidly. Measured here as the interior rms residual of frame t + 1
 against frame t moved by the layer's shift, over the rms of the frame (x component).
 
 The shifts are whole pixels (the wind is chosen so), so the best shift is exactly the
 layer's and the moved frame needs no interpolation: the residual is the frames'
 non-rigidity alone (the crossfade of the pixel-grid screens after their wrap-limited
-life), with no interpolation floor. The issue's target is <= 0.02 at 192^2 and 512^2 for
+life), with no interpolation floor. The target is <= 0.02 at 192^2 and 512^2 for
 shifts up to 8 px/frame; it is not met yet (the screens are still crossfaded), so the
 target is an expected failure that turns into a pass when rigid frozen flow lands.
 """

@@ -39,7 +39,8 @@ def add_scene_args(p):
 
 
 def add_flow_args(p, fps=True, exposure=False):
-    """--exposure (issue 20) only where frames are rendered (exposure=True). --wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py)."""
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py),
+    and --exposure (docs/exposure.md) where frames are rendered (exposure=True)."""
     g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
     w = g.add_mutually_exclusive_group()
     w.add_argument("--wind", default=None, metavar="VX,VY",
