@@ -286,6 +286,15 @@ typedef struct turb_plan turb_plan;
  * opts may be NULL (defaults). */
 TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
                                       const turb_opts *opts, turb_plan **out);
+/* Frees the plan (NULL is a no-op). Lifetime rule: a turb_plan_stream running on
+ * the plan in another thread is stopped after the frame its sink is consuming
+ * (that stream returns TURB_ERR_INVALID_ARG, "turb_plan_destroy was called during
+ * the stream"), and turb_plan_destroy waits for it to return before freeing, so
+ * it blocks as long as that sink does. Called from inside the plan's own sink,
+ * it returns at once; the stream stops when the sink returns and frees the plan
+ * as it returns (the sink must not use the plan after the call). Calls already
+ * blocked on the plan's lock meanwhile fail with TURB_ERR_INVALID_ARG; a call
+ * that starts after turb_plan_destroy has returned is a use after free. */
 TURB_API void turb_plan_destroy(turb_plan *plan);
 
 /* Field of frame `index` (>= 0) under `seed`: out[(y*width + x)*2 + 0] is the
@@ -463,11 +472,15 @@ TURB_API turb_status turb_plan_render_cl(turb_plan *plan, uint64_t seed, int64_t
 typedef int (*turb_frame_sink)(void *user, int64_t index, const float *frame, int height, int width,
                                int channels);
 
-/* Frames start .. start+count-1 of the plan applied to image, delivered in order
+/* Frames start .. start+count-1 (start >= 0, count >= 1, start + count - 1 <=
+ * INT64_MAX: a range whose last index would wrap is refused with
+ * TURB_ERR_INVALID_ARG) of the plan applied to image, delivered in order
  * to sink with two frames in flight (the device computes frame i+1 while the
  * sink consumes frame i). Frame i is bit-identical to turb_plan_render(.., i, ..).
  * The plan's lock is released while the sink runs, so the sink (or another
- * thread) may use the plan meanwhile without changing the stream's frames. */
+ * thread) may use the plan meanwhile without changing the stream's frames.
+ * turb_plan_destroy from another thread or from the sink stops the stream (see
+ * turb_plan_destroy). */
 TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t start, int64_t count,
                                       int channels, const float *image, turb_warp_method method,
                                       turb_frame_sink sink, void *user);

@@ -148,6 +148,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (plan)");
     pl->ctx = ctx;
     pthread_mutex_init(&pl->lock, NULL);
+    pthread_cond_init(&pl->streams_idle, NULL);
     pl->opts = o;
     pl->H = height, pl->W = width;
     pl->cached_pair = -1;
@@ -221,14 +222,33 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     return TURB_OK;
 }
 
+/* Destroying a plan while turb_plan_stream runs on it (turb.h): the stream
+ * stops after the frame its sink is consuming and the destroy waits for it
+ * (cond_wait releases the lock, so the stream can finish); from inside a sink
+ * the stream itself frees the plan once it has unwound. */
 void turb_plan_destroy(turb_plan *pl)
 {
     if (!pl) return;
+    pthread_mutex_lock(&pl->lock);
+    pl->closing = 1;
+    if (turb__plan_in_sink() == pl) {
+        pl->free_on_return = 1;
+        pthread_mutex_unlock(&pl->lock);
+        return;
+    }
+    while (pl->streams > 0) pthread_cond_wait(&pl->streams_idle, &pl->lock);
+    pthread_mutex_unlock(&pl->lock);
+    turb__plan_free(pl);
+}
+
+void turb__plan_free(turb_plan *pl)
+{
     turb__profile_print(&pl->prof, pl->H, pl->W, pl->info.grid_height, pl->info.grid_width);
     turb__render_state_release(&pl->render);
     turb__blur_destroy(pl->blur);
     if (pl->ops) pl->ops->release(pl->method);
     if (pl->out) clReleaseMemObject(pl->out);
+    pthread_cond_destroy(&pl->streams_idle);
     pthread_mutex_destroy(&pl->lock);
     free(pl->cov);
     free(pl->profile);
@@ -311,7 +331,8 @@ turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_field_locked(pl, seed, index, out);
+    turb_status st = pl->closing ? turb__fail(TURB_ERR_INVALID_ARG, "plan: turb_plan_destroy was called on it; no new frames")
+                                 : turb_plan_field_locked(pl, seed, index, out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }

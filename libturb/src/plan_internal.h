@@ -14,6 +14,13 @@
 struct turb_plan {
     turb_context *ctx;
     pthread_mutex_t lock; /* per-frame calls on one plan serialise on it */
+    /* Lifetime (turb.h, turb_plan_destroy): streams running turb_plan_stream, a
+     * destroy waiting for them, and a destroy called from one of their sinks,
+     * which the stream carries out when it returns. Guarded by lock. */
+    pthread_cond_t streams_idle;
+    int streams;
+    int closing;
+    int free_on_return;
     turb_params params;
     double *profile; /* owned copy of params.cn2_profile */
     double *wind;    /* owned copy of opts.wind */
@@ -40,5 +47,11 @@ struct turb_plan {
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame
  * `index` into plan->out; no wait. */
 turb_status turb__plan_enqueue_field(turb_plan *plan, uint64_t seed, int64_t index);
+
+/* Frees everything (no stream may be running; plan.c). */
+void turb__plan_free(turb_plan *plan);
+
+/* The plan whose stream sink runs on this thread (NULL outside a sink; render.c). */
+const turb_plan *turb__plan_in_sink(void);
 
 #endif

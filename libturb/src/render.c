@@ -15,6 +15,34 @@
  * CL_DEVICE_MEM_BASE_ADDR_ALIGN (at most 1024 bits on today's devices). */
 #define HOST_FRAME_ALIGN 4096
 
+/* The plan whose stream sink runs on this thread: turb_plan_destroy called from
+ * a sink defers the free to the stream (plan.c). */
+static _Thread_local const turb_plan *tl_sink_plan;
+
+const turb_plan *turb__plan_in_sink(void) { return tl_sink_plan; }
+
+/* A call that finds the plan being destroyed (a destroy waits for a stream and
+ * released the lock meanwhile) fails instead of starting work. Lock held. */
+static turb_status check_not_closing(const turb_plan *pl)
+{
+    if (pl->closing)
+        return turb__fail(TURB_ERR_INVALID_ARG, "plan: turb_plan_destroy was called on it; no new frames");
+    return TURB_OK;
+}
+
+/* The last index of start .. start+count-1 must be representable: INT64_MAX -
+ * start >= count - 1 (start >= 0, count >= 1 already checked; a failure needs
+ * start > 0, so the bound INT64_MAX - start + 1 in the message does not overflow). */
+static turb_status check_frame_range(int64_t start, int64_t count)
+{
+    if (count - 1 > INT64_MAX - start)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "start = %lld, count = %lld: the last frame start + count - 1 must be <= INT64_MAX "
+                          "(9223372036854775807), i.e. count <= %lld for this start",
+                          (long long)start, (long long)count, (long long)(INT64_MAX - start) + 1);
+    return TURB_OK;
+}
+
 /* image: a host pointer or a cl_mem handle; both must be non-NULL. */
 static turb_status check_render_args(const turb_plan *pl, int channels, const void *image, turb_warp_method method)
 {
@@ -98,6 +126,7 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
     if ((st = turb__check_ptr((const void *)sink, "sink")) != TURB_OK) return st;
     if (start < 0) return turb__fail(TURB_ERR_INVALID_ARG, "start = %lld: must be >= 0", (long long)start);
     if (count < 1) return turb__fail(TURB_ERR_INVALID_ARG, "count = %lld: must be >= 1", (long long)count);
+    if ((st = check_frame_range(start, count)) != TURB_OK) return st;
     if ((st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK) return st;
     size_t n = (size_t)pl->H * pl->W * channels, bytes = (n * sizeof(float) + HOST_FRAME_ALIGN - 1) / HOST_FRAME_ALIGN * HOST_FRAME_ALIGN;
     float *host[2] = {NULL, NULL};
@@ -151,7 +180,10 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
             unsigned long gen = pl->render.generation;
             const float *frame = mapped[prev] ? (const float *)mapped[prev] : host[prev];
             pthread_mutex_unlock(&pl->lock);
+            const turb_plan *outer = tl_sink_plan;
+            tl_sink_plan = pl;
             int rc = sink(user, start + i - 1, frame, pl->H, pl->W, channels);
+            tl_sink_plan = outer;
             pthread_mutex_lock(&pl->lock);
             if (mapped[prev]) {
                 /* before the frame after next is rendered into the same buffer (in-order queue) */
@@ -165,6 +197,12 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
             if (rc == 0 && pl->render.generation != gen &&
                 (st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK)
                 break;
+            if (rc == 0 && pl->closing) {
+                st = turb__fail(TURB_ERR_INVALID_ARG,
+                                "plan: turb_plan_destroy was called during the stream; stopped after frame %lld",
+                                (long long)(start + i - 1));
+                break;
+            }
             if (rc != 0) {
                 st = turb_last_error()[0] ? TURB_ERR_IO : turb__fail(TURB_ERR_IO, "sink stopped the stream at frame %lld (returned %d)",
                                                                     (long long)(start + i - 1), rc);
@@ -240,7 +278,8 @@ turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int ch
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_render_locked(pl, seed, index, channels, image, method, out);
+    turb_status st = check_not_closing(pl);
+    if (st == TURB_OK) st = turb_plan_render_locked(pl, seed, index, channels, image, method, out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }
@@ -250,8 +289,18 @@ turb_status turb_plan_stream(turb_plan *pl, uint64_t seed, int64_t start, int64_
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_stream_locked(pl, seed, start, count, channels, image, method, sink, user);
+    turb_status st = check_not_closing(pl);
+    if (st != TURB_OK) {
+        pthread_mutex_unlock(&pl->lock);
+        return st;
+    }
+    pl->streams++;
+    st = turb_plan_stream_locked(pl, seed, start, count, channels, image, method, sink, user);
+    pl->streams--;
+    int free_now = pl->free_on_return && pl->streams == 0;
+    pthread_cond_broadcast(&pl->streams_idle);
     pthread_mutex_unlock(&pl->lock);
+    if (free_now) turb__plan_free(pl); /* destroyed from this stream's sink */
     return st;
 }
 
@@ -259,7 +308,8 @@ turb_status turb_plan_field_cl(turb_plan *pl, uint64_t seed, int64_t index, void
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_field_cl_locked(pl, seed, index, cl_mem_out);
+    turb_status st = check_not_closing(pl);
+    if (st == TURB_OK) st = turb_plan_field_cl_locked(pl, seed, index, cl_mem_out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }
@@ -269,7 +319,8 @@ turb_status turb_plan_render_cl(turb_plan *pl, uint64_t seed, int64_t index, int
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_render_cl_locked(pl, seed, index, channels, cl_mem_image, method, cl_mem_out);
+    turb_status st = check_not_closing(pl);
+    if (st == TURB_OK) st = turb_plan_render_cl_locked(pl, seed, index, channels, cl_mem_image, method, cl_mem_out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }
