@@ -6,7 +6,10 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <atomic>
 #include <climits>
+#include <condition_variable>
+#include <mutex>
 #include <cstdlib>
 #include <cstring>
 #include <string>
@@ -356,11 +359,45 @@ class Plan {
         check(turb_plan_blur_info_get(plan_, &blur_));
     }
     ~Plan() { turb_plan_destroy(plan_); }
+    // Lifetime: every call that releases the GIL holds a Lease on the plan; close()
+    // marks the plan closed (new calls fail), stops the streams (their sink sees
+    // closing_ before it takes the GIL), waits with the GIL released until the last
+    // lease is returned, then destroys. Safe from any thread, and more than once.
     void close()
     {
-        turb_plan_destroy(plan_);
-        plan_ = nullptr; // later calls fail with TURB_ERR_INVALID_ARG naming the plan
+        if (!plan_) return;
+        turb_plan *p = plan_;
+        plan_ = nullptr;
+        closing_.store(true);
+        py::gil_scoped_release nogil;
+        std::unique_lock<std::mutex> lk(m_);
+        idle_.wait(lk, [this] { return users_ == 0; });
+        lk.unlock();
+        turb_plan_destroy(p);
     }
+    bool closed() const { return plan_ == nullptr; }
+    class Lease {
+      public:
+        explicit Lease(Plan &pl) : pl_(pl)
+        {
+            if (!pl.plan_ || pl.closing_.load())
+                throw turb_exception{(int)TURB_ERR_INVALID_ARG, "plan: closed (Simulator.close() was called)"};
+            std::lock_guard<std::mutex> g(pl.m_);
+            ++pl.users_;
+            plan = pl.plan_;
+        }
+        ~Lease()
+        {
+            std::lock_guard<std::mutex> g(pl_.m_);
+            if (--pl_.users_ == 0) pl_.idle_.notify_all();
+        }
+        Lease(const Lease &) = delete;
+        Lease &operator=(const Lease &) = delete;
+        turb_plan *plan;
+
+      private:
+        Plan &pl_;
+    };
     Plan(const Plan &) = delete;
     Plan &operator=(const Plan &) = delete;
 
@@ -369,9 +406,10 @@ class Plan {
         py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)2});
         float *o = out.mutable_data();
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_field(plan_, seed, index, o);
+            st = turb_plan_field(lease.plan, seed, index, o);
         }
         check(st);
         return out;
@@ -386,9 +424,10 @@ class Plan {
         const float *in = image.data();
         float *o = out.mutable_data();
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_render(plan_, seed, index, c, in, (turb_warp_method)method, o);
+            st = turb_plan_render(lease.plan, seed, index, c, in, (turb_warp_method)method, o);
         }
         check(st);
         return out;
@@ -404,9 +443,11 @@ class Plan {
         struct ctx_t {
             py::function *sink;
             std::exception_ptr error;
-        } c{&sink, nullptr};
+            const std::atomic<bool> *closing;
+        } c{&sink, nullptr, &closing_};
         auto trampoline = [](void *user, int64_t index, const float *frame, int h, int w, int ch) -> int {
             ctx_t *c = static_cast<ctx_t *>(user);
+            if (c->closing->load()) return -1; // close() waits for us: stop before taking the GIL
             py::gil_scoped_acquire gil;
             try {
                 py::array_t<float> a({(py::ssize_t)h, (py::ssize_t)w, (py::ssize_t)ch});
@@ -421,29 +462,35 @@ class Plan {
         int channels = (int)image.shape(2);
         const float *in = image.data();
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_stream(plan_, seed, start, count, channels, in, (turb_warp_method)method, trampoline, &c);
+            st = turb_plan_stream(lease.plan, seed, start, count, channels, in, (turb_warp_method)method, trampoline,
+                                  &c);
         }
         if (c.error) std::rethrow_exception(c.error);
+        if (closing_.load())
+            throw turb_exception{(int)TURB_ERR_INVALID_ARG, "plan: closed during the stream (Simulator.close())"};
         if (st == TURB_ERR_IO && std::strstr(turb_last_error(), "sink stopped the stream")) return; // asked to stop
         check(st);
     }
     void field_cl(uint64_t seed, int64_t index, uintptr_t out)
     {
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_field_cl(plan_, seed, index, (void *)out);
+            st = turb_plan_field_cl(lease.plan, seed, index, (void *)out);
         }
         check(st);
     }
     void render_cl(uint64_t seed, int64_t index, int channels, uintptr_t image, int method, uintptr_t out)
     {
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_render_cl(plan_, seed, index, channels, (void *)image, (turb_warp_method)method, (void *)out);
+            st = turb_plan_render_cl(lease.plan, seed, index, channels, (void *)image, (turb_warp_method)method, (void *)out);
         }
         check(st);
     }
@@ -486,7 +533,8 @@ class Plan {
         if ((size_t)ly.size() != n || (size_t)dt.size() != n) throw py::value_error("lag_x, lag_y, dt: lengths differ");
         py::array_t<double> r({(py::ssize_t)n, (py::ssize_t)2, (py::ssize_t)2});
         py::array_t<double> t({(py::ssize_t)n, (py::ssize_t)2, (py::ssize_t)2});
-        const turb_plan *pl = plan_;
+        Lease lease(*this);
+        const turb_plan *pl = lease.plan;
         double *rp = realised ? r.mutable_data() : nullptr, *tp = t.mutable_data();
         turb_status st;
         {
@@ -576,9 +624,10 @@ class Plan {
         float *a = want_psfs ? psfs.mutable_data() : nullptr, *b = want_phases ? ph.mutable_data() : nullptr,
               *c = pupil.mutable_data();
         turb_status st;
+        Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_blur_random_sample(plan_, seed, index, raw ? 1 : 0, a, b, c);
+            st = turb_plan_blur_random_sample(lease.plan, seed, index, raw ? 1 : 0, a, b, c);
         }
         check(st);
         return py::make_tuple(psfs, ph, pupil);
@@ -593,6 +642,10 @@ class Plan {
   private:
     py::object ctx_ref_; // keeps the context alive as long as the plan
     turb_plan *plan_ = nullptr;
+    std::atomic<bool> closing_{false};
+    std::mutex m_;                   // guards users_
+    std::condition_variable idle_;   // users_ reached 0
+    int users_ = 0;
     turb_plan_info info_{};
     turb_blur_info blur_{};
 };
@@ -769,6 +822,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("psfs"), py::arg("phases"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
         .def("close", &Plan::close)
+        .def_property_readonly("closed", &Plan::closed)
         .def("field_cl", &Plan::field_cl)
         .def("render_cl", &Plan::render_cl)
         .def("report", &Plan::report)

@@ -2,29 +2,44 @@
 
 from __future__ import annotations
 
+import atexit
 import numbers
-from typing import Any, Callable, Iterator, Sequence
+import queue
+import threading
+import weakref
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from . import _turb
 from . import physics as _physics
 from .device import Context
+from ._errors import InvalidArgumentError
 from .params import Params
 from .warp import prepare_image
+
+#: Largest frame index (int64 in the C API).
+INDEX_MAX = 2**63 - 1
 
 METHODS = {"exact": 0, "paper": 1, "single_grid": 2}
 BLURS = {"none": 0, "mean": 1, "random": 2, "auto": 3}
 _DIRECTIONS = ("x", "y", "diag")
 
 
-def _int(name: str, v: Any, lo: int | None = None) -> int:
+def _int(name: str, v: Any, lo: int | None = None, hi: int | None = None) -> int:
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
         raise TypeError(f"{name} must be an int, got {type(v).__name__}")
     v = int(v)
     if lo is not None and v < lo:
-        raise ValueError(f"{name} = {v}: must be >= {lo}")
+        raise ValueError(f"{name} = {v}: must be >= {lo}" if hi is None else f"{name} = {v}: must be in {lo}..{hi}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{name} = {v}: must be in {lo}..{hi}")
     return v
+
+
+def _index(v: Any, name: str = "index") -> int:
+    """A frame index: an int in 0..2**63 - 1 (the C API's int64)."""
+    return _int(name, v, 0, INDEX_MAX)
 
 
 WARP_METHODS = {"scatter": 0, "gather": 1}
@@ -176,6 +191,9 @@ class Simulator:
         elif not isinstance(context, Context):
             raise TypeError(f"context must be turb.Context, got {type(context).__name__}")
         self.context = context
+        self._plan = None
+        self._streams: "weakref.WeakSet[FrameStream]" = weakref.WeakSet()
+        self._close_lock = threading.RLock()
         self.params = params
         self.shape = (h, w)
         self.method = method
@@ -194,12 +212,22 @@ class Simulator:
         self._temporal_error = None
         self.blur_info = self._plan.blur_info
         self.blur = {v: k for k, v in BLURS.items()}[self.blur_info["blur"]]
+        _LIVE.add(self)
 
     def close(self):
-        """Release the plan's device memory now; later calls raise ValueError."""
-        if self._plan is not None:
-            self._plan.close()
-            self._plan = None
+        """Stop the simulator's live :meth:`frames` streams, then release the plan.
+
+        Safe from any thread and more than once. Later calls (and a stream's next
+        frame) raise :class:`turb.InvalidArgumentError` (a ValueError).
+        """
+        with self._close_lock:
+            streams = list(self._streams)
+            for st in streams:
+                st._shutdown(closed_by_simulator=True)
+            plan, self._plan = self._plan, None
+            if plan is not None:
+                plan.close()
+            _LIVE.discard(self)
 
     def __enter__(self):
         return self
@@ -208,9 +236,10 @@ class Simulator:
         self.close()
 
     def _live(self):
-        if self._plan is None:
-            raise ValueError("Simulator is closed")
-        return self._plan
+        plan = self._plan
+        if plan is None:
+            raise InvalidArgumentError("Simulator is closed: create a new one", _turb.STATUS["ERR_INVALID_ARG"])
+        return plan
 
     @property
     def sigma_px(self):
@@ -250,7 +279,7 @@ class Simulator:
             pupil (if asked); ``pupil`` float32 (B, B) mask.
         """
         seed = self._seed if seed is None else _seed(seed)
-        idx = _int("index", index, 0)
+        idx = _index(index)
         a, b, c = self._live().blur_random_sample(seed, idx, bool(raw_phase), True, bool(phases))
         out = {"psfs": a, "pupil": c}
         if phases:
@@ -285,7 +314,7 @@ class Simulator:
             ``[..., 0]``: displacement along x (columns, right positive) in pixels;
             ``[..., 1]``: along y (rows, down positive).
         """
-        index = _int("index", index, 0)
+        index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         return self._live().field(s, index)
 
@@ -313,7 +342,7 @@ class Simulator:
         index : int
             Frame index, >= 0.
         """
-        index = _int("index", index, 0)
+        index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         h, w = self.shape
         self._live().field_cl(s, index, self._cl_buffer("out", out, (h, w, 2)))
@@ -332,7 +361,7 @@ class Simulator:
         method : {"scatter", "gather"}, optional
         """
         warp = _choice("method", method, WARP_METHODS)
-        index = _int("index", index, 0)
+        index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         h, w = self.shape
         if len(getattr(image, "shape", ())) != 3:
@@ -465,41 +494,115 @@ class Simulator:
             Same shape and dtype as ``image`` (integers rounded and clipped).
         """
         warp = _choice("method", method, WARP_METHODS)
-        index = _int("index", index, 0)
+        index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         f, restore = prepare_image(image, self.shape)
         return restore(self._live().render(s, index, f, warp))
 
     def frames(self, image: np.ndarray, count: int, start: int = 0,
-               method: str = "scatter") -> Iterator[tuple[int, np.ndarray]]:
+               method: str = "scatter") -> "FrameStream":
         """Iterate over frames ``start .. start+count-1`` of ``image``.
 
         Runs on the C stream (``turb_plan_stream``: two frames in flight, the device
         computes frame i+1 while frame i is delivered) in a worker thread with the GIL
         released, so the caller's work on frame i overlaps the device's on the next.
         Frame ``i`` equals ``render(image, i)`` bit for bit. Leaving the loop early
-        stops the stream.
+        (``break``, ``close()``, garbage collection) stops the stream.
 
-        Yields
-        ------
-        (index, frame) : tuple of int and ndarray
+        The arguments are checked here, before any device work; the stream starts on
+        the first ``next()``. The simulator owns its streams: :meth:`close` (also
+        ``with``, and interpreter exit) stops and joins them first, and a stream used
+        after that raises :class:`turb.InvalidArgumentError`.
+
+        Parameters
+        ----------
+        image : ndarray
+            As for :meth:`render`.
+        count : int
+            Number of frames, >= 1, with ``start + count - 1 <= 2**63 - 1``.
+        start : int, optional
+            First frame index, >= 0.
+        method : {"scatter", "gather"}, optional
+
+        Returns
+        -------
+        FrameStream
+            An iterator of ``(index, frame)`` tuples of int and ndarray.
         """
-        import queue
-        import threading
-
         count = _int("count", count, 1)
         start = _int("start", start, 0)
+        if start > INDEX_MAX:
+            raise ValueError(f"start = {start}: must be in 0..{INDEX_MAX} (2**63 - 1)")
+        if count - 1 > INDEX_MAX - start:
+            raise ValueError(f"start = {start}, count = {count}: the last frame start + count - 1 must be <= "
+                             f"{INDEX_MAX} (2**63 - 1), i.e. count <= {INDEX_MAX - start + 1} for this start")
         warp = _choice("method", method, WARP_METHODS)
         f, restore = prepare_image(image, self.shape)
-        plan = self._live()
-        q: queue.Queue = queue.Queue(maxsize=2)
-        stop = threading.Event()
-        done = object()
+        self._live()
+        return FrameStream(self, f, restore, start, count, warp)
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # a half-built simulator, or interpreter teardown
+            pass
+
+    def __repr__(self):
+        return (f"Simulator({self.method}, shape={self.shape}, sigma_px={self.sigma_px:.4g}, "
+                f"covariance_error={self.covariance_error:.3g}, blur={self.blur})")
+
+
+# Simulators alive in this process: closed at interpreter exit (atexit runs before
+# the interpreter stops its daemon threads), so no stream thread is frozen inside
+# the C library while it waits for the GIL (that aborted with "terminate called").
+_LIVE: "weakref.WeakSet[Simulator]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_all() -> None:
+    for sim in list(_LIVE):
+        try:
+            sim.close()
+        except Exception:
+            pass
+
+
+_DONE = object()
+_POLL = 0.05  # [s] how often blocked waits look at the stop flag
+
+
+class FrameStream(Iterator[tuple[int, np.ndarray]]):
+    """The iterator :meth:`Simulator.frames` returns: one C stream in a worker thread.
+
+    ``close()`` (also on garbage collection and by :meth:`Simulator.close`) stops the
+    worker and joins it; ``next()`` after a :meth:`Simulator.close` raises
+    :class:`turb.InvalidArgumentError`, after the last frame or ``close()``
+    StopIteration. One consumer at a time; ``close()`` may come from any thread.
+    """
+
+    def __init__(self, sim: Simulator, image: np.ndarray, restore, start: int, count: int, warp: int):
+        self._sim = lambda: sim  # holds the simulator, as the generator it replaces did
+        self._args = (sim._seed, start, count, image, warp)
+        self._restore = restore
+        self._q: queue.Queue = queue.Queue(maxsize=2)
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._state = "new"  # new, running, finished, closed (by the user), killed (by Simulator.close)
+        sim._streams.add(self)
+
+    def __iter__(self) -> "FrameStream":
+        return self
+
+    def _start(self, plan) -> None:
+        # The worker must not refer to self: a running thread would keep the stream
+        # alive, and dropping the last reference would never stop it.
+        q, stop, args = self._q, self._stop, self._args
 
         def sink(i: int, frame: np.ndarray) -> bool:
             while not stop.is_set():
                 try:
-                    q.put((i, frame), timeout=0.05)
+                    q.put((i, frame), timeout=_POLL)
                     return True
                 except queue.Full:
                     pass
@@ -507,29 +610,77 @@ class Simulator:
 
         def work() -> None:
             try:
-                plan.stream(self._seed, start, count, f, warp, sink)
-                q.put(done)
+                plan.stream(*args, sink)
+                item = _DONE
             except BaseException as e:  # delivered to the consumer
-                q.put(e)
-
-        t = threading.Thread(target=work, daemon=True, name="turb-frames")
-        t.start()
-        try:
-            while True:
-                item = q.get()
-                if item is done:
+                item = e
+            while not stop.is_set():
+                try:
+                    q.put(item, timeout=_POLL)
                     return
-                if isinstance(item, BaseException):
-                    raise item
-                yield item[0], restore(item[1])
-        finally:
-            stop.set()
+                except queue.Full:
+                    pass
+
+        self._thread = threading.Thread(target=work, daemon=True, name="turb-frames")
+        self._thread.start()
+
+    def _closed_error(self) -> InvalidArgumentError:
+        return InvalidArgumentError("frames(): the Simulator was closed; this stream is stopped",
+                                    _turb.STATUS["ERR_INVALID_ARG"])
+
+    def __next__(self) -> tuple[int, np.ndarray]:
+        with self._lock:
+            if self._state == "new":
+                sim = self._sim()
+                plan = None if sim is None else sim._plan
+                if plan is None:
+                    self._state = "killed"
+                    raise self._closed_error()
+                self._start(plan)
+                self._state = "running"
+        while True:
+            state = self._state
+            if state == "killed":
+                raise self._closed_error()
+            if state != "running":
+                raise StopIteration
+            try:
+                item = self._q.get(timeout=_POLL)
+            except queue.Empty:
+                continue
+            if self._state == "killed":  # closed while we waited: no frame after close
+                raise self._closed_error()
+            if item is _DONE:
+                self._shutdown(final_state="finished")
+                raise StopIteration
+            if isinstance(item, BaseException):
+                self._shutdown(final_state="finished")
+                raise item
+            return item[0], self._restore(item[1])
+
+    def _shutdown(self, closed_by_simulator: bool = False, final_state: str = "closed") -> None:
+        """Stop the worker and join it (draining the queue so that it can finish)."""
+        with self._lock:
+            if self._state in ("new", "running"):
+                self._state = "killed" if closed_by_simulator else final_state
+            self._stop.set()
+            t = self._thread
+        if t is not None and t is not threading.current_thread():
             while t.is_alive():
                 try:
-                    q.get_nowait()
+                    self._q.get_nowait()
                 except queue.Empty:
                     t.join(0.01)
+        sim = self._sim()
+        if sim is not None:
+            sim._streams.discard(self)
 
-    def __repr__(self):
-        return (f"Simulator({self.method}, shape={self.shape}, sigma_px={self.sigma_px:.4g}, "
-                f"covariance_error={self.covariance_error:.3g}, blur={self.blur})")
+    def close(self) -> None:
+        """Stop the stream (idempotent); later ``next()`` raises StopIteration."""
+        self._shutdown()
+
+    def __del__(self):
+        try:
+            self._shutdown()
+        except Exception:
+            pass
