@@ -273,6 +273,16 @@ typedef struct turb_opts {
                                over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
                                0 = pure frozen flow, screens renewed only as the grids' wrap
                                margin requires) */
+    /* --- hardening --- */
+    size_t max_memory;      /* [bytes] refuse a plan whose estimated host or device memory exceeds
+                               this (0, the default: only the device's global memory and the
+                               machine's physical memory or ulimit -v limit it). The estimate
+                               (turb_plan_info.memory_host / memory_device) counts the method's
+                               grids, spectra and filters, the field, the realised covariance,
+                               the blur grid and per-frame buffers for 4 channels; on a CPU device
+                               the device's buffers count as host memory too. Refusal:
+                               TURB_ERR_TOO_LARGE with the estimate and the limit, before the
+                               large allocations. */
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -334,6 +344,10 @@ typedef struct turb_plan_info {
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
     /* --- issue 12 --- */
     int n_layers;                /* frozen-flow layers (0: independent frames) */
+    /* --- hardening --- */
+    size_t memory_host;          /* the planner's estimate of the plan's host memory [bytes] (see
+                                    turb_opts.max_memory; includes the device's on CPU devices) */
+    size_t memory_device;        /* ... and of its device memory [bytes] */
 } turb_plan_info;
 TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
 
@@ -439,12 +453,20 @@ typedef enum turb_warp_method {
     TURB_WARP_GATHER = 1
 } turb_warp_method;
 
+/* Largest |value| of an image that turb_warp, turb_plan_render and
+ * turb_plan_stream accept (larger values, NaN and Inf are refused with
+ * TURB_ERR_INVALID_ARG before any work). The warp's weighted sums (up to
+ * height x width sources per pixel) and the blur's transforms (sums over up to
+ * ~2.5e9 grid points) then stay below 1e30, far inside float32 (3.4e38): with
+ * 1e37 the mean blur gave NaN frames, with 1e38 the scatter warp Inf. */
+#define TURB_IMAGE_MAX 1e20f
+
 /* Warp one image by one distortion field on the context's device.
  * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
  * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
  * right positive; [..1] along y, down positive; pixels); out: like image (may
- * be the same array as image). height, width in 1..16384; channels in 1..16; image and field
- * finite. The result is a pure function of (image, field, method) on a given
+ * be the same array as image). height, width in 1..16384; channels in 1..16; field finite,
+ * image finite with |value| <= TURB_IMAGE_MAX. The result is a pure function of (image, field, method) on a given
  * device and build. */
 TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
                                const float *field, turb_warp_method method, float *out);

@@ -16,6 +16,7 @@
 #include "blur_random.h"
 #include "fft.h"
 #include "flow.h"
+#include "plan_memory.h"
 
 
 static const turb__method_ops *method_ops(turb_method m)
@@ -178,6 +179,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     int My, Mx;
     size_t need, need_plan;
     pl->ops->footprint(&env, &My, &Mx, &need, &need_plan);
+    /* The whole plan against the device, the machine and opts.max_memory, before
+     * the large allocations (the blur at its floor of one cell per pixel; again
+     * exactly once it is sized, below). A 12000 x 12000 plan was OOM-killed. */
+    turb__memory mem;
+    turb__plan_memory_estimate(ctx, &o, height, width, need, need_plan, (size_t)height * width, &mem);
+    if ((st = turb__plan_memory_check(ctx, &o, height, width, &mem)) != TURB_OK) {
+        turb_plan_destroy(pl);
+        return st;
+    }
     if (need_plan > ctx->max_alloc || need + need_plan > ctx->global_mem) {
         turb_plan_destroy(pl);
         return turb__fail(TURB_ERR_TOO_LARGE,
@@ -205,6 +215,14 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     turb_correlation_table_destroy(tab);
     turb__corr_model_destroy(model);
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
+    if (st == TURB_OK) {
+        const turb_blur_info *bi = turb__blur_info(pl->blur);
+        size_t cells = bi && bi->blur == TURB_BLUR_MEAN ? (size_t)bi->grid_height * bi->grid_width : 0;
+        turb_opts chosen = o;
+        chosen.blur = bi ? bi->blur : o.blur;
+        turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, cells, &mem);
+        st = turb__plan_memory_check(ctx, &o, height, width, &mem);
+    }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -217,6 +235,8 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     in->rho = p.rho;
     snprintf(in->fft_backend, sizeof in->fft_backend, "%s", turb__fft_backend_of(ctx)->name);
     if (!o.measure_error) in->covariance_error = in->variance_error = NAN;
+    in->memory_host = mem.host;
+    in->memory_device = mem.device;
     in->create_seconds = turb__now_seconds() - t0;
     *out = pl;
     return TURB_OK;

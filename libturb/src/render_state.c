@@ -54,8 +54,9 @@ turb_status turb__render_state_prepare(turb__render_state *r, turb_context *ctx,
     if (st != TURB_OK) return st;
     if (!r->have_image || memcmp(r->host_image, image, n * sizeof(float)) != 0) {
         for (size_t i = 0; i < n; ++i)
-            if (!isfinite(image[i]))
-                return turb__fail(TURB_ERR_INVALID_ARG, "image[%zu] = %g: must be finite", i, image[i]);
+            if (!(fabsf(image[i]) <= TURB_IMAGE_MAX)) /* also NaN */
+                return turb__fail(TURB_ERR_INVALID_ARG, "image[%zu] = %g: must be finite, |value| <= %g (TURB_IMAGE_MAX)",
+                                  i, image[i], (double)TURB_IMAGE_MAX);
         err = clEnqueueWriteBuffer(ctx->queue, r->dev_image, CL_TRUE, 0, n * sizeof(float), image, 0, NULL, NULL);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (image)");
         memcpy(r->host_image, image, n * sizeof(float));

@@ -265,10 +265,13 @@ turb_status turb_warp(turb_context *ctx, int height, int width, int channels, co
                           "height x width x channels = %d x %d x %d: needs %zu bytes per buffer, the device's "
                           "max allocation is %llu",
                           height, width, channels, nimg * sizeof(float), (unsigned long long)ctx->max_alloc);
-    size_t i = first_nonfinite(image, nimg);
+    size_t i = 0;
+    while (i < nimg && fabsf(image[i]) <= TURB_IMAGE_MAX) ++i; /* NaN fails the test too */
     if (i < nimg)
-        return turb__fail(TURB_ERR_INVALID_ARG, "image[y=%zu, x=%zu, c=%zu] = %g: must be finite",
-                          i / channels / width, i / channels % width, i % channels, (double)image[i]);
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "image[y=%zu, x=%zu, c=%zu] = %g: must be finite, |value| <= %g (TURB_IMAGE_MAX)",
+                          i / channels / width, i / channels % width, i % channels, (double)image[i],
+                          (double)TURB_IMAGE_MAX);
     i = first_nonfinite(field, 2 * npix);
     if (i < 2 * npix)
         return turb__fail(TURB_ERR_INVALID_ARG, "field[y=%zu, x=%zu, %zu] = %g: must be finite", i / 2 / width,

@@ -322,7 +322,7 @@ class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
-         py::object wind, double frame_rate, int n_layers, double boiling)
+         py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -339,6 +339,7 @@ class Plan {
         o.profile = profile ? 1 : 0;
         o.blur = (turb_blur)blur;
         o.geometry = geometry;
+        o.max_memory = max_memory;
         std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
         if (!wind.is_none()) {
             auto a = wind.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
@@ -575,6 +576,8 @@ class Plan {
         d["coarse_nodes"] = py::make_tuple(info_.coarse_nodes_y, info_.coarse_nodes_x);
         d["fft_backend"] = std::string(info_.fft_backend);
         d["n_layers"] = info_.n_layers;
+        d["memory_host"] = info_.memory_host;
+        d["memory_device"] = info_.memory_device;
         return d;
     }
     py::dict blur_info() const
@@ -755,6 +758,7 @@ PYBIND11_MODULE(_turb, m)
 #undef TURB_STATUS
     m.attr("STATUS") = status;
     m.attr("STATUS_MAX") = (int)TURB_STATUS_MAX;
+    m.attr("IMAGE_MAX") = (double)TURB_IMAGE_MAX;
     m.attr("PARAM_INPUTS") = param_names(false);
     m.attr("PARAM_DERIVED") = param_names(true);
 
@@ -806,12 +810,13 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double>(),
+                      py::object, double, int, double, size_t>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
-             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0)
+             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
+             py::arg("max_memory") = (size_t)0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

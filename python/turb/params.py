@@ -14,6 +14,10 @@ _OPTICS = ("r0", "d_over_r0", "isoplanatic_angle", "isoplanatic_angle_px", "lamb
            "sigma_fried_px")
 
 
+# Inputs given in pairs (exactly one of each): None means "derive it from the other".
+_OPTIONAL = ("aperture", "f_number", "height", "outer_scale")
+
+
 def _as_real(name, value):
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
@@ -33,13 +37,16 @@ class Params:
         Focal length f [m], > 0.
     f_number, aperture : float
         Give exactly one: the f-number N (aperture D = f/N) or the aperture diameter D [m].
+        Both attributes read the scene's values whichever was given (``p.aperture`` equals
+        ``p.aperture_m``).
     wavelength : float, optional
         Wavelength λ [m], default 550e-9.
     pixel_pitch : float
         Pixel pitch [m], > 0.
     height, outer_scale : float
         Give exactly one: height above ground h [m] (outer scale L0 = 0.4 h, Sec. 3.1)
-        or the outer scale L0 [m].
+        or the outer scale L0 [m]. Both attributes read the scene's values (``p.outer_scale``
+        equals ``p.outer_scale_m``; ``p.height`` is L0 / 0.4 when L0 was given).
     cn2_profile : array_like, optional
         Cn²(Lξ) samples [m^-2/3] at ξ = 0..1 (uniform, ξ measured from the camera) for
         Eq. (13); ``cn2`` must then be 0. σ² uses the Q-weighted path mean of Cn².
@@ -78,7 +85,8 @@ class Params:
     Raises
     ------
     TypeError
-        A value is not a real number.
+        A value is not a real number (also None for cn2, distance, focal_length,
+        pixel_pitch or wavelength).
     ValueError
         A value is out of range (the message names it and the valid range).
     """
@@ -90,7 +98,9 @@ class Params:
         given = dict(cn2=cn2, distance=distance, focal_length=focal_length, aperture=aperture,
                      f_number=f_number, wavelength=wavelength, pixel_pitch=pixel_pitch,
                      height=height, outer_scale=outer_scale)
-        inputs = {k: (0.0 if v is None else _as_real(k, v)) for k, v in given.items()}
+        # Required inputs have no "not given" state: None was silently taken as 0
+        # (Params(cn2=None) gave a scene without turbulence).
+        inputs = {k: (0.0 if v is None and k in _OPTIONAL else _as_real(k, v)) for k, v in given.items()}
         profile = None
         if cn2_profile is not None:
             profile = np.asarray(cn2_profile, dtype=np.float64)
@@ -114,6 +124,8 @@ class Params:
     def __getattr__(self, name):
         if name in _DERIVED:
             return self._derived[name]
+        if name in _OPTIONAL and self._inputs[name] == 0:
+            return self._effective(name)
         if name in _INPUTS:
             return self._inputs[name]
         if name in _OPTICS:
@@ -121,6 +133,18 @@ class Params:
         if name == "cn2_profile":
             return self._profile
         raise AttributeError(name)
+
+    def _effective(self, name):
+        # The value the scene has for an input of a pair that was not given: reading
+        # p.aperture gave 0.0 while the aperture lived in aperture_m.
+        d = self._derived
+        if name == "aperture":
+            return d["aperture_m"]
+        if name == "outer_scale":
+            return d["outer_scale_m"]
+        if name == "f_number":
+            return self._inputs["focal_length"] / d["aperture_m"]
+        return d["outer_scale_m"] / 0.4  # height: L0 = 0.4 h (Sec. 3.1)
 
     def __setattr__(self, name, value):
         raise AttributeError("Params is immutable; use Params.replace(**changes)")

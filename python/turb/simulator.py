@@ -147,6 +147,12 @@ class Simulator:
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
         With 0 the screens are renewed only as the grids' wrap margins require (the fine
         and the coarse part of a layer apart), which :attr:`layers` reports per layer.
+    max_memory : int, optional
+        Bytes: refuse (:class:`turb.TooLargeError`, with the estimate and the limit) a plan
+        whose estimated host or device memory exceeds this. Without it only the device's
+        memory and the machine's (physical memory, ``ulimit -v``) limit the plan. The
+        estimate is ``info["memory_host"]`` / ``info["memory_device"]`` (per-frame buffers
+        counted for 4 channels; on a CPU device the device's buffers are host memory).
 
     Attributes
     ----------
@@ -174,7 +180,7 @@ class Simulator:
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
-                 layers: int | None = None, boiling: float = 0.0):
+                 layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
@@ -186,6 +192,7 @@ class Simulator:
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
         flow = _flow_options(wind, frame_rate, layers, boiling, method)
+        max_mem = 0 if max_memory is None else _int("max_memory", max_memory, 1, 2**63 - 1)
         if context is None:
             context = Context(device)
         elif not isinstance(context, Context):
@@ -203,7 +210,7 @@ class Simulator:
                                 _int("grid_factor", grid_factor, 0),
                                 _int("refine_cells", refine_cells, -1),
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
-                                _physics._geometry(geometry), *flow)
+                                _physics._geometry(geometry), *flow, max_mem)
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)

@@ -8,6 +8,8 @@ from .device import Context
 METHODS = {"scatter": 0, "gather": 1}
 MAX_SIDE = 16384
 MAX_CHANNELS = 16
+#: Largest |value| of an image (TURB_IMAGE_MAX in turb.h: 1e20 rounded to float32).
+IMAGE_MAX = _turb.IMAGE_MAX
 _DTYPES = {("f", 4), ("f", 8), ("u", 1), ("u", 2)}  # float32, float64, uint8, uint16 (either byte order)
 
 _default_context = None
@@ -25,9 +27,10 @@ def prepare_image(image, shape=None):
 
     Returns ``(img32, restore)``: a C-contiguous float32 (H, W, C) copy and a function
     that turns a float32 (H, W, C) result back into the input's shape and dtype
-    (integers rounded to nearest and clipped). ``shape``, if given, is the (H, W) the
+    (integers rounded to nearest and clipped; a non-finite result raises
+    turb.NumericalError instead of being returned). ``shape``, if given, is the (H, W) the
     image must have. Raises TypeError for a dtype other than float32, float64, uint8
-    or uint16 and ValueError for bad shapes or non-finite values.
+    or uint16 and ValueError for bad shapes, non-finite values or |values| > IMAGE_MAX (1e20).
     """
     img = np.asarray(image)
     if (img.dtype.kind, img.dtype.itemsize) not in _DTYPES:
@@ -46,9 +49,15 @@ def prepare_image(image, shape=None):
         img32 = np.ascontiguousarray(img, dtype=np.float32).reshape(h, w, c)
     if img.dtype.kind == "f" and not np.isfinite(img32).all():
         raise ValueError("image: values must be finite, no NaN or Inf (and within the float32 range)")
+    if img.dtype.kind == "f" and img32.size and float(np.abs(img32).max()) > IMAGE_MAX:
+        raise ValueError(f"image: |values| must be <= {IMAGE_MAX:g} (TURB_IMAGE_MAX: larger values overflow the "
+                         f"warp's and the blur's float32 sums), got {float(np.abs(img32).max()):g}")
     dtype, in_shape = img.dtype, img.shape
 
     def restore(out):
+        if not np.isfinite(out).all():
+            from ._errors import NumericalError
+            raise NumericalError("the frame has non-finite values (an overflow in float32); nothing was returned")
         out = out.reshape(in_shape)
         if dtype.kind == "u":
             return np.clip(np.rint(out), 0, np.iinfo(dtype).max).astype(dtype)

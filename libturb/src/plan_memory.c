@@ -1,0 +1,79 @@
+/* The planner's memory estimate for a whole plan, and the check against what the
+ * device, the machine and opts.max_memory allow (turb.h, turb_opts.max_memory).
+ *
+ * The sizes counted (bytes, H x W image, C = TURB_MEMORY_CHANNELS channels):
+ *   method  the synthesis method's own count (its ops footprint): device grids and
+ *           filters, and the host spectra (double) kept for the exact error;
+ *   field   the plan's H x W float2 output;
+ *   cov     the realised covariance, H (2W - 1) x 3 floats, when measured;
+ *   frames  per-frame render state: the device image, two device frames and the
+ *           host copy of the image (render_state.c), and the stream's two host
+ *           frames (render.c): 6 H W C floats;
+ *   blur    the mean blur's complex grid and OTF, 12 bytes per grid cell (blur.c),
+ *           counted at its floor H x W before the blur is sized and exactly after.
+ * On a CPU device (host-unified memory) the device's buffers are host memory, so
+ * the host total includes them. The estimate is compared with peak resident
+ * memory in tests/python/test_memory.py. */
+#define _POSIX_C_SOURCE 200809L
+#include "plan_memory.h"
+
+#include <stdio.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+int turb__device_is_host(const turb_context *ctx)
+{
+    cl_device_type t = 0;
+    cl_bool unified = CL_FALSE;
+    if (clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof t, &t, NULL) != CL_SUCCESS ||
+        clGetDeviceInfo(ctx->device, CL_DEVICE_HOST_UNIFIED_MEMORY, sizeof unified, &unified, NULL) != CL_SUCCESS)
+        return 0;
+    return (t & CL_DEVICE_TYPE_CPU) && unified;
+}
+
+void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int H, int W, size_t method_device,
+                                size_t method_host, size_t blur_cells, turb__memory *m)
+{
+    size_t px = (size_t)H * W;
+    size_t field = px * 2 * sizeof(float);
+    size_t cov = o->measure_error ? (size_t)H * (2 * (size_t)W - 1) * 3 * sizeof(float) : 0;
+    size_t frames_dev = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
+    size_t frames_host = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
+    size_t blur = o->blur == TURB_BLUR_NONE ? 0 : blur_cells * 12;
+    m->device = method_device + field + frames_dev + blur;
+    m->host = method_host + cov + frames_host;
+    if (turb__device_is_host(ctx)) m->host += m->device;
+}
+
+/* What this process may use: the physical memory, lowered by RLIMIT_AS and
+ * RLIMIT_DATA when they are set (ulimit -v). */
+static size_t machine_limit(void)
+{
+    long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    size_t lim = pages > 0 && page > 0 ? (size_t)pages * (size_t)page : SIZE_MAX;
+    struct rlimit r;
+    if (getrlimit(RLIMIT_AS, &r) == 0 && r.rlim_cur != RLIM_INFINITY && r.rlim_cur < lim) lim = r.rlim_cur;
+    if (getrlimit(RLIMIT_DATA, &r) == 0 && r.rlim_cur != RLIM_INFINITY && r.rlim_cur < lim) lim = r.rlim_cur;
+    return lim;
+}
+
+turb_status turb__plan_memory_check(const turb_context *ctx, const turb_opts *o, int H, int W, const turb__memory *m)
+{
+    size_t host_lim = machine_limit();
+    const char *host_what = "the machine's memory (physical, or ulimit -v)";
+    if (o->max_memory && o->max_memory < host_lim) host_lim = o->max_memory, host_what = "opts.max_memory";
+    if (m->host > host_lim)
+        return turb__fail(TURB_ERR_TOO_LARGE,
+                          "height x width = %d x %d: the plan needs an estimated %.1f MB of host memory (device "
+                          "%.1f MB); %s allows %.1f MB",
+                          H, W, m->host / 1048576.0, m->device / 1048576.0, host_what, host_lim / 1048576.0);
+    size_t dev_lim = (size_t)ctx->global_mem;
+    const char *dev_what = "the device's global memory";
+    if (o->max_memory && o->max_memory < dev_lim) dev_lim = o->max_memory, dev_what = "opts.max_memory";
+    if (m->device > dev_lim)
+        return turb__fail(TURB_ERR_TOO_LARGE,
+                          "height x width = %d x %d: the plan needs an estimated %.1f MB of device memory; %s "
+                          "allows %.1f MB",
+                          H, W, m->device / 1048576.0, dev_what, dev_lim / 1048576.0);
+    return TURB_OK;
+}

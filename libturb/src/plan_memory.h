@@ -1,0 +1,23 @@
+/* The planner's memory estimate and its check (plan_memory.c). */
+#ifndef TURB_PLAN_MEMORY_H
+#define TURB_PLAN_MEMORY_H
+
+#include "internal.h"
+
+/* Channels the per-frame buffers are counted for (RGBA; a plan learns the
+ * channel count only at its first frame). */
+#define TURB_MEMORY_CHANNELS 4
+
+typedef struct {
+    size_t host, device; /* bytes */
+} turb__memory;
+
+/* 1 when the device's memory is the host's (a CPU device with unified memory). */
+int turb__device_is_host(const turb_context *ctx);
+void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int H, int W, size_t method_device,
+                                size_t method_host, size_t blur_cells, turb__memory *m);
+/* TURB_ERR_TOO_LARGE with the estimate and the limit when the host or the device
+ * total passes what the machine, the device or opts.max_memory allow. */
+turb_status turb__plan_memory_check(const turb_context *ctx, const turb_opts *o, int H, int W, const turb__memory *m);
+
+#endif

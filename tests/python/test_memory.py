@@ -1,0 +1,102 @@
+"""The planner's memory estimate (turb_opts.max_memory; issue "Hardening, round 2", item 3).
+
+The estimate (info["memory_host"]) is compared with the kernel's own count, the peak
+resident set (VmHWM, reset through /proc/self/clear_refs), of a fresh process that
+creates the plan and renders one 4-channel frame. A plan larger than the limit is
+refused before its large allocations: the refusing process stays small.
+"""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import turb
+
+MEASURE = """
+import json, sys
+import numpy as np
+import turb
+def hwm():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM"):
+            return int(line.split()[1]) * 1024
+n, blur = int(sys.argv[1]), sys.argv[2]
+ctx = turb.Context()
+img = np.random.default_rng(0).random((n, n, 4), dtype=np.float32)
+out = np.empty_like(img)
+open("/proc/self/clear_refs", "w").write("5")  # reset the peak to the current resident set
+base = hwm()
+s = turb.Simulator(turb.preset("fig10"), (n, n), context=ctx, blur=blur)
+out[...] = s.render(img, 0)
+print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device": s.info["memory_device"]}))
+"""
+
+# The estimate counts what the plan holds; the peak also holds the transients of plan
+# creation and a fixed overhead (program builds, the FFT library's plans; ~10 MB).
+# Measured estimate / peak on the 2-core EPYC with PoCL: 0.60 at 256^2, 0.84 at 512^2
+# (blur mean), 0.88 at 1024^2 (run with -s to see them), so the stated factor is 2.
+FACTOR = 2.0
+
+
+def _measure(n, blur):
+    r = subprocess.run([sys.executable, "-c", MEASURE, str(n), blur], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("n,blur", [(256, "none"), (512, "mean"), (1024, "none")])
+def test_estimate_matches_the_peak_resident_memory(n, blur):
+    m = _measure(n, blur)
+    ratio = m["host"] / m["peak"]
+    print(f"{n}x{n} blur={blur}: estimate {m['host'] / 2**20:.1f} MB, peak RSS {m['peak'] / 2**20:.1f} MB, "
+          f"ratio {ratio:.2f}")
+    assert 1 / FACTOR <= ratio <= FACTOR, m
+
+
+def test_huge_plan_is_refused_before_allocating():
+    """12000 x 12000 (inside 1..16384) was OOM-killed at 23.7 GB; with max_memory it is
+    refused with the estimate and the limit, and the process never grows."""
+    code = textwrap.dedent("""
+        import turb
+        def hwm():
+            for line in open("/proc/self/status"):
+                if line.startswith("VmHWM"):
+                    return int(line.split()[1]) * 1024
+        try:
+            turb.Simulator(turb.preset("fig10"), (12000, 12000), max_memory=2 * 2**30)
+        except turb.TooLargeError as e:
+            print(str(e))
+        else:
+            raise SystemExit("not refused")
+        print(hwm())
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr + r.stdout
+    msg, peak = r.stdout.strip().splitlines()
+    assert "12000 x 12000" in msg and "opts.max_memory allows 2048.0 MB" in msg, msg
+    estimate_mb = float(msg.split("estimated ")[1].split(" MB")[0])
+    assert estimate_mb > 2048
+    assert int(peak) < 1.5 * 2**30, f"the refusing process reached {int(peak) / 2**20:.0f} MB"
+
+
+def test_max_memory_refuses_and_admits_by_the_estimate():
+    p = turb.preset("fig10")
+    s = turb.Simulator(p, (96, 128), blur="none", measure_error=False)
+    need = s.info["memory_host"]
+    s.close()
+    ok = turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need)
+    assert ok.info["memory_host"] == need
+    ok.close()
+    with pytest.raises(turb.TooLargeError, match=r"opts.max_memory allows"):
+        turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need - 1)
+
+
+@pytest.mark.parametrize("bad,exc", [(0, ValueError), (-5, ValueError), (2**63, ValueError), (1.5e9, TypeError),
+                                     (True, TypeError), ("1G", TypeError)])
+def test_max_memory_bad_values(bad, exc):
+    with pytest.raises(exc, match="max_memory"):
+        turb.Simulator(turb.preset("fig10"), (8, 8), max_memory=bad)
