@@ -10,7 +10,7 @@
 #   scripts/test.sh --quick    the edit-test loop (< 3 minutes on 2 cores): the house checks, the
 #                              C tests without the soak, failure injection and thread tests, and
 #                              pytest without the tests marked slow; no sanitizers, valgrind or fuzzing
-#   scripts/test.sh --long     also: 10,000-frame soak, 10 minutes of fuzzing,
+#   scripts/test.sh --long     also: 10,000-frame soak, 10 minutes of fuzzing, the Python fuzz target,
 #                              2000 hypothesis examples per property, 8 C tests under valgrind
 # Extra arguments go to pytest (e.g. scripts/test.sh --quick -k stream).
 set -euo pipefail
@@ -57,6 +57,8 @@ done
 
 say "fuzzing (libFuzzer + ASan + UBSan)"
 if [ "$LONG" = 1 ]; then scripts/fuzz.sh 600; else scripts/fuzz.sh 60; fi
+# the Python layer (lifetimes, indices, channel layouts; hypothesis): --long only
+if [ "$LONG" = 1 ]; then "$PYTHON" tests/fuzz/fuzz_python.py 300; fi
 
 say "Python tests (pytest)"
 if [ "$LONG" = 1 ]; then export HYPOTHESIS_PROFILE=long; fi

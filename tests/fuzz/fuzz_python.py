@@ -91,9 +91,10 @@ def fuzz(ops, blur, close_at):
             elif op == "close_stream" and streams:
                 streams.pop()[2].close()
             elif op == "channels":
-                a = np.asarray(img, np.float32)
-                if a.ndim == 3 and a.shape[2] >= 2 and a.shape[2] <= 16 and np.isfinite(a).all() \
+                a = np.asarray(img)
+                if a.dtype.kind in "fu" and a.ndim == 3 and a.shape[2] >= 2 and a.shape[2] <= 16 and np.isfinite(a).all() \
                         and np.abs(a).max() <= 1e20:
+                    a = a.astype(np.float32)
                     full = sim.render(a, index)
                     one = sim.render(a[..., :1], index)
                     if sim.blur == "none":
