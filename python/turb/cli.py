@@ -196,6 +196,7 @@ def cmd_render(args):
     from .imageio import write_image
     from .simulator import Simulator
     from .exr import write_exr
+    _check_frames(args.index)
     img = _load_input(args.input)
     p = _params(args)
     d = os.path.dirname(os.path.abspath(args.output))
@@ -386,6 +387,7 @@ def cmd_video(args):
         check_container_args(args.output, args.codec, args.crf, args.bit_depth, args.fps)
     elif args.codec is not None or args.crf is not None or args.bit_depth != 8:
         raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
+    _check_frames(args.start, args.frames, "--start")  # before the input is read or a folder made
     img = _load_input(args.input)
     p = _params(args)
 
@@ -598,6 +600,20 @@ def cmd_dataset(args):
     return 0
 
 
+INDEX_MAX = 2**63 - 1  # frame indices are int64 in the C API
+
+
+def _check_frames(start, frames=1, start_flag="--index"):
+    """A frame range start .. start + frames - 1 inside 0..2**63 - 1, or a one-line ValueError."""
+    if not 0 <= start <= INDEX_MAX:
+        raise ValueError(f"{start_flag} {start}: must be a frame index in 0..{INDEX_MAX}")
+    if frames < 1:
+        raise ValueError(f"--frames {frames}: must be >= 1")
+    if frames - 1 > INDEX_MAX - start:
+        raise ValueError(f"{start_flag} {start} --frames {frames}: the last frame start + frames - 1 must be "
+                         f"<= {INDEX_MAX}, i.e. --frames <= {INDEX_MAX - start + 1} for this start")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="turb", description=(
         "Turbulence-induced image distortion (Schwartzman et al., ICCP 2017) on OpenCL. "
@@ -607,7 +623,7 @@ def main(argv=None):
     p = sub.add_parser("render", help="distort one image (frame --index of the scene)")
     p.add_argument("input", help='image (EXR, PNG, TIFF, JPEG) or "chart" for the built-in test chart')
     p.add_argument("-o", "--output", required=True, help="output image (.exr, .png, .tif, .jpg)")
-    p.add_argument("--index", type=int, default=0, help="frame index (default 0)")
+    p.add_argument("--index", type=int, default=0, help="frame index, 0..2**63-1 (default 0)")
     p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
     _add_scene_args(p)
     p.set_defaults(func=cmd_render)
@@ -617,7 +633,8 @@ def main(argv=None):
     p.add_argument("-o", "--output", required=True,
                    help="output folder of frame files, or a video file ending in .mkv or .mp4")
     p.add_argument("--frames", type=int, required=True, help="number of frames (>= 1)")
-    p.add_argument("--start", type=int, default=0, help="first frame index (resume an interrupted run)")
+    p.add_argument("--start", type=int, default=0,
+                   help="first frame index (resume an interrupted run); start + frames - 1 <= 2**63-1")
     p.add_argument("--format", default="exr", choices=["exr", "png"])
     p.add_argument("--half", action="store_true", help="EXR: 16-bit half floats")
     p.add_argument("--compression", default=None, choices=["none", "zip", "zips", "piz", "rle"],

@@ -119,3 +119,22 @@ def test_params_pairs_read_the_scene_values():
     assert c.aperture == 0.1 and c.f_number == pytest.approx(3.0)
     with pytest.raises(AttributeError):
         a.aperture_mm
+
+
+# ---- item 6, the CLI -------------------------------------------------------------------
+@pytest.mark.parametrize("argv,flag", [
+    (["render", "chart", "-o", "{d}/x.png", "--index", "9223372036854775808"], "--index 9223372036854775808"),
+    (["render", "chart", "-o", "{d}/x.png", "--index", "-1"], "--index -1"),
+    (["video", "chart", "-o", "{d}/v", "--start", "9223372036854775805", "--frames", "5"],
+     "--frames <= 3 for this start"),
+    (["video", "chart", "-o", "{d}/v", "--start", "9223372036854775808", "--frames", "1"], "--start"),
+])
+def test_cli_frame_ranges_are_one_line_errors(tmp_path, capsys, argv, flag):
+    """--index 9223372036854775808 dumped a 2.2 KB pybind11 message; --start 2**63 - 3
+    --frames 5 wrote frame_-9223372036854775808.png."""
+    from turb.cli import main
+    rc = main([a.replace("{d}", str(tmp_path)) for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and err.startswith("turb: error:") and flag in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing written
