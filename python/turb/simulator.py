@@ -233,7 +233,12 @@ class Simulator:
                 st._shutdown(closed_by_simulator=True)
             plan, self._plan = self._plan, None
             if plan is not None:
-                plan.close()
+                if any(st._thread is threading.current_thread() for st in streams):
+                    # garbage collection ran this from a stream's own worker: the binding's
+                    # close waits for that stream to return, so it must wait elsewhere
+                    threading.Thread(target=plan.close, daemon=True, name="turb-close").start()
+                else:
+                    plan.close()
             _LIVE.discard(self)
 
     def __enter__(self):
