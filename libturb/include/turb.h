@@ -35,12 +35,17 @@ extern "C" {
 
 /* TURB_VERSION_MAJOR, _MINOR, _PATCH, _STRING: generated from CMake's project()
  * version (the one version source; cmake/turb_version.h.in). 0.2.0 grew
- * turb_plan_info and turb_opts at their ends: rebuild callers. */
+ * turb_plan_info and turb_opts at their ends; 0.3.0 grows them again and adds
+ * turb_context_opts: rebuild callers (the soname, libturb.so.0.3, says so). */
 #include "turb_version.h"
 #define TURB_VERSION_NUMBER (TURB_VERSION_MAJOR * 10000 + TURB_VERSION_MINOR * 100 + TURB_VERSION_PATCH)
 
 #if defined(_WIN32)
+#if defined(TURB_BUILDING_LIBRARY) /* set by CMakeLists.txt for libturb's own sources */
 #define TURB_API __declspec(dllexport)
+#else
+#define TURB_API __declspec(dllimport)
+#endif
 #else
 #define TURB_API __attribute__((visibility("default")))
 #endif
@@ -257,8 +262,11 @@ typedef enum turb_method {
      * grid (aliasing folded in), the rest on a coarse grid and a direct wave
      * lattice over a much larger domain, interpolated with a cubic B-spline.
      * opts.tolerance picks the configuration; the error reached is measured
-     * exactly (info.covariance_error). The default. */
+     * exactly (info.covariance_error). The default. TURB_METHOD_TWO_SCALE
+     * names it for what it is; TURB_METHOD_EXACT is the older name of the same
+     * value (its error is measured exactly, not zero). */
     TURB_METHOD_EXACT = 0,
+    TURB_METHOD_TWO_SCALE = 0,
     /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
      * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
      * det <= 0), normalised to unit variance (step 7). The baseline. */
