@@ -92,8 +92,8 @@ def fuzz(ops, blur, close_at):
                 streams.pop()[2].close()
             elif op == "channels":
                 a = np.asarray(img)
-                if a.dtype.kind in "fu" and a.ndim == 3 and a.shape[2] >= 2 and a.shape[2] <= 16 and np.isfinite(a).all() \
-                        and np.abs(a).max() <= 1e20:
+                if (a.dtype.kind in "fu" and a.ndim == 3 and 2 <= a.shape[2] <= 16 and np.isfinite(a).all()
+                        and np.abs(a).max() <= 1e20):
                     a = a.astype(np.float32)
                     full = sim.render(a, index)
                     one = sim.render(a[..., :1], index)
