@@ -16,6 +16,7 @@
 #include "imaging/blur_random.h"
 #include "fft/fft.h"
 #include "synthesis/flow.h"
+#include "plan/plan_memory.h"
 
 
 static const turb__method_ops *method_ops(turb_method m)
@@ -148,6 +149,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (plan)");
     pl->ctx = ctx;
     pthread_mutex_init(&pl->lock, NULL);
+    pthread_cond_init(&pl->streams_idle, NULL);
     pl->opts = o;
     pl->H = height, pl->W = width;
     pl->cached_pair = -1;
@@ -177,6 +179,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     int My, Mx;
     size_t need, need_plan;
     pl->ops->footprint(&env, &My, &Mx, &need, &need_plan);
+    /* The whole plan against the device, the machine and opts.max_memory, before
+     * the large allocations (the blur at its floor of one cell per pixel; again
+     * exactly once it is sized, below). A 12000 x 12000 plan was OOM-killed. */
+    turb__memory mem;
+    turb__plan_memory_estimate(ctx, &o, height, width, need, need_plan, (size_t)height * width, &mem);
+    if ((st = turb__plan_memory_check(ctx, &o, height, width, &mem)) != TURB_OK) {
+        turb_plan_destroy(pl);
+        return st;
+    }
     if (need_plan > ctx->max_alloc || need + need_plan > ctx->global_mem) {
         turb_plan_destroy(pl);
         return turb__fail(TURB_ERR_TOO_LARGE,
@@ -204,6 +215,14 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     turb_correlation_table_destroy(tab);
     turb__corr_model_destroy(model);
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
+    if (st == TURB_OK) {
+        const turb_blur_info *bi = turb__blur_info(pl->blur);
+        size_t cells = bi && bi->blur == TURB_BLUR_MEAN ? (size_t)bi->grid_height * bi->grid_width : 0;
+        turb_opts chosen = o;
+        chosen.blur = bi ? bi->blur : o.blur;
+        turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, cells, &mem);
+        st = turb__plan_memory_check(ctx, &o, height, width, &mem);
+    }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -216,19 +235,51 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     in->rho = p.rho;
     snprintf(in->fft_backend, sizeof in->fft_backend, "%s", turb__fft_backend_of(ctx)->name);
     if (!o.measure_error) in->covariance_error = in->variance_error = NAN;
+    in->memory_host = mem.host;
+    in->memory_device = mem.device;
     in->create_seconds = turb__now_seconds() - t0;
     *out = pl;
     return TURB_OK;
 }
 
+/* Destroying a plan while turb_plan_stream runs on it (turb.h): the stream
+ * stops after the frame its sink is consuming and the destroy waits for it
+ * (cond_wait releases the lock, so the stream can finish); from inside a sink
+ * the stream itself frees the plan once it has unwound. */
+static _Thread_local const turb_plan *tl_sink_plan; /* the plan whose sink runs on this thread */
+
+const turb_plan *turb__plan_enter_sink(const turb_plan *pl)
+{
+    const turb_plan *outer = tl_sink_plan;
+    tl_sink_plan = pl;
+    return outer;
+}
+
+void turb__plan_leave_sink(const turb_plan *outer) { tl_sink_plan = outer; }
+
 void turb_plan_destroy(turb_plan *pl)
 {
     if (!pl) return;
+    pthread_mutex_lock(&pl->lock);
+    pl->closing = 1;
+    if (tl_sink_plan == pl) {
+        pl->free_on_return = 1;
+        pthread_mutex_unlock(&pl->lock);
+        return;
+    }
+    while (pl->streams > 0) pthread_cond_wait(&pl->streams_idle, &pl->lock);
+    pthread_mutex_unlock(&pl->lock);
+    turb__plan_free(pl);
+}
+
+void turb__plan_free(turb_plan *pl)
+{
     turb__profile_print(&pl->prof, pl->H, pl->W, pl->info.grid_height, pl->info.grid_width);
     turb__render_state_release(&pl->render);
     turb__blur_destroy(pl->blur);
     if (pl->ops) pl->ops->release(pl->method);
     if (pl->out) clReleaseMemObject(pl->out);
+    pthread_cond_destroy(&pl->streams_idle);
     pthread_mutex_destroy(&pl->lock);
     free(pl->cov);
     free(pl->profile);
@@ -311,7 +362,8 @@ turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_field_locked(pl, seed, index, out);
+    turb_status st = pl->closing ? turb__fail(TURB_ERR_INVALID_ARG, "plan: turb_plan_destroy was called on it; no new frames")
+                                 : turb_plan_field_locked(pl, seed, index, out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ._common import add_scene_args, check_out_dir, load_input, scene_params
+from ._common import add_scene_args, check_frames, check_out_dir, load_input, scene_params
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -13,7 +13,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p = subparsers.add_parser("render", help="distort one image (frame --index of the scene)")
     p.add_argument("input", help='image (EXR, PNG, TIFF, JPEG) or "chart" for the built-in test chart')
     p.add_argument("-o", "--output", required=True, help="output image (.exr, .png, .tif, .jpg)")
-    p.add_argument("--index", type=int, default=0, help="frame index (default 0)")
+    p.add_argument("--index", type=int, default=0, help="frame index, 0..2**63-1 (default 0)")
     p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
     add_scene_args(p)
     p.set_defaults(func=run)
@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from ..io.exr import write_exr
     from ..io.images import write_image
     from ..simulator import Simulator
+    check_frames(args.index)
     img = load_input(args.input)
     p = scene_params(args)
     d = os.path.dirname(os.path.abspath(args.output))
