@@ -314,6 +314,16 @@ typedef struct turb_opts {
                                over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
                                0 = pure frozen flow, screens renewed only as the grids' wrap
                                margin requires) */
+    /* --- hardening --- */
+    size_t max_memory;      /* [bytes] refuse a plan whose estimated host or device memory exceeds
+                               this (0, the default: only the device's global memory and the
+                               machine's physical memory or ulimit -v limit it). The estimate
+                               (turb_plan_info.memory_host / memory_device) counts the method's
+                               grids, spectra and filters, the field, the realised covariance,
+                               the blur grid and per-frame buffers for 4 channels; on a CPU device
+                               the device's buffers count as host memory too. Refusal:
+                               TURB_ERR_TOO_LARGE with the estimate and the limit, before the
+                               large allocations. */
     /* Exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
      * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
      * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
@@ -337,6 +347,15 @@ typedef struct turb_plan turb_plan;
  * opts may be NULL (defaults). */
 TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
                                       const turb_opts *opts, turb_plan **out);
+/* Frees the plan (NULL is a no-op). Lifetime rule: a turb_plan_stream running on
+ * the plan in another thread is stopped after the frame its sink is consuming
+ * (that stream returns TURB_ERR_INVALID_ARG, "turb_plan_destroy was called during
+ * the stream"), and turb_plan_destroy waits for it to return before freeing, so
+ * it blocks as long as that sink does. Called from inside the plan's own sink,
+ * it returns at once; the stream stops when the sink returns and frees the plan
+ * as it returns (the sink must not use the plan after the call). Calls already
+ * blocked on the plan's lock meanwhile fail with TURB_ERR_INVALID_ARG; a call
+ * that starts after turb_plan_destroy has returned is a use after free. */
 TURB_API void turb_plan_destroy(turb_plan *plan);
 
 /* Field of frame `index` (>= 0) under `seed`: out[(y*width + x)*2 + 0] is the
@@ -383,6 +402,10 @@ typedef struct turb_plan_info {
     char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
     /* --- frozen flow (docs/frozen_flow.md) --- */
     int n_layers;                /* frozen-flow layers (0: independent frames) */
+    /* --- hardening --- */
+    size_t memory_host;          /* the planner's estimate of the plan's host memory [bytes] (see
+                                    turb_opts.max_memory; includes the device's on CPU devices) */
+    size_t memory_device;        /* ... and of its device memory [bytes] */
     /* --- exposure time --- */
     int exposure_subframes;      /* sub-frames averaged per rendered frame (0: opts.exposure = 0;
                                     1 with a still atmosphere: the instantaneous frame) */
@@ -495,12 +518,20 @@ typedef enum turb_warp_method {
     TURB_WARP_GATHER = 1
 } turb_warp_method;
 
+/* Largest |value| of an image that turb_warp, turb_plan_render and
+ * turb_plan_stream accept (larger values, NaN and Inf are refused with
+ * TURB_ERR_INVALID_ARG before any work). The warp's weighted sums (up to
+ * height x width sources per pixel) and the blur's transforms (sums over up to
+ * ~2.5e9 grid points) then stay below 1e30, far inside float32 (3.4e38): with
+ * 1e37 the mean blur gave NaN frames, with 1e38 the scatter warp Inf. */
+#define TURB_IMAGE_MAX 1e20f
+
 /* Warp one image by one distortion field on the context's device.
  * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
  * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
  * right positive; [..1] along y, down positive; pixels); out: like image (may
- * be the same array as image). height, width in 1..16384; channels in 1..16; image and field
- * finite. The result is a pure function of (image, field, method) on a given
+ * be the same array as image). height, width in 1..16384; channels in 1..16; field finite,
+ * image finite with |value| <= TURB_IMAGE_MAX. The result is a pure function of (image, field, method) on a given
  * device and build. */
 TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
                                const float *field, turb_warp_method method, float *out);
@@ -528,11 +559,15 @@ TURB_API turb_status turb_plan_render_cl(turb_plan *plan, uint64_t seed, int64_t
 typedef int (*turb_frame_sink)(void *user, int64_t index, const float *frame, int height, int width,
                                int channels);
 
-/* Frames start .. start+count-1 of the plan applied to image, delivered in order
+/* Frames start .. start+count-1 (start >= 0, count >= 1, start + count - 1 <=
+ * INT64_MAX: a range whose last index would wrap is refused with
+ * TURB_ERR_INVALID_ARG) of the plan applied to image, delivered in order
  * to sink with two frames in flight (the device computes frame i+1 while the
  * sink consumes frame i). Frame i is bit-identical to turb_plan_render(.., i, ..).
  * The plan's lock is released while the sink runs, so the sink (or another
- * thread) may use the plan meanwhile without changing the stream's frames. */
+ * thread) may use the plan meanwhile without changing the stream's frames.
+ * turb_plan_destroy from another thread or from the sink stops the stream (see
+ * turb_plan_destroy). */
 TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t start, int64_t count,
                                       int channels, const float *image, turb_warp_method method,
                                       turb_frame_sink sink, void *user);

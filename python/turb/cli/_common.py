@@ -82,6 +82,20 @@ def load_input(path):
     return read_image(path)
 
 
+INDEX_MAX = 2**63 - 1  # frame indices are int64 in the C API
+
+
+def check_frames(start, frames=1, start_flag="--index"):
+    """A frame range start .. start + frames - 1 inside 0..2**63 - 1, or a one-line ValueError."""
+    if not 0 <= start <= INDEX_MAX:
+        raise ValueError(f"{start_flag} {start}: must be a frame index in 0..{INDEX_MAX}")
+    if frames < 1:
+        raise ValueError(f"--frames {frames}: must be >= 1")
+    if frames - 1 > INDEX_MAX - start:
+        raise ValueError(f"{start_flag} {start} --frames {frames}: the last frame start + frames - 1 must be "
+                         f"<= {INDEX_MAX}, i.e. --frames <= {INDEX_MAX - start + 1} for this start")
+
+
 def check_out_dir(d):
     """Create the output folder if needed and prove it writable (a probe file, so a
     read-only file system or a full quota is caught before any frame is computed)."""

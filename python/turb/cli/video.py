@@ -8,7 +8,8 @@ import os
 import signal
 import sys
 
-from ._common import Progress, add_flow_args, add_scene_args, check_out_dir, flow_options, load_input, scene_params
+from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options, load_input,
+                      scene_params)
 
 #: EXR compression of `turb video` frames, chosen by measurement (bench/bench_video.py --disk,
 #: README "Writing video"): uncompressed float32 is the only lossless float output that kept up
@@ -30,7 +31,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("-o", "--output", required=True,
                    help="output folder of frame files, or a video file ending in .mkv or .mp4")
     p.add_argument("--frames", type=int, required=True, help="number of frames (>= 1)")
-    p.add_argument("--start", type=int, default=0, help="first frame index (resume an interrupted run)")
+    p.add_argument("--start", type=int, default=0,
+                   help="first frame index (resume an interrupted run); start + frames - 1 <= 2**63-1")
     p.add_argument("--format", default="exr", choices=["exr", "png"])
     p.add_argument("--half", action="store_true", help="EXR: 16-bit half floats")
     p.add_argument("--compression", default=None, choices=["none", "zip", "zips", "piz", "rle"],
@@ -66,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         check_container_args(args.output, args.codec, args.crf, args.bit_depth, args.fps)
     elif args.codec is not None or args.crf is not None or args.bit_depth != 8:
         raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
+    check_frames(args.start, args.frames, "--start")  # before the input is read or a folder made
     img = load_input(args.input)
     p = scene_params(args)
 
