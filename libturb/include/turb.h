@@ -245,6 +245,40 @@ typedef enum turb_blur {
     TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
 } turb_blur;
 
+/* Camera sensor after the blur (issue 22; docs/sensor.md; libturb/src/sensor.c, kernels/sensor.cl).
+ * A rendered value v (linear, 1 = the white of the input image) gives, per pixel and channel,
+ *   e  = min(full_well, Poisson(max(v, 0) electrons_per_unit + dark_current exposure_time))
+ *   DN = clamp(round(black_level + (e + read_noise z) / gain), 0, 2^adc_bits - 1),  z ~ N(0, 1)
+ *   y  = (DN - black_level) gain / electrons_per_unit                (linear, in the input's units)
+ * and the frame holds y (TURB_TONE_LINEAR), or the tone curve of clamp(y, 0, 1): sRGB's
+ * (IEC 61966-2-1) or y^(1/gamma). The draws are counter-based (Philox keyed by the seed; counter
+ * = frame index, pixel and channel), so frame t stays a pure function of (seed, t). */
+typedef enum turb_tone {
+    TURB_TONE_LINEAR = 0, /* y itself (may leave [0, 1]: read noise below black, clipping above white) */
+    TURB_TONE_SRGB = 1,   /* the sRGB transfer function of clamp(y, 0, 1) */
+    TURB_TONE_GAMMA = 2   /* clamp(y, 0, 1)^(1 / gamma) */
+} turb_tone;
+
+typedef struct turb_sensor {
+    int enabled;              /* 0 (the default): no sensor stage, frames bit for bit as before */
+    double electrons_per_unit;/* mean photo-electrons at v = 1, > 0 [e-] (default 10000) */
+    double full_well;         /* well capacity [e-] >= 1 (default 10000) */
+    double gain;              /* conversion gain [e-/DN] > 0 (default 10000/1023: full well = 10-bit white) */
+    double read_noise;        /* read noise [e- rms] >= 0 (default 2) */
+    double dark_current;      /* [e-/s] >= 0 (default 0) */
+    double exposure_time;     /* [s] >= 0, multiplies dark_current only (default 1/30) */
+    int adc_bits;             /* 1..24 (default 10); DN are clipped to [0, 2^adc_bits - 1] */
+    double black_level;       /* [DN], >= 0 and below 2^adc_bits - 1 (default 0) */
+    turb_tone tone;           /* default TURB_TONE_LINEAR */
+    double gamma;             /* TURB_TONE_GAMMA: exponent > 0 (default 2.2) */
+} turb_sensor;
+
+/* The defaults above (enabled = 0). */
+TURB_API void turb_sensor_default(turb_sensor *sensor);
+/* TURB_OK if the sensor is valid (only enabled = 0 or 1 is checked while disabled); else
+ * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
+TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -273,6 +307,8 @@ typedef struct turb_opts {
                                over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
                                0 = pure frozen flow, screens renewed only as the grids' wrap
                                margin requires) */
+    /* --- issue 22 --- */
+    turb_sensor sensor;     /* camera sensor after the blur (default off: enabled = 0) */
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

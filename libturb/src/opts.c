@@ -22,4 +22,5 @@ void turb_opts_default(turb_opts *o)
     o->frame_rate = 30.0;
     o->n_layers = 0;
     o->boiling = 0.0;
+    turb_sensor_default(&o->sensor); /* off */
 }

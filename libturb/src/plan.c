@@ -14,6 +14,7 @@
 
 #include "blur.h"
 #include "blur_random.h"
+#include "sensor.h"
 #include "fft.h"
 #include "flow.h"
 
@@ -71,6 +72,8 @@ static turb_status check_opts(const turb_opts *o)
         if (!isfinite(o->boiling) || !(o->boiling >= 0) || o->boiling > 1e12)
             return turb__fail(TURB_ERR_INVALID_ARG, "opts.boiling = %g 1/s: must be finite, in [0, 1e12]", o->boiling);
     }
+    turb_status st = turb__sensor_check(&o->sensor);
+    if (st != TURB_OK) return st;
     return turb__blur_check_opts(o);
 }
 
@@ -204,6 +207,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     turb_correlation_table_destroy(tab);
     turb__corr_model_destroy(model);
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
+    if (st == TURB_OK) st = turb__sensor_create(ctx, &o.sensor, &pl->sensor);
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -227,6 +231,7 @@ void turb_plan_destroy(turb_plan *pl)
     turb__profile_print(&pl->prof, pl->H, pl->W, pl->info.grid_height, pl->info.grid_width);
     turb__render_state_release(&pl->render);
     turb__blur_destroy(pl->blur);
+    turb__sensor_destroy(pl->sensor);
     if (pl->ops) pl->ops->release(pl->method);
     if (pl->out) clReleaseMemObject(pl->out);
     pthread_mutex_destroy(&pl->lock);
@@ -251,7 +256,7 @@ turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size)
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
     if ((st = turb__check_ptr(buf, "buf")) != TURB_OK) return st;
     if (size < 1) return turb__fail(TURB_ERR_INVALID_ARG, "size = 0: must be >= 1");
-    snprintf(buf, size, "%s%s", plan->report, turb__blur_report(plan->blur));
+    snprintf(buf, size, "%s%s%s", plan->report, turb__blur_report(plan->blur), turb__sensor_report(plan->sensor));
     return TURB_OK;
 }
 

@@ -35,6 +35,7 @@ struct turb_plan {
     turb__profile prof;
     turb__render_state render;
     struct turb__blur *blur; /* blur.c: the planner's blur choice and its filter */
+    struct turb__sensor *sensor; /* sensor.c: the camera after the blur (NULL: off) */
 };
 
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame

@@ -8,7 +8,7 @@
 #include <time.h>
 
 static const char *const STAGE_NAMES[TURB_N_STAGES] = {"noise+filter", "waves", "inverse FFT", "crop",
-                                                       "warp", "readback", "blur"};
+                                                       "warp", "readback", "blur", "sensor"};
 
 double turb__now_seconds(void)
 {

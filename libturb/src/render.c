@@ -5,6 +5,7 @@
 #include "plan_internal.h"
 #include "warp_internal.h"
 #include "blur.h"
+#include "sensor.h"
 
 #include <pthread.h>
 #include <stdint.h>
@@ -40,6 +41,10 @@ static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, tu
     turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
     if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, frame, pl->render.channels);
     turb__profile_stage(&pl->prof, TURB_STAGE_BLUR);
+    if (st == TURB_OK && pl->sensor) {
+        st = turb__sensor_enqueue(pl->sensor, seed, index, frame, (size_t)pl->H * pl->W * pl->render.channels);
+        turb__profile_stage(&pl->prof, TURB_STAGE_SENSOR);
+    }
     return st;
 }
 
@@ -226,10 +231,20 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
     if ((st = check_cl_buffer(pl, cl_mem_out, bytes, "out")) != TURB_OK) return st;
     if (cl_mem_image == cl_mem_out) return turb__fail(TURB_ERR_INVALID_ARG, "out: must not be the image buffer");
     if ((st = turb__blur_check_buffer(pl->blur, cl_mem_out, "out")) != TURB_OK) return st;
+    if (pl->sensor) {
+        cl_mem_flags f = 0;
+        cl_int e = clGetMemObjectInfo((cl_mem)cl_mem_out, CL_MEM_FLAGS, sizeof f, &f, NULL);
+        if (e != CL_SUCCESS) return turb__cl_fail(e, "clGetMemObjectInfo (flags)");
+        if (f & (CL_MEM_WRITE_ONLY | CL_MEM_READ_ONLY))
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "out: the plan's sensor works on its frames in place, so the buffer must be "
+                              "CL_MEM_READ_WRITE");
+    }
     if ((st = turb__render_state_ensure(&pl->render, pl->ctx, pl->H, pl->W, channels)) != TURB_OK) return st;
     if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
     st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
     if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, (cl_mem)cl_mem_out, channels);
+    if (st == TURB_OK) st = turb__sensor_enqueue(pl->sensor, seed, index, (cl_mem)cl_mem_out, (size_t)pl->H * pl->W * channels);
     if (st != TURB_OK) return st;
     cl_int err = clFinish(pl->ctx->queue);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "render into the caller's buffer");

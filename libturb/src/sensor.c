@@ -1,0 +1,151 @@
+/* Camera sensor after the blur (issue 22; docs/sensor.md).
+ *
+ * The model of turb.h's turb_sensor (the photon-transfer model of EMVA 1288, release 4.0,
+ * Sec. 2: Poisson photo- and dark electrons, a saturating well, Gaussian read noise, a
+ * uniform quantiser with offset), on the device in kernels/sensor.cl:
+ *   e  = min(full_well, Poisson(max(v, 0) electrons_per_unit + dark_current exposure_time))
+ *   DN = clamp(round(black_level + (e + read_noise z) / gain), 0, 2^adc_bits - 1)
+ *   y  = tone((DN - black_level) gain / electrons_per_unit)
+ * Shot noise is drawn exactly: by inversion of the cdf below a mean of 10, by Hoermann's
+ * transformed rejection (PTRS, exact) above, both from counter-based Philox uniforms. */
+#define _POSIX_C_SOURCE 200809L
+#include "sensor.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "launch.h"
+
+/* The largest well: Poisson draws near it (up to 2 full_well + 100) stay exact integers in
+ * float32 (< 2^24). */
+#define SENSOR_MAX_FULL_WELL 4e6
+#define SENSOR_MAX_ELECTRONS_PER_UNIT 1e9
+
+struct turb__sensor {
+    turb_context *ctx;
+    turb_sensor s;
+    cl_kernel k;
+    char report[320];
+};
+
+void turb_sensor_default(turb_sensor *s)
+{
+    if (!s) return;
+    *s = (turb_sensor){
+        .enabled = 0,
+        .electrons_per_unit = 10000.0,
+        .full_well = 10000.0,
+        .gain = 10000.0 / 1023.0,
+        .read_noise = 2.0,
+        .dark_current = 0.0,
+        .exposure_time = 1.0 / 30.0,
+        .adc_bits = 10,
+        .black_level = 0.0,
+        .tone = TURB_TONE_LINEAR,
+        .gamma = 2.2,
+    };
+}
+
+static int finite_in(double x, double lo, double hi) { return isfinite(x) && x >= lo && x <= hi; }
+
+turb_status turb_sensor_check(const turb_sensor *s)
+{
+    turb_status st = turb__check_ptr(s, "sensor");
+    return st != TURB_OK ? st : turb__sensor_check(s);
+}
+
+turb_status turb__sensor_check(const turb_sensor *s)
+{
+    if (s->enabled != 0 && s->enabled != 1)
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.enabled = %d: must be 0 or 1", s->enabled);
+    if (!s->enabled) return TURB_OK;
+    if (!finite_in(s->electrons_per_unit, 0, SENSOR_MAX_ELECTRONS_PER_UNIT) || !(s->electrons_per_unit > 0))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.electrons_per_unit = %g e-: must be in (0, %g]",
+                          s->electrons_per_unit, SENSOR_MAX_ELECTRONS_PER_UNIT);
+    if (!finite_in(s->full_well, 1, SENSOR_MAX_FULL_WELL))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.full_well = %g e-: must be in [1, %g]", s->full_well,
+                          SENSOR_MAX_FULL_WELL);
+    if (!finite_in(s->gain, 0, 1e9) || !(s->gain > 0))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.gain = %g e-/DN: must be in (0, 1e9]", s->gain);
+    if (!finite_in(s->read_noise, 0, 1e9))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.read_noise = %g e-: must be finite, in [0, 1e9]",
+                          s->read_noise);
+    if (!finite_in(s->dark_current, 0, 1e9))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.dark_current = %g e-/s: must be finite, in [0, 1e9]",
+                          s->dark_current);
+    if (!finite_in(s->exposure_time, 0, 1e6))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.exposure_time = %g s: must be finite, in [0, 1e6]",
+                          s->exposure_time);
+    if (!(s->dark_current * s->exposure_time <= SENSOR_MAX_FULL_WELL))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.sensor: dark_current x exposure_time = %g e-: must be <= %g (the largest well)",
+                          s->dark_current * s->exposure_time, SENSOR_MAX_FULL_WELL);
+    if (s->adc_bits < 1 || s->adc_bits > 24)
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.adc_bits = %d: must be in 1..24", s->adc_bits);
+    double dn_max = ldexp(1.0, s->adc_bits) - 1;
+    if (!isfinite(s->black_level) || !(s->black_level >= 0) || !(s->black_level < dn_max))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.black_level = %g DN: must be in [0, %g) (2^adc_bits - 1)",
+                          s->black_level, dn_max);
+    if (s->tone != TURB_TONE_LINEAR && s->tone != TURB_TONE_SRGB && s->tone != TURB_TONE_GAMMA)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.sensor.tone = %d: must be TURB_TONE_LINEAR (0), TURB_TONE_SRGB (1) or TURB_TONE_GAMMA (2)",
+                          (int)s->tone);
+    if (s->tone == TURB_TONE_GAMMA && !finite_in(s->gamma, 0.01, 100))
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.sensor.gamma = %g: must be in [0.01, 100]", s->gamma);
+    return TURB_OK;
+}
+
+turb_status turb__sensor_create(turb_context *ctx, const turb_sensor *s, turb__sensor **out)
+{
+    *out = NULL;
+    turb_status st;
+    if ((st = turb__sensor_check(s)) != TURB_OK) return st;
+    if (!s->enabled) return TURB_OK;
+    turb__sensor *r = calloc(1, sizeof *r);
+    if (!r) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (sensor)");
+    r->ctx = ctx, r->s = *s;
+    if ((st = turb__kernel_create(ctx, "noise.cl+sensor.cl", "sensor_apply", NULL, &r->k)) != TURB_OK) {
+        free(r);
+        return st;
+    }
+    static const char *const tones[] = {"linear", "sRGB", "gamma"};
+    char tone[48];
+    if (s->tone == TURB_TONE_GAMMA)
+        snprintf(tone, sizeof tone, "gamma 1/%.3g", s->gamma);
+    else
+        snprintf(tone, sizeof tone, "%s", tones[s->tone]);
+    snprintf(r->report, sizeof r->report,
+             "; sensor: %.4g e- at 1.0, full well %.4g e-, gain %.4g e-/DN, read noise %.3g e-, dark %.3g e- "
+             "(%.3g e-/s x %.3g s), %d-bit ADC, black %.4g DN, tone %s; shot noise exact Poisson",
+             s->electrons_per_unit, s->full_well, s->gain, s->read_noise, s->dark_current * s->exposure_time,
+             s->dark_current, s->exposure_time, s->adc_bits, s->black_level, tone);
+    *out = r;
+    return TURB_OK;
+}
+
+void turb__sensor_destroy(turb__sensor *s)
+{
+    if (!s) return;
+    if (s->k) clReleaseKernel(s->k);
+    free(s);
+}
+
+turb_status turb__sensor_enqueue(turb__sensor *r, uint64_t seed, int64_t index, cl_mem frame, size_t n_values)
+{
+    if (!r) return TURB_OK;
+    const turb_sensor *s = &r->s;
+    cl_uint n = (cl_uint)n_values; /* height, width <= 16384 and channels <= 16: n <= 2^32 - 1 */
+    cl_ulong sd = seed, fr = (cl_ulong)index;
+    cl_float epu = (cl_float)s->electrons_per_unit, dark = (cl_float)(s->dark_current * s->exposure_time);
+    cl_float fw = (cl_float)s->full_well, rn = (cl_float)s->read_noise, inv_gain = (cl_float)(1.0 / s->gain);
+    cl_float black = (cl_float)s->black_level, dn_max = (cl_float)(ldexp(1.0, s->adc_bits) - 1);
+    cl_float scale = (cl_float)(s->gain / s->electrons_per_unit), inv_gamma = (cl_float)(1.0 / s->gamma);
+    cl_int tone = (cl_int)s->tone;
+    size_t g = n_values;
+    return TURB_LAUNCH(r->ctx->queue, r->k, 1, &g, TURB_ARG(n), TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu),
+                       TURB_ARG(dark), TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black),
+                       TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(frame));
+}
+
+const char *turb__sensor_report(const turb__sensor *s) { return s ? s->report : ""; }
