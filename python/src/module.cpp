@@ -315,11 +315,31 @@ darray space_time_v(const py::dict &params, int geometry, int n_layers, darray w
     return out;
 }
 
+// turb.Sensor.as_dict() -> an enabled turb_sensor (ranges are checked in C)
+turb_sensor sensor_from_dict(const py::dict &d)
+{
+    turb_sensor s;
+    turb_sensor_default(&s);
+    s.enabled = 1;
+    s.electrons_per_unit = d["electrons_per_unit"].cast<double>();
+    s.full_well = d["full_well"].cast<double>();
+    s.gain = d["gain"].cast<double>();
+    s.read_noise = d["read_noise"].cast<double>();
+    s.dark_current = d["dark_current"].cast<double>();
+    s.exposure_time = d["exposure_time"].cast<double>();
+    s.adc_bits = d["adc_bits"].cast<int>();
+    s.black_level = d["black_level"].cast<double>();
+    s.tone = (turb_tone)d["tone"].cast<int>();
+    s.gamma = d["gamma"].cast<double>();
+    return s;
+}
+
 class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
-         py::object wind, double frame_rate, int n_layers, double boiling)
+         py::object wind, double frame_rate, int n_layers, double boiling, py::object sensor,
+         py::object wavelengths)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -345,6 +365,15 @@ class Plan {
             o.frame_rate = frame_rate;
             o.n_layers = n_layers;
             o.boiling = boiling;
+        }
+        if (!sensor.is_none()) { // turb.Sensor.as_dict(): every field, validated in C
+            o.sensor = sensor_from_dict(sensor.cast<py::dict>());
+        }
+        std::vector<double> lam; // colour: one wavelength per channel, validated in C
+        if (!wavelengths.is_none()) {
+            lam = wavelengths.cast<std::vector<double>>();
+            o.wavelengths = lam.data();
+            o.n_wavelengths = (int)lam.size();
         }
         turb_status st;
         {
@@ -704,6 +733,26 @@ PYBIND11_MODULE(_turb, m)
     m.attr("STATUS_MAX") = (int)TURB_STATUS_MAX;
     m.attr("PARAM_INPUTS") = param_names(false);
     m.attr("PARAM_DERIVED") = param_names(true);
+    m.def("sensor_defaults", []() { // turb_sensor_default: the one source of the sensor's defaults
+        turb_sensor s;
+        turb_sensor_default(&s);
+        py::dict d;
+        d["electrons_per_unit"] = s.electrons_per_unit;
+        d["full_well"] = s.full_well;
+        d["gain"] = s.gain;
+        d["read_noise"] = s.read_noise;
+        d["dark_current"] = s.dark_current;
+        d["exposure_time"] = s.exposure_time;
+        d["adc_bits"] = s.adc_bits;
+        d["black_level"] = s.black_level;
+        d["tone"] = (int)s.tone;
+        d["gamma"] = s.gamma;
+        return d;
+    });
+    m.def("sensor_check", [](const py::dict &d) { // turb_sensor_check on turb.Sensor.as_dict()
+        turb_sensor s = sensor_from_dict(d);
+        check(turb_sensor_check(&s));
+    });
 
     m.def("gamma", &gamma_v, py::arg("q"));
     m.def("fresnel_number", [](double D, double lam, double L) {
@@ -753,12 +802,13 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double>(),
+                      py::object, double, int, double, py::object, py::object>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
-             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0)
+             py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
+             py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none())
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

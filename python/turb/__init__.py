@@ -11,6 +11,7 @@ from .device import Context, devices
 from .exr import read_exr, write_exr
 from .params import PRESETS, Params, preset
 from .simulator import Simulator
+from .sensor import Sensor
 from .warp import warp
 from .optics import mtf
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
@@ -21,7 +22,7 @@ __version__ = _turb.version_string()
 version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
 
 __all__ = [
-    "Simulator", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
+    "Simulator", "Sensor", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
     "CorrelationTable", "spectrum", "mtf", "layers", "space_time_correlation", "Context", "devices", "TurbError",
     "InvalidArgumentError",
     "NoDeviceError", "OpenCLError", "BuildError", "FFTError", "OutOfMemoryError", "NumericalError", "TurbIOError",

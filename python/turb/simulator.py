@@ -11,6 +11,7 @@ from . import _turb
 from . import physics as _physics
 from .device import Context
 from .params import Params
+from .sensor import Sensor
 from .warp import prepare_image
 
 METHODS = {"exact": 0, "paper": 1, "single_grid": 2}
@@ -36,6 +37,26 @@ def _seed(v: Any, name: str = "seed") -> int:
     if v >= 2**64:
         raise ValueError(f"{name} = {v}: must be < 2**64")
     return v
+
+
+def _wavelengths(v: Any) -> "tuple[float, ...] | None":
+    """None, or 1..16 wavelengths [m] in (0, 1e-3], one per channel."""
+    if v is None:
+        return None
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+        raise TypeError(f"wavelengths must be a sequence of 1..16 wavelengths in metres, got {type(v).__name__}")
+    v = list(np.asarray(v, dtype=object).ravel()) if isinstance(v, np.ndarray) else list(v)
+    if not 1 <= len(v) <= 16:
+        raise ValueError(f"wavelengths: {len(v)} given, must be 1..16 (one per channel)")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, numbers.Real):
+            raise TypeError(f"wavelengths[{i}] must be a real number [m], got {type(x).__name__}")
+        x = float(x)
+        if not (np.isfinite(x) and 0 < x <= 1e-3):
+            raise ValueError(f"wavelengths[{i}] = {x!r} m: must be in (0, 1e-3] (metres, e.g. 450e-9)")
+        out.append(x)
+    return tuple(out)
 
 
 def _choice(name: str, v: Any, table: dict) -> int:
@@ -132,6 +153,17 @@ class Simulator:
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
         With 0 the screens are renewed only as the grids' wrap margins require (the fine
         and the coarse part of a layer apart), which :attr:`layers` reports per layer.
+    sensor : turb.Sensor or dict, optional
+        Camera sensor after the blur (docs/sensor.md): exact Poisson shot noise, full well,
+        read noise, dark current, ADC and tone curve, drawn counter-based so frame t stays a
+        pure function of (seed, t). ``None`` (default): no sensor, frames bit for bit as
+        before. A dict holds :class:`turb.Sensor` fields (the others keep their defaults).
+    wavelengths : sequence of float, optional
+        Colour (docs/colour.md): one wavelength [m] per channel, e.g. ``(610e-9, 550e-9,
+        465e-9)``; images must then have that many channels. Each channel is blurred (mean
+        short-exposure PSF and diffraction) at its own wavelength; the tilt is shared, drawn at
+        ``params.wavelength``. ``None`` (default): every channel at ``params.wavelength``, bit
+        for bit as before. Not with ``blur="random"``.
 
     Attributes
     ----------
@@ -159,7 +191,8 @@ class Simulator:
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
-                 layers: int | None = None, boiling: float = 0.0):
+                 layers: int | None = None, boiling: float = 0.0, sensor: "Sensor | dict | None" = None,
+                 wavelengths: "Sequence[float] | None" = None):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
@@ -171,6 +204,11 @@ class Simulator:
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
         flow = _flow_options(wind, frame_rate, layers, boiling, method)
+        self.sensor = Sensor.from_any(sensor)
+        self.wavelengths = _wavelengths(wavelengths)
+        if self.wavelengths is not None and blur == "random":
+            raise ValueError('wavelengths with blur="random": the random blur renders one wavelength; '
+                             'use blur="mean" or "auto" for colour')
         if context is None:
             context = Context(device)
         elif not isinstance(context, Context):
@@ -185,7 +223,9 @@ class Simulator:
                                 _int("grid_factor", grid_factor, 0),
                                 _int("refine_cells", refine_cells, -1),
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
-                                _physics._geometry(geometry), *flow)
+                                _physics._geometry(geometry), *flow,
+                                None if self.sensor is None else self.sensor._c_dict(),
+                                None if self.wavelengths is None else list(self.wavelengths))
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
@@ -206,6 +246,11 @@ class Simulator:
 
     def __exit__(self, *exc):
         self.close()
+
+    def _check_channels(self, f):
+        if self.wavelengths is not None and f.shape[2] != len(self.wavelengths):
+            raise ValueError(f"image has {f.shape[2]} channel(s): the simulator's wavelengths give "
+                             f"{len(self.wavelengths)} (one per channel)")
 
     def _live(self):
         if self._plan is None:
@@ -468,6 +513,7 @@ class Simulator:
         index = _int("index", index, 0)
         s = self._seed if seed is None else _seed(seed)
         f, restore = prepare_image(image, self.shape)
+        self._check_channels(f)
         return restore(self._live().render(s, index, f, warp))
 
     def frames(self, image: np.ndarray, count: int, start: int = 0,
@@ -491,6 +537,7 @@ class Simulator:
         start = _int("start", start, 0)
         warp = _choice("method", method, WARP_METHODS)
         f, restore = prepare_image(image, self.shape)
+        self._check_channels(f)
         plan = self._live()
         q: queue.Queue = queue.Queue(maxsize=2)
         stop = threading.Event()
