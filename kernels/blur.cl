@@ -25,14 +25,15 @@ inline int pad_source(int g, int n, int m)
     return after < before ? mirror_index(n + after, n) : mirror_index(-before, n);
 }
 
-__kernel void blur_pad(uint W, uint H, uint Mx, uint My, uint C, uint c0, __global const float *img,
+/* Channels c0 (real part) and c1 (imaginary part; c1 >= C: none) share one transform. */
+__kernel void blur_pad(uint W, uint H, uint Mx, uint My, uint C, uint c0, uint c1, __global const float *img,
                        __global float2 *grid)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= (int)Mx || y >= (int)My) return;
     int sx = pad_source(x, (int)W, (int)Mx), sy = pad_source(y, (int)H, (int)My);
-    size_t base = ((size_t)sy * W + sx) * C + c0;
-    float re = img[base], im = c0 + 1 < C ? img[base + 1] : 0.0f;
+    size_t base = ((size_t)sy * W + sx) * C;
+    float re = img[base + c0], im = c1 < C ? img[base + c1] : 0.0f;
     grid[(size_t)y * Mx + x] = (float2)(re, -im);
 }
 
@@ -45,14 +46,15 @@ __kernel void blur_multiply(uint n, __global float2 *grid, __global const float 
     grid[i] = (float2)(g.x * t, -g.y * t);
 }
 
-__kernel void blur_crop(uint W, uint H, uint Mx, uint C, uint c0, __global const float2 *grid, __global float *img)
+__kernel void blur_crop(uint W, uint H, uint Mx, uint C, uint c0, uint c1, __global const float2 *grid,
+                        __global float *img)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= (int)W || y >= (int)H) return;
     float2 g = grid[(size_t)y * Mx + x];
-    size_t base = ((size_t)y * W + x) * C + c0;
-    img[base] = g.x;
-    if (c0 + 1 < C) img[base + 1] = g.y;
+    size_t base = ((size_t)y * W + x) * C;
+    img[base + c0] = g.x;
+    if (c1 < C) img[base + c1] = g.y;
 }
 
 #ifdef RB_M

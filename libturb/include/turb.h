@@ -309,6 +309,14 @@ typedef struct turb_opts {
                                margin requires) */
     /* --- issue 22 --- */
     turb_sensor sensor;     /* camera sensor after the blur (default off: enabled = 0) */
+    /* Colour (docs/colour.md): NULL (the default) blurs every channel at params.wavelength,
+     * bit for bit as before. Else n_wavelengths (1..16) wavelengths [m] in (0, 1e-3], one per
+     * channel: frames then have exactly n_wavelengths channels, and channel c is blurred
+     * (mean short-exposure PSF and diffraction) at wavelengths[c]. The tilt is shared by all
+     * channels: the field is drawn at params.wavelength (the reference). Copied at plan
+     * creation. Blur random does not take wavelengths (TURB_ERR_UNSUPPORTED). */
+    const double *wavelengths;
+    int n_wavelengths;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

@@ -41,11 +41,19 @@
 /* Length of the 1D transform used to estimate the marginal's tail. */
 #define BLUR_MARGINAL_MAX 65536
 
+#define BLUR_MAX_WAVELENGTHS 16
+
 struct turb__blur {
     turb_context *ctx;
     turb_blur_info info;
     int H, W, Mx, My;
     cl_mem otf, grid;
+    /* colour (opts.wavelengths): channel c is blurred with otf_c[band[c]], the OTF of the
+     * params at wavelength lambda[band[c]] with the shared tilt's sigma; n_bands = 0: one OTF */
+    int n_channels, n_bands, band[BLUR_MAX_WAVELENGTHS];
+    turb_params band_params[BLUR_MAX_WAVELENGTHS];
+    turb_optics band_optics[BLUR_MAX_WAVELENGTHS];
+    cl_mem otf_c[BLUR_MAX_WAVELENGTHS];
     cl_kernel k_pad, k_mul, k_crop;
     turb__fft *fft;
     turb__blur_random *rnd; /* blur random (blur_random.c) */
@@ -54,6 +62,20 @@ struct turb__blur {
 
 turb_status turb__blur_check_opts(const turb_opts *o)
 {
+    if (o->wavelengths || o->n_wavelengths) {
+        if (!o->wavelengths || o->n_wavelengths < 1 || o->n_wavelengths > BLUR_MAX_WAVELENGTHS)
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "opts.n_wavelengths = %d with opts.wavelengths %s: need 1..%d wavelengths (or NULL and 0)",
+                              o->n_wavelengths, o->wavelengths ? "set" : "NULL", BLUR_MAX_WAVELENGTHS);
+        for (int c = 0; c < o->n_wavelengths; ++c)
+            if (!isfinite(o->wavelengths[c]) || !(o->wavelengths[c] > 0 && o->wavelengths[c] <= 1e-3))
+                return turb__fail(TURB_ERR_INVALID_ARG, "opts.wavelengths[%d] = %g m: must be in (0, 1e-3]", c,
+                                  o->wavelengths[c]);
+        if (o->blur == TURB_BLUR_RANDOM)
+            return turb__fail(TURB_ERR_UNSUPPORTED,
+                              "opts.wavelengths with opts.blur = TURB_BLUR_RANDOM: the random blur renders one "
+                              "wavelength; use TURB_BLUR_MEAN or AUTO for colour");
+    }
     if (o->blur != TURB_BLUR_NONE && o->blur != TURB_BLUR_MEAN && o->blur != TURB_BLUR_AUTO &&
         o->blur != TURB_BLUR_RANDOM)
         return turb__fail(TURB_ERR_INVALID_ARG,
@@ -128,6 +150,8 @@ void turb__blur_destroy(turb__blur *b)
     cl_mem m[] = {b->otf, b->grid};
     for (int i = 0; i < 2; ++i)
         if (m[i]) clReleaseMemObject(m[i]);
+    for (int i = 0; i < b->n_bands; ++i)
+        if (b->otf_c[i]) clReleaseMemObject(b->otf_c[i]);
     cl_kernel k[] = {b->k_pad, b->k_mul, b->k_crop};
     for (int i = 0; i < 3; ++i)
         if (k[i]) clReleaseKernel(k[i]);
@@ -157,6 +181,29 @@ static void cheap_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
         }
 }
 
+/* The OTF of params p (optics o) tabulated on the blur grid, uploaded into *out. */
+static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_optics *o, cl_mem *out)
+{
+    size_t cells = (size_t)b->Mx * b->My;
+    float *t = malloc(cells * sizeof(float));
+    if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur OTF)");
+    for (int iy = 0; iy < b->My; ++iy) {
+        double ny = (double)turb__wrap(iy, b->My) / b->My;
+        for (int ix = 0; ix < b->Mx; ++ix) {
+            double T, nx = (double)turb__wrap(ix, b->Mx) / b->Mx;
+            turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
+            /* below 1e-10 the factor is invisible in float32 frames (DC = 1); zero it so that
+             * the inverse FFT meets no tiny values on its way to denormals. 1/N: the
+             * normalisation of the unnormalised inverse transforms. */
+            t[(size_t)iy * b->Mx + ix] = T < 1e-10 ? 0.0f : (float)(T / ((double)b->Mx * b->My));
+        }
+    }
+    cl_int err;
+    *out = turb__create_buffer(b->ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * sizeof(float), t, &err);
+    free(t);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clCreateBuffer (blur OTF)");
+}
+
 static turb_status blur_upload(turb__blur *b, const turb_params *p)
 {
     turb_context *ctx = b->ctx;
@@ -165,44 +212,63 @@ static turb_status blur_upload(turb__blur *b, const turb_params *p)
         return turb__fail(TURB_ERR_TOO_LARGE,
                           "blur grid %dx%d (image %dx%d with mirror padding) needs %zu bytes, device max allocation %llu",
                           b->My, b->Mx, b->H, b->W, cells * 8, (unsigned long long)ctx->max_alloc);
-    float *t = malloc(cells * sizeof(float));
-    if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur OTF)");
-    for (int iy = 0; iy < b->My; ++iy) {
-        double ny = (double)turb__wrap(iy, b->My) / b->My;
-        for (int ix = 0; ix < b->Mx; ++ix) {
-            double T, nx = (double)turb__wrap(ix, b->Mx) / b->Mx;
-            turb__mtf_eval(p, &b->info.optics, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
-            /* below 1e-10 the factor is invisible in float32 frames (DC = 1); zero it so that
-             * the inverse FFT meets no tiny values on its way to denormals. 1/N: the
-             * normalisation of the unnormalised inverse transforms. */
-            t[(size_t)iy * b->Mx + ix] = T < 1e-10 ? 0.0f : (float)(T / ((double)b->Mx * b->My));
-        }
-    }
     cl_int err;
-    b->otf = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * sizeof(float), t, &err);
-    free(t);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur OTF)");
+    turb_status st;
+    if (b->n_bands == 0) {
+        if ((st = otf_upload(b, p, &b->info.optics, &b->otf)) != TURB_OK) return st;
+    } else {
+        for (int i = 0; i < b->n_bands; ++i)
+            if ((st = otf_upload(b, &b->band_params[i], &b->band_optics[i], &b->otf_c[i])) != TURB_OK) return st;
+    }
     b->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, cells * 2 * sizeof(float), NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur grid)");
-    turb_status st;
     if ((st = turb__kernel_create(ctx, "blur.cl", "blur_pad", NULL, &b->k_pad)) != TURB_OK) return st;
     if ((st = turb__kernel_create(ctx, "blur.cl", "blur_multiply", NULL, &b->k_mul)) != TURB_OK) return st;
     if ((st = turb__kernel_create(ctx, "blur.cl", "blur_crop", NULL, &b->k_crop)) != TURB_OK) return st;
     return turb__fft_create(ctx, b->My, b->Mx, &b->fft);
 }
 
-/* The planner's choice (info->blur) and the reason; info->optics must be filled. */
-static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_info *info, char *buf, size_t size)
+/* Colour: the distinct wavelengths of opts.wavelengths as bands, band[c] the band of channel
+ * c, each band's params at its wavelength with the shared tilt's sigma (the field is drawn at
+ * p->wavelength, so SE_c = LE_c / jitter(sigma) keeps blur_c + the shared jitter = LE_c). */
+static turb_status make_bands(const turb_params *p, const turb_opts *o, int *n_bands, int *band, turb_params *bp,
+                              turb_optics *bo)
+{
+    *n_bands = 0;
+    for (int c = 0; c < o->n_wavelengths; ++c) {
+        int j = 0;
+        while (j < *n_bands && bp[j].wavelength != o->wavelengths[c]) ++j;
+        band[c] = j;
+        if (j < *n_bands) continue;
+        bp[j] = *p;
+        bp[j].wavelength = o->wavelengths[c];
+        turb_status st = turb_params_derive(&bp[j]);
+        if (st == TURB_OK) st = turb_optics_derive(&bp[j], &bo[j]);
+        if (st != TURB_OK) return st;
+        bp[j].sigma_px = p->sigma_px;
+        ++*n_bands;
+    }
+    return TURB_OK;
+}
+
+/* The planner's choice (info->blur) and the reason; info->optics must be filled. With
+ * n_bands > 0 the deviation is the largest over the bands. */
+static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_info *info, char *buf, size_t size,
+                          int n_bands, const turb_params *bp, const turb_optics *bo)
 {
     const turb_optics *op = &info->optics;
     /* Deviation of the blur from identity over the sampled band: T is radial and, with
      * its clamp, not always monotone, so scan |nu| up to the band's corner sqrt(2)/2. */
     double dev = 0;
-    for (int i = 0; i <= 4096; ++i) {
-        double T, nu = (sqrt(0.5) * i) / 4096;
-        turb__mtf_eval(p, op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nu, 0, &T);
-        dev = fmax(dev, fabs(1 - T));
-    }
+    for (int j = 0; j < (n_bands ? n_bands : 1); ++j)
+        for (int i = 0; i <= 4096; ++i) {
+            double T, nu = (sqrt(0.5) * i) / 4096;
+            if (n_bands)
+                turb__mtf_eval(&bp[j], &bo[j], TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nu, 0, &T);
+            else
+                turb__mtf_eval(p, op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nu, 0, &T);
+            dev = fmax(dev, fabs(1 - T));
+        }
     info->max_deviation = dev;
     info->requested = o->blur;
     if (o->blur == TURB_BLUR_NONE || o->blur == TURB_BLUR_MEAN || o->blur == TURB_BLUR_RANDOM) {
@@ -240,8 +306,12 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     memset(info, 0, sizeof *info);
     if ((st = turb_params_derive(&p)) != TURB_OK) return st;
     if ((st = turb_optics_derive(&p, &info->optics)) != TURB_OK) return st;
+    int n_bands, band[BLUR_MAX_WAVELENGTHS];
+    turb_params bp[BLUR_MAX_WAVELENGTHS];
+    turb_optics bo[BLUR_MAX_WAVELENGTHS];
+    if ((st = make_bands(&p, &o, &n_bands, band, bp, bo)) != TURB_OK) return st;
     char buf[256];
-    decide(&p, &o, info, buf, sizeof buf);
+    decide(&p, &o, info, buf, sizeof buf, n_bands, bp, bo);
     return TURB_OK;
 }
 
@@ -261,9 +331,14 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         free(b);
         return st;
     }
+    if ((st = make_bands(&p, o, &b->n_bands, b->band, b->band_params, b->band_optics)) != TURB_OK) {
+        free(b);
+        return st;
+    }
+    b->n_channels = o->n_wavelengths;
     const turb_optics *op = &b->info.optics;
     char whybuf[256];
-    const char *why = decide(&p, o, &b->info, whybuf, sizeof whybuf);
+    const char *why = decide(&p, o, &b->info, whybuf, sizeof whybuf, b->n_bands, b->band_params, b->band_optics);
     char head[320];
     snprintf(head, sizeof head,
              "; optics: r0 %.3g mm, D/r0 %.3g, lambda/r0 %.3g px, theta0 %.3g urad = %.3g px, tilt sigma %.3g px "
@@ -289,6 +364,14 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     int Px, Py;
     double tx, ty;
     if ((st = pad_radius(&p, op, width, &Px, &tx)) == TURB_OK) st = pad_radius(&p, op, height, &Py, &ty);
+    for (int j = 0; j < b->n_bands && st == TURB_OK; ++j) { /* colour: the widest band's PSF */
+        int qx, qy;
+        double ux, uy;
+        if ((st = pad_radius(&b->band_params[j], &b->band_optics[j], width, &qx, &ux)) == TURB_OK)
+            st = pad_radius(&b->band_params[j], &b->band_optics[j], height, &qy, &uy);
+        if (j == 0 || qx > Px) Px = qx, tx = ux;
+        if (j == 0 || qy > Py) Py = qy, ty = uy;
+    }
     if (st != TURB_OK) {
         free(b);
         return st;
@@ -322,6 +405,13 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
              "pad %d/%d px (PSF marginal beyond %d/%d px: %.2g/%.2g%s)",
              head, why, b->My, b->Mx, b->info.pad_y, b->info.pad_x, Py, Px, ty, tx,
              (2 * Py >= height || 2 * Px >= width) ? "; full mirror where the PSF is wider than half the image" : "");
+    for (int c = 0; c < b->n_channels; ++c) { /* colour */
+        size_t len = strlen(b->report);
+        const turb_optics *bo = &b->band_optics[b->band[c]];
+        snprintf(b->report + len, sizeof b->report - len, "%s channel %d at %.4g nm (r0 %.3g mm, lambda/r0 %.3g px)",
+                 c ? "," : "; colour, tilt shared:", c, b->band_params[b->band[c]].wavelength * 1e9, bo->r0 * 1e3,
+                 bo->lambda_over_r0_px);
+    }
     *out = b;
     return TURB_OK;
 }
@@ -341,14 +431,30 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
     cl_uint n = (cl_uint)((size_t)b->Mx * b->My);
     size_t gpad[2] = {Mx, My}, gimg[2] = {W, H}, gn = n;
     turb_status st;
-    for (cl_uint c0 = 0; c0 < C; c0 += 2) {
+    if (b->n_bands && channels != b->n_channels)
+        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: the plan's opts.wavelengths give %d channels", channels,
+                          b->n_channels);
+    /* Pairs of channels share one complex transform when they share an OTF (one OTF: 0+1,
+     * 2+3, ...; colour: the next channel of the same band, else alone). */
+    unsigned done = 0;
+    for (cl_uint c0 = 0; c0 < C; ++c0) {
+        if (done & (1u << c0)) continue;
+        cl_uint c1 = C;
+        if (!b->n_bands)
+            c1 = c0 + 1;
+        else
+            for (cl_uint c = c0 + 1; c < C && c1 == C; ++c)
+                if (!(done & (1u << c)) && b->band[c] == b->band[c0]) c1 = c;
+        done |= 1u << c0;
+        if (c1 < C) done |= 1u << c1;
+        cl_mem otf = b->n_bands ? b->otf_c[b->band[c0]] : b->otf;
         if ((st = TURB_LAUNCH(q, b->k_pad, 2, gpad, TURB_ARG(W), TURB_ARG(H), TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(C),
-                              TURB_ARG(c0), TURB_ARG(frame), TURB_ARG(b->grid))) ||
+                              TURB_ARG(c0), TURB_ARG(c1), TURB_ARG(frame), TURB_ARG(b->grid))) ||
             (st = turb__fft_enqueue_backward(b->fft, b->grid)) ||
-            (st = TURB_LAUNCH(q, b->k_mul, 1, &gn, TURB_ARG(n), TURB_ARG(b->grid), TURB_ARG(b->otf))) ||
+            (st = TURB_LAUNCH(q, b->k_mul, 1, &gn, TURB_ARG(n), TURB_ARG(b->grid), TURB_ARG(otf))) ||
             (st = turb__fft_enqueue_backward(b->fft, b->grid)) ||
             (st = TURB_LAUNCH(q, b->k_crop, 2, gimg, TURB_ARG(W), TURB_ARG(H), TURB_ARG(Mx), TURB_ARG(C), TURB_ARG(c0),
-                              TURB_ARG(b->grid), TURB_ARG(frame))))
+                              TURB_ARG(c1), TURB_ARG(b->grid), TURB_ARG(frame))))
             return st;
     }
     return TURB_OK;

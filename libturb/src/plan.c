@@ -174,6 +174,10 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         memcpy(pl->wind, o.wind, sizeof(double) * 3 * (size_t)o.n_wind);
         pl->opts.wind = pl->wind;
     }
+    if (o.wavelengths) { /* owned copy (checked: 1..16) */
+        memcpy(pl->wavelengths, o.wavelengths, sizeof(double) * (size_t)o.n_wavelengths);
+        pl->opts.wavelengths = pl->wavelengths;
+    }
     pl->params = p;
     turb__method_env env = {ctx, &pl->params, &pl->opts, height, width, &pl->prof};
 

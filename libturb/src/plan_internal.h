@@ -17,6 +17,7 @@ struct turb_plan {
     turb_params params;
     double *profile; /* owned copy of params.cn2_profile */
     double *wind;    /* owned copy of opts.wind */
+    double wavelengths[16]; /* owned copy of opts.wavelengths (colour) */
     turb_opts opts;
     int H, W;
 

@@ -24,6 +24,9 @@ static turb_status check_render_args(const turb_plan *pl, int channels, const vo
     if ((st = turb__check_ptr(image, "image")) != TURB_OK) return st;
     if (channels < 1 || channels > 16)
         return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
+    if (pl->opts.n_wavelengths && channels != pl->opts.n_wavelengths)
+        return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: the plan's opts.wavelengths give %d channels (one each)",
+                          channels, pl->opts.n_wavelengths);
     if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
         return turb__fail(TURB_ERR_INVALID_ARG, "method = %d: must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER (1)",
                           (int)method);
