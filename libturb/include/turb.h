@@ -491,6 +491,20 @@ TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int cha
 TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
                                       const float *image, turb_warp_method method, float *out);
 
+/* The stages of a frame (issue 22: training data's components from one realisation). */
+typedef enum turb_render_stage {
+    TURB_RENDER_WARP = 1,   /* the tilt: the field of (seed, index) applied to the image */
+    TURB_RENDER_BLUR = 2,   /* the plan's blur (none, mean or the random PSFs of (seed, index)) */
+    TURB_RENDER_SENSOR = 4, /* the plan's sensor with the draws of (seed, index) (no-op when off) */
+    TURB_RENDER_ALL = 7     /* = turb_plan_render */
+} turb_render_stage;
+/* turb_plan_render with only the stages in `stages` (a non-zero OR of turb_render_stage),
+ * in the order warp, blur, sensor, each with the same draws as in the full frame: WARP gives
+ * the tilt-only frame, BLUR the image blurred without the warp, WARP | BLUR the frame
+ * without the sensor. TURB_RENDER_ALL equals turb_plan_render bit for bit. */
+TURB_API turb_status turb_plan_render_stages(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                             const float *image, turb_warp_method method, int stages, float *out);
+
 /* The same into the caller's device buffers (cl_mem handles of the plan's
  * context), without a host round trip: turb_plan_field_cl writes height x width
  * x 2 floats to out; turb_plan_render_cl reads height x width x channels floats

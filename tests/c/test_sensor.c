@@ -1,7 +1,8 @@
 /* The sensor through the C API: its defaults are off and keep frames bit for bit, every
  * field is validated (by turb_sensor_check and by turb_plan_create, naming the field), a
  * disabled sensor's other fields are ignored, render, stream and render_cl agree bit for bit
- * with the sensor on, and a write-only output buffer is refused when the plan has a sensor.
+ * with the sensor on, a write-only output buffer is refused when the plan has a sensor, and
+ * turb_plan_render_stages gives the frame's stages from one realisation.
  * (Statistics against theory: tests/python/test_sensor.py.) */
 #define CL_TARGET_OPENCL_VERSION 120
 #include "turb.h"
@@ -126,6 +127,34 @@ int main(void)
         free(c);
         CHECK_INVALID(turb_plan_render_cl(p1, 7, 4, C, din, TURB_WARP_SCATTER, dwo), "out");
         clReleaseMemObject(din), clReleaseMemObject(drw), clReleaseMemObject(dwo);
+    }
+    /* stages: ALL = render; WARP | BLUR = the same frame without the sensor; WARP alone = the
+     * frame of a blur-none plan (the field does not depend on the blur) */
+    {
+        float *c = malloc(sizeof(float) * H * W * C), *d = malloc(sizeof(float) * H * W * C);
+        size_t bytes = sizeof(float) * H * W * C;
+        CHECK(turb_plan_render_stages(p1, 7, 4, C, img, TURB_WARP_SCATTER, TURB_RENDER_ALL, c) == TURB_OK, "all");
+        CHECK(memcmp(a, c, bytes) == 0, "stages ALL = render");
+        CHECK_INVALID(turb_plan_render_stages(p1, 7, 4, C, img, TURB_WARP_SCATTER, 0, c), "stages");
+        CHECK_INVALID(turb_plan_render_stages(p1, 7, 4, C, img, TURB_WARP_SCATTER, 8, c), "stages");
+        CHECK_INVALID(turb_plan_render_stages(NULL, 7, 4, C, img, TURB_WARP_SCATTER, 1, c), "plan");
+        turb_opts qs = q, qn = o;
+        qs.sensor.enabled = 0;
+        qn.blur = TURB_BLUR_NONE;
+        turb_plan *ps = NULL, *pn = NULL;
+        CHECK(turb_plan_create(ctx, &p, H, W, &qs, &ps) == TURB_OK, "plan without sensor");
+        CHECK(turb_plan_create(ctx, &p, H, W, &qn, &pn) == TURB_OK, "plan blur none");
+        CHECK(turb_plan_render_stages(p1, 7, 4, C, img, TURB_WARP_SCATTER, TURB_RENDER_WARP | TURB_RENDER_BLUR, c) ==
+                  TURB_OK, "warp | blur");
+        CHECK(turb_plan_render(ps, 7, 4, C, img, TURB_WARP_SCATTER, d) == TURB_OK, "render without sensor");
+        CHECK(memcmp(c, d, bytes) == 0, "stages WARP | BLUR = the plan without the sensor");
+        CHECK(turb_plan_render_stages(p1, 7, 4, C, img, TURB_WARP_GATHER, TURB_RENDER_WARP, c) == TURB_OK, "warp");
+        CHECK(turb_plan_render(pn, 7, 4, C, img, TURB_WARP_GATHER, d) == TURB_OK, "render blur none");
+        CHECK(memcmp(c, d, bytes) == 0, "stages WARP = the blur-none plan's frame");
+        CHECK(turb_plan_render_stages(pn, 7, 4, C, img, TURB_WARP_GATHER, TURB_RENDER_BLUR, c) == TURB_OK, "blur");
+        CHECK(memcmp(c, img, bytes) == 0, "stages BLUR of a blur-none plan = the image");
+        turb_plan_destroy(ps), turb_plan_destroy(pn);
+        free(c), free(d);
     }
     turb_plan_destroy(p0);
     turb_plan_destroy(p1);

@@ -33,18 +33,28 @@ static turb_status check_render_args(const turb_plan *pl, int channels, const vo
     return TURB_OK;
 }
 
-/* Enqueue field + warp of frame `index` into `frame` (dev_out[slot] or a
- * zero-copy buffer); no wait. */
-static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, cl_mem frame)
+/* Enqueue the stages of frame `index` (field + warp, blur, sensor) into `frame`
+ * (dev_out[slot] or a zero-copy buffer); no wait. Without the warp the frame starts as the
+ * image. */
+static turb_status enqueue_stages(turb_plan *pl, uint64_t seed, int64_t index, turb_warp_method method, cl_mem frame,
+                                  int stages)
 {
-    turb_status st = turb__plan_enqueue_field(pl, seed, index);
-    if (st != TURB_OK) return st;
+    turb_status st = TURB_OK;
+    if (stages & TURB_RENDER_WARP) {
+        if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+        turb__profile_start(&pl->prof);
+        st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, frame);
+        turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
+    } else {
+        size_t bytes = (size_t)pl->H * pl->W * pl->render.channels * sizeof(float);
+        cl_int err = clEnqueueCopyBuffer(pl->ctx->queue, pl->render.dev_image, frame, 0, 0, bytes, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueCopyBuffer (image into the frame)");
+    }
     turb__profile_start(&pl->prof);
-    st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, frame);
-    turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
-    if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, frame, pl->render.channels);
+    if (st == TURB_OK && (stages & TURB_RENDER_BLUR))
+        st = turb__blur_enqueue(pl->blur, seed, index, frame, pl->render.channels);
     turb__profile_stage(&pl->prof, TURB_STAGE_BLUR);
-    if (st == TURB_OK && pl->sensor) {
+    if (st == TURB_OK && pl->sensor && (stages & TURB_RENDER_SENSOR)) {
         st = turb__sensor_enqueue(pl->sensor, seed, index, frame, (size_t)pl->H * pl->W * pl->render.channels);
         turb__profile_stage(&pl->prof, TURB_STAGE_SENSOR);
     }
@@ -52,10 +62,15 @@ static turb_status enqueue_frame(turb_plan *pl, uint64_t seed, int64_t index, tu
 }
 
 static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
-                             turb_warp_method method, float *out)
+                             turb_warp_method method, int stages, float *out)
 {
     turb_status st;
     if ((st = check_render_args(pl, channels, image, method)) != TURB_OK) return st;
+    if (stages < 1 || stages > TURB_RENDER_ALL)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "stages = %d: must be a non-zero OR of TURB_RENDER_WARP (1), TURB_RENDER_BLUR (2) and "
+                          "TURB_RENDER_SENSOR (4)",
+                          stages);
     if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     if ((st = turb__render_state_prepare(&pl->render, pl->ctx, pl->H, pl->W, channels, image)) != TURB_OK) return st;
@@ -67,7 +82,7 @@ static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t
         cl_mem frame = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float),
                                            out, &err);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (frame over the output)");
-        st = enqueue_frame(pl, seed, index, method, frame);
+        st = enqueue_stages(pl, seed, index, method, frame, stages);
         turb__profile_start(&pl->prof);
         if (st == TURB_OK) {
             void *m = clEnqueueMapBuffer(pl->ctx->queue, frame, CL_TRUE, CL_MAP_READ, 0, n * sizeof(float), 0, NULL,
@@ -82,7 +97,7 @@ static turb_status turb_plan_render_locked(turb_plan *pl, uint64_t seed, int64_t
         clReleaseMemObject(frame);
         return st;
     }
-    if ((st = enqueue_frame(pl, seed, index, method, pl->render.dev_out[0])) != TURB_OK) return st;
+    if ((st = enqueue_stages(pl, seed, index, method, pl->render.dev_out[0], stages)) != TURB_OK) return st;
     turb__profile_start(&pl->prof);
     err = clEnqueueReadBuffer(pl->ctx->queue, pl->render.dev_out[0], CL_TRUE, 0, n * sizeof(float), out, 0, NULL, NULL);
     turb__profile_stage(&pl->prof, TURB_STAGE_READ);
@@ -128,7 +143,7 @@ static turb_status turb_plan_stream_locked(turb_plan *pl, uint64_t seed, int64_t
     for (int64_t i = 0; i <= count && st == TURB_OK; ++i) {
         int slot = (int)(i & 1);
         if (i < count) {
-            st = enqueue_frame(pl, seed, start + i, method, zc[slot] ? zc[slot] : pl->render.dev_out[slot]);
+            st = enqueue_stages(pl, seed, start + i, method, zc[slot] ? zc[slot] : pl->render.dev_out[slot], TURB_RENDER_ALL);
             if (st != TURB_OK) break;
             cl_int err;
             if (zc[slot]) {
@@ -258,7 +273,17 @@ turb_status turb_plan_render(turb_plan *pl, uint64_t seed, int64_t index, int ch
 {
     if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
     pthread_mutex_lock(&pl->lock);
-    turb_status st = turb_plan_render_locked(pl, seed, index, channels, image, method, out);
+    turb_status st = turb_plan_render_locked(pl, seed, index, channels, image, method, TURB_RENDER_ALL, out);
+    pthread_mutex_unlock(&pl->lock);
+    return st;
+}
+
+turb_status turb_plan_render_stages(turb_plan *pl, uint64_t seed, int64_t index, int channels, const float *image,
+                                    turb_warp_method method, int stages, float *out)
+{
+    if (!pl) return turb__fail(TURB_ERR_INVALID_ARG, "plan: must not be NULL");
+    pthread_mutex_lock(&pl->lock);
+    turb_status st = turb_plan_render_locked(pl, seed, index, channels, image, method, stages, out);
     pthread_mutex_unlock(&pl->lock);
     return st;
 }
