@@ -406,7 +406,8 @@ class Plan {
         return out;
     }
     py::array_t<float> render(uint64_t seed, int64_t index,
-                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
+                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method,
+                              int stages)
     {
         if (image.ndim() != 3 || image.shape(0) != info_.height || image.shape(1) != info_.width)
             throw py::value_error("image must have shape (height, width, channels) of the plan");
@@ -417,7 +418,9 @@ class Plan {
         turb_status st;
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_render(plan_, seed, index, c, in, (turb_warp_method)method, o);
+            st = stages == TURB_RENDER_ALL ? turb_plan_render(plan_, seed, index, c, in, (turb_warp_method)method, o)
+                                           : turb_plan_render_stages(plan_, seed, index, c, in, (turb_warp_method)method,
+                                                                     stages, o);
         }
         check(st);
         return out;
@@ -822,7 +825,8 @@ PYBIND11_MODULE(_turb, m)
         .def("field_cl", &Plan::field_cl)
         .def("render_cl", &Plan::render_cl)
         .def("report", &Plan::report)
-        .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
+        .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"),
+             py::arg("stages") = (int)TURB_RENDER_ALL)
         .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);
 

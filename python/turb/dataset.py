@@ -51,7 +51,9 @@ __all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigE
            "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS"]
 
 PARAM_INPUTS = _INPUTS  # turb.Params keyword names, in the manifest under these names
-OUTPUTS = ("clean", "distorted", "field")
+# tilt (warp only) and blur (blur only, no warp): components of the distorted frame's
+# realisation (dataset_camera.py)
+OUTPUTS = ("clean", "distorted", "field", "tilt", "blur")
 FORMATS = ("exr", "npy")
 LAYOUTS = ("tar", "folder")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice")
@@ -69,7 +71,7 @@ _DEFAULTS = {
     "images": None, "size": None, "samples": None,
     "frames_per_scene": 1, "seed": 0,
     "scene": {"preset": "fig10"},
-    "outputs": list(OUTPUTS), "format": "exr", "compression": "zip", "layout": "tar",
+    "outputs": ["clean", "distorted", "field"], "format": "exr", "compression": "zip", "layout": "tar",
     "samples_per_shard": None,
     "method": "exact", "tolerance": 1e-3, "warp": "scatter",
     "simulator_options": {},
@@ -315,7 +317,8 @@ def validate_config(config):
             except (TypeError, ValueError):
                 raise _err(f"simulator_options.{k}", f"must be a JSON value, got {v!r}") from None
             nopts[k] = v
-    cfg["simulator_options"] = nopts
+    from . import dataset_camera
+    cfg["simulator_options"] = dataset_camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 
     # Physics at the extremes of every distribution, each with the others at one value.
     from .params import Params
@@ -425,6 +428,8 @@ def scene_of(cfg, scene):
     opts = {}
     for k, v in cfg["simulator_options"].items():
         opts[k] = _draw(v, seed, _STREAM_PARAM, scene, _name_key("sim." + k)) if _is_dist(v) else v
+    from . import dataset_camera
+    opts = dataset_camera.draw_options(opts, seed, scene, _draw, _name_key, _STREAM_PARAM)
     return _base_inputs(vals), opts
 
 
@@ -669,9 +674,11 @@ def render_shard(cfg, j):
         # the Simulator's own frame: warp and, when the plan blurs, the blur (simulator_of(meta)
         # .render(clean, index) reproduces it)
         distorted = sim.render(clean, k, method=cfg["warp"])
+        from . import dataset_camera
+        components = dataset_camera.render_components(sim, clean, k, cfg["warp"], cfg["outputs"])
         t2 = time.perf_counter()
         key = f"{k:09d}"
-        data = {"clean": clean, "distorted": distorted, "field": field}
+        data = {"clean": clean, "distorted": distorted, "field": field, **components}
         enc = {o: _encode(data[o], fmt, o, cfg["compression"]) for o in cfg["outputs"]}
         t3 = time.perf_counter()
         p = Params(**inputs)
@@ -680,6 +687,7 @@ def render_shard(cfg, j):
         row.update({n: float(getattr(p, n)) for n in _DERIVED})
         row.update({n: float(getattr(p, n)) for n in _OPTICS_COLUMNS})
         row["blur"] = sim.blur
+        row.update(dataset_camera.manifest_columns(opts))
         row.update({"method": cfg["method"], "tolerance": cfg["tolerance"], "warp": cfg["warp"],
                     "simulator_options": json.dumps(opts, sort_keys=True),
                     "covariance_error": cov_err, "variance_error": var_err,
@@ -844,6 +852,7 @@ def _schema():
     fields += [(n, f64) for n in PARAM_INPUTS]
     fields += [(n, f64) for n in _DERIVED]
     fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s)]
+    fields += [("sensor", s), ("wavelengths", pa.list_(f64))]
     fields += [("method", s), ("tolerance", f64), ("warp", s), ("simulator_options", s),
                ("covariance_error", f64), ("variance_error", f64), ("device", s), ("source", s),
                ("source_box", pa.list_(i64)), ("image_height", i64), ("image_width", i64),

@@ -59,6 +59,20 @@ def _wavelengths(v: Any) -> "tuple[float, ...] | None":
     return tuple(out)
 
 
+STAGES = {"warp": 1, "blur": 2, "sensor": 4}
+
+
+def _stages(v: Any) -> int:
+    """None (all) or a non-empty sequence of distinct names from STAGES -> the C bit mask."""
+    if v is None:
+        return 7
+    if isinstance(v, str) or not isinstance(v, (list, tuple)):
+        raise TypeError(f"stages must be a list or tuple of names from {list(STAGES)}, got {v!r}")
+    if not v or len(set(v)) != len(v) or any(s not in STAGES for s in v):
+        raise ValueError(f"stages = {v!r}: must be a non-empty list of distinct names from {list(STAGES)}")
+    return sum(STAGES[s] for s in v)
+
+
 def _choice(name: str, v: Any, table: dict) -> int:
     """The C code of one of the names in ``table`` (synthesis or warp method)."""
     if not isinstance(v, str) or v not in table:
@@ -489,7 +503,7 @@ class Simulator:
             self._temporal_error = float(np.max(np.abs(r - th)))
         return self._temporal_error
 
-    def render(self, image, index, method="scatter", seed=None):
+    def render(self, image, index, method="scatter", seed=None, stages=None):
         """Frame ``index``: the field of that frame applied to ``image`` (Eq. 40).
 
         Parameters
@@ -503,6 +517,10 @@ class Simulator:
             backward map.
         seed : int, optional
             Overrides the simulator's seed.
+        stages : sequence of {"warp", "blur", "sensor"}, optional
+            Only these stages of the frame, each with the draws of the full frame (one
+            realisation): ``("warp",)`` the tilt only, ``("blur",)`` the image blurred without
+            the warp, ``("warp", "blur")`` the frame before the sensor. Default: all.
 
         Returns
         -------
@@ -511,10 +529,11 @@ class Simulator:
         """
         warp = _choice("method", method, WARP_METHODS)
         index = _int("index", index, 0)
+        code = _stages(stages)
         s = self._seed if seed is None else _seed(seed)
         f, restore = prepare_image(image, self.shape)
         self._check_channels(f)
-        return restore(self._live().render(s, index, f, warp))
+        return restore(self._live().render(s, index, f, warp, code))
 
     def frames(self, image: np.ndarray, count: int, start: int = 0,
                method: str = "scatter") -> Iterator[tuple[int, np.ndarray]]:
