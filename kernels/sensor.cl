@@ -39,19 +39,6 @@ inline float poisson_log_pmf(float k, float lam)
            1.0f / (360.0f * k * k * k);
 }
 
-/* Poisson(lam) for lam < 10 by inversion of the cdf with one uniform (sequential search,
- * float cdf: exact up to the 2^-24 resolution of u). */
-inline float poisson_inversion(float lam, float u)
-{
-    float p = exp(-lam), F = p, k = 0.0f;
-    while (u > F && k < 100.0f) {
-        k += 1.0f;
-        p *= lam / k;
-        F += p;
-    }
-    return k;
-}
-
 /* One attempt of Hoermann's transformed rejection with squeeze (PTRS; W. Hoermann, "The
  * transformed rejection method for generating Poisson random variables", Insurance:
  * Mathematics and Economics 12, 1993), for lam >= 10. Returns the draw, or -1 for reject. */
@@ -68,42 +55,104 @@ inline float ptrs_try(float lam, float slam, float U, float V)
     return -1.0f;
 }
 
+/* log of the Poisson pmf as poisson_log_pmf, eight lanes (lam >= 10 in every lane used). */
+inline float8 poisson_log_pmf8(float8 k, float8 lam)
+{
+    float8 d = k - lam, x = d / lam, x2 = x * x;
+    float8 series = x2 * (-0.5f + x * (1.0f / 3 + x * (-0.25f + x * (0.2f + x * (-1.0f / 6 + x * (1.0f / 7 + x * -0.125f))))));
+    float8 g = select(series, log1p(x) - x, fabs(x) >= 0.125f);
+    float8 kk = fmax(k, 1.0f);
+    float8 big = -k * g - d * x - 0.5f * log(2.0f * M_PI_F * kk) - 1.0f / (12.0f * kk) + 1.0f / (360.0f * kk * kk * kk);
+    if (!any(k < 10.0f)) return big;
+    float8 small = -lam + k * log(lam) - lgamma(k + 1.0f);
+    return select(big, small, k < 10.0f);
+}
+
+/* One work-item per eight consecutive elements: Philox, Box-Muller, the inversion and the
+ * first rejection attempt run eight lanes wide (PoCL runs such scalar kernels unvectorised;
+ * see noise.cl); the rare lanes whose first attempt is rejected continue one by one. The
+ * counters are the elements', so the draws do not depend on this grouping. */
 __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_unit, float dark_electrons,
                            float full_well, float read_noise, float inv_gain, float black, float dn_max, float scale,
                            int tone, float inv_gamma, __global float *img)
 {
-    uint i = (uint)get_global_id(0);
-    if (i >= n) return;
-    uint2 key = (uint2)((uint)seed, (uint)(seed >> 32));
-    uint4 w = sensor_block(key, i, 0u, frame);
-    float lam = fmax(img[i], 0.0f) * electrons_per_unit + dark_electrons;
-    float e;
-    if (lam > 2.0f * full_well + 100.0f) {
-        /* saturated: by Chernoff, P(Poisson(lam) < full_well) <= e^-lam (e lam / full_well)^full_well
-         * < e^-90 here */
-        e = full_well;
-    } else if (lam < 10.0f) {
-        e = poisson_inversion(lam, turb_u24(w.z));
+    uint i0 = (uint)get_global_id(0) * 8u;
+    if (i0 >= n) return;
+    uint m = min(8u, n - i0);
+    float v[8];
+    if (m == 8u) {
+        vstore8(vload8(0, img + i0), 0, v);
     } else {
-        float slam = sqrt(lam);
-        e = ptrs_try(lam, slam, turb_u24(w.z), turb_u24(w.w));
-        for (uint r = 1; e < 0.0f && r < SENSOR_MAX_ROUNDS; ++r) {
-            uint4 v = sensor_block(key, i, r, frame);
-            e = ptrs_try(lam, slam, turb_u24(v.x), turb_u24(v.y));
-            if (e < 0.0f) e = ptrs_try(lam, slam, turb_u24(v.z), turb_u24(v.w));
+        for (uint l = 0; l < 8u; ++l) v[l] = l < m ? img[i0 + l] : 0.0f;
+    }
+    uint2 key = (uint2)((uint)seed, (uint)(seed >> 32));
+    uint8 c0 = (uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7), c1 = (uint8)(0u);
+    uint8 c2 = (uint8)((uint)frame), c3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
+    uint k0 = key.x, k1 = key.y;
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+        TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
+    }
+    float8 lam = fmax(vload8(0, v), 0.0f) * electrons_per_unit + dark_electrons;
+    float8 z = sqrt(-2.0f * log(turb_u24x8(c0))) * cospi(2.0f * turb_u24x8(c1));
+    float8 u = turb_u24x8(c2), w = turb_u24x8(c3);
+    /* lam < 10: inversion with u, all lanes together until none goes on */
+    float8 p = exp(-fmin(lam, 10.0f)), F = p, ks = (float8)(0.0f);
+    int8 small = lam < 10.0f;
+    for (int j = 0; j < 100; ++j) {
+        int8 go = small & (u > F);
+        if (!any(go)) break;
+        float8 k1f = ks + 1.0f, p1 = p * lam / k1f;
+        ks = select(ks, k1f, go);
+        p = select(p, p1, go);
+        F = select(F, F + p1, go);
+    }
+    float8 e = ks;
+    int8 large = ~small;
+    if (any(large)) {
+        /* lam >= 10: the first PTRS attempt with (u, w); the log-pmf only where the squeeze
+         * neither accepts nor rejects */
+        float8 lamr = fmax(lam, 10.0f), slam = sqrt(lamr);
+        float8 b = 0.931f + 2.53f * slam, a = -0.059f + 0.02483f * b;
+        float8 inv_alpha = 1.1239f + 1.1328f / (b - 3.4f), vr = 0.9277f - 3.6224f / (b - 2.0f);
+        float8 U = u - 0.5f, us = 0.5f - fabs(U);
+        float8 kr = floor((2.0f * a / us + b) * U + lamr + 0.43f);
+        int8 accept = large & (us >= 0.07f) & (w <= vr);
+        int8 need = large & ~accept & ~((kr < 0.0f) | ((us < 0.013f) & (w > us)));
+        if (any(need))
+            accept |= need & (log(w) + log(inv_alpha) - log(a / (us * us) + b) <=
+                              poisson_log_pmf8(fmax(kr, 0.0f), lamr));
+        e = select(e, select((float8)(-1.0f), kr, accept), large);
+    }
+    e = select(e, (float8)(full_well), lam > 2.0f * full_well + 100.0f);
+    float ev[8], lv[8];
+    vstore8(e, 0, ev), vstore8(lam, 0, lv);
+    for (uint l = 0; l < m; ++l) {
+        if (ev[l] >= 0.0f) continue;
+        /* rejected: further attempts, two per round, one lane at a time */
+        float ll = lv[l], sl = sqrt(ll), x = -1.0f;
+        for (uint r = 1; x < 0.0f && r < SENSOR_MAX_ROUNDS; ++r) {
+            uint4 q = sensor_block(key, i0 + l, r, frame);
+            x = ptrs_try(ll, sl, turb_u24(q.x), turb_u24(q.y));
+            if (x < 0.0f) x = ptrs_try(ll, sl, turb_u24(q.z), turb_u24(q.w));
         }
         /* 63 rejections in a row (acceptance > 0.88 per attempt: probability < 1e-58) */
-        if (e < 0.0f) e = floor(lam + 0.5f);
+        ev[l] = x < 0.0f ? floor(ll + 0.5f) : x;
     }
-    e = fmin(e, full_well);
-    float z = sqrt(-2.0f * log(turb_u24(w.x))) * cospi(2.0f * turb_u24(w.y));
-    float dn = clamp(floor(black + (e + read_noise * z) * inv_gain + 0.5f), 0.0f, dn_max);
-    float y = (dn - black) * scale;
+    e = fmin(vload8(0, ev), full_well);
+    float8 dn = clamp(floor(black + (e + read_noise * z) * inv_gain + 0.5f), 0.0f, dn_max);
+    float8 y = (dn - black) * scale;
     if (tone == 1) {
         y = clamp(y, 0.0f, 1.0f);
-        y = y <= 0.0031308f ? 12.92f * y : 1.055f * pow(y, 1.0f / 2.4f) - 0.055f;
+        y = select(1.055f * pow(y, 1.0f / 2.4f) - 0.055f, 12.92f * y, y <= 0.0031308f);
     } else if (tone == 2) {
         y = pow(clamp(y, 0.0f, 1.0f), inv_gamma);
     }
-    img[i] = y;
+    if (m == 8u) {
+        vstore8(y, 0, img + i0);
+    } else {
+        float out[8];
+        vstore8(y, 0, out);
+        for (uint l = 0; l < m; ++l) img[i0 + l] = out[l];
+    }
 }

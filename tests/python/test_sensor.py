@@ -267,3 +267,27 @@ def test_bad_gamma_tone_and_types(ctx, params):
         make(ctx, params, 12)
     with pytest.raises(turb.InvalidArgumentError, match=r"sensor\.read_noise"):
         make(ctx, params, {"read_noise": -3})
+
+
+def test_render_stages_share_one_realisation(ctx, params):
+    """stages: all = the default frame; warp + blur = the plan without the sensor; warp alone
+    = turb.warp of the frame's own field; bad stage lists refused before any device work."""
+    p = turb.preset("fig10")
+    img = np.random.default_rng(6).uniform(0, 1, (40, 36, 3)).astype(np.float32)
+    s = {"read_noise": 3.0}
+    with turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2, sensor=s) as sim, \
+            turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2) as plain:
+        full = sim.render(img, 3)
+        np.testing.assert_array_equal(sim.render(img, 3, stages=("warp", "blur", "sensor")), full)
+        np.testing.assert_array_equal(sim.render(img, 3, stages=["sensor", "blur", "warp"]), full)
+        np.testing.assert_array_equal(sim.render(img, 3, stages=("warp", "blur")), plain.render(img, 3))
+        tilt = sim.render(img, 3, method="gather", stages=("warp",))
+        np.testing.assert_array_equal(tilt, turb.warp(img, sim.field(3), method="gather"))
+        with pytest.raises(ValueError, match=r"stages = \(\): must be a non-empty list"):
+            sim.render(img, 3, stages=())
+        with pytest.raises(ValueError, match=r"stages = \('warp', 'warp'\)"):
+            sim.render(img, 3, stages=("warp", "warp"))
+        with pytest.raises(ValueError, match=r"stages = \('psf',\)"):
+            sim.render(img, 3, stages=("psf",))
+        with pytest.raises(TypeError, match=r"stages must be a list or tuple"):
+            sim.render(img, 3, stages="warp")

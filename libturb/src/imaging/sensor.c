@@ -124,7 +124,7 @@ turb_status turb__sensor_enqueue(turb__sensor *r, uint64_t seed, int64_t index, 
     cl_float black = (cl_float)s->black_level, dn_max = (cl_float)(ldexp(1.0, s->adc_bits) - 1);
     cl_float scale = (cl_float)(s->gain / s->electrons_per_unit), inv_gamma = (cl_float)(1.0 / s->gamma);
     cl_int tone = (cl_int)s->tone;
-    size_t g = n_values;
+    size_t g = (n_values + 7) / 8; /* eight elements per work-item */
     return TURB_LAUNCH(r->ctx->queue, r->k, 1, &g, TURB_ARG(n), TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu),
                        TURB_ARG(dark), TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black),
                        TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(frame));
