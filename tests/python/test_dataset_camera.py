@@ -1,4 +1,4 @@
-"""The dataset engine's components and camera (dataset_camera.py): ``tilt`` (warp only) and
+"""The dataset engine's components and camera (turb/dataset/camera.py): ``tilt`` (warp only) and
 ``blur`` (blur only) come from the distorted frame's realisation, the sensor (with per-scene
 distributions of its fields) and the wavelengths are recorded in the manifest and reproduce
 bit for bit, and bad camera configs are refused before any work, naming the key.

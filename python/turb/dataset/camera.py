@@ -2,8 +2,8 @@
 distributions of its fields), wavelengths per channel, and the components ``tilt`` (warp
 only) and ``blur`` (blur only, no warp) rendered from the distorted frame's realisation.
 
-Used by turb.dataset; kept apart so that the engine's config, sampling and worker code only
-call into it.
+Called from config.py (check_options), sampling.py (draw_options) and worker.py (the
+components and the manifest columns).
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ def check_options(opts, cfg, err, check_value, is_dist, support):
     against the blur mode, before any work. ``err(key, msg)`` makes the config error;
     ``check_value`` / ``is_dist`` / ``support`` are the engine's distribution helpers.
     Returns the normalised options."""
-    from .sensor import Sensor
-    from .simulator import _wavelengths
+    from ..sensor import Sensor
+    from ..simulator import _wavelengths
 
     opts = dict(opts)
     s = opts.get("sensor")
