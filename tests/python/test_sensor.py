@@ -291,3 +291,19 @@ def test_render_stages_share_one_realisation(ctx, params):
             sim.render(img, 3, stages=("psf",))
         with pytest.raises(TypeError, match=r"stages must be a list or tuple"):
             sim.render(img, 3, stages="warp")
+
+
+def test_draws_are_per_element_whatever_the_frame_size(ctx):
+    """The kernel groups eight elements per work-item, with a partial group at the end; the
+    draws are keyed by the element index alone, so a 1 x 429 frame (a partial last group) is
+    the first 429 elements of a 1 x 440 frame of the same values (no tilt: Cn^2 = 0)."""
+    p = turb.preset("fig10").replace(cn2=0.0)
+    s = {"electrons_per_unit": 500.0, "read_noise": 2.0, "dark_current": 30.0}
+    vals = np.random.default_rng(9).uniform(0, 1, 440).astype(np.float32)
+    out = []
+    for w in (429, 440):
+        with turb.Simulator(p, (1, w), context=ctx, blur="none", seed=4, sensor=s) as sim:
+            out.append(sim.render(vals[:w].reshape(1, w), 6))
+    np.testing.assert_array_equal(out[0][0], out[1][0, :429])
+    # the noise is there: shot noise alone gives sqrt(v / 500) ~ 0.03 rms at v ~ 0.5
+    assert np.std(out[1][0] - vals) > 0.015
