@@ -307,3 +307,35 @@ def test_draws_are_per_element_whatever_the_frame_size(ctx):
     np.testing.assert_array_equal(out[0][0], out[1][0, :429])
     # the noise is there: shot noise alone gives sqrt(v / 500) ~ 0.03 rms at v ~ 0.5
     assert np.std(out[1][0] - vals) > 0.015
+
+
+def test_cli_render_sensor_and_wavelengths(tmp_path):
+    """turb render --sensor / --wavelengths: the file equals the Simulator's frame (16-bit PNG
+    of it), and bad values fail before anything is written, naming the option."""
+    import subprocess
+    import sys
+
+    def run(*a):
+        return subprocess.run([sys.executable, "-m", "turb", "render", "chart", *a], capture_output=True, text=True,
+                              timeout=600)
+
+    out = tmp_path / "r.exr"
+    r = run("-o", str(out), "--index", "2", "--sensor", '{"read_noise": 3, "tone": "srgb"}',
+            "--wavelengths", "610e-9,550e-9,465e-9")
+    assert r.returncode == 0, r.stderr
+    got = turb.read_exr(str(out))[0]
+    from turb.chart import test_chart as make_chart
+    chart = make_chart()
+    sim = turb.Simulator(turb.preset("fig10"), chart.shape[:2], sensor={"read_noise": 3, "tone": "srgb"},
+                         wavelengths=(610e-9, 550e-9, 465e-9))
+    np.testing.assert_array_equal(got, sim.render(chart, 2))
+    for args, msg in [(("--sensor", "{read_noise: 3}"), "--sensor: not JSON"),
+                      (("--sensor", "[3]"), "--sensor: must be a JSON object"),
+                      (("--sensor", '{"adc_bits": 0}'), "--sensor: sensor.adc_bits = 0"),
+                      (("--sensor", '{"bits": 8}'), "--sensor: sensor: unknown field"),
+                      (("--wavelengths", "red,green,blue"), "--wavelengths: must be comma-separated"),
+                      (("--wavelengths", "550e-9,600e-9"), "the simulator's wavelengths give 2")]:
+        bad = tmp_path / "bad.png"
+        r = run("-o", str(bad), *args)
+        assert r.returncode == 2 and msg in r.stderr, (args, r.stderr)
+        assert not bad.exists()

@@ -38,6 +38,42 @@ def add_scene_args(p):
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
 
+def add_camera_args(p):
+    """--sensor and --wavelengths (docs/sensor.md, docs/colour.md; checked by camera_options)."""
+    g = p.add_argument_group("camera (default: no sensor, one wavelength for all channels)")
+    g.add_argument("--sensor", default=None, metavar="JSON",
+                   help='camera sensor after the blur: a JSON object of turb.Sensor fields, e.g. '
+                        '\'{"read_noise": 3, "adc_bits": 12, "tone": "srgb"}\' ("{}" = the defaults)')
+    g.add_argument("--wavelengths", default=None, metavar="L1,L2,L3",
+                   help="one wavelength in metres per channel of the image (e.g. 610e-9,550e-9,465e-9): "
+                        "each channel blurred at its own, the tilt shared")
+
+
+def camera_options(args):
+    """The Simulator keywords of --sensor and --wavelengths (ValueError naming the option)."""
+    import json
+    out = {}
+    if args.sensor is not None:
+        try:
+            s = json.loads(args.sensor)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"--sensor: not JSON ({e}): give an object such as '{{\"read_noise\": 3}}'") from None
+        if not isinstance(s, dict):
+            raise ValueError(f"--sensor: must be a JSON object of turb.Sensor fields, got {args.sensor!r}")
+        from ..sensor import Sensor
+        try:
+            out["sensor"] = Sensor.from_any(s)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"--sensor: {e}") from None
+    if args.wavelengths is not None:
+        try:
+            out["wavelengths"] = [float(x) for x in args.wavelengths.split(",")]
+        except ValueError:
+            raise ValueError(f"--wavelengths: must be comma-separated numbers in metres, got "
+                             f"{args.wavelengths!r}") from None
+    return out
+
+
 def add_flow_args(p, fps=True):
     """--wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py)."""
     g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ._common import add_scene_args, check_out_dir, load_input, scene_params
+from ._common import add_camera_args, add_scene_args, camera_options, check_out_dir, load_input, scene_params
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -16,6 +16,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--index", type=int, default=0, help="frame index (default 0)")
     p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
     add_scene_args(p)
+    add_camera_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -25,12 +26,13 @@ def run(args: argparse.Namespace) -> int:
     from ..io.exr import write_exr
     from ..io.images import write_image
     from ..simulator import Simulator
+    camera = camera_options(args)
     img = load_input(args.input)
     p = scene_params(args)
     d = os.path.dirname(os.path.abspath(args.output))
     check_out_dir(d)
     sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
-                    tolerance=args.tolerance, blur=args.blur)
+                    tolerance=args.tolerance, blur=args.blur, **camera)
     out = sim.render(img, args.index, method=args.warp)
     write_image(args.output, out)
     if args.save_field:
