@@ -365,11 +365,31 @@ darray space_time_v(const py::dict &params, int geometry, int n_layers, darray w
     return out;
 }
 
+// turb.Sensor.as_dict() -> an enabled turb_sensor (ranges are checked in C)
+turb_sensor sensor_from_dict(const py::dict &d)
+{
+    turb_sensor s;
+    turb_sensor_default(&s);
+    s.enabled = 1;
+    s.electrons_per_unit = d["electrons_per_unit"].cast<double>();
+    s.full_well = d["full_well"].cast<double>();
+    s.gain = d["gain"].cast<double>();
+    s.read_noise = d["read_noise"].cast<double>();
+    s.dark_current = d["dark_current"].cast<double>();
+    s.exposure_time = d["exposure_time"].cast<double>();
+    s.adc_bits = d["adc_bits"].cast<int>();
+    s.black_level = d["black_level"].cast<double>();
+    s.tone = (turb_tone)d["tone"].cast<int>();
+    s.gamma = d["gamma"].cast<double>();
+    return s;
+}
+
 class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
-         py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory)
+         py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
+         py::object wavelengths)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -385,7 +405,7 @@ class Plan {
         o.measure_error = measure_error ? 1 : 0;
         o.profile = profile ? 1 : 0;
         o.blur = (turb_blur)blur;
-        o.geometry = geometry;
+        o.geometry = (turb_geometry)geometry;
         o.max_memory = max_memory;
         std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
         if (!wind.is_none()) {
@@ -396,6 +416,15 @@ class Plan {
             o.frame_rate = frame_rate;
             o.n_layers = n_layers;
             o.boiling = boiling;
+        }
+        if (!sensor.is_none()) { // turb.Sensor.as_dict(): every field, validated in C
+            o.sensor = sensor_from_dict(sensor.cast<py::dict>());
+        }
+        std::vector<double> lam; // colour: one wavelength per channel, validated in C
+        if (!wavelengths.is_none()) {
+            lam = wavelengths.cast<std::vector<double>>();
+            o.wavelengths = lam.data();
+            o.n_wavelengths = (int)lam.size();
         }
         turb_status st;
         {
@@ -463,7 +492,8 @@ class Plan {
         return out;
     }
     py::array_t<float> render(uint64_t seed, int64_t index,
-                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
+                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method,
+                              int stages)
     {
         if (image.ndim() != 3 || image.shape(0) != info_.height || image.shape(1) != info_.width)
             throw py::value_error("image must have shape (height, width, channels) of the plan");
@@ -475,7 +505,9 @@ class Plan {
         Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_render(lease.plan, seed, index, c, in, (turb_warp_method)method, o);
+            st = stages == TURB_RENDER_ALL
+                     ? turb_plan_render(lease.plan, seed, index, c, in, (turb_warp_method)method, o)
+                     : turb_plan_render_stages(lease.plan, seed, index, c, in, (turb_warp_method)method, stages, o);
         }
         check(st);
         return out;
@@ -808,6 +840,26 @@ PYBIND11_MODULE(_turb, m)
     m.attr("IMAGE_MAX") = (double)TURB_IMAGE_MAX;
     m.attr("PARAM_INPUTS") = param_names(false);
     m.attr("PARAM_DERIVED") = param_names(true);
+    m.def("sensor_defaults", []() { // turb_sensor_default: the one source of the sensor's defaults
+        turb_sensor s;
+        turb_sensor_default(&s);
+        py::dict d;
+        d["electrons_per_unit"] = s.electrons_per_unit;
+        d["full_well"] = s.full_well;
+        d["gain"] = s.gain;
+        d["read_noise"] = s.read_noise;
+        d["dark_current"] = s.dark_current;
+        d["exposure_time"] = s.exposure_time;
+        d["adc_bits"] = s.adc_bits;
+        d["black_level"] = s.black_level;
+        d["tone"] = (int)s.tone;
+        d["gamma"] = s.gamma;
+        return d;
+    });
+    m.def("sensor_check", [](const py::dict &d) { // turb_sensor_check on turb.Sensor.as_dict()
+        turb_sensor s = sensor_from_dict(d);
+        check(turb_sensor_check(&s));
+    });
 
     m.def("gamma", &gamma_v, py::arg("q"));
     m.def("fresnel_number", [](double D, double lam, double L) {
@@ -862,13 +914,13 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double, size_t>(),
+                      py::object, double, int, double, size_t, py::object, py::object>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
-             py::arg("max_memory") = (size_t)0)
+             py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none())
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)
@@ -883,7 +935,8 @@ PYBIND11_MODULE(_turb, m)
         .def("field_cl", &Plan::field_cl)
         .def("render_cl", &Plan::render_cl)
         .def("report", &Plan::report)
-        .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
+        .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"),
+             py::arg("stages") = (int)TURB_RENDER_ALL)
         .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);
 

@@ -11,6 +11,7 @@ from .device import Context, devices
 from .io.exr import read_exr, write_exr
 from .params import PRESETS, Params, preset
 from .simulator import Simulator
+from .sensor import Sensor
 from .warp import warp
 from .optics import mtf
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
@@ -22,7 +23,7 @@ __version__ = _turb.version_string()
 version_info = (_turb.VERSION_MAJOR, _turb.VERSION_MINOR, _turb.VERSION_PATCH)
 
 __all__ = [
-    "Simulator", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
+    "Simulator", "Sensor", "warp", "read_exr", "write_exr", "Params", "preset", "PRESETS", "gamma", "fresnel_number", "correlation", "correlation_table",
     "CorrelationTable", "spectrum", "mtf", "layers", "space_time_correlation", "depth_covariance", "depth_spectrum", "ground_plane_depth",
     "sigma_at_range", "Context", "devices", "TurbError",
     "InvalidArgumentError",

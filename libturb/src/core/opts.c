@@ -4,6 +4,26 @@
 
 #include <string.h>
 
+/* The sensor's defaults (docs/sensor.md): off; when enabled, a 10-bit camera whose full well
+ * is white. */
+void turb_sensor_default(turb_sensor *s)
+{
+    if (!s) return;
+    *s = (turb_sensor){
+        .enabled = 0,
+        .electrons_per_unit = 10000.0,
+        .full_well = 10000.0,
+        .gain = 10000.0 / 1023.0,
+        .read_noise = 2.0,
+        .dark_current = 0.0,
+        .exposure_time = 1.0 / 30.0,
+        .adc_bits = 10,
+        .black_level = 0.0,
+        .tone = TURB_TONE_LINEAR,
+        .gamma = 2.2,
+    };
+}
+
 void turb_opts_default(turb_opts *o)
 {
     if (!o) return;
@@ -23,4 +43,5 @@ void turb_opts_default(turb_opts *o)
     o->n_layers = 0;
     o->boiling = 0.0;
     o->max_memory = 0; /* no limit beyond the device's and the machine's */
+    turb_sensor_default(&o->sensor); /* off */
 }

@@ -25,6 +25,7 @@ struct turb_plan {
     turb_params params;
     double *profile; /* owned copy of params.cn2_profile */
     double *wind;    /* owned copy of opts.wind */
+    double wavelengths[16]; /* owned copy of opts.wavelengths (colour) */
     turb_opts opts;
     int H, W;
 
@@ -43,6 +44,7 @@ struct turb_plan {
     turb__profile prof;
     turb__render_state render;
     struct turb__blur *blur; /* blur.c: the planner's blur choice and its filter */
+    struct turb__sensor *sensor; /* sensor.c: the camera after the blur (NULL: off) */
 };
 
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame

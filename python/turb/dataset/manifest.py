@@ -20,6 +20,7 @@ def _schema():
     fields += [(n, f64) for n in PARAM_INPUTS]
     fields += [(n, f64) for n in _DERIVED]
     fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s)]
+    fields += [("sensor", s), ("wavelengths", pa.list_(f64))]
     fields += [("method", s), ("tolerance", f64), ("warp", s), ("simulator_options", s),
                ("covariance_error", f64), ("variance_error", f64), ("device", s), ("source", s),
                ("source_box", pa.list_(i64)), ("image_height", i64), ("image_width", i64),
