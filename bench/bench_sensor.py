@@ -1,4 +1,4 @@
-"""Sensor benchmark (issue 22): frame time of the fig10 scene, RGB, without the sensor and with
+"""Sensor benchmark: frame time of the fig10 scene, RGB, without the sensor and with
 it (shot noise, read noise, dark current, 12-bit ADC, sRGB), for tilt only and the mean blur, in
 the same run, as ratios. Also the sensor's error on the benchmark's own flat frame: the variance
 of the DN against the photon-transfer model (docs/sensor.md) in standard errors, and the colour

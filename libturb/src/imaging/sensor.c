@@ -1,4 +1,4 @@
-/* Camera sensor after the blur (issue 22; docs/sensor.md).
+/* Camera sensor after the blur (docs/sensor.md).
  *
  * The model of turb.h's turb_sensor (the photon-transfer model of EMVA 1288, release 4.0,
  * Sec. 2: Poisson photo- and dark electrons, a saturating well, Gaussian read noise, a

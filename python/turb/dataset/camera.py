@@ -1,4 +1,4 @@
-"""The dataset engine's camera options (issue 22): the sensor (constants or per-scene
+"""The dataset engine's camera options: the sensor (constants or per-scene
 distributions of its fields), wavelengths per channel, and the components ``tilt`` (warp
 only) and ``blur`` (blur only, no warp) rendered from the distorted frame's realisation.
 
