@@ -286,6 +286,40 @@ typedef enum turb_blur {
     TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
 } turb_blur;
 
+/* Camera sensor after the blur (docs/sensor.md; libturb/src/imaging/sensor.c, kernels/sensor.cl).
+ * A rendered value v (linear, 1 = the white of the input image) gives, per pixel and channel,
+ *   e  = min(full_well, Poisson(max(v, 0) electrons_per_unit + dark_current exposure_time))
+ *   DN = clamp(round(black_level + (e + read_noise z) / gain), 0, 2^adc_bits - 1),  z ~ N(0, 1)
+ *   y  = (DN - black_level) gain / electrons_per_unit                (linear, in the input's units)
+ * and the frame holds y (TURB_TONE_LINEAR), or the tone curve of clamp(y, 0, 1): sRGB's
+ * (IEC 61966-2-1) or y^(1/gamma). The draws are counter-based (Philox keyed by the seed; counter
+ * = frame index, pixel and channel), so frame t stays a pure function of (seed, t). */
+typedef enum turb_tone {
+    TURB_TONE_LINEAR = 0, /* y itself (may leave [0, 1]: read noise below black, clipping above white) */
+    TURB_TONE_SRGB = 1,   /* the sRGB transfer function of clamp(y, 0, 1) */
+    TURB_TONE_GAMMA = 2   /* clamp(y, 0, 1)^(1 / gamma) */
+} turb_tone;
+
+typedef struct turb_sensor {
+    int enabled;              /* 0 (the default): no sensor stage, frames bit for bit as before */
+    double electrons_per_unit;/* mean photo-electrons at v = 1, > 0 [e-] (default 10000) */
+    double full_well;         /* well capacity [e-] >= 1 (default 10000) */
+    double gain;              /* conversion gain [e-/DN] > 0 (default 10000/1023: full well = 10-bit white) */
+    double read_noise;        /* read noise [e- rms] >= 0 (default 2) */
+    double dark_current;      /* [e-/s] >= 0 (default 0) */
+    double exposure_time;     /* [s] >= 0, multiplies dark_current only (default 1/30) */
+    int adc_bits;             /* 1..24 (default 10); DN are clipped to [0, 2^adc_bits - 1] */
+    double black_level;       /* [DN], >= 0 and below 2^adc_bits - 1 (default 0) */
+    turb_tone tone;           /* default TURB_TONE_LINEAR */
+    double gamma;             /* TURB_TONE_GAMMA: exponent > 0 (default 2.2) */
+} turb_sensor;
+
+/* The defaults above (enabled = 0). */
+TURB_API void turb_sensor_default(turb_sensor *sensor);
+/* TURB_OK if the sensor is valid (only enabled = 0 or 1 is checked while disabled); else
+ * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
+TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -324,6 +358,16 @@ typedef struct turb_opts {
                                the device's buffers count as host memory too. Refusal:
                                TURB_ERR_TOO_LARGE with the estimate and the limit, before the
                                large allocations. */
+    /* --- camera sensor and colour (docs/sensor.md, docs/colour.md) --- */
+    turb_sensor sensor;     /* camera sensor after the blur (default off: enabled = 0) */
+    /* Colour (docs/colour.md): NULL (the default) blurs every channel at params.wavelength,
+     * bit for bit as before. Else n_wavelengths (1..16) wavelengths [m] in (0, 1e-3], one per
+     * channel: frames then have exactly n_wavelengths channels, and channel c is blurred
+     * (mean short-exposure PSF and diffraction) at wavelengths[c]. The tilt is shared by all
+     * channels: the field is drawn at params.wavelength (the reference). Copied at plan
+     * creation. Blur random does not take wavelengths (TURB_ERR_UNSUPPORTED). */
+    const double *wavelengths;
+    int n_wavelengths;
     /* Exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
      * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
      * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
@@ -542,6 +586,20 @@ TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int cha
  * kept while the same contents are passed. */
 TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
                                       const float *image, turb_warp_method method, float *out);
+
+/* The stages of a frame (training data's components from one realisation: docs/dataset.md). */
+typedef enum turb_render_stage {
+    TURB_RENDER_WARP = 1,   /* the tilt: the field of (seed, index) applied to the image */
+    TURB_RENDER_BLUR = 2,   /* the plan's blur (none, mean or the random PSFs of (seed, index)) */
+    TURB_RENDER_SENSOR = 4, /* the plan's sensor with the draws of (seed, index) (no-op when off) */
+    TURB_RENDER_ALL = 7     /* = turb_plan_render */
+} turb_render_stage;
+/* turb_plan_render with only the stages in `stages` (a non-zero OR of turb_render_stage),
+ * in the order warp, blur, sensor, each with the same draws as in the full frame: WARP gives
+ * the tilt-only frame, BLUR the image blurred without the warp, WARP | BLUR the frame
+ * without the sensor. TURB_RENDER_ALL equals turb_plan_render bit for bit. */
+TURB_API turb_status turb_plan_render_stages(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                             const float *image, turb_warp_method method, int stages, float *out);
 
 /* The same into the caller's device buffers (cl_mem handles of the plan's
  * context), without a host round trip: turb_plan_field_cl writes height x width

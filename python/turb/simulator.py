@@ -16,6 +16,7 @@ from . import physics as _physics
 from ._errors import InvalidArgumentError
 from .device import Context
 from .params import Params
+from .sensor import Sensor
 from .warp import prepare_image
 
 #: Largest frame index (int64 in the C API).
@@ -52,6 +53,40 @@ def _seed(v: Any, name: str = "seed") -> int:
     if v >= 2**64:
         raise ValueError(f"{name} = {v}: must be < 2**64")
     return v
+
+
+def _wavelengths(v: Any) -> "tuple[float, ...] | None":
+    """None, or 1..16 wavelengths [m] in (0, 1e-3], one per channel."""
+    if v is None:
+        return None
+    if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+        raise TypeError(f"wavelengths must be a sequence of 1..16 wavelengths in metres, got {type(v).__name__}")
+    v = list(np.asarray(v, dtype=object).ravel()) if isinstance(v, np.ndarray) else list(v)
+    if not 1 <= len(v) <= 16:
+        raise ValueError(f"wavelengths: {len(v)} given, must be 1..16 (one per channel)")
+    out = []
+    for i, x in enumerate(v):
+        if isinstance(x, bool) or not isinstance(x, numbers.Real):
+            raise TypeError(f"wavelengths[{i}] must be a real number [m], got {type(x).__name__}")
+        x = float(x)
+        if not (np.isfinite(x) and 0 < x <= 1e-3):
+            raise ValueError(f"wavelengths[{i}] = {x!r} m: must be in (0, 1e-3] (metres, e.g. 450e-9)")
+        out.append(x)
+    return tuple(out)
+
+
+STAGES = {"warp": 1, "blur": 2, "sensor": 4}
+
+
+def _stages(v: Any) -> int:
+    """None (all) or a non-empty sequence of distinct names from STAGES -> the C bit mask."""
+    if v is None:
+        return 7
+    if isinstance(v, str) or not isinstance(v, (list, tuple)):
+        raise TypeError(f"stages must be a list or tuple of names from {list(STAGES)}, got {v!r}")
+    if not v or len(set(v)) != len(v) or any(s not in STAGES for s in v):
+        raise ValueError(f"stages = {v!r}: must be a non-empty list of distinct names from {list(STAGES)}")
+    return sum(STAGES[s] for s in v)
 
 
 def _choice(name: str, v: Any, table: dict) -> int:
@@ -167,6 +202,17 @@ class Simulator:
         memory and the machine's (physical memory, ``ulimit -v``) limit the plan. The
         estimate is ``info["memory_host"]`` / ``info["memory_device"]`` (per-frame buffers
         counted for 4 channels; on a CPU device the device's buffers are host memory).
+    sensor : turb.Sensor or dict, optional
+        Camera sensor after the blur (docs/sensor.md): exact Poisson shot noise, full well,
+        read noise, dark current, ADC and tone curve, drawn counter-based so frame t stays a
+        pure function of (seed, t). ``None`` (default): no sensor, frames bit for bit as
+        before. A dict holds :class:`turb.Sensor` fields (the others keep their defaults).
+    wavelengths : sequence of float, optional
+        Colour (docs/colour.md): one wavelength [m] per channel, e.g. ``(610e-9, 550e-9,
+        465e-9)``; images must then have that many channels. Each channel is blurred (mean
+        short-exposure PSF and diffraction) at its own wavelength; the tilt is shared, drawn at
+        ``params.wavelength``. ``None`` (default): every channel at ``params.wavelength``, bit
+        for bit as before. Not with ``blur="random"``.
     exposure : float, optional
         Exposure time [s] >= 0 (default 0: instantaneous frames, bit for bit as before;
         docs/exposure.md). Needs ``wind``. Rendered frame t is the mean of the image warped
@@ -212,6 +258,7 @@ class Simulator:
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
+                 sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
@@ -227,6 +274,11 @@ class Simulator:
         self._seed = _seed(seed)
         flow = _flow_options(wind, frame_rate, layers, boiling, method)
         max_mem = 0 if max_memory is None else _int("max_memory", max_memory, 1, 2**63 - 1)
+        self.sensor = Sensor.from_any(sensor)
+        self.wavelengths = _wavelengths(wavelengths)
+        if self.wavelengths is not None and blur == "random":
+            raise ValueError('wavelengths with blur="random": the random blur renders one wavelength; '
+                             'use blur="mean" or "auto" for colour')
         expo = _exposure_options(exposure, exposure_step, wind)
         if context is None:
             context = Context(device)
@@ -245,7 +297,9 @@ class Simulator:
                                 _int("grid_factor", grid_factor, 0),
                                 _int("refine_cells", refine_cells, -1),
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
-                                _physics._geometry(geometry), *flow, max_mem, *expo)
+                                _physics._geometry(geometry), *flow, max_mem,
+                                None if self.sensor is None else self.sensor._c_dict(),
+                                None if self.wavelengths is None else list(self.wavelengths), *expo)
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
@@ -283,6 +337,11 @@ class Simulator:
 
     def __exit__(self, *exc):
         self.close()
+
+    def _check_channels(self, f):
+        if self.wavelengths is not None and f.shape[2] != len(self.wavelengths):
+            raise ValueError(f"image has {f.shape[2]} channel(s): the simulator's wavelengths give "
+                             f"{len(self.wavelengths)} (one per channel)")
 
     def _live(self):
         plan = self._plan
@@ -547,7 +606,7 @@ class Simulator:
             self._temporal_error = float(np.max(np.abs(r - th)))
         return self._temporal_error
 
-    def render(self, image, index, method="scatter", seed=None):
+    def render(self, image, index, method="scatter", seed=None, stages=None):
         """Frame ``index``: the field of that frame applied to ``image`` (Eq. 40).
 
         Parameters
@@ -561,6 +620,10 @@ class Simulator:
             backward map.
         seed : int, optional
             Overrides the simulator's seed.
+        stages : sequence of {"warp", "blur", "sensor"}, optional
+            Only these stages of the frame, each with the draws of the full frame (one
+            realisation): ``("warp",)`` the tilt only, ``("blur",)`` the image blurred without
+            the warp, ``("warp", "blur")`` the frame before the sensor. Default: all.
 
         Returns
         -------
@@ -569,9 +632,11 @@ class Simulator:
         """
         warp = _choice("method", method, WARP_METHODS)
         index = _index(index)
+        code = _stages(stages)
         s = self._seed if seed is None else _seed(seed)
         f, restore = prepare_image(image, self.shape)
-        return restore(self._live().render(s, index, f, warp))
+        self._check_channels(f)
+        return restore(self._live().render(s, index, f, warp, code))
 
     def frames(self, image: np.ndarray, count: int, start: int = 0,
                method: str = "scatter") -> "FrameStream":
@@ -612,6 +677,7 @@ class Simulator:
                              f"{INDEX_MAX} (2**63 - 1), i.e. count <= {INDEX_MAX - start + 1} for this start")
         warp = _choice("method", method, WARP_METHODS)
         f, restore = prepare_image(image, self.shape)
+        self._check_channels(f)
         self._live()
         return FrameStream(self, f, restore, start, count, warp)
 
