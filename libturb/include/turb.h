@@ -78,111 +78,13 @@ TURB_API const char *turb_last_error(void);
 TURB_API const char *turb_version_string(void);
 TURB_API int turb_version_number(void);
 
-/* ------------------------------------------------------------------------
- * Physics (host, double precision)
- * ---------------------------------------------------------------------- */
+/* Handles, declared once here so that every group below may name them. */
+typedef struct turb_context turb_context;
+typedef struct turb_plan turb_plan;
 
-/* Fresnel number q = D / sqrt(lambda L) (Eq. 2). */
-TURB_API turb_status turb_fresnel_number(double aperture, double wavelength, double distance,
-                                         double *q);
-
-/* AA variance coefficient gamma(q) of Eq. (3), in its corrected reading
- *   gamma(q) = P [3/8 + (6/17) Re X(q)],  P = sqrt(3)/16 Gamma(1/6) Gamma(8/3) (2/beta)^(1/3),
- * X = zeta^(1/6) 2F1(1/6, 17/6; 23/6; 1 - zeta), zeta = j pi (beta q)^2 / 2.
- * The printed Eq. (3) is 8/3 too large for q >> 1 (see README). Valid for q > 0
- * (q = 0 returns the q -> 0 limit 3P/8); relative error <= 1e-12. */
-TURB_API turb_status turb_gamma(double q, double *gamma);
-
-/* Correlation functions b_par(eta), b_perp(eta) of Eq. (15) (constant Cn^2)
- * for normalised separation eta >= 0 and normalised outer scale rho > 0.
- * Absolute error <= 1e-8. This call builds the model from scratch (~25 ms); to
- * evaluate many points use turb_correlation_n or a turb_correlation_table. */
-TURB_API turb_status turb_correlation(double eta, double rho, double *b_par, double *b_perp);
-
-/* The same for n points eta[i] sharing one rho (the model is built once). */
-TURB_API turb_status turb_correlation_n(double rho, size_t n, const double *eta, double *b_par,
-                                        double *b_perp);
-
-/* Correlation table: b_par, b_perp of Eq. (13) for a given rho and optional
- * Cn^2 profile along the path, tabulated on [0, eta_max] with an interpolant
- * whose maximum error (measured against direct evaluation at the midpoints of
- * the table cells) is reported by turb_correlation_table_info(). */
-typedef struct turb_correlation_table turb_correlation_table;
-
-/* profile: NULL for constant Cn^2 (Eq. 15), else n_profile >= 2 samples of
- * Cn^2(L xi) at xi_i = i/(n_profile-1), xi = distance from the camera / L
- * (Eq. 13); the samples are linearly interpolated and must be >= 0 with a
- * positive Q-weighted mean. tolerance: requested absolute interpolation
- * error (> 0; 1e-7 is typical). */
-TURB_API turb_status turb_correlation_table_create(double rho, const double *profile, int n_profile,
-                                                   double eta_max, double tolerance,
-                                                   turb_correlation_table **out);
-TURB_API void turb_correlation_table_destroy(turb_correlation_table *table);
-/* Evaluate the interpolant at n points eta[i] in [0, eta_max] (beyond eta_max
- * the large-eta asymptote b_perp = c/eta, b_par = 0 is NOT used: an error). */
-TURB_API turb_status turb_correlation_table_eval(const turb_correlation_table *table, size_t n,
-                                                 const double *eta, double *b_par, double *b_perp);
-typedef struct turb_correlation_table_info {
-    double rho;
-    double eta_max;
-    size_t n_nodes;          /* table size */
-    double max_error;        /* measured max |interpolant - direct| over the table */
-    double c_inf;            /* b_perp(eta) -> c_inf / eta for large eta */
-} turb_correlation_table_info;
-TURB_API turb_status turb_correlation_table_info_get(const turb_correlation_table *table,
-                                                     turb_correlation_table_info *info);
-
-/* ------------------------------------------------------------------------
- * Scene parameters
- * ---------------------------------------------------------------------- */
-typedef struct turb_params {
-    /* --- inputs (SI) --- */
-    double cn2;            /* refractive-index structure constant [m^-2/3], >= 0 */
-    double distance;       /* L: path length camera-object [m], > 0 */
-    double focal_length;   /* f [m], > 0 */
-    double aperture;       /* D [m]; 0 = derive from f_number (D = f / N) */
-    double f_number;       /* N; used when aperture == 0 */
-    double wavelength;     /* lambda [m], default 550e-9 */
-    double pixel_pitch;    /* [m], > 0 */
-    double height;         /* h above ground [m]; used when outer_scale == 0 (L0 = 0.4 h) */
-    double outer_scale;    /* L0 [m]; 0 = derive from height */
-    /* Optional Cn^2 profile along the path (Eq. 13): n samples of Cn^2(L xi) [m^-2/3]
-     * at xi_i = i/(n-1), xi measured from the camera. When set, cn2 must be 0.
-     * The pointer must stay valid while the params are used; plans copy it. */
-    const double *cn2_profile;
-    int cn2_profile_len;
-
-    /* --- derived by turb_params_derive() --- */
-    double aperture_m;     /* D actually used [m] */
-    double outer_scale_m;  /* L0 actually used [m] */
-    double cn2_path;       /* Q-weighted path mean of Cn^2 (= cn2 for a constant path) */
-    double fresnel_number; /* q, Eq. 2 */
-    double gamma;          /* gamma(q), Eq. 3 (corrected) */
-    double sigma_aa;       /* AA standard deviation per axis [rad], Eq. 1 */
-    double sigma_px;       /* sigma_aa * f / pixel_pitch [px] */
-    double theta_d;        /* D / L [rad], Eq. 9 */
-    double f_theta_d_px;   /* f theta_D / pixel_pitch [px]: eta = r / f_theta_d_px (Eq. 17) */
-    double rho;            /* L0 / D, Eq. 11 */
-} turb_params;
-
-/* Sets every input to a documented default: wavelength 550 nm, everything
- * else 0 (which turb_params_derive rejects until the user sets it). */
-TURB_API void turb_params_default(turb_params *p);
-/* Validates the inputs and fills the derived fields (Eqs. 1, 2, 3, 9, 11). */
-TURB_API turb_status turb_params_derive(turb_params *p);
-/* The paper's examples: "fig10" (Sec. 4.3), "fig11", "fig12" (Table 1);
- * filled and derived. */
-TURB_API turb_status turb_params_preset(const char *name, turb_params *p);
-
-/* Scalar spectrum S(k) of the curl-free distortion field (unit variance per
- * component), k in rad/px: the 2x2 spectral matrix is S(|k|) k k^T / |k|^2 in
- * the convention C(v) = (2 pi)^-2 \int S(k) khat khat^T exp(i k.v) d^2k.
- * S(k) = (4 pi / N0) (f theta_D / k) G(k f theta_D), with
- * G(s) = \int_0^1 w(xi) H(s/m(xi)) / m(xi) dxi, m = 2 xi (1 - xi) (Eq. 12),
- * N0 = \int G ds. Evaluated for constant Cn^2 with rho and f_theta_d_px. */
-TURB_API turb_status turb_spectrum(double rho, double f_theta_d_px, size_t n, const double *k,
-                                   double *S);
-
+/* ========================================================================
+ * Context and devices
+ * ====================================================================== */
 /* ------------------------------------------------------------------------
  * OpenCL context
  * ---------------------------------------------------------------------- */
@@ -252,401 +154,6 @@ TURB_API turb_status turb_list_devices(char *buf, size_t buf_size);
 TURB_API turb_status turb_gaussian_noise(turb_context *ctx, uint64_t seed, uint64_t stream, size_t n,
                                          float *out);
 
-
-/* ------------------------------------------------------------------------
- * Plans: distortion fields for one scene (FINUFFT-style plan / execute / destroy)
- * ---------------------------------------------------------------------- */
-typedef enum turb_method {
-    /* Two-scale synthesis from the closed-form spectrum S(|k|) khat khat^T of
-     * the curl-free field (docs/two_scale.md): high frequencies on the pixel
-     * grid (aliasing folded in), the rest on a coarse grid and a direct wave
-     * lattice over a much larger domain, interpolated with a cubic B-spline.
-     * opts.tolerance picks the configuration; the error reached is measured
-     * exactly (info.covariance_error). The default. TURB_METHOD_TWO_SCALE
-     * names it for what it is; TURB_METHOD_EXACT is the older name of the same
-     * value (its error is measured exactly, not zero). */
-    TURB_METHOD_EXACT = 0,
-    TURB_METHOD_TWO_SCALE = 0,
-    /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
-     * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
-     * det <= 0), normalised to unit variance (step 7). The baseline. */
-    TURB_METHOD_PAPER = 1,
-    /* The closed-form spectrum on one (grid_factor U) grid, the lowest cells
-     * refined into directly synthesised sub-cell waves: errors 0.008-0.015 at
-     * the default 2U grid. Kept as the simpler method the two-scale one
-     * replaced (benchmarks compare them). */
-    TURB_METHOD_SINGLE_GRID = 2
-} turb_method;
-
-/* Short-exposure blur applied after the warp (docs/blur.md; the optics block below). */
-typedef enum turb_blur {
-    TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
-    TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
-    TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs (blur_random.c; docs/blur.md) */
-    TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
-} turb_blur;
-
-/* Camera sensor after the blur (docs/sensor.md; libturb/src/imaging/sensor.c, kernels/sensor.cl).
- * A rendered value v (linear, 1 = the white of the input image) gives, per pixel and channel,
- *   e  = min(full_well, Poisson(max(v, 0) electrons_per_unit + dark_current exposure_time))
- *   DN = clamp(round(black_level + (e + read_noise z) / gain), 0, 2^adc_bits - 1),  z ~ N(0, 1)
- *   y  = (DN - black_level) gain / electrons_per_unit                (linear, in the input's units)
- * and the frame holds y (TURB_TONE_LINEAR), or the tone curve of clamp(y, 0, 1): sRGB's
- * (IEC 61966-2-1) or y^(1/gamma). The draws are counter-based (Philox keyed by the seed; counter
- * = frame index, pixel and channel), so frame t stays a pure function of (seed, t). */
-typedef enum turb_tone {
-    TURB_TONE_LINEAR = 0, /* y itself (may leave [0, 1]: read noise below black, clipping above white) */
-    TURB_TONE_SRGB = 1,   /* the sRGB transfer function of clamp(y, 0, 1) */
-    TURB_TONE_GAMMA = 2   /* clamp(y, 0, 1)^(1 / gamma) */
-} turb_tone;
-
-typedef struct turb_sensor {
-    int enabled;              /* 0 (the default): no sensor stage, frames bit for bit as before */
-    double electrons_per_unit;/* mean photo-electrons at v = 1, > 0 [e-] (default 10000) */
-    double full_well;         /* well capacity [e-] >= 1 (default 10000) */
-    double gain;              /* conversion gain [e-/DN] > 0 (default 10000/1023: full well = 10-bit white) */
-    double read_noise;        /* read noise [e- rms] >= 0 (default 2) */
-    double dark_current;      /* [e-/s] >= 0 (default 0) */
-    double exposure_time;     /* [s] >= 0, multiplies dark_current only (default 1/30) */
-    int adc_bits;             /* 1..24 (default 10); DN are clipped to [0, 2^adc_bits - 1] */
-    double black_level;       /* [DN], >= 0 and below 2^adc_bits - 1 (default 0) */
-    turb_tone tone;           /* default TURB_TONE_LINEAR */
-    double gamma;             /* TURB_TONE_GAMMA: exponent > 0 (default 2.2) */
-} turb_sensor;
-
-/* The defaults above (enabled = 0). */
-TURB_API void turb_sensor_default(turb_sensor *sensor);
-/* TURB_OK if the sensor is valid (only enabled = 0 or 1 is checked while disabled); else
- * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
-TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
-
-typedef struct turb_opts {
-    turb_method method;     /* default TURB_METHOD_EXACT */
-    double tolerance;       /* target largest covariance error over the image's lags,
-                               in units of sigma^2 (default 1e-3); reported, see info */
-    int grid_factor;        /* paper, single_grid: FFT grid side / image side, 0 = default (2) */
-    int refine_cells;       /* single_grid: refine cells with |j| <= refine_cells (default 1; -1 = none) */
-    int refine_sub;         /* single_grid: sub-cells per axis of a refined cell (default 3) */
-    int measure_error;      /* compute the realised covariance at plan creation (default 1) */
-    /* --- 0.2 --- */
-    int profile;            /* 1: per-stage frame times to stderr at turb_plan_destroy (default 0;
-                               the environment variable TURB_PROFILE overrides: "0" off, else on) */
-    turb_blur blur;         /* short-exposure blur after the warp (default TURB_BLUR_AUTO) */
-    /* turb_geometry of the correlation model (docs/geometry.md). The default
-     * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
-     * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
-    int geometry;
-    /* Frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
-     * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers
-     * (m/s in the scene plane, x right, y down; copied at plan creation), and frame t of a
-     * seed is the field moved by each layer's wind for t frames at frame_rate. Method exact. */
-    const double *wind;
-    int n_wind;
-    double frame_rate;      /* [Hz] (default 30) */
-    int n_layers;           /* layers moved separately, 1..16 (0 = default 4) */
-    double boiling;         /* [1/s] >= 0: each layer's screens are crossfaded into fresh ones
-                               over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
-                               0 = pure frozen flow, screens renewed only as the grids' wrap
-                               margin requires) */
-    /* --- hardening --- */
-    size_t max_memory;      /* [bytes] refuse a plan whose estimated host or device memory exceeds
-                               this (0, the default: only the device's global memory and the
-                               machine's physical memory or ulimit -v limit it). The estimate
-                               (turb_plan_info.memory_host / memory_device) counts the method's
-                               grids, spectra and filters, the field, the realised covariance,
-                               the blur grid and per-frame buffers for 4 channels; on a CPU device
-                               the device's buffers count as host memory too. Refusal:
-                               TURB_ERR_TOO_LARGE with the estimate and the limit, before the
-                               large allocations. */
-    /* --- camera sensor and colour (docs/sensor.md, docs/colour.md) --- */
-    turb_sensor sensor;     /* camera sensor after the blur (default off: enabled = 0) */
-    /* Colour (docs/colour.md): NULL (the default) blurs every channel at params.wavelength,
-     * bit for bit as before. Else n_wavelengths (1..16) wavelengths [m] in (0, 1e-3], one per
-     * channel: frames then have exactly n_wavelengths channels, and channel c is blurred
-     * (mean short-exposure PSF and diffraction) at wavelengths[c]. The tilt is shared by all
-     * channels: the field is drawn at params.wavelength (the reference). Copied at plan
-     * creation. Blur random does not take wavelengths (TURB_ERR_UNSUPPORTED). */
-    const double *wavelengths;
-    int n_wavelengths;
-    /* Exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
-     * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
-     * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
-     * sub-frames the planner places (turb_plan_info.exposure_subframes); the blur is
-     * applied once per frame; exposed frames end before frame 2^40. turb_plan_field stays
-     * the instantaneous field of frame t. */
-    double exposure;        /* [s] >= 0 (default 0) */
-    double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
-                               (from the layers' space-time correlation); 0 = default 0.5,
-                               else in [0.01, 1000] */
-} turb_opts;
-
-TURB_API void turb_opts_default(turb_opts *opts);
-
-typedef struct turb_plan turb_plan;
-
-/* Precomputes everything frames need: spectra on the FFT grid, clFFT plans,
- * device buffers, kernels. height, width in 1..16384 (any size: grids are
- * padded to 2-3-5-7-smooth sizes). params are re-derived; a plan needs
- * sigma_px <= 1e20 px (fields are float32) and f_theta_d_px in [0.01, 1e12] px.
- * opts may be NULL (defaults). */
-TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
-                                      const turb_opts *opts, turb_plan **out);
-/* Frees the plan (NULL is a no-op). Lifetime rule: a turb_plan_stream running on
- * the plan in another thread is stopped after the frame its sink is consuming
- * (that stream returns TURB_ERR_INVALID_ARG, "turb_plan_destroy was called during
- * the stream"), and turb_plan_destroy waits for it to return before freeing, so
- * it blocks as long as that sink does. Called from inside the plan's own sink,
- * it returns at once; the stream stops when the sink returns and frees the plan
- * as it returns (the sink must not use the plan after the call). Calls already
- * blocked on the plan's lock meanwhile fail with TURB_ERR_INVALID_ARG; a call
- * that starts after turb_plan_destroy has returned is a use after free. */
-TURB_API void turb_plan_destroy(turb_plan *plan);
-
-/* Field of frame `index` (>= 0) under `seed`: out[(y*width + x)*2 + 0] is the
- * displacement along x (columns, right positive), [..+1] along y (rows, down
- * positive), in pixels. A pure function of (seed, index): frames 2m and 2m+1
- * share one transform, so drawing them in order costs one synthesis per pair.
- * Calls on one plan from several threads are safe and serialise (a plan has
- * one set of device buffers); for parallel frames use one plan per thread. */
-TURB_API turb_status turb_plan_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
-
-/* Frozen flow (opts.wind): the field at the real time `time` [frames], 0 <= time < 2^52,
- * as an exposure's sub-frames see it (docs/exposure.md): each layer moved by its shift
- * times `time`, its screens crossfaded at that time. At an integral time it is
- * turb_plan_field's frame to float rounding (one transform per call: frame t alone in
- * the real part). TURB_ERR_INVALID_ARG for a plan without wind. */
-TURB_API turb_status turb_plan_field_at(turb_plan *plan, uint64_t seed, double time, float *out);
-
-typedef struct turb_plan_info {
-    int height, width;           /* image */
-    int grid_height, grid_width; /* FFT grid */
-    turb_method method;
-    double sigma_px;             /* target std per component [px] */
-    double f_theta_d_px, rho;
-    double covariance_error;     /* max |C_realised/sigma^2 - b| over lags inside the image
-                                    (NaN if measure_error was 0) */
-    double variance_error;       /* max |C_aa(0)/sigma^2 - 1| over the two components */
-    double clipped_fraction;     /* paper: share of cells whose det C~ < 0 was clipped */
-    int n_waves;                 /* exact: directly synthesised low-frequency waves */
-    int alias_terms;             /* exact: aliases folded per grid cell (0 = none needed) */
-    double create_seconds;       /* wall time of turb_plan_create */
-    /* exact (two-scale) only, else 0: */
-    int coarse_spacing;          /* coarse node spacing s [px] */
-    int coarse_grid;             /* coarse FFT grid side */
-    double tier;                 /* the calibrated tolerance tier used (<= opts.tolerance) */
-    double cross_error;          /* max |vhat^T C vperp| (0 in the target) over lags and positions */
-    /* --- 0.2: every choice the planner made (exact only unless noted, else 0) --- */
-    double kc;                   /* low-pass cut between the high and the coarse part [rad/px] */
-    double k2;                   /* second split between the coarse grid and the wave lattice [rad/px] */
-    int margin;                  /* wrap margin of the high grid [px] (grid = image + margin) */
-    int alias_rings;             /* alias rings folded on the pixel grid */
-    int wave_lattice_side;       /* exact, single_grid: waves per axis of the direct lattice (0 = none) */
-    int wave_lattice_period;     /* period of the wave lattice [px] */
-    int coarse_nodes_y, coarse_nodes_x; /* B-spline nodes of the coarse part over the image */
-    char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
-    /* --- frozen flow (docs/frozen_flow.md) --- */
-    int n_layers;                /* frozen-flow layers (0: independent frames) */
-    /* --- hardening --- */
-    size_t memory_host;          /* the planner's estimate of the plan's host memory [bytes] (see
-                                    turb_opts.max_memory; includes the device's on CPU devices) */
-    size_t memory_device;        /* ... and of its device memory [bytes] */
-    /* --- exposure time --- */
-    int exposure_subframes;      /* sub-frames averaged per rendered frame (0: opts.exposure = 0;
-                                    1 with a still atmosphere: the instantaneous frame) */
-    double exposure_frames;      /* opts.exposure frame_rate: the exposure in frame intervals */
-    double exposure_step_px;     /* the fastest layer's motion between sub-frames [px] */
-    double exposure_change_px;   /* rms change of the displacement between sub-frames [px]
-                                    (the planner's criterion, <= opts.exposure_step unless capped) */
-} turb_plan_info;
-TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
-
-/* What the planner chose and why (grids, splits, predicted and measured
- * error), as one NUL-terminated line of text, truncated to fit buf (size >= 1). */
-TURB_API turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size);
-
-/* Realised covariance (exact, from the spectra the generator uses) at n integer
- * lags v = (lag_x[i], lag_y[i]), |lag_x| < width, |lag_y| < height, as the
- * parallel and perpendicular correlations in units of sigma^2 (Eqs. 24-25).
- * At v = 0 both are the mean of the two components' variances. */
-TURB_API turb_status turb_plan_realized_correlation(const turb_plan *plan, size_t n, const int *lag_x,
-                                                    const int *lag_y, double *c_par, double *c_perp);
-
-
-/* ------------------------------------------------------------------------
- * OpenEXR output (single-part scanline files, through OpenEXRCore)
- * ---------------------------------------------------------------------- */
-#define TURB_HAVE_EXR 1
-
-/* Pixel type of the channels in the file; data in memory is always float32. */
-typedef enum turb_exr_pixel { TURB_EXR_FLOAT = 0, TURB_EXR_HALF = 1 } turb_exr_pixel;
-/* Lossless compression methods (scanlines per chunk: NONE, RLE, ZIPS 1; ZIP 16; PIZ 32). */
-typedef enum turb_exr_compression {
-    TURB_EXR_NONE = 0,
-    TURB_EXR_ZIP = 1,
-    TURB_EXR_PIZ = 2,
-    TURB_EXR_ZIPS = 3,
-    TURB_EXR_RLE = 4
-} turb_exr_compression;
-
-/* Write a height x width image with n_channels interleaved float32 channels,
- * data[(y*width + x)*n_channels + c], row y = 0 at the top, to path as a
- * single-part scanline OpenEXR file (data window = display window =
- * (0,0)-(width-1,height-1), INCREASING_Y).
- *   height, width: 1..65536;  n_channels: 1..64.
- *   channel_names: n_channels distinct, non-empty names of at most 63 bytes
- *     (e.g. {"R","G","B"} or {"dx","dy"}); NULL = "Y" for 1 channel,
- *     "R","G","B" for 3, "R","G","B","A" for 4 (other counts need names).
- *     Names longer than 31 bytes switch on the EXR "long names" flag.
- *   pixel_type: TURB_EXR_FLOAT stores the values bit-exactly;
- *     TURB_EXR_HALF rounds each value to the nearest half (ties to even):
- *     |x| >= 65520 becomes +-Inf, tiny values round on the subnormal grid
- *     (steps of 2^-24, |x| <= 2^-25 gives +-0), NaN stays NaN.
- *   NaN and +-Inf in data are allowed and stored as they are.
- * The file is written to a uniquely named temporary file in the folder of
- * path (".<name>.turbtmp.XXXXXXXXXXXX"), flushed to disk (fsync) and renamed
- * onto path only when complete, so readers never see a partial file and an
- * existing file at path is replaced atomically (a symlink at path is
- * replaced, not followed; the new file gets mode 0666 & ~umask). On any
- * failure (bad argument, unwritable folder, full disk, ...) path is left as
- * it was -- no file is created, an existing one is untouched -- and no
- * temporary file is left behind.
- * Errors: TURB_ERR_INVALID_ARG (message names the parameter and its range),
- * TURB_ERR_IO (message has the path and the system / OpenEXR error; also
- * when path is a folder or ends in '/'), TURB_ERR_NO_MEMORY. Reentrant:
- * concurrent calls (also to the same path; the last rename wins) are safe. */
-TURB_API turb_status turb_write_exr(const char *path, int height, int width, int n_channels,
-                                    const float *data, const char *const *channel_names,
-                                    turb_exr_pixel pixel_type, turb_exr_compression compression);
-
-/* Read a single-part scanline OpenEXR file whose channels are all HALF or
- * FLOAT with 1x1 sampling (any compression OpenEXR supports; files from
- * turb_write_exr or other writers). The data window is returned (its origin
- * is dropped): *height x *width pixels (each 1..65536), *n_channels (1..64)
- * interleaved float32 channels in *data, laid out as for turb_write_exr;
- * half values are converted exactly. *data is allocated by libturb: free it
- * with turb_free().
- * Channel order: the order of the file's channel list, which EXR sorts by
- * name (byte-wise: "A" < "B" < "G" < "R" < "dx" < "dy"), EXCEPT that a file
- * whose channels are exactly {R,G,B} or {R,G,B,A} is returned as R,G,B(,A),
- * so turb_write_exr's default names round-trip in their order. Files with
- * other names written in another order come back sorted: match by name.
- * names_out: if not NULL, names_out[i] receives the NUL-terminated name of
- * returned channel i for i < min(*n_channels, max_channels) (max_channels
- * >= 0; names are at most 63 bytes); compare *n_channels with max_channels
- * to detect a truncated list. NULL: names are not returned.
- * On failure *data = NULL and *height = *width = *n_channels = 0.
- * Errors: TURB_ERR_INVALID_ARG, TURB_ERR_IO (cannot open, not a regular
- * file, not an EXR, truncated or corrupt), TURB_ERR_UNSUPPORTED (multi-part,
- * tiled, deep, UINT or subsampled channels, names > 63 bytes, > 64 channels,
- * a compression this OpenEXR cannot decode: DWAA/DWAB with OpenEXR 3.1),
- * TURB_ERR_TOO_LARGE (data window larger than 65536 in a dimension),
- * TURB_ERR_NO_MEMORY. Reentrant. */
-TURB_API turb_status turb_read_exr(const char *path, int *height, int *width, int *n_channels,
-                                   float **data, char (*names_out)[64], int max_channels);
-
-/* Free memory allocated by libturb (e.g. turb_read_exr's *data); NULL is a no-op. */
-TURB_API void turb_free(void *p);
-
-/* ------------------------------------------------------------------------
- * Image warp (paper Sec. 7, Eq. 40)
- * ---------------------------------------------------------------------- */
-typedef enum turb_warp_method {
-    /* Eq. 40: every source pixel p carries its value to p + e(p) and splats it
-     * with bilinear weights; out = sum(w v) / sum(w). Evaluated without atomics
-     * in a fixed order: bit-reproducible. Output pixels whose total weight is
-     * below 1e-3 (holes) are filled by a radius-2 tent over the same sources,
-     * else by the gather value (clamped coordinates). */
-    TURB_WARP_SCATTER = 0,
-    /* Backward map: out(p) = bilinear image sample at p - e(p - e(p)) (one
-     * fixed-point step of the inverse map), coordinates clamped to the frame. */
-    TURB_WARP_GATHER = 1
-} turb_warp_method;
-
-/* Largest |value| of an image that turb_warp, turb_plan_render and
- * turb_plan_stream accept (larger values, NaN and Inf are refused with
- * TURB_ERR_INVALID_ARG before any work). The warp's weighted sums (up to
- * height x width sources per pixel) and the blur's transforms (sums over up to
- * ~2.5e9 grid points) then stay below 1e30, far inside float32 (3.4e38): with
- * 1e37 the mean blur gave NaN frames, with 1e38 the scatter warp Inf. */
-#define TURB_IMAGE_MAX 1e20f
-
-/* Warp one image by one distortion field on the context's device.
- * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
- * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
- * right positive; [..1] along y, down positive; pixels); out: like image (may
- * be the same array as image). height, width in 1..16384; channels in 1..16; field finite,
- * image finite with |value| <= TURB_IMAGE_MAX. The result is a pure function of (image, field, method) on a given
- * device and build. */
-TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
-                               const float *field, turb_warp_method method, float *out);
-
-/* Frame `index` of the plan's field applied to image (height x width x
- * channels of the plan, float32 interleaved, finite) with the given warp; out
- * like image. The field stays on the device. The image is uploaded once and
- * kept while the same contents are passed. */
-TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
-                                      const float *image, turb_warp_method method, float *out);
-
-/* The stages of a frame (training data's components from one realisation: docs/dataset.md). */
-typedef enum turb_render_stage {
-    TURB_RENDER_WARP = 1,   /* the tilt: the field of (seed, index) applied to the image */
-    TURB_RENDER_BLUR = 2,   /* the plan's blur (none, mean or the random PSFs of (seed, index)) */
-    TURB_RENDER_SENSOR = 4, /* the plan's sensor with the draws of (seed, index) (no-op when off) */
-    TURB_RENDER_ALL = 7     /* = turb_plan_render */
-} turb_render_stage;
-/* turb_plan_render with only the stages in `stages` (a non-zero OR of turb_render_stage),
- * in the order warp, blur, sensor, each with the same draws as in the full frame: WARP gives
- * the tilt-only frame, BLUR the image blurred without the warp, WARP | BLUR the frame
- * without the sensor. TURB_RENDER_ALL equals turb_plan_render bit for bit. */
-TURB_API turb_status turb_plan_render_stages(turb_plan *plan, uint64_t seed, int64_t index, int channels,
-                                             const float *image, turb_warp_method method, int stages, float *out);
-
-/* The same into the caller's device buffers (cl_mem handles of the plan's
- * context), without a host round trip: turb_plan_field_cl writes height x width
- * x 2 floats to out; turb_plan_render_cl reads height x width x channels floats
- * from image (not scanned for NaN on the host) and writes as many to out. The
- * buffers' sizes and contexts are checked. Both return when the result is in
- * out (the queue is finished). */
-TURB_API turb_status turb_plan_field_cl(turb_plan *plan, uint64_t seed, int64_t index, void *cl_mem_out);
-TURB_API turb_status turb_plan_render_cl(turb_plan *plan, uint64_t seed, int64_t index, int channels,
-                                         void *cl_mem_image, turb_warp_method method, void *cl_mem_out);
-
-/* Receives frame `index` (height x width x channels float32, valid only during
- * the call). Return 0 to go on; non-zero stops the stream (a turb_status value
- * 1..TURB_STATUS_MAX is returned as is, anything else as TURB_ERR_IO). */
-typedef int (*turb_frame_sink)(void *user, int64_t index, const float *frame, int height, int width,
-                               int channels);
-
-/* Frames start .. start+count-1 (start >= 0, count >= 1, start + count - 1 <=
- * INT64_MAX: a range whose last index would wrap is refused with
- * TURB_ERR_INVALID_ARG) of the plan applied to image, delivered in order
- * to sink with two frames in flight (the device computes frame i+1 while the
- * sink consumes frame i). Frame i is bit-identical to turb_plan_render(.., i, ..).
- * The plan's lock is released while the sink runs, so the sink (or another
- * thread) may use the plan meanwhile without changing the stream's frames.
- * turb_plan_destroy from another thread or from the sink stops the stream (see
- * turb_plan_destroy). */
-TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t start, int64_t count,
-                                      int channels, const float *image, turb_warp_method method,
-                                      turb_frame_sink sink, void *user);
-
-/* ------------------------------------------------------------------------
- * OpenEXR output with a chosen number of encoding threads (docs/performance.md, "To disk")
- * ---------------------------------------------------------------------- */
-/* turb_write_exr with the scanline chunks (16 rows for ZIP, 32 for PIZ, 1 for
- * NONE/ZIPS/RLE) packed and compressed by `threads` threads and written in
- * order by the calling thread: the file is the same byte for byte for every
- * thread count, and every guarantee of turb_write_exr holds (temporary file,
- * fsync, rename; no file on failure; reentrant). threads: 1..256, or 0 = the
- * environment variable TURB_EXR_THREADS when it is an integer in 1..256, else
- * the number of online CPUs (this is what turb_write_exr uses). At most one
- * thread per chunk is used; a thread that cannot be started leaves its share
- * to the others. Extra errors: TURB_ERR_INVALID_ARG for threads outside 0..256. */
-TURB_API turb_status turb_write_exr_threads(const char *path, int height, int width, int n_channels,
-                                            const float *data, const char *const *channel_names,
-                                            turb_exr_pixel pixel_type, turb_exr_compression compression,
-                                            int threads);
-
 /* ==== FFT backend choice (fft.c) ==================================== */
 /* Which FFT library serves ctx's frame and plan-time transforms:
  *   "auto"  (default) FFTW on a CPU device when this libturb was built with
@@ -665,6 +172,118 @@ TURB_API turb_status turb_write_exr_threads(const char *path, int height, int wi
  * device). Name in use (or that the first plan will use): "clFFT" or "FFTW". */
 TURB_API turb_status turb_context_set_fft(turb_context *ctx, const char *backend);
 TURB_API const char *turb_context_fft(const turb_context *ctx);
+
+/* ========================================================================
+ * Scene parameters
+ * ====================================================================== */
+/* ------------------------------------------------------------------------
+ * Scene parameters
+ * ---------------------------------------------------------------------- */
+typedef struct turb_params {
+    /* --- inputs (SI) --- */
+    double cn2;            /* refractive-index structure constant [m^-2/3], >= 0 */
+    double distance;       /* L: path length camera-object [m], > 0 */
+    double focal_length;   /* f [m], > 0 */
+    double aperture;       /* D [m]; 0 = derive from f_number (D = f / N) */
+    double f_number;       /* N; used when aperture == 0 */
+    double wavelength;     /* lambda [m], default 550e-9 */
+    double pixel_pitch;    /* [m], > 0 */
+    double height;         /* h above ground [m]; used when outer_scale == 0 (L0 = 0.4 h) */
+    double outer_scale;    /* L0 [m]; 0 = derive from height */
+    /* Optional Cn^2 profile along the path (Eq. 13): n samples of Cn^2(L xi) [m^-2/3]
+     * at xi_i = i/(n-1), xi measured from the camera. When set, cn2 must be 0.
+     * The pointer must stay valid while the params are used; plans copy it. */
+    const double *cn2_profile;
+    int cn2_profile_len;
+
+    /* --- derived by turb_params_derive() --- */
+    double aperture_m;     /* D actually used [m] */
+    double outer_scale_m;  /* L0 actually used [m] */
+    double cn2_path;       /* Q-weighted path mean of Cn^2 (= cn2 for a constant path) */
+    double fresnel_number; /* q, Eq. 2 */
+    double gamma;          /* gamma(q), Eq. 3 (corrected) */
+    double sigma_aa;       /* AA standard deviation per axis [rad], Eq. 1 */
+    double sigma_px;       /* sigma_aa * f / pixel_pitch [px] */
+    double theta_d;        /* D / L [rad], Eq. 9 */
+    double f_theta_d_px;   /* f theta_D / pixel_pitch [px]: eta = r / f_theta_d_px (Eq. 17) */
+    double rho;            /* L0 / D, Eq. 11 */
+} turb_params;
+
+/* Sets every input to a documented default: wavelength 550 nm, everything
+ * else 0 (which turb_params_derive rejects until the user sets it). */
+TURB_API void turb_params_default(turb_params *p);
+/* Validates the inputs and fills the derived fields (Eqs. 1, 2, 3, 9, 11). */
+TURB_API turb_status turb_params_derive(turb_params *p);
+/* The paper's examples: "fig10" (Sec. 4.3), "fig11", "fig12" (Table 1);
+ * filled and derived. */
+TURB_API turb_status turb_params_preset(const char *name, turb_params *p);
+
+/* Scalar spectrum S(k) of the curl-free distortion field (unit variance per
+ * component), k in rad/px: the 2x2 spectral matrix is S(|k|) k k^T / |k|^2 in
+ * the convention C(v) = (2 pi)^-2 \int S(k) khat khat^T exp(i k.v) d^2k.
+ * S(k) = (4 pi / N0) (f theta_D / k) G(k f theta_D), with
+ * G(s) = \int_0^1 w(xi) H(s/m(xi)) / m(xi) dxi, m = 2 xi (1 - xi) (Eq. 12),
+ * N0 = \int G ds. Evaluated for constant Cn^2 with rho and f_theta_d_px. */
+TURB_API turb_status turb_spectrum(double rho, double f_theta_d_px, size_t n, const double *k,
+                                   double *S);
+
+/* ========================================================================
+ * Physics queries (host, double precision; reentrant)
+ * ====================================================================== */
+/* ------------------------------------------------------------------------
+ * Physics (host, double precision)
+ * ---------------------------------------------------------------------- */
+
+/* Fresnel number q = D / sqrt(lambda L) (Eq. 2). */
+TURB_API turb_status turb_fresnel_number(double aperture, double wavelength, double distance,
+                                         double *q);
+
+/* AA variance coefficient gamma(q) of Eq. (3), in its corrected reading
+ *   gamma(q) = P [3/8 + (6/17) Re X(q)],  P = sqrt(3)/16 Gamma(1/6) Gamma(8/3) (2/beta)^(1/3),
+ * X = zeta^(1/6) 2F1(1/6, 17/6; 23/6; 1 - zeta), zeta = j pi (beta q)^2 / 2.
+ * The printed Eq. (3) is 8/3 too large for q >> 1 (see README). Valid for q > 0
+ * (q = 0 returns the q -> 0 limit 3P/8); relative error <= 1e-12. */
+TURB_API turb_status turb_gamma(double q, double *gamma);
+
+/* Correlation functions b_par(eta), b_perp(eta) of Eq. (15) (constant Cn^2)
+ * for normalised separation eta >= 0 and normalised outer scale rho > 0.
+ * Absolute error <= 1e-8. This call builds the model from scratch (~25 ms); to
+ * evaluate many points use turb_correlation_n or a turb_correlation_table. */
+TURB_API turb_status turb_correlation(double eta, double rho, double *b_par, double *b_perp);
+
+/* The same for n points eta[i] sharing one rho (the model is built once). */
+TURB_API turb_status turb_correlation_n(double rho, size_t n, const double *eta, double *b_par,
+                                        double *b_perp);
+
+/* Correlation table: b_par, b_perp of Eq. (13) for a given rho and optional
+ * Cn^2 profile along the path, tabulated on [0, eta_max] with an interpolant
+ * whose maximum error (measured against direct evaluation at the midpoints of
+ * the table cells) is reported by turb_correlation_table_info(). */
+typedef struct turb_correlation_table turb_correlation_table;
+
+/* profile: NULL for constant Cn^2 (Eq. 15), else n_profile >= 2 samples of
+ * Cn^2(L xi) at xi_i = i/(n_profile-1), xi = distance from the camera / L
+ * (Eq. 13); the samples are linearly interpolated and must be >= 0 with a
+ * positive Q-weighted mean. tolerance: requested absolute interpolation
+ * error (> 0; 1e-7 is typical). */
+TURB_API turb_status turb_correlation_table_create(double rho, const double *profile, int n_profile,
+                                                   double eta_max, double tolerance,
+                                                   turb_correlation_table **out);
+TURB_API void turb_correlation_table_destroy(turb_correlation_table *table);
+/* Evaluate the interpolant at n points eta[i] in [0, eta_max] (beyond eta_max
+ * the large-eta asymptote b_perp = c/eta, b_par = 0 is NOT used: an error). */
+TURB_API turb_status turb_correlation_table_eval(const turb_correlation_table *table, size_t n,
+                                                 const double *eta, double *b_par, double *b_perp);
+typedef struct turb_correlation_table_info {
+    double rho;
+    double eta_max;
+    size_t n_nodes;          /* table size */
+    double max_error;        /* measured max |interpolant - direct| over the table */
+    double c_inf;            /* b_perp(eta) -> c_inf / eta for large eta */
+} turb_correlation_table_info;
+TURB_API turb_status turb_correlation_table_info_get(const turb_correlation_table *table,
+                                                     turb_correlation_table_info *info);
+
 /* ========================================================================
  * Path geometry and frozen-flow layers (docs/geometry.md, docs/frozen_flow.md)
  * ====================================================================== */
@@ -827,6 +446,316 @@ typedef enum turb_atmosphere {
 TURB_API turb_status turb_mtf(const turb_params *params, turb_mtf_kind kind, turb_atmosphere model, size_t n,
                               const double *nu_x, const double *nu_y, double *out);
 
+/* ========================================================================
+ * Options, plans and frames
+ * ====================================================================== */
+/* ------------------------------------------------------------------------
+ * Plans: distortion fields for one scene (FINUFFT-style plan / execute / destroy)
+ * ---------------------------------------------------------------------- */
+typedef enum turb_method {
+    /* Two-scale synthesis from the closed-form spectrum S(|k|) khat khat^T of
+     * the curl-free field (docs/two_scale.md): high frequencies on the pixel
+     * grid (aliasing folded in), the rest on a coarse grid and a direct wave
+     * lattice over a much larger domain, interpolated with a cubic B-spline.
+     * opts.tolerance picks the configuration; the error reached is measured
+     * exactly (info.covariance_error). The default. TURB_METHOD_TWO_SCALE
+     * names it for what it is; TURB_METHOD_EXACT is the older name of the same
+     * value (its error is measured exactly, not zero). */
+    TURB_METHOD_EXACT = 0,
+    TURB_METHOD_TWO_SCALE = 0,
+    /* The paper's recipe (Secs. 5-6): C(v) of Eqs. 32-33 on the 2U lag grid,
+     * Blackman feathering, FFT, the 2x2 square root of Eq. 39 (guarded for
+     * det <= 0), normalised to unit variance (step 7). The baseline. */
+    TURB_METHOD_PAPER = 1,
+    /* The closed-form spectrum on one (grid_factor U) grid, the lowest cells
+     * refined into directly synthesised sub-cell waves: errors 0.008-0.015 at
+     * the default 2U grid. Kept as the simpler method the two-scale one
+     * replaced (benchmarks compare them). */
+    TURB_METHOD_SINGLE_GRID = 2
+} turb_method;
+
+/* Short-exposure blur applied after the warp (docs/blur.md; the optics block below). */
+typedef enum turb_blur {
+    TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
+    TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
+    TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs (blur_random.c; docs/blur.md) */
+    TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
+} turb_blur;
+
+/* Camera sensor after the blur (docs/sensor.md; libturb/src/imaging/sensor.c, kernels/sensor.cl).
+ * A rendered value v (linear, 1 = the white of the input image) gives, per pixel and channel,
+ *   e  = min(full_well, Poisson(max(v, 0) electrons_per_unit + dark_current exposure_time))
+ *   DN = clamp(round(black_level + (e + read_noise z) / gain), 0, 2^adc_bits - 1),  z ~ N(0, 1)
+ *   y  = (DN - black_level) gain / electrons_per_unit                (linear, in the input's units)
+ * and the frame holds y (TURB_TONE_LINEAR), or the tone curve of clamp(y, 0, 1): sRGB's
+ * (IEC 61966-2-1) or y^(1/gamma). The draws are counter-based (Philox keyed by the seed; counter
+ * = frame index, pixel and channel), so frame t stays a pure function of (seed, t). */
+typedef enum turb_tone {
+    TURB_TONE_LINEAR = 0, /* y itself (may leave [0, 1]: read noise below black, clipping above white) */
+    TURB_TONE_SRGB = 1,   /* the sRGB transfer function of clamp(y, 0, 1) */
+    TURB_TONE_GAMMA = 2   /* clamp(y, 0, 1)^(1 / gamma) */
+} turb_tone;
+
+typedef struct turb_sensor {
+    int enabled;              /* 0 (the default): no sensor stage, frames bit for bit as before */
+    double electrons_per_unit;/* mean photo-electrons at v = 1, > 0 [e-] (default 10000) */
+    double full_well;         /* well capacity [e-] >= 1 (default 10000) */
+    double gain;              /* conversion gain [e-/DN] > 0 (default 10000/1023: full well = 10-bit white) */
+    double read_noise;        /* read noise [e- rms] >= 0 (default 2) */
+    double dark_current;      /* [e-/s] >= 0 (default 0) */
+    double exposure_time;     /* [s] >= 0, multiplies dark_current only (default 1/30) */
+    int adc_bits;             /* 1..24 (default 10); DN are clipped to [0, 2^adc_bits - 1] */
+    double black_level;       /* [DN], >= 0 and below 2^adc_bits - 1 (default 0) */
+    turb_tone tone;           /* default TURB_TONE_LINEAR */
+    double gamma;             /* TURB_TONE_GAMMA: exponent > 0 (default 2.2) */
+} turb_sensor;
+
+/* The defaults above (enabled = 0). */
+TURB_API void turb_sensor_default(turb_sensor *sensor);
+/* TURB_OK if the sensor is valid (only enabled = 0 or 1 is checked while disabled); else
+ * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
+TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
+
+typedef struct turb_opts {
+    turb_method method;     /* default TURB_METHOD_EXACT */
+    double tolerance;       /* target largest covariance error over the image's lags,
+                               in units of sigma^2 (default 1e-3); reported, see info */
+    int grid_factor;        /* paper, single_grid: FFT grid side / image side, 0 = default (2) */
+    int refine_cells;       /* single_grid: refine cells with |j| <= refine_cells (default 1; -1 = none) */
+    int refine_sub;         /* single_grid: sub-cells per axis of a refined cell (default 3) */
+    int measure_error;      /* compute the realised covariance at plan creation (default 1) */
+    /* --- 0.2 --- */
+    int profile;            /* 1: per-stage frame times to stderr at turb_plan_destroy (default 0;
+                               the environment variable TURB_PROFILE overrides: "0" off, else on) */
+    turb_blur blur;         /* short-exposure blur after the warp (default TURB_BLUR_AUTO) */
+    /* turb_geometry of the correlation model (docs/geometry.md). The default
+     * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
+     * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
+    turb_geometry geometry;
+    /* Frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
+     * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers
+     * (m/s in the scene plane, x right, y down; copied at plan creation), and frame t of a
+     * seed is the field moved by each layer's wind for t frames at frame_rate. Method exact. */
+    const double *wind;
+    int n_wind;
+    double frame_rate;      /* [Hz] (default 30) */
+    int n_layers;           /* layers moved separately, 1..16 (0 = default 4) */
+    double boiling;         /* [1/s] >= 0: each layer's screens are crossfaded into fresh ones
+                               over 2 frame_rate / boiling frames (eddy lifetime 1 / boiling;
+                               0 = pure frozen flow, screens renewed only as the grids' wrap
+                               margin requires) */
+    /* --- hardening --- */
+    size_t max_memory;      /* [bytes] refuse a plan whose estimated host or device memory exceeds
+                               this (0, the default: only the device's global memory and the
+                               machine's physical memory or ulimit -v limit it). The estimate
+                               (turb_plan_info.memory_host / memory_device) counts the method's
+                               grids, spectra and filters, the field, the realised covariance,
+                               the blur grid and per-frame buffers for 4 channels; on a CPU device
+                               the device's buffers count as host memory too. Refusal:
+                               TURB_ERR_TOO_LARGE with the estimate and the limit, before the
+                               large allocations. */
+    /* --- camera sensor and colour (docs/sensor.md, docs/colour.md) --- */
+    turb_sensor sensor;     /* camera sensor after the blur (default off: enabled = 0) */
+    /* Colour (docs/colour.md): NULL (the default) blurs every channel at params.wavelength,
+     * bit for bit as before. Else n_wavelengths (1..16) wavelengths [m] in (0, 1e-3], one per
+     * channel: frames then have exactly n_wavelengths channels, and channel c is blurred
+     * (mean short-exposure PSF and diffraction) at wavelengths[c]. The tilt is shared by all
+     * channels: the field is drawn at params.wavelength (the reference). Copied at plan
+     * creation. Blur random does not take wavelengths (TURB_ERR_UNSUPPORTED). */
+    const double *wavelengths;
+    int n_wavelengths;
+    /* Exposure time (docs/exposure.md). 0 (the default): instantaneous frames,
+     * bit for bit as before. > 0 needs wind: rendered frame t is the mean of the image
+     * warped by the moving atmosphere over [t, t + exposure frame_rate] frames, at
+     * sub-frames the planner places (turb_plan_info.exposure_subframes); the blur is
+     * applied once per frame; exposed frames end before frame 2^40. turb_plan_field stays
+     * the instantaneous field of frame t. */
+    double exposure;        /* [s] >= 0 (default 0) */
+    double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
+                               (from the layers' space-time correlation); 0 = default 0.5,
+                               else in [0.01, 1000] */
+} turb_opts;
+
+TURB_API void turb_opts_default(turb_opts *opts);
+
+typedef struct turb_plan turb_plan;
+
+/* Precomputes everything frames need: spectra on the FFT grid, clFFT plans,
+ * device buffers, kernels. height, width in 1..16384 (any size: grids are
+ * padded to 2-3-5-7-smooth sizes). params are re-derived; a plan needs
+ * sigma_px <= 1e20 px (fields are float32) and f_theta_d_px in [0.01, 1e12] px.
+ * opts may be NULL (defaults). */
+TURB_API turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
+                                      const turb_opts *opts, turb_plan **out);
+/* Frees the plan (NULL is a no-op). Lifetime rule: a turb_plan_stream running on
+ * the plan in another thread is stopped after the frame its sink is consuming
+ * (that stream returns TURB_ERR_INVALID_ARG, "turb_plan_destroy was called during
+ * the stream"), and turb_plan_destroy waits for it to return before freeing, so
+ * it blocks as long as that sink does. Called from inside the plan's own sink,
+ * it returns at once; the stream stops when the sink returns and frees the plan
+ * as it returns (the sink must not use the plan after the call). Calls already
+ * blocked on the plan's lock meanwhile fail with TURB_ERR_INVALID_ARG; a call
+ * that starts after turb_plan_destroy has returned is a use after free. */
+TURB_API void turb_plan_destroy(turb_plan *plan);
+
+/* Field of frame `index` (>= 0) under `seed`: out[(y*width + x)*2 + 0] is the
+ * displacement along x (columns, right positive), [..+1] along y (rows, down
+ * positive), in pixels. A pure function of (seed, index): frames 2m and 2m+1
+ * share one transform, so drawing them in order costs one synthesis per pair.
+ * Calls on one plan from several threads are safe and serialise (a plan has
+ * one set of device buffers); for parallel frames use one plan per thread. */
+TURB_API turb_status turb_plan_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
+
+/* Frozen flow (opts.wind): the field at the real time `time` [frames], 0 <= time < 2^52,
+ * as an exposure's sub-frames see it (docs/exposure.md): each layer moved by its shift
+ * times `time`, its screens crossfaded at that time. At an integral time it is
+ * turb_plan_field's frame to float rounding (one transform per call: frame t alone in
+ * the real part). TURB_ERR_INVALID_ARG for a plan without wind. */
+TURB_API turb_status turb_plan_field_at(turb_plan *plan, uint64_t seed, double time, float *out);
+
+typedef struct turb_plan_info {
+    int height, width;           /* image */
+    int grid_height, grid_width; /* FFT grid */
+    turb_method method;
+    double sigma_px;             /* target std per component [px] */
+    double f_theta_d_px, rho;
+    double covariance_error;     /* max |C_realised/sigma^2 - b| over lags inside the image
+                                    (NaN if measure_error was 0) */
+    double variance_error;       /* max |C_aa(0)/sigma^2 - 1| over the two components */
+    double clipped_fraction;     /* paper: share of cells whose det C~ < 0 was clipped */
+    int n_waves;                 /* exact: directly synthesised low-frequency waves */
+    int alias_terms;             /* exact: aliases folded per grid cell (0 = none needed) */
+    double create_seconds;       /* wall time of turb_plan_create */
+    /* exact (two-scale) only, else 0: */
+    int coarse_spacing;          /* coarse node spacing s [px] */
+    int coarse_grid;             /* coarse FFT grid side */
+    double tier;                 /* the calibrated tolerance tier used (<= opts.tolerance) */
+    double cross_error;          /* max |vhat^T C vperp| (0 in the target) over lags and positions */
+    /* --- 0.2: every choice the planner made (exact only unless noted, else 0) --- */
+    double kc;                   /* low-pass cut between the high and the coarse part [rad/px] */
+    double k2;                   /* second split between the coarse grid and the wave lattice [rad/px] */
+    int margin;                  /* wrap margin of the high grid [px] (grid = image + margin) */
+    int alias_rings;             /* alias rings folded on the pixel grid */
+    int wave_lattice_side;       /* exact, single_grid: waves per axis of the direct lattice (0 = none) */
+    int wave_lattice_period;     /* period of the wave lattice [px] */
+    int coarse_nodes_y, coarse_nodes_x; /* B-spline nodes of the coarse part over the image */
+    char fft_backend[32];        /* the FFT library serving the device, e.g. "clFFT" */
+    /* --- frozen flow (docs/frozen_flow.md) --- */
+    int n_layers;                /* frozen-flow layers (0: independent frames) */
+    /* --- hardening --- */
+    size_t memory_host;          /* the planner's estimate of the plan's host memory [bytes] (see
+                                    turb_opts.max_memory; includes the device's on CPU devices) */
+    size_t memory_device;        /* ... and of its device memory [bytes] */
+    /* --- exposure time --- */
+    int exposure_subframes;      /* sub-frames averaged per rendered frame (0: opts.exposure = 0;
+                                    1 with a still atmosphere: the instantaneous frame) */
+    double exposure_frames;      /* opts.exposure frame_rate: the exposure in frame intervals */
+    double exposure_step_px;     /* the fastest layer's motion between sub-frames [px] */
+    double exposure_change_px;   /* rms change of the displacement between sub-frames [px]
+                                    (the planner's criterion, <= opts.exposure_step unless capped) */
+} turb_plan_info;
+TURB_API turb_status turb_plan_info_get(const turb_plan *plan, turb_plan_info *info);
+
+/* What the planner chose and why (grids, splits, predicted and measured
+ * error), as one NUL-terminated line of text, truncated to fit buf (size >= 1). */
+TURB_API turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size);
+
+/* Realised covariance (exact, from the spectra the generator uses) at n integer
+ * lags v = (lag_x[i], lag_y[i]), |lag_x| < width, |lag_y| < height, as the
+ * parallel and perpendicular correlations in units of sigma^2 (Eqs. 24-25).
+ * At v = 0 both are the mean of the two components' variances. */
+TURB_API turb_status turb_plan_realized_correlation(const turb_plan *plan, size_t n, const int *lag_x,
+                                                    const int *lag_y, double *c_par, double *c_perp);
+
+/* ========================================================================
+ * Warp
+ * ====================================================================== */
+/* ------------------------------------------------------------------------
+ * Image warp (paper Sec. 7, Eq. 40)
+ * ---------------------------------------------------------------------- */
+typedef enum turb_warp_method {
+    /* Eq. 40: every source pixel p carries its value to p + e(p) and splats it
+     * with bilinear weights; out = sum(w v) / sum(w). Evaluated without atomics
+     * in a fixed order: bit-reproducible. Output pixels whose total weight is
+     * below 1e-3 (holes) are filled by a radius-2 tent over the same sources,
+     * else by the gather value (clamped coordinates). */
+    TURB_WARP_SCATTER = 0,
+    /* Backward map: out(p) = bilinear image sample at p - e(p - e(p)) (one
+     * fixed-point step of the inverse map), coordinates clamped to the frame. */
+    TURB_WARP_GATHER = 1
+} turb_warp_method;
+
+/* Largest |value| of an image that turb_warp, turb_plan_render and
+ * turb_plan_stream accept (larger values, NaN and Inf are refused with
+ * TURB_ERR_INVALID_ARG before any work). The warp's weighted sums (up to
+ * height x width sources per pixel) and the blur's transforms (sums over up to
+ * ~2.5e9 grid points) then stay below 1e30, far inside float32 (3.4e38): with
+ * 1e37 the mean blur gave NaN frames, with 1e38 the scatter warp Inf. */
+#define TURB_IMAGE_MAX 1e20f
+
+/* Warp one image by one distortion field on the context's device.
+ * image: height x width x channels float32, interleaved (image[(y*width + x)*channels + c]);
+ * field: height x width x 2 float32 as produced by turb_plan_field ([..0] along x,
+ * right positive; [..1] along y, down positive; pixels); out: like image (may
+ * be the same array as image). height, width in 1..16384; channels in 1..16; field finite,
+ * image finite with |value| <= TURB_IMAGE_MAX. The result is a pure function of (image, field, method) on a given
+ * device and build. */
+TURB_API turb_status turb_warp(turb_context *ctx, int height, int width, int channels, const float *image,
+                               const float *field, turb_warp_method method, float *out);
+
+/* Frame `index` of the plan's field applied to image (height x width x
+ * channels of the plan, float32 interleaved, finite) with the given warp; out
+ * like image. The field stays on the device. The image is uploaded once and
+ * kept while the same contents are passed. */
+TURB_API turb_status turb_plan_render(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                      const float *image, turb_warp_method method, float *out);
+
+/* The stages of a frame (training data's components from one realisation: docs/dataset.md). */
+typedef enum turb_render_stage {
+    TURB_RENDER_WARP = 1,   /* the tilt: the field of (seed, index) applied to the image */
+    TURB_RENDER_BLUR = 2,   /* the plan's blur (none, mean or the random PSFs of (seed, index)) */
+    TURB_RENDER_SENSOR = 4, /* the plan's sensor with the draws of (seed, index) (no-op when off) */
+    TURB_RENDER_ALL = 7     /* = turb_plan_render */
+} turb_render_stage;
+/* turb_plan_render with only the stages in `stages` (a non-zero OR of turb_render_stage),
+ * in the order warp, blur, sensor, each with the same draws as in the full frame: WARP gives
+ * the tilt-only frame, BLUR the image blurred without the warp, WARP | BLUR the frame
+ * without the sensor. TURB_RENDER_ALL equals turb_plan_render bit for bit. */
+TURB_API turb_status turb_plan_render_stages(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                             const float *image, turb_warp_method method, int stages, float *out);
+
+/* The same into the caller's device buffers (cl_mem handles of the plan's
+ * context), without a host round trip: turb_plan_field_cl writes height x width
+ * x 2 floats to out; turb_plan_render_cl reads height x width x channels floats
+ * from image (not scanned for NaN on the host) and writes as many to out. The
+ * buffers' sizes and contexts are checked. Both return when the result is in
+ * out (the queue is finished). */
+TURB_API turb_status turb_plan_field_cl(turb_plan *plan, uint64_t seed, int64_t index, void *cl_mem_out);
+TURB_API turb_status turb_plan_render_cl(turb_plan *plan, uint64_t seed, int64_t index, int channels,
+                                         void *cl_mem_image, turb_warp_method method, void *cl_mem_out);
+
+/* Receives frame `index` (height x width x channels float32, valid only during
+ * the call). Return 0 to go on; non-zero stops the stream (a turb_status value
+ * 1..TURB_STATUS_MAX is returned as is, anything else as TURB_ERR_IO). */
+typedef int (*turb_frame_sink)(void *user, int64_t index, const float *frame, int height, int width,
+                               int channels);
+
+/* Frames start .. start+count-1 (start >= 0, count >= 1, start + count - 1 <=
+ * INT64_MAX: a range whose last index would wrap is refused with
+ * TURB_ERR_INVALID_ARG) of the plan applied to image, delivered in order
+ * to sink with two frames in flight (the device computes frame i+1 while the
+ * sink consumes frame i). Frame i is bit-identical to turb_plan_render(.., i, ..).
+ * The plan's lock is released while the sink runs, so the sink (or another
+ * thread) may use the plan meanwhile without changing the stream's frames.
+ * turb_plan_destroy from another thread or from the sink stops the stream (see
+ * turb_plan_destroy). */
+TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t start, int64_t count,
+                                      int channels, const float *image, turb_warp_method method,
+                                      turb_frame_sink sink, void *user);
+
+/* ========================================================================
+ * Blur
+ * ====================================================================== */
 /* What a plan's blur does (turb_opts.blur resolved by the planner). */
 typedef struct turb_blur_info {
     turb_blur blur;           /* TURB_BLUR_NONE, MEAN or RANDOM */
@@ -841,7 +770,6 @@ TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_in
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,
  * requested, max_deviation and optics (grid and pad fields 0). opts may be NULL. */
 TURB_API turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, turb_blur_info *info);
-
 
 /* ------------------------------------------------------------------------
  * blur = TURB_BLUR_RANDOM (blur_random.c; docs/blur.md): per frame, random
@@ -873,6 +801,101 @@ TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_
  * Any output may be NULL. */
 TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw,
                                                   float *psfs, float *phases, float *pupil);
+
+/* ========================================================================
+ * I/O: OpenEXR
+ * ====================================================================== */
+/* ------------------------------------------------------------------------
+ * OpenEXR output (single-part scanline files, through OpenEXRCore)
+ * ---------------------------------------------------------------------- */
+#define TURB_HAVE_EXR 1
+
+/* Pixel type of the channels in the file; data in memory is always float32. */
+typedef enum turb_exr_pixel { TURB_EXR_FLOAT = 0, TURB_EXR_HALF = 1 } turb_exr_pixel;
+/* Lossless compression methods (scanlines per chunk: NONE, RLE, ZIPS 1; ZIP 16; PIZ 32). */
+typedef enum turb_exr_compression {
+    TURB_EXR_NONE = 0,
+    TURB_EXR_ZIP = 1,
+    TURB_EXR_PIZ = 2,
+    TURB_EXR_ZIPS = 3,
+    TURB_EXR_RLE = 4
+} turb_exr_compression;
+
+/* Write a height x width image with n_channels interleaved float32 channels,
+ * data[(y*width + x)*n_channels + c], row y = 0 at the top, to path as a
+ * single-part scanline OpenEXR file (data window = display window =
+ * (0,0)-(width-1,height-1), INCREASING_Y).
+ *   height, width: 1..65536;  n_channels: 1..64.
+ *   channel_names: n_channels distinct, non-empty names of at most 63 bytes
+ *     (e.g. {"R","G","B"} or {"dx","dy"}); NULL = "Y" for 1 channel,
+ *     "R","G","B" for 3, "R","G","B","A" for 4 (other counts need names).
+ *     Names longer than 31 bytes switch on the EXR "long names" flag.
+ *   pixel_type: TURB_EXR_FLOAT stores the values bit-exactly;
+ *     TURB_EXR_HALF rounds each value to the nearest half (ties to even):
+ *     |x| >= 65520 becomes +-Inf, tiny values round on the subnormal grid
+ *     (steps of 2^-24, |x| <= 2^-25 gives +-0), NaN stays NaN.
+ *   NaN and +-Inf in data are allowed and stored as they are.
+ * The file is written to a uniquely named temporary file in the folder of
+ * path (".<name>.turbtmp.XXXXXXXXXXXX"), flushed to disk (fsync) and renamed
+ * onto path only when complete, so readers never see a partial file and an
+ * existing file at path is replaced atomically (a symlink at path is
+ * replaced, not followed; the new file gets mode 0666 & ~umask). On any
+ * failure (bad argument, unwritable folder, full disk, ...) path is left as
+ * it was -- no file is created, an existing one is untouched -- and no
+ * temporary file is left behind.
+ * Errors: TURB_ERR_INVALID_ARG (message names the parameter and its range),
+ * TURB_ERR_IO (message has the path and the system / OpenEXR error; also
+ * when path is a folder or ends in '/'), TURB_ERR_NO_MEMORY. Reentrant:
+ * concurrent calls (also to the same path; the last rename wins) are safe. */
+TURB_API turb_status turb_write_exr(const char *path, int height, int width, int n_channels,
+                                    const float *data, const char *const *channel_names,
+                                    turb_exr_pixel pixel_type, turb_exr_compression compression);
+
+/* Read a single-part scanline OpenEXR file whose channels are all HALF or
+ * FLOAT with 1x1 sampling (any compression OpenEXR supports; files from
+ * turb_write_exr or other writers). The data window is returned (its origin
+ * is dropped): *height x *width pixels (each 1..65536), *n_channels (1..64)
+ * interleaved float32 channels in *data, laid out as for turb_write_exr;
+ * half values are converted exactly. *data is allocated by libturb: free it
+ * with turb_free().
+ * Channel order: the order of the file's channel list, which EXR sorts by
+ * name (byte-wise: "A" < "B" < "G" < "R" < "dx" < "dy"), EXCEPT that a file
+ * whose channels are exactly {R,G,B} or {R,G,B,A} is returned as R,G,B(,A),
+ * so turb_write_exr's default names round-trip in their order. Files with
+ * other names written in another order come back sorted: match by name.
+ * names_out: if not NULL, names_out[i] receives the NUL-terminated name of
+ * returned channel i for i < min(*n_channels, max_channels) (max_channels
+ * >= 0; names are at most 63 bytes); compare *n_channels with max_channels
+ * to detect a truncated list. NULL: names are not returned.
+ * On failure *data = NULL and *height = *width = *n_channels = 0.
+ * Errors: TURB_ERR_INVALID_ARG, TURB_ERR_IO (cannot open, not a regular
+ * file, not an EXR, truncated or corrupt), TURB_ERR_UNSUPPORTED (multi-part,
+ * tiled, deep, UINT or subsampled channels, names > 63 bytes, > 64 channels,
+ * a compression this OpenEXR cannot decode: DWAA/DWAB with OpenEXR 3.1),
+ * TURB_ERR_TOO_LARGE (data window larger than 65536 in a dimension),
+ * TURB_ERR_NO_MEMORY. Reentrant. */
+TURB_API turb_status turb_read_exr(const char *path, int *height, int *width, int *n_channels,
+                                   float **data, char (*names_out)[64], int max_channels);
+
+/* Free memory allocated by libturb (e.g. turb_read_exr's *data); NULL is a no-op. */
+TURB_API void turb_free(void *p);
+
+/* ------------------------------------------------------------------------
+ * OpenEXR output with a chosen number of encoding threads (docs/performance.md, "To disk")
+ * ---------------------------------------------------------------------- */
+/* turb_write_exr with the scanline chunks (16 rows for ZIP, 32 for PIZ, 1 for
+ * NONE/ZIPS/RLE) packed and compressed by `threads` threads and written in
+ * order by the calling thread: the file is the same byte for byte for every
+ * thread count, and every guarantee of turb_write_exr holds (temporary file,
+ * fsync, rename; no file on failure; reentrant). threads: 1..256, or 0 = the
+ * environment variable TURB_EXR_THREADS when it is an integer in 1..256, else
+ * the number of online CPUs (this is what turb_write_exr uses). At most one
+ * thread per chunk is used; a thread that cannot be started leaves its share
+ * to the others. Extra errors: TURB_ERR_INVALID_ARG for threads outside 0..256. */
+TURB_API turb_status turb_write_exr_threads(const char *path, int height, int width, int n_channels,
+                                            const float *data, const char *const *channel_names,
+                                            turb_exr_pixel pixel_type, turb_exr_compression compression,
+                                            int threads);
 
 #ifdef __cplusplus
 }
