@@ -94,7 +94,7 @@ inline float4 turb_gauss4(ulong seed, ulong stream, ulong block)
 
 /* out[i] for i in [0, n): value i is normal (i % 4) of block i / 4; one
  * work-item per eight blocks. */
-__kernel void gaussian_noise(ulong seed, ulong stream, ulong n, __global float *out)
+__kernel void noise_gaussian(ulong seed, ulong stream, ulong n, __global float *out)
 {
     ulong block0 = (ulong)get_global_id(0) * 8;
     if (block0 * 4 >= n) return;
@@ -111,7 +111,7 @@ __kernel void gaussian_noise(ulong seed, ulong stream, ulong n, __global float *
 }
 
 /* Raw Philox output, for known-answer tests of the generator itself. */
-__kernel void philox_raw(__global const uint4 *ctr, __global const uint2 *key, __global uint4 *out)
+__kernel void noise_philox_raw(__global const uint4 *ctr, __global const uint2 *key, __global uint4 *out)
 {
     size_t i = get_global_id(0);
     out[i] = turb_philox4x32_10(ctr[i], key[i]);

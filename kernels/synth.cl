@@ -18,7 +18,7 @@
  * interleaved complex. Noise block of cell c is first_block + c (stream = frame
  * pair); one
  * work-item per eight cells. */
-__kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
+__kernel void synth_apply_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
                            __global float2 *ex, __global float2 *ey, ulong first_block)
 {
     uint c0 = get_global_id(0) * 8;
@@ -39,7 +39,7 @@ __kernel void apply_filter(ulong seed, ulong pair, uint n_cells, __global const 
 /* Rank-one filter (the curl-free field without aliasing): cell c draws one
  * complex normal u and gets (fx u, fy u), f f^T = P. Work-item j fills cells
  * 2j and 2j+1 from noise block j; one work-item per eight blocks. */
-__kernel void apply_filter_r1(ulong seed, ulong pair, uint n_cells, __global const float2 *filt,
+__kernel void synth_apply_filter_r1(ulong seed, ulong pair, uint n_cells, __global const float2 *filt,
                               __global float2 *ex, __global float2 *ey)
 {
     uint j0 = get_global_id(0) * 8; /* blocks j0 .. j0+7 -> cells 2 j0 .. 2 j0 + 15 */
@@ -63,9 +63,9 @@ __kernel void apply_filter_r1(ulong seed, ulong pair, uint n_cells, __global con
     }
 }
 
-/* The listed rank-two cells (after apply_filter_r1): full 2x2 filter, two
+/* The listed rank-two cells (after synth_apply_filter_r1): full 2x2 filter, two
  * complex normals from blocks first_block + i. */
-__kernel void apply_filter_list(ulong seed, ulong pair, ulong first_block, uint n_list,
+__kernel void synth_apply_filter_list(ulong seed, ulong pair, ulong first_block, uint n_list,
                                 __global const uint *idx, __global const float4 *filt,
                                 __global float2 *ex, __global float2 *ey)
 {
@@ -82,7 +82,7 @@ __kernel void apply_filter_list(ulong seed, ulong pair, ulong first_block, uint 
 /* Complex coefficients of the waves: coef[2w] = x component, coef[2w+1] = y.
  * wave = (kx, ky, unused, unused), wfilt = (Fxx, Fxy, Fyy, unused). Noise blocks
  * continue after the grid's cells so they never collide with them. */
-__kernel void wave_coefficients(ulong seed, ulong pair, uint first_block, uint n_waves,
+__kernel void synth_wave_coefficients(ulong seed, ulong pair, uint first_block, uint n_waves,
                                 __global const float4 *wfilt, __global float2 *coef)
 {
     uint w = get_global_id(0);
@@ -100,7 +100,7 @@ __kernel void wave_coefficients(ulong seed, ulong pair, uint first_block, uint n
  * instead of n^2, and no transcendental (ty[y][a] = e^{i ky_a y} is a plan-time
  * table). Work-item (b, y) writes r_b(y) for both components: rc[2(y n + b)] (x)
  * and rc[2(y n + b) + 1] (y). */
-__kernel void wave_rows(uint n, uint height, __global const float2 *coef, __global const float2 *ty,
+__kernel void synth_wave_rows(uint n, uint height, __global const float2 *coef, __global const float2 *ty,
                         __global float2 *rc)
 {
     uint b = get_global_id(0), y = get_global_id(1);
@@ -123,7 +123,7 @@ __kernel void wave_rows(uint n, uint height, __global const float2 *coef, __glob
 /* Crop the top-left H x W of the grid, take the real (parity 0) or imaginary
  * (parity 1) part, add the waves (tx[b][x] = e^{i kx_b x}, n lattice columns),
  * write (dx, dy). */
-__kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
+__kernel void synth_crop_field(uint width, uint height, uint grid_width, uint parity,
                          __global const float2 *ex, __global const float2 *ey, uint n,
                          __global const float2 *tx, __global const float2 *rc, __global float2 *out)
 {
@@ -148,16 +148,16 @@ __kernel void crop_field(uint width, uint height, uint grid_width, uint parity,
 
 /* ------------------------------------------------ two-scale synthesis
  * (docs/two_scale.md). The field is high + interpolated low:
- *   high: the pixel grid (apply_filter + FFT), cropped to the image;
+ *   high: the pixel grid (synth_apply_filter + FFT), cropped to the image;
  *   low:  complex coefficients on coarse nodes every s px (the coarse FFT grid
  *         plus the direct wave lattice), interpolated with the cubic B-spline.
  * Both parts are complex: real part -> frame 2m, imaginary part -> 2m+1. */
 
 /* Coefficients of the crop's coarse nodes: node (iy, ix) is coarse point
  * (iy - 1, ix - 1), i.e. grid cell ((iy-1) mod N, (ix-1) mod N), plus the waves
- * sum_b e^{i kx_b (ix-1) s} r_b(iy) (wave_rows over the crop rows). Out:
+ * sum_b e^{i kx_b (ix-1) s} r_b(iy) (synth_wave_rows over the crop rows). Out:
  * (x.re, x.im, y.re, y.im) per node. */
-__kernel void coarse_nodes(uint ncx, uint ncy, uint N, __global const float2 *lx, __global const float2 *ly,
+__kernel void synth_coarse_nodes(uint ncx, uint ncy, uint N, __global const float2 *lx, __global const float2 *ly,
                            uint n, __global const float2 *tx, __global const float2 *rc, __global float4 *nodes)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
@@ -179,7 +179,7 @@ __kernel void coarse_nodes(uint ncx, uint ncy, uint N, __global const float2 *lx
 /* The cubic B-spline of the coarse nodes, separably. Pass 1 (per frame):
  * rows[r][x] = sum_c wx[x][c] node(r, ix0[x] + c), the real (parity 0) or
  * imaginary (1) part, for every crop row r. */
-__kernel void spline_rows(uint width, uint ncy, uint ncx, uint parity, __global const float4 *nodes,
+__kernel void synth_spline_rows(uint width, uint ncy, uint ncx, uint parity, __global const float4 *nodes,
                           __global const float4 *wx, __global const int *ix0, __global float2 *rows)
 {
     uint x = get_global_id(0), r = get_global_id(1);
@@ -196,7 +196,7 @@ __kernel void spline_rows(uint width, uint ncy, uint ncx, uint parity, __global 
 
 /* Pass 2: frame = high grid crop (real or imaginary part) + sum_r wy[y][r]
  * rows[iy0[y] + r][x]; consecutive x read consecutive memory. */
-__kernel void two_scale_field(uint width, uint height, uint grid_width, uint parity, __global const float2 *ex,
+__kernel void synth_two_scale_field(uint width, uint height, uint grid_width, uint parity, __global const float2 *ex,
                               __global const float2 *ey, __global const float2 *rows, __global const float4 *wy,
                               __global const int *iy0, __global float2 *out)
 {

@@ -510,3 +510,19 @@ def test_no_comment_or_doc_cites_an_issue_number():
                 if cite.search(line):
                     found.append(f"{name}:{i}: {line.strip()}")
     assert len(files) > 100 and not found, "\n".join(found)
+
+
+def test_kernel_names_start_with_their_file_stem():
+    """One naming rule for the OpenCL kernels: kernels/<stem>.cl defines only <stem>_* kernels,
+    so a kernel named in a launch failure says which file it lives in."""
+    bad = []
+    kdir = os.path.join(ROOT, "kernels")
+    for f in sorted(os.listdir(kdir)):
+        if not f.endswith(".cl"):
+            continue
+        stem = f[:-3]
+        src = re.sub(r"/\*.*?\*/", "", open(os.path.join(kdir, f)).read(), flags=re.S)
+        names = re.findall(r"__kernel\s+(?:__attribute__\(\(.*?\)\)\s*)?void\s+([a-z_0-9]+)\s*\(", src, flags=re.S)
+        assert names and len(names) == src.count("__kernel"), (f, names)
+        bad += [f"{f}: {n}" for n in names if not n.startswith(stem + "_")]
+    assert not bad, bad

@@ -545,7 +545,7 @@ turb_status turb_gaussian_noise(turb_context *ctx, uint64_t seed, uint64_t strea
         return turb__fail(TURB_ERR_TOO_LARGE, "n = %zu: needs %zu bytes, device max allocation is %llu", n,
                           n * sizeof(float), (unsigned long long)ctx->max_alloc);
     cl_kernel k;
-    if ((st = turb__kernel_create(ctx, "noise.cl", "gaussian_noise", NULL, &k)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, "noise.cl", "noise_gaussian", NULL, &k)) != TURB_OK) return st;
     cl_int err;
     cl_mem buf = turb__create_buffer(ctx->context, CL_MEM_WRITE_ONLY, n * sizeof(float), NULL, &err);
     if (err != CL_SUCCESS) {

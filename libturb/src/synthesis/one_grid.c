@@ -207,7 +207,7 @@ turb_status turb__one_grid_upload(void *state)
         }
     }
     if (sm->rank_one) {
-        /* the listed cells are written by apply_filter_list after apply_filter_r1 */
+        /* the listed cells are written by synth_apply_filter_list after synth_apply_filter_r1 */
         size_t nl = sm->n_list > 0 ? (size_t)sm->n_list : 1;
         float *lf = calloc(nl * 4, sizeof(float));
         if (!lf) {
@@ -276,16 +276,16 @@ turb_status turb__one_grid_upload(void *state)
 
     const char *src = "noise.cl+synth.cl";
     if (sm->rank_one) {
-        if ((st = turb__kernel_create(ctx, src, "apply_filter_r1", NULL, &og->k_filter)) != TURB_OK) return st;
-        if ((st = turb__kernel_create(ctx, src, "apply_filter_list", NULL, &og->k_list)) != TURB_OK) return st;
-    } else if ((st = turb__kernel_create(ctx, src, "apply_filter", NULL, &og->k_filter)) != TURB_OK) {
+        if ((st = turb__kernel_create(ctx, src, "synth_apply_filter_r1", NULL, &og->k_filter)) != TURB_OK) return st;
+        if ((st = turb__kernel_create(ctx, src, "synth_apply_filter_list", NULL, &og->k_list)) != TURB_OK) return st;
+    } else if ((st = turb__kernel_create(ctx, src, "synth_apply_filter", NULL, &og->k_filter)) != TURB_OK) {
         return st;
     }
-    if ((st = turb__kernel_create(ctx, src, "wave_coefficients", NULL, &og->k_coef)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, src, "synth_wave_coefficients", NULL, &og->k_coef)) != TURB_OK) return st;
     char wave_opts[64];
     snprintf(wave_opts, sizeof wave_opts, "-DTURB_WAVE_SIDE=%d", side);
-    if ((st = turb__kernel_create(ctx, src, "wave_rows", wave_opts, &og->k_rows)) != TURB_OK) return st;
-    if ((st = turb__kernel_create(ctx, src, "crop_field", wave_opts, &og->k_crop)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, src, "synth_wave_rows", wave_opts, &og->k_rows)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(ctx, src, "synth_crop_field", wave_opts, &og->k_crop)) != TURB_OK) return st;
     return turb__fft_create(ctx, og->My, og->Mx, &og->fft);
 }
 

@@ -83,17 +83,17 @@ turb_status turb__ts_upload(turb__two_scale *ts)
         (st = make_buffer(ctx, &ts->srows, RW, sizeof(float) * 2 * W * ncy, NULL, "clCreateBuffer (spline rows)")))
         goto out;
     /* The lattice side as a compile-time constant lets PoCL unroll the wave loops
-     * (coarse_nodes: 1 ms against 4 ms per 1024^2 frame with a run-time side); it
+     * (synth_coarse_nodes: 1 ms against 4 ms per 1024^2 frame with a run-time side); it
      * is fixed per tier, so this is one program per tier. */
     char side_opt[64];
     snprintf(side_opt, sizeof side_opt, "-DTURB_WAVE_SIDE=%d", side);
     const char *src = "noise.cl+synth.cl";
-    if ((st = turb__kernel_create(ctx, src, "apply_filter", NULL, &ts->k_filter)) ||
-        (st = turb__kernel_create(ctx, src, "wave_coefficients", NULL, &ts->k_coef)) ||
-        (st = turb__kernel_create(ctx, src, "wave_rows", side_opt, &ts->k_rows)) ||
-        (st = turb__kernel_create(ctx, src, "coarse_nodes", side_opt, &ts->k_nodes)) ||
-        (st = turb__kernel_create(ctx, src, "spline_rows", NULL, &ts->k_srows)) ||
-        (st = turb__kernel_create(ctx, src, "two_scale_field", NULL, &ts->k_field)))
+    if ((st = turb__kernel_create(ctx, src, "synth_apply_filter", NULL, &ts->k_filter)) ||
+        (st = turb__kernel_create(ctx, src, "synth_wave_coefficients", NULL, &ts->k_coef)) ||
+        (st = turb__kernel_create(ctx, src, "synth_wave_rows", side_opt, &ts->k_rows)) ||
+        (st = turb__kernel_create(ctx, src, "synth_coarse_nodes", side_opt, &ts->k_nodes)) ||
+        (st = turb__kernel_create(ctx, src, "synth_spline_rows", NULL, &ts->k_srows)) ||
+        (st = turb__kernel_create(ctx, src, "synth_two_scale_field", NULL, &ts->k_field)))
         goto out;
     if ((st = turb__fft_create(ctx, d->Mhy, d->Mhx, &ts->fft_hi)) != TURB_OK) goto out;
     st = turb__fft_create(ctx, N, N, &ts->fft_lo);

@@ -15,7 +15,7 @@ int main(void)
         return 1;
     }
     cl_kernel k;
-    CHECK(turb__kernel_create(ctx, "noise.cl", "gaussian_noise", NULL, &k) == TURB_OK, "%s", turb_last_error());
+    CHECK(turb__kernel_create(ctx, "noise.cl", "noise_gaussian", NULL, &k) == TURB_OK, "%s", turb_last_error());
     cl_int err;
     cl_mem buf = turb__create_buffer(ctx->context, CL_MEM_WRITE_ONLY, 64 * sizeof(float), NULL, &err);
     CHECK(err == CL_SUCCESS, "buffer");
@@ -24,7 +24,7 @@ int main(void)
     size_t g = 2;
     turb_status st = TURB_LAUNCH(ctx->queue, k, 1, &g, TURB_ARG(seed), TURB_ARG(stream), TURB_ARG(wrong), TURB_ARG(buf));
     CHECK(st == TURB_ERR_OPENCL, "wrong argument size: status %d", (int)st);
-    CHECK(strstr(turb_last_error(), "gaussian_noise") && strstr(turb_last_error(), "argument 2") &&
+    CHECK(strstr(turb_last_error(), "noise_gaussian") && strstr(turb_last_error(), "argument 2") &&
               strstr(turb_last_error(), "CL_INVALID_ARG_SIZE"),
           "message \"%s\" names the kernel, the argument and the error", turb_last_error());
     st = TURB_LAUNCH(ctx->queue, k, 1, &g, TURB_ARG(seed), TURB_ARG(stream), TURB_ARG(n), TURB_ARG(buf), TURB_ARG(n));
