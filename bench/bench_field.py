@@ -200,7 +200,7 @@ def numpy_recipe_error(P, h, w, p, rows_per_chunk=128):
     """(covariance error, variance error) of the recipe's spectrum P, by libturb's
     definition (plan.c measure()): every lag (vx, vy), |vx| < W, 0 <= vy < H, max of
     |c_par - b_par| and |c_perp - b_perp|; the zero lag gives the variance error."""
-    Cxx, Cxy, Cyy = ref.realized_cov(*P[:3])
+    Cxx, Cxy, Cyy = ref.realised_cov(*P[:3])
     My, Mx = Cxx.shape
     table = turb.correlation_table(p.rho, np.hypot(h, w) / p.f_theta_d_px + 2, profile=p.cn2_profile)
     vx = np.arange(-(w - 1), w)

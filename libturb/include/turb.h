@@ -664,6 +664,10 @@ TURB_API turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t s
  * lags v = (lag_x[i], lag_y[i]), |lag_x| < width, |lag_y| < height, as the
  * parallel and perpendicular correlations in units of sigma^2 (Eqs. 24-25).
  * At v = 0 both are the mean of the two components' variances. */
+TURB_API turb_status turb_plan_realised_correlation(const turb_plan *plan, size_t n, const int *lag_x,
+                                                    const int *lag_y, double *c_par, double *c_perp);
+/* turb_plan_realised_correlation under its 0.2 spelling (the library now writes
+ * "realised" throughout; this name stays so that earlier callers still link). */
 TURB_API turb_status turb_plan_realized_correlation(const turb_plan *plan, size_t n, const int *lag_x,
                                                     const int *lag_y, double *c_par, double *c_perp);
 

@@ -589,11 +589,11 @@ class Plan {
         }
         check(st);
     }
-    py::tuple realized(py::array_t<int, py::array::c_style | py::array::forcecast> lx,
+    py::tuple realised(py::array_t<int, py::array::c_style | py::array::forcecast> lx,
                        py::array_t<int, py::array::c_style | py::array::forcecast> ly)
     {
         darray cp(lx.request().shape), cq(lx.request().shape);
-        check(turb_plan_realized_correlation(plan_, (size_t)lx.size(), lx.data(), ly.data(), cp.mutable_data(),
+        check(turb_plan_realised_correlation(plan_, (size_t)lx.size(), lx.data(), ly.data(), cp.mutable_data(),
                                              cq.mutable_data()));
         return py::make_tuple(cp, cq);
     }
@@ -958,7 +958,7 @@ PYBIND11_MODULE(_turb, m)
         .def("report", &Plan::report)
         .def("render", &Plan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"),
              py::arg("stages") = (int)TURB_RENDER_ALL)
-        .def("realized_correlation", &Plan::realized, py::arg("lag_x"), py::arg("lag_y"))
+        .def("realised_correlation", &Plan::realised, py::arg("lag_x"), py::arg("lag_y"))
         .def_property_readonly("info", &Plan::info);
 
     m.def("optics", &optics_v, py::arg("params"));

@@ -505,7 +505,7 @@ class Simulator:
         self._live().render_cl(s, index, c, src, warp, dst)
         return out
 
-    def realized_correlation(self, lags, direction="x", dt=None):
+    def realised_correlation(self, lags, direction="x", dt=None):
         """Correlations the generator realises (exact, from its spectra), in units of σ².
 
         Parameters
@@ -537,12 +537,16 @@ class Simulator:
         if np.any(np.abs(lx) >= w) or np.any(np.abs(ly) >= h):
             raise ValueError(f"lags must lie inside the image: |lag_x| < {w}, |lag_y| < {h}")
         if dt is None:
-            return self._live().realized_correlation(lx.astype(np.int32), ly.astype(np.int32))
+            return self._live().realised_correlation(lx.astype(np.int32), ly.astype(np.int32))
         real, _ = self.space_time_correlation(lx, ly, np.full(lx.shape, _int("dt", dt, -10**9)), theory=False)
         u = {"x": (1.0, 0.0), "y": (0.0, 1.0), "diag": (2**-0.5, 2**-0.5)}[direction]
         u, n = np.array(u), np.array((-u[1], u[0]))
         return np.einsum("i,nij,j->n", u, real, u), np.einsum("i,nij,j->n", n, real, n)
 
+
+    def realized_correlation(self, lags, direction="x", dt=None):
+        """:meth:`realised_correlation` under its 0.2 spelling (kept for earlier callers)."""
+        return self.realised_correlation(lags, direction, dt)
     def space_time_correlation(self, lag_x, lag_y, dt, theory=True, realised=True):
         """Space-time covariance of a frozen-flow simulator, in units of σ².
 

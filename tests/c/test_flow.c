@@ -84,7 +84,7 @@ int main(void)
     double real[16], theory[16], cp[4], cq[4];
     CHECK(turb_plan_space_time_correlation(plan, 4, lx, ly, dt0, real, theory) == TURB_OK, "space-time: %s",
           turb_last_error());
-    CHECK(turb_plan_realized_correlation(plan, 4, lx, ly, cp, cq) == TURB_OK, "realised");
+    CHECK(turb_plan_realised_correlation(plan, 4, lx, ly, cp, cq) == TURB_OK, "realised");
     for (int i = 1; i < 4; ++i) {
         double r = hypot(lx[i], ly[i]), ux = lx[i] / r, uy = ly[i] / r;
         const double *C = real + 4 * i;

@@ -98,7 +98,13 @@ int main(void)
     /* realised covariance API */
     int lx[3] = {0, 5, -3}, ly[3] = {0, 0, 7};
     double cp[3], cq[3];
-    CHECK(turb_plan_realized_correlation(plan, 3, lx, ly, cp, cq) == TURB_OK, "realized");
+    CHECK(turb_plan_realised_correlation(plan, 3, lx, ly, cp, cq) == TURB_OK, "realised");
+    {
+        double op[3], oq[3]; /* the 0.2 spelling still links and gives the same values */
+        CHECK(turb_plan_realized_correlation(plan, 3, lx, ly, op, oq) == TURB_OK &&
+                  !memcmp(op, cp, sizeof op) && !memcmp(oq, cq, sizeof oq),
+              "turb_plan_realized_correlation differs");
+    }
     CHECK(fabs(cp[0] - 1) <= info.variance_error + 1e-6, "variance %g", cp[0]);
     double bp, bq;
     double eta5 = 5 / p.f_theta_d_px; /* plans default to the paper's geometry (opts.geometry) */
@@ -106,10 +112,10 @@ int main(void)
     CHECK(fabs(cp[1] - bp) <= info.covariance_error + 1e-6 && fabs(cq[1] - bq) <= info.covariance_error + 1e-6,
           "lag 5: %g %g vs %g %g", cp[1], cq[1], bp, bq);
     int badx = W;
-    CHECK(turb_plan_realized_correlation(plan, 1, &badx, ly, cp, cq) == TURB_ERR_INVALID_ARG, "lag outside");
-    CHECK_INVALID(turb_plan_realized_correlation(NULL, 1, lx, ly, cp, cq), "plan");
-    CHECK_INVALID(turb_plan_realized_correlation(plan, 1, NULL, ly, cp, cq), "lag_x");
-    CHECK_INVALID(turb_plan_realized_correlation(plan, 1, lx, ly, NULL, cq), "c_par");
+    CHECK(turb_plan_realised_correlation(plan, 1, &badx, ly, cp, cq) == TURB_ERR_INVALID_ARG, "lag outside");
+    CHECK_INVALID(turb_plan_realised_correlation(NULL, 1, lx, ly, cp, cq), "plan");
+    CHECK_INVALID(turb_plan_realised_correlation(plan, 1, NULL, ly, cp, cq), "lag_x");
+    CHECK_INVALID(turb_plan_realised_correlation(plan, 1, lx, ly, NULL, cq), "c_par");
     CHECK_INVALID(turb_plan_info_get(NULL, &info), "plan");
     CHECK_INVALID(turb_plan_info_get(plan, NULL), "info");
     CHECK_INVALID(turb_plan_field_cl(plan, 1, 0, NULL), "out");

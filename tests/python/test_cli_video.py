@@ -123,7 +123,7 @@ def test_cli_validate_writes_plot_and_json(tmp_path):
     assert set(data["methods"]) == {"exact", "paper"}
     for m, r in data["methods"].items():
         emp = np.array(r["empirical_par"])
-        real = np.array(r["realized_par"])
+        real = np.array(r["realised_par"])
         assert np.all(np.abs(emp - real) < 0.25)  # 60 fields: loose Monte Carlo bound
 
 

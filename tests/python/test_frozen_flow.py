@@ -281,12 +281,12 @@ def test_frames_are_pure_functions_of_seed_and_index():
     assert not np.array_equal(a.field(10**6), a.field(0))
 
 
-def test_realized_correlation_with_dt_matches_the_spatial_one_at_dt_0():
+def test_realised_correlation_with_dt_matches_the_spatial_one_at_dt_0():
     sim = sim_with(wind=(0.02, 0.0), layers=2)
     lags = np.arange(1, 12)
     for direction in ("x", "y", "diag"):
-        cp, cq = sim.realized_correlation(lags, direction)
-        tp, tq = sim.realized_correlation(lags, direction, dt=0)
+        cp, cq = sim.realised_correlation(lags, direction)
+        tp, tq = sim.realised_correlation(lags, direction, dt=0)
         # two computations: the plan's stored float32 covariance (max over positions
         # measured, mean reported) and the space-time sum
         assert np.max(np.abs(cp - tp)) < 1e-5 and np.max(np.abs(cq - tq)) < 1e-5, (cp - tp, cq - tq)

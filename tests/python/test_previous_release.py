@@ -61,7 +61,7 @@ def test_previous_release_frames_bit_for_bit():
             # nodes now come from the generator, which moves its error by 4e-16)
             lags = np.array([[0, 0], [1, 0], [3, 2], [shape[1] - 1, 0]])
             got = {"_info": np.array([sim.covariance_error, sim.variance_error]),
-                   "_rc": np.array(sim.realized_correlation(lags, "x"))}
+                   "_rc": np.array(sim.realised_correlation(lags, "x"))}
             for suffix, v in got.items():
                 np.testing.assert_allclose(v, ref[key + suffix], rtol=0, atol=1e-12)
                 checked += 1

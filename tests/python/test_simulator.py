@@ -73,9 +73,9 @@ def test_bad_input(ctx, fig10):
     with pytest.raises(TypeError):
         sim.field(1.5)
     with pytest.raises(ValueError, match="lags"):
-        sim.realized_correlation([8])
+        sim.realised_correlation([8])
     with pytest.raises(ValueError, match="direction"):
-        sim.realized_correlation([1], direction="z")
+        sim.realised_correlation([1], direction="z")
 
 
 def _b(params):
@@ -89,13 +89,13 @@ def test_paper_method_realises_the_numpy_recipe(ctx, fig10):
     My, Mx = sim.info["grid_height"], sim.info["grid_width"]
     assert (My, Mx) == (80, 112)
     P = ref.paper_power(My, Mx, fig10.f_theta_d_px, _b(fig10))
-    Cxx, Cxy, Cyy = ref.realized_cov(*P[:3])
+    Cxx, Cxy, Cyy = ref.realised_cov(*P[:3])
     lags = np.arange(0, W)
-    cp, cq = sim.realized_correlation(lags, "x")
+    cp, cq = sim.realised_correlation(lags, "x")
     np.testing.assert_allclose(cp[1:], Cxx[0, lags[1:]], atol=2e-6)
     np.testing.assert_allclose(cq[1:], Cyy[0, lags[1:]], atol=2e-6)
     lags = np.arange(1, H)
-    cp, cq = sim.realized_correlation(lags, "diag")
+    cp, cq = sim.realised_correlation(lags, "diag")
     par = 0.5 * (Cxx[lags, lags] + Cyy[lags, lags]) + Cxy[lags, lags]
     np.testing.assert_allclose(cp, par, atol=2e-6)
     assert abs(sim.info["clipped_fraction"] - P[3]) < 0.01
@@ -110,12 +110,12 @@ def test_reported_error_matches_its_definition(ctx, fig10, method):
     worst = 0.0
     for direction, scale in (("x", 1.0), ("diag", np.sqrt(2.0))):
         lags = np.arange(1, 64)
-        cp, cq = sim.realized_correlation(lags, direction)
+        cp, cq = sim.realised_correlation(lags, direction)
         bp, bq = turb.correlation(lags * scale / fig10.f_theta_d_px, fig10.rho)
         worst = max(worst, np.max(np.abs(cp - bp)), np.max(np.abs(cq - bq)))
     assert worst <= sim.covariance_error + 1e-6
     assert sim.covariance_error < 0.5 * worst + 0.5   # the reported value is not absurdly large
-    c0 = sim.realized_correlation([0])
+    c0 = sim.realised_correlation([0])
     assert abs(c0[0][0] - 1) <= sim.variance_error + 1e-6
 
 
@@ -136,11 +136,11 @@ def test_monte_carlo_agrees_with_realised_covariance(ctx, fig10, method):
     fields = np.stack([sim.field(i) for i in range(600)])
     lags = np.array([1, 2, 4, 8, 16, 32])
     cp, cq, sp, sq = ref.empirical_correlation(fields, lags, sim.sigma_px)
-    rp, rq = sim.realized_correlation(lags, "x")
+    rp, rq = sim.realised_correlation(lags, "x")
     assert np.all(np.abs(cp - rp) < 5 * sp + 1e-3), (cp, rp, sp)
     assert np.all(np.abs(cq - rq) < 5 * sq + 1e-3), (cq, rq, sq)
     var = np.mean(fields.astype(np.float64) ** 2, axis=(0, 1, 2)) / sim.sigma_px**2
-    r0 = sim.realized_correlation([0])[0][0]
+    r0 = sim.realised_correlation([0])[0][0]
     assert np.all(np.abs(var - r0) < 0.1)
 
 
@@ -176,7 +176,7 @@ def test_outer_scale_extremes(ctx, fig10):
 def test_closed_simulator_raises(ctx, fig10):
     with turb.Simulator(fig10, (16, 16), context=ctx) as sim:
         sim.field(0)
-    for call in (lambda: sim.field(0), lambda: sim.realized_correlation([1]),
+    for call in (lambda: sim.field(0), lambda: sim.realised_correlation([1]),
                  lambda: sim.render(np.zeros((16, 16), np.float32), 0)):
         with pytest.raises(ValueError, match="closed"):
             call()
@@ -192,3 +192,10 @@ def test_two_scale_is_the_exact_method_by_name():
     assert a.render(img, 7).tobytes() == b.render(img, 7).tobytes()
     with pytest.raises(ValueError, match="method"):
         turb.Simulator(turb.preset("fig10"), (24, 30), method="two-scale")
+
+
+def test_realized_correlation_is_the_earlier_spelling():
+    s = turb.Simulator(turb.preset("fig10"), (32, 32))
+    lags = np.arange(0, 6)
+    for a, b in zip(s.realised_correlation(lags, "x"), s.realized_correlation(lags, "x")):
+        assert np.array_equal(a, b)

@@ -56,14 +56,14 @@ def test_design_and_exact_error_match_the_reference(ctx, name, shape):
     H, W = shape
     vy = np.array([0, min(1, H - 1), min(3, H - 1), H - 1, 0, -min(2, H - 1)])
     vx = np.array([min(1, W - 1), 0, min(5, W - 1), -(W - 1), 0, min(7, W - 1)])
-    C = np.stack([ts.realized_cov(b, "all", vy=[a], vx=[c])[:, 0, 0].mean(0) for a, c in zip(vy, vx)])
+    C = np.stack([ts.realised_cov(b, "all", vy=[a], vx=[c])[:, 0, 0].mean(0) for a, c in zip(vy, vx)])
     r = np.hypot(vx, vy)
     ux = np.where(r > 0, vx / np.where(r > 0, r, 1), 1.0)
     uy = np.where(r > 0, vy / np.where(r > 0, r, 1), 0.0)
     par = ux * ux * C[:, 0] + 2 * ux * uy * C[:, 1] + uy * uy * C[:, 2]
     perp = uy * uy * C[:, 0] - 2 * ux * uy * C[:, 1] + ux * ux * C[:, 2]
     par[r == 0] = perp[r == 0] = 0.5 * (C[r == 0, 0] + C[r == 0, 2])
-    cp, cq = sim._plan.realized_correlation(vx.astype(np.int32), vy.astype(np.int32))
+    cp, cq = sim._plan.realised_correlation(vx.astype(np.int32), vy.astype(np.int32))
     np.testing.assert_allclose(cp, par, atol=2e-6)
     np.testing.assert_allclose(cq, perp, atol=2e-6)
 
@@ -142,7 +142,7 @@ def test_every_tier_meets_its_tolerance(ctx, tol):
     fields = np.stack([sim.field(i) for i in range(400)])
     lags = np.array([1, 3, 8, 20, 40])
     cp, cq, sp, sq = ref.empirical_correlation(fields, lags, sim.sigma_px)
-    rp, rq = sim.realized_correlation(lags, "x")
+    rp, rq = sim.realised_correlation(lags, "x")
     assert np.all(np.abs(cp - rp) < 5 * sp + 1e-3), (cp, rp, sp)
     assert np.all(np.abs(cq - rq) < 5 * sq + 1e-3), (cq, rq, sq)
 

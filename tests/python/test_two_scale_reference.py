@@ -1,6 +1,6 @@
 """Internal consistency of the two-scale numpy reference (tests/reference/two_scale.py).
 
-* the exact covariance (realized_cov: spectra + spline lag kernels, quadrant of
+* the exact covariance (realised_cov: spectra + spline lag kernels, quadrant of
   lags, all sub-cell phases) equals the covariance of the sampler's own linear map
   for every pixel pair of a small image (dense brute force);
 * a Monte Carlo of fields drawn by ``draw`` agrees with it within standard errors,
@@ -72,7 +72,7 @@ def test_exact_covariance_equals_dense_linear_map(fig10):
     b = ts.build(fig10, H, W, d)
     dense = _dense_pixel_cov(b)
     s = b["crop"]["s"]
-    C = ts.realized_cov(b, "all")            # (s*s, H, W, 3): phases (b, a), lags vy, vx >= 0
+    C = ts.realised_cov(b, "all")            # (s*s, H, W, 3): phases (b, a), lags vy, vx >= 0
     py, px = np.divmod(np.arange(H * W), W)
     worst = 0.0
     comp = [(0, 0, 0), (0, 1, 1), (1, 1, 2)]
@@ -139,7 +139,7 @@ def test_monte_carlo_matches_exact_covariance(fig10):
     f = ts.draw(b, rng, n)
     lags = [(0, 0), (0, 1), (0, 3), (0, 11), (0, 29), (1, 0), (5, 0), (17, 0), (4, 7), (13, 21), (23, 2),
             (3, -5), (9, -30)]
-    Cph = ts.realized_cov(b, "all", vy=np.arange(H), vx=np.arange(-(W - 1), W))
+    Cph = ts.realised_cov(b, "all", vy=np.arange(H), vx=np.arange(-(W - 1), W))
     z = []
     for (vy, vx) in lags:
         x1 = slice(max(0, -vx), min(W, W - vx))
@@ -170,12 +170,12 @@ def test_monte_carlo_matches_exact_covariance(fig10):
 def test_monte_carlo_sees_the_cyclostationary_variance(fig10):
     """A coarse design (kc = 1 rad/px, s = 4 px: kc s = 4, far beyond the usual 1.4)
     whose spline images make the variance vary by ~2 % with the pixel phase: the
-    per-phase sample variance follows realized_cov."""
+    per-phase sample variance follows realised_cov."""
     H, W = 48, 48
     d = ts.design(fig10, H, W, 1e-3, kc=1.0, s=4, beta=0.7)
     b = ts.build(fig10, H, W, d)
     s = b["crop"]["s"]
-    C0 = ts.realized_cov(b, "all", vy=[0], vx=[0])[:, 0, 0, :]      # (s*s, 3)
+    C0 = ts.realised_cov(b, "all", vy=[0], vx=[0])[:, 0, 0, :]      # (s*s, 3)
     pred = C0[:, 0].reshape(s, s).mean(0)                   # xx variance vs x phase
     assert pred.max() - pred.min() > 0.015
     rng = np.random.default_rng(99)

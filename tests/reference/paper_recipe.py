@@ -56,7 +56,7 @@ def paper_power(My, Mx, f_theta_d_px, b):
     return Pxx * norm, Pxy * norm, Pyy * norm, clipped
 
 
-def realized_cov(Pxx, Pxy, Pyy):
+def realised_cov(Pxx, Pxy, Pyy):
     """Exact covariance realised by a periodic generator with per-cell power P: the
     inverse DFT sum_k P(k) exp(i k.v) (real for even P), indexed by lag (wrapped)."""
     My, Mx = Pxx.shape

@@ -25,7 +25,7 @@ API:
     design(params, H, W, tolerance) -> dict of every parameter (TIERS, cost model)
     build(params, H, W, design)     -> arrays a sampler needs
     draw(built, rng, n)             -> n fields (n, H, W, 2), plain numpy sampler
-    realized_cov(built, offsets)    -> EXACT realised covariance (no sampling)
+    realised_cov(built, offsets)    -> EXACT realised covariance (no sampling)
     error(built)                    -> max error over lags and sub-cell positions
     cost(design, H, W)              -> FFT points and per-pixel work
 
@@ -420,7 +420,7 @@ def build(params, H, W, d):
     P[:] = fold(kx, ky)
     # Nyquist rows/columns: average the two representatives +-pi so that the grid
     # is symmetric under k -> -k per axis (the reflection symmetries used by
-    # realized_cov, and an unbiased fold).
+    # realised_cov, and an unbiased fold).
     if Mhx % 2 == 0:
         j = Mhx // 2
         P[:, j] = 0.5 * (fold(kx[:, j:j + 1], ky)[:, 0] + fold(-kx[:, j:j + 1], ky)[:, 0])
@@ -758,7 +758,7 @@ def all_offsets(built):
     return [(b, a) for b in range(s) for a in range(s)]
 
 
-def realized_cov(built, offsets="worst", vy=None, vx=None):
+def realised_cov(built, offsets="worst", vy=None, vx=None):
     """EXACT covariance the sampler realises, shape (len(offsets), len(vy), len(vx), 3)
     = (xx, xy, yy) in units of the variance, computed from the spectra and the
     interpolation weights (no sampling).
@@ -851,7 +851,7 @@ def error(built, params=None, offsets=None, vy=None, vx=None, keep_map=False):
     best["seconds"] = time.perf_counter() - t0
     if keep_map:
         best["err_map"] = emap
-    if full:                       # cached for realized_cov(offsets="worst")
+    if full:                       # cached for realised_cov(offsets="worst")
         built["error"] = {k: v for k, v in best.items() if k != "err_map"}
     return best
 

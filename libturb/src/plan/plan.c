@@ -382,7 +382,7 @@ turb_status turb_plan_field(turb_plan *pl, uint64_t seed, int64_t index, float *
     return st;
 }
 
-turb_status turb_plan_realized_correlation(const turb_plan *pl, size_t n, const int *lag_x, const int *lag_y,
+turb_status turb_plan_realised_correlation(const turb_plan *pl, size_t n, const int *lag_x, const int *lag_y,
                                            double *c_par, double *c_perp)
 {
     turb_status st;
@@ -411,6 +411,12 @@ turb_status turb_plan_realized_correlation(const turb_plan *pl, size_t n, const 
         c_perp[i] = uy * uy * C[0] - 2 * ux * uy * C[1] + ux * ux * C[2];
     }
     return TURB_OK;
+}
+
+turb_status turb_plan_realized_correlation(const turb_plan *pl, size_t n, const int *lag_x, const int *lag_y,
+                                           double *c_par, double *c_perp)
+{
+    return turb_plan_realised_correlation(pl, n, lag_x, lag_y, c_par, c_perp);
 }
 
 turb_status turb_plan_flow_layers(const turb_plan *pl, int n, turb_flow_layer *out)

@@ -107,9 +107,9 @@ def validate(params, shape=(256, 256), frames=400, seed=0, out_dir=".", device=N
                 acc_q[j] += np.mean(f[:, : W - l, 1] * f[:, l:, 1])
         s2 = sim.sigma_px ** 2 if sim.sigma_px > 0 else 1.0
         ep, eq = acc_p / frames / s2, acc_q / frames / s2
-        rp, rq = sim.realized_correlation(lags, "x")
+        rp, rq = sim.realised_correlation(lags, "x")
         result["methods"][m] = {"empirical_par": ep.tolist(), "empirical_perp": eq.tolist(),
-                                "realized_par": rp.tolist(), "realized_perp": rq.tolist(),
+                                "realised_par": rp.tolist(), "realised_perp": rq.tolist(),
                                 "covariance_error": sim.covariance_error,
                                 "variance_error": sim.variance_error}
         ax.plot(eta, bp, "k-", label="b∥ theory (Eq. 15)")
