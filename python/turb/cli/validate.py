@@ -10,6 +10,13 @@ from ..io.atomic import write_json
 from ._common import Progress, add_flow_args, add_scene_args, flow_options, save_fig, scene_params
 
 
+#: the field sizes validate accepts: the 24 lags of Eq. 41 are spread over 1..N-1, and
+#: below 16 pixels there are too few distinct lags for a curve
+SIZE_MIN, SIZE_MAX = 16, 4096
+#: the most fields in one estimate
+FRAMES_MAX = 1000000
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``turb validate`` and its options to ``subparsers``; returns its parser."""
     p = subparsers.add_parser("validate", help="paper Fig. 13: empirical vs theoretical correlation "
@@ -35,9 +42,13 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--plot is for validate --wind (the Fig. 13 check writes OUTPUT/validate.png)")
     if flow is not None:
         return _run_flow(args, flow)
-    p = scene_params(args)
     size = 256 if args.size is None else args.size
     frames = 400 if args.frames is None else args.frames
+    if not SIZE_MIN <= size <= SIZE_MAX:
+        raise ValueError(f"--size {size}: must be in {SIZE_MIN}..{SIZE_MAX}")
+    if not 1 <= frames <= FRAMES_MAX:
+        raise ValueError(f"--frames {frames}: the fields in the estimate must be in 1..{FRAMES_MAX}")
+    p = scene_params(args)
     png, js, res = validate(p, (size, size), frames, args.seed, args.output, args.device)
     for m, r in res["methods"].items():
         print(f"{m}: realised covariance error {r['covariance_error']:.4g}, variance error {r['variance_error']:.3g}")
@@ -50,8 +61,8 @@ def _run_flow(args, flow):
     from .flow_check import agreement_line, validate_flow
     size = 128 if args.size is None else args.size
     samples = 48 if args.frames is None else args.frames
-    if not 16 <= size <= 4096:
-        raise ValueError(f"--size {size}: must be in 16..4096 for validate --wind")
+    if not SIZE_MIN <= size <= SIZE_MAX:
+        raise ValueError(f"--size {size}: must be in {SIZE_MIN}..{SIZE_MAX} for validate --wind")
     if not 2 <= samples <= 100000:
         raise ValueError(f"--frames {samples}: the Monte Carlo samples must be in 2..100000")
     if args.plot is not None and not args.plot.lower().endswith(".png"):
@@ -88,8 +99,12 @@ def validate(params, shape=(256, 256), frames=400, seed=0, out_dir=".", device=N
     from ..physics import correlation
     from ..simulator import Simulator
 
+    H, W = (int(v) for v in shape)
+    if not (SIZE_MIN <= H <= SIZE_MAX and SIZE_MIN <= W <= SIZE_MAX):
+        raise ValueError(f"shape = {tuple(shape)}: both sides must be in {SIZE_MIN}..{SIZE_MAX}")
+    if not 1 <= frames <= FRAMES_MAX:
+        raise ValueError(f"frames = {frames}: the fields in the estimate must be in 1..{FRAMES_MAX}")
     ctx = Context(device)
-    H, W = shape
     lags = np.unique(np.round(np.geomspace(1, W - 1, 24)).astype(int))
     eta = lags / params.f_theta_d_px
     bp, bq = correlation(eta, params.rho)
