@@ -70,11 +70,18 @@ def flow_options(args):
 
 def load_input(path):
     """The input image as float32 (H, W, C): a file, or the 512 x 512 test chart for "chart"."""
+    return load_input_channels(path)[0]
+
+
+def load_input_channels(path):
+    """The input image and its channel names, ``(array, names)``
+    (turb.io.images.read_image_channels; the test chart for "chart")."""
     from ..chart import test_chart
-    from ..io.images import read_image
+    from ..io.images import default_channels, read_image_channels
     if path == "chart":
-        return test_chart(512, 512)
-    return read_image(path)
+        a = test_chart(512, 512)
+        return a, default_channels(a.shape[2] if a.ndim == 3 else 1)
+    return read_image_channels(path)
 
 
 INDEX_MAX = 2**63 - 1  # frame indices are int64 in the C API

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from ._common import add_scene_args, check_frames, check_out_dir, load_input, scene_params
+from ._common import add_scene_args, check_frames, check_out_dir, load_input_channels, scene_params
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -23,17 +23,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     """Render frame ``--index`` of ``args.input`` to ``args.output``; returns the exit status."""
     from ..io.exr import write_exr
-    from ..io.images import write_image
+    from ..io.images import check_output_channels, write_image
     from ..simulator import Simulator
     check_frames(args.index)
-    img = load_input(args.input)
+    img, names = load_input_channels(args.input)
+    check_output_channels(args.output, names)
     p = scene_params(args)
     d = os.path.dirname(os.path.abspath(args.output))
     check_out_dir(d)
     sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
                     tolerance=args.tolerance, blur=args.blur)
     out = sim.render(img, args.index, method=args.warp)
-    write_image(args.output, out)
+    write_image(args.output, out, channels=names)
     if args.save_field:
         write_exr(args.save_field, sim.field(args.index), channels=("dx", "dy"))
     print(f"wrote {args.output} ({img.shape[1]}x{img.shape[0]}, sigma = {sim.sigma_px:.3f} px, "

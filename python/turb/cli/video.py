@@ -8,8 +8,8 @@ import os
 import signal
 import sys
 
-from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options, load_input,
-                      scene_params)
+from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options,
+                      load_input_channels, scene_params)
 
 #: EXR compression of `turb video` frames, chosen by measurement (bench/bench_video.py --disk,
 #: README "Writing video"): uncompressed float32 is the only lossless float output that kept up
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.codec is not None or args.crf is not None or args.bit_depth != 8:
         raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
     check_frames(args.start, args.frames, "--start")  # before the input is read or a folder made
-    img = load_input(args.input)
+    img, names = load_input_channels(args.input)
     p = scene_params(args)
 
     def on_term(signum, frame):
@@ -82,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
                                method=args.method, warp=args.warp, fmt=args.format, half=args.half,
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
-                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow)
+                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
+                               channels=names)
         done = paths
     except KeyboardInterrupt:
         if container:
@@ -104,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
               tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
-              flow=None):
+              flow=None, channels=None):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -117,10 +118,22 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     temporally correlated (frozen flow, at ``flow["fps"]``, which is then also the
     container's rate); its settings go into the container's tags, or for a folder into
     turb_video.json next to the frames, which a resume (``start`` > 0) must match.
+    ``channels``: the names of img's channels (default Y, RGB or RGBA by their count);
+    EXR frames keep any names, PNG frames and containers hold Y, RGB or RGBA only
+    (ValueError before any work otherwise).
     """
     if flow is not None:
         fps = flow["fps"]
+    from ..io.images import check_output_channels, default_channels
     from ..io.video import is_container
+    c = img.shape[2] if img.ndim == 3 else 1
+    channels = default_channels(c) if channels is None else list(channels)
+    if channels is None:
+        raise ValueError(f"img has {c} channels: give their names (channels=...) for a {c}-channel video")
+    if len(channels) != c:
+        raise ValueError(f"channels: {len(channels)} names for {c} channels")
+    check_output_channels(out_dir if is_container(out_dir) else os.path.join(out_dir, f"frame_NNNNNN.{fmt}"),
+                          channels)
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
                                     sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
@@ -164,7 +177,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     def write(i, frame):
         path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
         if fmt == "exr":
-            write_image(path, frame, half=half, compression=compression)
+            write_image(path, frame, half=half, compression=compression, channels=channels)
         else:
             write_image(path, frame, png_level=VIDEO_PNG_LEVEL)
         if save_fields:

@@ -12,8 +12,59 @@ from .exr import read_exr, write_exr
 _PIL_EXT = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 
 
+#: the channels that have a meaning as colour, in the order they are rendered and
+#: written: an EXR's channels are mapped to this order by name (EXR stores them sorted
+#: by name, "A" < "B" < "G" < "R"), any others follow in the file's order
+COLOUR_ORDER = ("R", "G", "B", "Y", "A")
+#: the channel layouts a PNG/TIFF/JPEG/BMP file (and a video container) can hold
+PIXEL_LAYOUTS = (("Y",), ("R", "G", "B"), ("R", "G", "B", "A"))
+
+
+def channel_order(names):
+    """Indices that put the channels ``names`` in the order of :data:`COLOUR_ORDER`
+    (by name), the other channels after them in their given order."""
+    names = list(names)
+    first = [names.index(n) for n in COLOUR_ORDER if n in names]
+    return first + [i for i in range(len(names)) if i not in first]
+
+
+def default_channels(c):
+    """The channel names of an unnamed C-channel image (Y; R, G, B; R, G, B, A), None for other C."""
+    return {1: ["Y"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}.get(c)
+
+
+def check_output_channels(path, channels):
+    """Raise ValueError (before any work) when the image file ``path`` cannot hold the
+    channels ``channels`` by their names: an EXR holds any names, the other formats
+    Y, RGB or RGBA only."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext == ".exr":
+        return
+    if tuple(channels) not in PIXEL_LAYOUTS:
+        raise ValueError(f"output {path!r}: a {ext or 'non-EXR'} file holds the channels Y, RGB or RGBA, the input "
+                         f"has {', '.join(channels)}; write an .exr, which keeps every channel by name")
+
+
 def read_image(path):
-    """Read an image as float32 (H, W, C) in [0, 1] (EXR: as stored).
+    """Read an image as float32 (H, W, C) in [0, 1] (EXR: as stored; its channels in
+    the order of :func:`read_image_channels`).
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        Missing file, or not an image this function can read.
+    """
+    return read_image_channels(path)[0]
+
+
+def read_image_channels(path):
+    """Read an image and its channel names: ``(array, names)``.
+
+    ``array`` is float32 (H, W, C); an EXR's channels are mapped by name to
+    R, G, B, Y, A (those present, in that order), then any other channels in the
+    file's order, so R, G, B are the same colours whatever order the file stores
+    them in. Other formats give Y, R G B or R G B A.
 
     Raises
     ------
@@ -26,7 +77,8 @@ def read_image(path):
     ext = os.path.splitext(path)[1].lower()
     if ext == ".exr":
         a, names = read_exr(path)
-        return a
+        order = channel_order(names)
+        return np.ascontiguousarray(a[:, :, order]), [names[i] for i in order]
     from PIL import Image, UnidentifiedImageError
     try:
         with Image.open(path) as im:
@@ -41,7 +93,7 @@ def read_image(path):
         raise ValueError(f"input image {path!r}: not a readable image ({e})") from None
     if a.ndim == 2:
         a = a[:, :, None]
-    return np.ascontiguousarray(a, dtype=np.float32)
+    return np.ascontiguousarray(a, dtype=np.float32), default_channels(a.shape[2])
 
 
 def _atomic_pil_save(im, path, **kw):
@@ -69,17 +121,24 @@ def to_uint8(a):
     return b.astype(np.uint8)
 
 
-def write_image(path, a, half=False, compression="zip", png_level=None):
+def write_image(path, a, half=False, compression="zip", png_level=None, channels=None):
     """Write float image a (H, W[, C]) to path; the format follows the extension.
     ``png_level``: zlib level 0..9 of a PNG (None: Pillow's default, 6); the pixels
-    are the same at every level."""
+    are the same at every level. ``channels``: the C channel names (default Y, RGB
+    or RGBA by C); an EXR keeps any names, other formats hold Y, RGB or RGBA only
+    (ValueError otherwise, nothing written)."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext == ".exr":
-        write_exr(path, a, half=half, compression=compression)
+        write_exr(path, a, channels=channels, half=half, compression=compression)
         return path
     if ext not in _PIL_EXT:
         raise ValueError(f"output {path!r}: unknown image format (use .exr, .png, .tif or .jpg)")
+    c = a.shape[2] if np.ndim(a) == 3 else 1
+    names = default_channels(c) if channels is None else list(channels)
+    if names is None:
+        raise ValueError(f"output {path!r}: a {ext} file holds 1, 3 or 4 channels (Y, RGB, RGBA), got {c}")
+    check_output_channels(path, names)
     from PIL import Image
     kw = {} if png_level is None or ext != ".png" else {"compress_level": int(png_level)}
     _atomic_pil_save(Image.fromarray(to_uint8(a)), path, **kw)
