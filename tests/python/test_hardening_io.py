@@ -109,3 +109,83 @@ def test_video_frames_keep_exr_channels_by_name(tmp_path, capsys):
     rc, _, err = _run(capsys, "video", src, "-o", tmp_path / "c.mkv", "--frames", 2, *SCENE)
     assert rc == 2 and "holds the channels Y, RGB or RGBA" in err
     assert not (tmp_path / "c.mkv").exists()
+
+
+# ---- item 5: precision of the readers; every accepted format round-tripped ---------------
+def _ramp(h, w, c, seed=0):
+    return np.random.default_rng(seed).random((h, w, c))
+
+
+@pytest.mark.parametrize("c", [1, 3, 4])
+def test_float_tiff_keeps_its_values(tmp_path, c):
+    # a 32-bit float TIFF read as all zeros; written here by tifffile (independent writer)
+    import tifffile
+    from turb.io.images import read_image
+    want = _ramp(20, 30, c).astype(np.float32) * 3 - 1  # outside [0, 1] too: as stored
+    p = tmp_path / "f.tif"
+    tifffile.imwrite(p, want[:, :, 0] if c == 1 else want, photometric="minisblack" if c == 1 else "rgb")
+    np.testing.assert_array_equal(read_image(p), want)
+
+
+@pytest.mark.parametrize("c", [1, 3, 4])
+@pytest.mark.parametrize("bits", [8, 16])
+def test_integer_tiff_keeps_its_bits(tmp_path, c, bits):
+    import tifffile
+    from turb.io.images import read_image
+    top = 2**bits - 1
+    q = np.rint(_ramp(20, 30, c) * top).astype(np.uint8 if bits == 8 else np.uint16)
+    p = tmp_path / "i.tif"
+    tifffile.imwrite(p, q[:, :, 0] if c == 1 else q, photometric="minisblack" if c == 1 else "rgb")
+    np.testing.assert_array_equal(read_image(p), q.astype(np.float32) / np.float32(top))
+
+
+@pytest.mark.parametrize("c", [1, 2, 3, 4])
+@pytest.mark.parametrize("bits", [8, 16])
+def test_png_keeps_its_bits(tmp_path, c, bits):
+    # 16-bit RGB and RGBA PNGs were cut to 8 bits; written here by pypng (independent writer)
+    import png
+    from turb.io.images import read_image
+    top = 2**bits - 1
+    q = np.rint(_ramp(20, 30, c, seed=bits + c) * top).astype(np.uint16)
+    p = tmp_path / "i.png"
+    with open(p, "wb") as f:
+        png.Writer(30, 20, greyscale=c <= 2, alpha=c in (2, 4), bitdepth=bits).write(f, q.reshape(20, 30 * c).tolist())
+    want = q.astype(np.float32) / np.float32(top)
+    if c == 2:  # grey + alpha is read as RGBA
+        want = np.concatenate([want[:, :, :1]] * 3 + [want[:, :, 1:]], axis=2)
+    np.testing.assert_array_equal(read_image(p), want)
+
+
+@pytest.mark.parametrize("ext", [".png", ".tif", ".bmp", ".jpg", ".exr"])
+@pytest.mark.parametrize("c", [1, 3, 4])
+def test_write_read_round_trip(tmp_path, ext, c):
+    """write_image then read_image: EXR exact, PNG/TIFF/BMP the 8-bit quantisation
+    rint(255 v) / 255, JPEG (lossy, no alpha) within its quality-75 error."""
+    from turb.io.images import read_image, write_image
+    if ext in (".jpg", ".bmp") and c == 4:
+        pytest.skip("JPEG and BMP hold no alpha")
+    v = _ramp(24, 32, c, seed=c).astype(np.float32)
+    if ext == ".jpg":
+        # a smooth ramp: JPEG's DCT and chroma subsampling leave it nearly intact
+        x = np.linspace(0.2, 0.8, 32, dtype=np.float32)
+        v = np.broadcast_to(x[None, :, None] * np.linspace(1, 0.5, c, dtype=np.float32), v.shape).copy()
+    p = tmp_path / f"x{ext}"
+    write_image(p, v)
+    got = read_image(p)
+    assert got.shape == v.shape and got.dtype == np.float32
+    if ext == ".exr":
+        np.testing.assert_array_equal(got, v)
+    elif ext == ".jpg":
+        assert np.abs(got - v).max() < 0.03
+    else:
+        np.testing.assert_array_equal(got, np.rint(v * 255).astype(np.float32) / np.float32(255))
+
+
+def test_render_of_a_float_tiff_is_not_black(tmp_path, capsys):
+    import tifffile
+    from turb.io.images import read_image
+    want = np.full((32, 40, 3), [0.9, 0.5, 0.1], np.float32)
+    tifffile.imwrite(tmp_path / "f.tif", want, photometric="rgb")
+    rc, _, err = _run(capsys, "render", tmp_path / "f.tif", "-o", tmp_path / "o.exr", *SCENE)
+    assert rc == 0, err
+    np.testing.assert_array_equal(read_image(tmp_path / "o.exr"), want)

@@ -79,21 +79,88 @@ def read_image_channels(path):
         a, names = read_exr(path)
         order = channel_order(names)
         return np.ascontiguousarray(a[:, :, order]), [names[i] for i in order]
+    a = None
+    if ext in (".tif", ".tiff"):
+        a = _read_tiff(path)
+    elif ext == ".png" and _png_depth_colour(path)[0] == 16 and _png_depth_colour(path)[1] != 0:
+        a = _read_png16(path)
+    if a is None:
+        a = _read_pil(path)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    return np.ascontiguousarray(a, dtype=np.float32), default_channels(a.shape[2])
+
+
+def _read_pil(path):
     from PIL import Image, UnidentifiedImageError
     try:
         with Image.open(path) as im:
             im.load()
             if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                a = np.asarray(im, dtype=np.float32) / 65535.0
-            else:
-                mode = "L" if im.mode in ("L", "1") else ("RGBA" if "A" in im.getbands() else "RGB")
-                im = im.convert(mode)
-                a = np.asarray(im, dtype=np.float32) / 255.0
+                return np.asarray(im, dtype=np.float32) / 65535.0
+            if im.mode == "F":  # 32-bit float samples: as stored, like EXR
+                return np.asarray(im, dtype=np.float32)
+            mode = "L" if im.mode in ("L", "1") else ("RGBA" if "A" in im.getbands() else "RGB")
+            im = im.convert(mode)
+            return np.asarray(im, dtype=np.float32) / 255.0
     except (UnidentifiedImageError, OSError) as e:
         raise ValueError(f"input image {path!r}: not a readable image ({e})") from None
-    if a.ndim == 2:
-        a = a[:, :, None]
-    return np.ascontiguousarray(a, dtype=np.float32), default_channels(a.shape[2])
+
+
+def _png_depth_colour(path):
+    """(bit depth, colour type) from a PNG's IHDR chunk (PNG spec 11.2.2: bytes 24 and
+    25 of the file), (0, 0) when the file is not a PNG."""
+    with open(path, "rb") as f:
+        head = f.read(26)
+    if len(head) < 26 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return 0, 0
+    return head[24], head[25]
+
+
+def _read_png16(path):
+    """A 16-bit colour (RGB, RGBA) or grey+alpha PNG through pypng: Pillow opens these
+    with 8 bits per sample. Values are v / 65535."""
+    import png
+    try:
+        w, h, rows, info = png.Reader(filename=path).asDirect()
+        a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows])
+    except (png.Error, OSError, ValueError) as e:
+        raise ValueError(f"input image {path!r}: not a readable PNG ({e})") from None
+    planes = info["planes"]
+    a = a.reshape(h, w, planes).astype(np.float32) / np.float32(65535.0)
+    if planes == 2:  # grey + alpha: as RGBA, the layout the other readers give
+        a = np.concatenate([a[:, :, :1]] * 3 + [a[:, :, 1:]], axis=2)
+    return a
+
+
+def _read_tiff(path):
+    """A TIFF's first page through tifffile (8/16-bit integer or 16/32/64-bit float
+    samples, 1..4 channels): Pillow reads a float RGB TIFF as zeros. None when
+    tifffile cannot decode it (e.g. a compression it needs imagecodecs for), so that
+    Pillow tries."""
+    import tifffile
+    try:
+        with tifffile.TiffFile(path) as tf:
+            page = tf.pages[0]
+            a = page.asarray()
+            planar = page.planarconfig == tifffile.PLANARCONFIG.SEPARATE
+    except Exception:  # noqa: BLE001  tifffile raises many types; Pillow then decides
+        return None
+    if planar and a.ndim == 3:
+        a = np.moveaxis(a, 0, 2)
+    if a.ndim == 3 and a.shape[2] == 2:  # grey + alpha
+        a = np.concatenate([a[:, :, :1]] * 3 + [a[:, :, 1:]], axis=2)
+    if a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in (1, 3, 4)):
+        raise ValueError(f"input image {path!r}: TIFF of shape {a.shape}: must be H x W with 1, 2, 3 or 4 samples")
+    if a.dtype == np.uint8:
+        return a.astype(np.float32) / np.float32(255.0)
+    if a.dtype == np.uint16:
+        return a.astype(np.float32) / np.float32(65535.0)
+    if a.dtype.kind == "f":
+        return a.astype(np.float32)  # as stored, like EXR
+    if a.dtype == np.bool_:
+        return a.astype(np.float32)
+    raise ValueError(f"input image {path!r}: TIFF samples of type {a.dtype}: must be 8/16-bit unsigned or float")
 
 
 def _atomic_pil_save(im, path, **kw):
