@@ -14,6 +14,7 @@
 
 #include "imaging/blur.h"
 #include "imaging/blur_random.h"
+#include "imaging/sensor.h"
 #include "fft/fft.h"
 #include "synthesis/flow.h"
 #include "plan/plan_memory.h"
@@ -72,6 +73,8 @@ static turb_status check_opts(const turb_opts *o)
         if (!isfinite(o->boiling) || !(o->boiling >= 0) || o->boiling > 1e12)
             return turb__fail(TURB_ERR_INVALID_ARG, "opts.boiling = %g 1/s: must be finite, in [0, 1e12]", o->boiling);
     }
+    turb_status st = turb__sensor_check(&o->sensor);
+    if (st != TURB_OK) return st;
     return turb__blur_check_opts(o);
 }
 
@@ -173,6 +176,10 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         memcpy(pl->wind, o.wind, sizeof(double) * 3 * (size_t)o.n_wind);
         pl->opts.wind = pl->wind;
     }
+    if (o.wavelengths) { /* owned copy (checked: 1..16) */
+        memcpy(pl->wavelengths, o.wavelengths, sizeof(double) * (size_t)o.n_wavelengths);
+        pl->opts.wavelengths = pl->wavelengths;
+    }
     pl->params = p;
     turb__method_env env = {ctx, &pl->params, &pl->opts, height, width, &pl->prof};
 
@@ -223,6 +230,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, cells, &mem);
         st = turb__plan_memory_check(ctx, &o, height, width, &mem);
     }
+    if (st == TURB_OK) st = turb__sensor_create(ctx, &o.sensor, &pl->sensor);
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -277,6 +285,7 @@ void turb__plan_free(turb_plan *pl)
     turb__profile_print(&pl->prof, pl->H, pl->W, pl->info.grid_height, pl->info.grid_width);
     turb__render_state_release(&pl->render);
     turb__blur_destroy(pl->blur);
+    turb__sensor_destroy(pl->sensor);
     if (pl->ops) pl->ops->release(pl->method);
     if (pl->out) clReleaseMemObject(pl->out);
     pthread_cond_destroy(&pl->streams_idle);
@@ -302,7 +311,7 @@ turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size)
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
     if ((st = turb__check_ptr(buf, "buf")) != TURB_OK) return st;
     if (size < 1) return turb__fail(TURB_ERR_INVALID_ARG, "size = 0: must be >= 1");
-    snprintf(buf, size, "%s%s", plan->report, turb__blur_report(plan->blur));
+    snprintf(buf, size, "%s%s%s", plan->report, turb__blur_report(plan->blur), turb__sensor_report(plan->sensor));
     return TURB_OK;
 }
 

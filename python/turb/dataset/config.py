@@ -21,7 +21,9 @@ _OPTICS_COLUMNS = ("r0", "d_over_r0", "isoplanatic_angle")
 
 
 PARAM_INPUTS = _INPUTS  # turb.Params keyword names, in the manifest under these names
-OUTPUTS = ("clean", "distorted", "field")
+# tilt (warp only) and blur (blur only, no warp): components of the distorted frame's
+# realisation (camera.py)
+OUTPUTS = ("clean", "distorted", "field", "tilt", "blur")
 FORMATS = ("exr", "npy")
 LAYOUTS = ("tar", "folder")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice")
@@ -36,7 +38,7 @@ _DEFAULTS = {
     "images": None, "size": None, "samples": None,
     "frames_per_scene": 1, "seed": 0,
     "scene": {"preset": "fig10"},
-    "outputs": list(OUTPUTS), "format": "exr", "compression": "zip", "layout": "tar",
+    "outputs": ["clean", "distorted", "field"], "format": "exr", "compression": "zip", "layout": "tar",
     "samples_per_shard": None,
     "method": "exact", "tolerance": 1e-3, "warp": "scatter",
     "simulator_options": {},
@@ -279,7 +281,8 @@ def validate_config(config):
             except (TypeError, ValueError):
                 raise _err(f"simulator_options.{k}", f"must be a JSON value, got {v!r}") from None
             nopts[k] = v
-    cfg["simulator_options"] = nopts
+    from . import camera
+    cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 
     # Physics at the extremes of every distribution, each with the others at one value.
     from ..params import Params

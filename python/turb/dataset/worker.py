@@ -14,6 +14,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ..params import _DERIVED
+from . import camera
 from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 from .sampling import _fit, _load_source, image_choice, scene_of
 from .shards import _shard_range, shard_name
@@ -169,9 +170,10 @@ def render_shard(cfg, j):
         # the Simulator's own frame: warp and, when the plan blurs, the blur (simulator_of(meta)
         # .render(clean, index) reproduces it)
         distorted = sim.render(clean, k, method=cfg["warp"])
+        components = camera.render_components(sim, clean, k, cfg["warp"], cfg["outputs"])
         t2 = time.perf_counter()
         key = f"{k:09d}"
-        data = {"clean": clean, "distorted": distorted, "field": field}
+        data = {"clean": clean, "distorted": distorted, "field": field, **components}
         enc = {o: _encode(data[o], fmt, o, cfg["compression"]) for o in cfg["outputs"]}
         t3 = time.perf_counter()
         p = Params(**inputs)
@@ -180,6 +182,7 @@ def render_shard(cfg, j):
         row.update({n: float(getattr(p, n)) for n in _DERIVED})
         row.update({n: float(getattr(p, n)) for n in _OPTICS_COLUMNS})
         row["blur"] = sim.blur
+        row.update(camera.manifest_columns(opts))
         row.update({"method": cfg["method"], "tolerance": cfg["tolerance"], "warp": cfg["warp"],
                     "simulator_options": json.dumps(opts, sort_keys=True),
                     "covariance_error": cov_err, "variance_error": var_err,
