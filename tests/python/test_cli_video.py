@@ -89,9 +89,9 @@ def test_cli_video_resume_gives_same_frames(tmp_path):
     assert "frames/s" in r.stderr
     r = _turb("video", "chart", "-o", str(d2), "--frames", "2", "--start", "2", "--seed", "7")
     assert r.returncode == 0, r.stderr
-    assert sorted(os.listdir(d1)) == [f"frame_{i:06d}.exr" for i in range(4)]
-    assert sorted(os.listdir(d2)) == ["frame_000002.exr", "frame_000003.exr"]
-    for f in os.listdir(d2):
+    assert sorted(os.listdir(d1)) == [f"frame_{i:06d}.exr" for i in range(4)] + ["turb_video.json"]
+    assert sorted(os.listdir(d2)) == ["frame_000002.exr", "frame_000003.exr", "turb_video.json"]
+    for f in sorted(os.listdir(d2))[:2]:
         assert np.array_equal(turb.read_exr(str(d1 / f))[0], turb.read_exr(str(d2 / f))[0])
 
 
@@ -138,6 +138,7 @@ def _complete_frames(d, shape):
     """Every frame file in d reads back completely with the right shape; no temporary files."""
     names = sorted(os.listdir(d))
     assert not [n for n in names if n.startswith(".") or "turbtmp" in n], names
+    names = [n for n in names if n.startswith("frame_")]  # beside them: the sidecar turb_video.json
     for n in names:
         img = turb.read_exr(str(d / n))[0]
         assert img.shape[:2] == shape, (n, img.shape)

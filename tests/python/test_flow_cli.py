@@ -48,7 +48,7 @@ def test_video_without_wind_is_the_independent_frames(tmp_path, capsys, chart_pa
     d = tmp_path / "plain"
     rc, _, err = _run(capsys, "video", chart_path, "-o", d, "--frames", 3, "--seed", 5)
     assert rc == 0, err
-    assert sorted(os.listdir(d)) == [f"frame_{i:06d}.exr" for i in range(3)]  # no sidecar without wind
+    assert sorted(os.listdir(d)) == [f"frame_{i:06d}.exr" for i in range(3)] + ["turb_video.json"]
     img = read_image(chart_path)
     sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=5)  # the API, no flow arguments
     for i, f in enumerate(_frames(d, 3)):

@@ -189,3 +189,66 @@ def test_render_of_a_float_tiff_is_not_black(tmp_path, capsys):
     rc, _, err = _run(capsys, "render", tmp_path / "f.tif", "-o", tmp_path / "o.exr", *SCENE)
     assert rc == 0, err
     np.testing.assert_array_equal(read_image(tmp_path / "o.exr"), want)
+
+
+# ---- item 7: one folder, one video -------------------------------------------------------
+@pytest.fixture()
+def small_chart(tmp_path):
+    from turb.chart import test_chart
+    from turb.io.images import write_image
+    p = str(tmp_path / "chart.exr")
+    write_image(p, test_chart(64, 64))
+    return p
+
+
+def _frame_files(d):
+    return sorted(f for f in os.listdir(d) if f.startswith("frame_"))
+
+
+def test_video_sidecar_records_the_full_settings(tmp_path, capsys, small_chart):
+    import json
+    d = tmp_path / "v"
+    rc, _, err = _run(capsys, "video", small_chart, "-o", d, "--frames", 2, "--seed", 4, "--blur", "none",
+                      "--format", "png")
+    assert rc == 0, err
+    side = json.load(open(d / "turb_video.json"))
+    s = side["settings"]
+    assert (s["seed"], s["blur"], s["format"], s["method"], s["size"], s["wind"]) == (4, "none", "png", "exact",
+                                                                                     "64x64", None)
+    assert s["params"] == turb.preset("fig10").as_dict() and s["channels"] == ["R", "G", "B"]
+    assert side["runs"] == [{"first_frame": 0, "frames": 2}]
+    assert side["flow"] is None
+
+
+@pytest.mark.parametrize("other", [["--seed", 5], ["--cn2", "1e-14"], ["--blur", "mean"], ["--format", "png"],
+                                   ["--wind", "0.1,0", "--fps", 30], ["--method", "paper"]])
+@pytest.mark.parametrize("start", [0, 2])
+def test_video_into_a_folder_of_other_settings_is_refused(tmp_path, capsys, small_chart, other, start):
+    # two runs into one folder (other seeds or winds) both exited 0 and lost frames; a
+    # --start resume accepted another --seed or --cn2
+    d = tmp_path / "v"
+    assert _run(capsys, "video", small_chart, "-o", d, "--frames", 2, "--seed", 4)[0] == 0
+    before = {f: os.path.getmtime(d / f) for f in os.listdir(d)}
+    rc, _, err = _run(capsys, "video", small_chart, "-o", d, "--frames", 2, "--start", start, "--seed", 4, *other)
+    assert rc == 2, err
+    assert "other settings" in err and "turb_video.json" in err and err.count("\n") == 1, err
+    assert {f: os.path.getmtime(d / f) for f in os.listdir(d)} == before  # nothing written
+    # the same settings resume, and the sidecar lists both runs
+    assert _run(capsys, "video", small_chart, "-o", d, "--frames", 1, "--start", 2, "--seed", 4)[0] == 0
+    assert _frame_files(d) == [f"frame_{i:06d}.exr" for i in range(3)]
+
+
+def test_video_folder_is_locked_while_a_run_writes(tmp_path, capsys, small_chart):
+    import fcntl
+    d = tmp_path / "v"
+    d.mkdir()
+    fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)  # stands for a run in progress
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        rc, _, err = _run(capsys, "video", small_chart, "-o", d, "--frames", 1)
+        assert rc == 2 and "another turb video run is writing it" in err, err
+        assert os.listdir(d) == []
+    finally:
+        os.close(fd)
+    assert _run(capsys, "video", small_chart, "-o", d, "--frames", 1)[0] == 0
+    assert os.listdir(d) and not [f for f in os.listdir(d) if "lock" in f]  # no lock file left

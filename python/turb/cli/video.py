@@ -142,8 +142,6 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     nw = VIDEO_WRITERS if writers is None else writers
     if not isinstance(nw, int) or isinstance(nw, bool) or not 1 <= nw <= 64:
         raise ValueError(f"writers = {writers!r}: must be an integer in 1..64")
-    from ..io.exr import write_exr
-    from ..io.images import write_image
     from ..simulator import Simulator
     if frames < 1:
         raise ValueError(f"frames = {frames}: must be >= 1")
@@ -151,26 +149,34 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         raise ValueError(f"start = {start}: must be >= 0")
     if fmt not in ("exr", "png"):
         raise ValueError(f"format = {fmt!r}: must be exr or png")
-    side = None
-    if flow is None and start > 0:
-        from .sidecar import SIDECAR
-        if os.path.exists(os.path.join(out_dir, SIDECAR)):
-            raise ValueError(f"--start {start}: the frames in {out_dir} were made with frozen flow (see {SIDECAR}); "
-                             f"resume with the same --wind/--wind-profile, --fps, --layers and --boiling")
-    if flow is not None:
-        from .sidecar import check_sidecar, sidecar_settings
-        side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
-                                tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow)
-        old = check_sidecar(out_dir, side, start) if os.path.isdir(out_dir) else None
+    # the settings that fix the frames go into the folder's sidecar; a later run into
+    # the folder (a resume or not) must match them, checked before anything is written
+    from .. import __version__
+    from .sidecar import FolderLock, check_sidecar, sidecar_settings, write_sidecar
+    side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
+                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels)
+    if os.path.isdir(out_dir):
+        check_sidecar(out_dir, side, start)
     check_out_dir(out_dir)
-    if sim is None:
-        from .flow import simulator_kwargs
-        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur, **simulator_kwargs(flow))
-    if side is not None:
-        from .. import __version__
-        from .sidecar import write_sidecar
+    lock = FolderLock(out_dir)
+    try:
+        old = check_sidecar(out_dir, side, start)  # again under the lock: another run may have just written it
+        if sim is None:
+            from .flow import simulator_kwargs
+            sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
+                            blur=blur, **simulator_kwargs(flow))
         write_sidecar(out_dir, side, sim, start, frames, old, __version__)
+        return _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields,
+                             progress, nw, channels)
+    finally:
+        lock.close()
+
+
+def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields, progress, nw,
+                  channels):
+    """The frame loop of run_video (the folder locked, its sidecar written)."""
+    from ..io.exr import write_exr
+    from ..io.images import write_image
     bar = Progress(frames) if progress else None
     paths = []
 
