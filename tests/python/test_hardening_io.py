@@ -252,3 +252,41 @@ def test_video_folder_is_locked_while_a_run_writes(tmp_path, capsys, small_chart
         os.close(fd)
     assert _run(capsys, "video", small_chart, "-o", d, "--frames", 1)[0] == 0
     assert os.listdir(d) and not [f for f in os.listdir(d) if "lock" in f]  # no lock file left
+
+
+# ---- item 12: leftovers ------------------------------------------------------------------
+def test_a_resume_removes_the_temporaries_of_a_killed_run(tmp_path, capsys, small_chart):
+    # a SIGKILLed video left .frame_NNNNNN.exr.turbtmp.* that a resume did not remove; the
+    # names are those of the C EXR writer and of turb.io.atomic
+    d = tmp_path / "v"
+    assert _run(capsys, "video", small_chart, "-o", d, "--frames", 2)[0] == 0
+    stale = [".frame_000002.exr.turbtmp.0123456789ab", ".frame_000003.exr.k2j4h5.tmp",
+             ".field_000002.exr.turbtmp.00000000beef"]
+    for n in stale:
+        (d / n).write_bytes(b"half a frame")
+    (d / ".keep").write_bytes(b"")  # not a temporary of turb video: left alone
+    assert _run(capsys, "video", small_chart, "-o", d, "--frames", 2, "--start", 2)[0] == 0
+    assert sorted(os.listdir(d)) == [".keep"] + [f"frame_{i:06d}.exr" for i in range(4)] + ["turb_video.json"]
+
+
+def test_plot_correlation_into_a_folder_is_a_clear_error(tmp_path, capsys):
+    # -o DIR failed naming the temporary file
+    d = tmp_path / "D"
+    d.mkdir()
+    rc, _, err = _run(capsys, "plot-correlation", "-o", d)
+    assert rc == 2 and f"output {str(d)!r} is a folder" in err and ".tmp" not in err, err
+    assert sorted(os.listdir(tmp_path)) == ["D"] and os.listdir(d) == []
+
+
+def test_dataset_run_leaves_no_temporary_folder(tmp_path, monkeypatch):
+    # every dataset run left an empty /tmp/turb-dataset-*
+    import tempfile
+    pytest.importorskip("pyarrow")
+    import turb.dataset as td
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    cfg = {"images": ["chart"], "size": [32, 32], "samples": 2, "frames_per_scene": 2, "seed": 1,
+           "scene": {"preset": "fig10"}, "outputs": ["distorted", "field"], "format": "exr"}
+    td.generate(cfg, str(tmp_path / "ds"), workers=0, progress=False)
+    assert os.listdir(tmp) == []

@@ -171,6 +171,8 @@ def save_fig(fig, path):
 
     from ..io.atomic import atomic_open
     try:
+        if os.path.isdir(path):  # else the rename fails naming the temporary file
+            raise ValueError(f"output {os.fspath(path)!r} is a folder: give the path of a .png file")
         with atomic_open(path, "wb") as fh:
             fig.savefig(fh, format="png")  # PNG whatever the extension, as the plots always were
     finally:

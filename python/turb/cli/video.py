@@ -161,6 +161,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     lock = FolderLock(out_dir)
     try:
         old = check_sidecar(out_dir, side, start)  # again under the lock: another run may have just written it
+        _remove_stale_temporaries(out_dir)
         if sim is None:
             from .flow import simulator_kwargs
             sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
@@ -170,6 +171,19 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
                              progress, nw, channels)
     finally:
         lock.close()
+
+
+def _remove_stale_temporaries(out_dir):
+    """Remove the temporary files of frames and fields that a killed run left in
+    ``out_dir`` (``.frame_NNNNNN.exr.<id>.tmp`` of turb.io.atomic, ``.frame_NNNNNN.exr.turbtmp.<id>``
+    of the C EXR writer). Called under the folder's lock: no other run is writing them."""
+    from ..io.atomic import is_temporary
+    for name in os.listdir(out_dir):
+        if name.startswith((".frame_", ".field_")) and (is_temporary(name) or ".turbtmp." in name):
+            try:
+                os.unlink(os.path.join(out_dir, name))
+            except FileNotFoundError:
+                pass
 
 
 def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields, progress, nw,

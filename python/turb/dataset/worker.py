@@ -7,7 +7,6 @@ import io
 import json
 import os
 import tempfile
-import threading
 import time
 from collections import OrderedDict
 
@@ -28,7 +27,7 @@ def _state():
     st = _STATE.get("st")
     if st is None:
         st = _STATE["st"] = {"ctx": None, "plans": OrderedDict(), "images": OrderedDict(), "errors": {},
-                             "errors_measured": 0, "plans_built": 0, "tmp": tempfile.mkdtemp(prefix="turb-dataset-")}
+                             "errors_measured": 0, "plans_built": 0}
     return st
 
 
@@ -132,13 +131,13 @@ def _encode(a, fmt, kind, compression="zip"):
         np.save(b, np.ascontiguousarray(a, dtype=np.float32), allow_pickle=False)
         return b.getvalue()
     from ..io.exr import write_exr
-    path = os.path.join(_state()["tmp"], f"enc-{threading.get_ident()}.exr")
-    write_exr(path, a, channels=("dx", "dy") if kind == "field" else None, compression=compression)
-    try:
+    # a folder of its own for each encode, removed when done: a folder kept per process
+    # was left behind (empty) by every run, since worker processes end without cleanup
+    with tempfile.TemporaryDirectory(prefix="turb-dataset-") as d:
+        path = os.path.join(d, "enc.exr")
+        write_exr(path, a, channels=("dx", "dy") if kind == "field" else None, compression=compression)
         with builtins.open(path, "rb") as fh:
             return fh.read()
-    finally:
-        os.unlink(path)
 
 
 def render_shard(cfg, j):
