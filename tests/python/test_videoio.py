@@ -211,7 +211,8 @@ def test_cli_folder_default_is_uncompressed_float_and_writers_agree(tmp_path):
                             "--seed", "8", *extra], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr
     names = sorted(os.listdir(a))
-    assert names == sorted(os.listdir(b)) == [f"frame_{i:06d}.exr" for i in range(3)]
+    assert names == sorted(os.listdir(b)) == [f"frame_{i:06d}.exr" for i in range(3)] + ["turb_video.json"]
+    names = names[:3]
     sim = turb.Simulator(turb.preset("fig10"), (512, 512), seed=8)
     img = make_chart(512, 512)
     for i, n in enumerate(names):
