@@ -290,3 +290,53 @@ def test_dataset_run_leaves_no_temporary_folder(tmp_path, monkeypatch):
            "scene": {"preset": "fig10"}, "outputs": ["distorted", "field"], "format": "exr"}
     td.generate(cfg, str(tmp_path / "ds"), workers=0, progress=False)
     assert os.listdir(tmp) == []
+
+
+# ---- item 9: metadata of an interrupted container ----------------------------------------
+def _cut_after(monkeypatch, n):
+    """Simulator.frames yields n frames, then the user presses Ctrl-C."""
+    import turb.simulator
+    real = turb.simulator.Simulator.frames
+
+    def frames(self, *a, **k):
+        gen = real(self, *a, **k)
+        for _ in range(n):
+            yield next(gen)
+        gen.close()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(turb.simulator.Simulator, "frames", frames)
+
+
+@pytest.mark.parametrize("ext", [".mkv", ".mp4"])
+def test_interrupted_container_says_the_frames_it_holds(tmp_path, capsys, monkeypatch, small_chart, ext):
+    # an interrupted mp4/mkv said "frames": 400 while it held 47/55
+    import json
+    av = pytest.importorskip("av")
+    _cut_after(monkeypatch, 3)
+    out = tmp_path / f"clip{ext}"
+    rc, _, err = _run(capsys, "video", small_chart, "-o", out, "--frames", 40, "--seed", 3)
+    assert rc == 130 and f"{out} is finalised with the 3 frames" in err, err
+    with av.open(str(out)) as c:
+        meta = {k.lower(): v for k, v in c.metadata.items()}
+        n = sum(1 for _ in c.decode(video=0))
+    assert n == 3
+    info = json.loads(meta["comment"])
+    assert info["frames"] == 3 and info["seed"] == 3 and info["first_frame"] == 0
+    if ext == ".mkv":  # the mp4 muxer drops tags it does not know
+        assert "frames=3" in meta["encoder_settings"]
+    assert sorted(os.listdir(tmp_path)) == ["chart.exr", f"clip{ext}"]  # no temporaries
+
+
+def test_interrupt_during_plan_creation_claims_no_file(tmp_path, capsys, monkeypatch, small_chart):
+    # a SIGINT during plan creation printed "early.mkv is finalised" though no file existed
+    import turb.simulator
+
+    def interrupted(self, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(turb.simulator.Simulator, "__init__", interrupted)
+    out = tmp_path / "early.mkv"
+    rc, _, err = _run(capsys, "video", small_chart, "-o", out, "--frames", 4)
+    assert rc == 130 and "finalised" not in err and f"{out} was not written" in err, err
+    assert sorted(os.listdir(tmp_path)) == ["chart.exr"]

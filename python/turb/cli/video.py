@@ -85,10 +85,15 @@ def run(args: argparse.Namespace) -> int:
                                bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
                                channels=names)
         done = paths
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         if container:
-            print(f"\ninterrupted; {args.output} is finalised with the frames computed so far",
-                  file=sys.stderr)
+            n = getattr(e, "frames_written", None)  # set only once the file is finalised
+            if n is None:
+                print(f"\ninterrupted before the video was written; {args.output} was not written",
+                      file=sys.stderr)
+            else:
+                print(f"\ninterrupted; {args.output} is finalised with the {n} frames computed so far",
+                      file=sys.stderr)
             return 130
         existing = sorted(f for f in os.listdir(args.output) if f.startswith("frame_"))
         last = existing[-1] if existing else None
@@ -254,15 +259,21 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         fm = flow_metadata(sim)
         extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
-    meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
-                          tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=frames,
-                          size=f"{w}x{h}", turb_version=__version__, **extra)
-    if flow is not None:
-        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+    def metadata_for(n):
+        """The container's tags for a file of n frames (a run cut short holds fewer)."""
+        meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
+                              tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=n,
+                              size=f"{w}x{h}", turb_version=__version__, **extra)
+        if flow is not None:
+            meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+        return meta
+
+    meta = metadata_for(frames)
     bar = Progress(frames) if progress else None
     try:
         write_container(sim.frames(img, frames, start=start, method=warp), path, h, w, c, fps=fps, codec=codec,
-                        crf=crf, bit_depth=bit_depth, metadata=meta, on_frame=bar.step if bar else None)
+                        crf=crf, bit_depth=bit_depth, metadata=meta, on_frame=bar.step if bar else None,
+                        metadata_for=metadata_for)
     finally:
         if bar:
             bar.close()

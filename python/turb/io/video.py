@@ -214,8 +214,12 @@ class VideoWriter:
             self._out.mux(pkt)
         self.frames += 1
 
-    def close(self) -> str:
-        """Flush the encoder, write the container's index and rename onto ``path``."""
+    def close(self, metadata: Optional[Mapping[str, str]] = None) -> str:
+        """Flush the encoder, write the container's index and rename onto ``path``.
+        ``metadata``: tags that replace the constructor's (e.g. the frame count of
+        a run cut short); the finished stream is then copied, packet by packet
+        without re-encoding, into a file carrying them, since the container
+        header holding the tags has already been written."""
         if self._closed:
             return self.path
         self._closed = True
@@ -223,11 +227,35 @@ class VideoWriter:
             for pkt in self._stream.encode(None):
                 self._out.mux(pkt)
             self._out.close()
+            if metadata is not None:
+                self._retag(metadata)
             commit(self._tmp, self.path, fsync=True)
         except BaseException:
             self._cleanup()
             raise
         return self.path
+
+    def _retag(self, metadata):
+        """Replace the temporary file by a stream copy of it with the tags ``metadata``."""
+        import av
+        ext = os.path.splitext(self.path)[1].lower()
+        tmp2 = make_temporary(self.path)
+        try:
+            with av.open(self._tmp) as src, av.open(tmp2, mode="w", format="matroska" if ext == ".mkv" else "mp4") \
+                    as dst:
+                for k, v in metadata.items():
+                    dst.metadata[str(k)] = str(v)
+                ist = src.streams.video[0]
+                ost = dst.add_stream_from_template(ist)
+                for pkt in src.demux(ist):
+                    if pkt.dts is None:  # the demuxer's final empty packet
+                        continue
+                    pkt.stream = ost
+                    dst.mux(pkt)
+            os.replace(tmp2, self._tmp)
+        except BaseException:
+            discard(tmp2)
+            raise
 
     def abort(self) -> None:
         """Drop the file: the temporary file is removed, ``path`` is left as it was."""
@@ -266,7 +294,7 @@ def scene_metadata(params, **extra) -> dict:
 
 def write_container(frames_iter, path, height: int, width: int, channels: int, fps: float = 25.0,
                     codec: Optional[str] = None, crf: Optional[int] = None, bit_depth: int = 8,
-                    metadata: Optional[Mapping[str, str]] = None, on_frame=None) -> int:
+                    metadata: Optional[Mapping[str, str]] = None, on_frame=None, metadata_for=None) -> int:
     """Encode the frames of ``frames_iter`` (pairs ``(index, float frame)``) into ``path``.
 
     Encoding runs in one writer thread (frames must go in order) while the
@@ -274,7 +302,10 @@ def write_container(frames_iter, path, height: int, width: int, channels: int, f
     On KeyboardInterrupt (SIGINT, or SIGTERM turned into one by ``turb video``)
     the frames already handed to the encoder are finished, the container is
     finalised and renamed onto ``path`` -- a playable file -- and the
-    KeyboardInterrupt propagates. On any other error the file is dropped.
+    KeyboardInterrupt propagates, with the frames the file holds in its attribute
+    ``frames_written``; ``metadata_for(n)``, if given, gives the tags of a file of
+    ``n`` frames, written into the file cut short (so that a frame count in the
+    tags is the true one). On any other error the file is dropped.
     Returns the number of frames written.
     """
     from concurrent.futures import ThreadPoolExecutor
@@ -295,13 +326,14 @@ def write_container(frames_iter, path, height: int, width: int, channels: int, f
                 pending.pop(0).result()
                 if on_frame:
                     on_frame()
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             # Frames already queued are encoded (a few hundred ms at most); the
             # file then holds every frame whose computation had finished.
             for f in pending:
                 f.result()
             pool.shutdown(wait=True)
-            w.close()
+            w.close(metadata=None if metadata_for is None else metadata_for(w.frames))
+            e.frames_written = w.frames
             raise
         pool.shutdown(wait=True)
         w.close()
