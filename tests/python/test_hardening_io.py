@@ -340,3 +340,60 @@ def test_interrupt_during_plan_creation_claims_no_file(tmp_path, capsys, monkeyp
     rc, _, err = _run(capsys, "video", small_chart, "-o", out, "--frames", 4)
     assert rc == 130 and "finalised" not in err and f"{out} was not written" in err, err
     assert sorted(os.listdir(tmp_path)) == ["chart.exr"]
+
+
+# ---- item 11: clear one-line errors ------------------------------------------------------
+def _png_header_only(path, w, h, bit_depth=8, colour=2):
+    """A PNG whose header claims w x h pixels, with one empty IDAT chunk: Pillow reads
+    the size from the header (a 40000^2 image without 4.8 GB of pixels)."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    ihdr = struct.pack(">IIBBBBB", w, h, bit_depth, colour, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"")) +
+                     chunk(b"IEND", b""))
+    return str(path)
+
+
+@pytest.mark.parametrize("w, h, bits", [(40000, 40000, 8), (20000, 100, 8), (100, 17000, 16)])
+def test_too_large_png_is_a_clear_error(tmp_path, capsys, w, h, bits):
+    # a 40000^2 PNG gave Pillow's DecompressionBombError traceback (exit 1)
+    src = _png_header_only(tmp_path / "big.png", w, h, bits)
+    rc, _, err = _run(capsys, "render", src, "-o", tmp_path / "o.exr")
+    assert rc == 2, err
+    assert f"{w} x {h} pixels: turb renders images of at most 16384 x 16384" in err and err.count("\n") == 1, err
+    assert os.listdir(tmp_path) == ["big.png"]
+
+
+def test_too_large_tiff_is_a_clear_error(tmp_path, capsys):
+    import tifffile
+    p = tmp_path / "big.tif"
+    tifffile.imwrite(p, np.zeros((1, 16385), np.uint8))
+    rc, _, err = _run(capsys, "render", p, "-o", tmp_path / "o.exr")
+    assert rc == 2 and "16385 x 1 pixels: turb renders images of at most 16384 x 16384" in err, err
+
+
+def test_full_disk_names_the_path(tmp_path):
+    # a full disk gave "[Errno 28]" without the path; RLIMIT_FSIZE makes the write fail
+    # with EFBIG as ENOSPC would
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_500_000, 1_500_000))  # above PoCL's cache files
+
+    from turb.io.images import write_image
+    src = tmp_path / "in" / "flat.exr"
+    src.parent.mkdir()
+    write_image(src, np.full((768, 768, 3), 0.5, np.float32), compression="zip")
+    out = tmp_path / "out.tif"  # Pillow's uncompressed TIFF: 768^2 x 3 B = 1.7 MB
+    r = subprocess.run([sys.executable, "-m", "turb", "render", str(src), "-o", str(out), "--blur", "none"],
+                       capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert r.returncode == 2, r.stderr
+    assert f"writing {str(out)!r}: File too large" in r.stderr, r.stderr
+    assert os.listdir(tmp_path) == ["in"]

@@ -168,10 +168,24 @@ def atomic_path(path: str | os.PathLike, *, fsync: bool = False, directory: bool
     tmp = make_temporary(path, directory=directory)
     try:
         yield tmp
+    except OSError as e:
+        discard(tmp)
+        raise _naming(e, path, tmp) from None
     except BaseException:
         discard(tmp)
         raise
-    commit(tmp, path, fsync=fsync)
+    try:
+        commit(tmp, path, fsync=fsync)
+    except OSError as e:
+        raise _naming(e, path, tmp) from None
+
+
+def _naming(e: OSError, path, tmp: str) -> OSError:
+    """``e`` as an error naming the destination ``path``: a write that fails for lack of
+    space (ENOSPC, EFBIG) raises an OSError naming no file, or the temporary one."""
+    if e.errno is None or (e.filename is not None and os.fspath(e.filename) != tmp) or e.filename2 is not None:
+        return e
+    return OSError(e.errno, f"writing {os.fspath(path)!r}: {e.strerror}")
 
 
 @contextlib.contextmanager

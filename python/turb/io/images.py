@@ -91,10 +91,17 @@ def read_image_channels(path):
     return np.ascontiguousarray(a, dtype=np.float32), default_channels(a.shape[2])
 
 
+def _too_large(path, w, h):
+    m = _IMAGE_MAX()
+    return ValueError(f"input image {path!r}: {w} x {h} pixels: turb renders images of at most {m} x {m}")
+
+
 def _read_pil(path):
     from PIL import Image, UnidentifiedImageError
     try:
         with Image.open(path) as im:
+            if max(im.size) > _IMAGE_MAX():
+                raise _too_large(path, *im.size)
             im.load()
             if im.mode in ("I;16", "I;16B", "I;16L", "I"):
                 return np.asarray(im, dtype=np.float32) / 65535.0
@@ -103,8 +110,30 @@ def _read_pil(path):
             mode = "L" if im.mode in ("L", "1") else ("RGBA" if "A" in im.getbands() else "RGB")
             im = im.convert(mode)
             return np.asarray(im, dtype=np.float32) / 255.0
+    except Image.DecompressionBombError:
+        # Pillow refuses to decode more than 2 MAX_IMAGE_PIXELS pixels, before the size
+        # check above can run; the size is in the PNG header (or unknown)
+        w, h = _png_size(path)
+        m = _IMAGE_MAX()
+        size = f"{w} x {h} pixels" if w else "more pixels than Pillow decodes"
+        raise ValueError(f"input image {path!r}: {size}: turb renders images of at most {m} x {m}") from None
     except (UnidentifiedImageError, OSError) as e:
         raise ValueError(f"input image {path!r}: not a readable image ({e})") from None
+
+
+def _IMAGE_MAX():
+    """The largest side of an image turb renders (turb.warp.MAX_SIDE)."""
+    from ..warp import MAX_SIDE
+    return MAX_SIDE
+
+
+def _png_size(path):
+    """(width, height) from a PNG's IHDR chunk (PNG spec 11.2.2), (0, 0) if not a PNG."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        return 0, 0
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
 def _png_depth_colour(path):
@@ -121,6 +150,9 @@ def _read_png16(path):
     """A 16-bit colour (RGB, RGBA) or grey+alpha PNG through pypng: Pillow opens these
     with 8 bits per sample. Values are v / 65535."""
     import png
+    w, h = _png_size(path)
+    if max(w, h) > _IMAGE_MAX():
+        raise _too_large(path, w, h)
     try:
         w, h, rows, info = png.Reader(filename=path).asDirect()
         a = np.vstack([np.asarray(r, dtype=np.uint16) for r in rows])
@@ -142,8 +174,14 @@ def _read_tiff(path):
     try:
         with tifffile.TiffFile(path) as tf:
             page = tf.pages[0]
+            if max(page.imagewidth, page.imagelength) > _IMAGE_MAX():
+                raise _too_large(path, page.imagewidth, page.imagelength)
             a = page.asarray()
             planar = page.planarconfig == tifffile.PLANARCONFIG.SEPARATE
+    except ValueError as e:
+        if "renders images of at most" in str(e):
+            raise
+        return None
     except Exception:  # noqa: BLE001  tifffile raises many types; Pillow then decides
         return None
     if planar and a.ndim == 3:
