@@ -397,3 +397,21 @@ def test_full_disk_names_the_path(tmp_path):
     assert r.returncode == 2, r.stderr
     assert f"writing {str(out)!r}: File too large" in r.stderr, r.stderr
     assert os.listdir(tmp_path) == ["in"]
+
+
+def test_low_address_space_limit_says_memory_not_missing_driver():
+    # under a low ulimit -v the error was "no OpenCL platform... install an ICD"
+    import resource
+    import subprocess
+    import sys
+    limit = 250 << 20  # Python and numpy load; PoCL (LLVM) does not
+
+    def low():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    r = subprocess.run([sys.executable, "-m", "turb", "devices"], capture_output=True, text=True, timeout=120,
+                       preexec_fn=low)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "under the address-space limit (ulimit -v) of 250 MiB" in r.stderr, r.stderr
+    assert "needs more memory" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+

@@ -14,6 +14,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 struct turb__embedded_source {
@@ -108,6 +109,8 @@ static int contains_nocase(const char *hay, const char *needle)
     return n == 0;
 }
 
+static turb_status no_platform(const char *what);
+
 turb_status turb_list_devices(char *buf, size_t buf_size)
 {
     turb_status st;
@@ -127,10 +130,23 @@ turb_status turb_list_devices(char *buf, size_t buf_size)
         used += (size_t)w;
     }
     free(list);
-    if (n <= 0)
-        return turb__fail(TURB_ERR_NO_DEVICE,
-                          "no OpenCL platform found: install an ICD such as pocl-opencl-icd");
+    if (n <= 0) return no_platform("no OpenCL platform found: install an ICD such as pocl-opencl-icd");
     return TURB_OK;
+}
+
+/* The error for "no OpenCL platform": under an address-space limit (ulimit -v,
+ * RLIMIT_AS) the ICD loader cannot map the driver (PoCL maps LLVM, hundreds of MiB)
+ * and reports no platform, so the usual advice to install an ICD would mislead. */
+static turb_status no_platform(const char *what)
+{
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+        return turb__fail(TURB_ERR_NO_DEVICE,
+                          "no OpenCL platform could be loaded under the address-space limit "
+                          "(ulimit -v) of %llu MiB: the OpenCL driver needs more memory than that, "
+                          "raise the limit (where no driver is installed at all: %s)",
+                          (unsigned long long)(rl.rlim_cur >> 20), what);
+    return turb__fail(TURB_ERR_NO_DEVICE, "%s", what);
 }
 
 static turb_status select_device(const char *spec, device_info *chosen)
@@ -139,9 +155,8 @@ static turb_status select_device(const char *spec, device_info *chosen)
     int n = list_all_devices(&list);
     if (n < 0) return turb__fail(TURB_ERR_NO_MEMORY, "listing OpenCL devices: out of memory");
     if (n == 0)
-        return turb__fail(TURB_ERR_NO_DEVICE,
-                          "no OpenCL platform or device found: install an ICD such as "
-                          "pocl-opencl-icd (Debian) and check /etc/OpenCL/vendors");
+        return no_platform("no OpenCL platform or device found: install an ICD such as "
+                           "pocl-opencl-icd (Debian) and check /etc/OpenCL/vendors");
     int pick = -1, p, d;
     char tail;
     if (!spec || !*spec) {
