@@ -415,3 +415,66 @@ def test_low_address_space_limit_says_memory_not_missing_driver():
     assert "under the address-space limit (ulimit -v) of 250 MiB" in r.stderr, r.stderr
     assert "needs more memory" in r.stderr and r.stderr.count("\n") == 1, r.stderr
 
+
+# ---- item 13: --save-field, dataset checksums ------------------------------------------
+def test_save_field_onto_the_image_is_refused(tmp_path, capsys, small_chart):
+    # -o x.exr --save-field x.exr replaced the image with the field
+    x = tmp_path / "x.exr"
+    rc, _, err = _run(capsys, "render", small_chart, "-o", x, "--save-field", x)
+    assert rc == 2 and "the same file as -o" in err, err
+    assert not x.exists()
+    rc, _, err = _run(capsys, "render", small_chart, "-o", tmp_path / "y.exr", "--save-field", tmp_path / "f.png")
+    assert rc == 2 and "must be an .exr path" in err
+    assert sorted(os.listdir(tmp_path)) == ["chart.exr"]
+
+
+def test_failing_field_write_after_render_leaves_no_image(tmp_path, capsys, small_chart, monkeypatch):
+    # when --save-field failed the image was already written (and the exit code 2); here
+    # the field's write fails (a full disk, say) after the frame was rendered
+    import turb.io.exr
+    real = turb.io.exr.write_exr
+
+    def write_exr(path, a, channels=None, **kw):
+        if channels == ("dx", "dy"):
+            raise OSError(28, f"writing {str(path)!r}: No space left on device")
+        return real(path, a, channels=channels, **kw)
+
+    monkeypatch.setattr(turb.io.exr, "write_exr", write_exr)
+    out = tmp_path / "out.exr"
+    rc, _, err = _run(capsys, "render", small_chart, "-o", out, "--save-field", tmp_path / "f.exr")
+    assert rc == 2 and "No space left" in err, err
+    assert sorted(os.listdir(tmp_path)) == ["chart.exr"]  # neither file
+    monkeypatch.setattr(turb.io.exr, "write_exr", real)
+    rc, _, err = _run(capsys, "render", small_chart, "-o", out, "--save-field", tmp_path / "f.exr")
+    assert rc == 0, err
+    assert sorted(os.listdir(tmp_path)) == ["chart.exr", "f.exr", "out.exr"]
+
+
+@pytest.fixture()
+def small_dataset(tmp_path):
+    pytest.importorskip("pyarrow")
+    import turb.dataset as td
+    d = tmp_path / "ds"
+    cfg = {"images": ["chart"], "size": [32, 32], "samples": 2, "frames_per_scene": 2, "seed": 1,
+           "scene": {"preset": "fig10"}, "outputs": ["distorted", "field"], "format": "exr", "layout": "folder"}
+    td.generate(cfg, str(d), workers=0, progress=False)
+    return d
+
+
+def _flip_a_byte(path, at=-20):
+    b = bytearray(path.read_bytes())
+    b[at] ^= 0x40
+    path.write_bytes(bytes(b))
+
+
+def test_dataset_open_checks_member_checksums(small_dataset):
+    # a flipped byte in a member came back silently; a corrupt EXR member's error named
+    # a temporary file
+    import turb.dataset as td
+    assert len(list(td.open(small_dataset))) == 2  # intact: reads
+    shard = sorted((small_dataset / "shards").iterdir())[0]
+    member = sorted(p for p in shard.iterdir() if p.name.endswith("distorted.exr"))[0]
+    _flip_a_byte(member)
+    with pytest.raises(turb.TurbIOError, match=rf"shard {shard.name}, member {member.name}: corrupt") as e:
+        list(td.open(small_dataset))
+    assert "/tmp" not in str(e.value).replace(str(small_dataset), "")  # no temporary file named

@@ -29,17 +29,30 @@ def run(args: argparse.Namespace) -> int:
     from ..simulator import Simulator
     check_frames(args.index)
     camera = camera_options(args)
+    for flag, path in (("-o", args.output), ("--save-field", args.save_field)):
+        if path is not None and os.path.isdir(path):
+            raise ValueError(f"{flag} {path!r} is a folder: give the path of a file")
+    if args.save_field is not None:
+        if not args.save_field.lower().endswith(".exr"):
+            raise ValueError(f"--save-field {args.save_field!r}: must be an .exr path")
+        if os.path.realpath(args.save_field) == os.path.realpath(args.output):
+            raise ValueError(f"--save-field {args.save_field!r}: the same file as -o; give the field its own path")
     img, names = load_input_channels(args.input)
     check_output_channels(args.output, names)
     p = scene_params(args)
     d = os.path.dirname(os.path.abspath(args.output))
     check_out_dir(d)
+    if args.save_field is not None:
+        check_out_dir(os.path.dirname(os.path.abspath(args.save_field)))
     sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
                     tolerance=args.tolerance, blur=args.blur, **camera)
     out = sim.render(img, args.index, method=args.warp)
-    write_image(args.output, out, channels=names if out.shape[2:] == (len(names),) else None)
-    if args.save_field:
+    # the field first: when its write fails the image is not written at all (each
+    # write is atomic, so neither file is ever left half-done)
+    if args.save_field is not None:
         write_exr(args.save_field, sim.field(args.index), channels=("dx", "dy"))
+    write_image(args.output, out, channels=names if out.shape[2:] == (len(names),) else None)
     print(f"wrote {args.output} ({img.shape[1]}x{img.shape[0]}, sigma = {sim.sigma_px:.3f} px, "
           f"covariance error {sim.covariance_error:.3g}, blur {sim.blur})")
     return 0
+

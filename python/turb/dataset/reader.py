@@ -1,11 +1,12 @@
 """Reading a generated dataset: :func:`open`, and the Params and Simulator of a manifest row."""
 
 import builtins
+import hashlib
 import json
 import os
 from collections import OrderedDict
 
-from .._errors import TurbIOError
+from .._errors import TurbError, TurbIOError
 from .config import OUTPUTS, PARAM_INPUTS
 from .manifest import _read_parquet
 from .shards import _decode, _read_members
@@ -63,8 +64,23 @@ class Dataset:
                 s = {"meta": r}
                 for o in OUTPUTS:
                     if r[f"file_{o}"]:
-                        s[o] = _decode(members[r[f"file_{o}"]], r[f"file_{o}"])
+                        s[o] = self._member(shard, members, r[f"file_{o}"], r.get(f"sha256_{o}"))
                 yield s
+
+    def _member(self, shard, members, name, sha256):
+        """The decoded member ``name`` of ``shard``, checked against the manifest's sha256:
+        a corrupt file raises TurbIOError naming the shard and the member."""
+        where = f"dataset {self.path!r}: shard {shard}, member {name}"
+        if name not in members:
+            raise TurbIOError(f"{where}: missing from the shard")
+        data = members[name]
+        if sha256 is not None and hashlib.sha256(data).hexdigest() != sha256:
+            raise TurbIOError(f"{where}: corrupt (its sha256 is not the manifest's); rerun turb dataset "
+                              f"into this folder, which renders again the shards that fail their checksums")
+        try:
+            return _decode(data, name)
+        except (TurbError, ValueError, OSError) as e:
+            raise TurbIOError(f"{where}: not readable ({type(e).__name__})") from None
 
 
 def open(path):  # noqa: A001  (turb.dataset.open mirrors the usual reader name)
