@@ -389,7 +389,7 @@ class Plan {
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
          py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
-         py::object wavelengths)
+         py::object wavelengths, double exposure, double exposure_step)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -426,6 +426,8 @@ class Plan {
             o.wavelengths = lam.data();
             o.n_wavelengths = (int)lam.size();
         }
+        o.exposure = exposure;
+        o.exposure_step = exposure_step;
         turb_status st;
         {
             py::gil_scoped_release nogil;
@@ -487,6 +489,19 @@ class Plan {
         {
             py::gil_scoped_release nogil;
             st = turb_plan_field(lease.plan, seed, index, o);
+        }
+        check(st);
+        return out;
+    }
+    py::array_t<float> field_at(uint64_t seed, double time)
+    {
+        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        turb_status st;
+        Lease lease(*this);
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_field_at(lease.plan, seed, time, o);
         }
         check(st);
         return out;
@@ -657,6 +672,10 @@ class Plan {
         d["n_layers"] = info_.n_layers;
         d["memory_host"] = info_.memory_host;
         d["memory_device"] = info_.memory_device;
+        d["exposure_subframes"] = info_.exposure_subframes;
+        d["exposure_frames"] = info_.exposure_frames;
+        d["exposure_step_px"] = info_.exposure_step_px;
+        d["exposure_change_px"] = info_.exposure_change_px;
         return d;
     }
     py::dict blur_info() const
@@ -914,13 +933,14 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double, size_t, py::object, py::object>(),
+                      py::object, double, int, double, size_t, py::object, py::object, double, double>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
-             py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none())
+             py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
+             py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)
@@ -930,6 +950,7 @@ PYBIND11_MODULE(_turb, m)
         .def("blur_random_sample", &Plan::blur_random_sample, py::arg("seed"), py::arg("index"), py::arg("raw"),
              py::arg("psfs"), py::arg("phases"))
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
+        .def("field_at", &Plan::field_at, py::arg("seed"), py::arg("time"))
         .def("close", &Plan::close)
         .def_property_readonly("closed", &Plan::closed)
         .def("field_cl", &Plan::field_cl)

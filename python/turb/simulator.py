@@ -118,6 +118,19 @@ def _flow_options(wind, frame_rate, layers, boiling, method):
     return (_wind_array(wind), fr, n, b)
 
 
+def _exposure_options(exposure, exposure_step, wind):
+    """(exposure [s], exposure_step [px]) for the plan, validated."""
+    e = _physics._real("exposure", exposure)
+    if not (np.isfinite(e) and 0 <= e <= 1e6):
+        raise ValueError(f"exposure = {e!r} s: must be finite, in [0, 1e6]")
+    st = _physics._real("exposure_step", exposure_step)
+    if not (np.isfinite(st) and (st == 0 or 0.01 <= st <= 1000)):
+        raise ValueError(f"exposure_step = {st!r} px: must be 0 (default 0.5) or in [0.01, 1000]")
+    if e > 0 and wind is None:
+        raise ValueError(f"exposure = {e!r} s: needs wind (independent frames have no time between them)")
+    return (float(e), float(st))
+
+
 class Simulator:
     """Draws turbulence distortion fields for a scene (plan once, frames cheaply).
 
@@ -200,6 +213,20 @@ class Simulator:
         short-exposure PSF and diffraction) at its own wavelength; the tilt is shared, drawn at
         ``params.wavelength``. ``None`` (default): every channel at ``params.wavelength``, bit
         for bit as before. Not with ``blur="random"``.
+    exposure : float, optional
+        Exposure time [s] >= 0 (default 0: instantaneous frames, bit for bit as before;
+        docs/exposure.md). Needs ``wind``. Rendered frame t is the mean of the image warped
+        by the moving atmosphere over [t, t + exposure·frame_rate] frames, on sub-frames
+        the planner places so that the displacement changes by at most ``exposure_step``
+        px rms between them (from the layers' speeds through their space-time
+        correlation; each screen life is also sampled 8 times); the blur is applied once
+        per frame. An exposure longer than the frame interval is allowed: consecutive
+        frames then integrate overlapping windows. A still atmosphere (wind 0, no
+        boiling) gives the instantaneous frames at no extra cost. :meth:`field` stays the
+        instantaneous field of frame t.
+    exposure_step : float, optional
+        Largest rms change of the displacement between sub-frames [px], in [0.01, 1000]
+        (default 0.5).
 
     Attributes
     ----------
@@ -217,6 +244,9 @@ class Simulator:
         Its grid, padding, the OTF's largest deviation from 1, and the scene's optics;
         for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
         support, pupil sampling, layers.
+    exposure_subframes : int
+        Sub-frames averaged per rendered frame (0 without exposure, 1 for a still
+        atmosphere); ``info`` also has ``exposure_frames`` and ``exposure_step_px``.
     layers : list of dict
         Frozen flow: per layer its interval and centre ξ, share of the variance, wind,
         shift in px per frame, and the lives of its fine (pixel-grid) and coarse screens in
@@ -228,7 +258,8 @@ class Simulator:
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
-                 sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None):
+                 sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
+                 exposure: float = 0.0, exposure_step: float = 0.0):
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
@@ -248,6 +279,7 @@ class Simulator:
         if self.wavelengths is not None and blur == "random":
             raise ValueError('wavelengths with blur="random": the random blur renders one wavelength; '
                              'use blur="mean" or "auto" for colour')
+        expo = _exposure_options(exposure, exposure_step, wind)
         if context is None:
             context = Context(device)
         elif not isinstance(context, Context):
@@ -267,11 +299,13 @@ class Simulator:
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
-                                None if self.wavelengths is None else list(self.wavelengths))
+                                None if self.wavelengths is None else list(self.wavelengths), *expo)
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
         self.boiling = float(boiling)
+        self.exposure = expo[0]
+        self.exposure_subframes = int(self.info["exposure_subframes"])
         self.layers = self._plan.flow_layers() if flow[0] is not None else []
         self._temporal_error = None
         self.blur_info = self._plan.blur_info
@@ -391,6 +425,31 @@ class Simulator:
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         return self._live().field(s, index)
+
+    def field_at(self, time: float, seed: int | None = None) -> np.ndarray:
+        """Frozen flow: the distortion field at a real time (an exposure's sub-frames see these).
+
+        Parameters
+        ----------
+        time : float
+            Time in frames, in [0, 2^52): each layer moved by its shift times ``time``, its
+            screens crossfaded at that time. At an integral time it is :meth:`field` to
+            float rounding.
+        seed : int, optional
+            Overrides the simulator's seed.
+
+        Returns
+        -------
+        ndarray, float32, shape (H, W, 2)
+            As :meth:`field`.
+        """
+        if self.wind is None:
+            raise ValueError("field_at needs wind: independent frames have no time between them")
+        t = _physics._real("time", time)
+        if not (np.isfinite(t) and 0 <= t < 2.0 ** 52):
+            raise ValueError(f"time = {t!r} frames: must be finite, in [0, 2^52)")
+        s = self._seed if seed is None else _seed(seed)
+        return self._live().field_at(s, t)
 
     def _cl_buffer(self, name, arr, shape):
         """The cl_mem handle of a pyopencl array of float32 `shape` on our context."""

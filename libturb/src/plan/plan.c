@@ -17,6 +17,7 @@
 #include "imaging/sensor.h"
 #include "fft/fft.h"
 #include "synthesis/flow.h"
+#include "plan/exposure.h"
 #include "plan/plan_memory.h"
 
 
@@ -75,6 +76,7 @@ static turb_status check_opts(const turb_opts *o)
     }
     turb_status st = turb__sensor_check(&o->sensor);
     if (st != TURB_OK) return st;
+    if ((st = turb__exposure_check_opts(o)) != TURB_OK) return st;
     return turb__blur_check_opts(o);
 }
 
@@ -231,6 +233,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         st = turb__plan_memory_check(ctx, &o, height, width, &mem);
     }
     if (st == TURB_OK) st = turb__sensor_create(ctx, &o.sensor, &pl->sensor);
+    if (st == TURB_OK) st = turb__exposure_create(pl, &pl->exposure);
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -286,6 +289,7 @@ void turb__plan_free(turb_plan *pl)
     turb__render_state_release(&pl->render);
     turb__blur_destroy(pl->blur);
     turb__sensor_destroy(pl->sensor);
+    turb__exposure_destroy(pl->exposure);
     if (pl->ops) pl->ops->release(pl->method);
     if (pl->out) clReleaseMemObject(pl->out);
     pthread_cond_destroy(&pl->streams_idle);
@@ -311,7 +315,8 @@ turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size)
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
     if ((st = turb__check_ptr(buf, "buf")) != TURB_OK) return st;
     if (size < 1) return turb__fail(TURB_ERR_INVALID_ARG, "size = 0: must be >= 1");
-    snprintf(buf, size, "%s%s%s", plan->report, turb__blur_report(plan->blur), turb__sensor_report(plan->sensor));
+    snprintf(buf, size, "%s%s%s%s", plan->report, turb__exposure_report(plan->exposure), turb__blur_report(plan->blur),
+             turb__sensor_report(plan->sensor));
     return TURB_OK;
 }
 

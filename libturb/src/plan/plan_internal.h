@@ -45,6 +45,7 @@ struct turb_plan {
     turb__render_state render;
     struct turb__blur *blur; /* blur.c: the planner's blur choice and its filter */
     struct turb__sensor *sensor; /* sensor.c: the camera after the blur (NULL: off) */
+    struct turb__exposure *exposure; /* exposure.c: sub-frames of opts.exposure (NULL: none) */
 };
 
 /* Enqueue the synthesis (when the pair is not cached) and the crop of frame

@@ -5,6 +5,7 @@
 #include "plan/plan_internal.h"
 #include "imaging/warp_internal.h"
 #include "imaging/blur.h"
+#include "plan/exposure.h"
 #include "imaging/sensor.h"
 
 #include <pthread.h>
@@ -62,7 +63,10 @@ static turb_status enqueue_stages(turb_plan *pl, uint64_t seed, int64_t index, t
                                   int stages)
 {
     turb_status st = TURB_OK;
-    if (stages & TURB_RENDER_WARP) {
+    if ((stages & TURB_RENDER_WARP) && !turb__exposure_instant(pl->exposure)) {
+        /* an exposure's sub-frames, summed into the frame; the blur and sensor once */
+        st = turb__exposure_enqueue(pl, seed, index, pl->render.dev_image, method, pl->render.channels, frame);
+    } else if (stages & TURB_RENDER_WARP) {
         if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
         turb__profile_start(&pl->prof);
         st = turb__warp_enqueue(pl->render.warp, pl->render.dev_image, pl->out, method, frame);
@@ -290,8 +294,12 @@ static turb_status turb_plan_render_cl_locked(turb_plan *pl, uint64_t seed, int6
                               "CL_MEM_READ_WRITE");
     }
     if ((st = turb__render_state_ensure(&pl->render, pl->ctx, pl->H, pl->W, channels)) != TURB_OK) return st;
-    if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
-    st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
+    if (!turb__exposure_instant(pl->exposure)) {
+        st = turb__exposure_enqueue(pl, seed, index, (cl_mem)cl_mem_image, method, channels, (cl_mem)cl_mem_out);
+    } else {
+        if ((st = turb__plan_enqueue_field(pl, seed, index)) != TURB_OK) return st;
+        st = turb__warp_enqueue(pl->render.warp, (cl_mem)cl_mem_image, pl->out, method, (cl_mem)cl_mem_out);
+    }
     if (st == TURB_OK) st = turb__blur_enqueue(pl->blur, seed, index, (cl_mem)cl_mem_out, channels);
     if (st == TURB_OK) st = turb__sensor_enqueue(pl->sensor, seed, index, (cl_mem)cl_mem_out, (size_t)pl->H * pl->W * channels);
     if (st != TURB_OK) return st;

@@ -86,4 +86,5 @@ const turb__method_ops turb__method_paper = {
     .release = turb__one_grid_release,
     .flow_layers = NULL, /* no frozen flow */
     .space_time = NULL,
+    .synthesise_times = NULL,
 };

@@ -149,4 +149,5 @@ const turb__method_ops turb__method_single_grid = {
     .release = turb__one_grid_release,
     .flow_layers = NULL, /* no frozen flow */
     .space_time = NULL,
+    .synthesise_times = NULL,
 };

@@ -564,4 +564,5 @@ const turb__method_ops turb__method_two_scale = {
     .release = release,
     .flow_layers = turb__flow_layers_get,
     .space_time = turb__flow_space_time,
+    .synthesise_times = turb__ts_synthesise_times,
 };

@@ -74,8 +74,9 @@ def camera_options(args):
     return out
 
 
-def add_flow_args(p, fps=True):
-    """--wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py)."""
+def add_flow_args(p, fps=True, exposure=False):
+    """--wind/--wind-profile/--layers/--boiling (frozen flow, docs/frozen_flow.md; checked by turb/cli/flow.py),
+    and --exposure (docs/exposure.md) where frames are rendered (exposure=True)."""
     g = p.add_argument_group("frozen flow (temporally correlated frames; without --wind frames are independent)")
     w = g.add_mutually_exclusive_group()
     w.add_argument("--wind", default=None, metavar="VX,VY",
@@ -88,6 +89,10 @@ def add_flow_args(p, fps=True):
                    help="eddy decorrelation rate in 1/s, >= 0 (default 0: pure frozen flow)")
     if fps:
         g.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    if exposure:
+        g.add_argument("--exposure", type=float, default=None, metavar="SECONDS",
+                       help="exposure time in s, >= 0 (default 0: instantaneous frames); needs --wind: each frame "
+                            "is the mean of the image warped over [t, t + exposure] (docs/exposure.md)")
 
 
 def scene_params(args):

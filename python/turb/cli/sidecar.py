@@ -24,7 +24,8 @@ def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, com
                       "warp": warp, "blur": blur, "format": fmt, "half": bool(half), "compression": compression,
                       "size": f"{shape[1]}x{shape[0]}", "channels": None if channels is None else list(channels),
                       "wind": f.get("wind"), "fps": f.get("fps"), "layers": f.get("layers"),
-                      "boiling": f.get("boiling")})
+                      "boiling": f.get("boiling"),
+                      **({"exposure": f["exposure"]} if f.get("exposure") else {})})
 
 
 class FolderLock:

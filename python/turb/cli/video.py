@@ -50,7 +50,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     g.add_argument("--bit-depth", type=int, default=8, choices=[8, 16],
                    help="integer depth of the stored frames (16: ffv1 only); values are clip(v, 0, 1) scaled")
     p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
-    add_flow_args(p, fps=False)
+    add_flow_args(p, fps=False, exposure=True)
     add_scene_args(p)
     p.set_defaults(func=run)
     return p
@@ -258,7 +258,9 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         from .flow import flow_metadata
         fm = flow_metadata(sim)
         extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
+                 **({"exposure_s": fm["exposure"]} if fm.get("exposure") else {}),
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
+
     def metadata_for(n):
         """The container's tags for a file of n frames (a run cut short holds fewer)."""
         meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
