@@ -478,3 +478,18 @@ def test_dataset_open_checks_member_checksums(small_dataset):
     with pytest.raises(turb.TurbIOError, match=rf"shard {shard.name}, member {member.name}: corrupt") as e:
         list(td.open(small_dataset))
     assert "/tmp" not in str(e.value).replace(str(small_dataset), "")  # no temporary file named
+
+
+def test_decode_exr_error_names_no_temporary_file():
+    # a corrupt EXR member's error named a temporary file (the webdataset decoder)
+    import turb.dataset as td
+    from turb.io.exr import write_exr
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        p = os.path.join(d, "x.exr")
+        write_exr(p, np.zeros((8, 8, 3), np.float32))
+        data = bytearray(open(p, "rb").read())
+    data[:4] = b"junk"
+    with pytest.raises(turb.TurbIOError) as e:
+        td.decode_exr(bytes(data))
+    assert "EXR bytes" in str(e.value) and tempfile.gettempdir() not in str(e.value), str(e.value)

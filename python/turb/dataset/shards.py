@@ -50,13 +50,25 @@ def wds_decoder(key, data):
 
 
 def decode_exr(data):
-    """float32 (H, W, C) array of an EXR file's bytes (a WebDataset decoder helper)."""
+    """float32 (H, W, C) array of an EXR file's bytes (a WebDataset decoder helper).
+
+    Raises
+    ------
+    turb.TurbError
+        Bytes that are not a readable EXR; the message names no temporary file (the
+        bytes pass through one, which the caller never sees).
+    """
+    from .._errors import TurbError
     from ..io.exr import read_exr
     fd, path = tempfile.mkstemp(suffix=".exr")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        return read_exr(path)[0]
+        try:
+            return read_exr(path)[0]
+        except TurbError as e:
+            raise type(e)(str(e).replace(f'"{path}"', "EXR bytes").replace(path, "EXR bytes"),
+                          getattr(e, "status", None)) from None
     finally:
         os.unlink(path)
 
