@@ -8,8 +8,8 @@ import os
 import signal
 import sys
 
-from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options, load_input,
-                      scene_params)
+from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options,
+                      load_input_channels, scene_params)
 
 #: EXR compression of `turb video` frames, chosen by measurement (bench/bench_video.py --disk,
 #: README "Writing video"): uncompressed float32 is the only lossless float output that kept up
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     elif args.codec is not None or args.crf is not None or args.bit_depth != 8:
         raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
     check_frames(args.start, args.frames, "--start")  # before the input is read or a folder made
-    img = load_input(args.input)
+    img, names = load_input_channels(args.input)
     p = scene_params(args)
 
     def on_term(signum, frame):
@@ -82,12 +82,18 @@ def run(args: argparse.Namespace) -> int:
                                method=args.method, warp=args.warp, fmt=args.format, half=args.half,
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
-                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow)
+                               bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
+                               channels=names)
         done = paths
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         if container:
-            print(f"\ninterrupted; {args.output} is finalised with the frames computed so far",
-                  file=sys.stderr)
+            n = getattr(e, "frames_written", None)  # set only once the file is finalised
+            if n is None:
+                print(f"\ninterrupted before the video was written; {args.output} was not written",
+                      file=sys.stderr)
+            else:
+                print(f"\ninterrupted; {args.output} is finalised with the {n} frames computed so far",
+                      file=sys.stderr)
             return 130
         existing = sorted(f for f in os.listdir(args.output) if f.startswith("frame_"))
         last = existing[-1] if existing else None
@@ -104,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
               tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
-              flow=None):
+              flow=None, channels=None):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -117,10 +123,22 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     temporally correlated (frozen flow, at ``flow["fps"]``, which is then also the
     container's rate); its settings go into the container's tags, or for a folder into
     turb_video.json next to the frames, which a resume (``start`` > 0) must match.
+    ``channels``: the names of img's channels (default Y, RGB or RGBA by their count);
+    EXR frames keep any names, PNG frames and containers hold Y, RGB or RGBA only
+    (ValueError before any work otherwise).
     """
     if flow is not None:
         fps = flow["fps"]
+    from ..io.images import check_output_channels, default_channels
     from ..io.video import is_container
+    c = img.shape[2] if img.ndim == 3 else 1
+    channels = default_channels(c) if channels is None else list(channels)
+    if channels is None:
+        raise ValueError(f"img has {c} channels: give their names (channels=...) for a {c}-channel video")
+    if len(channels) != c:
+        raise ValueError(f"channels: {len(channels)} names for {c} channels")
+    check_output_channels(out_dir if is_container(out_dir) else os.path.join(out_dir, f"frame_NNNNNN.{fmt}"),
+                          channels)
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
                                     sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
@@ -129,8 +147,6 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     nw = VIDEO_WRITERS if writers is None else writers
     if not isinstance(nw, int) or isinstance(nw, bool) or not 1 <= nw <= 64:
         raise ValueError(f"writers = {writers!r}: must be an integer in 1..64")
-    from ..io.exr import write_exr
-    from ..io.images import write_image
     from ..simulator import Simulator
     if frames < 1:
         raise ValueError(f"frames = {frames}: must be >= 1")
@@ -138,33 +154,55 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         raise ValueError(f"start = {start}: must be >= 0")
     if fmt not in ("exr", "png"):
         raise ValueError(f"format = {fmt!r}: must be exr or png")
-    side = None
-    if flow is None and start > 0:
-        from .sidecar import SIDECAR
-        if os.path.exists(os.path.join(out_dir, SIDECAR)):
-            raise ValueError(f"--start {start}: the frames in {out_dir} were made with frozen flow (see {SIDECAR}); "
-                             f"resume with the same --wind/--wind-profile, --fps, --layers and --boiling")
-    if flow is not None:
-        from .sidecar import check_sidecar, sidecar_settings
-        side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
-                                tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow)
-        old = check_sidecar(out_dir, side, start) if os.path.isdir(out_dir) else None
+    # the settings that fix the frames go into the folder's sidecar; a later run into
+    # the folder (a resume or not) must match them, checked before anything is written
+    from .. import __version__
+    from .sidecar import FolderLock, check_sidecar, sidecar_settings, write_sidecar
+    side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
+                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels)
+    if os.path.isdir(out_dir):
+        check_sidecar(out_dir, side, start)
     check_out_dir(out_dir)
-    if sim is None:
-        from .flow import simulator_kwargs
-        sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur, **simulator_kwargs(flow))
-    if side is not None:
-        from .. import __version__
-        from .sidecar import write_sidecar
+    lock = FolderLock(out_dir)
+    try:
+        old = check_sidecar(out_dir, side, start)  # again under the lock: another run may have just written it
+        _remove_stale_temporaries(out_dir)
+        if sim is None:
+            from .flow import simulator_kwargs
+            sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
+                            blur=blur, **simulator_kwargs(flow))
         write_sidecar(out_dir, side, sim, start, frames, old, __version__)
+        return _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields,
+                             progress, nw, channels)
+    finally:
+        lock.close()
+
+
+def _remove_stale_temporaries(out_dir):
+    """Remove the temporary files of frames and fields that a killed run left in
+    ``out_dir`` (``.frame_NNNNNN.exr.<id>.tmp`` of turb.io.atomic, ``.frame_NNNNNN.exr.turbtmp.<id>``
+    of the C EXR writer). Called under the folder's lock: no other run is writing them."""
+    from ..io.atomic import is_temporary
+    for name in os.listdir(out_dir):
+        if name.startswith((".frame_", ".field_")) and (is_temporary(name) or ".turbtmp." in name):
+            try:
+                os.unlink(os.path.join(out_dir, name))
+            except FileNotFoundError:
+                pass
+
+
+def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields, progress, nw,
+                  channels):
+    """The frame loop of run_video (the folder locked, its sidecar written)."""
+    from ..io.exr import write_exr
+    from ..io.images import write_image
     bar = Progress(frames) if progress else None
     paths = []
 
     def write(i, frame):
         path = os.path.join(out_dir, f"frame_{i:06d}.{fmt}")
         if fmt == "exr":
-            write_image(path, frame, half=half, compression=compression)
+            write_image(path, frame, half=half, compression=compression, channels=channels)
         else:
             write_image(path, frame, png_level=VIDEO_PNG_LEVEL)
         if save_fields:
@@ -222,15 +260,22 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
                  **({"exposure_s": fm["exposure"]} if fm.get("exposure") else {}),
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
-    meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
-                          tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=frames,
-                          size=f"{w}x{h}", turb_version=__version__, **extra)
-    if flow is not None:
-        meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+
+    def metadata_for(n):
+        """The container's tags for a file of n frames (a run cut short holds fewer)."""
+        meta = scene_metadata(sim.params, seed=getattr(sim, "_seed", seed), method=method,
+                              tolerance=tolerance, warp=warp, fps=fps, first_frame=start, frames=n,
+                              size=f"{w}x{h}", turb_version=__version__, **extra)
+        if flow is not None:
+            meta["frozen_flow"] = json.dumps(fm, sort_keys=True)
+        return meta
+
+    meta = metadata_for(frames)
     bar = Progress(frames) if progress else None
     try:
         write_container(sim.frames(img, frames, start=start, method=warp), path, h, w, c, fps=fps, codec=codec,
-                        crf=crf, bit_depth=bit_depth, metadata=meta, on_frame=bar.step if bar else None)
+                        crf=crf, bit_depth=bit_depth, metadata=meta, on_frame=bar.step if bar else None,
+                        metadata_for=metadata_for)
     finally:
         if bar:
             bar.close()
