@@ -13,25 +13,16 @@ Usage: python bench/bench_sensor.py [--sizes 1024] [--repeat 10]
 import argparse
 import os
 import platform
-import time
 
 import numpy as np
 
 import turb
+from bench_blur import median_time  # the same timing as the blur benchmark
 
 SENSOR = dict(electrons_per_unit=8000.0, full_well=10000.0, gain=10000.0 / 4095, read_noise=3.0,
               dark_current=20.0, exposure_time=0.02, adc_bits=12, black_level=64.0, tone="srgb")
 
 
-def median_time(sim, img, repeat):
-    for i in range(2):
-        sim.render(img, 1000 + i)
-    ts = []
-    for i in range(repeat):
-        t = time.perf_counter()
-        sim.render(img, i)
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def ptc_error(ctx, p, n):
