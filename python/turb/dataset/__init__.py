@@ -30,14 +30,14 @@ from .config import (
     load_config,
     validate_config,
 )
-from .reader import Dataset, open, params_of, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
+from .reader import Dataset, open, params_of, read_frames, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
 from .run import default_workers, generate
 from .sampling import image_choice, scene_of
 from .shards import decode_exr, num_shards, shard_name, wds_decoder
 from .worker import render_shard
 
 __all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError",
-           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS",
+           "params_of", "simulator_of", "read_frames", "PARAM_INPUTS", "OUTPUTS",
            # also public: the reader's class, the config's choices, the pure functions of (seed, k)
            # and the shard helpers (docs/dataset.md, bench/bench_dataset.py)
            "Dataset", "DISTRIBUTIONS", "FORMATS", "LAYOUTS", "scene_of", "image_choice", "shard_name",

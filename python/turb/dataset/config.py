@@ -45,6 +45,9 @@ _DEFAULTS = {
     "fit": "resize", "image_per": "scene", "channels": 3,
 }
 _REQUIRED = ("images", "size", "samples")
+# Keys with no default, absent from the normalised config unless given (so configs without
+# them keep their config_sha256): "clip" (clip.py).
+_OPTIONAL = ("clip",)
 
 
 class DatasetConfigError(InvalidArgumentError):
@@ -200,8 +203,8 @@ def validate_config(config):
     if not isinstance(raw, dict):
         raise DatasetConfigError(f"dataset config must be a JSON object, got {type(raw).__name__}")
     for k in raw:
-        if k not in _DEFAULTS:
-            raise _err(k, f"unknown key; valid keys are {sorted(_DEFAULTS)}")
+        if k not in _DEFAULTS and k not in _OPTIONAL:
+            raise _err(k, f"unknown key; valid keys are {sorted(list(_DEFAULTS) + list(_OPTIONAL))}")
     for k in _REQUIRED:
         if k not in raw:
             raise _err(k, "required key is missing")
@@ -267,11 +270,14 @@ def validate_config(config):
         raise _err("simulator_options", f"must be an object of turb.Simulator keywords, got {opts!r}")
     allowed = _sim_option_names()
     nopts = {}
+    from . import clip
     for k, v in opts.items():
         if k not in allowed:
             raise _err(f"simulator_options.{k}", f"not a turb.Simulator option here; valid: {allowed} "
                                                  f"(method, tolerance, seed are top-level keys)")
-        if _is_int(v):
+        if k == "wind":  # a vector, a profile, or speed and direction distributions (clip.py)
+            nopts[k] = clip.check_wind("simulator_options.wind", v, _err, _check_value)
+        elif _is_int(v):
             nopts[k] = int(v)
         elif _is_real(v) or _is_dist(v):
             nopts[k] = _check_value(f"simulator_options.{k}", v)
@@ -283,6 +289,7 @@ def validate_config(config):
             nopts[k] = v
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
+    cfg = clip.check_config(cfg, raw, _err, _check_value)
 
     # Physics at the extremes of every distribution, each with the others at one value.
     from ..params import Params

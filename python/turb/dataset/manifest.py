@@ -11,8 +11,13 @@ from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 _SCHEMA_CACHE = {}
 
 
-def _schema():
+def _schema(clip=False):
     import pyarrow as pa
+    if clip:  # a clip dataset's rows also have the clip's columns (clip.py)
+        if "clip" not in _SCHEMA_CACHE:
+            from .clip import clip_fields
+            _SCHEMA_CACHE["clip"] = pa.schema(list(_schema()) + [pa.field(n, t) for n, t in clip_fields()])
+        return _SCHEMA_CACHE["clip"]
     if "s" in _SCHEMA_CACHE:
         return _SCHEMA_CACHE["s"]
     f64, i64, s = pa.float64(), pa.int64(), pa.string()
@@ -34,7 +39,7 @@ def _schema():
 def _write_parquet(path, rows, what):
     import pyarrow as pa
     import pyarrow.parquet as pq
-    table = pa.Table.from_pylist(rows, schema=_schema())
+    table = pa.Table.from_pylist(rows, schema=_schema(clip=bool(rows) and "clip_frames" in rows[0]))
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf)
     _atomic_write_bytes(path, buf.getvalue().to_pybytes(), what)

@@ -6,6 +6,8 @@ import json
 import os
 from collections import OrderedDict
 
+import numpy as np
+
 from .._errors import TurbError, TurbIOError
 from .config import OUTPUTS, PARAM_INPUTS
 from .manifest import _read_parquet
@@ -65,7 +67,67 @@ class Dataset:
                 for o in OUTPUTS:
                     if r[f"file_{o}"]:
                         s[o] = self._member(shard, members, r[f"file_{o}"], r.get(f"sha256_{o}"))
+                    elif r.get(f"files_{o}"):  # a clip: (frames, H, W, C)
+                        s[o] = np.stack([self._member(shard, members, n, h)
+                                         for n, h in zip(r[f"files_{o}"], r[f"sha256s_{o}"])])
                 yield s
+
+    def read_frames(self, index, a, b, outputs=None):
+        """Frames [a, b) of clip ``index``, reading only their members from its shard.
+
+        Parameters
+        ----------
+        index : int
+            The clip's sample index (the manifest's ``index``).
+        a, b : int
+            The window, 0 <= a < b <= the clip's frames.
+        outputs : sequence of str, optional
+            Per-frame outputs to read (default: all the dataset holds).
+
+        Returns
+        -------
+        dict
+            ``meta`` (the manifest row), ``frames`` (the Simulator frame indices
+            ``clip_t0 + a .. clip_t0 + b - 1``) and per output a float32 array
+            (b - a, H, W, C), each member checked against the manifest's sha256.
+
+        Raises
+        ------
+        turb.InvalidArgumentError
+            Not a clip dataset, no such index, a window outside the clip, an unknown output.
+        turb.TurbIOError
+            A missing, unreadable or corrupt member.
+        """
+        from .._errors import InvalidArgumentError
+        from .clip import FRAME_OUTPUTS, window
+        from .shards import _read_named
+        if "clip" not in self.info["config"]:
+            raise InvalidArgumentError(f"dataset {self.path!r} holds single frames, not clips: "
+                                       f"read_frames needs a config with \"clip\"")
+        rows = self._by_index()
+        if isinstance(index, bool) or not isinstance(index, int) or index not in rows:
+            raise InvalidArgumentError(f"index = {index!r}: must be a clip's index, 0..{len(self) - 1}")
+        r = rows[index]
+        a, b = window(r["clip_frames"], a, b)
+        held = [o for o in FRAME_OUTPUTS if r.get(f"files_{o}")]
+        if outputs is None:
+            outputs = held
+        if isinstance(outputs, str) or any(o not in held for o in outputs):
+            raise InvalidArgumentError(f"outputs = {outputs!r}: must be a list of the clip's outputs {held}")
+        want = {o: list(zip(r[f"files_{o}"][a:b], r[f"sha256s_{o}"][a:b])) for o in outputs}
+        members = _read_named(os.path.join(self.path, "shards", r["shard"]), self.layout,
+                              [n for o in outputs for n, _ in want[o]])
+        if members is None:
+            raise TurbIOError(f"dataset {self.path!r}: shard {r['shard']} is missing or unreadable")
+        out = {"meta": r, "frames": list(range(r["clip_t0"] + a, r["clip_t0"] + b))}
+        for o in outputs:
+            out[o] = np.stack([self._member(r["shard"], members, n, h) for n, h in want[o]])
+        return out
+
+    def _by_index(self):
+        if getattr(self, "_index", None) is None:
+            self._index = {r["index"]: r for r in self.manifest}
+        return self._index
 
     def _member(self, shard, members, name, sha256):
         """The decoded member ``name`` of ``shard``, checked against the manifest's sha256:
@@ -81,6 +143,12 @@ class Dataset:
             return _decode(data, name)
         except (TurbError, ValueError, OSError) as e:
             raise TurbIOError(f"{where}: not readable ({type(e).__name__})") from None
+
+
+def read_frames(path, index, a, b, outputs=None):
+    """Frames [a, b) of clip ``index`` of the dataset in ``path``
+    (:meth:`Dataset.read_frames`; only those members are read)."""
+    return Dataset(path).read_frames(index, a, b, outputs)
 
 
 def open(path):  # noqa: A001  (turb.dataset.open mirrors the usual reader name)

@@ -55,6 +55,8 @@ def scene_of(cfg, scene):
         opts[k] = _draw(v, seed, _STREAM_PARAM, scene, _name_key("sim." + k)) if _is_dist(v) else v
     from . import camera
     opts = camera.draw_options(opts, seed, scene, _draw, _name_key, _STREAM_PARAM)
+    from . import clip
+    opts = clip.draw_options(opts, cfg, seed, scene, _draw, _name_key, _STREAM_PARAM)
     return _base_inputs(vals), opts
 
 

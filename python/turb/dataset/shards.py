@@ -109,6 +109,34 @@ def _read_members(path, layout):
         return None
 
 
+def _read_named(path, layout, names):
+    """{name: bytes} of the named members of a shard only (a tar is scanned header by header
+    and only those members' data is read), or None if the shard is missing or unreadable.
+    A name the shard lacks is absent from the result."""
+    want = set(names)
+    try:
+        if layout == "tar":
+            out = {}
+            with tarfile.open(path, "r:") as tf:
+                for ti in tf:
+                    if ti.isfile() and ti.name in want:
+                        out[ti.name] = tf.extractfile(ti).read()
+                        if len(out) == len(want):
+                            break
+            return out
+        out = {}
+        for n in names:
+            p = os.path.join(path, n)
+            if os.path.isfile(p):
+                with builtins.open(p, "rb") as fh:
+                    out[n] = fh.read()
+        if not os.path.isdir(path):
+            return None
+        return out
+    except (OSError, tarfile.TarError):
+        return None
+
+
 def _shard_ok(path, rows, layout):
     """True if the shard holds exactly the files of its manifest rows, checksums matching."""
     if not os.path.exists(path):
@@ -121,6 +149,8 @@ def _shard_ok(path, rows, layout):
         for o in OUTPUTS + ("json",):
             if r.get(f"file_{o}"):
                 want[r[f"file_{o}"]] = r[f"sha256_{o}"]
+            # a clip's per-frame members (clip.py)
+            want.update(zip(r.get(f"files_{o}") or (), r.get(f"sha256s_{o}") or ()))
     if set(got) != set(want):
         return False
     return all(hashlib.sha256(got[n]).hexdigest() == h for n, h in want.items())

@@ -13,7 +13,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ..params import _DERIVED
-from . import camera
+from . import camera, clip
 from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 from .sampling import _fit, _load_source, image_choice, scene_of
 from .shards import _shard_range, shard_name
@@ -165,15 +165,22 @@ def render_shard(cfg, j):
         built += new
         src, u = image_choice(cfg, k)
         clean, box = _image(src, cfg, u)
-        field = sim.field(k)
-        # the Simulator's own frame: warp and, when the plan blurs, the blur (simulator_of(meta)
-        # .render(clean, index) reproduces it)
-        distorted = sim.render(clean, k, method=cfg["warp"])
-        components = camera.render_components(sim, clean, k, cfg["warp"], cfg["outputs"])
-        t2 = time.perf_counter()
         key = f"{k:09d}"
-        data = {"clean": clean, "distorted": distorted, "field": field, **components}
-        enc = {o: _encode(data[o], fmt, o, cfg["compression"]) for o in cfg["outputs"]}
+        if cfg.get("clip") is None:
+            field = sim.field(k)
+            # the Simulator's own frame: warp and, when the plan blurs, the blur (simulator_of(meta)
+            # .render(clean, index) reproduces it)
+            distorted = sim.render(clean, k, method=cfg["warp"])
+            components = camera.render_components(sim, clean, k, cfg["warp"], cfg["outputs"])
+            t2 = time.perf_counter()
+            data = {"clean": clean, "distorted": distorted, "field": field, **components}
+            enc = {o: _encode(data[o], fmt, o, cfg["compression"]) for o in cfg["outputs"]}
+            frames, clip_cols = [], {}
+        else:  # a clip: frames t0 .. t0 + N - 1, rendered and encoded as a stream (clip.py)
+            frames, clip_cols = clip.render_clip(sim, clean, k, cfg, _encode)
+            t2 = time.perf_counter()  # the clip's frames overlap their encoding: counted as frames
+            enc = {"clean": _encode(clean, fmt, "clean", cfg["compression"])} if "clean" in cfg["outputs"] else {}
+            clip_cols.update(clip.clip_columns(cfg, k, opts, sim))
         t3 = time.perf_counter()
         p = Params(**inputs)
         row = {"index": k, "scene": scene, "key": key, "shard": shard_name(cfg, j), "seed": cfg["seed"]}
@@ -190,14 +197,21 @@ def render_shard(cfg, j):
                     "channels": int(clean.shape[2])})
         for o in OUTPUTS:
             row[f"file_{o}"] = f"{key}.{o}.{fmt}" if o in enc else None
+        row.update(clip_cols)
         meta = json.dumps(row, sort_keys=True).encode()
         row["file_json"] = f"{key}.json"
         for o in OUTPUTS:
             row[f"sha256_{o}"] = hashlib.sha256(enc[o]).hexdigest() if o in enc else None
         row["sha256_json"] = hashlib.sha256(meta).hexdigest()
+        if clip_cols:
+            sums = {name: hashlib.sha256(b).hexdigest() for name, b in frames}
+            for o in clip.FRAME_OUTPUTS:
+                names = clip_cols[f"files_{o}"]
+                row[f"sha256s_{o}"] = None if names is None else [sums[n] for n in names]
         for o in OUTPUTS:
             if o in enc:
                 members.append((row[f"file_{o}"], enc[o]))
+        members.extend(frames)
         members.append((row["file_json"], meta))
         rows.append(row)
         t_plan += t1 - t0
