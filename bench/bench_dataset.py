@@ -24,6 +24,15 @@ Columns:
   error reached    the largest realised covariance error in the manifest (units of sigma^2)
 
 Usage: python bench/bench_dataset.py [--quick] [--sizes 256,1024] [--samples 32] [--fps 4] [--repeat 3]
+       python bench/bench_dataset.py --clips [--quick] [--sizes 256] [--clips-n 4] [--frames 16]
+
+--clips: clip samples (docs/dataset.md, "Clips"): one fig10 scene with wind 1 m/s at 30
+frames/s, outputs clean, distorted and field as zip-EXR, one shard per 2 clips; clip
+samples/s and frames/s of generate() in a plain loop and on 1 and 2 LocalCluster workers,
+against the fastest sensible baseline in the same run: a plain loop over
+Simulator.frames (the simulator's video stream) of the same frames with the same encodes
+and the same tar writes, and, for the video rate itself, Simulator.frames with no encode
+or write.
 """
 
 import argparse
@@ -210,5 +219,145 @@ def main():
           "geometry instead and skips the measurement for Cn²-only draws (columns 2 vs 3).")
 
 
+def clip_config(size, clips, frames):
+    return {"images": ["chart"], "size": [size, size], "samples": clips, "frames_per_scene": clips,
+            "seed": 13, "samples_per_shard": 2, "scene": {"preset": "fig10"},
+            "outputs": ["clean", "distorted", "field"], "format": "exr",
+            "clip": {"frames": frames, "fps": 30, "wind": [1.0, 0.0]}}
+
+
+def warm_clip(size):
+    """One clip of `size` in this process, so the plan is cached and the programs compiled."""
+    cfg = td.validate_config(clip_config(size, 1, 2))
+    td.render_shard(cfg, 0)
+    return os.getpid()
+
+
+def plain_clips(cfg, sim):
+    """The baseline: the same frames through Simulator.frames with the same EXR encodes and
+    the same tar shards (no manifest, no checksums, no Dask). Returns seconds."""
+    from turb.chart import test_chart
+    from turb.dataset.shards import _write_shard
+    from turb.dataset.worker import _encode
+    h, w = cfg["size"]
+    n = cfg["clip"]["frames"]
+    clean = test_chart(max(h, 64), max(w, 64))
+    d = tempfile.mkdtemp(prefix="turb-bench-clip-")
+    try:
+        t0 = time.perf_counter()
+        for j in range(-(-cfg["samples"] // cfg["samples_per_shard"])):
+            members = []
+            for k in range(j * cfg["samples_per_shard"], min(cfg["samples"], (j + 1) * cfg["samples_per_shard"])):
+                key = f"{k:09d}"
+                members.append((f"{key}.clean.exr", _encode(clean, "exr", "clean")))
+                for t, frame in sim.frames(clean, n, start=n * k):
+                    f = t - n * k
+                    members.append((f"{key}.distorted.{f:05d}.exr", _encode(frame, "exr", "distorted")))
+                    members.append((f"{key}.field.{f:05d}.exr", _encode(sim.field(t), "exr", "field")))
+            _write_shard(os.path.join(d, f"shard-{j:06d}.tar"), members, "tar")
+        return time.perf_counter() - t0
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def video_rate(cfg, sim):
+    from turb.chart import test_chart
+    h, w = cfg["size"]
+    n = cfg["clip"]["frames"]
+    clean = test_chart(max(h, 64), max(w, 64))
+    t0 = time.perf_counter()
+    for k in range(cfg["samples"]):
+        for _ in sim.frames(clean, n, start=n * k):
+            pass
+    return time.perf_counter() - t0
+
+
+def run_clips(cfg, client, workers):
+    d = tempfile.mkdtemp(prefix="turb-bench-clips-")
+    try:
+        t0 = time.perf_counter()
+        res = td.generate(cfg, d, client=client, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+        err = max(r["covariance_error"] for r in td.open(d).manifest)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return wall, res, err
+
+
+def clips_main(args):
+    from distributed import Client, LocalCluster
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    ctx = turb.Context()
+    print(f"# turb dataset clip throughput\n\ndevice: {ctx.device_name}; host: {os.cpu_count()} CPU cores; "
+          f"load average {os.getloadavg()[0]:.1f}; dask {__import__('dask').__version__}\n")
+    sizes = [int(s) for s in (args.sizes if args.sizes != "256,1024" else "256").split(",")]
+    nclips = args.clips_n or 4
+    frames = args.frames or (8 if args.quick else 16)
+    clusters = {}
+    rows = []
+    try:
+        for n in (1, 2):
+            cl = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                              silence_logs=logging.ERROR)
+            c = Client(cl)
+            c.wait_for_workers(n)
+            clusters[n] = (cl, c)
+        for size in sizes:
+            cfg = td.validate_config(clip_config(size, nclips, frames))
+            warm_clip(size)
+            for n in (1, 2):
+                clusters[n][1].run(warm_clip, size)
+            from turb.dataset.sampling import scene_of
+            from turb.dataset.worker import _plan
+            inputs, opts = scene_of(cfg, 0)
+            sim = _plan(inputs, cfg, opts)[0]  # the cached plan generate() uses: no plan in the timings
+            best = {}
+            for _ in range(args.repeat or (1 if args.quick else 3)):  # interleaved: load drifts
+                for name in ("video", "baseline", "plain", 1, 2):
+                    if name == "video":
+                        t, err = video_rate(cfg, sim), sim.covariance_error
+                    elif name == "baseline":
+                        t, err = plain_clips(cfg, sim), sim.covariance_error
+                    else:
+                        c = None if name == "plain" else clusters[name][1]
+                        t, _, err = run_clips(cfg, c, 0 if name == "plain" else None)
+                    if name not in best or t < best[name][0]:
+                        best[name] = (t, err)
+            base = nclips / best["baseline"][0]
+            for name in ("video", "baseline", "plain", 1, 2):
+                t, err = best[name]
+                rows.append((size, name, nclips / t, nclips * frames / t, nclips / t / base, err, t))
+            rows.append((size, "efficiency", (nclips / best[2][0]) / (2 * nclips / best[1][0])))
+    finally:
+        for cl, c in clusters.values():
+            c.close()
+            cl.close()
+    print(f"{nclips} clips of {frames} frames per row, fig10, wind 1 m/s, 30 frames/s, "
+          f"clean + distorted + field as zip-EXR; the fastest of the repeats\n")
+    print("| size | run | clips/s | frames/s | vs baseline | error reached | wall s |")
+    print("|---|---|---|---|---|---|---|")
+    labels = {"video": "Simulator.frames alone (video rate, no encode, no write)",
+              "baseline": "baseline: Simulator.frames + the same encodes and tar writes",
+              "plain": "turb dataset, plain loop (workers=0)"}
+    for r in rows:
+        if r[1] == "efficiency":
+            print(f"| {r[0]}² | scaling efficiency 2 workers / (2 x 1 worker) | **{r[2]:.2f}** | | | | |")
+            continue
+        size, name, cps, fps, rel, err, t = r
+        label = labels.get(name) or f"turb dataset, LocalCluster {name} worker{'s' * (name > 1)}"
+        print(f"| {size}² | {label} | {cps:.3f} | {fps:.1f} | {rel:.2f} | {err:.2g} | {t:.1f} |")
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+    if "--clips" in sys.argv:
+        ap = argparse.ArgumentParser(description="clip throughput of turb dataset")
+        ap.add_argument("--clips", action="store_true")
+        ap.add_argument("--quick", action="store_true")
+        ap.add_argument("--sizes", default="256,1024")
+        ap.add_argument("--clips-n", type=int, default=None, help="clips per run (default 4)")
+        ap.add_argument("--frames", type=int, default=None, help="frames per clip (default 16; quick 8)")
+        ap.add_argument("--repeat", type=int, default=None)
+        clips_main(ap.parse_args())
+    else:
+        main()

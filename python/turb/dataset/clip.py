@@ -121,7 +121,7 @@ def check_config(cfg, raw, err, check_value):
                                "frozen flow (wind [vx, vy] m/s or {\"speed\": ..., \"direction\": ...}; "
                                "[0, 0] for a still atmosphere)")
     wind = check_wind("clip.wind", clip["wind"], err, check_value)
-    if isinstance(wind, list) and len(wind) != 2:
+    if isinstance(wind, list) and (len(wind) != 2 or any(isinstance(x, list) for x in wind)):
         raise err("clip.wind", f"must be one vector [vx, vy] (the manifest records wind_x, wind_y), got {wind!r}")
     norm = {"frames": n, "fps": fps, "wind": wind,
             "exposure": check_value("clip.exposure", clip.get("exposure", 0.0))}
