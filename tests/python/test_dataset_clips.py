@@ -282,7 +282,7 @@ BAD = [
     ({"clip": {"frames": 3, "wind": [1, 0]}, "method": "paper"}, "method"),
     # longer than the scene allows: a clip too large for one task, frames past 2^40 exposed
     ({"clip": {"frames": 2000, "wind": [1, 0]}, "size": [512, 512]}, "clip.frames"),
-    ({"clip": {"frames": 100000, "wind": [1, 0], "exposure": 1e6}, "size": [4, 4], "samples": 10**7},
+    ({"clip": {"frames": 100000, "wind": [1, 0], "exposure": 1e6}, "size": [4, 4], "samples": 11 * 10**6},
      "clip.frames"),
     ({"simulator_options": {"exposure": 0.01}}, "simulator_options.exposure"),
     ({"simulator_options": {"wind": [1, 0], "exposure": -1}}, "simulator_options.exposure"),

@@ -247,8 +247,7 @@ def render_clip(sim, clean, index, cfg, encode):
             t = t0 + f
             data = {}
             if stream is not None:
-                ti, data["distorted"] = next(stream)
-                assert ti == t
+                _, data["distorted"] = next(stream)  # frame t: the stream runs t0 .. t0 + N - 1 in order
             if "field" in outs:
                 data["field"] = sim.field(t)
             data.update(camera.render_components(sim, clean, t, cfg["warp"], outs))

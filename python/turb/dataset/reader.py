@@ -105,9 +105,10 @@ class Dataset:
             raise InvalidArgumentError(f"dataset {self.path!r} holds single frames, not clips: "
                                        f"read_frames needs a config with \"clip\"")
         rows = self._by_index()
-        if isinstance(index, bool) or not isinstance(index, int) or index not in rows:
+        from .config import _is_int
+        if not _is_int(index) or int(index) not in rows:
             raise InvalidArgumentError(f"index = {index!r}: must be a clip's index, 0..{len(self) - 1}")
-        r = rows[index]
+        r = rows[int(index)]
         a, b = window(r["clip_frames"], a, b)
         held = [o for o in FRAME_OUTPUTS if r.get(f"files_{o}")]
         if outputs is None:
