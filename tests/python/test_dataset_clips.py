@@ -23,7 +23,8 @@ pytest.importorskip("pyarrow")
 N = 5  # frames per clip
 CLIP_CFG = {"images": ["chart"], "size": [32, 24], "samples": 4, "frames_per_scene": 2, "seed": 9,
             "scene": {"preset": "fig10", "cn2": {"loguniform": [2e-15, 2e-14]}},
-            "outputs": ["clean", "distorted", "field", "tilt"], "samples_per_shard": 2,
+            "outputs": ["clean", "distorted", "field", "tilt", "blur"], "samples_per_shard": 2,
+            "simulator_options": {"blur": "mean"},
             "clip": {"frames": N, "fps": 30,
                      "wind": {"speed": {"uniform": [0.5, 1.5]}, "direction": {"uniform": [0, 360]}}}}
 
@@ -51,19 +52,21 @@ def test_clip_members_and_manifest_rows(clips):
             key = f"{k:09d}"
             want.append(f"{key}.clean.exr")
             for f in range(N):
-                want += [f"{key}.distorted.{f:05d}.exr", f"{key}.field.{f:05d}.exr", f"{key}.tilt.{f:05d}.exr"]
+                want += [f"{key}.{o}.{f:05d}.exr" for o in ("distorted", "field", "tilt", "blur")]
             want.append(f"{key}.json")
         assert names == want
     for r in ds.manifest:
         k = r["index"]
         assert r["clip_frames"] == N and r["clip_t0"] == N * k and r["fps"] == 30.0 and r["exposure"] == 0.0
         assert r["files_distorted"] == [f"{k:09d}.distorted.{f:05d}.exr" for f in range(N)]
-        assert r["files_blur"] is None and r["file_distorted"] is None and r["file_clean"] == f"{k:09d}.clean.exr"
+        assert r["files_blur"][-1] == f"{k:09d}.blur.{N - 1:05d}.exr" and r["file_distorted"] is None
+        assert r["file_clean"] == f"{k:09d}.clean.exr"
         # the drawn wind: speed in [0.5, 1.5], recorded as the vector the Simulator got
         speed = math.hypot(r["wind_x"], r["wind_y"])
         assert 0.5 <= speed <= 1.5
         assert json.loads(r["simulator_options"]) == {"wind": [r["wind_x"], r["wind_y"]], "frame_rate": 30.0,
-                                                      "exposure": 0.0}
+                                                      "exposure": 0.0, "blur": "mean"}
+        assert r["blur"] == "mean"
         got, _ = _members(os.path.join(clips, "shards", r["shard"]))
         side = json.loads(got[f"{k:09d}.json"])
         for c in ("clip_frames", "clip_t0", "fps", "wind_x", "wind_y", "exposure", "seed", "files_field"):
@@ -87,7 +90,9 @@ def test_every_frame_reproduces_from_its_manifest_row(clips):
             t = meta["clip_t0"] + f  # frame f of the clip is Simulator frame t0 + f
             assert np.array_equal(sim.render(s["clean"], t, method=meta["warp"]), s["distorted"][f])
             assert np.array_equal(sim.field(t), s["field"][f])
+            # the components of the same realisation (docs/dataset.md, "Components")
             assert np.array_equal(sim.render(s["clean"], t, method=meta["warp"], stages=("warp",)), s["tilt"][f])
+            assert np.array_equal(sim.render(s["clean"], t, method=meta["warp"], stages=("blur",)), s["blur"][f])
         assert not np.array_equal(s["distorted"][0], s["distorted"][1])
         sim.close()
 
@@ -106,10 +111,10 @@ def test_window_read_returns_exactly_those_members(clips, monkeypatch):
     monkeypatch.setattr(tarfile.TarFile, "extractfile", spy)
     w = td.read_frames(clips, 3, 1, 4)
     key = f"{3:09d}"
-    want = [f"{key}.{o}.{f:05d}.exr" for o in ("distorted", "field", "tilt") for f in (1, 2, 3)]
+    want = [f"{key}.{o}.{f:05d}.exr" for o in ("distorted", "field", "tilt", "blur") for f in (1, 2, 3)]
     assert sorted(read) == sorted(want)  # only the window's members were read
-    assert w["frames"] == [16, 17, 18] and set(w) == {"meta", "frames", "distorted", "field", "tilt"}
-    for o in ("distorted", "field", "tilt"):
+    assert w["frames"] == [16, 17, 18] and set(w) == {"meta", "frames", "distorted", "field", "tilt", "blur"}
+    for o in ("distorted", "field", "tilt", "blur"):
         assert w[o].shape[0] == 3
         for i, f in enumerate((1, 2, 3)):
             assert np.array_equal(w[o][i], td.decode_exr(got[f"{key}.{o}.{f:05d}.exr"]))
@@ -130,7 +135,7 @@ def test_read_frames_bad_input(clips, args, match):
     with pytest.raises(turb.InvalidArgumentError, match=match):
         td.read_frames(clips, *args)
     with pytest.raises(turb.InvalidArgumentError, match="outputs"):
-        td.read_frames(clips, 0, 0, 1, outputs=["blur"])
+        td.read_frames(clips, 0, 0, 1, outputs=["clean"])
 
 
 def test_read_frames_refuses_a_single_frame_dataset(tmp_path):
@@ -243,7 +248,7 @@ def test_two_workers_give_the_same_bytes(clips, tmp_path):
 def test_default_shards_hold_whole_scenes_of_clips():
     raw = {k: v for k, v in CLIP_CFG.items() if k != "samples_per_shard"}
     cfg = td.validate_config(dict(raw, samples=40, size=[256, 256], clip=dict(CLIP_CFG["clip"], frames=30)))
-    # 30 frames x (3 + 2 + 3 channels) x 256^2 x 4 B = 60 MiB + the clean 0.75 MiB: one clip per
+    # 30 frames x (3 + 2 + 3 + 3 channels) x 256^2 x 4 B = 82.5 MiB + the clean 0.75 MiB: one clip per
     # 64 MiB, rounded up to a whole scene of 2 clips
     assert cfg["samples_per_shard"] == 2
     cfg = td.validate_config(dict(raw, samples=40, size=[16, 16], clip=dict(CLIP_CFG["clip"], frames=4)))

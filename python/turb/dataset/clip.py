@@ -15,6 +15,9 @@ Called from config.py (:func:`check_wind`, :func:`check_config`), sampling.py
 from __future__ import annotations
 
 import math
+import numbers
+
+import numpy as np
 
 # Outputs stored once per clip (the clean image is shared by its frames); the others per frame.
 SHARED_OUTPUTS = ("clean",)
@@ -81,6 +84,11 @@ def check_wind(key, v, err, check_value):
     return {"speed": speed, "direction": direction}
 
 
+def _is_int(v):
+    # config.py's check (config.py imports this module, so it is not imported from there)
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
 def _corners(v):
     if not isinstance(v, dict):
         return [float(v)]
@@ -108,7 +116,6 @@ def check_config(cfg, raw, err, check_value):
     n = clip.get("frames")
     if n is None:
         raise err("clip.frames", "required key is missing (frames per clip)")
-    from .config import _is_int
     if not _is_int(n) or not 1 <= n <= MAX_FRAMES:
         raise err("clip.frames", f"must be an integer in 1..{MAX_FRAMES}, got {n!r}")
     n = int(n)
@@ -272,7 +279,6 @@ def clip_columns(cfg, index, opts, sim):
 def window(n, a, b):
     """Check a frame window [a, b) of an n-frame clip; returns (a, b) as ints."""
     from .._errors import InvalidArgumentError
-    from .config import _is_int
     if not _is_int(a) or not _is_int(b) or not 0 <= a < b <= n:
         raise InvalidArgumentError(f"frames [a, b) = [{a!r}, {b!r}): must be integers with "
                                    f"0 <= a < b <= {n} (the clip's frames)")
