@@ -27,18 +27,19 @@ from .config import (
     OUTPUTS,
     PARAM_INPUTS,
     DatasetConfigError,
+    DatasetWarning,
     load_config,
     validate_config,
 )
 from .reader import Dataset, open, params_of, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
-from .run import default_workers, generate
+from .run import default_workers, generate, warm_up
 from .sampling import image_choice, scene_of
 from .shards import decode_exr, num_shards, shard_name, wds_decoder
 from .worker import render_shard
 
-__all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError",
+__all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError", "DatasetWarning",
            "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS",
            # also public: the reader's class, the config's choices, the pure functions of (seed, k)
            # and the shard helpers (docs/dataset.md, bench/bench_dataset.py)
            "Dataset", "DISTRIBUTIONS", "FORMATS", "LAYOUTS", "scene_of", "image_choice", "shard_name",
-           "num_shards", "render_shard", "default_workers", "wds_decoder", "decode_exr"]
+           "num_shards", "render_shard", "default_workers", "warm_up", "wds_decoder", "decode_exr"]

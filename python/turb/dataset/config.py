@@ -51,6 +51,11 @@ class DatasetConfigError(InvalidArgumentError):
     """A dataset config is invalid; the message names the key and what it accepts."""
 
 
+class DatasetWarning(UserWarning):
+    """A dataset config leaves the range the model is tested in (docs/dataset.md) or changes
+    its images (upscaling); the dataset is still written, and dataset.json keeps the lines."""
+
+
 def _err(key, msg):
     return DatasetConfigError(f"dataset config: {key}: {msg}")
 
@@ -146,7 +151,9 @@ def _support(v):
     return list(arg) if kind != "choice" else sorted(set(arg))
 
 
-def _expand_images(images):
+def _expand_images(images, origin=None):
+    """Absolute paths (or "chart") of the config's images; ``origin`` (a list) receives the
+    index of the pattern each one came from, for the error messages of the decode check."""
     if isinstance(images, str):
         images = [images]
     if not isinstance(images, list) or not images:
@@ -157,6 +164,8 @@ def _expand_images(images):
             raise _err(f"images[{i}]", f"must be a non-empty string, got {pat!r}")
         if pat == "chart":
             out.append("chart")
+            if origin is not None:
+                origin.append(i)
             continue
         hits = sorted(_glob.glob(os.path.expanduser(pat), recursive=True))
         hits = [h for h in hits if os.path.isfile(h)]
@@ -167,6 +176,8 @@ def _expand_images(images):
             if ext not in (".exr", ".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp"):
                 raise _err(f"images[{i}]", f"{h!r}: not an image (.exr, .png, .tif, .jpg, .bmp)")
             out.append(os.path.abspath(h))
+            if origin is not None:
+                origin.append(i)
     return out
 
 
@@ -178,9 +189,12 @@ def _sim_option_names():
 def validate_config(config):
     """Check a config and return it normalised (defaults filled in, globs expanded).
 
-    Every check runs before any device work: unknown keys, types and ranges, the image
-    files, and the physics of the extreme values of every distribution (each is turned
-    into a :class:`turb.Params` with the other inputs at the preset's values).
+    Every check runs before any file or device work: unknown keys, types and ranges,
+    every ``simulator_options`` value through the Simulator's own checks, every source
+    image decoded, and the physics of the extreme values of every distribution (each is
+    turned into a :class:`turb.Params` with the other inputs at the preset's values)
+    against the model's valid range (docs/dataset.md): outside a hard limit the config is
+    refused, outside the tested range a :class:`DatasetWarning` is issued.
 
     Parameters
     ----------
@@ -196,6 +210,15 @@ def validate_config(config):
     DatasetConfigError
         Naming the offending key and what it accepts.
     """
+    import warnings
+    cfg, notes = _validate(config)
+    for n in notes:
+        warnings.warn(n, DatasetWarning, stacklevel=2)
+    return cfg
+
+
+def _validate(config):
+    """(normalised config, warning lines): validate_config without issuing the warnings."""
     raw = load_config(config)
     if not isinstance(raw, dict):
         raise DatasetConfigError(f"dataset config must be a JSON object, got {type(raw).__name__}")
@@ -208,7 +231,8 @@ def validate_config(config):
     cfg = copy.deepcopy(_DEFAULTS)
     cfg.update(raw)
 
-    cfg["images"] = _expand_images(cfg["images"])
+    origin = []
+    cfg["images"] = _expand_images(cfg["images"], origin)
     size = cfg["size"]
     if isinstance(size, int) and not isinstance(size, bool):
         size = [size, size]
@@ -230,7 +254,7 @@ def validate_config(config):
     _choice_key(cfg, "fit", ("resize", "crop"))
     _choice_key(cfg, "image_per", ("scene", "sample"))
     _choice_key(cfg, "channels", (1, 3))
-    if cfg["samples_per_shard"] is None and "samples_per_shard" not in raw:
+    if cfg["samples_per_shard"] is None:
         cfg["samples_per_shard"] = _default_shard(cfg)
     cfg["samples_per_shard"] = _int_key(cfg, "samples_per_shard", 1)
     from ..simulator import METHODS, WARP_METHODS
@@ -284,34 +308,28 @@ def validate_config(config):
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 
-    # Physics at the extremes of every distribution, each with the others at one value.
-    from ..params import Params
-    centre = {k: _support(v)[0] for k, v in norm.items() if k != "preset"}
-    for k, v in norm.items():
-        if k == "preset":
-            continue
-        for x in _support(v):
-            try:
-                pp = Params(**_base_inputs({"preset": pname, **centre, k: x}))
-            except (ValueError, TypeError) as e:
-                raise _err(f"scene.{k}", f"value {x:g} is invalid: {e}") from None
-            # the plan's limits (libturb/src/plan/plan.c), checked here before any work
-            if not pp.sigma_px <= 1e20:
-                raise _err(f"scene.{k}", f"value {x:g} gives sigma_px = {pp.sigma_px:g} px: "
-                                         f"must be <= 1e20 px")
-            if not 0.01 <= pp.f_theta_d_px <= 1e12:
-                raise _err(f"scene.{k}", f"value {x:g} gives f_theta_d_px = {pp.f_theta_d_px:g} px: "
-                                         f"must be in [0.01, 1e12] px")
-    return cfg
+    notes = []
+    for check in VALIDATORS:
+        notes += check(cfg, {"origin": origin, "preset": pname}) or []
+    return cfg, notes
+
+
+# Default shards: at least this many when the samples allow (whole scenes), so that the
+# workers of a cluster and of a training loop's DataLoader (num_workers) each get shards;
+# a pure function of the config (not of the worker count), so the bytes are the same on
+# any cluster and a rerun with other workers resumes the same shards.
+_MIN_SHARDS = 16
+_SHARD_BYTES = 64 << 20
 
 
 def _default_shard(cfg):
-    """Whole scenes holding about 64 MiB of raw float32 outputs (at most 1000 samples):
-    a task's encoded bytes stay well within a worker's memory at any size."""
+    """Whole scenes: about samples / 16 per shard (at least one scene), at most 64 MiB of raw
+    float32 outputs and 1000 samples, so a task's bytes stay well within a worker's memory."""
     h, w = cfg["size"]
     fps = cfg["frames_per_scene"]
     per = 4 * h * w * (2 * cfg["channels"] + 2)
-    n = max(1, min(1000, (64 << 20) // per))
+    cap = max(1, min(1000, _SHARD_BYTES // per))
+    n = min(cap, -(-cfg["samples"] // _MIN_SHARDS))
     return fps * max(1, n // fps)
 
 
@@ -347,3 +365,10 @@ def _base_inputs(scene_values):
         if missing:
             raise _err("scene", f"without a preset these inputs must be given: {missing}")
     return kw
+
+
+from . import checks as _checks  # noqa: E402  (they use the helpers above)
+
+# The whole-config checks, in order, before any file or device work: fn(cfg, ctx) -> warning
+# lines, raising DatasetConfigError (checks.py). A new config section appends its own.
+VALIDATORS = [_checks.simulator_options, _checks.images, _checks.physics]

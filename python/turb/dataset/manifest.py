@@ -19,11 +19,12 @@ def _schema():
     fields = [("index", i64), ("scene", i64), ("key", s), ("shard", s), ("seed", i64)]
     fields += [(n, f64) for n in PARAM_INPUTS]
     fields += [(n, f64) for n in _DERIVED]
-    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s)]
+    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s), ("rytov_variance", f64)]
     fields += [("sensor", s), ("wavelengths", pa.list_(f64))]
     fields += [("method", s), ("tolerance", f64), ("warp", s), ("simulator_options", s),
                ("covariance_error", f64), ("variance_error", f64), ("device", s), ("source", s),
-               ("source_box", pa.list_(i64)), ("image_height", i64), ("image_width", i64),
+               ("source_box", pa.list_(i64)), ("resample", s), ("resample_scale", f64),
+               ("image_height", i64), ("image_width", i64),
                ("channels", i64)]
     fields += [(f"file_{o}", s) for o in OUTPUTS + ("json",)]
     fields += [(f"sha256_{o}", s) for o in OUTPUTS + ("json",)]

@@ -11,22 +11,45 @@ import time
 
 from .._errors import InvalidArgumentError, TurbError, TurbIOError, UnsupportedError
 from ._files import _atomic_write_bytes, _io_error, _remove, is_temporary
-from .config import DatasetConfigError, _is_int, validate_config
+from .config import DatasetConfigError, DatasetWarning, _is_int, _validate
 from .manifest import _config_digest, _read_parquet, _versions, _write_parquet
 from .shards import _shard_ok, _shard_range, _write_shard, num_shards, shard_name
 from .worker import render_shard
 
 
 def _check_out_dir(d):
+    """Create DIR, DIR/shards and DIR/.parts as needed; returns the paths this call created
+    (deepest last), which a failed start removes again."""
+    created = []
     try:
-        os.makedirs(os.path.join(d, "shards"), exist_ok=True)
-        os.makedirs(os.path.join(d, ".parts"), exist_ok=True)
+        for sub in (d, os.path.join(d, "shards"), os.path.join(d, ".parts")):
+            missing = []
+            p = sub
+            while not os.path.isdir(p):
+                missing.append(p)
+                p = os.path.dirname(p)
+            os.makedirs(sub, exist_ok=True)
+            created += [m for m in reversed(missing) if m not in created]
         fd, probe = tempfile.mkstemp(prefix=".turb-probe-", dir=d)
         os.close(fd)
         os.unlink(probe)
     except OSError as e:
+        _undo(created)
         raise TurbIOError(f"dataset: output folder {d!r} cannot be created or written: "
                           f"{e.strerror or e}") from None
+    return created
+
+
+def _undo(paths):
+    """Remove what a failed start created (files, and folders that are then empty), deepest first."""
+    for p in reversed(paths):
+        try:
+            if os.path.isdir(p) and not os.path.islink(p):
+                os.rmdir(p)  # only if empty: nothing of anyone else's is removed
+            else:
+                os.unlink(p)
+        except OSError:
+            pass
 
 
 class _Progress:
@@ -66,6 +89,60 @@ def default_workers():
         return 1
 
 
+_GUARD_HINT = ('a script that calls turb.dataset.generate() must call it under '
+               '`if __name__ == "__main__":` (the local Dask workers are spawned processes that '
+               'import the script again; docs/dataset.md)')
+
+
+def _in_spawned_import():
+    """True while a spawned child (a Dask worker starting) runs the parent's main script as
+    ``__mp_main__``: a generate() there would start clusters recursively."""
+    f = sys._getframe(1)
+    while f is not None:
+        if f.f_code.co_name == "<module>" and f.f_globals.get("__name__") == "__mp_main__":
+            return True
+        f = f.f_back
+    return False
+
+
+def _unguarded_main_call():
+    """(script, line) when generate() is called from the top-level code of the main script
+    outside an ``if __name__ == "__main__":`` block, else None (read from the script's AST)."""
+    import ast
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if not path or not os.path.isfile(path):
+        return None
+    spec = getattr(main, "__spec__", None)
+    if spec is not None and (spec.name == "__main__" or spec.name.endswith(".__main__")):
+        return None  # `python -m pkg`: spawned children do not run pkg/__main__.py (multiprocessing.spawn)
+    f = sys._getframe(1)
+    while f is not None and not (f.f_code.co_name == "<module>" and f.f_globals is vars(main)):
+        f = f.f_back
+    if f is None:
+        return None
+    try:
+        with builtins.open(path, encoding="utf-8") as fh:
+            tree = ast.parse(fh.read())
+    except (OSError, SyntaxError, ValueError):
+        return None
+    line = f.f_lineno
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and _is_main_test(node.test):
+            if node.lineno <= line <= (node.end_lineno or node.lineno):
+                return None
+    return path, line
+
+
+def _is_main_test(t):
+    import ast
+    if not (isinstance(t, ast.Compare) and len(t.ops) == 1 and isinstance(t.ops[0], (ast.Eq, ast.NotEq))):
+        return False
+    names = [t.left, t.comparators[0]]
+    return (any(isinstance(n, ast.Name) and n.id == "__name__" for n in names)
+            and any(isinstance(n, ast.Constant) and n.value == "__main__" for n in names))
+
+
 def _start_cluster(workers):
     """A LocalCluster of `workers` processes with one thread each (spawned with this
     interpreter, so they import the same turb); its dashboard on a free port."""
@@ -75,10 +152,45 @@ def _start_cluster(workers):
     from distributed import Client, LocalCluster
     # spawn, whatever the user's dask config says: this process may hold an OpenCL
     # context already (devices() above), which a forked child must not inherit
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+    try:
+        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
+    except Exception as e:  # "Nanny failed to start", a timeout, ...
+        main = sys.modules.get("__main__")
+        hint = f"; {_GUARD_HINT}" if getattr(main, "__file__", None) else ""
+        raise TurbError(f"dataset: the local Dask cluster of {workers} worker(s) failed to start "
+                        f"({type(e).__name__}: {e}){hint}") from None
     return cluster, Client(cluster)
+
+
+def _warm(size):
+    """A worker's OpenCL context and compiled programs (a tiny plan and frame), so that the
+    first shard does not pay them; returns its pid."""
+    from .worker import _context
+    from ..params import preset
+    from ..simulator import Simulator
+    with Simulator(preset("fig10"), (16, 16), context=_context()) as sim:
+        sim.field(0)
+    return os.getpid()
+
+
+def warm_up(client, size=(16, 16)):
+    """Start every worker of ``client`` (its OpenCL context, compiled programs) before the
+    work or a timing: a fresh worker process's first job costs 4-7 s on the 2-core PoCL
+    machine. Returns ``{worker address: pid}``."""
+    workers = list(client.scheduler_info()["workers"])
+    futs = {w: client.submit(_warm, tuple(size), workers=[w], allow_other_workers=False, pure=False)
+            for w in workers}
+    return {w: f.result() for w, f in futs.items()}
+
+
+def _alive_workers(client):
+    try:
+        return len(client.nthreads())
+    except Exception as e:  # the scheduler is gone
+        raise TurbError(f"dataset: lost the Dask scheduler ({type(e).__name__}: {e}); complete "
+                        f"shards are kept, rerun the same command to finish") from None
 
 
 def _dashboard(client, own):
@@ -94,7 +206,7 @@ def _dashboard(client, own):
 
 
 def generate(config, out, client=None, *, workers=None, scheduler=None, progress=True,
-             on_shard=None, log=None):
+             on_shard=None, log=None, worker_timeout=60.0):
     """Generate (or complete) a dataset in folder ``out``.
 
     Parameters
@@ -118,6 +230,10 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
         Called as ``on_shard(j, client)`` after shard ``j`` is written (tests, monitoring).
     log : callable, optional
         Receives status lines (default: print to stderr when ``progress``).
+    worker_timeout : float, optional
+        Seconds with no Dask worker alive while shards are left before the run stops with
+        :class:`turb.TurbError` (default 60; a LocalCluster's nanny restarts a killed
+        worker within seconds).
 
     Returns
     -------
@@ -129,30 +245,66 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
     Raises
     ------
     DatasetConfigError
-        Bad config (before any work).
+        Bad config (before any work; nothing is written).
     turb.TurbIOError
         The folder cannot be written (before any work), or a write failed (no partial
         file is left).
+    turb.TurbError
+        No worker alive for ``worker_timeout`` s, the scheduler lost, or the local cluster
+        failed to start (then also from a script without an ``if __name__ == "__main__":``
+        guard). A start that fails before the first shard leaves the folder as it was.
+
+    Warns
+    -----
+    DatasetWarning
+        A scene outside the model's tested range, or upscaled images (docs/dataset.md);
+        the lines are also kept in dataset.json's ``warnings``.
     """
     t_start = time.perf_counter()
-    cfg = validate_config(config)
+    if _in_spawned_import():
+        raise TurbError(f"dataset: generate() called while a Dask worker process imports the main "
+                        f"script: {_GUARD_HINT}")
+    import warnings
+    cfg, notes = _validate(config)
     if workers is not None and (not _is_int(workers) or workers < 0):
         raise InvalidArgumentError(f"workers = {workers!r}: must be an integer >= 0")
     if sum(x is not None for x in (client, scheduler)) > 1:
         raise InvalidArgumentError("give client or scheduler, not both")
+    if (isinstance(worker_timeout, bool) or not isinstance(worker_timeout, (int, float))
+            or not 0 < worker_timeout < float("inf")):
+        raise InvalidArgumentError(f"worker_timeout = {worker_timeout!r}: must be a finite number of seconds > 0")
     if log is None:
         def log(msg):
             if progress:
                 print(msg, file=sys.stderr, flush=True)
     _require("pyarrow")
+    local = not (workers == 0 or client is not None or scheduler is not None)
     if not (workers == 0 and client is None and scheduler is None):
         _require("distributed")
+    if local:
+        where = _unguarded_main_call()
+        if where is not None:
+            raise TurbError(f"dataset: {where[0]}, line {where[1]}: {_GUARD_HINT}")
+    for n in notes:
+        warnings.warn(n, DatasetWarning, stacklevel=2)
+        log(f"turb dataset: warning: {n}")
     out = os.path.abspath(os.fspath(out))
-    _check_out_dir(out)
+    created = _check_out_dir(out)
+    lock_path = os.path.join(out, ".lock")
+    had_lock = os.path.exists(lock_path)
     lock = _lock(out)
+    state = {"started": False, "created": created + ([] if had_lock else [lock_path])}
+    ok = False
     try:
-        return _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_start)
+        res = _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_start,
+                        dict(state=state, notes=notes, worker_timeout=float(worker_timeout)))
+        ok = True
+        return res
     finally:
+        if ok and not had_lock:
+            _remove(lock_path)  # held until here; a finished dataset keeps no lock file
+        elif not ok and not state["started"]:
+            _undo(state["created"])  # a failed start leaves the folder as it was
         lock.close()
 
 
@@ -182,7 +334,16 @@ def _lock(out):
     return fh
 
 
-def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_start):
+def _holds_samples(out):
+    """True if DIR holds any shard, manifest part or manifest (of whatever config)."""
+    for sub in ("shards", ".parts"):
+        p = os.path.join(out, sub)
+        if os.path.isdir(p) and any(not is_temporary(f) for f in os.listdir(p)):
+            return True
+    return os.path.exists(os.path.join(out, "manifest.parquet"))
+
+
+def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_start, run):
     digest = _config_digest(cfg)
     meta_path = os.path.join(out, "dataset.json")
     old = {}
@@ -193,12 +354,22 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
         except (OSError, ValueError):
             old = {}
         if old.get("config_sha256") not in (None, digest):
-            raise DatasetConfigError(f"dataset: {out!r} holds a dataset of another config "
-                                     f"(config_sha256 {old.get('config_sha256')}); use a new folder")
+            if old.get("complete") is False and not _holds_samples(out):
+                # an unfinished start of another config that wrote no sample (e.g. a bad
+                # config of an older release): nothing to keep, this run takes the folder over
+                log(f"turb dataset: {out!r} holds an unfinished dataset of another config with no "
+                    f"sample written; replacing it")
+                old = {}
+            else:
+                raise DatasetConfigError(f"dataset: {out!r} holds a dataset of another config "
+                                         f"(config_sha256 {old.get('config_sha256')}); use a new folder")
+    else:
+        run["state"]["created"].append(meta_path)  # ours: a failed start removes it
     info = {"config": cfg, "config_sha256": digest, "versions": _versions(),
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "created": None,
-            "samples": cfg["samples"], "shards": num_shards(cfg), "complete": False}
+            "samples": cfg["samples"], "shards": num_shards(cfg), "complete": False,
+            "warnings": list(run["notes"])}
     info["created"] = old.get("created") or info["date"]  # "date": this run's start
     _atomic_write_bytes(meta_path, json.dumps(info, indent=1).encode(), "dataset.json")
 
@@ -233,7 +404,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
         log(f"turb dataset: {skipped} of {nsh} shards already complete (checksums verified), skipped")
 
     timing = {"plan": 0.0, "frame": 0.0, "encode": 0.0, "write": 0.0, "plans_built": 0, "errors_measured": 0,
-              "bytes": 0}
+              "bytes": 0, "startup": 0.0}
     bar = _Progress(cfg["samples"], sum(len(r) for r in done_rows.values()), enabled=progress)
     bar.update(0)
 
@@ -244,6 +415,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
         # between the two, the rerun finds a part without its shard and renders it).
         _write_parquet(os.path.join(parts, shard_name(cfg, j).split(".")[0] + ".parquet"),
                        res["rows"], "manifest part")
+        run["state"]["started"] = True  # from here a failure leaves a state the rerun resumes
         _write_shard(os.path.join(out, "shards", shard_name(cfg, j)), res["members"], cfg["layout"])
         timing["write"] += time.perf_counter() - t0
         timing["bytes"] += sum(len(b) for _, b in res["members"])
@@ -272,24 +444,20 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
             dashboard = _dashboard(client, own is not None and scheduler is None)
             if dashboard:
                 log(f"turb dataset: Dask dashboard at {dashboard}")
+            nw = _wait_for_a_worker(client, run["worker_timeout"], len(todo), nsh)
+            if own is not None and scheduler is None:
+                t0 = time.perf_counter()
+                warm_up(client)
+                timing["startup"] = time.perf_counter() - t0
+            if len(todo) < nw:
+                log(f"turb dataset: {len(todo)} shard(s) to render for {nw} workers: some workers stay "
+                    f"idle (samples_per_shard = {cfg['samples_per_shard']})")
             import uuid
-
-            from distributed import as_completed
             tag = f"{digest[:12]}-{uuid.uuid4().hex[:8]}"  # this run's tasks, never another's
             futs = [client.submit(render_shard, cfg, j, key=f"turb-dataset-{tag}-{j}", pure=False,
                                   priority=-j) for j in todo]
-            from distributed import KilledWorker
             try:
-                for fut in as_completed(futs):
-                    try:
-                        res = fut.result()
-                    except KilledWorker as e:
-                        raise TurbError(f"dataset: the workers rendering {fut.key} died repeatedly "
-                                        f"(out of memory? see the worker logs): {e}") from None
-                    fut.release()
-                    finish_shard(res)
-                    if on_shard:
-                        on_shard(res["shard"], client)
+                _collect(client, futs, nsh, run["worker_timeout"], finish_shard, on_shard)
             except BaseException:
                 client.cancel(futs)
                 raise
@@ -302,6 +470,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
             else:
                 own.close()
 
+    run["state"]["started"] = True
     rows = [r for j in range(nsh) for r in done_rows[j]]
     _write_parquet(man, rows, "manifest")
     _remove(parts)
@@ -310,3 +479,55 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
     return {"samples": len(rows), "shards": nsh, "written": nsh - skipped, "skipped": skipped,
             "bytes": timing.pop("bytes"), "seconds": time.perf_counter() - t_start,
             "dashboard": dashboard, "timing": timing}
+
+
+def _wait_for_a_worker(client, timeout, left, nsh):
+    """The number of workers once there is one; TurbError after ``timeout`` s with none."""
+    t0 = time.perf_counter()
+    while True:
+        n = _alive_workers(client)
+        if n:
+            return n
+        if time.perf_counter() - t0 > timeout:
+            raise _no_worker(timeout, left, nsh)
+        time.sleep(0.2)
+
+
+def _no_worker(timeout, left, nsh):
+    return TurbError(f"dataset: no Dask worker alive for {timeout:g} s with {left} of {nsh} shards left "
+                     f"(every worker died or left; see the worker logs); complete shards are kept, "
+                     f"rerun the same command to finish")
+
+
+def _collect(client, futs, nsh, timeout, finish_shard, on_shard):
+    """Write each shard as its future completes; a watchdog polls the scheduler once a second
+    and stops the run when no worker has been alive for ``timeout`` s (Dask itself would wait
+    for a worker forever)."""
+    from distributed import KilledWorker
+    pending = list(futs)
+    last_check, lost_since = 0.0, None
+    while pending:
+        ready = [f for f in pending if f.done()]
+        if not ready:
+            now = time.perf_counter()
+            if now - last_check >= 1.0:
+                last_check = now
+                if _alive_workers(client):
+                    lost_since = None
+                elif lost_since is None:
+                    lost_since = now
+                elif now - lost_since > timeout:
+                    raise _no_worker(timeout, len(pending), nsh)
+            time.sleep(0.02)
+            continue
+        for fut in ready:
+            pending.remove(fut)
+            try:
+                res = fut.result()
+            except KilledWorker as e:
+                raise TurbError(f"dataset: the workers rendering {fut.key} died repeatedly "
+                                f"(out of memory? see the worker logs): {e}") from None
+            fut.release()
+            finish_shard(res)
+            if on_shard:
+                on_shard(res["shard"], client)

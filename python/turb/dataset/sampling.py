@@ -68,27 +68,38 @@ def image_choice(cfg, k):
 
 
 def _resize(a, h, w):
+    """Lanczos resampling of each channel, clipped to the channel's range in ``a``: Lanczos
+    rings (an upscaled 8-bit chart reached [-0.29, 1.25]); the clip keeps the clean image
+    within the source's values, as an interpolating filter without negative lobes would."""
     from PIL import Image
     if a.shape[:2] == (h, w):
         return a
-    chans = [np.asarray(Image.fromarray(np.ascontiguousarray(a[..., c])).resize(
-        (w, h), Image.Resampling.LANCZOS), dtype=np.float32) for c in range(a.shape[2])]
+    chans = []
+    for c in range(a.shape[2]):
+        src = np.ascontiguousarray(a[..., c])
+        r = np.asarray(Image.fromarray(src).resize((w, h), Image.Resampling.LANCZOS), dtype=np.float32)
+        chans.append(np.clip(r, src.min(), src.max()))
     return np.stack(chans, axis=2)
+
+
+def _fit_box(H, W, cfg, u):
+    """The window ``(y0, x0, h, w)`` of an H x W source that sample size is fitted from."""
+    h, w = cfg["size"]
+    if cfg["fit"] == "crop" and H >= h and W >= w:
+        y0 = min(H - h, int(u[0] * (H - h + 1)))
+        x0 = min(W - w, int(u[1] * (W - w + 1)))
+        return (y0, x0, h, w)
+    # the largest centred window of the target aspect, resized
+    s = min(H / h, W / w)
+    ch, cw = max(1, min(H, round(h * s))), max(1, min(W, round(w * s)))
+    return ((H - ch) // 2, (W - cw) // 2, ch, cw)
 
 
 def _fit(a, cfg, u):
     """Crop/resize float32 (H, W, C) to the config's size; returns (image, box)."""
     h, w = cfg["size"]
-    H, W = a.shape[:2]
-    if cfg["fit"] == "crop" and H >= h and W >= w:
-        y0 = min(H - h, int(u[0] * (H - h + 1)))
-        x0 = min(W - w, int(u[1] * (W - w + 1)))
-        out, box = a[y0:y0 + h, x0:x0 + w], (y0, x0, h, w)
-    else:  # the largest centred window of the target aspect, resized
-        s = min(H / h, W / w)
-        ch, cw = max(1, min(H, round(h * s))), max(1, min(W, round(w * s)))
-        y0, x0 = (H - ch) // 2, (W - cw) // 2
-        out, box = _resize(a[y0:y0 + ch, x0:x0 + cw], h, w), (y0, x0, ch, cw)
+    y0, x0, ch, cw = box = _fit_box(a.shape[0], a.shape[1], cfg, u)
+    out = _resize(a[y0:y0 + ch, x0:x0 + cw], h, w)
     c = out.shape[2]
     if cfg["channels"] == 3:
         out = np.repeat(out, 3, axis=2) if c == 1 else out[..., :3]

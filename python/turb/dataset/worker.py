@@ -14,6 +14,7 @@ import numpy as np
 
 from ..params import _DERIVED
 from . import camera
+from .checks import rytov_variance
 from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 from .sampling import _fit, _load_source, image_choice, scene_of
 from .shards import _shard_range, shard_name
@@ -181,6 +182,11 @@ def render_shard(cfg, j):
         row.update({n: float(getattr(p, n)) for n in _DERIVED})
         row.update({n: float(getattr(p, n)) for n in _OPTICS_COLUMNS})
         row["blur"] = sim.blur
+        row["rytov_variance"] = rytov_variance(p)
+        # the source window's pixels per sample pixel: > 1 upscaled (Lanczos, clipped to the
+        # window's range: sampling._resize), 1 with "resample": "none"
+        row["resample"] = "none" if (box[2], box[3]) == tuple(cfg["size"]) else "lanczos_clipped"
+        row["resample_scale"] = float(max(cfg["size"][0] / box[2], cfg["size"][1] / box[3]))
         row.update(camera.manifest_columns(opts))
         row.update({"method": cfg["method"], "tolerance": cfg["tolerance"], "warp": cfg["warp"],
                     "simulator_options": json.dumps(opts, sort_keys=True),
