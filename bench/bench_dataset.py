@@ -11,7 +11,8 @@ Cn^2 loguniform [1e-15, 1e-13] and distance uniform [1000, 3000] m over fig10 (s
 scene needs its own plan: the worst case for plan reuse), frames_per_scene frames per
 scene. Each run is warm: the worker processes (or this process, for the plain loop)
 have rendered one sample of the size before the clock starts; the cluster start-up is
-reported on its own row.
+reported on its own row. The "what a user runs" table times generate(workers=1) with its
+own LocalCluster, start-up and warm-up included and separately.
 
 Columns:
   samples/s        samples / wall time of generate() (render, encode, write, manifest)
@@ -134,7 +135,7 @@ def main():
     print(f"# turb dataset throughput\n\ndevice: {ctx.device_name}; host: {os.cpu_count()} CPU cores; "
           f"dask {__import__('dask').__version__}, distributed {__import__('distributed').__version__}\n")
     sizes = [int(s) for s in args.sizes.split(",")]
-    rows, keying, overhead = [], [], []
+    rows, keying, overhead, cold = [], [], [], []
     clusters = {}
     try:
         for n in (1, 2):
@@ -156,11 +157,14 @@ def main():
             for _ in range(args.repeat or (1 if args.quick else 3)):  # interleaved: load drifts
                 for name, c, w, cf in (("plain", None, 0, cfg), (1, clusters[1][1], None, cfg),
                                        (2, clusters[2][1], None, cfg),
-                                       ("plain-none", None, 0, dict(cfg, compression="none"))):
+                                       ("plain-none", None, 0, dict(cfg, compression="none")),
+                                       ("own1", None, 1, cfg)):
                     r = run(cf, c, w)
                     if name not in res or r[0] < res[name][0]:
                         res[name] = r
             base = samples / res["plain"][0]
+            wall, r, _ = res["own1"]
+            cold.append((size, samples, wall, r["timing"]["startup"], base))
             for name in ("plain", "plain-none", 1, 2):
                 wall, r, err = res[name]
                 t = r["timing"]
@@ -193,6 +197,14 @@ def main():
     print()
     for n, (_, _, t) in clusters.items():
         print(f"- LocalCluster start-up, {n} worker{'s' * (n > 1)}: {t:.1f} s (not in the rows above)")
+    print("\n## What a user runs: generate(workers=1), its own LocalCluster started inside\n")
+    print("generate() starts the cluster and warms every worker (context, programs) before the first "
+          "shard; the start-up is reported in timing['startup']. Ratios against the plain loop above.\n")
+    print("| size | samples | wall s | start-up s | vs plain, wall | vs plain, without start-up |")
+    print("|---|---|---|---|---|---|")
+    for size, samples, wall, up, base in cold:
+        print(f"| {size}² | {samples} | {wall:.1f} | {up:.1f} | {samples / wall / base:.2f} | "
+              f"{samples / (wall - up) / base:.2f} |")
     print("\n## Dask's own cost per shard task\n")
     print("| size | shard bytes | task round trip returning them (1 worker) s | plain-loop time per shard s | ratio |")
     print("|---|---|---|---|---|")

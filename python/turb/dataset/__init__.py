@@ -20,6 +20,7 @@ rerun verifies the shards present against the checksums of the manifest and rend
 only the missing ones.
 """
 
+from . import checks  # noqa: F401  (registers the whole-config checks in config.VALIDATORS)
 from .config import (
     DISTRIBUTIONS,
     FORMATS,

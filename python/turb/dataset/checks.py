@@ -1,6 +1,6 @@
 """The dataset config's whole-config checks, run by :func:`turb.dataset.validate_config` after
-the keys' own checks and before any file or device work (config.VALIDATORS holds them in
-order; a new config section appends its own).
+the keys' own checks and before any file or device work (registered in config.VALIDATORS
+at the end of this module; a new config section appends its own).
 
 Each check is ``check(cfg, ctx) -> list of warning lines`` and raises DatasetConfigError
 naming the key; ``ctx`` has ``origin`` (the ``images`` pattern of each file) and ``preset``.
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .config import _base_inputs, _err, _is_dist, _support
+from .config import VALIDATORS, _base_inputs, _err, _is_dist, _support
 
 # The model's valid range (docs/dataset.md, "The model's valid range").
 # Refused: an rms displacement above half the image's shorter side (most pixels of the
@@ -70,13 +70,16 @@ def simulator_options(cfg, ctx):
     params = inspect.signature(Simulator.__init__).parameters
     defaults = {n: p.default for n, p in params.items() if n not in _RESERVED_SIM}
     opts = cfg["simulator_options"]
-    centre = {k: (_support(v)[0] if _is_dist(v) else v) for k, v in opts.items()}
+    def one(k, v):
+        if k == "sensor" and isinstance(v, dict):  # its distributions: camera.check_options
+            return {f: (_support(s)[0] if _is_dist(s) else s) for f, s in v.items()}
+        return v
+
+    centre = {k: one(k, _support(v)[0] if _is_dist(v) else v) for k, v in opts.items()}
     for k, v in opts.items():
         for x in (_support(v) if _is_dist(v) else [v]):
             kw = dict(defaults, **centre)
-            kw[k] = x
-            if k == "sensor" and isinstance(x, dict):  # its distributions: camera.check_options
-                kw[k] = {f: (_support(s)[0] if _is_dist(s) else s) for f, s in x.items()}
+            kw[k] = one(k, x)
             try:
                 _dry_run(kw, cfg["method"])
             except (TypeError, ValueError) as e:
@@ -162,3 +165,6 @@ def physics(cfg, ctx):
         notes.append(f"{key}: Rytov variance up to {v:.3g} is above {lim:g} (the paper's scenes: 39-86): "
                      f"strong scintillation, which the phase-only tilt model leaves out")
     return notes
+
+
+VALIDATORS.extend([simulator_options, images, physics])

@@ -33,6 +33,12 @@ _RESERVED_SIM = ("self", "params", "shape", "tolerance", "method", "seed", "devi
                  "measure_error")
 _MAX_SIDE = 16384
 
+# The whole-config checks, run in order by validate_config after the keys' own checks and
+# before any file or device work: fn(cfg, ctx) -> list of warning lines, raising
+# DatasetConfigError. checks.py registers the engine's (simulator options, images, physics)
+# when turb.dataset is imported; a new config section appends its own the same way.
+VALIDATORS = []
+
 
 _DEFAULTS = {
     "images": None, "size": None, "samples": None,
@@ -366,9 +372,3 @@ def _base_inputs(scene_values):
             raise _err("scene", f"without a preset these inputs must be given: {missing}")
     return kw
 
-
-from . import checks as _checks  # noqa: E402  (they use the helpers above)
-
-# The whole-config checks, in order, before any file or device work: fn(cfg, ctx) -> warning
-# lines, raising DatasetConfigError (checks.py). A new config section appends its own.
-VALIDATORS = [_checks.simulator_options, _checks.images, _checks.physics]

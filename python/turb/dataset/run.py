@@ -240,7 +240,8 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
     dict
         ``samples``, ``shards``, ``written``, ``skipped``, ``bytes`` (written this run),
         ``seconds``, ``dashboard`` and the summed ``timing`` (plan, frame, encode, write
-        seconds; plans built, errors measured).
+        seconds; plans built, errors measured; ``startup``: seconds to start or join the
+        cluster and warm its workers, 0 without Dask).
 
     Raises
     ------
@@ -433,6 +434,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
                 if on_shard:
                     on_shard(j, None)
         elif todo:
+            t_up = time.perf_counter()
             if client is None:
                 if scheduler is not None:
                     from distributed import Client
@@ -445,10 +447,11 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
             if dashboard:
                 log(f"turb dataset: Dask dashboard at {dashboard}")
             nw = _wait_for_a_worker(client, run["worker_timeout"], len(todo), nsh)
-            if own is not None and scheduler is None:
-                t0 = time.perf_counter()
-                warm_up(client)
-                timing["startup"] = time.perf_counter() - t0
+            # every worker's context and programs before the first shard (a fresh worker's
+            # first job costs 4-7 s here), so that the shards' timing and ETA are the work's
+            warm_up(client)
+            timing["startup"] = time.perf_counter() - t_up
+            log(f"turb dataset: {nw} worker(s) ready in {timing['startup']:.1f} s")
             if len(todo) < nw:
                 log(f"turb dataset: {len(todo)} shard(s) to render for {nw} workers: some workers stay "
                     f"idle (samples_per_shard = {cfg['samples_per_shard']})")
