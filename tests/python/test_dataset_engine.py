@@ -57,6 +57,7 @@ BAD = [
     # blur "gaussian", wind "north" (and a wind distribution, a scalar wind per scene here)
     ("corrupt", "images[1]", "cannot be decoded"),
     ("empty", "images[0]", "cannot be decoded"),
+    ("nan", "images[1]", "NaN"),
     ({"simulator_options": {"blur": "gaussian"}}, "simulator_options.blur", "must be one of"),
     ({"simulator_options": {"wind": "north"}}, "simulator_options.wind", "wind must be"),
     ({"simulator_options": {"wind": {"uniform": [0, 5]}}}, "simulator_options.wind", "wind must be"),
@@ -86,6 +87,11 @@ def test_bad_config_is_refused_before_any_work_naming_the_field(tmp_path, no_dev
         change = {"images": [good, corrupt]}
     elif change == "empty":
         change = {"images": [empty]}
+    elif change == "nan":
+        a = np.ones((40, 40, 3), np.float32)
+        a[3, 3, 1] = np.nan
+        turb.write_exr(str(tmp_path / "nan.exr"), a)
+        change = {"images": [good, str(tmp_path / "nan.exr")]}
     d = tmp_path / "never"
     with pytest.raises(td.DatasetConfigError, match=re.escape(f"dataset config: {key}")) as e:
         td.generate(dict(BASE, **change), str(d), workers=0, progress=False)
@@ -98,6 +104,9 @@ def test_bad_run_arguments(tmp_path):
         with pytest.raises(turb.InvalidArgumentError, match="worker_timeout"):
             td.generate(BASE, str(tmp_path / "o"), workers=0, progress=False, worker_timeout=bad)
     assert not (tmp_path / "o").exists()
+    pytest.importorskip("distributed")
+    with pytest.raises(turb.InvalidArgumentError, match="client must be a distributed.Client"):
+        td.warm_up("tcp://127.0.0.1:8786")
 
 
 def test_failed_start_leaves_the_folder_as_it_was_and_the_rerun_succeeds(tmp_path, monkeypatch):

@@ -91,29 +91,47 @@ def images(cfg, ctx):
     """Decode every source image (as the workers will) before any work: a corrupt or empty
     file among good ones is refused now, not when a scene happens to draw it. Says how
     many are upscaled (smaller than ``size`` in the window they are fitted from)."""
-    from .sampling import _fit_box, _load_source
-    h, w = cfg["size"]
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .sampling import _load_source
     small = []
-    for i, src in zip(ctx["origin"], cfg["images"]):
-        if src == "chart":
-            continue
+
+    def decode(src):
+        """(shape, all finite) of the decoded image, or the decoder's error: no pixels are
+        kept, so a large set is checked in constant memory."""
         try:
             a = _load_source(src, cfg)
         except (OSError, ValueError, SyntaxError, RuntimeError) as e:
             # RuntimeError: turb.TurbError of an unreadable EXR; SyntaxError: PIL on some PNGs
-            raise _err(f"images[{i}]", f"{src!r} cannot be decoded: {e}") from None
-        if a.ndim != 3 or a.shape[0] < 1 or a.shape[1] < 1 or a.shape[2] < 1:
-            raise _err(f"images[{i}]", f"{src!r} decodes to an empty array of shape {a.shape}")
-        if not np.isfinite(a).all():
-            raise _err(f"images[{i}]", f"{src!r} holds NaN or infinite values")
-        box = _fit_box(a.shape[0], a.shape[1], cfg, (0.0, 0.0))
-        if box[2] < h or box[3] < w:
-            small.append(src)
+            return e
+        return a.shape, bool(np.isfinite(a).all())
+    files = [(i, src) for i, src in zip(ctx["origin"], cfg["images"]) if src != "chart"]
+    # threads: the decoders (PIL, OpenEXR) release the GIL; map keeps the config's order,
+    # so the first bad file in it is the one named
+    with ThreadPoolExecutor(max_workers=max(1, min(8, os.cpu_count() or 1))) as ex:
+        for (i, src), a in zip(files, ex.map(lambda f: decode(f[1]), files)):
+            _check_image(i, src, a, cfg, small)
     if not small:
         return []
     return [f"images: {len(small)} of {len(cfg['images'])} source images are smaller than size "
             f"{cfg['size']} (e.g. {small[0]!r}): they are upscaled (Lanczos, clipped to the source "
             f"window's range; the manifest's resample_scale > 1 marks them)"]
+
+
+def _check_image(i, src, got, cfg, small):
+    from .sampling import _fit_box
+    h, w = cfg["size"]
+    if isinstance(got, Exception):
+        raise _err(f"images[{i}]", f"{src!r} cannot be decoded: {got}")
+    shape, finite = got
+    if len(shape) != 3 or min(shape) < 1:
+        raise _err(f"images[{i}]", f"{src!r} decodes to an empty array of shape {shape}")
+    if not finite:
+        raise _err(f"images[{i}]", f"{src!r} holds NaN or infinite values")
+    box = _fit_box(shape[0], shape[1], cfg, (0.0, 0.0))
+    if box[2] < h or box[3] < w:
+        small.append(src)
 
 
 def physics(cfg, ctx):

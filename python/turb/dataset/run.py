@@ -175,14 +175,47 @@ def _warm(size):
     return os.getpid()
 
 
-def warm_up(client, size=(16, 16)):
+def warm_up(client, size=(16, 16), timeout=60.0):
     """Start every worker of ``client`` (its OpenCL context, compiled programs) before the
     work or a timing: a fresh worker process's first job costs 4-7 s on the 2-core PoCL
-    machine. Returns ``{worker address: pid}``."""
-    workers = list(client.scheduler_info()["workers"])
+    machine.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    size : tuple of int, optional
+        The (height, width) of the tiny plan each worker builds.
+    timeout : float, optional
+        Seconds to wait; a worker that dies or stalls meanwhile is left cold (its warm-up
+        task is cancelled: it was pinned to that worker and would wait for it forever).
+
+    Returns
+    -------
+    dict
+        ``{worker address: pid}`` of the workers warmed.
+    """
+    from distributed import Client, wait
+    if not isinstance(client, Client):
+        raise InvalidArgumentError(f"client must be a distributed.Client, got {type(client).__name__}")
+    if (not isinstance(size, (tuple, list)) or len(size) != 2 or not all(_is_int(v) and 1 <= v <= 4096 for v in size)):
+        raise InvalidArgumentError(f"size = {size!r}: must be (height, width) with integers in 1..4096")
+    try:
+        info = client.scheduler_info(n_workers=-1)
+    except TypeError:  # distributed < 2025: every worker by default
+        info = client.scheduler_info()
     futs = {w: client.submit(_warm, tuple(size), workers=[w], allow_other_workers=False, pure=False)
-            for w in workers}
-    return {w: f.result() for w, f in futs.items()}
+            for w in info["workers"]}
+    try:
+        wait(list(futs.values()), timeout=timeout)
+    except TimeoutError:
+        pass
+    out = {}
+    for w, f in futs.items():
+        if f.done():
+            out[w] = f.result()  # a worker that cannot start (no OpenCL device, ...) says so here
+        else:
+            f.cancel()
+    return out
 
 
 def _alive_workers(client):
@@ -449,7 +482,7 @@ def _generate(cfg, out, client, workers, scheduler, progress, on_shard, log, t_s
             nw = _wait_for_a_worker(client, run["worker_timeout"], len(todo), nsh)
             # every worker's context and programs before the first shard (a fresh worker's
             # first job costs 4-7 s here), so that the shards' timing and ETA are the work's
-            warm_up(client)
+            warm_up(client, timeout=run["worker_timeout"])
             timing["startup"] = time.perf_counter() - t_up
             log(f"turb dataset: {nw} worker(s) ready in {timing['startup']:.1f} s")
             if len(todo) < nw:
