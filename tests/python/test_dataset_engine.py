@@ -144,7 +144,7 @@ def test_corrected_config_takes_over_an_unfinished_start_of_another(tmp_path):
     res = td.generate(BASE, str(d), workers=0, progress=False)
     assert res["written"] == 2
     info = json.loads((d / "dataset.json").read_text())
-    assert info["complete"] and info["config_sha256"] != "0" * 64
+    assert info["complete"] and info["config_sha256"] != "0" * 64 and not (d / ".lock").exists()
     with pytest.raises(td.DatasetConfigError, match="another config"):
         td.generate(dict(BASE, seed=4), str(d), workers=0, progress=False)
 

@@ -326,7 +326,11 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
     created = _check_out_dir(out)
     lock_path = os.path.join(out, ".lock")
     had_lock = os.path.exists(lock_path)
-    lock = _lock(out)
+    try:
+        lock = _lock(out)
+    except BaseException:
+        _undo(created + ([] if had_lock else [lock_path]))
+        raise
     state = {"started": False, "created": created + ([] if had_lock else [lock_path])}
     ok = False
     try:
@@ -335,7 +339,7 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
         ok = True
         return res
     finally:
-        if ok and not had_lock:
+        if ok:
             _remove(lock_path)  # held until here; a finished dataset keeps no lock file
         elif not ok and not state["started"]:
             _undo(state["created"])  # a failed start leaves the folder as it was
