@@ -167,10 +167,10 @@ def _start_cluster(workers):
 def _warm(size):
     """A worker's OpenCL context and compiled programs (a tiny plan and frame), so that the
     first shard does not pay them; returns its pid."""
-    from .worker import _context
     from ..params import preset
     from ..simulator import Simulator
-    with Simulator(preset("fig10"), (16, 16), context=_context()) as sim:
+    from .worker import _context
+    with Simulator(preset("fig10"), tuple(size), context=_context()) as sim:
         sim.field(0)
     return os.getpid()
 
@@ -321,7 +321,6 @@ def generate(config, out, client=None, *, workers=None, scheduler=None, progress
             raise TurbError(f"dataset: {where[0]}, line {where[1]}: {_GUARD_HINT}")
     for n in notes:
         warnings.warn(n, DatasetWarning, stacklevel=2)
-        log(f"turb dataset: warning: {n}")
     out = os.path.abspath(os.fspath(out))
     created = _check_out_dir(out)
     lock_path = os.path.join(out, ".lock")
