@@ -32,8 +32,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``turb`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv[:2] == ["dataset", "export"]:  # its own parser: `turb dataset CONFIG` keeps its positional
+            from . import dataset_export
+            return dataset_export.main(argv[2:])
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except (_errors.TurbError, ValueError, TypeError, OSError) as e:
         print(f"turb: error: {e}", file=sys.stderr)

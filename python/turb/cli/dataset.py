@@ -9,7 +9,9 @@ import sys
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``turb dataset`` and its options to ``subparsers``; returns its parser."""
-    p = subparsers.add_parser("dataset", help="training set: clean/distorted/field shards + manifest, on Dask")
+    p = subparsers.add_parser("dataset", help="training set: clean/distorted/field shards + manifest, on Dask",
+                              epilog="turb dataset export DIR --layout tmt|datum|pairs -o OUT rewrites a dataset "
+                                     "for TMT, DATUM or single-frame networks (turb dataset export --help)")
     p.add_argument("config", help="dataset config, .json or .toml (see docs/dataset.md)")
     p.add_argument("-o", "--output", required=True, help="output folder (an unfinished one is completed)")
     g = p.add_mutually_exclusive_group()

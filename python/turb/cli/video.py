@@ -8,8 +8,8 @@ import os
 import signal
 import sys
 
-from ._common import (Progress, add_flow_args, add_scene_args, check_frames, check_out_dir, flow_options,
-                      load_input_channels, scene_params)
+from ._common import (Progress, add_camera_args, add_flow_args, add_scene_args, camera_options, check_frames,
+                      check_out_dir, flow_options, load_input_channels, scene_params)
 
 #: EXR compression of `turb video` frames, chosen by measurement (bench/bench_video.py --disk,
 #: README "Writing video"): uncompressed float32 is the only lossless float output that kept up
@@ -52,6 +52,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--save-fields", action="store_true", help="also write field_NNNNNN.exr (dx, dy)")
     add_flow_args(p, fps=False, exposure=True)
     add_scene_args(p)
+    add_camera_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -61,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from ..io.video import OTHER_VIDEO_EXT, is_container
     container = is_container(args.output)
     flow = flow_options(args)
+    camera = camera_options(args)
     if os.path.splitext(args.output)[1].lower() in OTHER_VIDEO_EXT:
         raise ValueError(f"output {args.output!r}: video containers supported are .mkv and .mp4")
     if container:
@@ -70,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--codec, --crf and --bit-depth are for .mkv/.mp4 outputs")
     check_frames(args.start, args.frames, "--start")  # before the input is read or a folder made
     img, names = load_input_channels(args.input)
+    check_camera(camera, img, args.blur, "--wavelengths")
     p = scene_params(args)
 
     def on_term(signum, frame):
@@ -83,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
                                bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
-                               channels=names)
+                               channels=names, camera=camera)
         done = paths
     except KeyboardInterrupt as e:
         if container:
@@ -110,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
               tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
-              flow=None, channels=None):
+              flow=None, channels=None, camera=None):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -125,7 +128,9 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     turb_video.json next to the frames, which a resume (``start`` > 0) must match.
     ``channels``: the names of img's channels (default Y, RGB or RGBA by their count);
     EXR frames keep any names, PNG frames and containers hold Y, RGB or RGBA only
-    (ValueError before any work otherwise).
+    (ValueError before any work otherwise). ``camera``: the Simulator keywords ``sensor``
+    (turb.Sensor or dict) and ``wavelengths`` (one per channel) of turb.cli._common.camera_options,
+    recorded in the sidecar or the container's tags.
     """
     if flow is not None:
         fps = flow["fps"]
@@ -139,9 +144,11 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         raise ValueError(f"channels: {len(channels)} names for {c} channels")
     check_output_channels(out_dir if is_container(out_dir) else os.path.join(out_dir, f"frame_NNNNNN.{fmt}"),
                           channels)
+    camera = dict(camera or {})
+    check_camera(camera, img, blur, "wavelengths")
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
-                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
+                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow, camera)
     if compression is None:
         compression = VIDEO_EXR_COMPRESSION
     nw = VIDEO_WRITERS if writers is None else writers
@@ -159,7 +166,8 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     from .. import __version__
     from .sidecar import FolderLock, check_sidecar, sidecar_settings, write_sidecar
     side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
-                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels)
+                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels,
+                            **camera_record(camera))
     if os.path.isdir(out_dir):
         check_sidecar(out_dir, side, start)
     check_out_dir(out_dir)
@@ -170,12 +178,44 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         if sim is None:
             from .flow import simulator_kwargs
             sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                            blur=blur, **simulator_kwargs(flow))
+                            blur=blur, **simulator_kwargs(flow), **camera)
         write_sidecar(out_dir, side, sim, start, frames, old, __version__)
         return _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields,
                              progress, nw, channels)
     finally:
         lock.close()
+
+
+def check_camera(camera, img, blur, flag):
+    """Before any work: the wavelengths are valid, one per channel of ``img``, and not with
+    the random blur (one wavelength only); ValueError naming ``flag``."""
+    w = (camera or {}).get("wavelengths")
+    if w is None:
+        return
+    from ..simulator import _wavelengths
+    try:
+        w = _wavelengths(w)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{flag}: {e}") from None
+    c = img.shape[2] if img.ndim == 3 else 1
+    if len(w) != c:
+        raise ValueError(f"{flag}: {len(w)} wavelengths for an image of {c} channel(s): give one per channel")
+    if blur == "random":
+        raise ValueError(f'{flag}: not with --blur random (the random blur renders one wavelength)')
+
+
+def camera_record(camera):
+    """The sensor (its turb.Sensor fields) and wavelengths [m] of ``camera`` for the sidecar
+    and container tags; only those given (a run without them records what it always did)."""
+    import dataclasses
+    out = {}
+    camera = camera or {}
+    if camera.get("sensor") is not None:
+        from ..sensor import Sensor
+        out["sensor"] = dataclasses.asdict(Sensor.from_any(camera["sensor"]))
+    if camera.get("wavelengths") is not None:
+        out["wavelengths"] = [float(x) for x in camera["wavelengths"]]
+    return out
 
 
 def _remove_stale_temporaries(out_dir):
@@ -234,7 +274,7 @@ def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression
 
 
 def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,
-                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None):
+                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None, camera=None):
     """run_video into one .mkv/.mp4 (turb.io.video.write_container)."""
     from .. import __version__
     from ..io.video import check_container_args, scene_metadata, write_container
@@ -250,7 +290,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
     if sim is None:
         from .flow import simulator_kwargs
         sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur, **simulator_kwargs(flow))
+                        blur=blur, **simulator_kwargs(flow), **camera)
     h, w = img.shape[:2]
     c = img.shape[2] if img.ndim == 3 else 1
     extra = {}
@@ -260,6 +300,8 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
         extra = {"wind": fm["wind"], "boiling": fm["boiling"], "n_layers": fm["n_layers"],
                  **({"exposure_s": fm["exposure"]} if fm.get("exposure") else {}),
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
+    camera = camera or {}
+    extra.update({k: json.dumps(v, sort_keys=True) for k, v in camera_record(camera).items()})
 
     def metadata_for(n):
         """The container's tags for a file of n frames (a run cut short holds fewer)."""

@@ -17,7 +17,8 @@ Layout of the output folder ``DIR``::
 (``"layout": "folder"`` writes ``DIR/shards/shard-000000/KEY.*`` instead.) Every shard
 is written to a temporary name, fsynced and renamed, so it is complete or absent; a
 rerun verifies the shards present against the checksums of the manifest and renders
-only the missing ones.
+only the missing ones. :func:`export` rewrites a dataset for TMT (mp4), DATUM (LMDB) or
+single-frame networks (PNG pairs).
 """
 
 from .config import (
@@ -30,6 +31,7 @@ from .config import (
     load_config,
     validate_config,
 )
+from .exporters import EXPORT_LAYOUTS, ExportError, export
 from .reader import Dataset, open, params_of, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
 from .run import default_workers, generate
 from .sampling import image_choice, scene_of
@@ -37,7 +39,7 @@ from .shards import decode_exr, num_shards, shard_name, wds_decoder
 from .worker import render_shard
 
 __all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError",
-           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS",
+           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS", "export", "ExportError", "EXPORT_LAYOUTS",
            # also public: the reader's class, the config's choices, the pure functions of (seed, k)
            # and the shard helpers (docs/dataset.md, bench/bench_dataset.py)
            "Dataset", "DISTRIBUTIONS", "FORMATS", "LAYOUTS", "scene_of", "image_choice", "shard_name",
