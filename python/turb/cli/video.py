@@ -301,7 +301,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
                  **({"exposure_s": fm["exposure"]} if fm.get("exposure") else {}),
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
     camera = camera or {}
-    extra.update({k: json.dumps(v, sort_keys=True) for k, v in camera_record(camera).items()})
+    extra.update(camera_record(camera))
 
     def metadata_for(n):
         """The container's tags for a file of n frames (a run cut short holds fewer)."""
