@@ -331,7 +331,7 @@ def export(dataset: str | os.PathLike, out: str | os.PathLike, layout: str = "pa
     blur : bool
         tmt only: False exports gt and turb without the blur folder TMT's training loader opens.
     progress : bool
-        A progress bar (frames) on stderr.
+        A progress bar (samples) on stderr.
 
     Returns
     -------
@@ -352,10 +352,8 @@ def export(dataset: str | os.PathLike, out: str | os.PathLike, layout: str = "pa
     folders = {o: f for o, f in FOLDER_OF[layout].items() if o in cfg["outputs"] and (blur or o != "blur")}
     h, w = cfg["size"]
     c = cfg.get("channels", 3)
-    bar = None
-    if progress:
-        from ..cli._common import Progress
-        bar = Progress(sum(int(r.get("clip_frames") or 1) for r in ds.manifest))
+    from .run import _Progress
+    bar = _Progress(len(ds.manifest), enabled=progress)  # samples (a clip is one)
     t0 = time.perf_counter()
     nvid = nframes = 0
     try:
@@ -383,23 +381,20 @@ def export(dataset: str | os.PathLike, out: str | os.PathLike, layout: str = "pa
                     _write_json(os.path.join(tmp, "meta", name + ".json"), meta)
                     nvid += 1
                     nframes += length
-                    if bar:
-                        for _ in range(length):
-                            bar.step()
+                    bar.update(len(rows))
             finally:
                 if datum is not None:
                     datum.close()
+            from .. import _turb  # turb.__version__, without importing the package from inside it
             from .manifest import _config_digest
-            from .. import __version__
             _write_json(os.path.join(tmp, "export.json"), _finite({
                 "dataset": ds.path, "config_sha256": ds.info.get("config_sha256") or _config_digest(cfg),
                 "layout": layout, "split": split if layout == "datum" else None, "transfer": transfer,
                 "crf": (18 if crf is None else crf) if layout == "tmt" else None,
-                "folders": folders, "videos": nvid, "frames": nframes, "turb": __version__,
+                "folders": folders, "videos": nvid, "frames": nframes, "turb": _turb.version_string(),
                 "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}))
     finally:
-        if bar:
-            bar.close()
+        bar.close()
     return {"videos": nvid, "frames": nframes, "seconds": time.perf_counter() - t0, "out": out, "layout": layout}
 
 
