@@ -107,16 +107,10 @@ def main():
         td.generate(config(a.size, a.samples, a.fps), ds, workers=0, progress=False)
         t_w = time.perf_counter() - t
         w_rate = a.samples / t_w
-        t_r = math.inf
-        for _ in range(a.repeat):
-            t = time.perf_counter()
-            src = {s["meta"]["key"]: s for s in td.open(ds)}
-            t_r = min(t_r, time.perf_counter() - t)
+        src = {s["meta"]["key"]: s for s in td.open(ds)}  # the reference of the error column
         print("| run | frames | seconds | frames/s | vs writer | error (code values) |")
         print("|---|---|---|---|---|---|")
         print(f"| writer (generate, plain loop) | {a.samples} | {t_w:.2f} | {w_rate:.2f} | 1.00 | (float32 EXR) |")
-        print(f"| read only (turb.dataset.open) | {a.samples} | {t_r:.2f} | {a.samples / t_r:.2f} | "
-              f"{a.samples / t_r / w_rate:.2f} | |")
         for layout in ("tmt", "datum", "pairs"):
             kw = {"crf": a.crf} if layout == "tmt" else {}
             dt = math.inf
@@ -130,6 +124,13 @@ def main():
             name = layout + (f" (h264 crf {18 if a.crf is None else a.crf})" if layout == "tmt" else "")
             print(f"| {name} | {res['frames']} | {dt:.2f} | {res['frames'] / dt:.2f} | "
                   f"{res['frames'] / dt / w_rate:.2f} | {err} |")
+        # last: right after the writer, PoCL's worker threads still held the cores for a while
+        t_r = math.inf
+        for _ in range(a.repeat):
+            t = time.perf_counter()
+            n = sum(1 for _ in td.open(ds))
+            t_r = min(t_r, time.perf_counter() - t)
+        print(f"| read only (turb.dataset.open) | {n} | {t_r:.2f} | {n / t_r:.2f} | {n / t_r / w_rate:.2f} | |")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 

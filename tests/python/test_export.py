@@ -263,9 +263,16 @@ def test_bad_folders_refused(dataset, tmp_path):
     assert td.export(dataset, str(empty), "pairs")["frames"] == 4  # an empty folder is filled
 
 
-def test_tmt_needs_blur(tmp_path):
+def test_tmt_needs_blur_and_npy_datasets(tmp_path):
+    from PIL import Image
     d = str(tmp_path / "nb")
-    td.generate(dict(CFG, outputs=["clean", "distorted"], samples=2), d, workers=0, progress=False)
+    td.generate(dict(CFG, outputs=["clean", "distorted", "field"], samples=2, format="npy"), d, workers=0,
+                progress=False)
+    td.export(d, str(tmp_path / "p"), "pairs")
+    for k, s in samples(d).items():
+        a = np.asarray(Image.open(str(tmp_path / "p" / "distorted" / (k + ".png"))))
+        assert np.array_equal(a, codes(s["distorted"]))
+        assert np.array_equal(read_exr(str(tmp_path / "p" / "field" / (k + ".exr")))[0], s["field"])
     with pytest.raises(td.ExportError, match="layout: tmt needs the outputs clean, distorted, blur"):
         td.export(d, str(tmp_path / "o"), "tmt")
     assert not os.path.exists(tmp_path / "o")

@@ -197,8 +197,11 @@ def _units(ds):
         sums = {}
         for r in rows:
             for k, name in r.items():
-                if k.startswith("file_") and isinstance(name, str) and r.get("sha256_" + k[5:]):
-                    sums[name] = r["sha256_" + k[5:]]
+                h = r.get("sha256_" + k[5:]) if k.startswith("file_") else None
+                if isinstance(name, str) and isinstance(h, str):
+                    sums[name] = h
+                elif isinstance(name, list) and isinstance(h, list):  # per-frame names and sums
+                    sums.update(zip(name, h))
         per_key = {}
         for name in members:
             p = _split_member(name)
