@@ -309,3 +309,37 @@ def test_cli(dataset, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "exported 2 videos (4 frames)" in r.stdout
     assert os.path.isdir(tmp_path / "o" / "train_gt")
+
+
+@pytest.mark.parametrize("exc", [KeyboardInterrupt, OSError(28, "No space left on device")])
+def test_failure_mid_export_leaves_nothing(dataset, tmp_path, monkeypatch, exc):
+    from turb.dataset import exporters
+    real, calls = exporters._write_video, []
+
+    def second_fails(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise exc
+        return real(*a, **k)
+
+    monkeypatch.setattr(exporters, "_write_video", second_fails)
+    before = _listing(tmp_path)
+    with pytest.raises(type(exc) if isinstance(exc, BaseException) else exc):
+        td.export(dataset, str(tmp_path / "o"), "tmt")
+    assert len(calls) == 2 and _listing(tmp_path) == before
+
+
+def test_sensor_tone_is_not_encoded_twice(tmp_path):
+    from PIL import Image
+    d = str(tmp_path / "s")
+    td.generate(dict(CFG, outputs=["clean", "distorted"], samples=2, frames_per_scene=1,
+                     simulator_options={"blur": "mean", "sensor": {"tone": "srgb", "read_noise": 1.0}}),
+                d, workers=0, progress=False)
+    out = tmp_path / "p"
+    td.export(d, str(out), "pairs", transfer="srgb")
+    for k, s in samples(d).items():
+        dist = np.asarray(Image.open(str(out / "distorted" / (k + ".png"))))
+        assert np.array_equal(dist, codes(s["distorted"]))  # the sensor's sRGB frame as it is
+        clean = np.asarray(Image.open(str(out / "clean" / (k + ".png")))).astype(int)
+        assert np.max(np.abs(clean - np.rint(srgb(s["clean"]) * 255))) <= 1  # the linear clean image encoded
+        assert json.load(open(out / "meta" / (k + ".json")))["distorted_tone_from_sensor"] is True
