@@ -343,3 +343,16 @@ def test_sensor_tone_is_not_encoded_twice(tmp_path):
         clean = np.asarray(Image.open(str(out / "clean" / (k + ".png")))).astype(int)
         assert np.max(np.abs(clean - np.rint(srgb(s["clean"]) * 255))) <= 1  # the linear clean image encoded
         assert json.load(open(out / "meta" / (k + ".json")))["distorted_tone_from_sensor"] is True
+
+
+def test_webdataset_window_of_a_clip(dataset, tmp_path):
+    """docs/training.md's loader: a window of a clip's frames by member name (numpy for torch)."""
+    wds = pytest.importorskip("webdataset")
+    clip = str(tmp_path / "clip")
+    got, keys = _clip_dataset(dataset, clip)
+    names = [f"distorted.{f:05d}.exr" for f in range(2)]
+    ds = (wds.WebDataset([os.path.join(clip, "shards", "shard-000000.tar")], shardshuffle=False)
+          .decode(td.wds_decoder).to_tuple(*names, "clean.exr", "json"))
+    (f0, f1, clean, meta), = list(ds)
+    assert np.array_equal(np.stack([f0, f1]), np.stack([got[k]["distorted"] for k in keys[:2]]))
+    assert np.array_equal(clean, got[keys[0]]["clean"]) and meta["fps"] == 30.0
