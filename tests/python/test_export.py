@@ -26,8 +26,12 @@ import turb.dataset as td
 from turb.io.exr import read_exr
 
 pytest.importorskip("pyarrow")
-lmdb = pytest.importorskip("lmdb")
 av = pytest.importorskip("av")
+
+
+def need_lmdb():
+    """py-lmdb, for the datum layout only (the other layouts are tested without it)."""
+    return pytest.importorskip("lmdb")
 
 CFG = {"images": ["chart"], "size": [16, 24], "samples": 4, "frames_per_scene": 2, "seed": 5,
        "scene": {"preset": "fig10", "cn2": {"loguniform": [2e-15, 8e-15]}}, "samples_per_shard": 2,
@@ -59,7 +63,7 @@ def samples(d):
 
 def datum_read(root, split, modality, info):
     """DATUM's DataLoaderTurbVideo read: every frame of every video, RGB."""
-    env = lmdb.open(os.path.join(root, f"{split}_{modality}"), readonly=True, lock=False, readahead=True,
+    env = need_lmdb().open(os.path.join(root, f"{split}_{modality}"), readonly=True, lock=False, readahead=True,
                     map_size=1 << 30)
     txn = env.begin()
     out = {}
@@ -114,6 +118,7 @@ def test_srgb_transfer(dataset, tmp_path):
 
 
 def test_datum_lmdb_read_as_datum_reads_it(dataset, tmp_path):
+    need_lmdb()
     out = str(tmp_path / "datum")
     res = td.export(dataset, out, "datum", split="train")
     assert res["videos"] == 2 and res["frames"] == 4  # a video per scene: frames_per_scene = 2
@@ -215,6 +220,7 @@ def test_clips_export_as_videos(dataset, tmp_path):
         assert rate == pytest.approx(30.0) and len(fr) == 3
         assert all(np.array_equal(a, b) for a, b in zip(fr, want[sub]))
     out = str(tmp_path / "cd")
+    need_lmdb()
     td.export(clip, out, "datum", split="test")
     info = json.load(open(os.path.join(out, "test_info.json")))
     assert info["num_videos"] == 1 and info["0"]["length"] == 3 and info["0"]["fps"] == 30.0
@@ -294,7 +300,7 @@ def test_corrupt_shard_leaves_nothing(dataset, tmp_path):
             tf.addfile(ti, io.BytesIO(data))
     before = _listing(tmp_path)
     with pytest.raises(turb.TurbIOError, match="corrupt"):
-        td.export(bad, str(tmp_path / "o"), "datum")
+        td.export(bad, str(tmp_path / "o"), "pairs")
     assert _listing(tmp_path) == before  # neither the output nor a temporary
 
 
@@ -304,11 +310,11 @@ def test_cli(dataset, tmp_path):
                         str(tmp_path / "o")], capture_output=True, text=True, env=env)
     assert r.returncode == 2 and "layout: must be one of tmt, datum, pairs, got 'avi'" in r.stderr
     assert not os.path.exists(tmp_path / "o")
-    r = subprocess.run([sys.executable, "-m", "turb", "dataset", "export", dataset, "--layout", "datum", "-o",
+    r = subprocess.run([sys.executable, "-m", "turb", "dataset", "export", dataset, "--layout", "tmt", "-o",
                         str(tmp_path / "o"), "-q"], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert "exported 2 videos (4 frames)" in r.stdout
-    assert os.path.isdir(tmp_path / "o" / "train_gt")
+    assert sorted(os.listdir(tmp_path / "o")) == ["blur", "export.json", "gt", "meta", "turb"]
 
 
 @pytest.mark.parametrize("exc", [KeyboardInterrupt, OSError(28, "No space left on device")])
