@@ -270,6 +270,13 @@ def test_loader_example_with_more_workers_than_shards(tmp_path):
     wds = pytest.importorskip("webdataset")
     doc = _docs()
     assert "num_workers = min(4, len(urls))" in doc and "num_workers=num_workers" in doc
+    for name in sorted(os.listdir(os.path.join(ROOT, "docs"))):  # every guide's DataLoader is capped
+        if name.endswith(".md"):
+            with open(os.path.join(ROOT, "docs", name), encoding="utf-8") as fh:
+                text = fh.read()
+            for line in text.splitlines():
+                if "DataLoader(" in line and "num_workers" in line:
+                    assert "num_workers=num_workers" in line and "num_workers = min(" in text, (name, line)
     d = str(tmp_path / "o")
     td.generate(dict(BASE, samples=4, samples_per_shard=2), d, workers=0, progress=False)
     urls = sorted(os.path.join(d, "shards", f) for f in os.listdir(os.path.join(d, "shards")))
