@@ -61,6 +61,12 @@ def _dry_run(kw, method):
             raise TypeError(f"{b} must be true or false, got {kw[b]!r}")
 
 
+# simulator_options keys whose values a config section's own validator checks (e.g. a wind
+# distribution that the section turns into Simulator's form per scene): skipped below, their
+# Simulator defaults standing in.
+OWNED_OPTIONS = set()
+
+
 def simulator_options(cfg, ctx):
     """Every value (every corner of every distribution, the others at their first value)
     through Simulator.__init__'s own checks: a bad blur or wind is refused here, not in a
@@ -69,7 +75,7 @@ def simulator_options(cfg, ctx):
     from .config import _RESERVED_SIM
     params = inspect.signature(Simulator.__init__).parameters
     defaults = {n: p.default for n, p in params.items() if n not in _RESERVED_SIM}
-    opts = cfg["simulator_options"]
+    opts = {k: v for k, v in cfg["simulator_options"].items() if k not in OWNED_OPTIONS}
     def one(k, v):
         if k == "sensor" and isinstance(v, dict):  # its distributions: camera.check_options
             return {f: (_support(s)[0] if _is_dist(s) else s) for f, s in v.items()}
