@@ -104,6 +104,11 @@ def test_bad_run_arguments(tmp_path):
         with pytest.raises(turb.InvalidArgumentError, match="worker_timeout"):
             td.generate(BASE, str(tmp_path / "o"), workers=0, progress=False, worker_timeout=bad)
     assert not (tmp_path / "o").exists()
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps(BASE))
+    r = subprocess.run([sys.executable, "-m", "turb", "dataset", str(cfg), "-o", str(tmp_path / "o"), "--workers",
+                        "0", "--worker-timeout", "-1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "worker_timeout = -1.0: must be" in r.stderr and not (tmp_path / "o").exists()
     pytest.importorskip("distributed")
     with pytest.raises(turb.InvalidArgumentError, match="client must be a distributed.Client"):
         td.warm_up("tcp://127.0.0.1:8786")

@@ -19,6 +19,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="local worker processes (default: one per OpenCL device; 0: no Dask, this process)")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS", help="join a running Dask scheduler")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--worker-timeout", type=float, default=60.0, metavar="S",
+                   help="stop when no Dask worker has been alive for S seconds (default 60)")
     p.set_defaults(func=run)
     return p
 
@@ -33,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     old = signal.signal(signal.SIGTERM, on_term)
     try:
         res = dataset.generate(args.config, args.output, workers=args.workers, scheduler=args.scheduler,
-                               progress=not args.quiet)
+                               progress=not args.quiet, worker_timeout=args.worker_timeout)
     except KeyboardInterrupt:
         print(f"\ninterrupted; complete shards are kept in {args.output}; run the same command "
               f"again to finish (complete shards are verified and skipped)", file=sys.stderr)
