@@ -21,7 +21,7 @@ pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
 N = 5  # frames per clip
-CLIP_CFG = {"images": ["chart"], "size": [32, 24], "samples": 4, "frames_per_scene": 2, "seed": 9,
+CLIP_CFG = {"images": ["chart"], "size": [32, 28], "samples": 4, "frames_per_scene": 2, "seed": 9,
             "scene": {"preset": "fig10", "cn2": {"loguniform": [2e-15, 2e-14]}},
             "outputs": ["clean", "distorted", "field", "tilt", "blur"], "samples_per_shard": 2,
             "simulator_options": {"blur": "mean"},
@@ -85,7 +85,7 @@ def test_every_frame_reproduces_from_its_manifest_row(clips):
     for s in td.open(clips):
         meta = s["meta"]
         sim = td.simulator_of(meta, context=ctx)
-        assert s["distorted"].shape == (N, 32, 24, 3) and s["field"].shape == (N, 32, 24, 2)
+        assert s["distorted"].shape == (N, 32, 28, 3) and s["field"].shape == (N, 32, 28, 2)
         for f in range(N):
             t = meta["clip_t0"] + f  # frame f of the clip is Simulator frame t0 + f
             assert np.array_equal(sim.render(s["clean"], t, method=meta["warp"]), s["distorted"][f])
@@ -139,7 +139,7 @@ def test_read_frames_bad_input(clips, args, match):
 
 
 def test_read_frames_refuses_a_single_frame_dataset(tmp_path):
-    cfg = {"images": ["chart"], "size": [16, 16], "samples": 1, "outputs": ["distorted"]}
+    cfg = {"images": ["chart"], "size": [32, 32], "samples": 1, "outputs": ["distorted"]}
     td.generate(cfg, str(tmp_path), workers=0, progress=False)
     with pytest.raises(turb.InvalidArgumentError, match="single frames, not clips"):
         td.read_frames(str(tmp_path), 0, 0, 1)
@@ -178,7 +178,7 @@ def test_neighbour_frames_correlate_as_frozen_flow_predicts(tmp_path):
 
 
 def test_exposure_in_clips_is_recorded_and_reproduces(tmp_path):
-    cfg = {"images": ["chart"], "size": [24, 24], "samples": 2, "seed": 4, "scene": {"preset": "fig10"},
+    cfg = {"images": ["chart"], "size": [32, 32], "samples": 2, "seed": 4, "scene": {"preset": "fig10"},
            "outputs": ["clean", "distorted"],
            "clip": {"frames": 3, "fps": 30, "wind": [1.0, 0.0], "exposure": {"uniform": [0.005, 0.02]}}}
     td.generate(cfg, str(tmp_path), workers=0, progress=False)
@@ -202,7 +202,7 @@ def test_exposure_in_clips_is_recorded_and_reproduces(tmp_path):
      lambda w: 0.1 <= math.hypot(*w) <= 1 + 1e-12 and w[0] <= 1e-12 and w[1] >= 0),
 ])
 def test_simulator_options_wind_distribution_is_drawn_per_scene(tmp_path, wind, check):
-    cfg = {"images": ["chart"], "size": [16, 16], "samples": 4, "frames_per_scene": 2, "seed": 2,
+    cfg = {"images": ["chart"], "size": [32, 32], "samples": 4, "frames_per_scene": 2, "seed": 2,
            "outputs": ["clean", "distorted"], "simulator_options": {"wind": wind}}
     td.generate(cfg, str(tmp_path), workers=0, progress=False)
     winds = []
@@ -252,7 +252,7 @@ def test_default_shards_hold_whole_scenes_of_clips():
     # 64 MiB, rounded up to a whole scene of 2 clips
     assert cfg["samples_per_shard"] == 2
     cfg = td.validate_config(dict(raw, samples=40, size=[16, 16], clip=dict(CLIP_CFG["clip"], frames=4)))
-    assert cfg["samples_per_shard"] == 1000  # 8 KiB per clip: the cap of 1000 samples, as for frames
+    assert cfg["samples_per_shard"] == 2  # 32 KiB per clip: 40 / 16 shards (at least 16), whole scenes
 
 
 BAD = [
@@ -287,7 +287,7 @@ BAD = [
     ({"clip": {"frames": 3, "wind": [1, 0]}, "method": "paper"}, "method"),
     # longer than the scene allows: a clip too large for one task, frames past 2^40 exposed
     ({"clip": {"frames": 2000, "wind": [1, 0]}, "size": [512, 512]}, "clip.frames"),
-    ({"clip": {"frames": 100000, "wind": [1, 0], "exposure": 1e6}, "size": [4, 4], "samples": 11 * 10**6},
+    ({"clip": {"frames": 100000, "wind": [1, 0], "exposure": 1e6}, "size": [16, 16], "samples": 11 * 10**6},
      "clip.frames"),
     ({"simulator_options": {"exposure": 0.01}}, "simulator_options.exposure"),
     ({"simulator_options": {"wind": [1, 0], "exposure": -1}}, "simulator_options.exposure"),
@@ -295,7 +295,7 @@ BAD = [
     ({"simulator_options": {"wind": {"speed": 1, "direction": "north"}}}, "simulator_options.wind.direction"),
     ({"simulator_options": {"wind": [1, 0, 0, 1]}}, "simulator_options.wind"),
     ({"simulator_options": {"boiling": 2.0}}, "simulator_options.boiling"),
-    ({"simulator_options": {"wind": [1, 0]}, "method": "single_grid"}, "method"),
+    ({"simulator_options": {"wind": [1, 0]}, "method": "single_grid"}, "simulator_options.wind"),
 ]
 
 

@@ -7,9 +7,10 @@ are correlated as the layers' moving screens make them, each with the exposure E
 (docs/exposure.md). The wind is a vector or a distribution of speed and direction, drawn
 per scene like every other scene input.
 
-Called from config.py (:func:`check_wind`, :func:`check_config`), sampling.py
+Checked by clip_checks.py (registered in config.VALIDATORS); called from sampling.py
 (:func:`draw_options`), worker.py (:func:`render_clip`, :func:`clip_columns`), manifest.py
-(:data:`CLIP_FIELDS`) and reader.py (:func:`window`).
+(:func:`clip_fields`) and reader.py (:func:`window`). Imports no other dataset module but
+camera.py, so any of them may import it.
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def check_wind(key, v, err, check_value):
                        "{\"speed\": number or distribution, \"direction\": degrees or distribution}; "
                        f"got {v!r}")
     speed = check_value(f"{key}.speed", v["speed"])
-    for x in _corners(speed):
+    for x in corners(speed):
         if not 0 <= x <= _MAX_SPEED:
             raise err(f"{key}.speed", f"must be in [0, {_MAX_SPEED:g}] m/s, got {x!r}")
     direction = check_value(f"{key}.direction", v.get("direction", 0.0))
@@ -85,116 +86,15 @@ def check_wind(key, v, err, check_value):
 
 
 def _is_int(v):
-    # config.py's check (config.py imports this module, so it is not imported from there)
     return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
 
 
-def _corners(v):
+def corners(v):
+    """The values that bound a number or a normalised distribution."""
     if not isinstance(v, dict):
         return [float(v)]
     (kind, arg), = v.items()
     return list(arg)
-
-
-def check_config(cfg, raw, err, check_value):
-    """Validate ``cfg["clip"]`` and the frozen-flow options of ``cfg["simulator_options"]``
-    (already normalised by config.py) before any work; returns cfg with ``clip``
-    normalised and, for clips, the default ``samples_per_shard`` in clips."""
-    opts = cfg["simulator_options"]
-    clip = cfg.get("clip")
-    if clip is None:
-        _check_flow_options(opts, err, check_value, "simulator_options", cfg, None)
-        return cfg
-    if not isinstance(clip, dict):
-        raise err("clip", f"must be an object with keys {list(_CLIP_KEYS)}, got {clip!r}")
-    for k in clip:
-        if k not in _CLIP_KEYS:
-            raise err(f"clip.{k}", f"unknown key; valid keys are {list(_CLIP_KEYS)}")
-    for k, own in _CLIP_SIM_KEYS.items():
-        if k in opts:
-            raise err(f"simulator_options.{k}", f"a clip sets it: give clip.{own} instead")
-    n = clip.get("frames")
-    if n is None:
-        raise err("clip.frames", "required key is missing (frames per clip)")
-    if not _is_int(n) or not 1 <= n <= MAX_FRAMES:
-        raise err("clip.frames", f"must be an integer in 1..{MAX_FRAMES}, got {n!r}")
-    n = int(n)
-    fps = check_value("clip.fps", clip.get("fps", _DEFAULT_FPS))
-    for x in _corners(fps):
-        if not 0 < x <= _MAX_FPS:
-            raise err("clip.fps", f"must be in (0, {_MAX_FPS:g}] frames/s, got {x!r}")
-    if "wind" not in clip:
-        raise err("clip.wind", "required key is missing: a clip's frames are coherent only under "
-                               "frozen flow (wind [vx, vy] m/s or {\"speed\": ..., \"direction\": ...}; "
-                               "[0, 0] for a still atmosphere)")
-    wind = check_wind("clip.wind", clip["wind"], err, check_value)
-    if isinstance(wind, list) and (len(wind) != 2 or any(isinstance(x, list) for x in wind)):
-        raise err("clip.wind", f"must be one vector [vx, vy] (the manifest records wind_x, wind_y), got {wind!r}")
-    norm = {"frames": n, "fps": fps, "wind": wind,
-            "exposure": check_value("clip.exposure", clip.get("exposure", 0.0))}
-    cfg["clip"] = norm
-    _check_flow_options(dict(opts, wind=wind, frame_rate=fps, exposure=norm["exposure"]), err, check_value,
-                        "clip", cfg, n)
-    # Frame indices: clip k holds frames N k .. N k + N - 1 (exposed frames end before 2^40).
-    last = cfg["samples"] * n - 1
-    e_frames = max(_corners(norm["exposure"])) * max(_corners(fps))
-    if e_frames > 0 and not last + e_frames < _EXPOSED_FRAME_END:
-        raise err("clip.frames", f"{cfg['samples']} clips of {n} frames with an exposure of up to "
-                                 f"{e_frames:g} frames end at frame {last + e_frames:g}: exposed frames "
-                                 f"must end before 2^40 (fewer samples or frames)")
-    if not last < _FLOW_FRAME_END:
-        raise err("clip.frames", f"{cfg['samples']} clips of {n} frames reach frame {last}: frozen-flow "
-                                 f"frames must be below 2^52")
-    per_frame = _frame_bytes(cfg)
-    total = n * per_frame + 4 * cfg["size"][0] * cfg["size"][1] * cfg["channels"]
-    if total > MAX_CLIP_BYTES:
-        raise err("clip.frames", f"{n} frames of {cfg['size'][0]}x{cfg['size'][1]} with outputs "
-                                 f"{cfg['outputs']} are {total / 2**30:.2f} GiB of float32 per clip: one "
-                                 f"task renders a clip and must hold <= {MAX_CLIP_BYTES / 2**30:g} GiB "
-                                 f"(fewer frames, a smaller size or fewer outputs)")
-    if "samples_per_shard" not in raw:
-        # whole scenes of about 64 MiB of raw float32 outputs, as for single frames
-        spc = cfg["frames_per_scene"]
-        k = max(1, min(1000, (64 << 20) // total))
-        cfg["samples_per_shard"] = spc * max(1, k // spc)
-    return cfg
-
-
-def _frame_bytes(cfg):
-    h, w = cfg["size"]
-    c = cfg["channels"]
-    return 4 * h * w * sum(2 if o == "field" else c for o in cfg["outputs"] if o in FRAME_OUTPUTS)
-
-
-def _check_flow_options(opts, err, check_value, where, cfg, frames):
-    """exposure / frame_rate / layers / boiling against the wind and libturb's ranges
-    (``opts`` holds the normalised wind, if any)."""
-    pre = "simulator_options." if where == "simulator_options" else "clip."
-    wind = opts.get("wind")
-    e = opts.get("exposure", 0.0)
-    ekey = pre + "exposure"
-    if not isinstance(e, (int, float, dict)) or isinstance(e, bool):
-        raise err(ekey, f"must be a number of seconds or a distribution, got {e!r}")
-    for x in _corners(e):
-        if not 0 <= x <= _MAX_EXPOSURE:
-            raise err(ekey, f"must be in [0, {_MAX_EXPOSURE:g}] s, got {x!r}")
-        if x > 0 and wind is None:
-            raise err(ekey, f"{x!r} s needs a wind (simulator_options.wind, or a clip): independent "
-                            f"frames have no time between them")
-    if wind is None:
-        for k in ("layers", "boiling"):
-            if k in opts:
-                raise err(f"simulator_options.{k}", "a frozen-flow option: needs simulator_options.wind "
-                                                    "(or a clip)")
-        return
-    if cfg["method"] not in ("exact", "two_scale"):
-        raise err("method", f"frozen flow (the {pre}wind) needs method \"exact\", not {cfg['method']!r}")
-    fr = opts.get("frame_rate", _DEFAULT_FPS)
-    if where == "simulator_options" and isinstance(fr, (int, float, dict)) and not isinstance(fr, bool):
-        e_frames = max(_corners(e)) * max(_corners(fr))
-        if e_frames > 0 and not cfg["samples"] - 1 + e_frames < _EXPOSED_FRAME_END:
-            raise err(ekey, f"an exposure of up to {e_frames:g} frames: exposed frames must end before "
-                            f"frame 2^40 (fewer samples, a shorter exposure)")
 
 
 def draw_options(opts, cfg, seed, scene, draw, name_key, stream):
