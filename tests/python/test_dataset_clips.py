@@ -306,3 +306,24 @@ def test_bad_clip_wind_exposure_named_before_anything_is_written(tmp_path, chang
     with pytest.raises(td.DatasetConfigError, match=re.escape(f"dataset config: {key}:")):
         td.generate(cfg, str(d), workers=0, progress=False)
     assert not d.exists()
+
+
+def test_a_generated_clip_dataset_exports_and_its_frame_checksums_are_checked(clips, tmp_path):
+    """turb.dataset.export reads the clips by member name (the agreed storage) and checks each
+    frame member against the manifest's sha256s_ lists."""
+    import shutil
+    res = td.export(clips, str(tmp_path / "pairs"), "pairs")
+    assert res["frames"] == 4 * N  # 4 clips of N frames, one pair per frame
+    d = str(tmp_path / "copy")
+    shutil.copytree(clips, d)
+    path = os.path.join(d, "shards", "shard-000000.tar")
+    got, names = _members(path)
+    bad = f"{1:09d}.distorted.00003.exr"
+    with tarfile.open(path, "w", format=tarfile.USTAR_FORMAT) as tf:
+        for n in names:
+            data = got[n] if n != bad else got[n][:-8] + bytes(8)
+            ti = tarfile.TarInfo(n)
+            ti.size = len(data)
+            tf.addfile(ti, io.BytesIO(data))
+    with pytest.raises(turb.TurbIOError, match=re.escape(f"member {bad}: corrupt")):
+        td.export(d, str(tmp_path / "pairs2"), "pairs")

@@ -60,7 +60,9 @@ BAD = [
     ("nan", "images[1]", "NaN"),
     ({"simulator_options": {"blur": "gaussian"}}, "simulator_options.blur", "must be one of"),
     ({"simulator_options": {"wind": "north"}}, "simulator_options.wind", "wind must be"),
-    ({"simulator_options": {"wind": {"uniform": [0, 5]}}}, "simulator_options.wind", "wind must be"),
+    # a wind distribution is a speed (and direction) drawn per scene (clip_checks.py): its
+    # values are checked, a negative speed refused
+    ({"simulator_options": {"wind": {"uniform": [-1, 5]}}}, "simulator_options.wind.speed", "must be in"),
     # components the blur mode cannot give, sensor values out of range, wavelength counts
     ({"outputs": ["clean", "blur"], "simulator_options": {"blur": "none"}}, "outputs", "needs a blur"),
     ({"simulator_options": {"sensor": {"read_noise": -1.0}}}, "simulator_options.sensor.read_noise", "must be"),

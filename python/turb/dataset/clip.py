@@ -74,7 +74,7 @@ def check_wind(key, v, err, check_value):
     if isinstance(v, dict) and len(v) == 1 and next(iter(v)) in ("uniform", "loguniform", "choice"):
         v = {"speed": v}
     if not isinstance(v, dict) or "speed" not in v or any(k not in ("speed", "direction") for k in v):
-        raise err(key, "must be [vx, vy] in m/s, a speed distribution such as {\"uniform\": [0, 5]}, or "
+        raise err(key, "wind must be [vx, vy] in m/s, a speed distribution such as {\"uniform\": [0, 5]}, or "
                        "{\"speed\": number or distribution, \"direction\": degrees or distribution}; "
                        f"got {v!r}")
     speed = check_value(f"{key}.speed", v["speed"])

@@ -79,7 +79,7 @@ def _check_simulator_options(cfg):
     if opts.get("wind") is None:
         for k in ("exposure", "layers", "boiling"):
             if k in opts and (k != "exposure" or max(corners(opts[k])) > 0):
-                raise _err(f"simulator_options.{k}", "needs a wind (simulator_options.wind, or a clip): "
+                raise _err(f"simulator_options.{k}", "needs wind (simulator_options.wind, or a clip): "
                                                      "independent frames have no time between them")
     _dry_run(cfg, "simulator_options", opts)
     if opts.get("wind") is not None and "exposure" in opts and not isinstance(opts.get("frame_rate"), dict):
