@@ -20,8 +20,7 @@ import numbers
 
 import numpy as np
 
-# Outputs stored once per clip (the clean image is shared by its frames); the others per frame.
-SHARED_OUTPUTS = ("clean",)
+# Outputs stored per frame (the clean image is stored once per clip).
 FRAME_OUTPUTS = ("distorted", "field", "tilt", "blur")
 # Member names KEY.<output>.<f:05d>.<ext>: five digits hold frames 0 .. 99999.
 MAX_FRAMES = 100000
