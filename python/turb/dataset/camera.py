@@ -63,6 +63,10 @@ def check_options(opts, cfg, err, check_value, is_dist, support):
         opts["wavelengths"] = w
     if "blur" in cfg["outputs"] and opts.get("blur") == "none":
         raise err("outputs", 'the "blur" component needs a blur: simulator_options.blur is "none"')
+    if "psf_width" in cfg["outputs"] and opts.get("blur") == "none":
+        raise err("outputs", '"psf_width" (the rms radius of the PSF that blurred each pixel) needs a blur: '
+                             'simulator_options.blur is "none" (components the blur mode cannot give); '
+                             'use "mean" or "random"')
     return opts
 
 

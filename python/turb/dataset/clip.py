@@ -21,7 +21,7 @@ import numbers
 import numpy as np
 
 # Outputs stored per frame (the clean image is stored once per clip).
-FRAME_OUTPUTS = ("distorted", "field", "tilt", "blur")
+FRAME_OUTPUTS = ("distorted", "field", "tilt", "blur", "psf_width")
 # Member names KEY.<output>.<f:05d>.<ext>: five digits hold frames 0 .. 99999.
 MAX_FRAMES = 100000
 # A clip is rendered and encoded by one task, which holds all its members at once.
@@ -139,7 +139,7 @@ def render_clip(sim, clean, index, cfg, encode):
         ``members``: list of (name, bytes) in frame order; ``columns``: the row's clip
         columns (``files_*`` lists; ``sha256s_*`` are added by the caller).
     """
-    from . import camera
+    from . import camera, psf
     n = cfg["clip"]["frames"]
     t0 = n * index
     key = f"{index:09d}"
@@ -147,6 +147,7 @@ def render_clip(sim, clean, index, cfg, encode):
     outs = [o for o in cfg["outputs"] if o in FRAME_OUTPUTS]
     members = []
     files = {o: [] for o in outs}
+    widths = []  # psf_width's mean per frame
     stream = sim.frames(clean, n, start=t0, method=cfg["warp"]) if "distorted" in outs else None
     try:
         for f in range(n):
@@ -157,6 +158,9 @@ def render_clip(sim, clean, index, cfg, encode):
             if "field" in outs:
                 data["field"] = sim.field(t)
             data.update(camera.render_components(sim, clean, t, cfg["warp"], outs))
+            if "psf_width" in outs:
+                data["psf_width"] = psf.psf_width(sim, t, clean.shape[:2])
+                widths.append(float(np.mean(data["psf_width"], dtype=np.float64)))
             for o in outs:
                 name = member(key, o, f, fmt)
                 members.append((name, encode(data[o], fmt, o, cfg["compression"])))
@@ -164,7 +168,9 @@ def render_clip(sim, clean, index, cfg, encode):
     finally:
         if stream is not None:
             stream.close()
-    return members, {f"files_{o}": files.get(o) for o in FRAME_OUTPUTS}
+    cols = {f"files_{o}": files.get(o) for o in FRAME_OUTPUTS}
+    cols["psf_rms_px"] = float(np.mean(widths)) if widths else None
+    return members, cols
 
 
 def clip_columns(cfg, index, opts, sim):

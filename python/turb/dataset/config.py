@@ -22,8 +22,8 @@ _OPTICS_COLUMNS = ("r0", "d_over_r0", "isoplanatic_angle")
 
 PARAM_INPUTS = _INPUTS  # turb.Params keyword names, in the manifest under these names
 # tilt (warp only) and blur (blur only, no warp): components of the distorted frame's
-# realisation (camera.py)
-OUTPUTS = ("clean", "distorted", "field", "tilt", "blur")
+# realisation (camera.py); psf_width: per pixel, the rms radius of the PSF that blurred it (psf.py)
+OUTPUTS = ("clean", "distorted", "field", "tilt", "blur", "psf_width")
 FORMATS = ("exr", "npy")
 LAYOUTS = ("tar", "folder")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice")

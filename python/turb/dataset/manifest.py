@@ -24,7 +24,8 @@ def _schema(clip=False):
     fields = [("index", i64), ("scene", i64), ("key", s), ("shard", s), ("seed", i64)]
     fields += [(n, f64) for n in PARAM_INPUTS]
     fields += [(n, f64) for n in _DERIVED]
-    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s), ("rytov_variance", f64)]
+    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s), ("psf_rms_px", f64),
+                                                          ("rytov_variance", f64)]
     fields += [("sensor", s), ("wavelengths", pa.list_(f64))]
     fields += [("method", s), ("tolerance", f64), ("warp", s), ("simulator_options", s),
                ("covariance_error", f64), ("variance_error", f64), ("device", s), ("source", s),

@@ -13,7 +13,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ..params import _DERIVED
-from . import camera, clip
+from . import camera, clip, psf
 from .checks import rytov_variance
 from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 from .sampling import _fit, _load_source, image_choice, scene_of
@@ -173,12 +173,17 @@ def render_shard(cfg, j):
             # .render(clean, index) reproduces it)
             distorted = sim.render(clean, k, method=cfg["warp"])
             components = camera.render_components(sim, clean, k, cfg["warp"], cfg["outputs"])
+            if "psf_width" in cfg["outputs"]:
+                components["psf_width"] = psf.psf_width(sim, k, clean.shape[:2])
             t2 = time.perf_counter()
             data = {"clean": clean, "distorted": distorted, "field": field, **components}
             enc = {o: _encode(data[o], fmt, o, cfg["compression"]) for o in cfg["outputs"]}
             frames, clip_cols = [], {}
+            w = components.get("psf_width")
+            psf_rms = None if w is None else float(np.mean(w, dtype=np.float64))
         else:  # a clip: frames t0 .. t0 + N - 1, rendered and encoded as a stream (clip.py)
             frames, clip_cols = clip.render_clip(sim, clean, k, cfg, _encode)
+            psf_rms = clip_cols.pop("psf_rms_px")
             t2 = time.perf_counter()  # the clip's frames overlap their encoding: counted as frames
             enc = {"clean": _encode(clean, fmt, "clean", cfg["compression"])} if "clean" in cfg["outputs"] else {}
             clip_cols.update(clip.clip_columns(cfg, k, opts, sim))
@@ -189,6 +194,7 @@ def render_shard(cfg, j):
         row.update({n: float(getattr(p, n)) for n in _DERIVED})
         row.update({n: float(getattr(p, n)) for n in _OPTICS_COLUMNS})
         row["blur"] = sim.blur
+        row["psf_rms_px"] = psf_rms  # mean of psf_width over the image (and a clip's frames); None without it
         row["rytov_variance"] = rytov_variance(p)
         # the source window's pixels per sample pixel: > 1 upscaled (Lanczos, clipped to the
         # window's range: sampling._resize), 1 with "resample": "none"
