@@ -80,18 +80,19 @@ def _random_reference_map(sim, index, H, W):
 
 def test_mean_blur_width_against_an_independent_short_exposure_psf(tmp_path):
     d = str(tmp_path / "m")
-    td.generate(BASE, d, workers=0, progress=False)
+    td.generate(dict(BASE, format="exr"), d, workers=0, progress=False)  # EXR: one channel "Y"
     ds = td.open(d)
     for s in ds:
         m = s["meta"]
         w = s["psf_width"]
-        assert m["blur"] == "mean" and m["file_psf_width"] and w.shape == (24, 20) and w.dtype == np.float32
+        assert m["blur"] == "mean" and m["file_psf_width"].endswith(".psf_width.exr")
+        assert w.shape == (24, 20, 1) and w.dtype == np.float32
         sim = td.simulator_of(m)
         bi = sim.blur_info
         want = _mean_reference_radius(sim.params, sim.params.wavelength, bi["grid_height"], bi["grid_width"])
         assert 1.0 < want < 30.0  # a blur of a few pixels (fig10-like: lambda/r0 ~ 5-10 px)
         assert np.ptp(w) == 0  # spatially invariant
-        assert abs(float(w[0, 0]) - want) < 2e-5 * want
+        assert abs(float(w[0, 0, 0]) - want) < 2e-5 * want
         assert m["psf_rms_px"] == pytest.approx(float(np.mean(w, dtype=np.float64)), rel=1e-12)
     # without psf_width the column is null and no member is written
     d2 = str(tmp_path / "n")
@@ -125,10 +126,10 @@ def test_random_blur_width_against_a_direct_blend_of_the_patch_psfs(tmp_path):
     for s in td.open(d):
         m = s["meta"]
         w = s["psf_width"]
-        assert m["blur"] == "random" and w.shape == (40, 36)
+        assert m["blur"] == "random" and w.shape == (40, 36, 1)
         sim = td.simulator_of(m)
         want = _random_reference_map(sim, m["index"], 40, 36)
-        assert np.max(np.abs(w - want)) < 1e-4
+        assert np.max(np.abs(w[..., 0] - want)) < 1e-4
         assert np.ptp(w) > 0.05  # spatially varying
         assert m["psf_rms_px"] == pytest.approx(float(np.mean(w, dtype=np.float64)), rel=1e-12)
         maps.append(w)
@@ -144,11 +145,11 @@ def test_random_blur_width_of_clips_per_frame(tmp_path):
     s = next(iter(td.open(d)))
     m = s["meta"]
     w = s["psf_width"]
-    assert w.shape == (n, 24, 28) and len(m["files_psf_width"]) == n and m["file_psf_width"] is None
+    assert w.shape == (n, 24, 28, 1) and len(m["files_psf_width"]) == n and m["file_psf_width"] is None
     sim = td.simulator_of(m)
     for f in range(n):
         want = _random_reference_map(sim, m["clip_t0"] + f, 24, 28)
-        assert np.max(np.abs(w[f] - want)) < 1e-4, f
+        assert np.max(np.abs(w[f, ..., 0] - want)) < 1e-4, f
     assert m["psf_rms_px"] == pytest.approx(float(np.mean([np.mean(x, dtype=np.float64) for x in w])), rel=1e-12)
 
 

@@ -3,6 +3,8 @@
 The rms radius of a PSF K (taps K(o) at integer offsets o = (oy, ox), summing to 1) is
 sqrt(sum_o |o - c|^2 K(o)) about its centroid c = sum_o o K(o) (docs/dataset.md):
 
+Shape (H, W, 1), or (H, W, C) for the mean blur with wavelengths.
+
 - blur "mean": one spatially invariant PSF, the one blur.c applies: the inverse DFT of the
   short-exposure OTF T (turb.mtf kind "short", diffraction included) tabulated on the plan's
   blur grid (blur_info grid_height x grid_width) exactly as blur.c's otf_upload stores it
@@ -124,18 +126,16 @@ def random_map(sim, index, shape):
 
 
 def psf_width(sim, index, shape):
-    """The ``psf_width`` output of frame ``index``: float32 (H, W), or (H, W, C) for the mean
-    blur with wavelengths."""
+    """The ``psf_width`` output of frame ``index``: float32 (H, W, 1), or (H, W, C) for the
+    mean blur with wavelengths (one channel per channel). Three axes as every image output,
+    so that npy and EXR members read back alike."""
     H, W = shape
     if sim.blur == "random":
-        return random_map(sim, index, shape).astype(np.float32)
-    if sim.blur == "mean":
-        r = _cached_mean_radii(sim)
-        if sim.wavelengths is None:
-            return np.full((H, W), r[0], np.float32)
-        return np.broadcast_to(np.asarray(r, np.float32), (H, W, len(r))).copy()
+        return random_map(sim, index, shape).astype(np.float32)[..., None]
     n = 1 if sim.wavelengths is None else len(sim.wavelengths)
-    return np.zeros((H, W) if sim.wavelengths is None else (H, W, n), np.float32)
+    if sim.blur == "mean":
+        return np.broadcast_to(np.asarray(_cached_mean_radii(sim), np.float32), (H, W, n)).copy()
+    return np.zeros((H, W, n), np.float32)
 
 
 def _cached_mean_radii(sim):
