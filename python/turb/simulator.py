@@ -227,6 +227,24 @@ class Simulator:
     exposure_step : float, optional
         Largest rms change of the displacement between sub-frames [px], in [0.01, 1000]
         (default 0.5).
+    depth : array_like, shape (H, W), optional
+        Scene with depth (docs/depth.md): the range [m] of every pixel's scene point along
+        its ray (>= 0; inf or anything beyond ``params.distance`` takes the field at the
+        end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
+        ``params.distance``, as before. Range planes (flat scenes moved to each plane's
+        range, spherical geometry, one shared noise) are blended per pixel, linear in log R
+        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind,
+        sensor, wavelengths or exposure yet. The attributes ``planes``,
+        ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
+        say what it realises.
+    depth_tolerance : float, optional
+        Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
+        number of planes is the first of 2, 3, 5, 9, 17 that meets it (default 1e-2:
+        5 planes over a 10x range span; 1e-3 needs 17).
+    depth_planes : int, optional
+        Fix the number of planes (1..64) instead.
+    max_planes : int, optional
+        Most planes the tolerance may ask for (1..64, default 17).
 
     Attributes
     ----------
@@ -253,13 +271,23 @@ class Simulator:
         frames with what set them (empty without ``wind``).
     """
 
+    def __new__(cls, *args: Any, depth: Any = None, **kwargs: Any) -> "Simulator":
+        # depth=None keeps the flat scene's class (and its frames bit for bit)
+        if depth is not None and cls is Simulator:
+            from .depth_render import depth_simulator_class
+            return super().__new__(depth_simulator_class())
+        return super().__new__(cls)
+
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
-                 exposure: float = 0.0, exposure_step: float = 0.0):
+                 exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
+                 depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17):
+        if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
+            raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:

@@ -1,0 +1,576 @@
+"""Scenes with depth: range planes that share the noise, interpolated per pixel in range.
+
+docs/depth.md, "Rendering". A plane at range R_p is the flat scene moved to R_p (the
+spherical geometry, path [0, min(R_p, L)]): for a constant Cn² its covariance is
+B(r; R_p, R_p) = sigma(R_p)² b(r / f theta_D(R_p)) (docs/depth.md, "Checks of the form").
+All planes are built with the same shape, tolerance and seed, so their two-scale grids
+are the same and they filter the same white noise n(k): plane p's field has the
+amplitude a_p(k) = sigma_p sqrt(s_p(k)) on that noise, s_p the plane's unit-variance
+spectrum. A pixel at range R takes c_a(R) alpha_a + c_b(R) alpha_b from the two planes
+around it. Everything is linear in the one noise, so the covariance of any two pixels is
+a Hankel transform of a product of amplitudes, which this module computes exactly (up to
+its quadrature) to measure the error.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+
+from . import _turb
+from . import physics as _physics
+from .device import Context
+from .params import Params
+from .warp import METHODS as _WARP_METHODS
+from .warp import prepare_image
+
+#: Lags [px] at which the range error is measured (the worst case sits at 0-1 px, docs/depth.md).
+ERROR_LAGS = (0, 1, 2, 4, 8, 16)
+#: Planes start at >= this fraction of L: nearer pixels take the nearest plane scaled by
+#: sigma(R) / sigma(R_1) (their sigma is below 0.1 sigma(L) there, and -> 0 with R).
+PLANE_FLOOR = 0.01
+#: Default range-interpolation tolerance: 1e-2 needs 5 planes over a 10x span (fig10),
+#: 1e-3 needs 17; either is far below what one shared noise misses against the two-range
+#: physics (0.41 at 200 m against 2000 m, fig10), so the cheaper one is the default.
+DEFAULT_DEPTH_TOLERANCE = 1e-2
+#: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
+NESTED_PLANES = (2, 3, 5, 9, 17)
+
+
+def _params_at(params: Params, R: float) -> Params:
+    """The flat scene moved to range R <= L: path [0, R], the Cn² profile read over it."""
+    L = params.distance
+    if R == L:
+        return params
+    prof = params.cn2_profile
+    if prof is None:
+        return params.replace(distance=R)
+    xi = np.linspace(0.0, 1.0, len(prof))
+    return params.replace(distance=R, cn2_profile=np.interp(xi * (R / L), xi, prof))
+
+
+def _bessel_j0_j2(x: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
+    """J0 and J2 by the trapezoid rule on J_n(x) = (2 pi)^-1 \\int cos(x sin t - n t) dt.
+
+    The integrand is periodic and its Fourier coefficients are J_m(x), negligible for
+    m > |x| + 10 |x|^(1/3) + 30: N points above that make the rule exact to rounding.
+    """
+    n = int(np.max(x) + 10 * np.max(x) ** (1 / 3) + 40)
+    t = (np.arange(n) + 0.5) * (2 * np.pi / n)
+    ph = np.multiply.outer(x, np.sin(t))
+    j0 = np.cos(ph).mean(axis=-1)
+    j2 = (np.cos(ph) * np.cos(2 * t) + np.sin(ph) * np.sin(2 * t)).mean(axis=-1)
+    return j0, j2
+
+
+class _Hankel:
+    """C(r) = (4 pi)^-1 \\int S(k) k [J0 -+ J2](k r) dk (par: -, perp: +) at fixed lags.
+
+    The convention of turb.spectrum: C(v) = (2 pi)^-2 \\int S k̂k̂ᵀ e^{ik.v} d²k. Grid:
+    geometric below 1 rad/px (S ~ 1/k there, so S k is flat), 0.01 rad/px steps up to
+    24 rad/px (resolves kr up to 16 px lags), geometric beyond (the far tail, about 1e-3
+    of the variance, counted at r = 0 only: at r >= 1 px its Bessel factor averages out).
+    """
+
+    K_MID = 24.0
+
+    def __init__(self, lags: Sequence[int]):
+        k = np.concatenate([np.geomspace(1e-7, 1.0, 701), np.linspace(1.0, self.K_MID, 2301)[1:],
+                            np.geomspace(self.K_MID, 4000.0, 301)[1:]])
+        w = np.empty_like(k)
+        w[1:-1] = 0.5 * (k[2:] - k[:-2])
+        w[0], w[-1] = 0.5 * (k[1] - k[0]), 0.5 * (k[-1] - k[-2])
+        r = np.asarray(lags, dtype=np.float64)
+        j0 = np.zeros((r.size, k.size))
+        j2 = np.zeros((r.size, k.size))
+        mid = k <= self.K_MID
+        for i, ri in enumerate(r):
+            if ri == 0:
+                j0[i] = 1.0
+            else:
+                j0[i, mid], j2[i, mid] = _bessel_j0_j2(k[mid] * ri)
+        base = w * k / (4 * np.pi)
+        self.k = k
+        self.par = base * (j0 - j2)
+        self.perp = base * (j0 + j2)
+
+    def __call__(self, S: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
+        return self.par @ S, self.perp @ S
+
+
+class RangeModel:
+    """The shared-noise amplitudes a_R(k) = sigma(R) sqrt(s_R(k)) and their covariances."""
+
+    def __init__(self, params: Params, lags: Sequence[int]):
+        self.params = params
+        self.L = float(params.distance)
+        self.lags = tuple(int(v) for v in lags)
+        self.hankel = _Hankel(self.lags)
+        self._amp: "dict[float, np.ndarray]" = {}
+        self._sigma: "dict[float, float]" = {}
+
+    def sigma(self, R: float) -> float:
+        """sigma [px] of the flat scene at range min(R, L) (Eq. 1 at that distance)."""
+        R = min(float(R), self.L)
+        if R not in self._sigma:
+            self._sigma[R] = float(_params_at(self.params, R).sigma_px)
+        return self._sigma[R]
+
+    def amplitude(self, R: float) -> np.ndarray:
+        R = min(float(R), self.L)
+        if R not in self._amp:
+            s = _physics.spectrum(self.hankel.k, _params_at(self.params, R), geometry="spherical")
+            self._amp[R] = self.sigma(R) * np.sqrt(np.maximum(s, 0.0))
+        return self._amp[R]
+
+    def cov(self, a1: np.ndarray, a2: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
+        """(par, perp) covariance [px²] at self.lags of two fields with amplitudes a1, a2."""
+        return self.hankel(a1 * a2)
+
+
+class RangePlanes:
+    """Plane ranges, per-range weights and the exactly computed range error."""
+
+    def __init__(self, model: RangeModel, planes: Sequence[float]):
+        self.model = model
+        self.R = np.asarray(sorted(float(r) for r in planes), dtype=np.float64)
+        self.sig = np.array([model.sigma(r) for r in self.R])
+        # zero-lag covariance of neighbouring planes: the variance of a blend of two
+        self.c01 = np.array([model.cov(model.amplitude(a), model.amplitude(b))[0][0]
+                             for a, b in zip(self.R[:-1], self.R[1:])])
+
+    def weights(self, R: np.ndarray, sigma: np.ndarray) -> "tuple[np.ndarray, np.ndarray, np.ndarray]":
+        """(index a, c_a, c_b) for ranges R (<= last plane) with sigma(R): linear in log R
+        between planes a and a + 1, rescaled to the variance sigma(R)²; exact (1, 0) on a
+        plane; below the first plane c_a = sigma(R) / sigma_1."""
+        P = len(self.R)
+        R = np.asarray(R, dtype=np.float64)
+        if P == 1:
+            ca = np.where(R == self.R[0], 1.0, sigma / self.sig[0])
+            return np.zeros(R.shape, np.intp), ca, np.zeros(R.shape)
+        a = np.clip(np.searchsorted(self.R, R, side="right") - 1, 0, P - 2)
+        lo, hi = self.R[a], self.R[a + 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip(np.log(np.maximum(R, 1e-300) / lo) / np.log(hi / lo), 0.0, 1.0)
+        ca, cb = 1.0 - t, t
+        sa, sb, c = self.sig[a], self.sig[a + 1], self.c01[a]
+        var = ca * ca * sa * sa + cb * cb * sb * sb + 2 * ca * cb * c
+        scale = sigma / np.sqrt(var)
+        below = R < self.R[0]
+        ca = np.where(below, sigma / self.sig[0], ca * scale)
+        cb = np.where(below, 0.0, cb * scale)
+        on_a, on_b = R == lo, R == hi
+        ca, cb = np.where(on_a, 1.0, np.where(on_b, 0.0, ca)), np.where(on_a, 0.0, np.where(on_b, 1.0, cb))
+        return a, ca, cb
+
+    def blended_amplitude(self, R: float) -> np.ndarray:
+        """The amplitude on the shared noise of the field a pixel at range R gets."""
+        m = self.model
+        R = min(float(R), m.L)
+        a, ca, cb = self.weights(np.array([R]), np.array([m.sigma(R)]))
+        out = ca[0] * m.amplitude(self.R[a[0]])
+        if len(self.R) > 1:
+            out = out + cb[0] * m.amplitude(self.R[a[0] + 1])
+        return out
+
+    def eval_ranges(self) -> np.ndarray:
+        """The planes and the geometric midpoints between them."""
+        if len(self.R) == 1:
+            return self.R.copy()
+        mids = np.sqrt(self.R[:-1] * self.R[1:])
+        return np.sort(np.concatenate([self.R, mids]))
+
+    def interpolation_error(self) -> float:
+        """Largest |Cov(blend(R), blend(R')) - Cov(plane at R, plane at R')| / (sigma sigma')
+        over the planes and midpoints (all pairs), ERROR_LAGS and both components: the error
+        of interpolating in range against a plane at every range, same noise."""
+        m = self.model
+        Rs = self.eval_ranges()
+        blend = [self.blended_amplitude(r) for r in Rs]
+        exact = [m.amplitude(r) for r in Rs]
+        worst = 0.0
+        for i in range(len(Rs)):
+            for j in range(i, len(Rs)):
+                bp, bq = m.cov(blend[i], blend[j])
+                ep, eq = m.cov(exact[i], exact[j])
+                s = m.sigma(Rs[i]) * m.sigma(Rs[j])
+                worst = max(worst, float(np.max(np.abs(bp - ep)) / s), float(np.max(np.abs(bq - eq)) / s))
+        return worst
+
+    def physics_error(self, n_ranges: int = 5) -> "tuple[float, dict]":
+        """Largest |Cov(blend(R), blend(R')) - B(r; R, R')| / (sigma sigma') against the
+        two-range physics (turb.depth_covariance) over n_ranges geometric ranges spanning
+        the planes, ERROR_LAGS and both components; also the worst pair."""
+        from .depth import depth_covariance
+        m = self.model
+        Rs = np.geomspace(self.R[0], self.R[-1], n_ranges) if len(self.R) > 1 else self.R.copy()
+        pairs = [(i, j) for i in range(len(Rs)) for j in range(i, len(Rs))]
+        lags = np.array(m.lags, dtype=np.float64)
+        r = np.concatenate([lags for _ in pairs])
+        R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
+        R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
+        tp, tq = depth_covariance(m.params, r, R1, R2)
+        worst, at = 0.0, {}
+        blend = [self.blended_amplitude(x) for x in Rs]
+        for n, (i, j) in enumerate(pairs):
+            bp, bq = m.cov(blend[i], blend[j])
+            sl = slice(n * lags.size, (n + 1) * lags.size)
+            s = m.sigma(Rs[i]) * m.sigma(Rs[j])
+            e = max(float(np.max(np.abs(bp - tp[sl]))), float(np.max(np.abs(bq - tq[sl])))) / s
+            if e > worst:
+                worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
+                                "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[sl][0] / s)}
+        return worst, at
+
+
+def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
+    """P ranges geometric over [lo, hi] (one at hi for P = 1 or lo == hi)."""
+    if P == 1 or hi <= lo:
+        return np.array([hi])
+    return np.geomspace(lo, hi, P)
+
+
+def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "int | None",
+                  max_planes: int) -> "tuple[RangePlanes, float, bool]":
+    """The plane set: the given count, or the first of NESTED_PLANES (up to max_planes)
+    whose interpolation error is <= tol. Returns (planes, error, met)."""
+    if hi <= lo * (1 + 1e-12):
+        rp = RangePlanes(model, [hi])
+        return rp, 0.0, True
+    counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
+    best = None
+    for P in counts:
+        rp = RangePlanes(model, plane_set(lo, hi, P))
+        err = rp.interpolation_error()
+        best = (rp, err)
+        if err <= tol:
+            return rp, err, True
+    return best[0], best[1], planes is not None or best[1] <= tol
+
+
+def validate_depth(depth: Any, shape: "tuple[int, int]") -> np.ndarray:
+    """The depth map as float64 (H, W): ranges [m] >= 0, +inf allowed (beyond the path)."""
+    if depth is None:
+        raise TypeError("depth must be an array of ranges [m], got None")
+    if isinstance(depth, (str, bytes)) or not hasattr(depth, "__len__") and not isinstance(depth, np.ndarray):
+        raise TypeError(f"depth must be an (H, W) array of ranges in metres, got {type(depth).__name__}")
+    d = np.asarray(depth)
+    if d.dtype.kind not in "fiu":
+        raise TypeError(f"depth dtype {d.dtype}: must be a real number type (ranges in metres)")
+    if d.shape != tuple(shape):
+        raise ValueError(f"depth shape {d.shape}: must be the image shape {tuple(shape)} (one range per pixel)")
+    d = d.astype(np.float64)
+    if np.isnan(d).any():
+        raise ValueError("depth: NaN ranges; give every pixel a range >= 0 m (inf: beyond the turbulent path)")
+    if (d < 0).any():
+        raise ValueError(f"depth: negative range {float(d.min())!r} m; ranges must be >= 0 m (0: at the camera)")
+    return d
+
+
+def _int(name, v, lo, hi):
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
+        raise TypeError(f"{name} must be an int, got {type(v).__name__}")
+    if not lo <= int(v) <= hi:
+        raise ValueError(f"{name} = {v}: must be in {lo}..{hi}")
+    return int(v)
+
+
+class DepthSimulator:
+    """The depth part of :class:`turb.Simulator` (``Simulator(..., depth=...)`` returns one).
+
+    Attributes
+    ----------
+    planes : ndarray
+        The plane ranges [m].
+    depth_interpolation_error : float
+        Largest covariance error [units of sigma(R) sigma(R')] of the per-pixel
+        interpolation in range against a plane at every range (same noise), over the
+        planes and midpoints, lags 0-16 px, both components. The planes are chosen so that
+        it is <= ``depth_tolerance`` (``depth_tolerance_met``).
+    depth_error : float
+        The same against the two-range physics (:func:`turb.depth_covariance`) over five
+        ranges spanning the planes (NaN with ``measure_error=False``). Includes what
+        sharing one noise over ranges misses (``depth_error_at`` says where).
+    """
+
+    def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
+                    depth_tolerance, depth_planes, max_planes):
+        t0 = time.perf_counter()
+        self.depth = validate_depth(depth, shape)
+        L = float(params.distance)
+        if depth_tolerance is None:
+            depth_tolerance = DEFAULT_DEPTH_TOLERANCE
+        if isinstance(depth_tolerance, bool) or not isinstance(depth_tolerance, numbers.Real):
+            raise TypeError(f"depth_tolerance must be a real number, got {type(depth_tolerance).__name__}")
+        depth_tolerance = float(depth_tolerance)
+        if not (math.isfinite(depth_tolerance) and 1e-6 <= depth_tolerance <= 1):
+            raise ValueError(f"depth_tolerance = {depth_tolerance!r}: must be in [1e-6, 1]")
+        max_planes = _int("max_planes", max_planes, 1, 64)
+        if depth_planes is not None:
+            depth_planes = _int("depth_planes", depth_planes, 1, 64)
+        self.depth_tolerance = depth_tolerance
+        R = np.minimum(self.depth, L)  # beyond the path: the path-length field
+        pos = R[R > 0]
+        self._R = R
+        self._model = RangeModel(params, [v for v in ERROR_LAGS if v < max(shape)] or [0])
+        self._plane_sims = []
+        if pos.size == 0:  # every pixel at the camera: no distortion
+            self.planes = np.zeros(0)
+            self._rp = None
+            self.depth_interpolation_error, self.depth_tolerance_met = 0.0, True
+        else:
+            lo, hi = max(float(pos.min()), PLANE_FLOOR * L), float(pos.max())
+            lo = min(lo, hi)
+            rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes, max_planes)
+            self._rp, self.planes = rp, rp.R.copy()
+            self.depth_interpolation_error, self.depth_tolerance_met = err, met
+        from .simulator import Simulator
+        for Rp in self.planes:
+            # same shape, tolerance and seed: the same grids and the same noise (two_scale.c's
+            # design depends on H, W and the tolerance only)
+            self._plane_sims.append(Simulator(_params_at(params, float(Rp)), shape, tolerance=tolerance, seed=seed,
+                                              context=context, measure_error=measure_error, profile=profile,
+                                              blur="none", geometry="spherical"))
+        self._check_shared_grids(params, shape, seed, context, measure_error, profile)
+        # per-pixel weights of the planes
+        P = len(self.planes)
+        self._W = np.zeros((P,) + tuple(shape), np.float32)
+        if P:
+            sig = self._sigma_map(R)
+            a, ca, cb = self._rp.weights(R, sig)
+            ca = np.where(R > 0, ca, 0.0)
+            cb = np.where(R > 0, cb, 0.0)
+            for p in range(P):
+                self._W[p] += np.where(a == p, ca, 0.0).astype(np.float32)
+                if p > 0:
+                    self._W[p] += np.where(a == p - 1, cb, 0.0).astype(np.float32)
+        self._used = [p for p in range(P) if np.any(self._W[p] != 0)]
+        self.depth_error, self.depth_error_at = float("nan"), {}
+        if measure_error and P:
+            self.depth_error, self.depth_error_at = self._rp.physics_error()
+        self.depth_seconds = time.perf_counter() - t0
+
+    def _check_shared_grids(self, params, shape, seed, context, measure_error, profile):
+        """Rebuild every plane at the finest tier any plane stepped to, so that all share grids."""
+        from .simulator import Simulator
+        keys = ("grid_height", "grid_width", "coarse_grid", "coarse_spacing", "wave_lattice_side",
+                "wave_lattice_period", "tier")
+        for _ in range(3):
+            infos = [tuple(s.info[k] for k in keys) for s in self._plane_sims]
+            if len(set(infos)) <= 1:
+                return
+            tier = min(s.info["tier"] for s in self._plane_sims)
+            for s in self._plane_sims:
+                s.close()
+            self._plane_sims = [Simulator(_params_at(params, float(Rp)), shape, tolerance=tier, seed=seed,
+                                          context=context, measure_error=measure_error, profile=profile,
+                                          blur="none", geometry="spherical") for Rp in self.planes]
+        raise RuntimeError("depth: the range planes did not reach one common grid design")
+
+    def _sigma_map(self, R: np.ndarray) -> np.ndarray:
+        """sigma(R) per pixel: log-log interpolation in a 65-point table over the pixels'
+        ranges (exact at the nodes; sigma -> 0 like sqrt(R) below the table)."""
+        pos = R[R > 0]
+        lo, hi = float(pos.min()), float(pos.max())
+        nodes = np.unique(np.concatenate([np.geomspace(lo, hi, 65) if hi > lo else [hi], self.planes]))
+        ls = np.log([self._model.sigma(r) for r in nodes])
+        out = np.zeros(R.shape)
+        m = R > 0
+        out[m] = np.exp(np.interp(np.log(R[m]), np.log(nodes), ls))
+        return out
+
+    # ------------------------------------------------------------ frames
+    def field(self, index: int, seed: "int | None" = None) -> np.ndarray:
+        """Distortion field of frame ``index`` at every pixel's range, (H, W, 2) float32 [px]."""
+        from .simulator import _index, _seed
+        index = _index(index)
+        s = self._seed if seed is None else _seed(seed)
+        out = np.zeros(self.shape + (2,), np.float32)
+        for p in self._used:
+            f = self._plane_sims[p]._live().field(s, index)
+            out += self._W[p][..., None] * f
+        return out
+
+    def plane_fields(self, index: int, seed: "int | None" = None) -> np.ndarray:
+        """The planes' fields of frame ``index``, (P, H, W, 2) float32 [px] (what the pixels blend)."""
+        from .simulator import _index, _seed
+        index = _index(index)
+        s = self._seed if seed is None else _seed(seed)
+        return np.stack([sim._live().field(s, index) for sim in self._plane_sims]) if self._plane_sims else \
+            np.zeros((0,) + self.shape + (2,), np.float32)
+
+    def render(self, image, index, method="scatter", seed=None, stages=None):
+        """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`."""
+        from .simulator import _choice, WARP_METHODS
+        warp = _choice("method", method, WARP_METHODS)
+        if stages is not None and tuple(stages) != ("warp",):
+            raise ValueError(f"stages = {stages!r}: a depth scene renders the warp only (blur and sensor with "
+                             "depth are not built)")
+        f, restore = prepare_image(image, self.shape)
+        field = self.field(index, seed)
+        return restore(_turb.warp(self.context._ctx, f, field, _WARP_METHODS[list(WARP_METHODS)[warp]]))
+
+    def frames(self, image, count: int, start: int = 0, method: str = "scatter") -> Iterator[tuple[int, np.ndarray]]:
+        """Frames ``start .. start+count-1`` of ``image`` as ``(index, frame)``, each equal to :meth:`render`."""
+        from .simulator import _int as _sint, _choice, WARP_METHODS
+        count = _sint("count", count, 1)
+        start = _sint("start", start, 0)
+        _choice("method", method, WARP_METHODS)
+        prepare_image(image, self.shape)
+        return (( i, self.render(image, i, method)) for i in range(start, start + count))
+
+    def realised_depth_covariance(self, range1: float, range2: float) -> "tuple[np.ndarray, np.ndarray, np.ndarray]":
+        """(lags, par, perp): the covariance [px²] the sampler realises between pixels at
+        ranges range1 and range2, at :data:`ERROR_LAGS` inside the image (shared noise:
+        the Hankel transform of the product of the two blended amplitudes)."""
+        for name, v in (("range1", range1), ("range2", range2)):
+            x = _physics._real(name, v)
+            if not (x >= 0) or math.isnan(x):
+                raise ValueError(f"{name} = {x!r} m: must be >= 0")
+        if self._rp is None or min(range1, range2) == 0:
+            z = np.zeros(len(self._model.lags))
+            return np.array(self._model.lags), z, z.copy()
+        bp, bq = self._model.cov(self._rp.blended_amplitude(range1), self._rp.blended_amplitude(range2))
+        return np.array(self._model.lags), bp, bq
+
+    def plan_report(self) -> str:
+        """The range planes, the measured range errors, then the first plane's report."""
+        err = "not measured" if math.isnan(self.depth_error) else f"{self.depth_error:.3g}"
+        head = (f"depth (docs/depth.md): {len(self.planes)} range plane(s) at "
+                f"{', '.join(f'{r:.4g}' for r in self.planes)} m sharing one noise, linear in log R and "
+                f"rescaled to sigma(R) per pixel; interpolation error {self.depth_interpolation_error:.3g} "
+                f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "
+                f"error against the two-range physics {err}; ranges beyond L = {self._model.L:.4g} m take the "
+                f"field at L")
+        return head + ("; " + self._plane_sims[0].plan_report() if self._plane_sims else "")
+
+
+_CLASS = None
+
+
+def depth_simulator_class():
+    """The Simulator subclass ``Simulator(..., depth=...)`` instantiates (built on first use)."""
+    global _CLASS
+    if _CLASS is not None:
+        return _CLASS
+    from .simulator import Simulator, _choice, _int as _sint, _seed, METHODS, BLURS
+
+    class DepthScene(DepthSimulator, Simulator):
+        __doc__ = DepthSimulator.__doc__
+
+        def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
+                     seed: int = 0, device: "str | None" = None, context: "Context | None" = None,
+                     grid_factor: int = 0, refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True,
+                     profile: bool = False, blur: str = "auto", geometry: str = "spherical", wind: Any = None,
+                     frame_rate: float = 30.0, layers: "int | None" = None, boiling: float = 0.0,
+                     max_memory: "int | None" = None, sensor: Any = None, wavelengths: Any = None,
+                     exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
+                     depth_tolerance: "float | None" = None, depth_planes: "int | None" = None,
+                     max_planes: int = 17):
+            self._plane_sims = []
+            self._plan = None
+            if not isinstance(params, Params):
+                raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
+            if not isinstance(shape, (tuple, list)) or len(shape) != 2:
+                raise TypeError(f"shape must be a (height, width) tuple, got {shape!r}")
+            h, w = (_sint("shape[0] (height)", shape[0], 1), _sint("shape[1] (width)", shape[1], 1))
+            _choice("method", method, METHODS)
+            _choice("blur", blur, BLURS)
+            if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
+                raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
+            if method not in ("exact", "two_scale"):
+                raise ValueError(f"method = {method!r} with depth: depth needs method='exact'")
+            if geometry != "spherical":
+                raise ValueError(f"geometry = {geometry!r} with depth: the two-range physics is the derived "
+                                 "('spherical') geometry")
+            if blur not in ("auto", "none"):
+                raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
+            unsupported = {"wind": wind is not None, "sensor": sensor is not None,
+                           "wavelengths": wavelengths is not None, "exposure": exposure != 0,
+                           "exposure_step": exposure_step != 0, "layers": layers is not None,
+                           "boiling": boiling != 0, "grid_factor": grid_factor != 0,
+                           "max_memory": max_memory is not None}
+            bad = [k for k, v in unsupported.items() if v]
+            if bad:
+                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow, sensor, "
+                                 "colour and exposure with depth are missing)")
+            self._seed = _seed(seed)
+            if context is None:
+                context = Context(device)
+            elif not isinstance(context, Context):
+                raise TypeError(f"context must be turb.Context, got {type(context).__name__}")
+            self.context = context
+            self.params, self.shape, self.method, self.blur = params, (h, w), "exact", "none"
+            self.wind, self.layers, self.exposure, self.exposure_subframes = None, [], 0.0, 0
+            self.sensor, self.wavelengths, self.frame_rate, self.boiling = None, None, float(frame_rate), 0.0
+            self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
+                             measure_error=bool(measure_error), profile=bool(profile),
+                             depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes)
+            first = self._plane_sims[-1].info if self._plane_sims else {}
+            self.info = dict(first)
+            self.info.update(depth_planes=len(self.planes), depth_plane_ranges=self.planes.tolist(),
+                             depth_interpolation_error=self.depth_interpolation_error,
+                             depth_error=self.depth_error, depth_tolerance=self.depth_tolerance,
+                             depth_tolerance_met=self.depth_tolerance_met, depth_seconds=self.depth_seconds,
+                             covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
+                             sigma_px=float(self._model.sigma(float(np.max(self._R)))) if self._R.size else 0.0)
+            self.blur_info = {"blur": BLURS["none"]}
+
+        def close(self):
+            """Release the range planes (safe more than once)."""
+            sims, self._plane_sims = getattr(self, "_plane_sims", []), []
+            for s in sims:
+                s.close()
+            self._closed = True
+
+        def _live(self):
+            if getattr(self, "_closed", False):
+                from ._errors import InvalidArgumentError
+                raise InvalidArgumentError("Simulator is closed: create a new one", _turb.STATUS["ERR_INVALID_ARG"])
+            return self
+
+        def field(self, index, seed=None):
+            self._live()
+            return DepthSimulator.field(self, index, seed)
+
+        def render(self, image, index, method="scatter", seed=None, stages=None):
+            self._live()
+            return DepthSimulator.render(self, image, index, method, seed, stages)
+
+        def frames(self, image, count, start=0, method="scatter"):
+            self._live()
+            return DepthSimulator.frames(self, image, count, start, method)
+
+        def plan_report(self):
+            self._live()
+            return DepthSimulator.plan_report(self)
+
+        def _unsupported(self, name):
+            raise ValueError(f"{name} is not built for depth scenes: use field(), render() or "
+                             "realised_depth_covariance()")
+
+        def realised_correlation(self, *a, **k):
+            self._unsupported("realised_correlation")
+
+        def field_to(self, *a, **k):
+            self._unsupported("field_to")
+
+        def render_to(self, *a, **k):
+            self._unsupported("render_to")
+
+        def blur_psfs(self, *a, **k):
+            self._unsupported("blur_psfs")
+
+        def field_at(self, *a, **k):
+            raise ValueError("field_at needs wind: frozen flow with depth is not built")
+
+        def __repr__(self):
+            return (f"Simulator(exact, depth, shape={self.shape}, planes={len(self.planes)}, "
+                    f"depth_interpolation_error={self.depth_interpolation_error:.3g})")
+
+    _CLASS = DepthScene
+    return _CLASS
