@@ -7,6 +7,7 @@ import os
 
 from ._common import (add_camera_args, add_scene_args, camera_options, check_frames, check_out_dir,
                       load_input_channels, scene_params)
+from .depth import add_depth_args, depth_options
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -18,6 +19,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--save-field", default=None, metavar="F.exr", help="also write the field (dx, dy) as EXR")
     add_scene_args(p)
     add_camera_args(p)
+    add_depth_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -40,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     img, names = load_input_channels(args.input)
     check_output_channels(args.output, names)
     p = scene_params(args)
+    camera.update(depth_options(args, img.shape[:2]))
     d = os.path.dirname(os.path.abspath(args.output))
     check_out_dir(d)
     if args.save_field is not None:
@@ -53,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         write_exr(args.save_field, sim.field(args.index), channels=("dx", "dy"))
     write_image(args.output, out, channels=names if out.shape[2:] == (len(names),) else None)
     print(f"wrote {args.output} ({img.shape[1]}x{img.shape[0]}, sigma = {sim.sigma_px:.3f} px, "
-          f"covariance error {sim.covariance_error:.3g}, blur {sim.blur})")
+          f"covariance error {sim.covariance_error:.3g}, blur {sim.blur}"
+          + (f", {len(sim.planes)} range planes, range error {sim.depth_interpolation_error:.3g})"
+             if "depth" in camera else ")"))
     return 0
 
