@@ -281,6 +281,9 @@ def validate_config(config):
             except (TypeError, ValueError):
                 raise _err(f"simulator_options.{k}", f"must be a JSON value, got {v!r}") from None
             nopts[k] = v
+    if "depth" in nopts:
+        from .depth import check_depth
+        nopts["depth"] = check_depth(nopts["depth"], _err)
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 

@@ -22,9 +22,13 @@ def simulator_of(meta, context=None):
     """The turb.Simulator that rendered a manifest row (``.render(clean, meta["index"],
     method=meta["warp"])`` gives its ``distorted`` bit for bit)."""
     from ..simulator import Simulator
-    return Simulator(params_of(meta), (meta["image_height"], meta["image_width"]), seed=meta["seed"],
-                     tolerance=meta["tolerance"], method=meta["method"], context=context,
-                     **json.loads(meta["simulator_options"]))
+    opts = json.loads(meta["simulator_options"])
+    shape = (meta["image_height"], meta["image_width"])
+    if isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
+        from .depth import depth_array
+        opts["depth"] = depth_array(opts["depth"], params_of(meta), shape)
+    return Simulator(params_of(meta), shape, seed=meta["seed"],
+                     tolerance=meta["tolerance"], method=meta["method"], context=context, **opts)
 
 
 class Dataset:

@@ -95,6 +95,9 @@ def _plan(inputs, cfg, opts):
     p = Params(**inputs)
     shape_key = (p.f_theta_d_px, p.rho) + key[1:]
     known = st["errors"].get(shape_key)
+    if isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
+        from .depth import depth_array
+        opts = dict(opts, depth=depth_array(opts["depth"], p, cfg["size"]))
     sim = Simulator(p, tuple(cfg["size"]), tolerance=cfg["tolerance"], method=cfg["method"],
                     seed=cfg["seed"], context=_context(), measure_error=known is None, **opts)
     if known is None:
