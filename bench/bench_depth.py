@@ -1,15 +1,15 @@
 """Depth benchmark: frame time of a scene with depth against the flat frame, in the same run.
 
 The scene is fig10 (L = 2000 m) seen over a ground plane whose ranges span 10x
-(turb.ground_plane_depth, camera 1.6 m up, tilted so that the image spans about 200 m to
-L at the top rows; everything beyond L takes the field at L). The flat frame is the same
+(turb.ground_plane_depth, the camera's height and tilt set so that the bottom row sees the
+ground at 0.1 L and the top row just beyond L, where pixels take the field at L). The flat frame is the same
 scene at one range L with the same geometry ("spherical") and tolerance: the fastest
 sensible baseline, since depth is built from such plans. Both render RGB (host image in,
 host frame out, scatter warp) after two warm-up frames; times are medians of --repeat.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
 physics), plan times and the ratio. Asserts nothing.
 
-Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--repeat 7]
+Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise shared,slabs] [--repeat 7]
 """
 
 import argparse
@@ -28,8 +28,9 @@ def depth_map(p, n):
     """Ground-plane ranges over [~0.1 L, >= L] for an n x n image of scene p."""
     f, px = p.focal_length, p.pixel_pitch
     half = 0.5 * (n - 1) * px / f  # half field of view [rad] (small angles)
-    h = 1.6
-    # the bottom row sees the ground at 0.1 L: tilt + half = asin(h / (0.1 L))
+    # the bottom row sees the ground at 0.1 L and the top row just beyond L (small angles:
+    # h / R_bottom - h / R_top = 2 half)
+    h = 0.99 * 2 * half / (1 / (0.1 * p.distance) - 1 / p.distance)
     tilt = math.asin(h / (0.1 * p.distance)) - half
     return turb.ground_plane_depth((n, n), f, px, h, tilt, sky=1e9)
 
@@ -50,6 +51,7 @@ def main():
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--noise", default="shared", help="comma list of depth_noise modes (shared, slabs)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
     ctx = turb.Context()
@@ -66,20 +68,23 @@ def main():
     t0 = median_time(flat, img, a.repeat)
     print(f"flat (spherical, one range): {t0 * 1e3:.1f} ms/frame, plan {tc:.1f} s, "
           f"covariance error {flat.covariance_error:.2g}")
-    print("| planes | interpolation error | error vs two-range physics | plan [s] | frame [ms] | ratio to flat |")
-    print("|---|---|---|---|---|---|")
-    for spec in a.planes.split(","):
-        kw = {} if spec == "auto" else {"depth_planes": int(spec)}
-        t = time.perf_counter()
-        sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics, **kw)
-        tc = time.perf_counter() - t
-        t1 = median_time(sim, img, a.repeat)
-        print(f"| {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} | "
-              f"{sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | {tc:.1f} | {t1 * 1e3:.1f} | "
-              f"{t1 / t0:.2f} |")
-        if not a.no_physics:
-            print(f"  worst pair vs physics: {sim.depth_error_at}")
-        sim.close()
+    print("| noise | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
+          "| ratio to flat |")
+    print("|---|---|---|---|---|---|---|---|")
+    for noise in a.noise.split(","):
+        for spec in a.planes.split(","):
+            kw = {} if spec == "auto" else {"depth_planes": int(spec)}
+            t = time.perf_counter()
+            sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics,
+                                 depth_noise=noise, **kw)
+            tc = time.perf_counter() - t
+            t1 = median_time(sim, img, a.repeat)
+            print(f"| {noise} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
+                  f"| {sim.info['depth_syntheses']} | {sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | "
+                  f"{tc:.1f} | {t1 * 1e3:.1f} | {t1 / t0:.2f} |")
+            if not a.no_physics:
+                print(f"  worst pair vs physics: {sim.depth_error_at}")
+            sim.close()
     flat.close()
 
 

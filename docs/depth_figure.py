@@ -1,8 +1,8 @@
 """Draws docs/depth.png: the test chart as a ground seen from a low camera, flat against depth.
 
 Panels: the chart; frame 0 with every pixel at L (the flat scene, spherical geometry);
-frame 0 with the ranges of a ground plane (camera 1 m up, tilted so that the bottom row
-sees the ground at 0.1 L and the top rows lie beyond L); the range map (log scale, dark =
+frame 0 with the ranges of a ground plane (the bottom row sees the ground at 0.1 L, the top
+row lies just beyond L); the range map (log scale, dark =
 near). fig10, tilt only, same seed: the flat and the depth frame share the noise, so the
 far rows agree and the near rows shimmer less (sigma falls with range). There is no
 photograph in the repository; the chart stands in for one.
@@ -29,7 +29,7 @@ def main():
     p = turb.preset("fig10")
     img = test_chart(n, n)
     half = 0.5 * (n - 1) * p.pixel_pitch / p.focal_length
-    h = 1.0
+    h = 0.99 * 2 * half / (1 / (0.1 * p.distance) - 1 / p.distance)  # bottom row 0.1 L, top just beyond L
     tilt = math.asin(h / (0.1 * p.distance)) - half
     depth = turb.ground_plane_depth((n, n), p.focal_length, p.pixel_pitch, h, tilt, sky=1e9)
     ctx = turb.Context()

@@ -37,20 +37,19 @@ PLANE_FLOOR = 0.01
 #: 1e-3 needs 17; either is far below what one shared noise misses against the two-range
 #: physics (0.41 at 200 m against 2000 m, fig10), so the cheaper one is the default.
 DEFAULT_DEPTH_TOLERANCE = 1e-2
+#: How the planes' fields share noise: "shared", one noise for the whole path (each plane
+#: the same white noise filtered by its range's spectrum); "slabs", one noise per slab of
+#: the path between consecutive planes (plane p sums slabs 1..p: P(P+1)/2 syntheses).
+DEPTH_NOISE = ("shared", "slabs")
+#: Most planes "slabs" picks from the tolerance (17 planes would be 153 syntheses).
+SLAB_MAX_PLANES = 5
 #: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
 NESTED_PLANES = (2, 3, 5, 9, 17)
 
 
 def _params_at(params: Params, R: float) -> Params:
-    """The flat scene moved to range R <= L: path [0, R], the Cn² profile read over it."""
-    L = params.distance
-    if R == L:
-        return params
-    prof = params.cn2_profile
-    if prof is None:
-        return params.replace(distance=R)
-    xi = np.linspace(0.0, 1.0, len(prof))
-    return params.replace(distance=R, cn2_profile=np.interp(xi * (R / L), xi, prof))
+    """The flat scene moved to range R <= L (path [0, R], the same constant Cn²)."""
+    return params if R == params.distance else params.replace(distance=R)
 
 
 def _bessel_j0_j2(x: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
@@ -102,16 +101,37 @@ class _Hankel:
         return self.par @ S, self.perp @ S
 
 
-class RangeModel:
-    """The shared-noise amplitudes a_R(k) = sigma(R) sqrt(s_R(k)) and their covariances."""
+#: Samples of a slab's Cn² profile over a plane's path (uniform in xi; a slab edge is a
+#: linear ramp one sample wide; the slabs of a plane sum to the constant Cn² exactly).
+SLAB_SAMPLES = 257
 
-    def __init__(self, params: Params, lags: Sequence[int]):
+
+def slab_params(params: Params, R: float, z0: float, z1: float) -> Params:
+    """The scene at range R <= L with Cn² only between z0 and z1 (z1 >= R: to the end): the
+    whole path [0, R] gives the flat scene at R."""
+    if z0 <= 0 and z1 >= R:
+        return _params_at(params, R)
+    xi = np.linspace(0.0, 1.0, SLAB_SAMPLES) * R
+    inside = (xi >= z0) & ((xi < z1) | (z1 >= R))
+    return params.replace(distance=R, cn2=0.0, cn2_profile=np.where(inside, params.cn2, 0.0))
+
+
+class RangeModel:
+    """The amplitudes of a range's field on the noises, and their covariances.
+
+    slabs None: one noise for the whole path, a_R(k) = sigma(R) sqrt(s_R(k)) (shape (1, nk)).
+    slabs [(z0, z1), ...]: one noise per slab of the path, a_{R,j}(k) = sqrt(S_j(k; R)) of the
+    scene at R with Cn² only in slab j (turb.depth_spectrum; zero where R <= z0).
+    """
+
+    def __init__(self, params: Params, lags: Sequence[int], slabs=None, hankel=None, sigma_cache=None):
         self.params = params
         self.L = float(params.distance)
         self.lags = tuple(int(v) for v in lags)
-        self.hankel = _Hankel(self.lags)
+        self.hankel = hankel if hankel is not None else _Hankel(self.lags)
+        self.slabs = None if slabs is None else [(float(a), float(b)) for a, b in slabs]
         self._amp: "dict[float, np.ndarray]" = {}
-        self._sigma: "dict[float, float]" = {}
+        self._sigma: "dict[float, float]" = {} if sigma_cache is None else sigma_cache
 
     def sigma(self, R: float) -> float:
         """sigma [px] of the flat scene at range min(R, L) (Eq. 1 at that distance)."""
@@ -123,13 +143,41 @@ class RangeModel:
     def amplitude(self, R: float) -> np.ndarray:
         R = min(float(R), self.L)
         if R not in self._amp:
-            s = _physics.spectrum(self.hankel.k, _params_at(self.params, R), geometry="spherical")
-            self._amp[R] = self.sigma(R) * np.sqrt(np.maximum(s, 0.0))
+            k = self.hankel.k
+            if self.slabs is None:
+                s = _physics.spectrum(k, _params_at(self.params, R), geometry="spherical")
+                self._amp[R] = (self.sigma(R) * np.sqrt(np.maximum(s, 0.0)))[None, :]
+            else:
+                from .depth import depth_spectrum
+                a = np.zeros((len(self.slabs), k.size))
+                for j, (z0, z1) in enumerate(self.slabs):
+                    if R <= z0:
+                        continue
+                    ps = slab_params(self.params, R, z0, z1)
+                    if ps.cn2_profile is None:
+                        s = self.sigma(R) ** 2 * _physics.spectrum(k, ps, geometry="spherical")
+                    else:
+                        s = depth_spectrum(ps, k, R, R)
+                    a[j] = np.sqrt(np.maximum(s, 0.0))
+                self._amp[R] = a
         return self._amp[R]
 
     def cov(self, a1: np.ndarray, a2: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
-        """(par, perp) covariance [px²] at self.lags of two fields with amplitudes a1, a2."""
-        return self.hankel(a1 * a2)
+        """(par, perp) covariance [px²] at self.lags of two fields with amplitudes a1, a2
+        (rows: independent noises)."""
+        return self.hankel(np.sum(np.atleast_2d(a1) * np.atleast_2d(a2), axis=0))
+
+
+def slab_seed(seed: int, j: int) -> int:
+    """The noise seed of slab j: the seed itself for slab 0 (the flat scene's noise), else
+    offset by j times the 64-bit golden-ratio constant (independent Philox streams)."""
+    return (int(seed) + j * 0x9E3779B97F4A7C15) % 2**64
+
+
+def slabs_of(planes: Sequence[float]) -> "list[tuple[float, float]]":
+    """Slab j = [R_{j-1}, R_j) between consecutive planes (R_0 = 0): plane p crosses slabs 1..p."""
+    R = [0.0] + [float(r) for r in sorted(planes)]
+    return [(R[j], R[j + 1]) for j in range(len(R) - 1)]
 
 
 class RangePlanes:
@@ -235,21 +283,27 @@ def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
 
 
 def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "int | None",
-                  max_planes: int) -> "tuple[RangePlanes, float, bool]":
+                  max_planes: int, slabs: bool = False) -> "tuple[RangePlanes, float, bool]":
     """The plane set: the given count, or the first of NESTED_PLANES (up to max_planes)
-    whose interpolation error is <= tol. Returns (planes, error, met)."""
+    whose interpolation error is <= tol. Returns (planes, error, met). slabs: each set
+    gets its own model with one noise per slab between its planes."""
+    def model_for(R):
+        if not slabs:
+            return model
+        return RangeModel(model.params, model.lags, slabs_of(R), model.hankel, model._sigma)
     if hi <= lo * (1 + 1e-12):
-        rp = RangePlanes(model, [hi])
+        rp = RangePlanes(model_for([hi]), [hi])
         return rp, 0.0, True
     counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
     best = None
     for P in counts:
-        rp = RangePlanes(model, plane_set(lo, hi, P))
+        R = plane_set(lo, hi, P)
+        rp = RangePlanes(model_for(R), R)
         err = rp.interpolation_error()
         best = (rp, err)
         if err <= tol:
             return rp, err, True
-    return best[0], best[1], planes is not None or best[1] <= tol
+    return best[0], best[1], best[1] <= tol
 
 
 def validate_depth(depth: Any, shape: "tuple[int, int]") -> np.ndarray:
@@ -298,10 +352,14 @@ class DepthSimulator:
     """
 
     def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
-                    depth_tolerance, depth_planes, max_planes):
+                    depth_tolerance, depth_planes, max_planes, depth_noise="shared"):
         t0 = time.perf_counter()
         self.depth = validate_depth(depth, shape)
         L = float(params.distance)
+        if depth_noise not in DEPTH_NOISE:
+            raise ValueError(f"depth_noise = {depth_noise!r}: must be one of {list(DEPTH_NOISE)}")
+        self.depth_noise = depth_noise
+        slabs = depth_noise == "slabs"
         if depth_tolerance is None:
             depth_tolerance = DEFAULT_DEPTH_TOLERANCE
         if isinstance(depth_tolerance, bool) or not isinstance(depth_tolerance, numbers.Real):
@@ -317,7 +375,7 @@ class DepthSimulator:
         pos = R[R > 0]
         self._R = R
         self._model = RangeModel(params, [v for v in ERROR_LAGS if v < max(shape)] or [0])
-        self._plane_sims = []
+        self._plane_sims, self._sims = [], []
         if pos.size == 0:  # every pixel at the camera: no distortion
             self.planes = np.zeros(0)
             self._rp = None
@@ -325,17 +383,11 @@ class DepthSimulator:
         else:
             lo, hi = max(float(pos.min()), PLANE_FLOOR * L), float(pos.max())
             lo = min(lo, hi)
-            rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes, max_planes)
-            self._rp, self.planes = rp, rp.R.copy()
+            rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes,
+                                         min(max_planes, SLAB_MAX_PLANES) if slabs else max_planes, slabs)
+            self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
             self.depth_interpolation_error, self.depth_tolerance_met = err, met
-        from .simulator import Simulator
-        for Rp in self.planes:
-            # same shape, tolerance and seed: the same grids and the same noise (two_scale.c's
-            # design depends on H, W and the tolerance only)
-            self._plane_sims.append(Simulator(_params_at(params, float(Rp)), shape, tolerance=tolerance, seed=seed,
-                                              context=context, measure_error=measure_error, profile=profile,
-                                              blur="none", geometry="spherical"))
-        self._check_shared_grids(params, shape, seed, context, measure_error, profile)
+        self._build(params, shape, tolerance, seed, context, measure_error, profile)
         # per-pixel weights of the planes
         P = len(self.planes)
         self._W = np.zeros((P,) + tuple(shape), np.float32)
@@ -354,21 +406,32 @@ class DepthSimulator:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
         self.depth_seconds = time.perf_counter() - t0
 
-    def _check_shared_grids(self, params, shape, seed, context, measure_error, profile):
-        """Rebuild every plane at the finest tier any plane stepped to, so that all share grids."""
+    def _build(self, params, shape, tolerance, seed, context, measure_error, profile):
+        """The plans: per plane one (shared noise) or one per slab it crosses (slabs), all with
+        the same shape and tolerance, so the same grids; the same seed per noise. If a plan
+        steps to a finer tier, every plan is rebuilt at the finest tier reached."""
         from .simulator import Simulator
         keys = ("grid_height", "grid_width", "coarse_grid", "coarse_spacing", "wave_lattice_side",
                 "wave_lattice_period", "tier")
+        slabs = self._model.slabs
         for _ in range(3):
-            infos = [tuple(s.info[k] for k in keys) for s in self._plane_sims]
+            self._sims = []
+            for Rp in self.planes:
+                if slabs is None:
+                    specs = [(_params_at(params, float(Rp)), 0)]
+                else:
+                    specs = [(slab_params(params, float(Rp), z0, z1), j) for j, (z0, z1) in enumerate(slabs)
+                             if z0 < Rp]
+                self._sims.append([(Simulator(ps, shape, tolerance=tolerance, seed=slab_seed(seed, j),
+                                              context=context, measure_error=measure_error, profile=profile,
+                                              blur="none", geometry="spherical"), j) for ps, j in specs])
+            self._plane_sims = [sim for row in self._sims for sim, _ in row]
+            infos = [tuple(sim.info[k] for k in keys) for sim in self._plane_sims]
             if len(set(infos)) <= 1:
                 return
-            tier = min(s.info["tier"] for s in self._plane_sims)
-            for s in self._plane_sims:
-                s.close()
-            self._plane_sims = [Simulator(_params_at(params, float(Rp)), shape, tolerance=tier, seed=seed,
-                                          context=context, measure_error=measure_error, profile=profile,
-                                          blur="none", geometry="spherical") for Rp in self.planes]
+            tolerance = min(sim.info["tier"] for sim in self._plane_sims)
+            for sim in self._plane_sims:
+                sim.close()
         raise RuntimeError("depth: the range planes did not reach one common grid design")
 
     def _sigma_map(self, R: np.ndarray) -> np.ndarray:
@@ -391,16 +454,22 @@ class DepthSimulator:
         s = self._seed if seed is None else _seed(seed)
         out = np.zeros(self.shape + (2,), np.float32)
         for p in self._used:
-            f = self._plane_sims[p]._live().field(s, index)
-            out += self._W[p][..., None] * f
+            out += self._W[p][..., None] * self._plane_field(p, s, index)
         return out
+
+    def _plane_field(self, p: int, s: int, index: int) -> np.ndarray:
+        row = self._sims[p]
+        f = row[0][0]._live().field(slab_seed(s, row[0][1]), index)
+        for sim, j in row[1:]:
+            f += sim._live().field(slab_seed(s, j), index)
+        return f
 
     def plane_fields(self, index: int, seed: "int | None" = None) -> np.ndarray:
         """The planes' fields of frame ``index``, (P, H, W, 2) float32 [px] (what the pixels blend)."""
         from .simulator import _index, _seed
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
-        return np.stack([sim._live().field(s, index) for sim in self._plane_sims]) if self._plane_sims else \
+        return np.stack([self._plane_field(p, s, index) for p in range(len(self._sims))]) if self._sims else \
             np.zeros((0,) + self.shape + (2,), np.float32)
 
     def render(self, image, index, method="scatter", seed=None, stages=None):
@@ -440,8 +509,10 @@ class DepthSimulator:
     def plan_report(self) -> str:
         """The range planes, the measured range errors, then the first plane's report."""
         err = "not measured" if math.isnan(self.depth_error) else f"{self.depth_error:.3g}"
+        noise = ("sharing one noise" if self.depth_noise == "shared" else
+                 f"one noise per slab between planes ({len(self._plane_sims)} syntheses)")
         head = (f"depth (docs/depth.md): {len(self.planes)} range plane(s) at "
-                f"{', '.join(f'{r:.4g}' for r in self.planes)} m sharing one noise, linear in log R and "
+                f"{', '.join(f'{r:.4g}' for r in self.planes)} m {noise}, linear in log R and "
                 f"rescaled to sigma(R) per pixel; interpolation error {self.depth_interpolation_error:.3g} "
                 f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "
                 f"error against the two-range physics {err}; ranges beyond L = {self._model.L:.4g} m take the "
@@ -470,7 +541,7 @@ def depth_simulator_class():
                      max_memory: "int | None" = None, sensor: Any = None, wavelengths: Any = None,
                      exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                      depth_tolerance: "float | None" = None, depth_planes: "int | None" = None,
-                     max_planes: int = 17):
+                     max_planes: int = 17, depth_noise: str = "shared"):
             self._plane_sims = []
             self._plan = None
             if not isinstance(params, Params):
@@ -482,6 +553,9 @@ def depth_simulator_class():
             _choice("blur", blur, BLURS)
             if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
                 raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
+            if params.cn2_profile is not None:
+                raise ValueError("params.cn2_profile with depth: not built (the planes and their measured error "
+                                 "assume a constant Cn^2; give cn2)")
             if method not in ("exact", "two_scale"):
                 raise ValueError(f"method = {method!r} with depth: depth needs method='exact'")
             if geometry != "spherical":
@@ -509,15 +583,17 @@ def depth_simulator_class():
             self.sensor, self.wavelengths, self.frame_rate, self.boiling = None, None, float(frame_rate), 0.0
             self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
                              measure_error=bool(measure_error), profile=bool(profile),
-                             depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes)
+                             depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes,
+                             depth_noise=depth_noise)
             first = self._plane_sims[-1].info if self._plane_sims else {}
             self.info = dict(first)
             self.info.update(depth_planes=len(self.planes), depth_plane_ranges=self.planes.tolist(),
+                             depth_noise=self.depth_noise, depth_syntheses=len(self._plane_sims),
                              depth_interpolation_error=self.depth_interpolation_error,
                              depth_error=self.depth_error, depth_tolerance=self.depth_tolerance,
                              depth_tolerance_met=self.depth_tolerance_met, depth_seconds=self.depth_seconds,
                              covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
-                             sigma_px=float(self._model.sigma(float(np.max(self._R)))) if self._R.size else 0.0)
+                             sigma_px=float(self._model.sigma(float(np.max(self._R)))) if np.max(self._R) > 0 else 0.0)
             self.blur_info = {"blur": BLURS["none"]}
 
         def close(self):

@@ -244,7 +244,12 @@ class Simulator:
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional
-        Most planes the tolerance may ask for (1..64, default 17).
+        Most planes the tolerance may ask for (1..64, default 17; 5 with ``"slabs"``).
+    depth_noise : {"shared", "slabs"}, optional
+        ``"shared"`` (default): every plane filters the same white noise (one synthesis per
+        plane); ``"slabs"``: one noise per slab of the path between consecutive planes, so
+        that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
+        the two-range physics, see ``depth_error``).
 
     Attributes
     ----------
@@ -285,7 +290,8 @@ class Simulator:
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
-                 depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17):
+                 depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
+                 depth_noise: str = "shared"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):

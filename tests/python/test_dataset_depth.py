@@ -25,16 +25,18 @@ def test_ground_plane_depth_dataset_reproduces(tmp_path):
     p = turb.preset("fig10")
     depth = turb.ground_plane_depth((24, 32), p.focal_length, p.pixel_pitch, 1.6, 9e-4, sky=1e9)
     assert depth.min() < 0.8 * p.distance and depth.max() > p.distance  # ground up to beyond L
-    for s in ds:
-        meta = s["meta"]
-        direct = turb.Simulator(p, (24, 32), seed=meta["seed"], tolerance=meta["tolerance"], depth=depth,
-                                depth_planes=2, blur="none", measure_error=False)
-        assert np.array_equal(direct.field(meta["index"]), s["field"])
-        assert np.array_equal(direct.render(s["clean"], meta["index"]), s["distorted"])
-        via = td.simulator_of(meta)
-        assert np.array_equal(via.render(s["clean"], meta["index"]), s["distorted"])
-        direct.close(), via.close()
-
+    samples = list(ds)
+    meta0 = samples[0]["meta"]
+    assert all(s["meta"]["scene"] == meta0["scene"] for s in samples)  # one scene: one plan for both
+    direct = turb.Simulator(p, (24, 32), seed=meta0["seed"], tolerance=meta0["tolerance"], depth=depth,
+                            depth_planes=2, blur="none", measure_error=False)
+    via = td.simulator_of(meta0)
+    for s in samples:
+        k = s["meta"]["index"]
+        assert np.array_equal(direct.field(k), s["field"])
+        assert np.array_equal(direct.render(s["clean"], k), s["distorted"])
+        assert np.array_equal(via.render(s["clean"], k), s["distorted"])
+    direct.close(), via.close()
 
 @pytest.mark.parametrize("depth, key", [
     ({"model": "sphere", "camera_height": 1.6, "tilt": 0.0}, "depth.model"),

@@ -171,6 +171,43 @@ def test_monte_carlo_against_the_realised_two_range_covariance(p, ctx):
     sim.close()
 
 
+def test_slabs_monte_carlo_and_physics(p, ctx):
+    """depth_noise="slabs": the near plane is its flat field bit for bit; rendered fields
+    match the realised two-range covariance (Monte Carlo, 5 standard errors); and the
+    correlation of the two planes is near the two-range physics (turb.depth_covariance)
+    where one shared noise is far from it."""
+    L = p.distance
+    d = np.full(SHAPE, L)
+    d[:, :24] = 0.1 * L
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=9,
+                         depth_noise="slabs")
+    assert sim.info["depth_syntheses"] == 3
+    near = flat(p, 0.1 * L, ctx, seed=9)
+    assert np.array_equal(sim.field(2)[:, :24], near.field(2)[:, :24])
+    pairs = [(20, 28, 8), (23, 24, 1), (22, 26, 4), (30, 30, 0), (10, 10, 0)]
+    n, batches = 600, 10
+    est = np.zeros((batches, len(pairs), 2))
+    for b in range(batches):
+        for i in range(n // batches):
+            f = sim.field(b * (n // batches) + i)
+            for j, (c1, c2, _) in enumerate(pairs):
+                est[b, j] += (np.mean(f[:, c1, 0] * f[:, c2, 0]), np.mean(f[:, c1, 1] * f[:, c2, 1]))
+    est /= n // batches
+    mean, se = est.mean(0), est.std(0, ddof=1) / np.sqrt(batches)
+    for j, (c1, c2, lag) in enumerate(pairs):
+        lags, bp, bq = sim.realised_depth_covariance(d[0, c1], d[0, c2])
+        k = list(lags).index(lag)
+        for c, ref in enumerate((bp[k], bq[k])):
+            assert abs(mean[j, c] - ref) < 5 * se[j, c] + 0.01 * abs(ref), (pairs[j], c, mean[j, c], ref, se[j, c])
+    s = turb.sigma_at_range(p, [0.1 * L, L])
+    phys = turb.depth_covariance(p, 0.0, 0.1 * L, L)[0] / (s[0] * s[1])
+    slab_corr = sim.realised_depth_covariance(0.1 * L, L)[1][0] / (s[0] * s[1])
+    shared = dr.RangeModel(p, [0])
+    shared_corr = shared.cov(shared.amplitude(0.1 * L), shared.amplitude(L))[0][0] / (s[0] * s[1])
+    assert abs(slab_corr - phys) < 0.1 < 0.3 < abs(shared_corr - phys)
+    sim.close(), near.close()
+
+
 def test_depth_edge_has_no_seam(p, ctx):
     """A near object (0.1 L) against the sky: each side is exactly its range's flat field
     drawn from the same noise (the planes sit at both ranges), so the field jumps across
@@ -230,10 +267,17 @@ def test_flat_scene_keeps_its_class(p, ctx):
     (dict(depth=np.ones(SHAPE), depth_tolerance="x"), TypeError, "depth_tolerance"),
     (dict(depth=np.ones(SHAPE), depth_planes=0), ValueError, "depth_planes"),
     (dict(depth=np.ones(SHAPE), max_planes=True), TypeError, "max_planes"),
+    (dict(depth=np.ones(SHAPE), depth_noise="layers"), ValueError, "depth_noise"),
 ])
 def test_bad_input(p, ctx, kw, exc, word):
     with pytest.raises(exc, match=word):
         turb.Simulator(p, SHAPE, context=ctx, measure_error=False, **kw)
+
+
+def test_cn2_profile_is_refused_with_depth(p, ctx):
+    prof = p.replace(cn2=0.0, cn2_profile=np.full(8, p.cn2))
+    with pytest.raises(ValueError, match="cn2_profile"):
+        turb.Simulator(prof, SHAPE, context=ctx, depth=np.ones(SHAPE))
 
 
 def test_bad_calls_after_creation(p, ctx):
