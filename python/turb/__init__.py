@@ -17,6 +17,7 @@ from .optics import mtf
 from .physics import CorrelationTable, correlation, correlation_table, fresnel_number, gamma, spectrum
 from .layers import layers, space_time_correlation
 from .depth import depth_covariance, depth_spectrum, ground_plane_depth, sigma_at_range
+from . import depth_render as _depth_render  # noqa: E402,F401  (Simulator(..., depth=...) finds its class)
 from . import dataset  # noqa: E402  (turb.dataset.generate / open; Dask is imported only when used)
 
 __version__ = _turb.version_string()

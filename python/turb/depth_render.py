@@ -650,3 +650,12 @@ def depth_simulator_class():
 
     _CLASS = DepthScene
     return _CLASS
+
+
+def _register():
+    from . import simulator
+    if not simulator._DEPTH_CLASS:
+        simulator._DEPTH_CLASS.append(depth_simulator_class)
+
+
+_register()

@@ -19,6 +19,9 @@ from .params import Params
 from .sensor import Sensor
 from .warp import prepare_image
 
+#: The depth scene's class factory, set by turb.depth_render when it is imported.
+_DEPTH_CLASS: list = []
+
 #: Largest frame index (int64 in the C API).
 INDEX_MAX = 2**63 - 1
 
@@ -277,10 +280,10 @@ class Simulator:
     """
 
     def __new__(cls, *args: Any, depth: Any = None, **kwargs: Any) -> "Simulator":
-        # depth=None keeps the flat scene's class (and its frames bit for bit)
+        # depth=None keeps the flat scene's class (and its frames bit for bit); the depth
+        # scene's class registers itself (depth_render.py, imported by turb/__init__.py)
         if depth is not None and cls is Simulator:
-            from .depth_render import depth_simulator_class
-            return super().__new__(depth_simulator_class())
+            return super().__new__(_DEPTH_CLASS[0]())
         return super().__new__(cls)
 
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
