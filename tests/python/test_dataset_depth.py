@@ -17,6 +17,7 @@ CFG = {"images": ["chart"], "size": [24, 32], "samples": 2, "frames_per_scene": 
        "simulator_options": {"depth": GROUND, "depth_planes": 2, "blur": "none"}}
 
 
+@pytest.mark.filterwarnings("ignore:scene. sigma_px up to")  # a 24 x 32 image: the size warning is expected
 def test_ground_plane_depth_dataset_reproduces(tmp_path):
     d = str(tmp_path / "ds")
     td.generate(CFG, d, workers=0, progress=False)
