@@ -349,6 +349,10 @@ class DepthSimulator:
         The same against the two-range physics (:func:`turb.depth_covariance`) over five
         ranges spanning the planes (NaN with ``measure_error=False``). Includes what
         sharing one noise over ranges misses (``depth_error_at`` says where).
+    depth_tolerance_met : bool
+        Whether ``depth_interpolation_error <= depth_tolerance``.
+    depth_noise : str
+        ``"shared"`` or ``"slabs"``; ``info["depth_syntheses"]`` counts the plans per frame.
     """
 
     def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
