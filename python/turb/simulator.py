@@ -19,6 +19,9 @@ from .params import Params
 from .sensor import Sensor
 from .warp import prepare_image
 
+#: The depth scene's class factory, set by turb.depth_render when it is imported.
+_DEPTH_CLASS: list = []
+
 #: Largest frame index (int64 in the C API).
 INDEX_MAX = 2**63 - 1
 
@@ -227,6 +230,29 @@ class Simulator:
     exposure_step : float, optional
         Largest rms change of the displacement between sub-frames [px], in [0.01, 1000]
         (default 0.5).
+    depth : array_like, shape (H, W), optional
+        Scene with depth (docs/depth.md): the range [m] of every pixel's scene point along
+        its ray (>= 0; inf or anything beyond ``params.distance`` takes the field at the
+        end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
+        ``params.distance``, as before. Range planes (flat scenes moved to each plane's
+        range, spherical geometry, one shared noise) are blended per pixel, linear in log R
+        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind,
+        sensor, wavelengths or exposure yet. The attributes ``planes``,
+        ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
+        say what it realises.
+    depth_tolerance : float, optional
+        Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
+        number of planes is the first of 2, 3, 5, 9, 17 that meets it (default 1e-2:
+        5 planes over a 10x range span; 1e-3 needs 17).
+    depth_planes : int, optional
+        Fix the number of planes (1..64) instead.
+    max_planes : int, optional
+        Most planes the tolerance may ask for (1..64, default 17; 5 with ``"slabs"``).
+    depth_noise : {"shared", "slabs"}, optional
+        ``"shared"`` (default): every plane filters the same white noise (one synthesis per
+        plane); ``"slabs"``: one noise per slab of the path between consecutive planes, so
+        that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
+        the two-range physics, see ``depth_error``).
 
     Attributes
     ----------
@@ -253,13 +279,24 @@ class Simulator:
         frames with what set them (empty without ``wind``).
     """
 
+    def __new__(cls, *args: Any, depth: Any = None, **kwargs: Any) -> "Simulator":
+        # depth=None keeps the flat scene's class (and its frames bit for bit); the depth
+        # scene's class registers itself (depth_render.py, imported by turb/__init__.py)
+        if depth is not None and cls is Simulator:
+            return super().__new__(_DEPTH_CLASS[0]())
+        return super().__new__(cls)
+
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
                  blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
-                 exposure: float = 0.0, exposure_step: float = 0.0):
+                 exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
+                 depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
+                 depth_noise: str = "shared"):
+        if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
+            raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
             raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
         if not isinstance(shape, (tuple, list)) or len(shape) != 2:
