@@ -153,9 +153,13 @@ def test_random_blur_width_of_clips_per_frame(tmp_path):
     assert m["psf_rms_px"] == pytest.approx(float(np.mean([np.mean(x, dtype=np.float64) for x in w])), rel=1e-12)
 
 
-@pytest.mark.parametrize("extra", [{}, {"clip": {"frames": 2, "fps": 30, "wind": [1.0, 0.0]}}])
-def test_psf_width_without_a_blur_is_refused_before_any_work(tmp_path, extra):
-    cfg = dict(BASE, simulator_options={"blur": "none"}, **extra)
+@pytest.mark.parametrize("opts, extra", [
+    ({"blur": "none"}, {}),
+    ({"blur": "none"}, {"clip": {"frames": 2, "fps": 30, "wind": [1.0, 0.0]}}),
+    ({"depth": {"model": "ground_plane", "camera_height": 1.6, "tilt": 9e-4}}, {}),
+])
+def test_psf_width_without_a_blur_is_refused_before_any_work(tmp_path, opts, extra):
+    cfg = dict(BASE, simulator_options=opts, **extra)
     d = tmp_path / "bad"
     with pytest.raises(td.DatasetConfigError, match=r"outputs.*psf_width.*cannot give"):
         td.generate(cfg, str(d), workers=0, progress=False)

@@ -67,6 +67,9 @@ def check_options(opts, cfg, err, check_value, is_dist, support):
         raise err("outputs", '"psf_width" (the rms radius of the PSF that blurred each pixel) needs a blur: '
                              'simulator_options.blur is "none" (components the blur mode cannot give); '
                              'use "mean" or "random"')
+    if "psf_width" in cfg["outputs"] and opts.get("depth") is not None:
+        raise err("outputs", '"psf_width" with simulator_options.depth: a depth scene renders no blur '
+                             '(components the blur mode cannot give)')
     return opts
 
 
