@@ -1,0 +1,330 @@
+"""The layered-pupil reference (tests/reference/layered_pupil.py) against theory, then
+libturb's blur="random" against the reference (docs/blur.md, "Reference").
+
+Reference against theory:
+- the constants 6.88, 0.423, I by quadrature; the path cut's r0 and theta0 against the
+  closed forms (constant Cn^2) and direct quadrature (a profile);
+- the screens: their exact structure function against 6.88 (r/r0)^{5/3}, and the draws against
+  that exact structure function within Monte Carlo error;
+- the tilt-removed residual phase over the pupil against Noll's 0.134 (D/r0)^{5/3};
+- the long-exposure MTF (point sources, tilt kept) against exp(-3.44 (r/r0)^{5/3}) x the
+  closed-form diffraction OTF;
+- Cn^2 = 0: the PSF is the Airy pattern, its OTF the circular-aperture OTF.
+
+blur="random" against the reference, sharpness = a pixel's PSF energy near its centroid
+(blur_layered_measure.py), at fig10 (f theta_D = 2 px, theta0 = 0.04 px) and in a long-focal
+scene (f = 1 m, f/8, 1 km, D/r0 = 3.07, f theta_D = 25 px): the mean PSF, the spread, the
+correlation against separation and against frame lag under a crosswind. Where the library is
+wrong today the tests are strict xfails whose reasons carry the measured numbers."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate, special
+
+import turb
+from reference import blur_layered_measure as bm
+from reference import layered_pupil as lp
+
+
+# ---- the reference against theory -----------------------------------------------------------
+
+def test_constants_against_quadrature():
+    f = lambda x: x ** (-8 / 3) * (1 - special.j0(x))  # noqa: E731
+    I = integrate.quad(f, 0, 1)[0] + integrate.quad(f, 1, 200, limit=400)[0]
+    # tail beyond 200: x^{-8/3} (1 - J0) with J0 ~ sqrt(2/(pi x)) cos(..): int x^{-8/3} = (3/5) 200^{-5/3}
+    I += 0.6 * 200 ** (-5 / 3)
+    assert abs(I / lp.I_J0 - 1) < 2e-5
+    assert abs(lp.K688 - 6.883877) < 1e-6
+    assert abs(lp.K0423 - 0.423363) < 1e-6
+    # the phase PSD in cycles/m: 0.0229 r0^{-5/3} f^{-11/3}
+    assert abs(lp.psd(1.0, 1.0) - 0.022896) < 1e-5
+
+
+def test_path_cut_has_the_scenes_r0_and_theta0():
+    sc = lp.fig10_scene()
+    k2 = sc.k ** 2
+    # constant Cn^2: int (1 - z/L)^{5/3} dz = 3L/8, int z^{5/3} dz = 3 L^{8/3} / 8
+    assert abs(sc.r0 / (0.423363 * k2 * 3.6e-13 * 2000 * 3 / 8) ** (-3 / 5) - 1) < 1e-6
+    assert abs(sc.theta0 / (2.914380 * k2 * 3.6e-13 * 2000 ** (8 / 3) * 3 / 8) ** (-3 / 5) - 1) < 1e-6
+    # a profile growing 4x towards the object: the layers' sums against one quadrature
+    prof = lambda z: 1e-14 * (1 + 3 * z / 1000.0)  # noqa: E731
+    cut = lp.cut_path(prof, 1000.0, 7)
+    # closed forms: int_0^1 (1 + 3 x)(1 - x)^{5/3} dx = 3/8 + 3 B(2, 8/3) = 3/8 + 27/88,
+    # int_0^1 (1 + 3 x) x^{5/3} dx = 3/8 + 9/11
+    w = 1e-14 * 1000 * (3 / 8 + 27 / 88)
+    m = 1e-14 * 1000 ** (8 / 3) * (3 / 8 + 9 / 11)
+    assert abs(cut["w"].sum() / w - 1) < 1e-10 and abs(cut["m53"].sum() / m - 1) < 1e-10
+    # the layered model's point-phase structure function is (theta/theta0)^{5/3} at any theta
+    r0j = (lp.K0423 * k2 * sc.layers["w"]) ** (-3 / 5)
+    for th in (0.3 * sc.theta0, sc.theta0, 4 * sc.theta0):
+        d = np.sum(lp.K688 * r0j ** (-5 / 3) * (sc.layers["t"] * sc.distance * th) ** (5 / 3))
+        assert abs(d / (th / sc.theta0) ** (5 / 3) - 1) < 1e-9
+    # and the same numbers as the library's optics
+    p = turb.preset("fig10")
+    assert abs(sc.r0 / p.r0 - 1) < 1e-9 and abs(sc.theta0 / p.isoplanatic_angle - 1) < 1e-9
+
+
+@pytest.mark.parametrize("n", [128, 384])
+def test_screen_structure_function_is_kolmogorovs(n):
+    r0 = 10.0
+    r = np.array([4, 8, 16, n // 8, n // 4], float)
+    d = lp.screen_structure_function(r, n, n, 1.0, r0)
+    ratio = d / (lp.K688 * (r / r0) ** (5 / 3))
+    print(n, ratio)
+    assert np.all(np.abs(ratio - 1) < 0.012)
+    # the classic 3 subharmonic levels fall 10-25 % short at these lags (why 10 are used)
+    d3 = lp.screen_structure_function(r, n, n, 1.0, r0, subharmonics=3)
+    assert np.all(d3 / (lp.K688 * (r / r0) ** (5 / 3)) < 0.93)
+
+
+def test_screen_draws_match_their_structure_function():
+    rng = np.random.default_rng(2)
+    n, r0, lags = 128, 10.0, [2, 8, 32]
+    est = []
+    for _ in range(30):
+        for s in lp.screen_pair(rng, n, n, 1.0, r0):
+            est.append([np.mean((s[:, l:] - s[:, :-l]) ** 2) for l in lags])  # no wrap: not periodic
+    est = np.array(est)
+    exact = lp.screen_structure_function(lags, n, n, 1.0, r0)
+    z = (est.mean(0) - exact) / (est.std(0, ddof=1) / math.sqrt(len(est)))
+    print(est.mean(0) / exact, z)
+    assert np.all(np.abs(z) < 4)
+    # y axis too
+    exy = lp.screen_structure_function(lags, n, n, 1.0, r0, axis="y")
+    assert np.allclose(exy, exact, rtol=1e-12)
+
+
+@pytest.mark.parametrize("which", ["long_focal", pytest.param("fig10", marks=pytest.mark.slow)])
+def test_residual_phase_variance_is_nolls(which):
+    sc = lp.long_focal_scene() if which == "long_focal" else lp.fig10_scene()
+    rng = np.random.default_rng(3)
+    dirs = np.array([[0, 0], [40, 0], [0, 40], [40, 40]], float)
+    v = np.array([lp.tilt_removed_variance(sc, lp.pupil_phases(sc, dirs, rng)).mean() for _ in range(12)])
+    want = lp.NOLL_3 * (sc.aperture / sc.r0) ** (5 / 3)
+    rel = v.mean() / want - 1
+    err = v.std(ddof=1) / math.sqrt(len(v)) / want
+    print(which, "rel", rel, "mc", err)
+    # 3 MC sigma + 3 % for the pupil's digitisation (38 / 85 samples across)
+    assert abs(rel) < 3 * err + 0.03
+
+
+def test_long_exposure_mtf_is_kolmogorov_times_diffraction():
+    sc = lp.long_focal_scene()
+    rng = np.random.default_rng(5)
+    pix = np.array([[0, 0], [60, 0], [0, 60], [60, 60], [-60, 0], [0, -60]], float)
+    O = []
+    for _ in range(10):
+        P = lp.pixel_psfs(sc, pix, rng, n_sub=1)[0]  # point sources, tilt kept
+        O.append(np.real(np.fft.fft2(np.fft.ifftshift(P, axes=(-2, -1)))).mean(0))
+    O = np.array(O)
+    k = np.fft.fftfreq(sc.M)
+    nu = np.hypot(*np.meshgrid(k, k))
+    le = lp.long_exposure_otf(nu, sc)
+    m, e = O.mean(0), O.std(0, ddof=1) / math.sqrt(len(O))
+    sel = le > 0.02
+    # the frequencies share the realisations' few tilts, so their errors are strongly
+    # correlated (no chi^2): each within 4 MC sigma + 0.01
+    print("max abs", np.abs(m - le)[sel].max(), "max z", (np.abs(m - le) / e)[sel].max())
+    assert np.all(np.abs(m - le)[sel] < 4 * e[sel] + 0.01)
+    # tilt kept matters: the tilt-removed mean is far above the long exposure at 0.2 cycles/px
+    j = int(round(0.2 * sc.M))
+    Orc = np.real(np.fft.fft2(np.fft.ifftshift(lp.recentre(P), axes=(-2, -1)))).mean(0)
+    assert Orc[0, j] > le[0, j] + 0.1
+
+
+def test_diffraction_only_is_airy():
+    sc = lp.Scene(
+        wavelength=550e-9, aperture=1 / 8, focal_length=1.0, pixel_pitch=5e-6, distance=1000.0, cn2=0.0,
+        oversample=4, fft=256)
+    ph = lp.pupil_phases(sc, np.array([[0.0, 0.0]]), np.random.default_rng(0))
+    assert np.all(ph == 0)
+    I = lp.os_psf(sc, ph[0, 0])
+    c = sc.fft // 2
+    row = I[c, c:c + 24] / I[c, c]
+    r = np.arange(24) / sc.oversample
+    print(np.abs(row - lp.airy(r, sc)).max())
+    assert np.abs(row - lp.airy(r, sc)).max() < 0.01  # disc digitisation, 38 samples across
+    # the pixel PSF's OTF on the band is the circular-aperture OTF
+    P = lp.pixel_psfs(sc, np.array([[0.0, 0.0]]), np.random.default_rng(0), n_sub=1)[0, 0]
+    k = np.fft.fftfreq(sc.M)
+    NX, NY = np.meshgrid(k, k)
+    T = np.real(np.fft.fft2(np.fft.ifftshift(P)))
+    assert np.abs(T - lp.diffraction_otf(np.hypot(NX, NY), sc)).max() < 0.02
+    # a sub-pixel shift through the pupil ramp moves the centroid by exactly that much
+    cx, cy = lp.centroid(lp.pixel_psf_from_os(sc, lp.os_psf(sc, ph[0, 0], (0.25, -0.125))))
+    assert abs(cx - 0.25) < 1e-9 and abs(cy + 0.125) < 1e-9
+
+
+def test_sharpness_is_tilt_free_and_bounded():
+    sc = lp.long_focal_scene()
+    P = lp.pixel_psfs(sc, np.array([[0.0, 0.0], [5.0, 0.0]]), np.random.default_rng(1))[0]
+    s = lp.sharpness(P, lp.sharpness_radius(sc))
+    # a whole-pixel roll (a pure tilt) leaves it unchanged
+    s2 = lp.sharpness(np.roll(P, (2, -3), (-2, -1)), lp.sharpness_radius(sc))
+    assert np.allclose(s, s2, atol=1e-12)
+    assert np.all((s > 0) & (s < 1))
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="fft must be a multiple of oversample"):
+        lp.long_focal_scene(fft=130)
+    with pytest.raises(ValueError, match="twice the pupil"):
+        lp.long_focal_scene(oversample=1, fft=32)
+
+
+# ---- blur="random" against the reference ---------------------------------------------------
+
+@pytest.fixture(scope="module")
+def lf():
+    return lp.long_focal_scene()
+
+
+@pytest.fixture(scope="module")
+def f10():
+    return lp.fig10_scene()
+
+
+def _mean_otf(P):
+    return np.real(np.fft.fft2(np.fft.ifftshift(P, axes=(-2, -1)))).reshape(-1, *P.shape[-2:])
+
+
+def _otf_axes(lf):
+    k = np.fft.fftfreq(lf.M)
+    NX, NY = np.meshgrid(k, k)
+    # strictly inside the pixel band: the Nyquist row is folded differently by the two
+    return np.hypot(NX, NY), (np.abs(NX) < 0.5) & (np.abs(NY) < 0.5) & (np.hypot(NX, NY) > 0)
+
+
+@pytest.fixture(scope="module")
+def mean_otfs(ctx, lf):
+    """Point sources far apart: the reference's OTFs with the tilt kept and centroid-removed,
+    and blur="random"'s frame-average OTF (its PSFs carry no tilt)."""
+    rng = np.random.default_rng(9)
+    pix = np.array([[0, 0], [60, 0], [0, 60], [60, 60], [-60, 0], [0, -60]], float)
+    le, se = [], []
+    for _ in range(8):
+        P = lp.pixel_psfs(lf, pix, rng, n_sub=1)[0]
+        le.append(_mean_otf(P).mean(0))
+        se.append(_mean_otf(lp.recentre(P)).mean(0))
+    sim = turb.Simulator(bm.turb_params(lf), (64, 64), blur="random", seed=3, context=ctx)
+    lib = np.array([_mean_otf(sim.blur_psfs(f)["psfs"].astype(np.float64)).mean(0) for f in range(20)])
+    return np.array(le), np.array(se), lib, sim.params.sigma_px
+
+
+def _mean_err(a):
+    return a.mean(0), a.std(0, ddof=1) / math.sqrt(len(a))
+
+
+def test_mean_psf_with_tilt_long_focal(lf, mean_otfs):
+    """The mean PSF of a frame: blur="random"'s mean OTF times its own Gaussian tilt jitter
+    exp(-2 pi^2 sigma^2 nu^2) against the reference's long exposure (tilt kept)."""
+    le, _, lib, sigma = mean_otfs
+    nu, band = _otf_axes(lf)
+    m, e = _mean_err(le)
+    ml, el = _mean_err(lib)
+    want = ml * np.exp(-2 * math.pi ** 2 * sigma ** 2 * nu ** 2)
+    d = (m - want)[band]
+    print("max abs", np.abs(d).max(), "max z", (np.abs(d) / e[band]).max())
+    # the frequencies share the few tilts (correlated errors): each within 4 MC sigma + 0.01
+    assert np.all(np.abs(d) < 4 * np.hypot(e, el)[band] + 0.01)
+
+
+@pytest.mark.xfail(strict=True, reason="blur='random' is calibrated to the mean short exposure made consistent "
+                   "with the library's Gaussian tilt (LE / jitter), which assumes the tilt independent of the "
+                   "residual. The physical centroid-removed mean OTF lies above it at D/r0 = 3.07: "
+                   "0.645 +- 0.006 vs 0.630 at 0.125, 0.358 +- 0.012 vs 0.332 at 0.25, 0.171 +- 0.008 vs 0.129 "
+                   "at 0.44 cycles/px (8 realisations x 6 sources; library 20 frames)")
+def test_mean_tilt_removed_psf_long_focal(lf, mean_otfs):
+    _, se, lib, _ = mean_otfs
+    nu, band = _otf_axes(lf)
+    m, e = _mean_err(se)
+    ml, el = _mean_err(lib)
+    d = (m - ml)[band]
+    print("max abs", np.abs(d).max(), "max z", (np.abs(d) / np.hypot(e, el)[band]).max())
+    assert np.all(np.abs(d) < 3 * np.hypot(e, el)[band] + 0.005)
+
+
+# ---- sharpness in space and time ------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def lf_space(ctx, lf):
+    ref = bm.reference_sharpness(lf, 33, 16, seed=21)[:, 0]  # (realisations, 33 px)
+    lib = bm.library_sharpness(lf, (64, 96), 33, range(40), seed=5, context=ctx)  # (frames, 33 px)
+    return ref, lib
+
+
+@pytest.fixture(scope="module")
+def f10_space(ctx, f10):
+    ref = bm.reference_sharpness(f10, 9, 6, seed=21)[:, 0]
+    lib = bm.library_sharpness(f10, (64, 96), 33, range(40), seed=5, context=ctx)
+    return ref, lib
+
+
+def _corr(S, seps):
+    return lp.jackknife(lambda s: lp.corr_vs_separation(s, seps), S)
+
+
+def _cv(S):
+    return lp.jackknife(lambda s: s.std() / s.mean(), S)
+
+
+@pytest.mark.parametrize("which", ["long_focal", "fig10"])
+def test_sharpness_spread(which, lf_space, f10_space):
+    """Coefficient of variation of the sharpness over the field and the realisations."""
+    ref, lib = lf_space if which == "long_focal" else f10_space
+    (cr, er), (cl, el) = _cv(ref), _cv(lib)
+    print(which, "ref", cr, er, "lib", cl, el)
+    assert abs(cr - cl) < 3 * math.hypot(er, el)
+
+
+def test_sharpness_correlation_vs_separation_long_focal(lf_space):
+    """Long focal (f theta_D = 25 px, theta0 = 2.6 px): the blur changes slowly across the field
+    and the library's 16-px patches follow it: equal within 3 MC sigma at 4-16 px."""
+    ref, lib = lf_space
+    seps = [4, 8, 12, 16]
+    (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
+    print("ref", cr, er, "lib", cl, el)
+    assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
+
+
+@pytest.mark.xfail(strict=True, reason="fig10 (f theta_D = 2 px, theta0 = 0.04 px): the physical sharpness "
+                   "decorrelates within ~1 px (reference: 0.54 +- 0.04 at 1 px, 0.20 +- 0.05 at 2 px, "
+                   "-0.01 +- 0.06 at 4 px); blur='random' interpolates independent PSFs on a 16-px patch grid, "
+                   "so it stays correlated: 0.99 at 1 px, 0.98 at 2 px, 0.91 at 4 px, 0.77 at 8 px")
+def test_sharpness_correlation_vs_separation_fig10(f10_space):
+    ref, lib = f10_space
+    seps = [2, 4]
+    (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
+    print("ref", cr, er, "lib", cl, el)
+    assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el) + 0.05)
+
+
+def _temporal(ctx, sc, wind, step, realisations, rate=30.0):
+    """Correlation of a pixel's sharpness one frame later: the reference (frozen flow, every layer
+    moving by wind / rate per frame; 9 sources `step` px apart) and blur="random" with the same wind."""
+    shifts = np.array([[0.0, 0.0], [wind / rate, 0.0]])
+    ref = bm.reference_sharpness(sc, 9, realisations, seed=31, shifts_m=shifts, step=step)  # (R, 2, 9)
+    cr, er = lp.jackknife(lp.corr_vs_frame, ref)
+    cl, el = bm.library_lag_correlation(sc, (wind, 0.0), frames=48, block=64, frame_rate=rate, context=ctx,
+                                        lags=(0, 1))
+    return cr[1], er[1], cl[1], el[1]
+
+
+@pytest.mark.xfail(strict=True, reason="with wind the library moves the tilt with the layers but redraws the "
+                   "blur every frame: its sharpness correlation one frame later is ~0 (0.05 +- 0.05) while "
+                   "the frozen-flow reference gives 0.66 +- 0.13 (long focal, 0.5 m/s, 30 frames/s)")
+def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
+    cr, er, cl, el = _temporal(ctx, lf, 0.5, step=16, realisations=10)
+    print("ref", cr, er, "lib", cl, el)
+    assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="fig10 at 0.25 m/s, 30 frames/s (8.3 mm per frame): the reference's "
+                   "sharpness correlation one frame later is 0.69 +- 0.05; the library's is ~0")
+def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
+    cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
+    print("ref", cr, er, "lib", cl, el)
+    assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
