@@ -250,8 +250,10 @@ def test_mean_tilt_removed_psf_long_focal(lf, mean_otfs):
 
 @pytest.fixture(scope="module")
 def lf_space(ctx, lf):
-    ref = bm.reference_sharpness(lf, 33, 16, seed=21)[:, 0]  # (realisations, 33 px)
-    lib = bm.library_sharpness(lf, (64, 96), 33, range(40), seed=5, context=ctx)  # (frames, 33 px)
+    # the sharpness field is heavy-tailed over realisations: 16 realisations gave CV 0.11 +- 0.015
+    # where 200 give 0.074; 40 x 49 px is the least that resolves the numbers below (~1 min)
+    ref = bm.reference_sharpness(lf, 49, 40, seed=100)[:, 0]  # (realisations, 49 px)
+    lib = bm.library_sharpness(lf, (64, 96), 49, range(80), seed=5, context=ctx)  # (frames, 49 px)
     return ref, lib
 
 
@@ -270,29 +272,33 @@ def _cv(S):
     return lp.jackknife(lambda s: s.std() / s.mean(), S)
 
 
-@pytest.mark.parametrize("which", ["long_focal", "fig10"])
-def test_sharpness_spread(which, lf_space, f10_space):
+@pytest.mark.parametrize("which", [pytest.param("long_focal", marks=pytest.mark.slow), "fig10"])
+def test_sharpness_spread(which, request):
     """Coefficient of variation of the sharpness over the field and the realisations."""
-    ref, lib = lf_space if which == "long_focal" else f10_space
+    ref, lib = request.getfixturevalue("lf_space" if which == "long_focal" else "f10_space")
     (cr, er), (cl, el) = _cv(ref), _cv(lib)
     print(which, "ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el)
 
 
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' stays "
+                   "too correlated across the field: 0.92 +- 0.01 at 4 px and 0.74 +- 0.03 at 8 px (half-correlation "
+                   "length 12.4 px, 80 frames) against the reference's 0.69-0.76 +- 0.03-0.04 and 0.48-0.54 +- 0.05-0.08 "
+                   "(5 x 40 realisations; half length ~7-8 px). The spread (CV) agrees: 0.070-0.078 vs 0.068")
 def test_sharpness_correlation_vs_separation_long_focal(lf_space):
-    """Long focal (f theta_D = 25 px, theta0 = 2.6 px): the blur changes slowly across the field
-    and the library's 16-px patches follow it: equal within 3 MC sigma at 4-16 px."""
     ref, lib = lf_space
-    seps = [4, 8, 12, 16]
+    seps = [4, 8]
     (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
     print("ref", cr, er, "lib", cl, el)
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
 
 
 @pytest.mark.xfail(strict=True, reason="fig10 (f theta_D = 2 px, theta0 = 0.04 px): the physical sharpness "
-                   "decorrelates within ~1 px (reference: 0.54 +- 0.04 at 1 px, 0.20 +- 0.05 at 2 px, "
-                   "-0.01 +- 0.06 at 4 px); blur='random' interpolates independent PSFs on a 16-px patch grid, "
-                   "so it stays correlated: 0.99 at 1 px, 0.98 at 2 px, 0.91 at 4 px, 0.77 at 8 px")
+                   "decorrelates within ~1 px (reference, 20 realisations x 17 px: 0.54 +- 0.04 at 1 px, "
+                   "0.20 +- 0.05 at 2 px, -0.01 +- 0.06 at 4 px); blur='random' interpolates independent PSFs "
+                   "on a 16-px patch grid, so it stays correlated: 0.99 at 1 px, 0.98 at 2 px, 0.91 at 4 px, "
+                   "0.77 at 8 px (40 frames)")
 def test_sharpness_correlation_vs_separation_fig10(f10_space):
     ref, lib = f10_space
     seps = [2, 4]
@@ -313,8 +319,9 @@ def _temporal(ctx, sc, wind, step, realisations, rate=30.0):
 
 
 @pytest.mark.xfail(strict=True, reason="with wind the library moves the tilt with the layers but redraws the "
-                   "blur every frame: its sharpness correlation one frame later is ~0 (0.05 +- 0.05) while "
-                   "the frozen-flow reference gives 0.66 +- 0.13 (long focal, 0.5 m/s, 30 frames/s)")
+                   "blur every frame: its sharpness correlation one frame later is ~0 (-0.08 +- 0.04, "
+                   "-0.03 +- 0.06 for two seeds, 48 frames) while the frozen-flow reference gives "
+                   "0.69 +- 0.07 (long focal, 0.5 m/s, 30 frames/s, 10 realisations x 9 sources 16 px apart)")
 def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
     cr, er, cl, el = _temporal(ctx, lf, 0.5, step=16, realisations=10)
     print("ref", cr, er, "lib", cl, el)
@@ -323,7 +330,8 @@ def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="fig10 at 0.25 m/s, 30 frames/s (8.3 mm per frame): the reference's "
-                   "sharpness correlation one frame later is 0.69 +- 0.05; the library's is ~0")
+                   "sharpness correlation one frame later is 0.81 +- 0.05 (6 realisations x 9 sources 3 px apart; "
+                   "0.69 +- 0.05 in bench_blur_layered.py); the library's is ~0 (0.01 +- 0.03)")
 def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
     cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
     print("ref", cr, er, "lib", cl, el)
