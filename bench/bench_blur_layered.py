@@ -49,7 +49,7 @@ def main():
     a = ap.parse_args()
     import turb
     ctx = turb.Context()
-    print(f"device: {ctx}")
+    print(f"library device: {ctx.device_name}; the reference runs in numpy on the host")
     for name in a.scenes.split(","):
         sc = scene_of(name)
         px = sc.px_angle
@@ -68,7 +68,8 @@ def main():
         c, e = lp.jackknife(lambda s: lp.corr_vs_separation(s, seps), S)
         cv, cve = lp.jackknife(lambda s: s.std() / s.mean(), S)
         print(f"reference: {R_sp} realisations x {npix} px, {dt / (R_sp * npix * 4):.3f} s per sub-pixel PSF")
-        print(f"  sharpness mean {S.mean():.4f}, CV {cv:.4f} +- {cve:.4f} (within a frame {np.mean(S.std(1)) / S.mean():.4f})")
+        within = np.mean(S.std(1)) / S.mean()
+        print(f"  sharpness mean {S.mean():.4f}, CV {cv:.4f} +- {cve:.4f} (within a frame {within:.4f})")
         print("  corr vs separation [px]: " + ", ".join(f"{d}: {x:.3f}+-{y:.3f}" for d, x, y in zip(seps, c, e)))
         print(f"  half-correlation length {bm.half_length(c, np.array(seps, float)):.2f} px")
         shape = (64, max(96, npix + 40))
