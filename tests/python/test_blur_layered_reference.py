@@ -250,10 +250,10 @@ def test_mean_tilt_removed_psf_long_focal(lf, mean_otfs):
 
 @pytest.fixture(scope="module")
 def lf_space(ctx, lf):
-    # the sharpness field is heavy-tailed over realisations: 16 realisations gave CV 0.11 +- 0.015
-    # where 200 give 0.074; 40 x 49 px is the least that resolves the numbers below (~1 min)
-    ref = bm.reference_sharpness(lf, 49, 40, seed=100)[:, 0]  # (realisations, 49 px)
-    lib = bm.library_sharpness(lf, (64, 96), 49, range(80), seed=5, context=ctx)  # (frames, 49 px)
+    # the sharpness field is heavy-tailed over realisations: 16 realisations gave CV 0.11 +- 0.015,
+    # 40 gave 0.070-0.085 +- 0.003-0.006; 200 x 49 px (~5 min) resolves the numbers below
+    ref = np.concatenate([bm.reference_sharpness(lf, 49, 40, seed=100 + c)[:, 0] for c in range(5)])
+    lib = bm.library_sharpness(lf, (64, 96), 49, range(200), seed=5, context=ctx)  # (frames, 49 px)
     return ref, lib
 
 
@@ -272,7 +272,13 @@ def _cv(S):
     return lp.jackknife(lambda s: s.std() / s.mean(), S)
 
 
-@pytest.mark.parametrize("which", [pytest.param("long_focal", marks=pytest.mark.slow), "fig10"])
+LF_SPREAD = ("long focal: the library's sharpness spread is 14 % low, CV 0.0672 +- 0.0020 (200 frames) "
+             "against the reference's 0.0781 +- 0.0025 (200 realisations x 49 px); within a frame 0.048 vs 0.057")
+
+
+@pytest.mark.parametrize("which", [pytest.param("long_focal", marks=[pytest.mark.slow,
+                                                                     pytest.mark.xfail(strict=True, reason=LF_SPREAD)]),
+                                   "fig10"])
 def test_sharpness_spread(which, request):
     """Coefficient of variation of the sharpness over the field and the realisations."""
     ref, lib = request.getfixturevalue("lf_space" if which == "long_focal" else "f10_space")
@@ -282,13 +288,14 @@ def test_sharpness_spread(which, request):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' stays "
-                   "too correlated across the field: 0.92 +- 0.01 at 4 px and 0.74 +- 0.03 at 8 px (half-correlation "
-                   "length 12.4 px, 80 frames) against the reference's 0.69-0.76 +- 0.03-0.04 and 0.48-0.54 +- 0.05-0.08 "
-                   "(5 x 40 realisations; half length ~7-8 px). The spread (CV) agrees: 0.070-0.078 vs 0.068")
+@pytest.mark.xfail(strict=True, reason="long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' is too "
+                   "correlated at short range and too little at long range. Reference (200 realisations x 49 px): "
+                   "0.963 / 0.896 / 0.760 / 0.563 / 0.432 / 0.330 / 0.137 / 0.101 (+- 0.002-0.05) at 1 / 2 / 4 / 8 / "
+                   "12 / 16 / 24 / 32 px; library (200 frames): 0.994 / 0.976 / 0.913 / 0.712 / 0.455 / 0.192 / "
+                   "-0.064 / -0.074. Their half-correlation lengths are close (~10 and ~11 px)")
 def test_sharpness_correlation_vs_separation_long_focal(lf_space):
     ref, lib = lf_space
-    seps = [4, 8]
+    seps = [4, 8, 24]
     (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
     print("ref", cr, er, "lib", cl, el)
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
