@@ -197,36 +197,48 @@ def _otf_axes(lf):
     return np.hypot(NX, NY), (np.abs(NX) < 0.5) & (np.abs(NY) < 0.5) & (np.hypot(NX, NY) > 0)
 
 
+_MEAN_OTFS = {}
+
+
+def _mean_otfs(ctx, sc, name):
+    """Point sources 60 px apart: the reference's OTFs with the tilt kept and centroid-removed
+    (8 realisations x 6 sources), and blur="random"'s frame-average OTF (20 frames; its PSFs carry
+    no tilt), with the library's tilt sigma [px]."""
+    if name not in _MEAN_OTFS:
+        rng = np.random.default_rng(9)
+        pix = np.array([[0, 0], [60, 0], [0, 60], [60, 60], [-60, 0], [0, -60]], float)
+        le, se = [], []
+        for _ in range(8):
+            P = lp.pixel_psfs(sc, pix, rng, n_sub=1)[0]
+            le.append(_mean_otf(P).mean(0))
+            se.append(_mean_otf(lp.recentre(P)).mean(0))
+        sim = turb.Simulator(bm.turb_params(sc), (64, 64), blur="random", seed=3, context=ctx)
+        lib = np.array([_mean_otf(sim.blur_psfs(f)["psfs"].astype(np.float64)).mean(0) for f in range(20)])
+        _MEAN_OTFS[name] = (np.array(le), np.array(se), lib, sim.params.sigma_px)
+    return _MEAN_OTFS[name]
+
+
 @pytest.fixture(scope="module")
 def mean_otfs(ctx, lf):
-    """Point sources far apart: the reference's OTFs with the tilt kept and centroid-removed,
-    and blur="random"'s frame-average OTF (its PSFs carry no tilt)."""
-    rng = np.random.default_rng(9)
-    pix = np.array([[0, 0], [60, 0], [0, 60], [60, 60], [-60, 0], [0, -60]], float)
-    le, se = [], []
-    for _ in range(8):
-        P = lp.pixel_psfs(lf, pix, rng, n_sub=1)[0]
-        le.append(_mean_otf(P).mean(0))
-        se.append(_mean_otf(lp.recentre(P)).mean(0))
-    sim = turb.Simulator(bm.turb_params(lf), (64, 64), blur="random", seed=3, context=ctx)
-    lib = np.array([_mean_otf(sim.blur_psfs(f)["psfs"].astype(np.float64)).mean(0) for f in range(20)])
-    return np.array(le), np.array(se), lib, sim.params.sigma_px
+    return _mean_otfs(ctx, lf, "long_focal")
 
 
 def _mean_err(a):
     return a.mean(0), a.std(0, ddof=1) / math.sqrt(len(a))
 
 
-def test_mean_psf_with_tilt_long_focal(lf, mean_otfs):
+@pytest.mark.parametrize("which", ["long_focal", pytest.param("fig10", marks=pytest.mark.slow)])
+def test_mean_psf_with_tilt(ctx, which, lf, f10):
     """The mean PSF of a frame: blur="random"'s mean OTF times its own Gaussian tilt jitter
     exp(-2 pi^2 sigma^2 nu^2) against the reference's long exposure (tilt kept)."""
-    le, _, lib, sigma = mean_otfs
-    nu, band = _otf_axes(lf)
+    sc = lf if which == "long_focal" else f10
+    le, _, lib, sigma = _mean_otfs(ctx, sc, which)
+    nu, band = _otf_axes(sc)
     m, e = _mean_err(le)
     ml, el = _mean_err(lib)
     want = ml * np.exp(-2 * math.pi ** 2 * sigma ** 2 * nu ** 2)
     d = (m - want)[band]
-    print("max abs", np.abs(d).max(), "max z", (np.abs(d) / e[band]).max())
+    print(which, "max abs", np.abs(d).max(), "max z", (np.abs(d) / e[band]).max())
     # the frequencies share the few tilts (correlated errors): each within 4 MC sigma + 0.01
     assert np.all(np.abs(d) < 4 * np.hypot(e, el)[band] + 0.01)
 
