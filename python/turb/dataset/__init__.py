@@ -22,6 +22,7 @@ single-frame networks (PNG pairs).
 """
 
 from . import checks  # noqa: F401  (registers the whole-config checks in config.VALIDATORS)
+from . import clip_checks  # noqa: F401  (registers the clip and frozen-flow checks after them)
 from .config import (
     DISTRIBUTIONS,
     FORMATS,
@@ -34,14 +35,15 @@ from .config import (
     validate_config,
 )
 from .exporters import EXPORT_LAYOUTS, ExportError, export
-from .reader import Dataset, open, params_of, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
+from .reader import Dataset, open, params_of, read_frames, simulator_of  # noqa: A004  (turb.dataset.open: the reader)
 from .run import default_workers, generate, warm_up
 from .sampling import image_choice, scene_of
 from .shards import decode_exr, num_shards, shard_name, wds_decoder
 from .worker import render_shard
 
 __all__ = ["generate", "open", "validate_config", "load_config", "DatasetConfigError", "DatasetWarning",
-           "params_of", "simulator_of", "PARAM_INPUTS", "OUTPUTS", "export", "ExportError", "EXPORT_LAYOUTS",
+           "params_of", "simulator_of", "read_frames", "PARAM_INPUTS", "OUTPUTS", "export", "ExportError",
+           "EXPORT_LAYOUTS",
            # also public: the reader's class, the config's choices, the pure functions of (seed, k)
            # and the shard helpers (docs/dataset.md, bench/bench_dataset.py)
            "Dataset", "DISTRIBUTIONS", "FORMATS", "LAYOUTS", "scene_of", "image_choice", "shard_name",

@@ -51,6 +51,9 @@ _DEFAULTS = {
     "fit": "resize", "image_per": "scene", "channels": 3,
 }
 _REQUIRED = ("images", "size", "samples")
+# Keys with no default, absent from the normalised config unless given (so configs without
+# them keep their config_sha256): "clip" (checked by clip_checks.py).
+_OPTIONAL = ("clip",)
 
 
 class DatasetConfigError(InvalidArgumentError):
@@ -229,8 +232,8 @@ def _validate(config):
     if not isinstance(raw, dict):
         raise DatasetConfigError(f"dataset config must be a JSON object, got {type(raw).__name__}")
     for k in raw:
-        if k not in _DEFAULTS:
-            raise _err(k, f"unknown key; valid keys are {sorted(_DEFAULTS)}")
+        if k not in _DEFAULTS and k not in _OPTIONAL:
+            raise _err(k, f"unknown key; valid keys are {sorted(list(_DEFAULTS) + list(_OPTIONAL))}")
     for k in _REQUIRED:
         if k not in raw:
             raise _err(k, "required key is missing")
@@ -334,6 +337,9 @@ def _default_shard(cfg):
     h, w = cfg["size"]
     fps = cfg["frames_per_scene"]
     per = 4 * h * w * (2 * cfg["channels"] + 2)
+    clip = cfg.get("clip")
+    if isinstance(clip, dict) and _is_int(clip.get("frames")) and clip["frames"] >= 1:
+        per *= clip["frames"]  # a clip's frames (clip_checks.py refuses a bad count)
     cap = max(1, min(1000, _SHARD_BYTES // per))
     n = min(cap, -(-cfg["samples"] // _MIN_SHARDS))
     return fps * max(1, n // fps)

@@ -197,7 +197,8 @@ def _units(ds):
         sums = {}
         for r in rows:
             for k, name in r.items():
-                h = r.get("sha256_" + k[5:]) if k.startswith("file_") else None
+                h = (r.get("sha256_" + k[5:]) if k.startswith("file_")
+                     else r.get("sha256s_" + k[6:]) if k.startswith("files_") else None)  # a clip's frames
                 if isinstance(name, str) and isinstance(h, str):
                     sums[name] = h
                 elif isinstance(name, list) and isinstance(h, list):  # per-frame names and sums
