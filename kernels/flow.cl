@@ -193,3 +193,45 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     flow_store8c(ex * wr, ex * wi, ox + c0);
     flow_store8c(ey * wr, ey * wi, oy + c0);
 }
+
+/* Rigid frozen flow (docs/frozen_flow.md): a layer's fine part is the filtered white
+ * noise n(p) of its own frame, p = (px, py) integer layer positions, n a pure function
+ * of (seed, layer, p): the normal (py & 3) of Philox block py >> 2 of stream
+ * tag | px (the tag holds the layer). A screen holds the window of positions
+ * A <= p < A + M on the M-periodic grid, position p in cell p mod M. One work-item per
+ * grid column and 32 consecutive positions along y (eight blocks), aligned to 32 so
+ * that a position's value does not depend on the window. z[c] = (n, 0) for the
+ * inverse transform that follows (its conjugate is the forward one of a real field). */
+__kernel void flow_rigid_noise(ulong seed, ulong tag, long ax, long ay, uint nx, uint ny, __global float2 *z)
+{
+    uint ix = get_global_id(0), b = get_global_id(1);
+    if (ix >= nx) return;
+    long rx = ((long)ix - ax) % (long)nx;
+    long px = ax + (rx < 0 ? rx + (long)nx : rx);
+    long py0 = ((ay >> 5) + (long)b) << 5;
+    if (py0 >= ay + (long)ny) return;
+    float8 x0, x1, x2, x3;
+    turb_gauss4x8(seed, tag | ((ulong)px & (((ulong)1 << 57) - 1)), (ulong)(py0 >> 2), &x0, &x1, &x2, &x3);
+    float v[4][8];
+    vstore8(x0, 0, v[0]), vstore8(x1, 0, v[1]), vstore8(x2, 0, v[2]), vstore8(x3, 0, v[3]);
+    for (uint l = 0; l < 32; ++l) {
+        long py = py0 + (long)l;
+        if (py < ay || py >= ay + (long)ny) continue;
+        long ry = py % (long)ny;
+        size_t iy = (size_t)(ry < 0 ? ry + (long)ny : ry);
+        z[iy * nx + ix] = (float2)(v[l & 3][l >> 2], 0.0f);
+    }
+}
+
+/* The rigid screen q(c) = f(c) Z(c) with Z = conj(B n) / sqrt(nx ny) the unitary
+ * forward transform of the window's real noise (B: the inverse transform, unnormalised):
+ * Hermitian, E|Z|^2 = 1 per cell, as flow_screen_r1's (z + conj z(cbar)) / 2. */
+__kernel void flow_rigid_screen_r1(uint ny, uint nx, float scale, __global const float2 *z, __global const float *filt,
+                                   ulong filt_off, __global float2 *out, ulong out_off)
+{
+    uint ix = get_global_id(0), iy = get_global_id(1);
+    if (ix >= nx || iy >= ny) return;
+    size_t c = (size_t)iy * nx + ix;
+    float2 a = z[c];
+    out[out_off + c] = (filt[filt_off + c] * scale) * (float2)(a.x, -a.y);
+}

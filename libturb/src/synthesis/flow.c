@@ -15,21 +15,28 @@ static int n_layers_of(const turb_opts *o) { return o->n_layers ? o->n_layers : 
  * the FFTs' and the combine's cost grow with the pixel grid's. A layer fast enough to
  * need more moves its fine scales out of correlation within a few frames anyway; its
  * fine screens then live shorter, which the report and the theory's envelope say. */
-static void extra_from(const turb__layer_set *s, int H, int W, turb__flow_extra *fx)
+static void extra_from(const turb__layer_set *s, int H, int W, int rigid, turb__flow_extra *fx)
 {
     double mx = 0, my = 0;
     for (int j = 0; j < s->n; ++j) mx = fmax(mx, fabs(s->L[j].shift_x)), my = fmax(my, fabs(s->L[j].shift_y));
     int U = H > W ? H : W;
     double cap = fmax(ceil(TURB_FLOW_MARGIN_SHARE_FINE * U), TURB_FLOW_MARGIN_MIN_FINE);
     double cap_c = ceil(TURB_FLOW_MARGIN_SHARE_COARSE * U);
+    /* rigid frozen flow: the coarse part still crossfades, and a frame moves it by about
+     * pi / (2 T) of its rms against the last (tests/python/test_rigidity.py) */
+    if (rigid) cap_c = fmax(cap_c, ceil(2 * fmax(mx, my) * TURB_FLOW_EPOCH_MIN_COARSE_RIGID));
     fx->x = (int)fmin(ceil(2 * mx * TURB_FLOW_EPOCH_TARGET_FINE), cap);
     fx->y = (int)fmin(ceil(2 * my * TURB_FLOW_EPOCH_TARGET_FINE), cap);
     fx->coarse_x = (int)fmin(ceil(2 * mx * TURB_FLOW_EPOCH_TARGET_COARSE), cap_c);
     fx->coarse_y = (int)fmin(ceil(2 * my * TURB_FLOW_EPOCH_TARGET_COARSE), cap_c);
     fx->n_layers = s->n;
+    fx->rigid = rigid;
 }
 
-void turb__flow_margins(const turb__flow *f, int H, int W, turb__flow_extra *fx) { extra_from(&f->layers, H, W, fx); }
+void turb__flow_margins(const turb__flow *f, int H, int W, turb__flow_extra *fx)
+{
+    extra_from(&f->layers, H, W, !(f->boiling > 0), fx);
+}
 
 int turb__flow_extra_of(const turb__method_env *env, turb__flow_extra *fx)
 {
@@ -42,7 +49,7 @@ int turb__flow_extra_of(const turb__method_env *env, turb__flow_extra *fx)
         fx->x = fx->y = fx->coarse_x = fx->coarse_y = 0, fx->n_layers = n_layers_of(o);
         return 1;
     }
-    extra_from(&s, env->H, env->W, fx);
+    extra_from(&s, env->H, env->W, !(o->boiling > 0), fx);
     turb__layer_set_free(&s);
     return 1;
 }
@@ -99,14 +106,23 @@ void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W
     double span = (double)d->N * d->s, mid_decay = d->tier.k2c / d->k2;
     double slack_lx = span - W - mid_decay, slack_ly = span - H - mid_decay;
     double T_boil = f->boiling > 0 ? f->frame_rate / f->boiling : INFINITY;
+    turb__flow_rigid_setup(f, d, H, W);
     char *r = f->report;
     size_t left = sizeof f->report;
-    int w = snprintf(r, left, "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, screen lives 2T (fine, coarse):",
-                     f->n, f->frame_rate, f->boiling);
+    int w = f->rigid ? snprintf(r, left,
+                                "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, rigid fine part (reach %d px), "
+                                "fine windows T, coarse screen lives 2T:",
+                                f->n, f->frame_rate, f->boiling, f->reach)
+                     : snprintf(r, left, "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, screen lives 2T (fine, coarse):",
+                                f->n, f->frame_rate, f->boiling);
     r += w, left -= (size_t)w;
     for (int j = 0; j < f->n; ++j) {
         const turb_layer *L = &f->layers.L[j];
-        f->T[TURB_FLOW_FINE][j] = life(slack_hx, slack_hy, L, T_boil, &f->wrap_limited[TURB_FLOW_FINE][j]);
+        if (f->rigid) /* a window holds the views of T frames and the reach on both sides */
+            f->T[TURB_FLOW_FINE][j] = life(2.0 * (d->Mhx - W - 2 * f->reach - 1), 2.0 * (d->Mhy - H - 2 * f->reach - 1), L,
+                                           INFINITY, &f->wrap_limited[TURB_FLOW_FINE][j]);
+        else
+            f->T[TURB_FLOW_FINE][j] = life(slack_hx, slack_hy, L, T_boil, &f->wrap_limited[TURB_FLOW_FINE][j]);
         f->T[TURB_FLOW_COARSE][j] = life(slack_lx, slack_ly, L, T_boil, &f->wrap_limited[TURB_FLOW_COARSE][j]);
         if (left > 1) {
             const int64_t *T = (const int64_t[]){f->T[0][j], f->T[1][j]};
@@ -126,6 +142,10 @@ void turb__flow_weights(const turb__flow *f, int part, int j, int64_t t, int64_t
         return;
     }
     *e0 = t / T;
+    if (part == TURB_FLOW_FINE && f->rigid) { /* one window at a time, nothing crossfaded */
+        *wA = 1, *wB = 0;
+        return;
+    }
     double u = (double)(t - *e0 * T) / (double)T;
     *wA = cos(0.5 * TURB_PI * u), *wB = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
 }
@@ -138,6 +158,10 @@ void turb__flow_weights_at(const turb__flow *f, int part, int j, double t, int64
         return;
     }
     *e0 = (int64_t)floor(t / (double)T);
+    if (part == TURB_FLOW_FINE && f->rigid) {
+        *wA = 1, *wB = 0;
+        return;
+    }
     double u = (t - (double)(*e0 * T)) / (double)T;
     if (u < 0) u = 0; /* rounding of t / T next to an epoch boundary */
     if (u >= 1) u = nextafter(1.0, 0.0);
@@ -175,7 +199,7 @@ double turb__flow_envelope(const turb__flow *f, int part, int j, int64_t tau)
 {
     int64_t T = f->T[part][j];
     if (tau < 0) tau = -tau;
-    if (T == 0) return 1;
+    if (T == 0 || (part == TURB_FLOW_FINE && f->rigid)) return 1;
     if (tau >= 2 * T) return 0;
     if (T <= 65536) { /* exact: the mean over one period of the weights' phase */
         double s = 0;

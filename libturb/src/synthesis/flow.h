@@ -27,12 +27,17 @@ enum { TURB_FLOW_FINE = 0, TURB_FLOW_COARSE = 1 };
 #define TURB_FLOW_MARGIN_SHARE_FINE 0.25
 #define TURB_FLOW_MARGIN_MIN_FINE 64
 #define TURB_FLOW_MARGIN_SHARE_COARSE 4.0
+/* Under rigid frozen flow the coarse grid's cap grows to give the coarse screens at
+ * least this life: measured, one layer at 8 px/frame on 192^2, T = 48 left a residual of
+ * 0.031 between consecutive frames, and T = 96 at 4 px/frame 0.0097 (test_rigidity.py). */
+#define TURB_FLOW_EPOCH_MIN_COARSE_RIGID 96
 
 /* Extra wrap margins [px] the grids need for the layers' shifts. */
 typedef struct {
     int x, y;               /* pixel grid */
     int coarse_x, coarse_y; /* coarse grid */
     int n_layers;
+    int rigid; /* boiling 0: the pixel grid also holds 2 R + 1 px more on each moving axis, R = its margin */
 } turb__flow_extra;
 
 typedef struct turb__flow {
@@ -52,6 +57,11 @@ typedef struct turb__flow {
     cl_mem rx_hi, ry_hi, rx_lo, ry_lo, rx_w, ry_w; /* per pair ramps [layer][frame][index] */
     cl_kernel k_noise, k_screen, k_combine, k_screen_r1, k_combine_r1, k_noise2;
     int r1_hi; /* the pixel grid's screens are rank one (no alias folded) */
+    /* Rigid fine part (flow_rigid.c): boiling 0 and no alias folded. Screen e of layer j
+     * is its own frame's white noise on a window of layer positions, filtered; the window
+     * reaches `reach` px beyond every view of frames e T .. (e + 1) T. */
+    int rigid, reach;
+    cl_kernel k_rigid_noise, k_rigid_screen;
     int64_t slot_epoch[2][TURB_FLOW_MAX_LAYERS][3];
     uint64_t slot_seed[2][TURB_FLOW_MAX_LAYERS][3];
     float *host_rx, *host_ry; /* ramp staging */
@@ -82,6 +92,11 @@ void turb__flow_weights_at(const turb__flow *f, int part, int j, double t, int64
 int turb__flow_pairable(const turb__flow *f, const double t[2]);
 /* The fine part's theory tables (flow_error.c), after the design. */
 turb_status turb__flow_fine_theory(turb__flow *f, const void *design);
+/* Rigid fine part (flow_rigid.c): decided after the design (boiling 0, no alias folded),
+ * with the windows' life per layer in f->T[TURB_FLOW_FINE]. */
+void turb__flow_rigid_setup(turb__flow *f, const void *design, int H, int W);
+/* Layer j's window origin (ax, ay) for epoch e: A <= p < A + (Mhx, Mhy) layer positions. */
+void turb__flow_rigid_window(const turb__flow *f, const void *design, int H, int W, int j, int64_t e, int64_t A[2]);
 /* The crossfade's covariance weight sum_e w_e(t) w_e(t + tau) averaged over t. */
 double turb__flow_envelope(const turb__flow *f, int part, int j, int64_t tau);
 

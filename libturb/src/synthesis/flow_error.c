@@ -127,7 +127,10 @@ static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64
         double Ef = E[2 * j], Ec = E[2 * j + 1];
         double dx = f->layers.L[j].shift_x * (double)dt, dy = f->layers.L[j].shift_y * (double)dt, c[3] = {0, 0, 0};
         double *er = scratch, *ei = scratch + (d->Mhx > N ? d->Mhx : N) + side;
-        if (Ef != 0) {
+        /* rigid: the fine part's field is not periodic; beyond half its grid the kernel's
+         * overlap is below its tail (flow_rigid.c), the periodic sum would recur */
+        int gone = f->rigid && (fabs(vx - dx) > 0.5 * d->Mhx || fabs(vy - dy) > 0.5 * d->Mhy);
+        if (Ef != 0 && !gone) {
             cos_sum(f->P_hi[j], d->Mhy, d->Mhx, 1.0 / d->Mhy, 1.0 / d->Mhx, -1, vy - dy, vx - dx, c, er, ei);
             for (int k = 0; k < 3; ++k) C[k] += Ef * c[k], c[k] = 0;
         }

@@ -98,7 +98,9 @@ static void design(turb_context *ctx, turb__ts_design *d, int H, int W, double t
         int s = (int)floor(tier->theta / kc + 1e-9);
         if (s < 2) continue;
         int m = (int)ceil(tier->mc / kc), Mhy = H + m, Mhx = W + m, N = 0, cn[16];
-        double c = best_grid(ctx, H + m + ey, W + m + ex, &Mhy, &Mhx), cl = -1;
+        /* rigid frozen flow: a window reaches the margin m beyond every view (flow_rigid.c) */
+        int ry = fx && fx->rigid && ey > 0 ? m + 1 : 0, rx = fx && fx->rigid && ex > 0 ? m + 1 : 0;
+        double c = best_grid(ctx, H + m + ey + ry, W + m + ex + rx, &Mhy, &Mhx), cl = -1;
         for (int k = 0, nk = candidates((int)ceil((tier->F * U + ecoarse) / s), cn); k < nk; ++k) /* square */
             if (cl < 0 || turb__fft_time(ctx, cn[k], cn[k]) < cl) cl = turb__fft_time(ctx, cn[k], cn[k]), N = cn[k];
         c += cl;

@@ -65,6 +65,8 @@ void turb__ts_release_device(turb__two_scale *ts);
 void turb__flow_release_device(turb__flow *f);
 void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W);
 turb_status turb__flow_upload(turb__two_scale *ts);
+/* Rigid fine screen e of layer j into its slot (flow_rigid.c). */
+turb_status turb__flow_rigid_screen(turb__two_scale *ts, uint64_t seed, int j, int64_t e, int slot);
 /* Frames 2 pair, 2 pair + 1 into ex/ey, lx/ly and the wave coefficients, packed as
  * the independent frames' real and imaginary parts. */
 turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pair);
