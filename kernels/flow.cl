@@ -104,7 +104,9 @@ __kernel void flow_screen_r1(uint ny, uint nx, __global const float2 *z, __globa
 
 /* flow_combine for rank-one screens: W = Q_0 + i Q_1 with Q_f = sum_j ramp_f screens_f,
  * then ox = e_x W, oy = e_y W; e from the cell's frequency (kx, ky) ~ (wrap(ix) / nx,
- * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0). Eight cells of a row per
+ * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0); odd = 1: e = khat itself, for
+ * screens that are i times a Hermitian one (rigid: the kernel of i khat f(k) is local,
+ * while the even e jumps across ky = 0 and reaches far along y). Eight cells of a row per
  * work-item in float8 lanes (re and im apart): PoCL leaves the scalar form of this
  * loop unvectorised. */
 /* Eight complex values as re and im lanes, read and written as float8 pairs:
@@ -124,7 +126,7 @@ inline void flow_store8c(float8 re, float8 im, __global float2 *p)
 
 __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
                               __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
-                              __global float2 *ox, __global float2 *oy)
+                              __global float2 *ox, __global float2 *oy, uint odd)
 {
     uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
     if (x0 >= nx || iy >= ny) return;
@@ -146,7 +148,7 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
             }
             int mx = ix < (nx + 1) / 2 ? (int)ix : (int)ix - (int)nx, my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
             float kx = (float)mx / (float)nx, ky = (float)my / (float)ny, k = hypot(kx, ky);
-            float sgn = (my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
+            float sgn = (odd || my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
             float ex = k > 0 ? sgn * kx / k : 0.0f, ey = k > 0 ? sgn * ky / k : 0.0f;
             float2 W = (float2)(Q0.x - Q1.y, Q0.y + Q1.x);
             ox[c] = ex * W;
@@ -186,7 +188,8 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     mx = select(mx, mx - (int)nx, mx >= (int8)((int)(nx + 1) / 2));
     float8 kx = convert_float8(mx) / (float)nx, ky = (float8)((float)my / (float)ny);
     float8 k = hypot(kx, ky);
-    float8 sgn = my > 0 ? (float8)(1.0f) : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
+    float8 sgn = (odd || my > 0) ? (float8)(1.0f)
+                                 : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
     float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
     float8 ex = kx * inv, ey = ky * inv;
     float8 wr = q0r - q1i, wi = q0i + q1r;
@@ -223,9 +226,11 @@ __kernel void flow_rigid_noise(ulong seed, ulong tag, long ax, long ay, uint nx,
     }
 }
 
-/* The rigid screen q(c) = f(c) Z(c) with Z = conj(B n) / sqrt(nx ny) the unitary
+/* The rigid screen q(c) = i f(c) Z(c) with Z = conj(B n) / sqrt(nx ny) the unitary
  * forward transform of the window's real noise (B: the inverse transform, unnormalised):
- * Hermitian, E|Z|^2 = 1 per cell, as flow_screen_r1's (z + conj z(cbar)) / 2. */
+ * Z is Hermitian with E|Z|^2 = 1 per cell, as flow_screen_r1's (z + conj z(cbar)) / 2,
+ * and i Z pairs with the odd direction khat (flow_combine_r1, odd = 1) into a Hermitian
+ * field whose kernel i khat f is as local as f. */
 __kernel void flow_rigid_screen_r1(uint ny, uint nx, float scale, __global const float2 *z, __global const float *filt,
                                    ulong filt_off, __global float2 *out, ulong out_off)
 {
@@ -233,5 +238,5 @@ __kernel void flow_rigid_screen_r1(uint ny, uint nx, float scale, __global const
     if (ix >= nx || iy >= ny) return;
     size_t c = (size_t)iy * nx + ix;
     float2 a = z[c];
-    out[out_off + c] = (filt[filt_off + c] * scale) * (float2)(a.x, -a.y);
+    out[out_off + c] = (filt[filt_off + c] * scale) * (float2)(a.y, a.x);
 }

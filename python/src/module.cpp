@@ -608,7 +608,10 @@ class Plan {
             d["xi_a"] = l.xi_a, d["xi_b"] = l.xi_b, d["xi"] = l.xi, d["share"] = l.share;
             d["wind"] = py::make_tuple(l.vx, l.vy);
             d["shift_px_per_frame"] = py::make_tuple(l.shift_x, l.shift_y);
-            d["screen_life_frames"] = 2 * L[j].epoch_frames;
+            // rigid: the fine part is never renewed (0, as for one screen for ever); a window serves epoch_frames
+            d["screen_life_frames"] = L[j].rigid ? 0 : 2 * L[j].epoch_frames;
+            d["rigid"] = (bool)L[j].rigid;
+            if (L[j].rigid) d["window_frames"] = L[j].epoch_frames, d["reach_px"] = L[j].reach_px;
             d["epoch_frames"] = L[j].epoch_frames;
             d["wrap_limited"] = (bool)L[j].wrap_limited;
             d["epoch_frames_coarse"] = L[j].epoch_frames_coarse;

@@ -123,18 +123,23 @@ def test_same_pixel_temporal_correlation_against_quadrature(geometry):
         assert excess[2] > 1e-3 and excess[2] > 2 * abs(excess[0]) and sim.temporal_error < 0.05, excess
 
 
-def test_fine_and_coarse_screens_live_apart_and_the_theory_follows():
-    """The pixel grid's screens (fine scales) and the coarse part's (the long-range tail)
-    have their own lives. Where the fine screens have died (dt >= 2 T_fine) only the
-    coarse part correlates: B = E_c (b - C_fine), with C_fine(0) the fine part's variance,
-    here by an independent quadrature of (4 pi)^-1 int S (1 - w_hi) k dk with the
-    plan's split w_hi (erf step, kc and beta from its report)."""
+@pytest.mark.parametrize("boiling", [1e-3, 0.0])
+def test_fine_and_coarse_screens_live_apart_and_the_theory_follows(boiling):
+    """The pixel grid's part (fine scales) and the coarse part (the long-range tail)
+    have their own lives. With boiling > 0 (here so slow that the wrap margins set both
+    lives) the fine screens are crossfaded: where they have died (dt >= 2 T_fine) only
+    the coarse part correlates, B = E_c (b - C_fine), with C_fine(0) the fine part's
+    variance, here by an independent quadrature of (4 pi)^-1 int S (1 - w_hi) k dk with
+    the plan's split w_hi (erf step, kc and beta from its report). Under boiling = 0 the
+    fine part is rigid (never crossfaded): on the layer's track it keeps its whole
+    variance, B = E_c (b - C_fine) + C_fine."""
     import re
     from scipy import integrate, special
     v = 6.3 / shift_per_unit_wind(1)[0]  # 6.3 px/frame
-    sim = sim_with((96, 128), wind=(v, 0.0), layers=1)
+    sim = sim_with((96, 128), wind=(v, 0.0), layers=1, boiling=boiling)
     (L,) = sim.layers
     Tf, Tc = L["epoch_frames"], L["epoch_frames_coarse"]
+    assert L["rigid"] == (boiling == 0)
     assert L["wrap_limited"] and L["wrap_limited_coarse"] and Tc > 4 * Tf, (Tf, Tc)
     alpha, beta = map(float, re.search(r"erf ([0-9.]+) step from ([0-9.]+) kc", sim.plan_report()).groups())
     kc = sim.info["kc"]
@@ -153,7 +158,7 @@ def test_fine_and_coarse_screens_live_apart_and_the_theory_follows():
         assert abs(lag - d * dt) < 1e-9
         real, theory = sim.space_time_correlation(np.array([lag]), np.array([0]), np.array([dt]))
         b = turb.correlation(abs(lag - d * dt) / P.f_theta_d_px, P.rho)[0]
-        ref = envelope(Tc, dt) * (b - c_fine)
+        ref = envelope(Tc, dt) * (b - c_fine) + (c_fine if boiling == 0 else 0.0)
         assert abs(theory[0, 0, 0] - ref) < 2e-4 and abs(real[0, 0, 0] - ref) < 1e-3, (dt, theory, real, ref)
     assert sim.temporal_error <= 1e-3
 

@@ -1,13 +1,14 @@
-"""Rigid frozen flow (docs/exposure.md, last section): under boiling = 0 one layer must translate
-rigidly. Measured here as the interior rms residual of frame t + 1
-against frame t moved by the layer's shift, over the rms of the frame (x component).
+"""Rigid frozen flow (docs/frozen_flow.md, "Rigid fine part"): under boiling = 0 one layer
+translates rigidly for as long as the video runs. Measured as the interior rms residual
+of frame t + 1 against frame t moved by the layer's shift, over the rms of the frame
+(both components).
 
 The shifts are whole pixels (the wind is chosen so), so the best shift is exactly the
 layer's and the moved frame needs no interpolation: the residual is the frames'
-non-rigidity alone (the crossfade of the pixel-grid screens after their wrap-limited
-life), with no interpolation floor. The target is <= 0.02 at 192^2 and 512^2 for
-shifts up to 8 px/frame; it is not met yet (the screens are still crossfaded), so the
-target is an expected failure that turns into a pass when rigid frozen flow lands.
+non-rigidity alone, with no interpolation floor. Its reference is the identity
+e(x, t + 1) = e(x - d, t) of a rigidly moving field; unrelated frames give sqrt(2).
+What is left is the coarse part's crossfade (its screens live >= 96 frames, a residual
+of about pi / (2 T) of its rms) and the fine kernel's tail beyond its reach.
 """
 import numpy as np
 import pytest
@@ -22,37 +23,51 @@ def unit_shift():
     return turb.layers(P, 1, (1.0, 0.0), FR)[0]["shift"][0]
 
 
-def residuals(n, d, pairs=24, start=1000):
-    """Residual of frame t + 1 against frame t moved by d px along x, for `pairs`
-    consecutive t (they span several fine screen lives), interior (margin 2 d + 8)."""
-    s = turb.Simulator(P, (n, n), blur="none", wind=(d / unit_shift(), 0.0), frame_rate=FR, layers=1, boiling=0.0,
+def residuals(shape, d, pairs=24, start=1000, boiling=0.0, step=1):
+    """Residual of frame t + step against frame t moved by step d = (dx, dy) px, for `pairs`
+    t from `start` on (they span several fine windows), interior (margin 2 |d| step + 8)."""
+    H, W = shape
+    u = unit_shift()
+    s = turb.Simulator(P, shape, blur="none", wind=(d[0] / u, d[1] / u), frame_rate=FR, layers=1, boiling=boiling,
                        seed=3, measure_error=False)
     (L,) = s.layers
-    assert L["shift_px_per_frame"][0] == pytest.approx(d, abs=1e-9)
-    m = 2 * d + 8
+    assert L["shift_px_per_frame"] == pytest.approx(d, abs=1e-9)
+    dx, dy = d[0] * step, d[1] * step
+    m = 2 * max(abs(dx), abs(dy)) + 8
     out = []
-    a = s.field(start)[..., 0]
-    for t in range(start, start + pairs):
-        b = s.field(t + 1)[..., 0]
-        # frame t + 1 at x + d is frame t at x
-        r = b[m:n - m, m + d:n - m + d] - a[m:n - m, m:n - m]
-        out.append(np.sqrt(np.mean(r ** 2)) / np.sqrt(np.mean(a[m:n - m, m:n - m] ** 2)))
-        a = b
-    return np.array(out), L["epoch_frames"]
+    for t in range(start, start + pairs * step, step):
+        a, b = s.field(t), s.field(t + step)
+        # frame t + step at (y + dy, x + dx) is frame t at (y, x)
+        r = b[m + dy:H - m + dy, m + dx:W - m + dx] - a[m:H - m, m:W - m]
+        out.append(np.sqrt(np.mean(r ** 2)) / np.sqrt(np.mean(a[m:H - m, m:W - m] ** 2)))
+    return np.array(out), L
 
 
-@pytest.mark.parametrize("n, d", [(192, 4), (192, 8), (512, 4), (512, 8)])
-def test_rigidity_measured(n, d):
-    """The measurement itself is sound: frames move by the layer's whole-pixel shift
-    (inside a screen life the residual is far below that of unrelated frames, sqrt(2))."""
-    r, T = residuals(n, d)
-    print(f"{n}^2, {d} px/frame, fine screen life {T} frames: residual median {np.median(r):.4f}, max {r.max():.4f}")
-    assert np.median(r) < 0.5 and np.all(np.isfinite(r))
+CASES = [((192, 192), (4, 0)), ((192, 192), (8, 0)), ((512, 512), (4, 0)), ((512, 512), (8, 0)),
+         ((192, 192), (4, 4)), ((512, 512), (-8, 4)), ((160, 224), (0, 8)), ((224, 160), (6, -2))]
 
 
-@pytest.mark.xfail(strict=True, reason="rigid frozen flow is not built: the pixel-grid screens are crossfaded "
-                                       "after a wrap-limited life (docs/exposure.md, 'Rigid frozen flow')")
-@pytest.mark.parametrize("n, d", [(192, 4), (192, 8), (512, 4), (512, 8)])
-def test_rigidity_target(n, d):
-    r, _ = residuals(n, d)
-    assert r.max() <= 0.02
+@pytest.mark.parametrize("shape, d", CASES)
+def test_one_layer_translates_rigidly(shape, d):
+    r, L = residuals(shape, d)
+    print(f"{shape}, {d} px/frame, fine windows of {L['window_frames']} frames, coarse life "
+          f"{L['screen_life_frames_coarse']}: residual median {np.median(r):.4f}, max {r.max():.4f}")
+    assert L["rigid"] and L["screen_life_frames"] == 0
+    assert np.all(np.isfinite(r)) and r.max() <= 0.02
+
+
+def test_rigid_across_many_windows_and_far_frames():
+    """Frames 5 apart (one window ends between them) and frames near 10^6 keep it."""
+    r, L = residuals((192, 192), (4, 0), pairs=8, step=5)
+    assert L["window_frames"] < 5 * 8 and r.max() <= 0.03, r
+    r, _ = residuals((192, 192), (4, 0), pairs=4, start=1_000_003)
+    assert r.max() <= 0.02, r
+
+
+def test_boiling_keeps_its_crossfade():
+    """boiling > 0 keeps its documented meaning: the fine screens are crossfaded (not rigid)
+    over 2 F / boiling frames, so consecutive frames differ more than under rigid flow."""
+    r0, _ = residuals((192, 192), (4, 0), pairs=6)
+    r1, L = residuals((192, 192), (4, 0), pairs=6, boiling=3.0)
+    assert not L["rigid"] and L["screen_life_frames"] > 0
+    assert np.median(r1) > 2 * np.median(r0), (r0, r1)

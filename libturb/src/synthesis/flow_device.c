@@ -250,7 +250,7 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
         {(cl_uint)side, (cl_uint)side, 1, 1.0 / d->M2, 1.0 / d->M2, f->s_w, f->rx_w, f->ry_w, ts->coef, ts->coef, 2, 0, 1,
          0},
     };
-    cl_uint nl = (cl_uint)n;
+    cl_uint nl = (cl_uint)n, odd[3] = {(cl_uint)f->rigid, 0, 0};
     for (int p = 0; p < 3; ++p) {
         ramps(f, (int)part[p].nx, (int)part[p].nx, part[p].lattice ? J : -1, part[p].k0x, 0, t, f->host_rx);
         ramps(f, (int)part[p].ny, (int)part[p].ny, part[p].lattice ? J : -1, part[p].k0y, 1, t, f->host_ry);
@@ -264,7 +264,7 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
         if (part[p].r1)
             st = TURB_LAUNCH(q, f->k_combine_r1, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
                              TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
-                             TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy));
+                             TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy), TURB_ARG(odd[p]));
         else
             st = TURB_LAUNCH(q, f->k_combine, 2, g, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
                              TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
@@ -287,6 +287,8 @@ turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out
         out[j].wrap_limited = f->wrap_limited[TURB_FLOW_FINE][j];
         out[j].epoch_frames_coarse = f->T[TURB_FLOW_COARSE][j];
         out[j].wrap_limited_coarse = f->wrap_limited[TURB_FLOW_COARSE][j];
+        out[j].rigid = f->rigid;
+        out[j].reach_px = f->rigid ? f->reach : 0;
     }
     return TURB_OK;
 }

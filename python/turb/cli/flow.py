@@ -171,7 +171,10 @@ def layer_lines(layers: list) -> list:
         v = L.get("wind", (L.get("vx"), L.get("vy")))
         s = (f"  layer {i}: xi {L['xi_a']:.3f}..{L['xi_b']:.3f} (centre {L['xi']:.3f}), share {L['share']:.3f}, "
              f"wind ({v[0]:.3g}, {v[1]:.3g}) m/s, shift ({sx:.3f}, {sy:.3f}) px/frame")
-        if "screen_life_frames" in L:
+        if L.get("rigid"):
+            s += (f", fine part rigid (windows of {L['window_frames']} frames, reach {L['reach_px']} px), coarse screen"
+                  f" life {L['screen_life_frames_coarse']} frames" + (" (wrap-limited)" if L["wrap_limited_coarse"] else ""))
+        elif "screen_life_frames" in L:
             s += (f", screen lives {L['screen_life_frames']} (fine" + (", wrap-limited" if L["wrap_limited"] else "")
                   + f") and {L['screen_life_frames_coarse']} frames (coarse"
                   + (", wrap-limited" if L["wrap_limited_coarse"] else "") + ")")
