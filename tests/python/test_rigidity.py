@@ -56,10 +56,16 @@ def test_one_layer_translates_rigidly(shape, d):
     assert np.all(np.isfinite(r)) and r.max() <= 0.02
 
 
-def test_rigid_across_many_windows_and_far_frames():
-    """Frames 5 apart (one window ends between them) and frames near 10^6 keep it."""
-    r, L = residuals((192, 192), (4, 0), pairs=8, step=5)
-    assert L["window_frames"] < 5 * 8 and r.max() <= 0.03, r
+def test_window_changes_do_not_show_and_far_frames_stay_rigid():
+    """A new fine window (every window_frames frames) holds the same field where it
+    overlaps the last: the pairs that straddle a change are no worse than the others
+    (only the kernel's tail beyond its reach differs: measured 0.014 against 0.008 at the
+    diagonal wind, within 2x); frames near 10^6 keep it."""
+    for d in [(4, 4), (0, 8)]:
+        r, L = residuals((192, 192), d, pairs=40)
+        T = L["window_frames"]
+        at_change = [i for i, t in enumerate(range(1000, 1040)) if (t + 1) % T == 0]
+        assert at_change and r[at_change].max() <= 2 * np.median(r) and r.max() <= 0.02, (d, T, r)
     r, _ = residuals((192, 192), (4, 0), pairs=4, start=1_000_003)
     assert r.max() <= 0.02, r
 

@@ -24,7 +24,8 @@ static void extra_from(const turb__layer_set *s, int H, int W, int rigid, turb__
     double cap_c = ceil(TURB_FLOW_MARGIN_SHARE_COARSE * U);
     /* rigid frozen flow: the coarse part still crossfades, and a frame moves it by about
      * pi / (2 T) of its rms against the last (tests/python/test_rigidity.py) */
-    if (rigid) cap_c = fmax(cap_c, ceil(2 * fmax(mx, my) * TURB_FLOW_EPOCH_MIN_COARSE_RIGID));
+    if (rigid)
+        cap_c = fmax(cap_c, ceil(2 * fmin(fmax(mx, my), TURB_FLOW_RIGID_SHIFT_COARSE) * TURB_FLOW_EPOCH_MIN_COARSE_RIGID));
     fx->x = (int)fmin(ceil(2 * mx * TURB_FLOW_EPOCH_TARGET_FINE), cap);
     fx->y = (int)fmin(ceil(2 * my * TURB_FLOW_EPOCH_TARGET_FINE), cap);
     fx->coarse_x = (int)fmin(ceil(2 * mx * TURB_FLOW_EPOCH_TARGET_COARSE), cap_c);

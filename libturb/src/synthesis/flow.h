@@ -27,10 +27,14 @@ enum { TURB_FLOW_FINE = 0, TURB_FLOW_COARSE = 1 };
 #define TURB_FLOW_MARGIN_SHARE_FINE 0.25
 #define TURB_FLOW_MARGIN_MIN_FINE 64
 #define TURB_FLOW_MARGIN_SHARE_COARSE 4.0
-/* Under rigid frozen flow the coarse grid's cap grows to give the coarse screens at
- * least this life: measured, one layer at 8 px/frame on 192^2, T = 48 left a residual of
- * 0.031 between consecutive frames, and T = 96 at 4 px/frame 0.0097 (test_rigidity.py). */
-#define TURB_FLOW_EPOCH_MIN_COARSE_RIGID 96
+/* Under rigid frozen flow the coarse part is still crossfaded, and each frame moves it by
+ * about pi / (2 T) of its rms against the last. So the coarse grid's cap grows to give
+ * layers up to TURB_FLOW_RIGID_SHIFT_COARSE px/frame a coarse life of at least
+ * TURB_FLOW_EPOCH_MIN_COARSE_RIGID frames (faster layers: the cap, as before). Measured
+ * (tests/python/test_rigidity.py), one layer on 192^2: T = 48 at 8 px/frame left a residual
+ * of 0.031 between consecutive frames, T = 128 up to 0.021, T = 192 below 0.01. */
+#define TURB_FLOW_EPOCH_MIN_COARSE_RIGID 192
+#define TURB_FLOW_RIGID_SHIFT_COARSE 8.0
 
 /* Extra wrap margins [px] the grids need for the layers' shifts. */
 typedef struct {
