@@ -24,12 +24,13 @@ def hwm():
         if line.startswith("VmHWM"):
             return int(line.split()[1]) * 1024
 n, blur = int(sys.argv[1]), sys.argv[2]
+kw = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
 ctx = turb.Context()
 img = np.random.default_rng(0).random((n, n, 4), dtype=np.float32)
 out = np.empty_like(img)
 open("/proc/self/clear_refs", "w").write("5")  # reset the peak to the current resident set
 base = hwm()
-s = turb.Simulator(turb.preset("fig10"), (n, n), context=ctx, blur=blur)
+s = turb.Simulator(turb.preset("fig10"), (n, n), context=ctx, blur=blur, **kw)
 out[...] = s.render(img, 0)
 print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device": s.info["memory_device"]}))
 """
@@ -41,8 +42,9 @@ print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device":
 FACTOR = 2.0
 
 
-def _measure(n, blur):
-    r = subprocess.run([sys.executable, "-c", MEASURE, str(n), blur], capture_output=True, text=True, timeout=600)
+def _measure(n, blur, **kw):
+    r = subprocess.run([sys.executable, "-c", MEASURE, str(n), blur, json.dumps(kw)], capture_output=True, text=True,
+                       timeout=600)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -52,6 +54,24 @@ def test_estimate_matches_the_peak_resident_memory(n, blur):
     m = _measure(n, blur)
     ratio = m["host"] / m["peak"]
     print(f"{n}x{n} blur={blur}: estimate {m['host'] / 2**20:.1f} MB, peak RSS {m['peak'] / 2**20:.1f} MB, "
+          f"ratio {ratio:.2f}")
+    assert 1 / FACTOR <= ratio <= FACTOR, m
+
+
+def test_estimate_counts_the_exposure_scratch():
+    """With an exposure of several sub-frames the render allocates a device sub-frame
+    scratch of H W C floats (C = 4 channels here, exposure.c): the estimate grows by at
+    least that, and still bounds the peak resident memory of a frame within FACTOR."""
+    n = 256
+    kw = dict(wind=[1.0, 0.0], frame_rate=30.0, layers=2)
+    s0 = turb.Simulator(turb.preset("fig10"), (n, n), blur="none", measure_error=False, **kw)
+    s1 = turb.Simulator(turb.preset("fig10"), (n, n), blur="none", measure_error=False, exposure=4 / 30.0, **kw)
+    assert s1.info["exposure_subframes"] > 1
+    assert s1.info["memory_device"] - s0.info["memory_device"] >= n * n * 4 * 4
+    s0.close(), s1.close()
+    m = _measure(n, "none", exposure=4 / 30.0, **kw)
+    ratio = m["host"] / m["peak"]
+    print(f"{n}x{n} with exposure: estimate {m['host'] / 2**20:.1f} MB, peak RSS {m['peak'] / 2**20:.1f} MB, "
           f"ratio {ratio:.2f}")
     assert 1 / FACTOR <= ratio <= FACTOR, m
 

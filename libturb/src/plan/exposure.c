@@ -71,7 +71,8 @@ turb_status turb__exposure_create(turb_plan *pl, turb__exposure **out)
         speed = fmax(speed, hypot(L[j].layer.shift_x, L[j].layer.shift_y));
         int64_t T[2] = {L[j].epoch_frames, L[j].epoch_frames_coarse};
         for (int p = 0; p < 2; ++p)
-            if (T[p] > 0) k_life = fmax(k_life, TURB_EXPOSURE_PER_LIFE * x->E / (double)T[p]);
+            if (T[p] > 0 && !(p == 0 && L[j].rigid)) /* a rigid fine part is never crossfaded */
+                k_life = fmax(k_life, TURB_EXPOSURE_PER_LIFE * x->E / (double)T[p]);
     }
     x->still = speed == 0 && k_life == 0;
     /* The rms change of the displacement between sub-frames h frames apart,

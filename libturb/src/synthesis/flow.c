@@ -107,7 +107,7 @@ void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W
     double span = (double)d->N * d->s, mid_decay = d->tier.k2c / d->k2;
     double slack_lx = span - W - mid_decay, slack_ly = span - H - mid_decay;
     double T_boil = f->boiling > 0 ? f->frame_rate / f->boiling : INFINITY;
-    turb__flow_rigid_setup(f, d, H, W);
+    turb__flow_rigid_setup(f, d);
     char *r = f->report;
     size_t left = sizeof f->report;
     int w = f->rigid ? snprintf(r, left,

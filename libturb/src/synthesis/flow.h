@@ -98,7 +98,7 @@ int turb__flow_pairable(const turb__flow *f, const double t[2]);
 turb_status turb__flow_fine_theory(turb__flow *f, const void *design);
 /* Rigid fine part (flow_rigid.c): decided after the design (boiling 0, no alias folded),
  * with the windows' life per layer in f->T[TURB_FLOW_FINE]. */
-void turb__flow_rigid_setup(turb__flow *f, const void *design, int H, int W);
+void turb__flow_rigid_setup(turb__flow *f, const void *design);
 /* Layer j's window origin (ax, ay) for epoch e: A <= p < A + (Mhx, Mhy) layer positions. */
 void turb__flow_rigid_window(const turb__flow *f, const void *design, int H, int W, int j, int64_t e, int64_t A[2]);
 /* The crossfade's covariance weight sum_e w_e(t) w_e(t + tau) averaged over t. */

@@ -26,10 +26,9 @@
 /* Layer positions |p| < 2^56 stay distinct in the stream's 57 bits (kernels/flow.cl). */
 #define RIGID_MAX_POS ((double)((int64_t)1 << 55))
 
-void turb__flow_rigid_setup(turb__flow *f, const void *design, int H, int W)
+void turb__flow_rigid_setup(turb__flow *f, const void *design)
 {
     const turb__ts_design *d = design;
-    (void)H, (void)W;
     f->rigid = !(f->boiling > 0) && d->n_alias == 0;
     f->reach = d->margin;
 }

@@ -1,0 +1,98 @@
+"""Rigid frozen flow (docs/frozen_flow.md, "Rigid fine part"): the frozen-flow frame against
+the independent frame in the same run, and the rigidity it buys. Prints markdown; asserts
+nothing.
+
+- Cost: fig10, RGB, tilt only, the headline's flow case (4 layers, a 1 m/s crosswind at
+  30 fps: the near layer moves ~27 px/frame), frames() streamed from frame 1000, the best
+  of --repeat runs of --frames frames, independent and flow plans interleaved so that the
+  load of a shared machine hits both alike. Ratio = flow / independent (target <= 1.3x).
+  With --baseline PYTHON, the same case timed by another install (e.g. the system python3
+  with the crossfaded 0.3.0) in the same run, for the ratio before.
+- Rigidity: one layer at 8 px/frame, the residual of frame t + 1 against frame t moved by
+  the shift over the frame's rms (tests/python/test_rigidity.py), 8 pairs.
+"""
+import argparse
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+CASE = r"""
+import json, sys, time
+import numpy as np
+import turb
+n, frames, repeat = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+P = turb.preset("fig10")
+img = np.random.default_rng(0).random((n, n, 3), dtype=np.float32)
+ind = turb.Simulator(P, (n, n), blur="none")
+flo = turb.Simulator(P, (n, n), blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4)
+def rate(sim):
+    t0 = time.perf_counter()
+    for _i, _f in sim.frames(img, frames, start=1000):
+        pass
+    return (time.perf_counter() - t0) / frames
+for s in (ind, flo):
+    s.render(img, 0)
+ti, tf = [], []
+for _ in range(repeat):
+    ti.append(rate(ind)), tf.append(rate(flo))
+L = flo.layers
+print(json.dumps({"ind": min(ti), "flow": min(tf),
+                  "grid": [flo.info["grid_height"], flo.info["grid_width"]], "coarse": flo.info["coarse_grid"],
+                  "grid_ind": [ind.info["grid_height"], ind.info["grid_width"]], "coarse_ind": ind.info["coarse_grid"],
+                  "err": flo.covariance_error, "temporal": flo.temporal_error,
+                  "shifts": [round(l["shift_px_per_frame"][0], 1) for l in L],
+                  "rigid": [bool(l.get("rigid", False)) for l in L]}))
+"""
+
+
+def run(python, n, frames, repeat):
+    r = subprocess.run([python, "-c", CASE, str(n), str(frames), str(repeat)], capture_output=True, text=True,
+                       timeout=1200)
+    if r.returncode:
+        raise SystemExit(r.stderr)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def rigidity(n=192, d=8, pairs=8):
+    import turb
+    P = turb.preset("fig10")
+    u = turb.layers(P, 1, (1.0, 0.0), 30.0)[0]["shift"][0]
+    s = turb.Simulator(P, (n, n), blur="none", wind=(d / u, 0.0), frame_rate=30.0, layers=1, measure_error=False)
+    m, out = 2 * d + 8, []
+    for t in range(1000, 1000 + pairs):
+        a, b = s.field(t), s.field(t + 1)
+        r = b[m:n - m, m + d:n - m + d] - a[m:n - m, m:n - m]
+        out.append(np.sqrt(np.mean(r ** 2) / np.mean(a[m:n - m, m:n - m] ** 2)))
+    return float(np.max(out)), bool(s.layers[0].get("rigid", False))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--frames", type=int, default=16)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", help="another Python whose turb to time in the same run")
+    a = ap.parse_args()
+    import turb
+    dev = turb.Context().device_name
+    rows = [("this install", run(sys.executable, a.size, a.frames, a.repeat))]
+    if a.baseline:
+        rows.append((f"baseline ({a.baseline})", run(a.baseline, a.size, a.frames, a.repeat)))
+    print(f"# Rigid frozen flow ({a.size}^2 RGB fig10, tilt only; device: {dev})\n")
+    print("| install | independent frame | frozen-flow frame | ratio (target <= 1.3x) | grids flow (independent) "
+          "| spatial error; temporal | layers [px/frame], rigid |")
+    print("|---|---|---|---|---|---|---|")
+    for name, m in rows:
+        print(f"| {name} | {1e3 * m['ind']:.1f} ms | {1e3 * m['flow']:.1f} ms | {m['flow'] / m['ind']:.2f}x | "
+              f"{m['grid'][0]}x{m['grid'][1]} + {m['coarse']}^2 ({m['grid_ind'][0]}x{m['grid_ind'][1]} + "
+              f"{m['coarse_ind']}^2) | {m['err']:.2e}; {m['temporal']:.1e} | {m['shifts']}, {m['rigid']} |")
+    r, rig = rigidity()
+    print(f"\nRigidity, this install: one layer at 8 px/frame on 192^2, max residual over 8 consecutive pairs "
+          f"{r:.4f} (target <= 0.02; rigid fine part: {rig})")
+
+
+if __name__ == "__main__":
+    main()
