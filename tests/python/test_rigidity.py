@@ -82,9 +82,9 @@ def test_boiling_keeps_its_crossfade():
 def test_monte_carlo_of_rigid_frames_against_the_exact_realised_covariance():
     """The exact realised space-time covariance of rigid frames (fine part C_hi(v - d dt),
     no envelope) against a Monte Carlo of rendered fields (structure function over 48
-    seeds at random frames), on the layer's track out to 4x the life a crossfaded fine
-    screen would have here; the crossfaded plan's covariance (boiling 1e-3, wrap-limited
-    lives) is rejected by the same frames."""
+    seeds at random frames), on the layer's track out to the lag 2 T at which a crossfaded
+    fine screen (T = its wrap-limited epoch here) would have died; the crossfaded plan's
+    covariance (boiling 1e-3, wrap-limited lives) is rejected by the same frames."""
     from test_frozen_flow import _mc, structure
     u = unit_shift()
     kw = dict(blur="none", wind=(3.0 / u, 1.0 / u), frame_rate=FR, layers=1, seed=0)
@@ -92,17 +92,21 @@ def test_monte_carlo_of_rigid_frames_against_the_exact_realised_covariance():
     old = turb.Simulator(P, (64, 96), boiling=1e-3, **kw)
     (L,), (Lo,) = sim.layers, old.layers
     assert L["rigid"] and not Lo["rigid"]
-    dts = [1, 6, 2 * Lo["epoch_frames"], 4 * Lo["epoch_frames"], 4 * Lo["epoch_frames"]]
-    lags = [(3 * dt, dt) for dt in dts[:-1]] + [(3 * dts[-1] + 2, dts[-1])]
+    dts = [1, 6, Lo["epoch_frames"], 2 * Lo["epoch_frames"], 2 * Lo["epoch_frames"]]
+    # one pixel off the track at short lags (on it, the structure function is the float
+    # rounding of identical values), on it and two pixels off at 2 T
+    lags = [(4, 1), (19, 6), (3 * dts[2], dts[2]), (3 * dts[3], dts[3]), (3 * dts[4] + 2, dts[4])]
     lx, ly = np.array([l[0] for l in lags]), np.array([l[1] for l in lags])
     real, theory = sim.space_time_correlation(lx, ly, np.array(dts))
     assert np.max(np.abs(real - theory)) < 1e-3 and sim.temporal_error < 1e-3
     (C0,), _ = sim.space_time_correlation(np.array([0]), np.array([0]), np.array([0]))
     mean, se = _mc(sim, lags, dts)
     z = (mean - structure(real, C0)) / se
-    print("rigid: max |z|", np.abs(z).max(), "structure", np.round(structure(real, C0)[:, 0, 0], 4))
+    print("rigid: max |z|", np.abs(z).max(), "structure", np.round(structure(real, C0)[:, 0, 0], 4),
+          "se", np.round(se[:, 0, 0], 4))
     assert np.all(np.abs(z) < 4.5), z
     real_old, _ = old.space_time_correlation(lx, ly, np.array(dts))
     (C0o,), _ = old.space_time_correlation(np.array([0]), np.array([0]), np.array([0]))
     z_old = (mean - structure(real_old, C0o)) / se
+    print("crossfaded: max |z|", np.abs(z_old).max())
     assert np.abs(z_old).max() > 6, z_old
