@@ -194,8 +194,10 @@ class Simulator:
         Eddy decorrelation rate [1/s] >= 0 (default 0: pure frozen flow). Each layer's
         screen is crossfaded into a fresh one over 2·frame_rate/boiling frames (an
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
-        With 0 the screens are renewed only as the grids' wrap margins require (the fine
-        and the coarse part of a layer apart), which :attr:`layers` reports per layer.
+        With 0 a layer's fine scales translate rigidly for as long as the video runs (a
+        fixed field of the layer's frame read through moving windows; ``rigid``,
+        ``window_frames`` and ``reach_px`` in :attr:`layers`), and only its coarse part is
+        renewed as its grid's wrap margin requires (``screen_life_frames_coarse``).
     max_memory : int, optional
         Bytes: refuse (:class:`turb.TooLargeError`, with the estimate and the limit) a plan
         whose estimated host or device memory exceeds this. Without it only the device's

@@ -212,15 +212,20 @@ def test_jitter_falls_with_exposure():
 def test_long_exposure_mtf():
     """A single frame's point-source OTF, mean over pixels of (1/K) sum_k exp(-i k.u_k),
     approaches the long-exposure MTF exp(-sigma^2 k^2 / 2) as the exposure grows; the
-    mean over frames has it for any exposure."""
-    v = 2.0 / unit_shift(1)[0]
+    mean over frames has it for any exposure. Under rigid frozen flow only the motion
+    decorrelates the tilt (the crossfade of the fine screens used to help), and on a 64^2
+    image its large scales decorrelate slowly: so a layer at 12 px/frame (48 frames move
+    it nine image widths) and 16 realisations; E = 8 (1.5 widths) against E = 0 is within
+    the realisations' spread (measured 0.208 against 0.200 and 0.124 against 0.141 for two
+    seeds), so only E = 48 is asserted below both."""
+    v = 12.0 / unit_shift(1)[0]
     kx = np.array([0.1, 0.2, 0.3, 0.45])
     dep, means = {}, {}
     for E in (0.0, 8.0, 48.0):
         s = sim_with((64, 64), seed=4, wind=(v, 0.0), layers=1, exposure=E / FR, measure_error=False)
         target = np.exp(-0.5 * (s.sigma_px * kx) ** 2)
         otf = []
-        for r in range(6):
+        for r in range(16):
             t = int(1e6) * r + 1
             times = subframe_times(s, t) if E > 0 else [float(t)]
             ux = np.stack([s.field_at(tk)[..., 0] for tk in times])  # (K, H, W)
@@ -228,8 +233,7 @@ def test_long_exposure_mtf():
         otf = np.array(otf)
         dep[E] = np.sqrt(np.mean((otf - target) ** 2))
         means[E] = np.abs(otf.mean(axis=0) - target).max()
-    assert dep[48.0] < dep[8.0] < dep[0.0], dep
-    assert dep[48.0] < 0.5 * dep[0.0], dep
+    assert dep[48.0] < dep[8.0] and dep[48.0] < 0.5 * dep[0.0], dep
 
 
 @pytest.mark.parametrize("blur", ["none", "mean", "random"])
