@@ -18,12 +18,20 @@ def _diff_otf(p):
     return lambda nx, ny: turb.mtf(np.stack([nx, ny], -1), p, "diffraction")
 
 
+@pytest.fixture(scope="module", params=["auto", "clfft"])
+def bctx(request):
+    """Both blur paths: "auto" on a CPU device with FFTW takes the full mirror by DCTs
+    (fft_fftw_dct.c), clFFT the padded complex grid."""
+    return turb.Context(fft=request.param)
+
+
 @pytest.fixture(scope="module")
 def fig10():
     return turb.preset("fig10")
 
 
-def test_constant_image_stays_constant_and_psf_sums_to_one(ctx, fig10):
+def test_constant_image_stays_constant_and_psf_sums_to_one(bctx, fig10):
+    ctx = bctx
     for shape in [(64, 48), (20, 24), (3, 4)]:  # the others: the PSF (lambda/r0 = 13 px, halo) wider than the image
         sim = turb.Simulator(fig10, shape, context=ctx, blur="mean")
         assert sim.blur == "mean"
@@ -32,19 +40,30 @@ def test_constant_image_stays_constant_and_psf_sums_to_one(ctx, fig10):
             out = sim.render(img, 3)
             assert np.max(np.abs(out - 0.37)) < 2e-6
     assert turb.mtf([0.0], fig10, "short")[0] == 1  # the PSF sums to 1
-    # a bright pixel keeps its total up to the PSF mass beyond the padding (what may wrap)
+    # a bright pixel keeps its total up to the PSF mass beyond the padding (what may wrap);
+    # on the full mirror (the DCT path: 2H x 2W, tail_mass 0) the mirror folds the PSF back
+    # into the image, so the total is kept exactly, up to float32 rounding
     p = fig10.replace(cn2=0.0)
     sim = turb.Simulator(p, (64, 48), context=ctx, blur="mean")
     img = np.zeros((64, 48, 1), np.float32)
     img[32, 24] = 1
     out = sim.render(img, 0)
-    assert abs(out.sum() - 1) <= sim.blur_info["tail_mass"]
-    assert 0 < sim.blur_info["tail_mass"] <= 1e-2
+    info = sim.blur_info
+    assert abs(out.sum() - 1) <= info["tail_mass"] + 1e-6
+    assert 0 <= info["tail_mass"] <= 1e-2
+    if info["tail_mass"] == 0:
+        assert (info["grid_height"], info["grid_width"]) == (128, 96)
+    else:
+        assert info["tail_mass"] > 1e-6
+    img[:] = 0
+    img[0, 0] = 1  # at the corner the mirror folds most of the PSF back
+    assert abs(sim.render(img, 0).sum() - 1) <= info["tail_mass"] + 1e-6
 
 
-def test_diffraction_only_against_numpy(ctx, fig10):
+def test_diffraction_only_against_numpy(bctx, fig10):
     """Cn^2 = 0: no tilt (the warp is the identity), the frame is the image blurred by the
     aperture alone."""
+    ctx = bctx
     p = fig10.replace(cn2=0.0)
     rng = np.random.default_rng(1)
     img = rng.random((64, 48, 3)).astype(np.float32)
@@ -58,10 +77,12 @@ def test_diffraction_only_against_numpy(ctx, fig10):
 
 
 @pytest.mark.parametrize("shape,scale", [((64, 48), 1.0), ((20, 24), 1.0), ((20, 24), 50 / 17.106)])
-def test_mean_blur_against_numpy(ctx, fig10, shape, scale):
+def test_mean_blur_against_numpy(bctx, fig10, shape, scale):
     """The device's pad / FFT / multiply / crop against numpy on the warped frame, for
     1..4 channels (two channels share one complex FFT), PSFs narrower and wider than the
-    image, and D/r0 = 50."""
+    image, and D/r0 = 50; on the DCT path (CPU device with FFTW) the numpy grid is the full
+    mirror, 2H x 2W."""
+    ctx = bctx
     p = fig10.replace(cn2=fig10.cn2 * scale ** (5 / 3))
     sim = turb.Simulator(p, shape, context=ctx, blur="mean", seed=5)
     none = turb.Simulator(p, shape, context=ctx, blur="none", seed=5)
@@ -74,6 +95,8 @@ def test_mean_blur_against_numpy(ctx, fig10, shape, scale):
         got = sim.render(img, 7)
         assert got.shape == img.shape
         assert np.max(np.abs(got - want)) < 3e-6
+    if bctx.fft == "FFTW":
+        assert (info["grid_height"], info["grid_width"]) == (2 * shape[0], 2 * shape[1])
 
 
 def test_frame_average_of_points_is_the_long_exposure(ctx, fig10):

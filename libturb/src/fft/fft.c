@@ -125,6 +125,45 @@ turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out)
     return TURB_OK;
 }
 
+struct turb__fft_dct {
+    const turb__fft_dct_ops *ops;
+    turb_context *ctx;
+    void *state;
+};
+
+turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dct **out)
+{
+    *out = NULL;
+    const turb__fft_backend *be = turb__fft_backend_of(ctx);
+    if (!be->dct) return TURB_ERR_UNSUPPORTED;
+    turb__fft_dct *d = calloc(1, sizeof *d);
+    if (!d) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (DCT plan)");
+    d->ops = be->dct, d->ctx = ctx;
+    turb_status st = d->ops->create(ctx, ny, nx, &d->state);
+    if (st != TURB_OK) {
+        /* as for the complex transform: the host backend failed at planning, clFFT serves
+         * the context from now on, and the caller takes its complex-transform path */
+        free(d);
+        fall_back(ctx, be);
+        turb__clear_error();
+        return TURB_ERR_UNSUPPORTED;
+    }
+    *out = d;
+    return TURB_OK;
+}
+
+turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables)
+{
+    return d->ops->enqueue(d->state, d->ctx, frame, channels, tables);
+}
+
+void turb__fft_dct_destroy(turb__fft_dct *d)
+{
+    if (!d) return;
+    d->ops->destroy(d->state);
+    free(d);
+}
+
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf) { return f->be->enqueue_backward(f->state, f->ctx, buf); }
 
 void turb__fft_destroy(turb__fft *f)

@@ -15,6 +15,17 @@
 
 typedef enum { TURB_FFT_FORWARD = -1, TURB_FFT_BACKWARD = 1 } turb__fft_direction;
 
+/* A backend's optional mirror filter (fft_fftw_dct.c): a real, even filter applied in place to
+ * each channel of an ny x nx x C float frame under its half-sample mirror extension, i.e. the
+ * filter on the 2ny x 2nx grid of the full mirror, by DCTs. tables[c] (C pointers, host
+ * memory that outlives the queued work) holds channel c's factors T(kx / 2nx, ky / 2ny)
+ * / (4 nx ny) at [kx * ny + ky]. */
+typedef struct {
+    turb_status (*create)(turb_context *ctx, int ny, int nx, void **state);
+    turb_status (*enqueue)(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables);
+    void (*destroy)(void *state);
+} turb__fft_dct_ops;
+
 typedef struct turb__fft_backend {
     const char *name;
     /* Plan an in-place, unnormalised, single-precision complex inverse 2D
@@ -29,6 +40,8 @@ typedef struct turb__fft_backend {
     /* Relative cost per point of an n x n transform (comparable within one
      * backend only), for the planner's choice of grid sides. */
     double (*cost)(int n);
+    /* NULL where the backend has no mirror filter (clFFT) */
+    const turb__fft_dct_ops *dct;
 } turb__fft_backend;
 
 extern const turb__fft_backend turb__fft_backend_clfft;
@@ -40,6 +53,13 @@ typedef struct turb__fft turb__fft;
 turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out);
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf);
 void turb__fft_destroy(turb__fft *f);
+
+/* The mirror filter of ctx's backend (turb__fft_dct_ops); TURB_ERR_UNSUPPORTED, with nothing
+ * made and no error message set, where the backend has none. */
+typedef struct turb__fft_dct turb__fft_dct;
+turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dct **out);
+turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables);
+void turb__fft_dct_destroy(turb__fft_dct *d);
 
 turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir);
 /* A backend's measured cost table: (side, relative cost per point), sorted by side. */

@@ -33,6 +33,7 @@
 _Static_assert(sizeof(fftwf_complex) == 2 * sizeof(float), "interleaved complex floats");
 
 double turb__fftw_cost(int n); /* fft_fftw_cost.c */
+extern const turb__fft_dct_ops turb__fftw_dct_ops; /* fft_fftw_dct.c */
 
 static pthread_mutex_t planner_lock = PTHREAD_MUTEX_INITIALIZER;
 static pthread_once_t fftw_once = PTHREAD_ONCE_INIT;
@@ -117,6 +118,20 @@ static void destroy(void *state)
     fftwf_free(s->scratch);
     free(s);
 }
+
+void turb__fftw_planner_enter(const turb_context *ctx)
+{
+    const planner_guard g = guard_of(ctx);
+    planner_enter(&g);
+}
+void turb__fftw_planner_leave(const turb_context *ctx)
+{
+    const planner_guard g = guard_of(ctx);
+    planner_leave(&g);
+}
+
+static int native_supported(turb_context *ctx);
+int turb__fftw_native(turb_context *ctx) { return native_supported(ctx); }
 
 static int native_supported(turb_context *ctx)
 {
@@ -308,4 +323,5 @@ const turb__fft_backend turb__fft_backend_fftw = {
     .destroy = destroy,
     .fft2_double = fft2_double,
     .cost = turb__fftw_cost,
+    .dct = &turb__fftw_dct_ops,
 };

@@ -56,6 +56,10 @@ struct turb__blur {
     cl_mem otf_c[BLUR_MAX_WAVELENGTHS];
     cl_kernel k_pad, k_mul, k_crop;
     turb__fft *fft;
+    /* CPU devices with FFTW: the full mirror by DCTs (fft_fftw_dct.c) instead of the padded
+     * complex grid; dct_table[band] (one without colour) on the host, [kx * H + ky] */
+    turb__fft_dct *dct;
+    float *dct_table[BLUR_MAX_WAVELENGTHS];
     turb__blur_random *rnd; /* blur random (blur_random.c) */
     char report[1536];
 };
@@ -147,6 +151,8 @@ void turb__blur_destroy(turb__blur *b)
     if (!b) return;
     turb__blur_random_destroy(b->rnd);
     turb__fft_destroy(b->fft);
+    turb__fft_dct_destroy(b->dct);
+    for (int i = 0; i < BLUR_MAX_WAVELENGTHS; ++i) free(b->dct_table[i]);
     cl_mem m[] = {b->otf, b->grid};
     for (int i = 0; i < 2; ++i)
         if (m[i]) clReleaseMemObject(m[i]);
@@ -202,6 +208,24 @@ static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_op
     *out = turb__create_buffer(b->ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, cells * sizeof(float), t, &err);
     free(t);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clCreateBuffer (blur OTF)");
+}
+
+/* The DCT path's factors (fft.h, turb__fft_dct): T(kx / 2W, ky / 2H) / (4 H W) at
+ * [kx * H + ky], the OTF at the frequencies of the full mirror's 2H x 2W grid (DCT index k is
+ * the grid's frequency k / 2n; T is even). */
+static turb_status dct_table(const turb__blur *b, const turb_params *p, const turb_optics *o, float **out)
+{
+    float *t = malloc((size_t)b->W * b->H * sizeof(float));
+    if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur OTF)");
+    double norm = 4.0 * b->W * b->H;
+    for (int ix = 0; ix < b->W; ++ix)
+        for (int iy = 0; iy < b->H; ++iy) {
+            double T;
+            turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, ix / (2.0 * b->W), iy / (2.0 * b->H), &T);
+            t[(size_t)ix * b->H + iy] = T < 1e-10 ? 0.0f : (float)(T / norm); /* as otf_upload */
+        }
+    *out = t;
+    return TURB_OK;
 }
 
 static turb_status blur_upload(turb__blur *b, const turb_params *p)
@@ -315,6 +339,17 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     return TURB_OK;
 }
 
+static void append_colour(turb__blur *b)
+{
+    for (int c = 0; c < b->n_channels; ++c) { /* colour */
+        size_t len = strlen(b->report);
+        const turb_optics *bo = &b->band_optics[b->band[c]];
+        snprintf(b->report + len, sizeof b->report - len, "%s channel %d at %.4g nm (r0 %.3g mm, lambda/r0 %.3g px)",
+                 c ? "," : "; colour, tilt shared:", c, b->band_params[b->band[c]].wavelength * 1e9, bo->r0 * 1e3,
+                 bo->lambda_over_r0_px);
+    }
+}
+
 turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int height, int width, const turb_opts *o,
                               turb__blur **out)
 {
@@ -361,6 +396,32 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         *out = b;
         return TURB_OK;
     }
+    if ((st = turb__fft_dct_create(ctx, height, width, &b->dct)) == TURB_OK) {
+        /* The full mirror: the 2H x 2W grid of the half-sample mirror is periodic, so no
+         * PSF mass wraps around and no pad radius is needed (tail_mass 0). */
+        b->Mx = 2 * width, b->My = 2 * height;
+        b->info.grid_width = b->Mx, b->info.grid_height = b->My;
+        b->info.pad_x = width / 2, b->info.pad_y = height / 2;
+        b->info.tail_mass = 0;
+        for (int j = 0; j < (b->n_bands ? b->n_bands : 1) && st == TURB_OK; ++j)
+            st = b->n_bands ? dct_table(b, &b->band_params[j], &b->band_optics[j], &b->dct_table[j])
+                            : dct_table(b, &p, op, &b->dct_table[0]);
+        if (st != TURB_OK) {
+            turb__blur_destroy(b);
+            return st;
+        }
+        snprintf(b->report, sizeof b->report,
+                 "%s; blur mean short-exposure PSF (%s): OTF min(1, LE/tilt jitter) x diffraction on the full "
+                 "half-sample mirror (%dx%d periodic grid, by %dx%d DCTs; nothing wraps)",
+                 head, why, b->My, b->Mx, height, width);
+        append_colour(b);
+        *out = b;
+        return TURB_OK;
+    }
+    if (st != TURB_ERR_UNSUPPORTED) {
+        turb__blur_destroy(b);
+        return st;
+    }
     int Px, Py;
     double tx, ty;
     if ((st = pad_radius(&p, op, width, &Px, &tx)) == TURB_OK) st = pad_radius(&p, op, height, &Py, &ty);
@@ -405,13 +466,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
              "pad %d/%d px (PSF marginal beyond %d/%d px: %.2g/%.2g%s)",
              head, why, b->My, b->Mx, b->info.pad_y, b->info.pad_x, Py, Px, ty, tx,
              (2 * Py >= height || 2 * Px >= width) ? "; full mirror where the PSF is wider than half the image" : "");
-    for (int c = 0; c < b->n_channels; ++c) { /* colour */
-        size_t len = strlen(b->report);
-        const turb_optics *bo = &b->band_optics[b->band[c]];
-        snprintf(b->report + len, sizeof b->report - len, "%s channel %d at %.4g nm (r0 %.3g mm, lambda/r0 %.3g px)",
-                 c ? "," : "; colour, tilt shared:", c, b->band_params[b->band[c]].wavelength * 1e9, bo->r0 * 1e3,
-                 bo->lambda_over_r0_px);
-    }
+    append_colour(b);
     *out = b;
     return TURB_OK;
 }
@@ -434,6 +489,11 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
     if (b->n_bands && channels != b->n_channels)
         return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: the plan's opts.wavelengths give %d channels", channels,
                           b->n_channels);
+    if (b->dct) {
+        const float *tables[16];
+        for (cl_uint c = 0; c < C; ++c) tables[c] = b->dct_table[b->n_bands ? b->band[c] : 0];
+        return turb__fft_dct_enqueue(b->dct, frame, channels, tables);
+    }
     /* Pairs of channels share one complex transform when they share an OTF (one OTF: 0+1,
      * 2+3, ...; colour: the next channel of the same band, else alone). */
     unsigned done = 0;
@@ -475,3 +535,9 @@ turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *
 }
 
 turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }
+
+size_t turb__blur_device_cells(const turb__blur *b)
+{
+    if (!b || b->info.blur != TURB_BLUR_MEAN || b->dct) return 0;
+    return (size_t)b->Mx * b->My;
+}

@@ -226,7 +226,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
     if (st == TURB_OK) {
         const turb_blur_info *bi = turb__blur_info(pl->blur);
-        size_t cells = bi && bi->blur == TURB_BLUR_MEAN ? (size_t)bi->grid_height * bi->grid_width : 0;
+        size_t cells = bi && bi->blur == TURB_BLUR_MEAN ? turb__blur_device_cells(pl->blur) : 0;
         turb_opts chosen = o;
         chosen.blur = bi ? bi->blur : o.blur;
         turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, cells, &mem);
