@@ -13,49 +13,12 @@
 #define SENSOR_TAG 0x53454E53u /* "SENS" */
 #define SENSOR_MAX_ROUNDS 32
 
-inline uint4 sensor_block(uint2 key, uint elem, uint round, ulong frame)
-{
-    return turb_philox4x32_10((uint4)(elem, round, (uint)frame, (uint)(frame >> 32) ^ SENSOR_TAG), key);
-}
-
-/* log(1 + x) - x, without the cancellation of the two terms for small |x|. */
-inline float log1pmx(float x)
-{
-    if (fabs(x) >= 0.125f) return log1p(x) - x;
-    float x2 = x * x;
-    /* -x^2/2 + x^3/3 - ... - x^8/8: the first omitted term is < 0.125^9/9 = 8e-10 */
-    return x2 * (-0.5f + x * (1.0f / 3 + x * (-0.25f + x * (0.2f + x * (-1.0f / 6 + x * (1.0f / 7 + x * -0.125f))))));
-}
-
-/* log of the Poisson pmf at k for mean lam >= 10. For k >= 10 by Stirling's series of log k!
- * (error < 1/(1260 k^5) < 1e-8), arranged so that nothing of size k log k cancels in float:
- * with d = k - lam (exact: Sterbenz), -lam + k log lam - log k! =
- *   -k log1pmx(d / lam) - d^2 / lam - log(2 pi k) / 2 - 1/(12 k) + 1/(360 k^3). */
-inline float poisson_log_pmf(float k, float lam)
-{
-    if (k < 10.0f) return -lam + k * log(lam) - lgamma(k + 1.0f);
-    float d = k - lam;
-    return -k * log1pmx(d / lam) - d * d / lam - 0.5f * log(2.0f * M_PI_F * k) - 1.0f / (12.0f * k) +
-           1.0f / (360.0f * k * k * k);
-}
-
-/* One attempt of Hoermann's transformed rejection with squeeze (PTRS; W. Hoermann, "The
- * transformed rejection method for generating Poisson random variables", Insurance:
- * Mathematics and Economics 12, 1993), for lam >= 10. Returns the draw, or -1 for reject. */
-inline float ptrs_try(float lam, float slam, float U, float V)
-{
-    float b = 0.931f + 2.53f * slam, a = -0.059f + 0.02483f * b;
-    float inv_alpha = 1.1239f + 1.1328f / (b - 3.4f), vr = 0.9277f - 3.6224f / (b - 2.0f);
-    U -= 0.5f;
-    float us = 0.5f - fabs(U);
-    float k = floor((2.0f * a / us + b) * U + lam + 0.43f);
-    if (us >= 0.07f && V <= vr) return k;
-    if (k < 0.0f || (us < 0.013f && V > us)) return -1.0f;
-    if (log(V) + log(inv_alpha) - log(a / (us * us) + b) <= poisson_log_pmf(k, lam)) return k;
-    return -1.0f;
-}
-
-/* log of the Poisson pmf as poisson_log_pmf, eight lanes (lam >= 10 in every lane used). */
+/* log of the Poisson pmf at k for mean lam >= 10, eight lanes, for the first attempt. For k >= 10
+ * by Stirling's series of log k! (error < 1/(1260 k^5) < 1e-8), arranged so that nothing of size
+ * k log k cancels in float: with d = k - lam (exact: Sterbenz) and x = d / lam,
+ *   -lam + k log lam - log k! = -k (log1p(x) - x) - d x - log(2 pi k) / 2 - 1/(12 k) + 1/(360 k^3),
+ * log1p(x) - x by its series -x^2/2 + x^3/3 - ... - x^8/8 below |x| = 0.125 (first omitted term
+ * < 0.125^9/9 = 8e-10). */
 inline float8 poisson_log_pmf8(float8 k, float8 lam)
 {
     float8 d = k - lam, x = d / lam, x2 = x * x;
@@ -68,13 +31,72 @@ inline float8 poisson_log_pmf8(float8 k, float8 lam)
     return select(big, small, k < 10.0f);
 }
 
+/* The tone curve of linear values y (docs/sensor.md): 1 sRGB, 2 gamma, else linear. */
+inline float8 sensor_tone(float8 y, int tone, float inv_gamma)
+{
+    if (tone == 1) {
+        y = clamp(y, 0.0f, 1.0f);
+        y = select(1.055f * pow(y, 1.0f / 2.4f) - 0.055f, 12.92f * y, y <= 0.0031308f);
+    } else if (tone == 2) {
+        y = pow(clamp(y, 0.0f, 1.0f), inv_gamma);
+    }
+    return y;
+}
+
+/* The tone curve at every DN 0 .. n - 1, eight per work-item: sensor_apply's expressions. */
+__kernel void sensor_tone_table(uint n, float black, float scale, int tone, float inv_gamma, __global float *lut)
+{
+    uint i0 = (uint)get_global_id(0) * 8u;
+    if (i0 >= n) return;
+    float8 dn = convert_float8((uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
+    float y[8];
+    vstore8(sensor_tone((dn - black) * scale, tone, inv_gamma), 0, y);
+    for (uint l = 0; l < 8u && i0 + l < n; ++l) lut[i0 + l] = y[l];
+}
+
+/* The same log-pmf for the further attempts, with d^2 / lam for d x: the expressions of the
+ * scalar form these attempts had before they ran eight lanes wide, kept so that the draws kept
+ * their bits. Lanes with k < 0 are not used. */
+inline float8 poisson_log_pmf_lanes(float8 k, float8 lam)
+{
+    float8 kk = fmax(k, 1.0f), d = k - lam, x = d / lam, x2 = x * x;
+    float8 series = x2 * (-0.5f + x * (1.0f / 3 + x * (-0.25f + x * (0.2f + x * (-1.0f / 6 + x * (1.0f / 7 + x * -0.125f))))));
+    float8 g = select(series, log1p(x) - x, fabs(x) >= 0.125f);
+    float8 big = -kk * g - d * d / lam - 0.5f * log(2.0f * M_PI_F * kk) - 1.0f / (12.0f * kk) +
+                 1.0f / (360.0f * kk * kk * kk);
+    if (!any(k < 10.0f)) return big;
+    float8 small = -lam + k * log(lam) - lgamma(fmax(k, 0.0f) + 1.0f);
+    return select(big, small, k < 10.0f);
+}
+
+/* One attempt of Hoermann's transformed rejection with squeeze (PTRS; W. Hoermann, "The
+ * transformed rejection method for generating Poisson random variables", Insurance:
+ * Mathematics and Economics 12, 1993), for lam >= 10, eight lanes: the draw, or -1 for reject. */
+inline float8 ptrs_try_lanes(float8 lam, float8 slam, float8 U, float8 V)
+{
+    float8 b = 0.931f + 2.53f * slam, a = -0.059f + 0.02483f * b;
+    float8 inv_alpha = 1.1239f + 1.1328f / (b - 3.4f), vr = 0.9277f - 3.6224f / (b - 2.0f);
+    U -= 0.5f;
+    float8 us = 0.5f - fabs(U);
+    float8 k = floor((2.0f * a / us + b) * U + lam + 0.43f);
+    int8 accept = (us >= 0.07f) & (V <= vr);
+    int8 need = ~accept & ~((k < 0.0f) | ((us < 0.013f) & (V > us)));
+    if (any(need))
+        accept |= need & (log(V) + log(inv_alpha) - log(a / (us * us) + b) <= poisson_log_pmf_lanes(k, lam));
+    return select((float8)(-1.0f), k, accept);
+}
+
 /* One work-item per eight consecutive elements: Philox, Box-Muller, the inversion and the
  * first rejection attempt run eight lanes wide (PoCL runs such scalar kernels unvectorised;
- * see noise.cl); the rare lanes whose first attempt is rejected continue one by one. The
- * counters are the elements', so the draws do not depend on this grouping. */
+ * see noise.cl), and so do the further attempts of the lanes whose first one is rejected
+ * (~12 % of them, so most work-items have one: one lane at a time, that loop took 60 % of the
+ * kernel). The counters are the elements', so the draws do not depend on this grouping.
+ * tone_lut (tone_levels > 0): the tone curve of every DN 0 .. tone_levels - 1, made by
+ * sensor_tone_table with the same expressions, read instead of pow per element. */
 __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_unit, float dark_electrons,
                            float full_well, float read_noise, float inv_gain, float black, float dn_max, float scale,
-                           int tone, float inv_gamma, __global float *img)
+                           int tone, float inv_gamma, uint tone_levels, __global const float *tone_lut,
+                           __global float *img)
 {
     uint i0 = (uint)get_global_id(0) * 8u;
     if (i0 >= n) return;
@@ -125,28 +147,39 @@ __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_
         e = select(e, select((float8)(-1.0f), kr, accept), large);
     }
     e = select(e, (float8)(full_well), lam > 2.0f * full_well + 100.0f);
-    float ev[8], lv[8];
-    vstore8(e, 0, ev), vstore8(lam, 0, lv);
-    for (uint l = 0; l < m; ++l) {
-        if (ev[l] >= 0.0f) continue;
-        /* rejected: further attempts, two per round, one lane at a time */
-        float ll = lv[l], sl = sqrt(ll), x = -1.0f;
-        for (uint r = 1; x < 0.0f && r < SENSOR_MAX_ROUNDS; ++r) {
-            uint4 q = sensor_block(key, i0 + l, r, frame);
-            x = ptrs_try(ll, sl, turb_u24(q.x), turb_u24(q.y));
-            if (x < 0.0f) x = ptrs_try(ll, sl, turb_u24(q.z), turb_u24(q.w));
+    int8 rej = e < 0.0f;
+    if (any(rej)) {
+        /* rejected lanes: further attempts, two per round (words 0, 1 then 2, 3 of block r) */
+        float8 lamr = fmax(lam, 10.0f), slam = sqrt(lamr);
+        for (uint r = 1; r < SENSOR_MAX_ROUNDS && any(rej); ++r) {
+            uint8 q0 = (uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7), q1 = (uint8)(r);
+            uint8 q2 = (uint8)((uint)frame), q3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
+            uint j0 = key.x, j1 = key.y;
+            for (int t = 0; t < 10; ++t) {
+                if (t) j0 += TURB_PHILOX_W0, j1 += TURB_PHILOX_W1;
+                TURB_PHILOX_ROUND8(q0, q1, q2, q3, j0, j1)
+            }
+            float8 x = ptrs_try_lanes(lamr, slam, turb_u24x8(q0), turb_u24x8(q1));
+            e = select(e, x, rej);
+            rej &= x < 0.0f;
+            if (!any(rej)) break;
+            x = ptrs_try_lanes(lamr, slam, turb_u24x8(q2), turb_u24x8(q3));
+            e = select(e, x, rej);
+            rej &= x < 0.0f;
         }
         /* 63 rejections in a row (acceptance > 0.88 per attempt: probability < 1e-58) */
-        ev[l] = x < 0.0f ? floor(ll + 0.5f) : x;
+        e = select(e, floor(lam + 0.5f), rej);
     }
-    e = fmin(vload8(0, ev), full_well);
+    e = fmin(e, full_well);
     float8 dn = clamp(floor(black + (e + read_noise * z) * inv_gain + 0.5f), 0.0f, dn_max);
-    float8 y = (dn - black) * scale;
-    if (tone == 1) {
-        y = clamp(y, 0.0f, 1.0f);
-        y = select(1.055f * pow(y, 1.0f / 2.4f) - 0.055f, 12.92f * y, y <= 0.0031308f);
-    } else if (tone == 2) {
-        y = pow(clamp(y, 0.0f, 1.0f), inv_gamma);
+    float8 y;
+    if (tone_levels) {
+        float d[8];
+        vstore8(dn, 0, d);
+        for (int l = 0; l < 8; ++l) d[l] = tone_lut[min((uint)d[l], tone_levels - 1u)];
+        y = vload8(0, d);
+    } else {
+        y = sensor_tone((dn - black) * scale, tone, inv_gamma);
     }
     if (m == 8u) {
         vstore8(y, 0, img + i0);

@@ -22,10 +22,15 @@
 #define SENSOR_MAX_FULL_WELL 4e6
 #define SENSOR_MAX_ELECTRONS_PER_UNIT 1e9
 
+/* The tone curve is read from a table of every DN up to this many levels (16-bit ADCs). */
+#define SENSOR_MAX_TONE_LEVELS 65536
+
 struct turb__sensor {
     turb_context *ctx;
     turb_sensor s;
     cl_kernel k;
+    cl_mem tone_lut;       /* the tone curve at every DN (tone_levels > 0), else 1 float unused */
+    cl_uint tone_levels;
     char report[320];
 };
 
@@ -91,6 +96,30 @@ turb_status turb__sensor_create(turb_context *ctx, const turb_sensor *s, turb__s
         free(r);
         return st;
     }
+    /* sRGB and gamma: the curve depends on the DN alone, so it is made once per plan by the
+     * same expressions (sensor_tone_table) instead of a pow per element (bit for bit). */
+    double levels = ldexp(1.0, s->adc_bits);
+    r->tone_levels = s->tone != TURB_TONE_LINEAR && levels <= SENSOR_MAX_TONE_LEVELS ? (cl_uint)levels : 0;
+    cl_int err;
+    r->tone_lut = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * (r->tone_levels ? r->tone_levels : 1),
+                                      NULL, &err);
+    if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (sensor tone table)");
+    if (st == TURB_OK && r->tone_levels) {
+        cl_kernel kt = NULL;
+        st = turb__kernel_create(ctx, "noise.cl+sensor.cl", "sensor_tone_table", NULL, &kt);
+        cl_float black = (cl_float)s->black_level, scale = (cl_float)(s->gain / s->electrons_per_unit);
+        cl_float inv_gamma = (cl_float)(1.0 / s->gamma);
+        cl_int tone = (cl_int)s->tone;
+        size_t g = (r->tone_levels + 7) / 8;
+        if (st == TURB_OK)
+            st = TURB_LAUNCH(ctx->queue, kt, 1, &g, TURB_ARG(r->tone_levels), TURB_ARG(black), TURB_ARG(scale),
+                             TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(r->tone_lut));
+        if (kt) clReleaseKernel(kt); /* the enqueued launch keeps what it needs */
+    }
+    if (st != TURB_OK) {
+        turb__sensor_destroy(r);
+        return st;
+    }
     static const char *const tones[] = {"linear", "sRGB", "gamma"};
     char tone[48];
     if (s->tone == TURB_TONE_GAMMA)
@@ -110,6 +139,7 @@ void turb__sensor_destroy(turb__sensor *s)
 {
     if (!s) return;
     if (s->k) clReleaseKernel(s->k);
+    if (s->tone_lut) clReleaseMemObject(s->tone_lut);
     free(s);
 }
 
@@ -127,7 +157,8 @@ turb_status turb__sensor_enqueue(turb__sensor *r, uint64_t seed, int64_t index, 
     size_t g = (n_values + 7) / 8; /* eight elements per work-item */
     return TURB_LAUNCH(r->ctx->queue, r->k, 1, &g, TURB_ARG(n), TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu),
                        TURB_ARG(dark), TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black),
-                       TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(frame));
+                       TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(r->tone_levels),
+                       TURB_ARG(r->tone_lut), TURB_ARG(frame));
 }
 
 const char *turb__sensor_report(const turb__sensor *s) { return s ? s->report : ""; }
