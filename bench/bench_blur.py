@@ -6,6 +6,11 @@ mirror padding. Prints a table; asserts nothing.
 
 Times are medians of `--repeat` renders (turb_plan_render: field, warp, blur, read back;
 host image in, host frame out) after two warm-up frames; TURB_PROFILE=1 splits them by stage.
+Each row also gives the process CPU time per frame (all threads: PoCL's and FFTW's), whose
+ratio moves less than wall time on a machine shared with other work.
+
+The blur's path: on a CPU device with FFTW, the full half-sample mirror by DCTs (grid 2H x 2W,
+nothing wraps: tail mass 0); with clFFT (--fft clfft) the padded complex grid.
 
 blur="random" rows (--random, default on): per-frame random PSFs at fig10 (theta0 0.04 px:
 independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m: layered
@@ -32,15 +37,17 @@ from reference import blur_reference as bref  # noqa: E402
 from reference import blur_random_reference as rref  # noqa: E402
 
 
-def median_time(sim, img, repeat):
+def median_time(sim, img, repeat, cpu=False):
+    """Median wall time of `repeat` renders; with cpu=True also the median process CPU time."""
     for i in range(2):
         sim.render(img, 1000 + i)
-    ts = []
+    ts, cs = [], []
     for i in range(repeat):
-        t = time.perf_counter()
+        c, t = time.process_time(), time.perf_counter()
         sim.render(img, i)
         ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
+        cs.append(time.process_time() - c)
+    return (float(np.median(ts)), float(np.median(cs))) if cpu else float(np.median(ts))
 
 
 def main():
@@ -49,34 +56,39 @@ def main():
     ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--random-sizes", default="256,1024")
     ap.add_argument("--no-random", action="store_true")
+    ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
+    ap.add_argument("--error-max", type=int, default=1024, help="largest side with the numpy check")
     a = ap.parse_args()
-    ctx = turb.Context()
+    ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
-    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus")
+    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; "
+          f"FFT backend {ctx.fft}; load average {os.getloadavg()[0]:.1f} at the start")
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
           f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
-    print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | blur grid | pad | PSF mass beyond pad | "
-          "max abs err vs numpy |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
+          "blur grid | pad | PSF mass beyond pad | max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     for size in a.sizes.split(","):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)
-        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1)
-        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1)
-        t0 = median_time(none, img, a.repeat)
-        t1 = median_time(mean, img, a.repeat)
-        t0b = median_time(none, img, a.repeat)  # the baseline again: drift of a shared machine
+        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1, measure_error=False)
+        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1, measure_error=False)
+        t0, c0 = median_time(none, img, a.repeat, cpu=True)
+        t1, c1 = median_time(mean, img, a.repeat, cpu=True)
+        t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine
         info = mean.blur_info
         err = float("nan")
-        if n <= 512:
+        if n <= a.error_max:
             want = bref.blur(none.render(img, 3), lambda x, y: turb.mtf(np.stack([x, y], -1), p, "short"),
                              info["grid_height"], info["grid_width"])
             err = float(np.max(np.abs(mean.render(img, 3) - want)))
-        tb = min(t0, t0b)
+        tb, cb = min(t0, t0b), min(c0, c0b)
         print(f"| {w}x{h} | {1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.1f} | {t1 / tb:.2f} | "
-              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | {err:.2g} |")
+              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | "
+              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | {err:.2g} |",
+              flush=True)
         none.close(), mean.close()
     if not a.no_random:
         bench_random(ctx, a)

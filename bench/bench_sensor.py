@@ -5,7 +5,8 @@ of the DN against the photon-transfer model (docs/sensor.md) in standard errors,
 frame (wavelengths=RGB) against one wavelength for all. Prints a table; asserts nothing.
 
 Times are medians of `--repeat` renders (turb_plan_render: field, warp, blur, sensor, read
-back; host image in, host frame out) after two warm-up frames.
+back; host image in, host frame out) after two warm-up frames, wall and process CPU time; the
+sensor stage is also put against the tilt-only (blur="none") frame of the same run.
 
 Usage: python bench/bench_sensor.py [--sizes 1024] [--repeat 10]
 """
@@ -46,24 +47,31 @@ def main():
     a = ap.parse_args()
     ctx = turb.Context()
     p = turb.preset("fig10")
-    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus")
+    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; "
+          f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"sensor: {SENSOR}")
-    print("| size (RGB) | blur | without sensor [ms] | with sensor [ms] | sensor stage [ms] | ratio |")
-    print("|---|---|---|---|---|---|")
+    print("| size (RGB) | blur | without sensor [ms] | with sensor [ms] | sensor stage [ms] | ratio | "
+          "stage / tilt-only frame | CPU: without / with [ms] | CPU stage / tilt-only frame |")
+    print("|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     for size in [int(s) for s in a.sizes.split(",")]:
         img = rng.random((size, size, 3)).astype(np.float32)
+        tilt = None
         for blur in ["none", "mean"]:
-            base = turb.Simulator(p, (size, size), context=ctx, blur=blur, seed=1)
-            with_s = turb.Simulator(p, (size, size), context=ctx, blur=blur, seed=1, sensor=SENSOR)
-            t0 = median_time(base, img, a.repeat)
-            t1 = median_time(with_s, img, a.repeat)
+            base = turb.Simulator(p, (size, size), context=ctx, blur=blur, seed=1, measure_error=False)
+            with_s = turb.Simulator(p, (size, size), context=ctx, blur=blur, seed=1, sensor=SENSOR,
+                                    measure_error=False)
+            t0, c0 = median_time(base, img, a.repeat, cpu=True)
+            t1, c1 = median_time(with_s, img, a.repeat, cpu=True)
+            if tilt is None:
+                tilt = (t0, c0)
             print(f"| {size}x{size} | {blur} | {1e3 * t0:.1f} | {1e3 * t1:.1f} | {1e3 * (t1 - t0):.1f} | "
-                  f"{t1 / t0:.3f} |")
+                  f"{t1 / t0:.3f} | {(t1 - t0) / tilt[0]:.2f} | {1e3 * c0:.1f} / {1e3 * c1:.1f} | "
+                  f"{(c1 - c0) / tilt[1]:.2f} |", flush=True)
             base.close(), with_s.close()
         col = turb.Simulator(p, (size, size), context=ctx, blur="mean", seed=1,
-                             wavelengths=(610e-9, 550e-9, 465e-9))
-        mono = turb.Simulator(p, (size, size), context=ctx, blur="mean", seed=1)
+                             wavelengths=(610e-9, 550e-9, 465e-9), measure_error=False)
+        mono = turb.Simulator(p, (size, size), context=ctx, blur="mean", seed=1, measure_error=False)
         tc, tm = median_time(col, img, a.repeat), median_time(mono, img, a.repeat)
         print(f"| {size}x{size} | mean, wavelengths RGB vs one | {1e3 * tm:.1f} | {1e3 * tc:.1f} (colour) | "
               f"{1e3 * (tc - tm):.1f} | {tc / tm:.3f} |")

@@ -218,3 +218,36 @@ def test_dc_is_one_when_the_cutoff_underflows(ctx):
     assert np.all(np.isfinite(out))
     # the delta OTF keeps only the mean of the mirrored frame
     assert np.allclose(out, out.mean(axis=(0, 1), keepdims=True), atol=1e-4)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (9, 1), (2, 3), (33, 17)])
+def test_mean_blur_odd_and_degenerate_sides_against_numpy(bctx, fig10, shape):
+    """Sides of 1, 2 and odd lengths (Makhoul's reordering and the k = n/2 term differ for odd
+    and even n) against the numpy blur, 1 and 3 channels."""
+    sim = turb.Simulator(fig10, shape, context=bctx, blur="mean", seed=2, measure_error=False)
+    info = sim.blur_info
+    rng = np.random.default_rng(4)
+    for c in (1, 3):
+        img = rng.random(shape + (c,)).astype(np.float32)
+        warped = sim.render(img, 1, stages=("warp",))
+        want = bref.blur(warped, _short_otf(fig10), info["grid_height"], info["grid_width"])
+        assert np.max(np.abs(sim.render(img, 1) - want)) < 3e-6
+
+
+def test_dct_blur_bits_do_not_depend_on_threads(fig10):
+    """Each row and column of the DCT blur goes through the same 1D plan whatever the thread
+    count: frames are byte-identical for 1, 3 and 7 FFTW threads (7 > the rows of a 5-row
+    frame: some threads get no rows)."""
+    got = {}
+    for n in (1, 3, 7):
+        try:
+            c = turb.Context(fft="fftw", fftw_threads=n)
+        except turb.UnsupportedError:
+            pytest.skip("libturb built without FFTW (-DTURB_WITH_FFTW=OFF)")
+        for shape in [(40, 52), (5, 3)]:
+            with turb.Simulator(fig10, shape, context=c, blur="mean", measure_error=False) as s:
+                assert s.blur_info["tail_mass"] == 0  # the DCT path
+                for ch in (1, 3, 4):
+                    img = np.random.default_rng(ch).random(shape + (ch,)).astype(np.float32)
+                    got.setdefault((shape, ch), []).append(s.render(img, 4).tobytes())
+    assert all(v[0] == v[1] == v[2] for v in got.values())

@@ -25,8 +25,8 @@
  *
  * Three passes over the frame, on the frame's own storage (a CPU device; enqueued as a native
  * kernel like the complex transform, fft_fftw.c, or through map/unmap): every row forward in
- * place (a row is in L1), then each block of COL_BLOCK columns copied into scratch, filtered
- * (forward, multiply, inverse fused: filter_column) and copied back, then every row inverse.
+ * place (a row is in L1), then each block of COL_BLOCK columns read into scratch, filtered
+ * (forward, multiply, inverse fused: filter_pair) and written back, then every row inverse.
  * Each row and column goes through the same 1D plan, so the result does not depend on the
  * number of threads. */
 #define _POSIX_C_SOURCE 200809L
@@ -134,123 +134,165 @@ typedef struct {
  * Makhoul's order, v_m = x_{2m}, v_{n-1-m} = x_{2m+1}. */
 static void load_pair(int n, const float *xa, const float *xb, size_t st, fftwf_complex *restrict z)
 {
-    for (int m = 0; 2 * m < n; ++m) z[m][0] = xa[2 * m * st], z[m][1] = xb ? xb[2 * m * st] : 0.0f;
-    for (int m = 0; 2 * m + 1 < n; ++m)
-        z[n - 1 - m][0] = xa[(2 * m + 1) * st], z[n - 1 - m][1] = xb ? xb[(2 * m + 1) * st] : 0.0f;
+    if (!xb) {
+        for (int m = 0; 2 * m < n; ++m) z[m][0] = xa[2 * m * st], z[m][1] = 0.0f;
+        for (int m = 0; 2 * m + 1 < n; ++m) z[n - 1 - m][0] = xa[(2 * m + 1) * st], z[n - 1 - m][1] = 0.0f;
+        return;
+    }
+    for (int m = 0; 2 * m < n; ++m) z[m][0] = xa[2 * m * st], z[m][1] = xb[2 * m * st];
+    for (int m = 0; 2 * m + 1 < n; ++m) z[n - 1 - m][0] = xa[(2 * m + 1) * st], z[n - 1 - m][1] = xb[(2 * m + 1) * st];
 }
 
 static void store_pair(int n, float *xa, float *xb, size_t st, const fftwf_complex *restrict z)
 {
-    for (int m = 0; 2 * m < n; ++m) {
-        xa[2 * m * st] = z[m][0];
-        if (xb) xb[2 * m * st] = z[m][1];
+    if (!xb) {
+        for (int m = 0; 2 * m < n; ++m) xa[2 * m * st] = z[m][0];
+        for (int m = 0; 2 * m + 1 < n; ++m) xa[(2 * m + 1) * st] = z[n - 1 - m][0];
+        return;
     }
-    for (int m = 0; 2 * m + 1 < n; ++m) {
-        xa[(2 * m + 1) * st] = z[n - 1 - m][0];
-        if (xb) xb[(2 * m + 1) * st] = z[n - 1 - m][1];
-    }
+    for (int m = 0; 2 * m < n; ++m) xa[2 * m * st] = z[m][0], xb[2 * m * st] = z[m][1];
+    for (int m = 0; 2 * m + 1 < n; ++m) xa[(2 * m + 1) * st] = z[n - 1 - m][0], xb[(2 * m + 1) * st] = z[n - 1 - m][1];
 }
 
-/* A row's REDFT10 of channels a and b (stride st, in place) through one complex FFT
- * (Makhoul, above); tw: e^{-i pi k / 2n}. */
+/* A row's REDFT10 of sequences a and b (stride st, in place) through one complex FFT
+ * (Makhoul, above); tw: e^{-i pi k / 2n}. With V_k, V_{n-k} of z = v_a + i v_b,
+ * s = V_k + conj V_{n-k} = 2 V_a,k and d = V_k - conj V_{n-k} = 2i V_b,k, so C_a,k = Re(w_k s)
+ * and C_b,k = Im(w_k d); at n - k the same s and d conjugated and negated. */
 static void dct2_pair(fftwf_plan p, int n, const fftwf_complex *restrict tw, float *xa, float *xb, size_t st,
                       fftwf_complex *restrict z)
 {
     load_pair(n, xa, xb, st, z);
     fftwf_execute_dft(p, z, z);
-    for (int k = 0; k < n; ++k) {
-        int j = k ? n - k : 0; /* V_k and V_{n-k}: s = a + conj b, d = a - conj b */
+    xa[0] = 2 * z[0][0];
+    if (xb) xb[0] = 2 * z[0][1];
+    for (int k = 1; k <= n - k; ++k) {
+        int j = n - k;
         float sr = z[k][0] + z[j][0], si = z[k][1] - z[j][1], dr = z[k][0] - z[j][0], di = z[k][1] + z[j][1];
-        float wr = tw[k][0], wi = tw[k][1];
-        xa[k * st] = wr * sr - wi * si; /* Re(w s) */
-        if (xb) xb[k * st] = wr * di + wi * dr; /* Im(w d) */
+        /* at j: s_j = conj s_k, d_j = -conj d_k */
+        xa[k * st] = tw[k][0] * sr - tw[k][1] * si;
+        xa[j * st] = tw[j][0] * sr + tw[j][1] * si;
+        if (xb) {
+            xb[k * st] = tw[k][0] * di + tw[k][1] * dr;
+            xb[j * st] = tw[j][0] * di - tw[j][1] * dr;
+        }
     }
 }
 
-/* A row's REDFT01 of channels a and b in place (the inverse of dct2_pair up to 2n). */
+/* A row's REDFT01 of sequences a and b in place (the inverse of dct2_pair up to 2n). */
 static void dct3_pair(fftwf_plan p, int n, const fftwf_complex *restrict tw, float *xa, float *xb, size_t st,
                       fftwf_complex *restrict z)
 {
-    /* U = conj(w) (D_k - i D_{n-k}) per channel (D_n = 0), packed as U_a + i U_b */
-    for (int k = 0; k < n; ++k) {
-        float wr = tw[k][0], wi = -tw[k][1];
-        float ar = xa[k * st], ai = k ? -xa[(n - k) * st] : 0.0f;
-        float br = xb ? xb[k * st] : 0.0f, bi = xb && k ? -xb[(n - k) * st] : 0.0f;
-        z[k][0] = (wr * ar - wi * ai) - (wr * bi + wi * br);
-        z[k][1] = (wr * ai + wi * ar) + (wr * br - wi * bi);
+    /* U = conj(w) (D_k - i D_{n-k}) per sequence (D_n = 0, w_0 = 1), packed as U_a + i U_b */
+    z[0][0] = xa[0], z[0][1] = xb ? xb[0] : 0.0f;
+    if (!xb) {
+        for (int k = 1; k < n; ++k) {
+            float wr = tw[k][0], wi = -tw[k][1], ar = xa[k * st], ai = -xa[(n - k) * st];
+            z[k][0] = wr * ar - wi * ai, z[k][1] = wr * ai + wi * ar;
+        }
+    } else {
+        for (int k = 1; k < n; ++k) {
+            float wr = tw[k][0], wi = -tw[k][1];
+            float ar = xa[k * st], ai = -xa[(n - k) * st], br = xb[k * st], bi = -xb[(n - k) * st];
+            z[k][0] = (wr * ar - wi * ai) - (wr * bi + wi * br);
+            z[k][1] = (wr * ai + wi * ar) + (wr * br - wi * bi);
+        }
     }
     fftwf_execute_dft(p, z, z);
     store_pair(n, xa, xb, st, z);
 }
 
-/* Rows in place on the frame (a row of C channels is 4 C nx bytes, in L1), channels in pairs. */
+/* Rows in place on the frame (a row of C channels is 4 C nx bytes, in L1). The C sequences
+ * of rows 2r and 2r + 1 go in pairs (with C = 3: 0+1, 2 + the next row's 0, 1+2), so an odd C
+ * wastes no half transform; threads split whole row pairs, so the pairing (and the bits) does
+ * not depend on their number. */
 static void rows(work *w, int dir, fftwf_complex *z)
 {
     const dct_state *s = w->s;
-    int nx = s->nx, C = w->C, T = s->nthreads;
-    for (int y = (int)((long)s->ny * w->part / T); y < (int)((long)s->ny * (w->part + 1) / T); ++y) {
-        float *f = w->frame + (size_t)y * nx * C;
-        for (int c = 0; c < C; c += 2) {
-            float *xb = c + 1 < C ? f + c + 1 : NULL;
+    int nx = s->nx, C = w->C, T = s->nthreads, npairs = (s->ny + 1) / 2;
+    float *seq[32];
+    for (int r = (int)((long)npairs * w->part / T); r < (int)((long)npairs * (w->part + 1) / T); ++r) {
+        int m = 0;
+        for (int y = 2 * r; y < 2 * r + 2 && y < s->ny; ++y)
+            for (int c = 0; c < C; ++c) seq[m++] = w->frame + (size_t)y * nx * C + c;
+        for (int i = 0; i < m; i += 2) {
+            float *xb = i + 1 < m ? seq[i + 1] : NULL;
             if (dir == 0)
-                dct2_pair(s->row[0], nx, s->tw_x, f + c, xb, (size_t)C, z);
+                dct2_pair(s->row[0], nx, s->tw_x, seq[i], xb, (size_t)C, z);
             else
-                dct3_pair(s->row[1], nx, s->tw_x, f + c, xb, (size_t)C, z);
+                dct3_pair(s->row[1], nx, s->tw_x, seq[i], xb, (size_t)C, z);
         }
     }
 }
 
-/* The column pass fuses REDFT10, the multiplication and REDFT01 into one complex FFT pair:
- * with V = FFT(v) of the Makhoul order of a real column, q = w_k V_k, C_k = 2 Re q and
+/* The column pass fuses REDFT10, the multiplication and REDFT01 into one complex FFT pair.
+ * With V = FFT(v) of the Makhoul order of a real column, q = w_k V_k: C_k = 2 Re q and
  * C_{n-k} = -2 Im q, so U_k = conj(w_k) (T_k C_k - i T_{n-k} C_{n-k}) becomes
- *   U_k = (T_k + T_{n-k}) V_k + (T_k - T_{n-k}) e^{i pi k / n} conj(V_k)
- * (T_n = T_0 at k = 0), and for two columns with the same T packed as Z = V_a + i V_b
- * (conj(V_a) + i conj(V_b) = Z_{n-k}):  U_k = (T_k + T_{n-k}) Z_k + (T_k - T_{n-k}) e^{i pi k / n} Z_{n-k}.
- * t: the column's factors T_0 .. T_{n-1}. */
-static void filter_column(const dct_state *s, const float *restrict t, float *xa, float *xb, size_t st,
-                          fftwf_complex *restrict z)
+ *   U_k = (T_k + T_{n-k}) V_k + (T_k - T_{n-k}) e^{i pi k / n} conj(V_k)      (T_n = T_0),
+ * and U_{n-k} = conj(U_k) (u is real). Two columns a, b (their own T) packed as
+ * Z = V_a + i V_b: 2 V_a,k = Z_k + conj Z_{n-k}, 2i V_b,k = Z_k - conj Z_{n-k}, and back
+ * Z'_k = U_a,k + i U_b,k, Z'_{n-k} = conj U_a,k + i conj U_b,k. z holds the pair's Makhoul
+ * order on entry and on return; ta, tb: the columns' factors T_0 .. T_{n-1}. */
+static void filter_pair(const dct_state *s, const float *restrict ta, const float *restrict tb,
+                        fftwf_complex *restrict z)
 {
     int n = s->ny;
     const fftwf_complex *restrict ph = s->ph_y;
-    load_pair(n, xa, xb, st, z);
     fftwf_execute_dft(s->col[0], z, z);
-    z[0][0] *= 2 * t[0], z[0][1] *= 2 * t[0];
+    z[0][0] *= 2 * ta[0], z[0][1] *= 2 * tb[0]; /* V_a,0 = Re Z_0, V_b,0 = Im Z_0, both real */
     for (int k = 1; k < n - k; ++k) {
         int j = n - k;
-        float ar = z[k][0], ai = z[k][1], br = z[j][0], bi = z[j][1];
-        float sp = t[k] + t[j], sm = t[k] - t[j];
-        /* z_k = sp a + sm ph_k b,  z_j = sp b - sm ph_j a */
-        float pr = ph[k][0] * br - ph[k][1] * bi, pi = ph[k][0] * bi + ph[k][1] * br;
-        float qr = ph[j][0] * ar - ph[j][1] * ai, qi = ph[j][0] * ai + ph[j][1] * ar;
-        z[k][0] = sp * ar + sm * pr, z[k][1] = sp * ai + sm * pi;
-        z[j][0] = sp * br - sm * qr, z[j][1] = sp * bi - sm * qi;
+        /* V_a = (ar, ai), V_b = (br, bi) at k */
+        float ar = 0.5f * (z[k][0] + z[j][0]), ai = 0.5f * (z[k][1] - z[j][1]);
+        float br = 0.5f * (z[k][1] + z[j][1]), bi = 0.5f * (z[j][0] - z[k][0]);
+        float spa = ta[k] + ta[j], sma = ta[k] - ta[j], spb = tb[k] + tb[j], smb = tb[k] - tb[j];
+        float pr = ph[k][0], pi = ph[k][1];
+        /* U = sp V + sm ph conj(V) */
+        float uar = spa * ar + sma * (pr * ar + pi * ai), uai = spa * ai + sma * (pi * ar - pr * ai);
+        float ubr = spb * br + smb * (pr * br + pi * bi), ubi = spb * bi + smb * (pi * br - pr * bi);
+        z[k][0] = uar - ubi, z[k][1] = uai + ubr;
+        z[j][0] = uar + ubi, z[j][1] = ubr - uai;
     }
-    if (n % 2 == 0 && n > 1) z[n / 2][0] *= 2 * t[n / 2], z[n / 2][1] *= 2 * t[n / 2];
+    if (n % 2 == 0 && n > 1) z[n / 2][0] *= 2 * ta[n / 2], z[n / 2][1] *= 2 * tb[n / 2];
     fftwf_execute_dft(s->col[1], z, z);
-    store_pair(n, xa, xb, st, z);
 }
 
-/* Blocks of COL_BLOCK columns: their rows copied whole into scratch (sc[y][k][c]), each
- * column filtered there, copied back. tables[c][x * ny + y]: the filter of channel c at
+/* The distance of the scratch's complex columns: a multiple of 64 bytes (the alignment FFTW's
+ * plans were made for) plus 64, so that the columns written row by row do not lie a multiple of
+ * 4 KiB apart (sharing cache sets: the pass ran 3x slower). */
+static size_t col_stride(int ny) { return (size_t)(ny + 7) / 8 * 8 + 8; }
+
+/* Blocks of COL_BLOCK columns. The block's m = bw C real columns (column x0 + i / C, channel
+ * i % C) go in consecutive pairs into m/2 complex columns of scratch, already in Makhoul's
+ * order, read row by row from the frame (each row of the block is 4 m contiguous bytes) and
+ * written back the same way: the frame is walked along its rows, and every complex column is
+ * filtered where it lies contiguous. tables[c][x * ny + y]: the filter of channel c at
  * (kx = x, ky = y), so a column's factors are contiguous. */
-static void columns(work *w, float *sc, fftwf_complex *z)
+static void columns(work *w, fftwf_complex *zs)
 {
     const dct_state *s = w->s;
     int nx = s->nx, ny = s->ny, C = w->C, T = s->nthreads;
+    size_t ld = col_stride(ny);
     int nblocks = (nx + COL_BLOCK - 1) / COL_BLOCK;
     for (int b = (int)((long)nblocks * w->part / T); b < (int)((long)nblocks * (w->part + 1) / T); ++b) {
-        int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK;
-        size_t row = (size_t)bw * C;
-        for (int y = 0; y < ny; ++y) memcpy(sc + y * row, w->frame + ((size_t)y * nx + x0) * C, row * sizeof(float));
-        for (int k = 0; k < bw; ++k)
-            for (int c = 0; c < C;) {
-                /* channels with the same filter share a transform */
-                int pair = c + 1 < C && w->tables[c + 1] == w->tables[c];
-                float *xa = sc + (size_t)k * C + c;
-                filter_column(s, w->tables[c] + (size_t)(x0 + k) * ny, xa, pair ? xa + 1 : NULL, row, z);
-                c += pair ? 2 : 1;
-            }
-        for (int y = 0; y < ny; ++y) memcpy(w->frame + ((size_t)y * nx + x0) * C, sc + y * row, row * sizeof(float));
+        int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK, m = bw * C, np = (m + 1) / 2;
+        for (int y = 0; y < ny; ++y) {
+            const float *f = w->frame + ((size_t)y * nx + x0) * C;
+            size_t pos = y % 2 ? (size_t)(ny - 1 - y / 2) : (size_t)(y / 2);
+            for (int p = 0; p < m / 2; ++p) zs[p * ld + pos][0] = f[2 * p], zs[p * ld + pos][1] = f[2 * p + 1];
+            if (m % 2) zs[(np - 1) * ld + pos][0] = f[m - 1], zs[(np - 1) * ld + pos][1] = 0.0f;
+        }
+        for (int p = 0; p < np; ++p) {
+            int i = 2 * p;
+            const float *ta = w->tables[i % C] + (size_t)(x0 + i / C) * ny;
+            const float *tb = i + 1 < m ? w->tables[(i + 1) % C] + (size_t)(x0 + (i + 1) / C) * ny : ta;
+            filter_pair(s, ta, tb, zs + p * ld);
+        }
+        for (int y = 0; y < ny; ++y) {
+            float *f = w->frame + ((size_t)y * nx + x0) * C;
+            size_t pos = y % 2 ? (size_t)(ny - 1 - y / 2) : (size_t)(y / 2);
+            for (int p = 0; p < m / 2; ++p) f[2 * p] = zs[p * ld + pos][0], f[2 * p + 1] = zs[p * ld + pos][1];
+            if (m % 2) f[m - 1] = zs[(np - 1) * ld + pos][0];
+        }
     }
 }
 
@@ -258,16 +300,16 @@ static void *run_part(void *arg)
 {
     work *w = arg;
     const dct_state *s = w->s;
-    float *sc = w->pass == 1 ? fftwf_malloc(sizeof(float) * (size_t)w->C * COL_BLOCK * s->ny) : NULL;
-    fftwf_complex *z = fftwf_malloc(sizeof(fftwf_complex) * (size_t)(s->nx > s->ny ? s->nx : s->ny));
-    if (!z || (w->pass == 1 && !sc)) {
+    /* rows: one complex row; columns: a block's (COL_BLOCK C + 1) / 2 complex columns */
+    size_t need = w->pass == 1 ? (size_t)((COL_BLOCK * w->C + 1) / 2) * col_stride(s->ny) : (size_t)s->nx;
+    fftwf_complex *z = fftwf_malloc(sizeof(fftwf_complex) * need);
+    if (!z)
         w->failed = 1;
-    } else if (w->pass == 1) {
-        columns(w, sc, z);
-    } else {
+    else if (w->pass == 1)
+        columns(w, z);
+    else
         rows(w, w->pass == 0 ? 0 : 1, z);
-    }
-    fftwf_free(sc), fftwf_free(z);
+    fftwf_free(z);
     return NULL;
 }
 
