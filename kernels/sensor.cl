@@ -86,17 +86,73 @@ inline float8 ptrs_try_lanes(float8 lam, float8 slam, float8 U, float8 V)
     return select((float8)(-1.0f), k, accept);
 }
 
+/* Further PTRS attempts for the lanes in rej (elements elem), two per round from round 1
+ * (words 0, 1 then 2, 3 of block r), until accepted; e receives the draws. */
+inline float8 sensor_retry(float8 e, int8 rej, float8 lam, uint8 elem, uint2 key, ulong frame)
+{
+    float8 lamr = fmax(lam, 10.0f), slam = sqrt(lamr);
+    for (uint r = 1; r < SENSOR_MAX_ROUNDS && any(rej); ++r) {
+        uint8 q0 = elem, q1 = (uint8)(r);
+        uint8 q2 = (uint8)((uint)frame), q3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
+        uint j0 = key.x, j1 = key.y;
+        for (int t = 0; t < 10; ++t) {
+            if (t) j0 += TURB_PHILOX_W0, j1 += TURB_PHILOX_W1;
+            TURB_PHILOX_ROUND8(q0, q1, q2, q3, j0, j1)
+        }
+        float8 x = ptrs_try_lanes(lamr, slam, turb_u24x8(q0), turb_u24x8(q1));
+        e = select(e, x, rej);
+        rej &= x < 0.0f;
+        if (!any(rej)) break;
+        x = ptrs_try_lanes(lamr, slam, turb_u24x8(q2), turb_u24x8(q3));
+        e = select(e, x, rej);
+        rej &= x < 0.0f;
+    }
+    /* 63 rejections in a row (acceptance > 0.88 per attempt: probability < 1e-58) */
+    return select(e, floor(lam + 0.5f), rej);
+}
+
+/* Round 0 of element elem: the read noise's normal z (words 0, 1) and the uniforms u, w of the
+ * first Poisson attempt (words 2, 3). */
+inline float8 sensor_round0(uint8 elem, uint2 key, ulong frame, float8 *u, float8 *w)
+{
+    uint8 c0 = elem, c1 = (uint8)(0u);
+    uint8 c2 = (uint8)((uint)frame), c3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
+    uint k0 = key.x, k1 = key.y;
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+        TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
+    }
+    *u = turb_u24x8(c2), *w = turb_u24x8(c3);
+    return sqrt(-2.0f * log(turb_u24x8(c0))) * cospi(2.0f * turb_u24x8(c1));
+}
+
+/* The draw e (electrons) and z to the output value: well, read noise, ADC, tone. */
+inline float8 sensor_finish(float8 e, float8 z, float full_well, float read_noise, float inv_gain, float black,
+                            float dn_max, float scale, int tone, float inv_gamma, uint tone_levels,
+                            __global const float *tone_lut)
+{
+    e = fmin(e, full_well);
+    float8 dn = clamp(floor(black + (e + read_noise * z) * inv_gain + 0.5f), 0.0f, dn_max);
+    if (!tone_levels) return sensor_tone((dn - black) * scale, tone, inv_gamma);
+    float d[8];
+    vstore8(dn, 0, d);
+    for (int l = 0; l < 8; ++l) d[l] = tone_lut[min((uint)d[l], tone_levels - 1u)];
+    return vload8(0, d);
+}
+
 /* One work-item per eight consecutive elements: Philox, Box-Muller, the inversion and the
  * first rejection attempt run eight lanes wide (PoCL runs such scalar kernels unvectorised;
- * see noise.cl), and so do the further attempts of the lanes whose first one is rejected
- * (~12 % of them, so most work-items have one: one lane at a time, that loop took 60 % of the
- * kernel). The counters are the elements', so the draws do not depend on this grouping.
+ * see noise.cl). An element whose first attempt is rejected (~12 %, so most work-items have
+ * one) is left as it is and its index appended to retry_list; sensor_retry_list draws it, eight
+ * listed elements per work-item, with the same counters and expressions. (Retried one lane at a
+ * time inside this kernel, they took 60 % of its time; eight wide here, 40 %.) The counters
+ * are the elements', so the draws do not depend on this grouping or on the list's order.
  * tone_lut (tone_levels > 0): the tone curve of every DN 0 .. tone_levels - 1, made by
  * sensor_tone_table with the same expressions, read instead of pow per element. */
 __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_unit, float dark_electrons,
                            float full_well, float read_noise, float inv_gain, float black, float dn_max, float scale,
                            int tone, float inv_gamma, uint tone_levels, __global const float *tone_lut,
-                           __global float *img)
+                           __global float *img, __global uint *retry_list, volatile __global uint *retry_count)
 {
     uint i0 = (uint)get_global_id(0) * 8u;
     if (i0 >= n) return;
@@ -108,16 +164,10 @@ __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_
         for (uint l = 0; l < 8u; ++l) v[l] = l < m ? img[i0 + l] : 0.0f;
     }
     uint2 key = (uint2)((uint)seed, (uint)(seed >> 32));
-    uint8 c0 = (uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7), c1 = (uint8)(0u);
-    uint8 c2 = (uint8)((uint)frame), c3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
-    uint k0 = key.x, k1 = key.y;
-    for (int r = 0; r < 10; ++r) {
-        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
-        TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
-    }
+    uint8 elem = (uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
+    float8 u, w;
     float8 lam = fmax(vload8(0, v), 0.0f) * electrons_per_unit + dark_electrons;
-    float8 z = sqrt(-2.0f * log(turb_u24x8(c0))) * cospi(2.0f * turb_u24x8(c1));
-    float8 u = turb_u24x8(c2), w = turb_u24x8(c3);
+    float8 z = sensor_round0(elem, key, frame, &u, &w);
     /* lam < 10: inversion with u, all lanes together until none goes on */
     float8 p = exp(-fmin(lam, 10.0f)), F = p, ks = (float8)(0.0f);
     int8 small = lam < 10.0f;
@@ -147,45 +197,54 @@ __kernel void sensor_apply(uint n, ulong seed, ulong frame, float electrons_per_
         e = select(e, select((float8)(-1.0f), kr, accept), large);
     }
     e = select(e, (float8)(full_well), lam > 2.0f * full_well + 100.0f);
-    int8 rej = e < 0.0f;
-    if (any(rej)) {
-        /* rejected lanes: further attempts, two per round (words 0, 1 then 2, 3 of block r) */
-        float8 lamr = fmax(lam, 10.0f), slam = sqrt(lamr);
-        for (uint r = 1; r < SENSOR_MAX_ROUNDS && any(rej); ++r) {
-            uint8 q0 = (uint8)(i0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7), q1 = (uint8)(r);
-            uint8 q2 = (uint8)((uint)frame), q3 = (uint8)((uint)(frame >> 32) ^ SENSOR_TAG);
-            uint j0 = key.x, j1 = key.y;
-            for (int t = 0; t < 10; ++t) {
-                if (t) j0 += TURB_PHILOX_W0, j1 += TURB_PHILOX_W1;
-                TURB_PHILOX_ROUND8(q0, q1, q2, q3, j0, j1)
-            }
-            float8 x = ptrs_try_lanes(lamr, slam, turb_u24x8(q0), turb_u24x8(q1));
-            e = select(e, x, rej);
-            rej &= x < 0.0f;
-            if (!any(rej)) break;
-            x = ptrs_try_lanes(lamr, slam, turb_u24x8(q2), turb_u24x8(q3));
-            e = select(e, x, rej);
-            rej &= x < 0.0f;
+    float out[8], ev[8];
+    vstore8(sensor_finish(e, z, full_well, read_noise, inv_gain, black, dn_max, scale, tone, inv_gamma, tone_levels,
+                          tone_lut),
+            0, out);
+    vstore8(e, 0, ev);
+    uint nrej = 0;
+    for (uint l = 0; l < m; ++l) nrej += ev[l] < 0.0f;
+    if (m == 8u && !nrej) {
+        vstore8(vload8(0, out), 0, img + i0);
+        return;
+    }
+    uint slot = nrej ? atomic_add(retry_count, nrej) : 0u;
+    for (uint l = 0; l < m; ++l) {
+        if (ev[l] < 0.0f)
+            retry_list[slot++] = i0 + l;
+        else
+            img[i0 + l] = out[l];
+    }
+}
+
+/* The listed elements of sensor_apply, eight per work-item (entries 8 g .. 8 g + 7, then
+ * g + the global size, ...): the value still in img, round 0 again for z, the attempts from
+ * round 1 on, and the output written in place. */
+__kernel void sensor_retry_list(ulong seed, ulong frame, float electrons_per_unit, float dark_electrons,
+                                float full_well, float read_noise, float inv_gain, float black, float dn_max,
+                                float scale, int tone, float inv_gamma, uint tone_levels,
+                                __global const float *tone_lut, __global float *img,
+                                __global const uint *retry_list, __global const uint *retry_count)
+{
+    uint count = *retry_count;
+    uint2 key = (uint2)((uint)seed, (uint)(seed >> 32));
+    for (uint j0 = (uint)get_global_id(0) * 8u; j0 < count; j0 += (uint)get_global_size(0) * 8u) {
+        uint m = min(8u, count - j0);
+        uint id[8];
+        float v[8];
+        for (uint l = 0; l < 8u; ++l) {
+            id[l] = retry_list[j0 + (l < m ? l : 0u)];
+            v[l] = img[id[l]];
         }
-        /* 63 rejections in a row (acceptance > 0.88 per attempt: probability < 1e-58) */
-        e = select(e, floor(lam + 0.5f), rej);
-    }
-    e = fmin(e, full_well);
-    float8 dn = clamp(floor(black + (e + read_noise * z) * inv_gain + 0.5f), 0.0f, dn_max);
-    float8 y;
-    if (tone_levels) {
-        float d[8];
-        vstore8(dn, 0, d);
-        for (int l = 0; l < 8; ++l) d[l] = tone_lut[min((uint)d[l], tone_levels - 1u)];
-        y = vload8(0, d);
-    } else {
-        y = sensor_tone((dn - black) * scale, tone, inv_gamma);
-    }
-    if (m == 8u) {
-        vstore8(y, 0, img + i0);
-    } else {
+        uint8 elem = vload8(0, id);
+        float8 u, w;
+        float8 lam = fmax(vload8(0, v), 0.0f) * electrons_per_unit + dark_electrons;
+        float8 z = sensor_round0(elem, key, frame, &u, &w);
+        float8 e = sensor_retry((float8)(-1.0f), (int8)(-1), lam, elem, key, frame);
         float out[8];
-        vstore8(y, 0, out);
-        for (uint l = 0; l < m; ++l) img[i0 + l] = out[l];
+        vstore8(sensor_finish(e, z, full_well, read_noise, inv_gain, black, dn_max, scale, tone, inv_gamma,
+                              tone_levels, tone_lut),
+                0, out);
+        for (uint l = 0; l < m; ++l) img[id[l]] = out[l];
     }
 }

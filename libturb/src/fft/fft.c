@@ -24,6 +24,7 @@ struct turb__fft {
 
 #ifdef TURB_WITH_FFTW
 extern const turb__fft_backend turb__fft_backend_fftw;
+extern const turb__fft_dct_ops turb__fftw_dct_ops; /* fft_fftw_dct.c */
 #endif
 
 static int same_nocase(const char *a, const char *b)
@@ -135,10 +136,14 @@ turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dc
 {
     *out = NULL;
     const turb__fft_backend *be = turb__fft_backend_of(ctx);
-    if (!be->dct) return TURB_ERR_UNSUPPORTED;
+    const turb__fft_dct_ops *ops = NULL;
+#ifdef TURB_WITH_FFTW
+    if (be == &turb__fft_backend_fftw) ops = &turb__fftw_dct_ops;
+#endif
+    if (!ops) return TURB_ERR_UNSUPPORTED;
     turb__fft_dct *d = calloc(1, sizeof *d);
     if (!d) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (DCT plan)");
-    d->ops = be->dct, d->ctx = ctx;
+    d->ops = ops, d->ctx = ctx;
     turb_status st = d->ops->create(ctx, ny, nx, &d->state);
     if (st != TURB_OK) {
         /* as for the complex transform: the host backend failed at planning, clFFT serves

@@ -15,7 +15,7 @@
 
 typedef enum { TURB_FFT_FORWARD = -1, TURB_FFT_BACKWARD = 1 } turb__fft_direction;
 
-/* A backend's optional mirror filter (fft_fftw_dct.c): a real, even filter applied in place to
+/* The FFTW backend's mirror filter (fft_fftw_dct.c; fft.c hands it out for that backend only): a real, even filter applied in place to
  * each channel of an ny x nx x C float frame under its half-sample mirror extension, i.e. the
  * filter on the 2ny x 2nx grid of the full mirror, by DCTs. tables[c] (C pointers, host
  * memory that outlives the queued work) holds channel c's factors T(kx / 2nx, ky / 2ny)
@@ -40,8 +40,6 @@ typedef struct turb__fft_backend {
     /* Relative cost per point of an n x n transform (comparable within one
      * backend only), for the planner's choice of grid sides. */
     double (*cost)(int n);
-    /* NULL where the backend has no mirror filter (clFFT) */
-    const turb__fft_dct_ops *dct;
 } turb__fft_backend;
 
 extern const turb__fft_backend turb__fft_backend_clfft;

@@ -33,7 +33,6 @@
 _Static_assert(sizeof(fftwf_complex) == 2 * sizeof(float), "interleaved complex floats");
 
 double turb__fftw_cost(int n); /* fft_fftw_cost.c */
-extern const turb__fft_dct_ops turb__fftw_dct_ops; /* fft_fftw_dct.c */
 
 static pthread_mutex_t planner_lock = PTHREAD_MUTEX_INITIALIZER;
 static pthread_once_t fftw_once = PTHREAD_ONCE_INIT;
@@ -323,5 +322,4 @@ const turb__fft_backend turb__fft_backend_fftw = {
     .destroy = destroy,
     .fft2_double = fft2_double,
     .cost = turb__fftw_cost,
-    .dct = &turb__fftw_dct_ops,
 };

@@ -28,7 +28,11 @@
 struct turb__sensor {
     turb_context *ctx;
     turb_sensor s;
-    cl_kernel k;
+    cl_kernel k, k_retry;
+    /* the elements whose first Poisson attempt was rejected (kernels/sensor.cl): indices, room
+     * for retry_cap, and their count */
+    cl_mem retry_list, retry_count;
+    size_t retry_cap;
     cl_mem tone_lut;       /* the tone curve at every DN (tone_levels > 0), else 1 float unused */
     cl_uint tone_levels;
     char report[320];
@@ -96,6 +100,10 @@ turb_status turb__sensor_create(turb_context *ctx, const turb_sensor *s, turb__s
         free(r);
         return st;
     }
+    if ((st = turb__kernel_create(ctx, "noise.cl+sensor.cl", "sensor_retry_list", NULL, &r->k_retry)) != TURB_OK) {
+        turb__sensor_destroy(r);
+        return st;
+    }
     /* sRGB and gamma: the curve depends on the DN alone, so it is made once per plan by the
      * same expressions (sensor_tone_table) instead of a pow per element (bit for bit). */
     double levels = ldexp(1.0, s->adc_bits);
@@ -104,6 +112,10 @@ turb_status turb__sensor_create(turb_context *ctx, const turb_sensor *s, turb__s
     r->tone_lut = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * (r->tone_levels ? r->tone_levels : 1),
                                       NULL, &err);
     if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (sensor tone table)");
+    if (st == TURB_OK) {
+        r->retry_count = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(cl_uint), NULL, &err);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (sensor retry count)");
+    }
     if (st == TURB_OK && r->tone_levels) {
         cl_kernel kt = NULL;
         st = turb__kernel_create(ctx, "noise.cl+sensor.cl", "sensor_tone_table", NULL, &kt);
@@ -139,7 +151,10 @@ void turb__sensor_destroy(turb__sensor *s)
 {
     if (!s) return;
     if (s->k) clReleaseKernel(s->k);
-    if (s->tone_lut) clReleaseMemObject(s->tone_lut);
+    if (s->k_retry) clReleaseKernel(s->k_retry);
+    cl_mem m[] = {s->tone_lut, s->retry_list, s->retry_count};
+    for (int i = 0; i < 3; ++i)
+        if (m[i]) clReleaseMemObject(m[i]);
     free(s);
 }
 
@@ -154,11 +169,31 @@ turb_status turb__sensor_enqueue(turb__sensor *r, uint64_t seed, int64_t index, 
     cl_float black = (cl_float)s->black_level, dn_max = (cl_float)(ldexp(1.0, s->adc_bits) - 1);
     cl_float scale = (cl_float)(s->gain / s->electrons_per_unit), inv_gamma = (cl_float)(1.0 / s->gamma);
     cl_int tone = (cl_int)s->tone;
+    cl_int err;
+    if (r->retry_cap < n_values) {
+        /* every element may need a retry (in principle); a list still in use by queued
+         * kernels lives on until they finish (OpenCL's reference counting) */
+        cl_mem list = turb__create_buffer(r->ctx->context, CL_MEM_READ_WRITE, n_values * sizeof(cl_uint), NULL, &err);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (sensor retry list)");
+        if (r->retry_list) clReleaseMemObject(r->retry_list);
+        r->retry_list = list, r->retry_cap = n_values;
+    }
+    const cl_uint zero = 0;
+    err = clEnqueueFillBuffer(r->ctx->queue, r->retry_count, &zero, sizeof zero, 0, sizeof zero, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (sensor retry count)");
     size_t g = (n_values + 7) / 8; /* eight elements per work-item */
-    return TURB_LAUNCH(r->ctx->queue, r->k, 1, &g, TURB_ARG(n), TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu),
-                       TURB_ARG(dark), TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black),
-                       TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(r->tone_levels),
-                       TURB_ARG(r->tone_lut), TURB_ARG(frame));
+    turb_status st = TURB_LAUNCH(r->ctx->queue, r->k, 1, &g, TURB_ARG(n), TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu),
+                                 TURB_ARG(dark), TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black),
+                                 TURB_ARG(dn_max), TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma),
+                                 TURB_ARG(r->tone_levels), TURB_ARG(r->tone_lut), TURB_ARG(frame),
+                                 TURB_ARG(r->retry_list), TURB_ARG(r->retry_count));
+    if (st != TURB_OK) return st;
+    /* ~12 % of the elements are listed; eight per work-item, one sweep holds 1/8 of them all */
+    size_t gr = (n_values + 63) / 64;
+    return TURB_LAUNCH(r->ctx->queue, r->k_retry, 1, &gr, TURB_ARG(sd), TURB_ARG(fr), TURB_ARG(epu), TURB_ARG(dark),
+                       TURB_ARG(fw), TURB_ARG(rn), TURB_ARG(inv_gain), TURB_ARG(black), TURB_ARG(dn_max),
+                       TURB_ARG(scale), TURB_ARG(tone), TURB_ARG(inv_gamma), TURB_ARG(r->tone_levels),
+                       TURB_ARG(r->tone_lut), TURB_ARG(frame), TURB_ARG(r->retry_list), TURB_ARG(r->retry_count));
 }
 
 const char *turb__sensor_report(const turb__sensor *s) { return s ? s->report : ""; }
