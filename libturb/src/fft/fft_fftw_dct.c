@@ -50,6 +50,8 @@ typedef struct {
     fftwf_plan row[2], col[2];      /* complex FFTs of nx and ny, forward / backward, in place */
     fftwf_complex *tw_x;            /* e^{-i pi k / 2nx}, k < nx (rows) */
     fftwf_complex *ph_y;            /* e^{i pi k / ny}, k < ny (columns) */
+    fftwf_complex *scratch;         /* nthreads x per_thread, grown by enqueue for the channel count */
+    size_t per_thread;
     cl_command_queue queue;         /* retained; destroy waits for queued filters */
     turb_context *ctx;
 } dct_state;
@@ -68,7 +70,7 @@ static void dct_destroy(void *state)
         if (s->col[d]) fftwf_destroy_plan(s->col[d]);
     }
     turb__fftw_planner_leave(s->ctx);
-    fftwf_free(s->tw_x), fftwf_free(s->ph_y);
+    fftwf_free(s->tw_x), fftwf_free(s->ph_y), fftwf_free(s->scratch);
     free(s);
 }
 
@@ -126,7 +128,6 @@ typedef struct {
     float *frame;
     int C, pass, part; /* pass 0 rows forward, 1 columns, 2 rows inverse */
     const float *const *tables;
-    int failed;
 } work;
 
 /* One 1D transform of two channels: element i of channel a at xa[i * st], of b at xb[i * st]
@@ -299,37 +300,28 @@ static void columns(work *w, fftwf_complex *zs)
 static void *run_part(void *arg)
 {
     work *w = arg;
-    const dct_state *s = w->s;
-    /* rows: one complex row; columns: a block's (COL_BLOCK C + 1) / 2 complex columns */
-    size_t need = w->pass == 1 ? (size_t)((COL_BLOCK * w->C + 1) / 2) * col_stride(s->ny) : (size_t)s->nx;
-    fftwf_complex *z = fftwf_malloc(sizeof(fftwf_complex) * need);
-    if (!z)
-        w->failed = 1;
-    else if (w->pass == 1)
+    fftwf_complex *z = w->s->scratch + (size_t)w->part * w->s->per_thread;
+    if (w->pass == 1)
         columns(w, z);
     else
         rows(w, w->pass == 0 ? 0 : 1, z);
-    fftwf_free(z);
     return NULL;
 }
 
-/* Returns 0, or -1 when scratch memory ran out (the frame is then not filtered). */
-static int execute(dct_state *s, float *frame, int C, const float *const *tables)
+static void execute(dct_state *s, float *frame, int C, const float *const *tables)
 {
     work w[MAX_THREADS];
     pthread_t th[MAX_THREADS];
-    int started[MAX_THREADS], failed = 0;
-    for (int pass = 0; pass < 3 && !failed; ++pass) {
-        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, frame, C, pass, i, tables, 0};
+    int started[MAX_THREADS];
+    for (int pass = 0; pass < 3; ++pass) {
+        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, frame, C, pass, i, tables};
         for (int i = 1; i < s->nthreads; ++i) started[i] = pthread_create(&th[i], NULL, run_part, &w[i]) == 0;
         run_part(&w[0]);
         for (int i = 1; i < s->nthreads; ++i) {
             if (started[i]) pthread_join(th[i], NULL);
             else run_part(&w[i]);
         }
-        for (int i = 0; i < s->nthreads; ++i) failed |= w[i].failed;
     }
-    return failed ? -1 : 0;
 }
 
 typedef struct {
@@ -342,9 +334,7 @@ typedef struct {
 static void CL_CALLBACK native_dct(void *args)
 {
     native_args *a = args;
-    if (execute(a->s, a->frame, a->C, a->tables) != 0)
-        fprintf(stderr, "libturb: out of host memory in the blur's DCT (%dx%d); frame left unblurred\n", a->s->ny,
-                a->s->nx);
+    execute(a->s, a->frame, a->C, a->tables);
 }
 
 static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables)
@@ -352,6 +342,19 @@ static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int
     dct_state *s = state;
     if (channels < 1 || channels > 16)
         return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
+    /* scratch per thread: one complex row, or a column block's (COL_BLOCK C + 1) / 2 complex
+     * columns; made here (the callbacks cannot fail), grown after the queued filters finish */
+    size_t need = (size_t)((COL_BLOCK * channels + 1) / 2) * col_stride(s->ny);
+    if (need < (size_t)s->nx) need = (size_t)s->nx;
+    if (need > s->per_thread) {
+        clFinish(ctx->queue);
+        fftwf_free(s->scratch);
+        s->per_thread = 0;
+        if (!(s->scratch = fftwf_malloc(sizeof(fftwf_complex) * need * (size_t)s->nthreads)))
+            return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur DCT scratch, %zu bytes)",
+                              sizeof(fftwf_complex) * need * (size_t)s->nthreads);
+        s->per_thread = need;
+    }
     native_args a = {.s = s, .frame = (void *)frame, .C = channels};
     for (int c = 0; c < channels; ++c) a.tables[c] = tables[c];
     if (s->native) {
@@ -366,9 +369,8 @@ static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int
     cl_int err;
     void *p = clEnqueueMapBuffer(ctx->queue, frame, CL_TRUE, CL_MAP_READ | CL_MAP_WRITE, 0, bytes, 0, NULL, NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (FFTW DCT)");
-    int failed = execute(s, p, channels, a.tables);
+    execute(s, p, channels, a.tables);
     err = clEnqueueUnmapMemObject(ctx->queue, frame, p, 0, NULL, NULL);
-    if (failed) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur DCT scratch)");
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW DCT)");
 }
 
