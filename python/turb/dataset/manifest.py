@@ -11,19 +11,25 @@ from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 _SCHEMA_CACHE = {}
 
 
-def _schema():
+def _schema(clip=False):
     import pyarrow as pa
+    if clip:  # a clip dataset's rows also have the clip's columns (clip.py)
+        if "clip" not in _SCHEMA_CACHE:
+            from .clip import clip_fields
+            _SCHEMA_CACHE["clip"] = pa.schema(list(_schema()) + [pa.field(n, t) for n, t in clip_fields()])
+        return _SCHEMA_CACHE["clip"]
     if "s" in _SCHEMA_CACHE:
         return _SCHEMA_CACHE["s"]
     f64, i64, s = pa.float64(), pa.int64(), pa.string()
     fields = [("index", i64), ("scene", i64), ("key", s), ("shard", s), ("seed", i64)]
     fields += [(n, f64) for n in PARAM_INPUTS]
     fields += [(n, f64) for n in _DERIVED]
-    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s)]
+    fields += [(n, f64) for n in _OPTICS_COLUMNS] + [("blur", s), ("rytov_variance", f64)]
     fields += [("sensor", s), ("wavelengths", pa.list_(f64))]
     fields += [("method", s), ("tolerance", f64), ("warp", s), ("simulator_options", s),
                ("covariance_error", f64), ("variance_error", f64), ("device", s), ("source", s),
-               ("source_box", pa.list_(i64)), ("image_height", i64), ("image_width", i64),
+               ("source_box", pa.list_(i64)), ("resample", s), ("resample_scale", f64),
+               ("image_height", i64), ("image_width", i64),
                ("channels", i64)]
     fields += [(f"file_{o}", s) for o in OUTPUTS + ("json",)]
     fields += [(f"sha256_{o}", s) for o in OUTPUTS + ("json",)]
@@ -34,7 +40,7 @@ def _schema():
 def _write_parquet(path, rows, what):
     import pyarrow as pa
     import pyarrow.parquet as pq
-    table = pa.Table.from_pylist(rows, schema=_schema())
+    table = pa.Table.from_pylist(rows, schema=_schema(clip=bool(rows) and "clip_frames" in rows[0]))
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf)
     _atomic_write_bytes(path, buf.getvalue().to_pybytes(), what)
