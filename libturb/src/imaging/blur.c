@@ -538,6 +538,10 @@ turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd
 
 size_t turb__blur_device_cells(const turb__blur *b)
 {
-    if (!b || b->info.blur != TURB_BLUR_MEAN || b->dct) return 0;
+    if (!b || b->info.blur != TURB_BLUR_MEAN) return 0;
+    /* the DCT path (CPU devices, whose buffers are host memory): its host tables, 4 bytes per
+     * pixel and band, as cells of 12 bytes, at least the planner's floor of H x W cells (the
+     * scratch, a few column blocks per thread, is below a cell per pixel) */
+    if (b->dct) return (size_t)b->W * b->H * (size_t)((b->n_bands > 3 ? b->n_bands : 3) + 2) / 3;
     return (size_t)b->Mx * b->My;
 }

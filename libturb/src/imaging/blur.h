@@ -23,7 +23,7 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
 /* The random blur's state (NULL unless the plan's blur is random). */
 struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
 /* Cells of the mean blur's device grid (12 bytes each with its OTF; plan_memory.c): 0 for
- * none, random and the DCT path, whose tables live on the host. */
+ * none and random; H x W for the DCT path (its host tables and scratch, at the floor). */
 size_t turb__blur_device_cells(const turb__blur *b);
 /* A caller's output buffer must be readable by kernels when the plan blurs. */
 turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *name);
