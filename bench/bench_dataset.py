@@ -71,10 +71,12 @@ def cold_caches():
     st["errors"].clear()
 
 
-def run(cfg, client, workers):
-    if client is None:  # every run starts with cold plan caches, wherever it runs
+def run(cfg, client, workers, cold=True):
+    """One generate() into a temporary folder: (wall s, result, worst covariance error). With
+    `cold`, the plan caches are emptied first, wherever the run's workers are."""
+    if cold and client is None:
         cold_caches()
-    else:
+    elif cold:
         client.run(cold_caches)
     d = tempfile.mkdtemp(prefix="turb-bench-ds-")
     try:
@@ -284,18 +286,6 @@ def video_rate(cfg, sim):
     return time.perf_counter() - t0
 
 
-def run_clips(cfg, client, workers):
-    d = tempfile.mkdtemp(prefix="turb-bench-clips-")
-    try:
-        t0 = time.perf_counter()
-        res = td.generate(cfg, d, client=client, workers=workers, progress=False)
-        wall = time.perf_counter() - t0
-        err = max(r["covariance_error"] for r in td.open(d).manifest)
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
-    return wall, res, err
-
-
 def clips_main(args):
     from distributed import Client, LocalCluster
     logging.getLogger("distributed").setLevel(logging.ERROR)
@@ -332,7 +322,7 @@ def clips_main(args):
                         t, err = plain_clips(cfg, sim), sim.covariance_error
                     else:
                         c = None if name == "plain" else clusters[name][1]
-                        t, _, err = run_clips(cfg, c, 0 if name == "plain" else None)
+                        t, _, err = run(cfg, c, 0 if name == "plain" else None, cold=False)
                     if name not in best or t < best[name][0]:
                         best[name] = (t, err)
             base = nclips / best["baseline"][0]

@@ -184,16 +184,7 @@ def _check(ds_path, out, layout, split, transfer, crf, blur):
 def _units(ds):
     """(row, {output: [(member, bytes) per frame]}, is_clip) per sample, in index order; a
     clip's once-stored output (its clean image) is repeated over its frames."""
-    from collections import OrderedDict
-
-    from .shards import _read_members
-    by_shard = OrderedDict()
-    for r in ds.manifest:
-        by_shard.setdefault(r["shard"], []).append(r)
-    for shard, rows in by_shard.items():
-        members = _read_members(os.path.join(ds.path, "shards", shard), ds.layout)
-        if members is None:
-            raise TurbIOError(f"dataset {ds.path!r}: shard {shard} is missing or unreadable")
+    for shard, rows, members in ds._shards():
         sums = {}
         for r in rows:
             for k, name in r.items():

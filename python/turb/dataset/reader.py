@@ -58,7 +58,9 @@ class Dataset:
     def __len__(self):
         return len(self.manifest)
 
-    def __iter__(self):
+    def _shards(self):
+        """(shard, its manifest rows, its members {name: bytes}) per shard, in index order: each
+        shard is read once."""
         by_shard = OrderedDict()
         for r in self.manifest:
             by_shard.setdefault(r["shard"], []).append(r)
@@ -66,6 +68,10 @@ class Dataset:
             members = _read_members(os.path.join(self.path, "shards", shard), self.layout)
             if members is None:
                 raise TurbIOError(f"dataset {self.path!r}: shard {shard} is missing or unreadable")
+            yield shard, rows, members
+
+    def __iter__(self):
+        for shard, rows, members in self._shards():
             for r in rows:
                 s = {"meta": r}
                 for o in OUTPUTS:
