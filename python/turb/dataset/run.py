@@ -541,31 +541,42 @@ def _no_worker(timeout, left, nsh):
 def _collect(client, futs, nsh, timeout, finish_shard, on_shard):
     """Write each shard as its future completes; a watchdog polls the scheduler once a second
     and stops the run when no worker has been alive for ``timeout`` s (Dask itself would wait
-    for a worker forever)."""
+    for a worker forever). The watchdog also runs while a result is fetched: a future that is
+    done can still lose its result with its worker before the client gathers it, and Dask
+    then reschedules it and its ``result()`` waits for a worker."""
     from distributed import KilledWorker
     pending = list(futs)
-    last_check, lost_since = 0.0, None
+    watch = {"last": 0.0, "lost_since": None}
+
+    def check():
+        now = time.perf_counter()
+        if now - watch["last"] < 1.0:
+            return
+        watch["last"] = now
+        if _alive_workers(client):
+            watch["lost_since"] = None
+        elif watch["lost_since"] is None:
+            watch["lost_since"] = now
+        elif now - watch["lost_since"] > timeout:
+            raise _no_worker(timeout, len(pending), nsh)
+
     while pending:
         ready = [f for f in pending if f.done()]
         if not ready:
-            now = time.perf_counter()
-            if now - last_check >= 1.0:
-                last_check = now
-                if _alive_workers(client):
-                    lost_since = None
-                elif lost_since is None:
-                    lost_since = now
-                elif now - lost_since > timeout:
-                    raise _no_worker(timeout, len(pending), nsh)
+            check()
             time.sleep(0.02)
             continue
         for fut in ready:
+            while True:
+                try:
+                    res = fut.result(timeout=1.0)
+                    break
+                except KilledWorker as e:
+                    raise TurbError(f"dataset: the workers rendering {fut.key} died repeatedly "
+                                    f"(out of memory? see the worker logs): {e}") from None
+                except TimeoutError:  # lost with its worker and rescheduled
+                    check()
             pending.remove(fut)
-            try:
-                res = fut.result()
-            except KilledWorker as e:
-                raise TurbError(f"dataset: the workers rendering {fut.key} died repeatedly "
-                                f"(out of memory? see the worker logs): {e}") from None
             fut.release()
             finish_shard(res)
             if on_shard:
