@@ -372,6 +372,16 @@ def test_cycle_finder_finds_cycles():
 
 
 def test_the_turb_package_has_no_import_cycle():
+    """In a fresh interpreter: CPython 3.11's AST constructor can fail in a long-lived
+    process with "AST constructor recursion depth mismatch" (CPython gh-106905), seen
+    once in a full pytest run; the check itself is _no_import_cycle."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    code = f"import sys; sys.path.insert(0, {here!r}); import test_house; test_house._no_import_cycle()"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-4000:]
+
+
+def _no_import_cycle():
     graph = _import_graph(_package_modules())
     # the graph sees the imports (relative, lazy, of a name or of a module) ...
     assert "turb.cli._common" in graph["turb.cli.render"]
