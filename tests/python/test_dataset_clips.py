@@ -37,6 +37,17 @@ def clips(tmp_path_factory):
     return d
 
 
+def _corrupt_member(path, bad):
+    """Rewrite the shard at `path` with member `bad`'s last 8 bytes zeroed (same size)."""
+    got, names = _members(path)
+    with tarfile.open(path, "w", format=tarfile.USTAR_FORMAT) as tf:
+        for n in names:
+            data = got[n] if n != bad else got[n][:-8] + bytes(8)
+            ti = tarfile.TarInfo(n)
+            ti.size = len(data)
+            tf.addfile(ti, io.BytesIO(data))
+
+
 def _members(path):
     with tarfile.open(path) as tf:
         return {ti.name: tf.extractfile(ti).read() for ti in tf}, tf.getnames()
@@ -225,14 +236,8 @@ def test_rerun_verifies_every_frame_member(clips, tmp_path):
     assert res["skipped"] == 2 and res["written"] == 0
     path = os.path.join(d, "shards", "shard-000001.tar")
     orig = open(path, "rb").read()
-    got, names = _members(path)
     bad = f"{3:09d}.field.00002.exr"
-    with tarfile.open(path, "w", format=tarfile.USTAR_FORMAT) as tf:
-        for n in names:
-            data = got[n] if n != bad else got[n][:-8] + bytes(8)
-            ti = tarfile.TarInfo(n)
-            ti.size = len(data)
-            tf.addfile(ti, io.BytesIO(data))
+    _corrupt_member(path, bad)
     res = td.generate(CLIP_CFG, d, workers=0, progress=False)
     assert res["skipped"] == 1 and res["written"] == 1
     assert open(path, "rb").read() == orig
@@ -317,13 +322,7 @@ def test_a_generated_clip_dataset_exports_and_its_frame_checksums_are_checked(cl
     d = str(tmp_path / "copy")
     shutil.copytree(clips, d)
     path = os.path.join(d, "shards", "shard-000000.tar")
-    got, names = _members(path)
     bad = f"{1:09d}.distorted.00003.exr"
-    with tarfile.open(path, "w", format=tarfile.USTAR_FORMAT) as tf:
-        for n in names:
-            data = got[n] if n != bad else got[n][:-8] + bytes(8)
-            ti = tarfile.TarInfo(n)
-            ti.size = len(data)
-            tf.addfile(ti, io.BytesIO(data))
+    _corrupt_member(path, bad)
     with pytest.raises(turb.TurbIOError, match=re.escape(f"member {bad}: corrupt")):
         td.export(d, str(tmp_path / "pairs2"), "pairs")
