@@ -905,6 +905,43 @@ TURB_API turb_status turb_write_exr_threads(const char *path, int height, int wi
                                             turb_exr_pixel pixel_type, turb_exr_compression compression,
                                             int threads);
 
+/* ------------------------------------------------------------------------
+ * Range planes drawn jointly (docs/depth.md, "Joint draw"). A depth plan holds
+ * P two-scale plans of the scene moved to the planes' ranges R_0 < ... < R_{P-1}
+ * (TURB_GEOMETRY_SPHERICAL, one grid design) and draws their fields jointly:
+ * every Fourier cell of plane p takes the mixed noise sum_{q<=p} M_pq(|k|) z_q,
+ * M the Cholesky factor of the planes' coherence S_pq / sqrt(S_pp S_qq) from
+ * turb_depth_spectrum (tabulated once per plan), so that two planes' fields
+ * have the two-range cross-spectrum S_pq and each plane is marginally its flat
+ * field (plane 0 bit for bit the flat plan at R_0 with the same seed). Frame t
+ * is a pure function of (seed, t). The planes' noises are the Philox streams
+ * of seeds seed + q * 0x9E3779B97F4A7C15 (mod 2^64).
+ * ---------------------------------------------------------------------- */
+#define TURB_DEPTH_MAX_PLANES 32
+typedef struct turb_depth_plan turb_depth_plan;
+
+/* params: the scene at L = params->distance (constant cn2; a profile is
+ * TURB_ERR_UNSUPPORTED). ranges: n_planes (1..TURB_DEPTH_MAX_PLANES) increasing
+ * ranges [m] in [1e-6 L, L]. opts: NULL for the defaults with the spherical
+ * geometry, else method TURB_METHOD_EXACT, geometry TURB_GEOMETRY_SPHERICAL and
+ * no wind; blur is always none (the planes give fields). A plane whose plan
+ * steps to a finer tier takes every plane there. */
+TURB_API turb_status turb_depth_plan_create(turb_context *ctx, const turb_params *params, int height, int width,
+                                            const turb_opts *opts, int n_planes, const double *ranges,
+                                            turb_depth_plan **out);
+TURB_API void turb_depth_plan_destroy(turb_depth_plan *plan);
+/* The planes' fields of frame index: out holds n_planes x height x width x 2 floats [px]. */
+TURB_API turb_status turb_depth_plan_fields(turb_depth_plan *plan, uint64_t seed, int64_t index, float *out);
+TURB_API int turb_depth_plan_n_planes(const turb_depth_plan *plan);
+/* Plane p's plan (owned by the depth plan), for turb_plan_info_get, turb_plan_report and
+ * turb_plan_realised_correlation. */
+TURB_API turb_status turb_depth_plan_plane(const turb_depth_plan *plan, int p, const turb_plan **plane);
+/* The coherence of planes p and q the plan realises at wavenumbers k [rad/px]
+ * (its table, interpolated as the device does; the target is
+ * S_pq / sqrt(S_pp S_qq) of turb_depth_spectrum). */
+TURB_API turb_status turb_depth_plan_coherence(const turb_depth_plan *plan, int p, int q, size_t n, const double *k,
+                                               double *out);
+
 #ifdef __cplusplus
 }
 #endif

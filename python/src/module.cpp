@@ -384,6 +384,45 @@ turb_sensor sensor_from_dict(const py::dict &d)
     return s;
 }
 
+py::dict plan_info_dict(const turb_plan_info &info_)
+{
+    py::dict d;
+    d["height"] = info_.height;
+    d["width"] = info_.width;
+    d["grid_height"] = info_.grid_height;
+    d["grid_width"] = info_.grid_width;
+    d["method"] = (int)info_.method;
+    d["sigma_px"] = info_.sigma_px;
+    d["f_theta_d_px"] = info_.f_theta_d_px;
+    d["rho"] = info_.rho;
+    d["covariance_error"] = info_.covariance_error;
+    d["variance_error"] = info_.variance_error;
+    d["clipped_fraction"] = info_.clipped_fraction;
+    d["n_waves"] = info_.n_waves;
+    d["alias_terms"] = info_.alias_terms;
+    d["create_seconds"] = info_.create_seconds;
+    d["coarse_spacing"] = info_.coarse_spacing;
+    d["coarse_grid"] = info_.coarse_grid;
+    d["tier"] = info_.tier;
+    d["cross_error"] = info_.cross_error;
+    d["kc"] = info_.kc;
+    d["k2"] = info_.k2;
+    d["margin"] = info_.margin;
+    d["alias_rings"] = info_.alias_rings;
+    d["wave_lattice_side"] = info_.wave_lattice_side;
+    d["wave_lattice_period"] = info_.wave_lattice_period;
+    d["coarse_nodes"] = py::make_tuple(info_.coarse_nodes_y, info_.coarse_nodes_x);
+    d["fft_backend"] = std::string(info_.fft_backend);
+    d["n_layers"] = info_.n_layers;
+    d["memory_host"] = info_.memory_host;
+    d["memory_device"] = info_.memory_device;
+    d["exposure_subframes"] = info_.exposure_subframes;
+    d["exposure_frames"] = info_.exposure_frames;
+    d["exposure_step_px"] = info_.exposure_step_px;
+    d["exposure_change_px"] = info_.exposure_change_px;
+    return d;
+}
+
 class Plan {
   public:
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
@@ -643,44 +682,7 @@ class Plan {
         return py::make_tuple(realised ? py::object(r) : py::object(py::none()), t);
     }
 
-    py::dict info() const
-    {
-        py::dict d;
-        d["height"] = info_.height;
-        d["width"] = info_.width;
-        d["grid_height"] = info_.grid_height;
-        d["grid_width"] = info_.grid_width;
-        d["method"] = (int)info_.method;
-        d["sigma_px"] = info_.sigma_px;
-        d["f_theta_d_px"] = info_.f_theta_d_px;
-        d["rho"] = info_.rho;
-        d["covariance_error"] = info_.covariance_error;
-        d["variance_error"] = info_.variance_error;
-        d["clipped_fraction"] = info_.clipped_fraction;
-        d["n_waves"] = info_.n_waves;
-        d["alias_terms"] = info_.alias_terms;
-        d["create_seconds"] = info_.create_seconds;
-        d["coarse_spacing"] = info_.coarse_spacing;
-        d["coarse_grid"] = info_.coarse_grid;
-        d["tier"] = info_.tier;
-        d["cross_error"] = info_.cross_error;
-        d["kc"] = info_.kc;
-        d["k2"] = info_.k2;
-        d["margin"] = info_.margin;
-        d["alias_rings"] = info_.alias_rings;
-        d["wave_lattice_side"] = info_.wave_lattice_side;
-        d["wave_lattice_period"] = info_.wave_lattice_period;
-        d["coarse_nodes"] = py::make_tuple(info_.coarse_nodes_y, info_.coarse_nodes_x);
-        d["fft_backend"] = std::string(info_.fft_backend);
-        d["n_layers"] = info_.n_layers;
-        d["memory_host"] = info_.memory_host;
-        d["memory_device"] = info_.memory_device;
-        d["exposure_subframes"] = info_.exposure_subframes;
-        d["exposure_frames"] = info_.exposure_frames;
-        d["exposure_step_px"] = info_.exposure_step_px;
-        d["exposure_change_px"] = info_.exposure_change_px;
-        return d;
-    }
+    py::dict info() const { return plan_info_dict(info_); }
     py::dict blur_info() const
     {
         py::dict d;
@@ -831,6 +833,93 @@ py::array_t<float> warp_v(Context &ctx, py::array_t<float, py::array::c_style | 
 
 } // namespace
 
+
+// Range planes drawn jointly (turb_depth_plan, docs/depth.md "Joint draw"). Calls hold m_
+// with the GIL released; close() waits for them.
+class DepthPlan {
+  public:
+    DepthPlan(Context &ctx, const py::dict &params, int height, int width, double tolerance, bool measure_error,
+              bool profile, std::vector<double> ranges)
+        : ctx_ref_(py::cast(&ctx)), H_(height), W_(width)
+    {
+        std::vector<double> storage;
+        turb_params p = params_from_dict(params, storage);
+        check(turb_params_derive(&p));
+        turb_opts o;
+        turb_opts_default(&o);
+        o.method = TURB_METHOD_EXACT;
+        o.geometry = TURB_GEOMETRY_SPHERICAL;
+        o.tolerance = tolerance;
+        o.measure_error = measure_error ? 1 : 0;
+        o.profile = profile ? 1 : 0;
+        o.blur = TURB_BLUR_NONE;
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_depth_plan_create(ctx.get(), &p, height, width, &o, (int)ranges.size(), ranges.data(), &dp_);
+        }
+        check(st);
+        P_ = turb_depth_plan_n_planes(dp_);
+    }
+    ~DepthPlan() { turb_depth_plan_destroy(dp_); }
+    DepthPlan(const DepthPlan &) = delete;
+    DepthPlan &operator=(const DepthPlan &) = delete;
+    void close()
+    {
+        py::gil_scoped_release nogil;
+        std::lock_guard<std::mutex> g(m_);
+        turb_depth_plan_destroy(dp_);
+        dp_ = nullptr;
+    }
+    py::array_t<float> fields(uint64_t seed, int64_t index)
+    {
+        py::array_t<float> out({(py::ssize_t)P_, (py::ssize_t)H_, (py::ssize_t)W_, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = dp_ ? turb_depth_plan_fields(dp_, seed, index, o) : TURB_ERR_INVALID_ARG;
+        }
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        check(st);
+        return out;
+    }
+    const turb_plan *plane(int p) const
+    {
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        const turb_plan *pl = nullptr;
+        check(turb_depth_plan_plane(dp_, p, &pl));
+        return pl;
+    }
+    py::dict info(int p) const
+    {
+        turb_plan_info i;
+        check(turb_plan_info_get(plane(p), &i));
+        return plan_info_dict(i);
+    }
+    std::string report(int p) const
+    {
+        std::vector<char> buf(4096);
+        check(turb_plan_report(plane(p), buf.data(), buf.size()));
+        return std::string(buf.data());
+    }
+    py::array_t<double> coherence(int p, int q, darray k) const
+    {
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        py::array_t<double> out(k.size());
+        check(turb_depth_plan_coherence(dp_, p, q, (size_t)k.size(), k.data(), out.mutable_data()));
+        return out;
+    }
+    int n_planes() const { return P_; }
+
+  private:
+    py::object ctx_ref_;
+    turb_depth_plan *dp_ = nullptr;
+    int H_, W_, P_ = 0;
+    std::mutex m_;
+};
+
 PYBIND11_MODULE(_turb, m)
 {
     m.doc() = "Low-level binding of libturb (use the turb package instead).";
@@ -934,6 +1023,16 @@ PYBIND11_MODULE(_turb, m)
         .def_property_readonly("cl_handles", &Context::cl_handles)
         .def("gaussian_noise", &Context::gaussian_noise, py::arg("seed"), py::arg("stream"), py::arg("n"));
 
+    py::class_<DepthPlan>(m, "DepthPlan")
+        .def(py::init<Context &, const py::dict &, int, int, double, bool, bool, std::vector<double>>(), py::arg("ctx"),
+             py::arg("params"), py::arg("height"), py::arg("width"), py::arg("tolerance"), py::arg("measure_error"),
+             py::arg("profile"), py::arg("ranges"))
+        .def("fields", &DepthPlan::fields, py::arg("seed"), py::arg("index"))
+        .def("info", &DepthPlan::info, py::arg("p"))
+        .def("report", &DepthPlan::report, py::arg("p"))
+        .def("coherence", &DepthPlan::coherence, py::arg("p"), py::arg("q"), py::arg("k"))
+        .def("close", &DepthPlan::close)
+        .def_property_readonly("n_planes", &DepthPlan::n_planes);
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
                       py::object, double, int, double, size_t, py::object, py::object, double, double>(),

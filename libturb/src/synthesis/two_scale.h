@@ -46,6 +46,7 @@ typedef struct {
     cl_kernel k_filter, k_coef, k_rows, k_nodes, k_field, k_srows;
     turb__fft *fft_hi, *fft_lo;
     turb__flow *flow; /* frozen flow (opts.wind), NULL for independent frames */
+    struct turb__depth_joint *joint; /* range planes drawn jointly (depth_joint.h), NULL: own noise */
 } turb__two_scale;
 
 

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "core/launch.h"
+#include "synthesis/depth_joint.h"
 
 static turb_status make_buffer(turb_context *ctx, cl_mem *b, cl_mem_flags fl, size_t bytes, void *host, const char *what)
 {
@@ -137,6 +138,8 @@ static turb_status synthesise(turb__two_scale *ts, uint64_t seed, int64_t pair, 
     if (ts->flow) {
         if ((st = times ? turb__flow_fill_times(ts, seed, times) : turb__flow_fill_pair(ts, seed, pair)) != TURB_OK)
             return st;
+    } else if (ts->joint) {
+        if ((st = turb__depth_joint_filter(ts, seed, pair)) != TURB_OK) return st;
     } else if ((st = TURB_LAUNCH(q, ts->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi),
                                  TURB_ARG(ts->filt), TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi))) ||
                (st = TURB_LAUNCH(q, ts->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo),
@@ -150,7 +153,7 @@ static turb_status synthesise(turb__two_scale *ts, uint64_t seed, int64_t pair, 
     cl_uint first = (cl_uint)(n_hi + n_lo), nw = (cl_uint)(ts->side * ts->side);
     cl_uint side = (cl_uint)ts->side, ncy = (cl_uint)d->ncy, ncx = (cl_uint)d->ncx, N = (cl_uint)d->N;
     size_t gw = nw, g2[2] = {side, ncy}, g3[2] = {ncx, ncy};
-    if ((!ts->flow && (st = TURB_LAUNCH(q, ts->k_coef, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first),
+    if ((!ts->flow && !ts->joint && (st = TURB_LAUNCH(q, ts->k_coef, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first),
                                         TURB_ARG(nw), TURB_ARG(ts->wfilt), TURB_ARG(ts->coef)))) ||
         (st = TURB_LAUNCH(q, ts->k_rows, 2, g2, TURB_ARG(side), TURB_ARG(ncy), TURB_ARG(ts->coef), TURB_ARG(ts->ty),
                           TURB_ARG(ts->rc))) ||
@@ -178,6 +181,8 @@ turb_status turb__ts_enqueue_field(void *state, int parity, cl_mem out)
 
 void turb__ts_release_device(turb__two_scale *ts)
 {
+    turb__depth_joint_free(ts->joint);
+    ts->joint = NULL;
     turb__fft_destroy(ts->fft_hi);
     turb__fft_destroy(ts->fft_lo);
     ts->fft_hi = ts->fft_lo = NULL;

@@ -1,0 +1,134 @@
+/* Joint draw of range planes: the two-scale plan's hook (depth_joint.h). */
+#define _POSIX_C_SOURCE 200809L
+#include "synthesis/depth_joint.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+#include "core/launch.h"
+
+turb_status turb__ts_block_wavenumbers(const turb__two_scale *ts, double **out, size_t *n)
+{
+    const turb__ts_design *d = &ts->d;
+    int Mx = d->Mhx, My = d->Mhy, N = d->N, side = ts->side, J = (ts->side - 1) / 2;
+    size_t n_hi = (size_t)Mx * My, n_lo = (size_t)N * N, nw = (size_t)side * side;
+    double *k = malloc(sizeof(double) * (n_hi + n_lo + nw));
+    if (!k) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: cell wavenumbers)");
+    /* the frequencies of two_scale.c's spectra: high 2 pi j / M, coarse 2 pi j / (N s),
+     * waves (i - J) 2 pi / M2 */
+    for (int iy = 0; iy < My; ++iy) {
+        double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
+        for (int ix = 0; ix < Mx; ++ix) {
+            double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
+            k[(size_t)iy * Mx + ix] = hypot(kx, ky);
+        }
+    }
+    double dk = TURB_TWO_PI / ((double)N * d->s), h = TURB_TWO_PI / d->M2;
+    for (int iy = 0; iy < N; ++iy)
+        for (int ix = 0; ix < N; ++ix) k[n_hi + (size_t)iy * N + ix] = dk * hypot(turb__wrap(ix, N), turb__wrap(iy, N));
+    for (int a = 0; a < side; ++a)
+        for (int b = 0; b < side; ++b) k[n_hi + n_lo + (size_t)a * side + b] = h * hypot(a - J, b - J);
+    *out = k;
+    *n = n_hi + n_lo + nw;
+    return TURB_OK;
+}
+
+/* Fractional index of k in the increasing table t[0..n-1], clamped to [0, n - 1]. */
+static float table_position(const double *t, int n, double k)
+{
+    if (!(k > t[0])) return 0.0f;
+    if (k >= t[n - 1]) return (float)(n - 1) - 1e-3f; /* stays inside the last interval's reads */
+    int lo = 0, hi = n - 1;
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (t[mid] <= k) lo = mid;
+        else hi = mid;
+    }
+    return (float)lo + (float)((k - t[lo]) / (t[hi] - t[lo]));
+}
+
+turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, const double *k_tab,
+                                     const double *mix)
+{
+    if (ts->flow) return turb__fail(TURB_ERR_INVALID_ARG, "depth: the joint draw of range planes needs independent "
+                                                       "frames (frozen flow with depth is not built)");
+    if (ts->joint) return turb__fail(TURB_ERR_INTERNAL, "depth: the plan already draws jointly");
+    if (n_tab < 2) return turb__fail(TURB_ERR_INTERNAL, "depth: the coherence table needs two wavenumbers");
+    turb_context *ctx = ts->env.ctx;
+    struct turb__depth_joint *j = calloc(1, sizeof *j);
+    double *k = NULL;
+    float *pos = NULL, *m = NULL;
+    size_t n = 0, np = (size_t)plane + 1;
+    turb_status st;
+    if (!j) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
+    j->plane = plane;
+    if ((st = turb__ts_block_wavenumbers(ts, &k, &n)) != TURB_OK) goto out;
+    pos = malloc(sizeof(float) * n);
+    m = malloc(sizeof(float) * (size_t)n_tab * np);
+    if (!pos || !m) {
+        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
+        goto out;
+    }
+    for (size_t c = 0; c < n; ++c) pos[c] = table_position(k_tab, n_tab, k[c]);
+    for (size_t i = 0; i < (size_t)n_tab * np; ++i) m[i] = (float)mix[i];
+    cl_int err;
+    const turb__ts_design *d = &ts->d;
+    size_t part[3] = {(size_t)d->Mhx * d->Mhy, (size_t)d->N * d->N, (size_t)ts->side * ts->side}, off = 0;
+    for (int i = 0; i < 3; off += part[i], ++i) {
+        j->pos[i] = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * part[i],
+                                        pos + off, &err);
+        if (err != CL_SUCCESS) {
+            st = turb__cl_fail(err, "clCreateBuffer (depth: cell positions)");
+            goto out;
+        }
+    }
+    j->mix = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                                 sizeof(float) * (size_t)n_tab * np, m, &err);
+    if (err != CL_SUCCESS) {
+        st = turb__cl_fail(err, "clCreateBuffer (depth: coherence factor)");
+        goto out;
+    }
+    if ((st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter", NULL, &j->k_filter)) ||
+        (st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves", NULL, &j->k_waves)))
+        goto out;
+    ts->joint = j;
+    j = NULL;
+out:
+    turb__depth_joint_free(j);
+    free(k), free(pos), free(m);
+    return st;
+}
+
+turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t pair)
+{
+    struct turb__depth_joint *j = ts->joint;
+    cl_command_queue q = ts->env.ctx->queue;
+    const turb__ts_design *d = &ts->d;
+    size_t n_hi = (size_t)d->Mhx * d->Mhy, n_lo = (size_t)d->N * d->N;
+    cl_ulong s = seed, pr = (cl_ulong)pair, first_hi = 0, first_lo = n_hi;
+    cl_uint cells_hi = (cl_uint)n_hi, cells_lo = (cl_uint)n_lo, plane = (cl_uint)j->plane;
+    cl_uint first_w = (cl_uint)(n_hi + n_lo), nw = (cl_uint)(ts->side * ts->side);
+    size_t g_hi = (n_hi + 7) / 8, g_lo = (n_lo + 7) / 8, gw = nw;
+    turb_status st;
+    if ((st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi), TURB_ARG(ts->filt),
+                          TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane), TURB_ARG(j->pos[0]),
+                          TURB_ARG(j->mix))) ||
+        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo), TURB_ARG(ts->lfilt),
+                          TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane), TURB_ARG(j->pos[1]),
+                          TURB_ARG(j->mix))) ||
+        (st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
+                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->pos[2]), TURB_ARG(j->mix))))
+        return st;
+    return TURB_OK;
+}
+
+void turb__depth_joint_free(struct turb__depth_joint *j)
+{
+    if (!j) return;
+    for (int i = 0; i < 3; ++i)
+        if (j->pos[i]) clReleaseMemObject(j->pos[i]);
+    if (j->mix) clReleaseMemObject(j->mix);
+    if (j->k_filter) clReleaseKernel(j->k_filter);
+    if (j->k_waves) clReleaseKernel(j->k_waves);
+    free(j);
+}

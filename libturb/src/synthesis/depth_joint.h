@@ -1,0 +1,34 @@
+/* Joint draw of range planes on the two-scale method (docs/depth.md, "Joint
+ * draw"; kernels/depth.cl). A two-scale plan with a joint hook draws, in every
+ * cell of its three parts, the mixed noise zeta_p = sum_{q<=p} M_pq(|k|) z_q
+ * instead of its own noise z_p; the rest of its frame is unchanged. */
+#ifndef TURB_DEPTH_JOINT_H
+#define TURB_DEPTH_JOINT_H
+
+#include "synthesis/two_scale.h"
+
+struct turb__depth_joint {
+    int plane;           /* p: the plan mixes the noises of streams 0 .. p */
+    cl_mem pos[3];       /* per cell of the high grid, the coarse grid, the waves: fractional table index */
+    cl_mem mix;          /* n_tab x (p + 1): row p of M at the table's wavenumbers */
+    cl_kernel k_filter, k_waves;
+};
+
+/* |k| [rad/px] of every noise block of a two-scale plan, in block order: the
+ * high cells (FFT order), the coarse cells, then the waves (n_hi + n_lo + n_w
+ * values, caller frees). */
+turb_status turb__ts_block_wavenumbers(const turb__two_scale *ts, double **k, size_t *n);
+
+/* Attach the hook to a two-scale plan of independent frames: plane p, the
+ * table's n_tab increasing wavenumbers k_tab (k_tab[0] > 0 serves every |k|
+ * below it, the last every |k| above it) and row p of M there, mix[i (p + 1) + q]. */
+turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, const double *k_tab,
+                                     const double *mix);
+
+/* The noise + filter of the frame pair (both grids and the waves), in place of
+ * the plan's own (two_scale_device.c calls it when ts->joint is set). */
+turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t pair);
+
+void turb__depth_joint_free(struct turb__depth_joint *j);
+
+#endif
