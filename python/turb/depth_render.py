@@ -37,12 +37,19 @@ PLANE_FLOOR = 0.01
 #: 1e-3 needs 17; either is far below what one shared noise misses against the two-range
 #: physics (0.41 at 200 m against 2000 m, fig10), so the cheaper one is the default.
 DEFAULT_DEPTH_TOLERANCE = 1e-2
-#: How the planes' fields share noise: "shared", one noise for the whole path (each plane
-#: the same white noise filtered by its range's spectrum); "slabs", one noise per slab of
-#: the path between consecutive planes (plane p sums slabs 1..p: P(P+1)/2 syntheses).
-DEPTH_NOISE = ("shared", "slabs")
+#: How the planes' fields share noise: "joint", P noises mixed per Fourier cell by the
+#: Cholesky factor of the planes' coherence (the C depth plan, docs/depth.md "Joint draw":
+#: the two-range cross-spectrum between planes); "shared", one noise for the whole path
+#: (each plane the same white noise filtered by its range's spectrum); "slabs", one noise
+#: per slab of the path between consecutive planes (plane p sums slabs 1..p: P(P+1)/2
+#: syntheses).
+DEPTH_NOISE = ("joint", "shared", "slabs")
 #: Most planes "slabs" picks from the tolerance (17 planes would be 153 syntheses).
 SLAB_MAX_PLANES = 5
+#: Most planes "joint" picks from the tolerance: 5 planes cost 5 syntheses, and judging a
+#: plane set against the physics costs a two-range table per pair of its 2P - 1 ranges
+#: (0.4 s each: 45 pairs at 5 planes, 153 at 9).
+JOINT_MAX_PLANES = 5
 #: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
 NESTED_PLANES = (2, 3, 5, 9, 17)
 
@@ -283,22 +290,28 @@ def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
 
 
 def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "int | None",
-                  max_planes: int, slabs: bool = False) -> "tuple[RangePlanes, float, bool]":
+                  max_planes: int, slabs: bool = False, joint: bool = False) -> "tuple[RangePlanes, float, bool]":
     """The plane set: the given count, or the first of NESTED_PLANES (up to max_planes)
     whose interpolation error is <= tol. Returns (planes, error, met). slabs: each set
-    gets its own model with one noise per slab between its planes."""
+    gets its own model with one noise per slab between its planes. joint: the planes are
+    drawn jointly (turb.depth_joint.JointPlanes; the error is against the physics)."""
     def model_for(R):
         if not slabs:
             return model
         return RangeModel(model.params, model.lags, slabs_of(R), model.hankel, model._sigma)
+    if joint:
+        from .depth_joint import JointPlanes
+        Planes = lambda m, R: JointPlanes(m, R)  # noqa: E731
+    else:
+        Planes = RangePlanes
     if hi <= lo * (1 + 1e-12):
-        rp = RangePlanes(model_for([hi]), [hi])
+        rp = Planes(model_for([hi]), [hi])
         return rp, 0.0, True
     counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
     best = None
     for P in counts:
         R = plane_set(lo, hi, P)
-        rp = RangePlanes(model_for(R), R)
+        rp = Planes(model_for(R), R)
         err = rp.interpolation_error()
         best = (rp, err)
         if err <= tol:
@@ -363,7 +376,7 @@ class DepthSimulator:
         if depth_noise not in DEPTH_NOISE:
             raise ValueError(f"depth_noise = {depth_noise!r}: must be one of {list(DEPTH_NOISE)}")
         self.depth_noise = depth_noise
-        slabs = depth_noise == "slabs"
+        slabs, joint = depth_noise == "slabs", depth_noise == "joint"
         if depth_tolerance is None:
             depth_tolerance = DEFAULT_DEPTH_TOLERANCE
         if isinstance(depth_tolerance, bool) or not isinstance(depth_tolerance, numbers.Real):
@@ -387,11 +400,16 @@ class DepthSimulator:
         else:
             lo, hi = max(float(pos.min()), PLANE_FLOOR * L), float(pos.max())
             lo = min(lo, hi)
+            cap = SLAB_MAX_PLANES if slabs else JOINT_MAX_PLANES if joint else max_planes
             rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes,
-                                         min(max_planes, SLAB_MAX_PLANES) if slabs else max_planes, slabs)
+                                         min(max_planes, cap), slabs, joint)
             self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
             self.depth_interpolation_error, self.depth_tolerance_met = err, met
-        self._build(params, shape, tolerance, seed, context, measure_error, profile)
+        self._dplan = None
+        if joint and len(self.planes):
+            self._build_joint(params, shape, tolerance, context, measure_error, profile)
+        else:
+            self._build(params, shape, tolerance, seed, context, measure_error, profile)
         # per-pixel weights of the planes
         P = len(self.planes)
         self._W = np.zeros((P,) + tuple(shape), np.float32)
@@ -409,6 +427,19 @@ class DepthSimulator:
         if measure_error and P:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
         self.depth_seconds = time.perf_counter() - t0
+
+    def _build_joint(self, params, shape, tolerance, context, measure_error, profile):
+        """The C depth plan (turb_depth_plan_create: the planes' plans on one grid design, the
+        coherence table); then the error model takes the coherence it realises."""
+        from .depth_joint import JointPlane
+        d = dict(params._inputs)
+        d["cn2_profile"] = None
+        self._dplan = _turb.DepthPlan(context._ctx, d, shape[0], shape[1], float(tolerance), bool(measure_error),
+                                      bool(profile), [float(r) for r in self.planes])
+        self._plane_sims = [JointPlane(self._dplan, p) for p in range(len(self.planes))]
+        self._sims = []
+        self._rp.set_coherence(self._dplan.coherence,
+                               0.99 * 2 * math.pi / self._plane_sims[0].info["wave_lattice_period"])
 
     def _build(self, params, shape, tolerance, seed, context, measure_error, profile):
         """The plans: per plane one (shared noise) or one per slab it crosses (slabs), all with
@@ -457,6 +488,11 @@ class DepthSimulator:
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
         out = np.zeros(self.shape + (2,), np.float32)
+        if self._dplan is not None:
+            fields = self._dplan.fields(s, index)
+            for p in self._used:
+                out += self._W[p][..., None] * fields[p]
+            return out
         for p in self._used:
             out += self._W[p][..., None] * self._plane_field(p, s, index)
         return out
@@ -473,6 +509,8 @@ class DepthSimulator:
         from .simulator import _index, _seed
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
+        if self._dplan is not None:
+            return self._dplan.fields(s, index)
         return np.stack([self._plane_field(p, s, index) for p in range(len(self._sims))]) if self._sims else \
             np.zeros((0,) + self.shape + (2,), np.float32)
 
@@ -507,13 +545,18 @@ class DepthSimulator:
         if self._rp is None or min(range1, range2) == 0:
             z = np.zeros(len(self._model.lags))
             return np.array(self._model.lags), z, z.copy()
-        bp, bq = self._model.cov(self._rp.blended_amplitude(range1), self._rp.blended_amplitude(range2))
+        if self._dplan is not None:
+            bp, bq = self._rp.blend_cov(range1, range2)
+        else:
+            bp, bq = self._model.cov(self._rp.blended_amplitude(range1), self._rp.blended_amplitude(range2))
         return np.array(self._model.lags), bp, bq
 
     def plan_report(self) -> str:
         """The range planes, the measured range errors, then the first plane's report."""
         err = "not measured" if math.isnan(self.depth_error) else f"{self.depth_error:.3g}"
         noise = ("sharing one noise" if self.depth_noise == "shared" else
+                 "drawn jointly (P noises mixed per Fourier cell by the Cholesky factor of the planes' "
+                 "coherence)" if self.depth_noise == "joint" else
                  f"one noise per slab between planes ({len(self._plane_sims)} syntheses)")
         head = (f"depth (docs/depth.md): {len(self.planes)} range plane(s) at "
                 f"{', '.join(f'{r:.4g}' for r in self.planes)} m {noise}, linear in log R and "
@@ -545,7 +588,7 @@ def depth_simulator_class():
                      max_memory: "int | None" = None, sensor: Any = None, wavelengths: Any = None,
                      exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                      depth_tolerance: "float | None" = None, depth_planes: "int | None" = None,
-                     max_planes: int = 17, depth_noise: str = "shared"):
+                     max_planes: int = 17, depth_noise: str = "joint"):
             self._plane_sims = []
             self._plan = None
             if not isinstance(params, Params):
@@ -605,6 +648,8 @@ def depth_simulator_class():
             sims, self._plane_sims = getattr(self, "_plane_sims", []), []
             for s in sims:
                 s.close()
+            if getattr(self, "_dplan", None) is not None:
+                self._dplan.close()
             self._closed = True
 
         def _live(self):

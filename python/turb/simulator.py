@@ -237,7 +237,7 @@ class Simulator:
         its ray (>= 0; inf or anything beyond ``params.distance`` takes the field at the
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
-        range, spherical geometry, one shared noise) are blended per pixel, linear in log R
+        range, spherical geometry, drawn jointly: depth_noise) are blended per pixel, linear in log R
         and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind,
         sensor, wavelengths or exposure yet. The attributes ``planes``,
         ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
@@ -249,10 +249,13 @@ class Simulator:
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional
-        Most planes the tolerance may ask for (1..64, default 17; 5 with ``"slabs"``).
-    depth_noise : {"shared", "slabs"}, optional
-        ``"shared"`` (default): every plane filters the same white noise (one synthesis per
-        plane); ``"slabs"``: one noise per slab of the path between consecutive planes, so
+        Most planes the tolerance may ask for (1..64, default 17; 5 with ``"joint"`` and ``"slabs"``).
+    depth_noise : {"joint", "shared", "slabs"}, optional
+        ``"joint"`` (default): the planes are drawn jointly on the device, P noises mixed per
+        Fourier cell by the Cholesky factor of the planes' two-range coherence, so two
+        planes have the physics' cross-spectrum (one synthesis per plane; at most 5 planes
+        from the tolerance); ``"shared"``: every plane filters the same white noise (one
+        synthesis per plane; too coherent between ranges); ``"slabs"``: one noise per slab of the path between consecutive planes, so
         that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
         the two-range physics, see ``depth_error``).
 
@@ -296,7 +299,7 @@ class Simulator:
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
-                 depth_noise: str = "shared"):
+                 depth_noise: str = "joint"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):

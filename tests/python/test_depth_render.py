@@ -119,7 +119,7 @@ def test_planes_honour_the_depth_tolerance(p, ctx):
     and the interpolation error is measured against an independent blend (here in numpy)."""
     L = p.distance
     d = np.tile(np.geomspace(0.1 * L, L, SHAPE[1]), (SHAPE[0], 1))
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_tolerance=0.04)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_tolerance=0.04, depth_noise="shared")
     assert sim.depth_tolerance_met and sim.depth_interpolation_error <= 0.04
     assert len(sim.planes) == 3 and sim.planes[0] == pytest.approx(0.1 * L) and sim.planes[-1] == L
     m = sim._model
@@ -148,7 +148,7 @@ def test_monte_carlo_against_the_realised_two_range_covariance(p, ctx):
     L = p.distance
     d = np.empty(SHAPE)
     d[:, :16], d[:, 16:32], d[:, 32:] = 0.2 * L, 0.45 * L, L
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=11)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=11, depth_noise="shared")
     assert list(sim.planes) == pytest.approx([0.2 * L, L])
     # (column 1, range 1, column 2, range 2): separations along x in ERROR_LAGS
     pairs = [(12, 0.2, 16, 0.45, 4), (14, 0.2, 16, 0.45, 2), (30, 0.45, 32, 1.0, 2), (15, 0.2, 31, 0.45, 16),
@@ -215,7 +215,7 @@ def test_depth_edge_has_no_seam(p, ctx):
     L = p.distance
     d = np.full(SHAPE, np.inf)
     d[8:24, 10:30] = 0.1 * L
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, seed=7, depth_planes=2)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, seed=7, depth_planes=2, depth_noise="shared")
     near, far = flat(p, 0.1 * L, ctx, seed=7), flat(p, L, ctx, seed=7)
     obj = d < L
     for i in (0, 1):
@@ -233,7 +233,7 @@ def test_depth_edge_has_no_seam(p, ctx):
 def test_reported_errors(p, ctx):
     L = p.distance
     d = np.tile(np.geomspace(0.2 * L, L, SHAPE[1]), (SHAPE[0], 1))
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, depth_planes=3)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, depth_planes=3, depth_noise="shared")
     rep = sim.plan_report()
     assert "3 range plane(s)" in rep and "interpolation error" in rep and "two-range physics" in rep
     assert np.isfinite(sim.depth_error) and sim.info["depth_error"] == sim.depth_error

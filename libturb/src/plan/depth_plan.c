@@ -19,18 +19,23 @@ struct turb_depth_plan {
     double *M;     /* n_tab x P x P: the unit-row lower factor of C at each node */
 };
 
-/* The table's wavenumbers [rad/px]: from half the wave lattice's spacing
- * (serving the origin's moment correction too) geometric at 40 per decade up to
- * K_GEOM, then steps of DK_LIN up to the pixel grid's corner pi sqrt 2. The
- * coherence of ranges R1 < R2 oscillates like the beat cos(y1 - y2) of
- * docs/depth.md, period 2 pi (2 R1 / L) / f theta_D(L) in k; DK_LIN is 1/40 of it
- * at fig10's 200 m against 2000 m (f theta_D = 6.3 px: period 0.1 rad/px). */
+/* The table's wavenumbers [rad/px]. Node 0 is k = 0: the origin of the wave lattice
+ * (its moment correction) carries the power of |k| < h/2, so node 0 holds the coherence
+ * of that power, sum S_pq k dk / sqrt(sum S_pp k dk sum S_qq k dk) over the disc of the
+ * origin cell's area (radius h / sqrt(pi), N_ORIGIN points geometric in k). Every other
+ * cell has |k| >= h (the lattice spacing; the grids' spacings are larger), so nodes 1..
+ * run geometric at 40 per decade from 0.99 h to K_GEOM, then in steps of DK_LIN up to
+ * the pixel grid's corner pi sqrt 2. The coherence of R1 < R2 oscillates like the beat
+ * cos(y1 - y2) of docs/depth.md, period 2 pi (2 R_1 / L) / f theta_D in k: 0.63 rad/px
+ * at fig10 (f theta_D = 2 px), 200 m against 2000 m; DK_LIN resolves it 250 times. */
 #define K_GEOM 0.05
 #define DK_LIN 0.0025
+#define N_ORIGIN 32
 
 static int table_nodes(double k0, double k1, double *k)
 {
-    int n = 0;
+    int n = 1;
+    if (k) k[0] = 0.0;
     double r = pow(10.0, 1.0 / 40);
     for (double x = k0; x < K_GEOM; x *= r) {
         if (k) k[n] = x;
@@ -74,53 +79,61 @@ static void unit_factor(int P, const double *C, double *L)
     L[0] = 1.0; /* plane 0 is its own flat field */
 }
 
-static turb_status coherence_table(turb_depth_plan *dp, const turb_params *params, const double *ranges, double k0,
+/* h: the wave lattice's spacing; k1: the largest |k| of a cell. */
+static turb_status coherence_table(turb_depth_plan *dp, const turb_params *params, const double *ranges, double h,
                                    double k1)
 {
-    int P = dp->P, n = table_nodes(k0, k1, NULL), npair = P * (P + 1) / 2;
+    int P = dp->P, n = table_nodes(0.99 * h, k1, NULL), npair = P * (P + 1) / 2, ns = N_ORIGIN + n - 1;
     dp->n_tab = n;
     dp->k_tab = malloc(sizeof(double) * n);
     dp->M = malloc(sizeof(double) * (size_t)n * P * P);
-    size_t m = (size_t)n * npair;
+    size_t m = (size_t)ns * npair;
     double *k = malloc(sizeof(double) * m), *r1 = malloc(sizeof(double) * m), *r2 = malloc(sizeof(double) * m),
-           *S = malloc(sizeof(double) * m), *C = malloc(sizeof(double) * P * P);
-    turb_status st = TURB_OK;
-    if (!dp->k_tab || !dp->M || !k || !r1 || !r2 || !S || !C) {
-        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: coherence table)");
-        goto out;
-    }
-    table_nodes(k0, k1, dp->k_tab);
-    /* grouped by pair: turb_depth_spectrum builds one table per consecutive pair */
+           *S = malloc(sizeof(double) * m), *C = malloc(sizeof(double) * P * P), *I = malloc(sizeof(double) * npair);
     int *pi = malloc(sizeof(int) * npair * 2);
-    if (!pi) {
+    turb_status st = TURB_OK;
+    if (!dp->k_tab || !dp->M || !k || !r1 || !r2 || !S || !C || !I || !pi) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: coherence table)");
         goto out;
     }
+    table_nodes(0.99 * h, k1, dp->k_tab);
+    /* the origin disc: the trapezoid rule in ln k of S k^2 from 1e-6 rho to rho (S ~ 1/k
+     * at small k, so the integrand vanishes like k below) */
+    double rho = h / sqrt(TURB_PI), lq = log(1e-6), kq[N_ORIGIN], wq[N_ORIGIN];
+    for (int i = 0; i < N_ORIGIN; ++i) {
+        kq[i] = rho * exp(lq * (1.0 - (double)i / (N_ORIGIN - 1)));
+        wq[i] = (i == 0 || i == N_ORIGIN - 1 ? 0.5 : 1.0) * kq[i] * kq[i];
+    }
+    /* grouped by pair: turb_depth_spectrum builds one table per consecutive pair */
     for (int p = 0, c = 0; p < P; ++p)
         for (int q = 0; q <= p; ++q, ++c) {
             pi[2 * c] = p, pi[2 * c + 1] = q;
-            for (int i = 0; i < n; ++i) {
-                size_t j = (size_t)c * n + i;
-                k[j] = dp->k_tab[i], r1[j] = ranges[p], r2[j] = ranges[q];
+            for (int i = 0; i < ns; ++i) {
+                size_t j = (size_t)c * ns + i;
+                k[j] = i < N_ORIGIN ? kq[i] : dp->k_tab[i - N_ORIGIN + 1], r1[j] = ranges[p], r2[j] = ranges[q];
             }
         }
-    st = turb_depth_spectrum(params, m, k, r1, r2, S);
-    if (st == TURB_OK)
-        for (int i = 0; i < n; ++i) {
-            double dg[TURB_DEPTH_MAX_PLANES];
-            for (int p = 0; p < P; ++p) dg[p] = sqrt(fmax(S[(size_t)(p * (p + 1) / 2 + p) * n + i], 0.0));
-            for (int c = 0; c < npair; ++c) {
-                int p = pi[2 * c], q = pi[2 * c + 1];
-                double den = dg[p] * dg[q], v = S[(size_t)c * n + i];
-                /* a plane without power at this k (none at k -> inf) is drawn alone */
-                double coh = p == q ? 1.0 : den > 0 && isfinite(den) && isfinite(v) ? fmin(1.0, fmax(-1.0, v / den)) : 0.0;
-                C[p * P + q] = C[q * P + p] = coh;
-            }
-            unit_factor(P, C, dp->M + (size_t)i * P * P);
+    if ((st = turb_depth_spectrum(params, m, k, r1, r2, S)) != TURB_OK) goto out;
+    for (int c = 0; c < npair; ++c) {
+        I[c] = 0;
+        for (int i = 0; i < N_ORIGIN; ++i) I[c] += wq[i] * S[(size_t)c * ns + i];
+    }
+    for (int i = 0; i < n; ++i) {
+        double dg[TURB_DEPTH_MAX_PLANES];
+#define S_AT(c) (i == 0 ? I[c] : S[(size_t)(c) * ns + N_ORIGIN + i - 1])
+        for (int p = 0; p < P; ++p) dg[p] = sqrt(fmax(S_AT(p * (p + 1) / 2 + p), 0.0));
+        for (int c = 0; c < npair; ++c) {
+            int p = pi[2 * c], q = pi[2 * c + 1];
+            double den = dg[p] * dg[q], v = S_AT(c);
+            /* a plane without power at this k is drawn alone */
+            double coh = p == q ? 1.0 : den > 0 && isfinite(den) && isfinite(v) ? fmin(1.0, fmax(-1.0, v / den)) : 0.0;
+            C[p * P + q] = C[q * P + p] = coh;
         }
-    free(pi);
+#undef S_AT
+        unit_factor(P, C, dp->M + (size_t)i * P * P);
+    }
 out:
-    free(k), free(r1), free(r2), free(S), free(C);
+    free(k), free(r1), free(r2), free(S), free(C), free(I), free(pi);
     return st;
 }
 
@@ -145,10 +158,10 @@ static turb_status check_args(turb_context *ctx, const turb_params *params, int 
 {
     if (!ctx) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: ctx is NULL");
     if (!params) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: params is NULL");
-    if (!ranges) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: ranges is NULL");
     if (n_planes < 1 || n_planes > TURB_DEPTH_MAX_PLANES)
         return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: n_planes = %d, must be in 1..%d", n_planes,
                           TURB_DEPTH_MAX_PLANES);
+    if (!ranges) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: ranges is NULL");
     if (height < 1 || width < 1)
         return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_create: height, width = %d, %d, must be >= 1", height,
                           width);
@@ -239,7 +252,7 @@ turb_status turb_depth_plan_create(turb_context *ctx, const turb_params *params,
         }
     /* the table spans every cell's |k|: the wave lattice's spacing to the pixel grid's corner */
     const turb__two_scale *ts0 = dp->planes[0]->method;
-    if ((st = coherence_table(dp, &base, ranges, 0.5 * TURB_TWO_PI / ts0->d.M2, TURB_PI * sqrt(2.0))) != TURB_OK)
+    if ((st = coherence_table(dp, &base, ranges, TURB_TWO_PI / ts0->d.M2, TURB_PI * sqrt(2.0))) != TURB_OK)
         goto fail;
     double *row = malloc(sizeof(double) * (size_t)dp->n_tab * n_planes);
     if (!row) {

@@ -20,8 +20,8 @@ struct turb__depth_joint {
 turb_status turb__ts_block_wavenumbers(const turb__two_scale *ts, double **k, size_t *n);
 
 /* Attach the hook to a two-scale plan of independent frames: plane p, the
- * table's n_tab increasing wavenumbers k_tab (k_tab[0] > 0 serves every |k|
- * below it, the last every |k| above it) and row p of M there, mix[i (p + 1) + q]. */
+ * table's n_tab increasing wavenumbers k_tab (k_tab[0] = 0: the
+ * origin; the last serves every |k| above it) and row p of M there, mix[i (p + 1) + q]. */
 turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, const double *k_tab,
                                      const double *mix);
 
