@@ -9,7 +9,7 @@ host frame out, scatter warp) after two warm-up frames; times are medians of --r
 Prints the device, the planes, the range errors (interpolation, and against the two-range
 physics), plan times and the ratio. Asserts nothing.
 
-Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise shared,slabs] [--repeat 7]
+Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs] [--repeat 7]
 """
 
 import argparse
@@ -51,7 +51,7 @@ def main():
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--noise", default="shared", help="comma list of depth_noise modes (shared, slabs)")
+    ap.add_argument("--noise", default="joint,shared", help="comma list of depth_noise modes (joint, shared, slabs)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
     ctx = turb.Context()
