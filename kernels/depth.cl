@@ -11,88 +11,55 @@
  * every plane is marginally its flat field, and plane 0 is the flat field of
  * seed itself bit for bit (M_00 = 1).
  *
- * M is tabulated on the host at n_tab wavenumbers; pos[c] is the cell's
- * fractional table index (plan work), mix the plane's rows (p + 1 entries per
- * node). Between nodes the row is interpolated linearly and rescaled to unit
- * norm, so the plane's variance stays exact. */
+ * M is tabulated on the host at a set of wavenumbers and interpolated there
+ * to every cell (plan work): w[q * stride + c] is entry q of the cell's unit row
+ * (stride: the cell count rounded up to 8). */
 
 /* noise.cl is prepended by the host. */
 
 #define TURB_DEPTH_GOLDEN 0x9E3779B97F4A7C15UL
 
-/* Entry q of the plane's row of M at fractional table index u (linear between nodes). */
-inline float turb_depth_weight(__global const float *mix, uint np, float u, uint q)
-{
-    uint i = (uint)u;
-    float f = u - (float)i;
-    return (1.0f - f) * mix[i * np + q] + f * mix[(i + 1) * np + q];
-}
-
-/* The factor that rescales a row of squared norm n to unit norm: exactly 1 on
- * the nodes' unit rows (plane 0 stays bit for bit the flat field), 0 for an
- * all-zero row. */
-inline float turb_depth_unit(float n)
-{
-    return n == 1.0f ? 1.0f : n > 0.0f ? rsqrt(n) : 0.0f;
-}
-
-/* As synth_apply_filter (filt: Fxx, Fxy, Fyy per cell), with the mixed noise. */
+/* As synth_apply_filter (filt: Fxx, Fxy, Fyy per cell), with the mixed noise:
+ * eight cells per work-item, their weights one float8 per stream. */
 __kernel void depth_joint_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
                                  __global float2 *ex, __global float2 *ey, ulong first_block, uint plane,
-                                 __global const float *pos, __global const float *mix)
+                                 __global const float *w, uint stride)
 {
     uint c0 = get_global_id(0) * 8;
     if (c0 >= n_cells) return;
-    uint np = plane + 1;
-    float2 z1[8], z2[8];
-    float nrm[8], u[8];
-    for (uint l = 0; l < 8; ++l) {
-        z1[l] = z2[l] = (float2)(0.0f, 0.0f);
-        nrm[l] = 0.0f;
-        u[l] = c0 + l < n_cells ? pos[c0 + l] : 0.0f;
-    }
-    for (uint q = 0; q < np; ++q) {
+    float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
+    for (uint q = 0; q <= plane; ++q) {
         float8 x0, x1, x2, x3;
         turb_gauss4x8(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x0, &x1, &x2, &x3);
-        float a[8], b[8], c[8], d[8];
-        vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
-        for (uint l = 0; l < 8; ++l) {
-            float w = turb_depth_weight(mix, np, u[l], q);
-            z1[l] += w * (float2)(a[l], b[l]);
-            z2[l] += w * (float2)(c[l], d[l]);
-            nrm[l] += w * w;
-        }
+        float8 m = vload8(0, w + (size_t)q * stride + c0);
+        y0 += m * x0, y1 += m * x1, y2 += m * x2, y3 += m * x3;
     }
+    float a[8], b[8], c[8], d[8];
+    vstore8(y0, 0, a), vstore8(y1, 0, b), vstore8(y2, 0, c), vstore8(y3, 0, d);
     for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {
         uint k = c0 + l;
-        float g = turb_depth_unit(nrm[l]);
         float4 f = filt[k];
-        float2 a = g * z1[l], b = g * z2[l];
-        ex[k] = f.x * a + f.y * b;
-        ey[k] = f.y * a + f.z * b;
+        float2 z1 = (float2)(a[l], b[l]), z2 = (float2)(c[l], d[l]);
+        ex[k] = f.x * z1 + f.y * z2;
+        ey[k] = f.y * z1 + f.z * z2;
     }
 }
 
 /* As synth_wave_coefficients, with the mixed noise. */
 __kernel void depth_joint_waves(ulong seed, ulong pair, uint first_block, uint n_waves,
                                 __global const float4 *wfilt, __global float2 *coef, uint plane,
-                                __global const float *pos, __global const float *mix)
+                                __global const float *w, uint stride)
 {
-    uint w = get_global_id(0);
-    if (w >= n_waves) return;
-    uint np = plane + 1;
-    float u = pos[w], nrm = 0.0f;
+    uint i = get_global_id(0);
+    if (i >= n_waves) return;
     float2 z1 = (float2)(0.0f, 0.0f), z2 = z1;
-    for (uint q = 0; q < np; ++q) {
-        float4 g = turb_gauss4(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + w);
-        float m = turb_depth_weight(mix, np, u, q);
+    for (uint q = 0; q <= plane; ++q) {
+        float4 g = turb_gauss4(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + i);
+        float m = w[(size_t)q * stride + i];
         z1 += m * (float2)(g.x, g.y);
         z2 += m * (float2)(g.z, g.w);
-        nrm += m * m;
     }
-    float s = turb_depth_unit(nrm);
-    z1 *= s, z2 *= s;
-    float4 f = wfilt[w];
-    coef[2 * w] = f.x * z1 + f.y * z2;
-    coef[2 * w + 1] = f.y * z1 + f.z * z2;
+    float4 f = wfilt[i];
+    coef[2 * i] = f.x * z1 + f.y * z2;
+    coef[2 * i + 1] = f.y * z1 + f.z * z2;
 }

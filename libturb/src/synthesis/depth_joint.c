@@ -33,7 +33,7 @@ turb_status turb__ts_block_wavenumbers(const turb__two_scale *ts, double **out, 
     return TURB_OK;
 }
 
-/* Fractional index of k in the increasing table t[0..n-1], clamped to [0, n - 1]. */
+/* Fractional index of k in the increasing table t[0..n-1] (t[0] = 0), clamped to [0, n - 1]. */
 static float table_position(const double *t, int n, double k)
 {
     if (!(k > t[0])) return 0.0f;
@@ -57,36 +57,42 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
     turb_context *ctx = ts->env.ctx;
     struct turb__depth_joint *j = calloc(1, sizeof *j);
     double *k = NULL;
-    float *pos = NULL, *m = NULL;
+    float *w = NULL;
     size_t n = 0, np = (size_t)plane + 1;
     turb_status st;
     if (!j) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
     j->plane = plane;
     if ((st = turb__ts_block_wavenumbers(ts, &k, &n)) != TURB_OK) goto out;
-    pos = malloc(sizeof(float) * n);
-    m = malloc(sizeof(float) * (size_t)n_tab * np);
-    if (!pos || !m) {
-        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
-        goto out;
-    }
-    for (size_t c = 0; c < n; ++c) pos[c] = table_position(k_tab, n_tab, k[c]);
-    for (size_t i = 0; i < (size_t)n_tab * np; ++i) m[i] = (float)mix[i];
-    cl_int err;
     const turb__ts_design *d = &ts->d;
     size_t part[3] = {(size_t)d->Mhx * d->Mhy, (size_t)d->N * d->N, (size_t)ts->side * ts->side}, off = 0;
     for (int i = 0; i < 3; off += part[i], ++i) {
-        j->pos[i] = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * part[i],
-                                        pos + off, &err);
-        if (err != CL_SUCCESS) {
-            st = turb__cl_fail(err, "clCreateBuffer (depth: cell positions)");
+        size_t stride = (part[i] + 7) / 8 * 8;
+        j->stride[i] = (cl_uint)stride;
+        free(w);
+        w = calloc(np * stride, sizeof(float));
+        if (!w) {
+            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
             goto out;
         }
-    }
-    j->mix = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
-                                 sizeof(float) * (size_t)n_tab * np, m, &err);
-    if (err != CL_SUCCESS) {
-        st = turb__cl_fail(err, "clCreateBuffer (depth: coherence factor)");
-        goto out;
+        /* the row of M at the cell's |k|: linear between the table's nodes, then unit norm */
+        for (size_t c = 0; c < part[i]; ++c) {
+            float u = table_position(k_tab, n_tab, k[off + c]);
+            int t = (int)u;
+            double f = (double)u - t, row[TURB_DEPTH_JOINT_MAX], nrm = 0;
+            for (size_t q = 0; q < np; ++q) {
+                row[q] = (1 - f) * mix[t * np + q] + f * mix[(t + 1) * np + q];
+                nrm += row[q] * row[q];
+            }
+            double g = nrm == 1.0 ? 1.0 : nrm > 0 ? 1.0 / sqrt(nrm) : 0.0;
+            for (size_t q = 0; q < np; ++q) w[q * stride + c] = (float)(g * row[q]);
+        }
+        cl_int err;
+        j->w[i] = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                                      sizeof(float) * np * stride, w, &err);
+        if (err != CL_SUCCESS) {
+            st = turb__cl_fail(err, "clCreateBuffer (depth: cell weights)");
+            goto out;
+        }
     }
     if ((st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter", NULL, &j->k_filter)) ||
         (st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves", NULL, &j->k_waves)))
@@ -95,7 +101,7 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
     j = NULL;
 out:
     turb__depth_joint_free(j);
-    free(k), free(pos), free(m);
+    free(k), free(w);
     return st;
 }
 
@@ -111,13 +117,14 @@ turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t
     size_t g_hi = (n_hi + 7) / 8, g_lo = (n_lo + 7) / 8, gw = nw;
     turb_status st;
     if ((st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi), TURB_ARG(ts->filt),
-                          TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane), TURB_ARG(j->pos[0]),
-                          TURB_ARG(j->mix))) ||
+                          TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane), TURB_ARG(j->w[0]),
+                          TURB_ARG(j->stride[0]))) ||
         (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo), TURB_ARG(ts->lfilt),
-                          TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane), TURB_ARG(j->pos[1]),
-                          TURB_ARG(j->mix))) ||
+                          TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane), TURB_ARG(j->w[1]),
+                          TURB_ARG(j->stride[1]))) ||
         (st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
-                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->pos[2]), TURB_ARG(j->mix))))
+                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w[2]),
+                          TURB_ARG(j->stride[2]))))
         return st;
     return TURB_OK;
 }
@@ -126,8 +133,7 @@ void turb__depth_joint_free(struct turb__depth_joint *j)
 {
     if (!j) return;
     for (int i = 0; i < 3; ++i)
-        if (j->pos[i]) clReleaseMemObject(j->pos[i]);
-    if (j->mix) clReleaseMemObject(j->mix);
+        if (j->w[i]) clReleaseMemObject(j->w[i]);
     if (j->k_filter) clReleaseKernel(j->k_filter);
     if (j->k_waves) clReleaseKernel(j->k_waves);
     free(j);

@@ -7,10 +7,13 @@
 
 #include "synthesis/two_scale.h"
 
+/* Most planes one hook mixes (turb.h's TURB_DEPTH_MAX_PLANES). */
+#define TURB_DEPTH_JOINT_MAX 32
+
 struct turb__depth_joint {
-    int plane;           /* p: the plan mixes the noises of streams 0 .. p */
-    cl_mem pos[3];       /* per cell of the high grid, the coarse grid, the waves: fractional table index */
-    cl_mem mix;          /* n_tab x (p + 1): row p of M at the table's wavenumbers */
+    int plane;        /* p: the plan mixes the noises of streams 0 .. p */
+    cl_mem w[3];      /* high grid, coarse grid, waves: (p + 1) x stride weights, entry q of each cell's unit row */
+    cl_uint stride[3]; /* the part's cell count rounded up to 8 */
     cl_kernel k_filter, k_waves;
 };
 
