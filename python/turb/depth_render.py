@@ -1,6 +1,8 @@
-"""Scenes with depth: range planes that share the noise, interpolated per pixel in range.
+"""Scenes with depth: range planes interpolated per pixel in range.
 
-docs/depth.md, "Rendering". A plane at range R_p is the flat scene moved to R_p (the
+The default draws the planes jointly (``depth_noise="joint"``: the C depth plan,
+docs/depth.md "Joint draw"; its error model is turb.depth_joint). What follows describes
+the one-noise modes. docs/depth.md, "Rendering". A plane at range R_p is the flat scene moved to R_p (the
 spherical geometry, path [0, min(R_p, L)]): for a constant Cn² its covariance is
 B(r; R_p, R_p) = sigma(R_p)² b(r / f theta_D(R_p)) (docs/depth.md, "Checks of the form").
 All planes are built with the same shape, tolerance and seed, so their two-scale grids
@@ -355,17 +357,19 @@ class DepthSimulator:
         The plane ranges [m].
     depth_interpolation_error : float
         Largest covariance error [units of sigma(R) sigma(R')] of the per-pixel
-        interpolation in range against a plane at every range (same noise), over the
-        planes and midpoints, lags 0-16 px, both components. The planes are chosen so that
-        it is <= ``depth_tolerance`` (``depth_tolerance_met``).
+        interpolation in range over the planes and midpoints, lags 0-16 px, both
+        components: with ``"joint"`` against the two-range physics
+        (:func:`turb.depth_covariance`), with ``"shared"``/``"slabs"`` against a plane at
+        every range (same noise). The planes are chosen so that it is <=
+        ``depth_tolerance`` (``depth_tolerance_met``), up to the most planes the mode picks.
     depth_error : float
-        The same against the two-range physics (:func:`turb.depth_covariance`) over five
-        ranges spanning the planes (NaN with ``measure_error=False``). Includes what
-        sharing one noise over ranges misses (``depth_error_at`` says where).
+        The error against the two-range physics over five ranges spanning the planes
+        (NaN with ``measure_error=False``). With ``"shared"`` it includes what sharing one
+        noise over ranges misses (``depth_error_at`` says where).
     depth_tolerance_met : bool
         Whether ``depth_interpolation_error <= depth_tolerance``.
     depth_noise : str
-        ``"shared"`` or ``"slabs"``; ``info["depth_syntheses"]`` counts the plans per frame.
+        ``"joint"``, ``"shared"`` or ``"slabs"``; ``info["depth_syntheses"]`` counts the plans per frame.
     """
 
     def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
