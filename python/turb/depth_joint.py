@@ -6,42 +6,29 @@ plane's flat amplitude (its two-scale plan), C~ the coherence the C depth plan
 realises (``_turb.DepthPlan.coherence``: its table, interpolated as the device does),
 or, before a plan exists, the target C_pq = S_pq / (a_p a_q) from the two-range
 cross-spectrum (:func:`turb.depth_spectrum`). A pixel at range R blends the planes with
-the weights of :class:`turb.depth_render.RangePlanes`, so the covariance of two pixels
+the weights of ``turb.depth_render.RangePlanes``, so the covariance of two pixels
 is the Hankel transform of sum_pq c_p c'_q S~_pq.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Callable, Optional
 
 import numpy as np
 
-from .depth_render import ERROR_LAGS, RangeModel, RangePlanes  # noqa: F401  (ERROR_LAGS: the lags)
 
 
-class JointPlanes(RangePlanes):
-    """Plane ranges, weights and the exactly computed errors of the joint draw.
+class JointCovariance:
+    """The covariances of planes drawn jointly; mixed into :class:`turb.depth_render.RangePlanes`
+    (as ``turb.depth_render.JointPlanes``), whose ``R``, ``sig``, ``model``, ``weights`` and
+    ``eval_ranges`` it uses, so it imports nothing of that module.
 
-    Parameters
-    ----------
-    model : RangeModel
-        The one-noise model (``slabs=None``): sigma(R), the planes' flat amplitudes and
-        the Hankel transform.
-    planes : sequence of float
-        The plane ranges [m] (<= L).
-    coherence : callable, optional
-        ``coherence(p, q, k)`` -> the realised coherence at wavenumbers k [rad/px]; None:
-        the target S_pq / (a_p a_q).
+    ``set_coherence(coherence)`` takes ``coherence(p, q, k)`` -> the realised coherence at
+    wavenumbers k [rad/px], or None: the target S_pq / (a_p a_q).
     """
 
-    def __init__(self, model: RangeModel, planes: Sequence[float],
-                 coherence: "Callable[[int, int, np.ndarray], np.ndarray] | None" = None):
-        self.model = model
-        self.R = np.asarray(sorted(float(r) for r in planes), dtype=np.float64)
-        self.sig = np.array([model.sigma(r) for r in self.R])
-        self.set_coherence(coherence)
-
-    def set_coherence(self, coherence, k_min: float = 0.0) -> None:
+    def set_coherence(self, coherence: "Optional[Callable[[int, int, np.ndarray], np.ndarray]]",
+                      k_min: float = 0.0) -> None:
         """Recompute the cross-spectra with ``coherence`` (None: the target) at k >= k_min.
 
         Below k_min (the wave lattice's spacing h) the construction has only the lattice's

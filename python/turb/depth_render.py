@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _turb
 from . import physics as _physics
+from .depth_joint import JointCovariance, JointPlane
 from .device import Context
 from .params import Params
 from .warp import METHODS as _WARP_METHODS
@@ -284,6 +285,17 @@ class RangePlanes:
         return worst, at
 
 
+class JointPlanes(JointCovariance, RangePlanes):
+    """Plane ranges, weights and the exactly computed errors of the joint draw
+    (turb.depth_joint.JointCovariance): coherence None is the target, else the plan's."""
+
+    def __init__(self, model: RangeModel, planes: Sequence[float], coherence=None):
+        self.model = model
+        self.R = np.asarray(sorted(float(r) for r in planes), dtype=np.float64)
+        self.sig = np.array([model.sigma(r) for r in self.R])
+        self.set_coherence(coherence)
+
+
 def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
     """P ranges geometric over [lo, hi] (one at hi for P = 1 or lo == hi)."""
     if P == 1 or hi <= lo:
@@ -296,16 +308,12 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
     """The plane set: the given count, or the first of NESTED_PLANES (up to max_planes)
     whose interpolation error is <= tol. Returns (planes, error, met). slabs: each set
     gets its own model with one noise per slab between its planes. joint: the planes are
-    drawn jointly (turb.depth_joint.JointPlanes; the error is against the physics)."""
+    drawn jointly (JointPlanes; the error is against the physics)."""
     def model_for(R):
         if not slabs:
             return model
         return RangeModel(model.params, model.lags, slabs_of(R), model.hankel, model._sigma)
-    if joint:
-        from .depth_joint import JointPlanes
-        Planes = lambda m, R: JointPlanes(m, R)  # noqa: E731
-    else:
-        Planes = RangePlanes
+    Planes = JointPlanes if joint else RangePlanes
     if hi <= lo * (1 + 1e-12):
         rp = Planes(model_for([hi]), [hi])
         return rp, 0.0, True
@@ -435,7 +443,6 @@ class DepthSimulator:
     def _build_joint(self, params, shape, tolerance, context, measure_error, profile):
         """The C depth plan (turb_depth_plan_create: the planes' plans on one grid design, the
         coherence table); then the error model takes the coherence it realises."""
-        from .depth_joint import JointPlane
         d = dict(params._inputs)
         d["cn2_profile"] = None
         self._dplan = _turb.DepthPlan(context._ctx, d, shape[0], shape[1], float(tolerance), bool(measure_error),
