@@ -20,6 +20,8 @@
 #define _POSIX_C_SOURCE 200809L
 #include "synthesis/two_scale.h"
 
+#include "synthesis/alias_fold.h"
+
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -157,10 +159,11 @@ static double f_low(const turb__ts_model *m, double k)
     return turb__s_table_eval(&m->t, k) * w_hi(&m->d, k) * w_2(&m->d, k);
 }
 
-/* High grid power at FFT cell (kx, ky), folded over the aliases q = k + 2 pi n. */
-static void fold(const turb__ts_model *m, double kx, double ky, double P[3])
+/* High grid power at FFT cell (kx, ky), folded over the aliases q = k + 2 pi n:
+ * the first ring directly, the rings beyond from the table `far` (alias_fold.c). */
+static void fold(const turb__ts_model *m, const turb__alias_far *far, double kx, double ky, double P[3])
 {
-    int na = m->d.n_alias;
+    int na = m->d.n_alias < 1 ? m->d.n_alias : 1;
     for (int ny = -na; ny <= na; ++ny)
         for (int nx = -na; nx <= na; ++nx) {
             double qx = kx + TURB_TWO_PI * nx, qy = ky + TURB_TWO_PI * ny, q2 = qx * qx + qy * qy;
@@ -168,6 +171,7 @@ static void fold(const turb__ts_model *m, double kx, double ky, double P[3])
             double g = f_hi(m, sqrt(q2)) / q2;
             P[0] += g * qx * qx, P[1] += g * qx * qy, P[2] += g * qy * qy;
         }
+    turb__alias_far_add(far, kx, ky, P);
 }
 
 /* Solve the n x n system A x = b (partial pivoting); 0 if singular. */
@@ -314,6 +318,8 @@ static turb_status spectra(turb__ts_model *m)
     size_t cells = (size_t)Mx * My;
     m->P_hi = calloc(cells * 3, sizeof(double));
     if (!m->P_hi) goto nomem;
+    turb__alias_far far;
+    if ((st = turb__alias_far_build(&far, &m->t, d->n_alias)) != TURB_OK) return st;
     for (int iy = 0; iy < My; ++iy) {
         double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
         int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
@@ -322,11 +328,12 @@ static turb_status spectra(turb__ts_model *m)
             int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
             double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
             for (int a = 0; a < ny_sign; ++a)
-                for (int b = 0; b < nx_sign; ++b) fold(m, b ? -kx : kx, a ? -ky : ky, P);
+                for (int b = 0; b < nx_sign; ++b) fold(m, &far, b ? -kx : kx, a ? -ky : ky, P);
             double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
             P[0] *= norm, P[1] *= norm, P[2] *= norm;
         }
     }
+    turb__alias_far_free(&far);
 
     /* mid part: centre samples of S w (1 - w2) on the coarse grid */
     int N = d->N, s = d->s;

@@ -1,0 +1,88 @@
+/* The pixel grid's alias fold beyond the first ring, tabulated once per spectrum.
+ *
+ * The high part's power at cell k is (docs/two_scale.md, 2.2)
+ *   P(k) = sum_n f(|q|) qhat qhat^T,  q = k + 2 pi n,  |n_x|, |n_y| <= n_a.
+ * Beyond the first ring (max(|n_x|, |n_y|) >= 2) every |q| >= 3 pi lies far above
+ * the low-pass cut (kc <= 0.4 rad/px), so f = S there, and the far sum
+ *   F(k) = sum_{2 <= |n|_inf <= n_a} S(|q|) qhat qhat^T
+ * is a smooth function of the continuous k in the cell [-pi, pi]^2 that does not
+ * depend on the grid. It is tabulated once on a uniform node lattice of spacing
+ * h = 2 pi / T and read back with tensor cubic Lagrange interpolation, whose error
+ * is (3/128) h^4 max|F''''| per axis; a term's fourth derivative is at most
+ * p(p+1)(p+2)(p+3)/|q|^4 times its value (S ~ |q|^-p, p <= 5), so with T = 48
+ * and |q| >= 3 pi the error is ~1e-6 of the far sum, itself a small part of the
+ * variance (tests/python/test_two_scale.py compares the plan against the
+ * reference's direct sum). This turns (2 n_a + 1)^2 spectrum
+ * evaluations per cell (841 at fig10 under the spherical geometry, 14 rings)
+ * into 9 plus 16 table taps. */
+#include "synthesis/alias_fold.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+#define FOLD_T 48    /* nodes per 2 pi */
+#define FOLD_PAD 2   /* nodes beyond +-pi on each side (the 4-tap stencil at +-pi) */
+#define FOLD_N (FOLD_T + 2 * FOLD_PAD + 1)
+
+static void far_sum(const turb__s_table *t, int na, double kx, double ky, double P[3])
+{
+    P[0] = P[1] = P[2] = 0;
+    for (int ny = -na; ny <= na; ++ny)
+        for (int nx = -na; nx <= na; ++nx) {
+            if (abs(nx) <= 1 && abs(ny) <= 1) continue;
+            double qx = kx + TURB_TWO_PI * nx, qy = ky + TURB_TWO_PI * ny, q2 = qx * qx + qy * qy;
+            double g = turb__s_table_eval(t, sqrt(q2)) / q2;
+            P[0] += g * qx * qx, P[1] += g * qx * qy, P[2] += g * qy * qy;
+        }
+}
+
+turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias)
+{
+    a->F = NULL;
+    a->n = 0;
+    if (n_alias < 2) return TURB_OK;
+    a->n = FOLD_N;
+    a->h = TURB_TWO_PI / FOLD_T;
+    a->k0 = -TURB_PI - FOLD_PAD * a->h;
+    a->F = malloc(sizeof(double) * 3 * FOLD_N * FOLD_N);
+    if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
+    for (int iy = 0; iy < FOLD_N; ++iy)
+        for (int ix = 0; ix < FOLD_N; ++ix)
+            far_sum(t, n_alias, a->k0 + a->h * ix, a->k0 + a->h * iy, a->F + 3 * (iy * FOLD_N + ix));
+    return TURB_OK;
+}
+
+/* 4-point Lagrange weights at fractional position f in [0, 1) of nodes -1, 0, 1, 2. */
+static void lagrange4(double f, double w[4])
+{
+    w[0] = -f * (f - 1) * (f - 2) / 6;
+    w[1] = (f + 1) * (f - 1) * (f - 2) / 2;
+    w[2] = -(f + 1) * f * (f - 2) / 2;
+    w[3] = (f + 1) * f * (f - 1) / 6;
+}
+
+void turb__alias_far_add(const turb__alias_far *a, double kx, double ky, double P[3])
+{
+    if (!a->F) return;
+    double tx = (kx - a->k0) / a->h, ty = (ky - a->k0) / a->h;
+    int ix = (int)floor(tx), iy = (int)floor(ty);
+    /* k = +pi lands on a node; keep the stencil inside the table */
+    if (ix > a->n - 3) ix = a->n - 3;
+    if (iy > a->n - 3) iy = a->n - 3;
+    double wx[4], wy[4];
+    lagrange4(tx - ix, wx);
+    lagrange4(ty - iy, wy);
+    for (int j = 0; j < 4; ++j) {
+        const double *row = a->F + 3 * ((size_t)(iy - 1 + j) * a->n + (ix - 1));
+        double r0 = 0, r1 = 0, r2 = 0;
+        for (int i = 0; i < 4; ++i) r0 += wx[i] * row[3 * i], r1 += wx[i] * row[3 * i + 1], r2 += wx[i] * row[3 * i + 2];
+        P[0] += wy[j] * r0, P[1] += wy[j] * r1, P[2] += wy[j] * r2;
+    }
+}
+
+void turb__alias_far_free(turb__alias_far *a)
+{
+    free(a->F);
+    a->F = NULL;
+    a->n = 0;
+}

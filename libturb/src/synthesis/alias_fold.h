@@ -1,0 +1,21 @@
+/* The alias fold of the pixel grid beyond its first ring, tabulated once per
+ * spectrum over the continuous cell [-pi, pi]^2 (alias_fold.c). */
+#ifndef TURB_ALIAS_FOLD_H
+#define TURB_ALIAS_FOLD_H
+
+#include "synthesis/spectral.h"
+
+typedef struct {
+    int n;         /* nodes per axis (0: no table, n_alias < 2) */
+    double h, k0;  /* node spacing and first node [rad/px] */
+    double *F;     /* n x n x 3 (xx, xy, yy), row = ky */
+} turb__alias_far;
+
+/* Tabulates sum_{2 <= max(|n_x|, |n_y|) <= n_alias} S(|q|) qhat qhat^T, q = k + 2 pi n,
+ * (nothing for n_alias < 2). */
+turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias);
+/* Adds the interpolated far sum at (kx, ky), |kx|, |ky| <= pi, to P. */
+void turb__alias_far_add(const turb__alias_far *a, double kx, double ky, double P[3]);
+void turb__alias_far_free(turb__alias_far *a);
+
+#endif
