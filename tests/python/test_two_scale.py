@@ -42,7 +42,7 @@ def _ref(p, shape, tol=1e-3, sim=None):
                                          ("fig10", (1, 50))])
 def test_design_and_exact_error_match_the_reference(ctx, name, shape):
     p = turb.preset(name)
-    sim = turb.Simulator(p, shape, context=ctx)
+    sim = turb.Simulator(p, shape, context=ctx, geometry="paper")
     d, b = _ref(p, shape, sim=sim)
     info = sim.info
     assert (info["grid_height"], info["grid_width"]) == tuple(d["M_hi"])
@@ -110,7 +110,7 @@ def _reference_pair(ctx, b, sigma, seed, pair):
 @pytest.mark.parametrize("name, shape", [("fig10", (40, 56)), ("fig12", (33, 20))])
 def test_device_field_equals_the_reference_sampler(ctx, name, shape):
     p = turb.preset(name)
-    sim = turb.Simulator(p, shape, context=ctx, seed=5, measure_error=False)
+    sim = turb.Simulator(p, shape, context=ctx, seed=5, measure_error=False, geometry="paper")
     _, b = _ref(p, shape, sim=sim)
     for pair in (0, 3):
         want = _reference_pair(ctx, b, sim.sigma_px, 5, pair)
@@ -125,7 +125,7 @@ def test_device_field_equals_the_reference_sampler(ctx, name, shape):
 def test_issue_targets(ctx, name, shape):
     """Within 1e-3 of the variance at every lag inside the image and in each
     component's variance (measured exactly over every lag and sub-cell position)."""
-    sim = turb.Simulator(turb.preset(name), shape, context=ctx, tolerance=1e-3)
+    sim = turb.Simulator(turb.preset(name), shape, context=ctx, tolerance=1e-3, geometry="paper")
     assert sim.covariance_error < 1e-3 and sim.variance_error < 1e-3, sim.plan_report()
     assert "two-scale" in sim.plan_report()
 
@@ -137,7 +137,7 @@ def test_every_tier_meets_its_tolerance(ctx, tol):
     error, on a small non-square grid."""
     p = turb.preset("fig11")
     H, W = 24, 48
-    sim = turb.Simulator(p, (H, W), context=ctx, tolerance=tol, seed=3)
+    sim = turb.Simulator(p, (H, W), context=ctx, tolerance=tol, seed=3, geometry="paper")
     assert sim.covariance_error <= tol and sim.info["tier"] <= tol, sim.plan_report()
     fields = np.stack([sim.field(i) for i in range(400)])
     lags = np.array([1, 3, 8, 20, 40])
@@ -151,7 +151,7 @@ def test_frame_pairs_are_independent(ctx):
     """Frames 2m (real part) and 2m+1 (imaginary part) are uncorrelated: every
     lattice is symmetric with P(-k) = P(k)."""
     p = turb.preset("fig10")
-    sim = turb.Simulator(p, (16, 32), context=ctx, seed=2, measure_error=False)
+    sim = turb.Simulator(p, (16, 32), context=ctx, seed=2, measure_error=False, geometry="paper")
     a = np.stack([sim.field(2 * m) for m in range(300)]).astype(np.float64) / sim.sigma_px
     b = np.stack([sim.field(2 * m + 1) for m in range(300)]).astype(np.float64) / sim.sigma_px
     cross = np.mean(a * b, axis=0)                  # per pixel and component
@@ -163,7 +163,7 @@ def test_more_accuracy_costs_more_points(ctx):
     p = turb.preset("fig10")
     pts = []
     for tol in (3e-3, 1e-4):
-        sim = turb.Simulator(p, (200, 300), context=ctx, tolerance=tol, measure_error=False)
+        sim = turb.Simulator(p, (200, 300), context=ctx, tolerance=tol, measure_error=False, geometry="paper")
         i = sim.info
         pts.append(i["grid_height"] * i["grid_width"] + i["coarse_grid"] ** 2)
         assert np.isnan(sim.covariance_error)
@@ -185,7 +185,7 @@ def test_hard_cases_meet_the_tolerance(ctx, case):
         p = p.replace(pixel_pitch=p.pixel_pitch * p.f_theta_d_px / val)
     else:
         p = p.replace(height=p.height * val / p.rho)
-    sim = turb.Simulator(p, (64, 96), context=ctx)
+    sim = turb.Simulator(p, (64, 96), context=ctx, geometry="paper")
     assert sim.covariance_error < 1e-3 and sim.variance_error < 1e-3, sim.plan_report()
     if key == "fthd" and val < 1:
         assert sim.info["alias_terms"] > 0
@@ -193,3 +193,30 @@ def test_hard_cases_meet_the_tolerance(ctx, case):
     assert np.all(np.isfinite(f))
     rms = np.sqrt(np.mean(f.astype(np.float64) ** 2)) / sim.sigma_px
     assert 0.02 < rms < 5   # a field of the right scale (one draw: loose), not zeros
+
+
+@pytest.mark.parametrize("fthd", [0.35, 0.2])
+def test_tabulated_alias_fold_matches_the_direct_fold(ctx, fthd):
+    """Beyond the first alias ring the plan folds S from a table over the cell
+    (libturb/src/synthesis/alias_fold.c); the reference folds every alias directly.
+    A sub-pixel f theta_D (2 to 4 rings, the paper geometry, whose spectrum is cheap
+    to evaluate in numpy) must give the reference's exactly measured error and
+    realised covariance."""
+    p = turb.preset("fig10")
+    p = p.replace(pixel_pitch=p.pixel_pitch * p.f_theta_d_px / fthd)
+    shape = (24, 32)
+    sim = turb.Simulator(p, shape, context=ctx, geometry="paper")
+    assert sim.info["alias_rings"] >= 2
+    d, b = _ref(p, shape, sim=sim)
+    assert sim.info["alias_terms"] == (2 * d["alias"] + 1) ** 2 - 1
+    e = ts.error(b)
+    assert sim.covariance_error == pytest.approx(max(e["max_error"], e["variance_error"]), abs=2e-7)
+    vx, vy = np.array([1, 0, 3, 31, 5]), np.array([0, 1, 2, 0, 23])
+    C = np.stack([ts.realised_cov(b, "all", vy=[a], vx=[c])[:, 0, 0].mean(0) for a, c in zip(vy, vx)])
+    r = np.hypot(vx, vy)
+    ux, uy = vx / r, vy / r
+    par = ux * ux * C[:, 0] + 2 * ux * uy * C[:, 1] + uy * uy * C[:, 2]
+    perp = uy * uy * C[:, 0] - 2 * ux * uy * C[:, 1] + ux * ux * C[:, 2]
+    cp, cq = sim._plan.realised_correlation(vx.astype(np.int32), vy.astype(np.int32))
+    np.testing.assert_allclose(cp, par, atol=2e-6)
+    np.testing.assert_allclose(cq, perp, atol=2e-6)

@@ -45,6 +45,10 @@ import scipy.special
 
 import turb
 
+#: Path geometry of the spectrum this reference builds on (docs/geometry.md); the
+#: tests set it to match the plan they compare with.
+GEOMETRY = "paper"
+
 TWO_PI = 2.0 * np.pi
 WORKERS = 2
 
@@ -107,7 +111,7 @@ def spectrum(k, params):
     out = np.zeros_like(k)
     m = k > 0
     if np.any(m):
-        out[m] = turb.spectrum(k[m], params)
+        out[m] = turb.spectrum(k[m], params, geometry=GEOMETRY)
     return out
 
 
@@ -792,7 +796,7 @@ def target_cov(params_or_built, vy, vx):
     fthd = (params_or_built["f_theta_d_px"] if isinstance(params_or_built, dict)
             else params_or_built.f_theta_d_px)
     r = np.hypot(np.asarray(vy, float)[:, None], np.asarray(vx, float)[None, :])
-    tab = turb.correlation_table(rho, max(r.max(), 1.0) / fthd * 1.01 + 1, 1e-9)
+    tab = turb.correlation_table(rho, max(r.max(), 1.0) / fthd * 1.01 + 1, 1e-9, geometry=GEOMETRY)
     bp, bq = tab.eval(r / fthd)
     return r, bp, bq
 
