@@ -360,6 +360,7 @@ turb_status turb_context_get_cl(const turb_context *ctx, void **context_handle, 
 void turb_context_destroy(turb_context *ctx)
 {
     if (!ctx) return;
+    if (ctx->scene_cache_free) ctx->scene_cache_free(ctx->scene_cache);
     if (ctx->cache) {
         program_entry *e = ctx->cache->head;
         while (e) {

@@ -20,6 +20,9 @@ struct turb_context {
     cl_ulong max_alloc;     /* CL_DEVICE_MAX_MEM_ALLOC_SIZE */
     cl_ulong global_mem;    /* CL_DEVICE_GLOBAL_MEM_SIZE */
     struct turb__program_cache *cache;  /* guarded by its own mutex */
+    /* Scene cache of the plan layer (plan/scene_cache.c), made on first use; core only frees it. */
+    struct turb__scene_cache *scene_cache;
+    void (*scene_cache_free)(struct turb__scene_cache *);
     /* The FFT backend serving this context's device (fft.c), chosen on first use. */
     const struct turb__fft_backend *_Atomic fft_backend;
     /* The options, resolved against the environment (env.c) at creation:

@@ -18,6 +18,7 @@
 #include "fft/fft.h"
 #include "synthesis/flow.h"
 #include "plan/exposure.h"
+#include "plan/scene_cache.h"
 #include "plan/plan_memory.h"
 
 
@@ -215,10 +216,8 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
      * nodes and moves the measured error by < 1e-6. The paper geometry keeps 1e-7 (its
      * recorded errors are compared to 1e-12). */
     double tab_tol = o.geometry == TURB_GEOMETRY_SPHERICAL ? 1e-6 : 1e-7;
-    st = turb_correlation_table_create_geom((turb_geometry)o.geometry, p.rho, p.cn2_profile, p.cn2_profile_len,
-                                            rmax / p.f_theta_d_px, tab_tol, &tab);
-    if (st == TURB_OK && o.method != TURB_METHOD_PAPER)
-        st = turb__corr_model_create_ex(p.rho, p.cn2_profile, p.cn2_profile_len, o.geometry, 0.0, 1.0, &model);
+    st = turb__scene_get(ctx, o.geometry, p.rho, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px, tab_tol,
+                         o.method != TURB_METHOD_PAPER, &tab, &model);
     if (st == TURB_OK) st = build_method(pl, &env, model, tab);
     if (st == TURB_OK) {
         cl_int err;
@@ -226,8 +225,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
                                       &err);
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (output)");
     }
-    turb_correlation_table_destroy(tab);
-    turb__corr_model_destroy(model);
+    turb__scene_release(ctx, tab, model);
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
     if (st == TURB_OK) {
         const turb_blur_info *bi = turb__blur_info(pl->blur);
