@@ -23,8 +23,8 @@ def main():
     ctx = turb.Context()
     rows = []
     for p in (turb.preset("fig10"), turb.preset("fig10").replace(cn2=1e-15, distance=500)):
-        tilt = turb.Simulator(p, (n, n), context=ctx, blur="none", seed=4).render(img, 0)
-        sim = turb.Simulator(p, (n, n), context=ctx, blur="auto", seed=4)
+        tilt = turb.Simulator(p, (n, n), context=ctx, blur="none", seed=4, geometry="paper").render(img, 0)
+        sim = turb.Simulator(p, (n, n), context=ctx, blur="auto", seed=4, geometry="paper")
         auto = sim.render(img, 0)
         print(f"D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, sigma {p.sigma_px:.3g} px, "
               f"theta0 {p.isoplanatic_angle_px:.3g} px: blur {sim.blur}")

@@ -29,7 +29,7 @@ def main():
     panels = []
     for e in EXPOSURES:
         with turb.Simulator(p, (n, n), seed=3, blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4,
-                            exposure=e, measure_error=False) as s:
+                            exposure=e, measure_error=False, geometry="paper") as s:
             panels.append(s.render(img, 10))
             print(f"exposure {1e3 * e:g} ms: {max(1, s.exposure_subframes)} sub-frames")
     gap = np.ones((n, 6, img.shape[2]), np.float32)

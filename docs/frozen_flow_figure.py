@@ -29,7 +29,7 @@ def main():
     a = ap.parse_args()
     p = turb.preset("fig10")
     t0 = time.perf_counter()
-    sim = turb.Simulator(p, (128, 128), seed=0, wind=(0.15, 0.0), frame_rate=30.0, layers=4)
+    sim = turb.Simulator(p, (128, 128), seed=0, wind=(0.15, 0.0), frame_rate=30.0, layers=4, geometry="paper")
     print(f"fig10 128x128, sigma = {sim.sigma_px:.3f} px, f theta_D = {p.f_theta_d_px:.3f} px; "
           f"device {sim.context.device_name}")
     for line in layer_lines(sim.layers):

@@ -528,9 +528,9 @@ typedef struct turb_opts {
     int profile;            /* 1: per-stage frame times to stderr at turb_plan_destroy (default 0;
                                the environment variable TURB_PROFILE overrides: "0" off, else on) */
     turb_blur blur;         /* short-exposure blur after the warp (default TURB_BLUR_AUTO) */
-    /* turb_geometry of the correlation model (docs/geometry.md). The default
-     * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
-     * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
+    /* turb_geometry of the correlation model (docs/geometry.md). Default (0.4)
+     * TURB_GEOMETRY_SPHERICAL, the derived two-beam geometry; TURB_GEOMETRY_PAPER is
+     * Eq. 12 as printed and gives the frames of versions up to 0.3 bit for bit */
     turb_geometry geometry;
     /* Frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
      * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers

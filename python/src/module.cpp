@@ -937,7 +937,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
-             py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
+             py::arg("geometry") = (int)TURB_GEOMETRY_SPHERICAL, py::arg("wind") = py::none(),
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
              py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
              py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0)

@@ -36,7 +36,7 @@ def _check(params, n_layers, frame_rate):
     return d, int(n_layers), _real("frame_rate", frame_rate)
 
 
-def layers(params: "Params", n_layers: int, wind, frame_rate: float, geometry: str = "paper") -> "list[dict]":
+def layers(params: "Params", n_layers: int, wind, frame_rate: float, geometry: str = "spherical") -> "list[dict]":
     """The frozen-flow layers of a scene.
 
     Parameters
@@ -67,7 +67,7 @@ def layers(params: "Params", n_layers: int, wind, frame_rate: float, geometry: s
 
 
 def space_time_correlation(params: "Params", lags, tau, n_layers: int, wind, frame_rate: float, boiling: float = 0.0,
-                           geometry: str = "paper") -> np.ndarray:
+                           geometry: str = "spherical") -> np.ndarray:
     """Theoretical space-time correlation B(Δ, τ) = E[e(p, t) e(p + Δ, t + τ)ᵀ] / σ².
 
     ``B = Σ_j share_j C_j(Δ − shift_j τ) exp(−boiling |τ| / frame_rate)``, with C_j the

@@ -26,9 +26,9 @@ def _unwrap(a, scalar):
 
 
 #: Path geometries of Eq. (13) (docs/geometry.md): "spherical" is derived from the
-#: two-beam geometry (M = 2 eta xi / (1 - xi), outer scale on the footprint), opt-in;
-#: "paper" is Eq. (12) as printed (M = 2 eta xi (1 - xi)), the default, which keeps the
-#: frames of the releases before the derived geometry bit for bit (docs/findings.md).
+#: two-beam geometry (M = 2 eta xi / (1 - xi), outer scale on the footprint), the
+#: default; "paper" is Eq. (12) as printed (M = 2 eta xi (1 - xi)), which keeps the
+#: frames of the releases up to 0.3 bit for bit.
 GEOMETRIES = {"spherical": 0, "paper": 1}
 
 
@@ -60,7 +60,7 @@ def fresnel_number(aperture: float, wavelength: float, distance: float) -> float
                                 _real("distance", distance))
 
 
-def correlation(eta: "float | np.ndarray", rho: float, geometry: str = "paper",
+def correlation(eta: "float | np.ndarray", rho: float, geometry: str = "spherical",
                 profile: "np.ndarray | None" = None) -> "tuple[np.ndarray, np.ndarray]":
     """Correlation functions b∥(η), b⊥(η) of Eq. (13) (constant Cn², Eq. 15, by default).
 
@@ -111,7 +111,7 @@ class CorrelationTable:
         Table size.
     """
 
-    def __init__(self, rho, eta_max, tolerance=1e-7, profile=None, geometry="paper"):
+    def __init__(self, rho, eta_max, tolerance=1e-7, profile=None, geometry="spherical"):
         prof = None if profile is None else _real_array("profile", profile).ravel().tolist()
         self._t = _turb.CorrelationTable(_real("rho", rho), _real("eta_max", eta_max),
                                          _real("tolerance", tolerance), prof, _geometry(geometry))
@@ -131,12 +131,12 @@ class CorrelationTable:
 
 
 def correlation_table(rho: float, eta_max: float, tolerance: float = 1e-7, profile: "np.ndarray | None" = None,
-                      geometry: str = "paper") -> "CorrelationTable":
+                      geometry: str = "spherical") -> "CorrelationTable":
     """Build a :class:`CorrelationTable` (see there)."""
     return CorrelationTable(rho, eta_max, tolerance, profile, geometry)
 
 
-def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "paper") -> "float | np.ndarray":
+def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "spherical") -> "float | np.ndarray":
     """Scalar spectrum S(k) of the curl-free distortion field, unit variance per component.
 
     The 2×2 spectral matrix is S(|k|) k̂k̂ᵀ in the convention

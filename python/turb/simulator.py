@@ -172,12 +172,12 @@ class Simulator:
         random, spatially varying tilt-removed PSFs from layered phase screens of the same
         Cn^2 path, whose frame average is the mean PSF (asked for explicitly; ``auto``
         never picks it; see :meth:`blur_psfs`).
-    geometry : {"paper", "spherical"}, optional
-        Two-beam path geometry of the correlation model (docs/geometry.md). ``"paper"``
-        (default for now): Eq. (12) as printed, the frames of earlier versions bit for bit;
-        ``"spherical"``: derived from first principles (M = 2 eta xi / (1 - xi)), agreeing
-        with an independent real-space computation to ~1e-4 (plan creation is several times
-        slower: its spectrum puts 2-3 % of the variance above the pixel Nyquist frequency).
+    geometry : {"spherical", "paper"}, optional
+        Two-beam path geometry of the correlation model (docs/geometry.md).
+        ``"spherical"`` (default): derived from the two beams' rays (M = 2 eta xi / (1 - xi),
+        outer scale read on the footprint), agreeing with an independent real-space
+        computation to ~1e-4. ``"paper"``: Eq. (12) as printed (M = 2 eta xi (1 - xi)), the
+        frames of versions up to 0.3 bit for bit.
     wind : None, (vx, vy) or array_like of shape (n, 3), optional
         Frozen flow (docs/frozen_flow.md). ``None`` (default): independent frames, bit for
         bit as before. Else the crosswind in m/s in the scene plane (x to the image's
@@ -256,7 +256,7 @@ class Simulator:
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
-                 blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
+                 blur: str = "auto", geometry: str = "spherical", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0):
@@ -301,6 +301,7 @@ class Simulator:
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo)
         self.info = self._plan.info
+        self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
         self.boiling = float(boiling)

@@ -41,6 +41,7 @@ int main(void)
     /* option and argument validation, before any device work */
     turb_opts opts;
     turb_opts_default(&opts);
+    opts.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(opts.blur == TURB_BLUR_AUTO, "default blur %d", (int)opts.blur);
     turb_plan *plan = NULL;
     opts.blur = (turb_blur)7;

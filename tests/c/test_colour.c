@@ -20,6 +20,7 @@ int main(void)
     turb_params_preset("fig10", &p);
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.wavelengths == NULL && o.n_wavelengths == 0, "default: no wavelengths");
     turb_plan *pl = NULL;
     double rgb[3] = {610e-9, 550e-9, 465e-9};

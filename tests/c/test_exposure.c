@@ -20,6 +20,7 @@ int main(void)
     turb_params_preset("fig10", &p);
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.exposure == 0.0 && o.exposure_step == 0.0, "exposure defaults");
     double wind[3] = {0.0, 0.5, 0.0}, calm[3] = {0.0, 0.0, 0.0};
     turb_plan *plan = NULL;
@@ -93,6 +94,7 @@ int main(void)
 
     /* field_at needs wind */
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(turb_plan_create(ctx, &p, H, W, &o, &plan) == TURB_OK, "plain");
     CHECK_INVALID(turb_plan_field_at(plan, 1, 1.0, b), "wind");
     turb_plan_destroy(plan);

@@ -90,6 +90,7 @@ static void workload(const char *site)
     for (int m = 0; m < 2; ++m) {
         turb_opts o;
         turb_opts_default(&o);
+        o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
         o.method = m ? TURB_METHOD_PAPER : TURB_METHOD_EXACT;
         turb_plan *plan = NULL;
         TRY(site, turb_plan_create(ctx, &p, H, W, &o, &plan));

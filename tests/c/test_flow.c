@@ -20,6 +20,7 @@ int main(void)
     turb_params_preset("fig10", &p);
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.wind == NULL && o.frame_rate == 30.0 && o.n_layers == 0 && o.boiling == 0.0, "flow defaults");
     double wind[3] = {0.0, 0.03, -0.01}, bad[6] = {0.5, 1, 0, 0.2, 1, 0};
     turb_plan *plan = NULL;
@@ -113,6 +114,7 @@ int main(void)
 
     /* plans without wind */
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(turb_plan_create(ctx, &p, H, W, &o, &plan) == TURB_OK, "plain");
     CHECK_INVALID(turb_plan_flow_layers(plan, 16, L), "wind");
     CHECK_INVALID(turb_plan_space_time_correlation(plan, 1, lx, ly, dt0, real, theory), "wind");

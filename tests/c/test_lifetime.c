@@ -73,6 +73,7 @@ int main(void)
     turb_params_preset("fig10", &p);
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     o.blur = TURB_BLUR_NONE;
     o.measure_error = 0;
     float *img = malloc(sizeof(float) * H * W * C);

@@ -34,6 +34,7 @@ int main(void)
     turb_params_preset("fig10", &p);
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.max_memory == 0, "default max_memory %zu, expected 0 (no limit)", o.max_memory);
     o.measure_error = 0;
 

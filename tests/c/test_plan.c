@@ -27,6 +27,8 @@ int main(void)
     CHECK(turb_params_preset("fig10", &p) == TURB_OK, "preset");
     turb_opts o;
     turb_opts_default(&o);
+    CHECK(o.geometry == TURB_GEOMETRY_SPHERICAL, "default geometry %d: the derived one (docs/geometry.md)", (int)o.geometry);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     turb_plan *plan = NULL;
 
     /* bad input: exact codes and messages naming the parameter */
@@ -107,7 +109,7 @@ int main(void)
     }
     CHECK(fabs(cp[0] - 1) <= info.variance_error + 1e-6, "variance %g", cp[0]);
     double bp, bq;
-    double eta5 = 5 / p.f_theta_d_px; /* plans default to the paper's geometry (opts.geometry) */
+    double eta5 = 5 / p.f_theta_d_px; /* this plan uses the paper's geometry (opts.geometry) */
     turb_correlation_geom(TURB_GEOMETRY_PAPER, p.rho, NULL, 0, 1, &eta5, &bp, &bq);
     CHECK(fabs(cp[1] - bp) <= info.covariance_error + 1e-6 && fabs(cq[1] - bq) <= info.covariance_error + 1e-6,
           "lag 5: %g %g vs %g %g", cp[1], cq[1], bp, bq);

@@ -35,6 +35,7 @@ int main(void)
     CHECK(s.enabled == 0 && s.adc_bits == 10 && s.tone == TURB_TONE_LINEAR, "sensor defaults");
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.sensor.enabled == 0 && o.sensor.full_well == s.full_well && o.sensor.gain == s.gain &&
               o.sensor.electrons_per_unit == s.electrons_per_unit && o.sensor.read_noise == s.read_noise &&
               o.sensor.adc_bits == s.adc_bits && o.sensor.black_level == s.black_level && o.sensor.tone == s.tone,

@@ -25,7 +25,7 @@ def fig10():
 
 def test_constant_image_stays_constant_and_psf_sums_to_one(ctx, fig10):
     for shape in [(64, 48), (20, 24), (3, 4)]:  # the others: the PSF (lambda/r0 = 13 px, halo) wider than the image
-        sim = turb.Simulator(fig10, shape, context=ctx, blur="mean")
+        sim = turb.Simulator(fig10, shape, context=ctx, blur="mean", geometry="paper")
         assert sim.blur == "mean"
         for c in (1, 3, 4):
             img = np.full(shape + (c,), 0.37, np.float32)
@@ -34,7 +34,7 @@ def test_constant_image_stays_constant_and_psf_sums_to_one(ctx, fig10):
     assert turb.mtf([0.0], fig10, "short")[0] == 1  # the PSF sums to 1
     # a bright pixel keeps its total up to the PSF mass beyond the padding (what may wrap)
     p = fig10.replace(cn2=0.0)
-    sim = turb.Simulator(p, (64, 48), context=ctx, blur="mean")
+    sim = turb.Simulator(p, (64, 48), context=ctx, blur="mean", geometry="paper")
     img = np.zeros((64, 48, 1), np.float32)
     img[32, 24] = 1
     out = sim.render(img, 0)
@@ -48,13 +48,13 @@ def test_diffraction_only_against_numpy(ctx, fig10):
     p = fig10.replace(cn2=0.0)
     rng = np.random.default_rng(1)
     img = rng.random((64, 48, 3)).astype(np.float32)
-    sim = turb.Simulator(p, (64, 48), context=ctx)  # auto
+    sim = turb.Simulator(p, (64, 48), context=ctx, geometry="paper")  # auto
     assert sim.blur == "mean"  # diffraction alone changes the Nyquist band by ~50 %
     info = sim.blur_info
     want = bref.blur(img, _diff_otf(p), info["grid_height"], info["grid_width"])
     got = sim.render(img, 0)
     assert np.max(np.abs(got - want)) < 2e-6
-    assert np.array_equal(turb.Simulator(p, (64, 48), context=ctx, blur="none").render(img, 0), img)
+    assert np.array_equal(turb.Simulator(p, (64, 48), context=ctx, blur="none", geometry="paper").render(img, 0), img)
 
 
 @pytest.mark.parametrize("shape,scale", [((64, 48), 1.0), ((20, 24), 1.0), ((20, 24), 50 / 17.106)])
@@ -63,8 +63,8 @@ def test_mean_blur_against_numpy(ctx, fig10, shape, scale):
     1..4 channels (two channels share one complex FFT), PSFs narrower and wider than the
     image, and D/r0 = 50."""
     p = fig10.replace(cn2=fig10.cn2 * scale ** (5 / 3))
-    sim = turb.Simulator(p, shape, context=ctx, blur="mean", seed=5)
-    none = turb.Simulator(p, shape, context=ctx, blur="none", seed=5)
+    sim = turb.Simulator(p, shape, context=ctx, blur="mean", seed=5, geometry="paper")
+    none = turb.Simulator(p, shape, context=ctx, blur="none", seed=5, geometry="paper")
     info = sim.blur_info
     rng = np.random.default_rng(2)
     for c in (1, 2, 3, 4):
@@ -86,8 +86,8 @@ def test_frame_average_of_points_is_the_long_exposure(ctx, fig10):
     img = np.zeros((H, W), np.float32)
     ys, xs = rng.integers(40, 88, 24), rng.integers(40, 88, 24)
     img[ys, xs] = 1.0
-    sim = turb.Simulator(fig10, (H, W), context=ctx, blur="mean", seed=11)
-    tilt = turb.Simulator(fig10, (H, W), context=ctx, blur="none", seed=11)
+    sim = turb.Simulator(fig10, (H, W), context=ctx, blur="mean", seed=11, geometry="paper")
+    tilt = turb.Simulator(fig10, (H, W), context=ctx, blur="none", seed=11, geometry="paper")
     F0 = np.fft.fft2(img)
     fy, fx = np.fft.fftfreq(H), np.fft.fftfreq(W)
     NX, NY = np.meshgrid(fx, fy)
@@ -120,7 +120,7 @@ def test_blur_none_is_todays_tilt_only_frame(ctx, fig10):
     """blur="none" renders exactly the warp of the field (the tilt-only path of today:
     tests/python/test_cli_video.py::test_render_is_warp_of_field), for render, frames and
     render-into-device paths alike."""
-    sim = turb.Simulator(fig10, (64, 48), context=ctx, blur="none", seed=3)
+    sim = turb.Simulator(fig10, (64, 48), context=ctx, blur="none", seed=3, geometry="paper")
     img = np.random.default_rng(3).random((64, 48, 3)).astype(np.float32)
     for method in ("scatter", "gather"):
         assert np.array_equal(sim.render(img, 5, method=method),
@@ -131,24 +131,24 @@ def test_blur_none_is_todays_tilt_only_frame(ctx, fig10):
 
 
 def test_auto_choice_and_report(ctx, fig10):
-    sim = turb.Simulator(fig10, (20, 24), context=ctx)
+    sim = turb.Simulator(fig10, (20, 24), context=ctx, geometry="paper")
     assert sim.blur == "mean" and sim.blur_info["requested"] == 3
     rep = sim.plan_report()
     assert "auto: the PSF changes sampled frequencies by up to" in rep and "theta0 < 1 px" in rep
     assert "D/r0 17.1" in rep
     # a scene whose PSF is far below a pixel: 1 mm pixels at f/1 (cut-off 1800 cycles/px)
     q = turb.Params(cn2=1e-16, distance=100, focal_length=0.05, f_number=1.0, pixel_pitch=1e-3, height=5)
-    s2 = turb.Simulator(q, (20, 24), context=ctx)
+    s2 = turb.Simulator(q, (20, 24), context=ctx, geometry="paper")
     assert s2.blur == "none" and s2.blur_info["max_deviation"] <= 1e-3
     assert "blur none (auto: the PSF changes no sampled frequency by more than" in s2.plan_report()
     img = np.random.default_rng(0).random((20, 24)).astype(np.float32)
-    assert np.array_equal(s2.render(img, 1), turb.Simulator(q, (20, 24), context=ctx, blur="none").render(img, 1))
+    assert np.array_equal(s2.render(img, 1), turb.Simulator(q, (20, 24), context=ctx, blur="none", geometry="paper").render(img, 1))
     # the same scene at a tolerance it cannot meet without blur
-    assert turb.Simulator(q, (20, 24), context=ctx, tolerance=1e-4).blur == "mean"
+    assert turb.Simulator(q, (20, 24), context=ctx, tolerance=1e-4, geometry="paper").blur == "mean"
 
 
 def test_frames_stream_equals_render_with_blur(ctx, fig10):
-    sim = turb.Simulator(fig10, (64, 48), context=ctx, blur="mean", seed=9)
+    sim = turb.Simulator(fig10, (64, 48), context=ctx, blur="mean", seed=9, geometry="paper")
     img = np.random.default_rng(4).random((64, 48, 3)).astype(np.float32)
     got = dict(sim.frames(img, 4, start=1))
     for i in (4, 1, 3):
@@ -157,11 +157,11 @@ def test_frames_stream_equals_render_with_blur(ctx, fig10):
 
 def test_bad_blur(ctx, fig10):
     # blur="random" is built (test_blur_random.py)
-    assert turb.Simulator(fig10, (16, 16), context=ctx, blur="random").blur == "random"
+    assert turb.Simulator(fig10, (16, 16), context=ctx, blur="random", geometry="paper").blur == "random"
     with pytest.raises(ValueError, match="blur"):
-        turb.Simulator(fig10, (16, 16), context=ctx, blur="fuzzy")
+        turb.Simulator(fig10, (16, 16), context=ctx, blur="fuzzy", geometry="paper")
     with pytest.raises(ValueError, match="blur"):
-        turb.Simulator(fig10, (16, 16), context=ctx, blur=1)
+        turb.Simulator(fig10, (16, 16), context=ctx, blur=1, geometry="paper")
 
 
 def test_cli_info_and_blur_flag(capsys, tmp_path):
@@ -189,7 +189,7 @@ def test_dc_is_one_when_the_cutoff_underflows(ctx):
     for kind in ("long", "short", "diffraction"):
         T = turb.mtf(np.array([0.0, 0.1, 0.5]), p, kind)
         assert T[0] == 1.0 and np.all(T[1:] == 0), (kind, T)
-    sim = turb.Simulator(p, (1, 49), method="paper", context=ctx, blur="mean", measure_error=False)
+    sim = turb.Simulator(p, (1, 49), method="paper", context=ctx, blur="mean", measure_error=False, geometry="paper")
     img = (np.arange(49 * 14) % 7).astype(np.float32).reshape(1, 49, 14)
     out = sim.render(img, 2)
     assert np.all(np.isfinite(out))

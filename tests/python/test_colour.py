@@ -38,12 +38,12 @@ def _se_shared(p_c, sigma):
 def test_one_wavelength_for_all_is_bit_for_bit(ctx, fig10):
     rng = np.random.default_rng(3)
     img = rng.random((40, 36, 3)).astype(np.float32)
-    ref = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2).render(img, 4)
+    ref = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2, geometry="paper").render(img, 4)
     lam = fig10.wavelength
-    same = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2, wavelengths=(lam, lam, lam))
+    same = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2, wavelengths=(lam, lam, lam), geometry="paper")
     np.testing.assert_array_equal(same.render(img, 4), ref)
     assert "colour" in same.plan_report()
-    none = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2)
+    none = turb.Simulator(fig10, (40, 36), context=ctx, blur="mean", seed=2, geometry="paper")
     assert none.wavelengths is None and "colour" not in none.plan_report()
 
 
@@ -53,8 +53,8 @@ def test_each_channel_is_blurred_at_its_wavelength(ctx, fig10, lams):
     (also with a repeated wavelength, whose channels share a transform)."""
     shape = (48, 40)
     c = len(lams)
-    sim = turb.Simulator(fig10, shape, context=ctx, blur="mean", seed=5, wavelengths=lams)
-    tilt = turb.Simulator(fig10, shape, context=ctx, blur="none", seed=5)
+    sim = turb.Simulator(fig10, shape, context=ctx, blur="mean", seed=5, wavelengths=lams, geometry="paper")
+    tilt = turb.Simulator(fig10, shape, context=ctx, blur="none", seed=5, geometry="paper")
     info = sim.blur_info
     img = np.repeat(np.random.default_rng(2).random(shape + (1,)).astype(np.float32), c, axis=2)
     warped = tilt.render(img, 7)
@@ -86,7 +86,7 @@ def test_frame_averaged_mtf_per_channel_is_its_long_exposure(ctx, fig10):
     img = np.repeat(img1[..., None], 3, axis=2)
     # D/r0 scaled down so that diffraction (the strongly chromatic part) is visible in the band
     p = fig10.replace(cn2=fig10.cn2 * 0.15)
-    sim = turb.Simulator(p, (H, W), context=ctx, blur="mean", seed=11, wavelengths=RGB)
+    sim = turb.Simulator(p, (H, W), context=ctx, blur="mean", seed=11, wavelengths=RGB, geometry="paper")
     F0 = np.fft.fft2(img1)
     fy, fx = np.fft.fftfreq(H), np.fft.fftfreq(W)
     NX, NY = np.meshgrid(fx, fy)
@@ -124,22 +124,22 @@ def test_frame_averaged_mtf_per_channel_is_its_long_exposure(ctx, fig10):
 
 def test_bad_wavelengths(ctx, fig10):
     with pytest.raises(ValueError, match=r"wavelengths: 0 given, must be 1\.\.16"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=())
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(), geometry="paper")
     with pytest.raises(ValueError, match=r"wavelengths: 17 given"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=[5e-7] * 17)
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=[5e-7] * 17, geometry="paper")
     with pytest.raises(ValueError, match=r"wavelengths\[1\] = -5e-07 m: must be in \(0, 1e-3\]"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(5e-7, -5e-7))
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(5e-7, -5e-7), geometry="paper")
     with pytest.raises(ValueError, match=r"wavelengths\[0\] = 550.0 m"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(550.0,))  # nm by mistake
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(550.0,), geometry="paper")  # nm by mistake
     with pytest.raises(ValueError, match=r"wavelengths\[0\] = nan"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(float("nan"),))
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=(float("nan"),), geometry="paper")
     with pytest.raises(TypeError, match=r"wavelengths must be a sequence"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths="rgb")
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths="rgb", geometry="paper")
     with pytest.raises(TypeError, match=r"wavelengths\[0\] must be a real number"):
-        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=("red",))
+        turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=("red",), geometry="paper")
     with pytest.raises(ValueError, match=r'wavelengths with blur="random"'):
-        turb.Simulator(fig10, (16, 16), context=ctx, blur="random", wavelengths=RGB)
-    sim = turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=RGB)
+        turb.Simulator(fig10, (16, 16), context=ctx, blur="random", wavelengths=RGB, geometry="paper")
+    sim = turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=RGB, geometry="paper")
     with pytest.raises(ValueError, match=r"image has 1 channel\(s\): the simulator's wavelengths give 3"):
         sim.render(np.zeros((16, 16), np.float32), 0)
     with pytest.raises(ValueError, match=r"image has 4 channel"):

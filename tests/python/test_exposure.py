@@ -23,11 +23,12 @@ FR = 30.0
 
 def unit_shift(n_layers=1):
     """Shift [px/frame] of each layer for 1 m/s along x at FR."""
-    return [l["shift"][0] for l in turb.layers(P, n_layers, (1.0, 0.0), FR)]
+    return [l["shift"][0] for l in turb.layers(P, n_layers, (1.0, 0.0), FR, geometry="paper")]
 
 
 def sim_with(shape=(48, 64), **kw):
     kw.setdefault("blur", "none")
+    kw.setdefault("geometry", "paper")
     return turb.Simulator(P, shape, frame_rate=FR, **kw)
 
 
@@ -121,14 +122,14 @@ def jitter_theory(E, n_layers, wind, boiling=0.0):
         return np.ones(2)
     x, w = np.polynomial.legendre.leggauss(400)
     tau = 0.5 * E * (x + 1)
-    B = turb.space_time_correlation(P, np.zeros((len(tau), 2)), tau, n_layers, wind, FR, boiling)
+    B = turb.space_time_correlation(P, np.zeros((len(tau), 2)), tau, n_layers, wind, FR, boiling, geometry="paper")
     return np.array([np.sum(0.5 * E * w * (E - tau) * B[:, c, c]) * 2 / E ** 2 for c in (0, 1)])
 
 
 def jitter_discrete(E, K, n_layers, wind, boiling=0.0):
     s = (np.arange(K) + 0.5) * E / K
     d = np.abs(s[:, None] - s[None, :]).ravel()
-    B = turb.space_time_correlation(P, np.zeros((len(d), 2)), d, n_layers, wind, FR, boiling)
+    B = turb.space_time_correlation(P, np.zeros((len(d), 2)), d, n_layers, wind, FR, boiling, geometry="paper")
     return np.array([B[:, c, c].mean() for c in (0, 1)])
 
 
@@ -140,7 +141,7 @@ def crossfade_bound(sim, E):
     z = np.zeros_like(dt)
     real, _ = sim.space_time_correlation(z, z, dt, theory=False)
     wind = tuple(sim.wind[0, 1:]) if sim.wind.shape[0] == 1 else sim.wind
-    pure = turb.space_time_correlation(P, np.zeros((len(dt), 2)), dt.astype(float), len(sim.layers), wind, FR)
+    pure = turb.space_time_correlation(P, np.zeros((len(dt), 2)), dt.astype(float), len(sim.layers), wind, FR, geometry="paper")
     return float(np.max(np.abs(real[:, [0, 1], [0, 1]] - pure[:, [0, 1], [0, 1]])))
 
 
@@ -148,7 +149,7 @@ def mean_B(E, K, n_layers, wind):
     """(1/K) sum_k B(0, s_k - t) per component: the covariance of the exposure's mean
     with the frame at its start."""
     s = (np.arange(K) + 0.5) * E / K
-    B = turb.space_time_correlation(P, np.zeros((K, 2)), s, n_layers, wind, FR)
+    B = turb.space_time_correlation(P, np.zeros((K, 2)), s, n_layers, wind, FR, geometry="paper")
     return np.array([B[:, c, c].mean() for c in (0, 1)])
 
 
@@ -183,7 +184,7 @@ def test_centroid_jitter_against_space_time_covariance(n_layers, d, exposures):
         th = jitter_theory(E, n_layers, wind)
         disc = jitter_discrete(E, K, n_layers, wind)
         tau = 0.5 * E * (x + 1)
-        B = turb.space_time_correlation(P, np.zeros((len(tau), 2)), tau, n_layers, wind, FR)
+        B = turb.space_time_correlation(P, np.zeros((len(tau), 2)), tau, n_layers, wind, FR, geometry="paper")
         mean_cont = np.array([np.sum(0.5 * w * B[:, c, c]) for c in (0, 1)])
         th_d = th + 1 - 2 * mean_cont
         disc_d = disc + 1 - 2 * mean_B(E, K, n_layers, wind)
@@ -251,12 +252,12 @@ def test_planner_and_report():
     # the displacement's rms change between sub-frames is within the step, from the
     # closed-form B at the sub-frame spacing (independent of the planner's search)
     E, K = s.info["exposure_frames"], s.exposure_subframes
-    B = turb.space_time_correlation(P, [[0, 0]], [E / K], 4, (1.0, 0.0), FR)[0]
+    B = turb.space_time_correlation(P, [[0, 0]], [E / K], 4, (1.0, 0.0), FR, geometry="paper")[0]
     change = s.sigma_px * np.sqrt(2 * (2 - B[0, 0] - B[1, 1]))
     assert change <= 0.5 + 1e-9 and change == pytest.approx(s.info["exposure_change_px"], rel=1e-6)
     assert s.info["exposure_step_px"] == pytest.approx(max(d) * E / K, rel=1e-9)
     if K > 1:  # one sub-frame fewer would break the step
-        B1 = turb.space_time_correlation(P, [[0, 0]], [E / (K - 1)], 4, (1.0, 0.0), FR)[0]
+        B1 = turb.space_time_correlation(P, [[0, 0]], [E / (K - 1)], 4, (1.0, 0.0), FR, geometry="paper")[0]
         assert s.sigma_px * np.sqrt(2 * (2 - B1[0, 0] - B1[1, 1])) > 0.5 or "screen lives" in s.plan_report()
     assert "exposure 0.01 s" in s.plan_report() and f"{K} sub-frames" in s.plan_report()
     finer = sim_with(seed=1, wind=(1.0, 0.0), layers=4, exposure=0.01, exposure_step=0.1)

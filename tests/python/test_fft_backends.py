@@ -42,7 +42,7 @@ def backend(request):
         ctx = turb.Context(fft=request.param)
     except turb.UnsupportedError:
         pytest.skip("libturb built without FFTW (-DTURB_WITH_FFTW=OFF)")
-    probe = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, measure_error=False)
+    probe = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, measure_error=False, geometry="paper")
     got = _uses(probe)
     probe.close()
     if request.param == "fftw" and got != "FFTW":
@@ -55,7 +55,7 @@ def backend(request):
 def test_field_equals_float64_reference(backend, name, shape):
     b, ctx = backend
     p = turb.preset(name)
-    sim = turb.Simulator(p, shape, context=ctx, seed=5, measure_error=False)
+    sim = turb.Simulator(p, shape, context=ctx, seed=5, measure_error=False, geometry="paper")
     assert _uses(sim) == NAME[b]
     _, ref = _ref(p, shape, sim=sim)
     for pair in (0, 3):
@@ -75,7 +75,7 @@ def test_exact_error_matches_reference_and_tolerance(backend):
     b, ctx = backend
     from reference import two_scale as ts
     p, shape = turb.preset("fig10"), (40, 56)
-    sim = turb.Simulator(p, shape, context=ctx, tolerance=1e-3)
+    sim = turb.Simulator(p, shape, context=ctx, tolerance=1e-3, geometry="paper")
     _, ref = _ref(p, shape, sim=sim)
     e = ts.error(ref)
     assert sim.covariance_error == pytest.approx(max(e["max_error"], e["variance_error"]), abs=2e-7)
@@ -151,7 +151,7 @@ def test_context_options_and_thread_counts():
             c = turb.Context(fft="fftw", fftw_threads=n)
         except turb.UnsupportedError:
             pytest.skip("libturb built without FFTW (-DTURB_WITH_FFTW=OFF)")
-        with turb.Simulator(turb.preset("fig10"), (40, 52), context=c, blur="none", measure_error=False) as s:
+        with turb.Simulator(turb.preset("fig10"), (40, 52), context=c, blur="none", measure_error=False, geometry="paper") as s:
             frames.append(s.render(img, 4))
     assert frames[0].tobytes() == frames[1].tobytes()
     for kw, exc in [({"fftw_threads": 0}, ValueError), ({"fftw_threads": 65}, ValueError),
@@ -161,4 +161,4 @@ def test_context_options_and_thread_counts():
             turb.Context(**kw)
     with pytest.raises(turb._errors.TurbIOError, match="kernel_dir"):
         c = turb.Context(kernel_dir="/nonexistent-turb-kernels")
-        turb.Simulator(turb.preset("fig10"), (16, 16), context=c, measure_error=False)
+        turb.Simulator(turb.preset("fig10"), (16, 16), context=c, measure_error=False, geometry="paper")

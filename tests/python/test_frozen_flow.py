@@ -24,12 +24,13 @@ P = turb.preset("fig10")
 
 def sim_with(shape=(48, 64), **kw):
     kw.setdefault("blur", "none")
+    kw.setdefault("geometry", "paper")
     return turb.Simulator(P, shape, **kw)
 
 
 def shift_per_unit_wind(n_layers=1, **kw):
     """Shift [px/frame] of each layer for a 1 m/s wind along x."""
-    return [l["shift"][0] for l in turb.layers(P, n_layers, (1.0, 0.0), kw.get("frame_rate", 30.0))]
+    return [l["shift"][0] for l in turb.layers(P, n_layers, (1.0, 0.0), kw.get("frame_rate", 30.0), geometry="paper")]
 
 
 def envelope(T, tau):
@@ -143,7 +144,7 @@ def test_fine_and_coarse_screens_live_apart_and_the_theory_follows():
         t = np.clip((k - beta * kc) / ((1 - beta) * kc), 0, 1)
         return 0.5 + 0.5 * special.erf(alpha * (2 * t - 1)) / special.erf(alpha)
 
-    f = lambda k: float(turb.spectrum(k, P)) * float(one_minus_w(k)) * k / (4 * np.pi)
+    f = lambda k: float(turb.spectrum(k, P, geometry="paper")) * float(one_minus_w(k)) * k / (4 * np.pi)
     c_fine = sum(integrate.quad(f, a, b, limit=400)[0] for a, b in ((beta * kc, kc), (kc, 5.0), (5.0, 300.0)))
     assert 0.05 < c_fine < 0.95
     d = L["shift_px_per_frame"][0]
@@ -152,7 +153,7 @@ def test_fine_and_coarse_screens_live_apart_and_the_theory_follows():
         lag = int(round(d * dt))
         assert abs(lag - d * dt) < 1e-9
         real, theory = sim.space_time_correlation(np.array([lag]), np.array([0]), np.array([dt]))
-        b = turb.correlation(abs(lag - d * dt) / P.f_theta_d_px, P.rho)[0]
+        b = turb.correlation(abs(lag - d * dt) / P.f_theta_d_px, P.rho, geometry="paper")[0]
         ref = envelope(Tc, dt) * (b - c_fine)
         assert abs(theory[0, 0, 0] - ref) < 2e-4 and abs(real[0, 0, 0] - ref) < 1e-3, (dt, theory, real, ref)
     assert sim.temporal_error <= 1e-3

@@ -12,14 +12,14 @@ INT64_MAX = 2**63 - 1
 
 @pytest.fixture(scope="module")
 def sim():
-    s = turb.Simulator(turb.preset("fig10"), (32, 40), blur="none", measure_error=False)
+    s = turb.Simulator(turb.preset("fig10"), (32, 40), blur="none", measure_error=False, geometry="paper")
     yield s
     s.close()
 
 
 @pytest.fixture(scope="module")
 def sim_mean():
-    s = turb.Simulator(turb.preset("fig10"), (32, 40), blur="mean", measure_error=False)
+    s = turb.Simulator(turb.preset("fig10"), (32, 40), blur="mean", measure_error=False, geometry="paper")
     yield s
     s.close()
 

@@ -51,7 +51,7 @@ def test_param_names_come_from_the_c_list():
 
 
 def test_plan_info_carries_every_choice(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (64, 80), context=ctx)
+    sim = turb.Simulator(turb.preset("fig10"), (64, 80), context=ctx, geometry="paper")
     i = sim.info
     rep = sim.plan_report()
     # the report prints the same choices the fields hold
@@ -66,7 +66,7 @@ def test_plan_info_carries_every_choice(ctx):
 
 
 def test_frames_run_on_the_c_stream_and_stop_early(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (40, 30), context=ctx, seed=3)
+    sim = turb.Simulator(turb.preset("fig10"), (40, 30), context=ctx, seed=3, geometry="paper")
     img = np.random.default_rng(2).random((40, 30, 3), dtype=np.float32)
     got = []
     for i, f in sim.frames(img, 50, start=5):
@@ -81,7 +81,7 @@ def test_frames_run_on_the_c_stream_and_stop_early(ctx):
 
 
 def test_sink_errors_reach_the_caller(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx)
+    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, geometry="paper")
     img = np.zeros((16, 16, 1), np.float32)
 
     def sink(i, frame):
@@ -231,7 +231,7 @@ def test_documented_defaults_agree_with_the_code(tmp_path, ctx):
     assert c["wind"] == doc["wind"] == "None"
     # layers=None is 4 layers, in C (n_layers 0) and in a plan
     assert c["n_layers"] == "0" and doc["layers"] == "None"
-    sim = turb.Simulator(turb.preset("fig10"), (32, 32), context=ctx, wind=(0.15, 0.0))
+    sim = turb.Simulator(turb.preset("fig10"), (32, 32), context=ctx, wind=(0.15, 0.0), geometry="paper")
     assert len(sim.layers) == 4
     assert "(4 layers)" in open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     # fft: no choice (and no TURB_FFT) is the "auto" choice

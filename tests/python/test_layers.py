@@ -89,14 +89,14 @@ def test_temporal_spectrum_low_frequency_limit():
     d eta = 2 c f theta_D / u, c the 1/eta coefficient of b_perp (b_par = d(eta b_perp)/d eta).
     The sum over |tau| <= T misses (f theta_D/u) 2 (c - X b_perp(X)), X = u T / f theta_D."""
     fr = 30.0
-    (l,) = turb.layers(P, 1, (0.004, 0.0), fr)
+    (l,) = turb.layers(P, 1, (0.004, 0.0), fr, geometry="paper")
     u = l["shift"][0]
     T = 4000
     tau = np.arange(-T, T + 1, dtype=float)
-    B = turb.space_time_correlation(P, np.zeros((tau.size, 2)), tau, 1, (0.004, 0.0), fr)
+    B = turb.space_time_correlation(P, np.zeros((tau.size, 2)), tau, 1, (0.004, 0.0), fr, geometry="paper")
     X = u * T / P.f_theta_d_px
-    c = turb.correlation_table(P.rho, 10.0).c_inf
-    bpX = turb.correlation(X, P.rho)[1]
+    c = turb.correlation_table(P.rho, 10.0, geometry="paper").c_inf
+    bpX = turb.correlation(X, P.rho, geometry="paper")[1]
     # trapezoid = sum minus half the end points; the sampling step u/f theta_D is small
     s = np.sum(B[:, 0, 0]) - 0.5 * (B[0, 0, 0] + B[-1, 0, 0])
     pred = 2 * c * P.f_theta_d_px / u - 2 * (c - X * bpX) * P.f_theta_d_px / u
@@ -108,19 +108,19 @@ def test_hard_cases():
     z = np.zeros((4, 2))
     tau = np.array([0.0, 1.0, 10.0, 1e6])
     # no wind: the field never changes ...
-    B = turb.space_time_correlation(P, z, tau, 4, (0.0, 0.0), 30.0)
+    B = turb.space_time_correlation(P, z, tau, 4, (0.0, 0.0), 30.0, geometry="paper")
     assert np.allclose(B, np.eye(2), atol=1e-15)
     # ... unless it boils: exp(-boiling |tau| / frame_rate)
-    B = turb.space_time_correlation(P, z, tau, 4, (0.0, 0.0), 30.0, boiling=3.0)
+    B = turb.space_time_correlation(P, z, tau, 4, (0.0, 0.0), 30.0, boiling=3.0, geometry="paper")
     assert np.allclose(B[:, 0, 0], np.exp(-3.0 * tau / 30.0), rtol=1e-12, atol=1e-300)
     # huge wind: consecutive frames decorrelate (b_perp ~ c/eta at the shift)
-    B = turb.space_time_correlation(P, z[:2], np.array([0.0, 1.0]), 4, (1e4, 0.0), 30.0)
+    B = turb.space_time_correlation(P, z[:2], np.array([0.0, 1.0]), 4, (1e4, 0.0), 30.0, geometry="paper")
     assert np.abs(B[1]).max() < 1e-3
     # layers close to the camera: xi -> 0 gives large but finite shifts
-    L = turb.layers(P, 256, (1.0, 0.0), 30.0)
+    L = turb.layers(P, 256, (1.0, 0.0), 30.0, geometry="paper")
     assert L[0]["xi_a"] == 0 and 0 < L[0]["xi"] < L[0]["xi_b"] < 1e-2
     assert np.isfinite(L[0]["shift"][0]) and L[0]["shift"][0] > L[1]["shift"][0] > 0
-    B = turb.space_time_correlation(P, z[:2], np.array([0.0, 1.0]), 256, (1.0, 0.0), 30.0)
+    B = turb.space_time_correlation(P, z[:2], np.array([0.0, 1.0]), 256, (1.0, 0.0), 30.0, geometry="paper")
     assert np.all(np.isfinite(B)) and abs(B[0, 0, 0] - 1) < 1e-9
 
 
@@ -129,30 +129,30 @@ def test_reversing_wind_profile():
     directions, and the correlation a frame pair carries is found downwind of each:
     B_xx at +shift_j tau exceeds B_xx at -shift_j tau for the nearest and farthest layer."""
     prof = np.array([[0.0, 4.0, 0.0], [1.0, -4.0, 0.0]])
-    L = turb.layers(P, 6, prof, 30.0)
+    L = turb.layers(P, 6, prof, 30.0, geometry="paper")
     sx = np.array([l["shift"][0] for l in L])
     xi = np.array([l["xi"] for l in L])
     assert np.all(np.sign(sx) == np.sign(0.5 - xi))
     for j in (0, 5):
         tau = 20.0 / abs(sx[j])  # a 20-pixel displacement of layer j
         lags = np.array([[sx[j] * tau, 0.0], [-sx[j] * tau, 0.0]])
-        B = turb.space_time_correlation(P, lags, tau, 6, prof, 30.0)
+        B = turb.space_time_correlation(P, lags, tau, 6, prof, 30.0, geometry="paper")
         assert B[0, 0, 0] > B[1, 0, 0] + 0.02, (j, B[:, 0, 0], L[j]["share"])
     # and a constant wind's layers all move the same way
-    L = turb.layers(P, 6, (4.0, 0.0), 30.0)
+    L = turb.layers(P, 6, (4.0, 0.0), 30.0, geometry="paper")
     assert all(l["shift"][0] > 0 for l in L)
 
 
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="n_layers"):
-        turb.layers(P, 0, (1.0, 0.0), 30.0)
+        turb.layers(P, 0, (1.0, 0.0), 30.0, geometry="paper")
     with pytest.raises(ValueError, match="frame_rate"):
-        turb.layers(P, 2, (1.0, 0.0), 0.0)
+        turb.layers(P, 2, (1.0, 0.0), 0.0, geometry="paper")
     with pytest.raises(ValueError, match="xi"):
-        turb.layers(P, 2, [[0.5, 1, 0], [0.2, 1, 0]], 30.0)
+        turb.layers(P, 2, [[0.5, 1, 0], [0.2, 1, 0]], 30.0, geometry="paper")
     with pytest.raises(ValueError, match="wind"):
-        turb.layers(P, 2, [[0.5, np.nan, 0]], 30.0)
+        turb.layers(P, 2, [[0.5, np.nan, 0]], 30.0, geometry="paper")
     with pytest.raises(ValueError, match="boiling"):
-        turb.space_time_correlation(P, np.zeros((1, 2)), 1.0, 2, (1.0, 0.0), 30.0, boiling=-1.0)
+        turb.space_time_correlation(P, np.zeros((1, 2)), 1.0, 2, (1.0, 0.0), 30.0, boiling=-1.0, geometry="paper")
     with pytest.raises(ValueError, match="wind"):
-        turb.layers(P, 2, (1.0, 0.0, 3.0, 4.0), 30.0)
+        turb.layers(P, 2, (1.0, 0.0, 3.0, 4.0), 30.0, geometry="paper")

@@ -133,7 +133,7 @@ def test_a_stream_abandoned_without_close_stops():
 
 def test_frames_checks_its_arguments_before_any_work():
     """frames() validates when called (a generator checked only on the first next())."""
-    s = turb.Simulator(turb.preset("fig10"), (16, 16), blur="none", measure_error=False)
+    s = turb.Simulator(turb.preset("fig10"), (16, 16), blur="none", measure_error=False, geometry="paper")
     img = np.zeros((16, 16), np.float32)
     with pytest.raises(ValueError, match="count"):
         s.frames(img, 0)

@@ -84,18 +84,18 @@ def test_huge_plan_is_refused_before_allocating():
 
 def test_max_memory_refuses_and_admits_by_the_estimate():
     p = turb.preset("fig10")
-    s = turb.Simulator(p, (96, 128), blur="none", measure_error=False)
+    s = turb.Simulator(p, (96, 128), blur="none", measure_error=False, geometry="paper")
     need = s.info["memory_host"]
     s.close()
-    ok = turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need)
+    ok = turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need, geometry="paper")
     assert ok.info["memory_host"] == need
     ok.close()
     with pytest.raises(turb.TooLargeError, match=r"opts.max_memory allows"):
-        turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need - 1)
+        turb.Simulator(p, (96, 128), blur="none", measure_error=False, max_memory=need - 1, geometry="paper")
 
 
 @pytest.mark.parametrize("bad,exc", [(0, ValueError), (-5, ValueError), (2**63, ValueError), (1.5e9, TypeError),
                                      (True, TypeError), ("1G", TypeError)])
 def test_max_memory_bad_values(bad, exc):
     with pytest.raises(exc, match="max_memory"):
-        turb.Simulator(turb.preset("fig10"), (8, 8), max_memory=bad)
+        turb.Simulator(turb.preset("fig10"), (8, 8), max_memory=bad, geometry="paper")

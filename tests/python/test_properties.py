@@ -69,7 +69,7 @@ def test_params_physical_ranges_are_consistent(cn2, distance, f, pitch, height):
 @given(eta=st.lists(st.floats(min_value=0, max_value=1e4), min_size=1, max_size=20),
        rho=st.floats(min_value=1.0, max_value=1e5))
 def test_correlation_bounded_and_ordered(eta, rho):
-    bp, bq = turb.correlation(np.array(eta), rho)
+    bp, bq = turb.correlation(np.array(eta), rho, geometry="paper")
     assert np.all(np.isfinite(bp)) and np.all(np.isfinite(bq))
     assert np.all(np.abs(bp) <= 1 + 1e-9) and np.all(np.abs(bq) <= 1 + 1e-9)
     e = np.array(eta)
@@ -81,7 +81,7 @@ def test_correlation_bad_input_is_named(eta, rho):
     ok_eta = math.isfinite(eta) and eta >= 0
     ok_rho = math.isfinite(rho) and rho >= 1
     try:
-        bp, bq = turb.correlation(np.array([eta]), rho)
+        bp, bq = turb.correlation(np.array([eta]), rho, geometry="paper")
     except ValueError as e:
         assert "eta" in str(e) or "rho" in str(e), str(e)
         assert not (ok_eta and ok_rho and rho <= 1e6), (eta, rho, str(e))

@@ -29,7 +29,7 @@ def test_context_from_pyopencl(queue):
 def test_field_and_render_into_device_arrays(queue):
     tctx = turb.Context.from_pyopencl(queue)
     H, W = 48, 80
-    sim = turb.Simulator(turb.preset("fig10"), (H, W), context=tctx, seed=4)
+    sim = turb.Simulator(turb.preset("fig10"), (H, W), context=tctx, seed=4, geometry="paper")
     out = cla.empty(queue, (H, W, 2), np.float32)
     sim.field_to(out, 3)
     assert np.array_equal(out.get(), sim.field(3))
@@ -48,7 +48,7 @@ def test_field_and_render_into_device_arrays(queue):
 
 def test_device_array_bad_input(queue):
     tctx = turb.Context.from_pyopencl(queue)
-    sim = turb.Simulator(turb.preset("fig10"), (16, 24), context=tctx)
+    sim = turb.Simulator(turb.preset("fig10"), (16, 24), context=tctx, geometry="paper")
     with pytest.raises(ValueError, match="shape"):
         sim.field_to(cla.empty(queue, (16, 24, 3), np.float32), 0)
     with pytest.raises(TypeError, match="float32"):

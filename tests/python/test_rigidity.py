@@ -19,14 +19,14 @@ FR = 30.0
 
 
 def unit_shift():
-    return turb.layers(P, 1, (1.0, 0.0), FR)[0]["shift"][0]
+    return turb.layers(P, 1, (1.0, 0.0), FR, geometry="paper")[0]["shift"][0]
 
 
 def residuals(n, d, pairs=24, start=1000):
     """Residual of frame t + 1 against frame t moved by d px along x, for `pairs`
     consecutive t (they span several fine screen lives), interior (margin 2 d + 8)."""
     s = turb.Simulator(P, (n, n), blur="none", wind=(d / unit_shift(), 0.0), frame_rate=FR, layers=1, boiling=0.0,
-                       seed=3, measure_error=False)
+                       seed=3, measure_error=False, geometry="paper")
     (L,) = s.layers
     assert L["shift_px_per_frame"][0] == pytest.approx(d, abs=1e-9)
     m = 2 * d + 8

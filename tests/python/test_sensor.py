@@ -29,6 +29,7 @@ def params():
 
 
 def make(ctx, params, sensor, shape=SHAPE, **kw):
+    kw.setdefault("geometry", "paper")
     return turb.Simulator(params, shape, context=ctx, blur="none", seed=11, sensor=sensor, **kw)
 
 
@@ -210,13 +211,13 @@ def test_frames_are_pure_functions_of_seed_and_index(ctx, params):
 
 def test_sensor_off_is_bit_for_bit(ctx, params):
     img = np.random.default_rng(2).uniform(0, 1, (48, 40, 3)).astype(np.float32)
-    with turb.Simulator(params, (48, 40), context=ctx, seed=3) as sim:
+    with turb.Simulator(params, (48, 40), context=ctx, seed=3, geometry="paper") as sim:
         assert sim.sensor is None
         ref = sim.render(img, 1)
         assert "sensor" not in sim.plan_report()
-    with turb.Simulator(params, (48, 40), context=ctx, seed=3, sensor=None) as sim:
+    with turb.Simulator(params, (48, 40), context=ctx, seed=3, sensor=None, geometry="paper") as sim:
         np.testing.assert_array_equal(sim.render(img, 1), ref)
-    with turb.Simulator(params, (48, 40), context=ctx, seed=3, sensor={}) as sim:
+    with turb.Simulator(params, (48, 40), context=ctx, seed=3, sensor={}, geometry="paper") as sim:
         assert "sensor:" in sim.plan_report()
         assert not np.array_equal(sim.render(img, 1), ref)
 
@@ -275,8 +276,8 @@ def test_render_stages_share_one_realisation(ctx, params):
     p = turb.preset("fig10")
     img = np.random.default_rng(6).uniform(0, 1, (40, 36, 3)).astype(np.float32)
     s = {"read_noise": 3.0}
-    with turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2, sensor=s) as sim, \
-            turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2) as plain:
+    with turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2, sensor=s, geometry="paper") as sim, \
+            turb.Simulator(p, (40, 36), context=ctx, blur="mean", seed=2, geometry="paper") as plain:
         full = sim.render(img, 3)
         np.testing.assert_array_equal(sim.render(img, 3, stages=("warp", "blur", "sensor")), full)
         np.testing.assert_array_equal(sim.render(img, 3, stages=["sensor", "blur", "warp"]), full)
@@ -302,7 +303,7 @@ def test_draws_are_per_element_whatever_the_frame_size(ctx):
     vals = np.random.default_rng(9).uniform(0, 1, 440).astype(np.float32)
     out = []
     for w in (429, 440):
-        with turb.Simulator(p, (1, w), context=ctx, blur="none", seed=4, sensor=s) as sim:
+        with turb.Simulator(p, (1, w), context=ctx, blur="none", seed=4, sensor=s, geometry="paper") as sim:
             out.append(sim.render(vals[:w].reshape(1, w), 6))
     np.testing.assert_array_equal(out[0][0], out[1][0, :429])
     # the noise is there: shot noise alone gives sqrt(v / 500) ~ 0.03 rms at v ~ 0.5
@@ -327,7 +328,7 @@ def test_cli_render_sensor_and_wavelengths(tmp_path):
     from turb.chart import test_chart as make_chart
     chart = make_chart()
     sim = turb.Simulator(turb.preset("fig10"), chart.shape[:2], sensor={"read_noise": 3, "tone": "srgb"},
-                         wavelengths=(610e-9, 550e-9, 465e-9))
+                         wavelengths=(610e-9, 550e-9, 465e-9), geometry="paper")
     np.testing.assert_array_equal(got, sim.render(chart, 2))
     for args, msg in [(("--sensor", "{read_noise: 3}"), "--sensor: not JSON"),
                       (("--sensor", "[3]"), "--sensor: must be a JSON object"),

@@ -32,12 +32,12 @@ def test_separate_plans_in_threads(ctx):
     p = turb.preset("fig10")
     img = make_chart(64, 96)
     shapes = [(64, 96), (64, 96), (64, 96)]
-    serial = [[turb.Simulator(p, s, seed=i, context=ctx).render(img, k) for k in range(4)]
+    serial = [[turb.Simulator(p, s, seed=i, context=ctx, geometry="paper").render(img, k) for k in range(4)]
               for i, s in enumerate(shapes)]
     got = [None] * len(shapes)
 
     def work(i):
-        sim = turb.Simulator(p, shapes[i], seed=i, context=ctx)   # plan creation in the thread too
+        sim = turb.Simulator(p, shapes[i], seed=i, context=ctx, geometry="paper")   # plan creation in the thread too
         got[i] = [sim.render(img, k) for k in range(4)]
 
     _run_threads(work, len(shapes))
@@ -47,7 +47,7 @@ def test_separate_plans_in_threads(ctx):
 
 
 def test_one_plan_shared_by_threads(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (48, 64), seed=9, context=ctx)
+    sim = turb.Simulator(turb.preset("fig10"), (48, 64), seed=9, context=ctx, geometry="paper")
     img = make_chart(64, 64)[:48]
     expected = {k: sim.render(img, k) for k in range(12)}
     fields = {k: sim.field(k) for k in range(12)}
@@ -66,7 +66,7 @@ def test_one_plan_shared_by_threads(ctx):
 
 def test_frames_iterator_while_calling_field(ctx):
     """frames() renders in a worker thread; field() from the caller meanwhile."""
-    sim = turb.Simulator(turb.preset("fig10"), (32, 48), seed=2, context=ctx)
+    sim = turb.Simulator(turb.preset("fig10"), (32, 48), seed=2, context=ctx, geometry="paper")
     img = make_chart(64, 64)[:32, :48]
     ref = [sim.render(img, k) for k in range(6)]
     for k, frame in sim.frames(img, 6):

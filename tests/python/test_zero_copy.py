@@ -38,7 +38,7 @@ def _runs(sims, img, method):
 @pytest.mark.parametrize("channels", [1, 3, 4])
 def test_zero_copy_frames_are_the_copied_frames(contexts, blur, channels):
     shape = (70, 91)  # not a multiple of the warp's 16 x 16 tiles
-    sims = {z: turb.Simulator(turb.preset("fig10"), shape, blur=blur, seed=3, measure_error=False, context=c)
+    sims = {z: turb.Simulator(turb.preset("fig10"), shape, blur=blur, seed=3, measure_error=False, context=c, geometry="paper")
             for z, c in contexts.items()}
     sim = sims["1"]
     rng = np.random.default_rng(channels)
@@ -61,7 +61,7 @@ def test_zero_copy_frames_are_the_copied_frames(contexts, blur, channels):
 def test_render_output_is_page_aligned():
     """The binding allocates render()'s output on a page, so that the zero-copy path
     applies (numpy's own allocation is 16-byte aligned, below PoCL's 128)."""
-    sim = turb.Simulator(turb.preset("fig10"), (48, 64), blur="none", measure_error=False)
+    sim = turb.Simulator(turb.preset("fig10"), (48, 64), blur="none", measure_error=False, geometry="paper")
     out = sim.render(np.ones((48, 64, 3), np.float32), 0)
     assert out.ctypes.data % 4096 == 0
     assert out.flags.c_contiguous and out.flags.writeable and out.flags.owndata is False

@@ -11,11 +11,11 @@ import turb
 def row(name, rho, eta_max):
     eta = np.concatenate([np.linspace(0, 10, 2001)[1:], np.geomspace(10, eta_max, 800)])
     eta = eta[eta <= eta_max]
-    sp, sq = turb.correlation(eta, rho)
+    sp, sq = turb.correlation(eta, rho, geometry="paper")
     pp, pq = turb.correlation(eta, rho, geometry="paper")
     dp, dq = np.abs(sp - pp), np.abs(sq - pq)
     ip, iq = int(np.argmax(dp)), int(np.argmax(dq))
-    tp = turb.correlation_table(rho, 10.0).c_inf
+    tp = turb.correlation_table(rho, 10.0, geometry="paper").c_inf
     tq = turb.correlation_table(rho, 10.0, geometry="paper").c_inf
     return (f"| {name} | {rho:g} | {eta_max:.0f} | {dp[ip]:.3f} at η = {eta[ip]:.2g} | "
             f"{dq[iq]:.3f} at η = {eta[iq]:.2g} | {sp[np.searchsorted(eta, 1.0)]:.3f} / "

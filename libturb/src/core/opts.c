@@ -34,7 +34,7 @@ void turb_opts_default(turb_opts *o)
     o->refine_cells = 1;
     o->refine_sub = 3;
     o->measure_error = 1;
-    o->geometry = TURB_GEOMETRY_PAPER; /* the derived TURB_GEOMETRY_SPHERICAL is opt-in for now (README) */
+    o->geometry = TURB_GEOMETRY_SPHERICAL; /* derived (docs/geometry.md); TURB_GEOMETRY_PAPER = Eq. (12) as printed */
     o->profile = 0;
     o->blur = TURB_BLUR_AUTO;
     o->wind = NULL;

@@ -21,7 +21,7 @@ _PHYS = [  # (option, Params name, help)
 
 def add_scene_args(p):
     """The scene options (--preset and the physical values), --seed, --method, --tolerance,
-    --warp, --blur and --device."""
+    --warp, --blur, --geometry and --device."""
     g = p.add_argument_group("scene (SI units; start from --preset, override any value)")
     g.add_argument("--preset", default="fig10", help="fig10 (paper Sec. 4.3, default), fig11, fig12 (Table 1)")
     for opt, _, h in _PHYS:
@@ -35,6 +35,9 @@ def add_scene_args(p):
     p.add_argument("--blur", default="auto", choices=["auto", "none", "mean", "random"],
                    help="short-exposure blur after the warp (default auto: the planner decides, see turb info; "
                         "none = tilt only, the paper's frames; random = per-frame random, spatially varying PSFs)")
+    p.add_argument("--geometry", default="spherical", choices=["spherical", "paper"],
+                   help="two-beam path geometry of the correlation (docs/geometry.md; default spherical, derived; "
+                        "paper = Eq. (12) as printed, the frames of releases up to 0.3)")
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
 
 

@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     p = scene_params(args)
     frames_dir = os.path.join(out, "frames")
     sim, paths = run_video(img, p, frames_dir, args.frames, seed=args.seed, fmt=args.format, compression="zip",
-                           blur=args.blur, tolerance=args.tolerance)
+                           blur=args.blur, tolerance=args.tolerance, geometry=args.geometry)
     print(f"wrote {len(paths)} frames to {frames_dir}/ (sigma = {sim.sigma_px:.2f} px, "
           f"f theta_D = {p.f_theta_d_px:.2f} px, realised covariance error {sim.covariance_error:.3g}, "
           f"blur {sim.blur})")
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     # frozen flow (docs/frozen_flow.md): the same scene with a light crosswind, frames correlated in time
     from ..simulator import Simulator
     from .flow import flow_metadata, layer_lines
-    with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, wind=DEMO_WIND,
+    with Simulator(p, img.shape[:2], seed=args.seed, tolerance=args.tolerance, blur=args.blur, geometry=args.geometry, wind=DEMO_WIND,
                    frame_rate=DEMO_FPS, exposure=DEMO_EXPOSURE) as fsim:
         clip = [f for _, f in fsim.frames(img, DEMO_WIND_FRAMES)]
         fm = flow_metadata(fsim)

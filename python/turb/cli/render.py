@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if args.save_field is not None:
         check_out_dir(os.path.dirname(os.path.abspath(args.save_field)))
     sim = Simulator(p, img.shape[:2], method=args.method, seed=args.seed, device=args.device,
-                    tolerance=args.tolerance, blur=args.blur, **camera)
+                    tolerance=args.tolerance, blur=args.blur, geometry=args.geometry, **camera)
     out = sim.render(img, args.index, method=args.warp)
     # the field first: when its write fails the image is not written at all (each
     # write is atomic, so neither file is ever left half-done)

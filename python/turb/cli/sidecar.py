@@ -16,13 +16,14 @@ SIDECAR = "turb_video.json"
 
 
 def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, compression, shape, flow,
-                     channels=None) -> dict:
+                     channels=None, geometry="spherical") -> dict:
     """The settings that fix the frames of a folder: a resume must use the same ones.
     ``flow`` None (independent frames) records wind, fps, layers and boiling as None."""
     f = flow or {}
     return jsonable({"params": params.as_dict(), "seed": int(seed), "method": method, "tolerance": float(tolerance),
                       "warp": warp, "blur": blur, "format": fmt, "half": bool(half), "compression": compression,
                       "size": f"{shape[1]}x{shape[0]}", "channels": None if channels is None else list(channels),
+                      "geometry": geometry,
                       "wind": f.get("wind"), "fps": f.get("fps"), "layers": f.get("layers"),
                       "boiling": f.get("boiling"),
                       **({"exposure": f["exposure"]} if f.get("exposure") else {})})

@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
                                bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
-                               channels=names)
+                               channels=names, geometry=args.geometry)
         done = paths
     except KeyboardInterrupt as e:
         if container:
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
               tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
-              flow=None, channels=None):
+              flow=None, channels=None, geometry="spherical"):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -141,7 +141,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
                           channels)
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
-                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow)
+                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow, geometry)
     if compression is None:
         compression = VIDEO_EXR_COMPRESSION
     nw = VIDEO_WRITERS if writers is None else writers
@@ -159,7 +159,8 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     from .. import __version__
     from .sidecar import FolderLock, check_sidecar, sidecar_settings, write_sidecar
     side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
-                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels)
+                            tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels,
+                            geometry if sim is None else sim.geometry)
     if os.path.isdir(out_dir):
         check_sidecar(out_dir, side, start)
     check_out_dir(out_dir)
@@ -170,7 +171,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         if sim is None:
             from .flow import simulator_kwargs
             sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                            blur=blur, **simulator_kwargs(flow))
+                            blur=blur, geometry=geometry, **simulator_kwargs(flow))
         write_sidecar(out_dir, side, sim, start, frames, old, __version__)
         return _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields,
                              progress, nw, channels)
@@ -234,7 +235,7 @@ def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression
 
 
 def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,
-                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None):
+                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None, geometry="spherical"):
     """run_video into one .mkv/.mp4 (turb.io.video.write_container)."""
     from .. import __version__
     from ..io.video import check_container_args, scene_metadata, write_container
@@ -250,7 +251,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
     if sim is None:
         from .flow import simulator_kwargs
         sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur, **simulator_kwargs(flow))
+                        blur=blur, geometry=geometry, **simulator_kwargs(flow))
     h, w = img.shape[:2]
     c = img.shape[2] if img.ndim == 3 else 1
     extra = {}

@@ -281,6 +281,12 @@ def validate_config(config):
             except (TypeError, ValueError):
                 raise _err(f"simulator_options.{k}", f"must be a JSON value, got {v!r}") from None
             nopts[k] = v
+    if "geometry" in nopts and nopts["geometry"] not in ("spherical", "paper"):
+        raise _err("simulator_options.geometry",
+                   f'must be "spherical" (the default) or "paper", got {nopts["geometry"]!r}')
+    # recorded in the normalised config (and so in the manifest's config): the default
+    # changed in 0.4 (paper before), and a dataset says which geometry made it
+    nopts.setdefault("geometry", "spherical")
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 
