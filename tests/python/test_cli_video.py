@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def sim(ctx):
     # tilt only: these tests compare render with the warp of the field (blur: test_blur.py)
-    return turb.Simulator(turb.preset("fig10"), (96, 128), seed=3, context=ctx, blur="none", geometry="paper")
+    return turb.Simulator(turb.preset("fig10"), (96, 128), seed=3, context=ctx, blur="none")
 
 
 def test_render_is_warp_of_field(sim):
@@ -78,7 +78,7 @@ def test_cli_render_and_field(tmp_path):
     assert out.exists() and field.exists()
     a, names = turb.read_exr(str(field))
     assert names == ["dx", "dy"] and a.shape == (512, 512, 2)
-    sim = turb.Simulator(turb.preset("fig10"), (512, 512), geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (512, 512))
     assert np.array_equal(a, sim.field(3))
 
 

@@ -93,7 +93,7 @@ def test_reproduces_from_manifest_with_a_direct_simulator(ref):
         inputs = {k: meta[k] for k in td.PARAM_INPUTS}
         sim = turb.Simulator(turb.Params(**inputs), (meta["image_height"], meta["image_width"]),
                              seed=meta["seed"], tolerance=meta["tolerance"], method=meta["method"],
-                             context=ctx, geometry="paper")
+                             context=ctx)
         assert np.array_equal(s["clean"], chart)  # 64x64 chart drawn directly: no resampling
         assert s["clean"].dtype == s["distorted"].dtype == s["field"].dtype == np.float32
         assert s["field"].shape == (64, 64, 2) and s["distorted"].shape == (64, 64, 3)

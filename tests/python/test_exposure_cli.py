@@ -39,7 +39,7 @@ def test_video_exposure_frames_sidecar_and_resume(tmp_path, capsys, chart_path):
     assert rc == 0, err
     img = read_image(chart_path)
     sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=4, wind=(0.3, 0.1), frame_rate=30.0, layers=2,
-                         blur="none", exposure=0.02, geometry="paper")
+                         blur="none", exposure=0.02)
     assert sim.exposure_subframes > 1
     for i in range(3):
         assert np.array_equal(read_image(os.path.join(d, f"frame_{i:06d}.exr")), sim.render(img, i))

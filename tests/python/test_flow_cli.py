@@ -50,7 +50,7 @@ def test_video_without_wind_is_the_independent_frames(tmp_path, capsys, chart_pa
     assert rc == 0, err
     assert sorted(os.listdir(d)) == [f"frame_{i:06d}.exr" for i in range(3)] + ["turb_video.json"]
     img = read_image(chart_path)
-    sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=5, geometry="paper")  # the API, no flow arguments
+    sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=5)  # the API, no flow arguments
     for i, f in enumerate(_frames(d, 3)):
         assert np.array_equal(f, sim.render(img, i))
 
@@ -67,11 +67,11 @@ def test_video_wind_frames_deterministic_resumable_and_moving(tmp_path, capsys, 
         assert np.array_equal(x, y) and np.array_equal(x, z)
     img = read_image(chart_path)
     p = turb.preset("fig10")
-    sim = turb.Simulator(p, (H, W), seed=2, wind=(0.15, 0.05), frame_rate=30.0, layers=3, geometry="paper")
+    sim = turb.Simulator(p, (H, W), seed=2, wind=(0.15, 0.05), frame_rate=30.0, layers=3)
     for i in (0, 4):
         assert np.array_equal(fa[i], sim.render(img, i))
     # the wind took effect: consecutive frames are much closer than independent ones
-    ind = turb.Simulator(p, (H, W), seed=2, geometry="paper")
+    ind = turb.Simulator(p, (H, W), seed=2)
     step_wind = np.mean(np.abs(fa[1] - fa[0]))
     step_ind = np.mean(np.abs(ind.render(img, 1) - ind.render(img, 0)))
     assert step_wind < 0.6 * step_ind, (step_wind, step_ind)
@@ -227,7 +227,7 @@ def test_validate_wind_monte_carlo_agrees_with_realised(tmp_path, capsys):
     assert a["p_xx"] > 1e-4 and a["p_yy"] > 1e-4, a
     # negative control: against the realised covariance of three times the wind, the same
     # Monte Carlo fails
-    other = turb.Simulator(turb.preset("fig10"), (48, 48), wind=(0.45, 0.0), frame_rate=25.0, geometry="paper")
+    other = turb.Simulator(turb.preset("fig10"), (48, 48), wind=(0.45, 0.0), frame_rate=25.0)
     same = res["curves"]["same pixel"]
     dt = np.array(same["dt"])
     r2, _ = other.space_time_correlation(np.zeros_like(dt), np.zeros_like(dt), dt, theory=False)

@@ -33,7 +33,7 @@ def test_to_uint8_rounds_and_clips():
 def test_video_png_frames_decode_to_the_rendered_frames(tmp_path, ctx):
     h, w = 64, 80
     img = make_chart(h, w)
-    sim = turb.Simulator(turb.preset("fig10"), (h, w), seed=2, context=ctx, blur="none", geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (h, w), seed=2, context=ctx, blur="none")
     _, paths = run_video(img, None, str(tmp_path), 3, start=4, fmt="png", progress=False, sim=sim)
     assert len(paths) == 3
     for i, path in zip(range(4, 7), paths):

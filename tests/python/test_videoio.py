@@ -26,7 +26,7 @@ H, W = 64, 96
 
 @pytest.fixture(scope="module")
 def frames(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=9, context=ctx, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (H, W), seed=9, context=ctx)
     img = make_chart(H, W)
     return sim, img, [f for _, f in sim.frames(img, 6)]
 
@@ -94,7 +94,7 @@ def test_h264_crf0_lossless_rgb(tmp_path, frames):
 @pytest.mark.parametrize("shape", [(H, W), (H + 1, W + 1)])  # even sides: 4:2:0, an odd side: 4:4:4
 def test_h264_lossy_psnr(tmp_path, ctx, shape):
     h, w = shape
-    sim = turb.Simulator(turb.preset("fig10"), shape, seed=2, context=ctx, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), shape, seed=2, context=ctx)
     fr = [f for _, f in sim.frames(make_chart(h, w), 4)]
     p = tmp_path / "clip.mp4"
     videoio.write_container(enumerate(fr), p, h, w, 3)  # crf 18
@@ -123,7 +123,7 @@ def test_cli_metadata_and_rate(tmp_path):
     want = turb.preset("fig10").replace(distance=1500.0).as_dict()
     assert info["params"] == json.loads(json.dumps(want))
     assert info["seed"] == 4 and info["fps"] == 12.5 and info["first_frame"] == 0 and info["method"] == "exact"
-    sim = turb.Simulator(turb.preset("fig10").replace(distance=1500.0), (512, 512), seed=4, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10").replace(distance=1500.0), (512, 512), seed=4)
     assert np.array_equal(got[2], expected(sim.render(make_chart(512, 512), 2), 8))
 
 
@@ -149,7 +149,7 @@ def test_cli_signal_finalises_container(tmp_path, sig):
     counted = [int(s.split("/")[0]) for s in err.replace("\r", "\n").split("] ")[1:] if "/" in s]
     n = len(got)
     assert 1 <= n < 400 and n >= max(counted, default=0)
-    sim = turb.Simulator(turb.preset("fig10"), (512, 512), seed=5, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (512, 512), seed=5)
     img = make_chart(512, 512)
     for i in (0, n - 1):
         assert np.array_equal(got[i], expected(sim.render(img, i), 8)), i
@@ -213,7 +213,7 @@ def test_cli_folder_default_is_uncompressed_float_and_writers_agree(tmp_path):
     names = sorted(os.listdir(a))
     assert names == sorted(os.listdir(b)) == [f"frame_{i:06d}.exr" for i in range(3)] + ["turb_video.json"]
     names = names[:3]
-    sim = turb.Simulator(turb.preset("fig10"), (512, 512), seed=8, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (512, 512), seed=8)
     img = make_chart(512, 512)
     for i, n in enumerate(names):
         assert (a / n).read_bytes() == (b / n).read_bytes()
