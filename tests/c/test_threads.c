@@ -31,8 +31,7 @@ static void *run(void *arg)
     job *j = arg;
     turb_plan *plan = j->plan;
     turb_opts o;
-    turb_opts_default(&o);
-    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
+    turb_opts_default(&o); /* the default geometry, as the serial plan's (NULL options) */
     o.method = j->id % 2 ? TURB_METHOD_PAPER : TURB_METHOD_EXACT;
     if (!plan && turb_plan_create(ctx, &params, H, W, j->plan ? NULL : &o, &plan) != TURB_OK) {
         snprintf(j->msg, sizeof j->msg, "create: %s", turb_last_error());
