@@ -303,6 +303,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
     camera = camera or {}
     extra.update(camera_record(camera))
+    extra["geometry"] = getattr(sim, "geometry", geometry)
 
     def metadata_for(n):
         """The container's tags for a file of n frames (a run cut short holds fewer)."""
