@@ -257,9 +257,9 @@ def test_documented_defaults_agree_with_the_code(tmp_path, ctx):
     assert checked >= 5, checked
     # the geometry's own docs say which one is the default
     geo = open(os.path.join(ROOT, "docs", "geometry.md"), encoding="utf-8").read()
-    assert re.search(r"stays the\s+default\*\* \(`geometry=\"paper\"`", geo)
+    assert re.search(r"`geometry=\"spherical\"`, the default", geo) and "stays the default" not in geo
     corr = open(os.path.join(ROOT, "docs", "correlation.md"), encoding="utf-8").read()
-    assert "TURB_GEOMETRY_PAPER, the default" in corr and "the default spherical" not in corr
+    assert "the default TURB_GEOMETRY_SPHERICAL" in corr and "TURB_GEOMETRY_PAPER, the default" not in corr
 
 
 def test_doc_links_resolve():
