@@ -39,9 +39,9 @@ def _frames(d, n, start=0):
 
 
 def _shift_formula(p, xi, v, fps):
-    """Image shift of a layer at xi in px per frame under the default (paper) geometry:
-    v f / (xi (1 - xi) L p F) (docs/frozen_flow.md, Speed)."""
-    return v * p.focal_length / (xi * (1 - xi) * p.distance * p.pixel_pitch * fps)
+    """Image shift of a layer at xi in px per frame under the default (spherical) geometry:
+    v f / (xi L p F) (docs/frozen_flow.md, Speed)."""
+    return v * p.focal_length / (xi * p.distance * p.pixel_pitch * fps)
 
 
 def test_video_without_wind_is_the_independent_frames(tmp_path, capsys, chart_path):

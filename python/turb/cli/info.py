@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
         if flow is not None:
             from ..layers import layers
             d["flow"] = {"wind": flow["wind"].tolist(), "fps": flow["fps"], "boiling": flow["boiling"],
-                         "layers": layers(p, flow["layers"] or 4, flow["wind"], flow["fps"])}
+                         "layers": layers(p, flow["layers"] or 4, flow["wind"], flow["fps"],
+                                   geometry=args.geometry)}
         print(json.dumps(d, indent=2))
         return 0
     rows += [
@@ -70,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     if flow is not None:
         from ..layers import layers
         from .flow import layer_lines
-        rows = layers(p, flow["layers"] or 4, flow["wind"], flow["fps"])
+        rows = layers(p, flow["layers"] or 4, flow["wind"], flow["fps"],
+                                   geometry=args.geometry)
         print(f"  frozen flow at {flow['fps']:g} fps, boiling {flow['boiling']:g} 1/s "
               f"(screen lives: see the Simulator's layers):")
         for line in layer_lines(rows):
