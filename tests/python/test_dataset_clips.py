@@ -65,7 +65,7 @@ def test_clip_members_and_manifest_rows(clips):
         speed = math.hypot(r["wind_x"], r["wind_y"])
         assert 0.5 <= speed <= 1.5
         assert json.loads(r["simulator_options"]) == {"wind": [r["wind_x"], r["wind_y"]], "frame_rate": 30.0,
-                                                      "exposure": 0.0, "blur": "mean"}
+                                                      "exposure": 0.0, "blur": "mean", "geometry": "spherical"}
         assert r["blur"] == "mean"
         got, _ = _members(os.path.join(clips, "shards", r["shard"]))
         side = json.loads(got[f"{k:09d}.json"])
