@@ -328,7 +328,7 @@ def test_cli_render_sensor_and_wavelengths(tmp_path):
     from turb.chart import test_chart as make_chart
     chart = make_chart()
     sim = turb.Simulator(turb.preset("fig10"), chart.shape[:2], sensor={"read_noise": 3, "tone": "srgb"},
-                         wavelengths=(610e-9, 550e-9, 465e-9), geometry="paper")
+                         wavelengths=(610e-9, 550e-9, 465e-9))  # the CLI's default geometry
     np.testing.assert_array_equal(got, sim.render(chart, 2))
     for args, msg in [(("--sensor", "{read_noise: 3}"), "--sensor: not JSON"),
                       (("--sensor", "[3]"), "--sensor: must be a JSON object"),
