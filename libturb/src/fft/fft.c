@@ -24,6 +24,7 @@ struct turb__fft {
 
 #ifdef TURB_WITH_FFTW
 extern const turb__fft_backend turb__fft_backend_fftw;
+extern const turb__fft_dct_ops turb__fftw_dct_ops; /* fft_fftw_dct.c */
 #endif
 
 static int same_nocase(const char *a, const char *b)
@@ -123,6 +124,49 @@ turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out)
     }
     *out = f;
     return TURB_OK;
+}
+
+struct turb__fft_dct {
+    const turb__fft_dct_ops *ops;
+    turb_context *ctx;
+    void *state;
+};
+
+turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dct **out)
+{
+    *out = NULL;
+    const turb__fft_backend *be = turb__fft_backend_of(ctx);
+    const turb__fft_dct_ops *ops = NULL;
+#ifdef TURB_WITH_FFTW
+    if (be == &turb__fft_backend_fftw) ops = &turb__fftw_dct_ops;
+#endif
+    if (!ops) return TURB_ERR_UNSUPPORTED;
+    turb__fft_dct *d = calloc(1, sizeof *d);
+    if (!d) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (DCT plan)");
+    d->ops = ops, d->ctx = ctx;
+    turb_status st = d->ops->create(ctx, ny, nx, &d->state);
+    if (st != TURB_OK) {
+        /* as for the complex transform: the host backend failed at planning, clFFT serves
+         * the context from now on, and the caller takes its complex-transform path */
+        free(d);
+        fall_back(ctx, be);
+        turb__clear_error();
+        return TURB_ERR_UNSUPPORTED;
+    }
+    *out = d;
+    return TURB_OK;
+}
+
+turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables)
+{
+    return d->ops->enqueue(d->state, d->ctx, frame, channels, tables);
+}
+
+void turb__fft_dct_destroy(turb__fft_dct *d)
+{
+    if (!d) return;
+    d->ops->destroy(d->state);
+    free(d);
 }
 
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf) { return f->be->enqueue_backward(f->state, f->ctx, buf); }

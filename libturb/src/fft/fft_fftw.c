@@ -118,6 +118,20 @@ static void destroy(void *state)
     free(s);
 }
 
+void turb__fftw_planner_enter(const turb_context *ctx)
+{
+    const planner_guard g = guard_of(ctx);
+    planner_enter(&g);
+}
+void turb__fftw_planner_leave(const turb_context *ctx)
+{
+    const planner_guard g = guard_of(ctx);
+    planner_leave(&g);
+}
+
+static int native_supported(turb_context *ctx);
+int turb__fftw_native(turb_context *ctx) { return native_supported(ctx); }
+
 static int native_supported(turb_context *ctx)
 {
     if (ctx->fftw_map) return 0;

@@ -22,8 +22,8 @@ _OPTICS_COLUMNS = ("r0", "d_over_r0", "isoplanatic_angle")
 
 PARAM_INPUTS = _INPUTS  # turb.Params keyword names, in the manifest under these names
 # tilt (warp only) and blur (blur only, no warp): components of the distorted frame's
-# realisation (camera.py)
-OUTPUTS = ("clean", "distorted", "field", "tilt", "blur")
+# realisation (camera.py); psf_width: per pixel, the rms radius of the PSF that blurred it (psf.py)
+OUTPUTS = ("clean", "distorted", "field", "tilt", "blur", "psf_width")
 FORMATS = ("exr", "npy")
 LAYOUTS = ("tar", "folder")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice")
@@ -320,6 +320,9 @@ def _validate(config):
     # recorded in the normalised config (and so in the manifest's config): the default
     # changed in 0.4 (paper before), and a dataset says which geometry made it
     nopts.setdefault("geometry", "spherical")
+    if "depth" in nopts:
+        from .depth import check_depth
+        nopts["depth"] = check_depth(nopts["depth"], _err)
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 

@@ -24,9 +24,13 @@ def simulator_of(meta, context=None):
     """The turb.Simulator that rendered a manifest row (``.render(clean, meta["index"],
     method=meta["warp"])`` gives its ``distorted`` bit for bit)."""
     from ..simulator import Simulator
-    return Simulator(params_of(meta), (meta["image_height"], meta["image_width"]), seed=meta["seed"],
-                     tolerance=meta["tolerance"], method=meta["method"], context=context,
-                     **json.loads(meta["simulator_options"]))
+    opts = json.loads(meta["simulator_options"])
+    shape = (meta["image_height"], meta["image_width"])
+    if isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
+        from .depth import depth_array
+        opts["depth"] = depth_array(opts["depth"], params_of(meta), shape)
+    return Simulator(params_of(meta), shape, seed=meta["seed"],
+                     tolerance=meta["tolerance"], method=meta["method"], context=context, **opts)
 
 
 class Dataset:
@@ -54,7 +58,9 @@ class Dataset:
     def __len__(self):
         return len(self.manifest)
 
-    def __iter__(self):
+    def _shards(self):
+        """(shard, its manifest rows, its members {name: bytes}) per shard, in index order: each
+        shard is read once."""
         by_shard = OrderedDict()
         for r in self.manifest:
             by_shard.setdefault(r["shard"], []).append(r)
@@ -62,6 +68,10 @@ class Dataset:
             members = _read_members(os.path.join(self.path, "shards", shard), self.layout)
             if members is None:
                 raise TurbIOError(f"dataset {self.path!r}: shard {shard} is missing or unreadable")
+            yield shard, rows, members
+
+    def __iter__(self):
+        for shard, rows, members in self._shards():
             for r in rows:
                 s = {"meta": r}
                 for o in OUTPUTS:
