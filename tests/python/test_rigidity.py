@@ -87,7 +87,7 @@ def test_monte_carlo_of_rigid_frames_against_the_exact_realised_covariance():
     covariance (boiling 1e-3, wrap-limited lives) is rejected by the same frames."""
     from test_frozen_flow import _mc, structure
     u = unit_shift()
-    kw = dict(blur="none", wind=(3.0 / u, 1.0 / u), frame_rate=FR, layers=1, seed=0)
+    kw = dict(blur="none", wind=(3.0 / u, 1.0 / u), frame_rate=FR, layers=1, seed=0, geometry="paper")
     sim = turb.Simulator(P, (64, 96), **kw)
     old = turb.Simulator(P, (64, 96), boiling=1e-3, **kw)
     (L,), (Lo,) = sim.layers, old.layers
