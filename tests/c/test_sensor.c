@@ -87,7 +87,7 @@ int main(void)
 
     /* a disabled sensor with garbage fields renders the default frame bit for bit */
     turb_plan *p0 = NULL, *p1 = NULL;
-    CHECK(turb_plan_create(ctx, &p, H, W, NULL, &p0) == TURB_OK, "plan: %s", turb_last_error());
+    CHECK(turb_plan_create(ctx, &p, H, W, &o, &p0) == TURB_OK, "plan: %s", turb_last_error());
     turb_opts q = o;
     q.sensor.gain = -5, q.sensor.adc_bits = 0;
     CHECK(turb_plan_create(ctx, &p, H, W, &q, &p1) == TURB_OK, "plan, sensor off: %s", turb_last_error());
