@@ -85,7 +85,7 @@ int main(void)
           *b = malloc(sizeof(float) * H * W * C);
     for (int i = 0; i < H * W * C; ++i) img[i] = (float)((i * 37) % 101) / 100.0f;
 
-    /* a disabled sensor with garbage fields renders the default frame bit for bit */
+    /* a disabled sensor with garbage fields renders the same options' frame bit for bit */
     turb_plan *p0 = NULL, *p1 = NULL;
     CHECK(turb_plan_create(ctx, &p, H, W, &o, &p0) == TURB_OK, "plan: %s", turb_last_error());
     turb_opts q = o;
