@@ -20,7 +20,7 @@ FR = 30.0
 
 
 def unit_shift():
-    return turb.layers(P, 1, (1.0, 0.0), FR)[0]["shift"][0]
+    return turb.layers(P, 1, (1.0, 0.0), FR, geometry="paper")[0]["shift"][0]
 
 
 def residuals(shape, d, pairs=24, start=1000, boiling=0.0, step=1):
@@ -29,7 +29,7 @@ def residuals(shape, d, pairs=24, start=1000, boiling=0.0, step=1):
     H, W = shape
     u = unit_shift()
     s = turb.Simulator(P, shape, blur="none", wind=(d[0] / u, d[1] / u), frame_rate=FR, layers=1, boiling=boiling,
-                       seed=3, measure_error=False)
+                       seed=3, measure_error=False, geometry="paper")
     (L,) = s.layers
     assert L["shift_px_per_frame"] == pytest.approx(d, abs=1e-9)
     dx, dy = d[0] * step, d[1] * step
@@ -87,7 +87,7 @@ def test_monte_carlo_of_rigid_frames_against_the_exact_realised_covariance():
     covariance (boiling 1e-3, wrap-limited lives) is rejected by the same frames."""
     from test_frozen_flow import _mc, structure
     u = unit_shift()
-    kw = dict(blur="none", wind=(3.0 / u, 1.0 / u), frame_rate=FR, layers=1, seed=0)
+    kw = dict(blur="none", wind=(3.0 / u, 1.0 / u), frame_rate=FR, layers=1, seed=0, geometry="paper")
     sim = turb.Simulator(P, (64, 96), **kw)
     old = turb.Simulator(P, (64, 96), boiling=1e-3, **kw)
     (L,), (Lo,) = sim.layers, old.layers

@@ -16,7 +16,7 @@ SIDECAR = "turb_video.json"
 
 
 def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, compression, shape, flow,
-                     channels=None, sensor=None, wavelengths=None) -> dict:
+                     channels=None, sensor=None, wavelengths=None, geometry="spherical") -> dict:
     """The settings that fix the frames of a folder: a resume must use the same ones.
     ``flow`` None (independent frames) records wind, fps, layers and boiling as None;
     ``sensor`` (a dict of turb.Sensor fields) and ``wavelengths`` are recorded when given."""
@@ -24,6 +24,7 @@ def sidecar_settings(params, seed, method, tolerance, warp, blur, fmt, half, com
     return jsonable({"params": params.as_dict(), "seed": int(seed), "method": method, "tolerance": float(tolerance),
                       "warp": warp, "blur": blur, "format": fmt, "half": bool(half), "compression": compression,
                       "size": f"{shape[1]}x{shape[0]}", "channels": None if channels is None else list(channels),
+                      "geometry": geometry,
                       "wind": f.get("wind"), "fps": f.get("fps"), "layers": f.get("layers"),
                       "boiling": f.get("boiling"),
                       **({"exposure": f["exposure"]} if f.get("exposure") else {}),
