@@ -308,6 +308,27 @@ TURB_API turb_status turb_correlation_table_create_geom(turb_geometry geometry, 
 TURB_API turb_status turb_spectrum_geom(turb_geometry geometry, double rho, double f_theta_d_px, size_t n,
                                         const double *k, double *S);
 
+/* The spherical geometry's model of the layers near the object (docs/geometry.md, "Limit of
+ * the model near the object"), where the footprint D (1 - xi) falls below the Fresnel scale
+ * r_F = sqrt(lambda L xi (1 - xi)). GEOMETRIC: geometric optics down to the object (the
+ * Z-tilt of each layer's footprint; the default). RYTOV: each layer's phase is filtered by
+ * first-order wave optics, cos^2(K^2 r_F^2 / 4 pi), K the layer wavenumber: the factor whose
+ * path integral gives Eq. (3)'s gamma(q). Either way sigma is Eq. (1)/(3) and b(0) = 1. */
+typedef enum turb_near_object { TURB_NEAR_OBJECT_GEOMETRIC = 0, TURB_NEAR_OBJECT_RYTOV = 1 } turb_near_object;
+
+/* turb_correlation_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at the Fresnel
+ * number q = D / sqrt(lambda L) (Eq. 2) in [0.05, 1e6], or q = +inf (geometric optics: the
+ * same values bit for bit). Absolute error <= 1e-8. */
+TURB_API turb_status turb_correlation_rytov(double rho, double q, const double *profile, int n_profile, size_t n,
+                                            const double *eta, double *b_par, double *b_perp);
+/* turb_correlation_table_create_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at q. */
+TURB_API turb_status turb_correlation_table_create_rytov(double rho, double q, const double *profile,
+                                                         int n_profile, double eta_max, double tolerance,
+                                                         turb_correlation_table **out);
+/* turb_spectrum_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at q. */
+TURB_API turb_status turb_spectrum_rytov(double rho, double q, double f_theta_d_px, size_t n, const double *k,
+                                         double *S);
+
 /* Frozen-flow layers (docs/frozen_flow.md). The path is cut into n_layers intervals
  * [xi_a, xi_b] of equal \int Cn^2 Q dxi (Eq. 13's weight); G(s), and so the spectrum,
  * splits over them exactly. Each layer is one frozen screen that moves with the wind
@@ -578,6 +599,11 @@ typedef struct turb_opts {
     double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
                                (from the layers' space-time correlation); 0 = default 0.5,
                                else in [0.01, 1000] */
+    /* --- near-object wave optics (docs/geometry.md) --- */
+    /* TURB_GEOMETRY_SPHERICAL only: TURB_NEAR_OBJECT_RYTOV filters each layer's phase by
+     * first-order wave optics at params' Fresnel number q (turb_correlation_rytov). Default
+     * TURB_NEAR_OBJECT_GEOMETRIC: the frames of earlier versions bit for bit. Not with wind. */
+    turb_near_object near_object;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

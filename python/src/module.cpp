@@ -8,6 +8,8 @@
 
 #include <atomic>
 #include <climits>
+#include <cmath>
+#include <limits>
 #include <condition_variable>
 #include <mutex>
 #include <cstdlib>
@@ -75,6 +77,37 @@ py::tuple correlation_v(darray eta, double rho, int geometry, py::object profile
     return py::make_tuple(bp, bq);
 }
 
+py::tuple correlation_rytov_v(darray eta, double rho, double q, py::object profile)
+{
+    darray bp(eta.request().shape), bq(eta.request().shape);
+    const double *e = eta.data();
+    double *p = bp.mutable_data(), *o = bq.mutable_data();
+    std::vector<double> prof;
+    if (!profile.is_none()) prof = profile.cast<std::vector<double>>();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_correlation_rytov(rho, q, prof.empty() ? nullptr : prof.data(), (int)prof.size(),
+                                    (size_t)eta.size(), e, p, o);
+    }
+    check(st);
+    return py::make_tuple(bp, bq);
+}
+
+darray spectrum_rytov_v(darray k, double rho, double q, double f_theta_d_px)
+{
+    darray out(k.request().shape);
+    const double *kk = k.data();
+    double *o = out.mutable_data();
+    turb_status st;
+    {
+        py::gil_scoped_release nogil;
+        st = turb_spectrum_rytov(rho, q, f_theta_d_px, (size_t)k.size(), kk, o);
+    }
+    check(st);
+    return out;
+}
+
 darray spectrum_v(darray k, double rho, double f_theta_d_px, int geometry)
 {
     darray out(k.request().shape);
@@ -91,15 +124,19 @@ darray spectrum_v(darray k, double rho, double f_theta_d_px, int geometry)
 
 class CorrelationTable {
   public:
-    CorrelationTable(double rho, double eta_max, double tolerance, py::object profile, int geometry)
+    CorrelationTable(double rho, double eta_max, double tolerance, py::object profile, int geometry, double q)
     {
         std::vector<double> prof;
         if (!profile.is_none()) prof = profile.cast<std::vector<double>>();
         turb_status st;
         {
             py::gil_scoped_release nogil;
-            st = turb_correlation_table_create_geom((turb_geometry)geometry, rho, prof.empty() ? nullptr : prof.data(),
-                                                    (int)prof.size(), eta_max, tolerance, &t_);
+            if (std::isinf(q) && q > 0)
+                st = turb_correlation_table_create_geom((turb_geometry)geometry, rho, prof.empty() ? nullptr : prof.data(),
+                                                        (int)prof.size(), eta_max, tolerance, &t_);
+            else // the Rytov near-object filter (spherical geometry; the Python layer checks geometry)
+                st = turb_correlation_table_create_rytov(rho, q, prof.empty() ? nullptr : prof.data(),
+                                                         (int)prof.size(), eta_max, tolerance, &t_);
         }
         check(st);
         check(turb_correlation_table_info_get(t_, &info_));
@@ -389,7 +426,7 @@ class Plan {
     Plan(Context &ctx, const py::dict &params, int height, int width, int method, double tolerance, int grid_factor,
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
          py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
-         py::object wavelengths, double exposure, double exposure_step)
+         py::object wavelengths, double exposure, double exposure_step, int near_object)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -406,6 +443,7 @@ class Plan {
         o.profile = profile ? 1 : 0;
         o.blur = (turb_blur)blur;
         o.geometry = (turb_geometry)geometry;
+        o.near_object = (turb_near_object)near_object;
         o.max_memory = max_memory;
         std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
         if (!wind.is_none()) {
@@ -899,11 +937,15 @@ PYBIND11_MODULE(_turb, m)
           py::arg("range2"));
     m.def("correlation", &correlation_v, py::arg("eta"), py::arg("rho"), py::arg("geometry") = 0,
           py::arg("profile") = py::none());
+    m.def("correlation_rytov", &correlation_rytov_v, py::arg("eta"), py::arg("rho"), py::arg("q"),
+          py::arg("profile") = py::none());
+    m.def("spectrum_rytov", &spectrum_rytov_v, py::arg("k"), py::arg("rho"), py::arg("q"), py::arg("f_theta_d_px"));
     m.def("spectrum", &spectrum_v, py::arg("k"), py::arg("rho"), py::arg("f_theta_d_px"), py::arg("geometry") = 0);
 
     py::class_<CorrelationTable>(m, "CorrelationTable")
-        .def(py::init<double, double, double, py::object, int>(), py::arg("rho"), py::arg("eta_max"),
-             py::arg("tolerance"), py::arg("profile"), py::arg("geometry") = 0)
+        .def(py::init<double, double, double, py::object, int, double>(), py::arg("rho"), py::arg("eta_max"),
+             py::arg("tolerance"), py::arg("profile"), py::arg("geometry") = 0,
+             py::arg("q") = std::numeric_limits<double>::infinity())
         .def("eval", &CorrelationTable::eval)
         .def_property_readonly("rho", [](const CorrelationTable &t) { return t.info().rho; })
         .def_property_readonly("eta_max", [](const CorrelationTable &t) { return t.info().eta_max; })
@@ -936,14 +978,14 @@ PYBIND11_MODULE(_turb, m)
 
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double, size_t, py::object, py::object, double, double>(),
+                      py::object, double, int, double, size_t, py::object, py::object, double, double, int>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
              py::arg("geometry") = (int)TURB_GEOMETRY_PAPER, py::arg("wind") = py::none(),
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
              py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
-             py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0)
+             py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0, py::arg("near_object") = 0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

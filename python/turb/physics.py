@@ -38,6 +38,36 @@ def _geometry(geometry):
     return GEOMETRIES[geometry]
 
 
+#: Models of the layers near the object under the spherical geometry (docs/geometry.md,
+#: "Limit of the model near the object"): "geometric" optics down to the object (the
+#: default), or "rytov": each layer's phase filtered by first-order wave optics,
+#: cos²(K² r_F²/4π) with r_F² = λLξ(1−ξ), the factor whose path integral gives γ(q).
+NEAR_OBJECT = {"geometric": 0, "rytov": 1}
+
+
+def _near_object(near_object, geometry):
+    if near_object not in NEAR_OBJECT:
+        raise ValueError(f"near_object must be one of {sorted(NEAR_OBJECT)}, got {near_object!r}")
+    if near_object == "rytov" and geometry != "spherical":
+        raise ValueError(f'near_object="rytov" needs geometry="spherical" (the filter is read on each '
+                         f"layer's footprint), got geometry={geometry!r}")
+    return NEAR_OBJECT[near_object]
+
+
+def _fresnel_q(near_object, fresnel_number):
+    """q for the binding: +inf for the geometric form; the Rytov form needs a finite q > 0."""
+    if near_object != "rytov":
+        if fresnel_number is not None:
+            raise ValueError('fresnel_number is used only with near_object="rytov"')
+        return float("inf")
+    if fresnel_number is None:
+        raise ValueError('near_object="rytov" needs fresnel_number (q = D / sqrt(lambda L), Eq. 2)')
+    q = _real("fresnel_number", fresnel_number)
+    if not (0.05 <= q <= 1e6):
+        raise ValueError(f"fresnel_number must be in [0.05, 1e6], got {q!r}")
+    return q
+
+
 def gamma(q: "float | np.ndarray") -> "float | np.ndarray":
     """AA variance coefficient γ(q) of Eq. (3), corrected reading (see README).
 
@@ -61,7 +91,8 @@ def fresnel_number(aperture: float, wavelength: float, distance: float) -> float
 
 
 def correlation(eta: "float | np.ndarray", rho: float, geometry: str = "paper",
-                profile: "np.ndarray | None" = None) -> "tuple[np.ndarray, np.ndarray]":
+                profile: "np.ndarray | None" = None, near_object: str = "geometric",
+                fresnel_number: "float | None" = None) -> "tuple[np.ndarray, np.ndarray]":
     """Correlation functions b∥(η), b⊥(η) of Eq. (13) (constant Cn², Eq. 15, by default).
 
     Parameters
@@ -74,15 +105,26 @@ def correlation(eta: "float | np.ndarray", rho: float, geometry: str = "paper",
         Two-beam path geometry (docs/geometry.md). "paper" is Eq. (12) as printed.
     profile : array_like, optional
         Cn² samples at ξ_i = i/(n−1), ξ measured from the camera (Eq. 13).
+    near_object : {"geometric", "rytov"}, optional
+        Model of the layers near the object (:data:`NEAR_OBJECT`); "rytov" needs
+        ``geometry="spherical"`` and ``fresnel_number``.
+    fresnel_number : float, optional
+        q = D/√(λL) (Eq. 2) in [0.05, 1e6], for ``near_object="rytov"`` only.
 
     Returns
     -------
     (b_par, b_perp) : tuple of float or ndarray
         Absolute error <= 1e-8.
     """
+    g = _geometry(geometry)
+    _near_object(near_object, geometry)
+    q = _fresnel_q(near_object, fresnel_number)
     a = _real_array("eta", eta)
     prof = None if profile is None else _real_array("profile", profile).ravel().tolist()
-    bp, bq = _turb.correlation(a, _real("rho", rho), _geometry(geometry), prof)
+    if near_object == "rytov":
+        bp, bq = _turb.correlation_rytov(a, _real("rho", rho), q, prof)
+    else:
+        bp, bq = _turb.correlation(a, _real("rho", rho), g, prof)
     s = a.ndim == 0
     return _unwrap(bp, s), _unwrap(bq, s)
 
@@ -111,10 +153,14 @@ class CorrelationTable:
         Table size.
     """
 
-    def __init__(self, rho, eta_max, tolerance=1e-7, profile=None, geometry="paper"):
+    def __init__(self, rho, eta_max, tolerance=1e-7, profile=None, geometry="paper", near_object="geometric",
+                 fresnel_number=None):
+        g = _geometry(geometry)
+        _near_object(near_object, geometry)
+        q = _fresnel_q(near_object, fresnel_number)
         prof = None if profile is None else _real_array("profile", profile).ravel().tolist()
         self._t = _turb.CorrelationTable(_real("rho", rho), _real("eta_max", eta_max),
-                                         _real("tolerance", tolerance), prof, _geometry(geometry))
+                                         _real("tolerance", tolerance), prof, g, q)
 
     def eval(self, eta):
         """(b_par, b_perp) at eta (float or array) within [0, eta_max]."""
@@ -131,12 +177,14 @@ class CorrelationTable:
 
 
 def correlation_table(rho: float, eta_max: float, tolerance: float = 1e-7, profile: "np.ndarray | None" = None,
-                      geometry: str = "paper") -> "CorrelationTable":
-    """Build a :class:`CorrelationTable` (see there)."""
-    return CorrelationTable(rho, eta_max, tolerance, profile, geometry)
+                      geometry: str = "paper", near_object: str = "geometric",
+                      fresnel_number: "float | None" = None) -> "CorrelationTable":
+    """Build a :class:`CorrelationTable` (see there; near_object as for :func:`correlation`)."""
+    return CorrelationTable(rho, eta_max, tolerance, profile, geometry, near_object, fresnel_number)
 
 
-def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "paper") -> "float | np.ndarray":
+def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "paper",
+             near_object: str = "geometric") -> "float | np.ndarray":
     """Scalar spectrum S(k) of the curl-free distortion field, unit variance per component.
 
     The 2×2 spectral matrix is S(|k|) k̂k̂ᵀ in the convention
@@ -150,6 +198,9 @@ def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "paper")
         Scene (uses ``rho`` and ``f_theta_d_px``).
     geometry : {"spherical", "paper"}, optional
         Two-beam path geometry (docs/geometry.md).
+    near_object : {"geometric", "rytov"}, optional
+        Model of the layers near the object (:data:`NEAR_OBJECT`); "rytov" (spherical
+        geometry only) uses ``params.fresnel_number``.
 
     Returns
     -------
@@ -157,5 +208,9 @@ def spectrum(k: "float | np.ndarray", params: "Params", geometry: str = "paper")
     """
     if not isinstance(params, Params):
         raise TypeError(f"params must be turb.Params, got {type(params).__name__}")
+    g = _geometry(geometry)
+    _near_object(near_object, geometry)
     a = _real_array("k", k)
-    return _unwrap(_turb.spectrum(a, params.rho, params.f_theta_d_px, _geometry(geometry)), a.ndim == 0)
+    if near_object == "rytov":
+        return _unwrap(_turb.spectrum_rytov(a, params.rho, params.fresnel_number, params.f_theta_d_px), a.ndim == 0)
+    return _unwrap(_turb.spectrum(a, params.rho, params.f_theta_d_px, g), a.ndim == 0)

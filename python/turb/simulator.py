@@ -255,6 +255,14 @@ class Simulator:
         plane); ``"slabs"``: one noise per slab of the path between consecutive planes, so
         that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
         the two-range physics, see ``depth_error``).
+    near_object : {"geometric", "rytov"}, optional
+        Model of the layers near the object under ``geometry="spherical"``
+        (docs/geometry.md, "Limit of the model near the object"). ``"geometric"``
+        (default): geometric optics down to the object, the frames of earlier versions bit
+        for bit. ``"rytov"``: each layer's phase is filtered by first-order wave optics at
+        the scene's Fresnel number q (cos²(K² r_F²/4π), the factor inside γ(q) of Eq. 3),
+        which removes about half of the sub-pixel power the geometric form folds into
+        alias rings. σ is unchanged. Not with ``wind``.
 
     Attributes
     ----------
@@ -296,7 +304,7 @@ class Simulator:
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
-                 depth_noise: str = "shared"):
+                 depth_noise: str = "shared", near_object: str = "geometric"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -305,6 +313,10 @@ class Simulator:
             raise TypeError(f"shape must be a (height, width) tuple, got {shape!r}")
         h, w = (_int("shape[0] (height)", shape[0], 1), _int("shape[1] (width)", shape[1], 1))
         method_code = _choice("method", method, METHODS)
+        _physics._geometry(geometry)
+        near_code = _physics._near_object(near_object, geometry)
+        if near_object == "rytov" and wind is not None:
+            raise ValueError('near_object="rytov" with wind: frozen flow has geometric layers only')
         if method == "two_scale":
             method = "exact"
         blur_code = _choice("blur", blur, BLURS)
@@ -338,7 +350,7 @@ class Simulator:
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
-                                None if self.wavelengths is None else list(self.wavelengths), *expo)
+                                None if self.wavelengths is None else list(self.wavelengths), *expo, near_code)
         self.info = self._plan.info
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)

@@ -261,17 +261,35 @@ static double G_direct_sph(const turb__corr_model *m, double s, gscratch *sc)
     }
     t[nb++] = khi;
     const double *gx = m->gl_x[2], *gw = m->gl_w[2];
+    /* Rytov (near_object, docs/geometry.md): the layer's phase filter cos^2(K^2 r_F^2 / 4 pi)
+     * on the footprint is cos^2(kappa^2 xi / (pi q^2 (1 - xi))) = cos^2(omega kappa / 2),
+     * omega = s / (pi q^2), since xi / (1 - xi) = s / (2 kappa): a plain cosine in kappa at
+     * fixed s. Sub-panels keep one period of the fastest frequency omega + 2 (with J2^2's 2)
+     * per 10 points, as the H panels do for J2^2 alone. Beyond RYTOV_OMEGA_CUT the
+     * oscillating half is dropped: G = G_geometric / 2 there. */
+    double omega = s * m->rytov_w, half = 1.0;
+    int ryt = omega > 0.0;
+    if (omega > RYTOV_OMEGA_CUT) ryt = 0, half = 0.5;
     double sum = 0;
     for (int i = 0; i + 1 < nb; i++) {
-        double a = t[i], b = t[i + 1], hm = 0.5 * (b - a), c = a + hm, ps = 0;
-        for (int j = 0; j < GL_G; j++) {
-            double k = c + hm * gx[j], om, xi = sph_xi_of_kappa(s, k, &om), d = s + 2.0 * k;
-            double w = om * cbrt(om * om) * (m->prof ? prof_eval(m, xi) : 1.0);
-            ps += gw[j] * w * H_interp(m, k) * sph_outer_ratio(k, om, m->rho) * (2.0 * k / (d * d));
+        int nsub = ryt ? (int)ceil((t[i + 1] - t[i]) * (omega + 2.0) / (2.0 * TURB_PI)) : 1;
+        double hs = (t[i + 1] - t[i]) / nsub;
+        for (int u = 0; u < nsub; u++) {
+            double a = t[i] + u * hs, hm = 0.5 * hs, c = a + hm, ps = 0;
+            for (int j = 0; j < GL_G; j++) {
+                double k = c + hm * gx[j], om, xi = sph_xi_of_kappa(s, k, &om), d = s + 2.0 * k;
+                double w = om * cbrt(om * om) * (m->prof ? prof_eval(m, xi) : 1.0);
+                double v = gw[j] * w * H_interp(m, k) * sph_outer_ratio(k, om, m->rho) * (2.0 * k / (d * d));
+                if (ryt) {
+                    double cf = cos(0.5 * omega * k);
+                    v *= cf * cf;
+                }
+                ps += v;
+            }
+            sum += hm * ps;
         }
-        sum += hm * ps;
     }
-    return sum;
+    return half * sum;
 }
 
 static double G_eval_direct(const turb__corr_model *m, double s, gscratch *sc)
@@ -336,6 +354,16 @@ static turb_status build_G(turb__corr_model *m)
      * scale of s itself there (geometric pieces beyond 23) */
     while (s < m->s_max && nbp < 500) bp[nbp++] = s, s += s < 23.0 ? 2.0 : (sph ? 0.25 * s : 4.0);
     bp[nbp++] = m->s_max;
+    if (m->rytov_w > 0.0) {
+        /* no piece straddles the Rytov cut (G jumps there by the dropped half) */
+        double sc = RYTOV_OMEGA_CUT / m->rytov_w;
+        int i = nbp - 1;
+        while (i > 0 && bp[i - 1] > sc) i--;
+        if (sc > 0.0 && sc < m->s_max && bp[i - 1] < sc && nbp < 512) {
+            memmove(bp + i + 1, bp + i, sizeof(double) * (size_t)(nbp - i));
+            bp[i] = sc, nbp++;
+        }
+    }
     for (int i = nbp - 2; i >= 0; i--) {
         stack_a[ns] = bp[i], stack_b[ns] = bp[i + 1], stack_d[ns] = 0, ns++;
     }
@@ -441,8 +469,31 @@ turb_status turb__corr_model_create(double rho, const double *profile, int n_pro
     return turb__corr_model_create_ex(rho, profile, n_profile, TURB_GEOMETRY_PAPER, 0.0, 1.0, out);
 }
 
+static turb_status model_create(double rho, const double *profile, int n_profile, int geometry, double xi_a,
+                                double xi_b, double q, turb__corr_model **out);
+
 turb_status turb__corr_model_create_ex(double rho, const double *profile, int n_profile, int geometry,
                                        double xi_a, double xi_b, turb__corr_model **out)
+{
+    return model_create(rho, profile, n_profile, geometry, xi_a, xi_b, INFINITY, out);
+}
+
+turb_status turb__corr_model_create_rytov(double rho, double q, const double *profile, int n_profile,
+                                          turb__corr_model **out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out"))) return st;
+    *out = NULL;
+    if (!(q >= RYTOV_Q_MIN && q <= RYTOV_Q_MAX) && !(q == INFINITY))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "q = %g: the Fresnel number D / sqrt(lambda L) (Eq. 2) must be in [%g, %g] or +inf "
+                          "(geometric optics)",
+                          q, RYTOV_Q_MIN, RYTOV_Q_MAX);
+    return model_create(rho, profile, n_profile, TURB_GEOMETRY_SPHERICAL, 0.0, 1.0, q, out);
+}
+
+static turb_status model_create(double rho, const double *profile, int n_profile, int geometry, double xi_a,
+                                double xi_b, double q, turb__corr_model **out)
 {
     turb_status st;
     if ((st = turb__check_ptr(out, "out"))) return st;
@@ -464,6 +515,7 @@ turb_status turb__corr_model_create_ex(double rho, const double *profile, int n_
     m->geometry = geometry;
     m->xi_a = xi_a;
     m->xi_b = xi_b;
+    m->rytov_w = q == INFINITY ? 0.0 : 1.0 / (TURB_PI * q * q);
     if (profile) {
         if (n_profile < 2) {
             free(m);

@@ -14,6 +14,13 @@
 #define GL_T 12    /* Gauss-Legendre points per transform sub-panel (exact to degree 23 > G's 19) */
 #define SUB_X (3.0 * TURB_PI) /* transform sub-panel width in x = eta s: 12 GL points per 1.5 periods */
 
+/* Rytov filter (correlation_rytov.c): beyond omega = s / (pi q^2) = RYTOV_OMEGA_CUT the
+ * oscillating half of cos^2 = (1 + cos omega kappa) / 2 is dropped from G (measured
+ * |G_osc / G| <= 2e-9 there; it decays as omega^-4) */
+#define RYTOV_OMEGA_CUT 64.0
+#define RYTOV_Q_MIN 0.05
+#define RYTOV_Q_MAX 1e6
+
 #define RHO_MIN 0.1
 #define RHO_MAX 1e6
 
@@ -44,6 +51,9 @@ struct turb__corr_model {
      * over (layers, layers.c); [0, 1] for the whole path */
     int geometry;
     double xi_a, xi_b;
+    /* spherical, near_object Rytov (correlation_rytov.c): 1/(pi q^2), so that each layer's
+     * Rytov phase filter is cos^2(omega kappa / 2) with omega = s rytov_w; 0: geometric */
+    double rytov_w;
     int gl_n[3];
     double gl_x[3][GL_G], gl_w[3][GL_G], glt_x[GL_T], glt_w[GL_T];
 };

@@ -69,6 +69,13 @@ turb_status turb_correlation_table_create_geom(turb_geometry geometry, double rh
                                                int n_profile, double eta_max, double tolerance,
                                                turb_correlation_table **out)
 {
+    return turb__correlation_table_create_q(geometry, rho, INFINITY, profile, n_profile, eta_max, tolerance, out);
+}
+
+turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho, double q, const double *profile,
+                                             int n_profile, double eta_max, double tolerance,
+                                             turb_correlation_table **out)
+{
     turb_status st;
     if ((st = turb__check_ptr(out, "out"))) return st;
     *out = NULL;
@@ -81,7 +88,9 @@ turb_status turb_correlation_table_create_geom(turb_geometry geometry, double rh
                           "tolerance = %g: the absolute interpolation tolerance must be in [%g, 1]",
                           tolerance, TOL_MIN);
     turb__corr_model *m;
-    if ((st = turb__corr_model_create_ex(rho, profile, n_profile, (int)geometry, 0.0, 1.0, &m))) return st;
+    st = q == INFINITY ? turb__corr_model_create_ex(rho, profile, n_profile, (int)geometry, 0.0, 1.0, &m)
+                       : turb__corr_model_create_rytov(rho, q, profile, n_profile, &m);
+    if (st) return st;
     turb__corr_plan *pl = NULL;
     if ((st = turb__corr_plan_create(m, eta_max, &pl))) {
         turb__corr_model_destroy(m);

@@ -32,6 +32,16 @@ turb_status turb__corr_model_create(double rho, const double *profile, int n_pro
  * and its variance share is N0(layer) / N0(path). */
 turb_status turb__corr_model_create_ex(double rho, const double *profile, int n_profile, int geometry,
                                        double xi_a, double xi_b, turb__corr_model **out);
+/* The spherical geometry, whole path, with each layer's first-order wave-optics (Rytov)
+ * phase filter at Fresnel number q (docs/geometry.md, "Limit of the model near the
+ * object"); q in [RYTOV_Q_MIN, RYTOV_Q_MAX], or +inf: the geometric form bit for bit.
+ * Its layer functions (turb__corr_IH_xi) stay geometric: not for frozen-flow layers. */
+turb_status turb__corr_model_create_rytov(double rho, double q, const double *profile, int n_profile,
+                                          turb__corr_model **out);
+/* turb_correlation_table_create_geom with the Rytov filter at q (+inf: none). */
+turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho, double q, const double *profile,
+                                             int n_profile, double eta_max, double tolerance,
+                                             turb_correlation_table **out);
 /* Separation at the layer per unit angle, / L, for the geometry (layer image speeds). */
 double turb__geom_layer_scale(int geometry, double xi);
 /* \int_a^b w dxi (exact), and \int H_xi dkappa at xi (the geometry's H, Eq. 13 at eta = 0). */

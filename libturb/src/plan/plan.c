@@ -38,6 +38,17 @@ static turb_status check_opts(const turb_opts *o)
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.geometry = %d: must be TURB_GEOMETRY_SPHERICAL (0) or TURB_GEOMETRY_PAPER (1)",
                           o->geometry);
+    if (o->near_object != TURB_NEAR_OBJECT_GEOMETRIC && o->near_object != TURB_NEAR_OBJECT_RYTOV)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.near_object = %d: must be TURB_NEAR_OBJECT_GEOMETRIC (0) or TURB_NEAR_OBJECT_RYTOV (1)",
+                          (int)o->near_object);
+    if (o->near_object == TURB_NEAR_OBJECT_RYTOV && o->geometry != TURB_GEOMETRY_SPHERICAL)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.near_object = TURB_NEAR_OBJECT_RYTOV: needs opts.geometry = TURB_GEOMETRY_SPHERICAL "
+                          "(the filter is read on each layer's footprint)");
+    if (o->near_object == TURB_NEAR_OBJECT_RYTOV && o->wind)
+        return turb__fail(TURB_ERR_UNSUPPORTED,
+                          "opts.near_object = TURB_NEAR_OBJECT_RYTOV: frozen flow (opts.wind) has geometric layers only");
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
@@ -216,8 +227,9 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
      * nodes and moves the measured error by < 1e-6. The paper geometry keeps 1e-7 (its
      * recorded errors are compared to 1e-12). */
     double tab_tol = o.geometry == TURB_GEOMETRY_SPHERICAL ? 1e-6 : 1e-7;
-    st = turb__scene_get(ctx, o.geometry, p.rho, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px, tab_tol,
-                         o.method != TURB_METHOD_PAPER, &tab, &model);
+    double q_rytov = o.near_object == TURB_NEAR_OBJECT_RYTOV ? p.fresnel_number : INFINITY;
+    st = turb__scene_get_q(ctx, o.geometry, p.rho, q_rytov, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px,
+                           tab_tol, o.method != TURB_METHOD_PAPER, &tab, &model);
     if (st == TURB_OK) st = build_method(pl, &env, model, tab);
     if (st == TURB_OK) {
         cl_int err;

@@ -18,6 +18,7 @@
 typedef struct {
     int used, geometry, n_profile, users;
     double rho, eta_max, tab_tol;
+    double q; /* Rytov Fresnel number, +inf: geometric */
     double *profile;
     turb_correlation_table *tab;
     turb__corr_model *model;
@@ -46,11 +47,11 @@ void turb__scene_cache_free(struct turb__scene_cache *c)
     free(c);
 }
 
-static int same(const scene_entry *e, int geometry, double rho, const double *profile, int n_profile, double eta_max,
-                double tab_tol)
+static int same(const scene_entry *e, int geometry, double rho, double q, const double *profile, int n_profile,
+                double eta_max, double tab_tol)
 {
-    if (!e->used || e->geometry != geometry || e->rho != rho || e->eta_max != eta_max || e->tab_tol != tab_tol ||
-        e->n_profile != n_profile)
+    if (!e->used || e->geometry != geometry || e->rho != rho || e->q != q || e->eta_max != eta_max ||
+        e->tab_tol != tab_tol || e->n_profile != n_profile)
         return 0;
     return n_profile == 0 || !memcmp(e->profile, profile, sizeof(double) * n_profile);
 }
@@ -76,6 +77,14 @@ turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const d
                             double eta_max, double tab_tol, int want_model, turb_correlation_table **tab,
                             turb__corr_model **model)
 {
+    return turb__scene_get_q(ctx, geometry, rho, INFINITY, profile, n_profile, eta_max, tab_tol, want_model, tab,
+                             model);
+}
+
+turb_status turb__scene_get_q(turb_context *ctx, int geometry, double rho, double q, const double *profile,
+                              int n_profile, double eta_max, double tab_tol, int want_model,
+                              turb_correlation_table **tab, turb__corr_model **model)
+{
     *tab = NULL;
     *model = NULL;
     struct turb__scene_cache *c = cache_of(ctx);
@@ -83,7 +92,7 @@ turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const d
         pthread_mutex_lock(&c->lock);
         for (int i = 0; i < SCENE_SLOTS; ++i) {
             scene_entry *e = &c->e[i];
-            if (same(e, geometry, rho, profile, n_profile, eta_max, tab_tol) && (!want_model || e->model)) {
+            if (same(e, geometry, rho, q, profile, n_profile, eta_max, tab_tol) && (!want_model || e->model)) {
                 e->users++;
                 e->stamp = ++c->clock;
                 *tab = e->tab;
@@ -94,9 +103,11 @@ turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const d
         }
         pthread_mutex_unlock(&c->lock);
     }
-    turb_status st = turb_correlation_table_create_geom((turb_geometry)geometry, rho, profile, n_profile, eta_max,
-                                                        tab_tol, tab);
-    if (st == TURB_OK && want_model) st = turb__corr_model_create_ex(rho, profile, n_profile, geometry, 0.0, 1.0, model);
+    turb_status st = turb__correlation_table_create_q((turb_geometry)geometry, rho, q, profile, n_profile, eta_max,
+                                                      tab_tol, tab);
+    if (st == TURB_OK && want_model)
+        st = q == INFINITY ? turb__corr_model_create_ex(rho, profile, n_profile, geometry, 0.0, 1.0, model)
+                           : turb__corr_model_create_rytov(rho, q, profile, n_profile, model);
     if (st != TURB_OK || !c) return st;
     double *prof = NULL;
     if (n_profile > 0 && !(prof = malloc(sizeof(double) * n_profile))) return TURB_OK; /* not cached */
@@ -110,7 +121,7 @@ turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const d
     } else {
         scene_entry *e = &c->e[slot];
         entry_clear(e);
-        *e = (scene_entry){.used = 1, .geometry = geometry, .n_profile = n_profile, .users = 1, .rho = rho,
+        *e = (scene_entry){.used = 1, .geometry = geometry, .n_profile = n_profile, .users = 1, .rho = rho, .q = q,
                            .eta_max = eta_max, .tab_tol = tab_tol, .profile = prof, .tab = *tab, .model = *model,
                            .stamp = ++c->clock};
     }

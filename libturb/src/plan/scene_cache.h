@@ -12,6 +12,11 @@
 turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const double *profile, int n_profile,
                             double eta_max, double tab_tol, int want_model, turb_correlation_table **tab,
                             turb__corr_model **model);
+/* The same with the Rytov near-object filter at the Fresnel number q (spherical geometry;
+ * q = +inf: none, as turb__scene_get). */
+turb_status turb__scene_get_q(turb_context *ctx, int geometry, double rho, double q, const double *profile,
+                              int n_profile, double eta_max, double tab_tol, int want_model,
+                              turb_correlation_table **tab, turb__corr_model **model);
 void turb__scene_release(turb_context *ctx, turb_correlation_table *tab, turb__corr_model *model);
 /* Frees the cache (turb_context_destroy, through ctx->scene_cache_free). */
 void turb__scene_cache_free(struct turb__scene_cache *c);
