@@ -42,8 +42,8 @@ int main(void)
     for (int i = 0; i < 3; i++) CHECK(bp[i] == gp[i] && bq[i] == gq[i], "q = inf differs at eta = %g", eta[i]);
 
     /* ---- against tests/reference/geometry_rytov.py (printed order, its own rule; refined
-     * to 1e-9: n_panels 14, n_gl 8 and 12), rho = 4, q = 1.62 ---- */
-    const double ref_par[3] = {1.0, 0.8642478762, 0.3896662232}, ref_perp[3] = {1.0, 0.9445354509, 0.6345278832};
+     * its own error < 1e-7), rho = 4, q = 1.62 ---- */
+    const double ref_par[3] = {1.0, 0.8642478863, 0.3896662685}, ref_perp[3] = {1.0, 0.9445354604, 0.6345279570};
     CHECK(turb_correlation_rytov(4.0, 1.62, NULL, 0, 3, eta, bp, bq) == TURB_OK, "rytov: %s", turb_last_error());
     for (int i = 0; i < 3; i++) {
         CHECK(fabs(bp[i] - ref_par[i]) < 1e-6, "b_par(%g) = %.10f, reference %.10f", eta[i], bp[i], ref_par[i]);

@@ -37,7 +37,7 @@ def test_b_against_printed_order_reference(rho, q, eta):
     """|b - reference| < 1e-6 (the house's table level; the reference's own error, from
     refining its rules, is < 1e-7), while the geometric form is > 20x that away."""
     rp, rq, dropped = gr.b_rytov_printed_order(eta, rho, q)
-    assert dropped < 1e-8
+    assert dropped < 1e-7
     bp, bq = _b(eta, rho, q)
     assert abs(bp - rp) < 1e-6 and abs(bq - rq) < 1e-6, (bp, rp, bq, rq)
     gp, gq = turb.correlation(eta, rho, geometry="spherical")

@@ -17,14 +17,16 @@ Inner integral: with F = 1/2 + cos(2 A kappa^2)/2, A = xi / (pi q^2 (1 - xi)), t
 kappa panels are split at the half periods of J2^2 (pi/2), of J(M kappa) (pi/M), below
 kappa = 2 geometrically (the outer-scale knee), and at kappa_n = sqrt(n pi / (2 A)), the
 half periods of the chirp, for n <= N_CHIRP. Beyond kappa_c = kappa_(N_CHIRP) the chirp's
-half is dropped (F -> 1/2): its part is bounded by (1/2) \int_(kappa_c)^K |H| dkappa, which
-is accumulated and returned as `dropped` (relative to num(0)). That only happens for
-layers at 1 - xi < ~1e-3 (A kappa_c^2 = N_CHIRP pi / 2 with kappa_c >= 10), which hold
-< 1e-8 of the weight. The xi panels are graded towards the object (1 - 2^-j, j <= 14, then
-stop: beyond, the weight holds ~2^(-8*14/3) = 1e-11) and split where M = 1/8 ... 8.
+half is dropped (F -> 1/2): its part, bounded after one integration by parts (_inner), is
+accumulated and returned as `dropped` (relative to num(0)). At the presets' q that only
+happens for layers at 1 - xi < ~1e-3 (A kappa_c^2 = N_CHIRP pi / 2 with kappa_c >= 10), which hold
+< 1e-8 of the weight. The xi panels are graded towards the object (1 - 2^-j, j <= 10, then
+stop: beyond, the weight holds ~2^(-8*10/3) = 1e-8, an error < 1e-7 in b), towards the
+camera where the filter turns on (_xi_edges) and split where M = 1/8 ... 8.
 
-Its own error, measured by refining both rules (n_gl 8 -> 12, N_CHIRP 3000 -> 12000):
-see docs/geometry.md (<= 3e-8 at rho = 4, q = 1.62, eta <= 3).
+Its own error, measured by refining the rules: n_gl 8 -> 12 with N_CHIRP 3000 -> 8000 moves
+b by < 1e-13 (rho = 4, q = 1.62, eta = 3); N_CHIRP 3000 -> 30000 by 5e-12 (q = 0.1);
+n_panels 10 -> 14 by ~1e-8. It agrees with libturb to 2e-7 (q = 0.1) and 3e-8 (q = 1.62).
 """
 import numpy as np
 from scipy import special
@@ -84,19 +86,43 @@ def _inner(M, rho, A, n_gl, n_chirp):
     k = ((a + b) / 2)[:, None] + h[:, None] * x
     wk = (h[:, None] * w).ravel()
     k = k.ravel()
-    hw = _H(k, rho) * wk
-    dropped = 0.0
-    if A is not None and A > 0:
-        F = np.where(k < kc, np.cos(A * k * k) ** 2, 0.5)
-        dropped = 0.5 * float(np.sum(np.abs(hw[k >= kc]))) if kc < K else 0.0
-        hw = hw * F
+    Hk = _H(k, rho)
+    hw = Hk * wk
     if M > 0:
         y = M * k
         j0 = special.j0(y)
         j2 = _j2(y)
-        return float(np.sum(hw * (j0 - j2))), float(np.sum(hw * (j0 + j2))), dropped
+        kers = (j0 - j2, j0 + j2)
+    else:
+        kers = (1.0,)
+    dropped = 0.0
+    if A is not None and A > 0:
+        F = np.where(k < kc, np.cos(A * k * k) ** 2, 0.5)
+        if kc < K:
+            # the dropped (1/2) \int_kc^K g cos(2 A k^2), g = H x kernel, after one integration
+            # by parts against d sin(2 A k^2) = 4 A k cos(2 A k^2) dk: <= (|g/k| at both ends
+            # + total variation of g/k) / (8 A), the variation summed over the nodes
+            sel = k >= kc
+            for ker in kers:
+                g = (Hk * ker)[sel] / k[sel] if M > 0 else Hk[sel] / k[sel]
+                tv = abs(g[0]) + abs(g[-1]) + float(np.sum(np.abs(np.diff(g))))
+                dropped = max(dropped, tv / (8.0 * A))
+        hw = hw * F
+    if M > 0:
+        return float(np.sum(hw * kers[0])), float(np.sum(hw * kers[1])), dropped
     s = float(np.sum(hw))
     return s, s, dropped
+
+
+def _xi_edges(n_panels, q):
+    """xi panels graded towards the object (1 - 2^-j, j <= n_panels) and, with the filter,
+    towards the camera: F turns from 1 to its mean 1/2 where A kappa^2 ~ 1, i.e. at
+    xi ~ pi q^2 / kappa^2, on the scale of xi itself (2^-j down to 1e-7 pi q^2 / 4)."""
+    edges = 1.0 - np.concatenate([[1.0], 0.5 ** np.arange(1, n_panels + 1)])
+    if q is not None:
+        lo = 0.5 ** np.arange(1, 60)
+        edges = np.union1d(edges, lo[lo > 2.5e-8 * np.pi * q * q])
+    return edges
 
 
 _DEN = {}
@@ -108,7 +134,7 @@ def b_rytov_printed_order(eta, rho, q=None, n_panels=10, n_gl=8, n_chirp=None):
     Constant Cn^2. `dropped` bounds the part of the chirp left out near the object,
     relative to the denominator."""
     n_chirp = N_CHIRP if n_chirp is None else n_chirp
-    edges = 1.0 - np.concatenate([[1.0], 0.5 ** np.arange(1, n_panels + 1)])
+    edges = _xi_edges(n_panels, q)
     if eta > 0:
         Ms = np.concatenate([np.arange(1, 33) / 8.0, [5.0, 6.0, 7.0, 8.0]])
         edges = np.union1d(edges, Ms / (Ms + 2.0 * eta))
@@ -134,8 +160,8 @@ def b_rytov_printed_order(eta, rho, q=None, n_panels=10, n_gl=8, n_chirp=None):
 
 
 def _denominator(rho, q, n_panels, n_gl, n_chirp):
-    """(\\int Q \\int H_xi F, dropped part) on a rule graded towards the object only."""
-    edges = 1.0 - np.concatenate([[1.0], 0.5 ** np.arange(1, n_panels + 1)])
+    """(\\int Q \\int H_xi F, dropped part) on the same xi rule at eta = 0."""
+    edges = _xi_edges(n_panels, q)
     u, wu = np.polynomial.legendre.leggauss(10)
     den = drop = 0.0
     for a, b in zip(edges[:-1], edges[1:]):

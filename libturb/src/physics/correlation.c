@@ -265,11 +265,11 @@ static double G_direct_sph(const turb__corr_model *m, double s, gscratch *sc)
      * on the footprint is cos^2(kappa^2 xi / (pi q^2 (1 - xi))) = cos^2(omega kappa / 2),
      * omega = s / (pi q^2), since xi / (1 - xi) = s / (2 kappa): a plain cosine in kappa at
      * fixed s. Sub-panels keep one period of the fastest frequency omega + 2 (with J2^2's 2)
-     * per 10 points, as the H panels do for J2^2 alone. Beyond RYTOV_OMEGA_CUT the
+     * per 10 points, as the H panels do for J2^2 alone. Beyond rytov_s_cut the
      * oscillating half is dropped: G = G_geometric / 2 there. */
     double omega = s * m->rytov_w, half = 1.0;
     int ryt = omega > 0.0;
-    if (omega > RYTOV_OMEGA_CUT) ryt = 0, half = 0.5;
+    if (ryt && s > rytov_s_cut(m->rytov_w)) ryt = 0, half = 0.5;
     double sum = 0;
     for (int i = 0; i + 1 < nb; i++) {
         int nsub = ryt ? (int)ceil((t[i + 1] - t[i]) * (omega + 2.0) / (2.0 * TURB_PI)) : 1;
@@ -356,7 +356,7 @@ static turb_status build_G(turb__corr_model *m)
     bp[nbp++] = m->s_max;
     if (m->rytov_w > 0.0) {
         /* no piece straddles the Rytov cut (G jumps there by the dropped half) */
-        double sc = RYTOV_OMEGA_CUT / m->rytov_w;
+        double sc = rytov_s_cut(m->rytov_w);
         int i = nbp - 1;
         while (i > 0 && bp[i - 1] > sc) i--;
         if (sc > 0.0 && sc < m->s_max && bp[i - 1] < sc && nbp < 512) {

@@ -18,6 +18,10 @@
  * oscillating half of cos^2 = (1 + cos omega kappa) / 2 is dropped from G (measured
  * |G_osc / G| <= 2e-9 there; it decays as omega^-4) */
 #define RYTOV_OMEGA_CUT 64.0
+/* ... and omega s > RYTOV_OMEGA_S_CUT: at small s, G's integrand varies on the scale
+ * kappa ~ s, so the decay needs omega s large too (q = 0.1: |G_osc / G| = 7e-6 at
+ * omega s = 140, 2e-8 at 800) */
+#define RYTOV_OMEGA_S_CUT 800.0
 #define RYTOV_Q_MIN 0.05
 #define RYTOV_Q_MAX 1e6
 
@@ -60,6 +64,12 @@ struct turb__corr_model {
 
 
 
+
+/* s beyond which the Rytov model's G is half the geometric one (rytov_w > 0). */
+static inline double rytov_s_cut(double rytov_w)
+{
+    return fmax(RYTOV_OMEGA_CUT / rytov_w, sqrt(RYTOV_OMEGA_S_CUT / rytov_w));
+}
 
 /* Clenshaw evaluation of a Chebyshev series at u in [-1, 1]. */
 static inline double cheb_eval(int n, const double *c, double u)

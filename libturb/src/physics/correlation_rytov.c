@@ -10,13 +10,16 @@
  * (tests/python/reference_gamma.py). N0(q) / N0(inf) is the share of the geometric Z-tilt
  * variance the filter keeps (docs/geometry.md compares it with gamma(q) / gamma(inf)).
  *
- * Tail bound of the oscillating half (RYTOV_OMEGA_CUT): with cos^2 = (1 + cos omega kappa)/2
+ * Tail bound of the oscillating half (RYTOV_OMEGA_CUT, RYTOV_OMEGA_S_CUT): with cos^2 = (1 + cos omega kappa)/2
  * and omega = s / (pi q^2), G_osc(s) = \int f_s(kappa) cos(omega kappa) dkappa where
  * f_s ~ a2 kappa^2 + a3 kappa^3 + ... at kappa = 0 and f_s is smooth on the scale of J2^2
  * and of s beyond. The kappa^2 term has no endpoint contribution (Gamma(3) cos(3 pi / 2) =
  * 0), so G_osc = O(6 a3 / omega^4) + the jump of the truncated H at kappa_max (< 3e-10 G).
  * Measured (rho = 4, q = 1.62, dense Gauss-Legendre): |G_osc / G| = 4.6e-6 at omega = 12,
- * 1.7e-8 at 36, 2.5e-10 at 121; the cut at 64 drops < 2e-9 of G where G < 1e-7 G(0.3). */
+ * 1.7e-8 at 36, 2.5e-10 at 121; the cut at 64 drops < 2e-9 of G where G < 1e-7 G(0.3).
+ * At small q the cut falls at small s, where f_s varies on the scale kappa ~ s: there
+ * omega s >= 800 is needed as well (q = 0.1, rho = 4: 2e-8 of G at the cut; 7e-6 at
+ * omega = 64 alone). The cut is a breakpoint of G's pieces. */
 #include "physics/correlation_internal.h"
 
 static turb_status check_q(double q)
