@@ -10,7 +10,10 @@ Each row also gives the process CPU time per frame (all threads: PoCL's and FFTW
 ratio moves less than wall time on a machine shared with other work.
 
 The blur's path: on a CPU device with FFTW, the full half-sample mirror by DCTs (grid 2H x 2W,
-nothing wraps: tail mass 0); with clFFT (--fft clfft) the padded complex grid.
+nothing wraps: tail mass 0), leaving out the frequency columns whose OTF is below 1e-7 (the
+"OTF left out" column: the frame's rms error from them is at most that times the image's rms);
+with clFFT (--fft clfft) the padded complex grid. "blur alone" times the blur stage by itself
+(render(stages=("blur",)): the image in, blurred, read back) against the warp stage by itself.
 
 blur="random" rows (--random, default on): per-frame random PSFs at fig10 (theta0 0.04 px:
 independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m: layered
@@ -37,14 +40,15 @@ from reference import blur_reference as bref  # noqa: E402
 from reference import blur_random_reference as rref  # noqa: E402
 
 
-def median_time(sim, img, repeat, cpu=False):
+def median_time(sim, img, repeat, cpu=False, stages=None):
     """Median wall time of `repeat` renders; with cpu=True also the median process CPU time."""
+    kw = {} if stages is None else {"stages": stages}
     for i in range(2):
-        sim.render(img, 1000 + i)
+        sim.render(img, 1000 + i, **kw)
     ts, cs = [], []
     for i in range(repeat):
         c, t = time.process_time(), time.perf_counter()
-        sim.render(img, i)
+        sim.render(img, i, **kw)
         ts.append(time.perf_counter() - t)
         cs.append(time.process_time() - c)
     return (float(np.median(ts)), float(np.median(cs))) if cpu else float(np.median(ts))
@@ -52,12 +56,12 @@ def median_time(sim, img, repeat, cpu=False):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="256,1024")
+    ap.add_argument("--sizes", default="1024,1920x1080")
     ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--random-sizes", default="256,1024")
     ap.add_argument("--no-random", action="store_true")
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
-    ap.add_argument("--error-max", type=int, default=1024, help="largest side with the numpy check")
+    ap.add_argument("--error-max", type=int, default=1920, help="largest side with the numpy check")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
@@ -66,8 +70,9 @@ def main():
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
           f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
     print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
-          "blur grid | pad | PSF mass beyond pad | max abs err vs numpy |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "CPU warp alone / blur alone [ms] | blur grid | pad | PSF mass beyond pad | OTF left out | "
+          "max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     for size in a.sizes.split(","):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
@@ -78,6 +83,8 @@ def main():
         t0, c0 = median_time(none, img, a.repeat, cpu=True)
         t1, c1 = median_time(mean, img, a.repeat, cpu=True)
         t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine
+        _, cw = median_time(mean, img, a.repeat, cpu=True, stages=("warp",))
+        _, cbl = median_time(mean, img, a.repeat, cpu=True, stages=("blur",))
         info = mean.blur_info
         err = float("nan")
         if n <= a.error_max:
@@ -86,8 +93,9 @@ def main():
             err = float(np.max(np.abs(mean.render(img, 3) - want)))
         tb, cb = min(t0, t0b), min(c0, c0b)
         print(f"| {w}x{h} | {1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.1f} | {t1 / tb:.2f} | "
-              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | "
-              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | {err:.2g} |",
+              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | {1e3 * cw:.1f} / {1e3 * cbl:.1f} | "
+              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | "
+              f"{info.get('dropped_otf', 0):.2g} | {err:.2g} |",
               flush=True)
         none.close(), mean.close()
     if not a.no_random:

@@ -773,6 +773,10 @@ typedef struct turb_blur_info {
     double max_deviation;     /* max |1 - SE x diffraction| over the sampled band |nu_x|, |nu_y| <= 1/2 */
     double tail_mass;         /* the PSF's mass beyond the padding (what may wrap around), per axis, max */
     turb_optics optics;
+    /* blur mean on the DCT path: the largest OTF value of the frequency columns it leaves out
+     * (those with every value below 1e-7, beyond the band of the PSF); the frame's rms error
+     * from them is at most this times the image's rms (Parseval). 0: none left out */
+    double dropped_otf;
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,

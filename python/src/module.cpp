@@ -692,6 +692,7 @@ class Plan {
         d["pad_x"] = blur_.pad_x;
         d["max_deviation"] = blur_.max_deviation;
         d["tail_mass"] = blur_.tail_mass;
+        d["dropped_otf"] = blur_.dropped_otf;
         d["optics"] = optics_dict(blur_.optics);
         if (blur_.blur == TURB_BLUR_RANDOM) d["random"] = blur_random_info();
         return d;

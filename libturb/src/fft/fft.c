@@ -157,9 +157,10 @@ turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dc
     return TURB_OK;
 }
 
-turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables)
+turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables,
+                                  int band_x)
 {
-    return d->ops->enqueue(d->state, d->ctx, frame, channels, tables);
+    return d->ops->enqueue(d->state, d->ctx, frame, channels, tables, band_x);
 }
 
 void turb__fft_dct_destroy(turb__fft_dct *d)

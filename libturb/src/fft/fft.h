@@ -19,10 +19,12 @@ typedef enum { TURB_FFT_FORWARD = -1, TURB_FFT_BACKWARD = 1 } turb__fft_directio
  * each channel of an ny x nx x C float frame under its half-sample mirror extension, i.e. the
  * filter on the 2ny x 2nx grid of the full mirror, by DCTs. tables[c] (C pointers, host
  * memory that outlives the queued work) holds channel c's factors T(kx / 2nx, ky / 2ny)
- * / (4 nx ny) at [kx * ny + ky]. */
+ * / (4 nx ny) at [kx * ny + ky]. band_x in 1..nx: the filter is taken as 0 at every kx >= band_x
+ * (those columns are skipped); nx: every column. */
 typedef struct {
     turb_status (*create)(turb_context *ctx, int ny, int nx, void **state);
-    turb_status (*enqueue)(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables);
+    turb_status (*enqueue)(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables,
+                           int band_x);
     void (*destroy)(void *state);
 } turb__fft_dct_ops;
 
@@ -56,7 +58,8 @@ void turb__fft_destroy(turb__fft *f);
  * made and no error message set, where the backend has none. */
 typedef struct turb__fft_dct turb__fft_dct;
 turb_status turb__fft_dct_create(turb_context *ctx, int ny, int nx, turb__fft_dct **out);
-turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables);
+turb_status turb__fft_dct_enqueue(turb__fft_dct *d, cl_mem frame, int channels, const float *const *tables,
+                                  int band_x);
 void turb__fft_dct_destroy(turb__fft_dct *d);
 
 turb_status turb__fft2_double(turb_context *ctx, int ny, int nx, int batch, double *data, turb__fft_direction dir);

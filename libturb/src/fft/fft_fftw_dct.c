@@ -28,7 +28,12 @@
  * place (a row is in L1), then each block of COL_BLOCK columns read into scratch, filtered
  * (forward, multiply, inverse fused: filter_pair) and written back, then every row inverse.
  * Each row and column goes through the same 1D plan, so the result does not depend on the
- * number of threads. */
+ * number of threads.
+ *
+ * Band limit: where the filter is 0 at every kx >= band_x (blur.c leaves out the columns whose
+ * factors are all below its cut), the forward row pass stores 0 there and the column pass
+ * skips those columns (blocks wholly beyond band_x), so it costs band_x / nx of a full one; the
+ * inverse row pass reads the zeros. With band_x = nx nothing changes. */
 #define _POSIX_C_SOURCE 200809L
 #include "fft/fft.h"
 
@@ -127,6 +132,7 @@ typedef struct {
     dct_state *s;
     float *frame;
     int C, pass, part; /* pass 0 rows forward, 1 columns, 2 rows inverse */
+    int band;          /* band_x: coefficients kx >= band are 0 */
     const float *const *tables;
 } work;
 
@@ -158,9 +164,10 @@ static void store_pair(int n, float *xa, float *xb, size_t st, const fftwf_compl
 /* A row's REDFT10 of sequences a and b (stride st, in place) through one complex FFT
  * (Makhoul, above); tw: e^{-i pi k / 2n}. With V_k, V_{n-k} of z = v_a + i v_b,
  * s = V_k + conj V_{n-k} = 2 V_a,k and d = V_k - conj V_{n-k} = 2i V_b,k, so C_a,k = Re(w_k s)
- * and C_b,k = Im(w_k d); at n - k the same s and d conjugated and negated. */
-static void dct2_pair(fftwf_plan p, int n, const fftwf_complex *restrict tw, float *xa, float *xb, size_t st,
-                      fftwf_complex *restrict z)
+ * and C_b,k = Im(w_k d); at n - k the same s and d conjugated and negated. Coefficients
+ * k >= band are stored as 0 (the band limit). */
+static void dct2_pair(fftwf_plan p, int n, int band, const fftwf_complex *restrict tw, float *xa, float *xb,
+                      size_t st, fftwf_complex *restrict z)
 {
     load_pair(n, xa, xb, st, z);
     fftwf_execute_dft(p, z, z);
@@ -170,11 +177,12 @@ static void dct2_pair(fftwf_plan p, int n, const fftwf_complex *restrict tw, flo
         int j = n - k;
         float sr = z[k][0] + z[j][0], si = z[k][1] - z[j][1], dr = z[k][0] - z[j][0], di = z[k][1] + z[j][1];
         /* at j: s_j = conj s_k, d_j = -conj d_k */
-        xa[k * st] = tw[k][0] * sr - tw[k][1] * si;
-        xa[j * st] = tw[j][0] * sr + tw[j][1] * si;
+        float mk = k < band ? 1.0f : 0.0f, mj = j < band ? 1.0f : 0.0f;
+        xa[k * st] = mk * (tw[k][0] * sr - tw[k][1] * si);
+        xa[j * st] = mj * (tw[j][0] * sr + tw[j][1] * si);
         if (xb) {
-            xb[k * st] = tw[k][0] * di + tw[k][1] * dr;
-            xb[j * st] = tw[j][0] * di - tw[j][1] * dr;
+            xb[k * st] = mk * (tw[k][0] * di + tw[k][1] * dr);
+            xb[j * st] = mj * (tw[j][0] * di - tw[j][1] * dr);
         }
     }
 }
@@ -218,7 +226,7 @@ static void rows(work *w, int dir, fftwf_complex *z)
         for (int i = 0; i < m; i += 2) {
             float *xb = i + 1 < m ? seq[i + 1] : NULL;
             if (dir == 0)
-                dct2_pair(s->row[0], nx, s->tw_x, seq[i], xb, (size_t)C, z);
+                dct2_pair(s->row[0], nx, w->band, s->tw_x, seq[i], xb, (size_t)C, z);
             else
                 dct3_pair(s->row[1], nx, s->tw_x, seq[i], xb, (size_t)C, z);
         }
@@ -262,7 +270,7 @@ static void filter_pair(const dct_state *s, const float *restrict ta, const floa
  * 4 KiB apart (sharing cache sets: the pass ran 3x slower). */
 static size_t col_stride(int ny) { return (size_t)(ny + 7) / 8 * 8 + 8; }
 
-/* Blocks of COL_BLOCK columns. The block's m = bw C real columns (column x0 + i / C, channel
+/* Blocks of COL_BLOCK columns, those that start below the band limit. The block's m = bw C real columns (column x0 + i / C, channel
  * i % C) go in consecutive pairs into m/2 complex columns of scratch, already in Makhoul's
  * order, read row by row from the frame (each row of the block is 4 m contiguous bytes) and
  * written back the same way: the frame is walked along its rows, and every complex column is
@@ -273,7 +281,7 @@ static void columns(work *w, fftwf_complex *zs)
     const dct_state *s = w->s;
     int nx = s->nx, ny = s->ny, C = w->C, T = s->nthreads;
     size_t ld = col_stride(ny);
-    int nblocks = (nx + COL_BLOCK - 1) / COL_BLOCK;
+    int nblocks = (w->band + COL_BLOCK - 1) / COL_BLOCK;
     for (int b = (int)((long)nblocks * w->part / T); b < (int)((long)nblocks * (w->part + 1) / T); ++b) {
         int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK, m = bw * C, np = (m + 1) / 2;
         for (int y = 0; y < ny; ++y) {
@@ -308,13 +316,13 @@ static void *run_part(void *arg)
     return NULL;
 }
 
-static void execute(dct_state *s, float *frame, int C, const float *const *tables)
+static void execute(dct_state *s, float *frame, int C, const float *const *tables, int band)
 {
     work w[MAX_THREADS];
     pthread_t th[MAX_THREADS];
     int started[MAX_THREADS];
     for (int pass = 0; pass < 3; ++pass) {
-        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, frame, C, pass, i, tables};
+        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){.s = s, .frame = frame, .C = C, .pass = pass, .part = i, .band = band, .tables = tables};
         for (int i = 1; i < s->nthreads; ++i) started[i] = pthread_create(&th[i], NULL, run_part, &w[i]) == 0;
         run_part(&w[0]);
         for (int i = 1; i < s->nthreads; ++i) {
@@ -327,21 +335,24 @@ static void execute(dct_state *s, float *frame, int C, const float *const *table
 typedef struct {
     dct_state *s;
     void *frame; /* the cl_mem, replaced by the host address before the call */
-    int C;
+    int C, band;
     const float *tables[16];
 } native_args;
 
 static void CL_CALLBACK native_dct(void *args)
 {
     native_args *a = args;
-    execute(a->s, a->frame, a->C, a->tables);
+    execute(a->s, a->frame, a->C, a->tables, a->band);
 }
 
-static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables)
+static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int channels, const float *const *tables,
+                               int band_x)
 {
     dct_state *s = state;
     if (channels < 1 || channels > 16)
         return turb__fail(TURB_ERR_INVALID_ARG, "channels = %d: must be in 1..16", channels);
+    if (band_x < 1 || band_x > s->nx)
+        return turb__fail(TURB_ERR_INVALID_ARG, "band_x = %d: must be in 1..%d", band_x, s->nx);
     /* scratch per thread: one complex row, or a column block's (COL_BLOCK C + 1) / 2 complex
      * columns; made here (the callbacks cannot fail), grown after the queued filters finish */
     size_t need = (size_t)((COL_BLOCK * channels + 1) / 2) * col_stride(s->ny);
@@ -355,7 +366,7 @@ static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int
                               sizeof(fftwf_complex) * need * (size_t)s->nthreads);
         s->per_thread = need;
     }
-    native_args a = {.s = s, .frame = (void *)frame, .C = channels};
+    native_args a = {.s = s, .frame = (void *)frame, .C = channels, .band = band_x};
     for (int c = 0; c < channels; ++c) a.tables[c] = tables[c];
     if (s->native) {
         const void *loc[1] = {&a.frame};
@@ -369,7 +380,7 @@ static turb_status dct_enqueue(void *state, turb_context *ctx, cl_mem frame, int
     cl_int err;
     void *p = clEnqueueMapBuffer(ctx->queue, frame, CL_TRUE, CL_MAP_READ | CL_MAP_WRITE, 0, bytes, 0, NULL, NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (FFTW DCT)");
-    execute(s, p, channels, a.tables);
+    execute(s, p, channels, a.tables, band_x);
     err = clEnqueueUnmapMemObject(ctx->queue, frame, p, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW DCT)");
 }

@@ -43,6 +43,15 @@
 
 #define BLUR_MAX_WAVELENGTHS 16
 
+/* The DCT path's band limit: frequency columns kx (of the full mirror's 2W grid) whose OTF is
+ * below this at every ky, in every band, are left out (fft_fftw_dct.c skips them). The error
+ * is the filter T - T' applied to the mirror, so by Parseval its rms over the frame is at most
+ * max |T - T'| <= BLUR_BAND_CUT times the image's rms: at the level of float32 rounding
+ * (6e-8 relative). The mean PSF is not compact in space (fig10: 9 % of its mass beyond 16 px,
+ * 0.3 % beyond 128 px, the halo of the r^(5/3) cusp) but its OTF is in frequency (fig10:
+ * below 1e-7 beyond 0.33 cycles/px), so a third of the columns go. */
+#define BLUR_BAND_CUT 1e-7
+
 struct turb__blur {
     turb_context *ctx;
     turb_blur_info info;
@@ -60,6 +69,7 @@ struct turb__blur {
      * complex grid; dct_table[band] (one without colour) on the host, [kx * H + ky] */
     turb__fft_dct *dct;
     float *dct_table[BLUR_MAX_WAVELENGTHS];
+    int band_x; /* columns kx < band_x are filtered, the rest left out (BLUR_BAND_CUT) */
     turb__blur_random *rnd; /* blur random (blur_random.c) */
     char report[1536];
 };
@@ -226,6 +236,29 @@ static turb_status dct_table(const turb__blur *b, const turb_params *p, const tu
         }
     *out = t;
     return TURB_OK;
+}
+
+/* The band limit of the DCT tables: band_x = 1 + the last column kx holding a factor
+ * >= BLUR_BAND_CUT in any band (at least 1: kx = 0 holds T(0) = 1), and the largest factor
+ * left out (info.dropped_otf, as an OTF value: the tables hold T / (4 H W)). */
+static void band_limit(turb__blur *b)
+{
+    double norm = 4.0 * b->W * b->H, cut = BLUR_BAND_CUT / norm, dropped = 0;
+    int band = 1;
+    for (int j = 0; j < (b->n_bands ? b->n_bands : 1); ++j)
+        for (int ix = b->W - 1; ix >= band; --ix) {
+            const float *t = b->dct_table[j] + (size_t)ix * b->H;
+            int keep = 0;
+            for (int iy = 0; iy < b->H && !keep; ++iy) keep = t[iy] >= cut;
+            if (keep) {
+                band = ix + 1;
+                break;
+            }
+        }
+    for (int j = 0; j < (b->n_bands ? b->n_bands : 1); ++j)
+        for (size_t i = (size_t)band * b->H; i < (size_t)b->W * b->H; ++i)
+            dropped = fmax(dropped, b->dct_table[j][i] * norm);
+    b->band_x = band, b->info.dropped_otf = dropped;
 }
 
 static turb_status blur_upload(turb__blur *b, const turb_params *p)
@@ -410,10 +443,17 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
             turb__blur_destroy(b);
             return st;
         }
+        band_limit(b);
         snprintf(b->report, sizeof b->report,
                  "%s; blur mean short-exposure PSF (%s): OTF min(1, LE/tilt jitter) x diffraction on the full "
                  "half-sample mirror (%dx%d periodic grid, by %dx%d DCTs; nothing wraps)",
                  head, why, b->My, b->Mx, height, width);
+        if (b->band_x < width) {
+            size_t len = strlen(b->report);
+            snprintf(b->report + len, sizeof b->report - len,
+                     "; frequency columns %d..%d of %d left out (OTF <= %.2g there, below the cut %.0e)", b->band_x,
+                     width - 1, width, b->info.dropped_otf, BLUR_BAND_CUT);
+        }
         append_colour(b);
         *out = b;
         return TURB_OK;
@@ -492,7 +532,7 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
     if (b->dct) {
         const float *tables[16];
         for (cl_uint c = 0; c < C; ++c) tables[c] = b->dct_table[b->n_bands ? b->band[c] : 0];
-        return turb__fft_dct_enqueue(b->dct, frame, channels, tables);
+        return turb__fft_dct_enqueue(b->dct, frame, channels, tables, b->band_x);
     }
     /* Pairs of channels share one complex transform when they share an OTF (one OTF: 0+1,
      * 2+3, ...; colour: the next channel of the same band, else alone). */
