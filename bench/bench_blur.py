@@ -6,6 +6,9 @@ mirror padding. Prints a table; asserts nothing.
 
 Times are medians of `--repeat` renders (turb_plan_render: field, warp, blur, read back;
 host image in, host frame out) after two warm-up frames; TURB_PROFILE=1 splits them by stage.
+"interleaved" renders tilt-only and mean-blur frames alternately (ABAB, `--repeat` pairs) and
+gives the median of the pairs' ratios, wall and process CPU: both frames of a pair see the same
+load, so on a shared machine it moves less than the ratio of separate medians.
 Each row also gives the process CPU time per frame (all threads: PoCL's and FFTW's), whose
 ratio moves less than wall time on a machine shared with other work.
 
@@ -54,6 +57,22 @@ def median_time(sim, img, repeat, cpu=False, stages=None):
     return (float(np.median(ts)), float(np.median(cs))) if cpu else float(np.median(ts))
 
 
+def interleaved(a, b, img, repeat):
+    """Median over `repeat` alternating pairs of (wall b / wall a, CPU b / CPU a)."""
+    for i in range(2):
+        a.render(img, 1000 + i), b.render(img, 1000 + i)
+    rw, rc = [], []
+    for i in range(repeat):
+        t = []
+        for sim in (a, b) if i % 2 == 0 else (b, a):
+            c0, t0 = time.process_time(), time.perf_counter()
+            sim.render(img, i)
+            t.append((sim is a, time.perf_counter() - t0, time.process_time() - c0))
+        (wa, ca), (wb, cb) = [(w, c) for first, w, c in sorted(t, key=lambda e: not e[0])]
+        rw.append(wb / wa), rc.append(cb / ca)
+    return float(np.median(rw)), float(np.median(rc))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="1024,1920x1080")
@@ -70,9 +89,9 @@ def main():
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
           f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
     print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
-          "CPU warp alone / blur alone [ms] | blur grid | pad | PSF mass beyond pad | OTF left out | "
-          "max abs err vs numpy |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "interleaved ratio, wall (CPU) | CPU warp alone / blur alone [ms] | blur grid | pad | "
+          "PSF mass beyond pad | OTF left out | max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
     for size in a.sizes.split(","):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
@@ -83,6 +102,7 @@ def main():
         t0, c0 = median_time(none, img, a.repeat, cpu=True)
         t1, c1 = median_time(mean, img, a.repeat, cpu=True)
         t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine
+        iw, ic = interleaved(none, mean, img, 2 * a.repeat)
         _, cw = median_time(mean, img, a.repeat, cpu=True, stages=("warp",))
         _, cbl = median_time(mean, img, a.repeat, cpu=True, stages=("blur",))
         info = mean.blur_info
@@ -93,7 +113,8 @@ def main():
             err = float(np.max(np.abs(mean.render(img, 3) - want)))
         tb, cb = min(t0, t0b), min(c0, c0b)
         print(f"| {w}x{h} | {1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.1f} | {t1 / tb:.2f} | "
-              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | {1e3 * cw:.1f} / {1e3 * cbl:.1f} | "
+              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | **{iw:.2f}** ({ic:.2f}) | "
+              f"{1e3 * cw:.1f} / {1e3 * cbl:.1f} | "
               f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | "
               f"{info.get('dropped_otf', 0):.2g} | {err:.2g} |",
               flush=True)

@@ -270,6 +270,9 @@ class Simulator:
         The blur the planner chose (``"none"``, ``"mean"`` or ``"random"``).
     blur_info : dict
         Its grid, padding, the OTF's largest deviation from 1, and the scene's optics;
+        ``blur_info["dropped_otf"]``: for ``"mean"`` on the DCT path, the largest OTF value
+        of the frequency columns left out (below 1e-7; the frame's rms error from them is at
+        most this times the image's rms), 0 when none are;
         for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
         support, pupil sampling, layers.
     exposure_subframes : int
