@@ -108,6 +108,12 @@ int main(void)
     char rep[4096];
     turb_plan_report(plan, rep, sizeof rep);
     CHECK(strstr(rep, "blur mean short-exposure PSF (requested)") != NULL, "report: %s", rep);
+    /* the band limit (blur.c): what it leaves out is below the cut of 1e-7, and the report says
+     * so exactly when something is left out (at fig10 the OTF is below 1e-7 beyond 0.33
+     * cycles/px: on the DCT path the top third of the 40 columns goes) */
+    CHECK(bi.dropped_otf >= 0 && bi.dropped_otf < 1e-7, "dropped_otf %g", bi.dropped_otf);
+    CHECK((bi.dropped_otf > 0) == (strstr(rep, "left out") != NULL), "dropped_otf %g, report: %s", bi.dropped_otf,
+          rep);
     float dev = 0;
     for (int64_t f = 0; f < 3; ++f) {
         CHECK(turb_plan_render(plan, 1, f, C, img, TURB_WARP_SCATTER, frame) == TURB_OK, "render");
