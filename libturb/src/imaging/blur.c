@@ -387,7 +387,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     }
     if (b->info.blur == TURB_BLUR_RANDOM) {
         char rep[768];
-        if ((st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
+        if ((st = turb__blur_random_create(ctx, &p, op, o, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
             free(b);
             return st;
         }

@@ -44,7 +44,7 @@
 #include "imaging/blur_random_internal.h"
 
 /* Cn^2 at xi (constant or the piecewise-linear profile). */
-static double cn2_at(const turb_params *p, double xi)
+double turb__rb_cn2_at(const turb_params *p, double xi)
 {
     if (!p->cn2_profile) return p->cn2;
     int n = p->cn2_profile_len;
@@ -74,7 +74,7 @@ static void layer_positions(const turb_params *p, int nl, double *t)
     for (int i = 0; i < NQ; ++i) {
         double a = (double)i / NQ, h = 0.5 / NQ, s = 0, c = 0;
         for (int q = 0; q < 6; ++q) {
-            double x = a + h + h * gx[q], w = gw[q] * h * cn2_at(p, x);
+            double x = a + h + h * gx[q], w = gw[q] * h * turb__rb_cn2_at(p, x);
             s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0);
         }
         cs[i + 1] = cs[i] + s, cc[i + 1] = cc[i] + c;
@@ -99,6 +99,7 @@ static void layer_positions(const turb_params *p, int nl, double *t)
 void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
+    turb__rbf_free(r);
     for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
     for (int k = 0; k < RB_MAX_THREADS; ++k)
         free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr);
@@ -181,9 +182,11 @@ static void subharmonic_amplitudes(screen_spec *sc, int n)
 static turb_status model_structure(const turb__blur_random *r, int K, double *Dl)
 {
     memset(Dl, 0, sizeof(double) * (size_t)K * K);
-    int nparts = r->nl ? r->nl : (r->n_screens ? 1 : 0);
+    /* with wind every layer has its own share: its part weighs scale_j^2 (1 without) */
+    int nparts = r->wind ? r->wl : r->nl ? r->nl : (r->n_screens ? 1 : 0);
     for (int j = 0; j < nparts; ++j) {
-        const screen_spec *sc = &r->scr[r->nl ? j / 2 : 0];
+        const screen_spec *sc = &r->scr[r->nl || r->wind ? j / 2 : 0];
+        double wj = r->wind ? r->scale[j] * r->scale[j] : 1;
         int n = sc->side;
         double *c = malloc(sizeof(double) * 2 * (size_t)n * n), *col = malloc(sizeof(double) * 2 * n);
         if (!c || !col) {
@@ -207,7 +210,7 @@ static turb_status model_structure(const turb__blur_random *r, int K, double *Dl
                             d += 2 * A2 * (1 - cos(2 * TURB_PI * dfp * (a * lx + b * ly) * sc->dx));
                         }
                 }
-                Dl[(size_t)y * K + x] += d;
+                Dl[(size_t)y * K + x] += wj * d;
             }
         free(c), free(col);
     }
@@ -292,10 +295,10 @@ static turb_status build_correction(turb__blur_random *r)
 /* Screen sides and per-patch offsets for the layered model; 0 when a screen would exceed the cap. */
 static int plan_layers(turb__blur_random *r)
 {
-    int P = r->P, nl = RB_LAYERS;
-    layer_positions(&r->p, nl, r->t);
+    int P = r->P, nl = r->wind ? r->wl : RB_LAYERS; /* with wind: the flow's layers (turb__rbf_layers) */
+    if (!r->wind) layer_positions(&r->p, nl, r->t);
     double rad_per_px = r->p.pixel_pitch / r->p.focal_length, L = r->p.distance;
-    double omin[RB_LAYERS][2], omax[RB_LAYERS][2];
+    double omin[RB_MAX_LAYERS][2], omax[RB_MAX_LAYERS][2];
     for (int j = 0; j < nl; ++j) omin[j][0] = omin[j][1] = INFINITY, omax[j][0] = omax[j][1] = -INFINITY;
     double *o = malloc(sizeof(double) * 2 * P * nl);
     if (!o) return 0;
@@ -311,7 +314,7 @@ static int plan_layers(turb__blur_random *r)
                 omin[j][1] = fmin(omin[j][1], ox), omax[j][1] = fmax(omax[j][1], ox);
             }
         }
-    int side[RB_LAYERS];
+    int side[RB_MAX_LAYERS];
     for (int j = 0; j < nl; ++j) {
         double span = fmax(omax[j][0] - omin[j][0], omax[j][1] - omin[j][1]);
         if (!(span < 4.0 * RB_MAX_SCREEN)) {
@@ -338,7 +341,7 @@ static int plan_layers(turb__blur_random *r)
     free(o);
     r->nl = nl;
     r->n_screens = (nl + 1) / 2;
-    int omax_r[RB_LAYERS] = {0};
+    int omax_r[RB_MAX_LAYERS] = {0};
     for (int pi = 0; pi < P; ++pi)
         for (int j = 0; j < nl; ++j) {
             int a = r->off[2 * (pi * nl + j)], b = r->off[2 * (pi * nl + j) + 1];
@@ -396,8 +399,9 @@ static turb_status sampling(turb__blur_random *r, double need)
     return TURB_OK;
 }
 
-turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op, int height,
-                                     int width, turb__blur_random **out, char *report, size_t report_size)
+turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op,
+                                     const turb_opts *o, int height, int width, turb__blur_random **out, char *report,
+                                     size_t report_size)
 {
     *out = NULL;
     turb_status st;
@@ -425,6 +429,8 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
      * = 1 rad^2) to span several samples, since an FFT screen's structure function falls short of
      * Kolmogorov's at lags of a few samples (at 2-3 samples by ~40 %): dx <= r0 / 20, up to 128
      * samples across D. */
+    /* with wind: the flow's layers and their motion (blur_random_flow.c) */
+    if (o && o->wind && isfinite(r->r0) && (st = turb__rbf_layers(r, o)) != TURB_OK) goto fail;
     double dr = isfinite(op->d_over_r0) ? op->d_over_r0 : 0;
     double basic = fmax(32.0, 4.0 * dr), fine = fmax(basic, fmin(20.0 * dr, 128.0));
     int layered = 0;
@@ -435,7 +441,20 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         r->nl = 0;
         turb__clear_error();
         if ((st = sampling(r, basic)) != TURB_OK) goto fail;
-        if (isfinite(r->r0)) {
+        if (isfinite(r->r0) && r->wind) {
+            /* each patch its own screen per layer, two layers per complex screen, wide enough
+             * for 16 frames' travel each way (cyclic reads) up to 512 samples */
+            double dmax = 0;
+            for (int j = 0; j < r->wl; ++j) dmax = fmax(dmax, fmax(fabs(r->d[j][0]), fabs(r->d[j][1])));
+            int side = turb__rb_pow2_at_least(2 * r->B);
+            while (side < 512 && side < r->B + 32.0 * dmax + 2) side *= 2;
+            r->n_screens = (r->wl + 1) / 2;
+            for (int i = 0; i < r->n_screens; ++i) {
+                screen_spec *sc = &r->scr[i];
+                sc->side = side, sc->used = r->B, sc->r0[0] = sc->r0[1] = r->r0 * pow((double)r->wl, 0.6);
+                sc->layer[0] = 2 * i, sc->layer[1] = 2 * i + 1 < r->wl ? 2 * i + 1 : -1;
+            }
+        } else if (isfinite(r->r0)) {
             r->n_screens = 1;
             r->scr[0].side = turb__rb_pow2_at_least(2 * r->B), r->scr[0].r0[0] = r->scr[0].r0[1] = r->r0;
             r->scr[0].used = r->B;
@@ -464,6 +483,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if (r->scr[i].side > maxside) maxside = r->scr[i].side;
     }
     r->info.screen_side = maxside;
+    if (r->wind && (st = turb__rbf_lives(r)) != TURB_OK) goto fail;
     if ((st = build_correction(r)) != TURB_OK) goto fail;
     int big = maxside > r->N ? maxside : r->N;
     size_t nscr = r->nl ? (size_t)r->n_screens : 1;
@@ -485,7 +505,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if (!r->nl && r->n_screens) t->scr = malloc(sizeof(double) * 2 * (size_t)maxside * maxside);
         if (!t->work || !t->col || !t->phase || !t->tmp || (!r->nl && r->n_screens && !t->scr)) bufs_ok = 0;
     }
-    r->scrbuf = r->nl ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
+    r->scrbuf = r->nl && !r->wind ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
     r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);
     r->lagcols = malloc(sizeof(int) * (size_t)M);
     r->nlagcols = 0;
@@ -493,7 +513,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         int rx = r->s * turb__wrap(kx, M);
         if (abs(rx) < B) r->lagcols[r->nlagcols++] = (rx + r->N) % r->N;
     }
-    if (!r->lagcols || !bufs_ok || (r->nl && !r->scrbuf) || !r->psf_host || !turb__rb_tab_init(&r->tabN, r->N) ||
+    if (!r->lagcols || !bufs_ok || (r->nl && !r->wind && !r->scrbuf) || !r->psf_host || !turb__rb_tab_init(&r->tabN, r->N) ||
         !turb__rb_tab_init(&r->tabM, M)) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
         goto fail;
@@ -517,6 +537,10 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
              : r->nl     ? "4 layered screens shared by the patches (angular correlation from the path)"
                          : "independent screens per patch (layer screens too large: patches decorrelated)",
              in->correction_max);
+    if (r->wind) {
+        size_t used = strlen(report);
+        turb__rbf_report(r, report + used, report_size > used ? report_size - used : 0);
+    }
     *out = r;
     return TURB_OK;
 fail:

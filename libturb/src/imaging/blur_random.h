@@ -8,10 +8,11 @@
 
 typedef struct turb__blur_random turb__blur_random;
 
-/* params derived, op their optics. Fails with nothing made. `report` receives the
- * plan report's sentence. */
-turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op, int height,
-                                     int width, turb__blur_random **out, char *report, size_t report_size);
+/* params derived, op their optics; o: the plan's options (with o->wind the screens move with
+ * the flow's layers). Fails with nothing made. `report` receives the plan report's sentence. */
+turb_status turb__blur_random_create(turb_context *ctx, const turb_params *params, const turb_optics *op,
+                                     const turb_opts *o, int height, int width, turb__blur_random **out, char *report,
+                                     size_t report_size);
 void turb__blur_random_destroy(turb__blur_random *r);
 /* Blur `frame` (H x W x channels on the device) in place with frame (seed, index)'s PSFs. */
 turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels);

@@ -19,7 +19,8 @@
 #define C_688 6.8838771822938116
 #define I_KOL 1.1183344003203788
 
-#define RB_LAYERS 4             /* screens shared by the patches */
+#define RB_LAYERS 4             /* screens shared by the patches (no wind) */
+#define RB_MAX_LAYERS 16        /* with wind: the flow's layers (TURB_FLOW_MAX_LAYERS) */
 #define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
 #define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
 #define RB_MAX_FFT 1024         /* pupil-field grid cap */
@@ -28,6 +29,7 @@
 #define RB_MIN_SPACING 16.0     /* px */
 #define RB_MAX_THREADS 8
 #define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
+#define RB_WIND_TAG 0x426C5769ull   /* "BlWi": with wind, stream = TAG << 32 ^ epoch */
 
 typedef struct {
     uint64_t seed, stream, block;
@@ -57,6 +59,16 @@ typedef struct {
     int layer[2];        /* which layer each part feeds (-1: unused) */
 } screen_spec;
 
+/* With wind: one complex screen (two layers) of one epoch, FFT part and its subharmonic
+ * coefficients (cr, ci), a pure function of (seed, unit, epoch) (blur_random_flow.c). */
+typedef struct {
+    int valid;
+    uint64_t seed;
+    int64_t epoch;
+    double *z;           /* side x side complex */
+    double sh[3][9][2];
+} rb_slot;
+
 typedef struct {
     double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
 } rb_thread;
@@ -77,9 +89,9 @@ struct turb__blur_random {
     double tail;
     /* screens */
     int nl;                  /* layers (0: independent patch screens) */
-    double t[RB_LAYERS];     /* xi / (1 - xi) per layer */
+    double t[RB_MAX_LAYERS]; /* xi / (1 - xi) per layer */
     int n_screens;
-    screen_spec scr[RB_LAYERS];
+    screen_spec scr[RB_MAX_LAYERS];
     int *off;                /* per patch, per layer: (oy, ox) sample offsets */
     fft_table tabN, tabM;
     double *scrbuf;          /* the layered screens (mode A) */
@@ -91,14 +103,42 @@ struct turb__blur_random {
     cl_kernel k_pad_c, k_fixed_c; /* built for kc channels */
     int kc;
     char report[768];
+    /* with wind (blur_random_flow.c): the screens move with the flow's layers */
+    int wind;                    /* 1: opts.wind set and a phase to move */
+    int wl;                      /* the flow's layers (one phase layer each) */
+    double scale[RB_MAX_LAYERS]; /* amplitude factor (share_j n_L)^(1/2) against the screens' r0 */
+    double d[RB_MAX_LAYERS][2];  /* the layer's own motion per frame (y, x) [pupil samples] */
+    double vx[RB_MAX_LAYERS], vy[RB_MAX_LAYERS], xi_a[RB_MAX_LAYERS], xi_b[RB_MAX_LAYERS];
+    double boiling, frame_rate;
+    int64_t T[RB_MAX_LAYERS / 2]; /* per complex screen: frames per epoch (0: one screen for ever) */
+    int wrap_limited[RB_MAX_LAYERS / 2];
+    rb_slot slot[RB_MAX_LAYERS / 2][2]; /* layered screens: the cached epochs */
 };
 
+/* blur_random.c */
+double turb__rb_cn2_at(const turb_params *p, double xi);
+
 /* blur_random_psf.c */
+void turb__rb_rng_init(rng *g, uint64_t seed, uint64_t stream, uint32_t unit);
+double turb__rb_gauss(rng *g);
 int turb__rb_tab_init(fft_table *t, int n);
 void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
 int turb__rb_pow2_at_least(int n);
 /* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                 float *phases);
+
+/* blur_random_flow.c (with wind) */
+/* Layers from the flow's cut of the path (turb_layers with o's wind): t_j, shares, motion. */
+turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o);
+/* The screens' lives from their sides and the layers' motion; slots for layered screens. */
+turb_status turb__rbf_lives(turb__blur_random *r);
+/* Frame `index`: the layered screens' epochs in the slots (drawn if not there). */
+void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index);
+/* Patch pi's raw phase (B x B) at frame index, with thread buffers scr and col. */
+void turb__rbf_phase(turb__blur_random *r, double *scr, double *col, uint64_t seed, int64_t index, int pi, double *ph);
+void turb__rbf_free(turb__blur_random *r);
+/* "; screens move with ..." for the report. */
+void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);
 
 #endif

@@ -22,14 +22,20 @@ static void philox(uint32_t c[4], uint64_t seed)
 }
 
 
-/* unit: an independent sub-stream (one screen) of frame `index`. */
-static void rng_init(rng *g, uint64_t seed, int64_t index, uint32_t unit)
+/* unit: an independent sub-stream (one screen) of a stream. */
+void turb__rb_rng_init(rng *g, uint64_t seed, uint64_t stream, uint32_t unit)
 {
-    g->seed = seed, g->stream = (RB_STREAM_TAG << 32) ^ (uint64_t)index;
+    g->seed = seed, g->stream = stream;
     g->block = (uint64_t)unit << 40, g->pos = 4;
 }
 
-static double gauss(rng *g)
+/* unit: an independent sub-stream (one screen) of frame `index`. */
+static void rng_init(rng *g, uint64_t seed, int64_t index, uint32_t unit)
+{
+    turb__rb_rng_init(g, seed, (RB_STREAM_TAG << 32) ^ (uint64_t)index, unit);
+}
+
+double turb__rb_gauss(rng *g)
 {
     if (g->pos == 4) {
         uint32_t c[4] = {(uint32_t)g->block, (uint32_t)(g->block >> 32), (uint32_t)g->stream,
@@ -117,7 +123,7 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
 {
     double dx = sc->dx, df = 1 / (n * dx);
     for (size_t i = 0; i < (size_t)n * n; ++i) {
-        double a = sc->amp[i], g1 = gauss(g), g2 = gauss(g);
+        double a = sc->amp[i], g1 = turb__rb_gauss(g), g2 = turb__rb_gauss(g);
         z[2 * i] = a * g1, z[2 * i + 1] = a * g2;
     }
     turb__rb_fft2(z, n, &sc->tab, +1, col);
@@ -130,7 +136,7 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
             for (int a = -1; a <= 1; ++a) {
                 if (!a && !b) continue;
                 double amp = sc->sh[lev - 1][(b + 1) * 3 + a + 1];
-                double cr = amp * gauss(g), ci = amp * gauss(g);
+                double cr = amp * turb__rb_gauss(g), ci = amp * turb__rb_gauss(g);
                 for (int i = 0; i < n; ++i) {
                     double px = 2 * TURB_PI * a * dfp * i * dx, py = 2 * TURB_PI * b * dfp * i * dx;
                     ex[2 * i] = cos(px), ex[2 * i + 1] = sin(px), ex[2 * n + 2 * i] = cos(py),
@@ -161,7 +167,9 @@ static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t
     double cx = 0.5 * (B - 1);
     double *ph = t->phase;
     memset(ph, 0, sizeof(double) * (size_t)B * B);
-    if (r->nl) {
+    if (r->wind) {
+        turb__rbf_phase(r, t->scr, t->col, seed, index, pi, ph);
+    } else if (r->nl) {
         size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
         for (int j = 0; j < r->nl; ++j) {
             int si = j / 2, part = j % 2, n = r->scr[si].side;
@@ -254,8 +262,9 @@ static void *patch_range(void *arg)
  * The patches are split over r->nt threads (whole pairs each); the bits do not depend on it. */
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
 {
-    /* layered screens, drawn once per frame */
-    if (r->nl)
+    /* layered screens, drawn once per frame (with wind: once per epoch) */
+    if (r->wind) turb__rbf_frame(r, seed, index);
+    else if (r->nl)
         for (int i = 0; i < r->n_screens; ++i) {
             rng g;
             rng_init(&g, seed, index, (uint32_t)i);
