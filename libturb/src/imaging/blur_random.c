@@ -442,12 +442,14 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         turb__clear_error();
         if ((st = sampling(r, basic)) != TURB_OK) goto fail;
         if (isfinite(r->r0) && r->wind) {
-            /* each patch its own screen per layer, two layers per complex screen, wide enough
-             * for 16 frames' travel each way (cyclic reads) up to 512 samples */
+            /* each patch its own screen per layer, two layers per complex screen, drawn per frame
+             * (not cached: P of them), wide enough for lives of RB_WIND_LIFE frames up to
+             * RB_WIND_SIDE samples */
+            turb__rbf_motion(r);
             double dmax = 0;
             for (int j = 0; j < r->wl; ++j) dmax = fmax(dmax, fmax(fabs(r->d[j][0]), fabs(r->d[j][1])));
             int side = turb__rb_pow2_at_least(2 * r->B);
-            while (side < 512 && side < r->B + 32.0 * dmax + 2) side *= 2;
+            while (side < RB_WIND_SIDE && side < r->B + 2.0 * RB_WIND_LIFE * dmax + 2) side *= 2;
             r->n_screens = (r->wl + 1) / 2;
             for (int i = 0; i < r->n_screens; ++i) {
                 screen_spec *sc = &r->scr[i];

@@ -11,8 +11,12 @@
  * equal-share r0 n_L^(3/5) and layer j's values scaled by (share_j n_L)^(1/2).
  *
  * Motion. A layer at xi moving by v / frame_rate per frame in its own plane moves by
- * v / frame_rate / (1 - xi) = v / frame_rate (1 + t_j) in pupil units (its footprint
- * D (1 - xi) rescaled to the pupil; tests/reference/layered_pupil.py does the same).
+ * v / frame_rate / (1 - xi) in pupil units (its footprint D (1 - xi) rescaled to the
+ * pupil; tests/reference/layered_pupil.py does the same). Layer j moves by
+ * d_j = v_j / frame_rate * f_j with f_j^(5/3) = \int_j Cn^2 / \int_j Cn^2 (1 - xi)^(5/3)
+ * (f_j = 1 + t_j for a thin layer), which makes the model's temporal structure function
+ * of the point phase under a uniform wind, sum_j 6.88 r0_j^(-5/3) (d_j dx tau)^(5/3) =
+ * 2.91 k^2 (v tau)^(5/3) \int Cn^2 dz, the path's own, as t_j does for theta0.
  * Frame t reads layer j's screen at (offset + x - D_j(t)), D_j(t) = round(d_j t) whole
  * samples (the footprint offsets are rounded the same way), so a feature drifts with +v.
  * The FFT part is periodic (a cyclic read is still a stationary screen); the
@@ -31,23 +35,24 @@
 
 #include <math.h>
 
-/* \int Cn^2 (1 - xi)^(5/3) and \int Cn^2 xi^(5/3) over [a, b]: composite 6-point Gauss-Legendre. */
-static void layer_integrals(const turb_params *p, double a, double b, double *S, double *C)
+/* \int Cn^2 (1 - xi)^(5/3), \int Cn^2 xi^(5/3) and \int Cn^2 over [a, b]: composite 6-point
+ * Gauss-Legendre. */
+static void layer_integrals(const turb_params *p, double a, double b, double *S, double *C, double *I)
 {
     enum { NC = 512 };
     static const double gx[6] = {-0.9324695142031521, -0.6612093864662645, -0.2386191860831969,
                                  0.2386191860831969,  0.6612093864662645,  0.9324695142031521};
     static const double gw[6] = {0.1713244923791704, 0.3607615730481386, 0.4679139345726910,
                                  0.4679139345726910, 0.3607615730481386, 0.1713244923791704};
-    double s = 0, c = 0, h = 0.5 * (b - a) / NC;
+    double s = 0, c = 0, u = 0, h = 0.5 * (b - a) / NC;
     for (int i = 0; i < NC; ++i) {
         double m = a + (2 * i + 1) * h;
         for (int q = 0; q < 6; ++q) {
             double x = m + h * gx[q], w = gw[q] * h * turb__rb_cn2_at(p, x);
-            s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0);
+            s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0), u += w;
         }
     }
-    *S = s, *C = c;
+    *S = s, *C = c, *I = u;
 }
 
 turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o)
@@ -58,11 +63,12 @@ turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o)
     turb_layer L[RB_MAX_LAYERS];
     turb_status st = turb_layers(&r->p, o->geometry, n, o->wind, o->n_wind, o->frame_rate, L);
     if (st != TURB_OK) return st;
-    double S[RB_MAX_LAYERS], C[RB_MAX_LAYERS], tot = 0;
-    for (int j = 0; j < n; ++j) layer_integrals(&r->p, L[j].xi_a, L[j].xi_b, &S[j], &C[j]), tot += S[j];
+    double S[RB_MAX_LAYERS], C[RB_MAX_LAYERS], I[RB_MAX_LAYERS], tot = 0;
+    for (int j = 0; j < n; ++j) layer_integrals(&r->p, L[j].xi_a, L[j].xi_b, &S[j], &C[j], &I[j]), tot += S[j];
     if (!(tot > 0)) return TURB_OK; /* no phase: nothing moves */
     for (int j = 0; j < n; ++j) {
         r->t[j] = S[j] > 0 ? pow(C[j] / S[j], 0.6) : 0;
+        r->f[j] = S[j] > 0 ? pow(I[j] / S[j], 0.6) : 1;
         r->scale[j] = sqrt(S[j] / tot * n);
         r->vx[j] = L[j].vx, r->vy[j] = L[j].vy, r->xi_a[j] = L[j].xi_a, r->xi_b[j] = L[j].xi_b;
     }
@@ -70,18 +76,17 @@ turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o)
     return TURB_OK;
 }
 
-/* d_j: each layer's own motion per frame in pupil samples (header), once dx is known. */
-static void motion(turb__blur_random *r)
+void turb__rbf_motion(turb__blur_random *r)
 {
     for (int j = 0; j < r->wl; ++j) {
-        double k = (1 + r->t[j]) / (r->frame_rate * r->dx);
+        double k = r->f[j] / (r->frame_rate * r->dx);
         r->d[j][0] = r->vy[j] * k, r->d[j][1] = r->vx[j] * k;
     }
 }
 
 turb_status turb__rbf_lives(turb__blur_random *r)
 {
-    motion(r);
+    turb__rbf_motion(r);
     double T_boil = r->boiling > 0 ? r->frame_rate / r->boiling : INFINITY;
     for (int i = 0; i < r->n_screens; ++i) {
         int n = r->scr[i].side;

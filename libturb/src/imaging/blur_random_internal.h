@@ -20,6 +20,8 @@
 #define I_KOL 1.1183344003203788
 
 #define RB_LAYERS 4             /* screens shared by the patches (no wind) */
+#define RB_WIND_SIDE 256        /* with wind, independent patch screens: side cap [samples] */
+#define RB_WIND_LIFE 8          /* ... and the screens' life they aim at [frames] */
 #define RB_MAX_LAYERS 16        /* with wind: the flow's layers (TURB_FLOW_MAX_LAYERS) */
 #define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
 #define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
@@ -108,6 +110,7 @@ struct turb__blur_random {
     int wl;                      /* the flow's layers (one phase layer each) */
     double scale[RB_MAX_LAYERS]; /* amplitude factor (share_j n_L)^(1/2) against the screens' r0 */
     double d[RB_MAX_LAYERS][2];  /* the layer's own motion per frame (y, x) [pupil samples] */
+    double f[RB_MAX_LAYERS];     /* pupil units per metre of the layer's motion (blur_random_flow.c) */
     double vx[RB_MAX_LAYERS], vy[RB_MAX_LAYERS], xi_a[RB_MAX_LAYERS], xi_b[RB_MAX_LAYERS];
     double boiling, frame_rate;
     int64_t T[RB_MAX_LAYERS / 2]; /* per complex screen: frames per epoch (0: one screen for ever) */
@@ -131,6 +134,8 @@ turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t ind
 /* blur_random_flow.c (with wind) */
 /* Layers from the flow's cut of the path (turb_layers with o's wind): t_j, shares, motion. */
 turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o);
+/* d_j: each layer's own motion per frame in pupil samples, once dx is known. */
+void turb__rbf_motion(turb__blur_random *r);
 /* The screens' lives from their sides and the layers' motion; slots for layered screens. */
 turb_status turb__rbf_lives(turb__blur_random *r);
 /* Frame `index`: the layered screens' epochs in the slots (drawn if not there). */
