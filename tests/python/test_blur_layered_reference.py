@@ -326,32 +326,49 @@ def test_sharpness_correlation_vs_separation_fig10(f10_space):
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el) + 0.05)
 
 
-def _temporal(ctx, sc, wind, step, realisations, rate=30.0):
-    """Correlation of a pixel's sharpness one frame later: the reference (frozen flow, every layer
-    moving by wind / rate per frame; 9 sources `step` px apart) and blur="random" with the same wind."""
+def _temporal_reference(sc, wind, step, realisations, rate=30.0):
+    """The reference's correlation of a pixel's sharpness one frame later (frozen flow, every layer
+    moving by wind / rate per frame; 9 sources `step` px apart)."""
     shifts = np.array([[0.0, 0.0], [wind / rate, 0.0]])
     ref = bm.reference_sharpness(sc, 9, realisations, seed=31, shifts_m=shifts, step=step)  # (R, 2, 9)
     cr, er = lp.jackknife(lp.corr_vs_frame, ref)
+    return cr[1], er[1]
+
+
+def _temporal(ctx, sc, wind, step, realisations, rate=30.0):
+    """The reference (above) and blur="random" with the same wind along a 256 px row (independent
+    patch screens at both scenes: the layer screens would not fit)."""
+    cr, er = _temporal_reference(sc, wind, step, realisations, rate)
     cl, el = bm.library_lag_correlation(sc, (wind, 0.0), frames=48, block=64, frame_rate=rate, context=ctx,
                                         lags=(0, 1))
-    return cr[1], er[1], cl[1], el[1]
+    return cr, er, cl[1], el[1]
 
 
-@pytest.mark.xfail(strict=True, reason="with wind the library moves the tilt with the layers but redraws the "
-                   "blur every frame: its sharpness correlation one frame later is ~0 (-0.08 +- 0.04, "
-                   "-0.03 +- 0.06 for two seeds, 48 frames) while the frozen-flow reference gives "
-                   "0.69 +- 0.07 (long focal, 0.5 m/s, 30 frames/s, 10 realisations x 9 sources 16 px apart)")
+# Model error allowed beyond the Monte Carlo errors: 0.05. The library has 4 layers (the flow's
+# cut) where the reference has 12, its screens are renewed every T frames (crossfade: the phase's
+# correlation one frame later is cos(pi / 2T) of frozen flow's, 0.975 at the shortest T = 7 here),
+# and its sharpness is read off a patch grid.
 def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
+    """Layered screens shared by the patches (a 64 px wide image; 6 seeds x 24 frames x 48 px)."""
+    cr, er = _temporal_reference(lf, 0.5, step=16, realisations=10)
+    cl, el = bm.library_lag_correlation_seeds(lf, (0.5, 0.0), (64, 64), 48, 24, seeds=range(1, 7), context=ctx)
+    print("ref", cr, er, "lib", cl[1], el[1])
+    assert abs(cr - cl[1]) < 3 * math.hypot(er, el[1]) + 0.05
+
+
+@pytest.mark.slow
+def test_sharpness_correlation_vs_frame_lag_long_focal_patch_screens(ctx, lf):
+    """The same with independent patch screens (256 px row: the layer screens would not fit)."""
     cr, er, cl, el = _temporal(ctx, lf, 0.5, step=16, realisations=10)
     print("ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="fig10 at 0.25 m/s, 30 frames/s (8.3 mm per frame): the reference's "
-                   "sharpness correlation one frame later is 0.81 +- 0.05 (6 realisations x 9 sources 3 px apart; "
-                   "0.69 +- 0.05 in bench_blur_layered.py); the library's is ~0 (0.01 +- 0.03)")
 def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
+    """fig10 at 0.25 m/s, 30 frames/s (8.3 mm per frame): the reference's sharpness correlation one
+    frame later is 0.81 +- 0.05 (6 realisations x 9 sources 3 px apart; 0.69 +- 0.05 in
+    bench_blur_layered.py)."""
     cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
     print("ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05

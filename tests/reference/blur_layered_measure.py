@@ -79,6 +79,16 @@ def library_lag_correlation(scene: lp.Scene, wind, frames=48, width=256, block=6
     return lp.jackknife(lambda s: lp.corr_vs_lag(s, list(lags)), B)
 
 
+def library_lag_correlation_seeds(scene: lp.Scene, wind, shape, n_pix, frames, seeds, frame_rate=30.0,
+                                  context=None, lags=(0, 1)):
+    """blur="random"'s sharpness correlation against frame lag with wind along the middle row
+    (n_pix px) of one simulator per seed; the seeds are the independent realisations the
+    jackknife runs over. Returns (corr, err) per lag."""
+    S = np.array([library_sharpness(scene, shape, n_pix, range(frames), seed=s, wind=wind, frame_rate=frame_rate,
+                                    context=context) for s in seeds])  # (seeds, F, n_pix)
+    return lp.jackknife(lambda s: lp.corr_vs_lag(s, list(lags)), S)
+
+
 def half_length(c, x):
     """Where c (decreasing from c[0] = 1) first falls below 1/2, linearly interpolated; inf if never."""
     c = np.asarray(c)
