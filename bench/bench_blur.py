@@ -17,8 +17,12 @@ independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m
 screens), against tilt-only in the same run; the error is the device's spatially varying sum
 against the numpy reference (tests/reference/blur_random_reference.py) at 256^2.
 
+blur="random" with wind (--wind-sizes, default 256; "" for none): fig10 with a 0.5 m/s crosswind
+at 30 frames/s, the blur's screens moving with the flow's layers, against tilt-only with the same
+wind, in the same run (frames/s and ratio); also random without wind in the same run.
+
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
-       [--random-sizes 256,1024] [--no-random]  (N = NxN, WxH)
+       [--random-sizes 256,1024] [--no-random] [--wind-sizes 256,1024]  (N = NxN, WxH)
 """
 
 import argparse
@@ -58,6 +62,7 @@ def main():
     ap.add_argument("--no-random", action="store_true")
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
     ap.add_argument("--error-max", type=int, default=1024, help="largest side with the numpy check")
+    ap.add_argument("--wind-sizes", default="256", help="fig10 random blur with wind at these sizes ('' for none)")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
@@ -92,6 +97,8 @@ def main():
         none.close(), mean.close()
     if not a.no_random:
         bench_random(ctx, a)
+    if a.wind_sizes:
+        bench_random_wind(ctx, a)
 
 
 def short_path():
@@ -130,6 +137,37 @@ def bench_random(ctx, a):
                   f"{ri['patches'][0]}x{ri['patches'][1]} at {ri['spacing'][1]:.3g} px | {ri['support']} | "
                   f"{ri['support_mass']:.2g} | {ri['layers']} | {err:.2g} |")
             none.close(), rnd.close()
+
+
+def bench_random_wind(ctx, a):
+    """fig10, RGB, wind (0.5, 0) m/s at 30 frames/s: tilt-only vs random blur with wind (and without)."""
+    print()
+    print("| scene | size (RGB) | tilt only, wind [frames/s] | random, wind [frames/s] | ratio | random, no wind "
+          "[frames/s] | PSF generation, wind (host) [ms] | patches | layers | screens (epochs) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    p = turb.preset("fig10")
+    rng = np.random.default_rng(0)
+    for size in a.wind_sizes.split(","):
+        w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
+        img = rng.random((h, w, 3)).astype(np.float32)
+        kw = dict(context=ctx, seed=1, wind=(0.5, 0.0), frame_rate=30.0, measure_error=False)
+        none = turb.Simulator(p, (h, w), blur="none", **kw)
+        rnd = turb.Simulator(p, (h, w), blur="random", **kw)
+        still = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False)
+        t0 = median_time(none, img, a.repeat)
+        t1 = median_time(rnd, img, 3)
+        t2 = median_time(still, img, 3)
+        t0b = median_time(none, img, a.repeat)
+        tg = time.perf_counter()
+        rnd.blur_psfs(3)
+        tg = time.perf_counter() - tg
+        ri = rnd.blur_info["random"]
+        tail = rnd.plan_report().split("with wind: ")[-1]
+        tb = min(t0, t0b)
+        print(f"| fig10 (theta0 {p.isoplanatic_angle_px:.3g} px, D/r0 {p.d_over_r0:.3g}) | {w}x{h} | "
+              f"{1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | {1 / t1:.3f} | 1/{t1 / tb:.0f} | {1 / t2:.3f} | "
+              f"{1e3 * tg:.0f} | {ri['patches'][0]}x{ri['patches'][1]} | {ri['layers']} | {tail} |", flush=True)
+        none.close(), rnd.close(), still.close()
 
 
 if __name__ == "__main__":

@@ -209,30 +209,46 @@ static void add_layer(const turb__blur_random *r, const double *z, const double 
         const double *row = z + 2 * (size_t)ix[B + y] * n;
         for (int x = 0; x < B; ++x) ph[y * B + x] += w * row[2 * ix[x] + part];
     }
-    /* subharmonics c exp(2 pi i (a X + b Y) / (n 3^p)), separable in X and Y */
+    /* subharmonics sum_{a,b} c_ab exp(2 pi i (a X + b Y) / (n 3^p)) = sum_b ey_b(Y) R_b(X),
+     * R_b(X) = sum_a c_ab ex_a(X): three row products per level instead of eight terms */
+    double *R = malloc(sizeof(double) * 6 * B);
+    if (!R) {
+        free(ix), free(ex);
+        return;
+    }
     for (int lev = 1; lev <= 3; ++lev) {
         int64_t Pn = (int64_t)n * (lev == 1 ? 3 : lev == 2 ? 9 : 27);
-        for (int i = 0; i < 9; ++i) {
-            int a = i % 3 - 1, b = i / 3 - 1;
-            if (!a && !b) continue;
-            double cr = w * sh[lev - 1][i][0], ci = w * sh[lev - 1][i][1];
-            int64_t ax0 = ((a * X0) % Pn + Pn) % Pn, by0 = ((b * Y0) % Pn + Pn) % Pn;
+        /* ex: exp(2 pi i (X0 + k) / Pn) (a = 1; a = -1 is its conjugate), ey the same for Y */
+        for (int k = 0; k < B; ++k) {
+            double px = 2 * TURB_PI * (double)((X0 + k) % Pn) / (double)Pn,
+                   py = 2 * TURB_PI * (double)((Y0 + k) % Pn) / (double)Pn;
+            ex[2 * k] = cos(px), ex[2 * k + 1] = sin(px), ex[2 * B + 2 * k] = cos(py), ex[2 * B + 2 * k + 1] = sin(py);
+        }
+        for (int b = -1; b <= 1; ++b) {
+            const double *cm = sh[lev - 1][(b + 1) * 3], *c0 = sh[lev - 1][(b + 1) * 3 + 1],
+                         *cp = sh[lev - 1][(b + 1) * 3 + 2];
+            double *Rb = R + 2 * B * (b + 1);
             for (int k = 0; k < B; ++k) {
-                double px = 2 * TURB_PI * (double)(ax0 + a * k) / (double)Pn,
-                       py = 2 * TURB_PI * (double)(by0 + b * k) / (double)Pn;
-                ex[2 * k] = cos(px), ex[2 * k + 1] = sin(px), ex[2 * B + 2 * k] = cos(py), ex[2 * B + 2 * k + 1] = sin(py);
-            }
-            for (int y = 0; y < B; ++y) {
-                double yr = ex[2 * B + 2 * y], yi = ex[2 * B + 2 * y + 1];
-                double wr = cr * yr - ci * yi, wi = cr * yi + ci * yr;
-                double *o = ph + (size_t)y * B;
-                if (part == 0)
-                    for (int x = 0; x < B; ++x) o[x] += wr * ex[2 * x] - wi * ex[2 * x + 1];
-                else
-                    for (int x = 0; x < B; ++x) o[x] += wr * ex[2 * x + 1] + wi * ex[2 * x];
+                double er = ex[2 * k], ei = ex[2 * k + 1];
+                /* c_+ e + c_- conj(e) + c_0 */
+                Rb[2 * k] = w * (cp[0] * er - cp[1] * ei + cm[0] * er + cm[1] * ei + c0[0]);
+                Rb[2 * k + 1] = w * (cp[0] * ei + cp[1] * er - cm[0] * ei + cm[1] * er + c0[1]);
             }
         }
+        for (int y = 0; y < B; ++y) {
+            double yr = ex[2 * B + 2 * y], yi = ex[2 * B + 2 * y + 1];
+            /* ey_{-1} = conj(ey_1), ey_0 = 1 */
+            const double *Rm = R, *R0 = R + 2 * B, *Rp = R + 4 * B;
+            double *o = ph + (size_t)y * B;
+            if (part == 0)
+                for (int x = 0; x < B; ++x)
+                    o[x] += R0[2 * x] + yr * (Rp[2 * x] + Rm[2 * x]) - yi * (Rp[2 * x + 1] - Rm[2 * x + 1]);
+            else
+                for (int x = 0; x < B; ++x)
+                    o[x] += R0[2 * x + 1] + yr * (Rp[2 * x + 1] + Rm[2 * x + 1]) + yi * (Rp[2 * x] - Rm[2 * x]);
+        }
     }
+    free(R);
     free(ix), free(ex);
 }
 
