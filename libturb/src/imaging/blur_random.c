@@ -43,17 +43,6 @@
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur_random_internal.h"
 
-/* Cn^2 at xi (constant or the piecewise-linear profile). */
-double turb__rb_cn2_at(const turb_params *p, double xi)
-{
-    if (!p->cn2_profile) return p->cn2;
-    int n = p->cn2_profile_len;
-    double u = xi * (n - 1);
-    int i = (int)u;
-    if (i >= n - 1) return p->cn2_profile[n - 1];
-    if (i < 0) i = 0;
-    return p->cn2_profile[i] + (u - i) * (p->cn2_profile[i + 1] - p->cn2_profile[i]);
-}
 
 /* Layer t_j = xi_j / (1 - xi_j) from equal shares of \int Cn^2 (1-xi)^(5/3) (composite 6-point
  * Gauss-Legendre on NQ cells, cumulative, boundaries by linear interpolation of the cumulative). */

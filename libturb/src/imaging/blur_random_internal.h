@@ -118,15 +118,18 @@ struct turb__blur_random {
     rb_slot slot[RB_MAX_LAYERS / 2][2]; /* layered screens: the cached epochs */
 };
 
-/* blur_random.c */
+/* blur_random_rng.c */
 double turb__rb_cn2_at(const turb_params *p, double xi);
-
-/* blur_random_psf.c */
 void turb__rb_rng_init(rng *g, uint64_t seed, uint64_t stream, uint32_t unit);
 double turb__rb_gauss(rng *g);
 int turb__rb_tab_init(fft_table *t, int n);
 void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
+/* n x n complex, rows < rows then (the listed) columns; see blur_random_rng.c. */
+void turb__rb_fft2_part(double *a, int n, const fft_table *t, int sign, double *col, int rows, const int *cols,
+                        int ncols);
 int turb__rb_pow2_at_least(int n);
+
+/* blur_random_psf.c */
 /* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                 float *phases);
