@@ -74,7 +74,7 @@ def main():
           "blur grid | pad | PSF mass beyond pad | max abs err vs numpy |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
-    for size in a.sizes.split(","):
+    for size in filter(None, a.sizes.split(",")):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)

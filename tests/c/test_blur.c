@@ -1,7 +1,8 @@
 /* The blur through the C API: option validation, the optics of fig10 against the
  * closed forms with Fried's rounded constants (0.423, 2.91), constant images stay
  * constant through render, stream and render_cl, blur none renders the warp of the
- * field bit for bit, and a write-only output buffer is refused when the plan blurs.
+ * field bit for bit, a write-only output buffer is refused when the plan blurs, and blur
+ * random with wind is reproducible in any order.
  * (Accuracy of the OTFs and of the blur itself: tests/python/test_optics.py, test_blur.py.) */
 #define CL_TARGET_OPENCL_VERSION 120
 #include "turb.h"
@@ -86,6 +87,31 @@ int main(void)
         CHECK(dev < 2e-6, "random: constant image deviates by %g", dev);
         clReleaseMemObject(din), clReleaseMemObject(drw);
         free(im), free(f1), free(f2);
+        turb_plan_destroy(plan);
+        plan = NULL;
+    }
+    /* blur random with wind (blur_random_flow.c): frame t is a pure function of (seed, t) in any
+     * order; an atmosphere at rest keeps one screen for ever (tests/python/test_blur_random_wind.py) */
+    for (int rest = 0; rest < 2; ++rest) {
+        double wind[3] = {0, rest ? 0.0 : 0.5, rest ? 0.0 : -0.2};
+        turb_opts ow = opts;
+        ow.blur = TURB_BLUR_RANDOM, ow.wind = wind, ow.n_wind = 1;
+        CHECK(turb_plan_create(ctx, &p, H, W, &ow, &plan) == TURB_OK && plan, "random, wind: %s", turb_last_error());
+        turb_blur_random_info ri;
+        CHECK(turb_plan_blur_random_info_get(plan, &ri) == TURB_OK, "random info (wind)");
+        size_t m = (size_t)ri.patches_x * ri.patches_y * ri.support * ri.support, bytes = m * sizeof(float);
+        float *a = malloc(bytes), *b = malloc(bytes), *c = malloc(bytes);
+        CHECK(a && b && c, "host memory");
+        CHECK(turb_plan_blur_random_sample(plan, 3, 4, 0, a, NULL, NULL) == TURB_OK &&
+                  turb_plan_blur_random_sample(plan, 3, rest ? 9 : 2, 0, b, NULL, NULL) == TURB_OK &&
+                  turb_plan_blur_random_sample(plan, 3, 4, 0, c, NULL, NULL) == TURB_OK,
+              "sample (wind): %s", turb_last_error());
+        CHECK(memcmp(a, c, bytes) == 0, "wind: frame 4 depends on what was drawn before");
+        CHECK((memcmp(a, b, bytes) == 0) == rest, rest ? "at rest the blur changed" : "frames 2 and 4 are equal");
+        char rep[4096];
+        turb_plan_report(plan, rep, sizeof rep);
+        CHECK(strstr(rep, "with wind: the screens move with the flow's 4 layers") != NULL, "report: %s", rep);
+        free(a), free(b), free(c);
         turb_plan_destroy(plan);
         plan = NULL;
     }
