@@ -39,10 +39,13 @@ def library_psfs(sim, frame, row, cols):
 
 
 def library_sharpness(scene: lp.Scene, shape, n_pix, frames, seed=1, wind=None, frame_rate=30.0,
-                      context=None, with_psfs=False):
-    """Sharpness (len(frames), n_pix) along the middle row of a blur="random" simulator."""
+                      context=None, with_psfs=False, geometry=None):
+    """Sharpness (len(frames), n_pix) along the middle row of a blur="random" simulator
+    (geometry: the simulator's, None for its default; with wind it sets the flow's layer cut)."""
     import turb
     kw = {} if wind is None else {"wind": wind, "frame_rate": frame_rate}
+    if geometry is not None:
+        kw["geometry"] = geometry
     sim = turb.Simulator(turb_params(scene), shape, blur="random", seed=seed, context=context, **kw)
     row, cols = shape[0] // 2, np.arange(n_pix) + (shape[1] - n_pix) // 2
     P = np.array([library_psfs(sim, f, row, cols) for f in frames])
@@ -80,12 +83,12 @@ def library_lag_correlation(scene: lp.Scene, wind, frames=48, width=256, block=6
 
 
 def library_lag_correlation_seeds(scene: lp.Scene, wind, shape, n_pix, frames, seeds, frame_rate=30.0,
-                                  context=None, lags=(0, 1)):
+                                  context=None, lags=(0, 1), geometry=None):
     """blur="random"'s sharpness correlation against frame lag with wind along the middle row
     (n_pix px) of one simulator per seed; the seeds are the independent realisations the
     jackknife runs over. Returns (corr, err) per lag."""
     S = np.array([library_sharpness(scene, shape, n_pix, range(frames), seed=s, wind=wind, frame_rate=frame_rate,
-                                    context=context) for s in seeds])  # (seeds, F, n_pix)
+                                    context=context, geometry=geometry) for s in seeds])  # (seeds, F, n_pix)
     return lp.jackknife(lambda s: lp.corr_vs_lag(s, list(lags)), S)
 
 
