@@ -91,7 +91,8 @@ void turb__blur_random_destroy(turb__blur_random *r)
     turb__rbf_free(r);
     for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
     for (int k = 0; k < RB_MAX_THREADS; ++k)
-        free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr);
+        free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr),
+            free(r->tb[k].wbuf);
     free(r->lagcols);
     free(r->tabN.tw), free(r->tabM.tw);
     free(r->mask), free(r->corr), free(r->off), free(r->scrbuf);
@@ -494,7 +495,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         t->phase = malloc(sizeof(double) * (size_t)B * B);
         t->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
         if (!r->nl && r->n_screens) t->scr = malloc(sizeof(double) * 2 * (size_t)maxside * maxside);
-        if (!t->work || !t->col || !t->phase || !t->tmp || (!r->nl && r->n_screens && !t->scr)) bufs_ok = 0;
+        if (r->wind) t->wbuf = malloc(sizeof(double) * 12 * (size_t)B);
+        if (!t->work || !t->col || !t->phase || !t->tmp || (!r->nl && r->n_screens && !t->scr) || (r->wind && !t->wbuf))
+            bufs_ok = 0;
     }
     r->scrbuf = r->nl && !r->wind ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
     r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);

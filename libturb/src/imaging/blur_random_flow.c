@@ -195,15 +195,12 @@ static int64_t displacement(double d, int64_t t, int64_t m)
 
 /* ph += w (z[part] + subharmonics) read at sample (Y0 + y, X0 + x), 0 <= Y0, X0 < 27 n. */
 static void add_layer(const turb__blur_random *r, const double *z, const double sh[3][9][2], int n, int part,
-                      int64_t Y0, int64_t X0, double w, double *ph)
+                      int64_t Y0, int64_t X0, double w, double *ph, double *wbuf)
 {
     int B = r->B;
-    int *ix = malloc(sizeof(int) * 2 * B);
-    double *ex = malloc(sizeof(double) * 4 * B);
-    if (!ix || !ex) { /* no scratch: leave this layer out rather than crash (reported by nothing else) */
-        free(ix), free(ex);
-        return;
-    }
+    /* wbuf (12 B): ex 4 B, R 6 B, read indices 2 B (ints in the last 2 B doubles) */
+    double *ex = wbuf, *R = wbuf + 4 * B;
+    int *ix = (int *)(wbuf + 10 * B);
     for (int k = 0; k < B; ++k) ix[k] = (int)((X0 + k) % n), ix[B + k] = (int)((Y0 + k) % n);
     for (int y = 0; y < B; ++y) {
         const double *row = z + 2 * (size_t)ix[B + y] * n;
@@ -211,11 +208,6 @@ static void add_layer(const turb__blur_random *r, const double *z, const double 
     }
     /* subharmonics sum_{a,b} c_ab exp(2 pi i (a X + b Y) / (n 3^p)) = sum_b ey_b(Y) R_b(X),
      * R_b(X) = sum_a c_ab ex_a(X): three row products per level instead of eight terms */
-    double *R = malloc(sizeof(double) * 6 * B);
-    if (!R) {
-        free(ix), free(ex);
-        return;
-    }
     for (int lev = 1; lev <= 3; ++lev) {
         int64_t Pn = (int64_t)n * (lev == 1 ? 3 : lev == 2 ? 9 : 27);
         /* ex: exp(2 pi i (X0 + k) / Pn) (a = 1; a = -1 is its conjugate), ey the same for Y */
@@ -248,12 +240,11 @@ static void add_layer(const turb__blur_random *r, const double *z, const double 
                     o[x] += R0[2 * x + 1] + yr * (Rp[2 * x + 1] + Rm[2 * x + 1]) + yi * (Rp[2 * x] - Rm[2 * x]);
         }
     }
-    free(R);
-    free(ix), free(ex);
 }
 
-void turb__rbf_phase(turb__blur_random *r, double *scr, double *col, uint64_t seed, int64_t index, int pi, double *ph)
+void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
 {
+    double *scr = t->scr, *col = t->col;
     double shb[3][9][2];
     for (int i = 0; i < r->n_screens; ++i) {
         int n = r->scr[i].side;
@@ -279,7 +270,7 @@ void turb__rbf_phase(turb__blur_random *r, double *scr, double *col, uint64_t se
                 int64_t oy = r->nl ? r->off[2 * (pi * r->nl + j)] : 0, ox = r->nl ? r->off[2 * (pi * r->nl + j) + 1] : 0;
                 int64_t Y0 = ((oy - displacement(r->d[j][0], index, m)) % m + m) % m,
                         X0 = ((ox - displacement(r->d[j][1], index, m)) % m + m) % m;
-                add_layer(r, z, sh, n, part, Y0, X0, wt[k] * r->scale[j], ph);
+                add_layer(r, z, sh, n, part, Y0, X0, wt[k] * r->scale[j], ph, t->wbuf);
             }
         }
     }

@@ -73,6 +73,7 @@ typedef struct {
 
 typedef struct {
     double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
+    double *wbuf;                           /* with wind: 12 B (read indices and subharmonic rows) */
 } rb_thread;
 
 struct turb__blur_random {
@@ -143,8 +144,8 @@ void turb__rbf_motion(turb__blur_random *r);
 turb_status turb__rbf_lives(turb__blur_random *r);
 /* Frame `index`: the layered screens' epochs in the slots (drawn if not there). */
 void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index);
-/* Patch pi's raw phase (B x B) at frame index, with thread buffers scr and col. */
-void turb__rbf_phase(turb__blur_random *r, double *scr, double *col, uint64_t seed, int64_t index, int pi, double *ph);
+/* Patch pi's raw phase (B x B) at frame index, with thread t's buffers (scr, col, wbuf). */
+void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph);
 void turb__rbf_free(turb__blur_random *r);
 /* "; screens move with ..." for the report. */
 void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);

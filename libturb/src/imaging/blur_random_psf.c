@@ -62,7 +62,7 @@ static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t
     double *ph = t->phase;
     memset(ph, 0, sizeof(double) * (size_t)B * B);
     if (r->wind) {
-        turb__rbf_phase(r, t->scr, t->col, seed, index, pi, ph);
+        turb__rbf_phase(r, t, seed, index, pi, ph);
     } else if (r->nl) {
         size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
         for (int j = 0; j < r->nl; ++j) {
