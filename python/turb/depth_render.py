@@ -599,7 +599,7 @@ def depth_simulator_class():
                      max_memory: "int | None" = None, sensor: Any = None, wavelengths: Any = None,
                      exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                      depth_tolerance: "float | None" = None, depth_planes: "int | None" = None,
-                     max_planes: int = 17, depth_noise: str = "joint"):
+                     max_planes: int = 17, depth_noise: str = "joint", near_object: str = "geometric"):
             self._plane_sims = []
             self._plan = None
             if not isinstance(params, Params):
@@ -619,6 +619,9 @@ def depth_simulator_class():
             if geometry != "spherical":
                 raise ValueError(f"geometry = {geometry!r} with depth: the two-range physics is the derived "
                                  "('spherical') geometry")
+            if near_object != "geometric":
+                raise ValueError(f"near_object = {near_object!r} with depth: not built (the two-range physics "
+                                 "is geometric optics)")
             if blur not in ("auto", "none"):
                 raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
             unsupported = {"wind": wind is not None, "sensor": sensor is not None,

@@ -14,6 +14,17 @@
 #define GL_T 12    /* Gauss-Legendre points per transform sub-panel (exact to degree 23 > G's 19) */
 #define SUB_X (3.0 * TURB_PI) /* transform sub-panel width in x = eta s: 12 GL points per 1.5 periods */
 
+/* Rytov filter (correlation_rytov.c): beyond omega = s / (pi q^2) = RYTOV_OMEGA_CUT the
+ * oscillating half of cos^2 = (1 + cos omega kappa) / 2 is dropped from G (measured
+ * |G_osc / G| <= 2e-9 there; it decays as omega^-4) */
+#define RYTOV_OMEGA_CUT 64.0
+/* ... and omega s > RYTOV_OMEGA_S_CUT: at small s, G's integrand varies on the scale
+ * kappa ~ s, so the decay needs omega s large too (q = 0.1: |G_osc / G| = 7e-6 at
+ * omega s = 140, 2e-8 at 800) */
+#define RYTOV_OMEGA_S_CUT 800.0
+#define RYTOV_Q_MIN 0.05
+#define RYTOV_Q_MAX 1e6
+
 #define RHO_MIN 0.1
 #define RHO_MAX 1e6
 
@@ -44,12 +55,21 @@ struct turb__corr_model {
      * over (layers, layers.c); [0, 1] for the whole path */
     int geometry;
     double xi_a, xi_b;
+    /* spherical, near_object Rytov (correlation_rytov.c): 1/(pi q^2), so that each layer's
+     * Rytov phase filter is cos^2(omega kappa / 2) with omega = s rytov_w; 0: geometric */
+    double rytov_w;
     int gl_n[3];
     double gl_x[3][GL_G], gl_w[3][GL_G], glt_x[GL_T], glt_w[GL_T];
 };
 
 
 
+
+/* s beyond which the Rytov model's G is half the geometric one (rytov_w > 0). */
+static inline double rytov_s_cut(double rytov_w)
+{
+    return fmax(RYTOV_OMEGA_CUT / rytov_w, sqrt(RYTOV_OMEGA_S_CUT / rytov_w));
+}
 
 /* Clenshaw evaluation of a Chebyshev series at u in [-1, 1]. */
 static inline double cheb_eval(int n, const double *c, double u)

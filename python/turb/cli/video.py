@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
                                compression=args.compression, save_fields=args.save_fields, device=args.device,
                                tolerance=args.tolerance, fps=args.fps, codec=args.codec, crf=args.crf,
                                bit_depth=args.bit_depth, writers=args.writers, blur=args.blur, flow=flow,
-                               channels=names, camera=camera)
+                               channels=names, camera=camera, geometry=args.geometry)
         done = paths
     except KeyboardInterrupt as e:
         if container:
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
 def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", warp="scatter", fmt="exr",
               half=False, compression=None, save_fields=False, device=None, progress=True, sim=None,
               tolerance=1e-3, fps=25.0, codec=None, crf=None, bit_depth=8, writers=None, blur="auto",
-              flow=None, channels=None, camera=None):
+              flow=None, channels=None, camera=None, geometry="spherical"):
     """Stream frames start..start+frames-1 to out_dir/frame_NNNNNN.<fmt>; returns (sim, paths).
 
     Each file is complete or absent (temporary name, then rename); an interrupted run
@@ -148,7 +148,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     check_camera(camera, img, blur, "wavelengths")
     if is_container(out_dir):
         return _run_video_container(img, params, out_dir, frames, start, seed, method, warp, device, progress,
-                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow, camera)
+                                    sim, tolerance, fps, codec, crf, bit_depth, blur, flow, camera, geometry)
     if compression is None:
         compression = VIDEO_EXR_COMPRESSION
     nw = VIDEO_WRITERS if writers is None else writers
@@ -167,7 +167,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
     from .sidecar import FolderLock, check_sidecar, sidecar_settings, write_sidecar
     side = sidecar_settings(params if sim is None else sim.params, seed if sim is None else sim.seed, method,
                             tolerance, warp, blur, fmt, half, compression, img.shape[:2], flow, channels,
-                            **camera_record(camera))
+                            geometry=geometry if sim is None else sim.geometry, **camera_record(camera))
     if os.path.isdir(out_dir):
         check_sidecar(out_dir, side, start)
     check_out_dir(out_dir)
@@ -178,7 +178,7 @@ def run_video(img, params, out_dir, frames, start=0, seed=0, method="exact", war
         if sim is None:
             from .flow import simulator_kwargs
             sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                            blur=blur, **simulator_kwargs(flow), **camera)
+                            blur=blur, geometry=geometry, **simulator_kwargs(flow), **camera)
         write_sidecar(out_dir, side, sim, start, frames, old, __version__)
         return _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression, save_fields,
                              progress, nw, channels)
@@ -274,7 +274,8 @@ def _write_frames(sim, img, out_dir, frames, start, warp, fmt, half, compression
 
 
 def _run_video_container(img, params, path, frames, start, seed, method, warp, device, progress, sim,
-                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None, camera=None):
+                         tolerance, fps, codec, crf, bit_depth, blur="auto", flow=None, camera=None,
+                         geometry="spherical"):
     """run_video into one .mkv/.mp4 (turb.io.video.write_container)."""
     from .. import __version__
     from ..io.video import check_container_args, scene_metadata, write_container
@@ -290,7 +291,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
     if sim is None:
         from .flow import simulator_kwargs
         sim = Simulator(params, img.shape[:2], method=method, seed=seed, device=device, tolerance=tolerance,
-                        blur=blur, **simulator_kwargs(flow), **camera)
+                        blur=blur, geometry=geometry, **simulator_kwargs(flow), **camera)
     h, w = img.shape[:2]
     c = img.shape[2] if img.ndim == 3 else 1
     extra = {}
@@ -302,6 +303,7 @@ def _run_video_container(img, params, path, frames, start, seed, method, warp, d
                  "layer_shifts_px_per_frame": [[round(c, 6) for c in L["shift_px_per_frame"]] for L in fm["layers"]]}
     camera = camera or {}
     extra.update(camera_record(camera))
+    extra["geometry"] = getattr(sim, "geometry", geometry)
 
     def metadata_for(n):
         """The container's tags for a file of n frames (a run cut short holds fewer)."""
