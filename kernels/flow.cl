@@ -240,3 +240,50 @@ __kernel void flow_rigid_screen_r1(uint ny, uint nx, float scale, __global const
     float2 a = z[c];
     out[out_off + c] = (filt[filt_off + c] * scale) * (float2)(a.y, a.x);
 }
+
+/* Rank two (aliases folded, flow_rigid.c): two white noises of the same positions,
+ * n1 from stream tag1 | px (the rank-one noise) and n2 from tag2 | px, as z[c] = (n1, n2),
+ * so that one inverse transform carries both. */
+__kernel void flow_rigid_noise2(ulong seed, ulong tag1, ulong tag2, long ax, long ay, uint nx, uint ny,
+                                __global float2 *z)
+{
+    uint ix = get_global_id(0), b = get_global_id(1);
+    if (ix >= nx) return;
+    long rx = ((long)ix - ax) % (long)nx;
+    long px = ax + (rx < 0 ? rx + (long)nx : rx);
+    long py0 = ((ay >> 5) + (long)b) << 5;
+    if (py0 >= ay + (long)ny) return;
+    ulong pos = (ulong)px & (((ulong)1 << 57) - 1);
+    float8 x0, x1, x2, x3, y0, y1, y2, y3;
+    turb_gauss4x8(seed, tag1 | pos, (ulong)(py0 >> 2), &x0, &x1, &x2, &x3);
+    turb_gauss4x8(seed, tag2 | pos, (ulong)(py0 >> 2), &y0, &y1, &y2, &y3);
+    float v[4][8], w[4][8];
+    vstore8(x0, 0, v[0]), vstore8(x1, 0, v[1]), vstore8(x2, 0, v[2]), vstore8(x3, 0, v[3]);
+    vstore8(y0, 0, w[0]), vstore8(y1, 0, w[1]), vstore8(y2, 0, w[2]), vstore8(y3, 0, w[3]);
+    for (uint l = 0; l < 32; ++l) {
+        long py = py0 + (long)l;
+        if (py < ay || py >= ay + (long)ny) continue;
+        long ry = py % (long)ny;
+        size_t iy = (size_t)(ry < 0 ? ry + (long)ny : ry);
+        z[iy * nx + ix] = (float2)(v[l & 3][l >> 2], w[l & 3][l >> 2]);
+    }
+}
+
+/* The rank-two rigid screen (X, Y) = sigma P^(1/2) (Z1, Z2), filt = (Fxx, Fxy, Fyy) the
+ * symmetric square root. a = B(n1 + i n2) at the cell and b at its mirror; B n1 =
+ * (a + conj b) / 2 and B n2 = (a - conj b) / (2i) are Hermitian, and Z = conj(B n) /
+ * sqrt(nx ny) the unitary forward transforms, E|Z|^2 = 1 per cell. P^(1/2) is real and
+ * even, so X and Y are Hermitian: a real field, used with flow_combine. */
+__kernel void flow_rigid_screen2(uint ny, uint nx, float scale, __global const float2 *z, __global const float4 *filt,
+                                 ulong filt_off, __global float4 *out, ulong out_off)
+{
+    uint ix = get_global_id(0), iy = get_global_id(1);
+    if (ix >= nx || iy >= ny) return;
+    uint bx = (nx - ix) % nx, by = (ny - iy) % ny;
+    size_t c = (size_t)iy * nx + ix;
+    float2 a = z[c], b = z[(size_t)by * nx + bx];
+    float h = 0.5f * scale;
+    float2 Z1 = h * (float2)(a.x + b.x, b.y - a.y), Z2 = h * (float2)(a.y + b.y, a.x - b.x);
+    float4 f = filt[filt_off + c];
+    out[out_off + c] = (float4)(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2);
+}

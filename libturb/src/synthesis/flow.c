@@ -111,9 +111,10 @@ void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W
     char *r = f->report;
     size_t left = sizeof f->report;
     int w = f->rigid ? snprintf(r, left,
-                                "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, rigid fine part (reach %d px), "
+                                "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, rigid fine part (reach %d px%s), "
                                 "fine windows T, coarse screen lives 2T:",
-                                f->n, f->frame_rate, f->boiling, f->reach)
+                                f->n, f->frame_rate, f->boiling, f->reach,
+                                f->rigid_rank == 2 ? ", two noises: aliases folded" : "")
                      : snprintf(r, left, "; frozen flow: %d layers at %.4g Hz, boiling %.3g 1/s, screen lives 2T (fine, coarse):",
                                 f->n, f->frame_rate, f->boiling);
     r += w, left -= (size_t)w;

@@ -61,11 +61,13 @@ typedef struct turb__flow {
     cl_mem rx_hi, ry_hi, rx_lo, ry_lo, rx_w, ry_w; /* per pair ramps [layer][frame][index] */
     cl_kernel k_noise, k_screen, k_combine, k_screen_r1, k_combine_r1, k_noise2;
     int r1_hi; /* the pixel grid's screens are rank one (no alias folded) */
-    /* Rigid fine part (flow_rigid.c): boiling 0 and no alias folded. Screen e of layer j
-     * is its own frame's white noise on a window of layer positions, filtered; the window
-     * reaches `reach` px beyond every view of frames e T .. (e + 1) T. */
+    /* Rigid fine part (flow_rigid.c): boiling 0. Screen e of layer j is its own frame's
+     * white noise on a window of layer positions, filtered (one noise on rank-one grids,
+     * two where aliases fold); the window reaches `reach` px beyond every view of frames
+     * e T .. (e + 1) T. */
     int rigid, reach;
-    cl_kernel k_rigid_noise, k_rigid_screen;
+    int rigid_rank; /* 1: one noise (no alias folded), 2: two */
+    cl_kernel k_rigid_noise, k_rigid_screen, k_rigid_noise2, k_rigid_screen2;
     int64_t slot_epoch[2][TURB_FLOW_MAX_LAYERS][3];
     uint64_t slot_seed[2][TURB_FLOW_MAX_LAYERS][3];
     float *host_rx, *host_ry; /* ramp staging */
@@ -96,7 +98,7 @@ void turb__flow_weights_at(const turb__flow *f, int part, int j, double t, int64
 int turb__flow_pairable(const turb__flow *f, const double t[2]);
 /* The fine part's theory tables (flow_error.c), after the design. */
 turb_status turb__flow_fine_theory(turb__flow *f, const void *design);
-/* Rigid fine part (flow_rigid.c): decided after the design (boiling 0, no alias folded),
+/* Rigid fine part (flow_rigid.c): decided after the design (boiling 0),
  * with the windows' life per layer in f->T[TURB_FLOW_FINE]. */
 void turb__flow_rigid_setup(turb__flow *f, const void *design);
 /* Layer j's window origin (ax, ay) for epoch e: A <= p < A + (Mhx, Mhy) layer positions. */

@@ -101,7 +101,9 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = turb__kernel_create(ctx, src, "flow_combine_r1", NULL, &f->k_combine_r1)) ||
         (st = turb__kernel_create(ctx, src, "flow_noise2", NULL, &f->k_noise2)) ||
         (st = turb__kernel_create(ctx, src, "flow_rigid_noise", NULL, &f->k_rigid_noise)) ||
-        (st = turb__kernel_create(ctx, src, "flow_rigid_screen_r1", NULL, &f->k_rigid_screen)))
+        (st = turb__kernel_create(ctx, src, "flow_rigid_screen_r1", NULL, &f->k_rigid_screen)) ||
+        (st = turb__kernel_create(ctx, src, "flow_rigid_noise2", NULL, &f->k_rigid_noise2)) ||
+        (st = turb__kernel_create(ctx, src, "flow_rigid_screen2", NULL, &f->k_rigid_screen2)))
         return st;
     return TURB_OK;
 }
@@ -112,8 +114,8 @@ void turb__flow_release_device(turb__flow *f)
                   f->rx_hi, f->ry_hi, f->rx_lo, f->ry_lo, f->rx_w, f->ry_w};
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
-    cl_kernel k[] = {f->k_noise,        f->k_screen, f->k_combine,     f->k_screen_r1,
-                     f->k_combine_r1,   f->k_noise2, f->k_rigid_noise, f->k_rigid_screen};
+    cl_kernel k[] = {f->k_noise,       f->k_screen,       f->k_combine,       f->k_screen_r1,    f->k_combine_r1,
+                     f->k_noise2,      f->k_rigid_noise,  f->k_rigid_screen,  f->k_rigid_noise2, f->k_rigid_screen2};
     for (size_t i = 0; i < sizeof k / sizeof *k; ++i)
         if (k[i]) clReleaseKernel(k[i]);
     free(f->host_rx), free(f->host_ry);

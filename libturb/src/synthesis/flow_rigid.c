@@ -16,7 +16,18 @@
  * same noise where they overlap, so what a frame shows does not depend on its epoch but
  * for the kernel's tail beyond R: nothing is crossfaded, and the realised space-time
  * covariance of the fine part is its spatial one moved, C_hi(v - d tau), at every tau
- * (flow_error.c). No lag repeats: positions never recur. */
+ * (flow_error.c). No lag repeats: positions never recur.
+ *
+ * Where the pixel grid folds aliases the cell's power P(k) = sum_n S(|q|) qhat qhat^T,
+ * q = k + 2 pi n, is a 2x2 matrix of rank two (aliases from other directions), so the
+ * field needs two noises: n1 (the rank-one stream) and n2 (its own stream, also a pure
+ * function of (seed, layer, p)), drawn as n1 + i n2 so that one inverse transform gives
+ * both spectra, Z1 and Z2 apart by Hermitian symmetry. The screen is sigma P^(1/2)
+ * (Z1, Z2) with the symmetric square root (turb__sqrt2x2): E[X X^H] = sigma^2 P, as
+ * the realised covariance assumes. P^(1/2) is even, real and continuous in k, also
+ * across the cell's edge (the fold is 2 pi periodic), so the field is real and its
+ * kernel as local as the rank-one i khat f: near the origin P = p khat khat^T plus a
+ * smooth alias part, and p vanishes there (the high part's split). */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 
@@ -29,7 +40,8 @@
 void turb__flow_rigid_setup(turb__flow *f, const void *design)
 {
     const turb__ts_design *d = design;
-    f->rigid = !(f->boiling > 0) && d->n_alias == 0;
+    f->rigid = !(f->boiling > 0);
+    f->rigid_rank = d->n_alias == 0 ? 1 : 2;
     f->reach = d->margin;
 }
 
@@ -69,12 +81,20 @@ turb_status turb__flow_rigid_screen(turb__two_scale *ts, uint64_t seed, int j, i
     cl_long ax = A[0], ay = A[1];
     cl_float scale = (cl_float)(1.0 / sqrt((double)Mx * My));
     size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My};
+    int two = f->rigid_rank == 2;
+    /* the second noise's stream: bit 62, free above the layer's bits 57..60 (j < 16) */
+    cl_ulong tag2 = tag | ((cl_ulong)1 << 62);
     turb_status st;
-    if ((st = TURB_LAUNCH(q, f->k_rigid_noise, 2, gn, TURB_ARG(sd), TURB_ARG(tag), TURB_ARG(ax), TURB_ARG(ay),
-                          TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(f->z))) ||
-        (st = turb__fft_enqueue_backward(ts->fft_hi, f->z)) ||
-        (st = TURB_LAUNCH(q, f->k_rigid_screen, 2, g2, TURB_ARG(My), TURB_ARG(Mx), TURB_ARG(scale), TURB_ARG(f->z),
-                          TURB_ARG(f->f_hi), TURB_ARG(foff), TURB_ARG(f->s_hi), TURB_ARG(ooff))))
+    if (two)
+        st = TURB_LAUNCH(q, f->k_rigid_noise2, 2, gn, TURB_ARG(sd), TURB_ARG(tag), TURB_ARG(tag2), TURB_ARG(ax),
+                         TURB_ARG(ay), TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(f->z));
+    else
+        st = TURB_LAUNCH(q, f->k_rigid_noise, 2, gn, TURB_ARG(sd), TURB_ARG(tag), TURB_ARG(ax), TURB_ARG(ay),
+                         TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(f->z));
+    if (st || (st = turb__fft_enqueue_backward(ts->fft_hi, f->z)) ||
+        (st = TURB_LAUNCH(q, two ? f->k_rigid_screen2 : f->k_rigid_screen, 2, g2, TURB_ARG(My), TURB_ARG(Mx),
+                          TURB_ARG(scale), TURB_ARG(f->z), TURB_ARG(f->f_hi), TURB_ARG(foff), TURB_ARG(f->s_hi),
+                          TURB_ARG(ooff))))
         return st;
     f->slot_epoch[TURB_FLOW_FINE][j][slot] = e;
     f->slot_seed[TURB_FLOW_FINE][j][slot] = seed;
