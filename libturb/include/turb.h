@@ -356,10 +356,13 @@ typedef struct turb_flow_layer {
     int wrap_limited;            /* 1: the pixel grid's wrap margin, not boiling, set it */
     int64_t epoch_frames_coarse; /* coarse part's T [frames] (0: for ever) */
     int wrap_limited_coarse;     /* 1: the coarse grid's wrap margin set it */
-    /* 1: the fine part is rigid (boiling 0, no alias folded): a fixed field of the layer's
-     * frame, never crossfaded; epoch_frames is then the frames one window of it serves */
+    /* 1: the fine part is rigid (boiling 0): a fixed field of the layer's frame, never
+     * crossfaded; epoch_frames is then the frames one window of it serves */
     int rigid;
     int reach_px; /* rigid: the px a window reaches beyond each view (the kernel's reach) */
+    /* rigid: white noises per layer position, 1 (rank one) or 2 (the pixel grid folds
+     * aliases: a rank-two cell power); 0 when not rigid */
+    int rigid_noises;
 } turb_flow_layer;
 
 /* The n_layers layers of a plan with opts.wind (n >= that; out[0 .. n_layers-1]).

@@ -611,7 +611,9 @@ class Plan {
             // rigid: the fine part is never renewed (0, as for one screen for ever); a window serves epoch_frames
             d["screen_life_frames"] = L[j].rigid ? 0 : 2 * L[j].epoch_frames;
             d["rigid"] = (bool)L[j].rigid;
-            if (L[j].rigid) d["window_frames"] = L[j].epoch_frames, d["reach_px"] = L[j].reach_px;
+            if (L[j].rigid)
+                d["window_frames"] = L[j].epoch_frames, d["reach_px"] = L[j].reach_px,
+                d["rigid_noises"] = L[j].rigid_noises;
             d["epoch_frames"] = L[j].epoch_frames;
             d["wrap_limited"] = (bool)L[j].wrap_limited;
             d["epoch_frames_coarse"] = L[j].epoch_frames_coarse;

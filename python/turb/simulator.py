@@ -199,7 +199,8 @@ class Simulator:
         empirical lifetime model; the temporal envelope is in docs/frozen_flow.md).
         With 0 a layer's fine scales translate rigidly for as long as the video runs (a
         fixed field of the layer's frame read through moving windows; ``rigid``,
-        ``window_frames`` and ``reach_px`` in :attr:`layers`), and only its coarse part is
+        ``window_frames``, ``reach_px`` and ``rigid_noises``, 2 where the pixel grid folds
+        aliases, in :attr:`layers`), and only its coarse part is
         renewed as its grid's wrap margin requires (``screen_life_frames_coarse``).
     max_memory : int, optional
         Bytes: refuse (:class:`turb.TooLargeError`, with the estimate and the limit) a plan

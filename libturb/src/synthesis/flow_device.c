@@ -291,6 +291,7 @@ turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out
         out[j].wrap_limited_coarse = f->wrap_limited[TURB_FLOW_COARSE][j];
         out[j].rigid = f->rigid;
         out[j].reach_px = f->rigid ? f->reach : 0;
+        out[j].rigid_noises = f->rigid ? f->rigid_rank : 0;
     }
     return TURB_OK;
 }
