@@ -8,8 +8,11 @@ nothing.
   load of a shared machine hits both alike. Ratio = flow / independent (target <= 1.3x).
   With --baseline PYTHON, the same case timed by another install (e.g. the system python3
   with the crossfaded 0.3.0) in the same run, for the ratio before.
+- Rows per --geometry: "paper" (fig10 folds no alias: one noise per layer position) and
+  "spherical" (14 alias rings: the rank-two rigid fine part, two noises and 2x2 screens),
+  with the plans' host and device memory (their own estimates, info["memory_*"]).
 - Rigidity: one layer at 8 px/frame, the residual of frame t + 1 against frame t moved by
-  the shift over the frame's rms (tests/python/test_rigidity.py), 8 pairs.
+  the shift over the frame's rms (tests/python/test_rigidity.py), 8 pairs, per geometry.
 """
 import argparse
 import json
@@ -23,11 +26,12 @@ CASE = r"""
 import json, sys, time
 import numpy as np
 import turb
-n, frames, repeat = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+n, frames, repeat, geo = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 P = turb.preset("fig10")
 img = np.random.default_rng(0).random((n, n, 3), dtype=np.float32)
-ind = turb.Simulator(P, (n, n), blur="none")
-flo = turb.Simulator(P, (n, n), blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4)
+kw = dict(geometry=geo) if geo != "-" else {}
+ind = turb.Simulator(P, (n, n), blur="none", **kw)
+flo = turb.Simulator(P, (n, n), blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4, **kw)
 def rate(sim):
     t0 = time.perf_counter()
     for _i, _f in sim.frames(img, frames, start=1000):
@@ -43,24 +47,29 @@ print(json.dumps({"ind": min(ti), "flow": min(tf),
                   "grid": [flo.info["grid_height"], flo.info["grid_width"]], "coarse": flo.info["coarse_grid"],
                   "grid_ind": [ind.info["grid_height"], ind.info["grid_width"]], "coarse_ind": ind.info["coarse_grid"],
                   "err": flo.covariance_error, "temporal": flo.temporal_error,
+                  "rings": flo.info["alias_rings"],
+                  "mem": [flo.info["memory_host"], flo.info["memory_device"], ind.info["memory_host"],
+                          ind.info["memory_device"]],
+                  "noises": [l.get("rigid_noises", 1 if l.get("rigid") else 0) for l in L],
                   "shifts": [round(l["shift_px_per_frame"][0], 1) for l in L],
                   "rigid": [bool(l.get("rigid", False)) for l in L]}))
 """
 
 
-def run(python, n, frames, repeat):
-    r = subprocess.run([python, "-c", CASE, str(n), str(frames), str(repeat)], capture_output=True, text=True,
+def run(python, n, frames, repeat, geometry):
+    r = subprocess.run([python, "-c", CASE, str(n), str(frames), str(repeat), geometry], capture_output=True, text=True,
                        timeout=1200)
     if r.returncode:
         raise SystemExit(r.stderr)
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def rigidity(n=192, d=8, pairs=8):
+def rigidity(geometry, n=192, d=8, pairs=8):
     import turb
     P = turb.preset("fig10")
-    u = turb.layers(P, 1, (1.0, 0.0), 30.0)[0]["shift"][0]
-    s = turb.Simulator(P, (n, n), blur="none", wind=(d / u, 0.0), frame_rate=30.0, layers=1, measure_error=False)
+    u = turb.layers(P, 1, (1.0, 0.0), 30.0, geometry=geometry)[0]["shift"][0]
+    s = turb.Simulator(P, (n, n), blur="none", wind=(d / u, 0.0), frame_rate=30.0, layers=1, measure_error=False,
+                       geometry=geometry)
     m, out = 2 * d + 8, []
     for t in range(1000, 1000 + pairs):
         a, b = s.field(t), s.field(t + 1)
@@ -74,24 +83,30 @@ def main():
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--baseline", help="another Python whose turb to time in the same run")
+    ap.add_argument("--baseline", help="another Python whose turb to time in the same run (its default geometry)")
+    ap.add_argument("--geometry", nargs="+", default=["paper", "spherical"])
     a = ap.parse_args()
     import turb
     dev = turb.Context().device_name
-    rows = [("this install", run(sys.executable, a.size, a.frames, a.repeat))]
+    rows = [(f"this install, {g}", run(sys.executable, a.size, a.frames, a.repeat, g)) for g in a.geometry]
     if a.baseline:
-        rows.append((f"baseline ({a.baseline})", run(a.baseline, a.size, a.frames, a.repeat)))
+        rows.append((f"baseline ({a.baseline})", run(a.baseline, a.size, a.frames, a.repeat, "-")))
     print(f"# Rigid frozen flow ({a.size}^2 RGB fig10, tilt only; device: {dev})\n")
-    print("| install | independent frame | frozen-flow frame | ratio (target <= 1.3x) | grids flow (independent) "
-          "| spatial error; temporal | layers [px/frame], rigid |")
-    print("|---|---|---|---|---|---|---|")
+    print("| install, geometry | independent frame | frozen-flow frame | ratio (target <= 1.3x) | grids flow "
+          "(independent) | alias rings | memory host/device flow (independent) | spatial error; temporal "
+          "| layers [px/frame], rigid noises |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    mb = 2.0 ** -20
     for name, m in rows:
+        me = m["mem"]
         print(f"| {name} | {1e3 * m['ind']:.1f} ms | {1e3 * m['flow']:.1f} ms | {m['flow'] / m['ind']:.2f}x | "
               f"{m['grid'][0]}x{m['grid'][1]} + {m['coarse']}^2 ({m['grid_ind'][0]}x{m['grid_ind'][1]} + "
-              f"{m['coarse_ind']}^2) | {m['err']:.2e}; {m['temporal']:.1e} | {m['shifts']}, {m['rigid']} |")
-    r, rig = rigidity()
-    print(f"\nRigidity, this install: one layer at 8 px/frame on 192^2, max residual over 8 consecutive pairs "
-          f"{r:.4f} (target <= 0.02; rigid fine part: {rig})")
+              f"{m['coarse_ind']}^2) | {m['rings']} | {me[0] * mb:.0f}/{me[1] * mb:.0f} MiB ({me[2] * mb:.0f}/"
+              f"{me[3] * mb:.0f}) | {m['err']:.2e}; {m['temporal']:.1e} | {m['shifts']}, {m['noises']} |")
+    for g in a.geometry:
+        r, rig = rigidity(g)
+        print(f"\nRigidity, this install, {g}: one layer at 8 px/frame on 192^2, max residual over 8 consecutive "
+              f"pairs {r:.4f} (target <= 0.02; rigid fine part: {rig})")
 
 
 if __name__ == "__main__":
