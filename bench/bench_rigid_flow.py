@@ -88,21 +88,22 @@ def main():
     a = ap.parse_args()
     import turb
     dev = turb.Context().device_name
-    rows = [(f"this install, {g}", run(sys.executable, a.size, a.frames, a.repeat, g)) for g in a.geometry]
+    runs = [(f"this install, {g}", sys.executable, g) for g in a.geometry]
     if a.baseline:
-        rows.append((f"baseline ({a.baseline})", run(a.baseline, a.size, a.frames, a.repeat, "-")))
+        runs.append((f"baseline ({a.baseline})", a.baseline, "-"))
     print(f"# Rigid frozen flow ({a.size}^2 RGB fig10, tilt only; device: {dev})\n")
     print("| install, geometry | independent frame | frozen-flow frame | ratio (target <= 1.3x) | grids flow "
           "(independent) | alias rings | memory host/device flow (independent) | spatial error; temporal "
           "| layers [px/frame], rigid noises |")
     print("|---|---|---|---|---|---|---|---|---|")
     mb = 2.0 ** -20
-    for name, m in rows:
+    for name, python, g in runs:  # each row as soon as it is measured
+        m = run(python, a.size, a.frames, a.repeat, g)
         me = m["mem"]
         print(f"| {name} | {1e3 * m['ind']:.1f} ms | {1e3 * m['flow']:.1f} ms | {m['flow'] / m['ind']:.2f}x | "
               f"{m['grid'][0]}x{m['grid'][1]} + {m['coarse']}^2 ({m['grid_ind'][0]}x{m['grid_ind'][1]} + "
               f"{m['coarse_ind']}^2) | {m['rings']} | {me[0] * mb:.0f}/{me[1] * mb:.0f} MiB ({me[2] * mb:.0f}/"
-              f"{me[3] * mb:.0f}) | {m['err']:.2e}; {m['temporal']:.1e} | {m['shifts']}, {m['noises']} |")
+              f"{me[3] * mb:.0f}) | {m['err']:.2e}; {m['temporal']:.1e} | {m['shifts']}, {m['noises']} |", flush=True)
     for g in a.geometry:
         r, rig = rigidity(g)
         print(f"\nRigidity, this install, {g}: one layer at 8 px/frame on 192^2, max residual over 8 consecutive "

@@ -26,8 +26,9 @@
  * (Z1, Z2) with the symmetric square root (turb__sqrt2x2): E[X X^H] = sigma^2 P, as
  * the realised covariance assumes. P^(1/2) is even, real and continuous in k, also
  * across the cell's edge (the fold is 2 pi periodic), so the field is real and its
- * kernel as local as the rank-one i khat f: near the origin P = p khat khat^T plus a
- * smooth alias part, and p vanishes there (the high part's split). */
+ * kernel local: near the origin P = p khat khat^T plus a smooth alias part, and p
+ * vanishes there (the high part's split). Measured through the window changes, where
+ * only the kernel's tail beyond R shows (tests/python/test_rigidity_alias.py). */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 
@@ -35,6 +36,8 @@
 #include "synthesis/two_scale.h"
 
 /* Layer positions |p| < 2^56 stay distinct in the stream's 57 bits (kernels/flow.cl). */
+/* The stream's layer bits 57..60, and bit 62 for the rank-two grids' second noise. */
+_Static_assert(TURB_FLOW_MAX_LAYERS <= 16, "the rigid noise streams hold the layer in 4 bits");
 #define RIGID_MAX_POS ((double)((int64_t)1 << 55))
 
 void turb__flow_rigid_setup(turb__flow *f, const void *design)
