@@ -764,6 +764,19 @@ TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t st
 /* ========================================================================
  * Blur
  * ====================================================================== */
+/* The spatial scales of the short-exposure PSF that the planner derives per scene
+ * (physics/psf_scales.c, docs/blur.md "Spatial scales"). Sharpness is a PSF's energy
+ * within ~lambda / (2 r0) of its centroid. */
+typedef struct turb_psf_scales {
+    double footprint_px;           /* f theta_D = f D / (L pitch): the aperture's footprint angle [px] */
+    double decorrelation_px;       /* separation where the point sources' sharpness correlation is 1/2 [px] */
+    double pixel_decorrelation_px; /* the same for pixel-wide sources (the box average of point sources) [px] */
+    double n_eff;                  /* independent isoplanatic patches averaged by one pixel (>= 1) */
+    double sharpness_cv;           /* predicted coefficient of variation of point sharpness across the field
+                                      (fully developed speckle in the mean short-exposure PSF) */
+    double pixel_sharpness_cv;     /* the same for a pixel: sharpness_cv / sqrt(n_eff) */
+} turb_psf_scales;
+
 /* What a plan's blur does (turb_opts.blur resolved by the planner). */
 typedef struct turb_blur_info {
     turb_blur blur;           /* TURB_BLUR_NONE, MEAN or RANDOM */
@@ -773,6 +786,7 @@ typedef struct turb_blur_info {
     double max_deviation;     /* max |1 - SE x diffraction| over the sampled band |nu_x|, |nu_y| <= 1/2 */
     double tail_mass;         /* the PSF's mass beyond the padding (what may wrap around), per axis, max */
     turb_optics optics;
+    turb_psf_scales scales;   /* the planner's spatial scales of the short-exposure PSF (psf_scales.c) */
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,
@@ -785,6 +799,13 @@ TURB_API turb_status turb_blur_choose(const turb_params *params, const turb_opts
  * screens of the scene's Cn^2 path, their PSFs, and a spatially varying
  * convolution that interpolates them bilinearly between patch centres.
  * ---------------------------------------------------------------------- */
+typedef enum turb_blur_layout {
+    TURB_BLUR_LAYOUT_PATCHES = 0, /* bilinear blend of the 4 nearest patch centres' PSFs (layered screens: the
+                                     patches' own angular correlation) */
+    TURB_BLUR_LAYOUT_POOLED = 1   /* the patch PSFs are a pool of independent draws; each node of a finer cell
+                                     lattice takes one by a hash of (seed, frame, node), blended so that the
+                                     sharpness decorrelates over the scale psf_scales.c predicts */
+} turb_blur_layout;
 typedef struct turb_blur_random_info {
     int patches_y, patches_x;   /* patch grid; centres at (iy spacing_y, ix spacing_x) px */
     double spacing_y, spacing_x;/* px between neighbouring patch centres */
@@ -799,6 +820,10 @@ typedef struct turb_blur_random_info {
                                    (patches independent: the screens would not fit, theta0 << spacing) */
     int screen_side;            /* largest screen side [samples] */
     double correction_max;      /* max |C - 1| of the fixed correction OTF where the target SE > 1e-3 */
+    turb_blur_layout layout;    /* how the patch PSFs are laid over the pixels (psf_scales.c) */
+    double cell_spacing;        /* TURB_BLUR_LAYOUT_POOLED: px between the cells' nodes */
+    double pixel_shrink;        /* TURB_BLUR_LAYOUT_POOLED: 1 / sqrt(n_eff), the pixel average's scale of a
+                                   patch PSF's deviation from the mean PSF */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);

@@ -240,6 +240,19 @@ py::dict optics_dict(const turb_optics &o)
     return d;
 }
 
+// the planner's spatial scales of the short-exposure PSF (psf_scales.c)
+py::dict psf_scales_dict(const turb_psf_scales &c)
+{
+    py::dict d;
+    d["footprint_px"] = c.footprint_px;
+    d["decorrelation_px"] = c.decorrelation_px;
+    d["pixel_decorrelation_px"] = c.pixel_decorrelation_px;
+    d["n_eff"] = c.n_eff;
+    d["sharpness_cv"] = c.sharpness_cv;
+    d["pixel_sharpness_cv"] = c.pixel_sharpness_cv;
+    return d;
+}
+
 py::dict optics_v(const py::dict &params)
 {
     std::vector<double> storage;
@@ -282,6 +295,7 @@ py::dict blur_choice_v(const py::dict &params, double tolerance, int blur)
     d["requested"] = (int)bi.requested;
     d["max_deviation"] = bi.max_deviation;
     d["optics"] = optics_dict(bi.optics);
+    d["scales"] = psf_scales_dict(bi.scales);
     return d;
 }
 
@@ -693,6 +707,7 @@ class Plan {
         d["max_deviation"] = blur_.max_deviation;
         d["tail_mass"] = blur_.tail_mass;
         d["optics"] = optics_dict(blur_.optics);
+        d["scales"] = psf_scales_dict(blur_.scales);
         if (blur_.blur == TURB_BLUR_RANDOM) d["random"] = blur_random_info();
         return d;
     }
@@ -714,6 +729,9 @@ class Plan {
         d["layers"] = r.layers;
         d["screen_side"] = r.screen_side;
         d["correction_max"] = r.correction_max;
+        d["layout"] = r.layout == TURB_BLUR_LAYOUT_POOLED ? "pooled" : "patches";
+        d["cell_spacing"] = r.cell_spacing;
+        d["pixel_shrink"] = r.pixel_shrink;
         return d;
     }
     // (psfs [py, px, M, M], phases [py, px, B, B], pupil [B, B]) of frame (seed, index)

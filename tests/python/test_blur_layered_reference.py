@@ -313,12 +313,12 @@ def test_sharpness_correlation_vs_separation_long_focal(lf_space):
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
 
 
-@pytest.mark.xfail(strict=True, reason="fig10 (f theta_D = 2 px, theta0 = 0.04 px): the physical sharpness "
-                   "decorrelates within ~1 px (reference, 20 realisations x 17 px: 0.54 +- 0.04 at 1 px, "
-                   "0.20 +- 0.05 at 2 px, -0.01 +- 0.06 at 4 px); blur='random' interpolates independent PSFs "
-                   "on a 16-px patch grid, so it stays correlated: 0.99 at 1 px, 0.98 at 2 px, 0.91 at 4 px, "
-                   "0.77 at 8 px (40 frames)")
 def test_sharpness_correlation_vs_separation_fig10(f10_space):
+    """fig10 (f theta_D = 2 px, theta0 = 0.04 px): the physical sharpness decorrelates within ~1 px
+    (reference, 20 realisations x 17 px: 0.54 +- 0.04 at 1 px, 0.20 +- 0.05 at 2 px, -0.01 +- 0.06
+    at 4 px). The pooled layout (psf_scales.c: pixel decorrelation 1.21 px, a 1.61 px lattice)
+    gives 0.12 +- 0.03 / -0.01 +- 0.04 at 2 / 4 px (40 frames); the patch grid 16 px apart gave
+    0.98 / 0.91. The 0.05 is the stated model error of the blend's shape (docs/blur.md)."""
     ref, lib = f10_space
     seps = [2, 4]
     (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)

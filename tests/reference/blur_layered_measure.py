@@ -11,7 +11,17 @@ from __future__ import annotations
 import numpy as np
 
 from . import blur_random_reference as rref
+from . import blur_pooled_reference as pref
 from . import layered_pupil as lp
+
+_MEANS = {}
+
+
+def pooled_mean(sim, M):
+    key = (id(sim), M)
+    if key not in _MEANS:
+        _MEANS[key] = pref.mean_psf(sim.params, M)
+    return _MEANS[key]
 
 
 def turb_params(scene: lp.Scene):
@@ -24,9 +34,14 @@ def turb_params(scene: lp.Scene):
 
 def library_psfs(sim, frame, row, cols):
     """The PSF blur="random" applies at output pixels (row, cols) of a frame: the bilinear
-    blend of the 4 nearest patch PSFs (docs/blur.md), (n, M, M), float64."""
+    blend of the 4 nearest patch PSFs (docs/blur.md), or, in the pooled layout, the blend of
+    the lattice's pool PSFs about the mean PSF (blur_pooled_reference.py), (n, M, M), float64."""
     d = sim.blur_psfs(frame)["psfs"].astype(np.float64)
     info = sim.blur_info["random"]
+    if info.get("layout") == "pooled":
+        mean = pooled_mean(sim, info["support"])
+        cols = np.asarray(cols)
+        return pref.pixel_psfs(d, mean, info, sim._seed, frame, np.full(len(cols), row), cols)
     py, px = info["patches"]
     sy, sx = info["spacing"]
     H, W = sim.shape

@@ -23,6 +23,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur.h"
 #include "imaging/blur_random.h"
+#include "physics/psf_scales.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -61,7 +62,7 @@ struct turb__blur {
     turb__fft_dct *dct;
     float *dct_table[BLUR_MAX_WAVELENGTHS];
     turb__blur_random *rnd; /* blur random (blur_random.c) */
-    char report[1536];
+    char report[2048];
 };
 
 turb_status turb__blur_check_opts(const turb_opts *o)
@@ -295,6 +296,7 @@ static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_in
         }
     info->max_deviation = dev;
     info->requested = o->blur;
+    if (turb__psf_scales(p, op, &info->scales) != TURB_OK) turb__clear_error(); /* scales stay 0: reported only */
     if (o->blur == TURB_BLUR_NONE || o->blur == TURB_BLUR_MEAN || o->blur == TURB_BLUR_RANDOM) {
         info->blur = o->blur;
         return "requested";
@@ -386,7 +388,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         return TURB_OK;
     }
     if (b->info.blur == TURB_BLUR_RANDOM) {
-        char rep[768];
+        char rep[1024];
         if ((st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
             free(b);
             return st;

@@ -111,6 +111,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
     if (r->pad) clReleaseMemObject(r->pad);
     if (r->k_pad_c) clReleaseKernel(r->k_pad_c);
     if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c);
+    turb__rb_pooled_release(r);
     free(r);
 }
 
@@ -405,16 +406,27 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     if (!r) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random)");
     r->ctx = ctx, r->p = *params, r->op = *op, r->H = height, r->W = width, r->r0 = op->r0;
     turb_blur_random_info *in = &r->info;
-    /* patch grid: spacing theta0 / 2 (the PSF changes on the scale theta0; bilinear between
-     * centres), at least RB_MIN_SPACING px, widened until at most RB_MAX_PATCHES patches */
+    /* patch grid. The scales (psf_scales.c): where a grid half the pixel sharpness's decorrelation
+     * length apart fits in RB_MAX_PATCHES, that grid (layered screens then give the patches their
+     * angular correlation; the bilinear blend between centres half a decorrelation length apart
+     * keeps it). Otherwise the earlier rule, spacing theta0 / 2, at least RB_MIN_SPACING px,
+     * widened until at most RB_MAX_PATCHES patches, and the patches become a pool
+     * (TURB_BLUR_LAYOUT_POOLED, blur_subpixel.c). */
+    if ((st = turb__psf_scales(&r->p, op, &r->scales)) != TURB_OK) goto fail;
+    double Sphys = fmax(1.0, 0.5 * r->scales.pixel_decorrelation_px);
+    int npy, npx, phys = 0;
+    if (isfinite(Sphys)) {
+        npy = height > 1 ? (int)ceil((height - 1) / Sphys - 1e-9) + 1 : 1;
+        npx = width > 1 ? (int)ceil((width - 1) / Sphys - 1e-9) + 1 : 1;
+        phys = (long)npy * npx <= RB_MAX_PATCHES;
+    }
     double S = fmax(RB_MIN_SPACING, 0.5 * op->theta0_px);
-    int npy, npx;
-    for (;; S *= 1.05) {
+    for (; !phys; S *= 1.05) {
         npy = height > 1 ? (int)ceil((height - 1) / S - 1e-9) + 1 : 1;
         npx = width > 1 ? (int)ceil((width - 1) / S - 1e-9) + 1 : 1;
         if (!isfinite(S) || (long)npy * npx <= RB_MAX_PATCHES) break;
     }
-    if (!isfinite(S)) npy = height > 1 ? 2 : 1, npx = width > 1 ? 2 : 1;
+    if (!phys && !isfinite(S)) npy = height > 1 ? 2 : 1, npx = width > 1 ? 2 : 1;
     in->patches_y = npy, in->patches_x = npx, r->P = npy * npx;
     in->spacing_y = npy > 1 ? (double)(height - 1) / (npy - 1) : 0;
     in->spacing_x = npx > 1 ? (double)(width - 1) / (npx - 1) : 0;
@@ -442,6 +454,17 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         } else
             r->n_screens = 0; /* Cn^2 = 0: no phase */
     }
+    /* the layout: the grid's own patches where layered screens at the physical spacing carry the
+     * correlation (or Cn^2 = 0: one PSF), else a pool; independent pool screens do not depend on the
+     * patches' places, so the pool takes the most patches (the fewest repeats between nodes) */
+    r->layout = (r->nl && phys) || !isfinite(r->r0) ? TURB_BLUR_LAYOUT_PATCHES : TURB_BLUR_LAYOUT_POOLED;
+    if (r->layout == TURB_BLUR_LAYOUT_POOLED && !r->nl) {
+        npy = height > 1 ? 17 : 1, npx = width > 1 ? 17 : 1;
+        in->patches_y = npy, in->patches_x = npx, r->P = npy * npx;
+        in->spacing_y = npy > 1 ? (double)(height - 1) / (npy - 1) : 0;
+        in->spacing_x = npx > 1 ? (double)(width - 1) / (npx - 1) : 0;
+    }
+    in->layout = r->layout;
     int B = r->B;
     double nD = r->info.pupil_samples;
     int maxside = 0;
@@ -504,6 +527,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         st = turb__cl_fail(err, "clCreateBuffer (blur random PSFs)");
         goto fail;
     }
+    if (r->layout == TURB_BLUR_LAYOUT_POOLED && (st = turb__rb_pooled_setup(r)) != TURB_OK) goto fail;
     in->support = M, in->support_mass = r->tail, in->pupil_grid = B, in->fft_grid = r->N;
     in->pupil_samples = nD, in->pupil_dx = r->dx, in->oversample = r->s, in->layers = r->nl;
     in->screen_side = maxside;
@@ -517,6 +541,15 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
              : r->nl     ? "4 layered screens shared by the patches (angular correlation from the path)"
                          : "independent screens per patch (layer screens too large: patches decorrelated)",
              in->correction_max);
+    size_t len = strlen(report);
+    if (r->layout == TURB_BLUR_LAYOUT_POOLED)
+        snprintf(report + len, report_size > len ? report_size - len : 0,
+                 "; pooled layout (pixel sharpness decorrelates over %.3g px, %.3g patches per pixel): each node "
+                 "of a %.3g px lattice takes a pool PSF by hash, deviations from the mean PSF x %.3g",
+                 r->scales.pixel_decorrelation_px, r->scales.n_eff, r->cell, r->shrink);
+    else
+        snprintf(report + len, report_size > len ? report_size - len : 0,
+                 "; patch layout (pixel sharpness decorrelates over %.3g px)", r->scales.pixel_decorrelation_px);
     *out = r;
     return TURB_OK;
 fail:
@@ -574,10 +607,13 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random pad)");
     }
     size_t gp[2] = {W + M, H + M};
-    if ((st = TURB_LAUNCH(q, r->k_pad_c, 2, gp, TURB_ARG(W), TURB_ARG(H), TURB_ARG(frame), TURB_ARG(r->pad))) ||
-        (st = TURB_LAUNCH(q, r->k_fixed_c, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(npx), TURB_ARG(npy), TURB_ARG(sx),
-                          TURB_ARG(sy), TURB_ARG(r->pad), TURB_ARG(r->dev_psf), TURB_ARG(r->scratch))))
+    if ((st = TURB_LAUNCH(q, r->k_pad_c, 2, gp, TURB_ARG(W), TURB_ARG(H), TURB_ARG(frame), TURB_ARG(r->pad))))
         return st;
+    if (r->layout == TURB_BLUR_LAYOUT_POOLED) st = turb__rb_pooled_launch(r, seed, index, channels, r->scratch);
+    else
+        st = TURB_LAUNCH(q, r->k_fixed_c, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(npx), TURB_ARG(npy), TURB_ARG(sx),
+                         TURB_ARG(sy), TURB_ARG(r->pad), TURB_ARG(r->dev_psf), TURB_ARG(r->scratch));
+    if (st) return st;
     err = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueCopyBuffer (blur random)");
 }

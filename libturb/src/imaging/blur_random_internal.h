@@ -14,6 +14,7 @@
 
 #include "core/launch.h"
 #include "synthesis/spectral.h"
+#include "physics/psf_scales.h"
 
 #define K_PHI 2.9143807774650979
 #define C_688 6.8838771822938116
@@ -91,6 +92,14 @@ struct turb__blur_random {
     cl_kernel k_pad_c, k_fixed_c; /* built for kc channels */
     int kc;
     char report[768];
+    /* spatial layout (blur_subpixel.c): the scales, and for TURB_BLUR_LAYOUT_POOLED the
+     * lattice, the mean PSF (M x M, the taps' layout) and its kernel */
+    turb_psf_scales scales;
+    turb_blur_layout layout;
+    double cell, shrink;
+    cl_mem dev_mean;
+    cl_kernel k_pool_c;
+    int kpc;
 };
 
 /* blur_random_psf.c */
@@ -100,5 +109,13 @@ int turb__rb_pow2_at_least(int n);
 /* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                 float *phases);
+
+/* blur_subpixel.c: TURB_BLUR_LAYOUT_POOLED. setup: the lattice from r->scales and the mean PSF
+ * on the device (after the support M is known); launch: the blend of frame (seed, index) from
+ * r->pad into out; keys: the frame's hash keys k[2] and lattice offset off[2] (y, x) in [0, 1). */
+turb_status turb__rb_pooled_setup(turb__blur_random *r);
+turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t index, int channels, cl_mem out);
+void turb__rb_pooled_keys(uint64_t seed, int64_t index, uint32_t k[2], double off[2]);
+void turb__rb_pooled_release(turb__blur_random *r);
 
 #endif
