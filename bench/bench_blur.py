@@ -15,7 +15,9 @@ nothing wraps: tail mass 0); with clFFT (--fft clfft) the padded complex grid.
 blur="random" rows (--random, default on): per-frame random PSFs at fig10 (theta0 0.04 px:
 independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m: layered
 screens), against tilt-only in the same run; the error is the device's spatially varying sum
-against the numpy reference (tests/reference/blur_random_reference.py) at 256^2.
+against the numpy reference (tests/reference/blur_random_reference.py, or
+blur_pooled_reference.py for the pooled layout, docs/blur.md "Spatial scales") at 256^2.
+--fig10-random-sizes 1024 --no-mean gives the pooled layout's row at 1024^2 RGB.
 
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
        [--random-sizes 256,1024] [--no-random]  (N = NxN, WxH)
@@ -34,6 +36,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "tests"))
 
 import turb  # noqa: E402
 from reference import blur_reference as bref  # noqa: E402
+from reference import blur_pooled_reference as pref  # noqa: E402
 from reference import blur_random_reference as rref  # noqa: E402
 
 
@@ -56,6 +59,8 @@ def main():
     ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--random-sizes", default="256,1024")
     ap.add_argument("--no-random", action="store_true")
+    ap.add_argument("--fig10-random-sizes", default="256", help="fig10 sizes of the random rows (pooled layout)")
+    ap.add_argument("--no-mean", action="store_true", help="only the random rows")
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
     ap.add_argument("--error-max", type=int, default=1024, help="largest side with the numpy check")
     a = ap.parse_args()
@@ -69,7 +74,7 @@ def main():
           "blur grid | pad | PSF mass beyond pad | max abs err vs numpy |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
-    for size in a.sizes.split(","):
+    for size in [] if a.no_mean else a.sizes.split(","):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)
@@ -103,10 +108,10 @@ def short_path():
 def bench_random(ctx, a):
     print()
     print("| scene | size (RGB) | tilt only [ms] | random blur [ms] | ratio | PSF generation (host) [ms] | patches | "
-          "support | mean PSF mass beyond | layers | max abs err vs numpy |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "support | mean PSF mass beyond | layers | layout | max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
-    for name, p, sizes in [("fig10", turb.preset("fig10"), ["256"]), ("short path", short_path(),
+    for name, p, sizes in [("fig10", turb.preset("fig10"), a.fig10_random_sizes.split(",")), ("short path", short_path(),
                                                                      a.random_sizes.split(","))]:
         for size in sizes:
             w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
@@ -121,14 +126,18 @@ def bench_random(ctx, a):
             tg = time.perf_counter() - tg
             ri = rnd.blur_info["random"]
             err = float("nan")
+            lay = ri["layout"]
+            if lay == "pooled":
+                lay = f"pooled, {ri['cell_spacing']:.3g} px cells, shrink {ri['pixel_shrink']:.3g}"
             if max(w, h) <= 256:
-                want = rref.blur(none.render(img, 3), psfs, ri["spacing"])
+                want = (pref.blur(none.render(img, 3), psfs, pref.mean_psf(p, ri["support"]), ri, 1, 3)
+                        if ri["layout"] == "pooled" else rref.blur(none.render(img, 3), psfs, ri["spacing"]))
                 err = float(np.max(np.abs(rnd.render(img, 3) - want)))
             tb = min(t0, t0b)
             print(f"| {name} (theta0 {p.isoplanatic_angle_px:.3g} px, D/r0 {p.d_over_r0:.3g}) | {w}x{h} | "
                   f"{1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.0f} | {t1 / tb:.0f} | {1e3 * tg:.0f} | "
                   f"{ri['patches'][0]}x{ri['patches'][1]} at {ri['spacing'][1]:.3g} px | {ri['support']} | "
-                  f"{ri['support_mass']:.2g} | {ri['layers']} | {err:.2g} |")
+                  f"{ri['support_mass']:.2g} | {ri['layers']} | {lay} | {err:.2g} |")
             none.close(), rnd.close()
 
 

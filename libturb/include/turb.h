@@ -483,7 +483,9 @@ typedef enum turb_blur {
     TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
     TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
     TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs (blur_random.c; docs/blur.md) */
-    TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
+    TURB_BLUR_AUTO = 3,   /* the planner chooses (turb_plan_report says why); the default. Never random */
+    TURB_BLUR_AUTO_RANDOM = 4 /* as AUTO, and random where the predicted pixel sharpness variance
+                                 turb_psf_scales.pixel_sharpness_cv^2 exceeds opts.tolerance (docs/blur.md) */
 } turb_blur;
 
 /* Camera sensor after the blur (docs/sensor.md; libturb/src/imaging/sensor.c, kernels/sensor.cl).

@@ -27,7 +27,7 @@ INDEX_MAX = 2**63 - 1
 
 # "two_scale" names the default method for what it is; "exact" is its older name (same plans, same bits).
 METHODS = {"exact": 0, "two_scale": 0, "paper": 1, "single_grid": 2}
-BLURS = {"none": 0, "mean": 1, "random": 2, "auto": 3}
+BLURS = {"none": 0, "mean": 1, "random": 2, "auto": 3, "auto_random": 4}
 _DIRECTIONS = ("x", "y", "diag")
 
 
@@ -166,7 +166,7 @@ class Simulator:
     profile : bool, optional
         Print the per-stage frame times to stderr when the simulator is closed
         (``TURB_PROFILE`` in the environment overrides it).
-    blur : {"auto", "none", "mean", "random"}, optional
+    blur : {"auto", "none", "mean", "random", "auto_random"}, optional
         Short-exposure blur after the warp (docs/blur.md). ``"mean"``: the mean tilt-removed
         PSF of the scene (so that blur plus tilt give the long exposure on average);
         ``"none"``: tilt only, the paper's frames bit for bit; ``"auto"`` (default): the
@@ -174,7 +174,10 @@ class Simulator:
         ``tolerance``, else mean (:meth:`plan_report` says why). ``"random"``: per-frame
         random, spatially varying tilt-removed PSFs from layered phase screens of the same
         Cn^2 path, whose frame average is the mean PSF (asked for explicitly; ``auto``
-        never picks it; see :meth:`blur_psfs`).
+        never picks it; see :meth:`blur_psfs`). ``"auto_random"``: as ``"auto"``, and
+        ``"random"`` where the predicted pixel sharpness variance
+        ``blur_info["scales"]["pixel_sharpness_cv"] ** 2`` exceeds ``tolerance`` (one
+        wavelength only; docs/blur.md "What auto picks").
     geometry : {"paper", "spherical"}, optional
         Two-beam path geometry of the correlation model (docs/geometry.md). ``"paper"``
         (default for now): Eq. (12) as printed, the frames of earlier versions bit for bit;

@@ -13,6 +13,7 @@ import pytest
 
 import turb
 from reference import blur_random_reference as rref
+from reference import blur_pooled_reference as pref
 
 NOLL_3 = 0.134  # Noll (1976), Table IV: Delta_3 = 0.134 (D/r0)^(5/3), piston and tilt removed
 
@@ -159,7 +160,11 @@ def test_device_blur_against_numpy_and_constant_images(ctx, short):
         for c in (1, 3):
             img = rng.random(shape + (c,)).astype(np.float32)
             got = sim.render(img, 2)
-            want = rref.blur(none.render(img, 2), sim.blur_psfs(2)["psfs"], ri["spacing"])
+            if ri["layout"] == "pooled":
+                want = pref.blur(none.render(img, 2), sim.blur_psfs(2)["psfs"], pref.mean_psf(short, ri["support"]),
+                                 ri, 5, 2)
+            else:
+                want = rref.blur(none.render(img, 2), sim.blur_psfs(2)["psfs"], ri["spacing"])
             assert np.abs(got - want).max() < 2e-5
             const = np.full(shape + (c,), 0.37, np.float32)
             assert np.abs(sim.render(const, 4) - 0.37).max() < 2e-6

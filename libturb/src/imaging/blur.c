@@ -82,10 +82,10 @@ turb_status turb__blur_check_opts(const turb_opts *o)
                               "wavelength; use TURB_BLUR_MEAN or AUTO for colour");
     }
     if (o->blur != TURB_BLUR_NONE && o->blur != TURB_BLUR_MEAN && o->blur != TURB_BLUR_AUTO &&
-        o->blur != TURB_BLUR_RANDOM)
+        o->blur != TURB_BLUR_RANDOM && o->blur != TURB_BLUR_AUTO_RANDOM)
         return turb__fail(TURB_ERR_INVALID_ARG,
-                          "opts.blur = %d: must be TURB_BLUR_NONE (0), TURB_BLUR_MEAN (1), TURB_BLUR_RANDOM (2) or "
-                          "TURB_BLUR_AUTO (3)",
+                          "opts.blur = %d: must be TURB_BLUR_NONE (0), TURB_BLUR_MEAN (1), TURB_BLUR_RANDOM (2), "
+                          "TURB_BLUR_AUTO (3) or TURB_BLUR_AUTO_RANDOM (4)",
                           (int)o->blur);
     return TURB_OK;
 }
@@ -307,13 +307,27 @@ static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_in
                  o->tolerance);
         return buf;
     }
+    /* random against mean: the mean PSF is the ensemble mean exactly; what it leaves out is the
+     * PSF's fluctuation. In the sharpness of a pixel (psf_scales.c) that is a share CV^2 of the
+     * second moment, the error measure of opts.tolerance (docs/blur.md "What auto picks"). Only
+     * AUTO_RANDOM acts on it (one wavelength: the random blur has no colour bands); AUTO reports it. */
+    double cv2 = info->scales.pixel_sharpness_cv * info->scales.pixel_sharpness_cv;
+    int random_wanted = cv2 > o->tolerance;
+    if (o->blur == TURB_BLUR_AUTO_RANDOM && random_wanted && !n_bands) {
+        info->blur = TURB_BLUR_RANDOM;
+        snprintf(buf, size,
+                 "auto random: the predicted pixel sharpness variance CV^2 = %.3g > tolerance %.3g (CV %.3g over "
+                 "%.3g px)",
+                 cv2, o->tolerance, info->scales.pixel_sharpness_cv, info->scales.pixel_decorrelation_px);
+        return buf;
+    }
     info->blur = TURB_BLUR_MEAN;
-    int wide = op->d_over_r0 > 1 && op->theta0_px >= 1;
-    snprintf(buf, size, "auto: the PSF changes sampled frequencies by up to %.3g > tolerance %.3g%s", dev,
-             o->tolerance,
-             wide ? "; theta0 spans pixels, so per-frame random PSFs (blur random, asked for explicitly) would model "
-                    "this scene better"
-                  : "; theta0 < 1 px, so neighbouring pixels see independent PSFs and the mean PSF is the model");
+    snprintf(buf, size, "auto: the PSF changes sampled frequencies by up to %.3g > tolerance %.3g; predicted pixel "
+             "sharpness variance CV^2 = %.3g %s tolerance%s",
+             dev, o->tolerance, cv2, random_wanted ? ">" : "<=",
+             !random_wanted ? ", so the mean PSF is the model"
+             : o->blur == TURB_BLUR_AUTO_RANDOM ? " (random has one wavelength: mean for colour)"
+                                                : ", so blur auto_random would pick random");
     return buf;
 }
 
@@ -336,7 +350,7 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     turb_params bp[BLUR_MAX_WAVELENGTHS];
     turb_optics bo[BLUR_MAX_WAVELENGTHS];
     if ((st = make_bands(&p, &o, &n_bands, band, bp, bo)) != TURB_OK) return st;
-    char buf[256];
+    char buf[384];
     decide(&p, &o, info, buf, sizeof buf, n_bands, bp, bo);
     return TURB_OK;
 }
@@ -374,7 +388,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     }
     b->n_channels = o->n_wavelengths;
     const turb_optics *op = &b->info.optics;
-    char whybuf[256];
+    char whybuf[384];
     const char *why = decide(&p, o, &b->info, whybuf, sizeof whybuf, b->n_bands, b->band_params, b->band_optics);
     char head[320];
     snprintf(head, sizeof head,
@@ -389,14 +403,22 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     }
     if (b->info.blur == TURB_BLUR_RANDOM) {
         char rep[1024];
-        if ((st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep)) != TURB_OK) {
+        st = turb__blur_random_create(ctx, &p, op, height, width, &b->rnd, rep, sizeof rep);
+        if (st == TURB_OK) {
+            b->info.tail_mass = turb__blur_random_tail(b->rnd);
+            snprintf(b->report, sizeof b->report, "%s; blur random (%s): %s", head, why, rep);
+            *out = b;
+            return TURB_OK;
+        }
+        if (o->blur != TURB_BLUR_AUTO_RANDOM) {
             free(b);
             return st;
         }
-        b->info.tail_mass = turb__blur_random_tail(b->rnd);
-        snprintf(b->report, sizeof b->report, "%s; blur random (%s): %s", head, why, rep);
-        *out = b;
-        return TURB_OK;
+        /* auto random must not fail where mean works (an unsamplable pupil, memory): mean, and why */
+        snprintf(whybuf, sizeof whybuf, "auto random wanted random, which failed (%s): mean", turb_last_error());
+        turb__clear_error();
+        why = whybuf;
+        b->info.blur = TURB_BLUR_MEAN;
     }
     if ((st = turb__fft_dct_create(ctx, height, width, &b->dct)) == TURB_OK) {
         /* The full mirror: the 2H x 2W grid of the half-sample mirror is periodic, so no
@@ -444,7 +466,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     /* auto must not make a plan fail that works tilt-only: when the blur grid (complex
      * grid + OTF, 12 bytes a cell) does not fit the device, it falls back to none and says so */
     size_t need = (size_t)b->Mx * b->My * 12;
-    if (o->blur == TURB_BLUR_AUTO && ((size_t)b->Mx * b->My * 8 > ctx->max_alloc || need > ctx->global_mem / 4)) {
+    if ((o->blur == TURB_BLUR_AUTO || o->blur == TURB_BLUR_AUTO_RANDOM) && ((size_t)b->Mx * b->My * 8 > ctx->max_alloc || need > ctx->global_mem / 4)) {
         b->info.blur = TURB_BLUR_NONE;
         snprintf(b->report, sizeof b->report,
                  "%s; blur none (auto: the mean blur was wanted, %s, but its %dx%d grid needs %zu bytes, more than "

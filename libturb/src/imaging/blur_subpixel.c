@@ -2,7 +2,7 @@
  * the layout TURB_BLUR_LAYOUT_POOLED. The planner's decorrelation length of a pixel's
  * sharpness, l = psf_scales.pixel_decorrelation_px (physics/psf_scales.c), sets a lattice
  * of nodes cell = max(1, l / h) px apart, h = the half-correlation of the normalised
- * bilinear blend in cells (turb__blend_half_cells, 0.87), so that the blended PSFs'
+ * bilinear blend in cells (turb__blend_half_cells, 0.754), so that the blended PSFs'
  * sharpness correlation falls to 1/2 at l. Each node takes one of the frame's P patch
  * PSFs, drawn independently, by a hash of (seed, frame, node), and the pixel's PSF is the
  * mean PSF plus the blended deviations scaled by shrink = n_eff^-1/2: the average over the

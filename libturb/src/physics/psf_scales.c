@@ -35,7 +35,11 @@
  * \int T_diff d^2nu = pi nu_c^2 / 4 (the pupil's area in frequency units), so
  *   CV^2 = \int a^2 / ((\int a)^2 pi nu_c^2 / 4),
  * <I> the mean short-exposure PSF (the inverse Hankel transform of turb_mtf SHORT).
- * At D/r0 of a few the speckle is not fully developed and this overestimates. */
+ * Only the scattered part of the field is speckle: its share of the energy is 1 - exp(-s2),
+ * s2 = 0.134 (D/r0)^(5/3) the tilt-removed phase variance (Noll 1976). In weak turbulence the
+ * sharpness fluctuates as the Strehl ratio 1 - s2_realised does, by O(s2); CV is multiplied by
+ * 1 - exp(-s2), which is 1 in the speckle regime and s2 in the weak limit (an interpolation,
+ * not derived between: at D/r0 = 3.07 it gives 0.25 against the reference's 0.078). */
 #define _DEFAULT_SOURCE 1
 #include "physics/psf_scales.h"
 
@@ -129,7 +133,8 @@ static double speckle_cv(const turb_params *p, const turb_optics *op)
         double a = I * exp(-r * r / (2 * R * R));
         s1 += 2 * M_PI * r * dr * a, s2 += 2 * M_PI * r * dr * a * a;
     }
-    return s1 > 0 ? sqrt(s2 / (s1 * s1 * M_PI * nuc * nuc / 4)) : 0;
+    double sig2 = 0.134 * pow(op->d_over_r0, 5.0 / 3.0);
+    return s1 > 0 ? sqrt(s2 / (s1 * s1 * M_PI * nuc * nuc / 4)) * -expm1(-sig2) : 0;
 }
 
 turb_status turb__psf_scales(const turb_params *p, const turb_optics *op, turb_psf_scales *out)

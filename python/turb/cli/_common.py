@@ -32,7 +32,7 @@ def add_scene_args(p):
     p.add_argument("--tolerance", type=float, default=1e-3,
                    help="largest covariance error accepted, in units of sigma^2 (default 1e-3; picks the grids)")
     p.add_argument("--warp", default="scatter", choices=["scatter", "gather"], help="warp method")
-    p.add_argument("--blur", default="auto", choices=["auto", "none", "mean", "random"],
+    p.add_argument("--blur", default="auto", choices=["auto", "none", "mean", "random", "auto_random"],
                    help="short-exposure blur after the warp (default auto: the planner decides, see turb info; "
                         "none = tilt only, the paper's frames; random = per-frame random, spatially varying PSFs)")
     p.add_argument("--device", default=None, help='OpenCL device: "P:D" or a name substring')
