@@ -6,11 +6,17 @@ mirror padding. Prints a table; asserts nothing.
 
 Times are medians of `--repeat` renders (turb_plan_render: field, warp, blur, read back;
 host image in, host frame out) after two warm-up frames; TURB_PROFILE=1 splits them by stage.
+"interleaved" renders tilt-only and mean-blur frames alternately (ABAB, `--repeat` pairs) and
+gives the median of the pairs' ratios, wall and process CPU: both frames of a pair see the same
+load, so on a shared machine it moves less than the ratio of separate medians.
 Each row also gives the process CPU time per frame (all threads: PoCL's and FFTW's), whose
 ratio moves less than wall time on a machine shared with other work.
 
 The blur's path: on a CPU device with FFTW, the full half-sample mirror by DCTs (grid 2H x 2W,
-nothing wraps: tail mass 0); with clFFT (--fft clfft) the padded complex grid.
+nothing wraps: tail mass 0), leaving out the frequency columns whose OTF is below 1e-7 (the
+"OTF left out" column: the frame's rms error from them is at most that times the image's rms);
+with clFFT (--fft clfft) the padded complex grid. "blur alone" times the blur stage by itself
+(render(stages=("blur",)): the image in, blurred, read back) against the warp stage by itself.
 
 blur="random" rows (--random, default on): per-frame random PSFs at fig10 (theta0 0.04 px:
 independent patches) and at a short path with theta0 = 13 px (D/r0 = 5, L = 20 m: layered
@@ -19,8 +25,12 @@ against the numpy reference (tests/reference/blur_random_reference.py, or
 blur_pooled_reference.py for the pooled layout, docs/blur.md "Spatial scales") at 256^2.
 --fig10-random-sizes 1024 --no-mean gives the pooled layout's row at 1024^2 RGB.
 
+blur="random" with wind (--wind-sizes, default 256; "" for none): fig10 with a 0.5 m/s crosswind
+at 30 frames/s, the blur's screens moving with the flow's layers, against tilt-only with the same
+wind, in the same run (frames/s and ratio); also random without wind in the same run.
+
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
-       [--random-sizes 256,1024] [--no-random]  (N = NxN, WxH)
+       [--random-sizes 256,1024] [--no-random] [--wind-sizes 256,1024]  (N = NxN, WxH)
 """
 
 import argparse
@@ -40,29 +50,47 @@ from reference import blur_pooled_reference as pref  # noqa: E402
 from reference import blur_random_reference as rref  # noqa: E402
 
 
-def median_time(sim, img, repeat, cpu=False):
+def median_time(sim, img, repeat, cpu=False, stages=None):
     """Median wall time of `repeat` renders; with cpu=True also the median process CPU time."""
+    kw = {} if stages is None else {"stages": stages}
     for i in range(2):
-        sim.render(img, 1000 + i)
+        sim.render(img, 1000 + i, **kw)
     ts, cs = [], []
     for i in range(repeat):
         c, t = time.process_time(), time.perf_counter()
-        sim.render(img, i)
+        sim.render(img, i, **kw)
         ts.append(time.perf_counter() - t)
         cs.append(time.process_time() - c)
     return (float(np.median(ts)), float(np.median(cs))) if cpu else float(np.median(ts))
 
 
+def interleaved(a, b, img, repeat):
+    """Median over `repeat` alternating pairs of (wall b / wall a, CPU b / CPU a)."""
+    for i in range(2):
+        a.render(img, 1000 + i), b.render(img, 1000 + i)
+    rw, rc = [], []
+    for i in range(repeat):
+        t = []
+        for sim in (a, b) if i % 2 == 0 else (b, a):
+            c0, t0 = time.process_time(), time.perf_counter()
+            sim.render(img, i)
+            t.append((sim is a, time.perf_counter() - t0, time.process_time() - c0))
+        (wa, ca), (wb, cb) = [(w, c) for first, w, c in sorted(t, key=lambda e: not e[0])]
+        rw.append(wb / wa), rc.append(cb / ca)
+    return float(np.median(rw)), float(np.median(rc))
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="256,1024")
+    ap.add_argument("--sizes", default="1024,1920x1080")
     ap.add_argument("--repeat", type=int, default=10)
     ap.add_argument("--random-sizes", default="256,1024")
     ap.add_argument("--no-random", action="store_true")
     ap.add_argument("--fig10-random-sizes", default="256", help="fig10 sizes of the random rows (pooled layout)")
     ap.add_argument("--no-mean", action="store_true", help="only the random rows")
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
-    ap.add_argument("--error-max", type=int, default=1024, help="largest side with the numpy check")
+    ap.add_argument("--error-max", type=int, default=1920, help="largest side with the numpy check")
+    ap.add_argument("--wind-sizes", default="256", help="fig10 random blur with wind at these sizes ('' for none)")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
@@ -71,10 +99,11 @@ def main():
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
           f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
     print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
-          "blur grid | pad | PSF mass beyond pad | max abs err vs numpy |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "interleaved ratio, wall (CPU) | CPU warp alone / blur alone [ms] | blur grid | pad | "
+          "PSF mass beyond pad | OTF left out | max abs err vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rng = np.random.default_rng(0)
-    for size in [] if a.no_mean else a.sizes.split(","):
+    for size in [] if a.no_mean else filter(None, a.sizes.split(",")):
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)
@@ -83,6 +112,9 @@ def main():
         t0, c0 = median_time(none, img, a.repeat, cpu=True)
         t1, c1 = median_time(mean, img, a.repeat, cpu=True)
         t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine
+        iw, ic = interleaved(none, mean, img, 2 * a.repeat)
+        _, cw = median_time(mean, img, a.repeat, cpu=True, stages=("warp",))
+        _, cbl = median_time(mean, img, a.repeat, cpu=True, stages=("blur",))
         info = mean.blur_info
         err = float("nan")
         if n <= a.error_max:
@@ -91,12 +123,16 @@ def main():
             err = float(np.max(np.abs(mean.render(img, 3) - want)))
         tb, cb = min(t0, t0b), min(c0, c0b)
         print(f"| {w}x{h} | {1e3 * tb:.1f} (again {1e3 * max(t0, t0b):.1f}) | {1e3 * t1:.1f} | {t1 / tb:.2f} | "
-              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | "
-              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | {err:.2g} |",
+              f"{1e3 * cb:.1f} / {1e3 * c1:.1f} | {c1 / cb:.2f} | **{iw:.2f}** ({ic:.2f}) | "
+              f"{1e3 * cw:.1f} / {1e3 * cbl:.1f} | "
+              f"{info['grid_height']}x{info['grid_width']} | {info['pad_y']} | {info['tail_mass']:.2g} | "
+              f"{info.get('dropped_otf', 0):.2g} | {err:.2g} |",
               flush=True)
         none.close(), mean.close()
     if not a.no_random:
         bench_random(ctx, a)
+    if a.wind_sizes:
+        bench_random_wind(ctx, a)
 
 
 def short_path():
@@ -139,6 +175,37 @@ def bench_random(ctx, a):
                   f"{ri['patches'][0]}x{ri['patches'][1]} at {ri['spacing'][1]:.3g} px | {ri['support']} | "
                   f"{ri['support_mass']:.2g} | {ri['layers']} | {lay} | {err:.2g} |")
             none.close(), rnd.close()
+
+
+def bench_random_wind(ctx, a):
+    """fig10, RGB, wind (0.5, 0) m/s at 30 frames/s: tilt-only vs random blur with wind (and without)."""
+    print()
+    print("| scene | size (RGB) | tilt only, wind [frames/s] | random, wind [frames/s] | ratio | random, no wind "
+          "[frames/s] | PSF generation, wind (host) [ms] | patches | layers | screens (epochs) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    p = turb.preset("fig10")
+    rng = np.random.default_rng(0)
+    for size in a.wind_sizes.split(","):
+        w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
+        img = rng.random((h, w, 3)).astype(np.float32)
+        kw = dict(context=ctx, seed=1, wind=(0.5, 0.0), frame_rate=30.0, measure_error=False)
+        none = turb.Simulator(p, (h, w), blur="none", **kw)
+        rnd = turb.Simulator(p, (h, w), blur="random", **kw)
+        still = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False)
+        t0 = median_time(none, img, a.repeat)
+        t1 = median_time(rnd, img, 3)
+        t2 = median_time(still, img, 3)
+        t0b = median_time(none, img, a.repeat)
+        tg = time.perf_counter()
+        rnd.blur_psfs(3)
+        tg = time.perf_counter() - tg
+        ri = rnd.blur_info["random"]
+        tail = rnd.plan_report().split("with wind: ")[-1]
+        tb = min(t0, t0b)
+        print(f"| fig10 (theta0 {p.isoplanatic_angle_px:.3g} px, D/r0 {p.d_over_r0:.3g}) | {w}x{h} | "
+              f"{1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | {1 / t1:.3f} | 1/{t1 / tb:.0f} | {1 / t2:.3f} | "
+              f"{1e3 * tg:.0f} | {ri['patches'][0]}x{ri['patches'][1]} | {ri['layers']} | {tail} |", flush=True)
+        none.close(), rnd.close(), still.close()
 
 
 if __name__ == "__main__":

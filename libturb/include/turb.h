@@ -308,6 +308,27 @@ TURB_API turb_status turb_correlation_table_create_geom(turb_geometry geometry, 
 TURB_API turb_status turb_spectrum_geom(turb_geometry geometry, double rho, double f_theta_d_px, size_t n,
                                         const double *k, double *S);
 
+/* The spherical geometry's model of the layers near the object (docs/geometry.md, "Limit of
+ * the model near the object"), where the footprint D (1 - xi) falls below the Fresnel scale
+ * r_F = sqrt(lambda L xi (1 - xi)). GEOMETRIC: geometric optics down to the object (the
+ * Z-tilt of each layer's footprint; the default). RYTOV: each layer's phase is filtered by
+ * first-order wave optics, cos^2(K^2 r_F^2 / 4 pi), K the layer wavenumber: the factor whose
+ * path integral gives Eq. (3)'s gamma(q). Either way sigma is Eq. (1)/(3) and b(0) = 1. */
+typedef enum turb_near_object { TURB_NEAR_OBJECT_GEOMETRIC = 0, TURB_NEAR_OBJECT_RYTOV = 1 } turb_near_object;
+
+/* turb_correlation_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at the Fresnel
+ * number q = D / sqrt(lambda L) (Eq. 2) in [0.05, 1e6], or q = +inf (geometric optics: the
+ * same values bit for bit). Absolute error <= 1e-8. */
+TURB_API turb_status turb_correlation_rytov(double rho, double q, const double *profile, int n_profile, size_t n,
+                                            const double *eta, double *b_par, double *b_perp);
+/* turb_correlation_table_create_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at q. */
+TURB_API turb_status turb_correlation_table_create_rytov(double rho, double q, const double *profile,
+                                                         int n_profile, double eta_max, double tolerance,
+                                                         turb_correlation_table **out);
+/* turb_spectrum_geom(TURB_GEOMETRY_SPHERICAL, ...) with the Rytov filter at q. */
+TURB_API turb_status turb_spectrum_rytov(double rho, double q, double f_theta_d_px, size_t n, const double *k,
+                                         double *S);
+
 /* Frozen-flow layers (docs/frozen_flow.md). The path is cut into n_layers intervals
  * [xi_a, xi_b] of equal \int Cn^2 Q dxi (Eq. 13's weight); G(s), and so the spectrum,
  * splits over them exactly. Each layer is one frozen screen that moves with the wind
@@ -534,9 +555,9 @@ typedef struct turb_opts {
     int profile;            /* 1: per-stage frame times to stderr at turb_plan_destroy (default 0;
                                the environment variable TURB_PROFILE overrides: "0" off, else on) */
     turb_blur blur;         /* short-exposure blur after the warp (default TURB_BLUR_AUTO) */
-    /* turb_geometry of the correlation model (docs/geometry.md). The default
-     * stays TURB_GEOMETRY_PAPER (Eq. 12 as printed; the frames of earlier versions bit
-     * for bit); TURB_GEOMETRY_SPHERICAL is the derived two-beam geometry (README) */
+    /* turb_geometry of the correlation model (docs/geometry.md). Default (0.4)
+     * TURB_GEOMETRY_SPHERICAL, the derived two-beam geometry; TURB_GEOMETRY_PAPER is
+     * Eq. 12 as printed and gives the frames of versions up to 0.3 bit for bit */
     turb_geometry geometry;
     /* Frozen flow (docs/frozen_flow.md). wind == NULL (the default): independent
      * frames, bit for bit as before. Else n_wind samples (xi, vx, vy) as for turb_layers
@@ -580,6 +601,11 @@ typedef struct turb_opts {
     double exposure_step;   /* largest rms change of the displacement between sub-frames [px]
                                (from the layers' space-time correlation); 0 = default 0.5,
                                else in [0.01, 1000] */
+    /* --- near-object wave optics (docs/geometry.md) --- */
+    /* TURB_GEOMETRY_SPHERICAL only: TURB_NEAR_OBJECT_RYTOV filters each layer's phase by
+     * first-order wave optics at params' Fresnel number q (turb_correlation_rytov). Default
+     * TURB_NEAR_OBJECT_GEOMETRIC: the frames of earlier versions bit for bit. Not with wind. */
+    turb_near_object near_object;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -788,6 +814,10 @@ typedef struct turb_blur_info {
     double max_deviation;     /* max |1 - SE x diffraction| over the sampled band |nu_x|, |nu_y| <= 1/2 */
     double tail_mass;         /* the PSF's mass beyond the padding (what may wrap around), per axis, max */
     turb_optics optics;
+    /* blur mean on the DCT path: the largest OTF value of the frequency columns it leaves out
+     * (those with every value below 1e-7, beyond the band of the PSF); the frame's rms error
+     * from them is at most this times the image's rms (Parseval). 0: none left out */
+    double dropped_otf;
     turb_psf_scales scales;   /* the planner's spatial scales of the short-exposure PSF (psf_scales.c) */
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);

@@ -174,16 +174,16 @@ class Simulator:
         ``tolerance``, else mean (:meth:`plan_report` says why). ``"random"``: per-frame
         random, spatially varying tilt-removed PSFs from layered phase screens of the same
         Cn^2 path, whose frame average is the mean PSF (asked for explicitly; ``auto``
-        never picks it; see :meth:`blur_psfs`). ``"auto_random"``: as ``"auto"``, and
-        ``"random"`` where the predicted pixel sharpness variance
-        ``blur_info["scales"]["pixel_sharpness_cv"] ** 2`` exceeds ``tolerance`` (one
-        wavelength only; docs/blur.md "What auto picks").
-    geometry : {"paper", "spherical"}, optional
-        Two-beam path geometry of the correlation model (docs/geometry.md). ``"paper"``
-        (default for now): Eq. (12) as printed, the frames of earlier versions bit for bit;
-        ``"spherical"``: derived from first principles (M = 2 eta xi / (1 - xi)), agreeing
-        with an independent real-space computation to ~1e-4 (plan creation is several times
-        slower: its spectrum puts 2-3 % of the variance above the pixel Nyquist frequency).
+        never picks it; see :meth:`blur_psfs`).
+        ``"auto_random"``: as ``"auto"``, and ``"random"`` where the predicted pixel
+        sharpness variance ``blur_info["scales"]["pixel_sharpness_cv"] ** 2`` exceeds
+        ``tolerance`` (one wavelength only; docs/blur.md "What auto picks").
+    geometry : {"spherical", "paper"}, optional
+        Two-beam path geometry of the correlation model (docs/geometry.md).
+        ``"spherical"`` (default): derived from the two beams' rays (M = 2 eta xi / (1 - xi),
+        outer scale read on the footprint), agreeing with an independent real-space
+        computation to ~1e-4. ``"paper"``: Eq. (12) as printed (M = 2 eta xi (1 - xi)), the
+        frames of versions up to 0.3 bit for bit.
     wind : None, (vx, vy) or array_like of shape (n, 3), optional
         Frozen flow (docs/frozen_flow.md). ``None`` (default): independent frames, bit for
         bit as before. Else the crosswind in m/s in the scene plane (x to the image's
@@ -258,6 +258,14 @@ class Simulator:
         plane); ``"slabs"``: one noise per slab of the path between consecutive planes, so
         that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
         the two-range physics, see ``depth_error``).
+    near_object : {"geometric", "rytov"}, optional
+        Model of the layers near the object under ``geometry="spherical"``
+        (docs/geometry.md, "Limit of the model near the object"). ``"geometric"``
+        (default): geometric optics down to the object, the frames of earlier versions bit
+        for bit. ``"rytov"``: each layer's phase is filtered by first-order wave optics at
+        the scene's Fresnel number q (cos²(K² r_F²/4π), the factor inside γ(q) of Eq. 3),
+        which removes about half of the sub-pixel power the geometric form folds into
+        alias rings. σ is unchanged. Not with ``wind``.
 
     Attributes
     ----------
@@ -273,6 +281,9 @@ class Simulator:
         The blur the planner chose (``"none"``, ``"mean"`` or ``"random"``).
     blur_info : dict
         Its grid, padding, the OTF's largest deviation from 1, and the scene's optics;
+        ``blur_info["dropped_otf"]``: for ``"mean"`` on the DCT path, the largest OTF value
+        of the frequency columns left out (below 1e-7; the frame's rms error from them is at
+        most this times the image's rms), 0 when none are;
         for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
         support, pupil sampling, layers.
     exposure_subframes : int
@@ -294,12 +305,12 @@ class Simulator:
     def __init__(self, params: Params, shape: Sequence[int], *, tolerance: float = 1e-3, method: str = "exact",
                  seed: int = 0, device: str | None = None, context: Context | None = None, grid_factor: int = 0,
                  refine_cells: int = 1, refine_sub: int = 3, measure_error: bool = True, profile: bool = False,
-                 blur: str = "auto", geometry: str = "paper", wind: Any = None, frame_rate: float = 30.0,
+                 blur: str = "auto", geometry: str = "spherical", wind: Any = None, frame_rate: float = 30.0,
                  layers: int | None = None, boiling: float = 0.0, max_memory: int | None = None,
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
-                 depth_noise: str = "shared"):
+                 depth_noise: str = "shared", near_object: str = "geometric"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -308,6 +319,10 @@ class Simulator:
             raise TypeError(f"shape must be a (height, width) tuple, got {shape!r}")
         h, w = (_int("shape[0] (height)", shape[0], 1), _int("shape[1] (width)", shape[1], 1))
         method_code = _choice("method", method, METHODS)
+        _physics._geometry(geometry)
+        near_code = _physics._near_object(near_object, geometry)
+        if near_object == "rytov" and wind is not None:
+            raise ValueError('near_object="rytov" with wind: frozen flow has geometric layers only')
         if method == "two_scale":
             method = "exact"
         blur_code = _choice("blur", blur, BLURS)
@@ -341,8 +356,9 @@ class Simulator:
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
-                                None if self.wavelengths is None else list(self.wavelengths), *expo)
+                                None if self.wavelengths is None else list(self.wavelengths), *expo, near_code)
         self.info = self._plan.info
+        self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
         self.frame_rate = float(frame_rate)
         self.boiling = float(boiling)

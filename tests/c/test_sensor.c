@@ -35,6 +35,7 @@ int main(void)
     CHECK(s.enabled == 0 && s.adc_bits == 10 && s.tone == TURB_TONE_LINEAR, "sensor defaults");
     turb_opts o;
     turb_opts_default(&o);
+    o.geometry = TURB_GEOMETRY_PAPER; /* the tests below were written for Eq. (12) as printed */
     CHECK(o.sensor.enabled == 0 && o.sensor.full_well == s.full_well && o.sensor.gain == s.gain &&
               o.sensor.electrons_per_unit == s.electrons_per_unit && o.sensor.read_noise == s.read_noise &&
               o.sensor.adc_bits == s.adc_bits && o.sensor.black_level == s.black_level && o.sensor.tone == s.tone,
@@ -84,9 +85,9 @@ int main(void)
           *b = malloc(sizeof(float) * H * W * C);
     for (int i = 0; i < H * W * C; ++i) img[i] = (float)((i * 37) % 101) / 100.0f;
 
-    /* a disabled sensor with garbage fields renders the default frame bit for bit */
+    /* a disabled sensor with garbage fields renders the same options' frame bit for bit */
     turb_plan *p0 = NULL, *p1 = NULL;
-    CHECK(turb_plan_create(ctx, &p, H, W, NULL, &p0) == TURB_OK, "plan: %s", turb_last_error());
+    CHECK(turb_plan_create(ctx, &p, H, W, &o, &p0) == TURB_OK, "plan: %s", turb_last_error());
     turb_opts q = o;
     q.sensor.gain = -5, q.sensor.adc_bits = 0;
     CHECK(turb_plan_create(ctx, &p, H, W, &q, &p1) == TURB_OK, "plan, sensor off: %s", turb_last_error());

@@ -314,6 +314,12 @@ def _validate(config):
             except (TypeError, ValueError):
                 raise _err(f"simulator_options.{k}", f"must be a JSON value, got {v!r}") from None
             nopts[k] = v
+    if "geometry" in nopts and nopts["geometry"] not in ("spherical", "paper"):
+        raise _err("simulator_options.geometry",
+                   f'must be "spherical" (the default) or "paper", got {nopts["geometry"]!r}')
+    # recorded in the normalised config (and so in the manifest's config): the default
+    # changed in 0.4 (paper before), and a dataset says which geometry made it
+    nopts.setdefault("geometry", "spherical")
     if "depth" in nopts:
         from .depth import check_depth
         nopts["depth"] = check_depth(nopts["depth"], _err)
