@@ -157,7 +157,7 @@ def test_auto_choice_and_report(ctx, fig10):
     sim = turb.Simulator(fig10, (20, 24), context=ctx, geometry="paper")
     assert sim.blur == "mean" and sim.blur_info["requested"] == 3
     rep = sim.plan_report()
-    assert "auto: the PSF changes sampled frequencies by up to" in rep and "auto_random would pick random" in rep
+    assert "auto: the PSF changes sampled frequencies by up to" in rep and "blur auto_random picks it" in rep
     assert "D/r0 17.1" in rep
     # a scene whose PSF is far below a pixel: 1 mm pixels at f/1 (cut-off 1800 cycles/px)
     q = turb.Params(cn2=1e-16, distance=100, focal_length=0.05, f_number=1.0, pixel_pitch=1e-3, height=5)

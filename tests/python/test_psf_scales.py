@@ -191,7 +191,7 @@ def test_auto_unchanged_and_auto_random_at_the_presets(name):
     sim = turb.Simulator(p, (32, 32), geometry="paper", blur="auto")
     assert sim.blur == "mean"  # the default's frames are unchanged
     cv2 = sim.blur_info["scales"]["pixel_sharpness_cv"] ** 2
-    assert cv2 > 1e-3 and "auto_random would pick random" in sim.plan_report()
+    assert cv2 > 1e-3 and "blur auto_random picks it" in sim.plan_report()
     s = turb.Simulator(p, (32, 32), geometry="paper", blur="auto_random")
     assert s.blur == "random" and "auto random" in s.plan_report()
     # the threshold is the tolerance: above the predicted CV^2 auto_random falls back to mean

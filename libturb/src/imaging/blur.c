@@ -360,7 +360,7 @@ static const char *decide(const turb_params *p, const turb_opts *o, turb_blur_in
              dev, o->tolerance, cv2, random_wanted ? ">" : "<=",
              !random_wanted ? ", so the mean PSF is the model"
              : o->blur == TURB_BLUR_AUTO_RANDOM ? " (random has one wavelength: mean for colour)"
-                                                : ", so blur auto_random would pick random");
+                                                : ", so blur random would model this scene better (blur auto_random picks it)");
     return buf;
 }
 
