@@ -507,7 +507,9 @@ typedef enum turb_blur {
     TURB_BLUR_NONE = 0,   /* tilt only: the frames of the paper, bit for bit */
     TURB_BLUR_MEAN = 1,   /* the mean short-exposure PSF (spatially invariant), on the device */
     TURB_BLUR_RANDOM = 2, /* per-frame random, spatially varying PSFs (blur_random.c; docs/blur.md) */
-    TURB_BLUR_AUTO = 3    /* the planner chooses (turb_plan_report says why); the default */
+    TURB_BLUR_AUTO = 3,   /* the planner chooses (turb_plan_report says why); the default. Never random */
+    TURB_BLUR_AUTO_RANDOM = 4 /* as AUTO, and random where the predicted pixel sharpness variance
+                                 turb_psf_scales.pixel_sharpness_cv^2 exceeds opts.tolerance (docs/blur.md) */
 } turb_blur;
 
 /* Camera sensor after the blur (docs/sensor.md; libturb/src/imaging/sensor.c, kernels/sensor.cl).
@@ -793,6 +795,19 @@ TURB_API turb_status turb_plan_stream(turb_plan *plan, uint64_t seed, int64_t st
 /* ========================================================================
  * Blur
  * ====================================================================== */
+/* The spatial scales of the short-exposure PSF that the planner derives per scene
+ * (physics/psf_scales.c, docs/blur.md "Spatial scales"). Sharpness is a PSF's energy
+ * within ~lambda / (2 r0) of its centroid. */
+typedef struct turb_psf_scales {
+    double footprint_px;           /* f theta_D = f D / (L pitch): the aperture's footprint angle [px] */
+    double decorrelation_px;       /* separation where the point sources' sharpness correlation is 1/2 [px] */
+    double pixel_decorrelation_px; /* the same for pixel-wide sources (the box average of point sources) [px] */
+    double n_eff;                  /* independent isoplanatic patches averaged by one pixel (>= 1) */
+    double sharpness_cv;           /* predicted coefficient of variation of point sharpness across the field
+                                      (fully developed speckle in the mean short-exposure PSF) */
+    double pixel_sharpness_cv;     /* the same for a pixel: sharpness_cv / sqrt(n_eff) */
+} turb_psf_scales;
+
 /* What a plan's blur does (turb_opts.blur resolved by the planner). */
 typedef struct turb_blur_info {
     turb_blur blur;           /* TURB_BLUR_NONE, MEAN or RANDOM */
@@ -806,6 +821,7 @@ typedef struct turb_blur_info {
      * (those with every value below 1e-7, beyond the band of the PSF); the frame's rms error
      * from them is at most this times the image's rms (Parseval). 0: none left out */
     double dropped_otf;
+    turb_psf_scales scales;   /* the planner's spatial scales of the short-exposure PSF (psf_scales.c) */
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,
@@ -818,6 +834,13 @@ TURB_API turb_status turb_blur_choose(const turb_params *params, const turb_opts
  * screens of the scene's Cn^2 path, their PSFs, and a spatially varying
  * convolution that interpolates them bilinearly between patch centres.
  * ---------------------------------------------------------------------- */
+typedef enum turb_blur_layout {
+    TURB_BLUR_LAYOUT_PATCHES = 0, /* bilinear blend of the 4 nearest patch centres' PSFs (layered screens: the
+                                     patches' own angular correlation) */
+    TURB_BLUR_LAYOUT_POOLED = 1   /* the patch PSFs are a pool of independent draws; each node of a finer cell
+                                     lattice takes one by a hash of (seed, frame, node), blended so that the
+                                     sharpness decorrelates over the scale psf_scales.c predicts */
+} turb_blur_layout;
 typedef struct turb_blur_random_info {
     int patches_y, patches_x;   /* patch grid; centres at (iy spacing_y, ix spacing_x) px */
     double spacing_y, spacing_x;/* px between neighbouring patch centres */
@@ -832,6 +855,10 @@ typedef struct turb_blur_random_info {
                                    (patches independent: the screens would not fit, theta0 << spacing) */
     int screen_side;            /* largest screen side [samples] */
     double correction_max;      /* max |C - 1| of the fixed correction OTF where the target SE > 1e-3 */
+    turb_blur_layout layout;    /* how the patch PSFs are laid over the pixels (psf_scales.c) */
+    double cell_spacing;        /* TURB_BLUR_LAYOUT_POOLED: px between the cells' nodes */
+    double pixel_shrink;        /* TURB_BLUR_LAYOUT_POOLED: 1 / sqrt(n_eff), the pixel average's scale of a
+                                   patch PSF's deviation from the mean PSF */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);

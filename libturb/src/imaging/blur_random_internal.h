@@ -14,6 +14,7 @@
 
 #include "core/launch.h"
 #include "synthesis/spectral.h"
+#include "physics/psf_scales.h"
 
 #define K_PHI 2.9143807774650979
 #define C_688 6.8838771822938116
@@ -117,6 +118,14 @@ struct turb__blur_random {
     int64_t T[RB_MAX_LAYERS / 2]; /* per complex screen: frames per epoch (0: one screen for ever) */
     int wrap_limited[RB_MAX_LAYERS / 2];
     rb_slot slot[RB_MAX_LAYERS / 2][2]; /* layered screens: the cached epochs */
+    /* spatial layout (blur_subpixel.c): the scales, and for TURB_BLUR_LAYOUT_POOLED the
+     * lattice, the mean PSF (M x M, the taps' layout) and its kernel */
+    turb_psf_scales scales;
+    turb_blur_layout layout;
+    double cell, shrink;
+    cl_mem dev_mean;
+    cl_kernel k_pool_c;
+    int kpc;
 };
 
 /* blur_random_rng.c */
@@ -149,5 +158,12 @@ void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
 void turb__rbf_free(turb__blur_random *r);
 /* "; screens move with ..." for the report. */
 void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);
+/* blur_subpixel.c: TURB_BLUR_LAYOUT_POOLED. setup: the lattice from r->scales and the mean PSF
+ * on the device (after the support M is known); launch: the blend of frame (seed, index) from
+ * r->pad into out; keys: the frame's hash keys k[2] and lattice offset off[2] (y, x) in [0, 1). */
+turb_status turb__rb_pooled_setup(turb__blur_random *r);
+turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t index, int channels, cl_mem out);
+void turb__rb_pooled_keys(uint64_t seed, int64_t index, uint32_t k[2], double off[2]);
+void turb__rb_pooled_release(turb__blur_random *r);
 
 #endif
