@@ -93,6 +93,16 @@ static void fine_cov(const turb__two_scale *ts, int j, double l, double out[2])
      * and an eighth of the split's step (its kink at kc) */
     double a = f->fine_k_lo, b = f->fine_k_hi, step = (1 - ts->d.tier.beta) * ts->d.kc / 8;
     for (double k0 = a, width; k0 < b; k0 += width) {
+        /* The tail beyond k0, where g = S k is positive and decreasing (well above the split),
+         * is bounded by Bonnet's mean value theorem: |int_k0^inf g J_n(k l) dk| <= g(k0) max_X
+         * |int_k0^X J_n(k l) dk| <= g(k0) (2/l) sqrt(2/(pi k0 l)) for k0 l >= 16 (the Bessel
+         * functions' asymptotic amplitude, twice for a margin). Cut where that is below 1e-9
+         * of the layer's variance for both components: a spectrum with a long sub-pixel tail
+         * (the spherical geometry) would otherwise need ~k_hi l / pi panels per lag. */
+        if (l > 0 && k0 * l >= 16 && k0 >= 4 * ts->d.kc) {
+            double g0 = turb__s_table_eval(&f->fine_S[j], k0) * k0;
+            if (g0 * (8 / l) * sqrt(2 / (TURB_PI * k0 * l)) / (4 * TURB_PI) < 1e-9) break;
+        }
         width = fmax(0.2 * k0, step);
         if (l > 0) width = fmin(width, TURB_PI / l);
         if (k0 < ts->d.kc && k0 + width > ts->d.kc) width = ts->d.kc - k0;
