@@ -87,24 +87,7 @@ class JointCovariance:
     def _physics(self, Rs: np.ndarray) -> "tuple[float, dict]":
         """Largest |Cov(blend(R), blend(R')) - B(r; R, R')| / (sigma sigma') over all pairs of Rs,
         the model's lags and both components (B from turb.depth_covariance)."""
-        from .depth import depth_covariance
-        m = self.model
-        pairs = [(i, j) for i in range(len(Rs)) for j in range(i, len(Rs))]
-        lags = np.array(m.lags, dtype=np.float64)
-        r = np.concatenate([lags for _ in pairs])
-        R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
-        R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
-        tp, tq = depth_covariance(m.params, r, R1, R2)
-        worst, at = 0.0, {}
-        for n, (i, j) in enumerate(pairs):
-            bp, bq = self.blend_cov(Rs[i], Rs[j])
-            sl = slice(n * lags.size, (n + 1) * lags.size)
-            s = m.sigma(Rs[i]) * m.sigma(Rs[j])
-            e = max(float(np.max(np.abs(bp - tp[sl]))), float(np.max(np.abs(bq - tq[sl])))) / s
-            if e > worst:
-                worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
-                                "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[sl][0] / s)}
-        return worst, at
+        return worst_pair(self.model, Rs, lambda i, j: self.blend_cov(Rs[i], Rs[j]))
 
     def interpolation_error(self) -> float:
         """The error against the two-range physics over the planes and the geometric
@@ -135,3 +118,26 @@ class JointPlane:
 
     def close(self) -> None:
         self._dplan.close()
+
+
+def worst_pair(m, Rs: np.ndarray, cov: "Callable[[int, int], tuple]") -> "tuple[float, dict]":
+    """Largest |cov(i, j) - B(r; R_i, R_j)| / (sigma_i sigma_j) over the pairs i <= j of Rs,
+    the lags m.lags and both components (B from turb.depth_covariance), and the worst pair.
+    cov(i, j) gives the sampler's (par, perp) covariance of ranges Rs[i], Rs[j] at m.lags."""
+    from .depth import depth_covariance
+    pairs = [(i, j) for i in range(len(Rs)) for j in range(i, len(Rs))]
+    lags = np.array(m.lags, dtype=np.float64)
+    r = np.concatenate([lags for _ in pairs])
+    R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
+    R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
+    tp, tq = depth_covariance(m.params, r, R1, R2)
+    worst, at = 0.0, {}
+    for n, (i, j) in enumerate(pairs):
+        bp, bq = cov(i, j)
+        sl = slice(n * lags.size, (n + 1) * lags.size)
+        s = m.sigma(Rs[i]) * m.sigma(Rs[j])
+        e = max(float(np.max(np.abs(bp - tp[sl]))), float(np.max(np.abs(bq - tq[sl])))) / s
+        if e > worst:
+            worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
+                            "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[sl][0] / s)}
+    return worst, at

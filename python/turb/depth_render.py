@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _turb
 from . import physics as _physics
-from .depth_joint import JointCovariance, JointPlane
+from .depth_joint import JointCovariance, JointPlane, worst_pair
 from .device import Context
 from .params import Params
 from .warp import METHODS as _WARP_METHODS
@@ -263,26 +263,10 @@ class RangePlanes:
         """Largest |Cov(blend(R), blend(R')) - B(r; R, R')| / (sigma sigma') against the
         two-range physics (turb.depth_covariance) over n_ranges geometric ranges spanning
         the planes, ERROR_LAGS and both components; also the worst pair."""
-        from .depth import depth_covariance
         m = self.model
         Rs = np.geomspace(self.R[0], self.R[-1], n_ranges) if len(self.R) > 1 else self.R.copy()
-        pairs = [(i, j) for i in range(len(Rs)) for j in range(i, len(Rs))]
-        lags = np.array(m.lags, dtype=np.float64)
-        r = np.concatenate([lags for _ in pairs])
-        R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
-        R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
-        tp, tq = depth_covariance(m.params, r, R1, R2)
-        worst, at = 0.0, {}
         blend = [self.blended_amplitude(x) for x in Rs]
-        for n, (i, j) in enumerate(pairs):
-            bp, bq = m.cov(blend[i], blend[j])
-            sl = slice(n * lags.size, (n + 1) * lags.size)
-            s = m.sigma(Rs[i]) * m.sigma(Rs[j])
-            e = max(float(np.max(np.abs(bp - tp[sl]))), float(np.max(np.abs(bq - tq[sl])))) / s
-            if e > worst:
-                worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
-                                "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[sl][0] / s)}
-        return worst, at
+        return worst_pair(m, Rs, lambda i, j: m.cov(blend[i], blend[j]))
 
 
 class JointPlanes(JointCovariance, RangePlanes):

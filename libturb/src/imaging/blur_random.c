@@ -63,7 +63,7 @@ static void layer_positions(const turb_params *p, int nl, double *t)
     for (int i = 0; i < NQ; ++i) {
         double a = (double)i / NQ, h = 0.5 / NQ, s = 0, c = 0;
         for (int q = 0; q < 6; ++q) {
-            double x = a + h + h * gx[q], w = gw[q] * h * turb__rb_cn2_at(p, x);
+            double x = a + h + h * gx[q], w = gw[q] * h * turb__cn2_at(p, x);
             s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0);
         }
         cs[i + 1] = cs[i] + s, cc[i + 1] = cc[i] + c;

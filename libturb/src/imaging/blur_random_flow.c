@@ -48,7 +48,7 @@ static void layer_integrals(const turb_params *p, double a, double b, double *S,
     for (int i = 0; i < NC; ++i) {
         double m = a + (2 * i + 1) * h;
         for (int q = 0; q < 6; ++q) {
-            double x = m + h * gx[q], w = gw[q] * h * turb__rb_cn2_at(p, x);
+            double x = m + h * gx[q], w = gw[q] * h * turb__cn2_at(p, x);
             s += w * pow(1 - x, 5.0 / 3.0), c += w * pow(x, 5.0 / 3.0), u += w;
         }
     }

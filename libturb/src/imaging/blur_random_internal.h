@@ -129,7 +129,6 @@ struct turb__blur_random {
 };
 
 /* blur_random_rng.c */
-double turb__rb_cn2_at(const turb_params *p, double xi);
 void turb__rb_rng_init(rng *g, uint64_t seed, uint64_t stream, uint32_t unit);
 double turb__rb_gauss(rng *g);
 int turb__rb_tab_init(fft_table *t, int n);

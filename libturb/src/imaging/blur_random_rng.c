@@ -5,18 +5,6 @@
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur_random_internal.h"
 
-/* Cn^2 at xi (constant or the piecewise-linear profile). */
-double turb__rb_cn2_at(const turb_params *p, double xi)
-{
-    if (!p->cn2_profile) return p->cn2;
-    int n = p->cn2_profile_len;
-    double u = xi * (n - 1);
-    int i = (int)u;
-    if (i >= n - 1) return p->cn2_profile[n - 1];
-    if (i < 0) i = 0;
-    return p->cn2_profile[i] + (u - i) * (p->cn2_profile[i + 1] - p->cn2_profile[i]);
-}
-
 /* ------------------------------------------------------------ Philox (host) */
 
 /* Philox4x32-10 as kernels/noise.cl (Salmon et al., SC'11): key (seed_lo, seed_hi),

@@ -55,7 +55,8 @@ typedef struct {
     double scale;            /* kappa / (f theta_D) [1/px] */
 } corr_model;
 
-static double cn2_at(const turb_params *p, double xi)
+/* Cn^2 at xi (constant or the piecewise-linear profile over [0, 1]). */
+double turb__cn2_at(const turb_params *p, double xi)
 {
     if (!p->cn2_profile) return p->cn2;
     int n = p->cn2_profile_len;
@@ -151,7 +152,7 @@ turb_status turb__psf_scales(const turb_params *p, const turb_optics *op, turb_p
     double ws = 0;
     for (int i = 0; i < N_XI; ++i) {
         double xi = (i + 0.5) / N_XI;
-        m.w[i] = cn2_at(p, xi) * pow(1 - xi, 5.0 / 3.0), m.t[i] = xi / (1 - xi);
+        m.w[i] = turb__cn2_at(p, xi) * pow(1 - xi, 5.0 / 3.0), m.t[i] = xi / (1 - xi);
         ws += m.w[i];
     }
     if (!(ws > 0)) return turb__fail(TURB_ERR_INTERNAL, "psf scales: the path carries no Cn^2");

@@ -14,5 +14,7 @@ turb_status turb__psf_scales(const turb_params *p, const turb_optics *op, turb_p
  * v(x) = sum_i w_i(x) v_i / sqrt(sum_i w_i(x)^2) (w_i the tent weights of the 4 nearest nodes),
  * along an axis, averaged over positions. */
 double turb__blend_half_cells(void);
+/* Cn^2 at xi: the constant, or the piecewise-linear profile over [0, 1]. */
+double turb__cn2_at(const turb_params *p, double xi);
 
 #endif
