@@ -162,7 +162,9 @@ def test_neighbour_frames_correlate_as_frozen_flow_predicts(tmp_path):
     2 (tr B(0, 0) - tr B(0, 1)), B the plan's realised space-time covariance
     (sim.space_time_correlation, averaged over p and t). Independent frames would give
     2 tr B(0, 0) ~ 4; the frames_per_scene frames of a single-frame dataset do."""
-    cfg = {"images": ["chart"], "size": [32, 32], "samples": 6, "frames_per_scene": 6, "seed": 3,
+    # one clip per scene: clips of one scene are consecutive stretches of one moving field, so
+    # their spread would understate the standard error of the mean
+    cfg = {"images": ["chart"], "size": [64, 64], "samples": 12, "frames_per_scene": 1, "seed": 3,
            "scene": {"preset": "fig10"}, "outputs": ["field"], "clip": {"frames": 6, "fps": 30, "wind": [0.3, 0]}}
     td.generate(cfg, str(tmp_path / "clip"), workers=0, progress=False)
     ds = td.open(str(tmp_path / "clip"))
@@ -180,7 +182,7 @@ def test_neighbour_frames_correlate_as_frozen_flow_predicts(tmp_path):
     del single["clip"]
     td.generate(single, str(tmp_path / "single"), workers=0, progress=False)
     G = np.stack([s["field"] for s in td.open(str(tmp_path / "single"))]).astype(np.float64)
-    plain = turb.Simulator(turb.preset("fig10"), (32, 32), seed=3)
+    plain = turb.Simulator(turb.preset("fig10"), (64, 64), seed=3)
     c_par, c_perp = plain.realised_correlation([0])
     dg = ((G[1:] - G[:-1]) ** 2).sum(-1).mean(axis=(1, 2)) / plain.sigma_px ** 2
     se_g = dg.std(ddof=1) / math.sqrt(len(dg))
