@@ -29,7 +29,7 @@ inline uint pool_node(uint k0, uint k1, int i, int j, uint P)
     return lowbias32(lowbias32(lowbias32(k0 ^ (uint)i) ^ (uint)j) ^ k1) % P;
 }
 
-__kernel void blur_pooled(uint W, uint H, uint P, uint k0, uint k1, float ox, float oy, float inv_cell,
+__kernel void blur_subpixel_pooled(uint W, uint H, uint P, uint k0, uint k1, float ox, float oy, float inv_cell,
                           float shrink, __global const float *pad, __global const float *psf,
                           __global const float *mean, __global float *out)
 {

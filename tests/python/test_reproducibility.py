@@ -56,7 +56,7 @@ def _c_frames(exe, tmp_path, method, env_extra=None):
 
 
 def _py_frames(method):
-    sim = turb.Simulator(turb.preset("fig10"), (H, W), method=method, seed=SEED, measure_error=False, geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (H, W), method=method, seed=SEED, measure_error=False)
     img = _image()
     res = [(sim.field(i), sim.render(img, i, method="scatter"), sim.render(img, i, method="gather"))
            for i in INDICES]

@@ -81,7 +81,7 @@ turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t 
         r->kpc = 0;
         char opts[64];
         snprintf(opts, sizeof opts, "-DRB_M=%d -DRB_C=%d", r->M, channels);
-        if ((st = turb__kernel_create(r->ctx, "blur_subpixel.cl", "blur_pooled", opts, &r->k_pool_c)) != TURB_OK)
+        if ((st = turb__kernel_create(r->ctx, "blur_subpixel.cl", "blur_subpixel_pooled", opts, &r->k_pool_c)) != TURB_OK)
             return st;
         r->kpc = channels;
     }
