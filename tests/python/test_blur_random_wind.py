@@ -18,12 +18,7 @@ import numpy as np
 import pytest
 
 import turb
-
-
-def _scene(d_over_r0, L):
-    """A constant-Cn^2 scene of the given D/r0 at f = 0.3 m, f/5.6, 4 um pixels (test_blur_random.py)."""
-    base = turb.Params(cn2=1e-12, distance=L, focal_length=0.3, f_number=5.6, pixel_pitch=4e-6, height=4)
-    return base.replace(cn2=1e-12 * (d_over_r0 / base.d_over_r0) ** (5 / 3))
+from test_blur_random import _scene  # the constant-Cn^2 scene of a given D/r0
 
 
 @pytest.fixture(scope="module")

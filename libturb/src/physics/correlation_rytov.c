@@ -68,12 +68,7 @@ turb_status turb_spectrum_rytov(double rho, double q, double f_theta_d_px, size_
     turb_status st;
     if ((st = check_q(q))) return st;
     if (q == INFINITY) return turb_spectrum_geom(TURB_GEOMETRY_SPHERICAL, rho, f_theta_d_px, n, k, S);
-    if ((st = turb__check_positive(f_theta_d_px, "f_theta_d_px"))) return st;
-    if (n > 0 && ((st = turb__check_ptr(k, "k")) || (st = turb__check_ptr(S, "S")))) return st;
-    for (size_t i = 0; i < n; i++)
-        if (!isfinite(k[i]) || !(k[i] >= 0))
-            return turb__fail(TURB_ERR_INVALID_ARG,
-                              "k[%zu] = %g: the wavenumber [rad/px] must be finite and >= 0", i, k[i]);
+    if ((st = turb__spectrum_args(f_theta_d_px, n, k, S))) return st;
     turb__corr_model *m;
     if ((st = turb__corr_model_create_rytov(rho, q, NULL, 0, &m))) return st;
     for (size_t i = 0; i < n; i++) S[i] = turb__corr_spectrum(m, f_theta_d_px, k[i]);

@@ -65,6 +65,8 @@ void turb__corr_plan_destroy(turb__corr_plan *pl);
 void turb__corr_eval4_plan(const turb__corr_model *m, const turb__corr_plan *pl, double eta, double out[4]);
 /* Scalar spectrum S(k) (k in rad/px) for this model, see turb_spectrum(). */
 double turb__corr_spectrum(const turb__corr_model *m, double f_theta_d_px, double k);
+/* Checks the arguments of turb_spectrum* (spectrum.c): f theta_D > 0, n wavenumbers k >= 0. */
+turb_status turb__spectrum_args(double f_theta_d_px, size_t n, const double *k, const double *S);
 
 /* ---- Optics of blur (optics.c) ---- */
 /* One value of turb_mtf for derived params p and their optics o (no validation of nu). */

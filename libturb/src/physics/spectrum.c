@@ -17,8 +17,8 @@ turb_status turb_spectrum(double rho, double f_theta_d_px, size_t n, const doubl
     return turb_spectrum_geom(TURB_GEOMETRY_PAPER, rho, f_theta_d_px, n, k, S);
 }
 
-turb_status turb_spectrum_geom(turb_geometry geometry, double rho, double f_theta_d_px, size_t n,
-                               const double *k, double *S)
+/* The arguments of the spectrum's entry points: f theta_D > 0, and n wavenumbers k >= 0. */
+turb_status turb__spectrum_args(double f_theta_d_px, size_t n, const double *k, const double *S)
 {
     turb_status st;
     if ((st = turb__check_positive(f_theta_d_px, "f_theta_d_px"))) return st;
@@ -27,6 +27,14 @@ turb_status turb_spectrum_geom(turb_geometry geometry, double rho, double f_thet
         if (!isfinite(k[i]) || !(k[i] >= 0))
             return turb__fail(TURB_ERR_INVALID_ARG,
                               "k[%zu] = %g: the wavenumber [rad/px] must be finite and >= 0", i, k[i]);
+    return TURB_OK;
+}
+
+turb_status turb_spectrum_geom(turb_geometry geometry, double rho, double f_theta_d_px, size_t n,
+                               const double *k, double *S)
+{
+    turb_status st;
+    if ((st = turb__spectrum_args(f_theta_d_px, n, k, S))) return st;
     turb__corr_model *m;
     if ((st = turb__corr_model_create_ex(rho, NULL, 0, (int)geometry, 0.0, 1.0, &m))) return st;
     for (size_t i = 0; i < n; i++) S[i] = turb__corr_spectrum(m, f_theta_d_px, k[i]);
