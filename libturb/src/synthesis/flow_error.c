@@ -42,6 +42,39 @@ static void cos_sum(const double *P, int ny, int nx, double k0y, double k0x, int
     for (int a = 0; a < 3; ++a) out[a] += acc[a];
 }
 
+/* sum_a sum_b wy[a] wx[b] (cos_sum at the lags ly_a = (my_lo + a) s - dy, lx_b likewise)
+ * in one pass over the cells: the weights are real, so the double sum is
+ * Re sum_cells P Ey(ky) Ex(kx) with Ex(kx) = sum_b wx[b] e^{i kx lx_b} (and Ey): O(cells)
+ * per lag instead of O(cells) per tap pair. sc holds 2 (nx + ny) doubles. */
+static void tap_sum(const double *P, int ny, int nx, double k0y, double k0x, int J, int my_lo, int mx_lo,
+                    const double wy[WIN], const double wx[WIN], int s, double dy, double dx, double out[3], double *sc)
+{
+    double *xr = sc, *xi = sc + nx, *yr = sc + 2 * nx, *yi = sc + 2 * nx + ny;
+    for (int axis = 0; axis < 2; ++axis) {
+        int n = axis ? ny : nx, lo = axis ? my_lo : mx_lo;
+        double k0 = axis ? k0y : k0x, d = axis ? dy : dx, *re = axis ? yr : xr, *im = axis ? yi : xi;
+        const double *w = axis ? wy : wx;
+        for (int i = 0; i < n; ++i) {
+            double m = J >= 0 ? i - J : turb__wrap(i, n), a = 0, b = 0;
+            for (int t = 0; t < WIN; ++t) {
+                if (w[t] == 0) continue;
+                double ph = TURB_TWO_PI * m * k0 * ((double)(lo + t) * s - d);
+                a += w[t] * cos(ph), b += w[t] * sin(ph);
+            }
+            re[i] = a, im[i] = b;
+        }
+    }
+    double acc[3] = {0, 0, 0};
+    for (int iy = 0; iy < ny; ++iy) {
+        const double *row = P + 3 * (size_t)iy * nx;
+        double r[3] = {0, 0, 0}, i[3] = {0, 0, 0};
+        for (int ix = 0; ix < nx; ++ix)
+            for (int a = 0; a < 3; ++a) r[a] += row[3 * ix + a] * xr[ix], i[a] += row[3 * ix + a] * xi[ix];
+        for (int a = 0; a < 3; ++a) acc[a] += yr[iy] * r[a] - yi[iy] * i[a];
+    }
+    for (int a = 0; a < 3; ++a) out[a] += acc[a];
+}
+
 /* Taps of lag v averaged over the s phases: kbar[m - m_lo] for coarse lags m. */
 static int mean_taps(int v, int s, double kbar[WIN])
 {
@@ -145,17 +178,9 @@ static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64
             for (int k = 0; k < 3; ++k) C[k] += Ef * c[k], c[k] = 0;
         }
         if (Ec == 0) continue;
-        for (int a = 0; a < WIN; ++a) {
-            if (ky_bar[a] == 0) continue;
-            for (int b = 0; b < WIN; ++b) {
-                if (kx_bar[b] == 0) continue;
-                double node[3] = {0, 0, 0}, w = ky_bar[a] * kx_bar[b];
-                double ly = (double)(my_lo + a) * s - dy, lx = (double)(mx_lo + b) * s - dx;
-                cos_sum(f->P_lo[j], N, N, 1.0 / ((double)N * s), 1.0 / ((double)N * s), -1, ly, lx, node, er, ei);
-                cos_sum(f->wP[j], side, side, 1.0 / d->M2, 1.0 / d->M2, J, ly, lx, node, er, ei);
-                for (int k = 0; k < 3; ++k) c[k] += w * node[k];
-            }
-        }
+        tap_sum(f->P_lo[j], N, N, 1.0 / ((double)N * s), 1.0 / ((double)N * s), -1, my_lo, mx_lo, ky_bar, kx_bar, s, dy,
+                dx, c, er);
+        tap_sum(f->wP[j], side, side, 1.0 / d->M2, 1.0 / d->M2, J, my_lo, mx_lo, ky_bar, kx_bar, s, dy, dx, c, er);
         for (int k = 0; k < 3; ++k) C[k] += Ec * c[k];
     }
     return TURB_OK;
@@ -171,7 +196,7 @@ turb_status turb__flow_space_time(const void *state, size_t n, const int *lag_x,
         return turb__fail(TURB_ERR_INTERNAL, "frozen-flow plan: the layers' spectra are not kept");
     const turb__ts_design *d = &ts->d;
     size_t len = (size_t)(d->Mhx > d->N ? d->Mhx : d->N) + (size_t)ts->side;
-    double *scratch = malloc(sizeof(double) * 2 * len);
+    double *scratch = malloc(sizeof(double) * 4 * len); /* cos_sum: 2 len, tap_sum: 4 len */
     if (!scratch) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (space-time covariance)");
     turb_status st = TURB_OK;
     double fthd = f->layers.p.f_theta_d_px;
