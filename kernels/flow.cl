@@ -37,11 +37,24 @@ __kernel void flow_noise2(ulong seed, ulong stream, ulong first, uint n, __globa
     }
 }
 
+/* Rank-two pixel-grid screens in blocks of eight cells of a row, so that flow_combine_r2
+ * reads each plane of eight cells as one float8: a row holds nxp = 8 ceil(nx / 8) cells
+ * (the padding cells stay 0), and cell (ix, iy)'s component q of (X.re, X.im, Y.re, Y.im)
+ * is at 4 (iy nxp + ix - l) + 8 q + l, l = ix mod 8, from the slot's base. */
+inline void flow_block_store(float2 X, float2 Y, uint nx, uint ix, uint iy, __global float *base)
+{
+    uint l = ix & 7u;
+    __global float *p = base + 4 * ((size_t)iy * ((nx + 7u) & ~7u) + (ix - l)) + l;
+    p[0] = X.x, p[8] = X.y, p[16] = Y.x, p[24] = Y.y;
+}
+
 /* One screen on an ny x nx grid (lattice = 0: mirror index (n - i) mod n) or wave
- * lattice (lattice = 1: mirror n - 1 - i): out[out_off + c] = (X.re, X.im, Y.re, Y.im)
- * with (X, Y) = F (z1, z2) of the Hermitian noise, F = (Fxx, Fxy, Fyy) = filt[filt_off + c]. */
+ * lattice (lattice = 1: mirror n - 1 - i): (X, Y) = F (z1, z2) of the Hermitian noise,
+ * F = (Fxx, Fxy, Fyy) = filt[filt_off + c], written as float4 (X.re, X.im, Y.re, Y.im) at
+ * out + 4 (out_off + c), or (blocked = 1, the pixel grid for flow_combine_r2) in blocks of
+ * eight cells of a row (flow_block_store). */
 __kernel void flow_screen(uint ny, uint nx, uint lattice, __global const float4 *z, __global const float4 *filt,
-                          ulong filt_off, __global float4 *out, ulong out_off)
+                          ulong filt_off, __global float *out, ulong out_off, uint blocked)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
@@ -51,12 +64,14 @@ __kernel void flow_screen(uint ny, uint nx, uint lattice, __global const float4 
     float2 z1 = 0.5f * (float2)(a.x + b.x, a.y - b.y), z2 = 0.5f * (float2)(a.z + b.z, a.w - b.w);
     float4 f = filt[filt_off + c];
     float2 X = f.x * z1 + f.y * z2, Y = f.y * z1 + f.z * z2;
-    out[out_off + c] = (float4)(X, Y);
+    if (blocked) flow_block_store(X, Y, nx, ix, iy, out + 4 * out_off);
+    else vstore4((float4)(X, Y), out_off + c, out);
 }
 
 inline float2 flow_cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x); }
 
-/* Frames 0 and 1 of a pair, packed as an independent pair's parts: the x grid gets
+/* Frames 0 and 1 of a pair on 2x2 float4 screens (the wave lattice; the pixel grid's
+ * rank-two screens go through flow_combine_r2), packed as an independent pair's parts: the x grid gets
  * X_0 + i X_1 and the y grid Y_0 + i Y_1 (both frames real, so one inverse transform
  * gives frame 0 in its real part and frame 1 in its imaginary part). Per layer j,
  * lay[j] = (slot A, B, C, w0A, w0B, w1A, w1B, w1C): frame 0 weights screens A, B
@@ -197,6 +212,70 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     flow_store8c(ey * wr, ey * wi, oy + c0);
 }
 
+/* flow_combine for rank-two pixel-grid screens (aliases folded; blocks of eight cells,
+ * flow_block_store), eight cells of a row per work-item in float8 lanes. The pair's
+ * output is linear in the screens, ox = X_0 + i X_1 = sum_j sum_s K_s X_s with
+ * K_s = w0_s r0 + i w1_s r1 (r_f the layer's ramp for frame f, w_f the screen's weights),
+ * and oy likewise: two complex multiplies per active screen and cell, one screen per layer
+ * in a rigid pair. Same values as flow_combine's sums to float rounding. */
+inline void flow_r2_add(__global const float *p, float w0, float w1, float8 a0r, float8 a0i, float8 a1r, float8 a1i,
+                        float8 *xr, float8 *xi, float8 *yr, float8 *yi)
+{
+    const float8 Xr = vload8(0, p), Xi = vload8(1, p), Yr = vload8(2, p), Yi = vload8(3, p);
+    const float8 kr = w0 * a0r - w1 * a1i, ki = w0 * a0i + w1 * a1r;
+    *xr += kr * Xr - ki * Xi, *xi += kr * Xi + ki * Xr;
+    *yr += kr * Yr - ki * Yi, *yi += kr * Yi + ki * Yr;
+}
+
+/* n <= 8 complex values into re and im lanes, the rest 0 (a row's last, partial block). */
+inline void flow_load8c_n(__global const float2 *p, uint n, float8 *re, float8 *im)
+{
+    if (n >= 8) {
+        flow_load8c(p, re, im);
+        return;
+    }
+    float r[8] = {0.0f}, i[8] = {0.0f};
+    for (uint l = 0; l < n; ++l) r[l] = p[l].x, i[l] = p[l].y;
+    *re = vload8(0, r), *im = vload8(0, i);
+}
+
+inline void flow_store8c_n(float8 re, float8 im, uint n, __global float2 *p)
+{
+    if (n >= 8) {
+        flow_store8c(re, im, p);
+        return;
+    }
+    float r[8], i[8];
+    vstore8(re, 0, r), vstore8(im, 0, i);
+    for (uint l = 0; l < n; ++l) p[l] = (float2)(r[l], i[l]);
+}
+
+__kernel void flow_combine_r2(uint ny, uint nx, uint n_layers, __global const float *scr, ulong cells,
+                              __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
+                              __global float2 *ox, __global float2 *oy)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy >= ny) return;
+    uint n = nx - x0 < 8 ? nx - x0 : 8;
+    size_t c0 = (size_t)iy * nx + x0, b0 = 4 * ((size_t)iy * ((nx + 7u) & ~7u) + x0); /* cells: a padded slot */
+    float8 xr = 0.0f, xi = 0.0f, yr = 0.0f, yi = 0.0f;
+    for (uint j = 0; j < n_layers; ++j) {
+        float8 L = lay[j], r0r, r0i, r1r, r1i;
+        flow_load8c_n(rx + (size_t)(2 * j) * nx + x0, n, &r0r, &r0i);
+        flow_load8c_n(rx + (size_t)(2 * j + 1) * nx + x0, n, &r1r, &r1i);
+        float2 y0 = ry[(size_t)(2 * j) * ny + iy], y1 = ry[(size_t)(2 * j + 1) * ny + iy];
+        float8 a0r = r0r * y0.x - r0i * y0.y, a0i = r0r * y0.y + r0i * y0.x;
+        float8 a1r = r1r * y1.x - r1i * y1.y, a1i = r1r * y1.y + r1i * y1.x;
+        flow_r2_add(scr + 4 * (size_t)L.s0 * cells + b0, L.s3, L.s5, a0r, a0i, a1r, a1i, &xr, &xi, &yr, &yi);
+        if (L.s4 != 0.0f || L.s6 != 0.0f)
+            flow_r2_add(scr + 4 * (size_t)L.s1 * cells + b0, L.s4, L.s6, a0r, a0i, a1r, a1i, &xr, &xi, &yr, &yi);
+        if (L.s7 != 0.0f)
+            flow_r2_add(scr + 4 * (size_t)L.s2 * cells + b0, 0.0f, L.s7, a0r, a0i, a1r, a1i, &xr, &xi, &yr, &yi);
+    }
+    flow_store8c_n(xr, xi, n, ox + c0);
+    flow_store8c_n(yr, yi, n, oy + c0);
+}
+
 /* Rigid frozen flow (docs/frozen_flow.md): a layer's fine part is the filtered white
  * noise n(p) of its own frame, p = (px, py) integer layer positions, n a pure function
  * of (seed, layer, p): the normal (py & 3) of Philox block py >> 2 of stream
@@ -273,9 +352,10 @@ __kernel void flow_rigid_noise2(ulong seed, ulong tag1, ulong tag2, long ax, lon
  * symmetric square root. a = B(n1 + i n2) at the cell and b at its mirror; B n1 =
  * (a + conj b) / 2 and B n2 = (a - conj b) / (2i) are Hermitian, and Z = conj(B n) /
  * sqrt(nx ny) the unitary forward transforms, E|Z|^2 = 1 per cell. P^(1/2) is real and
- * even, so X and Y are Hermitian: a real field, used with flow_combine. */
+ * even, so X and Y are Hermitian: a real field, used with flow_combine_r2 (blocks of eight
+ * cells of a row from the slot's base out + 4 out_off, flow_block_store). */
 __kernel void flow_rigid_screen2(uint ny, uint nx, float scale, __global const float2 *z, __global const float4 *filt,
-                                 ulong filt_off, __global float4 *out, ulong out_off)
+                                 ulong filt_off, __global float *out, ulong out_off)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
@@ -285,5 +365,5 @@ __kernel void flow_rigid_screen2(uint ny, uint nx, float scale, __global const f
     float h = 0.5f * scale;
     float2 Z1 = h * (float2)(a.x + b.x, b.y - a.y), Z2 = h * (float2)(a.y + b.y, a.x - b.x);
     float4 f = filt[filt_off + c];
-    out[out_off + c] = (float4)(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2);
+    flow_block_store(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2, nx, ix, iy, out + 4 * out_off);
 }

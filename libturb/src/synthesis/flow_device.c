@@ -73,10 +73,11 @@ turb_status turb__flow_upload(turb__two_scale *ts)
     /* rank one without a fold: the coarse grid always, the pixel grid when no alias ring is folded */
     f->r1_hi = d->n_alias == 0;
     size_t fh = f->r1_hi ? sizeof(float) : f4, sh = f->r1_hi ? 2 * sizeof(float) : f4;
+    size_t c_hs = f->r1_hi ? c_hi : turb__flow_block_cells(d->Mhy, d->Mhx); /* screen cells per slot */
     if ((st = buffer(ctx, &f->f_hi, n * c_hi * fh, "clCreateBuffer (flow high filters)")) ||
         (st = buffer(ctx, &f->f_lo, n * c_lo * sizeof(float), "clCreateBuffer (flow coarse filters)")) ||
         (st = buffer(ctx, &f->f_w, n * c_w * f4, "clCreateBuffer (flow wave filters)")) ||
-        (st = buffer(ctx, &f->s_hi, 3 * n * c_hi * sh, "clCreateBuffer (flow high screens)")) ||
+        (st = buffer(ctx, &f->s_hi, 3 * n * c_hs * sh, "clCreateBuffer (flow high screens)")) ||
         (st = buffer(ctx, &f->s_lo, 3 * n * c_lo * 2 * sizeof(float), "clCreateBuffer (flow coarse screens)")) ||
         (st = buffer(ctx, &f->s_w, 3 * n * c_w * f4, "clCreateBuffer (flow wave screens)")) ||
         (st = buffer(ctx, &f->z, c_max * f4, "clCreateBuffer (flow noise)")) ||
@@ -89,6 +90,11 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = buffer(ctx, &f->rx_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")))
         return st;
+    if (!f->r1_hi) { /* the blocks' padding cells are read by flow_combine_r2 and never written */
+        const cl_float zero = 0;
+        cl_int err = clEnqueueFillBuffer(ctx->queue, f->s_hi, &zero, sizeof zero, 0, 3 * n * c_hs * sh, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (flow high screens)");
+    }
     if ((st = upload_filters(ctx, f->f_hi, f->P_hi, n, c_hi, sigma, f->r1_hi)) ||
         (st = upload_filters(ctx, f->f_lo, f->P_lo, n, c_lo, sigma, 1)) ||
         (st = upload_filters(ctx, f->f_w, f->wP, n, c_w, sigma, 0)))
@@ -99,6 +105,7 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = turb__kernel_create(ctx, src, "flow_combine", NULL, &f->k_combine)) ||
         (st = turb__kernel_create(ctx, src, "flow_screen_r1", NULL, &f->k_screen_r1)) ||
         (st = turb__kernel_create(ctx, src, "flow_combine_r1", NULL, &f->k_combine_r1)) ||
+        (st = turb__kernel_create(ctx, src, "flow_combine_r2", NULL, &f->k_combine_r2)) ||
         (st = turb__kernel_create(ctx, src, "flow_noise2", NULL, &f->k_noise2)) ||
         (st = turb__kernel_create(ctx, src, "flow_rigid_noise", NULL, &f->k_rigid_noise)) ||
         (st = turb__kernel_create(ctx, src, "flow_rigid_screen_r1", NULL, &f->k_rigid_screen)) ||
@@ -115,7 +122,8 @@ void turb__flow_release_device(turb__flow *f)
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
     cl_kernel k[] = {f->k_noise,       f->k_screen,       f->k_combine,       f->k_screen_r1,    f->k_combine_r1,
-                     f->k_noise2,      f->k_rigid_noise,  f->k_rigid_screen,  f->k_rigid_noise2, f->k_rigid_screen2};
+                     f->k_noise2,      f->k_rigid_noise,  f->k_rigid_screen,  f->k_rigid_noise2, f->k_rigid_screen2,
+                     f->k_combine_r2};
     for (size_t i = 0; i < sizeof k / sizeof *k; ++i)
         if (k[i]) clReleaseKernel(k[i]);
     free(f->host_rx), free(f->host_ry);
@@ -144,7 +152,10 @@ static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int fine, int
     turb_status st;
     for (int p = fine ? 0 : 1; p < (fine ? 1 : 3); ++p) {
         cl_uint n = (cl_uint)part[p].cells;
-        cl_ulong foff = (cl_ulong)j * part[p].cells, ooff = (cl_ulong)(3 * j + slot) * part[p].cells;
+        /* the rank-two pixel grid's screens in blocks of eight cells of a row (kernels/flow.cl) */
+        cl_uint blocked = p == 0 && !part[p].r1;
+        cl_ulong foff = (cl_ulong)j * part[p].cells,
+                 ooff = (cl_ulong)(3 * j + slot) * (blocked ? turb__flow_block_cells((int)My, (int)Mx) : part[p].cells);
         size_t g1 = (part[p].cells + 7) / 8, g2[2] = {part[p].nx, part[p].ny};
         if (part[p].r1) g1 = (part[p].cells + 15) / 16; /* two cells per block */
         if ((st = TURB_LAUNCH(q, part[p].r1 ? f->k_noise2 : f->k_noise, 1, &g1, TURB_ARG(sd), TURB_ARG(stream),
@@ -156,7 +167,7 @@ static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int fine, int
         else
             st = TURB_LAUNCH(q, f->k_screen, 2, g2, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx),
                              TURB_ARG(part[p].lattice), TURB_ARG(f->z), TURB_ARG(part[p].filt), TURB_ARG(foff),
-                             TURB_ARG(part[p].scr), TURB_ARG(ooff));
+                             TURB_ARG(part[p].scr), TURB_ARG(ooff), TURB_ARG(blocked));
         if (st != TURB_OK) return st;
     }
     int pt = fine ? TURB_FLOW_FINE : TURB_FLOW_COARSE;
@@ -263,7 +274,12 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
             return st;
         cl_ulong cells = (cl_ulong)part[p].nx * part[p].ny;
         size_t g[2] = {part[p].nx, part[p].ny}, g8[2] = {(part[p].nx + 7) / 8, part[p].ny};
-        if (part[p].r1)
+        if (p == 0 && !part[p].r1) {
+            cl_ulong blocks = turb__flow_block_cells((int)part[p].ny, (int)part[p].nx);
+            st = TURB_LAUNCH(q, f->k_combine_r2, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
+                             TURB_ARG(part[p].scr), TURB_ARG(blocks), TURB_ARG(f->lay[0]), TURB_ARG(part[p].rx),
+                             TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy));
+        } else if (part[p].r1)
             st = TURB_LAUNCH(q, f->k_combine_r1, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
                              TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
                              TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy), TURB_ARG(odd[p]));
