@@ -1,13 +1,19 @@
-"""Draws docs/depth.png: the test chart as a ground seen from a low camera, flat against depth.
+"""Draws docs/depth.png: a photograph on a ground plane seen from a low camera, flat against depth.
 
-Panels: the chart; frame 0 with every pixel at L (the flat scene, spherical geometry);
-frame 0 with the ranges of a ground plane (the bottom row sees the ground at 0.1 L, the top
-row lies just beyond L); the range map (log scale, dark =
-near). fig10, tilt only, same seed: the flat and the depth frame share the noise, so the
-far rows agree and the near rows shimmer less (sigma falls with range). There is no
-photograph in the repository; the chart stands in for one.
+The photograph is scikit-image's ``data.rocket()`` (the DSCOVR launch on Falcon 9 at Cape
+Canaveral, taken by SpaceX and released into the public domain), downscaled to --width.
+Its depth is a model, not measured: the ranges of a flat ground (turb.ground_plane_depth)
+seen by a camera at height h, tilted so that the bottom row sees the ground at 0.1 L and the
+horizon falls on the photograph's own horizon row (--horizon, a fraction of the height);
+pixels above it get the sky's 1e9 m (beyond the turbulent path: the field at L).
 
-Usage: python docs/depth_figure.py [--size 320]
+Panels: the photograph; frame 0 with every pixel at L (the flat scene, spherical
+geometry); frame 0 with the ranges of the ground plane at the default depth settings (range
+planes drawn jointly, their number from depth_tolerance); the range map (log scale, dark =
+near). fig10, tilt only, one seed. The clip with wind is missing: frozen flow with depth is
+not built.
+
+Usage: python docs/depth_figure.py [--width 240] [--horizon 0.62]   (needs scikit-image)
 """
 
 import argparse
@@ -17,33 +23,48 @@ import os
 import numpy as np
 
 import turb
-from turb.chart import test_chart
 from turb.io.images import write_image
+
+
+def photograph(width):
+    """skimage.data.rocket() as float32 RGB in [0, 1], resized to ``width`` (Lanczos)."""
+    from PIL import Image
+    from skimage import data
+    a = data.rocket()
+    h = round(a.shape[0] * width / a.shape[1])
+    im = Image.fromarray(a).resize((width, h), Image.Resampling.LANCZOS)
+    return np.asarray(im, dtype=np.float32) / 255.0
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--size", type=int, default=320)
+    ap.add_argument("--width", type=int, default=240)
+    ap.add_argument("--horizon", type=float, default=0.62, help="horizon row / height of the photograph")
     a = ap.parse_args()
-    n = a.size
+    img = photograph(a.width)
+    n, m = img.shape[:2]
     p = turb.preset("fig10")
-    img = test_chart(n, n)
-    half = 0.5 * (n - 1) * p.pixel_pitch / p.focal_length
-    h = 0.99 * 2 * half / (1 / (0.1 * p.distance) - 1 / p.distance)  # bottom row 0.1 L, top just beyond L
-    tilt = math.asin(h / (0.1 * p.distance)) - half
-    depth = turb.ground_plane_depth((n, n), p.focal_length, p.pixel_pitch, h, tilt, sky=1e9)
+    ang = lambda row: math.atan((row - 0.5 * (n - 1)) * p.pixel_pitch / p.focal_length)  # below the axis
+    # tilt puts the horizon (zero depression) at the horizon row; h puts the bottom row at 0.1 L
+    tilt = -ang(a.horizon * (n - 1))
+    h = 0.1 * p.distance * math.sin(tilt + ang(n - 1))
+    depth = turb.ground_plane_depth((n, m), p.focal_length, p.pixel_pitch, h, tilt, sky=1e9)
     ctx = turb.Context()
-    flat = turb.Simulator(p, (n, n), context=ctx, geometry="spherical", blur="none", seed=4)
-    sim = turb.Simulator(p, (n, n), context=ctx, depth=depth, seed=4)
-    print(sim.plan_report()[:400])
-    print(f"ranges {depth.min():.0f}..{min(depth.max(), p.distance):.0f} m; sigma {sim._model.sigma(depth.min()):.2f} "
-          f"px nearest, {p.sigma_px:.2f} px at L; depth_error {sim.depth_error:.3g}")
+    flat = turb.Simulator(p, (n, m), context=ctx, geometry="spherical", blur="none", seed=4)
+    sim = turb.Simulator(p, (n, m), context=ctx, depth=depth, seed=4)
+    ground = depth[depth < 1e9]
+    print(f"{m}x{n} px; camera height {h:.2f} m, tilt {tilt * 1e3:.3f} mrad; ground {ground.min():.0f} m at the "
+          f"bottom row to {ground.max():.0f} m at the horizon; sky 1e9 m")
+    print(f"{len(sim.planes)} planes at {', '.join(f'{r:.0f}' for r in sim.planes)} m ({sim.depth_noise}); "
+          f"interpolation error {sim.depth_interpolation_error:.3g}, against the physics {sim.depth_error:.3g}; "
+          f"sigma {sim._model.sigma(ground.min()):.2f} px at the bottom row, {p.sigma_px:.2f} px at L")
     r = np.log(np.minimum(depth, p.distance))
     grey = ((r - r.min()) / (r.max() - r.min()))[:, :, None].repeat(3, axis=2).astype(np.float32)
-    gap = np.ones((n, 6, 3), np.float32)
+    gap = np.ones((n, 4, 3), np.float32)
     row = np.concatenate([img, gap, flat.render(img, 0), gap, sim.render(img, 0), gap, grey], axis=1)
     out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "depth.png")
-    print("wrote", write_image(out, row))
+    print("wrote", write_image(out, np.clip(row, 0, 1)))
+    flat.close(), sim.close()
 
 
 if __name__ == "__main__":

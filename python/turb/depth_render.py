@@ -608,15 +608,16 @@ def depth_simulator_class():
                                  "is geometric optics)")
             if blur not in ("auto", "none"):
                 raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
-            unsupported = {"wind": wind is not None, "sensor": sensor is not None,
-                           "wavelengths": wavelengths is not None, "exposure": exposure != 0,
-                           "exposure_step": exposure_step != 0, "layers": layers is not None,
+            unsupported = {"wind": wind is not None, "layers": layers is not None,
                            "boiling": boiling != 0, "grid_factor": grid_factor != 0,
                            "max_memory": max_memory is not None}
             bad = [k for k, v in unsupported.items() if v]
             if bad:
-                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow, sensor, "
-                                 "colour and exposure with depth are missing)")
+                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow and "
+                                 "exposure with depth are missing)")
+            from .depth_camera import DepthSensor, check_camera
+            sensor, wavelengths = check_camera(sensor, wavelengths, exposure, exposure_step)
+            self._depth_sensor = None
             self._seed = _seed(seed)
             if context is None:
                 context = Context(device)
@@ -625,7 +626,7 @@ def depth_simulator_class():
             self.context = context
             self.params, self.shape, self.method, self.blur = params, (h, w), "exact", "none"
             self.wind, self.layers, self.exposure, self.exposure_subframes = None, [], 0.0, 0
-            self.sensor, self.wavelengths, self.frame_rate, self.boiling = None, None, float(frame_rate), 0.0
+            self.sensor, self.wavelengths, self.frame_rate, self.boiling = sensor, wavelengths, float(frame_rate), 0.0
             self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
                              measure_error=bool(measure_error), profile=bool(profile),
                              depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes,
@@ -640,6 +641,8 @@ def depth_simulator_class():
                              covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
                              sigma_px=float(self._model.sigma(float(np.max(self._R)))) if np.max(self._R) > 0 else 0.0)
             self.blur_info = {"blur": BLURS["none"]}
+            if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
+                self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)
 
         def close(self):
             """Release the range planes (safe more than once)."""
@@ -648,6 +651,8 @@ def depth_simulator_class():
                 s.close()
             if getattr(self, "_dplan", None) is not None:
                 self._dplan.close()
+            if getattr(self, "_depth_sensor", None) is not None:
+                self._depth_sensor.close()
             self._closed = True
 
         def _live(self):
@@ -662,7 +667,9 @@ def depth_simulator_class():
 
         def render(self, image, index, method="scatter", seed=None, stages=None):
             self._live()
-            return DepthSimulator.render(self, image, index, method, seed, stages)
+            from .depth_camera import render_stages
+            return render_stages(self, image, index, method, seed, stages,
+                                 lambda f, i, s: DepthSimulator.render(self, f, i, method, s, ("warp",)))
 
         def frames(self, image, count, start=0, method="scatter"):
             self._live()

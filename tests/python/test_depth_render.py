@@ -259,7 +259,8 @@ def test_flat_scene_keeps_its_class(p, ctx):
     (dict(depth=np.full(SHAPE, -1.0)), ValueError, "negative"),
     (dict(depth=np.full(SHAPE, "a")), TypeError, "dtype"),
     (dict(depth=np.ones(SHAPE), wind=(1, 0)), ValueError, "wind"),
-    (dict(depth=np.ones(SHAPE), sensor={}), ValueError, "sensor"),
+    (dict(depth=np.ones(SHAPE), sensor={"bogus": 1}), ValueError, "sensor"),
+    (dict(depth=np.ones(SHAPE), exposure=0.01), ValueError, "exposure"),
     (dict(depth=np.ones(SHAPE), blur="mean"), ValueError, "blur"),
     (dict(depth=np.ones(SHAPE), geometry="paper"), ValueError, "geometry"),
     (dict(depth=np.ones(SHAPE), method="paper"), ValueError, "method"),
@@ -287,7 +288,7 @@ def test_bad_calls_after_creation(p, ctx):
     with pytest.raises(ValueError, match="depth"):
         sim.realised_correlation([0, 1])
     with pytest.raises(ValueError, match="stages"):
-        sim.render(np.zeros(SHAPE, np.float32), 0, stages=("blur",))
+        sim.render(np.zeros(SHAPE, np.float32), 0, stages=("tilt",))
     with pytest.raises(ValueError, match="index"):
         sim.field(-1)
     sim.close()

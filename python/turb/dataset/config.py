@@ -323,6 +323,9 @@ def _validate(config):
     if "depth" in nopts:
         from .depth import check_depth
         nopts["depth"] = check_depth(nopts["depth"], _err)
+        if nopts["depth"]["model"] == "files":  # NAME.depth.exr / .png beside the images are not images
+            from .depth import drop_depth_files
+            cfg["images"], origin = drop_depth_files(cfg["images"], origin, _err)
     from . import camera
     cfg["simulator_options"] = camera.check_options(nopts, cfg, _err, _check_value, _is_dist, _support)
 

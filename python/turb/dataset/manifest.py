@@ -11,8 +11,21 @@ from .config import _OPTICS_COLUMNS, OUTPUTS, PARAM_INPUTS
 _SCHEMA_CACHE = {}
 
 
-def _schema(clip=False):
+#: The columns of a dataset with simulator_options.depth (dataset/depth.py): the depth file
+#: (None for a built-in model), its sha256 and scale, and the plane ranges [m] of the scene.
+DEPTH_COLUMNS = ("depth_file", "depth_sha256", "depth_scale", "depth_planes")
+
+
+def _schema(clip=False, depth=False):
     import pyarrow as pa
+    if depth:
+        key = ("depth", clip)
+        if key not in _SCHEMA_CACHE:
+            f64, s = pa.float64(), pa.string()
+            _SCHEMA_CACHE[key] = pa.schema(list(_schema(clip)) + [
+                pa.field("depth_file", s), pa.field("depth_sha256", s), pa.field("depth_scale", f64),
+                pa.field("depth_planes", pa.list_(f64))])
+        return _SCHEMA_CACHE[key]
     if clip:  # a clip dataset's rows also have the clip's columns (clip.py)
         if "clip" not in _SCHEMA_CACHE:
             from .clip import clip_fields
@@ -41,7 +54,8 @@ def _schema(clip=False):
 def _write_parquet(path, rows, what):
     import pyarrow as pa
     import pyarrow.parquet as pq
-    table = pa.Table.from_pylist(rows, schema=_schema(clip=bool(rows) and "clip_frames" in rows[0]))
+    table = pa.Table.from_pylist(rows, schema=_schema(clip=bool(rows) and "clip_frames" in rows[0],
+                                                      depth=bool(rows) and "depth_planes" in rows[0]))
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf)
     _atomic_write_bytes(path, buf.getvalue().to_pybytes(), what)

@@ -26,9 +26,9 @@ def simulator_of(meta, context=None):
     from ..simulator import Simulator
     opts = json.loads(meta["simulator_options"])
     shape = (meta["image_height"], meta["image_width"])
-    if isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
-        from .depth import depth_array
-        opts["depth"] = depth_array(opts["depth"], params_of(meta), shape)
+    if isinstance(opts.get("depth"), dict):  # a depth model or file (dataset/depth.py) -> its range map
+        from .depth import depth_of_row
+        opts["depth"] = depth_of_row(meta, params_of(meta), shape)
     return Simulator(params_of(meta), shape, seed=meta["seed"],
                      tolerance=meta["tolerance"], method=meta["method"], context=context, **opts)
 

@@ -75,10 +75,11 @@ def _nominal_tier(tolerance):
     return 5e-5
 
 
-def _plan(inputs, cfg, opts):
+def _plan(inputs, cfg, opts, depth=None):
     """The Simulator of a scene, from this worker's cache (LRU of _PLAN_CACHE_SIZE).
 
-    Returns (sim, built, covariance_error, variance_error). The realised error is in
+    ``depth``: (key, range map) of a per-image depth file (dataset/depth.py), part of the
+    cache key. Returns (sim, built, covariance_error, variance_error). The realised error is in
     units of sigma^2 and depends only on what shapes the field (f theta_D, rho, size,
     method, tolerance, options), not on sigma: a scene whose shape was measured before
     (a Cn^2 draw at the same geometry) gets a plan without the error measurement,
@@ -88,7 +89,7 @@ def _plan(inputs, cfg, opts):
     from ..params import Params
     from ..simulator import Simulator
     st = _state()
-    key = _plan_key(inputs, cfg, opts)
+    key = _plan_key(inputs, cfg, opts) + (() if depth is None else (depth[0],))
     plans = st["plans"]
     if key in plans:
         plans.move_to_end(key)
@@ -96,7 +97,9 @@ def _plan(inputs, cfg, opts):
     p = Params(**inputs)
     shape_key = (p.f_theta_d_px, p.rho) + key[1:]
     known = st["errors"].get(shape_key)
-    if isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
+    if depth is not None:  # a per-image depth file's map (dataset/depth.py)
+        opts = dict(opts, depth=depth[1])
+    elif isinstance(opts.get("depth"), dict):  # a depth model (dataset/depth.py) -> its range map
         from .depth import depth_array
         opts = dict(opts, depth=depth_array(opts["depth"], p, cfg["size"]))
     sim = Simulator(p, tuple(cfg["size"]), tolerance=cfg["tolerance"], method=cfg["method"],
@@ -163,12 +166,20 @@ def render_shard(cfg, j):
     for k in range(lo, hi):
         scene = k // cfg["frames_per_scene"]
         inputs, opts = scene_of(cfg, scene)
-        t0 = time.perf_counter()
-        sim, cov_err, var_err, new = _plan(inputs, cfg, opts)
-        t1 = time.perf_counter()
-        built += new
         src, u = image_choice(cfg, k)
         clean, box = _image(src, cfg, u)
+        depth, depth_cols = None, {}
+        if isinstance(opts.get("depth"), dict) and opts["depth"]["model"] == "files":
+            from .depth import sample_depth
+            dmap, depth_cols = sample_depth(opts["depth"], src, box, cfg["size"])
+            depth = ((depth_cols["depth_file"], depth_cols["depth_sha256"], tuple(box)), dmap)
+        t0 = time.perf_counter()
+        sim, cov_err, var_err, new = _plan(inputs, cfg, opts, depth)
+        t1 = time.perf_counter()
+        built += new
+        if opts.get("depth") is not None:  # the manifest's depth columns (dataset/depth.py)
+            depth_cols = {"depth_file": None, "depth_sha256": None, "depth_scale": None, **depth_cols,
+                          "depth_planes": [float(r) for r in sim.planes]}
         key = f"{k:09d}"
         if cfg.get("clip") is None:
             field = sim.field(k)
@@ -213,6 +224,7 @@ def render_shard(cfg, j):
         for o in OUTPUTS:
             row[f"file_{o}"] = f"{key}.{o}.{fmt}" if o in enc else None
         row.update(clip_cols)
+        row.update(depth_cols)
         meta = json.dumps(row, sort_keys=True).encode()
         row["file_json"] = f"{key}.json"
         for o in OUTPUTS:
