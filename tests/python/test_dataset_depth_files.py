@@ -50,8 +50,9 @@ def config(tmp_path, **kw):
     cfg = {"images": [str(tmp_path / "img*.png")], "size": SIZE, "samples": 4, "frames_per_scene": 2,
            "seed": 5, "image_per": "scene", "fit": "crop", "scene": {"preset": "fig10"},
            "outputs": ["clean", "distorted", "field"], "format": "npy",
+           # one shared plane: plans of ~1 s (the joint draw is tested in test_depth_joint.py)
            "simulator_options": {"depth": {"model": "files", "scale": 0.25}, "depth_planes": 1, "blur": "none",
-                                 "depth_noise": "shared"}}  # one shared plane: plans of ~1 s (the joint draw is tested elsewhere)
+                                 "depth_noise": "shared"}}
     cfg.update(kw)
     return cfg
 
