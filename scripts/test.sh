@@ -6,7 +6,7 @@
 #   4. the libFuzzer target for a bounded time, after replaying tests/fuzz/regressions,
 #   5. the Python tests (pytest; property-based tests with hypothesis).
 #
-#   scripts/test.sh            the CI run (~10 minutes on 2 cores)
+#   scripts/test.sh            the CI run (~45 minutes on 2 cores: pytest ~30, the C stages ~12)
 #   scripts/test.sh --quick    the edit-test loop (< 3 minutes on 2 cores): the house checks, the
 #                              C tests without the soak, failure injection and thread tests, and
 #                              pytest without the tests marked slow; no sanitizers, valgrind or fuzzing
@@ -62,4 +62,5 @@ if [ "$LONG" = 1 ]; then "$PYTHON" tests/fuzz/fuzz_python.py 300; fi
 
 say "Python tests (pytest)"
 if [ "$LONG" = 1 ]; then export HYPOTHESIS_PROFILE=long; fi
-"$PYTHON" -m pytest -q tests/python "$@"
+# --durations: the slowest tests are named in every CI log, so the suite's time can be kept in check.
+"$PYTHON" -m pytest -q --durations=30 tests/python "$@"
