@@ -23,7 +23,7 @@ single-frame networks (PNG pairs).
 
 from . import checks  # noqa: F401  (registers the whole-config checks in config.VALIDATORS)
 from . import clip_checks  # noqa: F401  (registers the clip and frozen-flow checks after them)
-from . import depth  # noqa: F401  (registers the depth checks: combinations first, depth files last)
+from . import depth_checks  # noqa: F401  (registers the depth checks: combinations first, depth files last)
 from .config import (
     DISTRIBUTIONS,
     FORMATS,

@@ -119,53 +119,6 @@ def fit_depth(d, box, size):
     return np.ascontiguousarray(d[np.ix_(iy, ix)], dtype=np.float64)
 
 
-def check_combination(cfg, ctx):
-    """Config check (config.VALIDATORS, first): what depth scenes do not render, refused by name."""
-    opts = cfg["simulator_options"]
-    if opts.get("depth") is None:
-        return []
-    from .config import _err
-    if cfg.get("clip") is not None:
-        raise _err("clip", "clips with simulator_options.depth: frozen flow with depth is not built "
-                           "(docs/depth.md)")
-    for k in ("wind", "exposure"):
-        if opts.get(k) is not None and opts.get(k) != 0:
-            raise _err(f"simulator_options.{k}", "with simulator_options.depth: frozen flow and exposure "
-                                                 "with depth are not built (docs/depth.md)")
-    if opts.get("blur") not in (None, "none", "auto"):
-        raise _err("simulator_options.blur", f"{opts['blur']!r} with simulator_options.depth: a depth scene "
-                                             'renders no blur; use "none"')
-    if cfg["method"] not in ("exact", "two_scale"):
-        raise _err("method", f"{cfg['method']!r} with simulator_options.depth: depth needs \"exact\"")
-    if opts.get("geometry") == "paper":
-        raise _err("simulator_options.geometry", '"paper" with simulator_options.depth: the two-range physics '
-                                                 'is the spherical geometry')
-    return []
-
-
-def check_files(cfg, ctx):
-    """Config check (config.VALIDATORS, after the images'): with ``"files"``, every source
-    image's depth map exists, decodes, has the image's height and width and holds ranges."""
-    v = cfg["simulator_options"].get("depth")
-    if v is None or v["model"] != "files":
-        return []
-    from .config import _err
-    from .sampling import _load_source
-    for i, src in zip(ctx["origin"], cfg["images"]):
-        key = f"images[{i}]"
-        try:
-            path = depth_file_of(src)
-            d, _ = read_depth_file(path, v["scale"])
-        except (OSError, ValueError, TypeError, RuntimeError) as e:
-            raise _err(f"simulator_options.depth ({key})", str(e)) from None
-        shape = _load_source(src, cfg).shape[:2]
-        if d.shape != shape:
-            raise _err(f"simulator_options.depth ({key})",
-                       f"depth map {path!r} is {d.shape[1]}x{d.shape[0]} pixels, its image {src!r} "
-                       f"{shape[1]}x{shape[0]}: give one range per pixel of the image")
-    return []
-
-
 _CACHE = {}
 
 
@@ -200,12 +153,3 @@ def depth_of_row(meta, params, shape):
                           f"(sha256 {digest}, the manifest has {meta['depth_sha256']})")
     return fit_depth(d, tuple(meta["source_box"]), shape)
 
-
-def _register():
-    from .config import VALIDATORS
-    if check_files not in VALIDATORS:
-        VALIDATORS.insert(0, check_combination)
-        VALIDATORS.append(check_files)
-
-
-_register()
