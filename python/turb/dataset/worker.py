@@ -166,8 +166,10 @@ def render_shard(cfg, j):
     for k in range(lo, hi):
         scene = k // cfg["frames_per_scene"]
         inputs, opts = scene_of(cfg, scene)
+        t_img = time.perf_counter()  # the image first: a per-image depth file keys the plan
         src, u = image_choice(cfg, k)
         clean, box = _image(src, cfg, u)
+        t_frame += time.perf_counter() - t_img  # counted with the frame, as before
         depth, depth_cols = None, {}
         if isinstance(opts.get("depth"), dict) and opts["depth"]["model"] == "files":
             from .depth import sample_depth
