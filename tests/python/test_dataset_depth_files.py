@@ -1,7 +1,7 @@
 """Per-image depth files in datasets (simulator_options.depth = {"model": "files"}): the
 sibling NAME.depth.exr / NAME.depth.png of each source image.
 
-References: each sample equals ``turb.Simulator(depth=M)`` built directly, M being the array
+References: each sample (with a sensor) equals ``turb.Simulator(depth=M, sensor=...)`` built directly, M the array
 this test wrote, cut by the test to the manifest's source window; the manifest's sha256 is
 hashlib's of the file's bytes. Bad depth files are refused before any work, naming the image
 and the field, and nothing is written."""
@@ -67,7 +67,9 @@ def test_depth_files_dataset_reproduces(tmp_path):
     maps = {str(im0): d0.astype(np.float64) * 0.25, str(im1): u1.astype(np.float64) * 0.25}
     files = {str(im0): tmp_path / "img0.depth.exr", str(im1): tmp_path / "img1.depth.png"}
     out = tmp_path / "ds"
-    td.generate(config(tmp_path), str(out), workers=0, progress=False)
+    cfg = config(tmp_path)
+    cfg["simulator_options"]["sensor"] = {"read_noise": 2.0}  # a sensor after the warp (docs/depth.md)
+    td.generate(cfg, str(out), workers=0, progress=False)
     ds = td.open(out)
     sims = {}
     ctx = turb.Context()
@@ -85,7 +87,7 @@ def test_depth_files_dataset_reproduces(tmp_path):
             depth = maps[src][y0:y0 + h, x0:x0 + w]
             sims[key] = (turb.Simulator(p, tuple(SIZE), seed=m["seed"], tolerance=m["tolerance"], depth=depth,
                                         depth_planes=1, depth_noise="shared", blur="none", measure_error=False,
-                                        context=ctx),
+                                        context=ctx, sensor=turb.Sensor(read_noise=2.0)),
                          td.simulator_of(m, context=ctx))
         direct, via = sims[key]
         assert list(m["depth_planes"]) == list(direct.planes)
