@@ -251,3 +251,22 @@ def test_dct_blur_bits_do_not_depend_on_threads(fig10):
                     img = np.random.default_rng(ch).random(shape + (ch,)).astype(np.float32)
                     got.setdefault((shape, ch), []).append(s.render(img, 4).tobytes())
     assert all(v[0] == v[1] == v[2] for v in got.values())
+
+
+@pytest.mark.parametrize("shape", [(67, 53), (37, 131)])
+def test_dct_blur_column_blocks_and_band_limit_against_numpy(ctx, fig10, shape):
+    """The DCT path's layout between its passes (column blocks of 16, the last one partial at
+    these prime sides) and its band limit (the columns left out) against the numpy blur on the
+    full mirror, for 1, 2, 3 and 5 channels (5: the generic reordering; odd counts pair a
+    row's last channel with the next row's first)."""
+    sim = turb.Simulator(fig10, shape, context=ctx, blur="mean", seed=3, geometry="paper", measure_error=False)
+    info = sim.blur_info
+    if info["tail_mass"] != 0:
+        pytest.skip("not the DCT path (no FFTW)")
+    assert "left out" in sim.plan_report() and 0 < info["dropped_otf"] < 1e-7
+    rng = np.random.default_rng(6)
+    for c in (1, 2, 3, 5):
+        img = rng.random(shape + (c,)).astype(np.float32)
+        warped = sim.render(img, 2, stages=("warp",))
+        want = bref.blur(warped, _short_otf(fig10), info["grid_height"], info["grid_width"])
+        assert np.max(np.abs(sim.render(img, 2) - want)) < 3e-6
