@@ -31,6 +31,8 @@ wind, in the same run (frames/s and ratio); also random without wind in the same
 
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
        [--random-sizes 256,1024] [--no-random] [--wind-sizes 256,1024]  (N = NxN, WxH)
+       [--geometry paper|spherical]  (the mean rows; default the library's)
+The DCT blur's passes one by one, beside FFTW's own transforms: build/c/bench_dct.
 """
 
 import argparse
@@ -91,13 +93,16 @@ def main():
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
     ap.add_argument("--error-max", type=int, default=1920, help="largest side with the numpy check")
     ap.add_argument("--wind-sizes", default="256", help="fig10 random blur with wind at these sizes ('' for none)")
+    ap.add_argument("--geometry", default=None, choices=["paper", "spherical"],
+                    help="the mean rows' geometry (default: the library's); the tilt-only frame's cost depends on it")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
     print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; "
           f"FFT backend {ctx.fft}; load average {os.getloadavg()[0]:.1f} at the start")
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
-          f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
+          f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px; mean rows' geometry: "
+          f"{a.geometry or 'the default'}")
     print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
           "interleaved ratio, wall (CPU) | CPU warp alone / blur alone [ms] | blur grid | pad | "
           "PSF mass beyond pad | OTF left out | max abs err vs numpy |")
@@ -107,8 +112,9 @@ def main():
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)
-        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1, measure_error=False)
-        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1, measure_error=False)
+        geo = {} if a.geometry is None else {"geometry": a.geometry}
+        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1, measure_error=False, **geo)
+        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1, measure_error=False, **geo)
         t0, c0 = median_time(none, img, a.repeat, cpu=True)
         t1, c1 = median_time(mean, img, a.repeat, cpu=True)
         t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine

@@ -33,11 +33,12 @@
  * the FFTs are out of place. Each row and column goes through the same 1D plan, so the result
  * does not depend on the number of threads.
  *
- * Where the time goes (1024^2 RGB at fig10, one thread, thread CPU on the 2-core EPYC):
- * the complex FFTs 5.2 ms of 16.3 (5122 of n = 1024), the rest mostly the frame's trips
- * through memory, three passes of up to 12 MiB each (a plain read-and-write pass over it
- * takes 1.5 ms): the scalar version this replaced took 20.0 ms, its arithmetic unvectorised,
- * its FFTs in place (1.39 against 1.01 us) and its column pass unprefetched.
+ * Where the time goes (bench/bench_dct.c; 1024^2 RGB, fig10's band, one thread, thread CPU
+ * on the 2-core EPYC): the complex FFTs 5.4 ms of 17.5, the rest mostly the frame's trips
+ * through memory, three passes of up to 12 MiB each (a plain read-and-write pass over it takes
+ * 1.4 ms). The scalar version this replaced took 19.5-23.0 ms against 16.1-19.0 in one
+ * session, its arithmetic unvectorised, its FFTs in place (1.39 against 1.01 us) and its
+ * column pass unprefetched.
  *
  * Band limit: where the filter is 0 at every kx >= band_x (blur.c leaves out the columns whose
  * factors are all below its cut), the forward row pass stores only the column blocks that
