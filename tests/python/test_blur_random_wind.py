@@ -103,6 +103,48 @@ def test_one_layer_moves_with_its_wind(ctx, fig10, axis):
         assert res[d] < 0.3 * min(res[d - 1], res[d + 1]), res
 
 
+@pytest.mark.parametrize("t", [5, 10 ** 6])
+def test_keyed_patch_screens_translate_rigidly_at_any_frame(ctx, fig10, t):
+    """Independent patch screens (fig10) are position-keyed (blur_random_keyed.c): with one layer
+    moving d = 3 samples per frame along x and no boiling, frame t + 1's raw phase is frame t's
+    moved by exactly 3 samples, also a million frames on (no wrap, no epoch crossfade)."""
+    probe = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=(0.01, 0.0), layers=1,
+                           geometry="paper")
+    dx = probe.blur_info["random"]["pupil_dx"]
+    v = 3 * 30.0 * dx / (8 / 3) ** 0.6
+    sim = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=(v, 0.0), layers=1,
+                         frame_rate=30.0, geometry="paper")
+    assert "position-keyed" in sim.plan_report()
+    P = sim.blur_psfs(0, phases=True)["pupil"] > 0
+    a, b = _raw(sim, t), _raw(sim, t + 1)  # (patches_y, patches_x, B, B)
+    m = P[:, 3:] & P[:, :-3]
+    scale = np.abs(a).max()
+    assert np.abs(b[..., :, 3:][..., m] - a[..., :, :-3][..., m]).max() < 1e-5 * scale
+    # the patches are independent draws (the tilt-removed phases: a raw phase is mostly its tilt)
+    c = sim.blur_psfs(t, phases=True)["phases"].astype(np.float64)
+    assert abs(np.corrcoef(c[0, 0][P], c[0, 1][P])[0, 1]) < 0.3
+
+
+def test_residual_variance_with_wind_is_nolls(ctx, fig10):
+    """Position-keyed patch screens (fig10, wind): the piston- and tilt-removed residual phase
+    variance over the pupil against Noll's 0.134 (D/r0)^(5/3), frames 1000 apart (the layers have
+    moved > 10^4 samples, beyond the kernel's reach: independent draws); 3 MC sigma + 3 %, as
+    test_blur_random.py's check without wind (the kernel's cut at two pupils: +2.2 % exactly)."""
+    sim = turb.Simulator(fig10, (48, 48), context=ctx, blur="random", seed=6, wind=(0.5, 0.2), geometry="paper")
+    v = []
+    for f in range(20):
+        d = sim.blur_psfs(1000 * f, phases=True)
+        P = d["pupil"] > 0
+        ph = d["phases"].reshape(-1, *P.shape).astype(np.float64)
+        v.append(ph[:, P].var(1))
+    v = np.array(v)
+    want = 0.134 * fig10.d_over_r0 ** (5 / 3)
+    err = v.std(ddof=1) / np.sqrt(v.size) / want
+    rel = v.mean() / want - 1
+    print("rel", rel, "mc", err)
+    assert abs(rel) < 3 * err + 0.03
+
+
 def test_reproducible_in_any_order_with_wind(ctx, short, fig10):
     img = np.random.default_rng(2).random((32, 40, 3)).astype(np.float32)
     kw = dict(context=ctx, blur="random", seed=9, wind=(3.0, -1.0), geometry="paper")

@@ -89,7 +89,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
     turb__rbf_free(r);
-    for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
+    for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp), free(r->scr[i].kern);
     for (int k = 0; k < RB_MAX_THREADS; ++k)
         free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr),
             free(r->tb[k].wbuf);
@@ -446,14 +446,11 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         turb__clear_error();
         if ((st = sampling(r, basic)) != TURB_OK) goto fail;
         if (isfinite(r->r0) && r->wind) {
-            /* each patch its own screen per layer, two layers per complex screen, drawn per frame
-             * (not cached: P of them), wide enough for lives of RB_WIND_LIFE frames up to
-             * RB_WIND_SIDE samples */
+            /* each patch its own position-keyed screen per layer (blur_random_keyed.c), two layers per
+             * complex filter pass, made per frame (not cached: P of them); frozen flow without wrap */
             turb__rbf_motion(r);
-            double dmax = 0;
-            for (int j = 0; j < r->wl; ++j) dmax = fmax(dmax, fmax(fabs(r->d[j][0]), fabs(r->d[j][1])));
-            int side = turb__rb_pow2_at_least(2 * r->B);
-            while (side < RB_WIND_SIDE && side < r->B + 2.0 * RB_WIND_LIFE * dmax + 2) side *= 2;
+            int side = turb__rbk_side(r->B);
+            r->keyed = 1;
             r->n_screens = (r->wl + 1) / 2;
             for (int i = 0; i < r->n_screens; ++i) {
                 screen_spec *sc = &r->scr[i];
@@ -500,6 +497,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if (r->scr[i].side > maxside) maxside = r->scr[i].side;
     }
     r->info.screen_side = maxside;
+    if (r->keyed && (st = turb__rbk_setup(r)) != TURB_OK) goto fail;
     if (r->wind && (st = turb__rbf_lives(r)) != TURB_OK) goto fail;
     if ((st = build_correction(r)) != TURB_OK) goto fail;
     int big = maxside > r->N ? maxside : r->N;

@@ -104,6 +104,7 @@ turb_status turb__rbf_lives(turb__blur_random *r)
                 /* 2T frames of travel (plus a sample for the rounding) must fit in the slack */
                 if (a > 0) T = fmin(T, (n - ext - 1) / (2 * a));
             }
+        if (r->keyed) T = INFINITY; /* position-keyed screens never wrap (blur_random_keyed.c) */
         r->wrap_limited[i] = T < T_boil;
         T = fmin(T, T_boil);
         r->T[i] = isinf(T) ? 0 : (T < 1 ? 1 : (T > 1e15 ? (int64_t)1e15 : (int64_t)floor(T)));
@@ -244,6 +245,10 @@ static void add_layer(const turb__blur_random *r, const double *z, const double 
 
 void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
 {
+    if (r->keyed) {
+        turb__rbk_phase(r, t, seed, index, pi, ph);
+        return;
+    }
     double *scr = t->scr, *col = t->col;
     double shb[3][9][2];
     for (int i = 0; i < r->n_screens; ++i) {
@@ -287,10 +292,20 @@ void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n)
         if (T > hi) hi = T;
         wrap |= T && r->wrap_limited[i];
     }
-    if (!hi)
+    int moving = 0;
+    for (int j = 0; j < r->wl; ++j) moving |= r->d[j][0] != 0 || r->d[j][1] != 0;
+    if (r->keyed && moving)
+        snprintf(buf, n, "; with wind: the screens move with the flow's %d layers, position-keyed per patch (frozen "
+                 "flow without wrap)%s", r->wl, hi ? "" : ", no boiling: frozen for ever");
+    else if (!hi)
         snprintf(buf, n, "; with wind: the screens move with the flow's %d layers (no motion, no boiling: one screen for ever)",
                  r->wl);
     else
         snprintf(buf, n, "; with wind: the screens move with the flow's %d layers, epochs T %lld..%lld frames (%s)", r->wl,
                  (long long)lo, (long long)hi, wrap ? "screen side" : "boiling");
+    if (r->keyed && moving && hi) {
+        size_t used = strlen(buf);
+        snprintf(buf + used, n > used ? n - used : 0, ", epochs T %lld..%lld frames (boiling)", (long long)lo,
+                 (long long)hi);
+    }
 }

@@ -21,8 +21,6 @@
 #define I_KOL 1.1183344003203788
 
 #define RB_LAYERS 4             /* screens shared by the patches (no wind) */
-#define RB_WIND_SIDE 256        /* with wind, independent patch screens: side cap [samples] */
-#define RB_WIND_LIFE 8          /* ... and the screens' life they aim at [frames] */
 #define RB_MAX_LAYERS 16        /* with wind: the flow's layers (TURB_FLOW_MAX_LAYERS) */
 #define RB_MAX_SUPPORT 64       /* PSF side cap [px] (cost: M^2 taps per pixel) */
 #define RB_SUPPORT_MASS 0.98    /* the support holds this share of the mean PSF (~1 % per axis, as blur mean's pad) */
@@ -60,6 +58,7 @@ typedef struct {
     fft_table tab;
     double r0[2];        /* per real screen (re, im) [m]: layer r0_j */
     int layer[2];        /* which layer each part feeds (-1: unused) */
+    double *kern;        /* keyed screens (blur_random_keyed.c): the kernel's spectrum, side x side */
 } screen_spec;
 
 /* With wind: one complex screen (two layers) of one epoch, FFT part and its subharmonic
@@ -109,6 +108,7 @@ struct turb__blur_random {
     char report[768];
     /* with wind (blur_random_flow.c): the screens move with the flow's layers */
     int wind;                    /* 1: opts.wind set and a phase to move */
+    int keyed;                   /* with wind, independent patch screens: position-keyed (blur_random_keyed.c) */
     int wl;                      /* the flow's layers (one phase layer each) */
     double scale[RB_MAX_LAYERS]; /* amplitude factor (share_j n_L)^(1/2) against the screens' r0 */
     double d[RB_MAX_LAYERS][2];  /* the layer's own motion per frame (y, x) [pupil samples] */
@@ -131,6 +131,8 @@ struct turb__blur_random {
 /* blur_random_rng.c */
 void turb__rb_rng_init(rng *g, uint64_t seed, uint64_t stream, uint32_t unit);
 double turb__rb_gauss(rng *g);
+/* The four normals of Philox block (c0, c1, c2, c3) under key seed (Box-Muller as turb__rb_gauss). */
+void turb__rb_normals4(uint64_t seed, uint32_t c0, uint32_t c1, uint32_t c2, uint32_t c3, double v[4]);
 int turb__rb_tab_init(fft_table *t, int n);
 void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
 /* n x n complex, rows < rows then (the listed) columns; see blur_random_rng.c. */
@@ -157,6 +159,12 @@ void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
 void turb__rbf_free(turb__blur_random *r);
 /* "; screens move with ..." for the report. */
 void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);
+/* blur_random_keyed.c (with wind, independent patch screens): the screen side G for a pupil box B;
+ * setup turns the screens' periodic amplitudes into the kernel (after blur_random.c fills them);
+ * phase adds patch pi's layers at frame index to ph (B x B). */
+int turb__rbk_side(int B);
+turb_status turb__rbk_setup(turb__blur_random *r);
+void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph);
 /* blur_subpixel.c: TURB_BLUR_LAYOUT_POOLED. setup: the lattice from r->scales and the mean PSF
  * on the device (after the support M is known); launch: the blend of frame (seed, index) from
  * r->pad into out; keys: the frame's hash keys k[2] and lattice offset off[2] (y, x) in [0, 1). */

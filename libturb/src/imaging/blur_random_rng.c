@@ -47,6 +47,17 @@ double turb__rb_gauss(rng *g)
     return g->v[g->pos++];
 }
 
+void turb__rb_normals4(uint64_t seed, uint32_t c0, uint32_t c1, uint32_t c2, uint32_t c3, double v[4])
+{
+    uint32_t c[4] = {c0, c1, c2, c3};
+    philox(c, seed);
+    for (int i = 0; i < 2; ++i) {
+        float u1 = (float)(c[2 * i] >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(c[2 * i + 1] >> 8) * 0x1p-24f + 0x1p-25f;
+        float rr = sqrtf(-2.0f * logf(u1)), a = 6.28318530717958648f * u2;
+        v[2 * i] = rr * cosf(a), v[2 * i + 1] = rr * sinf(a);
+    }
+}
+
 /* ------------------------------------------------------------------- FFT */
 
 

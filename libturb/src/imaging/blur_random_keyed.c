@@ -1,0 +1,142 @@
+/* blur = TURB_BLUR_RANDOM with wind, independent patch screens (docs/blur.md, "With wind"):
+ * position-keyed screens that translate rigidly for as long as their layer moves.
+ *
+ * A patch's layer j is the field
+ *   phi_j(X) = sum_u k(u) n_j(X - u),   X in Z^2 (pupil samples),
+ * n_j white Gaussian noise keyed by (seed, patch, layer, epoch, X) in Philox4x32-10 (the
+ * counter holds the position, so every sample is a pure function of its key), k a fixed real,
+ * even kernel of radius R. Frame t reads the window X = x - D_j(t), D_j(t) = round(d_j t)
+ * (blur_random_flow.c), so the frames of one epoch see one infinite frozen screen moving by
+ * whole samples: no wrap, no life set by a screen side. Boiling alone renews the noise (epochs
+ * of T = frame_rate / boiling frames, crossfaded as in blur_random_flow.c: w_A^2 + w_B^2 = 1).
+ *
+ * Kernel. k = (1/G) sum_f A(f) e^{2 pi i f.u}, A the Kolmogorov amplitude sqrt(PSD) df of the
+ * G x G periodic screen (blur_random.c, 0 at f = 0), cut to |u| <= R with R = (G - B) / 2 and
+ * G = the power of two >= 3B (so R >= B, the kernel spans two pupils). A window of B samples
+ * then needs noise on B + 2R <= G samples, and the circular convolution by FFTs on G is the
+ * linear one on the window. The field's covariance is the kernel's autocorrelation,
+ * sum_u k(u) k(u + l) = sum_f (|K(f)| / G)^2 e^{2 pi i f.l} for |l| < B (no wrap: 2R + B <= G),
+ * so the screen spec's amplitudes become |K| / G and the model's structure function
+ * (blur_random.c, model_structure) and with it the correction C stay exact: the frame-average
+ * PSF is still the mean PSF. What the cut leaves out is the power below ~1/(2R) (an outer
+ * scale of ~2 D): measured on the exact structure functions at fig10 (B = 84, G = 256), the
+ * tilt-removed residual variance is 1.022 of Noll's (the periodic screen with subharmonics
+ * of the earlier version: 1.013) and D is 0.96 / 0.92 / 0.89 of 6.88 (r/r0)^(5/3) at 8 / 40 / 80
+ * samples. No subharmonics: those would have to be periodic in X. */
+#define _POSIX_C_SOURCE 200809L
+#include "imaging/blur_random_internal.h"
+
+#include <math.h>
+
+#define RB_KEYED_TAG 0x426Bu /* "Bk" */
+
+/* The kernel's spectrum K (real: k is real and even) into sc->kern, and |K| / G into sc->amp,
+ * from sc->amp holding the periodic screen's amplitudes A on G (blur_random.c). */
+static turb_status kernel(screen_spec *sc, int B)
+{
+    int G = sc->side, R = (G - B) / 2;
+    size_t GG = (size_t)G * G;
+    double *k = malloc(sizeof(double) * 2 * GG), *col = malloc(sizeof(double) * 2 * G);
+    sc->kern = malloc(sizeof(double) * GG);
+    if (!k || !col || !sc->kern) {
+        free(k), free(col);
+        return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: keyed screens)");
+    }
+    for (size_t i = 0; i < GG; ++i) k[2 * i] = sc->amp[i], k[2 * i + 1] = 0;
+    turb__rb_fft2(k, G, &sc->tab, +1, col);
+    for (int y = 0; y < G; ++y)
+        for (int x = 0; x < G; ++x) {
+            int u = turb__wrap(x, G), v = turb__wrap(y, G);
+            size_t i = (size_t)y * G + x;
+            double keep = (double)u * u + (double)v * v <= (double)R * R;
+            k[2 * i] = keep * k[2 * i] / G, k[2 * i + 1] = 0;
+        }
+    turb__rb_fft2(k, G, &sc->tab, -1, col);
+    for (size_t i = 0; i < GG; ++i) sc->kern[i] = k[2 * i], sc->amp[i] = fabs(k[2 * i]) / G;
+    memset(sc->sh, 0, sizeof sc->sh);
+    sc->used = B;
+    free(k), free(col);
+    return TURB_OK;
+}
+
+int turb__rbk_side(int B) { return turb__rb_pow2_at_least(3 * B); }
+
+turb_status turb__rbk_setup(turb__blur_random *r)
+{
+    r->keyed = 1;
+    for (int i = 0; i < r->n_screens; ++i) {
+        turb_status st = kernel(&r->scr[i], r->B);
+        if (st != TURB_OK) return st;
+    }
+    return TURB_OK;
+}
+
+/* round(d t) as a whole sample count; beyond 2^62 samples reduced (deterministic, finite). */
+static int64_t shift(double d, int64_t t)
+{
+    double D = d * (double)t;
+    if (!(fabs(D) < 0x1p62)) D = fmod(D, 0x1p62);
+    return (int64_t)llround(D);
+}
+
+/* The noise of row Y, positions X0 .. X0 + n - 1, into out[2 k] (one real part of a complex row).
+ * Counter (X >> 2, Y, c2, c3): one Philox block gives the four normals of X = 4 (X >> 2) + 0..3. */
+static void noise_row(uint64_t seed, uint32_t c2, uint32_t c3, int64_t Y, int64_t X0, int n, double *out)
+{
+    double v[4];
+    uint64_t blk = UINT64_MAX;
+    for (int k = 0; k < n; ++k) {
+        uint64_t X = (uint64_t)(X0 + k);
+        if (X >> 2 != blk) {
+            blk = X >> 2;
+            turb__rb_normals4(seed, (uint32_t)blk, (uint32_t)(uint64_t)Y, c2, c3, v);
+        }
+        out[2 * k] = v[X & 3];
+    }
+}
+
+void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
+{
+    int B = r->B;
+    for (int i = 0; i < r->n_screens; ++i) {
+        const screen_spec *sc = &r->scr[i];
+        int G = sc->side, R = (G - B) / 2, w = B + 2 * R;
+        size_t GG = (size_t)G * G;
+        double *z = t->scr, *col = t->col;
+        int *cols = (int *)t->wbuf; /* B ints in the first B doubles */
+        for (int k = 0; k < B; ++k) cols[k] = R + k;
+        int64_t e0 = 0;
+        double wt[2] = {1, 0};
+        if (r->T[i]) {
+            e0 = index / r->T[i];
+            double u = (double)(index - e0 * r->T[i]) / (double)r->T[i];
+            wt[0] = cos(0.5 * TURB_PI * u), wt[1] = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
+        }
+        for (int ep = 0; ep < 2; ++ep) {
+            if (wt[ep] == 0) continue;
+            int64_t e = e0 + ep;
+            uint32_t c2 = (uint32_t)(uint64_t)e ^ (uint32_t)((uint64_t)e >> 32) * 0x9E3779B9u;
+            memset(z, 0, sizeof(double) * 2 * GG);
+            for (int part = 0; part < 2; ++part) {
+                int j = 2 * i + part;
+                if (j >= r->wl) break;
+                uint32_t c3 = (RB_KEYED_TAG << 16) ^ ((uint32_t)j << 10) ^ (uint32_t)pi;
+                int64_t Y0 = -shift(r->d[j][0], index) - R, X0 = -shift(r->d[j][1], index) - R;
+                for (int y = 0; y < w; ++y) noise_row(seed, c2, c3, Y0 + y, X0, w, z + 2 * (size_t)y * G + part);
+            }
+            /* phi = k * n: forward (rows >= w are 0), times K, inverse (only the window's columns) */
+            turb__rb_fft2_part(z, G, &sc->tab, -1, col, w, NULL, 0);
+            for (size_t q = 0; q < GG; ++q) z[2 * q] *= sc->kern[q], z[2 * q + 1] *= sc->kern[q];
+            turb__rb_fft2_part(z, G, &sc->tab, +1, col, G, cols, B);
+            for (int part = 0; part < 2; ++part) {
+                int j = 2 * i + part;
+                if (j >= r->wl) break;
+                double a = wt[ep] * r->scale[j] / (double)GG;
+                for (int y = 0; y < B; ++y) {
+                    const double *row = z + 2 * ((size_t)(R + y) * G + R) + part;
+                    for (int x = 0; x < B; ++x) ph[y * B + x] += a * row[2 * x];
+                }
+            }
+        }
+    }
+}
