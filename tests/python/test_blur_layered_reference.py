@@ -365,14 +365,14 @@ def test_sharpness_correlation_vs_frame_lag_long_focal_patch_screens(ctx, lf):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="fig10, 0.25 m/s, 30 frames/s: the library's correlation one frame later is "
-                   "0.44 +- 0.01 against the reference's 0.81 +- 0.05. Its independent patch screens are 256 samples "
-                   "wide while the far layers move 0.2-0.5 D (11-32 samples) per frame, so their screens are renewed "
-                   "(crossfaded) every 2-8 frames; longer lives need wider screens per patch")
 def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
     """fig10 at 0.25 m/s, 30 frames/s (8.3 mm per frame): the reference's sharpness correlation one
     frame later is 0.81 +- 0.05 (6 realisations x 9 sources 3 px apart; 0.69 +- 0.05 in
-    bench_blur_layered.py)."""
+    bench_blur_layered.py). The library's position-keyed patch screens (frozen flow without wrap,
+    blur_random_keyed.c) give 0.54 +- 0.06 (48 frames; before, 256-sample periodic screens
+    crossfaded every 2-5 frames: 0.44 +- 0.01). What is left is the layer cut (the model error
+    above): the flow's 4 layers put a quarter of the phase in a far layer that moves ~7 v/frame_rate
+    in pupil units, beyond D per frame here, where the reference spreads it over 12 layers."""
     cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
     print("ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
