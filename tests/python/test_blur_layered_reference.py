@@ -370,9 +370,10 @@ def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
     frame later is 0.81 +- 0.05 (6 realisations x 9 sources 3 px apart; 0.69 +- 0.05 in
     bench_blur_layered.py). The library's position-keyed patch screens (frozen flow without wrap,
     blur_random_keyed.c) give 0.54 +- 0.06 (48 frames; before, 256-sample periodic screens
-    crossfaded every 2-5 frames: 0.44 +- 0.01). What is left is the layer cut (the model error
-    above): the flow's 4 layers put a quarter of the phase in a far layer that moves ~7 v/frame_rate
-    in pupil units, beyond D per frame here, where the reference spreads it over 12 layers."""
+    crossfaded every 2-5 frames: 0.44 +- 0.01). It passes within 3 MC sigma + 0.05, narrowly
+    (0.26 against 0.28). Part of what is left is the layer cut (the model error above): the flow's
+    4 layers give the far quarter of the phase (xi = 0.41-1) one motion, 0.47 D per frame, where
+    the reference spreads it over its segments; 12 library layers give 0.62 +- 0.02."""
     cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
     print("ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
