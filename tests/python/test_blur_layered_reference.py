@@ -373,7 +373,10 @@ def test_sharpness_correlation_vs_frame_lag_fig10(ctx, f10):
     crossfaded every 2-5 frames: 0.44 +- 0.01). It passes within 3 MC sigma + 0.05, narrowly
     (0.26 against 0.28). Part of what is left is the layer cut (the model error above): the flow's
     4 layers give the far quarter of the phase (xi = 0.41-1) one motion, 0.47 D per frame, where
-    the reference spreads it over its segments; 12 library layers give 0.62 +- 0.02."""
+    the reference spreads it over its segments; 12 library layers give 0.62 +- 0.02. The rest is
+    the source's size: the library's patch PSFs are point sources, and the reference's point
+    sources (n_sub=1, 8 realisations) give 0.53 +- 0.11 against 0.82 +- 0.04 for its pixel-wide
+    ones (docs/blur.md)."""
     cr, er, cl, el = _temporal(ctx, f10, 0.25, step=3, realisations=6)
     print("ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el) + 0.05
