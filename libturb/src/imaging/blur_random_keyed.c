@@ -12,7 +12,7 @@
  *
  * Kernel. k = (1/G) sum_f A(f) e^{2 pi i f.u}, A the Kolmogorov amplitude sqrt(PSD) df of the
  * G x G periodic screen (blur_random.c, 0 at f = 0), cut to |u| <= R with R = (G - B) / 2 and
- * G = the power of two >= 3B (so R >= B, the kernel spans two pupils). A window of B samples
+ * G = the power of two >= 3B (so R >= B, the kernel spans two pupils; turb__rbk_side). A window of B samples
  * then needs noise on B + 2R <= G samples, and the circular convolution by FFTs on G is the
  * linear one on the window. The field's covariance is the kernel's autocorrelation,
  * sum_u k(u) k(u + l) = sum_f (|K(f)| / G)^2 e^{2 pi i f.l} for |l| < B (no wrap: 2R + B <= G),
@@ -59,7 +59,13 @@ static turb_status kernel(screen_spec *sc, int B)
     return TURB_OK;
 }
 
-int turb__rbk_side(int B) { return turb__rb_pow2_at_least(3 * B); }
+/* G >= 3B (R >= B); pupils wider than 682 samples take G >= 2B (R >= B / 2, a shorter kernel, its
+ * covariance still exact in C) rather than 4096^2 grids per thread and screen. */
+int turb__rbk_side(int B)
+{
+    int G = turb__rb_pow2_at_least(3 * B);
+    return G > 2048 ? turb__rb_pow2_at_least(2 * B) : G;
+}
 
 turb_status turb__rbk_setup(turb__blur_random *r)
 {
