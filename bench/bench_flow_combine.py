@@ -45,10 +45,12 @@ def main():
     scr4 = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=s4)
     scrb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=blocks)
     scr2 = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=s4[..., :2].copy())
-    ph = rng.random((2 * nl, nx)) * 2 * np.pi
-    rx = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.stack([np.cos(ph), np.sin(ph)], -1).astype(np.float32))
-    ph = rng.random((2 * nl, ny)) * 2 * np.pi
-    ry = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np.stack([np.cos(ph), np.sin(ph)], -1).astype(np.float32))
+    def ramps(n):  # unit complex values, as the host's e^{-i k d t}
+        ph = rng.random((2 * nl, n)) * 2 * np.pi
+        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                         hostbuf=np.stack([np.cos(ph), np.sin(ph)], -1).astype(np.float32))
+
+    rx, ry = ramps(nx), ramps(ny)
     ox, oy = cl.Buffer(ctx, mf.READ_WRITE, cells * 8), cl.Buffer(ctx, mf.READ_WRITE, cells * 8)
     g1, g8 = (nx, ny), ((nx + 7) // 8, ny)
     runs = {
