@@ -29,8 +29,15 @@ blur="random" with wind (--wind-sizes, default 256; "" for none): fig10 with a 0
 at 30 frames/s, the blur's screens moving with the flow's layers, against tilt-only with the same
 wind, in the same run (frames/s and ratio); also random without wind in the same run.
 
+blur="random" by a PSF basis (--basis-sizes, default none; --basis-tolerance, default 1e-3;
+docs/blur.md "Convolution by a PSF basis"): fig10 and the long-focal scene (f = 1 m, f/8, 1 km,
+D/r0 3.07), tilt-only against random blur by the basis, without and with wind (0.5, 0) m/s, and
+the direct sum once (--basis-direct) for the ratio and the basis's measured error against it,
+all in the same run; frames/s, B (basis PSFs), the bound and the error.
+
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
        [--random-sizes 256,1024] [--no-random] [--wind-sizes 256,1024]  (N = NxN, WxH)
+       [--basis-sizes 1024] [--basis-tolerance 1e-3] [--basis-direct]
 """
 
 import argparse
@@ -91,6 +98,9 @@ def main():
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
     ap.add_argument("--error-max", type=int, default=1920, help="largest side with the numpy check")
     ap.add_argument("--wind-sizes", default="256", help="fig10 random blur with wind at these sizes ('' for none)")
+    ap.add_argument("--basis-sizes", default="", help="random blur by a PSF basis at these sizes")
+    ap.add_argument("--basis-tolerance", type=float, default=1e-3)
+    ap.add_argument("--basis-direct", action="store_true", help="also the direct sum (slow at 1024^2)")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
@@ -133,6 +143,60 @@ def main():
         bench_random(ctx, a)
     if a.wind_sizes:
         bench_random_wind(ctx, a)
+    if a.basis_sizes:
+        bench_basis(ctx, a)
+
+
+def long_focal():
+    """f = 1 m, f/8, 5 um pixels, L = 1 km, Cn^2 = 1e-14: D/r0 3.07, f theta_D = 25 px."""
+    return turb.Params(cn2=1e-14, distance=1000.0, focal_length=1.0, f_number=8.0, wavelength=550e-9,
+                       pixel_pitch=5e-6, height=4)
+
+
+def bench_basis(ctx, a):
+    """Tilt-only against random blur by the PSF basis (no wind, wind) and the direct sum, same run."""
+    print()
+    print(f"random blur by a PSF basis, tolerance {a.basis_tolerance:g} (pixel PSF l1 error bound)")
+    print("| scene | size (RGB) | tilt only [frames/s] | basis [frames/s] | ratio | basis, wind [frames/s] | ratio | "
+          "tilt only, wind [frames/s] | direct [frames/s] | PSF generation (host) [ms] | M | patches | layout | "
+          "B (of max) | bound | max abs err vs direct |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for name, p in [("fig10", turb.preset("fig10")), ("long focal", long_focal())]:
+        for size in a.basis_sizes.split(","):
+            w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
+            img = rng.random((h, w, 3)).astype(np.float32)
+            kw = dict(context=ctx, seed=1, measure_error=False)
+            wk = dict(wind=(0.5, 0.0), frame_rate=30.0)
+            none = turb.Simulator(p, (h, w), blur="none", **kw)
+            bas = turb.Simulator(p, (h, w), blur="random", blur_basis_tolerance=a.basis_tolerance, **kw)
+            nonew = turb.Simulator(p, (h, w), blur="none", **kw, **wk)
+            basw = turb.Simulator(p, (h, w), blur="random", blur_basis_tolerance=a.basis_tolerance, **kw, **wk)
+            t0 = median_time(none, img, a.repeat)
+            t1 = median_time(bas, img, 2)
+            ri = bas.blur_info["random"]
+            t2 = median_time(basw, img, 2)
+            t0w = median_time(nonew, img, a.repeat)
+            t0b = median_time(none, img, a.repeat)
+            tg = time.perf_counter()
+            bas.blur_psfs(3)
+            tg = time.perf_counter() - tg
+            td, err = float("nan"), float("nan")
+            got = bas.render(img, 3)
+            ri = bas.blur_info["random"]
+            if a.basis_direct:
+                d = turb.Simulator(p, (h, w), blur="random", **kw)
+                t = time.perf_counter()
+                want = d.render(img, 3)
+                td = time.perf_counter() - t
+                err = float(np.abs(got - want).max())
+                d.close()
+            tb = min(t0, t0b)
+            print(f"| {name} (D/r0 {p.d_over_r0:.3g}) | {w}x{h} | {1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | "
+                  f"{1 / t1:.3f} | 1/{t1 / tb:.1f} | {1 / t2:.3f} | 1/{t2 / t0w:.1f} | {1 / t0w:.2f} | {1 / td:.3f} | "
+                  f"{1e3 * tg:.0f} | {ri['support']} | {ri['patches'][0]}x{ri['patches'][1]} | {ri['layout']} | "
+                  f"{ri['basis_functions']} ({ri['basis_max']}) | {ri['basis_error']:.2g} | {err:.2g} |", flush=True)
+            none.close(), bas.close(), nonew.close(), basw.close()
 
 
 def short_path():

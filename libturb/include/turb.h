@@ -609,6 +609,12 @@ typedef struct turb_opts {
      * first-order wave optics at params' Fresnel number q (turb_correlation_rytov). Default
      * TURB_NEAR_OBJECT_GEOMETRIC: the frames of earlier versions bit for bit. Not with wind. */
     turb_near_object near_object;
+    /* --- blur = TURB_BLUR_RANDOM: the convolution (docs/blur.md "Convolution by a PSF basis") --- */
+    /* 0 (default): the direct sum, M^2 taps per pixel, bit for bit as before. In (0, 0.5]: a
+     * low-rank PSF basis by FFT convolutions wherever the cost model finds it cheaper, with the
+     * frame's pixel PSFs' l1 error <= this (so |out - direct| <= it x max|image|); see
+     * turb_blur_random_info.basis_*. Ignored by the other blurs. */
+    double blur_basis_tolerance;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -859,6 +865,12 @@ typedef struct turb_blur_random_info {
     double cell_spacing;        /* TURB_BLUR_LAYOUT_POOLED: px between the cells' nodes */
     double pixel_shrink;        /* TURB_BLUR_LAYOUT_POOLED: 1 / sqrt(n_eff), the pixel average's scale of a
                                    patch PSF's deviation from the mean PSF */
+    double basis_tolerance;     /* opts.blur_basis_tolerance (0: the direct sum always) */
+    int basis_max;              /* the cost model's most basis PSFs for 3 channels (-1: direct sum always) */
+    int basis_functions;        /* the last frame's basis PSFs B beyond the average one; -1: that frame (or,
+                                   before any, every frame) took the direct sum */
+    double basis_error;         /* the last frame's bound: max over patches of the l1 residual */
+    int basis_grid_y, basis_grid_x; /* the convolutions' FFT grid */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);

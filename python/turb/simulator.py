@@ -270,6 +270,13 @@ class Simulator:
         the scene's Fresnel number q (cos²(K² r_F²/4π), the factor inside γ(q) of Eq. 3),
         which removes about half of the sub-pixel power the geometric form folds into
         alias rings. σ is unchanged. Not with ``wind``.
+    blur_basis_tolerance : float, optional
+        ``blur="random"`` only (docs/blur.md, "Convolution by a PSF basis"). ``0`` (default):
+        the direct sum of M² taps per pixel, the frames of earlier versions bit for bit. In
+        (0, 0.5]: a low-rank basis of the frame's PSFs applied by FFT convolutions wherever
+        the cost model finds it cheaper, with every pixel PSF's l1 error at most this, so
+        each output pixel within ``blur_basis_tolerance × max|image|`` of the direct sum.
+        ``blur_info["random"]`` reports the choice, the basis size and the bound.
 
     Attributes
     ----------
@@ -314,7 +321,8 @@ class Simulator:
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
-                 depth_noise: str = "joint", near_object: str = "geometric"):
+                 depth_noise: str = "joint", near_object: str = "geometric",
+                 blur_basis_tolerance: float = 0.0):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -330,6 +338,11 @@ class Simulator:
         if method == "two_scale":
             method = "exact"
         blur_code = _choice("blur", blur, BLURS)
+        if isinstance(blur_basis_tolerance, bool) or not isinstance(blur_basis_tolerance, (int, float)):
+            raise TypeError(f"blur_basis_tolerance must be a number, got {type(blur_basis_tolerance).__name__}")
+        if not (0 <= blur_basis_tolerance <= 0.5):
+            raise ValueError(f"blur_basis_tolerance = {blur_basis_tolerance}: must be 0 (default: the direct sum) "
+                             "or in (0, 0.5]")
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -360,7 +373,8 @@ class Simulator:
                                 _int("refine_sub", refine_sub, 0), bool(measure_error), bool(profile), blur_code,
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
-                                None if self.wavelengths is None else list(self.wavelengths), *expo, near_code)
+                                None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
+                                float(blur_basis_tolerance))
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
@@ -425,6 +439,30 @@ class Simulator:
             error (one line).
         """
         return self._live().report()
+
+    def last_blur_basis(self) -> dict:
+        """How ``blur="random"`` convolved the last frame rendered (docs/blur.md, "Convolution by a
+        PSF basis").
+
+        Returns
+        -------
+        dict
+            ``convolution``: ``"basis"`` or ``"direct"``; ``basis_functions``: B, the basis PSFs
+            beyond the patches' average (-1: the direct sum); ``basis_error``: the bound, the
+            largest patch PSF's l1 residual (each output pixel is within it times max|image| of
+            the direct sum). Under concurrent renders, one of the last frames'.
+
+        Raises
+        ------
+        ValueError
+            If the plan's blur is not ``"random"``.
+        """
+        if self.blur != "random":
+            raise ValueError(f'last_blur_basis: the plan\'s blur is "{self.blur}", not "random"')
+        ri = self._live().blur_info["random"]
+        b = int(ri["basis_functions"])
+        return {"convolution": "basis" if b >= 0 else "direct", "basis_functions": b,
+                "basis_error": float(ri["basis_error"])}
 
     def blur_psfs(self, index: int, seed: int | None = None, *, raw_phase: bool = False,
                   phases: bool = False) -> dict:

@@ -103,6 +103,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
     if (r->k_pad_c) clReleaseKernel(r->k_pad_c);
     if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c);
     turb__rb_pooled_release(r);
+    turb__rb_basis_release(r);
     free(r);
 }
 
@@ -570,6 +571,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         size_t used = strlen(report);
         turb__rbf_report(r, report + used, report_size > used ? report_size - used : 0);
     }
+    if (o && (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, report, report_size)) != TURB_OK) goto fail;
     *out = r;
     return TURB_OK;
 fail:
@@ -601,6 +603,12 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random scratch)");
     }
     if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
+    int by_basis = 0;
+    if ((st = turb__rb_basis_launch(r, seed, index, frame, channels, r->scratch, &by_basis)) != TURB_OK) return st;
+    if (by_basis) {
+        cl_int e = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
+        return e == CL_SUCCESS ? TURB_OK : turb__cl_fail(e, "clEnqueueCopyBuffer (blur basis)");
+    }
     cl_int err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
                                       NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");

@@ -126,6 +126,8 @@ struct turb__blur_random {
     cl_mem dev_mean;
     cl_kernel k_pool_c;
     int kpc;
+    /* convolution by a PSF basis (blur_basis.c); NULL: the direct sum */
+    struct rb_basis *basis;
 };
 
 /* blur_random_rng.c */
@@ -164,5 +166,12 @@ turb_status turb__rb_pooled_setup(turb__blur_random *r);
 turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t index, int channels, cl_mem out);
 void turb__rb_pooled_keys(uint64_t seed, int64_t index, uint32_t k[2], double off[2]);
 void turb__rb_pooled_release(turb__blur_random *r);
+/* blur_basis.c: the convolution by a low-rank PSF basis. setup (after the layout's setup): tol > 0
+ * makes the basis state and appends to the report (tol <= 0: nothing); launch: frame (seed, index)
+ * from r->psf_host into out, *used = 0 where the direct sum must run instead. */
+turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, char *report, size_t report_size);
+turb_status turb__rb_basis_launch(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels,
+                                  cl_mem out, int *used);
+void turb__rb_basis_release(turb__blur_random *r);
 
 #endif

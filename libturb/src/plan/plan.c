@@ -49,6 +49,10 @@ static turb_status check_opts(const turb_opts *o)
     if (o->near_object == TURB_NEAR_OBJECT_RYTOV && o->wind)
         return turb__fail(TURB_ERR_UNSUPPORTED,
                           "opts.near_object = TURB_NEAR_OBJECT_RYTOV: frozen flow (opts.wind) has geometric layers only");
+    if (!(o->blur_basis_tolerance >= 0 && o->blur_basis_tolerance <= 0.5))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur_basis_tolerance = %g: must be 0 (default: the direct sum) or in (0, 0.5]",
+                          o->blur_basis_tolerance);
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
