@@ -153,6 +153,18 @@ def long_focal():
                        pixel_pitch=5e-6, height=4)
 
 
+def timed(sim, img, repeat, warm=1):
+    """Median wall time of `repeat` renders after `warm` warm-up frames (slow frames: one)."""
+    for i in range(warm):
+        sim.render(img, 1000 + i)
+    ts = []
+    for i in range(repeat):
+        t = time.perf_counter()
+        sim.render(img, i)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
 def bench_basis(ctx, a):
     """Tilt-only against random blur by the PSF basis (no wind, wind) and the direct sum, same run."""
     print()
@@ -173,9 +185,8 @@ def bench_basis(ctx, a):
             nonew = turb.Simulator(p, (h, w), blur="none", **kw, **wk)
             basw = turb.Simulator(p, (h, w), blur="random", blur_basis_tolerance=a.basis_tolerance, **kw, **wk)
             t0 = median_time(none, img, a.repeat)
-            t1 = median_time(bas, img, 2)
-            ri = bas.blur_info["random"]
-            t2 = median_time(basw, img, 2)
+            t1 = timed(bas, img, 2)
+            t2 = timed(basw, img, 1)
             t0w = median_time(nonew, img, a.repeat)
             t0b = median_time(none, img, a.repeat)
             tg = time.perf_counter()
@@ -183,7 +194,7 @@ def bench_basis(ctx, a):
             tg = time.perf_counter() - tg
             td, err = float("nan"), float("nan")
             got = bas.render(img, 3)
-            ri = bas.blur_info["random"]
+            ri = dict(bas.blur_info["random"], **bas.last_blur_basis())
             if a.basis_direct:
                 d = turb.Simulator(p, (h, w), blur="random", **kw)
                 t = time.perf_counter()

@@ -546,6 +546,12 @@ TURB_API void turb_sensor_default(turb_sensor *sensor);
  * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
 TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
 
+/* How blur = TURB_BLUR_RANDOM convolves when opts.blur_basis_tolerance > 0 (docs/blur.md). */
+typedef enum turb_blur_convolution {
+    TURB_BLUR_CONVOLUTION_AUTO = 0,  /* the cost model: the basis where cheaper, else the direct sum */
+    TURB_BLUR_CONVOLUTION_BASIS = 1  /* the basis for every frame */
+} turb_blur_convolution;
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -615,6 +621,9 @@ typedef struct turb_opts {
      * frame's pixel PSFs' l1 error <= this (so |out - direct| <= it x max|image|); see
      * turb_blur_random_info.basis_*. Ignored by the other blurs. */
     double blur_basis_tolerance;
+    /* with blur_basis_tolerance > 0: TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick
+     * per frame; TURB_BLUR_CONVOLUTION_BASIS takes the basis for every frame (tests, other devices). */
+    turb_blur_convolution blur_convolution;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

@@ -277,6 +277,9 @@ class Simulator:
         the cost model finds it cheaper, with every pixel PSF's l1 error at most this, so
         each output pixel within ``blur_basis_tolerance × max|image|`` of the direct sum.
         ``blur_info["random"]`` reports the choice, the basis size and the bound.
+    blur_convolution : {"auto", "basis"}, optional
+        With ``blur_basis_tolerance > 0``: ``"auto"`` (default) lets the cost model pick the
+        basis or the direct sum per frame; ``"basis"`` takes the basis for every frame.
 
     Attributes
     ----------
@@ -322,7 +325,7 @@ class Simulator:
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
                  depth_noise: str = "joint", near_object: str = "geometric",
-                 blur_basis_tolerance: float = 0.0):
+                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -343,6 +346,7 @@ class Simulator:
         if not (0 <= blur_basis_tolerance <= 0.5):
             raise ValueError(f"blur_basis_tolerance = {blur_basis_tolerance}: must be 0 (default: the direct sum) "
                              "or in (0, 0.5]")
+        conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -374,7 +378,7 @@ class Simulator:
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
-                                float(blur_basis_tolerance))
+                                float(blur_basis_tolerance), conv_code)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()

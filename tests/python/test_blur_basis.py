@@ -51,7 +51,7 @@ def _want(p, sim, none, img, t, seed):
 def test_basis_against_numpy_direct_sum(ctx, scene, shape, tol, truncated):
     p = {"short": _short, "fig10": lambda: turb.preset("fig10"), "long_focal": _long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper")
-    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, **kw)
+    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
     rng = np.random.default_rng(1)
     used, bounds = [], []
@@ -59,18 +59,16 @@ def test_basis_against_numpy_direct_sum(ctx, scene, shape, tol, truncated):
         img = rng.random(shape + (c,)).astype(np.float32)
         got = sim.render(img, 2)
         ri, fr = sim.blur_info["random"], sim.last_blur_basis()
-        assert ri["convolution"] == "basis"
-        # a frame whose PSFs need more basis PSFs than the cost model allows takes the direct sum
-        # (bound 0); at least the one-channel frame (the cheaper transforms) is by the basis
+        assert ri["convolution"] == "basis" and ri["basis_max"] == ri["patches"][0] * ri["patches"][1]
         used.append(fr["convolution"] == "basis")
-        assert fr["basis_error"] <= tol and (fr["basis_functions"] >= 0) == used[-1]
+        assert fr["basis_error"] <= tol and fr["basis_functions"] >= 0
         want = _want(p, sim, none, img, 2, 5)
         err = np.abs(got - want).max()
         print(scene, shape, c, ri["layout"], ri["support"], "B", fr["basis_functions"], "of", ri["patches"],
               "max", ri["basis_max"], "bound", fr["basis_error"], "err", err)
         assert err <= fr["basis_error"] * img.max() + FLOAT_SLOP
         bounds.append(fr["basis_error"])
-    assert used[0] and (bounds[0] > 1e-3 if truncated else bounds[0] < 1e-9)
+    assert all(used) and (bounds[0] > 1e-3 if truncated else bounds[0] < 1e-9)
     sim.close(), none.close()
 
 
@@ -80,7 +78,8 @@ def test_bound_is_the_residual_and_no_better_than_svd(ctx):
     basis of the same rank, whose largest l1 residual is the bound; and B is the smallest rank
     whose SVD l1 residual is not far below the tolerance (the greedy basis is near-optimal)."""
     p, shape, tol = _short(), (40, 52), 2e-3
-    sim = turb.Simulator(p, shape, context=ctx, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol)
+    sim = turb.Simulator(p, shape, context=ctx, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
+                         blur_convolution="basis")
     img = np.random.default_rng(0).random(shape + (1,)).astype(np.float32)
     sim.render(img, 2)
     ri = sim.blur_info["random"]
@@ -107,7 +106,7 @@ def test_bound_is_the_residual_and_no_better_than_svd(ctx):
 def test_wind_and_purity(ctx):
     p, shape, tol = turb.preset("fig10"), (40, 48), 3e-3
     kw = dict(context=ctx, seed=3, geometry="paper", wind=(0.5, 0.0), frame_rate=30.0, measure_error=False)
-    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, **kw)
+    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
     img = np.random.default_rng(4).random(shape + (3,)).astype(np.float32)
     a5 = sim.render(img, 5)
@@ -129,7 +128,8 @@ def test_wind_and_purity(ctx):
 def test_clfft(ctx):
     c = turb.Context(fft="clfft")
     p, shape, tol = _short(), (33, 40), 3e-3
-    sim = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol)
+    sim = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
+                         blur_convolution="basis")
     none = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="none")
     img = np.random.default_rng(2).random(shape + (3,)).astype(np.float32)
     got = sim.render(img, 1)
@@ -152,6 +152,19 @@ def test_tolerance_zero_is_the_direct_sum_bit_for_bit(ctx):
     a.close(), b.close()
 
 
+def test_cost_model_takes_the_direct_sum_on_small_frames(ctx):
+    """40 x 52, M = 32: 9 patch PSFs cost less by the direct sum (the cost model's basis_max for
+    RGB is below the 8 the frame needs): "auto" falls back, frame for frame the direct sum's bits."""
+    p, shape = _short(), (40, 52)
+    img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
+    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
+    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_basis_tolerance=0.1)
+    assert b.blur_info["random"]["basis_max"] < 8
+    assert np.array_equal(a.render(img, 1), b.render(img, 1))
+    assert b.last_blur_basis()["convolution"] == "direct"
+    a.close(), b.close()
+
+
 def test_bad_tolerance(ctx):
     p = _short()
     for bad in (-1e-3, 0.6, float("nan"), float("inf")):
@@ -159,6 +172,8 @@ def test_bad_tolerance(ctx):
             turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=bad)
     with pytest.raises(ValueError, match="not \"random\""):
         turb.Simulator(p, (16, 16), context=ctx, blur="mean").last_blur_basis()
+    with pytest.raises(ValueError, match="blur_convolution"):
+        turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=0.1, blur_convolution="fft")
     for bad in ("0.1", True, None):
         with pytest.raises(TypeError, match="blur_basis_tolerance"):
             turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=bad)
@@ -168,3 +183,6 @@ def test_bad_tolerance(ctx):
     d["cn2_profile"] = None
     with pytest.raises(Exception, match="blur_basis_tolerance"):
         _turb.Plan(ctx._ctx, d, 16, 16, 0, 1e-3, 0, 1, 3, False, False, 2, 1, blur_basis_tolerance=-1.0)
+    with pytest.raises(Exception, match="blur_convolution"):
+        _turb.Plan(ctx._ctx, d, 16, 16, 0, 1e-3, 0, 1, 3, False, False, 2, 1, blur_basis_tolerance=0.1,
+                   blur_convolution=7)

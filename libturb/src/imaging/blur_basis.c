@@ -20,7 +20,7 @@
  * the first B where max_p |e_p|_1 <= tol: the bound is measured on the actual residuals, not
  * predicted from singular values. A cost model (flops of the direct sum against the transforms,
  * per channel count) gives the largest B worth it; a frame whose PSFs need more takes the
- * direct sum. Frame t stays a pure function of (seed, t): B follows from the frame's PSFs. */
+ * direct sum (TURB_BLUR_CONVOLUTION_BASIS: never). Frame t stays a pure function of (seed, t): B follows from the frame's PSFs. */
 #include "imaging/blur_random_internal.h"
 
 #include <math.h>
@@ -65,7 +65,12 @@ void turb__rb_basis_release(turb__blur_random *r)
  * (or 5 with the pooled layout's mean) and C multiply-adds. Basis: per frame C image transforms,
  * ceil((B + 1) / 2) basis-pair transforms and C inverse transforms per pair, 5 N log2 N flops each
  * (Cooley-Tukey's count), the grid passes (~20 flops-worth per point each: place, product,
- * accumulate with its blend) and the host's Gram-Schmidt, 3 P M^2 per basis. */
+ * accumulate with its blend) and the host's Gram-Schmidt, 3 P M^2 per basis; all of it times
+ * RB_BASIS_EFFICIENCY, the direct kernel's flop rate over the transforms' measured at fig10
+ * 1024^2 RGB (2-core AMD EPYC, PoCL CPU device, FFTW: 24 s for the direct sum's 69 Gflop against
+ * 74 s for 267 transforms and passes, 152 Mflop each by this count: 5.5). */
+#define RB_BASIS_EFFICIENCY 5.5
+
 static double cost_direct(const turb__blur_random *r, int C)
 {
     double taps = (double)r->M * r->M, blend = r->layout == TURB_BLUR_LAYOUT_POOLED ? 5 : 4;
@@ -75,11 +80,12 @@ static double cost_direct(const turb__blur_random *r, int C)
 static double cost_basis(const turb__blur_random *r, const struct rb_basis *b, int C, int B)
 {
     double N = (double)b->Ny * b->Nx, pairs = (B + 2) / 2, ffts = C + pairs * (1 + C);
-    return ffts * N * 5 * log2(N) + (C + pairs * (1 + 2 * C)) * 20 * N + 3.0 * r->P * r->M * r->M * B +
-           (double)B * C * r->W * r->H * 10;
+    return RB_BASIS_EFFICIENCY * (ffts * N * 5 * log2(N) + (C + pairs * (1 + 2 * C)) * 20 * N +
+                                  3.0 * r->P * r->M * r->M * B + (double)B * C * r->W * r->H * 10);
 }
 
-turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, char *report, size_t report_size)
+turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_convolution how, char *report,
+                                 size_t report_size)
 {
     r->info.basis_max = r->info.basis_functions = -1;
     if (!(tol > 0)) return TURB_OK;
@@ -94,6 +100,7 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, char *report,
         double d = cost_direct(r, C);
         b->bmax[C] = -1;
         for (int B = 0; B <= P && cost_basis(r, b, C, B) < d; ++B) b->bmax[C] = B;
+        if (how == TURB_BLUR_CONVOLUTION_BASIS) b->bmax[C] = P; /* rank <= P: always met */
     }
     b->dev = malloc(sizeof(double) * P * MM), b->res = malloc(sizeof(double) * P * MM);
     b->q = malloc(sizeof(double) * (P + 1) * MM);

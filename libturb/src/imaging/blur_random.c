@@ -571,7 +571,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         size_t used = strlen(report);
         turb__rbf_report(r, report + used, report_size > used ? report_size - used : 0);
     }
-    if (o && (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, report, report_size)) != TURB_OK) goto fail;
+    if (o && (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, o->blur_convolution, report, report_size)) !=
+                 TURB_OK)
+        goto fail;
     *out = r;
     return TURB_OK;
 fail:

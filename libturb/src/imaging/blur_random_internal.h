@@ -167,9 +167,11 @@ turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t 
 void turb__rb_pooled_keys(uint64_t seed, int64_t index, uint32_t k[2], double off[2]);
 void turb__rb_pooled_release(turb__blur_random *r);
 /* blur_basis.c: the convolution by a low-rank PSF basis. setup (after the layout's setup): tol > 0
- * makes the basis state and appends to the report (tol <= 0: nothing); launch: frame (seed, index)
+ * makes the basis state (how: the cost model's choice, or the basis always) and appends to the
+ * report (tol <= 0: nothing); launch: frame (seed, index)
  * from r->psf_host into out, *used = 0 where the direct sum must run instead. */
-turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, char *report, size_t report_size);
+turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_convolution how, char *report,
+                                 size_t report_size);
 turb_status turb__rb_basis_launch(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels,
                                   cl_mem out, int *used);
 void turb__rb_basis_release(turb__blur_random *r);

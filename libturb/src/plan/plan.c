@@ -53,6 +53,11 @@ static turb_status check_opts(const turb_opts *o)
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.blur_basis_tolerance = %g: must be 0 (default: the direct sum) or in (0, 0.5]",
                           o->blur_basis_tolerance);
+    if (o->blur_convolution != TURB_BLUR_CONVOLUTION_AUTO && o->blur_convolution != TURB_BLUR_CONVOLUTION_BASIS)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur_convolution = %d: must be TURB_BLUR_CONVOLUTION_AUTO (0) or "
+                          "TURB_BLUR_CONVOLUTION_BASIS (1)",
+                          (int)o->blur_convolution);
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
