@@ -1001,6 +1001,21 @@ TURB_API turb_status turb_depth_plan_plane(const turb_depth_plan *plan, int p, c
  * S_pq / sqrt(S_pp S_qq) of turb_depth_spectrum). */
 TURB_API turb_status turb_depth_plan_coherence(const turb_depth_plan *plan, int p, int q, size_t n, const double *k,
                                                double *out);
+/* The per-pixel blend on the device (docs/depth.md, "Rendering"): the field at
+ * pixel i is sum_p weights[p * height * width + i] * field_p(i), summed over p in
+ * order in float32 (each product rounded, then added). weights: n_planes x height x
+ * width floats, finite, |w| <= 1e6, uploaded once (a later call replaces them);
+ * planes whose weights are all zero are not synthesised. Calls on one depth plan
+ * serialise on its lock. */
+TURB_API turb_status turb_depth_plan_set_weights(turb_depth_plan *plan, const float *weights);
+/* The blended field of frame index: out holds height x width x 2 floats [px].
+ * TURB_ERR_INVALID_ARG before turb_depth_plan_set_weights. */
+TURB_API turb_status turb_depth_plan_field(turb_depth_plan *plan, uint64_t seed, int64_t index, float *out);
+/* Frame index of image (height x width x channels floats, as turb_plan_render)
+ * warped by the blended field, which never leaves the device: the planes' fields,
+ * one blend pass and the warp. */
+TURB_API turb_status turb_depth_plan_render(turb_depth_plan *plan, uint64_t seed, int64_t index, int channels,
+                                            const float *image, turb_warp_method method, float *out);
 
 #ifdef __cplusplus
 }

@@ -2,7 +2,9 @@
  * plane 0 is bit for bit the flat plan of the scene at R_0 with the same seed (its
  * coherence row is (1)); every plane is a plan of its own range (sigma_px of the scene
  * moved there, params.c); frames are pure functions of (seed, index); the realised
- * coherence is 1 on the diagonal and within [-1, 1] (Cauchy-Schwarz). The Monte Carlo
+ * coherence is 1 on the diagonal and within [-1, 1] (Cauchy-Schwarz); the blend on the
+ * device equals the host sum of the planes' fields and its render the warp of that
+ * field, bit for bit. The Monte Carlo
  * against the two-range physics is in tests/python/test_depth_joint.py. */
 #include "turb.h"
 #include "check.h"
@@ -99,6 +101,46 @@ int main(void)
     int differs = 0;
     for (size_t i = 0; i < n; ++i) differs |= f[n + i] != f[i];
     CHECK(differs, "plane 1 differs from plane 0");
+    /* the blend on the device against the host sum of the planes' fields (f, frame 3) */
+    float *w = malloc(sizeof(float) * 3 * H * W), *b = malloc(sizeof(float) * n), img[H * W];
+    float *frame = malloc(sizeof(float) * H * W), *ref = malloc(sizeof(float) * H * W);
+    CHECK_INVALID(turb_depth_plan_field(dp, 42, 3, b), "set_weights"); /* before any weights */
+    CHECK_INVALID(turb_depth_plan_render(dp, 42, 3, 1, img, TURB_WARP_SCATTER, frame), "set_weights");
+    CHECK_INVALID(turb_depth_plan_set_weights(NULL, w), "plan");
+    CHECK_INVALID(turb_depth_plan_set_weights(dp, NULL), "weights");
+    CHECK_INVALID(turb_depth_plan_field(NULL, 42, 3, b), "plan");
+    CHECK_INVALID(turb_depth_plan_render(NULL, 42, 3, 1, img, TURB_WARP_SCATTER, frame), "plan");
+    for (int i = 0; i < H * W; ++i) {
+        /* pixel i: planes a = i % 3 and a + 1 (if any) with weights 0.7, 0.45 */
+        int a = i % 3;
+        img[i] = (float)((i * 37) % 101) / 101.0f;
+        for (int q = 0; q < 3; ++q) w[(size_t)q * H * W + i] = q == a ? 0.7f : q == a + 1 ? 0.45f : 0.0f;
+    }
+    w[5] = NAN;
+    CHECK_INVALID(turb_depth_plan_set_weights(dp, w), "weights[0][5]");
+    w[5] = 0.0f;
+    CHECK(turb_depth_plan_set_weights(dp, w) == TURB_OK, "set_weights: %s", turb_last_error());
+    CHECK_INVALID(turb_depth_plan_field(dp, 42, -1, b), "index");
+    CHECK_INVALID(turb_depth_plan_field(dp, 42, 3, NULL), "out");
+    CHECK_INVALID(turb_depth_plan_render(dp, 42, 3, 0, img, TURB_WARP_SCATTER, frame), "channels");
+    CHECK_INVALID(turb_depth_plan_render(dp, 42, 3, 1, img, (turb_warp_method)7, frame), "method");
+    CHECK_INVALID(turb_depth_plan_render(dp, 42, 3, 1, NULL, TURB_WARP_SCATTER, frame), "image");
+    CHECK(turb_depth_plan_field(dp, 42, 3, b) == TURB_OK, "field: %s", turb_last_error());
+    int same = 1;
+    for (size_t i = 0; i < n; ++i) {
+        float acc = 0.0f; /* plane order, each product rounded to float */
+        for (int q = 0; q < 3; ++q) {
+            volatile float term = w[(size_t)q * H * W + i / 2] * f[(size_t)q * n + i];
+            acc = acc + term;
+        }
+        same &= acc == b[i];
+    }
+    CHECK(same, "the device blend equals the host sum bit for bit");
+    CHECK(turb_depth_plan_render(dp, 42, 3, 1, img, TURB_WARP_SCATTER, frame) == TURB_OK, "render: %s",
+          turb_last_error());
+    CHECK(turb_warp(ctx, H, W, 1, img, b, TURB_WARP_SCATTER, ref) == TURB_OK, "warp");
+    CHECK(memcmp(frame, ref, sizeof(float) * H * W) == 0, "render = the warp of the blended field");
+    free(w), free(b), free(frame), free(ref);
     free(f), free(g), free(flat);
     turb_depth_plan_destroy(dp);
     turb_context_destroy(ctx);
