@@ -944,6 +944,55 @@ class DepthPlan {
         check(st);
         return out;
     }
+    // turb_depth_plan_set_weights: (P, H, W) float32 per-pixel weights of the planes
+    void set_weights(py::array_t<float, py::array::c_style | py::array::forcecast> w)
+    {
+        if (w.ndim() != 3 || w.shape(0) != P_ || w.shape(1) != H_ || w.shape(2) != W_)
+            throw py::value_error("weights must have shape (n_planes, height, width) of the depth plan");
+        const float *wp = w.data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = dp_ ? turb_depth_plan_set_weights(dp_, wp) : TURB_ERR_INVALID_ARG;
+        }
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        check(st);
+    }
+    py::array_t<float> field(uint64_t seed, int64_t index)
+    {
+        py::array_t<float> out({(py::ssize_t)H_, (py::ssize_t)W_, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = dp_ ? turb_depth_plan_field(dp_, seed, index, o) : TURB_ERR_INVALID_ARG;
+        }
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        check(st);
+        return out;
+    }
+    py::array_t<float> render(uint64_t seed, int64_t index,
+                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
+    {
+        if (image.ndim() != 3 || image.shape(0) != H_ || image.shape(1) != W_)
+            throw py::value_error("image must have shape (height, width, channels) of the depth plan");
+        int c = (int)image.shape(2);
+        py::array_t<float> out = page_aligned(H_, W_, c);
+        const float *in = image.data();
+        float *o = out.mutable_data();
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = dp_ ? turb_depth_plan_render(dp_, seed, index, c, in, (turb_warp_method)method, o)
+                     : TURB_ERR_INVALID_ARG;
+        }
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        check(st);
+        return out;
+    }
     const turb_plan *plane(int p) const
     {
         if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
@@ -1091,6 +1140,9 @@ PYBIND11_MODULE(_turb, m)
              py::arg("params"), py::arg("height"), py::arg("width"), py::arg("tolerance"), py::arg("measure_error"),
              py::arg("profile"), py::arg("ranges"))
         .def("fields", &DepthPlan::fields, py::arg("seed"), py::arg("index"))
+        .def("set_weights", &DepthPlan::set_weights, py::arg("weights"))
+        .def("field", &DepthPlan::field, py::arg("seed"), py::arg("index"))
+        .def("render", &DepthPlan::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
         .def("info", &DepthPlan::info, py::arg("p"))
         .def("report", &DepthPlan::report, py::arg("p"))
         .def("coherence", &DepthPlan::coherence, py::arg("p"), py::arg("q"), py::arg("k"))

@@ -419,6 +419,9 @@ class DepthSimulator:
                 if p > 0:
                     self._W[p] += np.where(a == p - 1, cb, 0.0).astype(np.float32)
         self._used = [p for p in range(P) if np.any(self._W[p] != 0)]
+        if self._dplan is not None:
+            # the blend runs on the device (turb_depth_plan_render): the weights go up once
+            self._dplan.set_weights(self._W)
         self.depth_error, self.depth_error_at = float("nan"), {}
         if measure_error and P:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
@@ -482,12 +485,9 @@ class DepthSimulator:
         from .simulator import _index, _seed
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
-        out = np.zeros(self.shape + (2,), np.float32)
         if self._dplan is not None:
-            fields = self._dplan.fields(s, index)
-            for p in self._used:
-                out += self._W[p][..., None] * fields[p]
-            return out
+            return self._dplan.field(s, index)
+        out = np.zeros(self.shape + (2,), np.float32)
         for p in self._used:
             out += self._W[p][..., None] * self._plane_field(p, s, index)
         return out
@@ -517,8 +517,13 @@ class DepthSimulator:
             raise ValueError(f"stages = {stages!r}: a depth scene renders the warp only (blur and sensor with "
                              "depth are not built)")
         f, restore = prepare_image(image, self.shape)
+        code = _WARP_METHODS[list(WARP_METHODS)[warp]]
+        if self._dplan is not None:
+            from .simulator import _index, _seed
+            s = self._seed if seed is None else _seed(seed)
+            return restore(self._dplan.render(s, _index(index), f, code))
         field = self.field(index, seed)
-        return restore(_turb.warp(self.context._ctx, f, field, _WARP_METHODS[list(WARP_METHODS)[warp]]))
+        return restore(_turb.warp(self.context._ctx, f, field, code))
 
     def frames(self, image, count: int, start: int = 0, method: str = "scatter") -> Iterator[tuple[int, np.ndarray]]:
         """Frames ``start .. start+count-1`` of ``image`` as ``(index, frame)``, each equal to :meth:`render`."""
