@@ -30,6 +30,7 @@ struct turb_depth_plan {
     int used[TURB_DEPTH_MAX_PLANES]; /* plane p has a non-zero weight somewhere */
     cl_kernel k_blend;
     turb__render_state render;
+    struct turb__depth_noise *noise; /* the planes' noises of a frame pair, drawn once for all planes */
 };
 
 /* The table's wavenumbers [rad/px]. Node 0 is k = 0: the origin of the wave lattice
@@ -155,6 +156,7 @@ void turb_depth_plan_destroy(turb_depth_plan *dp)
     if (!dp) return;
     if (dp->lock_ok) pthread_mutex_lock(&dp->lock); /* a blend in flight on another thread finishes first */
     for (int p = 0; p < dp->P; ++p) turb_plan_destroy(dp->planes ? dp->planes[p] : NULL);
+    turb__depth_noise_free(dp->noise);
     turb__render_state_release(&dp->render);
     if (dp->k_blend) clReleaseKernel(dp->k_blend);
     if (dp->weights) clReleaseMemObject(dp->weights);
@@ -309,10 +311,11 @@ turb_status turb_depth_plan_create(turb_context *ctx, const turb_params *params,
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth plan)");
         goto fail;
     }
+    st = turb__depth_noise_create(ts0, n_planes, &dp->noise);
     for (int p = 0; p < n_planes && st == TURB_OK; ++p) {
         for (int i = 0; i < dp->n_tab; ++i)
             for (int q = 0; q <= p; ++q) row[(size_t)i * (p + 1) + q] = dp->M[((size_t)i * n_planes + p) * n_planes + q];
-        st = turb__depth_joint_attach(dp->planes[p]->method, p, dp->n_tab, dp->k_tab, row);
+        st = turb__depth_joint_attach(dp->planes[p]->method, p, dp->n_tab, dp->k_tab, row, dp->noise);
         dp->planes[p]->cached_pair = -1;
     }
     free(row);
@@ -334,11 +337,11 @@ turb_status turb_depth_plan_fields(turb_depth_plan *dp, uint64_t seed, int64_t i
     if (!dp) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_fields: plan is NULL");
     if (!out) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_fields: out is NULL");
     size_t n = (size_t)dp->H * dp->W * 2;
-    for (int p = 0; p < dp->P; ++p) {
-        turb_status st = turb_plan_field(dp->planes[p], seed, index, out + (size_t)p * n);
-        if (st != TURB_OK) return st;
-    }
-    return TURB_OK;
+    turb_status st = TURB_OK;
+    pthread_mutex_lock(&dp->lock); /* the planes share their noises */
+    for (int p = 0; p < dp->P && st == TURB_OK; ++p) st = turb_plan_field(dp->planes[p], seed, index, out + (size_t)p * n);
+    pthread_mutex_unlock(&dp->lock);
+    return st;
 }
 
 turb_status turb_depth_plan_plane(const turb_depth_plan *dp, int p, const turb_plan **plane)

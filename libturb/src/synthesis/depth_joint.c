@@ -47,8 +47,48 @@ static float table_position(const double *t, int n, double k)
     return (float)lo + (float)((k - t[lo]) / (t[hi] - t[lo]));
 }
 
+turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, struct turb__depth_noise **out)
+{
+    turb_context *ctx = ts->env.ctx;
+    const turb__ts_design *d = &ts->d;
+    struct turb__depth_noise *z = calloc(1, sizeof *z);
+    if (!z) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: shared noise)");
+    z->n_streams = n_streams;
+    z->cells[0] = (cl_uint)((size_t)d->Mhx * d->Mhy), z->cells[1] = (cl_uint)((size_t)d->N * d->N);
+    turb_status st = TURB_OK;
+    for (int i = 0; i < 2 && st == TURB_OK; ++i) {
+        z->groups[i] = (z->cells[i] + 7) / 8;
+        size_t bytes = (size_t)n_streams * z->groups[i] * 32 * sizeof(float);
+        if (bytes > ctx->max_alloc) {
+            st = turb__fail(TURB_ERR_TOO_LARGE, "depth: the %d planes' noises need %zu bytes in one buffer, the "
+                            "device's largest allocation is %llu", n_streams, bytes,
+                            (unsigned long long)ctx->max_alloc);
+            break;
+        }
+        cl_int err;
+        z->z[i] = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, bytes, NULL, &err);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (depth: the planes' noises)");
+    }
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_draw", NULL, &z->k_draw);
+    if (st != TURB_OK) {
+        turb__depth_noise_free(z);
+        return st;
+    }
+    *out = z;
+    return TURB_OK;
+}
+
+void turb__depth_noise_free(struct turb__depth_noise *z)
+{
+    if (!z) return;
+    for (int i = 0; i < 2; ++i)
+        if (z->z[i]) clReleaseMemObject(z->z[i]);
+    if (z->k_draw) clReleaseKernel(z->k_draw);
+    free(z);
+}
+
 turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, const double *k_tab,
-                                     const double *mix)
+                                     const double *mix, struct turb__depth_noise *noise)
 {
     if (ts->flow) return turb__fail(TURB_ERR_INVALID_ARG, "depth: the joint draw of range planes needs independent "
                                                        "frames (frozen flow with depth is not built)");
@@ -62,6 +102,11 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
     turb_status st;
     if (!j) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: joint draw)");
     j->plane = plane;
+    j->noise = noise;
+    if (!noise || plane >= noise->n_streams) {
+        st = turb__fail(TURB_ERR_INTERNAL, "depth: plane %d has no shared noise", plane);
+        goto out;
+    }
     if ((st = turb__ts_block_wavenumbers(ts, &k, &n)) != TURB_OK) goto out;
     const turb__ts_design *d = &ts->d;
     size_t part[3] = {(size_t)d->Mhx * d->Mhy, (size_t)d->N * d->N, (size_t)ts->side * ts->side}, off = 0;
@@ -105,23 +150,45 @@ out:
     return st;
 }
 
+/* Streams drawn .. plane of (seed, pair) into the shared noise, unless drawn already
+ * (by a nearer plane of the same frame pair). */
+static turb_status draw_streams(struct turb__depth_noise *z, cl_command_queue q, uint64_t seed, int64_t pair,
+                                int plane)
+{
+    if (z->seed != seed || z->pair != pair || z->drawn == 0) z->drawn = 0, z->seed = seed, z->pair = pair;
+    if (z->drawn > plane) return TURB_OK;
+    cl_ulong s = seed, pr = (cl_ulong)pair, first[2] = {0, z->cells[0]};
+    cl_uint q0 = (cl_uint)z->drawn, q1 = (cl_uint)plane + 1;
+    for (int i = 0; i < 2; ++i) {
+        size_t g[2] = {z->groups[i], (size_t)(plane + 1 - z->drawn)};
+        turb_status st = TURB_LAUNCH(q, z->k_draw, 2, g, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[i]),
+                                     TURB_ARG(first[i]), TURB_ARG(q0), TURB_ARG(q1), TURB_ARG(z->groups[i]), TURB_ARG(z->z[i]));
+        if (st != TURB_OK) {
+            z->drawn = 0;
+            return st;
+        }
+    }
+    z->drawn = plane + 1;
+    return TURB_OK;
+}
+
 turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t pair)
 {
     struct turb__depth_joint *j = ts->joint;
+    struct turb__depth_noise *z = j->noise;
     cl_command_queue q = ts->env.ctx->queue;
-    const turb__ts_design *d = &ts->d;
-    size_t n_hi = (size_t)d->Mhx * d->Mhy, n_lo = (size_t)d->N * d->N;
-    cl_ulong s = seed, pr = (cl_ulong)pair, first_hi = 0, first_lo = n_hi;
-    cl_uint cells_hi = (cl_uint)n_hi, cells_lo = (cl_uint)n_lo, plane = (cl_uint)j->plane;
-    cl_uint first_w = (cl_uint)(n_hi + n_lo), nw = (cl_uint)(ts->side * ts->side);
-    size_t g_hi = (n_hi + 7) / 8, g_lo = (n_lo + 7) / 8, gw = nw;
+    cl_ulong s = seed, pr = (cl_ulong)pair;
+    cl_uint plane = (cl_uint)j->plane;
+    cl_uint first_w = z->cells[0] + z->cells[1], nw = (cl_uint)(ts->side * ts->side);
+    size_t g_hi = z->groups[0], g_lo = z->groups[1], gw = nw;
     turb_status st;
-    if ((st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_hi), TURB_ARG(ts->filt),
-                          TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane), TURB_ARG(j->w[0]),
-                          TURB_ARG(j->stride[0]))) ||
-        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(cells_lo), TURB_ARG(ts->lfilt),
-                          TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane), TURB_ARG(j->w[1]),
-                          TURB_ARG(j->stride[1]))) ||
+    if ((st = draw_streams(z, q, seed, pair, j->plane)) ||
+        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(z->cells[0]), TURB_ARG(ts->filt), TURB_ARG(ts->ex),
+                          TURB_ARG(ts->ey), TURB_ARG(plane), TURB_ARG(j->w[0]), TURB_ARG(j->stride[0]),
+                          TURB_ARG(z->z[0]), TURB_ARG(z->groups[0]))) ||
+        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(z->cells[1]), TURB_ARG(ts->lfilt), TURB_ARG(ts->lx),
+                          TURB_ARG(ts->ly), TURB_ARG(plane), TURB_ARG(j->w[1]), TURB_ARG(j->stride[1]),
+                          TURB_ARG(z->z[1]), TURB_ARG(z->groups[1]))) ||
         (st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
                           TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w[2]),
                           TURB_ARG(j->stride[2]))))
