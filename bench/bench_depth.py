@@ -5,9 +5,13 @@ The scene is fig10 (L = 2000 m) seen over a ground plane whose ranges span 10x
 ground at 0.1 L and the top row just beyond L, where pixels take the field at L). The flat frame is the same
 scene at one range L with the same geometry ("spherical") and tolerance: the fastest
 sensible baseline, since depth is built from such plans. Both render RGB (host image in,
-host frame out, scatter warp) after two warm-up frames; times are medians of --repeat.
+host frame out, scatter warp) after two warm-up frames; times are medians of --repeat
+(frames 2p and 2p + 1 share one synthesis, in both). "joint" renders on the device (the
+planes' fields, one blend pass, the warp); "shared" and "slabs" blend on the host.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
-physics), plan times and the ratio. Asserts nothing.
+physics), plan times, memory (the process's peak resident set after each plan: on a CPU
+device this holds the device buffers; and the planes' device-memory estimate plus the
+depth buffers) and the ratio. Asserts nothing.
 
 Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs] [--repeat 7]
 """
@@ -16,6 +20,7 @@ import argparse
 import math
 import os
 import platform
+import resource
 import statistics
 import time
 
@@ -46,12 +51,28 @@ def median_time(sim, img, repeat):
     return statistics.median(ts)
 
 
+def peak_mib():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def depth_mib(sim, n):
+    """Device memory of a depth scene [MiB]: its planes' plan estimates plus, for "joint", the
+    depth plan's own buffers (the planes' fields and noises, weights, blended field)."""
+    planes = sum(s.info["memory_device"] for s in sim._plane_sims)
+    extra = 0
+    if sim.depth_noise == "joint":
+        P, i = len(sim.planes), sim._plane_sims[0].info
+        cells = i["grid_height"] * i["grid_width"] + i["coarse_grid"] ** 2
+        extra = 4 * (P * n * n * 2 + n * n * 2 + P * n * n + P * cells * 4 + P * (P + 1) // 2 * cells)
+    return (planes + extra) / 2**20
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--noise", default="joint,shared", help="comma list of depth_noise modes (joint, shared, slabs)")
+    ap.add_argument("--noise", default="joint", help="comma list of depth_noise modes (joint, shared, slabs)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
     ctx = turb.Context()
@@ -59,7 +80,8 @@ def main():
     n = a.size
     d = depth_map(p, n)
     img = np.random.default_rng(0).random((n, n, 3)).astype(np.float32)
-    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus")
+    print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
+          f"load average {os.getloadavg()[0]:.1f} at the start")
     print(f"scene fig10, {n}x{n} RGB, ground plane: ranges {d.min():.0f} m .. {min(d.max(), p.distance):.0f} m "
           f"(L = {p.distance:.0f} m; {np.mean(d >= p.distance):.0%} of pixels at or beyond L)")
     t = time.perf_counter()
@@ -67,10 +89,11 @@ def main():
     tc = time.perf_counter() - t
     t0 = median_time(flat, img, a.repeat)
     print(f"flat (spherical, one range): {t0 * 1e3:.1f} ms/frame, plan {tc:.1f} s, "
-          f"covariance error {flat.covariance_error:.2g}")
+          f"covariance error {flat.covariance_error:.2g}, device memory {flat.info['memory_device'] / 2**20:.0f} MiB "
+          f"(estimate), peak RSS {peak_mib():.0f} MiB")
     print("| noise | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
-          "| ratio to flat |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| ratio to flat | device memory [MiB] | peak RSS [MiB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for noise in a.noise.split(","):
         for spec in a.planes.split(","):
             kw = {} if spec == "auto" else {"depth_planes": int(spec)}
@@ -81,10 +104,12 @@ def main():
             t1 = median_time(sim, img, a.repeat)
             print(f"| {noise} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
                   f"| {sim.info['depth_syntheses']} | {sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | "
-                  f"{tc:.1f} | {t1 * 1e3:.1f} | {t1 / t0:.2f} |")
+                  f"{tc:.1f} | {t1 * 1e3:.1f} | {t1 / t0:.2f} | {depth_mib(sim, n):.0f} | {peak_mib():.0f} |")
             if not a.no_physics:
                 print(f"  worst pair vs physics: {sim.depth_error_at}")
             sim.close()
+    t0b = median_time(flat, img, a.repeat)
+    print(f"flat again at the end: {t0b * 1e3:.1f} ms/frame (the ratios use the first, {t0 * 1e3:.1f})")
     flat.close()
 
 

@@ -11,9 +11,11 @@
  * every plane is marginally its flat field, and plane 0 is the flat field of
  * seed itself bit for bit (M_00 = 1).
  *
- * The P noises of a frame pair are drawn once for all planes (depth_joint_draw,
- * into a buffer the planes share), so a depth frame draws P noises per cell,
- * not the P(P + 1)/2 that each plane drawing its own streams would.
+ * The P noises of a frame pair are drawn once for all planes into a buffer the
+ * planes share: plane p draws its own stream p (and stores it for the farther
+ * planes) and reads streams 0 .. p - 1, which the nearer planes of the pair
+ * stored (or depth_joint_draw, when plane p comes first). So a depth frame draws
+ * P noises per cell, not the P(P + 1)/2 of each plane drawing its own streams.
  *
  * M is tabulated on the host at a set of wavenumbers and interpolated there
  * to every cell (plan work): w[q * stride + c] is entry q of the cell's unit row
@@ -39,19 +41,27 @@ __kernel void depth_joint_draw(ulong seed, ulong pair, uint n_cells, ulong first
     z[o] = x0, z[o + 1] = x1, z[o + 2] = x2, z[o + 3] = x3;
 }
 
-/* As synth_apply_filter (filt: Fxx, Fxy, Fyy per cell), with the mixed noise of
- * the drawn streams z (depth_joint_draw): eight cells per work-item, their
- * weights one float8 per stream. */
-__kernel void depth_joint_filter(uint n_cells, __global const float4 *filt, __global float2 *ex, __global float2 *ey,
-                                 uint plane, __global const float *w, uint stride, __global const float8 *z,
-                                 uint n_groups)
+/* As synth_apply_filter (filt: Fxx, Fxy, Fyy per cell), with the mixed noise:
+ * streams 0 .. plane - 1 read from z (drawn by nearer planes of the same frame
+ * pair, or by depth_joint_draw), the plane's own stream drawn here and, with
+ * store, written to z for the farther planes. Eight cells per work-item, their
+ * weights one float8 per stream; the sum runs over q in order. */
+__kernel void depth_joint_filter(ulong seed, ulong pair, uint n_cells, __global const float4 *filt,
+                                 __global float2 *ex, __global float2 *ey, ulong first_block, uint plane,
+                                 __global const float *w, uint stride, __global float8 *z, uint n_groups, uint store)
 {
     uint g = get_global_id(0), c0 = g * 8;
     if (c0 >= n_cells) return;
     float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
     for (uint q = 0; q <= plane; ++q) {
+        float8 x0, x1, x2, x3;
         size_t o = ((size_t)q * n_groups + g) * 4;
-        float8 x0 = z[o], x1 = z[o + 1], x2 = z[o + 2], x3 = z[o + 3];
+        if (q < plane) {
+            x0 = z[o], x1 = z[o + 1], x2 = z[o + 2], x3 = z[o + 3];
+        } else {
+            turb_gauss4x8(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x0, &x1, &x2, &x3);
+            if (store) z[o] = x0, z[o + 1] = x1, z[o + 2] = x2, z[o + 3] = x3;
+        }
         float8 m = vload8(0, w + (size_t)q * stride + c0);
         y0 += m * x0, y1 += m * x1, y2 += m * x2, y3 += m * x3;
     }

@@ -36,7 +36,7 @@ def host_blend(W, fields):
 
 
 def bands(p):
-    """Five bands: at the camera, on plane 0, between planes 0 and 1, between 1 and 2, beyond L."""
+    """Bands: at the camera, on plane 0 (0.1 L), between the planes, beyond L (on plane 1)."""
     L = p.distance
     d = np.empty(SHAPE)
     for i, r in enumerate([0.0, 0.1 * L, 0.2 * L, 0.55 * L, 3 * L, 0.1 * L, 0.7 * L]):
@@ -47,10 +47,10 @@ def bands(p):
 def test_device_blend_equals_the_host_blend(p, ctx):
     """Field and frame of the device blend against the host blend of the planes' fields
     and the host warp of it: equal to float32 rounding (measured: bit for bit)."""
-    sim = turb.Simulator(p, SHAPE, depth=bands(p), context=ctx, measure_error=False, depth_planes=3, seed=5)
+    sim = turb.Simulator(p, SHAPE, depth=bands(p), context=ctx, measure_error=False, depth_planes=2, seed=5)
     img = np.random.default_rng(1).random(SHAPE + (3,)).astype(np.float32)
     W = sim._W
-    assert W.shape[0] == 3 and np.count_nonzero(W[:, :, 16:24]) == 2 * SHAPE[0] * 8  # two planes per pixel in between
+    assert W.shape[0] == 2 and np.count_nonzero(W[:, :, 16:24]) == 2 * SHAPE[0] * 8  # two planes per pixel in between
     for t in (0, 1, 6):
         ref = host_blend(W, sim.plane_fields(t))
         f = sim.field(t)
@@ -67,8 +67,9 @@ def test_device_blend_equals_the_host_blend(p, ctx):
 
 
 def test_one_plane_weighted_gives_that_plane(p, ctx):
-    """Every pixel on one plane of three: that plane's field bit for bit, though the planes
-    with zero weights draw nothing; on plane 0, the flat spherical scene of the same seed."""
+    """Every pixel on one plane of three: that plane's field bit for bit, whichever planes are
+    synthesised before it (the planes share their noise streams); on plane 0, the flat
+    spherical scene of the same seed."""
     L = p.distance
     R = [0.1 * L, 0.3 * L, L]
     d = dict(p._inputs)
@@ -79,6 +80,14 @@ def test_one_plane_weighted_gives_that_plane(p, ctx):
     dp.set_weights(W)
     # plane 1 mixes the noises of streams 0 and 1 (the joint draw): its own field is the reference
     np.testing.assert_array_equal(dp.field(7, 2), dp.fields(7, 2)[1])
+    # plane 2 alone, asked first (streams 0 and 1 drawn for it), against the planes drawn in
+    # order after another pair (plane 2 then reads the streams the nearer planes stored)
+    W[:] = 0
+    W[2] = 1.0
+    dp.set_weights(W)
+    first = dp.field(11, 4)
+    dp.fields(11, 6)
+    np.testing.assert_array_equal(first, dp.fields(11, 4)[2])
     W[:] = 0
     W[0] = 1.0
     dp.set_weights(W)

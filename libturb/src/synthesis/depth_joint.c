@@ -150,25 +150,26 @@ out:
     return st;
 }
 
-/* Streams drawn .. plane of (seed, pair) into the shared noise, unless drawn already
- * (by a nearer plane of the same frame pair). */
+/* Streams 0 .. upto - 1 of (seed, pair) in the shared noise: those not stored yet
+ * (a plane asked before the nearer ones of its pair) are drawn here. */
 static turb_status draw_streams(struct turb__depth_noise *z, cl_command_queue q, uint64_t seed, int64_t pair,
-                                int plane)
+                                int upto)
 {
-    if (z->seed != seed || z->pair != pair || z->drawn == 0) z->drawn = 0, z->seed = seed, z->pair = pair;
-    if (z->drawn > plane) return TURB_OK;
+    if (z->seed != seed || z->pair != pair) z->drawn = 0, z->seed = seed, z->pair = pair;
+    if (z->drawn >= upto) return TURB_OK;
     cl_ulong s = seed, pr = (cl_ulong)pair, first[2] = {0, z->cells[0]};
-    cl_uint q0 = (cl_uint)z->drawn, q1 = (cl_uint)plane + 1;
+    cl_uint q0 = (cl_uint)z->drawn, q1 = (cl_uint)upto;
     for (int i = 0; i < 2; ++i) {
-        size_t g[2] = {z->groups[i], (size_t)(plane + 1 - z->drawn)};
+        size_t g[2] = {z->groups[i], (size_t)(upto - z->drawn)};
         turb_status st = TURB_LAUNCH(q, z->k_draw, 2, g, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[i]),
-                                     TURB_ARG(first[i]), TURB_ARG(q0), TURB_ARG(q1), TURB_ARG(z->groups[i]), TURB_ARG(z->z[i]));
+                                     TURB_ARG(first[i]), TURB_ARG(q0), TURB_ARG(q1), TURB_ARG(z->groups[i]),
+                                     TURB_ARG(z->z[i]));
         if (st != TURB_OK) {
             z->drawn = 0;
             return st;
         }
     }
-    z->drawn = plane + 1;
+    z->drawn = upto;
     return TURB_OK;
 }
 
@@ -177,22 +178,30 @@ turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t
     struct turb__depth_joint *j = ts->joint;
     struct turb__depth_noise *z = j->noise;
     cl_command_queue q = ts->env.ctx->queue;
-    cl_ulong s = seed, pr = (cl_ulong)pair;
-    cl_uint plane = (cl_uint)j->plane;
+    int p = j->plane;
+    cl_ulong s = seed, pr = (cl_ulong)pair, first_hi = 0, first_lo = z->cells[0];
+    cl_uint plane = (cl_uint)p;
     cl_uint first_w = z->cells[0] + z->cells[1], nw = (cl_uint)(ts->side * ts->side);
     size_t g_hi = z->groups[0], g_lo = z->groups[1], gw = nw;
     turb_status st;
-    if ((st = draw_streams(z, q, seed, pair, j->plane)) ||
-        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(z->cells[0]), TURB_ARG(ts->filt), TURB_ARG(ts->ex),
-                          TURB_ARG(ts->ey), TURB_ARG(plane), TURB_ARG(j->w[0]), TURB_ARG(j->stride[0]),
-                          TURB_ARG(z->z[0]), TURB_ARG(z->groups[0]))) ||
-        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(z->cells[1]), TURB_ARG(ts->lfilt), TURB_ARG(ts->lx),
-                          TURB_ARG(ts->ly), TURB_ARG(plane), TURB_ARG(j->w[1]), TURB_ARG(j->stride[1]),
-                          TURB_ARG(z->z[1]), TURB_ARG(z->groups[1]))) ||
+    if ((st = draw_streams(z, q, seed, pair, p)) != TURB_OK) return st;
+    /* the plane's own stream goes to the buffer when it is not there yet and a farther plane reads it */
+    cl_uint store = z->drawn == p && p + 1 < z->n_streams;
+    if ((st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[0]),
+                          TURB_ARG(ts->filt), TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane),
+                          TURB_ARG(j->w[0]), TURB_ARG(j->stride[0]), TURB_ARG(z->z[0]), TURB_ARG(z->groups[0]),
+                          TURB_ARG(store))) ||
+        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[1]),
+                          TURB_ARG(ts->lfilt), TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane),
+                          TURB_ARG(j->w[1]), TURB_ARG(j->stride[1]), TURB_ARG(z->z[1]), TURB_ARG(z->groups[1]),
+                          TURB_ARG(store))) ||
         (st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
                           TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w[2]),
-                          TURB_ARG(j->stride[2]))))
+                          TURB_ARG(j->stride[2])))) {
+        z->drawn = 0;
         return st;
+    }
+    if (store) z->drawn = p + 1;
     return TURB_OK;
 }
 
