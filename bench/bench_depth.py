@@ -6,7 +6,9 @@ ground at 0.1 L and the top row just beyond L, where pixels take the field at L)
 scene at one range L with the same geometry ("spherical") and tolerance: the fastest
 sensible baseline, since depth is built from such plans. Both render RGB (host image in,
 host frame out, scatter warp) after two warm-up frames; times are medians of --repeat
-(frames 2p and 2p + 1 share one synthesis, in both). "joint" renders on the device (the
+(frames 2p and 2p + 1 share one synthesis, in both), the depth frames rendered in turn
+with flat frames so that both see the same load (the machine may be shared), and the
+ratio is the median of the per-round ratios. "joint" renders on the device (the
 planes' fields, one blend pass, the warp); "shared" and "slabs" blend on the host.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
 physics), plan times, memory (the process's peak resident set after each plan: on a CPU
@@ -38,6 +40,20 @@ def depth_map(p, n):
     h = 0.99 * 2 * half / (1 / (0.1 * p.distance) - 1 / p.distance)
     tilt = math.asin(h / (0.1 * p.distance)) - half
     return turb.ground_plane_depth((n, n), f, px, h, tilt, sky=1e9)
+
+
+def interleaved_times(a, b, img, repeat):
+    """Medians of a's and b's frame times and of their per-round ratio, the two rendered in
+    turn (frames 2 + i of each) so that both see the same load."""
+    for i in range(2):
+        a.render(img, i), b.render(img, i)
+    ta, tb = [], []
+    for i in range(repeat):
+        for sim, ts in ((a, ta), (b, tb)):
+            t = time.perf_counter()
+            sim.render(img, 2 + i)
+            ts.append(time.perf_counter() - t)
+    return statistics.median(ta), statistics.median(tb), statistics.median([y / x for x, y in zip(ta, tb)])
 
 
 def median_time(sim, img, repeat):
@@ -92,8 +108,8 @@ def main():
           f"covariance error {flat.covariance_error:.2g}, device memory {flat.info['memory_device'] / 2**20:.0f} MiB "
           f"(estimate), peak RSS {peak_mib():.0f} MiB")
     print("| noise | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
-          "| ratio to flat | device memory [MiB] | peak RSS [MiB] |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| flat frame, interleaved [ms] | ratio to flat (median per round) | device memory [MiB] | peak RSS [MiB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for noise in a.noise.split(","):
         for spec in a.planes.split(","):
             kw = {} if spec == "auto" else {"depth_planes": int(spec)}
@@ -101,15 +117,16 @@ def main():
             sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics,
                                  depth_noise=noise, **kw)
             tc = time.perf_counter() - t
-            t1 = median_time(sim, img, a.repeat)
+            tf, t1, ratio = interleaved_times(flat, sim, img, a.repeat)
             print(f"| {noise} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
                   f"| {sim.info['depth_syntheses']} | {sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | "
-                  f"{tc:.1f} | {t1 * 1e3:.1f} | {t1 / t0:.2f} | {depth_mib(sim, n):.0f} | {peak_mib():.0f} |")
+                  f"{tc:.1f} | {t1 * 1e3:.1f} | {tf * 1e3:.1f} | {ratio:.2f} | {depth_mib(sim, n):.0f} | "
+                  f"{peak_mib():.0f} |")
             if not a.no_physics:
                 print(f"  worst pair vs physics: {sim.depth_error_at}")
             sim.close()
     t0b = median_time(flat, img, a.repeat)
-    print(f"flat again at the end: {t0b * 1e3:.1f} ms/frame (the ratios use the first, {t0 * 1e3:.1f})")
+    print(f"flat alone again at the end: {t0b * 1e3:.1f} ms/frame (at the start {t0 * 1e3:.1f})")
     flat.close()
 
 

@@ -510,7 +510,10 @@ class DepthSimulator:
             np.zeros((0,) + self.shape + (2,), np.float32)
 
     def render(self, image, index, method="scatter", seed=None, stages=None):
-        """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`."""
+        """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`.
+
+        With ``"joint"`` the blend and the warp run on the device (``turb_depth_plan_render``).
+        """
         from .simulator import _choice, WARP_METHODS
         warp = _choice("method", method, WARP_METHODS)
         if stages is not None and tuple(stages) != ("warp",):
