@@ -7,7 +7,7 @@
  * plane, so planes that no pixel uses need no field. */
 #pragma OPENCL FP_CONTRACT OFF
 
-__kernel void depth_blend(uint n_pixels, uint n_planes, uint plane_stride, __global const float2 *fields,
+__kernel void depth_blend_planes(uint n_pixels, uint n_planes, uint plane_stride, __global const float2 *fields,
                           __global const float *w, __global float2 *out)
 {
     uint i = get_global_id(0);

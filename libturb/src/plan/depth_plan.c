@@ -194,7 +194,7 @@ static turb_status blend_buffers(turb_depth_plan *dp, turb_context *ctx)
         clReleaseMemObject(dp->planes[p]->out);
         dp->planes[p]->out = sub;
     }
-    return turb__kernel_create(ctx, "depth_blend.cl", "depth_blend", NULL, &dp->k_blend);
+    return turb__kernel_create(ctx, "depth_blend.cl", "depth_blend_planes", NULL, &dp->k_blend);
 }
 
 /* The plans' grid design: planes that share it filter the same cells. */
