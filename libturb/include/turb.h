@@ -384,6 +384,13 @@ typedef struct turb_flow_layer {
     /* rigid: white noises per layer position, 1 (rank one) or 2 (the pixel grid folds
      * aliases: a rank-two cell power); 0 when not rigid */
     int rigid_noises;
+    /* rigid, aliases folded, a wind along an axis or a diagonal: the pairs of alias groups
+     * +-m (the aliases n with phase 2 pi m lam t, d = lam (a, b)) moved with their own
+     * phase; 0: none. alias_rest: the alias power still moved with its cell's phase
+     * (units of sigma^2; its error on the space-time covariance is at most twice that),
+     * -1 where the wind is along neither axis nor a diagonal (all lumped). */
+    int alias_pairs;
+    double alias_rest;
 } turb_flow_layer;
 
 /* The n_layers layers of a plan with opts.wind (n >= that; out[0 .. n_layers-1]).

@@ -705,6 +705,8 @@ class Plan {
             if (L[j].rigid)
                 d["window_frames"] = L[j].epoch_frames, d["reach_px"] = L[j].reach_px,
                 d["rigid_noises"] = L[j].rigid_noises;
+                d["alias_groups"] = L[j].alias_pairs;
+                d["alias_rest"] = L[j].alias_rest;
             d["epoch_frames"] = L[j].epoch_frames;
             d["wrap_limited"] = (bool)L[j].wrap_limited;
             d["epoch_frames_coarse"] = L[j].epoch_frames_coarse;

@@ -24,19 +24,21 @@
 #define FOLD_PAD 2   /* nodes beyond +-pi on each side (the 4-tap stencil at +-pi) */
 #define FOLD_N (FOLD_T + 2 * FOLD_PAD + 1)
 
-static void far_sum(const turb__s_table *t, int na, double kx, double ky, double P[3])
+/* line = NULL: every n; else only the n on the line a n_x + b n_y = m (line = {a, b, m}). */
+static void far_sum(const turb__s_table *t, int na, const int *line, double kx, double ky, double P[3])
 {
     P[0] = P[1] = P[2] = 0;
     for (int ny = -na; ny <= na; ++ny)
         for (int nx = -na; nx <= na; ++nx) {
             if (abs(nx) <= 1 && abs(ny) <= 1) continue;
+            if (line && line[0] * nx + line[1] * ny != line[2]) continue;
             double qx = kx + TURB_TWO_PI * nx, qy = ky + TURB_TWO_PI * ny, q2 = qx * qx + qy * qy;
             double g = turb__s_table_eval(t, sqrt(q2)) / q2;
             P[0] += g * qx * qx, P[1] += g * qx * qy, P[2] += g * qy * qy;
         }
 }
 
-turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias)
+static turb_status build(turb__alias_far *a, const turb__s_table *t, int n_alias, const int *line)
 {
     a->F = NULL;
     a->n = 0;
@@ -48,8 +50,18 @@ turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, in
     if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
     for (int iy = 0; iy < FOLD_N; ++iy)
         for (int ix = 0; ix < FOLD_N; ++ix)
-            far_sum(t, n_alias, a->k0 + a->h * ix, a->k0 + a->h * iy, a->F + 3 * (iy * FOLD_N + ix));
+            far_sum(t, n_alias, line, a->k0 + a->h * ix, a->k0 + a->h * iy, a->F + 3 * (iy * FOLD_N + ix));
     return TURB_OK;
+}
+
+turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias)
+{
+    return build(a, t, n_alias, NULL);
+}
+
+turb_status turb__alias_far_build_line(turb__alias_far *a, const turb__s_table *t, int n_alias, int ax, int by, int m)
+{
+    return build(a, t, n_alias, (const int[]){ax, by, m});
 }
 
 /* 4-point Lagrange weights at fractional position f in [0, 1) of nodes -1, 0, 1, 2. */

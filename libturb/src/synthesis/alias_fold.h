@@ -14,6 +14,10 @@ typedef struct {
 /* Tabulates sum_{2 <= max(|n_x|, |n_y|) <= n_alias} S(|q|) qhat qhat^T, q = k + 2 pi n,
  * (nothing for n_alias < 2). */
 turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias);
+/* The same sum restricted to the aliases of one temporal phase group, the n on the line
+ * ax n_x + by n_y = m (docs/frozen_flow.md, "Alias phase groups"). The interpolation is
+ * linear in the table, so the groups' tables add up to the whole one's up to rounding. */
+turb_status turb__alias_far_build_line(turb__alias_far *a, const turb__s_table *t, int n_alias, int ax, int by, int m);
 /* Adds the interpolated far sum at (kx, ky), |kx|, |ky| <= pi, to P. */
 void turb__alias_far_add(const turb__alias_far *a, double kx, double ky, double P[3]);
 void turb__alias_far_free(turb__alias_far *a);

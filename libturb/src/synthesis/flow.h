@@ -75,7 +75,9 @@ typedef struct turb__flow {
      * [k_lo, k_hi], the lag beyond which its covariance is taken as 0 */
     turb__s_table fine_S[TURB_FLOW_MAX_LAYERS];
     double fine_k_lo, fine_k_hi, fine_lag_max;
-    char report[512];
+    /* boiling 0: the fold's groups of equal temporal phase moved apart (flow_alias.c); NULL: none */
+    struct turb__flow_alias *alias;
+    char report[768];
 } turb__flow;
 
 /* 1 (and *fx) when env's options ask for frozen flow, else 0 (builds the layers: for the

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "core/launch.h"
+#include "synthesis/flow_alias.h"
 #include "synthesis/two_scale.h"
 
 static turb_status buffer(turb_context *ctx, cl_mem *b, size_t bytes, const char *what)
@@ -105,7 +106,7 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = turb__kernel_create(ctx, src, "flow_rigid_noise2", NULL, &f->k_rigid_noise2)) ||
         (st = turb__kernel_create(ctx, src, "flow_rigid_screen2", NULL, &f->k_rigid_screen2)))
         return st;
-    return TURB_OK;
+    return turb__flow_alias_upload(ts);
 }
 
 void turb__flow_release_device(turb__flow *f)
@@ -120,6 +121,7 @@ void turb__flow_release_device(turb__flow *f)
         if (k[i]) clReleaseKernel(k[i]);
     free(f->host_rx), free(f->host_ry);
     f->host_rx = f->host_ry = NULL;
+    turb__flow_alias_release(f);
 }
 
 /* Screen `e` of layer j's part into slot s: the pixel grid (fine), or the coarse grid
@@ -274,7 +276,7 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
                              TURB_ARG(part[p].stride), TURB_ARG(part[p].offx), TURB_ARG(part[p].offy));
         if (st != TURB_OK) return st;
     }
-    return TURB_OK;
+    return turb__flow_alias_fill(ts, seed, t);
 }
 
 turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out)
@@ -292,6 +294,8 @@ turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out
         out[j].rigid = f->rigid;
         out[j].reach_px = f->rigid ? f->reach : 0;
         out[j].rigid_noises = f->rigid ? f->rigid_rank : 0;
+        out[j].alias_pairs = f->alias ? f->alias->n_pairs[j] : 0;
+        out[j].alias_rest = f->alias && !f->alias->off_axis[j] ? f->alias->rest[j] : -1;
     }
     return TURB_OK;
 }

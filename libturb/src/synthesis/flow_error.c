@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "synthesis/flow_alias.h"
 #include "synthesis/two_scale.h"
 
 #define WIN 12 /* coarse lags per axis around v / s that the averaged taps reach */
@@ -142,6 +143,8 @@ static turb_status realised_one(const turb__two_scale *ts, int vx, int vy, int64
         int gone = f->rigid && (fabs(vx - dx) > 0.5 * d->Mhx || fabs(vy - dy) > 0.5 * d->Mhy);
         if (Ef != 0 && !gone) {
             cos_sum(f->P_hi[j], d->Mhy, d->Mhx, 1.0 / d->Mhy, 1.0 / d->Mhx, -1, vy - dy, vx - dx, c, er, ei);
+            /* the alias phase groups: sum_g P_g cos(k.(v - d tau) - 2 pi n_g.d tau) */
+            turb__flow_alias_realised(f, j, vx - dx, vy - dy, dt, er, ei, c);
             for (int k = 0; k < 3; ++k) C[k] += Ef * c[k], c[k] = 0;
         }
         if (Ec == 0) continue;

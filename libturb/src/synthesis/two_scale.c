@@ -21,6 +21,7 @@
 #include "synthesis/two_scale.h"
 
 #include "synthesis/alias_fold.h"
+#include "synthesis/flow_alias.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -152,6 +153,7 @@ static void footprint(const turb__method_env *env, int *My, int *Mx, size_t *dev
 /* ------------------------------------------------------------- build */
 
 static double f_hi(const turb__ts_model *m, double k) { return turb__s_table_eval(&m->t, k) * (1 - w_hi(&m->d, k)); }
+static double f_hi_of(const void *m, double k) { return f_hi(m, k); }
 static double f_mid(const turb__ts_model *m, double k)
 {
     return turb__s_table_eval(&m->t, k) * w_hi(&m->d, k) * (1 - w_2(&m->d, k));
@@ -457,7 +459,10 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
         for (size_t c = 0; c < (size_t)m->side * m->side * 3; ++c) m->wP[c] += mj->wP[c];
         for (int c = 0; c < 5; ++c) m->corr[c] += mj->corr[c];
         turb__flow_take_spectra(flow, j, &mj->P_hi, &mj->P_lo, &mj->wP);
+        /* boiling 0: the fold's groups of equal temporal phase apart (flow_alias.c) */
+        st = turb__flow_alias_split(flow, j, d->Mhx, d->Mhy, d->n_alias, &mj->t, f_hi_of, mj, d->tol);
         model_free(mj);
+        if (st != TURB_OK) goto fail;
     }
     *out = m;
     return TURB_OK;

@@ -72,6 +72,11 @@ turb_status turb__flow_rigid_screen(turb__two_scale *ts, uint64_t seed, int j, i
  * the independent frames' real and imaginary parts. */
 turb_status turb__flow_fill_pair(turb__two_scale *ts, uint64_t seed, int64_t pair);
 turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const double t[2]);
+/* Alias phase groups on the device (flow_alias.c): upload after turb__flow_upload, and the
+ * pair's groups added into the pixel grid's spectra after its combine. */
+turb_status turb__flow_alias_upload(turb__two_scale *ts);
+turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const double t[2]);
+void turb__flow_alias_release(turb__flow *f);
 turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out);
 turb_status turb__flow_space_time(const void *state, size_t n, const int *lag_x, const int *lag_y, const int64_t *dt,
                                   double *realised, double *theory);

@@ -1,0 +1,40 @@
+/* Folded aliases that move with their own phase (docs/frozen_flow.md, "Alias phase
+ * groups"): flow_alias.c, kernels/flow_alias.cl. */
+#ifndef TURB_FLOW_ALIAS_H
+#define TURB_FLOW_ALIAS_H
+
+#include "synthesis/flow.h"
+#include "synthesis/spectral.h"
+
+#define TURB_FLOW_ALIAS_MAX_PAIRS 8
+
+typedef struct turb__flow_alias {
+    int Mx, My;
+    int n_pairs[TURB_FLOW_MAX_LAYERS];
+    int key[TURB_FLOW_MAX_LAYERS][2]; /* the layer's shift d = lam (a, b): alias n has phase 2 pi lam (a n_x + b n_y) */
+    double lam[TURB_FLOW_MAX_LAYERS];
+    int m[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS]; /* groups +-m of each pair */
+    double rest[TURB_FLOW_MAX_LAYERS]; /* non-free alias power left lumped (larger of xx, yy) */
+    int off_axis[TURB_FLOW_MAX_LAYERS]; /* 1: a wind along neither axis nor a diagonal, all lumped */
+    double *P[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS]; /* group +m's cell power, cells x 3 */
+    int total; /* pairs over all layers */
+    /* device */
+    cl_mem f, s, za, zb, tab;
+    cl_kernel k_noise, k_screen, k_add;
+    int64_t slot_epoch[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS][2];
+    uint64_t slot_seed[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS][2];
+} turb__flow_alias;
+
+/* Layer j (its fine power f->P_hi[j] taken): splits the fold's groups of equal temporal
+ * phase off f->P_hi[j] (boiling 0, aliases folded, a wind along an axis or a diagonal),
+ * as many +-m pairs as the tolerance needs: the lumped rest's error is at most twice its
+ * power, kept below tol / 2 times the layer's share. f_hi(ctx, k): the high part's S (1 - w). */
+turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_alias, const turb__s_table *t,
+                                   double (*f_hi)(const void *ctx, double k), const void *ctx, double tol);
+/* Adds sum over layer j's pairs of 2 sum_c P_m cos(k.l - 2 pi m lam dt) (l = v - d dt) to C. */
+void turb__flow_alias_realised(const turb__flow *f, int j, double lx, double ly, int64_t dt, double *ex_re,
+                               double *ex_im, double C[3]);
+int turb__flow_alias_report(const turb__flow *f, char *r, size_t left);
+void turb__flow_alias_free(turb__flow *f);
+
+#endif
