@@ -7,7 +7,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "synthesis/flow_alias.h"
 #include "synthesis/two_scale.h"
 
 static int n_layers_of(const turb_opts *o) { return o->n_layers ? o->n_layers : 4; }
@@ -135,7 +134,6 @@ void turb__flow_set_epochs(turb__flow *f, const turb__ts_design *d, int H, int W
             if (w > 0 && (size_t)w < left) r += w, left -= (size_t)w;
         }
     }
-    turb__flow_alias_report(f, r, left);
 }
 
 void turb__flow_weights(const turb__flow *f, int part, int j, int64_t t, int64_t *e0, double *wA, double *wB)
@@ -223,7 +221,6 @@ void turb__flow_free(turb__flow *f)
         free(f->P_hi[j]), free(f->P_lo[j]), free(f->wP[j]);
         turb__s_table_free(&f->fine_S[j]);
     }
-    turb__flow_alias_free(f);
     turb__layer_set_free(&f->layers);
     free(f);
 }

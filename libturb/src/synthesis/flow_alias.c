@@ -212,7 +212,7 @@ int turb__flow_alias_report(const turb__flow *f, char *r, size_t left)
 
 void turb__flow_alias_free(turb__flow *f)
 {
-    if (!f->alias) return;
+    if (!f || !f->alias) return;
     for (int j = 0; j < TURB_FLOW_MAX_LAYERS; ++j)
         for (int p = 0; p < TURB_FLOW_ALIAS_MAX_PAIRS; ++p) free(f->alias->P[j][p]);
     free(f->alias);

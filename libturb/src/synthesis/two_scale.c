@@ -482,12 +482,14 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
     turb_status st = turb__flow_create(env, &ts->flow);
     if (st == TURB_OK) st = build_model(env, model, design_tol, ts->flow, &ts->m);
     if (st != TURB_OK) {
-        turb__flow_free(ts->flow);
+        turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
         free(ts);
         return st;
     }
     if (ts->flow) {
         turb__flow_set_epochs(ts->flow, &ts->m->d, env->H, env->W);
+        size_t used = strlen(ts->flow->report);
+        turb__flow_alias_report(ts->flow, ts->flow->report + used, sizeof ts->flow->report - used);
         if ((st = turb__flow_fine_theory(ts->flow, &ts->m->d)) != TURB_OK) {
             release(ts);
             return st;
@@ -546,7 +548,7 @@ static void release(void *state)
     if (!ts) return;
     turb__ts_release_device(ts);
     if (ts->flow) turb__flow_release_device(ts->flow);
-    turb__flow_free(ts->flow);
+    turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
     model_free(ts->m);
     free(ts);
 }
