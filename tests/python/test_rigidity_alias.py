@@ -132,14 +132,18 @@ def test_monte_carlo_of_rank_two_rigid_frames_against_the_exact_realised_covaria
         assert lo < pred < hi and abs(m - pred) < 4.5 * e, (geometry, pred, m, e)
 
 
-def test_sub_pixel_alias_phases_are_still_the_documented_limit():
-    """The folded aliases move with their cell's phase e^{-i k.d t}, not e^{-i (k + 2 pi n).d t}:
-    exact at whole-pixel shifts (above), too correlated at sub-pixel ones. This keeps the
-    limit of docs/frozen_flow.md visible: at fig10, spherical, two layers at 0.23 and 0.06
-    px/frame, realised - theory of B_xx(0, 6) is ~1.3e-2, and temporal_error says so."""
+def test_sub_pixel_alias_phases_move_with_their_own_phase():
+    """The folded aliases move with their own phase e^{-i (k + 2 pi n).d t} (alias phase
+    groups, libturb/src/synthesis/flow_alias.c; test_alias_phase.py checks them against the
+    continuous physics and a Monte Carlo). The scene of the former limit of
+    docs/frozen_flow.md: fig10, spherical, two layers at 0.23 and 0.06 px/frame, where the
+    lumped fold put realised - theory of B_xx(0, 6) at 1.3e-2. Now within 1e-3 at every dt
+    (measured: |excess| <= 5e-4, the spatial error of this 40x56 grid)."""
     sim = turb.Simulator(turb.preset("fig10"), (40, 56), blur="none", wind=(0.02, 0.0), frame_rate=FR, layers=2,
                          boiling=0.0, geometry="spherical")
     assert all(L["rigid"] for L in sim.layers) and sim.info["alias_rings"] > 0
-    real, theory = sim.space_time_correlation(np.zeros(3, int), np.zeros(3, int), np.array([1, 3, 6]))
+    assert sum(L["alias_groups"] for L in sim.layers) >= 1
+    dts = np.array([1, 3, 6, 12])
+    real, theory = sim.space_time_correlation(np.zeros(4, int), np.zeros(4, int), dts)
     excess = real[:, 0, 0] - theory[:, 0, 0]
-    assert excess[2] > 5e-3 and sim.temporal_error > 5e-3 and sim.covariance_error <= 1e-3, excess
+    assert np.all(np.abs(excess) < 1e-3) and sim.temporal_error <= 1e-3 and sim.covariance_error <= 1e-3, excess
