@@ -205,6 +205,9 @@ class Simulator:
         ``window_frames``, ``reach_px`` and ``rigid_noises``, 2 where the pixel grid folds
         aliases, in :attr:`layers`), and only its coarse part is
         renewed as its grid's wrap margin requires (``screen_life_frames_coarse``).
+        Folded aliases then move with their own phase: ``alias_groups`` ± pairs of alias
+        groups per layer (wind along an axis or a diagonal), ``alias_rest`` the alias power
+        [sigma^2] left moving with its cell's phase (-1: a wind along neither, all of it).
     max_memory : int, optional
         Bytes: refuse (:class:`turb.TooLargeError`, with the estimate and the limit) a plan
         whose estimated host or device memory exceeds this. Without it only the device's
