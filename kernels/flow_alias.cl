@@ -50,32 +50,48 @@ __kernel void flow_alias_screen(uint ny, uint nx, float scale, __global const fl
     out[out_off + c] = (float4)(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2);
 }
 
-/* Adds every pair's groups to the pixel grid's packed spectra after flow_combine: per pair
- * tab = (slot of frame 0, slot of frame 1, g0, g1 (e^{-i 2 pi m lam t}), layer, 0), and per
- * frame G = R (g X(k) + conj(g X(-k))), R = rx ry the layer's cell ramp, Hermitian in k;
- * the frames are packed as G_0 + i G_1 (flow_combine). */
+/* sum over a frame's pairs of one layer: g X(k) + conj(g X(-k)) per component, X = a at the
+ * cell, b at its mirror. */
+inline float4 alias_term(float2 g, float4 a, float4 b)
+{
+    return (float4)(alias_cmul(g, a.xy) + alias_conj(alias_cmul(g, b.xy)), alias_cmul(g, a.zw) + alias_conj(alias_cmul(g, b.zw)));
+}
+
+/* Adds every pair's groups to the pixel grid's packed spectra after flow_combine: pair q has
+ * idx[q] = (slot of frame 0, slot of frame 1, layer, 0), pairs of a layer consecutive, and
+ * ph[q] = (g0, g1) = e^{-i 2 pi m lam t} of both frames. Per frame and layer
+ * G = R sum_pairs (g X(k) + conj(g X(-k))), R = rx ry the layer's cell ramp: Hermitian in k.
+ * The frames are packed as G_0 + i G_1 (flow_combine). A pair whose frames share a window
+ * reads its two cells once. */
 __kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const float4 *scr, ulong cells,
-                             __global const float8 *tab, __global const float2 *rx, __global const float2 *ry,
-                             __global float2 *ox, __global float2 *oy)
+                             __global const uint4 *idx, __global const float4 *ph, __global const float2 *rx,
+                             __global const float2 *ry, __global float2 *ox, __global float2 *oy)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
     size_t c = (size_t)iy * nx + ix, cb = (size_t)((ny - iy) % ny) * nx + (nx - ix) % nx;
-    float2 X0 = (float2)(0.0f), Y0 = (float2)(0.0f), X1 = (float2)(0.0f), Y1 = (float2)(0.0f);
+    float4 T0 = (float4)(0.0f), T1 = (float4)(0.0f), S0 = (float4)(0.0f), S1 = (float4)(0.0f);
+    uint j = idx[0].z;
     for (uint q = 0; q < n_pairs; ++q) {
-        float8 E = tab[q];
-        uint j = (uint)E.s6;
-        for (uint fr = 0; fr < 2; ++fr) {
-            size_t s = (size_t)(fr ? E.s1 : E.s0) * cells;
-            float4 a = scr[s + c], b = scr[s + cb];
-            float2 g = fr ? E.s45 : E.s23;
-            float2 R = alias_cmul(rx[(size_t)(2 * j + fr) * nx + ix], ry[(size_t)(2 * j + fr) * ny + iy]);
-            float2 Gx = alias_cmul(R, alias_cmul(g, a.xy) + alias_conj(alias_cmul(g, b.xy)));
-            float2 Gy = alias_cmul(R, alias_cmul(g, a.zw) + alias_conj(alias_cmul(g, b.zw)));
-            if (fr) X1 += Gx, Y1 += Gy;
-            else X0 += Gx, Y0 += Gy;
+        uint4 I = idx[q];
+        if (I.z != j) { /* the previous layer's sums times its ramps */
+            float2 R0 = alias_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]);
+            float2 R1 = alias_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]);
+            T0 += (float4)(alias_cmul(R0, S0.xy), alias_cmul(R0, S0.zw));
+            T1 += (float4)(alias_cmul(R1, S1.xy), alias_cmul(R1, S1.zw));
+            S0 = S1 = (float4)(0.0f);
+            j = I.z;
         }
+        float4 g = ph[q];
+        float4 a = scr[(size_t)I.x * cells + c], b = scr[(size_t)I.x * cells + cb];
+        S0 += alias_term(g.xy, a, b);
+        if (I.y != I.x) a = scr[(size_t)I.y * cells + c], b = scr[(size_t)I.y * cells + cb];
+        S1 += alias_term(g.zw, a, b);
     }
-    ox[c] += (float2)(X0.x - X1.y, X0.y + X1.x);
-    oy[c] += (float2)(Y0.x - Y1.y, Y0.y + Y1.x);
+    float2 R0 = alias_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]);
+    float2 R1 = alias_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]);
+    T0 += (float4)(alias_cmul(R0, S0.xy), alias_cmul(R0, S0.zw));
+    T1 += (float4)(alias_cmul(R1, S1.xy), alias_cmul(R1, S1.zw));
+    ox[c] += (float2)(T0.x - T1.y, T0.y + T1.x);
+    oy[c] += (float2)(T0.z - T1.w, T0.w + T1.z);
 }

@@ -237,7 +237,7 @@ turb_status turb__flow_alias_upload(turb__two_scale *ts)
     turb_status st;
     if ((st = buffer(ctx, &A->f, A->total * cells * f4)) || (st = buffer(ctx, &A->s, 2 * A->total * cells * f4)) ||
         (st = buffer(ctx, &A->za, cells * 2 * sizeof(float))) || (st = buffer(ctx, &A->zb, cells * 2 * sizeof(float))) ||
-        (st = buffer(ctx, &A->tab, A->total * 8 * sizeof(float))))
+        (st = buffer(ctx, &A->tab, A->total * 4 * sizeof(cl_uint))) || (st = buffer(ctx, &A->ph, A->total * f4)))
         return st;
     int q = 0;
     for (int j = 0; j < ts->flow->n; ++j)
@@ -260,13 +260,13 @@ void turb__flow_alias_release(turb__flow *f)
 {
     turb__flow_alias *A = f->alias;
     if (!A) return;
-    cl_mem b[] = {A->f, A->s, A->za, A->zb, A->tab};
+    cl_mem b[] = {A->f, A->s, A->za, A->zb, A->tab, A->ph};
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
     cl_kernel k[] = {A->k_noise, A->k_screen, A->k_add};
     for (size_t i = 0; i < sizeof k / sizeof *k; ++i)
         if (k[i]) clReleaseKernel(k[i]);
-    A->f = A->s = A->za = A->zb = A->tab = NULL;
+    A->f = A->s = A->za = A->zb = A->tab = A->ph = NULL;
     A->k_noise = A->k_screen = A->k_add = NULL;
 }
 
@@ -308,12 +308,12 @@ turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const doub
     turb__flow *f = ts->flow;
     turb__flow_alias *A = f->alias;
     if (!A || !A->total) return TURB_OK;
-    float tab[8 * TURB_FLOW_MAX_LAYERS * TURB_FLOW_ALIAS_MAX_PAIRS];
+    cl_uint idx[4 * TURB_FLOW_MAX_LAYERS * TURB_FLOW_ALIAS_MAX_PAIRS];
+    float ph[4 * TURB_FLOW_MAX_LAYERS * TURB_FLOW_ALIAS_MAX_PAIRS];
     int q = 0;
     turb_status st;
     for (int j = 0; j < f->n; ++j)
         for (int p = 0; p < A->n_pairs[j]; ++p, ++q) {
-            float *E = tab + 8 * q;
             for (int fr = 0; fr < 2; ++fr) {
                 int64_t e;
                 double wa, wb;
@@ -322,20 +322,22 @@ turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const doub
                 if ((A->slot_epoch[j][p][s] != e || A->slot_seed[j][p][s] != seed) &&
                     (st = screen(ts, seed, j, p, q, e)) != TURB_OK)
                     return st;
-                E[fr] = (float)(2 * q + s);
+                idx[4 * q + fr] = (cl_uint)(2 * q + s);
                 /* e^{-i 2 pi m lam t}, the phase in double modulo one cycle */
                 double cyc = (double)A->m[j][p] * A->lam[j] * t[fr];
                 cyc -= floor(cyc);
-                E[2 + 2 * fr] = (float)cos(-TURB_TWO_PI * cyc), E[3 + 2 * fr] = (float)sin(-TURB_TWO_PI * cyc);
+                ph[4 * q + 2 * fr] = (float)cos(-TURB_TWO_PI * cyc), ph[4 * q + 2 * fr + 1] = (float)sin(-TURB_TWO_PI * cyc);
             }
-            E[6] = (float)j, E[7] = 0;
+            idx[4 * q + 2] = (cl_uint)j, idx[4 * q + 3] = 0;
         }
-    cl_int err = clEnqueueWriteBuffer(ts->env.ctx->queue, A->tab, CL_TRUE, 0, sizeof(float) * 8 * q, tab, 0, NULL, NULL);
+    cl_int err = clEnqueueWriteBuffer(ts->env.ctx->queue, A->tab, CL_TRUE, 0, sizeof(cl_uint) * 4 * q, idx, 0, NULL, NULL);
+    if (err == CL_SUCCESS)
+        err = clEnqueueWriteBuffer(ts->env.ctx->queue, A->ph, CL_TRUE, 0, sizeof(float) * 4 * q, ph, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (alias phase groups)");
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My, nq = (cl_uint)q;
     cl_ulong cells = (cl_ulong)Mx * My;
     size_t g[2] = {Mx, My};
     return TURB_LAUNCH(ts->env.ctx->queue, A->k_add, 2, g, TURB_ARG(My), TURB_ARG(Mx), TURB_ARG(nq), TURB_ARG(A->s),
-                       TURB_ARG(cells), TURB_ARG(A->tab), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
+                       TURB_ARG(cells), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
                        TURB_ARG(ts->ey));
 }

@@ -19,7 +19,7 @@ typedef struct turb__flow_alias {
     double *P[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS]; /* group +m's cell power, cells x 3 */
     int total; /* pairs over all layers */
     /* device */
-    cl_mem f, s, za, zb, tab;
+    cl_mem f, s, za, zb, tab, ph; /* filters, screens [pair][2 slots], noise, per-pair slots and phases */
     cl_kernel k_noise, k_screen, k_add;
     int64_t slot_epoch[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS][2];
     uint64_t slot_seed[TURB_FLOW_MAX_LAYERS][TURB_FLOW_ALIAS_MAX_PAIRS][2];
