@@ -863,12 +863,17 @@ typedef struct turb_blur_random_info {
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);
 /* The random blur of frame `index` under `seed` (a pure function of both, the ones turb_plan_render
- * uses): psfs (patches_y x patches_x x M x M, each summing to 1, tap (v, u) at [v M + u] is the
+ * uses: made on the device where the report says so): psfs (patches_y x patches_x x M x M, each summing to 1, tap (v, u) at [v M + u] is the
  * offset (v - M/2, u - M/2)), phases (patches x B x B [rad], B = pupil_grid, 0 outside the pupil; raw = 0: piston
  * and Z-tilt removed, what the PSFs use; raw = 1: before removal) and pupil (B x B, 1 inside, else 0).
  * Any output may be NULL. */
 TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw,
                                                   float *psfs, float *phases, float *pupil);
+/* The host's double-precision PSFs of frame `index` under `seed` (patches x M x M, laid out as
+ * turb_plan_blur_random_sample's): the reference that the render's float32 PSFs, made on the device
+ * from the same phases, are tested against (docs/blur.md "blur = random"). */
+TURB_API turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed, int64_t index,
+                                                          float *psfs);
 
 /* ========================================================================
  * I/O: OpenEXR

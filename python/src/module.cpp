@@ -778,7 +778,8 @@ class Plan {
         return d;
     }
     // (psfs [py, px, M, M], phases [py, px, B, B], pupil [B, B]) of frame (seed, index)
-    py::tuple blur_random_sample(uint64_t seed, int64_t index, bool raw, bool want_psfs, bool want_phases)
+    py::tuple blur_random_sample(uint64_t seed, int64_t index, bool raw, bool want_psfs, bool want_phases,
+                                 bool reference)
     {
         turb_blur_random_info r;
         check(turb_plan_blur_random_info_get(plan_, &r));
@@ -792,7 +793,8 @@ class Plan {
         Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_blur_random_sample(lease.plan, seed, index, raw ? 1 : 0, a, b, c);
+            st = turb_plan_blur_random_sample(lease.plan, seed, index, raw ? 1 : 0, reference ? nullptr : a, b, c);
+            if (st == TURB_OK && reference && a) st = turb_plan_blur_random_reference_psfs(lease.plan, seed, index, a);
         }
         check(st);
         return py::make_tuple(psfs, ph, pupil);
@@ -1113,7 +1115,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("method"), py::arg("sink"))
         .def_property_readonly("blur_info", &Plan::blur_info)
         .def("blur_random_sample", &Plan::blur_random_sample, py::arg("seed"), py::arg("index"), py::arg("raw"),
-             py::arg("psfs"), py::arg("phases"))
+             py::arg("psfs"), py::arg("phases"), py::arg("reference") = false)
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))
         .def("field_at", &Plan::field_at, py::arg("seed"), py::arg("time"))
         .def("close", &Plan::close)

@@ -427,7 +427,7 @@ class Simulator:
         return self._live().report()
 
     def blur_psfs(self, index: int, seed: int | None = None, *, raw_phase: bool = False,
-                  phases: bool = False) -> dict:
+                  phases: bool = False, reference: bool = False) -> dict:
         """The random blur's PSFs (and pupil phases) of frame ``index`` (``blur="random"`` only).
 
         Parameters
@@ -440,6 +440,9 @@ class Simulator:
             Return the phases before piston and Z-tilt removal (default: after, as the PSFs use).
         phases : bool, optional
             Also return the phases (default False).
+        reference : bool, optional
+            Return the host's double-precision PSFs of the same phases, the reference of the
+            float32 PSFs that the device makes and :meth:`render` uses (default False: those).
 
         Returns
         -------
@@ -450,7 +453,7 @@ class Simulator:
         """
         seed = self._seed if seed is None else _seed(seed)
         idx = _index(index)
-        a, b, c = self._live().blur_random_sample(seed, idx, bool(raw_phase), True, bool(phases))
+        a, b, c = self._live().blur_random_sample(seed, idx, bool(raw_phase), True, bool(phases), bool(reference))
         out = {"psfs": a, "pupil": c}
         if phases:
             out["phases"] = b

@@ -126,6 +126,44 @@ turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out)
     return TURB_OK;
 }
 
+struct turb__fft_many {
+    const turb__fft_backend *be;
+    turb_context *ctx;
+    void *state;
+};
+
+turb_status turb__fft_many_create(turb_context *ctx, int ny, int nx, int batch, turb__fft_many **out)
+{
+    *out = NULL;
+    turb__fft_many *f = calloc(1, sizeof *f);
+    if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (batched FFT plan)");
+    f->be = turb__fft_backend_of(ctx);
+    f->ctx = ctx;
+    turb_status st = f->be->create_many(ctx, ny, nx, batch, &f->state);
+    if (st != TURB_OK && f->be != &turb__fft_backend_clfft) {
+        f->be = fall_back(ctx, f->be);
+        st = f->be->create_many(ctx, ny, nx, batch, &f->state);
+    }
+    if (st != TURB_OK) {
+        free(f);
+        return st;
+    }
+    *out = f;
+    return TURB_OK;
+}
+
+turb_status turb__fft_many_enqueue(turb__fft_many *f, cl_mem buf, turb__fft_direction dir)
+{
+    return f->be->enqueue_many(f->state, f->ctx, buf, dir);
+}
+
+void turb__fft_many_destroy(turb__fft_many *f)
+{
+    if (!f) return;
+    f->be->destroy_many(f->state);
+    free(f);
+}
+
 struct turb__fft_dct {
     const turb__fft_dct_ops *ops;
     turb_context *ctx;

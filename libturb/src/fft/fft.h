@@ -42,6 +42,12 @@ typedef struct turb__fft_backend {
     /* Relative cost per point of an n x n transform (comparable within one
      * backend only), for the planner's choice of grid sides. */
     double (*cost)(int n);
+    /* Plan `batch` in-place, unnormalised, single-precision complex 2D
+     * transforms of consecutive ny x nx grids (x fastest) of one device buffer,
+     * either direction; enqueue on the context's queue, no wait. */
+    turb_status (*create_many)(turb_context *ctx, int ny, int nx, int batch, void **state);
+    turb_status (*enqueue_many)(void *state, turb_context *ctx, cl_mem buf, turb__fft_direction dir);
+    void (*destroy_many)(void *state);
 } turb__fft_backend;
 
 extern const turb__fft_backend turb__fft_backend_clfft;
@@ -53,6 +59,14 @@ typedef struct turb__fft turb__fft;
 turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out);
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf);
 void turb__fft_destroy(turb__fft *f);
+
+/* A batched plan (create_many above): `batch` consecutive ny x nx grids of interleaved complex
+ * floats, in place, unnormalised, TURB_FFT_FORWARD (e^-i) or TURB_FFT_BACKWARD (e^+i). The bits
+ * do not depend on the thread count. */
+typedef struct turb__fft_many turb__fft_many;
+turb_status turb__fft_many_create(turb_context *ctx, int ny, int nx, int batch, turb__fft_many **out);
+turb_status turb__fft_many_enqueue(turb__fft_many *f, cl_mem buf, turb__fft_direction dir);
+void turb__fft_many_destroy(turb__fft_many *f);
 
 /* The mirror filter of ctx's backend (turb__fft_dct_ops); TURB_ERR_UNSUPPORTED, with nothing
  * made and no error message set, where the backend has none. */

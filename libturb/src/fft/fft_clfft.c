@@ -115,7 +115,7 @@ static int clfft_quiet_once(void)
     return setenv("POCL_EXTRA_BUILD_FLAGS", "-w", 0) == 0;
 }
 
-static turb_status create(turb_context *ctx, int ny, int nx, void **state)
+static turb_status create_plan(turb_context *ctx, int ny, int nx, int batch, void **state)
 {
     *state = NULL;
     turb_status st = clfft_ready();
@@ -126,7 +126,7 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
     size_t tmp = 0;
     pthread_mutex_lock(&clfft_mutex);
     int quiet = clfft_quiet_once();
-    clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_SINGLE, 1, &s->h, &created);
+    clfftStatus fs = make_plan(ctx, ny, nx, CLFFT_SINGLE, (size_t)batch, &s->h, &created);
     if (quiet) unsetenv("POCL_EXTRA_BUILD_FLAGS");
     if (fs == CLFFT_SUCCESS) clfftGetTmpBufSize(s->h, &tmp);
     pthread_mutex_unlock(&clfft_mutex);
@@ -151,14 +151,33 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
     return TURB_OK;
 }
 
-static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+static turb_status create(turb_context *ctx, int ny, int nx, void **state)
 {
-    clfft_state *s = state;
+    return create_plan(ctx, ny, nx, 1, state);
+}
+
+static turb_status enqueue_dir(clfft_state *s, turb_context *ctx, cl_mem buf, clfftDirection dir)
+{
     pthread_mutex_lock(&clfft_mutex);
-    clfftStatus fs =
-        clfftEnqueueTransform(s->h, CLFFT_BACKWARD, 1, &ctx->queue, 0, NULL, NULL, &buf, NULL, s->tmp);
+    clfftStatus fs = clfftEnqueueTransform(s->h, dir, 1, &ctx->queue, 0, NULL, NULL, &buf, NULL, s->tmp);
     pthread_mutex_unlock(&clfft_mutex);
     return fs == CLFFT_SUCCESS ? TURB_OK : fft_fail(fs, "clfftEnqueueTransform");
+}
+
+static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+{
+    return enqueue_dir(state, ctx, buf, CLFFT_BACKWARD);
+}
+
+/* Batched: one plan of `batch` grids (clfftSetPlanBatchSize); both directions share it. */
+static turb_status create_many(turb_context *ctx, int ny, int nx, int batch, void **state)
+{
+    return create_plan(ctx, ny, nx, batch, state);
+}
+
+static turb_status enqueue_many(void *state, turb_context *ctx, cl_mem buf, turb__fft_direction dir)
+{
+    return enqueue_dir(state, ctx, buf, dir == TURB_FFT_FORWARD ? CLFFT_FORWARD : CLFFT_BACKWARD);
 }
 
 /* Plan-time transforms on the device in double precision (float32 would limit
@@ -203,4 +222,7 @@ const turb__fft_backend turb__fft_backend_clfft = {
     .destroy = destroy,
     .fft2_double = fft2_double,
     .cost = turb__clfft_cost,
+    .create_many = create_many,
+    .enqueue_many = enqueue_many,
+    .destroy_many = destroy,
 };

@@ -33,6 +33,10 @@
 _Static_assert(sizeof(fftwf_complex) == 2 * sizeof(float), "interleaved complex floats");
 
 double turb__fftw_cost(int n); /* fft_fftw_cost.c */
+/* fft_fftw_many.c: the batched transform */
+turb_status turb__fftw_create_many(turb_context *ctx, int ny, int nx, int batch, void **state);
+turb_status turb__fftw_enqueue_many(void *state, turb_context *ctx, cl_mem buf, turb__fft_direction dir);
+void turb__fftw_destroy_many(void *state);
 
 static pthread_mutex_t planner_lock = PTHREAD_MUTEX_INITIALIZER;
 static pthread_once_t fftw_once = PTHREAD_ONCE_INIT;
@@ -322,4 +326,7 @@ const turb__fft_backend turb__fft_backend_fftw = {
     .destroy = destroy,
     .fft2_double = fft2_double,
     .cost = turb__fftw_cost,
+    .create_many = turb__fftw_create_many,
+    .enqueue_many = turb__fftw_enqueue_many,
+    .destroy_many = turb__fftw_destroy_many,
 };

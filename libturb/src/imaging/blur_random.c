@@ -97,6 +97,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
     free(r->tabN.tw), free(r->tabM.tw);
     free(r->mask), free(r->corr), free(r->off), free(r->scrbuf);
     free(r->psf_host);
+    turb__rbd_destroy(r->dev);
     if (r->dev_psf) clReleaseMemObject(r->dev_psf);
     if (r->scratch) clReleaseMemObject(r->scratch);
     if (r->pad) clReleaseMemObject(r->pad);
@@ -538,10 +539,21 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         goto fail;
     }
     cl_int err;
-    r->dev_psf = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * (size_t)r->P * M * M, NULL, &err);
+    r->dev_psf = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * (size_t)r->P * M * M, NULL, &err);
     if (err != CL_SUCCESS) {
         st = turb__cl_fail(err, "clCreateBuffer (blur random PSFs)");
         goto fail;
+    }
+    /* the PSFs on the device (blur_random_device.c); where that cannot be planned, the host's */
+    char dev_note[224], why[160] = "";
+    if (turb__rbd_create(r, why, sizeof why) == TURB_OK) {
+        char g[96];
+        turb__rbd_describe(r->dev, g, sizeof g);
+        snprintf(dev_note, sizeof dev_note, "PSFs made on the device in float32 (%s)", g);
+    } else {
+        if (!why[0]) snprintf(why, sizeof why, "%s", turb_last_error());
+        snprintf(dev_note, sizeof dev_note, "PSFs made on the host (%s)", why);
+        turb__clear_error();
     }
     if (r->layout == TURB_BLUR_LAYOUT_POOLED && (st = turb__rb_pooled_setup(r)) != TURB_OK) goto fail;
     in->support = M, in->support_mass = r->tail, in->pupil_grid = B, in->fft_grid = r->N;
@@ -570,6 +582,8 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         size_t used = strlen(report);
         turb__rbf_report(r, report + used, report_size > used ? report_size - used : 0);
     }
+    len = strlen(report);
+    snprintf(report + len, report_size > len ? report_size - len : 0, "; %s", dev_note);
     *out = r;
     return TURB_OK;
 fail:
@@ -585,7 +599,20 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
     if (pupil)
         for (int i = 0; i < r->B * r->B; ++i) pupil[i] = r->mask[i];
     if (!psfs && !phases) return TURB_OK;
-    return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
+    if (!r->dev || !psfs) return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
+    /* the PSFs the render uses: the device's */
+    turb_status st = turb__rbd_psfs(r, seed, index);
+    if (st != TURB_OK) return st;
+    cl_int err = clEnqueueReadBuffer(r->ctx->queue, r->dev_psf, CL_TRUE, 0, sizeof(float) * (size_t)r->P * r->M * r->M,
+                                     psfs, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
+    return phases ? turb__rb_frame_psfs(r, seed, index, raw, NULL, phases) : TURB_OK;
+}
+
+turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs)
+{
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    return turb__rb_frame_psfs(r, seed, index, 0, psfs, NULL);
 }
 
 turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels)
@@ -600,10 +627,14 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         r->scratch_bytes = err == CL_SUCCESS ? bytes : 0;
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur random scratch)");
     }
-    if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
-    cl_int err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
-                                      NULL);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
+    cl_int err;
+    if (r->dev) {
+        if ((st = turb__rbd_psfs(r, seed, index)) != TURB_OK) return st;
+    } else {
+        if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
+        err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL, NULL);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
+    }
     cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
     float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y;
     size_t g[2] = {W, H};

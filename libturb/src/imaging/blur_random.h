@@ -18,6 +18,8 @@ void turb__blur_random_destroy(turb__blur_random *r);
 turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels);
 turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                      float *phases, float *pupil);
+/* The host's double-precision PSFs of frame (seed, index): the reference of the device's. */
+turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs);
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r);
 /* The mean PSF's mass beyond the support (for turb_blur_info.tail_mass). */
 double turb__blur_random_tail(const turb__blur_random *r);

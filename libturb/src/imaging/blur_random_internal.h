@@ -72,6 +72,8 @@ typedef struct {
     double sh[3][9][2];
 } rb_slot;
 
+typedef struct turb__rb_device turb__rb_device; /* blur_random_device.c */
+
 typedef struct {
     double *work, *col, *phase, *tmp, *scr; /* field grid, FFT column, pupil phase, M x M, own screen (mode B) */
     double *wbuf;                           /* with wind: 12 B (read indices and subharmonic rows) */
@@ -126,6 +128,8 @@ struct turb__blur_random {
     cl_mem dev_mean;
     cl_kernel k_pool_c;
     int kpc;
+    /* the PSFs made on the device (blur_random_device.c); NULL: on the host */
+    turb__rb_device *dev;
 };
 
 /* blur_random_rng.c */
@@ -142,6 +146,14 @@ int turb__rb_pow2_at_least(int n);
 /* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
                                 float *phases);
+
+/* blur_random_device.c: the PSFs on the device. create: r->dev, or TURB_ERR_UNSUPPORTED (nothing
+ * made, no error set) with the reason in why; psfs: frame (seed, index)'s PSFs into r->dev_psf
+ * (queued); describe: the grids for the report. */
+turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size);
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index);
+void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n);
+void turb__rbd_destroy(turb__rb_device *d);
 
 /* blur_random_flow.c (with wind) */
 /* Layers from the flow's cut of the path (turb_layers with o's wind): t_j, shares, motion. */

@@ -502,3 +502,15 @@ turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t
     pthread_mutex_unlock(&plan->lock);
     return st;
 }
+
+turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed, int64_t index, float *psfs)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = turb__check_ptr(psfs, "psfs")) != TURB_OK) return st;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_random_reference_psfs(r, seed, index, psfs);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
+}

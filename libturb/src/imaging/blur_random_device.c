@@ -1,0 +1,155 @@
+/* blur = TURB_BLUR_RANDOM: the patches' PSFs made on the device from their pupil phases
+ * (kernels/blur_psf.cl; docs/blur.md "blur = random"), into r->dev_psf, which the convolution
+ * reads. The phases still come from the host (blur_random_psf.c, raw: before piston and tilt
+ * removal), written straight into a mapped device buffer (zero copy on a CPU device). Then per
+ * chunk of patches: the plane fit, the pupil field, one batched FFT of N x N, |F|^2 folded to
+ * Q x Q = (N / S)^2, one batched FFT (the autocorrelation at the lags S k), x C(k), one batched
+ * FFT of M x M, the centred PSF. The directions are the host's (blur_random_psf.c: its fft1 with
+ * sign -1 multiplies by e^(+i), so backward, backward, forward), which fixes the PSF's orientation
+ * against the phase. The FFTs go through the FFT layer
+ * (fft.h: FFTW on a CPU device, clFFT elsewhere). Float32; the host's double path stays the
+ * reference (turb_plan_blur_random_reference_psfs) and serves where this one cannot: a lag step
+ * S with a prime factor above 7 (no smooth grid is a multiple of it). */
+#define _POSIX_C_SOURCE 200809L
+#include "imaging/blur_random_internal.h"
+#include "fft/fft.h"
+
+#define RBD_CHUNK_BYTES ((size_t)64 << 20) /* the pupil fields of one chunk: at most this much */
+
+struct turb__rb_device {
+    int N, Q, S, nb, nchunks;
+    cl_mem phase, mask, plane, corr, field, fold, otf;
+    turb__fft_many *f_field, *f_fold, *f_otf;
+    cl_kernel k_plane, k_field, k_fold, k_otf, k_out;
+};
+
+static int smooth(int n)
+{
+    for (int p = 2; p <= 7; ++p)
+        while (n % p == 0) n /= p;
+    return n == 1;
+}
+
+void turb__rbd_destroy(turb__rb_device *d)
+{
+    if (!d) return;
+    turb__fft_many_destroy(d->f_field), turb__fft_many_destroy(d->f_fold), turb__fft_many_destroy(d->f_otf);
+    cl_mem m[] = {d->phase, d->mask, d->plane, d->corr, d->field, d->fold, d->otf};
+    for (size_t i = 0; i < sizeof m / sizeof *m; ++i)
+        if (m[i]) clReleaseMemObject(m[i]);
+    cl_kernel k[] = {d->k_plane, d->k_field, d->k_fold, d->k_otf, d->k_out};
+    for (size_t i = 0; i < sizeof k / sizeof *k; ++i)
+        if (k[i]) clReleaseKernel(k[i]);
+    free(d);
+}
+
+static cl_mem buffer(turb__blur_random *r, cl_mem_flags flags, size_t bytes, void *host, turb_status *st,
+                     const char *what)
+{
+    if (*st != TURB_OK) return NULL;
+    cl_int err;
+    cl_mem m = turb__create_buffer(r->ctx->context, flags, bytes, host, &err);
+    if (err != CL_SUCCESS) *st = turb__cl_fail(err, what);
+    return m;
+}
+
+turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
+{
+    why[0] = 0;
+    int B = r->B, M = r->M, S = r->s, P = r->P;
+    if (!smooth(S)) {
+        snprintf(why, why_size, "lag step %d has a prime factor above 7", S);
+        return TURB_ERR_UNSUPPORTED;
+    }
+    /* N: the smallest side >= B + lagmax + 1 (no wrap-around at the lags used) that is a multiple of
+     * S, with N and N / S 2-3-5-7-smooth (clFFT's sizes) */
+    int N = B + r->lagmax + 1;
+    while (N % S || !smooth(N) || !smooth(N / S)) ++N;
+    turb__rb_device *d = calloc(1, sizeof *d);
+    if (!d) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: device PSFs)");
+    d->N = N, d->S = S, d->Q = N / S;
+    size_t grid = sizeof(float) * 2 * (size_t)N * N;
+    size_t cap = RBD_CHUNK_BYTES < r->ctx->max_alloc ? RBD_CHUNK_BYTES : (size_t)r->ctx->max_alloc;
+    int most = (int)(cap / grid) < 1 ? 1 : (int)(cap / grid);
+    d->nchunks = (P + most - 1) / most;
+    d->nb = (P + d->nchunks - 1) / d->nchunks; /* even chunks: the last one's spare grids are ignored */
+    turb_status st = TURB_OK;
+    float *corr = malloc(sizeof(float) * (size_t)M * M);
+    if (!corr) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: device PSFs)");
+    for (int i = 0; corr && i < M * M; ++i) corr[i] = (float)r->corr[i];
+    d->phase = buffer(r, CL_MEM_READ_ONLY | CL_MEM_ALLOC_HOST_PTR, sizeof(float) * (size_t)P * B * B, NULL, &st,
+                      "clCreateBuffer (blur random phases)");
+    d->mask = buffer(r, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, (size_t)B * B, r->mask, &st,
+                     "clCreateBuffer (blur random pupil)");
+    d->corr = buffer(r, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * (size_t)M * M, corr, &st,
+                     "clCreateBuffer (blur random correction)");
+    d->plane = buffer(r, CL_MEM_READ_WRITE, sizeof(cl_float4) * (size_t)P, NULL, &st, "clCreateBuffer (blur random planes)");
+    d->field = buffer(r, CL_MEM_READ_WRITE, grid * d->nb, NULL, &st, "clCreateBuffer (blur random pupil fields)");
+    d->fold = buffer(r, CL_MEM_READ_WRITE, sizeof(float) * 2 * (size_t)d->Q * d->Q * d->nb, NULL, &st,
+                     "clCreateBuffer (blur random autocorrelations)");
+    d->otf = buffer(r, CL_MEM_READ_WRITE, sizeof(float) * 2 * (size_t)M * M * d->nb, NULL, &st,
+                    "clCreateBuffer (blur random OTFs)");
+    free(corr);
+    if (st == TURB_OK) st = turb__fft_many_create(r->ctx, N, N, d->nb, &d->f_field);
+    if (st == TURB_OK) st = turb__fft_many_create(r->ctx, d->Q, d->Q, d->nb, &d->f_fold);
+    if (st == TURB_OK) st = turb__fft_many_create(r->ctx, M, M, d->nb, &d->f_otf);
+    const char *names[] = {"blur_psf_plane", "blur_psf_field", "blur_psf_fold", "blur_psf_otf", "blur_psf_out"};
+    cl_kernel *ks[] = {&d->k_plane, &d->k_field, &d->k_fold, &d->k_otf, &d->k_out};
+    for (int i = 0; i < 5 && st == TURB_OK; ++i) st = turb__kernel_create(r->ctx, "blur_psf.cl", names[i], "", ks[i]);
+    if (st != TURB_OK) {
+        turb__rbd_destroy(d);
+        return st;
+    }
+    r->dev = d;
+    return TURB_OK;
+}
+
+/* Frame (seed, index): the raw phases into the mapped buffer, then the PSFs into r->dev_psf
+ * (queued, no wait). */
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index)
+{
+    turb__rb_device *d = r->dev;
+    cl_command_queue q = r->ctx->queue;
+    int B = r->B, M = r->M, P = r->P, N = d->N, Q = d->Q, S = d->S, nb = d->nb;
+    size_t pbytes = sizeof(float) * (size_t)P * B * B;
+    cl_int err;
+    float *ph = clEnqueueMapBuffer(q, d->phase, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0, pbytes, 0, NULL, NULL, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (blur random phases)");
+    turb_status st = turb__rb_frame_psfs(r, seed, index, 1, NULL, ph);
+    err = clEnqueueUnmapMemObject(q, d->phase, ph, 0, NULL, NULL);
+    if (st != TURB_OK) return st;
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueUnmapMemObject (blur random phases)");
+    cl_int cB = B, cN = N, cQ = Q, cS = S, cM = M, cP = P;
+    float cx = (float)(0.5 * (B - 1)), inv_np = (float)(1.0 / r->np), inv_sx2 = (float)(1.0 / r->sx2),
+          inv_sy2 = (float)(1.0 / r->sy2);
+    size_t gp[1] = {(size_t)P * 64}, lp[1] = {64};
+    if ((st = TURB_LAUNCH_LOCAL(q, d->k_plane, 1, gp, lp, TURB_ARG(cB), TURB_ARG(cx), TURB_ARG(inv_np),
+                                TURB_ARG(inv_sx2), TURB_ARG(inv_sy2), TURB_ARG(d->phase), TURB_ARG(d->mask),
+                                TURB_ARG(d->plane))))
+        return st;
+    for (int c = 0; c < d->nchunks; ++c) {
+        cl_int p0 = c * nb;
+        size_t gf[3] = {(size_t)N, (size_t)N, (size_t)nb}, gq[3] = {(size_t)Q, (size_t)Q, (size_t)nb},
+               gm[3] = {(size_t)M, (size_t)M, (size_t)nb};
+        if ((st = TURB_LAUNCH(q, d->k_field, 3, gf, TURB_ARG(cB), TURB_ARG(cN), TURB_ARG(cP), TURB_ARG(p0), TURB_ARG(cx),
+                              TURB_ARG(d->phase), TURB_ARG(d->mask), TURB_ARG(d->plane), TURB_ARG(d->field))) ||
+            (st = turb__fft_many_enqueue(d->f_field, d->field, TURB_FFT_BACKWARD)) ||
+            (st = TURB_LAUNCH(q, d->k_fold, 3, gq, TURB_ARG(cN), TURB_ARG(cQ), TURB_ARG(cS), TURB_ARG(d->field),
+                              TURB_ARG(d->fold))) ||
+            (st = turb__fft_many_enqueue(d->f_fold, d->fold, TURB_FFT_BACKWARD)) ||
+            (st = TURB_LAUNCH(q, d->k_otf, 3, gm, TURB_ARG(cM), TURB_ARG(cQ), TURB_ARG(cS), TURB_ARG(cB),
+                              TURB_ARG(d->corr), TURB_ARG(d->fold), TURB_ARG(d->otf))) ||
+            (st = turb__fft_many_enqueue(d->f_otf, d->otf, TURB_FFT_FORWARD)) ||
+            (st = TURB_LAUNCH(q, d->k_out, 3, gm, TURB_ARG(cM), TURB_ARG(cP), TURB_ARG(p0), TURB_ARG(d->otf),
+                              TURB_ARG(r->dev_psf))))
+            return st;
+    }
+    return TURB_OK;
+}
+
+/* "FFT 240 (fold 120), 1 chunk of 289 patches" for the report. */
+void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n)
+{
+    snprintf(buf, n, "field FFT %d, lags folded to %d, %d chunk%s of %d patches", d->N, d->Q, d->nchunks,
+             d->nchunks == 1 ? "" : "s", d->nb);
+}
