@@ -66,6 +66,20 @@ int main(void)
         }
         CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, -1, 0, psf, NULL, NULL), "index");
         CHECK_INVALID(turb_plan_blur_random_sample(plan, 1, 0, 2, psf, NULL, NULL), "raw");
+        /* the render's PSFs (float32, on the device) against the host's double path from the same
+         * phases: a few 1e-6 of each patch's peak (tests/python/test_blur_psf_device.py) */
+        float *ref = malloc(sizeof(float) * np * mm);
+        CHECK(ref && turb_plan_blur_random_reference_psfs(plan, 1, 0, ref) == TURB_OK, "reference: %s",
+              turb_last_error());
+        for (size_t k = 0; psf && ref && k < np; ++k) {
+            double peak = 0, diff = 0;
+            for (size_t i = 0; i < mm; ++i)
+                peak = fmax(peak, ref[k * mm + i]), diff = fmax(diff, fabs(psf[k * mm + i] - ref[k * mm + i]));
+            CHECK(diff < 2e-5 * peak, "random PSF %zu: device against host %g of the peak", k, diff / peak);
+        }
+        CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, -1, ref), "index");
+        CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, 0, NULL), "psfs");
+        free(ref);
         free(psf);
         /* render_cl = render (in place on a READ_WRITE buffer); a constant image stays constant */
         size_t n = (size_t)H * W * C, bytes = n * sizeof(float);
