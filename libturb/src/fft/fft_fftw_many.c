@@ -62,12 +62,11 @@ turb_status turb__fftw_create_many(turb_context *ctx, int ny, int nx, int batch,
                   : ctx->opts.fftw_threads > MANY_MAX_THREADS ? MANY_MAX_THREADS
                                                                : ctx->opts.fftw_threads;
     s->align = fftwf_alignment_of((float *)a);
-    int ok = 1;
+    int ok = !turb__inject("fft"); /* one failure-injection site per batched plan (hooks.h) */
     turb__fftw_planner_enter(ctx);
     for (int d = 0; d < 2 && ok; ++d)
         for (int u = 0; u < 2 && ok; ++u)
-            ok = !turb__inject("fft") &&
-                 (s->plan[d][u] = fftwf_plan_dft_2d(ny, nx, a, a, d == 0 ? FFTW_FORWARD : FFTW_BACKWARD,
+            ok = (s->plan[d][u] = fftwf_plan_dft_2d(ny, nx, a, a, d == 0 ? FFTW_FORWARD : FFTW_BACKWARD,
                                                     FFTW_ESTIMATE | (u ? FFTW_UNALIGNED : 0))) != NULL;
     turb__fftw_planner_leave(ctx);
     fftwf_free(a);
