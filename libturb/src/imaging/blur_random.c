@@ -601,12 +601,11 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
     if (!psfs && !phases) return TURB_OK;
     if (!r->dev || !psfs) return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
     /* the PSFs the render uses: the device's */
-    turb_status st = turb__rbd_psfs(r, seed, index);
+    turb_status st = turb__rbd_psfs(r, seed, index, raw, phases);
     if (st != TURB_OK) return st;
     cl_int err = clEnqueueReadBuffer(r->ctx->queue, r->dev_psf, CL_TRUE, 0, sizeof(float) * (size_t)r->P * r->M * r->M,
                                      psfs, 0, NULL, NULL);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
-    return phases ? turb__rb_frame_psfs(r, seed, index, raw, NULL, phases) : TURB_OK;
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
 }
 
 turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs)
@@ -629,7 +628,7 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
     }
     cl_int err;
     if (r->dev) {
-        if ((st = turb__rbd_psfs(r, seed, index)) != TURB_OK) return st;
+        if ((st = turb__rbd_psfs(r, seed, index, 0, NULL)) != TURB_OK) return st;
     } else {
         if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
         err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL, NULL);

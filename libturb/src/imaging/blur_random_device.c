@@ -104,9 +104,9 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     return TURB_OK;
 }
 
-/* Frame (seed, index): the raw phases into the mapped buffer, then the PSFs into r->dev_psf
- * (queued, no wait). */
-turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index)
+/* Frame (seed, index): the raw phases into the mapped buffer (and the caller's phases, if asked),
+ * then the PSFs into r->dev_psf (queued, no wait). */
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases)
 {
     turb__rb_device *d = r->dev;
     cl_command_queue q = r->ctx->queue;
@@ -115,7 +115,9 @@ turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index)
     cl_int err;
     float *ph = clEnqueueMapBuffer(q, d->phase, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0, pbytes, 0, NULL, NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (blur random phases)");
-    turb_status st = turb__rb_frame_psfs(r, seed, index, 1, NULL, ph);
+    r->raw_out = ph; /* one pass of the host's phases: the device's raw input and the caller's */
+    turb_status st = turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
+    r->raw_out = NULL;
     err = clEnqueueUnmapMemObject(q, d->phase, ph, 0, NULL, NULL);
     if (st != TURB_OK) return st;
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueUnmapMemObject (blur random phases)");

@@ -130,6 +130,7 @@ struct turb__blur_random {
     int kpc;
     /* the PSFs made on the device (blur_random_device.c); NULL: on the host */
     turb__rb_device *dev;
+    float *raw_out; /* set: patch_psf also writes the raw phases there (P x B x B) */
 };
 
 /* blur_random_rng.c */
@@ -149,9 +150,9 @@ turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t ind
 
 /* blur_random_device.c: the PSFs on the device. create: r->dev, or TURB_ERR_UNSUPPORTED (nothing
  * made, no error set) with the reason in why; psfs: frame (seed, index)'s PSFs into r->dev_psf
- * (queued); describe: the grids for the report. */
+ * (queued), and, if not NULL, its phases (raw or not) from the same host pass; describe: the grids for the report. */
 turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size);
-turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index);
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases);
 void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n);
 void turb__rbd_destroy(turb__rb_device *d);
 

@@ -93,6 +93,10 @@ static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t
                 s0 += v, s1 += v * (x - cx), s2 += v * (y - cx);
             }
     double c0 = s0 / r->np, ax = s1 / r->sx2, ay = s2 / r->sy2;
+    if (r->raw_out) { /* the device's input (blur_random_device.c), beside what the caller asked */
+        float *o = r->raw_out + (size_t)pi * B * B;
+        for (int i = 0; i < B * B; ++i) o[i] = r->mask[i] ? (float)ph[i] : 0.0f;
+    }
     if (phases) {
         float *o = phases + (size_t)pi * B * B;
         for (int y = 0; y < B; ++y)
