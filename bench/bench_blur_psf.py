@@ -60,7 +60,7 @@ def main():
             d = sim.blur_psfs(frames[-1])["psfs"].astype(np.float64)
             ref = sim.blur_psfs(frames[-1], reference=True)["psfs"].astype(np.float64)
             err = float((np.abs(d - ref).max((2, 3)) / ref.max((2, 3))).max())
-            grid = sim.plan_report().split("PSFs made on the ")[-1].split(")")[0]
+            grid = sim.plan_report().split("PSFs made on the ")[-1].split(")")[0].split("(")[-1]
             ph, pd = th - tp, td - tp
             print(f"| fig10 | {w}x{h} | {wind or 'none'} | {ri['patches'][0]}x{ri['patches'][1]} | {ri['pupil_grid']} / "
                   f"{grid} | {1e3 * tp:.0f} | {1e3 * th:.0f} ({1e3 * ph:.0f}) | {1e3 * td:.0f} ({1e3 * pd:.0f}) | "
