@@ -29,8 +29,17 @@ blur="random" with wind (--wind-sizes, default 256; "" for none): fig10 with a 0
 at 30 frames/s, the blur's screens moving with the flow's layers, against tilt-only with the same
 wind, in the same run (frames/s and ratio); also random without wind in the same run.
 
+blur="random" by a PSF basis (--basis-sizes, default none; --basis-tolerance, default 1e-3;
+docs/blur.md "Convolution by a PSF basis"): fig10 and the long-focal scene (f = 1 m, f/8, 1 km,
+D/r0 3.07), tilt-only against random blur by the basis, without and with wind (0.5, 0) m/s, and
+the direct sum once (--basis-direct) for the ratio and the basis's measured error against it,
+all in the same run; frames/s, B (basis PSFs), the bound and the error.
+
 Usage: python bench/bench_blur.py [--sizes 256,1024,1920x1080] [--repeat 10]
        [--random-sizes 256,1024] [--no-random] [--wind-sizes 256,1024]  (N = NxN, WxH)
+       [--geometry paper|spherical]  (the mean rows; default the library's)
+       [--basis-sizes 1024] [--basis-tolerance 1e-3] [--basis-direct]
+The DCT blur's passes one by one, beside FFTW's own transforms: build/c/bench_dct.
 """
 
 import argparse
@@ -91,13 +100,19 @@ def main():
     ap.add_argument("--fft", default="auto", choices=["auto", "clfft", "fftw"])
     ap.add_argument("--error-max", type=int, default=1920, help="largest side with the numpy check")
     ap.add_argument("--wind-sizes", default="256", help="fig10 random blur with wind at these sizes ('' for none)")
+    ap.add_argument("--geometry", default=None, choices=["paper", "spherical"],
+                    help="the mean rows' geometry (default: the library's); the tilt-only frame's cost depends on it")
+    ap.add_argument("--basis-sizes", default="", help="random blur by a PSF basis at these sizes")
+    ap.add_argument("--basis-tolerance", type=float, default=1e-3)
+    ap.add_argument("--basis-direct", action="store_true", help="also the direct sum (slow at 1024^2)")
     a = ap.parse_args()
     ctx = turb.Context(fft=a.fft)
     p = turb.preset("fig10")
     print(f"device: {ctx.device_name}; host: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus; "
           f"FFT backend {ctx.fft}; load average {os.getloadavg()[0]:.1f} at the start")
     print(f"scene fig10: D/r0 {p.d_over_r0:.3g}, lambda/r0 {p.lambda_over_r0_px:.3g} px, "
-          f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px")
+          f"theta0 {p.isoplanatic_angle_px:.3g} px, sigma {p.sigma_px:.3g} px; mean rows' geometry: "
+          f"{a.geometry or 'the default'}")
     print("| size (RGB) | tilt only [ms] | mean blur [ms] | ratio | CPU tilt only / mean blur [ms] | CPU ratio | "
           "interleaved ratio, wall (CPU) | CPU warp alone / blur alone [ms] | blur grid | pad | "
           "PSF mass beyond pad | OTF left out | max abs err vs numpy |")
@@ -107,8 +122,9 @@ def main():
         w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
         n = max(w, h)
         img = rng.random((h, w, 3)).astype(np.float32)
-        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1, measure_error=False)
-        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1, measure_error=False)
+        geo = {} if a.geometry is None else {"geometry": a.geometry}
+        none = turb.Simulator(p, (h, w), context=ctx, blur="none", seed=1, measure_error=False, **geo)
+        mean = turb.Simulator(p, (h, w), context=ctx, blur="mean", seed=1, measure_error=False, **geo)
         t0, c0 = median_time(none, img, a.repeat, cpu=True)
         t1, c1 = median_time(mean, img, a.repeat, cpu=True)
         t0b, c0b = median_time(none, img, a.repeat, cpu=True)  # the baseline again: drift of a shared machine
@@ -133,6 +149,71 @@ def main():
         bench_random(ctx, a)
     if a.wind_sizes:
         bench_random_wind(ctx, a)
+    if a.basis_sizes:
+        bench_basis(ctx, a)
+
+
+def long_focal():
+    """f = 1 m, f/8, 5 um pixels, L = 1 km, Cn^2 = 1e-14: D/r0 3.07, f theta_D = 25 px."""
+    return turb.Params(cn2=1e-14, distance=1000.0, focal_length=1.0, f_number=8.0, wavelength=550e-9,
+                       pixel_pitch=5e-6, height=4)
+
+
+def timed(sim, img, repeat, warm=1):
+    """Median wall time of `repeat` renders after `warm` warm-up frames (slow frames: one)."""
+    for i in range(warm):
+        sim.render(img, 1000 + i)
+    ts = []
+    for i in range(repeat):
+        t = time.perf_counter()
+        sim.render(img, i)
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def bench_basis(ctx, a):
+    """Tilt-only against random blur by the PSF basis (no wind, wind) and the direct sum, same run."""
+    print()
+    print(f"random blur by a PSF basis, tolerance {a.basis_tolerance:g} (pixel PSF l1 error bound)")
+    print("| scene | size (RGB) | tilt only [frames/s] | basis [frames/s] | ratio | basis, wind [frames/s] | ratio | "
+          "tilt only, wind [frames/s] | direct [frames/s] | PSF generation (host) [ms] | M | patches | layout | "
+          "B (of max) | bound | max abs err vs direct |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for name, p in [("fig10", turb.preset("fig10")), ("long focal", long_focal())]:
+        for size in a.basis_sizes.split(","):
+            w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
+            img = rng.random((h, w, 3)).astype(np.float32)
+            kw = dict(context=ctx, seed=1, measure_error=False)
+            wk = dict(wind=(0.5, 0.0), frame_rate=30.0)
+            none = turb.Simulator(p, (h, w), blur="none", **kw)
+            bas = turb.Simulator(p, (h, w), blur="random", blur_basis_tolerance=a.basis_tolerance, **kw)
+            nonew = turb.Simulator(p, (h, w), blur="none", **kw, **wk)
+            basw = turb.Simulator(p, (h, w), blur="random", blur_basis_tolerance=a.basis_tolerance, **kw, **wk)
+            t0 = median_time(none, img, a.repeat)
+            t1 = timed(bas, img, 2)
+            t2 = timed(basw, img, 1)
+            t0w = median_time(nonew, img, a.repeat)
+            t0b = median_time(none, img, a.repeat)
+            tg = time.perf_counter()
+            bas.blur_psfs(3)
+            tg = time.perf_counter() - tg
+            td, err = float("nan"), float("nan")
+            got = bas.render(img, 3)
+            ri = dict(bas.blur_info["random"], **bas.last_blur_basis())
+            if a.basis_direct:
+                d = turb.Simulator(p, (h, w), blur="random", **kw)
+                t = time.perf_counter()
+                want = d.render(img, 3)
+                td = time.perf_counter() - t
+                err = float(np.abs(got - want).max())
+                d.close()
+            tb = min(t0, t0b)
+            print(f"| {name} (D/r0 {p.d_over_r0:.3g}) | {w}x{h} | {1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | "
+                  f"{1 / t1:.3f} | 1/{t1 / tb:.1f} | {1 / t2:.3f} | 1/{t2 / t0w:.1f} | {1 / t0w:.2f} | {1 / td:.3f} | "
+                  f"{1e3 * tg:.0f} | {ri['support']} | {ri['patches'][0]}x{ri['patches'][1]} | {ri['layout']} | "
+                  f"{ri['basis_functions']} ({ri['basis_max']}) | {ri['basis_error']:.2g} | {err:.2g} |", flush=True)
+            none.close(), bas.close(), nonew.close(), basw.close()
 
 
 def short_path():

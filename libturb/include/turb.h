@@ -384,6 +384,13 @@ typedef struct turb_flow_layer {
     /* rigid: white noises per layer position, 1 (rank one) or 2 (the pixel grid folds
      * aliases: a rank-two cell power); 0 when not rigid */
     int rigid_noises;
+    /* rigid, aliases folded, a wind along an axis or a diagonal: the pairs of alias groups
+     * +-m (the aliases n with phase 2 pi m lam t, d = lam (a, b)) moved with their own
+     * phase; 0: none. alias_rest: the alias power still moved with its cell's phase
+     * (units of sigma^2; its error on the space-time covariance is at most twice that),
+     * -1 where the wind is along neither axis nor a diagonal (all lumped). */
+    int alias_pairs;
+    double alias_rest;
 } turb_flow_layer;
 
 /* The n_layers layers of a plan with opts.wind (n >= that; out[0 .. n_layers-1]).
@@ -546,6 +553,12 @@ TURB_API void turb_sensor_default(turb_sensor *sensor);
  * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
 TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
 
+/* How blur = TURB_BLUR_RANDOM convolves when opts.blur_basis_tolerance > 0 (docs/blur.md). */
+typedef enum turb_blur_convolution {
+    TURB_BLUR_CONVOLUTION_AUTO = 0,  /* the cost model: the basis where cheaper, else the direct sum */
+    TURB_BLUR_CONVOLUTION_BASIS = 1  /* the basis for every frame */
+} turb_blur_convolution;
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -609,6 +622,15 @@ typedef struct turb_opts {
      * first-order wave optics at params' Fresnel number q (turb_correlation_rytov). Default
      * TURB_NEAR_OBJECT_GEOMETRIC: the frames of earlier versions bit for bit. Not with wind. */
     turb_near_object near_object;
+    /* --- blur = TURB_BLUR_RANDOM: the convolution (docs/blur.md "Convolution by a PSF basis") --- */
+    /* 0 (default): the direct sum, M^2 taps per pixel, bit for bit as before. In (0, 0.5]: a
+     * low-rank PSF basis by FFT convolutions wherever the cost model finds it cheaper, with the
+     * frame's pixel PSFs' l1 error <= this (so |out - direct| <= it x max|image|); see
+     * turb_blur_random_info.basis_*. Ignored by the other blurs. */
+    double blur_basis_tolerance;
+    /* with blur_basis_tolerance > 0: TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick
+     * per frame; TURB_BLUR_CONVOLUTION_BASIS takes the basis for every frame (tests, other devices). */
+    turb_blur_convolution blur_convolution;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -859,6 +881,12 @@ typedef struct turb_blur_random_info {
     double cell_spacing;        /* TURB_BLUR_LAYOUT_POOLED: px between the cells' nodes */
     double pixel_shrink;        /* TURB_BLUR_LAYOUT_POOLED: 1 / sqrt(n_eff), the pixel average's scale of a
                                    patch PSF's deviation from the mean PSF */
+    double basis_tolerance;     /* opts.blur_basis_tolerance (0: the direct sum always) */
+    int basis_max;              /* the cost model's most basis PSFs for 3 channels (-1: direct sum always) */
+    int basis_functions;        /* the last frame's basis PSFs B beyond the average one; -1: that frame (or,
+                                   before any, every frame) took the direct sum */
+    double basis_error;         /* the last frame's bound: max over patches of the l1 residual */
+    int basis_grid_y, basis_grid_x; /* the convolutions' FFT grid */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);
@@ -1006,6 +1034,21 @@ TURB_API turb_status turb_depth_plan_plane(const turb_depth_plan *plan, int p, c
  * S_pq / sqrt(S_pp S_qq) of turb_depth_spectrum). */
 TURB_API turb_status turb_depth_plan_coherence(const turb_depth_plan *plan, int p, int q, size_t n, const double *k,
                                                double *out);
+/* The per-pixel blend on the device (docs/depth.md, "Rendering"): the field at
+ * pixel i is sum_p weights[p * height * width + i] * field_p(i), summed over p in
+ * order in float32 (each product rounded, then added). weights: n_planes x height x
+ * width floats, finite, |w| <= 1e6, uploaded once (a later call replaces them);
+ * planes whose weights are all zero are not synthesised. Calls on one depth plan
+ * serialise on its lock. */
+TURB_API turb_status turb_depth_plan_set_weights(turb_depth_plan *plan, const float *weights);
+/* The blended field of frame index: out holds height x width x 2 floats [px].
+ * TURB_ERR_INVALID_ARG before turb_depth_plan_set_weights. */
+TURB_API turb_status turb_depth_plan_field(turb_depth_plan *plan, uint64_t seed, int64_t index, float *out);
+/* Frame index of image (height x width x channels floats, as turb_plan_render)
+ * warped by the blended field, which never leaves the device: the planes' fields,
+ * one blend pass and the warp. */
+TURB_API turb_status turb_depth_plan_render(turb_depth_plan *plan, uint64_t seed, int64_t index, int channels,
+                                            const float *image, turb_warp_method method, float *out);
 
 #ifdef __cplusplus
 }

@@ -419,6 +419,9 @@ class DepthSimulator:
                 if p > 0:
                     self._W[p] += np.where(a == p - 1, cb, 0.0).astype(np.float32)
         self._used = [p for p in range(P) if np.any(self._W[p] != 0)]
+        if self._dplan is not None:
+            # the blend runs on the device (turb_depth_plan_render): the weights go up once
+            self._dplan.set_weights(self._W)
         self.depth_error, self.depth_error_at = float("nan"), {}
         if measure_error and P:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
@@ -482,12 +485,9 @@ class DepthSimulator:
         from .simulator import _index, _seed
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
-        out = np.zeros(self.shape + (2,), np.float32)
         if self._dplan is not None:
-            fields = self._dplan.fields(s, index)
-            for p in self._used:
-                out += self._W[p][..., None] * fields[p]
-            return out
+            return self._dplan.field(s, index)
+        out = np.zeros(self.shape + (2,), np.float32)
         for p in self._used:
             out += self._W[p][..., None] * self._plane_field(p, s, index)
         return out
@@ -510,15 +510,23 @@ class DepthSimulator:
             np.zeros((0,) + self.shape + (2,), np.float32)
 
     def render(self, image, index, method="scatter", seed=None, stages=None):
-        """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`."""
+        """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`.
+
+        With ``"joint"`` the blend and the warp run on the device (``turb_depth_plan_render``).
+        """
         from .simulator import _choice, WARP_METHODS
         warp = _choice("method", method, WARP_METHODS)
         if stages is not None and tuple(stages) != ("warp",):
             raise ValueError(f"stages = {stages!r}: a depth scene renders the warp only (blur and sensor with "
                              "depth are not built)")
         f, restore = prepare_image(image, self.shape)
+        code = _WARP_METHODS[list(WARP_METHODS)[warp]]
+        if self._dplan is not None:
+            from .simulator import _index, _seed
+            s = self._seed if seed is None else _seed(seed)
+            return restore(self._dplan.render(s, _index(index), f, code))
         field = self.field(index, seed)
-        return restore(_turb.warp(self.context._ctx, f, field, _WARP_METHODS[list(WARP_METHODS)[warp]]))
+        return restore(_turb.warp(self.context._ctx, f, field, code))
 
     def frames(self, image, count: int, start: int = 0, method: str = "scatter") -> Iterator[tuple[int, np.ndarray]]:
         """Frames ``start .. start+count-1`` of ``image`` as ``(index, frame)``, each equal to :meth:`render`."""
@@ -608,15 +616,16 @@ def depth_simulator_class():
                                  "is geometric optics)")
             if blur not in ("auto", "none"):
                 raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
-            unsupported = {"wind": wind is not None, "sensor": sensor is not None,
-                           "wavelengths": wavelengths is not None, "exposure": exposure != 0,
-                           "exposure_step": exposure_step != 0, "layers": layers is not None,
+            unsupported = {"wind": wind is not None, "layers": layers is not None,
                            "boiling": boiling != 0, "grid_factor": grid_factor != 0,
                            "max_memory": max_memory is not None}
             bad = [k for k, v in unsupported.items() if v]
             if bad:
-                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow, sensor, "
-                                 "colour and exposure with depth are missing)")
+                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow and "
+                                 "exposure with depth are missing)")
+            from .depth_camera import DepthSensor, check_camera
+            sensor, wavelengths = check_camera(sensor, wavelengths, exposure, exposure_step)
+            self._depth_sensor = None
             self._seed = _seed(seed)
             if context is None:
                 context = Context(device)
@@ -625,7 +634,7 @@ def depth_simulator_class():
             self.context = context
             self.params, self.shape, self.method, self.blur = params, (h, w), "exact", "none"
             self.wind, self.layers, self.exposure, self.exposure_subframes = None, [], 0.0, 0
-            self.sensor, self.wavelengths, self.frame_rate, self.boiling = None, None, float(frame_rate), 0.0
+            self.sensor, self.wavelengths, self.frame_rate, self.boiling = sensor, wavelengths, float(frame_rate), 0.0
             self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
                              measure_error=bool(measure_error), profile=bool(profile),
                              depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes,
@@ -640,6 +649,8 @@ def depth_simulator_class():
                              covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
                              sigma_px=float(self._model.sigma(float(np.max(self._R)))) if np.max(self._R) > 0 else 0.0)
             self.blur_info = {"blur": BLURS["none"]}
+            if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
+                self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)
 
         def close(self):
             """Release the range planes (safe more than once)."""
@@ -648,6 +659,8 @@ def depth_simulator_class():
                 s.close()
             if getattr(self, "_dplan", None) is not None:
                 self._dplan.close()
+            if getattr(self, "_depth_sensor", None) is not None:
+                self._depth_sensor.close()
             self._closed = True
 
         def _live(self):
@@ -662,7 +675,9 @@ def depth_simulator_class():
 
         def render(self, image, index, method="scatter", seed=None, stages=None):
             self._live()
-            return DepthSimulator.render(self, image, index, method, seed, stages)
+            from .depth_camera import render_stages
+            return render_stages(self, image, index, method, seed, stages,
+                                 lambda f, i, s: DepthSimulator.render(self, f, i, method, s, ("warp",)))
 
         def frames(self, image, count, start=0, method="scatter"):
             self._live()

@@ -89,7 +89,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
     turb__rbf_free(r);
-    for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp);
+    for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp), free(r->scr[i].kern);
     for (int k = 0; k < RB_MAX_THREADS; ++k)
         free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr),
             free(r->tb[k].wbuf);
@@ -104,6 +104,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
     if (r->k_pad_c) clReleaseKernel(r->k_pad_c);
     if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c);
     turb__rb_pooled_release(r);
+    turb__rb_basis_release(r);
     free(r);
 }
 
@@ -447,14 +448,11 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         turb__clear_error();
         if ((st = sampling(r, basic)) != TURB_OK) goto fail;
         if (isfinite(r->r0) && r->wind) {
-            /* each patch its own screen per layer, two layers per complex screen, drawn per frame
-             * (not cached: P of them), wide enough for lives of RB_WIND_LIFE frames up to
-             * RB_WIND_SIDE samples */
+            /* each patch its own position-keyed screen per layer (blur_random_keyed.c), two layers per
+             * complex filter pass, made per frame (not cached: P of them); frozen flow without wrap */
             turb__rbf_motion(r);
-            double dmax = 0;
-            for (int j = 0; j < r->wl; ++j) dmax = fmax(dmax, fmax(fabs(r->d[j][0]), fabs(r->d[j][1])));
-            int side = turb__rb_pow2_at_least(2 * r->B);
-            while (side < RB_WIND_SIDE && side < r->B + 2.0 * RB_WIND_LIFE * dmax + 2) side *= 2;
+            int side = turb__rbk_side(r->B);
+            r->keyed = 1;
             r->n_screens = (r->wl + 1) / 2;
             for (int i = 0; i < r->n_screens; ++i) {
                 screen_spec *sc = &r->scr[i];
@@ -501,6 +499,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         if (r->scr[i].side > maxside) maxside = r->scr[i].side;
     }
     r->info.screen_side = maxside;
+    if (r->keyed && (st = turb__rbk_setup(r)) != TURB_OK) goto fail;
     if (r->wind && (st = turb__rbf_lives(r)) != TURB_OK) goto fail;
     if ((st = build_correction(r)) != TURB_OK) goto fail;
     int big = maxside > r->N ? maxside : r->N;
@@ -584,6 +583,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     }
     len = strlen(report);
     snprintf(report + len, report_size > len ? report_size - len : 0, "; %s", dev_note);
+    if (o && (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, o->blur_convolution, report, report_size)) !=
+                 TURB_OK)
+        goto fail;
     *out = r;
     return TURB_OK;
 fail:
@@ -629,11 +631,22 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
     cl_int err;
     if (r->dev) {
         if ((st = turb__rbd_psfs(r, seed, index, 0, NULL)) != TURB_OK) return st;
-    } else {
-        if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK) return st;
-        err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL, NULL);
-        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
+        /* a PSF basis (blur_basis.c) is built on the host from psf_host: the device's PSFs read back */
+        if (r->basis && (err = clEnqueueReadBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M,
+                                                   r->psf_host, 0, NULL, NULL)) != CL_SUCCESS)
+            return turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
+    } else if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK)
+        return st;
+    int by_basis = 0;
+    if ((st = turb__rb_basis_launch(r, seed, index, frame, channels, r->scratch, &by_basis)) != TURB_OK) return st;
+    if (by_basis) {
+        cl_int e = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
+        return e == CL_SUCCESS ? TURB_OK : turb__cl_fail(e, "clEnqueueCopyBuffer (blur basis)");
     }
+    if (!r->dev &&
+        (err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
+                                    NULL)) != CL_SUCCESS)
+        return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
     cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
     float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y;
     size_t g[2] = {W, H};
