@@ -11,3 +11,10 @@ sys.path.insert(0, os.path.join(ROOT, "tests"))
 def ctx():
     import turb
     return turb.Context()
+
+
+@pytest.fixture(scope="module")
+def p():
+    """The fig10 preset, fresh per module (a module that needs another scene defines its own `p`)."""
+    import turb
+    return turb.preset("fig10")

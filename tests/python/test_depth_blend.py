@@ -17,16 +17,6 @@ from turb import _turb
 SHAPE = (40, 56)
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    return turb.Context()
-
-
-@pytest.fixture(scope="module")
-def p():
-    return turb.preset("fig10")
-
-
 def host_blend(W, fields):
     """sum_p W_p alpha_p in float32, plane by plane (the reference the device must equal)."""
     out = np.zeros(fields.shape[1:], np.float32)

@@ -17,16 +17,6 @@ SENSOR = {"electrons_per_unit": 2000.0, "full_well": 20000.0, "gain": 2.0, "read
           "black_level": 40.0}
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    return turb.Context()
-
-
-@pytest.fixture(scope="module")
-def p():
-    return turb.preset("fig10")
-
-
 def depth_map(p):
     """A near object at 0.15 L against the far field (one plane, at L, keeps the plans ~4 s:
     the stages after the warp do not depend on how the field was drawn)."""

@@ -16,16 +16,6 @@ from turb import _turb
 SHAPE = (32, 48)
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    return turb.Context()
-
-
-@pytest.fixture(scope="module")
-def p():
-    return turb.preset("fig10")
-
-
 def test_coherence_table_against_the_target(p, ctx):
     """The coherence the C plan realises (its table, as the device interpolates it) against
     S_pq / sqrt(S_pp S_qq) from turb.depth_spectrum, between the table's nodes, over the

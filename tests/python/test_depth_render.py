@@ -19,16 +19,6 @@ from scipy import special  # noqa: E402
 SHAPE = (32, 48)
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    return turb.Context()
-
-
-@pytest.fixture(scope="module")
-def p():
-    return turb.preset("fig10")
-
-
 def flat(p, R, ctx, seed=5, shape=SHAPE):
     return turb.Simulator(p.replace(distance=R) if R != p.distance else p, shape, seed=seed, context=ctx,
                           geometry="spherical", blur="none", measure_error=False)
