@@ -76,6 +76,27 @@ def test_estimate_counts_the_exposure_scratch():
     assert 1 / FACTOR <= ratio <= FACTOR, m
 
 
+def test_estimate_counts_the_alias_phase_groups():
+    """Frozen flow under the derived geometry (boiling 0) takes the alias phase groups its
+    tolerance needs (flow_alias.c): per pair and layer a filter and two slots of 2x2 complex
+    screens on the pixel grid, 48 bytes per cell. The device estimate holds at least those and
+    the footprint's per-layer filters and screens (64 bytes per cell and layer), and the host
+    estimate still bounds the peak resident memory of a frame within FACTOR."""
+    n = 96
+    kw = dict(geometry="spherical", wind=[1.0, 0.0], frame_rate=30.0, layers=2, blur="none", measure_error=False)
+    s = turb.Simulator(turb.preset("fig10"), (n, n), **kw)
+    pairs = sum(layer["alias_groups"] for layer in s.layers)
+    cells = s.info["grid_height"] * s.info["grid_width"]
+    assert pairs > 0
+    assert s.info["memory_device"] >= 48 * pairs * cells + 64 * len(s.layers) * cells
+    s.close()
+    m = _measure(n, "none", **{k: v for k, v in kw.items() if k != "blur"})
+    ratio = m["host"] / m["peak"]
+    print(f"{n}x{n} with {pairs} alias pairs: estimate {m['host'] / 2**20:.1f} MB, peak RSS "
+          f"{m['peak'] / 2**20:.1f} MB, ratio {ratio:.2f}")
+    assert 1 / FACTOR <= ratio <= FACTOR, m
+
+
 def test_huge_plan_is_refused_before_allocating():
     """12000 x 12000 (inside 1..16384) was OOM-killed at 23.7 GB; with max_memory it is
     refused with the estimate and the limit, and the process never grows."""

@@ -240,6 +240,11 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     st = turb__scene_get_q(ctx, o.geometry, p.rho, q_rytov, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px,
                            tab_tol, o.method != TURB_METHOD_PAPER, &tab, &model);
     if (st == TURB_OK) st = build_method(pl, &env, model, tab);
+    if (st == TURB_OK && pl->ops->extra_bytes) {
+        size_t more_device, more_plan;
+        pl->ops->extra_bytes(pl->method, &more_device, &more_plan);
+        need += more_device, need_plan += more_plan;
+    }
     if (st == TURB_OK) {
         cl_int err;
         pl->out = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, (size_t)height * width * 2 * sizeof(float), NULL,

@@ -2,7 +2,8 @@
  * device, the machine and opts.max_memory allow (turb.h, turb_opts.max_memory).
  *
  * The sizes counted (bytes, H x W image, C = TURB_MEMORY_CHANNELS channels):
- *   method  the synthesis method's own count (its ops footprint): device grids and
+ *   method  the synthesis method's own count (its ops footprint, then what it chose while
+ *           creating: the alias phase groups of frozen flow): device grids and
  *           filters, and the host spectra (double) kept for the exact error;
  *   field   the plan's H x W float2 output;
  *   cov     the realised covariance, H (2W - 1) x 3 floats, when measured;

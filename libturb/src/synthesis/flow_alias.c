@@ -228,6 +228,16 @@ static turb_status buffer(turb_context *ctx, cl_mem *b, size_t bytes)
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clCreateBuffer (alias phase groups)");
 }
 
+void turb__flow_alias_bytes(const turb__flow *f, size_t *device_bytes, size_t *plan_bytes)
+{
+    const turb__flow_alias *A = f ? f->alias : NULL;
+    *device_bytes = *plan_bytes = 0;
+    if (!A || !A->total) return;
+    size_t cells = (size_t)A->Mx * A->My, f4 = 4 * sizeof(float);
+    *device_bytes = 3 * (size_t)A->total * cells * f4 + 2 * cells * 2 * sizeof(float) + (size_t)A->total * (f4 + 16);
+    *plan_bytes = (size_t)A->total * cells * 3 * sizeof(double);
+}
+
 turb_status turb__flow_alias_upload(turb__two_scale *ts)
 {
     turb__flow_alias *A = ts->flow->alias;

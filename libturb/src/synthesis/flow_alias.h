@@ -29,6 +29,9 @@ typedef struct turb__flow_alias {
  * phase off f->P_hi[j] (boiling 0, aliases folded, a wind along an axis or a diagonal),
  * as many +-m pairs as the tolerance needs: the lumped rest's error is at most twice its
  * power, kept below tol / 2 times the layer's share. f_hi(ctx, k): the high part's S (1 - w). */
+/* The groups' device buffers (filters, two slots of screens, the noise scratch) and their host
+ * cell powers, in bytes; 0 when the plan took none. */
+void turb__flow_alias_bytes(const turb__flow *f, size_t *device_bytes, size_t *plan_bytes);
 turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_alias, const turb__s_table *t,
                                    double (*f_hi)(const void *ctx, double k), const void *ctx, double tol);
 /* Adds sum over layer j's pairs of 2 sum_c P_m cos(k.l - 2 pi m lam dt) (l = v - d dt) to C. */

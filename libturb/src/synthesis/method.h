@@ -56,6 +56,9 @@ typedef struct turb__method_ops {
      * ask for both; out: 0 when only t[0] was made (parity 0: the times need more
      * screens than a pair holds, or the caller asked for one). */
     turb_status (*synthesise_times)(void *state, uint64_t seed, const double t[2], int *paired);
+    /* Device / plan-time bytes chosen only while creating (beyond footprint's count, e.g. the
+     * alias phase groups the tolerance picks); NULL when there are none. */
+    void (*extra_bytes)(const void *state, size_t *device_bytes, size_t *plan_bytes);
 } turb__method_ops;
 
 extern const turb__method_ops turb__method_two_scale; /* TURB_METHOD_EXACT */

@@ -566,6 +566,12 @@ static turb_status upload(void *state)
     return st;
 }
 
+static void extra_bytes(const void *state, size_t *device_bytes, size_t *plan_bytes)
+{
+    const turb__two_scale *ts = state;
+    turb__flow_alias_bytes(ts->flow, device_bytes, plan_bytes);
+}
+
 const turb__method_ops turb__method_two_scale = {
     .name = "exact",
     .footprint = footprint,
@@ -581,4 +587,5 @@ const turb__method_ops turb__method_two_scale = {
     .flow_layers = turb__flow_layers_get,
     .space_time = turb__flow_space_time,
     .synthesise_times = turb__ts_synthesise_times,
+    .extra_bytes = extra_bytes,
 };
