@@ -69,7 +69,8 @@ int turb__rb_tab_init(fft_table *t, int n)
     return 1;
 }
 
-/* In-place radix-2 transform of n complex points a[i*stride]; sign -1 forward (e^-i), +1 inverse (unnormalised). */
+/* In-place radix-2 transform of n complex points a[i*stride], unnormalised, kernel e^{-sign i 2 pi jk/n}: the table
+ * holds e^{-i 2 pi k/n} and sign multiplies its imaginary part, so sign -1 takes e^{+i}, +1 e^{-i}. */
 static void fft1(double *a, int n, int stride, const fft_table *t, int sign)
 {
     for (int i = 1, j = 0; i < n; ++i) {
