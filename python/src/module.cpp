@@ -936,6 +936,18 @@ class DepthPlan {
     ~DepthPlan() { turb_depth_plan_destroy(dp_); }
     DepthPlan(const DepthPlan &) = delete;
     DepthPlan &operator=(const DepthPlan &) = delete;
+    // A device call on the plan: the GIL released, the plan's lock held, a closed plan refused.
+    template <class Call> void locked_call(Call call)
+    {
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = dp_ ? call() : TURB_ERR_INVALID_ARG;
+        }
+        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
+        check(st);
+    }
     void close()
     {
         py::gil_scoped_release nogil;
@@ -947,14 +959,7 @@ class DepthPlan {
     {
         py::array_t<float> out({(py::ssize_t)P_, (py::ssize_t)H_, (py::ssize_t)W_, (py::ssize_t)2});
         float *o = out.mutable_data();
-        turb_status st;
-        {
-            py::gil_scoped_release nogil;
-            std::lock_guard<std::mutex> g(m_);
-            st = dp_ ? turb_depth_plan_fields(dp_, seed, index, o) : TURB_ERR_INVALID_ARG;
-        }
-        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
-        check(st);
+        locked_call([&] { return turb_depth_plan_fields(dp_, seed, index, o); });
         return out;
     }
     // turb_depth_plan_set_weights: (P, H, W) float32 per-pixel weights of the planes
@@ -963,27 +968,13 @@ class DepthPlan {
         if (w.ndim() != 3 || w.shape(0) != P_ || w.shape(1) != H_ || w.shape(2) != W_)
             throw py::value_error("weights must have shape (n_planes, height, width) of the depth plan");
         const float *wp = w.data();
-        turb_status st;
-        {
-            py::gil_scoped_release nogil;
-            std::lock_guard<std::mutex> g(m_);
-            st = dp_ ? turb_depth_plan_set_weights(dp_, wp) : TURB_ERR_INVALID_ARG;
-        }
-        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
-        check(st);
+        locked_call([&] { return turb_depth_plan_set_weights(dp_, wp); });
     }
     py::array_t<float> field(uint64_t seed, int64_t index)
     {
         py::array_t<float> out({(py::ssize_t)H_, (py::ssize_t)W_, (py::ssize_t)2});
         float *o = out.mutable_data();
-        turb_status st;
-        {
-            py::gil_scoped_release nogil;
-            std::lock_guard<std::mutex> g(m_);
-            st = dp_ ? turb_depth_plan_field(dp_, seed, index, o) : TURB_ERR_INVALID_ARG;
-        }
-        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
-        check(st);
+        locked_call([&] { return turb_depth_plan_field(dp_, seed, index, o); });
         return out;
     }
     py::array_t<float> render(uint64_t seed, int64_t index,
@@ -995,15 +986,7 @@ class DepthPlan {
         py::array_t<float> out = page_aligned(H_, W_, c);
         const float *in = image.data();
         float *o = out.mutable_data();
-        turb_status st;
-        {
-            py::gil_scoped_release nogil;
-            std::lock_guard<std::mutex> g(m_);
-            st = dp_ ? turb_depth_plan_render(dp_, seed, index, c, in, (turb_warp_method)method, o)
-                     : TURB_ERR_INVALID_ARG;
-        }
-        if (!dp_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth plan: closed (Simulator.close() was called)"};
-        check(st);
+        locked_call([&] { return turb_depth_plan_render(dp_, seed, index, c, in, (turb_warp_method)method, o); });
         return out;
     }
     const turb_plan *plane(int p) const
