@@ -57,22 +57,7 @@ __kernel void blur_basis_product(uint n, __global const float2 *spec, __global c
     work[i] = (float2)(a.x * k.x - a.y * k.y, -(a.x * k.y + a.y * k.x));
 }
 
-/* lowbias32 and the pool's node, as kernels/blur_subpixel.cl (C. Wellons, 2018). */
-inline uint bb_lowbias32(uint x)
-{
-    x ^= x >> 16;
-    x *= 0x7feb352du;
-    x ^= x >> 15;
-    x *= 0x846ca68bu;
-    x ^= x >> 16;
-    return x;
-}
-
-inline uint bb_pool_node(uint k0, uint k1, int i, int j, uint P)
-{
-    return bb_lowbias32(bb_lowbias32(bb_lowbias32(k0 ^ (uint)i) ^ (uint)j) ^ k1) % P;
-}
-
+/* lowbias32 and pool_node: kernels/blur_subpixel.cl, built before this file (blur_basis.c). */
 /* c_b(x, y) for b >= 1 from the patch coefficients coef[p * NB + b]: pooled = 0, the bilinear
  * blend of the 4 nearest patch centres (kernels/blur.cl blur_random_fixed's weights); pooled = 1,
  * a sum_n w_n coef[node_n] with the lattice, hash and a of kernels/blur_subpixel.cl. */
@@ -100,10 +85,10 @@ inline float bb_coef(int x, int y, int b, uint NB, __global const float *coef, i
     float fx = gx - (float)ix, fy = gy - (float)iy;
     float w00 = (1.0f - fx) * (1.0f - fy), w01 = fx * (1.0f - fy), w10 = (1.0f - fx) * fy, w11 = fx * fy;
     float a = fmin(1.0f, shrink * rsqrt(w00 * w00 + w01 * w01 + w10 * w10 + w11 * w11));
-    return a * (w00 * coef[bb_pool_node(k0, k1, ix, iy, P) * NB + b] +
-                w01 * coef[bb_pool_node(k0, k1, ix + 1, iy, P) * NB + b] +
-                w10 * coef[bb_pool_node(k0, k1, ix, iy + 1, P) * NB + b] +
-                w11 * coef[bb_pool_node(k0, k1, ix + 1, iy + 1, P) * NB + b]);
+    return a * (w00 * coef[pool_node(k0, k1, ix, iy, P) * NB + b] +
+                w01 * coef[pool_node(k0, k1, ix + 1, iy, P) * NB + b] +
+                w10 * coef[pool_node(k0, k1, ix, iy + 1, P) * NB + b] +
+                w11 * coef[pool_node(k0, k1, ix + 1, iy + 1, P) * NB + b]);
 }
 
 /* out(x, y, c) (+)= c_b0 Re(psi_b0 * I_c) + c_b1 Im(...) from work = N (psi * I_c)^* (b1 < 0: none);

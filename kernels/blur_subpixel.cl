@@ -13,7 +13,7 @@
  * PSFs (sums to 1, no negative taps). out(x) = sum_u K(u) img(x - u) over the padded copy
  * that blur_random_pad (kernels/blur.cl) makes: image index x - (u - M/2) is pad index
  * x - u + M. */
-#ifdef RB_M
+/* The pool's hash, outside RB_M: kernels/blur_basis.cl is built after this file and reads it. */
 inline uint lowbias32(uint x)
 {
     x ^= x >> 16;
@@ -29,6 +29,7 @@ inline uint pool_node(uint k0, uint k1, int i, int j, uint P)
     return lowbias32(lowbias32(lowbias32(k0 ^ (uint)i) ^ (uint)j) ^ k1) % P;
 }
 
+#ifdef RB_M
 __kernel void blur_subpixel_pooled(uint W, uint H, uint P, uint k0, uint k1, float ox, float oy, float inv_cell,
                           float shrink, __global const float *pad, __global const float *psf,
                           __global const float *mean, __global float *out)

@@ -129,11 +129,13 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_con
     if (err == CL_SUCCESS) b->work = turb__create_buffer(r->ctx->context, CL_MEM_READ_WRITE, gbytes, NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur basis)");
     turb_status st;
+    /* the pool hash (lowbias32, pool_node) is blur_subpixel.cl's */
+    const char *src = "blur_subpixel.cl+blur_basis.cl";
     if ((st = turb__fft_create(r->ctx, b->Ny, b->Nx, &b->fft)) != TURB_OK ||
-        (st = turb__kernel_create(r->ctx, "blur_basis.cl", "blur_basis_image", NULL, &b->k_img)) != TURB_OK ||
-        (st = turb__kernel_create(r->ctx, "blur_basis.cl", "blur_basis_place", NULL, &b->k_place)) != TURB_OK ||
-        (st = turb__kernel_create(r->ctx, "blur_basis.cl", "blur_basis_product", NULL, &b->k_prod)) != TURB_OK ||
-        (st = turb__kernel_create(r->ctx, "blur_basis.cl", "blur_basis_accumulate", NULL, &b->k_acc)) != TURB_OK)
+        (st = turb__kernel_create(r->ctx, src, "blur_basis_image", NULL, &b->k_img)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_basis_place", NULL, &b->k_place)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_basis_product", NULL, &b->k_prod)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_basis_accumulate", NULL, &b->k_acc)) != TURB_OK)
         return st;
     r->info.basis_tolerance = tol;
     r->info.basis_max = b->bmax[3];
