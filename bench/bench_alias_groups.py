@@ -9,8 +9,8 @@ interleaved in one process so that a shared machine's load hits them alike:
   cell's phase (nothing split: the construction before the groups, on the same grids);
 - frozen flow with the groups (wind along x).
 Ratios are to the independent frame. The groups' memory is counted from their buffers
-(per pair and layer: a float4 filter and two float4 screen slots per pixel-grid cell, plus
-two complex noise scratch grids), which the plans' own estimates (info["memory_*"]) do
+(per pair and layer: a float4 filter and two screen slots of U and V, 2 x 2 complex values, per
+pixel-grid cell, plus two complex noise scratch grids), which the plans' own estimates (info["memory_*"]) do
 not include. --measure adds each flow plan's temporal error (slow at 1024^2).
 """
 import argparse
@@ -54,7 +54,7 @@ def main():
     g = sims["flow, groups"]
     cells = g.info["grid_height"] * g.info["grid_width"]
     pairs = sum(L["alias_groups"] for L in g.layers)
-    mem = pairs * cells * (16 + 2 * 16) + (2 * cells * 8 if pairs else 0)
+    mem = pairs * cells * (16 + 2 * 32) + (2 * cells * 8 if pairs else 0)
     print(f"# Alias phase groups ({n}^2 RGB fig10 spherical, {a.wind} m/s along x, 4 layers; "
           f"device: {turb.Context().device_name}; plans built in {plans:.0f} s)\n")
     print(f"layers [px/frame]: {[round(L['shift_px_per_frame'][0], 2) for L in g.layers]}; pairs per layer "

@@ -1,7 +1,6 @@
 /* Folded aliases that move with their own phase (libturb/src/synthesis/flow_alias.c,
  * docs/frozen_flow.md "Alias phase groups"). */
 
-inline float2 alias_cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x); }
 inline float2 alias_conj(float2 a) { return (float2)(a.x, -a.y); }
 
 /* The complex two-component white noise of a pair of groups on the window A <= p < A + M
@@ -38,60 +37,114 @@ __kernel void flow_alias_noise(ulong seed, ulong tag, ulong hb, long ax, long ay
 
 /* The pair's screen X = P_m^(1/2) Z, Z = scale conj(B n) per component (B the inverse
  * transform: conj(B n) is the forward transform of conj n), a non-Hermitian complex white
- * noise with E Z Z^H = I. out[out_off + c] = (X.re, X.im, Y.re, Y.im). */
+ * noise with E Z Z^H = I, stored with its mirror cell's as the two Hermitian fields
+ * U = X(k) + conj X(-k) and V = i (X(k) - conj X(-k)), so that the pair's term of a frame,
+ * g X(k) + conj(g X(-k)) = Re(g) U + Im(g) V, reads one cell (flow_alias_add). Blocks of
+ * eight cells of a row (rows of nxp = 8 ceil(nx / 8) cells, the padding cells 0): cell
+ * (ix, iy)'s plane p of (U.x.re, U.x.im, U.y.re, U.y.im, V.x.re, V.x.im, V.y.re, V.y.im) is at
+ * 8 (iy nxp + ix - l) + 8 p + l, l = ix mod 8, from the slot's base out + out_off. */
 __kernel void flow_alias_screen(uint ny, uint nx, float scale, __global const float2 *za, __global const float2 *zb,
-                                __global const float4 *filt, ulong filt_off, __global float4 *out, ulong out_off)
-{
-    uint ix = get_global_id(0), iy = get_global_id(1);
-    if (ix >= nx || iy >= ny) return;
-    size_t c = (size_t)iy * nx + ix;
-    float2 Z1 = scale * alias_conj(za[c]), Z2 = scale * alias_conj(zb[c]);
-    float4 f = filt[filt_off + c];
-    out[out_off + c] = (float4)(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2);
-}
-
-/* sum over a frame's pairs of one layer: g X(k) + conj(g X(-k)) per component, X = a at the
- * cell, b at its mirror. */
-inline float4 alias_term(float2 g, float4 a, float4 b)
-{
-    return (float4)(alias_cmul(g, a.xy) + alias_conj(alias_cmul(g, b.xy)), alias_cmul(g, a.zw) + alias_conj(alias_cmul(g, b.zw)));
-}
-
-/* Adds every pair's groups to the pixel grid's packed spectra after flow_combine: pair q has
- * idx[q] = (slot of frame 0, slot of frame 1, layer, 0), pairs of a layer consecutive, and
- * ph[q] = (g0, g1) = e^{-i 2 pi m lam t} of both frames. Per frame and layer
- * G = R sum_pairs (g X(k) + conj(g X(-k))), R = rx ry the layer's cell ramp: Hermitian in k.
- * The frames are packed as G_0 + i G_1 (flow_combine). A pair whose frames share a window
- * reads its two cells once. */
-__kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const float4 *scr, ulong cells,
-                             __global const uint4 *idx, __global const float4 *ph, __global const float2 *rx,
-                             __global const float2 *ry, __global float2 *ox, __global float2 *oy)
+                                __global const float4 *filt, ulong filt_off, __global float *out, ulong out_off)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
     size_t c = (size_t)iy * nx + ix, cb = (size_t)((ny - iy) % ny) * nx + (nx - ix) % nx;
-    float4 T0 = (float4)(0.0f), T1 = (float4)(0.0f), S0 = (float4)(0.0f), S1 = (float4)(0.0f);
+    float2 Z1 = scale * alias_conj(za[c]), Z2 = scale * alias_conj(zb[c]);
+    float2 W1 = scale * alias_conj(za[cb]), W2 = scale * alias_conj(zb[cb]);
+    float4 f = filt[filt_off + c], h = filt[filt_off + cb];
+    float2 ax = f.x * Z1 + f.y * Z2, ay = f.y * Z1 + f.z * Z2; /* X(k) */
+    float2 bx = h.x * W1 + h.y * W2, by = h.y * W1 + h.z * W2; /* X(-k) */
+    uint l = ix & 7u;
+    __global float *p = out + out_off + 8 * ((size_t)iy * ((nx + 7u) & ~7u) + (ix - l)) + l;
+    p[0] = ax.x + bx.x, p[8] = ax.y - bx.y, p[16] = ay.x + by.x, p[24] = ay.y - by.y;
+    p[32] = -(ax.y + bx.y), p[40] = ax.x - bx.x, p[48] = -(ay.y + by.y), p[56] = ay.x - by.x;
+}
+
+/* n <= 8 complex values into re and im lanes, the rest 0 (a row's last, partial block). */
+inline void alias_load8c(__global const float2 *p, uint n, float8 *re, float8 *im)
+{
+    if (n >= 8) {
+        const float8 a = vload8(0, (__global const float *)p), b = vload8(1, (__global const float *)p);
+        *re = (float8)(a.even, b.even), *im = (float8)(a.odd, b.odd);
+        return;
+    }
+    float r[8] = {0.0f}, i[8] = {0.0f};
+    for (uint k = 0; k < n; ++k) r[k] = p[k].x, i[k] = p[k].y;
+    *re = vload8(0, r), *im = vload8(0, i);
+}
+
+inline void alias_store8c(float8 re, float8 im, uint n, __global float2 *p)
+{
+    if (n >= 8) {
+        vstore8((float8)(re.s0, im.s0, re.s1, im.s1, re.s2, im.s2, re.s3, im.s3), 0, (__global float *)p);
+        vstore8((float8)(re.s4, im.s4, re.s5, im.s5, re.s6, im.s6, re.s7, im.s7), 1, (__global float *)p);
+        return;
+    }
+    float r[8], i[8];
+    vstore8(re, 0, r), vstore8(im, 0, i);
+    for (uint k = 0; k < n; ++k) p[k] = (float2)(r[k], i[k]);
+}
+
+/* s += gr U + gi V over the block's eight cells: s = (x.re, x.im, y.re, y.im). */
+inline void alias_acc(__global const float *p, float gr, float gi, float8 *s)
+{
+    for (uint q = 0; q < 4; ++q) s[q] += gr * vload8(q, p) + gi * vload8(q + 4, p);
+}
+
+/* t += R s, R the layer's cell ramp of the frame in lanes (rr, ri). */
+inline void alias_ramp(float8 rr, float8 ri, const float8 *s, float8 *t)
+{
+    t[0] += rr * s[0] - ri * s[1], t[1] += rr * s[1] + ri * s[0];
+    t[2] += rr * s[2] - ri * s[3], t[3] += rr * s[3] + ri * s[2];
+}
+
+/* Layer j's cell ramps of frames 0 and 1 over the block: rx[(2j + f) nx + ix] ry[(2j + f) ny + iy]. */
+inline void alias_ramps(__global const float2 *rx, __global const float2 *ry, uint nx, uint ny, uint x0, uint iy,
+                        uint n, uint j, float8 *r)
+{
+    for (uint f = 0; f < 2; ++f) {
+        float8 ar, ai;
+        alias_load8c(rx + (size_t)(2 * j + f) * nx + x0, n, &ar, &ai);
+        float2 y = ry[(size_t)(2 * j + f) * ny + iy];
+        r[2 * f] = ar * y.x - ai * y.y, r[2 * f + 1] = ar * y.y + ai * y.x;
+    }
+}
+
+/* Adds every pair's groups to the pixel grid's packed spectra after the main combine, eight
+ * cells of a row per work-item in float8 lanes: pair q has idx[q] = (slot of frame 0, slot of
+ * frame 1, layer, 0), pairs of a layer consecutive, and ph[q] = (g0, g1) = e^{-i 2 pi m lam t}
+ * of both frames. Per frame and layer G = R sum_pairs (Re(g) U + Im(g) V), R = rx ry the
+ * layer's cell ramp: Hermitian in k. The frames are packed as G_0 + i G_1 (as the combine's).
+ * slot = the floats of one slot (8 per cell of the padded rows). */
+__kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const float *scr, ulong slot,
+                             __global const uint4 *idx, __global const float4 *ph, __global const float2 *rx,
+                             __global const float2 *ry, __global float2 *ox, __global float2 *oy)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy >= ny) return;
+    uint n = nx - x0 < 8 ? nx - x0 : 8;
+    size_t b0 = 8 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
+    float8 t0[4] = {0.0f, 0.0f, 0.0f, 0.0f}, t1[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float8 s0[4] = {0.0f, 0.0f, 0.0f, 0.0f}, s1[4] = {0.0f, 0.0f, 0.0f, 0.0f}, r[4];
     uint j = idx[0].z;
     for (uint q = 0; q < n_pairs; ++q) {
         uint4 I = idx[q];
         if (I.z != j) { /* the previous layer's sums times its ramps */
-            float2 R0 = alias_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]);
-            float2 R1 = alias_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]);
-            T0 += (float4)(alias_cmul(R0, S0.xy), alias_cmul(R0, S0.zw));
-            T1 += (float4)(alias_cmul(R1, S1.xy), alias_cmul(R1, S1.zw));
-            S0 = S1 = (float4)(0.0f);
+            alias_ramps(rx, ry, nx, ny, x0, iy, n, j, r);
+            alias_ramp(r[0], r[1], s0, t0), alias_ramp(r[2], r[3], s1, t1);
+            for (uint k = 0; k < 4; ++k) s0[k] = s1[k] = 0.0f;
             j = I.z;
         }
         float4 g = ph[q];
-        float4 a = scr[(size_t)I.x * cells + c], b = scr[(size_t)I.x * cells + cb];
-        S0 += alias_term(g.xy, a, b);
-        if (I.y != I.x) a = scr[(size_t)I.y * cells + c], b = scr[(size_t)I.y * cells + cb];
-        S1 += alias_term(g.zw, a, b);
+        alias_acc(scr + (size_t)I.x * slot + b0, g.x, g.y, s0);
+        alias_acc(scr + (size_t)I.y * slot + b0, g.z, g.w, s1);
     }
-    float2 R0 = alias_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]);
-    float2 R1 = alias_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]);
-    T0 += (float4)(alias_cmul(R0, S0.xy), alias_cmul(R0, S0.zw));
-    T1 += (float4)(alias_cmul(R1, S1.xy), alias_cmul(R1, S1.zw));
-    ox[c] += (float2)(T0.x - T1.y, T0.y + T1.x);
-    oy[c] += (float2)(T0.z - T1.w, T0.w + T1.z);
+    alias_ramps(rx, ry, nx, ny, x0, iy, n, j, r);
+    alias_ramp(r[0], r[1], s0, t0), alias_ramp(r[2], r[3], s1, t1);
+    size_t c0 = (size_t)iy * nx + x0;
+    float8 re, im;
+    alias_load8c(ox + c0, n, &re, &im);
+    alias_store8c(re + t0[0] - t1[1], im + t0[1] + t1[0], n, ox + c0);
+    alias_load8c(oy + c0, n, &re, &im);
+    alias_store8c(re + t0[2] - t1[3], im + t0[3] + t1[2], n, oy + c0);
 }

@@ -221,6 +221,10 @@ void turb__flow_alias_free(turb__flow *f)
 
 /* ------------------------------------------------------------------ device */
 
+/* Floats of one screen slot: U and V of both components, eight floats per cell of the rows
+ * padded to whole blocks of eight (kernels/flow_alias.cl). */
+static size_t slot_floats(const turb__flow_alias *A) { return 8 * turb__flow_block_cells(A->My, A->Mx); }
+
 static turb_status buffer(turb_context *ctx, cl_mem *b, size_t bytes)
 {
     cl_int err;
@@ -234,7 +238,8 @@ void turb__flow_alias_bytes(const turb__flow *f, size_t *device_bytes, size_t *p
     *device_bytes = *plan_bytes = 0;
     if (!A || !A->total) return;
     size_t cells = (size_t)A->Mx * A->My, f4 = 4 * sizeof(float);
-    *device_bytes = 3 * (size_t)A->total * cells * f4 + 2 * cells * 2 * sizeof(float) + (size_t)A->total * (f4 + 16);
+    *device_bytes = (size_t)A->total * (cells * f4 + 2 * slot_floats(A) * sizeof(float)) + 2 * cells * 2 * sizeof(float) +
+                    (size_t)A->total * (f4 + 16);
     *plan_bytes = (size_t)A->total * cells * 3 * sizeof(double);
 }
 
@@ -245,10 +250,15 @@ turb_status turb__flow_alias_upload(turb__two_scale *ts)
     turb_context *ctx = ts->env.ctx;
     size_t cells = (size_t)A->Mx * A->My, f4 = 4 * sizeof(float);
     turb_status st;
-    if ((st = buffer(ctx, &A->f, A->total * cells * f4)) || (st = buffer(ctx, &A->s, 2 * A->total * cells * f4)) ||
+    size_t sb = 2 * A->total * slot_floats(A) * sizeof(float);
+    if ((st = buffer(ctx, &A->f, A->total * cells * f4)) || (st = buffer(ctx, &A->s, sb)) ||
         (st = buffer(ctx, &A->za, cells * 2 * sizeof(float))) || (st = buffer(ctx, &A->zb, cells * 2 * sizeof(float))) ||
         (st = buffer(ctx, &A->tab, A->total * 4 * sizeof(cl_uint))) || (st = buffer(ctx, &A->ph, A->total * f4)))
         return st;
+    /* the blocks' padding cells are read by flow_alias_add and never written */
+    const cl_float zero = 0;
+    cl_int ferr = clEnqueueFillBuffer(ctx->queue, A->s, &zero, sizeof zero, 0, sb, 0, NULL, NULL);
+    if (ferr != CL_SUCCESS) return turb__cl_fail(ferr, "clEnqueueFillBuffer (alias phase screens)");
     int q = 0;
     for (int j = 0; j < ts->flow->n; ++j)
         for (int p = 0; p < A->n_pairs[j]; ++p, ++q) {
@@ -297,7 +307,7 @@ static turb_status screen(turb__two_scale *ts, uint64_t seed, int j, int p, int 
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My;
     cl_ulong sd = seed, tag = ((cl_ulong)1 << 63) | ((cl_ulong)1 << 61) | ((cl_ulong)j << 57);
     cl_ulong hb = (cl_ulong)(4 * (A->m[j][p] - 1) + 1), cells = (cl_ulong)Mx * My;
-    cl_ulong foff = (cl_ulong)q * cells, ooff = (cl_ulong)(2 * q + slot) * cells;
+    cl_ulong foff = (cl_ulong)q * cells, ooff = (cl_ulong)(2 * q + slot) * slot_floats(A);
     cl_long ax = W0[0], ay = W0[1];
     /* Z = conj(B n) / sqrt(2 Mx My): n = n1 + i n2 has E|n|^2 = 2 */
     cl_float scale = (cl_float)(1.0 / sqrt(2.0 * Mx * My));
@@ -345,9 +355,9 @@ turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const doub
         err = clEnqueueWriteBuffer(ts->env.ctx->queue, A->ph, CL_TRUE, 0, sizeof(float) * 4 * q, ph, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (alias phase groups)");
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My, nq = (cl_uint)q;
-    cl_ulong cells = (cl_ulong)Mx * My;
-    size_t g[2] = {Mx, My};
+    cl_ulong slot = (cl_ulong)slot_floats(A);
+    size_t g[2] = {(Mx + 7) / 8, My};
     return TURB_LAUNCH(ts->env.ctx->queue, A->k_add, 2, g, TURB_ARG(My), TURB_ARG(Mx), TURB_ARG(nq), TURB_ARG(A->s),
-                       TURB_ARG(cells), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
+                       TURB_ARG(slot), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
                        TURB_ARG(ts->ey));
 }
