@@ -100,8 +100,8 @@ static turb_status group_power(int Mx, int My, int na, const int key[2], int m, 
     return TURB_OK;
 }
 
-turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_alias, const turb__s_table *t,
-                                   double (*f_hi)(const void *ctx, double k), const void *ctx, double tol)
+turb_status turb__flow_alias_prepare(turb__flow *f, int j, int Mx, int My, int n_alias,
+                                     double (*f_hi)(const void *ctx, double k), const void *ctx)
 {
     if (f->boiling > 0 || n_alias == 0) return TURB_OK;
     int key[2];
@@ -121,49 +121,91 @@ turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_a
         return TURB_OK;
     }
     int G = (abs(key[0]) + abs(key[1])) * n_alias;
-    double *pw = malloc(sizeof(double) * 2 * (2 * G + 1));
-    if (!pw) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
-    group_powers(n_alias, key, f_hi, ctx, G, pw);
-    double share = f->layers.L[j].share, rest[2] = {0, 0};
-    for (int m = -G; m <= G; ++m) rest[0] += share * pw[2 * (m + G)], rest[1] += share * pw[2 * (m + G) + 1];
-    A->key[j][0] = key[0], A->key[j][1] = key[1], A->lam[j] = lam;
+    A->pw[j] = malloc(sizeof(double) * 2 * (2 * G + 1));
+    if (!A->pw[j]) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
+    group_powers(n_alias, key, f_hi, ctx, G, A->pw[j]);
+    A->G[j] = G, A->key[j][0] = key[0], A->key[j][1] = key[1], A->lam[j] = lam;
+    return TURB_OK;
+}
+
+/* Pair +-m of layer j: its power per component (xx, yy) in units of sigma^2. */
+static void pair_power(const turb__flow *f, int j, int m, double p[2])
+{
+    const turb__flow_alias *A = f->alias;
+    const double *pw = A->pw[j], share = f->layers.L[j].share;
+    int G = A->G[j];
+    for (int c = 0; c < 2; ++c) p[c] = share * (pw[2 * (m + G) + c] + pw[2 * (G - m) + c]);
+}
+
+static int taken(const turb__flow_alias *A, int j, int m)
+{
+    for (int p = 0; p < A->n_pairs[j]; ++p)
+        if (A->m[j][p] == m) return 1;
+    return 0;
+}
+
+turb_status turb__flow_alias_split(turb__flow *f, int n_alias, const turb__s_table *const t[],
+                                   double (*f_hi)(const void *ctx, double k), const void *const ctx[], double tol)
+{
+    turb__flow_alias *A = f->alias;
+    if (!A) return TURB_OK;
+    int Mx = A->Mx, My = A->My;
     size_t cells = (size_t)Mx * My;
-    turb_status st = TURB_OK;
-    /* pairs in decreasing power until twice the lumped rest is within tol / 2 of the share;
-     * m <= 63: the noise streams hold the group in 6 bits (kernels/flow_alias.cl) */
-    while (2 * fmax(rest[0], rest[1]) > 0.5 * tol * share && A->n_pairs[j] < TURB_FLOW_ALIAS_MAX_PAIRS) {
-        int best = 0;
-        double bp = 0;
-        for (int m = 1; m <= G && m <= 63; ++m) {
-            int taken = 0;
-            for (int p = 0; p < A->n_pairs[j]; ++p) taken |= A->m[j][p] == m;
-            double v = fmax(pw[2 * (m + G)] + pw[2 * (G - m)], pw[2 * (m + G) + 1] + pw[2 * (G - m) + 1]);
-            if (!taken && v > bp) bp = v, best = m;
-        }
-        if (!best) break;
-        int p = A->n_pairs[j];
-        double *P = malloc(sizeof(double) * 3 * cells);
-        if (!P) {
-            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
-            break;
-        }
-        if ((st = group_power(Mx, My, n_alias, key, best, t, f_hi, ctx, share, P)) != TURB_OK) {
-            free(P);
-            break;
-        }
-        /* the rest: P_hi - P_m(k) - P_m(-k) (group -m is group m at the mirror cell) */
-        double *R = f->P_hi[j];
-        for (int iy = 0; iy < My; ++iy)
-            for (int ix = 0; ix < Mx; ++ix) {
-                size_t c = (size_t)iy * Mx + ix, b = (size_t)((My - iy) % My) * Mx + (size_t)((Mx - ix) % Mx);
-                for (int a = 0; a < 3; ++a) R[3 * c + a] -= P[3 * c + a] + P[3 * b + a];
-            }
-        A->P[j][p] = P, A->m[j][p] = best, A->n_pairs[j] = p + 1, A->total++;
-        for (int c = 0; c < 2; ++c) rest[c] -= share * (pw[2 * (best + G) + c] + pw[2 * (G - best) + c]);
+    /* The realised covariance of every layer adds up, and a non-free group left in its cell
+     * errs by at most twice its power (|cos(a) - cos(b)| <= 2), so the lumped rest of all
+     * layers together, sum_j 2 rest_j, is held within tol / 2 (the other half for the
+     * spatial error): pairs in decreasing reduction of the larger component's total, over
+     * every layer (one budget for the path, so a layer with little alias power takes none). */
+    double rest[2] = {0, 0}, layer_rest[TURB_FLOW_MAX_LAYERS][2] = {{0}};
+    for (int j = 0; j < f->n; ++j) {
+        if (!A->pw[j]) continue;
+        for (int m = -A->G[j]; m <= A->G[j]; ++m)
+            for (int c = 0; c < 2; ++c) layer_rest[j][c] += f->layers.L[j].share * A->pw[j][2 * (m + A->G[j]) + c];
+        rest[0] += layer_rest[j][0], rest[1] += layer_rest[j][1];
     }
-    A->rest[j] = fmax(0.0, fmax(rest[0], rest[1]));
-    free(pw);
-    return st;
+    while (2 * fmax(rest[0], rest[1]) > 0.5 * tol) {
+        int bj = -1, bm = 0;
+        double best = fmax(rest[0], rest[1]), bp[2] = {0, 0}, bsum = 0;
+        /* m <= 63: the noise streams hold the group in 6 bits (kernels/flow_alias.cl) */
+        for (int j = 0; j < f->n; ++j) {
+            if (!A->pw[j] || A->n_pairs[j] >= TURB_FLOW_ALIAS_MAX_PAIRS) continue;
+            for (int m = 1; m <= A->G[j] && m <= 63; ++m) {
+                double p[2];
+                pair_power(f, j, m, p);
+                double after = fmax(rest[0] - p[0], rest[1] - p[1]);
+                /* ties (a pair that lowers the smaller component only): the larger power */
+                if (taken(A, j, m) || after > best || (after == best && p[0] + p[1] <= bsum)) continue;
+                best = after, bsum = p[0] + p[1], bj = j, bm = m, bp[0] = p[0], bp[1] = p[1];
+            }
+        }
+        if (bj < 0) break;
+        A->m[bj][A->n_pairs[bj]++] = bm;
+        for (int c = 0; c < 2; ++c) rest[c] -= bp[c], layer_rest[bj][c] -= bp[c];
+    }
+    for (int j = 0; j < f->n; ++j)
+        if (A->pw[j]) A->rest[j] = fmax(0.0, fmax(layer_rest[j][0], layer_rest[j][1]));
+    A->rest_total = fmax(0.0, fmax(rest[0], rest[1])), A->tol = tol;
+    /* each pair's cell power, split off the layer's lumped fine power */
+    for (int j = 0; j < f->n; ++j)
+        for (int p = 0; p < A->n_pairs[j]; ++p) {
+            double *P = malloc(sizeof(double) * 3 * cells);
+            if (!P) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
+            turb_status st = group_power(Mx, My, n_alias, A->key[j], A->m[j][p], t[j], f_hi, ctx[j],
+                                         f->layers.L[j].share, P);
+            if (st != TURB_OK) {
+                free(P);
+                return st;
+            }
+            /* the rest: P_hi - P_m(k) - P_m(-k) (group -m is group m at the mirror cell) */
+            double *R = f->P_hi[j];
+            for (int iy = 0; iy < My; ++iy)
+                for (int ix = 0; ix < Mx; ++ix) {
+                    size_t c = (size_t)iy * Mx + ix, b = (size_t)((My - iy) % My) * Mx + (size_t)((Mx - ix) % Mx);
+                    for (int a = 0; a < 3; ++a) R[3 * c + a] -= P[3 * c + a] + P[3 * b + a];
+                }
+            A->P[j][p] = P, A->total++;
+        }
+    return TURB_OK;
 }
 
 void turb__flow_alias_realised(const turb__flow *f, int j, double lx, double ly, int64_t dt, double *ex_re,
@@ -199,7 +241,8 @@ int turb__flow_alias_report(const turb__flow *f, char *r, size_t left)
 {
     const turb__flow_alias *A = f->alias;
     if (!A || left < 2) return 0;
-    int w = snprintf(r, left, "; alias phase groups:");
+    int w = snprintf(r, left, "; alias phase groups (lumped rest %.2g over all layers, budget %.2g):", A->rest_total,
+                     A->tol / 4);
     for (int j = 0; j < f->n && w > 0 && (size_t)w < left; ++j) {
         if (A->off_axis[j])
             w += snprintf(r + w, left - (size_t)w, " [layer %d: wind along neither axis nor a diagonal, lumped]", j);
@@ -214,7 +257,10 @@ void turb__flow_alias_free(turb__flow *f)
 {
     if (!f || !f->alias) return;
     for (int j = 0; j < TURB_FLOW_MAX_LAYERS; ++j)
+    {
         for (int p = 0; p < TURB_FLOW_ALIAS_MAX_PAIRS; ++p) free(f->alias->P[j][p]);
+        free(f->alias->pw[j]);
+    }
     free(f->alias);
     f->alias = NULL;
 }

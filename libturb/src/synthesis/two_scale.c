@@ -414,6 +414,8 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
                                turb__flow *flow, turb__ts_model **out)
 {
     *out = NULL;
+    /* frozen flow: the layers' models stay until the alias pairs are chosen over all layers (flow_alias.c) */
+    turb__ts_model *mjs[TURB_FLOW_MAX_LAYERS] = {NULL};
     turb__ts_model *m = calloc(1, sizeof *m);
     if (!m) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale model)");
     turb__ts_design *d = &m->d;
@@ -435,6 +437,7 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
     for (int j = 0; j < flow->n; ++j) {
         turb__ts_model *mj = NULL;
         if ((st = layer_spectra(env, d, flow->layers.m[j], &mj)) != TURB_OK) goto fail;
+        mjs[j] = mj;
         /* a layer's model has unit variance; its part of the path's is its share */
         double share = flow->layers.L[j].share;
         for (size_t c = 0; c < cells * 3; ++c) mj->P_hi[c] *= share;
@@ -448,7 +451,6 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
             m->P_hi = calloc(cells * 3, sizeof(double)), m->P_lo = calloc(nc * 3, sizeof(double));
             m->wk = malloc(sizeof(double) * m->side), m->wP = calloc((size_t)m->side * m->side * 3, sizeof(double));
             if (!m->P_hi || !m->P_lo || !m->wk || !m->wP) {
-                model_free(mj);
                 st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale spectra)");
                 goto fail;
             }
@@ -459,14 +461,24 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
         for (size_t c = 0; c < (size_t)m->side * m->side * 3; ++c) m->wP[c] += mj->wP[c];
         for (int c = 0; c < 5; ++c) m->corr[c] += mj->corr[c];
         turb__flow_take_spectra(flow, j, &mj->P_hi, &mj->P_lo, &mj->wP);
-        /* boiling 0: the fold's groups of equal temporal phase apart (flow_alias.c) */
-        st = turb__flow_alias_split(flow, j, d->Mhx, d->Mhy, d->n_alias, &mj->t, f_hi_of, mj, d->tol);
-        model_free(mj);
-        if (st != TURB_OK) goto fail;
+        /* boiling 0: the fold's groups of equal temporal phase (flow_alias.c) */
+        if ((st = turb__flow_alias_prepare(flow, j, d->Mhx, d->Mhy, d->n_alias, f_hi_of, mj)) != TURB_OK) goto fail;
+    }
+    {
+        const turb__s_table *tabs[TURB_FLOW_MAX_LAYERS];
+        const void *ctxs[TURB_FLOW_MAX_LAYERS];
+        for (int j = 0; j < flow->n; ++j) tabs[j] = &mjs[j]->t, ctxs[j] = mjs[j];
+        st = turb__flow_alias_split(flow, d->n_alias, tabs, f_hi_of, ctxs, d->tol);
+    }
+    for (int j = 0; j < flow->n; ++j) model_free(mjs[j]);
+    if (st != TURB_OK) {
+        model_free(m);
+        return st;
     }
     *out = m;
     return TURB_OK;
 fail:
+    for (int j = 0; j < TURB_FLOW_MAX_LAYERS; ++j) model_free(mjs[j]);
     model_free(m);
     return st;
 }
