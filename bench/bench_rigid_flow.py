@@ -11,7 +11,8 @@ nothing.
   before, per --baseline-geometry (its errors are not measured: "-"; the same geometry
   gives the same realised covariance).
 - Rows per --geometry: "paper" (fig10 folds no alias: one noise per layer position) and
-  "spherical" (14 alias rings: the rank-two rigid fine part, two noises and 2x2 screens),
+  "spherical" (14 alias rings: the rank-two rigid fine part, two noises and 2x2 screens, and
+  the alias phase groups the default plan takes: pairs per layer),
   with the plans' host and device memory (their own estimates, info["memory_*"]) and the
   flow plan's set-up time (plan with its exact spatial error; the temporal error, computed
   on first use).
@@ -63,6 +64,7 @@ print(json.dumps({"t_plan": t_plan, "t_temporal": t_temporal, "ind": min(ti), "f
                   "mem": [flo.info["memory_host"], flo.info["memory_device"], ind.info["memory_host"],
                           ind.info["memory_device"]],
                   "noises": [l.get("rigid_noises", 1 if l.get("rigid") else 0) for l in L],
+                  "pairs": [l.get("alias_groups", 0) for l in L],
                   "shifts": [round(l["shift_px_per_frame"][0], 1) for l in L],
                   "rigid": [bool(l.get("rigid", False)) for l in L]}))
 """
@@ -110,8 +112,8 @@ def main():
           f"load average {load[0]:.1f} at the start)\n")
     print("| install, geometry | independent frame | frozen-flow frame | ratio (target <= 1.3x) | grids flow "
           "(independent) | alias rings | memory host/device flow (independent) | spatial error; temporal "
-          "| layers [px/frame], rigid noises | flow plan; temporal error |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| layers [px/frame], rigid noises | alias phase pairs per layer | flow plan; temporal error |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     mb = 2.0 ** -20
     for name, python, g, err in runs:  # each row as soon as it is measured
         m = run(python, a.size, a.frames, a.repeat, g, err)
@@ -121,7 +123,7 @@ def main():
         print(f"| {name} | {1e3 * m['ind']:.1f} ms | {1e3 * m['flow']:.1f} ms | {m['flow'] / m['ind']:.2f}x | "
               f"{m['grid'][0]}x{m['grid'][1]} + {m['coarse']}^2 ({m['grid_ind'][0]}x{m['grid_ind'][1]} + "
               f"{m['coarse_ind']}^2) | {m['rings']} | {me[0] * mb:.0f}/{me[1] * mb:.0f} MiB ({me[2] * mb:.0f}/"
-              f"{me[3] * mb:.0f}) | {errs} | {m['shifts']}, {m['noises']} | {setup} |", flush=True)
+              f"{me[3] * mb:.0f}) | {errs} | {m['shifts']}, {m['noises']} | {m.get('pairs', '-')} | {setup} |", flush=True)
     for g in a.geometry:
         r, rig = rigidity(g)
         print(f"\nRigidity, this install, {g}: one layer at 8 px/frame on 192^2, max residual over 8 consecutive "

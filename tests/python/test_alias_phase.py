@@ -58,6 +58,27 @@ def test_sub_pixel_frozen_flow_matches_the_continuous_physics(preset):
     assert err <= 1e-3 and sim.temporal_error <= 1e-3
 
 
+def test_one_pair_budget_over_the_layers():
+    """Three layers (fig10 spherical, 0.05 m/s along x at 30 fps: 0.92, 0.27, 0.12 px/frame,
+    40x56): the pairs come from one budget over the path (the lumped rest of all layers
+    together, whose error is at most twice its power, within tol / 2), so the near layers,
+    which hold little alias power under the spherical geometry, take none. The plan's
+    temporal error (its exact realised space-time covariance against the layers' theory,
+    itself checked against quadrature in test_layers.py) stays <= 1e-3 (measured 5.0e-4 with
+    4 pairs on the far layer), where the lumped construction (the wind 1e-6 m/s off the axis)
+    errs by more than 1e-3 (measured 1.5e-2)."""
+    P = turb.preset("fig10")
+    kw = dict(blur="none", frame_rate=FR, layers=3, boiling=0.0, geometry="spherical")
+    sim = turb.Simulator(P, (40, 56), wind=(0.05, 0.0), **kw)
+    pairs = [L["alias_groups"] for L in sim.layers]
+    assert sim.info["alias_rings"] > 0 and sum(pairs) >= 1 and pairs[0] == 0, pairs
+    assert "of all layers, budget" in sim.plan_report()
+    lumped = turb.Simulator(P, (40, 56), wind=(0.05, 1e-6), **kw)
+    assert sum(L["alias_groups"] for L in lumped.layers) == 0
+    print(f"pairs {pairs}, temporal error {sim.temporal_error:.2e} (lumped {lumped.temporal_error:.2e})")
+    assert sim.temporal_error <= 1e-3 < lumped.temporal_error
+
+
 def test_the_continuous_reference_is_normalised():
     """The reference's own check: C(0) = 1 per component (unit variance, both geometries)."""
     for geometry in ("spherical", "paper"):

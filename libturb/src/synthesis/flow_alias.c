@@ -237,20 +237,39 @@ void turb__flow_alias_realised(const turb__flow *f, int j, double lx, double ly,
     }
 }
 
+/* Appends the groups to the flow report: whole entries only (" ..." where the rest does not fit). */
 int turb__flow_alias_report(const turb__flow *f, char *r, size_t left)
 {
     const turb__flow_alias *A = f->alias;
     if (!A || left < 2) return 0;
-    int w = snprintf(r, left, "; alias phase groups (lumped rest %.2g over all layers, budget %.2g):", A->rest_total,
-                     A->tol / 4);
-    for (int j = 0; j < f->n && w > 0 && (size_t)w < left; ++j) {
-        if (A->off_axis[j])
-            w += snprintf(r + w, left - (size_t)w, " [layer %d: wind along neither axis nor a diagonal, lumped]", j);
-        else if (A->n_pairs[j])
-            w += snprintf(r + w, left - (size_t)w, " [layer %d: %d pairs up to +-%d, lumped rest %.2g]", j,
-                          A->n_pairs[j], A->m[j][A->n_pairs[j] - 1], A->rest[j]);
+    int split = 0;
+    for (int j = 0; j < f->n; ++j) split |= A->pw[j] != NULL;
+    char e[192];
+    int n = split ? snprintf(e, sizeof e, "; alias phase groups (lumped rest %.2g of all layers, budget %.2g):",
+                             A->rest_total, A->tol / 4)
+                  : snprintf(e, sizeof e, "; alias phase groups:");
+    if (n <= 0 || (size_t)n >= left) return 0;
+    memcpy(r, e, (size_t)n + 1);
+    size_t w = (size_t)n;
+    for (int j = 0; j < f->n; ++j) {
+        n = 0;
+        if (A->off_axis[j]) {
+            n = snprintf(e, sizeof e, " [layer %d: wind along neither axis nor a diagonal, lumped]", j);
+        } else if (A->n_pairs[j]) {
+            int top = 0;
+            for (int p = 0; p < A->n_pairs[j]; ++p) top = A->m[j][p] > top ? A->m[j][p] : top;
+            n = snprintf(e, sizeof e, " [layer %d: %d pairs up to +-%d, lumped rest %.2g]", j, A->n_pairs[j], top,
+                         A->rest[j]);
+        }
+        if (n <= 0) continue;
+        if (w + (size_t)n >= left) {
+            if (w + 4 < left) memcpy(r + w, " ...", 5), w += 4;
+            break;
+        }
+        memcpy(r + w, e, (size_t)n + 1);
+        w += (size_t)n;
     }
-    return w > 0 && (size_t)w < left ? w : 0;
+    return (int)w;
 }
 
 void turb__flow_alias_free(turb__flow *f)
