@@ -8,7 +8,12 @@ interleaved in one process so that a shared machine's load hits them alike:
 - frozen flow, lumped: the wind 1e-7 m/s off the x axis, where every alias keeps its
   cell's phase (nothing split: the construction before the groups, on the same grids);
 - frozen flow with the groups (wind along x).
-Ratios are to the independent frame. The groups' memory is counted from their buffers
+Ratios are to the independent frame. frames() from 1000 over a few frames mostly reuses the
+layers' windows (the far layer's serves ~120 frames at 1 m/s), so the groups' window renewal
+(per pair a draw of four normals per position, two inverse FFTs of the pixel grid and the
+screen kernel) is timed apart: the frame that opens a new window of the layer with the most
+pairs against the next frame, flow with groups less the lumped flow, and amortised over that
+layer's window_frames. The groups' memory is counted from their buffers
 (per pair and layer: a float4 filter and two screen slots of U and V, 2 x 2 complex values, per
 pixel-grid cell, plus two complex noise scratch grids), which the plans' own estimates (info["memory_*"]) do
 not include. --measure adds each flow plan's temporal error (slow at 1024^2).
@@ -52,6 +57,19 @@ def main():
         for k, s in sims.items():
             best[k] = min(best[k], rate(s, img, a.frames))
     g = sims["flow, groups"]
+    jw = int(np.argmax([L["alias_groups"] for L in g.layers]))
+    T = g.layers[jw].get("window_frames", 0)
+    renew = {}
+    if T > 0:  # the first window change of layer jw after frame 2000, both flow plans alike
+        tw = -(-2000 // T) * T
+        for k in ("flow, lumped", "flow, groups"):
+            s = sims[k]
+            s.render(img, tw - 2)
+            t0 = time.perf_counter()
+            s.render(img, tw)
+            t1 = time.perf_counter()
+            s.render(img, tw + 2)
+            renew[k] = (t1 - t0) - (time.perf_counter() - t1)
     cells = g.info["grid_height"] * g.info["grid_width"]
     pairs = sum(L["alias_groups"] for L in g.layers)
     mem = pairs * cells * (16 + 2 * 32) + (2 * cells * 8 if pairs else 0)
@@ -66,6 +84,11 @@ def main():
         te = f"{s.temporal_error:.1e}" if a.measure and k != "independent" else "-"
         gm = f"{mem / 2 ** 20:.0f} MiB ({pairs} pair-layers)" if k == "flow, groups" else "-"
         print(f"| {k} | {1e3 * best[k]:.1f} ms | {best[k] / best['independent']:.2f}x | {te} | {gm} |")
+    if renew:
+        extra = renew["flow, groups"] - renew["flow, lumped"]
+        print(f"\nWindow renewal of layer {jw} ({g.layers[jw]['alias_groups']} pairs, window {T} frames): the "
+              f"groups' part {1e3 * extra:.0f} ms (the renewing frame less the next, groups less lumped), amortised "
+              f"{1e3 * extra / T:.1f} ms/frame = {extra / T / best['independent']:.3f} of the independent frame")
 
 
 if __name__ == "__main__":
