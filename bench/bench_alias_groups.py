@@ -14,8 +14,8 @@ layers' windows (the far layer's serves ~120 frames at 1 m/s), so the groups' wi
 screen kernel) is timed apart: the frame that opens a new window of the layer with the most
 pairs against the next frame, flow with groups less the lumped flow, and amortised over that
 layer's window_frames. The groups' memory is counted from their buffers
-(per pair and layer: a float4 filter and two screen slots of U and V, 2 x 2 complex values, per
-pixel-grid cell, plus two complex noise scratch grids), which the plans' own estimates (info["memory_*"]) do
+(per pair and layer: a float4 filter per pixel-grid cell and two screen slots of U and V, 2 x 2
+complex values per cell of half the rows, plus two complex noise scratch grids), which the plans' own estimates (info["memory_*"]) do
 not include. --measure adds each flow plan's temporal error (slow at 1024^2).
 """
 import argparse
@@ -72,7 +72,7 @@ def main():
             renew[k] = (t1 - t0) - (time.perf_counter() - t1)
     cells = g.info["grid_height"] * g.info["grid_width"]
     pairs = sum(L["alias_groups"] for L in g.layers)
-    mem = pairs * cells * (16 + 2 * 32) + (2 * cells * 8 if pairs else 0)
+    mem = pairs * (cells * 16 + 2 * 32 * (g.info["grid_height"] // 2 + 1) * g.info["grid_width"]) + (2 * cells * 8 if pairs else 0)
     print(f"# Alias phase groups ({n}^2 RGB fig10 spherical, {a.wind} m/s along x, 4 layers; "
           f"device: {turb.Context().device_name}; plans built in {plans:.0f} s)\n")
     print(f"layers [px/frame]: {[round(L['shift_px_per_frame'][0], 2) for L in g.layers]}; pairs per layer "

@@ -39,15 +39,17 @@ __kernel void flow_alias_noise(ulong seed, ulong tag, ulong hb, long ax, long ay
  * transform: conj(B n) is the forward transform of conj n), a non-Hermitian complex white
  * noise with E Z Z^H = I, stored with its mirror cell's as the two Hermitian fields
  * U = X(k) + conj X(-k) and V = i (X(k) - conj X(-k)), so that the pair's term of a frame,
- * g X(k) + conj(g X(-k)) = Re(g) U + Im(g) V, reads one cell (flow_alias_add). Blocks of
- * eight cells of a row (rows of nxp = 8 ceil(nx / 8) cells, the padding cells 0): cell
- * (ix, iy)'s plane p of (U.x.re, U.x.im, U.y.re, U.y.im, V.x.re, V.x.im, V.y.re, V.y.im) is at
+ * g X(k) + conj(g X(-k)) = Re(g) U + Im(g) V, reads one cell (flow_alias_add). U and V are
+ * Hermitian (U(-k) = conj U(k), V likewise), so only rows 0 .. ny / 2 are stored; the add
+ * writes the other rows' cells as the conjugates. Blocks of eight cells of a row (rows of
+ * nxp = 8 ceil(nx / 8) cells, the padding cells 0): cell (ix, iy)'s plane p of
+ * (U.x.re, U.x.im, U.y.re, U.y.im, V.x.re, V.x.im, V.y.re, V.y.im) is at
  * 8 (iy nxp + ix - l) + 8 p + l, l = ix mod 8, from the slot's base out + out_off. */
 __kernel void flow_alias_screen(uint ny, uint nx, float scale, __global const float2 *za, __global const float2 *zb,
                                 __global const float4 *filt, ulong filt_off, __global float *out, ulong out_off)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
-    if (ix >= nx || iy >= ny) return;
+    if (ix >= nx || iy > ny / 2) return;
     size_t c = (size_t)iy * nx + ix, cb = (size_t)((ny - iy) % ny) * nx + (nx - ix) % nx;
     float2 Z1 = scale * alias_conj(za[c]), Z2 = scale * alias_conj(zb[c]);
     float2 W1 = scale * alias_conj(za[cb]), W2 = scale * alias_conj(zb[cb]);
@@ -111,17 +113,20 @@ inline void alias_ramps(__global const float2 *rx, __global const float2 *ry, ui
 }
 
 /* Adds every pair's groups to the pixel grid's packed spectra after the main combine, eight
- * cells of a row per work-item in float8 lanes: pair q has idx[q] = (slot of frame 0, slot of
- * frame 1, layer, 0), pairs of a layer consecutive, and ph[q] = (g0, g1) = e^{-i 2 pi m lam t}
- * of both frames. Per frame and layer G = R sum_pairs (Re(g) U + Im(g) V), R = rx ry the
- * layer's cell ramp: Hermitian in k. The frames are packed as G_0 + i G_1 (as the combine's).
- * slot = the floats of one slot (8 per cell of the padded rows). */
+ * cells of a row per work-item in float8 lanes, rows iy = 0 .. ny / 2: pair q has
+ * idx[q] = (slot of frame 0, slot of frame 1, layer, 0), pairs of a layer consecutive, and
+ * ph[q] = (g0, g1) = e^{-i 2 pi m lam t} of both frames. Per frame and layer
+ * G = R sum_pairs (Re(g) U + Im(g) V), R = rx ry the layer's cell ramp: Hermitian in k, as
+ * U, V and R are (R(-k) = conj R(k)), so the mirror cell -k of a row whose mirror row is
+ * another (0 < iy < ny - iy) gets conj G(k) of both frames: packed as G_0 + i G_1 (as the
+ * combine's), that is conj G_0 + i conj G_1. Rows 0 and ny / 2 (even ny) are their own
+ * mirror rows and are computed whole. slot = the floats of one slot (8 per stored cell). */
 __kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const float *scr, ulong slot,
                              __global const uint4 *idx, __global const float4 *ph, __global const float2 *rx,
                              __global const float2 *ry, __global float2 *ox, __global float2 *oy)
 {
     uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
-    if (x0 >= nx || iy >= ny) return;
+    if (x0 >= nx || iy > ny / 2) return;
     uint n = nx - x0 < 8 ? nx - x0 : 8;
     size_t b0 = 8 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
     float8 t0[4] = {0.0f, 0.0f, 0.0f, 0.0f}, t1[4] = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -142,9 +147,20 @@ __kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const floa
     alias_ramps(rx, ry, nx, ny, x0, iy, n, j, r);
     alias_ramp(r[0], r[1], s0, t0), alias_ramp(r[2], r[3], s1, t1);
     size_t c0 = (size_t)iy * nx + x0;
-    float8 re, im;
+    float8 xr = t0[0] - t1[1], xi = t0[1] + t1[0], yr = t0[2] - t1[3], yi = t0[3] + t1[2], re, im;
     alias_load8c(ox + c0, n, &re, &im);
-    alias_store8c(re + t0[0] - t1[1], im + t0[1] + t1[0], n, ox + c0);
+    alias_store8c(re + xr, im + xi, n, ox + c0);
     alias_load8c(oy + c0, n, &re, &im);
-    alias_store8c(re + t0[2] - t1[3], im + t0[3] + t1[2], n, oy + c0);
+    alias_store8c(re + yr, im + yi, n, oy + c0);
+    uint my = ny - iy;
+    if (iy == 0 || my == iy) return;
+    /* the mirror cells (my, (nx - x) mod nx): conj G_0 + i conj G_1 */
+    float8 mxr = t0[0] + t1[1], mxi = t1[0] - t0[1], myr = t0[2] + t1[3], myi = t1[2] - t0[3];
+    float a[8], b[8], c[8], d[8];
+    vstore8(mxr, 0, a), vstore8(mxi, 0, b), vstore8(myr, 0, c), vstore8(myi, 0, d);
+    __global float2 *px = ox + (size_t)my * nx, *py = oy + (size_t)my * nx;
+    for (uint l = 0; l < n; ++l) {
+        uint m = (nx - x0 - l) % nx;
+        px[m] += (float2)(a[l], b[l]), py[m] += (float2)(c[l], d[l]);
+    }
 }

@@ -79,8 +79,8 @@ def test_estimate_counts_the_exposure_scratch():
 def test_estimate_counts_the_alias_phase_groups():
     """Frozen flow under the derived geometry (boiling 0) takes the alias phase groups its
     tolerance needs (flow_alias.c): per pair and layer a filter (16 bytes per pixel-grid cell)
-    and two slots of screens, each the cell's U and V of both components (32 bytes), 80 bytes
-    per cell. The device estimate holds at least those and
+    and two slots of screens, each U and V of both components (32 bytes per cell) on half the
+    rows (the other half are their conjugates), at least 48 bytes per cell. The device estimate holds at least those and
     the footprint's per-layer filters and screens (64 bytes per cell and layer), and the host
     estimate still bounds the peak resident memory of a frame within FACTOR."""
     n = 96
@@ -89,7 +89,7 @@ def test_estimate_counts_the_alias_phase_groups():
     pairs = sum(layer["alias_groups"] for layer in s.layers)
     cells = s.info["grid_height"] * s.info["grid_width"]
     assert pairs > 0
-    assert s.info["memory_device"] >= 80 * pairs * cells + 64 * len(s.layers) * cells
+    assert s.info["memory_device"] >= 48 * pairs * cells + 64 * len(s.layers) * cells
     s.close()
     m = _measure(n, "none", **{k: v for k, v in kw.items() if k != "blur"})
     ratio = m["host"] / m["peak"]

@@ -286,9 +286,10 @@ void turb__flow_alias_free(turb__flow *f)
 
 /* ------------------------------------------------------------------ device */
 
-/* Floats of one screen slot: U and V of both components, eight floats per cell of the rows
- * padded to whole blocks of eight (kernels/flow_alias.cl). */
-static size_t slot_floats(const turb__flow_alias *A) { return 8 * turb__flow_block_cells(A->My, A->Mx); }
+/* Floats of one screen slot: U and V of both components, eight floats per cell of rows
+ * 0 .. My / 2 (the others are their conjugates), padded to whole blocks of eight
+ * (kernels/flow_alias.cl). */
+static size_t slot_floats(const turb__flow_alias *A) { return 8 * turb__flow_block_cells(A->My / 2 + 1, A->Mx); }
 
 static turb_status buffer(turb_context *ctx, cl_mem *b, size_t bytes)
 {
@@ -376,7 +377,7 @@ static turb_status screen(turb__two_scale *ts, uint64_t seed, int j, int p, int 
     cl_long ax = W0[0], ay = W0[1];
     /* Z = conj(B n) / sqrt(2 Mx My): n = n1 + i n2 has E|n|^2 = 2 */
     cl_float scale = (cl_float)(1.0 / sqrt(2.0 * Mx * My));
-    size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My};
+    size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My / 2 + 1};
     turb_status st;
     if ((st = TURB_LAUNCH(cq, A->k_noise, 2, gn, TURB_ARG(sd), TURB_ARG(tag), TURB_ARG(hb), TURB_ARG(ax), TURB_ARG(ay),
                           TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(A->za), TURB_ARG(A->zb))) ||
@@ -421,7 +422,7 @@ turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const doub
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (alias phase groups)");
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My, nq = (cl_uint)q;
     cl_ulong slot = (cl_ulong)slot_floats(A);
-    size_t g[2] = {(Mx + 7) / 8, My};
+    size_t g[2] = {(Mx + 7) / 8, My / 2 + 1};
     return TURB_LAUNCH(ts->env.ctx->queue, A->k_add, 2, g, TURB_ARG(My), TURB_ARG(Mx), TURB_ARG(nq), TURB_ARG(A->s),
                        TURB_ARG(slot), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
                        TURB_ARG(ts->ey));
