@@ -72,7 +72,8 @@ def main():
             renew[k] = (t1 - t0) - (time.perf_counter() - t1)
     cells = g.info["grid_height"] * g.info["grid_width"]
     pairs = sum(L["alias_groups"] for L in g.layers)
-    mem = pairs * (cells * 16 + 2 * 32 * (g.info["grid_height"] // 2 + 1) * g.info["grid_width"]) + (2 * cells * 8 if pairs else 0)
+    half = (g.info["grid_height"] // 2 + 1) * g.info["grid_width"]
+    mem = pairs * (cells * 16 + 2 * 32 * half) + (2 * cells * 8 if pairs else 0)
     print(f"# Alias phase groups ({n}^2 RGB fig10 spherical, {a.wind} m/s along x, 4 layers; "
           f"device: {turb.Context().device_name}; plans built in {plans:.0f} s)\n")
     print(f"layers [px/frame]: {[round(L['shift_px_per_frame'][0], 2) for L in g.layers]}; pairs per layer "
