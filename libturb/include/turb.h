@@ -631,6 +631,16 @@ typedef struct turb_opts {
     /* with blur_basis_tolerance > 0: TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick
      * per frame; TURB_BLUR_CONVOLUTION_BASIS takes the basis for every frame (tests, other devices). */
     turb_blur_convolution blur_convolution;
+    /* --- frozen flow with depth (docs/depth_flow.md) --- */
+    /* Advanced. NULL (the default): the layers are derived from the path (turb_layers), bit for
+     * bit as before. Else, with wind, opts.n_layers rows of 4 doubles (xi_a, xi_b, shift_x,
+     * shift_y): layer j spans [xi_a, xi_b] of this scene's path (xi = z / distance) and moves by
+     * (shift_x, shift_y) px/frame instead of v f / (z p F). The rows in the path cover [0, 1]
+     * in order without gaps; rows with xi_a >= 1 may follow (layers beyond this scene's range:
+     * not built, their shifts size the grids' margins). Layer j keeps its noise streams, so plans
+     * of one seed with rows cut from one layer table share their layers' noises. Copied at plan
+     * creation. */
+    const double *flow_layers;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

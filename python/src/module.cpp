@@ -480,7 +480,7 @@ class Plan {
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
          py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
          py::object wavelengths, double exposure, double exposure_step, int near_object,
-         double blur_basis_tolerance, int blur_convolution)
+         double blur_basis_tolerance, int blur_convolution, py::object flow_layers)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -522,6 +522,15 @@ class Plan {
         }
         o.exposure = exposure;
         o.exposure_step = exposure_step;
+        std::vector<double> rows; // frozen flow with depth: (n_layers, 4) rows, validated in C
+        if (!flow_layers.is_none()) {
+            auto a = flow_layers.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+            rows.assign(a.data(), a.data() + a.size());
+            if (rows.size() != 4 * (size_t)n_layers)
+                throw turb_exception{(int)TURB_ERR_INVALID_ARG, "flow_layers: must have n_layers rows of 4 (xi_a, xi_b, "
+                                                                "shift_x, shift_y)"};
+            o.flow_layers = rows.data();
+        }
         turb_status st;
         {
             py::gil_scoped_release nogil;
@@ -1146,7 +1155,7 @@ PYBIND11_MODULE(_turb, m)
         .def_property_readonly("n_planes", &DepthPlan::n_planes);
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int>(),
+                      py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int, py::object>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
@@ -1154,7 +1163,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
              py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
              py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0, py::arg("near_object") = 0,
-             py::arg("blur_basis_tolerance") = 0.0, py::arg("blur_convolution") = 0)
+             py::arg("blur_basis_tolerance") = 0.0, py::arg("blur_convolution") = 0, py::arg("flow_layers") = py::none())
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

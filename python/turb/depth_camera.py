@@ -12,7 +12,7 @@ and colour with depth").
   is neglected). A depth scene renders no blur, so each channel takes the same depth field
   (the planes drawn at ``params.wavelength``) and ``wavelengths`` only fixes the channel
   count. Each wavelength's own planes would differ from that field by the same < 0.3 %.
-- **Exposure** needs wind, and frozen flow with depth is not built: refused.
+- **Exposure** with depth is not built (frozen flow with depth renders instantaneous frames): refused.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def check_camera(sensor: Any, wavelengths: Any, exposure: float, exposure_step: 
     from .simulator import _wavelengths
     if exposure != 0 or exposure_step != 0:
         name = "exposure" if exposure != 0 else "exposure_step"
-        raise ValueError(f"{name} with depth: an exposure needs wind, and frozen flow with depth is not built")
+        raise ValueError(f"{name} with depth: an exposure with depth is not built (frozen flow with depth, wind=, renders instantaneous frames)")
     return Sensor.from_any(sensor), _wavelengths(wavelengths)
 
 

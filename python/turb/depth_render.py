@@ -365,7 +365,7 @@ class DepthSimulator:
     """
 
     def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
-                    depth_tolerance, depth_planes, max_planes, depth_noise="shared"):
+                    depth_tolerance, depth_planes, max_planes, depth_noise="shared", flow=None):
         t0 = time.perf_counter()
         self.depth = validate_depth(depth, shape)
         L = float(params.distance)
@@ -373,6 +373,8 @@ class DepthSimulator:
             raise ValueError(f"depth_noise = {depth_noise!r}: must be one of {list(DEPTH_NOISE)}")
         self.depth_noise = depth_noise
         slabs, joint = depth_noise == "slabs", depth_noise == "joint"
+        self._flow = None
+        wind = flow is not None and flow[0] is not None  # frozen flow with depth (depth_flow.py)
         if depth_tolerance is None:
             depth_tolerance = DEFAULT_DEPTH_TOLERANCE
         if isinstance(depth_tolerance, bool) or not isinstance(depth_tolerance, numbers.Real):
@@ -402,7 +404,9 @@ class DepthSimulator:
             self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
             self.depth_interpolation_error, self.depth_tolerance_met = err, met
         self._dplan = None
-        if joint and len(self.planes):
+        if wind and len(self.planes):
+            self._build_flow(params, shape, tolerance, seed, context, measure_error, profile, flow)
+        elif joint and len(self.planes):
             self._build_joint(params, shape, tolerance, context, measure_error, profile)
         else:
             self._build(params, shape, tolerance, seed, context, measure_error, profile)
@@ -423,7 +427,7 @@ class DepthSimulator:
             # the blend runs on the device (turb_depth_plan_render): the weights go up once
             self._dplan.set_weights(self._W)
         self.depth_error, self.depth_error_at = float("nan"), {}
-        if measure_error and P:
+        if measure_error and P and not wind:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
         self.depth_seconds = time.perf_counter() - t0
 
@@ -438,6 +442,16 @@ class DepthSimulator:
         self._sims = []
         self._rp.set_coherence(self._dplan.coherence,
                                0.99 * 2 * math.pi / self._plane_sims[0].info["wave_lattice_period"])
+
+    def _build_flow(self, params, shape, tolerance, seed, context, measure_error, profile, flow):
+        """Frozen flow with depth (depth_flow.py): per plane a flat flow plan on the shared layers."""
+        from .depth_flow import FlowPlanes
+        wind, frame_rate, n_layers, boiling = flow
+        self._flow = FlowPlanes(params, shape, [float(r) for r in self.planes], wind=wind, frame_rate=frame_rate,
+                                n_layers=n_layers or 4, boiling=boiling, tolerance=tolerance, seed=seed,
+                                context=context, measure_error=measure_error, profile=profile)
+        self._plane_sims = list(self._flow.sims)
+        self._sims = [[(sim, 0)] for sim in self._flow.sims]
 
     def _build(self, params, shape, tolerance, seed, context, measure_error, profile):
         """The plans: per plane one (shared noise) or one per slab it crosses (slabs), all with
@@ -557,7 +571,9 @@ class DepthSimulator:
     def plan_report(self) -> str:
         """The range planes, the measured range errors, then the first plane's report."""
         err = "not measured" if math.isnan(self.depth_error) else f"{self.depth_error:.3g}"
-        noise = ("sharing one noise" if self.depth_noise == "shared" else
+        noise = ("moved by frozen flow on layers shared by every plane (the far path's, each plane's filter the "
+                 "exact slab spectrum at its range)" if self.depth_noise == "layers" else
+                 "sharing one noise" if self.depth_noise == "shared" else
                  "drawn jointly (P noises mixed per Fourier cell by the Cholesky factor of the planes' "
                  "coherence)" if self.depth_noise == "joint" else
                  f"one noise per slab between planes ({len(self._plane_sims)} syntheses)")
@@ -616,13 +632,15 @@ def depth_simulator_class():
                                  "is geometric optics)")
             if blur not in ("auto", "none"):
                 raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
-            unsupported = {"wind": wind is not None, "layers": layers is not None,
-                           "boiling": boiling != 0, "grid_factor": grid_factor != 0,
-                           "max_memory": max_memory is not None}
+            unsupported = {"grid_factor": grid_factor != 0, "max_memory": max_memory is not None}
             bad = [k for k, v in unsupported.items() if v]
             if bad:
-                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes (frozen flow and "
-                                 "exposure with depth are missing)")
+                raise ValueError(f"{', '.join(bad)} with depth: not built for depth scenes")
+            from .simulator import _flow_options
+            flow = _flow_options(wind, frame_rate, layers, boiling, "exact")
+            if flow[0] is not None and depth_noise != "joint":
+                raise ValueError(f"depth_noise = {depth_noise!r} with wind: frozen flow with depth shares the "
+                                 "layers between the planes (depth_noise='joint', the default)")
             from .depth_camera import DepthSensor, check_camera
             sensor, wavelengths = check_camera(sensor, wavelengths, exposure, exposure_step)
             self._depth_sensor = None
@@ -638,7 +656,11 @@ def depth_simulator_class():
             self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
                              measure_error=bool(measure_error), profile=bool(profile),
                              depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes,
-                             depth_noise=depth_noise)
+                             depth_noise=depth_noise, flow=flow)
+            if self._flow is not None:  # the shared layers (the far path's), as turb.layers gives them
+                self.wind, self.frame_rate, self.boiling = flow[0].copy(), flow[1], flow[3]
+                self.layers = self._flow.table
+                self.depth_noise = "layers"
             first = self._plane_sims[-1].info if self._plane_sims else {}
             self.info = dict(first)
             self.info.update(depth_planes=len(self.planes), depth_plane_ranges=self.planes.tolist(),
@@ -648,6 +670,9 @@ def depth_simulator_class():
                              depth_tolerance_met=self.depth_tolerance_met, depth_seconds=self.depth_seconds,
                              covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
                              sigma_px=float(self._model.sigma(float(np.max(self._R)))) if np.max(self._R) > 0 else 0.0)
+            if self._flow is not None:  # one flat flow plan per plane: the scene holds them all
+                for key in ("memory_host", "memory_device"):
+                    self.info[key] = sum(sim.info[key] for sim in self._plane_sims)
             self.blur_info = {"blur": BLURS["none"]}
             if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
                 self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)
@@ -659,6 +684,8 @@ def depth_simulator_class():
                 s.close()
             if getattr(self, "_dplan", None) is not None:
                 self._dplan.close()
+            if getattr(self, "_flow", None) is not None:
+                self._flow.close()
             if getattr(self, "_depth_sensor", None) is not None:
                 self._depth_sensor.close()
             self._closed = True
@@ -704,7 +731,7 @@ def depth_simulator_class():
             self._unsupported("blur_psfs")
 
         def field_at(self, *a, **k):
-            raise ValueError("field_at needs wind: frozen flow with depth is not built")
+            raise ValueError("field_at with depth: not built (frozen flow with depth renders whole frames: field(t))")
 
         def __repr__(self):
             return (f"Simulator(exact, depth, shape={self.shape}, planes={len(self.planes)}, "

@@ -383,7 +383,8 @@ class Simulator:
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
-                                float(blur_basis_tolerance), conv_code)
+                                float(blur_basis_tolerance), conv_code,
+                                getattr(self, "_flow_layers", None))  # prescribed layers (depth_flow.py)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()

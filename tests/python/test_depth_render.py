@@ -248,7 +248,7 @@ def test_flat_scene_keeps_its_class(p, ctx):
     (dict(depth=np.full(SHAPE, np.nan)), ValueError, "NaN"),
     (dict(depth=np.full(SHAPE, -1.0)), ValueError, "negative"),
     (dict(depth=np.full(SHAPE, "a")), TypeError, "dtype"),
-    (dict(depth=np.ones(SHAPE), wind=(1, 0)), ValueError, "wind"),
+    (dict(depth=np.ones(SHAPE), wind=(1, 0), depth_noise="shared"), ValueError, "wind"),
     (dict(depth=np.ones(SHAPE), sensor={"bogus": 1}), ValueError, "sensor"),
     (dict(depth=np.ones(SHAPE), exposure=0.01), ValueError, "exposure"),
     (dict(depth=np.ones(SHAPE), blur="mean"), ValueError, "blur"),

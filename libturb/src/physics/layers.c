@@ -66,12 +66,73 @@ void turb__layer_set_free(layer_set *s)
     free(s->L);
 }
 
+/* Prescribed layers (turb_opts.flow_layers): n_rows rows (xi_a, xi_b, shift_x, shift_y). The rows
+ * whose interval lies in the path cover [0, 1] without gaps, in order; rows with xi_a >= 1 follow
+ * them (layers beyond this scene's path: not built, their shifts only size the grids' margins). */
+turb_status turb__check_flow_layers(const double *rows, int n_rows)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(rows, "flow_layers"))) return st;
+    if (n_rows < 1 || n_rows > MAX_LAYERS)
+        return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers: %d rows, must be in [1, %d]", n_rows, MAX_LAYERS);
+    double end = 0.0;
+    for (int j = 0; j < n_rows; j++) {
+        double a = rows[4 * j], b = rows[4 * j + 1], sx = rows[4 * j + 2], sy = rows[4 * j + 3];
+        if (!isfinite(a) || !isfinite(b) || !(a >= 0) || !(b > a) || b > 1e12)
+            return turb__fail(TURB_ERR_INVALID_ARG,
+                              "flow_layers[%d] = (xi_a %g, xi_b %g): must be finite with 0 <= xi_a < xi_b <= 1e12", j,
+                              a, b);
+        if (!isfinite(sx) || !isfinite(sy) || fabs(sx) > 1e6 || fabs(sy) > 1e6)
+            return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers[%d] shift = (%g, %g) px/frame: must be finite, "
+                              "|shift| <= 1e6", j, sx, sy);
+        if (end < 1.0) { /* a layer in the path: it starts where the last ended */
+            if (a != end)
+                return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers[%d].xi_a = %.17g: must be %.17g (the layers in "
+                                  "the path cover [0, 1] without gaps, in order)", j, a, end);
+            if (b > 1.0)
+                return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers[%d].xi_b = %.17g: the last layer in the path must "
+                                  "end at xi = 1 exactly", j, b);
+            end = b;
+        } else if (!(a >= 1.0))
+            return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers[%d].xi_a = %g: after the path's layers only layers "
+                              "beyond it (xi_a >= 1) may follow", j, a);
+    }
+    if (end < 1.0)
+        return turb__fail(TURB_ERR_INVALID_ARG, "flow_layers: the rows end at xi = %.17g, they must cover [0, 1]", end);
+    return TURB_OK;
+}
+
+static turb_status build(const turb_params *params, turb_geometry geometry, int n_layers, const double *rows,
+                         const double *wind, int n_wind, double frame_rate, int keep_models, layer_set *s);
+
 turb_status turb__layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers,
                                    const double *wind, int n_wind, double frame_rate, int keep_models,
                                    layer_set *s)
 {
+    return build(params, geometry, n_layers, NULL, wind, n_wind, frame_rate, keep_models, s);
+}
+
+turb_status turb__layer_set_build_rows(const turb_params *params, turb_geometry geometry, int n_rows,
+                                       const double *rows, const double *wind, int n_wind, double frame_rate,
+                                       int keep_models, layer_set *s)
+{
+    s->n = 0, s->L = NULL, s->m = NULL, s->shift_max_x = s->shift_max_y = 0;
+    turb_status st = turb__check_flow_layers(rows, n_rows);
+    if (st) return st;
+    int n = 0;
+    while (n < n_rows && rows[4 * n] < 1.0) n++;
+    if ((st = build(params, geometry, n, rows, wind, n_wind, frame_rate, keep_models, s))) return st;
+    for (int j = 0; j < n_rows; j++)
+        s->shift_max_x = fmax(s->shift_max_x, fabs(rows[4 * j + 2])),
+        s->shift_max_y = fmax(s->shift_max_y, fabs(rows[4 * j + 3]));
+    return TURB_OK;
+}
+
+static turb_status build(const turb_params *params, turb_geometry geometry, int n_layers, const double *rows,
+                         const double *wind, int n_wind, double frame_rate, int keep_models, layer_set *s)
+{
     turb_status st;
-    s->n = 0, s->L = NULL, s->m = NULL;
+    s->n = 0, s->L = NULL, s->m = NULL, s->shift_max_x = s->shift_max_y = 0;
     if ((st = turb__check_ptr(params, "params"))) return st;
     if (geometry != TURB_GEOMETRY_SPHERICAL && geometry != TURB_GEOMETRY_PAPER)
         return turb__fail(TURB_ERR_INVALID_ARG, "geometry = %d: must be TURB_GEOMETRY_SPHERICAL (0) or TURB_GEOMETRY_PAPER (1)",
@@ -100,7 +161,8 @@ turb_status turb__layer_set_build(const turb_params *params, turb_geometry geome
     double xa = 0.0;
     for (int j = 0; j < n_layers && st == TURB_OK; j++) {
         double xb = 1.0;
-        if (j < n_layers - 1) {
+        if (rows) xa = rows[4 * j], xb = rows[4 * j + 1];
+        else if (j < n_layers - 1) {
             double target = W * (j + 1) / n_layers, lo = xa, hi = 1.0;
             for (int it = 0; it < 80; it++) {
                 double mid = 0.5 * (lo + hi);
@@ -137,6 +199,8 @@ turb_status turb__layer_set_build(const turb_params *params, turb_geometry geome
                           frame_rate;
         Lj->shift_x = Lj->vx * px_per_m;
         Lj->shift_y = Lj->vy * px_per_m;
+        if (rows) /* prescribed: the shared layer's image motion; the wind stays the profile's at xi */
+            Lj->shift_x = rows[4 * j + 2], Lj->shift_y = rows[4 * j + 3];
         if (!keep_models) {
             turb__corr_model_destroy(s->m[j]);
             s->m[j] = NULL;

@@ -82,9 +82,20 @@ typedef struct {
     turb_layer *L;
     turb__corr_model **m;
     turb_params p;
+    /* prescribed rows (turb__layer_set_build_rows): the largest |shift| [px/frame] over every row,
+     * built or beyond the path, so that plans sharing one row table share the grids' margins;
+     * 0 for the derived layers */
+    double shift_max_x, shift_max_y;
 } turb__layer_set;
 turb_status turb__layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers, const double *wind,
                                   int n_wind, double frame_rate, int keep_models, turb__layer_set *s);
+/* The layers of opts.flow_layers (turb.h): the rows in the path, with their intervals and
+ * shifts as given (frozen flow with depth, docs/depth_flow.md). */
+turb_status turb__layer_set_build_rows(const turb_params *params, turb_geometry geometry, int n_rows,
+                                       const double *rows, const double *wind, int n_wind, double frame_rate,
+                                       int keep_models, turb__layer_set *s);
+/* The rows' checks, each bad value named. */
+turb_status turb__check_flow_layers(const double *rows, int n_rows);
 void turb__layer_set_free(turb__layer_set *s);
 /* wind samples (xi, vx, vy) as turb_layers takes them. */
 turb_status turb__check_wind(const double *wind, int n_wind);

@@ -94,7 +94,17 @@ static turb_status check_opts(const turb_opts *o)
                               TURB_FLOW_MAX_LAYERS);
         if (!isfinite(o->boiling) || !(o->boiling >= 0) || o->boiling > 1e12)
             return turb__fail(TURB_ERR_INVALID_ARG, "opts.boiling = %g 1/s: must be finite, in [0, 1e12]", o->boiling);
-    }
+        if (o->flow_layers && o->n_layers < 1)
+            return turb__fail(TURB_ERR_INVALID_ARG, "opts.n_layers = %d: with opts.flow_layers it must give the rows' "
+                              "count, 1..%d", o->n_layers, TURB_FLOW_MAX_LAYERS);
+        if (o->flow_layers && (st = turb__check_flow_layers(o->flow_layers, o->n_layers)) != TURB_OK) return st;
+        if (o->flow_layers && o->blur == TURB_BLUR_RANDOM)
+            return turb__fail(TURB_ERR_UNSUPPORTED, "opts.flow_layers with opts.blur = TURB_BLUR_RANDOM: the random "
+                              "blur derives its own layers from the wind; not built");
+        if (o->flow_layers && o->exposure != 0)
+            return turb__fail(TURB_ERR_UNSUPPORTED, "opts.flow_layers with opts.exposure: not built");
+    } else if (o->flow_layers)
+        return turb__fail(TURB_ERR_INVALID_ARG, "opts.flow_layers: prescribed layers need frozen flow (opts.wind)");
     turb_status st = turb__sensor_check(&o->sensor);
     if (st != TURB_OK) return st;
     if ((st = turb__exposure_check_opts(o)) != TURB_OK) return st;
@@ -198,6 +208,10 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         }
         memcpy(pl->wind, o.wind, sizeof(double) * 3 * (size_t)o.n_wind);
         pl->opts.wind = pl->wind;
+    }
+    if (o.flow_layers) { /* owned copy (checked: n_layers rows, 1..16) */
+        memcpy(pl->flow_layers, o.flow_layers, sizeof(double) * 4 * (size_t)o.n_layers);
+        pl->opts.flow_layers = pl->flow_layers;
     }
     if (o.wavelengths) { /* owned copy (checked: 1..16) */
         memcpy(pl->wavelengths, o.wavelengths, sizeof(double) * (size_t)o.n_wavelengths);

@@ -26,6 +26,7 @@ struct turb_plan {
     double *profile; /* owned copy of params.cn2_profile */
     double *wind;    /* owned copy of opts.wind */
     double wavelengths[16]; /* owned copy of opts.wavelengths (colour) */
+    double flow_layers[4 * 16]; /* owned copy of opts.flow_layers (rows checked: n_layers <= 16) */
     turb_opts opts;
     int H, W;
 

@@ -11,6 +11,17 @@
 
 static int n_layers_of(const turb_opts *o) { return o->n_layers ? o->n_layers : 4; }
 
+/* The layers of o: derived from the path, or opts.flow_layers' rows as given. */
+static turb_status build_layers(const turb__method_env *env, int keep_models, turb__layer_set *s)
+{
+    const turb_opts *o = env->opts;
+    if (o->flow_layers)
+        return turb__layer_set_build_rows(env->params, (turb_geometry)o->geometry, o->n_layers, o->flow_layers, o->wind,
+                                          o->n_wind, o->frame_rate, keep_models, s);
+    return turb__layer_set_build(env->params, (turb_geometry)o->geometry, n_layers_of(o), o->wind, o->n_wind,
+                                 o->frame_rate, keep_models, s);
+}
+
 /* Layers' shifts -> extra margins 2 |d| T_target per grid and axis, capped (flow.h):
  * the FFTs' and the combine's cost grow with the pixel grid's. A layer fast enough to
  * need more moves its fine scales out of correlation within a few frames anyway; its
@@ -19,6 +30,7 @@ static void extra_from(const turb__layer_set *s, int H, int W, int rigid, turb__
 {
     double mx = 0, my = 0;
     for (int j = 0; j < s->n; ++j) mx = fmax(mx, fabs(s->L[j].shift_x)), my = fmax(my, fabs(s->L[j].shift_y));
+    mx = fmax(mx, s->shift_max_x), my = fmax(my, s->shift_max_y); /* prescribed rows beyond the path */
     int U = H > W ? H : W;
     double cap = fmax(ceil(TURB_FLOW_MARGIN_SHARE_FINE * U), TURB_FLOW_MARGIN_MIN_FINE);
     double cap_c = ceil(TURB_FLOW_MARGIN_SHARE_COARSE * U);
@@ -44,8 +56,7 @@ int turb__flow_extra_of(const turb__method_env *env, turb__flow_extra *fx)
     const turb_opts *o = env->opts;
     if (!o->wind) return 0;
     turb__layer_set s;
-    if (turb__layer_set_build(env->params, (turb_geometry)o->geometry, n_layers_of(o), o->wind, o->n_wind,
-                              o->frame_rate, 0, &s) != TURB_OK) {
+    if (build_layers(env, 0, &s) != TURB_OK) {
         /* validated before: cannot fail but for memory; size as without margins */
         fx->x = fx->y = fx->coarse_x = fx->coarse_y = 0, fx->n_layers = n_layers_of(o);
         return 1;
@@ -62,8 +73,7 @@ turb_status turb__flow_create(const turb__method_env *env, turb__flow **out)
     if (!o->wind) return TURB_OK;
     turb__flow *f = calloc(1, sizeof *f);
     if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (frozen flow)");
-    turb_status st = turb__layer_set_build(env->params, (turb_geometry)o->geometry, n_layers_of(o), o->wind,
-                                           o->n_wind, o->frame_rate, 1, &f->layers);
+    turb_status st = build_layers(env, 1, &f->layers);
     if (st != TURB_OK) {
         free(f);
         return st;
