@@ -11,8 +11,8 @@ The lower half of the photograph is kept (--top), where the ground is. Panels, 2
 left the photograph; top right frame 0 with every pixel at L (the flat scene, spherical
 geometry); bottom left the range map (log scale, dark = near, white = beyond L); bottom right
 frame 0 with the ranges of the ground plane at the default depth settings (range planes drawn
-jointly, their number from depth_tolerance). fig10, tilt only, one seed. The clip with wind is missing: frozen flow with depth is
-not built.
+jointly, their number from depth_tolerance). fig10, tilt only, one seed. The clip with wind over the
+same scene: docs/depth_flow_figure.py.
 
 Usage: python docs/depth_figure.py [--width 320] [--top 0.5] [--horizon 0.88]   (needs scikit-image)
 """

@@ -245,8 +245,9 @@ class Simulator:
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
         range, spherical geometry, drawn jointly: depth_noise) are blended per pixel, linear in log R
-        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind or
-        exposure yet. ``sensor`` applies after the warp as for a flat scene; with
+        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no exposure
+        yet. With ``wind`` the planes share frozen-flow layers cut once from the farthest
+        range's path (docs/depth.md, "Frozen flow with depth"). ``sensor`` applies after the warp as for a flat scene; with
         ``wavelengths`` every channel takes the one depth field (the tilt is shared,
         docs/colour.md). The attributes ``planes``,
         ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`

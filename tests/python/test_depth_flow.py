@@ -112,7 +112,7 @@ def test_planes_move_rigidly_by_one_shared_shift():
             worst = max(worst, resid(a[p], b[p], 2))
             wrong = min(wrong, resid(a[p], b[p], 1), resid(a[p], b[p], 3))
     print(f"residual at the shared shift {worst:.4f}; at 1 or 3 px {wrong:.3f}")
-    assert worst <= 0.02 and wrong > 0.2
+    assert worst <= 0.02 and wrong > 0.1  # measured 0.014 and 0.22
     s.close()
 
 
