@@ -49,9 +49,10 @@ def main():
         tf.append(time.perf_counter() - m)
         td.append(m - s)
     ratio = np.median(np.array(td) / np.array(tf))
+    shifts = ", ".join(f"{l['shift'][0]:.2f}" for l in sim.layers)
     print(f"device: {ctx.device_name if hasattr(ctx, 'device_name') else ctx}")
     print(f"{n}x{n} RGB fig10, ground plane {np.min(depth):.0f} m to beyond L, wind {a.wind} m/s along x, 4 layers "
-          f"at {', '.join(f'{l['shift'][0]:.2f}' for l in sim.layers)} px/frame")
+          f"at {shifts} px/frame")
     print(f"planes {', '.join(f'{r:.0f}' for r in sim.planes)} m (interpolation error of the joint model "
           f"{sim.depth_interpolation_error:.3g}); built layers per plane "
           f"{[len(s.layers) for s in sim._plane_sims]}; one grid design "

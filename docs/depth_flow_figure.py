@@ -49,8 +49,9 @@ def main():
     kw = dict(context=ctx, seed=4, wind=(a.wind, 0.0), frame_rate=a.fps, layers=4, measure_error=False)
     flat = turb.Simulator(p, (n, m), geometry="spherical", blur="none", **kw)
     sim = turb.Simulator(p, (n, m), depth=depth, depth_planes=3, **kw)
+    shifts = ", ".join(f"{l['shift'][0]:.2f}" for l in sim.layers)
     print(f"{m}x{n} px; {len(sim.planes)} planes at {', '.join(f'{r:.0f}' for r in sim.planes)} m; layers at "
-          f"{', '.join(f'{l['shift'][0]:.2f}' for l in sim.layers)} px/frame")
+          f"{shifts} px/frame")
     frames, t_depth, t_flat = [], [], []
     for t in range(a.frames):
         t0 = time.perf_counter()

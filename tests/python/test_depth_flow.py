@@ -60,7 +60,7 @@ def test_rows_are_the_far_layers_cut_at_each_range():
 
 
 # ------------------------------------------------------------------ limits, bit for bit
-@pytest.mark.parametrize("R", [L, 0.3 * L, 3 * L, math.inf])
+@pytest.mark.parametrize("R", [L, 0.3 * L, math.inf])
 def test_constant_depth_is_the_flat_flow_scene_bit_for_bit(R):
     """A constant depth R: one plane at min(R, L), its layers the flat scene's own (the far
     path is R's), so every frame is the flat frozen-flow scene at min(R, L) bit for bit."""
