@@ -26,8 +26,12 @@ import numpy as np
 
 from .params import Params
 
-#: Layers beyond a plane's range keep a row with xi_a >= 1 (not built; their shifts size the
-#: grids' margins, so every plane gets one grid design and the layers' coarse noises agree).
+#: A plane's range a rounding error beyond a layer boundary would leave that layer a sliver of
+#: width below this (in xi_R): it is given to the layer before.
+SLIVER = 1e-9
+#: What must agree between the planes' plans: one grid design, so that the layers' coarse screens
+#: (noise per cell of the coarse grid and the waves) are the same noise in every plane. Layers
+#: beyond a plane's range keep a row with xi_a >= 1 (not built; their shifts size the margins).
 DESIGN_KEYS = ("grid_height", "grid_width", "coarse_grid", "coarse_spacing", "wave_lattice_side",
                "wave_lattice_period", "tier")
 
@@ -60,6 +64,10 @@ def plane_rows(table: "Sequence[dict]", far: float, R: float) -> np.ndarray:
         if a < 1.0 and e >= 1.0:
             e = 1.0  # the layer that R falls in: up to the plane's scene point
         rows[j] = (a, e, t["shift"][0], t["shift"][1])
+    for j in range(1, len(table)):
+        if rows[j, 0] < 1.0 <= rows[j, 1] and 1.0 - rows[j, 0] < SLIVER:
+            # R a rounding error past a boundary: the sliver (share < 1e-9) goes to the layer before
+            rows[j - 1, 1], rows[j, 0], rows[j, 1] = 1.0, 1.0, max(c[j + 1], 2.0)
     return rows
 
 

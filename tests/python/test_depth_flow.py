@@ -55,6 +55,9 @@ def test_rows_are_the_far_layers_cut_at_each_range():
                 assert rows[j, 1] == (1.0 if j == inside[-1] else pytest.approx(z[j + 1] / R, rel=1e-14))
             else:
                 assert rows[j, 0] >= 1.0
+    # a range a rounding error past a boundary: no sliver layer (its share would be ~1e-12)
+    rows = plane_rows(table, L, z[1] * (1 + 1e-12))
+    assert rows[0, 0] == 0.0 and rows[0, 1] == 1.0 and rows[1, 0] >= 1.0 and rows[2, 0] >= 1.0
     with pytest.raises(ValueError, match="range"):
         plane_rows(table, L, 2 * L)
 
