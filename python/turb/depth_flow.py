@@ -36,12 +36,16 @@ DESIGN_KEYS = ("grid_height", "grid_width", "coarse_grid", "coarse_spacing", "wa
                "wave_lattice_period", "tier")
 
 
+def _params_at(params: Params, R: float) -> Params:
+    """The flat scene moved to range R (as depth_render's planes are)."""
+    return params if R == params.distance else params.replace(distance=R)
+
+
 def layer_table(params: Params, far: float, n_layers: int, wind: np.ndarray, frame_rate: float) -> "list[dict]":
     """The shared layers: the flat scene at range ``far``'s own layers (turb.layers, spherical).
 
     The wind samples' ξ is read as z / far (the path of the farthest range)."""
     from .layers import layers
-    from .depth_render import _params_at
     return layers(_params_at(params, float(far)), int(n_layers), wind, frame_rate, geometry="spherical")
 
 
@@ -99,7 +103,6 @@ class FlowPlanes:
     def __init__(self, params: Params, shape: "tuple[int, int]", planes: Sequence[float], *, wind: np.ndarray,
                  frame_rate: float, n_layers: int, boiling: float, tolerance: float, seed: int, context,
                  measure_error: bool, profile: bool):
-        from .depth_render import _params_at
         self.far = float(planes[-1])
         self.table = layer_table(params, self.far, n_layers, wind, frame_rate)
         self.rows = [plane_rows(self.table, self.far, R) for R in planes]
