@@ -181,6 +181,7 @@ def test_two_range_space_time_covariance_against_the_shared_layers():
 
 
 # ------------------------------------------------------------------ hard cases
+@pytest.mark.slow  # 20-40 s on the loaded machine (two measured plans); the only check of these claims
 def test_range_below_the_nearest_layer_and_memory():
     """A plane nearer than the first boundary sees layer 0 alone (one built layer, the far
     layer's shift); every plane keeps one grid design; the scene's memory is the planes' sum."""
@@ -189,8 +190,15 @@ def test_range_below_the_nearest_layer_and_memory():
     R0 = 0.5 * table[0]["xi_b"] * L
     d = np.full(shape, L)
     d[:, :10] = R0
-    s = depth_scene(d, shape, wind=(0.15, 0.0), layers=3, depth_planes=2, seed=2)
+    s = depth_scene(d, shape, wind=(0.15, 0.0), layers=3, depth_planes=2, seed=2, measure_error=True)
     near, far = s._plane_sims
+    # the near plane's one layer covers its whole path: its realised spatial covariance is the
+    # flat scene's at R0 (the plan's exact error against the path's model)
+    assert near.info["covariance_error"] <= 1e-3 and far.info["covariance_error"] <= 1e-3
+    # the far plane is the flat flow scene at L bit for bit, also beside a nearer plane
+    f = flat(L, shape, wind=(0.15, 0.0), layers=3, seed=2)
+    assert np.array_equal(s.plane_fields(3)[1], f.field(3))
+    f.close()
     assert len(near.layers) == 1 and len(far.layers) == 3
     assert near.layers[0]["shift_px_per_frame"] == pytest.approx(table[0]["shift"], abs=0)
     assert near.info["grid_width"] == far.info["grid_width"] and near.info["coarse_grid"] == far.info["coarse_grid"]
