@@ -245,8 +245,9 @@ class Simulator:
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
         range, spherical geometry, drawn jointly: depth_noise) are blended per pixel, linear in log R
-        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind or
-        exposure yet. ``sensor`` applies after the warp as for a flat scene; with
+        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no exposure
+        yet. With ``wind`` the planes share frozen-flow layers cut once from the farthest
+        range's path (docs/depth.md, "Frozen flow with depth"). ``sensor`` applies after the warp as for a flat scene; with
         ``wavelengths`` every channel takes the one depth field (the tilt is shared,
         docs/colour.md). The attributes ``planes``,
         ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
@@ -383,7 +384,8 @@ class Simulator:
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
-                                float(blur_basis_tolerance), conv_code)
+                                float(blur_basis_tolerance), conv_code,
+                                getattr(self, "_flow_layers", None))  # prescribed layers (depth_flow.py)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
