@@ -15,7 +15,8 @@ physics), plan times, memory (the process's peak resident set after each plan: o
 device this holds the device buffers; and the planes' device-memory estimate plus the
 depth buffers) and the ratio. Asserts nothing.
 
-Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs] [--repeat 7]
+Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs]
+       [--weights blup,linear] [--repeat 7] [--no-physics]
 """
 
 import argparse
@@ -89,6 +90,7 @@ def main():
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--noise", default="joint", help="comma list of depth_noise modes (joint, shared, slabs)")
+    ap.add_argument("--weights", default="blup", help="comma list of depth_weights for joint (blup, linear)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
     ctx = turb.Context()
@@ -107,21 +109,25 @@ def main():
     print(f"flat (spherical, one range): {t0 * 1e3:.1f} ms/frame, plan {tc:.1f} s, "
           f"covariance error {flat.covariance_error:.2g}, device memory {flat.info['memory_device'] / 2**20:.0f} MiB "
           f"(estimate), peak RSS {peak_mib():.0f} MiB")
-    print("| noise | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
+    print("| noise | weights | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
           "| flat frame, interleaved [ms] | ratio to flat (median per round) | device memory [MiB] | peak RSS [MiB] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for noise in a.noise.split(","):
-        for spec in a.planes.split(","):
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    runs = [(noise, w, spec) for noise in a.noise.split(",")
+            for w in (a.weights.split(",") if noise == "joint" else ["linear"]) for spec in a.planes.split(",")]
+    for noise, weights, spec in runs:
+        if True:
             kw = {} if spec == "auto" else {"depth_planes": int(spec)}
             t = time.perf_counter()
             sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics,
-                                 depth_noise=noise, **kw)
+                                 depth_noise=noise, depth_weights=weights, **kw)
             tc = time.perf_counter() - t
             tf, t1, ratio = interleaved_times(flat, sim, img, a.repeat)
-            print(f"| {noise} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
+            print(f"| {noise} | {weights} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
                   f"| {sim.info['depth_syntheses']} | {sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | "
                   f"{tc:.1f} | {t1 * 1e3:.1f} | {tf * 1e3:.1f} | {ratio:.2f} | {depth_mib(sim, n):.0f} | "
                   f"{peak_mib():.0f} |")
+            print(f"  planes {', '.join(f'{r:.0f}' for r in sim.planes)} m; weight power "
+                  f"{getattr(sim._rp, 'weight_power', float('nan')):.3g}; tolerance met: {sim.depth_tolerance_met}")
             if not a.no_physics:
                 print(f"  worst pair vs physics: {sim.depth_error_at}")
             sim.close()

@@ -6,8 +6,16 @@ plane's flat amplitude (its two-scale plan), C~ the coherence the C depth plan
 realises (``_turb.DepthPlan.coherence``: its table, interpolated as the device does),
 or, before a plan exists, the target C_pq = S_pq / (a_p a_q) from the two-range
 cross-spectrum (:func:`turb.depth_spectrum`). A pixel at range R blends the planes with
-the weights of ``turb.depth_render.RangePlanes``, so the covariance of two pixels
-is the Hankel transform of sum_pq c_p c'_q S~_pq.
+weights c_p(R), so the covariance of two pixels is the Hankel transform of
+sum_pq c_p c'_q S~_pq.
+
+Weights (docs/depth.md, "Weights in range"): ``"blup"`` (the default) is the best linear
+unbiased predictor at zero lag, c(R) = B_PP^-1 b(R) with B_PP = B(0; R_p, R_q) and
+b_p = B(0; R_p, R) from the two-range physics, at the weight nodes (the planes and the
+geometric midpoints between them), linear in log R between the nodes; it minimises the
+variance of alpha(R) - sum_p c_p alpha_p over all weights on the P planes. ``"linear"``
+is linear in log R between the two planes around R, rescaled to sigma(R)
+(``turb.depth_render.RangePlanes.weights``). Both are exactly (0..1..0) on a plane.
 """
 
 from __future__ import annotations
@@ -16,6 +24,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
+#: Per-pixel weights of the joint planes: "blup" (zero-lag best linear predictor on all planes,
+#: from the two-range physics) or "linear" (linear in log R between neighbours, rescaled to sigma(R)).
+WEIGHTS = ("blup", "linear")
 
 
 class JointCovariance:
@@ -59,6 +70,106 @@ class JointCovariance:
                 self._S[p, q] = self._S[q, p] = amp[p] * amp[q] * coh
             self._S[p, p] = amp[p] ** 2
         self.c01 = np.array([m.hankel(self._S[a, a + 1])[0][0] for a in range(P - 1)])
+        self._node_w = None  # "linear" weights use c01
+
+    def node_table(self) -> "tuple[np.ndarray, np.ndarray, np.ndarray]":
+        """(nodes, par, perp): B(r; R_i, R_j) [px²] over the weight nodes (the planes and the
+        geometric midpoints, :meth:`eval_ranges`) at the model's lags, (n, n, lags); built
+        once (one turb.depth_covariance call: 0.3-0.4 s of CPU per range pair)."""
+        if getattr(self, "_table", None) is None:
+            nodes = self.eval_ranges()
+            self._table = (nodes,) + physics_table(self.model, nodes)
+        return self._table
+
+    def node_weights(self) -> np.ndarray:
+        """(nodes, P) weights of the pixels at the weight nodes (:meth:`eval_ranges`).
+
+        "blup": c = s^g B_PP^-1 b, the zero-lag best linear predictor from the physics
+        (B_PP = B(0; R_p, R_q), b_p = B(0; R_p, R)), times a power g of the factor
+        s = sigma(R) / sqrt(c B_PP c) that would restore the variance. The predictor alone
+        lacks variance between the planes (0.08 sigma² at 3 planes over 10x, fig10); the full
+        rescale makes the cross terms too coherent; g in [0, 1] is the one of a grid that
+        minimises the largest error over the nodes (one number per plane set, so it cannot
+        fit the nodes one by one). On a plane the weights are its unit vector.
+        "linear": the neighbours' rule of RangePlanes.weights."""
+        if getattr(self, "_node_w", None) is not None:
+            return self._node_w
+        nodes = self.eval_ranges()
+        P = len(self.R)
+        if getattr(self, "weight_kind", "linear") == "linear" or P == 1:
+            self._node_w, self.weight_power = self._weights_at(nodes), float("nan")
+            return self._node_w
+        _, tp, tq = self.node_table()
+        B0 = tp[:, :, 0]
+        on = [int(np.flatnonzero(nodes == r)[0]) for r in self.R]
+        Bpp = B0[np.ix_(on, on)]
+        W = np.linalg.solve(Bpp, B0[on, :]).T
+        W[on] = np.eye(P)
+        sig = np.sqrt(np.diagonal(B0))
+        s = sig / np.sqrt(np.einsum("ap,pq,aq->a", W, Bpp, W))
+        s[on] = 1.0
+        T = np.stack([tp, tq], -1)  # (n, n, lags, 2)
+        Tpp = T[np.ix_(on, on)]
+        norm = sig[:, None, None, None] * sig[None, :, None, None]
+
+        def worst(g):
+            C = W * (s ** g)[:, None]
+            return float(np.max(np.abs(np.einsum("ap,bq,pqlc->ablc", C, C, Tpp) - T) / norm))
+
+        gs = np.linspace(0.0, 1.0, 21)
+        g = float(gs[int(np.argmin([worst(x) for x in gs]))])
+        fine = np.clip(g + np.linspace(-0.05, 0.05, 11), 0.0, 1.0)
+        g = float(fine[int(np.argmin([worst(x) for x in fine]))])
+        self._node_w, self.weight_power = W * (s ** g)[:, None], g
+        return self._node_w
+
+    def _weights_at(self, R: np.ndarray) -> np.ndarray:
+        """The "linear" rule as an (n, P) matrix (RangePlanes.weights: c_a, c_b)."""
+        R = np.asarray(R, dtype=np.float64)
+        sigma = np.array([self.model.sigma(r) if r > 0 else 0.0 for r in R])
+        P = len(self.R)
+        W = np.zeros((R.size, P))
+        a, ca, cb = self.weights(R, sigma)
+        rows = np.arange(R.size)
+        W[rows, a] = ca
+        if P > 1:
+            W[rows, a + 1] += cb
+        return W
+
+    def weights_matrix(self, R: np.ndarray, sigma: "np.ndarray | None" = None) -> np.ndarray:
+        """(n, P) weights of pixels at ranges R (0 <= R <= the last plane) with sigma(R)
+        (default: the model's). "linear": RangePlanes.weights. "blup": the node weights,
+        quadratic in t = log(R / R_a) / log(R_b / R_a) through the planes R_a, R_b and their
+        geometric midpoint (t = 1/2), exactly the node's on a node; below the first plane
+        c_0 = sigma(R) / sigma_1. R = 0 gives 0."""
+        m = self.model
+        R = np.asarray(R, dtype=np.float64).ravel()
+        if sigma is None:
+            sigma = np.array([m.sigma(r) if r > 0 else 0.0 for r in R])
+        sigma = np.asarray(sigma, dtype=np.float64).ravel()
+        P = len(self.R)
+        if getattr(self, "weight_kind", "linear") == "linear" or P == 1:
+            W = np.zeros((R.size, P))
+            a, ca, cb = self.weights(R, sigma)
+            rows = np.arange(R.size)
+            W[rows, a] = ca
+            if P > 1:
+                W[rows, a + 1] += cb
+        else:
+            Wn = self.node_weights()  # rows: plane 0, mid 0, plane 1, mid 1, ...
+            a = np.clip(np.searchsorted(self.R, R, side="right") - 1, 0, P - 2)
+            lo, hi = self.R[a], self.R[a + 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.clip(np.log(np.maximum(R, 1e-300) / lo) / np.log(hi / lo), 0.0, 1.0)
+            l0, l1, l2 = 2 * (t - 0.5) * (t - 1), -4 * t * (t - 1), 2 * t * (t - 0.5)  # Lagrange on 0, 1/2, 1
+            W = l0[:, None] * Wn[2 * a] + l1[:, None] * Wn[2 * a + 1] + l2[:, None] * Wn[2 * a + 2]
+            for i, r in enumerate(self.eval_ranges()):  # exactly the node's weights on a node
+                W[R == r] = Wn[i]
+            below = R < self.R[0]
+            W[below] = 0.0
+            W[below, 0] = sigma[below] / self.sig[0]
+        W[R <= 0] = 0.0
+        return W
 
     def blend(self, R: float) -> "dict[int, float]":
         """The plane weights {p: c_p} of a pixel at range R (<= L)."""
@@ -66,11 +177,8 @@ class JointCovariance:
         R = min(float(R), m.L)
         if R <= 0:
             return {}
-        a, ca, cb = self.weights(np.array([R]), np.array([m.sigma(R)]))
-        w = {int(a[0]): float(ca[0])}
-        if len(self.R) > 1 and cb[0] != 0:
-            w[int(a[0]) + 1] = float(cb[0])
-        return w
+        w = self.weights_matrix(np.array([R]), np.array([m.sigma(R)]))[0]
+        return {p: float(c) for p, c in enumerate(w) if c != 0}
 
     def blend_cov(self, R1: float, R2: float) -> "tuple[np.ndarray, np.ndarray]":
         """(par, perp) covariance [px²] at the model's lags of pixels at ranges R1, R2."""
@@ -93,7 +201,8 @@ class JointCovariance:
         """The error against the two-range physics over the planes and the geometric
         midpoints between them: with the joint draw the planes carry the physics, so what
         is left is the interpolation in range (and the construction's own quadrature)."""
-        return self._physics(self.eval_ranges())[0]
+        nodes, tp, tq = self.node_table()
+        return worst_pair(self.model, nodes, lambda i, j: self.blend_cov(nodes[i], nodes[j]), (tp, tq))[0]
 
     def physics_error(self, n_ranges: int = 5) -> "tuple[float, dict]":
         """As :meth:`RangePlanes.physics_error`: n_ranges geometric ranges spanning the planes."""
@@ -120,24 +229,38 @@ class JointPlane:
         self._dplan.close()
 
 
-def worst_pair(m, Rs: np.ndarray, cov: "Callable[[int, int], tuple]") -> "tuple[float, dict]":
-    """Largest |cov(i, j) - B(r; R_i, R_j)| / (sigma_i sigma_j) over the pairs i <= j of Rs,
-    the lags m.lags and both components (B from turb.depth_covariance), and the worst pair.
-    cov(i, j) gives the sampler's (par, perp) covariance of ranges Rs[i], Rs[j] at m.lags."""
+def physics_table(m, Rs: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
+    """(par, perp) [px²], each (n, n, lags): B(r; R_i, R_j) at the lags m.lags for every pair of
+    Rs (turb.depth_covariance, one call: one normalisation, one table per pair)."""
     from .depth import depth_covariance
-    pairs = [(i, j) for i in range(len(Rs)) for j in range(i, len(Rs))]
+    n = len(Rs)
+    pairs = [(i, j) for i in range(n) for j in range(i, n)]
     lags = np.array(m.lags, dtype=np.float64)
     r = np.concatenate([lags for _ in pairs])
     R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
     R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
-    tp, tq = depth_covariance(m.params, r, R1, R2)
+    bp, bq = depth_covariance(m.params, r, R1, R2)
+    tp, tq = np.zeros((n, n, lags.size)), np.zeros((n, n, lags.size))
+    for k, (i, j) in enumerate(pairs):
+        sl = slice(k * lags.size, (k + 1) * lags.size)
+        tp[i, j] = tp[j, i] = bp[sl]
+        tq[i, j] = tq[j, i] = bq[sl]
+    return tp, tq
+
+
+def worst_pair(m, Rs: np.ndarray, cov: "Callable[[int, int], tuple]", table=None) -> "tuple[float, dict]":
+    """Largest |cov(i, j) - B(r; R_i, R_j)| / (sigma_i sigma_j) over the pairs i <= j of Rs,
+    the lags m.lags and both components (B from turb.depth_covariance, or ``table``, the
+    (par, perp) of :func:`physics_table` over Rs), and the worst pair.
+    cov(i, j) gives the sampler's (par, perp) covariance of ranges Rs[i], Rs[j] at m.lags."""
+    tp, tq = physics_table(m, Rs) if table is None else table
     worst, at = 0.0, {}
-    for n, (i, j) in enumerate(pairs):
-        bp, bq = cov(i, j)
-        sl = slice(n * lags.size, (n + 1) * lags.size)
-        s = m.sigma(Rs[i]) * m.sigma(Rs[j])
-        e = max(float(np.max(np.abs(bp - tp[sl]))), float(np.max(np.abs(bq - tq[sl])))) / s
-        if e > worst:
-            worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
-                            "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[sl][0] / s)}
+    for i in range(len(Rs)):
+        for j in range(i, len(Rs)):
+            bp, bq = cov(i, j)
+            s = m.sigma(Rs[i]) * m.sigma(Rs[j])
+            e = max(float(np.max(np.abs(bp - tp[i, j]))), float(np.max(np.abs(bq - tq[i, j])))) / s
+            if e > worst:
+                worst, at = e, {"range1": float(Rs[i]), "range2": float(Rs[j]),
+                                "sampler_corr": float(bp[0] / s), "physics_corr": float(tp[i, j, 0] / s)}
     return worst, at

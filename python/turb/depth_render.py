@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _turb
 from . import physics as _physics
-from .depth_joint import JointCovariance, JointPlane, worst_pair
+from .depth_joint import WEIGHTS, JointCovariance, JointPlane, worst_pair
 from .device import Context
 from .params import Params
 from .warp import METHODS as _WARP_METHODS
@@ -49,10 +49,13 @@ DEFAULT_DEPTH_TOLERANCE = 1e-2
 DEPTH_NOISE = ("joint", "shared", "slabs")
 #: Most planes "slabs" picks from the tolerance (17 planes would be 153 syntheses).
 SLAB_MAX_PLANES = 5
-#: Most planes "joint" picks from the tolerance: 5 planes cost 5 syntheses, and judging a
-#: plane set against the physics costs a two-range table per pair of its 2P - 1 ranges
-#: (0.4 s each: 45 pairs at 5 planes, 153 at 9).
+#: Most planes "joint" picks from the tolerance with "linear" weights (the nested counts up to
+#: 5: judging a plane set against the physics costs a two-range table per pair of its 2P - 1
+#: ranges, 0.2-0.4 s of CPU each: 45 pairs at 5 planes, 153 at 9).
 JOINT_MAX_PLANES = 5
+#: Most planes "joint" picks with "blup" weights, trying P = 2, 3, ... in turn (every count:
+#: the error falls like P^-2, so 1e-2 over 10x needs 5-6 planes; docs/depth.md "Weights in range").
+JOINT_BLUP_MAX_PLANES = 8
 #: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
 NESTED_PLANES = (2, 3, 5, 9, 17)
 
@@ -273,10 +276,11 @@ class JointPlanes(JointCovariance, RangePlanes):
     """Plane ranges, weights and the exactly computed errors of the joint draw
     (turb.depth_joint.JointCovariance): coherence None is the target, else the plan's."""
 
-    def __init__(self, model: RangeModel, planes: Sequence[float], coherence=None):
+    def __init__(self, model: RangeModel, planes: Sequence[float], coherence=None, weights: str = "linear"):
         self.model = model
         self.R = np.asarray(sorted(float(r) for r in planes), dtype=np.float64)
         self.sig = np.array([model.sigma(r) for r in self.R])
+        self.weight_kind = weights
         self.set_coherence(coherence)
 
 
@@ -288,20 +292,25 @@ def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
 
 
 def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "int | None",
-                  max_planes: int, slabs: bool = False, joint: bool = False) -> "tuple[RangePlanes, float, bool]":
-    """The plane set: the given count, or the first of NESTED_PLANES (up to max_planes)
-    whose interpolation error is <= tol. Returns (planes, error, met). slabs: each set
-    gets its own model with one noise per slab between its planes. joint: the planes are
-    drawn jointly (JointPlanes; the error is against the physics)."""
+                  max_planes: int, slabs: bool = False, joint: bool = False,
+                  weights: str = "linear") -> "tuple[RangePlanes, float, bool]":
+    """The plane set: the given count, or the first of NESTED_PLANES (joint with "blup"
+    weights: of 2, 3, 4, ...; up to max_planes) whose interpolation error is <= tol.
+    Returns (planes, error, met). slabs: each set gets its own model with one noise per
+    slab between its planes. joint: the planes are drawn jointly (JointPlanes with
+    ``weights``; the error is against the physics)."""
     def model_for(R):
         if not slabs:
             return model
         return RangeModel(model.params, model.lags, slabs_of(R), model.hankel, model._sigma)
-    Planes = JointPlanes if joint else RangePlanes
+    def Planes(m, R):
+        return JointPlanes(m, R, weights=weights) if joint else RangePlanes(m, R)
     if hi <= lo * (1 + 1e-12):
         rp = Planes(model_for([hi]), [hi])
         return rp, 0.0, True
-    counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
+    every = joint and weights == "blup"
+    counts = [planes] if planes is not None else \
+        (list(range(2, max_planes + 1)) if every else [p for p in NESTED_PLANES if p <= max_planes]) or [max_planes]
     best = None
     for P in counts:
         R = plane_set(lo, hi, P)
@@ -365,7 +374,7 @@ class DepthSimulator:
     """
 
     def _init_depth(self, params: Params, shape, depth, *, tolerance, seed, context, measure_error, profile,
-                    depth_tolerance, depth_planes, max_planes, depth_noise="shared"):
+                    depth_tolerance, depth_planes, max_planes, depth_noise="shared", depth_weights=None):
         t0 = time.perf_counter()
         self.depth = validate_depth(depth, shape)
         L = float(params.distance)
@@ -373,6 +382,14 @@ class DepthSimulator:
             raise ValueError(f"depth_noise = {depth_noise!r}: must be one of {list(DEPTH_NOISE)}")
         self.depth_noise = depth_noise
         slabs, joint = depth_noise == "slabs", depth_noise == "joint"
+        if depth_weights is None:
+            depth_weights = "blup" if joint else "linear"
+        if depth_weights not in WEIGHTS:
+            raise ValueError(f"depth_weights = {depth_weights!r}: must be one of {list(WEIGHTS)}")
+        if depth_weights == "blup" and not joint:
+            raise ValueError(f"depth_weights = 'blup' with depth_noise = {depth_noise!r}: the predictor needs "
+                             "the planes' joint covariance (depth_noise='joint'); use 'linear'")
+        self.depth_weights = depth_weights
         if depth_tolerance is None:
             depth_tolerance = DEFAULT_DEPTH_TOLERANCE
         if isinstance(depth_tolerance, bool) or not isinstance(depth_tolerance, numbers.Real):
@@ -396,20 +413,27 @@ class DepthSimulator:
         else:
             lo, hi = max(float(pos.min()), PLANE_FLOOR * L), float(pos.max())
             lo = min(lo, hi)
-            cap = SLAB_MAX_PLANES if slabs else JOINT_MAX_PLANES if joint else max_planes
+            cap = SLAB_MAX_PLANES if slabs else max_planes if not joint else \
+                JOINT_BLUP_MAX_PLANES if depth_weights == "blup" else JOINT_MAX_PLANES
             rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes,
-                                         min(max_planes, cap), slabs, joint)
+                                         min(max_planes, cap), slabs, joint, depth_weights)
             self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
             self.depth_interpolation_error, self.depth_tolerance_met = err, met
         self._dplan = None
         if joint and len(self.planes):
             self._build_joint(params, shape, tolerance, context, measure_error, profile)
+            if len(self.planes) > 1:  # the error of the construction as built: the plan's coherence
+                err = self._rp.interpolation_error()
+                self.depth_interpolation_error, self.depth_tolerance_met = err, err <= depth_tolerance
         else:
             self._build(params, shape, tolerance, seed, context, measure_error, profile)
         # per-pixel weights of the planes
         P = len(self.planes)
         self._W = np.zeros((P,) + tuple(shape), np.float32)
-        if P:
+        if P and joint:
+            sig = self._sigma_map(R)
+            self._W[:] = self._rp.weights_matrix(R, sig).T.reshape(self._W.shape)
+        elif P:
             sig = self._sigma_map(R)
             a, ca, cb = self._rp.weights(R, sig)
             ca = np.where(R > 0, ca, 0.0)
@@ -561,9 +585,11 @@ class DepthSimulator:
                  "drawn jointly (P noises mixed per Fourier cell by the Cholesky factor of the planes' "
                  "coherence)" if self.depth_noise == "joint" else
                  f"one noise per slab between planes ({len(self._plane_sims)} syntheses)")
+        rule = ("linear in log R and rescaled to sigma(R) per pixel" if self.depth_weights == "linear" else
+                f"weighted per pixel by the zero-lag best linear predictor (variance power "
+                f"{getattr(self._rp, 'weight_power', float('nan')):.3g})")
         head = (f"depth (docs/depth.md): {len(self.planes)} range plane(s) at "
-                f"{', '.join(f'{r:.4g}' for r in self.planes)} m {noise}, linear in log R and "
-                f"rescaled to sigma(R) per pixel; interpolation error {self.depth_interpolation_error:.3g} "
+                f"{', '.join(f'{r:.4g}' for r in self.planes)} m {noise}, {rule}; interpolation error {self.depth_interpolation_error:.3g} "
                 f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "
                 f"error against the two-range physics {err}; ranges beyond L = {self._model.L:.4g} m take the "
                 f"field at L")
@@ -591,7 +617,8 @@ def depth_simulator_class():
                      max_memory: "int | None" = None, sensor: Any = None, wavelengths: Any = None,
                      exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                      depth_tolerance: "float | None" = None, depth_planes: "int | None" = None,
-                     max_planes: int = 17, depth_noise: str = "joint", near_object: str = "geometric"):
+                     max_planes: int = 17, depth_noise: str = "joint", near_object: str = "geometric",
+                     depth_weights: "str | None" = None):
             self._plane_sims = []
             self._plan = None
             if not isinstance(params, Params):
@@ -638,11 +665,12 @@ def depth_simulator_class():
             self._init_depth(params, (h, w), depth, tolerance=float(tolerance), seed=self._seed, context=context,
                              measure_error=bool(measure_error), profile=bool(profile),
                              depth_tolerance=depth_tolerance, depth_planes=depth_planes, max_planes=max_planes,
-                             depth_noise=depth_noise)
+                             depth_noise=depth_noise, depth_weights=depth_weights)
             first = self._plane_sims[-1].info if self._plane_sims else {}
             self.info = dict(first)
             self.info.update(depth_planes=len(self.planes), depth_plane_ranges=self.planes.tolist(),
-                             depth_noise=self.depth_noise, depth_syntheses=len(self._plane_sims),
+                             depth_noise=self.depth_noise, depth_weights=self.depth_weights,
+                             depth_syntheses=len(self._plane_sims),
                              depth_interpolation_error=self.depth_interpolation_error,
                              depth_error=self.depth_error, depth_tolerance=self.depth_tolerance,
                              depth_tolerance_met=self.depth_tolerance_met, depth_seconds=self.depth_seconds,

@@ -244,8 +244,8 @@ class Simulator:
         its ray (>= 0; inf or anything beyond ``params.distance`` takes the field at the
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
-        range, spherical geometry, drawn jointly: depth_noise) are blended per pixel, linear in log R
-        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind or
+        range, spherical geometry, drawn jointly: depth_noise) are blended per pixel
+        (depth_weights). Method ``"exact"`` and blur ``"none"`` only; no wind or
         exposure yet. ``sensor`` applies after the warp as for a flat scene; with
         ``wavelengths`` every channel takes the one depth field (the tilt is shared,
         docs/colour.md). The attributes ``planes``,
@@ -253,8 +253,8 @@ class Simulator:
         say what it realises.
     depth_tolerance : float, optional
         Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
-        number of planes is the first of 2, 3, 5, 9, 17 that meets it (default 1e-2:
-        5 planes over a 10x range span; 1e-3 needs 17).
+        number of planes is the first that meets it: of 2, 3, 4, ... (up to 8) with
+        ``"joint"`` and ``"blup"`` weights, else of 2, 3, 5, 9, 17 (default 1e-2).
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional
@@ -267,6 +267,13 @@ class Simulator:
         synthesis per plane; too coherent between ranges); ``"slabs"``: one noise per slab of the path between consecutive planes, so
         that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
         the two-range physics, see ``depth_error``).
+    depth_weights : {"blup", "linear"}, optional
+        How a pixel at range R blends the planes (docs/depth.md, "Weights in range").
+        ``"blup"`` (the default with ``"joint"``): the zero-lag best linear predictor of the
+        field at R from all planes (the two-range physics), partly rescaled towards
+        sigma(R)². ``"linear"`` (the only rule of ``"shared"`` and ``"slabs"``): linear in
+        log R between the two planes around R, rescaled to sigma(R)². Both give a plane's
+        own field on a plane.
     near_object : {"geometric", "rytov"}, optional
         Model of the layers near the object under ``geometry="spherical"``
         (docs/geometry.md, "Limit of the model near the object"). ``"geometric"``
@@ -329,7 +336,7 @@ class Simulator:
                  sensor: "Sensor | dict | None" = None, wavelengths: "Sequence[float] | None" = None,
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
-                 depth_noise: str = "joint", near_object: str = "geometric",
+                 depth_noise: str = "joint", near_object: str = "geometric", depth_weights: str | None = None,
                  blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
