@@ -9,7 +9,8 @@ host frame out, scatter warp) after two warm-up frames; times are medians of --r
 (frames 2p and 2p + 1 share one synthesis, in both), the depth frames rendered in turn
 with flat frames so that both see the same load (the machine may be shared), and the
 ratio is the median of the per-round ratios. "joint" renders on the device (the
-planes' fields, one blend pass, the warp); "shared" and "slabs" blend on the host.
+planes' fields, one blend pass, the warp) with the weights of --weights ("blup", the default,
+or "linear"; docs/depth.md "Weights in range"); "shared" and "slabs" blend on the host.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
 physics), plan times, memory (the process's peak resident set after each plan: on a CPU
 device this holds the device buffers; and the planes' device-memory estimate plus the

@@ -66,7 +66,7 @@ def main():
     R = np.minimum(d, L)
     lo, hi = max(float(R[R > 0].min()), dr.PLANE_FLOOR * L), float(R.max())
     model = dr.RangeModel(p, dr.ERROR_LAGS)
-    (rp, err, met), t = clock(dr.choose_planes, model, lo, hi, 1e-2, P, P, False, True)
+    (rp, err, met), t = clock(dr.choose_planes, model, lo, hi, 1e-2, P, P, False, True, "blup")
     print(f"plane choice (Python error model, {P} planes, interpolation error {err:.3g}): {t:.1f} s")
     dd = dict(p._inputs)
     dd["cn2_profile"] = None
