@@ -53,9 +53,9 @@ SLAB_MAX_PLANES = 5
 #: 5: judging a plane set against the physics costs a two-range table per pair of its 2P - 1
 #: ranges, 0.2-0.4 s of CPU each: 45 pairs at 5 planes, 153 at 9).
 JOINT_MAX_PLANES = 5
-#: Most planes "joint" picks with "blup" weights, trying P = 2, 3, ... in turn (every count:
-#: the error falls like P^-2, so 1e-2 over 10x needs 5-6 planes; docs/depth.md "Weights in range").
-JOINT_BLUP_MAX_PLANES = 8
+#: Most planes "joint" picks with "blup" weights (every count: 1e-2 over 10x in range needs 6
+#: planes at fig10; docs/depth.md "Weights in range"). Each plane costs about 0.4 of a flat frame.
+JOINT_BLUP_MAX_PLANES = 6
 #: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
 NESTED_PLANES = (2, 3, 5, 9, 17)
 
@@ -295,7 +295,8 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
                   max_planes: int, slabs: bool = False, joint: bool = False,
                   weights: str = "linear") -> "tuple[RangePlanes, float, bool]":
     """The plane set: the given count, or the first of NESTED_PLANES (joint with "blup"
-    weights: of 2, 3, 4, ...; up to max_planes) whose interpolation error is <= tol.
+    weights: the fewest of 2, 3, 4, ..., _fewest_planes; up to max_planes) whose
+    interpolation error is <= tol.
     Returns (planes, error, met). slabs: each set gets its own model with one noise per
     slab between its planes. joint: the planes are drawn jointly (JointPlanes with
     ``weights``; the error is against the physics)."""
@@ -308,9 +309,9 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
     if hi <= lo * (1 + 1e-12):
         rp = Planes(model_for([hi]), [hi])
         return rp, 0.0, True
-    every = joint and weights == "blup"
-    counts = [planes] if planes is not None else \
-        (list(range(2, max_planes + 1)) if every else [p for p in NESTED_PLANES if p <= max_planes]) or [max_planes]
+    if planes is None and joint and weights == "blup" and max_planes >= 3:
+        return _fewest_planes(lambda R: Planes(model, R), lo, hi, tol, max_planes)
+    counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
     best = None
     for P in counts:
         R = plane_set(lo, hi, P)
@@ -320,6 +321,34 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
         if err <= tol:
             return rp, err, True
     return best[0], best[1], best[1] <= tol
+
+
+def _fewest_planes(make, lo: float, hi: float, tol: float, max_planes: int) -> "tuple[RangePlanes, float, bool]":
+    """The fewest geometric planes (2..max_planes, every count) whose interpolation error is
+    <= tol. Each trial costs a two-range table per pair of its 2P - 1 ranges, so the search
+    starts at 3 planes and jumps to the count the error's P^-2 fall predicts
+    (err(P) ~ err(3) (2 / (P - 1))^2), then steps down while the count below still meets tol,
+    or up while it does not. Returns (planes, error, met)."""
+    tried = {}
+
+    def trial(P):
+        if P not in tried:
+            rp = make(plane_set(lo, hi, P))
+            tried[P] = (rp, rp.interpolation_error())
+        return tried[P]
+
+    if trial(3)[1] <= tol:
+        P = 2 if trial(2)[1] <= tol else 3
+        return trial(P)[0], trial(P)[1], True
+    P = int(min(max_planes, max(4, math.ceil(1 + 2 * math.sqrt(trial(3)[1] / tol)))))
+    if trial(P)[1] <= tol:
+        while P > 4 and trial(P - 1)[1] <= tol:
+            P -= 1
+    else:
+        while P < max_planes and trial(P)[1] > tol:
+            P += 1
+    rp, err = trial(P)
+    return rp, err, err <= tol
 
 
 def validate_depth(depth: Any, shape: "tuple[int, int]") -> np.ndarray:

@@ -253,8 +253,9 @@ class Simulator:
         say what it realises.
     depth_tolerance : float, optional
         Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
-        number of planes is the first that meets it: of 2, 3, 4, ... (up to 8) with
-        ``"joint"`` and ``"blup"`` weights, else of 2, 3, 5, 9, 17 (default 1e-2).
+        number of planes is the fewest that meets it: of 2, 3, 4, ... (up to 6) with
+        ``"joint"`` and ``"blup"`` weights, else the first of 2, 3, 5, 9, 17 (default 1e-2:
+        6 planes over a 10x range span at fig10).
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional

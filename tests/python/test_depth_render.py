@@ -57,7 +57,9 @@ def test_range_to_zero_gives_no_distortion(p, ctx):
     # a near range: the field's spread follows Eq. (1) at that range (-> 0 with R)
     d = np.full(SHAPE, L)
     d[:, :24] = 1e-3 * L
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False)
+    # below the first plane (>= 0.01 L) the field is the first plane's scaled by sigma(R) / sigma_1,
+    # whatever the plane count: 2 planes keep the planner out of it
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2)
     s_near = p.replace(distance=1e-3 * L).sigma_px
     assert s_near < 0.05 * p.sigma_px
     f = np.stack([sim.field(i)[:, :24] for i in range(40)])
