@@ -55,18 +55,21 @@ def test_predictor_formula_and_planes_bit_for_bit(p, ctx):
     sim.close()
 
 
-def test_tolerance_honoured_with_the_fewest_planes(p, ctx):
-    """depth_tolerance 0.05 over 10x in range: the planner takes the fewest planes whose
-    error (planes and midpoints) meets it, one plane fewer does not; and at ranges the
-    planner never evaluated (quarter points of two intervals, where the weights are
-    interpolated) the construction's covariance is within the tolerance of the physics."""
+@pytest.mark.parametrize("tol", [0.05, 0.03])
+def test_tolerance_honoured_with_the_fewest_planes(p, ctx, tol):
+    """depth_tolerance over 10x in range (0.05: met at 3 planes, the planner's first trial;
+    0.03: not at 3, so it jumps to the count the P^-2 fall predicts): the planner takes the
+    fewest planes whose error (planes and midpoints) meets it, one plane fewer does not; and
+    at ranges the planner never evaluated (quarter points of two intervals, where the
+    weights are interpolated) the construction's covariance is within the tolerance of the
+    physics."""
     L = p.distance
     d = np.tile(np.geomspace(0.1 * L, L, SHAPE[1]), (SHAPE[0], 1))
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_tolerance=0.05)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_tolerance=tol)
     P = len(sim.planes)
-    assert sim.depth_tolerance_met and sim.depth_interpolation_error <= 0.05 and P >= 2
+    assert sim.depth_tolerance_met and sim.depth_interpolation_error <= tol and P >= 2
     fewer = dr.JointPlanes(sim._model, dr.plane_set(sim.planes[0], sim.planes[-1], P - 1), weights="blup")
-    assert fewer.interpolation_error() > 0.05
+    assert fewer.interpolation_error() > tol
     # quarter points: 1/4 of the first interval and 3/4 of the last (in log R)
     Ra = sim.planes[0] * (sim.planes[1] / sim.planes[0]) ** 0.25
     Rb = sim.planes[-2] * (sim.planes[-1] / sim.planes[-2]) ** 0.75
@@ -76,7 +79,7 @@ def test_tolerance_honoured_with_the_fewest_planes(p, ctx):
         tp, tq = turb.depth_covariance(p, lags.astype(float), np.full(lags.size, R1), np.full(lags.size, R2))
         s = turb.sigma_at_range(p, R1) * turb.sigma_at_range(p, R2)
         worst = max(worst, np.max(np.abs(bp - tp)) / s, np.max(np.abs(bq - tq)) / s)
-    assert worst <= 0.05, worst
+    assert worst <= tol, worst
     sim.close()
 
 
