@@ -55,6 +55,9 @@ def test_predictor_formula_and_planes_bit_for_bit(p, ctx):
     sim.close()
 
 
+# 85 s and 107 s on the 2-core EPYC at load ~10 (most of it the two-range tables of the planner's
+# trials); the only checks of the planner's count and of the error between the nodes
+@pytest.mark.slow
 @pytest.mark.parametrize("tol", [0.05, 0.03])
 def test_tolerance_honoured_with_the_fewest_planes(p, ctx, tol):
     """depth_tolerance over 10x in range (0.05: met at 3 planes, the planner's first trial;
