@@ -67,6 +67,8 @@ def render_stages(scene, image, index: int, method: str, seed, stages, warp_only
     scene._check_channels(f)
     if code & 1:
         f = warp_only(f, index, s)
+    if code & 2 and getattr(scene, "_depth_blur", None) is not None:
+        f = scene._depth_blur.apply(f, s, index)
     if code & 4 and scene._depth_sensor is not None:
         f = scene._depth_sensor.apply(f, s, index)
     return restore(f)

@@ -567,6 +567,8 @@ class DepthSimulator:
                 f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "
                 f"error against the two-range physics {err}; ranges beyond L = {self._model.L:.4g} m take the "
                 f"field at L")
+        blur = getattr(self, "_depth_blur", None)
+        head += "; " + (blur.report() if blur is not None else "blur none")
         return head + ("; " + self._plane_sims[0].plan_report() if self._plane_sims else "")
 
 
@@ -614,8 +616,10 @@ def depth_simulator_class():
             if near_object != "geometric":
                 raise ValueError(f"near_object = {near_object!r} with depth: not built (the two-range physics "
                                  "is geometric optics)")
-            if blur not in ("auto", "none"):
-                raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
+            if blur == "random":
+                raise ValueError('blur = "random" with depth: not built (each range plane would need its random '
+                                 'PSFs drawn from the one set of phase screens its tilt comes from, so that nearby '
+                                 'ranges share them); use "mean" or "auto" (the mean blur of each pixel\'s range)')
             unsupported = {"wind": wind is not None, "layers": layers is not None,
                            "boiling": boiling != 0, "grid_factor": grid_factor != 0,
                            "max_memory": max_memory is not None}
@@ -648,7 +652,18 @@ def depth_simulator_class():
                              depth_tolerance_met=self.depth_tolerance_met, depth_seconds=self.depth_seconds,
                              covariance_error=max((s.covariance_error for s in self._plane_sims), default=0.0),
                              sigma_px=float(self._model.sigma(float(np.max(self._R)))) if np.max(self._R) > 0 else 0.0)
+            self._depth_blur = None
             self.blur_info = {"blur": BLURS["none"]}
+            if blur != "none":  # the mean blur of each pixel's range (depth_blur.py)
+                from .depth_blur import DepthBlur
+                self._depth_blur = DepthBlur(params, (h, w), self._R, self.planes,
+                                             mode="mean" if blur == "mean" else "auto", tolerance=float(tolerance),
+                                             blur_tolerance=self.depth_tolerance,
+                                             wavelengths=wavelengths, seed=self._seed, context=context)
+                self.blur = self._depth_blur.blur
+                self.blur_info = {"blur": BLURS[self.blur], "blur_planes": self._depth_blur.ranges.tolist(),
+                                  "otf_interpolation_error": self._depth_blur.error,
+                                  "report": self._depth_blur.report()}
             if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
                 self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)
 
@@ -661,6 +676,8 @@ def depth_simulator_class():
                 self._dplan.close()
             if getattr(self, "_depth_sensor", None) is not None:
                 self._depth_sensor.close()
+            if getattr(self, "_depth_blur", None) is not None:
+                self._depth_blur.close()
             self._closed = True
 
         def _live(self):

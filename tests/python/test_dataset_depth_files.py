@@ -168,7 +168,7 @@ def test_bad_depth_files_refused_before_work(tmp_path, kind):
     ({"images": ["chart"]}, "chart"),
     ({"clip": {"frames": 4, "fps": 30, "wind": [5.0, 0.0]}}, "clip"),
     ({"simulator_options": {"depth": {"model": "files", "scale": 0.25}, "wind": [5.0, 0.0]}}, "wind"),
-    ({"simulator_options": {"depth": {"model": "files", "scale": 0.25}, "blur": "mean"}}, "blur"),
+    ({"simulator_options": {"depth": {"model": "files", "scale": 0.25}, "blur": "random"}}, "blur"),
     ({"simulator_options": {"depth": {"model": "files", "scale": -1}}}, "depth.scale"),
     ({"simulator_options": {"depth": {"model": "files", "camera_height": 1.6}}}, "depth.camera_height"),
     ({"method": "paper"}, "method"),

@@ -19,9 +19,10 @@ def check_combination(cfg, ctx):
         if opts.get(k) is not None and opts.get(k) != 0:
             raise _err(f"simulator_options.{k}", "with simulator_options.depth: frozen flow and exposure "
                                                  "with depth are not built (docs/depth.md)")
-    if opts.get("blur") not in (None, "none", "auto"):
+    if opts.get("blur") not in (None, "none", "auto", "mean"):
         raise _err("simulator_options.blur", f"{opts['blur']!r} with simulator_options.depth: a depth scene "
-                                             'renders no blur; use "none"')
+                                             'renders the mean blur of each range or none (docs/depth.md, '
+                                             '"Blur with depth"); use "mean", "auto" or "none"')
     if cfg["method"] not in ("exact", "two_scale"):
         raise _err("method", f"{cfg['method']!r} with simulator_options.depth: depth needs \"exact\"")
     if opts.get("geometry") == "paper":
