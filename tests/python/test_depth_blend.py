@@ -37,7 +37,8 @@ def bands(p):
 def test_device_blend_equals_the_host_blend(p, ctx):
     """Field and frame of the device blend against the host blend of the planes' fields
     and the host warp of it: equal to float32 rounding (measured: bit for bit)."""
-    sim = turb.Simulator(p, SHAPE, depth=bands(p), context=ctx, measure_error=False, depth_planes=2, seed=5)
+    sim = turb.Simulator(p, SHAPE, depth=bands(p), context=ctx, measure_error=False, depth_planes=2, seed=5,
+                         blur="none")
     img = np.random.default_rng(1).random(SHAPE + (3,)).astype(np.float32)
     W = sim._W
     assert W.shape[0] == 2 and np.count_nonzero(W[:, :, 16:24]) == 2 * SHAPE[0] * 8  # two planes per pixel in between

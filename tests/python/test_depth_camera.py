@@ -33,8 +33,8 @@ def scene(rng):
 
 def test_sensor_with_depth_is_the_photon_transfer_model_on_the_depth_frame(p, ctx):
     img = scene(np.random.default_rng(3))
-    sim = turb.Simulator(p, SHAPE, depth=depth_map(p), depth_planes=1, sensor=SENSOR, seed=4, context=ctx,
-                         measure_error=False)
+    sim = turb.Simulator(p, SHAPE, depth=depth_map(p), depth_planes=1, blur="none", sensor=SENSOR, seed=4,
+                         context=ctx, measure_error=False)
     assert sim.sensor == turb.Sensor(**SENSOR)
     s = turb.Sensor(**SENSOR)
     zs_warp, zs_clean = [], []
@@ -69,8 +69,8 @@ def test_sensor_with_depth_is_the_photon_transfer_model_on_the_depth_frame(p, ct
 def test_wavelengths_with_depth_share_the_depth_field(p, ctx):
     img = scene(np.random.default_rng(5))
     d = depth_map(p)
-    mono = turb.Simulator(p, SHAPE, depth=d, depth_planes=1, seed=7, context=ctx, measure_error=False)
-    rgb = turb.Simulator(p, SHAPE, depth=d, depth_planes=1, seed=7, context=ctx, measure_error=False,
+    mono = turb.Simulator(p, SHAPE, depth=d, depth_planes=1, blur="none", seed=7, context=ctx, measure_error=False)
+    rgb = turb.Simulator(p, SHAPE, depth=d, depth_planes=1, blur="none", seed=7, context=ctx, measure_error=False,
                          wavelengths=(610e-9, 550e-9, 465e-9))
     assert rgb.wavelengths == (610e-9, 550e-9, 465e-9)
     assert np.array_equal(rgb.field(3), mono.field(3))

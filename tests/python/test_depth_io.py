@@ -79,7 +79,7 @@ def test_cli_render_with_depth(tmp_path, capsys):
     assert rc == 0
     assert "2 range planes" in capsys.readouterr().out
     out, _ = turb.read_exr(tmp_path / "out.exr")
-    sim = turb.Simulator(p, SHAPE, depth=d.astype(np.float64), depth_planes=2, measure_error=False)
+    sim = turb.Simulator(p, SHAPE, depth=d.astype(np.float64), depth_planes=2, measure_error=False, blur="none")
     assert np.array_equal(out, sim.render(img, 3))
     sim.close()
     # a depth map of another size, and depth options without --depth, are refused before any work

@@ -27,7 +27,8 @@ def flat(p, R, ctx, seed=5, shape=SHAPE):
 def test_constant_depth_is_the_flat_scene_bit_for_bit(p, ctx):
     L = p.distance
     for R in (L, 0.3 * L):
-        sim = turb.Simulator(p, SHAPE, depth=np.full(SHAPE, R), seed=5, context=ctx, measure_error=False)
+        sim = turb.Simulator(p, SHAPE, depth=np.full(SHAPE, R), seed=5, context=ctx, measure_error=False,
+                             blur="none")
         assert len(sim.planes) == 1 and sim.depth_interpolation_error == 0
         ref = flat(p, R, ctx)
         for i in (0, 1, 4):
@@ -50,7 +51,7 @@ def test_beyond_the_path_is_the_path_length_field(p, ctx):
 def test_range_to_zero_gives_no_distortion(p, ctx):
     L = p.distance
     d = np.zeros(SHAPE)
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, blur="none")
     img = np.random.default_rng(1).random(SHAPE).astype(np.float32)
     assert not np.any(sim.field(0)) and np.array_equal(sim.render(img, 0), img)
     sim.close()
@@ -251,7 +252,7 @@ def test_flat_scene_keeps_its_class(p, ctx):
     (dict(depth=np.ones(SHAPE), wind=(1, 0)), ValueError, "wind"),
     (dict(depth=np.ones(SHAPE), sensor={"bogus": 1}), ValueError, "sensor"),
     (dict(depth=np.ones(SHAPE), exposure=0.01), ValueError, "exposure"),
-    (dict(depth=np.ones(SHAPE), blur="mean"), ValueError, "blur"),
+    (dict(depth=np.ones(SHAPE), blur="random"), ValueError, "blur"),
     (dict(depth=np.ones(SHAPE), geometry="paper"), ValueError, "geometry"),
     (dict(depth=np.ones(SHAPE), method="paper"), ValueError, "method"),
     (dict(depth=np.ones(SHAPE), depth_tolerance=0.0), ValueError, "depth_tolerance"),
