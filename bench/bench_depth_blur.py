@@ -2,14 +2,17 @@
 with the mean blur, in the same run (docs/depth.md, "Blur with depth").
 
 The scene is bench_depth.py's: fig10 over a ground plane from 0.1 L to beyond L, joint range
-planes (--planes), measure_error=False. Four simulators render RGB frames (host image in,
-host frame out, scatter warp) in turn, after two warm-up frames each, so that all see the
-same load; times are medians of --repeat. Rows:
+planes (--planes), measure_error=False. Two simulators (flat and depth, blur "mean") render
+RGB frames (host image in, host frame out, scatter warp) in turn, after a warm-up frame per
+row, so that all see the
+same load; times are medians of --repeat rounds, each row rendering its own frame pair
+(2m, 2m + 1: the two share one synthesis, as in bench_depth.py) per round. Rows:
 
 - flat, blur "none" and "mean" (the scene at L, spherical geometry): the fastest sensible
-  baseline for one range (one DCT blur pass);
-- depth, blur "none" (the joint planes' tilt) and "mean" (the tilt, then one blur pass per
-  blur plane and the per-pixel blend on the host);
+  baseline for one range (one DCT blur pass); "none" is ``stages=("warp",)``, the same field
+  and warp as a blur "none" plan;
+- depth, blur "none" (the joint planes' tilt, ``stages=("warp",)``) and "mean" (the tilt,
+  then one blur pass per blur plane and the per-pixel blend on the host);
 - the depth blur stage alone (``stages=("blur",)``) and the flat blur stage alone.
 
 Prints the device, the planes, the OTF interpolation error the scene reports, the plan times
@@ -47,8 +50,7 @@ def main():
     d = depth_map(p, n)
     img = np.random.default_rng(0).random((n, n, 3)).astype(np.float32)
     sims, plan_s = {}, {}
-    for name, kw in (("flat none", dict(blur="none")), ("flat mean", dict(blur="mean")),
-                     ("depth none", dict(blur="none", depth=d, depth_planes=a.planes)),
+    for name, kw in (("flat mean", dict(blur="mean")),
                      ("depth mean", dict(blur="mean", depth=d, depth_planes=a.planes))):
         t = time.perf_counter()
         sims[name] = turb.Simulator(p, (n, n), context=ctx, geometry="spherical", measure_error=False, seed=1, **kw)
@@ -56,23 +58,30 @@ def main():
     dm = sims["depth mean"]
     print(f"{n}x{n} RGB, fig10, planes {', '.join(f'{r:.4g}' for r in dm.planes)} m; blur planes "
           f"{', '.join(f'{r:.4g}' for r in dm.blur_info['blur_planes'])} m; OTF interpolation error "
-          f"{dm.blur_info['otf_interpolation_error']:.3g}")
-    rows = [(k, sims[k], None) for k in sims] + [("depth blur stage", dm, ("blur",)),
-                                                   ("flat blur stage", sims["flat mean"], ("blur",))]
-    for _, sim, st in rows:
-        for i in range(2):
-            sim.render(img, i, stages=st)
+          f"{dm.blur_info['otf_interpolation_error']:.3g}; the blur's share of the depth plan "
+          f"{dm.blur_info['blur_seconds']:.1f} s")
+    fm = sims["flat mean"]
+    # blur "none" is the warp stage alone (turb_plan_render_stages: the same field and warp)
+    rows = [("flat none", fm, ("warp",)), ("flat mean", fm, None), ("depth none", dm, ("warp",)),
+            ("depth mean", dm, None), ("depth blur stage", dm, ("blur",)), ("flat blur stage", fm, ("blur",))]
+    # frames 2m and 2m + 1 share one synthesis: each row renders its own pair per round (the
+    # time per frame is half the pair's), so that no row reuses another's synthesis
+    for j, (_, sim, st) in enumerate(rows):
+        sim.render(img, 2 * j, stages=st)
     times = {k: [] for k, _, _ in rows}
     for i in range(a.repeat):
-        for k, sim, st in rows:
+        for j, (k, sim, st) in enumerate(rows):
+            m = len(rows) * (i + 1) + j
             t = time.perf_counter()
-            sim.render(img, 2 + i, stages=st)
-            times[k].append(time.perf_counter() - t)
+            sim.render(img, 2 * m, stages=st)
+            sim.render(img, 2 * m + 1, stages=st)
+            times[k].append(0.5 * (time.perf_counter() - t))
     med = {k: statistics.median(v) * 1e3 for k, v in times.items()}
     print("| frame | plan [s] | frame [ms] | / flat mean | / depth none |")
     print("|---|---|---|---|---|")
     for k, _, _ in rows:
-        print(f"| {k} | {plan_s.get(k, float('nan')):.1f} | {med[k]:.0f} | {med[k] / med['flat mean']:.2f} | "
+        plan = plan_s[k.split(" ")[0] + " mean"]
+        print(f"| {k} | {plan:.1f} | {med[k]:.0f} | {med[k] / med['flat mean']:.2f} | "
               f"{med[k] / med['depth none']:.2f} |")
     for s in sims.values():
         s.close()

@@ -55,7 +55,8 @@ def main():
                 for k, s in (("log", s_log), ("lin", s_lin)):
                     worst[k] = max(worst[k], float(np.max(np.abs((1 - s) * T[i] + s * T[i + 1] - exact))))
         lsq, at = db.otf_interpolation_error(table)
-        print(f"| {P} | {worst['log']:.3g} | {worst['lin']:.3g} | {lsq:.3g} | {at:.4g} |  ({time.perf_counter() - t0:.1f} s)")
+        print(f"| {P} | {worst['log']:.3g} | {worst['lin']:.3g} | {lsq:.3g} | {at:.4g} |  "
+              f"({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":

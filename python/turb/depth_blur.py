@@ -31,6 +31,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any, Sequence
 
 import numpy as np
@@ -211,6 +212,7 @@ class DepthBlur:
     def __init__(self, params: Params, shape: "tuple[int, int]", R: np.ndarray, planes: Sequence[float], *,
                  mode: str, tolerance: float, blur_tolerance: float, wavelengths: Any, seed: int, context):
         from .simulator import Simulator
+        t0 = time.perf_counter()
         self._sims: list = []
         self.ranges = blur_planes(planes, R)
         self.blur, self.reason = "mean", "requested"
@@ -224,6 +226,7 @@ class DepthBlur:
                                               f"{self.ranges[-1]:.4g} m is below the tolerance")
             self.ranges, self.W, self.used = np.zeros(0), None, []
             self.error, self.error_at = 0.0, float("nan")
+            self.seconds = time.perf_counter() - t0
             return
         if mode != "mean":
             self.reason = f"auto: the flat blur at the farthest range {self.ranges[-1]:.4g} m picks mean"
@@ -243,6 +246,7 @@ class DepthBlur:
             far.close()
             self.close()
             raise
+        self.seconds = time.perf_counter() - t0
 
     def apply(self, frame: np.ndarray, seed: int, index: int) -> np.ndarray:
         """sum_q w_q(x) B_q(x) of a float32 (H, W, C) frame (planes in order; a pixel on a

@@ -9,9 +9,11 @@ and colour with depth").
 - **Colour.** The library's colour model (docs/colour.md) shares one tilt field over the
   channels, drawn at ``params.wavelength``; the wavelengths change only the blur (and the
   tilt's chromatic part, at most 0.21 % of sigma between 610 and 465 nm through gamma(q),
-  is neglected). A depth scene renders no blur, so each channel takes the same depth field
-  (the planes drawn at ``params.wavelength``) and ``wavelengths`` only fixes the channel
-  count. Each wavelength's own planes would differ from that field by the same < 0.3 %.
+  is neglected). Each channel takes the same depth field (the planes drawn at
+  ``params.wavelength``); each wavelength's own planes would differ from that field by the
+  same < 0.3 %. The blur (depth_blur.py) blurs each channel with its own wavelength's OTF.
+- **Blur.** Between the warp and the sensor: the mean blur of each pixel's range
+  (depth_blur.py, docs/depth.md "Blur with depth"), when the scene has one.
 - **Exposure** needs wind, and frozen flow with depth is not built: refused.
 """
 
@@ -54,9 +56,9 @@ class DepthSensor:
 
 def render_stages(scene, image, index: int, method: str, seed, stages, warp_only):
     """A depth scene's frame with only ``stages`` (as :meth:`turb.Simulator.render`): the warp
-    (``warp_only(float image)``: the depth field applied), no blur (blur ``"none"``), then the
-    sensor when the scene has one. Integer images are rounded once, after the sensor, as the
-    flat plan does."""
+    (``warp_only(float image)``: the depth field applied), the range blur when the scene has
+    one (depth_blur.py), then the sensor when the scene has one. Integer images are rounded
+    once, after the sensor, as the flat plan does."""
     from .simulator import _choice, _index, _seed, _stages, WARP_METHODS
     from .warp import prepare_image
     _choice("method", method, WARP_METHODS)

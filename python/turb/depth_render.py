@@ -663,6 +663,7 @@ def depth_simulator_class():
                 self.blur = self._depth_blur.blur
                 self.blur_info = {"blur": BLURS[self.blur], "blur_planes": self._depth_blur.ranges.tolist(),
                                   "otf_interpolation_error": self._depth_blur.error,
+                                  "blur_seconds": self._depth_blur.seconds,
                                   "report": self._depth_blur.report()}
             if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
                 self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)

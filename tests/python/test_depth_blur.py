@@ -171,6 +171,8 @@ def test_auto_picks_the_mean_blur_and_random_is_refused(p, ctx):
     assert auto.blur == "mean" and "farthest range" in auto.plan_report()
     mean = turb.Simulator(p, SHAPE, depth=d, blur="mean", seed=2, context=ctx, measure_error=False)
     assert np.array_equal(auto.render(img, 0), mean.render(img, 0))
+    assert np.array_equal(next(iter(mean.frames(img, 1, start=3)))[1], mean.render(img, 3))
+    assert turb.Simulator(p, SHAPE, depth=d, blur="auto_random", context=ctx, measure_error=False).blur == "mean"
     none = turb.Simulator(p, SHAPE, depth=d, blur="none", seed=2, context=ctx, measure_error=False)
     assert none.blur == "none"
     assert np.array_equal(none.render(img, 0), auto.render(img, 0, stages=("warp",)))

@@ -68,8 +68,8 @@ def check_options(opts, cfg, err, check_value, is_dist, support):
                              'simulator_options.blur is "none" (components the blur mode cannot give); '
                              'use "mean" or "random"')
     if "psf_width" in cfg["outputs"] and opts.get("depth") is not None:
-        raise err("outputs", '"psf_width" with simulator_options.depth: a depth scene renders no blur '
-                             '(components the blur mode cannot give)')
+        raise err("outputs", '"psf_width" with simulator_options.depth: the PSF width of a depth scene\'s '
+                             'per-pixel blend of range blurs is not built (components the blur mode cannot give)')
     return opts
 
 
