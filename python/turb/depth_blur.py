@@ -10,7 +10,7 @@
   inserted where the blend below misses ``depth_tolerance`` (:func:`choose_blur_planes`;
   the tilt's planes stay blur planes). Each pass is the
   flat plan's own blur stage (``turb_plan_render_stages`` with ``TURB_RENDER_BLUR`` only) on a
-  small flat plan at R_q whose field is never drawn, so a pixel on a plane gets that plane's
+  cheap flat plan at R_q whose field is never drawn, so a pixel on a plane gets that plane's
   flat blur bit for bit.
 - **Per pixel.** The output is sum_q w_q(x) B_q(x), B_q the warped frame blurred at R_q, with
   weights a partition of unity over the two blur planes around the pixel's range R (a constant
@@ -41,6 +41,10 @@ from .params import Params
 #: Range nodes of the weight table per interval between blur planes (uniform in R; t(R) is
 #: linear between them). 17 puts the table's own error below 1e-4 at fig10 (docs/depth.md).
 BLUR_NODES = 17
+#: Field tolerance of the blur planes' flat plans: their field is never drawn, and the blur
+#: stage does not depend on it; a loose one keeps the plans cheap (1.7 s at 1024² against 5.9 s
+#: for method "paper").
+BLUR_PLAN_TOLERANCE = 0.5
 #: Frequencies per axis of the quadrant grid (|nu| <= 1/2 cycles/px) the weights are fitted on
 #: and the interpolation error is measured on.
 NU_SAMPLES = 65
@@ -216,12 +220,12 @@ class DepthBlur:
         self._sims: list = []
         self.ranges = blur_planes(planes, R)
         self.blur, self.reason = "mean", "requested"
-        kw = dict(method="paper", geometry="paper", measure_error=False, wavelengths=wavelengths, seed=seed,
-                  context=context, tolerance=tolerance)
-        far = Simulator(_scene_at(params, float(self.ranges[-1])), tuple(shape),
-                        blur="mean" if mode == "mean" else "auto", **kw)
-        if far.blur == "none":
-            far.close()
+        from . import _turb
+        from .optics import _params_dict
+        from .simulator import BLURS
+        far_scene = _scene_at(params, float(self.ranges[-1]))
+        if mode != "mean" and _turb.blur_choice(_params_dict(far_scene), float(tolerance),
+                                                BLURS["auto"])["blur"] == BLURS["none"]:
             self.blur, self.reason = "none", (f"auto: the flat blur at the farthest range "
                                               f"{self.ranges[-1]:.4g} m is below the tolerance")
             self.ranges, self.W, self.used = np.zeros(0), None, []
@@ -230,20 +234,20 @@ class DepthBlur:
             return
         if mode != "mean":
             self.reason = f"auto: the flat blur at the farthest range {self.ranges[-1]:.4g} m picks mean"
+        # The blur stage depends on the scene only (blur.c tabulates T from the params), not on
+        # the plan's method, geometry or tolerance: the cheapest plan (two-scale at a loose
+        # tolerance, its field never drawn) gives the flat blur="mean" stage bit for bit.
+        kw = dict(method="exact", geometry="paper", tolerance=BLUR_PLAN_TOLERANCE, measure_error=False,
+                  wavelengths=wavelengths, seed=seed, context=context, blur="mean")
         self.table, self.error, self.error_at = choose_blur_planes(params, self.ranges, R, blur_tolerance)
         self.ranges = self.table.R.copy()
         self.W = self.table.pixel_weights(R)
         self.used = [q for q in range(len(self.ranges)) if np.any(self.W[q] != 0)]
         try:
             for q, r in enumerate(self.ranges):
-                if q == len(self.ranges) - 1:
-                    self._sims.append(far)
-                elif q in self.used:
-                    self._sims.append(Simulator(_scene_at(params, float(r)), tuple(shape), blur="mean", **kw))
-                else:
-                    self._sims.append(None)
+                self._sims.append(Simulator(_scene_at(params, float(r)), tuple(shape), **kw) if q in self.used
+                                  else None)
         except BaseException:
-            far.close()
             self.close()
             raise
         self.seconds = time.perf_counter() - t0

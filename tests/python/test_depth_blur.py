@@ -161,6 +161,8 @@ def test_sensor_and_colour_compose_with_the_blur(p, ctx):
     # the channels differ: each got its own wavelength's blur
     one = sim.render(np.repeat(img[..., :1], 3, axis=2), 1)
     assert np.max(np.abs(one[..., 0] - one[..., 2])) > 1e-3
+    with pytest.raises(ValueError, match="channel"):
+        sim.render(img[..., :2], 0)
 
 
 def test_auto_picks_the_mean_blur_and_random_is_refused(p, ctx):
@@ -176,15 +178,24 @@ def test_auto_picks_the_mean_blur_and_random_is_refused(p, ctx):
     none = turb.Simulator(p, SHAPE, depth=d, blur="none", seed=2, context=ctx, measure_error=False)
     assert none.blur == "none"
     assert np.array_equal(none.render(img, 0), auto.render(img, 0, stages=("warp",)))
+    # where the flat rule picks none at the farthest range (a PSF far below a pixel: 1 mm pixels
+    # at f/1, test_blur.py's scene), the depth blur stage picks none and is the identity
+    q = turb.Params(cn2=1e-16, distance=100, focal_length=0.05, f_number=1.0, pixel_pitch=1e-3, height=5)
+    assert turb.Simulator(q, (16, 16), context=ctx, geometry="paper", measure_error=False).blur == "none"
+    R = np.full((16, 16), 50.0)
+    R[:, :4] = 20.0
+    weak = db.DepthBlur(q, (16, 16), R, [20.0, 50.0], mode="auto", tolerance=1e-3, blur_tolerance=1e-2,
+                        wavelengths=None, seed=0, context=ctx)
+    assert weak.blur == "none" and "below the tolerance" in weak.report()
+    small = img[:16, :16]
+    assert weak.apply(small, 0, 0) is small
+    weak.close()
     with pytest.raises(ValueError, match="random.*not built"):
         turb.Simulator(p, SHAPE, depth=d, blur="random", context=ctx, measure_error=False)
     with pytest.raises(ValueError, match="blur"):
         turb.Simulator(p, SHAPE, depth=d, blur="gaussian", context=ctx, measure_error=False)
     with pytest.raises(ValueError, match="stages"):
         mean.render(img, 0, stages=("blur", "blur"))
-    with pytest.raises(ValueError, match="channel"):
-        turb.Simulator(p, SHAPE, depth=d, blur="mean", wavelengths=(610e-9, 550e-9), context=ctx,
-                       measure_error=False).render(img, 0)
     mean.close()
     with pytest.raises(ValueError, match="closed"):
         mean.render(img, 0)
