@@ -245,16 +245,19 @@ class Simulator:
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
         range, spherical geometry, drawn jointly: depth_noise) are blended per pixel, linear in log R
-        and rescaled to sigma(R). Method ``"exact"`` and blur ``"none"`` only; no wind or
-        exposure yet. ``sensor`` applies after the warp as for a flat scene; with
-        ``wavelengths`` every channel takes the one depth field (the tilt is shared,
-        docs/colour.md). The attributes ``planes``,
+        and rescaled to sigma(R). Method ``"exact"`` only; no wind or exposure yet. Blur
+        ``"mean"`` (and ``"auto"`` where it picks mean at the farthest range) gives each
+        pixel the mean blur of its range (blur planes blended per pixel, docs/depth.md "Blur
+        with depth"); ``"random"`` is refused. ``sensor`` applies after the blur as for a
+        flat scene; with ``wavelengths`` every channel takes the one depth field (the tilt is
+        shared, docs/colour.md) and its own wavelength's blur. The attributes ``planes``,
         ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
         say what it realises.
     depth_tolerance : float, optional
         Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
         number of planes is the first of 2, 3, 5, 9, 17 that meets it (default 1e-2:
-        5 planes over a 10x range span; 1e-3 needs 17).
+        5 planes over a 10x range span; 1e-3 needs 17). With a blur, also the largest
+        error of the blended OTF the blur planes are refined to (max over the pixel band).
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional
