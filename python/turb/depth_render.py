@@ -639,6 +639,8 @@ class DepthSimulator:
                 f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "
                 f"error against the two-range physics {err}; ranges beyond L = {self._model.L:.4g} m take the "
                 f"field at L")
+        blur = getattr(self, "_depth_blur", None)
+        head += "; " + (blur.report() if blur is not None else "blur none")
         return head + ("; " + self._plane_sims[0].plan_report() if self._plane_sims else "")
 
 
@@ -687,8 +689,10 @@ def depth_simulator_class():
             if near_object != "geometric":
                 raise ValueError(f"near_object = {near_object!r} with depth: not built (the two-range physics "
                                  "is geometric optics)")
-            if blur not in ("auto", "none"):
-                raise ValueError(f"blur = {blur!r} with depth: a range-dependent blur is not built; use 'none'")
+            if blur == "random":
+                raise ValueError('blur = "random" with depth: not built (each range plane would need its random '
+                                 'PSFs drawn from the one set of phase screens its tilt comes from, so that nearby '
+                                 'ranges share them); use "mean" or "auto" (the mean blur of each pixel\'s range)')
             unsupported = {"grid_factor": grid_factor != 0, "max_memory": max_memory is not None}
             bad = [k for k, v in unsupported.items() if v]
             if bad:
@@ -731,7 +735,19 @@ def depth_simulator_class():
             if self._flow is not None:  # one flat flow plan per plane: the scene holds them all
                 for key in ("memory_host", "memory_device"):
                     self.info[key] = sum(sim.info[key] for sim in self._plane_sims)
+            self._depth_blur = None
             self.blur_info = {"blur": BLURS["none"]}
+            if blur != "none":  # the mean blur of each pixel's range (depth_blur.py)
+                from .depth_blur import DepthBlur
+                self._depth_blur = DepthBlur(params, (h, w), self._R, self.planes,
+                                             mode="mean" if blur == "mean" else "auto", tolerance=float(tolerance),
+                                             blur_tolerance=self.depth_tolerance,
+                                             wavelengths=wavelengths, seed=self._seed, context=context)
+                self.blur = self._depth_blur.blur
+                self.blur_info = {"blur": BLURS[self.blur], "blur_planes": self._depth_blur.ranges.tolist(),
+                                  "otf_interpolation_error": self._depth_blur.error,
+                                  "blur_seconds": self._depth_blur.seconds,
+                                  "report": self._depth_blur.report()}
             if sensor is not None:  # the sensor stage after the warp (depth_camera.py)
                 self._depth_sensor = DepthSensor(params, (h, w), sensor, self._seed, context)
 
@@ -746,6 +762,8 @@ def depth_simulator_class():
                 self._flow.close()
             if getattr(self, "_depth_sensor", None) is not None:
                 self._depth_sensor.close()
+            if getattr(self, "_depth_blur", None) is not None:
+                self._depth_blur.close()
             self._closed = True
 
         def _live(self):

@@ -245,18 +245,21 @@ class Simulator:
         end of the turbulent path; 0 gives no distortion). ``None`` (default): one range,
         ``params.distance``, as before. Range planes (flat scenes moved to each plane's
         range, spherical geometry, drawn jointly: depth_noise) are blended per pixel
-        (depth_weights). Method ``"exact"`` and blur ``"none"`` only; no exposure
-        yet. With ``wind`` the planes share frozen-flow layers cut once from the farthest
-        range's path (docs/depth.md, "Frozen flow with depth"). ``sensor`` applies after the warp as for a flat scene; with
-        ``wavelengths`` every channel takes the one depth field (the tilt is shared,
-        docs/colour.md). The attributes ``planes``,
+        (depth_weights). Method ``"exact"`` only; no exposure yet. With ``wind`` the planes
+        share frozen-flow layers cut once from the farthest range's path (docs/depth.md,
+        "Frozen flow with depth"). Blur ``"mean"`` (and ``"auto"`` where it picks mean at the
+        farthest range) gives each pixel the mean blur of its range (blur planes blended per
+        pixel, docs/depth.md "Blur with depth"); ``"random"`` is refused. ``sensor`` applies
+        after the blur as for a flat scene; with ``wavelengths`` every channel takes the one
+        depth field (the tilt is shared, docs/colour.md) and its own wavelength's blur. The attributes ``planes``,
         ``depth_interpolation_error``, ``depth_error`` and :meth:`realised_depth_covariance`
         say what it realises.
     depth_tolerance : float, optional
         Largest range-interpolation error accepted [units of sigma(R) sigma(R')]; the
         number of planes is the fewest that meets it: of 2, 3, 4, ... (up to 6) with
         ``"joint"`` and ``"blup"`` weights, else the first of 2, 3, 5, 9, 17 (default 1e-2:
-        6 planes over a 10x range span at fig10).
+        6 planes over a 10x range span at fig10). With a blur, also the largest error of
+        the blended OTF the blur planes are refined to (max over the pixel band).
     depth_planes : int, optional
         Fix the number of planes (1..64) instead.
     max_planes : int, optional

@@ -27,6 +27,7 @@ FR = 30.0
 
 def depth_scene(depth, shape, **kw):
     kw.setdefault("measure_error", False)
+    kw.setdefault("blur", "none")  # the tilt: the flat references below render none
     return turb.Simulator(P, shape, depth=depth, frame_rate=FR, **kw)
 
 
