@@ -78,8 +78,9 @@ def test_estimate_counts_the_exposure_scratch():
 
 def test_estimate_counts_the_alias_phase_groups():
     """Frozen flow under the derived geometry (boiling 0) takes the alias phase groups its
-    tolerance needs (flow_alias.c): per pair and layer a filter and two slots of 2x2 complex
-    screens on the pixel grid, 48 bytes per cell. The device estimate holds at least those and
+    tolerance needs (flow_alias.c): per pair and layer a filter (16 bytes per pixel-grid cell)
+    and two slots of screens, each U and V of both components (32 bytes per cell) on half the
+    rows (the other half are their conjugates), at least 48 bytes per cell. The device estimate holds at least those and
     the footprint's per-layer filters and screens (64 bytes per cell and layer), and the host
     estimate still bounds the peak resident memory of a frame within FACTOR."""
     n = 96

@@ -100,8 +100,8 @@ static turb_status group_power(int Mx, int My, int na, const int key[2], int m, 
     return TURB_OK;
 }
 
-turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_alias, const turb__s_table *t,
-                                   double (*f_hi)(const void *ctx, double k), const void *ctx, double tol)
+turb_status turb__flow_alias_prepare(turb__flow *f, int j, int Mx, int My, int n_alias,
+                                     double (*f_hi)(const void *ctx, double k), const void *ctx)
 {
     if (f->boiling > 0 || n_alias == 0) return TURB_OK;
     int key[2];
@@ -121,49 +121,91 @@ turb_status turb__flow_alias_split(turb__flow *f, int j, int Mx, int My, int n_a
         return TURB_OK;
     }
     int G = (abs(key[0]) + abs(key[1])) * n_alias;
-    double *pw = malloc(sizeof(double) * 2 * (2 * G + 1));
-    if (!pw) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
-    group_powers(n_alias, key, f_hi, ctx, G, pw);
-    double share = f->layers.L[j].share, rest[2] = {0, 0};
-    for (int m = -G; m <= G; ++m) rest[0] += share * pw[2 * (m + G)], rest[1] += share * pw[2 * (m + G) + 1];
-    A->key[j][0] = key[0], A->key[j][1] = key[1], A->lam[j] = lam;
+    A->pw[j] = malloc(sizeof(double) * 2 * (2 * G + 1));
+    if (!A->pw[j]) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
+    group_powers(n_alias, key, f_hi, ctx, G, A->pw[j]);
+    A->G[j] = G, A->key[j][0] = key[0], A->key[j][1] = key[1], A->lam[j] = lam;
+    return TURB_OK;
+}
+
+/* Pair +-m of layer j: its power per component (xx, yy) in units of sigma^2. */
+static void pair_power(const turb__flow *f, int j, int m, double p[2])
+{
+    const turb__flow_alias *A = f->alias;
+    const double *pw = A->pw[j], share = f->layers.L[j].share;
+    int G = A->G[j];
+    for (int c = 0; c < 2; ++c) p[c] = share * (pw[2 * (m + G) + c] + pw[2 * (G - m) + c]);
+}
+
+static int taken(const turb__flow_alias *A, int j, int m)
+{
+    for (int p = 0; p < A->n_pairs[j]; ++p)
+        if (A->m[j][p] == m) return 1;
+    return 0;
+}
+
+turb_status turb__flow_alias_split(turb__flow *f, int n_alias, const turb__s_table *const t[],
+                                   double (*f_hi)(const void *ctx, double k), const void *const ctx[], double tol)
+{
+    turb__flow_alias *A = f->alias;
+    if (!A) return TURB_OK;
+    int Mx = A->Mx, My = A->My;
     size_t cells = (size_t)Mx * My;
-    turb_status st = TURB_OK;
-    /* pairs in decreasing power until twice the lumped rest is within tol / 2 of the share;
-     * m <= 63: the noise streams hold the group in 6 bits (kernels/flow_alias.cl) */
-    while (2 * fmax(rest[0], rest[1]) > 0.5 * tol * share && A->n_pairs[j] < TURB_FLOW_ALIAS_MAX_PAIRS) {
-        int best = 0;
-        double bp = 0;
-        for (int m = 1; m <= G && m <= 63; ++m) {
-            int taken = 0;
-            for (int p = 0; p < A->n_pairs[j]; ++p) taken |= A->m[j][p] == m;
-            double v = fmax(pw[2 * (m + G)] + pw[2 * (G - m)], pw[2 * (m + G) + 1] + pw[2 * (G - m) + 1]);
-            if (!taken && v > bp) bp = v, best = m;
-        }
-        if (!best) break;
-        int p = A->n_pairs[j];
-        double *P = malloc(sizeof(double) * 3 * cells);
-        if (!P) {
-            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
-            break;
-        }
-        if ((st = group_power(Mx, My, n_alias, key, best, t, f_hi, ctx, share, P)) != TURB_OK) {
-            free(P);
-            break;
-        }
-        /* the rest: P_hi - P_m(k) - P_m(-k) (group -m is group m at the mirror cell) */
-        double *R = f->P_hi[j];
-        for (int iy = 0; iy < My; ++iy)
-            for (int ix = 0; ix < Mx; ++ix) {
-                size_t c = (size_t)iy * Mx + ix, b = (size_t)((My - iy) % My) * Mx + (size_t)((Mx - ix) % Mx);
-                for (int a = 0; a < 3; ++a) R[3 * c + a] -= P[3 * c + a] + P[3 * b + a];
-            }
-        A->P[j][p] = P, A->m[j][p] = best, A->n_pairs[j] = p + 1, A->total++;
-        for (int c = 0; c < 2; ++c) rest[c] -= share * (pw[2 * (best + G) + c] + pw[2 * (G - best) + c]);
+    /* The realised covariance of every layer adds up, and a non-free group left in its cell
+     * errs by at most twice its power (|cos(a) - cos(b)| <= 2), so the lumped rest of all
+     * layers together, sum_j 2 rest_j, is held within tol / 2 (the other half for the
+     * spatial error): pairs in decreasing reduction of the larger component's total, over
+     * every layer (one budget for the path, so a layer with little alias power takes none). */
+    double rest[2] = {0, 0}, layer_rest[TURB_FLOW_MAX_LAYERS][2] = {{0}};
+    for (int j = 0; j < f->n; ++j) {
+        if (!A->pw[j]) continue;
+        for (int m = -A->G[j]; m <= A->G[j]; ++m)
+            for (int c = 0; c < 2; ++c) layer_rest[j][c] += f->layers.L[j].share * A->pw[j][2 * (m + A->G[j]) + c];
+        rest[0] += layer_rest[j][0], rest[1] += layer_rest[j][1];
     }
-    A->rest[j] = fmax(0.0, fmax(rest[0], rest[1]));
-    free(pw);
-    return st;
+    while (2 * fmax(rest[0], rest[1]) > 0.5 * tol) {
+        int bj = -1, bm = 0;
+        double best = fmax(rest[0], rest[1]), bp[2] = {0, 0}, bsum = 0;
+        /* m <= 63: the noise streams hold the group in 6 bits (kernels/flow_alias.cl) */
+        for (int j = 0; j < f->n; ++j) {
+            if (!A->pw[j] || A->n_pairs[j] >= TURB_FLOW_ALIAS_MAX_PAIRS) continue;
+            for (int m = 1; m <= A->G[j] && m <= 63; ++m) {
+                double p[2];
+                pair_power(f, j, m, p);
+                double after = fmax(rest[0] - p[0], rest[1] - p[1]);
+                /* ties (a pair that lowers the smaller component only): the larger power */
+                if (taken(A, j, m) || after > best || (after == best && p[0] + p[1] <= bsum)) continue;
+                best = after, bsum = p[0] + p[1], bj = j, bm = m, bp[0] = p[0], bp[1] = p[1];
+            }
+        }
+        if (bj < 0) break;
+        A->m[bj][A->n_pairs[bj]++] = bm;
+        for (int c = 0; c < 2; ++c) rest[c] -= bp[c], layer_rest[bj][c] -= bp[c];
+    }
+    for (int j = 0; j < f->n; ++j)
+        if (A->pw[j]) A->rest[j] = fmax(0.0, fmax(layer_rest[j][0], layer_rest[j][1]));
+    A->rest_total = fmax(0.0, fmax(rest[0], rest[1])), A->tol = tol;
+    /* each pair's cell power, split off the layer's lumped fine power */
+    for (int j = 0; j < f->n; ++j)
+        for (int p = 0; p < A->n_pairs[j]; ++p) {
+            double *P = malloc(sizeof(double) * 3 * cells);
+            if (!P) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias phase groups)");
+            turb_status st = group_power(Mx, My, n_alias, A->key[j], A->m[j][p], t[j], f_hi, ctx[j],
+                                         f->layers.L[j].share, P);
+            if (st != TURB_OK) {
+                free(P);
+                return st;
+            }
+            /* the rest: P_hi - P_m(k) - P_m(-k) (group -m is group m at the mirror cell) */
+            double *R = f->P_hi[j];
+            for (int iy = 0; iy < My; ++iy)
+                for (int ix = 0; ix < Mx; ++ix) {
+                    size_t c = (size_t)iy * Mx + ix, b = (size_t)((My - iy) % My) * Mx + (size_t)((Mx - ix) % Mx);
+                    for (int a = 0; a < 3; ++a) R[3 * c + a] -= P[3 * c + a] + P[3 * b + a];
+                }
+            A->P[j][p] = P, A->total++;
+        }
+    return TURB_OK;
 }
 
 void turb__flow_alias_realised(const turb__flow *f, int j, double lx, double ly, int64_t dt, double *ex_re,
@@ -195,31 +237,59 @@ void turb__flow_alias_realised(const turb__flow *f, int j, double lx, double ly,
     }
 }
 
+/* Appends the groups to the flow report: whole entries only (" ..." where the rest does not fit). */
 int turb__flow_alias_report(const turb__flow *f, char *r, size_t left)
 {
     const turb__flow_alias *A = f->alias;
     if (!A || left < 2) return 0;
-    int w = snprintf(r, left, "; alias phase groups:");
-    for (int j = 0; j < f->n && w > 0 && (size_t)w < left; ++j) {
-        if (A->off_axis[j])
-            w += snprintf(r + w, left - (size_t)w, " [layer %d: wind along neither axis nor a diagonal, lumped]", j);
-        else if (A->n_pairs[j])
-            w += snprintf(r + w, left - (size_t)w, " [layer %d: %d pairs up to +-%d, lumped rest %.2g]", j,
-                          A->n_pairs[j], A->m[j][A->n_pairs[j] - 1], A->rest[j]);
+    int split = 0;
+    for (int j = 0; j < f->n; ++j) split |= A->pw[j] != NULL;
+    char e[192];
+    int n = split ? snprintf(e, sizeof e, "; alias phase groups (lumped rest %.2g of all layers, budget %.2g):",
+                             A->rest_total, A->tol / 4)
+                  : snprintf(e, sizeof e, "; alias phase groups:");
+    if (n <= 0 || (size_t)n >= left) return 0;
+    memcpy(r, e, (size_t)n + 1);
+    size_t w = (size_t)n;
+    for (int j = 0; j < f->n; ++j) {
+        n = 0;
+        if (A->off_axis[j]) {
+            n = snprintf(e, sizeof e, " [layer %d: wind along neither axis nor a diagonal, lumped]", j);
+        } else if (A->n_pairs[j]) {
+            int top = 0;
+            for (int p = 0; p < A->n_pairs[j]; ++p) top = A->m[j][p] > top ? A->m[j][p] : top;
+            n = snprintf(e, sizeof e, " [layer %d: %d pairs up to +-%d, lumped rest %.2g]", j, A->n_pairs[j], top,
+                         A->rest[j]);
+        }
+        if (n <= 0) continue;
+        if (w + (size_t)n >= left) {
+            if (w + 4 < left) memcpy(r + w, " ...", 5), w += 4;
+            break;
+        }
+        memcpy(r + w, e, (size_t)n + 1);
+        w += (size_t)n;
     }
-    return w > 0 && (size_t)w < left ? w : 0;
+    return (int)w;
 }
 
 void turb__flow_alias_free(turb__flow *f)
 {
     if (!f || !f->alias) return;
     for (int j = 0; j < TURB_FLOW_MAX_LAYERS; ++j)
+    {
         for (int p = 0; p < TURB_FLOW_ALIAS_MAX_PAIRS; ++p) free(f->alias->P[j][p]);
+        free(f->alias->pw[j]);
+    }
     free(f->alias);
     f->alias = NULL;
 }
 
 /* ------------------------------------------------------------------ device */
+
+/* Floats of one screen slot: U and V of both components, eight floats per cell of rows
+ * 0 .. My / 2 (the others are their conjugates), padded to whole blocks of eight
+ * (kernels/flow_alias.cl). */
+static size_t slot_floats(const turb__flow_alias *A) { return 8 * turb__flow_block_cells(A->My / 2 + 1, A->Mx); }
 
 static turb_status buffer(turb_context *ctx, cl_mem *b, size_t bytes)
 {
@@ -234,7 +304,8 @@ void turb__flow_alias_bytes(const turb__flow *f, size_t *device_bytes, size_t *p
     *device_bytes = *plan_bytes = 0;
     if (!A || !A->total) return;
     size_t cells = (size_t)A->Mx * A->My, f4 = 4 * sizeof(float);
-    *device_bytes = 3 * (size_t)A->total * cells * f4 + 2 * cells * 2 * sizeof(float) + (size_t)A->total * (f4 + 16);
+    *device_bytes = (size_t)A->total * (cells * f4 + 2 * slot_floats(A) * sizeof(float)) + 2 * cells * 2 * sizeof(float) +
+                    (size_t)A->total * (f4 + 16);
     *plan_bytes = (size_t)A->total * cells * 3 * sizeof(double);
 }
 
@@ -245,10 +316,15 @@ turb_status turb__flow_alias_upload(turb__two_scale *ts)
     turb_context *ctx = ts->env.ctx;
     size_t cells = (size_t)A->Mx * A->My, f4 = 4 * sizeof(float);
     turb_status st;
-    if ((st = buffer(ctx, &A->f, A->total * cells * f4)) || (st = buffer(ctx, &A->s, 2 * A->total * cells * f4)) ||
+    size_t sb = 2 * A->total * slot_floats(A) * sizeof(float);
+    if ((st = buffer(ctx, &A->f, A->total * cells * f4)) || (st = buffer(ctx, &A->s, sb)) ||
         (st = buffer(ctx, &A->za, cells * 2 * sizeof(float))) || (st = buffer(ctx, &A->zb, cells * 2 * sizeof(float))) ||
         (st = buffer(ctx, &A->tab, A->total * 4 * sizeof(cl_uint))) || (st = buffer(ctx, &A->ph, A->total * f4)))
         return st;
+    /* the blocks' padding cells are read by flow_alias_add and never written */
+    const cl_float zero = 0;
+    cl_int ferr = clEnqueueFillBuffer(ctx->queue, A->s, &zero, sizeof zero, 0, sb, 0, NULL, NULL);
+    if (ferr != CL_SUCCESS) return turb__cl_fail(ferr, "clEnqueueFillBuffer (alias phase screens)");
     int q = 0;
     for (int j = 0; j < ts->flow->n; ++j)
         for (int p = 0; p < A->n_pairs[j]; ++p, ++q) {
@@ -297,11 +373,11 @@ static turb_status screen(turb__two_scale *ts, uint64_t seed, int j, int p, int 
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My;
     cl_ulong sd = seed, tag = ((cl_ulong)1 << 63) | ((cl_ulong)1 << 61) | ((cl_ulong)j << 57);
     cl_ulong hb = (cl_ulong)(4 * (A->m[j][p] - 1) + 1), cells = (cl_ulong)Mx * My;
-    cl_ulong foff = (cl_ulong)q * cells, ooff = (cl_ulong)(2 * q + slot) * cells;
+    cl_ulong foff = (cl_ulong)q * cells, ooff = (cl_ulong)(2 * q + slot) * slot_floats(A);
     cl_long ax = W0[0], ay = W0[1];
     /* Z = conj(B n) / sqrt(2 Mx My): n = n1 + i n2 has E|n|^2 = 2 */
     cl_float scale = (cl_float)(1.0 / sqrt(2.0 * Mx * My));
-    size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My};
+    size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My / 2 + 1};
     turb_status st;
     if ((st = TURB_LAUNCH(cq, A->k_noise, 2, gn, TURB_ARG(sd), TURB_ARG(tag), TURB_ARG(hb), TURB_ARG(ax), TURB_ARG(ay),
                           TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(A->za), TURB_ARG(A->zb))) ||
@@ -345,9 +421,9 @@ turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const doub
         err = clEnqueueWriteBuffer(ts->env.ctx->queue, A->ph, CL_TRUE, 0, sizeof(float) * 4 * q, ph, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (alias phase groups)");
     cl_uint Mx = (cl_uint)A->Mx, My = (cl_uint)A->My, nq = (cl_uint)q;
-    cl_ulong cells = (cl_ulong)Mx * My;
-    size_t g[2] = {Mx, My};
+    cl_ulong slot = (cl_ulong)slot_floats(A);
+    size_t g[2] = {(Mx + 7) / 8, My / 2 + 1};
     return TURB_LAUNCH(ts->env.ctx->queue, A->k_add, 2, g, TURB_ARG(My), TURB_ARG(Mx), TURB_ARG(nq), TURB_ARG(A->s),
-                       TURB_ARG(cells), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
+                       TURB_ARG(slot), TURB_ARG(A->tab), TURB_ARG(A->ph), TURB_ARG(f->rx_hi), TURB_ARG(f->ry_hi), TURB_ARG(ts->ex),
                        TURB_ARG(ts->ey));
 }
