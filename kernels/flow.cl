@@ -105,25 +105,85 @@ __kernel void flow_combine(uint ny, uint nx, uint n_layers, __global const float
 /* Rank one (no alias folded: P = p khat khat^T): a screen is the scalar
  * q(c) = f(c) (z(c) + conj z(cbar)) / 2, f = sigma p^(1/2), Hermitian like z; the field's
  * direction is the even unit vector e(c) = +-khat(c) (sign fixed so that e(cbar) = e(c)),
- * applied in flow_combine_r1, so (X, Y) = e q keeps X(cbar) = conj X(c). */
+ * applied in flow_combine_r1, so (X, Y) = e q keeps X(cbar) = conj X(c).
+ *
+ * Rank-one screens are stored in blocks of eight cells of a row, so that flow_combine_r1
+ * reads a block's re and im parts as two float8 without shuffles: a row holds
+ * nxp = 8 ceil(nx / 8) cells (the padding cells are never read), and cell (ix, iy)'s re
+ * part is at 2 (iy nxp + ix - l) + l, l = ix mod 8, from the slot's base, its im part 8
+ * floats further. */
+inline void flow_block_store_r1(float2 v, uint nx, uint ix, uint iy, __global float *base)
+{
+    uint l = ix & 7u;
+    __global float *p = base + 2 * ((size_t)iy * ((nx + 7u) & ~7u) + (ix - l)) + l;
+    p[0] = v.x, p[8] = v.y;
+}
+
+/* out_off: the slot's first cell, in cells of padded rows (flow_block_store_r1). */
 __kernel void flow_screen_r1(uint ny, uint nx, __global const float2 *z, __global const float *filt, ulong filt_off,
-                             __global float2 *out, ulong out_off)
+                             __global float *out, ulong out_off)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
     uint bx = (nx - ix) % nx, by = (ny - iy) % ny;
     size_t c = (size_t)iy * nx + ix;
     float2 a = z[c], b = z[(size_t)by * nx + bx];
-    out[out_off + c] = filt[filt_off + c] * 0.5f * (float2)(a.x + b.x, a.y - b.y);
+    flow_block_store_r1(filt[filt_off + c] * 0.5f * (float2)(a.x + b.x, a.y - b.y), nx, ix, iy, out + 2 * out_off);
+}
+
+/* The rank-one direction e of a cell, from its frequency (kx, ky) ~ (wrap(ix) / nx,
+ * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0); odd = 1: e = khat itself, for
+ * screens that are i times a Hermitian one (rigid: the kernel of i khat f(k) is local,
+ * while the even e jumps across ky = 0 and reaches far along y). flow_dir8: the eight
+ * cells x0 .. x0 + 7 of row iy in float8 lanes; flow_dir1: one cell (a row's last,
+ * partial block). The two forms are kept apart because their hypot need not round alike. */
+inline void flow_dir8(uint ny, uint nx, uint x0, uint iy, uint odd, float8 *ex, float8 *ey)
+{
+    int my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+    int8 mx = convert_int8((uint8)(x0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
+    mx = select(mx, mx - (int)nx, mx >= (int8)((int)(nx + 1) / 2));
+    float8 kx = convert_float8(mx) / (float)nx, ky = (float8)((float)my / (float)ny);
+    float8 k = hypot(kx, ky);
+    float8 sgn = (odd || my > 0) ? (float8)(1.0f)
+                                 : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
+    float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
+    *ex = kx * inv, *ey = ky * inv;
+}
+
+inline void flow_dir1(uint ny, uint nx, uint ix, uint iy, uint odd, float *ex, float *ey)
+{
+    int mx = ix < (nx + 1) / 2 ? (int)ix : (int)ix - (int)nx, my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+    float kx = (float)mx / (float)nx, ky = (float)my / (float)ny, k = hypot(kx, ky);
+    float sgn = (odd || my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
+    *ex = k > 0 ? sgn * kx / k : 0.0f, *ey = k > 0 ? sgn * ky / k : 0.0f;
+}
+
+/* The grid's directions once per plan, in the screens' blocks (flow_block_store_r1): ex in
+ * the re place, ey in the im place. One work-item per block of eight cells of a row. */
+__kernel void flow_direction_r1(uint ny, uint nx, uint odd, __global float *dir)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy >= ny) return;
+    __global float *p = dir + 2 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
+    if (x0 + 8 > nx) {
+        for (uint ix = x0; ix < nx; ++ix) {
+            float ex, ey;
+            flow_dir1(ny, nx, ix, iy, odd, &ex, &ey);
+            p[ix - x0] = ex, p[8 + ix - x0] = ey;
+        }
+        return;
+    }
+    float8 ex, ey;
+    flow_dir8(ny, nx, x0, iy, odd, &ex, &ey);
+    vstore8(ex, 0, p), vstore8(ey, 1, p);
 }
 
 /* flow_combine for rank-one screens: W = Q_0 + i Q_1 with Q_f = sum_j ramp_f screens_f,
- * then ox = e_x W, oy = e_y W; e from the cell's frequency (kx, ky) ~ (wrap(ix) / nx,
- * wrap(iy) / ny), pointing to ky > 0 (or ky = 0, kx > 0); odd = 1: e = khat itself, for
- * screens that are i times a Hermitian one (rigid: the kernel of i khat f(k) is local,
- * while the even e jumps across ky = 0 and reaches far along y). Eight cells of a row per
- * work-item in float8 lanes (re and im apart): PoCL leaves the scalar form of this
- * loop unvectorised. */
+ * then ox = e_x W, oy = e_y W, e the cell's direction from dir (flow_direction_r1; computing
+ * it here, a hypot and two divisions per cell, took half of this kernel's time). Screens and
+ * directions in blocks of eight cells of a row (flow_block_store_r1; cells: a padded slot),
+ * eight cells of a row per work-item in float8 lanes (re and im apart): PoCL leaves the
+ * scalar form of this loop unvectorised. */
 /* Eight complex values as re and im lanes, read and written as float8 pairs:
  * no call takes a 16-wide vector, which on a target without AVX-512 would
  * pass it in another ABI than the builtins expect (clang's -Wpsabi). */
@@ -139,32 +199,34 @@ inline void flow_store8c(float8 re, float8 im, __global float2 *p)
     vstore8((float8)(re.s4, im.s4, re.s5, im.s5, re.s6, im.s6, re.s7, im.s7), 1, (__global float *)p);
 }
 
-__kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
+__kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float *scr, ulong cells,
                               __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
-                              __global float2 *ox, __global float2 *oy, uint odd)
+                              __global float2 *ox, __global float2 *oy, __global const float *dir)
 {
     uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
     if (x0 >= nx || iy >= ny) return;
-    size_t c0 = (size_t)iy * nx + x0;
-    if (x0 + 8 > nx) { /* the row's tail, one cell at a time */
+    size_t c0 = (size_t)iy * nx + x0, b0 = 2 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
+    if (x0 + 8 > nx) { /* the row's last, partial block, one cell at a time */
         for (uint ix = x0; ix < nx; ++ix) {
-            size_t c = (size_t)iy * nx + ix;
+            size_t c = (size_t)iy * nx + ix, b = b0 + (ix - x0);
             float2 Q0 = (float2)(0.0f), Q1 = (float2)(0.0f);
             for (uint j = 0; j < n_layers; ++j) {
                 float8 L = lay[j];
-                float2 a = scr[(size_t)L.s0 * cells + c], h0 = L.s3 * a, h1 = L.s5 * a;
+                __global const float *pa = scr + 2 * (size_t)L.s0 * cells + b;
+                float2 a = (float2)(pa[0], pa[8]), h0 = L.s3 * a, h1 = L.s5 * a;
                 if (L.s4 != 0.0f || L.s6 != 0.0f) {
-                    float2 b = scr[(size_t)L.s1 * cells + c];
-                    h0 += L.s4 * b, h1 += L.s6 * b;
+                    __global const float *pb = scr + 2 * (size_t)L.s1 * cells + b;
+                    float2 bb = (float2)(pb[0], pb[8]);
+                    h0 += L.s4 * bb, h1 += L.s6 * bb;
                 }
-                if (L.s7 != 0.0f) h1 += L.s7 * scr[(size_t)L.s2 * cells + c];
+                if (L.s7 != 0.0f) {
+                    __global const float *pc = scr + 2 * (size_t)L.s2 * cells + b;
+                    h1 += L.s7 * (float2)(pc[0], pc[8]);
+                }
                 Q0 += flow_cmul(flow_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]), h0);
                 Q1 += flow_cmul(flow_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]), h1);
             }
-            int mx = ix < (nx + 1) / 2 ? (int)ix : (int)ix - (int)nx, my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
-            float kx = (float)mx / (float)nx, ky = (float)my / (float)ny, k = hypot(kx, ky);
-            float sgn = (odd || my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
-            float ex = k > 0 ? sgn * kx / k : 0.0f, ey = k > 0 ? sgn * ky / k : 0.0f;
+            float ex = dir[b], ey = dir[b + 8];
             float2 W = (float2)(Q0.x - Q1.y, Q0.y + Q1.x);
             ox[c] = ex * W;
             oy[c] = ey * W;
@@ -174,17 +236,17 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
     float8 q0r = 0.0f, q0i = 0.0f, q1r = 0.0f, q1i = 0.0f;
     for (uint j = 0; j < n_layers; ++j) {
         float8 L = lay[j];
-        float8 ar, ai;
-        flow_load8c(scr + (size_t)L.s0 * cells + c0, &ar, &ai);
+        __global const float *pa = scr + 2 * (size_t)L.s0 * cells + b0;
+        float8 ar = vload8(0, pa), ai = vload8(1, pa);
         float8 h0r = L.s3 * ar, h0i = L.s3 * ai, h1r = L.s5 * ar, h1i = L.s5 * ai;
         if (L.s4 != 0.0f || L.s6 != 0.0f) {
-            float8 br, bi;
-            flow_load8c(scr + (size_t)L.s1 * cells + c0, &br, &bi);
+            __global const float *pb = scr + 2 * (size_t)L.s1 * cells + b0;
+            float8 br = vload8(0, pb), bi = vload8(1, pb);
             h0r += L.s4 * br, h0i += L.s4 * bi, h1r += L.s6 * br, h1i += L.s6 * bi;
         }
         if (L.s7 != 0.0f) {
-            float8 cr, ci;
-            flow_load8c(scr + (size_t)L.s2 * cells + c0, &cr, &ci);
+            __global const float *pc = scr + 2 * (size_t)L.s2 * cells + b0;
+            float8 cr = vload8(0, pc), ci = vload8(1, pc);
             h1r += L.s7 * cr, h1i += L.s7 * ci;
         }
         for (uint f = 0; f < 2; ++f) {
@@ -198,15 +260,7 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
             else q0r += pr, q0i += pi;
         }
     }
-    int my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
-    int8 mx = convert_int8((uint8)(x0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
-    mx = select(mx, mx - (int)nx, mx >= (int8)((int)(nx + 1) / 2));
-    float8 kx = convert_float8(mx) / (float)nx, ky = (float8)((float)my / (float)ny);
-    float8 k = hypot(kx, ky);
-    float8 sgn = (odd || my > 0) ? (float8)(1.0f)
-                                 : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
-    float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
-    float8 ex = kx * inv, ey = ky * inv;
+    float8 ex = vload8(0, dir + b0), ey = vload8(1, dir + b0);
     float8 wr = q0r - q1i, wi = q0i + q1r;
     flow_store8c(ex * wr, ex * wi, ox + c0);
     flow_store8c(ey * wr, ey * wi, oy + c0);
@@ -308,16 +362,17 @@ __kernel void flow_rigid_noise(ulong seed, ulong tag, long ax, long ay, uint nx,
 /* The rigid screen q(c) = i f(c) Z(c) with Z = conj(B n) / sqrt(nx ny) the unitary
  * forward transform of the window's real noise (B: the inverse transform, unnormalised):
  * Z is Hermitian with E|Z|^2 = 1 per cell, as flow_screen_r1's (z + conj z(cbar)) / 2,
- * and i Z pairs with the odd direction khat (flow_combine_r1, odd = 1) into a Hermitian
- * field whose kernel i khat f is as local as f. */
+ * and i Z pairs with the odd direction khat (flow_direction_r1, odd = 1) into a Hermitian
+ * field whose kernel i khat f is as local as f. Stored as flow_screen_r1's, in blocks of
+ * eight cells of a row (flow_block_store_r1). */
 __kernel void flow_rigid_screen_r1(uint ny, uint nx, float scale, __global const float2 *z, __global const float *filt,
-                                   ulong filt_off, __global float2 *out, ulong out_off)
+                                   ulong filt_off, __global float *out, ulong out_off)
 {
     uint ix = get_global_id(0), iy = get_global_id(1);
     if (ix >= nx || iy >= ny) return;
     size_t c = (size_t)iy * nx + ix;
     float2 a = z[c];
-    out[out_off + c] = (filt[filt_off + c] * scale) * (float2)(a.y, a.x);
+    flow_block_store_r1((filt[filt_off + c] * scale) * (float2)(a.y, a.x), nx, ix, iy, out + 2 * out_off);
 }
 
 /* Rank two (aliases folded, flow_rigid.c): two white noises of the same positions,

@@ -36,8 +36,8 @@ enum { TURB_FLOW_FINE = 0, TURB_FLOW_COARSE = 1 };
 #define TURB_FLOW_EPOCH_MIN_COARSE_RIGID 192
 #define TURB_FLOW_RIGID_SHIFT_COARSE 8.0
 
-/* Cells per slot of the rank-two pixel-grid screens: rows padded to whole blocks of eight
- * cells (kernels/flow.cl, flow_block_store). */
+/* Cells per slot of the pixel and coarse grids' screens: rows padded to whole blocks of
+ * eight cells (kernels/flow.cl, flow_block_store, flow_block_store_r1). */
 static inline size_t turb__flow_block_cells(int ny, int nx) { return (size_t)ny * (size_t)((nx + 7) & ~7); }
 
 /* Extra wrap margins [px] the grids need for the layers' shifts. */
@@ -59,8 +59,10 @@ typedef struct turb__flow {
     cl_mem f_hi, f_lo, f_w;    /* per-layer filters sigma P^(1/2): float4 (Fxx, Fxy, Fyy), or one
                                   float sigma p^(1/2) per cell on rank-one grids */
     cl_mem s_hi, s_lo, s_w;    /* screens [layer][3 slots][cell]: float4 (X, Y complex), or one
-                                  complex scalar (float2) on rank-one grids; the rank-two pixel
-                                  grid's in blocks of eight cells (turb__flow_block_cells) */
+                                  complex scalar on rank-one grids; the pixel and coarse grids'
+                                  in blocks of eight cells of a row (turb__flow_block_cells) */
+    cl_mem dir_hi, dir_lo;     /* rank-one grids: each cell's direction (ex, ey), in the same
+                                  blocks (kernels/flow.cl, flow_direction_r1) */
     cl_mem z;                  /* noise scratch */
     cl_mem lay[2];             /* per part and pair [layer]: slots and weights (kernels/flow.cl) */
     cl_mem rx_hi, ry_hi, rx_lo, ry_lo, rx_w, ry_w; /* per pair ramps [layer][frame][index] */

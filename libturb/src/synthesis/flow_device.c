@@ -55,6 +55,29 @@ static turb_status upload_filters(turb_context *ctx, cl_mem f, double *const *P,
     return TURB_OK;
 }
 
+/* The rank-one grids' directions e (kernels/flow.cl, flow_direction_r1), once per plan: the
+ * pixel grid's odd (e = khat) for the rigid screens i f Z, even (+-khat) for the crossfaded
+ * ones; the coarse grid's always even. */
+static turb_status directions(turb__two_scale *ts)
+{
+    turb__flow *f = ts->flow;
+    const turb__ts_design *d = &ts->d;
+    cl_kernel k;
+    turb_status st = turb__kernel_create(ts->env.ctx, "noise.cl+flow.cl", "flow_direction_r1", NULL, &k);
+    if (st != TURB_OK) return st;
+    struct {
+        cl_uint ny, nx, odd;
+        cl_mem dir;
+    } g[2] = {{(cl_uint)d->Mhy, (cl_uint)d->Mhx, (cl_uint)f->rigid, f->dir_hi}, {(cl_uint)d->N, (cl_uint)d->N, 0, f->dir_lo}};
+    for (int p = f->r1_hi ? 0 : 1; p < 2 && st == TURB_OK; ++p) {
+        size_t g8[2] = {(g[p].nx + 7) / 8, g[p].ny};
+        st = TURB_LAUNCH(ts->env.ctx->queue, k, 2, g8, TURB_ARG(g[p].ny), TURB_ARG(g[p].nx), TURB_ARG(g[p].odd),
+                         TURB_ARG(g[p].dir));
+    }
+    clReleaseKernel(k);
+    return st;
+}
+
 turb_status turb__flow_upload(turb__two_scale *ts)
 {
     turb__flow *f = ts->flow;
@@ -74,12 +97,15 @@ turb_status turb__flow_upload(turb__two_scale *ts)
     /* rank one without a fold: the coarse grid always, the pixel grid when no alias ring is folded */
     f->r1_hi = d->n_alias == 0;
     size_t fh = f->r1_hi ? sizeof(float) : f4, sh = f->r1_hi ? 2 * sizeof(float) : f4;
-    size_t c_hs = f->r1_hi ? c_hi : turb__flow_block_cells(d->Mhy, d->Mhx); /* screen cells per slot */
+    /* screen cells per slot: rows padded to whole blocks of eight cells (kernels/flow.cl) */
+    size_t c_hs = turb__flow_block_cells(d->Mhy, d->Mhx), c_ls = turb__flow_block_cells(d->N, d->N);
     if ((st = buffer(ctx, &f->f_hi, n * c_hi * fh, "clCreateBuffer (flow high filters)")) ||
         (st = buffer(ctx, &f->f_lo, n * c_lo * sizeof(float), "clCreateBuffer (flow coarse filters)")) ||
         (st = buffer(ctx, &f->f_w, n * c_w * f4, "clCreateBuffer (flow wave filters)")) ||
         (st = buffer(ctx, &f->s_hi, 3 * n * c_hs * sh, "clCreateBuffer (flow high screens)")) ||
-        (st = buffer(ctx, &f->s_lo, 3 * n * c_lo * 2 * sizeof(float), "clCreateBuffer (flow coarse screens)")) ||
+        (st = buffer(ctx, &f->s_lo, 3 * n * c_ls * 2 * sizeof(float), "clCreateBuffer (flow coarse screens)")) ||
+        (st = buffer(ctx, &f->dir_hi, (f->r1_hi ? c_hs : 0) * 2 * sizeof(float), "clCreateBuffer (flow directions)")) ||
+        (st = buffer(ctx, &f->dir_lo, c_ls * 2 * sizeof(float), "clCreateBuffer (flow directions)")) ||
         (st = buffer(ctx, &f->s_w, 3 * n * c_w * f4, "clCreateBuffer (flow wave screens)")) ||
         (st = buffer(ctx, &f->z, c_max * f4, "clCreateBuffer (flow noise)")) ||
         (st = buffer(ctx, &f->lay[0], 2 * n * f4, "clCreateBuffer (flow weights)")) || /* n float8 */
@@ -113,13 +139,14 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = turb__kernel_create(ctx, src, "flow_rigid_noise2", NULL, &f->k_rigid_noise2)) ||
         (st = turb__kernel_create(ctx, src, "flow_rigid_screen2", NULL, &f->k_rigid_screen2)))
         return st;
+    if ((st = directions(ts)) != TURB_OK) return st;
     return turb__flow_alias_upload(ts);
 }
 
 void turb__flow_release_device(turb__flow *f)
 {
-    cl_mem b[] = {f->f_hi, f->f_lo, f->f_w, f->s_hi, f->s_lo, f->s_w, f->z, f->lay[0], f->lay[1],
-                  f->rx_hi, f->ry_hi, f->rx_lo, f->ry_lo, f->rx_w, f->ry_w};
+    cl_mem b[] = {f->f_hi, f->f_lo,   f->f_w,   f->s_hi,  f->s_lo,  f->s_w,  f->dir_hi, f->dir_lo, f->z,
+                  f->lay[0], f->lay[1], f->rx_hi, f->ry_hi, f->rx_lo, f->ry_lo, f->rx_w,   f->ry_w};
     for (size_t i = 0; i < sizeof b / sizeof *b; ++i)
         if (b[i]) clReleaseMemObject(b[i]);
     cl_kernel k[] = {f->k_noise,       f->k_screen,       f->k_combine,       f->k_screen_r1,    f->k_combine_r1,
@@ -154,10 +181,11 @@ static turb_status make_screen(turb__two_scale *ts, uint64_t seed, int fine, int
     turb_status st;
     for (int p = fine ? 0 : 1; p < (fine ? 1 : 3); ++p) {
         cl_uint n = (cl_uint)part[p].cells;
-        /* the rank-two pixel grid's screens in blocks of eight cells of a row (kernels/flow.cl) */
+        /* the grids' screens in blocks of eight cells of a row (kernels/flow.cl), the waves' not */
         cl_uint blocked = p == 0 && !part[p].r1;
         cl_ulong foff = (cl_ulong)j * part[p].cells,
-                 ooff = (cl_ulong)(3 * j + slot) * (blocked ? turb__flow_block_cells((int)My, (int)Mx) : part[p].cells);
+                 ooff = (cl_ulong)(3 * j + slot) *
+                        (p < 2 ? turb__flow_block_cells((int)part[p].ny, (int)part[p].nx) : part[p].cells);
         size_t g1 = (part[p].cells + 7) / 8, g2[2] = {part[p].nx, part[p].ny};
         if (part[p].r1) g1 = (part[p].cells + 15) / 16; /* two cells per block */
         if ((st = TURB_LAUNCH(q, part[p].r1 ? f->k_noise2 : f->k_noise, 1, &g1, TURB_ARG(sd), TURB_ARG(stream),
@@ -265,7 +293,8 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
         {(cl_uint)side, (cl_uint)side, 1, 1.0 / d->M2, 1.0 / d->M2, f->s_w, f->rx_w, f->ry_w, ts->coef, ts->coef, 2, 0, 1,
          0},
     };
-    cl_uint nl = (cl_uint)n, odd[3] = {(cl_uint)f->rigid, 0, 0};
+    cl_uint nl = (cl_uint)n;
+    cl_mem dir[2] = {f->dir_hi, f->dir_lo};
     for (int p = 0; p < 3; ++p) {
         ramps(f, (int)part[p].nx, (int)part[p].nx, part[p].lattice ? J : -1, part[p].k0x, 0, t, f->host_rx);
         ramps(f, (int)part[p].ny, (int)part[p].ny, part[p].lattice ? J : -1, part[p].k0y, 1, t, f->host_ry);
@@ -274,17 +303,17 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
             (st = write(ctx, part[p].ry, 0, sizeof(float) * 2 * 2 * n * part[p].ny, f->host_ry,
                         "clEnqueueWriteBuffer (flow ramps)")))
             return st;
-        cl_ulong cells = (cl_ulong)part[p].nx * part[p].ny;
+        cl_ulong cells = (cl_ulong)part[p].nx * part[p].ny,
+                 blocks = turb__flow_block_cells((int)part[p].ny, (int)part[p].nx);
         size_t g[2] = {part[p].nx, part[p].ny}, g8[2] = {(part[p].nx + 7) / 8, part[p].ny};
-        if (p == 0 && !part[p].r1) {
-            cl_ulong blocks = turb__flow_block_cells((int)part[p].ny, (int)part[p].nx);
+        if (p == 0 && !part[p].r1)
             st = TURB_LAUNCH(q, f->k_combine_r2, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
                              TURB_ARG(part[p].scr), TURB_ARG(blocks), TURB_ARG(f->lay[0]), TURB_ARG(part[p].rx),
                              TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy));
-        } else if (part[p].r1)
+        else if (part[p].r1)
             st = TURB_LAUNCH(q, f->k_combine_r1, 2, g8, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
-                             TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
-                             TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy), TURB_ARG(odd[p]));
+                             TURB_ARG(part[p].scr), TURB_ARG(blocks), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),
+                             TURB_ARG(part[p].ry), TURB_ARG(part[p].ox), TURB_ARG(part[p].oy), TURB_ARG(dir[p]));
         else
             st = TURB_LAUNCH(q, f->k_combine, 2, g, TURB_ARG(part[p].ny), TURB_ARG(part[p].nx), TURB_ARG(nl),
                              TURB_ARG(part[p].scr), TURB_ARG(cells), TURB_ARG(f->lay[p ? 1 : 0]), TURB_ARG(part[p].rx),

@@ -79,9 +79,9 @@ turb_status turb__flow_rigid_screen(turb__two_scale *ts, uint64_t seed, int j, i
         return turb__fail(TURB_ERR_INVALID_ARG, "frame %.17g: beyond the rigid frozen flow's layer positions (2^55 px)",
                           (double)e * (double)f->T[TURB_FLOW_FINE][j]);
     cl_uint Mx = (cl_uint)d->Mhx, My = (cl_uint)d->Mhy;
-    int two = f->rigid_rank == 2; /* two: screens in blocks of eight cells of a row (kernels/flow.cl) */
+    int two = f->rigid_rank == 2; /* screens in blocks of eight cells of a row (kernels/flow.cl) */
     cl_ulong sd = seed, tag = ((cl_ulong)1 << 63) | ((cl_ulong)j << 57), foff = (cl_ulong)j * Mx * My,
-             ooff = (cl_ulong)(3 * j + slot) * (two ? turb__flow_block_cells(d->Mhy, d->Mhx) : (size_t)Mx * My);
+             ooff = (cl_ulong)(3 * j + slot) * turb__flow_block_cells(d->Mhy, d->Mhx);
     cl_long ax = A[0], ay = A[1];
     cl_float scale = (cl_float)(1.0 / sqrt((double)Mx * My));
     size_t gn[2] = {Mx, My / 32 + 2}, g2[2] = {Mx, My};
