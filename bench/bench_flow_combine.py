@@ -4,14 +4,19 @@ one frame pair's sum over 4 layers' screens on a pixel grid, on the first OpenCL
 
 - flow_combine: 2x2 float4 screens, one cell per work-item (the rank-two pixel grid's
   combine before flow_combine_r2; now the wave lattice's);
-- flow_combine_r1: rank-one float2 screens, eight cells per work-item (the baseline: the
-  rank-one grids' combine, the paper geometry at fig10);
-- flow_combine_r2: the same 2x2 screens in blocks of eight cells of a row, eight cells per
+- flow_combine_r1 before: rank-one float2 screens, eight cells per work-item, each cell's
+  direction (a hypot and two divisions) computed per pair (R1_BEFORE below: the kernel of
+  the previous main, kept here as the baseline);
+- flow_combine_r1: the rank-one screens in blocks of eight cells of a row and the directions
+  from a table computed once per plan (flow_direction_r1): the rank-one grids' combine (the
+  paper geometry at fig10, and every coarse grid);
+- flow_combine_r2: the 2x2 screens in blocks of eight cells of a row, eight cells per
   work-item.
 
-Cases: a rigid pair (one screen per layer, the common case) and a crossfaded one (all three
-slots active). Error: max |flow_combine_r2 - flow_combine| over the grid, on the same
-screens, against the output's rms.
+Cases: a rigid pair (one screen per layer, the pixel grid's common case), a coarse-grid pair
+(two slots per layer, the crossfade's steady state) and a crossfaded one (all three slots
+active). Errors on the same screens: max |flow_combine_r1 - before| (0: the same bits) and
+max |flow_combine_r2 - flow_combine| against the output's rms.
 """
 import argparse
 import os
@@ -22,6 +27,81 @@ import pyopencl as cl
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "kernels")
 
+R1_BEFORE = r"""
+__kernel void flow_combine_r1_before(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
+                              __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
+                              __global float2 *ox, __global float2 *oy, uint odd)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy >= ny) return;
+    size_t c0 = (size_t)iy * nx + x0;
+    if (x0 + 8 > nx) { /* the row's tail, one cell at a time */
+        for (uint ix = x0; ix < nx; ++ix) {
+            size_t c = (size_t)iy * nx + ix;
+            float2 Q0 = (float2)(0.0f), Q1 = (float2)(0.0f);
+            for (uint j = 0; j < n_layers; ++j) {
+                float8 L = lay[j];
+                float2 a = scr[(size_t)L.s0 * cells + c], h0 = L.s3 * a, h1 = L.s5 * a;
+                if (L.s4 != 0.0f || L.s6 != 0.0f) {
+                    float2 b = scr[(size_t)L.s1 * cells + c];
+                    h0 += L.s4 * b, h1 += L.s6 * b;
+                }
+                if (L.s7 != 0.0f) h1 += L.s7 * scr[(size_t)L.s2 * cells + c];
+                Q0 += flow_cmul(flow_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]), h0);
+                Q1 += flow_cmul(flow_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]), h1);
+            }
+            int mx = ix < (nx + 1) / 2 ? (int)ix : (int)ix - (int)nx, my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+            float kx = (float)mx / (float)nx, ky = (float)my / (float)ny, k = hypot(kx, ky);
+            float sgn = (odd || my > 0 || (my == 0 && mx > 0)) ? 1.0f : -1.0f;
+            float ex = k > 0 ? sgn * kx / k : 0.0f, ey = k > 0 ? sgn * ky / k : 0.0f;
+            float2 W = (float2)(Q0.x - Q1.y, Q0.y + Q1.x);
+            ox[c] = ex * W;
+            oy[c] = ey * W;
+        }
+        return;
+    }
+    float8 q0r = 0.0f, q0i = 0.0f, q1r = 0.0f, q1i = 0.0f;
+    for (uint j = 0; j < n_layers; ++j) {
+        float8 L = lay[j];
+        float8 ar, ai;
+        flow_load8c(scr + (size_t)L.s0 * cells + c0, &ar, &ai);
+        float8 h0r = L.s3 * ar, h0i = L.s3 * ai, h1r = L.s5 * ar, h1i = L.s5 * ai;
+        if (L.s4 != 0.0f || L.s6 != 0.0f) {
+            float8 br, bi;
+            flow_load8c(scr + (size_t)L.s1 * cells + c0, &br, &bi);
+            h0r += L.s4 * br, h0i += L.s4 * bi, h1r += L.s6 * br, h1i += L.s6 * bi;
+        }
+        if (L.s7 != 0.0f) {
+            float8 cr, ci;
+            flow_load8c(scr + (size_t)L.s2 * cells + c0, &cr, &ci);
+            h1r += L.s7 * cr, h1i += L.s7 * ci;
+        }
+        for (uint f = 0; f < 2; ++f) {
+            float8 r_re, r_im;
+            flow_load8c(rx + (size_t)(2 * j + f) * nx + x0, &r_re, &r_im);
+            float2 y = ry[(size_t)(2 * j + f) * ny + iy];
+            float8 rr = r_re * y.x - r_im * y.y, ri = r_re * y.y + r_im * y.x;
+            float8 hr = f ? h1r : h0r, hi = f ? h1i : h0i;
+            float8 pr = rr * hr - ri * hi, pi = rr * hi + ri * hr;
+            if (f) q1r += pr, q1i += pi;
+            else q0r += pr, q0i += pi;
+        }
+    }
+    int my = iy < (ny + 1) / 2 ? (int)iy : (int)iy - (int)ny;
+    int8 mx = convert_int8((uint8)(x0) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7));
+    mx = select(mx, mx - (int)nx, mx >= (int8)((int)(nx + 1) / 2));
+    float8 kx = convert_float8(mx) / (float)nx, ky = (float8)((float)my / (float)ny);
+    float8 k = hypot(kx, ky);
+    float8 sgn = (odd || my > 0) ? (float8)(1.0f)
+                                 : (my < 0 ? (float8)(-1.0f) : select((float8)(-1.0f), (float8)(1.0f), mx > 0));
+    float8 inv = select((float8)(0.0f), sgn / k, k > 0.0f);
+    float8 ex = kx * inv, ey = ky * inv;
+    float8 wr = q0r - q1i, wi = q0i + q1r;
+    flow_store8c(ex * wr, ex * wi, ox + c0);
+    flow_store8c(ey * wr, ey * wi, oy + c0);
+}
+"""
+
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -30,11 +110,12 @@ def main():
     ap.add_argument("--repeat", type=int, default=8)
     a = ap.parse_args()
     ny, nx, nl = a.grid[0], a.grid[1], a.layers
-    src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow.cl"))
+    src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow.cl")) + R1_BEFORE
     ctx = cl.create_some_context(interactive=False)
     q = cl.CommandQueue(ctx)
     prg = cl.Program(ctx, src).build("-cl-std=CL1.2 -cl-denorms-are-zero")
-    k_r2old, k_r1, k_r2 = (cl.Kernel(prg, n) for n in ("flow_combine", "flow_combine_r1", "flow_combine_r2"))
+    k_r2old, k_r1old, k_r1, k_r2, k_dir = (cl.Kernel(prg, n) for n in (
+        "flow_combine", "flow_combine_r1_before", "flow_combine_r1", "flow_combine_r2", "flow_direction_r1"))
     cells, nxp = nx * ny, (nx + 7) // 8 * 8
     mf, U, L = cl.mem_flags, np.uint32, np.uint64
     rng = np.random.default_rng(0)
@@ -45,6 +126,12 @@ def main():
     scr4 = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=s4)
     scrb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=blocks)
     scr2 = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=s4[..., :2].copy())
+    b2 = np.zeros((3 * nl, ny, nxp, 2), np.float32)  # rank one in blocks: re[8], im[8]
+    b2[:, :, :nx] = s4[..., :2]
+    scr2b = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                      hostbuf=b2.reshape(3 * nl, ny, nxp // 8, 8, 2).transpose(0, 1, 2, 4, 3).copy())
+    dirs = cl.Buffer(ctx, mf.READ_WRITE, ny * nxp * 8)
+    k_dir(q, ((nx + 7) // 8, ny), None, U(ny), U(nx), U(1), dirs)  # odd: the rigid pixel grid
     def ramps(n):  # unit complex values, as the host's e^{-i k d t}
         ph = rng.random((2 * nl, n)) * 2 * np.pi
         return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
@@ -56,8 +143,10 @@ def main():
     runs = {
         "flow_combine (float4, 1 cell/item)": lambda lay: k_r2old(q, g1, None, U(ny), U(nx), U(nl), scr4, L(cells), lay,
                                                                    rx, ry, ox, oy, U(1), U(0), U(0)),
-        "flow_combine_r1 (rank one, baseline)": lambda lay: k_r1(q, g8, None, U(ny), U(nx), U(nl), scr2, L(cells), lay,
-                                                                  rx, ry, ox, oy, U(1)),
+        "flow_combine_r1 before (per-cell direction)": lambda lay: k_r1old(q, g8, None, U(ny), U(nx), U(nl), scr2,
+                                                                        L(cells), lay, rx, ry, ox, oy, U(1)),
+        "flow_combine_r1 (blocks of 8, direction table)": lambda lay: k_r1(q, g8, None, U(ny), U(nx), U(nl), scr2b,
+                                                                           L(ny * nxp), lay, rx, ry, ox, oy, dirs),
         "flow_combine_r2 (blocks of 8)": lambda lay: k_r2(q, g8, None, U(ny), U(nx), U(nl), scrb, L(ny * nxp), lay, rx,
                                                            ry, ox, oy),
     }
@@ -70,10 +159,11 @@ def main():
     load = os.getloadavg()[0]
     print(f"# Frozen-flow combine, one pair, {nl} layers on {ny}x{nx} ({ctx.devices[0].name}; "
           f"{os.cpu_count()} CPUs, load average {load:.1f})\n")
-    print("| case | kernel | time per pair (best of %d) | ratio to flow_combine_r1 | max error r2 vs float4 / rms |"
-          % a.repeat)
+    print("| case | kernel | time per pair (best of %d) | ratio to flow_combine_r1 before | max error (r1: vs before, "
+          "r2: vs float4) / rms |" % a.repeat)
     print("|---|---|---|---|---|")
-    for case, w in (("rigid (1 screen/layer)", [1, 0, 1, 0, 0]), ("crossfaded (3 slots)", [0.8, 0.6, 0.5, 0.7, 0.5])):
+    for case, w in (("rigid (1 screen/layer)", [1, 0, 1, 0, 0]), ("coarse (2 slots)", [0.8, 0.6, 0.7, 0.7, 0]),
+                    ("crossfaded (3 slots)", [0.8, 0.6, 0.5, 0.7, 0.5])):
         lay = np.array([[3 * j, 3 * j + 1, 3 * j + 2] + w for j in range(nl)], np.float32)
         layb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=lay)
         best = dict.fromkeys(runs, np.inf)
@@ -83,13 +173,16 @@ def main():
                 t0 = time.perf_counter()
                 f(layb), q.finish()
                 best[name] = min(best[name], time.perf_counter() - t0)
-        runs[next(iter(runs))](layb), q.finish()
-        ref = out()
-        runs["flow_combine_r2 (blocks of 8)"](layb), q.finish()
-        err = np.abs(out().astype(np.float64) - ref).max() / np.sqrt(np.mean(ref.astype(np.float64) ** 2))
-        base = best["flow_combine_r1 (rank one, baseline)"]
+        errs = {}
+        for a_, b_ in (("flow_combine (float4, 1 cell/item)", "flow_combine_r2 (blocks of 8)"),
+                       ("flow_combine_r1 before (per-cell direction)", "flow_combine_r1 (blocks of 8, direction table)")):
+            runs[a_](layb), q.finish()
+            ref = out()
+            runs[b_](layb), q.finish()
+            errs[b_] = np.abs(out().astype(np.float64) - ref).max() / np.sqrt(np.mean(ref.astype(np.float64) ** 2))
+        base = best["flow_combine_r1 before (per-cell direction)"]
         for name, t in best.items():
-            e = f"{err:.1e}" if "r2" in name else ""
+            e = f"{errs[name]:.1e}" if name in errs else ""
             print(f"| {case} | {name} | {1e3 * t:.1f} ms | {t / base:.2f}x | {e} |", flush=True)
 
 
