@@ -7,9 +7,9 @@ one frame pair's sum over 4 layers' screens on a pixel grid, on the first OpenCL
 - flow_combine_r1 before: rank-one float2 screens, eight cells per work-item, each cell's
   direction (a hypot and two divisions) computed per pair (R1_BEFORE below: the kernel of
   the previous main, kept here as the baseline);
-- flow_combine_r1: the rank-one screens in blocks of eight cells of a row and the directions
-  from a table computed once per plan (flow_direction_r1): the rank-one grids' combine (the
-  paper geometry at fig10, and every coarse grid);
+- flow_combine_r1: the rank-one screens and x ramps in blocks of eight cells of a row and the
+  directions from a table computed once per plan (flow_direction_r1): the rank-one grids'
+  combine (the paper geometry at fig10, and every coarse grid);
 - flow_combine_r2: the 2x2 screens in blocks of eight cells of a row, eight cells per
   work-item.
 
@@ -138,6 +138,12 @@ def main():
                          hostbuf=np.stack([np.cos(ph), np.sin(ph)], -1).astype(np.float32))
 
     rx, ry = ramps(nx), ramps(ny)
+    rxh = np.empty((2 * nl, nx, 2), np.float32)
+    cl.enqueue_copy(q, rxh, rx)
+    rxb = np.zeros((2 * nl, nxp, 2), np.float32)  # flow_combine_r1's x ramps in blocks: re[8], im[8]
+    rxb[:, :nx] = rxh
+    rxb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                    hostbuf=rxb.reshape(2 * nl, nxp // 8, 8, 2).transpose(0, 1, 3, 2).copy())
     ox, oy = cl.Buffer(ctx, mf.READ_WRITE, cells * 8), cl.Buffer(ctx, mf.READ_WRITE, cells * 8)
     g1, g8 = (nx, ny), ((nx + 7) // 8, ny)
     runs = {
@@ -146,7 +152,7 @@ def main():
         "flow_combine_r1 before (per-cell direction)": lambda lay: k_r1old(q, g8, None, U(ny), U(nx), U(nl), scr2,
                                                                         L(cells), lay, rx, ry, ox, oy, U(1)),
         "flow_combine_r1 (blocks of 8, direction table)": lambda lay: k_r1(q, g8, None, U(ny), U(nx), U(nl), scr2b,
-                                                                           L(ny * nxp), lay, rx, ry, ox, oy, dirs),
+                                                                           L(ny * nxp), lay, rxb, ry, ox, oy, dirs),
         "flow_combine_r2 (blocks of 8)": lambda lay: k_r2(q, g8, None, U(ny), U(nx), U(nl), scrb, L(ny * nxp), lay, rx,
                                                            ry, ox, oy),
     }

@@ -180,10 +180,10 @@ __kernel void flow_direction_r1(uint ny, uint nx, uint odd, __global float *dir)
 
 /* flow_combine for rank-one screens: W = Q_0 + i Q_1 with Q_f = sum_j ramp_f screens_f,
  * then ox = e_x W, oy = e_y W, e the cell's direction from dir (flow_direction_r1; computing
- * it here, a hypot and two divisions per cell, took half of this kernel's time). Screens and
- * directions in blocks of eight cells of a row (flow_block_store_r1; cells: a padded slot),
- * eight cells of a row per work-item in float8 lanes (re and im apart): PoCL leaves the
- * scalar form of this loop unvectorised. */
+ * it here, a hypot and two divisions per cell, took half of this kernel's time). Screens,
+ * directions and the x ramps (rows [layer][frame] of nxp values) in blocks of eight cells of
+ * a row (flow_block_store_r1; cells: a padded slot), eight cells of a row per work-item in
+ * float8 lanes (re and im apart): PoCL leaves the scalar form of this loop unvectorised. */
 /* Eight complex values as re and im lanes, read and written as float8 pairs:
  * no call takes a 16-wide vector, which on a target without AVX-512 would
  * pass it in another ABI than the builtins expect (clang's -Wpsabi). */
@@ -200,12 +200,13 @@ inline void flow_store8c(float8 re, float8 im, __global float2 *p)
 }
 
 __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const float *scr, ulong cells,
-                              __global const float8 *lay, __global const float2 *rx, __global const float2 *ry,
+                              __global const float8 *lay, __global const float *rx, __global const float2 *ry,
                               __global float2 *ox, __global float2 *oy, __global const float *dir)
 {
     uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
     if (x0 >= nx || iy >= ny) return;
-    size_t c0 = (size_t)iy * nx + x0, b0 = 2 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
+    uint nxp = (nx + 7u) & ~7u;
+    size_t c0 = (size_t)iy * nx + x0, b0 = 2 * ((size_t)iy * nxp + x0);
     if (x0 + 8 > nx) { /* the row's last, partial block, one cell at a time */
         for (uint ix = x0; ix < nx; ++ix) {
             size_t c = (size_t)iy * nx + ix, b = b0 + (ix - x0);
@@ -223,8 +224,9 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
                     __global const float *pc = scr + 2 * (size_t)L.s2 * cells + b;
                     h1 += L.s7 * (float2)(pc[0], pc[8]);
                 }
-                Q0 += flow_cmul(flow_cmul(rx[(size_t)(2 * j) * nx + ix], ry[(size_t)(2 * j) * ny + iy]), h0);
-                Q1 += flow_cmul(flow_cmul(rx[(size_t)(2 * j + 1) * nx + ix], ry[(size_t)(2 * j + 1) * ny + iy]), h1);
+                __global const float *r0 = rx + 2 * ((size_t)(2 * j) * nxp + x0) + (ix - x0), *r1 = r0 + 2 * nxp;
+                Q0 += flow_cmul(flow_cmul((float2)(r0[0], r0[8]), ry[(size_t)(2 * j) * ny + iy]), h0);
+                Q1 += flow_cmul(flow_cmul((float2)(r1[0], r1[8]), ry[(size_t)(2 * j + 1) * ny + iy]), h1);
             }
             float ex = dir[b], ey = dir[b + 8];
             float2 W = (float2)(Q0.x - Q1.y, Q0.y + Q1.x);
@@ -250,8 +252,8 @@ __kernel void flow_combine_r1(uint ny, uint nx, uint n_layers, __global const fl
             h1r += L.s7 * cr, h1i += L.s7 * ci;
         }
         for (uint f = 0; f < 2; ++f) {
-            float8 r_re, r_im;
-            flow_load8c(rx + (size_t)(2 * j + f) * nx + x0, &r_re, &r_im);
+            __global const float *pr_ = rx + 2 * ((size_t)(2 * j + f) * nxp + x0);
+            float8 r_re = vload8(0, pr_), r_im = vload8(1, pr_);
             float2 y = ry[(size_t)(2 * j + f) * ny + iy];
             float8 rr = r_re * y.x - r_im * y.y, ri = r_re * y.y + r_im * y.x;
             float8 hr = f ? h1r : h0r, hi = f ? h1i : h0i;

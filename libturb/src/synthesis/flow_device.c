@@ -91,7 +91,7 @@ turb_status turb__flow_upload(turb__two_scale *ts)
     if (c_w > c_max) c_max = c_w;
     double sigma = ts->env.params->sigma_px;
     turb_status st;
-    f->host_rx = malloc(sizeof(float) * 2 * 2 * n * nr);
+    f->host_rx = malloc(sizeof(float) * 2 * 2 * n * (nr + 7)); /* rows padded to whole blocks (ramps) */
     f->host_ry = malloc(sizeof(float) * 2 * 2 * n * nr);
     if (!f->host_rx || !f->host_ry) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (flow ramps)");
     /* rank one without a fold: the coarse grid always, the pixel grid when no alias ring is folded */
@@ -110,9 +110,9 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = buffer(ctx, &f->z, c_max * f4, "clCreateBuffer (flow noise)")) ||
         (st = buffer(ctx, &f->lay[0], 2 * n * f4, "clCreateBuffer (flow weights)")) || /* n float8 */
         (st = buffer(ctx, &f->lay[1], 2 * n * f4, "clCreateBuffer (flow weights)")) ||
-        (st = buffer(ctx, &f->rx_hi, 2 * n * d->Mhx * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
+        (st = buffer(ctx, &f->rx_hi, 2 * n * ((d->Mhx + 7) & ~7) * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_hi, 2 * n * d->Mhy * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
-        (st = buffer(ctx, &f->rx_lo, 2 * n * d->N * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
+        (st = buffer(ctx, &f->rx_lo, 2 * n * ((d->N + 7) & ~7) * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_lo, 2 * n * d->N * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->rx_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")))
@@ -219,10 +219,13 @@ static turb_status ensure(turb__two_scale *ts, uint64_t seed, int part, int j, i
 
 /* Ramps e^{-i k d t} of every layer and both frames along one axis: k_i = k0 wrap(i)
  * (grids) or (i - J) k0 (wave lattice); the phase 2 pi frac(...) in double so that
- * t up to 2^52 keeps it exact to float. */
+ * t up to 2^52 keeps it exact to float. blocked: a rank-one grid's x axis for
+ * flow_combine_r1, each row (layer, frame) padded to whole blocks of eight values, re[8]
+ * then im[8] (kernels/flow.cl); else interleaved complex values. */
 static void ramps(const turb__flow *f, int n_idx, int period, int lattice_J, double k0_over_2pi, int axis_y,
-                  const double t[2], float *out)
+                  const double t[2], int blocked, float *out)
 {
+    size_t row = blocked ? (size_t)((n_idx + 7) & ~7) : (size_t)n_idx;
     for (int j = 0; j < f->n; ++j) {
         double dsh = axis_y ? f->layers.L[j].shift_y : f->layers.L[j].shift_x;
         for (int fr = 0; fr < 2; ++fr)
@@ -231,8 +234,14 @@ static void ramps(const turb__flow *f, int n_idx, int period, int lattice_J, dou
                 double cyc = m * k0_over_2pi * dsh * t[fr];
                 cyc -= floor(cyc);
                 double ph = -TURB_TWO_PI * cyc;
-                float *o = out + 2 * ((size_t)(2 * j + fr) * n_idx + i);
-                o[0] = (float)cos(ph), o[1] = (float)sin(ph);
+                size_t c = (size_t)(2 * j + fr) * row + (size_t)i;
+                if (blocked) {
+                    float *o = out + 2 * (c - (size_t)(i & 7)) + (i & 7);
+                    o[0] = (float)cos(ph), o[8] = (float)sin(ph);
+                } else {
+                    float *o = out + 2 * c;
+                    o[0] = (float)cos(ph), o[1] = (float)sin(ph);
+                }
             }
     }
 }
@@ -296,9 +305,10 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
     cl_uint nl = (cl_uint)n;
     cl_mem dir[2] = {f->dir_hi, f->dir_lo};
     for (int p = 0; p < 3; ++p) {
-        ramps(f, (int)part[p].nx, (int)part[p].nx, part[p].lattice ? J : -1, part[p].k0x, 0, t, f->host_rx);
-        ramps(f, (int)part[p].ny, (int)part[p].ny, part[p].lattice ? J : -1, part[p].k0y, 1, t, f->host_ry);
-        if ((st = write(ctx, part[p].rx, 0, sizeof(float) * 2 * 2 * n * part[p].nx, f->host_rx,
+        size_t rxn = part[p].r1 ? (part[p].nx + 7) & ~7u : part[p].nx; /* blocked for flow_combine_r1 */
+        ramps(f, (int)part[p].nx, (int)part[p].nx, part[p].lattice ? J : -1, part[p].k0x, 0, t, part[p].r1, f->host_rx);
+        ramps(f, (int)part[p].ny, (int)part[p].ny, part[p].lattice ? J : -1, part[p].k0y, 1, t, 0, f->host_ry);
+        if ((st = write(ctx, part[p].rx, 0, sizeof(float) * 2 * 2 * n * rxn, f->host_rx,
                         "clEnqueueWriteBuffer (flow ramps)")) ||
             (st = write(ctx, part[p].ry, 0, sizeof(float) * 2 * 2 * n * part[p].ny, f->host_ry,
                         "clEnqueueWriteBuffer (flow ramps)")))
