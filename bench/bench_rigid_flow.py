@@ -5,7 +5,9 @@ nothing.
 - Cost: fig10, RGB, tilt only, the headline's flow case (4 layers, a 1 m/s crosswind at
   30 fps: the near layer moves ~27 px/frame), frames() streamed from frame 1000, the best
   of --repeat runs of --frames frames, independent and flow plans interleaved so that the
-  load of a shared machine hits both alike. Ratio = flow / independent (target <= 1.3x).
+  load of a shared machine hits both alike. Run r streams frames 1000 + r·frames on, so
+  that every run renews the rigid windows and coarse screens at their own rate (a rerun of
+  the same frames would find its windows already drawn). Ratio = flow / independent (target <= 1.3x).
   With --baseline PYTHON, the same case timed by another install (e.g. a build of the previous
   main, or the system python3 with the crossfaded 0.3.0) in the same run, for the ratio
   before, per --baseline-geometry (its errors are not measured: "-"; the same geometry
@@ -41,16 +43,16 @@ ind = turb.Simulator(P, (n, n), blur="none", **kw)
 t0 = time.perf_counter()
 flo = turb.Simulator(P, (n, n), blur="none", wind=(1.0, 0.0), frame_rate=30.0, layers=4, **kw)
 t_plan = time.perf_counter() - t0
-def rate(sim):
+def rate(sim, start):
     t0 = time.perf_counter()
-    for _i, _f in sim.frames(img, frames, start=1000):
+    for _i, _f in sim.frames(img, frames, start=start):
         pass
     return (time.perf_counter() - t0) / frames
 for s in (ind, flo):
     s.render(img, 0)
 ti, tf = [], []
-for _ in range(repeat):
-    ti.append(rate(ind)), tf.append(rate(flo))
+for r in range(repeat):
+    ti.append(rate(ind, 1000 + r * frames)), tf.append(rate(flo, 1000 + r * frames))
 L = flo.layers
 t0 = time.perf_counter()
 temporal = flo.temporal_error if err else float("nan")
