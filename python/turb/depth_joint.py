@@ -123,10 +123,11 @@ class JointCovariance:
         self._node_w, self.weight_power = W * (s ** g)[:, None], g
         return self._node_w
 
-    def _weights_at(self, R: np.ndarray) -> np.ndarray:
+    def _weights_at(self, R: np.ndarray, sigma: "np.ndarray | None" = None) -> np.ndarray:
         """The "linear" rule as an (n, P) matrix (RangePlanes.weights: c_a, c_b)."""
-        R = np.asarray(R, dtype=np.float64)
-        sigma = np.array([self.model.sigma(r) if r > 0 else 0.0 for r in R])
+        R = np.asarray(R, dtype=np.float64).ravel()
+        if sigma is None:
+            sigma = np.array([self.model.sigma(r) if r > 0 else 0.0 for r in R])
         P = len(self.R)
         W = np.zeros((R.size, P))
         a, ca, cb = self.weights(R, sigma)
@@ -149,12 +150,7 @@ class JointCovariance:
         sigma = np.asarray(sigma, dtype=np.float64).ravel()
         P = len(self.R)
         if getattr(self, "weight_kind", "linear") == "linear" or P == 1:
-            W = np.zeros((R.size, P))
-            a, ca, cb = self.weights(R, sigma)
-            rows = np.arange(R.size)
-            W[rows, a] = ca
-            if P > 1:
-                W[rows, a + 1] += cb
+            W = self._weights_at(R, sigma)
         else:
             Wn = self.node_weights()  # rows: plane 0, mid 0, plane 1, mid 1, ...
             a = np.clip(np.searchsorted(self.R, R, side="right") - 1, 0, P - 2)
