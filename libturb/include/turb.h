@@ -553,10 +553,15 @@ TURB_API void turb_sensor_default(turb_sensor *sensor);
  * TURB_ERR_INVALID_ARG naming the field and its range. turb_plan_create checks the same. */
 TURB_API turb_status turb_sensor_check(const turb_sensor *sensor);
 
-/* How blur = TURB_BLUR_RANDOM convolves when opts.blur_basis_tolerance > 0 (docs/blur.md). */
+/* How blur = TURB_BLUR_RANDOM convolves (docs/blur.md, "Convolution by a PSF basis" and
+ * "Convolution by patch tiles"). */
 typedef enum turb_blur_convolution {
-    TURB_BLUR_CONVOLUTION_AUTO = 0,  /* the cost model: the basis where cheaper, else the direct sum */
-    TURB_BLUR_CONVOLUTION_BASIS = 1  /* the basis for every frame */
+    TURB_BLUR_CONVOLUTION_AUTO = 0,  /* the cost model: the direct sum, the patch tiles (the same operator,
+                                        patch layout) or, with blur_basis_tolerance > 0, the basis */
+    TURB_BLUR_CONVOLUTION_BASIS = 1, /* the basis for every frame (blur_basis_tolerance > 0) */
+    TURB_BLUR_CONVOLUTION_DIRECT = 2, /* the direct sum for every frame (tolerance ignored) */
+    TURB_BLUR_CONVOLUTION_TILES = 3  /* the patch tiles for every frame where the layout is the patch
+                                        layout (else the direct sum; tolerance ignored) */
 } turb_blur_convolution;
 
 typedef struct turb_opts {
@@ -628,8 +633,9 @@ typedef struct turb_opts {
      * frame's pixel PSFs' l1 error <= this (so |out - direct| <= it x max|image|); see
      * turb_blur_random_info.basis_*. Ignored by the other blurs. */
     double blur_basis_tolerance;
-    /* with blur_basis_tolerance > 0: TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick
-     * per frame; TURB_BLUR_CONVOLUTION_BASIS takes the basis for every frame (tests, other devices). */
+    /* TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick the direct sum or the patch tiles
+     * per plan and, with blur_basis_tolerance > 0, the basis per frame; BASIS takes the basis for every
+     * frame, DIRECT the direct sum, TILES the patch tiles (tests, other devices). */
     turb_blur_convolution blur_convolution;
 } turb_opts;
 
@@ -887,6 +893,9 @@ typedef struct turb_blur_random_info {
                                    before any, every frame) took the direct sum */
     double basis_error;         /* the last frame's bound: max over patches of the l1 residual */
     int basis_grid_y, basis_grid_x; /* the convolutions' FFT grid */
+    int tiles_grid_y, tiles_grid_x; /* the patch tiles' FFT grid (0: no tiles planned) */
+    turb_blur_convolution convolution;      /* the plan's choice for 3 channels: DIRECT, TILES or BASIS */
+    turb_blur_convolution last_convolution; /* the last frame's: DIRECT, TILES or BASIS */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);

@@ -785,7 +785,12 @@ class Plan {
         d["basis_functions"] = r.basis_functions;
         d["basis_error"] = r.basis_error;
         d["basis_grid"] = py::make_tuple(r.basis_grid_y, r.basis_grid_x);
-        d["convolution"] = r.basis_tolerance > 0 && r.basis_max >= 0 ? "basis" : "direct"; // the plan's choice
+        auto conv = [](turb_blur_convolution c) {
+            return c == TURB_BLUR_CONVOLUTION_BASIS ? "basis" : c == TURB_BLUR_CONVOLUTION_TILES ? "tiles" : "direct";
+        };
+        d["convolution"] = conv(r.convolution); // the plan's choice (RGB)
+        d["last_convolution"] = conv(r.last_convolution);
+        d["tiles_grid"] = py::make_tuple(r.tiles_grid_y, r.tiles_grid_x);
         return d;
     }
     // (psfs [py, px, M, M], phases [py, px, B, B], pupil [B, B]) of frame (seed, index)

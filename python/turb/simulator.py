@@ -277,14 +277,19 @@ class Simulator:
         alias rings. σ is unchanged. Not with ``wind``.
     blur_basis_tolerance : float, optional
         ``blur="random"`` only (docs/blur.md, "Convolution by a PSF basis"). ``0`` (default):
-        the direct sum of M² taps per pixel, the frames of earlier versions bit for bit. In
+        the exact operator, by the direct sum of M² taps per pixel or the patch tiles
+        (``blur_convolution``). In
         (0, 0.5]: a low-rank basis of the frame's PSFs applied by FFT convolutions wherever
         the cost model finds it cheaper, with every pixel PSF's l1 error at most this, so
         each output pixel within ``blur_basis_tolerance × max|image|`` of the direct sum.
         ``blur_info["random"]`` reports the choice, the basis size and the bound.
-    blur_convolution : {"auto", "basis"}, optional
-        With ``blur_basis_tolerance > 0``: ``"auto"`` (default) lets the cost model pick the
-        basis or the direct sum per frame; ``"basis"`` takes the basis for every frame.
+    blur_convolution : {"auto", "basis", "direct", "tiles"}, optional
+        ``blur="random"`` only (docs/blur.md, "Convolution by patch tiles"). ``"auto"``
+        (default) lets the cost model pick, per plan, the direct sum or the patch tiles (per
+        patch FFT tiles, the direct sum's operator to float32 rounding; patch layout only) and,
+        with ``blur_basis_tolerance > 0``, the basis per frame; ``"basis"`` takes the basis for
+        every frame, ``"direct"`` the direct sum (the frames of earlier versions bit for bit),
+        ``"tiles"`` the patch tiles wherever the layout is the patch layout.
 
     Attributes
     ----------
@@ -351,7 +356,7 @@ class Simulator:
         if not (0 <= blur_basis_tolerance <= 0.5):
             raise ValueError(f"blur_basis_tolerance = {blur_basis_tolerance}: must be 0 (default: the direct sum) "
                              "or in (0, 0.5]")
-        conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1})
+        conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1, "direct": 2, "tiles": 3})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -456,7 +461,7 @@ class Simulator:
         Returns
         -------
         dict
-            ``convolution``: ``"basis"`` or ``"direct"``; ``basis_functions``: B, the basis PSFs
+            ``convolution``: ``"basis"``, ``"tiles"`` or ``"direct"``; ``basis_functions``: B, the basis PSFs
             beyond the patches' average (-1: the direct sum); ``basis_error``: the bound, the
             largest patch PSF's l1 residual (each output pixel is within it times max|image| of
             the direct sum). Under concurrent renders, one of the last frames'.
@@ -470,7 +475,7 @@ class Simulator:
             raise ValueError(f'last_blur_basis: the plan\'s blur is "{self.blur}", not "random"')
         ri = self._live().blur_info["random"]
         b = int(ri["basis_functions"])
-        return {"convolution": "basis" if b >= 0 else "direct", "basis_functions": b,
+        return {"convolution": ri["last_convolution"], "basis_functions": b,
                 "basis_error": float(ri["basis_error"])}
 
     def blur_psfs(self, index: int, seed: int | None = None, *, raw_phase: bool = False,

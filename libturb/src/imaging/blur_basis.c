@@ -71,12 +71,6 @@ void turb__rb_basis_release(turb__blur_random *r)
  * 74 s for 267 transforms and passes, 152 Mflop each by this count: 5.5). */
 #define RB_BASIS_EFFICIENCY 5.5
 
-static double cost_direct(const turb__blur_random *r, int C)
-{
-    double taps = (double)r->M * r->M, blend = r->layout == TURB_BLUR_LAYOUT_POOLED ? 5 : 4;
-    return 2.0 * r->W * r->H * taps * (blend + C);
-}
-
 static double cost_basis(const turb__blur_random *r, const struct rb_basis *b, int C, int B)
 {
     double N = (double)b->Ny * b->Nx, pairs = (B + 2) / 2, ffts = C + pairs * (1 + C);
@@ -88,7 +82,7 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_con
                                  size_t report_size)
 {
     r->info.basis_max = r->info.basis_functions = -1;
-    if (!(tol > 0)) return TURB_OK;
+    if (!(tol > 0) || how == TURB_BLUR_CONVOLUTION_DIRECT || how == TURB_BLUR_CONVOLUTION_TILES) return TURB_OK;
     struct rb_basis *b = calloc(1, sizeof *b);
     if (!b) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur basis)");
     r->basis = b;
@@ -97,7 +91,8 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_con
     b->tol = tol;
     b->Ny = turb__smooth_size(r->H + M), b->Nx = turb__smooth_size(r->W + M);
     for (int C = 1; C <= 16; ++C) {
-        double d = cost_direct(r, C);
+        /* against the cheaper exact form: the direct sum or the patch tiles (blur_tiles.c) */
+        double d = fmin(turb__rb_cost_direct(r, C), turb__rb_tiles_cost(r, C));
         b->bmax[C] = -1;
         for (int B = 0; B <= P && cost_basis(r, b, C, B) < d; ++B) b->bmax[C] = B;
         if (how == TURB_BLUR_CONVOLUTION_BASIS) b->bmax[C] = P; /* rank <= P: always met */

@@ -105,6 +105,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
     if (r->k_fixed_c) clReleaseKernel(r->k_fixed_c);
     turb__rb_pooled_release(r);
     turb__rb_basis_release(r);
+    turb__rb_tiles_release(r);
     free(r);
 }
 
@@ -583,9 +584,14 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     }
     len = strlen(report);
     snprintf(report + len, report_size > len ? report_size - len : 0, "; %s", dev_note);
-    if (o && (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, o->blur_convolution, report, report_size)) !=
-                 TURB_OK)
+    if (o && ((st = turb__rb_tiles_setup(r, o->blur_convolution, report, report_size)) != TURB_OK ||
+              (st = turb__rb_basis_setup(r, o->blur_basis_tolerance, o->blur_convolution, report, report_size)) !=
+                  TURB_OK))
         goto fail;
+    in->convolution = r->basis && in->basis_max >= 0 ? TURB_BLUR_CONVOLUTION_BASIS
+                      : turb__rb_tiles_cost(r, 3) < INFINITY ? TURB_BLUR_CONVOLUTION_TILES
+                                                             : TURB_BLUR_CONVOLUTION_DIRECT;
+    in->last_convolution = TURB_BLUR_CONVOLUTION_DIRECT;
     *out = r;
     return TURB_OK;
 fail:
@@ -639,6 +645,7 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         return st;
     int by_basis = 0;
     if ((st = turb__rb_basis_launch(r, seed, index, frame, channels, r->scratch, &by_basis)) != TURB_OK) return st;
+    r->info.last_convolution = by_basis ? TURB_BLUR_CONVOLUTION_BASIS : TURB_BLUR_CONVOLUTION_DIRECT;
     if (by_basis) {
         cl_int e = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
         return e == CL_SUCCESS ? TURB_OK : turb__cl_fail(e, "clEnqueueCopyBuffer (blur basis)");
@@ -647,6 +654,13 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
         (err = clEnqueueWriteBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M, r->psf_host, 0, NULL,
                                     NULL)) != CL_SUCCESS)
         return turb__cl_fail(err, "clEnqueueWriteBuffer (blur random PSFs)");
+    int by_tiles = 0;
+    if ((st = turb__rb_tiles_launch(r, frame, channels, r->scratch, &by_tiles)) != TURB_OK) return st;
+    if (by_tiles) {
+        r->info.last_convolution = TURB_BLUR_CONVOLUTION_TILES;
+        cl_int e = clEnqueueCopyBuffer(q, r->scratch, frame, 0, 0, bytes, 0, NULL, NULL);
+        return e == CL_SUCCESS ? TURB_OK : turb__cl_fail(e, "clEnqueueCopyBuffer (blur tiles)");
+    }
     cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, npx = (cl_uint)r->info.patches_x, npy = (cl_uint)r->info.patches_y;
     float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y;
     size_t g[2] = {W, H};

@@ -133,6 +133,8 @@ struct turb__blur_random {
     float *raw_out; /* set: patch_psf also writes the raw phases there (P x B x B) */
     /* convolution by a PSF basis (blur_basis.c); NULL: the direct sum */
     struct rb_basis *basis;
+    /* convolution by per-patch FFT tiles (blur_tiles.c); NULL: none planned */
+    struct rb_tiles *tiles;
 };
 
 /* blur_random_rng.c */
@@ -196,5 +198,15 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_con
 turb_status turb__rb_basis_launch(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels,
                                   cl_mem out, int *used);
 void turb__rb_basis_release(turb__blur_random *r);
+/* blur_tiles.c: the direct sum's operator by per-patch FFT tiles (patch layout). setup (before the
+ * basis's): how AUTO plans them where the cost model finds them cheaper, TILES always (DIRECT,
+ * BASIS: nothing), appending to the report; launch: frame from r->dev_psf into out, *used = 0
+ * where they do not run for this channel count; cost: the model's flops (INFINITY: not planned);
+ * cost_direct: the direct sum's. */
+turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how, char *report, size_t report_size);
+turb_status turb__rb_tiles_launch(turb__blur_random *r, cl_mem frame, int channels, cl_mem out, int *used);
+double turb__rb_tiles_cost(const turb__blur_random *r, int C);
+double turb__rb_cost_direct(const turb__blur_random *r, int C);
+void turb__rb_tiles_release(turb__blur_random *r);
 
 #endif

@@ -53,10 +53,12 @@ static turb_status check_opts(const turb_opts *o)
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.blur_basis_tolerance = %g: must be 0 (default: the direct sum) or in (0, 0.5]",
                           o->blur_basis_tolerance);
-    if (o->blur_convolution != TURB_BLUR_CONVOLUTION_AUTO && o->blur_convolution != TURB_BLUR_CONVOLUTION_BASIS)
+    if (o->blur_convolution != TURB_BLUR_CONVOLUTION_AUTO && o->blur_convolution != TURB_BLUR_CONVOLUTION_BASIS &&
+        o->blur_convolution != TURB_BLUR_CONVOLUTION_DIRECT && o->blur_convolution != TURB_BLUR_CONVOLUTION_TILES)
         return turb__fail(TURB_ERR_INVALID_ARG,
-                          "opts.blur_convolution = %d: must be TURB_BLUR_CONVOLUTION_AUTO (0) or "
-                          "TURB_BLUR_CONVOLUTION_BASIS (1)",
+                          "opts.blur_convolution = %d: must be TURB_BLUR_CONVOLUTION_AUTO (0), "
+                          "TURB_BLUR_CONVOLUTION_BASIS (1), TURB_BLUR_CONVOLUTION_DIRECT (2) or "
+                          "TURB_BLUR_CONVOLUTION_TILES (3)",
                           (int)o->blur_convolution);
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,

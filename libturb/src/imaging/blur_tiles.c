@@ -1,0 +1,195 @@
+/* blur = random, the convolution by per-patch FFT tiles (docs/blur.md, "Convolution by patch
+ * tiles"; kernels/blur_tiles.cl): the direct sum's operator, patch layout, exactly (to float32
+ * rounding), at a cost that does not grow with the M^2 taps.
+ *
+ * The direct sum blends each pixel's PSF from the 4 nearest patch PSFs with bilinear weights taken
+ * at the output pixel (kernels/blur.cl blur_random_fixed), so
+ *   out(x) = sum_u (sum_p w_p(x) psf_p(u)) I(x - u) = sum_p w_p(x) (psf_p * I)(x),
+ * and psf_p * I is needed only where w_p != 0, within one spacing of patch p's centre. Per patch
+ * one Ty x Tx tile (that rectangle plus M - 1, 2-3-5-7-smooth sides) of the half-sample-mirrored
+ * frame, transformed in one batch through the FFT layer (FFTW or clFFT), times the patch's OTF
+ * (its PSF's transform, two PSFs per complex grid, one batch per frame), transformed back, and
+ * the 4 tiles' values blended per pixel with the direct sum's own weights (Nagy & O'Leary, SIAM
+ * J. Sci. Comput. 19, 1998: piecewise interpolated PSFs by overlap-add). Two channels per complex
+ * tile. Per frame: ceil(P / 2) + 2 P ceil(C / 2) transforms of Ty Tx points.
+ *
+ * The cost model (flops, as blur_basis.c's): direct 2 W H M^2 (4 + C); tiles the transforms'
+ * 5 N log2 N each plus ~20 flops-worth per tile point and pass (place, image, product) and 8 C
+ * per pixel for the blend, times RB_TILES_EFFICIENCY, the direct kernel's flop rate over the
+ * tiles' measured on the PoCL CPU device (below). The patch layout only: the pooled layout's
+ * lattice (kernels/blur_subpixel.cl) assigns pool PSFs to nodes ~1.6 px apart at fig10, so every
+ * pool PSF is needed all over the frame and a tile per node would cost more than the sum. */
+#include "imaging/blur_random_internal.h"
+
+#include <math.h>
+
+#include "fft/fft.h"
+
+/* The direct kernel's flop rate over the tiles' (their flops by the count above): fig10 with
+ * wind, 1024^2 RGB, 17 x 17 patches, M = 64, 192^2 tiles, 2-core AMD EPYC, PoCL CPU device,
+ * FFTW (docs/blur.md, "Convolution by patch tiles"). */
+#define RB_TILES_EFFICIENCY 3.0
+/* Largest tile buffer (P tiles of one channel pair) the plan allocates [bytes]; beyond, direct. */
+#define RB_TILES_MAX_BYTES ((size_t)512 << 20)
+
+struct rb_tiles {
+    int Tx, Ty, Rx, Ry;
+    int use[17];            /* per channel count: 1 where the tiles run */
+    int *ox, *oy;           /* tile origins (x0 - M/2 + 1, per patch column / row) */
+    cl_mem dox, doy, otf, tiles;
+    turb__fft_many *fft_otf, *fft_tiles;
+    cl_kernel k_psf, k_img, k_prod, k_gather;
+};
+
+void turb__rb_tiles_release(turb__blur_random *r)
+{
+    struct rb_tiles *t = r ? r->tiles : NULL;
+    if (!t) return;
+    free(t->ox), free(t->oy);
+    if (t->dox) clReleaseMemObject(t->dox);
+    if (t->doy) clReleaseMemObject(t->doy);
+    if (t->otf) clReleaseMemObject(t->otf);
+    if (t->tiles) clReleaseMemObject(t->tiles);
+    turb__fft_many_destroy(t->fft_otf);
+    turb__fft_many_destroy(t->fft_tiles);
+    if (t->k_psf) clReleaseKernel(t->k_psf);
+    if (t->k_img) clReleaseKernel(t->k_img);
+    if (t->k_prod) clReleaseKernel(t->k_prod);
+    if (t->k_gather) clReleaseKernel(t->k_gather);
+    free(t);
+    r->tiles = NULL;
+}
+
+double turb__rb_cost_direct(const turb__blur_random *r, int C)
+{
+    double taps = (double)r->M * r->M, blend = r->layout == TURB_BLUR_LAYOUT_POOLED ? 5 : 4;
+    return 2.0 * r->W * r->H * taps * (blend + C);
+}
+
+static double cost_tiles(const turb__blur_random *r, int Tx, int Ty, int C)
+{
+    double N = (double)Tx * Ty, P = r->P, pairs = (C + 1) / 2, grids = (P + 1) / 2 + 2 * P * pairs;
+    return RB_TILES_EFFICIENCY *
+           (grids * 5 * N * log2(N) + ((P + 1) / 2 + 2 * P * pairs) * 20 * N + 8.0 * C * r->W * r->H);
+}
+
+double turb__rb_tiles_cost(const turb__blur_random *r, int C)
+{
+    const struct rb_tiles *t = r ? r->tiles : NULL;
+    return t && C >= 1 && C <= 16 && t->use[C] ? cost_tiles(r, t->Tx, t->Ty, C) : INFINITY;
+}
+
+/* Patch i's first and one-past-last pixel along an axis of n px, npt centres s apart (the range
+ * blur_random_fixed gives it a weight, widened by 2 px against float rounding of x / s). */
+static void span(int i, int npt, double s, int n, int *a, int *b)
+{
+    if (npt <= 1) {
+        *a = 0, *b = n;
+        return;
+    }
+    int lo = (int)floor((i - 1) * s) - 2, hi = (int)ceil((i + 1) * s) + 3;
+    if (i >= npt - 2) hi = n; /* x / s beyond the last centre: clamped onto the last two */
+    *a = lo < 0 ? 0 : lo, *b = hi > n ? n : hi;
+}
+
+turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how, char *report, size_t report_size)
+{
+    r->info.tiles_grid_y = r->info.tiles_grid_x = 0;
+    if (how != TURB_BLUR_CONVOLUTION_AUTO && how != TURB_BLUR_CONVOLUTION_TILES) return TURB_OK;
+    size_t len = strlen(report);
+    if (r->layout != TURB_BLUR_LAYOUT_PATCHES) {
+        if (how == TURB_BLUR_CONVOLUTION_TILES)
+            snprintf(report + len, report_size > len ? report_size - len : 0,
+                     "; no patch tiles (they need the patch layout): the direct sum");
+        return TURB_OK;
+    }
+    int npx = r->info.patches_x, npy = r->info.patches_y, M = r->M, P = r->P;
+    int Rx = 0, Ry = 0, a, b;
+    for (int i = 0; i < npx; ++i) span(i, npx, (float)r->info.spacing_x, r->W, &a, &b), Rx = b - a > Rx ? b - a : Rx;
+    for (int i = 0; i < npy; ++i) span(i, npy, (float)r->info.spacing_y, r->H, &a, &b), Ry = b - a > Ry ? b - a : Ry;
+    int Tx = turb__smooth_size(Rx + M - 1), Ty = turb__smooth_size(Ry + M - 1);
+    size_t bytes = sizeof(float) * 2 * (size_t)Tx * Ty * P;
+    int any = 0, use[17] = {0};
+    for (int C = 1; C <= 16; ++C) {
+        use[C] = how == TURB_BLUR_CONVOLUTION_TILES || cost_tiles(r, Tx, Ty, C) < turb__rb_cost_direct(r, C);
+        if (bytes > RB_TILES_MAX_BYTES) use[C] = 0;
+        any |= use[C];
+    }
+    if (!any) {
+        if (how == TURB_BLUR_CONVOLUTION_TILES)
+            snprintf(report + len, report_size > len ? report_size - len : 0,
+                     "; no patch tiles (%d tiles of %dx%d exceed %zu MiB): the direct sum", P, Ty, Tx,
+                     RB_TILES_MAX_BYTES >> 20);
+        return TURB_OK;
+    }
+    struct rb_tiles *t = calloc(1, sizeof *t);
+    if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur tiles)");
+    r->tiles = t;
+    t->Tx = Tx, t->Ty = Ty, t->Rx = Rx, t->Ry = Ry;
+    memcpy(t->use, use, sizeof use);
+    t->ox = malloc(sizeof(int) * npx), t->oy = malloc(sizeof(int) * npy);
+    if (!t->ox || !t->oy) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur tiles)");
+    for (int i = 0; i < npx; ++i) span(i, npx, (float)r->info.spacing_x, r->W, &a, &b), t->ox[i] = a - M / 2 + 1;
+    for (int i = 0; i < npy; ++i) span(i, npy, (float)r->info.spacing_y, r->H, &a, &b), t->oy[i] = a - M / 2 + 1;
+    cl_int err;
+    cl_context c = r->ctx->context;
+    t->dox = turb__create_buffer(c, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(int) * npx, t->ox, &err);
+    if (err == CL_SUCCESS)
+        t->doy = turb__create_buffer(c, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(int) * npy, t->oy, &err);
+    size_t grid = sizeof(float) * 2 * (size_t)Tx * Ty;
+    if (err == CL_SUCCESS) t->otf = turb__create_buffer(c, CL_MEM_READ_WRITE, grid * ((P + 1) / 2), NULL, &err);
+    if (err == CL_SUCCESS) t->tiles = turb__create_buffer(c, CL_MEM_READ_WRITE, grid * P, NULL, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur tiles)");
+    turb_status st;
+    const char *src = "blur_tiles.cl";
+    if ((st = turb__fft_many_create(r->ctx, Ty, Tx, (P + 1) / 2, &t->fft_otf)) != TURB_OK ||
+        (st = turb__fft_many_create(r->ctx, Ty, Tx, P, &t->fft_tiles)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_tiles_psf", NULL, &t->k_psf)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_tiles_image", NULL, &t->k_img)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_tiles_product", NULL, &t->k_prod)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_tiles_gather", NULL, &t->k_gather)) != TURB_OK)
+        return st;
+    r->info.tiles_grid_y = Ty, r->info.tiles_grid_x = Tx;
+    len = strlen(report);
+    snprintf(report + len, report_size > len ? report_size - len : 0,
+             "; convolution by %d patch tiles of %dx%d (FFT, the direct sum's operator)%s", P, Ty, Tx,
+             use[3] ? "" : " for other channel counts than 3 (RGB: the direct sum is cheaper)");
+    return TURB_OK;
+}
+
+turb_status turb__rb_tiles_launch(turb__blur_random *r, cl_mem frame, int channels, cl_mem out, int *used)
+{
+    struct rb_tiles *t = r->tiles;
+    *used = 0;
+    if (!t || channels < 1 || channels > 16 || !t->use[channels]) return TURB_OK;
+    turb_status st;
+    cl_command_queue q = r->ctx->queue;
+    cl_uint W = (cl_uint)r->W, H = (cl_uint)r->H, C = (cl_uint)channels, Tx = (cl_uint)t->Tx, Ty = (cl_uint)t->Ty,
+            M = (cl_uint)r->M, P = (cl_uint)r->P, npx = (cl_uint)r->info.patches_x,
+            npy = (cl_uint)r->info.patches_y;
+    float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y,
+          inv_n = (float)(1.0 / ((double)t->Tx * t->Ty));
+    size_t gpsf[3] = {Tx, Ty, (P + 1) / 2}, gtile[3] = {Tx, Ty, P}, gimg[2] = {W, H};
+    /* the frame's OTFs, two PSFs per grid */
+    if ((st = TURB_LAUNCH(q, t->k_psf, 3, gpsf, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(M), TURB_ARG(P),
+                          TURB_ARG(r->dev_psf), TURB_ARG(t->otf))) ||
+        (st = turb__fft_many_enqueue(t->fft_otf, t->otf, TURB_FFT_FORWARD)))
+        return st;
+    for (cl_uint c0 = 0; c0 < C; c0 += 2) {
+        cl_uint c1 = c0 + 1;
+        if ((st = TURB_LAUNCH(q, t->k_img, 3, gtile, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(c0), TURB_ARG(c1),
+                              TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(npx), TURB_ARG(t->dox), TURB_ARG(t->doy),
+                              TURB_ARG(frame), TURB_ARG(t->tiles))) ||
+            (st = turb__fft_many_enqueue(t->fft_tiles, t->tiles, TURB_FFT_FORWARD)) ||
+            (st = TURB_LAUNCH(q, t->k_prod, 3, gtile, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(inv_n), TURB_ARG(t->otf),
+                              TURB_ARG(t->tiles))) ||
+            (st = turb__fft_many_enqueue(t->fft_tiles, t->tiles, TURB_FFT_BACKWARD)) ||
+            (st = TURB_LAUNCH(q, t->k_gather, 2, gimg, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(c0),
+                              TURB_ARG(c1), TURB_ARG(npx), TURB_ARG(npy), TURB_ARG(sx), TURB_ARG(sy), TURB_ARG(Tx),
+                              TURB_ARG(Ty), TURB_ARG(M), TURB_ARG(t->dox), TURB_ARG(t->doy), TURB_ARG(t->tiles),
+                              TURB_ARG(out))))
+            return st;
+    }
+    *used = 1;
+    return TURB_OK;
+}
