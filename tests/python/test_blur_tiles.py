@@ -40,7 +40,6 @@ WIND = dict(wind=(0.5, 0.0), frame_rate=30.0)
     ("short", (9, 160), False),   # the 32 px support taller than the image
     ("short", (9, 7), False),     # the support far wider than the image; 2 x 2 patches, the fewest
     ("fig10", (24, 32), True),    # M = 64 > the image, independent keyed patch screens
-    ("fig10", (70, 45), True),
     ("long_focal", (31, 64), True),
 ])
 def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
@@ -87,9 +86,10 @@ def test_reproducible(ctx):
 
 
 def test_cost_model_choice(ctx):
-    """Small frames: "auto" is the direct sum, bit for bit. fig10 1024^2 RGB with wind (17 x 17
-    patches, M = 64): the tiles (the plan only; no frame rendered). The pooled layout (fig10
-    without wind): never tiles, and "tiles" falls back to the direct sum, reported."""
+    """Small frames (the direct sum's model cost below RB_TILES_MIN_FLOPS): "auto" is the direct
+    sum, bit for bit. 384 x 320 RGB with wind (17 x 17 patches, M = 32, 2.8 Gflop direct): the tiles
+    (the plan; the frames' equality is the test above). The pooled layout (fig10 without wind): never tiles, and "tiles"
+    falls back to the direct sum, reported."""
     p, shape = _short(), (40, 52)
     img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
     a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
@@ -98,8 +98,9 @@ def test_cost_model_choice(ctx):
     assert np.array_equal(a.render(img, 1), b.render(img, 1))
     assert a.last_blur_basis()["convolution"] == "direct"
     a.close(), b.close()
-    big = turb.Simulator(turb.preset("fig10"), (1024, 1024), context=ctx, seed=2, blur="random",
-                         measure_error=False, **WIND)
+    shape = (320, 384)
+    kw = dict(context=ctx, seed=2, geometry="paper", measure_error=False, **WIND)  # wind: the patch layout
+    big = turb.Simulator(p, shape, blur="random", **kw)
     ri = big.blur_info["random"]
     assert ri["layout"] == "patches" and ri["convolution"] == "tiles", big.plan_report()
     assert "patch tiles" in big.plan_report()

@@ -25,10 +25,16 @@
 
 #include "fft/fft.h"
 
-/* The direct kernel's flop rate over the tiles' (their flops by the count above): fig10 with
- * wind, 1024^2 RGB, 17 x 17 patches, M = 64, 192^2 tiles, 2-core AMD EPYC, PoCL CPU device,
- * FFTW (docs/blur.md, "Convolution by patch tiles"). */
-#define RB_TILES_EFFICIENCY 3.0
+/* The direct kernel's flop rate over the tiles' (their flops by the count above), measured at
+ * fig10 with wind, 1024^2 RGB, 17 x 17 patches, M = 64, 200^2 tiles, 2-core AMD EPYC, PoCL CPU
+ * device, FFTW, load ~11: the direct sum's 58.7 Gflop in 14.7 s, the tiles' 5.0 Gflop in 0.58 s
+ * (docs/blur.md, "Convolution by patch tiles"): 0.46. */
+#define RB_TILES_EFFICIENCY 0.5
+/* "auto" plans the tiles only where the direct sum costs more than this [flops]: about 0.25 s of
+ * the direct kernel on that CPU device (4 Gflop/s in the run above). Below, both forms cost little
+ * beside the frame's PSF stage (64^2-256^2: their blur stages differed by less than the PSF
+ * stage's run-to-run spread), and the direct sum keeps the earlier frames' bits. */
+#define RB_TILES_MIN_FLOPS 1e9
 /* Largest tile buffer (P tiles of one channel pair) the plan allocates [bytes]; beyond, direct. */
 #define RB_TILES_MAX_BYTES ((size_t)512 << 20)
 
@@ -111,7 +117,8 @@ turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how
     size_t bytes = sizeof(float) * 2 * (size_t)Tx * Ty * P;
     int any = 0, use[17] = {0};
     for (int C = 1; C <= 16; ++C) {
-        use[C] = how == TURB_BLUR_CONVOLUTION_TILES || cost_tiles(r, Tx, Ty, C) < turb__rb_cost_direct(r, C);
+        double d = turb__rb_cost_direct(r, C);
+        use[C] = how == TURB_BLUR_CONVOLUTION_TILES || (d > RB_TILES_MIN_FLOPS && cost_tiles(r, Tx, Ty, C) < d);
         if (bytes > RB_TILES_MAX_BYTES) use[C] = 0;
         any |= use[C];
     }
