@@ -26,12 +26,14 @@
 #include "fft/fft.h"
 
 /* The direct kernel's flop rate over the tiles' (their flops by the count above), measured at
- * fig10 with wind, 1024^2 RGB, 17 x 17 patches, M = 64, 200^2 tiles, 2-core AMD EPYC, PoCL CPU
- * device, FFTW, load ~11: the direct sum's 58.7 Gflop in 14.7 s, the tiles' 5.0 Gflop in 0.58 s
- * (docs/blur.md, "Convolution by patch tiles"): 0.46. */
-#define RB_TILES_EFFICIENCY 0.5
+ * the long-focal scene with wind, 1024^2 RGB, 17 x 17 patches, M = 32, 2-core AMD EPYC, PoCL CPU
+ * device, FFTW, load ~9 (docs/blur.md, "Convolution by patch tiles"): the direct sum's 14.7 Gflop
+ * in 2.83 s against the tiles' 4.6 Gflop (192^2) in 1.49 s, 1.67 (an earlier run, 168^2 tiles:
+ * 1.7). fig10's run gave 0.46, but there the convolution is the blur stage less a 10.6 s PSF
+ * stage, so its 0.58 s is the less certain figure. */
+#define RB_TILES_EFFICIENCY 1.7
 /* "auto" plans the tiles only where the direct sum costs more than this [flops]: about 0.25 s of
- * the direct kernel on that CPU device (4 Gflop/s in the run above). Below, both forms cost little
+ * the direct kernel on that CPU device (4-5 Gflop/s in the runs above). Below, both forms cost little
  * beside the frame's PSF stage (64^2-256^2: their blur stages differed by less than the PSF
  * stage's run-to-run spread), and the direct sum keeps the earlier frames' bits. */
 #define RB_TILES_MIN_FLOPS 1e9
@@ -113,7 +115,15 @@ turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how
     int Rx = 0, Ry = 0, a, b;
     for (int i = 0; i < npx; ++i) span(i, npx, (float)r->info.spacing_x, r->W, &a, &b), Rx = b - a > Rx ? b - a : Rx;
     for (int i = 0; i < npy; ++i) span(i, npy, (float)r->info.spacing_y, r->H, &a, &b), Ry = b - a > Ry ? b - a : Ry;
-    int Tx = turb__smooth_size(Rx + M - 1), Ty = turb__smooth_size(Ry + M - 1);
+    /* the sides: the pair of smooth sizes up to 1.5x the need that the backend's measured cost
+     * table (fft/fft_*_cost.c) predicts fastest (at M = 32, 1024^2: 192 against 168) */
+    int nx = Rx + M - 1, ny = Ry + M - 1, Tx = turb__smooth_size(nx), Ty = turb__smooth_size(ny);
+    double best = turb__fft_time(r->ctx, Ty, Tx);
+    for (int ty = Ty; ty <= ny + ny / 2; ty = turb__smooth_size(ty + 1))
+        for (int tx = turb__smooth_size(nx); tx <= nx + nx / 2; tx = turb__smooth_size(tx + 1)) {
+            double c = turb__fft_time(r->ctx, ty, tx);
+            if (c < best) best = c, Ty = ty, Tx = tx;
+        }
     size_t bytes = sizeof(float) * 2 * (size_t)Tx * Ty * P;
     int any = 0, use[17] = {0};
     for (int C = 1; C <= 16; ++C) {
