@@ -902,6 +902,11 @@ TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed
  * from the same phases, are tested against (docs/blur.md "blur = random"). */
 TURB_API turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed, int64_t index,
                                                           float *psfs);
+/* The host's double-precision pupil phases of frame `index` under `seed` (laid out as
+ * turb_plan_blur_random_sample's, raw as there): the reference of the phases the device makes
+ * where the plan report says "phases on the device" (docs/blur.md "Phases on the device"). */
+TURB_API turb_status turb_plan_blur_random_reference_phases(turb_plan *plan, uint64_t seed, int64_t index, int raw,
+                                                            float *phases);
 
 /* ========================================================================
  * I/O: OpenEXR

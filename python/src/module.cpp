@@ -804,8 +804,12 @@ class Plan {
         Lease lease(*this);
         {
             py::gil_scoped_release nogil;
-            st = turb_plan_blur_random_sample(lease.plan, seed, index, raw ? 1 : 0, reference ? nullptr : a, b, c);
+            // reference: the host's double path for both the PSFs and the phases
+            st = turb_plan_blur_random_sample(lease.plan, seed, index, raw ? 1 : 0, reference ? nullptr : a,
+                                              reference ? nullptr : b, c);
             if (st == TURB_OK && reference && a) st = turb_plan_blur_random_reference_psfs(lease.plan, seed, index, a);
+            if (st == TURB_OK && reference && b)
+                st = turb_plan_blur_random_reference_phases(lease.plan, seed, index, raw ? 1 : 0, b);
         }
         check(st);
         return py::make_tuple(psfs, ph, pupil);

@@ -488,8 +488,8 @@ class Simulator:
         phases : bool, optional
             Also return the phases (default False).
         reference : bool, optional
-            Return the host's double-precision PSFs of the same phases, the reference of the
-            float32 PSFs that the device makes and :meth:`render` uses (default False: those).
+            Return the host's double-precision PSFs and phases, the reference of the float32 ones
+            that the device makes and :meth:`render` uses (default False: those).
 
         Returns
         -------

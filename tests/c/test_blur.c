@@ -79,6 +79,16 @@ int main(void)
         }
         CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, -1, ref), "index");
         CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, 0, NULL), "psfs");
+        /* the host's phases (the reference of the device's, tests/python/test_blur_phase_device.py) */
+        size_t bb = (size_t)ri.pupil_grid * ri.pupil_grid;
+        float *rph = malloc(sizeof(float) * np * bb);
+        CHECK(rph && turb_plan_blur_random_reference_phases(plan, 1, 0, 1, rph) == TURB_OK, "reference phases: %s",
+              turb_last_error());
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, -1, 0, rph), "index");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, 0, 2, rph), "raw");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, 0, 0, NULL), "phases");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(NULL, 1, 0, 0, rph), "plan");
+        free(rph);
         free(ref);
         free(psf);
         /* render_cl = render (in place on a READ_WRITE buffer); a constant image stays constant */

@@ -544,9 +544,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         goto fail;
     }
     /* the PSFs on the device (blur_random_device.c); where that cannot be planned, the host's */
-    char dev_note[224], why[160] = "";
+    char dev_note[384], why[160] = "";
     if (turb__rbd_create(r, why, sizeof why) == TURB_OK) {
-        char g[96];
+        char g[320];
         turb__rbd_describe(r->dev, g, sizeof g);
         snprintf(dev_note, sizeof dev_note, "PSFs made on the device in float32 (%s)", g);
     } else {
@@ -601,10 +601,11 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
     if (pupil)
         for (int i = 0; i < r->B * r->B; ++i) pupil[i] = r->mask[i];
     if (!psfs && !phases) return TURB_OK;
-    if (!r->dev || !psfs) return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
-    /* the PSFs the render uses: the device's */
+    if (!r->dev || (!psfs && !turb__rbd_device_phases(r->dev)))
+        return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
+    /* the PSFs (and phases) the render uses: the device's */
     turb_status st = turb__rbd_psfs(r, seed, index, raw, phases);
-    if (st != TURB_OK) return st;
+    if (st != TURB_OK || !psfs) return st;
     cl_int err = clEnqueueReadBuffer(r->ctx->queue, r->dev_psf, CL_TRUE, 0, sizeof(float) * (size_t)r->P * r->M * r->M,
                                      psfs, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
@@ -614,6 +615,14 @@ turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed
 {
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     return turb__rb_frame_psfs(r, seed, index, 0, psfs, NULL);
+}
+
+turb_status turb__blur_random_reference_phases(turb__blur_random *r, uint64_t seed, int64_t index, int raw,
+                                               float *phases)
+{
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    if (raw != 0 && raw != 1) return turb__fail(TURB_ERR_INVALID_ARG, "raw = %d: must be 0 or 1", raw);
+    return turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
 }
 
 turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels)

@@ -20,6 +20,9 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
                                      float *phases, float *pupil);
 /* The host's double-precision PSFs of frame (seed, index): the reference of the device's. */
 turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs);
+/* The host's double-precision phases of frame (seed, index) (raw: before piston and tilt removal). */
+turb_status turb__blur_random_reference_phases(turb__blur_random *r, uint64_t seed, int64_t index, int raw,
+                                               float *phases);
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r);
 /* The mean PSF's mass beyond the support (for turb_blur_info.tail_mass). */
 double turb__blur_random_tail(const turb__blur_random *r);

@@ -12,6 +12,7 @@
  * S with a prime factor above 7 (no smooth grid is a multiple of it). */
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur_random_internal.h"
+#include "imaging/blur_phase_device.h"
 #include "fft/fft.h"
 
 #define RBD_CHUNK_BYTES ((size_t)64 << 20) /* the pupil fields of one chunk: at most this much */
@@ -21,6 +22,8 @@ struct turb__rb_device {
     cl_mem phase, mask, plane, corr, field, fold, otf;
     turb__fft_many *f_field, *f_fold, *f_otf;
     cl_kernel k_plane, k_field, k_fold, k_otf, k_out;
+    turb__rb_phase_device *ph; /* the phases on the device (blur_phase_device.c); NULL: the host's */
+    char ph_note[160];
 };
 
 static int smooth(int n)
@@ -34,6 +37,7 @@ void turb__rbd_destroy(turb__rb_device *d)
 {
     if (!d) return;
     turb__fft_many_destroy(d->f_field), turb__fft_many_destroy(d->f_fold), turb__fft_many_destroy(d->f_otf);
+    turb__rbp_destroy(d->ph);
     cl_mem m[] = {d->phase, d->mask, d->plane, d->corr, d->field, d->fold, d->otf};
     for (size_t i = 0; i < sizeof m / sizeof *m; ++i)
         if (m[i]) clReleaseMemObject(m[i]);
@@ -74,11 +78,23 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     d->nchunks = (P + most - 1) / most;
     d->nb = (P + d->nchunks - 1) / d->nchunks; /* even chunks: the last one's spare grids are ignored */
     turb_status st = TURB_OK;
-    float *corr = malloc(sizeof(float) * (size_t)M * M);
-    if (!corr) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: device PSFs)");
+    /* the phases: on the device where the model allows (blur_phase_device.c), else the host's */
+    char pwhy[96];
+    st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
+    if (st == TURB_ERR_UNSUPPORTED) {
+        snprintf(d->ph_note, sizeof d->ph_note, "phases on the host: %s", pwhy);
+        st = TURB_OK;
+    } else if (st == TURB_OK) {
+        char g[96];
+        turb__rbp_describe(d->ph, g, sizeof g);
+        snprintf(d->ph_note, sizeof d->ph_note, "phases on the device (%s, %.0f MiB)", g,
+                 turb__rbp_bytes(d->ph) / 1048576.0);
+    }
+    float *corr = st == TURB_OK ? malloc(sizeof(float) * (size_t)M * M) : NULL;
+    if (st == TURB_OK && !corr) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: device PSFs)");
     for (int i = 0; corr && i < M * M; ++i) corr[i] = (float)r->corr[i];
-    d->phase = buffer(r, CL_MEM_READ_ONLY | CL_MEM_ALLOC_HOST_PTR, sizeof(float) * (size_t)P * B * B, NULL, &st,
-                      "clCreateBuffer (blur random phases)");
+    cl_mem_flags pf = (d->ph ? CL_MEM_READ_WRITE : CL_MEM_READ_ONLY) | CL_MEM_ALLOC_HOST_PTR;
+    d->phase = buffer(r, pf, sizeof(float) * (size_t)P * B * B, NULL, &st, "clCreateBuffer (blur random phases)");
     d->mask = buffer(r, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, (size_t)B * B, r->mask, &st,
                      "clCreateBuffer (blur random pupil)");
     d->corr = buffer(r, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * (size_t)M * M, corr, &st,
@@ -104,6 +120,37 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     return TURB_OK;
 }
 
+/* The caller's copy of the device's phases: raw, or less the plane blur_psf_plane fitted
+ * (c.w + c.x + c.y X + c.z Y, as blur_psf_field subtracts it). */
+static turb_status read_phases(turb__blur_random *r, int raw, float *phases)
+{
+    turb__rb_device *d = r->dev;
+    int B = r->B, P = r->P;
+    cl_float4 *pl = malloc(sizeof(cl_float4) * (size_t)P);
+    if (!pl) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: phases)");
+    cl_int err = clEnqueueReadBuffer(r->ctx->queue, d->phase, CL_TRUE, 0, sizeof(float) * (size_t)P * B * B, phases, 0,
+                                     NULL, NULL);
+    if (err == CL_SUCCESS)
+        err = clEnqueueReadBuffer(r->ctx->queue, d->plane, CL_TRUE, 0, sizeof(cl_float4) * (size_t)P, pl, 0, NULL, NULL);
+    if (err != CL_SUCCESS) {
+        free(pl);
+        return turb__cl_fail(err, "clEnqueueReadBuffer (blur random phases)");
+    }
+    float cx = (float)(0.5 * (B - 1));
+    for (int p = 0; !raw && p < P; ++p)
+        for (int y = 0; y < B; ++y)
+            for (int x = 0; x < B; ++x) {
+                float *o = phases + ((size_t)p * B + y) * B + x;
+                const cl_float *c = pl[p].s;
+                if (r->mask[y * B + x])
+                    *o = (*o - c[3]) - c[0] - c[1] * ((float)x - cx) - c[2] * ((float)y - cx);
+            }
+    free(pl);
+    return TURB_OK;
+}
+
+int turb__rbd_device_phases(const turb__rb_device *d) { return d && d->ph; }
+
 /* Frame (seed, index): the raw phases into the mapped buffer (and the caller's phases, if asked),
  * then the PSFs into r->dev_psf (queued, no wait). */
 turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases)
@@ -113,14 +160,19 @@ turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, i
     int B = r->B, M = r->M, P = r->P, N = d->N, Q = d->Q, S = d->S, nb = d->nb;
     size_t pbytes = sizeof(float) * (size_t)P * B * B;
     cl_int err;
-    float *ph = clEnqueueMapBuffer(q, d->phase, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0, pbytes, 0, NULL, NULL, &err);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (blur random phases)");
-    r->raw_out = ph; /* one pass of the host's phases: the device's raw input and the caller's */
-    turb_status st = turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
-    r->raw_out = NULL;
-    err = clEnqueueUnmapMemObject(q, d->phase, ph, 0, NULL, NULL);
-    if (st != TURB_OK) return st;
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueUnmapMemObject (blur random phases)");
+    turb_status st;
+    if (d->ph) {
+        if ((st = turb__rbp_enqueue(r, d->ph, seed, index, d->mask, d->phase)) != TURB_OK) return st;
+    } else {
+        float *ph = clEnqueueMapBuffer(q, d->phase, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0, pbytes, 0, NULL, NULL, &err);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (blur random phases)");
+        r->raw_out = ph; /* one pass of the host's phases: the device's raw input and the caller's */
+        st = turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
+        r->raw_out = NULL;
+        err = clEnqueueUnmapMemObject(q, d->phase, ph, 0, NULL, NULL);
+        if (st != TURB_OK) return st;
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueUnmapMemObject (blur random phases)");
+    }
     cl_int cB = B, cN = N, cQ = Q, cS = S, cM = M, cP = P;
     float cx = (float)(0.5 * (B - 1)), inv_np = (float)(1.0 / r->np), inv_sx2 = (float)(1.0 / r->sx2),
           inv_sy2 = (float)(1.0 / r->sy2);
@@ -129,6 +181,7 @@ turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, i
                                 TURB_ARG(inv_sx2), TURB_ARG(inv_sy2), TURB_ARG(d->phase), TURB_ARG(d->mask),
                                 TURB_ARG(d->plane))))
         return st;
+    if (d->ph && phases && (st = read_phases(r, raw, phases)) != TURB_OK) return st;
     for (int c = 0; c < d->nchunks; ++c) {
         cl_int p0 = c * nb;
         size_t gf[3] = {(size_t)N, (size_t)N, (size_t)nb}, gq[3] = {(size_t)Q, (size_t)Q, (size_t)nb},
@@ -152,6 +205,6 @@ turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, i
 /* "FFT 240 (fold 120), 1 chunk of 289 patches" for the report. */
 void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n)
 {
-    snprintf(buf, n, "field FFT %d, lags folded to %d, %d chunk%s of %d patches", d->N, d->Q, d->nchunks,
-             d->nchunks == 1 ? "" : "s", d->nb);
+    snprintf(buf, n, "field FFT %d, lags folded to %d, %d chunk%s of %d patches; %s", d->N, d->Q, d->nchunks,
+             d->nchunks == 1 ? "" : "s", d->nb, d->ph_note);
 }

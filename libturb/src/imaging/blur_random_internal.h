@@ -158,6 +158,8 @@ turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t ind
 turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size);
 turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases);
 void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n);
+/* 1: the phases are made on the device too (blur_phase_device.c), psfs reads them back for the caller. */
+int turb__rbd_device_phases(const turb__rb_device *d);
 void turb__rbd_destroy(turb__rb_device *d);
 
 /* blur_random_flow.c (with wind) */

@@ -528,3 +528,16 @@ turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed,
     pthread_mutex_unlock(&plan->lock);
     return st;
 }
+
+turb_status turb_plan_blur_random_reference_phases(turb_plan *plan, uint64_t seed, int64_t index, int raw,
+                                                   float *phases)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = turb__check_ptr(phases, "phases")) != TURB_OK) return st;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_random_reference_phases(r, seed, index, raw, phases);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
+}

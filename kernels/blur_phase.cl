@@ -1,0 +1,158 @@
+/* blur = random: the patches' raw pupil phases made on the device
+ * (libturb/src/imaging/blur_phase_device.c; docs/blur.md "Phases on the device"), float32, into
+ * the phase buffer kernels/blur_psf.cl reads (P x B x B, 0 outside the pupil). The host's double
+ * path (blur_random_psf.c, blur_random_keyed.c) is the reference the tests hold it to; the normals
+ * are the host's (the same Philox4x32-10 keys and counters, Box-Muller of the same 24-bit
+ * uniforms), so both paths draw one screen up to float rounding.
+ *
+ * Independent screens without wind ("pairs", blur_random_psf.c make_screen): pair m of patches
+ * (2m, 2m + 1) shares one complex n x n screen, z(i) = A(i) (g_2i + i g_2i+1) under stream
+ * "Blur" ^ frame, unit m, then a forward FFT, then 3 levels of 3 x 3 subharmonics
+ * c_ab exp(2 pi i (a x + b y) / (n 3^p)) over the B x B corner (normals 2 n^2 .. 2 n^2 + 47);
+ * patch 2m + part reads the real (part 0) or imaginary part.
+ *
+ * Position-keyed screens with wind ("keyed", blur_random_keyed.c): layer j of patch p is
+ * sum_u k(u) n(X - u), n keyed by (seed, p, j, epoch, X); the noise of the window
+ * X = x - round(d_j t) - R on w = B + 2R samples per axis in a G x G grid (two layers in the
+ * real and imaginary parts), a backward FFT, x K, a forward FFT, the B x B window at (R, R). */
+
+/* Philox4x32-10 (Salmon et al., SC'11), as blur_random_rng.c and noise.cl: key (k0, k1), counter c. */
+static uint4 philox(uint4 c, uint k0, uint k1)
+{
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
+        uint hi0 = mul_hi(0xD2511F53u, c.x), lo0 = 0xD2511F53u * c.x;
+        uint hi1 = mul_hi(0xCD9E8D57u, c.z), lo1 = 0xCD9E8D57u * c.z;
+        c = (uint4)(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
+    }
+    return c;
+}
+
+/* Box-Muller of the block's pair h (words 2h, 2h + 1) as turb__rb_gauss: u in (0, 1) exact in float. */
+static float2 box_muller(uint4 c, int h)
+{
+    uint a = h ? c.z : c.x, b = h ? c.w : c.y;
+    float u1 = (float)(a >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(b >> 8) * 0x1p-24f + 0x1p-25f;
+    float rr = sqrt(-2.0f * log(u1)), ang = 6.28318530717958648f * u2, co, s = sincos(ang, &co);
+    return (float2)(rr * co, rr * s);
+}
+
+/* Normal q (0..3) of block (c0, c1, c2, c3) under key (k0, k1). */
+static float normal_of(uint c0, uint c1, uint c2, uint c3, uint k0, uint k1, int q)
+{
+    float2 g = box_muller(philox((uint4)(c0, c1, c2, c3), k0, k1), q >> 1);
+    return (q & 1) ? g.y : g.x;
+}
+
+/* ------------------------------------------------------------ pairs (no wind) */
+
+/* z(i) = A(i) (g_2i, g_2i+1): block (unit << 40) + i / 2, its pair i % 2. */
+__kernel void blur_phase_pairs_noise(int n, int pairs, int m0, uint k0, uint k1, uint s0, uint s1,
+                                     __global const float *amp, __global float2 *grid)
+{
+    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2), m = m0 + z;
+    if (x >= n || y >= n) return;
+    size_t i = (size_t)y * n + x;
+    float2 v = (float2)(0.0f, 0.0f);
+    if (m < pairs) {
+        ulong blk = ((ulong)(uint)m << 40) + (ulong)(i >> 1);
+        v = amp[i] * box_muller(philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1), (int)(i & 1));
+    }
+    grid[(size_t)z * n * n + i] = v;
+}
+
+/* The 24 subharmonic coefficients (cr, ci) of pair m: normals 2 n^2 + 2q, + 1, q = 0..23 in
+ * make_screen's order (level, b, a; (0, 0) skipped), times their amplitudes sh[q], turned by
+ * rot[q] = exp(2 pi i (a + b) c / (n 3^p)), their phase at the pupil's centre c = (B - 1) / 2. */
+__kernel void blur_phase_pairs_sub(int n, int pairs, int m0, int nb, uint k0, uint k1, uint s0, uint s1,
+                                   __global const float *sh, __global const float2 *rot, __global float2 *coef)
+{
+    int g = get_global_id(0), q = g % 24, z = g / 24, m = m0 + z;
+    if (z >= nb) return;
+    float2 c = (float2)(0.0f, 0.0f);
+    if (m < pairs) {
+        ulong base = ((ulong)(uint)m << 40), idx = 2 * (ulong)n * n + 2 * (ulong)q; /* even: one pair */
+        ulong blk = base + (idx >> 2);
+        float2 v = sh[q] * box_muller(philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1), (int)((idx >> 1) & 1));
+        float2 e = rot[q];
+        c = (float2)(v.x * e.x - v.y * e.y, v.x * e.y + v.y * e.x);
+    }
+    coef[(size_t)z * 24 + q] = c;
+}
+
+/* Patch 2m + part's raw phase: the screen's part at (y, x) < B plus the subharmonics
+ * sum_q c_q ex_a(x) ey_b(y), e_p(k) = exp(2 pi i k / (n 3^p)). They reach hundreds of rad of
+ * nearly constant phase over the pupil, so they are summed as sum_q c'_q + sum_q c'_q (E_q - 1)
+ * (c' the coefficients at the centre, E_q = exp(2 pi i (a (x - c) + b (y - c)) / (n 3^p))), with
+ * E - 1 from the table of d_p(k) = exp(2 pi i (k - c) / (n 3^p)) - 1 (3 x B, exact in double before
+ * the float rounding): the small part accurate to float rounding of itself, the constant added last. */
+__kernel void blur_phase_pairs_cut(int n, int B, int P, int m0, __global const float2 *grid,
+                                   __global const float2 *coef, __global const float2 *dtab,
+                                   __global const uchar *mask, __global float *phase)
+{
+    int x = get_global_id(0), y = get_global_id(1), zz = get_global_id(2), z = zz >> 1, part = zz & 1;
+    int p = 2 * (m0 + z) + part;
+    if (x >= B || y >= B || p >= P) return;
+    const __global float2 *c = coef + (size_t)z * 24;
+    float2 v = grid[((size_t)z * n + y) * n + x], c0 = (float2)(0.0f, 0.0f);
+    for (int lev = 0, q = 0; lev < 3; ++lev) {
+        float2 dx = dtab[lev * B + x], dy = dtab[lev * B + y];
+        for (int b = -1; b <= 1; ++b)
+            for (int a = -1; a <= 1; ++a) {
+                if (!a && !b) continue;
+                float2 cq = c[q++], da = (float2)(dx.x, a * dx.y), db = (float2)(dy.x, b * dy.y), e;
+                /* E - 1 = da, db, or (1 + da)(1 + db) - 1 = da + db + da db */
+                if (!b) e = da;
+                else if (!a) e = db;
+                else e = da + db + (float2)(da.x * db.x - da.y * db.y, da.x * db.y + da.y * db.x);
+                v += (float2)(cq.x * e.x - cq.y * e.y, cq.x * e.y + cq.y * e.x);
+                c0 += cq;
+            }
+    }
+    v += c0;
+    int i = y * B + x;
+    phase[(size_t)p * B * B + i] = mask[i] ? (part ? v.y : v.x) : 0.0f;
+}
+
+/* ------------------------------------------------------------ keyed (wind) */
+
+/* The noise of the window, layer ja (real part) and jb (imaginary, if hb) of patch p, zero
+ * beyond w. Counter (X >> 2, Y, c2, c3 ^ p), X = X0 + x, Y = Y0 + y: normal X & 3 of the block. */
+__kernel void blur_phase_keyed_noise(int G, int w, int P, int p0, uint k0, uint k1, uint c2, uint c3a, uint c3b,
+                                     int hb, long Y0a, long X0a, long Y0b, long X0b, __global float2 *grid)
+{
+    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
+    if (x >= G || y >= G) return;
+    float2 v = (float2)(0.0f, 0.0f);
+    if (p < P && x < w && y < w) {
+        ulong X = (ulong)(X0a + x), Y = (ulong)(Y0a + y);
+        v.x = normal_of((uint)(X >> 2), (uint)Y, c2, c3a ^ (uint)p, k0, k1, (int)(X & 3));
+        if (hb) {
+            X = (ulong)(X0b + x), Y = (ulong)(Y0b + y);
+            v.y = normal_of((uint)(X >> 2), (uint)Y, c2, c3b ^ (uint)p, k0, k1, (int)(X & 3));
+        }
+    }
+    grid[((size_t)z * G + y) * G + x] = v;
+}
+
+/* x K (the kernel's real spectrum, G x G). */
+__kernel void blur_phase_keyed_filter(int G, __global const float *kern, __global float2 *grid)
+{
+    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+    if (x >= G || y >= G) return;
+    size_t i = (size_t)y * G + x;
+    grid[(size_t)z * G * G + i] *= kern[i];
+}
+
+/* phase (=, first, or +=) wa Re + wb Im of the window at (R, R); 0 outside the pupil. */
+__kernel void blur_phase_keyed_add(int G, int B, int R, int P, int p0, int first, float wa, float wb,
+                                   __global const float2 *grid, __global const uchar *mask, __global float *phase)
+{
+    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
+    if (x >= B || y >= B || p >= P) return;
+    int i = y * B + x;
+    __global float *o = phase + (size_t)p * B * B + i;
+    float2 v = grid[((size_t)z * G + R + y) * G + R + x];
+    float acc = (first ? 0.0f : *o) + wa * v.x + wb * v.y;
+    *o = mask[i] ? acc : 0.0f;
+}
