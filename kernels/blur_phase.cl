@@ -46,19 +46,22 @@ static float normal_of(uint c0, uint c1, uint c2, uint c3, uint k0, uint k1, int
 
 /* ------------------------------------------------------------ pairs (no wind) */
 
-/* z(i) = A(i) (g_2i, g_2i+1): block (unit << 40) + i / 2, its pair i % 2. */
+/* z(i) = A(i) (g_2i, g_2i+1): block (unit << 40) + i / 2 holds cells 2j, 2j + 1 (its pairs 0, 1),
+ * one work item per block (n even: a block never straddles rows). */
 __kernel void blur_phase_pairs_noise(int n, int pairs, int m0, uint k0, uint k1, uint s0, uint s1,
                                      __global const float *amp, __global float2 *grid)
 {
-    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2), m = m0 + z;
-    if (x >= n || y >= n) return;
-    size_t i = (size_t)y * n + x;
-    float2 v = (float2)(0.0f, 0.0f);
+    int jx = get_global_id(0), y = get_global_id(1), z = get_global_id(2), m = m0 + z;
+    if (2 * jx >= n || y >= n) return;
+    size_t i = (size_t)y * n + 2 * jx;
+    float2 v0 = (float2)(0.0f, 0.0f), v1 = v0;
     if (m < pairs) {
         ulong blk = ((ulong)(uint)m << 40) + (ulong)(i >> 1);
-        v = amp[i] * box_muller(philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1), (int)(i & 1));
+        uint4 c = philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1);
+        v0 = amp[i] * box_muller(c, 0), v1 = amp[i + 1] * box_muller(c, 1);
     }
-    grid[(size_t)z * n * n + i] = v;
+    __global float2 *o = grid + (size_t)z * n * n + i;
+    o[0] = v0, o[1] = v1;
 }
 
 /* The 24 subharmonic coefficients (cr, ci) of pair m: normals 2 n^2 + 2q, + 1, q = 0..23 in
@@ -116,23 +119,39 @@ __kernel void blur_phase_pairs_cut(int n, int B, int P, int m0, __global const f
 
 /* ------------------------------------------------------------ keyed (wind) */
 
+/* The four normals of block X >> 2 = b of row Y into the component (part) of grid row `row` at
+ * x = 4 b - X0 + 0..3, the noise where x, y < w, else 0. */
+static void keyed_block(__global float *row, int G, int w, int y, long X0, long b, uint Y, uint c2, uint c3, uint k0,
+                        uint k1)
+{
+    long x0 = 4 * b - X0;
+    float v[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    if (y < w && x0 < w && x0 + 3 >= 0) {
+        uint4 c = philox((uint4)((uint)(ulong)b, Y, c2, c3), k0, k1);
+        float2 g0 = box_muller(c, 0), g1 = box_muller(c, 1);
+        v[0] = g0.x, v[1] = g0.y, v[2] = g1.x, v[3] = g1.y;
+    }
+    for (int k = 0; k < 4; ++k) {
+        long x = x0 + k;
+        if (x >= 0 && x < G) row[2 * x] = x < w ? v[k] : 0.0f;
+    }
+}
+
 /* The noise of the window, layer ja (real part) and jb (imaginary, if hb) of patch p, zero
- * beyond w. Counter (X >> 2, Y, c2, c3 ^ p), X = X0 + x, Y = Y0 + y: normal X & 3 of the block. */
+ * beyond w. Counter (X >> 2, Y, c2, c3 ^ p), X = X0 + x, Y = Y0 + y: normal X & 3 of the block.
+ * One work item per block of each part: block floor(X0 / 4) + bx, bx < G / 4 + 1, covers x in
+ * [0, G) once (blocks partition X). */
 __kernel void blur_phase_keyed_noise(int G, int w, int P, int p0, uint k0, uint k1, uint c2, uint c3a, uint c3b,
                                      int hb, long Y0a, long X0a, long Y0b, long X0b, __global float2 *grid)
 {
-    int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
-    if (x >= G || y >= G) return;
-    float2 v = (float2)(0.0f, 0.0f);
-    if (p < P && x < w && y < w) {
-        ulong X = (ulong)(X0a + x), Y = (ulong)(Y0a + y);
-        v.x = normal_of((uint)(X >> 2), (uint)Y, c2, c3a ^ (uint)p, k0, k1, (int)(X & 3));
-        if (hb) {
-            X = (ulong)(X0b + x), Y = (ulong)(Y0b + y);
-            v.y = normal_of((uint)(X >> 2), (uint)Y, c2, c3b ^ (uint)p, k0, k1, (int)(X & 3));
-        }
-    }
-    grid[((size_t)z * G + y) * G + x] = v;
+    int bx = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
+    if (bx > G / 4 || y >= G) return;
+    __global float *row = (__global float *)(grid + ((size_t)z * G + y) * G);
+    int live = p < P;
+    /* floor division of X0 by 4 (X0 may be negative) */
+    long ba = (X0a >> 2) + bx, bb = (X0b >> 2) + bx;
+    keyed_block(row, G, live ? w : 0, y, X0a, ba, (uint)(ulong)(Y0a + y), c2, c3a ^ (uint)p, k0, k1);
+    keyed_block(row + 1, G, live && hb ? w : 0, y, X0b, bb, (uint)(ulong)(Y0b + y), c2, c3b ^ (uint)p, k0, k1);
 }
 
 /* x K (the kernel's real spectrum, G x G). */

@@ -559,6 +559,15 @@ typedef enum turb_blur_convolution {
     TURB_BLUR_CONVOLUTION_BASIS = 1  /* the basis for every frame */
 } turb_blur_convolution;
 
+/* Where blur = TURB_BLUR_RANDOM makes the patches' pupil phases (docs/blur.md "Phases on the device"). */
+typedef enum turb_blur_phases {
+    TURB_BLUR_PHASES_AUTO = 0,  /* the device on GPUs and other non-CPU devices, the host's threads on a CPU device
+                                   (faster there, measured) */
+    TURB_BLUR_PHASES_HOST = 1,  /* the host's double path, every frame */
+    TURB_BLUR_PHASES_DEVICE = 2 /* kernels where the phase model allows (independent patch screens); layered
+                                   screens stay on the host */
+} turb_blur_phases;
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -631,6 +640,8 @@ typedef struct turb_opts {
     /* with blur_basis_tolerance > 0: TURB_BLUR_CONVOLUTION_AUTO (default) lets the cost model pick
      * per frame; TURB_BLUR_CONVOLUTION_BASIS takes the basis for every frame (tests, other devices). */
     turb_blur_convolution blur_convolution;
+    /* blur = TURB_BLUR_RANDOM: where the phases are made, TURB_BLUR_PHASES_AUTO (default) by device type. */
+    turb_blur_phases blur_phases;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);

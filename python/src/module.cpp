@@ -480,7 +480,7 @@ class Plan {
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
          py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
          py::object wavelengths, double exposure, double exposure_step, int near_object,
-         double blur_basis_tolerance, int blur_convolution)
+         double blur_basis_tolerance, int blur_convolution, int blur_phases)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -500,6 +500,7 @@ class Plan {
         o.near_object = (turb_near_object)near_object;
         o.blur_basis_tolerance = blur_basis_tolerance;
         o.blur_convolution = (turb_blur_convolution)blur_convolution;
+        o.blur_phases = (turb_blur_phases)blur_phases;
         o.max_memory = max_memory;
         std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
         if (!wind.is_none()) {
@@ -1150,7 +1151,8 @@ PYBIND11_MODULE(_turb, m)
         .def_property_readonly("n_planes", &DepthPlan::n_planes);
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
-                      py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int>(),
+                      py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int,
+                      int>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
@@ -1158,7 +1160,7 @@ PYBIND11_MODULE(_turb, m)
              py::arg("frame_rate") = 30.0, py::arg("n_layers") = 0, py::arg("boiling") = 0.0,
              py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
              py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0, py::arg("near_object") = 0,
-             py::arg("blur_basis_tolerance") = 0.0, py::arg("blur_convolution") = 0)
+             py::arg("blur_basis_tolerance") = 0.0, py::arg("blur_convolution") = 0, py::arg("blur_phases") = 0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)

@@ -285,6 +285,12 @@ class Simulator:
     blur_convolution : {"auto", "basis"}, optional
         With ``blur_basis_tolerance > 0``: ``"auto"`` (default) lets the cost model pick the
         basis or the direct sum per frame; ``"basis"`` takes the basis for every frame.
+    blur_phases : {"auto", "host", "device"}, optional
+        ``blur="random"`` only (docs/blur.md, "Phases on the device"): where the patches' pupil
+        phases are made. ``"auto"`` (default): on the device for GPUs and other non-CPU
+        devices, by the host's threads on a CPU device (faster there); ``"device"``: kernels
+        wherever the phase model allows (independent patch screens; layered screens stay on
+        the host); ``"host"``: the host's double path.
 
     Attributes
     ----------
@@ -330,7 +336,7 @@ class Simulator:
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
                  depth_noise: str = "joint", near_object: str = "geometric",
-                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto"):
+                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto", blur_phases: str = "auto"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -352,6 +358,7 @@ class Simulator:
             raise ValueError(f"blur_basis_tolerance = {blur_basis_tolerance}: must be 0 (default: the direct sum) "
                              "or in (0, 0.5]")
         conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1})
+        phase_code = _choice("blur_phases", blur_phases, {"auto": 0, "host": 1, "device": 2})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -383,7 +390,7 @@ class Simulator:
                                 _physics._geometry(geometry), *flow, max_mem,
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
-                                float(blur_basis_tolerance), conv_code)
+                                float(blur_basis_tolerance), conv_code, phase_code)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()

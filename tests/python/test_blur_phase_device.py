@@ -11,13 +11,19 @@ GPUs' path):
 - frame t a pure function of (seed, t) on the device path: any order, streamed = rendered, a
   second plan, 1 and 3 FFTW threads;
 - the layered screens stay on the host (the report says so).
-The statistics of the device phases (Noll's residual variance without and with wind, the
-frozen-flow identity of the keyed screens, the frame-average OTF) are test_blur_random.py's and
-test_blur_random_wind.py's, which read the same device phases (Simulator.blur_psfs' default)."""
+On a CPU device blur_phases="auto" keeps the host's phases (faster there), so the tests ask for
+blur_phases="device". The statistics checks of test_blur_random.py / test_blur_random_wind.py
+(Noll's residual variance without and with wind, the keyed screens' frozen-flow identity at a
+far frame) run here again on the device path; the agreement with the host above (1e-6 of the
+phase) already carries them over, so the Monte Carlo ones are marked slow."""
+
+import functools
 
 import numpy as np
 import pytest
 
+import test_blur_random
+import test_blur_random_wind
 import turb
 from test_blur_random import _scene
 
@@ -48,7 +54,8 @@ def _per_patch(a):
 @pytest.mark.parametrize("case", list(CASES))
 def test_device_phases_against_the_host_double_path(fctx, case):
     shape, kw = CASES[case]
-    sim = turb.Simulator(turb.preset("fig10"), shape, context=fctx, blur="random", seed=4, geometry="paper", **kw)
+    sim = turb.Simulator(turb.preset("fig10"), shape, context=fctx, blur="random", seed=4, geometry="paper",
+                         blur_phases="device", **kw)
     rep = sim.plan_report()
     assert "phases on the device" in rep
     assert ("position-keyed" in rep) == case.startswith("keyed")
@@ -76,7 +83,8 @@ def test_device_phases_against_the_host_double_path(fctx, case):
 
 
 def test_layered_screens_stay_on_the_host(ctx):
-    sim = turb.Simulator(_scene(5.0, 20.0), (24, 24), context=ctx, blur="random", seed=1, geometry="paper")
+    sim = turb.Simulator(_scene(5.0, 20.0), (24, 24), context=ctx, blur="random", seed=1, geometry="paper",
+                         blur_phases="device")
     assert sim.blur_info["random"]["layers"] == 4
     assert "phases on the host: layered screens" in sim.plan_report()
 
@@ -86,7 +94,7 @@ def test_device_phases_are_a_pure_function_of_seed_and_index(case):
     shape, kw = (17, 40), CASES[case][1]
     img = np.random.default_rng(3).random(shape + (3,)).astype(np.float32)
     p = turb.preset("fig10")
-    args = dict(blur="random", seed=9, geometry="paper", **kw)
+    args = dict(blur="random", seed=9, geometry="paper", blur_phases="device", **kw)
     sim = turb.Simulator(p, shape, context=turb.Context(fftw_threads=2), **args)
     assert "phases on the device" in sim.plan_report()
     a5 = sim.render(img, 5)
@@ -103,8 +111,41 @@ def test_device_phases_are_a_pure_function_of_seed_and_index(case):
     assert np.abs(sim.blur_psfs(5, seed=10, phases=True)["phases"] - ph).max() > 0.1
 
 
+def test_auto_keeps_the_host_phases_on_a_cpu_device(ctx):
+    cl = pytest.importorskip("pyopencl")
+    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper")
+    cpu = bool(ctx.to_pyopencl()[1].device.type & cl.device_type.CPU)
+    assert ("phases on the host: a CPU device" in sim.plan_report()) == cpu
+    assert ("phases on the device" in sim.plan_report()) == (not cpu)
+    host = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper",
+                          blur_phases="host")
+    assert np.array_equal(sim.blur_psfs(3)["psfs"], host.blur_psfs(3)["psfs"])
+
+
+@pytest.fixture
+def device_phases(monkeypatch):
+    """turb.Simulator with blur_phases="device", for the statistics tests of the host path."""
+    monkeypatch.setattr(turb, "Simulator", functools.partial(turb.Simulator, blur_phases="device"))
+
+
+def test_keyed_device_screens_translate_rigidly_at_a_far_frame(ctx, device_phases):
+    test_blur_random_wind.test_keyed_patch_screens_translate_rigidly_at_any_frame(ctx, turb.preset("fig10"), 10 ** 6)
+
+
+@pytest.mark.slow
+def test_device_residual_variance_is_nolls(ctx, device_phases):
+    test_blur_random.test_residual_variance_is_nolls(ctx, "fig10", None, turb.preset("fig10"))
+
+
+@pytest.mark.slow
+def test_device_residual_variance_with_wind_is_nolls(ctx, device_phases):
+    test_blur_random_wind.test_residual_variance_with_wind_is_nolls(ctx, turb.preset("fig10"))
+
+
 def test_reference_phases_bad_input(ctx):
     sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper")
+    with pytest.raises(ValueError, match="blur_phases"):
+        turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", blur_phases="gpu")
     with pytest.raises(ValueError, match="index"):
         sim.blur_psfs(-1, phases=True, reference=True)
     mean = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="mean", geometry="paper")

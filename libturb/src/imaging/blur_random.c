@@ -401,6 +401,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     turb__blur_random *r = calloc(1, sizeof *r);
     if (!r) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random)");
     r->ctx = ctx, r->p = *params, r->op = *op, r->H = height, r->W = width, r->r0 = op->r0;
+    r->phases_at = o ? o->blur_phases : TURB_BLUR_PHASES_AUTO;
     turb_blur_random_info *in = &r->info;
     /* patch grid. The scales (psf_scales.c): where a grid half the pixel sharpness's decorrelation
      * length apart fits in RB_MAX_PATCHES, that grid (layered screens then give the patches their

@@ -78,9 +78,21 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     d->nchunks = (P + most - 1) / most;
     d->nb = (P + d->nchunks - 1) / d->nchunks; /* even chunks: the last one's spare grids are ignored */
     turb_status st = TURB_OK;
-    /* the phases: on the device where the model allows (blur_phase_device.c), else the host's */
+    /* the phases: on the device where asked and the model allows (blur_phase_device.c), else the
+     * host's. TURB_BLUR_PHASES_AUTO keeps the host's threads on a CPU device: there the kernels'
+     * normals (scalar Philox and libm calls per work item) measured 2x the host's whole phase pass
+     * (docs/blur.md "Phases on the device") */
     char pwhy[96];
-    st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
+    cl_device_type type = 0;
+    clGetDeviceInfo(r->ctx->device, CL_DEVICE_TYPE, sizeof type, &type, NULL);
+    int want = r->phases_at == TURB_BLUR_PHASES_DEVICE ||
+               (r->phases_at == TURB_BLUR_PHASES_AUTO && !(type & CL_DEVICE_TYPE_CPU));
+    if (want) st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
+    else {
+        snprintf(pwhy, sizeof pwhy, "%s", r->phases_at == TURB_BLUR_PHASES_HOST ? "opts.blur_phases host"
+                                                                               : "a CPU device (opts.blur_phases auto)");
+        st = TURB_ERR_UNSUPPORTED;
+    }
     if (st == TURB_ERR_UNSUPPORTED) {
         snprintf(d->ph_note, sizeof d->ph_note, "phases on the host: %s", pwhy);
         st = TURB_OK;

@@ -130,6 +130,7 @@ struct turb__blur_random {
     int kpc;
     /* the PSFs made on the device (blur_random_device.c); NULL: on the host */
     turb__rb_device *dev;
+    turb_blur_phases phases_at; /* opts.blur_phases: where the phases are made (blur_random_device.c) */
     float *raw_out; /* set: patch_psf also writes the raw phases there (P x B x B) */
     /* convolution by a PSF basis (blur_basis.c); NULL: the direct sum */
     struct rb_basis *basis;

@@ -58,6 +58,12 @@ static turb_status check_opts(const turb_opts *o)
                           "opts.blur_convolution = %d: must be TURB_BLUR_CONVOLUTION_AUTO (0) or "
                           "TURB_BLUR_CONVOLUTION_BASIS (1)",
                           (int)o->blur_convolution);
+    if (o->blur_phases != TURB_BLUR_PHASES_AUTO && o->blur_phases != TURB_BLUR_PHASES_HOST &&
+        o->blur_phases != TURB_BLUR_PHASES_DEVICE)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur_phases = %d: must be TURB_BLUR_PHASES_AUTO (0), TURB_BLUR_PHASES_HOST (1) or "
+                          "TURB_BLUR_PHASES_DEVICE (2)",
+                          (int)o->blur_phases);
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
