@@ -9,9 +9,11 @@ PSFs. Rows give the medians of `--repeat` frames (after one warm-up) of
   - the host path: phases + double-precision PSFs (Simulator.blur_psfs(t, reference=True)),
   - the device path: phases and PSFs made there and the PSFs read back (Simulator.blur_psfs(t);
     the render does the same without the read back),
-the ratio host phases alone / device stage (a lower bound of the stage's speed-up: the earlier
-device stage was the host phases plus the device PSFs), and the device's errors against the
-host: max |dphi| / the patch's rms phase, max |dPSF| / the patch's peak. Scenes: fig10, and the
+  - before: blur_phases="host" (the host's phases written to the device, the PSFs there: what
+    blur_phases="auto" runs on a CPU device),
+  - after: blur_phases="device" (phases and PSFs on the device),
+their ratio, and the device's errors against the host: max |dphi| / the frame's rms raw phase,
+max |dPSF| / the patch's peak. Scenes: fig10, and the
 long-focal scene (f = 1 m, f/8, 1 km, D/r0 3.07; layered screens, phases on the host). Prints a
 table; asserts nothing.
 
@@ -58,9 +60,10 @@ def main():
     ctx = turb.Context(fft=a.fft)
     print(f"device: {ctx.device_name}, FFT {ctx.fft}; host: {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}")
-    print("| scene | size (RGB) | wind | patches | pupil B | phases | host phases alone [ms] | host PSF stage [ms] | "
-          "device PSF stage [ms] | host phases / device stage | max abs dphi / rms | max abs dPSF / peak |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| scene | size (RGB) | wind | patches | pupil B | phases (device run) | host phases alone [ms] | "
+          "host path [ms] | before: host phases + device PSFs [ms] | after: device phases + PSFs [ms] | "
+          "before / after | max abs dphi / rms | max abs dPSF / peak |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     scenes = {"fig10": turb.preset("fig10"), "long_focal": long_focal()}
     frames = list(range(a.repeat + 1))
     for name in a.scenes.split(","):
@@ -69,28 +72,32 @@ def main():
             w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
             for wind in (None, (0.5, 0.0)):
                 kw = dict(wind=wind, frame_rate=30.0) if wind else {}
-                sim = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False, **kw)
+                sim = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False,
+                                     blur_phases="device", **kw)
+                hph = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False,
+                                     blur_phases="host", **kw)
                 ri = sim.blur_info["random"]
                 rep = sim.plan_report()
                 where = "device" if "phases on the device" in rep else "host"
                 live = sim._live()
                 tp = median_time(lambda t: live.blur_random_sample(1, t, True, False, True, True), frames)
                 th = median_time(lambda t: sim.blur_psfs(t, reference=True), frames)
+                tb = median_time(lambda t: hph.blur_psfs(t), frames)
                 td = median_time(lambda t: sim.blur_psfs(t), frames)
                 t = frames[-1]
                 d, r = phases_of(sim, t, False), phases_of(sim, t, True)
                 pupil = d["pupil"] > 0
                 dp = d["phases"].reshape(-1, *pupil.shape).astype(np.float64)[:, pupil]
                 hp = r["phases"].reshape(-1, *pupil.shape).astype(np.float64)[:, pupil]
-                rms = np.sqrt((hp ** 2).mean(1))
-                eph = float((np.abs(dp - hp).max(1) / np.where(rms > 0, rms, 1)).max())
+                rms = float(np.sqrt((hp ** 2).mean()))
+                eph = float(np.abs(dp - hp).max() / rms) if rms > 0 else 0.0
                 dps, rps = d["psfs"].astype(np.float64), r["psfs"].astype(np.float64)
                 err = float((np.abs(dps - rps).max((2, 3)) / rps.max((2, 3))).max())
                 print(f"| {name} | {w}x{h} | {wind or 'none'} | {ri['patches'][0]}x{ri['patches'][1]} | "
-                      f"{ri['pupil_grid']} | {where} | {1e3 * tp:.0f} | {1e3 * th:.0f} | {1e3 * td:.0f} | "
-                      f"{tp / td:.1f} | {eph:.2g} | {err:.2g} |", flush=True)
+                      f"{ri['pupil_grid']} | {where} | {1e3 * tp:.0f} | {1e3 * th:.0f} | {1e3 * tb:.0f} | "
+                      f"{1e3 * td:.0f} | {tb / td:.2f} | {eph:.2g} | {err:.2g} |", flush=True)
                 print("   ", rep.split("PSFs made on the ")[-1], flush=True)
-                sim.close()
+                sim.close(), hph.close()
 
 
 if __name__ == "__main__":

@@ -48,6 +48,10 @@ int main(void)
     opts.blur = (turb_blur)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur");
     opts.blur = TURB_BLUR_RANDOM; /* built: blur_random.c (tests/python/test_blur_random.py) */
+    CHECK(opts.blur_phases == TURB_BLUR_PHASES_AUTO, "default blur_phases %d", (int)opts.blur_phases);
+    opts.blur_phases = (turb_blur_phases)7;
+    CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_phases");
+    opts.blur_phases = TURB_BLUR_PHASES_AUTO;
     CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "random: %s", turb_last_error());
     {
         turb_blur_random_info ri;
