@@ -9,10 +9,12 @@ and colour with depth").
 - **Colour.** The library's colour model (docs/colour.md) shares one tilt field over the
   channels, drawn at ``params.wavelength``; the wavelengths change only the blur (and the
   tilt's chromatic part, at most 0.21 % of sigma between 610 and 465 nm through gamma(q),
-  is neglected). A depth scene renders no blur, so each channel takes the same depth field
-  (the planes drawn at ``params.wavelength``) and ``wavelengths`` only fixes the channel
-  count. Each wavelength's own planes would differ from that field by the same < 0.3 %.
-- **Exposure** needs wind, and frozen flow with depth is not built: refused.
+  is neglected). Each channel takes the same depth field (the planes drawn at
+  ``params.wavelength``); each wavelength's own planes would differ from that field by the
+  same < 0.3 %. The blur (depth_blur.py) blurs each channel with its own wavelength's OTF.
+- **Blur.** Between the warp and the sensor: the mean blur of each pixel's range
+  (depth_blur.py, docs/depth.md "Blur with depth"), when the scene has one.
+- **Exposure** with depth is not built (frozen flow with depth renders instantaneous frames): refused.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ def check_camera(sensor: Any, wavelengths: Any, exposure: float, exposure_step: 
     from .simulator import _wavelengths
     if exposure != 0 or exposure_step != 0:
         name = "exposure" if exposure != 0 else "exposure_step"
-        raise ValueError(f"{name} with depth: an exposure needs wind, and frozen flow with depth is not built")
+        raise ValueError(f"{name} with depth: an exposure with depth is not built (frozen flow with depth, wind=, renders instantaneous frames)")
     return Sensor.from_any(sensor), _wavelengths(wavelengths)
 
 
@@ -54,9 +56,9 @@ class DepthSensor:
 
 def render_stages(scene, image, index: int, method: str, seed, stages, warp_only):
     """A depth scene's frame with only ``stages`` (as :meth:`turb.Simulator.render`): the warp
-    (``warp_only(float image)``: the depth field applied), no blur (blur ``"none"``), then the
-    sensor when the scene has one. Integer images are rounded once, after the sensor, as the
-    flat plan does."""
+    (``warp_only(float image)``: the depth field applied), the range blur when the scene has
+    one (depth_blur.py), then the sensor when the scene has one. Integer images are rounded
+    once, after the sensor, as the flat plan does."""
     from .simulator import _choice, _index, _seed, _stages, WARP_METHODS
     from .warp import prepare_image
     _choice("method", method, WARP_METHODS)
@@ -67,6 +69,8 @@ def render_stages(scene, image, index: int, method: str, seed, stages, warp_only
     scene._check_channels(f)
     if code & 1:
         f = warp_only(f, index, s)
+    if code & 2 and getattr(scene, "_depth_blur", None) is not None:
+        f = scene._depth_blur.apply(f, s, index)
     if code & 4 and scene._depth_sensor is not None:
         f = scene._depth_sensor.apply(f, s, index)
     return restore(f)
