@@ -564,6 +564,15 @@ typedef enum turb_blur_convolution {
                                         layout (else the direct sum; tolerance ignored) */
 } turb_blur_convolution;
 
+/* Where blur = TURB_BLUR_RANDOM makes the patches' pupil phases (docs/blur.md "Phases on the device"). */
+typedef enum turb_blur_phases {
+    TURB_BLUR_PHASES_AUTO = 0,  /* the device on GPUs and other non-CPU devices, the host's threads on a CPU device
+                                   (faster there, measured) */
+    TURB_BLUR_PHASES_HOST = 1,  /* the host's double path, every frame */
+    TURB_BLUR_PHASES_DEVICE = 2 /* kernels where the phase model allows (independent patch screens); layered
+                                   screens stay on the host */
+} turb_blur_phases;
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -647,6 +656,8 @@ typedef struct turb_opts {
      * of one seed with rows cut from one layer table share their layers' noises. Copied at plan
      * creation. */
     const double *flow_layers;
+    /* blur = TURB_BLUR_RANDOM: where the phases are made, TURB_BLUR_PHASES_AUTO (default) by device type. */
+    turb_blur_phases blur_phases;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -921,6 +932,11 @@ TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed
  * from the same phases, are tested against (docs/blur.md "blur = random"). */
 TURB_API turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed, int64_t index,
                                                           float *psfs);
+/* The host's double-precision pupil phases of frame `index` under `seed` (laid out as
+ * turb_plan_blur_random_sample's, raw as there): the reference of the phases the device makes
+ * where the plan report says "phases on the device" (docs/blur.md "Phases on the device"). */
+TURB_API turb_status turb_plan_blur_random_reference_phases(turb_plan *plan, uint64_t seed, int64_t index, int raw,
+                                                            float *phases);
 
 /* ========================================================================
  * I/O: OpenEXR

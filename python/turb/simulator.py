@@ -302,6 +302,12 @@ class Simulator:
         with ``blur_basis_tolerance > 0``, the basis per frame; ``"basis"`` takes the basis for
         every frame, ``"direct"`` the direct sum (the frames of earlier versions bit for bit),
         ``"tiles"`` the patch tiles wherever the layout is the patch layout.
+    blur_phases : {"auto", "host", "device"}, optional
+        ``blur="random"`` only (docs/blur.md, "Phases on the device"): where the patches' pupil
+        phases are made. ``"auto"`` (default): on the device for GPUs and other non-CPU
+        devices, by the host's threads on a CPU device (faster there); ``"device"``: kernels
+        wherever the phase model allows (independent patch screens; layered screens stay on
+        the host); ``"host"``: the host's double path.
 
     Attributes
     ----------
@@ -347,7 +353,7 @@ class Simulator:
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
                  depth_noise: str = "joint", near_object: str = "geometric", depth_weights: str | None = None,
-                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto"):
+                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto", blur_phases: str = "auto"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -369,6 +375,7 @@ class Simulator:
             raise ValueError(f"blur_basis_tolerance = {blur_basis_tolerance}: must be 0 (default: the direct sum) "
                              "or in (0, 0.5]")
         conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1, "direct": 2, "tiles": 3})
+        phase_code = _choice("blur_phases", blur_phases, {"auto": 0, "host": 1, "device": 2})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -401,7 +408,8 @@ class Simulator:
                                 None if self.sensor is None else self.sensor._c_dict(),
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
                                 float(blur_basis_tolerance), conv_code,
-                                getattr(self, "_flow_layers", None))  # prescribed layers (depth_flow.py)
+                                getattr(self, "_flow_layers", None),  # prescribed layers (depth_flow.py)
+                                phase_code)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
@@ -506,8 +514,8 @@ class Simulator:
         phases : bool, optional
             Also return the phases (default False).
         reference : bool, optional
-            Return the host's double-precision PSFs of the same phases, the reference of the
-            float32 PSFs that the device makes and :meth:`render` uses (default False: those).
+            Return the host's double-precision PSFs and phases, the reference of the float32 ones
+            that the device makes and :meth:`render` uses (default False: those).
 
         Returns
         -------

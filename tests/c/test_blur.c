@@ -48,6 +48,10 @@ int main(void)
     opts.blur = (turb_blur)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur");
     opts.blur = TURB_BLUR_RANDOM; /* built: blur_random.c (tests/python/test_blur_random.py) */
+    CHECK(opts.blur_phases == TURB_BLUR_PHASES_AUTO, "default blur_phases %d", (int)opts.blur_phases);
+    opts.blur_phases = (turb_blur_phases)7;
+    CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_phases");
+    opts.blur_phases = TURB_BLUR_PHASES_AUTO;
     CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "random: %s", turb_last_error());
     {
         turb_blur_random_info ri;
@@ -79,6 +83,16 @@ int main(void)
         }
         CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, -1, ref), "index");
         CHECK_INVALID(turb_plan_blur_random_reference_psfs(plan, 1, 0, NULL), "psfs");
+        /* the host's phases (the reference of the device's, tests/python/test_blur_phase_device.py) */
+        size_t bb = (size_t)ri.pupil_grid * ri.pupil_grid;
+        float *rph = malloc(sizeof(float) * np * bb);
+        CHECK(rph && turb_plan_blur_random_reference_phases(plan, 1, 0, 1, rph) == TURB_OK, "reference phases: %s",
+              turb_last_error());
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, -1, 0, rph), "index");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, 0, 2, rph), "raw");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 1, 0, 0, NULL), "phases");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(NULL, 1, 0, 0, rph), "plan");
+        free(rph);
         free(ref);
         free(psf);
         /* render_cl = render (in place on a READ_WRITE buffer); a constant image stays constant */

@@ -60,6 +60,12 @@ static turb_status check_opts(const turb_opts *o)
                           "TURB_BLUR_CONVOLUTION_BASIS (1), TURB_BLUR_CONVOLUTION_DIRECT (2) or "
                           "TURB_BLUR_CONVOLUTION_TILES (3)",
                           (int)o->blur_convolution);
+    if (o->blur_phases != TURB_BLUR_PHASES_AUTO && o->blur_phases != TURB_BLUR_PHASES_HOST &&
+        o->blur_phases != TURB_BLUR_PHASES_DEVICE)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur_phases = %d: must be TURB_BLUR_PHASES_AUTO (0), TURB_BLUR_PHASES_HOST (1) or "
+                          "TURB_BLUR_PHASES_DEVICE (2)",
+                          (int)o->blur_phases);
     if (!method_ops(o->method))
         return turb__fail(TURB_ERR_INVALID_ARG,
                           "opts.method = %d: must be TURB_METHOD_EXACT (0), TURB_METHOD_PAPER (1) or "
@@ -541,6 +547,19 @@ turb_status turb_plan_blur_random_reference_psfs(turb_plan *plan, uint64_t seed,
     if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
     pthread_mutex_lock(&plan->lock);
     st = turb__blur_random_reference_psfs(r, seed, index, psfs);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
+}
+
+turb_status turb_plan_blur_random_reference_phases(turb_plan *plan, uint64_t seed, int64_t index, int raw,
+                                                   float *phases)
+{
+    turb_status st;
+    turb__blur_random *r;
+    if ((st = turb__check_ptr(phases, "phases")) != TURB_OK) return st;
+    if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_random_reference_phases(r, seed, index, raw, phases);
     pthread_mutex_unlock(&plan->lock);
     return st;
 }
