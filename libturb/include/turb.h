@@ -646,7 +646,7 @@ typedef struct turb_opts {
      * per plan and, with blur_basis_tolerance > 0, the basis per frame; BASIS takes the basis for every
      * frame, DIRECT the direct sum, TILES the patch tiles (tests, other devices). */
     turb_blur_convolution blur_convolution;
-    /* --- frozen flow with depth (docs/depth_flow.md) --- */
+    /* --- frozen flow with depth (docs/depth.md, "Frozen flow with depth") --- */
     /* Advanced. NULL (the default): the layers are derived from the path (turb_layers), bit for
      * bit as before. Else, with wind, opts.n_layers rows of 4 doubles (xi_a, xi_b, shift_x,
      * shift_y): layer j spans [xi_a, xi_b] of this scene's path (xi = z / distance) and moves by

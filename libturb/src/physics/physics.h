@@ -90,7 +90,7 @@ typedef struct {
 turb_status turb__layer_set_build(const turb_params *params, turb_geometry geometry, int n_layers, const double *wind,
                                   int n_wind, double frame_rate, int keep_models, turb__layer_set *s);
 /* The layers of opts.flow_layers (turb.h): the rows in the path, with their intervals and
- * shifts as given (frozen flow with depth, docs/depth_flow.md). */
+ * shifts as given (frozen flow with depth, docs/depth.md, "Frozen flow with depth"). */
 turb_status turb__layer_set_build_rows(const turb_params *params, turb_geometry geometry, int n_rows,
                                        const double *rows, const double *wind, int n_wind, double frame_rate,
                                        int keep_models, turb__layer_set *s);
