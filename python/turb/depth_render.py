@@ -511,9 +511,8 @@ class DepthSimulator:
         """The plans: per plane one (shared noise) or one per slab it crosses (slabs), all with
         the same shape and tolerance, so the same grids; the same seed per noise. If a plan
         steps to a finer tier, every plan is rebuilt at the finest tier reached."""
+        from .depth_flow import DESIGN_KEYS as keys  # what must agree between the planes' plans
         from .simulator import Simulator
-        keys = ("grid_height", "grid_width", "coarse_grid", "coarse_spacing", "wave_lattice_side",
-                "wave_lattice_period", "tier")
         slabs = self._model.slabs
         for _ in range(3):
             self._sims = []
