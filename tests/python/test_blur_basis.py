@@ -13,22 +13,11 @@ import numpy as np
 import pytest
 
 import turb
+from blur_scenes import long_focal, short_path
 from reference import blur_random_reference as rref
 from reference import blur_pooled_reference as pref
 
 FLOAT_SLOP = 2e-5  # the direct path's own float32 agreement with numpy (test_blur_random.py)
-
-
-def _short():
-    """D/r0 = 5, theta0 = 12.7 px (test_blur_random.py): layered screens, the patch layout."""
-    b = turb.Params(cn2=1e-12, distance=20.0, focal_length=0.3, f_number=5.6, pixel_pitch=4e-6, height=4)
-    return b.replace(cn2=1e-12 * (5.0 / b.d_over_r0) ** (5 / 3))
-
-
-def _long_focal():
-    """f = 1 m, f/8, 5 um pixels, 1 km, Cn^2 = 1e-14: D/r0 3.07, f theta_D = 25 px."""
-    return turb.Params(cn2=1e-14, distance=1000.0, focal_length=1.0, f_number=8.0, wavelength=550e-9,
-                       pixel_pitch=5e-6, height=4)
 
 
 def _want(p, sim, none, img, t, seed):
@@ -49,7 +38,7 @@ def _want(p, sim, none, img, t, seed):
     ("long_focal", (31, 64), 0.2, True),
 ])
 def test_basis_against_numpy_direct_sum(ctx, scene, shape, tol, truncated):
-    p = {"short": _short, "fig10": lambda: turb.preset("fig10"), "long_focal": _long_focal}[scene]()
+    p = {"short": short_path, "fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper")
     sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
@@ -77,7 +66,7 @@ def test_bound_is_the_residual_and_no_better_than_svd(ctx):
     the best rank-B basis (the SVD's) leave a Frobenius residual no larger than the library's
     basis of the same rank, whose largest l1 residual is the bound; and B is the smallest rank
     whose SVD l1 residual is not far below the tolerance (the greedy basis is near-optimal)."""
-    p, shape, tol = _short(), (40, 52), 2e-3
+    p, shape, tol = short_path(), (40, 52), 2e-3
     sim = turb.Simulator(p, shape, context=ctx, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
                          blur_convolution="basis")
     img = np.random.default_rng(0).random(shape + (1,)).astype(np.float32)
@@ -127,7 +116,7 @@ def test_wind_and_purity(ctx):
 @pytest.mark.slow  # ~50 s, most of it clFFT's first build of its kernels; the only check of clFFT here
 def test_clfft(ctx):
     c = turb.Context(fft="clfft")
-    p, shape, tol = _short(), (33, 40), 3e-3
+    p, shape, tol = short_path(), (33, 40), 3e-3
     sim = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
                          blur_convolution="basis")
     none = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="none")
@@ -141,7 +130,7 @@ def test_clfft(ctx):
 
 
 def test_tolerance_zero_is_the_direct_sum_bit_for_bit(ctx):
-    p, shape = _short(), (24, 30)
+    p, shape = short_path(), (24, 30)
     img = np.random.default_rng(5).random(shape + (3,)).astype(np.float32)
     a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
     b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_basis_tolerance=0.0)
@@ -155,7 +144,7 @@ def test_tolerance_zero_is_the_direct_sum_bit_for_bit(ctx):
 def test_cost_model_takes_the_direct_sum_on_small_frames(ctx):
     """40 x 52, M = 32: 9 patch PSFs cost less by the direct sum (the cost model's basis_max for
     RGB is below the 8 the frame needs): "auto" falls back, frame for frame the direct sum's bits."""
-    p, shape = _short(), (40, 52)
+    p, shape = short_path(), (40, 52)
     img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
     a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
     b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_basis_tolerance=0.1)
@@ -166,7 +155,7 @@ def test_cost_model_takes_the_direct_sum_on_small_frames(ctx):
 
 
 def test_bad_tolerance(ctx):
-    p = _short()
+    p = short_path()
     for bad in (-1e-3, 0.6, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="blur_basis_tolerance"):
             turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=bad)

@@ -15,16 +15,11 @@ import numpy as np
 import pytest
 
 import turb
+from blur_scenes import short_path
 
 # float32 with FFTs of up to 360^2: a few 1e-6 of the peak measured (2e-6 at fig10, 2e-7 at the
 # short path); the bound leaves a factor of ~10 for other devices' rounding
 REL_TOL = 2e-5
-
-
-def _short():
-    """D/r0 = 5 at 20 m, theta0 = 12.7 px: 4 layered screens shared by the patches, lag step 3."""
-    base = turb.Params(cn2=1e-12, distance=20.0, focal_length=0.3, f_number=5.6, pixel_pitch=4e-6, height=4)
-    return base.replace(cn2=1e-12 * (5.0 / base.d_over_r0) ** (5 / 3))
 
 
 @pytest.fixture(scope="module", params=["fftw", "clfft"])
@@ -33,7 +28,7 @@ def fctx(request):
 
 
 CASES = {
-    "layered": (_short, (40, 40), {}),
+    "layered": (short_path, (40, 40), {}),
     "independent": (lambda: turb.preset("fig10"), (24, 24), {}),
     "wind": (lambda: turb.preset("fig10"), (40, 40), dict(wind=(0.5, 0.0), frame_rate=30.0)),
 }
@@ -68,7 +63,7 @@ def test_device_psfs_against_the_host_double_path(fctx, case):
 
 
 def test_frame_is_a_pure_function_of_seed_and_index(fctx):
-    p = _short()
+    p = short_path()
     img = np.random.default_rng(3).random((32, 36, 3)).astype(np.float32)
     sim = turb.Simulator(p, (32, 36), context=fctx, blur="random", seed=11, geometry="paper")
     a5, a2 = sim.render(img, 5), sim.render(img, 2)
@@ -88,7 +83,7 @@ def test_frame_is_a_pure_function_of_seed_and_index(fctx):
 
 
 def test_reference_bad_input(ctx):
-    p = _short()
+    p = short_path()
     sim = turb.Simulator(p, (16, 16), context=ctx, blur="mean", geometry="paper")
     with pytest.raises(turb.InvalidArgumentError, match="TURB_BLUR_RANDOM"):
         sim.blur_psfs(0, reference=True)

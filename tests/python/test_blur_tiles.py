@@ -14,21 +14,10 @@ import numpy as np
 import pytest
 
 import turb
+from blur_scenes import long_focal, short_path
 from reference import blur_random_reference as rref
 
 ROUND = 1e-5  # float32 rounding of the two sums, relative to max|frame| (measured up to ~5e-7)
-
-
-def _short():
-    """D/r0 = 5, theta0 = 12.7 px (test_blur_random.py): layered screens, the patch layout."""
-    b = turb.Params(cn2=1e-12, distance=20.0, focal_length=0.3, f_number=5.6, pixel_pitch=4e-6, height=4)
-    return b.replace(cn2=1e-12 * (5.0 / b.d_over_r0) ** (5 / 3))
-
-
-def _long_focal():
-    """f = 1 m, f/8, 5 um pixels, 1 km, Cn^2 = 1e-14: D/r0 3.07, f theta_D = 25 px."""
-    return turb.Params(cn2=1e-14, distance=1000.0, focal_length=1.0, f_number=8.0, wavelength=550e-9,
-                       pixel_pitch=5e-6, height=4)
 
 
 WIND = dict(wind=(0.5, 0.0), frame_rate=30.0)
@@ -43,7 +32,7 @@ WIND = dict(wind=(0.5, 0.0), frame_rate=30.0)
     ("long_focal", (31, 64), True),
 ])
 def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
-    p = {"short": _short, "fig10": lambda: turb.preset("fig10"), "long_focal": _long_focal}[scene]()
+    p = {"short": short_path, "fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper", measure_error=False, **(WIND if wind else {}))
     til = turb.Simulator(p, shape, blur="random", blur_convolution="tiles", **kw)
     dct = turb.Simulator(p, shape, blur="random", blur_convolution="direct", **kw)
@@ -90,7 +79,7 @@ def test_cost_model_choice(ctx):
     sum, bit for bit. 384 x 320 RGB with wind (17 x 17 patches, M = 32, 2.8 Gflop direct): the tiles
     (the plan; the frames' equality is the test above). The pooled layout (fig10 without wind): never tiles, and "tiles"
     falls back to the direct sum, reported."""
-    p, shape = _short(), (40, 52)
+    p, shape = short_path(), (40, 52)
     img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
     a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
     b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_convolution="direct")
@@ -117,7 +106,7 @@ def test_cost_model_choice(ctx):
 
 
 def test_bad_input(ctx):
-    p = _short()
+    p = short_path()
     for bad in ("fft", "Tiles", ""):
         with pytest.raises(ValueError, match="blur_convolution"):
             turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_convolution=bad)
