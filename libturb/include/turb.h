@@ -573,6 +573,13 @@ typedef enum turb_blur_phases {
                                    screens stay on the host */
 } turb_blur_phases;
 
+/* What blur = TURB_BLUR_RANDOM renders (docs/blur.md "The breathing field"). */
+typedef enum turb_blur_model {
+    TURB_BLUR_MODEL_PHYSICAL = 0, /* physical patch PSFs from layered pupil phases (default, as before) */
+    TURB_BLUR_MODEL_FIELD = 1     /* the sub-pixel regime's statistically equivalent per-pixel model: the mean
+                                     PSF plus a Gaussian field c(x, t) times its breathing mode psi */
+} turb_blur_model;
+
 typedef struct turb_opts {
     turb_method method;     /* default TURB_METHOD_EXACT */
     double tolerance;       /* target largest covariance error over the image's lags,
@@ -658,6 +665,8 @@ typedef struct turb_opts {
     const double *flow_layers;
     /* blur = TURB_BLUR_RANDOM: where the phases are made, TURB_BLUR_PHASES_AUTO (default) by device type. */
     turb_blur_phases blur_phases;
+    /* blur = TURB_BLUR_RANDOM: TURB_BLUR_MODEL_PHYSICAL (default) or the breathing field. */
+    turb_blur_model blur_model;
 } turb_opts;
 
 TURB_API void turb_opts_default(turb_opts *opts);
@@ -871,6 +880,21 @@ typedef struct turb_blur_info {
      * from them is at most this times the image's rms (Parseval). 0: none left out */
     double dropped_otf;
     turb_psf_scales scales;   /* the planner's spatial scales of the short-exposure PSF (psf_scales.c) */
+    turb_blur_model model;    /* blur random: which model renders it (TURB_BLUR_MODEL_FIELD: field below) */
+    /* blur random with TURB_BLUR_MODEL_FIELD (blur_field.c): K(x, t) = Kbar + c(x, t) psi,
+     * psi's OTF T ln(T / diffraction) (the residual's structure function scaled by 1 + c),
+     * c = sum_j sqrt(share_j) g_j(x - drift_j t) */
+    struct {
+        int layers;              /* layers j of c (the flow's cut of the path) */
+        int radius;              /* the layers' kernels' radius [px] */
+        int grid_height, grid_width; /* the field's FFT grid */
+        double sigma;            /* standard deviation of c */
+        double gain;             /* (sum psi g) / (sum Kbar g): a pixel's sharpness changes by gain c */
+        double corr[3];          /* design correlation of c at 1, 2, 4 px along x */
+        double corr_frame;       /* design correlation of c one frame later, same pixel (without wind
+                                    0: c is redrawn) */
+        double kernel_mass;      /* the worst layer's kernel energy beyond the radius (left out) */
+    } field;
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);
 /* The planner's blur choice for a scene without making a plan (no device): fills blur,
@@ -927,6 +951,10 @@ TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_
  * Any output may be NULL. */
 TURB_API turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t index, int raw,
                                                   float *psfs, float *phases, float *pupil);
+/* blur random with opts.blur_model = TURB_BLUR_MODEL_FIELD: the breathing field c of frame `index`
+ * under `seed` (height x width float32, a pure function of both; the frame's pixel PSF is
+ * Kbar + c psi, turb_blur_info.field). TURB_ERR_INVALID_ARG for other plans. */
+TURB_API turb_status turb_plan_blur_field(turb_plan *plan, uint64_t seed, int64_t index, float *out);
 /* The host's double-precision PSFs of frame `index` under `seed` (patches x M x M, laid out as
  * turb_plan_blur_random_sample's): the reference that the render's float32 PSFs, made on the device
  * from the same phases, are tested against (docs/blur.md "blur = random"). */

@@ -480,7 +480,8 @@ class Plan {
          int refine_cells, int refine_sub, bool measure_error, bool profile, int blur, int geometry,
          py::object wind, double frame_rate, int n_layers, double boiling, size_t max_memory, py::object sensor,
          py::object wavelengths, double exposure, double exposure_step, int near_object,
-         double blur_basis_tolerance, int blur_convolution, py::object flow_layers, int blur_phases)
+         double blur_basis_tolerance, int blur_convolution, py::object flow_layers, int blur_phases,
+         int blur_model)
         : ctx_ref_(py::cast(&ctx))
     {
         std::vector<double> storage;
@@ -501,6 +502,7 @@ class Plan {
         o.blur_basis_tolerance = blur_basis_tolerance;
         o.blur_convolution = (turb_blur_convolution)blur_convolution;
         o.blur_phases = (turb_blur_phases)blur_phases;
+        o.blur_model = (turb_blur_model)blur_model;
         o.max_memory = max_memory;
         std::vector<double> w; // frozen flow: (n, 3) samples (xi, vx, vy), validated in C
         if (!wind.is_none()) {
@@ -766,7 +768,20 @@ class Plan {
         d["dropped_otf"] = blur_.dropped_otf;
         d["optics"] = optics_dict(blur_.optics);
         d["scales"] = psf_scales_dict(blur_.scales);
-        if (blur_.blur == TURB_BLUR_RANDOM) d["random"] = blur_random_info();
+        d["model"] = blur_.model == TURB_BLUR_MODEL_FIELD ? "field" : "physical";
+        if (blur_.blur == TURB_BLUR_RANDOM && blur_.model == TURB_BLUR_MODEL_FIELD) {
+            py::dict f; // the breathing field (blur_field.c)
+            f["layers"] = blur_.field.layers;
+            f["radius"] = blur_.field.radius;
+            f["grid"] = py::make_tuple(blur_.field.grid_height, blur_.field.grid_width);
+            f["sigma"] = blur_.field.sigma;
+            f["gain"] = blur_.field.gain;
+            f["corr"] = py::make_tuple(blur_.field.corr[0], blur_.field.corr[1], blur_.field.corr[2]);
+            f["corr_frame"] = blur_.field.corr_frame;
+            f["kernel_mass"] = blur_.field.kernel_mass;
+            d["field"] = f;
+        } else if (blur_.blur == TURB_BLUR_RANDOM)
+            d["random"] = blur_random_info();
         return d;
     }
     // blur random (blur_random.c): the patch grid, support and pupil sampling
@@ -802,6 +817,20 @@ class Plan {
         d["last_convolution"] = conv(r.last_convolution);
         d["tiles_grid"] = py::make_tuple(r.tiles_grid_y, r.tiles_grid_x);
         return d;
+    }
+    // the breathing field c [H, W] of frame (seed, index) (blur_field.c)
+    py::array_t<float> blur_field(uint64_t seed, int64_t index)
+    {
+        py::array_t<float> out({(py::ssize_t)info_.height, (py::ssize_t)info_.width});
+        float *o = out.mutable_data();
+        turb_status st;
+        Lease lease(*this);
+        {
+            py::gil_scoped_release nogil;
+            st = turb_plan_blur_field(lease.plan, seed, index, o);
+        }
+        check(st);
+        return out;
     }
     // (psfs [py, px, M, M], phases [py, px, B, B], pupil [B, B]) of frame (seed, index)
     py::tuple blur_random_sample(uint64_t seed, int64_t index, bool raw, bool want_psfs, bool want_phases,
@@ -1166,7 +1195,7 @@ PYBIND11_MODULE(_turb, m)
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
                       py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int,
-                      py::object, int>(),
+                      py::object, int, int>(),
              py::arg("ctx"), py::arg("params"), py::arg("height"), py::arg("width"), py::arg("method"),
              py::arg("tolerance"), py::arg("grid_factor"), py::arg("refine_cells"), py::arg("refine_sub"),
              py::arg("measure_error"), py::arg("profile"), py::arg("blur") = (int)TURB_BLUR_NONE,
@@ -1175,13 +1204,14 @@ PYBIND11_MODULE(_turb, m)
              py::arg("max_memory") = (size_t)0, py::arg("sensor") = py::none(), py::arg("wavelengths") = py::none(),
              py::arg("exposure") = 0.0, py::arg("exposure_step") = 0.0, py::arg("near_object") = 0,
              py::arg("blur_basis_tolerance") = 0.0, py::arg("blur_convolution") = 0, py::arg("flow_layers") = py::none(),
-             py::arg("blur_phases") = 0)
+             py::arg("blur_phases") = 0, py::arg("blur_model") = 0)
         .def("flow_layers", &Plan::flow_layers)
         .def("space_time", &Plan::space_time, py::arg("lag_x"), py::arg("lag_y"), py::arg("dt"),
              py::arg("realised") = true)
         .def("stream", &Plan::stream, py::arg("seed"), py::arg("start"), py::arg("count"), py::arg("image"),
              py::arg("method"), py::arg("sink"))
         .def_property_readonly("blur_info", &Plan::blur_info)
+        .def("blur_field", &Plan::blur_field, py::arg("seed"), py::arg("index"))
         .def("blur_random_sample", &Plan::blur_random_sample, py::arg("seed"), py::arg("index"), py::arg("raw"),
              py::arg("psfs"), py::arg("phases"), py::arg("reference") = false)
         .def("field", &Plan::field, py::arg("seed"), py::arg("index"))

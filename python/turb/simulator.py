@@ -308,6 +308,15 @@ class Simulator:
         devices, by the host's threads on a CPU device (faster there); ``"device"``: kernels
         wherever the phase model allows (independent patch screens; layered screens stay on
         the host); ``"host"``: the host's double path.
+    blur_model : {"physical", "field"}, optional
+        ``blur="random"`` only (docs/blur.md, "The breathing field"). ``"physical"`` (default):
+        patch PSFs from layered pupil phases. ``"field"``: the sub-pixel regime's statistically
+        equivalent per-pixel model, the mean PSF plus a Gaussian field ``c(x, t)`` times the
+        mean PSF's breathing mode (its residual structure function scaled by ``1 + c``), the
+        variance set by the planner's pixel sharpness CV, the correlation by its layer model,
+        drifting with the flow's layers under ``wind`` (``boiling`` must be 0). Meant for
+        scenes whose ``blur_info["scales"]["pixel_decorrelation_px"]`` is about 2 px or less
+        (fig10/11/12); ``blur_info["field"]`` reports the design.
 
     Attributes
     ----------
@@ -353,7 +362,8 @@ class Simulator:
                  exposure: float = 0.0, exposure_step: float = 0.0, depth: Any = None,
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
                  depth_noise: str = "joint", near_object: str = "geometric", depth_weights: str | None = None,
-                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto", blur_phases: str = "auto"):
+                 blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto", blur_phases: str = "auto",
+                 blur_model: str = "physical"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -376,6 +386,7 @@ class Simulator:
                              "or in (0, 0.5]")
         conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1, "direct": 2, "tiles": 3})
         phase_code = _choice("blur_phases", blur_phases, {"auto": 0, "host": 1, "device": 2})
+        model_code = _choice("blur_model", blur_model, {"physical": 0, "field": 1})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)
@@ -409,7 +420,7 @@ class Simulator:
                                 None if self.wavelengths is None else list(self.wavelengths), *expo, near_code,
                                 float(blur_basis_tolerance), conv_code,
                                 getattr(self, "_flow_layers", None),  # prescribed layers (depth_flow.py)
-                                phase_code)
+                                phase_code, model_code)
         self.info = self._plan.info
         self.geometry = geometry
         self.wind = None if flow[0] is None else flow[0].copy()
@@ -531,6 +542,24 @@ class Simulator:
         if phases:
             out["phases"] = b
         return out
+
+    def blur_field(self, index: int, seed: int | None = None) -> np.ndarray:
+        """The breathing field ``c`` of frame ``index`` (``blur="random", blur_model="field"`` only).
+
+        Parameters
+        ----------
+        index : int
+            Frame index, >= 0 (the field :meth:`render` uses for that frame).
+        seed : int, optional
+            Overrides the simulator's seed.
+
+        Returns
+        -------
+        numpy.ndarray
+            float32 (height, width): pixel ``x``'s PSF in that frame is ``Kbar + c[x] psi``.
+        """
+        seed = self._seed if seed is None else _seed(seed)
+        return self._live().blur_field(seed, _index(index))
 
     @property
     def covariance_error(self):

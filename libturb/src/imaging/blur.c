@@ -23,6 +23,7 @@
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur.h"
 #include "imaging/blur_random.h"
+#include "imaging/blur_field.h"
 #include "physics/psf_scales.h"
 
 #include <stdio.h>
@@ -72,6 +73,11 @@ struct turb__blur {
     float *dct_table[BLUR_MAX_WAVELENGTHS];
     int band_x; /* columns kx < band_x are filtered, the rest left out (BLUR_BAND_CUT) */
     turb__blur_random *rnd; /* blur random (blur_random.c) */
+    /* blur random with TURB_BLUR_MODEL_FIELD (blur_field.c): psi's tables beside Kbar's, a frame copy */
+    turb__blur_field *field;
+    float *psi_table;
+    cl_mem otf_psi, copy;
+    size_t copy_bytes;
     char report[2048];
 };
 
@@ -161,6 +167,10 @@ void turb__blur_destroy(turb__blur *b)
 {
     if (!b) return;
     turb__blur_random_destroy(b->rnd);
+    turb__blur_field_destroy(b->field);
+    free(b->psi_table);
+    if (b->otf_psi) clReleaseMemObject(b->otf_psi);
+    if (b->copy) clReleaseMemObject(b->copy);
     turb__fft_destroy(b->fft);
     turb__fft_dct_destroy(b->dct);
     for (int i = 0; i < BLUR_MAX_WAVELENGTHS; ++i) free(b->dct_table[i]);
@@ -198,8 +208,19 @@ static void cheap_grid(turb_context *ctx, int ny, int nx, int *My, int *Mx)
         }
 }
 
-/* The OTF of params p (optics o) tabulated on the blur grid, uploaded into *out. */
-static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_optics *o, cl_mem *out)
+/* The mean PSF's OTF T at (nx, ny), or with psi its breathing mode's (blur_field.c). */
+static double otf_value(const turb_params *p, const turb_optics *o, double nx, double ny, int psi)
+{
+    double T, d;
+    turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
+    if (!psi) return T;
+    turb__mtf_eval(p, o, TURB_MTF_DIFFRACTION, TURB_ATM_KOLMOGOROV, nx, ny, &d);
+    return turb__blur_field_psi(T, d);
+}
+
+/* The OTF of params p (optics o) tabulated on the blur grid, uploaded into *out (psi: the
+ * breathing mode's, blur_field.c). */
+static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_optics *o, cl_mem *out, int psi)
 {
     size_t cells = (size_t)b->Mx * b->My;
     float *t = malloc(cells * sizeof(float));
@@ -207,12 +228,11 @@ static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_op
     for (int iy = 0; iy < b->My; ++iy) {
         double ny = (double)turb__wrap(iy, b->My) / b->My;
         for (int ix = 0; ix < b->Mx; ++ix) {
-            double T, nx = (double)turb__wrap(ix, b->Mx) / b->Mx;
-            turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
+            double nx = (double)turb__wrap(ix, b->Mx) / b->Mx, T = otf_value(p, o, nx, ny, psi);
             /* below 1e-10 the factor is invisible in float32 frames (DC = 1); zero it so that
              * the inverse FFT meets no tiny values on its way to denormals. 1/N: the
              * normalisation of the unnormalised inverse transforms. */
-            t[(size_t)iy * b->Mx + ix] = T < 1e-10 ? 0.0f : (float)(T / ((double)b->Mx * b->My));
+            t[(size_t)iy * b->Mx + ix] = fabs(T) < 1e-10 ? 0.0f : (float)(T / ((double)b->Mx * b->My));
         }
     }
     cl_int err;
@@ -224,16 +244,15 @@ static turb_status otf_upload(turb__blur *b, const turb_params *p, const turb_op
 /* The DCT path's factors (fft.h, turb__fft_dct): T(kx / 2W, ky / 2H) / (4 H W) at
  * [kx * H + ky], the OTF at the frequencies of the full mirror's 2H x 2W grid (DCT index k is
  * the grid's frequency k / 2n; T is even). */
-static turb_status dct_table(const turb__blur *b, const turb_params *p, const turb_optics *o, float **out)
+static turb_status dct_table(const turb__blur *b, const turb_params *p, const turb_optics *o, float **out, int psi)
 {
     float *t = malloc((size_t)b->W * b->H * sizeof(float));
     if (!t) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur OTF)");
     double norm = 4.0 * b->W * b->H;
     for (int ix = 0; ix < b->W; ++ix)
         for (int iy = 0; iy < b->H; ++iy) {
-            double T;
-            turb__mtf_eval(p, o, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, ix / (2.0 * b->W), iy / (2.0 * b->H), &T);
-            t[(size_t)ix * b->H + iy] = T < 1e-10 ? 0.0f : (float)(T / norm); /* as otf_upload */
+            double T = otf_value(p, o, ix / (2.0 * b->W), iy / (2.0 * b->H), psi);
+            t[(size_t)ix * b->H + iy] = fabs(T) < 1e-10 ? 0.0f : (float)(T / norm); /* as otf_upload */
         }
     *out = t;
     return TURB_OK;
@@ -273,10 +292,12 @@ static turb_status blur_upload(turb__blur *b, const turb_params *p)
     cl_int err;
     turb_status st;
     if (b->n_bands == 0) {
-        if ((st = otf_upload(b, p, &b->info.optics, &b->otf)) != TURB_OK) return st;
+        if ((st = otf_upload(b, p, &b->info.optics, &b->otf, 0)) != TURB_OK) return st;
+        if (b->info.model == TURB_BLUR_MODEL_FIELD && (st = otf_upload(b, p, &b->info.optics, &b->otf_psi, 1)) != TURB_OK)
+            return st;
     } else {
         for (int i = 0; i < b->n_bands; ++i)
-            if ((st = otf_upload(b, &b->band_params[i], &b->band_optics[i], &b->otf_c[i])) != TURB_OK) return st;
+            if ((st = otf_upload(b, &b->band_params[i], &b->band_optics[i], &b->otf_c[i], 0)) != TURB_OK) return st;
     }
     b->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, cells * 2 * sizeof(float), NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur grid)");
@@ -388,6 +409,22 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     return TURB_OK;
 }
 
+/* blur random with TURB_BLUR_MODEL_FIELD: the mean blur's grid is made (report in b->report); add
+ * the field and say so. */
+static turb_status field_finish(turb__blur *b, const turb_params *p, const turb_opts *o, const char *head,
+                                const char *why)
+{
+    char rep[768], conv[1024];
+    turb_status st = turb__blur_field_create(b->ctx, p, &b->info.optics, o, b->H, b->W, &b->info, &b->field, rep,
+                                             sizeof rep);
+    if (st != TURB_OK) return st;
+    /* the mean blur's sentence, from its path's description on */
+    const char *path = strstr(b->report, "diffraction ");
+    snprintf(conv, sizeof conv, "%s", path ? path + strlen("diffraction ") : "");
+    snprintf(b->report, sizeof b->report, "%.300s; blur random (%.300s): %.700s; Kbar and psi convolved %.600s", head, why, rep, conv);
+    return TURB_OK;
+}
+
 static void append_colour(turb__blur *b)
 {
     for (int c = 0; c < b->n_channels; ++c) { /* colour */
@@ -434,7 +471,9 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         *out = b;
         return TURB_OK;
     }
-    if (b->info.blur == TURB_BLUR_RANDOM) {
+    int field = b->info.blur == TURB_BLUR_RANDOM && o->blur_model == TURB_BLUR_MODEL_FIELD;
+    if (field) b->info.model = TURB_BLUR_MODEL_FIELD;
+    if (b->info.blur == TURB_BLUR_RANDOM && !field) {
         char rep[1024];
         st = turb__blur_random_create(ctx, &p, op, o, height, width, &b->rnd, rep, sizeof rep);
         if (st == TURB_OK) {
@@ -461,13 +500,15 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         b->info.pad_x = width / 2, b->info.pad_y = height / 2;
         b->info.tail_mass = 0;
         for (int j = 0; j < (b->n_bands ? b->n_bands : 1) && st == TURB_OK; ++j)
-            st = b->n_bands ? dct_table(b, &b->band_params[j], &b->band_optics[j], &b->dct_table[j])
-                            : dct_table(b, &p, op, &b->dct_table[0]);
+            st = b->n_bands ? dct_table(b, &b->band_params[j], &b->band_optics[j], &b->dct_table[j], 0)
+                            : dct_table(b, &p, op, &b->dct_table[0], 0);
+        if (st == TURB_OK && field) st = dct_table(b, &p, op, &b->psi_table, 1);
         if (st != TURB_OK) {
             turb__blur_destroy(b);
             return st;
         }
         band_limit(b);
+        if (field) b->band_x = turb__blur_field_band(b->psi_table, b->W, b->H, b->band_x, BLUR_BAND_CUT / (4.0 * b->W * b->H));
         snprintf(b->report, sizeof b->report,
                  "%s; blur mean short-exposure PSF (%s): OTF min(1, LE/tilt jitter) x diffraction on the full "
                  "half-sample mirror (%dx%d periodic grid, by %dx%d DCTs; nothing wraps)",
@@ -479,6 +520,10 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
                      width - 1, width, b->info.dropped_otf, BLUR_BAND_CUT);
         }
         append_colour(b);
+        if (field && (st = field_finish(b, &p, o, head, why)) != TURB_OK) {
+            turb__blur_destroy(b);
+            return st;
+        }
         *out = b;
         return TURB_OK;
     }
@@ -531,6 +576,10 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
              head, why, b->My, b->Mx, b->info.pad_y, b->info.pad_x, Py, Px, ty, tx,
              (2 * Py >= height || 2 * Px >= width) ? "; full mirror where the PSF is wider than half the image" : "");
     append_colour(b);
+    if (field && (st = field_finish(b, &p, o, head, why)) != TURB_OK) {
+        turb__blur_destroy(b);
+        return st;
+    }
     *out = b;
     return TURB_OK;
 }
@@ -541,10 +590,33 @@ const turb_blur_info *turb__blur_info(const turb__blur *b) { return b ? &b->info
 
 /* ------------------------------------------------------------------ frames */
 
+static turb_status mean_filter(turb__blur *b, cl_mem frame, int channels, int psi);
+
 turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels)
 {
     if (!b || b->info.blur == TURB_BLUR_NONE) return TURB_OK;
     if (b->rnd) return turb__blur_random_enqueue(b->rnd, seed, index, frame, channels);
+    if (b->field) {
+        size_t bytes = (size_t)b->W * b->H * channels * sizeof(float);
+        cl_int err = CL_SUCCESS;
+        if (bytes > b->copy_bytes) {
+            if (b->copy) clReleaseMemObject(b->copy);
+            b->copy = turb__create_buffer(b->ctx->context, CL_MEM_READ_WRITE, bytes, NULL, &err);
+            b->copy_bytes = err == CL_SUCCESS ? bytes : 0;
+            if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (blur field copy)");
+        }
+        if ((err = clEnqueueCopyBuffer(b->ctx->queue, frame, b->copy, 0, 0, bytes, 0, NULL, NULL)) != CL_SUCCESS)
+            return turb__cl_fail(err, "clEnqueueCopyBuffer (blur field)");
+        turb_status st = mean_filter(b, frame, channels, 0);
+        if (st == TURB_OK) st = mean_filter(b, b->copy, channels, 1);
+        return st == TURB_OK ? turb__blur_field_enqueue(b->field, seed, index, frame, b->copy, channels) : st;
+    }
+    return mean_filter(b, frame, channels, 0);
+}
+
+/* The mean blur (psi: the breathing mode's filter) of frame in place. */
+static turb_status mean_filter(turb__blur *b, cl_mem frame, int channels, int psi)
+{
     cl_command_queue q = b->ctx->queue;
     cl_uint W = (cl_uint)b->W, H = (cl_uint)b->H, Mx = (cl_uint)b->Mx, My = (cl_uint)b->My, C = (cl_uint)channels;
     cl_uint n = (cl_uint)((size_t)b->Mx * b->My);
@@ -555,7 +627,7 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
                           b->n_channels);
     if (b->dct) {
         const float *tables[16];
-        for (cl_uint c = 0; c < C; ++c) tables[c] = b->dct_table[b->n_bands ? b->band[c] : 0];
+        for (cl_uint c = 0; c < C; ++c) tables[c] = psi ? b->psi_table : b->dct_table[b->n_bands ? b->band[c] : 0];
         return turb__fft_dct_enqueue(b->dct, frame, channels, tables, b->band_x);
     }
     /* Pairs of channels share one complex transform when they share an OTF (one OTF: 0+1,
@@ -571,7 +643,7 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
                 if (!(done & (1u << c)) && b->band[c] == b->band[c0]) c1 = c;
         done |= 1u << c0;
         if (c1 < C) done |= 1u << c1;
-        cl_mem otf = b->n_bands ? b->otf_c[b->band[c0]] : b->otf;
+        cl_mem otf = psi ? b->otf_psi : b->n_bands ? b->otf_c[b->band[c0]] : b->otf;
         if ((st = TURB_LAUNCH(q, b->k_pad, 2, gpad, TURB_ARG(W), TURB_ARG(H), TURB_ARG(Mx), TURB_ARG(My), TURB_ARG(C),
                               TURB_ARG(c0), TURB_ARG(c1), TURB_ARG(frame), TURB_ARG(b->grid))) ||
             (st = turb__fft_enqueue_backward(b->fft, b->grid)) ||
@@ -600,9 +672,23 @@ turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *
 
 turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }
 
+turb_status turb__blur_field_sample_of(turb__blur *b, uint64_t seed, int64_t index, float *out)
+{
+    if (!b || !b->field)
+        return turb__fail(TURB_ERR_INVALID_ARG, "plan: its blur is not TURB_BLUR_RANDOM with opts.blur_model = "
+                          "TURB_BLUR_MODEL_FIELD; the breathing field exists only there");
+    return turb__blur_field_sample(b->field, seed, index, out);
+}
+
 size_t turb__blur_device_cells(const turb__blur *b)
 {
-    if (!b || b->info.blur != TURB_BLUR_MEAN) return 0;
+    if (!b || (b->info.blur != TURB_BLUR_MEAN && !b->field)) return 0;
+    /* the breathing field: its pairs of noise grids, spectrum and layer tables (8, 8, 4 bytes a cell) */
+    size_t fcells = b->field ? (size_t)b->info.field.grid_width * b->info.field.grid_height *
+                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) + 8 + 4 * b->info.field.layers) / 12
+                             : 0;
+    if (b->field && b->dct) return fcells + (size_t)b->W * b->H;
+    if (b->field) return fcells + (size_t)b->Mx * b->My;
     /* the DCT path (CPU devices, whose buffers are host memory): its host tables, 4 bytes per
      * pixel and band, as cells of 12 bytes, at least the planner's floor of H x W cells (the
      * scratch, a few column blocks per thread, is below a cell per pixel) */

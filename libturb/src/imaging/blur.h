@@ -22,6 +22,9 @@ void turb__blur_destroy(turb__blur *b);
 turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels);
 /* The random blur's state (NULL unless the plan's blur is random). */
 struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
+/* blur random with TURB_BLUR_MODEL_FIELD: the field c of frame index (height x width); INVALID_ARG
+ * for other plans. */
+turb_status turb__blur_field_sample_of(turb__blur *b, uint64_t seed, int64_t index, float *out);
 /* Cells of the mean blur's device grid (12 bytes each with its OTF; plan_memory.c): 0 for
  * none and random; H x W for the DCT path (its host tables and scratch, at the floor). */
 size_t turb__blur_device_cells(const turb__blur *b);

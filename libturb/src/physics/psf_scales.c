@@ -167,6 +167,29 @@ turb_status turb__psf_scales(const turb_params *p, const turb_optics *op, turb_p
     return TURB_OK;
 }
 
+double turb__psf_kappa(const turb_optics *op) { return K_SCALE * sqrt(op->d_over_r0); }
+
+void turb__psf_cells_box(const turb_params *p, const turb_optics *op, double dx, double dy, double *xi, double *c)
+{
+    /* c_box split over the path's cells (weights normalised over the path) */
+    double D = p->focal_length / p->f_number, fp = D / p->distance * p->focal_length / p->pixel_pitch;
+    double scale = K_SCALE * sqrt(op->d_over_r0) / fp, ws = 0, wsum = 0, w[N_XI];
+    for (int i = 0; i < N_XI; ++i) {
+        xi[i] = (i + 0.5) / N_XI, c[i] = 0;
+        w[i] = turb__cn2_at(p, xi[i]) * pow(1 - xi[i], 5.0 / 3.0), ws += w[i];
+    }
+    for (int k = -(N_BOX - 1); k < N_BOX; ++k)
+        for (int l = -(N_BOX - 1); l < N_BOX; ++l) {
+            double wt = (double)(N_BOX - abs(k)) * (N_BOX - abs(l)), r = hypot(dx + (double)k / N_BOX, dy + (double)l / N_BOX);
+            for (int i = 0; i < N_XI; ++i) {
+                double a = overlap(scale * r * xi[i] / (1 - xi[i]));
+                c[i] += wt * a * a;
+            }
+            wsum += wt;
+        }
+    for (int i = 0; i < N_XI; ++i) c[i] = ws > 0 ? c[i] * w[i] / ws / wsum : 0;
+}
+
 double turb__blend_half_cells(void)
 {
     /* The normalised bilinear blend of i.i.d. node values v_i (psf_scales.h): along one axis,

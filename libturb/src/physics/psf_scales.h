@@ -17,4 +17,12 @@ double turb__blend_half_cells(void);
 /* Cn^2 at xi: the constant, or the piecewise-linear profile over [0, 1]. */
 double turb__cn2_at(const turb_params *p, double xi);
 
+/* kappa = K_SCALE sqrt(D / r0): the footprint scale of the sharpness correlation (psf_scales.c). */
+double turb__psf_kappa(const turb_optics *op);
+/* The box-averaged correlation of pixel-wide sources split over the path's cells: c[i] = w_i
+ * <A_i(|d + a - b|)^2>_box for the cell at xi[i] (w normalised over the path; PSF_SCALES_CELLS
+ * cells), at the separation d = (dx, dy) px. Summed over the cells it is c_box(d); summed over
+ * a cut of the path at 0, the cut's share of a pixel's sharpness variance. */
+#define PSF_SCALES_CELLS 128
+void turb__psf_cells_box(const turb_params *p, const turb_optics *op, double dx, double dy, double *xi, double *c);
 #endif

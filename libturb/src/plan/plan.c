@@ -60,6 +60,10 @@ static turb_status check_opts(const turb_opts *o)
                           "TURB_BLUR_CONVOLUTION_BASIS (1), TURB_BLUR_CONVOLUTION_DIRECT (2) or "
                           "TURB_BLUR_CONVOLUTION_TILES (3)",
                           (int)o->blur_convolution);
+    if (o->blur_model != TURB_BLUR_MODEL_PHYSICAL && o->blur_model != TURB_BLUR_MODEL_FIELD)
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "opts.blur_model = %d: must be TURB_BLUR_MODEL_PHYSICAL (0) or TURB_BLUR_MODEL_FIELD (1)",
+                          (int)o->blur_model);
     if (o->blur_phases != TURB_BLUR_PHASES_AUTO && o->blur_phases != TURB_BLUR_PHASES_HOST &&
         o->blur_phases != TURB_BLUR_PHASES_DEVICE)
         return turb__fail(TURB_ERR_INVALID_ARG,
@@ -535,6 +539,17 @@ turb_status turb_plan_blur_random_sample(turb_plan *plan, uint64_t seed, int64_t
     if ((st = random_of_plan(plan, &r)) != TURB_OK) return st;
     pthread_mutex_lock(&plan->lock);
     st = turb__blur_random_sample(r, seed, index, raw, psfs, phases, pupil);
+    pthread_mutex_unlock(&plan->lock);
+    return st;
+}
+
+turb_status turb_plan_blur_field(turb_plan *plan, uint64_t seed, int64_t index, float *out)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(plan, "plan")) != TURB_OK || (st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
+    pthread_mutex_lock(&plan->lock);
+    st = turb__blur_field_sample_of(plan->blur, seed, index, out);
     pthread_mutex_unlock(&plan->lock);
     return st;
 }

@@ -1,0 +1,85 @@
+/* blur = random, model "field" (libturb/src/imaging/blur_field.c; docs/blur.md "The breathing
+ * field"): the Gaussian field c(x, t) = sum_j a_j g_j(x - s_j t) on a Gy x Gx grid and the frame
+ * out = Kbar * I + c (psi * I).
+ *
+ * g_j = h_j * n_j: n_j white Gaussian noise keyed by (seed, layer j, epoch, lattice position X) in
+ * Philox4x32-10 (Salmon et al., SC'11; the generator of noise.cl), so that a layer's field is one
+ * infinite frozen field of its own frame. Grid cell n holds n_j(n + m_j), m_j = floor(-s_j t); two
+ * layers share one complex grid (real, imaginary part), one forward FFT per pair. In frequency the
+ * two are taken apart by Hermitian symmetry, filtered by their kernels' real, even transforms H_j,
+ * moved by the remaining fraction f_j = -s_j t - m_j with the bilinear factor (1 - f) + f e^{2 pi i k / G}
+ * per axis, and summed into one spectrum, whose backward FFT is c (real part). */
+
+static uint4 philox(uint4 c, uint k0, uint k1)
+{
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
+        uint hi0 = mul_hi(0xD2511F53u, c.x), lo0 = 0xD2511F53u * c.x;
+        uint hi1 = mul_hi(0xCD9E8D57u, c.z), lo1 = 0xCD9E8D57u * c.z;
+        c = (uint4)(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
+    }
+    return c;
+}
+
+/* The Box-Muller normal (cosine branch) of the block's first pair of words; u in (0, 1) exact in float. */
+static float normal_of(uint4 c)
+{
+    float u1 = (float)(c.x >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(c.y >> 8) * 0x1p-24f + 0x1p-25f;
+    return sqrt(-2.0f * log(u1)) * cos(6.28318530717958648f * u2);
+}
+
+/* grid[q][n] = n_{2q}(n + m_{2q}) + i n_{2q+1}(n + m_{2q+1}); m (x, y per layer) as int2, c2 the epoch's
+ * low word, c3 (epoch's high word << 8) ^ tag, layer in the counter's last byte. */
+__kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uint c2, uint c3,
+                               __global const int2 *m, __global float2 *grid)
+{
+    int x = get_global_id(0), y = get_global_id(1), q = get_global_id(2);
+    if (x >= gx || y >= gy) return;
+    float2 v = (float2)(0.0f, 0.0f);
+    for (int part = 0; part < 2; ++part) {
+        int j = 2 * q + part;
+        if (j >= layers) break;
+        int2 o = m[j];
+        uint4 c = philox((uint4)((uint)(x + o.x), (uint)(y + o.y), c2, c3 ^ (uint)j), k0, k1);
+        float g = normal_of(c);
+        if (part) v.y = g;
+        else v.x = g;
+    }
+    grid[((size_t)q * gy + y) * gx + x] = v;
+}
+
+/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum taken apart from its
+ * pair's: A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part);
+ * b_j(k) = bx_j(kx) by_j(ky) (complex, host tables per frame); amp_j includes 1 / (Gx Gy). */
+__kernel void blur_field_spectrum(int gx, int gy, int layers, __global const float2 *grid,
+                                  __global const float *H, __global const float2 *bx, __global const float2 *by,
+                                  __global const float *amp, __global float2 *spec)
+{
+    int x = get_global_id(0), y = get_global_id(1);
+    if (x >= gx || y >= gy) return;
+    int xm = x ? gx - x : 0, ym = y ? gy - y : 0;
+    size_t cells = (size_t)gx * gy, i = (size_t)y * gx + x, im = (size_t)ym * gx + xm;
+    float2 acc = (float2)(0.0f, 0.0f);
+    for (int j = 0; j < layers; ++j) {
+        int q = j >> 1;
+        float2 z = grid[q * cells + i], zm = grid[q * cells + im];
+        zm.y = -zm.y; /* conj Z(-k) */
+        float2 X = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
+        float2 b1 = bx[(size_t)j * gx + x], b2 = by[(size_t)j * gy + y];
+        float2 b = (float2)(b1.x * b2.x - b1.y * b2.y, b1.x * b2.y + b1.y * b2.x);
+        float s = amp[j] * H[j * cells + i];
+        acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
+    }
+    spec[i] = acc;
+}
+
+/* out(y, x, ch) = mean(y, x, ch) + c(y + r, x + r) psi(y, x, ch): frame = Kbar * I in place, psi = psi * I. */
+__kernel void blur_field_apply(int w, int h, int channels, int gx, int r, __global const float2 *field,
+                               __global const float *psi, __global float *frame)
+{
+    int x = get_global_id(0), y = get_global_id(1);
+    if (x >= w || y >= h) return;
+    float c = field[(size_t)(y + r) * gx + x + r].x;
+    size_t i = ((size_t)y * w + x) * channels;
+    for (int ch = 0; ch < channels; ++ch) frame[i + ch] += c * psi[i + ch];
+}

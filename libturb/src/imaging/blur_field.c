@@ -1,0 +1,417 @@
+/* blur = random, opts.blur_model = TURB_BLUR_MODEL_FIELD: the sub-pixel regime's statistically
+ * equivalent per-pixel model (docs/blur.md "The breathing field").
+ *
+ * Where a pixel's PSF decorrelates within about a pixel (fig10-12: the planner's pixel
+ * decorrelation length 0.8-1.8 px), the PSF of pixel x at frame t is taken as
+ *   K(x, t) = Kbar + c(x, t) psi,
+ * Kbar the mean short-exposure PSF of blur mean (OTF T = exp(l) diff, l = min(0, -D/2 + 2 pi^2
+ * s^2 nu^2) <= 0 the tilt-removed residual's log), psi = dK/de of exp((1 + e) l) diff at e = 0:
+ * OTF T l, the pixel's residual structure function breathing by the factor 1 + c. psi is even and
+ * sums to 0, so out = Kbar * I + c (psi * I): two mirror convolutions (blur.c) and a product.
+ * Frame averages are Kbar's (c has zero mean).
+ *
+ * Variance. A pixel's sharpness (energy within R = lambda / (2 r0) of the centroid, psf_scales.c)
+ * is s = sum K g = sbar + c sum psi g, so Var c = (CV_pix sbar / sum psi g)^2 with the planner's
+ * pixel_sharpness_cv: sigma_c = CV_pix / |gain|, gain = sum psi g / sum Kbar g over the pixel band.
+ *
+ * Correlation. c = sum_j sqrt(share_j) g_j, one g_j per layer of the flow's cut of the path
+ * (turb_layers): g_j has layer j's part of the planner's pixel-box-averaged overlap correlation,
+ * rho_j(d) = <sum_{i in j} w_i A(kappa |d + a - b| t_i / f theta_D)^2>_box / (its value at 0), and
+ * share_j that part's value at 0 over the whole (turb__psf_layer_box), so that sum_j share_j rho_j
+ * is the planner's c_pix. g_j = h_j * n_j, h_j the real, even "square root" of rho_j on the pixel
+ * lattice (the inverse DFT of sqrt(DTFT rho_j), cut to the radius R holding all but
+ * FIELD_KERNEL_CUT of every kernel's energy, renormalised): its covariance is the autocorrelation
+ * of h_j at integer lags, exactly (the design the tests hold the realised field to).
+ *
+ * Time. With wind the field of layer j is frozen in its own frame (noise keyed by lattice
+ * position) and drifts along the flow layer's image shift. The planner's kappa = 1.14 sqrt(D/r0)
+ * sets the spatial scale of the sharpness decorrelation, but a layer moving by v dt shifts each
+ * footprint by v dt / (D (1 - xi)) of its diameter, and the footprint overlap of that shift (kappa
+ * = 1, the plain overlap) is the derived temporal correlation: a rigid drift at the layer's own
+ * image speed would give kappa's overlap in time too (0.05 one frame later at fig10, 0.25 m/s,
+ * against the layered reference's 0.69-0.81). So g_j drifts along the layer's shift at 1/kappa of
+ * its speed, which gives each layer the plain overlap of the layer's displacement in time while
+ * keeping kappa's in space (the space-time cross terms are this model's, not derived). Sub-pixel
+ * positions: bilinear between lattice cells, renormalised to unit variance per frame (the same
+ * fraction for every pixel, so space stays stationary). Without wind c is redrawn per frame.
+ * Boiling is not modelled (refused). */
+#define _POSIX_C_SOURCE 200809L
+#include "imaging/blur_field.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/launch.h"
+#include "fft/fft.h"
+#include "physics/psf_scales.h"
+
+#define FIELD_MAX_LAYERS 16
+#define FIELD_LAG 32           /* rho_j is tabulated for |lag| <= FIELD_LAG px per axis */
+#define FIELD_DESIGN 128       /* the DTFT grid of the kernel design (> 2 FIELD_LAG: no aliasing) */
+#define FIELD_MAX_RADIUS 32    /* kernels are cut at this radius at most */
+#define FIELD_KERNEL_CUT 1e-3  /* kernel energy allowed beyond the radius */
+#define FIELD_TAG 0x426c4669u  /* "BlFi": the field's Philox stream */
+
+struct turb__blur_field {
+    turb_context *ctx;
+    int H, W, R, gx, gy, layers, pairs, wind;
+    double sigma, share[FIELD_MAX_LAYERS], drift[FIELD_MAX_LAYERS][2]; /* drift px/frame (x, y) */
+    double *acf[FIELD_MAX_LAYERS]; /* h_j's autocorrelation at lags |l| <= 1, [(ly + 1) * 3 + lx + 1] */
+    cl_mem grid, spec, H_tab, bx, by, m, amp;
+    float *bx_h, *by_h;
+    turb__fft_many *fwd, *bwd;
+    cl_kernel k_noise, k_spec, k_apply;
+};
+
+double turb__blur_field_psi(double T, double diff)
+{
+    if (!(T > 0) || !(diff > 0)) return 0;
+    double l = log(T / diff);
+    return l < 0 ? T * l : 0;
+}
+
+int turb__blur_field_band(const float *psi, int W, int H, int band_x, double cut)
+{
+    for (int ix = W - 1; ix >= band_x; --ix)
+        for (int iy = 0; iy < H; ++iy)
+            if (fabs(psi[(size_t)ix * H + iy]) >= cut) return ix + 1;
+    return band_x;
+}
+
+static uint64_t splitmix64(uint64_t z)
+{
+    z += 0x9E3779B97F4A7C15ull;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+}
+
+void turb__blur_field_destroy(turb__blur_field *f)
+{
+    if (!f) return;
+    cl_mem mm[] = {f->grid, f->spec, f->H_tab, f->bx, f->by, f->m, f->amp};
+    for (int i = 0; i < 7; ++i)
+        if (mm[i]) clReleaseMemObject(mm[i]);
+    cl_kernel k[] = {f->k_noise, f->k_spec, f->k_apply};
+    for (int i = 0; i < 3; ++i)
+        if (k[i]) clReleaseKernel(k[i]);
+    turb__fft_many_destroy(f->fwd);
+    turb__fft_many_destroy(f->bwd);
+    for (int j = 0; j < FIELD_MAX_LAYERS; ++j) free(f->acf[j]);
+    free(f->bx_h);
+    free(f->by_h);
+    free(f);
+}
+
+/* sum psi g / sum Kbar g over the pixel band |nu_x|, |nu_y| <= 1/2 (64 x 64 frequencies, the
+ * pixel PSF's), g = exp(-|u|^2 / 2 R^2) with R = lambda / (2 r0) px: its transform is
+ * proportional to exp(-2 pi^2 R^2 nu^2). */
+static turb_status gain_of(const turb_params *p, const turb_optics *op, double *gain)
+{
+    double R = 0.5 * op->lambda_over_r0_px, a = 0, b = 0;
+    for (int ky = -32; ky < 32; ++ky)
+        for (int kx = -32; kx < 32; ++kx) {
+            double nx = kx / 64.0, ny = ky / 64.0, T, dif, g = exp(-2 * TURB_PI * TURB_PI * R * R * (nx * nx + ny * ny));
+            turb_status st = turb__mtf_eval(p, op, TURB_MTF_SHORT, TURB_ATM_KOLMOGOROV, nx, ny, &T);
+            if (st == TURB_OK) st = turb__mtf_eval(p, op, TURB_MTF_DIFFRACTION, TURB_ATM_KOLMOGOROV, nx, ny, &dif);
+            if (st != TURB_OK) return st;
+            a += T * g, b += turb__blur_field_psi(T, dif) * g;
+        }
+    *gain = b / a;
+    return TURB_OK;
+}
+
+/* Layer j's kernel h (side 2R + 1 after the cut) from rho on |l| <= FIELD_LAG: sqrt of the DTFT.
+ * full: FIELD_DESIGN^2 real values, centred at 0 (wrapped). */
+static turb_status kernel_of(turb_context *ctx, const double *rho, double *full)
+{
+    int n = FIELD_DESIGN;
+    double *z = calloc((size_t)2 * n * n, sizeof(double));
+    if (!z) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field design)");
+    for (int ly = -FIELD_LAG; ly <= FIELD_LAG; ++ly)
+        for (int lx = -FIELD_LAG; lx <= FIELD_LAG; ++lx)
+            z[2 * (((ly + n) % n) * n + (lx + n) % n)] = rho[abs(ly) * (FIELD_LAG + 1) + abs(lx)];
+    turb_status st = turb__fft2_double(ctx, n, n, 1, z, TURB_FFT_FORWARD);
+    if (st == TURB_OK) {
+        for (int i = 0; i < n * n; ++i) z[2 * i] = sqrt(fmax(0, z[2 * i])), z[2 * i + 1] = 0;
+        st = turb__fft2_double(ctx, n, n, 1, z, TURB_FFT_BACKWARD);
+    }
+    if (st == TURB_OK)
+        for (int i = 0; i < n * n; ++i) full[i] = z[2 * i] / ((double)n * n);
+    free(z);
+    return st;
+}
+
+static double kernel_at(const double *full, int y, int x)
+{
+    int n = FIELD_DESIGN;
+    return full[((y + n) % n) * n + (x + n) % n];
+}
+
+turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, const turb_optics *op,
+                                    const turb_opts *o, int height, int width, turb_blur_info *info,
+                                    turb__blur_field **out, char *rep, size_t nrep)
+{
+    *out = NULL;
+    if (o->wind && o->boiling > 0)
+        return turb__fail(TURB_ERR_UNSUPPORTED, "opts.boiling = %g with opts.blur_model = TURB_BLUR_MODEL_FIELD: the "
+                          "breathing field is frozen in its layers' frames (boiling is not modelled); use 0 or "
+                          "TURB_BLUR_MODEL_PHYSICAL", o->boiling);
+    if (!isfinite(op->r0) || !(op->d_over_r0 > 0))
+        return turb__fail(TURB_ERR_UNSUPPORTED, "opts.blur_model = TURB_BLUR_MODEL_FIELD with Cn^2 = 0: no turbulence "
+                          "to breathe; use TURB_BLUR_MODEL_PHYSICAL or blur mean");
+    int n = o->n_layers ? o->n_layers : 4;
+    if (n < 1 || n > FIELD_MAX_LAYERS)
+        return turb__fail(TURB_ERR_INVALID_ARG, "n_layers = %d with opts.blur_model = TURB_BLUR_MODEL_FIELD: must be "
+                          "in 1..%d", n, FIELD_MAX_LAYERS);
+    turb_layer L[FIELD_MAX_LAYERS];
+    double still[3] = {0, 0, 0};
+    turb_status st = o->wind ? turb_layers(p, o->geometry, n, o->wind, o->n_wind, o->frame_rate, L)
+                             : turb_layers(p, o->geometry, n, still, 1, 30, L);
+    if (st != TURB_OK) return st;
+    turb__blur_field *f = calloc(1, sizeof *f);
+    if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field)");
+    f->ctx = ctx, f->H = height, f->W = width, f->layers = n, f->pairs = (n + 1) / 2, f->wind = o->wind != NULL;
+    double gain;
+    if ((st = gain_of(p, op, &gain)) != TURB_OK) goto fail;
+    f->sigma = fabs(gain) > 0 ? info->scales.pixel_sharpness_cv / fabs(gain) : 0;
+    double kappa = turb__psf_kappa(op);
+    /* rho_j on the lags, shares */
+    int nl = FIELD_LAG + 1;
+    double *rho = malloc(sizeof(double) * nl * nl * n), *full = malloc(sizeof(double) * FIELD_DESIGN * FIELD_DESIGN * n);
+    if (!rho || !full) {
+        free(rho), free(full);
+        st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field design)");
+        goto fail;
+    }
+    double tot = 0, xi[PSF_SCALES_CELLS], cc[PSF_SCALES_CELLS];
+    for (int ly = 0; ly < nl; ++ly)
+        for (int lx = 0; lx <= ly; ++lx) { /* the box is symmetric under x <-> y */
+            turb__psf_cells_box(p, op, lx, ly, xi, cc);
+            for (int j = 0; j < n; ++j) {
+                double v = 0;
+                for (int i = 0; i < PSF_SCALES_CELLS; ++i) v += xi[i] >= L[j].xi_a && (xi[i] < L[j].xi_b || j == n - 1) ? cc[i] : 0;
+                rho[(size_t)j * nl * nl + ly * nl + lx] = rho[(size_t)j * nl * nl + lx * nl + ly] = v;
+            }
+        }
+    for (int j = 0; j < n; ++j) {
+        double *r = rho + (size_t)j * nl * nl, r0 = r[0];
+        f->share[j] = r0, tot += r0;
+        for (int i = 0; i < nl * nl; ++i) r[i] = r0 > 0 ? r[i] / r0 : i == 0; /* an empty layer: white, share 0 */
+        f->drift[j][0] = L[j].shift_x / kappa, f->drift[j][1] = L[j].shift_y / kappa;
+    }
+    for (int j = 0; j < n; ++j) f->share[j] = tot > 0 ? f->share[j] / tot : 1.0 / n;
+    /* kernels and the radius */
+    int R = 0;
+    double worst = 0;
+    for (int j = 0; j < n && st == TURB_OK; ++j) st = kernel_of(ctx, rho + (size_t)j * nl * nl, full + (size_t)j * FIELD_DESIGN * FIELD_DESIGN);
+    if (st == TURB_OK)
+        for (R = 0; R < FIELD_MAX_RADIUS; ++R) {
+            worst = 0;
+            for (int j = 0; j < n; ++j) {
+                double in = 0, all = 0;
+                for (int y = -FIELD_DESIGN / 2; y < FIELD_DESIGN / 2; ++y)
+                    for (int x = -FIELD_DESIGN / 2; x < FIELD_DESIGN / 2; ++x) {
+                        double v = kernel_at(full + (size_t)j * FIELD_DESIGN * FIELD_DESIGN, y, x);
+                        all += v * v;
+                        if (abs(x) <= R && abs(y) <= R) in += v * v;
+                    }
+                worst = fmax(worst, all > 0 ? 1 - in / all : 0);
+            }
+            if (worst <= FIELD_KERNEL_CUT) break;
+        }
+    f->R = R;
+    /* the cut kernels, renormalised; their autocorrelations (design) */
+    int side = 2 * R + 1;
+    double corr[3] = {0, 0, 0}, cframe = 0;
+    double *hk = malloc(sizeof(double) * side * side * n);
+    if (!hk && st == TURB_OK) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field design)");
+    for (int j = 0; j < n && st == TURB_OK; ++j) {
+        double *h = hk + (size_t)j * side * side, e = 0;
+        for (int y = -R; y <= R; ++y)
+            for (int x = -R; x <= R; ++x) {
+                double v = kernel_at(full + (size_t)j * FIELD_DESIGN * FIELD_DESIGN, y, x);
+                h[(y + R) * side + x + R] = v, e += v * v;
+            }
+        for (int i = 0; i < side * side; ++i) h[i] /= sqrt(e);
+        if (!(f->acf[j] = malloc(sizeof(double) * 9))) {
+            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field design)");
+            break;
+        }
+        /* autocorrelation at lag (lx, ly) */
+#define ACF(lx, ly, res)                                                                         \
+    do {                                                                                         \
+        double a_ = 0;                                                                           \
+        for (int y_ = 0; y_ < side; ++y_)                                                        \
+            for (int x_ = 0; x_ < side; ++x_) {                                                  \
+                int yy_ = y_ + (ly), xx_ = x_ + (lx);                                            \
+                if (yy_ >= 0 && yy_ < side && xx_ >= 0 && xx_ < side) a_ += h[y_ * side + x_] * h[yy_ * side + xx_]; \
+            }                                                                                    \
+        res = a_;                                                                                \
+    } while (0)
+        for (int ly = -1; ly <= 1; ++ly)
+            for (int lx = -1; lx <= 1; ++lx) ACF(lx, ly, f->acf[j][(ly + 1) * 3 + lx + 1]);
+        double c1, c2, c4;
+        ACF(1, 0, c1);
+        ACF(2, 0, c2);
+        ACF(4, 0, c4);
+        corr[0] += f->share[j] * c1, corr[1] += f->share[j] * c2, corr[2] += f->share[j] * c4;
+        /* one frame later: the field moved by the drift (bilinear in the lattice, as rendered, at
+         * frame 0 -> 1: fraction frac(-drift)); design value from the lattice autocorrelation */
+        double ax = -f->drift[j][0], ay = -f->drift[j][1], mx = floor(ax), my = floor(ay), fx = ax - mx, fy = ay - my;
+        double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, cov = 0, var = 0;
+        for (int b = 0; b < 4; ++b) {
+            double wb = wx[b & 1] * wy[b >> 1], a0;
+            ACF((int)mx + (b & 1), (int)my + (b >> 1), a0);
+            cov += wb * a0;
+            for (int b2 = 0; b2 < 4; ++b2) {
+                double r2;
+                ACF((b2 & 1) - (b & 1), (b2 >> 1) - (b >> 1), r2);
+                var += wb * wx[b2 & 1] * wy[b2 >> 1] * r2;
+            }
+        }
+        cframe += f->share[j] * (f->wind ? cov / sqrt(var) : 0);
+#undef ACF
+    }
+    free(rho);
+    if (st != TURB_OK) {
+        free(full), free(hk);
+        goto fail;
+    }
+    /* the FFT grid: pixel (y, x) at cell (y + R, x + R), the bilinear's +1 and the kernel's R inside */
+    f->gy = turb__smooth_size(height + 2 * R + 2), f->gx = turb__smooth_size(width + 2 * R + 2);
+    size_t cells = (size_t)f->gx * f->gy;
+    float *Ht = malloc(sizeof(float) * cells * n);
+    double *z = malloc(sizeof(double) * 2 * cells);
+    if (!Ht || !z) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field tables)");
+    for (int j = 0; j < n && st == TURB_OK; ++j) {
+        memset(z, 0, sizeof(double) * 2 * cells);
+        const double *h = hk + (size_t)j * side * side;
+        for (int y = -R; y <= R; ++y)
+            for (int x = -R; x <= R; ++x)
+                z[2 * (((size_t)(y + f->gy) % f->gy) * f->gx + (x + f->gx) % f->gx)] = h[(y + R) * side + x + R];
+        if ((st = turb__fft2_double(ctx, f->gy, f->gx, 1, z, TURB_FFT_FORWARD)) != TURB_OK) break;
+        for (size_t i = 0; i < cells; ++i) Ht[(size_t)j * cells + i] = (float)z[2 * i]; /* h even: real */
+    }
+    free(z), free(full), free(hk);
+    cl_int err = CL_SUCCESS;
+    if (st == TURB_OK) {
+        f->H_tab = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * cells * n, Ht, &err);
+        if (err == CL_SUCCESS) f->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells * f->pairs, NULL, &err);
+        if (err == CL_SUCCESS) f->spec = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells, NULL, &err);
+        if (err == CL_SUCCESS) f->bx = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gx * n, NULL, &err);
+        if (err == CL_SUCCESS) f->by = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gy * n, NULL, &err);
+        if (err == CL_SUCCESS) f->m = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(cl_int) * 2 * n, NULL, &err);
+        if (err == CL_SUCCESS) f->amp = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * n, NULL, &err);
+        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (blur field)");
+    }
+    free(Ht);
+    if (st == TURB_OK && !(f->bx_h = malloc(sizeof(float) * 2 * f->gx * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
+    if (st == TURB_OK && !(f->by_h = malloc(sizeof(float) * 2 * f->gy * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_noise", NULL, &f->k_noise);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_spectrum", NULL, &f->k_spec);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_apply", NULL, &f->k_apply);
+    if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, f->pairs, &f->fwd);
+    if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, 1, &f->bwd);
+    if (st != TURB_OK) goto fail;
+    info->field.layers = n, info->field.radius = R, info->field.grid_height = f->gy, info->field.grid_width = f->gx;
+    info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
+    for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
+    info->field.corr_frame = cframe;
+    snprintf(rep, nrep,
+             "breathing field: K = Kbar + c psi (psi's OTF T ln(T/diffraction)), c Gaussian, sd %.3g (pixel sharpness "
+             "CV %.3g / gain %.3g), %d layers (kernel radius %d px, %.1e of its energy left out; %dx%d field grid), "
+             "design correlation %.2f / %.2f / %.2f at 1 / 2 / 4 px%s",
+             f->sigma, info->scales.pixel_sharpness_cv, fabs(gain), n, R, worst, f->gy, f->gx, corr[0], corr[1],
+             corr[2], "");
+    size_t len = strlen(rep);
+    if (f->wind)
+        snprintf(rep + len, nrep - len, ", %.2f one frame later (frozen in the flow's layers, drifting along their "
+                 "shifts at 1/kappa = 1/%.3g of their speed)", cframe, kappa);
+    else
+        snprintf(rep + len, nrep - len, ", redrawn every frame (no wind)");
+    *out = f;
+    return TURB_OK;
+fail:
+    turb__blur_field_destroy(f);
+    return st;
+}
+
+/* The field of (seed, index) into f->spec (real part: c on the grid). */
+static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
+{
+    cl_command_queue q = f->ctx->queue;
+    int n = f->layers;
+    cl_int mm[2 * FIELD_MAX_LAYERS];
+    float amp[FIELD_MAX_LAYERS];
+    double cells = (double)f->gx * f->gy;
+    for (int j = 0; j < n; ++j) {
+        double ax = f->wind ? -f->drift[j][0] * (double)index : 0, ay = f->wind ? -f->drift[j][1] * (double)index : 0;
+        double mx = floor(ax), my = floor(ay), fx = ax - mx, fy = ay - my;
+        mm[2 * j] = (cl_int)(int64_t)mx, mm[2 * j + 1] = (cl_int)(int64_t)my; /* lattice positions wrap mod 2^32 */
+        double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, var = 0;
+        for (int b = 0; b < 4; ++b)
+            for (int b2 = 0; b2 < 4; ++b2)
+                var += wx[b & 1] * wy[b >> 1] * wx[b2 & 1] * wy[b2 >> 1] *
+                       f->acf[j][((b2 >> 1) - (b >> 1) + 1) * 3 + (b2 & 1) - (b & 1) + 1];
+        amp[j] = (float)(f->sigma * sqrt(f->share[j] / var) / cells);
+        for (int k = 0; k < f->gx; ++k) {
+            double th = 2 * TURB_PI * k / f->gx;
+            f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)(1 - fx + fx * cos(th));
+            f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)(fx * sin(th));
+        }
+        for (int k = 0; k < f->gy; ++k) {
+            double th = 2 * TURB_PI * k / f->gy;
+            f->by_h[2 * ((size_t)j * f->gy + k)] = (float)(1 - fy + fy * cos(th));
+            f->by_h[2 * ((size_t)j * f->gy + k) + 1] = (float)(fy * sin(th));
+        }
+    }
+    cl_int err = clEnqueueWriteBuffer(q, f->m, CL_TRUE, 0, sizeof(cl_int) * 2 * n, mm, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * n, amp, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n, f->bx_h, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n, f->by_h, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur field)");
+    /* keys: the seed; the epoch: the frame without wind (redrawn), 0 with it (frozen for ever) */
+    uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32)), epoch = f->wind ? 0 : (uint64_t)index;
+    cl_uint k0 = (cl_uint)key, k1 = (cl_uint)(key >> 32), c2 = (cl_uint)epoch,
+            c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
+    cl_int gx = f->gx, gy = f->gy, nl = n;
+    size_t g3[3] = {(size_t)f->gx, (size_t)f->gy, (size_t)f->pairs}, g2[2] = {(size_t)f->gx, (size_t)f->gy};
+    turb_status st;
+    if ((st = TURB_LAUNCH(q, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(k0), TURB_ARG(k1),
+                          TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(f->grid))) ||
+        (st = turb__fft_many_enqueue(f->fwd, f->grid, TURB_FFT_FORWARD)) ||
+        (st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(f->grid),
+                          TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp), TURB_ARG(f->spec))) ||
+        (st = turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD)))
+        return st;
+    return TURB_OK;
+}
+
+turb_status turb__blur_field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, cl_mem frame, cl_mem psi,
+                                     int channels)
+{
+    turb_status st = field_enqueue(f, seed, index);
+    if (st != TURB_OK) return st;
+    cl_int w = f->W, h = f->H, C = channels, gx = f->gx, r = f->R;
+    size_t g2[2] = {(size_t)f->W, (size_t)f->H};
+    return TURB_LAUNCH(f->ctx->queue, f->k_apply, 2, g2, TURB_ARG(w), TURB_ARG(h), TURB_ARG(C), TURB_ARG(gx),
+                       TURB_ARG(r), TURB_ARG(f->spec), TURB_ARG(psi), TURB_ARG(frame));
+}
+
+turb_status turb__blur_field_sample(turb__blur_field *f, uint64_t seed, int64_t index, float *out)
+{
+    turb_status st = field_enqueue(f, seed, index);
+    if (st != TURB_OK) return st;
+    size_t row = sizeof(float) * 2 * f->gx;
+    float *tmp = malloc(row * f->H);
+    if (!tmp) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field sample)");
+    cl_int err = clEnqueueReadBuffer(f->ctx->queue, f->spec, CL_TRUE, row * f->R, row * f->H, tmp, 0, NULL, NULL);
+    if (err == CL_SUCCESS)
+        for (int y = 0; y < f->H; ++y)
+            for (int x = 0; x < f->W; ++x) out[(size_t)y * f->W + x] = tmp[2 * ((size_t)y * f->gx + x + f->R)];
+    free(tmp);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueReadBuffer (blur field)");
+}

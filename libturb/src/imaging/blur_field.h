@@ -1,0 +1,32 @@
+/* blur = random with opts.blur_model = TURB_BLUR_MODEL_FIELD (blur_field.c; docs/blur.md "The
+ * breathing field"): K(x, t) = Kbar + c(x, t) psi. blur.c makes the two mirror convolutions (Kbar
+ * and psi, its own DCT or padded path); this file designs c and applies it. */
+#ifndef TURB_BLUR_FIELD_H
+#define TURB_BLUR_FIELD_H
+
+#include "core/context.h"
+#include "physics/physics.h"
+
+typedef struct turb__blur_field turb__blur_field;
+
+/* psi's OTF at a frequency where Kbar's is T with the diffraction factor diff: T ln(T / diff)
+ * (0 where T = 0), the derivative of exp((1 + e) l) diff at e = 0, l = ln(T / diff) <= 0. */
+double turb__blur_field_psi(double T, double diff);
+/* The DCT path's band limit (blur.c) widened to the columns where the psi table (the layout of
+ * blur.c's dct tables) holds a factor >= cut. */
+int turb__blur_field_band(const float *psi, int W, int H, int band_x, double cut);
+/* The design for derived params p, optics op and the plan's options (wind, n_layers, geometry,
+ * boiling) at height x width; fills info->field (and the gain from the band's T and psi), the
+ * report sentence into rep. */
+turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, const turb_optics *op,
+                                    const turb_opts *o, int height, int width, turb_blur_info *info,
+                                    turb__blur_field **out, char *rep, size_t n);
+void turb__blur_field_destroy(turb__blur_field *f);
+/* frame (Kbar * I, in place) += c(seed, index) (psi * I). Enqueued, no wait. */
+turb_status turb__blur_field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, cl_mem frame, cl_mem psi,
+                                     int channels);
+/* The host's c of frame index (height x width, float32): the device's field for tests and the
+ * design checks (turb_plan_blur_field). */
+turb_status turb__blur_field_sample(turb__blur_field *f, uint64_t seed, int64_t index, float *out);
+
+#endif
