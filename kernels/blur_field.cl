@@ -2,13 +2,13 @@
  * field"): the Gaussian field c(x, t) = sum_j a_j g_j(x - s_j t) on a Gy x Gx grid and the frame
  * out = Kbar * I + c (psi * I).
  *
- * g_j = h_j * n_j: n_j white Gaussian noise keyed by (seed, layer j, epoch, lattice position X) in
- * Philox4x32-10 (Salmon et al., SC'11; the generator of noise.cl), so that a layer's field is one
- * infinite frozen field of its own frame. Grid cell n holds n_j(n + m_j), m_j = floor(-s_j t); two
- * layers share one complex grid (real, imaginary part), one forward FFT per pair. In frequency the
- * two are taken apart by Hermitian symmetry, filtered by their kernels' real, even transforms H_j,
- * moved by the remaining fraction f_j = -s_j t - m_j with the bilinear factor (1 - f) + f e^{2 pi i k / G}
- * per axis, and summed into one spectrum, whose backward FFT is c (real part). */
+ * g_j = h_j * n_j: n_j white unit-variance noise keyed by (seed, layer j, epoch, lattice position X) in
+ * Philox4x32-10 (Salmon et al., SC'11; the generator of noise.cl). Two layers share one complex grid
+ * (real, imaginary part), one forward FFT per pair. In frequency the two are taken apart by Hermitian
+ * symmetry, filtered by their kernels' real, even transforms H_j, moved by the frame's Fourier shift
+ * (host tables bx, by: e^{-2 pi i k' drift t / G} per axis, k' the signed frequency) and summed into
+ * one spectrum, whose backward FFT is c (real part). With wind the noise spectra are made once per
+ * seed (epoch 0) and kept; without wind one field per frame (epoch = frame). */
 
 static uint4 philox(uint4 c, uint k0, uint k1)
 {
@@ -21,11 +21,15 @@ static uint4 philox(uint4 c, uint k0, uint k1)
     return c;
 }
 
-/* The Box-Muller normal (cosine branch) of the block's first pair of words; u in (0, 1) exact in float. */
-static float normal_of(uint4 c)
+/* A unit-variance noise value from the block's four words: Irwin-Hall of 4 uniforms,
+ * (u0 + u1 + u2 + u3 - 2) sqrt(3) (mean 0, variance 1, excess kurtosis -0.3). The field only needs
+ * white noise of unit variance: its covariance is the kernels' whatever the distribution, and each
+ * g_j = h_j * n_j sums many of them (its excess kurtosis is -0.3 sum h_j^4: blur_field.c). No
+ * logarithm or cosine (PoCL's scalar Sleef calls made Box-Muller the frame's largest cost). */
+static float unit_noise(uint4 c)
 {
-    float u1 = (float)(c.x >> 8) * 0x1p-24f + 0x1p-25f, u2 = (float)(c.y >> 8) * 0x1p-24f + 0x1p-25f;
-    return sqrt(-2.0f * log(u1)) * cos(6.28318530717958648f * u2);
+    float s = (float)(c.x >> 8) + (float)(c.y >> 8) + (float)(c.z >> 8) + (float)(c.w >> 8);
+    return (s * 0x1p-24f + 4 * 0x1p-25f - 2.0f) * 1.7320508075688772f;
 }
 
 /* grid[q][n] = n_{2q}(n + m_{2q}) + i n_{2q+1}(n + m_{2q+1}); m (x, y per layer) as int2, c2 the epoch's
@@ -41,7 +45,7 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
         if (j >= layers) break;
         int2 o = m[j];
         uint4 c = philox((uint4)((uint)(x + o.x), (uint)(y + o.y), c2, c3 ^ (uint)j), k0, k1);
-        float g = normal_of(c);
+        float g = unit_noise(c);
         if (part) v.y = g;
         else v.x = g;
     }

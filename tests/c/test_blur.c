@@ -52,6 +52,24 @@ int main(void)
     opts.blur_phases = (turb_blur_phases)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_phases");
     opts.blur_phases = TURB_BLUR_PHASES_AUTO;
+    CHECK(opts.blur_model == TURB_BLUR_MODEL_PHYSICAL, "default blur_model %d", (int)opts.blur_model);
+    opts.blur_model = (turb_blur_model)7;
+    CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_model");
+    opts.blur_model = TURB_BLUR_MODEL_FIELD; /* the breathing field (blur_field.c, tests/python/test_blur_field.py) */
+    CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "field: %s", turb_last_error());
+    {
+        turb_blur_info bf;
+        float *c = malloc(sizeof(float) * H * W);
+        CHECK(turb_plan_blur_info_get(plan, &bf) == TURB_OK && bf.model == TURB_BLUR_MODEL_FIELD && bf.field.sigma > 0,
+              "field info");
+        CHECK(c && turb_plan_blur_field(plan, 1, 0, c) == TURB_OK && isfinite(c[0]), "field: %s", turb_last_error());
+        CHECK_INVALID(turb_plan_blur_field(plan, 1, -1, c), "index");
+        CHECK_INVALID(turb_plan_blur_field(plan, 1, 0, NULL), "out");
+        free(c);
+        turb_plan_destroy(plan);
+        plan = NULL;
+    }
+    opts.blur_model = TURB_BLUR_MODEL_PHYSICAL;
     CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "random: %s", turb_last_error());
     {
         turb_blur_random_info ri;

@@ -190,10 +190,9 @@ def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
 
 
 def test_frozen_in_the_layers_frames(ctx):
-    """One layer, wind along x: the field of frame t + u is frame t's moved by u drift px (whole
-    px when the drift is whole: u = 1 / drift... here checked on the lattice: the correlation of
-    c(t + 1) with c(t) shifted by round(drift) beats its unshifted correlation), and frames far
-    apart are pure functions of (seed, t)."""
+    """One layer under 0.5 m/s: the correlation of c one frame apart at frame 1000 against the design
+    (the exact Fourier shift of the periodic field: sum_k H^2 cos(2 pi k' drift / G) / sum_k H^2), within
+    4 MC sigma of 3072 px (decorrelation ~10 px: sigma ~ 0.015); frames are pure functions of (seed, t)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 96), blur="random", blur_model="field", seed=2, context=ctx,
                          geometry="spherical", wind=(0.5, 0.0), frame_rate=30.0, layers=1)
@@ -202,7 +201,7 @@ def test_frozen_in_the_layers_frames(ctx):
     # the design's corr_frame is the correlation one frame apart (drift along the layer)
     r = np.mean(a * b) / math.sqrt(np.mean(a * a) * np.mean(b * b))
     print("r", r, sim.blur_info["field"])
-    assert abs(r - sim.blur_info["field"]["corr_frame"]) < 0.15
+    assert abs(r - sim.blur_info["field"]["corr_frame"]) < 0.06
 
 
 def test_bits_order_stream_second_plan(ctx):

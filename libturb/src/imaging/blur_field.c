@@ -23,18 +23,20 @@
  * FIELD_KERNEL_CUT of every kernel's energy, renormalised): its covariance is the autocorrelation
  * of h_j at integer lags, exactly (the design the tests hold the realised field to).
  *
- * Time. With wind the field of layer j is frozen in its own frame (noise keyed by lattice
- * position) and drifts along the flow layer's image shift. The planner's kappa = 1.14 sqrt(D/r0)
+ * Time. With wind the field of layer j is frozen in its own frame and drifts along the flow
+ * layer's image shift. The planner's kappa = 1.14 sqrt(D/r0)
  * sets the spatial scale of the sharpness decorrelation, but a layer moving by v dt shifts each
  * footprint by v dt / (D (1 - xi)) of its diameter, and the footprint overlap of that shift (kappa
  * = 1, the plain overlap) is the derived temporal correlation: a rigid drift at the layer's own
  * image speed would give kappa's overlap in time too (0.05 one frame later at fig10, 0.25 m/s,
  * against the layered reference's 0.69-0.81). So g_j drifts along the layer's shift at 1/kappa of
  * its speed, which gives each layer the plain overlap of the layer's displacement in time while
- * keeping kappa's in space (the space-time cross terms are this model's, not derived). Sub-pixel
- * positions: bilinear between lattice cells, renormalised to unit variance per frame (the same
- * fraction for every pixel, so space stays stationary). Without wind c is redrawn per frame.
- * Boiling is not modelled (refused). */
+ * keeping kappa's in space (the space-time cross terms are this model's, not derived). The field
+ * is periodic on its FFT grid (G >= H + 2R: the image sees no wrap-around covariance), its noise
+ * spectra are made once per seed, and frame t applies the exact Fourier shift by drift_j t: no
+ * noise per frame, the same covariance at every sub-pixel position. Layer j's part recurs after
+ * G / |drift_j| frames. Without wind c is redrawn per frame, as one field of the summed spectrum
+ * sum_j share_j H_j^2 (the same covariance, one noise field).  * Boiling is not modelled (refused). */
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur_field.h"
 
@@ -58,7 +60,9 @@ struct turb__blur_field {
     turb_context *ctx;
     int H, W, R, gx, gy, layers, pairs, wind;
     double sigma, share[FIELD_MAX_LAYERS], drift[FIELD_MAX_LAYERS][2]; /* drift px/frame (x, y) */
-    double *acf[FIELD_MAX_LAYERS]; /* h_j's autocorrelation at lags |l| <= 1, [(ly + 1) * 3 + lx + 1] */
+    int tables;   /* 1 without wind (one field of the summed spectrum), else layers */
+    int64_t cached; /* with wind: the seed whose noise spectra the grid holds (valid: has_cache) */
+    uint64_t cached_seed;
     cl_mem grid, spec, H_tab, bx, by, m, amp;
     float *bx_h, *by_h;
     turb__fft_many *fwd, *bwd;
@@ -99,7 +103,6 @@ void turb__blur_field_destroy(turb__blur_field *f)
         if (k[i]) clReleaseKernel(k[i]);
     turb__fft_many_destroy(f->fwd);
     turb__fft_many_destroy(f->bwd);
-    for (int j = 0; j < FIELD_MAX_LAYERS; ++j) free(f->acf[j]);
     free(f->bx_h);
     free(f->by_h);
     free(f);
@@ -173,7 +176,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     if (st != TURB_OK) return st;
     turb__blur_field *f = calloc(1, sizeof *f);
     if (!f) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field)");
-    f->ctx = ctx, f->H = height, f->W = width, f->layers = n, f->pairs = (n + 1) / 2, f->wind = o->wind != NULL;
+    f->ctx = ctx, f->H = height, f->W = width, f->layers = n, f->wind = o->wind != NULL;
+    f->pairs = f->wind ? (n + 1) / 2 : 1;
     double gain;
     if ((st = gain_of(p, op, &gain)) != TURB_OK) goto fail;
     f->sigma = fabs(gain) > 0 ? info->scales.pixel_sharpness_cv / fabs(gain) : 0;
@@ -236,10 +240,6 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
                 h[(y + R) * side + x + R] = v, e += v * v;
             }
         for (int i = 0; i < side * side; ++i) h[i] /= sqrt(e);
-        if (!(f->acf[j] = malloc(sizeof(double) * 9))) {
-            st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field design)");
-            break;
-        }
         /* autocorrelation at lag (lx, ly) */
 #define ACF(lx, ly, res)                                                                         \
     do {                                                                                         \
@@ -251,28 +251,11 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
             }                                                                                    \
         res = a_;                                                                                \
     } while (0)
-        for (int ly = -1; ly <= 1; ++ly)
-            for (int lx = -1; lx <= 1; ++lx) ACF(lx, ly, f->acf[j][(ly + 1) * 3 + lx + 1]);
         double c1, c2, c4;
         ACF(1, 0, c1);
         ACF(2, 0, c2);
         ACF(4, 0, c4);
         corr[0] += f->share[j] * c1, corr[1] += f->share[j] * c2, corr[2] += f->share[j] * c4;
-        /* one frame later: the field moved by the drift (bilinear in the lattice, as rendered, at
-         * frame 0 -> 1: fraction frac(-drift)); design value from the lattice autocorrelation */
-        double ax = -f->drift[j][0], ay = -f->drift[j][1], mx = floor(ax), my = floor(ay), fx = ax - mx, fy = ay - my;
-        double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, cov = 0, var = 0;
-        for (int b = 0; b < 4; ++b) {
-            double wb = wx[b & 1] * wy[b >> 1], a0;
-            ACF((int)mx + (b & 1), (int)my + (b >> 1), a0);
-            cov += wb * a0;
-            for (int b2 = 0; b2 < 4; ++b2) {
-                double r2;
-                ACF((b2 & 1) - (b & 1), (b2 >> 1) - (b >> 1), r2);
-                var += wb * wx[b2 & 1] * wy[b2 >> 1] * r2;
-            }
-        }
-        cframe += f->share[j] * (f->wind ? cov / sqrt(var) : 0);
 #undef ACF
     }
     free(rho);
@@ -280,9 +263,12 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
         free(full), free(hk);
         goto fail;
     }
-    /* the FFT grid: pixel (y, x) at cell (y + R, x + R), the bilinear's +1 and the kernel's R inside */
+    /* the FFT grid: pixel (y, x) at cell (y + R, x + R); the field is periodic on it, and G >= H + 2R
+     * keeps every pair of image pixels closer than G - 2R along the wrap, so the covariance the
+     * image sees is the kernels' (no wrap-around term) */
     f->gy = turb__smooth_size(height + 2 * R + 2), f->gx = turb__smooth_size(width + 2 * R + 2);
     size_t cells = (size_t)f->gx * f->gy;
+    f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
     double *z = malloc(sizeof(double) * 2 * cells);
     if (!Ht || !z) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field tables)");
@@ -295,15 +281,38 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
         if ((st = turb__fft2_double(ctx, f->gy, f->gx, 1, z, TURB_FFT_FORWARD)) != TURB_OK) break;
         for (size_t i = 0; i < cells; ++i) Ht[(size_t)j * cells + i] = (float)z[2 * i]; /* h even: real */
     }
+    /* one frame later (wind): c moves by drift_j in layer j, exactly (a Fourier shift of the periodic
+     * field), so its correlation is sum_j share_j sum_k H_j^2 cos(2 pi k' . drift_j / G) / sum_k H_j^2 */
+    for (int j = 0; j < n && st == TURB_OK && f->wind; ++j) {
+        double num = 0, den = 0;
+        for (int ky = 0; ky < f->gy; ++ky)
+            for (int kx = 0; kx < f->gx; ++kx) {
+                double hh = Ht[(size_t)j * cells + (size_t)ky * f->gx + kx], kxs = kx <= f->gx / 2 ? kx : kx - f->gx,
+                       kys = ky <= f->gy / 2 ? ky : ky - f->gy;
+                hh *= hh;
+                num += hh * cos(2 * TURB_PI * (kxs * f->drift[j][0] / f->gx + kys * f->drift[j][1] / f->gy)), den += hh;
+            }
+        cframe += f->share[j] * num / den;
+    }
+    /* without wind one field of the summed spectrum: sum_j share_j H_j^2 has the covariance sum_j share_j
+     * (h_j * h_j), with one noise field per frame instead of one per layer */
+    if (st == TURB_OK && !f->wind)
+        for (size_t i = 0; i < cells; ++i) {
+            double v = 0;
+            for (int j = 0; j < n; ++j) v += f->share[j] * (double)Ht[(size_t)j * cells + i] * Ht[(size_t)j * cells + i];
+            Ht[i] = (float)sqrt(v);
+        }
     free(z), free(full), free(hk);
     cl_int err = CL_SUCCESS;
     if (st == TURB_OK) {
-        f->H_tab = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * cells * n, Ht, &err);
+        f->H_tab = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * cells * f->tables, Ht, &err);
         if (err == CL_SUCCESS) f->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells * f->pairs, NULL, &err);
         if (err == CL_SUCCESS) f->spec = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells, NULL, &err);
         if (err == CL_SUCCESS) f->bx = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gx * n, NULL, &err);
         if (err == CL_SUCCESS) f->by = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gy * n, NULL, &err);
-        if (err == CL_SUCCESS) f->m = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(cl_int) * 2 * n, NULL, &err);
+        cl_int zero[2 * FIELD_MAX_LAYERS] = {0}; /* lattice offsets: epoch 0's window at the origin */
+        if (err == CL_SUCCESS)
+            f->m = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(cl_int) * 2 * n, zero, &err);
         if (err == CL_SUCCESS) f->amp = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * n, NULL, &err);
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (blur field)");
     }
@@ -339,51 +348,58 @@ fail:
     return st;
 }
 
-/* The field of (seed, index) into f->spec (real part: c on the grid). */
+/* s t mod g for t < 2^63 without losing the fraction: t = t_hi 2^26 + t_lo. */
+static double shift_mod(double s, int64_t t, int g)
+{
+    double hi = fmod(fmod(s * 67108864.0, g) * (double)(t >> 26), g), lo = fmod(s * (double)(t & 67108863), g);
+    double a = fmod(hi + lo, g);
+    return a < 0 ? a + g : a;
+}
+
+/* The field of (seed, index) into f->spec (real part: c on the grid). Without wind: one noise field of
+ * epoch `index`, its FFT, times the summed spectrum. With wind: the layers' noise spectra of epoch 0
+ * (made once per seed, then cached: a frame needs no noise), each times H_j and the Fourier shift
+ * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
 static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
 {
     cl_command_queue q = f->ctx->queue;
-    int n = f->layers;
-    cl_int mm[2 * FIELD_MAX_LAYERS];
+    int n = f->tables;
     float amp[FIELD_MAX_LAYERS];
     double cells = (double)f->gx * f->gy;
     for (int j = 0; j < n; ++j) {
-        double ax = f->wind ? -f->drift[j][0] * (double)index : 0, ay = f->wind ? -f->drift[j][1] * (double)index : 0;
-        double mx = floor(ax), my = floor(ay), fx = ax - mx, fy = ay - my;
-        mm[2 * j] = (cl_int)(int64_t)mx, mm[2 * j + 1] = (cl_int)(int64_t)my; /* lattice positions wrap mod 2^32 */
-        double wx[2] = {1 - fx, fx}, wy[2] = {1 - fy, fy}, var = 0;
-        for (int b = 0; b < 4; ++b)
-            for (int b2 = 0; b2 < 4; ++b2)
-                var += wx[b & 1] * wy[b >> 1] * wx[b2 & 1] * wy[b2 >> 1] *
-                       f->acf[j][((b2 >> 1) - (b >> 1) + 1) * 3 + (b2 & 1) - (b & 1) + 1];
-        amp[j] = (float)(f->sigma * sqrt(f->share[j] / var) / cells);
+        double ax = f->wind ? shift_mod(f->drift[j][0], index, f->gx) : 0;
+        double ay = f->wind ? shift_mod(f->drift[j][1], index, f->gy) : 0;
+        amp[j] = (float)(f->sigma * (f->wind ? sqrt(f->share[j]) : 1) / cells);
         for (int k = 0; k < f->gx; ++k) {
-            double th = 2 * TURB_PI * k / f->gx;
-            f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)(1 - fx + fx * cos(th));
-            f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)(fx * sin(th));
+            double th = -2 * TURB_PI * (k <= f->gx / 2 ? k : k - f->gx) * ax / f->gx;
+            f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)cos(th), f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)sin(th);
         }
         for (int k = 0; k < f->gy; ++k) {
-            double th = 2 * TURB_PI * k / f->gy;
-            f->by_h[2 * ((size_t)j * f->gy + k)] = (float)(1 - fy + fy * cos(th));
-            f->by_h[2 * ((size_t)j * f->gy + k) + 1] = (float)(fy * sin(th));
+            double th = -2 * TURB_PI * (k <= f->gy / 2 ? k : k - f->gy) * ay / f->gy;
+            f->by_h[2 * ((size_t)j * f->gy + k)] = (float)cos(th), f->by_h[2 * ((size_t)j * f->gy + k) + 1] = (float)sin(th);
         }
     }
-    cl_int err = clEnqueueWriteBuffer(q, f->m, CL_TRUE, 0, sizeof(cl_int) * 2 * n, mm, 0, NULL, NULL);
-    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * n, amp, 0, NULL, NULL);
+    cl_int err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * n, amp, 0, NULL, NULL);
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n, f->bx_h, 0, NULL, NULL);
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n, f->by_h, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur field)");
-    /* keys: the seed; the epoch: the frame without wind (redrawn), 0 with it (frozen for ever) */
-    uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32)), epoch = f->wind ? 0 : (uint64_t)index;
-    cl_uint k0 = (cl_uint)key, k1 = (cl_uint)(key >> 32), c2 = (cl_uint)epoch,
-            c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
     cl_int gx = f->gx, gy = f->gy, nl = n;
     size_t g3[3] = {(size_t)f->gx, (size_t)f->gy, (size_t)f->pairs}, g2[2] = {(size_t)f->gx, (size_t)f->gy};
     turb_status st;
-    if ((st = TURB_LAUNCH(q, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(k0), TURB_ARG(k1),
-                          TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(f->grid))) ||
-        (st = turb__fft_many_enqueue(f->fwd, f->grid, TURB_FFT_FORWARD)) ||
-        (st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(f->grid),
+    if (!f->wind || !f->cached || f->cached_seed != seed) {
+        /* keys: the seed; the epoch: the frame without wind (redrawn), 0 with it (frozen for ever) */
+        uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32)), epoch = f->wind ? 0 : (uint64_t)index;
+        cl_uint k0 = (cl_uint)key, k1 = (cl_uint)(key >> 32), c2 = (cl_uint)epoch,
+                c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
+        cl_int nn = f->wind ? f->layers : 1;
+        f->cached = 0;
+        if ((st = TURB_LAUNCH(q, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nn), TURB_ARG(k0), TURB_ARG(k1),
+                              TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(f->grid))) ||
+            (st = turb__fft_many_enqueue(f->fwd, f->grid, TURB_FFT_FORWARD)))
+            return st;
+        f->cached = f->wind, f->cached_seed = seed;
+    }
+    if ((st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(f->grid),
                           TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp), TURB_ARG(f->spec))) ||
         (st = turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD)))
         return st;

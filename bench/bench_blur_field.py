@@ -1,0 +1,69 @@
+"""blur="random", blur_model="field" (docs/blur.md "The breathing field") against the tilt-only
+frame and blur="mean" in the same run: fig10 at 1024^2 RGB under a crosswind, frames/s, the
+ratio to tilt only, the field's buffers, and the error reached (the realised sd of c over the
+rendered frames against its design).
+
+    nice -n 10 python bench/bench_blur_field.py [--size 1024] [--repeat 3] [--wind 0.25] [--physical]
+
+--physical also times blur_model="physical" (the patch PSFs; ~1 min a frame at 1024^2 on a 2-core CPU)."""
+
+import argparse
+import resource
+import time
+
+import numpy as np
+
+import turb
+
+
+def timed(sim, img, repeat):
+    sim.render(img, 0)  # warm-up: kernels, plans, first-touch
+    t = []
+    for i in range(1, repeat + 1):
+        t0 = time.perf_counter()
+        sim.render(img, i)
+        t.append(time.perf_counter() - t0)
+    return min(t), float(np.median(t))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--size", type=int, default=1024)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--wind", type=float, default=0.25)
+    ap.add_argument("--physical", action="store_true")
+    a = ap.parse_args()
+    p = turb.preset("fig10")
+    n = a.size
+    img = np.random.default_rng(0).random((n, n, 3)).astype(np.float32)
+    ctx = turb.Context()
+    kw = dict(context=ctx, geometry="spherical", wind=(a.wind, 0.0), frame_rate=30.0, seed=1)
+    cases = [("tilt only", dict(blur="none")), ("blur mean", dict(blur="mean")),
+             ("random, field", dict(blur="random", blur_model="field"))]
+    if a.physical:
+        cases.append(("random, physical", dict(blur="random")))
+    print(f"device: {ctx.device_name if hasattr(ctx, 'device_name') else ctx}; fig10 {n}x{n} RGB, wind "
+          f"({a.wind}, 0) m/s at 30 frames/s, best / median of {a.repeat} frames after a warm-up")
+    base = None
+    for name, k in cases:
+        sim = turb.Simulator(p, (n, n), **k, **kw)
+        best, med = timed(sim, img, a.repeat)
+        base = best if base is None else base
+        extra = ""
+        if k.get("blur_model") == "field":
+            f = sim.blur_info["field"]
+            cells = f["grid"][0] * f["grid"][1]
+            mib = cells * (8 * ((f["layers"] + 1) // 2) + 8 + 4 * f["layers"]) / 2**20 + n * n * 3 * 4 / 2**20
+            c = np.array([sim.blur_field(t) for t in range(1, a.repeat + 1)], np.float64)
+            extra = (f"; field grid {f['grid'][0]}x{f['grid'][1]}, {f['layers']} layers, radius {f['radius']} px, "
+                     f"{mib:.1f} MiB of field buffers and frame copy; sd of c {c.std():.4f} against the design "
+                     f"{f['sigma']:.4f} ({c.std() / f['sigma'] - 1:+.2%}); design correlation {f['corr']} at "
+                     f"1/2/4 px, {f['corr_frame']:.3f} one frame later")
+        print(f"{name:18s} {best * 1e3:8.1f} ms (median {med * 1e3:.1f}) = {1 / best:6.2f} frames/s, "
+              f"{base / best:.3f} of the tilt-only rate{extra}")
+        sim.close()
+    print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+
+
+if __name__ == "__main__":
+    main()
