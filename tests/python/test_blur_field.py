@@ -236,3 +236,11 @@ def test_bad_input(ctx):
     sim = _sim(ctx)
     with pytest.raises(Exception, match="index"):
         sim.blur_field(-1)
+
+
+def test_constant_image_stays_constant(ctx):
+    """Kbar sums to 1 and psi to 0 (its OTF T ln(T / diffraction) vanishes at nu = 0), so a constant
+    image stays constant whatever c is (an identity); with wind, far along."""
+    sim = _sim(ctx, wind=(0.25, 0.0))
+    out = sim.render(np.full(SHAPE + (2,), 0.7, np.float32), 123456)
+    assert np.abs(out - 0.7).max() < 1e-5
