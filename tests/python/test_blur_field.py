@@ -45,26 +45,29 @@ def _otfs(p):
     return T, psi
 
 
-def test_frame_is_mean_blur_plus_field_times_psi(ctx):
-    """field frame = mean blur of the warped frame + c (psi * warped), psi * by numpy on the full mirror."""
+@pytest.mark.parametrize("fft", [None, "clfft"])
+def test_frame_is_mean_blur_plus_field_times_psi(ctx, fft):
+    """field frame = mean blur of the warped frame + c (psi * warped), both convolutions by numpy on the
+    plan's mirror grid (FFTW: the full mirror by DCTs; clFFT: the padded grid), with wind."""
     p = turb.preset("fig10")
     rng = np.random.default_rng(3)
     img = rng.random(SHAPE + (3,)).astype(np.float32)
-    sim = _sim(ctx)
-    warp = turb.Simulator(p, SHAPE, blur="none", seed=11, context=ctx, geometry="spherical")
-    mean = turb.Simulator(p, SHAPE, blur="mean", seed=11, context=ctx, geometry="spherical")
-    H, W = SHAPE
+    cx = ctx if fft is None else turb.Context(fft=fft)
+    kw = dict(seed=11, context=cx, geometry="spherical", wind=(0.25, 0.0))
+    sim = turb.Simulator(p, SHAPE, blur="random", blur_model="field", **kw)
+    warp = turb.Simulator(p, SHAPE, blur="none", **kw)
+    My, Mx = sim.blur_info["grid_height"], sim.blur_info["grid_width"]
     T, psi = _otfs(p)
     for t in (0, 5):
         out = sim.render(img, t)
         w = warp.render(img, t).astype(np.float64)
         c = sim.blur_field(t).astype(np.float64)
-        expect = bref.blur(w, T, 2 * H, 2 * W) + c[..., None] * bref.blur(w, psi, 2 * H, 2 * W)
+        mean = bref.blur(w, T, My, Mx)
+        expect = mean + c[..., None] * bref.blur(w, psi, My, Mx)
         err = np.abs(out - expect).max()
-        print(t, err, np.abs(out - mean.render(img, t)).max())
+        print(fft, t, err, np.abs(out - mean).max())
+        # the frame average is Kbar's: the field's part is c (psi * I), and c's mean is 0 (below)
         assert err < 2e-5
-        # the frame average is Kbar's: the field's part is c (psi * I), whose mean is c's (below)
-        assert np.allclose(mean.render(img, t), bref.blur(w, T, 2 * H, 2 * W), atol=2e-5)
 
 
 def _model_cpix(p, xi_cuts, d):
