@@ -336,7 +336,11 @@ class Simulator:
         of the frequency columns left out (below 1e-7; the frame's rms error from them is at
         most this times the image's rms), 0 when none are;
         for ``"random"`` also ``blur_info["random"]``: patch grid and spacing [px], PSF
-        support, pupil sampling, layers.
+        support, pupil sampling, layers; ``blur_info["model"]``: ``"physical"`` or
+        ``"field"``, and for ``"field"`` ``blur_info["field"]`` instead of ``["random"]``:
+        layers, kernel radius [px], field grid, sd of ``c`` (``sigma``), the sharpness
+        ``gain``, the design correlation at 1 / 2 / 4 px (``corr``) and one frame later
+        (``corr_frame``), the kernels' energy left out (``kernel_mass``).
     exposure_subframes : int
         Sub-frames averaged per rendered frame (0 without exposure, 1 for a still
         atmosphere); ``info`` also has ``exposure_frames`` and ``exposure_step_px``.
