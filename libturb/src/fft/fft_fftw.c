@@ -253,13 +253,14 @@ static void execute(fftw_state *s, void *p)
 
 typedef struct {
     fftw_state *s;
-    void *data; /* the cl_mem, replaced by the host address before the call */
+    void *data;    /* the cl_mem, replaced by the host address before the call */
+    size_t offset; /* bytes: a sub-buffer's origin in that memory object */
 } native_args;
 
 static void CL_CALLBACK native_fft(void *args)
 {
     native_args *a = args;
-    execute(a->s, a->data);
+    execute(a->s, (char *)a->data + a->offset);
 }
 
 static turb_status enqueue_map(fftw_state *s, turb_context *ctx, cl_mem buf)
@@ -277,9 +278,19 @@ static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
 {
     fftw_state *s = state;
     if (s->native) {
-        native_args a = {s, (void *)buf};
+        /* A sub-buffer (the range planes' grids, plan/depth_plan.c) goes in as its parent
+         * and origin: PoCL 3.1 hands a native kernel the parent's address for a sub-buffer
+         * (measured: the planes' transforms hit the parent's first grid). */
+        cl_mem mem = buf, parent = NULL;
+        size_t origin = 0;
+        if (clGetMemObjectInfo(buf, CL_MEM_ASSOCIATED_MEMOBJECT, sizeof parent, &parent, NULL) == CL_SUCCESS &&
+            parent && clGetMemObjectInfo(buf, CL_MEM_OFFSET, sizeof origin, &origin, NULL) == CL_SUCCESS)
+            mem = parent;
+        else
+            origin = 0;
+        native_args a = {s, (void *)mem, origin};
         const void *loc[1] = {&a.data};
-        cl_int err = clEnqueueNativeKernel(ctx->queue, native_fft, &a, sizeof a, 1, &buf, loc, 0, NULL, NULL);
+        cl_int err = clEnqueueNativeKernel(ctx->queue, native_fft, &a, sizeof a, 1, &mem, loc, 0, NULL, NULL);
         if (err == CL_SUCCESS) return TURB_OK;
         fprintf(stderr, "libturb: clEnqueueNativeKernel refused (%s); FFTW transforms of %dx%d go through map/unmap\n",
                 turb__cl_error_name(err), s->ny, s->nx);

@@ -30,7 +30,7 @@ struct turb_depth_plan {
     int used[TURB_DEPTH_MAX_PLANES]; /* plane p has a non-zero weight somewhere */
     cl_kernel k_blend;
     turb__render_state render;
-    struct turb__depth_noise *noise; /* the planes' noises of a frame pair, drawn once for all planes */
+    struct turb__depth_noise *noise; /* the planes' shared filter pass: each frame pair's noises drawn once */
 };
 
 /* The table's wavenumbers [rad/px]. Node 0 is k = 0: the origin of the wave lattice
@@ -315,7 +315,8 @@ turb_status turb_depth_plan_create(turb_context *ctx, const turb_params *params,
     for (int p = 0; p < n_planes && st == TURB_OK; ++p) {
         for (int i = 0; i < dp->n_tab; ++i)
             for (int q = 0; q <= p; ++q) row[(size_t)i * (p + 1) + q] = dp->M[((size_t)i * n_planes + p) * n_planes + q];
-        st = turb__depth_joint_attach(dp->planes[p]->method, p, dp->n_tab, dp->k_tab, row, dp->noise);
+        st = turb__depth_joint_attach(dp->planes[p]->method, p, dp->n_tab, dp->k_tab, row, dp->noise,
+                                      &dp->planes[p]->cached_pair);
         dp->planes[p]->cached_pair = -1;
     }
     free(row);

@@ -3,6 +3,8 @@
 #include "synthesis/depth_joint.h"
 
 #include <math.h>
+#include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 
 #include "core/launch.h"
@@ -47,29 +49,54 @@ static float table_position(const double *t, int n, double k)
     return (float)lo + (float)((k - t[lo]) / (t[hi] - t[lo]));
 }
 
+/* n rounded up to a multiple of m */
+static size_t round_up(size_t n, size_t m) { return (n + m - 1) / m * m; }
+
+static turb_status new_buffer(turb_context *ctx, size_t bytes, cl_mem *out, const char *what)
+{
+    if (bytes > ctx->max_alloc)
+        return turb__fail(TURB_ERR_TOO_LARGE, "depth: %s need %zu bytes in one buffer, the device's largest "
+                          "allocation is %llu", what, bytes, (unsigned long long)ctx->max_alloc);
+    cl_int err;
+    *out = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, bytes, NULL, &err);
+    return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clCreateBuffer (depth: the planes' shared grids)");
+}
+
 turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, struct turb__depth_noise **out)
 {
     turb_context *ctx = ts->env.ctx;
     const turb__ts_design *d = &ts->d;
     struct turb__depth_noise *z = calloc(1, sizeof *z);
-    if (!z) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: shared noise)");
+    if (!z) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (depth: shared filter pass)");
     z->n_streams = n_streams;
     z->cells[0] = (cl_uint)((size_t)d->Mhx * d->Mhy), z->cells[1] = (cl_uint)((size_t)d->N * d->N);
+    /* sub-buffer origins must be multiples of the device's base address alignment */
+    cl_uint align_bits = 0;
+    cl_int err = clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL);
+    if (err != CL_SUCCESS) {
+        free(z);
+        return turb__cl_fail(err, "clGetDeviceInfo (depth: sub-buffer alignment)");
+    }
+    size_t align = align_bits >= 128 ? align_bits / 8 : 16; /* bytes */
+    size_t P = (size_t)n_streams, np = P * (P + 1) / 2;
     turb_status st = TURB_OK;
     for (int i = 0; i < 2 && st == TURB_OK; ++i) {
-        z->groups[i] = (z->cells[i] + 7) / 8;
-        size_t bytes = (size_t)n_streams * z->groups[i] * 32 * sizeof(float);
-        if (bytes > ctx->max_alloc) {
-            st = turb__fail(TURB_ERR_TOO_LARGE, "depth: the %d planes' noises need %zu bytes in one buffer, the "
-                            "device's largest allocation is %llu", n_streams, bytes,
-                            (unsigned long long)ctx->max_alloc);
+        size_t fs = round_up(z->cells[i], align / 16 ? align / 16 : 1), ss = round_up(z->cells[i], align / 8);
+        size_t ws = round_up(z->cells[i], 8);
+        if (fs > UINT32_MAX || ss > UINT32_MAX) {
+            st = turb__fail(TURB_ERR_TOO_LARGE, "depth: %u cells per grid, at most %u", z->cells[i], UINT32_MAX);
             break;
         }
-        cl_int err;
-        z->z[i] = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, bytes, NULL, &err);
-        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (depth: the planes' noises)");
+        z->groups[i] = (z->cells[i] + 7) / 8;
+        z->filt_stride[i] = (cl_uint)fs, z->spec_stride[i] = (cl_uint)ss, z->w_stride[i] = (cl_uint)ws;
+        if ((st = new_buffer(ctx, P * fs * 4 * sizeof(float), &z->filt[i], "the planes' filters")) ||
+            (st = new_buffer(ctx, np * ws * sizeof(float), &z->w[i], "the planes' mixing weights")) ||
+            (st = new_buffer(ctx, 2 * P * ss * 2 * sizeof(float), &z->spec[i], "the planes' spectra")))
+            break;
     }
-    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_draw", NULL, &z->k_draw);
+    char opt[48];
+    snprintf(opt, sizeof opt, "-DTURB_DEPTH_PLANES=%d", n_streams);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter_all", opt, &z->k_filter);
     if (st != TURB_OK) {
         turb__depth_noise_free(z);
         return st;
@@ -81,14 +108,34 @@ turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, s
 void turb__depth_noise_free(struct turb__depth_noise *z)
 {
     if (!z) return;
-    for (int i = 0; i < 2; ++i)
-        if (z->z[i]) clReleaseMemObject(z->z[i]);
-    if (z->k_draw) clReleaseKernel(z->k_draw);
+    for (int i = 0; i < 2; ++i) {
+        cl_mem b[3] = {z->filt[i], z->w[i], z->spec[i]};
+        for (int j = 0; j < 3; ++j)
+            if (b[j]) clReleaseMemObject(b[j]);
+    }
+    if (z->k_filter) clReleaseKernel(z->k_filter);
     free(z);
 }
 
+/* Replace *b (bytes long) by the sub-buffer of parent at origin, copying its content first when copy. */
+static turb_status move_into(turb_context *ctx, cl_mem *b, cl_mem parent, size_t origin, size_t bytes, int copy)
+{
+    cl_int err = CL_SUCCESS;
+    if (copy) {
+        err = clEnqueueCopyBuffer(ctx->queue, *b, parent, 0, origin, bytes, 0, NULL, NULL);
+        if (err == CL_SUCCESS) err = clFinish(ctx->queue);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueCopyBuffer (depth: a plane's filter)");
+    }
+    cl_buffer_region reg = {origin, bytes};
+    cl_mem sub = clCreateSubBuffer(parent, CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &reg, &err);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateSubBuffer (depth: a plane's grid)");
+    clReleaseMemObject(*b);
+    *b = sub;
+    return TURB_OK;
+}
+
 turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, const double *k_tab,
-                                     const double *mix, struct turb__depth_noise *noise)
+                                     const double *mix, struct turb__depth_noise *noise, int64_t *cached)
 {
     if (ts->flow) return turb__fail(TURB_ERR_INVALID_ARG, "depth: the joint draw of range planes needs independent "
                                                        "frames (frozen flow with depth is not built)");
@@ -104,15 +151,18 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
     j->plane = plane;
     j->noise = noise;
     if (!noise || plane >= noise->n_streams) {
-        st = turb__fail(TURB_ERR_INTERNAL, "depth: plane %d has no shared noise", plane);
+        st = turb__fail(TURB_ERR_INTERNAL, "depth: plane %d has no shared filter pass", plane);
         goto out;
     }
     if ((st = turb__ts_block_wavenumbers(ts, &k, &n)) != TURB_OK) goto out;
     const turb__ts_design *d = &ts->d;
     size_t part[3] = {(size_t)d->Mhx * d->Mhy, (size_t)d->N * d->N, (size_t)ts->side * ts->side}, off = 0;
+    if (part[0] != noise->cells[0] || part[1] != noise->cells[1]) {
+        st = turb__fail(TURB_ERR_INTERNAL, "depth: plane %d has another grid design", plane);
+        goto out;
+    }
     for (int i = 0; i < 3; off += part[i], ++i) {
         size_t stride = (part[i] + 7) / 8 * 8;
-        j->stride[i] = (cl_uint)stride;
         free(w);
         w = calloc(np * stride, sizeof(float));
         if (!w) {
@@ -132,16 +182,38 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
             for (size_t q = 0; q < np; ++q) w[q * stride + c] = (float)(g * row[q]);
         }
         cl_int err;
-        j->w[i] = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
-                                      sizeof(float) * np * stride, w, &err);
+        if (i < 2) {
+            /* the grids' rows go to the shared pass's weights, row p after rows 0 .. p - 1 */
+            err = clEnqueueWriteBuffer(ctx->queue, noise->w[i], CL_TRUE,
+                                       (size_t)plane * (plane + 1) / 2 * stride * sizeof(float),
+                                       np * stride * sizeof(float), w, 0, NULL, NULL);
+            if (err != CL_SUCCESS) {
+                st = turb__cl_fail(err, "clEnqueueWriteBuffer (depth: cell weights)");
+                goto out;
+            }
+            continue;
+        }
+        j->stride = (cl_uint)stride;
+        j->w_waves = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                                         sizeof(float) * np * stride, w, &err);
         if (err != CL_SUCCESS) {
-            st = turb__cl_fail(err, "clCreateBuffer (depth: cell weights)");
+            st = turb__cl_fail(err, "clCreateBuffer (depth: wave weights)");
             goto out;
         }
     }
-    if ((st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter", NULL, &j->k_filter)) ||
-        (st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves", NULL, &j->k_waves)))
+    /* the plane's filters, copied into the shared pass's, and its spectra, there too */
+    size_t fb = noise->filt_stride[0] * 4 * sizeof(float), lb = noise->filt_stride[1] * 4 * sizeof(float);
+    size_t sb = noise->spec_stride[0] * 2 * sizeof(float), sl = noise->spec_stride[1] * 2 * sizeof(float);
+    if ((st = move_into(ctx, &ts->filt, noise->filt[0], plane * fb, part[0] * 16, 1)) ||
+        (st = move_into(ctx, &ts->lfilt, noise->filt[1], plane * lb, part[1] * 16, 1)) ||
+        (st = move_into(ctx, &ts->ex, noise->spec[0], 2 * plane * sb, part[0] * 8, 0)) ||
+        (st = move_into(ctx, &ts->ey, noise->spec[0], (2 * plane + 1) * sb, part[0] * 8, 0)) ||
+        (st = move_into(ctx, &ts->lx, noise->spec[1], 2 * plane * sl, part[1] * 8, 0)) ||
+        (st = move_into(ctx, &ts->ly, noise->spec[1], (2 * plane + 1) * sl, part[1] * 8, 0)))
         goto out;
+    if ((st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves", NULL, &j->k_waves))) goto out;
+    noise->cached[plane] = cached;
+    noise->valid = 0;
     ts->joint = j;
     j = NULL;
 out:
@@ -150,26 +222,21 @@ out:
     return st;
 }
 
-/* Streams 0 .. upto - 1 of (seed, pair) in the shared noise: those not stored yet
- * (a plane asked before the nearer ones of its pair) are drawn here. */
-static turb_status draw_streams(struct turb__depth_noise *z, cl_command_queue q, uint64_t seed, int64_t pair,
-                                int upto)
+/* The pass over every plane's cells for (seed, pair): both grids' spectra of all planes. */
+static turb_status filter_all(struct turb__depth_noise *z, cl_command_queue q, uint64_t seed, int64_t pair)
 {
-    if (z->seed != seed || z->pair != pair) z->drawn = 0, z->seed = seed, z->pair = pair;
-    if (z->drawn >= upto) return TURB_OK;
     cl_ulong s = seed, pr = (cl_ulong)pair, first[2] = {0, z->cells[0]};
-    cl_uint q0 = (cl_uint)z->drawn, q1 = (cl_uint)upto;
+    z->valid = 0;
     for (int i = 0; i < 2; ++i) {
-        size_t g[2] = {z->groups[i], (size_t)(upto - z->drawn)};
-        turb_status st = TURB_LAUNCH(q, z->k_draw, 2, g, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[i]),
-                                     TURB_ARG(first[i]), TURB_ARG(q0), TURB_ARG(q1), TURB_ARG(z->groups[i]),
-                                     TURB_ARG(z->z[i]));
-        if (st != TURB_OK) {
-            z->drawn = 0;
-            return st;
-        }
+        size_t g = z->groups[i];
+        turb_status st = TURB_LAUNCH(q, z->k_filter, 1, &g, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[i]),
+                                     TURB_ARG(first[i]), TURB_ARG(z->filt[i]), TURB_ARG(z->filt_stride[i]),
+                                     TURB_ARG(z->w[i]), TURB_ARG(z->w_stride[i]), TURB_ARG(z->spec[i]),
+                                     TURB_ARG(z->spec_stride[i]));
+        if (st != TURB_OK) return st;
     }
-    z->drawn = upto;
+    z->valid = 1, z->seed = seed, z->pair = pair;
+    for (int p = 0; p < z->n_streams; ++p) z->ready[p] = 1;
     return TURB_OK;
 }
 
@@ -179,38 +246,29 @@ turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t
     struct turb__depth_noise *z = j->noise;
     cl_command_queue q = ts->env.ctx->queue;
     int p = j->plane;
-    cl_ulong s = seed, pr = (cl_ulong)pair, first_hi = 0, first_lo = z->cells[0];
+    cl_ulong s = seed, pr = (cl_ulong)pair;
     cl_uint plane = (cl_uint)p;
     cl_uint first_w = z->cells[0] + z->cells[1], nw = (cl_uint)(ts->side * ts->side);
-    size_t g_hi = z->groups[0], g_lo = z->groups[1], gw = nw;
+    size_t gw = nw;
     turb_status st;
-    if ((st = draw_streams(z, q, seed, pair, p)) != TURB_OK) return st;
-    /* the plane's own stream goes to the buffer when it is not there yet and a farther plane reads it */
-    cl_uint store = z->drawn == p && p + 1 < z->n_streams;
-    if ((st = TURB_LAUNCH(q, j->k_filter, 1, &g_hi, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[0]),
-                          TURB_ARG(ts->filt), TURB_ARG(ts->ex), TURB_ARG(ts->ey), TURB_ARG(first_hi), TURB_ARG(plane),
-                          TURB_ARG(j->w[0]), TURB_ARG(j->stride[0]), TURB_ARG(z->z[0]), TURB_ARG(z->groups[0]),
-                          TURB_ARG(store))) ||
-        (st = TURB_LAUNCH(q, j->k_filter, 1, &g_lo, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->cells[1]),
-                          TURB_ARG(ts->lfilt), TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo), TURB_ARG(plane),
-                          TURB_ARG(j->w[1]), TURB_ARG(j->stride[1]), TURB_ARG(z->z[1]), TURB_ARG(z->groups[1]),
-                          TURB_ARG(store))) ||
-        (st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
-                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w[2]),
-                          TURB_ARG(j->stride[2])))) {
-        z->drawn = 0;
-        return st;
+    if (!(z->valid && z->seed == seed && z->pair == pair && z->ready[p])) {
+        if ((st = filter_all(z, q, seed, pair)) != TURB_OK) return st;
+        /* every other plane's grids now hold this pair's spectra */
+        for (int r = 0; r < z->n_streams; ++r)
+            if (r != p && z->cached[r]) *z->cached[r] = -1;
     }
-    if (store) z->drawn = p + 1;
+    z->ready[p] = 0; /* its transforms follow */
+    if ((st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
+                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w_waves),
+                          TURB_ARG(j->stride))))
+        return st;
     return TURB_OK;
 }
 
 void turb__depth_joint_free(struct turb__depth_joint *j)
 {
     if (!j) return;
-    for (int i = 0; i < 3; ++i)
-        if (j->w[i]) clReleaseMemObject(j->w[i]);
-    if (j->k_filter) clReleaseKernel(j->k_filter);
+    if (j->w_waves) clReleaseMemObject(j->w_waves);
     if (j->k_waves) clReleaseKernel(j->k_waves);
     free(j);
 }
