@@ -33,6 +33,7 @@
 #define _DEFAULT_SOURCE 1 /* j0, j1 (XSI) */
 #include "physics/correlation_internal.h"
 
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -144,7 +145,79 @@ static void pair_destroy(depth_pair *p)
     memset(p, 0, sizeof *p);
 }
 
-/* Tabulates G12 of the range pair as Chebyshev pieces in t'. */
+/* The tables already built in this process (pieces and coefficients), keyed by what
+ * pair_build reads: rho, the profile's samples, L, R1, R2. The error model's range
+ * planes (Python, turb.depth_spectrum and turb.depth_covariance: every trial plane
+ * count, the weights and the reported error) and the C depth plan's coherence table
+ * ask for the same pairs, and every call normalises with the (L, L) table; each table
+ * costs 0.2-0.4 s of quadrature (docs/depth.md, "Cost"), a hit a copy of ~8 kB. A table is
+ * a deterministic function of the key, so a hit gives the bits a rebuild would. */
+#define TABLE_CACHE 512
+typedef struct {
+    double rho, L, R1, R2;
+    int n_prof, n_piece;
+    double *prof, *pa, *pc; /* owned copies */
+} cached_table;
+static cached_table table_cache[TABLE_CACHE];
+static int table_next; /* round-robin replacement */
+static pthread_mutex_t table_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static int same_key(const cached_table *e, double rho, const double *prof, int n_prof, double L, double R1, double R2)
+{
+    return e->pa && e->rho == rho && e->L == L && e->R1 == R1 && e->R2 == R2 && e->n_prof == (prof ? n_prof : 0) &&
+           (!prof || memcmp(e->prof, prof, sizeof(double) * (size_t)n_prof) == 0);
+}
+
+/* p's pieces from the cache (fresh copies p owns); 0 where the key is not there. */
+static int table_lookup(depth_pair *p, double rho, const double *prof, int n_prof, double L, double R1, double R2)
+{
+    int hit = 0;
+    pthread_mutex_lock(&table_lock);
+    for (int i = 0; i < TABLE_CACHE && !hit; ++i) {
+        const cached_table *e = &table_cache[i];
+        if (!same_key(e, rho, prof, n_prof, L, R1, R2)) continue;
+        p->pa = malloc(sizeof(double) * (size_t)(e->n_piece + 1));
+        p->pc = malloc(sizeof(double) * (size_t)e->n_piece * DCHEB);
+        if (p->pa && p->pc) {
+            memcpy(p->pa, e->pa, sizeof(double) * (size_t)(e->n_piece + 1));
+            memcpy(p->pc, e->pc, sizeof(double) * (size_t)e->n_piece * DCHEB);
+            p->n_piece = e->n_piece;
+            hit = 1;
+        } else {
+            free(p->pa), free(p->pc);
+            p->pa = p->pc = NULL;
+        }
+    }
+    pthread_mutex_unlock(&table_lock);
+    return hit;
+}
+
+/* A copy of p's pieces into the cache (nothing where memory runs out: the cache is only a speed-up). */
+static void table_store(const depth_pair *p, double rho, const double *prof, int n_prof, double L, double R1,
+                        double R2)
+{
+    cached_table e = {rho, L, R1, R2, prof ? n_prof : 0, p->n_piece, NULL, NULL, NULL};
+    e.pa = malloc(sizeof(double) * (size_t)(p->n_piece + 1));
+    e.pc = malloc(sizeof(double) * (size_t)p->n_piece * DCHEB);
+    e.prof = prof ? malloc(sizeof(double) * (size_t)n_prof) : NULL;
+    if (!e.pa || !e.pc || (prof && !e.prof)) {
+        free(e.pa), free(e.pc), free(e.prof);
+        return;
+    }
+    memcpy(e.pa, p->pa, sizeof(double) * (size_t)(p->n_piece + 1));
+    memcpy(e.pc, p->pc, sizeof(double) * (size_t)p->n_piece * DCHEB);
+    if (prof) memcpy(e.prof, prof, sizeof(double) * (size_t)n_prof);
+    pthread_mutex_lock(&table_lock);
+    cached_table *old = &table_cache[table_next];
+    free(old->pa), free(old->pc), free(old->prof);
+    *old = e;
+    table_next = (table_next + 1) % TABLE_CACHE;
+    pthread_mutex_unlock(&table_lock);
+}
+
+static turb_status pair_compute(depth_pair *p, const double *prof, int n_prof);
+
+/* Tabulates G12 of the range pair as Chebyshev pieces in t' (or takes them from the cache). */
 static turb_status pair_build(depth_pair *p, double rho, const double *prof, int n_prof, double L, double R1,
                               double R2)
 {
@@ -158,6 +231,14 @@ static turb_status pair_build(depth_pair *p, double rho, const double *prof, int
     p->n_prof = n_prof;
     turb__gauss_legendre(DGL_Y, p->gy_x, p->gy_w);
     turb__gauss_legendre(DGL_T, p->gt_x, p->gt_w);
+    if (table_lookup(p, rho, prof, n_prof, L, R1, R2)) return TURB_OK;
+    turb_status st = pair_compute(p, prof, n_prof);
+    if (st == TURB_OK) table_store(p, rho, prof, n_prof, L, R1, R2);
+    return st;
+}
+
+static turb_status pair_compute(depth_pair *p, const double *prof, int n_prof)
+{
     int cap = 256;
     p->pa = malloc(sizeof(double) * (size_t)(cap + 1));
     if (!p->pa) return turb__fail(TURB_ERR_NO_MEMORY, "depth covariance: out of memory");
