@@ -46,7 +46,9 @@ def depth_map(p, n):
 
 def interleaved_times(a, b, img, repeat):
     """Medians of a's and b's frame times and of their per-round ratio, the two rendered in
-    turn (frames 2 + i of each) so that both see the same load."""
+    turn (frames 2 + i of each) so that both see the same load, and the ratio of their
+    total times over whole frame pairs (frame 2p synthesises the pair, 2p + 1 reuses it, so
+    a median of per-frame ratios mixes the two kinds of frame; the pair total does not)."""
     for i in range(2):
         a.render(img, i), b.render(img, i)
     ta, tb = [], []
@@ -55,7 +57,9 @@ def interleaved_times(a, b, img, repeat):
             t = time.perf_counter()
             sim.render(img, 2 + i)
             ts.append(time.perf_counter() - t)
-    return statistics.median(ta), statistics.median(tb), statistics.median([y / x for x, y in zip(ta, tb)])
+    whole = repeat // 2 * 2
+    return (statistics.median(ta), statistics.median(tb), statistics.median([y / x for x, y in zip(ta, tb)]),
+            sum(tb[:whole]) / sum(ta[:whole]))
 
 
 def median_time(sim, img, repeat):
@@ -81,7 +85,9 @@ def depth_mib(sim, n):
     if sim.depth_noise == "joint":
         P, i = len(sim.planes), sim._plane_sims[0].info
         cells = i["grid_height"] * i["grid_width"] + i["coarse_grid"] ** 2
-        extra = 4 * (P * n * n * 2 + n * n * 2 + P * n * n + P * cells * 4 + P * (P + 1) // 2 * cells)
+        # the planes' fields, the blended field, the per-pixel weights and the per-cell mixing
+        # weights (the planes' filters and spectra are their plans' own, moved into shared buffers)
+        extra = 4 * (P * n * n * 2 + n * n * 2 + P * n * n + P * (P + 1) // 2 * cells)
     return (planes + extra) / 2**20
 
 
@@ -111,8 +117,9 @@ def main():
           f"covariance error {flat.covariance_error:.2g}, device memory {flat.info['memory_device'] / 2**20:.0f} MiB "
           f"(estimate), peak RSS {peak_mib():.0f} MiB")
     print("| noise | weights | planes | syntheses | interpolation error | error vs two-range physics | plan [s] | frame [ms] "
-          "| flat frame, interleaved [ms] | ratio to flat (median per round) | device memory [MiB] | peak RSS [MiB] |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| flat frame, interleaved [ms] | ratio to flat (median per round) | ratio over whole pairs | device memory [MiB] "
+          "| peak RSS [MiB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     runs = [(noise, w, spec) for noise in a.noise.split(",")
             for w in (a.weights.split(",") if noise == "joint" else ["linear"]) for spec in a.planes.split(",")]
     for noise, weights, spec in runs:
@@ -122,10 +129,10 @@ def main():
             sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics,
                                  depth_noise=noise, depth_weights=weights, **kw)
             tc = time.perf_counter() - t
-            tf, t1, ratio = interleaved_times(flat, sim, img, a.repeat)
+            tf, t1, ratio, ratio_pairs = interleaved_times(flat, sim, img, a.repeat)
             print(f"| {noise} | {weights} | {len(sim.planes)}{' (auto, tol %.0e)' % sim.depth_tolerance if spec == 'auto' else ''} "
                   f"| {sim.info['depth_syntheses']} | {sim.depth_interpolation_error:.3g} | {sim.depth_error:.3g} | "
-                  f"{tc:.1f} | {t1 * 1e3:.1f} | {tf * 1e3:.1f} | {ratio:.2f} | {depth_mib(sim, n):.0f} | "
+                  f"{tc:.1f} | {t1 * 1e3:.1f} | {tf * 1e3:.1f} | {ratio:.2f} | {ratio_pairs:.2f} | {depth_mib(sim, n):.0f} | "
                   f"{peak_mib():.0f} |")
             print(f"  planes {', '.join(f'{r:.0f}' for r in sim.planes)} m; weight power "
                   f"{getattr(sim._rp, 'weight_power', float('nan')):.3g}; tolerance met: {sim.depth_tolerance_met}")
