@@ -4,7 +4,9 @@ The scene is fig10 (L = 2000 m) seen over a ground plane whose ranges span 10x
 (turb.ground_plane_depth, the camera's height and tilt set so that the bottom row sees the
 ground at 0.1 L and the top row just beyond L, where pixels take the field at L). The flat frame is the same
 scene at one range L with the same geometry ("spherical") and tolerance: the fastest
-sensible baseline, since depth is built from such plans. Both render RGB (host image in,
+sensible baseline, since depth is built from such plans. Both are tilt only (blur="none": a depth
+scene's default "auto" adds each range's mean blur, docs/depth.md "Blur with depth", which
+bench/bench_depth_blur.py measures). Both render RGB (host image in,
 host frame out, scatter warp) after two warm-up frames; times are medians of --repeat
 (frames 2p and 2p + 1 share one synthesis, in both), the depth frames rendered in turn
 with flat frames so that both see the same load (the machine may be shared), and the
@@ -126,7 +128,7 @@ def main():
         if True:
             kw = {} if spec == "auto" else {"depth_planes": int(spec)}
             t = time.perf_counter()
-            sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics,
+            sim = turb.Simulator(p, (n, n), depth=d, context=ctx, seed=1, measure_error=not a.no_physics, blur="none",
                                  depth_noise=noise, depth_weights=weights, **kw)
             tc = time.perf_counter() - t
             tf, t1, ratio, ratio_pairs = interleaved_times(flat, sim, img, a.repeat)

@@ -2,7 +2,7 @@
 against the flat frame (docs/depth.md, "Cost").
 
 fig10 over the ground plane of bench/bench_depth.py (ranges 200-2000 m), RGB, the default
-(spherical) geometry, depth_noise="joint". Plan creation is split into the error model's
+(spherical) geometry, depth_noise="joint", tilt only (blur="none", as the flat frame). Plan creation is split into the error model's
 plane choice (Python, turb.depth_render.choose_planes: Hankel transforms and two-range
 spectra), the C depth plan (P two-scale plans and the coherence table: the two-range
 table per plane pair), the error model's realised coherence, and the error against the
@@ -78,7 +78,7 @@ def main():
     print(f"error against the physics (measure_error): {t:.1f} s")
     dp.close()
     for label, kw in (("depth_planes", {"depth_planes": P}),):
-        sim, t = clock(turb.Simulator, p, (n, n), depth=d, context=ctx, seed=1, measure_error=a.measure_error,
+        sim, t = clock(turb.Simulator, p, (n, n), depth=d, context=ctx, seed=1, measure_error=a.measure_error, blur="none",
                        profile=True, **kw)
         print(f"Simulator(depth=..., {label}={P}, measure_error={a.measure_error}): {t:.1f} s")
     t0 = per_frame(lambda i: flat.render(img, i), a.repeat)
