@@ -44,24 +44,52 @@ static float normal_of(uint c0, uint c1, uint c2, uint c3, uint k0, uint k1, int
     return (q & 1) ? g.y : g.x;
 }
 
+/* Philox4x32-10 of four blocks at once, lane k = block k (counter words in x, y, z, w): the rounds
+ * of philox() on vectors, so that the compiler need not vectorise across work items (PoCL's
+ * work-group loop did not: the scalar normals were half of a CPU device's phase frame). */
+static void philox_x4(uint4 *x, uint4 *y, uint4 *z, uint4 *w, uint k0, uint k1)
+{
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
+        uint4 hi0 = mul_hi((uint4)0xD2511F53u, *x), lo0 = (uint4)0xD2511F53u * *x;
+        uint4 hi1 = mul_hi((uint4)0xCD9E8D57u, *z), lo1 = (uint4)0xCD9E8D57u * *z;
+        *x = hi1 ^ *y ^ k0, *y = lo1, *z = hi0 ^ *w ^ k1, *w = lo0;
+    }
+}
+
+/* The 16 normals of four blocks, block k's four (box_muller pairs 0 and 1) at v[4k .. 4k + 3]:
+ * Box-Muller as box_muller(), one float8 log and sincos for the eight pairs. */
+static void normals_x4(uint4 x, uint4 y, uint4 z, uint4 w, uint k0, uint k1, float v[16])
+{
+    philox_x4(&x, &y, &z, &w, k0, k1);
+    float8 u1 = convert_float8((uint8)(x, z) >> 8) * 0x1p-24f + 0x1p-25f;
+    float8 u2 = convert_float8((uint8)(y, w) >> 8) * 0x1p-24f + 0x1p-25f;
+    float8 rr = sqrt(-2.0f * log(u1)), co, sn = sincos(6.28318530717958648f * u2, &co);
+    float8 gc = rr * co, gs = rr * sn;
+    v[0] = gc.s0, v[1] = gs.s0, v[2] = gc.s4, v[3] = gs.s4, v[4] = gc.s1, v[5] = gs.s1, v[6] = gc.s5, v[7] = gs.s5;
+    v[8] = gc.s2, v[9] = gs.s2, v[10] = gc.s6, v[11] = gs.s6, v[12] = gc.s3, v[13] = gs.s3, v[14] = gc.s7, v[15] = gs.s7;
+}
+
 /* ------------------------------------------------------------ pairs (no wind) */
 
 /* z(i) = A(i) (g_2i, g_2i+1): block (unit << 40) + i / 2 holds cells 2j, 2j + 1 (its pairs 0, 1),
- * one work item per block (n even: a block never straddles rows). */
+ * one work item per four blocks (cells 8 q .. 8 q + 7 of a row; n % 8 == 0, and the blocks' low
+ * word (i / 2 + k < 2^31) never carries into the unit's). */
 __kernel void blur_phase_pairs_noise(int n, int pairs, int m0, uint k0, uint k1, uint s0, uint s1,
                                      __global const float *amp, __global float2 *grid)
 {
-    int jx = get_global_id(0), y = get_global_id(1), z = get_global_id(2), m = m0 + z;
-    if (2 * jx >= n || y >= n) return;
-    size_t i = (size_t)y * n + 2 * jx;
-    float2 v0 = (float2)(0.0f, 0.0f), v1 = v0;
-    if (m < pairs) {
-        ulong blk = ((ulong)(uint)m << 40) + (ulong)(i >> 1);
-        uint4 c = philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1);
-        v0 = amp[i] * box_muller(c, 0), v1 = amp[i + 1] * box_muller(c, 1);
-    }
+    int jq = get_global_id(0), y = get_global_id(1), z = get_global_id(2), m = m0 + z;
+    if (8 * jq >= n || y >= n) return;
+    size_t i = (size_t)y * n + 8 * jq;
     __global float2 *o = grid + (size_t)z * n * n + i;
-    o[0] = v0, o[1] = v1;
+    if (m >= pairs) {
+        for (int k = 0; k < 8; ++k) o[k] = (float2)(0.0f, 0.0f);
+        return;
+    }
+    ulong blk = ((ulong)(uint)m << 40) + (ulong)(i >> 1);
+    float v[16];
+    normals_x4((uint4)((uint)blk) + (uint4)(0, 1, 2, 3), (uint4)((uint)(blk >> 32)), (uint4)s0, (uint4)s1, k0, k1, v);
+    for (int k = 0; k < 8; ++k) o[k] = amp[i + k] * (float2)(v[2 * k], v[2 * k + 1]);
 }
 
 /* The 24 subharmonic coefficients (cr, ci) of pair m: normals 2 n^2 + 2q, + 1, q = 0..23 in
@@ -119,19 +147,18 @@ __kernel void blur_phase_pairs_cut(int n, int B, int P, int m0, __global const f
 
 /* ------------------------------------------------------------ keyed (wind) */
 
-/* The four normals of block X >> 2 = b of row Y into the component (part) of grid row `row` at
- * x = 4 b - X0 + 0..3, the noise where x, y < w, else 0. */
-static void keyed_block(__global float *row, int G, int w, int y, long X0, long b, uint Y, uint c2, uint c3, uint k0,
-                        uint k1)
+/* The normals of blocks b .. b + 3 of row Y (block X >> 2 holds X = 4 b .. 4 b + 3) into the
+ * component (part) of grid row `row` at x = 4 b - X0 + 0..15, the noise where x, y < w, else 0. */
+static void keyed_blocks(__global float *row, int G, int w, int y, long X0, long b, uint Y, uint c2, uint c3,
+                         uint k0, uint k1)
 {
     long x0 = 4 * b - X0;
-    float v[4] = {0.0f, 0.0f, 0.0f, 0.0f};
-    if (y < w && x0 < w && x0 + 3 >= 0) {
-        uint4 c = philox((uint4)((uint)(ulong)b, Y, c2, c3), k0, k1);
-        float2 g0 = box_muller(c, 0), g1 = box_muller(c, 1);
-        v[0] = g0.x, v[1] = g0.y, v[2] = g1.x, v[3] = g1.y;
-    }
-    for (int k = 0; k < 4; ++k) {
+    float v[16];
+    if (y < w && x0 < w && x0 + 15 >= 0)
+        normals_x4((uint4)((uint)(ulong)b) + (uint4)(0, 1, 2, 3), (uint4)Y, (uint4)c2, (uint4)c3, k0, k1, v);
+    else
+        for (int k = 0; k < 16; ++k) v[k] = 0.0f;
+    for (int k = 0; k < 16; ++k) {
         long x = x0 + k;
         if (x >= 0 && x < G) row[2 * x] = x < w ? v[k] : 0.0f;
     }
@@ -139,19 +166,19 @@ static void keyed_block(__global float *row, int G, int w, int y, long X0, long 
 
 /* The noise of the window, layer ja (real part) and jb (imaginary, if hb) of patch p, zero
  * beyond w. Counter (X >> 2, Y, c2, c3 ^ p), X = X0 + x, Y = Y0 + y: normal X & 3 of the block.
- * One work item per block of each part: block floor(X0 / 4) + bx, bx < G / 4 + 1, covers x in
- * [0, G) once (blocks partition X). */
+ * One work item per four blocks of each part: blocks floor(X0 / 4) + 4 bq + 0..3, 4 bq <= G / 4,
+ * cover x in [0, G) once (blocks partition X). */
 __kernel void blur_phase_keyed_noise(int G, int w, int P, int p0, uint k0, uint k1, uint c2, uint c3a, uint c3b,
                                      int hb, long Y0a, long X0a, long Y0b, long X0b, __global float2 *grid)
 {
-    int bx = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
-    if (bx > G / 4 || y >= G) return;
+    int bq = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
+    if (4 * bq > G / 4 || y >= G) return;
     __global float *row = (__global float *)(grid + ((size_t)z * G + y) * G);
     int live = p < P;
     /* floor division of X0 by 4 (X0 may be negative) */
-    long ba = (X0a >> 2) + bx, bb = (X0b >> 2) + bx;
-    keyed_block(row, G, live ? w : 0, y, X0a, ba, (uint)(ulong)(Y0a + y), c2, c3a ^ (uint)p, k0, k1);
-    keyed_block(row + 1, G, live && hb ? w : 0, y, X0b, bb, (uint)(ulong)(Y0b + y), c2, c3b ^ (uint)p, k0, k1);
+    long ba = (X0a >> 2) + 4 * bq, bb = (X0b >> 2) + 4 * bq;
+    keyed_blocks(row, G, live ? w : 0, y, X0a, ba, (uint)(ulong)(Y0a + y), c2, c3a ^ (uint)p, k0, k1);
+    keyed_blocks(row + 1, G, live && hb ? w : 0, y, X0b, bb, (uint)(ulong)(Y0b + y), c2, c3b ^ (uint)p, k0, k1);
 }
 
 /* x K (the kernel's real spectrum, G x G). */

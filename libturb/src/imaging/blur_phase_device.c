@@ -159,7 +159,7 @@ static turb_status pairs(turb__blur_random *r, turb__rb_phase_device *d, uint64_
     turb_status st;
     for (int c = 0; c < d->nchunks; ++c) {
         cl_int m0 = c * d->nb;
-        size_t gn[3] = {(size_t)n / 2, (size_t)n, (size_t)d->nb}, gs[1] = {24 * (size_t)d->nb},
+        size_t gn[3] = {(size_t)n / 8, (size_t)n, (size_t)d->nb}, gs[1] = {24 * (size_t)d->nb},
                gc[3] = {(size_t)cB, (size_t)cB, 2 * (size_t)d->nb};
         if ((st = TURB_LAUNCH(q, d->k_noise, 3, gn, TURB_ARG(n), TURB_ARG(np), TURB_ARG(m0), TURB_ARG(k0), TURB_ARG(k1),
                               TURB_ARG(s0), TURB_ARG(s1), TURB_ARG(d->amp), TURB_ARG(d->grid))) ||
@@ -203,7 +203,7 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
             for (int c = 0; c < d->nchunks; ++c) {
                 cl_int p0 = c * d->nb;
                 size_t gg[3] = {(size_t)G, (size_t)G, (size_t)d->nb}, gb[3] = {(size_t)B, (size_t)B, (size_t)d->nb},
-                       gw[3] = {(size_t)G / 4 + 1, (size_t)G, (size_t)d->nb};
+                       gw[3] = {(size_t)G / 16 + 1, (size_t)G, (size_t)d->nb};
                 if ((st = TURB_LAUNCH(q, d->k_noise, 3, gw, TURB_ARG(G), TURB_ARG(w), TURB_ARG(P), TURB_ARG(p0),
                                       TURB_ARG(k0), TURB_ARG(k1), TURB_ARG(c2), TURB_ARG(c3a), TURB_ARG(c3b), TURB_ARG(hb),
                                       TURB_ARG(Y0a), TURB_ARG(X0a), TURB_ARG(Y0b), TURB_ARG(X0b), TURB_ARG(d->grid))) ||
