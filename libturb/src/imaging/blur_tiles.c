@@ -11,7 +11,10 @@
  * (its PSF's transform, two PSFs per complex grid, one batch per frame), transformed back, and
  * the 4 tiles' values blended per pixel with the direct sum's own weights (Nagy & O'Leary, SIAM
  * J. Sci. Comput. 19, 1998: piecewise interpolated PSFs by overlap-add). Two channels per complex
- * tile. Per frame: ceil(P / 2) + 2 P ceil(C / 2) transforms of Ty Tx points.
+ * tile; the last channel of an odd count two patches per tile, their spectra split by Hermitian
+ * symmetry before the product (kernels/blur_tiles.cl blur_tiles_product_pair). Per frame:
+ * ceil(P / 2) (1 + 2 (C mod 2)) + 2 P floor(C / 2) transforms of Ty Tx points (RGB at 17 x 17
+ * patches: 1013 against 1301 with the lone channel in a tile of its own).
  *
  * The cost model (flops, as blur_basis.c's): direct 2 W H M^2 (4 + C); tiles the transforms'
  * 5 N log2 N each plus ~20 flops-worth per tile point and pass (place, image, product) and 8 C
@@ -46,7 +49,7 @@ struct rb_tiles {
     int *ox, *oy;           /* tile origins (x0 - M/2 + 1, per patch column / row) */
     cl_mem dox, doy, otf, tiles;
     turb__fft_many *fft_otf, *fft_tiles;
-    cl_kernel k_psf, k_img, k_prod, k_gather;
+    cl_kernel k_psf, k_img, k_prod, k_pair, k_gather;
 };
 
 void turb__rb_tiles_release(turb__blur_random *r)
@@ -63,6 +66,7 @@ void turb__rb_tiles_release(turb__blur_random *r)
     if (t->k_psf) clReleaseKernel(t->k_psf);
     if (t->k_img) clReleaseKernel(t->k_img);
     if (t->k_prod) clReleaseKernel(t->k_prod);
+    if (t->k_pair) clReleaseKernel(t->k_pair);
     if (t->k_gather) clReleaseKernel(t->k_gather);
     free(t);
     r->tiles = NULL;
@@ -76,9 +80,9 @@ double turb__rb_cost_direct(const turb__blur_random *r, int C)
 
 static double cost_tiles(const turb__blur_random *r, int Tx, int Ty, int C)
 {
-    double N = (double)Tx * Ty, P = r->P, pairs = (C + 1) / 2, grids = (P + 1) / 2 + 2 * P * pairs;
-    return RB_TILES_EFFICIENCY *
-           (grids * 5 * N * log2(N) + ((P + 1) / 2 + 2 * P * pairs) * 20 * N + 8.0 * C * r->W * r->H);
+    double N = (double)Tx * Ty, P = r->P, half = (r->P + 1) / 2,
+           grids = half + 2 * (P * (C / 2) + (C % 2) * half);
+    return RB_TILES_EFFICIENCY * (grids * 5 * N * log2(N) + grids * 20 * N + 8.0 * C * r->W * r->H);
 }
 
 double turb__rb_tiles_cost(const turb__blur_random *r, int C)
@@ -164,6 +168,7 @@ turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how
         (st = turb__kernel_create(r->ctx, src, "blur_tiles_psf", NULL, &t->k_psf)) != TURB_OK ||
         (st = turb__kernel_create(r->ctx, src, "blur_tiles_image", NULL, &t->k_img)) != TURB_OK ||
         (st = turb__kernel_create(r->ctx, src, "blur_tiles_product", NULL, &t->k_prod)) != TURB_OK ||
+        (st = turb__kernel_create(r->ctx, src, "blur_tiles_product_pair", NULL, &t->k_pair)) != TURB_OK ||
         (st = turb__kernel_create(r->ctx, src, "blur_tiles_gather", NULL, &t->k_gather)) != TURB_OK)
         return st;
     r->info.tiles_grid_y = Ty, r->info.tiles_grid_x = Tx;
@@ -186,25 +191,30 @@ turb_status turb__rb_tiles_launch(turb__blur_random *r, cl_mem frame, int channe
             npy = (cl_uint)r->info.patches_y;
     float sx = (float)r->info.spacing_x, sy = (float)r->info.spacing_y,
           inv_n = (float)(1.0 / ((double)t->Tx * t->Ty));
-    size_t gpsf[3] = {Tx, Ty, (P + 1) / 2}, gtile[3] = {Tx, Ty, P}, gimg[2] = {W, H};
+    size_t gpsf[3] = {Tx, Ty, (P + 1) / 2}, gimg[2] = {W, H};
     /* the frame's OTFs, two PSFs per grid */
     if ((st = TURB_LAUNCH(q, t->k_psf, 3, gpsf, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(M), TURB_ARG(P),
                           TURB_ARG(r->dev_psf), TURB_ARG(t->otf))) ||
         (st = turb__fft_many_enqueue(t->fft_otf, t->otf, TURB_FFT_FORWARD)))
         return st;
     for (cl_uint c0 = 0; c0 < C; c0 += 2) {
-        cl_uint c1 = c0 + 1;
-        if ((st = TURB_LAUNCH(q, t->k_img, 3, gtile, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(c0), TURB_ARG(c1),
-                              TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(npx), TURB_ARG(t->dox), TURB_ARG(t->doy),
-                              TURB_ARG(frame), TURB_ARG(t->tiles))) ||
-            (st = turb__fft_many_enqueue(t->fft_tiles, t->tiles, TURB_FFT_FORWARD)) ||
-            (st = TURB_LAUNCH(q, t->k_prod, 3, gtile, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(inv_n), TURB_ARG(t->otf),
-                              TURB_ARG(t->tiles))) ||
-            (st = turb__fft_many_enqueue(t->fft_tiles, t->tiles, TURB_FFT_BACKWARD)) ||
+        /* a lone last channel: two patches per tile, ceil(P / 2) tiles (the OTF batch's plan) */
+        cl_uint pair = c0 + 1 >= C, c1 = c0 + 1;
+        size_t gt[3] = {Tx, Ty, pair ? (P + 1) / 2 : P};
+        turb__fft_many *f = pair ? t->fft_otf : t->fft_tiles;
+        if ((st = TURB_LAUNCH(q, t->k_img, 3, gt, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(c0), TURB_ARG(c1),
+                              TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(npx), TURB_ARG(P), TURB_ARG(pair), TURB_ARG(t->dox),
+                              TURB_ARG(t->doy), TURB_ARG(frame), TURB_ARG(t->tiles))) ||
+            (st = turb__fft_many_enqueue(f, t->tiles, TURB_FFT_FORWARD)) ||
+            (st = pair ? TURB_LAUNCH(q, t->k_pair, 3, gt, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(P), TURB_ARG(inv_n),
+                                     TURB_ARG(t->otf), TURB_ARG(t->tiles))
+                       : TURB_LAUNCH(q, t->k_prod, 3, gt, TURB_ARG(Tx), TURB_ARG(Ty), TURB_ARG(inv_n), TURB_ARG(t->otf),
+                                     TURB_ARG(t->tiles))) ||
+            (st = turb__fft_many_enqueue(f, t->tiles, TURB_FFT_BACKWARD)) ||
             (st = TURB_LAUNCH(q, t->k_gather, 2, gimg, TURB_ARG(W), TURB_ARG(H), TURB_ARG(C), TURB_ARG(c0),
                               TURB_ARG(c1), TURB_ARG(npx), TURB_ARG(npy), TURB_ARG(sx), TURB_ARG(sy), TURB_ARG(Tx),
-                              TURB_ARG(Ty), TURB_ARG(M), TURB_ARG(t->dox), TURB_ARG(t->doy), TURB_ARG(t->tiles),
-                              TURB_ARG(out))))
+                              TURB_ARG(Ty), TURB_ARG(M), TURB_ARG(pair), TURB_ARG(t->dox), TURB_ARG(t->doy),
+                              TURB_ARG(t->tiles), TURB_ARG(out))))
             return st;
     }
     *used = 1;
