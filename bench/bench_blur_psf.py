@@ -10,11 +10,11 @@ PSFs. Rows give the medians of `--repeat` frames (after one warm-up) of
   - the device path: phases and PSFs made there and the PSFs read back (Simulator.blur_psfs(t);
     the render does the same without the read back),
   - before: blur_phases="host" (the host's phases written to the device, the PSFs there: what
-    blur_phases="auto" runs on a CPU device),
-  - after: blur_phases="device" (phases and PSFs on the device),
+    blur_phases="auto" ran on a CPU device before the normals were drawn as vectors),
+  - after: blur_phases="device" (phases and PSFs on the device; what "auto" runs now),
 their ratio, and the device's errors against the host: max |dphi| / the frame's rms raw phase,
 max |dPSF| / the patch's peak. Scenes: fig10, and the
-long-focal scene (f = 1 m, f/8, 1 km, D/r0 3.07; layered screens, phases on the host). Prints a
+long-focal scene (f = 1 m, f/8, 1 km, D/r0 3.07; at 1024^2 independent patch screens). Prints a
 table; asserts nothing.
 
 Usage: python bench/bench_blur_psf.py [--sizes 1024] [--repeat 2] [--fft auto|clfft] [--scenes fig10,long_focal]

@@ -11,8 +11,9 @@ GPUs' path):
 - frame t a pure function of (seed, t) on the device path: any order, streamed = rendered, a
   second plan, 1 and 3 FFTW threads;
 - the layered screens stay on the host (the report says so).
-On a CPU device blur_phases="auto" keeps the host's phases (faster there), so the tests ask for
-blur_phases="device". The statistics checks of test_blur_random.py / test_blur_random_wind.py
+blur_phases="auto" takes the kernels on every device (on the CPU device too, faster there than
+the host's threads since the normals are drawn as vectors); the tests ask for blur_phases="device"
+explicitly. The statistics checks of test_blur_random.py / test_blur_random_wind.py
 (Noll's residual variance without and with wind, the keyed screens' frozen-flow identity at a
 far frame) run here again on the device path; the agreement with the host above (1e-6 of the
 phase) already carries them over, so the Monte Carlo ones are marked slow."""
@@ -111,15 +112,15 @@ def test_device_phases_are_a_pure_function_of_seed_and_index(case):
     assert np.abs(sim.blur_psfs(5, seed=10, phases=True)["phases"] - ph).max() > 0.1
 
 
-def test_auto_keeps_the_host_phases_on_a_cpu_device(ctx):
-    cl = pytest.importorskip("pyopencl")
-    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper")
-    cpu = bool(ctx.to_pyopencl()[1].device.type & cl.device_type.CPU)
-    assert ("phases on the host: a CPU device" in sim.plan_report()) == cpu
-    assert ("phases on the device" in sim.plan_report()) == (not cpu)
-    host = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper",
-                          blur_phases="host")
-    assert np.array_equal(sim.blur_psfs(3)["psfs"], host.blur_psfs(3)["psfs"])
+def test_auto_takes_the_device_phases_on_every_device(ctx):
+    args = dict(context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (16, 16), **args)
+    assert "phases on the device" in sim.plan_report()
+    dev = turb.Simulator(turb.preset("fig10"), (16, 16), blur_phases="device", **args)
+    assert np.array_equal(sim.blur_psfs(3)["psfs"], dev.blur_psfs(3)["psfs"])
+    host = turb.Simulator(turb.preset("fig10"), (16, 16), blur_phases="host", **args)
+    assert "phases on the host: opts.blur_phases host" in host.plan_report()
+    assert not np.array_equal(sim.blur_psfs(3)["psfs"], host.blur_psfs(3)["psfs"])
 
 
 @pytest.fixture

@@ -78,19 +78,15 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     d->nchunks = (P + most - 1) / most;
     d->nb = (P + d->nchunks - 1) / d->nchunks; /* even chunks: the last one's spare grids are ignored */
     turb_status st = TURB_OK;
-    /* the phases: on the device where asked and the model allows (blur_phase_device.c), else the
-     * host's. TURB_BLUR_PHASES_AUTO keeps the host's threads on a CPU device: there the kernels'
-     * normals (scalar Philox and libm calls per work item) measured 2x the host's whole phase pass
-     * (docs/blur.md "Phases on the device") */
+    /* the phases: on the device where asked (TURB_BLUR_PHASES_DEVICE or AUTO) and the model allows
+     * (blur_phase_device.c), else the host's. AUTO takes the kernels on every device: with the
+     * normals drawn four Philox blocks per work item as vectors they are faster than the host's
+     * threads on the PoCL CPU device too (docs/blur.md "Phases on the device": long focal with
+     * wind 2.1x, fig10 without wind 1.3x, fig10 with wind on par) */
     char pwhy[96];
-    cl_device_type type = 0;
-    clGetDeviceInfo(r->ctx->device, CL_DEVICE_TYPE, sizeof type, &type, NULL);
-    int want = r->phases_at == TURB_BLUR_PHASES_DEVICE ||
-               (r->phases_at == TURB_BLUR_PHASES_AUTO && !(type & CL_DEVICE_TYPE_CPU));
-    if (want) st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
+    if (r->phases_at != TURB_BLUR_PHASES_HOST) st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
     else {
-        snprintf(pwhy, sizeof pwhy, "%s", r->phases_at == TURB_BLUR_PHASES_HOST ? "opts.blur_phases host"
-                                                                               : "a CPU device (opts.blur_phases auto)");
+        snprintf(pwhy, sizeof pwhy, "opts.blur_phases host");
         st = TURB_ERR_UNSUPPORTED;
     }
     if (st == TURB_ERR_UNSUPPORTED) {
