@@ -7,7 +7,10 @@ the same run. Scenes: fig10 and the long-focal scene (f = 1 m, f/8, 1 km, D/r0 3
 Per row: frames/s of tilt only, of random blur by the direct sum and by the tiles (render(), field
 + warp + PSFs + convolution, read back), the ratios against tilt only, the PSF stage alone
 (blur_psfs(t): phases, PSFs, read back) and the convolution's time = blur stage
-(render(stages=("blur",))) - PSF stage, and the tiles' error max|tiles - direct| / max|direct|.
+(render(stages=("blur",))) - PSF stage, and the tiles' error max|tiles - direct| / max|direct|;
+where the phases are made (blur_phases="auto": the device wherever the model allows), and the
+memory: the plan's estimate info["memory_device"] and the process's resident growth over the
+random simulator's life (on a CPU device its buffers are host memory).
 Wall times, single frames after one warm-up (each direct frame takes tens of seconds on a 2-core
 CPU). Asserts nothing.
 
@@ -28,6 +31,11 @@ import turb
 def long_focal():
     return turb.Params(cn2=1e-14, distance=1000.0, focal_length=1.0, f_number=8.0, wavelength=550e-9,
                        pixel_pitch=5e-6, height=4)
+
+
+def rss_mib():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def timed(f, repeat):
@@ -52,8 +60,9 @@ def main():
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, device: {ctx.device_name}, "
           f"load {os.getloadavg()[0]:.1f}, {w}x{h} RGB")
     print("| scene | wind | layout, M, patches | tiles grid | tilt only [frames/s] | direct [frames/s] | ratio | "
-          "tiles [frames/s] | ratio | PSF stage [ms] | convolution direct / tiles [ms] | max abs err / max |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "tiles [frames/s] | ratio | PSF stage [ms] | convolution direct / tiles [ms] | max abs err / max | "
+          "phases | memory: estimate / resident growth [MiB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     img = np.random.default_rng(0).random((h, w, 3)).astype(np.float32)
     scenes = {"fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}
     for name in a.scenes.split(","):
@@ -63,6 +72,7 @@ def main():
             if wind:
                 kw.update(wind=wind, frame_rate=30.0)
             none = turb.Simulator(p, (h, w), blur="none", **kw)
+            rss0 = rss_mib()
             til = turb.Simulator(p, (h, w), blur="random", blur_convolution="tiles", **kw)
             ri = til.blur_info["random"]
             none.render(img, 1000)
@@ -72,6 +82,10 @@ def main():
             got = til.render(img, 3)
             tp = timed(lambda: til.blur_psfs(3), a.repeat)
             tbt = timed(lambda: til.render(img, 3, stages=("blur",)), a.repeat)
+            grew = rss_mib() - rss0
+            rep = til.plan_report()
+            where = "device" if "phases on the device" in rep else "host"
+            est = til.info["memory_device"] / 2**20
             td = tbd = err = float("nan")
             if not a.no_direct:
                 d = turb.Simulator(p, (h, w), blur="random", blur_convolution="direct", **kw)
@@ -87,7 +101,8 @@ def main():
             print(f"| {name} | {wind} | {ri['layout']}, {ri['support']}, {ri['patches'][0]}x{ri['patches'][1]} | "
                   f"{ri['tiles_grid'][0]}x{ri['tiles_grid'][1]} | {1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | "
                   f"{1 / td:.3f} | 1/{td / tb:.0f} | {1 / tt:.3f} ({conv}) | 1/{tt / tb:.0f} | {1e3 * tp:.0f} | "
-                  f"{1e3 * (tbd - tp):.0f} / {1e3 * (tbt - tp):.0f} | {err:.2g} |", flush=True)
+                  f"{1e3 * (tbd - tp):.0f} / {1e3 * (tbt - tp):.0f} | {err:.2g} | {where} | {est:.0f} / {grew:.0f} |",
+                  flush=True)
             none.close(), til.close()
 
 
