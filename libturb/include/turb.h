@@ -566,8 +566,8 @@ typedef enum turb_blur_convolution {
 
 /* Where blur = TURB_BLUR_RANDOM makes the patches' pupil phases (docs/blur.md "Phases on the device"). */
 typedef enum turb_blur_phases {
-    TURB_BLUR_PHASES_AUTO = 0,  /* kernels where the phase model allows, on every device (on the PoCL CPU device
-                                   too: faster than the host's threads there, measured); else the host */
+    TURB_BLUR_PHASES_AUTO = 0,  /* kernels where the phase model allows (on a CPU device for screens up to
+                                   256^2, where they beat the host's threads, measured); else the host */
     TURB_BLUR_PHASES_HOST = 1,  /* the host's double path, every frame */
     TURB_BLUR_PHASES_DEVICE = 2 /* kernels where the phase model allows (independent patch screens); layered
                                    screens stay on the host */

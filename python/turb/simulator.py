@@ -304,10 +304,10 @@ class Simulator:
         ``"tiles"`` the patch tiles wherever the layout is the patch layout.
     blur_phases : {"auto", "host", "device"}, optional
         ``blur="random"`` only (docs/blur.md, "Phases on the device"): where the patches' pupil
-        phases are made. ``"auto"`` (default) and ``"device"``: kernels wherever the phase
-        model allows (independent patch screens; layered screens stay on the host), on every
-        device (on a CPU device too: faster than the host's threads there, measured);
-        ``"host"``: the host's double path.
+        phases are made. ``"auto"`` (default): kernels wherever the phase model allows
+        (independent patch screens; layered screens stay on the host), on a CPU device for
+        screens up to 256^2 (faster than the host's threads there, measured); ``"device"``:
+        the kernels at any screen size; ``"host"``: the host's double path.
 
     Attributes
     ----------

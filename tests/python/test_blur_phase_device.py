@@ -11,9 +11,9 @@ GPUs' path):
 - frame t a pure function of (seed, t) on the device path: any order, streamed = rendered, a
   second plan, 1 and 3 FFTW threads;
 - the layered screens stay on the host (the report says so).
-blur_phases="auto" takes the kernels on every device (on the CPU device too, faster there than
-the host's threads since the normals are drawn as vectors); the tests ask for blur_phases="device"
-explicitly. The statistics checks of test_blur_random.py / test_blur_random_wind.py
+blur_phases="auto" takes the kernels on every device (on a CPU device for screens up to 256^2,
+faster there than the host's threads since the normals are drawn as vectors); the tests ask for
+blur_phases="device" explicitly. The statistics checks of test_blur_random.py / test_blur_random_wind.py
 (Noll's residual variance without and with wind, the keyed screens' frozen-flow identity at a
 far frame) run here again on the device path; the agreement with the host above (1e-6 of the
 phase) already carries them over, so the Monte Carlo ones are marked slow."""

@@ -227,6 +227,13 @@ def test_hard_cases(ctx, short, fig10):
     # D/r0 = 50: finite, sums to 1, the residual variance still Noll's within 10 %
     p = _scene(50.0, 2000.0)
     sim = turb.Simulator(p, (16, 16), context=ctx, blur="random", geometry="paper")
+    try:  # 512^2 screens: blur_phases auto keeps the host's threads on a CPU device (faster there)
+        import pyopencl as cl
+        cpu = bool(ctx.to_pyopencl()[1].device.type & cl.device_type.CPU)
+    except ImportError:
+        cpu = None
+    if cpu is not None:
+        assert ("phases on the host: a CPU device with 512^2 screens" in sim.plan_report()) == cpu
     ps = sim.blur_psfs(0)["psfs"]
     assert np.all(np.isfinite(ps)) and np.allclose(ps.sum((2, 3)), 1, atol=1e-5)
     v = _residual_variances(sim, 20).mean(1) / (NOLL_3 * 50 ** (5 / 3))

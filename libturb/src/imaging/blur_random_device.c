@@ -16,6 +16,9 @@
 #include "fft/fft.h"
 
 #define RBD_CHUNK_BYTES ((size_t)64 << 20) /* the pupil fields of one chunk: at most this much */
+/* The largest screen side for which blur_phases auto takes the device's phase kernels on a CPU device
+ * (measured: turb__rbd_create's comment) */
+#define RBD_CPU_PHASE_SIDE 256
 
 struct turb__rb_device {
     int N, Q, S, nb, nchunks;
@@ -78,15 +81,25 @@ turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size)
     d->nchunks = (P + most - 1) / most;
     d->nb = (P + d->nchunks - 1) / d->nchunks; /* even chunks: the last one's spare grids are ignored */
     turb_status st = TURB_OK;
-    /* the phases: on the device where asked (TURB_BLUR_PHASES_DEVICE or AUTO) and the model allows
-     * (blur_phase_device.c), else the host's. AUTO takes the kernels on every device: with the
-     * normals drawn four Philox blocks per work item as vectors they are faster than the host's
-     * threads on the PoCL CPU device too (docs/blur.md "Phases on the device": long focal with
-     * wind 2.1x, fig10 without wind 1.3x, fig10 with wind on par) */
+    /* the phases: on the device where asked and the model allows (blur_phase_device.c), else the
+     * host's. AUTO takes the kernels on non-CPU devices, and on a CPU device for screens of at
+     * most RBD_CPU_PHASE_SIDE^2: with the normals drawn four Philox blocks per work item as vectors
+     * they beat the host's threads there (PoCL, docs/blur.md "Phases on the device": 128^2 long
+     * focal 2.1-2.2x, 256^2 fig10 1.3x without wind and on par with wind), while at 512^2 (D/r0 = 50)
+     * the device's full batched FFTs took 1.3x the host's, which skip the rows and columns unused */
     char pwhy[96];
-    if (r->phases_at != TURB_BLUR_PHASES_HOST) st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
+    cl_device_type type = 0;
+    clGetDeviceInfo(r->ctx->device, CL_DEVICE_TYPE, sizeof type, &type, NULL);
+    int side = r->n_screens > 0 ? r->scr[0].side : 0;
+    int cpu = (type & CL_DEVICE_TYPE_CPU) != 0;
+    int want = r->phases_at == TURB_BLUR_PHASES_DEVICE ||
+               (r->phases_at == TURB_BLUR_PHASES_AUTO && (!cpu || side <= RBD_CPU_PHASE_SIDE));
+    if (want) st = turb__rbp_create(r, &d->ph, pwhy, sizeof pwhy);
     else {
-        snprintf(pwhy, sizeof pwhy, "opts.blur_phases host");
+        if (r->phases_at == TURB_BLUR_PHASES_HOST) snprintf(pwhy, sizeof pwhy, "opts.blur_phases host");
+        else
+            snprintf(pwhy, sizeof pwhy, "a CPU device with %d^2 screens (opts.blur_phases auto: the host's above %d^2)",
+                     side, RBD_CPU_PHASE_SIDE);
         st = TURB_ERR_UNSUPPORTED;
     }
     if (st == TURB_ERR_UNSUPPORTED) {
