@@ -93,6 +93,26 @@ inline void alias_acc(__global const float *p, float gr, float gi, float8 *s)
     for (uint q = 0; q < 4; ++q) s[q] += gr * vload8(q, p) + gi * vload8(q + 4, p);
 }
 
+/* alias_acc of both frames from one slot (g = (g_0, g_1)): each plane read once. */
+inline void alias_acc2(__global const float *p, float4 g, float8 *s0, float8 *s1)
+{
+    for (uint q = 0; q < 4; ++q) {
+        const float8 u = vload8(q, p), v = vload8(q + 4, p);
+        s0[q] += g.x * u + g.y * v, s1[q] += g.z * u + g.w * v;
+    }
+}
+
+/* p[l] += (re, im) lane 7 - l for the eight consecutive cells p[0 .. 7] (the mirror cells
+ * of a block, in reverse order). */
+inline void alias_add8c_rev(float8 re, float8 im, __global float2 *p)
+{
+    __global float *f = (__global float *)p;
+    const float8 a = vload8(0, f), b = vload8(1, f);
+    re = re.s76543210, im = im.s76543210;
+    vstore8(a + (float8)(re.s0, im.s0, re.s1, im.s1, re.s2, im.s2, re.s3, im.s3), 0, f);
+    vstore8(b + (float8)(re.s4, im.s4, re.s5, im.s5, re.s6, im.s6, re.s7, im.s7), 1, f);
+}
+
 /* t += R s, R the layer's cell ramp of the frame in lanes (rr, ri). */
 inline void alias_ramp(float8 rr, float8 ri, const float8 *s, float8 *t)
 {
@@ -141,6 +161,10 @@ __kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const floa
             j = I.z;
         }
         float4 g = ph[q];
+        if (I.x == I.y) { /* both frames in one window */
+            alias_acc2(scr + (size_t)I.x * slot + b0, g, s0, s1);
+            continue;
+        }
         alias_acc(scr + (size_t)I.x * slot + b0, g.x, g.y, s0);
         alias_acc(scr + (size_t)I.y * slot + b0, g.z, g.w, s1);
     }
@@ -156,11 +180,16 @@ __kernel void flow_alias_add(uint ny, uint nx, uint n_pairs, __global const floa
     if (iy == 0 || my == iy) return;
     /* the mirror cells (my, (nx - x) mod nx): conj G_0 + i conj G_1 */
     float8 mxr = t0[0] + t1[1], mxi = t1[0] - t0[1], myr = t0[2] + t1[3], myi = t1[2] - t0[3];
+    __global float2 *px = ox + (size_t)my * nx, *py = oy + (size_t)my * nx;
+    if (x0 > 0 && n == 8) { /* cells nx - x0 - 7 .. nx - x0, consecutive */
+        alias_add8c_rev(mxr, mxi, px + (nx - x0 - 7));
+        alias_add8c_rev(myr, myi, py + (nx - x0 - 7));
+        return;
+    }
     float a[8], b[8], c[8], d[8];
     vstore8(mxr, 0, a), vstore8(mxi, 0, b), vstore8(myr, 0, c), vstore8(myi, 0, d);
-    __global float2 *px = ox + (size_t)my * nx, *py = oy + (size_t)my * nx;
     for (uint l = 0; l < n; ++l) {
-        uint m = (nx - x0 - l) % nx;
+        uint m = x0 + l == 0 ? 0 : nx - x0 - l;
         px[m] += (float2)(a[l], b[l]), py[m] += (float2)(c[l], d[l]);
     }
 }
