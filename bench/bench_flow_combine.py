@@ -12,6 +12,10 @@ one frame pair's sum over 4 layers' screens on a pixel grid, on the first OpenCL
   combine (the paper geometry at fig10, and every coarse grid);
 - flow_combine_r2: the 2x2 screens in blocks of eight cells of a row, eight cells per
   work-item.
+- With --alias N: flow_alias_add (kernels/flow_alias.cl), the alias phase groups' pass after
+  flow_combine_r2 on the same grid, N pairs on the last layer, both frames of the pair in one
+  window (one slot per pair, the common case) and in two (a window change), against the rigid
+  flow_combine_r2 of the same run (random screens, ramps and phases; the time only).
 
 Cases: a rigid pair (one screen per layer, the pixel grid's common case), a coarse-grid pair
 (two slots per layer, the crossfade's steady state) and a crossfaded one (all three slots
@@ -108,6 +112,7 @@ def main():
     ap.add_argument("--grid", type=int, nargs=2, default=[1280, 1536], help="ny nx (1024^2 fig10 flow: 1280 1536)")
     ap.add_argument("--layers", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=8)
+    ap.add_argument("--alias", type=int, default=0, help="also time flow_alias_add with this many pairs")
     a = ap.parse_args()
     ny, nx, nl = a.grid[0], a.grid[1], a.layers
     src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow.cl")) + R1_BEFORE
@@ -190,6 +195,42 @@ def main():
         for name, t in best.items():
             e = f"{errs[name]:.1e}" if name in errs else ""
             print(f"| {case} | {name} | {1e3 * t:.1f} ms | {t / base:.2f}x | {e} |", flush=True)
+
+
+    if a.alias:
+        alias(ctx, q, a, runs["flow_combine_r2 (blocks of 8)"], ox, oy, rx, ry, rng)
+
+
+def alias(ctx, q, a, r2, ox, oy, rx, ry, rng):
+    ny, nx, nl, npairs = a.grid[0], a.grid[1], a.layers, a.alias
+    src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow_alias.cl"))
+    k_add = cl.Kernel(cl.Program(ctx, src).build("-cl-std=CL1.2 -cl-denorms-are-zero"), "flow_alias_add")
+    mf, U, L = cl.mem_flags, np.uint32, np.uint64
+    slot = 8 * (ny // 2 + 1) * ((nx + 7) // 8 * 8)  # rows 0 .. ny/2 of U, V in blocks of eight cells
+    scr = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                    hostbuf=rng.standard_normal(2 * npairs * slot).astype(np.float32))
+    lay = np.array([[3 * j, 3 * j + 1, 3 * j + 2, 1, 0, 1, 0, 0] for j in range(nl)], np.float32)
+    layb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=lay)
+    ph = np.exp(-2j * np.pi * rng.random((npairs, 2)))
+    phb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
+                    hostbuf=np.stack([ph.real, ph.imag], -1).reshape(npairs, 4).astype(np.float32))
+    print(f"\n| alias pairs on {ny}x{nx} | flow_combine_r2 (rigid, {nl} layers) | flow_alias_add | add / combine |")
+    print("|---|---|---|---|")
+    for case, second in (("one window", 0), ("window change", 1)):
+        idx = np.array([[2 * p, 2 * p + second, nl - 1, 0] for p in range(npairs)], np.uint32)
+        idxb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=idx)
+        runs = {"r2": lambda: r2(layb),
+                "add": lambda: k_add(q, ((nx + 7) // 8, ny // 2 + 1), None, U(ny), U(nx), U(npairs), scr, L(slot),
+                                     idxb, phb, rx, ry, ox, oy)}
+        best = dict.fromkeys(runs, np.inf)
+        for _ in range(a.repeat):
+            for name, f in runs.items():
+                f(), q.finish()
+                t0 = time.perf_counter()
+                f(), q.finish()
+                best[name] = min(best[name], time.perf_counter() - t0)
+        print(f"| {npairs}, {case} | {1e3 * best['r2']:.1f} ms | {1e3 * best['add']:.1f} ms | "
+              f"{best['add'] / best['r2']:.2f} |", flush=True)
 
 
 if __name__ == "__main__":
