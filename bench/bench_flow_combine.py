@@ -15,7 +15,9 @@ one frame pair's sum over 4 layers' screens on a pixel grid, on the first OpenCL
 - With --alias N: flow_alias_add (kernels/flow_alias.cl), the alias phase groups' pass after
   flow_combine_r2 on the same grid, N pairs on the last layer, both frames of the pair in one
   window (one slot per pair, the common case) and in two (a window change), against the rigid
-  flow_combine_r2 of the same run (random screens, ramps and phases; the time only).
+  flow_combine_r2 of the same run and the add before its mirror cells were one reversed vector
+  add (ALIAS_ADD_BEFORE: the previous kernel, kept here as the baseline; random screens, ramps
+  and phases; max |now - before| after the combine, 0: the same bits).
 
 Cases: a rigid pair (one screen per layer, the pixel grid's common case), a coarse-grid pair
 (two slots per layer, the crossfade's steady state) and a crossfaded one (all three slots
@@ -30,6 +32,52 @@ import numpy as np
 import pyopencl as cl
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "kernels")
+
+ALIAS_ADD_BEFORE = r"""
+__kernel void flow_alias_add_before(uint ny, uint nx, uint n_pairs, __global const float *scr, ulong slot,
+                             __global const uint4 *idx, __global const float4 *ph, __global const float2 *rx,
+                             __global const float2 *ry, __global float2 *ox, __global float2 *oy)
+{
+    uint x0 = get_global_id(0) * 8, iy = get_global_id(1);
+    if (x0 >= nx || iy > ny / 2) return;
+    uint n = nx - x0 < 8 ? nx - x0 : 8;
+    size_t b0 = 8 * ((size_t)iy * ((nx + 7u) & ~7u) + x0);
+    float8 t0[4] = {0.0f, 0.0f, 0.0f, 0.0f}, t1[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float8 s0[4] = {0.0f, 0.0f, 0.0f, 0.0f}, s1[4] = {0.0f, 0.0f, 0.0f, 0.0f}, r[4];
+    uint j = idx[0].z;
+    for (uint q = 0; q < n_pairs; ++q) {
+        uint4 I = idx[q];
+        if (I.z != j) { /* the previous layer's sums times its ramps */
+            alias_ramps(rx, ry, nx, ny, x0, iy, n, j, r);
+            alias_ramp(r[0], r[1], s0, t0), alias_ramp(r[2], r[3], s1, t1);
+            for (uint k = 0; k < 4; ++k) s0[k] = s1[k] = 0.0f;
+            j = I.z;
+        }
+        float4 g = ph[q];
+        alias_acc(scr + (size_t)I.x * slot + b0, g.x, g.y, s0);
+        alias_acc(scr + (size_t)I.y * slot + b0, g.z, g.w, s1);
+    }
+    alias_ramps(rx, ry, nx, ny, x0, iy, n, j, r);
+    alias_ramp(r[0], r[1], s0, t0), alias_ramp(r[2], r[3], s1, t1);
+    size_t c0 = (size_t)iy * nx + x0;
+    float8 xr = t0[0] - t1[1], xi = t0[1] + t1[0], yr = t0[2] - t1[3], yi = t0[3] + t1[2], re, im;
+    alias_load8c(ox + c0, n, &re, &im);
+    alias_store8c(re + xr, im + xi, n, ox + c0);
+    alias_load8c(oy + c0, n, &re, &im);
+    alias_store8c(re + yr, im + yi, n, oy + c0);
+    uint my = ny - iy;
+    if (iy == 0 || my == iy) return;
+    /* the mirror cells (my, (nx - x) mod nx): conj G_0 + i conj G_1 */
+    float8 mxr = t0[0] + t1[1], mxi = t1[0] - t0[1], myr = t0[2] + t1[3], myi = t1[2] - t0[3];
+    float a[8], b[8], c[8], d[8];
+    vstore8(mxr, 0, a), vstore8(mxi, 0, b), vstore8(myr, 0, c), vstore8(myi, 0, d);
+    __global float2 *px = ox + (size_t)my * nx, *py = oy + (size_t)my * nx;
+    for (uint l = 0; l < n; ++l) {
+        uint m = (nx - x0 - l) % nx;
+        px[m] += (float2)(a[l], b[l]), py[m] += (float2)(c[l], d[l]);
+    }
+}
+"""
 
 R1_BEFORE = r"""
 __kernel void flow_combine_r1_before(uint ny, uint nx, uint n_layers, __global const float2 *scr, ulong cells,
@@ -203,8 +251,9 @@ def main():
 
 def alias(ctx, q, a, r2, ox, oy, rx, ry, rng):
     ny, nx, nl, npairs = a.grid[0], a.grid[1], a.layers, a.alias
-    src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow_alias.cl"))
-    k_add = cl.Kernel(cl.Program(ctx, src).build("-cl-std=CL1.2 -cl-denorms-are-zero"), "flow_alias_add")
+    src = "".join(open(os.path.join(ROOT, f)).read() for f in ("noise.cl", "flow_alias.cl")) + ALIAS_ADD_BEFORE
+    prg = cl.Program(ctx, src).build("-cl-std=CL1.2 -cl-denorms-are-zero")
+    k_add, k_before = cl.Kernel(prg, "flow_alias_add"), cl.Kernel(prg, "flow_alias_add_before")
     mf, U, L = cl.mem_flags, np.uint32, np.uint64
     slot = 8 * (ny // 2 + 1) * ((nx + 7) // 8 * 8)  # rows 0 .. ny/2 of U, V in blocks of eight cells
     scr = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
@@ -214,14 +263,17 @@ def alias(ctx, q, a, r2, ox, oy, rx, ry, rng):
     ph = np.exp(-2j * np.pi * rng.random((npairs, 2)))
     phb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR,
                     hostbuf=np.stack([ph.real, ph.imag], -1).reshape(npairs, 4).astype(np.float32))
-    print(f"\n| alias pairs on {ny}x{nx} | flow_combine_r2 (rigid, {nl} layers) | flow_alias_add | add / combine |")
-    print("|---|---|---|---|")
+    print(f"\n| alias pairs on {ny}x{nx} | flow_combine_r2 (rigid, {nl} layers) | flow_alias_add before | "
+          "flow_alias_add | add / combine | now / before | max difference |")
+    print("|---|---|---|---|---|---|---|")
     for case, second in (("one window", 0), ("window change", 1)):
         idx = np.array([[2 * p, 2 * p + second, nl - 1, 0] for p in range(npairs)], np.uint32)
         idxb = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=idx)
+        g = ((nx + 7) // 8, ny // 2 + 1)
         runs = {"r2": lambda: r2(layb),
-                "add": lambda: k_add(q, ((nx + 7) // 8, ny // 2 + 1), None, U(ny), U(nx), U(npairs), scr, L(slot),
-                                     idxb, phb, rx, ry, ox, oy)}
+                "before": lambda: k_before(q, g, None, U(ny), U(nx), U(npairs), scr, L(slot), idxb, phb, rx, ry, ox,
+                                           oy),
+                "add": lambda: k_add(q, g, None, U(ny), U(nx), U(npairs), scr, L(slot), idxb, phb, rx, ry, ox, oy)}
         best = dict.fromkeys(runs, np.inf)
         for _ in range(a.repeat):
             for name, f in runs.items():
@@ -229,8 +281,15 @@ def alias(ctx, q, a, r2, ox, oy, rx, ry, rng):
                 t0 = time.perf_counter()
                 f(), q.finish()
                 best[name] = min(best[name], time.perf_counter() - t0)
-        print(f"| {npairs}, {case} | {1e3 * best['r2']:.1f} ms | {1e3 * best['add']:.1f} ms | "
-              f"{best['add'] / best['r2']:.2f} |", flush=True)
+        res = []
+        for name in ("before", "add"):
+            runs["r2"](), runs[name](), q.finish()
+            x, y = np.empty((ny, nx, 2), np.float32), np.empty((ny, nx, 2), np.float32)
+            cl.enqueue_copy(q, x, ox), cl.enqueue_copy(q, y, oy)
+            res.append(np.stack([x, y]))
+        print(f"| {npairs}, {case} | {1e3 * best['r2']:.1f} ms | {1e3 * best['before']:.1f} ms | "
+              f"{1e3 * best['add']:.1f} ms | {best['add'] / best['r2']:.2f} | {best['add'] / best['before']:.2f} | "
+              f"{np.abs(res[1] - res[0]).max():.1e} |", flush=True)
 
 
 if __name__ == "__main__":
