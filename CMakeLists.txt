@@ -65,19 +65,25 @@ file(GLOB TURB_C_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libturb/s
 if(NOT TURB_WITH_FFTW)
   list(FILTER TURB_C_SOURCES EXCLUDE REGEX "/fft_fftw[^/]*\\.c$")
 endif()
-add_library(turb SHARED ${TURB_C_SOURCES} ${TURB_EMBEDDED})
-target_include_directories(turb
-  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libturb/include> $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
-         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+# The sources are compiled once (turb_objects): the shared library and the tests and benchmarks
+# that need its hidden internals (tests/c/internal, bench_fft, bench_dct) link the same objects.
+add_library(turb_objects OBJECT ${TURB_C_SOURCES} ${TURB_EMBEDDED})
+target_include_directories(turb_objects
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libturb/include ${CMAKE_CURRENT_BINARY_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
-target_compile_definitions(turb PRIVATE CL_TARGET_OPENCL_VERSION=120 TURB_BUILDING_LIBRARY=1)
-target_compile_options(turb PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
+target_compile_definitions(turb_objects PRIVATE CL_TARGET_OPENCL_VERSION=120 TURB_BUILDING_LIBRARY=1)
+target_compile_options(turb_objects PRIVATE -Wall -Wextra -Wno-unused-parameter -fvisibility=hidden)
 # `#pragma omp simd` (vectorised max reductions in the exact error measurement); no OpenMP runtime
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libturb/src/synthesis/two_scale_error.c PROPERTIES COMPILE_OPTIONS -fopenmp-simd)
-target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m ${TURB_FFTW_LIBS})
+target_link_libraries(turb_objects PRIVATE OpenCL::OpenCL PkgConfig::OPENEXR Threads::Threads ${TURB_FFTW_LIBS})
 if(TURB_WITH_FFTW)
-  target_compile_definitions(turb PRIVATE TURB_WITH_FFTW=1)
+  target_compile_definitions(turb_objects PRIVATE TURB_WITH_FFTW=1)
 endif()
+add_library(turb SHARED $<TARGET_OBJECTS:turb_objects>)
+target_include_directories(turb
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/libturb/include> $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
+         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(turb PRIVATE OpenCL::OpenCL ${CLFFT_LIBRARY} PkgConfig::OPENEXR Threads::Threads m ${TURB_FFTW_LIBS})
 # SOVERSION: the ABI. Before 1.0 every minor release may grow public structs
 # (turb_opts, turb_plan_info), so the soname carries major.minor (libturb.so.0.3);
 # from 1.0 on, the major version alone.
@@ -106,7 +112,7 @@ if(TURB_BUILD_TESTS)
   file(GLOB TURB_C_INTERNAL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/c/internal/test_*.c)
   foreach(src IN LISTS TURB_C_INTERNAL_TESTS)
     get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src} ${TURB_C_SOURCES} ${TURB_EMBEDDED})
+    add_executable(${name} ${src} $<TARGET_OBJECTS:turb_objects>)
     target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/include ${CMAKE_CURRENT_BINARY_DIR}/include
                                ${CMAKE_CURRENT_SOURCE_DIR}/libturb/src ${CLFFT_INCLUDE_DIR})
     target_compile_definitions(${name} PRIVATE CL_TARGET_OPENCL_VERSION=120 $<$<BOOL:${TURB_WITH_FFTW}>:TURB_WITH_FFTW=1>)
@@ -118,8 +124,11 @@ if(TURB_BUILD_TESTS)
   if(TURB_WITH_FFTW)
     # FFTW serves the CPU device; the clFFT error paths still need their run
     add_test(NAME test_failures_clfft COMMAND test_failures)
-    set_tests_properties(test_failures_clfft PROPERTIES TIMEOUT 600 ENVIRONMENT TURB_FFT=clfft)
+    set_tests_properties(test_failures_clfft PROPERTIES TIMEOUT 600 ENVIRONMENT TURB_FFT=clfft COST 100)
   endif()
+  # ctest -j starts the longest first (seconds on 2 cores; ctest refines them from its own runs)
+  set_tests_properties(test_failures PROPERTIES COST 45)
+  set_tests_properties(test_soak PROPERTIES COST 13)
 endif()
 if(TURB_BUILD_BENCH)
   file(GLOB TURB_C_BENCH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_*.c)
@@ -130,7 +139,7 @@ if(TURB_BUILD_BENCH)
     endif()
     if(name STREQUAL "bench_fft" OR name STREQUAL "bench_dct")
       # times the internal FFT layer: the library's sources built in
-      add_executable(${name} ${src} ${TURB_C_SOURCES} ${TURB_EMBEDDED})
+      add_executable(${name} ${src} $<TARGET_OBJECTS:turb_objects>)
       target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libturb/include ${CMAKE_CURRENT_BINARY_DIR}/include)
       target_link_libraries(${name} PRIVATE PkgConfig::OPENEXR Threads::Threads ${TURB_FFTW_LIBS})
     else()

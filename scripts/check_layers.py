@@ -92,7 +92,10 @@ def main():
     a = ap.parse_args()
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     src_root = os.path.join(root, "libturb", "src")
-    obj_root = os.path.join(a.build_dir, "CMakeFiles", "turb.dir", "libturb", "src")
+    # the library's objects (CMakeLists.txt compiles them once, as turb_objects; turb.dir: older builds)
+    obj_root = os.path.join(a.build_dir, "CMakeFiles", "turb_objects.dir", "libturb", "src")
+    if not os.path.isdir(obj_root):
+        obj_root = os.path.join(a.build_dir, "CMakeFiles", "turb.dir", "libturb", "src")
     objs = sorted(glob.glob(os.path.join(obj_root, "*", "*.o")))
     if not objs:
         sys.exit(f"no object files under {obj_root}")
