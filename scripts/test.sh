@@ -21,6 +21,8 @@ if [ "${1:-}" = "--long" ]; then LONG=1; shift; fi
 if [ "${1:-}" = "--quick" ]; then QUICK=1; shift; fi
 scripts/setup.sh
 PYTHON=${PYTHON:-python3}
+# The C tests run one per core: each is its own process and checks only itself.
+JOBS=${JOBS:-$(nproc)}
 say() { printf '\033[1m[test]\033[0m %s\n' "$*"; }
 
 say "house checks (no cycle between the library's objects, file sizes)"
@@ -28,7 +30,7 @@ say "house checks (no cycle between the library's objects, file sizes)"
 
 if [ "$QUICK" = 1 ]; then
   say "C tests, quick (no soak, failure injection or thread tests)"
-  ctest --test-dir build/c --output-on-failure -E 'test_soak|test_failures|test_threads'
+  ctest --test-dir build/c --output-on-failure -j "$JOBS" -E 'test_soak|test_failures|test_threads'
   say "Python tests, quick (pytest -m 'not slow')"
   "$PYTHON" -m pytest -q -m "not slow" tests/python "$@"
   exit 0
@@ -36,24 +38,23 @@ fi
 
 say "C tests (ctest)"
 if [ "$LONG" = 1 ]; then export TURB_SOAK_FRAMES=10000; fi
-ctest --test-dir build/c --output-on-failure
+ctest --test-dir build/c --output-on-failure -j "$JOBS"
 
 say "C tests under AddressSanitizer + UndefinedBehaviorSanitizer (build/asan)"
 cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=Asan -DTURB_BUILD_BENCH=OFF >/dev/null
 cmake --build build/asan
 # The soak is memory-bound under ASan and says nothing new there: run it short.
 TURB_SOAK_FRAMES=2000 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
-  ctest --test-dir build/asan --output-on-failure
+  ctest --test-dir build/asan --output-on-failure -j "$JOBS"
 
 say "C tests under valgrind memcheck (no definite leaks, no invalid accesses)"
 VG_TESTS="test_gamma test_correlation test_exr test_context"
 # --long: every C test but the forking failure injection and the soak (hours under valgrind)
 [ "$LONG" = 1 ] && VG_TESTS="$VG_TESTS test_warp test_plan test_stream test_threads"
-for t in $VG_TESTS; do
-  valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite --show-leak-kinds=definite \
-    --suppressions=tests/valgrind.supp "build/c/$t" >/dev/null
-  echo "  $t: clean"
-done
+# JOBS at a time; xargs fails (123) if any of them does.
+printf '%s\n' $VG_TESTS | xargs -P "$JOBS" -I{} sh -c \
+  'valgrind -q --error-exitcode=99 --leak-check=full --errors-for-leak-kinds=definite --show-leak-kinds=definite \
+     --suppressions=tests/valgrind.supp "build/c/$1" >/dev/null && echo "  $1: clean"' valgrind-test {}
 
 say "fuzzing (libFuzzer + ASan + UBSan)"
 if [ "$LONG" = 1 ]; then scripts/fuzz.sh 600; else scripts/fuzz.sh 60; fi
