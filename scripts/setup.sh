@@ -30,12 +30,13 @@ else
   say "Debian packages present"
 fi
 
-# 2. Python packages: build requirements, the test/plot dependencies and pdoc (the
-#    Python API reference of scripts/docs.sh, checked by the test suite).
-PY_PKGS="numpy scipy mpmath pytest hypothesis matplotlib pillow tifffile pypng scikit-build-core pybind11 pyopencl openexr av dask distributed pyarrow webdataset lmdb pdoc"
+# 2. Python packages: build requirements, the test/plot dependencies (pytest-xdist: test.sh
+#    runs pytest on every core) and pdoc (the Python API reference of scripts/docs.sh,
+#    checked by the test suite).
+PY_PKGS="numpy scipy mpmath pytest pytest-xdist hypothesis matplotlib pillow tifffile pypng scikit-build-core pybind11 pyopencl openexr av dask distributed pyarrow webdataset lmdb pdoc"
 if ! "$PYTHON" - <<'PY' 2>/dev/null
 import importlib
-for m in ("numpy", "scipy", "mpmath", "pytest", "hypothesis", "matplotlib", "PIL", "tifffile", "png",
+for m in ("numpy", "scipy", "mpmath", "pytest", "xdist", "hypothesis", "matplotlib", "PIL", "tifffile", "png",
           "scikit_build_core", "pybind11", "pyopencl", "OpenEXR",
           "av", "dask", "distributed", "pyarrow", "webdataset", "lmdb", "pdoc"):
     importlib.import_module(m)

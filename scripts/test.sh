@@ -21,8 +21,13 @@ if [ "${1:-}" = "--long" ]; then LONG=1; shift; fi
 if [ "${1:-}" = "--quick" ]; then QUICK=1; shift; fi
 scripts/setup.sh
 PYTHON=${PYTHON:-python3}
-# The C tests run one per core: each is its own process and checks only itself.
+# Tests run one per core: ctest's are separate processes, and pytest's go to JOBS worker
+# processes (pytest-xdist), each test file to one worker so that its module fixtures are built
+# once. Every check is of its own process (a memory test reads its own subprocess's peak, a
+# cold-cache test its own PoCL cache). JOBS=0 runs pytest in one process.
 JOBS=${JOBS:-$(nproc)}
+PYTEST_JOBS=(-n "$JOBS" --dist loadfile)
+[ "$JOBS" = 0 ] && PYTEST_JOBS=() && JOBS=1
 say() { printf '\033[1m[test]\033[0m %s\n' "$*"; }
 
 say "house checks (no cycle between the library's objects, file sizes)"
@@ -32,7 +37,7 @@ if [ "$QUICK" = 1 ]; then
   say "C tests, quick (no soak, failure injection or thread tests)"
   ctest --test-dir build/c --output-on-failure -j "$JOBS" -E 'test_soak|test_failures|test_threads'
   say "Python tests, quick (pytest -m 'not slow')"
-  "$PYTHON" -m pytest -q -m "not slow" tests/python "$@"
+  "$PYTHON" -m pytest -q "${PYTEST_JOBS[@]}" -m "not slow" tests/python "$@"
   exit 0
 fi
 
@@ -64,4 +69,4 @@ if [ "$LONG" = 1 ]; then "$PYTHON" tests/fuzz/fuzz_python.py 300; fi
 say "Python tests (pytest)"
 if [ "$LONG" = 1 ]; then export HYPOTHESIS_PROFILE=long; fi
 # --durations: the slowest tests are named in every CI log, so the suite's time can be kept in check.
-"$PYTHON" -m pytest -q --durations=30 tests/python "$@"
+"$PYTHON" -m pytest -q "${PYTEST_JOBS[@]}" --durations=30 tests/python "$@"
