@@ -81,12 +81,14 @@
 #define floatS float16
 #define intS int16
 #define vstoreS vstore16
+#define vloadS vload16
 #define warp_maskS warp_mask16
 #define LANES ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #elif SEG == 8
 #define floatS float8
 #define intS int8
 #define vstoreS vstore8
+#define vloadS vload8
 #define warp_maskS warp_mask8
 #define LANES ((int8)(0, 1, 2, 3, 4, 5, 6, 7))
 #else
@@ -375,7 +377,7 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
                      __global const float2 *field, __global const float4 *tree, __global const uint *pos,
                      __global float *out, __global int *overflow, __local short2 *si, __local float4 *sw,
                      __local int *sidx, __local ushort *perm, __local int *bstart, const int tx0, const int ty0,
-                     const int tw, const int th, const int whole)
+                     const int tw, const int th, const int whole, const int accum, const float scale)
 {
     {
         int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
@@ -550,20 +552,33 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
 #if CH == 1 || CH == 3
         if (tw == SEG && all(ws >= HOLE_T)) { /* the common case: whole vectors, interleaved */
 #if CH == 1
-            vstoreS(v[0] / ws, 0, o);
+            if (accum)
+                vstoreS((vloadS(0, o) + v[0] / ws) * scale, 0, o);
+            else
+                vstoreS(v[0] / ws, 0, o);
 #else
             const floatS q0 = v[0] / ws, q1 = v[1] / ws, q2 = v[2] / ws;
 #if SEG == 8
-            vstore8((float8)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2), 0, o);
-            vstore8((float8)(q2.s2, q0.s3, q1.s3, q2.s3, q0.s4, q1.s4, q2.s4, q0.s5), 0, o + 8);
-            vstore8((float8)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7), 0, o + 16);
+            float8 r0 = (float8)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2);
+            float8 r1 = (float8)(q2.s2, q0.s3, q1.s3, q2.s3, q0.s4, q1.s4, q2.s4, q0.s5);
+            float8 r2 = (float8)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7);
+            if (accum) {
+                r0 = (vload8(0, o) + r0) * scale, r1 = (vload8(0, o + 8) + r1) * scale;
+                r2 = (vload8(0, o + 16) + r2) * scale;
+            }
+            vstore8(r0, 0, o), vstore8(r1, 0, o + 8), vstore8(r2, 0, o + 16);
 #else
-            vstore16((float16)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2, q2.s2, q0.s3, q1.s3, q2.s3,
-                               q0.s4, q1.s4, q2.s4, q0.s5), 0, o);
-            vstore16((float16)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7, q0.s8, q1.s8, q2.s8, q0.s9,
-                               q1.s9, q2.s9, q0.sa, q1.sa), 0, o + 16);
-            vstore16((float16)(q2.sa, q0.sb, q1.sb, q2.sb, q0.sc, q1.sc, q2.sc, q0.sd, q1.sd, q2.sd, q0.se, q1.se,
-                               q2.se, q0.sf, q1.sf, q2.sf), 0, o + 32);
+            float16 r0 = (float16)(q0.s0, q1.s0, q2.s0, q0.s1, q1.s1, q2.s1, q0.s2, q1.s2, q2.s2, q0.s3, q1.s3, q2.s3,
+                                   q0.s4, q1.s4, q2.s4, q0.s5);
+            float16 r1 = (float16)(q1.s5, q2.s5, q0.s6, q1.s6, q2.s6, q0.s7, q1.s7, q2.s7, q0.s8, q1.s8, q2.s8, q0.s9,
+                                   q1.s9, q2.s9, q0.sa, q1.sa);
+            float16 r2 = (float16)(q2.sa, q0.sb, q1.sb, q2.sb, q0.sc, q1.sc, q2.sc, q0.sd, q1.sd, q2.sd, q0.se, q1.se,
+                                   q2.se, q0.sf, q1.sf, q2.sf);
+            if (accum) {
+                r0 = (vload16(0, o) + r0) * scale, r1 = (vload16(0, o + 16) + r1) * scale;
+                r2 = (vload16(0, o + 32) + r2) * scale;
+            }
+            vstore16(r0, 0, o), vstore16(r1, 0, o + 16), vstore16(r2, 0, o + 32);
 #endif
 #endif
             continue;
@@ -573,16 +588,44 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
         UNROLL for (int c = 0; c < CH; ++c) vstoreS(v[c] / ws, 0, q + c * SEG);
         vstoreS(ws, 0, wl);
         for (int i = 0; i < tw; ++i) {
+            float gv[CH];
             if (wl[i] >= HOLE_T) {
-                UNROLL for (int c = 0; c < CH; ++c) o[i * CH + c] = q[c * SEG + i];
+                UNROLL for (int c = 0; c < CH; ++c) gv[c] = q[c * SEG + i];
             } else {
-                float gv[CH];
                 warp_gather_pixel(image, field, width, height, tx0 + i, oy, gv);
+            }
+            if (accum) {
+                UNROLL for (int c = 0; c < CH; ++c) o[i * CH + c] = (o[i * CH + c] + gv[c]) * scale;
+            } else {
                 UNROLL for (int c = 0; c < CH; ++c) o[i * CH + c] = gv[c];
             }
         }
     }
     return 0;
+}
+
+/* One scatter tile into out (accum = 0), or added to what out holds: out = (out + warp) * scale
+ * (accum = 1; the exposure's running sum of sub-frames, docs/exposure.md: the same
+ * float operations as warping into a scratch frame and adding it). */
+inline void warp_scatter_tile(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
+                              __global const float2 *field, __global const float4 *tree, __global const uint *pos,
+                              __global float *out, __global int *overflow, __local short2 *si, __local float4 *sw,
+                              __local int *sidx, __local ushort *perm, __local int *bstart, const int accum,
+                              const float scale)
+{
+    const int tx0 = (int)get_group_id(0) * SEG, ty0 = (int)get_group_id(1) * TILE;
+    /* tile pixels relative to (tx0, ty0): [0, tw) x [0, th) */
+    const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
+    /* a whole tile that hits a search bound returns before it writes anything */
+    if (!warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
+                   tx0, ty0, tw, th, 1, accum, scale))
+        return;
+    /* a search bound: the SUB-wide halves one by one, each with its own bounds */
+    warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart, tx0,
+              ty0, min(SUB, tw), th, 0, accum, scale);
+    if (tw > SUB)
+        warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
+                  tx0 + SUB, ty0, tw - SUB, th, 0, accum, scale);
 }
 
 __kernel __attribute__((reqd_work_group_size(1, 1, 1)))
@@ -595,16 +638,20 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
     __local int sidx[MAX_SRC];    /* their pixel index y*W + x */
     __local ushort perm[MAX_SRC]; /* kept sources sorted by row bucket */
     __local int bstart[NBUCKET + 1];
-    const int tx0 = (int)get_group_id(0) * SEG, ty0 = (int)get_group_id(1) * TILE;
-    /* tile pixels relative to (tx0, ty0): [0, tw) x [0, th) */
-    const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
-    if (!warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
-                   tx0, ty0, tw, th, 1))
-        return;
-    /* a search bound: the SUB-wide halves one by one, each with its own bounds */
-    warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart, tx0,
-              ty0, min(SUB, tw), th, 0);
-    if (tw > SUB)
-        warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
-                  tx0 + SUB, ty0, tw - SUB, th, 0);
+    warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
+                      bstart, 0, 1.0f);
+}
+
+__kernel __attribute__((reqd_work_group_size(1, 1, 1)))
+void warp_scatter_acc(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
+                      __global const float2 *field, __global const float4 *tree, __global const uint *pos,
+                      __global float *out, __global int *overflow, const float scale)
+{
+    __local short2 si[MAX_SRC];   /* kept sources: floor(q) - (tx0, ty0) */
+    __local float4 sw[MAX_SRC];   /* their weights (1 - fx, fx, 1 - fy, fy) */
+    __local int sidx[MAX_SRC];    /* their pixel index y*W + x */
+    __local ushort perm[MAX_SRC]; /* kept sources sorted by row bucket */
+    __local int bstart[NBUCKET + 1];
+    warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
+                      bstart, 1, scale);
 }

@@ -21,6 +21,7 @@ struct turb__warp {
     int ncx, ncy, nlevels;         /* source cells per axis, quadtree levels */
     int lvl_nx[WARP_MAX_LEVELS], lvl_ny[WARP_MAX_LEVELS], lvl_off[WARP_MAX_LEVELS];
     cl_kernel k_cells, k_reduce, k_reduce2, k_scatter, k_gather;
+    cl_kernel k_scatter_acc;       /* warp_scatter_acc: out = (out + warp) * scale */
     cl_mem pos;                    /* uint per source, cell-major: its packed splat position */
     cl_mem tree;                   /* float4 per quadtree node, all levels */
     cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
@@ -78,6 +79,7 @@ void turb__warp_destroy(turb__warp *w)
     if (w->k_reduce2) clReleaseKernel(w->k_reduce2);
     if (w->k_scatter) clReleaseKernel(w->k_scatter);
     if (w->k_gather) clReleaseKernel(w->k_gather);
+    if (w->k_scatter_acc) clReleaseKernel(w->k_scatter_acc);
     if (w->pos) clReleaseMemObject(w->pos);
     if (w->tree) clReleaseMemObject(w->tree);
     if (w->overflow) clReleaseMemObject(w->overflow);
@@ -95,12 +97,14 @@ static turb_status build_kernels(turb__warp *w, int tile)
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce", opts, &w->k_reduce)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_reduce2", opts, &w->k_reduce2)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_gather", opts, &w->k_gather)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter_acc", opts, &w->k_scatter_acc)) != TURB_OK)
+        return st;
     return TURB_OK;
 }
 
 static void release_kernels(turb__warp *w)
 {
-    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_reduce2, &w->k_scatter, &w->k_gather};
+    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_reduce2, &w->k_scatter, &w->k_gather, &w->k_scatter_acc};
     for (size_t i = 0; i < sizeof ks / sizeof ks[0]; ++i)
         if (*ks[i]) clReleaseKernel(*ks[i]), *ks[i] = NULL;
 }
@@ -177,7 +181,8 @@ turb_status turb__warp_create(turb_context *ctx, int height, int width, int chan
     return TURB_OK;
 }
 
-turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out)
+static turb_status warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out,
+                                int accum, float scale)
 {
     turb_status st;
     if ((st = turb__check_ptr(w, "w")) != TURB_OK) return st;
@@ -227,9 +232,25 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
     size_t t = (size_t)w->tile;
     size_t seg = (size_t)w->seg;
     size_t global[2] = {(W + seg - 1) / seg, (H + t - 1) / t}, local[2] = {1, 1};
+    if (accum) {
+        cl_float sc = scale;
+        return TURB_LAUNCH_LOCAL(q, w->k_scatter_acc, 2, global, local, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx),
+                                 TURB_ARG(ncy), TURB_ARG(nlevels), TURB_ARG(image), TURB_ARG(field), TURB_ARG(w->tree),
+                                 TURB_ARG(w->pos), TURB_ARG(out), TURB_ARG(w->overflow), TURB_ARG(sc));
+    }
     return TURB_LAUNCH_LOCAL(q, w->k_scatter, 2, global, local, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx), TURB_ARG(ncy),
                              TURB_ARG(nlevels), TURB_ARG(image), TURB_ARG(field), TURB_ARG(w->tree), TURB_ARG(w->pos),
                              TURB_ARG(out), TURB_ARG(w->overflow));
+}
+
+turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out)
+{
+    return warp_enqueue(w, image, field, method, out, 0, 1.0f);
+}
+
+turb_status turb__warp_enqueue_add(turb__warp *w, cl_mem image, cl_mem field, cl_mem out, float scale)
+{
+    return warp_enqueue(w, image, field, TURB_WARP_SCATTER, out, 1, scale);
 }
 
 turb_status turb__warp_incomplete(turb__warp *w, int *tiles, int *wild_cells)

@@ -20,6 +20,11 @@ turb_status turb__warp_create(turb_context *ctx, int height, int width, int chan
  * being in order (it is). */
 turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out);
 
+/* The scatter warp added to what out holds: out = (out + warp(image, field)) * scale,
+ * per float the operations of a scatter into a scratch frame followed by that sum
+ * (the exposure's running sum of sub-frames, plan/exposure.c). */
+turb_status turb__warp_enqueue_add(turb__warp *w, cl_mem image, cl_mem field, cl_mem out, float scale);
+
 /* Diagnostics of the last scatter enqueued (blocking read; either pointer may
  * be NULL): *tiles = output tiles whose source search hit its bound,
  * *wild_cells = 4 x 4 source cells not splatted because their displacement

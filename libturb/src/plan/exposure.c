@@ -150,14 +150,17 @@ int turb__exposure_instant(const turb__exposure *x) { return !x || x->still; }
 
 const char *turb__exposure_report(const turb__exposure *x) { return x ? x->report : ""; }
 
-/* Field of one synthesised sub-frame (parity of the pair) warped into dst. */
-static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst)
+/* Field of one synthesised sub-frame (parity of the pair) warped into dst, or, with
+ * add, added to dst's running sum (dst = (dst + warp) * scale) by the scatter itself. */
+static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst, int add,
+                            float scale)
 {
     turb__profile_start(&pl->prof);
     turb_status st = pl->ops->enqueue_field(pl->method, parity, pl->out);
     turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
     if (st != TURB_OK) return st;
-    st = turb__warp_enqueue(pl->render.warp, image, pl->out, method, dst);
+    st = add ? turb__warp_enqueue_add(pl->render.warp, image, pl->out, dst, scale)
+             : turb__warp_enqueue(pl->render.warp, image, pl->out, method, dst);
     turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
     return st;
 }
@@ -174,7 +177,10 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
                           "index = %lld: with an exposure of %g frames, frames must end before 2^40 (the sub-frame "
                           "times keep 2^-12 frame)",
                           (long long)index, x->E);
-    if (x->K > 1 && x->scratch_floats < n) {
+    /* The scatter adds each sub-frame into the frame as it warps it (no scratch frame, no
+     * accumulate pass: the same float operations); the gather warps into a scratch frame. */
+    int fused = method == TURB_WARP_SCATTER;
+    if (x->K > 1 && !fused && x->scratch_floats < n) {
         cl_int err;
         if (x->scratch) clReleaseMemObject(x->scratch);
         x->scratch_floats = 0;
@@ -201,7 +207,7 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
             double one[2] = {(double)index + 0.5 * x->E, (double)index + 0.5 * x->E};
             if ((st = pl->ops->synthesise_times(pl->method, seed, one, &two)) != TURB_OK) return st;
         }
-        if ((st = warp_sub(pl, two ? (int)(index & 1) : 0, image, method, frame)) != TURB_OK) {
+        if ((st = warp_sub(pl, two ? (int)(index & 1) : 0, image, method, frame, 0, 1.0f)) != TURB_OK) {
             pl->cached_pair = -1;
             return st;
         }
@@ -218,9 +224,12 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
         int two = k + 1 < x->K;
         if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
         for (int p = 0; p < 1 + two; ++p, ++k) {
-            if ((st = warp_sub(pl, p, image, method, k == 0 ? frame : x->scratch)) != TURB_OK) return st;
-            if (k > 0) {
-                cl_float scale = k == x->K - 1 ? (cl_float)(1.0 / x->K) : 1.0f;
+            /* the sum is scaled by 1/K with the last sub-frame: (acc + sub) * scale */
+            cl_float scale = k == x->K - 1 ? (cl_float)(1.0 / x->K) : 1.0f;
+            if ((st = warp_sub(pl, p, image, method, k == 0 || fused ? frame : x->scratch,
+                               k > 0 && fused, scale)) != TURB_OK)
+                return st;
+            if (k > 0 && !fused) {
                 size_t g = n;
                 if ((st = TURB_LAUNCH(pl->ctx->queue, x->k_acc, 1, &g, TURB_ARG(frame), TURB_ARG(x->scratch),
                                       TURB_ARG(nn), TURB_ARG(scale))) != TURB_OK)
