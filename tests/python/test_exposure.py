@@ -84,6 +84,20 @@ def test_frame_is_the_mean_of_its_subframe_warps(method):
     assert np.array_equal(f7, s.render(img, 7, method=method))
 
 
+@pytest.mark.parametrize("channels, shape", [(1, (37, 53)), (3, (33, 45))])
+def test_scatter_adds_subframes_into_the_frame(channels, shape):
+    """The scatter adds each sub-frame into the frame as it warps it (no scratch frame):
+    against the definition (field_at, turb.warp, float64 mean) for the interleaved RGB
+    stores of whole tiles, the per-pixel stores of partial tiles (widths not a multiple
+    of the tile's) and one channel, under the default geometry's planner."""
+    s = sim_with(shape, seed=4, wind=(1.0, 0.3), layers=3, exposure=0.02, geometry="spherical")
+    assert s.exposure_subframes >= 3
+    img = np.random.default_rng(7).random(shape + (channels,)).astype(np.float32)
+    for t in (0, 5):
+        ref = np.mean([turb.warp(img, s.field_at(tk)).astype(np.float64) for tk in subframe_times(s, t)], axis=0)
+        assert np.abs(s.render(img, t) - ref).max() < 5e-5
+
+
 def test_one_subframe_frames_share_transforms():
     """K = 1 (a slow wind, a short exposure): the sub-frame at t + E/2, frames 2m and
     2m + 1 in one transform as instantaneous frames are; any order gives the same frames."""
