@@ -3,23 +3,12 @@
  * out = Kbar * I + c (psi * I).
  *
  * g_j = h_j * n_j: n_j white unit-variance noise keyed by (seed, layer j, epoch, lattice position X) in
- * Philox4x32-10 (Salmon et al., SC'11; the generator of noise.cl). Two layers share one complex grid
- * (real, imaginary part), one forward FFT per pair. In frequency the two are taken apart by Hermitian
+ * Philox4x32-10 (Salmon et al., SC'11; turb_philox4x32_10 of noise.cl, built before this file). Two
+ * layers share one complex grid (real, imaginary part), one forward FFT per pair. In frequency the two are taken apart by Hermitian
  * symmetry, filtered by their kernels' real, even transforms H_j, moved by the frame's Fourier shift
  * (host tables bx, by: e^{-2 pi i k' drift t / G} per axis, k' the signed frequency) and summed into
  * one spectrum, whose backward FFT is c (real part). With wind the noise spectra are made once per
  * seed (epoch 0) and kept; without wind one field per frame (epoch = frame). */
-
-static uint4 philox(uint4 c, uint k0, uint k1)
-{
-    for (int r = 0; r < 10; ++r) {
-        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
-        uint hi0 = mul_hi(0xD2511F53u, c.x), lo0 = 0xD2511F53u * c.x;
-        uint hi1 = mul_hi(0xCD9E8D57u, c.z), lo1 = 0xCD9E8D57u * c.z;
-        c = (uint4)(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
-    }
-    return c;
-}
 
 /* A unit-variance noise value from the block's four words: Irwin-Hall of 4 uniforms,
  * (u0 + u1 + u2 + u3 - 2) sqrt(3) (mean 0, variance 1, excess kurtosis -0.3). The field only needs
@@ -44,7 +33,7 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
         int j = 2 * q + part;
         if (j >= layers) break;
         int2 o = m[j];
-        uint4 c = philox((uint4)((uint)(x + o.x), (uint)(y + o.y), c2, c3 ^ (uint)j), k0, k1);
+        uint4 c = turb_philox4x32_10((uint4)((uint)(x + o.x), (uint)(y + o.y), c2, c3 ^ (uint)j), (uint2)(k0, k1));
         float g = unit_noise(c);
         if (part) v.y = g;
         else v.x = g;

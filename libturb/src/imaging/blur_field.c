@@ -319,9 +319,9 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     free(Ht);
     if (st == TURB_OK && !(f->bx_h = malloc(sizeof(float) * 2 * f->gx * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
     if (st == TURB_OK && !(f->by_h = malloc(sizeof(float) * 2 * f->gy * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
-    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_noise", NULL, &f->k_noise);
-    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_spectrum", NULL, &f->k_spec);
-    if (st == TURB_OK) st = turb__kernel_create(ctx, "blur_field.cl", "blur_field_apply", NULL, &f->k_apply);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_noise", NULL, &f->k_noise);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_spectrum", NULL, &f->k_spec);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_apply", NULL, &f->k_apply);
     if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, f->pairs, &f->fwd);
     if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, 1, &f->bwd);
     if (st != TURB_OK) goto fail;
