@@ -16,17 +16,8 @@
  * X = x - round(d_j t) - R on w = B + 2R samples per axis in a G x G grid (two layers in the
  * real and imaginary parts), a backward FFT, x K, a forward FFT, the B x B window at (R, R). */
 
-/* Philox4x32-10 (Salmon et al., SC'11), as blur_random_rng.c and noise.cl: key (k0, k1), counter c. */
-static uint4 philox(uint4 c, uint k0, uint k1)
-{
-    for (int r = 0; r < 10; ++r) {
-        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
-        uint hi0 = mul_hi(0xD2511F53u, c.x), lo0 = 0xD2511F53u * c.x;
-        uint hi1 = mul_hi(0xCD9E8D57u, c.z), lo1 = 0xCD9E8D57u * c.z;
-        c = (uint4)(hi1 ^ c.y ^ k0, lo1, hi0 ^ c.w ^ k1, lo0);
-    }
-    return c;
-}
+/* Philox4x32-10 (Salmon et al., SC'11): noise.cl's turb_philox4x32_10 and its TURB_PHILOX_* constants
+ * (noise.cl is built before this file), the generator of blur_random_rng.c too. */
 
 /* Box-Muller of the block's pair h (words 2h, 2h + 1) as turb__rb_gauss: u in (0, 1) exact in float. */
 static float2 box_muller(uint4 c, int h)
@@ -40,19 +31,19 @@ static float2 box_muller(uint4 c, int h)
 /* Normal q (0..3) of block (c0, c1, c2, c3) under key (k0, k1). */
 static float normal_of(uint c0, uint c1, uint c2, uint c3, uint k0, uint k1, int q)
 {
-    float2 g = box_muller(philox((uint4)(c0, c1, c2, c3), k0, k1), q >> 1);
+    float2 g = box_muller(turb_philox4x32_10((uint4)(c0, c1, c2, c3), (uint2)(k0, k1)), q >> 1);
     return (q & 1) ? g.y : g.x;
 }
 
 /* Philox4x32-10 of four blocks at once, lane k = block k (counter words in x, y, z, w): the rounds
- * of philox() on vectors, so that the compiler need not vectorise across work items (PoCL's
+ * of turb_philox4x32_10 on vectors, so that the compiler need not vectorise across work items (PoCL's
  * work-group loop did not: the scalar normals were half of a CPU device's phase frame). */
 static void philox_x4(uint4 *x, uint4 *y, uint4 *z, uint4 *w, uint k0, uint k1)
 {
     for (int r = 0; r < 10; ++r) {
-        if (r) k0 += 0x9E3779B9u, k1 += 0xBB67AE85u;
-        uint4 hi0 = mul_hi((uint4)0xD2511F53u, *x), lo0 = (uint4)0xD2511F53u * *x;
-        uint4 hi1 = mul_hi((uint4)0xCD9E8D57u, *z), lo1 = (uint4)0xCD9E8D57u * *z;
+        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+        uint4 hi0 = mul_hi((uint4)TURB_PHILOX_M0, *x), lo0 = (uint4)TURB_PHILOX_M0 * *x;
+        uint4 hi1 = mul_hi((uint4)TURB_PHILOX_M1, *z), lo1 = (uint4)TURB_PHILOX_M1 * *z;
         *x = hi1 ^ *y ^ k0, *y = lo1, *z = hi0 ^ *w ^ k1, *w = lo0;
     }
 }
@@ -104,7 +95,8 @@ __kernel void blur_phase_pairs_sub(int n, int pairs, int m0, int nb, uint k0, ui
     if (m < pairs) {
         ulong base = ((ulong)(uint)m << 40), idx = 2 * (ulong)n * n + 2 * (ulong)q; /* even: one pair */
         ulong blk = base + (idx >> 2);
-        float2 v = sh[q] * box_muller(philox((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), k0, k1), (int)((idx >> 1) & 1));
+        uint4 words = turb_philox4x32_10((uint4)((uint)blk, (uint)(blk >> 32), s0, s1), (uint2)(k0, k1));
+        float2 v = sh[q] * box_muller(words, (int)((idx >> 1) & 1));
         float2 e = rot[q];
         c = (float2)(v.x * e.x - v.y * e.y, v.x * e.y + v.y * e.x);
     }

@@ -131,7 +131,7 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
     const char *kn[] = {"blur_phase_keyed_noise", "blur_phase_keyed_filter", "blur_phase_keyed_add"};
     cl_kernel *pk[] = {&d->k_noise, &d->k_sub, &d->k_cut}, *kk[] = {&d->k_noise, &d->k_filter, &d->k_add};
     for (int i = 0; i < 3 && st == TURB_OK; ++i)
-        st = turb__kernel_create(r->ctx, "blur_phase.cl", mode == RBP_PAIRS ? pn[i] : kn[i], "",
+        st = turb__kernel_create(r->ctx, "noise.cl+blur_phase.cl", mode == RBP_PAIRS ? pn[i] : kn[i], "",
                                  mode == RBP_PAIRS ? pk[i] : kk[i]);
     if (st != TURB_OK) {
         turb__rbp_destroy(d);
