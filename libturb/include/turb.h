@@ -575,9 +575,11 @@ typedef enum turb_blur_phases {
 
 /* What blur = TURB_BLUR_RANDOM renders (docs/blur.md "The breathing field"). */
 typedef enum turb_blur_model {
-    TURB_BLUR_MODEL_PHYSICAL = 0, /* physical patch PSFs from layered pupil phases (default, as before) */
-    TURB_BLUR_MODEL_FIELD = 1     /* the sub-pixel regime's statistically equivalent per-pixel model: the mean
+    TURB_BLUR_MODEL_PHYSICAL = 0, /* physical patch PSFs from layered pupil phases */
+    TURB_BLUR_MODEL_FIELD = 1,    /* the sub-pixel regime's statistically equivalent per-pixel model: the mean
                                      PSF plus a Gaussian field c(x, t) times its breathing mode psi */
+    TURB_BLUR_MODEL_AUTO = 2      /* the default: FIELD where the pixel decorrelation length is <= 2 px and the
+                                     options allow it (no boiling, no physical-only option set), else PHYSICAL */
 } turb_blur_model;
 
 typedef struct turb_opts {
@@ -665,7 +667,7 @@ typedef struct turb_opts {
     const double *flow_layers;
     /* blur = TURB_BLUR_RANDOM: where the phases are made, TURB_BLUR_PHASES_AUTO (default) by device type. */
     turb_blur_phases blur_phases;
-    /* blur = TURB_BLUR_RANDOM: TURB_BLUR_MODEL_PHYSICAL (default) or the breathing field. */
+    /* blur = TURB_BLUR_RANDOM: TURB_BLUR_MODEL_AUTO (default), PHYSICAL or the breathing field. */
     turb_blur_model blur_model;
 } turb_opts;
 
@@ -880,7 +882,7 @@ typedef struct turb_blur_info {
      * from them is at most this times the image's rms (Parseval). 0: none left out */
     double dropped_otf;
     turb_psf_scales scales;   /* the planner's spatial scales of the short-exposure PSF (psf_scales.c) */
-    turb_blur_model model;    /* blur random: which model renders it (TURB_BLUR_MODEL_FIELD: field below) */
+    turb_blur_model model;    /* blur random: which model renders it, AUTO resolved (TURB_BLUR_MODEL_FIELD: field below) */
     /* blur random with TURB_BLUR_MODEL_FIELD (blur_field.c): K(x, t) = Kbar + c(x, t) psi,
      * psi's OTF T ln(T / diffraction) (the residual's structure function scaled by 1 + c),
      * c = sum_j sqrt(share_j) g_j(x - drift_j t) */

@@ -308,9 +308,13 @@ class Simulator:
         (independent patch screens; layered screens stay on the host), on a CPU device for
         screens up to 256^2 (faster than the host's threads there, measured); ``"device"``:
         the kernels at any screen size; ``"host"``: the host's double path.
-    blur_model : {"physical", "field"}, optional
-        ``blur="random"`` only (docs/blur.md, "The breathing field"). ``"physical"`` (default):
-        patch PSFs from layered pupil phases. ``"field"``: the sub-pixel regime's statistically
+    blur_model : {"auto", "physical", "field"}, optional
+        ``blur="random"`` only (docs/blur.md, "The breathing field"). ``"auto"`` (default): the
+        field where ``blur_info["scales"]["pixel_decorrelation_px"]`` is at most 2 px (fig10/11/12)
+        and no option excludes it (``boiling > 0``, ``blur_basis_tolerance``, ``blur_convolution``
+        or ``blur_phases`` other than their defaults), else physical; ``blur_info["model"]`` and
+        ``plan_report()`` say which and why. ``"physical"``: patch PSFs from layered pupil phases
+        (the frames of earlier versions). ``"field"``: the sub-pixel regime's statistically
         equivalent per-pixel model, the mean PSF plus a Gaussian field ``c(x, t)`` times the
         mean PSF's breathing mode (its residual structure function scaled by ``1 + c``), the
         variance set by the planner's pixel sharpness CV, the correlation by its layer model,
@@ -367,7 +371,7 @@ class Simulator:
                  depth_tolerance: float | None = None, depth_planes: int | None = None, max_planes: int = 17,
                  depth_noise: str = "joint", near_object: str = "geometric", depth_weights: str | None = None,
                  blur_basis_tolerance: float = 0.0, blur_convolution: str = "auto", blur_phases: str = "auto",
-                 blur_model: str = "physical"):
+                 blur_model: str = "auto"):
         if depth is not None:  # __new__ made a depth scene; its own __init__ runs instead
             raise TypeError("depth: use turb.Simulator(..., depth=...) (the depth scene class takes it)")
         if not isinstance(params, Params):
@@ -390,7 +394,7 @@ class Simulator:
                              "or in (0, 0.5]")
         conv_code = _choice("blur_convolution", blur_convolution, {"auto": 0, "basis": 1, "direct": 2, "tiles": 3})
         phase_code = _choice("blur_phases", blur_phases, {"auto": 0, "host": 1, "device": 2})
-        model_code = _choice("blur_model", blur_model, {"physical": 0, "field": 1})
+        model_code = _choice("blur_model", blur_model, {"physical": 0, "field": 1, "auto": 2})
         if isinstance(tolerance, bool) or not isinstance(tolerance, numbers.Real):
             raise TypeError(f"tolerance must be a real number, got {type(tolerance).__name__}")
         self._seed = _seed(seed)

@@ -52,7 +52,27 @@ int main(void)
     opts.blur_phases = (turb_blur_phases)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_phases");
     opts.blur_phases = TURB_BLUR_PHASES_AUTO;
-    CHECK(opts.blur_model == TURB_BLUR_MODEL_PHYSICAL, "default blur_model %d", (int)opts.blur_model);
+    CHECK(opts.blur_model == TURB_BLUR_MODEL_AUTO, "default blur_model %d", (int)opts.blur_model);
+    /* auto: the breathing field where the planner's pixel decorrelation length is <= 2 px, else physical */
+    CHECK(turb_plan_create(ctx, &p, H, W, &opts, &plan) == TURB_OK && plan, "auto model: %s", turb_last_error());
+    {
+        turb_blur_info ba, bc;
+        CHECK(turb_plan_blur_info_get(plan, &ba) == TURB_OK, "auto model info");
+        CHECK(ba.model == (ba.scales.pixel_decorrelation_px <= 2 ? TURB_BLUR_MODEL_FIELD : TURB_BLUR_MODEL_PHYSICAL),
+              "auto model %d at %g px", (int)ba.model, ba.scales.pixel_decorrelation_px);
+        CHECK(turb_blur_choose(&p, &opts, &bc) == TURB_OK && bc.model == ba.model, "turb_blur_choose's model");
+        /* options of the physical model alone ask for it */
+        for (int k = 0; k < 3; ++k) {
+            turb_opts oc = opts;
+            if (k == 0) oc.blur_convolution = TURB_BLUR_CONVOLUTION_DIRECT;
+            if (k == 1) oc.blur_phases = TURB_BLUR_PHASES_HOST;
+            if (k == 2) oc.blur_basis_tolerance = 0.1;
+            CHECK(turb_blur_choose(&p, &oc, &bc) == TURB_OK && bc.model == TURB_BLUR_MODEL_PHYSICAL,
+                  "a physical-only option %d: model %d", k, (int)bc.model);
+        }
+        turb_plan_destroy(plan);
+        plan = NULL;
+    }
     opts.blur_model = (turb_blur_model)7;
     CHECK_INVALID(turb_plan_create(ctx, &p, H, W, &opts, &plan), "opts.blur_model");
     opts.blur_model = TURB_BLUR_MODEL_FIELD; /* the breathing field (blur_field.c, tests/python/test_blur_field.py) */

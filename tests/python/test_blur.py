@@ -179,8 +179,8 @@ def test_frames_stream_equals_render_with_blur(ctx, fig10):
 
 
 def test_bad_blur(ctx, fig10):
-    # blur="random" is built (test_blur_random.py)
-    assert turb.Simulator(fig10, (16, 16), context=ctx, blur="random", geometry="paper").blur == "random"
+    # blur="random", blur_model="physical" is built (test_blur_random.py)
+    assert turb.Simulator(fig10, (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper").blur == "random"
     with pytest.raises(ValueError, match="blur"):
         turb.Simulator(fig10, (16, 16), context=ctx, blur="fuzzy", geometry="paper")
     with pytest.raises(ValueError, match="blur"):

@@ -1,4 +1,4 @@
-"""blur="random" by a low-rank PSF basis (blur_basis_tolerance > 0; libturb/src/imaging/blur_basis.c,
+"""blur="random", blur_model="physical" by a low-rank PSF basis (blur_basis_tolerance > 0; libturb/src/imaging/blur_basis.c,
 kernels/blur_basis.cl; docs/blur.md "Convolution by a PSF basis"), each against an independent
 reference:
 - the output against a direct numpy sum of the frame's own PSFs (tests/reference/
@@ -40,7 +40,7 @@ def _want(p, sim, none, img, t, seed):
 def test_basis_against_numpy_direct_sum(ctx, scene, shape, tol, truncated):
     p = {"short": short_path, "fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper")
-    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
+    sim = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
     rng = np.random.default_rng(1)
     used, bounds = [], []
@@ -67,7 +67,7 @@ def test_bound_is_the_residual_and_no_better_than_svd(ctx):
     basis of the same rank, whose largest l1 residual is the bound; and B is the smallest rank
     whose SVD l1 residual is not far below the tolerance (the greedy basis is near-optimal)."""
     p, shape, tol = short_path(), (40, 52), 2e-3
-    sim = turb.Simulator(p, shape, context=ctx, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
+    sim = turb.Simulator(p, shape, context=ctx, seed=5, geometry="paper", blur="random", blur_model="physical", blur_basis_tolerance=tol,
                          blur_convolution="basis")
     img = np.random.default_rng(0).random(shape + (1,)).astype(np.float32)
     sim.render(img, 2)
@@ -95,7 +95,7 @@ def test_bound_is_the_residual_and_no_better_than_svd(ctx):
 def test_wind_and_purity(ctx):
     p, shape, tol = turb.preset("fig10"), (40, 48), 3e-3
     kw = dict(context=ctx, seed=3, geometry="paper", wind=(0.5, 0.0), frame_rate=30.0, measure_error=False)
-    sim = turb.Simulator(p, shape, blur="random", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
+    sim = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_basis_tolerance=tol, blur_convolution="basis", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
     img = np.random.default_rng(4).random(shape + (3,)).astype(np.float32)
     a5 = sim.render(img, 5)
@@ -117,7 +117,7 @@ def test_wind_and_purity(ctx):
 def test_clfft(ctx):
     c = turb.Context(fft="clfft")
     p, shape, tol = short_path(), (33, 40), 3e-3
-    sim = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="random", blur_basis_tolerance=tol,
+    sim = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="random", blur_model="physical", blur_basis_tolerance=tol,
                          blur_convolution="basis")
     none = turb.Simulator(p, shape, context=c, seed=5, geometry="paper", blur="none")
     img = np.random.default_rng(2).random(shape + (3,)).astype(np.float32)
@@ -132,8 +132,8 @@ def test_clfft(ctx):
 def test_tolerance_zero_is_the_direct_sum_bit_for_bit(ctx):
     p, shape = short_path(), (24, 30)
     img = np.random.default_rng(5).random(shape + (3,)).astype(np.float32)
-    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
-    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_basis_tolerance=0.0)
+    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical")
+    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical", blur_basis_tolerance=0.0)
     assert np.array_equal(a.render(img, 1), b.render(img, 1))
     ri = b.blur_info["random"]
     assert ri["convolution"] == "direct" and ri["basis_functions"] == -1 and ri["basis_max"] == -1
@@ -146,8 +146,8 @@ def test_cost_model_takes_the_direct_sum_on_small_frames(ctx):
     RGB is below the 8 the frame needs): "auto" falls back, frame for frame the direct sum's bits."""
     p, shape = short_path(), (40, 52)
     img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
-    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
-    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_basis_tolerance=0.1)
+    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical")
+    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical", blur_basis_tolerance=0.1)
     assert b.blur_info["random"]["basis_max"] < 8
     assert np.array_equal(a.render(img, 1), b.render(img, 1))
     assert b.last_blur_basis()["convolution"] == "direct"
@@ -158,14 +158,14 @@ def test_bad_tolerance(ctx):
     p = short_path()
     for bad in (-1e-3, 0.6, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="blur_basis_tolerance"):
-            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=bad)
+            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", blur_basis_tolerance=bad)
     with pytest.raises(ValueError, match="not \"random\""):
         turb.Simulator(p, (16, 16), context=ctx, blur="mean").last_blur_basis()
     with pytest.raises(ValueError, match="blur_convolution"):
-        turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=0.1, blur_convolution="fft")
+        turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", blur_basis_tolerance=0.1, blur_convolution="fft")
     for bad in ("0.1", True, None):
         with pytest.raises(TypeError, match="blur_basis_tolerance"):
-            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_basis_tolerance=bad)
+            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", blur_basis_tolerance=bad)
     # the C check behind the binding (the Python check bypassed)
     from turb import _turb
     d = dict(p._inputs)

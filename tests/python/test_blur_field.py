@@ -8,8 +8,10 @@ docs/blur.md "The breathing field").
   z-scores over independent frames), the design against an independent numpy evaluation of the
   planner's layer model (docs/blur.md "Spatial scales");
 - pixel sharpness from the pixel PSFs Kbar + c psi (numpy, lp.sharpness) against the layered
-  reference's stored statistics at fig10 (docs/blur.md "Reference"): CV, correlation at 1 / 2 / 4
-  px, and with wind 0.25 m/s one frame later;
+  reference's stored statistics at fig10 (docs/blur.md "The breathing field"): CV, correlation at
+  1 / 2 / 4 px (2 x 2 and 4 x 4 sub-pixel sources), and with wind 0.25 m/s one frame later, as
+  z-scores without a model allowance;
+- what blur="random" picks (blur_model "auto"): the field at fig10/11/12, physical at long focal;
 - bits: any frame order, stream vs render, a second plan; bad input."""
 
 import math
@@ -151,14 +153,20 @@ def _pixel_sharpness(sim, p, C):
     return s0 + (s1 - s0) / 1e-3 * C
 
 
-# The layered reference's fig10 statistics (docs/blur.md "Reference", tests/reference/layered_pupil.py,
-# pixel-wide sources): CV 0.0405 +- 0.0026 (20 x 17 px); correlation 0.54 +- 0.04 / 0.20 +- 0.05 /
-# -0.01 +- 0.06 at 1 / 2 / 4 px (20 realisations); one frame later at 0.25 m/s, 30 frames/s,
-# 0.81 +- 0.05 (6 realisations, test_blur_layered_reference.py) and 0.69 +- 0.05 (bench_blur_layered.py).
-REF_CV = (0.0405, 0.0026)
-REF_CORR = ((0.54, 0.04), (0.20, 0.05), (-0.01, 0.06))
-REF_FRAME = ((0.81, 0.05), (0.69, 0.05))
-MODEL_ERR = 0.05  # as the pooled layout's test: the stated error of the planner's model shape
+# The layered reference's fig10 statistics (docs/blur.md "The breathing field", tests/reference/layered_pupil.py,
+# pixel-wide sources of 2 x 2 sub-pixel directions, the pooled-mean correlation of corr_vs_separation on rows
+# of 17 px): 80 independent realisations (seed 11: 20, the earlier bench sample; seeds 101 and 102: 30 each,
+# the central 17 px of 25 px rows): CV 0.0415 +- 0.0012; correlation 0.561 +- 0.020 / 0.264 +- 0.032 /
+# 0.088 +- 0.045 at 1 / 2 / 4 px. One frame later at 0.25 m/s, 30 frames/s (9 sources 3 px apart):
+# 22 realisations (seed 31: 6, test_blur_layered_reference.py's; seed 201: 16) REF_FRAME.
+# The field's design is the pixel box's (psf_scales.c: 6 x 6 box samples); the reference's 2 x 2 sub-pixel
+# directions correlate less: pixel sources of 4 x 4 directions (seed 301, 24 realisations x 15 px, close to
+# the box) give REF_BOX, and 2 x 2 of their directions 0.5 px apart 0.500 / 0.250 / 0.072 on the same draws.
+REF_CV = (0.0415, 0.0012)
+REF_CORR = ((0.561, 0.020), (0.264, 0.032), (0.088, 0.045))
+REF_BOX_CV = (0.0383, 0.0025)
+REF_BOX = ((0.558, 0.054), (0.286, 0.069), (0.107, 0.063))
+REF_FRAME = (0.77, 0.03)
 
 
 def test_pixel_sharpness_against_layered_reference_fig10(ctx):
@@ -170,15 +178,17 @@ def test_pixel_sharpness_against_layered_reference_fig10(ctx):
     rows = S.reshape(-1, 64)  # every row one realisation of a row of pixels
     c, ce = lp.jackknife(lambda s: lp.corr_vs_separation(s, [1, 2, 4]), rows.reshape(len(S), -1, 64))
     print("cv", cv, cve, "corr", c, ce)
-    assert abs(cv[0] - REF_CV[0]) < 3 * math.hypot(cve[0], REF_CV[1])
-    for (r, re), x, xe in zip(REF_CORR, c, ce):
-        assert abs(x - r) < 3 * math.hypot(xe, re) + MODEL_ERR
+    # z-scores against the reference in both geometries, no model allowance (the field is the planner's pick)
+    for ref_cv, ref_corr in ((REF_CV, REF_CORR), (REF_BOX_CV, REF_BOX)):
+        assert abs(cv[0] - ref_cv[0]) < 3 * math.hypot(cve[0], ref_cv[1])
+        for (r, re), x, xe in zip(ref_corr, c, ce):
+            assert abs(x - r) < 3 * math.hypot(xe, re)
 
 
 def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     """0.25 m/s crosswind, 30 frames/s: the correlation of a pixel's sharpness one frame later over
     24 frames of 32 x 64 px (jackknife over 4 blocks of 8 rows), against its design within 4 MC
-    sigma, and against the reference (both numbers) within 3 sigma + the model error."""
+    sigma, and against the reference within 3 sigma (no model allowance)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
                          geometry="spherical", wind=(0.25, 0.0), frame_rate=30.0)
@@ -188,8 +198,8 @@ def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     design = sim.blur_info["field"]["corr_frame"]
     print("one frame later", c, ce, "design", design)
     assert abs(c[0] - design) < 4 * ce[0] + 0.02
-    for r, re in REF_FRAME:
-        assert abs(c[0] - r) < 3 * math.hypot(ce[0], re) + MODEL_ERR
+    r, re = REF_FRAME
+    assert abs(c[0] - r) < 3 * math.hypot(ce[0], re)
 
 
 def test_frozen_in_the_layers_frames(ctx):
@@ -219,6 +229,41 @@ def test_bits_order_stream_second_plan(ctx):
     assert np.isfinite(f[0]).all()
 
 
+@pytest.mark.parametrize("name", ["fig10", "fig11", "fig12"])
+def test_auto_picks_the_field_in_the_sub_pixel_regime(ctx, name):
+    """blur="random" (blur_model "auto", the default) renders the field where the planner's pixel
+    decorrelation length is <= 2 px (fig10/11/12: 1.21 / 1.72 / 1.10 px), and says why; a physical-only
+    option, boiling or an explicit "physical" keep the patch PSFs."""
+    p = turb.preset(name)
+    sim = turb.Simulator(p, (24, 32), blur="random", seed=1, context=ctx, geometry="spherical")
+    assert sim.blur_info["scales"]["pixel_decorrelation_px"] <= 2
+    assert sim.blur_info["model"] == "field" and "model auto: pixel decorrelation" in sim.plan_report()
+    assert "breathing field" in sim.plan_report()
+    assert turb.Simulator(p, (24, 32), blur="auto_random", seed=1, context=ctx,
+                          geometry="spherical").blur_info["model"] == "field"
+    if name != "fig10":
+        return
+    # (blur_convolution, blur_phases, blur_basis_tolerance: tests/c/test_blur.c, by turb_blur_choose)
+    for kw in (dict(blur_model="physical"), dict(wind=(0.25, 0.0), boiling=2.0)):
+        s = turb.Simulator(p, (16, 16), blur="random", seed=1, context=ctx, geometry="spherical", **kw)
+        assert s.blur_info["model"] == "physical" and "random" in s.blur_info, kw
+    # the frames are the field's, and the explicit field the same bits
+    img = np.random.default_rng(2).random((24, 32)).astype(np.float32)
+    f = turb.Simulator(p, (24, 32), blur="random", blur_model="field", seed=1, context=ctx, geometry="spherical")
+    assert np.array_equal(sim.render(img, 2), f.render(img, 2))
+
+
+def test_auto_keeps_the_patch_psfs_where_psfs_span_pixels(ctx):
+    """The long-focal scene (pixel decorrelation ~10 px, docs/blur.md "Spatial scales"): physical."""
+    sc = lp.long_focal_scene()
+    p = turb.Params(cn2=sc.cn2, distance=sc.distance, focal_length=sc.focal_length,
+                    f_number=sc.focal_length / sc.aperture, wavelength=sc.wavelength, pixel_pitch=sc.pixel_pitch,
+                    height=4)
+    sim = turb.Simulator(p, (24, 32), blur="random", seed=1, context=ctx, geometry="spherical")
+    assert sim.blur_info["scales"]["pixel_decorrelation_px"] > 2
+    assert sim.blur_info["model"] == "physical" and "physical patch PSFs" in sim.plan_report()
+
+
 def test_report_and_info(ctx):
     sim = _sim(ctx)
     assert sim.blur_info["model"] == "field" and "random" not in sim.blur_info
@@ -233,7 +278,7 @@ def test_bad_input(ctx):
     with pytest.raises(Exception, match="boiling"):
         turb.Simulator(p, SHAPE, blur="random", blur_model="field", context=ctx, wind=(0.25, 0.0), boiling=3.0)
     with pytest.raises(Exception, match="breathing field"):
-        turb.Simulator(p, SHAPE, blur="random", context=ctx).blur_field(0)
+        turb.Simulator(p, SHAPE, blur="random", blur_model="physical", context=ctx).blur_field(0)
     with pytest.raises(Exception, match="layers"):
         turb.Simulator(p, SHAPE, blur="random", blur_model="field", context=ctx, wind=(0.25, 0.0), layers=17)
     sim = _sim(ctx)

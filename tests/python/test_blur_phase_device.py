@@ -1,4 +1,4 @@
-"""blur="random": the patches' pupil phases made on the device in float32
+"""blur="random", blur_model="physical": the patches' pupil phases made on the device in float32
 (libturb/src/imaging/blur_phase_device.c, kernels/blur_phase.cl; docs/blur.md "Phases on the
 device"), against the independent reference of the host's double path (blur_random_psf.c's
 make_screen and blur_random_keyed.c: its own sequential Philox stream, radix-2 double FFTs, the
@@ -55,7 +55,7 @@ def _per_patch(a):
 @pytest.mark.parametrize("case", list(CASES))
 def test_device_phases_against_the_host_double_path(fctx, case):
     shape, kw = CASES[case]
-    sim = turb.Simulator(turb.preset("fig10"), shape, context=fctx, blur="random", seed=4, geometry="paper",
+    sim = turb.Simulator(turb.preset("fig10"), shape, context=fctx, blur="random", blur_model="physical", seed=4, geometry="paper",
                          blur_phases="device", **kw)
     rep = sim.plan_report()
     assert "phases on the device" in rep
@@ -84,7 +84,7 @@ def test_device_phases_against_the_host_double_path(fctx, case):
 
 
 def test_layered_screens_stay_on_the_host(ctx):
-    sim = turb.Simulator(_scene(5.0, 20.0), (24, 24), context=ctx, blur="random", seed=1, geometry="paper",
+    sim = turb.Simulator(_scene(5.0, 20.0), (24, 24), context=ctx, blur="random", blur_model="physical", seed=1, geometry="paper",
                          blur_phases="device")
     assert sim.blur_info["random"]["layers"] == 4
     assert "phases on the host: layered screens" in sim.plan_report()
@@ -95,7 +95,7 @@ def test_device_phases_are_a_pure_function_of_seed_and_index(case):
     shape, kw = (17, 40), CASES[case][1]
     img = np.random.default_rng(3).random(shape + (3,)).astype(np.float32)
     p = turb.preset("fig10")
-    args = dict(blur="random", seed=9, geometry="paper", blur_phases="device", **kw)
+    args = dict(blur="random", blur_model="physical", seed=9, geometry="paper", blur_phases="device", **kw)
     sim = turb.Simulator(p, shape, context=turb.Context(fftw_threads=2), **args)
     assert "phases on the device" in sim.plan_report()
     a5 = sim.render(img, 5)
@@ -113,7 +113,7 @@ def test_device_phases_are_a_pure_function_of_seed_and_index(case):
 
 
 def test_auto_takes_the_device_phases_on_every_device(ctx):
-    args = dict(context=ctx, blur="random", geometry="paper")
+    args = dict(context=ctx, blur="random", blur_model="physical", geometry="paper")
     sim = turb.Simulator(turb.preset("fig10"), (16, 16), **args)
     assert "phases on the device" in sim.plan_report()
     dev = turb.Simulator(turb.preset("fig10"), (16, 16), blur_phases="device", **args)
@@ -144,9 +144,9 @@ def test_device_residual_variance_with_wind_is_nolls(ctx, device_phases):
 
 
 def test_reference_phases_bad_input(ctx):
-    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper")
     with pytest.raises(ValueError, match="blur_phases"):
-        turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", blur_phases="gpu")
+        turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="random", blur_model="physical", blur_phases="gpu")
     with pytest.raises(ValueError, match="index"):
         sim.blur_psfs(-1, phases=True, reference=True)
     mean = turb.Simulator(turb.preset("fig10"), (16, 16), context=ctx, blur="mean", geometry="paper")

@@ -1,4 +1,4 @@
-"""blur="random": the PSFs made on the device in float32 (kernels/blur_psf.cl through the FFT
+"""blur="random", blur_model="physical": the PSFs made on the device in float32 (kernels/blur_psf.cl through the FFT
 layer's batched plans, libturb/src/imaging/blur_random_device.c), against the independent
 reference of the host's double-precision path (blur_random_psf.c: its own radix-2 FFTs on the
 power-of-two grid, no folding of the lags, the plane fitted in double) from the same phases,
@@ -37,7 +37,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_device_psfs_against_the_host_double_path(fctx, case):
     make, shape, kw = CASES[case]
-    sim = turb.Simulator(make(), shape, context=fctx, blur="random", seed=4, geometry="paper", **kw)
+    sim = turb.Simulator(make(), shape, context=fctx, blur="random", blur_model="physical", seed=4, geometry="paper", **kw)
     rep = sim.plan_report()
     assert "PSFs made on the device in float32" in rep
     if case == "layered":
@@ -65,7 +65,7 @@ def test_device_psfs_against_the_host_double_path(fctx, case):
 def test_frame_is_a_pure_function_of_seed_and_index(fctx):
     p = short_path()
     img = np.random.default_rng(3).random((32, 36, 3)).astype(np.float32)
-    sim = turb.Simulator(p, (32, 36), context=fctx, blur="random", seed=11, geometry="paper")
+    sim = turb.Simulator(p, (32, 36), context=fctx, blur="random", blur_model="physical", seed=11, geometry="paper")
     a5, a2 = sim.render(img, 5), sim.render(img, 2)
     assert np.array_equal(sim.render(img, 5), a5)
     streamed = [f for _, f in sim.frames(img, 4, start=2)]
@@ -77,7 +77,7 @@ def test_frame_is_a_pure_function_of_seed_and_index(fctx):
     if fctx.fft == "FFTW":
         # the batched transforms split the patches over FFTW's threads; the bits do not depend on it
         for n in (1, 3):
-            other = turb.Simulator(p, (32, 36), context=turb.Context(fft="fftw", fftw_threads=n), blur="random",
+            other = turb.Simulator(p, (32, 36), context=turb.Context(fft="fftw", fftw_threads=n), blur="random", blur_model="physical",
                                    seed=11, geometry="paper")
             assert np.array_equal(other.render(img, 5), a5)
 
@@ -87,7 +87,7 @@ def test_reference_bad_input(ctx):
     sim = turb.Simulator(p, (16, 16), context=ctx, blur="mean", geometry="paper")
     with pytest.raises(turb.InvalidArgumentError, match="TURB_BLUR_RANDOM"):
         sim.blur_psfs(0, reference=True)
-    sim = turb.Simulator(p, (16, 16), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper")
     with pytest.raises((ValueError, turb.InvalidArgumentError), match="index"):
         sim.blur_psfs(-1, reference=True)
     sim.close()

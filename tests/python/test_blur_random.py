@@ -1,4 +1,4 @@
-"""blur="random" (blur_random.c, kernels/blur.cl blur_random; docs/blur.md), each against
+"""blur="random", blur_model="physical" (blur_random.c, kernels/blur.cl blur_random; docs/blur.md), each against
 an independent reference:
 - the tilt-removed residual phase variance against Noll's 0.134 (D/r0)^(5/3);
 - the frame average of the PSFs against the consistent mean short-exposure OTF x diffraction
@@ -53,7 +53,7 @@ def _residual_variances(sim, frames):
 def test_residual_variance_is_nolls(ctx, which, short, fig10):
     p = short if which == "short" else fig10
     # short: a wide strip, so that its 2 x 17 patches span 20 theta0 (nearly independent draws)
-    sim = turb.Simulator(p, (17, 256) if which == "short" else (64, 64), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (17, 256) if which == "short" else (64, 64), context=ctx, blur="random", blur_model="physical", geometry="paper")
     ri = sim.blur_info["random"]
     v = _residual_variances(sim, 60)
     want = NOLL_3 * p.d_over_r0 ** (5 / 3)
@@ -81,7 +81,7 @@ def _band(M):
 @pytest.mark.parametrize("which", [pytest.param("short", marks=pytest.mark.slow), "fig10"])
 def test_frame_average_is_the_mean_psf(ctx, which, short, fig10):
     p = short if which == "short" else fig10
-    sim = turb.Simulator(p, (64, 64), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (64, 64), context=ctx, blur="random", blur_model="physical", geometry="paper")
     M = sim.blur_info["random"]["support"]
     otfs = []
     for f in range(120 if which == "short" else 60):
@@ -111,7 +111,7 @@ def test_phase_structure_between_patches_is_theta0s(ctx):
     test_optics.py). The layers' t_j make it exact; the screens' finite size and the rounding
     of footprint offsets to whole samples are the error."""
     p = _scene(5.0, 4.0)  # theta0 = 63 px
-    sim = turb.Simulator(p, (17, 512), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (17, 512), context=ctx, blur="random", blur_model="physical", geometry="paper")
     ri = sim.blur_info["random"]
     assert ri["layers"] == 4 and ri["patches"][0] == 2
     S, t0 = ri["spacing"][1], p.isoplanatic_angle_px
@@ -153,7 +153,7 @@ def test_phase_structure_between_patches_is_theta0s(ctx):
 
 def test_device_blur_against_numpy_and_constant_images(ctx, short):
     for shape in [(40, 52), (9, 7)]:  # (9, 7): the 64 px PSF support far wider than the image
-        sim = turb.Simulator(short, shape, context=ctx, blur="random", seed=5, geometry="paper")
+        sim = turb.Simulator(short, shape, context=ctx, blur="random", blur_model="physical", seed=5, geometry="paper")
         none = turb.Simulator(short, shape, context=ctx, blur="none", seed=5, geometry="paper")
         ri = sim.blur_info["random"]
         rng = np.random.default_rng(1)
@@ -171,7 +171,7 @@ def test_device_blur_against_numpy_and_constant_images(ctx, short):
 
 
 def test_reproducible_and_frames_differ(ctx, short):
-    sim = turb.Simulator(short, (32, 40), context=ctx, blur="random", seed=9, geometry="paper")
+    sim = turb.Simulator(short, (32, 40), context=ctx, blur="random", blur_model="physical", seed=9, geometry="paper")
     img = np.random.default_rng(2).random((32, 40, 3)).astype(np.float32)
     a5 = sim.render(img, 5)
     a2 = sim.render(img, 2)
@@ -184,16 +184,16 @@ def test_reproducible_and_frames_differ(ctx, short):
     assert np.array_equal(p1, sim.blur_psfs(1)["psfs"])
     assert np.abs(p1 - p2).max() > 1e-3
     assert np.abs(sim.blur_psfs(1, seed=10)["psfs"] - p1).max() > 1e-3
-    other = turb.Simulator(short, (32, 40), context=ctx, blur="random", seed=9, geometry="paper")
+    other = turb.Simulator(short, (32, 40), context=ctx, blur="random", blur_model="physical", seed=9, geometry="paper")
     assert np.array_equal(other.render(img, 5), a5)
     # the host PSFs are split over threads; the bits do not depend on how many (layered screens
     # here, independent per-pair screens at fig10)
     f10 = turb.preset("fig10")
-    q1 = turb.Simulator(f10, (17, 70), context=ctx, blur="random", seed=9, geometry="paper").blur_psfs(2)["psfs"]
+    q1 = turb.Simulator(f10, (17, 70), context=ctx, blur="random", blur_model="physical", seed=9, geometry="paper").blur_psfs(2)["psfs"]
     for n in (1, 3):
         tctx = turb.Context(blur_threads=n)
-        assert np.array_equal(turb.Simulator(f10, (17, 70), context=tctx, blur="random", seed=9, geometry="paper").blur_psfs(2)["psfs"], q1)
-        one = turb.Simulator(short, (32, 40), context=tctx, blur="random", seed=9, geometry="paper")
+        assert np.array_equal(turb.Simulator(f10, (17, 70), context=tctx, blur="random", blur_model="physical", seed=9, geometry="paper").blur_psfs(2)["psfs"], q1)
+        one = turb.Simulator(short, (32, 40), context=tctx, blur="random", blur_model="physical", seed=9, geometry="paper")
         assert np.array_equal(one.render(img, 5), a5)
         assert np.array_equal(one.blur_psfs(1)["psfs"], p1)
 
@@ -202,7 +202,7 @@ def test_hard_cases(ctx, short, fig10):
     nx = ny = None
     # Cn^2 = 0 and D/r0 -> 0: every PSF is the diffraction PSF (on the band), every frame
     for p in (short.replace(cn2=0.0), short.replace(cn2=1e-22)):
-        sim = turb.Simulator(p, (24, 24), context=ctx, blur="random", geometry="paper")
+        sim = turb.Simulator(p, (24, 24), context=ctx, blur="random", blur_model="physical", geometry="paper")
         M = sim.blur_info["random"]["support"]
         nx, ny = _band(M)
         want = turb.mtf(np.stack([nx, ny], -1), p, "diffraction")
@@ -210,7 +210,7 @@ def test_hard_cases(ctx, short, fig10):
             o = _otf(sim.blur_psfs(f)["psfs"].astype(np.float64))
             assert np.abs(o - want).max() < 2e-4
     # theta0 << 1 px (fig10, 0.037 px): independent screens per patch, neighbours uncorrelated
-    sim = turb.Simulator(fig10, (17, 128), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(fig10, (17, 128), context=ctx, blur="random", blur_model="physical", geometry="paper")
     ri = sim.blur_info["random"]
     assert ri["layers"] == 0
     ps = np.array([sim.blur_psfs(f)["psfs"][0].astype(np.float64) for f in range(30)])
@@ -219,14 +219,14 @@ def test_hard_cases(ctx, short, fig10):
     assert abs(c01) < 0.15
     # theta0 larger than the image (theta0 = 63 px, 24 x 24 image): 2 x 2 patches, nearly one PSF
     p = _scene(5.0, 4.0)
-    sim = turb.Simulator(p, (24, 24), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (24, 24), context=ctx, blur="random", blur_model="physical", geometry="paper")
     ri = sim.blur_info["random"]
     assert ri["patches"] == (2, 2) and ri["layers"] == 4
     ps = sim.blur_psfs(0)["psfs"].astype(np.float64)
     assert np.abs(ps[0, 0] - ps[1, 1]).sum() < 0.5 * np.abs(ps[0, 0] - ps.mean((0, 1))).sum() + 0.2
     # D/r0 = 50: finite, sums to 1, the residual variance still Noll's within 10 %
     p = _scene(50.0, 2000.0)
-    sim = turb.Simulator(p, (16, 16), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper")
     try:  # 512^2 screens: blur_phases auto keeps the host's threads on a CPU device (faster there)
         import pyopencl as cl
         cpu = bool(ctx.to_pyopencl()[1].device.type & cl.device_type.CPU)
@@ -247,7 +247,7 @@ def test_auto_never_picks_random_and_report(ctx, short, fig10):
         assert turb.Simulator(turb.preset(name), (16, 16), context=ctx, geometry="paper").blur == "mean"
     sim = turb.Simulator(short, (32, 32), context=ctx, geometry="paper")
     assert sim.blur == "mean" and "blur random" in sim.plan_report()
-    sim = turb.Simulator(short, (32, 32), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(short, (32, 32), context=ctx, blur="random", blur_model="physical", geometry="paper")
     assert sim.blur == "random"
     rep = sim.plan_report()
     assert "per-frame random PSFs" in rep and "patches" in rep and "pupil" in rep
@@ -260,7 +260,7 @@ def test_bad_input(ctx, short):
     sim = turb.Simulator(short, (16, 16), context=ctx, blur="mean", geometry="paper")
     with pytest.raises(turb.InvalidArgumentError, match="TURB_BLUR_RANDOM"):
         sim.blur_psfs(0)
-    sim = turb.Simulator(short, (16, 16), context=ctx, blur="random", geometry="paper")
+    sim = turb.Simulator(short, (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper")
     with pytest.raises((ValueError, turb.InvalidArgumentError), match="index"):
         sim.blur_psfs(-1)
     with pytest.raises((ValueError, turb.InvalidArgumentError), match="blur"):
@@ -268,7 +268,7 @@ def test_bad_input(ctx, short):
     # a pupil that cannot be sampled: 1 mm pixels put the diffraction cut-off at 325 cycles/px
     p = short.replace(pixel_pitch=1e-3)
     with pytest.raises(turb.TooLargeError, match="pupil"):
-        turb.Simulator(p, (16, 16), context=ctx, blur="random", geometry="paper")
+        turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", geometry="paper")
 
 
 def test_cli_info_and_render_random(capsys, tmp_path):

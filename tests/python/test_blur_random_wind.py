@@ -1,4 +1,4 @@
-"""blur="random" with wind (blur_random_flow.c; docs/blur.md, "With wind"): the phase screens
+"""blur="random", blur_model="physical" with wind (blur_random_flow.c; docs/blur.md, "With wind"): the phase screens
 move with the flow's layers. Each check has an independent reference:
 - the crossfade of a boiling atmosphere at rest against the documented weights
   cos / sin(pi u / 2), u = (t - e T) / T, T = frame_rate / boiling (an identity);
@@ -42,7 +42,7 @@ def test_boiling_at_rest_is_the_documented_crossfade(ctx, which, short, fig10):
     """Wind (0, 0), boiling = frame_rate / 8: frames 8 e show screen e alone, and frame 8 e + u
     is cos(pi u / 16) screen e + sin(pi u / 16) screen e + 1, in every patch."""
     p, shape = (short, (24, 40)) if which == "short" else (fig10, (24, 40))
-    sim = turb.Simulator(p, shape, context=ctx, blur="random", seed=4, wind=(0.0, 0.0), frame_rate=30.0,
+    sim = turb.Simulator(p, shape, context=ctx, blur="random", blur_model="physical", seed=4, wind=(0.0, 0.0), frame_rate=30.0,
                          boiling=30.0 / 8, geometry="paper")
     assert sim.blur_info["random"]["layers"] == (4 if which == "short" else 0)
     a, b = _raw(sim, 24), _raw(sim, 32)
@@ -61,7 +61,7 @@ def test_boiling_at_rest_is_the_documented_crossfade(ctx, which, short, fig10):
 @pytest.mark.parametrize("which", ["short", "fig10"])
 def test_at_rest_without_boiling_the_blur_is_frozen(ctx, which, short, fig10):
     p = short if which == "short" else fig10
-    sim = turb.Simulator(p, (24, 40), context=ctx, blur="random", seed=4, wind=(0.0, 0.0), geometry="paper")
+    sim = turb.Simulator(p, (24, 40), context=ctx, blur="random", blur_model="physical", seed=4, wind=(0.0, 0.0), geometry="paper")
     a = sim.blur_psfs(0)["psfs"]
     assert np.array_equal(sim.blur_psfs(17)["psfs"], a)
     assert np.array_equal(sim.blur_psfs(123456789)["psfs"], a)
@@ -72,13 +72,13 @@ def test_at_rest_without_boiling_the_blur_is_frozen(ctx, which, short, fig10):
 def test_one_layer_moves_with_its_wind(ctx, fig10, axis):
     """One layer (the whole path): the raw phase of frame t + 1 is frame t's moved by
     d = v / frame_rate * (8/3)^(3/5) / dx pupil samples along the wind. v is chosen for d = 3."""
-    probe = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=(0.01, 0.0), layers=1,
+    probe = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", blur_model="physical", seed=2, wind=(0.01, 0.0), layers=1,
                            geometry="paper")
     dx = probe.blur_info["random"]["pupil_dx"]
     fr, d = 30.0, 3
     v = d * fr * dx / (8 / 3) ** 0.6
     wind = (v, 0.0) if axis == 1 else (0.0, v)
-    sim = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=wind, layers=1, frame_rate=fr,
+    sim = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", blur_model="physical", seed=2, wind=wind, layers=1, frame_rate=fr,
                          geometry="paper")
     assert sim.blur_info["random"]["pupil_dx"] == dx
     P = sim.blur_psfs(0, phases=True)["pupil"] > 0
@@ -108,11 +108,11 @@ def test_keyed_patch_screens_translate_rigidly_at_any_frame(ctx, fig10, t):
     """Independent patch screens (fig10) are position-keyed (blur_random_keyed.c): with one layer
     moving d = 3 samples per frame along x and no boiling, frame t + 1's raw phase is frame t's
     moved by exactly 3 samples, also a million frames on (no wrap, no epoch crossfade)."""
-    probe = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=(0.01, 0.0), layers=1,
+    probe = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", blur_model="physical", seed=2, wind=(0.01, 0.0), layers=1,
                            geometry="paper")
     dx = probe.blur_info["random"]["pupil_dx"]
     v = 3 * 30.0 * dx / (8 / 3) ** 0.6
-    sim = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", seed=2, wind=(v, 0.0), layers=1,
+    sim = turb.Simulator(fig10, (20, 20), context=ctx, blur="random", blur_model="physical", seed=2, wind=(v, 0.0), layers=1,
                          frame_rate=30.0, geometry="paper")
     assert "position-keyed" in sim.plan_report()
     P = sim.blur_psfs(0, phases=True)["pupil"] > 0
@@ -130,7 +130,7 @@ def test_residual_variance_with_wind_is_nolls(ctx, fig10):
     variance over the pupil against Noll's 0.134 (D/r0)^(5/3), frames 1000 apart (the layers have
     moved > 10^4 samples, beyond the kernel's reach: independent draws); 3 MC sigma + 3 %, as
     test_blur_random.py's check without wind (the kernel's cut at two pupils: +2.2 % exactly)."""
-    sim = turb.Simulator(fig10, (48, 48), context=ctx, blur="random", seed=6, wind=(0.5, 0.2), geometry="paper")
+    sim = turb.Simulator(fig10, (48, 48), context=ctx, blur="random", blur_model="physical", seed=6, wind=(0.5, 0.2), geometry="paper")
     v = []
     for f in range(20):
         d = sim.blur_psfs(1000 * f, phases=True)
@@ -147,7 +147,7 @@ def test_residual_variance_with_wind_is_nolls(ctx, fig10):
 
 def test_reproducible_in_any_order_with_wind(ctx, short, fig10):
     img = np.random.default_rng(2).random((32, 40, 3)).astype(np.float32)
-    kw = dict(context=ctx, blur="random", seed=9, wind=(3.0, -1.0), geometry="paper")
+    kw = dict(context=ctx, blur="random", blur_model="physical", seed=9, wind=(3.0, -1.0), geometry="paper")
     sim = turb.Simulator(short, (32, 40), **kw)
     a5 = sim.render(img, 5)
     a2 = sim.render(img, 2)
@@ -174,7 +174,7 @@ def _otf(psfs):
 def test_frame_average_with_wind_is_the_mean_psf(ctx, fig10):
     """Frames 1000 apart (independent epochs): the frame-average OTF against turb.mtf "short"
     (as test_blur_random.py's test without wind)."""
-    sim = turb.Simulator(fig10, (48, 48), context=ctx, blur="random", seed=5, wind=(0.5, 0.2), geometry="paper")
+    sim = turb.Simulator(fig10, (48, 48), context=ctx, blur="random", blur_model="physical", seed=5, wind=(0.5, 0.2), geometry="paper")
     M = sim.blur_info["random"]["support"]
     otfs = np.array([_otf(sim.blur_psfs(1000 * f)["psfs"].astype(np.float64)).mean((0, 1)) for f in range(60)])
     k = np.fft.fftfreq(M)
@@ -190,10 +190,10 @@ def test_frame_average_with_wind_is_the_mean_psf(ctx, fig10):
 
 def test_bad_input_with_wind(ctx, short):
     with pytest.raises(ValueError, match="layers"):
-        turb.Simulator(short, (16, 16), context=ctx, blur="random", wind=(1.0, 0.0), layers=17)
+        turb.Simulator(short, (16, 16), context=ctx, blur="random", blur_model="physical", wind=(1.0, 0.0), layers=17)
     with pytest.raises(ValueError, match="boiling"):
-        turb.Simulator(short, (16, 16), context=ctx, blur="random", wind=(1.0, 0.0), boiling=-1.0)
-    sim = turb.Simulator(short, (16, 16), context=ctx, blur="random", wind=(1.0, 0.0), geometry="paper")
+        turb.Simulator(short, (16, 16), context=ctx, blur="random", blur_model="physical", wind=(1.0, 0.0), boiling=-1.0)
+    sim = turb.Simulator(short, (16, 16), context=ctx, blur="random", blur_model="physical", wind=(1.0, 0.0), geometry="paper")
     with pytest.raises(ValueError, match="index"):
         sim.blur_psfs(-1)
     # a frame far in the future is still finite and sums to 1

@@ -1,4 +1,4 @@
-"""blur="random" by per-patch FFT tiles (blur_convolution="tiles"; libturb/src/imaging/blur_tiles.c,
+"""blur="random", blur_model="physical" by per-patch FFT tiles (blur_convolution="tiles"; libturb/src/imaging/blur_tiles.c,
 kernels/blur_tiles.cl; docs/blur.md "Convolution by patch tiles"). The tiles compute the direct
 sum's own operator, so each check is an identity:
 - the output against the library's direct sum (blur_convolution="direct") of the same frame, and
@@ -34,8 +34,8 @@ WIND = dict(wind=(0.5, 0.0), frame_rate=30.0)
 def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
     p = {"short": short_path, "fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper", measure_error=False, **(WIND if wind else {}))
-    til = turb.Simulator(p, shape, blur="random", blur_convolution="tiles", **kw)
-    dct = turb.Simulator(p, shape, blur="random", blur_convolution="direct", **kw)
+    til = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
+    dct = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="direct", **kw)
     none = turb.Simulator(p, shape, blur="none", **kw)
     ri = til.blur_info["random"]
     assert ri["layout"] == "patches" and ri["convolution"] == "tiles" and min(ri["tiles_grid"]) >= ri["support"]
@@ -61,7 +61,7 @@ def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
 def test_reproducible(ctx):
     p, shape = turb.preset("fig10"), (40, 48)
     kw = dict(context=ctx, seed=3, geometry="paper", measure_error=False, **WIND)
-    sim = turb.Simulator(p, shape, blur="random", blur_convolution="tiles", **kw)
+    sim = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
     img = np.random.default_rng(4).random(shape + (3,)).astype(np.float32)
     a5 = sim.render(img, 5)
     a2 = sim.render(img, 2)
@@ -69,7 +69,7 @@ def test_reproducible(ctx):
     streamed = [f for _, f in sim.frames(img, 4, start=2)]
     assert np.array_equal(streamed[0], a2) and np.array_equal(streamed[3], a5)
     assert not np.array_equal(a2, a5)
-    other = turb.Simulator(p, shape, blur="random", blur_convolution="tiles", **kw)
+    other = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
     assert np.array_equal(other.render(img, 5), a5)
     sim.close(), other.close()
 
@@ -81,22 +81,22 @@ def test_cost_model_choice(ctx):
     falls back to the direct sum, reported."""
     p, shape = short_path(), (40, 52)
     img = np.random.default_rng(6).random(shape + (3,)).astype(np.float32)
-    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random")
-    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_convolution="direct")
+    a = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical")
+    b = turb.Simulator(p, shape, context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical", blur_convolution="direct")
     assert a.blur_info["random"]["convolution"] == "direct"
     assert np.array_equal(a.render(img, 1), b.render(img, 1))
     assert a.last_blur_basis()["convolution"] == "direct"
     a.close(), b.close()
     shape = (320, 384)
     kw = dict(context=ctx, seed=2, geometry="paper", measure_error=False, **WIND)  # wind: the patch layout
-    big = turb.Simulator(p, shape, blur="random", **kw)
+    big = turb.Simulator(p, shape, blur="random", blur_model="physical", **kw)
     ri = big.blur_info["random"]
     assert ri["layout"] == "patches" and ri["convolution"] == "tiles", big.plan_report()
     assert "patch tiles" in big.plan_report()
     big.close()
-    pooled = turb.Simulator(turb.preset("fig10"), (24, 32), context=ctx, seed=2, geometry="paper", blur="random",
+    pooled = turb.Simulator(turb.preset("fig10"), (24, 32), context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical",
                             blur_convolution="tiles")
-    direct = turb.Simulator(turb.preset("fig10"), (24, 32), context=ctx, seed=2, geometry="paper", blur="random")
+    direct = turb.Simulator(turb.preset("fig10"), (24, 32), context=ctx, seed=2, geometry="paper", blur="random", blur_model="physical")
     ri = pooled.blur_info["random"]
     assert ri["layout"] == "pooled" and ri["convolution"] == "direct" and ri["tiles_grid"] == (0, 0)
     assert "need the patch layout" in pooled.plan_report()
@@ -109,7 +109,7 @@ def test_bad_input(ctx):
     p = short_path()
     for bad in ("fft", "Tiles", ""):
         with pytest.raises(ValueError, match="blur_convolution"):
-            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_convolution=bad)
+            turb.Simulator(p, (16, 16), context=ctx, blur="random", blur_model="physical", blur_convolution=bad)
     # the C check behind the binding (the Python check bypassed)
     from turb import _turb
     d = dict(p._inputs)
@@ -124,8 +124,8 @@ def test_clfft(ctx):
     c = turb.Context(fft="clfft")
     p, shape = turb.preset("fig10"), (33, 40)
     kw = dict(context=c, seed=5, geometry="paper", measure_error=False, **WIND)
-    til = turb.Simulator(p, shape, blur="random", blur_convolution="tiles", **kw)
-    dct = turb.Simulator(p, shape, blur="random", blur_convolution="direct", **kw)
+    til = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
+    dct = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="direct", **kw)
     img = np.random.default_rng(2).random(shape + (3,)).astype(np.float32)
     got, want = til.render(img, 1), dct.render(img, 1)
     assert til.last_blur_basis()["convolution"] == "tiles"

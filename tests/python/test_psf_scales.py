@@ -1,5 +1,5 @@
 """The planner's spatial scales of the short-exposure PSF (libturb/src/physics/psf_scales.c) and
-blur="random"'s pooled layout (blur_subpixel.c, kernels/blur_subpixel.cl); docs/blur.md
+blur="random", blur_model="physical"'s pooled layout (blur_subpixel.c, kernels/blur_subpixel.cl); docs/blur.md
 "Spatial scales".
 
 Independent references: the scales' integrals by scipy quadrature and root finding (not the
@@ -108,7 +108,7 @@ def test_decorrelation_agrees_with_the_layered_reference(name):
 def test_blend_half_correlation_by_monte_carlo(ctx):
     # the pooled lattice's spacing is l / h with h the half-correlation of the normalised bilinear
     # blend of i.i.d. nodes: check h through the planner's numbers, by Monte Carlo of the blend
-    sim = turb.Simulator(turb.preset("fig10"), (64, 96), geometry="paper", blur="random", context=ctx)
+    sim = turb.Simulator(turb.preset("fig10"), (64, 96), geometry="paper", blur="random", blur_model="physical", context=ctx)
     ri, sc = sim.blur_info["random"], sim.blur_info["scales"]
     h = sc["pixel_decorrelation_px"] / ri["cell_spacing"]
     rng = np.random.default_rng(4)
@@ -131,12 +131,12 @@ def test_blend_half_correlation_by_monte_carlo(ctx):
 
 def test_layouts(ctx):
     # fig10: pool PSFs on a lattice at the physical scale; n_eff >= 1 shrinks the deviations
-    ri = turb.Simulator(turb.preset("fig10"), (40, 48), geometry="paper", blur="random", context=ctx).blur_info["random"]
+    ri = turb.Simulator(turb.preset("fig10"), (40, 48), geometry="paper", blur="random", blur_model="physical", context=ctx).blur_info["random"]
     assert ri["layout"] == "pooled" and ri["cell_spacing"] >= 1 and 0 < ri["pixel_shrink"] <= 1
     assert ri["patches"] == (17, 17)
     # Cn^2 = 0: one PSF everywhere, the patch layout; the scales say nothing decorrelates
     p0 = turb.preset("fig10").replace(cn2=0.0)
-    s = turb.Simulator(p0, (24, 24), geometry="paper", blur="random", context=ctx)
+    s = turb.Simulator(p0, (24, 24), geometry="paper", blur="random", blur_model="physical", context=ctx)
     assert s.blur_info["random"]["layout"] == "patches"
     assert math.isinf(s.blur_info["scales"]["decorrelation_px"]) and s.blur_info["scales"]["n_eff"] == 1
 
@@ -144,7 +144,7 @@ def test_layouts(ctx):
 def test_pooled_device_sum_against_numpy(ctx):
     p = turb.preset("fig10")
     for shape in [(20, 24), (7, 9)]:
-        sim = turb.Simulator(p, shape, context=ctx, geometry="paper", blur="random", seed=11)
+        sim = turb.Simulator(p, shape, context=ctx, geometry="paper", blur="random", blur_model="physical", seed=11)
         none = turb.Simulator(p, shape, context=ctx, geometry="paper", blur="none", seed=11)
         ri = sim.blur_info["random"]
         assert ri["layout"] == "pooled"
@@ -162,12 +162,12 @@ def test_pooled_device_sum_against_numpy(ctx):
 
 def test_pooled_frames_are_pure_functions_of_seed_and_index(ctx):
     p = turb.preset("fig10")
-    sim = turb.Simulator(p, (24, 32), geometry="paper", blur="random", seed=9, context=ctx)
+    sim = turb.Simulator(p, (24, 32), geometry="paper", blur="random", blur_model="physical", seed=9, context=ctx)
     img = np.random.default_rng(2).random((24, 32, 3)).astype(np.float32)
     a5 = sim.render(img, 5)
     a2 = sim.render(img, 2)
     assert np.array_equal(sim.render(img, 5), a5)
-    assert np.array_equal(turb.Simulator(p, (24, 32), geometry="paper", blur="random", seed=9, context=ctx).render(img, 5), a5)
+    assert np.array_equal(turb.Simulator(p, (24, 32), geometry="paper", blur="random", blur_model="physical", seed=9, context=ctx).render(img, 5), a5)
     assert not np.array_equal(a2, a5)
     # the frame's keys and lattice offset differ between frames and seeds
     assert pref.frame_keys(9, 2) != pref.frame_keys(9, 5) != pref.frame_keys(10, 5)
@@ -176,7 +176,7 @@ def test_pooled_frames_are_pure_functions_of_seed_and_index(ctx):
 def test_pooled_sharpness_pixel_psfs_are_convex(ctx):
     # every applied PSF is a convex combination of PSFs: sums to 1 and has no new negative taps
     p = turb.preset("fig10")
-    sim = turb.Simulator(p, (32, 48), geometry="paper", blur="random", seed=2, context=ctx)
+    sim = turb.Simulator(p, (32, 48), geometry="paper", blur="random", blur_model="physical", seed=2, context=ctx)
     K = bm.library_psfs(sim, 1, 16, np.arange(48))
     assert np.allclose(K.sum((-2, -1)), 1, atol=1e-5)
     d = sim.blur_psfs(1)["psfs"]

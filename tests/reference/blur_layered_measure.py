@@ -1,5 +1,5 @@
 """Sharpness statistics of short-exposure PSFs: the layered reference (layered_pupil.py)
-and libturb's blur="random", measured the same way (used by
+and libturb's blur="random", blur_model="physical", measured the same way (used by
 tests/python/test_blur_layered_reference.py and bench/bench_blur_layered.py).
 
 Sharpness of a pixel's PSF: its energy near its centroid, sum PSF(u) exp(-|u - c|^2 / (2 R^2)),
@@ -33,7 +33,7 @@ def turb_params(scene: lp.Scene):
 
 
 def library_psfs(sim, frame, row, cols):
-    """The PSF blur="random" applies at output pixels (row, cols) of a frame: the bilinear
+    """The PSF blur="random", blur_model="physical" applies at output pixels (row, cols) of a frame: the bilinear
     blend of the 4 nearest patch PSFs (docs/blur.md), or, in the pooled layout, the blend of
     the lattice's pool PSFs about the mean PSF (blur_pooled_reference.py), (n, M, M), float64."""
     d = sim.blur_psfs(frame)["psfs"].astype(np.float64)
@@ -55,13 +55,13 @@ def library_psfs(sim, frame, row, cols):
 
 def library_sharpness(scene: lp.Scene, shape, n_pix, frames, seed=1, wind=None, frame_rate=30.0,
                       context=None, with_psfs=False, geometry=None):
-    """Sharpness (len(frames), n_pix) along the middle row of a blur="random" simulator
+    """Sharpness (len(frames), n_pix) along the middle row of a blur="random", blur_model="physical" simulator
     (geometry: the simulator's, None for its default; with wind it sets the flow's layer cut)."""
     import turb
     kw = {} if wind is None else {"wind": wind, "frame_rate": frame_rate}
     if geometry is not None:
         kw["geometry"] = geometry
-    sim = turb.Simulator(turb_params(scene), shape, blur="random", seed=seed, context=context, **kw)
+    sim = turb.Simulator(turb_params(scene), shape, blur="random", blur_model="physical", seed=seed, context=context, **kw)
     row, cols = shape[0] // 2, np.arange(n_pix) + (shape[1] - n_pix) // 2
     P = np.array([library_psfs(sim, f, row, cols) for f in frames])
     S = lp.sharpness(P, lp.sharpness_radius(scene))
@@ -87,7 +87,7 @@ def reference_sharpness(scene: lp.Scene, n_pix, realisations, seed=1, shifts_m=N
 
 def library_lag_correlation(scene: lp.Scene, wind, frames=48, width=256, block=64, seed=7, frame_rate=30.0,
                             context=None, lags=(0, 1, 2)):
-    """blur="random"'s sharpness correlation against frame lag with wind, along a row of `width`
+    """blur="random", blur_model="physical"'s sharpness correlation against frame lag with wind, along a row of `width`
     px; the row is cut into blocks of `block` px (different patches, independent draws), and the
     jackknife runs over the blocks. Returns (corr, err) per lag."""
     S = library_sharpness(scene, (64, width + 16), width, range(frames), seed=seed, wind=wind,
@@ -99,7 +99,7 @@ def library_lag_correlation(scene: lp.Scene, wind, frames=48, width=256, block=6
 
 def library_lag_correlation_seeds(scene: lp.Scene, wind, shape, n_pix, frames, seeds, frame_rate=30.0,
                                   context=None, lags=(0, 1), geometry=None):
-    """blur="random"'s sharpness correlation against frame lag with wind along the middle row
+    """blur="random", blur_model="physical"'s sharpness correlation against frame lag with wind along the middle row
     (n_pix px) of one simulator per seed; the seeds are the independent realisations the
     jackknife runs over. Returns (corr, err) per lag."""
     S = np.array([library_sharpness(scene, shape, n_pix, range(frames), seed=s, wind=wind, frame_rate=frame_rate,

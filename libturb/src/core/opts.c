@@ -43,5 +43,6 @@ void turb_opts_default(turb_opts *o)
     o->n_layers = 0;
     o->boiling = 0.0;
     o->max_memory = 0; /* no limit beyond the device's and the machine's */
+    o->blur_model = TURB_BLUR_MODEL_AUTO; /* blur random: the breathing field in the sub-pixel regime (blur_field.c) */
     turb_sensor_default(&o->sensor); /* off */
 }

@@ -406,6 +406,7 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     if ((st = make_bands(&p, &o, &n_bands, band, bp, bo)) != TURB_OK) return st;
     char buf[384];
     decide(&p, &o, info, buf, sizeof buf, n_bands, bp, bo);
+    if (info->blur == TURB_BLUR_RANDOM) info->model = turb__blur_field_choose(&o, info, buf, sizeof buf);
     return TURB_OK;
 }
 
@@ -471,7 +472,13 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         *out = b;
         return TURB_OK;
     }
-    int field = b->info.blur == TURB_BLUR_RANDOM && o->blur_model == TURB_BLUR_MODEL_FIELD;
+    char mwhy[200], wbuf[600];
+    int field = b->info.blur == TURB_BLUR_RANDOM &&
+                turb__blur_field_choose(o, &b->info, mwhy, sizeof mwhy) == TURB_BLUR_MODEL_FIELD;
+    if (b->info.blur == TURB_BLUR_RANDOM) {
+        snprintf(wbuf, sizeof wbuf, "%.380s; %s", why, mwhy);
+        why = wbuf;
+    }
     if (field) b->info.model = TURB_BLUR_MODEL_FIELD;
     if (b->info.blur == TURB_BLUR_RANDOM && !field) {
         char rep[1024];

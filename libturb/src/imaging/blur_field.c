@@ -55,6 +55,11 @@
 #define FIELD_MAX_RADIUS 32    /* kernels are cut at this radius at most */
 #define FIELD_KERNEL_CUT 1e-3  /* kernel energy allowed beyond the radius */
 #define FIELD_TAG 0x426c4669u  /* "BlFi": the field's Philox stream */
+/* blur random, model auto: the field where the planner's pixel decorrelation length is at most this
+ * [px]. The field is validated against the layered reference at fig10 (1.21 px; docs/blur.md "The
+ * breathing field"), and fig11 / fig12 (1.72 / 1.10 px) lie in the same sub-pixel regime; the long
+ * focal scene (9.85 px), where one PSF spans many correlated pixels, stays physical. */
+#define FIELD_AUTO_MAX_PX 2.0
 
 struct turb__blur_field {
     turb_context *ctx;
@@ -82,6 +87,33 @@ int turb__blur_field_band(const float *psi, int W, int H, int band_x, double cut
         for (int iy = 0; iy < H; ++iy)
             if (fabs(psi[(size_t)ix * H + iy]) >= cut) return ix + 1;
     return band_x;
+}
+
+turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info *info, char *why, size_t n)
+{
+    if (o->blur_model != TURB_BLUR_MODEL_AUTO) {
+        snprintf(why, n, "model %s requested", o->blur_model == TURB_BLUR_MODEL_FIELD ? "field" : "physical");
+        return o->blur_model;
+    }
+    double l = info->scales.pixel_decorrelation_px;
+    int layers = o->n_layers ? o->n_layers : 4;
+    const char *no = NULL;
+    if (!isfinite(info->optics.r0) || !(info->optics.d_over_r0 > 0)) no = "Cn^2 = 0";
+    else if (!(l > 0) || l > FIELD_AUTO_MAX_PX) no = NULL;
+    else if (o->wind && o->boiling > 0) no = "boiling (the field is frozen in its layers)";
+    else if (layers < 1 || layers > FIELD_MAX_LAYERS) no = "more layers than the field has";
+    else if (o->blur_basis_tolerance != 0 || o->blur_convolution != TURB_BLUR_CONVOLUTION_AUTO ||
+             o->blur_phases != TURB_BLUR_PHASES_AUTO)
+        no = "a physical-model option set (blur_basis_tolerance, blur_convolution or blur_phases)";
+    int field = !no && l > 0 && l <= FIELD_AUTO_MAX_PX;
+    if (field)
+        snprintf(why, n, "model auto: pixel decorrelation %.3g px <= %.3g px, the sub-pixel regime: the breathing field",
+                 l, FIELD_AUTO_MAX_PX);
+    else if (no)
+        snprintf(why, n, "model auto: physical (%s)", no);
+    else
+        snprintf(why, n, "model auto: pixel decorrelation %.3g px > %.3g px: physical patch PSFs", l, FIELD_AUTO_MAX_PX);
+    return field ? TURB_BLUR_MODEL_FIELD : TURB_BLUR_MODEL_PHYSICAL;
 }
 
 static uint64_t splitmix64(uint64_t z)

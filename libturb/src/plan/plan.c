@@ -60,9 +60,11 @@ static turb_status check_opts(const turb_opts *o)
                           "TURB_BLUR_CONVOLUTION_BASIS (1), TURB_BLUR_CONVOLUTION_DIRECT (2) or "
                           "TURB_BLUR_CONVOLUTION_TILES (3)",
                           (int)o->blur_convolution);
-    if (o->blur_model != TURB_BLUR_MODEL_PHYSICAL && o->blur_model != TURB_BLUR_MODEL_FIELD)
+    if (o->blur_model != TURB_BLUR_MODEL_PHYSICAL && o->blur_model != TURB_BLUR_MODEL_FIELD &&
+        o->blur_model != TURB_BLUR_MODEL_AUTO)
         return turb__fail(TURB_ERR_INVALID_ARG,
-                          "opts.blur_model = %d: must be TURB_BLUR_MODEL_PHYSICAL (0) or TURB_BLUR_MODEL_FIELD (1)",
+                          "opts.blur_model = %d: must be TURB_BLUR_MODEL_PHYSICAL (0), TURB_BLUR_MODEL_FIELD (1) or "
+                          "TURB_BLUR_MODEL_AUTO (2)",
                           (int)o->blur_model);
     if (o->blur_phases != TURB_BLUR_PHASES_AUTO && o->blur_phases != TURB_BLUR_PHASES_HOST &&
         o->blur_phases != TURB_BLUR_PHASES_DEVICE)

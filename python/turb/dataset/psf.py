@@ -12,7 +12,8 @@ Shape (H, W, 1), or (H, W, C) for the mean blur with wavelengths.
   periodic kernel). With wavelengths, one PSF per channel (at the channel's wavelength with
   the shared tilt's sigma, blur.c's make_bands), so the map is H x W x C.
 - blur "random": per pixel, the bilinear blend of the 4 nearest patch PSFs of the frame
-  (Simulator.blur_psfs, tests/reference/blur_random_reference.py). The blend's moments about a
+  (Simulator.blur_psfs, tests/reference/blur_random_reference.py); under the breathing field
+  (blur_info["model"] "field", the planner's choice at fig10/11/12) Kbar + c psi (field_map). The blend's moments about a
   common origin are the blend of the patches' moments, so the map is exact:
   r^2 = sum_i w_i S_i - |sum_i w_i m_i|^2 with m_i, S_i the first and the second moment of
   patch i about its tap (M//2, M//2).
@@ -125,13 +126,32 @@ def random_map(sim, index, shape):
     return np.sqrt(np.maximum(var, 0.0))
 
 
+def field_map(sim, index, shape, M=64):
+    """rms radius [px] per pixel (H, W) of frame ``index``'s PSFs Kbar + c psi under the breathing
+    field (blur_model "field", docs/blur.md): Kbar and psi as the M x M band-limited PSFs of the
+    OTFs T = turb.mtf "short" and T ln(T / diffraction); psi sums to 0 and both are centred, so the
+    second moment is m2(Kbar) + c m2(psi) per pixel, float64."""
+    from .. import mtf
+    k = np.fft.fftfreq(M)
+    nu = np.hypot(*np.meshgrid(k, k)).ravel()
+    T = mtf(nu, sim.params, "short")
+    d = mtf(nu, sim.params, "diffraction")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ps = np.where((T > 0) & (d > 0), T * np.log(np.where(T > 0, T, 1) / np.where(d > 0, d, 1)), 0.0)
+    K = [np.real(np.fft.fftshift(np.fft.ifft2(v.reshape(M, M)))) for v in (T, ps)]
+    m2 = [_patch_moments(a[None, None])[3][0, 0] for a in K]
+    c = np.asarray(sim.blur_field(index), np.float64)[: shape[0], : shape[1]]
+    return np.sqrt(np.maximum(m2[0] + c * m2[1], 0.0))
+
+
 def psf_width(sim, index, shape):
     """The ``psf_width`` output of frame ``index``: float32 (H, W, 1), or (H, W, C) for the
     mean blur with wavelengths (one channel per channel). Three axes as every image output,
     so that npy and EXR members read back alike."""
     H, W = shape
     if sim.blur == "random":
-        return random_map(sim, index, shape).astype(np.float32)[..., None]
+        f = field_map if sim.blur_info.get("model") == "field" else random_map
+        return f(sim, index, shape).astype(np.float32)[..., None]
     n = 1 if sim.wavelengths is None else len(sim.wavelengths)
     if sim.blur == "mean":
         return np.broadcast_to(np.asarray(_cached_mean_radii(sim), np.float32), (H, W, n)).copy()
