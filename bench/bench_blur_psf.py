@@ -72,9 +72,9 @@ def main():
             w, h = (int(v) for v in size.split("x")) if "x" in size else (int(size), int(size))
             for wind in (None, (0.5, 0.0)):
                 kw = dict(wind=wind, frame_rate=30.0) if wind else {}
-                sim = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False,
+                sim = turb.Simulator(p, (h, w), context=ctx, blur="random", blur_model="physical", seed=1, measure_error=False,
                                      blur_phases="device", **kw)
-                hph = turb.Simulator(p, (h, w), context=ctx, blur="random", seed=1, measure_error=False,
+                hph = turb.Simulator(p, (h, w), context=ctx, blur="random", blur_model="physical", seed=1, measure_error=False,
                                      blur_phases="host", **kw)
                 ri = sim.blur_info["random"]
                 rep = sim.plan_report()

@@ -73,7 +73,7 @@ def main():
                 kw.update(wind=wind, frame_rate=30.0)
             none = turb.Simulator(p, (h, w), blur="none", **kw)
             rss0 = rss_mib()
-            til = turb.Simulator(p, (h, w), blur="random", blur_convolution="tiles", **kw)
+            til = turb.Simulator(p, (h, w), blur="random", blur_model="physical", blur_convolution="tiles", **kw)
             ri = til.blur_info["random"]
             none.render(img, 1000)
             t0 = timed(lambda: none.render(img, 3), max(3, a.repeat))
@@ -88,7 +88,7 @@ def main():
             est = til.info["memory_device"] / 2**20
             td = tbd = err = float("nan")
             if not a.no_direct:
-                d = turb.Simulator(p, (h, w), blur="random", blur_convolution="direct", **kw)
+                d = turb.Simulator(p, (h, w), blur="random", blur_model="physical", blur_convolution="direct", **kw)
                 t = time.perf_counter()
                 want = d.render(img, 3)
                 td = time.perf_counter() - t

@@ -131,7 +131,7 @@ def field_map(sim, index, shape, M=64):
     field (blur_model "field", docs/blur.md): Kbar and psi as the M x M band-limited PSFs of the
     OTFs T = turb.mtf "short" and T ln(T / diffraction); psi sums to 0 and both are centred, so the
     second moment is m2(Kbar) + c m2(psi) per pixel, float64."""
-    from .. import mtf
+    from ..optics import mtf
     k = np.fft.fftfreq(M)
     nu = np.hypot(*np.meshgrid(k, k)).ravel()
     T = mtf(nu, sim.params, "short")
