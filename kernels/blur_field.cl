@@ -7,8 +7,9 @@
  * layers share one complex grid (real, imaginary part), one forward FFT per pair. In frequency the two are taken apart by Hermitian
  * symmetry, filtered by their kernels' real, even transforms H_j, moved by the frame's Fourier shift
  * (host tables bx, by: e^{-2 pi i k' drift t / G} per axis, k' the signed frequency) and summed into
- * one spectrum, whose backward FFT is c (real part). With wind the noise spectra are made once per
- * seed (epoch 0) and kept; without wind one field per frame (epoch = frame). */
+ * one spectrum, whose backward FFT is c (real part). With wind the noise spectra of epochs e and e + 1
+ * are kept in two grids and crossfaded (amplitudes per epoch and layer); without wind one field per
+ * frame (epoch = frame). */
 
 /* A unit-variance noise value from the block's four words: Irwin-Hall of 4 uniforms,
  * (u0 + u1 + u2 + u3 - 2) sqrt(3) (mean 0, variance 1, excess kurtosis -0.3). The field only needs
@@ -44,9 +45,9 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
 /* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum taken apart from its
  * pair's: A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part);
  * b_j(k) = bx_j(kx) by_j(ky) (complex, host tables per frame); amp_j includes 1 / (Gx Gy). */
-__kernel void blur_field_spectrum(int gx, int gy, int layers, __global const float2 *grid,
-                                  __global const float *H, __global const float2 *bx, __global const float2 *by,
-                                  __global const float *amp, __global float2 *spec)
+__kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __global const float2 *grid,
+                                  __global const float2 *grid2, __global const float *H, __global const float2 *bx,
+                                  __global const float2 *by, __global const float *amp, __global float2 *spec)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= gx || y >= gy) return;
@@ -55,13 +56,18 @@ __kernel void blur_field_spectrum(int gx, int gy, int layers, __global const flo
     float2 acc = (float2)(0.0f, 0.0f);
     for (int j = 0; j < layers; ++j) {
         int q = j >> 1;
-        float2 z = grid[q * cells + i], zm = grid[q * cells + im];
-        zm.y = -zm.y; /* conj Z(-k) */
-        float2 X = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
         float2 b1 = bx[(size_t)j * gx + x], b2 = by[(size_t)j * gy + y];
         float2 b = (float2)(b1.x * b2.x - b1.y * b2.y, b1.x * b2.y + b1.y * b2.x);
-        float s = amp[j] * H[j * cells + i];
-        acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
+        float h = H[j * cells + i];
+        /* the two epochs' noise spectra (slot 0: grid, slot 1: grid2), each with its crossfade amplitude */
+        for (int e = 0; e < epochs; ++e) {
+            __global const float2 *g = e ? grid2 : grid;
+            float2 z = g[q * cells + i], zm = g[q * cells + im];
+            zm.y = -zm.y; /* conj Z(-k) */
+            float2 X = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
+            float s = amp[e * layers + j] * h;
+            acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
+        }
     }
     spec[i] = acc;
 }

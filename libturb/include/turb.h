@@ -896,6 +896,7 @@ typedef struct turb_blur_info {
         double corr_frame;       /* design correlation of c one frame later, same pixel (without wind
                                     0: c is redrawn) */
         double kernel_mass;      /* the worst layer's kernel energy beyond the radius (left out) */
+        int epoch_frames;        /* with wind: frames per epoch T (crossfaded: c never recurs); 0 without */
     } field;
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);

@@ -778,6 +778,7 @@ class Plan {
             f["gain"] = blur_.field.gain;
             f["corr"] = py::make_tuple(blur_.field.corr[0], blur_.field.corr[1], blur_.field.corr[2]);
             f["corr_frame"] = blur_.field.corr_frame;
+            f["epoch_frames"] = blur_.field.epoch_frames;
             f["kernel_mass"] = blur_.field.kernel_mass;
             d["field"] = f;
         } else if (blur_.blur == TURB_BLUR_RANDOM)

@@ -217,6 +217,32 @@ def test_frozen_in_the_layers_frames(ctx):
     assert abs(r - sim.blur_info["field"]["corr_frame"]) < 0.06
 
 
+def test_no_part_of_the_field_recurs(ctx):
+    """With wind the field is periodic on its grid G; a layer drifting by d px/frame came back onto itself
+    after G / |d| frames (fig10 1024^2, 0.25 m/s: 840). Epochs of T frames, crossfaded, keyed by (seed,
+    epoch): frames G / |d| apart (here 369, a million frames on) are independent, a frame one epoch on is
+    correlated by the design, and T is the grid's room 2 T |d| <= G - W - 2R - 1 (no wrap in time)."""
+    p = turb.preset("fig10")
+    sim = turb.Simulator(p, (32, 96), blur="random", seed=2, context=ctx, geometry="spherical", wind=(0.5, 0.0),
+                         frame_rate=30.0, layers=1)
+    f = sim.blur_info["field"]
+    d = turb.layers(p, 1, (0.5, 0.0), 30.0, geometry="spherical")[0]["shift"][0] / (1.14 * math.sqrt(p.d_over_r0))
+    G, T, R = f["grid"][1], f["epoch_frames"], f["radius"]
+    assert 8 <= T and 2 * T * abs(d) <= G - 96 - 2 * R - 1 < 2 * (T + 1) * abs(d)
+    P = int(round(G / abs(d)))
+    # the shift after P frames is within 0.3 px of a whole period: without epochs c(t + P) ~ c(t)
+    assert abs(P * d - G * round(P * d / G)) < 0.3
+    t0 = 10 ** 6
+    a = sim.blur_field(t0).astype(np.float64)
+
+    def r(b):
+        return np.mean(a * b) / math.sqrt(np.mean(a * a) * np.mean(b * b))
+    # 3072 px with ~10 px decorrelation: MC sigma ~ 0.06
+    assert abs(r(sim.blur_field(t0 + P).astype(np.float64))) < 0.25
+    assert abs(r(sim.blur_field(t0 + 1).astype(np.float64)) - f["corr_frame"]) < 0.06
+    assert np.array_equal(sim.blur_field(t0), a)
+
+
 def test_bits_order_stream_second_plan(ctx):
     img = np.random.default_rng(1).random(SHAPE + (3,)).astype(np.float32)
     sim = _sim(ctx, wind=(0.25, 0.0))

@@ -692,7 +692,8 @@ size_t turb__blur_device_cells(const turb__blur *b)
     if (!b || (b->info.blur != TURB_BLUR_MEAN && !b->field)) return 0;
     /* the breathing field: its pairs of noise grids, spectrum and layer tables (8, 8, 4 bytes a cell) */
     size_t fcells = b->field ? (size_t)b->info.field.grid_width * b->info.field.grid_height *
-                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) + 8 + 4 * b->info.field.layers) / 12
+                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) * (b->info.field.epoch_frames ? 2 : 1) + 8 +
+                                             4 * b->info.field.layers) / 12
                              : 0;
     if (b->field && b->dct) return fcells + (size_t)b->W * b->H;
     if (b->field) return fcells + (size_t)b->Mx * b->My;

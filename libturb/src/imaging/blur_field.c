@@ -60,15 +60,19 @@
  * breathing field"), and fig11 / fig12 (1.72 / 1.10 px) lie in the same sub-pixel regime; the long
  * focal scene (9.85 px), where one PSF spans many correlated pixels, stays physical. */
 #define FIELD_AUTO_MAX_PX 2.0
+/* With wind, the fewest frames per epoch the field grid is sized for (below) */
+#define FIELD_MIN_EPOCH 8
 
 struct turb__blur_field {
     turb_context *ctx;
     int H, W, R, gx, gy, layers, pairs, wind;
     double sigma, share[FIELD_MAX_LAYERS], drift[FIELD_MAX_LAYERS][2]; /* drift px/frame (x, y) */
     int tables;   /* 1 without wind (one field of the summed spectrum), else layers */
-    int64_t cached; /* with wind: the seed whose noise spectra the grid holds (valid: has_cache) */
-    uint64_t cached_seed;
-    cl_mem grid, spec, H_tab, bx, by, m, amp;
+    int T;        /* with wind: frames per epoch (FIELD_MIN_EPOCH..; crossfaded, docs/blur.md) */
+    int valid[2]; /* with wind: slot s holds the noise spectra of (seed[s], epoch[s]); epoch e in slot e & 1 */
+    int64_t epoch[2];
+    uint64_t seed[2];
+    cl_mem grid, grid2, spec, H_tab, bx, by, m, amp;
     float *bx_h, *by_h;
     turb__fft_many *fwd, *bwd;
     cl_kernel k_noise, k_spec, k_apply;
@@ -127,8 +131,8 @@ static uint64_t splitmix64(uint64_t z)
 void turb__blur_field_destroy(turb__blur_field *f)
 {
     if (!f) return;
-    cl_mem mm[] = {f->grid, f->spec, f->H_tab, f->bx, f->by, f->m, f->amp};
-    for (int i = 0; i < 7; ++i)
+    cl_mem mm[] = {f->grid, f->grid2, f->spec, f->H_tab, f->bx, f->by, f->m, f->amp};
+    for (int i = 0; i < 8; ++i)
         if (mm[i]) clReleaseMemObject(mm[i]);
     cl_kernel k[] = {f->k_noise, f->k_spec, f->k_apply};
     for (int i = 0; i < 3; ++i)
@@ -298,7 +302,21 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     /* the FFT grid: pixel (y, x) at cell (y + R, x + R); the field is periodic on it, and G >= H + 2R
      * keeps every pair of image pixels closer than G - 2R along the wrap, so the covariance the
      * image sees is the kernels' (no wrap-around term) */
-    f->gy = turb__smooth_size(height + 2 * R + 2), f->gx = turb__smooth_size(width + 2 * R + 2);
+    /* With wind, epochs: epoch e's field (noise keyed by (seed, e)) serves frames |t - e T| < T with
+     * weight cos(pi (t - e T) / 2T), crossfaded into e + 1 (w_e^2 + w_{e+1}^2 = 1, so c's variance and
+     * spatial covariance stay exact). Over its life of 2T frames a layer drifting by d px/frame moves
+     * 2 T |d|; with 2 T |d| <= G - H - 2R - 1 no pixel of the image is ever reached again by what has
+     * left the window (no wrap in time): so no part of c recurs, at any frame (epochs are independent,
+     * Philox-keyed up to 2^56). The grid gets room for FIELD_MIN_EPOCH frames. */
+    double dmax[2] = {0, 0};
+    for (int j = 0; j < n && f->wind; ++j)
+        dmax[0] = fmax(dmax[0], fabs(f->drift[j][0])), dmax[1] = fmax(dmax[1], fabs(f->drift[j][1]));
+    f->gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[1]));
+    f->gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[0]));
+    f->T = 1 << 30;
+    for (int a = 0; a < 2; ++a)
+        if (dmax[a] > 0) f->T = (int)fmin(f->T, floor(((a ? f->gy - height : f->gx - width) - 2 * R - 1) / (2 * dmax[a])));
+    if (f->T < 1) f->T = 1;
     size_t cells = (size_t)f->gx * f->gy;
     f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
@@ -326,6 +344,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
             }
         cframe += f->share[j] * num / den;
     }
+    /* the crossfade: frames t and t + 1 share w_e(t) w_e(t+1) + w_{e+1}(t) w_{e+1}(t+1) = cos(pi / 2T) */
+    if (f->wind) cframe *= cos(TURB_PI / (2.0 * f->T));
     /* without wind one field of the summed spectrum: sum_j share_j H_j^2 has the covariance sum_j share_j
      * (h_j * h_j), with one noise field per frame instead of one per layer */
     if (st == TURB_OK && !f->wind)
@@ -339,13 +359,15 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     if (st == TURB_OK) {
         f->H_tab = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(float) * cells * f->tables, Ht, &err);
         if (err == CL_SUCCESS) f->grid = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells * f->pairs, NULL, &err);
+        if (err == CL_SUCCESS && f->wind)
+            f->grid2 = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells * f->pairs, NULL, &err);
         if (err == CL_SUCCESS) f->spec = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(float) * 2 * cells, NULL, &err);
         if (err == CL_SUCCESS) f->bx = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gx * n, NULL, &err);
         if (err == CL_SUCCESS) f->by = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gy * n, NULL, &err);
         cl_int zero[2 * FIELD_MAX_LAYERS] = {0}; /* lattice offsets: epoch 0's window at the origin */
         if (err == CL_SUCCESS)
             f->m = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(cl_int) * 2 * n, zero, &err);
-        if (err == CL_SUCCESS) f->amp = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * n, NULL, &err);
+        if (err == CL_SUCCESS) f->amp = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * n, NULL, &err);
         if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (blur field)");
     }
     free(Ht);
@@ -361,6 +383,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
     for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
     info->field.corr_frame = cframe;
+    info->field.epoch_frames = f->wind ? f->T : 0;
     snprintf(rep, nrep,
              "breathing field: K = Kbar + c psi (psi's OTF T ln(T/diffraction)), c Gaussian, sd %.3g (pixel sharpness "
              "CV %.3g / gain %.3g), %d layers (kernel radius %d px, %.1e of its energy left out; %dx%d field grid), "
@@ -370,7 +393,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     size_t len = strlen(rep);
     if (f->wind)
         snprintf(rep + len, nrep - len, ", %.2f one frame later (frozen in the flow's layers, drifting along their "
-                 "shifts at 1/kappa = 1/%.3g of their speed)", cframe, kappa);
+                 "shifts at 1/kappa = 1/%.3g of their speed; epochs of %d frames crossfaded, so no part of c recurs)",
+                 cframe, kappa, f->T);
     else
         snprintf(rep + len, nrep - len, ", redrawn every frame (no wind)");
     *out = f;
@@ -392,16 +416,41 @@ static double shift_mod(double s, int64_t t, int g)
  * epoch `index`, its FFT, times the summed spectrum. With wind: the layers' noise spectra of epoch 0
  * (made once per seed, then cached: a frame needs no noise), each times H_j and the Fourier shift
  * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
+/* Epoch e's noise spectra (wind; without wind the frame's, e = index) into buffer g: the noise kernel, then
+ * one batched forward FFT. */
+static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t epoch, cl_mem g)
+{
+    uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32));
+    cl_uint k0 = (cl_uint)key, k1 = (cl_uint)(key >> 32), c2 = (cl_uint)epoch,
+            c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
+    cl_int gx = f->gx, gy = f->gy, nn = f->wind ? f->layers : 1;
+    size_t g3[3] = {(size_t)f->gx, (size_t)f->gy, (size_t)f->pairs};
+    turb_status st = TURB_LAUNCH(f->ctx->queue, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nn),
+                                 TURB_ARG(k0), TURB_ARG(k1), TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(g));
+    return st ? st : turb__fft_many_enqueue(f->fwd, g, TURB_FFT_FORWARD);
+}
+
+/* The field of (seed, index) into f->spec (real part: c on the grid). Without wind: one noise field of
+ * epoch `index`, its FFT, times the summed spectrum. With wind: the layers' noise spectra of epochs
+ * e = floor(index / T) and e + 1 (each made once, then kept in slot e & 1: a frame draws noise only when
+ * it enters a new epoch), each times H_j, its crossfade weight and the Fourier shift
+ * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
 static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
 {
     cl_command_queue q = f->ctx->queue;
     int n = f->tables;
-    float amp[FIELD_MAX_LAYERS];
-    double cells = (double)f->gx * f->gy;
+    float amp[2 * FIELD_MAX_LAYERS];
+    double cells = (double)f->gx * f->gy, w[2] = {1, 0};
+    int64_t e = f->wind ? index / f->T : index;
+    if (f->wind) {
+        double a = (double)(index - e * f->T) / f->T;
+        w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
+    }
     for (int j = 0; j < n; ++j) {
         double ax = f->wind ? shift_mod(f->drift[j][0], index, f->gx) : 0;
         double ay = f->wind ? shift_mod(f->drift[j][1], index, f->gy) : 0;
-        amp[j] = (float)(f->sigma * (f->wind ? sqrt(f->share[j]) : 1) / cells);
+        for (int sl = 0; sl < 2; ++sl)
+            amp[sl * n + j] = (float)(f->sigma * (f->wind ? sqrt(f->share[j]) : 1) * w[sl] / cells);
         for (int k = 0; k < f->gx; ++k) {
             double th = -2 * TURB_PI * (k <= f->gx / 2 ? k : k - f->gx) * ax / f->gx;
             f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)cos(th), f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)sin(th);
@@ -411,28 +460,27 @@ static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t ind
             f->by_h[2 * ((size_t)j * f->gy + k)] = (float)cos(th), f->by_h[2 * ((size_t)j * f->gy + k) + 1] = (float)sin(th);
         }
     }
-    cl_int err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * n, amp, 0, NULL, NULL);
+    cl_int err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * 2 * n, amp, 0, NULL, NULL);
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n, f->bx_h, 0, NULL, NULL);
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n, f->by_h, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur field)");
-    cl_int gx = f->gx, gy = f->gy, nl = n;
-    size_t g3[3] = {(size_t)f->gx, (size_t)f->gy, (size_t)f->pairs}, g2[2] = {(size_t)f->gx, (size_t)f->gy};
     turb_status st;
-    if (!f->wind || !f->cached || f->cached_seed != seed) {
-        /* keys: the seed; the epoch: the frame without wind (redrawn), 0 with it (frozen for ever) */
-        uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32)), epoch = f->wind ? 0 : (uint64_t)index;
-        cl_uint k0 = (cl_uint)key, k1 = (cl_uint)(key >> 32), c2 = (cl_uint)epoch,
-                c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
-        cl_int nn = f->wind ? f->layers : 1;
-        f->cached = 0;
-        if ((st = TURB_LAUNCH(q, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nn), TURB_ARG(k0), TURB_ARG(k1),
-                              TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(f->grid))) ||
-            (st = turb__fft_many_enqueue(f->fwd, f->grid, TURB_FFT_FORWARD)))
-            return st;
-        f->cached = f->wind, f->cached_seed = seed;
-    }
-    if ((st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(f->grid),
-                          TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp), TURB_ARG(f->spec))) ||
+    if (!f->wind) {
+        if ((st = noise_enqueue(f, seed, (uint64_t)index, f->grid)) != TURB_OK) return st;
+    } else
+        for (int64_t ee = e; ee <= e + 1; ++ee) {
+            int sl = (int)(ee & 1);
+            if (f->valid[sl] && f->epoch[sl] == ee && f->seed[sl] == seed) continue;
+            f->valid[sl] = 0;
+            if ((st = noise_enqueue(f, seed, (uint64_t)ee, sl ? f->grid2 : f->grid)) != TURB_OK) return st;
+            f->valid[sl] = 1, f->epoch[sl] = ee, f->seed[sl] = seed;
+        }
+    cl_int gx = f->gx, gy = f->gy, nl = n, eps = f->wind ? 2 : 1;
+    cl_mem g2nd = f->wind ? f->grid2 : f->grid;
+    size_t g2[2] = {(size_t)f->gx, (size_t)f->gy};
+    if ((st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(eps), TURB_ARG(f->grid),
+                          TURB_ARG(g2nd), TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp),
+                          TURB_ARG(f->spec))) ||
         (st = turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD)))
         return st;
     return TURB_OK;
