@@ -406,7 +406,7 @@ turb_status turb_blur_choose(const turb_params *params, const turb_opts *opts, t
     if ((st = make_bands(&p, &o, &n_bands, band, bp, bo)) != TURB_OK) return st;
     char buf[384];
     decide(&p, &o, info, buf, sizeof buf, n_bands, bp, bo);
-    if (info->blur == TURB_BLUR_RANDOM) info->model = turb__blur_field_choose(&o, info, buf, sizeof buf);
+    if (info->blur == TURB_BLUR_RANDOM) info->model = turb__blur_field_choose(&o, info, "", buf, sizeof buf);
     return TURB_OK;
 }
 
@@ -472,13 +472,9 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
         *out = b;
         return TURB_OK;
     }
-    char mwhy[200], wbuf[600];
-    int field = b->info.blur == TURB_BLUR_RANDOM &&
-                turb__blur_field_choose(o, &b->info, mwhy, sizeof mwhy) == TURB_BLUR_MODEL_FIELD;
-    if (b->info.blur == TURB_BLUR_RANDOM) {
-        snprintf(wbuf, sizeof wbuf, "%.380s; %s", why, mwhy);
-        why = wbuf;
-    }
+    char wbuf[600];
+    int field = turb__blur_field_choose(o, &b->info, why, wbuf, sizeof wbuf) == TURB_BLUR_MODEL_FIELD;
+    why = wbuf;
     if (field) b->info.model = TURB_BLUR_MODEL_FIELD;
     if (b->info.blur == TURB_BLUR_RANDOM && !field) {
         char rep[1024];
@@ -692,8 +688,7 @@ size_t turb__blur_device_cells(const turb__blur *b)
     if (!b || (b->info.blur != TURB_BLUR_MEAN && !b->field)) return 0;
     /* the breathing field: its pairs of noise grids, spectrum and layer tables (8, 8, 4 bytes a cell) */
     size_t fcells = b->field ? (size_t)b->info.field.grid_width * b->info.field.grid_height *
-                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) * (b->info.field.epoch_frames ? 2 : 1) + 8 +
-                                             4 * b->info.field.layers) / 12
+                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) * (b->info.field.epoch_frames ? 2 : 1) + 8 + 4 * b->info.field.layers) / 12
                              : 0;
     if (b->field && b->dct) return fcells + (size_t)b->W * b->H;
     if (b->field) return fcells + (size_t)b->Mx * b->My;

@@ -93,8 +93,16 @@ int turb__blur_field_band(const float *psi, int W, int H, int band_x, double cut
     return band_x;
 }
 
-turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info *info, char *why, size_t n)
+turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info *info, const char *pre, char *why,
+                                        size_t n)
 {
+    int k = snprintf(why, n, "%.380s%s", pre, *pre ? "; " : "");
+    if (k < 0 || (size_t)k >= n) k = 0;
+    why += k, n -= (size_t)k;
+    if (info->blur != TURB_BLUR_RANDOM) {
+        if (k >= 2) why[-2] = 0; /* no model: the blur's reason alone */
+        return TURB_BLUR_MODEL_PHYSICAL;
+    }
     if (o->blur_model != TURB_BLUR_MODEL_AUTO) {
         snprintf(why, n, "model %s requested", o->blur_model == TURB_BLUR_MODEL_FIELD ? "field" : "physical");
         return o->blur_model;
@@ -103,7 +111,6 @@ turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info
     int layers = o->n_layers ? o->n_layers : 4;
     const char *no = NULL;
     if (!isfinite(info->optics.r0) || !(info->optics.d_over_r0 > 0)) no = "Cn^2 = 0";
-    else if (!(l > 0) || l > FIELD_AUTO_MAX_PX) no = NULL;
     else if (o->wind && o->boiling > 0) no = "boiling (the field is frozen in its layers)";
     else if (layers < 1 || layers > FIELD_MAX_LAYERS) no = "more layers than the field has";
     else if (o->blur_basis_tolerance != 0 || o->blur_convolution != TURB_BLUR_CONVOLUTION_AUTO ||

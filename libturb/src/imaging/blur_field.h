@@ -17,8 +17,10 @@ double turb__blur_field_psi(double T, double diff);
 int turb__blur_field_band(const float *psi, int W, int H, int band_x, double cut);
 /* Which model renders blur random for options o (info: the plan's optics and scales): o->blur_model,
  * with TURB_BLUR_MODEL_AUTO resolved (FIELD in the sub-pixel regime where the field's options allow,
- * else PHYSICAL); the reason into why. */
-turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info *info, char *why, size_t n);
+ * else PHYSICAL; PHYSICAL where info->blur is not random); into why: pre (the blur's reason), then for
+ * blur random "; " and the model's reason. */
+turb_blur_model turb__blur_field_choose(const turb_opts *o, const turb_blur_info *info, const char *pre, char *why,
+                                        size_t n);
 /* The design for derived params p, optics op and the plan's options (wind, n_layers, geometry,
  * boiling) at height x width; fills info->field (and the gain from the band's T and psi), the
  * report sentence into rep. */
