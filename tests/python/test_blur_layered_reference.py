@@ -212,7 +212,8 @@ def _mean_otfs(ctx, sc, name):
             P = lp.pixel_psfs(sc, pix, rng, n_sub=1)[0]
             le.append(_mean_otf(P).mean(0))
             se.append(_mean_otf(lp.recentre(P)).mean(0))
-        sim = turb.Simulator(bm.turb_params(sc), (64, 64), blur="random", seed=3, context=ctx)
+        sim = turb.Simulator(bm.turb_params(sc), (64, 64), blur="random", blur_model="physical", seed=3,
+                             context=ctx)
         lib = np.array([_mean_otf(sim.blur_psfs(f)["psfs"].astype(np.float64)).mean(0) for f in range(20)])
         _MEAN_OTFS[name] = (np.array(le), np.array(se), lib, sim.params.sigma_px)
     return _MEAN_OTFS[name]
