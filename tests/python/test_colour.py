@@ -137,7 +137,7 @@ def test_bad_wavelengths(ctx, fig10):
         turb.Simulator(fig10, (16, 16), context=ctx, wavelengths="rgb", geometry="paper")
     with pytest.raises(TypeError, match=r"wavelengths\[0\] must be a real number"):
         turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=("red",), geometry="paper")
-    with pytest.raises(ValueError, match=r'wavelengths with blur="random", blur_model="physical"'):
+    with pytest.raises(ValueError, match=r'wavelengths with blur="random"'):
         turb.Simulator(fig10, (16, 16), context=ctx, blur="random", blur_model="physical", wavelengths=RGB, geometry="paper")
     sim = turb.Simulator(fig10, (16, 16), context=ctx, wavelengths=RGB, geometry="paper")
     with pytest.raises(ValueError, match=r"image has 1 channel\(s\): the simulator's wavelengths give 3"):
