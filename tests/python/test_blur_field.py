@@ -318,3 +318,28 @@ def test_constant_image_stays_constant(ctx):
     sim = _sim(ctx, wind=(0.25, 0.0))
     out = sim.render(np.full(SHAPE + (2,), 0.7, np.float32), 123456)
     assert np.abs(out - 0.7).max() < 1e-5
+
+
+def test_dataset_psf_width_follows_the_field(ctx):
+    """turb.dataset.psf.psf_width under the field: per pixel the rms radius of the explicit M x M PSF
+    Kbar + c psi (built here from turb.mtf and the frame's c, second moment about its centre by direct
+    sums), against the map's linear form m2(Kbar) + c m2(psi)."""
+    from turb.dataset import psf as dpsf
+    p = turb.preset("fig10")
+    sim = _sim(ctx, shape=(16, 20), wind=(0.25, 0.0))
+    w = dpsf.psf_width(sim, 7, (16, 20))
+    assert w.shape == (16, 20, 1) and np.isfinite(w).all()
+    c = sim.blur_field(7).astype(np.float64)
+    M = 64
+    k = np.fft.fftfreq(M)
+    NX, NY = np.meshgrid(k, k)
+    T, psi = _otfs(p)
+    Kb = np.real(np.fft.fftshift(np.fft.ifft2(T(NX, NY))))
+    Ps = np.real(np.fft.fftshift(np.fft.ifft2(psi(NX, NY))))
+    u = np.arange(M) - M // 2
+    r2 = u[None, :] ** 2 + u[:, None] ** 2
+    for y, x in ((0, 0), (5, 11), (15, 19)):
+        K = Kb + c[y, x] * Ps
+        want = math.sqrt((K * r2).sum() / K.sum())
+        assert abs(w[y, x, 0] - want) < 1e-4 * want, (y, x, w[y, x, 0], want)
+    assert np.ptp(w) > 0  # the map breathes with c
