@@ -264,3 +264,7 @@ def test_demo_writes_the_correlated_clip(tmp_path, capsys):
         assert c.streams.video[0].average_rate == demo.DEMO_FPS
         assert sum(1 for _ in c.decode(video=0)) == demo.DEMO_WIND_FRAMES
         assert json.loads(c.metadata["comment"])["wind"] == [[0.0, *demo.DEMO_WIND]]
+    # the random-blur clip: the chart's crop under the same wind, the breathing field at fig10
+    assert "random blur: field model" in out
+    with Image.open(tmp_path / "d" / "preview_random_blur.gif") as g:
+        assert g.n_frames == demo.DEMO_WIND_FRAMES and g.size == (demo.DEMO_RANDOM_CROP,) * 2

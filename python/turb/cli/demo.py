@@ -15,6 +15,9 @@ from .video import run_video
 DEMO_WIND, DEMO_FPS, DEMO_WIND_FRAMES = (0.15, 0.0), 25.0, 36
 #: the clip's exposure time [s]: 10 ms, a camera's usual daylight exposure at 25 fps (docs/exposure.md)
 DEMO_EXPOSURE = 0.01
+#: the random-blur clip's crop of the chart (px): the short-exposure PSF of every pixel
+#: changes from frame to frame and drifts with the layers (docs/blur.md, "The breathing field")
+DEMO_RANDOM_CROP = 192
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -30,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """The built-in example: the test chart through the fig10 preset, frames, a before/after
-    image, GIF and MP4 previews and the Fig. 4 plot in ``args.output``; returns the exit status."""
+    image, GIF and MP4 previews (one with random blur) and the Fig. 4 plot in ``args.output``; returns the exit status."""
     import numpy as np
 
     from ..chart import test_chart
@@ -65,6 +68,14 @@ def run(args: argparse.Namespace) -> int:
         for line in layer_lines(fsim.layers):
             print(line)
     print("wrote", write_gif(os.path.join(out, "preview_wind.gif"), clip, fps=DEMO_FPS))
+    # random short-exposure blur under the same wind: a crop, so that the PSFs are visible
+    c0 = (img.shape[0] - DEMO_RANDOM_CROP) // 2
+    crop = np.ascontiguousarray(img[c0:c0 + DEMO_RANDOM_CROP, c0:c0 + DEMO_RANDOM_CROP])
+    with Simulator(p, crop.shape[:2], seed=args.seed, tolerance=args.tolerance, blur="random", geometry=args.geometry,
+                   wind=DEMO_WIND, frame_rate=DEMO_FPS, exposure=DEMO_EXPOSURE) as rsim:
+        rclip = [f for _, f in rsim.frames(crop, DEMO_WIND_FRAMES)]
+        print(f"random blur: {rsim.blur_info['model']} model, {DEMO_RANDOM_CROP}^2 crop, {DEMO_WIND_FRAMES} frames")
+    print("wrote", write_gif(os.path.join(out, "preview_random_blur.gif"), rclip, fps=DEMO_FPS))
     try:
         from .. import __version__
         from ..io.video import scene_metadata, write_container
