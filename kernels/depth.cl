@@ -56,11 +56,35 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
             float8 m = vload8(0, wp + (size_t)q * w_stride);
             y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
         }
-        float a[8], b[8], c[8], d[8];
-        vstore8(y0, 0, a), vstore8(y1, 0, b), vstore8(y2, 0, c), vstore8(y3, 0, d);
         __global const float4 *fp = filt + (size_t)p * filt_stride;
         __global float2 *ex = out + (size_t)(2 * p) * out_stride, *ey = out + (size_t)(2 * p + 1) * out_stride;
-        for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {
+        if (c0 + 8 <= n_cells) {
+            /* a whole group: the eight cells' filters and spectra as 8-float vectors.
+             * Measured 2.7x faster than the cell loop below at 1024^2, 6 planes (PoCL
+             * CPU, bench/profile_depth_noise.py); each element's arithmetic
+             * is the loop's (the same products and sums), so the bits are too. */
+            __global const float *f = (__global const float *)(fp + c0);
+            float8 f0 = vload8(0, f), f1 = vload8(1, f), f2 = vload8(2, f), f3 = vload8(3, f);
+            float8 lo = shuffle2(f0, f1, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* Fxx, Fxy of cells 0..3 */
+            float8 hi = shuffle2(f2, f3, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* and of cells 4..7 */
+            float8 fxx = shuffle2(lo, hi, (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+            float8 fxy = shuffle2(lo, hi, (uint8)(4, 5, 6, 7, 12, 13, 14, 15));
+            float8 fyy = shuffle2(shuffle2(f0, f1, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)),
+                                  shuffle2(f2, f3, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)), (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+            /* z1 = (y0, y1), z2 = (y2, y3) per cell: real and imaginary parts */
+            float8 exr = fxx * y0 + fxy * y2, exi = fxx * y1 + fxy * y3;
+            float8 eyr = fxy * y0 + fyy * y2, eyi = fxy * y1 + fyy * y3;
+            /* (re, im) interleaved, cells 0..3 then 4..7 (8-wide vectors only: wider ones change
+             * the CPU's calling convention and draw compiler warnings) */
+            const uint8 m0 = (uint8)(0, 8, 1, 9, 2, 10, 3, 11), m1 = (uint8)(4, 12, 5, 13, 6, 14, 7, 15);
+            __global float *px = (__global float *)(ex + c0), *py = (__global float *)(ey + c0);
+            vstore8(shuffle2(exr, exi, m0), 0, px), vstore8(shuffle2(exr, exi, m1), 1, px);
+            vstore8(shuffle2(eyr, eyi, m0), 0, py), vstore8(shuffle2(eyr, eyi, m1), 1, py);
+            continue;
+        }
+        float a[8], b[8], c[8], d[8];
+        vstore8(y0, 0, a), vstore8(y1, 0, b), vstore8(y2, 0, c), vstore8(y3, 0, d);
+        for (uint l = 0; c0 + l < n_cells; ++l) {
             uint k = c0 + l;
             float4 f = fp[k];
             float2 z1 = (float2)(a[l], b[l]), z2 = (float2)(c[l], d[l]);
