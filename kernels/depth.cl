@@ -46,24 +46,26 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     uint g = get_global_id(0), c0 = g * 8;
     if (c0 >= n_cells) return;
     float8 x[TURB_DEPTH_PLANES][4];
+#pragma unroll
     for (uint q = 0; q < TURB_DEPTH_PLANES; ++q)
         turb_gauss4x8(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1], &x[q][2],
                       &x[q][3]);
-    for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
-        float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
-        __global const float *wp = w + (size_t)(p * (p + 1) / 2) * w_stride + c0;
-        for (uint q = 0; q <= p; ++q) {
-            float8 m = vload8(0, wp + (size_t)q * w_stride);
-            y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
-        }
-        __global const float4 *fp = filt + (size_t)p * filt_stride;
-        __global float2 *ex = out + (size_t)(2 * p) * out_stride, *ey = out + (size_t)(2 * p + 1) * out_stride;
-        if (c0 + 8 <= n_cells) {
-            /* a whole group: the eight cells' filters and spectra as 8-float vectors.
-             * Measured 2.7x faster than the cell loop below at 1024^2, 6 planes (PoCL
-             * CPU, bench/profile_depth_noise.py); each element's arithmetic
-             * is the loop's (the same products and sums), so the bits are too. */
-            __global const float *f = (__global const float *)(fp + c0);
+    if (c0 + 8 <= n_cells) {
+        /* A whole group: the eight cells' filters and spectra as 8-float vectors (wider
+         * ones change the CPU's calling convention and draw compiler warnings), the
+         * loops unrolled. Measured 0.57 of the cell loop's pass at 1024^2, 6 planes (PoCL
+         * CPU, bench/profile_depth_noise.py). Each element's arithmetic is the cell loop's
+         * (the same products and sums), so the bits are too. */
+#pragma unroll
+        for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
+            float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
+            __global const float *wp = w + (size_t)(p * (p + 1) / 2) * w_stride + c0;
+#pragma unroll
+            for (uint q = 0; q <= p; ++q) {
+                float8 m = vload8(0, wp + (size_t)q * w_stride);
+                y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
+            }
+            __global const float *f = (__global const float *)(filt + (size_t)p * filt_stride + c0);
             float8 f0 = vload8(0, f), f1 = vload8(1, f), f2 = vload8(2, f), f3 = vload8(3, f);
             float8 lo = shuffle2(f0, f1, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* Fxx, Fxy of cells 0..3 */
             float8 hi = shuffle2(f2, f3, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* and of cells 4..7 */
@@ -74,16 +76,27 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
             /* z1 = (y0, y1), z2 = (y2, y3) per cell: real and imaginary parts */
             float8 exr = fxx * y0 + fxy * y2, exi = fxx * y1 + fxy * y3;
             float8 eyr = fxy * y0 + fyy * y2, eyi = fxy * y1 + fyy * y3;
-            /* (re, im) interleaved, cells 0..3 then 4..7 (8-wide vectors only: wider ones change
-             * the CPU's calling convention and draw compiler warnings) */
+            /* (re, im) interleaved, cells 0..3 then 4..7 */
             const uint8 m0 = (uint8)(0, 8, 1, 9, 2, 10, 3, 11), m1 = (uint8)(4, 12, 5, 13, 6, 14, 7, 15);
-            __global float *px = (__global float *)(ex + c0), *py = (__global float *)(ey + c0);
+            __global float *px = (__global float *)(out + (size_t)(2 * p) * out_stride + c0);
+            __global float *py = (__global float *)(out + (size_t)(2 * p + 1) * out_stride + c0);
             vstore8(shuffle2(exr, exi, m0), 0, px), vstore8(shuffle2(exr, exi, m1), 1, px);
             vstore8(shuffle2(eyr, eyi, m0), 0, py), vstore8(shuffle2(eyr, eyi, m1), 1, py);
-            continue;
+        }
+        return;
+    }
+    /* the grid's last, partial group: cell by cell */
+    for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
+        float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
+        __global const float *wp = w + (size_t)(p * (p + 1) / 2) * w_stride + c0;
+        for (uint q = 0; q <= p; ++q) {
+            float8 m = vload8(0, wp + (size_t)q * w_stride);
+            y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
         }
         float a[8], b[8], c[8], d[8];
         vstore8(y0, 0, a), vstore8(y1, 0, b), vstore8(y2, 0, c), vstore8(y3, 0, d);
+        __global const float4 *fp = filt + (size_t)p * filt_stride;
+        __global float2 *ex = out + (size_t)(2 * p) * out_stride, *ey = out + (size_t)(2 * p + 1) * out_stride;
         for (uint l = 0; c0 + l < n_cells; ++l) {
             uint k = c0 + l;
             float4 f = fp[k];
