@@ -6,7 +6,8 @@
  * triangular, unit rows), plane p's cell draws the mixed noise
  *     zeta_p = sum_{q <= p} M_pq(|k|) z_q,
  * z_q the white noise of stream seed_q = seed + q * 0x9E3779B97F4A7C15 (the
- * same Philox blocks as a flat plan of seed seed_q), and then applies its own
+ * same Philox blocks as a flat plan of seed seed_q; for q >= 1 their Box-Muller
+ * transform with noise.cl's polynomials, turb_gauss4x8_poly), and then applies its own
  * filter: cov(F_p zeta_p, F_q zeta_q) = C_pq F_p F_q, the cross-spectrum. So
  * every plane is marginally its flat field, and plane 0 is the flat field of
  * seed itself bit for bit (M_00 = 1).
@@ -46,10 +47,13 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     uint g = get_global_id(0), c0 = g * 8;
     if (c0 >= n_cells) return;
     float8 x[TURB_DEPTH_PLANES][4];
+    /* stream 0 as the flat plan (plane 0 is the flat field of seed), the others with the
+     * polynomial Box-Muller */
+    turb_gauss4x8(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
 #pragma unroll
-    for (uint q = 0; q < TURB_DEPTH_PLANES; ++q)
-        turb_gauss4x8(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1], &x[q][2],
-                      &x[q][3]);
+    for (uint q = 1; q < TURB_DEPTH_PLANES; ++q)
+        turb_gauss4x8_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1],
+                           &x[q][2], &x[q][3]);
     if (c0 + 8 <= n_cells) {
         /* A whole group: the eight cells' filters and spectra as 8-float vectors (wider
          * ones change the CPU's calling convention and draw compiler warnings), the
@@ -116,7 +120,8 @@ __kernel void depth_joint_waves(ulong seed, ulong pair, uint first_block, uint n
     if (i >= n_waves) return;
     float2 z1 = (float2)(0.0f, 0.0f), z2 = z1;
     for (uint q = 0; q <= plane; ++q) {
-        float4 g = turb_gauss4(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + i);
+        float4 g = q ? turb_gauss4_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + i)
+                     : turb_gauss4(seed, pair, (ulong)first_block + i);
         float m = w[(size_t)q * stride + i];
         z1 += m * (float2)(g.x, g.y);
         z2 += m * (float2)(g.z, g.w);

@@ -92,6 +92,108 @@ inline float4 turb_gauss4(ulong seed, ulong stream, ulong block)
     return (float4)(a[l], b[l], c[l], d[l]);
 }
 
+/* Box-Muller with polynomials instead of the built-in log, cospi and sinpi: the
+ * depth pass's streams q >= 1 (kernels/depth.cl; docs/depth.md, "Joint draw"), where
+ * the built-ins cost half of the normals' time on PoCL's CPU device. Their accuracy
+ * over all 2^24 uniforms of turb_u24x8 against double precision is in
+ * tests/c/internal/test_noise_poly.c. */
+
+/* ln u for u in (0, 1) a normal float: u = 2^e m, m in [sqrt(1/2), sqrt(2)),
+ * ln m = 2 atanh(s) = 2 s (1 + s^2/3 + s^4/5 + s^6/7 + s^8/9), s = (m - 1)/(m + 1),
+ * |s| <= 0.1716, so the next term s^10/11 is below 2e-9 relative; ln 2 split in a
+ * short head 0.693359375 (exact times e) and a tail (Cephes' logf). */
+inline float8 turb_log_unit8(float8 u)
+{
+    int8 b = as_int8(u);
+    int8 e = ((b >> 23) & 0xff) - 127;
+    float8 m = as_float8((b & 0x7fffff) | 0x3f800000); /* [1, 2) */
+    int8 big = m > (float8)(1.41421356f);
+    m = select(m, m * 0.5f, big);
+    e = e - big; /* big is -1 where true */
+    float8 s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
+    float8 p = fma(s2, fma(s2, fma(s2, fma(s2, (float8)(1.0f / 9), (float8)(1.0f / 7)), (float8)(1.0f / 5)),
+                           (float8)(1.0f / 3)), (float8)(1.0f));
+    float8 fe = convert_float8(e);
+    return fma(fe, (float8)(0.693359375f), fma(fe, (float8)(-2.12194440e-4f), 2.0f * s * p));
+}
+
+/* cos 2 pi u and sin 2 pi u for u in (0, 1]: 2 pi u = n pi/2 + x with n = rint(4 u)
+ * and x = 2 pi (u - n/4) in [-pi/4, pi/4] (u - n/4 is exact: u is a multiple of
+ * 2^-25), sin x and cos x by their Taylor series to x^9 and x^10 (the next terms
+ * are below 1.7e-9 and 1.1e-10 at |x| = pi/4), then the quadrant n mod 4 swaps
+ * them and flips the signs: (c, s), (-s, c), (-c, -s), (s, -c). */
+inline void turb_sincos2pi8(float8 u, float8 *c, float8 *s)
+{
+    float8 n = rint(4.0f * u);
+    float8 x = (u - 0.25f * n) * 6.28318530717958648f, x2 = x * x;
+    float8 sx = x * fma(x2, fma(x2, fma(x2, fma(x2, (float8)(2.75573192e-6f), (float8)(-1.98412698e-4f)),
+                                        (float8)(8.33333333e-3f)), (float8)(-1.66666667e-1f)), (float8)(1.0f));
+    float8 cx = fma(x2, fma(x2, fma(x2, fma(x2, fma(x2, (float8)(-2.75573192e-7f), (float8)(2.48015873e-5f)),
+                                            (float8)(-1.38888889e-3f)), (float8)(4.16666667e-2f)), (float8)(-0.5f)),
+                    (float8)(1.0f));
+    int8 q = convert_int8(n);
+    int8 swap = (q & 1) != 0;
+    int8 flip_c = ((q + 1) & 2) << 30, flip_s = (q & 2) << 30; /* sign bits: n mod 4 in {1, 2}, {2, 3} */
+    *c = as_float8(as_int8(select(cx, sx, swap)) ^ flip_c);
+    *s = as_float8(as_int8(select(sx, cx, swap)) ^ flip_s);
+}
+
+/* turb_u24x8's values (w >> 8 < 2^24 converts exactly either way), by the signed
+ * conversion: AVX2 has no unsigned one. */
+inline float8 turb_u24x8_signed(uint8 w) { return convert_float8(as_int8(w >> 8)) * 0x1p-24f + 0x1p-25f; }
+
+/* As turb_gauss4x8 (the same Philox blocks and uniforms), with turb_log_unit8 and
+ * turb_sincos2pi8 in the Box-Muller transform. */
+inline void turb_gauss4x8_poly(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2,
+                               float8 *x3)
+{
+    uint lo = (uint)block0;
+    uint8 c0 = (uint8)(lo) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
+    uint8 c1 = (uint8)((uint)(block0 >> 32)) - as_uint8(c0 < (uint8)(lo));
+    uint8 c2 = (uint8)((uint)stream), c3 = (uint8)((uint)(stream >> 32));
+    uint k0 = (uint)seed, k1 = (uint)(seed >> 32);
+    for (int r = 0; r < 10; ++r) {
+        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+        TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
+    }
+    float8 r1 = sqrt(-2.0f * turb_log_unit8(turb_u24x8_signed(c0)));
+    float8 r2 = sqrt(-2.0f * turb_log_unit8(turb_u24x8_signed(c2)));
+    float8 c, s;
+    turb_sincos2pi8(turb_u24x8_signed(c1), &c, &s);
+    *x0 = r1 * c, *x1 = r1 * s;
+    turb_sincos2pi8(turb_u24x8_signed(c3), &c, &s);
+    *x2 = r2 * c, *x3 = r2 * s;
+}
+
+/* As turb_gauss4, from turb_gauss4x8_poly. */
+inline float4 turb_gauss4_poly(ulong seed, ulong stream, ulong block)
+{
+    float8 x0, x1, x2, x3;
+    turb_gauss4x8_poly(seed, stream, block & ~(ulong)7, &x0, &x1, &x2, &x3);
+    float a[8], b[8], c[8], d[8];
+    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
+    uint l = (uint)(block & 7);
+    return (float4)(a[l], b[l], c[l], d[l]);
+}
+
+/* For tests of the polynomials: for the 24-bit uniforms k = k0 .. k0 + 8 n - 1 of
+ * turb_u24x8 (word k << 8), ln u, cos 2 pi u and sin 2 pi u at out[3 (k - k0) + 0, 1, 2]. */
+__kernel void noise_poly_check(uint k0, uint n, __global float *out)
+{
+    uint g = get_global_id(0);
+    if (g >= n) return;
+    uint8 k = (uint8)(k0 + 8 * g) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
+    float8 u = turb_u24x8(k << 8), c, s;
+    float8 l = turb_log_unit8(u);
+    turb_sincos2pi8(u, &c, &s);
+    float a[8], b[8], d[8];
+    vstore8(l, 0, a), vstore8(c, 0, b), vstore8(s, 0, d);
+    for (uint i = 0; i < 8; ++i) {
+        size_t j = 3 * ((size_t)8 * g + i);
+        out[j] = a[i], out[j + 1] = b[i], out[j + 2] = d[i];
+    }
+}
+
 /* out[i] for i in [0, n): value i is normal (i % 4) of block i / 4; one
  * work-item per eight blocks. */
 __kernel void noise_gaussian(ulong seed, ulong stream, ulong n, __global float *out)
