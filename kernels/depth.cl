@@ -49,7 +49,7 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     float8 x[TURB_DEPTH_PLANES][4];
     /* stream 0 as the flat plan (plane 0 is the flat field of seed), the others with the
      * polynomial Box-Muller */
-    turb_gauss4x8(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
+    turb_gauss4x8_fast(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
 #pragma unroll
     for (uint q = 1; q < TURB_DEPTH_PLANES; ++q)
         turb_gauss4x8_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1],

@@ -142,10 +142,32 @@ inline void turb_sincos2pi8(float8 u, float8 *c, float8 *s)
  * conversion: AVX2 has no unsigned one. */
 inline float8 turb_u24x8_signed(uint8 w) { return convert_float8(as_int8(w >> 8)) * 0x1p-24f + 0x1p-25f; }
 
-/* As turb_gauss4x8 (the same Philox blocks and uniforms), with turb_log_unit8 and
- * turb_sincos2pi8 in the Box-Muller transform. */
-inline void turb_gauss4x8_poly(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2,
-                               float8 *x3)
+/* One Philox round on eight counters as TURB_PHILOX_ROUND8 (the same words), its
+ * products from 32 x 32 -> 64-bit multiplies of the even and the odd lanes: each
+ * gives the high and the low word at once (AVX2's vpmuludq), where mul_hi of uint8
+ * and the low multiply take two sets. Measured 2x faster on PoCL's CPU device
+ * (bench/profile_depth_noise.py); GPUs have mul_hi natively, so the host asks for it
+ * on CPU devices only (-DTURB_PHILOX_EVEN_ODD=1). */
+#define TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)                                              \
+    {                                                                                                    \
+        ulong4 a0 = as_ulong4(c0), a2 = as_ulong4(c2);                                                   \
+        ulong4 e0 = (a0 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M0), o0 = (a0 >> 32) * (ulong4)(TURB_PHILOX_M0); \
+        ulong4 e1 = (a2 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M1), o1 = (a2 >> 32) * (ulong4)(TURB_PHILOX_M1); \
+        uint8 hi0 = as_uint8((e0 >> 32) | (o0 & 0xffffffff00000000UL)), lo0 = as_uint8((e0 & 0xffffffffUL) | (o0 << 32)); \
+        uint8 hi1 = as_uint8((e1 >> 32) | (o1 & 0xffffffff00000000UL)), lo1 = as_uint8((e1 & 0xffffffffUL) | (o1 << 32)); \
+        c0 = hi1 ^ c1 ^ (uint8)(k0);                                                                     \
+        c1 = lo1;                                                                                        \
+        c2 = hi0 ^ c3 ^ (uint8)(k1);                                                                     \
+        c3 = lo0;                                                                                        \
+    }
+
+#ifndef TURB_PHILOX_EVEN_ODD
+#define TURB_PHILOX_EVEN_ODD 0
+#endif
+
+/* The Philox words of blocks block0 .. block0 + 7 of (seed, stream), lane l block
+ * block0 + l: those turb_gauss4x8 transforms. */
+inline void turb_philox8(ulong seed, ulong stream, ulong block0, uint8 *w0, uint8 *w1, uint8 *w2, uint8 *w3)
 {
     uint lo = (uint)block0;
     uint8 c0 = (uint8)(lo) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
@@ -154,8 +176,37 @@ inline void turb_gauss4x8_poly(ulong seed, ulong stream, ulong block0, float8 *x
     uint k0 = (uint)seed, k1 = (uint)(seed >> 32);
     for (int r = 0; r < 10; ++r) {
         if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+#if TURB_PHILOX_EVEN_ODD
+        TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)
+#else
         TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
+#endif
     }
+    *w0 = c0, *w1 = c1, *w2 = c2, *w3 = c3;
+}
+
+/* turb_gauss4x8's values bit for bit (the same words, the same Box-Muller
+ * expressions), the words by turb_philox8. */
+inline void turb_gauss4x8_fast(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2,
+                               float8 *x3)
+{
+    uint8 c0, c1, c2, c3;
+    turb_philox8(seed, stream, block0, &c0, &c1, &c2, &c3);
+    float8 r1 = sqrt(-2.0f * log(turb_u24x8(c0))), a1 = 2.0f * turb_u24x8(c1);
+    float8 r2 = sqrt(-2.0f * log(turb_u24x8(c2))), a2 = 2.0f * turb_u24x8(c3);
+    *x0 = r1 * cospi(a1);
+    *x1 = r1 * sinpi(a1);
+    *x2 = r2 * cospi(a2);
+    *x3 = r2 * sinpi(a2);
+}
+
+/* As turb_gauss4x8 (the same Philox blocks and uniforms, by turb_philox8), with
+ * turb_log_unit8 and turb_sincos2pi8 in the Box-Muller transform. */
+inline void turb_gauss4x8_poly(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2,
+                               float8 *x3)
+{
+    uint8 c0, c1, c2, c3;
+    turb_philox8(seed, stream, block0, &c0, &c1, &c2, &c3);
     float8 r1 = sqrt(-2.0f * turb_log_unit8(turb_u24x8_signed(c0)));
     float8 r2 = sqrt(-2.0f * turb_log_unit8(turb_u24x8_signed(c2)));
     float8 c, s;
@@ -174,6 +225,18 @@ inline float4 turb_gauss4_poly(ulong seed, ulong stream, ulong block)
     vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
     uint l = (uint)(block & 7);
     return (float4)(a[l], b[l], c[l], d[l]);
+}
+
+/* For tests of turb_philox8: the words of blocks 8 g .. 8 g + 7 of (seed, stream) at
+ * out[8 g + l] as uint4 (word j of lane l). */
+__kernel void noise_philox8_check(ulong seed, ulong stream, ulong block0, __global uint4 *out)
+{
+    uint g = get_global_id(0);
+    uint8 w0, w1, w2, w3;
+    turb_philox8(seed, stream, block0 + 8 * (ulong)g, &w0, &w1, &w2, &w3);
+    uint a[8], b[8], c[8], d[8];
+    vstore8(w0, 0, a), vstore8(w1, 0, b), vstore8(w2, 0, c), vstore8(w3, 0, d);
+    for (uint l = 0; l < 8; ++l) out[8 * g + l] = (uint4)(a[l], b[l], c[l], d[l]);
 }
 
 /* For tests of the polynomials: for the 24-bit uniforms k = k0 .. k0 + 8 n - 1 of

@@ -6,10 +6,12 @@
  * the values at quarter turns are exactly 0 and +-1). Reported: the largest errors
  * in float32 ulps of the exact value, and of cos and sin also in absolute terms;
  * bounded by OpenCL 1.2's limits for the built-ins they replace (log 3 ulp,
- * cospi and sinpi 4 ulp). */
+ * cospi and sinpi 4 ulp). And turb_philox8 with either round against the scalar
+ * Philox4x32-10, and that against Random123's known answers. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "../check.h"
 #include "core/launch.h"
@@ -69,6 +71,62 @@ int main(void)
     CHECK(ulp_log <= 3.0, "ln u within 3 ulp: %.2f", ulp_log);
     CHECK(abs_cs <= 4 * 0x1p-24, "cos, sin within 4 * 2^-24: %.3g", abs_cs);
     CHECK(ulp_cs <= 4.0, "cos, sin within 4 ulp: %.2f", ulp_cs);
+    /* turb_philox8 with either round (mul_hi, or the even and odd 64-bit products) against
+     * the scalar Philox4x32-10 (noise_philox_raw, whose known answers test_noise checks),
+     * blocks across a carry into the counter's high word */
+    enum { NB = 4096 };
+    cl_ulong seed = 0x0123456789ABCDEFull, stream = 0xFEDCBA9876543210ull, block0 = 0xFFFFFFFFull - 2047;
+    cl_uint4 *ctr = malloc(sizeof(cl_uint4) * NB), *want = malloc(sizeof(cl_uint4) * NB),
+             *got = malloc(sizeof(cl_uint4) * NB);
+    cl_uint2 *key = malloc(sizeof(cl_uint2) * NB);
+    CHECK(ctr && want && got && key, "host memory");
+    for (int i = 0; ctr && key && i < NB; ++i) {
+        cl_ulong b = block0 + (cl_ulong)i;
+        ctr[i] = (cl_uint4){{(cl_uint)b, (cl_uint)(b >> 32), (cl_uint)stream, (cl_uint)(stream >> 32)}};
+        key[i] = (cl_uint2){{(cl_uint)seed, (cl_uint)(seed >> 32)}};
+    }
+    cl_kernel raw;
+    cl_mem bc = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(cl_uint4) * NB, ctr,
+                                    &err);
+    cl_mem bk = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(cl_uint2) * NB, key,
+                                    &err);
+    cl_mem bo = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, sizeof(cl_uint4) * NB, NULL, &err);
+    CHECK(turb__kernel_create(ctx, "noise.cl", "noise_philox_raw", NULL, &raw) == TURB_OK, "%s", turb_last_error());
+    size_t g = NB;
+    CHECK(TURB_LAUNCH(ctx->queue, raw, 1, &g, TURB_ARG(bc), TURB_ARG(bk), TURB_ARG(bo)) == TURB_OK, "raw Philox");
+    clEnqueueReadBuffer(ctx->queue, bo, CL_TRUE, 0, sizeof(cl_uint4) * NB, want, 0, NULL, NULL);
+    /* the scalar Philox itself: Random123's known answers (kat_vectors, philox4x32 10) */
+    {
+        cl_uint4 kc[3] = {{{0, 0, 0, 0}},
+                          {{0xffffffffu, 0xffffffffu, 0xffffffffu, 0xffffffffu}},
+                          {{0x243f6a88u, 0x85a308d3u, 0x13198a2eu, 0x03707344u}}};
+        cl_uint2 kk[3] = {{{0, 0}}, {{0xffffffffu, 0xffffffffu}}, {{0xa4093822u, 0x299f31d0u}}};
+        cl_uint4 ka[3] = {{{0x6627e8d5u, 0xe169c58du, 0xbc57ac4cu, 0x9b00dbd8u}},
+                          {{0x408f276du, 0x41c83b0eu, 0xa20bc7c6u, 0x6d5451fdu}},
+                          {{0xd16cfe09u, 0x94fdccebu, 0x5001e420u, 0x24126ea1u}}};
+        cl_mem c3 = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof kc, kc, &err);
+        cl_mem k3 = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof kk, kk, &err);
+        size_t g3 = 3;
+        cl_uint4 r3[3];
+        CHECK(TURB_LAUNCH(ctx->queue, raw, 1, &g3, TURB_ARG(c3), TURB_ARG(k3), TURB_ARG(bo)) == TURB_OK, "raw Philox");
+        clEnqueueReadBuffer(ctx->queue, bo, CL_TRUE, 0, sizeof r3, r3, 0, NULL, NULL);
+        CHECK(memcmp(r3, ka, sizeof r3) == 0, "Philox4x32-10 known answers");
+        clReleaseMemObject(c3), clReleaseMemObject(k3);
+    }
+    for (int eo = 0; eo < 2; ++eo) {
+        cl_kernel k8;
+        const char *opt = eo ? "-DTURB_PHILOX_EVEN_ODD=1" : "-DTURB_PHILOX_EVEN_ODD=0";
+        CHECK(turb__kernel_create(ctx, "noise.cl", "noise_philox8_check", opt, &k8) == TURB_OK, "%s", turb_last_error());
+        size_t g8 = NB / 8;
+        CHECK(TURB_LAUNCH(ctx->queue, k8, 1, &g8, TURB_ARG(seed), TURB_ARG(stream), TURB_ARG(block0), TURB_ARG(bo)) ==
+                  TURB_OK, "turb_philox8");
+        clEnqueueReadBuffer(ctx->queue, bo, CL_TRUE, 0, sizeof(cl_uint4) * NB, got, 0, NULL, NULL);
+        CHECK(memcmp(got, want, sizeof(cl_uint4) * NB) == 0, "turb_philox8 (even/odd %d) equals the scalar Philox", eo);
+        clReleaseKernel(k8);
+    }
+    clReleaseKernel(raw);
+    clReleaseMemObject(bc), clReleaseMemObject(bk), clReleaseMemObject(bo);
+    free(ctr), free(want), free(got), free(key);
     free(h);
     clReleaseMemObject(buf);
     clReleaseKernel(k);
