@@ -57,9 +57,10 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     if (c0 + 8 <= n_cells) {
         /* A whole group: the eight cells' filters and spectra as 8-float vectors (wider
          * ones change the CPU's calling convention and draw compiler warnings), the
-         * loops unrolled. Measured 0.57 of the cell loop's pass at 1024^2, 6 planes (PoCL
-         * CPU, bench/profile_depth_noise.py). Each element's arithmetic is the cell loop's
-         * (the same products and sums), so the bits are too. */
+         * loops unrolled: with the built-in normals 0.62 of the pass with the cell loop
+         * for every group (1024^2, 6 planes, PoCL CPU; bench/profile_depth_noise.py,
+         * docs/depth.md "Cost"). Each element's arithmetic is the cell loop's (the same
+         * products and sums), so the bits are too (tests/c/internal/test_depth_pass.c). */
 #pragma unroll
         for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
             float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
