@@ -8,6 +8,8 @@ spectra), the C depth plan (P two-scale plans and the coherence table: the two-r
 table per plane pair), the error model's realised coherence, and the error against the
 physics (measure_error). Per frame: the C plans' stage times (profile=True, printed by
 libturb to stderr when the plans are destroyed) and wall times of field and render.
+The depth plans' noise + filter row is the joint pass of all planes, charged to plane 0;
+its parts (normals, Philox, stores) are timed by bench/profile_depth_noise.py.
 Asserts nothing.
 
 Usage: python bench/profile_depth.py [--size 1024] [--planes 3] [--repeat 5]
