@@ -6,7 +6,8 @@
  * triangular, unit rows), plane p's cell draws the mixed noise
  *     zeta_p = sum_{q <= p} M_pq(|k|) z_q,
  * z_q the white noise of stream seed_q = seed + q * 0x9E3779B97F4A7C15 (the
- * same Philox blocks as a flat plan of seed seed_q), and then applies its own
+ * same Philox blocks as a flat plan of seed seed_q; for q >= 1 their Box-Muller
+ * transform with noise.cl's polynomials, turb_gauss4x8_poly), and then applies its own
  * filter: cov(F_p zeta_p, F_q zeta_q) = C_pq F_p F_q, the cross-spectrum. So
  * every plane is marginally its flat field, and plane 0 is the flat field of
  * seed itself bit for bit (M_00 = 1).
@@ -46,9 +47,50 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     uint g = get_global_id(0), c0 = g * 8;
     if (c0 >= n_cells) return;
     float8 x[TURB_DEPTH_PLANES][4];
-    for (uint q = 0; q < TURB_DEPTH_PLANES; ++q)
-        turb_gauss4x8(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1], &x[q][2],
-                      &x[q][3]);
+    /* stream 0 as the flat plan (plane 0 is the flat field of seed), the others with the
+     * polynomial Box-Muller */
+    turb_gauss4x8_fast(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
+#pragma unroll
+    for (uint q = 1; q < TURB_DEPTH_PLANES; ++q)
+        turb_gauss4x8_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1],
+                           &x[q][2], &x[q][3]);
+    if (c0 + 8 <= n_cells) {
+        /* A whole group: the eight cells' filters and spectra as 8-float vectors (wider
+         * ones change the CPU's calling convention and draw compiler warnings), the
+         * loops unrolled: with the built-in normals 0.62 of the pass with the cell loop
+         * for every group (1024^2, 6 planes, PoCL CPU; bench/profile_depth_noise.py,
+         * docs/depth.md "Cost"). Each element's arithmetic is the cell loop's (the same
+         * products and sums), so the bits are too (tests/c/internal/test_depth_pass.c). */
+#pragma unroll
+        for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
+            float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
+            __global const float *wp = w + (size_t)(p * (p + 1) / 2) * w_stride + c0;
+#pragma unroll
+            for (uint q = 0; q <= p; ++q) {
+                float8 m = vload8(0, wp + (size_t)q * w_stride);
+                y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
+            }
+            __global const float *f = (__global const float *)(filt + (size_t)p * filt_stride + c0);
+            float8 f0 = vload8(0, f), f1 = vload8(1, f), f2 = vload8(2, f), f3 = vload8(3, f);
+            float8 lo = shuffle2(f0, f1, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* Fxx, Fxy of cells 0..3 */
+            float8 hi = shuffle2(f2, f3, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* and of cells 4..7 */
+            float8 fxx = shuffle2(lo, hi, (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+            float8 fxy = shuffle2(lo, hi, (uint8)(4, 5, 6, 7, 12, 13, 14, 15));
+            float8 fyy = shuffle2(shuffle2(f0, f1, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)),
+                                  shuffle2(f2, f3, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)), (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+            /* z1 = (y0, y1), z2 = (y2, y3) per cell: real and imaginary parts */
+            float8 exr = fxx * y0 + fxy * y2, exi = fxx * y1 + fxy * y3;
+            float8 eyr = fxy * y0 + fyy * y2, eyi = fxy * y1 + fyy * y3;
+            /* (re, im) interleaved, cells 0..3 then 4..7 */
+            const uint8 m0 = (uint8)(0, 8, 1, 9, 2, 10, 3, 11), m1 = (uint8)(4, 12, 5, 13, 6, 14, 7, 15);
+            __global float *px = (__global float *)(out + (size_t)(2 * p) * out_stride + c0);
+            __global float *py = (__global float *)(out + (size_t)(2 * p + 1) * out_stride + c0);
+            vstore8(shuffle2(exr, exi, m0), 0, px), vstore8(shuffle2(exr, exi, m1), 1, px);
+            vstore8(shuffle2(eyr, eyi, m0), 0, py), vstore8(shuffle2(eyr, eyi, m1), 1, py);
+        }
+        return;
+    }
+    /* the grid's last, partial group: cell by cell */
     for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
         float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
         __global const float *wp = w + (size_t)(p * (p + 1) / 2) * w_stride + c0;
@@ -60,7 +102,7 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
         vstore8(y0, 0, a), vstore8(y1, 0, b), vstore8(y2, 0, c), vstore8(y3, 0, d);
         __global const float4 *fp = filt + (size_t)p * filt_stride;
         __global float2 *ex = out + (size_t)(2 * p) * out_stride, *ey = out + (size_t)(2 * p + 1) * out_stride;
-        for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {
+        for (uint l = 0; c0 + l < n_cells; ++l) {
             uint k = c0 + l;
             float4 f = fp[k];
             float2 z1 = (float2)(a[l], b[l]), z2 = (float2)(c[l], d[l]);
@@ -79,7 +121,8 @@ __kernel void depth_joint_waves(ulong seed, ulong pair, uint first_block, uint n
     if (i >= n_waves) return;
     float2 z1 = (float2)(0.0f, 0.0f), z2 = z1;
     for (uint q = 0; q <= plane; ++q) {
-        float4 g = turb_gauss4(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + i);
+        float4 g = q ? turb_gauss4_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, (ulong)first_block + i)
+                     : turb_gauss4(seed, pair, (ulong)first_block + i);
         float m = w[(size_t)q * stride + i];
         z1 += m * (float2)(g.x, g.y);
         z2 += m * (float2)(g.z, g.w);
