@@ -360,6 +360,62 @@ inline uint warp_cell_mask(__global const uint *pc, int tx0, int ty0, int tw, in
     return m;
 }
 
+/* A leaf of the search: cell idx's sources whose splat position i lies in
+ * [-2, tw] x [-2, th] from (tx0, ty0), in the cell's row-major order, appended to the
+ * tile's kept sources (si, sw, sidx; count per row bucket). Returns 1 when MAX_SRC
+ * sources are kept and another one reaches the tile (it is not kept), else 0. */
+inline __attribute__((always_inline)) int warp_leaf(int width, int height, int ncx, __global const float2 *field,
+                                                    __global const uint *pos, const int idx, const int tx0,
+                                                    const int ty0, const int tw, const int th, __local short2 *si,
+                                                    __local float4 *sw, __local int *sidx, int *count, int *ns)
+{
+    uint m = warp_cell_mask(pos + CELL * CELL * idx, tx0, ty0, tw, th);
+    if (!m) return 0;
+    const int cx0 = (idx % ncx) * CELL, cy0 = (idx / ncx) * CELL;
+    /* the weights of the cell's 16 sources at once (a whole cell; at
+     * the right and bottom edges per source) */
+    float wa[CELL * CELL], wb[CELL * CELL], wc[CELL * CELL], wd[CELL * CELL];
+    const int wholecell = cx0 + CELL <= width && cy0 + CELL <= height;
+    if (wholecell) {
+        __global const float *fr = (__global const float *)(field + cy0 * width + cx0);
+        const float8 r0 = vload8(0, fr), r1 = vload8(0, fr + 2 * width), r2 = vload8(0, fr + 4 * width),
+                     r3 = vload8(0, fr + 6 * width);
+        const float8 rows[CELL] = {r0, r1, r2, r3};
+        for (int r = 0; r < CELL; ++r) {
+            float4 a, b;
+            warp_split4(rows[r].even, &a, &b);
+            vstore4(a, r, wa), vstore4(b, r, wb);
+            warp_split4(rows[r].odd, &a, &b);
+            vstore4(a, r, wc), vstore4(b, r, wd);
+        }
+    }
+    __global const uint *pc = pos + CELL * CELL * idx;
+    while (m) {
+        if (*ns == MAX_SRC) return 1;
+        const int k = 31 - clz(m & (0u - m)); /* the lowest set bit */
+        m &= m - 1u;
+        const uint p = pc[k];
+        const int px = cx0 + (k & 3), py = cy0 + (k >> 2);
+        const int iy = (int)(p >> 16) - (ty0 + 2);
+        float4 w4;
+        if (wholecell) {
+            w4 = (float4)(wa[k], wb[k], wc[k], wd[k]);
+        } else {
+            const float2 e = field[py * width + px];
+            float4 wax, wbx, way, wby;
+            warp_split4((float4)(e.x), &wax, &wbx);
+            warp_split4((float4)(e.y), &way, &wby);
+            w4 = (float4)(wax.x, wbx.x, way.x, wby.x);
+        }
+        si[*ns] = (short2)((short)((int)(p & 0xFFFFu) - (tx0 + 2)), (short)iy);
+        sw[*ns] = w4;
+        sidx[*ns] = py * width + px;
+        ++count[iy + 2];
+        ++*ns;
+    }
+    return 0;
+}
+
 /* The tile of tw x th pixels at (tx0, ty0), tw <= SEG: steps 2 and 3 above.
  * whole = 1 (a SEG-wide tile): the search is abandoned, nothing written and 1
  * returned, as soon as it hits a bound (more than MAX_VISIT nodes tested or
@@ -377,7 +433,8 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
                      __global const float2 *field, __global const float4 *tree, __global const uint *pos,
                      __global float *out, __global int *overflow, __local short2 *si, __local float4 *sw,
                      __local int *sidx, __local ushort *perm, __local int *bstart, const int tx0, const int ty0,
-                     const int tw, const int th, const int whole, const int accum, const float scale)
+                     const int tw, const int th, const int whole, const int accum, const float scale,
+                     __global const int *list)
 {
     {
         int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
@@ -397,7 +454,20 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
         for (int b = 0; b < NBUCKET; ++b) count[b] = 0;
         uint stack[3 * MAX_LEVELS + 4];
         int sp = 0, ns = 0, visits = 0, full = 0;
-        stack[sp++] = (uint)(nlevels - 1) << 27; /* the root: level nlevels-1, index 0 */
+        if (list && list[0] >= 0) {
+            /* the leaves found by a search of a batch's union boxes (warp_tile_cells), in
+             * the tree order: a superset of the leaves of this field's own search, whose
+             * extra cells keep no source (their own boxes fail the test, which never drops
+             * a source the integer test keeps), and which tests more nodes than this
+             * field's search would: the kept sources and the bounds are the search's */
+            for (int c = 1; c <= list[0] && !full; ++c)
+                if (warp_leaf(width, height, ncx, field, pos, list[c], tx0, ty0, tw, th, si, sw, sidx, count, &ns)) {
+                    if (whole) return 1;
+                    full = 1;
+                }
+        } else {
+            stack[sp++] = (uint)(nlevels - 1) << 27; /* the root: level nlevels-1, index 0 */
+        }
         while (sp > 0 && !full) {
             uint node = stack[--sp];
             int l = (int)(node >> 27), idx = (int)(node & 0x7FFFFFFu);
@@ -417,55 +487,10 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
                 }
                 continue;
             }
-            /* a leaf: cell idx. Its sources whose splat position i lies in
-             * [-2, tw] x [-2, th] from (tx0, ty0), in the cell's row-major order. */
-            uint m = warp_cell_mask(pos + CELL * CELL * idx, tx0, ty0, tw, th);
-            if (!m) continue;
-            const int cx0 = (idx % ncx) * CELL, cy0 = (idx / ncx) * CELL;
-            /* the weights of the cell's 16 sources at once (a whole cell; at
-             * the right and bottom edges per source) */
-            float wa[CELL * CELL], wb[CELL * CELL], wc[CELL * CELL], wd[CELL * CELL];
-            const int wholecell = cx0 + CELL <= width && cy0 + CELL <= height;
-            if (wholecell) {
-                __global const float *fr = (__global const float *)(field + cy0 * width + cx0);
-                const float8 r0 = vload8(0, fr), r1 = vload8(0, fr + 2 * width), r2 = vload8(0, fr + 4 * width),
-                             r3 = vload8(0, fr + 6 * width);
-                const float8 rows[CELL] = {r0, r1, r2, r3};
-                for (int r = 0; r < CELL; ++r) {
-                    float4 a, b;
-                    warp_split4(rows[r].even, &a, &b);
-                    vstore4(a, r, wa), vstore4(b, r, wb);
-                    warp_split4(rows[r].odd, &a, &b);
-                    vstore4(a, r, wc), vstore4(b, r, wd);
-                }
-            }
-            __global const uint *pc = pos + CELL * CELL * idx;
-            while (m) {
-                if (ns == MAX_SRC) {
-                    if (whole) return 1;
-                    full = 1;
-                    break;
-                }
-                const int k = 31 - clz(m & (0u - m)); /* the lowest set bit */
-                m &= m - 1u;
-                const uint p = pc[k];
-                const int px = cx0 + (k & 3), py = cy0 + (k >> 2);
-                const int iy = (int)(p >> 16) - (ty0 + 2);
-                float4 w4;
-                if (wholecell) {
-                    w4 = (float4)(wa[k], wb[k], wc[k], wd[k]);
-                } else {
-                    const float2 e = field[py * width + px];
-                    float4 wax, wbx, way, wby;
-                    warp_split4((float4)(e.x), &wax, &wbx);
-                    warp_split4((float4)(e.y), &way, &wby);
-                    w4 = (float4)(wax.x, wbx.x, way.x, wby.x);
-                }
-                si[ns] = (short2)((short)((int)(p & 0xFFFFu) - (tx0 + 2)), (short)iy);
-                sw[ns] = w4;
-                sidx[ns] = py * width + px;
-                ++count[iy + 2];
-                ++ns;
+            /* a leaf: cell idx */
+            if (warp_leaf(width, height, ncx, field, pos, idx, tx0, ty0, tw, th, si, sw, sidx, count, &ns)) {
+                if (whole) return 1;
+                full = 1;
             }
         }
         /* stable counting sort by row bucket i.y + 2 */
@@ -611,21 +636,21 @@ inline void warp_scatter_tile(int width, int height, int ncx, int ncy, int nleve
                               __global const float2 *field, __global const float4 *tree, __global const uint *pos,
                               __global float *out, __global int *overflow, __local short2 *si, __local float4 *sw,
                               __local int *sidx, __local ushort *perm, __local int *bstart, const int accum,
-                              const float scale)
+                              const float scale, __global const int *list)
 {
     const int tx0 = (int)get_group_id(0) * SEG, ty0 = (int)get_group_id(1) * TILE;
     /* tile pixels relative to (tx0, ty0): [0, tw) x [0, th) */
     const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
     /* a whole tile that hits a search bound returns before it writes anything */
     if (!warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
-                   tx0, ty0, tw, th, 1, accum, scale))
+                   tx0, ty0, tw, th, 1, accum, scale, list))
         return;
     /* a search bound: the SUB-wide halves one by one, each with its own bounds */
     warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart, tx0,
-              ty0, min(SUB, tw), th, 0, accum, scale);
+              ty0, min(SUB, tw), th, 0, accum, scale, list);
     if (tw > SUB)
         warp_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm, bstart,
-                  tx0 + SUB, ty0, tw - SUB, th, 0, accum, scale);
+                  tx0 + SUB, ty0, tw - SUB, th, 0, accum, scale, list);
 }
 
 __kernel __attribute__((reqd_work_group_size(1, 1, 1)))
@@ -639,7 +664,7 @@ void warp_scatter(int width, int height, int ncx, int ncy, int nlevels, __global
     __local ushort perm[MAX_SRC]; /* kept sources sorted by row bucket */
     __local int bstart[NBUCKET + 1];
     warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
-                      bstart, 0, 1.0f);
+                      bstart, 0, 1.0f, (__global const int *)0);
 }
 
 __kernel __attribute__((reqd_work_group_size(1, 1, 1)))
@@ -653,5 +678,94 @@ void warp_scatter_acc(int width, int height, int ncx, int ncy, int nlevels, __gl
     __local ushort perm[MAX_SRC]; /* kept sources sorted by row bucket */
     __local int bstart[NBUCKET + 1];
     warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
-                      bstart, 1, scale);
+                      bstart, 1, scale, (__global const int *)0);
+}
+
+/* ---- one search for a batch of fields (the sub-frames of an exposure) ----
+ * The sub-frames of one frame move the image by a pixel or so between them, so their
+ * tiles find nearly the same cells. warp_box_union makes the quadtree's level 0 the
+ * union of the batch's cell boxes (upper levels: warp_reduce), warp_tile_cells walks it
+ * once per tile as warp_tile does and lists the leaves it reaches (tree order), and
+ * warp_scatter_listed scatters each field of the batch through its tile's list instead
+ * of walking its own tree. Each field's frame is that of warp_scatter_acc bit for bit
+ * (see warp_tile). A tile whose union search tests more than MAX_VISIT nodes or reaches
+ * more than LIST_MAX leaves gets list[0] = -1: each field then walks its own tree. */
+#define LIST_MAX 127
+#define LIST_STRIDE (LIST_MAX + 1) /* ints per tile: the count, then the cells */
+
+__kernel void warp_box_union(int n, __global float4 *acc, __global const float4 *box)
+{
+    int c = get_global_id(0);
+    if (c >= n) return;
+    float4 a = acc[c], b = box[c];
+    acc[c] = (float4)(fmin(a.x, b.x), fmax(a.y, b.y), fmin(a.z, b.z), fmax(a.w, b.w));
+}
+
+__kernel void warp_tile_cells(int width, int height, int ncx, int ncy, int nlevels, __global const float4 *tree,
+                              __global int *lists)
+{
+    const int gx = get_global_id(0), gy = get_global_id(1);
+    const int tx0 = gx * SEG, ty0 = gy * TILE;
+    if (tx0 >= width || ty0 >= height) return;
+    const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
+    __global int *list = lists + (size_t)(gy * ((width + SEG - 1) / SEG) + gx) * LIST_STRIDE; /* the ranges are rounded up */
+    int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
+    off[0] = 0, nx[0] = ncx, ny[0] = ncy;
+    for (int l = 1; l < nlevels; ++l) {
+        off[l] = off[l - 1] + nx[l - 1] * ny[l - 1];
+        nx[l] = (nx[l - 1] + 1) / 2, ny[l] = (ny[l - 1] + 1) / 2;
+    }
+    /* warp_tile's test of the whole SEG-wide tile: its halves test within it */
+    const float bx0 = (float)tx0 - FILL_R, bx1 = (float)(tx0 + tw - 1) + FILL_R;
+    const float by0 = (float)ty0 - FILL_R, by1 = (float)(ty0 + th - 1) + FILL_R;
+    uint stack[3 * MAX_LEVELS + 4];
+    int sp = 0, nc = 0, visits = 0;
+    stack[sp++] = (uint)(nlevels - 1) << 27;
+    while (sp > 0) {
+        uint node = stack[--sp];
+        int l = (int)(node >> 27), idx = (int)(node & 0x7FFFFFFu);
+        if (++visits > MAX_VISIT) {
+            list[0] = -1;
+            return;
+        }
+        float4 bb = tree[off[l] + idx];
+        if (!(bb.y >= bx0 && bb.x <= bx1 && bb.w >= by0 && bb.z <= by1)) continue;
+        if (l > 0) {
+            int i = idx % nx[l], j = idx / nx[l];
+            for (int c = 3; c >= 0; --c) {
+                int ci = 2 * i + (c & 1), cj = 2 * j + (c >> 1);
+                if (ci < nx[l - 1] && cj < ny[l - 1]) stack[sp++] = ((uint)(l - 1) << 27) | (uint)(cj * nx[l - 1] + ci);
+            }
+            continue;
+        }
+        if (nc == LIST_MAX) {
+            list[0] = -1;
+            return;
+        }
+        list[++nc] = idx;
+    }
+    list[0] = nc;
+}
+
+/* warp_scatter (accum = 0) or warp_scatter_acc (accum = 1) of one field of the batch,
+ * its tile's leaves from lists (warp_tile_cells) */
+__kernel __attribute__((reqd_work_group_size(1, 1, 1)))
+void warp_scatter_listed(int width, int height, int ncx, int ncy, int nlevels, __global const float *image,
+                         __global const float2 *field, __global const float4 *tree, __global const uint *pos,
+                         __global float *out, __global int *overflow, __global const int *lists, const int accum,
+                         const float scale)
+{
+    __local short2 si[MAX_SRC];
+    __local float4 sw[MAX_SRC];
+    __local int sidx[MAX_SRC];
+    __local ushort perm[MAX_SRC];
+    __local int bstart[NBUCKET + 1];
+    __global const int *list =
+        lists + (size_t)((int)get_group_id(1) * ((width + SEG - 1) / SEG) + (int)get_group_id(0)) * LIST_STRIDE;
+    if (accum)
+        warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
+                          bstart, 1, scale, list);
+    else
+        warp_scatter_tile(width, height, ncx, ncy, nlevels, image, field, tree, pos, out, overflow, si, sw, sidx, perm,
+                          bstart, 0, 1.0f, list);
 }

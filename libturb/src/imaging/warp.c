@@ -25,7 +25,14 @@ struct turb__warp {
     cl_mem pos;                    /* uint per source, cell-major: its packed splat position */
     cl_mem tree;                   /* float4 per quadtree node, all levels */
     cl_mem overflow;               /* int[2]: tiles whose search hit a bound, wild cells */
+    /* a batch of fields (turb__warp_enqueue_batch): per field its positions and tree (slot 0:
+     * pos and tree above), the union tree and the tiles' leaf lists */
+    cl_kernel k_union, k_tile_cells, k_scatter_listed;
+    int slots;
+    cl_mem bpos[TURB_WARP_BATCH], btree[TURB_WARP_BATCH], utree, lists;
 };
+
+#define WARP_LIST_STRIDE 128 /* LIST_STRIDE in kernels/warp.cl */
 
 /* Zero-copy frames. A CPU device with host-unified memory (PoCL's) runs its
  * kernels on host memory: a CL_MEM_USE_HOST_PTR buffer over the destination
@@ -80,6 +87,15 @@ void turb__warp_destroy(turb__warp *w)
     if (w->k_scatter) clReleaseKernel(w->k_scatter);
     if (w->k_gather) clReleaseKernel(w->k_gather);
     if (w->k_scatter_acc) clReleaseKernel(w->k_scatter_acc);
+    if (w->k_union) clReleaseKernel(w->k_union);
+    if (w->k_tile_cells) clReleaseKernel(w->k_tile_cells);
+    if (w->k_scatter_listed) clReleaseKernel(w->k_scatter_listed);
+    for (int k = 1; k < w->slots; ++k) {
+        if (w->bpos[k]) clReleaseMemObject(w->bpos[k]);
+        if (w->btree[k]) clReleaseMemObject(w->btree[k]);
+    }
+    if (w->utree) clReleaseMemObject(w->utree);
+    if (w->lists) clReleaseMemObject(w->lists);
     if (w->pos) clReleaseMemObject(w->pos);
     if (w->tree) clReleaseMemObject(w->tree);
     if (w->overflow) clReleaseMemObject(w->overflow);
@@ -99,12 +115,17 @@ static turb_status build_kernels(turb__warp *w, int tile)
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_gather", opts, &w->k_gather)) != TURB_OK) return st;
     if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter_acc", opts, &w->k_scatter_acc)) != TURB_OK)
         return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_box_union", opts, &w->k_union)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_tile_cells", opts, &w->k_tile_cells)) != TURB_OK) return st;
+    if ((st = turb__kernel_create(w->ctx, "warp.cl", "warp_scatter_listed", opts, &w->k_scatter_listed)) != TURB_OK)
+        return st;
     return TURB_OK;
 }
 
 static void release_kernels(turb__warp *w)
 {
-    cl_kernel *ks[] = {&w->k_cells, &w->k_reduce, &w->k_reduce2, &w->k_scatter, &w->k_gather, &w->k_scatter_acc};
+    cl_kernel *ks[] = {&w->k_cells,         &w->k_reduce, &w->k_reduce2,     &w->k_scatter, &w->k_gather,
+                       &w->k_scatter_acc, &w->k_union,  &w->k_tile_cells, &w->k_scatter_listed};
     for (size_t i = 0; i < sizeof ks / sizeof ks[0]; ++i)
         if (*ks[i]) clReleaseKernel(*ks[i]), *ks[i] = NULL;
 }
@@ -181,6 +202,44 @@ turb_status turb__warp_create(turb_context *ctx, int height, int width, int chan
     return TURB_OK;
 }
 
+/* The quadtree's upper levels over its level 0. */
+static turb_status reduce_tree(turb__warp *w, cl_mem tree)
+{
+    cl_command_queue q = w->ctx->queue;
+    turb_status st;
+    /* the upper levels, two per launch (warp_reduce2) while two remain */
+    for (int l = 1; l < w->nlevels;) {
+        cl_int nxs = w->lvl_nx[l - 1], nys = w->lvl_ny[l - 1], nxd = w->lvl_nx[l], nyd = w->lvl_ny[l];
+        cl_int so = w->lvl_off[l - 1], dof = w->lvl_off[l];
+        if (l + 1 < w->nlevels) {
+            cl_int nx2 = w->lvl_nx[l + 1], ny2 = w->lvl_ny[l + 1], do2 = w->lvl_off[l + 1];
+            size_t g[2] = {(size_t)nx2, (size_t)ny2};
+            st = TURB_LAUNCH(q, w->k_reduce2, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(nx2), TURB_ARG(ny2), TURB_ARG(so), TURB_ARG(dof), TURB_ARG(do2), TURB_ARG(tree));
+            l += 2;
+        } else {
+            size_t g[2] = {(size_t)nxd, (size_t)nyd};
+            st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
+                             TURB_ARG(so), TURB_ARG(dof), TURB_ARG(tree));
+            l += 1;
+        }
+        if (st != TURB_OK) return st;
+    }
+    return TURB_OK;
+}
+
+/* Cells, splat positions and the quadtree of one field (steps 1 of kernels/warp.cl). */
+static turb_status build_tree(turb__warp *w, cl_mem field, cl_mem pos, cl_mem tree)
+{
+    cl_command_queue q = w->ctx->queue;
+    cl_int W = w->width, H = w->height, ncx = w->ncx, ncy = w->ncy;
+    size_t gcells[2] = {(size_t)ncx, (size_t)ncy};
+    turb_status st = TURB_LAUNCH(q, w->k_cells, 2, gcells, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx), TURB_ARG(ncy),
+                                 TURB_ARG(field), TURB_ARG(tree), TURB_ARG(w->overflow), TURB_ARG(pos));
+    if (st != TURB_OK) return st;
+    return reduce_tree(w, tree);
+}
+
 static turb_status warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_warp_method method, cl_mem out,
                                 int accum, float scale)
 {
@@ -204,29 +263,7 @@ static turb_status warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (warp)");
 
     cl_int ncx = w->ncx, ncy = w->ncy, nlevels = w->nlevels;
-    size_t gcells[2] = {(size_t)ncx, (size_t)ncy};
-    st = TURB_LAUNCH(q, w->k_cells, 2, gcells, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx), TURB_ARG(ncy), TURB_ARG(field),
-                     TURB_ARG(w->tree), TURB_ARG(w->overflow), TURB_ARG(w->pos));
-    if (st != TURB_OK) return st;
-
-    /* the upper levels, two per launch (warp_reduce2) while two remain */
-    for (int l = 1; l < w->nlevels;) {
-        cl_int nxs = w->lvl_nx[l - 1], nys = w->lvl_ny[l - 1], nxd = w->lvl_nx[l], nyd = w->lvl_ny[l];
-        cl_int so = w->lvl_off[l - 1], dof = w->lvl_off[l];
-        if (l + 1 < w->nlevels) {
-            cl_int nx2 = w->lvl_nx[l + 1], ny2 = w->lvl_ny[l + 1], do2 = w->lvl_off[l + 1];
-            size_t g[2] = {(size_t)nx2, (size_t)ny2};
-            st = TURB_LAUNCH(q, w->k_reduce2, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
-                             TURB_ARG(nx2), TURB_ARG(ny2), TURB_ARG(so), TURB_ARG(dof), TURB_ARG(do2), TURB_ARG(w->tree));
-            l += 2;
-        } else {
-            size_t g[2] = {(size_t)nxd, (size_t)nyd};
-            st = TURB_LAUNCH(q, w->k_reduce, 2, g, TURB_ARG(nxs), TURB_ARG(nys), TURB_ARG(nxd), TURB_ARG(nyd),
-                             TURB_ARG(so), TURB_ARG(dof), TURB_ARG(w->tree));
-            l += 1;
-        }
-        if (st != TURB_OK) return st;
-    }
+    if ((st = build_tree(w, field, w->pos, w->tree)) != TURB_OK) return st;
 
     /* one work-item per tile: its rows' sources are collected and swept in order */
     size_t t = (size_t)w->tile;
@@ -251,6 +288,100 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
 turb_status turb__warp_enqueue_add(turb__warp *w, cl_mem image, cl_mem field, cl_mem out, float scale)
 {
     return warp_enqueue(w, image, field, TURB_WARP_SCATTER, out, 1, scale);
+}
+
+/* Per field of a batch its splat positions and quadtree (slot 0: the single warp's),
+ * the union tree and the tiles' leaf lists, for n fields. */
+static turb_status ensure_slots(turb__warp *w, int n)
+{
+    if (n <= w->slots) return TURB_OK;
+    cl_int err = CL_SUCCESS;
+    size_t ncells = (size_t)w->ncx * w->ncy, nodes = (size_t)w->lvl_off[w->nlevels - 1] + 1;
+    size_t tiles = (size_t)((w->width + w->seg - 1) / w->seg) * (size_t)((w->height + w->tile - 1) / w->tile);
+    if (!w->slots) {
+        w->bpos[0] = w->pos, w->btree[0] = w->tree;
+        w->utree = turb__create_buffer(w->ctx->context, CL_MEM_READ_WRITE, nodes * 4 * sizeof(float), NULL, &err);
+        if (err == CL_SUCCESS)
+            w->lists = turb__create_buffer(w->ctx->context, CL_MEM_READ_WRITE,
+                                           tiles * WARP_LIST_STRIDE * sizeof(cl_int), NULL, &err);
+        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (warp batch)");
+        w->slots = 1;
+    }
+    for (; w->slots < n; ++w->slots) {
+        int k = w->slots;
+        w->bpos[k] = turb__create_buffer(w->ctx->context, CL_MEM_READ_WRITE,
+                                         ncells * WARP_CELL * WARP_CELL * sizeof(cl_uint), NULL, &err);
+        if (err == CL_SUCCESS)
+            w->btree[k] =
+                turb__create_buffer(w->ctx->context, CL_MEM_READ_WRITE, nodes * 4 * sizeof(float), NULL, &err);
+        if (err != CL_SUCCESS) {
+            if (w->bpos[k]) clReleaseMemObject(w->bpos[k]), w->bpos[k] = NULL;
+            return turb__cl_fail(err, "clCreateBuffer (warp batch)");
+        }
+    }
+    return TURB_OK;
+}
+
+size_t turb__warp_batch_bytes(int height, int width, int n)
+{
+    size_t ncx = ((size_t)width + WARP_CELL - 1) / WARP_CELL, ncy = ((size_t)height + WARP_CELL - 1) / WARP_CELL;
+    size_t nodes = 0;
+    for (size_t nx = ncx, ny = ncy;; nx = (nx + 1) / 2, ny = (ny + 1) / 2) {
+        nodes += nx * ny;
+        if (nx == 1 && ny == 1) break;
+    }
+    /* tiles of 8 x 16 px at most (SEG, TILE) */
+    size_t tiles = (((size_t)width + 7) / 8) * (((size_t)height + 15) / 16);
+    size_t slot = ncx * ncy * WARP_CELL * WARP_CELL * sizeof(cl_uint) + nodes * 4 * sizeof(float);
+    return n > 1 ? (size_t)(n - 1) * slot + nodes * 4 * sizeof(float) + tiles * WARP_LIST_STRIDE * sizeof(cl_int) : 0;
+}
+
+turb_status turb__warp_enqueue_batch(turb__warp *w, cl_mem image, int n, const cl_mem *fields, cl_mem out,
+                                     int overwrite_first, const float *scale)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(w, "w")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(image, "image")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(fields, "fields")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(scale, "scale")) != TURB_OK) return st;
+    if ((st = turb__check_ptr(out, "out")) != TURB_OK) return st;
+    if (n < 1 || n > TURB_WARP_BATCH)
+        return turb__fail(TURB_ERR_INVALID_ARG, "n = %d: must be in 1..%d", n, TURB_WARP_BATCH);
+    for (int k = 0; k < n; ++k)
+        if ((st = turb__check_ptr(fields[k], "fields[k]")) != TURB_OK) return st;
+    if ((st = ensure_slots(w, n)) != TURB_OK) return st;
+    cl_command_queue q = w->ctx->queue;
+    cl_int zero = 0;
+    cl_int err = clEnqueueFillBuffer(q, w->overflow, &zero, sizeof zero, 0, 2 * sizeof zero, 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (warp)");
+    for (int k = 0; k < n; ++k)
+        if ((st = build_tree(w, fields[k], w->bpos[k], w->btree[k])) != TURB_OK) return st;
+    /* the union of the fields' cell boxes, then its upper levels (fmin and fmax select
+     * one argument: every node is the union of the fields' nodes) */
+    cl_int ncells = w->ncx * w->ncy;
+    err = clEnqueueCopyBuffer(q, w->btree[0], w->utree, 0, 0, (size_t)ncells * 4 * sizeof(float), 0, NULL, NULL);
+    if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueCopyBuffer (warp batch)");
+    size_t gc = (size_t)ncells;
+    for (int k = 1; k < n; ++k)
+        if ((st = TURB_LAUNCH(q, w->k_union, 1, &gc, TURB_ARG(ncells), TURB_ARG(w->utree), TURB_ARG(w->btree[k]))))
+            return st;
+    if ((st = reduce_tree(w, w->utree)) != TURB_OK) return st;
+    cl_int W = w->width, H = w->height, ncx = w->ncx, ncy = w->ncy, nlevels = w->nlevels;
+    size_t t = (size_t)w->tile, seg = (size_t)w->seg;
+    size_t global[2] = {(W + seg - 1) / seg, (H + t - 1) / t}, local[2] = {1, 1};
+    if ((st = TURB_LAUNCH(q, w->k_tile_cells, 2, global, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx), TURB_ARG(ncy),
+                          TURB_ARG(nlevels), TURB_ARG(w->utree), TURB_ARG(w->lists))))
+        return st;
+    for (int k = 0; k < n; ++k) {
+        cl_int accum = !(k == 0 && overwrite_first);
+        cl_float sc = accum ? scale[k] : 1.0f;
+        if ((st = TURB_LAUNCH_LOCAL(q, w->k_scatter_listed, 2, global, local, TURB_ARG(W), TURB_ARG(H), TURB_ARG(ncx),
+                                    TURB_ARG(ncy), TURB_ARG(nlevels), TURB_ARG(image), TURB_ARG(fields[k]),
+                                    TURB_ARG(w->btree[k]), TURB_ARG(w->bpos[k]), TURB_ARG(out), TURB_ARG(w->overflow),
+                                    TURB_ARG(w->lists), TURB_ARG(accum), TURB_ARG(sc))))
+            return st;
+    }
+    return TURB_OK;
 }
 
 turb_status turb__warp_incomplete(turb__warp *w, int *tiles, int *wild_cells)

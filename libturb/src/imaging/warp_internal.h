@@ -25,6 +25,22 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
  * (the exposure's running sum of sub-frames, plan/exposure.c). */
 turb_status turb__warp_enqueue_add(turb__warp *w, cl_mem image, cl_mem field, cl_mem out, float scale);
 
+/* Fields per batch of turb__warp_enqueue_batch. */
+#define TURB_WARP_BATCH 8
+
+/* The scatter of n fields in turn (1 <= n <= TURB_WARP_BATCH; the sub-frames of an
+ * exposure): out = (out + warp(image, fields[k])) * scale[k] for k = 0 .. n - 1, except
+ * out = warp(image, fields[0]) for k = 0 with overwrite_first. The tiles search the union
+ * of the fields' displaced cell boxes once (kernels/warp.cl) and each field scatters
+ * through that search's leaves: the frame is that of n calls of turb__warp_enqueue(_add),
+ * bit for bit. The fields must stay as they are until the queue has run the commands. The
+ * overflow counts of turb__warp_incomplete are those of the whole batch. */
+turb_status turb__warp_enqueue_batch(turb__warp *w, cl_mem image, int n, const cl_mem *fields, cl_mem out,
+                                     int overwrite_first, const float *scale);
+/* Device bytes that a batch of n fields adds to the warp's own (splat positions and
+ * quadtrees of fields 1 .. n - 1, the union tree, the tiles' lists); not the fields. */
+size_t turb__warp_batch_bytes(int height, int width, int n);
+
 /* Diagnostics of the last scatter enqueued (blocking read; either pointer may
  * be NULL): *tiles = output tiles whose source search hit its bound,
  * *wild_cells = 4 x 4 source cells not splatted because their displacement

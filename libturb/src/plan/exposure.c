@@ -9,8 +9,9 @@
  * every screen life T is sampled at T / 8 or finer (the crossfade's weights, boiling). A still atmosphere (no shift, screens for ever) keeps K = 1 at
  * s = t: the instantaneous frame, bit for bit, at no extra cost. Sub-frames are
  * paired into one transform as frames 2m, 2m + 1 are, so K sub-frames cost
- * ceil(K / 2) syntheses and K warps; the blur's shift-invariant part is applied once
- * to the frame (by the caller). */
+ * ceil(K / 2) syntheses and K warps (the scatter's tiles search once per batch of up to
+ * TURB_WARP_BATCH sub-frames); the blur's shift-invariant part is applied once to the
+ * frame (by the caller). */
 #define _POSIX_C_SOURCE 200809L
 #include "plan/exposure.h"
 
@@ -31,6 +32,8 @@ struct turb__exposure {
     cl_kernel k_acc;
     cl_mem scratch;
     size_t scratch_floats;
+    cl_mem fields[TURB_WARP_BATCH]; /* a batch's sub-frame fields (slot 0: the plan's) */
+    int n_fields;
     char report[384];
 };
 
@@ -143,6 +146,8 @@ void turb__exposure_destroy(turb__exposure *x)
     if (!x) return;
     if (x->k_acc) clReleaseKernel(x->k_acc);
     if (x->scratch) clReleaseMemObject(x->scratch);
+    for (int k = 1; k < x->n_fields; ++k)
+        if (x->fields[k]) clReleaseMemObject(x->fields[k]);
     free(x);
 }
 
@@ -150,19 +155,66 @@ int turb__exposure_instant(const turb__exposure *x) { return !x || x->still; }
 
 const char *turb__exposure_report(const turb__exposure *x) { return x ? x->report : ""; }
 
-/* Field of one synthesised sub-frame (parity of the pair) warped into dst, or, with
- * add, added to dst's running sum (dst = (dst + warp) * scale) by the scatter itself. */
-static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst, int add,
-                            float scale)
+/* Field of one synthesised sub-frame (parity of the pair) warped into dst. */
+static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst)
 {
     turb__profile_start(&pl->prof);
     turb_status st = pl->ops->enqueue_field(pl->method, parity, pl->out);
     turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
     if (st != TURB_OK) return st;
-    st = add ? turb__warp_enqueue_add(pl->render.warp, image, pl->out, dst, scale)
-             : turb__warp_enqueue(pl->render.warp, image, pl->out, method, dst);
+    st = turb__warp_enqueue(pl->render.warp, image, pl->out, method, dst);
     turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
     return st;
+}
+
+/* The scatter's sub-frames in batches of at most TURB_WARP_BATCH (K split evenly): each
+ * batch's fields are cropped into their own buffers and scattered with one search per tile
+ * (turb__warp_enqueue_batch), the frame bit for bit that of one scatter per sub-frame
+ * added into it: frame = (frame + warp) * scale, scale 1/K with the last sub-frame. */
+static turb_status scatter_batches(turb_plan *pl, uint64_t seed, int64_t index, cl_mem image, cl_mem frame)
+{
+    turb__exposure *x = pl->exposure;
+    turb_status st;
+    int batches = (x->K + TURB_WARP_BATCH - 1) / TURB_WARP_BATCH, B = (x->K + batches - 1) / batches;
+    B += batches > 1 && B % 2; /* batches start at even sub-frames: the pairs are those of K in a row */
+    if (x->n_fields < B) {
+        x->fields[0] = pl->out;
+        if (!x->n_fields) x->n_fields = 1;
+        for (; x->n_fields < B; ++x->n_fields) {
+            cl_int err;
+            x->fields[x->n_fields] = turb__create_buffer(pl->ctx->context, CL_MEM_READ_WRITE,
+                                                         (size_t)pl->W * pl->H * 2 * sizeof(float), NULL, &err);
+            if (err != CL_SUCCESS) {
+                x->fields[x->n_fields] = NULL;
+                return turb__cl_fail(err, "clCreateBuffer (exposure sub-frame fields)");
+            }
+        }
+    }
+    float scale[TURB_WARP_BATCH];
+    for (int k0 = 0; k0 < x->K; k0 += B) {
+        int n = x->K - k0 < B ? x->K - k0 : B;
+        for (int b = 0; b < n;) {
+            int k = k0 + b;
+            double t[2];
+            t[0] = (double)index + (k + 0.5) * x->E / x->K;
+            t[1] = b + 1 < n ? (double)index + (k + 1.5) * x->E / x->K : t[0];
+            int two = b + 1 < n;
+            if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+            for (int p = 0; p < 1 + two; ++p, ++b) {
+                turb__profile_start(&pl->prof);
+                st = pl->ops->enqueue_field(pl->method, p, x->fields[b]);
+                turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
+                if (st != TURB_OK) return st;
+                scale[b] = k0 + b == x->K - 1 ? (float)(1.0 / x->K) : 1.0f;
+            }
+        }
+        turb__profile_start(&pl->prof);
+        st = turb__warp_enqueue_batch(pl->render.warp, image, n, x->fields, frame, k0 == 0, scale);
+        turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
+        if (st != TURB_OK) return st;
+    }
+    pl->prof.frames++;
+    return TURB_OK;
 }
 
 turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, cl_mem image, turb_warp_method method,
@@ -178,7 +230,8 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
                           "times keep 2^-12 frame)",
                           (long long)index, x->E);
     /* The scatter adds each sub-frame into the frame as it warps it (no scratch frame, no
-     * accumulate pass: the same float operations); the gather warps into a scratch frame. */
+     * accumulate pass: the same float operations), a batch of sub-frames with one search per
+     * tile; the gather warps into a scratch frame. */
     int fused = method == TURB_WARP_SCATTER;
     if (x->K > 1 && !fused && x->scratch_floats < n) {
         cl_int err;
@@ -207,7 +260,7 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
             double one[2] = {(double)index + 0.5 * x->E, (double)index + 0.5 * x->E};
             if ((st = pl->ops->synthesise_times(pl->method, seed, one, &two)) != TURB_OK) return st;
         }
-        if ((st = warp_sub(pl, two ? (int)(index & 1) : 0, image, method, frame, 0, 1.0f)) != TURB_OK) {
+        if ((st = warp_sub(pl, two ? (int)(index & 1) : 0, image, method, frame)) != TURB_OK) {
             pl->cached_pair = -1;
             return st;
         }
@@ -216,6 +269,7 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
     }
     /* the pair cache holds integral frames only */
     pl->cached_pair = -1;
+    if (fused) return scatter_batches(pl, seed, index, image, frame);
     cl_uint nn = (cl_uint)n;
     for (int k = 0; k < x->K;) {
         double t[2];
@@ -226,10 +280,8 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
         for (int p = 0; p < 1 + two; ++p, ++k) {
             /* the sum is scaled by 1/K with the last sub-frame: (acc + sub) * scale */
             cl_float scale = k == x->K - 1 ? (cl_float)(1.0 / x->K) : 1.0f;
-            if ((st = warp_sub(pl, p, image, method, k == 0 || fused ? frame : x->scratch,
-                               k > 0 && fused, scale)) != TURB_OK)
-                return st;
-            if (k > 0 && !fused) {
+            if ((st = warp_sub(pl, p, image, method, k == 0 ? frame : x->scratch)) != TURB_OK) return st;
+            if (k > 0) {
                 size_t g = n;
                 if ((st = TURB_LAUNCH(pl->ctx->queue, x->k_acc, 1, &g, TURB_ARG(frame), TURB_ARG(x->scratch),
                                       TURB_ARG(nn), TURB_ARG(scale))) != TURB_OK)

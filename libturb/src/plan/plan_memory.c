@@ -13,12 +13,16 @@
  *   blur    the mean blur's complex grid and OTF, 12 bytes per grid cell (blur.c),
  *           counted at its floor H x W before the blur is sized and exactly after;
  *   expo    with opts.exposure > 0, the device sub-frame scratch of exposure.c,
- *           H W C floats (allocated at the first frame with more than one sub-frame).
+ *           H W C floats (allocated at the first frame with more than one sub-frame), and
+ *           the scatter's batch of sub-frames: up to TURB_WARP_BATCH - 1 more fields,
+ *           splat positions and quadtrees (the bound: K is planned later).
  * On a CPU device (host-unified memory) the device's buffers are host memory, so
  * the host total includes them. The estimate is compared with peak resident
  * memory in tests/python/test_memory.py. */
 #define _POSIX_C_SOURCE 200809L
 #include "plan/plan_memory.h"
+
+#include "imaging/warp_internal.h"
 
 #include <stdio.h>
 #include <sys/resource.h>
@@ -43,7 +47,9 @@ void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int
     size_t frames_dev = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t frames_host = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t blur = o->blur == TURB_BLUR_NONE ? 0 : blur_cells * 12;
-    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) : 0;
+    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) +
+                                        (TURB_WARP_BATCH - 1) * field + turb__warp_batch_bytes(H, W, TURB_WARP_BATCH)
+                                  : 0;
     m->device = method_device + field + frames_dev + blur + expo;
     m->host = method_host + cov + frames_host;
     if (turb__device_is_host(ctx)) m->host += m->device;
