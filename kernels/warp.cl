@@ -708,7 +708,8 @@ __kernel void warp_tile_cells(int width, int height, int ncx, int ncy, int nleve
     const int tx0 = gx * SEG, ty0 = gy * TILE;
     if (tx0 >= width || ty0 >= height) return;
     const int tw = min(SEG, width - tx0), th = min(TILE, height - ty0);
-    __global int *list = lists + (size_t)(gy * ((width + SEG - 1) / SEG) + gx) * LIST_STRIDE; /* the ranges are rounded up */
+    /* the tile's list by its place in the frame: the launch's ranges are rounded up */
+    __global int *list = lists + (size_t)(gy * ((width + SEG - 1) / SEG) + gx) * LIST_STRIDE;
     int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
     off[0] = 0, nx[0] = ncx, ny[0] = ncy;
     for (int l = 1; l < nlevels; ++l) {

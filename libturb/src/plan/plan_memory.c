@@ -47,8 +47,8 @@ void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int
     size_t frames_dev = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t frames_host = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t blur = o->blur == TURB_BLUR_NONE ? 0 : blur_cells * 12;
-    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) +
-                                        (TURB_WARP_BATCH - 1) * field + turb__warp_batch_bytes(H, W, TURB_WARP_BATCH)
+    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) + (TURB_WARP_BATCH - 1) * field +
+                                        turb__warp_batch_bytes(H, W, TURB_WARP_BATCH)
                                   : 0;
     m->device = method_device + field + frames_dev + blur + expo;
     m->host = method_host + cov + frames_host;

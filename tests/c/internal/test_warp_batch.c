@@ -20,8 +20,8 @@ static const double TWO_PI = 6.283185307179586;
 static cl_mem upload(turb_context *ctx, const float *h, size_t n)
 {
     cl_int err;
-    cl_mem b = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR, n * sizeof(float), (void *)h,
-                                   &err);
+    cl_mem b =
+        turb__create_buffer(ctx->context, CL_MEM_READ_WRITE | CL_MEM_COPY_HOST_PTR, n * sizeof(float), (void *)h, &err);
     return err == CL_SUCCESS ? b : NULL;
 }
 
@@ -57,8 +57,10 @@ static void run_case(turb_context *ctx, int H, int W, int C, int n, int kind, in
     float *img = malloc(nimg * sizeof(float)), *fld = malloc(2 * npix * sizeof(float));
     float *start = malloc(nimg * sizeof(float)), *a = malloc(nimg * sizeof(float)), *b = malloc(nimg * sizeof(float));
     unsigned rng = 12345u + (unsigned)kind;
-    for (size_t i = 0; i < nimg; ++i) img[i] = (float)((i * 2654435761u) % 1000) / 999.0f;
-    for (size_t i = 0; i < nimg; ++i) start[i] = (float)((i * 40503u) % 777) / 776.0f;
+    for (size_t i = 0; i < nimg; ++i)
+        img[i] = (float)((i * 2654435761u) % 1000) / 999.0f;
+    for (size_t i = 0; i < nimg; ++i)
+        start[i] = (float)((i * 40503u) % 777) / 776.0f;
     turb__warp *w = NULL;
     CHECK(turb__warp_create(ctx, H, W, C, &w) == TURB_OK, "%s", turb_last_error());
     cl_mem bimg = upload(ctx, img, nimg), outa = upload(ctx, start, nimg), outb = upload(ctx, start, nimg);
@@ -82,15 +84,19 @@ static void run_case(turb_context *ctx, int H, int W, int C, int n, int kind, in
     clEnqueueReadBuffer(ctx->queue, outa, CL_TRUE, 0, nimg * sizeof(float), a, 0, NULL, NULL);
     clEnqueueReadBuffer(ctx->queue, outb, CL_TRUE, 0, nimg * sizeof(float), b, 0, NULL, NULL);
     size_t diff = 0;
-    for (size_t i = 0; i < nimg; ++i) diff += memcmp(&a[i], &b[i], sizeof(float)) != 0;
+    for (size_t i = 0; i < nimg; ++i)
+        diff += memcmp(&a[i], &b[i], sizeof(float)) != 0;
     CHECK(diff == 0, "%dx%d C=%d n=%d kind %d overwrite %d: %zu of %zu floats differ from one by one", H, W, C, n, kind,
           overwrite_first, diff, nimg);
-    CHECK(tiles_b >= tiles_a && wild_b >= wild_a, "the batch counts at least the last field's bounds hit (%d, %d) "
-          "against (%d, %d)", tiles_b, wild_b, tiles_a, wild_a);
+    CHECK(tiles_b >= tiles_a && wild_b >= wild_a,
+          "the batch counts at least the last field's bounds hit (%d, %d) "
+          "against (%d, %d)",
+          tiles_b, wild_b, tiles_a, wild_a);
     if (kind == 3) CHECK(tiles_b > 0, "a contraction: some tiles hit the search bounds (the halves are exercised)");
     printf("%dx%d C=%d n=%d kind %d overwrite %d: %zu floats bit for bit; bound hits %d, wild cells %d\n", H, W, C, n,
            kind, overwrite_first, nimg, tiles_b, wild_b);
-    for (int k = 0; k < n; ++k) clReleaseMemObject(f[k]);
+    for (int k = 0; k < n; ++k)
+        clReleaseMemObject(f[k]);
     clReleaseMemObject(bimg), clReleaseMemObject(outa), clReleaseMemObject(outb);
     turb__warp_destroy(w);
     free(img), free(fld), free(start), free(a), free(b);
@@ -117,7 +123,8 @@ int main(void)
     cl_mem img = upload(ctx, z, 256), fld = upload(ctx, z, 512), out = upload(ctx, z, 256);
     cl_mem fs[MAXN + 1];
     float sc[MAXN + 1];
-    for (int k = 0; k <= MAXN; ++k) fs[k] = fld, sc[k] = 1.0f;
+    for (int k = 0; k <= MAXN; ++k)
+        fs[k] = fld, sc[k] = 1.0f;
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, 0, fs, out, 1, sc), "n = 0");
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, MAXN + 1, fs, out, 1, sc), "1..8");
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, 2, NULL, out, 1, sc), "fields");
