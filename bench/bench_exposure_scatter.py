@@ -27,6 +27,7 @@ import turb
 from turb.chart import test_chart
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+BATCH = 4  # TURB_WARP_BATCH (libturb/src/imaging/warp_internal.h)
 
 
 def variants(src):
@@ -111,16 +112,23 @@ def main():
             else:
                 ka(q, G, (1, 1), *dims, bimg, bf[k], trees[0], poss[0], outa, ovf, scale(k))
 
+    # batches as plan/exposure.c takes them: at most BATCH, K split evenly, even starts
+    batches = -(-K // BATCH)
+    B = -(-K // batches)
+    B += batches > 1 and B % 2
+
     def batch():
-        for k in range(K):
-            tree(bf[k], trees[k], poss[k])
-        cl.enqueue_copy(q, utree, trees[0], byte_count=ncx * ncy * 16)
-        for k in range(1, K):
-            ku(q, (ncx * ncy,), None, i32(ncx * ncy), utree, trees[k])
-        reduce(utree)
-        kt(q, G, None, *dims, utree, lists)
-        for k in range(K):
-            kl(q, G, (1, 1), *dims, bimg, bf[k], trees[k], poss[k], outb, ovf, lists, i32(k > 0), scale(k))
+        for k0 in range(0, K, B):
+            ks_ = range(k0, min(K, k0 + B))
+            for k in ks_:
+                tree(bf[k], trees[k], poss[k])
+            cl.enqueue_copy(q, utree, trees[k0], byte_count=ncx * ncy * 16)
+            for k in ks_[1:]:
+                ku(q, (ncx * ncy,), None, i32(ncx * ncy), utree, trees[k])
+            reduce(utree)
+            kt(q, G, None, *dims, utree, lists)
+            for k in ks_:
+                kl(q, G, (1, 1), *dims, bimg, bf[k], trees[k], poss[k], outb, ovf, lists, i32(k > 0), scale(k))
 
     def tm(f):
         f()
@@ -160,7 +168,7 @@ def main():
         ta.append(tm(per_subframe))
         tb.append(tm(batch))
     ta, tb = np.array(ta), np.array(tb)
-    print(f"\nOne frame's {K} warps: per sub-frame {np.median(ta):.1f} ms ({np.median(ta) / K:.1f} per sub-frame), "
+    print(f"\nOne frame's {K} warps (batches of {B}): per sub-frame {np.median(ta):.1f} ms ({np.median(ta) / K:.1f} per sub-frame), "
           f"batch {np.median(tb):.1f} ms ({np.median(tb) / K:.1f}); batch / per sub-frame {np.median(tb / ta):.3f} "
           f"(median of {a.reps} interleaved pairs); frames bit for bit: {np.array_equal(fa.view(np.uint32), fb.view(np.uint32))}; "
           f"leaves per tile list: mean {L[L >= 0].mean():.1f}, max {L.max()}, lists overflowed {(L < 0).sum()} of "

@@ -336,6 +336,14 @@ size_t turb__warp_batch_bytes(int height, int width, int n)
     return n > 1 ? (size_t)(n - 1) * slot + nodes * 4 * sizeof(float) + tiles * WARP_LIST_STRIDE * sizeof(cl_int) : 0;
 }
 
+int turb__warp_batch_max(int height, int width)
+{
+    size_t field = (size_t)height * width * 2 * sizeof(float);
+    int n = TURB_WARP_BATCH;
+    while (n > 1 && (size_t)(n - 1) * field + turb__warp_batch_bytes(height, width, n) > TURB_WARP_BATCH_BYTES) --n;
+    return n;
+}
+
 turb_status turb__warp_enqueue_batch(turb__warp *w, cl_mem image, int n, const cl_mem *fields, cl_mem out,
                                      int overwrite_first, const float *scale)
 {

@@ -25,8 +25,12 @@ turb_status turb__warp_enqueue(turb__warp *w, cl_mem image, cl_mem field, turb_w
  * (the exposure's running sum of sub-frames, plan/exposure.c). */
 turb_status turb__warp_enqueue_add(turb__warp *w, cl_mem image, cl_mem field, cl_mem out, float scale);
 
-/* Fields per batch of turb__warp_enqueue_batch. */
+/* Fields per batch of turb__warp_enqueue_batch at most. */
 #define TURB_WARP_BATCH 8
+/* Device bytes a batch may add (fields beyond the first, their splat positions and
+ * quadtrees, the union tree and the lists): 96 MiB, 7 fields at 1024^2, 4 at 1920 x 1080,
+ * 2 at 2048^2, none beyond about 2900^2 (each sub-frame then warps alone, as before). */
+#define TURB_WARP_BATCH_BYTES ((size_t)96 << 20)
 
 /* The scatter of n fields in turn (1 <= n <= TURB_WARP_BATCH; the sub-frames of an
  * exposure): out = (out + warp(image, fields[k])) * scale[k] for k = 0 .. n - 1, except
@@ -40,6 +44,9 @@ turb_status turb__warp_enqueue_batch(turb__warp *w, cl_mem image, int n, const c
 /* Device bytes that a batch of n fields adds to the warp's own (splat positions and
  * quadtrees of fields 1 .. n - 1, the union tree, the tiles' lists); not the fields. */
 size_t turb__warp_batch_bytes(int height, int width, int n);
+/* The largest batch (1 .. TURB_WARP_BATCH) whose extra bytes, with its n - 1 more
+ * height x width fields, stay within TURB_WARP_BATCH_BYTES. */
+int turb__warp_batch_max(int height, int width);
 
 /* Diagnostics of the last scatter enqueued (blocking read; either pointer may
  * be NULL): *tiles = output tiles whose source search hit its bound,

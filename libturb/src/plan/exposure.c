@@ -167,7 +167,23 @@ static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_m
     return st;
 }
 
-/* The scatter's sub-frames in batches of at most TURB_WARP_BATCH (K split evenly): each
+/* One batch's n fields scattered into the frame; one scatter per field when the frame
+ * is too large for batches (B = 1). */
+static turb_status flush(turb_plan *pl, cl_mem image, int n, const float *scale, int first, cl_mem frame)
+{
+    turb__exposure *x = pl->exposure;
+    turb__profile_start(&pl->prof);
+    turb_status st;
+    if (n > 1)
+        st = turb__warp_enqueue_batch(pl->render.warp, image, n, x->fields, frame, first, scale);
+    else
+        st = first ? turb__warp_enqueue(pl->render.warp, image, x->fields[0], TURB_WARP_SCATTER, frame)
+                   : turb__warp_enqueue_add(pl->render.warp, image, x->fields[0], frame, scale[0]);
+    turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
+    return st;
+}
+
+/* The scatter's sub-frames in batches of at most turb__warp_batch_max (K split evenly): each
  * batch's fields are cropped into their own buffers and scattered with one search per tile
  * (turb__warp_enqueue_batch), the frame bit for bit that of one scatter per sub-frame
  * added into it: frame = (frame + warp) * scale, scale 1/K with the last sub-frame. */
@@ -175,8 +191,8 @@ static turb_status scatter_batches(turb_plan *pl, uint64_t seed, int64_t index, 
 {
     turb__exposure *x = pl->exposure;
     turb_status st;
-    int batches = (x->K + TURB_WARP_BATCH - 1) / TURB_WARP_BATCH, B = (x->K + batches - 1) / batches;
-    B += batches > 1 && B % 2; /* batches start at even sub-frames: the pairs are those of K in a row */
+    int most = turb__warp_batch_max(pl->H, pl->W);
+    int batches = (x->K + most - 1) / most, B = (x->K + batches - 1) / batches;
     if (x->n_fields < B) {
         x->fields[0] = pl->out;
         if (!x->n_fields) x->n_fields = 1;
@@ -190,28 +206,27 @@ static turb_status scatter_batches(turb_plan *pl, uint64_t seed, int64_t index, 
             }
         }
     }
+    /* the pairs of K in a row, whatever the batches: a pair's second field may open the
+     * next batch (its crop reads the pair's transform, untouched until the next synthesis) */
     float scale[TURB_WARP_BATCH];
-    for (int k0 = 0; k0 < x->K; k0 += B) {
-        int n = x->K - k0 < B ? x->K - k0 : B;
-        for (int b = 0; b < n;) {
-            int k = k0 + b;
-            double t[2];
-            t[0] = (double)index + (k + 0.5) * x->E / x->K;
-            t[1] = b + 1 < n ? (double)index + (k + 1.5) * x->E / x->K : t[0];
-            int two = b + 1 < n;
-            if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
-            for (int p = 0; p < 1 + two; ++p, ++b) {
-                turb__profile_start(&pl->prof);
-                st = pl->ops->enqueue_field(pl->method, p, x->fields[b]);
-                turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
-                if (st != TURB_OK) return st;
-                scale[b] = k0 + b == x->K - 1 ? (float)(1.0 / x->K) : 1.0f;
+    int b = 0, first = 1;
+    for (int k = 0; k < x->K;) {
+        double t[2];
+        t[0] = (double)index + (k + 0.5) * x->E / x->K;
+        t[1] = k + 1 < x->K ? (double)index + (k + 1.5) * x->E / x->K : t[0];
+        int two = k + 1 < x->K;
+        if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+        for (int p = 0; p < 1 + two; ++p, ++k) {
+            turb__profile_start(&pl->prof);
+            st = pl->ops->enqueue_field(pl->method, p, x->fields[b]);
+            turb__profile_stage(&pl->prof, TURB_STAGE_CROP);
+            if (st != TURB_OK) return st;
+            scale[b++] = k == x->K - 1 ? (float)(1.0 / x->K) : 1.0f;
+            if (b == B || k == x->K - 1) {
+                if ((st = flush(pl, image, b, scale, first, frame)) != TURB_OK) return st;
+                b = 0, first = 0;
             }
         }
-        turb__profile_start(&pl->prof);
-        st = turb__warp_enqueue_batch(pl->render.warp, image, n, x->fields, frame, k0 == 0, scale);
-        turb__profile_stage(&pl->prof, TURB_STAGE_WARP);
-        if (st != TURB_OK) return st;
     }
     pl->prof.frames++;
     return TURB_OK;

@@ -14,8 +14,8 @@
  *           counted at its floor H x W before the blur is sized and exactly after;
  *   expo    with opts.exposure > 0, the device sub-frame scratch of exposure.c,
  *           H W C floats (allocated at the first frame with more than one sub-frame), and
- *           the scatter's batch of sub-frames: up to TURB_WARP_BATCH - 1 more fields,
- *           splat positions and quadtrees (the bound: K is planned later).
+ *           the scatter's batch of sub-frames: up to turb__warp_batch_max - 1 more fields,
+ *           splat positions and quadtrees (the bound, at most 96 MiB: K is planned later).
  * On a CPU device (host-unified memory) the device's buffers are host memory, so
  * the host total includes them. The estimate is compared with peak resident
  * memory in tests/python/test_memory.py. */
@@ -47,8 +47,9 @@ void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int
     size_t frames_dev = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t frames_host = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t blur = o->blur == TURB_BLUR_NONE ? 0 : blur_cells * 12;
-    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) + (TURB_WARP_BATCH - 1) * field +
-                                        turb__warp_batch_bytes(H, W, TURB_WARP_BATCH)
+    int batch = turb__warp_batch_max(H, W);
+    size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) + (size_t)(batch - 1) * field +
+                                        turb__warp_batch_bytes(H, W, batch)
                                   : 0;
     m->device = method_device + field + frames_dev + blur + expo;
     m->host = method_host + cov + frames_host;

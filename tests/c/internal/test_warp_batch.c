@@ -26,7 +26,7 @@ static cl_mem upload(turb_context *ctx, const float *h, size_t n)
 }
 
 /* field k of kind: 0 a smooth distortion moving 1.3 px per field, 1 the same shifted by
- * 20 k px (a union of boxes ~80 px wide: more leaves than a list holds), 2 noise of
+ * 30 k px (a union of boxes ~90 px wide: more leaves than a list holds), 2 noise of
  * +-40 px plus 3 k px, 3 a contraction of the frame to a tenth of its size about a point
  * that moves 0.7 px per field (more sources reach the middle tiles than a tile keeps) */
 static void make_field(int kind, int k, int H, int W, float *f, unsigned *rng)
@@ -36,7 +36,7 @@ static void make_field(int kind, int k, int H, int W, float *f, unsigned *rng)
             double s = 1.3 * k;
             double ex = 2.5 * sin(TWO_PI * (x - s) / 37.0) + 1.1 * cos(TWO_PI * (y + 0.4 * s) / 23.0);
             double ey = 1.7 * cos(TWO_PI * (x - s) / 29.0) * sin(TWO_PI * y / 41.0) + 0.3 * k;
-            if (kind == 1) ex += 20.0 * k;
+            if (kind == 1) ex += 30.0 * k;
             if (kind == 3) {
                 ex = -0.9 * (x - 0.5 * W - 0.7 * k);
                 ey = -0.9 * (y - 0.5 * H);
@@ -109,12 +109,25 @@ int main(void)
         fprintf(stderr, "no device: %s\n", turb_last_error());
         return 1;
     }
-    run_case(ctx, 97, 130, 3, 6, 0, 1);
-    run_case(ctx, 97, 130, 1, 8, 0, 0);
+    run_case(ctx, 97, 130, 3, 3, 0, 1);
+    run_case(ctx, 97, 130, 1, 4, 0, 0);
     run_case(ctx, 64, 75, 3, 1, 0, 1);
-    run_case(ctx, 80, 96, 1, 5, 1, 1);
+    run_case(ctx, 80, 96, 1, 4, 1, 1);
     run_case(ctx, 48, 56, 3, 4, 2, 1);
     run_case(ctx, 64, 72, 3, 3, 3, 1);
+
+    /* the batch size: the largest whose bytes stay within the bound */
+    int sizes[][2] = {{64, 64}, {1024, 1024}, {1080, 1920}, {2048, 2048}, {4096, 4096}, {16384, 16384}};
+    for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; ++i) {
+        int H = sizes[i][0], W = sizes[i][1], n = turb__warp_batch_max(H, W);
+        size_t field = (size_t)H * W * 2 * sizeof(float);
+        CHECK(n >= 1 && n <= TURB_WARP_BATCH, "%dx%d: batch %d", H, W, n);
+        CHECK(n == 1 || (size_t)(n - 1) * field + turb__warp_batch_bytes(H, W, n) <= TURB_WARP_BATCH_BYTES,
+              "%dx%d: a batch of %d within the bound", H, W, n);
+        CHECK(n == TURB_WARP_BATCH || (size_t)n * field + turb__warp_batch_bytes(H, W, n + 1) > TURB_WARP_BATCH_BYTES,
+              "%dx%d: a batch of %d is the largest", H, W, n);
+        printf("%dx%d: batches of up to %d fields\n", H, W, n);
+    }
 
     /* bad input: nothing enqueued, a clear error */
     turb__warp *w = NULL;
@@ -126,7 +139,7 @@ int main(void)
     for (int k = 0; k <= MAXN; ++k)
         fs[k] = fld, sc[k] = 1.0f;
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, 0, fs, out, 1, sc), "n = 0");
-    CHECK_INVALID(turb__warp_enqueue_batch(w, img, MAXN + 1, fs, out, 1, sc), "1..8");
+    CHECK_INVALID(turb__warp_enqueue_batch(w, img, MAXN + 1, fs, out, 1, sc), "must be in 1..");
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, 2, NULL, out, 1, sc), "fields");
     CHECK_INVALID(turb__warp_enqueue_batch(w, img, 2, fs, out, 1, NULL), "scale");
     CHECK_INVALID(turb__warp_enqueue_batch(w, NULL, 2, fs, out, 1, sc), "image");
