@@ -27,7 +27,23 @@ import turb
 from turb.chart import test_chart
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BATCH = 4  # TURB_WARP_BATCH (libturb/src/imaging/warp_internal.h)
+
+
+def batch_max(h, w, most=8, budget=96 << 20):
+    """turb__warp_batch_max (libturb/src/imaging/warp.c): the largest batch whose extra
+    fields, splat positions, quadtrees, union tree and lists fit TURB_WARP_BATCH_BYTES."""
+    ncx, ncy = -(-w // 4), -(-h // 4)
+    nodes, nx, ny = 0, ncx, ncy
+    while True:
+        nodes += nx * ny
+        if nx == 1 and ny == 1:
+            break
+        nx, ny = -(-nx // 2), -(-ny // 2)
+    slot, tiles = ncx * ncy * 64 + nodes * 16, -(-w // 8) * -(-h // 16)
+    n = most
+    while n > 1 and (n - 1) * (h * w * 8 + slot) + nodes * 16 + tiles * 128 * 4 > budget:
+        n -= 1
+    return n
 
 
 def variants(src):
@@ -112,10 +128,9 @@ def main():
             else:
                 ka(q, G, (1, 1), *dims, bimg, bf[k], trees[0], poss[0], outa, ovf, scale(k))
 
-    # batches as plan/exposure.c takes them: at most BATCH, K split evenly, even starts
-    batches = -(-K // BATCH)
+    # batches as plan/exposure.c takes them: at most batch_max, K split evenly
+    batches = -(-K // batch_max(n, n))
     B = -(-K // batches)
-    B += batches > 1 and B % 2
 
     def batch():
         for k0 in range(0, K, B):
