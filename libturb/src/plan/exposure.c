@@ -10,8 +10,8 @@
  * s = t: the instantaneous frame, bit for bit, at no extra cost. Sub-frames are
  * paired into one transform as frames 2m, 2m + 1 are, so K sub-frames cost
  * ceil(K / 2) syntheses and K warps (the scatter's tiles search once per batch of up to
- * TURB_WARP_BATCH sub-frames); the blur's shift-invariant part is applied once to the
- * frame (by the caller). */
+ * turb__warp_batch_max sub-frames); the blur's shift-invariant part is applied once to
+ * the frame (by the caller). */
 #define _POSIX_C_SOURCE 200809L
 #include "plan/exposure.h"
 
