@@ -1113,6 +1113,36 @@ TURB_API turb_status turb_depth_plan_field(turb_depth_plan *plan, uint64_t seed,
 TURB_API turb_status turb_depth_plan_render(turb_depth_plan *plan, uint64_t seed, int64_t index, int channels,
                                             const float *image, turb_warp_method method, float *out);
 
+/* ------------------------------------------------------------------------
+ * The per-pixel blend of range planes' fields on the device for two-scale
+ * plans built apart (docs/depth.md, "Cost" and "Frozen flow with depth"): frozen
+ * flow with depth builds one flow plan per range plane (turb_opts.flow_layers)
+ * and blends them here; a depth plan blends its joint planes the same way. The
+ * field at pixel i is sum_p weights[p * height * width + i] * field_p(i), summed
+ * over p in order in float32 (each product rounded, then added), field_p the
+ * frame of planes[p] that turb_plan_field gives, bit for bit. Each frame pair's
+ * blend is one pass over the planes' synthesised grids; frame 2m + 1 reuses it.
+ * ---------------------------------------------------------------------- */
+typedef struct turb_depth_blend turb_depth_blend;
+/* planes: n_planes (1..TURB_DEPTH_MAX_PLANES) distinct plans of one context, size and
+ * grid design (turb_plan_info's grid and coarse sizes), method TURB_METHOD_EXACT,
+ * no exposure. They are borrowed: each must outlive every call on the blend
+ * (destroying the blend after them is fine). A call on the blend takes each used
+ * plane's lock; it synthesises through the plane's own frame-pair cache. */
+TURB_API turb_status turb_depth_blend_create(int n_planes, turb_plan *const *planes, turb_depth_blend **out);
+TURB_API void turb_depth_blend_destroy(turb_depth_blend *blend);
+TURB_API int turb_depth_blend_n_planes(const turb_depth_blend *blend);
+/* weights: n_planes x height x width floats, finite, |w| <= 1e6, uploaded once (a
+ * later call replaces them); planes whose weights are all zero are not synthesised. */
+TURB_API turb_status turb_depth_blend_set_weights(turb_depth_blend *blend, const float *weights);
+/* The blended field of frame index: out holds height x width x 2 floats [px].
+ * TURB_ERR_INVALID_ARG before turb_depth_blend_set_weights. */
+TURB_API turb_status turb_depth_blend_field(turb_depth_blend *blend, uint64_t seed, int64_t index, float *out);
+/* Frame index of image (height x width x channels floats, as turb_plan_render)
+ * warped by the blended field, which never leaves the device. */
+TURB_API turb_status turb_depth_blend_render(turb_depth_blend *blend, uint64_t seed, int64_t index, int channels,
+                                             const float *image, turb_warp_method method, float *out);
+
 #ifdef __cplusplus
 }
 #endif

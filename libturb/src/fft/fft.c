@@ -210,6 +210,11 @@ void turb__fft_dct_destroy(turb__fft_dct *d)
 
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf) { return f->be->enqueue_backward(f->state, f->ctx, buf); }
 
+void turb__fft_set_columns(turb__fft *f, int ncols)
+{
+    if (f && f->be->set_columns) f->be->set_columns(f->state, ncols);
+}
+
 void turb__fft_destroy(turb__fft *f)
 {
     if (!f) return;

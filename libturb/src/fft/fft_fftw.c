@@ -81,6 +81,7 @@ enum { COL_BLOCK = 8, MAX_THREADS = 64, MAX_ROW_PLANS = 8 };
 
 typedef struct {
     int ny, nx, nthreads;
+    int ncols;                        /* columns read afterwards (set_columns; nx by default) */
     int n_row;                        /* distinct row alignments planned */
     int row_align[MAX_ROW_PLANS];     /* fftwf_alignment_of of the row start */
     fftwf_plan row[MAX_ROW_PLANS];    /* one row, in place */
@@ -157,7 +158,7 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
         fftwf_free(a);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (FFTW plan %dx%d)", ny, nx);
     }
-    s->ny = ny, s->nx = nx, s->nthreads = nt;
+    s->ny = ny, s->nx = nx, s->nthreads = nt, s->ncols = nx;
     int ok = 1, rest = nx % COL_BLOCK;
     planner_enter(&s->guard);
     /* PoCL aligns buffers to 128 bytes; row y starts y*nx complex floats later */
@@ -216,7 +217,9 @@ static void *run_part(void *arg)
         }
         return NULL;
     }
-    int nblocks = (nx + COL_BLOCK - 1) / COL_BLOCK;
+    /* the blocks holding columns [0, ncols): each as in the full transform, through
+     * the same plan, so the columns kept are bit for bit those of the full one */
+    int nblocks = (s->ncols + COL_BLOCK - 1) / COL_BLOCK;
     fftwf_complex *sc = s->scratch + (size_t)w->part * COL_BLOCK * ny;
     for (int b = (int)((long)nblocks * w->part / T); b < (int)((long)nblocks * (w->part + 1) / T); ++b) {
         int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK;
@@ -464,6 +467,12 @@ static turb_status fftw_enqueue_many(void *state, turb_context *ctx, cl_mem buf,
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW batched transform)");
 }
 
+static void set_columns(void *state, int ncols)
+{
+    fftw_state *s = state;
+    s->ncols = ncols < 1 ? 1 : ncols > s->nx ? s->nx : ncols;
+}
+
 /* "native" or "map": how create() would run a frame transform on ctx. */
 const char *turb__fftw_mode(turb_context *ctx) { return native_supported(ctx) ? "native" : "map"; }
 
@@ -477,4 +486,5 @@ const turb__fft_backend turb__fft_backend_fftw = {
     .create_many = fftw_create_many,
     .enqueue_many = fftw_enqueue_many,
     .destroy_many = fftw_destroy_many,
+    .set_columns = set_columns,
 };

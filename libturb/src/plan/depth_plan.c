@@ -9,7 +9,6 @@
 
 #include "core/errors.h"
 #include "core/launch.h"
-#include "imaging/warp_internal.h"
 #include "plan/plan_internal.h"
 #include "synthesis/depth_joint.h"
 
@@ -19,17 +18,10 @@ struct turb_depth_plan {
     int n_tab;
     double *k_tab; /* n_tab increasing wavenumbers [rad/px] */
     double *M;     /* n_tab x P x P: the unit-row lower factor of C at each node */
-    /* The blend on the device (turb_depth_plan_set_weights / _field / _render):
-     * the planes' fields lie in one buffer, plane p at p * stride float2s (each
-     * plane's plan->out is its sub-buffer there), the per-pixel weights P x H x W,
-     * the blended field (the warp's input) and the render state of the warp. */
+    /* The blend on the device (turb_depth_plan_set_weights / _field / _render; depth_blend.c). */
     pthread_mutex_t lock;
     int lock_ok;
-    cl_mem fields, blend, weights;
-    cl_uint stride;
-    int used[TURB_DEPTH_MAX_PLANES]; /* plane p has a non-zero weight somewhere */
-    cl_kernel k_blend;
-    turb__render_state render;
+    turb_depth_blend *blend;
     struct turb__depth_noise *noise; /* the planes' shared filter pass: each frame pair's noises drawn once */
 };
 
@@ -155,46 +147,12 @@ void turb_depth_plan_destroy(turb_depth_plan *dp)
 {
     if (!dp) return;
     if (dp->lock_ok) pthread_mutex_lock(&dp->lock); /* a blend in flight on another thread finishes first */
+    turb_depth_blend_destroy(dp->blend); /* before the planes it reads */
     for (int p = 0; p < dp->P; ++p) turb_plan_destroy(dp->planes ? dp->planes[p] : NULL);
     turb__depth_noise_free(dp->noise);
-    turb__render_state_release(&dp->render);
-    if (dp->k_blend) clReleaseKernel(dp->k_blend);
-    if (dp->weights) clReleaseMemObject(dp->weights);
-    if (dp->blend) clReleaseMemObject(dp->blend);
-    if (dp->fields) clReleaseMemObject(dp->fields);
     free(dp->planes), free(dp->k_tab), free(dp->M);
     if (dp->lock_ok) pthread_mutex_unlock(&dp->lock), pthread_mutex_destroy(&dp->lock);
     free(dp);
-}
-
-/* The planes' fields in one device buffer: plane p's plan->out becomes the
- * sub-buffer at p * stride float2s (stride aligned to the device's sub-buffer
- * origin alignment), so that one blend pass reads every plane. */
-static turb_status blend_buffers(turb_depth_plan *dp, turb_context *ctx)
-{
-    cl_uint align_bits = 0;
-    cl_int err = clGetDeviceInfo(ctx->device, CL_DEVICE_MEM_BASE_ADDR_ALIGN, sizeof align_bits, &align_bits, NULL);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clGetDeviceInfo (depth: sub-buffer alignment)");
-    size_t n = (size_t)dp->H * dp->W, align = align_bits >= 64 ? align_bits / 64 : 1; /* in float2s */
-    size_t stride = (n + align - 1) / align * align;
-    if (stride > UINT32_MAX || (size_t)dp->P * stride * 2 * sizeof(float) > ctx->max_alloc)
-        return turb__fail(TURB_ERR_TOO_LARGE, "depth: %d planes of %d x %d fields need %zu bytes in one buffer, the "
-                          "device's largest allocation is %llu", dp->P, dp->H, dp->W, (size_t)dp->P * stride * 8,
-                          (unsigned long long)ctx->max_alloc);
-    dp->stride = (cl_uint)stride;
-    dp->fields = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, (size_t)dp->P * stride * 2 * sizeof(float), NULL,
-                                     &err);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (depth: the planes' fields)");
-    dp->blend = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE, n * 2 * sizeof(float), NULL, &err);
-    if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (depth: the blended field)");
-    for (int p = 0; p < dp->P; ++p) {
-        cl_buffer_region reg = {(size_t)p * stride * 2 * sizeof(float), n * 2 * sizeof(float)};
-        cl_mem sub = clCreateSubBuffer(dp->fields, CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &reg, &err);
-        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateSubBuffer (depth: plane field)");
-        clReleaseMemObject(dp->planes[p]->out);
-        dp->planes[p]->out = sub;
-    }
-    return turb__kernel_create(ctx, "depth_blend.cl", "depth_blend_planes", NULL, &dp->k_blend);
 }
 
 /* The plans' grid design: planes that share it filter the same cells. */
@@ -320,7 +278,7 @@ turb_status turb_depth_plan_create(turb_context *ctx, const turb_params *params,
         dp->planes[p]->cached_pair = -1;
     }
     free(row);
-    if (st != TURB_OK || (st = blend_buffers(dp, ctx)) != TURB_OK) goto fail;
+    if (st != TURB_OK || (st = turb_depth_blend_create(n_planes, dp->planes, &dp->blend)) != TURB_OK) goto fail;
     if (pthread_mutex_init(&dp->lock, NULL) != 0) {
         st = turb__fail(TURB_ERR_INTERNAL, "turb_depth_plan_create: pthread_mutex_init failed");
         goto fail;
@@ -402,112 +360,19 @@ turb_status turb_depth_plan_set_weights(turb_depth_plan *dp, const float *weight
 {
     if (!dp) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_set_weights: plan is NULL");
     if (!weights) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_set_weights: weights is NULL");
-    size_t n = (size_t)dp->H * dp->W;
-    int used[TURB_DEPTH_MAX_PLANES] = {0};
-    for (int p = 0; p < dp->P; ++p)
-        for (size_t i = 0; i < n; ++i) {
-            float c = weights[(size_t)p * n + i];
-            if (!(fabsf(c) <= 1e6f)) /* also NaN */
-                return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_set_weights: weights[%d][%zu] = %g, must "
-                                  "be finite with |w| <= 1e6", p, i, (double)c);
-            used[p] |= c != 0.0f;
-        }
-    turb_context *ctx = dp->planes[0]->ctx;
     pthread_mutex_lock(&dp->lock);
-    cl_int err = CL_SUCCESS;
-    if (!dp->weights)
-        dp->weights = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY, sizeof(float) * n * dp->P, NULL, &err);
-    if (err == CL_SUCCESS)
-        err = clEnqueueWriteBuffer(ctx->queue, dp->weights, CL_TRUE, 0, sizeof(float) * n * dp->P, weights, 0, NULL,
-                                   NULL);
-    turb_status st = TURB_OK;
-    if (err != CL_SUCCESS) {
-        st = turb__cl_fail(err, "turb_depth_plan_set_weights: uploading the weights");
-        if (dp->weights) clReleaseMemObject(dp->weights);
-        dp->weights = NULL; /* nothing half set: the next frame asks for weights again */
-    } else {
-        memcpy(dp->used, used, sizeof used);
-    }
+    turb_status st = turb_depth_blend_set_weights(dp->blend, weights);
     pthread_mutex_unlock(&dp->lock);
     return st;
-}
-
-/* The used planes' fields of frame `index` (each plan's own pair cache), then
- * the blend into dp->blend; no wait. Lock held. */
-static turb_status enqueue_blend(turb_depth_plan *dp, const char *fn, uint64_t seed, int64_t index)
-{
-    if (!dp->weights)
-        return turb__fail(TURB_ERR_INVALID_ARG, "%s: no weights (call turb_depth_plan_set_weights first)", fn);
-    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "%s: index = %lld, must be >= 0", fn, (long long)index);
-    for (int p = 0; p < dp->P; ++p) {
-        if (!dp->used[p]) continue;
-        turb_plan *pl = dp->planes[p];
-        pthread_mutex_lock(&pl->lock);
-        turb_status st = turb__plan_enqueue_field(pl, seed, index);
-        pthread_mutex_unlock(&pl->lock);
-        if (st != TURB_OK) return st;
-    }
-    cl_uint n = (cl_uint)((size_t)dp->H * dp->W), P = (cl_uint)dp->P;
-    size_t global = n;
-    return TURB_LAUNCH(dp->planes[0]->ctx->queue, dp->k_blend, 1, &global, TURB_ARG(n), TURB_ARG(P),
-                       TURB_ARG(dp->stride), TURB_ARG(dp->fields), TURB_ARG(dp->weights), TURB_ARG(dp->blend));
 }
 
 turb_status turb_depth_plan_field(turb_depth_plan *dp, uint64_t seed, int64_t index, float *out)
 {
     if (!dp) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_field: plan is NULL");
     if (!out) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_field: out is NULL");
-    pthread_mutex_lock(&dp->lock);
-    turb_status st = enqueue_blend(dp, "turb_depth_plan_field", seed, index);
-    if (st == TURB_OK) {
-        cl_int err = clEnqueueReadBuffer(dp->planes[0]->ctx->queue, dp->blend, CL_TRUE, 0,
-                                         (size_t)dp->H * dp->W * 2 * sizeof(float), out, 0, NULL, NULL);
-        if (err != CL_SUCCESS) st = turb__cl_fail(err, "turb_depth_plan_field: reading the field");
-    }
+    pthread_mutex_lock(&dp->lock); /* the planes share their noises */
+    turb_status st = turb_depth_blend_field(dp->blend, seed, index, out);
     pthread_mutex_unlock(&dp->lock);
-    return st;
-}
-
-/* As turb_plan_render's warp stage (render.c), with the blended field. Lock held. */
-static turb_status render_locked(turb_depth_plan *dp, uint64_t seed, int64_t index, int channels, const float *image,
-                                 turb_warp_method method, float *out)
-{
-    const char *fn = "turb_depth_plan_render";
-    if (!image || !out) return turb__fail(TURB_ERR_INVALID_ARG, "%s: image or out is NULL", fn);
-    if (channels < 1 || channels > 16)
-        return turb__fail(TURB_ERR_INVALID_ARG, "%s: channels = %d, must be in 1..16", fn, channels);
-    if (method != TURB_WARP_SCATTER && method != TURB_WARP_GATHER)
-        return turb__fail(TURB_ERR_INVALID_ARG, "%s: method = %d, must be TURB_WARP_SCATTER (0) or TURB_WARP_GATHER "
-                          "(1)", fn, (int)method);
-    if (!dp->weights)
-        return turb__fail(TURB_ERR_INVALID_ARG, "%s: no weights (call turb_depth_plan_set_weights first)", fn);
-    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "%s: index = %lld, must be >= 0", fn, (long long)index);
-    turb_context *ctx = dp->planes[0]->ctx;
-    turb_status st = turb__render_state_prepare(&dp->render, ctx, dp->H, dp->W, channels, image);
-    if (st != TURB_OK) return st;
-    size_t n = (size_t)dp->H * dp->W * channels;
-    cl_int err;
-    cl_mem frame = dp->render.dev_out[0];
-    int zero_copy = turb__zero_copy_ok(ctx, out);
-    if (zero_copy) {
-        /* rendered into `out` itself, as turb_plan_render does on CPU devices */
-        frame = turb__create_buffer(ctx->context, CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR, n * sizeof(float), out, &err);
-        if (err != CL_SUCCESS) return turb__cl_fail(err, "clCreateBuffer (depth: frame over the output)");
-    }
-    if ((st = enqueue_blend(dp, fn, seed, index)) == TURB_OK)
-        st = turb__warp_enqueue(dp->render.warp, dp->render.dev_image, dp->blend, method, frame);
-    if (st == TURB_OK && zero_copy) {
-        void *m = clEnqueueMapBuffer(ctx->queue, frame, CL_TRUE, CL_MAP_READ, 0, n * sizeof(float), 0, NULL, NULL, &err);
-        if (err == CL_SUCCESS) err = clEnqueueUnmapMemObject(ctx->queue, frame, m, 0, NULL, NULL);
-        if (err == CL_SUCCESS) err = clFinish(ctx->queue);
-        if (err != CL_SUCCESS) st = turb__cl_fail(err, "mapping the depth frame");
-    } else if (st == TURB_OK) {
-        err = clEnqueueReadBuffer(ctx->queue, frame, CL_TRUE, 0, n * sizeof(float), out, 0, NULL, NULL);
-        if (err != CL_SUCCESS) st = turb__cl_fail(err, "clEnqueueReadBuffer (depth frame)");
-    } else {
-        clFinish(ctx->queue);
-    }
-    if (zero_copy) clReleaseMemObject(frame);
     return st;
 }
 
@@ -516,7 +381,7 @@ turb_status turb_depth_plan_render(turb_depth_plan *dp, uint64_t seed, int64_t i
 {
     if (!dp) return turb__fail(TURB_ERR_INVALID_ARG, "turb_depth_plan_render: plan is NULL");
     pthread_mutex_lock(&dp->lock);
-    turb_status st = render_locked(dp, seed, index, channels, image, method, out);
+    turb_status st = turb_depth_blend_render(dp->blend, seed, index, channels, image, method, out);
     pthread_mutex_unlock(&dp->lock);
     return st;
 }
