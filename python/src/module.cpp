@@ -10,6 +10,7 @@
 #include <climits>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <condition_variable>
 #include <mutex>
 #include <cstdlib>
@@ -1072,6 +1073,92 @@ class DepthPlan {
     std::mutex m_;
 };
 
+// The blend of range planes' fields on the device for plans built apart (turb_depth_blend,
+// docs/depth.md "Frozen flow with depth"): the planes are Plan objects (kept alive here), each
+// leased for the length of a call, so a closed plane is refused and never freed mid-call.
+class DepthBlend {
+  public:
+    DepthBlend(py::list planes) : planes_ref_(planes)
+    {
+        for (py::handle h : planes) plans_.push_back(&h.cast<Plan &>());
+        std::vector<std::unique_ptr<Plan::Lease>> leases;
+        std::vector<turb_plan *> raw;
+        for (Plan *p : plans_) {
+            leases.emplace_back(new Plan::Lease(*p));
+            raw.push_back(leases.back()->plan);
+        }
+        if (!raw.empty()) {
+            turb_plan_info info;
+            check(turb_plan_info_get(raw[0], &info));
+            H_ = info.height, W_ = info.width;
+        }
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            st = turb_depth_blend_create((int)raw.size(), raw.data(), &b_);
+        }
+        check(st);
+        P_ = (int)raw.size();
+    }
+    ~DepthBlend() { turb_depth_blend_destroy(b_); }
+    DepthBlend(const DepthBlend &) = delete;
+    DepthBlend &operator=(const DepthBlend &) = delete;
+    template <class Call> void leased_call(Call call)
+    {
+        std::vector<std::unique_ptr<Plan::Lease>> leases;
+        for (Plan *p : plans_) leases.emplace_back(new Plan::Lease(*p)); // a closed plane raises here
+        turb_status st;
+        {
+            py::gil_scoped_release nogil;
+            std::lock_guard<std::mutex> g(m_);
+            st = b_ ? call() : TURB_ERR_INVALID_ARG;
+        }
+        if (!b_) throw turb_exception{(int)TURB_ERR_INVALID_ARG, "depth blend: closed (Simulator.close() was called)"};
+        check(st);
+    }
+    void close()
+    {
+        py::gil_scoped_release nogil;
+        std::lock_guard<std::mutex> g(m_);
+        turb_depth_blend_destroy(b_);
+        b_ = nullptr;
+    }
+    void set_weights(py::array_t<float, py::array::c_style | py::array::forcecast> w)
+    {
+        if (w.ndim() != 3 || w.shape(0) != P_ || w.shape(1) != H_ || w.shape(2) != W_)
+            throw py::value_error("weights must have shape (n_planes, height, width) of the depth blend");
+        const float *wp = w.data();
+        leased_call([&] { return turb_depth_blend_set_weights(b_, wp); });
+    }
+    py::array_t<float> field(uint64_t seed, int64_t index)
+    {
+        py::array_t<float> out({(py::ssize_t)H_, (py::ssize_t)W_, (py::ssize_t)2});
+        float *o = out.mutable_data();
+        leased_call([&] { return turb_depth_blend_field(b_, seed, index, o); });
+        return out;
+    }
+    py::array_t<float> render(uint64_t seed, int64_t index,
+                              py::array_t<float, py::array::c_style | py::array::forcecast> image, int method)
+    {
+        if (image.ndim() != 3 || image.shape(0) != H_ || image.shape(1) != W_)
+            throw py::value_error("image must have shape (height, width, channels) of the depth blend");
+        int c = (int)image.shape(2);
+        py::array_t<float> out = page_aligned(H_, W_, c);
+        const float *in = image.data();
+        float *o = out.mutable_data();
+        leased_call([&] { return turb_depth_blend_render(b_, seed, index, c, in, (turb_warp_method)method, o); });
+        return out;
+    }
+    int n_planes() const { return P_; }
+
+  private:
+    py::object planes_ref_;
+    std::vector<Plan *> plans_;
+    turb_depth_blend *b_ = nullptr;
+    int H_ = 0, W_ = 0, P_ = 0;
+    std::mutex m_;
+};
+
 PYBIND11_MODULE(_turb, m)
 {
     m.doc() = "Low-level binding of libturb (use the turb package instead).";
@@ -1192,6 +1279,13 @@ PYBIND11_MODULE(_turb, m)
         .def("coherence", &DepthPlan::coherence, py::arg("p"), py::arg("q"), py::arg("k"))
         .def("close", &DepthPlan::close)
         .def_property_readonly("n_planes", &DepthPlan::n_planes);
+    py::class_<DepthBlend>(m, "DepthBlend")
+        .def(py::init<py::list>(), py::arg("planes"))
+        .def("set_weights", &DepthBlend::set_weights, py::arg("weights"))
+        .def("field", &DepthBlend::field, py::arg("seed"), py::arg("index"))
+        .def("render", &DepthBlend::render, py::arg("seed"), py::arg("index"), py::arg("image"), py::arg("method"))
+        .def("close", &DepthBlend::close)
+        .def_property_readonly("n_planes", &DepthBlend::n_planes);
     py::class_<Plan>(m, "Plan")
         .def(py::init<Context &, const py::dict &, int, int, int, double, int, int, int, bool, bool, int, int,
                       py::object, double, int, double, size_t, py::object, py::object, double, double, int, double, int,

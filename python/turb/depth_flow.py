@@ -16,7 +16,8 @@ same for every plane. The planes' fields are then correlated as shared layers ma
 √(S_j,p S_j,q), coherent per layer) and they move together.
 
 The planes are blended per pixel with the depth scene's weights (linear in log R, rescaled
-to σ(R)), on the host.
+to σ(R)) on the device (``turb_depth_blend``: one pass per frame pair over the planes'
+synthesised grids, then the warp), as the joint planes are.
 """
 from __future__ import annotations
 

@@ -451,7 +451,7 @@ class DepthSimulator:
                                          min(max_planes, cap), slabs, joint, depth_weights)
             self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
             self.depth_interpolation_error, self.depth_tolerance_met = err, met
-        self._dplan = None
+        self._dplan = self._dblend = None
         if wind and len(self.planes):
             self._build_flow(params, shape, tolerance, seed, context, measure_error, profile, flow)
         elif joint and len(self.planes):
@@ -480,6 +480,10 @@ class DepthSimulator:
         if self._dplan is not None:
             # the blend runs on the device (turb_depth_plan_render): the weights go up once
             self._dplan.set_weights(self._W)
+        elif self._flow is not None:
+            # frozen flow with depth: the flow planes blend on the device too (turb_depth_blend_render)
+            self._dblend = _turb.DepthBlend([sim._live() for sim in self._flow.sims])
+            self._dblend.set_weights(self._W)
         self.depth_error, self.depth_error_at = float("nan"), {}
         if measure_error and P and not wind:
             self.depth_error, self.depth_error_at = self._rp.physics_error()
@@ -552,8 +556,9 @@ class DepthSimulator:
         from .simulator import _index, _seed
         index = _index(index)
         s = self._seed if seed is None else _seed(seed)
-        if self._dplan is not None:
-            return self._dplan.field(s, index)
+        blend = self._dplan if self._dplan is not None else self._dblend
+        if blend is not None:
+            return blend.field(s, index)
         out = np.zeros(self.shape + (2,), np.float32)
         for p in self._used:
             out += self._W[p][..., None] * self._plane_field(p, s, index)
@@ -579,7 +584,8 @@ class DepthSimulator:
     def render(self, image, index, method="scatter", seed=None, stages=None):
         """Frame ``index`` of ``image`` warped by :meth:`field` (Eq. 40); as :meth:`turb.Simulator.render`.
 
-        With ``"joint"`` the blend and the warp run on the device (``turb_depth_plan_render``).
+        With ``"joint"`` and with wind the blend and the warp run on the device
+        (``turb_depth_plan_render``, ``turb_depth_blend_render``).
         """
         from .simulator import _choice, WARP_METHODS
         warp = _choice("method", method, WARP_METHODS)
@@ -588,10 +594,11 @@ class DepthSimulator:
                              "depth are not built)")
         f, restore = prepare_image(image, self.shape)
         code = _WARP_METHODS[list(WARP_METHODS)[warp]]
-        if self._dplan is not None:
+        blend = self._dplan if self._dplan is not None else self._dblend
+        if blend is not None:
             from .simulator import _index, _seed
             s = self._seed if seed is None else _seed(seed)
-            return restore(self._dplan.render(s, _index(index), f, code))
+            return restore(blend.render(s, _index(index), f, code))
         field = self.field(index, seed)
         return restore(_turb.warp(self.context._ctx, f, field, code))
 
@@ -752,6 +759,8 @@ def depth_simulator_class():
 
         def close(self):
             """Release the range planes (safe more than once)."""
+            if getattr(self, "_dblend", None) is not None:  # before the flow planes it reads
+                self._dblend.close()
             sims, self._plane_sims = getattr(self, "_plane_sims", []), []
             for s in sims:
                 s.close()

@@ -210,9 +210,10 @@ void turb__fft_dct_destroy(turb__fft_dct *d)
 
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf) { return f->be->enqueue_backward(f->state, f->ctx, buf); }
 
-void turb__fft_set_columns(turb__fft *f, int ncols)
+turb_status turb__fft_enqueue_backward_cols(turb__fft *f, cl_mem buf, int ncols)
 {
-    if (f && f->be->set_columns) f->be->set_columns(f->state, ncols);
+    if (ncols <= 0 || !f->be->enqueue_backward_cols) return f->be->enqueue_backward(f->state, f->ctx, buf);
+    return f->be->enqueue_backward_cols(f->state, f->ctx, buf, ncols);
 }
 
 void turb__fft_destroy(turb__fft *f)

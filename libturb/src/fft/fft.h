@@ -48,10 +48,10 @@ typedef struct turb__fft_backend {
     turb_status (*create_many)(turb_context *ctx, int ny, int nx, int batch, void **state);
     turb_status (*enqueue_many)(void *state, turb_context *ctx, cl_mem buf, turb__fft_direction dir);
     void (*destroy_many)(void *state);
-    /* Optional (NULL: every column is transformed): only columns [0, ncols) of
-     * create's transform are read afterwards, so the backend may leave the others
-     * half transformed; the kept columns' values do not change. */
-    void (*set_columns)(void *state, int ncols);
+    /* Optional (NULL: enqueue_backward): the transform of which only columns
+     * [0, ncols) are read afterwards; those columns' values are enqueue_backward's
+     * bit for bit, the others may be left half transformed. */
+    turb_status (*enqueue_backward_cols)(void *state, turb_context *ctx, cl_mem buf, int ncols);
 } turb__fft_backend;
 
 extern const turb__fft_backend turb__fft_backend_clfft;
@@ -63,10 +63,11 @@ typedef struct turb__fft turb__fft;
 turb_status turb__fft_create(turb_context *ctx, int ny, int nx, turb__fft **out);
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf);
 void turb__fft_destroy(turb__fft *f);
-/* Only columns [0, ncols) of f's result are read from now on (the crop of a
- * frame): the FFTW backend skips the other columns' transforms, the values of
- * the kept ones unchanged bit for bit; other backends transform everything. */
-void turb__fft_set_columns(turb__fft *f, int ncols);
+/* The transform of which only columns [0, ncols) are read afterwards (a crop;
+ * ncols <= 0: all): the FFTW backend skips the other columns' transforms, the
+ * kept ones bit for bit those of turb__fft_enqueue_backward; other backends
+ * transform everything. */
+turb_status turb__fft_enqueue_backward_cols(turb__fft *f, cl_mem buf, int ncols);
 
 /* A batched plan (create_many above): `batch` consecutive ny x nx grids of interleaved complex
  * floats, in place, unnormalised, TURB_FFT_FORWARD (e^-i) or TURB_FFT_BACKWARD (e^+i). The bits

@@ -81,7 +81,6 @@ enum { COL_BLOCK = 8, MAX_THREADS = 64, MAX_ROW_PLANS = 8 };
 
 typedef struct {
     int ny, nx, nthreads;
-    int ncols;                        /* columns read afterwards (set_columns; nx by default) */
     int n_row;                        /* distinct row alignments planned */
     int row_align[MAX_ROW_PLANS];     /* fftwf_alignment_of of the row start */
     fftwf_plan row[MAX_ROW_PLANS];    /* one row, in place */
@@ -158,7 +157,7 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
         fftwf_free(a);
         return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (FFTW plan %dx%d)", ny, nx);
     }
-    s->ny = ny, s->nx = nx, s->nthreads = nt, s->ncols = nx;
+    s->ny = ny, s->nx = nx, s->nthreads = nt;
     int ok = 1, rest = nx % COL_BLOCK;
     planner_enter(&s->guard);
     /* PoCL aligns buffers to 128 bytes; row y starts y*nx complex floats later */
@@ -188,8 +187,9 @@ static turb_status create(turb_context *ctx, int ny, int nx, void **state)
 typedef struct {
     fftw_state *s;
     fftwf_complex *data;
-    int part; /* this worker's share: rows, then column blocks */
-    int pass; /* 0 rows, 1 columns */
+    int part;  /* this worker's share: rows, then column blocks */
+    int pass;  /* 0 rows, 1 columns */
+    int ncols; /* columns [0, ncols) are transformed (enqueue_backward_cols) */
 } work;
 
 static fftwf_plan row_plan(fftw_state *s, fftwf_complex *row)
@@ -217,9 +217,7 @@ static void *run_part(void *arg)
         }
         return NULL;
     }
-    /* the blocks holding columns [0, ncols): each as in the full transform, through
-     * the same plan, so the columns kept are bit for bit those of the full one */
-    int nblocks = (s->ncols + COL_BLOCK - 1) / COL_BLOCK;
+    int nblocks = (w->ncols + COL_BLOCK - 1) / COL_BLOCK;
     fftwf_complex *sc = s->scratch + (size_t)w->part * COL_BLOCK * ny;
     for (int b = (int)((long)nblocks * w->part / T); b < (int)((long)nblocks * (w->part + 1) / T); ++b) {
         int x0 = b * COL_BLOCK, bw = nx - x0 < COL_BLOCK ? nx - x0 : COL_BLOCK;
@@ -238,13 +236,13 @@ static void *run_part(void *arg)
 
 /* The transform on host storage p (the buffer's own memory): each pass split
  * over nthreads (the calling thread takes part 0). */
-static void execute(fftw_state *s, void *p)
+static void execute(fftw_state *s, void *p, int ncols)
 {
     work w[MAX_THREADS];
     pthread_t th[MAX_THREADS];
     int started[MAX_THREADS];
     for (int pass = 0; pass < 2; ++pass) {
-        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, p, i, pass};
+        for (int i = 0; i < s->nthreads; ++i) w[i] = (work){s, p, i, pass, ncols};
         for (int i = 1; i < s->nthreads; ++i) started[i] = pthread_create(&th[i], NULL, run_part, &w[i]) == 0;
         run_part(&w[0]);
         for (int i = 1; i < s->nthreads; ++i) {
@@ -258,28 +256,34 @@ typedef struct {
     fftw_state *s;
     void *data;    /* the cl_mem, replaced by the host address before the call */
     size_t offset; /* bytes: a sub-buffer's origin in that memory object */
+    int ncols;
 } native_args;
 
 static void CL_CALLBACK native_fft(void *args)
 {
     native_args *a = args;
-    execute(a->s, (char *)a->data + a->offset);
+    execute(a->s, (char *)a->data + a->offset, a->ncols);
 }
 
-static turb_status enqueue_map(fftw_state *s, turb_context *ctx, cl_mem buf)
+static turb_status enqueue_map(fftw_state *s, turb_context *ctx, cl_mem buf, int ncols)
 {
     size_t bytes = sizeof(fftwf_complex) * (size_t)s->ny * s->nx;
     cl_int err;
     void *p = clEnqueueMapBuffer(ctx->queue, buf, CL_TRUE, CL_MAP_READ | CL_MAP_WRITE, 0, bytes, 0, NULL, NULL, &err);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (FFTW transform)");
-    execute(s, p);
+    execute(s, p, ncols);
     err = clEnqueueUnmapMemObject(ctx->queue, buf, p, 0, NULL, NULL);
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW transform)");
 }
 
-static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+/* ncols: only the column blocks holding columns [0, ncols) get their column
+ * transforms, each as in the full transform through the same plan, so those
+ * columns are bit for bit the full transform's (the others are left with their
+ * row transforms only). */
+static turb_status enqueue_backward_cols(void *state, turb_context *ctx, cl_mem buf, int ncols)
 {
     fftw_state *s = state;
+    ncols = ncols < 1 || ncols > s->nx ? s->nx : ncols;
     if (s->native) {
         /* A sub-buffer (the range planes' grids, plan/depth_plan.c) goes in as its parent
          * and origin: PoCL 3.1 hands a native kernel the parent's address for a sub-buffer
@@ -291,7 +295,7 @@ static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
             mem = parent;
         else
             origin = 0;
-        native_args a = {s, (void *)mem, origin};
+        native_args a = {s, (void *)mem, origin, ncols};
         const void *loc[1] = {&a.data};
         cl_int err = clEnqueueNativeKernel(ctx->queue, native_fft, &a, sizeof a, 1, &mem, loc, 0, NULL, NULL);
         if (err == CL_SUCCESS) return TURB_OK;
@@ -299,7 +303,12 @@ static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
                 turb__cl_error_name(err), s->ny, s->nx);
         s->native = 0;
     }
-    return enqueue_map(s, ctx, buf);
+    return enqueue_map(s, ctx, buf, ncols);
+}
+
+static turb_status enqueue_backward(void *state, turb_context *ctx, cl_mem buf)
+{
+    return enqueue_backward_cols(state, ctx, buf, 0);
 }
 
 /* Plan-time transforms of host doubles, in place: FFTW_ESTIMATE plans on the
@@ -467,12 +476,6 @@ static turb_status fftw_enqueue_many(void *state, turb_context *ctx, cl_mem buf,
     return err == CL_SUCCESS ? TURB_OK : turb__cl_fail(err, "clEnqueueUnmapMemObject (FFTW batched transform)");
 }
 
-static void set_columns(void *state, int ncols)
-{
-    fftw_state *s = state;
-    s->ncols = ncols < 1 ? 1 : ncols > s->nx ? s->nx : ncols;
-}
-
 /* "native" or "map": how create() would run a frame transform on ctx. */
 const char *turb__fftw_mode(turb_context *ctx) { return native_supported(ctx) ? "native" : "map"; }
 
@@ -486,5 +489,5 @@ const turb__fft_backend turb__fft_backend_fftw = {
     .create_many = fftw_create_many,
     .enqueue_many = fftw_enqueue_many,
     .destroy_many = fftw_destroy_many,
-    .set_columns = set_columns,
+    .enqueue_backward_cols = enqueue_backward_cols,
 };

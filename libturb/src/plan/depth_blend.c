@@ -130,8 +130,8 @@ turb_status turb_depth_blend_create(int n_planes, turb_plan *const *planes, turb
         goto fail;
     }
     b->lock_ok = 1;
-    /* the blend reads columns [0, W) of each plane's pixel grid only */
-    for (int p = 0; p < n_planes; ++p) turb__fft_set_columns(ts_of(planes[p])->fft_hi, b->W);
+    /* the blend and the planes' crops read columns [0, W) of their pixel grids only */
+    for (int p = 0; p < n_planes; ++p) ((turb__two_scale *)planes[p]->method)->hi_columns = b->W;
     *out = b;
     return TURB_OK;
 fail:

@@ -47,6 +47,7 @@ typedef struct {
     turb__fft *fft_hi, *fft_lo;
     turb__flow *flow; /* frozen flow (opts.wind), NULL for independent frames */
     struct turb__depth_joint *joint; /* range planes drawn jointly (depth_joint.h), NULL: own noise */
+    int hi_columns; /* > 0: only columns [0, hi_columns) of the pixel grid are read (a depth blend) */
 } turb__two_scale;
 
 

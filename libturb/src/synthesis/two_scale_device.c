@@ -146,8 +146,10 @@ static turb_status synthesise(turb__two_scale *ts, uint64_t seed, int64_t pair, 
                                  TURB_ARG(ts->lfilt), TURB_ARG(ts->lx), TURB_ARG(ts->ly), TURB_ARG(first_lo))))
         return st;
     turb__profile_stage(prof, TURB_STAGE_FILTER);
-    if ((st = turb__fft_enqueue_backward(ts->fft_hi, ts->ex)) || (st = turb__fft_enqueue_backward(ts->fft_lo, ts->lx)) ||
-        (st = turb__fft_enqueue_backward(ts->fft_hi, ts->ey)) || (st = turb__fft_enqueue_backward(ts->fft_lo, ts->ly)))
+    if ((st = turb__fft_enqueue_backward_cols(ts->fft_hi, ts->ex, ts->hi_columns)) ||
+        (st = turb__fft_enqueue_backward(ts->fft_lo, ts->lx)) ||
+        (st = turb__fft_enqueue_backward_cols(ts->fft_hi, ts->ey, ts->hi_columns)) ||
+        (st = turb__fft_enqueue_backward(ts->fft_lo, ts->ly)))
         return st;
     turb__profile_stage(prof, TURB_STAGE_FFT);
     cl_uint first = (cl_uint)(n_hi + n_lo), nw = (cl_uint)(ts->side * ts->side);
