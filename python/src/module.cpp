@@ -1080,7 +1080,12 @@ class DepthBlend {
   public:
     DepthBlend(py::list planes) : planes_ref_(planes)
     {
-        for (py::handle h : planes) plans_.push_back(&h.cast<Plan &>());
+        for (size_t i = 0; i < planes.size(); ++i) {
+            if (!py::isinstance<Plan>(planes[i]))
+                throw py::type_error("planes[" + std::to_string(i) + "] must be a _turb.Plan (a Simulator's plan), got " +
+                                     std::string(py::str(py::type::of(planes[i]).attr("__name__"))));
+            plans_.push_back(&planes[i].cast<Plan &>());
+        }
         std::vector<std::unique_ptr<Plan::Lease>> leases;
         std::vector<turb_plan *> raw;
         for (Plan *p : plans_) {

@@ -132,3 +132,135 @@ def test_bad_calls(p, ctx):
                  lambda: dp.set_weights(np.ones((2, 16, 16), np.float32))):
         with pytest.raises(turb.InvalidArgumentError, match="closed"):
             call()
+
+
+# ------------------------------------------------------------ plans built apart (turb_depth_blend)
+def flat_plans(p, ctx, ranges, **kw):
+    """Flat spherical two-scale plans of the scene moved to each range (one grid design at this
+    size), of one seed."""
+    kw.setdefault("seed", 3)
+    return [turb.Simulator(p.replace(distance=R), SHAPE, context=ctx, geometry="spherical", blur="none",
+                           measure_error=False, **kw) for R in ranges]
+
+
+def test_blend_of_plans_built_apart_equals_the_host_blend(p, ctx):
+    """turb_depth_blend over six flat plans (two launches of four argument sets), planes with
+    no weight and weights of both signs: the host blend of the plans' own fields
+    (turb_plan_field, the crop kernel, then numpy's float32 sum in plane order) bit for bit,
+    frame by frame, for both frames of a pair, another seed and frames out of order."""
+    L = p.distance
+    sims = flat_plans(p, ctx, [0.9 * L, 0.92 * L, 0.94 * L, 0.96 * L, 0.98 * L, L])
+    infos = {tuple(s.info[k] for k in ("grid_height", "grid_width", "coarse_grid", "coarse_spacing")) for s in sims}
+    assert len(infos) == 1
+    b = _turb.DepthBlend([s._live() for s in sims])
+    assert b.n_planes == 6
+    rng = np.random.default_rng(4)
+    W = rng.normal(size=(6,) + SHAPE).astype(np.float32)
+    W[1] = 0.0  # a plane no pixel uses (never synthesised)
+    W[4, :, :20] = 0.0  # a plane some pixels skip
+    b.set_weights(W)
+    img = rng.random(SHAPE + (2,)).astype(np.float32)
+    for seed, t in ((3, 0), (3, 1), (3, 5), (8, 4), (3, 0)):
+        fields = np.stack([s._live().field(seed, t) for s in sims])
+        ref = host_blend(W, fields)
+        np.testing.assert_array_equal(b.field(seed, t), ref)
+        np.testing.assert_array_equal(b.render(seed, t, img, 0), turb.warp(img, ref, method="scatter", context=ctx))
+        np.testing.assert_array_equal(b.render(seed, t, img, 1), turb.warp(img, ref, method="gather", context=ctx))
+    # a weight on one plane only gives that plane's flat field, whatever was blended before
+    W[:] = 0
+    W[5] = 1.0
+    b.set_weights(W)
+    np.testing.assert_array_equal(b.field(3, 5), sims[5].field(5))
+    # no weight anywhere: a zero field
+    b.set_weights(np.zeros((6,) + SHAPE, np.float32))
+    assert not np.any(b.field(3, 2))
+    b.close()
+    for s in sims:
+        s.close()
+
+
+def test_wind_with_depth_blends_on_the_device(ctx):
+    """Frozen flow with depth renders through the device blend: its field and frames equal the
+    host blend of its planes' own flow fields and the host warp of it, bit for bit."""
+    p = turb.preset("fig10")
+    L = p.distance
+    d = bands(p)
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=5, blur="none",
+                         wind=(0.3, 0.1), frame_rate=30.0)
+    assert sim._dblend is not None and sim._dplan is None
+    img = np.random.default_rng(1).random(SHAPE + (3,)).astype(np.float32)
+    for t in (0, 1, 7, 2):
+        ref = host_blend(sim._W, sim.plane_fields(t))
+        np.testing.assert_array_equal(sim.field(t), ref)
+        np.testing.assert_array_equal(sim.render(img, t), turb.warp(img, ref, method="scatter", context=ctx))
+        np.testing.assert_array_equal(sim.render(img, t, method="gather"), turb.warp(img, ref, method="gather",
+                                                                                     context=ctx))
+    np.testing.assert_array_equal(sim.field(3, seed=9), host_blend(sim._W, sim.plane_fields(3, seed=9)))
+    sim.close()
+    with pytest.raises(turb.InvalidArgumentError, match="closed"):
+        sim.render(img, 0)
+
+
+def test_blend_bad_input(p, ctx):
+    """Plans that cannot blend are named before any device work; bad weights leave nothing
+    half set; a closed plane is refused, never read."""
+    L = p.distance
+    a, c = flat_plans(p, ctx, [0.5 * L, L])
+    with pytest.raises(turb.InvalidArgumentError, match="n_planes"):
+        _turb.DepthBlend([])
+    with pytest.raises(turb.InvalidArgumentError, match=r"planes\[1\] is planes\[0\]"):
+        _turb.DepthBlend([a._live(), a._live()])
+    with pytest.raises(TypeError, match=r"planes\[1\] must be a _turb.Plan"):
+        _turb.DepthBlend([a._live(), "plane"])
+    other = turb.Simulator(p, (SHAPE[0], SHAPE[1] + 8), context=ctx, geometry="spherical", blur="none",
+                           measure_error=False)
+    with pytest.raises(turb.InvalidArgumentError, match=r"planes\[1\] is 40 x 64"):
+        _turb.DepthBlend([a._live(), other._live()])
+    paper = turb.Simulator(p, SHAPE, context=ctx, method="paper", geometry="paper", blur="none", measure_error=False)
+    with pytest.raises(turb.InvalidArgumentError, match=r"planes\[1\] is not a two-scale plan"):
+        _turb.DepthBlend([a._live(), paper._live()])
+    coarse = turb.Simulator(p, SHAPE, context=ctx, geometry="spherical", blur="none", measure_error=False,
+                            tolerance=0.3)
+    assert coarse.info["grid_width"] != a.info["grid_width"]  # 100 against 120 px at this size
+    with pytest.raises(turb.InvalidArgumentError, match=r"planes\[1\] has another grid design"):
+        _turb.DepthBlend([a._live(), coarse._live()])
+    exposed = turb.Simulator(p, SHAPE, context=ctx, geometry="spherical", blur="none", measure_error=False,
+                             wind=(0.3, 0.0), frame_rate=30.0, exposure=0.01)
+    with pytest.raises(turb.InvalidArgumentError, match=r"planes\[1\] has an exposure"):
+        _turb.DepthBlend([a._live(), exposed._live()])
+    b = _turb.DepthBlend([a._live(), c._live()])
+    img = np.zeros(SHAPE + (1,), np.float32)
+    with pytest.raises(turb.InvalidArgumentError, match="set_weights"):
+        b.field(0, 0)
+    with pytest.raises(turb.InvalidArgumentError, match="set_weights"):
+        b.render(0, 0, img, 0)
+    with pytest.raises(ValueError, match="shape"):
+        b.set_weights(np.ones((3,) + SHAPE, np.float32))
+    W = np.ones((2,) + SHAPE, np.float32)
+    W[0, 1, 2] = np.nan
+    with pytest.raises(turb.InvalidArgumentError, match=r"weights\[0\]\[58\]"):
+        b.set_weights(W)
+    with pytest.raises(turb.InvalidArgumentError, match="set_weights"):  # nothing half set
+        b.field(0, 0)
+    b.set_weights(np.full((2,) + SHAPE, 0.5, np.float32))
+    assert np.all(np.isfinite(b.field(0, 0)))
+    with pytest.raises(turb.InvalidArgumentError, match="index"):
+        b.field(0, -1)
+    with pytest.raises(turb.InvalidArgumentError, match="method"):
+        b.render(0, 0, img, 5)
+    with pytest.raises(turb.InvalidArgumentError, match="channels"):
+        b.render(0, 0, np.zeros(SHAPE + (17,), np.float32), 0)
+    with pytest.raises(ValueError, match="shape"):
+        b.render(0, 0, np.zeros((SHAPE[0], 8, 1), np.float32), 0)
+    cp = c._live()
+    c.close()  # a plane closed before the blend
+    with pytest.raises(turb.InvalidArgumentError, match="closed"):
+        b.field(0, 0)
+    with pytest.raises(turb.InvalidArgumentError, match="closed"):
+        _turb.DepthBlend([a._live(), cp])
+    b.close()
+    with pytest.raises(turb.InvalidArgumentError, match="closed"):
+        b.set_weights(np.ones((2,) + SHAPE, np.float32))
+    b.close()  # twice is fine
+    for s in (a, other, paper, coarse, exposed):
+        s.close()
