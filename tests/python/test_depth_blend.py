@@ -1,5 +1,6 @@
 """The per-pixel blend of the range planes on the device (turb_depth_plan_set_weights,
-_field, _render; docs/depth.md, "Rendering" and "Cost").
+_field, _render, and turb_depth_blend_* for plans built apart, frozen flow with depth
+among them; docs/depth.md, "Rendering", "Cost" and "Frozen flow with depth").
 
 References: the host blend sum_p W_p alpha_p of the planes' own fields
 (turb_depth_plan_fields, the previous render path) with the weights of
