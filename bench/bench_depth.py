@@ -10,7 +10,11 @@ bench/bench_depth_blur.py measures). Both render RGB (host image in,
 host frame out, scatter warp) after two warm-up frames; times are medians of --repeat
 (frames 2p and 2p + 1 share one synthesis, in both), the depth frames rendered in turn
 with flat frames so that both see the same load (the machine may be shared), and the
-ratio is the median of the per-round ratios. "joint" renders on the device (the
+ratio is the median of the per-round ratios, and also the ratio of the total times over whole
+frame pairs. The pair ratio is the one to read for "joint" and wind: a depth frame pair's work
+(the planes' syntheses and the blend of both frames) all falls on frame 2m, frame 2m + 1 is
+its warp alone, so a median per frame follows whichever kind of frame is in the majority
+(--repeat is rounded up to an even count). "joint" renders on the device (the
 planes' fields, one blend pass, the warp) with the weights of --weights ("blup", the default,
 or "linear"; docs/depth.md "Weights in range"); "shared" and "slabs" blend on the host.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
@@ -19,7 +23,7 @@ device this holds the device buffers; and the planes' device-memory estimate plu
 depth buffers) and the ratio. Asserts nothing.
 
 Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs]
-       [--weights blup,linear] [--repeat 7] [--no-physics]
+       [--weights blup,linear] [--repeat 8] [--no-physics]
 """
 
 import argparse
@@ -87,9 +91,11 @@ def depth_mib(sim, n):
     if sim.depth_noise == "joint":
         P, i = len(sim.planes), sim._plane_sims[0].info
         cells = i["grid_height"] * i["grid_width"] + i["coarse_grid"] ** 2
-        # the planes' fields, the blended field, the per-pixel weights and the per-cell mixing
-        # weights (the planes' filters and spectra are their plans' own, moved into shared buffers)
-        extra = 4 * (P * n * n * 2 + n * n * 2 + P * n * n + P * (P + 1) // 2 * cells)
+        # the blend's two fields (frames 2m, 2m + 1) and the planes' spline rows (ncy x W float4,
+        # ncy = n / coarse spacing + 3), the per-pixel weights and the per-cell mixing weights
+        # (the planes' filters, spectra and fields are their plans' own)
+        ncy = n // i["coarse_spacing"] + 3
+        extra = 4 * (2 * n * n * 2 + P * ncy * n * 4 + P * n * n + P * (P + 1) // 2 * cells)
     return (planes + extra) / 2**20
 
 
@@ -97,11 +103,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
-    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=8)
     ap.add_argument("--noise", default="joint", help="comma list of depth_noise modes (joint, shared, slabs)")
     ap.add_argument("--weights", default="blup", help="comma list of depth_weights for joint (blup, linear)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
+    a.repeat += a.repeat % 2  # whole frame pairs
     ctx = turb.Context()
     p = turb.preset("fig10")
     n = a.size
