@@ -210,6 +210,12 @@ void turb__fft_dct_destroy(turb__fft_dct *d)
 
 turb_status turb__fft_enqueue_backward(turb__fft *f, cl_mem buf) { return f->be->enqueue_backward(f->state, f->ctx, buf); }
 
+turb_status turb__fft_enqueue_backward_cols(turb__fft *f, cl_mem buf, int ncols)
+{
+    if (ncols <= 0 || !f->be->enqueue_backward_cols) return f->be->enqueue_backward(f->state, f->ctx, buf);
+    return f->be->enqueue_backward_cols(f->state, f->ctx, buf, ncols);
+}
+
 void turb__fft_destroy(turb__fft *f)
 {
     if (!f) return;
