@@ -49,18 +49,13 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
     float8 x[TURB_DEPTH_PLANES][4];
     /* stream 0 as the flat plan (plane 0 is the flat field of seed), the others with the
      * polynomial Box-Muller */
-    turb_gauss4x8_fast(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
+    turb_gauss4x8(seed, pair, first_block + c0, &x[0][0], &x[0][1], &x[0][2], &x[0][3]);
 #pragma unroll
     for (uint q = 1; q < TURB_DEPTH_PLANES; ++q)
         turb_gauss4x8_poly(seed + (ulong)q * TURB_DEPTH_GOLDEN, pair, first_block + c0, &x[q][0], &x[q][1],
                            &x[q][2], &x[q][3]);
     if (c0 + 8 <= n_cells) {
-        /* A whole group: the eight cells' filters and spectra as 8-float vectors (wider
-         * ones change the CPU's calling convention and draw compiler warnings), the
-         * loops unrolled: with the built-in normals 0.62 of the pass with the cell loop
-         * for every group (1024^2, 6 planes, PoCL CPU; bench/profile_depth_noise.py,
-         * docs/depth.md "Cost"). Each element's arithmetic is the cell loop's (the same
-         * products and sums), so the bits are too (tests/c/internal/test_depth_pass.c). */
+        /* a whole group: noise.cl's turb_filter_cells8, the loops unrolled */
 #pragma unroll
         for (uint p = 0; p < TURB_DEPTH_PLANES; ++p) {
             float8 y0 = (float8)(0.0f), y1 = y0, y2 = y0, y3 = y0;
@@ -70,23 +65,9 @@ __kernel void depth_joint_filter_all(ulong seed, ulong pair, uint n_cells, ulong
                 float8 m = vload8(0, wp + (size_t)q * w_stride);
                 y0 += m * x[q][0], y1 += m * x[q][1], y2 += m * x[q][2], y3 += m * x[q][3];
             }
-            __global const float *f = (__global const float *)(filt + (size_t)p * filt_stride + c0);
-            float8 f0 = vload8(0, f), f1 = vload8(1, f), f2 = vload8(2, f), f3 = vload8(3, f);
-            float8 lo = shuffle2(f0, f1, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* Fxx, Fxy of cells 0..3 */
-            float8 hi = shuffle2(f2, f3, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* and of cells 4..7 */
-            float8 fxx = shuffle2(lo, hi, (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
-            float8 fxy = shuffle2(lo, hi, (uint8)(4, 5, 6, 7, 12, 13, 14, 15));
-            float8 fyy = shuffle2(shuffle2(f0, f1, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)),
-                                  shuffle2(f2, f3, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)), (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
-            /* z1 = (y0, y1), z2 = (y2, y3) per cell: real and imaginary parts */
-            float8 exr = fxx * y0 + fxy * y2, exi = fxx * y1 + fxy * y3;
-            float8 eyr = fxy * y0 + fyy * y2, eyi = fxy * y1 + fyy * y3;
-            /* (re, im) interleaved, cells 0..3 then 4..7 */
-            const uint8 m0 = (uint8)(0, 8, 1, 9, 2, 10, 3, 11), m1 = (uint8)(4, 12, 5, 13, 6, 14, 7, 15);
-            __global float *px = (__global float *)(out + (size_t)(2 * p) * out_stride + c0);
-            __global float *py = (__global float *)(out + (size_t)(2 * p + 1) * out_stride + c0);
-            vstore8(shuffle2(exr, exi, m0), 0, px), vstore8(shuffle2(exr, exi, m1), 1, px);
-            vstore8(shuffle2(eyr, eyi, m0), 0, py), vstore8(shuffle2(eyr, eyi, m1), 1, py);
+            turb_filter_cells8((__global const float *)(filt + (size_t)p * filt_stride + c0), y0, y1, y2, y3,
+                               (__global float *)(out + (size_t)(2 * p) * out_stride + c0),
+                               (__global float *)(out + (size_t)(2 * p + 1) * out_stride + c0));
         }
         return;
     }

@@ -59,18 +59,53 @@ inline float turb_u24(uint w) { return (float)(w >> 8) * 0x1p-24f + 0x1p-25f; }
 
 inline float8 turb_u24x8(uint8 w) { return convert_float8(w >> 8) * 0x1p-24f + 0x1p-25f; }
 
-inline void turb_gauss4x8(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2, float8 *x3)
+/* One Philox round on eight counters as TURB_PHILOX_ROUND8 (the same words), its
+ * products from 32 x 32 -> 64-bit multiplies of the even and the odd lanes: each
+ * gives the high and the low word at once (AVX2's vpmuludq), where mul_hi of uint8
+ * and the low multiply take two sets. Measured 2x faster on PoCL's CPU device
+ * (bench/profile_depth_noise.py); GPUs have mul_hi natively, so every program built
+ * for a CPU device gets -DTURB_PHILOX_EVEN_ODD=1 (core/context.c). */
+#define TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)                                              \
+    {                                                                                                    \
+        ulong4 a0 = as_ulong4(c0), a2 = as_ulong4(c2);                                                   \
+        ulong4 e0 = (a0 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M0), o0 = (a0 >> 32) * (ulong4)(TURB_PHILOX_M0); \
+        ulong4 e1 = (a2 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M1), o1 = (a2 >> 32) * (ulong4)(TURB_PHILOX_M1); \
+        uint8 hi0 = as_uint8((e0 >> 32) | (o0 & 0xffffffff00000000UL)), lo0 = as_uint8((e0 & 0xffffffffUL) | (o0 << 32)); \
+        uint8 hi1 = as_uint8((e1 >> 32) | (o1 & 0xffffffff00000000UL)), lo1 = as_uint8((e1 & 0xffffffffUL) | (o1 << 32)); \
+        c0 = hi1 ^ c1 ^ (uint8)(k0);                                                                     \
+        c1 = lo1;                                                                                        \
+        c2 = hi0 ^ c3 ^ (uint8)(k1);                                                                     \
+        c3 = lo0;                                                                                        \
+    }
+
+#ifndef TURB_PHILOX_EVEN_ODD
+#define TURB_PHILOX_EVEN_ODD 0
+#endif
+
+/* The Philox words of blocks block0 .. block0 + 7 of (seed, stream), lane l block
+ * block0 + l: those turb_gauss4x8 transforms. */
+inline void turb_philox8(ulong seed, ulong stream, ulong block0, uint8 *w0, uint8 *w1, uint8 *w2, uint8 *w3)
 {
     uint lo = (uint)block0;
     uint8 c0 = (uint8)(lo) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
-    /* carry into the high word where the low word wrapped (true is -1) */
     uint8 c1 = (uint8)((uint)(block0 >> 32)) - as_uint8(c0 < (uint8)(lo));
     uint8 c2 = (uint8)((uint)stream), c3 = (uint8)((uint)(stream >> 32));
     uint k0 = (uint)seed, k1 = (uint)(seed >> 32);
     for (int r = 0; r < 10; ++r) {
         if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
+#if TURB_PHILOX_EVEN_ODD
+        TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)
+#else
         TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
+#endif
     }
+    *w0 = c0, *w1 = c1, *w2 = c2, *w3 = c3;
+}
+
+inline void turb_gauss4x8(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2, float8 *x3)
+{
+    uint8 c0, c1, c2, c3;
+    turb_philox8(seed, stream, block0, &c0, &c1, &c2, &c3);
     float8 r1 = sqrt(-2.0f * log(turb_u24x8(c0))), a1 = 2.0f * turb_u24x8(c1);
     float8 r2 = sqrt(-2.0f * log(turb_u24x8(c2))), a2 = 2.0f * turb_u24x8(c3);
     *x0 = r1 * cospi(a1);
@@ -90,6 +125,33 @@ inline float4 turb_gauss4(ulong seed, ulong stream, ulong block)
     vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
     uint l = (uint)(block & 7);
     return (float4)(a[l], b[l], c[l], d[l]);
+}
+
+/* The filtered spectra of eight whole cells c0 .. c0 + 7 at once (kernels/synth.cl
+ * synth_apply_filter, kernels/depth.cl): ex = Fxx z1 + Fxy z2, ey = Fxy z1 + Fyy z2 with
+ * z1 = (y0, y1), z2 = (y2, y3) (real, imaginary) per cell and the filter (Fxx, Fxy,
+ * Fyy, -) of each cell at f; written as (re, im) pairs at ex, ey. The filters are read
+ * and the spectra stored as 8-float vectors (wider ones change the CPU's calling
+ * convention and draw compiler warnings): 0.62 of the cell-by-cell loop's time in the
+ * depth pass (PoCL CPU; bench/profile_depth_noise.py). Each element's arithmetic is the
+ * cell loop's, the same products and sums, so the bits are too
+ * (tests/c/internal/test_depth_pass.c). */
+inline void turb_filter_cells8(__global const float *f, float8 y0, float8 y1, float8 y2, float8 y3,
+                               __global float *ex, __global float *ey)
+{
+    float8 f0 = vload8(0, f), f1 = vload8(1, f), f2 = vload8(2, f), f3 = vload8(3, f);
+    float8 lo = shuffle2(f0, f1, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* Fxx, Fxy of cells 0..3 */
+    float8 hi = shuffle2(f2, f3, (uint8)(0, 4, 8, 12, 1, 5, 9, 13)); /* and of cells 4..7 */
+    float8 fxx = shuffle2(lo, hi, (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+    float8 fxy = shuffle2(lo, hi, (uint8)(4, 5, 6, 7, 12, 13, 14, 15));
+    float8 fyy = shuffle2(shuffle2(f0, f1, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)),
+                          shuffle2(f2, f3, (uint8)(2, 6, 10, 14, 2, 6, 10, 14)), (uint8)(0, 1, 2, 3, 8, 9, 10, 11));
+    float8 exr = fxx * y0 + fxy * y2, exi = fxx * y1 + fxy * y3;
+    float8 eyr = fxy * y0 + fyy * y2, eyi = fxy * y1 + fyy * y3;
+    /* (re, im) interleaved, cells 0..3 then 4..7 */
+    const uint8 m0 = (uint8)(0, 8, 1, 9, 2, 10, 3, 11), m1 = (uint8)(4, 12, 5, 13, 6, 14, 7, 15);
+    vstore8(shuffle2(exr, exi, m0), 0, ex), vstore8(shuffle2(exr, exi, m1), 1, ex);
+    vstore8(shuffle2(eyr, eyi, m0), 0, ey), vstore8(shuffle2(eyr, eyi, m1), 1, ey);
 }
 
 /* Box-Muller with polynomials instead of the built-in log, cospi and sinpi: the
@@ -141,64 +203,6 @@ inline void turb_sincos2pi8(float8 u, float8 *c, float8 *s)
 /* turb_u24x8's values (w >> 8 < 2^24 converts exactly either way), by the signed
  * conversion: AVX2 has no unsigned one. */
 inline float8 turb_u24x8_signed(uint8 w) { return convert_float8(as_int8(w >> 8)) * 0x1p-24f + 0x1p-25f; }
-
-/* One Philox round on eight counters as TURB_PHILOX_ROUND8 (the same words), its
- * products from 32 x 32 -> 64-bit multiplies of the even and the odd lanes: each
- * gives the high and the low word at once (AVX2's vpmuludq), where mul_hi of uint8
- * and the low multiply take two sets. Measured 2x faster on PoCL's CPU device
- * (bench/profile_depth_noise.py); GPUs have mul_hi natively, so the host asks for it
- * on CPU devices only (-DTURB_PHILOX_EVEN_ODD=1). */
-#define TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)                                              \
-    {                                                                                                    \
-        ulong4 a0 = as_ulong4(c0), a2 = as_ulong4(c2);                                                   \
-        ulong4 e0 = (a0 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M0), o0 = (a0 >> 32) * (ulong4)(TURB_PHILOX_M0); \
-        ulong4 e1 = (a2 & 0xffffffffUL) * (ulong4)(TURB_PHILOX_M1), o1 = (a2 >> 32) * (ulong4)(TURB_PHILOX_M1); \
-        uint8 hi0 = as_uint8((e0 >> 32) | (o0 & 0xffffffff00000000UL)), lo0 = as_uint8((e0 & 0xffffffffUL) | (o0 << 32)); \
-        uint8 hi1 = as_uint8((e1 >> 32) | (o1 & 0xffffffff00000000UL)), lo1 = as_uint8((e1 & 0xffffffffUL) | (o1 << 32)); \
-        c0 = hi1 ^ c1 ^ (uint8)(k0);                                                                     \
-        c1 = lo1;                                                                                        \
-        c2 = hi0 ^ c3 ^ (uint8)(k1);                                                                     \
-        c3 = lo0;                                                                                        \
-    }
-
-#ifndef TURB_PHILOX_EVEN_ODD
-#define TURB_PHILOX_EVEN_ODD 0
-#endif
-
-/* The Philox words of blocks block0 .. block0 + 7 of (seed, stream), lane l block
- * block0 + l: those turb_gauss4x8 transforms. */
-inline void turb_philox8(ulong seed, ulong stream, ulong block0, uint8 *w0, uint8 *w1, uint8 *w2, uint8 *w3)
-{
-    uint lo = (uint)block0;
-    uint8 c0 = (uint8)(lo) + (uint8)(0, 1, 2, 3, 4, 5, 6, 7);
-    uint8 c1 = (uint8)((uint)(block0 >> 32)) - as_uint8(c0 < (uint8)(lo));
-    uint8 c2 = (uint8)((uint)stream), c3 = (uint8)((uint)(stream >> 32));
-    uint k0 = (uint)seed, k1 = (uint)(seed >> 32);
-    for (int r = 0; r < 10; ++r) {
-        if (r) k0 += TURB_PHILOX_W0, k1 += TURB_PHILOX_W1;
-#if TURB_PHILOX_EVEN_ODD
-        TURB_PHILOX_ROUND8_EVEN_ODD(c0, c1, c2, c3, k0, k1)
-#else
-        TURB_PHILOX_ROUND8(c0, c1, c2, c3, k0, k1)
-#endif
-    }
-    *w0 = c0, *w1 = c1, *w2 = c2, *w3 = c3;
-}
-
-/* turb_gauss4x8's values bit for bit (the same words, the same Box-Muller
- * expressions), the words by turb_philox8. */
-inline void turb_gauss4x8_fast(ulong seed, ulong stream, ulong block0, float8 *x0, float8 *x1, float8 *x2,
-                               float8 *x3)
-{
-    uint8 c0, c1, c2, c3;
-    turb_philox8(seed, stream, block0, &c0, &c1, &c2, &c3);
-    float8 r1 = sqrt(-2.0f * log(turb_u24x8(c0))), a1 = 2.0f * turb_u24x8(c1);
-    float8 r2 = sqrt(-2.0f * log(turb_u24x8(c2))), a2 = 2.0f * turb_u24x8(c3);
-    *x0 = r1 * cospi(a1);
-    *x1 = r1 * sinpi(a1);
-    *x2 = r2 * cospi(a2);
-    *x3 = r2 * sinpi(a2);
-}
 
 /* As turb_gauss4x8 (the same Philox blocks and uniforms, by turb_philox8), with
  * turb_log_unit8 and turb_sincos2pi8 in the Box-Muller transform. */

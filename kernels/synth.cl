@@ -25,6 +25,11 @@ __kernel void synth_apply_filter(ulong seed, ulong pair, uint n_cells, __global 
     if (c0 >= n_cells) return;
     float8 x0, x1, x2, x3;
     turb_gauss4x8(seed, pair, first_block + c0, &x0, &x1, &x2, &x3);
+    if (c0 + 8 <= n_cells) { /* a whole group of eight cells: the same bits as the loop below */
+        turb_filter_cells8((__global const float *)(filt + c0), x0, x1, x2, x3, (__global float *)(ex + c0),
+                           (__global float *)(ey + c0));
+        return;
+    }
     float a[8], b[8], c[8], d[8];
     vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
     for (uint l = 0; l < 8 && c0 + l < n_cells; ++l) {

@@ -3,7 +3,8 @@
  * Programs are cached per context (hence per device) keyed by (source name,
  * source text, options), as CLBlast does: a plan created twice on one context
  * compiles nothing the second time. Every build gets -cl-denorms-are-zero:
- * PoCL kernels that meet float32 denormals run ~70x slower (NOTES.md). */
+ * PoCL kernels that meet float32 denormals run ~70x slower (NOTES.md); every
+ * build for a CPU device -DTURB_PHILOX_EVEN_ODD=1 too (kernels/noise.cl). */
 #define _POSIX_C_SOURCE 200809L
 #include "core/context.h"
 #include "core/env.h"
@@ -497,8 +498,14 @@ turb_status turb__program_get(turb_context *ctx, const char *source_name, const 
         free(source);
         return turb__cl_fail(err, "clCreateProgramWithSource");
     }
+    /* CPU devices: noise.cl's Philox rounds from 32 x 32 -> 64-bit products (the same
+     * words; 2x faster there, GPUs have mul_hi), unless the caller chose (tests) */
+    cl_device_type type = 0;
+    const int even_odd = clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof type, &type, NULL) == CL_SUCCESS &&
+                         (type & CL_DEVICE_TYPE_CPU) && !strstr(options, "TURB_PHILOX_EVEN_ODD");
     char full_options[1024];
-    snprintf(full_options, sizeof full_options, "%s %s", TURB_BASE_BUILD_OPTIONS, options);
+    snprintf(full_options, sizeof full_options, "%s%s %s", TURB_BASE_BUILD_OPTIONS,
+             even_odd ? " -DTURB_PHILOX_EVEN_ODD=1" : "", options);
     err = clBuildProgram(prog, 1, &ctx->device, full_options, NULL, NULL);
     if (err != CL_SUCCESS) {
         size_t log_size = 0;

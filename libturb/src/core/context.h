@@ -42,7 +42,8 @@ turb_status turb__cl_fail(cl_int err, const char *what);
 const char *turb__cl_error_name(cl_int err);
 /* Build (or fetch from the cache) the program made from the embedded source
  * kernels/<source_name> with the given extra options (may be NULL). The build
- * options always include -cl-denorms-are-zero. The cache owns the program. */
+ * options always include -cl-denorms-are-zero, and on CPU devices
+ * -DTURB_PHILOX_EVEN_ODD=1 unless options set it. The cache owns the program. */
 turb_status turb__program_get(turb_context *ctx, const char *source_name, const char *options,
                               cl_program *out);
 /* A new kernel object from a cached program; the caller releases it. */

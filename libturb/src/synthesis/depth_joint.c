@@ -94,14 +94,8 @@ turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, s
             (st = new_buffer(ctx, 2 * P * ss * 2 * sizeof(float), &z->spec[i], "the planes' spectra")))
             break;
     }
-    /* CPU devices: Philox from 32 x 32 -> 64-bit products (noise.cl, TURB_PHILOX_ROUND8_EVEN_ODD;
-     * the same words, 2x faster there), GPUs: mul_hi */
-    cl_device_type type = 0;
-    if (st == TURB_OK && (err = clGetDeviceInfo(ctx->device, CL_DEVICE_TYPE, sizeof type, &type, NULL)) != CL_SUCCESS)
-        st = turb__cl_fail(err, "clGetDeviceInfo (depth: device type)");
-    char opt[64];
-    snprintf(opt, sizeof opt, "-DTURB_DEPTH_PLANES=%d -DTURB_PHILOX_EVEN_ODD=%d", n_streams,
-             (type & CL_DEVICE_TYPE_CPU) ? 1 : 0);
+    char opt[32];
+    snprintf(opt, sizeof opt, "-DTURB_DEPTH_PLANES=%d", n_streams);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter_all", opt, &z->k_filter);
     if (st != TURB_OK) {
         turb__depth_noise_free(z);
