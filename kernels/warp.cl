@@ -312,6 +312,17 @@ __kernel void warp_reduce2(int nxs, int nys, int nxm, int nym, int nxd, int nyd,
 
 /* floor(e) and the splat weights (1 - f, f), f = e - floor(e), of a float4 of
  * displacements (|e| < 2^31), each weight with a relative error < 1e-7. */
+/* The quadtree's levels (warp_cells, warp_reduce): level l has nx[l] x ny[l] nodes
+ * from tree[off[l]] on, each the union of its 2 x 2 children. */
+inline void warp_tree_levels(int ncx, int ncy, int nlevels, int *off, int *nx, int *ny)
+{
+    off[0] = 0, nx[0] = ncx, ny[0] = ncy;
+    for (int l = 1; l < nlevels; ++l) {
+        off[l] = off[l - 1] + nx[l - 1] * ny[l - 1];
+        nx[l] = (nx[l - 1] + 1) / 2, ny[l] = (ny[l - 1] + 1) / 2;
+    }
+}
+
 inline int4 warp_split4(float4 e, float4 *wa, float4 *wb)
 {
     int4 t = convert_int4(e);                        /* toward zero */
@@ -438,11 +449,7 @@ inline int warp_tile(int width, int height, int ncx, int ncy, int nlevels, __glo
 {
     {
         int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
-        off[0] = 0, nx[0] = ncx, ny[0] = ncy;
-        for (int l = 1; l < nlevels; ++l) {
-            off[l] = off[l - 1] + nx[l - 1] * ny[l - 1];
-            nx[l] = (nx[l - 1] + 1) / 2, ny[l] = (ny[l - 1] + 1) / 2;
-        }
+        warp_tree_levels(ncx, ncy, nlevels, off, nx, ny);
         /* Cells whose displaced box comes within FILL_R of the tile (a splat of
          * radius 2 from q touches the pixels o with |q - o| < 2), depth first;
          * each leaf found contributes its sources whose splat touches the
@@ -711,11 +718,7 @@ __kernel void warp_tile_cells(int width, int height, int ncx, int ncy, int nleve
     /* the tile's list by its place in the frame: the launch's ranges are rounded up */
     __global int *list = lists + (size_t)(gy * ((width + SEG - 1) / SEG) + gx) * LIST_STRIDE;
     int off[MAX_LEVELS], nx[MAX_LEVELS], ny[MAX_LEVELS];
-    off[0] = 0, nx[0] = ncx, ny[0] = ncy;
-    for (int l = 1; l < nlevels; ++l) {
-        off[l] = off[l - 1] + nx[l - 1] * ny[l - 1];
-        nx[l] = (nx[l - 1] + 1) / 2, ny[l] = (ny[l - 1] + 1) / 2;
-    }
+    warp_tree_levels(ncx, ncy, nlevels, off, nx, ny);
     /* warp_tile's test of the whole SEG-wide tile: its halves test within it */
     const float bx0 = (float)tx0 - FILL_R, bx1 = (float)(tx0 + tw - 1) + FILL_R;
     const float by0 = (float)ty0 - FILL_R, by1 = (float)(ty0 + th - 1) + FILL_R;

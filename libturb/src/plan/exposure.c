@@ -156,6 +156,18 @@ int turb__exposure_instant(const turb__exposure *x) { return !x || x->still; }
 const char *turb__exposure_report(const turb__exposure *x) { return x ? x->report : ""; }
 
 /* Field of one synthesised sub-frame (parity of the pair) warped into dst. */
+/* The transform of sub-frames k and k + 1 of frame index (midpoint times
+ * s_k = index + (k + 1/2) E / K), or of k alone where it is the last; *two: both. */
+static turb_status synthesise_pair(turb_plan *pl, const turb__exposure *x, uint64_t seed, int64_t index, int k,
+                                   int *two)
+{
+    double t[2];
+    t[0] = (double)index + (k + 0.5) * x->E / x->K;
+    t[1] = k + 1 < x->K ? (double)index + (k + 1.5) * x->E / x->K : t[0];
+    *two = k + 1 < x->K;
+    return pl->ops->synthesise_times(pl->method, seed, t, two);
+}
+
 static turb_status warp_sub(turb_plan *pl, int parity, cl_mem image, turb_warp_method method, cl_mem dst)
 {
     turb__profile_start(&pl->prof);
@@ -211,11 +223,8 @@ static turb_status scatter_batches(turb_plan *pl, uint64_t seed, int64_t index, 
     float scale[TURB_WARP_BATCH];
     int b = 0, first = 1;
     for (int k = 0; k < x->K;) {
-        double t[2];
-        t[0] = (double)index + (k + 0.5) * x->E / x->K;
-        t[1] = k + 1 < x->K ? (double)index + (k + 1.5) * x->E / x->K : t[0];
-        int two = k + 1 < x->K;
-        if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+        int two;
+        if ((st = synthesise_pair(pl, x, seed, index, k, &two)) != TURB_OK) return st;
         for (int p = 0; p < 1 + two; ++p, ++k) {
             turb__profile_start(&pl->prof);
             st = pl->ops->enqueue_field(pl->method, p, x->fields[b]);
@@ -287,11 +296,8 @@ turb_status turb__exposure_enqueue(turb_plan *pl, uint64_t seed, int64_t index, 
     if (fused) return scatter_batches(pl, seed, index, image, frame);
     cl_uint nn = (cl_uint)n;
     for (int k = 0; k < x->K;) {
-        double t[2];
-        t[0] = (double)index + (k + 0.5) * x->E / x->K;
-        t[1] = k + 1 < x->K ? (double)index + (k + 1.5) * x->E / x->K : t[0];
-        int two = k + 1 < x->K;
-        if ((st = pl->ops->synthesise_times(pl->method, seed, t, &two)) != TURB_OK) return st;
+        int two;
+        if ((st = synthesise_pair(pl, x, seed, index, k, &two)) != TURB_OK) return st;
         for (int p = 0; p < 1 + two; ++p, ++k) {
             /* the sum is scaled by 1/K with the last sub-frame: (acc + sub) * scale */
             cl_float scale = k == x->K - 1 ? (cl_float)(1.0 / x->K) : 1.0f;
