@@ -6,7 +6,7 @@
 #   4. the libFuzzer target for a bounded time, after replaying tests/fuzz/regressions,
 #   5. the Python tests (pytest; property-based tests with hypothesis).
 #
-#   scripts/test.sh            the CI run (~25 minutes on 2 idle cores: pytest ~16 on two workers, the C stages ~7)
+#   scripts/test.sh            the CI run (~33 minutes on 2 idle cores: pytest ~21 on two workers, the C stages ~10)
 #   scripts/test.sh --quick    the edit-test loop (< 3 minutes on 2 cores): the house checks, the
 #                              C tests without the soak, failure injection and thread tests, and
 #                              pytest without the tests marked slow; no sanitizers, valgrind or fuzzing
