@@ -114,6 +114,14 @@ inline void turb_gauss4x8(ulong seed, ulong stream, ulong block0, float8 *x0, fl
     *x3 = r2 * sinpi(a2);
 }
 
+/* Lane l of four eight-lane vectors. */
+inline float4 turb_lane4(float8 x0, float8 x1, float8 x2, float8 x3, uint l)
+{
+    float a[8], b[8], c[8], d[8];
+    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
+    return (float4)(a[l], b[l], c[l], d[l]);
+}
+
 /* The four normals of one block: lane (block & 7) of the eight-block group, so
  * every kernel sees the same values for a block. 8x the work of one block: for
  * the few blocks drawn one at a time. */
@@ -121,10 +129,7 @@ inline float4 turb_gauss4(ulong seed, ulong stream, ulong block)
 {
     float8 x0, x1, x2, x3;
     turb_gauss4x8(seed, stream, block & ~(ulong)7, &x0, &x1, &x2, &x3);
-    float a[8], b[8], c[8], d[8];
-    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
-    uint l = (uint)(block & 7);
-    return (float4)(a[l], b[l], c[l], d[l]);
+    return turb_lane4(x0, x1, x2, x3, (uint)(block & 7));
 }
 
 /* The filtered spectra of eight whole cells c0 .. c0 + 7 at once (kernels/synth.cl
@@ -225,10 +230,7 @@ inline float4 turb_gauss4_poly(ulong seed, ulong stream, ulong block)
 {
     float8 x0, x1, x2, x3;
     turb_gauss4x8_poly(seed, stream, block & ~(ulong)7, &x0, &x1, &x2, &x3);
-    float a[8], b[8], c[8], d[8];
-    vstore8(x0, 0, a), vstore8(x1, 0, b), vstore8(x2, 0, c), vstore8(x3, 0, d);
-    uint l = (uint)(block & 7);
-    return (float4)(a[l], b[l], c[l], d[l]);
+    return turb_lane4(x0, x1, x2, x3, (uint)(block & 7));
 }
 
 /* For tests of turb_philox8: the words of blocks 8 g .. 8 g + 7 of (seed, stream) at

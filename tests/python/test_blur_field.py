@@ -138,15 +138,19 @@ def test_field_realised_statistics_against_design(ctx):
     assert np.all(np.abs(c - design) < 4 * ce + 1e-3)
 
 
-def _pixel_sharpness(sim, p, C):
-    """Sharpness of the pixel PSFs Kbar + c psi (M = 64: the random blur's pixel PSF convention,
-    the inverse DFT of the OTF at k / M), linear in c: s = s(Kbar) + c s'(psi)."""
-    M = 64
+def _pixel_psfs(p, M=64):
+    """Kbar and psi as M x M pixel PSFs, centred (the random blur's pixel PSF convention: the
+    inverse DFT of the OTF at k / M)."""
     k = np.fft.fftfreq(M)
     NX, NY = np.meshgrid(k, k)
     T, psi = _otfs(p)
-    Kb = np.real(np.fft.fftshift(np.fft.ifft2(T(NX, NY))))
-    Ps = np.real(np.fft.fftshift(np.fft.ifft2(psi(NX, NY))))
+    return (np.real(np.fft.fftshift(np.fft.ifft2(T(NX, NY)))),
+            np.real(np.fft.fftshift(np.fft.ifft2(psi(NX, NY)))))
+
+
+def _pixel_sharpness(sim, p, C):
+    """Sharpness of the pixel PSFs Kbar + c psi (_pixel_psfs), linear in c: s = s(Kbar) + c s'(psi)."""
+    Kb, Ps = _pixel_psfs(p)
     R = p.wavelength / (2 * p.r0) * p.focal_length / p.pixel_pitch
     s0 = lp.sharpness(Kb[None], R)[0]
     s1 = lp.sharpness((Kb + 1e-3 * Ps)[None], R)[0]
@@ -331,11 +335,7 @@ def test_dataset_psf_width_follows_the_field(ctx):
     assert w.shape == (16, 20, 1) and np.isfinite(w).all()
     c = sim.blur_field(7).astype(np.float64)
     M = 64
-    k = np.fft.fftfreq(M)
-    NX, NY = np.meshgrid(k, k)
-    T, psi = _otfs(p)
-    Kb = np.real(np.fft.fftshift(np.fft.ifft2(T(NX, NY))))
-    Ps = np.real(np.fft.fftshift(np.fft.ifft2(psi(NX, NY))))
+    Kb, Ps = _pixel_psfs(p, M)
     u = np.arange(M) - M // 2
     r2 = u[None, :] ** 2 + u[:, None] ** 2
     for y, x in ((0, 0), (5, 11), (15, 19)):
