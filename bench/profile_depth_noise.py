@@ -6,12 +6,13 @@ weights (the kernels' costs do not depend on the values).
 Variants (each compiled from the library's own noise.cl and depth.cl plus the variant):
   pass            depth_joint_filter_all as built
   cell_loop_pass  the pass before: all P streams by turb_gauss4x8 (built-in log, cospi,
-                  sinpi) and the filters and spectra loaded and stored cell by cell
-  normals_builtin the P streams by turb_gauss4x8 only (summed into one float8)
+                  sinpi; Philox by mul_hi, -DTURB_PHILOX_EVEN_ODD=0, as it was then) and the
+                  filters and spectra loaded and stored cell by cell
+  normals_builtin the P streams by turb_gauss4x8 only (summed into one float8; mul_hi too)
   normals_poly    stream 0 by turb_gauss4x8, streams 1..P-1 by turb_gauss4x8_poly only
   philox_only     the P streams' Philox words only, by turb_philox8 (the host's choice of
                   round: -DTURB_PHILOX_EVEN_ODD=1 on CPU devices, as the library)
-  philox_mul_hi   the same words by TURB_PHILOX_ROUND8 (mul_hi), as turb_gauss4x8
+  philox_mul_hi   the same words by TURB_PHILOX_ROUND8 (mul_hi), as turb_gauss4x8 before
   mix_store       mixing, filter loads and spectra stores with normals from the cell index
 
 Kernel times from OpenCL profiling events, the variants interleaved round by round (the
@@ -154,9 +155,12 @@ def main():
     ctx = cl.create_some_context(interactive=False)
     dev = ctx.devices[0]
     q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    eo = 1 if dev.type & cl.device_type.CPU else 0  # as libturb/src/synthesis/depth_joint.c
-    prg = cl.Program(ctx, src).build(options=["-cl-std=CL1.2", "-cl-denorms-are-zero", f"-DTURB_DEPTH_PLANES={P}",
-                                              f"-DTURB_PHILOX_EVEN_ODD={eo}"])
+    eo = 1 if dev.type & cl.device_type.CPU else 0  # as libturb/src/core/context.c
+    base = ["-cl-std=CL1.2", "-cl-denorms-are-zero", f"-DTURB_DEPTH_PLANES={P}"]
+    prg = cl.Program(ctx, src).build(options=base + [f"-DTURB_PHILOX_EVEN_ODD={eo}"])
+    # the pass before and its normals drew Philox by mul_hi on every device
+    prg_before = cl.Program(ctx, src).build(options=base + ["-DTURB_PHILOX_EVEN_ODD=0"])
+    before = ("cell_loop_pass", "normals_builtin")
     ws = (n + 7) // 8 * 8
     mf = cl.mem_flags
     rng = np.random.default_rng(0)
@@ -166,7 +170,7 @@ def main():
     names = ["cell_loop_pass", "pass", "normals_builtin", "normals_poly", "philox_only", "philox_mul_hi", "mix_store"]
     ks = {}
     for name in names:
-        k = getattr(prg, "depth_joint_filter_all" if name == "pass" else name)
+        k = getattr(prg_before if name in before else prg, "depth_joint_filter_all" if name == "pass" else name)
         k.set_args(np.uint64(7), np.uint64(3), np.uint32(n), np.uint64(0), filt, np.uint32(ws), w, np.uint32(ws), out,
                    np.uint32(ws))
         cl.enqueue_nd_range_kernel(q, k, ((n + 7) // 8,), None).wait()  # warm-up
