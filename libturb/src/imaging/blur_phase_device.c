@@ -70,9 +70,10 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
 {
     *out = NULL;
     why[0] = 0;
-    int mode = r->keyed ? RBP_KEYED : (!r->nl && !r->wind && r->n_screens == 1) ? RBP_PAIRS : 0;
+    int mode = r->keyed && r->wind ? RBP_KEYED : (!r->nl && !r->wind && r->n_screens == 1) ? RBP_PAIRS : 0;
     if (!mode) {
-        snprintf(why, why_size, "%s", r->nl ? "layered screens shared by the patches" : "no phase");
+        snprintf(why, why_size, "%s", r->keyed ? "position-keyed layer screens shared by the patches"
+                                      : r->nl  ? "layered screens shared by the patches" : "no phase");
         return TURB_ERR_UNSUPPORTED;
     }
     int G = r->scr[0].side, B = r->B;

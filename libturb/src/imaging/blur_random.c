@@ -43,7 +43,6 @@
 #define _POSIX_C_SOURCE 200809L
 #include "imaging/blur_random_internal.h"
 
-
 /* Layer t_j = xi_j / (1 - xi_j) from equal shares of \int Cn^2 (1-xi)^(5/3) (composite 6-point
  * Gauss-Legendre on NQ cells, cumulative, boundaries by linear interpolation of the cumulative). */
 static void layer_positions(const turb_params *p, int nl, double *t)
@@ -418,7 +417,8 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     if (isfinite(Sphys) && !windy) {
         npy = height > 1 ? (int)ceil((height - 1) / Sphys - 1e-9) + 1 : 1;
         npx = width > 1 ? (int)ceil((width - 1) / Sphys - 1e-9) + 1 : 1;
-        phys = (long)npy * npx <= RB_MAX_PATCHES;
+        long np = (long)npy * npx; /* 2: only with position-keyed layer screens (blur_random_keyed.c) */
+        phys = np <= RB_MAX_PATCHES ? 1 : np <= RB_MAX_KEYED_PATCHES ? 2 : 0;
     }
     double S = fmax(RB_MIN_SPACING, 0.5 * op->theta0_px);
     for (; !phys; S *= 1.05) {
@@ -444,7 +444,11 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     int layered = 0;
     if (isfinite(r->r0) && fine > basic && sampling(r, fine) == TURB_OK) layered = plan_layers(r);
     else if (isfinite(r->r0) && fine <= basic && (st = sampling(r, basic)) == TURB_OK) layered = plan_layers(r);
-    if (!layered) {
+    if (!layered && phys && isfinite(r->r0)) { /* no wind: screens keyed per layer, no side cap */
+        turb__clear_error(), layer_positions(&r->p, RB_LAYERS, r->t);
+        if ((st = sampling(r, basic)) != TURB_OK || (st = turb__rbk_layers(r)) != TURB_OK) goto fail;
+    }
+    if (!layered && !r->nl) {
         free(r->off), r->off = NULL;
         r->nl = 0;
         turb__clear_error();
@@ -511,8 +515,9 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     long ncpu = ctx->opts.blur_threads;
     r->nt = ncpu < 1 ? 1 : ncpu > RB_MAX_THREADS ? RB_MAX_THREADS : (int)ncpu;
     /* and at most 512 MiB of per-thread buffers (a 2048^2 field grid takes 64 MiB each) */
+    int own = (!r->nl || r->keyed) && r->n_screens; /* a screen buffer per thread */
     size_t per = sizeof(double) * (2 * (size_t)r->N * r->N + 2 * (size_t)big + (size_t)B * B + 2 * (size_t)M * M +
-                                   (!r->nl && r->n_screens ? 2 * (size_t)maxside * maxside : 0));
+                                   (own ? 2 * (size_t)maxside * maxside : 0));
     while (r->nt > 1 && per * r->nt > ((size_t)512 << 20)) r->nt--;
     int bufs_ok = 1;
     for (int k = 0; k < r->nt; ++k) {
@@ -521,12 +526,12 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         t->col = malloc(sizeof(double) * 2 * (size_t)big);
         t->phase = malloc(sizeof(double) * (size_t)B * B);
         t->tmp = malloc(sizeof(double) * 2 * (size_t)M * M);
-        if (!r->nl && r->n_screens) t->scr = malloc(sizeof(double) * 2 * (size_t)maxside * maxside);
-        if (r->wind) t->wbuf = malloc(sizeof(double) * 12 * (size_t)B);
-        if (!t->work || !t->col || !t->phase || !t->tmp || (!r->nl && r->n_screens && !t->scr) || (r->wind && !t->wbuf))
+        if (own) t->scr = malloc(sizeof(double) * 2 * (size_t)maxside * maxside);
+        if (r->wind || r->keyed) t->wbuf = malloc(sizeof(double) * 12 * (size_t)B);
+        if (!t->work || !t->col || !t->phase || !t->tmp || (own && !t->scr) || ((r->wind || r->keyed) && !t->wbuf))
             bufs_ok = 0;
     }
-    r->scrbuf = r->nl && !r->wind ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
+    r->scrbuf = r->nl && !r->wind && !r->keyed ? malloc(sizeof(double) * 2 * nscr * (size_t)maxside * maxside) : NULL;
     r->psf_host = malloc(sizeof(float) * (size_t)r->P * M * M);
     r->lagcols = malloc(sizeof(int) * (size_t)M);
     r->nlagcols = 0;
@@ -534,7 +539,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         int rx = r->s * turb__wrap(kx, M);
         if (abs(rx) < B) r->lagcols[r->nlagcols++] = (rx + r->N) % r->N;
     }
-    if (!r->lagcols || !bufs_ok || (r->nl && !r->wind && !r->scrbuf) || !r->psf_host || !turb__rb_tab_init(&r->tabN, r->N) ||
+    if (!r->lagcols || !bufs_ok || (r->nl && !r->wind && !r->keyed && !r->scrbuf) || !r->psf_host || !turb__rb_tab_init(&r->tabN, r->N) ||
         !turb__rb_tab_init(&r->tabM, M)) {
         st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: buffers)");
         goto fail;
@@ -567,6 +572,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
              npy, npx, in->spacing_y, in->spacing_x, op->theta0_px, M, r->tail,
              r->tail > 1 - RB_SUPPORT_MASS ? "; support clamped at 64 px" : "", nD, r->dx * 1e3, r->s, r->N,
              !isfinite(r->r0) ? "no phase (Cn^2 = 0)"
+             : r->keyed && !r->wind ? "4 position-keyed layer screens shared by the patches (angular correlation from the path)"
              : r->nl     ? "4 layered screens shared by the patches (angular correlation from the path)"
                          : "independent screens per patch (layer screens too large: patches decorrelated)",
              in->correction_max);
@@ -605,8 +611,7 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
 {
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     if (raw != 0 && raw != 1) return turb__fail(TURB_ERR_INVALID_ARG, "raw = %d: must be 0 or 1", raw);
-    if (pupil)
-        for (int i = 0; i < r->B * r->B; ++i) pupil[i] = r->mask[i];
+    for (int i = 0; pupil && i < r->B * r->B; ++i) pupil[i] = r->mask[i];
     if (!psfs && !phases) return TURB_OK;
     if (!r->dev || (!psfs && !turb__rbd_device_phases(r->dev)))
         return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
@@ -692,5 +697,4 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
 }
 
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r) { return r ? &r->info : NULL; }
-
 double turb__blur_random_tail(const turb__blur_random *r) { return r ? r->tail : 0; }

@@ -27,6 +27,7 @@
 #define RB_MAX_FFT 1024         /* pupil-field grid cap */
 #define RB_MAX_SCREEN 1024      /* layer screen cap; above, independent patch screens */
 #define RB_MAX_PATCHES 289      /* 17 x 17 */
+#define RB_MAX_KEYED_PATCHES 576 /* 24 x 24: the physical grid with layer-keyed screens (blur_random_keyed.c) */
 #define RB_MIN_SPACING 16.0     /* px */
 #define RB_MAX_THREADS 8
 #define RB_STREAM_TAG 0x426C7572ull /* "Blur": Philox stream = TAG << 32 ^ frame index */
@@ -184,6 +185,9 @@ void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);
  * phase adds patch pi's layers at frame index to ph (B x B). */
 int turb__rbk_side(int B);
 turb_status turb__rbk_setup(turb__blur_random *r);
+/* Without wind, where the layered screens would exceed RB_MAX_SCREEN: the RB_LAYERS layers (r->t set)
+ * as position-keyed screens shared by the patches, read at each patch's footprint offset. */
+turb_status turb__rbk_layers(turb__blur_random *r);
 void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph);
 /* blur_subpixel.c: TURB_BLUR_LAYOUT_POOLED. setup: the lattice from r->scales and the mean PSF
  * on the device (after the support M is known); launch: the blend of frame (seed, index) from

@@ -29,6 +29,7 @@
 #include <math.h>
 
 #define RB_KEYED_TAG 0x426Bu /* "Bk" */
+#define RB_LAYER_TAG 0x424Cu /* "BL": layer-keyed screens, no wind */
 
 /* The kernel's spectrum K (real: k is real and even) into sc->kern, and |K| / G into sc->amp,
  * from sc->amp holding the periodic screen's amplitudes A on G (blur_random.c). */
@@ -77,6 +78,38 @@ turb_status turb__rbk_setup(turb__blur_random *r)
     return TURB_OK;
 }
 
+/* Layer-keyed screens (no wind). Layer j is one infinite keyed screen phi_j(X) as above, its noise
+ * keyed by (seed, layer, frame, X) only, so every patch reading it shares it exactly: patch p reads
+ * the window X = x + o_pj, o_pj = round(theta_p t_j L / dx) its footprint offset (blur_random.c's
+ * layered model), for any span of the footprints (no screen side to cap it, the layered FFT
+ * screens' RB_MAX_SCREEN). The covariance between two patches' windows is the kernel's
+ * autocorrelation at their offset, the same stationary field (0 beyond 2R, ~2 D: an outer scale).
+ * Each frame is a new epoch (T = 1, no crossfade): frame t a pure function of (seed, t). */
+turb_status turb__rbk_layers(turb__blur_random *r)
+{
+    int nl = RB_LAYERS, P = r->P, npx = r->info.patches_x;
+    double rad_per_px = r->p.pixel_pitch / r->p.focal_length, L = r->p.distance;
+    r->off = malloc(sizeof(int) * 2 * (size_t)P * nl);
+    if (!r->off) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: layer offsets)");
+    for (int pi = 0; pi < P; ++pi) {
+        double ty = ((pi / npx) * r->info.spacing_y - 0.5 * (r->H - 1)) * rad_per_px,
+               tx = ((pi % npx) * r->info.spacing_x - 0.5 * (r->W - 1)) * rad_per_px;
+        for (int j = 0; j < nl; ++j) {
+            r->off[2 * (pi * nl + j)] = (int)lround(ty * r->t[j] * L / r->dx);
+            r->off[2 * (pi * nl + j) + 1] = (int)lround(tx * r->t[j] * L / r->dx);
+        }
+    }
+    r->nl = nl, r->n_screens = (nl + 1) / 2, r->keyed = 1;
+    for (int j = 0; j < nl; ++j) r->scale[j] = 1;
+    for (int i = 0; i < r->n_screens; ++i) {
+        screen_spec *sc = &r->scr[i];
+        sc->side = turb__rbk_side(r->B), sc->used = r->B, sc->r0[0] = sc->r0[1] = r->r0 * pow((double)nl, 0.6);
+        sc->layer[0] = 2 * i, sc->layer[1] = 2 * i + 1 < nl ? 2 * i + 1 : -1;
+        r->T[i] = 1;
+    }
+    return TURB_OK;
+}
+
 /* round(d t) as a whole sample count; beyond 2^62 samples reduced (deterministic, finite). */
 static int64_t shift(double d, int64_t t)
 {
@@ -103,7 +136,7 @@ static void noise_row(uint64_t seed, uint32_t c2, uint32_t c3, int64_t Y, int64_
 
 void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
 {
-    int B = r->B;
+    int B = r->B, nlay = r->wind ? r->wl : r->nl; /* nl: layer-keyed (no wind), else per patch */
     for (int i = 0; i < r->n_screens; ++i) {
         const screen_spec *sc = &r->scr[i];
         int G = sc->side, R = (G - B) / 2, w = B + 2 * R;
@@ -125,9 +158,11 @@ void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
             memset(z, 0, sizeof(double) * 2 * GG);
             for (int part = 0; part < 2; ++part) {
                 int j = 2 * i + part;
-                if (j >= r->wl) break;
-                uint32_t c3 = (RB_KEYED_TAG << 16) ^ ((uint32_t)j << 10) ^ (uint32_t)pi;
-                int64_t Y0 = -shift(r->d[j][0], index) - R, X0 = -shift(r->d[j][1], index) - R;
+                if (j >= nlay) break;
+                uint32_t c3 = r->nl ? (RB_LAYER_TAG << 16) ^ ((uint32_t)j << 10)
+                                    : (RB_KEYED_TAG << 16) ^ ((uint32_t)j << 10) ^ (uint32_t)pi;
+                int64_t oy = r->nl ? r->off[2 * (pi * r->nl + j)] : 0, ox = r->nl ? r->off[2 * (pi * r->nl + j) + 1] : 0;
+                int64_t Y0 = oy - shift(r->d[j][0], index) - R, X0 = ox - shift(r->d[j][1], index) - R;
                 for (int y = 0; y < w; ++y) noise_row(seed, c2, c3, Y0 + y, X0, w, z + 2 * (size_t)y * G + part);
             }
             /* phi = k * n: forward (rows >= w are 0), times K, inverse (only the window's columns) */
@@ -136,7 +171,7 @@ void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
             turb__rb_fft2_part(z, G, &sc->tab, +1, col, G, cols, B);
             for (int part = 0; part < 2; ++part) {
                 int j = 2 * i + part;
-                if (j >= r->wl) break;
+                if (j >= nlay) break;
                 double a = wt[ep] * r->scale[j] / (double)GG;
                 for (int y = 0; y < B; ++y) {
                     const double *row = z + 2 * ((size_t)(R + y) * G + R) + part;

@@ -63,6 +63,8 @@ static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t
     memset(ph, 0, sizeof(double) * (size_t)B * B);
     if (r->wind) {
         turb__rbf_phase(r, t, seed, index, pi, ph);
+    } else if (r->keyed) {
+        turb__rbk_phase(r, t, seed, index, pi, ph); /* layer-keyed screens shared by the patches */
     } else if (r->nl) {
         size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
         for (int j = 0; j < r->nl; ++j) {
@@ -162,7 +164,7 @@ turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t ind
 {
     /* layered screens, drawn once per frame (with wind: once per epoch) */
     if (r->wind) turb__rbf_frame(r, seed, index);
-    else if (r->nl)
+    else if (r->nl && !r->keyed)
         for (int i = 0; i < r->n_screens; ++i) {
             rng g;
             rng_init(&g, seed, index, (uint32_t)i);
