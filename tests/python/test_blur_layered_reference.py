@@ -285,30 +285,34 @@ def _cv(S):
     return lp.jackknife(lambda s: s.std() / s.mean(), S)
 
 
-LF_SPREAD = ("long focal: the library's sharpness spread is 14 % low, CV 0.0672 +- 0.0020 (200 frames) "
-             "against the reference's 0.0781 +- 0.0025 (200 realisations x 49 px); within a frame 0.048 vs 0.057")
-
-
-@pytest.mark.parametrize("which", [pytest.param("long_focal", marks=[pytest.mark.slow,
-                                                                     pytest.mark.xfail(strict=True, reason=LF_SPREAD)]),
-                                   "fig10"])
+@pytest.mark.parametrize("which", [pytest.param("long_focal", marks=pytest.mark.slow), "fig10"])
 def test_sharpness_spread(which, request):
-    """Coefficient of variation of the sharpness over the field and the realisations."""
+    """Coefficient of variation of the sharpness over the field and the realisations. Long focal
+    (position-keyed layer screens shared by the patches): 0.0732 +- 0.0029 (200 frames) against
+    0.0781 +- 0.0025 (200 realisations x 49 px); within a frame 0.048 against 0.057. The pooled
+    layout before gave 0.0672 +- 0.0020."""
     ref, lib = request.getfixturevalue("lf_space" if which == "long_focal" else "f10_space")
     (cr, er), (cl, el) = _cv(ref), _cv(lib)
     print(which, "ref", cr, er, "lib", cl, el)
     assert abs(cr - cl) < 3 * math.hypot(er, el)
 
 
+LF_SHORT = ("long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' is too correlated within a patch "
+            "spacing (4.85 px): the bilinear blend of the patch PSFs cannot follow the far layers, whose footprints "
+            "move by ~D per pixel. Reference (200 realisations x 49 px) 0.963 +- 0.002 / 0.896 +- 0.006 / 0.760 +- "
+            "0.014 at 1 / 2 / 4 px; library (200 frames, position-keyed layer screens) 0.985 +- 0.001 / 0.945 +- "
+            "0.004 / 0.829 +- 0.013 (z = 8.6 / 6.5 / 3.6); the pooled layout before: 0.994 / 0.976 / 0.913")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' is too "
-                   "correlated at short range and too little at long range. Reference (200 realisations x 49 px): "
-                   "0.963 / 0.896 / 0.760 / 0.563 / 0.432 / 0.330 / 0.137 / 0.101 (+- 0.002-0.05) at 1 / 2 / 4 / 8 / "
-                   "12 / 16 / 24 / 32 px; library (200 frames): 0.994 / 0.976 / 0.913 / 0.712 / 0.455 / 0.192 / "
-                   "-0.064 / -0.074. Their half-correlation lengths are close (~10 and ~11 px)")
-def test_sharpness_correlation_vs_separation_long_focal(lf_space):
+@pytest.mark.parametrize("seps", [pytest.param([1, 2, 4], marks=pytest.mark.xfail(strict=True, reason=LF_SHORT)),
+                                  [8, 12, 16, 24, 32]], ids=["short", "tail"])
+def test_sharpness_correlation_vs_separation_long_focal(lf_space, seps):
+    """The tail from the near-camera layers that every source sees: reference 0.563 / 0.432 / 0.330 /
+    0.137 / 0.101 (+- 0.025-0.05) at 8 / 12 / 16 / 24 / 32 px, library (position-keyed layer screens
+    shared by the patches) 0.649 / 0.532 / 0.448 / 0.292 / 0.233 (+- 0.025-0.055), z = 1.8-2.4, high
+    throughout; the pooled layout before ended at 2 cells (0.192 / -0.064 / -0.074 at 16 / 24 / 32 px)."""
     ref, lib = lf_space
-    seps = [4, 8, 24]
     (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
     print("ref", cr, er, "lib", cl, el)
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
