@@ -418,7 +418,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
         npy = height > 1 ? (int)ceil((height - 1) / Sphys - 1e-9) + 1 : 1;
         npx = width > 1 ? (int)ceil((width - 1) / Sphys - 1e-9) + 1 : 1;
         long np = (long)npy * npx; /* 2: only with position-keyed layer screens (blur_random_keyed.c) */
-        phys = np <= RB_MAX_PATCHES ? 1 : np <= RB_MAX_KEYED_PATCHES ? 2 : 0;
+        phys = np <= RB_MAX_PATCHES ? 1 : np <= RB_MAX_KEYED_PATCHES && Sphys > 1 ? 2 : 0;
     }
     double S = fmax(RB_MIN_SPACING, 0.5 * op->theta0_px);
     for (; !phys; S *= 1.05) {
@@ -444,7 +444,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     int layered = 0;
     if (isfinite(r->r0) && fine > basic && sampling(r, fine) == TURB_OK) layered = plan_layers(r);
     else if (isfinite(r->r0) && fine <= basic && (st = sampling(r, basic)) == TURB_OK) layered = plan_layers(r);
-    if (!layered && phys && isfinite(r->r0)) { /* no wind: screens keyed per layer, no side cap */
+    if (!layered && phys && Sphys > 1 && isfinite(r->r0)) { /* no wind, > 2 px (else pooled): keyed layers */
         turb__clear_error(), layer_positions(&r->p, RB_LAYERS, r->t);
         if ((st = sampling(r, basic)) != TURB_OK || (st = turb__rbk_layers(r)) != TURB_OK) goto fail;
     }
