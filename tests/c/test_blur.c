@@ -250,6 +250,35 @@ int main(void)
     turb_plan_destroy(plan);
     clReleaseMemObject(din), clReleaseMemObject(dwo), clReleaseMemObject(drw);
     free(img), free(frame), free(field), free(warped);
+
+    /* long focal without wind (f = 1 m, f/8, 1 km, D/r0 3.07) at 64 x 96: the physical patch grid
+     * (half the 9.85 px pixel decorrelation, 14 x 21 patches) with position-keyed layer screens
+     * shared by the patches (blur_random_keyed.c; statistics: tests/python/test_blur_layer_keyed.py) */
+    turb_params lfp;
+    turb_params_default(&lfp);
+    lfp.cn2 = 1e-14, lfp.distance = 1000, lfp.focal_length = 1, lfp.f_number = 8, lfp.pixel_pitch = 5e-6;
+    lfp.height = 4;
+    CHECK(turb_params_derive(&lfp) == TURB_OK, "long focal params: %s", turb_last_error());
+    opts.blur = TURB_BLUR_RANDOM, opts.blur_model = TURB_BLUR_MODEL_PHYSICAL;
+    CHECK(turb_plan_create(ctx, &lfp, 64, 96, &opts, &plan) == TURB_OK, "long focal plan: %s", turb_last_error());
+    if (plan) {
+        turb_blur_random_info ri;
+        CHECK(turb_plan_blur_random_info_get(plan, &ri) == TURB_OK && ri.layers == 4 && ri.patches_y == 14 &&
+                  ri.patches_x == 21 && ri.layout == TURB_BLUR_LAYOUT_PATCHES,
+              "long focal: %d layers, %dx%d patches, layout %d", ri.layers, ri.patches_y, ri.patches_x, (int)ri.layout);
+        turb_plan_report(plan, rep, sizeof rep);
+        CHECK(strstr(rep, "position-keyed layer screens shared by the patches") != NULL, "report: %s", rep);
+        size_t np = (size_t)ri.patches_x * ri.patches_y, bb = (size_t)ri.pupil_grid * ri.pupil_grid;
+        float *a = malloc(sizeof(float) * np * bb), *b = malloc(sizeof(float) * np * bb);
+        CHECK(a && b && turb_plan_blur_random_reference_phases(plan, 4, 3, 1, a) == TURB_OK &&
+                  turb_plan_blur_random_reference_phases(plan, 4, 1, 1, b) == TURB_OK && memcmp(a, b, 4 * bb) != 0 &&
+                  turb_plan_blur_random_reference_phases(plan, 4, 3, 1, b) == TURB_OK,
+              "long focal phases: %s", turb_last_error());
+        CHECK(a && b && memcmp(a, b, sizeof(float) * np * bb) == 0, "long focal: frame 3 not a function of (seed, 3)");
+        CHECK_INVALID(turb_plan_blur_random_reference_phases(plan, 4, -1, 1, a), "index");
+        free(a), free(b);
+        turb_plan_destroy(plan);
+    }
     turb_context_destroy(ctx);
     printf("test_blur: %d checks, %d failures\n", checks, failures);
     return failures ? 1 : 0;
