@@ -157,20 +157,28 @@ static void keyed_blocks(__global float *row, int G, int w, int y, long X0, long
 }
 
 /* The noise of the window, layer ja (real part) and jb (imaginary, if hb) of patch p, zero
- * beyond w. Counter (X >> 2, Y, c2, c3 ^ p), X = X0 + x, Y = Y0 + y: normal X & 3 of the block.
- * One work item per four blocks of each part: blocks floor(X0 / 4) + 4 bq + 0..3, 4 bq <= G / 4,
+ * beyond w. Counter (X >> 2, Y, c2, c3 ^ (p & pm)), X = X0 + o_x + x, Y = Y0 + o_y + y: normal
+ * X & 3 of the block. Patch screens (wind): pm = ~0, nl = 0, o = 0. Layer screens shared by the
+ * patches (no wind): pm = 0 and o = off[p][j] (nl layers), the patch's footprint offset.
+ * One work item per four blocks of each part: blocks floor(X / 4) + 4 bq + 0..3, 4 bq <= G / 4,
  * cover x in [0, G) once (blocks partition X). */
 __kernel void blur_phase_keyed_noise(int G, int w, int P, int p0, uint k0, uint k1, uint c2, uint c3a, uint c3b,
-                                     int hb, long Y0a, long X0a, long Y0b, long X0b, __global float2 *grid)
+                                     int hb, long Y0a, long X0a, long Y0b, long X0b, uint pm, int nl, int ja, int jb,
+                                     __global const int *off, __global float2 *grid)
 {
     int bq = get_global_id(0), y = get_global_id(1), z = get_global_id(2), p = p0 + z;
     if (4 * bq > G / 4 || y >= G) return;
     __global float *row = (__global float *)(grid + ((size_t)z * G + y) * G);
     int live = p < P;
+    if (nl && live) {
+        Y0a += off[2 * (p * nl + ja)], X0a += off[2 * (p * nl + ja) + 1];
+        if (hb) Y0b += off[2 * (p * nl + jb)], X0b += off[2 * (p * nl + jb) + 1];
+    }
     /* floor division of X0 by 4 (X0 may be negative) */
     long ba = (X0a >> 2) + 4 * bq, bb = (X0b >> 2) + 4 * bq;
-    keyed_blocks(row, G, live ? w : 0, y, X0a, ba, (uint)(ulong)(Y0a + y), c2, c3a ^ (uint)p, k0, k1);
-    keyed_blocks(row + 1, G, live && hb ? w : 0, y, X0b, bb, (uint)(ulong)(Y0b + y), c2, c3b ^ (uint)p, k0, k1);
+    uint q = (uint)p & pm;
+    keyed_blocks(row, G, live ? w : 0, y, X0a, ba, (uint)(ulong)(Y0a + y), c2, c3a ^ q, k0, k1);
+    keyed_blocks(row + 1, G, live && hb ? w : 0, y, X0b, bb, (uint)(ulong)(Y0b + y), c2, c3b ^ q, k0, k1);
 }
 
 /* x K (the kernel's real spectrum, G x G). */

@@ -23,13 +23,15 @@
 
 #define RBP_CHUNK_BYTES ((size_t)64 << 20)
 #define RB_KEYED_TAG 0x426Bu /* blur_random_keyed.c's "Bk" */
+#define RB_LAYER_TAG 0x424Cu /* blur_random_keyed.c's "BL" (layer-keyed screens) */
 
 enum { RBP_PAIRS = 1, RBP_KEYED = 2 };
 
 struct turb__rb_phase_device {
     int mode, G, nb, nchunks, units; /* grid side, units (pairs or patches) per chunk, chunks, units */
+    int layer_keyed;                 /* keyed screens shared by the patches (no wind), else per patch */
     size_t bytes;                    /* device memory held */
-    cl_mem grid, amp, sh, rot, coef, etab, kern[RB_MAX_LAYERS / 2];
+    cl_mem grid, amp, sh, rot, coef, etab, off, kern[RB_MAX_LAYERS / 2];
     turb__fft_many *fft;
     cl_kernel k_noise, k_sub, k_cut, k_filter, k_add;
 };
@@ -38,7 +40,7 @@ void turb__rbp_destroy(turb__rb_phase_device *d)
 {
     if (!d) return;
     turb__fft_many_destroy(d->fft);
-    cl_mem m[] = {d->grid, d->amp, d->sh, d->rot, d->coef, d->etab};
+    cl_mem m[] = {d->grid, d->amp, d->sh, d->rot, d->coef, d->etab, d->off};
     for (size_t i = 0; i < sizeof m / sizeof *m; ++i)
         if (m[i]) clReleaseMemObject(m[i]);
     for (int i = 0; i < RB_MAX_LAYERS / 2; ++i)
@@ -70,10 +72,9 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
 {
     *out = NULL;
     why[0] = 0;
-    int mode = r->keyed && r->wind ? RBP_KEYED : (!r->nl && !r->wind && r->n_screens == 1) ? RBP_PAIRS : 0;
+    int mode = r->keyed ? RBP_KEYED : (!r->nl && !r->wind && r->n_screens == 1) ? RBP_PAIRS : 0;
     if (!mode) {
-        snprintf(why, why_size, "%s", r->keyed ? "position-keyed layer screens shared by the patches"
-                                      : r->nl  ? "layered screens shared by the patches" : "no phase");
+        snprintf(why, why_size, "%s", r->nl ? "layered screens shared by the patches" : "no phase");
         return TURB_ERR_UNSUPPORTED;
     }
     int G = r->scr[0].side, B = r->B;
@@ -84,7 +85,7 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
         }
     turb__rb_phase_device *d = calloc(1, sizeof *d);
     if (!d) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur random: device phases)");
-    d->mode = mode, d->G = G;
+    d->mode = mode, d->G = G, d->layer_keyed = r->keyed && !r->wind;
     d->units = mode == RBP_PAIRS ? (r->P + 1) / 2 : r->P;
     size_t grid = sizeof(float) * 2 * (size_t)G * G;
     size_t cap = RBP_CHUNK_BYTES < r->ctx->max_alloc ? RBP_CHUNK_BYTES : (size_t)r->ctx->max_alloc;
@@ -124,8 +125,15 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
                                           NULL, &err);
             if (err != CL_SUCCESS) st = turb__cl_fail(err, "clCreateBuffer (blur random subharmonics)");
         }
-    } else
+    } else {
         for (int i = 0; i < r->n_screens; ++i) d->kern[i] = floats(r, r->scr[i].kern, (size_t)G * G, &st, "kernel");
+        /* layer-keyed screens: each patch's footprint offsets (blur_random_keyed.c); else one unused int */
+        size_t no = r->nl ? 2 * (size_t)r->P * r->nl : 1;
+        int zero = 0;
+        d->off = turb__create_buffer(r->ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, sizeof(int) * no,
+                                     r->nl ? (void *)r->off : (void *)&zero, &err);
+        if (err != CL_SUCCESS && st == TURB_OK) st = turb__cl_fail(err, "clCreateBuffer (blur random layer offsets)");
+    }
     if (st == TURB_OK) st = turb__fft_many_create(r->ctx, G, G, d->nb, &d->fft);
     d->bytes = grid * d->nb + sizeof(float) * (size_t)G * G * (mode == RBP_PAIRS ? 1 : r->n_screens);
     const char *pn[] = {"blur_phase_pairs_noise", "blur_phase_pairs_sub", "blur_phase_pairs_cut"};
@@ -181,11 +189,12 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
     cl_int G = d->G, B = r->B, R = (G - B) / 2, w = B + 2 * R, P = r->P;
     double GG = (double)G * G;
     cl_uint k0 = (cl_uint)seed, k1 = (cl_uint)(seed >> 32);
-    cl_int first = 1;
+    cl_int first = 1, nl = r->nl, nlay = r->wind ? r->wl : r->nl; /* nl: layer-keyed screens (no wind) */
+    cl_uint pm = r->nl ? 0u : ~0u, tag = r->nl ? RB_LAYER_TAG : RB_KEYED_TAG;
     turb_status st;
     for (int i = 0; i < r->n_screens; ++i) {
-        int ja = 2 * i, jb = 2 * i + 1;
-        cl_int hb = jb < r->wl;
+        cl_int ja = 2 * i, jb = 2 * i + 1;
+        cl_int hb = jb < nlay;
         int64_t e0 = 0;
         double wt[2] = {1, 0};
         if (r->T[i]) { /* blur_random_keyed.c: epochs and the crossfade */
@@ -195,7 +204,7 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
         }
         cl_long Y0a = -shift(r->d[ja][0], index) - R, X0a = -shift(r->d[ja][1], index) - R;
         cl_long Y0b = hb ? -shift(r->d[jb][0], index) - R : 0, X0b = hb ? -shift(r->d[jb][1], index) - R : 0;
-        cl_uint c3a = (RB_KEYED_TAG << 16) ^ ((cl_uint)ja << 10), c3b = (RB_KEYED_TAG << 16) ^ ((cl_uint)jb << 10);
+        cl_uint c3a = (tag << 16) ^ ((cl_uint)ja << 10), c3b = (tag << 16) ^ ((cl_uint)jb << 10);
         for (int ep = 0; ep < 2; ++ep) {
             if (wt[ep] == 0) continue;
             int64_t e = e0 + ep;
@@ -207,7 +216,8 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
                        gw[3] = {(size_t)G / 16 + 1, (size_t)G, (size_t)d->nb};
                 if ((st = TURB_LAUNCH(q, d->k_noise, 3, gw, TURB_ARG(G), TURB_ARG(w), TURB_ARG(P), TURB_ARG(p0),
                                       TURB_ARG(k0), TURB_ARG(k1), TURB_ARG(c2), TURB_ARG(c3a), TURB_ARG(c3b), TURB_ARG(hb),
-                                      TURB_ARG(Y0a), TURB_ARG(X0a), TURB_ARG(Y0b), TURB_ARG(X0b), TURB_ARG(d->grid))) ||
+                                      TURB_ARG(Y0a), TURB_ARG(X0a), TURB_ARG(Y0b), TURB_ARG(X0b), TURB_ARG(pm),
+                                      TURB_ARG(nl), TURB_ARG(ja), TURB_ARG(jb), TURB_ARG(d->off), TURB_ARG(d->grid))) ||
                     (st = turb__fft_many_enqueue(d->fft, d->grid, TURB_FFT_BACKWARD)) || /* the host's sign -1: e^+i */
                     (st = TURB_LAUNCH(q, d->k_filter, 3, gg, TURB_ARG(G), TURB_ARG(d->kern[i]), TURB_ARG(d->grid))) ||
                     (st = turb__fft_many_enqueue(d->fft, d->grid, TURB_FFT_FORWARD)) ||
@@ -231,7 +241,8 @@ turb_status turb__rbp_enqueue(turb__blur_random *r, turb__rb_phase_device *d, ui
 void turb__rbp_describe(const turb__rb_phase_device *d, char *buf, size_t n)
 {
     snprintf(buf, n, "%s, %d^2 grids in %d chunk%s of %d", d->mode == RBP_PAIRS ? "a screen per pair of patches"
-                                                                                 : "position-keyed patch screens",
+                                                           : d->layer_keyed     ? "position-keyed layer screens"
+                                                                                : "position-keyed patch screens",
              d->G, d->nchunks, d->nchunks == 1 ? "" : "s", d->nb);
 }
 
