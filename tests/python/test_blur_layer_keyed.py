@@ -8,6 +8,7 @@ layout"). The long-focal scene (f = 1 m, f/8, 1 km, D/r0 = 3.07, theta0 = 2.56 p
   whatever other patches exist);
 - the raw phase difference between patches against the shared keyed screens' exact structure
   function at the footprint offsets (a numpy model of the documented construction);
+- the device's float32 phases and PSFs against the host's double path;
 - frame t a pure function of (seed, t); bad input.
 Against the layered reference (spread, correlation with separation, the mean PSF):
 test_blur_layered_reference.py."""
@@ -113,6 +114,22 @@ def test_phase_structure_between_patches_is_the_screens(ctx, lf):
     sep = np.array([np.hypot(dy * sy, dx_ * sx) for dy, dx_ in pairs]) / lf.isoplanatic_angle_px
     print("theta/theta0", sep, "z", (m - want) / e, "exact / (theta/theta0)^(5/3)", want / sep ** (5 / 3))
     assert np.all(np.abs(m - want) < 4 * e)
+
+
+def test_device_phases_against_the_host(ctx, lf):
+    """The device's float32 keyed kernels (blur_phase.cl, with the patches' footprint offsets)
+    against the host's double path (blur_random_keyed.c), frames 0 and 3: measured 5.9e-7 / 8.7e-7
+    of the rms raw phase and 4.2e-7 / 5.0e-7 of the peak PSF."""
+    sim, _ = _keyed(lf, (64, 96), ctx)
+    assert "phases on the device (position-keyed layer screens" in sim.plan_report()
+    for f in (0, 3):
+        d = sim.blur_psfs(f, phases=True, raw_phase=True)
+        h = sim.blur_psfs(f, phases=True, raw_phase=True, reference=True)
+        P = d["pupil"] > 0
+        a, b = d["phases"][..., P].astype(np.float64), h["phases"][..., P].astype(np.float64)
+        assert np.abs(a - b).max() < 2e-6 * np.sqrt(np.mean(b ** 2))
+        peak = h["psfs"].max((-2, -1))
+        assert np.all(np.abs(d["psfs"] - h["psfs"]).max((-2, -1)) < 2e-6 * peak)
 
 
 def test_frames_are_pure_functions_of_seed_and_index(ctx, lf):

@@ -95,8 +95,11 @@ turb_status turb__rbk_layers(turb__blur_random *r)
         double ty = ((pi / npx) * r->info.spacing_y - 0.5 * (r->H - 1)) * rad_per_px,
                tx = ((pi % npx) * r->info.spacing_x - 0.5 * (r->W - 1)) * rad_per_px;
         for (int j = 0; j < nl; ++j) {
-            r->off[2 * (pi * nl + j)] = (int)lround(ty * r->t[j] * L / r->dx);
-            r->off[2 * (pi * nl + j) + 1] = (int)lround(tx * r->t[j] * L / r->dx);
+            double oy = ty * r->t[j] * L / r->dx, ox = tx * r->t[j] * L / r->dx;
+            if (!(fabs(oy) < 0x1p29 && fabs(ox) < 0x1p29)) /* the counters hold X / 4 and Y in 32 bits */
+                return turb__fail(TURB_ERR_TOO_LARGE, "blur random: footprint offsets of %.3g pupil samples (layer %d)",
+                                  fmax(fabs(oy), fabs(ox)), j);
+            r->off[2 * (pi * nl + j)] = (int)lround(oy), r->off[2 * (pi * nl + j) + 1] = (int)lround(ox);
         }
     }
     r->nl = nl, r->n_screens = (nl + 1) / 2, r->keyed = 1;
