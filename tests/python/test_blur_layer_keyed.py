@@ -91,8 +91,8 @@ def test_phase_structure_between_patches_is_the_screens(ctx, lf):
     layers give sum_j D_k(o_pj - o_qj), D_k the keyed screens' exact structure function and o the
     footprint offsets round(theta t_j L / dx) (a numpy model from the documented construction);
     within 4 Monte Carlo sigma over the frames. Against (theta/theta0)^(5/3) it is 0.5-0.6 (printed):
-    the kernel's cut at 2 pupils is an outer scale of ~2 D, where the far layers' footprints lie
-    several D apart (t_4 = 8.4)."""
+    the kernel's cut at 2 pupils is an outer scale of ~2 D, and the far layer's footprints (t_4 = 2.17)
+    lie 0.3-1.7 D apart at these separations."""
     shape = (4, 112)
     sim, ri = _keyed(lf, shape, ctx)
     npy, npx = ri["patches"]

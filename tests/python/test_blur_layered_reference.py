@@ -298,8 +298,9 @@ def test_sharpness_spread(which, request):
 
 
 LF_SHORT = ("long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' is too correlated within a patch "
-            "spacing (4.85 px): the bilinear blend of the patch PSFs cannot follow the far layers, whose footprints "
-            "move by ~D per pixel. Reference (200 realisations x 49 px) 0.963 +- 0.002 / 0.896 +- 0.006 / 0.760 +- "
+            "spacing (4.85 px): the reference's far segments (t up to 21) move their footprints by ~0.8 D per pixel, "
+            "the library's far layer (t = 2.17 in its 4-layer cut) by 0.09 D, and the bilinear blend of the patch "
+            "PSFs smooths what is left. Reference (200 realisations x 49 px) 0.963 +- 0.002 / 0.896 +- 0.006 / 0.760 +- "
             "0.014 at 1 / 2 / 4 px; library (200 frames, position-keyed layer screens) 0.985 +- 0.001 / 0.945 +- "
             "0.004 / 0.829 +- 0.013 (z = 8.6 / 6.5 / 3.6); the pooled layout before: 0.994 / 0.976 / 0.913")
 
