@@ -92,7 +92,7 @@ def test_phase_structure_between_patches_is_the_screens(ctx, lf):
     footprint offsets round(theta t_j L / dx) (a numpy model from the documented construction);
     within 4 Monte Carlo sigma over the frames. Against (theta/theta0)^(5/3) it is 0.5-0.6 (printed):
     the kernel's cut at 2 pupils is an outer scale of ~2 D, and the far layer's footprints (t_4 = 2.17)
-    lie 0.3-1.7 D apart at these separations."""
+    lie 0.3-1.3 D apart at these separations."""
     shape = (4, 112)
     sim, ri = _keyed(lf, shape, ctx)
     npy, npx = ri["patches"]
