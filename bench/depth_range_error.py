@@ -16,12 +16,14 @@ never adds variance; "lsq+var": lsq rescaled to the exact variance.
 Prints the scene, the planes, the weights and the error; run:
 python bench/depth_range_error.py [preset] [P ...]
 
-``--between P ...``: the renderer's "blup" rule (turb.depth_joint: the zero-lag predictor
-times s^g, g minimax over the planes and midpoints, quadratic in log R between a plane, the
-midpoint and the next plane) evaluated where the planner never looks: over the planes and
-the quarter points of every interval (all pairs, the renderer's lags 0-16 px), with the
-physics table in place of the plan's realised coherence (they differ by < 1e-5). Prints the
-error at the nodes (the planner's measure) and over all points.
+``--between P ... [--rule blup|blup0|linear] [--span 10]``: the renderer's rule (the library's
+own weights, turb.depth_render.JointPlanes, on the planner's placement of that rule over
+[L / span, L]: "blup", the predictor at the lag of 0-2 px with the least error times s^g, the
+last plane inside the far end; "blup0", the zero-lag predictor on geometric planes; quadratic
+in log R between a knot, the midpoint and the next knot) evaluated where the planner never
+looks: over the knots and the quarter points of every interval (all pairs, the renderer's lags
+0-16 px), with the physics table in place of the plan's realised coherence (they differ by
+< 1e-5). Prints the error at the nodes (the planner's measure) and over all points.
 """
 import itertools
 import math
@@ -66,46 +68,53 @@ def weights(kind, planes, R, B0):
     return c
 
 
-def between(p, Ps):
-    """The "blup" rule's error at the nodes and between them (see the module docstring)."""
+def between(p, Ps, rule="blup", span=10.0):
+    """The renderer's rule's error at the nodes and between them (see the module docstring):
+    the library's own weights (turb.depth_render.JointPlanes, the planner's placement of the
+    rule), the planes' physics covariance in place of the realised one."""
+    from turb import depth_joint as dj
+    from turb import depth_render as dr
     L = p.distance
-    lags = np.array([0.0, 1.0, 2.0, 4.0, 8.0, 16.0])
+    lo, hi = L / span, L
     for P in Ps:
-        planes = L * np.geomspace(0.1, 1.0, P)
-        R = np.concatenate([[planes[0]]] + [np.geomspace(a, b, 5)[1:] for a, b in zip(planes[:-1], planes[1:])])
-        B = covariance_table(p, R, lags)
-        on, nodes = list(range(0, len(R), 4)), list(range(0, len(R), 2))
-        B0 = B[:, :, 0, 0]
-        sig = np.sqrt(np.diagonal(B0))
+        t0 = time.perf_counter()
+        m = dr.RangeModel(p, dr.ERROR_LAGS)
+        if rule == "blup":
+            rp = dr.JointPlanes(m, dr.far_plane_set(lo, hi, P), weights="blup", far=hi)
+        else:
+            rp = dr.JointPlanes(m, dr.plane_set(lo, hi, P), weights=rule)
+        knots = rp.knots()
+        R = np.concatenate([[knots[0]]] + [np.geomspace(a, b, 5)[1:] for a, b in zip(knots[:-1], knots[1:])])
+        X = np.concatenate([rp.R, R])
+        tp, tq = dj.physics_table(m, X)
+        B = np.stack([tp, tq], -1)
+        P_ = rp.R.size
+        C = rp.weights_matrix(R)
+        sig = np.sqrt(np.diagonal(B[:, :, 0, 0]))[P_:]
         norm = sig[:, None, None, None] * sig[None, :, None, None]
-        C = np.linalg.solve(B0[np.ix_(on, on)], B0[on, :]).T
-        C[on] = np.eye(P)
-        s = sig / np.sqrt(np.einsum("ap,pq,aq->a", C, B0[np.ix_(on, on)], C))
-
-        def worst(W, idx):
-            A = np.einsum("ap,bq,pqlc->ablc", W[idx], W[idx], B[np.ix_(on, on)])
-            return float(np.max(np.abs(A - B[np.ix_(idx, idx)]) / norm[np.ix_(idx, idx)]))
-
-        gs = np.linspace(0, 1, 21)
-        g = gs[int(np.argmin([worst(C * (s ** x)[:, None], nodes) for x in gs]))]
-        fine = np.clip(g + np.linspace(-0.05, 0.05, 11), 0, 1)
-        g = fine[int(np.argmin([worst(C * (s ** x)[:, None], nodes) for x in fine]))]
-        Wn = C * (s ** g)[:, None]
-        W = Wn.copy()  # quarter points: quadratic in t through the plane, midpoint, next plane
-        for i in range(len(R)):
-            if i % 2:
-                a = i // 4
-                t = math.log(R[i] / planes[a]) / math.log(planes[a + 1] / planes[a])
-                l0, l1, l2 = 2 * (t - 0.5) * (t - 1), -4 * t * (t - 1), 2 * t * (t - 0.5)
-                W[i] = l0 * Wn[4 * a] + l1 * Wn[4 * a + 2] + l2 * Wn[4 * a + 4]
-        print(f"P = {P} planes, blup (g = {g:.2f}): max |err| {worst(W, nodes):.4f} over planes and midpoints, "
-              f"{worst(W, list(range(len(R)))):.4f} with the quarter points", flush=True)
+        A = np.einsum("ap,bq,pqlc->ablc", C, C, B[:P_, :P_])
+        E = np.abs(A - B[P_:, P_:]) / norm
+        nodes = list(range(0, len(R), 2))
+        i = np.unravel_index(np.argmax(E), E.shape)
+        print(f"P = {P} planes, {rule} (planes {np.round(rp.R).astype(int).tolist()} m, far end "
+              f"{'predicted' if rp.far else 'a plane'}; predictor lag {rp.weight_lag:g} px, g = {rp.weight_power:.2f}): "
+              f"max |err| {E[np.ix_(nodes, nodes)].max():.4f} over the knots and midpoints, {E.max():.4f} with the "
+              f"quarter points (worst at R = {R[i[0]]:.0f}, R' = {R[i[1]]:.0f} m, r = {m.lags[i[2]]} px) "
+              f"[{time.perf_counter() - t0:.0f} s]", flush=True)
 
 
 def main():
     if "--between" in sys.argv:
-        k = sys.argv.index("--between")
-        between(turb.preset(sys.argv[1] if k > 1 else "fig10"), [int(a) for a in sys.argv[k + 1:]] or [3])
+        args = sys.argv[1:]
+        rule, span = "blup", 10.0
+        for flag in ("--rule", "--span"):
+            if flag in args:
+                k = args.index(flag)
+                val = args[k + 1]
+                del args[k:k + 2]
+                rule, span = (val, span) if flag == "--rule" else (rule, float(val))
+        k = args.index("--between")
+        between(turb.preset(args[0] if k > 0 else "fig10"), [int(a) for a in args[k + 1:]] or [3], rule, span)
         return
     name = sys.argv[1] if len(sys.argv) > 1 else "fig10"
     p = turb.preset(name)

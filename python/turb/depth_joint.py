@@ -24,9 +24,22 @@ from typing import Callable, Optional
 
 import numpy as np
 
-#: Per-pixel weights of the joint planes: "blup" (zero-lag best linear predictor on all planes,
-#: from the two-range physics) or "linear" (linear in log R between neighbours, rescaled to sigma(R)).
-WEIGHTS = ("blup", "linear")
+#: Per-pixel weights of the joint planes: "blup" (best linear predictor on all planes from the
+#: two-range physics at the lag PREDICTOR_LAGS picks per plane set; the planner's far plane inside
+#: the far end), "blup0" (the zero-lag predictor on planes geometric over the whole range: the
+#: rule of before, its frames bit for bit) or "linear" (linear in log R between neighbours,
+#: rescaled to sigma(R)).
+WEIGHTS = ("blup", "blup0", "linear")
+#: Lags [px] whose covariance B(r; R_p, R_q) (par + perp: the trace of the displacement
+#: covariance) the "blup" predictor may use; per plane set the one with the smallest error
+#: over the nodes. Zero lag weighs the sub-pixel power, which decorrelates fastest in range,
+#: as much as the resolved power; at 1-2 px it counts about as much as the image sees it.
+PREDICTOR_LAGS = (0, 1, 2)
+#: The planner's "blup" planes (docs/depth.md "Weights in range"): the last plane sits this
+#: fraction of a plane interval inside the far end of the depth map's range, whose pixels are
+#: predicted from the planes (at far range the layers' footprints D(1 - z/R) change slowly in R,
+#: near the camera fast: moving the first plane inside too doubled the error at fig10).
+FAR_INSIDE = 1.0 / 6.0
 
 
 class JointCovariance:
@@ -50,16 +63,21 @@ class JointCovariance:
         amp = [m.amplitude(r)[0] for r in self.R]
         if not hasattr(self, "_target"):
             self._target = {}
-            if P > 1:
+            cache = _pair_cache(m, "coherence")  # shared by the plane sets the planner tries
+            pairs = [(p, q) for p in range(P) for q in range(p)
+                     if (float(self.R[p]), float(self.R[q])) not in cache]
+            if pairs:
                 from .depth import depth_spectrum
-                pairs = [(p, q) for p in range(P) for q in range(p)]
                 r1 = np.concatenate([np.full(k.size, self.R[p]) for p, _ in pairs])
                 r2 = np.concatenate([np.full(k.size, self.R[q]) for _, q in pairs])
                 S = depth_spectrum(m.params, np.tile(k, len(pairs)), r1, r2).reshape(len(pairs), k.size)
                 for n, (p, q) in enumerate(pairs):
                     den = amp[p] * amp[q]
                     coh = np.where(den > 0, S[n] / np.where(den > 0, den, 1.0), 0.0)
-                    self._target[p, q] = np.clip(coh, -1.0, 1.0)
+                    cache[float(self.R[p]), float(self.R[q])] = np.clip(coh, -1.0, 1.0)
+            for p in range(P):
+                for q in range(p):
+                    self._target[p, q] = cache[float(self.R[p]), float(self.R[q])]
         self._S = {}
         low = k < k_min
         for p in range(P):
@@ -96,31 +114,42 @@ class JointCovariance:
             return self._node_w
         nodes = self.eval_ranges()
         P = len(self.R)
-        if getattr(self, "weight_kind", "linear") == "linear" or P == 1:
+        kind = getattr(self, "weight_kind", "linear")
+        self.weight_lag = 0.0
+        if kind == "linear" or P == 1:
             self._node_w, self.weight_power = self._weights_at(nodes), float("nan")
             return self._node_w
         _, tp, tq = self.node_table()
         B0 = tp[:, :, 0]
         on = [int(np.flatnonzero(nodes == r)[0]) for r in self.R]
         Bpp = B0[np.ix_(on, on)]
-        W = np.linalg.solve(Bpp, B0[on, :]).T
-        W[on] = np.eye(P)
         sig = np.sqrt(np.diagonal(B0))
-        s = sig / np.sqrt(np.einsum("ap,pq,aq->a", W, Bpp, W))
-        s[on] = 1.0
         T = np.stack([tp, tq], -1)  # (n, n, lags, 2)
         Tpp = T[np.ix_(on, on)]
         norm = sig[:, None, None, None] * sig[None, :, None, None]
+        lags = list(self.model.lags)
+        use = [0] if kind == "blup0" else [lags.index(r) for r in PREDICTOR_LAGS if r in lags]
+        best = None
+        for li in use:
+            # the predictor c = B_PP(r0)^-1 b(r0): at r0 = 0 B(0) par (= perp), else par + perp
+            Bw = B0 if li == 0 else tp[:, :, li] + tq[:, :, li]
+            W = np.linalg.solve(Bw[np.ix_(on, on)], Bw[on, :]).T
+            W[on] = np.eye(P)
+            s = sig / np.sqrt(np.einsum("ap,pq,aq->a", W, Bpp, W))
+            s[on] = 1.0
 
-        def worst(g):
-            C = W * (s ** g)[:, None]
-            return float(np.max(np.abs(np.einsum("ap,bq,pqlc->ablc", C, C, Tpp) - T) / norm))
+            def worst(g):
+                C = W * (s ** g)[:, None]
+                return float(np.max(np.abs(np.einsum("ap,bq,pqlc->ablc", C, C, Tpp) - T) / norm))
 
-        gs = np.linspace(0.0, 1.0, 21)
-        g = float(gs[int(np.argmin([worst(x) for x in gs]))])
-        fine = np.clip(g + np.linspace(-0.05, 0.05, 11), 0.0, 1.0)
-        g = float(fine[int(np.argmin([worst(x) for x in fine]))])
-        self._node_w, self.weight_power = W * (s ** g)[:, None], g
+            gs = np.linspace(0.0, 1.0, 21)
+            g = float(gs[int(np.argmin([worst(x) for x in gs]))])
+            fine = np.clip(g + np.linspace(-0.05, 0.05, 11), 0.0, 1.0)
+            errs = [worst(x) for x in fine]
+            g = float(fine[int(np.argmin(errs))])
+            if best is None or min(errs) < best[0]:
+                best = (min(errs), W * (s ** g)[:, None], g, float(lags[li]))
+        _, self._node_w, self.weight_power, self.weight_lag = best
         return self._node_w
 
     def _weights_at(self, R: np.ndarray, sigma: "np.ndarray | None" = None) -> np.ndarray:
@@ -138,11 +167,11 @@ class JointCovariance:
         return W
 
     def weights_matrix(self, R: np.ndarray, sigma: "np.ndarray | None" = None) -> np.ndarray:
-        """(n, P) weights of pixels at ranges R (0 <= R <= the last plane) with sigma(R)
+        """(n, P) weights of pixels at ranges R (0 <= R <= the last knot) with sigma(R)
         (default: the model's). "linear": RangePlanes.weights. "blup": the node weights,
-        quadratic in t = log(R / R_a) / log(R_b / R_a) through the planes R_a, R_b and their
-        geometric midpoint (t = 1/2), exactly the node's on a node; below the first plane
-        c_0 = sigma(R) / sigma_1. R = 0 gives 0."""
+        quadratic in t = log(R / R_a) / log(R_b / R_a) through the knots R_a, R_b (the planes
+        and the far end, :meth:`knots`) and their geometric midpoint (t = 1/2), exactly the
+        node's on a node; below the first plane c_0 = sigma(R) / sigma_1. R = 0 gives 0."""
         m = self.model
         R = np.asarray(R, dtype=np.float64).ravel()
         if sigma is None:
@@ -152,9 +181,10 @@ class JointCovariance:
         if getattr(self, "weight_kind", "linear") == "linear" or P == 1:
             W = self._weights_at(R, sigma)
         else:
-            Wn = self.node_weights()  # rows: plane 0, mid 0, plane 1, mid 1, ...
-            a = np.clip(np.searchsorted(self.R, R, side="right") - 1, 0, P - 2)
-            lo, hi = self.R[a], self.R[a + 1]
+            Wn = self.node_weights()  # rows: plane 0, mid 0, plane 1, mid 1, ..., [mid, far end]
+            knots = self.knots()
+            a = np.clip(np.searchsorted(knots, R, side="right") - 1, 0, knots.size - 2)
+            lo, hi = knots[a], knots[a + 1]
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = np.clip(np.log(np.maximum(R, 1e-300) / lo) / np.log(hi / lo), 0.0, 1.0)
             l0, l1, l2 = 2 * (t - 0.5) * (t - 1), -4 * t * (t - 1), 2 * t * (t - 0.5)  # Lagrange on 0, 1/2, 1
@@ -202,8 +232,23 @@ class JointCovariance:
 
     def physics_error(self, n_ranges: int = 5) -> "tuple[float, dict]":
         """As :meth:`RangePlanes.physics_error`: n_ranges geometric ranges spanning the planes."""
-        Rs = np.geomspace(self.R[0], self.R[-1], n_ranges) if len(self.R) > 1 else self.R.copy()
+        knots = self.knots()
+        Rs = np.geomspace(knots[0], knots[-1], n_ranges) if knots.size > 1 else knots.copy()
         return self._physics(Rs)
+
+    def knots(self) -> np.ndarray:
+        """The planes, then the far end of the range (``far``) where it lies beyond the last
+        plane: the ends of the intervals the weights are quadratic in."""
+        far = getattr(self, "far", None)
+        return np.append(self.R, far) if far is not None and far > self.R[-1] else self.R.copy()
+
+    def eval_ranges(self) -> np.ndarray:
+        """The knots (the planes and the far end beyond the last plane, if any) and the
+        geometric midpoints between them: the weight nodes, where the error is measured."""
+        k = self.knots()
+        if k.size == 1:
+            return k
+        return np.sort(np.concatenate([k, np.sqrt(k[:-1] * k[1:])]))
 
 
 class JointPlane:
@@ -225,22 +270,37 @@ class JointPlane:
         self._dplan.close()
 
 
+def _pair_cache(m, name: str) -> dict:
+    """A per-model cache keyed by range pairs (the plane sets the planner tries share ranges:
+    the nodes of 3 geometric planes are planes of 5). turb.depth_covariance normalises every
+    call with the (L, L) table, so a pair's values do not depend on which call computed them."""
+    if not hasattr(m, "_pair_caches"):
+        m._pair_caches = {}
+    return m._pair_caches.setdefault(name, {})
+
+
 def physics_table(m, Rs: np.ndarray) -> "tuple[np.ndarray, np.ndarray]":
     """(par, perp) [px²], each (n, n, lags): B(r; R_i, R_j) at the lags m.lags for every pair of
-    Rs (turb.depth_covariance, one call: one normalisation, one table per pair)."""
+    Rs (turb.depth_covariance, one call for the pairs not yet in the model's cache)."""
     from .depth import depth_covariance
     n = len(Rs)
+    cache = _pair_cache(m, "physics")
+    key = [float(r) for r in Rs]
     pairs = [(i, j) for i in range(n) for j in range(i, n)]
+    need = sorted({(key[i], key[j]) for i, j in pairs} - set(cache))
     lags = np.array(m.lags, dtype=np.float64)
-    r = np.concatenate([lags for _ in pairs])
-    R1 = np.concatenate([np.full(lags.size, Rs[i]) for i, _ in pairs])
-    R2 = np.concatenate([np.full(lags.size, Rs[j]) for _, j in pairs])
-    bp, bq = depth_covariance(m.params, r, R1, R2)
+    if need:
+        r = np.concatenate([lags for _ in need])
+        R1 = np.concatenate([np.full(lags.size, a) for a, _ in need])
+        R2 = np.concatenate([np.full(lags.size, b) for _, b in need])
+        bp, bq = depth_covariance(m.params, r, R1, R2)
+        for k, (a, b) in enumerate(need):
+            sl = slice(k * lags.size, (k + 1) * lags.size)
+            cache[a, b] = cache[b, a] = (bp[sl], bq[sl])
     tp, tq = np.zeros((n, n, lags.size)), np.zeros((n, n, lags.size))
-    for k, (i, j) in enumerate(pairs):
-        sl = slice(k * lags.size, (k + 1) * lags.size)
-        tp[i, j] = tp[j, i] = bp[sl]
-        tq[i, j] = tq[j, i] = bq[sl]
+    for i, j in pairs:
+        tp[i, j], tq[i, j] = cache[key[i], key[j]]
+        tp[j, i], tq[j, i] = tp[i, j], tq[i, j]
     return tp, tq
 
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _turb
 from . import physics as _physics
-from .depth_joint import WEIGHTS, JointCovariance, JointPlane, worst_pair
+from .depth_joint import FAR_INSIDE, WEIGHTS, JointCovariance, JointPlane, worst_pair
 from .device import Context
 from .params import Params
 from .warp import METHODS as _WARP_METHODS
@@ -276,11 +276,15 @@ class JointPlanes(JointCovariance, RangePlanes):
     """Plane ranges, weights and the exactly computed errors of the joint draw
     (turb.depth_joint.JointCovariance): coherence None is the target, else the plan's."""
 
-    def __init__(self, model: RangeModel, planes: Sequence[float], coherence=None, weights: str = "linear"):
+    def __init__(self, model: RangeModel, planes: Sequence[float], coherence=None, weights: str = "linear",
+                 far: "float | None" = None):
         self.model = model
         self.R = np.asarray(sorted(float(r) for r in planes), dtype=np.float64)
         self.sig = np.array([model.sigma(r) for r in self.R])
         self.weight_kind = weights
+        # the far end of the depth map's range where it lies beyond the last plane ("blup" weights
+        # only: its pixels are predicted from the planes; far_plane_set)
+        self.far = float(far) if far is not None and weights != "linear" and far > self.R[-1] else None
         self.set_coherence(coherence)
 
 
@@ -289,6 +293,16 @@ def plane_set(lo: float, hi: float, P: int) -> np.ndarray:
     if P == 1 or hi <= lo:
         return np.array([hi])
     return np.geomspace(lo, hi, P)
+
+
+def far_plane_set(lo: float, hi: float, P: int) -> np.ndarray:
+    """P ranges geometric over [lo, R_P], the last one FAR_INSIDE of a plane interval inside hi
+    in log R: log(hi / R_P) = FAR_INSIDE log(R_2 / R_1) (the planner's "blup" planes; P = 1 or
+    lo == hi: plane_set)."""
+    if P == 1 or hi <= lo:
+        return plane_set(lo, hi, P)
+    x = np.arange(P) / (P - 1 + FAR_INSIDE)
+    return lo * (hi / lo) ** x
 
 
 def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "int | None",
@@ -304,12 +318,15 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
         if not slabs:
             return model
         return RangeModel(model.params, model.lags, slabs_of(R), model.hankel, model._sigma)
-    def Planes(m, R):
-        return JointPlanes(m, R, weights=weights) if joint else RangePlanes(m, R)
+    def Planes(m, R, far=None):
+        return JointPlanes(m, R, weights=weights, far=far) if joint else RangePlanes(m, R)
     if hi <= lo * (1 + 1e-12):
         rp = Planes(model_for([hi]), [hi])
         return rp, 0.0, True
     if planes is None and joint and weights == "blup" and max_planes >= 3:
+        # the far plane inside the far end (far_plane_set); the far end is a weight node
+        return _fewest_planes(lambda R: Planes(model, R, hi), lo, hi, tol, max_planes, far_plane_set)
+    if planes is None and joint and weights == "blup0" and max_planes >= 3:
         return _fewest_planes(lambda R: Planes(model, R), lo, hi, tol, max_planes)
     counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
     best = None
@@ -323,24 +340,30 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
     return best[0], best[1], best[1] <= tol
 
 
-def _fewest_planes(make, lo: float, hi: float, tol: float, max_planes: int) -> "tuple[RangePlanes, float, bool]":
+def _fewest_planes(make, lo: float, hi: float, tol: float, max_planes: int,
+                   placement=None) -> "tuple[RangePlanes, float, bool]":
     """The fewest geometric planes (2..max_planes, every count) whose interpolation error is
     <= tol. Each trial costs a two-range table per pair of its 2P - 1 ranges, so the search
     starts at 3 planes and jumps to the count the error's P^-2 fall predicts
-    (err(P) ~ err(3) (2 / (P - 1))^2), then steps down while the count below still meets tol,
-    or up while it does not. Returns (planes, error, met)."""
+    (err(P) ~ err(3) (2 / (P - 1))^2, rounded), then steps down while the count below still
+    meets tol, or up while it does not. ``placement(lo, hi, P)`` gives the planes (default
+    plane_set). The two-range tables are cached on the model, so nested nodes are computed
+    once. Returns (planes, error, met)."""
     tried = {}
 
     def trial(P):
         if P not in tried:
-            rp = make(plane_set(lo, hi, P))
+            rp = make((placement or plane_set)(lo, hi, P))
             tried[P] = (rp, rp.interpolation_error())
         return tried[P]
 
     if trial(3)[1] <= tol:
         P = 2 if trial(2)[1] <= tol else 3
         return trial(P)[0], trial(P)[1], True
-    P = int(min(max_planes, max(4, math.ceil(1 + 2 * math.sqrt(trial(3)[1] / tol)))))
+    # rounded, not ceiled: the fall is a little faster than P^-2 (fig10, 10x: err(5) / err(3) is 0.22
+    # against 0.25), and a predicted count that misses costs one step up, a ceiled one that was
+    # one too many costs a step down and an extra trial
+    P = int(min(max_planes, max(4, round(1 + 2 * math.sqrt(trial(3)[1] / tol)))))
     if trial(P)[1] <= tol:
         while P > 4 and trial(P - 1)[1] <= tol:
             P -= 1
@@ -418,8 +441,8 @@ class DepthSimulator:
             depth_weights = "blup" if joint else "linear"
         if depth_weights not in WEIGHTS:
             raise ValueError(f"depth_weights = {depth_weights!r}: must be one of {list(WEIGHTS)}")
-        if depth_weights == "blup" and not joint:
-            raise ValueError(f"depth_weights = 'blup' with depth_noise = {depth_noise!r}: the predictor needs "
+        if depth_weights in ("blup", "blup0") and not joint:
+            raise ValueError(f"depth_weights = {depth_weights!r} with depth_noise = {depth_noise!r}: the predictor needs "
                              "the planes' joint covariance (depth_noise='joint'); use 'linear'")
         self.depth_weights = depth_weights
         if depth_tolerance is None:
@@ -446,7 +469,7 @@ class DepthSimulator:
             lo, hi = max(float(pos.min()), PLANE_FLOOR * L), float(pos.max())
             lo = min(lo, hi)
             cap = SLAB_MAX_PLANES if slabs else max_planes if not joint else \
-                JOINT_BLUP_MAX_PLANES if depth_weights == "blup" else JOINT_MAX_PLANES
+                JOINT_BLUP_MAX_PLANES if depth_weights in ("blup", "blup0") else JOINT_MAX_PLANES
             rp, err, met = choose_planes(self._model, lo, hi, depth_tolerance, depth_planes,
                                          min(max_planes, cap), slabs, joint, depth_weights)
             self._rp, self.planes, self._model = rp, rp.R.copy(), rp.model
@@ -638,8 +661,10 @@ class DepthSimulator:
                  "coherence)" if self.depth_noise == "joint" else
                  f"one noise per slab between planes ({len(self._plane_sims)} syntheses)")
         rule = ("linear in log R and rescaled to sigma(R) per pixel" if self.depth_weights == "linear" else
-                f"weighted per pixel by the zero-lag best linear predictor (variance power "
-                f"{getattr(self._rp, 'weight_power', float('nan')):.3g})")
+                f"weighted per pixel by the best linear predictor at lag "
+                f"{getattr(self._rp, 'weight_lag', 0.0):g} px (variance power "
+                f"{getattr(self._rp, 'weight_power', float('nan')):.3g})" +
+                (f", the far end {self._rp.far:.4g} m predicted" if getattr(self._rp, "far", None) else ""))
         head = (f"depth (docs/depth.md): {len(self.planes)} range plane(s) at "
                 f"{', '.join(f'{r:.4g}' for r in self.planes)} m {noise}, {rule}; interpolation error {self.depth_interpolation_error:.3g} "
                 f"(depth_tolerance {self.depth_tolerance:.3g}, {'met' if self.depth_tolerance_met else 'NOT met'}); "

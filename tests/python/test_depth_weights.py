@@ -25,26 +25,41 @@ def bands(L, ranges):
     return d
 
 
-def test_predictor_formula_and_planes_bit_for_bit(p, ctx):
+def predictor(p, planes, R, lag):
+    """c = B_PP^-1 b(R) from turb.depth_covariance at the predictor's lag (0: B par; else
+    par + perp) and s = sigma(R) / sqrt(c B_PP(0) c), the variance-restoring factor."""
+    X = np.append(planes, R)
+    n = X.size
+    i, j = np.triu_indices(n)
+    bp0, _ = turb.depth_covariance(p, np.zeros(i.size), X[i], X[j])
+    bp, bq = turb.depth_covariance(p, np.full(i.size, float(lag)), X[i], X[j])
+    B0, Bw = np.zeros((n, n)), np.zeros((n, n))
+    B0[i, j] = B0[j, i] = bp0
+    Bw[i, j] = Bw[j, i] = bp0 if lag == 0 else bp + bq
+    P = n - 1
+    c = np.linalg.solve(Bw[:P, :P], Bw[:P, P])
+    return c, np.sqrt(B0[P, P] / (c @ B0[:P, :P] @ c))
+
+
+@pytest.mark.parametrize("weights", ["blup", "blup0"])
+def test_predictor_formula_and_planes_bit_for_bit(p, ctx, weights):
     """Two planes (0.1 L, L) and a band at their geometric midpoint: its weights are
-    s^g B_PP^-1 b with B_PP = B(0; R_p, R_q), b_p = B(0; R_p, R_m), s = sigma(R_m) / sqrt(c B_PP c),
-    all from turb.depth_covariance here, g the plan's variance power in [0, 1]; the band's
-    field is that blend of the plane fields; the bands on the planes are the plane fields
-    bit for bit."""
+    s^g B_PP(r0)^-1 b(r0) with B_PP(r0) = B(r0; R_p, R_q), b_p = B(r0; R_p, R_m) (r0 = 0: the
+    par component, else par + perp), s = sigma(R_m) / sqrt(c B_PP(0) c), all from
+    turb.depth_covariance here, g the plan's variance power in [0, 1], r0 the plan's predictor
+    lag ("blup0": 0); the band's field is that blend of the plane fields; the bands on the
+    planes are the plane fields bit for bit (a given depth_planes keeps the planes on the
+    range's ends)."""
     L = p.distance
     Rm = np.sqrt(0.1) * L
     d = bands(L, [0.1 * L, Rm, L])
-    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=13)
-    assert sim.depth_weights == "blup" and sim.info["depth_weights"] == "blup"
-    g = sim._rp.weight_power
-    assert 0 <= g <= 1
-    R = np.array([0.1 * L, L, Rm])
-    i, j = np.triu_indices(3)
-    b, _ = turb.depth_covariance(p, np.zeros(i.size), R[i], R[j])
-    B = np.zeros((3, 3))
-    B[i, j] = B[j, i] = b
-    c = np.linalg.solve(B[:2, :2], B[:2, 2])
-    s = np.sqrt(B[2, 2] / (c @ B[:2, :2] @ c))
+    sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_planes=2, seed=13,
+                         **({} if weights == "blup" else dict(depth_weights=weights)))
+    assert sim.depth_weights == weights and sim.info["depth_weights"] == weights
+    np.testing.assert_array_equal(sim.planes, [0.1 * L, L])
+    g, lag = sim._rp.weight_power, sim._rp.weight_lag
+    assert 0 <= g <= 1 and lag in ((0.0,) if weights == "blup0" else (0.0, 1.0, 2.0))
+    c, s = predictor(p, np.array([0.1 * L, L]), Rm, lag)
     ref = c * s ** g
     np.testing.assert_allclose(sim._W[:, 0, 20], ref, rtol=2e-5)
     pf, f = sim.plane_fields(3), sim.field(3)
@@ -55,33 +70,46 @@ def test_predictor_formula_and_planes_bit_for_bit(p, ctx):
     sim.close()
 
 
-# 85 s and 107 s on the 2-core EPYC at load ~10 (most of it the two-range tables of the planner's
-# trials); the only checks of the planner's count and of the error between the nodes
+def quarter_error(p, sim, ranges):
+    """Largest |realised - turb.depth_covariance| / (sigma sigma') over all pairs of ``ranges``."""
+    worst = 0.0
+    for a, R1 in enumerate(ranges):
+        for R2 in ranges[a:]:
+            lags, bp, bq = sim.realised_depth_covariance(R1, R2)
+            tp, tq = turb.depth_covariance(p, lags.astype(float), np.full(lags.size, R1), np.full(lags.size, R2))
+            s = turb.sigma_at_range(p, R1) * turb.sigma_at_range(p, R2)
+            worst = max(worst, np.max(np.abs(bp - tp)) / s, np.max(np.abs(bq - tq)) / s)
+    return worst
+
+
+# 0.05: 80-110 s, 0.01: 150-250 s on the 2-core EPYC at load ~5-10 (most of it the two-range tables of
+# the planner's trials); the only checks of the planner's count, of the default tolerance's count
+# and of the error between the nodes
 @pytest.mark.slow
-@pytest.mark.parametrize("tol", [0.05, 0.03])
-def test_tolerance_honoured_with_the_fewest_planes(p, ctx, tol):
+@pytest.mark.parametrize("tol, most", [(0.05, 3), (0.01, 5)])
+def test_tolerance_honoured_with_the_fewest_planes(p, ctx, tol, most):
     """depth_tolerance over 10x in range (0.05: met at 3 planes, the planner's first trial;
-    0.03: not at 3, so it jumps to the count the P^-2 fall predicts): the planner takes the
-    fewest planes whose error (planes and midpoints) meets it, one plane fewer does not; and
-    at ranges the planner never evaluated (quarter points of two intervals, where the
-    weights are interpolated) the construction's covariance is within the tolerance of the
-    physics."""
+    0.01, the default: not at 3, so it jumps to the count the P^-2 fall predicts, 5): the
+    planner takes the fewest planes whose error (knots and midpoints) meets it, one plane
+    fewer does not; the last plane lies inside the far end and the far end's weights are the
+    predictor's from turb.depth_covariance; and at ranges the planner never evaluated (quarter
+    points of the first, the last and the far end's intervals, where the weights are
+    interpolated) the construction's covariance is within the tolerance of the physics."""
     L = p.distance
     d = np.tile(np.geomspace(0.1 * L, L, SHAPE[1]), (SHAPE[0], 1))
     sim = turb.Simulator(p, SHAPE, depth=d, context=ctx, measure_error=False, depth_tolerance=tol)
     P = len(sim.planes)
-    assert sim.depth_tolerance_met and sim.depth_interpolation_error <= tol and P >= 2
-    fewer = dr.JointPlanes(sim._model, dr.plane_set(sim.planes[0], sim.planes[-1], P - 1), weights="blup")
+    assert sim.depth_tolerance_met and sim.depth_interpolation_error <= tol and 2 <= P <= most
+    lo, hi = d.min(), d.max()
+    np.testing.assert_allclose(sim.planes, lo * (hi / lo) ** (np.arange(P) / (P - 1 + 1 / 6)), rtol=1e-12)
+    fewer = dr.JointPlanes(sim._model, dr.far_plane_set(lo, hi, P - 1), weights="blup", far=hi)
     assert fewer.interpolation_error() > tol
-    # quarter points: 1/4 of the first interval and 3/4 of the last (in log R)
-    Ra = sim.planes[0] * (sim.planes[1] / sim.planes[0]) ** 0.25
-    Rb = sim.planes[-2] * (sim.planes[-1] / sim.planes[-2]) ** 0.75
-    worst = 0.0
-    for R1, R2 in ((Ra, Ra), (Ra, Rb), (Rb, Rb)):
-        lags, bp, bq = sim.realised_depth_covariance(R1, R2)
-        tp, tq = turb.depth_covariance(p, lags.astype(float), np.full(lags.size, R1), np.full(lags.size, R2))
-        s = turb.sigma_at_range(p, R1) * turb.sigma_at_range(p, R2)
-        worst = max(worst, np.max(np.abs(bp - tp)) / s, np.max(np.abs(bq - tq)) / s)
+    if P == 3:  # the far end's pixels: the predictor extrapolated from the planes
+        c, s = predictor(p, sim.planes, hi, sim._rp.weight_lag)
+        np.testing.assert_allclose(sim._W[:, 0, -1], c * s ** sim._rp.weight_power, rtol=2e-5)
+    R = sim.planes
+    quarters = [R[0] * (R[1] / R[0]) ** 0.25, R[-2] * (R[-1] / R[-2]) ** 0.75, R[-1] * (hi / R[-1]) ** 0.25]
+    worst = quarter_error(p, sim, quarters)
     assert worst <= tol, worst
     sim.close()
 
@@ -119,6 +147,8 @@ def test_monte_carlo_against_the_realised_covariance(p, ctx):
     (dict(depth_weights=3), "depth_weights"),
     (dict(depth_weights="blup", depth_noise="shared"), "depth_weights"),
     (dict(depth_weights="blup", depth_noise="slabs"), "depth_weights"),
+    (dict(depth_weights="blup0", depth_noise="shared"), "depth_weights"),
+    (dict(depth_weights="BLUP"), "depth_weights"),
 ])
 def test_bad_input(p, ctx, kw, word):
     with pytest.raises(ValueError, match=word):
