@@ -16,14 +16,14 @@ frame pairs. The pair ratio is the one to read for "joint" and wind: a depth fra
 its warp alone, so a median per frame follows whichever kind of frame is in the majority
 (--repeat is rounded up to an even count). "joint" renders on the device (the
 planes' fields, one blend pass, the warp) with the weights of --weights ("blup", the default,
-or "linear"; docs/depth.md "Weights in range"); "shared" and "slabs" blend on the host.
+or "blup0", "linear"; docs/depth.md "Weights in range"); "shared" and "slabs" blend on the host.
 Prints the device, the planes, the range errors (interpolation, and against the two-range
 physics), plan times, memory (the process's peak resident set after each plan: on a CPU
 device this holds the device buffers; and the planes' device-memory estimate plus the
 depth buffers) and the ratio. Asserts nothing.
 
 Usage: python bench/bench_depth.py [--size 1024] [--planes 3,auto] [--noise joint,shared,slabs]
-       [--weights blup,linear] [--repeat 8] [--no-physics]
+       [--weights blup,blup0,linear] [--repeat 8] [--no-physics]
 """
 
 import argparse
@@ -105,7 +105,7 @@ def main():
     ap.add_argument("--planes", default="3,auto", help="comma list of plane counts, 'auto' = from depth_tolerance")
     ap.add_argument("--repeat", type=int, default=8)
     ap.add_argument("--noise", default="joint", help="comma list of depth_noise modes (joint, shared, slabs)")
-    ap.add_argument("--weights", default="blup", help="comma list of depth_weights for joint (blup, linear)")
+    ap.add_argument("--weights", default="blup", help="comma list of depth_weights for joint (blup, blup0, linear)")
     ap.add_argument("--no-physics", action="store_true", help="skip the error against the two-range physics")
     a = ap.parse_args()
     a.repeat += a.repeat % 2  # whole frame pairs

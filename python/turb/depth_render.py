@@ -53,8 +53,9 @@ SLAB_MAX_PLANES = 5
 #: 5: judging a plane set against the physics costs a two-range table per pair of its 2P - 1
 #: ranges, 0.2-0.4 s of CPU each: 45 pairs at 5 planes, 153 at 9).
 JOINT_MAX_PLANES = 5
-#: Most planes "joint" picks with "blup" weights (every count: 1e-2 over 10x in range needs 6
-#: planes at fig10; docs/depth.md "Weights in range"). Each plane costs about 0.4 of a flat frame.
+#: Most planes "joint" picks with "blup" or "blup0" weights (every count: 1e-2 over 10x in range
+#: needs 5 planes at fig10 with "blup", 6 with "blup0"; docs/depth.md "Weights in range"). Each
+#: plane costs about 0.4 of a flat frame.
 JOINT_BLUP_MAX_PLANES = 6
 #: Plane counts tried in turn (2^n + 1): each set's planes and midpoints are nodes of the next.
 NESTED_PLANES = (2, 3, 5, 9, 17)

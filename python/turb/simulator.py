@@ -272,13 +272,15 @@ class Simulator:
         synthesis per plane; too coherent between ranges); ``"slabs"``: one noise per slab of the path between consecutive planes, so
         that ranges share only the air they both cross (P(P+1)/2 syntheses; much closer to
         the two-range physics, see ``depth_error``).
-    depth_weights : {"blup", "linear"}, optional
+    depth_weights : {"blup", "blup0", "linear"}, optional
         How a pixel at range R blends the planes (docs/depth.md, "Weights in range").
-        ``"blup"`` (the default with ``"joint"``): the zero-lag best linear predictor of the
-        field at R from all planes (the two-range physics), partly rescaled towards
-        sigma(R)². ``"linear"`` (the only rule of ``"shared"`` and ``"slabs"``): linear in
-        log R between the two planes around R, rescaled to sigma(R)². Both give a plane's
-        own field on a plane.
+        ``"blup"`` (the default with ``"joint"``): the best linear predictor of the field at
+        R from all planes (the two-range physics at a lag of 0-2 px), partly rescaled towards
+        sigma(R)²; when the planner picks the count, the last plane lies inside the far end
+        of the range. ``"blup0"``: the zero-lag predictor on planes over the whole range
+        (the frames of the earlier ``"blup"`` bit for bit). ``"linear"`` (the only rule of
+        ``"shared"`` and ``"slabs"``): linear in log R between the two planes around R,
+        rescaled to sigma(R)². All give a plane's own field on a plane.
     near_object : {"geometric", "rytov"}, optional
         Model of the layers near the object under ``geometry="spherical"``
         (docs/geometry.md, "Limit of the model near the object"). ``"geometric"``
