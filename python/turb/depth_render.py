@@ -326,7 +326,13 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
         return rp, 0.0, True
     if planes is None and joint and weights == "blup" and max_planes >= 3:
         # the far plane inside the far end (far_plane_set); the far end is a weight node
-        return _fewest_planes(lambda R: Planes(model, R, hi), lo, hi, tol, max_planes, far_plane_set)
+        # a count below the answer is judged first without the far end's two nodes: the minimax
+        # over (r0, g) on a subset of the nodes is a lower bound of that on all of them, up to
+        # the g grid's step (0.01: < 4 % of the error here) and the quadrature (1e-4), so above
+        # 1.1 tol the count fails, 17 two-range tables sooner at 4 planes
+        def fails(P):
+            return Planes(model, far_plane_set(lo, hi, P)).interpolation_error() > 1.1 * tol
+        return _fewest_planes(lambda R: Planes(model, R, hi), lo, hi, tol, max_planes, far_plane_set, fails)
     if planes is None and joint and weights == "blup0" and max_planes >= 3:
         return _fewest_planes(lambda R: Planes(model, R), lo, hi, tol, max_planes)
     counts = [planes] if planes is not None else [p for p in NESTED_PLANES if p <= max_planes] or [max_planes]
@@ -342,14 +348,15 @@ def choose_planes(model: RangeModel, lo: float, hi: float, tol: float, planes: "
 
 
 def _fewest_planes(make, lo: float, hi: float, tol: float, max_planes: int,
-                   placement=None) -> "tuple[RangePlanes, float, bool]":
+                   placement=None, fails=None) -> "tuple[RangePlanes, float, bool]":
     """The fewest geometric planes (2..max_planes, every count) whose interpolation error is
     <= tol. Each trial costs a two-range table per pair of its 2P - 1 ranges, so the search
     starts at 3 planes and jumps to the count the error's P^-2 fall predicts
     (err(P) ~ err(3) (2 / (P - 1))^2, rounded), then steps down while the count below still
     meets tol, or up while it does not. ``placement(lo, hi, P)`` gives the planes (default
     plane_set). The two-range tables are cached on the model, so nested nodes are computed
-    once. Returns (planes, error, met)."""
+    once. ``fails(P)``, if given, is a cheaper sufficient test that P planes miss tol, tried
+    before a count below the one that meets it. Returns (planes, error, met)."""
     tried = {}
 
     def trial(P):
@@ -358,15 +365,18 @@ def _fewest_planes(make, lo: float, hi: float, tol: float, max_planes: int,
             tried[P] = (rp, rp.interpolation_error())
         return tried[P]
 
+    def below_meets(P):
+        return not (fails is not None and fails(P)) and trial(P)[1] <= tol
+
     if trial(3)[1] <= tol:
-        P = 2 if trial(2)[1] <= tol else 3
+        P = 2 if below_meets(2) else 3
         return trial(P)[0], trial(P)[1], True
     # rounded, not ceiled: the fall is a little faster than P^-2 (fig10, 10x: err(5) / err(3) is 0.22
     # against 0.25), and a predicted count that misses costs one step up, a ceiled one that was
     # one too many costs a step down and an extra trial
     P = int(min(max_planes, max(4, round(1 + 2 * math.sqrt(trial(3)[1] / tol)))))
     if trial(P)[1] <= tol:
-        while P > 4 and trial(P - 1)[1] <= tol:
+        while P > 4 and below_meets(P - 1):
             P -= 1
     else:
         while P < max_planes and trial(P)[1] > tol:

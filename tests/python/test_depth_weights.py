@@ -82,7 +82,7 @@ def quarter_error(p, sim, ranges):
     return worst
 
 
-# 0.05: 80-110 s, 0.01: 150-250 s on the 2-core EPYC at load ~5-10 (most of it the two-range tables of
+# 0.05: 16-50 s, 0.01: 41-98 s on the 2-core EPYC at load 4.5-8 (most of it the two-range tables of
 # the planner's trials); the only checks of the planner's count, of the default tolerance's count
 # and of the error between the nodes
 @pytest.mark.slow
