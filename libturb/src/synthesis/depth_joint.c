@@ -94,9 +94,19 @@ turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, s
             (st = new_buffer(ctx, 2 * P * ss * 2 * sizeof(float), &z->spec[i], "the planes' spectra")))
             break;
     }
+    /* the waves: their noise blocks follow the two grids' cells (two_scale_device.c) */
+    size_t nw = (size_t)ts->side * ts->side;
+    z->n_waves = (cl_uint)nw, z->first_wave = z->cells[0] + z->cells[1];
+    z->wave_stride = (cl_uint)round_up(nw, align / 16 ? align / 16 : 1);
+    z->ww_stride = (cl_uint)round_up((z->first_wave & 7) + nw, 8);
+    size_t wf = P * z->wave_stride * 4 * sizeof(float);
+    if (st == TURB_OK && (st = new_buffer(ctx, wf, &z->wfilt, "the planes' wave filters")) == TURB_OK &&
+        (st = new_buffer(ctx, wf, &z->coef, "the planes' wave coefficients")) == TURB_OK)
+        st = new_buffer(ctx, np * z->ww_stride * sizeof(float), &z->w_waves, "the planes' wave weights");
     char opt[32];
     snprintf(opt, sizeof opt, "-DTURB_DEPTH_PLANES=%d", n_streams);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_filter_all", opt, &z->k_filter);
+    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves_all", opt, &z->k_waves);
     if (st != TURB_OK) {
         turb__depth_noise_free(z);
         return st;
@@ -109,11 +119,15 @@ void turb__depth_noise_free(struct turb__depth_noise *z)
 {
     if (!z) return;
     for (int i = 0; i < 2; ++i) {
-        cl_mem b[3] = {z->filt[i], z->w[i], z->spec[i]};
+        cl_mem g[3] = {z->filt[i], z->w[i], z->spec[i]};
         for (int j = 0; j < 3; ++j)
-            if (b[j]) clReleaseMemObject(b[j]);
+            if (g[j]) clReleaseMemObject(g[j]);
     }
+    cl_mem b[3] = {z->wfilt, z->coef, z->w_waves};
+    for (int j = 0; j < 3; ++j)
+        if (b[j]) clReleaseMemObject(b[j]);
     if (z->k_filter) clReleaseKernel(z->k_filter);
+    if (z->k_waves) clReleaseKernel(z->k_waves);
     free(z);
 }
 
@@ -157,12 +171,13 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
     if ((st = turb__ts_block_wavenumbers(ts, &k, &n)) != TURB_OK) goto out;
     const turb__ts_design *d = &ts->d;
     size_t part[3] = {(size_t)d->Mhx * d->Mhy, (size_t)d->N * d->N, (size_t)ts->side * ts->side}, off = 0;
-    if (part[0] != noise->cells[0] || part[1] != noise->cells[1]) {
+    if (part[0] != noise->cells[0] || part[1] != noise->cells[1] || part[2] != noise->n_waves) {
         st = turb__fail(TURB_ERR_INTERNAL, "depth: plane %d has another grid design", plane);
         goto out;
     }
     for (int i = 0; i < 3; off += part[i], ++i) {
-        size_t stride = (part[i] + 7) / 8 * 8;
+        /* the waves' weights start at lane first_wave & 7 of their eight-block group */
+        size_t lane = i == 2 ? noise->first_wave & 7 : 0, stride = round_up(lane + part[i], 8);
         free(w);
         w = calloc(np * stride, sizeof(float));
         if (!w) {
@@ -179,39 +194,31 @@ turb_status turb__depth_joint_attach(turb__two_scale *ts, int plane, int n_tab, 
                 nrm += row[q] * row[q];
             }
             double g = nrm == 1.0 ? 1.0 : nrm > 0 ? 1.0 / sqrt(nrm) : 0.0;
-            for (size_t q = 0; q < np; ++q) w[q * stride + c] = (float)(g * row[q]);
+            for (size_t q = 0; q < np; ++q) w[q * stride + lane + c] = (float)(g * row[q]);
         }
-        cl_int err;
-        if (i < 2) {
-            /* the grids' rows go to the shared pass's weights, row p after rows 0 .. p - 1 */
-            err = clEnqueueWriteBuffer(ctx->queue, noise->w[i], CL_TRUE,
-                                       (size_t)plane * (plane + 1) / 2 * stride * sizeof(float),
-                                       np * stride * sizeof(float), w, 0, NULL, NULL);
-            if (err != CL_SUCCESS) {
-                st = turb__cl_fail(err, "clEnqueueWriteBuffer (depth: cell weights)");
-                goto out;
-            }
-            continue;
-        }
-        j->stride = (cl_uint)stride;
-        j->w_waves = turb__create_buffer(ctx->context, CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
-                                         sizeof(float) * np * stride, w, &err);
+        /* the rows go to the shared passes' weights, row p after rows 0 .. p - 1 */
+        cl_int err = clEnqueueWriteBuffer(ctx->queue, i < 2 ? noise->w[i] : noise->w_waves, CL_TRUE,
+                                          (size_t)plane * (plane + 1) / 2 * stride * sizeof(float),
+                                          np * stride * sizeof(float), w, 0, NULL, NULL);
         if (err != CL_SUCCESS) {
-            st = turb__cl_fail(err, "clCreateBuffer (depth: wave weights)");
+            st = turb__cl_fail(err, "clEnqueueWriteBuffer (depth: cell weights)");
             goto out;
         }
     }
-    /* the plane's filters, copied into the shared pass's, and its spectra, there too */
+    /* the plane's filters, copied into the shared passes', and its spectra and wave
+     * coefficients, there too */
     size_t fb = noise->filt_stride[0] * 4 * sizeof(float), lb = noise->filt_stride[1] * 4 * sizeof(float);
+    size_t wb = noise->wave_stride * 4 * sizeof(float);
     size_t sb = noise->spec_stride[0] * 2 * sizeof(float), sl = noise->spec_stride[1] * 2 * sizeof(float);
     if ((st = move_into(ctx, &ts->filt, noise->filt[0], plane * fb, part[0] * 16, 1)) ||
         (st = move_into(ctx, &ts->lfilt, noise->filt[1], plane * lb, part[1] * 16, 1)) ||
         (st = move_into(ctx, &ts->ex, noise->spec[0], 2 * plane * sb, part[0] * 8, 0)) ||
         (st = move_into(ctx, &ts->ey, noise->spec[0], (2 * plane + 1) * sb, part[0] * 8, 0)) ||
         (st = move_into(ctx, &ts->lx, noise->spec[1], 2 * plane * sl, part[1] * 8, 0)) ||
-        (st = move_into(ctx, &ts->ly, noise->spec[1], (2 * plane + 1) * sl, part[1] * 8, 0)))
+        (st = move_into(ctx, &ts->ly, noise->spec[1], (2 * plane + 1) * sl, part[1] * 8, 0)) ||
+        (st = move_into(ctx, &ts->wfilt, noise->wfilt, plane * wb, part[2] * 16, 1)) ||
+        (st = move_into(ctx, &ts->coef, noise->coef, plane * wb, part[2] * 16, 0)))
         goto out;
-    if ((st = turb__kernel_create(ctx, "noise.cl+depth.cl", "depth_joint_waves", NULL, &j->k_waves))) goto out;
     noise->cached[plane] = cached;
     noise->valid = 0;
     ts->joint = j;
@@ -222,10 +229,12 @@ out:
     return st;
 }
 
-/* The pass over every plane's cells for (seed, pair): both grids' spectra of all planes. */
+/* The passes over every plane's cells and waves for (seed, pair): both grids' spectra
+ * and the waves' coefficients of all planes. */
 static turb_status filter_all(struct turb__depth_noise *z, cl_command_queue q, uint64_t seed, int64_t pair)
 {
     cl_ulong s = seed, pr = (cl_ulong)pair, first[2] = {0, z->cells[0]};
+    size_t gw = ((z->first_wave & 7) + (size_t)z->n_waves + 7) / 8;
     z->valid = 0;
     for (int i = 0; i < 2; ++i) {
         size_t g = z->groups[i];
@@ -235,6 +244,10 @@ static turb_status filter_all(struct turb__depth_noise *z, cl_command_queue q, u
                                      TURB_ARG(z->spec_stride[i]));
         if (st != TURB_OK) return st;
     }
+    turb_status st = TURB_LAUNCH(q, z->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(z->first_wave),
+                                 TURB_ARG(z->n_waves), TURB_ARG(z->wfilt), TURB_ARG(z->w_waves),
+                                 TURB_ARG(z->ww_stride), TURB_ARG(z->coef), TURB_ARG(z->wave_stride));
+    if (st != TURB_OK) return st;
     z->valid = 1, z->seed = seed, z->pair = pair;
     for (int p = 0; p < z->n_streams; ++p) z->ready[p] = 1;
     return TURB_OK;
@@ -244,31 +257,20 @@ turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t
 {
     struct turb__depth_joint *j = ts->joint;
     struct turb__depth_noise *z = j->noise;
-    cl_command_queue q = ts->env.ctx->queue;
     int p = j->plane;
-    cl_ulong s = seed, pr = (cl_ulong)pair;
-    cl_uint plane = (cl_uint)p;
-    cl_uint first_w = z->cells[0] + z->cells[1], nw = (cl_uint)(ts->side * ts->side);
-    size_t gw = nw;
-    turb_status st;
     if (!(z->valid && z->seed == seed && z->pair == pair && z->ready[p])) {
-        if ((st = filter_all(z, q, seed, pair)) != TURB_OK) return st;
-        /* every other plane's grids now hold this pair's spectra */
+        turb_status st = filter_all(z, ts->env.ctx->queue, seed, pair);
+        if (st != TURB_OK) return st;
+        /* every other plane's grids and waves now hold this pair's spectra */
         for (int r = 0; r < z->n_streams; ++r)
             if (r != p && z->cached[r]) *z->cached[r] = -1;
     }
     z->ready[p] = 0; /* its transforms follow */
-    if ((st = TURB_LAUNCH(q, j->k_waves, 1, &gw, TURB_ARG(s), TURB_ARG(pr), TURB_ARG(first_w), TURB_ARG(nw),
-                          TURB_ARG(ts->wfilt), TURB_ARG(ts->coef), TURB_ARG(plane), TURB_ARG(j->w_waves),
-                          TURB_ARG(j->stride))))
-        return st;
     return TURB_OK;
 }
 
 void turb__depth_joint_free(struct turb__depth_joint *j)
 {
     if (!j) return;
-    if (j->w_waves) clReleaseMemObject(j->w_waves);
-    if (j->k_waves) clReleaseKernel(j->k_waves);
     free(j);
 }

@@ -12,7 +12,8 @@
 
 /* The planes of a depth plan, filtered together: one pass over the cells per
  * frame pair draws the P streams once and writes every plane's spectra
- * (kernels/depth.cl, depth_joint_filter_all), on the high and the coarse grid.
+ * (kernels/depth.cl, depth_joint_filter_all), on the high and the coarse grid, and
+ * one over the waves every plane's coefficients (depth_joint_waves_all).
  * The planes' filters and spectra lie in buffers shared by the planes (each
  * plane's ts->filt, ex, ey, lfilt, lx, ly is a sub-buffer there). */
 struct turb__depth_noise {
@@ -24,6 +25,13 @@ struct turb__depth_noise {
     cl_mem spec[2];      /* 2 P x spec_stride float2: plane p's ex at 2 p spec_stride, its ey at (2 p + 1) spec_stride */
     cl_uint filt_stride[2], w_stride[2], spec_stride[2];
     cl_kernel k_filter;
+    /* The waves, all planes in one launch (depth_joint_waves_all): plane p's wave filters
+     * and coefficients at p * wave_stride float4s of wfilt and coef (each plane's ts->wfilt
+     * and ts->coef a sub-buffer there), entry q of its row p at (p (p + 1) / 2 + q) *
+     * ww_stride + (first_wave & 7) + i of w_waves (the weights aligned with the noise blocks). */
+    cl_uint n_waves, first_wave, wave_stride, ww_stride;
+    cl_mem wfilt, coef, w_waves;
+    cl_kernel k_waves;
     /* The pass of (seed, pair) has written every plane's spectra; ready[p]: plane p's
      * are still untransformed. cached[p] is plane p's frame-pair cache (the plan
      * layer's), reset when the pass overwrites that plane's grids. */
@@ -36,9 +44,6 @@ struct turb__depth_noise {
 struct turb__depth_joint {
     int plane;        /* p: the plan mixes the noises of streams 0 .. p */
     struct turb__depth_noise *noise; /* the depth plan's, shared by its planes (not owned) */
-    cl_mem w_waves;   /* (p + 1) x stride weights of the waves, entry q of each wave's unit row */
-    cl_uint stride;   /* the wave count rounded up to 8 */
-    cl_kernel k_waves;
 };
 
 /* |k| [rad/px] of every noise block of a two-scale plan, in block order: the
@@ -61,9 +66,9 @@ turb_status turb__depth_noise_create(const turb__two_scale *ts, int n_streams, s
 void turb__depth_noise_free(struct turb__depth_noise *z);
 
 /* The noise + filter of the frame pair (both grids and the waves), in place of
- * the plan's own (two_scale_device.c calls it when ts->joint is set): the pass
- * over all planes unless it has already written this plane's spectra of
- * (seed, pair), then the plane's waves. */
+ * the plan's own (two_scale_device.c calls it when ts->joint is set): the passes
+ * over all planes' cells and waves unless they have already written this plane's
+ * spectra and coefficients of (seed, pair). */
 turb_status turb__depth_joint_filter(turb__two_scale *ts, uint64_t seed, int64_t pair);
 
 void turb__depth_joint_free(struct turb__depth_joint *j);
