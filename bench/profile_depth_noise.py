@@ -14,12 +14,21 @@ Variants (each compiled from the library's own noise.cl and depth.cl plus the va
                   round: -DTURB_PHILOX_EVEN_ODD=1 on CPU devices, as the library)
   philox_mul_hi   the same words by TURB_PHILOX_ROUND8 (mul_hi), as turb_gauss4x8 before
   mix_store       mixing, filter loads and spectra stores with normals from the cell index
+  pass_no_weights the pass with its weights constants instead of loads (normals, filters,
+                  stores as built): pass - pass_no_weights is what the weight rows cost
+  mix_no_weights  mix_store with the weights constants: filter loads and stores only
+
+Then the waves of one frame pair (61^2 = 3721 waves, the 1024^2 frame's lattice), the
+variants interleaved as above:
+  waves_per_plane the waves as drawn before: P launches of depth_joint_waves_check, plane p
+                  mixing streams 0..p, each normal from its own eight-block batch (turb_gauss4)
+  waves_all       depth_joint_waves_all: one launch, each batch of the P streams drawn once
 
 Kernel times from OpenCL profiling events, the variants interleaved round by round (the
 machine is shared: compare within a run); ratios are medians of per-round ratios to
 cell_loop_pass. Needs pyopencl. Asserts nothing.
 
-Usage: python bench/profile_depth_noise.py [--planes 6] [--cells 1638400] [--rounds 9]
+Usage: python bench/profile_depth_noise.py [--planes 6] [--cells 1638400] [--rounds 9] [--waves 3721]
 """
 
 import argparse
@@ -143,15 +152,71 @@ def mix_store_variant(src):
     return (body[:i] + fake + body[j:]).replace("depth_joint_filter_all", "mix_store")
 
 
+def no_weights(body, name):
+    """body (a kernel of the pass's form) with its weight loads replaced by constants, renamed name."""
+    a = body.index("__kernel void ")
+    b = body.index("(", a)
+    body = body[:a] + "__kernel void " + name + body[b:]
+    return body.replace("vload8(0, wp + (size_t)q * w_stride)", "(float8)(0.5f + (float)q)")
+
+
+def pass_source(src):
+    a = src.index("__kernel void depth_joint_filter_all(")
+    return src[a:src.index("/* As synth_wave_coefficients", a)]
+
+
+def waves(ctx, q, prg, P, nw, rounds):
+    """Kernel times [ms] of one frame pair's waves: the per-plane launches against the one launch."""
+    first = 1280 * 1280 + 320 * 320  # the 1024^2 frame's: the waves' blocks follow both grids' cells
+    lane, stride = first & 7, (nw + 7) // 8 * 8
+    ws = (lane + nw + 7) // 8 * 8
+    mf = cl.mem_flags
+    rng = np.random.default_rng(1)
+    f = rng.random(P * stride * 4, dtype=np.float32)
+    w = rng.random(P * (P + 1) // 2 * ws, dtype=np.float32)
+    bf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=f)
+    bw = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=w)
+    bo = cl.Buffer(ctx, mf.READ_WRITE, P * stride * 16)
+    k_all = prg.depth_joint_waves_all
+    k_all.set_args(np.uint64(7), np.uint64(3), np.uint32(first), np.uint32(nw), bf, bw, np.uint32(ws), bo,
+                   np.uint32(stride))
+    per = []
+    for p in range(P):
+        k = cl.Kernel(prg, "depth_joint_waves_check")
+        pf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=f[p * stride * 4:(p + 1) * stride * 4])
+        pw = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=w[p * (p + 1) // 2 * ws:(p + 1) * (p + 2) // 2 * ws])
+        po = cl.Buffer(ctx, mf.READ_WRITE, stride * 16)
+        k.set_args(np.uint64(7), np.uint64(3), np.uint32(first), np.uint32(nw), pf, po, np.uint32(p), pw, np.uint32(ws))
+        per.append((k, (nw,), (pf, pw, po)))
+
+    def run_per_plane():
+        es = [cl.enqueue_nd_range_kernel(q, k, g, None) for k, g, _ in per]
+        es[-1].wait()
+        return sum(e.profile.end - e.profile.start for e in es) * 1e-6
+
+    def run_all():
+        e = cl.enqueue_nd_range_kernel(q, k_all, ((lane + nw + 7) // 8,), None)
+        e.wait()
+        return (e.profile.end - e.profile.start) * 1e-6
+    run_per_plane(), run_all()  # warm-up
+    ts = {"waves_per_plane": [], "waves_all": []}
+    for _ in range(rounds):
+        ts["waves_per_plane"].append(run_per_plane())
+        ts["waves_all"].append(run_all())
+    return ts
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--planes", type=int, default=6)
     ap.add_argument("--cells", type=int, default=1280 * 1280, help="pixel-grid cells (1024^2 frame: 1280^2)")
     ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--waves", type=int, default=61 * 61, help="waves (1024^2 frame: 61^2)")
     a = ap.parse_args()
     P, n = a.planes, a.cells
     src = "".join(open(os.path.join(ROOT, "kernels", f)).read() for f in ("noise.cl", "depth.cl"))
     src += VARIANTS % {"args": ARGS} + mix_store_variant(src)
+    src += no_weights(pass_source(src), "pass_no_weights") + no_weights(mix_store_variant(src), "mix_no_weights")
     ctx = cl.create_some_context(interactive=False)
     dev = ctx.devices[0]
     q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
@@ -167,7 +232,8 @@ def main():
     filt = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rng.random(P * ws * 4, dtype=np.float32))
     w = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=rng.random(P * (P + 1) // 2 * ws, dtype=np.float32))
     out = cl.Buffer(ctx, mf.READ_WRITE, 2 * P * ws * 8)
-    names = ["cell_loop_pass", "pass", "normals_builtin", "normals_poly", "philox_only", "philox_mul_hi", "mix_store"]
+    names = ["cell_loop_pass", "pass", "normals_builtin", "normals_poly", "philox_only", "philox_mul_hi", "mix_store",
+             "pass_no_weights", "mix_no_weights"]
     ks = {}
     for name in names:
         k = getattr(prg_before if name in before else prg, "depth_joint_filter_all" if name == "pass" else name)
@@ -189,6 +255,13 @@ def main():
     for name in names:
         r = statistics.median(x / y for x, y in zip(ts[name], ts["cell_loop_pass"]))
         print(f"| {name} | {statistics.median(ts[name]):.1f} | {min(ts[name]):.1f} | {r:.2f} |")
+    tw = waves(ctx, q, prg, P, a.waves, a.rounds)
+    print(f"waves of one frame pair: {a.waves} waves, {P} planes, load {os.getloadavg()[0]:.1f}")
+    print("| variant | median [ms] | min [ms] | ratio to waves_per_plane (median per round) |")
+    print("|---|---|---|---|")
+    for name, t in tw.items():
+        r = statistics.median(x / y for x, y in zip(t, tw["waves_per_plane"]))
+        print(f"| {name} | {statistics.median(t):.2f} | {min(t):.2f} | {r:.3f} |")
 
 
 if __name__ == "__main__":
