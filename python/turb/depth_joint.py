@@ -10,12 +10,15 @@ weights c_p(R), so the covariance of two pixels is the Hankel transform of
 sum_pq c_p c'_q S~_pq.
 
 Weights (docs/depth.md, "Weights in range"): ``"blup"`` (the default) is the best linear
-unbiased predictor at zero lag, c(R) = B_PP^-1 b(R) with B_PP = B(0; R_p, R_q) and
-b_p = B(0; R_p, R) from the two-range physics, at the weight nodes (the planes and the
-geometric midpoints between them), linear in log R between the nodes; it minimises the
-variance of alpha(R) - sum_p c_p alpha_p over all weights on the P planes. ``"linear"``
-is linear in log R between the two planes around R, rescaled to sigma(R)
-(``turb.depth_render.RangePlanes.weights``). Both are exactly (0..1..0) on a plane.
+predictor from the two-range physics at a lag r0 of 0-2 px, c(R) = B_PP(r0)^-1 b(R; r0) with
+B_PP = B(r0; R_p, R_q), b_p = B(r0; R_p, R) (at r0 = 0 it minimises the variance of
+alpha(R) - sum_p c_p alpha_p over all weights on the P planes), times s^g, s the factor that
+would restore sigma(R)²; r0 and g are one pair per plane set, the least error over the weight
+nodes (the knots: the planes and, where the planner put the last plane inside the far end,
+that end; and the geometric midpoints between them), quadratic in log R between the nodes.
+``"blup0"`` is the same at r0 = 0 (the rule of before). ``"linear"`` is linear in log R between
+the two planes around R, rescaled to sigma(R) (``turb.depth_render.RangePlanes.weights``).
+All are exactly (0..1..0) on a plane.
 """
 
 from __future__ import annotations
