@@ -5,10 +5,10 @@
  *
  * Per frame pair: each used plane's synthesis up to its transformed grids
  * (its own pair cache), its spline rows for both parities, then one pass
- * (kernels/depth_blend.cl, up to four planes per launch) that reads every
- * plane's pixel grid and rows where the synthesis left them and writes the
- * blended fields of both frames. No plane's field is cropped into a buffer of
- * its own, and frame 2m + 1 costs only its warp. */
+ * (kernels/depth_blend.cl, up to eight planes per launch, eight pixels per
+ * work-item) that reads every plane's pixel grid and rows where the synthesis
+ * left them and writes the blended fields of both frames. No plane's field is
+ * cropped into a buffer of its own, and frame 2m + 1 costs only its warp. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <stdlib.h>
@@ -22,7 +22,7 @@
 #include "synthesis/flow.h"
 #include "synthesis/two_scale.h"
 
-enum { PER_LAUNCH = 4 }; /* planes per depth_blend_pair launch (its argument sets) */
+enum { PER_LAUNCH = 8, BLOCK = 8 }; /* depth_blend_pair: planes per launch (its argument sets), pixels per work-item */
 
 struct turb_depth_blend {
     int P, H, W;
@@ -31,8 +31,8 @@ struct turb_depth_blend {
     pthread_mutex_t lock;
     int lock_ok;
     cl_uint ncx, ncy, grid_width;
-    cl_mem weights; /* P x H x W */
-    cl_mem rows[TURB_DEPTH_MAX_PLANES]; /* ncy x W float4: plane p's spline rows, both parities */
+    cl_mem weights; /* the used planes' weights, in plane order: (number used) x H x W of P x H x W */
+    cl_mem rows[TURB_DEPTH_MAX_PLANES]; /* ncy x 2 x W float2: plane p's spline rows, both parities */
     cl_mem out[2];  /* the blended fields of frames 2m and 2m + 1 */
     int used[TURB_DEPTH_MAX_PLANES]; /* plane p has a non-zero weight somewhere */
     int valid;                       /* out holds the pair (seed, pair) */
@@ -162,9 +162,12 @@ turb_status turb_depth_blend_set_weights(turb_depth_blend *b, const float *weigh
     cl_int err = CL_SUCCESS;
     if (!b->weights)
         b->weights = turb__create_buffer(b->ctx->context, CL_MEM_READ_ONLY, sizeof(float) * n * b->P, NULL, &err);
-    if (err == CL_SUCCESS)
-        err = clEnqueueWriteBuffer(b->ctx->queue, b->weights, CL_TRUE, 0, sizeof(float) * n * b->P, weights, 0, NULL,
-                                   NULL);
+    /* the used planes only, packed in plane order (the blend reads them so) */
+    for (int p = 0, k = 0; p < b->P && err == CL_SUCCESS; ++p)
+        if (used[p])
+            err = clEnqueueWriteBuffer(b->ctx->queue, b->weights, CL_FALSE, sizeof(float) * n * k++, sizeof(float) * n,
+                                       weights + (size_t)p * n, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clFinish(b->ctx->queue);
     turb_status st = TURB_OK;
     b->valid = 0;
     if (err != CL_SUCCESS) {
@@ -220,7 +223,8 @@ static turb_status enqueue_pair(turb_depth_blend *b, uint64_t seed, int64_t pair
     if (prof) turb__profile_start(prof);
     cl_command_queue q = b->ctx->queue;
     cl_uint W = (cl_uint)b->W, H = (cl_uint)b->H, ncx = b->ncx, ncy = b->ncy;
-    size_t g_rows[2] = {W, ncy}, g[2] = {W, H};
+    size_t g_rows[2] = {W, ncy};
+    const turb__two_scale *ts0 = ts_of(b->planes[0]);
     for (int k = 0; k < nu && st == TURB_OK; ++k) {
         const turb__two_scale *ts = ts_of(b->planes[idx[k]]);
         st = TURB_LAUNCH(q, b->k_rows, 2, g_rows, TURB_ARG(W), TURB_ARG(ncy), TURB_ARG(ncx), TURB_ARG(ts->nodes),
@@ -228,15 +232,13 @@ static turb_status enqueue_pair(turb_depth_blend *b, uint64_t seed, int64_t pair
     }
     /* up to PER_LAUNCH planes per pass; the first pass starts the sums at 0 (also with no
      * used plane: a zero field) */
-    const turb__two_scale *ts0 = ts_of(b->planes[0]);
+    size_t g[2] = {(W + BLOCK - 1) / BLOCK, H};
     for (int k0 = 0; st == TURB_OK && (k0 < nu || k0 == 0); k0 += PER_LAUNCH) {
-        cl_uint n = (cl_uint)(nu - k0 < PER_LAUNCH ? nu - k0 : PER_LAUNCH), first = k0 == 0;
-        cl_uint4 wp = {{0, 0, 0, 0}}; /* the weights' plane of each argument set */
+        cl_uint n = (cl_uint)(nu - k0 < PER_LAUNCH ? nu - k0 : PER_LAUNCH), first = k0 == 0, base = (cl_uint)k0;
         turb__arg a[9 + 3 * PER_LAUNCH + 2];
         int m = 0;
         a[m++] = TURB_ARG(W), a[m++] = TURB_ARG(H), a[m++] = TURB_ARG(b->grid_width), a[m++] = TURB_ARG(n);
-        for (int j = 0; j < (int)n; ++j) wp.s[j] = (cl_uint)idx[k0 + j];
-        a[m++] = TURB_ARG(wp), a[m++] = TURB_ARG(first), a[m++] = TURB_ARG(ts0->wy), a[m++] = TURB_ARG(ts0->iy);
+        a[m++] = TURB_ARG(base), a[m++] = TURB_ARG(first), a[m++] = TURB_ARG(ts0->wy), a[m++] = TURB_ARG(ts0->iy);
         a[m++] = TURB_ARG(b->weights);
         for (int j = 0; j < PER_LAUNCH; ++j) {
             int p = nu ? idx[k0 + (j < (int)n ? j : 0)] : 0; /* unused argument sets repeat the first plane */
