@@ -136,17 +136,17 @@ def test_bad_calls(p, ctx):
 
 
 # ------------------------------------------------------------ plans built apart (turb_depth_blend)
-def flat_plans(p, ctx, ranges, **kw):
+def flat_plans(p, ctx, ranges, shape=SHAPE, **kw):
     """Flat spherical two-scale plans of the scene moved to each range (one grid design at this
     size), of one seed."""
     kw.setdefault("seed", 3)
-    return [turb.Simulator(p.replace(distance=R), SHAPE, context=ctx, geometry="spherical", blur="none",
+    return [turb.Simulator(p.replace(distance=R), shape, context=ctx, geometry="spherical", blur="none",
                            measure_error=False, **kw) for R in ranges]
 
 
 def test_blend_of_plans_built_apart_equals_the_host_blend(p, ctx):
-    """turb_depth_blend over six flat plans (two launches of four argument sets), planes with
-    no weight and weights of both signs: the host blend of the plans' own fields
+    """turb_depth_blend over six flat plans (one launch), planes with no weight and weights of
+    both signs: the host blend of the plans' own fields
     (turb_plan_field, the crop kernel, then numpy's float32 sum in plane order) bit for bit,
     frame by frame, for both frames of a pair, another seed and frames out of order."""
     L = p.distance
@@ -175,6 +175,33 @@ def test_blend_of_plans_built_apart_equals_the_host_blend(p, ctx):
     # no weight anywhere: a zero field
     b.set_weights(np.zeros((6,) + SHAPE, np.float32))
     assert not np.any(b.field(3, 2))
+    b.close()
+    for s in sims:
+        s.close()
+
+
+def test_blend_in_blocks_tails_and_launches(p, ctx):
+    """The pass blends eight pixels per work-item (a row's last width % 8 one by one) and
+    eight planes per launch. At 37 x 53 (5 tail pixels per row) over ten flat plans (two
+    launches, 8 + 1 used planes): planes weighted only in the tail columns, only at one pixel
+    inside a block, with weights -0.0 and +0.0 mixed in, one never weighted; the host blend
+    of the plans' own fields (numpy's float32 sum in plane order) bit for bit."""
+    L = p.distance
+    shape = (37, 53)
+    sims = flat_plans(p, ctx, list(np.linspace(0.9 * L, L, 10)), shape=shape)
+    b = _turb.DepthBlend([s._live() for s in sims])
+    rng = np.random.default_rng(6)
+    W = rng.normal(size=(10,) + shape).astype(np.float32)
+    W[0, :, :48] = 0.0  # the tail columns only
+    W[3] = 0.0
+    W[3, 20, 13] = 2.5  # one pixel inside a block
+    W[5, ::3] = -0.0
+    W[7] = 0.0  # never weighted: not synthesised
+    W[9, :, ::2] = 0.0
+    b.set_weights(W)
+    for seed, t in ((3, 0), (3, 1), (5, 4)):
+        fields = np.stack([s._live().field(seed, t) for s in sims])
+        np.testing.assert_array_equal(b.field(seed, t), host_blend(W, fields))
     b.close()
     for s in sims:
         s.close()
