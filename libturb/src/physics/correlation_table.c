@@ -16,6 +16,7 @@
  * an accepted cell.
  */
 #include "physics/physics.h"
+#include "core/parallel.h"
 
 #include <stdint.h>
 #include <stdlib.h>
@@ -57,6 +58,22 @@ static inline double hermite(double fa, double da, double fb, double db, double 
            (u3 - u2) * h * db;
 }
 
+static turb_status check_range(turb_correlation_table **out, double eta_max, double tolerance)
+{
+    turb_status st;
+    if ((st = turb__check_ptr(out, "out"))) return st;
+    *out = NULL;
+    if (!isfinite(eta_max) || !(eta_max > 0 && eta_max <= ETA_MAX_LIMIT))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "eta_max = %g: the table range must be finite and in (0, %g]", eta_max,
+                          ETA_MAX_LIMIT);
+    if (!isfinite(tolerance) || !(tolerance >= TOL_MIN && tolerance <= 1.0))
+        return turb__fail(TURB_ERR_INVALID_ARG,
+                          "tolerance = %g: the absolute interpolation tolerance must be in [%g, 1]",
+                          tolerance, TOL_MIN);
+    return TURB_OK;
+}
+
 turb_status turb_correlation_table_create(double rho, const double *profile, int n_profile,
                                           double eta_max, double tolerance,
                                           turb_correlation_table **out)
@@ -77,95 +94,137 @@ turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho,
                                              turb_correlation_table **out)
 {
     turb_status st;
-    if ((st = turb__check_ptr(out, "out"))) return st;
-    *out = NULL;
-    if (!isfinite(eta_max) || !(eta_max > 0 && eta_max <= ETA_MAX_LIMIT))
-        return turb__fail(TURB_ERR_INVALID_ARG,
-                          "eta_max = %g: the table range must be finite and in (0, %g]", eta_max,
-                          ETA_MAX_LIMIT);
-    if (!isfinite(tolerance) || !(tolerance >= TOL_MIN && tolerance <= 1.0))
-        return turb__fail(TURB_ERR_INVALID_ARG,
-                          "tolerance = %g: the absolute interpolation tolerance must be in [%g, 1]",
-                          tolerance, TOL_MIN);
+    if ((st = check_range(out, eta_max, tolerance))) return st;
     turb__corr_model *m;
     st = q == INFINITY ? turb__corr_model_create_ex(rho, profile, n_profile, (int)geometry, 0.0, 1.0, &m)
                        : turb__corr_model_create_rytov(rho, q, profile, n_profile, &m);
     if (st) return st;
-    turb__corr_plan *pl = NULL;
-    if ((st = turb__corr_plan_create(m, eta_max, &pl))) {
-        turb__corr_model_destroy(m);
-        return st;
-    }
+    st = turb__correlation_table_of_model(m, rho, eta_max, tolerance, out);
+    turb__corr_model_destroy(m);
+    return st;
+}
 
-    size_t cap_out = 256, n_out = 0, cap_stack = 256, ns = 0;
-    node *outn = malloc(sizeof(node) * cap_out);
+/* One initial cell [init[i], init[i+1]] bisected until every accepted cell meets the
+ * tolerance. A cell's refinement depends on its two end nodes only, so the cells are
+ * refined on their own (in parallel) and their nodes joined left to right: the same
+ * nodes as refining the whole range in one pass. */
+typedef struct {
+    node *out; /* accepted right ends, left to right */
+    size_t n;
+    double max_err;
+    int fail; /* 0, FAIL_NOMEM, FAIL_TOL, FAIL_NODES */
+    double fail_mid, fail_err;
+} cell_nodes;
+
+enum { FAIL_NOMEM = 1, FAIL_TOL, FAIL_NODES };
+
+typedef struct {
+    const turb__corr_model *m;
+    const turb__corr_plan *pl;
+    const node *init; /* ni evaluated initial nodes */
+    double half_tol;
+    cell_nodes *cells; /* ni - 1 */
+} refine_job;
+
+static void refine_cell(void *arg, int i)
+{
+    const refine_job *J = arg;
+    cell_nodes *c = &J->cells[i];
+    size_t cap_out = 64, cap_stack = 64, ns = 0;
     node *stack = malloc(sizeof(node) * cap_stack); /* right ends of pending cells */
-    turb_correlation_table *t = calloc(1, sizeof *t);
-    if (!outn || !stack || !t) {
-        st = turb__fail(TURB_ERR_NO_MEMORY, "correlation table: out of memory");
-        goto fail;
-    }
-    /* initial nodes 0, 1/2, 1, 2, 4, ..., eta_max pushed so that they pop left to right */
-    {
-        double init[80];
-        int ni = 0;
-        init[ni++] = 0;
-        for (double e = 0.5; e < eta_max && ni < 78; e *= 2) init[ni++] = e;
-        init[ni++] = eta_max;
-        for (int i = ni - 1; i >= 1; i--) {
-            if (ns == cap_stack) break; /* cannot happen: ni <= 80 < 256 */
-            eval_node(m, pl, init[i], &stack[ns++]);
-        }
-        eval_node(m, pl, init[0], &outn[n_out++]);
-    }
-    double half_tol = 0.5 * tolerance, max_err = 0;
+    c->out = malloc(sizeof(node) * cap_out);
+    if (!stack || !c->out) goto nomem;
+    node L = J->init[i];
+    stack[ns++] = J->init[i + 1];
     while (ns > 0) {
-        node *L = &outn[n_out - 1], R = stack[ns - 1], M;
-        double h = R.eta - L->eta, mid = L->eta + 0.5 * h;
-        eval_node(m, pl, mid, &M);
-        double e_par = fabs(hermite(L->v[0], L->v[1], R.v[0], R.v[1], h, 0.5) - M.v[0]);
-        double e_perp = fabs(hermite(L->v[2], L->v[3], R.v[2], R.v[3], h, 0.5) - M.v[2]);
+        node R = stack[ns - 1], M;
+        double h = R.eta - L.eta, mid = L.eta + 0.5 * h;
+        eval_node(J->m, J->pl, mid, &M);
+        double e_par = fabs(hermite(L.v[0], L.v[1], R.v[0], R.v[1], h, 0.5) - M.v[0]);
+        double e_perp = fabs(hermite(L.v[2], L.v[3], R.v[2], R.v[3], h, 0.5) - M.v[2]);
         double err = e_par > e_perp ? e_par : e_perp;
-        if (err > half_tol && h > 1e-9 * (1.0 + mid)) {
+        if (err > J->half_tol && h > 1e-9 * (1.0 + mid)) {
             /* split: the midpoint becomes the right end of the left half */
             if (ns == cap_stack) {
-                cap_stack *= 2;
-                node *p = realloc(stack, sizeof(node) * cap_stack);
-                if (!p) {
-                    st = turb__fail(TURB_ERR_NO_MEMORY, "correlation table: out of memory");
-                    goto fail;
-                }
+                node *p = realloc(stack, sizeof(node) * (cap_stack *= 2));
+                if (!p) goto nomem;
                 stack = p;
             }
             stack[ns++] = M;
             continue;
         }
-        if (err > half_tol) {
-            st = turb__fail(TURB_ERR_NUMERIC,
-                            "correlation table: tolerance %g not reached near eta = %g (error %g)",
-                            tolerance, mid, err);
-            goto fail;
+        if (err > J->half_tol) {
+            c->fail = FAIL_TOL, c->fail_mid = mid, c->fail_err = err;
+            break;
         }
-        if (err > max_err) max_err = err;
-        /* accept the cell: move its right end to the output */
-        if (n_out == cap_out) {
-            if (n_out >= MAX_NODES) {
-                st = turb__fail(TURB_ERR_NUMERIC,
-                                "correlation table: more than %d nodes needed for tolerance %g",
-                                MAX_NODES, tolerance);
-                goto fail;
+        if (err > c->max_err) c->max_err = err;
+        /* accept the cell: its right end is the next node */
+        if (c->n == cap_out) {
+            if (c->n >= MAX_NODES) {
+                c->fail = FAIL_NODES;
+                break;
             }
-            cap_out *= 2;
-            node *p = realloc(outn, sizeof(node) * cap_out);
-            if (!p) {
-                st = turb__fail(TURB_ERR_NO_MEMORY, "correlation table: out of memory");
-                goto fail;
-            }
-            outn = p;
+            node *p = realloc(c->out, sizeof(node) * (cap_out *= 2));
+            if (!p) goto nomem;
+            c->out = p;
         }
-        outn[n_out++] = R;
+        c->out[c->n++] = R;
+        L = R;
         ns--;
     }
+    free(stack);
+    return;
+nomem:
+    free(stack);
+    c->fail = FAIL_NOMEM;
+}
+
+turb_status turb__correlation_table_of_model(const turb__corr_model *m, double rho, double eta_max, double tolerance,
+                                             turb_correlation_table **out)
+{
+    turb_status st;
+    if ((st = check_range(out, eta_max, tolerance))) return st;
+    turb__corr_plan *pl = NULL;
+    if ((st = turb__corr_plan_create(m, eta_max, &pl))) return st;
+
+    /* initial nodes 0, 1/2, 1, 2, 4, ..., eta_max */
+    node init[80];
+    int ni = 0;
+    init[ni++].eta = 0;
+    for (double e = 0.5; e < eta_max && ni < 78; e *= 2) init[ni++].eta = e;
+    init[ni++].eta = eta_max;
+    for (int i = 0; i < ni; i++) eval_node(m, pl, init[i].eta, &init[i]);
+    cell_nodes cells[79] = {{0}};
+    refine_job J = {m, pl, init, 0.5 * tolerance, cells};
+    turb__parallel_for(ni - 1, refine_cell, &J);
+
+    node *outn = NULL;
+    turb_correlation_table *t = NULL;
+    size_t n_out = 1;
+    double max_err = 0;
+    for (int i = 0; i < ni - 1; i++) {
+        const cell_nodes *c = &cells[i];
+        if (c->fail == FAIL_NOMEM) {
+            st = turb__fail(TURB_ERR_NO_MEMORY, "correlation table: out of memory");
+        } else if (c->fail == FAIL_TOL) {
+            st = turb__fail(TURB_ERR_NUMERIC, "correlation table: tolerance %g not reached near eta = %g (error %g)",
+                            tolerance, c->fail_mid, c->fail_err);
+        } else if (c->fail == FAIL_NODES || (n_out += c->n) > MAX_NODES) {
+            st = turb__fail(TURB_ERR_NUMERIC, "correlation table: more than %d nodes needed for tolerance %g",
+                            MAX_NODES, tolerance);
+        }
+        if (st) goto fail;
+        if (c->max_err > max_err) max_err = c->max_err;
+    }
+    outn = malloc(sizeof(node) * n_out);
+    t = calloc(1, sizeof *t);
+    if (!outn || !t) {
+        st = turb__fail(TURB_ERR_NO_MEMORY, "correlation table: out of memory");
+        goto fail;
+    }
+    outn[0] = init[0];
+    for (int i = 0, k = 1; i < ni - 1; k += (int)cells[i].n, i++)
+        memcpy(outn + k, cells[i].out, sizeof(node) * cells[i].n);
     t->rho = rho;
     t->eta_max = eta_max;
     t->max_error = max_err;
@@ -189,18 +248,16 @@ turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho,
         while (c + 2 < n_out && t->eta[c + 1] <= e) c++;
         t->bucket[b] = (uint32_t)c;
     }
+    for (int i = 0; i < ni - 1; i++) free(cells[i].out);
     free(outn);
-    free(stack);
     turb__corr_plan_destroy(pl);
-    turb__corr_model_destroy(m);
     *out = t;
     return TURB_OK;
 fail:
+    for (int i = 0; i < ni - 1; i++) free(cells[i].out);
     free(outn);
-    free(stack);
     turb__corr_plan_destroy(pl);
     turb_correlation_table_destroy(t);
-    turb__corr_model_destroy(m);
     return st;
 }
 

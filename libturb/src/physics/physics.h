@@ -42,6 +42,10 @@ turb_status turb__corr_model_create_rytov(double rho, double q, const double *pr
 turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho, double q, const double *profile,
                                              int n_profile, double eta_max, double tolerance,
                                              turb_correlation_table **out);
+/* The table of an existing model m (its rho given), as turb_correlation_table_create_geom
+ * makes it from the same model: the same nodes, the same bits. */
+turb_status turb__correlation_table_of_model(const turb__corr_model *m, double rho, double eta_max, double tolerance,
+                                             turb_correlation_table **out);
 /* Separation at the layer per unit angle, / L, for the geometry (layer image speeds). */
 double turb__geom_layer_scale(int geometry, double xi);
 /* \int_a^b w dxi (exact), and \int H_xi dkappa at xi (the geometry's H, Eq. 13 at eta = 0). */

@@ -103,11 +103,21 @@ turb_status turb__scene_get_q(turb_context *ctx, int geometry, double rho, doubl
         }
         pthread_mutex_unlock(&c->lock);
     }
-    turb_status st = turb__correlation_table_create_q((turb_geometry)geometry, rho, q, profile, n_profile, eta_max,
-                                                      tab_tol, tab);
-    if (st == TURB_OK && want_model)
+    /* The table is made from the plan's model where the plan wants one (the same model
+     * the table would make itself, so the same bits): one model built, not two. */
+    turb_status st = TURB_OK;
+    if (want_model) {
         st = q == INFINITY ? turb__corr_model_create_ex(rho, profile, n_profile, geometry, 0.0, 1.0, model)
                            : turb__corr_model_create_rytov(rho, q, profile, n_profile, model);
+        if (st == TURB_OK) st = turb__correlation_table_of_model(*model, rho, eta_max, tab_tol, tab);
+        if (st != TURB_OK) {
+            turb__corr_model_destroy(*model);
+            *model = NULL;
+        }
+    } else {
+        st = turb__correlation_table_create_q((turb_geometry)geometry, rho, q, profile, n_profile, eta_max, tab_tol,
+                                              tab);
+    }
     if (st != TURB_OK || !c) return st;
     double *prof = NULL;
     if (n_profile > 0 && !(prof = malloc(sizeof(double) * n_profile))) return TURB_OK; /* not cached */

@@ -16,6 +16,7 @@
  * evaluations per cell (841 at fig10 under the spherical geometry, 14 rings)
  * into 9 plus 16 table taps. */
 #include "synthesis/alias_fold.h"
+#include "core/parallel.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -38,6 +39,21 @@ static void far_sum(const turb__s_table *t, int na, const int *line, double kx, 
         }
 }
 
+typedef struct {
+    turb__alias_far *a;
+    const turb__s_table *t;
+    int na;
+    const int *line;
+} far_rows;
+
+static void far_row(void *arg, int iy)
+{
+    const far_rows *r = arg;
+    turb__alias_far *a = r->a;
+    for (int ix = 0; ix < FOLD_N; ++ix)
+        far_sum(r->t, r->na, r->line, a->k0 + a->h * ix, a->k0 + a->h * iy, a->F + 3 * (iy * FOLD_N + ix));
+}
+
 static turb_status build(turb__alias_far *a, const turb__s_table *t, int n_alias, const int *line)
 {
     a->F = NULL;
@@ -48,9 +64,9 @@ static turb_status build(turb__alias_far *a, const turb__s_table *t, int n_alias
     a->k0 = -TURB_PI - FOLD_PAD * a->h;
     a->F = malloc(sizeof(double) * 3 * FOLD_N * FOLD_N);
     if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
-    for (int iy = 0; iy < FOLD_N; ++iy)
-        for (int ix = 0; ix < FOLD_N; ++ix)
-            far_sum(t, n_alias, line, a->k0 + a->h * ix, a->k0 + a->h * iy, a->F + 3 * (iy * FOLD_N + ix));
+    /* each row of nodes on its own (the same sums in the same order: the same bits) */
+    far_rows job = {a, t, n_alias, line};
+    turb__parallel_for(FOLD_N, far_row, &job);
     return TURB_OK;
 }
 

@@ -21,6 +21,7 @@
 #include "synthesis/two_scale.h"
 
 #include "synthesis/alias_fold.h"
+#include "core/parallel.h"
 #include "synthesis/flow_alias.h"
 
 #include <stdio.h>
@@ -178,6 +179,31 @@ static void fold(const turb__ts_model *m, const turb__alias_far *far, double kx,
     turb__alias_far_add(far, kx, ky, P);
 }
 
+typedef struct {
+    turb__ts_model *m;
+    const turb__alias_far *far;
+} fold_rows;
+
+/* Row iy of the high part's power P = (Mx My)^-1 fold(S (1 - w)), Nyquist rows/columns
+ * averaged over their two representatives (keeps the grid symmetric per axis). */
+static void fold_row(void *arg, int iy)
+{
+    const fold_rows *r = arg;
+    turb__ts_model *m = r->m;
+    int Mx = m->d.Mhx, My = m->d.Mhy;
+    double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
+    int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
+    for (int ix = 0; ix < Mx; ++ix) {
+        double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
+        int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
+        double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
+        for (int a = 0; a < ny_sign; ++a)
+            for (int b = 0; b < nx_sign; ++b) fold(m, r->far, b ? -kx : kx, a ? -ky : ky, P);
+        double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
+        P[0] *= norm, P[1] *= norm, P[2] *= norm;
+    }
+}
+
 /* Solve the n x n system A x = b (partial pivoting); 0 if singular. */
 static int solve(int n, double *A, double *b)
 {
@@ -324,19 +350,9 @@ static turb_status spectra(turb__ts_model *m)
     if (!m->P_hi) goto nomem;
     turb__alias_far far;
     if ((st = turb__alias_far_build(&far, &m->t, d->n_alias)) != TURB_OK) return st;
-    for (int iy = 0; iy < My; ++iy) {
-        double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
-        int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
-        for (int ix = 0; ix < Mx; ++ix) {
-            double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
-            int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
-            double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
-            for (int a = 0; a < ny_sign; ++a)
-                for (int b = 0; b < nx_sign; ++b) fold(m, &far, b ? -kx : kx, a ? -ky : ky, P);
-            double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
-            P[0] *= norm, P[1] *= norm, P[2] *= norm;
-        }
-    }
+    /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
+    fold_rows job = {m, &far};
+    turb__parallel_for(My, fold_row, &job);
     turb__alias_far_free(&far);
 
     /* mid part: centre samples of S w (1 - w2) on the coarse grid */
