@@ -362,6 +362,7 @@ void turb_context_destroy(turb_context *ctx)
 {
     if (!ctx) return;
     if (ctx->scene_cache_free) ctx->scene_cache_free(ctx->scene_cache);
+    if (ctx->fold_cache_free) ctx->fold_cache_free(ctx->fold_cache);
     if (ctx->cache) {
         program_entry *e = ctx->cache->head;
         while (e) {

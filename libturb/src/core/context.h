@@ -23,6 +23,9 @@ struct turb_context {
     /* Scene cache of the plan layer (plan/scene_cache.c), made on first use; core only frees it. */
     struct turb__scene_cache *scene_cache;
     void (*scene_cache_free)(struct turb__scene_cache *);
+    /* Alias far-sum tables of the synthesis layer (synthesis/alias_fold.c), made on first use. */
+    struct turb__fold_cache *fold_cache;
+    void (*fold_cache_free)(struct turb__fold_cache *);
     /* The FFT backend serving this context's device (fft.c), chosen on first use. */
     const struct turb__fft_backend *_Atomic fft_backend;
     /* The options, resolved against the environment (env.c) at creation:

@@ -19,7 +19,9 @@
 #include "core/parallel.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define FOLD_T 48    /* nodes per 2 pi */
 #define FOLD_PAD 2   /* nodes beyond +-pi on each side (the 4-tap stencil at +-pi) */
@@ -78,6 +80,96 @@ turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, in
 turb_status turb__alias_far_build_line(turb__alias_far *a, const turb__s_table *t, int n_alias, int ax, int by, int m)
 {
     return build(a, t, n_alias, (const int[]){ax, by, m});
+}
+
+/* Per-context copies of the last far tables built. The table is a pure function of
+ * the S table it sums (its log nodes, range and f theta_D) and n_alias, so an entry
+ * that matches all of them exactly gives the same bits; a later plan of the same scene
+ * and grid (the same S table) copies it instead of summing 841-1369 aliases at
+ * 53^2 nodes again. Hits are copied out, so an entry may be replaced at any time. */
+#define FOLD_SLOTS 8
+
+typedef struct {
+    int used, n_alias, n_ls;
+    double lk0, dlk, fthd;
+    double *ls, *F;
+    unsigned long stamp;
+} fold_entry;
+
+struct turb__fold_cache {
+    pthread_mutex_t lock;
+    fold_entry e[FOLD_SLOTS];
+    unsigned long clock;
+};
+
+static void fold_cache_free(struct turb__fold_cache *c)
+{
+    if (!c) return;
+    for (int i = 0; i < FOLD_SLOTS; ++i) free(c->e[i].ls), free(c->e[i].F);
+    pthread_mutex_destroy(&c->lock);
+    free(c);
+}
+
+static struct turb__fold_cache *fold_cache_of(turb_context *ctx)
+{
+    static pthread_mutex_t make = PTHREAD_MUTEX_INITIALIZER;
+    pthread_mutex_lock(&make);
+    if (!ctx->fold_cache) {
+        struct turb__fold_cache *c = calloc(1, sizeof *c);
+        if (c) {
+            pthread_mutex_init(&c->lock, NULL);
+            ctx->fold_cache = c;
+            ctx->fold_cache_free = fold_cache_free;
+        }
+    }
+    pthread_mutex_unlock(&make);
+    return ctx->fold_cache;
+}
+
+static int fold_same(const fold_entry *e, const turb__s_table *t, int n_alias)
+{
+    return e->used && e->n_alias == n_alias && e->n_ls == t->n && e->lk0 == t->lk0 && e->dlk == t->dlk &&
+           e->fthd == t->fthd && !memcmp(e->ls, t->ls, sizeof(double) * t->n);
+}
+
+turb_status turb__alias_far_build_cached(turb_context *ctx, turb__alias_far *a, const turb__s_table *t, int n_alias)
+{
+    struct turb__fold_cache *c = n_alias >= 2 && ctx ? fold_cache_of(ctx) : NULL;
+    if (!c) return build(a, t, n_alias, NULL);
+    size_t bytes = sizeof(double) * 3 * FOLD_N * FOLD_N;
+    pthread_mutex_lock(&c->lock);
+    for (int i = 0; i < FOLD_SLOTS; ++i)
+        if (fold_same(&c->e[i], t, n_alias)) {
+            a->F = malloc(bytes);
+            if (a->F) {
+                memcpy(a->F, c->e[i].F, bytes);
+                a->n = FOLD_N, a->h = TURB_TWO_PI / FOLD_T, a->k0 = -TURB_PI - FOLD_PAD * a->h;
+                c->e[i].stamp = ++c->clock;
+            }
+            pthread_mutex_unlock(&c->lock);
+            if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
+            return TURB_OK;
+        }
+    pthread_mutex_unlock(&c->lock);
+    turb_status st = build(a, t, n_alias, NULL);
+    if (st != TURB_OK) return st;
+    double *ls = malloc(sizeof(double) * t->n), *F = malloc(bytes);
+    if (!ls || !F) { /* not cached */
+        free(ls), free(F);
+        return TURB_OK;
+    }
+    memcpy(ls, t->ls, sizeof(double) * t->n);
+    memcpy(F, a->F, bytes);
+    pthread_mutex_lock(&c->lock);
+    int slot = 0;
+    for (int i = 1; i < FOLD_SLOTS; ++i)
+        if (c->e[i].stamp < c->e[slot].stamp) slot = i;
+    fold_entry *e = &c->e[slot];
+    free(e->ls), free(e->F);
+    *e = (fold_entry){.used = 1, .n_alias = n_alias, .n_ls = t->n, .lk0 = t->lk0, .dlk = t->dlk, .fthd = t->fthd,
+                      .ls = ls, .F = F, .stamp = ++c->clock};
+    pthread_mutex_unlock(&c->lock);
+    return TURB_OK;
 }
 
 /* 4-point Lagrange weights at fractional position f in [0, 1) of nodes -1, 0, 1, 2. */

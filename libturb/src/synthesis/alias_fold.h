@@ -3,6 +3,7 @@
 #ifndef TURB_ALIAS_FOLD_H
 #define TURB_ALIAS_FOLD_H
 
+#include "core/context.h"
 #include "synthesis/spectral.h"
 
 typedef struct {
@@ -14,6 +15,9 @@ typedef struct {
 /* Tabulates sum_{2 <= max(|n_x|, |n_y|) <= n_alias} S(|q|) qhat qhat^T, q = k + 2 pi n,
  * (nothing for n_alias < 2). */
 turb_status turb__alias_far_build(turb__alias_far *a, const turb__s_table *t, int n_alias);
+/* turb__alias_far_build, reusing a table this context built from the same S table
+ * (exact match: the same bits); ctx NULL: always built. */
+turb_status turb__alias_far_build_cached(turb_context *ctx, turb__alias_far *a, const turb__s_table *t, int n_alias);
 /* The same sum restricted to the aliases of one temporal phase group, the n on the line
  * ax n_x + by n_y = m (docs/frozen_flow.md, "Alias phase groups"). The interpolation is
  * linear in the table, so the groups' tables add up to the whole one's up to rounding. */

@@ -336,7 +336,7 @@ static turb_status s_table(const turb__method_env *env, const turb__ts_design *d
 }
 
 /* The three parts' spectra of m->t on m->d's grids (m->P_hi, P_lo, wk, wP, side, corr). */
-static turb_status spectra(turb__ts_model *m)
+static turb_status spectra(turb_context *ctx, turb__ts_model *m)
 {
     const turb__ts_design *d = &m->d;
     double h = TURB_TWO_PI / d->M2;
@@ -349,7 +349,7 @@ static turb_status spectra(turb__ts_model *m)
     m->P_hi = calloc(cells * 3, sizeof(double));
     if (!m->P_hi) goto nomem;
     turb__alias_far far;
-    if ((st = turb__alias_far_build(&far, &m->t, d->n_alias)) != TURB_OK) return st;
+    if ((st = turb__alias_far_build_cached(ctx, &far, &m->t, d->n_alias)) != TURB_OK) return st;
     /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
     fold_rows job = {m, &far};
     turb__parallel_for(My, fold_row, &job);
@@ -417,7 +417,7 @@ static turb_status layer_spectra(const turb__method_env *env, const turb__ts_des
     if (!mj) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (layer spectra)");
     mj->d = *d;
     turb_status st = s_table(env, d, model, &mj->t);
-    if (st == TURB_OK) st = spectra(mj);
+    if (st == TURB_OK) st = spectra(env->ctx, mj);
     if (st != TURB_OK) {
         model_free(mj);
         return st;
@@ -442,7 +442,7 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
     if (st != TURB_OK) goto fail;
     d->n_alias = turb__alias_rings(&m->t, env->params->f_theta_d_px, d->tol);
     if (!flow) {
-        if ((st = spectra(m)) != TURB_OK) goto fail;
+        if ((st = spectra(env->ctx, m)) != TURB_OK) goto fail;
         *out = m;
         return TURB_OK;
     }
