@@ -19,6 +19,7 @@
 #include "synthesis/flow.h"
 #include "plan/exposure.h"
 #include "plan/scene_cache.h"
+#include "core/prefetch.h"
 #include "plan/plan_memory.h"
 
 
@@ -265,9 +266,13 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
      * recorded errors are compared to 1e-12). */
     double tab_tol = o.geometry == TURB_GEOMETRY_SPHERICAL ? 1e-6 : 1e-7;
     double q_rytov = o.near_object == TURB_NEAR_OBJECT_RYTOV ? p.fresnel_number : INFINITY;
+    /* The exact method's main program compiles on another core while the host builds
+     * the scene's tables and spectra (a cold plan's largest single cost). */
+    turb__prefetch *pf = o.method == TURB_METHOD_EXACT ? turb__prefetch_start(ctx, "noise.cl+synth.cl", NULL) : NULL;
     st = turb__scene_get_q(ctx, o.geometry, p.rho, q_rytov, p.cn2_profile, p.cn2_profile_len, rmax / p.f_theta_d_px,
                            tab_tol, o.method != TURB_METHOD_PAPER, &tab, &model);
     if (st == TURB_OK) st = build_method(pl, &env, model, tab);
+    turb__prefetch_join(pf);
     if (st == TURB_OK && pl->ops->extra_bytes) {
         size_t more_device, more_plan;
         pl->ops->extra_bytes(pl->method, &more_device, &more_plan);

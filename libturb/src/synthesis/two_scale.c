@@ -22,6 +22,7 @@
 
 #include "synthesis/alias_fold.h"
 #include "core/parallel.h"
+#include "core/prefetch.h"
 #include "synthesis/flow_alias.h"
 
 #include <stdio.h>
@@ -426,8 +427,8 @@ static turb_status layer_spectra(const turb__method_env *env, const turb__ts_des
     return TURB_OK;
 }
 
-static turb_status build_model(const turb__method_env *env, const turb__corr_model *model, double design_tol,
-                               turb__flow *flow, turb__ts_model **out)
+static turb_status build_model_with(const turb__method_env *env, const turb__corr_model *model, double design_tol,
+                                    turb__flow *flow, turb__ts_model **out, turb__prefetch **pf)
 {
     *out = NULL;
     /* frozen flow: the layers' models stay until the alias pairs are chosen over all layers (flow_alias.c) */
@@ -438,6 +439,10 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
     turb__flow_extra fx;
     if (flow) turb__flow_margins(flow, env->H, env->W, &fx);
     design(env->ctx, d, env->H, env->W, design_tol, flow ? &fx : NULL);
+    /* the tier's wave program (two_scale_device.c) compiles while the spectra are made */
+    char side_opt[64];
+    snprintf(side_opt, sizeof side_opt, "-DTURB_WAVE_SIDE=%d", 2 * d->J + 1);
+    *pf = turb__prefetch_start(env->ctx, "noise.cl+synth.cl", side_opt);
     turb_status st = s_table(env, d, model, &m->t);
     if (st != TURB_OK) goto fail;
     d->n_alias = turb__alias_rings(&m->t, env->params->f_theta_d_px, d->tol);
@@ -508,8 +513,10 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
     if (!ts) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale state)");
     ts->env = *env;
     turb_status st = turb__flow_create(env, &ts->flow);
-    if (st == TURB_OK) st = build_model(env, model, design_tol, ts->flow, &ts->m);
+    /* the wave program's build runs on until upload needs it (over the exact error) */
+    if (st == TURB_OK) st = build_model_with(env, model, design_tol, ts->flow, &ts->m, &ts->wave_prefetch);
     if (st != TURB_OK) {
+        turb__prefetch_join(ts->wave_prefetch);
         turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
         free(ts);
         return st;
@@ -574,6 +581,7 @@ static void release(void *state)
 {
     turb__two_scale *ts = state;
     if (!ts) return;
+    turb__prefetch_join(ts->wave_prefetch);
     turb__ts_release_device(ts);
     if (ts->flow) turb__flow_release_device(ts->flow);
     turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
@@ -584,6 +592,8 @@ static void release(void *state)
 static turb_status upload(void *state)
 {
     turb__two_scale *ts = state;
+    turb__prefetch_join(ts->wave_prefetch);
+    ts->wave_prefetch = NULL;
     turb_status st = turb__ts_upload(ts);
     if (st == TURB_OK && ts->flow) st = turb__flow_upload(ts);
     if (st == TURB_OK) {

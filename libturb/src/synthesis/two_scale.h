@@ -38,6 +38,7 @@ typedef struct {
 typedef struct {
     turb__method_env env;
     turb__ts_model *m; /* host spectra; freed once uploaded */
+    struct turb__prefetch *wave_prefetch; /* the tier's wave program building (core/prefetch.h), joined by upload */
     turb__ts_design d;
     int side;
     char report[1024];
