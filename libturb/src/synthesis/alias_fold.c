@@ -82,17 +82,21 @@ turb_status turb__alias_far_build_line(turb__alias_far *a, const turb__s_table *
     return build(a, t, n_alias, (const int[]){ax, by, m});
 }
 
-/* Per-context copies of the last far tables built. The table is a pure function of
- * the S table it sums (its log nodes, range and f theta_D) and n_alias, so an entry
- * that matches all of them exactly gives the same bits; a later plan of the same scene
- * and grid (the same S table) copies it instead of summing 841-1369 aliases at
- * 53^2 nodes again. Hits are copied out, so an entry may be replaced at any time. */
+/* Per-context copies of the last fold products built: far tables, and the high
+ * part's folded power on a grid (two_scale.c). Each is a pure function of the S table
+ * it sums (its log nodes, range and f theta_D) and a few numbers (the ring count; the
+ * grid and its low-pass cut), so an entry that matches all of them exactly gives the
+ * same bits; a later plan of the same scene and grid (the same S table) copies it
+ * instead of summing 9 to 1369 aliases per node again. Hits are copied out, so an
+ * entry may be replaced at any time; at most FOLD_BYTES are kept. */
 #define FOLD_SLOTS 8
+#define FOLD_BYTES ((size_t)64 << 20)
 
 typedef struct {
-    int used, n_alias, n_ls;
-    double lk0, dlk, fthd;
-    double *ls, *F;
+    int used, n_ls;
+    double lk0, dlk, fthd, key[TURB_FOLD_KEY];
+    double *ls, *data;
+    size_t bytes;
     unsigned long stamp;
 } fold_entry;
 
@@ -105,7 +109,7 @@ struct turb__fold_cache {
 static void fold_cache_free(struct turb__fold_cache *c)
 {
     if (!c) return;
-    for (int i = 0; i < FOLD_SLOTS; ++i) free(c->e[i].ls), free(c->e[i].F);
+    for (int i = 0; i < FOLD_SLOTS; ++i) free(c->e[i].ls), free(c->e[i].data);
     pthread_mutex_destroy(&c->lock);
     free(c);
 }
@@ -126,50 +130,81 @@ static struct turb__fold_cache *fold_cache_of(turb_context *ctx)
     return ctx->fold_cache;
 }
 
-static int fold_same(const fold_entry *e, const turb__s_table *t, int n_alias)
+static int fold_same(const fold_entry *e, const turb__s_table *t, const double key[TURB_FOLD_KEY], size_t bytes)
 {
-    return e->used && e->n_alias == n_alias && e->n_ls == t->n && e->lk0 == t->lk0 && e->dlk == t->dlk &&
-           e->fthd == t->fthd && !memcmp(e->ls, t->ls, sizeof(double) * t->n);
+    return e->used && e->bytes == bytes && e->n_ls == t->n && e->lk0 == t->lk0 && e->dlk == t->dlk &&
+           e->fthd == t->fthd && !memcmp(e->key, key, sizeof e->key) && !memcmp(e->ls, t->ls, sizeof(double) * t->n);
 }
 
-turb_status turb__alias_far_build_cached(turb_context *ctx, turb__alias_far *a, const turb__s_table *t, int n_alias)
+int turb__fold_cache_get(turb_context *ctx, const turb__s_table *t, const double key[TURB_FOLD_KEY], double *out,
+                         size_t bytes)
 {
-    struct turb__fold_cache *c = n_alias >= 2 && ctx ? fold_cache_of(ctx) : NULL;
-    if (!c) return build(a, t, n_alias, NULL);
-    size_t bytes = sizeof(double) * 3 * FOLD_N * FOLD_N;
+    struct turb__fold_cache *c = ctx ? fold_cache_of(ctx) : NULL;
+    if (!c) return 0;
+    int hit = 0;
     pthread_mutex_lock(&c->lock);
-    for (int i = 0; i < FOLD_SLOTS; ++i)
-        if (fold_same(&c->e[i], t, n_alias)) {
-            a->F = malloc(bytes);
-            if (a->F) {
-                memcpy(a->F, c->e[i].F, bytes);
-                a->n = FOLD_N, a->h = TURB_TWO_PI / FOLD_T, a->k0 = -TURB_PI - FOLD_PAD * a->h;
-                c->e[i].stamp = ++c->clock;
-            }
-            pthread_mutex_unlock(&c->lock);
-            if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
-            return TURB_OK;
+    for (int i = 0; i < FOLD_SLOTS && !hit; ++i)
+        if (fold_same(&c->e[i], t, key, bytes)) {
+            memcpy(out, c->e[i].data, bytes);
+            c->e[i].stamp = ++c->clock;
+            hit = 1;
         }
     pthread_mutex_unlock(&c->lock);
-    turb_status st = build(a, t, n_alias, NULL);
-    if (st != TURB_OK) return st;
-    double *ls = malloc(sizeof(double) * t->n), *F = malloc(bytes);
-    if (!ls || !F) { /* not cached */
-        free(ls), free(F);
-        return TURB_OK;
+    return hit;
+}
+
+void turb__fold_cache_put(turb_context *ctx, const turb__s_table *t, const double key[TURB_FOLD_KEY],
+                          const double *data, size_t bytes)
+{
+    struct turb__fold_cache *c = ctx && bytes <= FOLD_BYTES / 4 ? fold_cache_of(ctx) : NULL;
+    if (!c) return;
+    double *ls = malloc(sizeof(double) * t->n), *copy = malloc(bytes);
+    if (!ls || !copy) { /* not cached */
+        free(ls), free(copy);
+        return;
     }
     memcpy(ls, t->ls, sizeof(double) * t->n);
-    memcpy(F, a->F, bytes);
+    memcpy(copy, data, bytes);
     pthread_mutex_lock(&c->lock);
     int slot = 0;
     for (int i = 1; i < FOLD_SLOTS; ++i)
         if (c->e[i].stamp < c->e[slot].stamp) slot = i;
     fold_entry *e = &c->e[slot];
-    free(e->ls), free(e->F);
-    *e = (fold_entry){.used = 1, .n_alias = n_alias, .n_ls = t->n, .lk0 = t->lk0, .dlk = t->dlk, .fthd = t->fthd,
-                      .ls = ls, .F = F, .stamp = ++c->clock};
+    free(e->ls), free(e->data);
+    *e = (fold_entry){.used = 1, .n_ls = t->n, .lk0 = t->lk0, .dlk = t->dlk, .fthd = t->fthd, .ls = ls,
+                      .data = copy, .bytes = bytes, .stamp = ++c->clock};
+    memcpy(e->key, key, sizeof e->key);
+    /* the oldest others go while the whole is over budget */
+    for (;;) {
+        size_t total = 0;
+        int old = -1;
+        for (int i = 0; i < FOLD_SLOTS; ++i)
+            if (c->e[i].used) {
+                total += c->e[i].bytes;
+                if (i != slot && (old < 0 || c->e[i].stamp < c->e[old].stamp)) old = i;
+            }
+        if (total <= FOLD_BYTES || old < 0) break;
+        free(c->e[old].ls), free(c->e[old].data);
+        memset(&c->e[old], 0, sizeof c->e[old]);
+    }
     pthread_mutex_unlock(&c->lock);
-    return TURB_OK;
+}
+
+turb_status turb__alias_far_build_cached(turb_context *ctx, turb__alias_far *a, const turb__s_table *t, int n_alias)
+{
+    if (n_alias < 2 || !ctx) return build(a, t, n_alias, NULL);
+    const double key[TURB_FOLD_KEY] = {0, n_alias}; /* kind 0: the far table */
+    size_t bytes = sizeof(double) * 3 * FOLD_N * FOLD_N;
+    a->F = malloc(bytes);
+    if (!a->F) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (alias fold table)");
+    if (turb__fold_cache_get(ctx, t, key, a->F, bytes)) {
+        a->n = FOLD_N, a->h = TURB_TWO_PI / FOLD_T, a->k0 = -TURB_PI - FOLD_PAD * a->h;
+        return TURB_OK;
+    }
+    free(a->F);
+    turb_status st = build(a, t, n_alias, NULL);
+    if (st == TURB_OK) turb__fold_cache_put(ctx, t, key, a->F, bytes);
+    return st;
 }
 
 /* 4-point Lagrange weights at fractional position f in [0, 1) of nodes -1, 0, 1, 2. */

@@ -349,12 +349,17 @@ static turb_status spectra(turb_context *ctx, turb__ts_model *m)
     size_t cells = (size_t)Mx * My;
     m->P_hi = calloc(cells * 3, sizeof(double));
     if (!m->P_hi) goto nomem;
-    turb__alias_far far;
-    if ((st = turb__alias_far_build_cached(ctx, &far, &m->t, d->n_alias)) != TURB_OK) return st;
-    /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
-    fold_rows job = {m, &far};
-    turb__parallel_for(My, fold_row, &job);
-    turb__alias_far_free(&far);
+    /* kind 1: this grid's folded power, a function of the S table and these only */
+    const double key[TURB_FOLD_KEY] = {1, Mx, My, d->kc, d->tier.beta, d->tier.alpha, d->n_alias};
+    if (!turb__fold_cache_get(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double))) {
+        turb__alias_far far;
+        if ((st = turb__alias_far_build_cached(ctx, &far, &m->t, d->n_alias)) != TURB_OK) return st;
+        /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
+        fold_rows job = {m, &far};
+        turb__parallel_for(My, fold_row, &job);
+        turb__alias_far_free(&far);
+        turb__fold_cache_put(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double));
+    }
 
     /* mid part: centre samples of S w (1 - w2) on the coarse grid */
     int N = d->N, s = d->s;
