@@ -8,7 +8,10 @@ same run (docs/geometry.md, "Plan creation"). Prints markdown; asserts nothing.
   ratio   spherical / paper, same row
   error   the plan's exactly measured covariance error (units of sigma^2)
 
-Usage: python bench/bench_geometry_plan.py [--size 512] [--presets fig10,fig12]
+  --repeat R  R processes per geometry, alternating paper and spherical; each column
+          is the fastest of the R (the least disturbed by other load on the machine)
+
+Usage: python bench/bench_geometry_plan.py [--size 512] [--presets fig10,fig12] [--repeat 1]
 """
 import argparse
 import json
@@ -46,12 +49,19 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--presets", default="fig10,fig12")
+    ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args()
     rows = []
     for name in a.presets.split(","):
-        p, s = one(name, a.size, "paper"), one(name, a.size, "spherical")
-        rows.append((name, p, s))
-    print(f"device: {rows[0][1]['device']}; {a.size}^2, tolerance 1e-3\n")
+        runs = {"paper": [], "spherical": []}
+        for _ in range(max(1, a.repeat)):
+            for g in runs:
+                runs[g].append(one(name, a.size, g))
+        best = {g: dict(r[0], cold=min(x["cold"] for x in r), cached=min(x["cached"] for x in r))
+                for g, r in runs.items()}
+        rows.append((name, best["paper"], best["spherical"]))
+    print(f"device: {rows[0][1]['device']}; {a.size}^2, tolerance 1e-3, fastest of {max(1, a.repeat)}; "
+          f"load average {os.getloadavg()[0]:.2f}\n")
     print("| preset | paper cold / cached [s] | spherical cold / cached [s] | ratio cold / cached "
           "| alias terms paper / spherical | error paper / spherical |")
     print("|---|---|---|---|---|---|")
