@@ -21,6 +21,8 @@
 #include "synthesis/two_scale.h"
 
 #include "synthesis/alias_fold.h"
+#include "core/parallel.h"
+#include "core/prefetch.h"
 #include "synthesis/flow_alias.h"
 
 #include <stdio.h>
@@ -178,6 +180,31 @@ static void fold(const turb__ts_model *m, const turb__alias_far *far, double kx,
     turb__alias_far_add(far, kx, ky, P);
 }
 
+typedef struct {
+    turb__ts_model *m;
+    const turb__alias_far *far;
+} fold_rows;
+
+/* Row iy of the high part's power P = (Mx My)^-1 fold(S (1 - w)), Nyquist rows/columns
+ * averaged over their two representatives (keeps the grid symmetric per axis). */
+static void fold_row(void *arg, int iy)
+{
+    const fold_rows *r = arg;
+    turb__ts_model *m = r->m;
+    int Mx = m->d.Mhx, My = m->d.Mhy;
+    double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
+    int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
+    for (int ix = 0; ix < Mx; ++ix) {
+        double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
+        int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
+        double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
+        for (int a = 0; a < ny_sign; ++a)
+            for (int b = 0; b < nx_sign; ++b) fold(m, r->far, b ? -kx : kx, a ? -ky : ky, P);
+        double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
+        P[0] *= norm, P[1] *= norm, P[2] *= norm;
+    }
+}
+
 /* Solve the n x n system A x = b (partial pivoting); 0 if singular. */
 static int solve(int n, double *A, double *b)
 {
@@ -310,7 +337,7 @@ static turb_status s_table(const turb__method_env *env, const turb__ts_design *d
 }
 
 /* The three parts' spectra of m->t on m->d's grids (m->P_hi, P_lo, wk, wP, side, corr). */
-static turb_status spectra(turb__ts_model *m)
+static turb_status spectra(turb_context *ctx, turb__ts_model *m)
 {
     const turb__ts_design *d = &m->d;
     double h = TURB_TWO_PI / d->M2;
@@ -322,22 +349,17 @@ static turb_status spectra(turb__ts_model *m)
     size_t cells = (size_t)Mx * My;
     m->P_hi = calloc(cells * 3, sizeof(double));
     if (!m->P_hi) goto nomem;
-    turb__alias_far far;
-    if ((st = turb__alias_far_build(&far, &m->t, d->n_alias)) != TURB_OK) return st;
-    for (int iy = 0; iy < My; ++iy) {
-        double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
-        int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
-        for (int ix = 0; ix < Mx; ++ix) {
-            double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
-            int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
-            double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
-            for (int a = 0; a < ny_sign; ++a)
-                for (int b = 0; b < nx_sign; ++b) fold(m, &far, b ? -kx : kx, a ? -ky : ky, P);
-            double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
-            P[0] *= norm, P[1] *= norm, P[2] *= norm;
-        }
+    /* kind 1: this grid's folded power, a function of the S table and these only */
+    const double key[TURB_FOLD_KEY] = {1, Mx, My, d->kc, d->tier.beta, d->tier.alpha, d->n_alias};
+    if (!turb__fold_cache_get(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double))) {
+        turb__alias_far far;
+        if ((st = turb__alias_far_build_cached(ctx, &far, &m->t, d->n_alias)) != TURB_OK) return st;
+        /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
+        fold_rows job = {m, &far};
+        turb__parallel_for(My, fold_row, &job);
+        turb__alias_far_free(&far);
+        turb__fold_cache_put(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double));
     }
-    turb__alias_far_free(&far);
 
     /* mid part: centre samples of S w (1 - w2) on the coarse grid */
     int N = d->N, s = d->s;
@@ -401,7 +423,7 @@ static turb_status layer_spectra(const turb__method_env *env, const turb__ts_des
     if (!mj) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (layer spectra)");
     mj->d = *d;
     turb_status st = s_table(env, d, model, &mj->t);
-    if (st == TURB_OK) st = spectra(mj);
+    if (st == TURB_OK) st = spectra(env->ctx, mj);
     if (st != TURB_OK) {
         model_free(mj);
         return st;
@@ -410,8 +432,8 @@ static turb_status layer_spectra(const turb__method_env *env, const turb__ts_des
     return TURB_OK;
 }
 
-static turb_status build_model(const turb__method_env *env, const turb__corr_model *model, double design_tol,
-                               turb__flow *flow, turb__ts_model **out)
+static turb_status build_model_with(const turb__method_env *env, const turb__corr_model *model, double design_tol,
+                                    turb__flow *flow, turb__ts_model **out, turb__prefetch **pf)
 {
     *out = NULL;
     /* frozen flow: the layers' models stay until the alias pairs are chosen over all layers (flow_alias.c) */
@@ -422,11 +444,15 @@ static turb_status build_model(const turb__method_env *env, const turb__corr_mod
     turb__flow_extra fx;
     if (flow) turb__flow_margins(flow, env->H, env->W, &fx);
     design(env->ctx, d, env->H, env->W, design_tol, flow ? &fx : NULL);
+    /* the tier's wave program (two_scale_device.c) compiles while the spectra are made */
+    char side_opt[64];
+    snprintf(side_opt, sizeof side_opt, "-DTURB_WAVE_SIDE=%d", 2 * d->J + 1);
+    *pf = turb__prefetch_start(env->ctx, "noise.cl+synth.cl", side_opt);
     turb_status st = s_table(env, d, model, &m->t);
     if (st != TURB_OK) goto fail;
     d->n_alias = turb__alias_rings(&m->t, env->params->f_theta_d_px, d->tol);
     if (!flow) {
-        if ((st = spectra(m)) != TURB_OK) goto fail;
+        if ((st = spectra(env->ctx, m)) != TURB_OK) goto fail;
         *out = m;
         return TURB_OK;
     }
@@ -492,8 +518,10 @@ static turb_status create(const turb__method_env *env, const turb__corr_model *m
     if (!ts) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (two-scale state)");
     ts->env = *env;
     turb_status st = turb__flow_create(env, &ts->flow);
-    if (st == TURB_OK) st = build_model(env, model, design_tol, ts->flow, &ts->m);
+    /* the wave program's build runs on until upload needs it (over the exact error) */
+    if (st == TURB_OK) st = build_model_with(env, model, design_tol, ts->flow, &ts->m, &ts->wave_prefetch);
     if (st != TURB_OK) {
+        turb__prefetch_join(ts->wave_prefetch);
         turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
         free(ts);
         return st;
@@ -558,6 +586,7 @@ static void release(void *state)
 {
     turb__two_scale *ts = state;
     if (!ts) return;
+    turb__prefetch_join(ts->wave_prefetch);
     turb__ts_release_device(ts);
     if (ts->flow) turb__flow_release_device(ts->flow);
     turb__flow_alias_free(ts->flow), turb__flow_free(ts->flow);
@@ -568,6 +597,8 @@ static void release(void *state)
 static turb_status upload(void *state)
 {
     turb__two_scale *ts = state;
+    turb__prefetch_join(ts->wave_prefetch);
+    ts->wave_prefetch = NULL;
     turb_status st = turb__ts_upload(ts);
     if (st == TURB_OK && ts->flow) st = turb__flow_upload(ts);
     if (st == TURB_OK) {
