@@ -40,6 +40,14 @@ struct turb__program_cache {
     int built;
 };
 
+/* Its own lock: the program cache's is held across kernel builds, which a plan's
+ * background compile (prefetch.c) runs while the host makes the scene's caches. */
+struct turb__attachments {
+    pthread_mutex_t lock;
+    void *data[TURB__ATTACH_COUNT];
+    void (*destroy[TURB__ATTACH_COUNT])(void *);
+};
+
 /* ---------------------------------------------------------------- devices */
 
 typedef struct {
@@ -196,13 +204,17 @@ static turb_status context_alloc(cl_device_id device, const char *what, turb_con
 {
     turb_context *ctx = calloc(1, sizeof *ctx);
     struct turb__program_cache *cache = calloc(1, sizeof *cache);
-    if (!ctx || !cache) {
+    struct turb__attachments *attached = calloc(1, sizeof *attached);
+    if (!ctx || !cache || !attached) {
         free(ctx);
         free(cache);
+        free(attached);
         return turb__fail(TURB_ERR_NO_MEMORY, "%s: out of host memory", what);
     }
     pthread_mutex_init(&cache->lock, NULL);
+    pthread_mutex_init(&attached->lock, NULL);
     ctx->cache = cache;
+    ctx->attached = attached;
     ctx->device = device;
     clGetDeviceInfo(device, CL_DEVICE_PLATFORM, sizeof ctx->platform, &ctx->platform, NULL);
     char pname[200] = "", dname[300] = "";
@@ -361,8 +373,12 @@ turb_status turb_context_get_cl(const turb_context *ctx, void **context_handle, 
 void turb_context_destroy(turb_context *ctx)
 {
     if (!ctx) return;
-    if (ctx->scene_cache_free) ctx->scene_cache_free(ctx->scene_cache);
-    if (ctx->fold_cache_free) ctx->fold_cache_free(ctx->fold_cache);
+    if (ctx->attached) {
+        for (int i = 0; i < TURB__ATTACH_COUNT; ++i)
+            if (ctx->attached->data[i]) ctx->attached->destroy[i](ctx->attached->data[i]);
+        pthread_mutex_destroy(&ctx->attached->lock);
+        free(ctx->attached);
+    }
     if (ctx->cache) {
         program_entry *e = ctx->cache->head;
         while (e) {
@@ -543,6 +559,16 @@ turb_status turb__program_get(turb_context *ctx, const char *source_name, const 
     *out = prog;
     pthread_mutex_unlock(&cache->lock);
     return TURB_OK;
+}
+
+void *turb__context_attachment(turb_context *ctx, int slot, void *(*make)(void), void (*destroy)(void *))
+{
+    struct turb__attachments *a = ctx->attached;
+    pthread_mutex_lock(&a->lock);
+    if (!a->data[slot] && (a->data[slot] = make())) a->destroy[slot] = destroy;
+    void *data = a->data[slot];
+    pthread_mutex_unlock(&a->lock);
+    return data;
 }
 
 turb_status turb__kernel_create(turb_context *ctx, const char *source_name, const char *kernel_name,

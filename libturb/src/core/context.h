@@ -20,12 +20,8 @@ struct turb_context {
     cl_ulong max_alloc;     /* CL_DEVICE_MAX_MEM_ALLOC_SIZE */
     cl_ulong global_mem;    /* CL_DEVICE_GLOBAL_MEM_SIZE */
     struct turb__program_cache *cache;  /* guarded by its own mutex */
-    /* Scene cache of the plan layer (plan/scene_cache.c), made on first use; core only frees it. */
-    struct turb__scene_cache *scene_cache;
-    void (*scene_cache_free)(struct turb__scene_cache *);
-    /* Alias far-sum tables of the synthesis layer (synthesis/alias_fold.c), made on first use. */
-    struct turb__fold_cache *fold_cache;
-    void (*fold_cache_free)(struct turb__fold_cache *);
+    /* Caches of higher layers kept with the context (turb__context_attachment). */
+    struct turb__attachments *attached;
     /* The FFT backend serving this context's device (fft.c), chosen on first use. */
     const struct turb__fft_backend *_Atomic fft_backend;
     /* The options, resolved against the environment (env.c) at creation:
@@ -37,6 +33,14 @@ struct turb_context {
 /* A context for opts (NULL: defaults) with every option resolved, but the FFT
  * backend (opts->fft), which fft.c's turb_context_create_opts sets after. */
 turb_status turb__context_create(const turb_context_opts *opts, turb_context **out);
+
+/* The slots of turb__context_attachment, in the order turb_context_destroy frees them. */
+enum { TURB__ATTACH_SCENE, TURB__ATTACH_FOLD, TURB__ATTACH_COUNT };
+/* The context's attachment in `slot`: a cache that a higher layer keeps with the context
+ * (the scene tables of plan/scene_cache.c, the alias folds of synthesis/alias_fold.c).
+ * make() builds it on first use, under a lock of the context's own, so concurrent plan
+ * creations share one; destroy() frees it with the context. NULL where make() fails. */
+void *turb__context_attachment(turb_context *ctx, int slot, void *(*make)(void), void (*destroy)(void *));
 
 /* Record an OpenCL failure ("what: CL error name (code)"), return TURB_ERR_OPENCL
  * (TURB_ERR_TOO_LARGE for allocation failures). errors.c. */

@@ -39,9 +39,9 @@ static void entry_clear(scene_entry *e)
     memset(e, 0, sizeof *e);
 }
 
-void turb__scene_cache_free(struct turb__scene_cache *c)
+static void scene_cache_free(void *p)
 {
-    if (!c) return;
+    struct turb__scene_cache *c = p;
     for (int i = 0; i < SCENE_SLOTS; ++i) entry_clear(&c->e[i]);
     pthread_mutex_destroy(&c->lock);
     free(c);
@@ -56,21 +56,17 @@ static int same(const scene_entry *e, int geometry, double rho, double q, const 
     return n_profile == 0 || !memcmp(e->profile, profile, sizeof(double) * n_profile);
 }
 
-/* The context's cache, made on first use (one process-wide lock guards the making). */
+static void *scene_cache_new(void)
+{
+    struct turb__scene_cache *c = calloc(1, sizeof *c);
+    if (c) pthread_mutex_init(&c->lock, NULL);
+    return c;
+}
+
+/* The context's cache, made on first use. */
 static struct turb__scene_cache *cache_of(turb_context *ctx)
 {
-    static pthread_mutex_t make = PTHREAD_MUTEX_INITIALIZER;
-    pthread_mutex_lock(&make);
-    if (!ctx->scene_cache) {
-        struct turb__scene_cache *c = calloc(1, sizeof *c);
-        if (c) {
-            pthread_mutex_init(&c->lock, NULL);
-            ctx->scene_cache = c;
-            ctx->scene_cache_free = turb__scene_cache_free;
-        }
-    }
-    pthread_mutex_unlock(&make);
-    return ctx->scene_cache;
+    return turb__context_attachment(ctx, TURB__ATTACH_SCENE, scene_cache_new, scene_cache_free);
 }
 
 turb_status turb__scene_get(turb_context *ctx, int geometry, double rho, const double *profile, int n_profile,
@@ -141,7 +137,7 @@ turb_status turb__scene_get_q(turb_context *ctx, int geometry, double rho, doubl
 
 void turb__scene_release(turb_context *ctx, turb_correlation_table *tab, turb__corr_model *model)
 {
-    struct turb__scene_cache *c = ctx->scene_cache;
+    struct turb__scene_cache *c = cache_of(ctx);
     if (c) {
         pthread_mutex_lock(&c->lock);
         for (int i = 0; i < SCENE_SLOTS; ++i)

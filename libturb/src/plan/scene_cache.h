@@ -18,7 +18,5 @@ turb_status turb__scene_get_q(turb_context *ctx, int geometry, double rho, doubl
                               int n_profile, double eta_max, double tab_tol, int want_model,
                               turb_correlation_table **tab, turb__corr_model **model);
 void turb__scene_release(turb_context *ctx, turb_correlation_table *tab, turb__corr_model *model);
-/* Frees the cache (turb_context_destroy, through ctx->scene_cache_free). */
-void turb__scene_cache_free(struct turb__scene_cache *c);
 
 #endif

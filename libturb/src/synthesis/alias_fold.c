@@ -106,28 +106,24 @@ struct turb__fold_cache {
     unsigned long clock;
 };
 
-static void fold_cache_free(struct turb__fold_cache *c)
+static void fold_cache_free(void *p)
 {
-    if (!c) return;
+    struct turb__fold_cache *c = p;
     for (int i = 0; i < FOLD_SLOTS; ++i) free(c->e[i].ls), free(c->e[i].data);
     pthread_mutex_destroy(&c->lock);
     free(c);
 }
 
+static void *fold_cache_new(void)
+{
+    struct turb__fold_cache *c = calloc(1, sizeof *c);
+    if (c) pthread_mutex_init(&c->lock, NULL);
+    return c;
+}
+
 static struct turb__fold_cache *fold_cache_of(turb_context *ctx)
 {
-    static pthread_mutex_t make = PTHREAD_MUTEX_INITIALIZER;
-    pthread_mutex_lock(&make);
-    if (!ctx->fold_cache) {
-        struct turb__fold_cache *c = calloc(1, sizeof *c);
-        if (c) {
-            pthread_mutex_init(&c->lock, NULL);
-            ctx->fold_cache = c;
-            ctx->fold_cache_free = fold_cache_free;
-        }
-    }
-    pthread_mutex_unlock(&make);
-    return ctx->fold_cache;
+    return turb__context_attachment(ctx, TURB__ATTACH_FOLD, fold_cache_new, fold_cache_free);
 }
 
 static int fold_same(const fold_entry *e, const turb__s_table *t, const double key[TURB_FOLD_KEY], size_t bytes)
