@@ -35,10 +35,11 @@ out[...] = s.render(img, 0)
 print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device": s.info["memory_device"]}))
 """
 
-# The estimate counts what the plan holds; the peak also holds the transients of plan
-# creation and a fixed overhead (program builds, the FFT library's plans; ~10 MB).
-# Measured estimate / peak on the 2-core EPYC with PoCL: 0.60 at 256^2, 0.84 at 512^2
-# (blur mean), 0.88 at 1024^2 (run with -s to see them), so the stated factor is 2.
+# The estimate counts what the plan holds and the program build that overlaps its
+# creation (9 MB); the peak also holds the other transients of plan creation and a fixed
+# overhead (the programs, the FFT library's plans; ~10 MB). Measured estimate / peak on
+# the 2-core EPYC with PoCL: 0.68 at 256^2, 0.79 at 512^2 (blur mean), 0.88 at 1024^2
+# (run with -s to see them), so the stated factor is 2.
 FACTOR = 2.0
 
 

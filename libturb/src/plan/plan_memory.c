@@ -15,7 +15,10 @@
  *   expo    with opts.exposure > 0, the device sub-frame scratch of exposure.c,
  *           H W C floats (allocated at the first frame with more than one sub-frame), and
  *           the scatter's batch of sub-frames: up to turb__warp_batch_max - 1 more fields,
- *           splat positions and quadtrees (the bound, at most 96 MiB: K is planned later).
+ *           splat positions and quadtrees (the bound, at most 96 MiB: K is planned later);
+ *   build   with the exact method, its programs compile on a thread beside the host's
+ *           tables and spectra (core/prefetch.c), so the OpenCL compiler's working memory
+ *           is resident at the same time as the plan's: TURB_MEMORY_BUILD.
  * On a CPU device (host-unified memory) the device's buffers are host memory, so
  * the host total includes them. The estimate is compared with peak resident
  * memory in tests/python/test_memory.py. */
@@ -52,7 +55,7 @@ void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int
                                         turb__warp_batch_bytes(H, W, batch)
                                   : 0;
     m->device = method_device + field + frames_dev + blur + expo;
-    m->host = method_host + cov + frames_host;
+    m->host = method_host + cov + frames_host + (o->method == TURB_METHOD_EXACT ? TURB_MEMORY_BUILD : 0);
     if (turb__device_is_host(ctx)) m->host += m->device;
 }
 

@@ -8,6 +8,11 @@
  * channel count only at its first frame). */
 #define TURB_MEMORY_CHANNELS 4
 
+/* A program build overlapping plan creation: the rise of peak resident memory over the
+ * same builds run before the host's work, measured with PoCL 3.1's CPU device at fig10,
+ * 8.0-9.0 MB at 256^2, 512^2 and 1024^2 (it does not grow with the image). */
+#define TURB_MEMORY_BUILD ((size_t)9 << 20)
+
 typedef struct {
     size_t host, device; /* bytes */
 } turb__memory;
