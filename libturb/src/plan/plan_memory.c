@@ -18,7 +18,9 @@
  *           splat positions and quadtrees (the bound, at most 96 MiB: K is planned later);
  *   build   with the exact method, its programs compile on a thread beside the host's
  *           tables and spectra (core/prefetch.c), so the OpenCL compiler's working memory
- *           is resident at the same time as the plan's: TURB_MEMORY_BUILD.
+ *           is resident at the same time as the plan's: TURB_MEMORY_BUILD. Counted for
+ *           every exact plan, also where the context has built the programs already and
+ *           nothing compiles (an overestimate of 9 MB there, never an underestimate).
  * On a CPU device (host-unified memory) the device's buffers are host memory, so
  * the host total includes them. The estimate is compared with peak resident
  * memory in tests/python/test_memory.py. */
