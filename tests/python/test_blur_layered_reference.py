@@ -64,6 +64,10 @@ def test_path_cut_has_the_scenes_r0_and_theta0():
     # and the same numbers as the library's optics
     p = turb.preset("fig10")
     assert abs(sc.r0 / p.r0 - 1) < 1e-9 and abs(sc.theta0 / p.isoplanatic_angle - 1) < 1e-9
+    # the equal-weight cut (the library's blur layers) has the same r0 and theta0, in equal shares
+    sw = lp.fig10_scene(n_layers=5, cut="weight")
+    assert abs(sw.r0 / sc.r0 - 1) < 1e-9 and abs(sw.theta0 / sc.theta0 - 1) < 1e-9
+    assert np.allclose(sw.layers["w"], sw.layers["w"].sum() / 5, rtol=1e-9)
 
 
 @pytest.mark.parametrize("n", [128, 384])
@@ -172,6 +176,8 @@ def test_bad_input():
         lp.long_focal_scene(fft=130)
     with pytest.raises(ValueError, match="twice the pupil"):
         lp.long_focal_scene(oversample=1, fft=32)
+    with pytest.raises(ValueError, match="cut = 'layers'"):
+        lp.long_focal_scene(cut="layers")
 
 
 # ---- blur="random" against the reference ---------------------------------------------------
@@ -298,11 +304,12 @@ def test_sharpness_spread(which, request):
 
 
 LF_SHORT = ("long focal (f theta_D = 25 px, theta0 = 2.6 px): blur='random' is too correlated within a patch "
-            "spacing (4.85 px): the reference's far segments (t up to 21) move their footprints by ~0.8 D per pixel, "
-            "the library's far layer (t = 2.17 in its 4-layer cut) by 0.09 D, and the bilinear blend of the patch "
-            "PSFs smooths what is left. Reference (200 realisations x 49 px) 0.963 +- 0.002 / 0.896 +- 0.006 / 0.760 +- "
-            "0.014 at 1 / 2 / 4 px; library (200 frames, position-keyed layer screens) 0.985 +- 0.001 / 0.945 +- "
-            "0.004 / 0.829 +- 0.013 (z = 8.6 / 6.5 / 3.6); the pooled layout before: 0.994 / 0.976 / 0.913")
+            "spacing (4.85 px) because it blends the patch PSFs bilinearly: the reference's own sharpness blended "
+            "the same way gives 0.989 / 0.961 / 0.869 at 1 / 2 / 4 px (its patch-centre values 0.724 apart at one "
+            "spacing; the library's, on its 4-layer equal-weight cut, 0.581, as the reference on that cut: "
+            "test_patch_psfs_are_the_physics_of_the_librarys_layers_long_focal). Reference (200 realisations x 49 "
+            "px) 0.963 +- 0.002 / 0.896 +- 0.006 / 0.760 +- 0.014; library (200 frames, position-keyed layer "
+            "screens) 0.985 +- 0.001 / 0.945 +- 0.004 / 0.829 +- 0.013 (z = 8.6 / 6.5 / 3.6)")
 
 
 @pytest.mark.slow
@@ -314,6 +321,69 @@ def test_sharpness_correlation_vs_separation_long_focal(lf_space, seps):
     shared by the patches) 0.649 / 0.532 / 0.448 / 0.292 / 0.233 (+- 0.025-0.055), z = 1.8-2.4, high
     throughout; the pooled layout before ended at 2 cells (0.192 / -0.064 / -0.074 at 16 / 24 / 32 px)."""
     ref, lib = lf_space
+    (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
+    print("ref", cr, er, "lib", cl, el)
+    assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
+
+
+def _patch_row_sharpness_reference(scene, shape, patches, spacing, row, realisations, seed):
+    """The reference's sharpness (realisations, patches_x) of point sources at the centres of
+    one row of the library's patch grid (directions from the image centre)."""
+    H, W = shape
+    dirs = np.array([[i * spacing[1] - 0.5 * (W - 1), row * spacing[0] - 0.5 * (H - 1)]
+                     for i in range(patches[1])])
+    rng = np.random.default_rng(seed)
+    R = lp.sharpness_radius(scene)
+    return np.array([lp.sharpness(lp.pixel_psfs(scene, dirs, rng, n_sub=1)[0], R) for _ in range(realisations)])
+
+
+@pytest.mark.slow
+def test_patch_psfs_are_the_physics_of_the_librarys_layers_long_focal(ctx):
+    """Where the 1 / 2 / 4 px gap above comes from. The library's patch PSFs themselves (no blend:
+    point sources at one row of patch centres, 4.75 px apart) against the reference drawn on the
+    library's own layer cut (4 layers of equal spherical-wave weight, t = 0.060 / 0.202 / 0.468 /
+    2.17: cut="weight"): the same statistics. Measured (200 frames; 200 realisations): library
+    0.581 / 0.443 / 0.347 / 0.300 at 1-4 patch spacings, the reference on the same cut 0.591 / 0.434
+    / 0.355 / 0.269; CV 0.0855 and 0.0842. On its own 12 equal-length segments the reference gives
+    0.724 / 0.508 / 0.378 / 0.294 (4 equal-length segments: 0.717 / 0.501, 24: 0.750 / 0.564): the
+    equal-weight cut puts a quarter of the variance at t = 2.17, which decorrelates too fast
+    between patches, and the bilinear blend between the patch centres then over-correlates within
+    a spacing (the reference's own sharpness blended the same way: 0.989 / 0.961 / 0.869 at 1 / 2 /
+    4 px against its 0.962 / 0.894 / 0.758; docs/blur.md, "What the gap is")."""
+    cut = lp.long_focal_scene(n_layers=4, cut="weight")
+    shape = (64, 96)
+    sim = turb.Simulator(bm.turb_params(cut), shape, blur="random", blur_model="physical", seed=5, context=ctx)
+    info = sim.blur_info["random"]
+    assert info["layout"] == "patches" and info["layers"] == 4
+    py, px = info["patches"]
+    row = py // 2
+    np.testing.assert_allclose(np.sort(lp.long_focal_scene(n_layers=4, cut="weight").layers["t"]),
+                               [0.0598, 0.2015, 0.4676, 2.171], atol=2e-4)  # the library's cut (blur_random.c)
+    R = lp.sharpness_radius(cut)
+    lib = np.array([lp.sharpness(sim.blur_psfs(f)["psfs"][row].astype(np.float64), R) for f in range(200)])
+    ref = np.concatenate([_patch_row_sharpness_reference(cut, shape, (py, px), info["spacing"], row, 40, 300 + c)
+                          for c in range(5)])
+    lags = [1, 2, 3, 4]
+    (cr, er), (cl, el) = _corr(ref, lags), _corr(lib, lags)
+    (vr, evr), (vl, evl) = _cv(ref), _cv(lib)
+    print("ref", cr, er, vr, "lib", cl, el, vl)
+    assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
+    assert abs(vr - vl) < 3 * math.hypot(evr, evl)
+
+
+LF_SIZE = ("long focal at a real image size: the patch grid is at most 17 x 17, so at 256^2 with wind the "
+           "patches are 16 px apart (1024^2: 64 px) where the physical sharpness decorrelates over ~10 px, and "
+           "the bilinear blend over-correlates it: library (60 frames 16 apart) 0.993 / 0.974 / 0.902 / 0.667 "
+           "at 1 / 2 / 4 / 8 px (1024^2: 0.999 / 0.998 / 0.991 / 0.963) against the reference's 0.962 / 0.894 / "
+           "0.758 / 0.557; without wind (pooled 13 px cells) 1024^2 gives 0.991 / 0.966 / 0.877 / 0.600")
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=LF_SIZE)
+def test_sharpness_correlation_vs_separation_long_focal_256_wind(ctx, lf_space, lf):
+    ref, _ = lf_space
+    lib = bm.library_sharpness(lf, (256, 256), 49, range(0, 60 * 16, 16), seed=5, wind=(0.5, 0.0), context=ctx)
+    seps = [1, 2, 4, 8]
     (cr, er), (cl, el) = _corr(ref, seps), _corr(lib, seps)
     print("ref", cr, er, "lib", cl, el)
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))

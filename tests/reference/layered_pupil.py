@@ -2,7 +2,10 @@
 (numpy, float64; geometric optics). Nothing here calls libturb.
 
 Physics, all in the pupil plane of a camera looking at sources at range L:
-- The path [0, L] (z from the camera) is cut into `n_layers` segments of equal length. Segment
+- The path [0, L] (z from the camera) is cut into `n_layers` segments of equal length
+  (`cut="length"`, the default; `cut="weight"`: equal shares of the spherical-wave weight w, the
+  cut libturb's random blur uses for its own layers, so that its patch PSFs can be checked against
+  this reference on the same layers). Segment
   j gets one thin screen whose pupil-plane Fried parameter is r0_j, with
   r0_j^{-5/3} = 0.423 k^2 w_j and w_j = int_j Cn^2(z) (1 - z/L)^{5/3} dz, the spherical-wave
   weight of r0 (docs/geometry.md: a source at range L, footprint D (1 - z/L)). So the layers'
@@ -74,6 +77,7 @@ class Scene:
     cn2: object
     outer_scale: float = math.inf
     n_layers: int = 12
+    cut: str = "length"    # "length": equal-length segments; "weight": equal shares of w
     oversample: int = 3    # PSF samples per pixel
     fft: int = 192         # N: pupil-field FFT side
     layers: dict = field(init=False)
@@ -91,7 +95,9 @@ class Scene:
         X, Y = np.meshgrid(c, c)
         self.pupil = (X ** 2 + Y ** 2 <= (self.aperture / 2) ** 2).astype(np.float64)
         self.xy = (X, Y)
-        self.layers = cut_path(self.cn2, self.distance, self.n_layers)
+        if self.cut not in ("length", "weight"):
+            raise ValueError(f"cut = {self.cut!r}: must be 'length' or 'weight'")
+        self.layers = cut_path(self.cn2, self.distance, self.n_layers, self.cut)
         with np.errstate(divide="ignore"):  # Cn^2 = 0: r0 = theta0 = inf
             self.r0_layers = (K0423 * self.k ** 2 * self.layers["w"]) ** (-3 / 5)
             self.r0 = (K0423 * self.k ** 2 * self.layers["w"].sum()) ** (-3 / 5)
@@ -106,13 +112,27 @@ def _cn2(cn2):
     return cn2 if callable(cn2) else (lambda z, c=float(cn2): c)
 
 
-def cut_path(cn2, L, n):
-    """Equal-length segments of [0, L]; per segment w = int Cn^2 (1 - z/L)^{5/3} dz,
+def cut_path(cn2, L, n, cut="length"):
+    """Segments of [0, L]: equal lengths (cut="length") or equal shares of w (cut="weight", edges
+    by bisection on the cumulative w); per segment w = int Cn^2 (1 - z/L)^{5/3} dz,
     m53 = int Cn^2 z^{5/3} dz, t = (m53 / w)^{3/5}, and z = L t / (1 + t)."""
     f = _cn2(cn2)
-    edges = np.linspace(0, L, n + 1)
-    w = np.array([integrate.quad(lambda z: f(z) * (1 - z / L) ** (5 / 3), a, b, epsabs=0, epsrel=1e-12)[0]
-                  for a, b in zip(edges[:-1], edges[1:])])
+
+    def w_of(a, b):
+        return integrate.quad(lambda z: f(z) * (1 - z / L) ** (5 / 3), a, b, epsabs=0, epsrel=1e-12)[0]
+
+    if cut == "weight":
+        total, edges = w_of(0, L), [0.0]
+        for j in range(1, n):
+            lo, hi = edges[-1], L
+            for _ in range(60):  # bisection: the cumulative w is increasing
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if w_of(0, mid) < total * j / n else (lo, mid)
+            edges.append(0.5 * (lo + hi))
+        edges = np.array(edges + [L])
+    else:
+        edges = np.linspace(0, L, n + 1)
+    w = np.array([w_of(a, b) for a, b in zip(edges[:-1], edges[1:])])
     m53 = np.array([integrate.quad(lambda z: f(z) * z ** (5 / 3), a, b, epsabs=0, epsrel=1e-12)[0]
                     for a, b in zip(edges[:-1], edges[1:])])
     keep = w > 0
