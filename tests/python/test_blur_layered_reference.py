@@ -357,8 +357,11 @@ def test_patch_psfs_are_the_physics_of_the_librarys_layers_long_focal(ctx):
     assert info["layout"] == "patches" and info["layers"] == 4
     py, px = info["patches"]
     row = py // 2
-    np.testing.assert_allclose(np.sort(lp.long_focal_scene(n_layers=4, cut="weight").layers["t"]),
-                               [0.0598, 0.2015, 0.4676, 2.171], atol=2e-4)  # the library's cut (blur_random.c)
+    # blur_random.c's layer_positions: equal shares of int (1 - x)^{5/3} dx (constant Cn^2), edges
+    # x_j = 1 - (1 - j/4)^{3/8}, t_j^{5/3} = int x^{5/3} / int (1 - x)^{5/3} over the bin, in closed form
+    x = 1 - (1 - np.arange(5) / 4) ** (3 / 8)
+    t = ((x[1:] ** (8 / 3) - x[:-1] ** (8 / 3)) / ((1 - x[:-1]) ** (8 / 3) - (1 - x[1:]) ** (8 / 3))) ** 0.6
+    np.testing.assert_allclose(cut.layers["t"], t, rtol=1e-8)
     R = lp.sharpness_radius(cut)
     lib = np.array([lp.sharpness(sim.blur_psfs(f)["psfs"][row].astype(np.float64), R) for f in range(200)])
     ref = np.concatenate([_patch_row_sharpness_reference(cut, shape, (py, px), info["spacing"], row, 40, 300 + c)
