@@ -26,6 +26,7 @@ from scipy import integrate, special
 import turb
 from reference import blur_layered_measure as bm
 from reference import layered_pupil as lp
+from reference import sharpness_theory as st
 
 
 # ---- the reference against theory -----------------------------------------------------------
@@ -372,6 +373,27 @@ def test_patch_psfs_are_the_physics_of_the_librarys_layers_long_focal(ctx):
     print("ref", cr, er, vr, "lib", cl, el, vl)
     assert np.all(np.abs(cr - cl) < 3 * np.hypot(er, el))
     assert abs(vr - vl) < 3 * math.hypot(evr, evl)
+
+
+@pytest.mark.slow
+def test_sharpness_correlation_second_order_theory_long_focal(lf_space, lf):
+    """The sharpness covariance derived (tests/reference/sharpness_theory.py: second order in the
+    tilt-removed phase, Cov = 2 tr(M C12 M C21) over the layers' shifted footprints; no fitted
+    constant) against the Monte Carlo reference at long focal: theory 0.964 / 0.906 / 0.789 / 0.604 /
+    0.389 at 1 / 2 / 4 / 8 / 16 px (converged: pupil 16-28 samples across, 12-48 layers within
+    0.004), reference 0.963 / 0.896 / 0.760 / 0.563 / 0.330. At the patch centres of the library's
+    4-layer cut the theory gives 0.615 / 0.473 / 0.398 / 0.327 at 1-4 spacings (Monte Carlo on that
+    cut 0.591 / 0.434 / 0.355 / 0.269, the library 0.581 / 0.443 / 0.347 / 0.300), and it follows the
+    cut as the Monte Carlo does (12 equal-length segments 0.749 against 0.724). The second-order
+    model error stated here is 0.03 (its departure at the patch centres). The planner's
+    footprint-overlap model gives 0.89 / 0.78 / 0.64 at 1 / 2 / 4 px, which this test would fail.
+    Not yet used by the library (docs/blur.md, "What the gap is")."""
+    ref, _ = lf_space
+    seps = [1, 2, 4, 8, 16]
+    th = st.sharpness_correlation(lf, seps)
+    cr, er = _corr(ref, seps)
+    print("theory", th, "ref", cr, er)
+    assert np.all(np.abs(th - cr) < 3 * er + 0.03)
 
 
 LF_SIZE = ("long focal at a real image size: the patch grid is at most 17 x 17, so at 256^2 with wind the "
