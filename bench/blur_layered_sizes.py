@@ -3,7 +3,8 @@
 separation along one row, where the library's patch grid (at most 17 x 17) is 4.85 px apart
 (64 x 96) or 16 / 64 px apart (256^2, 1024^2 with wind), or pooled (no wind at 256^2 and up).
 The reference row is 1 px apart; its sharpness sampled at the library's spacing and linearly
-interpolated (the blend's effect on the physics) is printed too. docs/blur.md, "What the gap is".
+interpolated (the blend's effect on the physics) is printed too, and the second-order theory's
+correlation (no Monte Carlo). docs/blur.md, "What the gap is".
 
     python bench/blur_layered_sizes.py [--frames 40] [--realisations 200]
 
@@ -19,6 +20,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
 from reference import blur_layered_measure as bm  # noqa: E402
 from reference import layered_pupil as lp  # noqa: E402
+from reference import sharpness_theory as st  # noqa: E402
 
 SEPS = [1, 2, 4, 8, 16, 32]
 
@@ -42,6 +44,9 @@ def main():
                           for c in range((a.realisations + 39) // 40)])
     print(f"reference ({len(ref)} realisations x 97 px): {fmt(*lp.jackknife(lambda s: lp.corr_vs_separation(s, SEPS), ref))}"
           f"; CV {ref.std() / ref.mean():.4f}")
+    th = st.sharpness_correlation(lf, SEPS)
+    print("second-order theory (tests/reference/sharpness_theory.py, point sources): "
+          + " / ".join(f"{v:.3f}" for v in th))
     for sp in (4.85, 16, 64):
         x = np.arange(ref.shape[1])
         nodes = np.unique(np.append(np.round(np.arange(0, x[-1] + 1e-9, sp)).astype(int), x[-1]))

@@ -394,6 +394,13 @@ def test_sharpness_correlation_second_order_theory_long_focal(lf_space, lf):
     cr, er = _corr(ref, seps)
     print("theory", th, "ref", cr, er)
     assert np.all(np.abs(th - cr) < 3 * er + 0.03)
+    # in time, the same formula with the layers moved by v dt: 0.5 m/s, one frame at 30 frames/s,
+    # pixel-wide sources: theory 0.685 (point sources 0.677); Monte Carlo 0.70 +- 0.03 (60
+    # realisations, docs/blur.md), here 10
+    cr_t, er_t = _temporal_reference(lf, 0.5, step=16, realisations=10)
+    th_t = st.sharpness_correlation(lf, [0], n_sub=2, flow_m=0.5 / 30)[0]
+    print("one frame later: theory", th_t, "ref", cr_t, er_t)
+    assert abs(th_t - cr_t) < 3 * er_t + 0.03
 
 
 LF_SIZE = ("long focal at a real image size: the patch grid is at most 17 x 17, so at 256^2 with wind the "

@@ -24,6 +24,9 @@ Pi the projector that removes piston and tilt over the pupil (the -1/2 D form is
 once piston is removed). A pixel-wide source averages n_sub^2 sub-pixel directions, so its
 covariance is the mean over the pairs of sub-directions.
 
+Frozen flow (every layer moved by v dt in its own plane, v dt (1 + t_j) in pupil units) enters
+the same cross-covariance, so the theory gives the correlation in space and time alike.
+
 The correlation Cov / Var is what this returns. The variance itself is not used: second order
 overstates it where D/r0 is a few (long focal: CV 0.14 against the Monte Carlo's 0.078),
 while the correlation's shape holds (docs/blur.md, "What the gap is")."""
@@ -69,10 +72,11 @@ def _quadratic_form(scene: Scene, n, dx, mask):
     return M
 
 
-def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1):
+def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1, flow_m=0.0):
     """Correlation of the sharpness at separations seps_px (px, along x) from the second-order
     theory above: point sources (n_sub = 1) or pixel-wide ones (n_sub^2 sub-directions), the
-    pupil sampled n across."""
+    pupil sampled n across. flow_m: every layer moved by this much along x in its own plane
+    between the two (frozen flow, v dt), i.e. by flow_m (1 + t_j) in pupil units (layered_pupil.py)."""
     dx, mask, xy = _pupil(scene, n)
     Np = len(xy)
     A = np.stack([np.ones(Np), xy[:, 0], xy[:, 1]], 1)
@@ -81,10 +85,10 @@ def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1):
     L, px = scene.distance, scene.px_angle
     layers = [(t, r) for t, r, w in zip(scene.layers["t"], scene.r0_layers, scene.layers["w"]) if w > 0]
 
-    def cross(shift_px):
+    def cross(shift_px, flow_m):
         C = np.zeros((Np, Np))
         for t, r0 in layers:
-            s = t * L * shift_px * px
+            s = t * L * shift_px * px + np.array([flow_m * (1 + t), 0.0])
             d = np.hypot(xy[:, None, 0] - xy[None, :, 0] + s[0], xy[:, None, 1] - xy[None, :, 1] + s[1])
             C -= 0.5 * K688 * (d / r0) ** (5 / 3)
         return Pi @ C @ Pi
@@ -92,13 +96,13 @@ def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1):
     sub = (np.arange(n_sub) + 0.5) / n_sub - 0.5
     offs = np.array([[a, b] for a in sub for b in sub])
 
-    def cov(d):
+    def cov(d, flow):
         v = 0.0
         for o1 in offs:
             for o2 in offs:
-                C = cross(np.array([d, 0.0]) + o2 - o1)
+                C = cross(np.array([d, 0.0]) + o2 - o1, flow)
                 v += 2 * np.trace(M @ C @ M @ C.T)
         return v
 
-    v0 = cov(0.0)
-    return np.array([cov(float(d)) / v0 for d in seps_px])
+    v0 = cov(0.0, 0.0)
+    return np.array([cov(float(d), flow_m) / v0 for d in seps_px])
