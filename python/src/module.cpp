@@ -862,7 +862,7 @@ class Plan {
     }
     std::string report() const
     {
-        std::vector<char> buf(4096);
+        std::vector<char> buf(8192); /* the plan's, exposure's, blur's and sensor's reports */
         check(turb_plan_report(plan_, buf.data(), buf.size()));
         return std::string(buf.data());
     }
@@ -1054,7 +1054,7 @@ class DepthPlan {
     }
     std::string report(int p) const
     {
-        std::vector<char> buf(4096);
+        std::vector<char> buf(8192); /* the plan's, exposure's, blur's and sensor's reports */
         check(turb_plan_report(plane(p), buf.data(), buf.size()));
         return std::string(buf.data());
     }

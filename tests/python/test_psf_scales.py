@@ -141,6 +141,25 @@ def test_layouts(ctx):
     assert math.isinf(s.blur_info["scales"]["decorrelation_px"]) and s.blur_info["scales"]["n_eff"] == 1
 
 
+def test_report_says_when_the_patch_cap_makes_the_grid_coarser_than_the_design(ctx):
+    """The patch layout's design is a grid half a pixel decorrelation length apart; where the
+    17 x 17 cap makes it coarser the report says so (long focal: 9.85 px, so 4.92 px; with wind
+    at 256^2 the patches are 15.9 px apart). At 64 x 96 the design fits (4.85 / 4.75 px)."""
+    p = bm.turb_params(lp.long_focal_scene())
+    fits = turb.Simulator(p, (64, 96), blur="random", blur_model="physical", context=ctx)
+    coarse = turb.Simulator(p, (256, 256), blur="random", blur_model="physical", wind=(0.5, 0.0), frame_rate=30.0,
+                            context=ctx)
+    half = 0.5 * coarse.blur_info["scales"]["pixel_decorrelation_px"]
+    assert fits.blur_info["random"]["layout"] == coarse.blur_info["random"]["layout"] == "patches"
+    assert max(fits.blur_info["random"]["spacing"]) < half < max(coarse.blur_info["random"]["spacing"])
+    assert "coarser than" not in fits.plan_report()
+    r = coarse.plan_report()
+    assert f"patches {max(coarse.blur_info['random']['spacing']):.3g} px apart: coarser than the {half:.3g} px" in r
+    assert "the blend over-correlates the blur within a spacing" in r
+    # the rest of the blur's report survives the longer sentence (its last part, the convolution's)
+    assert "PSFs made on the" in r and "convolution by 289 patch tiles" in r
+
+
 def test_pooled_device_sum_against_numpy(ctx):
     p = turb.preset("fig10")
     for shape in [(20, 24), (7, 9)]:

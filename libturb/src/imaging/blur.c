@@ -78,7 +78,7 @@ struct turb__blur {
     float *psi_table;
     cl_mem otf_psi, copy;
     size_t copy_bytes;
-    char report[2048];
+    char report[3072];
 };
 
 turb_status turb__blur_check_opts(const turb_opts *o)
@@ -477,7 +477,7 @@ turb_status turb__blur_create(turb_context *ctx, const turb_params *params, int 
     why = wbuf;
     if (field) b->info.model = TURB_BLUR_MODEL_FIELD;
     if (b->info.blur == TURB_BLUR_RANDOM && !field) {
-        char rep[1024];
+        char rep[1280]; /* the random blur's report: ~1100 characters at 1024^2 with wind and tiles */
         st = turb__blur_random_create(ctx, &p, op, o, height, width, &b->rnd, rep, sizeof rep);
         if (st == TURB_OK) {
             b->info.tail_mass = turb__blur_random_tail(b->rnd);

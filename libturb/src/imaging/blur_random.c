@@ -577,14 +577,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
                          : "independent screens per patch (layer screens too large: patches decorrelated)",
              in->correction_max);
     size_t len = strlen(report);
-    if (r->layout == TURB_BLUR_LAYOUT_POOLED)
-        snprintf(report + len, report_size > len ? report_size - len : 0,
-                 "; pooled layout (pixel sharpness decorrelates over %.3g px, %.3g patches per pixel): each node "
-                 "of a %.3g px lattice takes a pool PSF by hash, deviations from the mean PSF x %.3g",
-                 r->scales.pixel_decorrelation_px, r->scales.n_eff, r->cell, r->shrink);
-    else
-        snprintf(report + len, report_size > len ? report_size - len : 0,
-                 "; patch layout (pixel sharpness decorrelates over %.3g px)", r->scales.pixel_decorrelation_px);
+    turb__rb_layout_report(r, Sphys, report + len, report_size > len ? report_size - len : 0);
     if (r->wind) {
         size_t used = strlen(report);
         turb__rbf_report(r, report + used, report_size > used ? report_size - used : 0);

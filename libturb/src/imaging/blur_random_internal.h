@@ -196,6 +196,9 @@ turb_status turb__rb_pooled_setup(turb__blur_random *r);
 turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t index, int channels, cl_mem out);
 void turb__rb_pooled_keys(uint64_t seed, int64_t index, uint32_t k[2], double off[2]);
 void turb__rb_pooled_release(turb__blur_random *r);
+/* The layout's sentence of the report (pooled or patches; design: the patch grid's intended spacing,
+ * half the pixel decorrelation length) into out. */
+void turb__rb_layout_report(const turb__blur_random *r, double design, char *out, size_t n);
 /* blur_basis.c: the convolution by a low-rank PSF basis. setup (after the layout's setup): tol > 0
  * makes the basis state (how: the cost model's choice, or the basis always) and appends to the
  * report (tol <= 0: nothing); launch: frame (seed, index)

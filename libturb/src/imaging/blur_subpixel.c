@@ -12,6 +12,7 @@
 #include "imaging/blur_random_internal.h"
 
 #include <math.h>
+#include <stdio.h>
 
 /* splitmix64 (Steele, Lea & Flood, OOPSLA 2014): the frame's keys and offset. */
 static uint64_t splitmix64(uint64_t z)
@@ -94,4 +95,27 @@ turb_status turb__rb_pooled_launch(turb__blur_random *r, uint64_t seed, int64_t 
     return TURB_LAUNCH(r->ctx->queue, r->k_pool_c, 2, g, TURB_ARG(W), TURB_ARG(H), TURB_ARG(P), TURB_ARG(k0),
                        TURB_ARG(k1), TURB_ARG(ox), TURB_ARG(oy), TURB_ARG(inv), TURB_ARG(sh), TURB_ARG(r->pad),
                        TURB_ARG(r->dev_psf), TURB_ARG(r->dev_mean), TURB_ARG(out));
+}
+
+void turb__rb_layout_report(const turb__blur_random *r, double design, char *out, size_t n)
+{
+    if (r->layout == TURB_BLUR_LAYOUT_POOLED) {
+        snprintf(out, n,
+                 "; pooled layout (pixel sharpness decorrelates over %.3g px, %.3g patches per pixel): each node "
+                 "of a %.3g px lattice takes a pool PSF by hash, deviations from the mean PSF x %.3g",
+                 r->scales.pixel_decorrelation_px, r->scales.n_eff, r->cell, r->shrink);
+        return;
+    }
+    /* The patch grid's design is `design` apart (blur_random.c). Where the patch cap makes it
+     * coarser, the bilinear blend carries each patch's PSF over more pixels than the physics does,
+     * and the blur comes out too correlated within a spacing (against the layered reference:
+     * docs/blur.md, "What the gap is"). */
+    double wide = fmax(r->info.spacing_x, r->info.spacing_y);
+    int k = snprintf(out, n, "; patch layout (pixel sharpness decorrelates over %.3g px)",
+                     r->scales.pixel_decorrelation_px);
+    if (k >= 0 && (size_t)k < n && isfinite(design) && wide > 1.01 * design)
+        snprintf(out + k, n - (size_t)k,
+                 ", patches %.3g px apart: coarser than the %.3g px (half that length) the sharpness needs, at most "
+                 "%d patches; the blend over-correlates the blur within a spacing",
+                 wide, design, RB_MAX_PATCHES);
 }
