@@ -6,7 +6,8 @@ earlier bench sample) and 30 x 25 px (seeds 101, 102); 4 x 4 directions, 24 x 15
 pooled-mean correlation (layered_pupil.corr_vs_separation) at 1 / 2 / 4 / 8 px and the CV, per sample, for all
 80 2 x 2 realisations on 17 px rows, with a per-realisation mean removed (the estimator neither side uses),
 the 2 x 2 average of the 4 x 4 run's directions 0.5 px apart, and the point sources' correlation.
-Time: one frame later at 0.25 m/s, 30 frames/s, 9 sources 3 px apart, seeds 31 (6 realisations) and 201 (16).
+Time: one frame later at 0.25 m/s, 30 frames/s, 9 sources 3 px apart, seeds 31 (6 realisations), 201 (16), 51
+and 52 (30 each); and under a profile reversing from 0.25 m/s at the camera to -0.25 m/s at the object (51, 52).
 
     OMP_NUM_THREADS=1 nice -n 10 python bench/blur_field_reference.py [--quick]
 
@@ -88,12 +89,18 @@ def main():
     g = P4.reshape(len(P4), 15, 4, 4)
     show("  2x2 of its directions 0.5 px apart", g[:, :, [0, 2]][:, :, :, [0, 2]].mean((2, 3)))
     shifts = np.array([[0.0, 0.0], [0.25 / 30, 0.0]])
-    T = [bm.reference_sharpness(sc, 9, q(r), seed=s, shifts_m=shifts, step=3) for s, r in ((31, 6), (201, 16))]
-    for (s, _), St in zip(((31, 6), (201, 16)), T):
+    samples = ((31, 6), (201, 16), (51, 30), (52, 30))
+    T = [bm.reference_sharpness(sc, 9, q(r), seed=s, shifts_m=shifts, step=3) for s, r in samples]
+    for (s, _), St in zip(samples, T):
         c, e = lp.jackknife(lp.corr_vs_frame, St)
         print(f"one frame later, 0.25 m/s, seed {s}: {c[1]:.3f}+-{e[1]:.3f}")
     c, e = lp.jackknife(lp.corr_vs_frame, np.concatenate(T))
-    print(f"one frame later, both: {c[1]:.3f}+-{e[1]:.3f}   ({time.time() - t0:.0f} s)")
+    print(f"one frame later, all {sum(r for _, r in samples)}: {c[1]:.3f}+-{e[1]:.3f}")
+    # the reversing profile of test_blur_field.py (0.25 m/s at the camera, -0.25 at the object)
+    rev = lp.profile_shifts(sc, np.array([[0.0, 0.25, 0.0], [1.0, -0.25, 0.0]]), 1 / 30, [0, 1])
+    R = np.concatenate([bm.reference_sharpness(sc, 9, q(30), seed=s, shifts_m=rev, step=3) for s in (51, 52)])
+    c, e = lp.jackknife(lp.corr_vs_frame, R)
+    print(f"one frame later, reversing profile, seeds 51 + 52: {c[1]:.3f}+-{e[1]:.3f}   ({time.time() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

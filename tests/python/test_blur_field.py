@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import turb
+from reference import blur_layered_measure as bm
 from reference import blur_reference as bref
 from reference import layered_pupil as lp
 
@@ -162,7 +163,8 @@ def _pixel_sharpness(sim, p, C):
 # of 17 px): 80 independent realisations (seed 11: 20, the earlier bench sample; seeds 101 and 102: 30 each,
 # the central 17 px of 25 px rows): CV 0.0415 +- 0.0012; correlation 0.561 +- 0.020 / 0.264 +- 0.032 /
 # 0.088 +- 0.045 at 1 / 2 / 4 px. One frame later at 0.25 m/s, 30 frames/s (9 sources 3 px apart):
-# 22 realisations (seed 31: 6, test_blur_layered_reference.py's; seed 201: 16) REF_FRAME.
+# 82 realisations (seed 31: 6, test_blur_layered_reference.py's, 0.808 +- 0.046; seed 201: 16, 0.751 +- 0.037;
+# seeds 51 and 52: 30 each, 0.727 +- 0.032 and 0.755 +- 0.035) REF_FRAME (the first 22 alone: 0.769 +- 0.029).
 # The field's design is the pixel box's (psf_scales.c: 6 x 6 box samples); the reference's 2 x 2 sub-pixel
 # directions correlate less: pixel sources of 4 x 4 directions (seed 301, 24 realisations x 15 px, close to
 # the box) give REF_BOX, and 2 x 2 of their directions 0.5 px apart 0.500 / 0.250 / 0.072 on the same draws.
@@ -170,7 +172,7 @@ REF_CV = (0.0415, 0.0012)
 REF_CORR = ((0.561, 0.020), (0.264, 0.032), (0.088, 0.045))
 REF_BOX_CV = (0.0383, 0.0025)
 REF_BOX = ((0.558, 0.054), (0.286, 0.069), (0.107, 0.063))
-REF_FRAME = (0.77, 0.03)
+REF_FRAME = (0.750, 0.019)
 
 
 def test_pixel_sharpness_against_layered_reference_fig10(ctx):
@@ -204,6 +206,32 @@ def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     assert abs(c[0] - design) < 4 * ce[0] + 0.02
     r, re = REF_FRAME
     assert abs(c[0] - r) < 3 * math.hypot(ce[0], re)
+
+
+@pytest.mark.slow
+def test_pixel_sharpness_one_frame_later_fig10_reversing_profile(ctx):
+    """A wind profile that reverses along the path (0.25 m/s across at the camera, -0.25 m/s at the
+    object, linear; the flow's 4 layers at 5.66 / 1.29 / 0.38 / -0.08 px per frame): each layer's part
+    of c drifts its own way. c one frame later (24 frames of 32 x 64 px) against its design within 4 MC
+    sigma, and against the layered reference under the same profile (layered_pupil.profile_shifts: 60
+    realisations, 9 sources 3 px apart, ~30 s) within 3 sigma. Measured: c 0.843, design 0.848,
+    reference 0.836 +- 0.013 (the uniform 0.25 m/s in the same run: 0.742 +- 0.024)."""
+    p = turb.preset("fig10")
+    prof = np.array([[0.0, 0.25, 0.0], [1.0, -0.25, 0.0]])
+    sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
+                         geometry="spherical", wind=prof, frame_rate=30.0)
+    assert [l["shift_px_per_frame"][0] > 0 for l in sim.layers] == [True, True, True, False]
+    C = np.array([sim.blur_field(t) for t in range(24)], np.float64)
+    S = _pixel_sharpness(sim, p, C).reshape(24, 4, 8 * 64).transpose(1, 0, 2)  # (blocks, F, px)
+    c, ce = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1]), S)
+    design = sim.blur_info["field"]["corr_frame"]
+    f10 = lp.fig10_scene()
+    sh = lp.profile_shifts(f10, prof, 1 / 30, [0, 1])
+    ref = np.concatenate([bm.reference_sharpness(f10, 9, 30, seed=s, shifts_m=sh, step=3) for s in (51, 52)])
+    r, re = lp.jackknife(lp.corr_vs_frame, ref)
+    print("one frame later", c, ce, "design", design, "reference", r[1], re[1])
+    assert abs(c[0] - design) < 4 * ce[0] + 0.02
+    assert abs(c[0] - r[1]) < 3 * math.hypot(ce[0], re[1])
 
 
 def test_frozen_in_the_layers_frames(ctx):

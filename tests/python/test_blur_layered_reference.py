@@ -464,6 +464,60 @@ def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
     assert abs(cr - cl[1]) < 3 * math.hypot(er, el[1]) + 0.05
 
 
+# A wind profile that reverses along the path: 0.5 m/s across at the camera, -0.5 m/s at the
+# object, linear in between (layered_pupil.profile_shifts: each of the reference's 12 segments at
+# the wind of its own distance; the library's flow layers at their centres'). Its Cn^2-weighted
+# mean wind is ~0, so a blur that moved with one mean wind would hardly decorrelate.
+REVERSING = np.array([[0.0, 0.5, 0.0], [1.0, -0.5, 0.0]])
+
+
+def test_per_layer_shifts_read_the_profile_as_the_library_does(lf):
+    """profile_shifts: a one-sample profile is every layer's shift (the (F, 2) form, phase for
+    phase); a two-sample profile is linear in xi between them and constant beyond, as libturb's
+    flow layers read it (turb.layers: the wind at each layer's centre)."""
+    uni = lp.profile_shifts(lf, [[0.3, 0.5, -0.2]], 1 / 30, [0, 1, 3])
+    assert np.array_equal(uni, np.repeat((np.array([0.0, 1, 3])[:, None] * np.array([0.5, -0.2]) / 30)[:, None], 12, 1))
+    dirs = np.array([[0.0, 0.0], [7.0, 3.0]])
+    a = lp.pupil_phases(lf, dirs, np.random.default_rng(3), uni[:, 0])
+    b = lp.pupil_phases(lf, dirs, np.random.default_rng(3), uni)
+    assert np.array_equal(a, b)
+    prof = [[0.2, 1.0, 0.0], [0.6, -1.0, 2.0]]
+    xi = lf.layers["z"] / lf.distance
+    v = lp.profile_shifts(lf, prof, 1.0, [1])[0]
+    want_x = np.clip(1.0 - 2.0 * (xi - 0.2) / 0.4, -1.0, 1.0)
+    assert np.allclose(v[:, 0], want_x, atol=1e-12) and np.allclose(v[:, 1], (1 - want_x), atol=1e-12)
+    params = bm.turb_params(lf)
+    for layer in turb.layers(params, 3, np.array(prof), 30.0):
+        want = np.clip(1.0 - 2.0 * (layer["xi"] - 0.2) / 0.4, -1.0, 1.0)
+        assert abs(layer["vx"] - want) < 1e-12 and abs(layer["vy"] - (1 - want)) < 1e-12
+    # the theory: a scalar flow is the (n_layers, 2) form with every layer along x
+    f = lp.profile_shifts(lf, [[0.0, 0.5, 0.0]], 1 / 30, [1])[0]
+    assert st.sharpness_correlation(lf, [0], n=12, flow_m=0.5 / 30)[0] == \
+        st.sharpness_correlation(lf, [0], n=12, flow_m=f)[0]
+
+
+def test_sharpness_correlation_vs_frame_lag_reversing_profile_long_focal(ctx, lf):
+    """One and two frames later under the reversing profile at 30 frames/s, layered screens shared
+    by the patches (64 px image, 6 seeds x 24 frames x 48 px) against the reference (40
+    realisations, 9 sources 16 px apart) within 3 MC sigma + 0.05 (the model error above), and the
+    reference against the second-order theory (sharpness_theory.py with the same per-layer motions)
+    within 3 sigma + 0.03. Measured: reference 0.843 +- 0.018 / 0.623 +- 0.046, theory 0.822 /
+    0.595, library 0.843 +- 0.018 / 0.591 +- 0.041 (12 seeds; the uniform 0.5 m/s: reference 0.635
+    +- 0.037, library 0.672 +- 0.036). Where the reversal is a step (+0.5 m/s up to xi = 0.30, -0.5 m/s
+    beyond 0.32; 120 realisations 0.458 +- 0.025 one frame later) the flow's default 4 layers give 0.583
+    +- 0.042: its layer [0.23, 0.41] straddles the step and moves at the wind of its centre (-0.05 m/s);
+    layers=12 gives 0.404 +- 0.037 (docs/blur.md)."""
+    sh = lp.profile_shifts(lf, REVERSING, 1 / 30, [0, 1, 2])
+    ref = bm.reference_sharpness(lf, 9, 40, seed=41, shifts_m=sh, step=16)
+    cr, er = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1, 2]), ref)
+    th = np.array([st.sharpness_correlation(lf, [0], n_sub=2, flow_m=sh[k])[0] for k in (1, 2)])
+    cl, el = bm.library_lag_correlation_seeds(lf, REVERSING, (64, 64), 48, 24, seeds=range(1, 7), context=ctx,
+                                              lags=(1, 2))
+    print("ref", cr, er, "theory", th, "lib", cl, el)
+    assert np.all(np.abs(th - cr) < 3 * er + 0.03)
+    assert np.all(np.abs(cl - cr) < 3 * np.hypot(er, el) + 0.05)
+
+
 @pytest.mark.slow
 def test_sharpness_correlation_vs_frame_lag_long_focal_patch_screens(ctx, lf):
     """The same with independent patch screens (256 px row: the layer screens would not fit)."""

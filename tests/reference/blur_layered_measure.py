@@ -71,7 +71,8 @@ def library_sharpness(scene: lp.Scene, shape, n_pix, frames, seed=1, wind=None, 
 def reference_sharpness(scene: lp.Scene, n_pix, realisations, seed=1, shifts_m=None, n_sub=2,
                         with_psfs=False, step=1):
     """Sharpness (realisations, F, n_pix) of the reference along a row of pixel-wide sources
-    `step` px apart; shifts_m (F, 2): frozen-flow displacement per frame (None: one frame)."""
+    `step` px apart; shifts_m (F, 2) or (F, n_layers, 2): frozen-flow displacement per frame,
+    of every layer or per layer (layered_pupil.profile_shifts; None: one frame)."""
     rng = np.random.default_rng(seed)
     pix = np.stack([(np.arange(n_pix) - n_pix // 2) * step, np.zeros(n_pix)], 1).astype(float)
     R = lp.sharpness_radius(scene)

@@ -280,16 +280,21 @@ def pupil_phases(scene: Scene, theta_px, rng, shifts_m=None):
 
     theta_px: (n, 2) directions (x, y) in pixels from the optical axis.
     shifts_m: (F, 2) frozen-flow displacement (x, y) of every layer in its own plane [m] per
-    frame (v t dt); default one frame, no shift. Returns (F, n, B, B)."""
+    frame (v t dt), or (F, n_layers, 2), one per layer of scene.layers (a wind profile:
+    profile_shifts); default one frame, no shift. Returns (F, n, B, B)."""
     theta = np.asarray(theta_px, np.float64) * scene.px_angle
     shifts = np.zeros((1, 2)) if shifts_m is None else np.asarray(shifts_m, np.float64)
+    if shifts.ndim == 2:
+        shifts = np.repeat(shifts[:, None, :], len(scene.layers["t"]), 1)
+    if shifts.ndim != 3 or shifts.shape[1:] != (len(scene.layers["t"]), 2):
+        raise ValueError(f"shifts_m must be (F, 2) or (F, {len(scene.layers['t'])}, 2), got {shifts.shape}")
     F, n, B = len(shifts), len(theta), scene.B
     out = np.zeros((F, n, B, B))
     L, dx = scene.distance, scene.dx
     for j, t in enumerate(scene.layers["t"]):
         if scene.layers["w"][j] <= 0:
             continue
-        off = (t * L * theta[None, :, :] + shifts[:, None, :] * (1 + t)) / dx  # (F, n, 2) samples
+        off = (t * L * theta[None, :, :] + shifts[:, j, None, :] * (1 + t)) / dx  # (F, n, 2) samples
         o = np.rint(off.reshape(-1, 2)).astype(np.int64)
         lab = _groups(o, 3 * B)
         spare = []  # the second screen of a pair, for the next group of the same size
@@ -308,6 +313,18 @@ def pupil_phases(scene: Scene, theta_px, rng, shifts_m=None):
                 f, d = divmod(i, n)
                 out[f, d] += scr[oy:oy + B, ox:ox + B]
     return out * scene.pupil
+
+
+def profile_shifts(scene: Scene, wind, dt_s, frames):
+    """Per-layer frozen-flow displacements (len(frames), n_layers, 2) [m] for pupil_phases: layer
+    j moves with the wind at its distance z_j (the samples (xi, vx, vy) of a wind profile,
+    linearly interpolated in xi = z/L and constant beyond the ends, as libturb reads them)."""
+    w = np.asarray(wind, np.float64)
+    if w.ndim != 2 or w.shape[1] != 3:
+        raise ValueError(f"wind must be (n, 3) samples (xi, vx, vy), got shape {w.shape}")
+    xi = scene.layers["z"] / scene.distance
+    v = np.stack([np.interp(xi, w[:, 0], w[:, 1]), np.interp(xi, w[:, 0], w[:, 2])], 1)  # (n_layers, 2)
+    return np.asarray(frames, np.float64)[:, None, None] * dt_s * v[None]
 
 
 def os_psf(scene: Scene, phase, shift_px=(0.0, 0.0)):

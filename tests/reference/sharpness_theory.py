@@ -76,19 +76,32 @@ def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1, flow_m=0.0):
     """Correlation of the sharpness at separations seps_px (px, along x) from the second-order
     theory above: point sources (n_sub = 1) or pixel-wide ones (n_sub^2 sub-directions), the
     pupil sampled n across. flow_m: every layer moved by this much along x in its own plane
-    between the two (frozen flow, v dt), i.e. by flow_m (1 + t_j) in pupil units (layered_pupil.py)."""
+    between the two (frozen flow, v dt), i.e. by flow_m (1 + t_j) in pupil units (layered_pupil.py);
+    or an (n_layers, 2) array, layer j moved by flow_m[j] (x, y) [m] (a wind profile:
+    layered_pupil.profile_shifts of one frame)."""
     dx, mask, xy = _pupil(scene, n)
     Np = len(xy)
     A = np.stack([np.ones(Np), xy[:, 0], xy[:, 1]], 1)
     Pi = np.eye(Np) - A @ np.linalg.pinv(A)
     M = _quadratic_form(scene, n, dx, mask)
     L, px = scene.distance, scene.px_angle
-    layers = [(t, r) for t, r, w in zip(scene.layers["t"], scene.r0_layers, scene.layers["w"]) if w > 0]
+    nl = len(scene.layers["t"])
 
-    def cross(shift_px, flow_m):
+    def flows(f):
+        a = np.asarray(f, np.float64)
+        if a.ndim == 0:
+            return np.stack([np.full(nl, float(a)), np.zeros(nl)], 1)
+        if a.shape != (nl, 2):
+            raise ValueError(f"flow_m must be a float or ({nl}, 2), got shape {a.shape}")
+        return a
+
+    def cross(shift_px, flow):
         C = np.zeros((Np, Np))
-        for t, r0 in layers:
-            s = t * L * shift_px * px + np.array([flow_m * (1 + t), 0.0])
+        for j in range(nl):
+            t, r0 = scene.layers["t"][j], scene.r0_layers[j]
+            if scene.layers["w"][j] <= 0:
+                continue
+            s = t * L * shift_px * px + flow[j] * (1 + t)
             d = np.hypot(xy[:, None, 0] - xy[None, :, 0] + s[0], xy[:, None, 1] - xy[None, :, 1] + s[1])
             C -= 0.5 * K688 * (d / r0) ** (5 / 3)
         return Pi @ C @ Pi
@@ -104,5 +117,5 @@ def sharpness_correlation(scene: Scene, seps_px, n=20, n_sub=1, flow_m=0.0):
                 v += 2 * np.trace(M @ C @ M @ C.T)
         return v
 
-    v0 = cov(0.0, 0.0)
-    return np.array([cov(float(d), flow_m) / v0 for d in seps_px])
+    v0 = cov(0.0, flows(0.0))
+    return np.array([cov(float(d), flows(flow_m)) / v0 for d in seps_px])
