@@ -214,7 +214,7 @@ def test_pixel_sharpness_one_frame_later_fig10_reversing_profile(ctx):
     object, linear; the flow's 4 layers at 5.66 / 1.29 / 0.38 / -0.08 px per frame): each layer's part
     of c drifts its own way. c one frame later (24 frames of 32 x 64 px) against its design within 4 MC
     sigma, and against the layered reference under the same profile (layered_pupil.profile_shifts: 60
-    realisations, 9 sources 3 px apart, ~30 s) within 3 sigma. Measured: c 0.843, design 0.848,
+    realisations, 9 sources 3 px apart, ~30 s) within 3 sigma. Measured: 0.838 +- 0.012, design 0.848,
     reference 0.836 +- 0.013 (the uniform 0.25 m/s in the same run: 0.742 +- 0.024)."""
     p = turb.preset("fig10")
     prof = np.array([[0.0, 0.25, 0.0], [1.0, -0.25, 0.0]])

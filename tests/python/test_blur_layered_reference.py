@@ -466,8 +466,8 @@ def test_sharpness_correlation_vs_frame_lag_long_focal(ctx, lf):
 
 # A wind profile that reverses along the path: 0.5 m/s across at the camera, -0.5 m/s at the
 # object, linear in between (layered_pupil.profile_shifts: each of the reference's 12 segments at
-# the wind of its own distance; the library's flow layers at their centres'). Its Cn^2-weighted
-# mean wind is ~0, so a blur that moved with one mean wind would hardly decorrelate.
+# the wind of its own distance; the library's flow layers at their centres'). Its mean over the
+# path is 0, so a blur that moved with one mean wind would hardly decorrelate.
 REVERSING = np.array([[0.0, 0.5, 0.0], [1.0, -0.5, 0.0]])
 
 
@@ -476,7 +476,8 @@ def test_per_layer_shifts_read_the_profile_as_the_library_does(lf):
     phase); a two-sample profile is linear in xi between them and constant beyond, as libturb's
     flow layers read it (turb.layers: the wind at each layer's centre)."""
     uni = lp.profile_shifts(lf, [[0.3, 0.5, -0.2]], 1 / 30, [0, 1, 3])
-    assert np.array_equal(uni, np.repeat((np.array([0.0, 1, 3])[:, None] * np.array([0.5, -0.2]) / 30)[:, None], 12, 1))
+    every = np.array([0.0, 1, 3])[:, None] * np.array([0.5, -0.2]) / 30  # (F, 2)
+    assert np.array_equal(uni, np.repeat(every[:, None], 12, 1))
     dirs = np.array([[0.0, 0.0], [7.0, 3.0]])
     a = lp.pupil_phases(lf, dirs, np.random.default_rng(3), uni[:, 0])
     b = lp.pupil_phases(lf, dirs, np.random.default_rng(3), uni)
