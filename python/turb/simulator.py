@@ -768,6 +768,9 @@ class Simulator:
         Over frame lags dt = 1, 2, 4, 8 and lags on the x and y axes and the diagonal
         (|l| <= 16, every 2 px, inside the image) plus, per layer, the lag nearest to its
         shift d_j·dt. Computed on first use (cost grows with the grid). NaN without wind.
+        The layered theory is itself a cut of the path (each layer at its centre's speed): its
+        own departure from the continuous path, 0.135 at fig10 with 4 layers and 0.032 with 16,
+        is not included (docs/frozen_flow.md, "The cut's own error").
         """
         if not self.layers:
             return float("nan")

@@ -143,6 +143,29 @@ def test_reversing_wind_profile():
     assert all(l["shift"][0] > 0 for l in L)
 
 
+def test_layer_cut_against_the_continuous_path():
+    """The layered model moves each interval of the path at its centre's image speed; the path
+    itself moves each xi at its own, v(xi) f / (xi L p F). B(0, tau) of the continuous path by the
+    printed-order quadrature of Eq. (13) with no cut (tests/reference/geometry.py
+    path_same_pixel_printed_order), fig10 at 30 frames/s, one frame later: the 128-layer cut is
+    that continuum within 1e-3 (the reference bench/flow_layer_error.py compares against), and the
+    default 4 layers depart from it by what docs/frozen_flow.md states: 1.5e-3 / 5.0e-3 (xx / yy)
+    under a uniform 0.5 m/s, 0.057 / 0.018 under a wind that steps from 0.5 to -0.5 m/s at xi =
+    0.31, inside the third layer [0.23, 0.41], which then moves at its centre's -0.06 m/s."""
+    fr = 30.0
+    for prof, err4 in ((np.array([[0.0, 0.5, 0.0]]), (1.5e-3, 5.0e-3)),
+                       (np.array([[0.0, 0.5, 0.0], [0.3, 0.5, 0.0], [0.32, -0.5, 0.0], [1.0, -0.5, 0.0]]),
+                        (0.057, 0.018))):
+        def shift(x, prof=prof):
+            return np.interp(x, prof[:, 0], prof[:, 1]) * P.focal_length / (x * P.distance * P.pixel_pitch * fr)
+        q = np.array(geo.path_same_pixel_printed_order(1.0, P.rho, shift, P.f_theta_d_px, n_panels=60, n_gl=6))
+        B = {n: turb.space_time_correlation(P, np.zeros((1, 2)), 1.0, n, prof, fr)[0] for n in (4, 128)}
+        print(q, {n: (b[0, 0], b[1, 1]) for n, b in B.items()})
+        assert np.all(np.abs(np.array([B[128][0, 0], B[128][1, 1]]) - q) < 1e-3)
+        d4 = np.abs(np.array([B[4][0, 0], B[4][1, 1]]) - q)
+        assert np.all(np.abs(d4 - err4) < 0.1 * np.array(err4) + 2e-4), d4
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="n_layers"):
         turb.layers(P, 0, (1.0, 0.0), 30.0, geometry="paper")
