@@ -200,12 +200,13 @@ def layer_parts_printed_order(eta, rho, xi_a, xi_b, geometry="spherical", n_gl=1
     return num[0] / den_all, num[1] / den_all, den / den_all, mom / den
 
 
-def path_same_pixel_printed_order(tau, rho, shift_of_x, f_theta_d_px, n_panels=240, n_gl=10):
-    """The same-pixel space-time correlation B_xx(0, tau), B_yy(0, tau) of the whole path for a
-    wind along x that varies along it, with no layer cut: the printed order of Eq. (13) (spherical
-    geometry, constant Cn^2) with each xi's own image shift, eta(xi) = |shift_of_x(xi) tau| /
-    f_theta_D. shift_of_x(xi) [px per frame] is v(xi) f / (xi L p F); M = 2 eta xi / (1 - xi).
-    The continuum that a cut into ever more frozen-flow layers tends to."""
+def path_same_pixel_printed_order(tau, rho, shift_of_x, f_theta_d_px, n_panels=240, n_gl=10, lag_px=0.0):
+    """The space-time correlation B_xx(lag, tau), B_yy(lag, tau) of the whole path for a wind along
+    x that varies along it, at a lag (lag_px, 0) along x (0: the same pixel), with no layer cut: the
+    printed order of Eq. (13) (spherical geometry, constant Cn^2) with each xi's own image shift,
+    eta(xi) = |lag_px - shift_of_x(xi) tau| / f_theta_D. shift_of_x(xi) [px per frame] is
+    v(xi) f / (xi L p F); M = 2 eta xi / (1 - xi). The continuum that a cut into ever more
+    frozen-flow layers tends to."""
     import reference_correlation as rc
     g = np.concatenate([[0.0], 0.5 ** np.arange(14, 0, -1)])
     edges = np.union1d(np.union1d(0.5 * g, 1.0 - 0.5 * g), np.linspace(0.0, 1.0, n_panels + 1))
@@ -219,7 +220,7 @@ def path_same_pixel_printed_order(tau, rho, shift_of_x, f_theta_d_px, n_panels=2
             x = 0.5 * (lo + hi) + 0.5 * (hi - lo) * ui
             w = 0.5 * (hi - lo) * wi * (1.0 - x) ** (-2.0)
             r = rho / (1.0 - x)
-            eta = abs(shift_of_x(x) * tau) / f_theta_d_px
+            eta = abs(lag_px - shift_of_x(x) * tau) / f_theta_d_px
             num += w * np.array(rc.inner(2.0 * eta * x / (1.0 - x), r))
             den += w * rc.inner(0.0, r)[0]
     return num[0] / den, num[1] / den
