@@ -136,7 +136,6 @@ def b_spherical_printed_order(eta, rho, profile=None, n_panels=14, n_gl=10):
     towards xi = 1 and, for eta > 0, at the xi where M = 1/8 ... 8. It stops at
     xi = 1 - 2^-n_panels: beyond, the weight Q H_xi ~ (1 - xi)^(5/3) holds a fraction
     ~ 2^(-8 n_panels / 3) of the variance (1e-11 for 14), while M -> inf there."""
-    import reference_correlation as rc  # tests/python (on sys.path in the tests)
     edges = 1.0 - np.concatenate([[1.0], 0.5 ** np.arange(1, n_panels + 1)])
     if eta > 0:
         Ms = np.concatenate([np.arange(1, 33) / 8.0, [5.0, 6.0, 7.0, 8.0]])
@@ -144,6 +143,16 @@ def b_spherical_printed_order(eta, rho, profile=None, n_panels=14, n_gl=10):
     if profile is not None:
         profile = np.asarray(profile, float)
         edges = np.union1d(edges, np.linspace(0.0, 1.0, profile.size))
+    cn2 = None if profile is None else (lambda x: np.interp(x, np.linspace(0.0, 1.0, profile.size), profile))
+    return _spherical_outer(edges, lambda x: eta, rho, n_gl, cn2)
+
+
+def _spherical_outer(edges, eta_of_x, rho, n_gl, cn2_of_x=None):
+    """The outer xi integral of the spherical printed order (b_spherical_printed_order): Gauss-
+    Legendre on the panels `edges`, weight Cn^2 (1 - xi)^(5/3 - 11/3), the inner integral
+    reference_correlation.inner at M = 2 eta(xi) xi / (1 - xi) and footprint rho / (1 - xi);
+    (b_par, b_perp) normalised by the same sum at M = 0."""
+    import reference_correlation as rc  # tests/python (on sys.path in the tests)
     u, wu = np.polynomial.legendre.leggauss(n_gl)
     num = np.zeros(2)
     den = 0.0
@@ -151,10 +160,10 @@ def b_spherical_printed_order(eta, rho, profile=None, n_panels=14, n_gl=10):
         for ui, wi in zip(u, wu):
             x = 0.5 * (a + b) + 0.5 * (b - a) * ui
             w = 0.5 * (b - a) * wi * (1.0 - x) ** (5.0 / 3.0 - 11.0 / 3.0)
-            if profile is not None:
-                w *= np.interp(x, np.linspace(0.0, 1.0, profile.size), profile)
+            if cn2_of_x is not None:
+                w *= cn2_of_x(x)
             r = rho / (1.0 - x)
-            num += w * np.array(rc.inner(2.0 * eta * x / (1.0 - x), r))
+            num += w * np.array(rc.inner(2.0 * eta_of_x(x) * x / (1.0 - x), r))
             den += w * rc.inner(0.0, r)[0]
     return num[0] / den, num[1] / den
 
@@ -207,20 +216,8 @@ def path_same_pixel_printed_order(tau, rho, shift_of_x, f_theta_d_px, n_panels=2
     eta(xi) = |lag_px - shift_of_x(xi) tau| / f_theta_D. shift_of_x(xi) [px per frame] is
     v(xi) f / (xi L p F); M = 2 eta xi / (1 - xi). The continuum that a cut into ever more
     frozen-flow layers tends to."""
-    import reference_correlation as rc
     g = np.concatenate([[0.0], 0.5 ** np.arange(14, 0, -1)])
     edges = np.union1d(np.union1d(0.5 * g, 1.0 - 0.5 * g), np.linspace(0.0, 1.0, n_panels + 1))
     edges = edges[edges < 1.0 - 2.0 ** -14]
     edges = np.append(edges, 1.0 - 2.0 ** -14)
-    u, wu = np.polynomial.legendre.leggauss(n_gl)
-    num = np.zeros(2)
-    den = 0.0
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        for ui, wi in zip(u, wu):
-            x = 0.5 * (lo + hi) + 0.5 * (hi - lo) * ui
-            w = 0.5 * (hi - lo) * wi * (1.0 - x) ** (-2.0)
-            r = rho / (1.0 - x)
-            eta = abs(lag_px - shift_of_x(x) * tau) / f_theta_d_px
-            num += w * np.array(rc.inner(2.0 * eta * x / (1.0 - x), r))
-            den += w * rc.inner(0.0, r)[0]
-    return num[0] / den, num[1] / den
+    return _spherical_outer(edges, lambda x: abs(lag_px - shift_of_x(x) * tau) / f_theta_d_px, rho, n_gl)
