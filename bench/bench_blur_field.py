@@ -1,7 +1,8 @@
 """blur="random", blur_model="field" (docs/blur.md "The breathing field") against the tilt-only
 frame and blur="mean" in the same run: fig10 at 1024^2 RGB under a crosswind, frames/s, the
-ratio to tilt only, the field's buffers, and the error reached (the realised sd of c over the
-rendered frames against its design).
+ratio to tilt only, the plan's time, the field's buffers, and the error reached (the realised sd
+of c over the rendered frames against its design; the design one frame later against the
+second-order theory that sets its drift).
 
     nice -n 10 python bench/bench_blur_field.py [--size 1024] [--repeat 24] [--wind 0.25] [--physical]
 
@@ -49,7 +50,9 @@ def main():
           f"({a.wind}, 0) m/s at 30 frames/s, mean / best / median of frames 1..{a.repeat} after a warm-up")
     base = None
     for name, k in cases:
+        t0 = time.perf_counter()
         sim = turb.Simulator(p, (n, n), **k, **kw)
+        plan_s = time.perf_counter() - t0
         best, med, mean = timed(sim, img, a.repeat)
         base = (mean, best) if base is None else base
         extra = ""
@@ -63,10 +66,12 @@ def main():
                      f"field grid {f['grid'][0]}x{f['grid'][1]}, {f['layers']} layers, radius {f['radius']} px, "
                      f"{mib:.1f} MiB of field buffers and frame copy; sd of c {c.std():.4f} against the design "
                      f"{f['sigma']:.4f} ({c.std() / f['sigma'] - 1:+.2%}); design correlation {f['corr']} at "
-                     f"1/2/4 px, {f['corr_frame']:.3f} one frame later")
+                     f"1/2/4 px, {f['corr_frame']:.3f} one frame later (the second-order theory's "
+                     f"{f.get('corr_frame_theory', float('nan')):.3f}; drift at {f.get('drift_fraction', float('nan')):.3f} of the "
+                     f"layers' shifts)")
         print(f"{name:18s} {mean * 1e3:8.1f} ms mean (best {best * 1e3:.1f}, median {med * 1e3:.1f}) = "
-              f"{1 / mean:6.2f} frames/s, {base[0] / mean:.3f} of the tilt-only rate (best: {base[1] / best:.3f})"
-              f"{extra}")
+              f"{1 / mean:6.2f} frames/s, {base[0] / mean:.3f} of the tilt-only rate (best: {base[1] / best:.3f}); "
+              f"plan {plan_s:.2f} s{extra}")
         sim.close()
     print(f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 

@@ -346,7 +346,10 @@ class Simulator:
         ``"field"``, and for ``"field"`` ``blur_info["field"]`` instead of ``["random"]``:
         layers, kernel radius [px], field grid, sd of ``c`` (``sigma``), the sharpness
         ``gain``, the design correlation at 1 / 2 / 4 px (``corr``) and one frame later
-        (``corr_frame``), the kernels' energy left out (``kernel_mass``).
+        (``corr_frame``), the kernels' energy left out (``kernel_mass``), and with wind the
+        fraction of the flow layers' shifts its layers drift at (``drift_fraction``) and the
+        second-order theory's sharpness correlation one frame later that sets it
+        (``corr_frame_theory``; absent where the theory does not apply, D/r0 > 36).
     exposure_subframes : int
         Sub-frames averaged per rendered frame (0 without exposure, 1 for a still
         atmosphere); ``info`` also has ``exposure_frames`` and ``exposure_step_px``.

@@ -11,6 +11,9 @@ docs/blur.md "The breathing field").
   reference's stored statistics at fig10 (docs/blur.md "The breathing field"): CV, correlation at
   1 / 2 / 4 px (2 x 2 and 4 x 4 sub-pixel sources), and with wind 0.25 m/s one frame later, as
   z-scores without a model allowance;
+- with wind, the drift fraction: c one frame later equals the second-order theory's sharpness
+  correlation (the library's physics/sharpness_theory.c against the numpy form,
+  tests/reference/sharpness_theory.py), and that theory against the layered Monte Carlo;
 - what blur="random" picks (blur_model "auto"): the field at fig10/11/12, physical at long focal;
 - bits: any frame order, stream vs render, a second plan; bad input."""
 
@@ -23,6 +26,7 @@ import turb
 from reference import blur_layered_measure as bm
 from reference import blur_reference as bref
 from reference import layered_pupil as lp
+from reference import sharpness_theory as st
 
 SHAPE = (48, 64)
 
@@ -234,6 +238,73 @@ def test_pixel_sharpness_one_frame_later_fig10_reversing_profile(ctx):
     assert abs(c[0] - r[1]) < 3 * math.hypot(ce[0], re[1])
 
 
+REVERSING = np.array([[0.0, 0.25, 0.0], [1.0, -0.25, 0.0]])
+# the layered reference one frame later under REVERSING (60 realisations,
+# test_pixel_sharpness_one_frame_later_fig10_reversing_profile)
+REF_FRAME_REVERSING = (0.836, 0.013)
+
+
+def _scene_of(name, **kw):
+    p = turb.preset(name)
+    return lp.Scene(wavelength=p.wavelength, aperture=p.aperture, focal_length=p.focal_length,
+                    pixel_pitch=p.pixel_pitch, distance=p.distance, cn2=p.cn2 * kw.pop("cn2_factor", 1.0), **kw)
+
+
+def _theory_one_frame_later(sc, wind, rate=30.0):
+    """The numpy second-order theory of a pixel's sharpness one frame later, every screen of the
+    reference's 12-segment cut moving with the wind of its own distance; pupil samples as the
+    library takes them (min(24, max(16, ceil(D/r0))))."""
+    w = np.asarray(wind, np.float64)
+    prof = w if w.ndim == 2 else np.array([[0.0, w[0], w[1]]])
+    sh = lp.profile_shifts(sc, prof, 1 / rate, [0, 1])
+    n = min(24, max(16, math.ceil(sc.aperture / sc.r0)))
+    return st.sharpness_correlation(sc, [0], n=n, n_sub=2, flow_m=sh[1] - sh[0])[0]
+
+
+@pytest.mark.parametrize("name,wind", [("fig10", (0.25, 0.0)), ("fig10", "reversing"), ("fig10", (0.5, 0.3)),
+                                       ("fig10", (0.0, 0.0)),
+                                       ("fig12", (0.25, 0.0)), ("fig11", (0.0, -0.4))])
+def test_drift_is_set_by_the_second_order_theory(ctx, name, wind):
+    """With wind, c's layers drift at the fraction of the flow layers' shifts that makes c one frame
+    later the second-order theory's correlation of a pixel's sharpness one frame later (no fitted
+    constant). The library's theory (physics/sharpness_theory.c) against the numpy form of the same
+    derivation (an independent implementation: 1e-9 in the runs here), and the design, crossfade
+    included, against it. The theory against the layered Monte Carlo: fig10 0.25 m/s 0.755 against
+    0.750 +- 0.019, the reversing profile 0.849 against 0.836 +- 0.013 (no allowance)."""
+    w = REVERSING if isinstance(wind, str) else wind
+    sim = turb.Simulator(turb.preset(name), (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
+                         geometry="spherical", wind=w, frame_rate=30.0)
+    f = sim.blur_info["field"]
+    th = _theory_one_frame_later(_scene_of(name, oversample=6) if name == "fig12" else _scene_of(name), w)
+    print(name, wind, "library", f["corr_frame_theory"], "numpy", th, "design", f["corr_frame"],
+          "fraction", f["drift_fraction"])
+    assert abs(f["corr_frame_theory"] - th) < 1e-6
+    assert abs(f["corr_frame"] - th) < 2e-3
+    if wind == (0.0, 0.0):  # nothing moves: the identity, and no drift
+        assert f["corr_frame_theory"] == pytest.approx(1, abs=1e-12) and f["corr_frame"] == pytest.approx(1, abs=1e-12)
+        assert f["drift_fraction"] == 0
+    else:
+        assert 0 < f["drift_fraction"] < 1
+    assert "second-order theory" in sim.plan_report()
+    if name == "fig10" and wind in ((0.25, 0.0), "reversing"):
+        r, re = REF_FRAME if wind == (0.25, 0.0) else REF_FRAME_REVERSING
+        assert abs(th - r) < 3 * re
+
+
+def test_drift_beyond_the_theory_is_the_overlap_models(ctx):
+    """D/r0 = 39 (fig10 at 4 Cn^2): beyond the 36 that the theory's pupil samples resolve, the drift is
+    1/kappa of the layers' shifts, kappa = 1.14 sqrt(D/r0), and the report says so."""
+    p = turb.preset("fig10")
+    p4 = turb.Params(cn2=4 * p.cn2, distance=p.distance, focal_length=p.focal_length, f_number=p.f_number,
+                     wavelength=p.wavelength, pixel_pitch=p.pixel_pitch, height=p.height)
+    sim = turb.Simulator(p4, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
+                         geometry="spherical", wind=(0.25, 0.0), frame_rate=30.0)
+    f, d_r0 = sim.blur_info["field"], sim.blur_info["optics"]["d_over_r0"]
+    assert d_r0 > 36 and "corr_frame_theory" not in f
+    assert abs(f["drift_fraction"] - 1 / (1.14 * math.sqrt(d_r0))) < 1e-12
+    assert "1/kappa" in sim.plan_report()
+
+
 def test_frozen_in_the_layers_frames(ctx):
     """One layer under 0.5 m/s: the correlation of c one frame apart at frame 1000 against the design
     (the exact Fourier shift of the periodic field: sum_k H^2 cos(2 pi k' drift / G) / sum_k H^2), within
@@ -252,17 +323,18 @@ def test_frozen_in_the_layers_frames(ctx):
 def test_no_part_of_the_field_recurs(ctx):
     """With wind the field is periodic on its grid G; a layer drifting by d px/frame came back onto itself
     after G / |d| frames (fig10 1024^2, 0.25 m/s: 840). Epochs of T frames, crossfaded, keyed by (seed,
-    epoch): frames G / |d| apart (here 369, a million frames on) are independent, a frame one epoch on is
+    epoch): frames a multiple of G / |d| apart (here 433, a million frames on) are independent, a frame one epoch on is
     correlated by the design, and T is the grid's room 2 T |d| <= G - W - 2R - 1 (no wrap in time)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 96), blur="random", seed=2, context=ctx, geometry="spherical", wind=(0.5, 0.0),
                          frame_rate=30.0, layers=1)
     f = sim.blur_info["field"]
-    d = turb.layers(p, 1, (0.5, 0.0), 30.0, geometry="spherical")[0]["shift"][0] / (1.14 * math.sqrt(p.d_over_r0))
+    d = turb.layers(p, 1, (0.5, 0.0), 30.0, geometry="spherical")[0]["shift"][0] * f["drift_fraction"]
     G, T, R = f["grid"][1], f["epoch_frames"], f["radius"]
     assert 8 <= T and 2 * T * abs(d) <= G - 96 - 2 * R - 1 < 2 * (T + 1) * abs(d)
-    P = int(round(G / abs(d)))
-    # the shift after P frames is within 0.3 px of a whole period: without epochs c(t + P) ~ c(t)
+    # the shift after P frames (a multiple of the period G / |d|) is within 0.3 px of whole periods:
+    # without epochs c(t + P) ~ c(t)
+    P = min((int(round(k * G / abs(d))) for k in range(1, 9)), key=lambda q: abs(q * d - G * round(q * d / G)))
     assert abs(P * d - G * round(P * d / G)) < 0.3
     t0 = 10 ** 6
     a = sim.blur_field(t0).astype(np.float64)

@@ -24,14 +24,15 @@
  * of h_j at integer lags, exactly (the design the tests hold the realised field to).
  *
  * Time. With wind the field of layer j is frozen in its own frame and drifts along the flow
- * layer's image shift. The planner's kappa = 1.14 sqrt(D/r0)
- * sets the spatial scale of the sharpness decorrelation, but a layer moving by v dt shifts each
- * footprint by v dt / (D (1 - xi)) of its diameter, and the footprint overlap of that shift (kappa
- * = 1, the plain overlap) is the derived temporal correlation: a rigid drift at the layer's own
- * image speed would give kappa's overlap in time too (0.05 one frame later at fig10, 0.25 m/s,
- * against the layered reference's 0.69-0.81). So g_j drifts along the layer's shift at 1/kappa of
- * its speed, which gives each layer the plain overlap of the layer's displacement in time while
- * keeping kappa's in space (the space-time cross terms are this model's, not derived). The field
+ * layer's image shift, at a fraction a of it. A rigid drift at the layer's own image speed (a = 1)
+ * would carry the spatial scale into time (0.05 one frame later at fig10, 0.25 m/s, against the
+ * layered reference's 0.75): the sharpness of a pixel decorrelates in time as its footprints move
+ * through each layer, slower than the image moves. a is set so that c one frame later is the
+ * second-order theory's correlation of a pixel's sharpness one frame later
+ * (physics/sharpness_theory.c: the path's own winds, no fitted constant; 0.755 at fig10 under 0.25
+ * m/s against the Monte Carlo's 0.750 +- 0.019). Where the theory does not apply (D/r0 beyond its
+ * pupil samples) a = 1/kappa, kappa = 1.14 sqrt(D/r0) the planner's spatial scale. The other lags'
+ * space-time cross terms are this model's, not derived. The field
  * is periodic on its FFT grid (G >= H + 2R: the image sees no wrap-around covariance), its noise
  * spectra are made once per seed, and frame t applies the exact Fourier shift by drift_j t: no
  * noise per frame, the same covariance at every sub-pixel position. Layer j's part recurs after
@@ -48,6 +49,7 @@
 #include "core/launch.h"
 #include "fft/fft.h"
 #include "physics/psf_scales.h"
+#include "physics/sharpness_theory.h"
 
 #define FIELD_MAX_LAYERS 16
 #define FIELD_LAG 32           /* rho_j is tabulated for |lag| <= FIELD_LAG px per axis */
@@ -196,6 +198,64 @@ static double kernel_at(const double *full, int y, int x)
     return full[((y + n) % n) * n + (x + n) % n];
 }
 
+/* The field grid and the epoch length for drifts d (px/frame) of n layers: G >= H + 2R leaves the
+ * image no wrap-around covariance, and 2 T |d| <= G - H - 2R - 1 keeps what left the window from
+ * coming back while an epoch lives (below). */
+static void grid_for(int height, int width, int R, int n, int wind, const double (*drift)[2], int *gy, int *gx, int *T)
+{
+    double dmax[2] = {0, 0};
+    for (int j = 0; j < n && wind; ++j) dmax[0] = fmax(dmax[0], fabs(drift[j][0])), dmax[1] = fmax(dmax[1], fabs(drift[j][1]));
+    *gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[1]));
+    *gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[0]));
+    *T = 1 << 30;
+    for (int a = 0; a < 2; ++a)
+        if (dmax[a] > 0) *T = (int)fmin(*T, floor(((a ? *gy - height : *gx - width) - 2 * R - 1) / (2 * dmax[a])));
+    if (*T < 1) *T = 1;
+}
+
+/* sum_j share_j rho_j(a shift_j): c's correlation one frame later for drifts a times the layers'
+ * shifts, rho_j at a non-integer lag by the Fourier shift on the design grid (P: the kernels'
+ * |H_j|^2 / sum |H_j|^2 on FIELD_DESIGN^2, wrapped). */
+static double frame_corr_at(const double *P, int n, const double *share, const turb_layer *L, double a)
+{
+    int N = FIELD_DESIGN;
+    double c = 0;
+    for (int j = 0; j < n; ++j) {
+        double v = 0, sx = a * L[j].shift_x / N, sy = a * L[j].shift_y / N;
+        for (int ky = 0; ky < N; ++ky)
+            for (int kx = 0; kx < N; ++kx) {
+                int kxs = kx <= N / 2 ? kx : kx - N, kys = ky <= N / 2 ? ky : ky - N;
+                v += P[(size_t)j * N * N + ky * N + kx] * cos(2 * TURB_PI * (kxs * sx + kys * sy));
+            }
+        c += share[j] * v;
+    }
+    return c;
+}
+
+/* The smallest a in (0, 1] with frame_corr_at(a) = target: a scan for the first crossing, then
+ * bisection. 1 where no a <= 1 decorrelates that far (*clamped set). */
+static double drift_fraction(const double *P, int n, const double *share, const turb_layer *L, double target,
+                             int *clamped)
+{
+    double lo = 0, hi = -1;
+    *clamped = 0;
+    for (int i = 1; i <= 64 && hi < 0; ++i) {
+        double a = i / 64.0;
+        if (frame_corr_at(P, n, share, L, a) <= target) hi = a;
+        else lo = a;
+    }
+    if (hi < 0) {
+        *clamped = 1;
+        return 1;
+    }
+    for (int it = 0; it < 40; ++it) {
+        double mid = 0.5 * (lo + hi);
+        if (frame_corr_at(P, n, share, L, mid) <= target) hi = mid;
+        else lo = mid;
+    }
+    return 0.5 * (lo + hi);
+}
+
 turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, const turb_optics *op,
                                     const turb_opts *o, int height, int width, turb_blur_info *info,
                                     turb__blur_field **out, char *rep, size_t nrep)
@@ -247,7 +307,6 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
         double *r = rho + (size_t)j * nl * nl, r0 = r[0];
         f->share[j] = r0, tot += r0;
         for (int i = 0; i < nl * nl; ++i) r[i] = r0 > 0 ? r[i] / r0 : i == 0; /* an empty layer: white, share 0 */
-        f->drift[j][0] = L[j].shift_x / kappa, f->drift[j][1] = L[j].shift_y / kappa;
     }
     for (int j = 0; j < n; ++j) f->share[j] = tot > 0 ? f->share[j] / tot : 1.0 / n;
     /* kernels and the radius */
@@ -306,6 +365,51 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
         free(full), free(hk);
         goto fail;
     }
+    /* with wind, the drift: a fraction of the layers' shifts that gives c one frame later the
+     * second-order theory's correlation (header), the crossfade's factor cos(pi / 2T) included */
+    double theory = 0, frac = 1 / kappa;
+    int derived = 0, clamped = 0;
+    if (f->wind) {
+        double c_th = 0;
+        turb_status ts = turb__sharpness_theory_corr(p, 0, 0, o->wind, o->n_wind, 1.0 / o->frame_rate, &c_th);
+        double *P = ts == TURB_OK ? calloc((size_t)FIELD_DESIGN * FIELD_DESIGN * n, sizeof(double)) : NULL;
+        double *z = P ? malloc(sizeof(double) * 2 * FIELD_DESIGN * FIELD_DESIGN) : NULL;
+        if (ts == TURB_OK && !z) ts = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field drift)");
+        for (int j = 0; j < n && ts == TURB_OK; ++j) {
+            int N = FIELD_DESIGN;
+            memset(z, 0, sizeof(double) * 2 * N * N);
+            for (int y = -R; y <= R; ++y)
+                for (int x = -R; x <= R; ++x) z[2 * (((y + N) % N) * N + (x + N) % N)] = hk[(size_t)j * side * side + (y + R) * side + x + R];
+            if ((ts = turb__fft2_double(ctx, N, N, 1, z, TURB_FFT_FORWARD)) != TURB_OK) break;
+            double sum = 0, *Pj = P + (size_t)j * N * N;
+            for (int i = 0; i < N * N; ++i) Pj[i] = z[2 * i] * z[2 * i] + z[2 * i + 1] * z[2 * i + 1], sum += Pj[i];
+            for (int i = 0; i < N * N; ++i) Pj[i] /= sum;
+        }
+        if (ts == TURB_OK) {
+            /* the epoch length T depends on the drift through the grid: iterate to its fixed point */
+            int moves = 0;
+            for (int j = 0; j < n; ++j) moves |= L[j].shift_x != 0 || L[j].shift_y != 0;
+            frac = moves ? drift_fraction(P, n, f->share, L, c_th, &clamped) : 0; /* nothing moves: no drift */
+            for (int it = 0; it < 4 && moves; ++it) {
+                for (int j = 0; j < n; ++j) f->drift[j][0] = frac * L[j].shift_x, f->drift[j][1] = frac * L[j].shift_y;
+                int gy, gx, T;
+                grid_for(height, width, R, n, 1, (const double (*)[2])f->drift, &gy, &gx, &T);
+                double next = drift_fraction(P, n, f->share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &clamped);
+                if (next == frac) break;
+                frac = next;
+            }
+            theory = c_th, derived = 1;
+        } else if (ts == TURB_ERR_UNSUPPORTED) {
+            turb__clear_error(); /* the theory does not apply here: the overlap model's 1/kappa */
+        }
+        free(P), free(z);
+        if (ts != TURB_OK && ts != TURB_ERR_UNSUPPORTED) {
+            st = ts;
+            free(full), free(hk);
+            goto fail;
+        }
+        for (int j = 0; j < n; ++j) f->drift[j][0] = frac * L[j].shift_x, f->drift[j][1] = frac * L[j].shift_y;
+    }
     /* the FFT grid: pixel (y, x) at cell (y + R, x + R); the field is periodic on it, and G >= H + 2R
      * keeps every pair of image pixels closer than G - 2R along the wrap, so the covariance the
      * image sees is the kernels' (no wrap-around term) */
@@ -315,15 +419,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
      * 2 T |d|; with 2 T |d| <= G - H - 2R - 1 no pixel of the image is ever reached again by what has
      * left the window (no wrap in time): so no part of c recurs, at any frame (epochs are independent,
      * Philox-keyed up to 2^56). The grid gets room for FIELD_MIN_EPOCH frames. */
-    double dmax[2] = {0, 0};
-    for (int j = 0; j < n && f->wind; ++j)
-        dmax[0] = fmax(dmax[0], fabs(f->drift[j][0])), dmax[1] = fmax(dmax[1], fabs(f->drift[j][1]));
-    f->gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[1]));
-    f->gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[0]));
-    f->T = 1 << 30;
-    for (int a = 0; a < 2; ++a)
-        if (dmax[a] > 0) f->T = (int)fmin(f->T, floor(((a ? f->gy - height : f->gx - width) - 2 * R - 1) / (2 * dmax[a])));
-    if (f->T < 1) f->T = 1;
+    grid_for(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
     size_t cells = (size_t)f->gx * f->gy;
     f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
@@ -390,6 +486,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
     for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
     info->field.corr_frame = cframe;
+    info->field.corr_frame_theory = derived ? theory : -1;
+    info->field.drift_fraction = f->wind ? frac : 0;
     info->field.epoch_frames = f->wind ? f->T : 0;
     snprintf(rep, nrep,
              "breathing field: K = Kbar + c psi (psi's OTF T ln(T/diffraction)), c Gaussian, sd %.3g (pixel sharpness "
@@ -400,8 +498,12 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     size_t len = strlen(rep);
     if (f->wind)
         snprintf(rep + len, nrep - len, ", %.2f one frame later (frozen in the flow's layers, drifting along their "
-                 "shifts at 1/kappa = 1/%.3g of their speed; epochs of %d frames crossfaded, so no part of c recurs)",
-                 cframe, kappa, f->T);
+                 "shifts at %.3g of their speed, %s; epochs of %d frames crossfaded, so no part of c recurs)",
+                 cframe, frac,
+                 !derived  ? "1/kappa: D/r0 beyond the second-order theory's pupil samples"
+                 : clamped ? "the most it drifts, where the second-order theory decorrelates faster"
+                           : "so that c one frame later is the second-order theory's",
+                 f->T);
     else
         snprintf(rep + len, nrep - len, ", redrawn every frame (no wind)");
     *out = f;

@@ -38,7 +38,7 @@ turb_status turb__check_wind(const double *wind, int n_wind)
     return TURB_OK;
 }
 
-static void wind_at(const double *wind, int n, double xi, double *vx, double *vy)
+void turb__wind_at(const double *wind, int n, double xi, double *vx, double *vy)
 {
     if (n == 1 || xi <= wind[0]) {
         *vx = wind[1], *vy = wind[2];
@@ -193,7 +193,7 @@ static turb_status build(const turb_params *params, turb_geometry geometry, int 
                                              &s->m[j])))
             break;
         Lj->share = turb__corr_norm(s->m[j]) / N0;
-        wind_at(wind, n_wind, Lj->xi, &Lj->vx, &Lj->vy);
+        turb__wind_at(wind, n_wind, Lj->xi, &Lj->vx, &Lj->vy);
         /* px per frame: v f / (L scale(xi) p) / frame_rate */
         double px_per_m = p->focal_length / (p->pixel_pitch * p->distance * turb__geom_layer_scale((int)geometry, Lj->xi)) /
                           frame_rate;

@@ -46,6 +46,9 @@ turb_status turb__correlation_table_create_q(turb_geometry geometry, double rho,
  * makes it from the same model: the same nodes, the same bits. */
 turb_status turb__correlation_table_of_model(const turb__corr_model *m, double rho, double eta_max, double tolerance,
                                              turb_correlation_table **out);
+/* The wind of a profile of n samples (xi, vx, vy) at xi: linear between the samples, constant
+ * beyond the ends (layers.c). */
+void turb__wind_at(const double *wind, int n, double xi, double *vx, double *vy);
 /* Separation at the layer per unit angle, / L, for the geometry (layer image speeds). */
 double turb__geom_layer_scale(int geometry, double xi);
 /* \int_a^b w dxi (exact), and \int H_xi dkappa at xi (the geometry's H, Eq. 13 at eta = 0). */
