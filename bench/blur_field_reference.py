@@ -7,11 +7,12 @@ pooled-mean correlation (layered_pupil.corr_vs_separation) at 1 / 2 / 4 / 8 px a
 80 2 x 2 realisations on 17 px rows, with a per-realisation mean removed (the estimator neither side uses),
 the 2 x 2 average of the 4 x 4 run's directions 0.5 px apart, and the point sources' correlation.
 Time: one frame later at 0.25 m/s, 30 frames/s, 9 sources 3 px apart, seeds 31 (6 realisations), 201 (16), 51
-and 52 (30 each); and under a profile reversing from 0.25 m/s at the camera to -0.25 m/s at the object (51, 52).
+and 52 (30 each); under a profile reversing from 0.25 m/s at the camera to -0.25 m/s at the object (51, 52); and
+1 to 4 frames later at 0.25 m/s, seeds 61..66 (30 each).
 
     OMP_NUM_THREADS=1 nice -n 10 python bench/blur_field_reference.py [--quick]
 
-About 15 min of one core on the 2-core AMD EPYC (numpy; --quick: 2 realisations per sample, numbers
+About 19 min of one core on the 2-core AMD EPYC (numpy; --quick: 2 realisations per sample, numbers
 meaningless, to check that it runs). Monte Carlo errors are jackknife over realisations."""
 
 import argparse
@@ -101,6 +102,12 @@ def main():
     R = np.concatenate([bm.reference_sharpness(sc, 9, q(30), seed=s, shifts_m=rev, step=3) for s in (51, 52)])
     c, e = lp.jackknife(lp.corr_vs_frame, R)
     print(f"one frame later, reversing profile, seeds 51 + 52: {c[1]:.3f}+-{e[1]:.3f}   ({time.time() - t0:.0f} s)")
+    # 1..4 frames later at 0.25 m/s (REF_LAGS of test_blur_field.py): seeds 61..66, 30 realisations each
+    lags = np.array([[k * 0.25 / 30, 0.0] for k in range(5)])
+    L = np.concatenate([bm.reference_sharpness(sc, 9, q(30), seed=s, shifts_m=lags, step=3) for s in range(61, 67)])
+    c, e = lp.jackknife(lp.corr_vs_frame, L)
+    print("1 / 2 / 3 / 4 frames later, 0.25 m/s, seeds 61..66: "
+          + " ".join(f"{x:.3f}+-{y:.3f}" for x, y in zip(c[1:], e[1:])) + f"   ({time.time() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

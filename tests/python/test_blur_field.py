@@ -195,21 +195,45 @@ def test_pixel_sharpness_against_layered_reference_fig10(ctx):
             assert abs(x - r) < 3 * math.hypot(xe, re)
 
 
+# The reference 1 / 2 / 3 / 4 frames later at 0.25 m/s (seeds 61..66, 180 realisations, 9 sources 3 px
+# apart; bench/blur_field_reference.py), and the second-order theory there (pupil 18 across, 2 x 2)
+REF_LAGS = ((0.742, 0.011), (0.412, 0.023), (0.206, 0.026), (0.106, 0.026))
+THEORY_LAGS = (0.7551, 0.4382, 0.2184, 0.1058)
+
+
 def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     """0.25 m/s crosswind, 30 frames/s: the correlation of a pixel's sharpness one frame later over
     24 frames of 32 x 64 px (jackknife over 4 blocks of 8 rows), against its design within 4 MC
-    sigma, and against the reference within 3 sigma (no model allowance)."""
+    sigma, and against the reference within 3 sigma (no model allowance); 2 and 3 frames later,
+    where the drift was not fitted, against the reference (REF_LAGS) within 3 sigma. Measured
+    (48 frames): 0.763 / 0.465 / 0.266 / 0.171 +- 0.009-0.021 at 1-4 frames, against the reference's
+    0.742 / 0.412 / 0.206 / 0.106: each layer's part drifting rigidly decays slower than the
+    physics beyond one frame, by 0.05-0.065 (z ~ 2)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
                          geometry="spherical", wind=(0.25, 0.0), frame_rate=30.0)
     C = np.array([sim.blur_field(t) for t in range(24)], np.float64)
     S = _pixel_sharpness(sim, p, C).reshape(24, 4, 8 * 64).transpose(1, 0, 2)  # (blocks, F, px)
-    c, ce = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1]), S)
+    c, ce = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1, 2, 3]), S)
     design = sim.blur_info["field"]["corr_frame"]
-    print("one frame later", c, ce, "design", design)
+    print("1 / 2 / 3 frames later", c, ce, "design", design)
     assert abs(c[0] - design) < 4 * ce[0] + 0.02
     r, re = REF_FRAME
     assert abs(c[0] - r) < 3 * math.hypot(ce[0], re)
+    for (r, re), x, xe in zip(REF_LAGS[:3], c, ce):
+        assert abs(x - r) < 3 * math.hypot(xe, re)
+
+
+def test_second_order_theory_against_the_reference_in_time_fig10():
+    """The theory that sets the drift, 1 to 4 frames later at 0.25 m/s (numpy, tests/reference/
+    sharpness_theory.py, computed here), against the layered Monte Carlo (REF_LAGS) within 3 sigma,
+    no allowance: 0.755 / 0.438 / 0.218 / 0.106 against 0.742 / 0.412 / 0.206 / 0.106 (z <= 1.2)."""
+    sc = lp.fig10_scene()
+    th = [st.sharpness_correlation(sc, [0], n=18, n_sub=2, flow_m=k * 0.25 / 30)[0] for k in (1, 2, 3, 4)]
+    print("theory", th)
+    np.testing.assert_allclose(th, THEORY_LAGS, atol=1e-4)
+    for (r, re), x in zip(REF_LAGS, th):
+        assert abs(x - r) < 3 * re
 
 
 @pytest.mark.slow
