@@ -898,7 +898,7 @@ typedef struct turb_blur_info {
         double kernel_mass;      /* the worst layer's kernel energy beyond the radius (left out) */
         int epoch_frames;        /* with wind: frames per epoch T (crossfaded: c never recurs); 0 without */
         double corr_frame_theory; /* with wind: the second-order theory's correlation of a pixel's sharpness one
-                                     frame later, which sets the drift (physics/sharpness_theory.c); -1 where the
+                                     frame later, which sets the drift (physics/sharpness_theory.c); NaN where the
                                      theory does not apply (the drift is then 1/kappa of the layers' shifts) */
         double drift_fraction;   /* with wind: c's layers drift at this fraction of the flow layers' shifts; 0 without */
     } field;

@@ -779,7 +779,7 @@ class Plan {
             f["gain"] = blur_.field.gain;
             f["corr"] = py::make_tuple(blur_.field.corr[0], blur_.field.corr[1], blur_.field.corr[2]);
             f["corr_frame"] = blur_.field.corr_frame;
-            if (blur_.field.corr_frame_theory >= 0) f["corr_frame_theory"] = blur_.field.corr_frame_theory;
+            if (!std::isnan(blur_.field.corr_frame_theory)) f["corr_frame_theory"] = blur_.field.corr_frame_theory;
             f["drift_fraction"] = blur_.field.drift_fraction;
             f["epoch_frames"] = blur_.field.epoch_frames;
             f["kernel_mass"] = blur_.field.kernel_mass;

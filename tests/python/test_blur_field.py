@@ -329,6 +329,33 @@ def test_drift_beyond_the_theory_is_the_overlap_models(ctx):
     assert "1/kappa" in sim.plan_report()
 
 
+def test_fast_winds_redraw_and_keep_the_grid_bounded(ctx):
+    """Where the theory decorrelates c within a frame (5000 m/s: |c one frame later| < 0.01), c is redrawn
+    every frame (epochs of one frame, no drift), on the image's own grid: consecutive fields are
+    uncorrelated. A fast wind short of that (a profile swinging at 1 m/s) gets at most max(256, W) px of
+    room per axis (before: a grid that grew with the drift, 90 x 1666980 cells at 5000 m/s), with
+    shorter epochs, and the design still follows the frames."""
+    p = turb.preset("fig10")
+    sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx, geometry="spherical",
+                         wind=(5000.0, 0.0), frame_rate=30.0)
+    f = sim.blur_info["field"]
+    assert abs(f["corr_frame_theory"]) < 0.01 and f["epoch_frames"] == 1 and f["drift_fraction"] == 0
+    assert abs(f["corr_frame"]) < 1e-12 and "redrawn every frame" in sim.plan_report()
+    R = f["radius"]
+    assert f["grid"][1] <= 2 * (64 + 2 * R + 2) and f["grid"][0] <= 2 * (32 + 2 * R + 2)
+    a, b = (sim.blur_field(t).astype(np.float64) for t in (7, 8))
+    assert abs(np.mean(a * b) / math.sqrt(np.mean(a * a) * np.mean(b * b))) < 0.25  # ~10 px decorrelation, 2048 px
+    x = np.linspace(0, 1, 50)
+    prof = np.column_stack([x, np.sin(9 * x), np.cos(9 * x)])
+    sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx, geometry="spherical",
+                         wind=prof, frame_rate=30.0)
+    f = sim.blur_info["field"]
+    R = f["radius"]
+    assert f["grid"][1] <= 2 * (64 + 2 * R + 2 + 256) and f["grid"][0] <= 2 * (32 + 2 * R + 2 + 256)
+    assert 1 <= f["epoch_frames"] < 8
+    assert np.isfinite(sim.blur_field(10 ** 6)).all()
+
+
 def test_frozen_in_the_layers_frames(ctx):
     """One layer under 0.5 m/s: the correlation of c one frame apart at frame 1000 against the design
     (the exact Fourier shift of the periodic field: sum_k H^2 cos(2 pi k' drift / G) / sum_k H^2), within

@@ -62,8 +62,13 @@
  * breathing field"), and fig11 / fig12 (1.72 / 1.10 px) lie in the same sub-pixel regime; the long
  * focal scene (9.85 px), where one PSF spans many correlated pixels, stays physical. */
 #define FIELD_AUTO_MAX_PX 2.0
-/* With wind, the fewest frames per epoch the field grid is sized for (below) */
+/* With wind, the fewest frames per epoch the field grid is sized for (below), the most room per axis it
+ * gets for that beyond the image (max(FIELD_ROOM_MIN, the image's larger side): faster drifts get shorter
+ * epochs, down to one frame, instead of a grid without bound), and the second-order theory's correlation
+ * one frame later below which c is redrawn every frame (epochs of one frame, no drift). */
 #define FIELD_MIN_EPOCH 8
+#define FIELD_ROOM_MIN 256
+#define FIELD_REDRAW_CORR 0.01
 
 struct turb__blur_field {
     turb_context *ctx;
@@ -205,8 +210,9 @@ static void grid_for(int height, int width, int R, int n, int wind, const double
 {
     double dmax[2] = {0, 0};
     for (int j = 0; j < n && wind; ++j) dmax[0] = fmax(dmax[0], fabs(drift[j][0])), dmax[1] = fmax(dmax[1], fabs(drift[j][1]));
-    *gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[1]));
-    *gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(2 * FIELD_MIN_EPOCH * dmax[0]));
+    double room = fmax(FIELD_ROOM_MIN, fmax(height, width));
+    *gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(fmin(2 * FIELD_MIN_EPOCH * dmax[1], room)));
+    *gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(fmin(2 * FIELD_MIN_EPOCH * dmax[0], room)));
     *T = 1 << 30;
     for (int a = 0; a < 2; ++a)
         if (dmax[a] > 0) *T = (int)fmin(*T, floor(((a ? *gy - height : *gx - width) - 2 * R - 1) / (2 * dmax[a])));
@@ -368,7 +374,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     /* with wind, the drift: a fraction of the layers' shifts that gives c one frame later the
      * second-order theory's correlation (header), the crossfade's factor cos(pi / 2T) included */
     double theory = 0, frac = 1 / kappa;
-    int derived = 0, clamped = 0;
+    int derived = 0, clamped = 0, redraw = 0;
     if (f->wind) {
         double c_th = 0;
         turb_status ts = turb__sharpness_theory_corr(p, 0, 0, o->wind, o->n_wind, 1.0 / o->frame_rate, &c_th);
@@ -389,6 +395,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
             /* the epoch length T depends on the drift through the grid: iterate to its fixed point */
             int moves = 0;
             for (int j = 0; j < n; ++j) moves |= L[j].shift_x != 0 || L[j].shift_y != 0;
+            redraw = c_th < FIELD_REDRAW_CORR; /* decorrelated within a frame: epochs of one frame, no drift */
+            if (redraw) moves = 0;
             frac = moves ? drift_fraction(P, n, f->share, L, c_th, &clamped) : 0; /* nothing moves: no drift */
             for (int it = 0; it < 4 && moves; ++it) {
                 for (int j = 0; j < n; ++j) f->drift[j][0] = frac * L[j].shift_x, f->drift[j][1] = frac * L[j].shift_y;
@@ -420,6 +428,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
      * left the window (no wrap in time): so no part of c recurs, at any frame (epochs are independent,
      * Philox-keyed up to 2^56). The grid gets room for FIELD_MIN_EPOCH frames. */
     grid_for(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
+    if (redraw) f->T = 1;
     size_t cells = (size_t)f->gx * f->gy;
     f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
@@ -486,7 +495,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
     for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
     info->field.corr_frame = cframe;
-    info->field.corr_frame_theory = derived ? theory : -1;
+    info->field.corr_frame_theory = derived ? theory : NAN;
     info->field.drift_fraction = f->wind ? frac : 0;
     info->field.epoch_frames = f->wind ? f->T : 0;
     snprintf(rep, nrep,
@@ -501,6 +510,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
                  "shifts at %.3g of their speed, %s; epochs of %d frames crossfaded, so no part of c recurs)",
                  cframe, frac,
                  !derived  ? "1/kappa: D/r0 beyond the second-order theory's pupil samples"
+                 : redraw  ? "none: the second-order theory decorrelates it within a frame, so it is redrawn every frame"
                  : clamped ? "the most it drifts, where the second-order theory decorrelates faster"
                            : "so that c one frame later is the second-order theory's",
                  f->T);
