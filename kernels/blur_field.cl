@@ -42,12 +42,13 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
     grid[((size_t)q * gy + y) * gx + x] = v;
 }
 
-/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum taken apart from its
+/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k) (added to spec where accumulate: an exposure's sub-frames), X_j the layer's own spectrum taken apart from its
  * pair's: A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part);
  * b_j(k) = bx_j(kx) by_j(ky) (complex, host tables per frame); amp_j includes 1 / (Gx Gy). */
 __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __global const float2 *grid,
                                   __global const float2 *grid2, __global const float *H, __global const float2 *bx,
-                                  __global const float2 *by, __global const float *amp, __global float2 *spec)
+                                  __global const float2 *by, __global const float *amp, int accumulate,
+                                  __global float2 *spec)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= gx || y >= gy) return;
@@ -69,7 +70,7 @@ __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __glob
             acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
         }
     }
-    spec[i] = acc;
+    spec[i] = accumulate ? spec[i] + acc : acc;
 }
 
 /* out(y, x, ch) = mean(y, x, ch) + c(y + r, x + r) psi(y, x, ch): frame = Kbar * I in place, psi = psi * I. */

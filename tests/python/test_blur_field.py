@@ -77,6 +77,56 @@ def test_frame_is_mean_blur_plus_field_times_psi(ctx, fft):
         assert err < 2e-5
 
 
+def test_exposed_frame_is_mean_blur_plus_the_exposure_mean_field(ctx):
+    """With an exposure (3 frames, 15 sub-frames) the frame is the mean blur of the exposed tilt-only
+    frame plus c (psi * it), c = blur_field(t): the exposure's mean of c over its sub-frame times (the
+    PSF of an exposed frame is the mean of its sub-frames' PSFs); numpy convolutions as above."""
+    p = turb.preset("fig10")
+    img = np.random.default_rng(5).random(SHAPE + (3,)).astype(np.float32)
+    kw = dict(seed=11, context=ctx, geometry="spherical", wind=(0.25, 0.0), exposure=0.1)
+    sim = turb.Simulator(p, SHAPE, blur="random", blur_model="field", **kw)
+    warp = turb.Simulator(p, SHAPE, blur="none", **kw)
+    assert sim.exposure_subframes > 1
+    My, Mx = sim.blur_info["grid_height"], sim.blur_info["grid_width"]
+    T, psi = _otfs(p)
+    plain = turb.Simulator(p, SHAPE, blur="random", blur_model="field", seed=11, context=ctx, geometry="spherical",
+                           wind=(0.25, 0.0))
+    for t in (3, 1000):
+        out = sim.render(img, t)
+        w = warp.render(img, t).astype(np.float64)
+        c = sim.blur_field(t).astype(np.float64)
+        expect = bref.blur(w, T, My, Mx) + c[..., None] * bref.blur(w, psi, My, Mx)
+        assert np.abs(out - expect).max() < 2e-5
+        assert not np.allclose(c, plain.blur_field(t))  # not frame t's own c
+
+
+@pytest.mark.parametrize("exposure", [0.01, 0.1])
+def test_exposure_averages_the_field_as_the_theory_does(ctx, exposure):
+    """The variance of the exposure's mean of c over sigma^2, over 40 independent frames of 64^2
+    (50 frames apart: other epochs), against the second-order theory's (1/K^2) sum_kl C(u_k - u_l) at
+    the sub-frames' lags u_k = (k + 1/2) E / K (the theory that sets the drift; within 1.2 sigma of the
+    layered Monte Carlo at 1-4 frames): fig10, 0.25 m/s, 30 frames/s. Measured: 10 ms (K = 2) 0.995 +-
+    0.011 against 0.989; 100 ms (K = 15, 3 frames) 0.757 +- 0.011 against 0.746. Allowed: 3 sigma +
+    0.02, the field's departure from the theory at fractional lags (0.01-0.05 at 1-4 frames)."""
+    p = turb.preset("fig10")
+    sim = turb.Simulator(p, (64, 64), blur="random", blur_model="field", seed=4, context=ctx, geometry="spherical",
+                         wind=(0.25, 0.0), frame_rate=30.0, exposure=exposure)
+    K, sigma = sim.exposure_subframes, sim.blur_info["field"]["sigma"]
+    C = np.array([sim.blur_field(t) for t in range(0, 40 * 50, 50)], np.float64)
+    per = np.mean(C.reshape(len(C), -1) ** 2, 1) / sigma ** 2
+    r, re = per.mean(), per.std() / math.sqrt(len(per))
+    u = (np.arange(K) + 0.5) * exposure * 30.0 / K
+    lags = np.round(np.abs(u[:, None] - u[None, :]), 9)
+    sc = lp.fig10_scene()
+    th = {l: 1.0 if l == 0 else st.sharpness_correlation(sc, [0], n=18, n_sub=2, flow_m=0.25 * l / 30)[0]
+          for l in np.unique(lags)}
+    r_th = np.mean(np.vectorize(th.get)(lags))
+    print(exposure, "K", K, "library", r, re, "theory", r_th)
+    assert abs(r - r_th) < 3 * re + 0.02
+    if exposure == 0.1:
+        assert r_th < 0.8  # the averaging is resolved: well below the instantaneous 1
+
+
 def _model_cpix(p, xi_cuts, d):
     """The planner's layer model (docs/blur.md "Spatial scales"), per layer [xi_a, xi_b): the
     unnormalised box average <sum w A(kappa |d + a - b| t / f theta_D)^2> in numpy."""

@@ -76,6 +76,8 @@ struct turb__blur_field {
     double sigma, share[FIELD_MAX_LAYERS], drift[FIELD_MAX_LAYERS][2]; /* drift px/frame (x, y) */
     int tables;   /* 1 without wind (one field of the summed spectrum), else layers */
     int T;        /* with wind: frames per epoch (FIELD_MIN_EPOCH..; crossfaded, docs/blur.md) */
+    int K;        /* with an exposure: c of frame t is the mean over K sub-frames t + (k + 1/2) E / K (K > 1) */
+    double E;
     int valid[2]; /* with wind: slot s holds the noise spectra of (seed[s], epoch[s]); epoch e in slot e & 1 */
     int64_t epoch[2];
     uint64_t seed[2];
@@ -531,10 +533,6 @@ static double shift_mod(double s, int64_t t, int g)
     return a < 0 ? a + g : a;
 }
 
-/* The field of (seed, index) into f->spec (real part: c on the grid). Without wind: one noise field of
- * epoch `index`, its FFT, times the summed spectrum. With wind: the layers' noise spectra of epoch 0
- * (made once per seed, then cached: a frame needs no noise), each times H_j and the Fourier shift
- * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
 /* Epoch e's noise spectra (wind; without wind the frame's, e = index) into buffer g: the noise kernel, then
  * one batched forward FFT. */
 static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t epoch, cl_mem g)
@@ -554,22 +552,55 @@ static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t ep
  * e = floor(index / T) and e + 1 (each made once, then kept in slot e & 1: a frame draws noise only when
  * it enters a new epoch), each times H_j, its crossfade weight and the Fourier shift
  * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
-static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
+void turb__blur_field_set_exposure(turb__blur_field *f, int K, double E)
+{
+    if (f && f->wind && K > 1) f->K = K, f->E = E;
+}
+
+/* The noise spectra of epochs e and e + 1 in their slots (e & 1), drawn where not held. */
+static turb_status epochs_enqueue(turb__blur_field *f, uint64_t seed, int64_t e)
+{
+    for (int64_t ee = e; ee <= e + 1; ++ee) {
+        int sl = (int)(ee & 1);
+        if (f->valid[sl] && f->epoch[sl] == ee && f->seed[sl] == seed) continue;
+        f->valid[sl] = 0;
+        turb_status st = noise_enqueue(f, seed, (uint64_t)ee, sl ? f->grid2 : f->grid);
+        if (st != TURB_OK) return st;
+        f->valid[sl] = 1, f->epoch[sl] = ee, f->seed[sl] = seed;
+    }
+    return TURB_OK;
+}
+
+/* c at time index + u (u >= 0 frames; u = 0: frame index itself) into spec, weighted by `weight`; added to
+ * spec where `accumulate`. Epoch e = floor(t / T) serves t with cos(pi a / 2), e + 1 with sin, a = t / T - e;
+ * layer j is moved by drift_j t, reduced mod G without losing the fraction. */
+static turb_status spectrum_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, double u, double weight,
+                                    int accumulate)
 {
     cl_command_queue q = f->ctx->queue;
     int n = f->tables;
     float amp[2 * FIELD_MAX_LAYERS];
     double cells = (double)f->gx * f->gy, w[2] = {1, 0};
-    int64_t e = f->wind ? index / f->T : index;
-    if (f->wind) {
+    int64_t e = index;
+    if (f->wind && u == 0) {
+        e = index / f->T;
         double a = (double)(index - e * f->T) / f->T;
+        w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
+    } else if (f->wind) { /* exposed frames end before 2^40 (exposure.h): t keeps its fraction in a double */
+        double t = (double)index + u;
+        e = (int64_t)floor(t / f->T);
+        double a = t / f->T - (double)e;
         w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
     }
     for (int j = 0; j < n; ++j) {
         double ax = f->wind ? shift_mod(f->drift[j][0], index, f->gx) : 0;
         double ay = f->wind ? shift_mod(f->drift[j][1], index, f->gy) : 0;
+        if (u != 0) {
+            ax = fmod(ax + f->drift[j][0] * u, f->gx), ay = fmod(ay + f->drift[j][1] * u, f->gy);
+            ax += ax < 0 ? f->gx : 0, ay += ay < 0 ? f->gy : 0;
+        }
         for (int sl = 0; sl < 2; ++sl)
-            amp[sl * n + j] = (float)(f->sigma * (f->wind ? sqrt(f->share[j]) : 1) * w[sl] / cells);
+            amp[sl * n + j] = (float)(weight * f->sigma * (f->wind ? sqrt(f->share[j]) : 1) * w[sl] / cells);
         for (int k = 0; k < f->gx; ++k) {
             double th = -2 * TURB_PI * (k <= f->gx / 2 ? k : k - f->gx) * ax / f->gx;
             f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)cos(th), f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)sin(th);
@@ -583,26 +614,29 @@ static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t ind
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n, f->bx_h, 0, NULL, NULL);
     if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n, f->by_h, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur field)");
-    turb_status st;
-    if (!f->wind) {
-        if ((st = noise_enqueue(f, seed, (uint64_t)index, f->grid)) != TURB_OK) return st;
-    } else
-        for (int64_t ee = e; ee <= e + 1; ++ee) {
-            int sl = (int)(ee & 1);
-            if (f->valid[sl] && f->epoch[sl] == ee && f->seed[sl] == seed) continue;
-            f->valid[sl] = 0;
-            if ((st = noise_enqueue(f, seed, (uint64_t)ee, sl ? f->grid2 : f->grid)) != TURB_OK) return st;
-            f->valid[sl] = 1, f->epoch[sl] = ee, f->seed[sl] = seed;
-        }
-    cl_int gx = f->gx, gy = f->gy, nl = n, eps = f->wind ? 2 : 1;
+    turb_status st = !f->wind ? noise_enqueue(f, seed, (uint64_t)index, f->grid) : epochs_enqueue(f, seed, e);
+    if (st != TURB_OK) return st;
+    cl_int gx = f->gx, gy = f->gy, nl = n, eps = f->wind ? 2 : 1, acc = accumulate;
     cl_mem g2nd = f->wind ? f->grid2 : f->grid;
     size_t g2[2] = {(size_t)f->gx, (size_t)f->gy};
-    if ((st = TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(eps), TURB_ARG(f->grid),
-                          TURB_ARG(g2nd), TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp),
-                          TURB_ARG(f->spec))) ||
-        (st = turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD)))
-        return st;
-    return TURB_OK;
+    return TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(eps), TURB_ARG(f->grid),
+                       TURB_ARG(g2nd), TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp),
+                       TURB_ARG(acc), TURB_ARG(f->spec));
+}
+
+/* c of frame index into spec (real part), from its noise spectra (drawn once per epoch, or per frame
+ * without wind), each times H_j, its crossfade weight and the Fourier shift e^{-2 pi i k' . drift_j t / G}
+ * (k' the signed frequency), summed; with an exposure the mean over its sub-frame times, the sum of their
+ * spectra (c is linear in them). One backward FFT. */
+static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
+{
+    turb_status st = TURB_OK;
+    if (f->K > 1)
+        for (int k = 0; k < f->K && st == TURB_OK; ++k)
+            st = spectrum_enqueue(f, seed, index, (k + 0.5) * f->E / f->K, 1.0 / f->K, k > 0);
+    else
+        st = spectrum_enqueue(f, seed, index, 0, 1, 0);
+    return st == TURB_OK ? turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD) : st;
 }
 
 turb_status turb__blur_field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, cl_mem frame, cl_mem psi,

@@ -153,6 +153,11 @@ void turb__exposure_destroy(turb__exposure *x)
 
 int turb__exposure_instant(const turb__exposure *x) { return !x || x->still; }
 
+void turb__exposure_subframes(const turb__exposure *x, int *K, double *E)
+{
+    *K = x ? x->K : 1, *E = x ? x->E : 0;
+}
+
 const char *turb__exposure_report(const turb__exposure *x) { return x ? x->report : ""; }
 
 /* Field of one synthesised sub-frame (parity of the pair) warped into dst. */

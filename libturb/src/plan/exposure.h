@@ -28,6 +28,8 @@ turb_status turb__exposure_create(struct turb_plan *pl, turb__exposure **out);
 void turb__exposure_destroy(turb__exposure *x);
 /* 1 when frame t is the instantaneous frame (no exposure, or a still atmosphere). */
 int turb__exposure_instant(const turb__exposure *x);
+/* Sub-frames K and the exposure E [frames]: the sub-frame times of frame t are t + (k + 1/2) E / K. */
+void turb__exposure_subframes(const turb__exposure *x, int *K, double *E);
 /* Enqueue the sub-frames' fields and warps of frame `index` summed into `frame`
  * (the mean); no blur, no wait. image, frame: H x W x channels floats. */
 turb_status turb__exposure_enqueue(struct turb_plan *pl, uint64_t seed, int64_t index, cl_mem image,

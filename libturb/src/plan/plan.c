@@ -296,6 +296,12 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     }
     if (st == TURB_OK) st = turb__sensor_create(ctx, &o.sensor, &pl->sensor);
     if (st == TURB_OK) st = turb__exposure_create(pl, &pl->exposure);
+    if (st == TURB_OK && !turb__exposure_instant(pl->exposure)) {
+        int K;
+        double E;
+        turb__exposure_subframes(pl->exposure, &K, &E);
+        turb__blur_set_exposure(pl->blur, K, E);
+    }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
