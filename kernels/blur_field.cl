@@ -42,13 +42,12 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
     grid[((size_t)q * gy + y) * gx + x] = v;
 }
 
-/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k) (added to spec where accumulate: an exposure's sub-frames), X_j the layer's own spectrum taken apart from its
+/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum taken apart from its
  * pair's: A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part);
  * b_j(k) = bx_j(kx) by_j(ky) (complex, host tables per frame); amp_j includes 1 / (Gx Gy). */
 __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __global const float2 *grid,
                                   __global const float2 *grid2, __global const float *H, __global const float2 *bx,
-                                  __global const float2 *by, __global const float *amp, int accumulate,
-                                  __global float2 *spec)
+                                  __global const float2 *by, __global const float *amp, __global float2 *spec)
 {
     int x = get_global_id(0), y = get_global_id(1);
     if (x >= gx || y >= gy) return;
@@ -69,6 +68,41 @@ __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __glob
             float s = amp[e * layers + j] * h;
             acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
         }
+    }
+    spec[i] = acc;
+}
+
+/* An exposed frame's c (with wind): spec[k] (+)= sum_j H_j(k) sum_s b_sj(k) (amp_s0j X_0j(k) + amp_s1j X_1j(k))
+ * over the nsub sub-frame times s of one epoch pair, X_ej layer j's spectrum in epoch slot e (as above), b_sj
+ * the time's Fourier shift (tables [s][j][k]), amp_sej ([s][slot][j]) its crossfade amplitude with 1 / (Gx Gy)
+ * and the sub-frame's weight 1 / K; added to spec where accumulate (the next epoch pair's sub-frames). */
+__kernel void blur_field_spectrum_sum(int gx, int gy, int layers, int nsub, __global const float2 *grid,
+                                      __global const float2 *grid2, __global const float *H,
+                                      __global const float2 *bx, __global const float2 *by,
+                                      __global const float *amp, int accumulate, __global float2 *spec)
+{
+    int x = get_global_id(0), y = get_global_id(1);
+    if (x >= gx || y >= gy) return;
+    int xm = x ? gx - x : 0, ym = y ? gy - y : 0;
+    size_t cells = (size_t)gx * gy, i = (size_t)y * gx + x, im = (size_t)ym * gx + xm;
+    float2 acc = (float2)(0.0f, 0.0f);
+    for (int j = 0; j < layers; ++j) {
+        int q = j >> 1;
+        float2 X[2];
+        for (int e = 0; e < 2; ++e) {
+            __global const float2 *g = e ? grid2 : grid;
+            float2 z = g[q * cells + i], zm = g[q * cells + im];
+            zm.y = -zm.y;
+            X[e] = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
+        }
+        float2 sum = (float2)(0.0f, 0.0f);
+        for (int s = 0; s < nsub; ++s) {
+            float2 b1 = bx[((size_t)s * layers + j) * gx + x], b2 = by[((size_t)s * layers + j) * gy + y];
+            float2 b = (float2)(b1.x * b2.x - b1.y * b2.y, b1.x * b2.y + b1.y * b2.x);
+            float2 v = amp[(s * 2) * layers + j] * X[0] + amp[(s * 2 + 1) * layers + j] * X[1];
+            sum += (float2)(b.x * v.x - b.y * v.y, b.x * v.y + b.y * v.x);
+        }
+        acc += H[j * cells + i] * sum;
     }
     spec[i] = accumulate ? spec[i] + acc : acc;
 }

@@ -675,9 +675,9 @@ turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *
 
 turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }
 
-void turb__blur_set_exposure(turb__blur *b, int K, double E)
+turb_status turb__blur_set_exposure(turb__blur *b, int K, double E)
 {
-    if (b && b->field) turb__blur_field_set_exposure(b->field, K, E);
+    return b && b->field ? turb__blur_field_set_exposure(b->field, K, E) : TURB_OK;
 }
 
 turb_status turb__blur_field_sample_of(turb__blur *b, uint64_t seed, int64_t index, float *out)

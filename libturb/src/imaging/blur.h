@@ -23,7 +23,7 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
 /* Frames integrate K sub-frames over E frames (the plan's exposure, K > 1): the breathing field's c of
  * frame t is then the mean of c over the sub-frame times t + (k + 1/2) E / K, as the PSF of the exposed
  * frame is the mean of the sub-frames' PSFs (the patch PSFs stay frame t's). */
-void turb__blur_set_exposure(turb__blur *b, int K, double E);
+turb_status turb__blur_set_exposure(turb__blur *b, int K, double E);
 /* The random blur's state (NULL unless the plan's blur is random). */
 struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
 /* blur random with TURB_BLUR_MODEL_FIELD: the field c of frame index (height x width); INVALID_ARG

@@ -67,6 +67,7 @@
  * epochs, down to one frame, instead of a grid without bound), and the second-order theory's correlation
  * one frame later below which c is redrawn every frame (epochs of one frame, no drift). */
 #define FIELD_MIN_EPOCH 8
+#define TURB__FIELD_MAX_SUB 32 /* sub-frame times per spectrum pass */
 #define FIELD_ROOM_MIN 256
 #define FIELD_REDRAW_CORR 0.01
 
@@ -78,13 +79,14 @@ struct turb__blur_field {
     int T;        /* with wind: frames per epoch (FIELD_MIN_EPOCH..; crossfaded, docs/blur.md) */
     int K;        /* with an exposure: c of frame t is the mean over K sub-frames t + (k + 1/2) E / K (K > 1) */
     double E;
+    int nsub_max; /* times the shift tables hold (1, or the exposure's sub-frames up to TURB__FIELD_MAX_SUB) */
     int valid[2]; /* with wind: slot s holds the noise spectra of (seed[s], epoch[s]); epoch e in slot e & 1 */
     int64_t epoch[2];
     uint64_t seed[2];
     cl_mem grid, grid2, spec, H_tab, bx, by, m, amp;
     float *bx_h, *by_h;
     turb__fft_many *fwd, *bwd;
-    cl_kernel k_noise, k_spec, k_apply;
+    cl_kernel k_noise, k_spec, k_sum, k_apply;
 };
 
 double turb__blur_field_psi(double T, double diff)
@@ -150,8 +152,8 @@ void turb__blur_field_destroy(turb__blur_field *f)
     cl_mem mm[] = {f->grid, f->grid2, f->spec, f->H_tab, f->bx, f->by, f->m, f->amp};
     for (int i = 0; i < 8; ++i)
         if (mm[i]) clReleaseMemObject(mm[i]);
-    cl_kernel k[] = {f->k_noise, f->k_spec, f->k_apply};
-    for (int i = 0; i < 3; ++i)
+    cl_kernel k[] = {f->k_noise, f->k_spec, f->k_sum, f->k_apply};
+    for (int i = 0; i < 4; ++i)
         if (k[i]) clReleaseKernel(k[i]);
     turb__fft_many_destroy(f->fwd);
     turb__fft_many_destroy(f->bwd);
@@ -487,6 +489,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     free(Ht);
     if (st == TURB_OK && !(f->bx_h = malloc(sizeof(float) * 2 * f->gx * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
     if (st == TURB_OK && !(f->by_h = malloc(sizeof(float) * 2 * f->gy * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
+    f->nsub_max = 1;
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_noise", NULL, &f->k_noise);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_spectrum", NULL, &f->k_spec);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_apply", NULL, &f->k_apply);
@@ -552,9 +555,38 @@ static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t ep
  * e = floor(index / T) and e + 1 (each made once, then kept in slot e & 1: a frame draws noise only when
  * it enters a new epoch), each times H_j, its crossfade weight and the Fourier shift
  * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
-void turb__blur_field_set_exposure(turb__blur_field *f, int K, double E)
+/* Host and device tables of the frame's Fourier shifts and amplitudes for up to m times. */
+static turb_status tables_for(turb__blur_field *f, int m)
 {
-    if (f && f->wind && K > 1) f->K = K, f->E = E;
+    if (m <= f->nsub_max) return TURB_OK;
+    int n = f->tables;
+    float *bx = malloc(sizeof(float) * 2 * f->gx * n * m), *by = malloc(sizeof(float) * 2 * f->gy * n * m);
+    cl_int err = CL_SUCCESS;
+    cl_mem dbx = NULL, dby = NULL, damp = NULL;
+    if (bx && by) dbx = turb__create_buffer(f->ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gx * n * m, NULL, &err);
+    if (bx && by && err == CL_SUCCESS) dby = turb__create_buffer(f->ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * f->gy * n * m, NULL, &err);
+    if (bx && by && err == CL_SUCCESS) damp = turb__create_buffer(f->ctx->context, CL_MEM_READ_ONLY, sizeof(float) * 2 * n * m, NULL, &err);
+    if (!bx || !by || err != CL_SUCCESS) {
+        free(bx), free(by);
+        if (dbx) clReleaseMemObject(dbx);
+        if (dby) clReleaseMemObject(dby);
+        return !bx || !by ? turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field exposure tables)")
+                          : turb__cl_fail(err, "clCreateBuffer (blur field exposure tables)");
+    }
+    free(f->bx_h), free(f->by_h);
+    clReleaseMemObject(f->bx), clReleaseMemObject(f->by), clReleaseMemObject(f->amp);
+    f->bx_h = bx, f->by_h = by, f->bx = dbx, f->by = dby, f->amp = damp, f->nsub_max = m;
+    return TURB_OK;
+}
+
+turb_status turb__blur_field_set_exposure(turb__blur_field *f, int K, double E)
+{
+    if (!f || !f->wind || K <= 1) return TURB_OK;
+    turb_status st = f->k_sum ? TURB_OK
+                              : turb__kernel_create(f->ctx, "noise.cl+blur_field.cl", "blur_field_spectrum_sum", NULL, &f->k_sum);
+    if (st == TURB_OK) st = tables_for(f, K < TURB__FIELD_MAX_SUB ? K : TURB__FIELD_MAX_SUB);
+    if (st == TURB_OK) f->K = K, f->E = E;
+    return st;
 }
 
 /* The noise spectra of epochs e and e + 1 in their slots (e & 1), drawn where not held. */
@@ -571,71 +603,101 @@ static turb_status epochs_enqueue(turb__blur_field *f, uint64_t seed, int64_t e)
     return TURB_OK;
 }
 
-/* c at time index + u (u >= 0 frames; u = 0: frame index itself) into spec, weighted by `weight`; added to
- * spec where `accumulate`. Epoch e = floor(t / T) serves t with cos(pi a / 2), e + 1 with sin, a = t / T - e;
- * layer j is moved by drift_j t, reduced mod G without losing the fraction. */
-static turb_status spectrum_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, double u, double weight,
-                                    int accumulate)
+/* The epoch of time index + u (u > 0: exposed frames end before 2^40, so t keeps its fraction) and its
+ * crossfade weights: epoch e = floor(t / T) serves t with cos(pi a / 2), e + 1 with sin, a = t / T - e. */
+static int64_t epoch_of(const turb__blur_field *f, int64_t index, double u, double w[2])
+{
+    int64_t e;
+    double a;
+    if (u == 0) {
+        e = index / f->T;
+        a = (double)(index - e * f->T) / f->T;
+    } else {
+        double t = (double)index + u;
+        e = (int64_t)floor(t / f->T);
+        a = t / f->T - (double)e;
+    }
+    w[0] = w[1] = 0;
+    w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
+    return e;
+}
+
+/* c at the m times index + u[s] (one epoch pair; u = {0}: frame index itself), each weighted `weight`,
+ * summed into spec (added where accumulate). Layer j is moved by drift_j t, reduced mod G without losing
+ * the fraction. */
+static turb_status spectrum_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, int m, const double *u,
+                                    double weight, int accumulate)
 {
     cl_command_queue q = f->ctx->queue;
     int n = f->tables;
-    float amp[2 * FIELD_MAX_LAYERS];
+    float amp[2 * FIELD_MAX_LAYERS * TURB__FIELD_MAX_SUB];
     double cells = (double)f->gx * f->gy, w[2] = {1, 0};
     int64_t e = index;
-    if (f->wind && u == 0) {
-        e = index / f->T;
-        double a = (double)(index - e * f->T) / f->T;
-        w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
-    } else if (f->wind) { /* exposed frames end before 2^40 (exposure.h): t keeps its fraction in a double */
-        double t = (double)index + u;
-        e = (int64_t)floor(t / f->T);
-        double a = t / f->T - (double)e;
-        w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
-    }
-    for (int j = 0; j < n; ++j) {
-        double ax = f->wind ? shift_mod(f->drift[j][0], index, f->gx) : 0;
-        double ay = f->wind ? shift_mod(f->drift[j][1], index, f->gy) : 0;
-        if (u != 0) {
-            ax = fmod(ax + f->drift[j][0] * u, f->gx), ay = fmod(ay + f->drift[j][1] * u, f->gy);
-            ax += ax < 0 ? f->gx : 0, ay += ay < 0 ? f->gy : 0;
-        }
-        for (int sl = 0; sl < 2; ++sl)
-            amp[sl * n + j] = (float)(weight * f->sigma * (f->wind ? sqrt(f->share[j]) : 1) * w[sl] / cells);
-        for (int k = 0; k < f->gx; ++k) {
-            double th = -2 * TURB_PI * (k <= f->gx / 2 ? k : k - f->gx) * ax / f->gx;
-            f->bx_h[2 * ((size_t)j * f->gx + k)] = (float)cos(th), f->bx_h[2 * ((size_t)j * f->gx + k) + 1] = (float)sin(th);
-        }
-        for (int k = 0; k < f->gy; ++k) {
-            double th = -2 * TURB_PI * (k <= f->gy / 2 ? k : k - f->gy) * ay / f->gy;
-            f->by_h[2 * ((size_t)j * f->gy + k)] = (float)cos(th), f->by_h[2 * ((size_t)j * f->gy + k) + 1] = (float)sin(th);
+    for (int s = 0; s < m; ++s) {
+        if (f->wind) e = epoch_of(f, index, u[s], w);
+        for (int j = 0; j < n; ++j) {
+            double ax = f->wind ? shift_mod(f->drift[j][0], index, f->gx) : 0;
+            double ay = f->wind ? shift_mod(f->drift[j][1], index, f->gy) : 0;
+            if (u[s] != 0) {
+                ax = fmod(ax + f->drift[j][0] * u[s], f->gx), ay = fmod(ay + f->drift[j][1] * u[s], f->gy);
+                ax += ax < 0 ? f->gx : 0, ay += ay < 0 ? f->gy : 0;
+            }
+            for (int sl = 0; sl < 2; ++sl)
+                amp[(s * 2 + sl) * n + j] = (float)(weight * f->sigma * (f->wind ? sqrt(f->share[j]) : 1) * w[sl] / cells);
+            float *bx = f->bx_h + 2 * ((size_t)s * n + j) * f->gx, *by = f->by_h + 2 * ((size_t)s * n + j) * f->gy;
+            for (int k = 0; k < f->gx; ++k) {
+                double th = -2 * TURB_PI * (k <= f->gx / 2 ? k : k - f->gx) * ax / f->gx;
+                bx[2 * k] = (float)cos(th), bx[2 * k + 1] = (float)sin(th);
+            }
+            for (int k = 0; k < f->gy; ++k) {
+                double th = -2 * TURB_PI * (k <= f->gy / 2 ? k : k - f->gy) * ay / f->gy;
+                by[2 * k] = (float)cos(th), by[2 * k + 1] = (float)sin(th);
+            }
         }
     }
-    cl_int err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * 2 * n, amp, 0, NULL, NULL);
-    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n, f->bx_h, 0, NULL, NULL);
-    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n, f->by_h, 0, NULL, NULL);
+    cl_int err = clEnqueueWriteBuffer(q, f->amp, CL_TRUE, 0, sizeof(float) * 2 * n * m, amp, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->bx, CL_TRUE, 0, sizeof(float) * 2 * f->gx * n * m, f->bx_h, 0, NULL, NULL);
+    if (err == CL_SUCCESS) err = clEnqueueWriteBuffer(q, f->by, CL_TRUE, 0, sizeof(float) * 2 * f->gy * n * m, f->by_h, 0, NULL, NULL);
     if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueWriteBuffer (blur field)");
     turb_status st = !f->wind ? noise_enqueue(f, seed, (uint64_t)index, f->grid) : epochs_enqueue(f, seed, e);
     if (st != TURB_OK) return st;
-    cl_int gx = f->gx, gy = f->gy, nl = n, eps = f->wind ? 2 : 1, acc = accumulate;
+    cl_int gx = f->gx, gy = f->gy, nl = n, eps = f->wind ? 2 : 1, ns = m, acc = accumulate;
     cl_mem g2nd = f->wind ? f->grid2 : f->grid;
     size_t g2[2] = {(size_t)f->gx, (size_t)f->gy};
+    if (u[0] != 0) /* an exposure's sub-frames (with wind) */
+        return TURB_LAUNCH(q, f->k_sum, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(ns), TURB_ARG(f->grid),
+                           TURB_ARG(f->grid2), TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp),
+                           TURB_ARG(acc), TURB_ARG(f->spec));
     return TURB_LAUNCH(q, f->k_spec, 2, g2, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nl), TURB_ARG(eps), TURB_ARG(f->grid),
                        TURB_ARG(g2nd), TURB_ARG(f->H_tab), TURB_ARG(f->bx), TURB_ARG(f->by), TURB_ARG(f->amp),
-                       TURB_ARG(acc), TURB_ARG(f->spec));
+                       TURB_ARG(f->spec));
 }
 
 /* c of frame index into spec (real part), from its noise spectra (drawn once per epoch, or per frame
  * without wind), each times H_j, its crossfade weight and the Fourier shift e^{-2 pi i k' . drift_j t / G}
- * (k' the signed frequency), summed; with an exposure the mean over its sub-frame times, the sum of their
- * spectra (c is linear in them). One backward FFT. */
+ * (k' the signed frequency), summed; with an exposure the mean over its sub-frame times (c is linear in the
+ * spectra): one spectrum pass per run of sub-frames in one epoch (at most TURB__FIELD_MAX_SUB a pass), one
+ * backward FFT. */
 static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)
 {
     turb_status st = TURB_OK;
-    if (f->K > 1)
-        for (int k = 0; k < f->K && st == TURB_OK; ++k)
-            st = spectrum_enqueue(f, seed, index, (k + 0.5) * f->E / f->K, 1.0 / f->K, k > 0);
-    else
-        st = spectrum_enqueue(f, seed, index, 0, 1, 0);
+    if (f->K > 1) {
+        double u[TURB__FIELD_MAX_SUB], w[2];
+        int m = 0, passes = 0;
+        int64_t e = 0;
+        for (int k = 0; k <= f->K && st == TURB_OK; ++k) {
+            double uk = k < f->K ? (k + 0.5) * f->E / f->K : 0;
+            int64_t ek = k < f->K ? epoch_of(f, index, uk, w) : e;
+            if (m && (k == f->K || ek != e || m == TURB__FIELD_MAX_SUB)) {
+                st = spectrum_enqueue(f, seed, index, m, u, 1.0 / f->K, passes++ > 0);
+                m = 0;
+            }
+            if (k < f->K) e = ek, u[m++] = uk;
+        }
+    } else {
+        double u0 = 0;
+        st = spectrum_enqueue(f, seed, index, 1, &u0, 1, 0);
+    }
     return st == TURB_OK ? turb__fft_many_enqueue(f->bwd, f->spec, TURB_FFT_BACKWARD) : st;
 }
 

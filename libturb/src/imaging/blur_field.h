@@ -30,7 +30,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
 void turb__blur_field_destroy(turb__blur_field *f);
 /* With wind and K > 1: c of frame t is the mean of c(t + (k + 1/2) E / K) over the K sub-frames (E frames,
  * the plan's exposure), for the frames and for turb__blur_field_sample. */
-void turb__blur_field_set_exposure(turb__blur_field *f, int K, double E);
+turb_status turb__blur_field_set_exposure(turb__blur_field *f, int K, double E);
 /* frame (Kbar * I, in place) += c(seed, index) (psi * I). Enqueued, no wait. */
 turb_status turb__blur_field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index, cl_mem frame, cl_mem psi,
                                      int channels);

@@ -300,7 +300,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         int K;
         double E;
         turb__exposure_subframes(pl->exposure, &K, &E);
-        turb__blur_set_exposure(pl->blur, K, E);
+        st = turb__blur_set_exposure(pl->blur, K, E);
     }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
