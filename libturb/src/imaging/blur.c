@@ -675,18 +675,7 @@ turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *
 
 turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd : NULL; }
 
-turb_status turb__blur_set_exposure(turb__blur *b, int K, double E)
-{
-    return b && b->field ? turb__blur_field_set_exposure(b->field, K, E) : TURB_OK;
-}
-
-turb_status turb__blur_field_sample_of(turb__blur *b, uint64_t seed, int64_t index, float *out)
-{
-    if (!b || !b->field)
-        return turb__fail(TURB_ERR_INVALID_ARG, "plan: its blur is not TURB_BLUR_RANDOM with opts.blur_model = "
-                          "TURB_BLUR_MODEL_FIELD; the breathing field exists only there");
-    return turb__blur_field_sample(b->field, seed, index, out);
-}
+turb__blur_field *turb__blur_field_of(const turb__blur *b) { return b ? b->field : NULL; }
 
 size_t turb__blur_device_cells(const turb__blur *b)
 {

@@ -20,15 +20,10 @@ void turb__blur_destroy(turb__blur *b);
  * no wait (blur random: its PSFs for (seed, index) are made on the host first). A no-op
  * for blur none (and b == NULL). */
 turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_mem frame, int channels);
-/* Frames integrate K sub-frames over E frames (the plan's exposure, K > 1): the breathing field's c of
- * frame t is then the mean of c over the sub-frame times t + (k + 1/2) E / K, as the PSF of the exposed
- * frame is the mean of the sub-frames' PSFs (the patch PSFs stay frame t's). */
-turb_status turb__blur_set_exposure(turb__blur *b, int K, double E);
 /* The random blur's state (NULL unless the plan's blur is random). */
 struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
-/* blur random with TURB_BLUR_MODEL_FIELD: the field c of frame index (height x width); INVALID_ARG
- * for other plans. */
-turb_status turb__blur_field_sample_of(turb__blur *b, uint64_t seed, int64_t index, float *out);
+/* The breathing field (blur random with TURB_BLUR_MODEL_FIELD; blur_field.h), NULL for other plans. */
+struct turb__blur_field *turb__blur_field_of(const turb__blur *b);
 /* Cells of the mean blur's device grid (12 bytes each with its OTF; plan_memory.c): 0 for
  * none and random; H x W for the DCT path (its host tables and scratch, at the floor). */
 size_t turb__blur_device_cells(const turb__blur *b);

@@ -49,9 +49,8 @@
 #include "core/launch.h"
 #include "fft/fft.h"
 #include "physics/psf_scales.h"
-#include "physics/sharpness_theory.h"
 
-#define FIELD_MAX_LAYERS 16
+#define FIELD_MAX_LAYERS TURB__FIELD_MAX_LAYERS
 #define FIELD_LAG 32           /* rho_j is tabulated for |lag| <= FIELD_LAG px per axis */
 #define FIELD_DESIGN 128       /* the DTFT grid of the kernel design (> 2 FIELD_LAG: no aliasing) */
 #define FIELD_MAX_RADIUS 32    /* kernels are cut at this radius at most */
@@ -62,14 +61,7 @@
  * breathing field"), and fig11 / fig12 (1.72 / 1.10 px) lie in the same sub-pixel regime; the long
  * focal scene (9.85 px), where one PSF spans many correlated pixels, stays physical. */
 #define FIELD_AUTO_MAX_PX 2.0
-/* With wind, the fewest frames per epoch the field grid is sized for (below), the most room per axis it
- * gets for that beyond the image (max(FIELD_ROOM_MIN, the image's larger side): faster drifts get shorter
- * epochs, down to one frame, instead of a grid without bound), and the second-order theory's correlation
- * one frame later below which c is redrawn every frame (epochs of one frame, no drift). */
-#define FIELD_MIN_EPOCH 8
 #define TURB__FIELD_MAX_SUB 32 /* sub-frame times per spectrum pass */
-#define FIELD_ROOM_MIN 256
-#define FIELD_REDRAW_CORR 0.01
 
 struct turb__blur_field {
     turb_context *ctx;
@@ -207,65 +199,6 @@ static double kernel_at(const double *full, int y, int x)
     return full[((y + n) % n) * n + (x + n) % n];
 }
 
-/* The field grid and the epoch length for drifts d (px/frame) of n layers: G >= H + 2R leaves the
- * image no wrap-around covariance, and 2 T |d| <= G - H - 2R - 1 keeps what left the window from
- * coming back while an epoch lives (below). */
-static void grid_for(int height, int width, int R, int n, int wind, const double (*drift)[2], int *gy, int *gx, int *T)
-{
-    double dmax[2] = {0, 0};
-    for (int j = 0; j < n && wind; ++j) dmax[0] = fmax(dmax[0], fabs(drift[j][0])), dmax[1] = fmax(dmax[1], fabs(drift[j][1]));
-    double room = fmax(FIELD_ROOM_MIN, fmax(height, width));
-    *gy = turb__smooth_size(height + 2 * R + 2 + (int)ceil(fmin(2 * FIELD_MIN_EPOCH * dmax[1], room)));
-    *gx = turb__smooth_size(width + 2 * R + 2 + (int)ceil(fmin(2 * FIELD_MIN_EPOCH * dmax[0], room)));
-    *T = 1 << 30;
-    for (int a = 0; a < 2; ++a)
-        if (dmax[a] > 0) *T = (int)fmin(*T, floor(((a ? *gy - height : *gx - width) - 2 * R - 1) / (2 * dmax[a])));
-    if (*T < 1) *T = 1;
-}
-
-/* sum_j share_j rho_j(a shift_j): c's correlation one frame later for drifts a times the layers'
- * shifts, rho_j at a non-integer lag by the Fourier shift on the design grid (P: the kernels'
- * |H_j|^2 / sum |H_j|^2 on FIELD_DESIGN^2, wrapped). */
-static double frame_corr_at(const double *P, int n, const double *share, const turb_layer *L, double a)
-{
-    int N = FIELD_DESIGN;
-    double c = 0;
-    for (int j = 0; j < n; ++j) {
-        double v = 0, sx = a * L[j].shift_x / N, sy = a * L[j].shift_y / N;
-        for (int ky = 0; ky < N; ++ky)
-            for (int kx = 0; kx < N; ++kx) {
-                int kxs = kx <= N / 2 ? kx : kx - N, kys = ky <= N / 2 ? ky : ky - N;
-                v += P[(size_t)j * N * N + ky * N + kx] * cos(2 * TURB_PI * (kxs * sx + kys * sy));
-            }
-        c += share[j] * v;
-    }
-    return c;
-}
-
-/* The smallest a in (0, 1] with frame_corr_at(a) = target: a scan for the first crossing, then
- * bisection. 1 where no a <= 1 decorrelates that far (*clamped set). */
-static double drift_fraction(const double *P, int n, const double *share, const turb_layer *L, double target,
-                             int *clamped)
-{
-    double lo = 0, hi = -1;
-    *clamped = 0;
-    for (int i = 1; i <= 64 && hi < 0; ++i) {
-        double a = i / 64.0;
-        if (frame_corr_at(P, n, share, L, a) <= target) hi = a;
-        else lo = a;
-    }
-    if (hi < 0) {
-        *clamped = 1;
-        return 1;
-    }
-    for (int it = 0; it < 40; ++it) {
-        double mid = 0.5 * (lo + hi);
-        if (frame_corr_at(P, n, share, L, mid) <= target) hi = mid;
-        else lo = mid;
-    }
-    return 0.5 * (lo + hi);
-}
-
 turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, const turb_optics *op,
                                     const turb_opts *o, int height, int width, turb_blur_info *info,
                                     turb__blur_field **out, char *rep, size_t nrep)
@@ -375,53 +308,14 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
         free(full), free(hk);
         goto fail;
     }
-    /* with wind, the drift: a fraction of the layers' shifts that gives c one frame later the
-     * second-order theory's correlation (header), the crossfade's factor cos(pi / 2T) included */
-    double theory = 0, frac = 1 / kappa;
-    int derived = 0, clamped = 0, redraw = 0;
-    if (f->wind) {
-        double c_th = 0;
-        turb_status ts = turb__sharpness_theory_corr(p, 0, 0, o->wind, o->n_wind, 1.0 / o->frame_rate, &c_th);
-        double *P = ts == TURB_OK ? calloc((size_t)FIELD_DESIGN * FIELD_DESIGN * n, sizeof(double)) : NULL;
-        double *z = P ? malloc(sizeof(double) * 2 * FIELD_DESIGN * FIELD_DESIGN) : NULL;
-        if (ts == TURB_OK && !z) ts = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field drift)");
-        for (int j = 0; j < n && ts == TURB_OK; ++j) {
-            int N = FIELD_DESIGN;
-            memset(z, 0, sizeof(double) * 2 * N * N);
-            for (int y = -R; y <= R; ++y)
-                for (int x = -R; x <= R; ++x) z[2 * (((y + N) % N) * N + (x + N) % N)] = hk[(size_t)j * side * side + (y + R) * side + x + R];
-            if ((ts = turb__fft2_double(ctx, N, N, 1, z, TURB_FFT_FORWARD)) != TURB_OK) break;
-            double sum = 0, *Pj = P + (size_t)j * N * N;
-            for (int i = 0; i < N * N; ++i) Pj[i] = z[2 * i] * z[2 * i] + z[2 * i + 1] * z[2 * i + 1], sum += Pj[i];
-            for (int i = 0; i < N * N; ++i) Pj[i] /= sum;
-        }
-        if (ts == TURB_OK) {
-            /* the epoch length T depends on the drift through the grid: iterate to its fixed point */
-            int moves = 0;
-            for (int j = 0; j < n; ++j) moves |= L[j].shift_x != 0 || L[j].shift_y != 0;
-            redraw = c_th < FIELD_REDRAW_CORR; /* decorrelated within a frame: epochs of one frame, no drift */
-            if (redraw) moves = 0;
-            frac = moves ? drift_fraction(P, n, f->share, L, c_th, &clamped) : 0; /* nothing moves: no drift */
-            for (int it = 0; it < 4 && moves; ++it) {
-                for (int j = 0; j < n; ++j) f->drift[j][0] = frac * L[j].shift_x, f->drift[j][1] = frac * L[j].shift_y;
-                int gy, gx, T;
-                grid_for(height, width, R, n, 1, (const double (*)[2])f->drift, &gy, &gx, &T);
-                double next = drift_fraction(P, n, f->share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &clamped);
-                if (next == frac) break;
-                frac = next;
-            }
-            theory = c_th, derived = 1;
-        } else if (ts == TURB_ERR_UNSUPPORTED) {
-            turb__clear_error(); /* the theory does not apply here: the overlap model's 1/kappa */
-        }
-        free(P), free(z);
-        if (ts != TURB_OK && ts != TURB_ERR_UNSUPPORTED) {
-            st = ts;
-            free(full), free(hk);
-            goto fail;
-        }
-        for (int j = 0; j < n; ++j) f->drift[j][0] = frac * L[j].shift_x, f->drift[j][1] = frac * L[j].shift_y;
+    /* with wind, the drift (blur_field_drift.c): the fraction of the layers' shifts that gives c one frame
+     * later the second-order theory's correlation, the crossfade's factor included */
+    turb__field_drift dr = {1 / kappa, 0, 0, 0, 0};
+    if (f->wind && (st = turb__blur_field_drift(ctx, p, o, n, L, f->share, hk, R, height, width, kappa, &dr)) != TURB_OK) {
+        free(full), free(hk);
+        goto fail;
     }
+    for (int j = 0; j < n && f->wind; ++j) f->drift[j][0] = dr.frac * L[j].shift_x, f->drift[j][1] = dr.frac * L[j].shift_y;
     /* the FFT grid: pixel (y, x) at cell (y + R, x + R); the field is periodic on it, and G >= H + 2R
      * keeps every pair of image pixels closer than G - 2R along the wrap, so the covariance the
      * image sees is the kernels' (no wrap-around term) */
@@ -430,9 +324,9 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
      * spatial covariance stay exact). Over its life of 2T frames a layer drifting by d px/frame moves
      * 2 T |d|; with 2 T |d| <= G - H - 2R - 1 no pixel of the image is ever reached again by what has
      * left the window (no wrap in time): so no part of c recurs, at any frame (epochs are independent,
-     * Philox-keyed up to 2^56). The grid gets room for FIELD_MIN_EPOCH frames. */
-    grid_for(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
-    if (redraw) f->T = 1;
+     * Philox-keyed up to 2^56). The grid gets room for 8 frames, within a bound (blur_field_drift.c). */
+    turb__blur_field_grid(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
+    if (dr.redraw) f->T = 1;
     size_t cells = (size_t)f->gx * f->gy;
     f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
@@ -500,8 +394,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
     for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
     info->field.corr_frame = cframe;
-    info->field.corr_frame_theory = derived ? theory : NAN;
-    info->field.drift_fraction = f->wind ? frac : 0;
+    info->field.corr_frame_theory = dr.derived ? dr.theory : NAN;
+    info->field.drift_fraction = f->wind ? dr.frac : 0;
     info->field.epoch_frames = f->wind ? f->T : 0;
     snprintf(rep, nrep,
              "breathing field: K = Kbar + c psi (psi's OTF T ln(T/diffraction)), c Gaussian, sd %.3g (pixel sharpness "
@@ -513,10 +407,10 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     if (f->wind)
         snprintf(rep + len, nrep - len, ", %.2f one frame later (frozen in the flow's layers, drifting along their "
                  "shifts at %.3g of their speed, %s; epochs of %d frames crossfaded, so no part of c recurs)",
-                 cframe, frac,
-                 !derived  ? "1/kappa: D/r0 beyond the second-order theory's pupil samples"
-                 : redraw  ? "none: the second-order theory decorrelates it within a frame, so it is redrawn every frame"
-                 : clamped ? "the most it drifts, where the second-order theory decorrelates faster"
+                 cframe, dr.frac,
+                 !dr.derived  ? "1/kappa: D/r0 beyond the second-order theory's pupil samples"
+                 : dr.redraw  ? "none: the second-order theory decorrelates it within a frame, so it is redrawn every frame"
+                 : dr.clamped ? "the most it drifts, where the second-order theory decorrelates faster"
                            : "so that c one frame later is the second-order theory's",
                  f->T);
     else
@@ -550,11 +444,6 @@ static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t ep
     return st ? st : turb__fft_many_enqueue(f->fwd, g, TURB_FFT_FORWARD);
 }
 
-/* The field of (seed, index) into f->spec (real part: c on the grid). Without wind: one noise field of
- * epoch `index`, its FFT, times the summed spectrum. With wind: the layers' noise spectra of epochs
- * e = floor(index / T) and e + 1 (each made once, then kept in slot e & 1: a frame draws noise only when
- * it enters a new epoch), each times H_j, its crossfade weight and the Fourier shift
- * e^{-2 pi i k' . drift_j t / G} (k' the signed frequency), summed. */
 /* Host and device tables of the frame's Fourier shifts and amplitudes for up to m times. */
 static turb_status tables_for(turb__blur_field *f, int m)
 {
@@ -673,9 +562,11 @@ static turb_status spectrum_enqueue(turb__blur_field *f, uint64_t seed, int64_t 
                        TURB_ARG(f->spec));
 }
 
-/* c of frame index into spec (real part), from its noise spectra (drawn once per epoch, or per frame
- * without wind), each times H_j, its crossfade weight and the Fourier shift e^{-2 pi i k' . drift_j t / G}
- * (k' the signed frequency), summed; with an exposure the mean over its sub-frame times (c is linear in the
+/* c of frame index into spec (real part: c on the grid). Without wind: one noise field of epoch `index`,
+ * its FFT, times the summed spectrum. With wind: the layers' noise spectra of epochs e = floor(t / T) and
+ * e + 1 (each made once, then kept in slot e & 1: a frame draws noise only when it enters a new epoch),
+ * each times H_j, its crossfade weight and the Fourier shift e^{-2 pi i k' . drift_j t / G} (k' the signed
+ * frequency), summed; with an exposure the mean over its sub-frame times (c is linear in the
  * spectra): one spectrum pass per run of sub-frames in one epoch (at most TURB__FIELD_MAX_SUB a pass), one
  * backward FFT. */
 static turb_status field_enqueue(turb__blur_field *f, uint64_t seed, int64_t index)

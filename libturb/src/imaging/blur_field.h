@@ -28,6 +28,26 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
                                     const turb_opts *o, int height, int width, turb_blur_info *info,
                                     turb__blur_field **out, char *rep, size_t n);
 void turb__blur_field_destroy(turb__blur_field *f);
+
+/* ---- the field in time (blur_field_drift.c) ---- */
+#define TURB__FIELD_MAX_LAYERS 16
+/* The field grid (gy x gx) and the epoch length T [frames] for drifts (px/frame) of n layers: G >= H + 2R
+ * leaves the image no wrap-around covariance, and 2 T |drift| <= G - H - 2R - 1 keeps what left the window
+ * from coming back while an epoch lives; the room for the drift is bounded (faster drifts: shorter T). */
+void turb__blur_field_grid(int height, int width, int R, int n, int wind, const double (*drift)[2], int *gy, int *gx,
+                           int *T);
+typedef struct {
+    double frac;   /* c's layers drift at frac times the flow layers' shifts */
+    double theory; /* the second-order theory's sharpness correlation one frame later (derived) */
+    int derived;   /* frac was set from the theory (else 1/kappa: the theory does not apply) */
+    int clamped;   /* the theory decorrelates faster than frac = 1 gives */
+    int redraw;    /* the theory's correlation is below 0.01: c is redrawn every frame (epochs of 1, frac 0) */
+} turb__field_drift;
+/* With wind: the drift for n layers L with shares share and cut kernels hk ((2R + 1)^2 each, renormalised) at
+ * height x width; kappa the fallback 1/kappa. */
+turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, const turb_opts *o, int n,
+                                   const turb_layer *L, const double *share, const double *hk, int R, int height,
+                                   int width, double kappa, turb__field_drift *out);
 /* With wind and K > 1: c of frame t is the mean of c(t + (k + 1/2) E / K) over the K sub-frames (E frames,
  * the plan's exposure), for the frames and for turb__blur_field_sample. */
 turb_status turb__blur_field_set_exposure(turb__blur_field *f, int K, double E);

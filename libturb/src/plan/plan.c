@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "imaging/blur.h"
+#include "imaging/blur_field.h"
 #include "imaging/blur_random.h"
 #include "imaging/sensor.h"
 #include "fft/fft.h"
@@ -300,7 +301,9 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         int K;
         double E;
         turb__exposure_subframes(pl->exposure, &K, &E);
-        st = turb__blur_set_exposure(pl->blur, K, E);
+        /* the breathing field's c of an exposed frame is the mean over its sub-frames (the PSF of the
+         * exposed frame is the mean of theirs); the patch PSFs stay frame t's */
+        st = turb__blur_field_set_exposure(turb__blur_field_of(pl->blur), K, E);
     }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
@@ -562,7 +565,10 @@ turb_status turb_plan_blur_field(turb_plan *plan, uint64_t seed, int64_t index, 
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK || (st = turb__check_ptr(out, "out")) != TURB_OK) return st;
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     pthread_mutex_lock(&plan->lock);
-    st = turb__blur_field_sample_of(plan->blur, seed, index, out);
+    turb__blur_field *f = turb__blur_field_of(plan->blur);
+    st = f ? turb__blur_field_sample(f, seed, index, out)
+           : turb__fail(TURB_ERR_INVALID_ARG, "plan: its blur is not TURB_BLUR_RANDOM with opts.blur_model = "
+                        "TURB_BLUR_MODEL_FIELD; the breathing field exists only there");
     pthread_mutex_unlock(&plan->lock);
     return st;
 }
