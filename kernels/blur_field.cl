@@ -42,8 +42,19 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
     grid[((size_t)q * gy + y) * gx + x] = v;
 }
 
-/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum taken apart from its
- * pair's: A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part);
+/* X_j(k): layer j's own spectrum at cell i (its mirror -k at im) taken apart from its pair's in g:
+ * A = (Z(k) + conj Z(-k)) / 2 (real part), B = (Z(k) - conj Z(-k)) / 2i (imaginary part). */
+static float2 layer_spectrum(__global const float2 *g, size_t cells, size_t i, size_t im, int j)
+{
+    int q = j >> 1;
+    float2 z = g[q * cells + i], zm = g[q * cells + im];
+    zm.y = -zm.y; /* conj Z(-k) */
+    return (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
+}
+
+static float2 cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x); }
+
+/* spec[k] = sum_j amp_j H_j(k) b_j(k) X_j(k), X_j the layer's own spectrum (layer_spectrum);
  * b_j(k) = bx_j(kx) by_j(ky) (complex, host tables per frame); amp_j includes 1 / (Gx Gy). */
 __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __global const float2 *grid,
                                   __global const float2 *grid2, __global const float *H, __global const float2 *bx,
@@ -55,18 +66,13 @@ __kernel void blur_field_spectrum(int gx, int gy, int layers, int epochs, __glob
     size_t cells = (size_t)gx * gy, i = (size_t)y * gx + x, im = (size_t)ym * gx + xm;
     float2 acc = (float2)(0.0f, 0.0f);
     for (int j = 0; j < layers; ++j) {
-        int q = j >> 1;
-        float2 b1 = bx[(size_t)j * gx + x], b2 = by[(size_t)j * gy + y];
-        float2 b = (float2)(b1.x * b2.x - b1.y * b2.y, b1.x * b2.y + b1.y * b2.x);
+        float2 b = cmul(bx[(size_t)j * gx + x], by[(size_t)j * gy + y]);
         float h = H[j * cells + i];
         /* the two epochs' noise spectra (slot 0: grid, slot 1: grid2), each with its crossfade amplitude */
         for (int e = 0; e < epochs; ++e) {
-            __global const float2 *g = e ? grid2 : grid;
-            float2 z = g[q * cells + i], zm = g[q * cells + im];
-            zm.y = -zm.y; /* conj Z(-k) */
-            float2 X = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
+            float2 X = layer_spectrum(e ? grid2 : grid, cells, i, im, j);
             float s = amp[e * layers + j] * h;
-            acc += s * (float2)(b.x * X.x - b.y * X.y, b.x * X.y + b.y * X.x);
+            acc += s * cmul(b, X);
         }
     }
     spec[i] = acc;
@@ -87,20 +93,11 @@ __kernel void blur_field_spectrum_sum(int gx, int gy, int layers, int nsub, __gl
     size_t cells = (size_t)gx * gy, i = (size_t)y * gx + x, im = (size_t)ym * gx + xm;
     float2 acc = (float2)(0.0f, 0.0f);
     for (int j = 0; j < layers; ++j) {
-        int q = j >> 1;
-        float2 X[2];
-        for (int e = 0; e < 2; ++e) {
-            __global const float2 *g = e ? grid2 : grid;
-            float2 z = g[q * cells + i], zm = g[q * cells + im];
-            zm.y = -zm.y;
-            X[e] = (j & 1) ? (float2)(0.5f * (z.y - zm.y), -0.5f * (z.x - zm.x)) : 0.5f * (z + zm);
-        }
+        float2 X0 = layer_spectrum(grid, cells, i, im, j), X1 = layer_spectrum(grid2, cells, i, im, j);
         float2 sum = (float2)(0.0f, 0.0f);
         for (int s = 0; s < nsub; ++s) {
-            float2 b1 = bx[((size_t)s * layers + j) * gx + x], b2 = by[((size_t)s * layers + j) * gy + y];
-            float2 b = (float2)(b1.x * b2.x - b1.y * b2.y, b1.x * b2.y + b1.y * b2.x);
-            float2 v = amp[(s * 2) * layers + j] * X[0] + amp[(s * 2 + 1) * layers + j] * X[1];
-            sum += (float2)(b.x * v.x - b.y * v.y, b.x * v.y + b.y * v.x);
+            float2 b = cmul(bx[((size_t)s * layers + j) * gx + x], by[((size_t)s * layers + j) * gy + y]);
+            sum += cmul(b, amp[(s * 2) * layers + j] * X0 + amp[(s * 2 + 1) * layers + j] * X1);
         }
         acc += H[j * cells + i] * sum;
     }
