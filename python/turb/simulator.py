@@ -570,6 +570,8 @@ class Simulator:
         -------
         numpy.ndarray
             float32 (height, width): pixel ``x``'s PSF in that frame is ``Kbar + c[x] psi``.
+            With an ``exposure`` it is the mean of ``c`` over the frame's sub-frame times
+            (the exposed frame's PSF is the mean of theirs).
         """
         seed = self._seed if seed is None else _seed(seed)
         return self._live().blur_field(seed, _index(index))
