@@ -406,6 +406,23 @@ def test_fast_winds_redraw_and_keep_the_grid_bounded(ctx):
     assert np.isfinite(sim.blur_field(10 ** 6)).all()
 
 
+def test_diffraction_limit_with_wind(ctx):
+    """D/r0 -> 0 (Cn^2 = 1e-30: 5e-10) with wind and the field forced: the plan is made (the drift at
+    1/kappa of the layers' shifts, kappa ~ 2.5e-5, asked for a grid beyond any buffer: TooLargeError),
+    the theory's pupil lags stay within the pupil (no loop over r0 / dx ~ 1e10 lags), the drift is
+    clamped at the layers' own speed and the report says so; the frame is finite."""
+    p = turb.preset("fig10")
+    pp = turb.Params(cn2=1e-30, distance=p.distance, focal_length=p.focal_length, f_number=p.f_number,
+                     wavelength=p.wavelength, pixel_pitch=p.pixel_pitch, height=p.height)
+    sim = turb.Simulator(pp, (24, 40), blur="random", blur_model="field", seed=1, context=ctx, geometry="spherical",
+                         wind=(0.5, 0.0), frame_rate=30.0)
+    f = sim.blur_info["field"]
+    assert sim.blur_info["optics"]["d_over_r0"] < 1e-9
+    assert 0 < f["corr_frame_theory"] < 1 and f["drift_fraction"] == 1
+    assert "decorrelates faster" in sim.plan_report()
+    assert np.isfinite(sim.render(np.random.default_rng(0).random((24, 40)).astype(np.float32), 3)).all()
+
+
 def test_frozen_in_the_layers_frames(ctx):
     """One layer under 0.5 m/s: the correlation of c one frame apart at frame 1000 against the design
     (the exact Fourier shift of the periodic field: sum_k H^2 cos(2 pi k' drift / G) / sum_k H^2), within

@@ -166,7 +166,7 @@ static turb_status theory_make(const turb_params *p, const double *wind, int n_w
     }
     /* M: w(rho) (e_p - e_q)(e_p - e_q)^T for every pupil pair (x, x + rho) inside the pupil, w the
      * Gaussian weight of the sharpness in pupil lags (1.5e-5 at 1.5 r0: the lags beyond are left out) */
-    int K = (int)ceil(1.5 * r0 / dx);
+    int K = (int)fmin(ns - 1, ceil(1.5 * r0 / dx)); /* no pupil pair lies farther apart (weak turbulence) */
     for (int a = -K; a <= K; ++a)
         for (int b = -K; b <= K; ++b) {
             double w = exp(-(TURB_PI * TURB_PI / 2) * pow(hypot(a, b) * dx / r0, 2));
