@@ -26,8 +26,6 @@
 #include <string.h>
 
 
-#define K_PHI 2.9143807774650979
-#define C_688 6.8838771822938116
 #define I_KOL 1.1183344003203788
 #define NU_VK (5.0 / 6.0)
 
@@ -74,7 +72,7 @@ turb_status turb_optics_derive(const turb_params *params, turb_optics *out)
     /* Spherical-wave Fried parameter (Fried 1966; Andrews & Phillips 2nd ed., Ch. 6, point
      * source): r0 = [0.423 k^2 \int_0^L Cn^2(z) (z/L)^(5/3) dz]^(-3/5), z from the
      * object; for constant Cn^2, (0.423 k^2 Cn^2 L 3/8)^(-3/5). */
-    double r0m53 = (K_PHI / C_688) * k * k * L * w_src;
+    double r0m53 = (TURB_K_PHI / TURB_C_688) * k * k * L * w_src;
     out->r0 = r0m53 > 0 ? pow(r0m53, -0.6) : INFINITY;
     out->d_over_r0 = D * pow(r0m53, 0.6);
     /* Isoplanatic angle of the point source (Fried 1982's definition: the angle at which
@@ -86,7 +84,7 @@ turb_status turb_optics_derive(const turb_params *params, turb_optics *out)
      * = (2.91 k^2 Cn^2 L^(8/3) 3/8)^(-3/5) for constant Cn^2. The form with an extra
      * (1 - z/L)^(5/3) weights the path twice (that factor is the same separation written
      * with z from the object); see docs/blur.md. */
-    double t0m53 = K_PHI * k * k * pow(L, 8.0 / 3.0) * w_cam;
+    double t0m53 = TURB_K_PHI * k * k * pow(L, 8.0 / 3.0) * w_cam;
     out->theta0 = t0m53 > 0 ? pow(t0m53, -0.6) : INFINITY;
     out->theta0_px = out->theta0 * p.focal_length / p.pixel_pitch;
     out->lambda_over_r0_px = p.wavelength / out->r0 * p.focal_length / p.pixel_pitch;
@@ -95,7 +93,7 @@ turb_status turb_optics_derive(const turb_params *params, turb_optics *out)
     /* Fried's one-axis Z-tilt variance for his alpha = 1 (near field), in px:
      * sigma^2 = C_688 / (4 pi^2) lambda^2 D^(-1/3) r0^(-5/3) (= 0.174 lambda^2 D^(-1/3) r0^(-5/3)),
      * the variance whose Gaussian jitter turns his short exposure into the long one. */
-    double sf2 = C_688 / (4 * TURB_PI * TURB_PI) * p.wavelength * p.wavelength * pow(D, -1.0 / 3.0) * r0m53;
+    double sf2 = TURB_C_688 / (4 * TURB_PI * TURB_PI) * p.wavelength * p.wavelength * pow(D, -1.0 / 3.0) * r0m53;
     out->sigma_fried_px = sqrt(sf2) * p.focal_length / p.pixel_pitch;
     out->sigma_px = p.sigma_px;
     return TURB_OK;
@@ -139,9 +137,9 @@ static double vk_g(double x)
 static double half_dphi(double r, double r0, double L0, turb_atmosphere model)
 {
     if (!isfinite(r0) || r == 0) return 0;
-    if (model == TURB_ATM_KOLMOGOROV) return 0.5 * C_688 * pow(r / r0, 5.0 / 3.0); /* D = 6.88 (r/r0)^(5/3) */
+    if (model == TURB_ATM_KOLMOGOROV) return 0.5 * TURB_C_688 * pow(r / r0, 5.0 / 3.0); /* D = 6.88 (r/r0)^(5/3) */
     double k0 = 1 / L0;
-    return 0.5 * C_688 / I_KOL * pow(r0 * k0, -5.0 / 3.0) * vk_g(k0 * r);
+    return 0.5 * TURB_C_688 / I_KOL * pow(r0 * k0, -5.0 / 3.0) * vk_g(k0 * r);
 }
 
 /* Diffraction OTF of a clear circular aperture at x = |nu| / nu_c (Goodman Eq. 6-32):

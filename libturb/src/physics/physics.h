@@ -6,6 +6,11 @@
 
 #include "core/errors.h"
 
+/* Kolmogorov's phase constants (optics.c has their derivation): D_phi(r) = C_688 (r / r0)^(5/3) and
+ * r0^(-5/3) = (K_PHI / C_688) k^2 \int Cn^2 w dz ("6.88", "2.91" and "0.423"). */
+#define TURB_K_PHI 2.9143807774650979
+#define TURB_C_688 6.8838771822938116
+
 /* n-point Gauss-Legendre nodes x and weights w on [-1, 1], to rounding (quadrature.c). */
 void turb__gauss_legendre(int n, double *x, double *w);
 

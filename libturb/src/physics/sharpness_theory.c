@@ -32,16 +32,6 @@
 #define SEGMENTS 12 /* equal-length screens: the layered reference's default cut */
 #define SUB 2       /* sub-directions per axis of a pixel-wide source */
 
-static double k688(void) { return 2 * pow((24.0 / 5) * tgamma(6.0 / 5), 5.0 / 6); }
-
-/* 0.423 = 2.914 / 6.88, 2.914 = 8 pi^2 A I, A = Gamma(8/3) sin(pi/3) / (4 pi^2), I =
- * -2^{-8/3} Gamma(-5/6) / Gamma(11/6) (the Mellin transform of x^{-8/3} (1 - J0(x))). */
-static double k0423(void)
-{
-    double A = tgamma(8.0 / 3) * sin(TURB_PI / 3) / (4 * TURB_PI * TURB_PI), I = -pow(2, -8.0 / 3) * tgamma(-5.0 / 6) / tgamma(11.0 / 6);
-    return 8 * TURB_PI * TURB_PI * A * I / k688();
-}
-
 /* C = A B for n x n row-major matrices. */
 static void matmul(int n, const double *A, const double *B, double *C)
 {
@@ -76,7 +66,7 @@ static void theory_free(theory *T)
 static double cov_of(theory *T, double ox, double oy, double dt)
 {
     int n = T->np;
-    double sx[SEGMENTS], sy[SEGMENTS], c[SEGMENTS], h = -0.5 * k688();
+    double sx[SEGMENTS], sy[SEGMENTS], c[SEGMENTS], h = -0.5 * TURB_C_688;
     for (int j = 0; j < T->nl; ++j) {
         sx[j] = T->t[j] * T->L * ox * T->px + T->vx[j] * dt * (1 + T->t[j]);
         sy[j] = T->t[j] * T->L * oy * T->px + T->vy[j] * dt * (1 + T->t[j]);
@@ -131,11 +121,11 @@ static turb_status theory_make(const turb_params *p, const double *wind, int n_w
         if (!(w > 0)) continue;
         double t = pow(m53 / w, 0.6) / L, xi = t / (1 + t), vx = 0, vy = 0;
         if (wind) turb__wind_at(wind, n_wind, xi, &vx, &vy);
-        T->t[T->nl] = t, T->r0[T->nl] = pow(k0423() * k * k * w, -0.6), T->vx[T->nl] = vx, T->vy[T->nl] = vy;
+        T->t[T->nl] = t, T->r0[T->nl] = pow(TURB_K_PHI / TURB_C_688 * k * k * w, -0.6), T->vx[T->nl] = vx, T->vy[T->nl] = vy;
         T->nl++;
     }
     if (!(wsum > 0)) return turb__fail(TURB_ERR_UNSUPPORTED, "sharpness theory: Cn^2 = 0 (no turbulence)");
-    double r0 = pow(k0423() * k * k * wsum, -0.6);
+    double r0 = pow(TURB_K_PHI / TURB_C_688 * k * k * wsum, -0.6);
     if (!(D / r0 <= SHARPNESS_THEORY_MAX_D_OVER_R0))
         return turb__fail(TURB_ERR_UNSUPPORTED, "sharpness theory: D/r0 = %.3g > %g (the pupil samples would not "
                           "resolve r0)", D / r0, SHARPNESS_THEORY_MAX_D_OVER_R0);
