@@ -52,7 +52,7 @@
 
 #define FIELD_MAX_LAYERS TURB__FIELD_MAX_LAYERS
 #define FIELD_LAG 32           /* rho_j is tabulated for |lag| <= FIELD_LAG px per axis */
-#define FIELD_DESIGN 128       /* the DTFT grid of the kernel design (> 2 FIELD_LAG: no aliasing) */
+#define FIELD_DESIGN TURB__FIELD_DESIGN
 #define FIELD_MAX_RADIUS 32    /* kernels are cut at this radius at most */
 #define FIELD_KERNEL_CUT 1e-3  /* kernel energy allowed beyond the radius */
 #define FIELD_TAG 0x426c4669u  /* "BlFi": the field's Philox stream */

@@ -31,6 +31,8 @@ void turb__blur_field_destroy(turb__blur_field *f);
 
 /* ---- the field in time (blur_field_drift.c) ---- */
 #define TURB__FIELD_MAX_LAYERS 16
+/* The DTFT grid of the kernels' design (> 2 x their 32 px lag table: no aliasing), also the drift's. */
+#define TURB__FIELD_DESIGN 128
 /* The field grid (gy x gx) and the epoch length T [frames] for drifts (px/frame) of n layers: G >= H + 2R
  * leaves the image no wrap-around covariance, and 2 T |drift| <= G - H - 2R - 1 keeps what left the window
  * from coming back while an epoch lives; the room for the drift is bounded (faster drifts: shorter T). */

@@ -18,7 +18,7 @@
 #define FIELD_MIN_EPOCH 8
 #define FIELD_ROOM_MIN 256
 #define FIELD_REDRAW_CORR 0.01
-#define DESIGN 128 /* the kernels' design grid (blur_field.c's FIELD_DESIGN) */
+#define DESIGN TURB__FIELD_DESIGN
 
 void turb__blur_field_grid(int height, int width, int R, int n, int wind, const double (*drift)[2], int *gy, int *gx,
                            int *T)
