@@ -49,6 +49,8 @@ static void matmul(int n, const double *A, const double *B, double *C)
 typedef struct {
     int np;                    /* pupil samples */
     double *x, *y;             /* their positions [m] */
+    int *ix, *iy, ns;          /* their lattice indices, ns across, dx apart */
+    double dx, *tab;           /* work: the phase covariance per lattice difference */
     double *Mp;                /* Pi M Pi */
     int nl;                    /* screens with Cn^2 > 0 */
     double t[SEGMENTS], r0[SEGMENTS], vx[SEGMENTS], vy[SEGMENTS];
@@ -58,7 +60,7 @@ typedef struct {
 
 static void theory_free(theory *T)
 {
-    free(T->x), free(T->y), free(T->Mp), free(T->C0), free(T->A), free(T->B);
+    free(T->x), free(T->y), free(T->ix), free(T->iy), free(T->tab), free(T->Mp), free(T->C0), free(T->A), free(T->B);
 }
 
 /* 2 tr(Mp C0 Mp C0^T) for the image offset (ox, oy) px between the two sub-directions and the
@@ -72,15 +74,20 @@ static double cov_of(theory *T, double ox, double oy, double dt)
         sy[j] = T->t[j] * T->L * oy * T->px + T->vy[j] * dt * (1 + T->t[j]);
         c[j] = h * pow(T->r0[j], -5.0 / 3);
     }
-    for (int a = 0; a < n; ++a)
-        for (int b = 0; b < n; ++b) {
-            double v = 0, ddx = T->x[a] - T->x[b], ddy = T->y[a] - T->y[b];
+    /* x_a - x_b lies on the pupil lattice: one value per lattice difference (m, l), |m|, |l| < ns */
+    int ns = T->ns, w = 2 * ns - 1;
+    for (int l = -(ns - 1); l < ns; ++l)
+        for (int m = -(ns - 1); m < ns; ++m) {
+            double v = 0, ddx = m * T->dx, ddy = l * T->dx;
             for (int j = 0; j < T->nl; ++j) {
                 double r2 = (ddx + sx[j]) * (ddx + sx[j]) + (ddy + sy[j]) * (ddy + sy[j]);
                 v += r2 > 0 ? c[j] * pow(r2, 5.0 / 6) : 0;
             }
-            T->C0[(size_t)a * n + b] = v;
+            T->tab[(size_t)(l + ns - 1) * w + m + ns - 1] = v;
         }
+    for (int a = 0; a < n; ++a)
+        for (int b = 0; b < n; ++b)
+            T->C0[(size_t)a * n + b] = T->tab[(size_t)(T->iy[a] - T->iy[b] + ns - 1) * w + T->ix[a] - T->ix[b] + ns - 1];
     matmul(n, T->Mp, T->C0, T->A); /* Mp C0 */
     matmul(n, T->C0, T->Mp, T->B); /* C0 Mp = (Mp C0^T)^T */
     double tr = 0;
@@ -134,7 +141,9 @@ static turb_status theory_make(const turb_params *p, const double *wind, int n_w
     double dx = D / ns;
     int *idx = malloc(sizeof(int) * ns * ns);
     T->x = malloc(sizeof(double) * ns * ns), T->y = malloc(sizeof(double) * ns * ns);
-    if (!idx || !T->x || !T->y) {
+    T->ix = malloc(sizeof(int) * ns * ns), T->iy = malloc(sizeof(int) * ns * ns);
+    T->tab = malloc(sizeof(double) * (2 * ns - 1) * (2 * ns - 1)), T->ns = ns, T->dx = dx;
+    if (!idx || !T->x || !T->y || !T->ix || !T->iy || !T->tab) {
         free(idx);
         return turb__fail(TURB_ERR_NO_MEMORY, "sharpness theory: out of host memory");
     }
@@ -143,7 +152,7 @@ static turb_status theory_make(const turb_params *p, const double *wind, int n_w
         for (int ix = 0; ix < ns; ++ix) {
             double X = (ix - 0.5 * (ns - 1)) * dx, Y = (iy - 0.5 * (ns - 1)) * dx;
             idx[iy * ns + ix] = X * X + Y * Y <= 0.25 * D * D ? n : -1;
-            if (idx[iy * ns + ix] >= 0) T->x[n] = X, T->y[n] = Y, n++;
+            if (idx[iy * ns + ix] >= 0) T->x[n] = X, T->y[n] = Y, T->ix[n] = ix, T->iy[n] = iy, n++;
         }
     T->np = n;
     size_t nn = (size_t)n * n;
@@ -200,19 +209,28 @@ static turb_status theory_make(const turb_params *p, const double *wind, int n_w
     return TURB_OK;
 }
 
-turb_status turb__sharpness_theory_corr(const turb_params *p, double dx_px, double dy_px, const double *wind,
-                                        int n_wind, double dt_s, double *corr)
+turb_status turb__sharpness_theory_corr_lags(const turb_params *p, double dx_px, double dy_px, const double *wind,
+                                             int n_wind, double dt_s, int nlags, double *corr)
 {
     theory T;
     turb_status st = theory_make(p, wind, n_wind, &T);
-    if (st == TURB_OK) {
-        double v0 = cov_pixel(&T, 0, 0, 0), v = cov_pixel(&T, dx_px, dy_px, dt_s);
-        if (v0 > 0 && isfinite(v))
-            *corr = v / v0;
+    double v0 = st == TURB_OK ? cov_pixel(&T, 0, 0, 0) : 0;
+    if (st == TURB_OK && !(v0 > 0))
+        st = turb__fail(TURB_ERR_UNSUPPORTED, "sharpness theory: the sharpness variance is %g (no residual phase "
+                        "within the sharpness radius at these pupil samples)", v0);
+    for (int k = 0; k < nlags && st == TURB_OK; ++k) {
+        double v = cov_pixel(&T, dx_px, dy_px, (k + 1) * dt_s);
+        if (!isfinite(v))
+            st = turb__fail(TURB_ERR_UNSUPPORTED, "sharpness theory: the covariance %d lags on is %g", k + 1, v);
         else
-            st = turb__fail(TURB_ERR_UNSUPPORTED, "sharpness theory: the sharpness variance is %g (no residual phase "
-                            "within the sharpness radius at these pupil samples)", v0);
+            corr[k] = v / v0;
     }
     theory_free(&T);
     return st;
+}
+
+turb_status turb__sharpness_theory_corr(const turb_params *p, double dx_px, double dy_px, const double *wind,
+                                        int n_wind, double dt_s, double *corr)
+{
+    return turb__sharpness_theory_corr_lags(p, dx_px, dy_px, wind, n_wind, dt_s, 1, corr);
 }

@@ -21,5 +21,8 @@
  * where Cn^2 = 0 or D/r0 > SHARPNESS_THEORY_MAX_D_OVER_R0. */
 turb_status turb__sharpness_theory_corr(const turb_params *p, double dx_px, double dy_px, const double *wind,
                                         int n_wind, double dt_s, double *corr);
+/* The same at the time lags (k + 1) dt_s, k = 0 .. nlags - 1, into corr[k] (one pupil model for all). */
+turb_status turb__sharpness_theory_corr_lags(const turb_params *p, double dx_px, double dy_px, const double *wind,
+                                             int n_wind, double dt_s, int nlags, double *corr);
 
 #endif
