@@ -349,7 +349,10 @@ class Simulator:
         (``corr_frame``), the kernels' energy left out (``kernel_mass``), and with wind the
         fraction of the flow layers' shifts its layers drift at (``drift_fraction``) and the
         second-order theory's sharpness correlation one frame later that sets it
-        (``corr_frame_theory``; absent where the theory does not apply, D/r0 > 36).
+        (``corr_frame_theory``; absent where the theory does not apply, D/r0 > 36), the
+        frames per crossfaded epoch (``epoch_frames``, chosen with the drift) and, where
+        the theory sets both, the theory 1 to 4 frames later and the design there
+        (``corr_lags_theory``, ``corr_lags``).
     exposure_subframes : int
         Sub-frames averaged per rendered frame (0 without exposure, 1 for a still
         atmosphere); ``info`` also has ``exposure_frames`` and ``exposure_step_px``.

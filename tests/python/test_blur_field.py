@@ -105,9 +105,10 @@ def test_exposure_averages_the_field_as_the_theory_does(ctx, exposure):
     """The variance of the exposure's mean of c over sigma^2, over 40 independent frames of 64^2
     (50 frames apart: other epochs), against the second-order theory's (1/K^2) sum_kl C(u_k - u_l) at
     the sub-frames' lags u_k = (k + 1/2) E / K (the theory that sets the drift; within 1.2 sigma of the
-    layered Monte Carlo at 1-4 frames): fig10, 0.25 m/s, 30 frames/s. Measured: 10 ms (K = 2) 0.995 +-
-    0.011 against 0.989; 100 ms (K = 15, 3 frames) 0.757 +- 0.011 against 0.746. Allowed: 3 sigma +
-    0.02, the field's departure from the theory at fractional lags (0.01-0.05 at 1-4 frames)."""
+    layered Monte Carlo at 1-4 frames): fig10, 0.25 m/s, 30 frames/s. Measured: 10 ms (K = 2) 0.990 +-
+    0.012 against 0.989; 100 ms (K = 15, 3 frames) 0.749 +- 0.011 against 0.746 (with the grid's room as
+    the epoch: 0.995, 0.757). Allowed: 3 sigma + 0.02, the field's departure from the theory at
+    fractional lags (the design's is below 0.01 at 1-4 frames; between them not designed)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (64, 64), blur="random", blur_model="field", seed=4, context=ctx, geometry="spherical",
                          wind=(0.25, 0.0), frame_rate=30.0, exposure=exposure)
@@ -252,25 +253,31 @@ THEORY_LAGS = (0.7551, 0.4382, 0.2184, 0.1058)
 
 
 def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
-    """0.25 m/s crosswind, 30 frames/s: the correlation of a pixel's sharpness one frame later over
-    24 frames of 32 x 64 px (jackknife over 4 blocks of 8 rows), against its design within 4 MC
-    sigma, and against the reference within 3 sigma (no model allowance); 2 and 3 frames later,
-    where the drift was not fitted, against the reference (REF_LAGS) within 3 sigma. Measured
-    (48 frames): 0.763 / 0.465 / 0.266 / 0.171 +- 0.009-0.021 at 1-4 frames, against the reference's
-    0.742 / 0.412 / 0.206 / 0.106: each layer's part drifting rigidly decays slower than the
-    physics beyond one frame, by 0.05-0.065 (z ~ 2)."""
+    """0.25 m/s crosswind, 30 frames/s: the correlation of a pixel's sharpness 1 to 4 frames later over
+    24 frames of 32 x 64 px (jackknife over 4 blocks of 8 rows), against the design (the drift and the
+    epoch length chosen together) within 4 MC sigma, and against the reference (REF_LAGS) within 3 sigma
+    (no model allowance). The design's theory against the numpy theory (THEORY_LAGS). Measured (48
+    frames): 0.750 / 0.428 / 0.205 / 0.086 +- 0.005-0.010, design 0.755 / 0.443 / 0.227 / 0.112 (epochs
+    of 6 frames), reference 0.742 / 0.412 / 0.206 / 0.106; with epochs of the grid's room (9 frames,
+    the drift alone matched to lag 1) the field gave 0.763 / 0.465 / 0.266 / 0.171 (z ~ 2)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
                          geometry="spherical", wind=(0.25, 0.0), frame_rate=30.0)
+    f = sim.blur_info["field"]
+    np.testing.assert_allclose(f["corr_lags_theory"], THEORY_LAGS, atol=1e-4)
+    assert abs(f["corr_lags"][0] - f["corr_frame"]) < 2e-3
+    # the design's departure from the theory: 0.009 at 3 frames (with the grid's room as the epoch, the
+    # realised field was 0.065 above the theory at 4 frames)
+    assert np.max(np.abs(np.array(f["corr_lags"]) - THEORY_LAGS)) < 0.01
     C = np.array([sim.blur_field(t) for t in range(24)], np.float64)
     S = _pixel_sharpness(sim, p, C).reshape(24, 4, 8 * 64).transpose(1, 0, 2)  # (blocks, F, px)
-    c, ce = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1, 2, 3]), S)
-    design = sim.blur_info["field"]["corr_frame"]
-    print("1 / 2 / 3 frames later", c, ce, "design", design)
-    assert abs(c[0] - design) < 4 * ce[0] + 0.02
+    c, ce = lp.jackknife(lambda s: lp.corr_vs_lag(s, [1, 2, 3, 4]), S)
+    print("1 / 2 / 3 / 4 frames later", c, ce, "design", f["corr_lags"], "epochs", f["epoch_frames"])
+    for x, xe, d in zip(c, ce, f["corr_lags"]):
+        assert abs(x - d) < 4 * xe + 0.02
     r, re = REF_FRAME
     assert abs(c[0] - r) < 3 * math.hypot(ce[0], re)
-    for (r, re), x, xe in zip(REF_LAGS[:3], c, ce):
+    for (r, re), x, xe in zip(REF_LAGS, c, ce):
         assert abs(x - r) < 3 * math.hypot(xe, re)
 
 
@@ -442,14 +449,14 @@ def test_no_part_of_the_field_recurs(ctx):
     """With wind the field is periodic on its grid G; a layer drifting by d px/frame came back onto itself
     after G / |d| frames (fig10 1024^2, 0.25 m/s: 840). Epochs of T frames, crossfaded, keyed by (seed,
     epoch): frames a multiple of G / |d| apart (here 433, a million frames on) are independent, a frame one epoch on is
-    correlated by the design, and T is the grid's room 2 T |d| <= G - W - 2R - 1 (no wrap in time)."""
+    correlated by the design, and T is within the grid's room, 2 T |d| <= G - W - 2R - 1 (no wrap in time)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 96), blur="random", seed=2, context=ctx, geometry="spherical", wind=(0.5, 0.0),
                          frame_rate=30.0, layers=1)
     f = sim.blur_info["field"]
     d = turb.layers(p, 1, (0.5, 0.0), 30.0, geometry="spherical")[0]["shift"][0] * f["drift_fraction"]
     G, T, R = f["grid"][1], f["epoch_frames"], f["radius"]
-    assert 8 <= T and 2 * T * abs(d) <= G - 96 - 2 * R - 1 < 2 * (T + 1) * abs(d)
+    assert 1 <= T and 2 * T * abs(d) <= G - 96 - 2 * R - 1
     # the shift after P frames (a multiple of the period G / |d|) is within 0.3 px of whole periods:
     # without epochs c(t + P) ~ c(t)
     P = min((int(round(k * G / abs(d))) for k in range(1, 9)), key=lambda q: abs(q * d - G * round(q * d / G)))

@@ -310,7 +310,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     }
     /* with wind, the drift (blur_field_drift.c): the fraction of the layers' shifts that gives c one frame
      * later the second-order theory's correlation, the crossfade's factor included */
-    turb__field_drift dr = {1 / kappa, 0, 0, 0, 0};
+    turb__field_drift dr = {.frac = 1 / kappa};
     if (f->wind && (st = turb__blur_field_drift(ctx, p, o, n, L, f->share, hk, R, height, width, kappa, &dr)) != TURB_OK) {
         free(full), free(hk);
         goto fail;
@@ -327,6 +327,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
      * Philox-keyed up to 2^56). The grid gets room for 8 frames, within a bound (blur_field_drift.c). */
     turb__blur_field_grid(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
     if (dr.redraw) f->T = 1;
+    if (dr.T > 0 && dr.T < f->T) f->T = dr.T; /* the epoch chosen with the drift (within the grid's room) */
     size_t cells = (size_t)f->gx * f->gy;
     f->tables = f->wind ? n : 1;
     float *Ht = malloc(sizeof(float) * cells * n);
@@ -397,6 +398,8 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.corr_frame_theory = dr.derived ? dr.theory : NAN;
     info->field.drift_fraction = f->wind ? dr.frac : 0;
     info->field.epoch_frames = f->wind ? f->T : 0;
+    for (int k = 0; k < TURB__FIELD_LAGS; ++k)
+        info->field.corr_lags_theory[k] = dr.theory_lags[k], info->field.corr_lags[k] = f->wind ? dr.design_lags[k] : NAN;
     snprintf(rep, nrep,
              "breathing field: K = Kbar + c psi (psi's OTF T ln(T/diffraction)), c Gaussian, sd %.3g (pixel sharpness "
              "CV %.3g / gain %.3g), %d layers (kernel radius %d px, %.1e of its energy left out; %dx%d field grid), "
@@ -413,7 +416,12 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
                  : dr.clamped ? "the most it drifts, where the second-order theory decorrelates faster"
                            : "so that c one frame later is the second-order theory's",
                  f->T);
-    else
+    len = strlen(rep);
+    if (f->wind && dr.T > 0)
+        snprintf(rep + len, nrep - len, "; 2 / 3 / 4 frames later %.2f / %.2f / %.2f against the theory's %.2f / %.2f / "
+                 "%.2f (the epoch length chosen with the drift to match them)", dr.design_lags[1], dr.design_lags[2],
+                 dr.design_lags[3], dr.theory_lags[1], dr.theory_lags[2], dr.theory_lags[3]);
+    else if (!f->wind)
         snprintf(rep + len, nrep - len, ", redrawn every frame (no wind)");
     *out = f;
     return TURB_OK;

@@ -33,6 +33,8 @@ void turb__blur_field_destroy(turb__blur_field *f);
 #define TURB__FIELD_MAX_LAYERS 16
 /* The DTFT grid of the kernels' design (> 2 x their 32 px lag table: no aliasing), also the drift's. */
 #define TURB__FIELD_DESIGN 128
+/* The time lags [frames] c's design matches to the second-order theory (1: exactly, by the drift). */
+#define TURB__FIELD_LAGS 4
 /* The field grid (gy x gx) and the epoch length T [frames] for drifts (px/frame) of n layers: G >= H + 2R
  * leaves the image no wrap-around covariance, and 2 T |drift| <= G - H - 2R - 1 keeps what left the window
  * from coming back while an epoch lives; the room for the drift is bounded (faster drifts: shorter T). */
@@ -44,7 +46,12 @@ typedef struct {
     int derived;   /* frac was set from the theory (else 1/kappa: the theory does not apply) */
     int clamped;   /* the theory decorrelates faster than frac = 1 gives */
     int redraw;    /* the theory's correlation is below 0.01: c is redrawn every frame (epochs of 1, frac 0) */
+    int T;         /* the epoch length [frames] chosen with frac (<= the grid's room); 0: the grid's room */
+    double theory_lags[TURB__FIELD_LAGS]; /* the theory 1 .. TURB__FIELD_LAGS frames later (NaN: not derived) */
+    double design_lags[TURB__FIELD_LAGS]; /* c's design there, drift and crossfade (NaN where T = 0) */
 } turb__field_drift;
+/* The crossfade's part of c's correlation tau frames apart for epochs of T frames, averaged over the phase. */
+double turb__blur_field_crossfade(int T, int tau);
 /* With wind: the drift for n layers L with shares share and cut kernels hk ((2R + 1)^2 each, renormalised) at
  * height x width; kappa the fallback 1/kappa. */
 turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, const turb_opts *o, int n,

@@ -1,7 +1,9 @@
 /* The breathing field in time (docs/blur.md "The breathing field", "Time"): the field grid's room for the
- * drift, the epoch length, and the drift itself, the fraction of the flow layers' shifts at which c one
- * frame later equals the second-order theory's correlation of a pixel's sharpness one frame later
- * (physics/sharpness_theory.c). */
+ * drift, and the two parameters of c in time, the drift (the fraction of the flow layers' shifts its
+ * layers move at) and the epoch length T (how fast the crossfade renews it), set so that c one frame
+ * later equals the second-order theory's correlation of a pixel's sharpness one frame later
+ * (physics/sharpness_theory.c) and c 2 .. FIELD_LAGS frames later is as close to the theory's as the
+ * epoch lengths the grid allows make it. */
 #include "imaging/blur_field.h"
 
 #include <math.h>
@@ -18,6 +20,10 @@
 #define FIELD_MIN_EPOCH 8
 #define FIELD_ROOM_MIN 256
 #define FIELD_REDRAW_CORR 0.01
+/* The lags [frames] the design matches, and the epoch lengths tried below the grid's room (beyond 16
+ * frames the crossfade changes the lags by < 0.08 of their decorrelation; the room itself is tried too). */
+#define FIELD_LAGS TURB__FIELD_LAGS
+#define FIELD_EPOCH_TRY 16
 #define DESIGN TURB__FIELD_DESIGN
 
 void turb__blur_field_grid(int height, int width, int R, int n, int wind, const double (*drift)[2], int *gy, int *gx,
@@ -40,17 +46,45 @@ void turb__blur_field_grid(int height, int width, int R, int n, int wind, const 
 static double frame_corr_at(const double *P, int n, const double *share, const turb_layer *L, double a)
 {
     int N = DESIGN;
-    double c = 0;
+    double c = 0, cx[DESIGN], sx[DESIGN], cy[DESIGN], sy[DESIGN];
     for (int j = 0; j < n; ++j) {
-        double v = 0, sx = a * L[j].shift_x / N, sy = a * L[j].shift_y / N;
-        for (int ky = 0; ky < N; ++ky)
-            for (int kx = 0; kx < N; ++kx) {
-                int kxs = kx <= N / 2 ? kx : kx - N, kys = ky <= N / 2 ? ky : ky - N;
-                v += P[(size_t)j * N * N + ky * N + kx] * cos(2 * TURB_PI * (kxs * sx + kys * sy));
-            }
+        /* cos(A + B) = cos A cos B - sin A sin B per axis: 4N phases instead of N^2 */
+        for (int k = 0; k < N; ++k) {
+            int ks = k <= N / 2 ? k : k - N;
+            double ax = 2 * TURB_PI * ks * (a * L[j].shift_x / N), ay = 2 * TURB_PI * ks * (a * L[j].shift_y / N);
+            cx[k] = cos(ax), sx[k] = sin(ax), cy[k] = cos(ay), sy[k] = sin(ay);
+        }
+        double v = 0;
+        for (int ky = 0; ky < N; ++ky) {
+            const double *Pr = P + (size_t)j * N * N + (size_t)ky * N;
+            double rc = 0, rs = 0;
+            for (int kx = 0; kx < N; ++kx) rc += Pr[kx] * cx[kx], rs += Pr[kx] * sx[kx];
+            v += cy[ky] * rc - sy[ky] * rs;
+        }
         c += share[j] * v;
     }
     return c;
+}
+
+/* The crossfade's part of c's correlation tau frames apart, averaged over the T phases of a frame in its
+ * epoch: (1/T) sum_i sum_e w_e(i) w_e(i + tau), w_e(t) = cos(pi (t - e T) / 2T) for |t - e T| < T
+ * (blur_field.c's epochs; w_e^2 + w_{e+1}^2 = 1). cos(pi / 2T) at tau = 1, at every phase. */
+double turb__blur_field_crossfade(int T, int tau)
+{
+    double s = 0, h = TURB_PI / (2.0 * T);
+    if (tau <= T) {
+        /* within an epoch pair w_e w_e + w_{e+1} w_{e+1} = cos(h tau) (T - tau phases); a frame that moves on
+         * to the next pair shares epoch e + 1 only, with weights sin(h i) and sin(h (i + tau)) */
+        s = (T - tau) * cos(h * tau);
+        for (int i = T - tau; i < T; ++i) s += sin(h * i) * sin(h * (i + tau));
+        return s / T;
+    }
+    for (int i = 0; i < T; ++i) /* tau > T: the epochs serving both frames, directly */
+        for (int e = 0; e <= (i + tau) / T + 1; ++e) {
+            double a = fabs((double)i - (double)e * T), b = fabs((double)(i + tau) - (double)e * T);
+            if (a < T && b < T) s += cos(h * a) * cos(h * b);
+        }
+    return s / T;
 }
 
 /* The smallest a in (0, 1] with frame_corr_at(a) = target: a scan for the first crossing, then
@@ -83,9 +117,13 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
 {
     int side = 2 * R + 1;
     double frac = 1 / kappa, theory = 0, drift[TURB__FIELD_MAX_LAYERS][2];
-    int derived = 0, clamped = 0, redraw = 0;
-    double c_th = 0;
-    turb_status ts = turb__sharpness_theory_corr(p, 0, 0, o->wind, o->n_wind, 1.0 / o->frame_rate, &c_th);
+    int derived = 0, clamped = 0, redraw = 0, room = 1, epoch = 0;
+    double c_th = 0, th[FIELD_LAGS], design[FIELD_LAGS];
+    for (int k = 0; k < FIELD_LAGS; ++k) th[k] = design[k] = NAN;
+    turb_status ts = turb__sharpness_theory_corr_lags(p, 0, 0, o->wind, o->n_wind, 1.0 / o->frame_rate, FIELD_LAGS, th);
+    if (ts == TURB_OK) c_th = th[0];
+    else
+        for (int k = 0; k < FIELD_LAGS; ++k) th[k] = NAN;
     double *P = ts == TURB_OK ? calloc((size_t)DESIGN * DESIGN * n, sizeof(double)) : NULL;
     double *z = P ? malloc(sizeof(double) * 2 * DESIGN * DESIGN) : NULL;
     if (ts == TURB_OK && !z) ts = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (blur field drift)");
@@ -106,16 +144,37 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
         redraw = c_th < FIELD_REDRAW_CORR; /* decorrelated within a frame: epochs of one frame, no drift */
         if (redraw) moves = 0;
         frac = moves ? drift_fraction(P, n, share, L, c_th, &clamped) : 0; /* nothing moves: no drift */
-        /* the epoch length T depends on the drift through the grid: iterate to its fixed point */
+        /* the grid's room, hence its longest epoch T, depends on the drift: iterate to its fixed point */
         for (int it = 0; it < 4 && moves; ++it) {
             for (int j = 0; j < n; ++j) drift[j][0] = frac * L[j].shift_x, drift[j][1] = frac * L[j].shift_y;
-            int gy, gx, T;
-            turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &T);
-            double next = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &clamped);
+            int gy, gx;
+            turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room);
+            double next = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * room))), &clamped);
             if (next == frac) break;
             frac = next;
         }
         theory = c_th, derived = 1;
+        /* The epoch: c tau frames later has the correlation rho(frac tau) X(tau, T), rho the drift's (exact
+         * on the design grid) and X the crossfade's; for each T the drift matches lag 1 to the theory, and
+         * the T with the smallest largest departure over lags 1 .. FIELD_LAGS is kept (ties: the longer, fewer
+         * draws). A shorter epoch needs less drift (frac_T <= the room's), so the grid's room suffices. */
+        double best = INFINITY;
+        for (int T = 1; T <= room && moves; T = T < FIELD_EPOCH_TRY || T == room ? T + 1 : room) {
+            int cl = 0;
+            double a = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &cl), d = 0, v[FIELD_LAGS];
+            int gy, gx, room_a;
+            for (int j = 0; j < n; ++j) drift[j][0] = a * L[j].shift_x, drift[j][1] = a * L[j].shift_y;
+            turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room_a);
+            if (T > room_a) continue; /* the grid of this drift has no room for epochs this long */
+            for (int k = 0; k < FIELD_LAGS; ++k) {
+                v[k] = frame_corr_at(P, n, share, L, a * (k + 1)) * turb__blur_field_crossfade(T, k + 1);
+                d = fmax(d, fabs(v[k] - th[k]));
+            }
+            if (d <= best) {
+                best = d, epoch = T, frac = a, clamped = cl;
+                memcpy(design, v, sizeof v);
+            }
+        }
     } else if (ts == TURB_ERR_UNSUPPORTED) {
         turb__clear_error(); /* the theory does not apply here: the overlap model's 1/kappa */
         ts = TURB_OK;
@@ -123,5 +182,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
     free(P), free(z);
     if (ts != TURB_OK) return ts;
     out->frac = frac, out->theory = theory, out->derived = derived, out->clamped = clamped, out->redraw = redraw;
+    out->T = epoch;
+    memcpy(out->theory_lags, th, sizeof th), memcpy(out->design_lags, design, sizeof design);
     return TURB_OK;
 }
