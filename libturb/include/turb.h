@@ -902,9 +902,10 @@ typedef struct turb_blur_info {
                                      theory does not apply (the drift is then 1/kappa of the layers' shifts) */
         double drift_fraction;   /* with wind: c's layers drift at this fraction of the flow layers' shifts; 0 without */
         double corr_lags_theory[4]; /* with wind: the second-order theory 1, 2, 3, 4 frames later (NaN where it
-                                       does not apply, or nothing moves) */
+                                       does not apply) */
         double corr_lags[4];     /* with wind: c's design there (drift and crossfade; [0] = corr_frame); NaN where
-                                    the theory does not set it */
+                                    the theory does not set the epoch (nothing moves, c redrawn every frame, or
+                                    the theory does not apply) */
     } field;
 } turb_blur_info;
 TURB_API turb_status turb_plan_blur_info_get(const turb_plan *plan, turb_blur_info *info);

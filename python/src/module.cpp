@@ -782,7 +782,7 @@ class Plan {
             if (!std::isnan(blur_.field.corr_frame_theory)) f["corr_frame_theory"] = blur_.field.corr_frame_theory;
             f["drift_fraction"] = blur_.field.drift_fraction;
             f["epoch_frames"] = blur_.field.epoch_frames;
-            if (!std::isnan(blur_.field.corr_lags_theory[0])) {
+            if (!std::isnan(blur_.field.corr_lags[0])) {
                 f["corr_lags_theory"] = py::make_tuple(blur_.field.corr_lags_theory[0], blur_.field.corr_lags_theory[1],
                                                        blur_.field.corr_lags_theory[2], blur_.field.corr_lags_theory[3]);
                 f["corr_lags"] = py::make_tuple(blur_.field.corr_lags[0], blur_.field.corr_lags[1],

@@ -20,8 +20,8 @@
 #define FIELD_MIN_EPOCH 8
 #define FIELD_ROOM_MIN 256
 #define FIELD_REDRAW_CORR 0.01
-/* The lags [frames] the design matches, and the epoch lengths tried below the grid's room (beyond 16
- * frames the crossfade changes the lags by < 0.08 of their decorrelation; the room itself is tried too). */
+/* The lags [frames] the design matches, and the epoch lengths tried: 1 .. FIELD_EPOCH_TRY and the grid's
+ * room (beyond 16 frames the crossfade keeps more than 0.93 of c's correlation 4 frames later). */
 #define FIELD_LAGS TURB__FIELD_LAGS
 #define FIELD_EPOCH_TRY 16
 #define DESIGN TURB__FIELD_DESIGN
@@ -157,7 +157,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
         /* The epoch: c tau frames later has the correlation rho(frac tau) X(tau, T), rho the drift's (exact
          * on the design grid) and X the crossfade's; for each T the drift matches lag 1 to the theory, and
          * the T with the smallest largest departure over lags 1 .. FIELD_LAGS is kept (ties: the longer, fewer
-         * draws). A shorter epoch needs less drift (frac_T <= the room's), so the grid's room suffices. */
+         * draws); a T beyond the room of the grid its own drift needs is skipped. */
         double best = INFINITY;
         for (int T = 1; T <= room && moves; T = T < FIELD_EPOCH_TRY || T == room ? T + 1 : room) {
             int cl = 0;
