@@ -88,12 +88,13 @@ double turb__blur_field_crossfade(int T, int tau)
 }
 
 /* The smallest a in (0, 1] with frame_corr_at(a) = target: a scan for the first crossing, then
- * bisection. 1 where no a <= 1 decorrelates that far (*clamped set). */
+ * bisection; 0 for a target of 1 or more. 1 where no a <= 1 decorrelates that far (*clamped set). */
 static double drift_fraction(const double *P, int n, const double *share, const turb_layer *L, double target,
                              int *clamped)
 {
     double lo = 0, hi = -1;
     *clamped = 0;
+    if (!(target < 1)) return 0; /* nothing to decorrelate (the crossfade alone reaches the target) */
     for (int i = 1; i <= 64 && hi < 0; ++i) {
         double a = i / 64.0;
         if (frame_corr_at(P, n, share, L, a) <= target) hi = a;
@@ -144,33 +145,31 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
         redraw = c_th < FIELD_REDRAW_CORR; /* decorrelated within a frame: epochs of one frame, no drift */
         if (redraw) moves = 0;
         frac = moves ? drift_fraction(P, n, share, L, c_th, &clamped) : 0; /* nothing moves: no drift */
-        /* the grid's room, hence its longest epoch T, depends on the drift: iterate to its fixed point */
-        for (int it = 0; it < 4 && moves; ++it) {
-            for (int j = 0; j < n; ++j) drift[j][0] = frac * L[j].shift_x, drift[j][1] = frac * L[j].shift_y;
+        /* the grid's room for the drift without crossfade, the most any epoch length below needs: a crossfade
+         * decorrelates too, so the drift that matches lag 1 with it is smaller (the first crossing of a higher
+         * target comes first), and so is its grid's room requirement */
+        if (moves) {
             int gy, gx;
+            for (int j = 0; j < n; ++j) drift[j][0] = frac * L[j].shift_x, drift[j][1] = frac * L[j].shift_y;
             turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room);
-            double next = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * room))), &clamped);
-            if (next == frac) break;
-            frac = next;
         }
         theory = c_th, derived = 1;
-        /* The epoch: c tau frames later has the correlation rho(frac tau) X(tau, T), rho the drift's (exact
-         * on the design grid) and X the crossfade's; for each T the drift matches lag 1 to the theory, and
-         * the T with the smallest largest departure over lags 1 .. FIELD_LAGS is kept (ties: the longer, fewer
-         * draws); a T beyond the room of the grid its own drift needs is skipped. */
+        /* The epoch: c tau frames later has the correlation rho(a tau) X(tau, T), rho the drift's (exact on
+         * the design grid) and X the crossfade's. For T = the room and every shorter T up to FIELD_EPOCH_TRY the
+         * drift a is solved at lag 1, crossfade included, and the T whose largest departure from the theory over
+         * lags 1 .. FIELD_LAGS is smallest is kept (ties: the longer, fewer draws). */
         double best = INFINITY;
-        for (int T = 1; T <= room && moves; T = T < FIELD_EPOCH_TRY || T == room ? T + 1 : room) {
-            int cl = 0;
+        for (int T = room; T >= 1 && moves; T = T == room ? (int)fmin(room - 1, FIELD_EPOCH_TRY) : T - 1) {
+            int cl = 0, gy, gx, room_a;
             double a = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &cl), d = 0, v[FIELD_LAGS];
-            int gy, gx, room_a;
             for (int j = 0; j < n; ++j) drift[j][0] = a * L[j].shift_x, drift[j][1] = a * L[j].shift_y;
             turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room_a);
-            if (T > room_a) continue; /* the grid of this drift has no room for epochs this long */
+            if (T > room_a) continue; /* not expected (above); the grid must hold the epoch */
             for (int k = 0; k < FIELD_LAGS; ++k) {
                 v[k] = frame_corr_at(P, n, share, L, a * (k + 1)) * turb__blur_field_crossfade(T, k + 1);
                 d = fmax(d, fabs(v[k] - th[k]));
             }
-            if (d <= best) {
+            if (d < best) {
                 best = d, epoch = T, frac = a, clamped = cl;
                 memcpy(design, v, sizeof v);
             }
