@@ -5,7 +5,7 @@ the second-order theory the design matches, and the layered Monte Carlo (180 rea
 bench/blur_field_reference.py). A pixel's sharpness is affine in c (s = s(Kbar) + c s'(psi)), so its
 correlation is c's. Errors: jackknife over 4 blocks of 8 rows. Nothing is asserted.
 
-    python bench/blur_field_time.py [--frames 48] [--wind 0.25]
+    python bench/blur_field_time.py [--frames 96] [--wind 0.25]
 
 Run it against another install (PYTHONPATH=/path/to/install) to compare designs on the same frames' seed."""
 
@@ -28,7 +28,7 @@ REF_LAGS = ((0.742, 0.011), (0.412, 0.023), (0.206, 0.026), (0.106, 0.026))
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=48)
+    ap.add_argument("--frames", type=int, default=96)
     ap.add_argument("--wind", type=float, default=0.25)
     a = ap.parse_args()
     ctx = turb.Context()

@@ -4,7 +4,8 @@
  *
  * g_j = h_j * n_j: n_j white unit-variance noise keyed by (seed, layer j, epoch, lattice position X) in
  * Philox4x32-10 (Salmon et al., SC'11; turb_philox4x32_10 of noise.cl, built before this file). Two
- * layers share one complex grid (real, imaginary part), one forward FFT per pair. In frequency the two are taken apart by Hermitian
+ * layers share one complex grid (real, imaginary part), one forward FFT per pair (with wind the pair's
+ * spectrum is drawn in frequency instead: blur_field_noise_spectrum). In frequency the two are taken apart by Hermitian
  * symmetry, filtered by their kernels' real, even transforms H_j, moved by the frame's Fourier shift
  * (host tables bx, by: e^{-2 pi i k' drift t / G} per axis, k' the signed frequency) and summed into
  * one spectrum, whose backward FFT is c (real part). With wind the noise spectra of epochs e and e + 1
@@ -40,6 +41,28 @@ __kernel void blur_field_noise(int gx, int gy, int layers, uint k0, uint k1, uin
         else v.x = g;
     }
     grid[((size_t)q * gy + y) * gx + x] = v;
+}
+
+/* With wind: an epoch's noise spectra drawn in frequency. The forward FFT of the pair's two real unit
+ * white noises n_{2q} + i n_{2q+1} on N = gx gy cells is complex white noise, its real and imaginary parts
+ * independent of variance N at every k (a unitary map of independent circular values, times sqrt(N)), and
+ * layer_spectrum takes the two layers apart by Hermitian symmetry as it does for the FFT's output. So
+ * grid[q][k] = scale (a + i b), scale = sqrt(N), a and b unit-variance Irwin-Hall sums of 2 of the cell's
+ * block's 24-bit uniforms, keyed by (cell, epoch, pair), has the FFT's covariance without the FFT; c, a
+ * sum over all k, is Gaussian by the central limit as before. */
+static float pair_noise(uint a, uint b)
+{
+    float s = (float)(a >> 8) + (float)(b >> 8);
+    return (s * 0x1p-24f + 2 * 0x1p-25f - 1.0f) * 2.449489742783178f; /* (u0 + u1 - 1) sqrt(6) */
+}
+
+__kernel void blur_field_noise_spectrum(int gx, int gy, uint k0, uint k1, uint c2, uint c3, float scale,
+                                        __global float2 *grid)
+{
+    int x = get_global_id(0), y = get_global_id(1), q = get_global_id(2);
+    if (x >= gx || y >= gy) return;
+    uint4 c = turb_philox4x32_10((uint4)((uint)x, (uint)y, c2, c3 ^ (0x80u | (uint)q)), (uint2)(k0, k1));
+    grid[((size_t)q * gy + y) * gx + x] = scale * (float2)(pair_noise(c.x, c.y), pair_noise(c.z, c.w));
 }
 
 /* X_j(k): layer j's own spectrum at cell i (its mirror -k at im) taken apart from its pair's in g:

@@ -171,13 +171,16 @@ def test_design_is_the_planners_layer_model(ctx):
     assert exp[0] > 0.5 > exp[1]
 
 
-def test_field_realised_statistics_against_design(ctx):
+@pytest.mark.parametrize("wind", [None, (0.25, 0.0)])
+def test_field_realised_statistics_against_design(ctx, wind):
     """Without wind c is redrawn per frame: over 40 independent frames its mean is 0, its variance
     sigma^2 and its correlation at 1 / 2 / 4 px (x and y) the design's, each within 4 MC sigma
-    (jackknife over frames)."""
-    sim = _sim(ctx, shape=(64, 64))
+    (jackknife over frames). With wind the same over 40 frames 1000 apart (other epochs), whose noise
+    spectra are drawn in frequency (blur_field_noise_spectrum) instead of transformed from white noise."""
+    sim = _sim(ctx, shape=(64, 64), **({} if wind is None else dict(wind=wind, frame_rate=30.0)))
     f = sim.blur_info["field"]
-    C = np.array([sim.blur_field(t) for t in range(40)], np.float64)  # (F, H, W)
+    step = 1 if wind is None else 1000
+    C = np.array([sim.blur_field(t * step) for t in range(40)], np.float64)  # (F, H, W)
     z_mean = C.mean() / (C.std() / math.sqrt(len(C) * 64 * 64 / 16))  # ~16 px per independent cell (conservative)
     assert abs(z_mean) < 4
     v, ve = lp.jackknife(lambda s: np.array([np.mean(s ** 2)]), C.reshape(len(C), -1))
@@ -256,10 +259,11 @@ def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     """0.25 m/s crosswind, 30 frames/s: the correlation of a pixel's sharpness 1 to 4 frames later over
     24 frames of 32 x 64 px (jackknife over 4 blocks of 8 rows), against the design (the drift and the
     epoch length chosen together) within 4 MC sigma, and against the reference (REF_LAGS) within 3 sigma
-    (no model allowance). The design's theory against the numpy theory (THEORY_LAGS). Measured (48
-    frames): 0.750 / 0.428 / 0.205 / 0.086 +- 0.005-0.010, design 0.755 / 0.443 / 0.227 / 0.112 (epochs
-    of 6 frames), reference 0.742 / 0.412 / 0.206 / 0.106; with epochs of the grid's room (9 frames,
-    the drift alone matched to lag 1) the field gave 0.763 / 0.465 / 0.266 / 0.171 (z ~ 2)."""
+    (no model allowance). The design's theory against the numpy theory (THEORY_LAGS). Measured (96
+    frames, bench/blur_field_time.py): 0.749 / 0.431 / 0.212 / 0.098 +- 0.005-0.015, design 0.755 /
+    0.443 / 0.227 / 0.112 (epochs of 6 frames), reference 0.742 / 0.412 / 0.206 / 0.106; with epochs of
+    the grid's room (9 frames, the drift alone matched to lag 1) the field gave 0.759 / 0.457 / 0.247 /
+    0.137 (z 1.1-1.8)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (32, 64), blur="random", blur_model="field", seed=4, context=ctx,
                          geometry="spherical", wind=(0.25, 0.0), frame_rate=30.0)
@@ -267,7 +271,7 @@ def test_pixel_sharpness_one_frame_later_fig10_wind(ctx):
     np.testing.assert_allclose(f["corr_lags_theory"], THEORY_LAGS, atol=1e-4)
     assert abs(f["corr_lags"][0] - f["corr_frame"]) < 2e-3
     # the design's departure from the theory: 0.009 at 3 frames (with the grid's room as the epoch, the
-    # realised field was 0.065 above the theory at 4 frames)
+    # realised field was 0.03-0.065 above the theory at 4 frames in 96 and 48 frames)
     assert np.max(np.abs(np.array(f["corr_lags"]) - THEORY_LAGS)) < 0.01
     C = np.array([sim.blur_field(t) for t in range(24)], np.float64)
     S = _pixel_sharpness(sim, p, C).reshape(24, 4, 8 * 64).transpose(1, 0, 2)  # (blocks, F, px)

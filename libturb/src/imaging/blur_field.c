@@ -385,10 +385,12 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     if (st == TURB_OK && !(f->bx_h = malloc(sizeof(float) * 2 * f->gx * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
     if (st == TURB_OK && !(f->by_h = malloc(sizeof(float) * 2 * f->gy * n))) st = turb__fail(TURB_ERR_NO_MEMORY, "out of host memory");
     f->nsub_max = 1;
-    if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_noise", NULL, &f->k_noise);
+    if (st == TURB_OK)
+        st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", f->wind ? "blur_field_noise_spectrum" : "blur_field_noise",
+                                 NULL, &f->k_noise);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_spectrum", NULL, &f->k_spec);
     if (st == TURB_OK) st = turb__kernel_create(ctx, "noise.cl+blur_field.cl", "blur_field_apply", NULL, &f->k_apply);
-    if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, f->pairs, &f->fwd);
+    if (st == TURB_OK && !f->wind) st = turb__fft_many_create(ctx, f->gy, f->gx, f->pairs, &f->fwd);
     if (st == TURB_OK) st = turb__fft_many_create(ctx, f->gy, f->gx, 1, &f->bwd);
     if (st != TURB_OK) goto fail;
     info->field.layers = n, info->field.radius = R, info->field.grid_height = f->gy, info->field.grid_width = f->gx;
@@ -438,8 +440,9 @@ static double shift_mod(double s, int64_t t, int g)
     return a < 0 ? a + g : a;
 }
 
-/* Epoch e's noise spectra (wind; without wind the frame's, e = index) into buffer g: the noise kernel, then
- * one batched forward FFT. */
+/* Epoch e's noise spectra into buffer g. With wind drawn in frequency (blur_field_noise_spectrum: the law of
+ * the FFT of white noise, without the FFT); without wind the frame's (e = index): the noise kernel, then one
+ * batched forward FFT (the frames of earlier builds, bit for bit). */
 static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t epoch, cl_mem g)
 {
     uint64_t key = splitmix64(seed ^ ((uint64_t)FIELD_TAG << 32));
@@ -447,6 +450,11 @@ static turb_status noise_enqueue(turb__blur_field *f, uint64_t seed, uint64_t ep
             c3 = ((cl_uint)(epoch >> 32) << 8) ^ (FIELD_TAG & 0xffffff00u);
     cl_int gx = f->gx, gy = f->gy, nn = f->wind ? f->layers : 1;
     size_t g3[3] = {(size_t)f->gx, (size_t)f->gy, (size_t)f->pairs};
+    if (f->wind) {
+        cl_float scale = (cl_float)sqrt((double)f->gx * f->gy);
+        return TURB_LAUNCH(f->ctx->queue, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(k0), TURB_ARG(k1),
+                           TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(scale), TURB_ARG(g));
+    }
     turb_status st = TURB_LAUNCH(f->ctx->queue, f->k_noise, 3, g3, TURB_ARG(gx), TURB_ARG(gy), TURB_ARG(nn),
                                  TURB_ARG(k0), TURB_ARG(k1), TURB_ARG(c2), TURB_ARG(c3), TURB_ARG(f->m), TURB_ARG(g));
     return st ? st : turb__fft_many_enqueue(f->fwd, g, TURB_FFT_FORWARD);
