@@ -105,9 +105,9 @@ def test_exposure_averages_the_field_as_the_theory_does(ctx, exposure):
     """The variance of the exposure's mean of c over sigma^2, over 40 independent frames of 64^2
     (50 frames apart: other epochs), against the second-order theory's (1/K^2) sum_kl C(u_k - u_l) at
     the sub-frames' lags u_k = (k + 1/2) E / K (the theory that sets the drift; within 1.2 sigma of the
-    layered Monte Carlo at 1-4 frames): fig10, 0.25 m/s, 30 frames/s. Measured: 10 ms (K = 2) 0.990 +-
-    0.012 against 0.989; 100 ms (K = 15, 3 frames) 0.749 +- 0.011 against 0.746 (with the grid's room as
-    the epoch: 0.995, 0.757). Allowed: 3 sigma + 0.02, the field's departure from the theory at
+    layered Monte Carlo at 1-4 frames): fig10, 0.25 m/s, 30 frames/s. Measured: 10 ms (K = 2) 0.987 +-
+    0.010 against 0.989; 100 ms (K = 15, 3 frames) 0.747 +- 0.009 against 0.746 (with the grid's room as
+    the epoch and the draws by FFT: 0.995, 0.757). Allowed: 3 sigma + 0.02, the field's departure from the theory at
     fractional lags (the design's is below 0.01 at 1-4 frames; between them not designed)."""
     p = turb.preset("fig10")
     sim = turb.Simulator(p, (64, 64), blur="random", blur_model="field", seed=4, context=ctx, geometry="spherical",
