@@ -66,6 +66,16 @@ static double frame_corr_at(const double *P, int n, const double *share, const t
     return c;
 }
 
+/* The grid's room [frames] for c's layers drifting at a times the layers' shifts. */
+static int room_of(int height, int width, int R, int n, const turb_layer *L, double a)
+{
+    double drift[TURB__FIELD_MAX_LAYERS][2];
+    int gy, gx, T;
+    for (int j = 0; j < n; ++j) drift[j][0] = a * L[j].shift_x, drift[j][1] = a * L[j].shift_y;
+    turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &T);
+    return T;
+}
+
 /* The crossfade's part of c's correlation tau frames apart, averaged over the T phases of a frame in its
  * epoch: (1/T) sum_i sum_e w_e(i) w_e(i + tau), w_e(t) = cos(pi (t - e T) / 2T) for |t - e T| < T
  * (blur_field.c's epochs; w_e^2 + w_{e+1}^2 = 1). cos(pi / 2T) at tau = 1, at every phase. */
@@ -117,7 +127,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
                                    int width, double kappa, turb__field_drift *out)
 {
     int side = 2 * R + 1;
-    double frac = 1 / kappa, theory = 0, drift[TURB__FIELD_MAX_LAYERS][2];
+    double frac = 1 / kappa, theory = 0;
     int derived = 0, clamped = 0, redraw = 0, room = 1, epoch = 0;
     double c_th = 0, th[FIELD_LAGS], design[FIELD_LAGS];
     for (int k = 0; k < FIELD_LAGS; ++k) th[k] = design[k] = NAN;
@@ -148,11 +158,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
         /* the grid's room for the drift without crossfade, the most any epoch length below needs: a crossfade
          * decorrelates too, so the drift that matches lag 1 with it is smaller (the first crossing of a higher
          * target comes first), and so is its grid's room requirement */
-        if (moves) {
-            int gy, gx;
-            for (int j = 0; j < n; ++j) drift[j][0] = frac * L[j].shift_x, drift[j][1] = frac * L[j].shift_y;
-            turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room);
-        }
+        if (moves) room = room_of(height, width, R, n, L, frac);
         theory = c_th, derived = 1;
         /* The epoch: c tau frames later has the correlation rho(a tau) X(tau, T), rho the drift's (exact on
          * the design grid) and X the crossfade's. For T = the room and every shorter T up to FIELD_EPOCH_TRY the
@@ -160,11 +166,9 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
          * lags 1 .. FIELD_LAGS is smallest is kept (ties: the longer, fewer draws). */
         double best = INFINITY;
         for (int T = room; T >= 1 && moves; T = T == room ? (int)fmin(room - 1, FIELD_EPOCH_TRY) : T - 1) {
-            int cl = 0, gy, gx, room_a;
+            int cl = 0;
             double a = drift_fraction(P, n, share, L, fmin(1, c_th / cos(TURB_PI / (2.0 * T))), &cl), d = 0, v[FIELD_LAGS];
-            for (int j = 0; j < n; ++j) drift[j][0] = a * L[j].shift_x, drift[j][1] = a * L[j].shift_y;
-            turb__blur_field_grid(height, width, R, n, 1, (const double (*)[2])drift, &gy, &gx, &room_a);
-            if (T > room_a) continue; /* not expected (above); the grid must hold the epoch */
+            if (T > room_of(height, width, R, n, L, a)) continue; /* not expected (above); the grid must hold the epoch */
             for (int k = 0; k < FIELD_LAGS; ++k) {
                 v[k] = frame_corr_at(P, n, share, L, a * (k + 1)) * turb__blur_field_crossfade(T, k + 1);
                 d = fmax(d, fabs(v[k] - th[k]));

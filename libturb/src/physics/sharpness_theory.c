@@ -228,9 +228,3 @@ turb_status turb__sharpness_theory_corr_lags(const turb_params *p, double dx_px,
     theory_free(&T);
     return st;
 }
-
-turb_status turb__sharpness_theory_corr(const turb_params *p, double dx_px, double dy_px, const double *wind,
-                                        int n_wind, double dt_s, double *corr)
-{
-    return turb__sharpness_theory_corr_lags(p, dx_px, dy_px, wind, n_wind, dt_s, 1, corr);
-}

@@ -15,13 +15,11 @@
 #define SHARPNESS_THEORY_MAX_D_OVER_R0 36.0
 
 /* Correlation of the sharpness of two pixel-wide sources (2 x 2 sub-directions each) that are
- * (dx_px, dy_px) apart in the image and dt_s apart in time, every point of the path moving with
- * the wind of the profile (n_wind samples (xi, vx, vy), turb_opts.wind; NULL: no motion).
- * p: derived params. Kolmogorov phase (the random blur has no outer scale). TURB_ERR_UNSUPPORTED
- * where Cn^2 = 0 or D/r0 > SHARPNESS_THEORY_MAX_D_OVER_R0. */
-turb_status turb__sharpness_theory_corr(const turb_params *p, double dx_px, double dy_px, const double *wind,
-                                        int n_wind, double dt_s, double *corr);
-/* The same at the time lags (k + 1) dt_s, k = 0 .. nlags - 1, into corr[k] (one pupil model for all). */
+ * (dx_px, dy_px) apart in the image and (k + 1) dt_s apart in time, k = 0 .. nlags - 1, into corr[k]
+ * (one pupil model for all lags), every point of the path moving with the wind of the profile
+ * (n_wind samples (xi, vx, vy), turb_opts.wind; NULL: no motion). p: derived params. Kolmogorov
+ * phase (the random blur has no outer scale). TURB_ERR_UNSUPPORTED where Cn^2 = 0 or
+ * D/r0 > SHARPNESS_THEORY_MAX_D_OVER_R0. */
 turb_status turb__sharpness_theory_corr_lags(const turb_params *p, double dx_px, double dy_px, const double *wind,
                                              int n_wind, double dt_s, int nlags, double *corr);
 
