@@ -324,7 +324,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
      * spatial covariance stay exact). Over its life of 2T frames a layer drifting by d px/frame moves
      * 2 T |d|; with 2 T |d| <= G - H - 2R - 1 no pixel of the image is ever reached again by what has
      * left the window (no wrap in time): so no part of c recurs, at any frame (epochs are independent,
-     * Philox-keyed up to 2^56). The grid gets room for 8 frames, within a bound (blur_field_drift.c). */
+     * Philox-keyed up to 2^56). The grid gets room for FIELD_MIN_EPOCH frames, within a bound (blur_field_drift.c). */
     turb__blur_field_grid(height, width, R, n, f->wind, (const double (*)[2])f->drift, &f->gy, &f->gx, &f->T);
     if (dr.redraw) f->T = 1;
     if (dr.T > 0 && dr.T < f->T) f->T = dr.T; /* the epoch chosen with the drift (within the grid's room) */
@@ -397,7 +397,7 @@ turb_status turb__blur_field_create(turb_context *ctx, const turb_params *p, con
     info->field.sigma = f->sigma, info->field.gain = gain, info->field.kernel_mass = worst;
     for (int i = 0; i < 3; ++i) info->field.corr[i] = corr[i];
     info->field.corr_frame = cframe;
-    info->field.corr_frame_theory = dr.derived ? dr.theory : NAN;
+    info->field.corr_frame_theory = dr.derived ? dr.theory_lags[0] : NAN;
     info->field.drift_fraction = f->wind ? dr.frac : 0;
     info->field.epoch_frames = f->wind ? f->T : 0;
     for (int k = 0; k < TURB__FIELD_LAGS; ++k)

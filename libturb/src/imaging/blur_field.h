@@ -42,12 +42,12 @@ void turb__blur_field_grid(int height, int width, int R, int n, int wind, const 
                            int *T);
 typedef struct {
     double frac;   /* c's layers drift at frac times the flow layers' shifts */
-    double theory; /* the second-order theory's sharpness correlation one frame later (derived) */
     int derived;   /* frac was set from the theory (else 1/kappa: the theory does not apply) */
     int clamped;   /* the theory decorrelates faster than frac = 1 gives */
     int redraw;    /* the theory's correlation is below 0.01: c is redrawn every frame (epochs of 1, frac 0) */
     int T;         /* the epoch length [frames] chosen with frac (<= the grid's room); 0: the grid's room */
-    double theory_lags[TURB__FIELD_LAGS]; /* the theory 1 .. TURB__FIELD_LAGS frames later (NaN: not derived) */
+    double theory_lags[TURB__FIELD_LAGS]; /* the second-order theory 1 .. TURB__FIELD_LAGS frames later (NaN: not
+                                             derived); [0] set the drift */
     double design_lags[TURB__FIELD_LAGS]; /* c's design there, drift and crossfade (NaN where T = 0) */
 } turb__field_drift;
 /* The crossfade's part of c's correlation tau frames apart for epochs of T frames, averaged over the phase. */

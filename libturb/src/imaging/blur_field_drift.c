@@ -127,7 +127,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
                                    int width, double kappa, turb__field_drift *out)
 {
     int side = 2 * R + 1;
-    double frac = 1 / kappa, theory = 0;
+    double frac = 1 / kappa;
     int derived = 0, clamped = 0, redraw = 0, room = 1, epoch = 0;
     double c_th = 0, th[FIELD_LAGS], design[FIELD_LAGS];
     for (int k = 0; k < FIELD_LAGS; ++k) th[k] = design[k] = NAN;
@@ -159,7 +159,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
          * decorrelates too, so the drift that matches lag 1 with it is smaller (the first crossing of a higher
          * target comes first), and so is its grid's room requirement */
         if (moves) room = room_of(height, width, R, n, L, frac);
-        theory = c_th, derived = 1;
+        derived = 1;
         /* The epoch: c tau frames later has the correlation rho(a tau) X(tau, T), rho the drift's (exact on
          * the design grid) and X the crossfade's. For T = the room and every shorter T up to FIELD_EPOCH_TRY the
          * drift a is solved at lag 1, crossfade included, and the T whose largest departure from the theory over
@@ -184,7 +184,7 @@ turb_status turb__blur_field_drift(turb_context *ctx, const turb_params *p, cons
     }
     free(P), free(z);
     if (ts != TURB_OK) return ts;
-    out->frac = frac, out->theory = theory, out->derived = derived, out->clamped = clamped, out->redraw = redraw;
+    out->frac = frac, out->derived = derived, out->clamped = clamped, out->redraw = redraw;
     out->T = epoch;
     memcpy(out->theory_lags, th, sizeof th), memcpy(out->design_lags, design, sizeof design);
     return TURB_OK;
