@@ -99,3 +99,15 @@ __kernel void blur_psf_out(int M, int P, int p0, __global const float2 *otf, __g
     int iu = (u - M / 2 + M) % M, iv = (v - M / 2 + M) % M;
     psf[((size_t)p * M + v) * M + u] = otf[((size_t)z * M + iv) * M + iu].x / (float)(M * M);
 }
+
+/* An exposed frame's PSFs, the mean over its n-element PSF sets at Kx times (blur_random_exposure.c):
+ * stage 0 starts sum = a psf, 1 adds a psf, 2 writes sum + a psf into psf (what the convolution reads). */
+__kernel void blur_psf_mean(int n, float a, int stage, __global float *psf, __global float *sum)
+{
+    int i = get_global_id(0);
+    if (i >= n) return;
+    float v = a * psf[i];
+    if (stage == 0) sum[i] = v;
+    else if (stage == 1) sum[i] += v;
+    else psf[i] = sum[i] + v;
+}

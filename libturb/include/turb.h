@@ -953,6 +953,9 @@ typedef struct turb_blur_random_info {
     int tiles_grid_y, tiles_grid_x; /* the patch tiles' FFT grid (0: no tiles planned) */
     turb_blur_convolution convolution;      /* the plan's choice for 3 channels: DIRECT, TILES or BASIS */
     turb_blur_convolution last_convolution; /* the last frame's: DIRECT, TILES or BASIS */
+    int exposure_times;         /* with opts.exposure: the PSF times whose mean is a frame's PSFs (0: the
+                                   frame's own time; docs/exposure.md) */
+    double exposure_phase_step; /* the point phase's rms change between those times [rad] */
 } turb_blur_random_info;
 /* TURB_ERR_INVALID_ARG unless the plan's blur is TURB_BLUR_RANDOM. */
 TURB_API turb_status turb_plan_blur_random_info_get(const turb_plan *plan, turb_blur_random_info *info);

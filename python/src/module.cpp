@@ -826,6 +826,8 @@ class Plan {
         d["convolution"] = conv(r.convolution); // the plan's choice (RGB)
         d["last_convolution"] = conv(r.last_convolution);
         d["tiles_grid"] = py::make_tuple(r.tiles_grid_y, r.tiles_grid_x);
+        d["exposure_times"] = r.exposure_times;
+        d["exposure_phase_step"] = r.exposure_phase_step;
         return d;
     }
     // the breathing field c [H, W] of frame (seed, index) (blur_field.c)

@@ -150,14 +150,6 @@ turb_status turb__rbp_create(turb__blur_random *r, turb__rb_phase_device **out, 
     return TURB_OK;
 }
 
-/* round(d t) as blur_random_keyed.c's shift. */
-static int64_t shift(double d, int64_t t)
-{
-    double D = d * (double)t;
-    if (!(fabs(D) < 0x1p62)) D = fmod(D, 0x1p62);
-    return (int64_t)llround(D);
-}
-
 static turb_status pairs(turb__blur_random *r, turb__rb_phase_device *d, uint64_t seed, int64_t index, cl_mem mask,
                          cl_mem phase)
 {
@@ -182,8 +174,8 @@ static turb_status pairs(turb__blur_random *r, turb__rb_phase_device *d, uint64_
     return TURB_OK;
 }
 
-static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_t seed, int64_t index, cl_mem mask,
-                         cl_mem phase)
+static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_t seed, int64_t index, double u,
+                         cl_mem mask, cl_mem phase)
 {
     cl_command_queue q = r->ctx->queue;
     cl_int G = d->G, B = r->B, R = (G - B) / 2, w = B + 2 * R, P = r->P;
@@ -195,15 +187,12 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
     for (int i = 0; i < r->n_screens; ++i) {
         cl_int ja = 2 * i, jb = 2 * i + 1;
         cl_int hb = jb < nlay;
-        int64_t e0 = 0;
-        double wt[2] = {1, 0};
-        if (r->T[i]) { /* blur_random_keyed.c: epochs and the crossfade */
-            e0 = index / r->T[i];
-            double u = (double)(index - e0 * r->T[i]) / (double)r->T[i];
-            wt[0] = cos(0.5 * TURB_PI * u), wt[1] = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
-        }
-        cl_long Y0a = -shift(r->d[ja][0], index) - R, X0a = -shift(r->d[ja][1], index) - R;
-        cl_long Y0b = hb ? -shift(r->d[jb][0], index) - R : 0, X0b = hb ? -shift(r->d[jb][1], index) - R : 0;
+        int64_t e0;
+        double wt[2];
+        turb__rb_epoch(r->T[i], index, u, &e0, wt); /* blur_random_keyed.c: epochs and the crossfade */
+        cl_long Y0a = -turb__rb_shift(r->d[ja][0], index, u) - R, X0a = -turb__rb_shift(r->d[ja][1], index, u) - R;
+        cl_long Y0b = hb ? -turb__rb_shift(r->d[jb][0], index, u) - R : 0,
+                X0b = hb ? -turb__rb_shift(r->d[jb][1], index, u) - R : 0;
         cl_uint c3a = (tag << 16) ^ ((cl_uint)ja << 10), c3b = (tag << 16) ^ ((cl_uint)jb << 10);
         for (int ep = 0; ep < 2; ++ep) {
             if (wt[ep] == 0) continue;
@@ -233,9 +222,10 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
 }
 
 turb_status turb__rbp_enqueue(turb__blur_random *r, turb__rb_phase_device *d, uint64_t seed, int64_t index,
-                              cl_mem mask, cl_mem phase)
+                              double u, cl_mem mask, cl_mem phase)
 {
-    return d->mode == RBP_PAIRS ? pairs(r, d, seed, index, mask, phase) : keyed(r, d, seed, index, mask, phase);
+    /* independent screens per frame have no wind, so no time within a frame */
+    return d->mode == RBP_PAIRS ? pairs(r, d, seed, index, mask, phase) : keyed(r, d, seed, index, u, mask, phase);
 }
 
 void turb__rbp_describe(const turb__rb_phase_device *d, char *buf, size_t n)

@@ -88,6 +88,7 @@ void turb__blur_random_destroy(turb__blur_random *r)
 {
     if (!r) return;
     turb__rbf_free(r);
+    turb__rbx_free(r);
     for (int i = 0; i < r->n_screens; ++i) free(r->scr[i].tab.tw), free(r->scr[i].amp), free(r->scr[i].kern);
     for (int k = 0; k < RB_MAX_THREADS; ++k)
         free(r->tb[k].work), free(r->tb[k].col), free(r->tb[k].phase), free(r->tb[k].tmp), free(r->tb[k].scr),
@@ -606,10 +607,11 @@ turb_status turb__blur_random_sample(turb__blur_random *r, uint64_t seed, int64_
     if (raw != 0 && raw != 1) return turb__fail(TURB_ERR_INVALID_ARG, "raw = %d: must be 0 or 1", raw);
     for (int i = 0; pupil && i < r->B * r->B; ++i) pupil[i] = r->mask[i];
     if (!psfs && !phases) return TURB_OK;
+    if (r->Kx) return turb__rbx_sample(r, seed, index, raw, psfs, phases);
     if (!r->dev || (!psfs && !turb__rbd_device_phases(r->dev)))
-        return turb__rb_frame_psfs(r, seed, index, raw, psfs, phases);
+        return turb__rb_frame_psfs(r, seed, index, 0, raw, psfs, phases);
     /* the PSFs (and phases) the render uses: the device's */
-    turb_status st = turb__rbd_psfs(r, seed, index, raw, phases);
+    turb_status st = turb__rbd_psfs(r, seed, index, 0, raw, phases);
     if (st != TURB_OK || !psfs) return st;
     cl_int err = clEnqueueReadBuffer(r->ctx->queue, r->dev_psf, CL_TRUE, 0, sizeof(float) * (size_t)r->P * r->M * r->M,
                                      psfs, 0, NULL, NULL);
@@ -630,12 +632,12 @@ turb_status turb__blur_random_enqueue(turb__blur_random *r, uint64_t seed, int64
     }
     cl_int err;
     if (r->dev) {
-        if ((st = turb__rbd_psfs(r, seed, index, 0, NULL)) != TURB_OK) return st;
+        if ((st = turb__rbx_device(r, seed, index)) != TURB_OK) return st;
         /* a PSF basis (blur_basis.c) is built on the host from psf_host: the device's PSFs read back */
         if (r->basis && (err = clEnqueueReadBuffer(q, r->dev_psf, CL_TRUE, 0, sizeof(float) * r->P * M * M,
                                                    r->psf_host, 0, NULL, NULL)) != CL_SUCCESS)
             return turb__cl_fail(err, "clEnqueueReadBuffer (blur random PSFs)");
-    } else if ((st = turb__rb_frame_psfs(r, seed, index, 0, r->psf_host, NULL)) != TURB_OK)
+    } else if ((st = turb__rbx_host(r, seed, index, r->psf_host)) != TURB_OK)
         return st;
     int by_basis = 0;
     if ((st = turb__rb_basis_launch(r, seed, index, frame, channels, r->scratch, &by_basis)) != TURB_OK) return st;

@@ -23,6 +23,11 @@ turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed
 /* The host's double-precision phases of frame (seed, index) (raw: before piston and tilt removal). */
 turb_status turb__blur_random_reference_phases(turb__blur_random *r, uint64_t seed, int64_t index, int raw,
                                                float *phases);
+/* With an exposure of E frames (wind): each frame's PSFs become the mean over the exposure, at times that
+ * sample the layers' motion at a pupil sample and each screen life T at T / per_life (blur_random_exposure.c);
+ * r may be NULL. report: "" or the plan report's sentence. */
+turb_status turb__blur_random_set_exposure(turb__blur_random *r, double E, double per_life);
+const char *turb__blur_random_exposure_report(const turb__blur_random *r);
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r);
 /* The mean PSF's mass beyond the support (for turb_blur_info.tail_mass). */
 double turb__blur_random_tail(const turb__blur_random *r);

@@ -172,9 +172,9 @@ static turb_status read_phases(turb__blur_random *r, int raw, float *phases)
 
 int turb__rbd_device_phases(const turb__rb_device *d) { return d && d->ph; }
 
-/* Frame (seed, index): the raw phases into the mapped buffer (and the caller's phases, if asked),
- * then the PSFs into r->dev_psf (queued, no wait). */
-turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases)
+/* Frame (seed, index) at time index + u: the raw phases into the mapped buffer (and the caller's
+ * phases, if asked), then the PSFs into r->dev_psf (queued, no wait). */
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *phases)
 {
     turb__rb_device *d = r->dev;
     cl_command_queue q = r->ctx->queue;
@@ -183,12 +183,12 @@ turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, i
     cl_int err;
     turb_status st;
     if (d->ph) {
-        if ((st = turb__rbp_enqueue(r, d->ph, seed, index, d->mask, d->phase)) != TURB_OK) return st;
+        if ((st = turb__rbp_enqueue(r, d->ph, seed, index, u, d->mask, d->phase)) != TURB_OK) return st;
     } else {
         float *ph = clEnqueueMapBuffer(q, d->phase, CL_TRUE, CL_MAP_WRITE_INVALIDATE_REGION, 0, pbytes, 0, NULL, NULL, &err);
         if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueMapBuffer (blur random phases)");
         r->raw_out = ph; /* one pass of the host's phases: the device's raw input and the caller's */
-        st = turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
+        st = turb__rb_frame_psfs(r, seed, index, u, raw, NULL, phases);
         r->raw_out = NULL;
         err = clEnqueueUnmapMemObject(q, d->phase, ph, 0, NULL, NULL);
         if (st != TURB_OK) return st;
@@ -230,17 +230,11 @@ void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n)
              d->nchunks == 1 ? "" : "s", d->nb, d->ph_note);
 }
 
-/* The host's double path (blur_random_psf.c): the reference of the device PSFs and phases. */
-turb_status turb__blur_random_reference_psfs(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs)
-{
-    if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
-    return turb__rb_frame_psfs(r, seed, index, 0, psfs, NULL);
-}
-
+/* The host's double path (blur_random_psf.c): the reference of the device phases. */
 turb_status turb__blur_random_reference_phases(turb__blur_random *r, uint64_t seed, int64_t index, int raw,
                                                float *phases)
 {
     if (index < 0) return turb__fail(TURB_ERR_INVALID_ARG, "index = %lld: must be >= 0", (long long)index);
     if (raw != 0 && raw != 1) return turb__fail(TURB_ERR_INVALID_ARG, "raw = %d: must be 0 or 1", raw);
-    return turb__rb_frame_psfs(r, seed, index, raw, NULL, phases);
+    return turb__rb_frame_psfs(r, seed, index, 0, raw, NULL, phases);
 }

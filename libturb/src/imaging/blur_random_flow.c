@@ -160,35 +160,24 @@ static rb_slot *slot_of(turb__blur_random *r, int i, uint64_t seed, int64_t e, i
     return &s[k];
 }
 
-/* Epoch e0 and the crossfade weights of frame t for a life T (flow.c's turb__flow_weights). */
-static void weights(int64_t T, int64_t t, int64_t *e0, double *wA, double *wB)
-{
-    if (T == 0) {
-        *e0 = 0, *wA = 1, *wB = 0;
-        return;
-    }
-    *e0 = t / T;
-    double u = (double)(t - *e0 * T) / (double)T;
-    *wA = cos(0.5 * TURB_PI * u), *wB = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
-}
-
-void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index)
+void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index, double u)
 {
     if (!r->nl) return; /* independent patch screens: drawn per patch */
     for (int i = 0; i < r->n_screens; ++i) {
         int64_t e0;
-        double wA, wB;
-        weights(r->T[i], index, &e0, &wA, &wB);
+        double w[2];
+        turb__rb_epoch(r->T[i], index, u, &e0, w);
         slot_of(r, i, seed, e0, e0 + 1);
-        if (wB != 0) slot_of(r, i, seed, e0 + 1, e0);
+        if (w[1] != 0) slot_of(r, i, seed, e0 + 1, e0);
     }
 }
 
-/* round(d t) reduced modulo m (m a multiple of every period the reads use): exact while
+/* round(d (t + u)) reduced modulo m (m a multiple of every period the reads use): exact while
  * |d t| < 2^53, and finite for any t. */
-static int64_t displacement(double d, int64_t t, int64_t m)
+static int64_t displacement(double d, int64_t t, double u, int64_t m)
 {
     double D = d * (double)t;
+    if (u != 0) D += d * u;
     if (!(fabs(D) < 0x1p62)) D = fmod(D, (double)m);
     int64_t k = (int64_t)llround(D) % m;
     return k < 0 ? k + m : k;
@@ -243,10 +232,10 @@ static void add_layer(const turb__blur_random *r, const double *z, const double 
     }
 }
 
-void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
+void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, double u, int pi, double *ph)
 {
     if (r->keyed) {
-        turb__rbk_phase(r, t, seed, index, pi, ph);
+        turb__rbk_phase(r, t, seed, index, u, pi, ph);
         return;
     }
     double *scr = t->scr, *col = t->col;
@@ -255,7 +244,7 @@ void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
         int n = r->scr[i].side;
         int64_t e0, m = (int64_t)n * 27;
         double wt[2];
-        weights(r->T[i], index, &e0, &wt[0], &wt[1]);
+        turb__rb_epoch(r->T[i], index, u, &e0, wt);
         for (int k = 0; k < 2; ++k) {
             if (wt[k] == 0) continue;
             const double *z;
@@ -273,8 +262,8 @@ void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
                 int j = 2 * i + part;
                 if (j >= r->wl) break;
                 int64_t oy = r->nl ? r->off[2 * (pi * r->nl + j)] : 0, ox = r->nl ? r->off[2 * (pi * r->nl + j) + 1] : 0;
-                int64_t Y0 = ((oy - displacement(r->d[j][0], index, m)) % m + m) % m,
-                        X0 = ((ox - displacement(r->d[j][1], index, m)) % m + m) % m;
+                int64_t Y0 = ((oy - displacement(r->d[j][0], index, u, m)) % m + m) % m,
+                        X0 = ((ox - displacement(r->d[j][1], index, u, m)) % m + m) % m;
                 add_layer(r, z, sh, n, part, Y0, X0, wt[k] * r->scale[j], ph, t->wbuf);
             }
         }

@@ -137,6 +137,15 @@ struct turb__blur_random {
     struct rb_basis *basis;
     /* convolution by per-patch FFT tiles (blur_tiles.c); NULL: none planned */
     struct rb_tiles *tiles;
+    /* with an exposure (blur_random_exposure.c): a frame's PSFs are the mean over Kx times
+     * index + (k + 1/2) Ex / Kx (Kx = 0: the frame's own time) */
+    int Kx;
+    double Ex;
+    double *psf_sum;
+    float *psf_one;
+    cl_mem dev_psf_sum;
+    cl_kernel k_psf_mean;
+    char xreport[256];
 };
 
 /* blur_random_rng.c */
@@ -150,21 +159,33 @@ void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
 void turb__rb_fft2_part(double *a, int n, const fft_table *t, int sign, double *col, int rows, const int *cols,
                         int ncols);
 int turb__rb_pow2_at_least(int n);
+/* Epoch e0 of time t + u for a life T (0: one for ever) and the crossfade weights w of e0, e0 + 1; the
+ * layers' whole-sample shift round(d (t + u)). Shared by the host and device phases (with wind). */
+void turb__rb_epoch(int64_t T, int64_t t, double u, int64_t *e0, double w[2]);
+int64_t turb__rb_shift(double d, int64_t t, double u);
 
 /* blur_random_psf.c */
-/* The PSFs (and, with raw, the pupil phases) of frame (seed, index), threads over the patches. */
-turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs,
+/* The PSFs (and, with raw, the pupil phases) of frame (seed, index) at time index + u (u = 0: the
+ * frame's own; u > 0 only with wind: an exposure's sub-frame), threads over the patches. */
+turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *psfs,
                                 float *phases);
 
 /* blur_random_device.c: the PSFs on the device. create: r->dev, or TURB_ERR_UNSUPPORTED (nothing
  * made, no error set) with the reason in why; psfs: frame (seed, index)'s PSFs into r->dev_psf
  * (queued), and, if not NULL, its phases (raw or not) from the same host pass; describe: the grids for the report. */
 turb_status turb__rbd_create(turb__blur_random *r, char *why, size_t why_size);
-turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *phases);
+turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *phases);
 void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n);
 /* 1: the phases are made on the device too (blur_phase_device.c), psfs reads them back for the caller. */
 int turb__rbd_device_phases(const turb__rb_device *d);
 void turb__rbd_destroy(turb__rb_device *d);
+
+/* blur_random_exposure.c: a frame's PSFs (the exposure's mean where Kx > 0) into r->dev_psf (device,
+ * queued) or psfs (the host's double path); sample: turb__blur_random_sample of an exposed plan. */
+turb_status turb__rbx_device(turb__blur_random *r, uint64_t seed, int64_t index);
+turb_status turb__rbx_host(turb__blur_random *r, uint64_t seed, int64_t index, float *psfs);
+turb_status turb__rbx_sample(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases);
+void turb__rbx_free(turb__blur_random *r);
 
 /* blur_random_flow.c (with wind) */
 /* Layers from the flow's cut of the path (turb_layers with o's wind): t_j, shares, motion. */
@@ -173,10 +194,10 @@ turb_status turb__rbf_layers(turb__blur_random *r, const turb_opts *o);
 void turb__rbf_motion(turb__blur_random *r);
 /* The screens' lives from their sides and the layers' motion; slots for layered screens. */
 turb_status turb__rbf_lives(turb__blur_random *r);
-/* Frame `index`: the layered screens' epochs in the slots (drawn if not there). */
-void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index);
-/* Patch pi's raw phase (B x B) at frame index, with thread t's buffers (scr, col, wbuf). */
-void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph);
+/* Time index + u: the layered screens' epochs in the slots (drawn if not there). */
+void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index, double u);
+/* Patch pi's raw phase (B x B) at time index + u, with thread t's buffers (scr, col, wbuf). */
+void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, double u, int pi, double *ph);
 void turb__rbf_free(turb__blur_random *r);
 /* "; screens move with ..." for the report. */
 void turb__rbf_report(const turb__blur_random *r, char *buf, size_t n);
@@ -188,7 +209,7 @@ turb_status turb__rbk_setup(turb__blur_random *r);
 /* Without wind, where the layered screens would exceed RB_MAX_SCREEN: the RB_LAYERS layers (r->t set)
  * as position-keyed screens shared by the patches, read at each patch's footprint offset. */
 turb_status turb__rbk_layers(turb__blur_random *r);
-void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph);
+void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, double u, int pi, double *ph);
 /* blur_subpixel.c: TURB_BLUR_LAYOUT_POOLED. setup: the lattice from r->scales and the mean PSF
  * on the device (after the support M is known); launch: the blend of frame (seed, index) from
  * r->pad into out; keys: the frame's hash keys k[2] and lattice offset off[2] (y, x) in [0, 1). */

@@ -113,14 +113,6 @@ turb_status turb__rbk_layers(turb__blur_random *r)
     return TURB_OK;
 }
 
-/* round(d t) as a whole sample count; beyond 2^62 samples reduced (deterministic, finite). */
-static int64_t shift(double d, int64_t t)
-{
-    double D = d * (double)t;
-    if (!(fabs(D) < 0x1p62)) D = fmod(D, 0x1p62);
-    return (int64_t)llround(D);
-}
-
 /* The noise of row Y, positions X0 .. X0 + n - 1, into out[2 k] (one real part of a complex row).
  * Counter (X >> 2, Y, c2, c3): one Philox block gives the four normals of X = 4 (X >> 2) + 0..3. */
 static void noise_row(uint64_t seed, uint32_t c2, uint32_t c3, int64_t Y, int64_t X0, int n, double *out)
@@ -137,7 +129,7 @@ static void noise_row(uint64_t seed, uint32_t c2, uint32_t c3, int64_t Y, int64_
     }
 }
 
-void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int pi, double *ph)
+void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, double u, int pi, double *ph)
 {
     int B = r->B, nlay = r->wind ? r->wl : r->nl; /* nl: layer-keyed (no wind), else per patch */
     for (int i = 0; i < r->n_screens; ++i) {
@@ -147,13 +139,9 @@ void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
         double *z = t->scr, *col = t->col;
         int *cols = (int *)t->wbuf; /* B ints in the first B doubles */
         for (int k = 0; k < B; ++k) cols[k] = R + k;
-        int64_t e0 = 0;
-        double wt[2] = {1, 0};
-        if (r->T[i]) {
-            e0 = index / r->T[i];
-            double u = (double)(index - e0 * r->T[i]) / (double)r->T[i];
-            wt[0] = cos(0.5 * TURB_PI * u), wt[1] = u > 0 ? sin(0.5 * TURB_PI * u) : 0;
-        }
+        int64_t e0;
+        double wt[2];
+        turb__rb_epoch(r->T[i], index, u, &e0, wt);
         for (int ep = 0; ep < 2; ++ep) {
             if (wt[ep] == 0) continue;
             int64_t e = e0 + ep;
@@ -165,7 +153,7 @@ void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
                 uint32_t c3 = r->nl ? (RB_LAYER_TAG << 16) ^ ((uint32_t)j << 10)
                                     : (RB_KEYED_TAG << 16) ^ ((uint32_t)j << 10) ^ (uint32_t)pi;
                 int64_t oy = r->nl ? r->off[2 * (pi * r->nl + j)] : 0, ox = r->nl ? r->off[2 * (pi * r->nl + j) + 1] : 0;
-                int64_t Y0 = oy - shift(r->d[j][0], index) - R, X0 = ox - shift(r->d[j][1], index) - R;
+                int64_t Y0 = oy - turb__rb_shift(r->d[j][0], index, u) - R, X0 = ox - turb__rb_shift(r->d[j][1], index, u) - R;
                 for (int y = 0; y < w; ++y) noise_row(seed, c2, c3, Y0 + y, X0, w, z + 2 * (size_t)y * G + part);
             }
             /* phi = k * n: forward (rows >= w are 0), times K, inverse (only the window's columns) */

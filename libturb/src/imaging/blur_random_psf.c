@@ -50,11 +50,10 @@ static void make_screen(double *z, int n, const screen_spec *sc, double *col, rn
     free(ex);
 }
 
-/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases. */
-/* Patch pi's phase (and PSF) of frame (seed, index), with thread t's buffers. Mode B: patches 2m
+/* Patch pi's phase (and PSF) of frame (seed, index) at time index + u, with thread t's buffers. Mode B: patches 2m
  * and 2m + 1 share one complex screen, drawn at 2m, so a thread takes whole pairs in order. */
-static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, int raw, int pi, float *psfs,
-                      float *phases)
+static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t index, double u, int raw, int pi,
+                      float *psfs, float *phases)
 {
     int B = r->B, N = r->N, M = r->M, s = r->s;
     size_t NN = (size_t)N * N;
@@ -62,9 +61,9 @@ static void patch_psf(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t
     double *ph = t->phase;
     memset(ph, 0, sizeof(double) * (size_t)B * B);
     if (r->wind) {
-        turb__rbf_phase(r, t, seed, index, pi, ph);
+        turb__rbf_phase(r, t, seed, index, u, pi, ph);
     } else if (r->keyed) {
-        turb__rbk_phase(r, t, seed, index, pi, ph); /* layer-keyed screens shared by the patches */
+        turb__rbk_phase(r, t, seed, index, 0, pi, ph); /* layer-keyed screens shared by the patches */
     } else if (r->nl) {
         size_t stride = (size_t)r->info.screen_side * r->info.screen_side;
         for (int j = 0; j < r->nl; ++j) {
@@ -147,6 +146,7 @@ typedef struct {
     rb_thread *t;
     uint64_t seed;
     int64_t index;
+    double u;
     int raw, p0, p1;
     float *psfs, *phases;
 } rb_job;
@@ -154,16 +154,18 @@ typedef struct {
 static void *patch_range(void *arg)
 {
     rb_job *j = arg;
-    for (int pi = j->p0; pi < j->p1; ++pi) patch_psf(j->r, j->t, j->seed, j->index, j->raw, pi, j->psfs, j->phases);
+    for (int pi = j->p0; pi < j->p1; ++pi) patch_psf(j->r, j->t, j->seed, j->index, j->u, j->raw, pi, j->psfs, j->phases);
     return NULL;
 }
 
-/* Frame (seed, index): every patch's PSF into psfs (P x M x M, centred) and, if wanted, phases.
- * The patches are split over r->nt threads (whole pairs each); the bits do not depend on it. */
-turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, int raw, float *psfs, float *phases)
+/* Frame (seed, index) at time index + u: every patch's PSF into psfs (P x M x M, centred) and, if
+ * wanted, phases. The patches are split over r->nt threads (whole pairs each); the bits do not depend
+ * on it. */
+turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *psfs,
+                                float *phases)
 {
     /* layered screens, drawn once per frame (with wind: once per epoch) */
-    if (r->wind) turb__rbf_frame(r, seed, index);
+    if (r->wind) turb__rbf_frame(r, seed, index, u);
     else if (r->nl && !r->keyed)
         for (int i = 0; i < r->n_screens; ++i) {
             rng g;
@@ -178,7 +180,7 @@ turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t ind
     int started[RB_MAX_THREADS] = {0};
     for (int k = 0; k < nt; ++k) {
         int a = 2 * (pairs * k / nt), b = 2 * (pairs * (k + 1) / nt);
-        jobs[k] = (rb_job){r, &r->tb[k], seed, index, raw, a, b < r->P ? b : r->P, psfs, phases};
+        jobs[k] = (rb_job){r, &r->tb[k], seed, index, u, raw, a, b < r->P ? b : r->P, psfs, phases};
         if (k > 0) started[k] = pthread_create(&th[k], NULL, patch_range, &jobs[k]) == 0;
     }
     if (nt > 0) patch_range(&jobs[0]);

@@ -301,9 +301,11 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         int K;
         double E;
         turb__exposure_subframes(pl->exposure, &K, &E);
-        /* the breathing field's c of an exposed frame is the mean over its sub-frames (the PSF of the
-         * exposed frame is the mean of theirs); the patch PSFs stay frame t's */
+        /* the PSF of an exposed frame is the mean of the PSFs over its exposure: the breathing field's c
+         * over the sub-frames, the patch PSFs over times of their own (a pupil sample of motion apart) */
         st = turb__blur_field_set_exposure(turb__blur_field_of(pl->blur), K, E);
+        if (st == TURB_OK)
+            st = turb__blur_random_set_exposure(turb__blur_random_of(pl->blur), E, TURB_EXPOSURE_PER_LIFE);
     }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);
@@ -386,8 +388,8 @@ turb_status turb_plan_report(const turb_plan *plan, char *buf, size_t size)
     if ((st = turb__check_ptr(plan, "plan")) != TURB_OK) return st;
     if ((st = turb__check_ptr(buf, "buf")) != TURB_OK) return st;
     if (size < 1) return turb__fail(TURB_ERR_INVALID_ARG, "size = 0: must be >= 1");
-    snprintf(buf, size, "%s%s%s%s", plan->report, turb__exposure_report(plan->exposure), turb__blur_report(plan->blur),
-             turb__sensor_report(plan->sensor));
+    snprintf(buf, size, "%s%s%s%s%s", plan->report, turb__exposure_report(plan->exposure), turb__blur_report(plan->blur),
+             turb__blur_random_exposure_report(turb__blur_random_of(plan->blur)), turb__sensor_report(plan->sensor));
     return TURB_OK;
 }
 
