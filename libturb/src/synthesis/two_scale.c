@@ -185,23 +185,53 @@ typedef struct {
     const turb__alias_far *far;
 } fold_rows;
 
-/* Row iy of the high part's power P = (Mx My)^-1 fold(S (1 - w)), Nyquist rows/columns
+/* Cell (iy, ix) of the high part's power P = (Mx My)^-1 fold(S (1 - w)), Nyquist rows/columns
  * averaged over their two representatives (keeps the grid symmetric per axis). */
-static void fold_row(void *arg, int iy)
+static void fold_cell(const fold_rows *r, int iy, int ix)
 {
-    const fold_rows *r = arg;
     turb__ts_model *m = r->m;
     int Mx = m->d.Mhx, My = m->d.Mhy;
     double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
     int ny_sign = (My % 2 == 0 && iy == My / 2) ? 2 : 1;
-    for (int ix = 0; ix < Mx; ++ix) {
-        double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
-        int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
-        double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
-        for (int a = 0; a < ny_sign; ++a)
-            for (int b = 0; b < nx_sign; ++b) fold(m, r->far, b ? -kx : kx, a ? -ky : ky, P);
-        double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
-        P[0] *= norm, P[1] *= norm, P[2] *= norm;
+    double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx;
+    int nx_sign = (Mx % 2 == 0 && ix == Mx / 2) ? 2 : 1;
+    double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
+    /* written before the sums read it: a first read of calloc's fresh pages maps the shared zero page,
+     * and the write after it a copy-on-write fault with a TLB shootdown to every thread (a tenth of a
+     * 1024^2 frozen-flow plan on a 2-core VM) */
+    P[0] = P[1] = P[2] = 0;
+    for (int a = 0; a < ny_sign; ++a)
+        for (int b = 0; b < nx_sign; ++b) fold(m, r->far, b ? -kx : kx, a ? -ky : ky, P);
+    double norm = 1.0 / ((double)ny_sign * nx_sign * Mx * My);
+    P[0] *= norm, P[1] *= norm, P[2] *= norm;
+}
+
+static void fold_row(void *arg, int iy)
+{
+    const fold_rows *r = arg;
+    for (int ix = 0; ix < r->m->d.Mhx; ++ix) fold_cell(r, iy, ix);
+}
+
+/* Rows iy <= My / 2 of fold_row over columns ix <= Mx / 2, each cell also written to its mirrors
+ * (My - iy, Mx - ix): S is isotropic and the grid's frequencies are symmetric (k(M - i) = -k(i)
+ * exactly), so a cell's mirror in kx or in ky negates P_xy and keeps P_xx, P_yy. The values agree
+ * with the full fold to rounding (the alias sums run in mirrored order, the far table is read at
+ * mirrored positions). A quarter of the spectrum evaluations: the frozen-flow layers' folds, one
+ * per layer, are most of a plan with wind. */
+static void fold_row_mirrored(void *arg, int iy)
+{
+    const fold_rows *r = arg;
+    const turb__ts_model *m = r->m;
+    int Mx = m->d.Mhx, My = m->d.Mhy, iym = (My - iy) % My;
+    for (int ix = 0; ix <= Mx / 2; ++ix) {
+        fold_cell(r, iy, ix);
+        int ixm = (Mx - ix) % Mx;
+        const double *P = m->P_hi + 3 * ((size_t)iy * Mx + ix);
+        double *Q[3] = {ixm != ix ? m->P_hi + 3 * ((size_t)iy * Mx + ixm) : NULL,
+                        iym != iy ? m->P_hi + 3 * ((size_t)iym * Mx + ix) : NULL,
+                        ixm != ix && iym != iy ? m->P_hi + 3 * ((size_t)iym * Mx + ixm) : NULL};
+        for (int q = 0; q < 3; ++q)
+            if (Q[q]) Q[q][0] = P[0], Q[q][1] = q == 2 ? P[1] : -P[1], Q[q][2] = P[2];
     }
 }
 
@@ -350,13 +380,16 @@ static turb_status spectra(turb_context *ctx, turb__ts_model *m)
     m->P_hi = calloc(cells * 3, sizeof(double));
     if (!m->P_hi) goto nomem;
     /* kind 1: this grid's folded power, a function of the S table and these only */
-    const double key[TURB_FOLD_KEY] = {1, Mx, My, d->kc, d->tier.beta, d->tier.alpha, d->n_alias};
+    /* (kind 2: the mirrored fold, equal to kind 1 to rounding) */
+    const double key[TURB_FOLD_KEY] = {m->mirror ? 2 : 1, Mx, My, d->kc, d->tier.beta, d->tier.alpha, d->n_alias};
     if (!turb__fold_cache_get(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double))) {
         turb__alias_far far;
         if ((st = turb__alias_far_build_cached(ctx, &far, &m->t, d->n_alias)) != TURB_OK) return st;
         /* each row of cells on its own thread's turn (a cell's sum does not depend on it) */
         fold_rows job = {m, &far};
-        turb__parallel_for(My, fold_row, &job);
+        if (m->mirror) turb__parallel_for(My / 2 + 1, fold_row_mirrored, &job);
+        else
+            turb__parallel_for(My, fold_row, &job);
         turb__alias_far_free(&far);
         turb__fold_cache_put(ctx, &m->t, key, m->P_hi, cells * 3 * sizeof(double));
     }
@@ -422,6 +455,7 @@ static turb_status layer_spectra(const turb__method_env *env, const turb__ts_des
     turb__ts_model *mj = calloc(1, sizeof *mj);
     if (!mj) return turb__fail(TURB_ERR_NO_MEMORY, "out of host memory (layer spectra)");
     mj->d = *d;
+    mj->mirror = 1; /* a layer's frames move, their bits are not the independent frames' */
     turb_status st = s_table(env, d, model, &mj->t);
     if (st == TURB_OK) st = spectra(env->ctx, mj);
     if (st != TURB_OK) {
@@ -482,9 +516,10 @@ static turb_status build_model_with(const turb__method_env *env, const turb__cor
             }
             memcpy(m->wk, mj->wk, sizeof(double) * m->side);
         }
-        for (size_t c = 0; c < cells * 3; ++c) m->P_hi[c] += mj->P_hi[c];
-        for (size_t c = 0; c < nc * 3; ++c) m->P_lo[c] += mj->P_lo[c];
-        for (size_t c = 0; c < (size_t)m->side * m->side * 3; ++c) m->wP[c] += mj->wP[c];
+        /* the first layer's sum written, not read from calloc's zeros (fold_row) */
+        for (size_t c = 0; c < cells * 3; ++c) m->P_hi[c] = (j ? m->P_hi[c] : 0.0) + mj->P_hi[c];
+        for (size_t c = 0; c < nc * 3; ++c) m->P_lo[c] = (j ? m->P_lo[c] : 0.0) + mj->P_lo[c];
+        for (size_t c = 0; c < (size_t)m->side * m->side * 3; ++c) m->wP[c] = (j ? m->wP[c] : 0.0) + mj->wP[c];
         for (int c = 0; c < 5; ++c) m->corr[c] += mj->corr[c];
         turb__flow_take_spectra(flow, j, &mj->P_hi, &mj->P_lo, &mj->wP);
         /* boiling 0: the fold's groups of equal temporal phase (flow_alias.c) */

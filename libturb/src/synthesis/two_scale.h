@@ -33,6 +33,7 @@ typedef struct {
     double *wP;   /* side x side x 3 (row: ky index, column: kx index) */
     int side;
     double corr[5]; /* moment corrections o_x, o_y, c10, c01, c11 */
+    int mirror;     /* fold one quadrant of the high grid and mirror it (frozen-flow layers: two_scale.c) */
 } turb__ts_model;
 
 typedef struct {
