@@ -146,3 +146,20 @@ def test_sharpness_variance_falls_with_exposure_as_the_reference(lf, ctx):
     print("reference", cr, er, "library", cl, el)
     assert cr[0] < 0.8  # the exposure averages out a good part: the test can fail
     assert abs(cr[0] - cl[0]) < 3 * math.hypot(er[0], el[0]) + 0.05
+
+
+def test_a_long_exposure_tends_to_the_mean_psf(lf, ctx):
+    """Exposure -> long: a single frame's patch PSFs approach the ensemble-mean PSF (the mean of 120
+    instantaneous frames 16 apart, independent patches). The rms departure over the patches falls
+    with the exposure, as the layers' motion averages the PSFs' fluctuation out. Measured (frames
+    0-3): 0 / 1 / 4 / 16 frames -> 1.00 / 0.94 / 0.68 / 0.43 of the instantaneous departure."""
+    inst = _sim(lf, ctx)
+    mean = np.mean([inst.blur_psfs(t)["psfs"] for t in range(0, 120 * 16, 16)], 0, dtype=np.float64).mean((0, 1))
+    dep = {}
+    for E in (0.0, 1.0, 4.0, 16.0):
+        sim = inst if E == 0 else _sim(lf, ctx, exposure=E / RATE)
+        P = np.array([sim.blur_psfs(t)["psfs"] for t in range(4)], np.float64)
+        dep[E] = np.sqrt(np.mean((P - mean) ** 2))
+    rel = {E: dep[E] / dep[0.0] for E in dep}
+    print("departure from the mean PSF / instantaneous:", rel)
+    assert rel[1.0] < 0.98 and rel[4.0] < 0.9 * rel[1.0] and rel[16.0] < 0.9 * rel[4.0] and rel[16.0] < 0.55
