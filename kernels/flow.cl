@@ -424,3 +424,14 @@ __kernel void flow_rigid_screen2(uint ny, uint nx, float scale, __global const f
     float4 f = filt[filt_off + c];
     flow_block_store(f.x * Z1 + f.y * Z2, f.y * Z1 + f.z * Z2, nx, ix, iy, out + 4 * out_off);
 }
+
+/* n floats of a screen buffer set to 0 at plan time (PoCL's clEnqueueFillBuffer runs a 4-byte
+ * pattern loop on one thread: 0.2-0.5 s for a 1024^2 plan's 377 MiB of slots); four floats per
+ * work-item, ceil(n / 4) items. */
+__kernel void flow_zero(ulong n, __global float *p)
+{
+    size_t b = 4 * (size_t)get_global_id(0);
+    if (b + 4 <= n) vstore4((float4)(0.0f), b / 4, p);
+    else
+        for (size_t k = b; k < n; ++k) p[k] = 0.0f;
+}

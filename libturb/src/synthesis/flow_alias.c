@@ -309,6 +309,18 @@ void turb__flow_alias_bytes(const turb__flow *f, size_t *device_bytes, size_t *p
     *plan_bytes = (size_t)A->total * cells * 3 * sizeof(double);
 }
 
+turb_status turb__flow_zero(turb_context *ctx, cl_mem m, size_t bytes)
+{
+    cl_kernel k;
+    turb_status st = turb__kernel_create(ctx, "noise.cl+flow.cl", "flow_zero", NULL, &k);
+    if (st != TURB_OK) return st;
+    cl_ulong n = bytes / sizeof(float);
+    size_t g[1] = {n ? (size_t)(n + 3) / 4 : 1};
+    st = TURB_LAUNCH(ctx->queue, k, 1, g, TURB_ARG(n), TURB_ARG(m));
+    clReleaseKernel(k);
+    return st;
+}
+
 turb_status turb__flow_alias_upload(turb__two_scale *ts)
 {
     turb__flow_alias *A = ts->flow->alias;
@@ -322,9 +334,7 @@ turb_status turb__flow_alias_upload(turb__two_scale *ts)
         (st = buffer(ctx, &A->tab, A->total * 4 * sizeof(cl_uint))) || (st = buffer(ctx, &A->ph, A->total * f4)))
         return st;
     /* the blocks' padding cells are read by flow_alias_add and never written */
-    const cl_float zero = 0;
-    cl_int ferr = clEnqueueFillBuffer(ctx->queue, A->s, &zero, sizeof zero, 0, sb, 0, NULL, NULL);
-    if (ferr != CL_SUCCESS) return turb__cl_fail(ferr, "clEnqueueFillBuffer (alias phase screens)");
+    if ((st = turb__flow_zero(ctx, A->s, sb)) != TURB_OK) return st;
     int q = 0;
     for (int j = 0; j < ts->flow->n; ++j)
         for (int p = 0; p < A->n_pairs[j]; ++p, ++q) {

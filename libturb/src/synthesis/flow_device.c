@@ -117,11 +117,8 @@ turb_status turb__flow_upload(turb__two_scale *ts)
         (st = buffer(ctx, &f->rx_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")) ||
         (st = buffer(ctx, &f->ry_w, 2 * n * side * 2 * sizeof(float), "clCreateBuffer (flow ramps)")))
         return st;
-    if (!f->r1_hi) { /* the blocks' padding cells are read by flow_combine_r2 and never written */
-        const cl_float zero = 0;
-        cl_int err = clEnqueueFillBuffer(ctx->queue, f->s_hi, &zero, sizeof zero, 0, 3 * n * c_hs * sh, 0, NULL, NULL);
-        if (err != CL_SUCCESS) return turb__cl_fail(err, "clEnqueueFillBuffer (flow high screens)");
-    }
+    /* the blocks' padding cells are read by flow_combine_r2 and never written */
+    if (!f->r1_hi && (st = turb__flow_zero(ctx, f->s_hi, 3 * n * c_hs * sh)) != TURB_OK) return st;
     if ((st = upload_filters(ctx, f->f_hi, f->P_hi, n, c_hi, sigma, f->r1_hi)) ||
         (st = upload_filters(ctx, f->f_lo, f->P_lo, n, c_lo, sigma, 1)) ||
         (st = upload_filters(ctx, f->f_w, f->wP, n, c_w, sigma, 0)))

@@ -78,6 +78,8 @@ turb_status turb__flow_fill_times(turb__two_scale *ts, uint64_t seed, const doub
 /* Alias phase groups on the device (flow_alias.c): upload after turb__flow_upload, and the
  * pair's groups added into the pixel grid's spectra after its combine. */
 turb_status turb__flow_alias_upload(turb__two_scale *ts);
+/* bytes (a multiple of 4) of m set to 0 by a kernel (kernels/flow.cl flow_zero; queued). */
+turb_status turb__flow_zero(turb_context *ctx, cl_mem m, size_t bytes);
 turb_status turb__flow_alias_fill(turb__two_scale *ts, uint64_t seed, const double t[2]);
 void turb__flow_alias_release(turb__flow *f);
 turb_status turb__flow_layers_get(const void *state, int n, turb_flow_layer *out);
