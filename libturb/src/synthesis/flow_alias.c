@@ -31,6 +31,7 @@
 #include <string.h>
 
 #include "core/launch.h"
+#include "core/parallel.h"
 #include "synthesis/alias_fold.h"
 #include "synthesis/two_scale.h"
 
@@ -70,32 +71,46 @@ static void group_powers(int na, const int key[2], double (*f_hi)(const void *, 
 
 /* Group m's cell power on the Mx x My grid (FFT order), unit variance times `share`:
  * the first ring's aliases on the line directly, the rings beyond from its far table. */
+typedef struct {
+    int Mx, My, r1, m;
+    const int *key;
+    const turb__alias_far *far;
+    double (*f_hi)(const void *, double);
+    const void *ctx;
+    double norm, *P;
+} group_rows;
+
+/* Row iy of group_power (each cell on its own: the rows may run on any thread, the same bits). */
+static void group_row(void *arg, int iy)
+{
+    const group_rows *g = arg;
+    int Mx = g->Mx, My = g->My, r1 = g->r1;
+    double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
+    for (int ix = 0; ix < Mx; ++ix) {
+        double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx, *c = g->P + 3 * ((size_t)iy * Mx + ix);
+        c[0] = c[1] = c[2] = 0;
+        /* an even grid's Nyquist row and column carry no power under flow (two_scale.c) */
+        if ((Mx % 2 == 0 && ix == Mx / 2) || (My % 2 == 0 && iy == My / 2)) continue;
+        for (int ny = -r1; ny <= r1; ++ny)
+            for (int nx = -r1; nx <= r1; ++nx) {
+                if (g->key[0] * nx + g->key[1] * ny != g->m) continue;
+                double qx = kx + TURB_TWO_PI * nx, qy = ky + TURB_TWO_PI * ny, q2 = qx * qx + qy * qy;
+                double w = g->f_hi(g->ctx, sqrt(q2)) / q2;
+                c[0] += w * qx * qx, c[1] += w * qx * qy, c[2] += w * qy * qy;
+            }
+        turb__alias_far_add(g->far, kx, ky, c);
+        c[0] *= g->norm, c[1] *= g->norm, c[2] *= g->norm;
+    }
+}
+
 static turb_status group_power(int Mx, int My, int na, const int key[2], int m, const turb__s_table *t,
                                double (*f_hi)(const void *, double), const void *ctx, double share, double *P)
 {
     turb__alias_far far;
     turb_status st = turb__alias_far_build_line(&far, t, na, key[0], key[1], m);
     if (st != TURB_OK) return st;
-    int r1 = na < 1 ? na : 1;
-    double norm = share / ((double)Mx * My);
-    for (int iy = 0; iy < My; ++iy) {
-        double ky = TURB_TWO_PI * turb__wrap(iy, My) / My;
-        for (int ix = 0; ix < Mx; ++ix) {
-            double kx = TURB_TWO_PI * turb__wrap(ix, Mx) / Mx, *c = P + 3 * ((size_t)iy * Mx + ix);
-            c[0] = c[1] = c[2] = 0;
-            /* an even grid's Nyquist row and column carry no power under flow (two_scale.c) */
-            if ((Mx % 2 == 0 && ix == Mx / 2) || (My % 2 == 0 && iy == My / 2)) continue;
-            for (int ny = -r1; ny <= r1; ++ny)
-                for (int nx = -r1; nx <= r1; ++nx) {
-                    if (key[0] * nx + key[1] * ny != m) continue;
-                    double qx = kx + TURB_TWO_PI * nx, qy = ky + TURB_TWO_PI * ny, q2 = qx * qx + qy * qy;
-                    double g = f_hi(ctx, sqrt(q2)) / q2;
-                    c[0] += g * qx * qx, c[1] += g * qx * qy, c[2] += g * qy * qy;
-                }
-            turb__alias_far_add(&far, kx, ky, c);
-            c[0] *= norm, c[1] *= norm, c[2] *= norm;
-        }
-    }
+    group_rows job = {Mx, My, na < 1 ? na : 1, m, key, &far, f_hi, ctx, share / ((double)Mx * My), P};
+    turb__parallel_for(My, group_row, &job);
     turb__alias_far_free(&far);
     return TURB_OK;
 }
