@@ -47,6 +47,7 @@
 #include <string.h>
 
 #include "core/launch.h"
+#include "imaging/crossfade.h"
 #include "fft/fft.h"
 #include "physics/psf_scales.h"
 
@@ -508,22 +509,13 @@ static turb_status epochs_enqueue(turb__blur_field *f, uint64_t seed, int64_t e)
     return TURB_OK;
 }
 
-/* The epoch of time index + u (u > 0: exposed frames end before 2^40, so t keeps its fraction) and its
- * crossfade weights: epoch e = floor(t / T) serves t with cos(pi a / 2), e + 1 with sin, a = t / T - e. */
+/* The epoch of time index + u and its crossfade weights, by slot (e & 1). */
 static int64_t epoch_of(const turb__blur_field *f, int64_t index, double u, double w[2])
 {
     int64_t e;
-    double a;
-    if (u == 0) {
-        e = index / f->T;
-        a = (double)(index - e * f->T) / f->T;
-    } else {
-        double t = (double)index + u;
-        e = (int64_t)floor(t / f->T);
-        a = t / f->T - (double)e;
-    }
-    w[0] = w[1] = 0;
-    w[e & 1] = cos(0.5 * TURB_PI * a), w[(e + 1) & 1] = sin(0.5 * TURB_PI * a);
+    double v[2];
+    turb__crossfade_at(f->T, index, u, &e, v);
+    w[e & 1] = v[0], w[(e + 1) & 1] = v[1];
     return e;
 }
 

@@ -189,7 +189,7 @@ static turb_status keyed(turb__blur_random *r, turb__rb_phase_device *d, uint64_
         cl_int hb = jb < nlay;
         int64_t e0;
         double wt[2];
-        turb__rb_epoch(r->T[i], index, u, &e0, wt); /* blur_random_keyed.c: epochs and the crossfade */
+        turb__crossfade_at(r->T[i], index, u, &e0, wt); /* blur_random_keyed.c: epochs and the crossfade */
         cl_long Y0a = -turb__rb_shift(r->d[ja][0], index, u) - R, X0a = -turb__rb_shift(r->d[ja][1], index, u) - R;
         cl_long Y0b = hb ? -turb__rb_shift(r->d[jb][0], index, u) - R : 0,
                 X0b = hb ? -turb__rb_shift(r->d[jb][1], index, u) - R : 0;

@@ -166,7 +166,7 @@ void turb__rbf_frame(turb__blur_random *r, uint64_t seed, int64_t index, double 
     for (int i = 0; i < r->n_screens; ++i) {
         int64_t e0;
         double w[2];
-        turb__rb_epoch(r->T[i], index, u, &e0, w);
+        turb__crossfade_at(r->T[i], index, u, &e0, w);
         slot_of(r, i, seed, e0, e0 + 1);
         if (w[1] != 0) slot_of(r, i, seed, e0 + 1, e0);
     }
@@ -244,7 +244,7 @@ void turb__rbf_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
         int n = r->scr[i].side;
         int64_t e0, m = (int64_t)n * 27;
         double wt[2];
-        turb__rb_epoch(r->T[i], index, u, &e0, wt);
+        turb__crossfade_at(r->T[i], index, u, &e0, wt);
         for (int k = 0; k < 2; ++k) {
             if (wt[k] == 0) continue;
             const double *z;

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include "core/launch.h"
+#include "imaging/crossfade.h"
 #include "synthesis/spectral.h"
 #include "physics/psf_scales.h"
 
@@ -159,9 +160,8 @@ void turb__rb_fft2(double *a, int n, const fft_table *t, int sign, double *col);
 void turb__rb_fft2_part(double *a, int n, const fft_table *t, int sign, double *col, int rows, const int *cols,
                         int ncols);
 int turb__rb_pow2_at_least(int n);
-/* Epoch e0 of time t + u for a life T (0: one for ever) and the crossfade weights w of e0, e0 + 1; the
- * layers' whole-sample shift round(d (t + u)). Shared by the host and device phases (with wind). */
-void turb__rb_epoch(int64_t T, int64_t t, double u, int64_t *e0, double w[2]);
+/* The layers' whole-sample shift round(d (t + u)) at time t + u, shared by the host and device phases
+ * (with wind; their epochs: imaging/crossfade.h). */
 int64_t turb__rb_shift(double d, int64_t t, double u);
 
 /* blur_random_psf.c */

@@ -141,7 +141,7 @@ void turb__rbk_phase(turb__blur_random *r, rb_thread *t, uint64_t seed, int64_t 
         for (int k = 0; k < B; ++k) cols[k] = R + k;
         int64_t e0;
         double wt[2];
-        turb__rb_epoch(r->T[i], index, u, &e0, wt);
+        turb__crossfade_at(r->T[i], index, u, &e0, wt);
         for (int ep = 0; ep < 2; ++ep) {
             if (wt[ep] == 0) continue;
             int64_t e = e0 + ep;

@@ -122,27 +122,6 @@ int turb__rb_pow2_at_least(int n)
     return m;
 }
 
-/* Epoch e0 and the crossfade weights of time t + u for a life T (flow.c's turb__flow_weights; u = 0: the
- * integral frame's values, u > 0: an exposure's sub-frame, whose fraction t keeps: exposed frames end
- * before 2^40). */
-void turb__rb_epoch(int64_t T, int64_t t, double u, int64_t *e0, double w[2])
-{
-    if (T == 0) {
-        *e0 = 0, w[0] = 1, w[1] = 0;
-        return;
-    }
-    double a;
-    if (u == 0) {
-        *e0 = t / T;
-        a = (double)(t - *e0 * T) / (double)T;
-    } else {
-        double s = (double)t + u;
-        *e0 = (int64_t)floor(s / (double)T);
-        a = s / (double)T - (double)*e0;
-    }
-    w[0] = cos(0.5 * TURB_PI * a), w[1] = a > 0 ? sin(0.5 * TURB_PI * a) : 0;
-}
-
 /* round(d (t + u)) as a whole sample count; beyond 2^62 samples reduced (deterministic, finite). */
 int64_t turb__rb_shift(double d, int64_t t, double u)
 {
