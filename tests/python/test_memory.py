@@ -30,7 +30,8 @@ img = np.random.default_rng(0).random((n, n, 4), dtype=np.float32)
 out = np.empty_like(img)
 open("/proc/self/clear_refs", "w").write("5")  # reset the peak to the current resident set
 base = hwm()
-s = turb.Simulator(turb.preset("fig10"), (n, n), context=ctx, blur=blur, **kw)
+params = turb.Params(**kw.pop("params")) if "params" in kw else turb.preset("fig10")
+s = turb.Simulator(params, (n, n), context=ctx, blur=blur, **kw)
 out[...] = s.render(img, 0)
 print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device": s.info["memory_device"]}))
 """
@@ -43,10 +44,14 @@ print(json.dumps({"peak": hwm() - base, "host": s.info["memory_host"], "device":
 FACTOR = 2.0
 
 
-def _measure(n, blur, **kw):
-    r = subprocess.run([sys.executable, "-c", MEASURE, str(n), blur, json.dumps(kw)], capture_output=True, text=True,
-                       timeout=600)
-    assert r.returncode == 0, r.stderr
+def _measure(n, blur, warm=False, **kw):
+    """warm: run the same plan and frame once before in another process, so that the measured one
+    reads its kernels from PoCL's program cache instead of compiling them (LLVM's working memory
+    is not the plan's: a cold first random-blur frame peaked at 218 MB against 82 MB warm)."""
+    for _ in range(2 if warm else 1):
+        r = subprocess.run([sys.executable, "-c", MEASURE, str(n), blur, json.dumps(kw)], capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
@@ -142,3 +147,77 @@ def test_max_memory_refuses_and_admits_by_the_estimate():
 def test_max_memory_bad_values(bad, exc):
     with pytest.raises(exc, match="max_memory"):
         turb.Simulator(turb.preset("fig10"), (8, 8), max_memory=bad, geometry="paper")
+
+
+def _long_focal():
+    """The long-focal scene of the random blur's validation (tests/reference/layered_pupil.py):
+    f = 1 m, f/8, 1 km, D/r0 3.07: the physical patch PSFs."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1]))
+    from reference import blur_layered_measure as bm
+    from reference import layered_pupil as lp
+    sc = lp.long_focal_scene()
+    return dict(cn2=sc.cn2, distance=sc.distance, focal_length=sc.focal_length, f_number=sc.focal_length / sc.aperture,
+                wavelength=sc.wavelength, pixel_pitch=sc.pixel_pitch, height=4), bm
+
+
+@pytest.mark.parametrize("scene,n,kw", [
+    ("long focal", 256, {}),                                      # pooled layout, PSFs and phases on the device
+    ("long focal", 192, dict(wind=[0.5, 0.0], frame_rate=30.0)),  # patch layout, screens moving with the layers
+    ("fig10", 256, {}),                                           # the breathing field (blur_model auto)
+])
+def test_estimate_counts_the_random_blur(scene, n, kw):
+    """blur="random" holds its patch PSFs, pupil-field grids, screens and per-thread buffers, and its
+    first frame adds a scratch frame and a padded input (blur_random_memory.c); the breathing field
+    its noise grids and tables. The estimate grows over blur="none" by at least the PSFs
+    (P M^2 floats) and the frame's two buffers (C = 4 channels) the blur's info implies, and bounds
+    the peak resident memory of a warm frame within FACTOR (before these were counted: 0.33 at
+    long focal 256^2)."""
+    if scene == "fig10":
+        params, kw_p = turb.preset("fig10"), {}
+    else:
+        pd, _ = _long_focal()
+        params, kw_p = turb.Params(**pd), dict(params=pd)
+    s0 = turb.Simulator(params, (n, n), blur="none", **kw)
+    s1 = turb.Simulator(params, (n, n), blur="random", **kw)
+    bi = s1.blur_info
+    if bi.get("model") == "field":
+        f = bi["field"]
+        floor = f["grid"][0] * f["grid"][1] * (8 + 4 * f["layers"])
+    else:
+        r = bi["random"]
+        P, M = r["patches"][0] * r["patches"][1], r["support"]
+        floor = 4 * P * M * M + 4 * 4 * (n * n + (n + M) ** 2)
+    grew = s1.info["memory_device"] - s0.info["memory_device"]
+    assert grew >= floor, (grew, floor)
+    s0.close(), s1.close()
+    m = _measure(n, "random", warm=True, **kw_p, **kw)
+    ratio = m["host"] / m["peak"]
+    print(f"{scene} {n}x{n} blur=random {kw}: estimate {m['host'] / 2**20:.1f} MB, peak RSS "
+          f"{m['peak'] / 2**20:.1f} MB, ratio {ratio:.2f}")
+    assert 1 / FACTOR <= ratio <= FACTOR, m
+
+
+def test_estimate_counts_the_exposed_patch_psfs():
+    """An exposed frame's patch PSFs are summed over the exposure (blur_random_exposure.c): a double
+    and a float host copy and a float device sum of the P M^2 PSF samples. The exposure adds to a
+    random-blur plan's estimate what it adds to a tilt-only plan's (the sub-frames' scratch) and
+    those 16 P M^2 bytes (host-unified CPU device: the device's bytes are host memory too)."""
+    pd, _ = _long_focal()
+    params = turb.Params(**pd)
+    kw = dict(wind=[0.5, 0.0], frame_rate=30.0, blur_model="physical")
+    est = {}
+    for blur in ("none", "random"):
+        for E in (0.0, 1 / 30.0):
+            s = turb.Simulator(params, (96, 128), blur=blur, exposure=E, **kw)
+            est[blur, E] = s.info["memory_host"], s.info["memory_device"], s.blur_info
+            s.close()
+    r = est["random", 1 / 30.0][2]["random"]
+    assert r["exposure_times"] >= 1
+    P, M = r["patches"][0] * r["patches"][1], r["support"]
+    d_none = est["none", 1 / 30.0][1] - est["none", 0.0][1]
+    d_random = est["random", 1 / 30.0][1] - est["random", 0.0][1]
+    assert d_random - d_none == 4 * P * M * M
+    h_none = est["none", 1 / 30.0][0] - est["none", 0.0][0]
+    h_random = est["random", 1 / 30.0][0] - est["random", 0.0][0]
+    unified = est["random", 0.0][0] >= est["random", 0.0][1]
+    assert h_random - h_none == (16 if unified else 12) * P * M * M

@@ -677,18 +677,21 @@ turb__blur_random *turb__blur_random_of(const turb__blur *b) { return b ? b->rnd
 
 turb__blur_field *turb__blur_field_of(const turb__blur *b) { return b ? b->field : NULL; }
 
-size_t turb__blur_device_cells(const turb__blur *b)
+void turb__blur_bytes(const turb__blur *b, int channels, size_t *device, size_t *host)
 {
-    if (!b || (b->info.blur != TURB_BLUR_MEAN && !b->field)) return 0;
+    *device = *host = 0;
+    if (!b) return;
+    turb__blur_random_bytes(b->rnd, channels, device, host);
+    if (b->info.blur != TURB_BLUR_MEAN && !b->field) return;
     /* the breathing field: its pairs of noise grids, spectrum and layer tables (8, 8, 4 bytes a cell) */
-    size_t fcells = b->field ? (size_t)b->info.field.grid_width * b->info.field.grid_height *
-                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) * (b->info.field.epoch_frames ? 2 : 1) + 8 + 4 * b->info.field.layers) / 12
+    size_t fbytes = b->field ? (size_t)b->info.field.grid_width * b->info.field.grid_height *
+                                   (size_t)(8 * ((b->info.field.layers + 1) / 2) * (b->info.field.epoch_frames ? 2 : 1) + 8 + 4 * b->info.field.layers)
                              : 0;
-    if (b->field && b->dct) return fcells + (size_t)b->W * b->H;
-    if (b->field) return fcells + (size_t)b->Mx * b->My;
-    /* the DCT path (CPU devices, whose buffers are host memory): its host tables, 4 bytes per
-     * pixel and band, as cells of 12 bytes, at least the planner's floor of H x W cells (the
-     * scratch, a few column blocks per thread, is below a cell per pixel) */
-    if (b->dct) return (size_t)b->W * b->H * (size_t)((b->n_bands > 3 ? b->n_bands : 3) + 2) / 3;
-    return (size_t)b->Mx * b->My;
+    /* the mean blur's grid and OTF, 12 bytes a cell; the DCT path (CPU devices, whose buffers are host
+     * memory): its host tables, 4 bytes per pixel and band, at least the planner's floor of 12 bytes a
+     * pixel (the scratch, a few column blocks per thread, is below that) */
+    size_t px = (size_t)b->W * b->H, grid = (size_t)b->Mx * b->My;
+    if (b->dct) *device += fbytes + (b->field ? 12 * px : 4 * px * (size_t)((b->n_bands > 3 ? b->n_bands : 3) + 2));
+    else
+        *device += fbytes + 12 * grid;
 }

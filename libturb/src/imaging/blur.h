@@ -24,9 +24,10 @@ turb_status turb__blur_enqueue(turb__blur *b, uint64_t seed, int64_t index, cl_m
 struct turb__blur_random *turb__blur_random_of(const turb__blur *b);
 /* The breathing field (blur random with TURB_BLUR_MODEL_FIELD; blur_field.h), NULL for other plans. */
 struct turb__blur_field *turb__blur_field_of(const turb__blur *b);
-/* Cells of the mean blur's device grid (12 bytes each with its OTF; plan_memory.c): 0 for
- * none and random; H x W for the DCT path (its host tables and scratch, at the floor). */
-size_t turb__blur_device_cells(const turb__blur *b);
+/* The bytes the blur holds on the device and the host (plan_memory.c), with what its first frame
+ * of `channels` channels adds: the mean blur's grid and OTF (or the DCT path's tables), the
+ * breathing field's grids, the random blur's buffers (blur_random_memory.c); 0 for none. */
+void turb__blur_bytes(const turb__blur *b, int channels, size_t *device, size_t *host);
 /* A caller's output buffer must be readable by kernels when the plan blurs. */
 turb_status turb__blur_check_buffer(const turb__blur *b, void *mem, const char *name);
 /* "; optics: ...; blur ..." to append to the plan report ("" for NULL). */

@@ -41,6 +41,16 @@ struct rb_basis {
     cl_kernel k_img, k_place, k_prod, k_acc;
 };
 
+void turb__rb_basis_bytes(const turb__blur_random *r, int channels, size_t *device, size_t *host)
+{
+    const struct rb_basis *b = r->basis;
+    *device = *host = 0;
+    if (!b) return;
+    size_t MM = (size_t)r->M * r->M, P = (size_t)r->P, grid = sizeof(float) * 2 * (size_t)b->Ny * b->Nx;
+    *host = sizeof(double) * (3 * P + 1 + (b->mean ? 1 : 0)) * MM + sizeof(float) * ((P + 1) * MM + P * (P + 1));
+    *device = sizeof(float) * ((P + 1) * MM + P * (P + 1)) + grid * (2 + (size_t)channels); /* kern, work, spectra */
+}
+
 void turb__rb_basis_release(turb__blur_random *r)
 {
     struct rb_basis *b = r ? r->basis : NULL;

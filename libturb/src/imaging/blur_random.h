@@ -29,6 +29,9 @@ turb_status turb__blur_random_reference_phases(turb__blur_random *r, uint64_t se
 turb_status turb__blur_random_set_exposure(turb__blur_random *r, double E, double per_life);
 const char *turb__blur_random_exposure_report(const turb__blur_random *r);
 const turb_blur_random_info *turb__blur_random_info(const turb__blur_random *r);
+/* The bytes r holds on the device and on the host, with the buffers its first frame of `channels`
+ * channels adds (blur_random_memory.c); 0 for NULL. */
+void turb__blur_random_bytes(const turb__blur_random *r, int channels, size_t *device, size_t *host);
 /* The mean PSF's mass beyond the support (for turb_blur_info.tail_mass). */
 double turb__blur_random_tail(const turb__blur_random *r);
 

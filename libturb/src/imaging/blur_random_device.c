@@ -172,6 +172,16 @@ static turb_status read_phases(turb__blur_random *r, int raw, float *phases)
 
 int turb__rbd_device_phases(const turb__rb_device *d) { return d && d->ph; }
 
+size_t turb__rbd_bytes(const turb__blur_random *r, const turb__rb_device *d)
+{
+    if (!d) return 0;
+    size_t B = (size_t)r->B, M = (size_t)r->M, P = (size_t)r->P, nb = (size_t)d->nb;
+    size_t grid = sizeof(float) * 2 * (size_t)d->N * d->N;
+    return sizeof(float) * P * B * B + B * B + sizeof(float) * M * M + sizeof(cl_float4) * P + grid * nb +
+           sizeof(float) * 2 * (size_t)d->Q * d->Q * nb + sizeof(float) * 2 * M * M * nb +
+           (d->ph ? turb__rbp_bytes(d->ph) : 0);
+}
+
 /* Frame (seed, index) at time index + u: the raw phases into the mapped buffer (and the caller's
  * phases, if asked), then the PSFs into r->dev_psf (queued, no wait). */
 turb_status turb__rbd_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *phases)

@@ -179,6 +179,8 @@ void turb__rbd_describe(const turb__rb_device *d, char *buf, size_t n);
 /* 1: the phases are made on the device too (blur_phase_device.c), psfs reads them back for the caller. */
 int turb__rbd_device_phases(const turb__rb_device *d);
 void turb__rbd_destroy(turb__rb_device *d);
+/* Bytes of the device PSFs' buffers (their phases' too; 0 for NULL). */
+size_t turb__rbd_bytes(const turb__blur_random *r, const turb__rb_device *d);
 
 /* blur_random_exposure.c: a frame's PSFs (the exposure's mean where Kx > 0) into r->dev_psf (device,
  * queued) or psfs (the host's double path); sample: turb__blur_random_sample of an exposed plan. */
@@ -229,6 +231,8 @@ turb_status turb__rb_basis_setup(turb__blur_random *r, double tol, turb_blur_con
 turb_status turb__rb_basis_launch(turb__blur_random *r, uint64_t seed, int64_t index, cl_mem frame, int channels,
                                   cl_mem out, int *used);
 void turb__rb_basis_release(turb__blur_random *r);
+/* The basis's buffers for `channels` channels (0 where none is planned). */
+void turb__rb_basis_bytes(const turb__blur_random *r, int channels, size_t *device, size_t *host);
 /* blur_tiles.c: the direct sum's operator by per-patch FFT tiles (patch layout). setup (before the
  * basis's): how AUTO plans them where the cost model finds them cheaper, TILES always (DIRECT,
  * BASIS: nothing), appending to the report; launch: frame from r->dev_psf into out, *used = 0
@@ -239,5 +243,7 @@ turb_status turb__rb_tiles_launch(turb__blur_random *r, cl_mem frame, int channe
 double turb__rb_tiles_cost(const turb__blur_random *r, int C);
 double turb__rb_cost_direct(const turb__blur_random *r, int C);
 void turb__rb_tiles_release(turb__blur_random *r);
+/* Device bytes of the tiles' buffers (0 where none are planned). */
+size_t turb__rb_tiles_bytes(const turb__blur_random *r);
 
 #endif

@@ -52,6 +52,14 @@ struct rb_tiles {
     cl_kernel k_psf, k_img, k_prod, k_pair, k_gather;
 };
 
+size_t turb__rb_tiles_bytes(const turb__blur_random *r)
+{
+    const struct rb_tiles *t = r->tiles;
+    if (!t) return 0;
+    size_t grid = sizeof(float) * 2 * (size_t)t->Tx * t->Ty;
+    return grid * (size_t)((r->P + 1) / 2 + r->P) + sizeof(int) * (size_t)(r->info.patches_x + r->info.patches_y);
+}
+
 void turb__rb_tiles_release(turb__blur_random *r)
 {
     struct rb_tiles *t = r ? r->tiles : NULL;

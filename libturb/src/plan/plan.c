@@ -243,7 +243,7 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
      * the large allocations (the blur at its floor of one cell per pixel; again
      * exactly once it is sized, below). A 12000 x 12000 plan was OOM-killed. */
     turb__memory mem;
-    turb__plan_memory_estimate(ctx, &o, height, width, need, need_plan, (size_t)height * width, &mem);
+    turb__plan_memory_estimate(ctx, &o, height, width, need, need_plan, (size_t)height * width * 12, 0, &mem);
     if ((st = turb__plan_memory_check(ctx, &o, height, width, &mem)) != TURB_OK) {
         turb_plan_destroy(pl);
         return st;
@@ -287,14 +287,6 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     }
     turb__scene_release(ctx, tab, model);
     if (st == TURB_OK) st = turb__blur_create(ctx, &p, height, width, &o, &pl->blur);
-    if (st == TURB_OK) {
-        const turb_blur_info *bi = turb__blur_info(pl->blur);
-        size_t cells = bi && bi->blur == TURB_BLUR_MEAN ? turb__blur_device_cells(pl->blur) : 0;
-        turb_opts chosen = o;
-        chosen.blur = bi ? bi->blur : o.blur;
-        turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, cells, &mem);
-        st = turb__plan_memory_check(ctx, &o, height, width, &mem);
-    }
     if (st == TURB_OK) st = turb__sensor_create(ctx, &o.sensor, &pl->sensor);
     if (st == TURB_OK) st = turb__exposure_create(pl, &pl->exposure);
     if (st == TURB_OK && !turb__exposure_instant(pl->exposure)) {
@@ -306,6 +298,15 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
         st = turb__blur_field_set_exposure(turb__blur_field_of(pl->blur), K, E);
         if (st == TURB_OK)
             st = turb__blur_random_set_exposure(turb__blur_random_of(pl->blur), E, TURB_EXPOSURE_PER_LIFE);
+    }
+    if (st == TURB_OK) { /* exactly, now that the blur (and its exposure's buffers) are sized */
+        const turb_blur_info *bi = turb__blur_info(pl->blur);
+        size_t blur_device, blur_host;
+        turb__blur_bytes(pl->blur, TURB_MEMORY_CHANNELS, &blur_device, &blur_host);
+        turb_opts chosen = o;
+        chosen.blur = bi ? bi->blur : o.blur;
+        turb__plan_memory_estimate(ctx, &chosen, height, width, need, need_plan, blur_device, blur_host, &mem);
+        st = turb__plan_memory_check(ctx, &o, height, width, &mem);
     }
     if (st != TURB_OK) {
         turb_plan_destroy(pl);

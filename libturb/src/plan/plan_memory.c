@@ -10,8 +10,11 @@
  *   frames  per-frame render state: the device image, two device frames and the
  *           host copy of the image (render_state.c), and the stream's two host
  *           frames (render.c): 6 H W C floats;
- *   blur    the mean blur's complex grid and OTF, 12 bytes per grid cell (blur.c),
- *           counted at its floor H x W before the blur is sized and exactly after;
+ *   blur    what the blur holds (turb__blur_bytes, blur.c): the mean blur's complex grid and
+ *           OTF, 12 bytes per grid cell, the breathing field's grids, the random blur's
+ *           buffers (blur_random_memory.c), with its first frame's scratch and padded input
+ *           for C channels; counted at the floor of 12 bytes a pixel before the blur is
+ *           sized and exactly after;
  *   expo    with opts.exposure > 0, the device sub-frame scratch of exposure.c,
  *           H W C floats (allocated at the first frame with more than one sub-frame), and
  *           the scatter's batch of sub-frames: up to turb__warp_batch_max - 1 more fields,
@@ -44,20 +47,21 @@ int turb__device_is_host(const turb_context *ctx)
 }
 
 void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int H, int W, size_t method_device,
-                                size_t method_host, size_t blur_cells, turb__memory *m)
+                                size_t method_host, size_t blur_device, size_t blur_host, turb__memory *m)
 {
     size_t px = (size_t)H * W;
     size_t field = px * 2 * sizeof(float);
     size_t cov = o->measure_error ? (size_t)H * (2 * (size_t)W - 1) * 3 * sizeof(float) : 0;
     size_t frames_dev = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
     size_t frames_host = 3 * px * TURB_MEMORY_CHANNELS * sizeof(float);
-    size_t blur = o->blur == TURB_BLUR_NONE ? 0 : blur_cells * 12;
+    int blurs = o->blur != TURB_BLUR_NONE;
     int batch = turb__warp_batch_max(H, W);
     size_t expo = o->exposure > 0 ? px * TURB_MEMORY_CHANNELS * sizeof(float) + (size_t)(batch - 1) * field +
                                         turb__warp_batch_bytes(H, W, batch)
                                   : 0;
-    m->device = method_device + field + frames_dev + blur + expo;
-    m->host = method_host + cov + frames_host + (o->method == TURB_METHOD_EXACT ? TURB_MEMORY_BUILD : 0);
+    m->device = method_device + field + frames_dev + (blurs ? blur_device : 0) + expo;
+    m->host = method_host + cov + frames_host + (blurs ? blur_host : 0) +
+              (o->method == TURB_METHOD_EXACT ? TURB_MEMORY_BUILD : 0);
     if (turb__device_is_host(ctx)) m->host += m->device;
 }
 

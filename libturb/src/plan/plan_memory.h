@@ -20,7 +20,7 @@ typedef struct {
 /* 1 when the device's memory is the host's (a CPU device with unified memory). */
 int turb__device_is_host(const turb_context *ctx);
 void turb__plan_memory_estimate(const turb_context *ctx, const turb_opts *o, int H, int W, size_t method_device,
-                                size_t method_host, size_t blur_cells, turb__memory *m);
+                                size_t method_host, size_t blur_device, size_t blur_host, turb__memory *m);
 /* TURB_ERR_TOO_LARGE with the estimate and the limit when the host or the device
  * total passes what the machine, the device or opts.max_memory allow. */
 turb_status turb__plan_memory_check(const turb_context *ctx, const turb_opts *o, int H, int W, const turb__memory *m);
