@@ -1,5 +1,6 @@
 """Patch-tile benchmark (docs/blur.md, "Convolution by patch tiles"): blur="random" at 1024^2 RGB
-(or --size) by the direct sum against the per-patch FFT tiles, beside the tilt-only frame, all in
+(or --size) by the direct sum against the FFT tiles (a tile per patch or per cell between 4 patch
+centres, the cost model's choice), beside the tilt-only frame, all in
 the same run. Scenes: fig10 and the long-focal scene (f = 1 m, f/8, 1 km, D/r0 3.07, f theta_D =
 25 px), without wind (the pooled layout: the direct sum, the tiles do not apply) and with a
 (0.5, 0) m/s wind at 30 frames/s (the patch layout).
@@ -97,7 +98,8 @@ def main():
                 d.close()
             t0b = timed(lambda: none.render(img, 3), max(3, a.repeat))
             tb = min(t0, t0b)
-            conv = "tiles" if ri["convolution"] == "tiles" else "direct (no tiles)"
+            conv = ("tiles, " + ("cells" if " cell tiles of " in rep else "patches")) if ri["convolution"] == "tiles" \
+                else "direct (no tiles)"
             print(f"| {name} | {wind} | {ri['layout']}, {ri['support']}, {ri['patches'][0]}x{ri['patches'][1]} | "
                   f"{ri['tiles_grid'][0]}x{ri['tiles_grid'][1]} | {1 / tb:.2f} (again {1 / max(t0, t0b):.2f}) | "
                   f"{1 / td:.3f} | 1/{td / tb:.0f} | {1 / tt:.3f} ({conv}) | 1/{tt / tb:.0f} | {1e3 * tp:.0f} | "

@@ -1,10 +1,12 @@
-"""blur="random", blur_model="physical" by per-patch FFT tiles (blur_convolution="tiles"; libturb/src/imaging/blur_tiles.c,
-kernels/blur_tiles.cl; docs/blur.md "Convolution by patch tiles"). The tiles compute the direct
+"""blur="random", blur_model="physical" by FFT tiles (blur_convolution="tiles"; libturb/src/imaging/blur_tiles.c,
+kernels/blur_tiles.cl; docs/blur.md "Convolution by patch tiles"), a tile per patch or per cell
+between 4 patch centres, whichever the cost model finds cheaper. The tiles compute the direct
 sum's own operator, so each check is an identity:
 - the output against the library's direct sum (blur_convolution="direct") of the same frame, and
   against the numpy float64 direct sum of the frame's own PSFs (tests/reference/
   blur_random_reference.py), to float32 rounding: 1 and 3 channels, non-square, prime sizes,
-  the PSF support larger than the image, one patch column, with wind (fig10, long focal);
+  the PSF support larger than the image, one patch column, with wind (fig10, long focal), both
+  layouts;
 - a constant image stays constant (the PSFs sum to 1, the mirror edges);
 - frames a pure function of (seed, t) (any order, stream vs render);
 - the cost model: "auto" takes the direct sum on small frames (bit for bit) and the tiles at
@@ -23,15 +25,20 @@ ROUND = 1e-5  # float32 rounding of the two sums, relative to max|frame| (measur
 WIND = dict(wind=(0.5, 0.0), frame_rate=30.0)
 
 
-@pytest.mark.parametrize("scene,shape,wind", [
-    ("short", (40, 52), False),
-    ("short", (37, 41), False),   # prime sides
-    ("short", (9, 160), False),   # the 32 px support taller than the image
-    ("short", (9, 7), False),     # the support far wider than the image; 2 x 2 patches, the fewest
-    ("fig10", (24, 32), True),    # M = 64 > the image, independent keyed patch screens
-    ("long_focal", (31, 64), True),
+@pytest.mark.parametrize("scene,shape,wind,layout", [
+    # images about a tile wide: a tile per cell between 4 patch centres (the cost model's choice)
+    ("short", (40, 52), False, "cell"),
+    ("short", (37, 41), False, "cell"),    # prime sides
+    ("short", (9, 160), False, "cell"),    # the 32 px support taller than the image
+    ("short", (9, 7), False, "cell"),      # the support far wider than the image; 2 x 2 patches, one cell
+    ("fig10", (24, 32), True, "cell"),     # M = 64 > the image, independent keyed patch screens
+    ("long_focal", (31, 64), True, "cell"),
+    ("fig10", (31, 901), True, "cell"),    # 3 x 58 patches, spacings large against M = 64; a prime width
+    # spacings small against M: a tile per patch over its two spacings
+    ("short", (96, 97), True, "patch"),    # 7 x 7 patches
+    ("fig10", (64, 64), True, "patch"),    # M = 64, 5 x 5 patches
 ])
-def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
+def test_tiles_are_the_direct_sum(ctx, scene, shape, wind, layout):
     p = {"short": short_path, "fig10": lambda: turb.preset("fig10"), "long_focal": long_focal}[scene]()
     kw = dict(context=ctx, seed=5, geometry="paper", measure_error=False, **(WIND if wind else {}))
     til = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
@@ -39,6 +46,7 @@ def test_tiles_are_the_direct_sum(ctx, scene, shape, wind):
     none = turb.Simulator(p, shape, blur="none", **kw)
     ri = til.blur_info["random"]
     assert ri["layout"] == "patches" and ri["convolution"] == "tiles" and min(ri["tiles_grid"]) >= ri["support"]
+    assert f" {layout} tiles of " in til.plan_report()
     assert dct.blur_info["random"]["convolution"] == "direct"
     rng = np.random.default_rng(1)
     for c in (1, 3):
@@ -120,11 +128,14 @@ def test_bad_input(ctx):
 
 
 @pytest.mark.slow  # clFFT's first build of its kernels (~50 s); the only check of the tiles on clFFT
-def test_clfft(ctx):
+@pytest.mark.parametrize("scene,shape,layout", [("fig10", (33, 40), "patch"), ("short", (9, 400), "cell")])
+def test_clfft(ctx, scene, shape, layout):
+    """Both layouts on clFFT (its cost table picks them where FFTW's would differ)."""
     c = turb.Context(fft="clfft")
-    p, shape = turb.preset("fig10"), (33, 40)
+    p = turb.preset("fig10") if scene == "fig10" else short_path()
     kw = dict(context=c, seed=5, geometry="paper", measure_error=False, **WIND)
     til = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="tiles", **kw)
+    assert f" {layout} tiles of " in til.plan_report()
     dct = turb.Simulator(p, shape, blur="random", blur_model="physical", blur_convolution="direct", **kw)
     img = np.random.default_rng(2).random(shape + (3,)).astype(np.float32)
     got, want = til.render(img, 1), dct.render(img, 1)
