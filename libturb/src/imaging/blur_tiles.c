@@ -165,11 +165,19 @@ turb_status turb__rb_tiles_setup(turb__blur_random *r, turb_blur_convolution how
      * support (each patch tile spans four cells), patches where it is not (a cell tile is mostly
      * its M - 1 margin, and takes 4 products) */
     int side[2][4];
-    for (int c = 0; c < 2; ++c) tile_sides(r, c, &side[c][0], &side[c][1], &side[c][2], &side[c][3]);
-    int cells = cost_tiles(r, 1, side[1][0], side[1][1], 3) < cost_tiles(r, 0, side[0][0], side[0][1], 3);
+    size_t need[2]; /* the layout's largest buffer: a channel pair's tiles, or the cells' products */
+    for (int c = 0; c < 2; ++c) {
+        tile_sides(r, c, &side[c][0], &side[c][1], &side[c][2], &side[c][3]);
+        need[c] = sizeof(float) * 2 * (size_t)side[c][0] * side[c][1] *
+                  (c ? 4 * (size_t)cells_along(npx) * cells_along(npy) : (size_t)P);
+    }
+    /* the cheaper of those within RB_TILES_MAX_BYTES */
+    int cells = need[1] <= RB_TILES_MAX_BYTES &&
+                (need[0] > RB_TILES_MAX_BYTES ||
+                 cost_tiles(r, 1, side[1][0], side[1][1], 3) < cost_tiles(r, 0, side[0][0], side[0][1], 3));
     int Tx = side[cells][0], Ty = side[cells][1], Rx = side[cells][2], Ry = side[cells][3];
     int tx = cells ? cells_along(npx) : npx, ty = cells ? cells_along(npy) : npy, n = tx * ty;
-    size_t bytes = sizeof(float) * 2 * (size_t)Tx * Ty * (cells ? 4 * (size_t)n : (size_t)n);
+    size_t bytes = need[cells];
     int any = 0, use[17] = {0};
     for (int C = 1; C <= 16; ++C) {
         double d = turb__rb_cost_direct(r, C);
