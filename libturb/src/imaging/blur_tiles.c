@@ -39,7 +39,7 @@
  * in 2.83 s against the tiles' 4.6 Gflop (192^2) in 1.49 s, 1.67 (an earlier run, 168^2 tiles:
  * 1.7). fig10's run gave 0.46, but there the convolution is the blur stage less a 10.6 s PSF
  * stage, so its 0.58 s is the less certain figure. Measured on the per-patch tiles before the cell
- * tiles; these took 0.74 of those tiles' time at 0.77 of their flops (long focal), so the rate
+ * tiles; these took 0.74-0.93 of those tiles' time at 0.77 of their flops (long focal), so the rate
  * stands. */
 #define RB_TILES_EFFICIENCY 1.7
 /* "auto" plans the tiles only where the direct sum costs more than this [flops]: about 0.25 s of

@@ -240,8 +240,9 @@ turb_status turb_plan_create(turb_context *ctx, const turb_params *params, int h
     size_t need, need_plan;
     pl->ops->footprint(&env, &My, &Mx, &need, &need_plan);
     /* The whole plan against the device, the machine and opts.max_memory, before
-     * the large allocations (the blur at its floor of one cell per pixel; again
-     * exactly once it is sized, below). A 12000 x 12000 plan was OOM-killed. */
+     * the large allocations (the blur at its floor of 12 bytes a pixel; again
+     * exactly once it and the exposure are sized, below). A 12000 x 12000 plan
+     * was OOM-killed. */
     turb__memory mem;
     turb__plan_memory_estimate(ctx, &o, height, width, need, need_plan, (size_t)height * width * 12, 0, &mem);
     if ((st = turb__plan_memory_check(ctx, &o, height, width, &mem)) != TURB_OK) {
