@@ -299,8 +299,9 @@ class Simulator:
         ``blur_info["random"]`` reports the choice, the basis size and the bound.
     blur_convolution : {"auto", "basis", "direct", "tiles"}, optional
         ``blur="random"`` only (docs/blur.md, "Convolution by patch tiles"). ``"auto"``
-        (default) lets the cost model pick, per plan, the direct sum or the patch tiles (per
-        patch FFT tiles, the direct sum's operator to float32 rounding; patch layout only) and,
+        (default) lets the cost model pick, per plan, the direct sum or the patch tiles (FFT
+        tiles, one per patch or one per cell between 4 patch centres, whichever costs less; the
+        direct sum's operator to float32 rounding; patch layout only) and,
         with ``blur_basis_tolerance > 0``, the basis per frame; ``"basis"`` takes the basis for
         every frame, ``"direct"`` the direct sum (the frames of earlier versions bit for bit),
         ``"tiles"`` the patch tiles wherever the layout is the patch layout.
