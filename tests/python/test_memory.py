@@ -14,6 +14,7 @@ import textwrap
 import pytest
 
 import turb
+from reference import layered_pupil as lp
 
 MEASURE = """
 import json, sys
@@ -150,14 +151,11 @@ def test_max_memory_bad_values(bad, exc):
 
 
 def _long_focal():
-    """The long-focal scene of the random blur's validation (tests/reference/layered_pupil.py):
-    f = 1 m, f/8, 1 km, D/r0 3.07: the physical patch PSFs."""
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1]))
-    from reference import blur_layered_measure as bm
-    from reference import layered_pupil as lp
+    """The Params inputs of the random blur's long-focal validation scene (tests/reference/
+    layered_pupil.py): f = 1 m, f/8, 1 km, D/r0 3.07: the physical patch PSFs."""
     sc = lp.long_focal_scene()
     return dict(cn2=sc.cn2, distance=sc.distance, focal_length=sc.focal_length, f_number=sc.focal_length / sc.aperture,
-                wavelength=sc.wavelength, pixel_pitch=sc.pixel_pitch, height=4), bm
+                wavelength=sc.wavelength, pixel_pitch=sc.pixel_pitch, height=4)
 
 
 @pytest.mark.parametrize("scene,n,kw", [
@@ -175,7 +173,7 @@ def test_estimate_counts_the_random_blur(scene, n, kw):
     if scene == "fig10":
         params, kw_p = turb.preset("fig10"), {}
     else:
-        pd, _ = _long_focal()
+        pd = _long_focal()
         params, kw_p = turb.Params(**pd), dict(params=pd)
     s0 = turb.Simulator(params, (n, n), blur="none", **kw)
     s1 = turb.Simulator(params, (n, n), blur="random", **kw)
@@ -197,14 +195,14 @@ def test_estimate_counts_the_random_blur(scene, n, kw):
     assert 1 / FACTOR <= ratio <= FACTOR, m
 
 
-def test_estimate_counts_the_exposed_patch_psfs():
+def test_estimate_counts_the_exposed_patch_psfs(ctx):
     """An exposed frame's patch PSFs are summed over the exposure (blur_random_exposure.c): a double
     and a float host copy and a float device sum of the P M^2 PSF samples. The exposure adds to a
     random-blur plan's estimate what it adds to a tilt-only plan's (the sub-frames' scratch) and
     those 16 P M^2 bytes (host-unified CPU device: the device's bytes are host memory too)."""
-    pd, _ = _long_focal()
-    params = turb.Params(**pd)
-    kw = dict(wind=[0.5, 0.0], frame_rate=30.0, blur_model="physical")
+    import pyopencl as cl
+    params = turb.Params(**_long_focal())
+    kw = dict(wind=[0.5, 0.0], frame_rate=30.0, blur_model="physical", context=ctx)
     est = {}
     for blur in ("none", "random"):
         for E in (0.0, 1 / 30.0):
@@ -219,5 +217,6 @@ def test_estimate_counts_the_exposed_patch_psfs():
     assert d_random - d_none == 4 * P * M * M
     h_none = est["none", 1 / 30.0][0] - est["none", 0.0][0]
     h_random = est["random", 1 / 30.0][0] - est["random", 0.0][0]
-    unified = est["random", 0.0][0] >= est["random", 0.0][1]
+    dev = ctx.to_pyopencl()[1].device  # as plan_memory.c's turb__device_is_host
+    unified = bool(dev.type & cl.device_type.CPU) and bool(dev.host_unified_memory)
     assert h_random - h_none == (16 if unified else 12) * P * M * M
