@@ -517,8 +517,7 @@ turb_status turb__blur_random_create(turb_context *ctx, const turb_params *param
     r->nt = ncpu < 1 ? 1 : ncpu > RB_MAX_THREADS ? RB_MAX_THREADS : (int)ncpu;
     /* and at most 512 MiB of per-thread buffers (a 2048^2 field grid takes 64 MiB each) */
     int own = (!r->nl || r->keyed) && r->n_screens; /* a screen buffer per thread */
-    size_t per = sizeof(double) * (2 * (size_t)r->N * r->N + 2 * (size_t)big + (size_t)B * B + 2 * (size_t)M * M +
-                                   (own ? 2 * (size_t)maxside * maxside : 0));
+    size_t per = turb__rb_thread_bytes(r);
     while (r->nt > 1 && per * r->nt > ((size_t)512 << 20)) r->nt--;
     int bufs_ok = 1;
     for (int k = 0; k < r->nt; ++k) {

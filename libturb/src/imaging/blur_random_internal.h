@@ -170,6 +170,18 @@ int64_t turb__rb_shift(double d, int64_t t, double u);
 turb_status turb__rb_frame_psfs(turb__blur_random *r, uint64_t seed, int64_t index, double u, int raw, float *psfs,
                                 float *phases);
 
+/* One patch thread's work buffers (blur_random.c allocates them, blur_random_memory.c counts them), once
+ * the screens are sized (info.screen_side): the field grid, an FFT column, the pupil phase, an M x M
+ * grid, a screen of its own where the patches do not share layered screens; the wind's read buffer
+ * (12 B doubles) is not in this count. */
+static inline size_t turb__rb_thread_bytes(const turb__blur_random *r)
+{
+    size_t side = (size_t)r->info.screen_side, N = (size_t)r->N, big = side > N ? side : N;
+    int own = (!r->nl || r->keyed) && r->n_screens;
+    return sizeof(double) * (2 * N * N + 2 * big + (size_t)r->B * r->B + 2 * (size_t)r->M * r->M +
+                             (own ? 2 * side * side : 0));
+}
+
 /* blur_random_device.c: the PSFs on the device. create: r->dev, or TURB_ERR_UNSUPPORTED (nothing
  * made, no error set) with the reason in why; psfs: frame (seed, index)'s PSFs into r->dev_psf
  * (queued), and, if not NULL, its phases (raw or not) from the same host pass; describe: the grids for the report. */

@@ -12,19 +12,14 @@ void turb__blur_random_bytes(const turb__blur_random *r, int channels, size_t *d
     if (!r) return;
     size_t B = (size_t)r->B, M = (size_t)r->M, N = (size_t)r->N, P = (size_t)r->P, C = (size_t)channels;
     size_t MM = M * M, px = (size_t)r->H * r->W, h = 0, d = 0;
-    size_t maxside = 0, big;
+    size_t maxside = (size_t)r->info.screen_side;
     for (int i = 0; i < r->n_screens; ++i) {
         size_t side = (size_t)r->scr[i].side;
         h += sizeof(double) * (side * side + side);                /* amplitudes, twiddles */
         if (r->scr[i].kern) h += sizeof(double) * side * side;     /* keyed screens' kernel */
         if (r->wind && r->nl) h += 2 * sizeof(double) * 2 * side * side; /* two epochs' slots */
-        if (side > maxside) maxside = side;
     }
-    big = maxside > N ? maxside : N;
-    int own = (!r->nl || r->keyed) && r->n_screens;
-    size_t per_thread = sizeof(double) * (2 * N * N + 2 * big + B * B + 2 * MM + (own ? 2 * maxside * maxside : 0) +
-                                          (r->wind || r->keyed ? 12 * B : 0));
-    h += (size_t)r->nt * per_thread;
+    h += (size_t)r->nt * (turb__rb_thread_bytes(r) + (r->wind || r->keyed ? sizeof(double) * 12 * B : 0));
     if (r->nl && !r->wind && !r->keyed) h += sizeof(double) * 2 * (size_t)r->n_screens * maxside * maxside;
     h += sizeof(float) * P * MM + sizeof(double) * MM + B * B + sizeof(int) * (2 * P * (size_t)(r->nl ? r->nl : 1) + M) +
          sizeof(double) * (N + M);                                 /* PSFs, correction, pupil, offsets, twiddles */
